@@ -1,0 +1,77 @@
+//! Frequency response of a descriptor model, G(jω) = C (jωE − A)⁻¹ B + D, by a direct
+//! complex LU solve per frequency. This is the reference kernel; faster kernels are
+//! checked against it.
+
+use nalgebra::{Complex, DMatrix};
+
+use crate::dynamics::linear::LinearModel;
+
+pub type C64 = Complex<f64>;
+
+/// Errors of the frequency-domain analyses.
+#[derive(Debug, thiserror::Error)]
+pub enum FreqError {
+    #[error("jωE − A is singular at ω = {0} rad/s (a pole on the imaginary axis)")]
+    Singular(f64),
+    #[error("eigenvalue computation failed to converge")]
+    Eigen,
+}
+
+fn to_c(m: &DMatrix<f64>) -> DMatrix<C64> {
+    m.map(|x| C64::new(x, 0.0))
+}
+
+/// G(jω) for arbitrary output rows `c`, `d` (ny × n, ny × m) of a descriptor triple.
+pub fn descriptor_response(
+    e: &DMatrix<f64>,
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    c: &DMatrix<f64>,
+    d: &DMatrix<f64>,
+    omega_rad_s: f64,
+) -> Result<DMatrix<C64>, FreqError> {
+    let jw = C64::new(0.0, omega_rad_s);
+    let lhs = to_c(e) * jw - to_c(a);
+    let x = lhs
+        .lu()
+        .solve(&to_c(b))
+        .ok_or(FreqError::Singular(omega_rad_s))?;
+    Ok(to_c(c) * x + to_c(d))
+}
+
+/// G(jω) of the model's sensor outputs.
+pub fn response(m: &LinearModel, omega_rad_s: f64) -> Result<DMatrix<C64>, FreqError> {
+    descriptor_response(&m.e, &m.a, &m.b, &m.c, &m.d, omega_rad_s)
+}
+
+/// Response of chosen states (by index) to all inputs.
+pub fn state_response(
+    m: &LinearModel,
+    states: &[usize],
+    omega_rad_s: f64,
+) -> Result<DMatrix<C64>, FreqError> {
+    let n = m.n_states();
+    let c = DMatrix::from_fn(states.len(), n, |i, j| if states[i] == j { 1.0 } else { 0.0 });
+    let d = DMatrix::zeros(states.len(), m.b.ncols());
+    descriptor_response(&m.e, &m.a, &m.b, &c, &d, omega_rad_s)
+}
+
+/// Eigenvalues (poles) of the model, from the standard form E⁻¹A.
+pub fn poles(m: &LinearModel) -> Result<Vec<C64>, crate::dynamics::linear::ModelError> {
+    let ss = m.standard()?;
+    let ev = ss.a.complex_eigenvalues();
+    let mut v: Vec<C64> = ev.iter().copied().collect();
+    v.sort_by(|x, y| y.re.partial_cmp(&x.re).unwrap_or(std::cmp::Ordering::Equal));
+    Ok(v)
+}
+
+/// Log-spaced grid of n points from f0 to f1 in Hz, returned in rad/s.
+pub fn log_grid_rad_s(f0_hz: f64, f1_hz: f64, n: usize) -> Vec<f64> {
+    let (l0, l1) = (f0_hz.ln(), f1_hz.ln());
+    (0..n)
+        .map(|i| {
+            let t = if n > 1 { i as f64 / (n - 1) as f64 } else { 0.0 };
+            2.0 * std::f64::consts::PI * (l0 + t * (l1 - l0)).exp()
+        })
+        .collect()
+}

@@ -1,0 +1,3 @@
+//! Analyses of a linear model: frequency response and eigenvalues.
+
+pub mod freq;

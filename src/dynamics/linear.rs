@@ -1,0 +1,623 @@
+//! Analytic linear descriptor model E ẋ = A x + B u, y = C x + D u (paper eq. 49).
+//!
+//! Assembly works in two coordinate sets:
+//! - the paper's *full* velocities ν = [v_B, ω_B, ω_G1..r, ρ̇_s1..n, η̇] (3-vectors for
+//!   every effector and slosh mass), in which the generalized mass follows the momenta
+//!   (12), (18), (20), (23), (29) block by block;
+//! - the *reduced* coordinates used as states: each effector keeps only its hinge
+//!   axes (ω_G = H δ̇; roll of a nozzle about its own axis is locked, not a free or
+//!   arbitrarily stiff state) and each slosh mass only its two in-plane directions
+//!   (ρ = P ξ, nothing along the thrust axis). With ν = T w the reduced equations are
+//!   the Galerkin projection Tᵀ(M T ẇ − Q) = 0, which keeps the mass matrix symmetric.
+//!
+//! The translational velocity state is the trajectory-relative v_T (eq. 35):
+//! v̇_B = v̇_T + a_B^× θ_B, so every row of M that multiplies v̇_B contributes
+//! −M[:, v_B] a_B^× to the stiffness on θ_B (in the translation row this is the
+//! m_T θ_B^× a_B term of eq. 44).
+//!
+//! State order (eq. 50, reduced): x = [θ_B, δ_1..r, ξ_1..n, η, v_T, ω_B, δ̇_1..r, ξ̇_1..n, η̇].
+
+use nalgebra::{DMatrix, Matrix3, Vector3};
+use serde::Serialize;
+
+use crate::math::{add_block, add_block3, dyn3, skew, to_rows};
+use crate::vehicle::{EffectorForce, SensorKind, Vehicle, VehicleError};
+
+/// Errors of model assembly.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error(transparent)]
+    Vehicle(#[from] VehicleError),
+    #[error("{0}: generalized mass matrix is not positive definite (check effector and slosh data)")]
+    SingularMass(String),
+    #[error("unknown channel '{name}' (known: {known})")]
+    UnknownChannel { name: String, known: String },
+}
+
+/// Options for assembling the linear model.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LinearOptions {
+    /// Remove every hinge degree of freedom (effectors rigidly attached at zero
+    /// deflection): the plant as seen with the servos holding.
+    pub lock_effectors: bool,
+}
+
+/// A named signal with its unit.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Channel {
+    pub name: String,
+    pub unit: String,
+}
+
+fn ch(name: impl Into<String>, unit: &str) -> Channel {
+    Channel {
+        name: name.into(),
+        unit: unit.into(),
+    }
+}
+
+/// Index bookkeeping for the reduced coordinates.
+#[derive(Debug, Clone)]
+pub struct Layout {
+    /// Offset of each effector's hinge coordinates within the δ block, and count.
+    pub eff: Vec<(usize, usize)>,
+    /// Total hinge coordinates K.
+    pub n_hinge: usize,
+    pub n_slosh: usize,
+    pub p: usize,
+    /// Number of position coordinates n_q = 3 + K + 2n + p.
+    pub nq: usize,
+    /// Number of velocity coordinates n_v = n_q + 3.
+    pub nv: usize,
+}
+
+impl Layout {
+    pub fn theta(&self) -> usize {
+        0
+    }
+    pub fn delta(&self, i: usize) -> usize {
+        3 + self.eff[i].0
+    }
+    pub fn xi(&self, j: usize) -> usize {
+        3 + self.n_hinge + 2 * j
+    }
+    pub fn eta(&self) -> usize {
+        3 + self.n_hinge + 2 * self.n_slosh
+    }
+    /// Offset of the velocity block in x.
+    pub fn vel(&self) -> usize {
+        self.nq
+    }
+    /// v_T in x.
+    pub fn v_t(&self) -> usize {
+        self.nq
+    }
+    /// ω_B in x.
+    pub fn omega(&self) -> usize {
+        self.nq + 3
+    }
+    /// Rate of position coordinate k (as indexed in q) within x.
+    pub fn rate_of(&self, k: usize) -> usize {
+        self.nq + 3 + k
+    }
+    pub fn n_states(&self) -> usize {
+        self.nq + self.nv
+    }
+}
+
+/// The linear descriptor model of one vehicle at one flight condition.
+#[derive(Debug, Clone)]
+pub struct LinearModel {
+    pub vehicle: String,
+    pub condition: String,
+    pub layout: Layout,
+    pub states: Vec<Channel>,
+    pub inputs: Vec<Channel>,
+    pub outputs: Vec<Channel>,
+    pub e: DMatrix<f64>,
+    pub a: DMatrix<f64>,
+    pub b: DMatrix<f64>,
+    pub c: DMatrix<f64>,
+    pub d: DMatrix<f64>,
+    /// Reduced generalized mass M (lower-right block of E).
+    pub mass: DMatrix<f64>,
+    /// Thrust acceleration a_B used in the trajectory transformation, m/s².
+    pub accel_b: Vector3<f64>,
+}
+
+/// The standard state-space form ẋ = A x + B u, y = C x + D u.
+#[derive(Debug, Clone)]
+pub struct StateSpace {
+    pub a: DMatrix<f64>,
+    pub b: DMatrix<f64>,
+    pub c: DMatrix<f64>,
+    pub d: DMatrix<f64>,
+}
+
+/// JSON export layout of `flexmc linearize`.
+#[derive(Debug, Serialize)]
+pub struct ModelJson<'a> {
+    pub vehicle: &'a str,
+    pub condition: &'a str,
+    pub states: Vec<&'a str>,
+    pub state_units: Vec<&'a str>,
+    pub inputs: Vec<&'a str>,
+    pub input_units: Vec<&'a str>,
+    pub outputs: Vec<&'a str>,
+    pub output_units: Vec<&'a str>,
+    #[serde(rename = "E")]
+    pub e: Vec<Vec<f64>>,
+    #[serde(rename = "A")]
+    pub a: Vec<Vec<f64>>,
+    #[serde(rename = "B")]
+    pub b: Vec<Vec<f64>>,
+    #[serde(rename = "C")]
+    pub c: Vec<Vec<f64>>,
+    #[serde(rename = "D")]
+    pub d: Vec<Vec<f64>>,
+}
+
+fn names(v: &[Channel]) -> Vec<&str> {
+    v.iter().map(|c| c.name.as_str()).collect()
+}
+
+fn units(v: &[Channel]) -> Vec<&str> {
+    v.iter().map(|c| c.unit.as_str()).collect()
+}
+
+impl LinearModel {
+    pub fn n_states(&self) -> usize {
+        self.states.len()
+    }
+
+    /// E⁻¹ applied blockwise (E = diag(I, M)).
+    pub fn standard(&self) -> Result<StateSpace, ModelError> {
+        let nq = self.layout.nq;
+        let chol = self
+            .mass
+            .clone()
+            .cholesky()
+            .ok_or_else(|| ModelError::SingularMass(self.vehicle.clone()))?;
+        let mut a = self.a.clone();
+        let mut b = self.b.clone();
+        let rows_a = a.rows(nq, self.layout.nv).into_owned();
+        a.rows_mut(nq, self.layout.nv).copy_from(&chol.solve(&rows_a));
+        let rows_b = b.rows(nq, self.layout.nv).into_owned();
+        b.rows_mut(nq, self.layout.nv).copy_from(&chol.solve(&rows_b));
+        Ok(StateSpace {
+            a,
+            b,
+            c: self.c.clone(),
+            d: self.d.clone(),
+        })
+    }
+
+    pub fn to_json(&self) -> ModelJson<'_> {
+        ModelJson {
+            vehicle: &self.vehicle,
+            condition: &self.condition,
+            states: names(&self.states),
+            state_units: units(&self.states),
+            inputs: names(&self.inputs),
+            input_units: units(&self.inputs),
+            outputs: names(&self.outputs),
+            output_units: units(&self.outputs),
+            e: to_rows(&self.e),
+            a: to_rows(&self.a),
+            b: to_rows(&self.b),
+            c: to_rows(&self.c),
+            d: to_rows(&self.d),
+        }
+    }
+
+    pub fn state_index(&self, name: &str) -> Result<usize, ModelError> {
+        find(&self.states, name)
+    }
+    pub fn input_index(&self, name: &str) -> Result<usize, ModelError> {
+        find(&self.inputs, name)
+    }
+    pub fn output_index(&self, name: &str) -> Result<usize, ModelError> {
+        find(&self.outputs, name)
+    }
+}
+
+fn find(list: &[Channel], name: &str) -> Result<usize, ModelError> {
+    list.iter()
+        .position(|c| c.name == name)
+        .ok_or_else(|| ModelError::UnknownChannel {
+            name: name.into(),
+            known: list
+                .iter()
+                .map(|c| c.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
+        })
+}
+
+/// Thrust acceleration a_B in body axes: effector thrust plus the other axial force,
+/// over the total mass.
+pub fn thrust_accel(v: &Vehicle, cond: usize) -> Vector3<f64> {
+    let k = &v.def.conditions[cond];
+    let mut f = Vector3::new(k.axial_force_other_n, 0.0, 0.0);
+    for e in &v.effectors {
+        if let EffectorForce::Nozzle { thrust_n, dir } = &e.force {
+            f += *thrust_n * dir;
+        }
+    }
+    f / v.m_total
+}
+
+/// Aero matrices about the integrated CM at a flight condition, as
+/// (K_tr, C_tv, C_tω, K_rr, C_rv, C_rω) in f = −(K_tr θ + C_tv v_T + C_tω ω) etc.
+pub fn aero_matrices(v: &Vehicle, cond: usize) -> [Matrix3<f64>; 6] {
+    let k = &v.def.conditions[cond];
+    let mut out = [Matrix3::zeros(); 6];
+    let Some(a) = &k.aero else { return out };
+    let m3 = |m: &Option<[[f64; 3]; 3]>| m.map_or(Matrix3::zeros(), |m| Matrix3::from_fn(|i, j| m[i][j]));
+    let (k_tr, c_tv, c_tw) = (m3(&a.k_tr), m3(&a.c_tv), m3(&a.c_tw));
+    let (mut k_rr, mut c_rv, mut c_rw) = (m3(&a.k_rr), m3(&a.c_rv), m3(&a.c_rw));
+    if let Some(r) = a.moment_ref_m {
+        // τ_cm = τ_ref + (r_ref − r_cm) × f.
+        let d = skew(&(Vector3::new(r[0], r[1], r[2]) - v.cm_struct));
+        k_rr += d * k_tr;
+        c_rv += d * c_tv;
+        c_rw += d * c_tw;
+    }
+    let mut res = [k_tr, c_tv, c_tw, k_rr, c_rv, c_rw];
+    if let (Some(cn), Some(s), Some(cp)) = (a.cn_alpha, a.ref_area_m2, a.cp_m) {
+        // α = θ_y + v_Tz/V, β = −θ_z + v_Ty/V; normal force Z = −N_α α, side force
+        // Y = −N_β β, both at the centre of pressure.
+        let q = k.dynamic_pressure_pa;
+        let vel = k.velocity_m_s;
+        let n_a = q * s * cn;
+        let n_b = q * s * a.cy_beta.unwrap_or(cn);
+        let mut kf = Matrix3::zeros();
+        let mut cf = Matrix3::zeros();
+        kf[(2, 1)] = n_a;
+        cf[(2, 2)] = n_a / vel;
+        kf[(1, 2)] = -n_b;
+        cf[(1, 1)] = n_b / vel;
+        let l = skew(&(Vector3::new(cp[0], cp[1], cp[2]) - v.cm_struct));
+        res[0] += kf;
+        res[1] += cf;
+        res[3] += l * kf;
+        res[4] += l * cf;
+    }
+    out = res;
+    out
+}
+
+/// Assembles the analytic linear model (eqs. 44–48, 51, 53) at flight condition `cond`.
+pub fn assemble(v: &Vehicle, cond: usize, opt: LinearOptions) -> Result<LinearModel, ModelError> {
+    let p = v.n_modes();
+    let r = v.effectors.len();
+    let n = v.slosh.len();
+    let kc = &v.def.conditions[cond];
+    let q_dyn = kc.dynamic_pressure_pa;
+    let a_b = thrust_accel(v, cond);
+
+    // Full-coordinate offsets: ν = [v_B, ω_B, ω_G.., ρ̇.., η̇]; π = ν without v_B.
+    let fv = 0;
+    let fw = 3;
+    let fg = |i: usize| 6 + 3 * i;
+    let fs = |j: usize| 6 + 3 * r + 3 * j;
+    let fe = 6 + 3 * r + 3 * n;
+    let nf = fe + p;
+    // π index of a ν index k ≥ 3 is k − 3.
+
+    // Reduced layout.
+    let mut eff = Vec::new();
+    let mut off = 0;
+    for e in &v.effectors {
+        let k = if opt.lock_effectors { 0 } else { e.axes.ncols() };
+        eff.push((off, k));
+        off += k;
+    }
+    let lay = Layout {
+        eff: eff.clone(),
+        n_hinge: off,
+        n_slosh: n,
+        p,
+        nq: 3 + off + 2 * n + p,
+        nv: 6 + off + 2 * n + p,
+    };
+    let nv = lay.nv;
+    let nq = lay.nq;
+
+    // T: ν = T w (reduced velocities w = [v_T, ω_B, δ̇, ξ̇, η̇]).
+    let mut t = DMatrix::zeros(nf, nv);
+    for i in 0..6 {
+        t[(i, i)] = 1.0;
+    }
+    for (i, e) in v.effectors.iter().enumerate() {
+        let (o, k) = eff[i];
+        for c in 0..k {
+            for row in 0..3 {
+                t[(fg(i) + row, 6 + o + c)] = e.axes[(row, c)];
+            }
+        }
+    }
+    for (j, s) in v.slosh.iter().enumerate() {
+        for c in 0..2 {
+            for row in 0..3 {
+                t[(fs(j) + row, 6 + lay.n_hinge + 2 * j + c)] = s.basis[(row, c)];
+            }
+        }
+    }
+    for k in 0..p {
+        t[(fe + k, 6 + lay.n_hinge + 2 * n + k)] = 1.0;
+    }
+    // Tp: π = Tp q — the same map without the v_B row/column.
+    let tp = t.view((3, 3), (nf - 3, nq)).into_owned();
+
+    // Full generalized mass from the momenta.
+    let mut m = DMatrix::zeros(nf, nf);
+    add_block3(&mut m, fv, fv, &(Matrix3::identity() * v.m_total));
+    add_block3(&mut m, fw, fw, &v.j_total);
+    if p > 0 {
+        add_block(&mut m, fe, fe, &v.mu);
+    }
+    for (i, e) in v.effectors.iter().enumerate() {
+        let rex = skew(&e.r_e);
+        let rgx = skew(&e.r_g);
+        let vb_wg = -e.mass * rex; // eq. (12)
+        let wb_wg = e.j_hinge - e.mass * rgx * rex; // eq. (18)
+        add_block3(&mut m, fv, fg(i), &vb_wg);
+        add_block3(&mut m, fg(i), fv, &vb_wg.transpose());
+        add_block3(&mut m, fw, fg(i), &wb_wg);
+        add_block3(&mut m, fg(i), fw, &wb_wg.transpose());
+        add_block3(&mut m, fg(i), fg(i), &e.j_hinge);
+        if p > 0 {
+            // eq. (23): m r_e^× Φ_G + J_e Ψ_G; eq. (29) is its transpose.
+            let wg_eta = dyn3(&(e.mass * rex)) * &e.phi_g + dyn3(&e.j_hinge) * &e.psi_g;
+            add_block(&mut m, fg(i), fe, &wg_eta);
+            add_block(&mut m, fe, fg(i), &wg_eta.transpose());
+        }
+    }
+    for (j, s) in v.slosh.iter().enumerate() {
+        let rsx = skew(&s.r_s);
+        add_block3(&mut m, fv, fs(j), &(Matrix3::identity() * s.mass));
+        add_block3(&mut m, fs(j), fv, &(Matrix3::identity() * s.mass));
+        add_block3(&mut m, fw, fs(j), &(s.mass * rsx)); // eq. (18)
+        add_block3(&mut m, fs(j), fw, &(-s.mass * rsx)); // eq. (20)
+        add_block3(&mut m, fs(j), fs(j), &(Matrix3::identity() * s.mass));
+        if p > 0 {
+            let rho_eta = &s.phi_s * s.mass; // eq. (20)
+            add_block(&mut m, fs(j), fe, &rho_eta);
+            add_block(&mut m, fe, fs(j), &rho_eta.transpose());
+        }
+    }
+
+    // Generalized forces Q = Kp π + Kv ν + Bf τ (rows indexed like ν).
+    let np = nf - 3;
+    let mut kp = DMatrix::zeros(nf, np);
+    let mut kv = DMatrix::zeros(nf, nf);
+    let pth = 0; // θ_B in π
+    let pg = |i: usize| fg(i) - 3;
+    let ps = |j: usize| fs(j) - 3;
+    let pe = fe - 3;
+
+    // Trajectory-relative translation (eq. 35): −M[:, v_B] a_B^×.
+    let ax = dyn3(&skew(&a_b));
+    let m_vb = m.columns(fv, 3).into_owned();
+    add_block(&mut kp, 0, pth, &(-(&m_vb * &ax)));
+
+    // Effector forces (eqs. 33–34; aerosurface: angle-dependent force).
+    for (i, e) in v.effectors.iter().enumerate() {
+        // f = Fg θ_G + Fe η.
+        let (fg_m, fe_m): (DMatrix<f64>, DMatrix<f64>) = match &e.force {
+            EffectorForce::Nozzle { thrust_n, dir } => {
+                let rux = dyn3(&(-*thrust_n * skew(dir)));
+                let fe_m = &rux * &e.psi_g;
+                (rux, fe_m)
+            }
+            EffectorForce::Aerosurface { effectiveness } => {
+                let g = effectiveness * e.axes.transpose() * q_dyn;
+                let fe_m = &g * &e.psi_g;
+                (g, fe_m)
+            }
+        };
+        let rgx = dyn3(&skew(&e.r_g));
+        add_block(&mut kp, fv, pg(i), &fg_m);
+        add_block(&mut kp, fw, pg(i), &(&rgx * &fg_m));
+        if p > 0 {
+            add_block(&mut kp, fv, pe, &fe_m);
+            add_block(&mut kp, fw, pe, &(&rgx * &fe_m));
+            let pt = e.phi_g.transpose();
+            add_block(&mut kp, fe, pg(i), &(&pt * &fg_m));
+            add_block(&mut kp, fe, pe, &(&pt * &fe_m));
+        }
+        // Hinge stiffness and damping about the hinge axes.
+        let mut kh = DMatrix::zeros(3, 3);
+        let mut dh = DMatrix::zeros(3, 3);
+        for c in 0..e.axes.ncols() {
+            let a = e.axes.column(c);
+            kh += e.k_hinge[c] * a * a.transpose();
+            dh += e.d_hinge[c] * a * a.transpose();
+        }
+        add_block(&mut kp, fg(i), pg(i), &(-kh));
+        add_block(&mut kv, fg(i), fg(i), &(-dh));
+    }
+
+    // Aerodynamics (eq. 36).
+    let [k_tr, c_tv, c_tw, k_rr, c_rv, c_rw] = aero_matrices(v, cond);
+    add_block3(&mut kp, fv, pth, &(-k_tr));
+    add_block3(&mut kp, fw, pth, &(-k_rr));
+    add_block3(&mut kv, fv, fv, &(-c_tv));
+    add_block3(&mut kv, fv, fw, &(-c_tw));
+    add_block3(&mut kv, fw, fv, &(-c_rv));
+    add_block3(&mut kv, fw, fw, &(-c_rw));
+
+    // Slosh springs and dampers (eq. 46, scaled by m_s): in-plane only after reduction.
+    for (j, s) in v.slosh.iter().enumerate() {
+        let k = s.mass * s.omega_rad_s * s.omega_rad_s;
+        let d = s.mass * 2.0 * s.zeta * s.omega_rad_s;
+        add_block3(&mut kp, fs(j), ps(j), &(-k * Matrix3::identity()));
+        add_block3(&mut kv, fs(j), fs(j), &(-d * Matrix3::identity()));
+    }
+    // Bending (eq. 48).
+    if p > 0 {
+        add_block(&mut kp, fe, pe, &(-&v.k_b));
+        add_block(&mut kv, fe, fe, &(-&v.d_b));
+    }
+
+    // Project to reduced coordinates.
+    let tt = t.transpose();
+    let mr = &tt * &m * &t;
+    let mr = (&mr + mr.transpose()) * 0.5;
+    let kpr = &tt * &kp * &tp;
+    let kvr = &tt * &kv * &t;
+
+    // Inputs: hinge torques about each hinge axis; generalized force H τ in the ω_G
+    // rows reduces to the identity on the δ̇ rows.
+    let nu = lay.n_hinge;
+    let mut br = DMatrix::zeros(nv, nu);
+    for k in 0..nu {
+        br[(6 + k, k)] = 1.0;
+    }
+
+    let nx = nq + nv;
+    let mut e_mat = DMatrix::zeros(nx, nx);
+    let mut a_mat = DMatrix::zeros(nx, nx);
+    let mut b_mat = DMatrix::zeros(nx, nu);
+    for k in 0..nq {
+        e_mat[(k, k)] = 1.0;
+        a_mat[(k, nq + 3 + k)] = 1.0; // q̇ = w[3..]
+    }
+    e_mat.view_mut((nq, nq), (nv, nv)).copy_from(&mr);
+    a_mat.view_mut((nq, 0), (nv, nq)).copy_from(&kpr);
+    a_mat.view_mut((nq, nq), (nv, nv)).copy_from(&kvr);
+    b_mat.view_mut((nq, 0), (nv, nu)).copy_from(&br);
+
+    if mr.clone().cholesky().is_none() {
+        return Err(ModelError::SingularMass(v.source.clone()));
+    }
+
+    // Names.
+    let mut states = vec![ch("roll_rad", "rad"), ch("pitch_rad", "rad"), ch("yaw_rad", "rad")];
+    let mut rates = vec![
+        ch("vt_x_m_s", "m/s"),
+        ch("vt_y_m_s", "m/s"),
+        ch("vt_z_m_s", "m/s"),
+        ch("p_rad_s", "rad/s"),
+        ch("q_rad_s", "rad/s"),
+        ch("r_rad_s", "rad/s"),
+    ];
+    let mut inputs = Vec::new();
+    for (i, e) in v.effectors.iter().enumerate() {
+        for c in 0..eff[i].1 {
+            let h = &e.hinge_names[c];
+            states.push(ch(format!("{}_{h}_rad", e.name), "rad"));
+            rates.push(ch(format!("{}_{h}_rate_rad_s", e.name), "rad/s"));
+            inputs.push(ch(format!("{}_{h}_torque_n_m", e.name), "N m"));
+        }
+    }
+    for s in &v.slosh {
+        for b in &s.basis_names {
+            states.push(ch(format!("{}_{b}_m", s.name), "m"));
+            rates.push(ch(format!("{}_{b}_rate_m_s", s.name), "m/s"));
+        }
+    }
+    for mname in &v.mode_names {
+        states.push(ch(format!("{mname}_eta"), "kg^0.5 m"));
+        rates.push(ch(format!("{mname}_eta_rate"), "kg^0.5 m/s"));
+    }
+    states.extend(rates);
+
+    // Sensor outputs. y = Cx x + Cd ẋ; ẋ eliminated through E⁻¹.
+    let mut outputs = Vec::new();
+    let mut cx_rows: Vec<Vec<f64>> = Vec::new();
+    let mut cd_rows: Vec<Vec<f64>> = Vec::new();
+    let (om, vt) = (lay.omega(), lay.v_t());
+    let eta_q = lay.eta();
+    let eta_v = lay.rate_of(eta_q);
+    let eta_acc = eta_v; // ẋ index of η̈
+    for s in &v.sensors {
+        for (ax_i, axn) in ["x", "y", "z"].iter().enumerate() {
+            let mut cx = vec![0.0; nx];
+            let mut cd = vec![0.0; nx];
+            match s.kind {
+                SensorKind::RateGyro => {
+                    // eq. (51): ω + Ψ_y η̇
+                    cx[om + ax_i] = 1.0;
+                    for k in 0..p {
+                        cx[eta_v + k] = s.psi_y[(ax_i, k)];
+                    }
+                    outputs.push(ch(format!("{}_{axn}_rad_s", s.name), "rad/s"));
+                }
+                SensorKind::Attitude => {
+                    // eq. (51): θ + Ψ_y η
+                    cx[ax_i] = 1.0;
+                    for k in 0..p {
+                        cx[eta_q + k] = s.psi_y[(ax_i, k)];
+                    }
+                    outputs.push(ch(format!("{}_{axn}_rad", s.name), "rad"));
+                }
+                SensorKind::Accelerometer => {
+                    // Linear part of eq. (53): v̇_B − r_y^× ω̇ + Φ_y η̈ + a_B^× Ψ_y η,
+                    // with v̇_B = v̇_T + a_B^× θ_B. The last sign follows the physical
+                    // rotation of the sensor by Ψ_y η (a vector fixed in B seen from
+                    // the tilted sensor is (I − (Ψη)^×) v); see the module notes.
+                    let rx = skew(&s.r_y);
+                    let axm = skew(&a_b);
+                    cd[vt + ax_i] = 1.0;
+                    for c in 0..3 {
+                        cd[om + c] = -rx[(ax_i, c)];
+                        cx[c] += axm[(ax_i, c)];
+                    }
+                    for k in 0..p {
+                        cd[eta_acc + k] = s.phi_y[(ax_i, k)];
+                        let mut acc = 0.0;
+                        for c in 0..3 {
+                            acc += axm[(ax_i, c)] * s.psi_y[(c, k)];
+                        }
+                        cx[eta_q + k] += acc;
+                    }
+                    outputs.push(ch(format!("{}_{axn}_m_s2", s.name), "m/s^2"));
+                }
+            }
+            cx_rows.push(cx);
+            cd_rows.push(cd);
+        }
+    }
+    let ny = outputs.len();
+    let mut c_mat = DMatrix::from_fn(ny, nx, |i, j| cx_rows[i][j]);
+    let mut d_mat = DMatrix::zeros(ny, nu);
+    let cd = DMatrix::from_fn(ny, nx, |i, j| cd_rows[i][j]);
+    if cd.abs().max() > 0.0 {
+        let model_tmp = LinearModel {
+            vehicle: v.source.clone(),
+            condition: kc.name.clone(),
+            layout: lay.clone(),
+            states: vec![],
+            inputs: vec![],
+            outputs: vec![],
+            e: e_mat.clone(),
+            a: a_mat.clone(),
+            b: b_mat.clone(),
+            c: DMatrix::zeros(0, nx),
+            d: DMatrix::zeros(0, nu),
+            mass: mr.clone(),
+            accel_b: a_b,
+        };
+        let ss = model_tmp.standard()?;
+        c_mat += &cd * &ss.a;
+        d_mat += &cd * &ss.b;
+    }
+
+    Ok(LinearModel {
+        vehicle: v.source.clone(),
+        condition: kc.name.clone(),
+        layout: lay,
+        states,
+        inputs,
+        outputs,
+        e: e_mat,
+        a: a_mat,
+        b: b_mat,
+        c: c_mat,
+        d: d_mat,
+        mass: mr,
+        accel_b: a_b,
+    })
+}

@@ -1,0 +1,3 @@
+//! Equations of motion: the analytic linear descriptor model (paper eqs. 44–53).
+
+pub mod linear;

@@ -1,0 +1,226 @@
+//! The vehicle file as users write it (TOML or JSON): every position is in one fixed
+//! structural frame whose axes are parallel to the body axes (x forward along the
+//! vehicle axis, y right, z down). Its origin is arbitrary: flexmc re-expresses every
+//! position relative to the integrated centre of mass (paper eq. 10).
+
+use serde::{Deserialize, Serialize};
+
+/// One vehicle at one mass state. It may carry several flight conditions that share
+/// that mass state (different dynamic pressure, aero, velocity); a different mass state
+/// (liftoff vs. pre-staging) is a different vehicle file.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleFile {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub base: BaseBody,
+    /// Structural gridpoints: location and mode-shape rows (Φ translation, Ψ rotation).
+    #[serde(default)]
+    pub gridpoints: Vec<Gridpoint>,
+    /// Elastic modes in diagonal form. Exclusive with `elastic_matrices`.
+    #[serde(default)]
+    pub modes: Vec<Mode>,
+    /// Elastic model as full generalized mass, stiffness and damping matrices (need
+    /// not be symmetric for stiffness and damping, paper Sec. III.C).
+    #[serde(default)]
+    pub elastic_matrices: Option<ElasticMatrices>,
+    #[serde(default)]
+    pub effectors: Vec<Effector>,
+    #[serde(default)]
+    pub slosh: Vec<Slosh>,
+    #[serde(default)]
+    pub sensors: Vec<Sensor>,
+    pub conditions: Vec<FlightCondition>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaseBody {
+    /// Mass of the base body (structure plus non-sloshing propellant), kg.
+    pub mass_kg: f64,
+    /// Base-body CM in the structural frame, m.
+    pub cm_m: [f64; 3],
+    /// Inertia tensor about the base body's own CM, kg m².
+    pub inertia_kg_m2: [[f64; 3]; 3],
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gridpoint {
+    pub name: String,
+    /// Location in the structural frame, m.
+    pub position_m: [f64; 3],
+    /// Translational mode-shape rows Φ: 3 rows (x, y, z) of p entries each.
+    #[serde(default)]
+    pub phi: Vec<Vec<f64>>,
+    /// Rotational mode-shape rows Ψ: 3 rows of p entries each, rad per unit η.
+    #[serde(default)]
+    pub psi: Vec<Vec<f64>>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Mode {
+    pub name: String,
+    pub freq_hz: f64,
+    /// Fraction of critical damping.
+    pub damping: f64,
+    /// Generalized (modal) mass; 1 for mass-normalized shapes.
+    #[serde(default = "one")]
+    pub gen_mass: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ElasticMatrices {
+    pub names: Vec<String>,
+    /// μ (p×p), row-major.
+    pub mass: Vec<Vec<f64>>,
+    /// K_b (p×p).
+    pub stiffness: Vec<Vec<f64>>,
+    /// D_b (p×p).
+    pub damping: Vec<Vec<f64>>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EffectorKind {
+    Nozzle,
+    Aerosurface,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Effector {
+    pub name: String,
+    #[serde(rename = "type")]
+    pub kind: EffectorKind,
+    /// Gridpoint the hinge hangs on (its Φ, Ψ rows are the effector's Φ_G, Ψ_G).
+    pub gridpoint: String,
+    /// Hinge (gimbal pivot) location; defaults to the gridpoint's position.
+    #[serde(default)]
+    pub hinge_m: Option<[f64; 3]>,
+    /// Unit hinge axes in body axes, one per actuated degree of freedom (a 2-axis
+    /// nozzle: rock and tilt). Rotation about any other axis is locked.
+    pub hinge_axes: Vec<[f64; 3]>,
+    /// Names of the hinge axes (default "pitch"/"yaw" for 2 axes, "deflection" for 1).
+    #[serde(default)]
+    pub hinge_names: Vec<String>,
+    pub mass_kg: f64,
+    /// Effector CM relative to the hinge, m (paper r_e).
+    pub cm_offset_m: [f64; 3],
+    /// Inertia about the effector's own CM, kg m².
+    pub inertia_kg_m2: [[f64; 3]; 3],
+    /// Hinge stiffness per hinge axis, N m/rad.
+    pub hinge_stiffness_n_m_rad: Vec<f64>,
+    /// Hinge damping per hinge axis, N m s/rad.
+    pub hinge_damping_n_m_s_rad: Vec<f64>,
+    /// Nozzle: thrust magnitude R, N.
+    #[serde(default)]
+    pub thrust_n: Option<f64>,
+    /// Nozzle: undeflected thrust direction u (unit vector, body axes).
+    #[serde(default)]
+    pub thrust_dir: Option<[f64; 3]>,
+    /// Aerosurface: force on the vehicle per unit dynamic pressure per radian of
+    /// deflection about each hinge axis (one 3-vector per hinge axis), m²/rad.
+    #[serde(default)]
+    pub effectiveness_m2_per_rad: Vec<[f64; 3]>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Slosh {
+    pub name: String,
+    /// Tank centreline gridpoints; the slosh Φ_s is their average (equal force
+    /// distribution, slides "Modeling Assumptions IV").
+    pub gridpoints: Vec<String>,
+    /// Unperturbed slosh-mass location in the structural frame, m.
+    pub position_m: [f64; 3],
+    pub mass_kg: f64,
+    /// Inertia of the sloshing fluid (constant), kg m²; adds to J_T only.
+    #[serde(default)]
+    pub inertia_kg_m2: [[f64; 3]; 3],
+    /// Slosh natural frequency at this mass state and axial acceleration, Hz.
+    pub freq_hz: f64,
+    pub damping: f64,
+    /// Mean thrust axis; the slosh mass moves in the plane normal to it.
+    #[serde(default = "x_axis")]
+    pub axis: [f64; 3],
+}
+
+fn x_axis() -> [f64; 3] {
+    [1.0, 0.0, 0.0]
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SensorKind {
+    RateGyro,
+    Attitude,
+    Accelerometer,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sensor {
+    pub name: String,
+    #[serde(rename = "type")]
+    pub kind: SensorKind,
+    pub gridpoint: String,
+    /// Sensor location; defaults to the gridpoint's position.
+    #[serde(default)]
+    pub position_m: Option<[f64; 3]>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FlightCondition {
+    pub name: String,
+    pub velocity_m_s: f64,
+    pub dynamic_pressure_pa: f64,
+    /// Axial force not produced by the effectors (fixed engines' thrust minus drag),
+    /// N along +x. With the effector thrusts it sets the thrust acceleration a_B.
+    #[serde(default)]
+    pub axial_force_other_n: f64,
+    #[serde(default)]
+    pub aero: Option<Aero>,
+}
+
+/// Rigid-body aerodynamics (paper eq. 36): the classical scalar form, the full
+/// matrix form, or both (summed).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Aero {
+    /// Normal-force slope C_Nα, 1/rad (pitch plane).
+    #[serde(default)]
+    pub cn_alpha: Option<f64>,
+    /// Side-force slope C_Yβ magnitude, 1/rad (yaw plane); defaults to C_Nα.
+    #[serde(default)]
+    pub cy_beta: Option<f64>,
+    #[serde(default)]
+    pub ref_area_m2: Option<f64>,
+    /// Centre of pressure in the structural frame, m.
+    #[serde(default)]
+    pub cp_m: Option<[f64; 3]>,
+    /// Point about which the matrix-form moments are given (structural frame).
+    #[serde(default)]
+    pub moment_ref_m: Option<[f64; 3]>,
+    /// f = −(K_tr θ + C_tv v_T + C_tω ω), τ = −(K_rr θ + C_rv v_T + C_rω ω).
+    #[serde(default)]
+    pub k_tr: Option<[[f64; 3]; 3]>,
+    #[serde(default)]
+    pub c_tv: Option<[[f64; 3]; 3]>,
+    #[serde(default)]
+    pub c_tw: Option<[[f64; 3]; 3]>,
+    #[serde(default)]
+    pub k_rr: Option<[[f64; 3]; 3]>,
+    #[serde(default)]
+    pub c_rv: Option<[[f64; 3]; 3]>,
+    #[serde(default)]
+    pub c_rw: Option<[[f64; 3]; 3]>,
+}
