@@ -1,0 +1,75 @@
+//! Vehicle builders shared by the integration tests.
+#![allow(dead_code)]
+
+use flexmc::vehicle::*;
+
+pub fn diag(a: f64, b: f64, c: f64) -> [[f64; 3]; 3] {
+    [[a, 0.0, 0.0], [0.0, b, 0.0], [0.0, 0.0, c]]
+}
+
+pub fn gridpoint(name: &str, pos: [f64; 3], phi: Vec<Vec<f64>>, psi: Vec<Vec<f64>>) -> Gridpoint {
+    Gridpoint {
+        name: name.into(),
+        position_m: pos,
+        phi,
+        psi,
+    }
+}
+
+pub fn nozzle(name: &str, gp: &str, hinge: [f64; 3], mass: f64, l_e: f64, i_cm: f64, thrust: f64) -> Effector {
+    Effector {
+        name: name.into(),
+        kind: EffectorKind::Nozzle,
+        gridpoint: gp.into(),
+        hinge_m: Some(hinge),
+        hinge_axes: vec![[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        hinge_names: vec!["pitch".into(), "yaw".into()],
+        mass_kg: mass,
+        cm_offset_m: [-l_e, 0.0, 0.0],
+        inertia_kg_m2: diag(0.3 * i_cm, i_cm, i_cm),
+        hinge_stiffness_n_m_rad: vec![0.0, 0.0],
+        hinge_damping_n_m_s_rad: vec![0.0, 0.0],
+        thrust_n: Some(thrust),
+        thrust_dir: Some([1.0, 0.0, 0.0]),
+        effectiveness_m2_per_rad: vec![],
+    }
+}
+
+pub fn condition(v: f64, q: f64, other: f64, aero: Option<Aero>) -> FlightCondition {
+    FlightCondition {
+        name: "c".into(),
+        velocity_m_s: v,
+        dynamic_pressure_pa: q,
+        axial_force_other_n: other,
+        aero,
+    }
+}
+
+/// Rigid vehicle: base body plus one nozzle, no modes, no slosh, no aero.
+pub fn rigid(m_v: f64, j_v: f64, l_c: f64, m_e: f64, l_e: f64, i_e: f64, thrust: f64) -> VehicleFile {
+    VehicleFile {
+        name: "rigid".into(),
+        description: String::new(),
+        base: BaseBody {
+            mass_kg: m_v,
+            cm_m: [0.0, 0.0, 0.0],
+            inertia_kg_m2: diag(0.2 * j_v, j_v, j_v),
+        },
+        gridpoints: vec![gridpoint("g", [-l_c, 0.0, 0.0], vec![], vec![])],
+        modes: vec![],
+        elastic_matrices: None,
+        effectors: vec![nozzle("n1", "g", [-l_c, 0.0, 0.0], m_e, l_e, i_e, thrust)],
+        slosh: vec![],
+        sensors: vec![Sensor {
+            name: "rg".into(),
+            kind: SensorKind::RateGyro,
+            gridpoint: "g".into(),
+            position_m: None,
+        }],
+        conditions: vec![condition(1000.0, 0.0, 0.0, None)],
+    }
+}
+
+pub fn build(def: VehicleFile) -> Vehicle {
+    Vehicle::new(def, "test-vehicle").expect("valid test vehicle")
+}
