@@ -463,8 +463,9 @@ pub fn assemble(v: &Vehicle, cond: usize, opt: LinearOptions) -> Result<LinearMo
 
     // Project to reduced coordinates.
     let tt = t.transpose();
+    // Not symmetrized: the momenta blocks are transposes of each other, and a test
+    // checks the projection stays symmetric.
     let mr = &tt * &m * &t;
-    let mr = (&mr + mr.transpose()) * 0.5;
     let kpr = &tt * &kp * &tp;
     let kvr = &tt * &kv * &t;
 
