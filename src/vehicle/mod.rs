@@ -167,7 +167,7 @@ pub fn parse_toml_as<T: serde::de::DeserializeOwned>(
             message: e.message().to_string(),
         }
     };
-    let de = toml::Deserializer::parse(text).map_err(|e| to_err(&e, "(document)".into()))?;
+    let de = toml::Deserializer::parse(text).map_err(|e| to_err(&e, "(syntax)".into()))?;
     serde_path_to_error::deserialize(de).map_err(|e| {
         let field = e.path().to_string();
         to_err(e.inner(), field)
