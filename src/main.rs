@@ -10,7 +10,11 @@ use flexmc::dynamics::linear::{self, LinearOptions};
 use flexmc::vehicle;
 
 #[derive(Parser)]
-#[command(name = "flexmc", version, about = "Monte Carlo dispersion engine for flexible launch vehicles")]
+#[command(
+    name = "flexmc",
+    version,
+    about = "Monte Carlo dispersion engine for flexible launch vehicles"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -98,9 +102,17 @@ fn show(path: &std::path::Path, condition: Option<&str>, lock_effectors: bool) -
     println!("condition {}", v.def.conditions[k].name);
     println!("m_T      {:.6e} kg", v.m_total);
     let c = v.cm_struct;
-    println!("CM       [{:.6}, {:.6}, {:.6}] m (structural frame)", c.x, c.y, c.z);
+    println!(
+        "CM       [{:.6}, {:.6}, {:.6}] m (structural frame)",
+        c.x, c.y, c.z
+    );
     let j = v.j_total;
-    println!("J_T      diag [{:.6e}, {:.6e}, {:.6e}] kg m^2", j[(0, 0)], j[(1, 1)], j[(2, 2)]);
+    println!(
+        "J_T      diag [{:.6e}, {:.6e}, {:.6e}] kg m^2",
+        j[(0, 0)],
+        j[(1, 1)],
+        j[(2, 2)]
+    );
     let a = linear::thrust_accel(&v, k);
     println!("a_B      [{:.4}, {:.4}, {:.4}] m/s^2", a.x, a.y, a.z);
     for w in &v.warnings {
@@ -113,9 +125,30 @@ fn show(path: &std::path::Path, condition: Option<&str>, lock_effectors: bool) -
         m.inputs.len(),
         m.outputs.len()
     );
-    println!("states:  {}", m.states.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(" "));
-    println!("inputs:  {}", m.inputs.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(" "));
-    println!("outputs: {}", m.outputs.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(" "));
+    println!(
+        "states:  {}",
+        m.states
+            .iter()
+            .map(|s| s.name.as_str())
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
+    println!(
+        "inputs:  {}",
+        m.inputs
+            .iter()
+            .map(|s| s.name.as_str())
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
+    println!(
+        "outputs: {}",
+        m.outputs
+            .iter()
+            .map(|s| s.name.as_str())
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
     println!("open-loop poles (rad/s):");
     for p in freq::poles(&m)? {
         if p.im >= 0.0 {

@@ -9,7 +9,9 @@ fn exe() -> &'static str {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("cli_linearize").join(name);
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("cli_linearize")
+        .join(name);
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
@@ -21,11 +23,19 @@ fn greensite_text() -> String {
 
 fn linearize(file: &Path, out: &Path) -> (bool, String) {
     let o = Command::new(exe())
-        .args(["linearize", file.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args([
+            "linearize",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .env_remove("RUST_BACKTRACE")
         .output()
         .unwrap();
-    (o.status.success(), String::from_utf8_lossy(&o.stderr).into_owned())
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
 }
 
 #[test]
@@ -34,7 +44,8 @@ fn json_has_the_documented_layout() {
     let out = d.join("model.json");
     let (ok, err) = linearize(Path::new("dispersions/vehicles/greensite-maxq.toml"), &out);
     assert!(ok, "{err}");
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     let n = v["states"].as_array().unwrap().len();
     let m = v["inputs"].as_array().unwrap().len();
     let p = v["outputs"].as_array().unwrap().len();
@@ -59,29 +70,80 @@ fn json_has_the_documented_layout() {
 fn bad_cases() -> Vec<(&'static str, String, Vec<&'static str>)> {
     let g = greensite_text();
     vec![
-        ("malformed", g.replace("mass_kg = 69800.0", "mass_kg = = 69800.0"), vec![":34:11:", "extra `=`"]),
-        ("zero-mass", g.replace("mass_kg = 69800.0", "mass_kg = 0.0"), vec!["base.mass_kg", "must be positive"]),
-        ("negative-mass", g.replace("mass_kg = 2500.0", "mass_kg = -2500.0"), vec!["slosh[lox].mass_kg", "must be positive"]),
+        (
+            "malformed",
+            g.replace("mass_kg = 69800.0", "mass_kg = = 69800.0"),
+            vec![":34:11:", "extra `=`"],
+        ),
+        (
+            "zero-mass",
+            g.replace("mass_kg = 69800.0", "mass_kg = 0.0"),
+            vec!["base.mass_kg", "must be positive"],
+        ),
+        (
+            "negative-mass",
+            g.replace("mass_kg = 2500.0", "mass_kg = -2500.0"),
+            vec!["slosh[lox].mass_kg", "must be positive"],
+        ),
         (
             "indefinite-inertia",
-            g.replace("inertia_kg_m2 = [[3.0e5, 0.0, 0.0]", "inertia_kg_m2 = [[-3.0e5, 0.0, 0.0]"),
+            g.replace(
+                "inertia_kg_m2 = [[3.0e5, 0.0, 0.0]",
+                "inertia_kg_m2 = [[-3.0e5, 0.0, 0.0]",
+            ),
             vec!["base.inertia_kg_m2", "positive definite"],
         ),
         (
             "triangle",
-            g.replace("inertia_kg_m2 = [[600.0, 0.0, 0.0]", "inertia_kg_m2 = [[6000.0, 0.0, 0.0]"),
+            g.replace(
+                "inertia_kg_m2 = [[600.0, 0.0, 0.0]",
+                "inertia_kg_m2 = [[6000.0, 0.0, 0.0]",
+            ),
             vec!["effectors[engine].inertia_kg_m2", "triangle inequality"],
         ),
-        ("unknown-gridpoint", g.replace("gridpoint = \"imu\"\n\n[[sensors]]\nname = \"ins\"", "gridpoint = \"imu2\"\n\n[[sensors]]\nname = \"ins\""), vec!["sensors[rg].gridpoint", "unknown gridpoint 'imu2'", "gimbal, imu, lox_tank"]),
+        (
+            "unknown-gridpoint",
+            g.replace(
+                "gridpoint = \"imu\"\n\n[[sensors]]\nname = \"ins\"",
+                "gridpoint = \"imu2\"\n\n[[sensors]]\nname = \"ins\"",
+            ),
+            vec![
+                "sensors[rg].gridpoint",
+                "unknown gridpoint 'imu2'",
+                "gimbal, imu, lox_tank",
+            ],
+        ),
         (
             "short-mode-row",
-            g.replace("phi = [[0.0, 0.0], [0.0, 0.8], [0.8, 0.0]]", "phi = [[0.0, 0.0], [0.0], [0.8, 0.0]]"),
+            g.replace(
+                "phi = [[0.0, 0.0], [0.0, 0.8], [0.8, 0.0]]",
+                "phi = [[0.0, 0.0], [0.0], [0.8, 0.0]]",
+            ),
             vec!["gridpoints[imu].phi[1]", "must have 2 entries"],
         ),
-        ("nan", g.replace("thrust_n = 1.52e6", "thrust_n = nan"), vec!["effectors[engine].thrust_n", "finite"]),
-        ("duplicate", g.replace("name = \"ins\"", "name = \"rg\""), vec!["sensors[1].name", "duplicate name 'rg'"]),
-        ("unknown-field", g.replace("mass_kg = 69800.0", "mass_kg = 69800.0\nmas_kg = 1.0"), vec!["base", "unknown field `mas_kg`"]),
-        ("non-unit-axis", g.replace("hinge_axes = [[0.0, 1.0, 0.0]", "hinge_axes = [[0.0, 2.0, 0.0]"), vec!["effectors[engine].hinge_axes[0]", "unit vector"]),
+        (
+            "nan",
+            g.replace("thrust_n = 1.52e6", "thrust_n = nan"),
+            vec!["effectors[engine].thrust_n", "finite"],
+        ),
+        (
+            "duplicate",
+            g.replace("name = \"ins\"", "name = \"rg\""),
+            vec!["sensors[1].name", "duplicate name 'rg'"],
+        ),
+        (
+            "unknown-field",
+            g.replace("mass_kg = 69800.0", "mass_kg = 69800.0\nmas_kg = 1.0"),
+            vec!["base", "unknown field `mas_kg`"],
+        ),
+        (
+            "non-unit-axis",
+            g.replace(
+                "hinge_axes = [[0.0, 1.0, 0.0]",
+                "hinge_axes = [[0.0, 2.0, 0.0]",
+            ),
+            vec!["effectors[engine].hinge_axes[0]", "unit vector"],
+        ),
     ]
 }
 
@@ -94,7 +156,10 @@ fn bad_input_is_rejected_with_file_field_and_reason_and_no_output() {
         let out = d.join(format!("{name}.json"));
         let (ok, err) = linearize(&f, &out);
         assert!(!ok, "{name}: accepted");
-        assert!(err.contains(f.to_str().unwrap()), "{name}: message does not name the file: {err}");
+        assert!(
+            err.contains(f.to_str().unwrap()),
+            "{name}: message does not name the file: {err}"
+        );
         for n in needles {
             assert!(err.contains(n), "{name}: message lacks '{n}': {err}");
         }
@@ -111,10 +176,17 @@ fn json_vehicle_files_are_accepted_and_errors_carry_lines() {
     std::fs::write(&f, serde_json::to_string_pretty(&def).unwrap()).unwrap();
     let (ok, err) = linearize(&f, &d.join("m.json"));
     assert!(ok, "{err}");
-    let bad = serde_json::to_string_pretty(&def).unwrap().replacen("\"mass_kg\": 69800.0", "\"mass_kg\": \"heavy\"", 1);
+    let bad = serde_json::to_string_pretty(&def).unwrap().replacen(
+        "\"mass_kg\": 69800.0",
+        "\"mass_kg\": \"heavy\"",
+        1,
+    );
     std::fs::write(&f, bad).unwrap();
     let (ok, err) = linearize(&f, &d.join("m2.json"));
-    assert!(!ok && err.contains("base.mass_kg") && err.contains("v.json:"), "{err}");
+    assert!(
+        !ok && err.contains("base.mass_kg") && err.contains("v.json:"),
+        "{err}"
+    );
     assert!(!d.join("m2.json").exists());
 }
 
@@ -122,10 +194,21 @@ fn json_vehicle_files_are_accepted_and_errors_carry_lines() {
 fn unknown_condition_is_an_error() {
     let d = scratch("cond");
     let o = Command::new(exe())
-        .args(["linearize", "dispersions/vehicles/greensite-maxq.toml", "--condition", "liftoff", "--out"])
+        .args([
+            "linearize",
+            "dispersions/vehicles/greensite-maxq.toml",
+            "--condition",
+            "liftoff",
+            "--out",
+        ])
         .arg(d.join("m.json"))
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && err.contains("no flight condition named 'liftoff'") && err.contains("max-q"), "{err}");
+    assert!(
+        !o.status.success()
+            && err.contains("no flight condition named 'liftoff'")
+            && err.contains("max-q"),
+        "{err}"
+    );
 }

@@ -34,7 +34,10 @@ fn rigid_vehicle_massless_nozzle_is_double_integrator() {
         let s = C::new(0.0, w);
         let expect = -T * LC / (v.j_total[(1, 1)] * s * s);
         let got = ratio(&m, "pitch_rad", "n1_pitch", w);
-        assert!((got - expect).norm() / expect.norm() < 1e-9, "w={w}: {got} vs {expect}");
+        assert!(
+            (got - expect).norm() / expect.norm() < 1e-9,
+            "w={w}: {got} vs {expect}"
+        );
     }
     // J_T with a negligible nozzle is the base inertia.
     assert!((v.j_total[(1, 1)] - J).abs() / J < 1e-9);
@@ -54,7 +57,10 @@ fn tail_wags_dog_zero_pair() {
         let s = C::new(0.0, w);
         let expect = -(T * l_c + c * s * s) / (v.j_total[(1, 1)] * s * s);
         let got = ratio(&m, "pitch_rad", "n1_pitch", w);
-        assert!((got - expect).norm() / expect.norm() < 1e-9, "w={w}: {got} vs {expect}");
+        assert!(
+            (got - expect).norm() / expect.norm() < 1e-9,
+            "w={w}: {got} vs {expect}"
+        );
     }
     // The zero pair sits on the jω axis at ω_twd² = T l_c/(I_E + m_E l_E l_c).
     let at = ratio(&m, "pitch_rad", "n1_pitch", w_twd).norm();
@@ -86,12 +92,21 @@ fn aero_unstable_poles_at_plus_minus_sqrt_mu_alpha() {
     let jt = v.j_total[(1, 1)];
     let mu_a = n_alpha * l_alpha / jt;
     // Locked nozzle: pitch is J θ̈ = N_α l_α θ, poles ±√μ_α exactly.
-    let locked = assemble(&v, 0, LinearOptions { lock_effectors: true }).unwrap();
+    let locked = assemble(
+        &v,
+        0,
+        LinearOptions {
+            lock_effectors: true,
+        },
+    )
+    .unwrap();
     let p = poles(&locked).unwrap();
     let top = p[0];
     println!("largest pole {top} vs √μ_α = {}", mu_a.sqrt());
     assert!((top.re - mu_a.sqrt()).abs() < 1e-9 * mu_a.sqrt() && top.im.abs() < 1e-9);
-    assert!(p.iter().any(|z| (z.re + mu_a.sqrt()).abs() < 1e-9 && z.im.abs() < 1e-9));
+    assert!(p
+        .iter()
+        .any(|z| (z.re + mu_a.sqrt()).abs() < 1e-9 && z.im.abs() < 1e-9));
     // Free nozzle: θ/δ = −(T l_c + c s²)/(J s² − N_α l_α).
     let m = assemble(&v, 0, LinearOptions::default()).unwrap();
     let l_c = -v.effectors[0].r_g.x;
@@ -125,7 +140,14 @@ fn greensite_open_loop_poles() {
     assert!((v.m_total - 7.38e4).abs() < 1e-6);
     assert!((v.j_total[(1, 1)] - 3.28e6).abs() < 1e-3);
     assert!((v.cm_struct.x - 9.84).abs() < 1e-9);
-    let m = assemble(&v, 0, LinearOptions { lock_effectors: true }).unwrap();
+    let m = assemble(
+        &v,
+        0,
+        LinearOptions {
+            lock_effectors: true,
+        },
+    )
+    .unwrap();
     let p = poles(&m).unwrap();
     let aero = p[0];
     println!("Greensite poles (rad/s): {:?}", p);
@@ -134,34 +156,63 @@ fn greensite_open_loop_poles() {
     //   m ẇ = (m a + N_α) θ − N_α w/V,   I θ̈ = N_α l_α (θ − w/V)
     // have the characteristic cubic I m s³ + (I N_α/V) s² − N_α l_α m s + N_α l_α m a/V;
     // the model's pole must be its positive root.
-    let (mm, ii, na, la, vel): (f64, f64, f64, f64, f64) = (7.38e4, 3.28e6, 1.0675942252165542e6, 10.39, 937.7);
+    let (mm, ii, na, la, vel): (f64, f64, f64, f64, f64) =
+        (7.38e4, 3.28e6, 1.0675942252165542e6, 10.39, 937.7);
     let a = 1.71e6 / mm;
     let mu_alpha = na * la / ii;
     // The file's N_α reproduces the published μ_α = 3.3818 (its 1.07e6 is rounded).
     assert!((mu_alpha - 3.3818).abs() < 1e-9, "μ_α = {mu_alpha}");
     assert!((v.def.conditions[0].aero.as_ref().unwrap().cn_alpha.unwrap() * 8e5 - na).abs() < 1e-6);
     assert!((mu_alpha.sqrt() - 1.84).abs() / 1.84 < 1e-3);
-    let cubic = |s: f64| ii * mm * s.powi(3) + ii * na / vel * s * s - na * la * mm * s + na * la * mm * a / vel;
+    let cubic = |s: f64| {
+        ii * mm * s.powi(3) + ii * na / vel * s * s - na * la * mm * s + na * la * mm * a / vel
+    };
     let (mut lo, mut hi) = (1.0, 2.0);
     for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
-        if cubic(lo) * cubic(mid) <= 0.0 { hi = mid } else { lo = mid }
+        if cubic(lo) * cubic(mid) <= 0.0 {
+            hi = mid
+        } else {
+            lo = mid
+        }
     }
     let root = 0.5 * (lo + hi);
-    println!("aero pole {:.6} rad/s; drift-free √μ_α {:.6}; classical cubic root {root:.6}", aero.re, mu_alpha.sqrt());
+    println!(
+        "aero pole {:.6} rad/s; drift-free √μ_α {:.6}; classical cubic root {root:.6}",
+        aero.re,
+        mu_alpha.sqrt()
+    );
     assert!(aero.im.abs() < 1e-9);
-    assert!((aero.re - root).abs() / root < 1e-9, "aero pole {} vs cubic root {root}", aero.re);
+    assert!(
+        (aero.re - root).abs() / root < 1e-9,
+        "aero pole {} vs cubic root {root}",
+        aero.re
+    );
     let bend: Vec<_> = p.iter().filter(|z| z.im > 1.0).collect();
     assert_eq!(bend.len(), 2, "pitch and yaw bending");
     for b in bend {
-        assert!((b.norm() - 18.9).abs() / 18.9 < 1e-3, "bending pole |s| = {}", b.norm());
+        assert!(
+            (b.norm() - 18.9).abs() / 18.9 < 1e-3,
+            "bending pole |s| = {}",
+            b.norm()
+        );
         assert!((-b.re / b.norm() - 0.005).abs() < 1e-6);
     }
     // Without the drift term (angle-only aero, V → ∞) the pole is √μ_α = 1.839.
     let mut def2 = v.def.clone();
     def2.conditions[0].velocity_m_s = 1e12;
     let v2 = build(def2);
-    let p2 = poles(&assemble(&v2, 0, LinearOptions { lock_effectors: true }).unwrap()).unwrap();
+    let p2 = poles(
+        &assemble(
+            &v2,
+            0,
+            LinearOptions {
+                lock_effectors: true,
+            },
+        )
+        .unwrap(),
+    )
+    .unwrap();
     println!("with V → ∞: {:.6}", p2[0].re);
     assert!((p2[0].re - mu_alpha.sqrt()).abs() / mu_alpha.sqrt() < 1e-6);
     assert!((p2[0].re - 1.84).abs() / 1.84 < 1e-3);

@@ -69,7 +69,10 @@ fn data() -> Planar {
         dpsi_g: [0.05, -0.12],
         psi_s: [-0.4, 0.3],
         dpsi_rg: [-0.15, 0.25],
-        w_b: [2.0 * std::f64::consts::PI * 2.5, 2.0 * std::f64::consts::PI * 6.0],
+        w_b: [
+            2.0 * std::f64::consts::PI * 2.5,
+            2.0 * std::f64::consts::PI * 6.0,
+        ],
         z_b: [0.005, 0.01],
         l_rg: 15.0,
     }
@@ -95,7 +98,10 @@ impl Derived {
     /// Base-body pitch inertia about its own CM.
     fn base_inertia(&self) -> f64 {
         let c = self.base_cm();
-        self.base.iter().map(|b| b.1 + b.0 * (b.2 - c).powi(2)).sum()
+        self.base
+            .iter()
+            .map(|b| b.1 + b.0 * (b.2 - c).powi(2))
+            .sum()
     }
 }
 
@@ -107,16 +113,21 @@ fn derive(p: &Planar) -> Derived {
         (share, i_k, -3.0, [-0.5, 0.6], [0.08, -0.05]),
         (share, i_k, 5.0, [-0.6, -0.2], [-0.02, 0.09]),
     ];
-    let first: f64 = base.iter().map(|b| b.0 * b.2).sum::<f64>() + p.m_s * p.l_s - p.m_n * (p.l_g + p.l_n);
+    let first: f64 =
+        base.iter().map(|b| b.0 * b.2).sum::<f64>() + p.m_s * p.l_s - p.m_n * (p.l_g + p.l_n);
     let l4 = -first / share;
     let mut psi4 = [0.0; 2];
     let mut dpsi4 = [0.0; 2];
     for k in 0..2 {
         let gam = p.psi_g[k] - p.l_n * p.dpsi_g[k];
-        let lin: f64 = base.iter().map(|b| b.0 * b.3[k]).sum::<f64>() + p.m_s * p.psi_s[k] + p.m_n * gam;
+        let lin: f64 =
+            base.iter().map(|b| b.0 * b.3[k]).sum::<f64>() + p.m_s * p.psi_s[k] + p.m_n * gam;
         psi4[k] = -lin / share;
         // φ̇–η̇ coupling of the Lagrangian set to zero.
-        let ang: f64 = base.iter().map(|b| b.0 * b.2 * b.3[k] + b.1 * b.4[k]).sum::<f64>()
+        let ang: f64 = base
+            .iter()
+            .map(|b| b.0 * b.2 * b.3[k] + b.1 * b.4[k])
+            .sum::<f64>()
             + share * l4 * psi4[k]
             + p.m_s * p.l_s * p.psi_s[k]
             - p.m_n * (p.l_g + p.l_n) * gam
@@ -129,7 +140,10 @@ fn derive(p: &Planar) -> Derived {
         for j in 0..2 {
             let gi = p.psi_g[i] - p.l_n * p.dpsi_g[i];
             let gj = p.psi_g[j] - p.l_n * p.dpsi_g[j];
-            mu[i][j] = base.iter().map(|b| b.0 * b.3[i] * b.3[j] + b.1 * b.4[i] * b.4[j]).sum::<f64>()
+            mu[i][j] = base
+                .iter()
+                .map(|b| b.0 * b.3[i] * b.3[j] + b.1 * b.4[i] * b.4[j])
+                .sum::<f64>()
                 + p.m_s * p.psi_s[i] * p.psi_s[j]
                 + p.m_n * gi * gj
                 + p.i_n * p.dpsi_g[i] * p.dpsi_g[j];
@@ -141,7 +155,11 @@ fn derive(p: &Planar) -> Derived {
 /// The planar model as E ẋ = A x + B τ, y = C x, states
 /// [φ, β, ξ, η1, η2, w_T, φ̇, β̇, ξ̇, η̇1, η̇2]. `extra_slosh_moment` adds the classical
 /// textbook term a·m_s·ξ to the pitch equation (DOMAIN.md §2).
-fn planar_model(p: &Planar, accel: f64, extra_slosh_moment: bool) -> (DMatrix<f64>, DMatrix<f64>, DVector<f64>, DVector<f64>) {
+fn planar_model(
+    p: &Planar,
+    accel: f64,
+    extra_slosh_moment: bool,
+) -> (DMatrix<f64>, DMatrix<f64>, DVector<f64>, DVector<f64>) {
     let d = derive(p);
     // Velocity-influence rows over q̇ = (ż_B, φ̇, β̇, ξ̇, η̇1, η̇2).
     let vel_s = [1.0, p.l_s, 0.0, 1.0, p.psi_s[0], p.psi_s[1]];
@@ -182,7 +200,13 @@ fn planar_model(p: &Planar, accel: f64, extra_slosh_moment: bool) -> (DMatrix<f6
     // Thrust: lateral force T(β + ψ'_g η) at the gimbal, virtual displacement
     // δz − l_g δφ + ψ_g δη.
     let at_gimbal = [1.0, -p.l_g, 0.0, 0.0, p.psi_g[0], p.psi_g[1]];
-    let thrust_on_q = [0.0, p.thrust, 0.0, p.thrust * p.dpsi_g[0], p.thrust * p.dpsi_g[1]];
+    let thrust_on_q = [
+        0.0,
+        p.thrust,
+        0.0,
+        p.thrust * p.dpsi_g[0],
+        p.thrust * p.dpsi_g[1],
+    ];
     for i in 0..6 {
         for j in 0..5 {
             kq[(i, j)] += at_gimbal[i] * thrust_on_q[j];
@@ -220,7 +244,10 @@ fn planar_model(p: &Planar, accel: f64, extra_slosh_moment: bool) -> (DMatrix<f6
 
 fn siso(e: &DMatrix<f64>, a: &DMatrix<f64>, b: &DVector<f64>, c: &DVector<f64>, w: f64) -> C {
     let lhs = e.map(|x| C::new(0.0, w * x)) - a.map(|x| C::new(x, 0.0));
-    let x = lhs.lu().solve(&b.map(|x| C::new(x, 0.0))).expect("nonsingular");
+    let x = lhs
+        .lu()
+        .solve(&b.map(|x| C::new(x, 0.0)))
+        .expect("nonsingular");
     c.map(|x| C::new(x, 0.0)).dot(&x)
 }
 
@@ -355,7 +382,10 @@ fn planar_lagrangian_matches_3axis_model() {
         let ours = flexmc_response(vehicle3d(&p, x0));
         let err = max_rel(&ours, &reference);
         println!("structural origin offset {x0} m: max relative difference {err:.3e} over {} frequencies", reference.len());
-        assert!(err <= 1e-8, "3-axis model differs from the planar Lagrangian by {err:e}");
+        assert!(
+            err <= 1e-8,
+            "3-axis model differs from the planar Lagrangian by {err:e}"
+        );
     }
 }
 
@@ -407,10 +437,20 @@ fn classical_textbook_form_differs_only_by_axial_acceleration_moment() {
     // and slosh response by a few percent below 10 Hz (measured here: 2.0e-2, 1.4e-2,
     // 1.5e-2 in the three lower bands) and fades above (1.5e-6 in 10–50 Hz), where
     // inertia dominates.
-    assert!(per_band[..3].iter().all(|d| *d > 1e-3), "expected a visible low-frequency difference");
-    assert!(per_band[3] < 1e-4, "expected the difference to fade at high frequency");
+    assert!(
+        per_band[..3].iter().all(|d| *d > 1e-3),
+        "expected a visible low-frequency difference"
+    );
+    assert!(
+        per_band[3] < 1e-4,
+        "expected the difference to fade at high frequency"
+    );
     // With no axial acceleration the term vanishes and the models coincide.
-    let p0 = Planar { thrust: 0.0, other: 0.0, ..data() };
+    let p0 = Planar {
+        thrust: 0.0,
+        other: 0.0,
+        ..data()
+    };
     let ours0 = flexmc_response(vehicle3d(&p0, 0.0));
     let classical0 = planar_response(&p0, 0.0, true);
     let err0 = max_rel(&ours0, &classical0);
@@ -418,3 +458,50 @@ fn classical_textbook_form_differs_only_by_axial_acceleration_moment() {
     assert!(err0 <= 1e-8);
 }
 
+/// With the base body's four lumped masses on gridpoints, the vehicle file itself
+/// shows the planar modes satisfy eq. (11) and μ equals eq. (27); breaking one
+/// participation is reported.
+#[test]
+fn lumped_base_masses_check_eq11_and_eq27() {
+    let p = data();
+    let d = derive(&p);
+    let with_masses = |scale_first: f64| {
+        let mut def = vehicle3d(&p, 3.0);
+        for (k, (mk, ik, lk, psi, dpsi)) in d.base.iter().enumerate() {
+            let f = if k == 0 { scale_first } else { 1.0 };
+            let mut g = gridpoint(
+                &format!("b{k}"),
+                [lk + 3.0, 0.0, 0.0],
+                vec![
+                    vec![0.0, 0.0],
+                    vec![0.0, 0.0],
+                    vec![-psi[0] * f, -psi[1] * f],
+                ],
+                vec![vec![0.0, 0.0], vec![dpsi[0], dpsi[1]], vec![0.0, 0.0]],
+            );
+            g.mass_kg = *mk;
+            g.inertia_kg_m2 = diag(0.0, *ik, *ik);
+            def.gridpoints.push(g);
+        }
+        build(def)
+    };
+    let v = with_masses(1.0);
+    assert!(v.warnings.is_empty(), "{:?}", v.warnings);
+    let mu27 = v.mu_eq27.as_ref().unwrap();
+    for i in 0..2 {
+        for j in 0..2 {
+            assert!((mu27[(i, j)] - d.mu[i][j]).abs() < 1e-9 * d.mu[0][0]);
+        }
+    }
+    let bad = with_masses(1.2);
+    assert!(
+        bad.warnings.iter().any(|w| w.contains("eq. 11")),
+        "{:?}",
+        bad.warnings
+    );
+    assert!(
+        bad.warnings.iter().any(|w| w.contains("eq. (27)")),
+        "{:?}",
+        bad.warnings
+    );
+}

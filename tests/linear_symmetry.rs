@@ -27,14 +27,23 @@ fn axisymmetric_vehicle_has_identical_pitch_and_yaw() {
     for w in flexmc::analysis::freq::log_grid_rad_s(0.01, 50.0, 120) {
         let g = response(&m, w).unwrap();
         for (py, yy) in pairs {
-            let (a, b) = (g[(m.output_index(py).unwrap(), up)], g[(m.output_index(yy).unwrap(), uy)]);
-            assert!((a - b).norm() <= 1e-10 * a.norm(), "{py} vs {yy} at {w}: {a} {b}");
+            let (a, b) = (
+                g[(m.output_index(py).unwrap(), up)],
+                g[(m.output_index(yy).unwrap(), uy)],
+            );
+            assert!(
+                (a - b).norm() <= 1e-10 * a.norm(),
+                "{py} vs {yy} at {w}: {a} {b}"
+            );
             // No cross-coupling between the planes.
             let cross = g[(m.output_index(yy).unwrap(), up)];
             assert!(cross.norm() <= 1e-12 * a.norm());
         }
         // The lateral accelerometers mirror with the rotation y → z, z → −y.
-        let (ay, az) = (m.output_index("acc_y_m_s2").unwrap(), m.output_index("acc_z_m_s2").unwrap());
+        let (ay, az) = (
+            m.output_index("acc_y_m_s2").unwrap(),
+            m.output_index("acc_z_m_s2").unwrap(),
+        );
         assert!((g[(az, up)] + g[(ay, uy)]).norm() <= 1e-10 * g[(az, up)].norm());
     }
 }
@@ -72,8 +81,14 @@ fn offset_canted_nozzle_couples_roll_with_hand_calculated_sign_and_size() {
         let yaw = g[(1, ui)] / g[(2, ui)];
         let roll_hand = -r * dg / (jxx * s * s);
         let yaw_hand = -r * lg / (jzz * s * s);
-        assert!((roll - roll_hand).norm() < 1e-6 * roll_hand.norm(), "roll {roll} vs {roll_hand}");
-        assert!((yaw - yaw_hand).norm() < 1e-6 * yaw_hand.norm(), "yaw {yaw} vs {yaw_hand}");
+        assert!(
+            (roll - roll_hand).norm() < 1e-6 * roll_hand.norm(),
+            "roll {roll} vs {roll_hand}"
+        );
+        assert!(
+            (yaw - yaw_hand).norm() < 1e-6 * yaw_hand.norm(),
+            "yaw {yaw} vs {yaw_hand}"
+        );
     }
     // Roll response is positive for a negative gimbal tilt at d > 0: −R d δ.
     assert!(dg > 0.0);
@@ -90,11 +105,31 @@ fn small_vehicle(offset: [f64; 3]) -> VehicleFile {
             inertia_kg_m2: [[300.0, 10.0, 0.0], [10.0, 4000.0, 0.0], [0.0, 0.0, 4100.0]],
         },
         gridpoints: vec![
-            gridpoint("g", o([-1.0, 0.0, 0.0]), vec![vec![0.0], vec![0.2], vec![1.0]], vec![vec![0.0], vec![-0.3], vec![0.1]]),
-            gridpoint("t", o([4.0, 0.5, 0.0]), vec![vec![0.0], vec![0.0], vec![-0.5]], vec![vec![0.0], vec![0.0], vec![0.0]]),
-            gridpoint("imu", o([5.0, 0.0, 0.0]), vec![vec![0.0], vec![0.1], vec![0.7]], vec![vec![0.0], vec![0.2], vec![0.05]]),
+            gridpoint(
+                "g",
+                o([-1.0, 0.0, 0.0]),
+                vec![vec![0.0], vec![0.2], vec![1.0]],
+                vec![vec![0.0], vec![-0.3], vec![0.1]],
+            ),
+            gridpoint(
+                "t",
+                o([4.0, 0.5, 0.0]),
+                vec![vec![0.0], vec![0.0], vec![-0.5]],
+                vec![vec![0.0], vec![0.0], vec![0.0]],
+            ),
+            gridpoint(
+                "imu",
+                o([5.0, 0.0, 0.0]),
+                vec![vec![0.0], vec![0.1], vec![0.7]],
+                vec![vec![0.0], vec![0.2], vec![0.05]],
+            ),
         ],
-        modes: vec![Mode { name: "m1".into(), freq_hz: 4.0, damping: 0.01, gen_mass: 200.0 }],
+        modes: vec![Mode {
+            name: "m1".into(),
+            freq_hz: 4.0,
+            damping: 0.01,
+            gen_mass: 200.0,
+        }],
         elastic_matrices: None,
         effectors: vec![{
             let mut n = nozzle("n", "g", o([-1.0, 0.0, 0.0]), 100.0, 0.5, 8.0, 5.0e4);
@@ -112,15 +147,30 @@ fn small_vehicle(offset: [f64; 3]) -> VehicleFile {
             axis: [1.0, 0.0, 0.0],
         }],
         sensors: vec![
-            Sensor { name: "rg".into(), kind: SensorKind::RateGyro, gridpoint: "imu".into(), position_m: None },
-            Sensor { name: "acc".into(), kind: SensorKind::Accelerometer, gridpoint: "imu".into(), position_m: None },
+            Sensor {
+                name: "rg".into(),
+                kind: SensorKind::RateGyro,
+                gridpoint: "imu".into(),
+                position_m: None,
+            },
+            Sensor {
+                name: "acc".into(),
+                kind: SensorKind::Accelerometer,
+                gridpoint: "imu".into(),
+                position_m: None,
+            },
         ],
         conditions: vec![FlightCondition {
             name: "c".into(),
             velocity_m_s: 300.0,
             dynamic_pressure_pa: 2.0e4,
             axial_force_other_n: 1.0e3,
-            aero: Some(Aero { cn_alpha: Some(2.0), ref_area_m2: Some(0.5), cp_m: Some(o([3.5, 0.0, 0.0])), ..Default::default() }),
+            aero: Some(Aero {
+                cn_alpha: Some(2.0),
+                ref_area_m2: Some(0.5),
+                cp_m: Some(o([3.5, 0.0, 0.0])),
+                ..Default::default()
+            }),
         }],
     }
 }
@@ -141,22 +191,43 @@ fn derived_quantities_match_hand_calculation() {
         + pa(100.0, Vector3::new(-1.5, 0.0, 0.0) - cm)
         + Matrix3::from_diagonal(&Vector3::new(1.0, 2.0, 2.0))
         + pa(50.0, Vector3::new(4.0, 0.5, 0.0) - cm);
-    assert!((v.j_total - jt).abs().max() < 1e-9, "{} vs {}", v.j_total, jt);
+    assert!(
+        (v.j_total - jt).abs().max() < 1e-9,
+        "{} vs {}",
+        v.j_total,
+        jt
+    );
     // A hand value of one entry: J_xy gets −m x y from the off-axis slosh mass.
-    let jxy = 10.0 - 1000.0 * (2.0 - cm.x) * (0.0 - cm.y) - 100.0 * (-1.5 - cm.x) * (0.0 - cm.y) - 50.0 * (4.0 - cm.x) * (0.5 - cm.y);
+    let jxy = 10.0
+        - 1000.0 * (2.0 - cm.x) * (0.0 - cm.y)
+        - 100.0 * (-1.5 - cm.x) * (0.0 - cm.y)
+        - 50.0 * (4.0 - cm.x) * (0.5 - cm.y);
     assert!((v.j_total[(0, 1)] - jxy).abs() < 1e-9);
     // Γ (eq. 25) = Φ_G − r_e^× Ψ_G with r_e = (−0.5, 0, 0):
     // r_e × Ψ = (−0.5,0,0) × (0,−0.3,0.1) = (0, 0.05, 0.15) → Γ = (0, 0.15, 0.85).
     let g = &v.effectors[0].gamma;
-    assert!((g[(0, 0)]).abs() < 1e-15 && (g[(1, 0)] - 0.15).abs() < 1e-15 && (g[(2, 0)] - 0.85).abs() < 1e-15);
+    assert!(
+        (g[(0, 0)]).abs() < 1e-15
+            && (g[(1, 0)] - 0.15).abs() < 1e-15
+            && (g[(2, 0)] - 0.85).abs() < 1e-15
+    );
     // Eq. (27) attached part: m_e ΓᵀΓ + Ψᵀ J_cm Ψ + m_s Φ_sᵀΦ_s.
-    let mu_att = 100.0 * (0.15f64.powi(2) + 0.85f64.powi(2)) + (8.0 * 0.09 + 8.0 * 0.01) + 50.0 * 0.25;
+    let mu_att =
+        100.0 * (0.15f64.powi(2) + 0.85f64.powi(2)) + (8.0 * 0.09 + 8.0 * 0.01) + 50.0 * 0.25;
     assert!((v.mu_attached[(0, 0)] - mu_att).abs() < 1e-12);
     assert!((v.mu[(0, 0)] - 200.0).abs() < 1e-12);
     // μ (eq. 27) total 200 exceeds the attached 86.1: no consistency warning; the
     // 100 kg nozzle is 8.7 % of the vehicle, beyond the paper's "small effector".
-    assert!(!v.warnings.iter().any(|w| w.contains("eq. (27)")), "{:?}", v.warnings);
-    assert!(v.warnings.iter().any(|w| w.contains("8.7 %")), "{:?}", v.warnings);
+    assert!(
+        !v.warnings.iter().any(|w| w.contains("eq. (27)")),
+        "{:?}",
+        v.warnings
+    );
+    assert!(
+        v.warnings.iter().any(|w| w.contains("8.7 %")),
+        "{:?}",
+        v.warnings
+    );
     // Positions relative to the CM.
     assert!((v.sensors[0].r_y - (Vector3::new(5.0, 0.0, 0.0) - cm)).norm() < 1e-12);
     assert!((v.slosh[0].r_s - (Vector3::new(4.0, 0.5, 0.0) - cm)).norm() < 1e-12);
@@ -167,14 +238,29 @@ fn inconsistent_generalized_mass_is_reported() {
     let mut def = small_vehicle([0.0; 3]);
     def.modes[0].gen_mass = 50.0; // below the 86.1 the nozzle and slosh alone carry
     let v = build(def);
-    assert!(v.warnings.iter().any(|w| w.contains("eq. (27)")), "{:?}", v.warnings);
+    assert!(
+        v.warnings.iter().any(|w| w.contains("eq. (27)")),
+        "{:?}",
+        v.warnings
+    );
 }
 
 #[test]
 fn moving_the_structural_origin_changes_nothing() {
     let a = assemble(&build(small_vehicle([0.0; 3])), 0, LinearOptions::default()).unwrap();
-    let b = assemble(&build(small_vehicle([7.0, -2.0, 3.5])), 0, LinearOptions::default()).unwrap();
-    for (x, y) in [(&a.e, &b.e), (&a.a, &b.a), (&a.b, &b.b), (&a.c, &b.c), (&a.d, &b.d)] {
+    let b = assemble(
+        &build(small_vehicle([7.0, -2.0, 3.5])),
+        0,
+        LinearOptions::default(),
+    )
+    .unwrap();
+    for (x, y) in [
+        (&a.e, &b.e),
+        (&a.a, &b.a),
+        (&a.b, &b.b),
+        (&a.c, &b.c),
+        (&a.d, &b.d),
+    ] {
         let scale = x.abs().max().max(1.0);
         assert!((x - y).abs().max() <= 1e-12 * scale);
     }
@@ -189,10 +275,92 @@ fn generalized_mass_is_symmetric_positive_definite() {
         assert!(m.mass.clone().cholesky().is_some());
         // Every state, input and output carries a name and a unit.
         assert_eq!(m.states.len(), m.n_states());
-        assert!(m.states.iter().chain(&m.inputs).chain(&m.outputs).all(|c| !c.name.is_empty() && !c.unit.is_empty()));
+        assert!(m
+            .states
+            .iter()
+            .chain(&m.inputs)
+            .chain(&m.outputs)
+            .all(|c| !c.name.is_empty() && !c.unit.is_empty()));
         // Standard form agrees with the descriptor form.
         let ss = m.standard().unwrap();
         assert!((&m.e * &ss.a - &m.a).abs().max() <= 1e-9 * m.a.abs().max());
         assert!((&m.e * &ss.b - &m.b).abs().max() <= 1e-9);
+    }
+}
+
+/// An accelerometer at the CM of a rigid vehicle with a negligible nozzle reads the
+/// thrust side force over the mass, f/m_T = −R δ ẑ / m_T, and no "gravity-like" a θ
+/// term: the trajectory transformation cancels it (v̇_B = v̇_T + a_B^× θ).
+#[test]
+fn cm_accelerometer_reads_side_force_over_mass() {
+    let r = 1.0e6;
+    let def = rigid(60_000.0, 3.0e6, 10.0, 1e-6, 0.5, 1e-6, r);
+    let cm = build(def.clone()).cm_struct;
+    let mut def = def;
+    def.sensors.push(Sensor {
+        name: "acc".into(),
+        kind: SensorKind::Accelerometer,
+        gridpoint: "g".into(),
+        position_m: Some([cm.x, cm.y, cm.z]),
+    });
+    let v = build(def);
+    let m = assemble(&v, 0, LinearOptions::default()).unwrap();
+    let (az, ax) = (
+        m.output_index("acc_z_m_s2").unwrap(),
+        m.output_index("acc_x_m_s2").unwrap(),
+    );
+    let u = m.input_index("n1_pitch_torque_n_m").unwrap();
+    let sd = m.state_index("n1_pitch_rad").unwrap();
+    for w in [0.1, 1.0, 10.0] {
+        let g = response(&m, w).unwrap();
+        let delta = state_response(&m, &[sd], w).unwrap()[(0, u)];
+        let ratio = g[(az, u)] / delta;
+        assert!(
+            (ratio - C::new(-r / v.m_total, 0.0)).norm() < 1e-6 * r / v.m_total,
+            "{ratio}"
+        );
+        assert!(g[(ax, u)].norm() < 1e-12 * g[(az, u)].norm());
+    }
+}
+
+/// A sensor tilted nose-up by ε = ψ η about y: its z axis is (sin ε, 0, cos ε) in
+/// body axes, so it reads v̇_B,z + a ε from the axial specific force a x̂.
+#[test]
+fn tilted_accelerometer_sees_axial_acceleration_through_the_local_rotation() {
+    let mut def = small_vehicle([0.0; 3]);
+    let cm = build(def.clone()).cm_struct;
+    let psi_y = 0.2;
+    def.gridpoints.push(gridpoint(
+        "tilt",
+        [cm.x, cm.y, cm.z],
+        vec![vec![0.0], vec![0.0], vec![0.0]],
+        vec![vec![0.0], vec![psi_y], vec![0.0]],
+    ));
+    def.sensors.push(Sensor {
+        name: "acc0".into(),
+        kind: SensorKind::Accelerometer,
+        gridpoint: "tilt".into(),
+        position_m: None,
+    });
+    let v = build(def);
+    let m = assemble(&v, 0, LinearOptions::default()).unwrap();
+    let a = m.accel_b.x;
+    assert!(a > 0.0);
+    let y = m.output_index("acc0_z_m_s2").unwrap();
+    let (svz, sth, seta) = (
+        m.state_index("vt_z_m_s").unwrap(),
+        m.state_index("pitch_rad").unwrap(),
+        m.state_index("m1_eta").unwrap(),
+    );
+    let u = m.input_index("n_pitch_torque_n_m").unwrap();
+    for w in [0.5, 5.0, 25.0] {
+        let g = response(&m, w).unwrap()[(y, u)];
+        let st = state_response(&m, &[svz, sth, seta], w).unwrap();
+        let vb_dot_z = C::new(0.0, w) * st[(0, u)] + a * st[(1, u)];
+        let expect = vb_dot_z + a * psi_y * st[(2, u)];
+        assert!(
+            (g - expect).norm() < 1e-9 * expect.norm(),
+            "{g} vs {expect}"
+        );
     }
 }

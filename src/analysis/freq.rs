@@ -51,7 +51,11 @@ pub fn state_response(
     omega_rad_s: f64,
 ) -> Result<DMatrix<C64>, FreqError> {
     let n = m.n_states();
-    let c = DMatrix::from_fn(states.len(), n, |i, j| if states[i] == j { 1.0 } else { 0.0 });
+    let c = DMatrix::from_fn(
+        states.len(),
+        n,
+        |i, j| if states[i] == j { 1.0 } else { 0.0 },
+    );
     let d = DMatrix::zeros(states.len(), m.b.ncols());
     descriptor_response(&m.e, &m.a, &m.b, &c, &d, omega_rad_s)
 }
@@ -70,7 +74,11 @@ pub fn log_grid_rad_s(f0_hz: f64, f1_hz: f64, n: usize) -> Vec<f64> {
     let (l0, l1) = (f0_hz.ln(), f1_hz.ln());
     (0..n)
         .map(|i| {
-            let t = if n > 1 { i as f64 / (n - 1) as f64 } else { 0.0 };
+            let t = if n > 1 {
+                i as f64 / (n - 1) as f64
+            } else {
+                0.0
+            };
             2.0 * std::f64::consts::PI * (l0 + t * (l1 - l0)).exp()
         })
         .collect()

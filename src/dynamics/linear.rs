@@ -28,7 +28,9 @@ use crate::vehicle::{EffectorForce, SensorKind, Vehicle, VehicleError};
 pub enum ModelError {
     #[error(transparent)]
     Vehicle(#[from] VehicleError),
-    #[error("{0}: generalized mass matrix is not positive definite (check effector and slosh data)")]
+    #[error(
+        "{0}: generalized mass matrix is not positive definite (check effector and slosh data)"
+    )]
     SingularMass(String),
     #[error("unknown channel '{name}' (known: {known})")]
     UnknownChannel { name: String, known: String },
@@ -181,9 +183,11 @@ impl LinearModel {
         let mut a = self.a.clone();
         let mut b = self.b.clone();
         let rows_a = a.rows(nq, self.layout.nv).into_owned();
-        a.rows_mut(nq, self.layout.nv).copy_from(&chol.solve(&rows_a));
+        a.rows_mut(nq, self.layout.nv)
+            .copy_from(&chol.solve(&rows_a));
         let rows_b = b.rows(nq, self.layout.nv).into_owned();
-        b.rows_mut(nq, self.layout.nv).copy_from(&chol.solve(&rows_b));
+        b.rows_mut(nq, self.layout.nv)
+            .copy_from(&chol.solve(&rows_b));
         Ok(StateSpace {
             a,
             b,
@@ -253,7 +257,9 @@ pub fn aero_matrices(v: &Vehicle, cond: usize) -> [Matrix3<f64>; 6] {
     let k = &v.def.conditions[cond];
     let mut out = [Matrix3::zeros(); 6];
     let Some(a) = &k.aero else { return out };
-    let m3 = |m: &Option<[[f64; 3]; 3]>| m.map_or(Matrix3::zeros(), |m| Matrix3::from_fn(|i, j| m[i][j]));
+    let m3 = |m: &Option<[[f64; 3]; 3]>| {
+        m.map_or(Matrix3::zeros(), |m| Matrix3::from_fn(|i, j| m[i][j]))
+    };
     let (k_tr, c_tv, c_tw) = (m3(&a.k_tr), m3(&a.c_tv), m3(&a.c_tw));
     let (mut k_rr, mut c_rv, mut c_rw) = (m3(&a.k_rr), m3(&a.c_rv), m3(&a.c_rw));
     if let Some(r) = a.moment_ref_m {
@@ -309,7 +315,11 @@ pub fn assemble(v: &Vehicle, cond: usize, opt: LinearOptions) -> Result<LinearMo
     let mut eff = Vec::new();
     let mut off = 0;
     for e in &v.effectors {
-        let k = if opt.lock_effectors { 0 } else { e.axes.ncols() };
+        let k = if opt.lock_effectors {
+            0
+        } else {
+            e.axes.ncols()
+        };
         eff.push((off, k));
         off += k;
     }
@@ -495,7 +505,11 @@ pub fn assemble(v: &Vehicle, cond: usize, opt: LinearOptions) -> Result<LinearMo
     }
 
     // Names.
-    let mut states = vec![ch("roll_rad", "rad"), ch("pitch_rad", "rad"), ch("yaw_rad", "rad")];
+    let mut states = vec![
+        ch("roll_rad", "rad"),
+        ch("pitch_rad", "rad"),
+        ch("yaw_rad", "rad"),
+    ];
     let mut rates = vec![
         ch("vt_x_m_s", "m/s"),
         ch("vt_y_m_s", "m/s"),

@@ -61,6 +61,8 @@ pub struct Vehicle {
     /// The effector and slosh part of eq. (27); μ − μ_attached is the base body's
     /// share and must stay positive semi-definite.
     pub mu_attached: DMatrix<f64>,
+    /// μ evaluated by eq. (27) when the gridpoints carry the base body's masses.
+    pub mu_eq27: Option<DMatrix<f64>>,
     pub effectors: Vec<EffectorModel>,
     pub slosh: Vec<SloshModel>,
     pub sensors: Vec<SensorModel>,
@@ -143,7 +145,10 @@ pub fn load(path: impl AsRef<Path>) -> Result<Vehicle, VehicleError> {
 fn line_col(text: &str, offset: usize) -> (usize, usize) {
     let before = &text[..offset.min(text.len())];
     let line = before.matches('\n').count() + 1;
-    let col = before.rfind('\n').map_or(before.len(), |p| before.len() - p - 1) + 1;
+    let col = before
+        .rfind('\n')
+        .map_or(before.len(), |p| before.len() - p - 1)
+        + 1;
     (line, col)
 }
 
@@ -243,7 +248,10 @@ impl Check<'_> {
     fn unit(&self, field: &str, v: &[f64; 3]) -> Result<Vector3<f64>, VehicleError> {
         let u = self.vec3(field, v)?;
         if (u.norm() - 1.0).abs() > 1e-6 {
-            return Err(self.err(field, format!("must be a unit vector, has norm {}", u.norm())));
+            return Err(self.err(
+                field,
+                format!("must be a unit vector, has norm {}", u.norm()),
+            ));
         }
         Ok(u)
     }
@@ -305,7 +313,10 @@ impl Check<'_> {
                 return Err(self.err(format!("{field}[{i}].name"), "name must not be empty"));
             }
             if !seen.insert(n.as_str()) {
-                return Err(self.err(format!("{field}[{i}].name"), format!("duplicate name '{n}'")));
+                return Err(self.err(
+                    format!("{field}[{i}].name"),
+                    format!("duplicate name '{n}'"),
+                ));
             }
         }
         Ok(())
@@ -348,6 +359,8 @@ struct Shapes {
     pos: Vector3<f64>,
     phi: DMatrix<f64>,
     psi: DMatrix<f64>,
+    mass: f64,
+    inertia: Matrix3<f64>,
 }
 
 impl Vehicle {
@@ -373,7 +386,10 @@ impl Vehicle {
             if p > 0 {
                 let sym = (&mu - mu.transpose()).abs().max();
                 if sym > 1e-9 * mu.abs().max() {
-                    return Err(c.err("elastic_matrices.mass", "generalized mass must be symmetric"));
+                    return Err(c.err(
+                        "elastic_matrices.mass",
+                        "generalized mass must be symmetric",
+                    ));
                 }
                 if mu.clone().cholesky().is_none() {
                     return Err(c.err(
@@ -391,7 +407,8 @@ impl Vehicle {
             let mut d = DMatrix::zeros(p, p);
             for (i, m) in def.modes.iter().enumerate() {
                 let f = format!("modes[{}]", m.name);
-                let w = 2.0 * std::f64::consts::PI * c.positive(&format!("{f}.freq_hz"), m.freq_hz)?;
+                let w =
+                    2.0 * std::f64::consts::PI * c.positive(&format!("{f}.freq_hz"), m.freq_hz)?;
                 let z = c.non_negative(&format!("{f}.damping"), m.damping)?;
                 let g = c.positive(&format!("{f}.gen_mass"), m.gen_mass)?;
                 mu[(i, i)] = g;
@@ -415,7 +432,10 @@ impl Vehicle {
                 if m.len() != 3 {
                     return Err(c.err(
                         format!("{f}.{key}"),
-                        format!("must have 3 rows (x, y, z) of {p} mode entries, has {} rows", m.len()),
+                        format!(
+                            "must have 3 rows (x, y, z) of {p} mode entries, has {} rows",
+                            m.len()
+                        ),
                     ));
                 }
                 let mut out = DMatrix::zeros(3, p);
@@ -423,7 +443,10 @@ impl Vehicle {
                     if row.len() != p {
                         return Err(c.err(
                             format!("{f}.{key}[{i}]"),
-                            format!("mode-shape row must have {p} entries (one per mode), has {}", row.len()),
+                            format!(
+                                "mode-shape row must have {p} entries (one per mode), has {}",
+                                row.len()
+                            ),
                         ));
                     }
                     for (j, x) in row.iter().enumerate() {
@@ -434,13 +457,27 @@ impl Vehicle {
             };
             let phi = rows("phi", &g.phi)?;
             let psi = rows("psi", &g.psi)?;
-            grid.insert(g.name.as_str(), Shapes { pos, phi, psi });
+            let mass = c.non_negative(&format!("{f}.mass_kg"), g.mass_kg)?;
+            let inertia = c.inertia(&format!("{f}.inertia_kg_m2"), &g.inertia_kg_m2, true)?;
+            grid.insert(
+                g.name.as_str(),
+                Shapes {
+                    pos,
+                    phi,
+                    psi,
+                    mass,
+                    inertia,
+                },
+            );
         }
         let gp = |field: String, name: &str| -> Result<&Shapes, VehicleError> {
             grid.get(name).ok_or_else(|| {
                 let mut known: Vec<&str> = grid.keys().copied().collect();
                 known.sort();
-                c.err(field, format!("unknown gridpoint '{name}' (known: {})", known.join(", ")))
+                c.err(
+                    field,
+                    format!("unknown gridpoint '{name}' (known: {})", known.join(", ")),
+                )
             })
         };
 
@@ -468,7 +505,12 @@ impl Vehicle {
             let m = c.non_negative(&format!("{f}.mass_kg"), e.mass_kg)?;
             let r_e = c.vec3(&format!("{f}.cm_offset_m"), &e.cm_offset_m)?;
             let j_cm = c.inertia(&format!("{f}.inertia_kg_m2"), &e.inertia_kg_m2, true)?;
-            eff_raw.push(EffRaw { hinge, r_e, m, j_cm });
+            eff_raw.push(EffRaw {
+                hinge,
+                r_e,
+                m,
+                j_cm,
+            });
         }
 
         // Slosh.
@@ -496,7 +538,8 @@ impl Vehicle {
         let cm = first / m_t;
 
         // J_T about the integrated CM: each inertia about its own CM plus m (|r|² I − r rᵀ).
-        let pa = |m: f64, r: &Vector3<f64>| m * (Matrix3::identity() * r.dot(r) - r * r.transpose());
+        let pa =
+            |m: f64, r: &Vector3<f64>| m * (Matrix3::identity() * r.dot(r) - r * r.transpose());
         let r_v = cm_v - cm;
         let mut j_t = j_v + pa(m_v, &r_v);
         let mut effectors = Vec::new();
@@ -507,7 +550,10 @@ impl Vehicle {
             j_t += raw.j_cm + pa(raw.m, &(r_g + raw.r_e));
             let k = e.hinge_axes.len();
             if k == 0 || k > 3 {
-                return Err(c.err(format!("{f}.hinge_axes"), format!("needs 1 to 3 hinge axes, has {k}")));
+                return Err(c.err(
+                    format!("{f}.hinge_axes"),
+                    format!("needs 1 to 3 hinge axes, has {k}"),
+                ));
             }
             let mut axes = DMatrix::zeros(3, k);
             for (i, a) in e.hinge_axes.iter().enumerate() {
@@ -516,7 +562,10 @@ impl Vehicle {
             }
             let gram = axes.transpose() * &axes - DMatrix::identity(k, k);
             if gram.abs().max() > 1e-6 {
-                return Err(c.err(format!("{f}.hinge_axes"), "hinge axes must be mutually orthogonal"));
+                return Err(c.err(
+                    format!("{f}.hinge_axes"),
+                    "hinge axes must be mutually orthogonal",
+                ));
             }
             let hinge_names = if e.hinge_names.is_empty() {
                 match k {
@@ -530,7 +579,10 @@ impl Vehicle {
             } else {
                 return Err(c.err(
                     format!("{f}.hinge_names"),
-                    format!("needs one name per hinge axis ({k}), has {}", e.hinge_names.len()),
+                    format!(
+                        "needs one name per hinge axis ({k}), has {}",
+                        e.hinge_names.len()
+                    ),
                 ));
             };
             let per_axis = |key: &str, v: &Vec<f64>| -> Result<Vec<f64>, VehicleError> {
@@ -570,11 +622,14 @@ impl Vehicle {
                         .thrust_n
                         .ok_or_else(|| c.err(format!("{f}.thrust_n"), "a nozzle needs thrust_n"))?;
                     let thrust = c.non_negative(&format!("{f}.thrust_n"), thrust)?;
-                    let dir = e
-                        .thrust_dir
-                        .ok_or_else(|| c.err(format!("{f}.thrust_dir"), "a nozzle needs thrust_dir"))?;
+                    let dir = e.thrust_dir.ok_or_else(|| {
+                        c.err(format!("{f}.thrust_dir"), "a nozzle needs thrust_dir")
+                    })?;
                     let dir = c.unit(&format!("{f}.thrust_dir"), &dir)?;
-                    EffectorForce::Nozzle { thrust_n: thrust, dir }
+                    EffectorForce::Nozzle {
+                        thrust_n: thrust,
+                        dir,
+                    }
                 }
                 EffectorKind::Aerosurface => {
                     if e.thrust_n.is_some() || e.thrust_dir.is_some() {
@@ -586,7 +641,10 @@ impl Vehicle {
                     if e.effectiveness_m2_per_rad.len() != k {
                         return Err(c.err(
                             format!("{f}.effectiveness_m2_per_rad"),
-                            format!("needs one 3-vector per hinge axis ({k}), has {}", e.effectiveness_m2_per_rad.len()),
+                            format!(
+                                "needs one 3-vector per hinge axis ({k}), has {}",
+                                e.effectiveness_m2_per_rad.len()
+                            ),
                         ));
                     }
                     let mut eff = DMatrix::zeros(3, k);
@@ -636,7 +694,10 @@ impl Vehicle {
             let zeta = c.non_negative(&format!("{f}.damping"), s.damping)?;
             let axis = c.unit(&format!("{f}.axis"), &s.axis)?;
             if s.gridpoints.is_empty() {
-                return Err(c.err(format!("{f}.gridpoints"), "a tank needs at least one centreline gridpoint"));
+                return Err(c.err(
+                    format!("{f}.gridpoints"),
+                    "a tank needs at least one centreline gridpoint",
+                ));
             }
             let mut phi_s = DMatrix::zeros(3, p);
             for (i, gname) in s.gridpoints.iter().enumerate() {
@@ -684,6 +745,8 @@ impl Vehicle {
             });
         }
 
+        let mut mu27_out: Option<DMatrix<f64>> = None;
+
         // Conditions: checked here so a bad file fails at load, not at assembly.
         if def.conditions.is_empty() {
             return Err(c.err("conditions", "at least one flight condition is required"));
@@ -696,6 +759,66 @@ impl Vehicle {
             c.finite(&format!("{f}.axial_force_other_n"), k.axial_force_other_n)?;
             if let Some(a) = &k.aero {
                 check_aero(&c, &f, a)?;
+            }
+        }
+
+        // With the base body's mass distribution on the gridpoints, check the modes
+        // against the paper's assumptions: B at the CM (10), no linear or angular
+        // momentum in vibration (11), and μ equal to eq. (27).
+        let lumped: f64 = grid.values().map(|g| g.mass).sum();
+        if lumped > 0.0 {
+            let rel = (lumped - m_v).abs() / m_v;
+            if rel > 1e-6 {
+                warnings.push(format!(
+                    "gridpoint masses sum to {lumped:.6e} kg but base.mass_kg is {m_v:.6e} kg"
+                ));
+            }
+            let gcm = grid.values().map(|g| g.mass * g.pos).sum::<Vector3<f64>>() / lumped;
+            if (gcm - cm_v).norm() > 1e-6 * (1.0 + cm_v.norm()) {
+                warnings.push(format!(
+                    "gridpoint masses put the base CM at [{:.4}, {:.4}, {:.4}] m, base.cm_m says [{:.4}, {:.4}, {:.4}] m",
+                    gcm.x, gcm.y, gcm.z, cm_v.x, cm_v.y, cm_v.z
+                ));
+            }
+            if p > 0 {
+                let mut lin = DMatrix::zeros(3, p);
+                let mut ang = DMatrix::zeros(3, p);
+                let mut mu27 = mu_att.clone();
+                for g in grid.values() {
+                    let r = crate::math::dyn3(&skew(&(g.pos - cm)));
+                    let jk = crate::math::dyn3(&g.inertia);
+                    lin += &g.phi * g.mass;
+                    ang += &r * &g.phi * g.mass + &jk * &g.psi;
+                    mu27 += g.phi.transpose() * &g.phi * g.mass + g.psi.transpose() * &jk * &g.psi;
+                }
+                for e in &effectors {
+                    let rc = crate::math::dyn3(&skew(&(e.r_g + e.r_e)));
+                    lin += &e.gamma * e.mass;
+                    ang += &rc * &e.gamma * e.mass + crate::math::dyn3(&e.j_cm) * &e.psi_g;
+                }
+                for s in &slosh {
+                    lin += &s.phi_s * s.mass;
+                    ang += crate::math::dyn3(&skew(&s.r_s)) * &s.phi_s * s.mass;
+                }
+                let jmax = j_t.abs().max();
+                for k in 0..p {
+                    let scale = mu[(k, k)].sqrt();
+                    let l = lin.column(k).norm() / (m_t.sqrt() * scale);
+                    let a = ang.column(k).norm() / (jmax.sqrt() * scale);
+                    if l > 1e-3 || a > 1e-3 {
+                        warnings.push(format!(
+                            "mode '{}' carries momentum (eq. 11): linear {l:.2e}, angular {a:.2e} of the orthogonal-mode scale; the model assumes 0",
+                            mode_names[k]
+                        ));
+                    }
+                }
+                let dev = (&mu27 - &mu).abs().max() / mu.abs().max();
+                if dev > 1e-3 {
+                    warnings.push(format!(
+                        "generalized mass differs from eq. (27) over the gridpoint, slosh and effector masses by {dev:.2e} (relative)"
+                    ));
+                }
+                mu27_out = Some(mu27);
             }
         }
 
@@ -723,6 +846,7 @@ impl Vehicle {
             k_b,
             d_b,
             mu_attached: mu_att,
+            mu_eq27: mu27_out,
             effectors,
             slosh,
             sensors,
@@ -739,8 +863,12 @@ impl Vehicle {
     pub fn condition_index(&self, name: Option<&str>) -> Result<usize, VehicleError> {
         match name {
             None => Ok(0),
-            Some(n) => self.def.conditions.iter().position(|k| k.name == n).ok_or_else(|| {
-                VehicleError::Invalid {
+            Some(n) => self
+                .def
+                .conditions
+                .iter()
+                .position(|k| k.name == n)
+                .ok_or_else(|| VehicleError::Invalid {
                     path: self.source.clone(),
                     field: "conditions".into(),
                     reason: format!(
@@ -752,14 +880,17 @@ impl Vehicle {
                             .collect::<Vec<_>>()
                             .join(", ")
                     ),
-                }
-            }),
+                }),
         }
     }
 }
 
 fn check_aero(c: &Check, f: &str, a: &Aero) -> Result<(), VehicleError> {
-    let classical = [a.cn_alpha.is_some(), a.ref_area_m2.is_some(), a.cp_m.is_some()];
+    let classical = [
+        a.cn_alpha.is_some(),
+        a.ref_area_m2.is_some(),
+        a.cp_m.is_some(),
+    ];
     if classical.iter().any(|x| *x) && !classical.iter().all(|x| *x) {
         return Err(c.err(
             format!("{f}.aero"),

@@ -57,6 +57,14 @@ pub struct Gridpoint {
     /// Rotational mode-shape rows Ψ: 3 rows of p entries each, rad per unit η.
     #[serde(default)]
     pub psi: Vec<Vec<f64>>,
+    /// Optional lumped base-body mass at this gridpoint, kg. When the gridpoints carry
+    /// the base body's mass distribution, flexmc checks the modes against eqs. (10)–(11)
+    /// and evaluates μ by eq. (27).
+    #[serde(default)]
+    pub mass_kg: f64,
+    /// Rotary inertia of that lumped mass about the gridpoint, kg m².
+    #[serde(default)]
+    pub inertia_kg_m2: [[f64; 3]; 3],
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]

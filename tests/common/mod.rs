@@ -13,10 +13,20 @@ pub fn gridpoint(name: &str, pos: [f64; 3], phi: Vec<Vec<f64>>, psi: Vec<Vec<f64
         position_m: pos,
         phi,
         psi,
+        mass_kg: 0.0,
+        inertia_kg_m2: [[0.0; 3]; 3],
     }
 }
 
-pub fn nozzle(name: &str, gp: &str, hinge: [f64; 3], mass: f64, l_e: f64, i_cm: f64, thrust: f64) -> Effector {
+pub fn nozzle(
+    name: &str,
+    gp: &str,
+    hinge: [f64; 3],
+    mass: f64,
+    l_e: f64,
+    i_cm: f64,
+    thrust: f64,
+) -> Effector {
     Effector {
         name: name.into(),
         kind: EffectorKind::Nozzle,
@@ -46,7 +56,15 @@ pub fn condition(v: f64, q: f64, other: f64, aero: Option<Aero>) -> FlightCondit
 }
 
 /// Rigid vehicle: base body plus one nozzle, no modes, no slosh, no aero.
-pub fn rigid(m_v: f64, j_v: f64, l_c: f64, m_e: f64, l_e: f64, i_e: f64, thrust: f64) -> VehicleFile {
+pub fn rigid(
+    m_v: f64,
+    j_v: f64,
+    l_c: f64,
+    m_e: f64,
+    l_e: f64,
+    i_e: f64,
+    thrust: f64,
+) -> VehicleFile {
     VehicleFile {
         name: "rigid".into(),
         description: String::new(),
