@@ -31,6 +31,7 @@
 //! 3. [`analysis::freq`] evaluates G(jω) and the poles.
 
 pub mod analysis;
+pub mod control;
 pub mod dynamics;
 pub mod math;
 pub mod vehicle;

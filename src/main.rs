@@ -31,6 +31,16 @@ enum Cmd {
         #[arg(long)]
         lock_effectors: bool,
     },
+    /// Stability margins of every loop, flex/slosh mode peaks, disk margins and
+    /// closed-loop eigenvalues.
+    Margins {
+        vehicle: PathBuf,
+        #[arg(long)]
+        condition: Option<String>,
+        /// Break the loops at each actuator command instead of each axis command.
+        #[arg(long)]
+        at_actuators: bool,
+    },
     /// Write the analytic linear descriptor model as JSON (E, A, B, C, D row-major).
     Linearize {
         vehicle: PathBuf,
@@ -62,6 +72,11 @@ fn run(cli: Cli) -> Result<()> {
             condition,
             lock_effectors,
         } => show(&vehicle, condition.as_deref(), lock_effectors),
+        Cmd::Margins {
+            vehicle,
+            condition,
+            at_actuators,
+        } => margins(&vehicle, condition.as_deref(), at_actuators),
         Cmd::Linearize {
             vehicle,
             condition,
@@ -160,5 +175,90 @@ fn show(path: &std::path::Path, condition: Option<&str>, lock_effectors: bool) -
             );
         }
     }
+    Ok(())
+}
+
+fn opt(v: Option<f64>, prec: usize) -> String {
+    v.map_or("-".to_string(), |x| format!("{x:.prec$}"))
+}
+
+fn margins(path: &std::path::Path, condition: Option<&str>, at_actuators: bool) -> Result<()> {
+    use flexmc::analysis::loops::BreakAt;
+    use flexmc::analysis::margins::{analyze, GridOptions};
+    let v = vehicle::load(path)?;
+    let k = v.condition_index(condition)?;
+    let def = v
+        .def
+        .control
+        .as_ref()
+        .with_context(|| format!("{}: no [control] section", v.source))?;
+    let ctrl = flexmc::control::validate(&v, def)?;
+    let at = if at_actuators {
+        BreakAt::Actuators
+    } else {
+        BreakAt::Axes
+    };
+    let r = analyze(&v, k, &ctrl, at, &GridOptions::default())?;
+    println!(
+        "{} / {}  (loops broken at {})",
+        r.vehicle, r.condition, r.break_at
+    );
+    println!(
+        "{:<14} {:>9} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} {:>8}",
+        "loop",
+        "GMlow dB",
+        "at Hz",
+        "GMhigh dB",
+        "at Hz",
+        "PM deg",
+        "at Hz",
+        "DM s",
+        "disk a",
+        "dGM dB",
+        "dPM deg"
+    );
+    for l in &r.loops {
+        let c = &l.classical;
+        println!(
+            "{:<14} {:>9} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>8.4} {:>8.2} {:>8.2}",
+            l.loop_name,
+            opt(c.gm_low_db, 2),
+            opt(c.gm_low_freq_hz, 3),
+            opt(c.gm_high_db, 2),
+            opt(c.gm_high_freq_hz, 3),
+            opt(c.pm_deg, 2),
+            opt(c.pm_freq_hz, 3),
+            opt(c.delay_margin_s, 4),
+            l.disk.alpha,
+            l.disk.gain_db,
+            l.disk.phase_deg
+        );
+    }
+    let m = &r.multiloop_disk;
+    println!(
+        "multi-loop disk margin: alpha {:.4}, +/-{:.2} dB, +/-{:.2} deg at {:.3} Hz",
+        m.alpha, m.gain_db, m.phase_deg, m.freq_hz
+    );
+    println!(
+        "{:<14} {:<14} {:>9} {:>10} {:>9} {:<17} {:>8}",
+        "loop", "mode", "freq Hz", "peak dB", "phase", "class", "PM deg"
+    );
+    for md in &r.modes {
+        println!(
+            "{:<14} {:<14} {:>9.4} {:>10.2} {:>9.1} {:<17} {:>8}",
+            md.loop_name,
+            md.mode,
+            md.freq_hz,
+            md.peak_gain_db,
+            md.phase_deg,
+            md.class,
+            opt(md.pm_deg, 1)
+        );
+    }
+    let e = &r.eigen;
+    println!(
+        "closed loop: {} states, stable {}, max Re {:.4e} 1/s, min damping {:.4} at {:.3} Hz",
+        e.n_states, e.stable, e.max_real, e.min_damping, e.min_damping_freq_hz
+    );
     Ok(())
 }

@@ -83,7 +83,7 @@ fn bad_cases() -> Vec<(&'static str, String, Vec<&'static str>)> {
         (
             "negative-mass",
             g.replace("mass_kg = 2500.0", "mass_kg = -2500.0"),
-            vec!["slosh[lox].mass_kg", "must be positive"],
+            vec!["slosh[fuel].mass_kg", "must be positive"],
         ),
         (
             "indefinite-inertia",
@@ -110,7 +110,7 @@ fn bad_cases() -> Vec<(&'static str, String, Vec<&'static str>)> {
             vec![
                 "sensors[rg].gridpoint",
                 "unknown gridpoint 'imu2'",
-                "gimbal, imu, lox_tank",
+                "fuel_tank, gimbal, imu",
             ],
         ),
         (

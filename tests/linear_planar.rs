@@ -342,6 +342,7 @@ fn vehicle3d(p: &Planar, x0: f64) -> VehicleFile {
                 ..Default::default()
             }),
         }],
+        control: None,
     }
 }
 

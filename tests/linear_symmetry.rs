@@ -172,6 +172,7 @@ fn small_vehicle(offset: [f64; 3]) -> VehicleFile {
                 ..Default::default()
             }),
         }],
+        control: None,
     }
 }
 

@@ -1,3 +1,6 @@
-//! Analyses of a linear model: frequency response and eigenvalues.
+//! Analyses of a linear model: frequency response, eigenvalues, loop systems and
+//! stability margins.
 
 pub mod freq;
+pub mod loops;
+pub mod margins;

@@ -32,6 +32,9 @@ pub struct VehicleFile {
     #[serde(default)]
     pub sensors: Vec<Sensor>,
     pub conditions: Vec<FlightCondition>,
+    /// Flight control system and actuators (optional).
+    #[serde(default)]
+    pub control: Option<crate::control::ControlDef>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]

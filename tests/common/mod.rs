@@ -85,6 +85,7 @@ pub fn rigid(
             position_m: None,
         }],
         conditions: vec![condition(1000.0, 0.0, 0.0, None)],
+        control: None,
     }
 }
 

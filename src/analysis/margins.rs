@@ -1,0 +1,694 @@
+//! Stability margins from loop frequency responses: classical gain, phase and delay
+//! margins with every crossing refined by root finding, flex/slosh mode peaks and
+//! their stabilization class, disk margins (loop at a time and multi-loop), and
+//! closed-loop eigenvalue summaries.
+//!
+//! Convention: L is the loop transfer function in negative feedback, the closed loop
+//! is stable-critical at L = −1. Phase is reported in degrees in (−360, 0].
+
+use nalgebra::DMatrix;
+use serde::Serialize;
+
+use super::loops::{BreakAt, DelayModel, LoopError, LoopSystem, C64};
+use crate::control::{ControlSystem, Criteria};
+use crate::vehicle::Vehicle;
+
+const TWO_PI: f64 = 2.0 * std::f64::consts::PI;
+
+/// Frequency grid options.
+#[derive(Debug, Clone)]
+pub struct GridOptions {
+    pub f_min_hz: f64,
+    pub f_max_hz: f64,
+    pub n_points: usize,
+}
+
+impl Default for GridOptions {
+    fn default() -> Self {
+        GridOptions {
+            f_min_hz: 0.01,
+            f_max_hz: 50.0,
+            n_points: 2000,
+        }
+    }
+}
+
+/// One refined crossing.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Crossing {
+    pub freq_rad_s: f64,
+    pub gain_db: f64,
+    pub phase_deg: f64,
+}
+
+/// Classical margins of one SISO loop.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct SisoMargins {
+    /// Gain-reduction (low-frequency, aero) margin, dB (positive = margin).
+    pub gm_low_db: Option<f64>,
+    pub gm_low_freq_hz: Option<f64>,
+    /// Gain-increase (high-frequency, rigid) margin, dB.
+    pub gm_high_db: Option<f64>,
+    pub gm_high_freq_hz: Option<f64>,
+    /// Smallest phase margin over all gain crossovers, deg.
+    pub pm_deg: Option<f64>,
+    pub pm_freq_hz: Option<f64>,
+    /// Smallest PM/ω_c over crossovers with positive PM, s.
+    pub delay_margin_s: Option<f64>,
+    pub gain_crossings: Vec<Crossing>,
+    pub phase_crossings: Vec<Crossing>,
+}
+
+/// Disk margin (symmetric, σ = 0).
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct DiskMargin {
+    pub alpha: f64,
+    pub gain_db: f64,
+    pub phase_deg: f64,
+    pub freq_hz: f64,
+}
+
+impl DiskMargin {
+    fn from_alpha(alpha: f64, w: f64) -> DiskMargin {
+        let gain_db = if alpha < 2.0 {
+            20.0 * ((2.0 + alpha) / (2.0 - alpha)).log10()
+        } else {
+            f64::INFINITY
+        };
+        DiskMargin {
+            alpha,
+            gain_db,
+            phase_deg: 2.0 * (alpha / 2.0).atan().to_degrees(),
+            freq_hz: w / TWO_PI,
+        }
+    }
+}
+
+pub fn phase_deg(z: C64) -> f64 {
+    let p = z.arg().to_degrees();
+    if p > 0.0 {
+        p - 360.0
+    } else {
+        p
+    }
+}
+
+fn db(z: C64) -> f64 {
+    20.0 * z.norm().log10()
+}
+
+/// Illinois (modified regula falsi) root of f on [a, b] with f(a) f(b) < 0.
+fn refine<F: FnMut(f64) -> Option<f64>>(
+    mut f: F,
+    mut a: f64,
+    mut b: f64,
+    mut fa: f64,
+    mut fb: f64,
+) -> Option<f64> {
+    let mut side = 0;
+    for _ in 0..100 {
+        let x = (a * fb - b * fa) / (fb - fa);
+        let x = if x.is_finite() && x > a.min(b) && x < a.max(b) {
+            x
+        } else {
+            0.5 * (a + b)
+        };
+        let fx = f(x)?;
+        if fx == 0.0 || (b - a).abs() <= 1e-13 * x.abs() {
+            return Some(x);
+        }
+        if fx * fb < 0.0 {
+            a = b;
+            fa = fb;
+            b = x;
+            fb = fx;
+            side = 0;
+        } else {
+            b = x;
+            fb = fx;
+            if side == 1 {
+                fa *= 0.5;
+            }
+            side = 1;
+        }
+        if (b - a).abs() <= 1e-13 * b.abs() {
+            return Some(b);
+        }
+    }
+    Some(b)
+}
+
+/// Margins of a SISO loop given an evaluator of L(jω) and a sorted grid (rad/s).
+/// `dc_rad_s` is a frequency far below the grid where L(0) is read: a negative real
+/// L(0) (PD control of an aero-unstable vehicle) is a phase crossing at ω = 0 that no
+/// grid search finds.
+pub fn siso_margins<F>(mut eval: F, grid: &[f64], dc_rad_s: f64) -> Result<SisoMargins, LoopError>
+where
+    F: FnMut(f64) -> Result<C64, LoopError>,
+{
+    let vals: Vec<C64> = grid.iter().map(|&w| eval(w)).collect::<Result<_, _>>()?;
+    let mut out = SisoMargins::default();
+    let mut err = None;
+    let mut f = |w: f64| -> Option<C64> {
+        match eval(w) {
+            Ok(z) => Some(z),
+            Err(e) => {
+                err = Some(e);
+                None
+            }
+        }
+    };
+    // ω → 0.
+    if let Some(z0) = f(dc_rad_s) {
+        if z0.re < 0.0 && z0.im.abs() <= 1e-4 * z0.norm() {
+            out.phase_crossings.push(Crossing {
+                freq_rad_s: 0.0,
+                gain_db: db(z0),
+                phase_deg: -180.0,
+            });
+        }
+    }
+    for i in 0..grid.len().saturating_sub(1) {
+        let (w0, w1) = (grid[i], grid[i + 1]);
+        let (z0, z1) = (vals[i], vals[i + 1]);
+        // Gain crossover: ln|L| changes sign.
+        let (g0, g1) = (z0.norm().ln(), z1.norm().ln());
+        if g0 * g1 < 0.0 || g1 == 0.0 {
+            let root = if g1 == 0.0 {
+                Some(w1)
+            } else {
+                refine(|w| f(w).map(|z| z.norm().ln()), w0, w1, g0, g1)
+            };
+            if let Some(w) = root {
+                if let Some(z) = f(w) {
+                    out.gain_crossings.push(Crossing {
+                        freq_rad_s: w,
+                        gain_db: db(z),
+                        phase_deg: phase_deg(z),
+                    });
+                }
+            }
+        }
+        // Phase crossover: Im L changes sign on the negative real side.
+        if z0.im * z1.im < 0.0 && (z0.re < 0.0 || z1.re < 0.0) {
+            if let Some(w) = refine(|w| f(w).map(|z| z.im), w0, w1, z0.im, z1.im) {
+                if let Some(z) = f(w) {
+                    if z.re < 0.0 {
+                        out.phase_crossings.push(Crossing {
+                            freq_rad_s: w,
+                            gain_db: db(z),
+                            phase_deg: -180.0,
+                        });
+                    }
+                }
+            }
+        }
+    }
+    if let Some(e) = err {
+        return Err(e);
+    }
+    Ok(summarize(out.gain_crossings, out.phase_crossings, &[]))
+}
+
+/// Margins from crossing lists, ignoring crossings inside the `exclude` frequency
+/// bands (rad/s) — the flex and slosh mode windows, whose crossings the mode table
+/// reports instead.
+pub fn summarize(gain: Vec<Crossing>, phase: Vec<Crossing>, exclude: &[(f64, f64)]) -> SisoMargins {
+    let keep = |c: &&Crossing| {
+        !exclude
+            .iter()
+            .any(|(lo, hi)| c.freq_rad_s >= *lo && c.freq_rad_s <= *hi)
+    };
+    let mut out = SisoMargins::default();
+    for c in phase.iter().filter(keep) {
+        if c.gain_db > 0.0 {
+            if out.gm_low_db.is_none_or(|g| c.gain_db < g) {
+                out.gm_low_db = Some(c.gain_db);
+                out.gm_low_freq_hz = Some(c.freq_rad_s / TWO_PI);
+            }
+        } else if out.gm_high_db.is_none_or(|g| -c.gain_db < g) {
+            out.gm_high_db = Some(-c.gain_db);
+            out.gm_high_freq_hz = Some(c.freq_rad_s / TWO_PI);
+        }
+    }
+    for c in gain.iter().filter(keep) {
+        let pm = pm_of(c);
+        if out.pm_deg.is_none_or(|p| pm < p) {
+            out.pm_deg = Some(pm);
+            out.pm_freq_hz = Some(c.freq_rad_s / TWO_PI);
+        }
+        if pm > 0.0 {
+            let dm = pm.to_radians() / c.freq_rad_s;
+            if out.delay_margin_s.is_none_or(|d| dm < d) {
+                out.delay_margin_s = Some(dm);
+            }
+        }
+    }
+    out.gain_crossings = gain;
+    out.phase_crossings = phase;
+    out
+}
+
+/// Phase margin at a gain crossing, deg in (−180, 180].
+pub fn pm_of(c: &Crossing) -> f64 {
+    let mut pm = c.phase_deg + 180.0;
+    if pm > 180.0 {
+        pm -= 360.0;
+    }
+    pm
+}
+
+/// Golden-section maximum of g on [a, b].
+fn golden_max<F: FnMut(f64) -> Option<f64>>(
+    mut g: F,
+    mut a: f64,
+    mut b: f64,
+) -> Option<(f64, f64)> {
+    let r = 0.5 * (5f64.sqrt() - 1.0);
+    let mut x1 = b - r * (b - a);
+    let mut x2 = a + r * (b - a);
+    let mut f1 = g(x1)?;
+    let mut f2 = g(x2)?;
+    for _ in 0..200 {
+        if (b - a).abs() <= 1e-12 * b.abs() {
+            break;
+        }
+        if f1 > f2 {
+            b = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = b - r * (b - a);
+            f1 = g(x1)?;
+        } else {
+            a = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = a + r * (b - a);
+            f2 = g(x2)?;
+        }
+    }
+    Some(if f1 > f2 { (x1, f1) } else { (x2, f2) })
+}
+
+/// Maximum of a function sampled on a grid, refined by golden section between the
+/// neighbours of the best sample.
+fn peak_over_grid<F: FnMut(f64) -> Result<f64, LoopError>>(
+    mut g: F,
+    grid: &[f64],
+) -> Result<(f64, f64), LoopError> {
+    let vals: Vec<f64> = grid.iter().map(|&w| g(w)).collect::<Result<_, _>>()?;
+    let (mut best, mut bv) = (0, f64::NEG_INFINITY);
+    for (i, v) in vals.iter().enumerate() {
+        if *v > bv {
+            best = i;
+            bv = *v;
+        }
+    }
+    let a = grid[best.saturating_sub(1)];
+    let b = grid[(best + 1).min(grid.len() - 1)];
+    let mut err = None;
+    let r = golden_max(
+        |w| match g(w) {
+            Ok(v) => Some(v),
+            Err(e) => {
+                err = Some(e);
+                None
+            }
+        },
+        a,
+        b,
+    );
+    if let Some(e) = err {
+        return Err(e);
+    }
+    Ok(match r {
+        Some((w, v)) if v > bv => (w, v),
+        _ => (grid[best], bv),
+    })
+}
+
+/// Symmetric disk margin of a SISO loop: α = 1 / max_ω |S − 1/2|, S = 1/(1 + L)
+/// (Seiler, Packard & Gahinet 2020). Valid for a stable nominal closed loop.
+pub fn siso_disk_margin<F>(mut eval: F, grid: &[f64]) -> Result<DiskMargin, LoopError>
+where
+    F: FnMut(f64) -> Result<C64, LoopError>,
+{
+    let (w, peak) = peak_over_grid(
+        |w| {
+            let l = eval(w)?;
+            Ok((C64::new(1.0, 0.0) / (C64::new(1.0, 0.0) + l) - C64::new(0.5, 0.0)).norm())
+        },
+        grid,
+    )?;
+    Ok(DiskMargin::from_alpha(1.0 / peak, w))
+}
+
+/// Upper bound of the structured singular value of M for diagonal complex scalar
+/// perturbations: min over positive diagonal D of σ̄(D M D⁻¹) (exact for up to three
+/// blocks). Coordinate search on log D.
+pub fn mu_upper(m: &DMatrix<C64>) -> f64 {
+    let n = m.nrows();
+    let sigma = |d: &[f64]| -> f64 {
+        let s = DMatrix::from_fn(n, n, |i, j| m[(i, j)] * (d[i] - d[j]).exp());
+        s.singular_values().max()
+    };
+    if n == 1 {
+        return m[(0, 0)].norm();
+    }
+    let mut d = vec![0.0; n];
+    let mut best = sigma(&d);
+    let mut step = 1.0;
+    while step > 1e-7 {
+        let mut improved = false;
+        for i in 1..n {
+            for s in [step, -step] {
+                d[i] += s;
+                let v = sigma(&d);
+                if v < best - 1e-15 * best {
+                    best = v;
+                    improved = true;
+                } else {
+                    d[i] -= s;
+                }
+            }
+        }
+        if !improved {
+            step *= 0.5;
+        }
+    }
+    best
+}
+
+/// Multi-loop symmetric disk margin: all loops of the break set perturbed at once,
+/// α = 1 / max_ω μ(S − I/2), S = (I + L)⁻¹.
+pub fn multiloop_disk_margin<F>(mut eval: F, grid: &[f64]) -> Result<DiskMargin, LoopError>
+where
+    F: FnMut(f64) -> Result<DMatrix<C64>, LoopError>,
+{
+    let (w, peak) = peak_over_grid(
+        |w| {
+            let l = eval(w)?;
+            let n = l.nrows();
+            let eye = DMatrix::<C64>::identity(n, n);
+            let s = (&eye + l)
+                .try_inverse()
+                .ok_or(LoopError::Singular("multi-loop".into(), w))?;
+            Ok(mu_upper(&(s - eye * C64::new(0.5, 0.0))))
+        },
+        grid,
+    )?;
+    Ok(DiskMargin::from_alpha(1.0 / peak, w))
+}
+
+/// Closed-loop eigenvalue summary.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct EigenSummary {
+    /// No closed-loop pole with real part above 1e-8 s⁻¹.
+    pub stable: bool,
+    pub max_real: f64,
+    pub min_damping: f64,
+    pub min_damping_freq_hz: f64,
+    pub n_states: usize,
+}
+
+pub fn eigen_summary(poles: &[C64]) -> EigenSummary {
+    let max_real = poles.iter().map(|p| p.re).fold(f64::NEG_INFINITY, f64::max);
+    let mut min_damping = f64::INFINITY;
+    let mut freq = f64::NAN;
+    for p in poles.iter().filter(|p| p.im > 1e-6) {
+        let z = -p.re / p.norm();
+        if z < min_damping {
+            min_damping = z;
+            freq = p.norm() / TWO_PI;
+        }
+    }
+    EigenSummary {
+        stable: max_real <= 1e-8,
+        max_real,
+        min_damping,
+        min_damping_freq_hz: freq,
+        n_states: poles.len(),
+    }
+}
+
+/// A flex or slosh mode seen in one loop.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModeMargin {
+    pub loop_name: String,
+    pub mode: String,
+    /// "elastic" or "slosh".
+    pub kind: String,
+    pub freq_hz: f64,
+    pub peak_gain_db: f64,
+    pub phase_deg: f64,
+    /// "gain_stabilized", "phase_stabilized" or "unstabilized".
+    pub class: String,
+    /// Phase margin of the mode, deg: the smallest PM at its 0 dB crossings when the
+    /// peak exceeds 0 dB, else the distance of the peak's phase from −180° (mod 360°).
+    pub pm_deg: Option<f64>,
+}
+
+/// Margins of one loop.
+#[derive(Debug, Clone, Serialize)]
+pub struct LoopMargins {
+    pub loop_name: String,
+    pub classical: SisoMargins,
+    pub disk: DiskMargin,
+}
+
+/// Open-loop response of one loop for Nichols plots.
+#[derive(Debug, Clone, Serialize)]
+pub struct LoopResponse {
+    pub loop_name: String,
+    pub freq_hz: Vec<f64>,
+    pub gain_db: Vec<f64>,
+    pub phase_deg: Vec<f64>,
+}
+
+/// Everything the margins analysis reports for one vehicle and condition.
+#[derive(Debug, Clone, Serialize)]
+pub struct MarginReport {
+    pub vehicle: String,
+    pub condition: String,
+    pub break_at: String,
+    pub loops: Vec<LoopMargins>,
+    pub multiloop_disk: DiskMargin,
+    pub modes: Vec<ModeMargin>,
+    pub eigen: EigenSummary,
+    pub responses: Vec<LoopResponse>,
+}
+
+/// Log grid plus points at and around every lightly damped pole of the loop system.
+pub fn analysis_grid(sys: &LoopSystem, g: &GridOptions) -> Vec<f64> {
+    let (w0, w1) = (TWO_PI * g.f_min_hz, TWO_PI * g.f_max_hz);
+    let mut grid = crate::analysis::freq::log_grid_rad_s(g.f_min_hz, g.f_max_hz, g.n_points);
+    for p in sys.kernel.poles() {
+        let wn = p.norm();
+        if p.im <= 0.0 || wn == 0.0 {
+            continue;
+        }
+        let zeta = (-p.re / wn).abs();
+        if zeta < 0.1 {
+            for k in [
+                -8.0, -4.0, -2.0, -1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0,
+            ] {
+                let w = p.im + k * zeta.max(1e-4) * wn;
+                if w > w0 && w < w1 {
+                    grid.push(w);
+                }
+            }
+        }
+    }
+    grid.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+    grid.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * *b);
+    grid
+}
+
+/// Nominal mode list of a vehicle: (name, kind, ω rad/s).
+fn vehicle_modes(v: &Vehicle) -> Vec<(String, String, f64)> {
+    let mut out = Vec::new();
+    for (k, n) in v.mode_names.iter().enumerate() {
+        out.push((
+            n.clone(),
+            "elastic".to_string(),
+            (v.k_b[(k, k)] / v.mu[(k, k)]).abs().sqrt(),
+        ));
+    }
+    for s in &v.slosh {
+        out.push((s.name.clone(), "slosh".to_string(), s.omega_rad_s));
+    }
+    out
+}
+
+/// Full margins analysis of one vehicle and flight condition.
+pub fn analyze(
+    v: &Vehicle,
+    cond: usize,
+    ctrl: &ControlSystem,
+    at: BreakAt,
+    grid_opt: &GridOptions,
+) -> Result<MarginReport, LoopError> {
+    let sys = LoopSystem::build(v, cond, ctrl, DelayModel::Exact)?;
+    let grid = analysis_grid(&sys, grid_opt);
+    let dc = 1e-4 * grid[0];
+    let n_break = match at {
+        BreakAt::Axes => sys.n_loops(),
+        BreakAt::Actuators => sys.n_actuators(),
+    };
+    let names = match at {
+        BreakAt::Axes => sys.loop_names.clone(),
+        BreakAt::Actuators => sys.actuator_names.clone(),
+    };
+    // One pass over the grid gives every loop's response.
+    let lmats: Vec<DMatrix<C64>> = grid
+        .iter()
+        .map(|&w| sys.loop_matrix(w, at))
+        .collect::<Result<_, _>>()?;
+    let mut loops = Vec::new();
+    let mut responses = Vec::new();
+    let mut modes = Vec::new();
+    let poles = sys.kernel.poles();
+    for k in 0..n_break {
+        let on_grid: Vec<C64> = lmats
+            .iter()
+            .map(|l| {
+                super::loops::single_loop(l, k).ok_or(LoopError::Singular(sys.name.clone(), 0.0))
+            })
+            .collect::<Result<_, _>>()?;
+        let mut idx = 0usize;
+        let grid_ref = &grid;
+        let eval = |w: f64| -> Result<C64, LoopError> {
+            // Reuse grid values where the request is a grid point.
+            while idx < grid_ref.len() && grid_ref[idx] < w {
+                idx += 1;
+            }
+            if idx < grid_ref.len() && grid_ref[idx] == w {
+                return Ok(on_grid[idx]);
+            }
+            sys.loop_response(w, at, k)
+        };
+        let all = siso_margins(eval, &grid, dc)?;
+        let disk = siso_disk_margin(|w| sys.loop_response(w, at, k), &grid)?;
+        // Modes: the nearest lightly damped pole of the loop system to each vehicle
+        // mode, kept where this loop actually drives the mode's coordinates.
+        let mut windows = Vec::new();
+        for (mi, (mname, kind, wn)) in vehicle_modes(v).into_iter().enumerate() {
+            let pole = poles
+                .iter()
+                .filter(|p| p.im > 0.0 && (-p.re / p.norm()) < 0.2)
+                .min_by(|a, b| {
+                    (a.norm() - wn)
+                        .abs()
+                        .partial_cmp(&(b.norm() - wn).abs())
+                        .unwrap_or(std::cmp::Ordering::Equal)
+                })
+                .copied();
+            let Some(p) = pole else { continue };
+            let (wd, zw) = (p.im, (-p.re).max(1e-6 * p.norm()));
+            let couplings: Vec<f64> = (0..n_break)
+                .map(|j| sys.mode_coupling(wd, at, j, mi))
+                .collect::<Result<_, _>>()?;
+            let cmax = couplings.iter().cloned().fold(0.0, f64::max);
+            let coupled = couplings[k] > 1e-3 * cmax && cmax > 0.0;
+            let window = 12.0 * zw + 0.02 * wd;
+            if !coupled {
+                let l = sys.loop_response(wd, at, k)?;
+                modes.push(ModeMargin {
+                    loop_name: names[k].clone(),
+                    mode: mname,
+                    kind,
+                    freq_hz: wd / TWO_PI,
+                    peak_gain_db: db(l),
+                    phase_deg: phase_deg(l),
+                    class: "not_coupled".to_string(),
+                    pm_deg: None,
+                });
+                continue;
+            }
+            windows.push((wd - window, wd + window));
+            let lo = (wd - 6.0 * zw).max(0.5 * wd);
+            let hi = wd + 6.0 * zw;
+            let local: Vec<f64> = (0..=60).map(|i| lo + (hi - lo) * i as f64 / 60.0).collect();
+            let (wp, _) = peak_over_grid(|w| Ok(sys.loop_response(w, at, k)?.norm()), &local)?;
+            let lp = sys.loop_response(wp, at, k)?;
+            let peak_db = db(lp);
+            // Phase margin of the mode: at its 0 dB crossings when it has any, else
+            // the distance of the peak's phase from the nearest −180° (mod 360°).
+            let pm = all
+                .gain_crossings
+                .iter()
+                .filter(|c| (c.freq_rad_s - wd).abs() <= window)
+                .map(pm_of)
+                .reduce(f64::min)
+                .or_else(|| {
+                    let p = phase_deg(lp).rem_euclid(360.0); // [0, 360)
+                    Some((p - 180.0).abs())
+                });
+            let crit: &Criteria = &ctrl.criteria;
+            let class = if peak_db <= crit.gain_stabilized_db {
+                "gain_stabilized"
+            } else if pm.is_some_and(|p| p >= crit.phase_stabilized_deg) {
+                "phase_stabilized"
+            } else {
+                "unstabilized"
+            };
+            modes.push(ModeMargin {
+                loop_name: names[k].clone(),
+                mode: mname,
+                kind,
+                freq_hz: wp / TWO_PI,
+                peak_gain_db: peak_db,
+                phase_deg: phase_deg(lp),
+                class: class.to_string(),
+                pm_deg: pm,
+            });
+        }
+        // Rigid-body margins: crossings outside the coupled mode windows.
+        let classical = summarize(all.gain_crossings, all.phase_crossings, &windows);
+        let mut phase_unwrapped = Vec::with_capacity(grid.len());
+        let mut prev: Option<f64> = None;
+        for z in &on_grid {
+            let mut p = phase_deg(*z);
+            if let Some(q) = prev {
+                while p - q > 180.0 {
+                    p -= 360.0;
+                }
+                while p - q < -180.0 {
+                    p += 360.0;
+                }
+            }
+            prev = Some(p);
+            phase_unwrapped.push(p);
+        }
+        responses.push(LoopResponse {
+            loop_name: names[k].clone(),
+            freq_hz: grid.iter().map(|w| w / TWO_PI).collect(),
+            gain_db: on_grid.iter().map(|z| db(*z)).collect(),
+            phase_deg: phase_unwrapped,
+        });
+        loops.push(LoopMargins {
+            loop_name: names[k].clone(),
+            classical,
+            disk,
+        });
+    }
+    let multiloop_disk = multiloop_disk_margin(|w| sys.loop_matrix(w, at), &grid)?;
+    let pade = LoopSystem::build(v, cond, ctrl, DelayModel::Pade(ctrl.pade_order))?;
+    let acl = pade
+        .closed_loop_real()
+        .ok_or_else(|| LoopError::AlgebraicLoop(sys.name.clone()))?;
+    let cl_poles: Vec<C64> = acl.complex_eigenvalues().iter().copied().collect();
+    Ok(MarginReport {
+        vehicle: v.def.name.clone(),
+        condition: v.def.conditions[cond].name.clone(),
+        break_at: match at {
+            BreakAt::Axes => "axes".into(),
+            BreakAt::Actuators => "actuators".into(),
+        },
+        loops,
+        multiloop_disk,
+        modes,
+        eigen: eigen_summary(&cl_poles),
+        responses,
+    })
+}

@@ -1,0 +1,249 @@
+//! Continuous-time LTI blocks in state-space form and a block-diagram builder that
+//! interconnects them into one state-space system.
+
+use nalgebra::DMatrix;
+
+/// ẋ = A x + B u, y = C x + D u.
+#[derive(Debug, Clone)]
+pub struct Lti {
+    pub a: DMatrix<f64>,
+    pub b: DMatrix<f64>,
+    pub c: DMatrix<f64>,
+    pub d: DMatrix<f64>,
+}
+
+impl Lti {
+    pub fn gain(k: f64) -> Lti {
+        Lti {
+            a: DMatrix::zeros(0, 0),
+            b: DMatrix::zeros(0, 1),
+            c: DMatrix::zeros(1, 0),
+            d: DMatrix::from_element(1, 1, k),
+        }
+    }
+    pub fn n_states(&self) -> usize {
+        self.a.nrows()
+    }
+    pub fn n_inputs(&self) -> usize {
+        self.b.ncols()
+    }
+    pub fn n_outputs(&self) -> usize {
+        self.c.nrows()
+    }
+
+    /// SISO transfer function num(s)/den(s), coefficients in descending powers of s,
+    /// realized in controllable canonical form. Requires deg num ≤ deg den.
+    pub fn from_tf(num: &[f64], den: &[f64]) -> Lti {
+        // Strip leading zeros.
+        let trim = |v: &[f64]| -> Vec<f64> {
+            let first = v.iter().position(|x| *x != 0.0).unwrap_or(v.len());
+            v[first..].to_vec()
+        };
+        let den = trim(den);
+        let mut num = trim(num);
+        let n = den.len() - 1;
+        let lead = den[0];
+        let den: Vec<f64> = den.iter().map(|x| x / lead).collect();
+        num.iter_mut().for_each(|x| *x /= lead);
+        // Pad numerator to n+1 coefficients.
+        let mut nm = vec![0.0; n + 1 - num.len().min(n + 1)];
+        nm.extend_from_slice(&num);
+        let d0 = nm[0];
+        let mut a = DMatrix::zeros(n, n);
+        let mut b = DMatrix::zeros(n, 1);
+        let mut c = DMatrix::zeros(1, n);
+        if n > 0 {
+            for i in 0..n - 1 {
+                a[(i, i + 1)] = 1.0;
+            }
+            for j in 0..n {
+                a[(n - 1, j)] = -den[n - j];
+            }
+            b[(n - 1, 0)] = 1.0;
+            for j in 0..n {
+                // strictly proper part: (nm − d0·den) coefficients
+                c[(0, j)] = nm[n - j] - d0 * den[n - j];
+            }
+        }
+        Lti {
+            a,
+            b,
+            c,
+            d: DMatrix::from_element(1, 1, d0),
+        }
+    }
+
+    /// Series connection: `self` then `next`.
+    pub fn then(&self, next: &Lti) -> Lti {
+        let (n1, n2) = (self.n_states(), next.n_states());
+        let mut a = DMatrix::zeros(n1 + n2, n1 + n2);
+        a.view_mut((0, 0), (n1, n1)).copy_from(&self.a);
+        a.view_mut((n1, n1), (n2, n2)).copy_from(&next.a);
+        a.view_mut((n1, 0), (n2, n1))
+            .copy_from(&(&next.b * &self.c));
+        let mut b = DMatrix::zeros(n1 + n2, self.n_inputs());
+        b.view_mut((0, 0), (n1, self.n_inputs())).copy_from(&self.b);
+        b.view_mut((n1, 0), (n2, self.n_inputs()))
+            .copy_from(&(&next.b * &self.d));
+        let mut c = DMatrix::zeros(next.n_outputs(), n1 + n2);
+        c.view_mut((0, 0), (next.n_outputs(), n1))
+            .copy_from(&(&next.d * &self.c));
+        c.view_mut((0, n1), (next.n_outputs(), n2))
+            .copy_from(&next.c);
+        Lti {
+            a,
+            b,
+            c,
+            d: &next.d * &self.d,
+        }
+    }
+
+    /// Padé approximation of e^{−sτ} of the given order (τ = 0 gives unity).
+    pub fn pade(delay_s: f64, order: usize) -> Lti {
+        if delay_s == 0.0 || order == 0 {
+            return Lti::gain(1.0);
+        }
+        // e^{−sτ} ≈ Σ c_k (−sτ)^k / Σ c_k (sτ)^k, c_k = (2N−k)! N! / ((2N)! k! (N−k)!).
+        let n = order;
+        let fact = |k: usize| (1..=k).fold(1.0f64, |a, b| a * b as f64);
+        let mut num = vec![0.0; n + 1];
+        let mut den = vec![0.0; n + 1];
+        for k in 0..=n {
+            let ck = fact(2 * n - k) * fact(n) / (fact(2 * n) * fact(k) * fact(n - k));
+            let tk = delay_s.powi(k as i32);
+            // descending powers: index n − k holds s^k
+            num[n - k] = ck * tk * if k % 2 == 1 { -1.0 } else { 1.0 };
+            den[n - k] = ck * tk;
+        }
+        Lti::from_tf(&num, &den)
+    }
+}
+
+/// A signal reference in a diagram.
+pub type Signal = usize;
+
+/// Block diagram: blocks whose inputs are weighted sums of signals; every signal is
+/// either an external input or one block output.
+#[derive(Default)]
+pub struct Diagram {
+    blocks: Vec<(Lti, Vec<Vec<(Signal, f64)>>, Vec<Signal>)>,
+    /// For each signal: Some((block, output)) or None for an external input.
+    source: Vec<Option<(usize, usize)>>,
+    externals: Vec<Signal>,
+}
+
+impl Diagram {
+    pub fn new() -> Diagram {
+        Diagram::default()
+    }
+    /// A new external input signal.
+    pub fn input(&mut self) -> Signal {
+        let s = self.source.len();
+        self.source.push(None);
+        self.externals.push(s);
+        s
+    }
+    /// Adds a block; `inputs[i]` is the weighted sum feeding its input i. Returns its
+    /// output signals.
+    pub fn block(&mut self, lti: Lti, inputs: Vec<Vec<(Signal, f64)>>) -> Vec<Signal> {
+        assert_eq!(inputs.len(), lti.n_inputs(), "block input count");
+        self.add(lti, inputs).1
+    }
+    /// Adds a block whose inputs are connected later with [`Diagram::connect`]
+    /// (needed where a block feeds back on itself through others).
+    pub fn deferred(&mut self, lti: Lti) -> (usize, Vec<Signal>) {
+        let m = lti.n_inputs();
+        self.add(lti, vec![Vec::new(); m])
+    }
+    pub fn connect(&mut self, block: usize, input: usize, terms: Vec<(Signal, f64)>) {
+        self.blocks[block].1[input] = terms;
+    }
+    fn add(&mut self, lti: Lti, inputs: Vec<Vec<(Signal, f64)>>) -> (usize, Vec<Signal>) {
+        let b = self.blocks.len();
+        let outs: Vec<Signal> = (0..lti.n_outputs())
+            .map(|k| {
+                self.source.push(Some((b, k)));
+                self.source.len() - 1
+            })
+            .collect();
+        self.blocks.push((lti, inputs, outs.clone()));
+        (b, outs)
+    }
+    /// A static sum block: one output = Σ w s.
+    pub fn sum(&mut self, terms: Vec<(Signal, f64)>) -> Signal {
+        self.block(Lti::gain(1.0), vec![terms])[0]
+    }
+    pub fn n_states(&self) -> usize {
+        self.blocks.iter().map(|b| b.0.n_states()).sum()
+    }
+
+    /// The interconnected system from the external inputs (in creation order) to the
+    /// listed output sums. Fails if an algebraic loop is singular.
+    pub fn build(&self, outputs: &[Vec<(Signal, f64)>]) -> Option<Lti> {
+        let nx: usize = self.n_states();
+        let nu: usize = self.blocks.iter().map(|b| b.0.n_inputs()).sum();
+        let ny: usize = self.blocks.iter().map(|b| b.0.n_outputs()).sum();
+        let nw = self.externals.len();
+        let mut ad = DMatrix::zeros(nx, nx);
+        let mut bd = DMatrix::zeros(nx, nu);
+        let mut cd = DMatrix::zeros(ny, nx);
+        let mut dd = DMatrix::zeros(ny, nu);
+        let (mut ox, mut ou, mut oy) = (0, 0, 0);
+        let mut y_index = vec![0usize; self.source.len()];
+        for (lti, _, outs) in &self.blocks {
+            let (n, m, p) = (lti.n_states(), lti.n_inputs(), lti.n_outputs());
+            ad.view_mut((ox, ox), (n, n)).copy_from(&lti.a);
+            bd.view_mut((ox, ou), (n, m)).copy_from(&lti.b);
+            cd.view_mut((oy, ox), (p, n)).copy_from(&lti.c);
+            dd.view_mut((oy, ou), (p, m)).copy_from(&lti.d);
+            for (k, s) in outs.iter().enumerate() {
+                y_index[*s] = oy + k;
+            }
+            ox += n;
+            ou += m;
+            oy += p;
+        }
+        let w_index: Vec<usize> = {
+            let mut v = vec![usize::MAX; self.source.len()];
+            for (k, s) in self.externals.iter().enumerate() {
+                v[*s] = k;
+            }
+            v
+        };
+        // u = K y + L w.
+        let mut k_m = DMatrix::zeros(nu, ny);
+        let mut l_m = DMatrix::zeros(nu, nw);
+        let mut row = 0;
+        for (_, inputs, _) in &self.blocks {
+            for terms in inputs {
+                for (s, w) in terms {
+                    match self.source[*s] {
+                        Some(_) => k_m[(row, y_index[*s])] += w,
+                        None => l_m[(row, w_index[*s])] += w,
+                    }
+                }
+                row += 1;
+            }
+        }
+        let nz = outputs.len();
+        let mut hy = DMatrix::zeros(nz, ny);
+        let mut hw = DMatrix::zeros(nz, nw);
+        for (r, terms) in outputs.iter().enumerate() {
+            for (s, w) in terms {
+                match self.source[*s] {
+                    Some(_) => hy[(r, y_index[*s])] += w,
+                    None => hw[(r, w_index[*s])] += w,
+                }
+            }
+        }
+        // y = Q (C x + D L w), Q = (I − D K)⁻¹.
+        let q = (DMatrix::identity(ny, ny) - &dd * &k_m).try_inverse()?;
+        let qc = &q * &cd;
+        let qdl = &q * &dd * &l_m;
+        let a = &ad + &bd * &k_m * &qc;
+        let b = &bd * (&k_m * &qdl + &l_m);
+        let c = &hy * &qc;
+        let d = &hy * &qdl + hw;
+        Some(Lti { a, b, c, d })
+    }
+}

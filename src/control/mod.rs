@@ -1,0 +1,601 @@
+//! Flight control system: per-axis attitude/rate/integral feedback with sensor
+//! blending and filters, a mixing matrix from axis commands to actuator commands,
+//! loop delays, and servo actuators τ = K_a(δ_c − δ) − C_a δ̇ acting on the effector
+//! hinge of the plant (so load coupling and tail-wags-dog come from the plant).
+
+pub mod lti;
+
+use std::collections::BTreeMap;
+
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+use crate::vehicle::{SensorKind, Vehicle};
+use lti::Lti;
+
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {field}: {reason}")]
+pub struct ControlError {
+    pub path: String,
+    pub field: String,
+    pub reason: String,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Axis {
+    Roll,
+    Pitch,
+    Yaw,
+}
+
+impl Axis {
+    pub fn index(self) -> usize {
+        match self {
+            Axis::Roll => 0,
+            Axis::Pitch => 1,
+            Axis::Yaw => 2,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Axis::Roll => "roll",
+            Axis::Pitch => "pitch",
+            Axis::Yaw => "yaw",
+        }
+    }
+    fn letter(self) -> &'static str {
+        ["x", "y", "z"][self.index()]
+    }
+}
+
+/// `[control]` in a vehicle file.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlDef {
+    pub loops: Vec<LoopDef>,
+    pub actuators: Vec<ActuatorDef>,
+    #[serde(default)]
+    pub criteria: Criteria,
+    /// Padé order used for delays in state-space and eigenvalue work.
+    #[serde(default = "default_pade")]
+    pub pade_order: usize,
+}
+
+fn default_pade() -> usize {
+    4
+}
+
+/// Thresholds for classifying flex and slosh modes.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Criteria {
+    /// A mode whose peak loop gain is at or below this is gain stabilized, dB.
+    #[serde(default = "default_gs")]
+    pub gain_stabilized_db: f64,
+    /// A mode above the gain threshold is phase stabilized when its phase margin is at
+    /// least this, deg.
+    #[serde(default = "default_ps")]
+    pub phase_stabilized_deg: f64,
+}
+
+fn default_gs() -> f64 {
+    -6.0
+}
+fn default_ps() -> f64 {
+    30.0
+}
+
+impl Default for Criteria {
+    fn default() -> Self {
+        Criteria {
+            gain_stabilized_db: default_gs(),
+            phase_stabilized_deg: default_ps(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorWeight {
+    pub sensor: String,
+    #[serde(default = "one")]
+    pub weight: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// One axis loop: c = −F_cmd( k_p F_att(θ̂) + k_d F_rate(ω̂) + k_i ∫F_att(θ̂) ), then the
+/// loop delay. Signs: a positive axis command must make a positive moment about the
+/// axis (set by the mixing coefficients), so positive gains stabilize.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoopDef {
+    pub axis: Axis,
+    /// Blended attitude: Σ weight · (attitude sensor's channel about this axis).
+    #[serde(default)]
+    pub attitude: Vec<SensorWeight>,
+    /// Blended rate: Σ weight · (rate gyro's channel about this axis).
+    #[serde(default)]
+    pub rate: Vec<SensorWeight>,
+    /// Attitude gain, rad of command per rad.
+    pub kp: f64,
+    /// Rate gain, s.
+    #[serde(default)]
+    pub kd: f64,
+    /// Integral gain, 1/s.
+    #[serde(default)]
+    pub ki: f64,
+    #[serde(default)]
+    pub delay_s: f64,
+    #[serde(default)]
+    pub attitude_filter: Vec<Filter>,
+    #[serde(default)]
+    pub rate_filter: Vec<Filter>,
+    /// Filter on the axis command (bending filters usually sit here).
+    #[serde(default)]
+    pub command_filter: Vec<Filter>,
+}
+
+/// A cascaded filter section.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Filter {
+    /// 1/(τ s + 1)
+    Lag { tau_s: f64 },
+    /// (τ₁ s + 1)/(τ₂ s + 1)
+    LeadLag { lead_s: f64, lag_s: f64 },
+    /// ω²/(s² + 2ζω s + ω²)
+    Lowpass2 { freq_hz: f64, damping: f64 },
+    /// (s² + 2ζ_n ω s + ω²)/(s² + 2ζ_d ω s + ω²)
+    Notch {
+        freq_hz: f64,
+        damping_num: f64,
+        damping_den: f64,
+    },
+    /// num(s)/den(s), descending powers of s.
+    Tf { num: Vec<f64>, den: Vec<f64> },
+}
+
+/// A servo actuator on one effector hinge axis.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActuatorDef {
+    pub effector: String,
+    pub hinge: String,
+    /// Servo stiffness K_a, N m/rad (or give bandwidth_hz and damping_ratio).
+    #[serde(default)]
+    pub stiffness_n_m_rad: Option<f64>,
+    /// Servo damping C_a, N m s/rad.
+    #[serde(default)]
+    pub damping_n_m_s_rad: Option<f64>,
+    /// Fixed-base bandwidth ω_a: K_a = J ω_a², C_a = 2 ζ_a ω_a J with J the effector
+    /// inertia about the hinge axis.
+    #[serde(default)]
+    pub bandwidth_hz: Option<f64>,
+    #[serde(default)]
+    pub damping_ratio: Option<f64>,
+    /// First-order command lag, s.
+    #[serde(default)]
+    pub lag_s: f64,
+    /// Pure delay on the command, s.
+    #[serde(default)]
+    pub delay_s: f64,
+    /// This actuator's row of the mixing matrix: deflection (rad) per unit command of
+    /// each axis.
+    pub mix: BTreeMap<Axis, f64>,
+}
+
+/// A validated actuator.
+#[derive(Debug, Clone)]
+pub struct Actuator {
+    pub name: String,
+    /// Index of the hinge coordinate in the plant's input/δ list.
+    pub hinge_index: usize,
+    pub k_a: f64,
+    pub c_a: f64,
+    pub lag_s: f64,
+    pub delay_s: f64,
+}
+
+/// A validated loop.
+#[derive(Debug, Clone)]
+pub struct Loop {
+    pub axis: Axis,
+    /// (output index in the plant's sensor outputs, weight)
+    pub attitude: Vec<(usize, f64)>,
+    pub rate: Vec<(usize, f64)>,
+    pub kp: f64,
+    pub kd: f64,
+    pub ki: f64,
+    pub delay_s: f64,
+    pub attitude_filter: Lti,
+    pub rate_filter: Lti,
+    pub command_filter: Lti,
+}
+
+/// The validated flight control system of one vehicle.
+#[derive(Debug, Clone)]
+pub struct ControlSystem {
+    pub loops: Vec<Loop>,
+    pub actuators: Vec<Actuator>,
+    /// n_actuators × n_loops.
+    pub mixing: DMatrix<f64>,
+    pub criteria: Criteria,
+    pub pade_order: usize,
+}
+
+impl ControlSystem {
+    pub fn loop_names(&self) -> Vec<String> {
+        self.loops
+            .iter()
+            .map(|l| l.axis.name().to_string())
+            .collect()
+    }
+    pub fn actuator_names(&self) -> Vec<String> {
+        self.actuators.iter().map(|a| a.name.clone()).collect()
+    }
+}
+
+struct Ctx<'a> {
+    path: &'a str,
+}
+
+impl Ctx<'_> {
+    fn err(&self, field: impl Into<String>, reason: impl Into<String>) -> ControlError {
+        ControlError {
+            path: self.path.to_string(),
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+    fn finite(&self, field: &str, v: f64) -> Result<f64, ControlError> {
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(self.err(field, format!("must be a finite number, got {v}")))
+        }
+    }
+    fn positive(&self, field: &str, v: f64) -> Result<f64, ControlError> {
+        if self.finite(field, v)? > 0.0 {
+            Ok(v)
+        } else {
+            Err(self.err(field, format!("must be positive, got {v}")))
+        }
+    }
+    fn non_negative(&self, field: &str, v: f64) -> Result<f64, ControlError> {
+        if self.finite(field, v)? >= 0.0 {
+            Ok(v)
+        } else {
+            Err(self.err(field, format!("must not be negative, got {v}")))
+        }
+    }
+}
+
+/// Roots of a polynomial (descending coefficients) from its companion matrix.
+fn roots(den: &[f64]) -> Vec<nalgebra::Complex<f64>> {
+    let first = den.iter().position(|x| *x != 0.0).unwrap_or(den.len());
+    let d = &den[first..];
+    let n = d.len().saturating_sub(1);
+    if n == 0 {
+        return vec![];
+    }
+    let mut c = DMatrix::zeros(n, n);
+    for j in 0..n {
+        c[(0, j)] = -d[j + 1] / d[0];
+    }
+    for i in 1..n {
+        c[(i, i - 1)] = 1.0;
+    }
+    c.complex_eigenvalues().iter().copied().collect()
+}
+
+fn filter_chain(ctx: &Ctx, field: &str, sections: &[Filter]) -> Result<Lti, ControlError> {
+    let mut out = Lti::gain(1.0);
+    let two_pi = 2.0 * std::f64::consts::PI;
+    for (i, f) in sections.iter().enumerate() {
+        let fld = format!("{field}[{i}]");
+        let (num, den): (Vec<f64>, Vec<f64>) = match f {
+            Filter::Lag { tau_s } => {
+                let t = ctx.positive(&format!("{fld}.tau_s"), *tau_s)?;
+                (vec![1.0], vec![t, 1.0])
+            }
+            Filter::LeadLag { lead_s, lag_s } => {
+                let a = ctx.non_negative(&format!("{fld}.lead_s"), *lead_s)?;
+                let b = ctx.positive(&format!("{fld}.lag_s"), *lag_s)?;
+                (vec![a, 1.0], vec![b, 1.0])
+            }
+            Filter::Lowpass2 { freq_hz, damping } => {
+                let w = two_pi * ctx.positive(&format!("{fld}.freq_hz"), *freq_hz)?;
+                let z = ctx.positive(&format!("{fld}.damping"), *damping)?;
+                (vec![w * w], vec![1.0, 2.0 * z * w, w * w])
+            }
+            Filter::Notch {
+                freq_hz,
+                damping_num,
+                damping_den,
+            } => {
+                let w = two_pi * ctx.positive(&format!("{fld}.freq_hz"), *freq_hz)?;
+                let zn = ctx.non_negative(&format!("{fld}.damping_num"), *damping_num)?;
+                let zd = ctx.positive(&format!("{fld}.damping_den"), *damping_den)?;
+                (
+                    vec![1.0, 2.0 * zn * w, w * w],
+                    vec![1.0, 2.0 * zd * w, w * w],
+                )
+            }
+            Filter::Tf { num, den } => {
+                for (k, x) in num.iter().enumerate() {
+                    ctx.finite(&format!("{fld}.num[{k}]"), *x)?;
+                }
+                for (k, x) in den.iter().enumerate() {
+                    ctx.finite(&format!("{fld}.den[{k}]"), *x)?;
+                }
+                let deg = |v: &[f64]| v.iter().position(|x| *x != 0.0).map(|p| v.len() - 1 - p);
+                let (Some(dn), Some(dd)) = (deg(num), deg(den)) else {
+                    return Err(ctx.err(&fld, "numerator and denominator must not be zero"));
+                };
+                if dn > dd {
+                    return Err(ctx.err(&fld, format!("improper transfer function (numerator degree {dn} > denominator degree {dd})")));
+                }
+                (num.clone(), den.clone())
+            }
+        };
+        let unstable: Vec<_> = roots(&den).into_iter().filter(|r| r.re >= 0.0).collect();
+        if !unstable.is_empty() {
+            return Err(ctx.err(
+                &fld,
+                format!(
+                    "unstable filter: pole(s) at {} (a filter must have all poles in the open left half-plane)",
+                    unstable.iter().map(|r| format!("{:.4}{:+.4}j", r.re, r.im)).collect::<Vec<_>>().join(", ")
+                ),
+            ));
+        }
+        out = out.then(&Lti::from_tf(&num, &den));
+    }
+    Ok(out)
+}
+
+/// Validates a control definition against its vehicle and plant layout.
+/// `outputs` are the plant's sensor output names, `inputs` its hinge torque names.
+pub fn validate(v: &Vehicle, def: &ControlDef) -> Result<ControlSystem, ControlError> {
+    let ctx = Ctx { path: &v.source };
+    if def.loops.is_empty() {
+        return Err(ctx.err("control.loops", "at least one loop is required"));
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    let mut loops = Vec::new();
+    // Sensor channel index in the plant outputs: sensors in order, 3 channels each.
+    let channel =
+        |name: &str, axis: Axis, want: SensorKind, field: &str| -> Result<usize, ControlError> {
+            let (k, s) = v
+                .sensors
+                .iter()
+                .enumerate()
+                .find(|(_, s)| s.name == name)
+                .ok_or_else(|| {
+                    ctx.err(
+                        field,
+                        format!(
+                            "unknown sensor '{name}' (known: {})",
+                            v.sensors
+                                .iter()
+                                .map(|s| s.name.as_str())
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ),
+                    )
+                })?;
+            if s.kind != want {
+                return Err(ctx.err(
+                    field,
+                    format!(
+                        "sensor '{name}' is a {:?}, this path needs a {:?}",
+                        s.kind, want
+                    ),
+                ));
+            }
+            Ok(3 * k + axis.index())
+        };
+    for (i, l) in def.loops.iter().enumerate() {
+        let f = format!("control.loops[{}]", l.axis.name());
+        if !seen.insert(l.axis) {
+            return Err(ctx.err(
+                format!("control.loops[{i}].axis"),
+                format!("duplicate loop for axis {}", l.axis.name()),
+            ));
+        }
+        let kp = ctx.finite(&format!("{f}.kp"), l.kp)?;
+        let kd = ctx.finite(&format!("{f}.kd"), l.kd)?;
+        let ki = ctx.finite(&format!("{f}.ki"), l.ki)?;
+        let delay = ctx.non_negative(&format!("{f}.delay_s"), l.delay_s)?;
+        let mut att = Vec::new();
+        for (k, sw) in l.attitude.iter().enumerate() {
+            let fld = format!("{f}.attitude[{k}]");
+            att.push((
+                channel(
+                    &sw.sensor,
+                    l.axis,
+                    SensorKind::Attitude,
+                    &format!("{fld}.sensor"),
+                )?,
+                ctx.finite(&format!("{fld}.weight"), sw.weight)?,
+            ));
+        }
+        let mut rate = Vec::new();
+        for (k, sw) in l.rate.iter().enumerate() {
+            let fld = format!("{f}.rate[{k}]");
+            rate.push((
+                channel(
+                    &sw.sensor,
+                    l.axis,
+                    SensorKind::RateGyro,
+                    &format!("{fld}.sensor"),
+                )?,
+                ctx.finite(&format!("{fld}.weight"), sw.weight)?,
+            ));
+        }
+        if att.is_empty() && rate.is_empty() {
+            return Err(ctx.err(
+                &f,
+                format!(
+                    "the {} loop has no sensor (give attitude and/or rate sensors)",
+                    l.axis.name()
+                ),
+            ));
+        }
+        if (kp != 0.0 || ki != 0.0) && att.is_empty() {
+            return Err(ctx.err(
+                format!("{f}.attitude"),
+                "kp or ki is set but the loop has no attitude sensor",
+            ));
+        }
+        if kd != 0.0 && rate.is_empty() {
+            return Err(ctx.err(
+                format!("{f}.rate"),
+                "kd is set but the loop has no rate sensor",
+            ));
+        }
+        loops.push(Loop {
+            axis: l.axis,
+            attitude: att,
+            rate,
+            kp,
+            kd,
+            ki,
+            delay_s: delay,
+            attitude_filter: filter_chain(
+                &ctx,
+                &format!("{f}.attitude_filter"),
+                &l.attitude_filter,
+            )?,
+            rate_filter: filter_chain(&ctx, &format!("{f}.rate_filter"), &l.rate_filter)?,
+            command_filter: filter_chain(&ctx, &format!("{f}.command_filter"), &l.command_filter)?,
+        });
+    }
+    // Hinge coordinates in plant order.
+    let mut hinge_names = Vec::new();
+    for e in &v.effectors {
+        for h in &e.hinge_names {
+            hinge_names.push((e.name.clone(), h.clone()));
+        }
+    }
+    let mut actuators = Vec::new();
+    let mut mixing = DMatrix::zeros(def.actuators.len(), loops.len());
+    let mut used = std::collections::BTreeSet::new();
+    for (i, a) in def.actuators.iter().enumerate() {
+        let f = format!("control.actuators[{}.{}]", a.effector, a.hinge);
+        let idx = hinge_names
+            .iter()
+            .position(|(e, h)| *e == a.effector && *h == a.hinge)
+            .ok_or_else(|| {
+                ctx.err(
+                    format!("control.actuators[{i}]"),
+                    format!(
+                        "no effector hinge '{}.{}' (known: {})",
+                        a.effector,
+                        a.hinge,
+                        hinge_names
+                            .iter()
+                            .map(|(e, h)| format!("{e}.{h}"))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                )
+            })?;
+        if !used.insert(idx) {
+            return Err(ctx.err(&f, "a hinge can carry only one actuator"));
+        }
+        let eff = v
+            .effectors
+            .iter()
+            .find(|e| e.name == a.effector)
+            .expect("found above");
+        let hk = eff
+            .hinge_names
+            .iter()
+            .position(|h| *h == a.hinge)
+            .expect("found above");
+        let axis = nalgebra::Vector3::new(eff.axes[(0, hk)], eff.axes[(1, hk)], eff.axes[(2, hk)]);
+        let j_axis = axis.dot(&(eff.j_hinge * axis));
+        let (k_a, c_a) = match (a.stiffness_n_m_rad, a.damping_n_m_s_rad, a.bandwidth_hz, a.damping_ratio) {
+            (Some(k), Some(c), None, None) => (
+                ctx.positive(&format!("{f}.stiffness_n_m_rad"), k)?,
+                ctx.non_negative(&format!("{f}.damping_n_m_s_rad"), c)?,
+            ),
+            (None, None, Some(b), Some(z)) => {
+                let w = 2.0 * std::f64::consts::PI * ctx.positive(&format!("{f}.bandwidth_hz"), b)?;
+                let z = ctx.non_negative(&format!("{f}.damping_ratio"), z)?;
+                (j_axis * w * w, 2.0 * z * w * j_axis)
+            }
+            _ => {
+                return Err(ctx.err(
+                    &f,
+                    "give either stiffness_n_m_rad and damping_n_m_s_rad, or bandwidth_hz and damping_ratio",
+                ))
+            }
+        };
+        for (ax, coef) in &a.mix {
+            let li = loops.iter().position(|l| l.axis == *ax).ok_or_else(|| {
+                ctx.err(
+                    format!("{f}.mix.{}", ax.name()),
+                    format!("no {} loop to mix from", ax.name()),
+                )
+            })?;
+            mixing[(i, li)] = ctx.finite(&format!("{f}.mix.{}", ax.name()), *coef)?;
+        }
+        actuators.push(Actuator {
+            name: format!("{}_{}", a.effector, a.hinge),
+            hinge_index: idx,
+            k_a,
+            c_a,
+            lag_s: ctx.non_negative(&format!("{f}.lag_s"), a.lag_s)?,
+            delay_s: ctx.non_negative(&format!("{f}.delay_s"), a.delay_s)?,
+        });
+    }
+    if actuators.is_empty() {
+        return Err(ctx.err("control.actuators", "at least one actuator is required"));
+    }
+    // Every loop must be able to move the vehicle independently: full column rank.
+    let sv = mixing.clone().svd(false, false).singular_values;
+    let smax = sv.max();
+    let smin = if sv.len() < loops.len() {
+        0.0
+    } else {
+        sv.min()
+    };
+    if smax == 0.0 || smin <= 1e-9 * smax {
+        return Err(ctx.err(
+            "control.actuators[*].mix",
+            format!(
+                "singular mixing matrix ({} actuators × {} loops, rank-deficient: singular values {:?}): some axis command moves no actuator independently",
+                actuators.len(),
+                loops.len(),
+                sv.iter().map(|x| format!("{x:.3e}")).collect::<Vec<_>>()
+            ),
+        ));
+    }
+    if def.pade_order > 10 {
+        return Err(ctx.err(
+            "control.pade_order",
+            "Padé orders above 10 are ill-conditioned; use 1–10",
+        ));
+    }
+    Ok(ControlSystem {
+        loops,
+        actuators,
+        mixing,
+        criteria: def.criteria.clone(),
+        pade_order: def.pade_order,
+    })
+}
+
+/// Attitude-sensor channel name for an axis (documentation helper).
+pub fn channel_name(sensor: &str, axis: Axis, kind: SensorKind) -> String {
+    match kind {
+        SensorKind::Attitude => format!("{sensor}_{}_rad", axis.letter()),
+        SensorKind::RateGyro => format!("{sensor}_{}_rad_s", axis.letter()),
+        SensorKind::Accelerometer => format!("{sensor}_{}_m_s2", axis.letter()),
+    }
+}
