@@ -370,7 +370,8 @@ impl LoopSystem {
         }
         let open = dg
             .build(&outputs)
-            .ok_or_else(|| LoopError::AlgebraicLoop(v.source.clone()))?;
+            .ok_or_else(|| LoopError::AlgebraicLoop(v.source.clone()))?
+            .balanced();
         let kernel = Kernel::new(&open).ok_or_else(|| LoopError::Schur(v.source.clone()))?;
         Ok(LoopSystem {
             name: format!("{} / {}", v.def.name, v.def.conditions[cond].name),
@@ -494,7 +495,11 @@ impl LoopSystem {
         let nb = self.n_loops() + self.n_actuators();
         let m = DMatrix::<f64>::identity(nb, nb) - self.open.d.rows(0, nb);
         let sol = m.lu().solve(&self.open.c.rows(0, nb).into_owned())?;
-        Some(&self.open.a + &self.open.b * sol)
+        let acl = &self.open.a + &self.open.b * sol;
+        let d = crate::control::lti::balance_scaling(&acl);
+        Some(DMatrix::from_fn(acl.nrows(), acl.ncols(), |i, j| {
+            acl[(i, j)] * d[j] / d[i]
+        }))
     }
 }
 

@@ -504,6 +504,47 @@ pub fn analysis_grid(sys: &LoopSystem, g: &GridOptions) -> Vec<f64> {
     grid
 }
 
+/// The lightly damped (ζ < 0.2) pole with |λ| nearest to ω_n.
+pub fn nearest_mode_pole(poles: &[C64], wn: f64) -> Option<C64> {
+    poles
+        .iter()
+        .filter(|p| p.im > 0.0 && (-p.re / p.norm()) < 0.2)
+        .min_by(|a, b| {
+            (a.norm() - wn)
+                .abs()
+                .partial_cmp(&(b.norm() - wn).abs())
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
+        .copied()
+}
+
+/// Peak of |L| around a lightly damped pole: a local grid of ±6 ζω_n then golden
+/// section. Returns (ω_peak rad/s, peak gain dB).
+pub fn peak_near<F: FnMut(f64) -> Result<C64, LoopError>>(
+    mut eval: F,
+    pole: C64,
+) -> Result<(f64, f64), LoopError> {
+    let (wd, zw) = (pole.im, (-pole.re).max(1e-6 * pole.norm()));
+    let lo = (wd - 6.0 * zw).max(0.5 * wd);
+    let hi = wd + 6.0 * zw;
+    let local: Vec<f64> = (0..=60).map(|i| lo + (hi - lo) * i as f64 / 60.0).collect();
+    let (w, mag) = peak_over_grid(|w| Ok(eval(w)?.norm()), &local)?;
+    Ok((w, 20.0 * mag.log10()))
+}
+
+/// Peak of |L| near the vehicle mode of nominal frequency ω_n (rad/s).
+pub fn mode_peak<F: FnMut(f64) -> Result<C64, LoopError>>(
+    eval: F,
+    poles: &[C64],
+    wn: f64,
+) -> Result<(f64, f64), LoopError> {
+    let p = nearest_mode_pole(poles, wn).ok_or(LoopError::Singular(
+        "no lightly damped pole near the mode".into(),
+        wn,
+    ))?;
+    peak_near(eval, p)
+}
+
 /// Nominal mode list of a vehicle: (name, kind, ω rad/s).
 fn vehicle_modes(v: &Vehicle) -> Vec<(String, String, f64)> {
     let mut out = Vec::new();
@@ -573,16 +614,7 @@ pub fn analyze(
         // mode, kept where this loop actually drives the mode's coordinates.
         let mut windows = Vec::new();
         for (mi, (mname, kind, wn)) in vehicle_modes(v).into_iter().enumerate() {
-            let pole = poles
-                .iter()
-                .filter(|p| p.im > 0.0 && (-p.re / p.norm()) < 0.2)
-                .min_by(|a, b| {
-                    (a.norm() - wn)
-                        .abs()
-                        .partial_cmp(&(b.norm() - wn).abs())
-                        .unwrap_or(std::cmp::Ordering::Equal)
-                })
-                .copied();
+            let pole = nearest_mode_pole(&poles, wn);
             let Some(p) = pole else { continue };
             let (wd, zw) = (p.im, (-p.re).max(1e-6 * p.norm()));
             let couplings: Vec<f64> = (0..n_break)
@@ -606,10 +638,7 @@ pub fn analyze(
                 continue;
             }
             windows.push((wd - window, wd + window));
-            let lo = (wd - 6.0 * zw).max(0.5 * wd);
-            let hi = wd + 6.0 * zw;
-            let local: Vec<f64> = (0..=60).map(|i| lo + (hi - lo) * i as f64 / 60.0).collect();
-            let (wp, _) = peak_over_grid(|w| Ok(sys.loop_response(w, at, k)?.norm()), &local)?;
+            let (wp, _) = peak_near(|w| sys.loop_response(w, at, k), p)?;
             let lp = sys.loop_response(wp, at, k)?;
             let peak_db = db(lp);
             // Phase margin of the mode: at its 0 dB crossings when it has any, else

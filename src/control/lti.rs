@@ -31,6 +31,27 @@ impl Lti {
         self.c.nrows()
     }
 
+    /// Diagonal similarity (powers of 2, Parlett–Reinsch) that equalizes row and
+    /// column norms of A: companion forms of high-order filters and Padé delays have
+    /// entries spanning twelve decades, which costs eigenvalue and response accuracy.
+    pub fn balanced(&self) -> Lti {
+        let d = balance_scaling(&self.a);
+        let n = self.n_states();
+        let mut out = self.clone();
+        for i in 0..n {
+            for j in 0..n {
+                out.a[(i, j)] *= d[j] / d[i];
+            }
+            for j in 0..out.b.ncols() {
+                out.b[(i, j)] /= d[i];
+            }
+            for r in 0..out.c.nrows() {
+                out.c[(r, i)] *= d[i];
+            }
+        }
+        out
+    }
+
     /// SISO transfer function num(s)/den(s), coefficients in descending powers of s,
     /// realized in controllable canonical form. Requires deg num ≤ deg den.
     pub fn from_tf(num: &[f64], den: &[f64]) -> Lti {
@@ -71,6 +92,7 @@ impl Lti {
             c,
             d: DMatrix::from_element(1, 1, d0),
         }
+        .balanced()
     }
 
     /// Series connection: `self` then `next`.
@@ -246,4 +268,51 @@ impl Diagram {
         let d = &hy * &qdl + hw;
         Some(Lti { a, b, c, d })
     }
+}
+
+/// Scaling vector d of the balancing similarity D⁻¹ A D.
+pub fn balance_scaling(a: &DMatrix<f64>) -> Vec<f64> {
+    let n = a.nrows();
+    let mut m = a.clone();
+    let mut d = vec![1.0; n];
+    let radix = 2.0f64;
+    for _ in 0..100 {
+        let mut done = true;
+        for i in 0..n {
+            let (mut c, mut r) = (0.0, 0.0);
+            for j in 0..n {
+                if j != i {
+                    c += m[(j, i)].abs();
+                    r += m[(i, j)].abs();
+                }
+            }
+            if c == 0.0 || r == 0.0 {
+                continue;
+            }
+            let s = c + r;
+            let mut f = 1.0;
+            let mut g = r / radix;
+            while c < g {
+                f *= radix;
+                c *= radix * radix;
+            }
+            g = r * radix;
+            while c > g {
+                f /= radix;
+                c /= radix * radix;
+            }
+            if (c + r) / f < 0.95 * s {
+                done = false;
+                d[i] *= f;
+                for j in 0..n {
+                    m[(j, i)] *= f;
+                    m[(i, j)] /= f;
+                }
+            }
+        }
+        if done {
+            break;
+        }
+    }
+    d
 }

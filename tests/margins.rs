@@ -1,0 +1,570 @@
+//! Loop assembly, frequency-response kernel and stability margins against closed-form
+//! results, eigenvalues, hand assembly and published disk-margin examples.
+
+mod common;
+
+use common::*;
+use flexmc::analysis::loops::{BreakAt, DelayModel, Kernel, LoopSystem};
+use flexmc::analysis::margins::*;
+use flexmc::control::lti::Lti;
+use flexmc::control::*;
+use flexmc::dynamics::linear::{assemble, LinearOptions};
+use flexmc::vehicle::*;
+use nalgebra::{Complex, DMatrix};
+use std::collections::BTreeMap;
+
+type C = Complex<f64>;
+
+fn greensite() -> Vehicle {
+    flexmc::vehicle::load("dispersions/vehicles/greensite-maxq.toml").unwrap()
+}
+
+fn greensite_control(v: &Vehicle) -> ControlSystem {
+    validate(v, v.def.control.as_ref().unwrap()).unwrap()
+}
+
+fn log_grid(w0: f64, w1: f64, n: usize) -> Vec<f64> {
+    (0..n)
+        .map(|i| w0 * (w1 / w0).powf(i as f64 / (n - 1) as f64))
+        .collect()
+}
+
+/// Root of f on [a, b] by plain bisection (independent of the library's refiner).
+fn bisect(f: impl Fn(f64) -> f64, mut a: f64, mut b: f64) -> f64 {
+    let fa = f(a);
+    for _ in 0..200 {
+        let m = 0.5 * (a + b);
+        if (f(m) > 0.0) == (fa > 0.0) {
+            a = m
+        } else {
+            b = m
+        }
+    }
+    0.5 * (a + b)
+}
+
+#[test]
+fn textbook_type1_loop() {
+    // L = 2/(s(s+1)(s+2)): phase crossover at √2 with |L| = 1/3 → GM = 20 log10 3.
+    let l = |w: f64| {
+        let s = C::new(0.0, w);
+        C::new(2.0, 0.0) / (s * (s + 1.0) * (s + 2.0))
+    };
+    let m = siso_margins(|w| Ok(l(w)), &log_grid(0.01, 100.0, 400), 1e-7).unwrap();
+    let gm = 20.0 * 3f64.log10();
+    assert!(
+        (m.gm_high_db.unwrap() - gm).abs() < 0.01 * 1e-3,
+        "{:?}",
+        m.gm_high_db
+    );
+    assert!((m.gm_high_freq_hz.unwrap() * 2.0 * std::f64::consts::PI - 2f64.sqrt()).abs() < 1e-9);
+    // |L| = 1: x = ω² solves x³ + 5x² + 4x − 4 = 0.
+    let x = bisect(|x| x * x * x + 5.0 * x * x + 4.0 * x - 4.0, 0.0, 2.0);
+    let wc = x.sqrt();
+    let pm = 90.0 - wc.atan().to_degrees() - (wc / 2.0).atan().to_degrees();
+    assert!(
+        (m.pm_deg.unwrap() - pm).abs() < 1e-6,
+        "{:?} vs {pm}",
+        m.pm_deg
+    );
+    assert!(m.gm_low_db.is_none());
+    assert!((m.delay_margin_s.unwrap() - pm.to_radians() / wc).abs() < 1e-9);
+}
+
+#[test]
+fn textbook_loop_with_delay() {
+    // L = K e^{−sτ}/s: ω_c = K, PM = 90° − Kτ; phase crossover at ω = π/(2τ), GM = −20 log10(2Kτ/π).
+    let (k, tau) = (2.0, 0.1);
+    let l = |w: f64| C::from_polar(k / w, -w * tau - std::f64::consts::FRAC_PI_2);
+    let m = siso_margins(|w| Ok(l(w)), &log_grid(0.01, 100.0, 500), 1e-7).unwrap();
+    let pm = 90.0 - (k * tau).to_degrees();
+    let gm = -20.0 * (2.0 * k * tau / std::f64::consts::PI).log10();
+    assert!((m.pm_deg.unwrap() - pm).abs() < 1e-6);
+    assert!((m.gm_high_db.unwrap() - gm).abs() < 1e-6);
+    assert!((m.delay_margin_s.unwrap() - pm.to_radians() / k).abs() < 1e-9);
+}
+
+/// Aero-unstable rigid vehicle with PD control and a second-order actuator, built as a
+/// flexmc vehicle (negligible nozzle, angle-only aero) and run through the full loop
+/// pipeline, against L = (K_p + K_d s) μ_c/(s² − μ_α) · ω_a²/(s² + 2ζω_a s + ω_a²).
+/// The actuator's second-order response is a command filter in front of a very stiff
+/// servo (10⁵ rad/s): a servo of 40 rad/s on a nozzle would feel the vehicle's angular
+/// acceleration through the nozzle inertia (load coupling, physical and modelled) and
+/// stop being the textbook transfer function. Closed form:
+/// L(0) = −K_p μ_c/μ_α (aero margin at ω = 0); phase crossover where
+/// ω² = ω_a² − 2ζω_a K_p/K_d; PM from |L| = 1.
+#[test]
+fn conditionally_stable_rigid_vehicle_with_pd_and_actuator() {
+    let (t, lc, j) = (2.0e6, 11.0, 4.0e6);
+    let (n_alpha, l_alpha) = (1.2e6, 9.0);
+    let (kp, kd, wa, za) = (1.6, 0.5, 40.0, 0.6);
+    let mut def = rigid(80_000.0, j, lc, 1e-6, 0.5, 1e-6, t);
+    // Pitch hinge only: a free, unactuated yaw hinge on a thrusting nozzle diverges.
+    def.effectors[0].hinge_axes = vec![[0.0, 1.0, 0.0]];
+    def.effectors[0].hinge_names = vec!["pitch".into()];
+    def.effectors[0].hinge_stiffness_n_m_rad = vec![0.0];
+    def.effectors[0].hinge_damping_n_m_s_rad = vec![0.0];
+    let mut k_rr = [[0.0; 3]; 3];
+    k_rr[1][1] = -n_alpha * l_alpha;
+    def.conditions[0].aero = Some(Aero {
+        k_rr: Some(k_rr),
+        moment_ref_m: Some([0.0; 3]),
+        ..Default::default()
+    });
+    def.sensors = vec![
+        Sensor {
+            name: "rg".into(),
+            kind: SensorKind::RateGyro,
+            gridpoint: "g".into(),
+            position_m: None,
+        },
+        Sensor {
+            name: "ins".into(),
+            kind: SensorKind::Attitude,
+            gridpoint: "g".into(),
+            position_m: None,
+        },
+    ];
+    def.control = Some(ControlDef {
+        loops: vec![LoopDef {
+            axis: Axis::Pitch,
+            attitude: vec![SensorWeight {
+                sensor: "ins".into(),
+                weight: 1.0,
+            }],
+            rate: vec![SensorWeight {
+                sensor: "rg".into(),
+                weight: 1.0,
+            }],
+            kp,
+            kd,
+            ki: 0.0,
+            delay_s: 0.0,
+            attitude_filter: vec![],
+            rate_filter: vec![],
+            command_filter: vec![Filter::Lowpass2 {
+                freq_hz: wa / (2.0 * std::f64::consts::PI),
+                damping: za,
+            }],
+        }],
+        actuators: vec![ActuatorDef {
+            effector: "n1".into(),
+            hinge: "pitch".into(),
+            stiffness_n_m_rad: None,
+            damping_n_m_s_rad: None,
+            bandwidth_hz: Some(1e5 / (2.0 * std::f64::consts::PI)),
+            damping_ratio: Some(0.7),
+            lag_s: 0.0,
+            delay_s: 0.0,
+            mix: BTreeMap::from([(Axis::Pitch, -1.0)]),
+        }],
+        criteria: Criteria::default(),
+        pade_order: 4,
+    });
+    let v = build(def);
+    let jt = v.j_total[(1, 1)];
+    let l_c = -v.effectors[0].r_g.x;
+    let (mu_c, mu_a) = (t * l_c / jt, n_alpha * l_alpha / jt);
+    let lform = |w: f64| {
+        let s = C::new(0.0, w);
+        let ws = 1e5;
+        let servo = ws * ws / (s * s + 1.4 * ws * s + ws * ws);
+        (kp + kd * s) * mu_c / (s * s - mu_a) * (wa * wa) / (s * s + 2.0 * za * wa * s + wa * wa)
+            * servo
+    };
+    let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+    // The pipeline's loop equals the closed form (negligible nozzle inertia).
+    let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Exact).unwrap();
+    for w in [0.3, 2.0, 15.0] {
+        let got = sys.loop_response(w, BreakAt::Axes, 0).unwrap();
+        assert!(
+            (got - lform(w)).norm() < 1e-6 * lform(w).norm(),
+            "w={w}: {got} vs {}",
+            lform(w)
+        );
+    }
+    let r = analyze(&v, 0, &ctrl, BreakAt::Axes, &GridOptions::default()).unwrap();
+    let m = &r.loops[0].classical;
+    let gm_low = 20.0 * (kp * mu_c / mu_a).log10();
+    let w_pc = bisect(|w| lform(w).im, 10.0, 39.0); // ≈ √(ω_a² − 2ζω_a K_p/K_d) with the stiff servo's tiny lag
+    let gm_high = -20.0 * lform(w_pc).norm().log10();
+    let wc = bisect(|w| lform(w).norm() - 1.0, 1.0, 10.0);
+    let pm = 180.0 + phase_deg(lform(wc));
+    println!("GM low {gm_low:.4} dB at 0, GM high {gm_high:.4} dB at {w_pc:.4} rad/s, PM {pm:.4}° at {wc:.4} rad/s; got {m:?}");
+    assert!((m.gm_low_db.unwrap() - gm_low).abs() < 0.01);
+    assert_eq!(m.gm_low_freq_hz.unwrap(), 0.0);
+    assert!((m.gm_high_db.unwrap() - gm_high).abs() < 0.01);
+    assert!((m.gm_high_freq_hz.unwrap() * 2.0 * std::f64::consts::PI - w_pc).abs() < 1e-6 * w_pc);
+    assert!((m.pm_deg.unwrap() - pm).abs() < 0.01);
+    assert!((m.pm_freq_hz.unwrap() * 2.0 * std::f64::consts::PI - wc).abs() < 1e-6 * wc);
+    assert!(r.eigen.stable, "{:?}", r.eigen);
+}
+
+/// Published example (Seiler, Packard & Gahinet, "An Introduction to Disk Margins",
+/// IEEE CSM 2020, Example 1; also MATLAB diskmargin docs): L = 25/(s³+10s²+10s+10)
+/// has symmetric disk margin α = 0.46 at 1.94 rad/s, i.e. ±4.05 dB and ±25.8°
+/// (MATLAB reports α = 0.4581; a dense scan of |S − 1/2| puts the peak at 1.955 rad/s,
+/// which the two-digit published frequency rounds).
+#[test]
+fn disk_margin_published_siso_example() {
+    let l = |w: f64| {
+        let s = C::new(0.0, w);
+        C::new(25.0, 0.0) / (s * s * s + 10.0 * s * s + 10.0 * s + 10.0)
+    };
+    let d = siso_disk_margin(|w| Ok(l(w)), &log_grid(0.1, 100.0, 1001)).unwrap();
+    println!("{d:?}");
+    assert!((d.alpha - 0.4581).abs() < 1e-4);
+    assert!((d.freq_hz * 2.0 * std::f64::consts::PI - 1.94).abs() < 0.02);
+    assert!((d.gain_db - 4.05).abs() < 0.05);
+    assert!((d.phase_deg - 25.8).abs() < 0.1);
+}
+
+/// Published multi-loop example (MATLAB diskmargin, "Disk Margins of MIMO Feedback
+/// Loop", the spinning satellite with K = [1 −2; 0 1]; reproduced in python-control's
+/// tests): multi-loop disk margin 0.3754 (MATLAB's bracket: lower bound 0.3754, upper
+/// bound 0.3761), ±3.3 dB, ±21.26°, at ω → 0. For two scalar blocks the D-scaled μ
+/// bound is exact, so flexmc lands on the bracket's upper end; an independent μ lower
+/// bound (phase sweep of the spectral radius) confirms it.
+#[test]
+fn disk_margin_published_mimo_example() {
+    let a = DMatrix::from_row_slice(2, 2, &[0.0, 10.0, -10.0, 0.0]);
+    let c = DMatrix::from_row_slice(2, 2, &[1.0, 10.0, -10.0, 1.0]);
+    let k = DMatrix::from_row_slice(2, 2, &[1.0, -2.0, 0.0, 1.0]);
+    let lo = |w: f64| {
+        let m = a.map(|x| C::new(-x, 0.0)) + DMatrix::<C>::identity(2, 2) * C::new(0.0, w);
+        let inv = m.try_inverse().unwrap();
+        Ok(c.map(|x| C::new(x, 0.0)) * inv * k.map(|x| C::new(x, 0.0)))
+    };
+    let d = multiloop_disk_margin(lo, &log_grid(1e-6, 1e3, 1801)).unwrap();
+    println!("{d:?}");
+    assert!(
+        d.alpha >= 0.3754 - 1e-4 && d.alpha <= 0.3761 + 1e-4,
+        "{}",
+        d.alpha
+    );
+    // μ lower bound at ω → 0: max over θ of ρ(M diag(1, e^{jθ})), M = S − I/2.
+    let l0 = lo(1e-9).unwrap();
+    let eye = DMatrix::<C>::identity(2, 2);
+    let m = (&eye + l0).try_inverse().unwrap() - eye * C::new(0.5, 0.0);
+    let mut lb: f64 = 0.0;
+    for k in 0..36_000 {
+        let e = C::from_polar(1.0, 2.0 * std::f64::consts::PI * k as f64 / 36_000.0);
+        let (a, b, c2, d2) = (m[(0, 0)], m[(0, 1)] * e, m[(1, 0)], m[(1, 1)] * e);
+        let tr = a + d2;
+        let disc = (tr * tr - (a * d2 - b * c2) * 4.0).sqrt();
+        lb = lb
+            .max(((tr + disc) * 0.5).norm())
+            .max(((tr - disc) * 0.5).norm());
+    }
+    assert!(
+        (1.0 / lb - d.alpha).abs() < 1e-6,
+        "lower bound {} vs {}",
+        1.0 / lb,
+        d.alpha
+    );
+    assert!((d.gain_db - 3.3).abs() < 0.05);
+    assert!((d.phase_deg - 21.26).abs() < 0.05);
+    // For a diagonal (decoupled) loop matrix the multi-loop margin is the worst loop's.
+    let diag = |w: f64| {
+        let s = C::new(0.0, w);
+        let l1 = C::new(25.0, 0.0) / (s * s * s + 10.0 * s * s + 10.0 * s + 10.0);
+        let l2 = C::new(2.0, 0.0) / (s * (s + 3.0));
+        Ok(DMatrix::from_row_slice(
+            2,
+            2,
+            &[l1, C::new(0.0, 0.0), C::new(0.0, 0.0), l2],
+        ))
+    };
+    let g = log_grid(0.1, 100.0, 1001);
+    let dm = multiloop_disk_margin(diag, &g).unwrap();
+    let d1 = siso_disk_margin(|w| Ok(diag(w)?[(0, 0)]), &g).unwrap();
+    let d2 = siso_disk_margin(|w| Ok(diag(w)?[(1, 1)]), &g).unwrap();
+    assert!((dm.alpha - d1.alpha.min(d2.alpha)).abs() < 1e-9);
+}
+
+#[test]
+fn schur_kernel_matches_dense_complex_solve() {
+    let v = greensite();
+    let ctrl = greensite_control(&v);
+    let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Exact).unwrap();
+    let o = &sys.open;
+    let n = o.n_states();
+    let mut worst: f64 = 0.0;
+    for w in log_grid(0.01 * 6.283, 50.0 * 6.283, 300) {
+        let fast = sys.kernel.eval(w).unwrap();
+        let lhs = DMatrix::<C>::identity(n, n) * C::new(0.0, w) - o.a.map(|x| C::new(x, 0.0));
+        let x = lhs.lu().solve(&o.b.map(|x| C::new(x, 0.0))).unwrap();
+        let direct = o.c.map(|x| C::new(x, 0.0)) * x + o.d.map(|x| C::new(x, 0.0));
+        let scale = direct.iter().map(|z| z.norm()).fold(0.0, f64::max);
+        for (a, b) in fast.iter().zip(direct.iter()) {
+            worst = worst.max((a - b).norm() / scale);
+        }
+    }
+    println!("max relative difference Schur kernel vs dense solve: {worst:.3e}");
+    assert!(worst <= 1e-9);
+    // The plant has an uncontrolled roll double integrator (defective): still exact.
+    let zeros = sys
+        .kernel
+        .poles()
+        .iter()
+        .filter(|p| p.norm() < 1e-9)
+        .count();
+    assert!(zeros >= 2);
+}
+
+/// Scaling the broken loop by the reported gain margins, or rotating it by the
+/// reported phase margin, puts a closed-loop pole on the imaginary axis at the
+/// crossing frequency (delay in its Padé form on both sides).
+#[test]
+fn margins_are_consistent_with_closed_loop_eigenvalues() {
+    let v = greensite();
+    let ctrl = greensite_control(&v);
+    let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Pade(4)).unwrap();
+    let grid = analysis_grid(&sys, &GridOptions::default());
+    let m = siso_margins(|w| sys.loop_response(w, BreakAt::Axes, 0), &grid, 1e-6).unwrap();
+    let nearest = |factor: C, w: f64| {
+        let a = sys.closed_loop(BreakAt::Axes, Some(0), factor).unwrap();
+        let ev = a.eigenvalues().unwrap();
+        ev.iter()
+            .map(|z| (z - C::new(0.0, w)).norm())
+            .fold(f64::INFINITY, f64::min)
+    };
+    let two_pi = 2.0 * std::f64::consts::PI;
+    let checks = [
+        (
+            C::new(10f64.powf(m.gm_high_db.unwrap() / 20.0), 0.0),
+            m.gm_high_freq_hz.unwrap() * two_pi,
+            "GM high",
+        ),
+        (
+            C::new(10f64.powf(-m.gm_low_db.unwrap() / 20.0), 0.0),
+            m.gm_low_freq_hz.unwrap() * two_pi,
+            "GM low",
+        ),
+        (
+            C::from_polar(1.0, -m.pm_deg.unwrap().to_radians()),
+            m.pm_freq_hz.unwrap() * two_pi,
+            "PM",
+        ),
+    ];
+    for (factor, w, what) in checks {
+        let d = nearest(factor, w);
+        println!("{what}: nearest closed-loop pole {d:.3e} rad/s from j{w:.5}");
+        assert!(d < 1e-6, "{what}: {d}");
+    }
+}
+
+#[test]
+fn lightly_damped_mode_between_grid_points_is_found() {
+    // A ζ = 0.002 mode placed between two points of a coarse log grid.
+    let grid = log_grid(0.1, 100.0, 200);
+    let wn = (grid[120] * grid[121]).sqrt();
+    let zeta = 0.002;
+    let l = |w: f64| {
+        let s = C::new(0.0, w);
+        C::new(0.3, 0.0) / (s + 1.0)
+            + C::new(0.01 * wn * wn, 0.0) / (s * s + 2.0 * zeta * wn * s + wn * wn)
+    };
+    // True peak by a dense scan of the closed form.
+    let true_peak = (0..=200_001)
+        .map(|i| wn * (1.0 - 0.02 + 0.04 * i as f64 / 200_001.0))
+        .map(|w| 20.0 * l(w).norm().log10())
+        .fold(f64::NEG_INFINITY, f64::max);
+    let on_grid = grid
+        .iter()
+        .map(|&w| 20.0 * l(w).norm().log10())
+        .fold(f64::NEG_INFINITY, f64::max);
+    println!("true peak {true_peak:.4} dB, best grid point {on_grid:.4} dB");
+    assert!(true_peak - on_grid > 1.0, "the coarse grid misses the peak");
+    // The loop-system path adds points around lightly damped poles and refines.
+    let sys_a = DMatrix::from_row_slice(
+        3,
+        3,
+        &[
+            -1.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            1.0,
+            0.0,
+            -wn * wn,
+            -2.0 * zeta * wn,
+        ],
+    );
+    let lti = Lti {
+        a: sys_a,
+        b: DMatrix::from_row_slice(3, 1, &[1.0, 0.0, 1.0]),
+        c: DMatrix::from_row_slice(1, 3, &[0.3, 0.01 * wn * wn, 0.0]),
+        d: DMatrix::zeros(1, 1),
+    };
+    let k = Kernel::new(&lti).unwrap();
+    let (_, peak_db) = mode_peak(|w| Ok(k.eval(w).unwrap()[(0, 0)]), &k.poles(), wn).unwrap();
+    assert!(
+        (peak_db - true_peak).abs() < 0.01,
+        "{peak_db} vs {true_peak}"
+    );
+}
+
+#[test]
+fn closed_loop_equals_hand_assembly_and_sensitivity_identity() {
+    let v = greensite();
+    let mut def = v.def.control.clone().unwrap();
+    // No filters or delays: the hand assembly is τ = K_a(δ_c − δ) − C_a δ̇ with
+    // δ_c = −mix (k_p θ̂ + k_d ω̂).
+    for l in &mut def.loops {
+        l.command_filter.clear();
+        l.delay_s = 0.0;
+    }
+    let ctrl = validate(&v, &def).unwrap();
+    let plant = assemble(&v, 0, LinearOptions::default()).unwrap();
+    let ss = plant.standard().unwrap();
+    let n = plant.n_states();
+    let mut kx = DMatrix::zeros(plant.inputs.len(), n);
+    for (i, a) in ctrl.actuators.iter().enumerate() {
+        let h = a.hinge_index;
+        kx[(h, 3 + h)] -= a.k_a;
+        kx[(h, plant.layout.rate_of(3 + h))] -= a.c_a;
+        for (li, l) in ctrl.loops.iter().enumerate() {
+            let mix = ctrl.mixing[(i, li)];
+            for (out, w) in &l.attitude {
+                for c in 0..n {
+                    kx[(h, c)] += a.k_a * mix * -(l.kp * w * ss.c[(*out, c)]);
+                }
+            }
+            for (out, w) in &l.rate {
+                for c in 0..n {
+                    kx[(h, c)] += a.k_a * mix * -(l.kd * w * ss.c[(*out, c)]);
+                }
+            }
+        }
+    }
+    let hand = &ss.a + &ss.b * kx;
+    let mut e_hand: Vec<C> = hand.complex_eigenvalues().iter().copied().collect();
+    let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Pade(4)).unwrap();
+    let mut e_sys: Vec<C> = sys
+        .closed_loop_real()
+        .unwrap()
+        .complex_eigenvalues()
+        .iter()
+        .copied()
+        .collect();
+    let key = |z: &C| (z.re * 1e6).round() as i64 * 1_000_000_000 + (z.im * 1e3).round() as i64;
+    e_hand.sort_by_key(key);
+    e_sys.sort_by_key(key);
+    assert_eq!(e_hand.len(), e_sys.len());
+    for (a, b) in e_hand.iter().zip(&e_sys) {
+        assert!((a - b).norm() < 1e-7 * (1.0 + a.norm()), "{a} vs {b}");
+    }
+    // Sensitivity: the closed-loop response from a signal injected at the pitch break
+    // point back to that point equals 1/(1 + L).
+    let o = &sys.open;
+    let nb = sys.n_loops() + sys.n_actuators();
+    for w in [0.2, 2.0, 19.0] {
+        let l = sys.loop_response(w, BreakAt::Axes, 0).unwrap();
+        let n = o.n_states();
+        let acl = sys
+            .closed_loop(BreakAt::Axes, None, C::new(1.0, 0.0))
+            .unwrap();
+        // u = z + e at channel 0: u = (I − D)⁻¹(C x + e); ẋ = A x + B u.
+        let d = o.d.rows(0, nb).map(|x| C::new(x, 0.0));
+        let q = (DMatrix::<C>::identity(nb, nb) - &d).try_inverse().unwrap();
+        let mut e = DMatrix::<C>::zeros(nb, 1);
+        e[(0, 0)] = C::new(1.0, 0.0);
+        let bq = o.b.map(|x| C::new(x, 0.0)) * &q * &e;
+        let lhs = DMatrix::<C>::identity(n, n) * C::new(0.0, w) - acl;
+        let x = lhs.lu().solve(&bq).unwrap();
+        let u = &q * (o.c.rows(0, nb).map(|x| C::new(x, 0.0)) * x + &e);
+        let s = u[(0, 0)];
+        let expect = C::new(1.0, 0.0) / (C::new(1.0, 0.0) + l);
+        assert!(
+            (s - expect).norm() < 1e-9 * expect.norm(),
+            "w={w}: {s} vs {expect}"
+        );
+    }
+}
+
+#[test]
+fn greensite_nominal_margins_meet_heritage_criteria() {
+    let v = greensite();
+    let ctrl = greensite_control(&v);
+    let r = analyze(&v, 0, &ctrl, BreakAt::Axes, &GridOptions::default()).unwrap();
+    assert!(r.eigen.stable);
+    for l in &r.loops {
+        let c = &l.classical;
+        assert!(
+            c.gm_low_db.unwrap() >= 6.0
+                && c.gm_high_db.unwrap() >= 6.0
+                && c.pm_deg.unwrap() >= 30.0,
+            "{c:?}"
+        );
+    }
+    for m in r.modes.iter().filter(|m| m.class != "not_coupled") {
+        assert!(
+            m.class == "gain_stabilized" || m.class == "phase_stabilized",
+            "{m:?}"
+        );
+    }
+    // Pitch and yaw agree by symmetry.
+    let (p, y) = (&r.loops[0].classical, &r.loops[1].classical);
+    assert!((p.pm_deg.unwrap() - y.pm_deg.unwrap()).abs() < 1e-6);
+    assert!((p.gm_high_db.unwrap() - y.gm_high_db.unwrap()).abs() < 1e-6);
+}
+
+fn greensite_text() -> String {
+    std::fs::read_to_string("dispersions/vehicles/greensite-maxq.toml").unwrap()
+}
+
+fn control_error(text: &str) -> String {
+    let def = parse_toml(text, "g.toml").unwrap();
+    let v = Vehicle::new(def, "g.toml").unwrap();
+    validate(&v, v.def.control.as_ref().unwrap())
+        .unwrap_err()
+        .to_string()
+}
+
+#[test]
+fn bad_control_input_is_rejected_clearly() {
+    let g = greensite_text();
+    let singular = g.replace("mix = { yaw = -1.0 }", "mix = { pitch = -1.0 }");
+    let e = control_error(&singular);
+    assert!(e.contains("singular mixing matrix"), "{e}");
+    let no_sensor = g.replacen(
+        "attitude = [{ sensor = \"ins\" }]\nrate = [{ sensor = \"rg\" }]",
+        "attitude = []\nrate = []",
+        1,
+    );
+    let e = control_error(&no_sensor);
+    assert!(
+        e.contains("control.loops[pitch]") && e.contains("no sensor"),
+        "{e}"
+    );
+    let unstable = g.replacen("command_filter = [{ type = \"notch\", freq_hz = 3.03, damping_num = 0.005, damping_den = 0.5 }]", "command_filter = [{ type = \"tf\", num = [1.0], den = [1.0, -2.0] }]", 1);
+    let e = control_error(&unstable);
+    assert!(
+        e.contains("control.loops[pitch].command_filter[0]") && e.contains("unstable filter"),
+        "{e}"
+    );
+    let delay = g.replacen("delay_s = 0.02", "delay_s = -0.02", 1);
+    let e = control_error(&delay);
+    assert!(
+        e.contains("control.loops[pitch].delay_s") && e.contains("negative"),
+        "{e}"
+    );
+    let wrong_kind = g.replacen(
+        "rate = [{ sensor = \"rg\" }]",
+        "rate = [{ sensor = \"ins\" }]",
+        1,
+    );
+    let e = control_error(&wrong_kind);
+    assert!(
+        e.contains("rate[0].sensor") && e.contains("RateGyro"),
+        "{e}"
+    );
+    let hinge = g.replacen("hinge = \"pitch\"", "hinge = \"roll\"", 1);
+    let e = control_error(&hinge);
+    assert!(
+        e.contains("no effector hinge 'engine.roll'") && e.contains("engine.pitch"),
+        "{e}"
+    );
+}
