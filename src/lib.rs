@@ -34,4 +34,5 @@ pub mod analysis;
 pub mod control;
 pub mod dynamics;
 pub mod math;
+pub mod output;
 pub mod vehicle;

@@ -40,6 +40,15 @@ enum Cmd {
         /// Break the loops at each actuator command instead of each axis command.
         #[arg(long)]
         at_actuators: bool,
+        /// Per-loop margins as Parquet.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Per-(loop, mode) flex and slosh table as Parquet.
+        #[arg(long)]
+        modes: Option<PathBuf>,
+        /// Open-loop responses (loop, freq_hz, gain_db, phase_deg) as Parquet, for Nichols plots.
+        #[arg(long)]
+        response: Option<PathBuf>,
     },
     /// Write the analytic linear descriptor model as JSON (E, A, B, C, D row-major).
     Linearize {
@@ -76,7 +85,15 @@ fn run(cli: Cli) -> Result<()> {
             vehicle,
             condition,
             at_actuators,
-        } => margins(&vehicle, condition.as_deref(), at_actuators),
+            out,
+            modes,
+            response,
+        } => margins(
+            &vehicle,
+            condition.as_deref(),
+            at_actuators,
+            [out, modes, response],
+        ),
         Cmd::Linearize {
             vehicle,
             condition,
@@ -182,7 +199,12 @@ fn opt(v: Option<f64>, prec: usize) -> String {
     v.map_or("-".to_string(), |x| format!("{x:.prec$}"))
 }
 
-fn margins(path: &std::path::Path, condition: Option<&str>, at_actuators: bool) -> Result<()> {
+fn margins(
+    path: &std::path::Path,
+    condition: Option<&str>,
+    at_actuators: bool,
+    outs: [Option<PathBuf>; 3],
+) -> Result<()> {
     use flexmc::analysis::loops::BreakAt;
     use flexmc::analysis::margins::{analyze, GridOptions};
     let v = vehicle::load(path)?;
@@ -260,5 +282,13 @@ fn margins(path: &std::path::Path, condition: Option<&str>, at_actuators: bool) 
         "closed loop: {} states, stable {}, max Re {:.4e} 1/s, min damping {:.4} at {:.3} Hz",
         e.n_states, e.stable, e.max_real, e.min_damping, e.min_damping_freq_hz
     );
+    let (tm, tmd, tr) = flexmc::analysis::margins::report_tables(&r);
+    for (table, path) in [tm, tmd, tr].iter_mut().zip(outs) {
+        if let Some(p) = path {
+            table.meta("vehicle_file", v.source.clone());
+            table.write(&p)?;
+            eprintln!("wrote {} ({} rows)", p.display(), table.n_rows());
+        }
+    }
     Ok(())
 }

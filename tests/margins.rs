@@ -568,3 +568,80 @@ fn bad_control_input_is_rejected_clearly() {
         "{e}"
     );
 }
+
+#[test]
+fn breaking_at_actuators_matches_axes_for_one_to_one_mixing() {
+    // Greensite mixes each axis to exactly one actuator (coefficient −1 on both), so
+    // the loop broken at the actuator command is the same loop.
+    let v = greensite();
+    let ctrl = greensite_control(&v);
+    let a = analyze(&v, 0, &ctrl, BreakAt::Axes, &GridOptions::default()).unwrap();
+    let b = analyze(&v, 0, &ctrl, BreakAt::Actuators, &GridOptions::default()).unwrap();
+    assert_eq!(b.loops[0].loop_name, "engine_pitch");
+    for (x, y) in a.loops.iter().zip(&b.loops) {
+        assert!((x.classical.pm_deg.unwrap() - y.classical.pm_deg.unwrap()).abs() < 1e-6);
+        assert!((x.classical.gm_low_db.unwrap() - y.classical.gm_low_db.unwrap()).abs() < 1e-6);
+        assert!((x.disk.alpha - y.disk.alpha).abs() < 1e-9);
+    }
+}
+
+/// Seeded size sweep up to 300 states: random lightly damped modal systems with
+/// rigid-body double integrators (defective, no eigenvector basis), rotated by a
+/// random orthogonal matrix so nothing is diagonal: the Schur kernel equals a dense
+/// complex solve to 1e-9 and the Schur factors reconstruct A.
+#[test]
+fn schur_kernel_size_sweep_with_defective_blocks() {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(20261214);
+    for &n in &[10usize, 60, 150, 300] {
+        let mut a = DMatrix::<f64>::zeros(n, n);
+        let mut i = 0;
+        // Two double integrators (Jordan blocks at 0), then damped pairs.
+        for _ in 0..2 {
+            a[(i, i + 1)] = 1.0;
+            i += 2;
+        }
+        while i + 1 < n {
+            let wn: f64 = 2.0 * std::f64::consts::PI * 10f64.powf(rng.random_range(-1.5..1.7));
+            let z: f64 = 10f64.powf(rng.random_range(-3.0..-0.5));
+            a[(i, i + 1)] = 1.0;
+            a[(i + 1, i)] = -wn * wn;
+            a[(i + 1, i + 1)] = -2.0 * z * wn;
+            i += 2;
+        }
+        if i < n {
+            a[(i, i)] = -1.0;
+        }
+        let q = DMatrix::<f64>::from_fn(n, n, |_, _| rng.random_range(-1.0..1.0))
+            .qr()
+            .q();
+        let a = &q * a * q.transpose();
+        let b = DMatrix::<f64>::from_fn(n, 3, |_, _| rng.random_range(-1.0..1.0));
+        let c = DMatrix::<f64>::from_fn(4, n, |_, _| rng.random_range(-1.0..1.0));
+        let sys = Lti {
+            a: a.clone(),
+            b: b.clone(),
+            c: c.clone(),
+            d: DMatrix::zeros(4, 3),
+        };
+        let k = Kernel::new(&sys).unwrap();
+        let (qs, ts) = nalgebra::linalg::Schur::try_new(a.clone(), 1e-14, 10_000)
+            .unwrap()
+            .unpack();
+        let recon = (&qs * ts * qs.transpose() - &a).abs().max() / a.abs().max();
+        assert!(recon < 1e-12, "n={n}: reconstruction {recon:e}");
+        let mut worst: f64 = 0.0;
+        for w in log_grid(0.05, 300.0, 60) {
+            let fast = k.eval(w).unwrap();
+            let lhs = DMatrix::<C>::identity(n, n) * C::new(0.0, w) - a.map(|x| C::new(x, 0.0));
+            let direct =
+                c.map(|x| C::new(x, 0.0)) * lhs.lu().solve(&b.map(|x| C::new(x, 0.0))).unwrap();
+            let scale = direct.iter().map(|z| z.norm()).fold(0.0, f64::max);
+            for (x, y) in fast.iter().zip(direct.iter()) {
+                worst = worst.max((x - y).norm() / scale);
+            }
+        }
+        println!("n = {n}: Schur kernel vs dense solve {worst:.2e}, reconstruction {recon:.2e}");
+        assert!(worst < 1e-9, "n={n}: {worst:e}");
+    }
+}

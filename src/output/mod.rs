@@ -1,0 +1,145 @@
+//! Parquet output: column tables with units in the field metadata and a run
+//! description in the file metadata, zstd-compressed, written atomically (temporary
+//! file and rename) so a failure leaves nothing half-written.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::Arc;
+
+use arrow_array::{ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray, UInt64Array};
+use arrow_schema::{DataType, Field, Schema};
+use parquet::arrow::ArrowWriter;
+use parquet::basic::{Compression, ZstdLevel};
+use parquet::file::metadata::KeyValue;
+use parquet::file::properties::WriterProperties;
+
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Parquet { path: String, message: String },
+}
+
+/// One column's values.
+#[derive(Debug, Clone)]
+pub enum Values {
+    F64(Vec<Option<f64>>),
+    U64(Vec<u64>),
+    Str(Vec<String>),
+    Bool(Vec<bool>),
+}
+
+impl Values {
+    fn len(&self) -> usize {
+        match self {
+            Values::F64(v) => v.len(),
+            Values::U64(v) => v.len(),
+            Values::Str(v) => v.len(),
+            Values::Bool(v) => v.len(),
+        }
+    }
+}
+
+/// A table under construction.
+#[derive(Debug, Clone, Default)]
+pub struct Table {
+    pub columns: Vec<(String, String, Values)>,
+    pub metadata: BTreeMap<String, String>,
+}
+
+impl Table {
+    pub fn new() -> Table {
+        Table::default()
+    }
+    /// Adds a column; `unit` goes into the field metadata (empty: none).
+    pub fn col(&mut self, name: &str, unit: &str, values: Values) -> &mut Self {
+        self.columns
+            .push((name.to_string(), unit.to_string(), values));
+        self
+    }
+    pub fn meta(&mut self, key: &str, value: impl Into<String>) -> &mut Self {
+        self.metadata.insert(key.to_string(), value.into());
+        self
+    }
+    pub fn n_rows(&self) -> usize {
+        self.columns.first().map_or(0, |c| c.2.len())
+    }
+
+    fn batch(&self) -> Result<RecordBatch, String> {
+        let mut fields = Vec::new();
+        let mut arrays: Vec<ArrayRef> = Vec::new();
+        for (name, unit, v) in &self.columns {
+            let (dt, arr): (DataType, ArrayRef) = match v {
+                Values::F64(x) => (DataType::Float64, Arc::new(Float64Array::from(x.clone()))),
+                Values::U64(x) => (DataType::UInt64, Arc::new(UInt64Array::from(x.clone()))),
+                Values::Str(x) => (DataType::Utf8, Arc::new(StringArray::from(x.clone()))),
+                Values::Bool(x) => (DataType::Boolean, Arc::new(BooleanArray::from(x.clone()))),
+            };
+            let nullable = matches!(v, Values::F64(_));
+            let mut f = Field::new(name, dt, nullable);
+            if !unit.is_empty() {
+                f = f.with_metadata(BTreeMap::from([("unit".to_string(), unit.clone())]));
+            }
+            fields.push(f);
+            arrays.push(arr);
+        }
+        // Schema-level metadata too: readers that take the embedded Arrow schema
+        // (pyarrow, polars) show it from there.
+        let schema = Arc::new(Schema::new(fields).with_metadata(self.metadata.clone()));
+        RecordBatch::try_new(schema, arrays).map_err(|e| e.to_string())
+    }
+
+    /// Writes the table to `path` (zstd level 1).
+    pub fn write(&self, path: &Path) -> Result<(), OutputError> {
+        let name = path.display().to_string();
+        let perr = |m: String| OutputError::Parquet {
+            path: name.clone(),
+            message: m,
+        };
+        let batch = self.batch().map_err(perr)?;
+        let kv: Vec<KeyValue> = self
+            .metadata
+            .iter()
+            .map(|(k, v)| KeyValue::new(k.clone(), v.clone()))
+            .collect();
+        let props = WriterProperties::builder()
+            .set_compression(Compression::ZSTD(
+                ZstdLevel::try_new(1).map_err(|e| perr(e.to_string()))?,
+            ))
+            .set_key_value_metadata(Some(kv))
+            .build();
+        let tmp = path.with_extension("parquet.tmp-flexmc");
+        let io = |source| OutputError::Io {
+            path: name.clone(),
+            source,
+        };
+        let file = std::fs::File::create(&tmp).map_err(io)?;
+        let result = (|| {
+            let mut w = ArrowWriter::try_new(file, batch.schema(), Some(props))
+                .map_err(|e| e.to_string())?;
+            w.write(&batch).map_err(|e| e.to_string())?;
+            w.close().map_err(|e| e.to_string())?;
+            Ok::<(), String>(())
+        })();
+        if let Err(m) = result {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(perr(m));
+        }
+        std::fs::rename(&tmp, path).map_err(io)?;
+        Ok(())
+    }
+}
+
+/// Standard file metadata: flexmc version and creation time.
+pub fn stamp(t: &mut Table) {
+    t.meta("flexmc_version", env!("CARGO_PKG_VERSION"));
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    t.meta("created_unix_s", secs.to_string());
+}
