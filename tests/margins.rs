@@ -292,6 +292,11 @@ fn schur_kernel_matches_dense_complex_solve() {
     let mut worst: f64 = 0.0;
     for w in log_grid(0.01 * 6.283, 50.0 * 6.283, 300) {
         let fast = sys.kernel.eval(w).unwrap();
+        // The transposed (row) solve gives the same rows.
+        let rows = sys.kernel.eval_rows(w, &[0]).unwrap();
+        for j in 0..fast.ncols() {
+            assert!((rows[(0, j)] - fast[(0, j)]).norm() <= 1e-12 * fast.row(0).iter().map(|z| z.norm()).fold(0.0, f64::max));
+        }
         let lhs = DMatrix::<C>::identity(n, n) * C::new(0.0, w) - o.a.map(|x| C::new(x, 0.0));
         let x = lhs.lu().solve(&o.b.map(|x| C::new(x, 0.0))).unwrap();
         let direct = o.c.map(|x| C::new(x, 0.0)) * x + o.d.map(|x| C::new(x, 0.0));
@@ -456,26 +461,33 @@ fn closed_loop_equals_hand_assembly_and_sensitivity_identity() {
     for (a, b) in e_hand.iter().zip(&e_sys) {
         assert!((a - b).norm() < 1e-7 * (1.0 + a.norm()), "{a} vs {b}");
     }
-    // Sensitivity: the closed-loop response from a signal injected at the pitch break
-    // point back to that point equals 1/(1 + L).
+    // Sensitivity: the closed-loop response from a signal e injected at the pitch
+    // break point back to that point equals 1/(1 + L). With O: a_in → c_pre and the
+    // mixer M: c_in = c_pre + e, a_in = M c_in.
     let o = &sys.open;
-    let nb = sys.n_loops() + sys.n_actuators();
+    let (nl, na) = (sys.n_loops(), sys.n_actuators());
+    let n = o.n_states();
+    let m = ctrl.mixing.map(|x| C::new(x, 0.0));
+    let (cc, dd) = (
+        o.c.rows(0, nl).map(|x| C::new(x, 0.0)),
+        o.d.rows(0, nl).map(|x| C::new(x, 0.0)),
+    );
+    let q = (DMatrix::<C>::identity(na, na) - &m * &dd)
+        .try_inverse()
+        .unwrap();
+    let mut e = DMatrix::<C>::zeros(nl, 1);
+    e[(0, 0)] = C::new(1.0, 0.0);
+    let acl = o.a.map(|x| C::new(x, 0.0)) + o.b.map(|x| C::new(x, 0.0)) * &q * &m * &cc;
+    let bcl = o.b.map(|x| C::new(x, 0.0)) * &q * &m * &e;
     for w in [0.2, 2.0, 19.0] {
         let l = sys.loop_response(w, BreakAt::Axes, 0).unwrap();
-        let n = o.n_states();
-        let acl = sys
-            .closed_loop(BreakAt::Axes, None, C::new(1.0, 0.0))
+        let x = (DMatrix::<C>::identity(n, n) * C::new(0.0, w) - &acl)
+            .lu()
+            .solve(&bcl)
             .unwrap();
-        // u = z + e at channel 0: u = (I − D)⁻¹(C x + e); ẋ = A x + B u.
-        let d = o.d.rows(0, nb).map(|x| C::new(x, 0.0));
-        let q = (DMatrix::<C>::identity(nb, nb) - &d).try_inverse().unwrap();
-        let mut e = DMatrix::<C>::zeros(nb, 1);
-        e[(0, 0)] = C::new(1.0, 0.0);
-        let bq = o.b.map(|x| C::new(x, 0.0)) * &q * &e;
-        let lhs = DMatrix::<C>::identity(n, n) * C::new(0.0, w) - acl;
-        let x = lhs.lu().solve(&bq).unwrap();
-        let u = &q * (o.c.rows(0, nb).map(|x| C::new(x, 0.0)) * x + &e);
-        let s = u[(0, 0)];
+        let a_in = &q * (&m * &cc * &x + &m * &e);
+        let c_in = &cc * &x + &dd * &a_in + &e;
+        let s = c_in[(0, 0)];
         let expect = C::new(1.0, 0.0) / (C::new(1.0, 0.0) + l);
         assert!(
             (s - expect).norm() < 1e-9 * expect.norm(),

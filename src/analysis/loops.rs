@@ -1,13 +1,11 @@
 //! The flight-control loop system of one vehicle at one flight condition, and its
 //! frequency response at the loop-breaking points.
 //!
-//! Everything (plant, actuators, sensor blending, filters, gains, mixer) is
-//! interconnected into one *open* system O whose inputs are
-//! `[c_in (axis commands), a_in (actuator commands), d_in (delay outputs)]` and whose
-//! outputs are `[c_out, a_out, d_out (delay inputs)]`. The real loop closes
-//! c_in = c_out, a_in = a_out and d_in = e^{−sτ} d_out. In frequency response the
-//! delays are closed exactly (e^{−jωτ}); in state-space work (eigenvalues) each delay
-//! is a Padé block inside O instead.
+//! Everything but the mixer (plant, actuators, sensor blending, filters, gains) is
+//! interconnected into one *open* system O from the actuator commands to the
+//! control-law outputs. The loops close through the static mixer; exact delays are
+//! diagonal factors e^{−jωτ} on those channels in frequency response, Padé blocks
+//! inside O for eigenvalues.
 //!
 //! Kernel: O's A matrix is reduced once to real Schur form A = Q T Qᵀ; each frequency
 //! is a quasi-triangular back-substitution, O(n²) per input channel, exact for
@@ -117,6 +115,76 @@ impl Kernel {
         out
     }
 
+    /// Rows `rows` of H(jω), by the transposed (row) solve Y (jωI − T) = C̃_rows:
+    /// O(n² · rows) instead of O(n² · inputs).
+    pub fn eval_rows(&self, w: f64, rows: &[usize]) -> Option<DMatrix<C64>> {
+        let n = self.t.nrows();
+        let m = self.bt.ncols();
+        let p = rows.len();
+        if p >= m {
+            let h = self.eval(w)?;
+            return Some(DMatrix::from_fn(p, m, |i, j| h[(rows[i], j)]));
+        }
+        let jw = C64::new(0.0, w);
+        // Y column-major: y[col * p + r].
+        let mut y = vec![C64::new(0.0, 0.0); n * p];
+        for &(j, s) in &self.blocks {
+            for jj in j..j + s {
+                for (r, &row) in rows.iter().enumerate() {
+                    let mut acc = C64::new(self.ct[(row, jj)], 0.0);
+                    for i in 0..j {
+                        let tij = self.t[(i, jj)];
+                        if tij != 0.0 {
+                            acc += y[i * p + r] * tij;
+                        }
+                    }
+                    y[jj * p + r] = acc;
+                }
+            }
+            if s == 1 {
+                let piv = jw - self.t[(j, j)];
+                if piv.norm() == 0.0 {
+                    return None;
+                }
+                let inv = piv.inv();
+                for r in 0..p {
+                    y[j * p + r] *= inv;
+                }
+            } else {
+                // [y0 y1] [[jw − a, −b], [−c, jw − d]] = [r0 r1]
+                let (a, b, c, d) = (
+                    self.t[(j, j)],
+                    self.t[(j, j + 1)],
+                    self.t[(j + 1, j)],
+                    self.t[(j + 1, j + 1)],
+                );
+                let (m00, m01, m10, m11) = (jw - a, C64::new(-b, 0.0), C64::new(-c, 0.0), jw - d);
+                let det = m00 * m11 - m01 * m10;
+                if det.norm() == 0.0 {
+                    return None;
+                }
+                let inv = det.inv();
+                for r in 0..p {
+                    let (r0, r1) = (y[j * p + r], y[(j + 1) * p + r]);
+                    y[j * p + r] = (r0 * m11 - r1 * m10) * inv;
+                    y[(j + 1) * p + r] = (r1 * m00 - r0 * m01) * inv;
+                }
+            }
+        }
+        let mut h = DMatrix::from_fn(p, m, |r, c| C64::new(self.d[(rows[r], c)], 0.0));
+        for k in 0..n {
+            for c in 0..m {
+                let b = self.bt[(k, c)];
+                if b != 0.0 {
+                    for r in 0..p {
+                        h[(r, c)] += y[k * p + r] * b;
+                    }
+                }
+            }
+        }
+        Some(h)
+    }
+
     /// H(jω) = C (jωI − A)⁻¹ B + D.
     pub fn eval(&self, w: f64) -> Option<DMatrix<C64>> {
         let n = self.t.nrows();
@@ -195,20 +263,29 @@ impl Kernel {
 }
 
 /// The loop system: O, its kernel, and the channel bookkeeping.
+///
+/// O maps the actuator commands a_in to the control-law outputs c_pre (before the
+/// loop delays), plus monitor rows. The mixer (c_in → a_out = M c_in) is static and
+/// every exact delay sits on a channel — loop delays on c_pre, actuator delays on a_in
+/// — so at each frequency the break-channel matrix is
+/// `G = [[0, Δ_c H Δ_a], [M, 0]]` for `[c_in; a_in] → [c_out; a_out]`, with no extra
+/// channels in the kernel.
 #[derive(Debug, Clone)]
 pub struct LoopSystem {
     pub name: String,
     pub loop_names: Vec<String>,
     pub actuator_names: Vec<String>,
     pub delay_model: DelayModel,
-    /// Exact-mode delays, one per delay channel.
-    pub delays_s: Vec<f64>,
+    /// Exact-mode loop and actuator delays (zero in Padé mode, where they are blocks).
+    pub loop_delays_s: Vec<f64>,
+    pub actuator_delays_s: Vec<f64>,
+    /// Mixing matrix (actuators × loops).
+    pub mixing: DMatrix<f64>,
     pub open: Lti,
     pub kernel: Kernel,
     pub plant_states: usize,
-    /// Monitor outputs appended after the loop channels: for each vehicle mode (name,
-    /// kind, output rows of its coordinate rates) — used to tell which loop a mode
-    /// couples into.
+    /// Monitor outputs after the loop rows: for each vehicle mode (name, kind, output
+    /// rows of its coordinate rates) — used to tell which loop a mode couples into.
     pub monitors: Vec<(String, String, Vec<usize>)>,
 }
 
@@ -249,33 +326,17 @@ impl LoopSystem {
             d: dp,
         };
 
-        let nl = ctrl.loops.len();
         let na = ctrl.actuators.len();
         let exact = delay == DelayModel::Exact;
-        let mut delays = Vec::new();
-        if exact {
-            delays.extend(ctrl.loops.iter().map(|l| l.delay_s).filter(|d| *d > 0.0));
-            delays.extend(
-                ctrl.actuators
-                    .iter()
-                    .map(|a| a.delay_s)
-                    .filter(|d| *d > 0.0),
-            );
-        }
-        let mut dg = Diagram::new();
-        let c_in: Vec<Signal> = (0..nl).map(|_| dg.input()).collect();
-        let a_in: Vec<Signal> = (0..na).map(|_| dg.input()).collect();
-        let d_in: Vec<Signal> = (0..delays.len()).map(|_| dg.input()).collect();
-        let mut d_out: Vec<Vec<(Signal, f64)>> = Vec::new();
-        let mut next_delay = 0;
         let pade_order = match delay {
             DelayModel::Pade(n) => n,
             DelayModel::Exact => 0,
         };
-
+        let mut dg = Diagram::new();
+        let a_in: Vec<Signal> = (0..na).map(|_| dg.input()).collect();
         let (pid, pout) = dg.deferred(plant_lti);
         // Control law per loop.
-        let mut c_out: Vec<Vec<(Signal, f64)>> = Vec::new();
+        let mut c_pre: Vec<Vec<(Signal, f64)>> = Vec::new();
         for l in &ctrl.loops {
             let att: Vec<(Signal, f64)> = l.attitude.iter().map(|(i, w)| (pout[*i], *w)).collect();
             let rate: Vec<(Signal, f64)> = l.rate.iter().map(|(i, w)| (pout[*i], *w)).collect();
@@ -296,35 +357,18 @@ impl LoopSystem {
                 terms.push((fr, l.kd));
             }
             let cmd = dg.block(l.command_filter.clone(), vec![terms])[0];
-            if l.delay_s > 0.0 && exact {
-                d_out.push(vec![(cmd, -1.0)]);
-                c_out.push(vec![(d_in[next_delay], 1.0)]);
-                next_delay += 1;
-            } else if l.delay_s > 0.0 {
+            if l.delay_s > 0.0 && !exact {
                 let p = dg.block(Lti::pade(l.delay_s, pade_order), vec![vec![(cmd, -1.0)]])[0];
-                c_out.push(vec![(p, 1.0)]);
+                c_pre.push(vec![(p, 1.0)]);
             } else {
-                c_out.push(vec![(cmd, -1.0)]);
+                c_pre.push(vec![(cmd, -1.0)]);
             }
         }
-        // Mixer: a_out = M c_in.
-        let a_out: Vec<Vec<(Signal, f64)>> = (0..na)
-            .map(|i| {
-                (0..nl)
-                    .filter(|&l| ctrl.mixing[(i, l)] != 0.0)
-                    .map(|l| (c_in[l], ctrl.mixing[(i, l)]))
-                    .collect()
-            })
-            .collect();
         // Actuators.
         let mut torque: Vec<Vec<(Signal, f64)>> = vec![Vec::new(); nh];
         for (i, a) in ctrl.actuators.iter().enumerate() {
             let mut x = a_in[i];
-            if a.delay_s > 0.0 && exact {
-                d_out.push(vec![(x, 1.0)]);
-                x = d_in[next_delay];
-                next_delay += 1;
-            } else if a.delay_s > 0.0 {
+            if a.delay_s > 0.0 && !exact {
                 x = dg.block(Lti::pade(a.delay_s, pade_order), vec![vec![(x, 1.0)]])[0];
             }
             if a.lag_s > 0.0 {
@@ -340,45 +384,36 @@ impl LoopSystem {
         for (h, t) in torque.into_iter().enumerate() {
             dg.connect(pid, h, t);
         }
-        let mut outputs = c_out;
-        outputs.extend(a_out);
-        outputs.extend(d_out);
+        let mut outputs = c_pre;
         // Monitors: modal and slosh coordinate rates straight from the plant states.
-        let n_mon0 = outputs.len();
+        let state0 = ny + 2 * nh;
         let mut monitors = Vec::new();
-        let mut extra_rows = Vec::new();
         for (k, name) in v.mode_names.iter().enumerate() {
-            extra_rows.push(lay.rate_of(lay.eta() + k));
-            monitors.push((
-                name.clone(),
-                "elastic".to_string(),
-                vec![n_mon0 + extra_rows.len() - 1],
-            ));
+            outputs.push(vec![(pout[state0 + lay.rate_of(lay.eta() + k)], 1.0)]);
+            monitors.push((name.clone(), "elastic".to_string(), vec![outputs.len() - 1]));
         }
         for (j, s) in v.slosh.iter().enumerate() {
-            let rows: Vec<usize> = (0..2)
-                .map(|c| {
-                    extra_rows.push(lay.rate_of(lay.xi(j) + c));
-                    n_mon0 + extra_rows.len() - 1
-                })
-                .collect();
+            let mut rows = Vec::new();
+            for cc in 0..2 {
+                outputs.push(vec![(pout[state0 + lay.rate_of(lay.xi(j) + cc)], 1.0)]);
+                rows.push(outputs.len() - 1);
+            }
             monitors.push((s.name.clone(), "slosh".to_string(), rows));
-        }
-        let state0 = ny + 2 * nh;
-        for r in &extra_rows {
-            outputs.push(vec![(pout[state0 + r], 1.0)]);
         }
         let open = dg
             .build(&outputs)
             .ok_or_else(|| LoopError::AlgebraicLoop(v.source.clone()))?
             .balanced();
         let kernel = Kernel::new(&open).ok_or_else(|| LoopError::Schur(v.source.clone()))?;
+        let pick = |d: f64| if exact { d } else { 0.0 };
         Ok(LoopSystem {
             name: format!("{} / {}", v.def.name, v.def.conditions[cond].name),
             loop_names: ctrl.loop_names(),
             actuator_names: ctrl.actuator_names(),
             delay_model: delay,
-            delays_s: delays,
+            loop_delays_s: ctrl.loops.iter().map(|l| pick(l.delay_s)).collect(),
+            actuator_delays_s: ctrl.actuators.iter().map(|a| pick(a.delay_s)).collect(),
+            mixing: ctrl.mixing.clone(),
             open,
             kernel,
             plant_states: nx,
@@ -396,110 +431,151 @@ impl LoopSystem {
         self.open.n_states()
     }
 
-    /// G(jω): [c_in; a_in] → [c_out; a_out] with the delays closed exactly.
-    pub fn g(&self, w: f64) -> Result<DMatrix<C64>, LoopError> {
-        let h = self
-            .kernel
-            .eval(w)
-            .ok_or_else(|| LoopError::Singular(self.name.clone(), w))?;
-        let nb = self.n_loops() + self.n_actuators();
-        let nd = self.delays_s.len();
-        if nd == 0 {
-            return Ok(h.view((0, 0), (nb, nb)).into_owned());
-        }
-        let hbb = h.view((0, 0), (nb, nb)).into_owned();
-        let hbd = h.view((0, nb), (nb, nd)).into_owned();
-        let hdb = h.view((nb, 0), (nd, nb)).into_owned();
-        let hdd = h.view((nb, nb), (nd, nd)).into_owned();
-        let delta = DMatrix::from_fn(nd, nd, |i, j| {
-            if i == j {
-                C64::from_polar(1.0, -w * self.delays_s[i])
-            } else {
-                c(0.0)
-            }
-        });
-        let m = DMatrix::<C64>::identity(nd, nd) - &hdd * &delta;
-        let sol = m
-            .lu()
-            .solve(&hdb)
-            .ok_or_else(|| LoopError::Singular(self.name.clone(), w))?;
-        Ok(hbb + hbd * delta * sol)
+    fn loop_rows(&self) -> Vec<usize> {
+        (0..self.n_loops()).collect()
     }
 
-    fn break_indices(&self, at: BreakAt) -> (Vec<usize>, Vec<usize>) {
-        let nl = self.n_loops();
-        let na = self.n_actuators();
-        let axes: Vec<usize> = (0..nl).collect();
-        let acts: Vec<usize> = (nl..nl + na).collect();
-        match at {
-            BreakAt::Axes => (axes, acts),
-            BreakAt::Actuators => (acts, axes),
+    /// Δ_c H Δ_a: actuator commands → delayed control-law outputs.
+    fn h_delayed(&self, w: f64) -> Result<DMatrix<C64>, LoopError> {
+        let mut h = self
+            .kernel
+            .eval_rows(w, &self.loop_rows())
+            .ok_or_else(|| LoopError::Singular(self.name.clone(), w))?;
+        for (i, t) in self.loop_delays_s.iter().enumerate() {
+            if *t > 0.0 {
+                let e = C64::from_polar(1.0, -w * t);
+                h.row_mut(i).iter_mut().for_each(|z| *z *= e);
+            }
         }
+        for (j, t) in self.actuator_delays_s.iter().enumerate() {
+            if *t > 0.0 {
+                let e = C64::from_polar(1.0, -w * t);
+                h.column_mut(j).iter_mut().for_each(|z| *z *= e);
+            }
+        }
+        Ok(h)
+    }
+
+    /// G(jω): [c_in; a_in] → [c_out; a_out] with the delays closed exactly.
+    pub fn g(&self, w: f64) -> Result<DMatrix<C64>, LoopError> {
+        let (nl, na) = (self.n_loops(), self.n_actuators());
+        let h = self.h_delayed(w)?;
+        let mut g = DMatrix::<C64>::zeros(nl + na, nl + na);
+        g.view_mut((0, nl), (nl, na)).copy_from(&h);
+        g.view_mut((nl, 0), (na, nl)).copy_from(&self.mixing.map(c));
+        Ok(g)
     }
 
     /// The MIMO loop transfer matrix L(jω) at the break set, negative-feedback
-    /// convention (closed loop: (I + L)⁻¹), with the other set closed.
+    /// convention (closed loop: (I + L)⁻¹), with the other set closed:
+    /// at the axes L = −Δ_c H Δ_a M, at the actuators L = −M Δ_c H Δ_a.
     pub fn loop_matrix(&self, w: f64, at: BreakAt) -> Result<DMatrix<C64>, LoopError> {
-        let g = self.g(w)?;
-        let (b, o) = self.break_indices(at);
-        let sel = |r: &[usize], cidx: &[usize]| {
-            DMatrix::from_fn(r.len(), cidx.len(), |i, j| g[(r[i], cidx[j])])
-        };
-        let gbb = sel(&b, &b);
-        let gbo = sel(&b, &o);
-        let gob = sel(&o, &b);
-        let goo = sel(&o, &o);
-        let m = DMatrix::<C64>::identity(o.len(), o.len()) - goo;
-        let sol = m
-            .lu()
-            .solve(&gob)
-            .ok_or_else(|| LoopError::Singular(self.name.clone(), w))?;
-        Ok(-(gbb + gbo * sol))
+        let h = self.h_delayed(w)?;
+        let m = self.mixing.map(c);
+        Ok(match at {
+            BreakAt::Axes => -(h * m),
+            BreakAt::Actuators => -(m * h),
+        })
     }
 
     /// Loop-at-a-time L_k(jω): loop k of the break set broken, every other loop closed.
     pub fn loop_response(&self, w: f64, at: BreakAt, k: usize) -> Result<C64, LoopError> {
         let l = self.loop_matrix(w, at)?;
-        Ok(single_loop(&l, k).ok_or_else(|| LoopError::Singular(self.name.clone(), w))?)
+        single_loop(&l, k).ok_or_else(|| LoopError::Singular(self.name.clone(), w))
     }
 
     /// Closed-loop state matrix with loop k of the break set scaled by a complex
-    /// factor (1 = nominal), all loops closed. Delays must be in Padé form.
+    /// factor (all loops closed). Delays must be in Padé form.
     pub fn closed_loop(&self, at: BreakAt, k: Option<usize>, factor: C64) -> Option<DMatrix<C64>> {
         assert!(
-            self.delays_s.is_empty(),
+            self.delay_model != DelayModel::Exact
+                || (self
+                    .loop_delays_s
+                    .iter()
+                    .chain(&self.actuator_delays_s)
+                    .all(|d| *d == 0.0)),
             "closed-loop matrices need the Padé delay model"
         );
-        let nb = self.n_loops() + self.n_actuators();
-        let (b, _) = self.break_indices(at);
-        let mut f = DMatrix::<C64>::identity(nb, nb);
+        let (nl, na) = (self.n_loops(), self.n_actuators());
+        let mut fc = DMatrix::<C64>::identity(nl, nl);
+        let mut fa = DMatrix::<C64>::identity(na, na);
         if let Some(k) = k {
-            f[(b[k], b[k])] = factor;
+            match at {
+                BreakAt::Axes => fc[(k, k)] = factor,
+                BreakAt::Actuators => fa[(k, k)] = factor,
+            }
         }
-        let a = self.open.a.map(c);
-        let bm = self.open.b.map(c);
-        let cm = self.open.c.rows(0, nb).map(c);
-        let d = self.open.d.rows(0, nb).map(c);
-        // u = F z, z = C x + D u → u = F (I − D F)⁻¹ C x.
-        let m = DMatrix::<C64>::identity(nb, nb) - &d * &f;
-        let sol = m.lu().solve(&cm)?;
-        Some(a + bm * f * sol)
+        // a_in = P c_pre with P = F_a M F_c; c_pre = C x + D a_in.
+        let p = fa * self.mixing.map(c) * fc;
+        let cm = self.open.c.rows(0, nl).map(c);
+        let d = self.open.d.rows(0, nl).map(c);
+        let lhs = DMatrix::<C64>::identity(na, na) - &p * &d;
+        let sol = lhs.lu().solve(&(&p * cm))?;
+        Some(self.open.a.map(c) + self.open.b.map(c) * sol)
     }
 
-    /// Real closed-loop state matrix (all loops closed, nominal gains).
+    /// Real closed-loop state matrix (all loops closed, nominal gains), balanced.
     pub fn closed_loop_real(&self) -> Option<DMatrix<f64>> {
-        assert!(
-            self.delays_s.is_empty(),
-            "closed-loop matrices need the Padé delay model"
-        );
-        let nb = self.n_loops() + self.n_actuators();
-        let m = DMatrix::<f64>::identity(nb, nb) - self.open.d.rows(0, nb);
-        let sol = m.lu().solve(&self.open.c.rows(0, nb).into_owned())?;
-        let acl = &self.open.a + &self.open.b * sol;
+        let acl = self.closed_loop(BreakAt::Axes, None, c(1.0))?.map(|z| z.re);
         let d = crate::control::lti::balance_scaling(&acl);
         Some(DMatrix::from_fn(acl.nrows(), acl.ncols(), |i, j| {
             acl[(i, j)] * d[j] / d[i]
         }))
+    }
+
+    /// Magnitude of a vehicle mode's coordinate-rate response to a signal injected at
+    /// break channel k with every loop closed (delays exact): how strongly that loop
+    /// drives the mode.
+    pub fn mode_coupling(
+        &self,
+        w: f64,
+        at: BreakAt,
+        k: usize,
+        monitor: usize,
+    ) -> Result<f64, LoopError> {
+        let (nl, na) = (self.n_loops(), self.n_actuators());
+        let h = self
+            .kernel
+            .eval(w)
+            .ok_or_else(|| LoopError::Singular(self.name.clone(), w))?;
+        let dc = DMatrix::from_fn(nl, nl, |i, j| {
+            if i == j {
+                C64::from_polar(1.0, -w * self.loop_delays_s[i])
+            } else {
+                c(0.0)
+            }
+        });
+        let da = DMatrix::from_fn(na, na, |i, j| {
+            if i == j {
+                C64::from_polar(1.0, -w * self.actuator_delays_s[i])
+            } else {
+                c(0.0)
+            }
+        });
+        let m = self.mixing.map(c);
+        let hc = h.rows(0, nl).into_owned();
+        // a_in (before Δ_a) = M (Δ_c H Δ_a a + e_c)  or  M Δ_c H Δ_a a + e_a.
+        let mut e = DMatrix::<C64>::zeros(na, 1);
+        match at {
+            BreakAt::Axes => e.copy_from(&m.column(k)),
+            BreakAt::Actuators => e[(k, 0)] = c(1.0),
+        }
+        let loop_gain = &m * &dc * &hc * &da;
+        let lhs = DMatrix::<C64>::identity(na, na) - loop_gain;
+        let a = lhs
+            .lu()
+            .solve(&e)
+            .ok_or_else(|| LoopError::Singular(self.name.clone(), w))?;
+        let a_del = &da * a;
+        let mut mag: f64 = 0.0;
+        for r in &self.monitors[monitor].2 {
+            let mut acc = c(0.0);
+            for j in 0..na {
+                acc += h[(*r, j)] * a_del[(j, 0)];
+            }
+            mag = mag.max(acc.norm());
+        }
+        Ok(mag)
     }
 }
 
@@ -519,50 +595,4 @@ pub fn single_loop(l: &DMatrix<C64>, k: usize) -> Option<C64> {
     let sol = m.lu().solve(&gok)?;
     let gk = g[(k, k)] + (gko * sol)[(0, 0)];
     Some(-gk)
-}
-
-impl LoopSystem {
-    /// Magnitude of a vehicle mode's coordinate-rate response to loop k's command at
-    /// ω (delays closed exactly, other loops closed): how strongly the loop drives it.
-    pub fn mode_coupling(
-        &self,
-        w: f64,
-        at: BreakAt,
-        k: usize,
-        monitor: usize,
-    ) -> Result<f64, LoopError> {
-        let h = self
-            .kernel
-            .eval(w)
-            .ok_or_else(|| LoopError::Singular(self.name.clone(), w))?;
-        let nb = self.n_loops() + self.n_actuators();
-        let nd = self.delays_s.len();
-        // Inject at break channel b with every loop closed: u = (I − G_full)⁻¹ e_b, where
-        // G_full includes the delay closure; monitors read H_m,· u.
-        let n_in = nb + nd;
-        let mut f = DMatrix::<C64>::identity(n_in, n_in);
-        for (i, tau) in self.delays_s.iter().enumerate() {
-            f[(nb + i, nb + i)] = C64::from_polar(1.0, -w * tau);
-        }
-        let hz = h.view((0, 0), (n_in, n_in)).into_owned();
-        let (b, _) = self.break_indices(at);
-        let mut e = DMatrix::<C64>::zeros(n_in, 1);
-        e[(b[k], 0)] = c(1.0);
-        // u = F z + e, z = H u → u = (I − F H)⁻¹ e.
-        let m = DMatrix::<C64>::identity(n_in, n_in) - &f * &hz;
-        let u = m
-            .lu()
-            .solve(&e)
-            .ok_or_else(|| LoopError::Singular(self.name.clone(), w))?;
-        let rows = &self.monitors[monitor].2;
-        let mut mag: f64 = 0.0;
-        for r in rows {
-            let mut acc = c(0.0);
-            for j in 0..n_in {
-                acc += h[(*r, j)] * u[(j, 0)];
-            }
-            mag = mag.max(acc.norm());
-        }
-        Ok(mag)
-    }
 }

@@ -297,6 +297,16 @@ fn peak_over_grid<F: FnMut(f64) -> Result<f64, LoopError>>(
     grid: &[f64],
 ) -> Result<(f64, f64), LoopError> {
     let vals: Vec<f64> = grid.iter().map(|&w| g(w)).collect::<Result<_, _>>()?;
+    refine_peak(g, grid, &vals)
+}
+
+/// Refines the best of `vals` (g sampled on `grid`) by golden section between its
+/// neighbours.
+fn refine_peak<F: FnMut(f64) -> Result<f64, LoopError>>(
+    mut g: F,
+    grid: &[f64],
+    vals: &[f64],
+) -> Result<(f64, f64), LoopError> {
     let (mut best, mut bv) = (0, f64::NEG_INFINITY);
     for (i, v) in vals.iter().enumerate() {
         if *v > bv {
@@ -329,17 +339,34 @@ fn peak_over_grid<F: FnMut(f64) -> Result<f64, LoopError>>(
 
 /// Symmetric disk margin of a SISO loop: α = 1 / max_ω |S − 1/2|, S = 1/(1 + L)
 /// (Seiler, Packard & Gahinet 2020). Valid for a stable nominal closed loop.
-pub fn siso_disk_margin<F>(mut eval: F, grid: &[f64]) -> Result<DiskMargin, LoopError>
+pub fn siso_disk_margin<F>(eval: F, grid: &[f64]) -> Result<DiskMargin, LoopError>
 where
     F: FnMut(f64) -> Result<C64, LoopError>,
 {
-    let (w, peak) = peak_over_grid(
-        |w| {
-            let l = eval(w)?;
-            Ok((C64::new(1.0, 0.0) / (C64::new(1.0, 0.0) + l) - C64::new(0.5, 0.0)).norm())
-        },
-        grid,
-    )?;
+    siso_disk_margin_with(eval, grid, None)
+}
+
+fn balanced_s(l: C64) -> f64 {
+    (C64::new(1.0, 0.0) / (C64::new(1.0, 0.0) + l) - C64::new(0.5, 0.0)).norm()
+}
+
+/// As [`siso_disk_margin`], reusing L already evaluated on the grid.
+pub fn siso_disk_margin_with<F>(
+    mut eval: F,
+    grid: &[f64],
+    on_grid: Option<&[C64]>,
+) -> Result<DiskMargin, LoopError>
+where
+    F: FnMut(f64) -> Result<C64, LoopError>,
+{
+    let vals: Vec<f64> = match on_grid {
+        Some(v) => v.iter().map(|l| balanced_s(*l)).collect(),
+        None => grid
+            .iter()
+            .map(|&w| eval(w).map(balanced_s))
+            .collect::<Result<_, _>>()?,
+    };
+    let (w, peak) = refine_peak(|w| eval(w).map(balanced_s), grid, &vals)?;
     Ok(DiskMargin::from_alpha(1.0 / peak, w))
 }
 
@@ -381,22 +408,60 @@ pub fn mu_upper(m: &DMatrix<C64>) -> f64 {
 
 /// Multi-loop symmetric disk margin: all loops of the break set perturbed at once,
 /// α = 1 / max_ω μ(S − I/2), S = (I + L)⁻¹.
-pub fn multiloop_disk_margin<F>(mut eval: F, grid: &[f64]) -> Result<DiskMargin, LoopError>
+pub fn multiloop_disk_margin<F>(eval: F, grid: &[f64]) -> Result<DiskMargin, LoopError>
 where
     F: FnMut(f64) -> Result<DMatrix<C64>, LoopError>,
 {
-    let (w, peak) = peak_over_grid(
-        |w| {
-            let l = eval(w)?;
-            let n = l.nrows();
-            let eye = DMatrix::<C64>::identity(n, n);
-            let s = (&eye + l)
-                .try_inverse()
-                .ok_or(LoopError::Singular("multi-loop".into(), w))?;
-            Ok(mu_upper(&(s - eye * C64::new(0.5, 0.0))))
-        },
-        grid,
-    )?;
+    multiloop_disk_margin_with(eval, grid, None)
+}
+
+fn balanced_m(l: &DMatrix<C64>, w: f64) -> Result<DMatrix<C64>, LoopError> {
+    let n = l.nrows();
+    let eye = DMatrix::<C64>::identity(n, n);
+    let s = (&eye + l)
+        .try_inverse()
+        .ok_or(LoopError::Singular("multi-loop".into(), w))?;
+    Ok(s - eye * C64::new(0.5, 0.0))
+}
+
+/// As [`multiloop_disk_margin`], reusing loop matrices already evaluated on the grid.
+/// μ ≤ σ̄, so μ is computed only where σ̄ exceeds the best μ so far (branch and bound).
+pub fn multiloop_disk_margin_with<F>(
+    mut eval: F,
+    grid: &[f64],
+    on_grid: Option<&[DMatrix<C64>]>,
+) -> Result<DiskMargin, LoopError>
+where
+    F: FnMut(f64) -> Result<DMatrix<C64>, LoopError>,
+{
+    let mats: Vec<DMatrix<C64>> = match on_grid {
+        Some(v) => v
+            .iter()
+            .zip(grid)
+            .map(|(l, &w)| balanced_m(l, w))
+            .collect::<Result<_, _>>()?,
+        None => grid
+            .iter()
+            .map(|&w| balanced_m(&eval(w)?, w))
+            .collect::<Result<_, _>>()?,
+    };
+    let sig: Vec<f64> = mats.iter().map(|m| m.singular_values().max()).collect();
+    let mut order: Vec<usize> = (0..grid.len()).collect();
+    order.sort_by(|&a, &b| {
+        sig[b]
+            .partial_cmp(&sig[a])
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let mut mu = vec![0.0; grid.len()];
+    let mut best: f64 = 0.0;
+    for &i in &order {
+        if sig[i] <= best {
+            break;
+        }
+        mu[i] = mu_upper(&mats[i]);
+        best = best.max(mu[i]);
+    }
+    let (w, peak) = refine_peak(|w| Ok(mu_upper(&balanced_m(&eval(w)?, w)?)), grid, &mu)?;
     Ok(DiskMargin::from_alpha(1.0 / peak, w))
 }
 
@@ -609,7 +674,7 @@ pub fn analyze(
             sys.loop_response(w, at, k)
         };
         let all = siso_margins(eval, &grid, dc)?;
-        let disk = siso_disk_margin(|w| sys.loop_response(w, at, k), &grid)?;
+        let disk = siso_disk_margin_with(|w| sys.loop_response(w, at, k), &grid, Some(&on_grid))?;
         // Modes: the nearest lightly damped pole of the loop system to each vehicle
         // mode, kept where this loop actually drives the mode's coordinates.
         let mut windows = Vec::new();
@@ -701,7 +766,8 @@ pub fn analyze(
             disk,
         });
     }
-    let multiloop_disk = multiloop_disk_margin(|w| sys.loop_matrix(w, at), &grid)?;
+    let multiloop_disk =
+        multiloop_disk_margin_with(|w| sys.loop_matrix(w, at), &grid, Some(&lmats))?;
     let pade = LoopSystem::build(v, cond, ctrl, DelayModel::Pade(ctrl.pade_order))?;
     let acl = pade
         .closed_loop_real()
