@@ -50,6 +50,19 @@ enum Cmd {
         #[arg(long)]
         response: Option<PathBuf>,
     },
+    /// Free-free modes of a lumped-mass beam model, as vehicle-file [[modes]] and
+    /// [[gridpoints]] TOML.
+    Beam {
+        beam: PathBuf,
+        /// Number of elastic modes to keep.
+        #[arg(long)]
+        modes: usize,
+        /// Modal damping ratio written for every mode.
+        #[arg(long, default_value_t = 0.005)]
+        damping: f64,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Write the analytic linear descriptor model as JSON (E, A, B, C, D row-major).
     Linearize {
         vehicle: PathBuf,
@@ -94,6 +107,29 @@ fn run(cli: Cli) -> Result<()> {
             at_actuators,
             [out, modes, response],
         ),
+        Cmd::Beam {
+            beam,
+            modes,
+            damping,
+            out,
+        } => {
+            anyhow::ensure!(
+                damping.is_finite() && damping >= 0.0,
+                "--damping must be a non-negative number"
+            );
+            let b = vehicle::beam::load(&beam, modes)?;
+            write_atomic(&out, vehicle::beam::to_toml(&b, damping).as_bytes())?;
+            for m in &b.modes {
+                println!("{:<14} {:>10.4} Hz", m.name, m.freq_hz);
+            }
+            eprintln!(
+                "{} rigid-body modes removed; {} elastic modes -> {}",
+                b.rigid_removed,
+                b.modes.len(),
+                out.display()
+            );
+            Ok(())
+        }
         Cmd::Linearize {
             vehicle,
             condition,

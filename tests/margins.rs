@@ -295,7 +295,10 @@ fn schur_kernel_matches_dense_complex_solve() {
         // The transposed (row) solve gives the same rows.
         let rows = sys.kernel.eval_rows(w, &[0]).unwrap();
         for j in 0..fast.ncols() {
-            assert!((rows[(0, j)] - fast[(0, j)]).norm() <= 1e-12 * fast.row(0).iter().map(|z| z.norm()).fold(0.0, f64::max));
+            assert!(
+                (rows[(0, j)] - fast[(0, j)]).norm()
+                    <= 1e-12 * fast.row(0).iter().map(|z| z.norm()).fold(0.0, f64::max)
+            );
         }
         let lhs = DMatrix::<C>::identity(n, n) * C::new(0.0, w) - o.a.map(|x| C::new(x, 0.0));
         let x = lhs.lu().solve(&o.b.map(|x| C::new(x, 0.0))).unwrap();

@@ -2,6 +2,7 @@
 //! validation, and the derived CM-relative quantities of the paper (eqs. 10, 14–18,
 //! 25, 27).
 
+pub mod beam;
 pub mod schema;
 
 use std::collections::{HashMap, HashSet};
@@ -263,6 +264,17 @@ impl Check<'_> {
         a: &[[f64; 3]; 3],
         allow_zero: bool,
     ) -> Result<Matrix3<f64>, VehicleError> {
+        self.inertia_opt(field, a, allow_zero, true)
+    }
+    /// `physical = false` skips the triangle inequality (finite-element lumped rotary
+    /// inertias of beam slices are modelling quantities, not bodies).
+    fn inertia_opt(
+        &self,
+        field: &str,
+        a: &[[f64; 3]; 3],
+        allow_zero: bool,
+        physical: bool,
+    ) -> Result<Matrix3<f64>, VehicleError> {
         for (i, row) in a.iter().enumerate() {
             for (j, x) in row.iter().enumerate() {
                 self.finite(&format!("{field}[{i}][{j}]"), *x)?;
@@ -290,6 +302,9 @@ impl Check<'_> {
         }
         let s = eig.sum();
         for k in 0..3 {
+            if !physical {
+                break;
+            }
             if eig[k] > s - eig[k] + 1e-9 * s {
                 return Err(self.err(
                     field,
@@ -458,7 +473,8 @@ impl Vehicle {
             let phi = rows("phi", &g.phi)?;
             let psi = rows("psi", &g.psi)?;
             let mass = c.non_negative(&format!("{f}.mass_kg"), g.mass_kg)?;
-            let inertia = c.inertia(&format!("{f}.inertia_kg_m2"), &g.inertia_kg_m2, true)?;
+            let inertia =
+                c.inertia_opt(&format!("{f}.inertia_kg_m2"), &g.inertia_kg_m2, true, false)?;
             grid.insert(
                 g.name.as_str(),
                 Shapes {
