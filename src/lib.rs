@@ -32,6 +32,7 @@
 
 pub mod analysis;
 pub mod control;
+pub mod dispersion;
 pub mod dynamics;
 pub mod math;
 pub mod output;

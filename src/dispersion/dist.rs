@@ -1,0 +1,366 @@
+//! Distributions of dispersion draws, each sampled by its inverse CDF from a uniform
+//! u ∈ (0, 1) — which makes Latin hypercube stratification and the Gaussian copula
+//! the same code path for every family.
+
+use serde::{Deserialize, Serialize};
+
+/// Standard normal CDF Φ(x).
+pub fn norm_cdf(x: f64) -> f64 {
+    0.5 * libm::erfc(-x / std::f64::consts::SQRT_2)
+}
+
+/// Standard normal quantile Φ⁻¹(p): Acklam's rational approximation refined by two
+/// Halley steps on Φ (full double precision in the body and the tails).
+pub fn norm_quantile(p: f64) -> f64 {
+    if p <= 0.0 {
+        return f64::NEG_INFINITY;
+    }
+    if p >= 1.0 {
+        return f64::INFINITY;
+    }
+    const A: [f64; 6] = [
+        -3.969683028665376e1,
+        2.209460984245205e2,
+        -2.759285104469687e2,
+        1.383577518672690e2,
+        -3.066479806614716e1,
+        2.506628277459239,
+    ];
+    const B: [f64; 5] = [
+        -5.447609879822406e1,
+        1.615858368580409e2,
+        -1.556989798598866e2,
+        6.680131188771972e1,
+        -1.328068155288572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784894002430293e-3,
+        -3.223964580411365e-1,
+        -2.400758277161838,
+        -2.549732539343734,
+        4.374664141464968,
+        2.938163982698783,
+    ];
+    const D: [f64; 4] = [
+        7.784695709041462e-3,
+        3.224671290700398e-1,
+        2.445134137142996,
+        3.754408661907416,
+    ];
+    let pl = 0.02425;
+    let mut x = if p < pl {
+        let q = (-2.0 * p.ln()).sqrt();
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    } else if p <= 1.0 - pl {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    } else {
+        let q = (-2.0 * (1.0 - p).ln()).sqrt();
+        -(((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    for _ in 0..2 {
+        // Halley step on Φ(x) − p.
+        let e = norm_cdf(x) - p;
+        let u = e * (2.0 * std::f64::consts::PI).sqrt() * (x * x / 2.0).exp();
+        x -= u / (1.0 + x * u / 2.0);
+    }
+    x
+}
+
+/// How a draw d changes the nominal value x₀.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Apply {
+    /// x = x₀ + d
+    Additive,
+    /// x = x₀ (1 + d)
+    Relative,
+    /// x = x₀ · d (a factor, e.g. lognormal)
+    Scale,
+    /// x = d
+    Absolute,
+}
+
+impl Apply {
+    pub fn apply(self, x0: f64, d: f64) -> f64 {
+        match self {
+            Apply::Additive => x0 + d,
+            Apply::Relative => x0 * (1.0 + d),
+            Apply::Scale => x0 * d,
+            Apply::Absolute => d,
+        }
+    }
+}
+
+/// A distribution of the draw d.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(tag = "dist", rename_all = "snake_case")]
+pub enum Dist {
+    /// Normal with `sigma` (or `three_sigma`) about `mean` (default 0).
+    Normal {
+        #[serde(default)]
+        mean: f64,
+        #[serde(default)]
+        sigma: Option<f64>,
+        #[serde(default)]
+        three_sigma: Option<f64>,
+    },
+    /// Normal truncated exactly to [lower, upper] (the truncated law, not clamping).
+    TruncatedNormal {
+        #[serde(default)]
+        mean: f64,
+        #[serde(default)]
+        sigma: Option<f64>,
+        #[serde(default)]
+        three_sigma: Option<f64>,
+        lower: f64,
+        upper: f64,
+    },
+    Uniform {
+        lower: f64,
+        upper: f64,
+    },
+    Triangular {
+        lower: f64,
+        mode: f64,
+        upper: f64,
+    },
+    /// ln d ~ N(ln median, sigma_ln²).
+    Lognormal {
+        #[serde(default = "one")]
+        median: f64,
+        sigma_ln: f64,
+    },
+    /// One of `values`, with optional `weights` (default equal).
+    Choice {
+        values: Vec<f64>,
+        #[serde(default)]
+        weights: Vec<f64>,
+    },
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+impl Dist {
+    fn sigma(sigma: Option<f64>, three: Option<f64>) -> Result<f64, String> {
+        let s = match (sigma, three) {
+            (Some(s), None) => s,
+            (None, Some(t)) => t / 3.0,
+            (Some(_), Some(_)) => return Err("give sigma or three_sigma, not both".into()),
+            (None, None) => return Err("needs sigma or three_sigma".into()),
+        };
+        if !(s.is_finite() && s > 0.0) {
+            return Err(format!("sigma must be positive, got {s}"));
+        }
+        Ok(s)
+    }
+
+    /// Checks the parameters; returns the reason when they are unusable.
+    pub fn validate(&self) -> Result<(), String> {
+        let fin = |x: f64, what: &str| {
+            if x.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{what} must be finite, got {x}"))
+            }
+        };
+        match self {
+            Dist::Normal {
+                mean,
+                sigma,
+                three_sigma,
+            } => {
+                fin(*mean, "mean")?;
+                Self::sigma(*sigma, *three_sigma)?;
+            }
+            Dist::TruncatedNormal {
+                mean,
+                sigma,
+                three_sigma,
+                lower,
+                upper,
+            } => {
+                fin(*mean, "mean")?;
+                Self::sigma(*sigma, *three_sigma)?;
+                fin(*lower, "lower")?;
+                fin(*upper, "upper")?;
+                if lower >= upper {
+                    return Err(format!(
+                        "lower bound {lower} must be below upper bound {upper}"
+                    ));
+                }
+            }
+            Dist::Uniform { lower, upper } => {
+                fin(*lower, "lower")?;
+                fin(*upper, "upper")?;
+                if lower >= upper {
+                    return Err(format!(
+                        "lower bound {lower} must be below upper bound {upper}"
+                    ));
+                }
+            }
+            Dist::Triangular { lower, mode, upper } => {
+                fin(*lower, "lower")?;
+                fin(*mode, "mode")?;
+                fin(*upper, "upper")?;
+                if !(lower < upper && lower <= mode && mode <= upper) {
+                    return Err(format!("need lower ≤ mode ≤ upper with lower < upper, got {lower}, {mode}, {upper}"));
+                }
+            }
+            Dist::Lognormal { median, sigma_ln } => {
+                if !(median.is_finite() && *median > 0.0) {
+                    return Err(format!("median must be positive, got {median}"));
+                }
+                if !(sigma_ln.is_finite() && *sigma_ln > 0.0) {
+                    return Err(format!("sigma_ln must be positive, got {sigma_ln}"));
+                }
+            }
+            Dist::Choice { values, weights } => {
+                if values.is_empty() {
+                    return Err("choice needs at least one value".into());
+                }
+                for v in values {
+                    fin(*v, "value")?;
+                }
+                if !weights.is_empty() {
+                    if weights.len() != values.len() {
+                        return Err(format!(
+                            "{} weights for {} values",
+                            weights.len(),
+                            values.len()
+                        ));
+                    }
+                    if weights.iter().any(|w| !w.is_finite() || *w < 0.0)
+                        || weights.iter().sum::<f64>() <= 0.0
+                    {
+                        return Err("weights must be non-negative with a positive sum".into());
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Inverse CDF: the draw for u ∈ (0, 1). Parameters must have been validated.
+    pub fn quantile(&self, u: f64) -> f64 {
+        match self {
+            Dist::Normal {
+                mean,
+                sigma,
+                three_sigma,
+            } => mean + Self::sigma(*sigma, *three_sigma).unwrap_or(f64::NAN) * norm_quantile(u),
+            Dist::TruncatedNormal {
+                mean,
+                sigma,
+                three_sigma,
+                lower,
+                upper,
+            } => {
+                let s = Self::sigma(*sigma, *three_sigma).unwrap_or(f64::NAN);
+                let (a, b) = ((lower - mean) / s, (upper - mean) / s);
+                // Work in the tail nearer zero-probability loss: mirror when a > 0.
+                let z = if a > 0.0 {
+                    let (fa, fb) = (norm_cdf(-b), norm_cdf(-a));
+                    -norm_quantile(fb - u * (fb - fa))
+                } else {
+                    let (fa, fb) = (norm_cdf(a), norm_cdf(b));
+                    norm_quantile(fa + u * (fb - fa))
+                };
+                (mean + s * z).clamp(*lower, *upper)
+            }
+            Dist::Uniform { lower, upper } => lower + u * (upper - lower),
+            Dist::Triangular { lower, mode, upper } => {
+                let (a, c, b) = (*lower, *mode, *upper);
+                let fc = (c - a) / (b - a);
+                if u < fc {
+                    a + (u * (b - a) * (c - a)).sqrt()
+                } else {
+                    b - ((1.0 - u) * (b - a) * (b - c)).sqrt()
+                }
+            }
+            Dist::Lognormal { median, sigma_ln } => median * (sigma_ln * norm_quantile(u)).exp(),
+            Dist::Choice { values, weights } => {
+                let total: f64 = if weights.is_empty() {
+                    values.len() as f64
+                } else {
+                    weights.iter().sum()
+                };
+                let mut acc = 0.0;
+                for (i, v) in values.iter().enumerate() {
+                    acc += if weights.is_empty() { 1.0 } else { weights[i] } / total;
+                    if u < acc {
+                        return *v;
+                    }
+                }
+                *values.last().expect("validated non-empty")
+            }
+        }
+    }
+
+    /// CDF of the draw (for tests and diagnostics).
+    pub fn cdf(&self, x: f64) -> f64 {
+        match self {
+            Dist::Normal {
+                mean,
+                sigma,
+                three_sigma,
+            } => norm_cdf((x - mean) / Self::sigma(*sigma, *three_sigma).unwrap_or(f64::NAN)),
+            Dist::TruncatedNormal {
+                mean,
+                sigma,
+                three_sigma,
+                lower,
+                upper,
+            } => {
+                if x <= *lower {
+                    return 0.0;
+                }
+                if x >= *upper {
+                    return 1.0;
+                }
+                let s = Self::sigma(*sigma, *three_sigma).unwrap_or(f64::NAN);
+                let (fa, fb) = (norm_cdf((lower - mean) / s), norm_cdf((upper - mean) / s));
+                (norm_cdf((x - mean) / s) - fa) / (fb - fa)
+            }
+            Dist::Uniform { lower, upper } => ((x - lower) / (upper - lower)).clamp(0.0, 1.0),
+            Dist::Triangular { lower, mode, upper } => {
+                let (a, c, b) = (*lower, *mode, *upper);
+                if x <= a {
+                    0.0
+                } else if x <= c {
+                    (x - a).powi(2) / ((b - a) * (c - a))
+                } else if x < b {
+                    1.0 - (b - x).powi(2) / ((b - a) * (b - c))
+                } else {
+                    1.0
+                }
+            }
+            Dist::Lognormal { median, sigma_ln } => {
+                if x <= 0.0 {
+                    0.0
+                } else {
+                    norm_cdf((x / median).ln() / sigma_ln)
+                }
+            }
+            Dist::Choice { values, weights } => {
+                let total: f64 = if weights.is_empty() {
+                    values.len() as f64
+                } else {
+                    weights.iter().sum()
+                };
+                values
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, v)| **v <= x)
+                    .map(|(i, _)| if weights.is_empty() { 1.0 } else { weights[i] } / total)
+                    .sum()
+            }
+        }
+    }
+}

@@ -1,0 +1,646 @@
+//! Dispersions: targets addressed by paths into the vehicle file, distributions,
+//! correlated groups (Gaussian copula), simple random and Latin hypercube sampling,
+//! and per-sample random streams keyed by (master seed, sample id), so a sample's
+//! draws never depend on thread count, shard split or resume.
+
+pub mod dist;
+
+use std::collections::BTreeMap;
+
+use nalgebra::DMatrix;
+use rand::{RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+pub use dist::{norm_cdf, norm_quantile, Apply, Dist};
+
+use crate::vehicle::{Vehicle, VehicleFile};
+
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {field}: {reason}")]
+pub struct DispersionError {
+    pub path: String,
+    pub field: String,
+    pub reason: String,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DistKind {
+    Normal,
+    TruncatedNormal,
+    Uniform,
+    Triangular,
+    Lognormal,
+    Choice,
+}
+
+/// One `[[dispersions]]` entry of a study.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DispersionDef {
+    /// Path of a numeric vehicle field: `base.mass_kg`, `slosh[lox].freq_hz`,
+    /// `modes[*].freq_hz`, `effectors[*].thrust_n`, `gridpoints[imu].psi[1]` (a whole
+    /// mode-shape row, one draw), `aero.cn_alpha` (= `conditions[*].aero.cn_alpha`).
+    /// Array selectors: `[name]`, `[index]` (0-based) or `[*]`.
+    pub target: String,
+    pub dist: DistKind,
+    pub apply: Apply,
+    #[serde(default)]
+    pub mean: Option<f64>,
+    #[serde(default)]
+    pub sigma: Option<f64>,
+    #[serde(default)]
+    pub three_sigma: Option<f64>,
+    #[serde(default)]
+    pub lower: Option<f64>,
+    #[serde(default)]
+    pub upper: Option<f64>,
+    #[serde(default)]
+    pub mode: Option<f64>,
+    #[serde(default)]
+    pub median: Option<f64>,
+    #[serde(default)]
+    pub sigma_ln: Option<f64>,
+    #[serde(default)]
+    pub values: Vec<f64>,
+    #[serde(default)]
+    pub weights: Vec<f64>,
+    /// With a wildcard: one draw for every matched element (default: one each).
+    #[serde(default)]
+    pub shared: bool,
+    /// Correlated group this dispersion belongs to.
+    #[serde(default)]
+    pub group: Option<String>,
+}
+
+/// A correlated group: the matrix orders the group's dispersions as they appear.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CorrelationDef {
+    pub group: String,
+    pub matrix: Vec<Vec<f64>>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scheme {
+    #[default]
+    Random,
+    LatinHypercube,
+}
+
+impl DispersionDef {
+    fn to_dist(&self) -> Result<Dist, String> {
+        let need = |v: Option<f64>, k: &str| v.ok_or_else(|| format!("{:?} needs {k}", self.dist));
+        let d = match self.dist {
+            DistKind::Normal => Dist::Normal {
+                mean: self.mean.unwrap_or(0.0),
+                sigma: self.sigma,
+                three_sigma: self.three_sigma,
+            },
+            DistKind::TruncatedNormal => Dist::TruncatedNormal {
+                mean: self.mean.unwrap_or(0.0),
+                sigma: self.sigma,
+                three_sigma: self.three_sigma,
+                lower: need(self.lower, "lower")?,
+                upper: need(self.upper, "upper")?,
+            },
+            DistKind::Uniform => Dist::Uniform {
+                lower: need(self.lower, "lower")?,
+                upper: need(self.upper, "upper")?,
+            },
+            DistKind::Triangular => Dist::Triangular {
+                lower: need(self.lower, "lower")?,
+                mode: need(self.mode, "mode")?,
+                upper: need(self.upper, "upper")?,
+            },
+            DistKind::Lognormal => Dist::Lognormal {
+                median: self.median.unwrap_or(1.0),
+                sigma_ln: need(self.sigma_ln, "sigma_ln")?,
+            },
+            DistKind::Choice => Dist::Choice {
+                values: self.values.clone(),
+                weights: self.weights.clone(),
+            },
+        };
+        if matches!(self.apply, Apply::Absolute)
+            && matches!(self.dist, DistKind::Normal | DistKind::TruncatedNormal)
+            && self.mean.is_none()
+        {
+            return Err("an absolute normal dispersion needs its mean".into());
+        }
+        d.validate()?;
+        Ok(d)
+    }
+}
+
+/// One step into the vehicle's JSON form.
+#[derive(Debug, Clone, PartialEq)]
+enum Step {
+    Key(String),
+    Index(usize),
+}
+
+/// One random dimension: a dispersion applied to one element (or to all elements
+/// when shared, and to every flight condition).
+#[derive(Debug, Clone)]
+pub struct Dim {
+    /// Column name in the samples table: the resolved path.
+    pub name: String,
+    pub dist: Dist,
+    pub apply: Apply,
+    /// Every numeric leaf this draw changes.
+    leaves: Vec<Vec<Step>>,
+    /// The dispersion (index in the study) it comes from.
+    pub source: usize,
+}
+
+/// The sampler of a study: dimensions, correlation, scheme and seed.
+#[derive(Debug, Clone)]
+pub struct Sampler {
+    pub dims: Vec<Dim>,
+    pub seed: u64,
+    pub n_samples: u64,
+    pub scheme: Scheme,
+    /// (dimension indices, lower Cholesky factor of the correlation).
+    groups: Vec<(Vec<usize>, DMatrix<f64>)>,
+    /// LHS: per dimension, stratum of each dispersed sample (ids 1..=N).
+    strata: Vec<Vec<u32>>,
+}
+
+fn split_path(path: &str) -> Result<Vec<(String, Vec<String>)>, String> {
+    let mut out = Vec::new();
+    for seg in path.split('.') {
+        let (key, mut rest) = match seg.find('[') {
+            Some(p) => (&seg[..p], &seg[p..]),
+            None => (seg, ""),
+        };
+        if key.is_empty() {
+            return Err(format!("empty field name in '{path}'"));
+        }
+        let mut sels = Vec::new();
+        while !rest.is_empty() {
+            if !rest.starts_with('[') {
+                return Err(format!("malformed selector in '{seg}'"));
+            }
+            let end = rest
+                .find(']')
+                .ok_or_else(|| format!("unclosed '[' in '{seg}'"))?;
+            sels.push(rest[1..end].to_string());
+            rest = &rest[end + 1..];
+        }
+        out.push((key.to_string(), sels));
+    }
+    Ok(out)
+}
+
+/// All numeric leaf paths of a JSON value, with `[name]` selectors where array
+/// elements carry a name (for suggestions).
+fn numeric_paths(v: &Value, prefix: &str, out: &mut Vec<String>) {
+    match v {
+        Value::Number(_) => out.push(prefix.to_string()),
+        Value::Object(m) => {
+            for (k, x) in m {
+                let p = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                numeric_paths(x, &p, out);
+            }
+        }
+        Value::Array(a) => {
+            for (i, x) in a.iter().enumerate() {
+                let sel = x
+                    .get("name")
+                    .and_then(|n| n.as_str())
+                    .map_or(i.to_string(), |n| n.to_string());
+                numeric_paths(x, &format!("{prefix}[{sel}]"), out);
+            }
+        }
+        _ => {}
+    }
+}
+
+fn edit_distance(a: &str, b: &str) -> usize {
+    let a: Vec<char> = a.chars().collect();
+    let b: Vec<char> = b.chars().collect();
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    for i in 1..=a.len() {
+        let mut cur = vec![i; b.len() + 1];
+        for j in 1..=b.len() {
+            let cost = usize::from(a[i - 1] != b[j - 1]);
+            cur[j] = (prev[j] + 1).min(cur[j - 1] + 1).min(prev[j - 1] + cost);
+        }
+        prev = cur;
+    }
+    prev[b.len()]
+}
+
+/// Resolves a target path to groups of leaves: each group is one independent element
+/// (wildcards other than over conditions split groups unless `shared`).
+fn resolve(
+    root: &Value,
+    path: &str,
+    shared: bool,
+) -> Result<Vec<(String, Vec<Vec<Step>>)>, String> {
+    let path = if let Some(rest) = path.strip_prefix("aero.") {
+        format!("conditions[*].aero.{rest}")
+    } else {
+        path.to_string()
+    };
+    let segs = split_path(&path)?;
+    // (display path, steps, element key)
+    let mut cur: Vec<(String, Vec<Step>, String, &Value)> =
+        vec![(String::new(), Vec::new(), String::new(), root)];
+    for (key, sels) in &segs {
+        let mut next = Vec::new();
+        for (disp, steps, elem, v) in cur {
+            let child = v.get(key).ok_or_else(|| {
+                format!(
+                    "no field '{key}' under '{}'",
+                    if disp.is_empty() { "(vehicle)" } else { &disp }
+                )
+            })?;
+            let d = if disp.is_empty() {
+                key.clone()
+            } else {
+                format!("{disp}.{key}")
+            };
+            let mut st = steps.clone();
+            st.push(Step::Key(key.clone()));
+            let mut items = vec![(d, st, elem, child)];
+            for sel in sels {
+                let mut expanded = Vec::new();
+                for (d, st, elem, v) in items {
+                    let arr = v
+                        .as_array()
+                        .ok_or_else(|| format!("'{d}' is not a list, cannot select [{sel}]"))?;
+                    let is_cond = d.ends_with("conditions");
+                    if sel == "*" {
+                        for (i, x) in arr.iter().enumerate() {
+                            let label = x
+                                .get("name")
+                                .and_then(|n| n.as_str())
+                                .map_or(i.to_string(), |n| n.to_string());
+                            let mut s2 = st.clone();
+                            s2.push(Step::Index(i));
+                            // Conditions always share the draw; other wildcards split.
+                            let (dd, ee) = if is_cond || shared {
+                                (format!("{d}[*]"), elem.clone())
+                            } else {
+                                (format!("{d}[{label}]"), format!("{elem}/{label}"))
+                            };
+                            expanded.push((dd, s2, ee, x));
+                        }
+                    } else {
+                        let idx = match sel.parse::<usize>() {
+                            Ok(i) if i < arr.len() => i,
+                            Ok(i) => {
+                                return Err(format!(
+                                    "'{d}' has {} elements, index {i} is out of range",
+                                    arr.len()
+                                ))
+                            }
+                            Err(_) => arr
+                                .iter()
+                                .position(|x| {
+                                    x.get("name").and_then(|n| n.as_str()) == Some(sel.as_str())
+                                })
+                                .ok_or_else(|| {
+                                    let names: Vec<&str> = arr
+                                        .iter()
+                                        .filter_map(|x| x.get("name").and_then(|n| n.as_str()))
+                                        .collect();
+                                    format!(
+                                        "no element named '{sel}' in '{d}' (names: {})",
+                                        names.join(", ")
+                                    )
+                                })?,
+                        };
+                        let mut s2 = st.clone();
+                        s2.push(Step::Index(idx));
+                        expanded.push((format!("{d}[{sel}]"), s2, elem.clone(), &arr[idx]));
+                    }
+                }
+                items = expanded;
+            }
+            next.extend(items);
+        }
+        cur = next;
+    }
+    // Collect numeric leaves under each match, grouped by element key.
+    let mut groups: BTreeMap<String, (String, Vec<Vec<Step>>)> = BTreeMap::new();
+    for (disp, steps, elem, v) in cur {
+        let mut leaves = Vec::new();
+        collect_leaves(v, &steps, &mut leaves).map_err(|e| format!("'{disp}': {e}"))?;
+        if leaves.is_empty() {
+            return Err(format!("'{disp}' holds no number"));
+        }
+        let entry = groups
+            .entry(elem)
+            .or_insert_with(|| (disp.clone(), Vec::new()));
+        entry.1.extend(leaves);
+    }
+    Ok(groups.into_values().collect())
+}
+
+fn collect_leaves(v: &Value, steps: &[Step], out: &mut Vec<Vec<Step>>) -> Result<(), String> {
+    match v {
+        Value::Number(_) => {
+            out.push(steps.to_vec());
+            Ok(())
+        }
+        Value::Array(a) => {
+            for (i, x) in a.iter().enumerate() {
+                let mut s = steps.to_vec();
+                s.push(Step::Index(i));
+                collect_leaves(x, &s, out)?;
+            }
+            Ok(())
+        }
+        Value::Null => Err("the field is not set in the vehicle file".into()),
+        _ => Err("not a numeric field".into()),
+    }
+}
+
+fn leaf_mut<'a>(v: &'a mut Value, steps: &[Step]) -> Option<&'a mut Value> {
+    let mut cur = v;
+    for s in steps {
+        cur = match s {
+            Step::Key(k) => cur.get_mut(k)?,
+            Step::Index(i) => cur.get_mut(*i)?,
+        };
+    }
+    Some(cur)
+}
+
+fn leaf<'a>(v: &'a Value, steps: &[Step]) -> Option<&'a Value> {
+    let mut cur = v;
+    for s in steps {
+        cur = match s {
+            Step::Key(k) => cur.get(k)?,
+            Step::Index(i) => cur.get(*i)?,
+        };
+    }
+    Some(cur)
+}
+
+fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The independent random stream of one sample (ChaCha12, keyed by seed and id).
+pub fn sample_rng(seed: u64, sample_id: u64) -> rand::rngs::ChaCha12Rng {
+    rand::rngs::ChaCha12Rng::seed_from_u64(splitmix(seed ^ splitmix(sample_id)))
+}
+
+/// A uniform in the open interval (0, 1).
+fn open_unit(rng: &mut impl rand::Rng) -> f64 {
+    loop {
+        let u: f64 = rng.random();
+        if u > 0.0 {
+            return u;
+        }
+    }
+}
+
+/// The outcome of applying one sample.
+#[derive(Debug)]
+pub struct Applied {
+    /// The applied value of each dimension (first leaf's value for a vector target).
+    pub values: Vec<f64>,
+    /// The dispersed vehicle, or why it is unphysical.
+    pub vehicle: Result<Vehicle, String>,
+}
+
+impl Sampler {
+    /// Builds the sampler of a study against its nominal vehicle (JSON form). `path`
+    /// names the study file in messages.
+    pub fn new(
+        path: &str,
+        nominal: &VehicleFile,
+        defs: &[DispersionDef],
+        correlations: &[CorrelationDef],
+        n_samples: u64,
+        seed: u64,
+        scheme: Scheme,
+    ) -> Result<Sampler, DispersionError> {
+        let e = |field: String, reason: String| DispersionError {
+            path: path.to_string(),
+            field,
+            reason,
+        };
+        if n_samples == 0 {
+            return Err(e(
+                "samples".into(),
+                "the sample count must be at least 1".into(),
+            ));
+        }
+        let root = serde_json::to_value(nominal).map_err(|x| e("vehicle".into(), x.to_string()))?;
+        let mut all_paths = Vec::new();
+        numeric_paths(&root, "", &mut all_paths);
+        let mut dims = Vec::new();
+        for (i, d) in defs.iter().enumerate() {
+            let f = format!("dispersions[{i}]");
+            let dist = d
+                .to_dist()
+                .map_err(|r| e(format!("{f} ({})", d.target), r))?;
+            let groups = resolve(&root, &d.target, d.shared).map_err(|r| {
+                let mut near: Vec<(usize, &String)> = all_paths
+                    .iter()
+                    .map(|p| (edit_distance(p, &d.target), p))
+                    .collect();
+                near.sort();
+                let sugg: Vec<&str> = near.iter().take(3).map(|(_, p)| p.as_str()).collect();
+                e(
+                    format!("{f}.target"),
+                    format!(
+                        "cannot resolve '{}': {r}; nearest valid paths: {}",
+                        d.target,
+                        sugg.join(", ")
+                    ),
+                )
+            })?;
+            for (name, leaves) in groups {
+                dims.push(Dim {
+                    name,
+                    dist: dist.clone(),
+                    apply: d.apply,
+                    leaves,
+                    source: i,
+                });
+            }
+        }
+        let mut names = std::collections::BTreeSet::new();
+        for d in &dims {
+            if !names.insert(d.name.clone()) {
+                return Err(e(
+                    "dispersions".into(),
+                    format!("'{}' is dispersed twice", d.name),
+                ));
+            }
+        }
+        // Correlated groups.
+        let mut groups = Vec::new();
+        for (gi, c) in correlations.iter().enumerate() {
+            let f = format!("correlations[{gi}]");
+            let members: Vec<usize> = (0..dims.len())
+                .filter(|&k| defs[dims[k].source].group.as_deref() == Some(c.group.as_str()))
+                .collect();
+            let n = members.len();
+            if n == 0 {
+                return Err(e(
+                    format!("{f}.group"),
+                    format!("no dispersion is in group '{}'", c.group),
+                ));
+            }
+            if c.matrix.len() != n || c.matrix.iter().any(|r| r.len() != n) {
+                return Err(e(
+                    format!("{f}.matrix"),
+                    format!(
+                        "group '{}' has {n} dimensions; the matrix must be {n}×{n}",
+                        c.group
+                    ),
+                ));
+            }
+            let m = DMatrix::from_fn(n, n, |i, j| c.matrix[i][j]);
+            if m.iter().any(|x| !x.is_finite())
+                || (&m - m.transpose()).abs().max() > 1e-12
+                || (0..n).any(|i| (m[(i, i)] - 1.0).abs() > 1e-12)
+            {
+                return Err(e(
+                    format!("{f}.matrix"),
+                    "a correlation matrix must be symmetric with a unit diagonal".into(),
+                ));
+            }
+            let chol = m.clone().cholesky().ok_or_else(|| {
+                let ev = m.symmetric_eigen().eigenvalues;
+                e(
+                    format!("{f}.matrix"),
+                    format!(
+                        "correlation matrix is not positive definite (smallest eigenvalue {:.4e})",
+                        ev.min()
+                    ),
+                )
+            })?;
+            groups.push((members, chol.l()));
+        }
+        for (k, d) in dims.iter().enumerate() {
+            if let Some(g) = &defs[d.source].group {
+                if !correlations.iter().any(|c| &c.group == g) {
+                    return Err(e(
+                        format!("dispersions[{}].group", d.source),
+                        format!("group '{g}' has no [[correlations]] entry"),
+                    ));
+                }
+                let _ = k;
+            }
+        }
+        // LHS strata: a seeded permutation per dimension.
+        let mut strata = Vec::new();
+        if scheme == Scheme::LatinHypercube {
+            for k in 0..dims.len() {
+                let mut rng = sample_rng(seed ^ 0xA5A5_5A5A_0F0F_F0F0, u64::MAX - k as u64);
+                let mut p: Vec<u32> = (0..n_samples as u32).collect();
+                for i in (1..p.len()).rev() {
+                    let j = rng.random_range(0..=i);
+                    p.swap(i, j);
+                }
+                strata.push(p);
+            }
+        }
+        Ok(Sampler {
+            dims,
+            seed,
+            n_samples,
+            scheme,
+            groups,
+            strata,
+        })
+    }
+
+    /// The uniforms of a dispersed sample (ids 1..=N), before the copula.
+    pub fn uniforms(&self, sample_id: u64) -> Vec<f64> {
+        let mut rng = sample_rng(self.seed, sample_id);
+        let raw: Vec<f64> = self.dims.iter().map(|_| open_unit(&mut rng)).collect();
+        match self.scheme {
+            Scheme::Random => raw,
+            Scheme::LatinHypercube => {
+                let n = self.n_samples as f64;
+                raw.iter()
+                    .enumerate()
+                    .map(|(k, v)| (self.strata[k][(sample_id - 1) as usize] as f64 + v) / n)
+                    .collect()
+            }
+        }
+    }
+
+    /// The draws of a sample: 0 is the nominal (no draws), 1..=N dispersed.
+    pub fn draws(&self, sample_id: u64) -> Option<Vec<f64>> {
+        if sample_id == 0 {
+            return None;
+        }
+        let mut u = self.uniforms(sample_id);
+        // Gaussian copula: z = L Φ⁻¹(u), u' = Φ(z).
+        for (members, l) in &self.groups {
+            let z: Vec<f64> = members.iter().map(|&k| norm_quantile(u[k])).collect();
+            for (r, &k) in members.iter().enumerate() {
+                let zr: f64 = (0..=r).map(|c| l[(r, c)] * z[c]).sum();
+                u[k] = norm_cdf(zr).clamp(f64::MIN_POSITIVE, 1.0 - f64::EPSILON);
+            }
+        }
+        Some(
+            u.iter()
+                .zip(&self.dims)
+                .map(|(u, d)| d.dist.quantile(*u))
+                .collect(),
+        )
+    }
+
+    /// Applies a sample's draws to the nominal vehicle and re-validates it.
+    pub fn apply(&self, nominal: &VehicleFile, source: &str, sample_id: u64) -> Applied {
+        let mut v = match serde_json::to_value(nominal) {
+            Ok(v) => v,
+            Err(x) => {
+                return Applied {
+                    values: vec![],
+                    vehicle: Err(x.to_string()),
+                }
+            }
+        };
+        let draws = self.draws(sample_id);
+        let mut values = Vec::with_capacity(self.dims.len());
+        for (k, d) in self.dims.iter().enumerate() {
+            let mut first = None;
+            for steps in &d.leaves {
+                let x0 = leaf(&v, steps).and_then(|x| x.as_f64()).unwrap_or(f64::NAN);
+                let x = match &draws {
+                    Some(dr) => d.apply.apply(x0, dr[k]),
+                    None => x0,
+                };
+                first.get_or_insert(x);
+                if let Some(slot) = leaf_mut(&mut v, steps) {
+                    *slot = serde_json::Number::from_f64(x).map_or(Value::Null, Value::Number);
+                }
+            }
+            values.push(first.unwrap_or(f64::NAN));
+        }
+        let vehicle = serde_json::from_value::<VehicleFile>(v)
+            .map_err(|x| format!("dispersed vehicle is not representable: {x}"))
+            .and_then(|def| {
+                Vehicle::new(def, format!("{source} (sample {sample_id})"))
+                    .map_err(|x| x.to_string())
+            });
+        Applied { values, vehicle }
+    }
+
+    /// Column names of the samples table (one per dimension).
+    pub fn columns(&self) -> Vec<String> {
+        self.dims.iter().map(|d| d.name.clone()).collect()
+    }
+}
