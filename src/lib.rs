@@ -36,4 +36,5 @@ pub mod dispersion;
 pub mod dynamics;
 pub mod math;
 pub mod output;
+pub mod runner;
 pub mod vehicle;

@@ -63,6 +63,29 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Run a dispersion study: every sample's analyses on every core, written as a
+    /// Parquet dataset (samples/, margins/, modes/ part files) in sample order.
+    Run {
+        study: PathBuf,
+        #[arg(long)]
+        samples: Option<u64>,
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Dataset directory (default: results/<study name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        threads: Option<usize>,
+        /// K/N: run one slice of N (also read from SLURM_ARRAY_TASK_ID/COUNT).
+        #[arg(long)]
+        shard: Option<String>,
+        /// Complete an interrupted run of the same study.
+        #[arg(long)]
+        resume: bool,
+        /// Overwrite an existing dataset.
+        #[arg(long)]
+        force: bool,
+    },
     /// Write the analytic linear descriptor model as JSON (E, A, B, C, D row-major).
     Linearize {
         vehicle: PathBuf,
@@ -107,6 +130,63 @@ fn run(cli: Cli) -> Result<()> {
             at_actuators,
             [out, modes, response],
         ),
+        Cmd::Run {
+            study,
+            samples,
+            seed,
+            out,
+            threads,
+            shard,
+            resume,
+            force,
+        } => {
+            let st = flexmc::runner::Study::load(&study)?;
+            let shard = flexmc::runner::shard_from(shard.as_deref()).map_err(anyhow::Error::msg)?;
+            let out = out.unwrap_or_else(|| PathBuf::from("results").join(&st.def.name));
+            let opts = flexmc::runner::RunOptions {
+                out: out.clone(),
+                threads,
+                shard,
+                resume,
+                force,
+                samples,
+                seed,
+            };
+            let n = samples.unwrap_or(st.def.samples);
+            let t0 = std::time::Instant::now();
+            let mut last = 0.0;
+            let mut progress = |done: u64, total: u64| {
+                let el = t0.elapsed().as_secs_f64();
+                if el - last > 0.5 || done == total {
+                    last = el;
+                    let rate = done as f64 / el.max(1e-9);
+                    let eta = (total - done) as f64 / rate.max(1e-12);
+                    eprint!(
+                        "\r  chunks {done}/{total}  {:.1} chunks/s  ETA {:.0} s   ",
+                        rate, eta
+                    );
+                }
+            };
+            let s = flexmc::runner::run(&st, &opts, &mut progress)?;
+            eprintln!();
+            let el = t0.elapsed().as_secs_f64();
+            println!(
+                "{}: {} samples run ({} chunks, {} skipped as complete) of {} + nominal, shard {}/{}, in {:.1} s ({:.1} samples/s); rejected {}, failed {} -> {}",
+                st.def.name,
+                s.samples_run,
+                s.chunks_run,
+                s.chunks_skipped,
+                n,
+                shard.0 + 1,
+                shard.1,
+                el,
+                s.samples_run as f64 / el.max(1e-9),
+                s.rejected,
+                s.failed,
+                out.display()
+            );
+            Ok(())
+        }
         Cmd::Beam {
             beam,
             modes,

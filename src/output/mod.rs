@@ -66,6 +66,18 @@ impl Table {
         self.metadata.insert(key.to_string(), value.into());
         self
     }
+    /// Appends another table with the same columns (names and types).
+    pub fn append(&mut self, other: &Table) {
+        for ((_, _, a), (_, _, b)) in self.columns.iter_mut().zip(&other.columns) {
+            match (a, b) {
+                (Values::F64(a), Values::F64(b)) => a.extend_from_slice(b),
+                (Values::U64(a), Values::U64(b)) => a.extend_from_slice(b),
+                (Values::Str(a), Values::Str(b)) => a.extend_from_slice(b),
+                (Values::Bool(a), Values::Bool(b)) => a.extend_from_slice(b),
+                _ => panic!("Table::append: column types differ"),
+            }
+        }
+    }
     pub fn n_rows(&self) -> usize {
         self.columns.first().map_or(0, |c| c.2.len())
     }
@@ -142,4 +154,36 @@ pub fn stamp(t: &mut Table) {
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
     t.meta("created_unix_s", secs.to_string());
+}
+
+/// Reads every part file of a dataset table directory, in file-name (sample) order.
+pub fn read_parts(dir: &Path) -> Result<Vec<RecordBatch>, OutputError> {
+    let name = dir.display().to_string();
+    let io = |source| OutputError::Io {
+        path: name.clone(),
+        source,
+    };
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .map_err(io)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().and_then(|x| x.to_str()) == Some("parquet"))
+        .collect();
+    files.sort();
+    let mut out = Vec::new();
+    for f in files {
+        let file = std::fs::File::open(&f).map_err(io)?;
+        let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+            .and_then(|b| b.build())
+            .map_err(|e| OutputError::Parquet {
+                path: f.display().to_string(),
+                message: e.to_string(),
+            })?;
+        for b in reader {
+            out.push(b.map_err(|e| OutputError::Parquet {
+                path: f.display().to_string(),
+                message: e.to_string(),
+            })?);
+        }
+    }
+    Ok(out)
 }

@@ -1,0 +1,441 @@
+//! The dispersion runner: draws every sample from its own stream, runs the analyses
+//! across cores (rayon), and writes the dataset in sample order as one part file per
+//! chunk of samples, each written atomically. A killed run leaves only complete
+//! chunks, which `resume` skips; a shard runs every n-th chunk into the same dataset
+//! directory, so shards need no merge step.
+
+pub mod study;
+
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::analysis::loops::BreakAt;
+use crate::analysis::margins::{analyze, report_tables, GridOptions};
+use crate::dispersion::Sampler;
+use crate::output::{Table, Values};
+pub use study::Study;
+
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("{0}")]
+    Setup(String),
+    #[error(transparent)]
+    Dispersion(#[from] crate::dispersion::DispersionError),
+    #[error(transparent)]
+    Output(#[from] crate::output::OutputError),
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    pub out: PathBuf,
+    pub threads: Option<usize>,
+    /// (k, n): run chunks with index % n == k (0-based k).
+    pub shard: (u64, u64),
+    pub resume: bool,
+    pub force: bool,
+    pub samples: Option<u64>,
+    pub seed: Option<u64>,
+}
+
+/// `dataset.json`: what a dataset directory holds.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Manifest {
+    pub study_name: String,
+    pub study_hash: String,
+    pub samples: u64,
+    pub seed: u64,
+    pub chunk_samples: u64,
+    pub flexmc_version: String,
+    pub study_text: String,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct RunSummary {
+    pub chunks_run: u64,
+    pub chunks_skipped: u64,
+    pub samples_run: u64,
+    pub rejected: u64,
+    pub failed: u64,
+}
+
+const TABLES: [&str; 3] = ["margins", "modes", "samples"];
+
+fn io(path: &Path) -> impl Fn(std::io::Error) -> RunError + '_ {
+    move |source| RunError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+/// Prepares the dataset directory: refuses another study's dataset (or an unrelated
+/// directory) unless `force`; refuses to restart this study's dataset unless `resume`
+/// or `force`.
+fn prepare(out: &Path, m: &Manifest, opts: &RunOptions) -> Result<(), RunError> {
+    let mpath = out.join("dataset.json");
+    if mpath.exists() {
+        let text = std::fs::read_to_string(&mpath).map_err(io(&mpath))?;
+        let old: Manifest = serde_json::from_str(&text).map_err(|e| {
+            RunError::Setup(format!(
+                "{}: not a flexmc dataset manifest: {e}",
+                mpath.display()
+            ))
+        })?;
+        let same = old.study_hash == m.study_hash
+            && old.samples == m.samples
+            && old.seed == m.seed
+            && old.chunk_samples == m.chunk_samples;
+        if same && opts.resume {
+            return Ok(());
+        }
+        if !opts.force {
+            return Err(RunError::Setup(if same {
+                format!("{}: already holds this study's dataset; use --resume to complete it or --force to overwrite it", out.display())
+            } else {
+                format!(
+                    "{}: holds a dataset of another study ('{}', hash {}, {} samples, seed {}); refusing to overwrite it (use another --out, or --force)",
+                    out.display(),
+                    old.study_name,
+                    old.study_hash,
+                    old.samples,
+                    old.seed
+                )
+            }));
+        }
+        for t in TABLES {
+            let d = out.join(t);
+            if d.exists() {
+                std::fs::remove_dir_all(&d).map_err(io(&d))?;
+            }
+        }
+    } else if out.exists()
+        && std::fs::read_dir(out).map_err(io(out))?.next().is_some()
+        && !opts.force
+    {
+        return Err(RunError::Setup(format!("{}: exists and is not a flexmc dataset; refusing to write into it (use another --out, or --force)", out.display())));
+    } else if opts.resume {
+        return Err(RunError::Setup(format!(
+            "{}: no dataset to resume",
+            out.display()
+        )));
+    }
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    for t in TABLES {
+        let d = out.join(t);
+        std::fs::create_dir_all(&d).map_err(io(&d))?;
+    }
+    let tmp = out.join("dataset.json.tmp");
+    std::fs::write(
+        &tmp,
+        serde_json::to_string_pretty(m).expect("manifest serializes"),
+    )
+    .map_err(io(&tmp))?;
+    std::fs::rename(&tmp, &mpath).map_err(io(&mpath))?;
+    Ok(())
+}
+
+struct SampleOut {
+    id: u64,
+    status: &'static str,
+    message: String,
+    values: Vec<f64>,
+    margins: Option<Table>,
+    modes: Option<Table>,
+}
+
+fn with_id(mut t: Table, id: u64) -> Table {
+    let n = t.n_rows();
+    t.columns.insert(
+        0,
+        ("sample_id".into(), String::new(), Values::U64(vec![id; n])),
+    );
+    t
+}
+
+fn run_sample(study: &Study, samplers: &[Sampler], id: u64) -> SampleOut {
+    let at = if study.def.analysis.break_at == "actuators" {
+        BreakAt::Actuators
+    } else {
+        BreakAt::Axes
+    };
+    let grid = GridOptions {
+        f_min_hz: study.def.analysis.f_min_hz,
+        f_max_hz: study.def.analysis.f_max_hz,
+        n_points: study.def.analysis.n_points,
+    };
+    let mut values = Vec::new();
+    let mut margins: Option<Table> = None;
+    let mut modes: Option<Table> = None;
+    for (ci, (vpath, vdef, cond)) in study.vehicles.iter().enumerate() {
+        let applied = samplers[ci].apply(vdef, vpath, id);
+        if ci == 0 {
+            values = applied.values.clone();
+        }
+        let v = match applied.vehicle {
+            Ok(v) => v,
+            Err(msg) => {
+                return SampleOut {
+                    id,
+                    status: "rejected",
+                    message: msg,
+                    values,
+                    margins: None,
+                    modes: None,
+                }
+            }
+        };
+        if !study.def.analysis.margins {
+            continue;
+        }
+        let ctrl = match v
+            .def
+            .control
+            .as_ref()
+            .map(|c| crate::control::validate(&v, c))
+        {
+            Some(Ok(c)) => c,
+            Some(Err(e)) => {
+                return SampleOut {
+                    id,
+                    status: "rejected",
+                    message: e.to_string(),
+                    values,
+                    margins: None,
+                    modes: None,
+                }
+            }
+            None => {
+                return SampleOut {
+                    id,
+                    status: "rejected",
+                    message: "no [control] section".into(),
+                    values,
+                    margins: None,
+                    modes: None,
+                }
+            }
+        };
+        match analyze(&v, *cond, &ctrl, at, &grid) {
+            Ok(r) => {
+                let (m, md, _) = report_tables(&r);
+                let (m, md) = (with_id(m, id), with_id(md, id));
+                match &mut margins {
+                    Some(t) => t.append(&m),
+                    None => margins = Some(m),
+                }
+                match &mut modes {
+                    Some(t) => t.append(&md),
+                    None => modes = Some(md),
+                }
+            }
+            Err(e) => {
+                return SampleOut {
+                    id,
+                    status: "failed",
+                    message: e.to_string(),
+                    values,
+                    margins: None,
+                    modes: None,
+                }
+            }
+        }
+    }
+    SampleOut {
+        id,
+        status: "ok",
+        message: String::new(),
+        values,
+        margins,
+        modes,
+    }
+}
+
+fn part_name(first: u64, last: u64) -> String {
+    format!("part-{first:09}-{last:09}.parquet")
+}
+
+/// Runs (a shard of) a study. `progress(done, total)` is called after every chunk.
+pub fn run(
+    study: &Study,
+    opts: &RunOptions,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<RunSummary, RunError> {
+    let n = opts.samples.unwrap_or(study.def.samples);
+    let seed = opts.seed.unwrap_or(study.def.seed);
+    let (k, nshards) = opts.shard;
+    if nshards == 0 || k >= nshards {
+        return Err(RunError::Setup(format!(
+            "shard {}/{} is out of range",
+            k + 1,
+            nshards
+        )));
+    }
+    let chunk = study.def.output.chunk_samples;
+    let manifest = Manifest {
+        study_name: study.def.name.clone(),
+        study_hash: study::text_hash(&study.text),
+        samples: n,
+        seed,
+        chunk_samples: chunk,
+        flexmc_version: env!("CARGO_PKG_VERSION").into(),
+        study_text: study.text.clone(),
+    };
+    // Samplers per flight condition: identical dimensions, so one draw per parameter
+    // applies at every condition.
+    let mut samplers = Vec::new();
+    for (vpath, vdef, _) in &study.vehicles {
+        let s = Sampler::new(
+            &study.path,
+            vdef,
+            &study.def.dispersions,
+            &study.def.correlations,
+            n,
+            seed,
+            study.def.scheme,
+        )?;
+        if let Some(first) = samplers.first() {
+            let f: &Sampler = first;
+            if f.columns() != s.columns() {
+                return Err(RunError::Setup(format!(
+                    "{}: the dispersions resolve to different parameters in {} than in {} ({:?} vs {:?})",
+                    study.path,
+                    vpath,
+                    study.vehicles[0].0,
+                    s.columns(),
+                    f.columns()
+                )));
+            }
+        }
+        samplers.push(s);
+    }
+    prepare(&opts.out, &manifest, opts)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| RunError::Setup(format!("thread pool: {e}")))?;
+    let n_chunks = (n + 1).div_ceil(chunk);
+    let mine: Vec<u64> = (0..n_chunks).filter(|c| c % nshards == k).collect();
+    let total = mine.len() as u64;
+    let mut summary = RunSummary::default();
+    let columns = samplers[0].columns();
+    for (done, &c) in mine.iter().enumerate() {
+        let first = c * chunk;
+        let last = ((c + 1) * chunk - 1).min(n);
+        let name = part_name(first, last);
+        if opts.resume && opts.out.join("samples").join(&name).exists() {
+            summary.chunks_skipped += 1;
+            progress(done as u64 + 1, total);
+            continue;
+        }
+        let outs: Vec<SampleOut> = pool.install(|| {
+            (first..=last)
+                .into_par_iter()
+                .map(|id| run_sample(study, &samplers, id))
+                .collect()
+        });
+        let mut samples = Table::new();
+        samples
+            .col(
+                "sample_id",
+                "",
+                Values::U64(outs.iter().map(|o| o.id).collect()),
+            )
+            .col(
+                "status",
+                "",
+                Values::Str(outs.iter().map(|o| o.status.to_string()).collect()),
+            )
+            .col(
+                "message",
+                "",
+                Values::Str(outs.iter().map(|o| o.message.clone()).collect()),
+            );
+        for (j, col) in columns.iter().enumerate() {
+            samples.col(
+                col,
+                "",
+                Values::F64(outs.iter().map(|o| o.values.get(j).copied()).collect()),
+            );
+        }
+        let mut margins: Option<Table> = None;
+        let mut modes: Option<Table> = None;
+        for o in &outs {
+            summary.rejected += u64::from(o.status == "rejected");
+            summary.failed += u64::from(o.status == "failed");
+            for (acc, t) in [(&mut margins, &o.margins), (&mut modes, &o.modes)] {
+                if let Some(t) = t {
+                    match acc {
+                        Some(a) => a.append(t),
+                        None => *acc = Some(t.clone()),
+                    }
+                }
+            }
+        }
+        for (t, table) in [
+            ("margins", margins),
+            ("modes", modes),
+            ("samples", Some(samples)),
+        ] {
+            let Some(mut table) = table else { continue };
+            table.metadata.clear();
+            crate::output::stamp(&mut table);
+            table
+                .meta("study", study.def.name.clone())
+                .meta("study_hash", manifest.study_hash.clone())
+                .meta("study_text", study.text.clone())
+                .meta("master_seed", seed.to_string())
+                .meta("sample_range", format!("{first}-{last}"))
+                .meta("samples_total", n.to_string());
+            table.write(&opts.out.join(t).join(&name))?;
+        }
+        summary.chunks_run += 1;
+        summary.samples_run += last - first + 1;
+        progress(done as u64 + 1, total);
+    }
+    Ok(summary)
+}
+
+/// Shard from `--shard K/N` (1-based K), else from SLURM array variables, else 1/1.
+pub fn shard_from(arg: Option<&str>) -> Result<(u64, u64), String> {
+    let parse = |k: &str, n: &str| -> Result<(u64, u64), String> {
+        let k: u64 = k
+            .trim()
+            .parse()
+            .map_err(|_| format!("bad shard index '{k}'"))?;
+        let n: u64 = n
+            .trim()
+            .parse()
+            .map_err(|_| format!("bad shard count '{n}'"))?;
+        if n == 0 || k == 0 || k > n {
+            return Err(format!("shard {k}/{n}: need 1 ≤ K ≤ N"));
+        }
+        Ok((k - 1, n))
+    };
+    if let Some(s) = arg {
+        let (k, n) = s
+            .split_once('/')
+            .ok_or_else(|| format!("--shard takes K/N, got '{s}'"))?;
+        return parse(k, n);
+    }
+    match (
+        std::env::var("SLURM_ARRAY_TASK_ID"),
+        std::env::var("SLURM_ARRAY_TASK_COUNT"),
+    ) {
+        // SLURM task ids of `--array=0-(N-1)` start at 0.
+        (Ok(id), Ok(count)) => {
+            let id: u64 = id
+                .trim()
+                .parse()
+                .map_err(|_| format!("bad SLURM_ARRAY_TASK_ID '{id}'"))?;
+            parse(&(id + 1).to_string(), &count)
+        }
+        _ => Ok((0, 1)),
+    }
+}

@@ -1,0 +1,222 @@
+//! The dispersion runner: identical tables for any thread count, shard split and
+//! after a kill and resume; dataset protection; sample traceability.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use arrow_array::Array;
+
+fn exe() -> &'static str {
+    env!("CARGO_BIN_EXE_flexmc")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("runner")
+        .join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The shipped study, shrunk for tests: fewer samples, small chunks, coarser grid.
+fn test_study(dir: &Path, samples: u64) -> PathBuf {
+    let text = std::fs::read_to_string("dispersions/greensite-maxq.toml").unwrap();
+    let vehicle = std::fs::canonicalize("dispersions/vehicles/greensite-maxq.toml").unwrap();
+    let text = text
+        .replace("samples = 1000", &format!("samples = {samples}"))
+        .replace(
+            "vehicle = \"vehicles/greensite-maxq.toml\"",
+            &format!("vehicle = {:?}", vehicle.display().to_string()),
+        )
+        .replace("chunk_samples = 64", "chunk_samples = 8")
+        .replace("break_at = \"axes\"", "break_at = \"axes\"\nn_points = 300");
+    let p = dir.join("study.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn run(args: &[&str]) -> (bool, String, String) {
+    let o = Command::new(exe())
+        .arg("run")
+        .args(args)
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .output()
+        .unwrap();
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stdout).into(),
+        String::from_utf8_lossy(&o.stderr).into(),
+    )
+}
+
+/// Column data of every table of a dataset, in part order (metadata excluded: it
+/// carries the creation time).
+fn tables(dir: &Path) -> Vec<(String, Vec<arrow_data_eq::Col>)> {
+    ["samples", "margins", "modes"]
+        .iter()
+        .map(|t| {
+            let batches = flexmc::output::read_parts(&dir.join(t)).unwrap();
+            let cols = batches
+                .iter()
+                .flat_map(|b| b.columns().iter().map(|c| arrow_data_eq::Col(c.to_data())))
+                .collect();
+            (t.to_string(), cols)
+        })
+        .collect()
+}
+
+mod arrow_data_eq {
+    /// Array data compared by value.
+    #[derive(Debug, PartialEq)]
+    pub struct Col(pub arrow_data::ArrayData);
+}
+
+#[test]
+fn thread_count_and_shards_do_not_change_the_tables() {
+    let d = scratch("threads");
+    let study = test_study(&d, 40);
+    let s = study.to_str().unwrap();
+    let one = d.join("one");
+    let two = d.join("two");
+    assert!(run(&[s, "--threads", "1", "--out", one.to_str().unwrap()]).0);
+    assert!(run(&[s, "--threads", "2", "--out", two.to_str().unwrap()]).0);
+    let t1 = tables(&one);
+    assert_eq!(t1, tables(&two));
+    // Three shards into one directory equal the single run.
+    let sh = d.join("shards");
+    for k in 1..=3 {
+        let (ok, _, err) = run(&[
+            s,
+            "--shard",
+            &format!("{k}/3"),
+            "--out",
+            sh.to_str().unwrap(),
+            "--resume",
+        ]
+        .iter()
+        .copied()
+        .filter(|a| k > 1 || *a != "--resume")
+        .collect::<Vec<_>>());
+        assert!(ok, "shard {k}: {err}");
+    }
+    assert_eq!(t1, tables(&sh));
+    // The samples table: nominal sample 0 plus 40, one column per dispersed target.
+    let b = flexmc::output::read_parts(&one.join("samples")).unwrap();
+    let rows: usize = b.iter().map(|x| x.num_rows()).sum();
+    assert_eq!(rows, 41);
+    let schema = b[0].schema();
+    assert!(schema.field_with_name("modes[*].freq_hz").is_ok());
+    assert!(schema
+        .field_with_name("conditions[*].aero.cn_alpha")
+        .is_ok());
+    let first =
+        std::fs::File::open(one.join("samples").join("part-000000000-000000007.parquet")).unwrap();
+    let builder =
+        parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(first).unwrap();
+    let md = builder.schema().metadata().clone();
+    assert_eq!(md.get("master_seed").map(String::as_str), Some("20261214"));
+    assert!(md.get("study_text").unwrap().contains("greensite"));
+    assert!(
+        md.contains_key("study_hash")
+            && md.contains_key("flexmc_version")
+            && md.contains_key("created_unix_s")
+    );
+    assert_eq!(md.get("sample_range").map(String::as_str), Some("0-7"));
+}
+
+#[test]
+fn killed_run_resumes_to_the_uninterrupted_dataset() {
+    let d = scratch("resume");
+    let study = test_study(&d, 60);
+    let s = study.to_str().unwrap();
+    let full = d.join("full");
+    assert!(run(&[s, "--threads", "2", "--out", full.to_str().unwrap()]).0);
+    let part = d.join("part");
+    let mut child = Command::new(exe())
+        .args(["run", s, "--threads", "1", "--out", part.to_str().unwrap()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    loop {
+        let n = std::fs::read_dir(part.join("samples"))
+            .map(|r| r.count())
+            .unwrap_or(0);
+        if n >= 2 || t0.elapsed().as_secs() > 60 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let done = std::fs::read_dir(part.join("samples")).unwrap().count();
+    assert!(
+        done < 8,
+        "the run finished before it was killed ({done} parts)"
+    );
+    // Restarting without --resume is refused; with it the dataset completes.
+    let (ok, _, err) = run(&[s, "--out", part.to_str().unwrap()]);
+    assert!(!ok && err.contains("--resume"), "{err}");
+    let (ok, out, err) = run(&[s, "--out", part.to_str().unwrap(), "--resume"]);
+    assert!(ok, "{err}");
+    assert!(out.contains("skipped as complete"), "{out}");
+    assert_eq!(tables(&full), tables(&part));
+    // No temporary files are left behind.
+    for t in ["samples", "margins", "modes"] {
+        assert!(std::fs::read_dir(part.join(t)).unwrap().all(|e| e
+            .unwrap()
+            .path()
+            .extension()
+            .unwrap()
+            == "parquet"));
+    }
+}
+
+#[test]
+fn another_studys_dataset_is_never_overwritten() {
+    let d = scratch("protect");
+    let study = test_study(&d, 8);
+    let s = study.to_str().unwrap();
+    let out = d.join("ds");
+    assert!(run(&[s, "--out", out.to_str().unwrap()]).0);
+    let before = std::fs::read_to_string(out.join("dataset.json")).unwrap();
+    let (ok, _, err) = run(&[s, "--out", out.to_str().unwrap(), "--seed", "7"]);
+    assert!(!ok && err.contains("another study"), "{err}");
+    let (ok, _, err) = run(&[s, "--out", out.to_str().unwrap(), "--seed", "7", "--resume"]);
+    assert!(!ok && err.contains("another study"), "{err}");
+    assert_eq!(
+        before,
+        std::fs::read_to_string(out.join("dataset.json")).unwrap()
+    );
+    assert!(run(&[s, "--out", out.to_str().unwrap(), "--seed", "7", "--force"]).0);
+    // A directory that is not a dataset is refused too.
+    let other = d.join("other");
+    std::fs::create_dir_all(&other).unwrap();
+    std::fs::write(other.join("notes.txt"), "mine").unwrap();
+    let (ok, _, err) = run(&[s, "--out", other.to_str().unwrap()]);
+    assert!(!ok && err.contains("not a flexmc dataset"), "{err}");
+    assert_eq!(
+        std::fs::read_to_string(other.join("notes.txt")).unwrap(),
+        "mine"
+    );
+    // Bad study input: N = 0 and an unknown target.
+    let (ok, _, err) = run(&[s, "--out", d.join("n0").to_str().unwrap(), "--samples", "0"]);
+    assert!(!ok && err.contains("at least 1"), "{err}");
+    let bad = std::fs::read_to_string(&study)
+        .unwrap()
+        .replace("target = \"base.mass_kg\"", "target = \"base.mas_kg\"");
+    let bp = d.join("bad.toml");
+    std::fs::write(&bp, bad).unwrap();
+    let (ok, _, err) = run(&[
+        bp.to_str().unwrap(),
+        "--out",
+        d.join("bad").to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains("base.mass_kg") && err.contains("dispersions[0].target"),
+        "{err}"
+    );
+    assert!(!d.join("bad").exists());
+}
