@@ -326,7 +326,7 @@ fn targets_resolve_with_wildcards_sharing_and_conditions() {
         Scheme::Random,
     )
     .unwrap();
-    assert_eq!(s.columns(), vec!["modes[*].freq_hz"]);
+    assert_eq!(s.columns(), vec!["modes[*].freq_hz#draw"]);
     let s = Sampler::new(
         "study",
         &v,
@@ -354,7 +354,8 @@ fn targets_resolve_with_wildcards_sharing_and_conditions() {
     let nominal = flexmc::vehicle::Vehicle::new(v.clone(), "g").unwrap();
     let ratio = veh.sensors[0].psi_y[(1, 0)] / nominal.sensors[0].psi_y[(1, 0)];
     assert!((ratio - (1.0 + s.draws(3).unwrap()[0])).abs() < 1e-12);
-    assert_eq!(a.values.len(), 1);
+    assert_eq!(a.values, vec![s.draws(3).unwrap()[0]]);
+    assert_eq!(s.columns(), vec!["gridpoints[imu].psi[1]#draw"]);
 }
 
 #[test]

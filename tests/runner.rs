@@ -106,7 +106,7 @@ fn thread_count_and_shards_do_not_change_the_tables() {
     let rows: usize = b.iter().map(|x| x.num_rows()).sum();
     assert_eq!(rows, 41);
     let schema = b[0].schema();
-    assert!(schema.field_with_name("modes[*].freq_hz").is_ok());
+    assert!(schema.field_with_name("modes[*].freq_hz#draw").is_ok());
     assert!(schema
         .field_with_name("conditions[*].aero.cn_alpha")
         .is_ok());
@@ -219,4 +219,114 @@ fn another_studys_dataset_is_never_overwritten() {
         "{err}"
     );
     assert!(!d.join("bad").exists());
+}
+
+/// Re-applying a sample's recorded values to the nominal vehicle and re-running the
+/// analysis reproduces its stored margins bit for bit.
+#[test]
+fn recorded_sample_values_reproduce_margins_exactly() {
+    use arrow_array::{Float64Array, StringArray, UInt64Array};
+    let d = scratch("trace");
+    let study_path = test_study(&d, 16);
+    let out = d.join("ds");
+    assert!(run(&[study_path.to_str().unwrap(), "--out", out.to_str().unwrap()]).0);
+    let st = flexmc::runner::Study::load(&study_path).unwrap();
+    let (vpath, vdef, cond) = &st.vehicles[0];
+    let sampler = flexmc::dispersion::Sampler::new(
+        &st.path,
+        vdef,
+        &st.def.dispersions,
+        &st.def.correlations,
+        16,
+        st.def.seed,
+        st.def.scheme,
+    )
+    .unwrap();
+    let samples = flexmc::output::read_parts(&out.join("samples")).unwrap();
+    let margins = flexmc::output::read_parts(&out.join("margins")).unwrap();
+    let cols = sampler.columns();
+    let grid = flexmc::analysis::margins::GridOptions {
+        f_min_hz: 0.01,
+        f_max_hz: 50.0,
+        n_points: 300,
+    };
+    let mut checked = 0;
+    for b in &samples {
+        let ids = b
+            .column_by_name("sample_id")
+            .unwrap()
+            .as_any()
+            .downcast_ref::<UInt64Array>()
+            .unwrap();
+        for r in 0..b.num_rows() {
+            let values: Vec<f64> = cols
+                .iter()
+                .map(|c| {
+                    b.column_by_name(c)
+                        .unwrap()
+                        .as_any()
+                        .downcast_ref::<Float64Array>()
+                        .unwrap()
+                        .value(r)
+                })
+                .collect();
+            let v = sampler.apply_values(vdef, vpath, &values).unwrap();
+            let ctrl = flexmc::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+            let rep = flexmc::analysis::margins::analyze(
+                &v,
+                *cond,
+                &ctrl,
+                flexmc::analysis::loops::BreakAt::Axes,
+                &grid,
+            )
+            .unwrap();
+            let id = ids.value(r);
+            // Find the stored pitch row of this sample.
+            let mut found = false;
+            for mb in &margins {
+                let mid = mb
+                    .column_by_name("sample_id")
+                    .unwrap()
+                    .as_any()
+                    .downcast_ref::<UInt64Array>()
+                    .unwrap();
+                let lp = mb
+                    .column_by_name("loop")
+                    .unwrap()
+                    .as_any()
+                    .downcast_ref::<StringArray>()
+                    .unwrap();
+                let pm = mb
+                    .column_by_name("pm_deg")
+                    .unwrap()
+                    .as_any()
+                    .downcast_ref::<Float64Array>()
+                    .unwrap();
+                let gl = mb
+                    .column_by_name("gm_low_db")
+                    .unwrap()
+                    .as_any()
+                    .downcast_ref::<Float64Array>()
+                    .unwrap();
+                for i in 0..mb.num_rows() {
+                    if mid.value(i) == id && lp.value(i) == "pitch" {
+                        assert_eq!(
+                            pm.value(i).to_bits(),
+                            rep.loops[0].classical.pm_deg.unwrap().to_bits(),
+                            "sample {id}"
+                        );
+                        assert_eq!(
+                            gl.value(i).to_bits(),
+                            rep.loops[0].classical.gm_low_db.unwrap().to_bits(),
+                            "sample {id}"
+                        );
+                        found = true;
+                    }
+                }
+            }
+            assert!(found);
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 17);
 }

@@ -412,7 +412,7 @@ fn open_unit(rng: &mut impl rand::Rng) -> f64 {
 /// The outcome of applying one sample.
 #[derive(Debug)]
 pub struct Applied {
-    /// The applied value of each dimension (first leaf's value for a vector target).
+    /// The applied value of each dimension (the draw for a vector target).
     pub values: Vec<f64>,
     /// The dispersed vehicle, or why it is unphysical.
     pub vehicle: Result<Vehicle, String>,
@@ -602,6 +602,32 @@ impl Sampler {
         )
     }
 
+    /// Applies recorded sample values (a samples-table row): scalar targets take the
+    /// value itself, vector targets (`#draw` columns) re-apply the draw.
+    pub fn apply_values(
+        &self,
+        nominal: &VehicleFile,
+        source: &str,
+        values: &[f64],
+    ) -> Result<Vehicle, String> {
+        let mut v = serde_json::to_value(nominal).map_err(|x| x.to_string())?;
+        for (d, x) in self.dims.iter().zip(values) {
+            for steps in &d.leaves {
+                let x0 = leaf(&v, steps).and_then(|y| y.as_f64()).unwrap_or(f64::NAN);
+                let new = if d.leaves.len() > 1 {
+                    d.apply.apply(x0, *x)
+                } else {
+                    *x
+                };
+                if let Some(slot) = leaf_mut(&mut v, steps) {
+                    *slot = serde_json::Number::from_f64(new).map_or(Value::Null, Value::Number);
+                }
+            }
+        }
+        let def = serde_json::from_value::<VehicleFile>(v).map_err(|x| x.to_string())?;
+        Vehicle::new(def, source).map_err(|x| x.to_string())
+    }
+
     /// Applies a sample's draws to the nominal vehicle and re-validates it.
     pub fn apply(&self, nominal: &VehicleFile, source: &str, sample_id: u64) -> Applied {
         let mut v = match serde_json::to_value(nominal) {
@@ -628,7 +654,21 @@ impl Sampler {
                     *slot = serde_json::Number::from_f64(x).map_or(Value::Null, Value::Number);
                 }
             }
-            values.push(first.unwrap_or(f64::NAN));
+            // A vector target (a mode-shape row, a matrix) records its draw; the
+            // nominal sample records the identity draw.
+            let recorded = if d.leaves.len() > 1 {
+                match &draws {
+                    Some(dr) => dr[k],
+                    None => match d.apply {
+                        Apply::Scale => 1.0,
+                        Apply::Absolute => f64::NAN,
+                        _ => 0.0,
+                    },
+                }
+            } else {
+                first.unwrap_or(f64::NAN)
+            };
+            values.push(recorded);
         }
         let vehicle = serde_json::from_value::<VehicleFile>(v)
             .map_err(|x| format!("dispersed vehicle is not representable: {x}"))
@@ -639,8 +679,18 @@ impl Sampler {
         Applied { values, vehicle }
     }
 
-    /// Column names of the samples table (one per dimension).
+    /// Column names of the samples table (one per dimension; vector targets, which
+    /// record their draw, end in `#draw`).
     pub fn columns(&self) -> Vec<String> {
-        self.dims.iter().map(|d| d.name.clone()).collect()
+        self.dims
+            .iter()
+            .map(|d| {
+                if d.leaves.len() > 1 {
+                    format!("{}#draw", d.name)
+                } else {
+                    d.name.clone()
+                }
+            })
+            .collect()
     }
 }

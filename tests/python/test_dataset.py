@@ -1,0 +1,41 @@
+"""pandas, polars and pyarrow open a `flexmc run` dataset's tables as datasets."""
+import json
+import os
+import subprocess
+import tempfile
+
+import pandas as pd
+import polars as pl
+import pyarrow.dataset as ds
+
+BIN = os.environ.get("FLEXMC_BIN", "target/release/flexmc")
+
+
+def make_dataset():
+    d = tempfile.mkdtemp()
+    out = os.path.join(d, "ds")
+    subprocess.run([BIN, "run", "dispersions/greensite-maxq.toml", "--samples", "20", "--out", out],
+                   check=True, capture_output=True)
+    return out
+
+
+def test_tables_open_as_datasets_with_dtypes_metadata_and_units():
+    out = make_dataset()
+    manifest = json.load(open(os.path.join(out, "dataset.json")))
+    assert manifest["samples"] == 20 and manifest["study_name"] == "greensite-maxq"
+    samples = ds.dataset(os.path.join(out, "samples"), format="parquet").to_table()
+    assert samples.num_rows == 21
+    assert str(samples.schema.field("sample_id").type) == "uint64"
+    assert str(samples.schema.field("base.mass_kg").type) == "double"
+    margins = ds.dataset(os.path.join(out, "margins"), format="parquet")
+    t = margins.to_table()
+    assert t.num_rows == 42  # 21 samples x 2 loops
+    assert margins.schema.field("pm_deg").metadata[b"unit"] == b"deg"
+    meta = margins.schema.metadata
+    assert meta[b"master_seed"] == b"20261214" and b"study_text" in meta
+    df = pd.read_parquet(os.path.join(out, "margins"))
+    assert df["sample_id"].dtype == "uint64" and len(df) == 42
+    pm = pl.scan_parquet(os.path.join(out, "margins", "*.parquet")).filter(pl.col("loop") == "pitch").collect()
+    assert pm.height == 21 and pm.schema["pm_deg"] == pl.Float64
+    modes = pl.read_parquet(os.path.join(out, "modes", "*.parquet"))
+    assert set(modes.columns) >= {"sample_id", "condition", "loop", "mode", "freq_hz", "peak_gain_db", "class"}
