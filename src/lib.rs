@@ -37,4 +37,5 @@ pub mod dynamics;
 pub mod math;
 pub mod output;
 pub mod runner;
+pub mod stats;
 pub mod vehicle;

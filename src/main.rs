@@ -86,6 +86,26 @@ enum Cmd {
         #[arg(long)]
         force: bool,
     },
+    /// Evaluate the study's requirements on a dataset: exit 0 when all pass, 1 when
+    /// any fails, 2 on bad input.
+    Check {
+        dataset: PathBuf,
+        /// Requirements from this study file instead of the dataset's own study text.
+        #[arg(long)]
+        study: Option<PathBuf>,
+        /// Also write the verdicts as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Samples needed to show probability R at confidence C with k failures allowed.
+    Plan {
+        #[arg(long)]
+        probability: f64,
+        #[arg(long)]
+        confidence: f64,
+        #[arg(long, default_value_t = 0)]
+        failures: u64,
+    },
     /// Write the analytic linear descriptor model as JSON (E, A, B, C, D row-major).
     Linearize {
         vehicle: PathBuf,
@@ -101,6 +121,21 @@ enum Cmd {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
+    if let Cmd::Check {
+        dataset,
+        study,
+        json,
+    } = &cli.cmd
+    {
+        return match check(dataset, study.as_deref(), json.as_deref()) {
+            Ok(true) => std::process::ExitCode::SUCCESS,
+            Ok(false) => std::process::ExitCode::from(1),
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                std::process::ExitCode::from(2)
+            }
+        };
+    }
     match run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
@@ -184,6 +219,23 @@ fn run(cli: Cli) -> Result<()> {
                 s.rejected,
                 s.failed,
                 out.display()
+            );
+            Ok(())
+        }
+        Cmd::Check { .. } => unreachable!("handled in main"),
+        Cmd::Plan {
+            probability,
+            confidence,
+            failures,
+        } => {
+            anyhow::ensure!(
+                probability > 0.0 && probability < 1.0 && confidence > 0.0 && confidence < 1.0,
+                "--probability and --confidence must lie strictly between 0 and 1"
+            );
+            let n = flexmc::stats::required_samples(probability, confidence, failures);
+            println!(
+                "{n} samples show P(success) >= {probability} at {:.1} % confidence with at most {failures} failure(s)",
+                100.0 * confidence
             );
             Ok(())
         }
@@ -407,4 +459,68 @@ fn margins(
         }
     }
     Ok(())
+}
+
+fn check(
+    dataset: &std::path::Path,
+    study: Option<&std::path::Path>,
+    json: Option<&std::path::Path>,
+) -> Result<bool> {
+    let (_, st) = flexmc::stats::check::load(dataset, study)?;
+    anyhow::ensure!(
+        !st.requirements.is_empty(),
+        "the study has no [[requirements]]"
+    );
+    let v = flexmc::stats::check::check(dataset, &st.requirements)?;
+    println!(
+        "{:<24} {:>14} {:>6} {:>5} {:>8} {:>10} {:>11} {:>8} {:>6}",
+        "requirement",
+        "rule",
+        "N",
+        "fail",
+        "success",
+        "p_fail UB",
+        "tol. bound",
+        "N need",
+        "result"
+    );
+    for r in &v {
+        println!(
+            "{:<24} {:>14} {:>6} {:>5} {:>8.5} {:>10.3e} {:>11} {:>8} {:>6}",
+            r.name,
+            format!("{} {} {}", r.metric, r.comparator, r.limit),
+            r.n,
+            r.failures,
+            r.success_fraction,
+            r.failure_upper_bound,
+            r.tolerance_bound
+                .map_or("-".to_string(), |t| format!("{t:.4}")),
+            r.n_needed,
+            if r.pass { "PASS" } else { "FAIL" }
+        );
+        if r.rejected_or_failed > 0 || r.missing > 0 {
+            println!(
+                "{:<24} ({} rejected/failed samples{}, {} without the metric counted as passing)",
+                "",
+                r.rejected_or_failed,
+                if r.rejected_or_failed > 0 {
+                    " counted as failures"
+                } else {
+                    ""
+                },
+                r.missing
+            );
+        }
+    }
+    println!(
+        "(R = probability, C = confidence per requirement: {})",
+        v.iter()
+            .map(|r| format!("{} @ {}", r.probability, r.confidence))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    if let Some(p) = json {
+        write_atomic(p, serde_json::to_string_pretty(&v)?.as_bytes())?;
+    }
+    Ok(v.iter().all(|r| r.pass))
 }

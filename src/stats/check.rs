@@ -1,0 +1,251 @@
+//! `flexmc check`: evaluates a study's requirements on its dataset.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use arrow_array::{Array, Float64Array, RecordBatch, StringArray, UInt64Array};
+use serde::Serialize;
+
+use super::{clopper_pearson_upper, required_samples, tolerance_rank};
+use crate::runner::study::{Requirement, StudyFile};
+use crate::runner::Manifest;
+
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct CheckError(pub String);
+
+/// One requirement's verdict.
+#[derive(Debug, Clone, Serialize)]
+pub struct Verdict {
+    pub name: String,
+    pub metric: String,
+    pub comparator: String,
+    pub limit: f64,
+    pub probability: f64,
+    pub confidence: f64,
+    /// Dispersed samples evaluated.
+    pub n: u64,
+    /// Failures (including rejected/failed samples when they count).
+    pub failures: u64,
+    /// Rejected or failed samples among them.
+    pub rejected_or_failed: u64,
+    /// Samples whose metric does not exist (no crossing): counted as passing.
+    pub missing: u64,
+    pub success_fraction: f64,
+    /// Clopper–Pearson upper bound on the failure probability at the confidence.
+    pub failure_upper_bound: f64,
+    /// The (k+1)-th worst value, a one-sided (R, C) tolerance bound; None when N is
+    /// too small for any.
+    pub tolerance_bound: Option<f64>,
+    /// Samples needed to demonstrate (R, C) with the observed failures.
+    pub n_needed: u64,
+    pub pass: bool,
+}
+
+struct Column<'a> {
+    batches: &'a [RecordBatch],
+}
+
+fn col_u64(b: &RecordBatch, name: &str) -> Result<Vec<u64>, CheckError> {
+    let c = b
+        .column_by_name(name)
+        .ok_or_else(|| CheckError(format!("column '{name}' missing")))?;
+    let a = c
+        .as_any()
+        .downcast_ref::<UInt64Array>()
+        .ok_or_else(|| CheckError(format!("column '{name}' is not u64")))?;
+    Ok(a.values().to_vec())
+}
+
+fn col_str(b: &RecordBatch, name: &str) -> Result<Vec<String>, CheckError> {
+    let c = b
+        .column_by_name(name)
+        .ok_or_else(|| CheckError(format!("column '{name}' missing")))?;
+    let a = c
+        .as_any()
+        .downcast_ref::<StringArray>()
+        .ok_or_else(|| CheckError(format!("column '{name}' is not a string")))?;
+    Ok((0..a.len()).map(|i| a.value(i).to_string()).collect())
+}
+
+fn col_f64(b: &RecordBatch, name: &str) -> Result<Vec<Option<f64>>, CheckError> {
+    let c = b
+        .column_by_name(name)
+        .ok_or_else(|| CheckError(format!("no metric column '{name}'")))?;
+    let a = c
+        .as_any()
+        .downcast_ref::<Float64Array>()
+        .ok_or_else(|| CheckError(format!("column '{name}' is not a number")))?;
+    Ok((0..a.len())
+        .map(|i| if a.is_null(i) { None } else { Some(a.value(i)) })
+        .collect())
+}
+
+impl Column<'_> {
+    fn exists(&self, name: &str) -> bool {
+        self.batches
+            .first()
+            .is_some_and(|b| b.column_by_name(name).is_some())
+    }
+}
+
+/// Reads the dataset and the study it was made from (its own text unless given).
+pub fn load(dataset: &Path, study: Option<&Path>) -> Result<(Manifest, StudyFile), CheckError> {
+    let mp = dataset.join("dataset.json");
+    let text = std::fs::read_to_string(&mp)
+        .map_err(|e| CheckError(format!("{}: {e} (not a flexmc dataset?)", mp.display())))?;
+    let m: Manifest =
+        serde_json::from_str(&text).map_err(|e| CheckError(format!("{}: {e}", mp.display())))?;
+    let (name, stext) = match study {
+        Some(p) => (
+            p.display().to_string(),
+            std::fs::read_to_string(p).map_err(|e| CheckError(format!("{}: {e}", p.display())))?,
+        ),
+        None => (
+            format!("{} (study text)", mp.display()),
+            m.study_text.clone(),
+        ),
+    };
+    let s: StudyFile =
+        crate::vehicle::parse_toml_as(&stext, &name).map_err(|e| CheckError(e.to_string()))?;
+    Ok((m, s))
+}
+
+/// Evaluates every requirement.
+pub fn check(dataset: &Path, reqs: &[Requirement]) -> Result<Vec<Verdict>, CheckError> {
+    let read = |t: &str| {
+        crate::output::read_parts(&dataset.join(t)).map_err(|e| CheckError(e.to_string()))
+    };
+    let samples = read("samples")?;
+    let margins = read("margins")?;
+    let modes = read("modes")?;
+    // Sample status of dispersed samples (id ≥ 1).
+    let mut status: BTreeMap<u64, bool> = BTreeMap::new();
+    for b in &samples {
+        for (id, st) in col_u64(b, "sample_id")?
+            .into_iter()
+            .zip(col_str(b, "status")?)
+        {
+            if id > 0 {
+                status.insert(id, st == "ok");
+            }
+        }
+    }
+    let mut out = Vec::new();
+    for (ri, r) in reqs.iter().enumerate() {
+        let field = format!("requirements[{ri}] ({})", r.name);
+        let table = if r.mode.is_some() { &modes } else { &margins };
+        if !(Column { batches: table }).exists(&r.metric) {
+            let cols: Vec<String> = table
+                .first()
+                .map(|b| {
+                    b.schema()
+                        .fields()
+                        .iter()
+                        .map(|f| f.name().clone())
+                        .collect()
+                })
+                .unwrap_or_default();
+            return Err(CheckError(format!(
+                "{field}: unknown metric '{}' (columns: {})",
+                r.metric,
+                cols.join(", ")
+            )));
+        }
+        let ge = r.comparator == ">=";
+        // Worst matching value per sample; None = metric absent (no crossing).
+        let mut worst: BTreeMap<u64, Option<f64>> = BTreeMap::new();
+        for b in table {
+            let ids = col_u64(b, "sample_id")?;
+            let conds = col_str(b, "condition")?;
+            let loops = col_str(b, "loop")?;
+            let mode_col = if r.mode.is_some() {
+                Some(col_str(b, "mode")?)
+            } else {
+                None
+            };
+            let vals = col_f64(b, &r.metric)?;
+            for i in 0..ids.len() {
+                if ids[i] == 0
+                    || r.condition.as_ref().is_some_and(|c| *c != conds[i])
+                    || r.loop_name.as_ref().is_some_and(|l| *l != loops[i])
+                    || r.mode
+                        .as_ref()
+                        .is_some_and(|m| Some(m) != mode_col.as_ref().map(|mc| &mc[i]))
+                {
+                    continue;
+                }
+                let e = worst.entry(ids[i]).or_insert(None);
+                if let Some(v) = vals[i] {
+                    *e = Some(match *e {
+                        None => v,
+                        Some(w) => {
+                            if ge {
+                                w.min(v)
+                            } else {
+                                w.max(v)
+                            }
+                        }
+                    });
+                }
+            }
+        }
+        let (mut n, mut k, mut bad, mut missing) = (0u64, 0u64, 0u64, 0u64);
+        let mut values: Vec<f64> = Vec::new();
+        for (id, ok) in &status {
+            if !ok {
+                bad += 1;
+                if r.failed_count_as_failures {
+                    n += 1;
+                    k += 1;
+                    values.push(if ge { f64::NEG_INFINITY } else { f64::INFINITY });
+                }
+                continue;
+            }
+            n += 1;
+            match worst.get(id).copied().flatten() {
+                Some(v) => {
+                    if (ge && v < r.limit) || (!ge && v > r.limit) {
+                        k += 1;
+                    }
+                    values.push(v);
+                }
+                None => {
+                    missing += 1;
+                    values.push(if ge { f64::INFINITY } else { f64::NEG_INFINITY });
+                }
+            }
+        }
+        if n == 0 {
+            return Err(CheckError(format!(
+                "{field}: no sample matches the requirement's filters"
+            )));
+        }
+        // Order statistic: (k+1)-th worst.
+        values.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+        if !ge {
+            values.reverse();
+        }
+        let tol = tolerance_rank(n, r.probability, r.confidence).map(|kk| values[kk as usize]);
+        let upper = clopper_pearson_upper(k, n, r.confidence);
+        let n_needed = required_samples(r.probability, r.confidence, k);
+        out.push(Verdict {
+            name: r.name.clone(),
+            metric: r.metric.clone(),
+            comparator: r.comparator.clone(),
+            limit: r.limit,
+            probability: r.probability,
+            confidence: r.confidence,
+            n,
+            failures: k,
+            rejected_or_failed: bad,
+            missing,
+            success_fraction: 1.0 - k as f64 / n as f64,
+            failure_upper_bound: upper,
+            tolerance_bound: tol,
+            n_needed,
+            pass: upper <= 1.0 - r.probability,
+        });
+    }
+    Ok(out)
+}

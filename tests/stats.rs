@@ -1,0 +1,349 @@
+//! Acceptance statistics against DOMAIN.md §5, an independent incomplete-beta
+//! computation, and synthetic datasets with known outcomes.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use flexmc::output::{Table, Values};
+use flexmc::stats::*;
+
+#[test]
+fn required_sample_counts_match_the_domain_table() {
+    // R, C, [0, 1, 2, 3 failures allowed] (DOMAIN.md §5).
+    let table: [(f64, f64, [u64; 4]); 8] = [
+        (0.9973, 0.90, [852, 1440, 1970, 2473]),
+        (0.9973, 0.95, [1109, 1756, 2330, 2870]),
+        (0.99865, 0.90, [1705, 2880, 3941, 4947]),
+        (0.99865, 0.95, [2218, 3513, 4662, 5742]),
+        (0.99, 0.90, [230, 388, 531, 667]),
+        (0.99, 0.95, [299, 473, 628, 773]),
+        (0.95, 0.90, [45, 77, 105, 132]),
+        (0.95, 0.95, [59, 93, 124, 153]),
+    ];
+    for (r, c, ns) in table {
+        for (k, n) in ns.iter().enumerate() {
+            assert_eq!(required_samples(r, c, k as u64), *n, "R={r} C={c} k={k}");
+        }
+        // Zero failures: N ≥ ln(1−C)/ln R.
+        assert_eq!(
+            required_samples(r, c, 0),
+            ((1.0 - c).ln() / r.ln()).ceil() as u64
+        );
+    }
+}
+
+/// Regularized incomplete beta I_x(a, b) by Lentz's continued fraction (independent of
+/// the library's binomial sums).
+fn inc_beta(x: f64, a: f64, b: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    if x >= 1.0 {
+        return 1.0;
+    }
+    let ln_front =
+        libm::lgamma(a + b) - libm::lgamma(a) - libm::lgamma(b) + a * x.ln() + b * (1.0 - x).ln();
+    if x > (a + 1.0) / (a + b + 2.0) {
+        return 1.0 - inc_beta(1.0 - x, b, a);
+    }
+    let tiny = 1e-300;
+    let (mut c, mut d) = (1.0, 1.0 - (a + b) * x / (a + 1.0));
+    if d.abs() < tiny {
+        d = tiny;
+    }
+    d = 1.0 / d;
+    let mut f = d;
+    for m in 1..10_000 {
+        let m = m as f64;
+        for num in [
+            m * (b - m) * x / ((a + 2.0 * m - 1.0) * (a + 2.0 * m)),
+            -(a + m) * (a + b + m) * x / ((a + 2.0 * m) * (a + 2.0 * m + 1.0)),
+        ] {
+            d = 1.0 + num * d;
+            if d.abs() < tiny {
+                d = tiny;
+            }
+            c = 1.0 + num / c;
+            if c.abs() < tiny {
+                c = tiny;
+            }
+            d = 1.0 / d;
+            f *= d * c;
+        }
+        if (d * c - 1.0).abs() < 1e-16 {
+            break;
+        }
+    }
+    ln_front.exp() * f / a
+}
+
+#[test]
+fn clopper_pearson_equals_exact_incomplete_beta() {
+    for (k, n, c) in [
+        (0u64, 852u64, 0.9),
+        (0, 100, 0.95),
+        (1, 1440, 0.9),
+        (3, 2473, 0.9),
+        (5, 200, 0.95),
+        (12, 5000, 0.99),
+        (40, 100, 0.9),
+    ] {
+        let ours = clopper_pearson_upper(k, n, c);
+        // The bound is the C-quantile of Beta(k+1, n−k): I_p(k+1, n−k) = C.
+        let (mut lo, mut hi) = (0.0f64, 1.0f64);
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if inc_beta(mid, (k + 1) as f64, (n - k) as f64) < c {
+                lo = mid
+            } else {
+                hi = mid
+            }
+        }
+        let exact = 0.5 * (lo + hi);
+        println!("k={k} n={n} C={c}: {ours:.12e} vs incomplete beta {exact:.12e}");
+        assert!(
+            (ours - exact).abs() <= 1e-10 * exact.max(1e-300) + 1e-15,
+            "k={k} n={n}"
+        );
+        if k == 0 {
+            assert!((ours - (1.0 - (1.0 - c).powf(1.0 / n as f64))).abs() < 1e-15);
+        }
+    }
+}
+
+/// A dataset with N dispersed samples whose `pm_deg` values are given; sample 0 is
+/// the nominal. `status` marks rejected samples.
+fn synthetic(dir: &Path, pm: &[f64], rejected: &[u64], reqs: &str) -> PathBuf {
+    let _ = std::fs::remove_dir_all(dir);
+    for t in ["samples", "margins", "modes"] {
+        std::fs::create_dir_all(dir.join(t)).unwrap();
+    }
+    let n = pm.len() as u64;
+    let study = format!("name = \"synthetic\"\nsamples = {n}\nseed = 1\n[[conditions]]\nvehicle = \"v.toml\"\n{reqs}");
+    let manifest = serde_json::json!({
+        "study_name": "synthetic", "study_hash": "0", "samples": n, "seed": 1, "chunk_samples": n + 1,
+        "flexmc_version": "test", "study_text": study,
+    });
+    std::fs::write(dir.join("dataset.json"), manifest.to_string()).unwrap();
+    let ids: Vec<u64> = (0..=n).collect();
+    let mut s = Table::new();
+    s.col("sample_id", "", Values::U64(ids.clone()))
+        .col(
+            "status",
+            "",
+            Values::Str(
+                ids.iter()
+                    .map(|i| {
+                        if rejected.contains(i) {
+                            "rejected"
+                        } else {
+                            "ok"
+                        }
+                        .to_string()
+                    })
+                    .collect(),
+            ),
+        )
+        .col("message", "", Values::Str(vec![String::new(); ids.len()]));
+    s.write(&dir.join("samples").join("part-0.parquet"))
+        .unwrap();
+    let kept: Vec<u64> = ids
+        .iter()
+        .copied()
+        .filter(|i| !rejected.contains(i))
+        .collect();
+    let mut m = Table::new();
+    m.col("sample_id", "", Values::U64(kept.clone()))
+        .col("condition", "", Values::Str(vec!["c".into(); kept.len()]))
+        .col("loop", "", Values::Str(vec!["pitch".into(); kept.len()]))
+        .col(
+            "pm_deg",
+            "deg",
+            Values::F64(
+                kept.iter()
+                    .map(|&i| Some(if i == 0 { 45.0 } else { pm[(i - 1) as usize] }))
+                    .collect(),
+            ),
+        );
+    m.write(&dir.join("margins").join("part-0.parquet"))
+        .unwrap();
+    let mut md = Table::new();
+    md.col("sample_id", "", Values::U64(vec![]))
+        .col("condition", "", Values::Str(vec![]))
+        .col("loop", "", Values::Str(vec![]))
+        .col("mode", "", Values::Str(vec![]));
+    md.write(&dir.join("modes").join("part-0.parquet")).unwrap();
+    dir.to_path_buf()
+}
+
+fn req(name: &str, limit: f64, r: f64, c: f64) -> String {
+    format!("[[requirements]]\nname = \"{name}\"\nmetric = \"pm_deg\"\ncomparator = \">=\"\nlimit = {limit}\nprobability = {r}\nconfidence = {c}\n")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("stats")
+        .join(name)
+}
+
+#[test]
+fn synthetic_dataset_passes_and_fails_where_it_should() {
+    // 2000 samples, values 30 + i·0.01 except two failures below 20° at known ids.
+    let mut pm: Vec<f64> = (0..2000)
+        .map(|i| 30.0 + 0.01 * ((i * 7919) % 2000) as f64)
+        .collect();
+    pm[17] = 12.0;
+    pm[999] = 19.5;
+    let reqs = req("two failures, 0.9973/90", 20.0, 0.9973, 0.9)
+        + &req("two failures, 0.99865/90", 20.0, 0.99865, 0.9)
+        + &req("no failures", 10.0, 0.9973, 0.9);
+    let d = synthetic(&scratch("known"), &pm, &[], &reqs);
+    let (_, st) = flexmc::stats::check::load(&d, None).unwrap();
+    let v = flexmc::stats::check::check(&d, &st.requirements).unwrap();
+    // k = 2 in N = 2000: needs 1970 at (0.9973, 0.9) → pass; 3941 at (0.99865, 0.9) → fail.
+    assert_eq!(
+        (v[0].n, v[0].failures, v[0].n_needed, v[0].pass),
+        (2000, 2, 1970, true)
+    );
+    assert_eq!((v[1].failures, v[1].n_needed, v[1].pass), (2, 3941, false));
+    assert_eq!((v[2].failures, v[2].n_needed, v[2].pass), (0, 852, true));
+    // Tolerance bound: the (k+1)-th smallest value, k the largest allowed failures
+    // (Σ_{i≤k} C(N,i)(1−R)^i R^(N−i) ≤ 1 − C, computed here independently).
+    let mut sorted = pm.clone();
+    sorted.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    for (i, r) in [(0usize, 0.9973f64), (1, 0.99865)] {
+        let n = 2000u64;
+        let tail = |k: u64| {
+            (0..=k)
+                .map(|j| {
+                    (libm::lgamma(n as f64 + 1.0)
+                        - libm::lgamma(j as f64 + 1.0)
+                        - libm::lgamma((n - j) as f64 + 1.0)
+                        + j as f64 * (1.0 - r).ln()
+                        + (n - j) as f64 * r.ln())
+                    .exp()
+                })
+                .sum::<f64>()
+        };
+        let k_allowed = (0..n).take_while(|&k| tail(k) <= 0.1).last();
+        let expect = k_allowed.map(|k| sorted[k as usize]);
+        assert_eq!(v[i].tolerance_bound, expect, "requirement {i}");
+        // The tolerance bound verdict agrees with the Clopper–Pearson one.
+        assert_eq!(v[i].tolerance_bound.is_some_and(|t| t >= 20.0), v[i].pass);
+    }
+    assert!((v[0].failure_upper_bound - clopper_pearson_upper(2, 2000, 0.9)).abs() < 1e-15);
+}
+
+#[test]
+fn rejected_samples_count_as_failures_and_are_reported() {
+    let pm: Vec<f64> = vec![35.0; 900];
+    let d = synthetic(
+        &scratch("rejected"),
+        &pm,
+        &[5, 6],
+        &req("pm", 20.0, 0.9973, 0.9),
+    );
+    let (_, st) = flexmc::stats::check::load(&d, None).unwrap();
+    let v = flexmc::stats::check::check(&d, &st.requirements).unwrap();
+    assert_eq!(
+        (v[0].n, v[0].failures, v[0].rejected_or_failed, v[0].pass),
+        (900, 2, 2, false)
+    );
+    let reqs = req("pm", 20.0, 0.9973, 0.9).replace(
+        "confidence = 0.9\n",
+        "confidence = 0.9\nfailed_count_as_failures = false\n",
+    );
+    let d = synthetic(&scratch("rejected2"), &pm, &[5, 6], &reqs);
+    let (_, st) = flexmc::stats::check::load(&d, None).unwrap();
+    let v = flexmc::stats::check::check(&d, &st.requirements).unwrap();
+    assert_eq!(
+        (v[0].n, v[0].failures, v[0].rejected_or_failed, v[0].pass),
+        (898, 0, 2, true)
+    );
+}
+
+#[test]
+fn check_exit_codes() {
+    let exe = env!("CARGO_BIN_EXE_flexmc");
+    let code = |d: &Path| {
+        Command::new(exe)
+            .arg("check")
+            .arg(d)
+            .output()
+            .unwrap()
+            .status
+            .code()
+            .unwrap()
+    };
+    let pass = synthetic(
+        &scratch("exit-pass"),
+        &vec![35.0; 900],
+        &[],
+        &req("pm", 20.0, 0.9973, 0.9),
+    );
+    assert_eq!(code(&pass), 0);
+    let fail = synthetic(
+        &scratch("exit-fail"),
+        &vec![35.0; 800],
+        &[],
+        &req("pm", 20.0, 0.9973, 0.9),
+    );
+    assert_eq!(code(&fail), 1, "800 < 852 samples");
+    assert_eq!(code(&scratch("does-not-exist")), 2);
+    let bad = synthetic(
+        &scratch("exit-bad"),
+        &vec![35.0; 900],
+        &[],
+        &req("pm", 20.0, 0.9973, 0.9).replace("pm_deg", "pm_dg"),
+    );
+    let o = Command::new(exe).arg("check").arg(&bad).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown metric 'pm_dg'"));
+    // plan prints the DOMAIN table value.
+    let o = Command::new(exe)
+        .args([
+            "plan",
+            "--probability",
+            "0.99865",
+            "--confidence",
+            "0.95",
+            "--failures",
+            "2",
+        ])
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&o.stdout).starts_with("4662 samples"));
+}
+
+#[test]
+fn summaries_and_sensitivity_find_the_dominant_parameter() {
+    // metric = 3·a − 0.2·b + small noise from c: a dominates.
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand::rngs::ChaCha8Rng::seed_from_u64(4);
+    let n = 500;
+    let a: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let b: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let c: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let y: Vec<f64> = (0..n)
+        .map(|i| 3.0 * a[i] - 0.2 * b[i] + 0.05 * c[i])
+        .collect();
+    let ranked = sensitivity(&[("b".into(), b), ("c".into(), c), ("a".into(), a)], &y);
+    assert_eq!(ranked[0].0, "a");
+    assert!(ranked[0].1 > 0.95 && ranked[1].0 == "b" && ranked[1].1 < 0.0);
+    let s = summarize(
+        &(0..n as u64)
+            .map(|i| (i, y[i as usize]))
+            .collect::<Vec<_>>(),
+        3,
+    )
+    .unwrap();
+    assert_eq!(s.count, n);
+    let mut sorted = y.clone();
+    sorted.sort_by(|p, q| p.partial_cmp(q).unwrap());
+    assert_eq!(s.min, sorted[0]);
+    assert_eq!(
+        s.worst[0] as usize,
+        y.iter().position(|v| *v == sorted[0]).unwrap()
+    );
+    assert!((s.percentiles[2] - (sorted[249] + sorted[250]) / 2.0).abs() < 1e-12);
+}
