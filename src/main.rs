@@ -97,6 +97,18 @@ enum Cmd {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// Per-metric summaries of a dataset (per condition and loop): count, mean, std,
+    /// min, max, percentiles 0.135/2.275/50/97.725/99.865, worst sample ids; and the
+    /// dispersed parameters ranked by Spearman correlation with each margin.
+    Summary {
+        dataset: PathBuf,
+        /// Only these metrics (default: pm_deg, gm_low_db, gm_high_db, disk_alpha).
+        #[arg(long, value_delimiter = ',')]
+        metrics: Option<Vec<String>>,
+        /// Parameters shown in each sensitivity ranking.
+        #[arg(long, default_value_t = 5)]
+        top: usize,
+    },
     /// Samples needed to show probability R at confidence C with k failures allowed.
     Plan {
         #[arg(long)]
@@ -223,6 +235,39 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Check { .. } => unreachable!("handled in main"),
+        Cmd::Summary { dataset, metrics, top } => {
+            let want = metrics.unwrap_or_else(|| ["pm_deg", "gm_low_db", "gm_high_db", "disk_alpha"].map(String::from).to_vec());
+            let params = flexmc::stats::check::parameters(&dataset)?;
+            println!(
+                "{:<10} {:<8} {:<12} {:>6} {:>9} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}  worst ids",
+                "condition", "loop", "metric", "count", "mean", "std", "min", "p0.135", "p2.275", "p50", "p97.725", "p99.865", "max"
+            );
+            let mut rankings = Vec::new();
+            for m in flexmc::stats::check::margin_metrics(&dataset)? {
+                if !want.contains(&m.metric) {
+                    continue;
+                }
+                let Some(s) = flexmc::stats::summarize(&m.values, 5) else { continue };
+                let p = s.percentiles;
+                println!(
+                    "{:<10} {:<8} {:<12} {:>6} {:>9.4} {:>8.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4}  {:?}",
+                    m.condition, m.loop_name, m.metric, s.count, s.mean, s.std, s.min, p[0], p[1], p[2], p[3], p[4], s.max, s.worst
+                );
+                let ids: Vec<u64> = m.values.iter().map(|v| v.0).collect();
+                let y: Vec<f64> = m.values.iter().map(|v| v.1).collect();
+                let cols: Vec<(String, Vec<f64>)> = params
+                    .iter()
+                    .map(|(n, map)| (n.clone(), ids.iter().map(|i| map.get(i).copied().unwrap_or(f64::NAN)).collect()))
+                    .collect();
+                rankings.push((format!("{} / {} / {}", m.condition, m.loop_name, m.metric), flexmc::stats::sensitivity(&cols, &y)));
+            }
+            println!("\nsensitivity (Spearman rank correlation with the margin):");
+            for (what, r) in rankings {
+                let shown: Vec<String> = r.iter().take(top).map(|(n, rho)| format!("{n} {rho:+.3}")).collect();
+                println!("  {what}: {}", shown.join(", "));
+            }
+            Ok(())
+        }
         Cmd::Plan {
             probability,
             confidence,

@@ -249,3 +249,71 @@ pub fn check(dataset: &Path, reqs: &[Requirement]) -> Result<Vec<Verdict>, Check
     }
     Ok(out)
 }
+
+/// One metric column of the margins table per (condition, loop), dispersed samples
+/// only, with the applied parameter values for sensitivity.
+pub struct MetricData {
+    pub condition: String,
+    pub loop_name: String,
+    pub metric: String,
+    pub values: Vec<(u64, f64)>,
+}
+
+/// Every numeric margins column, grouped by condition and loop.
+pub fn margin_metrics(dataset: &Path) -> Result<Vec<MetricData>, CheckError> {
+    let margins = crate::output::read_parts(&dataset.join("margins")).map_err(|e| CheckError(e.to_string()))?;
+    let Some(first) = margins.first() else { return Ok(vec![]) };
+    let names: Vec<String> = first
+        .schema()
+        .fields()
+        .iter()
+        .filter(|f| *f.data_type() == arrow_schema::DataType::Float64)
+        .map(|f| f.name().clone())
+        .collect();
+    let mut groups: BTreeMap<(String, String, String), Vec<(u64, f64)>> = BTreeMap::new();
+    for b in &margins {
+        let ids = col_u64(b, "sample_id")?;
+        let conds = col_str(b, "condition")?;
+        let loops = col_str(b, "loop")?;
+        for name in &names {
+            let vals = col_f64(b, name)?;
+            for i in 0..ids.len() {
+                if ids[i] == 0 {
+                    continue;
+                }
+                if let Some(v) = vals[i] {
+                    groups.entry((conds[i].clone(), loops[i].clone(), name.clone())).or_default().push((ids[i], v));
+                }
+            }
+        }
+    }
+    Ok(groups
+        .into_iter()
+        .map(|((condition, loop_name, metric), values)| MetricData { condition, loop_name, metric, values })
+        .collect())
+}
+
+/// Dispersed parameter columns of the samples table: (name, sample id → value).
+pub fn parameters(dataset: &Path) -> Result<Vec<(String, BTreeMap<u64, f64>)>, CheckError> {
+    let samples = crate::output::read_parts(&dataset.join("samples")).map_err(|e| CheckError(e.to_string()))?;
+    let Some(first) = samples.first() else { return Ok(vec![]) };
+    let names: Vec<String> = first
+        .schema()
+        .fields()
+        .iter()
+        .filter(|f| *f.data_type() == arrow_schema::DataType::Float64)
+        .map(|f| f.name().clone())
+        .collect();
+    let mut out: Vec<(String, BTreeMap<u64, f64>)> = names.iter().map(|n| (n.clone(), BTreeMap::new())).collect();
+    for b in &samples {
+        let ids = col_u64(b, "sample_id")?;
+        for (k, name) in names.iter().enumerate() {
+            for (i, v) in col_f64(b, name)?.into_iter().enumerate() {
+                if let (Some(v), true) = (v, ids[i] > 0) {
+                    out[k].1.insert(ids[i], v);
+                }
+            }
+        }
+    }
+    Ok(out)
+}
