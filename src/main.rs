@@ -109,6 +109,18 @@ enum Cmd {
         #[arg(long, default_value_t = 5)]
         top: usize,
     },
+    /// Re-run chosen samples with exactly their draws; writes each sample's margins,
+    /// modes and full open-loop responses as Parquet, for debugging a failure.
+    Rerun {
+        dataset: PathBuf,
+        #[arg(long, value_delimiter = ',')]
+        samples: Vec<u64>,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Study file, if it moved since the run.
+        #[arg(long)]
+        study: Option<PathBuf>,
+    },
     /// Samples needed to show probability R at confidence C with k failures allowed.
     Plan {
         #[arg(long)]
@@ -235,8 +247,56 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Check { .. } => unreachable!("handled in main"),
-        Cmd::Summary { dataset, metrics, top } => {
-            let want = metrics.unwrap_or_else(|| ["pm_deg", "gm_low_db", "gm_high_db", "disk_alpha"].map(String::from).to_vec());
+        Cmd::Rerun {
+            dataset,
+            samples,
+            out,
+            study,
+        } => {
+            anyhow::ensure!(
+                !samples.is_empty(),
+                "--samples needs at least one sample id"
+            );
+            let out = out.unwrap_or_else(|| dataset.join("rerun"));
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            for (id, r) in flexmc::runner::rerun(&dataset, study.as_deref(), &samples)? {
+                match r {
+                    Ok(rep) => {
+                        let (m, md, resp) = flexmc::analysis::margins::report_tables(&rep);
+                        for (name, mut t) in [("margins", m), ("modes", md), ("response", resp)] {
+                            t.meta("sample_id", id.to_string());
+                            let p =
+                                out.join(format!("sample-{id}-{}-{name}.parquet", rep.condition));
+                            t.write(&p)?;
+                        }
+                        for l in &rep.loops {
+                            println!(
+                                "sample {id} {} {}: PM {} deg, GM low {} dB, GM high {} dB, disk alpha {:.4}",
+                                rep.condition,
+                                l.loop_name,
+                                opt(l.classical.pm_deg, 3),
+                                opt(l.classical.gm_low_db, 3),
+                                opt(l.classical.gm_high_db, 3),
+                                l.disk.alpha
+                            );
+                        }
+                    }
+                    Err(msg) => println!("sample {id}: rejected or failed: {msg}"),
+                }
+            }
+            eprintln!("wrote {}", out.display());
+            Ok(())
+        }
+        Cmd::Summary {
+            dataset,
+            metrics,
+            top,
+        } => {
+            let want = metrics.unwrap_or_else(|| {
+                ["pm_deg", "gm_low_db", "gm_high_db", "disk_alpha"]
+                    .map(String::from)
+                    .to_vec()
+            });
             let params = flexmc::stats::check::parameters(&dataset)?;
             println!(
                 "{:<10} {:<8} {:<12} {:>6} {:>9} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}  worst ids",
@@ -247,7 +307,9 @@ fn run(cli: Cli) -> Result<()> {
                 if !want.contains(&m.metric) {
                     continue;
                 }
-                let Some(s) = flexmc::stats::summarize(&m.values, 5) else { continue };
+                let Some(s) = flexmc::stats::summarize(&m.values, 5) else {
+                    continue;
+                };
                 let p = s.percentiles;
                 println!(
                     "{:<10} {:<8} {:<12} {:>6} {:>9.4} {:>8.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4}  {:?}",
@@ -257,13 +319,27 @@ fn run(cli: Cli) -> Result<()> {
                 let y: Vec<f64> = m.values.iter().map(|v| v.1).collect();
                 let cols: Vec<(String, Vec<f64>)> = params
                     .iter()
-                    .map(|(n, map)| (n.clone(), ids.iter().map(|i| map.get(i).copied().unwrap_or(f64::NAN)).collect()))
+                    .map(|(n, map)| {
+                        (
+                            n.clone(),
+                            ids.iter()
+                                .map(|i| map.get(i).copied().unwrap_or(f64::NAN))
+                                .collect(),
+                        )
+                    })
                     .collect();
-                rankings.push((format!("{} / {} / {}", m.condition, m.loop_name, m.metric), flexmc::stats::sensitivity(&cols, &y)));
+                rankings.push((
+                    format!("{} / {} / {}", m.condition, m.loop_name, m.metric),
+                    flexmc::stats::sensitivity(&cols, &y),
+                ));
             }
             println!("\nsensitivity (Spearman rank correlation with the margin):");
             for (what, r) in rankings {
-                let shown: Vec<String> = r.iter().take(top).map(|(n, rho)| format!("{n} {rho:+.3}")).collect();
+                let shown: Vec<String> = r
+                    .iter()
+                    .take(top)
+                    .map(|(n, rho)| format!("{n} {rho:+.3}"))
+                    .collect();
                 println!("  {what}: {}", shown.join(", "));
             }
             Ok(())

@@ -330,3 +330,79 @@ fn recorded_sample_values_reproduce_margins_exactly() {
     }
     assert_eq!(checked, 17);
 }
+
+#[test]
+fn rerun_reproduces_stored_margins_exactly() {
+    use arrow_array::{Float64Array, StringArray, UInt64Array};
+    let d = scratch("rerun");
+    let study = test_study(&d, 12);
+    let out = d.join("ds");
+    assert!(run(&[study.to_str().unwrap(), "--out", out.to_str().unwrap()]).0);
+    let again = flexmc::runner::rerun(&out, None, &[3, 7]).unwrap();
+    let margins = flexmc::output::read_parts(&out.join("margins")).unwrap();
+    for (id, rep) in again {
+        let rep = rep.unwrap();
+        for mb in &margins {
+            let ids = mb
+                .column_by_name("sample_id")
+                .unwrap()
+                .as_any()
+                .downcast_ref::<UInt64Array>()
+                .unwrap();
+            let lp = mb
+                .column_by_name("loop")
+                .unwrap()
+                .as_any()
+                .downcast_ref::<StringArray>()
+                .unwrap();
+            let pm = mb
+                .column_by_name("pm_deg")
+                .unwrap()
+                .as_any()
+                .downcast_ref::<Float64Array>()
+                .unwrap();
+            let da = mb
+                .column_by_name("disk_alpha")
+                .unwrap()
+                .as_any()
+                .downcast_ref::<Float64Array>()
+                .unwrap();
+            for i in 0..mb.num_rows() {
+                if ids.value(i) == id {
+                    let l = rep
+                        .loops
+                        .iter()
+                        .find(|l| l.loop_name == lp.value(i))
+                        .unwrap();
+                    assert_eq!(pm.value(i).to_bits(), l.classical.pm_deg.unwrap().to_bits());
+                    assert_eq!(da.value(i).to_bits(), l.disk.alpha.to_bits());
+                }
+            }
+        }
+        assert!(rep.responses[0].freq_hz.len() > 300, "full responses");
+    }
+    // The CLI writes each sample's tables.
+    let o = Command::new(exe())
+        .args([
+            "rerun",
+            out.to_str().unwrap(),
+            "--samples",
+            "3",
+            "--out",
+            d.join("rr").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(d
+        .join("rr")
+        .join("sample-3-max-q-response.parquet")
+        .exists());
+    let o = Command::new(exe())
+        .args(["rerun", out.to_str().unwrap(), "--samples", "99"])
+        .output()
+        .unwrap();
+    assert!(
+        !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("not in the dataset")
+    );
+}

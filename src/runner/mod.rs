@@ -55,6 +55,9 @@ pub struct Manifest {
     pub chunk_samples: u64,
     pub flexmc_version: String,
     pub study_text: String,
+    /// Absolute path of the study file (vehicle paths are relative to it).
+    #[serde(default)]
+    pub study_path: String,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -89,6 +92,7 @@ fn prepare(out: &Path, m: &Manifest, opts: &RunOptions) -> Result<(), RunError> 
             ))
         })?;
         let same = old.study_hash == m.study_hash
+            && old.study_path == m.study_path
             && old.samples == m.samples
             && old.seed == m.seed
             && old.chunk_samples == m.chunk_samples;
@@ -286,6 +290,8 @@ pub fn run(
         chunk_samples: chunk,
         flexmc_version: env!("CARGO_PKG_VERSION").into(),
         study_text: study.text.clone(),
+        study_path: std::fs::canonicalize(&study.path)
+            .map_or(study.path.clone(), |p| p.display().to_string()),
     };
     // Samplers per flight condition: identical dimensions, so one draw per parameter
     // applies at every condition.
@@ -438,4 +444,69 @@ pub fn shard_from(arg: Option<&str>) -> Result<(u64, u64), String> {
         }
         _ => Ok((0, 1)),
     }
+}
+
+/// Re-runs chosen samples of a dataset with exactly their draws. Returns, per sample
+/// and condition, the margins report (with full responses).
+pub fn rerun(
+    dataset: &Path,
+    study_override: Option<&Path>,
+    ids: &[u64],
+) -> Result<Vec<(u64, Result<crate::analysis::margins::MarginReport, String>)>, RunError> {
+    let mp = dataset.join("dataset.json");
+    let text = std::fs::read_to_string(&mp).map_err(io(&mp))?;
+    let m: Manifest = serde_json::from_str(&text)
+        .map_err(|e| RunError::Setup(format!("{}: {e}", mp.display())))?;
+    let sp = match study_override {
+        Some(p) => p.to_path_buf(),
+        None => PathBuf::from(&m.study_path),
+    };
+    let study = Study::load(&sp).map_err(|e| RunError::Setup(e.to_string()))?;
+    if study::text_hash(&study.text) != m.study_hash {
+        return Err(RunError::Setup(format!(
+            "{}: the study file changed since the dataset was made (hash differs)",
+            sp.display()
+        )));
+    }
+    let at = if study.def.analysis.break_at == "actuators" {
+        BreakAt::Actuators
+    } else {
+        BreakAt::Axes
+    };
+    let grid = GridOptions {
+        f_min_hz: study.def.analysis.f_min_hz,
+        f_max_hz: study.def.analysis.f_max_hz,
+        n_points: study.def.analysis.n_points,
+    };
+    let mut out = Vec::new();
+    for &id in ids {
+        if id > m.samples {
+            return Err(RunError::Setup(format!(
+                "sample {id} is not in the dataset (0..={})",
+                m.samples
+            )));
+        }
+        for (vpath, vdef, cond) in &study.vehicles {
+            let s = Sampler::new(
+                &study.path,
+                vdef,
+                &study.def.dispersions,
+                &study.def.correlations,
+                m.samples,
+                m.seed,
+                study.def.scheme,
+            )?;
+            let r = s.apply(vdef, vpath, id).vehicle.and_then(|v| {
+                let ctrl = v
+                    .def
+                    .control
+                    .as_ref()
+                    .ok_or_else(|| "no [control] section".to_string())
+                    .and_then(|c| crate::control::validate(&v, c).map_err(|e| e.to_string()))?;
+                analyze(&v, *cond, &ctrl, at, &grid).map_err(|e| e.to_string())
+            });
+            out.push((id, r));
+        }
+    }
+    Ok(out)
 }

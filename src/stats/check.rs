@@ -261,8 +261,11 @@ pub struct MetricData {
 
 /// Every numeric margins column, grouped by condition and loop.
 pub fn margin_metrics(dataset: &Path) -> Result<Vec<MetricData>, CheckError> {
-    let margins = crate::output::read_parts(&dataset.join("margins")).map_err(|e| CheckError(e.to_string()))?;
-    let Some(first) = margins.first() else { return Ok(vec![]) };
+    let margins = crate::output::read_parts(&dataset.join("margins"))
+        .map_err(|e| CheckError(e.to_string()))?;
+    let Some(first) = margins.first() else {
+        return Ok(vec![]);
+    };
     let names: Vec<String> = first
         .schema()
         .fields()
@@ -282,21 +285,32 @@ pub fn margin_metrics(dataset: &Path) -> Result<Vec<MetricData>, CheckError> {
                     continue;
                 }
                 if let Some(v) = vals[i] {
-                    groups.entry((conds[i].clone(), loops[i].clone(), name.clone())).or_default().push((ids[i], v));
+                    groups
+                        .entry((conds[i].clone(), loops[i].clone(), name.clone()))
+                        .or_default()
+                        .push((ids[i], v));
                 }
             }
         }
     }
     Ok(groups
         .into_iter()
-        .map(|((condition, loop_name, metric), values)| MetricData { condition, loop_name, metric, values })
+        .map(|((condition, loop_name, metric), values)| MetricData {
+            condition,
+            loop_name,
+            metric,
+            values,
+        })
         .collect())
 }
 
 /// Dispersed parameter columns of the samples table: (name, sample id → value).
 pub fn parameters(dataset: &Path) -> Result<Vec<(String, BTreeMap<u64, f64>)>, CheckError> {
-    let samples = crate::output::read_parts(&dataset.join("samples")).map_err(|e| CheckError(e.to_string()))?;
-    let Some(first) = samples.first() else { return Ok(vec![]) };
+    let samples = crate::output::read_parts(&dataset.join("samples"))
+        .map_err(|e| CheckError(e.to_string()))?;
+    let Some(first) = samples.first() else {
+        return Ok(vec![]);
+    };
     let names: Vec<String> = first
         .schema()
         .fields()
@@ -304,7 +318,8 @@ pub fn parameters(dataset: &Path) -> Result<Vec<(String, BTreeMap<u64, f64>)>, C
         .filter(|f| *f.data_type() == arrow_schema::DataType::Float64)
         .map(|f| f.name().clone())
         .collect();
-    let mut out: Vec<(String, BTreeMap<u64, f64>)> = names.iter().map(|n| (n.clone(), BTreeMap::new())).collect();
+    let mut out: Vec<(String, BTreeMap<u64, f64>)> =
+        names.iter().map(|n| (n.clone(), BTreeMap::new())).collect();
     for b in &samples {
         let ids = col_u64(b, "sample_id")?;
         for (k, name) in names.iter().enumerate() {
