@@ -228,6 +228,19 @@ fn run(cli: Cli) -> Result<()> {
             };
             let s = flexmc::runner::run(&st, &opts, &mut progress)?;
             eprintln!();
+            // Peak resident memory, for the bounded-memory check (Linux).
+            if let Some(kb) = std::fs::read_to_string("/proc/self/status")
+                .ok()
+                .and_then(|t| {
+                    t.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| {
+                        l.split_whitespace()
+                            .nth(1)
+                            .and_then(|x| x.parse::<u64>().ok())
+                    })
+                })
+            {
+                println!("peak RSS {kb} kB");
+            }
             let el = t0.elapsed().as_secs_f64();
             println!(
                 "{}: {} samples run ({} chunks, {} skipped as complete) of {} + nominal, shard {}/{}, in {:.1} s ({:.1} samples/s); rejected {}, failed {} -> {}",
