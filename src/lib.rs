@@ -7,28 +7,47 @@
 //! ## Architecture
 //!
 //! ```text
-//! vehicle/   file schema (TOML/JSON), validation, CM-relative derived quantities
+//! vehicle/     file schema (TOML/JSON), validation, CM-relative derived quantities,
+//!    │         beam mode generator
+//! dynamics/    generalized mass, linear descriptor model E ẋ = A x + B u, y = C x + D u
 //!    │
-//! dynamics/  generalized mass, linear descriptor model E ẋ = A x + B u, y = C x + D u
+//! control/     loops, filters, mixing, servo actuators, LTI blocks and diagrams
 //!    │
-//! analysis/  frequency response, eigenvalues
+//! analysis/    frequency response, loop systems (Schur kernel), margins, disk margins,
+//!    │         closed-loop eigenvalues
+//! dispersion/  distributions, path targets, correlated groups, LHS, per-sample streams
+//!    │
+//! runner/      study files, parallel runner, chunked checkpoint/resume, shards, rerun
+//!    │
+//! output/      Parquet tables (units in field metadata, run description in file metadata)
+//!    │
+//! stats/       acceptance (Clopper–Pearson, tolerance bounds, sample counts), summaries,
+//!              sensitivity
 //! ```
 //!
-//! Later layers (control laws, margins, the dispersion sampler, the parallel runner,
-//! Parquet output, statistics and reports) build on these; see the README for their
-//! state.
+//! `main.rs` is a thin CLI over these; library code reports progress through a
+//! callback and never prints. Errors are typed per module.
 //!
-//! ## Data path of one model
+//! ## Data path of one sample
 //!
-//! 1. [`vehicle::load`] parses a file with errors that name the file, line and field;
-//!    [`vehicle::Vehicle::new`] validates it and computes the integrated CM (eq. 10),
-//!    m_T, J_T, every position relative to the CM, Γ (eq. 25) and the attached part of
-//!    μ (eq. 27).
-//! 2. [`dynamics::linear::assemble`] builds the generalized mass from the momenta
-//!    (12), (18), (20), (23), (29), the generalized forces of thrust (33)–(34),
-//!    aerodynamics (36), springs and dampers (31), the trajectory transformation (35),
-//!    and the sensor rows (51), (53); it projects them onto hinge axes and slosh planes.
-//! 3. [`analysis::freq`] evaluates G(jω) and the poles.
+//! 1. [`runner::Study::load`] reads the study and its vehicle files;
+//!    [`dispersion::Sampler`] resolves every dispersion target against the vehicle.
+//! 2. For sample i, [`dispersion::Sampler::draws`] takes uniforms from the stream
+//!    keyed by (seed, i) (stratified for Latin hypercube, correlated through the
+//!    Gaussian copula) and maps them through each distribution's inverse CDF;
+//!    [`dispersion::Sampler::apply`] writes them into the vehicle file and re-validates
+//!    it with [`vehicle::Vehicle::new`] (integrated CM, eq. 10; m_T; J_T; Γ, eq. 25; μ
+//!    checks, eqs. 11 and 27) — an unphysical sample is recorded as rejected.
+//! 3. [`dynamics::linear::assemble`] builds the descriptor model from the momenta
+//!    (12), (18), (20), (23), (29), the thrust forces (33)–(34), aerodynamics (36), the
+//!    trajectory transformation (35) and the sensors (51), (53).
+//! 4. [`analysis::loops::LoopSystem`] closes it with actuators, sensors, filters, gains
+//!    and the mixer; [`analysis::margins::analyze`] evaluates every loop on the grid,
+//!    refines crossings, classifies flex and slosh modes, computes disk margins and
+//!    closed-loop eigenvalues.
+//! 5. [`runner::run`] gathers a chunk of samples computed in parallel and writes the
+//!    samples, margins and modes part files ([`output::Table`]); [`stats`] reads them
+//!    back for `flexmc check` and `flexmc summary`.
 
 pub mod analysis;
 pub mod control;
