@@ -2,5 +2,6 @@
 //! stability margins.
 
 pub mod freq;
+pub mod integrate;
 pub mod loops;
 pub mod margins;
