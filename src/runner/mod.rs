@@ -11,8 +11,7 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::analysis::loops::BreakAt;
-use crate::analysis::margins::{analyze, report_tables, GridOptions};
+use crate::analysis::margins::{analyze, report_tables};
 use crate::dispersion::Sampler;
 use crate::output::{Table, Values};
 pub use study::Study;
@@ -164,16 +163,7 @@ fn with_id(mut t: Table, id: u64) -> Table {
 }
 
 fn run_sample(study: &Study, samplers: &[Sampler], id: u64) -> SampleOut {
-    let at = if study.def.analysis.break_at == "actuators" {
-        BreakAt::Actuators
-    } else {
-        BreakAt::Axes
-    };
-    let grid = GridOptions {
-        f_min_hz: study.def.analysis.f_min_hz,
-        f_max_hz: study.def.analysis.f_max_hz,
-        n_points: study.def.analysis.n_points,
-    };
+    let (at, grid) = study.analysis_settings();
     let mut values = Vec::new();
     let mut margins: Option<Table> = None;
     let mut modes: Option<Table> = None;
@@ -468,16 +458,7 @@ pub fn rerun(
             sp.display()
         )));
     }
-    let at = if study.def.analysis.break_at == "actuators" {
-        BreakAt::Actuators
-    } else {
-        BreakAt::Axes
-    };
-    let grid = GridOptions {
-        f_min_hz: study.def.analysis.f_min_hz,
-        f_max_hz: study.def.analysis.f_max_hz,
-        n_points: study.def.analysis.n_points,
-    };
+    let (at, grid) = study.analysis_settings();
     let mut out = Vec::new();
     for &id in ids {
         if id > m.samples {

@@ -150,6 +150,29 @@ pub fn text_hash(s: &str) -> String {
 }
 
 impl Study {
+    /// Loop-breaking point and frequency grid of the margins analysis.
+    pub fn analysis_settings(
+        &self,
+    ) -> (
+        crate::analysis::loops::BreakAt,
+        crate::analysis::margins::GridOptions,
+    ) {
+        let a = &self.def.analysis;
+        let at = if a.break_at == "actuators" {
+            crate::analysis::loops::BreakAt::Actuators
+        } else {
+            crate::analysis::loops::BreakAt::Axes
+        };
+        (
+            at,
+            crate::analysis::margins::GridOptions {
+                f_min_hz: a.f_min_hz,
+                f_max_hz: a.f_max_hz,
+                n_points: a.n_points,
+            },
+        )
+    }
+
     pub fn load(path: &Path) -> Result<Study, VehicleError> {
         let name = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| VehicleError::Io {

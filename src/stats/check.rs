@@ -259,6 +259,15 @@ pub struct MetricData {
     pub values: Vec<(u64, f64)>,
 }
 
+fn f64_columns(b: &RecordBatch) -> Vec<String> {
+    b.schema()
+        .fields()
+        .iter()
+        .filter(|f| *f.data_type() == arrow_schema::DataType::Float64)
+        .map(|f| f.name().clone())
+        .collect()
+}
+
 /// Every numeric margins column, grouped by condition and loop.
 pub fn margin_metrics(dataset: &Path) -> Result<Vec<MetricData>, CheckError> {
     let margins = crate::output::read_parts(&dataset.join("margins"))
@@ -266,13 +275,7 @@ pub fn margin_metrics(dataset: &Path) -> Result<Vec<MetricData>, CheckError> {
     let Some(first) = margins.first() else {
         return Ok(vec![]);
     };
-    let names: Vec<String> = first
-        .schema()
-        .fields()
-        .iter()
-        .filter(|f| *f.data_type() == arrow_schema::DataType::Float64)
-        .map(|f| f.name().clone())
-        .collect();
+    let names = f64_columns(first);
     let mut groups: BTreeMap<(String, String, String), Vec<(u64, f64)>> = BTreeMap::new();
     for b in &margins {
         let ids = col_u64(b, "sample_id")?;
@@ -311,13 +314,7 @@ pub fn parameters(dataset: &Path) -> Result<Vec<(String, BTreeMap<u64, f64>)>, C
     let Some(first) = samples.first() else {
         return Ok(vec![]);
     };
-    let names: Vec<String> = first
-        .schema()
-        .fields()
-        .iter()
-        .filter(|f| *f.data_type() == arrow_schema::DataType::Float64)
-        .map(|f| f.name().clone())
-        .collect();
+    let names = f64_columns(first);
     let mut out: Vec<(String, BTreeMap<u64, f64>)> =
         names.iter().map(|n| (n.clone(), BTreeMap::new())).collect();
     for b in &samples {
