@@ -286,14 +286,9 @@ impl Dist {
             }
             Dist::Lognormal { median, sigma_ln } => median * (sigma_ln * norm_quantile(u)).exp(),
             Dist::Choice { values, weights } => {
-                let total: f64 = if weights.is_empty() {
-                    values.len() as f64
-                } else {
-                    weights.iter().sum()
-                };
                 let mut acc = 0.0;
-                for (i, v) in values.iter().enumerate() {
-                    acc += if weights.is_empty() { 1.0 } else { weights[i] } / total;
+                for (v, p) in values.iter().zip(choice_probs(values, weights)) {
+                    acc += p;
                     if u < acc {
                         return *v;
                     }
@@ -348,19 +343,22 @@ impl Dist {
                     norm_cdf((x / median).ln() / sigma_ln)
                 }
             }
-            Dist::Choice { values, weights } => {
-                let total: f64 = if weights.is_empty() {
-                    values.len() as f64
-                } else {
-                    weights.iter().sum()
-                };
-                values
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, v)| **v <= x)
-                    .map(|(i, _)| if weights.is_empty() { 1.0 } else { weights[i] } / total)
-                    .sum()
-            }
+            Dist::Choice { values, weights } => values
+                .iter()
+                .zip(choice_probs(values, weights))
+                .filter(|(v, _)| **v <= x)
+                .map(|(_, p)| p)
+                .sum(),
         }
+    }
+}
+
+/// Probabilities of a discrete choice: the weights normalized (equal when none).
+fn choice_probs(values: &[f64], weights: &[f64]) -> Vec<f64> {
+    if weights.is_empty() {
+        vec![1.0 / values.len() as f64; values.len()]
+    } else {
+        let total: f64 = weights.iter().sum();
+        weights.iter().map(|w| w / total).collect()
     }
 }
