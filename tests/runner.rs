@@ -66,6 +66,29 @@ fn tables(dir: &Path) -> Vec<(String, Vec<arrow_data_eq::Col>)> {
         .collect()
 }
 
+/// The stored value of a margins column for (sample, loop), if that row exists.
+fn stored(
+    margins: &[arrow_array::RecordBatch],
+    id: u64,
+    loop_name: &str,
+    column: &str,
+) -> Option<f64> {
+    use arrow_array::{Float64Array, StringArray, UInt64Array};
+    for b in margins {
+        let get = |c: &str| b.column_by_name(c).unwrap().clone();
+        let (ids, loops, vals) = (get("sample_id"), get("loop"), get(column));
+        let ids = ids.as_any().downcast_ref::<UInt64Array>().unwrap();
+        let loops = loops.as_any().downcast_ref::<StringArray>().unwrap();
+        let vals = vals.as_any().downcast_ref::<Float64Array>().unwrap();
+        if let Some(i) =
+            (0..b.num_rows()).find(|&i| ids.value(i) == id && loops.value(i) == loop_name)
+        {
+            return Some(vals.value(i));
+        }
+    }
+    None
+}
+
 mod arrow_data_eq {
     /// Array data compared by value.
     #[derive(Debug, PartialEq)]
@@ -225,7 +248,7 @@ fn another_studys_dataset_is_never_overwritten() {
 /// analysis reproduces its stored margins bit for bit.
 #[test]
 fn recorded_sample_values_reproduce_margins_exactly() {
-    use arrow_array::{Float64Array, StringArray, UInt64Array};
+    use arrow_array::{Float64Array, UInt64Array};
     let d = scratch("trace");
     let study_path = test_study(&d, 16);
     let out = d.join("ds");
@@ -281,50 +304,19 @@ fn recorded_sample_values_reproduce_margins_exactly() {
             )
             .unwrap();
             let id = ids.value(r);
-            // Find the stored pitch row of this sample.
-            let mut found = false;
-            for mb in &margins {
-                let mid = mb
-                    .column_by_name("sample_id")
-                    .unwrap()
-                    .as_any()
-                    .downcast_ref::<UInt64Array>()
-                    .unwrap();
-                let lp = mb
-                    .column_by_name("loop")
-                    .unwrap()
-                    .as_any()
-                    .downcast_ref::<StringArray>()
-                    .unwrap();
-                let pm = mb
-                    .column_by_name("pm_deg")
-                    .unwrap()
-                    .as_any()
-                    .downcast_ref::<Float64Array>()
-                    .unwrap();
-                let gl = mb
-                    .column_by_name("gm_low_db")
-                    .unwrap()
-                    .as_any()
-                    .downcast_ref::<Float64Array>()
-                    .unwrap();
-                for i in 0..mb.num_rows() {
-                    if mid.value(i) == id && lp.value(i) == "pitch" {
-                        assert_eq!(
-                            pm.value(i).to_bits(),
-                            rep.loops[0].classical.pm_deg.unwrap().to_bits(),
-                            "sample {id}"
-                        );
-                        assert_eq!(
-                            gl.value(i).to_bits(),
-                            rep.loops[0].classical.gm_low_db.unwrap().to_bits(),
-                            "sample {id}"
-                        );
-                        found = true;
-                    }
-                }
-            }
-            assert!(found);
+            // The stored pitch row of this sample.
+            let pm = stored(&margins, id, "pitch", "pm_deg").expect("stored row");
+            let gl = stored(&margins, id, "pitch", "gm_low_db").expect("stored row");
+            assert_eq!(
+                pm.to_bits(),
+                rep.loops[0].classical.pm_deg.unwrap().to_bits(),
+                "sample {id}"
+            );
+            assert_eq!(
+                gl.to_bits(),
+                rep.loops[0].classical.gm_low_db.unwrap().to_bits(),
+                "sample {id}"
+            );
             checked += 1;
         }
     }
@@ -333,7 +325,6 @@ fn recorded_sample_values_reproduce_margins_exactly() {
 
 #[test]
 fn rerun_reproduces_stored_margins_exactly() {
-    use arrow_array::{Float64Array, StringArray, UInt64Array};
     let d = scratch("rerun");
     let study = test_study(&d, 12);
     let out = d.join("ds");
@@ -342,42 +333,11 @@ fn rerun_reproduces_stored_margins_exactly() {
     let margins = flexmc::output::read_parts(&out.join("margins")).unwrap();
     for (id, rep) in again {
         let rep = rep.unwrap();
-        for mb in &margins {
-            let ids = mb
-                .column_by_name("sample_id")
-                .unwrap()
-                .as_any()
-                .downcast_ref::<UInt64Array>()
-                .unwrap();
-            let lp = mb
-                .column_by_name("loop")
-                .unwrap()
-                .as_any()
-                .downcast_ref::<StringArray>()
-                .unwrap();
-            let pm = mb
-                .column_by_name("pm_deg")
-                .unwrap()
-                .as_any()
-                .downcast_ref::<Float64Array>()
-                .unwrap();
-            let da = mb
-                .column_by_name("disk_alpha")
-                .unwrap()
-                .as_any()
-                .downcast_ref::<Float64Array>()
-                .unwrap();
-            for i in 0..mb.num_rows() {
-                if ids.value(i) == id {
-                    let l = rep
-                        .loops
-                        .iter()
-                        .find(|l| l.loop_name == lp.value(i))
-                        .unwrap();
-                    assert_eq!(pm.value(i).to_bits(), l.classical.pm_deg.unwrap().to_bits());
-                    assert_eq!(da.value(i).to_bits(), l.disk.alpha.to_bits());
-                }
-            }
+        for l in &rep.loops {
+            let pm = stored(&margins, id, &l.loop_name, "pm_deg").expect("stored row");
+            let da = stored(&margins, id, &l.loop_name, "disk_alpha").expect("stored row");
+            assert_eq!(pm.to_bits(), l.classical.pm_deg.unwrap().to_bits());
+            assert_eq!(da.to_bits(), l.disk.alpha.to_bits());
         }
         assert!(rep.responses[0].freq_hz.len() > 300, "full responses");
     }
