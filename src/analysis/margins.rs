@@ -654,6 +654,23 @@ pub fn analyze(
     let mut responses = Vec::new();
     let mut modes = Vec::new();
     let poles = sys.kernel.poles();
+    // Each vehicle mode's nearest lightly damped pole and, per loop, whether the loop
+    // drives the mode's coordinates — once per sample, not once per loop.
+    let mut mode_info = Vec::new();
+    for (mi, (mname, kind, wn)) in vehicle_modes(v).into_iter().enumerate() {
+        let Some(p) = nearest_mode_pole(&poles, wn) else {
+            continue;
+        };
+        let couplings: Vec<f64> = (0..n_break)
+            .map(|j| sys.mode_coupling(p.im, at, j, mi))
+            .collect::<Result<_, _>>()?;
+        let cmax = couplings.iter().cloned().fold(0.0, f64::max);
+        let coupled: Vec<bool> = couplings
+            .iter()
+            .map(|c| *c > 1e-3 * cmax && cmax > 0.0)
+            .collect();
+        mode_info.push((mname, kind, p, coupled));
+    }
     for k in 0..n_break {
         let on_grid: Vec<C64> = lmats
             .iter()
@@ -678,15 +695,10 @@ pub fn analyze(
         // Modes: the nearest lightly damped pole of the loop system to each vehicle
         // mode, kept where this loop actually drives the mode's coordinates.
         let mut windows = Vec::new();
-        for (mi, (mname, kind, wn)) in vehicle_modes(v).into_iter().enumerate() {
-            let pole = nearest_mode_pole(&poles, wn);
-            let Some(p) = pole else { continue };
+        for (mname, kind, p, coupled) in &mode_info {
+            let (mname, kind, p) = (mname.clone(), kind.clone(), *p);
             let (wd, zw) = (p.im, (-p.re).max(1e-6 * p.norm()));
-            let couplings: Vec<f64> = (0..n_break)
-                .map(|j| sys.mode_coupling(wd, at, j, mi))
-                .collect::<Result<_, _>>()?;
-            let cmax = couplings.iter().cloned().fold(0.0, f64::max);
-            let coupled = couplings[k] > 1e-3 * cmax && cmax > 0.0;
+            let coupled = coupled[k];
             let window = 12.0 * zw + 0.02 * wd;
             if !coupled {
                 let l = sys.loop_response(wd, at, k)?;
