@@ -9,6 +9,9 @@ pub trait Rhs {
     /// Writes f(t, x) into `dx`. An error stops the integration (e.g. a singular mass
     /// matrix or a non-physical state).
     fn eval(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), String>;
+    /// Called with the initial state and after every accepted step, in time order
+    /// (delay lines record their history here; rejected trial stages never reach it).
+    fn accepted(&mut self, _t: f64, _x: &[f64]) {}
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -86,6 +89,7 @@ pub fn rk4<R: Rhs, F: FnMut(f64, &[f64])>(
     );
     let mut st = Stats::default();
     let mut t = grid[0];
+    rhs.accepted(t, &x);
     out(t, &x);
     for &t_out in &grid[1..] {
         while t < t_out {
@@ -120,6 +124,7 @@ pub fn rk4<R: Rhs, F: FnMut(f64, &[f64])>(
                 t + h
             };
             st.steps += 1;
+            rhs.accepted(t, &x);
         }
         out(t_out, &x);
     }
@@ -204,6 +209,7 @@ pub fn dopri5<R: Rhs, F: FnMut(f64, &[f64])>(
     let mut xn = vec![0.0; n];
     let mut st = Stats::default();
     let mut t = grid[0];
+    rhs.accepted(t, &x);
     out(t, &x);
     let span = grid[grid.len() - 1] - grid[0];
     call(rhs, t, &x, &mut k[0], &mut st)?;
@@ -289,6 +295,7 @@ pub fn dopri5<R: Rhs, F: FnMut(f64, &[f64])>(
                 let (a, b) = k.split_at_mut(6);
                 a[0].copy_from_slice(&b[0]); // FSAL
                 st.steps += 1;
+                rhs.accepted(t, &x);
                 if !last {
                     h = hh * fac;
                 }

@@ -293,110 +293,159 @@ pub fn aero_matrices(v: &Vehicle, cond: usize) -> [Matrix3<f64>; 6] {
     out
 }
 
+/// The full-coordinate skeleton shared by the linear and nonlinear models: offsets of
+/// ν = [v_B, ω_B, ω_G1..r, ρ̇_1..n, η̇], the constant generalized mass M (momenta (12),
+/// (18), (20), (23), (29)), and T with ν = T w for the reduced velocities w.
+#[derive(Debug, Clone)]
+pub struct Structure {
+    pub layout: Layout,
+    /// Size of ν.
+    pub nf: usize,
+    /// nf × nv.
+    pub t: DMatrix<f64>,
+    /// nf × nf, symmetric.
+    pub m: DMatrix<f64>,
+}
+
+impl Structure {
+    pub fn fv(&self) -> usize {
+        0
+    }
+    pub fn fw(&self) -> usize {
+        3
+    }
+    pub fn fg(&self, i: usize) -> usize {
+        6 + 3 * i
+    }
+    pub fn fs(&self, j: usize) -> usize {
+        6 + 3 * self.n_eff() + 3 * j
+    }
+    pub fn fe(&self) -> usize {
+        self.nf - self.layout.p
+    }
+    pub fn n_eff(&self) -> usize {
+        self.layout.eff.len()
+    }
+
+    pub fn new(v: &Vehicle, opt: LinearOptions) -> Structure {
+        let p = v.n_modes();
+        let r = v.effectors.len();
+        let n = v.slosh.len();
+        let fv = 0;
+        let fw = 3;
+        let fg = |i: usize| 6 + 3 * i;
+        let fs = |j: usize| 6 + 3 * r + 3 * j;
+        let fe = 6 + 3 * r + 3 * n;
+        let nf = fe + p;
+
+        let mut eff = Vec::new();
+        let mut off = 0;
+        for e in &v.effectors {
+            let k = if opt.lock_effectors {
+                0
+            } else {
+                e.axes.ncols()
+            };
+            eff.push((off, k));
+            off += k;
+        }
+        let lay = Layout {
+            eff: eff.clone(),
+            n_hinge: off,
+            n_slosh: n,
+            p,
+            nq: 3 + off + 2 * n + p,
+            nv: 6 + off + 2 * n + p,
+        };
+        let nv = lay.nv;
+
+        let mut t = DMatrix::zeros(nf, nv);
+        for i in 0..6 {
+            t[(i, i)] = 1.0;
+        }
+        for (i, e) in v.effectors.iter().enumerate() {
+            let (o, k) = eff[i];
+            for c in 0..k {
+                for row in 0..3 {
+                    t[(fg(i) + row, 6 + o + c)] = e.axes[(row, c)];
+                }
+            }
+        }
+        for (j, s) in v.slosh.iter().enumerate() {
+            for c in 0..2 {
+                for row in 0..3 {
+                    t[(fs(j) + row, 6 + lay.n_hinge + 2 * j + c)] = s.basis[(row, c)];
+                }
+            }
+        }
+        for k in 0..p {
+            t[(fe + k, 6 + lay.n_hinge + 2 * n + k)] = 1.0;
+        }
+
+        let mut m = DMatrix::zeros(nf, nf);
+        add_block3(&mut m, fv, fv, &(Matrix3::identity() * v.m_total));
+        add_block3(&mut m, fw, fw, &v.j_total);
+        if p > 0 {
+            add_block(&mut m, fe, fe, &v.mu);
+        }
+        for (i, e) in v.effectors.iter().enumerate() {
+            let rex = skew(&e.r_e);
+            let rgx = skew(&e.r_g);
+            let vb_wg = -e.mass * rex; // eq. (12)
+            let wb_wg = e.j_hinge - e.mass * rgx * rex; // eq. (18)
+            add_block3(&mut m, fv, fg(i), &vb_wg);
+            add_block3(&mut m, fg(i), fv, &vb_wg.transpose());
+            add_block3(&mut m, fw, fg(i), &wb_wg);
+            add_block3(&mut m, fg(i), fw, &wb_wg.transpose());
+            add_block3(&mut m, fg(i), fg(i), &e.j_hinge);
+            if p > 0 {
+                // eq. (23): m r_e^× Φ_G + J_e Ψ_G; eq. (29) is its transpose.
+                let wg_eta = dyn3(&(e.mass * rex)) * &e.phi_g + dyn3(&e.j_hinge) * &e.psi_g;
+                add_block(&mut m, fg(i), fe, &wg_eta);
+                add_block(&mut m, fe, fg(i), &wg_eta.transpose());
+            }
+        }
+        for (j, s) in v.slosh.iter().enumerate() {
+            let rsx = skew(&s.r_s);
+            add_block3(&mut m, fv, fs(j), &(Matrix3::identity() * s.mass));
+            add_block3(&mut m, fs(j), fv, &(Matrix3::identity() * s.mass));
+            add_block3(&mut m, fw, fs(j), &(s.mass * rsx)); // eq. (18)
+            add_block3(&mut m, fs(j), fw, &(-s.mass * rsx)); // eq. (20)
+            add_block3(&mut m, fs(j), fs(j), &(Matrix3::identity() * s.mass));
+            if p > 0 {
+                let rho_eta = &s.phi_s * s.mass; // eq. (20)
+                add_block(&mut m, fs(j), fe, &rho_eta);
+                add_block(&mut m, fe, fs(j), &rho_eta.transpose());
+            }
+        }
+        Structure {
+            layout: lay,
+            nf,
+            t,
+            m,
+        }
+    }
+}
+
 /// Assembles the analytic linear model (eqs. 44–48, 51, 53) at flight condition `cond`.
 pub fn assemble(v: &Vehicle, cond: usize, opt: LinearOptions) -> Result<LinearModel, ModelError> {
     let p = v.n_modes();
-    let r = v.effectors.len();
-    let n = v.slosh.len();
     let kc = &v.def.conditions[cond];
     let q_dyn = kc.dynamic_pressure_pa;
     let a_b = thrust_accel(v, cond);
 
-    // Full-coordinate offsets: ν = [v_B, ω_B, ω_G.., ρ̇.., η̇]; π = ν without v_B.
-    let fv = 0;
-    let fw = 3;
-    let fg = |i: usize| 6 + 3 * i;
-    let fs = |j: usize| 6 + 3 * r + 3 * j;
-    let fe = 6 + 3 * r + 3 * n;
-    let nf = fe + p;
-    // π index of a ν index k ≥ 3 is k − 3.
-
-    // Reduced layout.
-    let mut eff = Vec::new();
-    let mut off = 0;
-    for e in &v.effectors {
-        let k = if opt.lock_effectors {
-            0
-        } else {
-            e.axes.ncols()
-        };
-        eff.push((off, k));
-        off += k;
-    }
-    let lay = Layout {
-        eff: eff.clone(),
-        n_hinge: off,
-        n_slosh: n,
-        p,
-        nq: 3 + off + 2 * n + p,
-        nv: 6 + off + 2 * n + p,
-    };
+    let st = Structure::new(v, opt);
+    let (fv, fw, fe, nf) = (st.fv(), st.fw(), st.fe(), st.nf);
+    let fg = |i: usize| st.fg(i);
+    let fs = |j: usize| st.fs(j);
+    let lay = st.layout.clone();
+    let eff = lay.eff.clone();
     let nv = lay.nv;
     let nq = lay.nq;
-
-    // T: ν = T w (reduced velocities w = [v_T, ω_B, δ̇, ξ̇, η̇]).
-    let mut t = DMatrix::zeros(nf, nv);
-    for i in 0..6 {
-        t[(i, i)] = 1.0;
-    }
-    for (i, e) in v.effectors.iter().enumerate() {
-        let (o, k) = eff[i];
-        for c in 0..k {
-            for row in 0..3 {
-                t[(fg(i) + row, 6 + o + c)] = e.axes[(row, c)];
-            }
-        }
-    }
-    for (j, s) in v.slosh.iter().enumerate() {
-        for c in 0..2 {
-            for row in 0..3 {
-                t[(fs(j) + row, 6 + lay.n_hinge + 2 * j + c)] = s.basis[(row, c)];
-            }
-        }
-    }
-    for k in 0..p {
-        t[(fe + k, 6 + lay.n_hinge + 2 * n + k)] = 1.0;
-    }
-    // Tp: π = Tp q — the same map without the v_B row/column.
+    let t = &st.t;
+    let m = &st.m;
+    // Tp: π = Tp q — the same map without the v_B row/column (π index = ν index − 3).
     let tp = t.view((3, 3), (nf - 3, nq)).into_owned();
-
-    // Full generalized mass from the momenta.
-    let mut m = DMatrix::zeros(nf, nf);
-    add_block3(&mut m, fv, fv, &(Matrix3::identity() * v.m_total));
-    add_block3(&mut m, fw, fw, &v.j_total);
-    if p > 0 {
-        add_block(&mut m, fe, fe, &v.mu);
-    }
-    for (i, e) in v.effectors.iter().enumerate() {
-        let rex = skew(&e.r_e);
-        let rgx = skew(&e.r_g);
-        let vb_wg = -e.mass * rex; // eq. (12)
-        let wb_wg = e.j_hinge - e.mass * rgx * rex; // eq. (18)
-        add_block3(&mut m, fv, fg(i), &vb_wg);
-        add_block3(&mut m, fg(i), fv, &vb_wg.transpose());
-        add_block3(&mut m, fw, fg(i), &wb_wg);
-        add_block3(&mut m, fg(i), fw, &wb_wg.transpose());
-        add_block3(&mut m, fg(i), fg(i), &e.j_hinge);
-        if p > 0 {
-            // eq. (23): m r_e^× Φ_G + J_e Ψ_G; eq. (29) is its transpose.
-            let wg_eta = dyn3(&(e.mass * rex)) * &e.phi_g + dyn3(&e.j_hinge) * &e.psi_g;
-            add_block(&mut m, fg(i), fe, &wg_eta);
-            add_block(&mut m, fe, fg(i), &wg_eta.transpose());
-        }
-    }
-    for (j, s) in v.slosh.iter().enumerate() {
-        let rsx = skew(&s.r_s);
-        add_block3(&mut m, fv, fs(j), &(Matrix3::identity() * s.mass));
-        add_block3(&mut m, fs(j), fv, &(Matrix3::identity() * s.mass));
-        add_block3(&mut m, fw, fs(j), &(s.mass * rsx)); // eq. (18)
-        add_block3(&mut m, fs(j), fw, &(-s.mass * rsx)); // eq. (20)
-        add_block3(&mut m, fs(j), fs(j), &(Matrix3::identity() * s.mass));
-        if p > 0 {
-            let rho_eta = &s.phi_s * s.mass; // eq. (20)
-            add_block(&mut m, fs(j), fe, &rho_eta);
-            add_block(&mut m, fe, fs(j), &rho_eta.transpose());
-        }
-    }
 
     // Generalized forces Q = Kp π + Kv ν + Bf τ (rows indexed like ν).
     let np = nf - 3;
@@ -475,9 +524,9 @@ pub fn assemble(v: &Vehicle, cond: usize, opt: LinearOptions) -> Result<LinearMo
     let tt = t.transpose();
     // Not symmetrized: the momenta blocks are transposes of each other, and a test
     // checks the projection stays symmetric.
-    let mr = &tt * &m * &t;
+    let mr = &tt * m * t;
     let kpr = &tt * &kp * &tp;
-    let kvr = &tt * &kv * &t;
+    let kvr = &tt * &kv * t;
 
     // Inputs: hinge torques about each hinge axis; generalized force H τ in the ω_G
     // rows reduces to the identity on the δ̇ rows.

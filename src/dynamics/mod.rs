@@ -1,3 +1,4 @@
 //! Equations of motion: the analytic linear descriptor model (paper eqs. 44–53).
 
 pub mod linear;
+pub mod nonlinear;

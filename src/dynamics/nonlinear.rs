@@ -1,0 +1,617 @@
+//! Nonlinear motion equations (44)–(48) in the Boltzmann–Hamel form (39), (41), (43),
+//! with the sensor models (51) and (53).
+//!
+//! The generalized mass is the constant M of the momenta (12), (18), (20), (23), (29)
+//! (the paper's small-displacement kinematics), projected once onto the reduced
+//! coordinates and Cholesky-factored once per parameter set. With ν = [v, ω, ω_G..,
+//! ρ̇.., η̇] and p = M ν, the equations integrated are
+//!
+//! - translation and rotation (quasi-velocities, eq. 41, Kirchhoff form):
+//!   ṗ_v + ω×p_v = F,  ṗ_ω + ω×p_ω + v×p_v = τ;
+//! - each effector (eq. 47): ṗ_G + ω×p_G = τ_hinge (the nozzle gyroscopic terms);
+//! - each slosh mass (eq. 46): ṗ_s + ω×p_s + m_s ω×ρ̇ = −K_s ρ − D_s ρ̇ (centripetal
+//!   and the paper's 2ω×ρ̇ Coriolis term);
+//! - bending (eq. 43, holonomic): ṗ_η = Φ̄ Q.
+//!
+//! Everything is projected on the hinge axes and slosh planes like the linear model
+//! (so roll of a nozzle about its own axis and axial slosh carry constraint forces).
+//! The frame of reference is the trajectory frame of eq. (35): non-rotating,
+//! accelerating with the nominal thrust acceleration a_B; that acceleration enters as
+//! the uniform field −M[:, v] C_BT a_B on every coordinate, whose linearization is the
+//! −M[:, v] a_B^× θ_B term of the linear model. Thrust follows the exact gimbal and
+//! elastic rotation of the nozzle, C(Ψ_G η) C(θ_G) R u, which linearizes to (33);
+//! aerodynamics are the stability-derivative form (36) with θ_B the attitude's
+//! rotation vector and v_T the air-relative velocity (a gust is subtracted).
+//!
+//! Attitude is a unit quaternion (body to trajectory frame), so any spin rate is
+//! exact. The state is x = [r_T (3), q (4), δ, ξ, η, v_T, ω, δ̇, ξ̇, η̇]: the linear
+//! model's state with θ_B replaced by the quaternion and the trajectory-relative
+//! position added in front. The RHS allocates nothing.
+
+use nalgebra::{DMatrix, DVector, Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
+
+use super::linear::{aero_matrices, thrust_accel, Channel, LinearOptions, ModelError, Structure};
+use crate::math::skew;
+use crate::vehicle::{EffectorForce, SensorKind, SensorModel, Vehicle};
+
+/// Which physics are active (all on by default; the switches exist for checks such
+/// as conservation of momentum and energy).
+#[derive(Debug, Clone)]
+pub struct NonlinearOptions {
+    /// Remove the hinge degrees of freedom; effectors are held at `locked_rad`.
+    pub lock_effectors: bool,
+    /// Locked hinge angles, one per hinge axis of every effector in file order
+    /// (empty: all zero).
+    pub locked_rad: Vec<f64>,
+    /// Thrust forces and the trajectory-frame acceleration they produce.
+    pub thrust: bool,
+    pub aero: bool,
+    /// Hinge, slosh and structural damping.
+    pub damping: bool,
+}
+
+impl Default for NonlinearOptions {
+    fn default() -> Self {
+        NonlinearOptions {
+            lock_effectors: false,
+            locked_rad: Vec::new(),
+            thrust: true,
+            aero: true,
+            damping: true,
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+enum Force {
+    /// R u in body axes.
+    Thrust(Vector3<f64>),
+    /// q E Hᵀ: force per rad of the 3-vector hinge rotation.
+    Aero(Matrix3<f64>),
+}
+
+#[derive(Debug, Clone)]
+struct Eff {
+    r_g: Vector3<f64>,
+    /// Hinge axes of the free coordinates (empty when locked).
+    axes: Vec<Vector3<f64>>,
+    /// Offset of this effector's coordinates in the δ block.
+    off: usize,
+    /// Rotation held when locked.
+    locked: Vector3<f64>,
+    force: Force,
+    phi_g: DMatrix<f64>,
+    psi_g: DMatrix<f64>,
+    kh: Matrix3<f64>,
+    dh: Matrix3<f64>,
+}
+
+#[derive(Debug, Clone)]
+struct Sl {
+    basis: [Vector3<f64>; 2],
+    mass: f64,
+    k: f64,
+    d: f64,
+}
+
+/// The nonlinear plant of one vehicle at one flight condition.
+#[derive(Debug, Clone)]
+pub struct NonlinearPlant {
+    pub vehicle: String,
+    pub condition: String,
+    st: Structure,
+    /// Lower Cholesky factor of the reduced mass Tᵀ M T.
+    l: DMatrix<f64>,
+    effs: Vec<Eff>,
+    slosh: Vec<Sl>,
+    k_b: DMatrix<f64>,
+    d_b: DMatrix<f64>,
+    aero: Option<[Matrix3<f64>; 6]>,
+    /// Nominal thrust acceleration a_B (trajectory-frame acceleration), m/s².
+    pub accel_b: Vector3<f64>,
+    f_other: Vector3<f64>,
+    sensors: Vec<SensorModel>,
+    /// Channels of the linear model's state (θ_B first), for names and initial values.
+    pub linear_states: Vec<Channel>,
+    pub sensor_outputs: Vec<Channel>,
+    pub hinge_names: Vec<String>,
+    // Work buffers.
+    nu: DVector<f64>,
+    pm: DVector<f64>,
+    qf: DVector<f64>,
+    rhs: DVector<f64>,
+    /// ẇ of the last evaluation.
+    wd: DVector<f64>,
+}
+
+/// Index of the quaternion's scalar part in x.
+pub const QUAT: usize = 3;
+/// First hinge angle in x (linear index i ≥ 3 maps to i + 4).
+pub const Q0: usize = 7;
+
+fn v3(s: &[f64]) -> Vector3<f64> {
+    Vector3::new(s[0], s[1], s[2])
+}
+
+/// m (3×p) times η.
+fn mul3(m: &DMatrix<f64>, eta: &[f64]) -> Vector3<f64> {
+    let mut out = Vector3::zeros();
+    for (k, e) in eta.iter().enumerate() {
+        out[0] += m[(0, k)] * e;
+        out[1] += m[(1, k)] * e;
+        out[2] += m[(2, k)] * e;
+    }
+    out
+}
+
+/// mᵀ f added into out (p).
+fn add_mul3_tr(out: &mut [f64], m: &DMatrix<f64>, f: &Vector3<f64>) {
+    for (k, o) in out.iter_mut().enumerate() {
+        *o += m[(0, k)] * f[0] + m[(1, k)] * f[1] + m[(2, k)] * f[2];
+    }
+}
+
+fn add3(v: &mut DVector<f64>, at: usize, a: &Vector3<f64>) {
+    v[at] += a[0];
+    v[at + 1] += a[1];
+    v[at + 2] += a[2];
+}
+
+fn get3(v: &DVector<f64>, at: usize) -> Vector3<f64> {
+    Vector3::new(v[at], v[at + 1], v[at + 2])
+}
+
+/// Unit quaternion of x (normalized: integration drift must not scale rotations).
+pub fn attitude(x: &[f64]) -> UnitQuaternion<f64> {
+    UnitQuaternion::new_normalize(Quaternion::new(
+        x[QUAT],
+        x[QUAT + 1],
+        x[QUAT + 2],
+        x[QUAT + 3],
+    ))
+}
+
+/// 3-2-1 (yaw, pitch, roll) Euler angles of the body relative to the trajectory frame,
+/// returned as (roll, pitch, yaw), rad.
+pub fn euler321(q: &UnitQuaternion<f64>) -> (f64, f64, f64) {
+    let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+    let roll = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y));
+    let pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin();
+    let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
+    (roll, pitch, yaw)
+}
+
+/// Quaternion of 3-2-1 Euler angles (roll, pitch, yaw).
+pub fn from_euler321(roll: f64, pitch: f64, yaw: f64) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_euler_angles(roll, pitch, yaw)
+}
+
+/// Rate of the rotation vector φ for body rate ω (exact kinematics).
+pub fn rotvec_rate(phi: &Vector3<f64>, w: &Vector3<f64>) -> Vector3<f64> {
+    let a = phi.norm();
+    let c = if a < 1e-4 {
+        1.0 / 12.0 + a * a / 720.0
+    } else {
+        (1.0 - 0.5 * a / (0.5 * a).tan()) / (a * a)
+    };
+    w + 0.5 * phi.cross(w) + c * phi.cross(&phi.cross(w))
+}
+
+impl NonlinearPlant {
+    pub fn new(
+        v: &Vehicle,
+        cond: usize,
+        opt: &NonlinearOptions,
+    ) -> Result<NonlinearPlant, ModelError> {
+        let lin = LinearOptions {
+            lock_effectors: opt.lock_effectors,
+        };
+        let st = Structure::new(v, lin);
+        let lay = st.layout.clone();
+        let mr = st.t.transpose() * &st.m * &st.t;
+        let l = mr
+            .cholesky()
+            .ok_or_else(|| ModelError::SingularMass(v.source.clone()))?
+            .l();
+        let kc = &v.def.conditions[cond];
+        let n_axes: usize = v.effectors.iter().map(|e| e.axes.ncols()).sum();
+        if !opt.locked_rad.is_empty() && opt.locked_rad.len() != n_axes {
+            return Err(ModelError::UnknownChannel {
+                name: format!("locked_rad has {} values", opt.locked_rad.len()),
+                known: format!("{n_axes} hinge axes"),
+            });
+        }
+        let mut effs = Vec::new();
+        let mut hinge_names = Vec::new();
+        let mut li = 0;
+        for (i, e) in v.effectors.iter().enumerate() {
+            let k = e.axes.ncols();
+            let col = |c: usize| Vector3::new(e.axes[(0, c)], e.axes[(1, c)], e.axes[(2, c)]);
+            let mut locked = Vector3::zeros();
+            for c in 0..k {
+                if !opt.locked_rad.is_empty() {
+                    locked += col(c) * opt.locked_rad[li + c];
+                }
+            }
+            li += k;
+            let axes: Vec<_> = (0..lay.eff[i].1).map(col).collect();
+            for c in 0..lay.eff[i].1 {
+                hinge_names.push(format!("{}_{}", e.name, e.hinge_names[c]));
+            }
+            let force = match &e.force {
+                EffectorForce::Nozzle { thrust_n, dir } => Force::Thrust(*thrust_n * dir),
+                EffectorForce::Aerosurface { effectiveness } => {
+                    let g = effectiveness * e.axes.transpose() * kc.dynamic_pressure_pa;
+                    Force::Aero(Matrix3::from_fn(|r, c| g[(r, c)]))
+                }
+            };
+            let mut kh = Matrix3::zeros();
+            let mut dh = Matrix3::zeros();
+            for c in 0..k {
+                let a = col(c);
+                kh += e.k_hinge[c] * a * a.transpose();
+                dh += e.d_hinge[c] * a * a.transpose();
+            }
+            effs.push(Eff {
+                r_g: e.r_g,
+                axes,
+                off: lay.eff[i].0,
+                locked,
+                force,
+                phi_g: e.phi_g.clone(),
+                psi_g: e.psi_g.clone(),
+                kh,
+                dh,
+            });
+        }
+        let slosh = v
+            .slosh
+            .iter()
+            .map(|s| Sl {
+                basis: [
+                    Vector3::new(s.basis[(0, 0)], s.basis[(1, 0)], s.basis[(2, 0)]),
+                    Vector3::new(s.basis[(0, 1)], s.basis[(1, 1)], s.basis[(2, 1)]),
+                ],
+                mass: s.mass,
+                k: s.mass * s.omega_rad_s * s.omega_rad_s,
+                d: s.mass * 2.0 * s.zeta * s.omega_rad_s,
+            })
+            .collect();
+        let model = super::linear::assemble(v, cond, lin)?;
+        let (nf, nv) = (st.nf, lay.nv);
+        let mut plant = NonlinearPlant {
+            vehicle: v.source.clone(),
+            condition: kc.name.clone(),
+            l,
+            effs,
+            slosh,
+            k_b: v.k_b.clone(),
+            d_b: v.d_b.clone(),
+            aero: (opt.aero && kc.aero.is_some()).then(|| aero_matrices(v, cond)),
+            accel_b: if opt.thrust {
+                thrust_accel(v, cond)
+            } else {
+                Vector3::zeros()
+            },
+            f_other: Vector3::new(kc.axial_force_other_n, 0.0, 0.0),
+            sensors: v.sensors.clone(),
+            linear_states: model.states,
+            sensor_outputs: model.outputs,
+            hinge_names,
+            nu: DVector::zeros(nf),
+            pm: DVector::zeros(nf),
+            qf: DVector::zeros(nf),
+            rhs: DVector::zeros(nv),
+            wd: DVector::zeros(nv),
+            st,
+        };
+        for e in &mut plant.effs {
+            match &mut e.force {
+                Force::Thrust(f) if !opt.thrust => *f = Vector3::zeros(),
+                Force::Aero(g) if !opt.aero => *g = Matrix3::zeros(),
+                _ => {}
+            }
+        }
+        if !opt.thrust {
+            plant.f_other = Vector3::zeros();
+        }
+        if !opt.damping {
+            plant.d_b.fill(0.0);
+            for e in &mut plant.effs {
+                e.dh = Matrix3::zeros();
+            }
+            for s in &mut plant.slosh {
+                s.d = 0.0;
+            }
+        }
+        Ok(plant)
+    }
+
+    /// Total mass m_T (the v–v block of M), kg.
+    pub fn mass_total(&self) -> f64 {
+        self.st.m[(0, 0)]
+    }
+
+    /// Plant state size: 3 + 4 + (n_q − 3) + n_v.
+    pub fn dim(&self) -> usize {
+        4 + self.st.layout.nq + self.st.layout.nv
+    }
+    pub fn n_hinge(&self) -> usize {
+        self.st.layout.n_hinge
+    }
+    pub fn layout(&self) -> &super::linear::Layout {
+        &self.st.layout
+    }
+    /// Offset of the reduced velocities w = [v_T, ω, δ̇, ξ̇, η̇] in x.
+    pub fn xw(&self) -> usize {
+        4 + self.st.layout.nq
+    }
+    /// ẇ of the last call to [`NonlinearPlant::eval`].
+    pub fn accel(&self) -> &[f64] {
+        self.wd.as_slice()
+    }
+
+    /// The trim state: at the origin, level, at rest relative to the trajectory.
+    pub fn trim(&self) -> Vec<f64> {
+        let mut x = vec![0.0; self.dim()];
+        x[QUAT] = 1.0;
+        x
+    }
+
+    /// ẋ = f(t, x, τ) with τ the hinge torques and `gust_t` the wind velocity in the
+    /// trajectory frame, m/s.
+    pub fn eval(
+        &mut self,
+        x: &[f64],
+        tau: &[f64],
+        gust_t: &Vector3<f64>,
+        dx: &mut [f64],
+    ) -> Result<(), String> {
+        let lay = &self.st.layout;
+        let (nq, p) = (lay.nq, lay.p);
+        let xw = 4 + nq;
+        let q = attitude(x);
+        let c_bt = q.inverse();
+        let vt = v3(&x[xw..]);
+        let w = v3(&x[xw + 3..]);
+        let eta = &x[Q0 + lay.eta() - 3..Q0 + lay.eta() - 3 + p];
+        let eta_d = &x[xw + 6 + lay.n_hinge + 2 * lay.n_slosh..xw + lay.nv];
+
+        // ν = T w (structured: T is identity on v, ω, η̇, axes on ω_G, basis on ρ̇); p = M ν.
+        self.fill_nu(x);
+        let fe = self.st.fe();
+        let lay = &self.st.layout;
+
+        // Generalized forces in full coordinates.
+        let qf = &mut self.qf;
+        qf.fill(0.0);
+        // Trajectory-frame acceleration: uniform field −a on every mass (eq. 35).
+        let g_b = c_bt * self.accel_b;
+        for r in 0..self.st.nf {
+            qf[r] -= self.st.m[(r, 0)] * g_b[0]
+                + self.st.m[(r, 1)] * g_b[1]
+                + self.st.m[(r, 2)] * g_b[2];
+        }
+        add3(qf, 0, &self.f_other);
+        // Effectors (eqs. 32–34, 47, 48).
+        for (i, e) in self.effs.iter().enumerate() {
+            let mut th = e.locked;
+            for (c, a) in e.axes.iter().enumerate() {
+                th += a * x[Q0 + e.off + c];
+            }
+            let tilt = mul3(&e.psi_g, eta);
+            let f = match &e.force {
+                Force::Thrust(ru) => Rotation3::new(tilt) * (Rotation3::new(th) * ru),
+                Force::Aero(g) => g * (th + tilt),
+            };
+            add3(qf, 0, &f);
+            add3(qf, 3, &e.r_g.cross(&f));
+            add_mul3_tr(&mut qf.as_mut_slice()[fe..], &e.phi_g, &f);
+            let fg = self.st.fg(i);
+            let wg = get3(&self.nu, fg);
+            add3(qf, fg, &(-(e.kh * th) - e.dh * wg));
+            add3(qf, fg, &(-w.cross(&get3(&self.pm, fg))));
+        }
+        // Aerodynamics (eq. 36).
+        if let Some([k_tr, c_tv, c_tw, k_rr, c_rv, c_rw]) = &self.aero {
+            let th = q.scaled_axis();
+            let va = vt - c_bt * gust_t;
+            add3(qf, 0, &(-(k_tr * th + c_tv * va + c_tw * w)));
+            add3(qf, 3, &(-(k_rr * th + c_rv * va + c_rw * w)));
+        }
+        // Slosh (eq. 46).
+        let xi0 = Q0 + lay.n_hinge;
+        for (j, s) in self.slosh.iter().enumerate() {
+            let rho = s.basis[0] * x[xi0 + 2 * j] + s.basis[1] * x[xi0 + 2 * j + 1];
+            let fs = self.st.fs(j);
+            let rd = get3(&self.nu, fs);
+            let ps = get3(&self.pm, fs);
+            add3(
+                qf,
+                fs,
+                &(-s.k * rho - s.d * rd - w.cross(&ps) - s.mass * w.cross(&rd)),
+            );
+        }
+        // Bending (eq. 48).
+        for r in 0..p {
+            let mut acc = 0.0;
+            for c in 0..p {
+                acc += self.k_b[(r, c)] * eta[c] + self.d_b[(r, c)] * eta_d[c];
+            }
+            qf[fe + r] -= acc;
+        }
+        // Boltzmann–Hamel terms of the base body (eq. 41).
+        let pv = get3(&self.pm, 0);
+        let pw = get3(&self.pm, 3);
+        add3(qf, 0, &(-w.cross(&pv)));
+        add3(qf, 3, &(-w.cross(&pw) - vt.cross(&pv)));
+
+        // Project, add the hinge torques (B of the linear model), solve M_r ẇ = rhs.
+        self.rhs.gemv_tr(1.0, &self.st.t, qf, 0.0);
+        for (k, t) in tau.iter().enumerate() {
+            self.rhs[6 + k] += t;
+        }
+        let n = lay.nv;
+        let l = &self.l;
+        let y = &mut self.wd;
+        for i in 0..n {
+            let mut s = self.rhs[i];
+            for j in 0..i {
+                s -= l[(i, j)] * y[j];
+            }
+            y[i] = s / l[(i, i)];
+        }
+        for i in (0..n).rev() {
+            let mut s = y[i];
+            for j in i + 1..n {
+                s -= l[(j, i)] * y[j];
+            }
+            y[i] = s / l[(i, i)];
+        }
+
+        // Kinematics.
+        let r_dot = q * vt;
+        dx[..3].copy_from_slice(r_dot.as_slice());
+        let qd = 0.5 * q.quaternion() * Quaternion::new(0.0, w[0], w[1], w[2]);
+        dx[QUAT] = qd.w;
+        dx[QUAT + 1] = qd.i;
+        dx[QUAT + 2] = qd.j;
+        dx[QUAT + 3] = qd.k;
+        dx[Q0..xw].copy_from_slice(&x[xw + 6..xw + lay.nv]);
+        dx[xw..xw + n].copy_from_slice(y.as_slice());
+        if dx.iter().any(|v| !v.is_finite()) {
+            return Err("non-finite state derivative".into());
+        }
+        Ok(())
+    }
+
+    /// Sensor outputs (51), (53) in the order of the linear model's outputs.
+    /// Accelerometers need ẇ: call after [`NonlinearPlant::eval`] at the same x.
+    /// Accelerometers report the specific force (the trim value is a_B).
+    pub fn sensors(&self, x: &[f64], with_accel: bool, y: &mut [f64]) {
+        let lay = &self.st.layout;
+        let p = lay.p;
+        let xw = 4 + lay.nq;
+        let q = attitude(x);
+        let th = q.scaled_axis();
+        let w = v3(&x[xw + 3..]);
+        let vt = v3(&x[xw..]);
+        let eta = &x[Q0 + lay.eta() - 3..Q0 + lay.eta() - 3 + p];
+        let eta_d = &x[xw + 6 + lay.n_hinge + 2 * lay.n_slosh..xw + lay.nv];
+        let wd = self.wd.as_slice();
+        let eta_dd = &wd[6 + lay.n_hinge + 2 * lay.n_slosh..lay.nv];
+        for (k, s) in self.sensors.iter().enumerate() {
+            let out = match s.kind {
+                SensorKind::RateGyro => w + mul3(&s.psi_y, eta_d),
+                SensorKind::Attitude => th + mul3(&s.psi_y, eta),
+                SensorKind::Accelerometer => {
+                    if !with_accel {
+                        Vector3::zeros()
+                    } else {
+                        // Specific force at the sensor, seen through its elastic tilt.
+                        let vd = v3(&wd[..3]);
+                        let wdot = v3(&wd[3..6]);
+                        let g_b = q.inverse() * self.accel_b;
+                        let a = vd
+                            + w.cross(&vt)
+                            + g_b
+                            + wdot.cross(&s.r_y)
+                            + w.cross(&w.cross(&s.r_y))
+                            + mul3(&s.phi_y, eta_dd)
+                            + 2.0 * w.cross(&mul3(&s.phi_y, eta_d));
+                        a - skew(&mul3(&s.psi_y, eta)) * a
+                    }
+                }
+            };
+            y[3 * k..3 * k + 3].copy_from_slice(out.as_slice());
+        }
+    }
+
+    fn fill_nu(&mut self, x: &[f64]) {
+        let lay = &self.st.layout;
+        let xw = 4 + lay.nq;
+        self.nu.fill(0.0);
+        self.nu.as_mut_slice()[..6].copy_from_slice(&x[xw..xw + 6]);
+        for (i, e) in self.effs.iter().enumerate() {
+            let mut wg = Vector3::zeros();
+            for (c, a) in e.axes.iter().enumerate() {
+                wg += a * x[xw + 6 + e.off + c];
+            }
+            let fg = self.st.fg(i);
+            self.nu.as_mut_slice()[fg..fg + 3].copy_from_slice(wg.as_slice());
+        }
+        let xi_d0 = xw + 6 + lay.n_hinge;
+        for (j, s) in self.slosh.iter().enumerate() {
+            let rd = s.basis[0] * x[xi_d0 + 2 * j] + s.basis[1] * x[xi_d0 + 2 * j + 1];
+            let fs = self.st.fs(j);
+            self.nu.as_mut_slice()[fs..fs + 3].copy_from_slice(rd.as_slice());
+        }
+        let fe = self.st.fe();
+        self.nu.as_mut_slice()[fe..]
+            .copy_from_slice(&x[xw + 6 + lay.n_hinge + 2 * lay.n_slosh..xw + lay.nv]);
+        self.pm.gemv(1.0, &self.st.m, &self.nu, 0.0);
+    }
+
+    /// Kinetic energy ½ νᵀ M ν and potential energy (eq. 31: bending, slosh and hinge
+    /// springs), J — diagnostics for conservation checks.
+    pub fn energy(&mut self, x: &[f64]) -> (f64, f64) {
+        self.fill_nu(x);
+        let t = 0.5 * self.nu.dot(&self.pm);
+        let lay = &self.st.layout;
+        let p = lay.p;
+        let eta = &x[Q0 + lay.eta() - 3..Q0 + lay.eta() - 3 + p];
+        let mut v = 0.0;
+        for r in 0..p {
+            for c in 0..p {
+                v += 0.5 * eta[r] * self.k_b[(r, c)] * eta[c];
+            }
+        }
+        let xi0 = Q0 + lay.n_hinge;
+        for (j, s) in self.slosh.iter().enumerate() {
+            let rho = s.basis[0] * x[xi0 + 2 * j] + s.basis[1] * x[xi0 + 2 * j + 1];
+            v += 0.5 * s.k * rho.norm_squared();
+        }
+        for e in &self.effs {
+            let mut th = e.locked;
+            for (c, a) in e.axes.iter().enumerate() {
+                th += a * x[Q0 + e.off + c];
+            }
+            v += 0.5 * th.dot(&(e.kh * th));
+        }
+        (t, v)
+    }
+
+    /// Total linear momentum and angular momentum about the trajectory-frame origin,
+    /// in trajectory axes: P = C p_v, H = C p_ω + r × C p_v.
+    pub fn momentum(&mut self, x: &[f64]) -> (Vector3<f64>, Vector3<f64>) {
+        self.fill_nu(x);
+        let q = attitude(x);
+        let pv = q * get3(&self.pm, 0);
+        let pw = q * get3(&self.pm, 3);
+        (pv, pw + v3(x).cross(&pv))
+    }
+
+    /// The linear model's state → plant state (θ_B as a rotation vector, position 0).
+    pub fn from_linear(&self, xl: &[f64]) -> Vec<f64> {
+        let mut x = vec![0.0; self.dim()];
+        let q = UnitQuaternion::from_scaled_axis(v3(xl));
+        x[QUAT] = q.w;
+        x[QUAT + 1] = q.i;
+        x[QUAT + 2] = q.j;
+        x[QUAT + 3] = q.k;
+        x[Q0..].copy_from_slice(&xl[3..]);
+        x
+    }
+
+    /// The plant's rate written in the linear model's coordinates: θ̇_B from the exact
+    /// rotation-vector kinematics, the rest as is.
+    pub fn rate_to_linear(&self, x: &[f64], dx: &[f64]) -> Vec<f64> {
+        let xw = self.xw();
+        let th = attitude(x).scaled_axis();
+        let w = v3(&x[xw + 3..]);
+        let mut out = vec![0.0; self.dim() - 4];
+        out[..3].copy_from_slice(rotvec_rate(&th, &w).as_slice());
+        out[3..].copy_from_slice(&dx[Q0..]);
+        out
+    }
+}
