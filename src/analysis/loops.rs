@@ -335,33 +335,16 @@ impl LoopSystem {
         let mut dg = Diagram::new();
         let a_in: Vec<Signal> = (0..na).map(|_| dg.input()).collect();
         let (pid, pout) = dg.deferred(plant_lti);
-        // Control law per loop.
+        // Control law, then the loop delays (Padé blocks in state-space mode).
+        let law_in: Vec<Vec<(Signal, f64)>> = (0..ny).map(|i| vec![(pout[i], 1.0)]).collect();
+        let law = dg.block(ctrl.law(ny), law_in);
         let mut c_pre: Vec<Vec<(Signal, f64)>> = Vec::new();
-        for l in &ctrl.loops {
-            let att: Vec<(Signal, f64)> = l.attitude.iter().map(|(i, w)| (pout[*i], *w)).collect();
-            let rate: Vec<(Signal, f64)> = l.rate.iter().map(|(i, w)| (pout[*i], *w)).collect();
-            let mut terms = Vec::new();
-            if !att.is_empty() {
-                let fa = dg.block(l.attitude_filter.clone(), vec![att])[0];
-                if l.kp != 0.0 {
-                    terms.push((fa, l.kp));
-                }
-                if l.ki != 0.0 {
-                    let integ =
-                        dg.block(Lti::from_tf(&[1.0], &[1.0, 0.0]), vec![vec![(fa, 1.0)]])[0];
-                    terms.push((integ, l.ki));
-                }
-            }
-            if !rate.is_empty() && l.kd != 0.0 {
-                let fr = dg.block(l.rate_filter.clone(), vec![rate])[0];
-                terms.push((fr, l.kd));
-            }
-            let cmd = dg.block(l.command_filter.clone(), vec![terms])[0];
+        for (l, cmd) in ctrl.loops.iter().zip(law) {
             if l.delay_s > 0.0 && !exact {
-                let p = dg.block(Lti::pade(l.delay_s, pade_order), vec![vec![(cmd, -1.0)]])[0];
+                let p = dg.block(Lti::pade(l.delay_s, pade_order), vec![vec![(cmd, 1.0)]])[0];
                 c_pre.push(vec![(p, 1.0)]);
             } else {
-                c_pre.push(vec![(cmd, -1.0)]);
+                c_pre.push(vec![(cmd, 1.0)]);
             }
         }
         // Actuators.

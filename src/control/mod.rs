@@ -11,7 +11,7 @@ use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
 use crate::vehicle::{SensorKind, Vehicle};
-use lti::Lti;
+use lti::{Diagram, Lti, Signal};
 
 #[derive(Debug, thiserror::Error)]
 #[error("{path}: {field}: {reason}")]
@@ -236,6 +236,40 @@ impl ControlSystem {
     }
     pub fn actuator_names(&self) -> Vec<String> {
         self.actuators.iter().map(|a| a.name.clone()).collect()
+    }
+
+    /// The control law without its delays: the plant's sensor outputs (`ny`
+    /// channels) → one command per loop, c = −F_cmd(k_p F_att θ̂ + k_d F_rate ω̂ +
+    /// k_i ∫F_att θ̂). Shared by the loop analysis and the time simulation.
+    pub fn law(&self, ny: usize) -> Lti {
+        let mut dg = Diagram::new();
+        let y: Vec<Signal> = (0..ny).map(|_| dg.input()).collect();
+        let mut outs = Vec::new();
+        for l in &self.loops {
+            let att: Vec<(Signal, f64)> = l.attitude.iter().map(|(i, w)| (y[*i], *w)).collect();
+            let rate: Vec<(Signal, f64)> = l.rate.iter().map(|(i, w)| (y[*i], *w)).collect();
+            let mut terms = Vec::new();
+            if !att.is_empty() {
+                let fa = dg.block(l.attitude_filter.clone(), vec![att])[0];
+                if l.kp != 0.0 {
+                    terms.push((fa, l.kp));
+                }
+                if l.ki != 0.0 {
+                    let integ =
+                        dg.block(Lti::from_tf(&[1.0], &[1.0, 0.0]), vec![vec![(fa, 1.0)]])[0];
+                    terms.push((integ, l.ki));
+                }
+            }
+            if !rate.is_empty() && l.kd != 0.0 {
+                let fr = dg.block(l.rate_filter.clone(), vec![rate])[0];
+                terms.push((fr, l.kd));
+            }
+            let cmd = dg.block(l.command_filter.clone(), vec![terms])[0];
+            outs.push(vec![(cmd, -1.0)]);
+        }
+        // A feed-forward chain of proper blocks has no algebraic loop.
+        dg.build(&outs)
+            .expect("a feed-forward control law always interconnects")
     }
 }
 

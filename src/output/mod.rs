@@ -171,19 +171,31 @@ pub fn read_parts(dir: &Path) -> Result<Vec<RecordBatch>, OutputError> {
     files.sort();
     let mut out = Vec::new();
     for f in files {
-        let file = std::fs::File::open(&f).map_err(io)?;
-        let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
-            .and_then(|b| b.build())
-            .map_err(|e| OutputError::Parquet {
-                path: f.display().to_string(),
-                message: e.to_string(),
-            })?;
-        for b in reader {
-            out.push(b.map_err(|e| OutputError::Parquet {
-                path: f.display().to_string(),
-                message: e.to_string(),
-            })?);
-        }
+        out.extend(read_file(&f)?);
     }
     Ok(out)
+}
+
+/// Reads one Parquet file's record batches.
+pub fn read_file(path: &Path) -> Result<Vec<RecordBatch>, OutputError> {
+    let name = path.display().to_string();
+    let perr = |e: parquet::errors::ParquetError| OutputError::Parquet {
+        path: name.clone(),
+        message: e.to_string(),
+    };
+    let file = std::fs::File::open(path).map_err(|source| OutputError::Io {
+        path: name.clone(),
+        source,
+    })?;
+    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+        .and_then(|b| b.build())
+        .map_err(perr)?;
+    reader
+        .map(|b| {
+            b.map_err(|e| OutputError::Parquet {
+                path: name.clone(),
+                message: e.to_string(),
+            })
+        })
+        .collect()
 }
