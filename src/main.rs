@@ -130,6 +130,52 @@ enum Cmd {
         #[arg(long, default_value_t = 0)]
         failures: u64,
     },
+    /// Nonlinear time simulation of a vehicle (or a study's vehicle) with its servo
+    /// actuators and, when it has one, its flight control system closed; one Parquet
+    /// row per output time.
+    Simulate {
+        /// Vehicle file, or a study file (its first flight condition unless --condition).
+        target: PathBuf,
+        #[arg(long)]
+        condition: Option<String>,
+        /// Simulation definition (TOML, the [simulation] schema); flags override it.
+        #[arg(long)]
+        sim: Option<PathBuf>,
+        /// Simulated time, s.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// RK4 step, s (default 0.001).
+        #[arg(long)]
+        dt: Option<f64>,
+        /// Output spacing, s (default 0.01).
+        #[arg(long)]
+        output_dt: Option<f64>,
+        /// Adaptive Dormand-Prince 5(4) instead of RK4.
+        #[arg(long)]
+        adaptive: bool,
+        #[arg(long, requires = "adaptive")]
+        rtol: Option<f64>,
+        #[arg(long, requires = "adaptive")]
+        atol: Option<f64>,
+        /// Largest adaptive step, s.
+        #[arg(long, requires = "adaptive")]
+        max_step: Option<f64>,
+        /// Command profile TYPE:key=value,..., e.g.
+        /// wavelet:actuator=engine_pitch,amp_rad=0.001745,freq_hz=2,cycles=3 (repeatable).
+        #[arg(long = "input")]
+        inputs: Vec<String>,
+        /// Initial value NAME=VALUE, e.g. p_rad_s=1 or pitch_rad=0.01 (repeatable).
+        #[arg(long = "init")]
+        init: Vec<String>,
+        /// 1-cosine gust amp_m_s=..,length_s=..[,t0_s=..][,direction=[0,0,1]].
+        #[arg(long)]
+        gust: Option<String>,
+        /// Do not close the flight-control loops (servos still follow the inputs).
+        #[arg(long)]
+        open_loop: bool,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Write the analytic linear descriptor model as JSON (E, A, B, C, D row-major).
     Linearize {
         vehicle: PathBuf,
@@ -260,6 +306,115 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Check { .. } => unreachable!("handled in main"),
+        Cmd::Simulate {
+            target,
+            condition,
+            sim,
+            duration,
+            dt,
+            output_dt,
+            adaptive,
+            rtol,
+            atol,
+            max_step,
+            inputs,
+            init,
+            gust,
+            open_loop,
+            out,
+        } => {
+            use flexmc::analysis::simulate::{self as sm, IntegratorDef, SimDef};
+            let (mut def, base) = match &sim {
+                Some(p) => {
+                    let text = std::fs::read_to_string(p)
+                        .with_context(|| format!("reading {}", p.display()))?;
+                    let def: SimDef = vehicle::parse_toml_as(&text, &p.display().to_string())?;
+                    (
+                        def,
+                        p.parent()
+                            .unwrap_or(std::path::Path::new("."))
+                            .to_path_buf(),
+                    )
+                }
+                None => (
+                    SimDef {
+                        duration_s: duration
+                            .context("--duration is required (or give --sim FILE)")?,
+                        output_dt_s: 0.01,
+                        integrator: IntegratorDef::default(),
+                        inputs: Vec::new(),
+                        initial: Default::default(),
+                        gust: None,
+                        closed_loop: None,
+                    },
+                    PathBuf::from("."),
+                ),
+            };
+            if let Some(d) = duration {
+                def.duration_s = d;
+            }
+            if let Some(d) = output_dt {
+                def.output_dt_s = d;
+            }
+            anyhow::ensure!(
+                !(adaptive && dt.is_some()),
+                "--dt is the RK4 step; it cannot go with --adaptive"
+            );
+            if let Some(d) = dt {
+                def.integrator = IntegratorDef::Rk4 { dt_s: d };
+            }
+            if adaptive {
+                def.integrator = IntegratorDef::Dopri5 {
+                    rtol: rtol.unwrap_or(1e-8),
+                    atol: atol.unwrap_or(1e-10),
+                    max_step_s: max_step.unwrap_or(0.0),
+                };
+            }
+            for s in &inputs {
+                def.inputs
+                    .push(sm::input_from_spec(s).map_err(|e| anyhow::anyhow!("--input {e}"))?);
+            }
+            for s in &init {
+                let (k, v) = s
+                    .split_once('=')
+                    .with_context(|| format!("--init '{s}': expected NAME=VALUE"))?;
+                let v: f64 = v
+                    .trim()
+                    .parse()
+                    .with_context(|| format!("--init '{s}': '{}' is not a number", v.trim()))?;
+                def.initial.insert(k.trim().to_string(), v);
+            }
+            if let Some(g) = &gust {
+                def.gust = Some(sm::gust_from_spec(g).map_err(|e| anyhow::anyhow!("--gust {e}"))?);
+            }
+            if open_loop {
+                def.closed_loop = Some(false);
+            }
+            let (v, k) = load_vehicle_or_study(&target, condition.as_deref())?;
+            let source = sim
+                .as_ref()
+                .map_or("command line".to_string(), |p| p.display().to_string());
+            let t0 = std::time::Instant::now();
+            let th = sm::simulate(&v, k, &def, &source, &base)?;
+            let wall = t0.elapsed().as_secs_f64();
+            let mut table = th.to_table();
+            flexmc::output::stamp(&mut table);
+            table.write(&out)?;
+            println!(
+                "{} / {}: {:.3} s simulated in {:.3} s wall ({} steps, {} rejected, {} evaluations); {} rows x {} channels -> {}",
+                v.def.name,
+                v.def.conditions[k].name,
+                def.duration_s,
+                wall,
+                th.stats.steps,
+                th.stats.rejected,
+                th.stats.evaluations,
+                th.n_rows(),
+                th.names.len(),
+                out.display()
+            );
+            Ok(())
+        }
         Cmd::Rerun {
             dataset,
             samples,
@@ -418,6 +573,42 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// A vehicle file, or a study file's flight condition (by condition name; default the
+/// first).
+fn load_vehicle_or_study(
+    path: &std::path::Path,
+    condition: Option<&str>,
+) -> Result<(vehicle::Vehicle, usize)> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let is_study = text
+        .parse::<toml::Table>()
+        .ok()
+        .and_then(|t| t.get("conditions").and_then(|c| c.as_array()).cloned())
+        .and_then(|c| c.first().and_then(|c| c.get("vehicle")).map(|_| ()))
+        .is_some();
+    if !is_study {
+        let v = vehicle::load(path)?;
+        let k = v.condition_index(condition)?;
+        return Ok((v, k));
+    }
+    let st = flexmc::runner::Study::load(path)?;
+    let mut known = Vec::new();
+    for (vp, vf, k) in &st.vehicles {
+        let name = &vf.conditions[*k].name;
+        if condition.is_none() || condition == Some(name.as_str()) {
+            return Ok((vehicle::Vehicle::new(vf.clone(), vp.clone())?, *k));
+        }
+        known.push(name.clone());
+    }
+    anyhow::bail!(
+        "{}: no flight condition '{}' (conditions: {})",
+        path.display(),
+        condition.unwrap_or(""),
+        known.join(", ")
+    )
 }
 
 /// Writes through a temporary file and a rename, so a failure never leaves a

@@ -94,7 +94,8 @@ pub fn rk4<R: Rhs, F: FnMut(f64, &[f64])>(
     for &t_out in &grid[1..] {
         while t < t_out {
             let h = dt.min(t_out - t);
-            let h = if t_out - (t + h) < 1e-12 * dt {
+            // A sliver left by rounding joins this step (no near-zero steps).
+            let h = if t_out - (t + h) < 1e-7 * dt {
                 t_out - t
             } else {
                 h
@@ -118,7 +119,7 @@ pub fn rk4<R: Rhs, F: FnMut(f64, &[f64])>(
             if x.iter().any(|v| !v.is_finite()) {
                 return Err(IntegrateError::NonFinite(t + h));
             }
-            t = if (t_out - (t + h)).abs() < 1e-12 * dt {
+            t = if (t_out - (t + h)).abs() < 1e-7 * dt {
                 t_out
             } else {
                 t + h
@@ -234,7 +235,8 @@ pub fn dopri5<R: Rhs, F: FnMut(f64, &[f64])>(
         while t < t_out {
             let mut last = false;
             let mut hh = h;
-            if t + hh >= t_out {
+            // Merge a sliver left by rounding into this step rather than taking it alone.
+            if t + hh * (1.0 + 1e-7) >= t_out {
                 hh = t_out - t;
                 last = true;
             }

@@ -5,3 +5,4 @@ pub mod freq;
 pub mod integrate;
 pub mod loops;
 pub mod margins;
+pub mod simulate;

@@ -1,0 +1,1203 @@
+//! Nonlinear time simulation: the plant of [`crate::dynamics::nonlinear`] driven by
+//! servo actuators τ = K_a(δ_ref − δ) − C_a δ̇ (optional first-order command lag and
+//! pure delay), with the flight control law closed around the sensors when the
+//! vehicle has one, command profiles added to actuator commands, initial conditions on
+//! any state and a 1-cosine gust. One row per output time.
+//!
+//! Signal path at time t (z = [plant x, control-law states, actuator lag states]):
+//! sensors y(x) → law c(t) = C_l x_l + D_l y (one command per loop) → loop delay and
+//! actuator delay (c_l(t − d_l − d_a), linear interpolation of the command history
+//! recorded at accepted steps; constant before the start) → mixing plus the input
+//! profile u_a(t − d_a) → lag → servo torque on the hinge. Steps never exceed the
+//! shortest delay, so every delayed value lies in the accepted history. Accelerometers
+//! are not fed back (they need ẇ; the law uses attitude and rate sensors only).
+
+use std::collections::{BTreeMap, VecDeque};
+use std::path::Path;
+
+use arrow_array::cast::AsArray;
+use arrow_array::types::Float64Type;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::analysis::integrate::{self, IntegrateError, Rhs, Stats, Tolerance};
+use crate::control::{lti::Lti, ControlError, ControlSystem};
+use crate::dynamics::linear::ModelError;
+use crate::dynamics::nonlinear::{self, NonlinearOptions, NonlinearPlant, Q0, QUAT};
+use crate::output::{Table, Values};
+use crate::vehicle::Vehicle;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// A bad setting: where it came from, the field, the reason.
+    #[error("{source_name}: {field}: {reason}")]
+    Input {
+        source_name: String,
+        field: String,
+        reason: String,
+    },
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error(transparent)]
+    Control(#[from] ControlError),
+    #[error("simulation failed: {0}")]
+    Integrate(#[from] IntegrateError),
+}
+
+/// A simulation: `[simulation]` in a study, or built from `flexmc simulate` flags.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimDef {
+    pub duration_s: f64,
+    /// Output grid spacing, s.
+    #[serde(default = "default_output_dt")]
+    pub output_dt_s: f64,
+    #[serde(default)]
+    pub integrator: IntegratorDef,
+    /// Command profiles added to actuator commands (before the actuator's delay and lag).
+    #[serde(default)]
+    pub inputs: Vec<InputDef>,
+    /// Initial values by channel name (`q_rad_s`, `roll_rad` as a 3-2-1 Euler angle,
+    /// `engine_pitch_rad`, `bend1_pitch_eta`, `fuel_y_m`, `pos_x_m`, …); others zero.
+    #[serde(default)]
+    pub initial: BTreeMap<String, f64>,
+    #[serde(default)]
+    pub gust: Option<GustDef>,
+    /// Close the flight-control loops (default: when the vehicle has `[control]`).
+    /// Open loop, the servos still hold and follow the input profiles.
+    #[serde(default)]
+    pub closed_loop: Option<bool>,
+}
+
+fn default_output_dt() -> f64 {
+    0.01
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(tag = "method", rename_all = "snake_case", deny_unknown_fields)]
+pub enum IntegratorDef {
+    /// Classical Runge–Kutta 4, fixed step.
+    Rk4 {
+        #[serde(default = "default_dt")]
+        dt_s: f64,
+    },
+    /// Dormand–Prince 5(4) with error control.
+    Dopri5 {
+        #[serde(default = "default_rtol")]
+        rtol: f64,
+        #[serde(default = "default_atol")]
+        atol: f64,
+        /// Largest step, s (0: unlimited; always capped at the shortest delay).
+        #[serde(default)]
+        max_step_s: f64,
+    },
+}
+
+fn default_dt() -> f64 {
+    1e-3
+}
+fn default_rtol() -> f64 {
+    1e-8
+}
+fn default_atol() -> f64 {
+    1e-10
+}
+
+impl Default for IntegratorDef {
+    fn default() -> Self {
+        IntegratorDef::Rk4 { dt_s: default_dt() }
+    }
+}
+
+/// A command profile on one actuator, rad (zero outside its time window).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum InputDef {
+    /// A from t0 on.
+    Step {
+        actuator: String,
+        amp_rad: f64,
+        #[serde(default)]
+        t0_s: f64,
+    },
+    /// rate·(t − t0) from t0, held after t1.
+    Ramp {
+        actuator: String,
+        rate_rad_s: f64,
+        #[serde(default)]
+        t0_s: f64,
+        #[serde(default)]
+        t1_s: Option<f64>,
+    },
+    /// A sin(2πf(t − t0) + φ) for t0 ≤ t < t1.
+    Sine {
+        actuator: String,
+        amp_rad: f64,
+        freq_hz: f64,
+        #[serde(default)]
+        phase_deg: f64,
+        #[serde(default)]
+        t0_s: f64,
+        #[serde(default)]
+        t1_s: Option<f64>,
+    },
+    /// A sin(2πfτ)·½(1 − cos(2πfτ/N)) for 0 ≤ τ = t − t0 < N/f (the paper's wavelet).
+    Wavelet {
+        actuator: String,
+        amp_rad: f64,
+        freq_hz: f64,
+        cycles: f64,
+        #[serde(default)]
+        t0_s: f64,
+    },
+    /// A tabulated series (CSV with a header row, or Parquet), interpolated linearly
+    /// and held at its end values. A relative path is relative to the defining file.
+    Table {
+        actuator: String,
+        file: String,
+        #[serde(default = "default_time_column")]
+        time_column: String,
+        column: String,
+    },
+}
+
+fn default_time_column() -> String {
+    "t".into()
+}
+
+impl InputDef {
+    pub fn actuator(&self) -> &str {
+        match self {
+            InputDef::Step { actuator, .. }
+            | InputDef::Ramp { actuator, .. }
+            | InputDef::Sine { actuator, .. }
+            | InputDef::Wavelet { actuator, .. }
+            | InputDef::Table { actuator, .. } => actuator,
+        }
+    }
+}
+
+/// A 1-cosine gust: wind v_g(t) = A/2 (1 − cos(2π(t − t0)/L)) along `direction` for
+/// t0 ≤ t ≤ t0 + L, in the trajectory frame (the air-relative velocity is v_T − v_g).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GustDef {
+    pub amp_m_s: f64,
+    pub length_s: f64,
+    #[serde(default)]
+    pub t0_s: f64,
+    #[serde(default = "default_gust_dir")]
+    pub direction: [f64; 3],
+}
+
+fn default_gust_dir() -> [f64; 3] {
+    [0.0, 0.0, 1.0]
+}
+
+#[derive(Debug, Clone)]
+enum Profile {
+    Step {
+        a: f64,
+        t0: f64,
+    },
+    Ramp {
+        rate: f64,
+        t0: f64,
+        t1: f64,
+    },
+    Sine {
+        a: f64,
+        w: f64,
+        ph: f64,
+        t0: f64,
+        t1: f64,
+    },
+    Wavelet {
+        a: f64,
+        w: f64,
+        n: f64,
+        t0: f64,
+    },
+    Table {
+        t: Vec<f64>,
+        v: Vec<f64>,
+    },
+}
+
+impl Profile {
+    fn value(&self, t: f64) -> f64 {
+        match self {
+            Profile::Step { a, t0 } => {
+                if t >= *t0 {
+                    *a
+                } else {
+                    0.0
+                }
+            }
+            Profile::Ramp { rate, t0, t1 } => rate * (t.min(*t1) - t0).max(0.0),
+            Profile::Sine { a, w, ph, t0, t1 } => {
+                if t >= *t0 && t < *t1 {
+                    a * (w * (t - t0) + ph).sin()
+                } else {
+                    0.0
+                }
+            }
+            Profile::Wavelet { a, w, n, t0 } => {
+                let tau = t - t0;
+                if tau >= 0.0 && w * tau < 2.0 * std::f64::consts::PI * n {
+                    a * (w * tau).sin() * 0.5 * (1.0 - (w * tau / n).cos())
+                } else {
+                    0.0
+                }
+            }
+            Profile::Table { t: ts, v } => interp(ts, v, t),
+        }
+    }
+}
+
+/// Linear interpolation in a strictly increasing table, held at the ends.
+fn interp(ts: &[f64], v: &[f64], t: f64) -> f64 {
+    if t <= ts[0] {
+        return v[0];
+    }
+    let k = ts.partition_point(|x| *x <= t);
+    if k >= ts.len() {
+        return v[v.len() - 1];
+    }
+    let (t0, t1) = (ts[k - 1], ts[k]);
+    v[k - 1] + (v[k] - v[k - 1]) * (t - t0) / (t1 - t0)
+}
+
+struct Ctx<'a> {
+    source: &'a str,
+}
+
+impl Ctx<'_> {
+    fn err(&self, field: impl Into<String>, reason: impl Into<String>) -> SimError {
+        SimError::Input {
+            source_name: self.source.to_string(),
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+    fn finite(&self, field: &str, x: f64) -> Result<f64, SimError> {
+        if x.is_finite() {
+            Ok(x)
+        } else {
+            Err(self.err(field, format!("must be finite, got {x}")))
+        }
+    }
+    fn positive(&self, field: &str, x: f64) -> Result<f64, SimError> {
+        if x.is_finite() && x > 0.0 {
+            Ok(x)
+        } else {
+            Err(self.err(field, format!("must be positive and finite, got {x}")))
+        }
+    }
+}
+
+/// Reads (time, value) columns of a CSV or Parquet table.
+fn read_table(
+    ctx: &Ctx,
+    field: &str,
+    path: &Path,
+    tcol: &str,
+    vcol: &str,
+) -> Result<(Vec<f64>, Vec<f64>), SimError> {
+    let shown = path.display().to_string();
+    let (names, cols): (Vec<String>, Vec<Vec<f64>>) =
+        if path.extension().and_then(|e| e.to_str()) == Some("parquet") {
+            let batches = crate::output::read_file(path)
+                .map_err(|e| ctx.err(field, format!("cannot read table: {e}")))?;
+            let Some(first) = batches.first() else {
+                return Err(ctx.err(field, format!("{shown}: the table has no rows")));
+            };
+            let schema = first.schema();
+            let names: Vec<String> = schema.fields().iter().map(|f| f.name().clone()).collect();
+            let mut cols = vec![Vec::new(); names.len()];
+            for b in &batches {
+                for (i, col) in cols.iter_mut().enumerate() {
+                    match b.column(i).as_primitive_opt::<Float64Type>() {
+                        Some(a) => col.extend(a.iter().map(|x| x.unwrap_or(f64::NAN))),
+                        // Non-float columns are unusable; mark them so a request fails.
+                        None => col.clear(),
+                    }
+                }
+            }
+            (names, cols)
+        } else {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| ctx.err(field, format!("cannot read {shown}: {e}")))?;
+            let mut lines = text
+                .lines()
+                .enumerate()
+                .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
+            let Some((_, header)) = lines.next() else {
+                return Err(ctx.err(field, format!("{shown}: empty file")));
+            };
+            let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
+            let mut cols = vec![Vec::new(); names.len()];
+            for (ln, l) in lines {
+                let cells: Vec<&str> = l.split(',').collect();
+                if cells.len() != names.len() {
+                    return Err(ctx.err(
+                        field,
+                        format!(
+                            "{shown}:{}: {} cells, the header has {}",
+                            ln + 1,
+                            cells.len(),
+                            names.len()
+                        ),
+                    ));
+                }
+                for (i, c) in cells.iter().enumerate() {
+                    let x: f64 = c.trim().parse().map_err(|_| {
+                        ctx.err(
+                            field,
+                            format!(
+                                "{shown}:{}: column '{}': '{}' is not a number",
+                                ln + 1,
+                                names[i],
+                                c.trim()
+                            ),
+                        )
+                    })?;
+                    cols[i].push(x);
+                }
+            }
+            (names, cols)
+        };
+    let pick = |want: &str| -> Result<Vec<f64>, SimError> {
+        match names.iter().position(|n| n == want) {
+            Some(i) if !cols[i].is_empty() => Ok(cols[i].clone()),
+            Some(_) => Err(ctx.err(field, format!("{shown}: column '{want}' is not numeric"))),
+            None => Err(ctx.err(
+                field,
+                format!(
+                    "{shown}: unknown column '{want}' (columns: {})",
+                    names.join(", ")
+                ),
+            )),
+        }
+    };
+    let t = pick(tcol)?;
+    let v = pick(vcol)?;
+    if t.len() < 2 {
+        return Err(ctx.err(field, format!("{shown}: a table needs at least two rows")));
+    }
+    if let Some(i) = t.iter().chain(&v).position(|x| !x.is_finite()) {
+        return Err(ctx.err(
+            field,
+            format!("{shown}: non-finite value in row {}", i % t.len() + 1),
+        ));
+    }
+    if let Some(i) = t.windows(2).position(|w| w[1] <= w[0]) {
+        return Err(ctx.err(
+            field,
+            format!(
+                "{shown}: column '{tcol}' must increase strictly (row {}: {} after {})",
+                i + 2,
+                t[i + 1],
+                t[i]
+            ),
+        ));
+    }
+    Ok((t, v))
+}
+
+#[derive(Debug, Clone)]
+struct Act {
+    hinge: usize,
+    k_a: f64,
+    c_a: f64,
+    lag_s: f64,
+    /// Index of the lag state in z.
+    lag_state: Option<usize>,
+    delay_s: f64,
+    /// Mixing row: deflection per unit command of each loop.
+    mix: Vec<f64>,
+    inputs: Vec<Profile>,
+}
+
+/// Loop-command history c(t) at accepted steps, for delayed lookups.
+#[derive(Debug, Clone, Default)]
+struct History {
+    t: VecDeque<f64>,
+    /// n values per entry, entries in time order.
+    v: VecDeque<f64>,
+    n: usize,
+    keep_s: f64,
+}
+
+impl History {
+    fn push(&mut self, t: f64, c: &[f64]) {
+        self.t.push_back(t);
+        self.v.extend(c.iter().copied());
+        // Drop entries no delayed lookup can reach (keep one at or before t − keep).
+        while self.t.len() > 2 && self.t[1] < t - self.keep_s {
+            self.t.pop_front();
+            for _ in 0..self.n {
+                self.v.pop_front();
+            }
+        }
+    }
+    /// c_k(τ), constant before the first entry; `now` is (t, c(t)) of the current
+    /// stage, used for τ after the last accepted time.
+    fn at(&self, k: usize, tau: f64, now_t: f64, now: &[f64]) -> f64 {
+        let m = self.t.len();
+        if m == 0 || tau >= now_t {
+            return now[k];
+        }
+        if tau <= self.t[0] {
+            return self.v[k];
+        }
+        let last = self.t[m - 1];
+        if tau >= last {
+            let v0 = self.v[(m - 1) * self.n + k];
+            if now_t <= last {
+                return v0;
+            }
+            return v0 + (now[k] - v0) * (tau - last) / (now_t - last);
+        }
+        let i = self.t.partition_point(|x| *x <= tau);
+        let (t0, t1) = (self.t[i - 1], self.t[i]);
+        let (v0, v1) = (self.v[(i - 1) * self.n + k], self.v[i * self.n + k]);
+        v0 + (v1 - v0) * (tau - t0) / (t1 - t0)
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Gust {
+    amp: f64,
+    len: f64,
+    t0: f64,
+    dir: Vector3<f64>,
+}
+
+impl Gust {
+    fn at(&self, t: f64) -> Vector3<f64> {
+        let tau = t - self.t0;
+        if (0.0..=self.len).contains(&tau) {
+            self.dir
+                * (0.5 * self.amp * (1.0 - (2.0 * std::f64::consts::PI * tau / self.len).cos()))
+        } else {
+            Vector3::zeros()
+        }
+    }
+}
+
+/// A time history: one column per channel, rows at the output times.
+#[derive(Debug, Clone)]
+pub struct TimeHistory {
+    pub names: Vec<String>,
+    pub units: Vec<String>,
+    pub columns: Vec<Vec<f64>>,
+    pub stats: Stats,
+    /// File metadata: the simulation definition (JSON), vehicle, condition, integrator.
+    pub metadata: BTreeMap<String, String>,
+}
+
+impl TimeHistory {
+    pub fn column(&self, name: &str) -> Option<&[f64]> {
+        self.names
+            .iter()
+            .position(|n| n == name)
+            .map(|i| self.columns[i].as_slice())
+    }
+    pub fn n_rows(&self) -> usize {
+        self.columns.first().map_or(0, |c| c.len())
+    }
+    pub fn to_table(&self) -> Table {
+        let mut t = Table::new();
+        for ((n, u), c) in self.names.iter().zip(&self.units).zip(&self.columns) {
+            t.col(n, u, Values::F64(c.iter().map(|x| Some(*x)).collect()));
+        }
+        for (k, v) in &self.metadata {
+            t.meta(k, v.clone());
+        }
+        t
+    }
+}
+
+/// The closed system (plant, control law, actuators) as one right-hand side.
+pub struct Simulation {
+    plant: NonlinearPlant,
+    np: usize,
+    /// Control law (none when open loop) and the offset of its states in z.
+    law: Option<Lti>,
+    nl: usize,
+    loop_delay_s: Vec<f64>,
+    acts: Vec<Act>,
+    gust: Option<Gust>,
+    hist: History,
+    dim: usize,
+    /// Shortest positive command delay (∞: none); bounds the step.
+    min_delay_s: f64,
+    // Work buffers.
+    y: Vec<f64>,
+    c: Vec<f64>,
+    tau: Vec<f64>,
+    u: Vec<f64>,
+    /// Servo torque of each actuator.
+    act_tau: Vec<f64>,
+    dz: Vec<f64>,
+    // Recording.
+    grid: Vec<f64>,
+    next_row: usize,
+    names: Vec<String>,
+    units: Vec<String>,
+    rows: Vec<Vec<f64>>,
+    euler_prev: Option<[f64; 3]>,
+    fail: Option<(f64, String)>,
+    x0: Vec<f64>,
+}
+
+impl Simulation {
+    /// Validates `def` against the vehicle and builds the system. `source` names where
+    /// `def` came from (for errors); table files are resolved against `base_dir`.
+    pub fn new(
+        v: &Vehicle,
+        cond: usize,
+        def: &SimDef,
+        plant_opt: &NonlinearOptions,
+        source: &str,
+        base_dir: &Path,
+    ) -> Result<Simulation, SimError> {
+        let ctx = Ctx { source };
+        let duration = ctx.positive("duration_s", def.duration_s)?;
+        let out_dt = ctx.positive("output_dt_s", def.output_dt_s)?;
+        if out_dt > duration {
+            return Err(ctx.err(
+                "output_dt_s",
+                format!("{out_dt} s is longer than the duration {duration} s"),
+            ));
+        }
+        let ctrl: Option<ControlSystem> = match &v.def.control {
+            Some(d) => Some(crate::control::validate(v, d)?),
+            None => None,
+        };
+        if plant_opt.lock_effectors && ctrl.is_some() {
+            return Err(ctx.err(
+                "lock_effectors",
+                "a vehicle with servo actuators cannot be simulated with locked hinges",
+            ));
+        }
+        let closed = match (def.closed_loop, &ctrl) {
+            (Some(true), None) => {
+                return Err(ctx.err(
+                    "closed_loop",
+                    format!("{} has no [control] section to close", v.source),
+                ))
+            }
+            (Some(c), _) => c,
+            (None, c) => c.is_some(),
+        };
+        let plant = NonlinearPlant::new(v, cond, plant_opt)?;
+        let np = plant.dim();
+        let ny = plant.sensor_outputs.len();
+        let (law, nl, loop_delay_s, n_loops) = match (&ctrl, closed) {
+            (Some(c), true) => {
+                let l = c.law(ny);
+                let n = l.n_states();
+                (
+                    Some(l),
+                    n,
+                    c.loops.iter().map(|l| l.delay_s).collect(),
+                    c.loops.len(),
+                )
+            }
+            (Some(c), false) => (None, 0, vec![0.0; c.loops.len()], c.loops.len()),
+            _ => (None, 0, Vec::new(), 0),
+        };
+        // Actuators, lag states after the law states.
+        let mut acts = Vec::new();
+        let mut dim = np + nl;
+        let act_names = ctrl
+            .as_ref()
+            .map(|c| c.actuator_names())
+            .unwrap_or_default();
+        if let Some(c) = &ctrl {
+            for (i, a) in c.actuators.iter().enumerate() {
+                let lag_state = (a.lag_s > 0.0).then(|| {
+                    dim += 1;
+                    dim - 1
+                });
+                acts.push(Act {
+                    hinge: a.hinge_index,
+                    k_a: a.k_a,
+                    c_a: a.c_a,
+                    lag_s: a.lag_s,
+                    lag_state,
+                    delay_s: a.delay_s,
+                    mix: (0..n_loops).map(|l| c.mixing[(i, l)]).collect(),
+                    inputs: Vec::new(),
+                });
+            }
+        }
+        // Input profiles.
+        for (k, inp) in def.inputs.iter().enumerate() {
+            let f = |name: &str| format!("inputs[{k}].{name}");
+            let Some(ai) = act_names.iter().position(|n| n == inp.actuator()) else {
+                return Err(ctx.err(
+                    f("actuator"),
+                    if act_names.is_empty() {
+                        format!(
+                            "unknown actuator '{}': {} has no [control] actuators",
+                            inp.actuator(),
+                            v.source
+                        )
+                    } else {
+                        format!(
+                            "unknown actuator '{}' (known: {})",
+                            inp.actuator(),
+                            act_names.join(", ")
+                        )
+                    },
+                ));
+            };
+            let two_pi = 2.0 * std::f64::consts::PI;
+            let p = match inp {
+                InputDef::Step { amp_rad, t0_s, .. } => Profile::Step {
+                    a: ctx.finite(&f("amp_rad"), *amp_rad)?,
+                    t0: ctx.finite(&f("t0_s"), *t0_s)?,
+                },
+                InputDef::Ramp {
+                    rate_rad_s,
+                    t0_s,
+                    t1_s,
+                    ..
+                } => {
+                    let t0 = ctx.finite(&f("t0_s"), *t0_s)?;
+                    let t1 = match t1_s {
+                        Some(t1) if !(t1.is_finite() && *t1 > t0) => {
+                            return Err(ctx.err(
+                                f("t1_s"),
+                                format!("must be finite and after t0_s = {t0}, got {t1}"),
+                            ))
+                        }
+                        Some(t1) => *t1,
+                        None => f64::INFINITY,
+                    };
+                    Profile::Ramp {
+                        rate: ctx.finite(&f("rate_rad_s"), *rate_rad_s)?,
+                        t0,
+                        t1,
+                    }
+                }
+                InputDef::Sine {
+                    amp_rad,
+                    freq_hz,
+                    phase_deg,
+                    t0_s,
+                    t1_s,
+                    ..
+                } => {
+                    let t0 = ctx.finite(&f("t0_s"), *t0_s)?;
+                    let t1 = match t1_s {
+                        Some(t1) if !(t1.is_finite() && *t1 > t0) => {
+                            return Err(ctx.err(
+                                f("t1_s"),
+                                format!("must be finite and after t0_s = {t0}, got {t1}"),
+                            ))
+                        }
+                        Some(t1) => *t1,
+                        None => f64::INFINITY,
+                    };
+                    Profile::Sine {
+                        a: ctx.finite(&f("amp_rad"), *amp_rad)?,
+                        w: two_pi * ctx.positive(&f("freq_hz"), *freq_hz)?,
+                        ph: ctx.finite(&f("phase_deg"), *phase_deg)?.to_radians(),
+                        t0,
+                        t1,
+                    }
+                }
+                InputDef::Wavelet {
+                    amp_rad,
+                    freq_hz,
+                    cycles,
+                    t0_s,
+                    ..
+                } => Profile::Wavelet {
+                    a: ctx.finite(&f("amp_rad"), *amp_rad)?,
+                    w: two_pi * ctx.positive(&f("freq_hz"), *freq_hz)?,
+                    n: ctx.positive(&f("cycles"), *cycles)?,
+                    t0: ctx.finite(&f("t0_s"), *t0_s)?,
+                },
+                InputDef::Table {
+                    file,
+                    time_column,
+                    column,
+                    ..
+                } => {
+                    let path = base_dir.join(file);
+                    let (t, v) = read_table(&ctx, &f("file"), &path, time_column, column)?;
+                    Profile::Table { t, v }
+                }
+            };
+            acts[ai].inputs.push(p);
+        }
+        // Delays bound the step: every delayed lookup must land in accepted history.
+        let mut delays: Vec<f64> = Vec::new();
+        for a in &acts {
+            delays.push(a.delay_s);
+            for (l, d) in loop_delay_s.iter().enumerate() {
+                if a.mix[l] != 0.0 {
+                    delays.push(d + a.delay_s);
+                }
+            }
+        }
+        let min_delay = delays
+            .iter()
+            .copied()
+            .filter(|d| *d > 0.0)
+            .fold(f64::INFINITY, f64::min);
+        let max_delay = delays.iter().copied().fold(0.0, f64::max);
+        match &def.integrator {
+            IntegratorDef::Rk4 { dt_s } => {
+                let dt = ctx.positive("integrator.dt_s", *dt_s)?;
+                if dt > min_delay * (1.0 + 1e-12) {
+                    return Err(ctx.err(
+                        "integrator.dt_s",
+                        format!(
+                            "{dt} s exceeds the shortest loop/actuator delay {min_delay} s; use dt_s ≤ {min_delay}"
+                        ),
+                    ));
+                }
+            }
+            IntegratorDef::Dopri5 {
+                rtol,
+                atol,
+                max_step_s,
+            } => {
+                ctx.positive("integrator.rtol", *rtol)?;
+                ctx.positive("integrator.atol", *atol)?;
+                if !(max_step_s.is_finite() && *max_step_s >= 0.0) {
+                    return Err(ctx.err(
+                        "integrator.max_step_s",
+                        format!("must be zero (unlimited) or positive, got {max_step_s}"),
+                    ));
+                }
+            }
+        }
+        let gust = match &def.gust {
+            None => None,
+            Some(g) => {
+                let d = Vector3::from(g.direction);
+                let n = d.norm();
+                if !(n.is_finite() && n > 0.0) {
+                    return Err(ctx.err("gust.direction", "must be a non-zero finite vector"));
+                }
+                Some(Gust {
+                    amp: ctx.finite("gust.amp_m_s", g.amp_m_s)?,
+                    len: ctx.positive("gust.length_s", g.length_s)?,
+                    t0: ctx.finite("gust.t0_s", g.t0_s)?,
+                    dir: d / n,
+                })
+            }
+        };
+        // Initial state.
+        let mut x0 = vec![0.0; dim];
+        x0[QUAT] = 1.0;
+        let mut euler = [0.0; 3];
+        let state_names: Vec<&str> = plant
+            .linear_states
+            .iter()
+            .map(|c| c.name.as_str())
+            .collect();
+        for (name, val) in &def.initial {
+            let field = format!("initial.{name}");
+            let val = ctx.finite(&field, *val)?;
+            match ["pos_x_m", "pos_y_m", "pos_z_m"]
+                .iter()
+                .position(|n| n == name)
+            {
+                Some(i) => x0[i] = val,
+                None => match state_names.iter().position(|n| n == name) {
+                    Some(i) if i < 3 => euler[i] = val,
+                    Some(i) => x0[Q0 + i - 3] = val,
+                    None => {
+                        return Err(ctx.err(
+                            "initial",
+                            format!(
+                                "unknown channel '{name}' (states: pos_x_m, pos_y_m, pos_z_m, {})",
+                                state_names.join(", ")
+                            ),
+                        ))
+                    }
+                },
+            }
+        }
+        let q = nonlinear::from_euler321(euler[0], euler[1], euler[2]);
+        x0[QUAT..QUAT + 4].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+
+        // Output grid: k·dt (no accumulated rounding), ending at the duration.
+        let mut grid: Vec<f64> = (0..)
+            .map(|k| k as f64 * out_dt)
+            .take_while(|t| *t <= duration * (1.0 + 1e-12))
+            .collect();
+        if duration - grid[grid.len() - 1] > 1e-9 * out_dt {
+            grid.push(duration);
+        }
+        let last = grid.len() - 1;
+        grid[last] = grid[last].min(duration);
+
+        // Channels.
+        let mut names: Vec<String> = Vec::new();
+        let mut units: Vec<String> = Vec::new();
+        let mut add = |n: &str, u: &str| {
+            names.push(n.to_string());
+            units.push(u.to_string());
+        };
+        add("t", "s");
+        for a in ["x", "y", "z"] {
+            add(&format!("pos_{a}_m"), "m");
+        }
+        for a in ["w", "x", "y", "z"] {
+            add(&format!("quat_{a}"), "");
+        }
+        for c in &plant.linear_states {
+            add(&c.name, &c.unit);
+        }
+        for c in &plant.sensor_outputs {
+            add(&c.name, &c.unit);
+        }
+        if let Some(c) = &ctrl {
+            for a in &c.actuators {
+                add(&format!("{}_cmd_rad", a.name), "rad");
+            }
+            for a in &c.actuators {
+                add(&format!("{}_torque_n_m", a.name), "N m");
+            }
+            if closed {
+                for l in &c.loops {
+                    add(&format!("{}_cmd_rad", l.axis.name()), "rad");
+                }
+            }
+        }
+        if gust.is_some() {
+            for a in ["x", "y", "z"] {
+                add(&format!("gust_{a}_m_s"), "m/s");
+            }
+        }
+        let rows = names
+            .iter()
+            .map(|_| Vec::with_capacity(grid.len()))
+            .collect();
+        let nh = plant.n_hinge();
+        Ok(Simulation {
+            y: vec![0.0; ny],
+            c: vec![0.0; n_loops],
+            tau: vec![0.0; nh],
+            u: vec![0.0; acts.len()],
+            act_tau: vec![0.0; acts.len()],
+            dz: vec![0.0; dim],
+            hist: History {
+                n: n_loops,
+                keep_s: max_delay,
+                ..History::default()
+            },
+            plant,
+            np,
+            law,
+            nl,
+            loop_delay_s,
+            acts,
+            gust,
+            dim,
+            min_delay_s: min_delay,
+            grid,
+            next_row: 0,
+            names,
+            units,
+            rows,
+            euler_prev: None,
+            fail: None,
+            x0,
+        })
+    }
+
+    pub fn initial_state(&self) -> &[f64] {
+        &self.x0
+    }
+    pub fn grid(&self) -> &[f64] {
+        &self.grid
+    }
+    pub fn plant(&self) -> &NonlinearPlant {
+        &self.plant
+    }
+
+    /// Loop commands c(t) (undelayed) from the current state into `self.c`.
+    fn law_out(&mut self, z: &[f64]) {
+        if let Some(l) = &self.law {
+            self.plant.sensors(&z[..self.np], false, &mut self.y);
+            let xl = &z[self.np..self.np + self.nl];
+            for (r, c) in self.c.iter_mut().enumerate() {
+                let mut s = 0.0;
+                for (j, x) in xl.iter().enumerate() {
+                    s += l.c[(r, j)] * x;
+                }
+                for (k, y) in self.y.iter().enumerate() {
+                    s += l.d[(r, k)] * y;
+                }
+                *c = s;
+            }
+        }
+    }
+
+    /// Actuator commands u_a after delays, servo torques, from `self.c` at time t.
+    fn torques(&mut self, t: f64, z: &[f64]) {
+        let xw = self.plant.xw();
+        self.tau.iter_mut().for_each(|x| *x = 0.0);
+        for (i, a) in self.acts.iter().enumerate() {
+            let mut u = 0.0;
+            if self.law.is_some() {
+                for (l, m) in a.mix.iter().enumerate() {
+                    if *m != 0.0 {
+                        let tau = t - self.loop_delay_s[l] - a.delay_s;
+                        u += m * self.hist.at(l, tau, t, &self.c);
+                    }
+                }
+            }
+            for p in &a.inputs {
+                u += p.value(t - a.delay_s);
+            }
+            self.u[i] = u;
+            let r = match a.lag_state {
+                Some(k) => z[k],
+                None => u,
+            };
+            let h = a.hinge;
+            self.act_tau[i] = a.k_a * (r - z[Q0 + h]) - a.c_a * z[xw + 6 + h];
+            self.tau[h] += self.act_tau[i];
+        }
+    }
+
+    fn eval_into(&mut self, t: f64, z: &[f64], dz: &mut [f64]) -> Result<(), String> {
+        self.law_out(z);
+        self.torques(t, z);
+        let g = self.gust.as_ref().map_or(Vector3::zeros(), |g| g.at(t));
+        let np = self.np;
+        self.plant.eval(&z[..np], &self.tau, &g, &mut dz[..np])?;
+        if let Some(l) = &self.law {
+            let xl = &z[np..np + self.nl];
+            for r in 0..self.nl {
+                let mut s = 0.0;
+                for (j, x) in xl.iter().enumerate() {
+                    s += l.a[(r, j)] * x;
+                }
+                for (k, y) in self.y.iter().enumerate() {
+                    s += l.b[(r, k)] * y;
+                }
+                dz[np + r] = s;
+            }
+        }
+        for (i, a) in self.acts.iter().enumerate() {
+            if let Some(k) = a.lag_state {
+                dz[k] = (self.u[i] - z[k]) / a.lag_s;
+            }
+        }
+        Ok(())
+    }
+
+    fn record(&mut self, t: f64, z: &[f64]) {
+        let mut dz = std::mem::take(&mut self.dz);
+        if let Err(e) = self.eval_into(t, z, &mut dz) {
+            self.fail.get_or_insert((t, e));
+        }
+        self.dz = dz;
+        let np = self.np;
+        let x = &z[..np];
+        let mut k = 0;
+        let rows = &mut self.rows;
+        let mut put = |v: f64| {
+            rows[k].push(v);
+            k += 1;
+        };
+        put(t);
+        for &v in &x[..7] {
+            put(v);
+        }
+        // 3-2-1 Euler angles, unwrapped across rows so a spinning vehicle's roll is
+        // continuous.
+        let (r, p, yw) = nonlinear::euler321(&nonlinear::attitude(x));
+        let mut e = [r, p, yw];
+        if let Some(prev) = self.euler_prev {
+            for i in 0..3 {
+                let two_pi = 2.0 * std::f64::consts::PI;
+                e[i] += two_pi * ((prev[i] - e[i]) / two_pi).round();
+            }
+        }
+        self.euler_prev = Some(e);
+        for v in e {
+            put(v);
+        }
+        for &v in &x[Q0..] {
+            put(v);
+        }
+        self.plant.sensors(x, true, &mut self.y);
+        for &v in &self.y {
+            put(v);
+        }
+        if !self.acts.is_empty() {
+            for &v in &self.u {
+                put(v);
+            }
+            for &v in &self.act_tau {
+                put(v);
+            }
+            if self.law.is_some() {
+                for &v in &self.c {
+                    put(v);
+                }
+            }
+        }
+        if let Some(g) = &self.gust {
+            for v in g.at(t).iter() {
+                put(*v);
+            }
+        }
+    }
+
+    /// Integrates over the grid and returns the time history.
+    pub fn run(mut self, integrator: &IntegratorDef) -> Result<TimeHistory, SimError> {
+        let x0 = self.x0.clone();
+        let grid = self.grid.clone();
+        let stats = match integrator {
+            IntegratorDef::Rk4 { dt_s } => integrate::rk4(&mut self, &x0, &grid, *dt_s, |_, _| {})?,
+            IntegratorDef::Dopri5 {
+                rtol,
+                atol,
+                max_step_s,
+            } => {
+                let cap = self.min_delay_s;
+                let h_max = match (*max_step_s > 0.0, cap.is_finite()) {
+                    (true, true) => max_step_s.min(cap),
+                    (true, false) => *max_step_s,
+                    (false, true) => cap,
+                    (false, false) => 0.0,
+                };
+                let tol = Tolerance {
+                    rtol: *rtol,
+                    atol: *atol,
+                    h0: 0.0,
+                    h_max,
+                };
+                integrate::dopri5(&mut self, &x0, &grid, tol, |_, _| {})?
+            }
+        };
+        if let Some((t, msg)) = self.fail {
+            return Err(SimError::Integrate(IntegrateError::Rhs { t, msg }));
+        }
+        let mut metadata = BTreeMap::new();
+        metadata.insert("vehicle_file".into(), self.plant.vehicle.clone());
+        metadata.insert("condition".into(), self.plant.condition.clone());
+        metadata.insert(
+            "integrator_stats".into(),
+            format!(
+                "{{\"steps\": {}, \"rejected\": {}, \"evaluations\": {}}}",
+                stats.steps, stats.rejected, stats.evaluations
+            ),
+        );
+        Ok(TimeHistory {
+            names: self.names,
+            units: self.units,
+            columns: self.rows,
+            stats,
+            metadata,
+        })
+    }
+}
+
+impl Rhs for Simulation {
+    fn dim(&self) -> usize {
+        self.dim
+    }
+    fn eval(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), String> {
+        self.eval_into(t, x, dx)
+    }
+    fn accepted(&mut self, t: f64, x: &[f64]) {
+        if self.law.is_some() {
+            self.law_out(x);
+            let c = std::mem::take(&mut self.c);
+            self.hist.push(t, &c);
+            self.c = c;
+        }
+        if self.next_row < self.grid.len() && t == self.grid[self.next_row] {
+            self.record(t, x);
+            self.next_row += 1;
+        }
+    }
+}
+
+/// Builds, runs and describes one simulation (the `flexmc simulate` path).
+pub fn simulate(
+    v: &Vehicle,
+    cond: usize,
+    def: &SimDef,
+    source: &str,
+    base_dir: &Path,
+) -> Result<TimeHistory, SimError> {
+    let sim = Simulation::new(v, cond, def, &NonlinearOptions::default(), source, base_dir)?;
+    let mut th = sim.run(&def.integrator)?;
+    let json = serde_json::to_string(def).map_err(|e| SimError::Input {
+        source_name: source.to_string(),
+        field: "simulation".into(),
+        reason: format!("cannot describe the run: {e}"),
+    })?;
+    th.metadata.insert("simulation".into(), json);
+    Ok(th)
+}
+
+/// Parses `key=value,key=value` flags; values are TOML (numbers, `[0,0,1]`) or bare
+/// words taken as strings.
+pub fn parse_spec(spec: &str) -> Result<toml::Table, String> {
+    let mut out = toml::Table::new();
+    let mut depth = 0i32;
+    let mut start = 0;
+    let mut parts = Vec::new();
+    for (i, ch) in spec.char_indices() {
+        match ch {
+            '[' => depth += 1,
+            ']' => depth -= 1,
+            ',' if depth == 0 => {
+                parts.push(&spec[start..i]);
+                start = i + 1;
+            }
+            _ => {}
+        }
+    }
+    parts.push(&spec[start..]);
+    for p in parts.into_iter().filter(|p| !p.trim().is_empty()) {
+        let Some((k, v)) = p.split_once('=') else {
+            return Err(format!("'{p}' is not key=value"));
+        };
+        let (k, v) = (k.trim(), v.trim());
+        let value = match format!("v = {v}").parse::<toml::Table>() {
+            Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(v.into())),
+            Err(_) => toml::Value::String(v.to_string()),
+        };
+        if out.insert(k.to_string(), value).is_some() {
+            return Err(format!("'{k}' given twice"));
+        }
+    }
+    Ok(out)
+}
+
+/// `--input TYPE:key=value,...`, e.g. `wavelet:actuator=engine_pitch,amp_rad=0.001745,freq_hz=2,cycles=3`.
+pub fn input_from_spec(spec: &str) -> Result<InputDef, String> {
+    let (kind, rest) = spec.split_once(':').ok_or_else(|| {
+        format!("'{spec}': expected TYPE:key=value,... (types: step, ramp, sine, wavelet, table)")
+    })?;
+    let mut t = parse_spec(rest)?;
+    t.insert("type".into(), toml::Value::String(kind.trim().to_string()));
+    toml::Value::Table(t)
+        .try_into()
+        .map_err(|e: toml::de::Error| format!("'{spec}': {}", e.message()))
+}
+
+/// `--gust key=value,...`, e.g. `amp_m_s=10,length_s=2,t0_s=1,direction=[0,0,1]`.
+pub fn gust_from_spec(spec: &str) -> Result<GustDef, String> {
+    toml::Value::Table(parse_spec(spec)?)
+        .try_into()
+        .map_err(|e: toml::de::Error| format!("'{spec}': {}", e.message()))
+}
