@@ -9,12 +9,13 @@
 //! ```text
 //! vehicle/     file schema (TOML/JSON), validation, CM-relative derived quantities,
 //!    │         beam mode generator
-//! dynamics/    generalized mass, linear descriptor model E ẋ = A x + B u, y = C x + D u
-//!    │
+//! dynamics/    generalized mass, linear descriptor model E ẋ = A x + B u, y = C x + D u,
+//!    │         nonlinear Boltzmann–Hamel equations (44)–(48) with sensors (51), (53)
 //! control/     loops, filters, mixing, servo actuators, LTI blocks and diagrams
 //!    │
 //! analysis/    frequency response, loop systems (Schur kernel), margins, disk margins,
-//!    │         closed-loop eigenvalues
+//!    │         closed-loop eigenvalues; RK4 / DP5(4) integrators and the closed-loop
+//!    │         nonlinear time simulation
 //! dispersion/  distributions, path targets, correlated groups, LHS, per-sample streams
 //!    │
 //! runner/      study files, parallel runner, chunked checkpoint/resume, shards, rerun
@@ -48,6 +49,12 @@
 //! 5. [`runner::run`] gathers a chunk of samples computed in parallel and writes the
 //!    samples, margins and modes part files ([`output::Table`]); [`stats`] reads them
 //!    back for `flexmc check` and `flexmc summary`.
+//!
+//! A time simulation ([`analysis::simulate::simulate`]) takes the same vehicle to
+//! [`dynamics::nonlinear::NonlinearPlant`] (generalized mass factored once), wraps it
+//! with the control law ([`control::ControlSystem::law`]), exact delays and servo
+//! actuators as one right-hand side, integrates it on the output grid
+//! ([`analysis::integrate`]) and returns a [`analysis::simulate::TimeHistory`].
 
 pub mod analysis;
 pub mod control;
