@@ -26,6 +26,8 @@ fn bench(c: &mut Criterion) {
             initial: Default::default(),
             gust: None,
             closed_loop: None,
+            keep: Vec::new(),
+            decimate: 1,
         };
         g.bench_function(format!("{}: 10 s, RK4 1 ms", v.def.name), |b| {
             b.iter(|| simulate(black_box(&v), 0, &def, "bench", Path::new(".")).unwrap())
@@ -34,5 +36,46 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// Time-history write throughput: one chunk part file of the gust study's shape (64
+/// samples × 401 rows: sample_id, condition, t and 7 channels), zstd, atomic rename.
+fn write(c: &mut Criterion) {
+    use flexmc::output::{Table, Values};
+    let (samples, rows, channels) = (64u64, 401usize, 7usize);
+    let n = samples as usize * rows;
+    let mut t = Table::new();
+    t.col(
+        "sample_id",
+        "",
+        Values::U64(
+            (0..samples)
+                .flat_map(|s| std::iter::repeat_n(s, rows))
+                .collect(),
+        ),
+    )
+    .col("condition", "", Values::Str(vec!["max-q".into(); n]))
+    .col(
+        "t",
+        "s",
+        Values::F64((0..n).map(|i| Some((i % rows) as f64 * 0.01)).collect()),
+    );
+    for k in 0..channels {
+        let v = (0..n)
+            .map(|i| Some(((i * (k + 3)) as f64 * 1e-3).sin() * 1e-2))
+            .collect();
+        t.col(&format!("ch{k}"), "rad", Values::F64(v));
+    }
+    let dir = std::env::temp_dir().join(format!("flexmc-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("part.parquet");
+    let mut g = c.benchmark_group("time_history_write");
+    g.sample_size(20);
+    g.throughput(criterion::Throughput::Elements(n as u64));
+    g.bench_function("64 samples x 401 rows x 7 channels", |b| {
+        b.iter(|| t.write(black_box(&path)).unwrap())
+    });
+    g.finish();
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+criterion_group!(benches, bench, write);
 criterion_main!(benches);

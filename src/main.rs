@@ -173,6 +173,12 @@ enum Cmd {
         /// Do not close the flight-control loops (servos still follow the inputs).
         #[arg(long)]
         open_loop: bool,
+        /// Only these channels (t always comes first).
+        #[arg(long, value_delimiter = ',')]
+        keep: Option<Vec<String>>,
+        /// Write every n-th output row.
+        #[arg(long)]
+        decimate: Option<usize>,
         #[arg(long)]
         out: PathBuf,
     },
@@ -321,6 +327,8 @@ fn run(cli: Cli) -> Result<()> {
             init,
             gust,
             open_loop,
+            keep,
+            decimate,
             out,
         } => {
             use flexmc::analysis::simulate::{self as sm, IntegratorDef, SimDef};
@@ -346,6 +354,8 @@ fn run(cli: Cli) -> Result<()> {
                         initial: Default::default(),
                         gust: None,
                         closed_loop: None,
+                        keep: Vec::new(),
+                        decimate: 1,
                     },
                     PathBuf::from("."),
                 ),
@@ -389,6 +399,12 @@ fn run(cli: Cli) -> Result<()> {
             }
             if open_loop {
                 def.closed_loop = Some(false);
+            }
+            if let Some(k) = keep {
+                def.keep = k;
+            }
+            if let Some(d) = decimate {
+                def.decimate = d;
             }
             let (v, k) = load_vehicle_or_study(&target, condition.as_deref())?;
             let source = sim

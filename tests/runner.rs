@@ -6,17 +6,14 @@ use std::process::Command;
 
 use arrow_array::Array;
 
+mod common;
+
 fn exe() -> &'static str {
     env!("CARGO_BIN_EXE_flexmc")
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join("runner")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::scratch("runner", name)
 }
 
 /// The shipped study, shrunk for tests: fewer samples, small chunks, coarser grid.
@@ -37,33 +34,11 @@ fn test_study(dir: &Path, samples: u64) -> PathBuf {
 }
 
 fn run(args: &[&str]) -> (bool, String, String) {
-    let o = Command::new(exe())
-        .arg("run")
-        .args(args)
-        .env_remove("SLURM_ARRAY_TASK_ID")
-        .output()
-        .unwrap();
-    (
-        o.status.success(),
-        String::from_utf8_lossy(&o.stdout).into(),
-        String::from_utf8_lossy(&o.stderr).into(),
-    )
+    common::flexmc_run(args)
 }
 
-/// Column data of every table of a dataset, in part order (metadata excluded: it
-/// carries the creation time).
-fn tables(dir: &Path) -> Vec<(String, Vec<arrow_data_eq::Col>)> {
-    ["samples", "margins", "modes"]
-        .iter()
-        .map(|t| {
-            let batches = flexmc::output::read_parts(&dir.join(t)).unwrap();
-            let cols = batches
-                .iter()
-                .flat_map(|b| b.columns().iter().map(|c| arrow_data_eq::Col(c.to_data())))
-                .collect();
-            (t.to_string(), cols)
-        })
-        .collect()
+fn tables(dir: &Path) -> Vec<(String, Vec<common::Col>)> {
+    common::dataset_columns(dir, &["samples", "margins", "modes"])
 }
 
 /// The stored value of a margins column for (sample, loop), if that row exists.
@@ -87,12 +62,6 @@ fn stored(
         }
     }
     None
-}
-
-mod arrow_data_eq {
-    /// Array data compared by value.
-    #[derive(Debug, PartialEq)]
-    pub struct Col(pub arrow_data::ArrayData);
 }
 
 #[test]

@@ -39,6 +39,8 @@ fn def(duration_s: f64, inputs: Vec<InputDef>) -> SimDef {
         initial: Default::default(),
         gust: None,
         closed_loop: None,
+        keep: Vec::new(),
+        decimate: 1,
     }
 }
 

@@ -67,6 +67,16 @@ pub struct SimDef {
     /// Open loop, the servos still hold and follow the input profiles.
     #[serde(default)]
     pub closed_loop: Option<bool>,
+    /// Channels written (empty: all); `t` always comes first.
+    #[serde(default)]
+    pub keep: Vec<String>,
+    /// Keep every n-th output row (1: all).
+    #[serde(default = "one")]
+    pub decimate: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 fn default_output_dt() -> f64 {
@@ -548,6 +558,9 @@ pub struct Simulation {
     units: Vec<String>,
     rows: Vec<Vec<f64>>,
     euler_prev: Option<[f64; 3]>,
+    /// Kept channel indices (empty: all) and row decimation.
+    keep: Vec<usize>,
+    decimate: usize,
     fail: Option<(f64, String)>,
     x0: Vec<f64>,
 }
@@ -879,6 +892,25 @@ impl Simulation {
                 add(&format!("gust_{a}_m_s"), "m/s");
             }
         }
+        if def.decimate == 0 {
+            return Err(ctx.err("decimate", "must be at least 1"));
+        }
+        let mut keep = Vec::new();
+        for (i, k) in def.keep.iter().enumerate() {
+            match names.iter().position(|n| n == k) {
+                Some(j) if j > 0 => keep.push(j),
+                Some(_) => {}
+                None => {
+                    return Err(ctx.err(
+                        format!("keep[{i}]"),
+                        format!(
+                            "unknown channel '{k}' (channels: {})",
+                            names[1..].join(", ")
+                        ),
+                    ))
+                }
+            }
+        }
         let rows = names
             .iter()
             .map(|_| Vec::with_capacity(grid.len()))
@@ -911,6 +943,8 @@ impl Simulation {
             units,
             rows,
             euler_prev: None,
+            keep,
+            decimate: def.decimate,
             fail: None,
             x0,
         })
@@ -1098,10 +1132,22 @@ impl Simulation {
                 stats.steps, stats.rejected, stats.evaluations
             ),
         );
+        let cols: Vec<usize> = if self.keep.is_empty() {
+            (0..self.names.len()).collect()
+        } else {
+            std::iter::once(0)
+                .chain(self.keep.iter().copied())
+                .collect()
+        };
+        let d = self.decimate;
+        let columns = cols
+            .iter()
+            .map(|&c| self.rows[c].iter().copied().step_by(d).collect())
+            .collect();
         Ok(TimeHistory {
-            names: self.names,
-            units: self.units,
-            columns: self.rows,
+            names: cols.iter().map(|&c| self.names[c].clone()).collect(),
+            units: cols.iter().map(|&c| self.units[c].clone()).collect(),
+            columns,
             stats,
             metadata,
         })

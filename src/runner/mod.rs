@@ -66,9 +66,11 @@ pub struct RunSummary {
     pub samples_run: u64,
     pub rejected: u64,
     pub failed: u64,
+    /// Whether this run wrote the envelopes (it completed a dataset with simulations).
+    pub envelopes: bool,
 }
 
-const TABLES: [&str; 3] = ["margins", "modes", "samples"];
+const TABLES: [&str; 5] = ["margins", "modes", "time_histories", "envelopes", "samples"];
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> RunError + '_ {
     move |source| RunError::Io {
@@ -80,7 +82,7 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> RunError + '_ {
 /// Prepares the dataset directory: refuses another study's dataset (or an unrelated
 /// directory) unless `force`; refuses to restart this study's dataset unless `resume`
 /// or `force`.
-fn prepare(out: &Path, m: &Manifest, opts: &RunOptions) -> Result<(), RunError> {
+fn prepare(out: &Path, m: &Manifest, opts: &RunOptions, tables: &[&str]) -> Result<(), RunError> {
     let mpath = out.join("dataset.json");
     if mpath.exists() {
         let text = std::fs::read_to_string(&mpath).map_err(io(&mpath))?;
@@ -130,7 +132,7 @@ fn prepare(out: &Path, m: &Manifest, opts: &RunOptions) -> Result<(), RunError> 
         )));
     }
     std::fs::create_dir_all(out).map_err(io(out))?;
-    for t in TABLES {
+    for t in tables {
         let d = out.join(t);
         std::fs::create_dir_all(&d).map_err(io(&d))?;
     }
@@ -151,6 +153,7 @@ struct SampleOut {
     values: Vec<f64>,
     margins: Option<Table>,
     modes: Option<Table>,
+    histories: Option<Table>,
 }
 
 fn with_id(mut t: Table, id: u64) -> Table {
@@ -162,93 +165,88 @@ fn with_id(mut t: Table, id: u64) -> Table {
     t
 }
 
+fn push(acc: &mut Option<Table>, t: Table) {
+    match acc {
+        Some(a) => a.append(&t),
+        None => *acc = Some(t),
+    }
+}
+
+/// A time history as rows of the `time_histories` table: sample_id, condition, t, the
+/// kept channels.
+fn history_table(th: &crate::analysis::simulate::TimeHistory, id: u64, condition: &str) -> Table {
+    let mut t = th.to_table();
+    t.metadata.clear();
+    let n = t.n_rows();
+    t.columns.insert(
+        0,
+        (
+            "condition".into(),
+            String::new(),
+            Values::Str(vec![condition.to_string(); n]),
+        ),
+    );
+    with_id(t, id)
+}
+
 fn run_sample(study: &Study, samplers: &[Sampler], id: u64) -> SampleOut {
     let (at, grid) = study.analysis_settings();
-    let mut values = Vec::new();
-    let mut margins: Option<Table> = None;
-    let mut modes: Option<Table> = None;
-    for (ci, (vpath, vdef, cond)) in study.vehicles.iter().enumerate() {
-        let applied = samplers[ci].apply(vdef, vpath, id);
-        if ci == 0 {
-            values = applied.values.clone();
-        }
-        let v = match applied.vehicle {
-            Ok(v) => v,
-            Err(msg) => {
-                return SampleOut {
-                    id,
-                    status: "rejected",
-                    message: msg,
-                    values,
-                    margins: None,
-                    modes: None,
-                }
-            }
-        };
-        if !study.def.analysis.margins {
-            continue;
-        }
-        let ctrl = match v
-            .def
-            .control
-            .as_ref()
-            .map(|c| crate::control::validate(&v, c))
-        {
-            Some(Ok(c)) => c,
-            Some(Err(e)) => {
-                return SampleOut {
-                    id,
-                    status: "rejected",
-                    message: e.to_string(),
-                    values,
-                    margins: None,
-                    modes: None,
-                }
-            }
-            None => {
-                return SampleOut {
-                    id,
-                    status: "rejected",
-                    message: "no [control] section".into(),
-                    values,
-                    margins: None,
-                    modes: None,
-                }
-            }
-        };
-        match analyze(&v, *cond, &ctrl, at, &grid) {
-            Ok(r) => {
-                let (m, md, _) = report_tables(&r);
-                let (m, md) = (with_id(m, id), with_id(md, id));
-                match &mut margins {
-                    Some(t) => t.append(&m),
-                    None => margins = Some(m),
-                }
-                match &mut modes {
-                    Some(t) => t.append(&md),
-                    None => modes = Some(md),
-                }
-            }
-            Err(e) => {
-                return SampleOut {
-                    id,
-                    status: "failed",
-                    message: e.to_string(),
-                    values,
-                    margins: None,
-                    modes: None,
-                }
-            }
-        }
-    }
-    SampleOut {
+    let mut out = SampleOut {
         id,
         status: "ok",
         message: String::new(),
-        values,
-        margins,
-        modes,
+        values: Vec::new(),
+        margins: None,
+        modes: None,
+        histories: None,
+    };
+    let end = |mut out: SampleOut, status: &'static str, message: String| {
+        out.status = status;
+        out.message = message;
+        out.margins = None;
+        out.modes = None;
+        out.histories = None;
+        out
+    };
+    let dir = Path::new(&study.path).parent().unwrap_or(Path::new("."));
+    for (ci, (vpath, vdef, cond)) in study.vehicles.iter().enumerate() {
+        let applied = samplers[ci].apply(vdef, vpath, id);
+        if ci == 0 {
+            out.values = applied.values.clone();
+        }
+        let v = match applied.vehicle {
+            Ok(v) => v,
+            Err(msg) => return end(out, "rejected", msg),
+        };
+        let cname = v.def.conditions[*cond].name.clone();
+        if study.def.analysis.margins {
+            let ctrl = match v
+                .def
+                .control
+                .as_ref()
+                .map(|c| crate::control::validate(&v, c))
+            {
+                Some(Ok(c)) => c,
+                Some(Err(e)) => return end(out, "rejected", e.to_string()),
+                None => return end(out, "rejected", "no [control] section".into()),
+            };
+            match analyze(&v, *cond, &ctrl, at, &grid) {
+                Ok(r) => {
+                    let (m, md, _) = report_tables(&r);
+                    push(&mut out.margins, with_id(m, id));
+                    push(&mut out.modes, with_id(md, id));
+                }
+                Err(e) => return end(out, "failed", e.to_string()),
+            }
+        }
+        if let Some(sd) = &study.def.simulation {
+            match crate::analysis::simulate::simulate(&v, *cond, sd, &study.path, dir) {
+                Ok(th) => push(&mut out.histories, history_table(&th, id, &cname)),
+                Err(e) => return end(out, "failed", format!("simulation at {cname}: {e}")),
+            }
+        }
     }
+    out
 }
 
 fn part_name(first: u64, last: u64) -> String {
@@ -311,7 +309,12 @@ pub fn run(
         }
         samplers.push(s);
     }
-    prepare(&opts.out, &manifest, opts)?;
+    let tables: &[&str] = if study.def.simulation.is_some() {
+        &TABLES
+    } else {
+        &["margins", "modes", "samples"]
+    };
+    prepare(&opts.out, &manifest, opts, tables)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.threads.unwrap_or(0))
         .build()
@@ -362,21 +365,25 @@ pub fn run(
         }
         let mut margins: Option<Table> = None;
         let mut modes: Option<Table> = None;
-        for o in &outs {
+        let mut histories: Option<Table> = None;
+        for o in outs {
             summary.rejected += u64::from(o.status == "rejected");
             summary.failed += u64::from(o.status == "failed");
-            for (acc, t) in [(&mut margins, &o.margins), (&mut modes, &o.modes)] {
+            for (acc, t) in [
+                (&mut margins, o.margins),
+                (&mut modes, o.modes),
+                (&mut histories, o.histories),
+            ] {
                 if let Some(t) = t {
-                    match acc {
-                        Some(a) => a.append(t),
-                        None => *acc = Some(t.clone()),
-                    }
+                    push(acc, t);
                 }
             }
         }
+        // samples last: its part file marks the chunk complete for --resume.
         for (t, table) in [
             ("margins", margins),
             ("modes", modes),
+            ("time_histories", histories),
             ("samples", Some(samples)),
         ] {
             let Some(mut table) = table else { continue };
@@ -394,6 +401,33 @@ pub fn run(
         summary.chunks_run += 1;
         summary.samples_run += last - first + 1;
         progress(done as u64 + 1, total);
+    }
+    // Envelopes need every sample: whichever run completes the dataset writes them
+    // (shards finishing together write identical files, each atomically).
+    if study.def.simulation.is_some() {
+        let complete = (0..n_chunks).all(|c| {
+            let (first, last) = (c * chunk, ((c + 1) * chunk - 1).min(n));
+            opts.out
+                .join("samples")
+                .join(part_name(first, last))
+                .exists()
+        });
+        if complete {
+            let mut env = crate::stats::envelope::envelopes(
+                &opts.out.join("time_histories"),
+                Default::default(),
+            )
+            .map_err(|e| RunError::Setup(format!("envelopes: {e}")))?;
+            crate::output::stamp(&mut env);
+            env.meta("study", study.def.name.clone())
+                .meta("study_hash", manifest.study_hash.clone())
+                .meta("study_text", study.text.clone())
+                .meta("master_seed", seed.to_string())
+                .meta("sample_range", format!("0-{n}"))
+                .meta("samples_total", n.to_string());
+            env.write(&opts.out.join("envelopes").join("envelopes.parquet"))?;
+            summary.envelopes = true;
+        }
     }
     Ok(summary)
 }

@@ -32,6 +32,10 @@ pub struct StudyFile {
     pub requirements: Vec<Requirement>,
     #[serde(default)]
     pub output: OutputOptions,
+    /// A time simulation run for every sample at every condition (its `keep` channels
+    /// go to `time_histories`, their statistics across samples to `envelopes`).
+    #[serde(default)]
+    pub simulation: Option<crate::analysis::simulate::SimDef>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -245,6 +249,28 @@ impl Study {
                         "{}: margins need a [control] section in the vehicle",
                         vp.display()
                     ),
+                ));
+            }
+            if let Some(sd) = &def.simulation {
+                crate::analysis::simulate::Simulation::new(
+                    &v,
+                    k,
+                    sd,
+                    &Default::default(),
+                    &name,
+                    dir,
+                )
+                .map_err(|e| match e {
+                    crate::analysis::simulate::SimError::Input { field, reason, .. } => {
+                        inv(&format!("simulation.{field}"), reason)
+                    }
+                    other => inv("simulation", format!("{}: {other}", vp.display())),
+                })?;
+            }
+            if !def.analysis.margins && def.simulation.is_none() {
+                return Err(inv(
+                    "analysis",
+                    "nothing to run: margins = false and no [simulation]".into(),
                 ));
             }
             vehicles.push((vp.display().to_string(), v.def, k));

@@ -92,3 +92,48 @@ pub fn rigid(
 pub fn build(def: VehicleFile) -> Vehicle {
     Vehicle::new(def, "test-vehicle").expect("valid test vehicle")
 }
+
+/// A fresh scratch directory under the test target dir.
+pub fn scratch(group: &str, name: &str) -> std::path::PathBuf {
+    let d = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(group)
+        .join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// `flexmc run ARGS` (SLURM variables cleared): (success, stdout, stderr).
+pub fn flexmc_run(args: &[&str]) -> (bool, String, String) {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_flexmc"))
+        .arg("run")
+        .args(args)
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .output()
+        .unwrap();
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stdout).into(),
+        String::from_utf8_lossy(&o.stderr).into(),
+    )
+}
+
+/// Array data compared by value.
+#[derive(Debug, PartialEq)]
+pub struct Col(pub arrow_data::ArrayData);
+
+/// Column data of the named tables of a dataset, in part order (metadata excluded:
+/// it carries the creation time).
+pub fn dataset_columns(dir: &std::path::Path, tables: &[&str]) -> Vec<(String, Vec<Col>)> {
+    tables
+        .iter()
+        .map(|t| {
+            let batches = flexmc::output::read_parts(&dir.join(t)).unwrap();
+            let cols = batches
+                .iter()
+                .flat_map(|b| b.columns().iter().map(|c| Col(c.to_data())))
+                .collect();
+            (t.to_string(), cols)
+        })
+        .collect()
+}

@@ -39,3 +39,28 @@ def test_tables_open_as_datasets_with_dtypes_metadata_and_units():
     assert pm.height == 21 and pm.schema["pm_deg"] == pl.Float64
     modes = pl.read_parquet(os.path.join(out, "modes", "*.parquet"))
     assert set(modes.columns) >= {"sample_id", "condition", "loop", "mode", "freq_hz", "peak_gain_db", "class"}
+
+
+def test_time_histories_and_envelopes_open_with_dtypes_and_units():
+    out = os.path.join(tempfile.mkdtemp(), "gust")
+    subprocess.run([BIN, "run", "dispersions/greensite-maxq-gust.toml", "--samples", "10", "--out", out],
+                   check=True, capture_output=True)
+    th = ds.dataset(os.path.join(out, "time_histories"), format="parquet")
+    t = th.to_table()
+    assert t.num_rows == 11 * 401  # nominal + 10 samples, 4 s at 0.01 s
+    assert t.schema.names[:3] == ["sample_id", "condition", "t"]
+    assert str(t.schema.field("sample_id").type) == "uint64"
+    assert str(t.schema.field("q_rad_s").type) == "double"
+    assert th.schema.field("q_rad_s").metadata[b"unit"] == b"rad/s"
+    assert th.schema.field("engine_pitch_torque_n_m").metadata[b"unit"] == b"N m"
+    assert b"study_text" in th.schema.metadata
+    df = pd.read_parquet(os.path.join(out, "time_histories"))
+    assert df["t"].max() == 4.0 and df["sample_id"].nunique() == 11
+    env = pl.read_parquet(os.path.join(out, "envelopes", "envelopes.parquet"))
+    assert set(env.columns) >= {"condition", "channel", "unit", "t", "count", "mean", "std", "min", "max",
+                                "p0_135", "p2_275", "p50", "p97_725", "p99_865"}
+    assert env.height == 7 * 401 and env.schema["p99_865"] == pl.Float64
+    q = env.filter((pl.col("channel") == "q_rad_s") & (pl.col("t") == 1.0)).row(0, named=True)
+    vals = pl.from_pandas(df).filter(pl.col("t") == 1.0)["q_rad_s"]
+    assert q["count"] == 11 and q["min"] == vals.min() and q["max"] == vals.max()
+    assert abs(q["p50"] - vals.median()) <= 1e-15 * abs(vals).max()

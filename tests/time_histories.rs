@@ -1,0 +1,351 @@
+//! Time histories in dispersion runs: `time_histories` identical for any thread count,
+//! shard split and resume; `envelopes` equal to in-memory order statistics (the same
+//! definition as `flexmc summary`) whatever the search tuning, with ties and missing
+//! values; memory flat in the sample count; bad simulation settings in a study.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use arrow_array::cast::AsArray;
+use arrow_array::types::{Float64Type, UInt64Type};
+use arrow_array::{Array, RecordBatch};
+use flexmc::output::{Table, Values};
+use flexmc::stats::envelope::{envelopes, EnvelopeOptions};
+use flexmc::stats::{summarize, PERCENTILES};
+
+mod common;
+
+/// The shipped gust study with absolute vehicle path, `samples` and small chunks.
+fn gust_study(dir: &Path, samples: u64, extra: &[(&str, &str)]) -> PathBuf {
+    let text = std::fs::read_to_string("dispersions/greensite-maxq-gust.toml").unwrap();
+    let vehicle = std::fs::canonicalize("dispersions/vehicles/greensite-maxq.toml").unwrap();
+    let mut text = text
+        .replace("samples = 200", &format!("samples = {samples}"))
+        .replace(
+            "vehicle = \"vehicles/greensite-maxq.toml\"",
+            &format!("vehicle = {:?}", vehicle.display().to_string()),
+        )
+        .replace("chunk_samples = 32", "chunk_samples = 8")
+        .replace("break_at = \"axes\"", "break_at = \"axes\"\nn_points = 200");
+    for (a, b) in extra {
+        assert!(text.contains(a), "study text lacks {a}");
+        text = text.replace(a, b);
+    }
+    let p = dir.join("study.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn batches(dir: &Path) -> Vec<RecordBatch> {
+    flexmc::output::read_parts(dir).unwrap()
+}
+
+fn f64s(b: &RecordBatch, name: &str) -> Vec<Option<f64>> {
+    let a = b.column_by_name(name).unwrap();
+    let a = a.as_primitive::<Float64Type>();
+    (0..a.len())
+        .map(|i| (!a.is_null(i)).then(|| a.value(i)))
+        .collect()
+}
+
+fn strs(b: &RecordBatch, name: &str) -> Vec<String> {
+    let a = b.column_by_name(name).unwrap();
+    let a = a.as_string::<i32>();
+    (0..a.len()).map(|i| a.value(i).to_string()).collect()
+}
+
+/// Every envelope row against `summarize` of the cell's values gathered in memory.
+fn check_envelope(th_dir: &Path, env: &Table) -> usize {
+    // (condition, channel, t bits) → [(sample, value)]
+    let mut cells: BTreeMap<(String, String, u64), Vec<(u64, f64)>> = BTreeMap::new();
+    for b in batches(th_dir) {
+        let ids = b.column_by_name("sample_id").unwrap();
+        let ids = ids.as_primitive::<UInt64Type>();
+        let cond = strs(&b, "condition");
+        let t = f64s(&b, "t");
+        for f in b.schema().fields() {
+            let n = f.name();
+            if ["sample_id", "condition", "t"].contains(&n.as_str()) {
+                continue;
+            }
+            for (r, v) in f64s(&b, n).into_iter().enumerate() {
+                let e = cells
+                    .entry((cond[r].clone(), n.clone(), t[r].unwrap().to_bits()))
+                    .or_default();
+                if let Some(v) = v {
+                    e.push((ids.value(r), v));
+                }
+            }
+        }
+    }
+    let col = |n: &str| {
+        env.columns
+            .iter()
+            .find(|c| c.0 == n)
+            .unwrap_or_else(|| panic!("envelope column {n}"))
+            .2
+            .clone()
+    };
+    let (Values::Str(cond), Values::Str(chan), Values::F64(t), Values::U64(count)) =
+        (col("condition"), col("channel"), col("t"), col("count"))
+    else {
+        panic!("envelope column types")
+    };
+    let get = |n: &str| match col(n) {
+        Values::F64(v) => v,
+        _ => panic!("{n} type"),
+    };
+    let (mean, std, min, max) = (get("mean"), get("std"), get("min"), get("max"));
+    let pct: Vec<Vec<Option<f64>>> = ["p0_135", "p2_275", "p50", "p97_725", "p99_865"]
+        .iter()
+        .map(|n| get(n))
+        .collect();
+    assert_eq!(cond.len(), cells.len(), "one envelope row per cell");
+    for r in 0..cond.len() {
+        let key = (cond[r].clone(), chan[r].clone(), t[r].unwrap().to_bits());
+        let vals = &cells[&key];
+        assert_eq!(count[r] as usize, vals.len());
+        let Some(s) = summarize(vals, 0) else {
+            assert!(mean[r].is_none());
+            continue;
+        };
+        let scale = s.max.abs().max(s.min.abs()).max(1e-300);
+        assert_eq!(min[r], Some(s.min), "{key:?} min");
+        assert_eq!(max[r], Some(s.max), "{key:?} max");
+        for j in 0..PERCENTILES.len() {
+            assert_eq!(
+                pct[j][r],
+                Some(s.percentiles[j]),
+                "{key:?} p{}",
+                PERCENTILES[j]
+            );
+        }
+        assert!(
+            (mean[r].unwrap() - s.mean).abs() <= 1e-13 * scale,
+            "{key:?} mean"
+        );
+        assert!(
+            (std[r].unwrap() - s.std).abs() <= 1e-12 * scale,
+            "{key:?} std"
+        );
+    }
+    cond.len()
+}
+
+fn same_values(a: &Table, b: &Table) {
+    assert_eq!(a.columns.len(), b.columns.len());
+    for (x, y) in a.columns.iter().zip(&b.columns) {
+        assert_eq!(x.0, y.0);
+        assert_eq!(format!("{:?}", x.2), format!("{:?}", y.2), "column {}", x.0);
+    }
+}
+
+#[test]
+fn envelopes_equal_in_memory_order_statistics() {
+    let d = common::scratch("time_histories", "exact");
+    let study = gust_study(&d, 40, &[]);
+    let out = d.join("ds");
+    let (ok, _, err) =
+        common::flexmc_run(&[study.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    let th = out.join("time_histories");
+    let stored =
+        flexmc::output::read_file(&out.join("envelopes").join("envelopes.parquet")).unwrap();
+    assert_eq!(stored.iter().map(|b| b.num_rows()).sum::<usize>(), 7 * 401);
+    let env = envelopes(&th, EnvelopeOptions::default()).unwrap();
+    let rows = check_envelope(&th, &env);
+    assert_eq!(rows, 7 * 401);
+    // The search tuning changes the number of passes, never the result.
+    let tiny = envelopes(
+        &th,
+        EnvelopeOptions {
+            bins: 2,
+            collect_cap: 1,
+        },
+    )
+    .unwrap();
+    same_values(&env, &tiny);
+    eprintln!(
+        "passes: default {}, bins 2 / cap 1 {}",
+        env.metadata["envelope_passes"], tiny.metadata["envelope_passes"]
+    );
+}
+
+/// Hand-made time histories with heavy ties, a constant channel, missing values and
+/// two conditions with different grids.
+#[test]
+fn envelopes_handle_ties_constants_and_missing_values() {
+    let d = common::scratch("time_histories", "synthetic");
+    let th = d.join("time_histories");
+    std::fs::create_dir_all(&th).unwrap();
+    let mut part = 0;
+    for chunk in 0..5u64 {
+        let mut t = Table::new();
+        let (mut id, mut cond, mut time, mut ties, mut spread, mut holes, mut flat) =
+            (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
+        for s in chunk * 100..(chunk + 1) * 100 {
+            for (c, n_t) in [("liftoff", 3), ("max-q", 5)] {
+                for k in 0..n_t {
+                    id.push(s);
+                    cond.push(c.to_string());
+                    time.push(Some(k as f64 * 0.1));
+                    ties.push(Some(((s * 31 + k) % 7) as f64));
+                    spread.push(Some((((s * 7919 + 13 * k) % 1009) as f64 - 500.0) * 1e-3));
+                    holes.push(if (s + k) % 3 == 0 {
+                        None
+                    } else {
+                        Some(s as f64)
+                    });
+                    flat.push(Some(2.5));
+                }
+            }
+        }
+        t.col("sample_id", "", Values::U64(id))
+            .col("condition", "", Values::Str(cond))
+            .col("t", "s", Values::F64(time))
+            .col("ties", "m", Values::F64(ties))
+            .col("spread", "rad", Values::F64(spread))
+            .col("holes", "", Values::F64(holes))
+            .col("flat", "", Values::F64(flat));
+        t.write(&th.join(format!("part-{part:03}.parquet")))
+            .unwrap();
+        part += 1;
+    }
+    for opt in [
+        EnvelopeOptions::default(),
+        EnvelopeOptions {
+            bins: 2,
+            collect_cap: 1,
+        },
+        EnvelopeOptions {
+            bins: 7,
+            collect_cap: 3,
+        },
+    ] {
+        let env = envelopes(&th, opt).unwrap();
+        assert_eq!(check_envelope(&th, &env), 4 * (3 + 5));
+    }
+}
+
+#[test]
+fn time_histories_identical_for_threads_shards_and_resume() {
+    let d = common::scratch("time_histories", "determinism");
+    let study = gust_study(&d, 30, &[]);
+    let s = study.to_str().unwrap();
+    let tables = ["samples", "margins", "time_histories", "envelopes"];
+    let run_to = |name: &str, extra: &[&str]| {
+        let out = d.join(name);
+        let mut args = vec![s, "--out", out.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let (ok, _, err) = common::flexmc_run(&args);
+        assert!(ok, "{name}: {err}");
+        out
+    };
+    let one = run_to("one", &["--threads", "1"]);
+    let reference = common::dataset_columns(&one, &tables);
+    let two = run_to("two", &["--threads", "2"]);
+    assert_eq!(reference, common::dataset_columns(&two, &tables));
+    let sh = d.join("shards");
+    for k in 1..=3 {
+        let spec = format!("{k}/3");
+        let mut args = vec![s, "--shard", spec.as_str(), "--out", sh.to_str().unwrap()];
+        if k > 1 {
+            args.push("--resume");
+        }
+        let (ok, _, err) = common::flexmc_run(&args);
+        assert!(ok, "shard {k}: {err}");
+    }
+    assert_eq!(reference, common::dataset_columns(&sh, &tables));
+    // What a kill leaves: chunks missing (their samples part absent) and no envelopes.
+    for t in ["samples", "time_histories"] {
+        std::fs::remove_file(two.join(t).join("part-000000008-000000015.parquet")).unwrap();
+    }
+    std::fs::remove_file(two.join("envelopes").join("envelopes.parquet")).unwrap();
+    let (ok, _, err) = common::flexmc_run(&[s, "--out", two.to_str().unwrap(), "--resume"]);
+    assert!(ok, "{err}");
+    assert_eq!(reference, common::dataset_columns(&two, &tables));
+}
+
+/// Peak RSS of a 10,000-sample time-history run (no margins) stays within 20 % of a
+/// 1,000-sample run: histories stream out per chunk and the envelope passes keep
+/// per-cell state only.
+#[test]
+fn time_history_memory_stays_flat() {
+    let d = common::scratch("time_histories", "memory");
+    let study = gust_study(
+        &d,
+        1000,
+        &[
+            ("margins = true", "margins = false"),
+            ("chunk_samples = 8", "chunk_samples = 256"),
+            ("duration_s = 4.0", "duration_s = 1.0"),
+            ("dt_s = 0.001", "dt_s = 0.002"),
+        ],
+    );
+    let peak = |n: &str, out: &str| -> u64 {
+        let (ok, stdout, err) = common::flexmc_run(&[
+            study.to_str().unwrap(),
+            "--samples",
+            n,
+            "--out",
+            d.join(out).to_str().unwrap(),
+        ]);
+        assert!(ok, "{err}");
+        let line = stdout
+            .lines()
+            .find(|l| l.starts_with("peak RSS"))
+            .expect("peak RSS line");
+        line.split_whitespace().nth(2).unwrap().parse().unwrap()
+    };
+    let small = peak("1000", "small");
+    let large = peak("10000", "large");
+    println!(
+        "peak RSS: 1,000 samples {small} kB, 10,000 samples {large} kB ({:+.1} %)",
+        100.0 * (large as f64 / small as f64 - 1.0)
+    );
+    assert!(
+        (large as f64) <= 1.2 * small as f64,
+        "{large} kB vs {small} kB"
+    );
+    let rows: usize = batches(&d.join("large").join("time_histories"))
+        .iter()
+        .map(|b| b.num_rows())
+        .sum();
+    let ok: usize = batches(&d.join("large").join("samples"))
+        .iter()
+        .map(|b| strs(b, "status").iter().filter(|s| *s == "ok").count())
+        .sum();
+    assert!(ok > 9_900, "{ok} samples ok");
+    assert_eq!(rows, ok * 101, "one history per ok sample");
+}
+
+#[test]
+fn bad_simulation_settings_in_a_study() {
+    let d = common::scratch("time_histories", "bad");
+    for (from, to, want) in [
+        (
+            "keep = [\"pitch_rad\"",
+            "keep = [\"pitch_deg\"",
+            "simulation.keep[0]: unknown channel 'pitch_deg'",
+        ),
+        (
+            "duration_s = 4.0",
+            "duration_s = -1.0",
+            "simulation.duration_s: must be positive",
+        ),
+        (
+            "[simulation]",
+            "[simulation]\ninputs = [{ type = \"step\", actuator = \"vernier\", amp_rad = 0.01 }]",
+            "simulation.inputs[0].actuator: unknown actuator 'vernier'",
+        ),
+        ("dt_s = 0.001", "dt_s = 0.05", "simulation.integrator.dt_s"),
+    ] {
+        let study = gust_study(&d, 5, &[(from, to)]);
+        let out = d.join("ds");
+        let (ok, _, err) =
+            common::flexmc_run(&[study.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        assert!(!ok, "{to}: accepted");
+        assert!(err.contains(want), "{to}: stderr lacks '{want}': {err}");
+        assert!(!out.exists(), "{to}: left a dataset");
+    }
+}
