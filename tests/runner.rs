@@ -347,31 +347,7 @@ fn memory_stays_flat_as_the_sample_count_grows() {
         .replace("chunk_samples = 8", "chunk_samples = 256");
     let study = d.join("mem.toml");
     std::fs::write(&study, text).unwrap();
-    let peak = |n: &str, out: &str| -> u64 {
-        let (ok, stdout, err) = run(&[
-            study.to_str().unwrap(),
-            "--samples",
-            n,
-            "--out",
-            d.join(out).to_str().unwrap(),
-        ]);
-        assert!(ok, "{err}");
-        let line = stdout
-            .lines()
-            .find(|l| l.starts_with("peak RSS"))
-            .expect("peak RSS line");
-        line.split_whitespace().nth(2).unwrap().parse().unwrap()
-    };
-    let small = peak("2000", "small");
-    let large = peak("20000", "large");
-    println!(
-        "peak RSS: 2,000 samples {small} kB, 20,000 samples {large} kB ({:+.1} %)",
-        100.0 * (large as f64 / small as f64 - 1.0)
-    );
-    assert!(
-        (large as f64) <= 1.2 * small as f64,
-        "{large} kB vs {small} kB"
-    );
+    common::assert_rss_flat(&study, &d, ("2000", "small"), ("20000", "large"));
     let rows: usize = flexmc::output::read_parts(&d.join("large").join("samples"))
         .unwrap()
         .iter()

@@ -282,31 +282,7 @@ fn time_history_memory_stays_flat() {
             ("dt_s = 0.001", "dt_s = 0.002"),
         ],
     );
-    let peak = |n: &str, out: &str| -> u64 {
-        let (ok, stdout, err) = common::flexmc_run(&[
-            study.to_str().unwrap(),
-            "--samples",
-            n,
-            "--out",
-            d.join(out).to_str().unwrap(),
-        ]);
-        assert!(ok, "{err}");
-        let line = stdout
-            .lines()
-            .find(|l| l.starts_with("peak RSS"))
-            .expect("peak RSS line");
-        line.split_whitespace().nth(2).unwrap().parse().unwrap()
-    };
-    let small = peak("1000", "small");
-    let large = peak("10000", "large");
-    println!(
-        "peak RSS: 1,000 samples {small} kB, 10,000 samples {large} kB ({:+.1} %)",
-        100.0 * (large as f64 / small as f64 - 1.0)
-    );
-    assert!(
-        (large as f64) <= 1.2 * small as f64,
-        "{large} kB vs {small} kB"
-    );
+    common::assert_rss_flat(&study, &d, ("1000", "small"), ("10000", "large"));
     let rows: usize = batches(&d.join("large").join("time_histories"))
         .iter()
         .map(|b| b.num_rows())

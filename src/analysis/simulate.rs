@@ -297,6 +297,18 @@ impl Ctx<'_> {
             Err(self.err(field, format!("must be finite, got {x}")))
         }
     }
+    /// A time window [t0, t1) with t1 optional (open-ended).
+    fn window(&self, f0: &str, f1: &str, t0: f64, t1: Option<f64>) -> Result<(f64, f64), SimError> {
+        let t0 = self.finite(f0, t0)?;
+        match t1 {
+            Some(t1) if !(t1.is_finite() && t1 > t0) => Err(self.err(
+                f1,
+                format!("must be finite and after {f0} = {t0}, got {t1}"),
+            )),
+            Some(t1) => Ok((t0, t1)),
+            None => Ok((t0, f64::INFINITY)),
+        }
+    }
     fn positive(&self, field: &str, x: f64) -> Result<f64, SimError> {
         if x.is_finite() && x > 0.0 {
             Ok(x)
@@ -680,17 +692,7 @@ impl Simulation {
                     t1_s,
                     ..
                 } => {
-                    let t0 = ctx.finite(&f("t0_s"), *t0_s)?;
-                    let t1 = match t1_s {
-                        Some(t1) if !(t1.is_finite() && *t1 > t0) => {
-                            return Err(ctx.err(
-                                f("t1_s"),
-                                format!("must be finite and after t0_s = {t0}, got {t1}"),
-                            ))
-                        }
-                        Some(t1) => *t1,
-                        None => f64::INFINITY,
-                    };
+                    let (t0, t1) = ctx.window(&f("t0_s"), &f("t1_s"), *t0_s, *t1_s)?;
                     Profile::Ramp {
                         rate: ctx.finite(&f("rate_rad_s"), *rate_rad_s)?,
                         t0,
@@ -705,17 +707,7 @@ impl Simulation {
                     t1_s,
                     ..
                 } => {
-                    let t0 = ctx.finite(&f("t0_s"), *t0_s)?;
-                    let t1 = match t1_s {
-                        Some(t1) if !(t1.is_finite() && *t1 > t0) => {
-                            return Err(ctx.err(
-                                f("t1_s"),
-                                format!("must be finite and after t0_s = {t0}, got {t1}"),
-                            ))
-                        }
-                        Some(t1) => *t1,
-                        None => f64::INFINITY,
-                    };
+                    let (t0, t1) = ctx.window(&f("t0_s"), &f("t1_s"), *t0_s, *t1_s)?;
                     Profile::Sine {
                         a: ctx.finite(&f("amp_rad"), *amp_rad)?,
                         w: two_pi * ctx.positive(&f("freq_hz"), *freq_hz)?,

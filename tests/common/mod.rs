@@ -137,3 +137,39 @@ pub fn dataset_columns(dir: &std::path::Path, tables: &[&str]) -> Vec<(String, V
         })
         .collect()
 }
+
+/// Peak resident memory (kB) that `flexmc run STUDY --samples N --out OUT` reports.
+pub fn run_peak_rss_kb(study: &std::path::Path, samples: &str, out: &std::path::Path) -> u64 {
+    let (ok, stdout, err) = flexmc_run(&[
+        study.to_str().unwrap(),
+        "--samples",
+        samples,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("peak RSS"))
+        .expect("peak RSS line");
+    line.split_whitespace().nth(2).unwrap().parse().unwrap()
+}
+
+/// Runs the study at two sample counts and asserts the larger run's peak RSS is within
+/// 20 % of the smaller's; prints both.
+pub fn assert_rss_flat(
+    study: &std::path::Path,
+    dir: &std::path::Path,
+    small: (&str, &str),
+    large: (&str, &str),
+) {
+    let a = run_peak_rss_kb(study, small.0, &dir.join(small.1));
+    let b = run_peak_rss_kb(study, large.0, &dir.join(large.1));
+    println!(
+        "peak RSS: {} samples {a} kB, {} samples {b} kB ({:+.1} %)",
+        small.0,
+        large.0,
+        100.0 * (b as f64 / a as f64 - 1.0)
+    );
+    assert!((b as f64) <= 1.2 * a as f64, "{b} kB vs {a} kB");
+}
