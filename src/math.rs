@@ -36,3 +36,20 @@ pub fn to_rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
         .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
         .collect()
 }
+
+/// Eigenvalues of a real square matrix (faer's Hessenberg QR, which bounds its
+/// iterations; nalgebra's `complex_eigenvalues` can iterate forever). `None` when the
+/// iteration does not converge.
+pub fn eigenvalues(a: &DMatrix<f64>) -> Option<Vec<nalgebra::Complex<f64>>> {
+    let n = a.nrows();
+    if n == 0 {
+        return Some(Vec::new());
+    }
+    let m = faer::Mat::<f64>::from_fn(n, n, |i, j| a[(i, j)]);
+    let ev = m.eigenvalues().ok()?;
+    Some(
+        ev.iter()
+            .map(|z| nalgebra::Complex::new(z.re, z.im))
+            .collect(),
+    )
+}

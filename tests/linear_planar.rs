@@ -343,6 +343,7 @@ fn vehicle3d(p: &Planar, x0: f64) -> VehicleFile {
             }),
         }],
         control: None,
+        beam: None,
     }
 }
 

@@ -63,8 +63,8 @@ pub fn state_response(
 /// Eigenvalues (poles) of the model, from the standard form E⁻¹A.
 pub fn poles(m: &LinearModel) -> Result<Vec<C64>, crate::dynamics::linear::ModelError> {
     let ss = m.standard()?;
-    let ev = ss.a.complex_eigenvalues();
-    let mut v: Vec<C64> = ev.iter().copied().collect();
+    let mut v: Vec<C64> = crate::math::eigenvalues(&ss.a)
+        .ok_or_else(|| crate::dynamics::linear::ModelError::Eigen(m.vehicle.clone()))?;
     v.sort_by(|x, y| y.re.partial_cmp(&x.re).unwrap_or(std::cmp::Ordering::Equal));
     Ok(v)
 }

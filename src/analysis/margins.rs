@@ -468,7 +468,9 @@ where
 /// Closed-loop eigenvalue summary.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct EigenSummary {
-    /// No closed-loop pole with real part above 1e-8 s⁻¹.
+    /// No closed-loop pole with real part above 1e-6 s⁻¹. Rigid drift modes are
+    /// Jordan blocks at zero, which floating-point eigensolvers return split by about
+    /// √ε·‖A‖ (1e-8…1e-7 here); growth at 1e-6 s⁻¹ takes 11 days to e-fold.
     pub stable: bool,
     pub max_real: f64,
     pub min_damping: f64,
@@ -488,7 +490,7 @@ pub fn eigen_summary(poles: &[C64]) -> EigenSummary {
         }
     }
     EigenSummary {
-        stable: max_real <= 1e-8,
+        stable: max_real <= 1e-6,
         max_real,
         min_damping,
         min_damping_freq_hz: freq,
@@ -784,7 +786,8 @@ pub fn analyze(
     let acl = pade
         .closed_loop_real()
         .ok_or_else(|| LoopError::AlgebraicLoop(sys.name.clone()))?;
-    let cl_poles: Vec<C64> = acl.complex_eigenvalues().iter().copied().collect();
+    let cl_poles: Vec<C64> = crate::math::eigenvalues(&acl)
+        .ok_or_else(|| LoopError::Schur(format!("{} (closed-loop eigenvalues)", sys.name)))?;
     Ok(MarginReport {
         vehicle: v.def.name.clone(),
         condition: v.def.conditions[cond].name.clone(),

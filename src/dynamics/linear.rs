@@ -34,6 +34,8 @@ pub enum ModelError {
     SingularMass(String),
     #[error("unknown channel '{name}' (known: {known})")]
     UnknownChannel { name: String, known: String },
+    #[error("{0}: the eigenvalue iteration did not converge")]
+    Eigen(String),
 }
 
 /// Options for assembling the linear model.

@@ -265,8 +265,32 @@ pub fn solve(def: &BeamFile, n_modes: usize, path: &str) -> Result<BeamModes, Ve
     let minv_sqrt: Vec<f64> = r.iter().map(|&i| 1.0 / m[i].sqrt()).collect();
     let a = DMatrix::from_fn(nr, nr, |i, j| kred[(i, j)] * minv_sqrt[i] * minv_sqrt[j]);
     let a = (&a + a.transpose()) * 0.5;
-    let eig = a.symmetric_eigen();
-    let ev: Vec<f64> = eig.eigenvalues.iter().copied().collect();
+    // The four motions (axial u; torsion θx; yaw plane v, θz; pitch plane w, θy) do
+    // not couple, so each block is solved alone: an axisymmetric beam's degenerate
+    // pitch/yaw pairs then come out as pure plane modes, not arbitrary mixtures.
+    let group = |d: usize| match d % 6 {
+        0 => 0,
+        3 => 1,
+        1 | 5 => 2,
+        _ => 3,
+    };
+    let mut ev: Vec<f64> = Vec::with_capacity(nr);
+    let mut vecs = DMatrix::zeros(nr, nr);
+    for gi in 0..4 {
+        let idx: Vec<usize> = (0..nr).filter(|&i| group(r[i]) == gi).collect();
+        if idx.is_empty() {
+            continue;
+        }
+        let sub = DMatrix::from_fn(idx.len(), idx.len(), |i, j| a[(idx[i], idx[j])]);
+        let e = sub.symmetric_eigen();
+        for k in 0..idx.len() {
+            let col = ev.len();
+            ev.push(e.eigenvalues[k]);
+            for (i, &ri) in idx.iter().enumerate() {
+                vecs[(ri, col)] = e.eigenvectors[(i, k)];
+            }
+        }
+    }
     let mut order: Vec<usize> = (0..nr).collect();
     order.sort_by(|&x, &y| {
         ev[x]
@@ -298,7 +322,7 @@ pub fn solve(def: &BeamFile, n_modes: usize, path: &str) -> Result<BeamModes, Ve
     let mut modes = Vec::new();
     let mut counts = [0usize; 4];
     for (q, &idx) in order.iter().skip(rigid).take(n_modes).enumerate() {
-        let y = eig.eigenvectors.column(idx);
+        let y = vecs.column(idx);
         let xr = DVector::from_fn(nr, |i, _| y[i] * minv_sqrt[i]);
         let mut full = DVector::zeros(nd);
         for (i, &d) in r.iter().enumerate() {

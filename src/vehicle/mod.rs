@@ -135,12 +135,120 @@ pub fn load(path: impl AsRef<Path>) -> Result<Vehicle, VehicleError> {
         path: name.clone(),
         source,
     })?;
-    let def = if path.extension().and_then(|e| e.to_str()) == Some("json") {
+    let mut def = if path.extension().and_then(|e| e.to_str()) == Some("json") {
         parse_json(&text, &name)?
     } else {
         parse_toml(&text, &name)?
     };
+    expand_beam(&mut def, path)?;
     Vehicle::new(def, name)
+}
+
+/// Resolves `[beam]`: solves the beam, writes its modes into `modes` and the shape
+/// rows of every gridpoint that names a station; afterwards the file is an ordinary
+/// vehicle definition (so dispersions address `modes[*].freq_hz` as usual).
+pub fn expand_beam(def: &mut VehicleFile, path: &Path) -> Result<(), VehicleError> {
+    let Some(b) = def.beam.take() else {
+        return Ok(());
+    };
+    let name = path.display().to_string();
+    let inv = |field: String, reason: String| VehicleError::Invalid {
+        path: name.clone(),
+        field,
+        reason,
+    };
+    if !def.modes.is_empty() || def.elastic_matrices.is_some() {
+        return Err(inv(
+            "beam".into(),
+            "give either [beam] or [[modes]] / [elastic_matrices], not both".into(),
+        ));
+    }
+    if !(b.damping.is_finite() && b.damping >= 0.0) {
+        return Err(inv(
+            "beam.damping".into(),
+            format!("must be finite and non-negative, got {}", b.damping),
+        ));
+    }
+    let bp = path.parent().unwrap_or(Path::new(".")).join(&b.file);
+    // Solve one mode more than kept, when there is one, to see whether the cut splits
+    // a degenerate (pitch/yaw) pair: that would make an axisymmetric vehicle lopsided.
+    let mut bm = beam::load(&bp, b.modes + 1).or_else(|_| beam::load(&bp, b.modes))?;
+    if bm.modes.len() > b.modes {
+        let (last, next) = (&bm.modes[b.modes - 1], &bm.modes[b.modes]);
+        if b.modes > 0 && (last.freq_hz - next.freq_hz).abs() <= 1e-9 * next.freq_hz {
+            return Err(inv(
+                "beam.modes".into(),
+                format!(
+                    "keeping {} modes splits the degenerate pair '{}' / '{}' at {:.6} Hz; keep {} or {}",
+                    b.modes,
+                    last.name,
+                    next.name,
+                    next.freq_hz,
+                    b.modes - 1,
+                    b.modes + 1
+                ),
+            ));
+        }
+        bm.modes.truncate(b.modes);
+    }
+    def.modes = bm
+        .modes
+        .iter()
+        .map(|m| schema::Mode {
+            name: m.name.clone(),
+            freq_hz: m.freq_hz,
+            damping: b.damping,
+            gen_mass: 1.0,
+        })
+        .collect();
+    for (i, g) in def.gridpoints.iter_mut().enumerate() {
+        let Some(st) = g.station.take() else {
+            if g.phi.is_empty() && g.psi.is_empty() {
+                return Err(inv(
+                    format!("gridpoints[{}].station", g.name),
+                    "with [beam], a gridpoint needs a station (or explicit phi and psi)".into(),
+                ));
+            }
+            continue;
+        };
+        let Some(k) = bm.station_names.iter().position(|n| *n == st) else {
+            return Err(inv(
+                format!("gridpoints[{i}].station"),
+                format!(
+                    "unknown beam station '{st}' in {} (stations: {})",
+                    bp.display(),
+                    bm.station_names.join(", ")
+                ),
+            ));
+        };
+        if !g.phi.is_empty() || !g.psi.is_empty() {
+            return Err(inv(
+                format!("gridpoints[{}]", g.name),
+                "give a station or phi/psi rows, not both".into(),
+            ));
+        }
+        let r = [
+            g.position_m[0] - bm.x_m[k],
+            g.position_m[1],
+            g.position_m[2],
+        ];
+        let (mut phi, mut psi) = (vec![Vec::new(); 3], vec![Vec::new(); 3]);
+        for m in &bm.modes {
+            let (f, p) = (m.phi.column(k), m.psi.column(k));
+            let cross = [
+                p[1] * r[2] - p[2] * r[1],
+                p[2] * r[0] - p[0] * r[2],
+                p[0] * r[1] - p[1] * r[0],
+            ];
+            for d in 0..3 {
+                phi[d].push(f[d] + cross[d]);
+                psi[d].push(p[d]);
+            }
+        }
+        g.phi = phi;
+        g.psi = psi;
+    }
+    Ok(())
 }
 
 fn line_col(text: &str, offset: usize) -> (usize, usize) {
@@ -384,6 +492,12 @@ impl Vehicle {
         let source = source.into();
         let c = Check { path: &source };
         let mut warnings = Vec::new();
+        if def.beam.is_some() || def.gridpoints.iter().any(|g| g.station.is_some()) {
+            return Err(c.err(
+                "beam",
+                "a beam reference is resolved when the file is loaded (vehicle::load)",
+            ));
+        }
 
         // Elastic model.
         if !def.modes.is_empty() && def.elastic_matrices.is_some() {

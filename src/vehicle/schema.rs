@@ -35,6 +35,22 @@ pub struct VehicleFile {
     /// Flight control system and actuators (optional).
     #[serde(default)]
     pub control: Option<crate::control::ControlDef>,
+    /// Elastic modes from a beam file instead of `[[modes]]`: [`crate::vehicle::load`]
+    /// solves it and fills `modes` and the Φ/Ψ rows of gridpoints that name a station.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beam: Option<BeamRef>,
+}
+
+/// `[beam]`: the vehicle's elastic modes come from a lumped-mass beam file.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BeamRef {
+    /// Beam file, relative to the vehicle file.
+    pub file: String,
+    /// Elastic modes kept (lowest first, rigid-body modes removed).
+    pub modes: usize,
+    /// Modal damping ratio given to every mode.
+    pub damping: f64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -68,6 +84,10 @@ pub struct Gridpoint {
     /// Rotary inertia of that lumped mass about the gridpoint, kg m².
     #[serde(default)]
     pub inertia_kg_m2: [[f64; 3]; 3],
+    /// With `[beam]`: the beam station this point hangs on; Φ and Ψ come from that
+    /// station, carried rigidly to `position_m` (Φ = Φ_s + Ψ_s × (r − r_s), Ψ = Ψ_s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub station: Option<String>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]

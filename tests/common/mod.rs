@@ -15,6 +15,7 @@ pub fn gridpoint(name: &str, pos: [f64; 3], phi: Vec<Vec<f64>>, psi: Vec<Vec<f64
         psi,
         mass_kg: 0.0,
         inertia_kg_m2: [[0.0; 3]; 3],
+        station: None,
     }
 }
 
@@ -86,6 +87,7 @@ pub fn rigid(
         }],
         conditions: vec![condition(1000.0, 0.0, 0.0, None)],
         control: None,
+        beam: None,
     }
 }
 

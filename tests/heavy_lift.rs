@@ -1,0 +1,144 @@
+//! The heavy-lift reference vehicle: its vehicle files agree with their beam files
+//! (the base body plus engines and slosh masses is the beam's mass distribution), the
+//! beam reference is validated, and the nominal closed loop is stable at every
+//! condition with pitch = yaw margins (the vehicle is symmetric).
+
+use flexmc::analysis::loops::BreakAt;
+use flexmc::analysis::margins::{analyze, GridOptions};
+use flexmc::vehicle::{beam, load};
+
+const CONDITIONS: [&str; 3] = ["liftoff", "maxq", "prestaging"];
+
+fn path(c: &str) -> String {
+    format!("dispersions/vehicles/heavy-lift-{c}.toml")
+}
+
+/// Mass and CM of the vehicle (base + engines + slosh) against the beam's own station
+/// lumps, read straight from the beam file.
+#[test]
+fn vehicle_mass_distribution_is_the_beams() {
+    for c in CONDITIONS {
+        let v = load(path(&c)).expect("loads");
+        assert!(v.warnings.is_empty(), "{c}: {:?}", v.warnings);
+        assert!(v.n_modes() >= 30, "{c}: {} modes", v.n_modes());
+        let text =
+            std::fs::read_to_string(format!("dispersions/vehicles/beams/heavy-lift-{c}.toml"))
+                .unwrap();
+        let b: beam::BeamFile = flexmc::vehicle::parse_toml_as(&text, c).unwrap();
+        let m: f64 = b.stations.iter().map(|s| s.mass_kg).sum();
+        let xm: f64 = b.stations.iter().map(|s| s.mass_kg * s.x_m).sum::<f64>() / m;
+        assert!(
+            (v.m_total - m).abs() <= 1e-9 * m,
+            "{c}: m_T {} vs beam {m}",
+            v.m_total
+        );
+        assert!(
+            (v.cm_struct.x - xm).abs() <= 1e-9 * xm.abs(),
+            "{c}: CM {} vs beam {xm}",
+            v.cm_struct.x
+        );
+        assert!(v.cm_struct.y.abs() < 1e-12 && v.cm_struct.z.abs() < 1e-12);
+    }
+}
+
+#[test]
+fn nominal_closed_loop_is_stable_and_pitch_equals_yaw() {
+    for c in CONDITIONS {
+        let v = load(path(&c)).unwrap();
+        let ctrl = flexmc::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+        let r = analyze(&v, 0, &ctrl, BreakAt::Axes, &GridOptions::default()).unwrap();
+        eprintln!(
+            "{c}: {} closed-loop states, max Re {:.3e}, pitch PM {:.2} deg",
+            r.eigen.n_states,
+            r.eigen.max_real,
+            r.loops[0].classical.pm_deg.unwrap_or(f64::NAN)
+        );
+        assert!(
+            r.eigen.stable,
+            "{c}: closed loop unstable (max Re {:e})",
+            r.eigen.max_real
+        );
+        assert!(
+            (240..=300).contains(&r.eigen.n_states),
+            "{c}: {} states",
+            r.eigen.n_states
+        );
+        let (p, y) = (&r.loops[0], &r.loops[1]);
+        assert_eq!(
+            (p.loop_name.as_str(), y.loop_name.as_str()),
+            ("pitch", "yaw")
+        );
+        let same = |a: Option<f64>, b: Option<f64>, what: &str| match (a, b) {
+            (Some(a), Some(b)) => {
+                eprintln!("{c} {what}: pitch {a} yaw {b} (diff {:.2e})", a - b);
+                assert!(
+                    (a - b).abs() <= 1e-7 * a.abs().max(1.0),
+                    "{c} {what}: {a} vs {b}"
+                )
+            }
+            (None, None) => {}
+            _ => panic!("{c} {what}: {a:?} vs {b:?}"),
+        };
+        let (rp, ry) = (&r.responses[0], &r.responses[1]);
+        let worst = rp
+            .gain_db
+            .iter()
+            .zip(&ry.gain_db)
+            .zip(rp.phase_deg.iter().zip(&ry.phase_deg))
+            .fold(0.0f64, |m, ((a, b), (c, d))| {
+                m.max((a - b).abs()).max((c - d).abs())
+            });
+        eprintln!(
+            "{c}: pitch vs yaw open-loop response on {} points: worst {worst:.2e} dB/deg",
+            rp.gain_db.len()
+        );
+        assert!(
+            worst < 1e-4,
+            "{c}: pitch and yaw responses differ by {worst:e}"
+        );
+        same(p.classical.pm_deg, y.classical.pm_deg, "PM");
+        same(p.classical.gm_low_db, y.classical.gm_low_db, "GM low");
+        same(p.classical.gm_high_db, y.classical.gm_high_db, "GM high");
+        same(Some(p.disk.alpha), Some(y.disk.alpha), "disk alpha");
+    }
+}
+
+#[test]
+fn beam_reference_errors_name_the_field() {
+    let d = std::env::temp_dir().join(format!("flexmc-beamref-{}", std::process::id()));
+    std::fs::create_dir_all(d.join("beams")).unwrap();
+    let text = std::fs::read_to_string(path("maxq")).unwrap();
+    std::fs::copy(
+        "dispersions/vehicles/beams/heavy-lift-maxq.toml",
+        d.join("beams/heavy-lift-maxq.toml"),
+    )
+    .unwrap();
+    for (from, to, want) in [
+        (
+            "station = \"x0850\"",
+            "station = \"x9999\"",
+            "unknown beam station 'x9999'",
+        ),
+        ("modes = 71", "modes = 701", "elastic modes; asked for 70"),
+        (
+            "modes = 71",
+            "modes = 70",
+            "splits the degenerate pair 'bend_yaw16' / 'bend_pitch16'",
+        ),
+        ("damping = 0.005\n", "damping = -0.1\n", "beam.damping"),
+        (
+            "[beam]",
+            "[[modes]]\nname = \"m\"\nfreq_hz = 1.0\ndamping = 0.01\n\n[beam]",
+            "give either [beam] or [[modes]]",
+        ),
+    ] {
+        assert!(text.contains(from), "{from}");
+        let p = d.join("v.toml");
+        std::fs::write(&p, text.replacen(from, to, 1)).unwrap();
+        let e = load(&p)
+            .err()
+            .unwrap_or_else(|| panic!("{to}: accepted"))
+            .to_string();
+        assert!(e.contains(want), "{to}: {e}");
+    }
+}
