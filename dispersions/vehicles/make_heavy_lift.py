@@ -51,7 +51,9 @@ STATES = {
         slosh_frac=[0.09, 0.09, 0.10, 0.10],
         thrust=6.77e6,
         cond=dict(name="liftoff", velocity_m_s=1.0, dynamic_pressure_pa=0.0, axial_force_other_n=0.0),
-        aero=None,
+        # No dynamic pressure at liftoff, so the coefficients are inert; they are kept so
+        # that aero dispersions resolve to the same parameters at every condition.
+        aero=dict(cn_alpha=2.5, ref_area_m2=78.54, cp_m=[70.0, 0.0, 0.0]),
     ),
     "maxq": dict(
         title="max-q (t = 80 s)",
