@@ -1,7 +1,9 @@
-//! The heavy-lift reference vehicle: its vehicle files agree with their beam files
-//! (the base body plus engines and slosh masses is the beam's mass distribution), the
-//! beam reference is validated, and the nominal closed loop is stable at every
-//! condition with pitch = yaw margins (the vehicle is symmetric).
+//! The shipped reference vehicles. Heavy-lift: its vehicle files agree with their beam
+//! files (the base body plus engines and slosh masses is the beam's mass
+//! distribution), the beam reference is validated, and the nominal closed loop is
+//! stable at every condition with pitch = yaw margins (the vehicle is symmetric).
+//! Fin-missile: the aerosurfaces steer it (stable, symmetric, every bending mode
+//! gain-stabilized). Every shipped study loads and runs a sample.
 
 use flexmc::analysis::loops::BreakAt;
 use flexmc::analysis::margins::{analyze, GridOptions};
@@ -141,4 +143,59 @@ fn beam_reference_errors_name_the_field() {
             .to_string();
         assert!(e.contains(want), "{to}: {e}");
     }
+}
+
+#[test]
+fn fin_missile_is_steered_by_its_aerosurfaces() {
+    let v = load("dispersions/vehicles/fin-missile.toml").unwrap();
+    assert!(v.warnings.is_empty(), "{:?}", v.warnings);
+    let ctrl = flexmc::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+    assert_eq!(ctrl.actuators.len(), 4);
+    let r = analyze(&v, 0, &ctrl, BreakAt::Axes, &GridOptions::default()).unwrap();
+    assert!(r.eigen.stable, "{:?}", r.eigen);
+    let (p, y, roll) = (
+        &r.loops[0].classical,
+        &r.loops[1].classical,
+        &r.loops[2].classical,
+    );
+    eprintln!("fin-missile: pitch {p:?}\nroll {roll:?}");
+    let (pp, yp) = (p.pm_deg.unwrap(), y.pm_deg.unwrap());
+    assert!((pp - yp).abs() < 1e-7 * pp, "pitch PM {pp} vs yaw {yp}");
+    assert!(pp > 30.0 && roll.pm_deg.unwrap() > 30.0);
+    assert!(p.gm_high_db.unwrap() > 6.0);
+    for m in r.modes.iter().filter(|m| m.class != "not_coupled") {
+        assert_eq!(m.class, "gain_stabilized", "{} in {}", m.mode, m.loop_name);
+    }
+}
+
+/// Every shipped study loads (targets resolve at every condition) and runs a sample.
+#[test]
+fn every_shipped_study_runs() {
+    let d = std::env::temp_dir().join(format!("flexmc-studies-{}", std::process::id()));
+    for entry in std::fs::read_dir("dispersions").unwrap() {
+        let p = entry.unwrap().path();
+        if p.extension().and_then(|e| e.to_str()) != Some("toml") {
+            continue;
+        }
+        let out = d.join(p.file_stem().unwrap());
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_flexmc"))
+            .args([
+                "run",
+                p.to_str().unwrap(),
+                "--samples",
+                "1",
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .env_remove("SLURM_ARRAY_TASK_ID")
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{}: {}",
+            p.display(),
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    let _ = std::fs::remove_dir_all(&d);
 }
