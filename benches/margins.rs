@@ -9,8 +9,12 @@ use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("margins");
-    g.sample_size(20);
-    for file in ["dispersions/vehicles/greensite-maxq.toml"] {
+    g.sample_size(10);
+    for file in [
+        "dispersions/vehicles/greensite-maxq.toml",
+        "dispersions/vehicles/fin-missile.toml",
+        "dispersions/vehicles/heavy-lift-maxq.toml",
+    ] {
         let v = flexmc::vehicle::load(file).expect("vehicle");
         let ctrl = flexmc::control::validate(&v, v.def.control.as_ref().expect("control"))
             .expect("control");

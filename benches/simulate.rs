@@ -10,7 +10,13 @@ use std::path::Path;
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("simulate");
     g.sample_size(20);
-    for (file, actuator) in [("dispersions/vehicles/greensite-maxq.toml", "engine_pitch")] {
+    for (file, actuator) in [
+        ("dispersions/vehicles/greensite-maxq.toml", "engine_pitch"),
+        (
+            "dispersions/vehicles/heavy-lift-maxq.toml",
+            "e_center_pitch",
+        ),
+    ] {
         let v = flexmc::vehicle::load(file).expect("vehicle");
         let def = SimDef {
             duration_s: 10.0,
