@@ -270,7 +270,9 @@ fn golden_max<F: FnMut(f64) -> Option<f64>>(
     let mut f1 = g(x1)?;
     let mut f2 = g(x2)?;
     for _ in 0..200 {
-        if (b - a).abs() <= 1e-12 * b.abs() {
+        // 1e-9 of ω: the peak gain is then exact to ~1e-16 dB (flat top), and the search
+        // stops ~15 evaluations earlier than at 1e-12.
+        if (b - a).abs() <= 1e-9 * b.abs() {
             break;
         }
         if f1 > f2 {
@@ -591,12 +593,17 @@ pub fn peak_near<F: FnMut(f64) -> Result<C64, LoopError>>(
     mut eval: F,
     pole: C64,
 ) -> Result<(f64, f64), LoopError> {
+    let local = peak_grid(pole);
+    let (w, mag) = peak_over_grid(|w| Ok(eval(w)?.norm()), &local)?;
+    Ok((w, 20.0 * mag.log10()))
+}
+
+/// The local grid of [`peak_near`]: ±6 ζω_n around the pole's damped frequency.
+fn peak_grid(pole: C64) -> Vec<f64> {
     let (wd, zw) = (pole.im, (-pole.re).max(1e-6 * pole.norm()));
     let lo = (wd - 6.0 * zw).max(0.5 * wd);
     let hi = wd + 6.0 * zw;
-    let local: Vec<f64> = (0..=60).map(|i| lo + (hi - lo) * i as f64 / 60.0).collect();
-    let (w, mag) = peak_over_grid(|w| Ok(eval(w)?.norm()), &local)?;
-    Ok((w, 20.0 * mag.log10()))
+    (0..=60).map(|i| lo + (hi - lo) * i as f64 / 60.0).collect()
 }
 
 /// Peak of |L| near the vehicle mode of nominal frequency ω_n (rad/s).
@@ -671,7 +678,18 @@ pub fn analyze(
             .iter()
             .map(|c| *c > 1e-3 * cmax && cmax > 0.0)
             .collect();
-        mode_info.push((mname, kind, p, coupled));
+        // Loop matrices on the mode's local peak grid, shared by every loop's search.
+        let local = if coupled.iter().any(|c| *c) {
+            let ws = peak_grid(p);
+            let ls = ws
+                .iter()
+                .map(|&w| sys.loop_matrix(w, at))
+                .collect::<Result<Vec<_>, _>>()?;
+            Some((ws, ls))
+        } else {
+            None
+        };
+        mode_info.push((mname, kind, p, coupled, local));
     }
     for k in 0..n_break {
         let on_grid: Vec<C64> = lmats
@@ -697,7 +715,7 @@ pub fn analyze(
         // Modes: the nearest lightly damped pole of the loop system to each vehicle
         // mode, kept where this loop actually drives the mode's coordinates.
         let mut windows = Vec::new();
-        for (mname, kind, p, coupled) in &mode_info {
+        for (mname, kind, p, coupled, local) in &mode_info {
             let (mname, kind, p) = (mname.clone(), kind.clone(), *p);
             let (wd, zw) = (p.im, (-p.re).max(1e-6 * p.norm()));
             let coupled = coupled[k];
@@ -717,7 +735,16 @@ pub fn analyze(
                 continue;
             }
             windows.push((wd - window, wd + window));
-            let (wp, _) = peak_near(|w| sys.loop_response(w, at, k), p)?;
+            let (ws, ls) = local.as_ref().expect("coupled modes have a local grid");
+            let vals = ls
+                .iter()
+                .map(|l| {
+                    super::loops::single_loop(l, k)
+                        .map(|z| z.norm())
+                        .ok_or(LoopError::Singular(sys.name.clone(), wd))
+                })
+                .collect::<Result<Vec<f64>, _>>()?;
+            let (wp, _) = refine_peak(|w| Ok(sys.loop_response(w, at, k)?.norm()), ws, &vals)?;
             let lp = sys.loop_response(wp, at, k)?;
             let peak_db = db(lp);
             // Phase margin of the mode: at its 0 dB crossings when it has any, else
