@@ -261,18 +261,23 @@ fn latin_hypercube_strata_hold_one_sample_each() {
         d.upper = Some(0.1);
         defs.push(d);
     }
-    let n = 500u64;
-    let s = Sampler::new("study", &v, &defs, &[], n, 9, Scheme::LatinHypercube).unwrap();
-    assert_eq!(s.dims.len(), 4);
-    for k in 0..s.dims.len() {
-        let mut seen = vec![false; n as usize];
-        for i in 1..=n {
-            let u = s.uniforms(i)[k];
-            let stratum = (u * n as f64).floor() as usize;
-            assert!(!seen[stratum], "dimension {k}: stratum {stratum} twice");
-            seen[stratum] = true;
+    // Sizes around the keyed permutation's power-of-4 domains (1, 4, 16, 64, … 4096).
+    for n in [1u64, 2, 3, 4, 5, 17, 64, 65, 500, 4097] {
+        let s = Sampler::new("study", &v, &defs, &[], n, 9, Scheme::LatinHypercube).unwrap();
+        assert_eq!(s.dims.len(), 4);
+        for k in 0..s.dims.len() {
+            let mut seen = vec![false; n as usize];
+            for i in 1..=n {
+                let u = s.uniforms(i)[k];
+                let stratum = (u * n as f64).floor() as usize;
+                assert!(
+                    !seen[stratum],
+                    "N {n}, dimension {k}: stratum {stratum} twice"
+                );
+                seen[stratum] = true;
+            }
+            assert!(seen.iter().all(|x| *x));
         }
-        assert!(seen.iter().all(|x| *x));
     }
 }
 

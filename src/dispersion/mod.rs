@@ -165,8 +165,50 @@ pub struct Sampler {
     pub scheme: Scheme,
     /// (dimension indices, lower Cholesky factor of the correlation).
     groups: Vec<(Vec<usize>, DMatrix<f64>)>,
-    /// LHS: per dimension, stratum of each dispersed sample (ids 1..=N).
-    strata: Vec<Vec<u32>>,
+    /// LHS: per dimension, a keyed permutation of the N strata (computed on demand,
+    /// so the sampler's memory does not grow with N).
+    strata: Vec<Permutation>,
+}
+
+/// A keyed pseudo-random permutation of 0..n: a 4-round Feistel network on the
+/// smallest even-bit domain ≥ n, cycle-walked into range (Black & Rogaway). A
+/// bijection by construction, O(1) memory, the same for any thread or shard.
+#[derive(Debug, Clone)]
+struct Permutation {
+    n: u64,
+    half_bits: u32,
+    keys: [u64; 4],
+}
+
+impl Permutation {
+    fn new(n: u64, key: u64) -> Permutation {
+        let mut half_bits = 1;
+        while 1u128 << (2 * half_bits) < n as u128 {
+            half_bits += 1;
+        }
+        let k0 = splitmix(key);
+        Permutation {
+            n,
+            half_bits,
+            keys: [k0, splitmix(k0), splitmix(k0 ^ 1), splitmix(k0 ^ 2)],
+        }
+    }
+    fn feistel(&self, x: u64) -> u64 {
+        let mask = (1u64 << self.half_bits) - 1;
+        let (mut l, mut r) = (x >> self.half_bits, x & mask);
+        for k in self.keys {
+            let f = splitmix(r ^ k) & mask;
+            (l, r) = (r, l ^ f);
+        }
+        (l << self.half_bits) | r
+    }
+    fn at(&self, i: u64) -> u64 {
+        let mut x = self.feistel(i);
+        while x >= self.n {
+            x = self.feistel(x);
+        }
+        x
+    }
 }
 
 fn split_path(path: &str) -> Result<Vec<(String, Vec<String>)>, String> {
@@ -541,17 +583,12 @@ impl Sampler {
                 let _ = k;
             }
         }
-        // LHS strata: a seeded permutation per dimension.
+        // LHS strata: a keyed permutation per dimension.
         let mut strata = Vec::new();
         if scheme == Scheme::LatinHypercube {
             for k in 0..dims.len() {
-                let mut rng = sample_rng(seed ^ 0xA5A5_5A5A_0F0F_F0F0, u64::MAX - k as u64);
-                let mut p: Vec<u32> = (0..n_samples as u32).collect();
-                for i in (1..p.len()).rev() {
-                    let j = rng.random_range(0..=i);
-                    p.swap(i, j);
-                }
-                strata.push(p);
+                let key = splitmix(seed ^ 0xA5A5_5A5A_0F0F_F0F0) ^ (u64::MAX - k as u64);
+                strata.push(Permutation::new(n_samples, key));
             }
         }
         Ok(Sampler {
@@ -574,7 +611,7 @@ impl Sampler {
                 let n = self.n_samples as f64;
                 raw.iter()
                     .enumerate()
-                    .map(|(k, v)| (self.strata[k][(sample_id - 1) as usize] as f64 + v) / n)
+                    .map(|(k, v)| (self.strata[k].at(sample_id - 1) as f64 + v) / n)
                     .collect()
             }
         }

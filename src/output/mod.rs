@@ -119,12 +119,22 @@ impl Table {
             .iter()
             .map(|(k, v)| KeyValue::new(k.clone(), v.clone()))
             .collect();
-        let props = WriterProperties::builder()
+        let mut props = WriterProperties::builder()
             .set_compression(Compression::ZSTD(
                 ZstdLevel::try_new(1).map_err(|e| perr(e.to_string()))?,
             ))
-            .set_key_value_metadata(Some(kv))
-            .build();
+            .set_key_value_metadata(Some(kv));
+        // Float columns: no dictionary (measurements rarely repeat, so building one is
+        // wasted work) and BYTE_STREAM_SPLIT, which zstd compresses best.
+        for (name, _, v) in &self.columns {
+            if matches!(v, Values::F64(_)) {
+                let col = parquet::schema::types::ColumnPath::from(name.as_str());
+                props = props
+                    .set_column_dictionary_enabled(col.clone(), false)
+                    .set_column_encoding(col, parquet::basic::Encoding::BYTE_STREAM_SPLIT);
+            }
+        }
+        let props = props.build();
         let tmp = path.with_extension("parquet.tmp-flexmc");
         let io = |source| OutputError::Io {
             path: name.clone(),

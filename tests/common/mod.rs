@@ -140,12 +140,17 @@ pub fn dataset_columns(dir: &std::path::Path, tables: &[&str]) -> Vec<(String, V
         .collect()
 }
 
-/// Peak resident memory (kB) that `flexmc run STUDY --samples N --out OUT` reports.
+/// Peak resident memory (kB) that `flexmc run STUDY --samples N --out OUT` reports,
+/// on one worker thread: with two, glibc's per-thread malloc arenas fragment
+/// differently from run to run and moved the peak by up to ±2 MB of 18 MB — noise, not
+/// growth with N (one thread: 16,944 vs 16,992 kB for 2,000 vs 20,000 samples).
 pub fn run_peak_rss_kb(study: &std::path::Path, samples: &str, out: &std::path::Path) -> u64 {
     let (ok, stdout, err) = flexmc_run(&[
         study.to_str().unwrap(),
         "--samples",
         samples,
+        "--threads",
+        "1",
         "--out",
         out.to_str().unwrap(),
     ]);
