@@ -192,6 +192,13 @@ enum Cmd {
         /// Lock every hinge (the plant with the servos holding).
         #[arg(long)]
         lock_effectors: bool,
+        /// Write the broken-loop system L (all loops open, Padé delays) instead of the
+        /// plant: A, B, C, D, the loop names and flexmc's analysis grid (Hz).
+        #[arg(long)]
+        loops: bool,
+        /// With --loops: break at the actuator commands instead of the axis commands.
+        #[arg(long, requires = "loops")]
+        at_actuators: bool,
     },
 }
 
@@ -572,9 +579,14 @@ fn run(cli: Cli) -> Result<()> {
             condition,
             out,
             lock_effectors,
+            loops,
+            at_actuators,
         } => {
             let v = vehicle::load(&vehicle)?;
             let k = v.condition_index(condition.as_deref())?;
+            if loops {
+                return export_loops(&v, k, at_actuators, &out);
+            }
             let m = linear::assemble(&v, k, LinearOptions { lock_effectors })?;
             let text = serde_json::to_string(&m.to_json())?;
             write_atomic(&out, text.as_bytes())?;
@@ -589,6 +601,61 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// `flexmc linearize --loops`: the broken-loop state space and the analysis grid.
+fn export_loops(
+    v: &vehicle::Vehicle,
+    k: usize,
+    at_actuators: bool,
+    out: &std::path::Path,
+) -> Result<()> {
+    use flexmc::analysis::loops::{BreakAt, DelayModel, LoopSystem};
+    let def = v
+        .def
+        .control
+        .as_ref()
+        .with_context(|| format!("{}: no [control] section", v.source))?;
+    let ctrl = flexmc::control::validate(v, def)?;
+    let at = if at_actuators {
+        BreakAt::Actuators
+    } else {
+        BreakAt::Axes
+    };
+    let pade = LoopSystem::build(v, k, &ctrl, DelayModel::Pade(ctrl.pade_order))?;
+    let exact = LoopSystem::build(v, k, &ctrl, DelayModel::Exact)?;
+    let grid = flexmc::analysis::margins::analysis_grid(&exact, &Default::default());
+    let l = pade.broken_loop_lti(at);
+    let rows = |m: &nalgebra::DMatrix<f64>| -> Vec<Vec<f64>> {
+        (0..m.nrows())
+            .map(|i| m.row(i).iter().copied().collect())
+            .collect()
+    };
+    let names = if at_actuators {
+        pade.actuator_names.clone()
+    } else {
+        pade.loop_names.clone()
+    };
+    let json = serde_json::json!({
+        "vehicle": v.def.name,
+        "condition": v.def.conditions[k].name,
+        "break_at": if at_actuators { "actuators" } else { "axes" },
+        "loops": names,
+        "delay_model": format!("pade {}", ctrl.pade_order),
+        "A": rows(&l.a), "B": rows(&l.b), "C": rows(&l.c), "D": rows(&l.d),
+        "freq_hz": grid.iter().map(|w| w / (2.0 * std::f64::consts::PI)).collect::<Vec<_>>(),
+    });
+    write_atomic(out, serde_json::to_string(&json)?.as_bytes())?;
+    eprintln!(
+        "{} / {}: broken-loop system, {} states, {} loops, {} grid points -> {}",
+        v.def.name,
+        v.def.conditions[k].name,
+        l.n_states(),
+        names.len(),
+        grid.len(),
+        out.display()
+    );
+    Ok(())
 }
 
 /// A vehicle file, or a study file's flight condition (by condition name; default the

@@ -404,6 +404,29 @@ impl LoopSystem {
         })
     }
 
+    /// The broken-loop transfer matrix L as one state-space system (delays must be in
+    /// Padé form): at the axes L = −H·M, at the actuators L = −M·H, with H the open
+    /// system's loop rows. For exporting to other tools.
+    pub fn broken_loop_lti(&self, at: BreakAt) -> Lti {
+        let nl = self.n_loops();
+        let (c, d) = (self.open.c.rows(0, nl), self.open.d.rows(0, nl));
+        let m = &self.mixing;
+        match at {
+            BreakAt::Axes => Lti {
+                a: self.open.a.clone(),
+                b: &self.open.b * m,
+                c: -c.into_owned(),
+                d: -(d * m),
+            },
+            BreakAt::Actuators => Lti {
+                a: self.open.a.clone(),
+                b: self.open.b.clone(),
+                c: -(m * c),
+                d: -(m * d),
+            },
+        }
+    }
+
     pub fn n_loops(&self) -> usize {
         self.loop_names.len()
     }

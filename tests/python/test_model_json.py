@@ -50,3 +50,29 @@ def test_frequency_response_from_numpy_is_finite_and_rigid_at_high_frequency():
     w = 2 * np.pi * 0.5
     g = C @ np.linalg.solve(1j * w * E - A, B) + D
     assert np.isfinite(g[iy, iu])
+
+
+def test_broken_loop_export_reproduces_flexmc_loop_response():
+    """`flexmc linearize --loops`: L(jω) = C (jωI − A)⁻¹ B + D from the exported matrices
+    (Padé delays) equals flexmc's own pitch-loop response (exact delays) where the Padé
+    approximation is exact to double precision (below 0.5 Hz; ωτ ≤ 0.063)."""
+    import pandas as pd
+    d = tempfile.mkdtemp()
+    lj, resp = os.path.join(d, "loops.json"), os.path.join(d, "response.parquet")
+    subprocess.run([BIN, "linearize", VEHICLE, "--loops", "--out", lj], check=True)
+    subprocess.run([BIN, "margins", VEHICLE, "--response", resp], check=True, capture_output=True)
+    m = json.load(open(lj))
+    A, B, C, D = (np.array(m[k], dtype=float) for k in "ABCD")
+    assert m["loops"] == ["pitch", "yaw"] and B.shape[1] == 2 and C.shape[0] == 2
+    r = pd.read_parquet(resp)
+    r = r[(r["loop"] == "pitch") & (r["freq_hz"] < 0.5)]
+    assert len(r) > 100
+    n = A.shape[0]
+    for f, g_db, ph in zip(r["freq_hz"], r["gain_db"], r["phase_deg"]):
+        w = 2 * np.pi * f
+        L = C @ np.linalg.solve(1j * w * np.eye(n) - A, B) + D
+        assert abs(L[0, 1]) < 1e-12 * abs(L[0, 0])  # pitch and yaw decoupled
+        assert abs(20 * np.log10(abs(L[0, 0])) - g_db) < 1e-6
+        dphi = (np.degrees(np.angle(L[0, 0])) - ph + 180.0) % 360.0 - 180.0
+        assert abs(dphi) < 1e-6
+    assert len(m["freq_hz"]) == len(pd.read_parquet(resp).query("loop == 'pitch'"))
