@@ -240,7 +240,17 @@ fn run_sample(study: &Study, samplers: &[Sampler], id: u64) -> SampleOut {
             }
         }
         if let Some(sd) = &study.def.simulation {
-            match crate::analysis::simulate::simulate(&v, *cond, sd, &study.path, dir) {
+            // Straight to the simulation: the per-file run description that `simulate`
+            // serializes is dropped for dataset rows (the study text is the description).
+            let sim = crate::analysis::simulate::Simulation::new(
+                &v,
+                *cond,
+                sd,
+                &Default::default(),
+                &study.path,
+                dir,
+            );
+            match sim.and_then(|s| s.run(&sd.integrator)) {
                 Ok(th) => push(&mut out.histories, history_table(&th, id, &cname)),
                 Err(e) => return end(out, "failed", format!("simulation at {cname}: {e}")),
             }
