@@ -624,7 +624,7 @@ fn export_loops(
     };
     let pade = LoopSystem::build(v, k, &ctrl, DelayModel::Pade(ctrl.pade_order))?;
     let exact = LoopSystem::build(v, k, &ctrl, DelayModel::Exact)?;
-    let grid = flexmc::analysis::margins::analysis_grid(&exact, &Default::default());
+    let grid = flexmc::analysis::margins::analysis_grid(&exact, &Default::default())?;
     let l = pade.broken_loop_lti(at);
     let rows = |m: &nalgebra::DMatrix<f64>| -> Vec<Vec<f64>> {
         (0..m.nrows())

@@ -291,9 +291,9 @@ fn schur_kernel_matches_dense_complex_solve() {
     let n = o.n_states();
     let mut worst: f64 = 0.0;
     for w in log_grid(0.01 * 6.283, 50.0 * 6.283, 300) {
-        let fast = sys.kernel.eval(w).unwrap();
+        let fast = sys.kernel().unwrap().eval(w).unwrap();
         // The transposed (row) solve gives the same rows.
-        let rows = sys.kernel.eval_rows(w, &[0]).unwrap();
+        let rows = sys.kernel().unwrap().eval_rows(w, &[0]).unwrap();
         for j in 0..fast.ncols() {
             assert!(
                 (rows[(0, j)] - fast[(0, j)]).norm()
@@ -312,7 +312,8 @@ fn schur_kernel_matches_dense_complex_solve() {
     assert!(worst <= 1e-9);
     // The plant has an uncontrolled roll double integrator (defective): still exact.
     let zeros = sys
-        .kernel
+        .kernel()
+        .unwrap()
         .poles()
         .iter()
         .filter(|p| p.norm() < 1e-9)
@@ -328,7 +329,7 @@ fn margins_are_consistent_with_closed_loop_eigenvalues() {
     let v = greensite();
     let ctrl = greensite_control(&v);
     let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Pade(4)).unwrap();
-    let grid = analysis_grid(&sys, &GridOptions::default());
+    let grid = analysis_grid(&sys, &GridOptions::default()).unwrap();
     let m = siso_margins(|w| sys.loop_response(w, BreakAt::Axes, 0), &grid, 1e-6).unwrap();
     let nearest = |factor: C, w: f64| {
         let a = sys.closed_loop(BreakAt::Axes, Some(0), factor).unwrap();
@@ -658,5 +659,168 @@ fn schur_kernel_size_sweep_with_defective_blocks() {
         }
         println!("n = {n}: Schur kernel vs dense solve {worst:.2e}, reconstruction {recon:.2e}");
         assert!(worst < 1e-9, "n={n}: {worst:e}");
+    }
+}
+
+/// The block-diagonal kernel (bdschur-style, pole residues) on seeded random systems
+/// with two double integrators, a triple integrator, exactly repeated (semisimple)
+/// pairs and separated modes, against a dense complex solve of (jωI − A).
+#[test]
+fn block_diagonal_kernel_size_sweep_against_dense_solve() {
+    use flexmc::analysis::blockdiag::BlockDiag;
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(20261215);
+    for &n in &[12usize, 60, 150, 300] {
+        let mut a = DMatrix::<f64>::zeros(n, n);
+        // Two double integrators and a triple integrator (Jordan blocks at 0).
+        a[(0, 1)] = 1.0;
+        a[(2, 3)] = 1.0;
+        a[(4, 5)] = 1.0;
+        a[(5, 6)] = 1.0;
+        let mut i = 7;
+        while i + 3 < n {
+            let wn: f64 = 2.0 * std::f64::consts::PI * 10f64.powf(rng.random_range(-1.5..1.7));
+            let z: f64 = 10f64.powf(rng.random_range(-3.0..-0.5));
+            // Every other mode twice: an exactly repeated pair (pitch = yaw).
+            let copies = if i % 4 == 3 { 2 } else { 1 };
+            for _ in 0..copies {
+                if i + 1 < n {
+                    a[(i, i + 1)] = 1.0;
+                    a[(i + 1, i)] = -wn * wn;
+                    a[(i + 1, i + 1)] = -2.0 * z * wn;
+                    i += 2;
+                }
+            }
+        }
+        while i < n {
+            a[(i, i)] = -rng.random_range(0.5..50.0);
+            i += 1;
+        }
+        let q = DMatrix::<f64>::from_fn(n, n, |_, _| rng.random_range(-1.0..1.0))
+            .qr()
+            .q();
+        let a = &q * a * q.transpose();
+        let b = DMatrix::<f64>::from_fn(n, 3, |_, _| rng.random_range(-1.0..1.0));
+        let c = DMatrix::<f64>::from_fn(4, n, |_, _| rng.random_range(-1.0..1.0));
+        let sys = Lti {
+            a: a.clone(),
+            b: b.clone(),
+            c: c.clone(),
+            d: DMatrix::zeros(4, 3),
+        };
+        let k = Kernel::new(&sys).unwrap();
+        let bd = BlockDiag::new(&k).unwrap();
+        let folded = bd.fold(&DMatrix::identity(4, 4), &DMatrix::identity(3, 3));
+        let (mut worst, mut worst_schur, mut excess): (f64, f64, f64) = (0.0, 0.0, 0.0);
+        for w in log_grid(0.05, 300.0, 60) {
+            let lhs = DMatrix::<C>::identity(n, n) * C::new(0.0, w) - a.map(|x| C::new(x, 0.0));
+            let direct =
+                c.map(|x| C::new(x, 0.0)) * lhs.lu().solve(&b.map(|x| C::new(x, 0.0))).unwrap();
+            let scale = direct.iter().map(|z| z.norm()).fold(0.0, f64::max);
+            let rel =
+                |m: &DMatrix<C>| (m - &direct).iter().map(|z| z.norm()).fold(0.0, f64::max) / scale;
+            let e =
+                rel(&folded.eval(w).unwrap()).max(rel(&bd.eval_rows(w, &[0, 1, 2, 3]).unwrap()));
+            let es = rel(&k.eval(w).unwrap());
+            worst = worst.max(e);
+            worst_schur = worst_schur.max(es);
+            // As accurate as the Schur kernel, and within 1e-9 wherever that one is.
+            excess = excess.max(e / (1e-9f64).max(2.0 * es));
+        }
+        println!(
+            "n = {n}: vs dense solve: block-diagonal {worst:.2e}, Schur {worst_schur:.2e}; \
+             clusters {:?}, max |X| {:.1}",
+            bd.cluster_sizes(),
+            bd.max_transform
+        );
+        assert!(excess <= 1.0, "n={n}: {worst:e} vs Schur {worst_schur:e}");
+        // The rigid chains (2 + 2 + 3 states) stay together; the repeated pairs decouple.
+        assert!(bd.cluster_sizes().iter().sum::<usize>() >= 7);
+        assert!(bd.cluster_sizes().iter().sum::<usize>() <= 7 + n / 10);
+    }
+}
+
+/// Every shipped vehicle and condition: the fast path is taken (it passed its own
+/// check against the Schur kernel) and its loop matrices on the whole analysis grid
+/// agree with a dense complex solve of (jωI − A) for the same loop matrix.
+#[test]
+fn shipped_vehicles_use_the_fast_kernel_and_it_matches_dense_solves() {
+    for file in [
+        "greensite-maxq",
+        "fin-missile",
+        "heavy-lift-liftoff",
+        "heavy-lift-maxq",
+        "heavy-lift-prestaging",
+    ] {
+        let v = load(format!("dispersions/vehicles/{file}.toml")).unwrap();
+        let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+        let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Exact).unwrap();
+        let fast = sys.fast_loop(BreakAt::Axes).expect("fast path rejected");
+        let o = &sys.open;
+        let (n, nl, na) = (o.n_states(), sys.n_loops(), sys.n_actuators());
+        let grid = analysis_grid(&sys, &GridOptions::default()).unwrap();
+        let (mut worst, mut worst_low, mut worst_high, mut vs_schur): (f64, f64, f64, f64) =
+            (0.0, 0.0, 0.0, 0.0);
+        let (mut schur_dense, mut excess): (f64, f64) = (0.0, 0.0);
+        // Every 7th grid point (a dense solve at 300 states costs ~1 ms).
+        for &w in grid.iter().step_by(7) {
+            let lhs = DMatrix::<C>::identity(n, n) * C::new(0.0, w) - o.a.map(|x| C::new(x, 0.0));
+            let x = lhs.lu().solve(&o.b.map(|x| C::new(x, 0.0))).unwrap();
+            let mut h = o.c.rows(0, nl).map(|x| C::new(x, 0.0)) * x
+                + o.d.rows(0, nl).map(|x| C::new(x, 0.0));
+            for i in 0..nl {
+                for j in 0..na {
+                    h[(i, j)] *=
+                        C::from_polar(1.0, -w * (sys.loop_delays_s[i] + sys.actuator_delays_s[j]));
+                }
+            }
+            let direct = -(h * sys.mixing.map(|x| C::new(x, 0.0)));
+            let got = fast.eval(w).unwrap();
+            let schur = sys.loop_matrix_schur(w, BreakAt::Axes).unwrap();
+            let scale = direct.iter().map(|z| z.norm()).fold(0.0, f64::max);
+            let err = (&got - &direct)
+                .iter()
+                .map(|z| z.norm())
+                .fold(0.0, f64::max)
+                / scale;
+            let es = (&got - &schur).iter().map(|z| z.norm()).fold(0.0, f64::max) / scale;
+            let sd = (&schur - &direct)
+                .iter()
+                .map(|z| z.norm())
+                .fold(0.0, f64::max)
+                / scale;
+            schur_dense = schur_dense.max(sd);
+            excess = excess.max(err / (1e-9f64).max(2.0 * sd));
+            let f_hz = w / (2.0 * std::f64::consts::PI);
+            if f_hz < 0.05 {
+                worst_low = worst_low.max(err);
+            } else if f_hz <= 10.0 {
+                worst = worst.max(err);
+                vs_schur = vs_schur.max(es);
+            } else {
+                worst_high = worst_high.max(err);
+                vs_schur = vs_schur.max(es);
+            }
+        }
+        println!(
+            "{file}: n = {n}, fast vs dense solve {worst_low:.2e} (0.01–0.05 Hz), {worst:.2e} \
+             (0.05–10 Hz), {worst_high:.2e} (10–50 Hz); Schur vs dense {schur_dense:.2e}; \
+             fast vs Schur {vs_schur:.2e} (0.05–50 Hz); clusters {:?}",
+            fast.clusters
+        );
+        // As accurate as the Schur kernel, and within 1e-9 of the dense solve wherever
+        // that one is. Where it is not — the liftoff triple integrator below 0.05 Hz, the
+        // −60 dB roll-off of fin-missile at 50 Hz — both kernels, working in transformed
+        // coordinates, lose the same digits to cancellation (a 40-digit mpmath solve at
+        // fin-missile's 50 Hz: dense LU 5e-16, Schur 7.8e-9).
+        assert!(
+            excess <= 1.0,
+            "{file}: {worst:e} / {worst_high:e} vs Schur {schur_dense:e}"
+        );
+        assert!(vs_schur <= 1e-9, "{file}: {vs_schur:e}");
+        assert!(worst_low.max(worst).max(worst_high) <= 1e-7, "{file}");
+        // Below 0.05 Hz the liftoff triple integrator makes the problem itself this
+        // sensitive: the Schur kernel differs from the dense solve by as much.
+        assert!(worst_low <= 1e-7, "{file}: {worst_low:e}");
     }
 }

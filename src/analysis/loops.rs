@@ -12,7 +12,11 @@
 //! defective matrices (rigid-body double integrators) and checked against a dense
 //! complex solve.
 
+use std::sync::OnceLock;
+
 use nalgebra::{Complex, DMatrix};
+
+use super::blockdiag::{BlockDiag, Folded};
 
 use crate::control::lti::{Diagram, Lti, Signal};
 use crate::control::ControlSystem;
@@ -53,12 +57,12 @@ pub enum BreakAt {
 /// Frequency-response kernel of a state-space system via real Schur form.
 #[derive(Debug, Clone)]
 pub struct Kernel {
-    t: DMatrix<f64>,
-    bt: DMatrix<f64>,
-    ct: DMatrix<f64>,
-    d: DMatrix<f64>,
+    pub(crate) t: DMatrix<f64>,
+    pub(crate) bt: DMatrix<f64>,
+    pub(crate) ct: DMatrix<f64>,
+    pub(crate) d: DMatrix<f64>,
     /// Start index of each diagonal block and its size (1 or 2).
-    blocks: Vec<(usize, usize)>,
+    pub(crate) blocks: Vec<(usize, usize)>,
 }
 
 impl Kernel {
@@ -282,7 +286,13 @@ pub struct LoopSystem {
     /// Mixing matrix (actuators × loops).
     pub mixing: DMatrix<f64>,
     pub open: Lti,
-    pub kernel: Kernel,
+    /// Schur kernel of `open`, formed on first use (closed-loop eigenvalue work on the
+    /// Padé system never needs it).
+    kernel: OnceLock<Option<Kernel>>,
+    bd: OnceLock<Option<BlockDiag>>,
+    /// Block-diagonal fast path per break set, formed on first use and kept only if it
+    /// reproduces the Schur kernel (see [`LoopSystem::fast_loop`]).
+    fast: [OnceLock<Option<FastLoop>>; 2],
     pub plant_states: usize,
     /// Monitor outputs after the loop rows: for each vehicle mode (name, kind, output
     /// rows of its coordinate rates) — used to tell which loop a mode couples into.
@@ -387,7 +397,6 @@ impl LoopSystem {
             .build(&outputs)
             .ok_or_else(|| LoopError::AlgebraicLoop(v.source.clone()))?
             .balanced();
-        let kernel = Kernel::new(&open).ok_or_else(|| LoopError::Schur(v.source.clone()))?;
         let pick = |d: f64| if exact { d } else { 0.0 };
         Ok(LoopSystem {
             name: format!("{} / {}", v.def.name, v.def.conditions[cond].name),
@@ -398,7 +407,9 @@ impl LoopSystem {
             actuator_delays_s: ctrl.actuators.iter().map(|a| pick(a.delay_s)).collect(),
             mixing: ctrl.mixing.clone(),
             open,
-            kernel,
+            kernel: OnceLock::new(),
+            bd: OnceLock::new(),
+            fast: [OnceLock::new(), OnceLock::new()],
             plant_states: nx,
             monitors,
         })
@@ -441,10 +452,135 @@ impl LoopSystem {
         (0..self.n_loops()).collect()
     }
 
-    /// Δ_c H Δ_a: actuator commands → delayed control-law outputs.
+    /// The Schur kernel of the open system (formed on first use).
+    pub fn kernel(&self) -> Result<&Kernel, LoopError> {
+        self.kernel
+            .get_or_init(|| Kernel::new(&self.open))
+            .as_ref()
+            .ok_or_else(|| LoopError::Schur(self.name.clone()))
+    }
+
+    fn block_diag(&self) -> Option<&BlockDiag> {
+        self.bd
+            .get_or_init(|| self.kernel().ok().and_then(BlockDiag::new))
+            .as_ref()
+    }
+
+    /// The block-diagonal fast path for a break set, if it reproduces the Schur kernel
+    /// to [`FAST_TOL`] at the check frequencies (otherwise every evaluation uses the
+    /// Schur kernel — slower, equally exact).
+    pub fn fast_loop(&self, at: BreakAt) -> Option<&FastLoop> {
+        let i = match at {
+            BreakAt::Axes => 0,
+            BreakAt::Actuators => 1,
+        };
+        self.fast[i].get_or_init(|| self.make_fast(at)).as_ref()
+    }
+
+    fn make_fast(&self, at: BreakAt) -> Option<FastLoop> {
+        let bd = self.block_diag()?;
+        let (nl, na) = (self.n_loops(), self.n_actuators());
+        let p = self.open.c.nrows();
+        let sel = DMatrix::from_fn(nl, p, |i, j| if i == j { 1.0 } else { 0.0 });
+        // Group channels with equal delays so each group's delay is one scalar factor.
+        let groups = |delays: &[f64]| {
+            let mut g: Vec<(f64, Vec<usize>)> = Vec::new();
+            for (i, &d) in delays.iter().enumerate() {
+                match g.iter_mut().find(|(t, _)| *t == d) {
+                    Some((_, v)) => v.push(i),
+                    None => g.push((d, vec![i])),
+                }
+            }
+            g
+        };
+        let m = &self.mixing;
+        let (terms, row_delays, col_delays) = match at {
+            // L = −Δ_c H Δ_a M = −Δ_c Σ_g e^{−jωτ_g} H M_g.
+            BreakAt::Axes => {
+                let terms = groups(&self.actuator_delays_s)
+                    .into_iter()
+                    .map(|(tau, idx)| {
+                        let mg = DMatrix::from_fn(na, nl, |i, j| {
+                            if idx.contains(&i) {
+                                m[(i, j)]
+                            } else {
+                                0.0
+                            }
+                        });
+                        (tau, bd.fold(&sel, &mg))
+                    })
+                    .collect();
+                (terms, self.loop_delays_s.clone(), vec![0.0; nl])
+            }
+            // L = −M Δ_c H Δ_a = −Σ_g e^{−jωτ_g} M_g H Δ_a.
+            BreakAt::Actuators => {
+                let id = DMatrix::<f64>::identity(na, na);
+                let terms = groups(&self.loop_delays_s)
+                    .into_iter()
+                    .map(|(tau, idx)| {
+                        let mg = DMatrix::from_fn(na, nl, |i, j| {
+                            if idx.contains(&j) {
+                                m[(i, j)]
+                            } else {
+                                0.0
+                            }
+                        });
+                        (tau, bd.fold(&(mg * &sel), &id))
+                    })
+                    .collect();
+                (terms, vec![0.0; na], self.actuator_delays_s.clone())
+            }
+        };
+        let mut fast = FastLoop {
+            terms,
+            row_delays,
+            col_delays,
+            check_error: 0.0,
+            clusters: bd.cluster_sizes(),
+            max_transform: bd.max_transform,
+        };
+        // Check against the Schur kernel: a log sweep over 0.05–100 Hz and the damped
+        // frequencies of the most lightly damped poles. (Below ~0.05 Hz a rigid triple
+        // integrator at liftoff makes every double-precision kernel — Schur, this one,
+        // a dense LU solve — differ from the others by up to 1e-8 at 0.01 Hz: that is
+        // the problem's conditioning, not a failure of the decomposition.)
+        let mut ws: Vec<f64> = (0..12)
+            .map(|i| 2.0 * std::f64::consts::PI * 10f64.powf(-1.3 + 3.3 * i as f64 / 11.0))
+            .collect();
+        let mut light: Vec<C64> = self
+            .kernel()
+            .ok()?
+            .poles()
+            .into_iter()
+            .filter(|p| p.im > 0.0 && p.norm() >= ws[0])
+            .collect();
+        light.sort_by(|a, b| {
+            (-a.re / a.norm())
+                .partial_cmp(&(-b.re / b.norm()))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        ws.extend(light.iter().take(4).map(|p| p.im));
+        for w in ws {
+            let reference = self.loop_matrix_schur(w, at).ok()?;
+            let got = fast.eval(w)?;
+            let scale = reference.iter().map(|z| z.norm()).fold(0.0, f64::max);
+            let err = (got - &reference)
+                .iter()
+                .map(|z| z.norm())
+                .fold(0.0, f64::max);
+            let rel = if scale > 0.0 { err / scale } else { err };
+            if !(rel <= FAST_TOL) {
+                return None;
+            }
+            fast.check_error = fast.check_error.max(rel);
+        }
+        Some(fast)
+    }
+
+    /// Δ_c H Δ_a: actuator commands → delayed control-law outputs (Schur kernel).
     fn h_delayed(&self, w: f64) -> Result<DMatrix<C64>, LoopError> {
         let mut h = self
-            .kernel
+            .kernel()?
             .eval_rows(w, &self.loop_rows())
             .ok_or_else(|| LoopError::Singular(self.name.clone(), w))?;
         for (i, t) in self.loop_delays_s.iter().enumerate() {
@@ -476,6 +612,16 @@ impl LoopSystem {
     /// convention (closed loop: (I + L)⁻¹), with the other set closed:
     /// at the axes L = −Δ_c H Δ_a M, at the actuators L = −M Δ_c H Δ_a.
     pub fn loop_matrix(&self, w: f64, at: BreakAt) -> Result<DMatrix<C64>, LoopError> {
+        match self.fast_loop(at) {
+            Some(f) => f
+                .eval(w)
+                .ok_or_else(|| LoopError::Singular(self.name.clone(), w)),
+            None => self.loop_matrix_schur(w, at),
+        }
+    }
+
+    /// [`LoopSystem::loop_matrix`] by the Schur kernel alone.
+    pub fn loop_matrix_schur(&self, w: f64, at: BreakAt) -> Result<DMatrix<C64>, LoopError> {
         let h = self.h_delayed(w)?;
         let m = self.mixing.map(c);
         Ok(match at {
@@ -530,58 +676,112 @@ impl LoopSystem {
     }
 
     /// Magnitude of a vehicle mode's coordinate-rate response to a signal injected at
-    /// break channel k with every loop closed (delays exact): how strongly that loop
-    /// drives the mode.
+    /// each break channel with every loop closed (delays exact): how strongly each
+    /// loop drives the mode.
     pub fn mode_coupling(
         &self,
         w: f64,
         at: BreakAt,
-        k: usize,
         monitor: usize,
-    ) -> Result<f64, LoopError> {
+    ) -> Result<Vec<f64>, LoopError> {
         let (nl, na) = (self.n_loops(), self.n_actuators());
-        let h = self
-            .kernel
-            .eval(w)
-            .ok_or_else(|| LoopError::Singular(self.name.clone(), w))?;
-        let dc = DMatrix::from_fn(nl, nl, |i, j| {
-            if i == j {
-                C64::from_polar(1.0, -w * self.loop_delays_s[i])
-            } else {
-                c(0.0)
-            }
-        });
-        let da = DMatrix::from_fn(na, na, |i, j| {
-            if i == j {
-                C64::from_polar(1.0, -w * self.actuator_delays_s[i])
-            } else {
-                c(0.0)
-            }
-        });
+        let mon = &self.monitors[monitor].2;
+        let rows: Vec<usize> = (0..nl).chain(mon.iter().copied()).collect();
+        // Only the loop rows and this mode's monitor rows are needed.
+        let h = match (self.fast_loop(at), self.block_diag()) {
+            (Some(_), Some(bd)) => bd.eval_rows(w, &rows),
+            _ => self.kernel()?.eval_rows(w, &rows),
+        }
+        .ok_or_else(|| LoopError::Singular(self.name.clone(), w))?;
+        let dc: Vec<C64> = self
+            .loop_delays_s
+            .iter()
+            .map(|t| C64::from_polar(1.0, -w * t))
+            .collect();
+        let da: Vec<C64> = self
+            .actuator_delays_s
+            .iter()
+            .map(|t| C64::from_polar(1.0, -w * t))
+            .collect();
         let m = self.mixing.map(c);
-        let hc = h.rows(0, nl).into_owned();
-        // a_in (before Δ_a) = M (Δ_c H Δ_a a + e_c)  or  M Δ_c H Δ_a a + e_a.
-        let mut e = DMatrix::<C64>::zeros(na, 1);
-        match at {
-            BreakAt::Axes => e.copy_from(&m.column(k)),
-            BreakAt::Actuators => e[(k, 0)] = c(1.0),
-        }
-        let loop_gain = &m * &dc * &hc * &da;
-        let lhs = DMatrix::<C64>::identity(na, na) - loop_gain;
-        let a = lhs
-            .lu()
-            .solve(&e)
-            .ok_or_else(|| LoopError::Singular(self.name.clone(), w))?;
-        let a_del = &da * a;
-        let mut mag: f64 = 0.0;
-        for r in &self.monitors[monitor].2 {
-            let mut acc = c(0.0);
-            for j in 0..na {
-                acc += h[(*r, j)] * a_del[(j, 0)];
+        // Loop gain around the actuator commands: M Δ_c H_c Δ_a.
+        let hc = DMatrix::from_fn(nl, na, |i, j| dc[i] * h[(i, j)] * da[j]);
+        let lhs = DMatrix::<C64>::identity(na, na) - &m * hc;
+        let lu = lhs.lu();
+        let n_break = match at {
+            BreakAt::Axes => nl,
+            BreakAt::Actuators => na,
+        };
+        let mut out = Vec::with_capacity(n_break);
+        for k in 0..n_break {
+            // a_in (before Δ_a) = M (Δ_c H Δ_a a + e_c)  or  M Δ_c H Δ_a a + e_a.
+            let mut e = DMatrix::<C64>::zeros(na, 1);
+            match at {
+                BreakAt::Axes => e.copy_from(&m.column(k)),
+                BreakAt::Actuators => e[(k, 0)] = c(1.0),
             }
-            mag = mag.max(acc.norm());
+            let a = lu
+                .solve(&e)
+                .ok_or_else(|| LoopError::Singular(self.name.clone(), w))?;
+            let mut mag: f64 = 0.0;
+            for r in nl..rows.len() {
+                let mut acc = c(0.0);
+                for j in 0..na {
+                    acc += h[(r, j)] * da[j] * a[(j, 0)];
+                }
+                mag = mag.max(acc.norm());
+            }
+            out.push(mag);
         }
-        Ok(mag)
+        Ok(out)
+    }
+}
+
+/// Largest relative difference (to the largest entry) between the block-diagonal
+/// and the Schur loop matrix at which the fast path is still used.
+pub const FAST_TOL: f64 = 1e-9;
+
+/// The loop matrix of one break set from residue sums: L = −Δ_r (Σ_t e^{−jωτ_t} F_t) Δ_c.
+#[derive(Debug, Clone)]
+pub struct FastLoop {
+    terms: Vec<(f64, Folded)>,
+    row_delays: Vec<f64>,
+    col_delays: Vec<f64>,
+    /// Largest relative difference from the Schur kernel at the check frequencies.
+    pub check_error: f64,
+    /// Sizes of the eigenvalue clusters kept as triangular blocks.
+    pub clusters: Vec<usize>,
+    /// Largest decoupling transformation entry.
+    pub max_transform: f64,
+}
+
+impl FastLoop {
+    pub fn eval(&self, w: f64) -> Option<DMatrix<C64>> {
+        let mut sum: Option<DMatrix<C64>> = None;
+        for (tau, f) in &self.terms {
+            let mut x = f.eval(w)?;
+            if *tau > 0.0 {
+                x *= C64::from_polar(1.0, -w * tau);
+            }
+            sum = Some(match sum {
+                None => x,
+                Some(s) => s + x,
+            });
+        }
+        let mut l = -sum?;
+        for (i, t) in self.row_delays.iter().enumerate() {
+            if *t > 0.0 {
+                let e = C64::from_polar(1.0, -w * t);
+                l.row_mut(i).iter_mut().for_each(|z| *z *= e);
+            }
+        }
+        for (j, t) in self.col_delays.iter().enumerate() {
+            if *t > 0.0 {
+                let e = C64::from_polar(1.0, -w * t);
+                l.column_mut(j).iter_mut().for_each(|z| *z *= e);
+            }
+        }
+        Some(l)
     }
 }
 

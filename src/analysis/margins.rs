@@ -292,8 +292,88 @@ fn golden_max<F: FnMut(f64) -> Option<f64>>(
     Some(if f1 > f2 { (x1, f1) } else { (x2, f2) })
 }
 
-/// Maximum of a function sampled on a grid, refined by golden section between the
-/// neighbours of the best sample.
+/// Brent's method (parabolic steps with golden-section safeguards) for the maximum of
+/// g on [a, b], starting from an interior x0 with g(x0) = g0 ≥ g(a), g(b). Stops at
+/// `tol`·|x|: near a smooth maximum g is flat to second order, so tolerances below
+/// √ε add evaluations without changing g.
+fn brent_max<F: FnMut(f64) -> Option<f64>>(
+    mut g: F,
+    mut a: f64,
+    x0: f64,
+    mut b: f64,
+    g0: f64,
+    tol: f64,
+) -> Option<(f64, f64)> {
+    const CGOLD: f64 = 0.381_966_011_250_105;
+    let (mut x, mut w, mut v) = (x0, x0, x0);
+    let (mut fx, mut fw, mut fv) = (-g0, -g0, -g0);
+    let (mut d, mut e): (f64, f64) = (0.0, 0.0);
+    for _ in 0..100 {
+        let xm = 0.5 * (a + b);
+        let tol1 = tol * x.abs() + 1e-300;
+        let tol2 = 2.0 * tol1;
+        if (x - xm).abs() <= tol2 - 0.5 * (b - a) {
+            break;
+        }
+        let mut golden = true;
+        if e.abs() > tol1 {
+            let r = (x - w) * (fx - fv);
+            let mut q = (x - v) * (fx - fw);
+            let mut p = (x - v) * q - (x - w) * r;
+            q = 2.0 * (q - r);
+            if q > 0.0 {
+                p = -p;
+            }
+            q = q.abs();
+            let etemp = e;
+            e = d;
+            if !(p.abs() >= (0.5 * q * etemp).abs() || p <= q * (a - x) || p >= q * (b - x)) {
+                d = p / q;
+                let u = x + d;
+                if u - a < tol2 || b - u < tol2 {
+                    d = tol1.copysign(xm - x);
+                }
+                golden = false;
+            }
+        }
+        if golden {
+            e = if x >= xm { a - x } else { b - x };
+            d = CGOLD * e;
+        }
+        let u = if d.abs() >= tol1 {
+            x + d
+        } else {
+            x + tol1.copysign(d)
+        };
+        let fu = -g(u)?;
+        if fu <= fx {
+            if u >= x {
+                a = x;
+            } else {
+                b = x;
+            }
+            (v, fv, w, fw, x, fx) = (w, fw, x, fx, u, fu);
+        } else {
+            if u < x {
+                a = u;
+            } else {
+                b = u;
+            }
+            if fu <= fw || w == x {
+                (v, fv, w, fw) = (w, fw, u, fu);
+            } else if fu <= fv || v == x || v == w {
+                (v, fv) = (u, fu);
+            }
+        }
+    }
+    Some((x, -fx))
+}
+
+/// Relative frequency tolerance of peak searches (≈ 2√ε).
+const PEAK_TOL: f64 = 3e-8;
+
+/// Maximum of a function sampled on a grid, refined between the neighbours of the
+/// best sample.
 fn peak_over_grid<F: FnMut(f64) -> Result<f64, LoopError>>(
     mut g: F,
     grid: &[f64],
@@ -302,8 +382,8 @@ fn peak_over_grid<F: FnMut(f64) -> Result<f64, LoopError>>(
     refine_peak(g, grid, &vals)
 }
 
-/// Refines the best of `vals` (g sampled on `grid`) by golden section between its
-/// neighbours.
+/// Refines the best of `vals` (g sampled on `grid`) between its neighbours: Brent's
+/// method from the best sample, golden section when that sample is an end point.
 fn refine_peak<F: FnMut(f64) -> Result<f64, LoopError>>(
     mut g: F,
     grid: &[f64],
@@ -319,17 +399,19 @@ fn refine_peak<F: FnMut(f64) -> Result<f64, LoopError>>(
     let a = grid[best.saturating_sub(1)];
     let b = grid[(best + 1).min(grid.len() - 1)];
     let mut err = None;
-    let r = golden_max(
-        |w| match g(w) {
-            Ok(v) => Some(v),
-            Err(e) => {
-                err = Some(e);
-                None
-            }
-        },
-        a,
-        b,
-    );
+    let gv = |w: f64| match g(w) {
+        Ok(v) => Some(v),
+        Err(e) => {
+            err = Some(e);
+            None
+        }
+    };
+    let r = if best > 0 && best + 1 < grid.len() {
+        brent_max(gv, a, grid[best], b, bv, PEAK_TOL)
+    } else {
+        // The best sample is an end point: no interior bracket.
+        golden_max(gv, a, b)
+    };
     if let Some(e) = err {
         return Err(e);
     }
@@ -548,10 +630,10 @@ pub struct MarginReport {
 }
 
 /// Log grid plus points at and around every lightly damped pole of the loop system.
-pub fn analysis_grid(sys: &LoopSystem, g: &GridOptions) -> Vec<f64> {
+pub fn analysis_grid(sys: &LoopSystem, g: &GridOptions) -> Result<Vec<f64>, LoopError> {
     let (w0, w1) = (TWO_PI * g.f_min_hz, TWO_PI * g.f_max_hz);
     let mut grid = crate::analysis::freq::log_grid_rad_s(g.f_min_hz, g.f_max_hz, g.n_points);
-    for p in sys.kernel.poles() {
+    for p in sys.kernel()?.poles() {
         let wn = p.norm();
         if p.im <= 0.0 || wn == 0.0 {
             continue;
@@ -570,7 +652,7 @@ pub fn analysis_grid(sys: &LoopSystem, g: &GridOptions) -> Vec<f64> {
     }
     grid.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
     grid.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * *b);
-    grid
+    Ok(grid)
 }
 
 /// The lightly damped (ζ < 0.2) pole with |λ| nearest to ω_n.
@@ -603,7 +685,9 @@ fn peak_grid(pole: C64) -> Vec<f64> {
     let (wd, zw) = (pole.im, (-pole.re).max(1e-6 * pole.norm()));
     let lo = (wd - 6.0 * zw).max(0.5 * wd);
     let hi = wd + 6.0 * zw;
-    (0..=60).map(|i| lo + (hi - lo) * i as f64 / 60.0).collect()
+    // 0.5 ζω_n spacing: at least four samples inside the half-power band, enough to
+    // bracket the peak for Brent's method.
+    (0..=24).map(|i| lo + (hi - lo) * i as f64 / 24.0).collect()
 }
 
 /// Peak of |L| near the vehicle mode of nominal frequency ω_n (rad/s).
@@ -644,7 +728,7 @@ pub fn analyze(
     grid_opt: &GridOptions,
 ) -> Result<MarginReport, LoopError> {
     let sys = LoopSystem::build(v, cond, ctrl, DelayModel::Exact)?;
-    let grid = analysis_grid(&sys, grid_opt);
+    let grid = analysis_grid(&sys, grid_opt)?;
     let dc = 1e-4 * grid[0];
     let n_break = match at {
         BreakAt::Axes => sys.n_loops(),
@@ -662,7 +746,7 @@ pub fn analyze(
     let mut loops = Vec::new();
     let mut responses = Vec::new();
     let mut modes = Vec::new();
-    let poles = sys.kernel.poles();
+    let poles = sys.kernel()?.poles();
     // Each vehicle mode's nearest lightly damped pole and, per loop, whether the loop
     // drives the mode's coordinates — once per sample, not once per loop.
     let mut mode_info = Vec::new();
@@ -670,9 +754,7 @@ pub fn analyze(
         let Some(p) = nearest_mode_pole(&poles, wn) else {
             continue;
         };
-        let couplings: Vec<f64> = (0..n_break)
-            .map(|j| sys.mode_coupling(p.im, at, j, mi))
-            .collect::<Result<_, _>>()?;
+        let couplings = sys.mode_coupling(p.im, at, mi)?;
         let cmax = couplings.iter().cloned().fold(0.0, f64::max);
         let coupled: Vec<bool> = couplings
             .iter()

@@ -258,14 +258,36 @@ impl Diagram {
                 }
             }
         }
-        // y = Q (C x + D L w), Q = (I − D K)⁻¹.
-        let q = (DMatrix::identity(ny, ny) - &dd * &k_m).try_inverse()?;
-        let qc = &q * &cd;
-        let qdl = &q * &dd * &l_m;
-        let a = &ad + &bd * &k_m * &qc;
-        let b = &bd * (&k_m * &qdl + &l_m);
-        let c = &hy * &qc;
-        let d = &hy * &qdl + hw;
+        // y = Q (C x + D L w), Q = (I − D K)⁻¹. Interconnections are sparse: D K is
+        // nonzero only in the columns J of signals that pass straight through a block,
+        // so Q = I + (DK)_{:,J} (I − (DK)_{JJ})⁻¹ E_Jᵀ needs only a |J|×|J| inverse, and
+        // every product below runs over the few nonzero columns of K, H and L.
+        let used = |m: &DMatrix<f64>| -> Vec<usize> {
+            (0..m.ncols())
+                .filter(|&j| m.column(j).iter().any(|x| *x != 0.0))
+                .collect()
+        };
+        let cols = |m: &DMatrix<f64>, idx: &[usize]| m.select_columns(idx);
+        let rows = |m: &DMatrix<f64>, idx: &[usize]| m.select_rows(idx);
+        let kc = used(&k_m); // y signals feeding block inputs
+        let dk = cols(&dd, &(0..nu).collect::<Vec<_>>()) * &k_m; // ny × ny, sparse columns
+        let j = used(&dk);
+        let dl = &dd * &l_m;
+        let (qc, qdl) = if j.is_empty() {
+            (cd.clone(), dl)
+        } else {
+            let dkj = cols(&dk, &j);
+            let inner = (DMatrix::identity(j.len(), j.len()) - rows(&dkj, &j)).try_inverse()?;
+            let corr = dkj * inner;
+            (&cd + &corr * rows(&cd, &j), &dl + &corr * rows(&dl, &j))
+        };
+        let bk = &bd * cols(&k_m, &kc); // nx × |K|
+        let a = &ad + &bk * rows(&qc, &kc);
+        let b = &bk * rows(&qdl, &kc) + &bd * &l_m;
+        let hc = used(&hy);
+        let hys = cols(&hy, &hc);
+        let c = &hys * rows(&qc, &hc);
+        let d = &hys * rows(&qdl, &hc) + hw;
         Some(Lti { a, b, c, d })
     }
 }
