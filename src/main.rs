@@ -49,6 +49,11 @@ enum Cmd {
         /// Open-loop responses (loop, freq_hz, gain_db, phase_deg) as Parquet, for Nichols plots.
         #[arg(long)]
         response: Option<PathBuf>,
+        /// Also time the whole per-sample analysis (assembly, kernel, every loop on the
+        /// full grid, mode peaks, disk margins, closed-loop eigenvalues) over N
+        /// repetitions on this thread and print the figures.
+        #[arg(long, value_name = "N")]
+        timing: Option<usize>,
     },
     /// Free-free modes of a lumped-mass beam model, as vehicle-file [[modes]] and
     /// [[gridpoints]] TOML.
@@ -242,11 +247,13 @@ fn run(cli: Cli) -> Result<()> {
             out,
             modes,
             response,
+            timing,
         } => margins(
             &vehicle,
             condition.as_deref(),
             at_actuators,
             [out, modes, response],
+            timing,
         ),
         Cmd::Run {
             study,
@@ -780,6 +787,7 @@ fn margins(
     condition: Option<&str>,
     at_actuators: bool,
     outs: [Option<PathBuf>; 3],
+    timing: Option<usize>,
 ) -> Result<()> {
     use flexmc::analysis::loops::BreakAt;
     use flexmc::analysis::margins::{analyze, GridOptions};
@@ -797,6 +805,23 @@ fn margins(
         BreakAt::Axes
     };
     let r = analyze(&v, k, &ctrl, at, &GridOptions::default())?;
+    if let Some(n) = timing {
+        anyhow::ensure!(n > 0, "--timing: the repetition count must be at least 1");
+        let mut times = Vec::with_capacity(n);
+        for _ in 0..n {
+            let t0 = std::time::Instant::now();
+            std::hint::black_box(analyze(&v, k, &ctrl, at, &GridOptions::default())?);
+            times.push(t0.elapsed().as_secs_f64());
+        }
+        times.sort_by(|a, b| a.total_cmp(b));
+        let mean = times.iter().sum::<f64>() / n as f64;
+        println!(
+            "timing: {n} repetitions, per sample mean {:.3} ms, median {:.3} ms, min {:.3} ms",
+            1e3 * mean,
+            1e3 * times[n / 2],
+            1e3 * times[0]
+        );
+    }
     println!(
         "{} / {}  (loops broken at {})",
         r.vehicle, r.condition, r.break_at

@@ -824,3 +824,27 @@ fn shipped_vehicles_use_the_fast_kernel_and_it_matches_dense_solves() {
         assert!(worst_low <= 1e-7, "{file}: {worst_low:e}");
     }
 }
+
+/// A type-2 loop (rigid axis under PD, L = K(1 + τs)/s²) starts on the negative real
+/// axis at infinite gain: no gain reduction destabilizes it, so it has no low-frequency
+/// gain margin (and no phase crossing at all); PM = atan(τω_c) at
+/// ω_c² = (K²τ² + √(K⁴τ⁴ + 4K²))/2.
+#[test]
+fn type2_loop_has_no_low_frequency_gain_margin() {
+    let (k, tau) = (4.0, 1.0);
+    let l = |w: f64| {
+        let s = C::new(0.0, w);
+        Ok(k * (1.0 + tau * s) / (s * s))
+    };
+    let grid = log_grid(0.01, 100.0, 2000);
+    let m = siso_margins(l, &grid, 1e-6).unwrap();
+    assert_eq!(m.gm_low_db, None);
+    assert_eq!(m.gm_high_db, None);
+    let wc2 = 0.5 * (k * k * tau * tau + (k.powi(4) * tau.powi(4) + 4.0 * k * k).sqrt());
+    let pm = (tau * wc2.sqrt()).atan().to_degrees();
+    assert!(
+        (m.pm_deg.unwrap() - pm).abs() < 0.01,
+        "{:?} vs {pm}",
+        m.pm_deg
+    );
+}

@@ -244,17 +244,29 @@ impl BlockDiag {
         let (q, r) = (left.nrows(), right.ncols());
         let lc = left.map(cz) * &self.ct; // q × n
         let br = &self.bt * right.map(cz); // n × r
-        let mut poles = Vec::new();
-        let mut res = Vec::new();
+        let singles: Vec<usize> = self
+            .blocks
+            .iter()
+            .filter(|b| b.1 == 1)
+            .map(|b| b.0)
+            .collect();
+        let np = singles.len();
+        let padded = np.div_ceil(LANES) * LANES;
+        let mut res_re = vec![0.0; q * r * padded];
+        let mut res_im = vec![0.0; q * r * padded];
+        for (k, &s) in singles.iter().enumerate() {
+            for i in 0..q {
+                for j in 0..r {
+                    let z = lc[(i, s)] * br[(s, j)];
+                    res_re[(i * r + j) * padded + k] = z.re;
+                    res_im[(i * r + j) * padded + k] = z.im;
+                }
+            }
+        }
         let mut big = Vec::new();
         for &(s, k) in &self.blocks {
             if k == 1 {
-                poles.push(self.t[(s, s)]);
-                for i in 0..q {
-                    for j in 0..r {
-                        res.push(lc[(i, s)] * br[(s, j)]);
-                    }
-                }
+                continue;
             } else {
                 big.push((
                     self.t.view((s, s), (k, k)).into_owned(),
@@ -266,8 +278,10 @@ impl BlockDiag {
         Folded {
             q,
             r,
-            poles,
-            res,
+            poles_re: singles.iter().map(|&s| self.t[(s, s)].re).collect(),
+            poles_im: singles.iter().map(|&s| self.t[(s, s)].im).collect(),
+            res_re,
+            res_im,
             big,
             d: left * &self.d * right,
         }
@@ -365,32 +379,100 @@ fn tri_solve<F: Fn(usize, usize) -> C64>(
 pub struct Folded {
     q: usize,
     r: usize,
-    poles: Vec<C64>,
-    /// Residues, pole-major: res[i·q·r + a·r + b].
-    res: Vec<C64>,
+    poles_re: Vec<f64>,
+    poles_im: Vec<f64>,
+    /// Residues, element-major and padded to a multiple of LANES with zeros:
+    /// res[(a·r + b)·n_padded + i].
+    res_re: Vec<f64>,
+    res_im: Vec<f64>,
     /// Clusters: (T_b, (L C Y)_b, (Y⁻¹ B R)_b).
     big: Vec<(DMatrix<C64>, DMatrix<C64>, DMatrix<C64>)>,
     d: DMatrix<f64>,
 }
 
+/// Lanes of the residue sums: independent partial sums the compiler maps onto SIMD
+/// registers. The summation order is fixed, so every instruction set gives the same
+/// bits (Rust never fuses a·b + c on its own).
+const LANES: usize = 8;
+
+/// z_i = 1/(jω − p_i) into (zr, zi), padded with zeros to a multiple of LANES.
+/// `false` at an exact pole.
+#[inline(always)]
+fn reciprocals(w: f64, pr: &[f64], pi: &[f64], zr: &mut [f64], zi: &mut [f64]) -> bool {
+    let mut ok = true;
+    for i in 0..pr.len() {
+        let (a, b) = (-pr[i], w - pi[i]);
+        let den = a * a + b * b;
+        ok &= den != 0.0;
+        zr[i] = a / den;
+        zi[i] = -b / den;
+    }
+    ok
+}
+
+/// Σ_i res_i z_i in LANES partial sums.
+#[inline(always)]
+fn residue_sum(rr: &[f64], ri: &[f64], zr: &[f64], zi: &[f64]) -> (f64, f64) {
+    let mut sr = [0.0; LANES];
+    let mut si = [0.0; LANES];
+    for (((a, b), c), d) in rr
+        .chunks_exact(LANES)
+        .zip(ri.chunks_exact(LANES))
+        .zip(zr.chunks_exact(LANES))
+        .zip(zi.chunks_exact(LANES))
+    {
+        for l in 0..LANES {
+            sr[l] += a[l] * c[l] - b[l] * d[l];
+            si[l] += a[l] * d[l] + b[l] * c[l];
+        }
+    }
+    (sr.iter().sum(), si.iter().sum())
+}
+
+#[inline(always)]
+fn sums_generic(f: &Folded, w: f64, acc: &mut [C64]) -> bool {
+    let np = f.poles_re.len();
+    let padded = f.res_re.len() / f.q.max(1) / f.r.max(1);
+    let mut zr = vec![0.0; padded];
+    let mut zi = vec![0.0; padded];
+    if !reciprocals(w, &f.poles_re, &f.poles_im, &mut zr[..np], &mut zi[..np]) {
+        return false;
+    }
+    for (e, a) in acc.iter_mut().enumerate() {
+        let rr = &f.res_re[e * padded..(e + 1) * padded];
+        let ri = &f.res_im[e * padded..(e + 1) * padded];
+        let (x, y) = residue_sum(rr, ri, &zr, &zi);
+        *a = C64::new(x, y);
+    }
+    true
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn sums_avx2(f: &Folded, w: f64, acc: &mut [C64]) -> bool {
+    sums_generic(f, w, acc)
+}
+
 impl Folded {
+    /// Residue sums over the 1×1 blocks (AVX2 where the CPU has it — same bits).
+    fn sums(&self, w: f64, acc: &mut [C64]) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2 (checked just above).
+                return unsafe { sums_avx2(self, w, acc) };
+            }
+        }
+        sums_generic(self, w, acc)
+    }
+
     /// The q × r matrix at s = jω; `None` at an exact pole.
     pub fn eval(&self, w: f64) -> Option<DMatrix<C64>> {
         let (q, r) = (self.q, self.r);
-        let qr = q * r;
         let jw = C64::new(0.0, w);
-        let mut acc = vec![cz(0.0); qr];
-        for (i, p) in self.poles.iter().enumerate() {
-            let piv = jw - p;
-            let den = piv.norm_sqr();
-            if den == 0.0 {
-                return None;
-            }
-            let z = piv.conj() / den;
-            let res = &self.res[i * qr..(i + 1) * qr];
-            for (a, rr) in acc.iter_mut().zip(res) {
-                *a += rr * z;
-            }
+        let mut acc = vec![cz(0.0); q * r];
+        if !self.sums(w, &mut acc) {
+            return None;
         }
         for (tb, cb, bb) in &self.big {
             let k = tb.nrows();

@@ -20,7 +20,7 @@ use super::blockdiag::{BlockDiag, Folded};
 
 use crate::control::lti::{Diagram, Lti, Signal};
 use crate::control::ControlSystem;
-use crate::dynamics::linear::{assemble, LinearOptions, ModelError};
+use crate::dynamics::linear::{assemble, LinearModel, LinearOptions, ModelError, StateSpace};
 use crate::vehicle::Vehicle;
 
 pub type C64 = Complex<f64>;
@@ -312,6 +312,20 @@ impl LoopSystem {
     ) -> Result<LoopSystem, LoopError> {
         let plant = assemble(v, cond, LinearOptions::default())?;
         let ss = plant.standard()?;
+        Self::build_from(v, cond, ctrl, delay, &plant, &ss)
+    }
+
+    /// [`LoopSystem::build`] from an already assembled plant and its standard form,
+    /// so the exact-delay and Padé systems of one sample share the assembly.
+    pub fn build_from(
+        v: &Vehicle,
+        cond: usize,
+        ctrl: &ControlSystem,
+        delay: DelayModel,
+        plant: &LinearModel,
+        ss: &StateSpace,
+    ) -> Result<LoopSystem, LoopError> {
+        let ss = ss.clone();
         let nh = plant.inputs.len();
         let ny = plant.outputs.len();
         let nx = plant.n_states();

@@ -158,9 +158,12 @@ where
             }
         }
     };
-    // ω → 0.
+    // ω → 0. A loop with poles at the origin (type 2: a rigid axis under PD) also
+    // starts on the negative real axis, but at infinite gain — no gain reduction
+    // reaches it, so that is no margin: |L| growing as ω falls tells the two apart.
     if let Some(z0) = f(dc_rad_s) {
-        if z0.re < 0.0 && z0.im.abs() <= 1e-4 * z0.norm() {
+        let finite_dc = f(10.0 * dc_rad_s).is_some_and(|z1| z0.norm() < 5.0 * z1.norm());
+        if z0.re < 0.0 && z0.im.abs() <= 1e-4 * z0.norm() && finite_dc {
             out.phase_crossings.push(Crossing {
                 freq_rad_s: 0.0,
                 gain_db: db(z0),
@@ -727,7 +730,9 @@ pub fn analyze(
     at: BreakAt,
     grid_opt: &GridOptions,
 ) -> Result<MarginReport, LoopError> {
-    let sys = LoopSystem::build(v, cond, ctrl, DelayModel::Exact)?;
+    let plant = crate::dynamics::linear::assemble(v, cond, Default::default())?;
+    let ss = plant.standard()?;
+    let sys = LoopSystem::build_from(v, cond, ctrl, DelayModel::Exact, &plant, &ss)?;
     let grid = analysis_grid(&sys, grid_opt)?;
     let dc = 1e-4 * grid[0];
     let n_break = match at {
@@ -891,7 +896,14 @@ pub fn analyze(
     }
     let multiloop_disk =
         multiloop_disk_margin_with(|w| sys.loop_matrix(w, at), &grid, Some(&lmats))?;
-    let pade = LoopSystem::build(v, cond, ctrl, DelayModel::Pade(ctrl.pade_order))?;
+    let pade = LoopSystem::build_from(
+        v,
+        cond,
+        ctrl,
+        DelayModel::Pade(ctrl.pade_order),
+        &plant,
+        &ss,
+    )?;
     let acl = pade
         .closed_loop_real()
         .ok_or_else(|| LoopError::AlgebraicLoop(sys.name.clone()))?;
