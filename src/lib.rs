@@ -13,9 +13,9 @@
 //!    │         nonlinear Boltzmann–Hamel equations (44)–(48) with sensors (51), (53)
 //! control/     loops, filters, mixing, servo actuators, LTI blocks and diagrams
 //!    │
-//! analysis/    frequency response, loop systems (Schur kernel), margins, disk margins,
-//!    │         closed-loop eigenvalues; RK4 / DP5(4) integrators and the closed-loop
-//!    │         nonlinear time simulation
+//! analysis/    frequency response, loop systems (block-diagonal residue kernel, checked
+//!    │         against a Schur kernel), margins, disk margins, closed-loop eigenvalues;
+//!    │         RK4 / DP5(4) integrators and the closed-loop nonlinear time simulation
 //! dispersion/  distributions, path targets, correlated groups, LHS, per-sample streams
 //!    │
 //! runner/      study files, parallel runner, chunked checkpoint/resume, shards, rerun
@@ -43,7 +43,9 @@
 //!    (12), (18), (20), (23), (29), the thrust forces (33)–(34), aerodynamics (36), the
 //!    trajectory transformation (35) and the sensors (51), (53).
 //! 4. [`analysis::loops::LoopSystem`] closes it with actuators, sensors, filters, gains
-//!    and the mixer; [`analysis::margins::analyze`] evaluates every loop on the grid,
+//!    and the mixer; its open system is reduced once to real Schur form and then to a
+//!    block-diagonal residue form ([`analysis::blockdiag`]), checked against the Schur
+//!    kernel; [`analysis::margins::analyze`] evaluates every loop on the grid,
 //!    refines crossings, classifies flex and slosh modes, computes disk margins and
 //!    closed-loop eigenvalues.
 //! 5. [`runner::run`] gathers a chunk of samples computed in parallel and writes the
