@@ -101,6 +101,9 @@ enum Cmd {
         /// Also write the verdicts as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Also write the verdicts as Parquet (one row per requirement).
+        #[arg(long)]
+        parquet: Option<PathBuf>,
     },
     /// Per-metric summaries of a dataset (per condition and loop): count, mean, std,
     /// min, max, percentiles 0.135/2.275/50/97.725/99.865, worst sample ids; and the
@@ -213,9 +216,15 @@ fn main() -> std::process::ExitCode {
         dataset,
         study,
         json,
+        parquet,
     } = &cli.cmd
     {
-        return match check(dataset, study.as_deref(), json.as_deref()) {
+        return match check(
+            dataset,
+            study.as_deref(),
+            json.as_deref(),
+            parquet.as_deref(),
+        ) {
             Ok(true) => std::process::ExitCode::SUCCESS,
             Ok(false) => std::process::ExitCode::from(1),
             Err(e) => {
@@ -457,29 +466,41 @@ fn run(cli: Cli) -> Result<()> {
             );
             let out = out.unwrap_or_else(|| dataset.join("rerun"));
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-            for (id, r) in flexmc::runner::rerun(&dataset, study.as_deref(), &samples)? {
-                match r {
-                    Ok(rep) => {
-                        let (m, md, resp) = flexmc::analysis::margins::report_tables(&rep);
-                        for (name, mut t) in [("margins", m), ("modes", md), ("response", resp)] {
-                            t.meta("sample_id", id.to_string());
-                            let p =
-                                out.join(format!("sample-{id}-{}-{name}.parquet", rep.condition));
-                            t.write(&p)?;
+            for case in flexmc::runner::rerun(&dataset, study.as_deref(), &samples)? {
+                let (id, cond) = (case.id, case.condition.clone());
+                match case.outcome {
+                    Ok((margins, history)) => {
+                        if let Some(rep) = margins {
+                            let (m, md, resp) = flexmc::analysis::margins::report_tables(&rep);
+                            for (name, mut t) in [("margins", m), ("modes", md), ("response", resp)]
+                            {
+                                t.meta("sample_id", id.to_string());
+                                t.write(&out.join(format!("sample-{id}-{cond}-{name}.parquet")))?;
+                            }
+                            for l in &rep.loops {
+                                println!(
+                                    "sample {id} {cond} {}: PM {} deg, GM low {} dB, GM high {} dB, disk alpha {:.4}",
+                                    l.loop_name,
+                                    opt(l.classical.pm_deg, 3),
+                                    opt(l.classical.gm_low_db, 3),
+                                    opt(l.classical.gm_high_db, 3),
+                                    l.disk.alpha
+                                );
+                            }
                         }
-                        for l in &rep.loops {
+                        if let Some(th) = history {
+                            let mut t = th.to_table();
+                            t.meta("sample_id", id.to_string());
+                            let p = out.join(format!("sample-{id}-{cond}-time_history.parquet"));
+                            t.write(&p)?;
                             println!(
-                                "sample {id} {} {}: PM {} deg, GM low {} dB, GM high {} dB, disk alpha {:.4}",
-                                rep.condition,
-                                l.loop_name,
-                                opt(l.classical.pm_deg, 3),
-                                opt(l.classical.gm_low_db, 3),
-                                opt(l.classical.gm_high_db, 3),
-                                l.disk.alpha
+                                "sample {id} {cond}: time history, {} rows x {} channels",
+                                th.columns.first().map_or(0, |c| c.len()),
+                                th.names.len()
                             );
                         }
                     }
-                    Err(msg) => println!("sample {id}: rejected or failed: {msg}"),
+                    Err(msg) => println!("sample {id} {cond}: rejected or failed: {msg}"),
                 }
             }
             eprintln!("wrote {}", out.display());
@@ -898,6 +919,7 @@ fn check(
     dataset: &std::path::Path,
     study: Option<&std::path::Path>,
     json: Option<&std::path::Path>,
+    parquet: Option<&std::path::Path>,
 ) -> Result<bool> {
     let (_, st) = flexmc::stats::check::load(dataset, study)?;
     anyhow::ensure!(
@@ -952,6 +974,9 @@ fn check(
             .collect::<Vec<_>>()
             .join(", ")
     );
+    if let Some(p) = parquet {
+        flexmc::stats::check::verdict_table(&v).write(p)?;
+    }
     if let Some(p) = json {
         write_atomic(p, serde_json::to_string_pretty(&v)?.as_bytes())?;
     }

@@ -300,8 +300,11 @@ fn rerun_reproduces_stored_margins_exactly() {
     assert!(run(&[study.to_str().unwrap(), "--out", out.to_str().unwrap()]).0);
     let again = flexmc::runner::rerun(&out, None, &[3, 7]).unwrap();
     let margins = flexmc::output::read_parts(&out.join("margins")).unwrap();
-    for (id, rep) in again {
-        let rep = rep.unwrap();
+    for case in again {
+        let id = case.id;
+        let (rep, history) = case.outcome.unwrap();
+        assert!(history.is_none(), "no [simulation] in this study");
+        let rep = rep.expect("margins");
         for l in &rep.loops {
             let pm = stored(&margins, id, &l.loop_name, "pm_deg").expect("stored row");
             let da = stored(&margins, id, &l.loop_name, "disk_alpha").expect("stored row");

@@ -325,3 +325,74 @@ fn bad_simulation_settings_in_a_study() {
         assert!(!out.exists(), "{to}: left a dataset");
     }
 }
+
+/// `flexmc rerun` of a time-history study re-simulates the samples with exactly their
+/// draws: every stored time-history row is reproduced bit for bit, and the re-run
+/// carries every channel (the study keeps seven).
+#[test]
+fn rerun_reproduces_stored_time_histories_with_every_channel() {
+    let d = common::scratch("time_histories", "rerun");
+    let study = gust_study(&d, 10, &[("duration_s = 4.0", "duration_s = 1.0")]);
+    let out = d.join("ds");
+    let (ok, _, err) =
+        common::flexmc_run(&[study.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    let stored = batches(&out.join("time_histories"));
+    let cases = flexmc::runner::rerun(&out, None, &[0, 4, 9]).unwrap();
+    assert_eq!(cases.len(), 3);
+    for case in cases {
+        let (_, th) = case.outcome.unwrap();
+        let th = th.expect("time history");
+        assert!(th.names.len() > 20, "every channel: {}", th.names.len());
+        let t = th.column("t").unwrap();
+        let mut rows = 0;
+        for b in &stored {
+            let ids = b
+                .column_by_name("sample_id")
+                .unwrap()
+                .as_primitive::<UInt64Type>();
+            let ts = f64s(b, "t");
+            for i in 0..b.num_rows() {
+                if ids.value(i) != case.id {
+                    continue;
+                }
+                let k = t
+                    .iter()
+                    .position(|x| x.to_bits() == ts[i].unwrap().to_bits())
+                    .unwrap();
+                for ch in [
+                    "pitch_rad",
+                    "q_rad_s",
+                    "engine_pitch_torque_n_m",
+                    "acc_z_m_s2",
+                ] {
+                    let v = f64s(b, ch)[i].unwrap();
+                    assert_eq!(v.to_bits(), th.column(ch).unwrap()[k].to_bits(), "{ch}");
+                }
+                rows += 1;
+            }
+        }
+        assert_eq!(
+            rows,
+            t.len(),
+            "sample {}: every output time stored once",
+            case.id
+        );
+    }
+    // The CLI writes the full history next to the margins tables.
+    let rr = d.join("rr");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_flexmc"))
+        .args([
+            "rerun",
+            out.to_str().unwrap(),
+            "--samples",
+            "4",
+            "--out",
+            rr.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(rr.join("sample-4-max-q-time_history.parquet").exists());
+    assert!(rr.join("sample-4-max-q-response.parquet").exists());
+}

@@ -480,13 +480,30 @@ pub fn shard_from(arg: Option<&str>) -> Result<(u64, u64), String> {
     }
 }
 
-/// Re-runs chosen samples of a dataset with exactly their draws. Returns, per sample
-/// and condition, the margins report (with full responses).
+/// One re-run sample at one flight condition.
+#[derive(Debug)]
+pub struct RerunCase {
+    pub id: u64,
+    pub condition: String,
+    /// The margins analysis (when the study runs margins) and the time history (when
+    /// it has a `[simulation]`: every channel at every output time, whatever the
+    /// study keeps), or why the sample was rejected or failed.
+    pub outcome: Result<
+        (
+            Option<crate::analysis::margins::MarginReport>,
+            Option<crate::analysis::simulate::TimeHistory>,
+        ),
+        String,
+    >,
+}
+
+/// Re-runs chosen samples of a dataset with exactly their draws (same study, seed and
+/// sample count, checked by the study hash).
 pub fn rerun(
     dataset: &Path,
     study_override: Option<&Path>,
     ids: &[u64],
-) -> Result<Vec<(u64, Result<crate::analysis::margins::MarginReport, String>)>, RunError> {
+) -> Result<Vec<RerunCase>, RunError> {
     let mp = dataset.join("dataset.json");
     let text = std::fs::read_to_string(&mp).map_err(io(&mp))?;
     let m: Manifest = serde_json::from_str(&text)
@@ -503,6 +520,13 @@ pub fn rerun(
         )));
     }
     let (at, grid) = study.analysis_settings();
+    let dir = Path::new(&study.path).parent().unwrap_or(Path::new("."));
+    // Full histories for debugging: every channel, every output time.
+    let sim_def = study.def.simulation.clone().map(|mut sd| {
+        sd.keep.clear();
+        sd.decimate = 1;
+        sd
+    });
     let mut out = Vec::new();
     for &id in ids {
         if id > m.samples {
@@ -521,16 +545,42 @@ pub fn rerun(
                 m.seed,
                 study.def.scheme,
             )?;
-            let r = s.apply(vdef, vpath, id).vehicle.and_then(|v| {
-                let ctrl = v
-                    .def
-                    .control
-                    .as_ref()
-                    .ok_or_else(|| "no [control] section".to_string())
-                    .and_then(|c| crate::control::validate(&v, c).map_err(|e| e.to_string()))?;
-                analyze(&v, *cond, &ctrl, at, &grid).map_err(|e| e.to_string())
+            let applied = s.apply(vdef, vpath, id).vehicle;
+            let condition = vdef.conditions[*cond].name.clone();
+            let outcome = applied.and_then(|v| {
+                let margins = if study.def.analysis.margins {
+                    let ctrl = v
+                        .def
+                        .control
+                        .as_ref()
+                        .ok_or_else(|| "no [control] section".to_string())
+                        .and_then(|c| crate::control::validate(&v, c).map_err(|e| e.to_string()))?;
+                    Some(analyze(&v, *cond, &ctrl, at, &grid).map_err(|e| e.to_string())?)
+                } else {
+                    None
+                };
+                let history = match &sim_def {
+                    Some(sd) => Some(
+                        crate::analysis::simulate::Simulation::new(
+                            &v,
+                            *cond,
+                            sd,
+                            &Default::default(),
+                            &study.path,
+                            dir,
+                        )
+                        .and_then(|sim| sim.run(&sd.integrator))
+                        .map_err(|e| format!("simulation at {condition}: {e}"))?,
+                    ),
+                    None => None,
+                };
+                Ok((margins, history))
             });
-            out.push((id, r));
+            out.push(RerunCase {
+                id,
+                condition,
+                outcome,
+            });
         }
     }
     Ok(out)

@@ -40,6 +40,10 @@ pub struct Verdict {
     /// Samples needed to demonstrate (R, C) with the observed failures.
     pub n_needed: u64,
     pub pass: bool,
+    /// Each evaluated sample's worst matching value (ok samples that have the metric),
+    /// for histograms.
+    #[serde(skip)]
+    pub samples: Vec<(u64, f64)>,
 }
 
 struct Column<'a> {
@@ -192,6 +196,7 @@ pub fn check(dataset: &Path, reqs: &[Requirement]) -> Result<Vec<Verdict>, Check
         }
         let (mut n, mut k, mut bad, mut missing) = (0u64, 0u64, 0u64, 0u64);
         let mut values: Vec<f64> = Vec::new();
+        let mut samples: Vec<(u64, f64)> = Vec::new();
         for (id, ok) in &status {
             if !ok {
                 bad += 1;
@@ -209,6 +214,7 @@ pub fn check(dataset: &Path, reqs: &[Requirement]) -> Result<Vec<Verdict>, Check
                         k += 1;
                     }
                     values.push(v);
+                    samples.push((*id, v));
                 }
                 None => {
                     missing += 1;
@@ -245,6 +251,7 @@ pub fn check(dataset: &Path, reqs: &[Requirement]) -> Result<Vec<Verdict>, Check
             tolerance_bound: tol,
             n_needed,
             pass: upper <= 1.0 - r.probability,
+            samples,
         });
     }
     Ok(out)
@@ -328,4 +335,34 @@ pub fn parameters(dataset: &Path) -> Result<Vec<(String, BTreeMap<u64, f64>)>, C
         }
     }
     Ok(out)
+}
+
+/// The verdicts as a table (one row per requirement), for `flexmc check --parquet`.
+pub fn verdict_table(v: &[Verdict]) -> crate::output::Table {
+    use crate::output::{stamp, Table, Values::*};
+    let s = |f: &dyn Fn(&Verdict) -> String| Str(v.iter().map(f).collect());
+    let f = |f: &dyn Fn(&Verdict) -> Option<f64>| F64(v.iter().map(f).collect());
+    let u = |f: &dyn Fn(&Verdict) -> u64| U64(v.iter().map(f).collect());
+    let mut t = Table::new();
+    t.col("requirement", "", s(&|r| r.name.clone()))
+        .col("metric", "", s(&|r| r.metric.clone()))
+        .col("comparator", "", s(&|r| r.comparator.clone()))
+        .col("limit", "", f(&|r| Some(r.limit)))
+        .col("probability", "", f(&|r| Some(r.probability)))
+        .col("confidence", "", f(&|r| Some(r.confidence)))
+        .col("n", "", u(&|r| r.n))
+        .col("failures", "", u(&|r| r.failures))
+        .col("rejected_or_failed", "", u(&|r| r.rejected_or_failed))
+        .col("missing", "", u(&|r| r.missing))
+        .col("success_fraction", "", f(&|r| Some(r.success_fraction)))
+        .col(
+            "failure_upper_bound",
+            "",
+            f(&|r| Some(r.failure_upper_bound)),
+        )
+        .col("tolerance_bound", "", f(&|r| r.tolerance_bound))
+        .col("n_needed", "", u(&|r| r.n_needed))
+        .col("pass", "", Bool(v.iter().map(|r| r.pass).collect()));
+    stamp(&mut t);
+    t
 }

@@ -64,3 +64,21 @@ def test_time_histories_and_envelopes_open_with_dtypes_and_units():
     vals = pl.from_pandas(df).filter(pl.col("t") == 1.0)["q_rad_s"]
     assert q["count"] == 11 and q["min"] == vals.min() and q["max"] == vals.max()
     assert abs(q["p50"] - vals.median()) <= 1e-15 * abs(vals).max()
+
+
+def test_check_verdicts_as_parquet_and_json_agree():
+    out = make_dataset()
+    d = os.path.dirname(out)
+    pq_path, js_path = os.path.join(d, "verdicts.parquet"), os.path.join(d, "verdicts.json")
+    r = subprocess.run([BIN, "check", out, "--parquet", pq_path, "--json", js_path], capture_output=True)
+    assert r.returncode in (0, 1), r.stderr  # 1: a requirement fails (the Greensite study does)
+    v = pd.read_parquet(pq_path)
+    j = json.load(open(js_path))
+    assert list(v["requirement"]) == [x["name"] for x in j]
+    assert v["n"].dtype == "uint64" and v["pass"].dtype == "bool"
+    for row, x in zip(v.to_dict("records"), j):
+        assert row["failures"] == x["failures"] and row["pass"] == x["pass"]
+        assert row["failure_upper_bound"] == x["failure_upper_bound"]
+        assert (row["tolerance_bound"] == x["tolerance_bound"]) or (
+            x["tolerance_bound"] is None and pd.isna(row["tolerance_bound"]))
+    assert (r.returncode == 0) == bool(v["pass"].all())
