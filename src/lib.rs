@@ -64,6 +64,7 @@ pub mod dispersion;
 pub mod dynamics;
 pub mod math;
 pub mod output;
+pub mod report;
 pub mod runner;
 pub mod stats;
 pub mod vehicle;

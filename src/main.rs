@@ -129,6 +129,21 @@ enum Cmd {
         #[arg(long)]
         study: Option<PathBuf>,
     },
+    /// A self-contained HTML report (inline SVG) of a dataset: acceptance table,
+    /// margin histograms with limits and tolerance bounds, Nichols charts with the
+    /// exclusion zones, time-history envelopes, sensitivity rankings.
+    Report {
+        dataset: PathBuf,
+        /// Output file (default: <dataset>/report.html).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Study file, if it moved since the run.
+        #[arg(long)]
+        study: Option<PathBuf>,
+        /// Most samples drawn per Nichols chart.
+        #[arg(long, default_value_t = 200)]
+        max_curves: usize,
+    },
     /// Samples needed to show probability R at confidence C with k failures allowed.
     Plan {
         #[arg(long)]
@@ -466,7 +481,7 @@ fn run(cli: Cli) -> Result<()> {
             );
             let out = out.unwrap_or_else(|| dataset.join("rerun"));
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-            for case in flexmc::runner::rerun(&dataset, study.as_deref(), &samples)? {
+            for case in flexmc::runner::rerun(&dataset, study.as_deref(), &samples, true)? {
                 let (id, cond) = (case.id, case.condition.clone());
                 match case.outcome {
                     Ok((margins, history)) => {
@@ -561,6 +576,26 @@ fn run(cli: Cli) -> Result<()> {
                     .collect();
                 println!("  {what}: {}", shown.join(", "));
             }
+            Ok(())
+        }
+        Cmd::Report {
+            dataset,
+            out,
+            study,
+            max_curves,
+        } => {
+            anyhow::ensure!(max_curves > 0, "--max-curves must be at least 1");
+            let opt = flexmc::report::ReportOptions { study, max_curves };
+            let (html, summary) =
+                flexmc::report::build(&dataset, &opt, &mut |stage| eprintln!("report: {stage}"))?;
+            let out = out.unwrap_or_else(|| dataset.join("report.html"));
+            write_atomic(&out, html.as_bytes())?;
+            eprintln!(
+                "wrote {} ({} figures, {} samples in the Nichols charts)",
+                out.display(),
+                summary.figures.len(),
+                summary.nichols_samples.len()
+            );
             Ok(())
         }
         Cmd::Plan {

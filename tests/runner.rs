@@ -298,7 +298,7 @@ fn rerun_reproduces_stored_margins_exactly() {
     let study = test_study(&d, 12);
     let out = d.join("ds");
     assert!(run(&[study.to_str().unwrap(), "--out", out.to_str().unwrap()]).0);
-    let again = flexmc::runner::rerun(&out, None, &[3, 7]).unwrap();
+    let again = flexmc::runner::rerun(&out, None, &[3, 7], true).unwrap();
     let margins = flexmc::output::read_parts(&out.join("margins")).unwrap();
     for case in again {
         let id = case.id;

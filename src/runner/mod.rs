@@ -499,10 +499,12 @@ pub struct RerunCase {
 
 /// Re-runs chosen samples of a dataset with exactly their draws (same study, seed and
 /// sample count, checked by the study hash).
+/// `histories: false` skips the simulation (margins only, e.g. for the report).
 pub fn rerun(
     dataset: &Path,
     study_override: Option<&Path>,
     ids: &[u64],
+    histories: bool,
 ) -> Result<Vec<RerunCase>, RunError> {
     let mp = dataset.join("dataset.json");
     let text = std::fs::read_to_string(&mp).map_err(io(&mp))?;
@@ -522,11 +524,16 @@ pub fn rerun(
     let (at, grid) = study.analysis_settings();
     let dir = Path::new(&study.path).parent().unwrap_or(Path::new("."));
     // Full histories for debugging: every channel, every output time.
-    let sim_def = study.def.simulation.clone().map(|mut sd| {
-        sd.keep.clear();
-        sd.decimate = 1;
-        sd
-    });
+    let sim_def = study
+        .def
+        .simulation
+        .clone()
+        .filter(|_| histories)
+        .map(|mut sd| {
+            sd.keep.clear();
+            sd.decimate = 1;
+            sd
+        });
     let mut out = Vec::new();
     for &id in ids {
         if id > m.samples {

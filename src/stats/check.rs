@@ -50,7 +50,7 @@ struct Column<'a> {
     batches: &'a [RecordBatch],
 }
 
-fn col_u64(b: &RecordBatch, name: &str) -> Result<Vec<u64>, CheckError> {
+pub(crate) fn col_u64(b: &RecordBatch, name: &str) -> Result<Vec<u64>, CheckError> {
     let c = b
         .column_by_name(name)
         .ok_or_else(|| CheckError(format!("column '{name}' missing")))?;
@@ -61,7 +61,7 @@ fn col_u64(b: &RecordBatch, name: &str) -> Result<Vec<u64>, CheckError> {
     Ok(a.values().to_vec())
 }
 
-fn col_str(b: &RecordBatch, name: &str) -> Result<Vec<String>, CheckError> {
+pub(crate) fn col_str(b: &RecordBatch, name: &str) -> Result<Vec<String>, CheckError> {
     let c = b
         .column_by_name(name)
         .ok_or_else(|| CheckError(format!("column '{name}' missing")))?;
@@ -72,7 +72,7 @@ fn col_str(b: &RecordBatch, name: &str) -> Result<Vec<String>, CheckError> {
     Ok((0..a.len()).map(|i| a.value(i).to_string()).collect())
 }
 
-fn col_f64(b: &RecordBatch, name: &str) -> Result<Vec<Option<f64>>, CheckError> {
+pub(crate) fn col_f64(b: &RecordBatch, name: &str) -> Result<Vec<Option<f64>>, CheckError> {
     let c = b
         .column_by_name(name)
         .ok_or_else(|| CheckError(format!("no metric column '{name}'")))?;

@@ -1,0 +1,700 @@
+//! `flexmc report`: one self-contained HTML page (inline SVG, no scripts, no external
+//! files) for a dataset — the acceptance table, a histogram per requirement with its
+//! limit and tolerance bound, Nichols charts per condition and loop with the sampled
+//! open-loop responses and the requirement exclusion zones, time-history envelopes,
+//! and each requirement's sensitivity ranking.
+//!
+//! The open-loop responses are not stored in datasets (2,000+ points per loop and
+//! sample); the report re-runs the chosen samples from their recorded draws, which
+//! reproduces the stored margins bit for bit (`flexmc rerun`).
+
+pub mod svg;
+
+use std::collections::BTreeMap;
+use std::fmt::Write;
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+
+use crate::runner::study::Requirement;
+use crate::stats::check::{col_f64, col_str, col_u64, Verdict};
+use svg::{esc, Chart};
+
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct ReportError(pub String);
+
+#[derive(Debug, Clone)]
+pub struct ReportOptions {
+    /// Study file, if it moved since the run.
+    pub study: Option<PathBuf>,
+    /// Most samples drawn in each Nichols chart (nominal, each requirement's worst
+    /// five, then evenly spread ids).
+    pub max_curves: usize,
+}
+
+impl Default for ReportOptions {
+    fn default() -> Self {
+        ReportOptions {
+            study: None,
+            max_curves: 200,
+        }
+    }
+}
+
+/// What went into the page, for callers and tests.
+#[derive(Debug, Default)]
+pub struct ReportSummary {
+    pub figures: Vec<String>,
+    pub nichols_samples: Vec<u64>,
+}
+
+fn err<E: std::fmt::Display>(e: E) -> ReportError {
+    ReportError(e.to_string())
+}
+
+/// Unit of a metric from its name's suffix.
+fn unit_of(metric: &str) -> &'static str {
+    if metric.ends_with("_deg") {
+        "deg"
+    } else if metric.ends_with("_db") {
+        "dB"
+    } else if metric.ends_with("_hz") {
+        "Hz"
+    } else if metric.ends_with("_s") {
+        "s"
+    } else {
+        ""
+    }
+}
+
+fn label(metric: &str) -> String {
+    match unit_of(metric) {
+        "" => metric.to_string(),
+        u => format!("{metric} ({u})"),
+    }
+}
+
+fn figure(out: &mut String, summary: &mut ReportSummary, id: &str, svg: String, caption: &str) {
+    let _ = writeln!(
+        out,
+        "<figure>\n{svg}<figcaption>{}</figcaption>\n</figure>",
+        esc(caption)
+    );
+    summary.figures.push(id.to_string());
+}
+
+fn histogram(v: &Verdict) -> (String, String) {
+    let vals: Vec<f64> = v.samples.iter().map(|s| s.1).collect();
+    let mut lo = vals.iter().cloned().fold(v.limit, f64::min);
+    let mut hi = vals.iter().cloned().fold(v.limit, f64::max);
+    if let Some(t) = v.tolerance_bound.filter(|t| t.is_finite()) {
+        lo = lo.min(t);
+        hi = hi.max(t);
+    }
+    let pad = 0.05 * (hi - lo).max(1e-9);
+    let (lo, hi) = (lo - pad, hi + pad);
+    let nb = ((vals.len() as f64).sqrt() * 1.5).clamp(10.0, 40.0) as usize;
+    let w = (hi - lo) / nb as f64;
+    let mut counts = vec![0usize; nb];
+    for x in &vals {
+        let b = (((x - lo) / w) as usize).min(nb - 1);
+        counts[b] += 1;
+    }
+    let top = counts.iter().copied().max().unwrap_or(1).max(1) as f64 * 1.1;
+    let mut c = Chart::new(
+        &format!("{}: {} {} {}", v.name, v.metric, v.comparator, v.limit),
+        &label(&v.metric),
+        "samples",
+        (lo, hi),
+        (0.0, top),
+    );
+    for (b, n) in counts.iter().enumerate() {
+        if *n > 0 {
+            let x0 = lo + b as f64 * w;
+            c.rect(
+                (x0, x0 + w),
+                (0.0, *n as f64),
+                "bar",
+                "fill:#7a9cc6;stroke:#fff;stroke-width:0.5",
+            );
+        }
+    }
+    c.vline(v.limit, "limit", "stroke:#c00;stroke-width:2", "limit");
+    let mut legend = vec![("#c00", format!("limit {}", v.limit))];
+    if let Some(t) = v.tolerance_bound.filter(|t| t.is_finite()) {
+        c.vline(
+            t,
+            "tolerance-bound",
+            "stroke:#06c;stroke-width:2;stroke-dasharray:6,3",
+            "tolerance bound",
+        );
+        legend.push((
+            "#06c",
+            format!("{}/{} bound {t:.3}", v.probability, v.confidence),
+        ));
+    }
+    c.legend(&legend);
+    let caption = format!(
+        "{}: worst value per sample over the matching conditions and loops, N = {} ({} shown, \
+         {} without the metric, {} rejected or failed); the tolerance bound is the value the \
+         metric beats with probability {} at confidence {} ({}).",
+        v.name,
+        v.n,
+        vals.len(),
+        v.missing,
+        v.rejected_or_failed,
+        v.probability,
+        v.confidence,
+        if v.pass { "PASS" } else { "FAIL" }
+    );
+    (c.finish(&format!("hist-{}", slug(&v.name))), caption)
+}
+
+fn slug(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
+        .collect()
+}
+
+fn sensitivity_chart(
+    v: &Verdict,
+    params: &[(String, BTreeMap<u64, f64>)],
+    top: usize,
+) -> Option<(String, String)> {
+    if v.samples.len() < 3 || params.is_empty() {
+        return None;
+    }
+    let y: Vec<f64> = v.samples.iter().map(|s| s.1).collect();
+    let cols: Vec<(String, Vec<f64>)> = params
+        .iter()
+        .map(|(n, m)| {
+            (
+                n.clone(),
+                v.samples
+                    .iter()
+                    .map(|(id, _)| m.get(id).copied().unwrap_or(f64::NAN))
+                    .collect(),
+            )
+        })
+        .collect();
+    let ranked: Vec<(String, f64)> = crate::stats::sensitivity(&cols, &y)
+        .into_iter()
+        .filter(|(_, r)| r.is_finite())
+        .take(top)
+        .collect();
+    if ranked.is_empty() {
+        return None;
+    }
+    let k = ranked.len() as f64;
+    let mut c = Chart::new(
+        &format!("{}: sensitivity of {}", v.name, v.metric),
+        "Spearman rank correlation with the margin",
+        "parameter (most influential on top)",
+        (-1.0, 1.0),
+        (0.0, k),
+    );
+    c.hide_y_ticks();
+    for (i, (name, rho)) in ranked.iter().enumerate() {
+        let yc = k - i as f64 - 0.5;
+        let color = if *rho >= 0.0 { "#4a8" } else { "#c64" };
+        c.rect(
+            (rho.min(0.0), rho.max(0.0)),
+            (yc - 0.35, yc + 0.35),
+            "bar",
+            &format!("fill:{color}"),
+        );
+        let tx = if *rho >= 0.0 { c.px(-0.98) } else { c.px(0.02) };
+        let _ = writeln!(
+            c.body,
+            r#"<text class="category" x="{tx:.1}" y="{:.1}" font-size="11">{} ({rho:+.3})</text>"#,
+            c.py(yc) + 4.0,
+            esc(name)
+        );
+    }
+    let caption = format!(
+        "{}: the dispersed parameters ranked by |Spearman ρ| with each sample's worst {} \
+         (top {} of {}).",
+        v.name,
+        v.metric,
+        ranked.len(),
+        params.len()
+    );
+    Some((c.finish(&format!("sens-{}", slug(&v.name))), caption))
+}
+
+/// Exclusion zone limits for one (condition, loop) from the requirements: PM (deg),
+/// GM low (dB, gain increase... upward) and GM high (dB, downward).
+fn zone_limits(
+    reqs: &[Requirement],
+    cond: &str,
+    lp: &str,
+) -> (Option<f64>, Option<f64>, Option<f64>) {
+    let lim = |metric: &str| {
+        reqs.iter()
+            .filter(|r| r.metric == metric && r.comparator == ">=" && r.mode.is_none())
+            .filter(|r| r.condition.as_deref().is_none_or(|c| c == cond))
+            .filter(|r| r.loop_name.as_deref().is_none_or(|l| l == lp))
+            .map(|r| r.limit)
+            .reduce(f64::max)
+    };
+    (lim("pm_deg"), lim("gm_low_db"), lim("gm_high_db"))
+}
+
+fn nichols(
+    cond: &str,
+    lp: &str,
+    curves: &[(u64, &crate::analysis::margins::LoopResponse)],
+    reqs: &[Requirement],
+) -> (String, String) {
+    // Frame the region that matters for stability: gains above −30 dB (far below the
+    // critical points the curves only unwind phase), at most 1080° of phase.
+    const FLOOR_DB: f64 = -30.0;
+    let (mut p0, mut p1, mut g1) = (f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for (_, r) in curves {
+        for (p, g) in r.phase_deg.iter().zip(&r.gain_db) {
+            if p.is_finite() && g.is_finite() && *g >= FLOOR_DB {
+                p0 = p0.min(*p);
+                p1 = p1.max(*p);
+                g1 = g1.max(*g);
+            }
+        }
+    }
+    if !(p0.is_finite() && p1.is_finite()) {
+        (p0, p1, g1) = (-360.0, 0.0, 10.0);
+    }
+    let p1 = (p1.min(360.0) / 90.0).ceil() * 90.0;
+    let p0 = ((p0 / 90.0).floor() * 90.0).max(p1 - 1080.0);
+    let g0 = FLOOR_DB;
+    let g1 = g1.clamp(10.0, 60.0).ceil();
+    let mut c = Chart::new(
+        &format!("Nichols: {cond} / {lp}"),
+        "open-loop phase (deg)",
+        "open-loop gain (dB)",
+        (p0, p1),
+        (g0, g1),
+    );
+    let (pm, gl, gh) = zone_limits(reqs, cond, lp);
+    let mut zone_text = String::from("no PM/GM requirement applies");
+    if pm.is_some() || gl.is_some() || gh.is_some() {
+        let (pm, gl, gh) = (pm.unwrap_or(0.0), gl.unwrap_or(0.0), gh.unwrap_or(0.0));
+        let mut k = ((p1 + 180.0) / 360.0).floor();
+        while -180.0 + 360.0 * k >= p0 - pm {
+            let cx = -180.0 + 360.0 * k;
+            c.rect(
+                (cx - pm.max(0.5), cx + pm.max(0.5)),
+                (-gh.max(0.25), gl.max(0.25)),
+                "exclusion",
+                "fill:#f44;fill-opacity:0.25;stroke:#c00;stroke-width:1",
+            );
+            k -= 1.0;
+        }
+        zone_text = format!(
+            "exclusion zones: phase within ±{pm}° of −180° (mod 360°), gain from −{gh} dB \
+             to +{gl} dB (the study's PM, GM-high and GM-low limits)"
+        );
+    }
+    let mut nominal = None;
+    for (id, r) in curves {
+        if *id == 0 {
+            nominal = Some(*r);
+            continue;
+        }
+        c.line(
+            &r.phase_deg,
+            &r.gain_db,
+            "curve",
+            "stroke:#36c;stroke-opacity:0.35;stroke-width:0.8",
+        );
+    }
+    if let Some(r) = nominal {
+        c.line(
+            &r.phase_deg,
+            &r.gain_db,
+            "curve nominal",
+            "stroke:#000;stroke-width:1.8",
+        );
+    }
+    c.legend(&[
+        ("#000", "nominal (sample 0)".into()),
+        (
+            "#36c",
+            format!(
+                "{} dispersed samples",
+                curves.len() - nominal.is_some() as usize
+            ),
+        ),
+        ("#f44", "exclusion zone".into()),
+    ]);
+    let caption = format!(
+        "Nichols chart of the {lp} loop at {cond}, loop broken there with the other loops \
+         closed, {} samples re-run from their recorded draws; {zone_text}.",
+        curves.len()
+    );
+    (
+        c.finish(&format!("nichols-{}-{}", slug(cond), slug(lp))),
+        caption,
+    )
+}
+
+struct Envelope {
+    unit: String,
+    t: Vec<f64>,
+    cols: BTreeMap<String, Vec<f64>>,
+}
+
+fn read_envelopes(dataset: &Path) -> Result<BTreeMap<(String, String), Envelope>, ReportError> {
+    let p = dataset.join("envelopes").join("envelopes.parquet");
+    let mut out: BTreeMap<(String, String), Envelope> = BTreeMap::new();
+    if !p.exists() {
+        return Ok(out);
+    }
+    let names = ["mean", "min", "max", "p0_135", "p99_865"];
+    for b in crate::output::read_file(&p).map_err(err)? {
+        let cond = col_str(&b, "condition").map_err(err)?;
+        let chan = col_str(&b, "channel").map_err(err)?;
+        let unit = col_str(&b, "unit").map_err(err)?;
+        let t = col_f64(&b, "t").map_err(err)?;
+        let cols: Vec<Vec<Option<f64>>> = names
+            .iter()
+            .map(|n| col_f64(&b, n))
+            .collect::<Result<_, _>>()
+            .map_err(err)?;
+        for i in 0..cond.len() {
+            let e = out
+                .entry((cond[i].clone(), chan[i].clone()))
+                .or_insert_with(|| Envelope {
+                    unit: unit[i].clone(),
+                    t: Vec::new(),
+                    cols: BTreeMap::new(),
+                });
+            e.t.push(t[i].unwrap_or(f64::NAN));
+            for (n, c) in names.iter().zip(&cols) {
+                e.cols
+                    .entry(n.to_string())
+                    .or_default()
+                    .push(c[i].unwrap_or(f64::NAN));
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The nominal sample's time history per (condition, channel), if stored.
+fn nominal_histories(dataset: &Path) -> BTreeMap<(String, String), (Vec<f64>, Vec<f64>)> {
+    let mut out = BTreeMap::new();
+    let Ok(parts) = crate::output::read_parts(&dataset.join("time_histories")) else {
+        return out;
+    };
+    for b in parts.iter().take(1) {
+        let (Ok(ids), Ok(cond), Ok(t)) = (
+            col_u64(b, "sample_id"),
+            col_str(b, "condition"),
+            col_f64(b, "t"),
+        ) else {
+            continue;
+        };
+        for f in b.schema().fields() {
+            let name = f.name();
+            if ["sample_id", "condition", "t"].contains(&name.as_str()) {
+                continue;
+            }
+            let Ok(v) = col_f64(b, name) else { continue };
+            for i in 0..ids.len() {
+                if ids[i] == 0 {
+                    let e: &mut (Vec<f64>, Vec<f64>) =
+                        out.entry((cond[i].clone(), name.clone())).or_default();
+                    e.0.push(t[i].unwrap_or(f64::NAN));
+                    e.1.push(v[i].unwrap_or(f64::NAN));
+                }
+            }
+        }
+    }
+    out
+}
+
+fn envelope_chart(
+    cond: &str,
+    chan: &str,
+    e: &Envelope,
+    nominal: Option<&(Vec<f64>, Vec<f64>)>,
+) -> (String, String) {
+    let fin = |v: &Vec<f64>| {
+        v.iter()
+            .cloned()
+            .filter(|x| x.is_finite())
+            .collect::<Vec<_>>()
+    };
+    let lo = fin(&e.cols["min"])
+        .into_iter()
+        .fold(f64::INFINITY, f64::min);
+    let hi = fin(&e.cols["max"])
+        .into_iter()
+        .fold(f64::NEG_INFINITY, f64::max);
+    let pad = 0.05 * (hi - lo).abs().max(1e-12);
+    let t0 = e.t.first().copied().unwrap_or(0.0);
+    let t1 = e.t.last().copied().unwrap_or(1.0);
+    let unit = if e.unit.is_empty() {
+        String::new()
+    } else {
+        format!(" ({})", e.unit)
+    };
+    let mut c = Chart::new(
+        &format!("{chan} at {cond}"),
+        "time (s)",
+        &format!("{chan}{unit}"),
+        (t0, t1),
+        (lo - pad, hi + pad),
+    );
+    c.band(
+        &e.t,
+        &e.cols["min"],
+        &e.cols["max"],
+        "band-minmax",
+        "#dde6f3",
+    );
+    c.band(
+        &e.t,
+        &e.cols["p0_135"],
+        &e.cols["p99_865"],
+        "band-3sigma",
+        "#9db4d8",
+    );
+    c.line(
+        &e.t,
+        &e.cols["mean"],
+        "curve mean",
+        "stroke:#124;stroke-width:1.2",
+    );
+    let mut legend = vec![
+        ("#dde6f3", "min – max".to_string()),
+        ("#9db4d8", "0.135 – 99.865 %".to_string()),
+        ("#124", "mean".to_string()),
+    ];
+    if let Some((t, v)) = nominal {
+        c.line(
+            t,
+            v,
+            "curve nominal",
+            "stroke:#c00;stroke-width:1;stroke-dasharray:4,2",
+        );
+        legend.push(("#c00", "nominal (sample 0)".into()));
+    }
+    c.legend(&legend);
+    let caption = format!(
+        "{chan} at {cond}: envelope over the dispersed samples at every output time \
+         (exact order statistics, as `flexmc summary`), mean{}.",
+        if nominal.is_some() {
+            " and the nominal history"
+        } else {
+            ""
+        }
+    );
+    (
+        c.finish(&format!("env-{}-{}", slug(cond), slug(chan))),
+        caption,
+    )
+}
+
+/// Sample ids for the Nichols charts: nominal, every requirement's five worst, then
+/// evenly spread ids up to `max`.
+fn nichols_ids(n_samples: u64, verdicts: &[Verdict], max: usize) -> Vec<u64> {
+    let mut ids: Vec<u64> = vec![0];
+    for v in verdicts {
+        let mut s = v.samples.clone();
+        if v.comparator == ">=" {
+            s.sort_by(|a, b| a.1.total_cmp(&b.1));
+        } else {
+            s.sort_by(|a, b| b.1.total_cmp(&a.1));
+        }
+        ids.extend(s.iter().take(5).map(|x| x.0));
+    }
+    let max = max.max(ids.len());
+    let all = n_samples + 1;
+    if all as usize <= max {
+        ids.extend(0..all);
+    } else {
+        let room = max.saturating_sub(ids.len()).max(1) as u64;
+        ids.extend((0..room).map(|k| 1 + k * (all - 1) / room));
+    }
+    ids.sort_unstable();
+    ids.dedup();
+    ids.truncate(max.max(1));
+    ids
+}
+
+/// Builds the page. `progress` gets one line per stage.
+pub fn build(
+    dataset: &Path,
+    opt: &ReportOptions,
+    progress: &mut dyn FnMut(&str),
+) -> Result<(String, ReportSummary), ReportError> {
+    let (manifest, study) =
+        crate::stats::check::load(dataset, opt.study.as_deref()).map_err(err)?;
+    let mut summary = ReportSummary::default();
+    let mut html = String::new();
+    let title = format!("flexmc report: {}", manifest.study_name);
+    let _ = writeln!(
+        html,
+        r#"<!DOCTYPE html>
+<html xmlns="http://www.w3.org/1999/xhtml" lang="en">
+<head><meta charset="utf-8"/><title>{t}</title>
+<style>body{{font-family:sans-serif;max-width:1360px;margin:1em auto;padding:0 1em}}
+figure{{display:inline-block;margin:0.5em;vertical-align:top;width:640px}}
+figcaption{{font-size:0.85em;color:#333}} table{{border-collapse:collapse}}
+td,th{{border:1px solid #bbb;padding:2px 8px;text-align:right}} td.l,th.l{{text-align:left}}
+.pass{{color:#070;font-weight:bold}} .fail{{color:#b00;font-weight:bold}}</style></head>
+<body>
+<h1>{t}</h1>
+<p>Dataset <code>{d}</code>: {n} dispersed samples and the nominal, seed {seed}, written by
+flexmc {ver}.</p>"#,
+        t = esc(&title),
+        d = esc(&dataset.display().to_string()),
+        n = manifest.samples,
+        seed = manifest.seed,
+        ver = esc(&manifest.flexmc_version)
+    );
+
+    // Acceptance.
+    progress("acceptance");
+    let verdicts = if study.requirements.is_empty() {
+        Vec::new()
+    } else {
+        crate::stats::check::check(dataset, &study.requirements).map_err(err)?
+    };
+    html.push_str("<h2>Acceptance</h2>\n");
+    if verdicts.is_empty() {
+        html.push_str("<p>The study has no requirements.</p>\n");
+    } else {
+        html.push_str(
+            "<table id=\"acceptance\"><tr><th class=\"l\">requirement</th><th class=\"l\">rule</th>\
+             <th>R</th><th>C</th><th>N</th><th>failures</th><th>success</th>\
+             <th>p_fail upper bound</th><th>tolerance bound</th><th>N needed</th><th>result</th></tr>\n",
+        );
+        for v in &verdicts {
+            let _ = writeln!(
+                html,
+                "<tr><td class=\"l\">{}</td><td class=\"l\">{} {} {}</td><td>{}</td><td>{}</td>\
+                 <td>{}</td><td>{}</td><td>{:.5}</td><td>{:.3e}</td><td>{}</td><td>{}</td>\
+                 <td class=\"{}\">{}</td></tr>",
+                esc(&v.name),
+                esc(&v.metric),
+                esc(&v.comparator),
+                v.limit,
+                v.probability,
+                v.confidence,
+                v.n,
+                v.failures,
+                v.success_fraction,
+                v.failure_upper_bound,
+                v.tolerance_bound.map_or("–".into(), |t| format!("{t:.4}")),
+                v.n_needed,
+                if v.pass { "pass" } else { "fail" },
+                if v.pass { "PASS" } else { "FAIL" }
+            );
+        }
+        html.push_str("</table>\n<h2>Margin distributions</h2>\n");
+        for v in &verdicts {
+            let (s, cap) = histogram(v);
+            figure(
+                &mut html,
+                &mut summary,
+                &format!("hist-{}", slug(&v.name)),
+                s,
+                &cap,
+            );
+        }
+    }
+
+    // Nichols charts.
+    if study.analysis.margins {
+        let ids = nichols_ids(manifest.samples, &verdicts, opt.max_curves);
+        progress(&format!(
+            "re-running {} samples for the Nichols charts",
+            ids.len()
+        ));
+        let cases: Vec<crate::runner::RerunCase> = ids
+            .par_chunks(8)
+            .map(|c| crate::runner::rerun(dataset, opt.study.as_deref(), c, false))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(err)?
+            .into_iter()
+            .flatten()
+            .collect();
+        let mut groups: BTreeMap<
+            (String, String),
+            Vec<(u64, &crate::analysis::margins::LoopResponse)>,
+        > = BTreeMap::new();
+        let mut order: Vec<(String, String)> = Vec::new();
+        for case in &cases {
+            if let Ok((Some(rep), _)) = &case.outcome {
+                for r in &rep.responses {
+                    let key = (case.condition.clone(), r.loop_name.clone());
+                    if !groups.contains_key(&key) {
+                        order.push(key.clone());
+                    }
+                    groups.entry(key).or_default().push((case.id, r));
+                    if !summary.nichols_samples.contains(&case.id) {
+                        summary.nichols_samples.push(case.id);
+                    }
+                }
+            }
+        }
+        html.push_str("<h2>Nichols charts</h2>\n");
+        for key in &order {
+            let (s, cap) = nichols(&key.0, &key.1, &groups[key], &study.requirements);
+            figure(
+                &mut html,
+                &mut summary,
+                &format!("nichols-{}-{}", slug(&key.0), slug(&key.1)),
+                s,
+                &cap,
+            );
+        }
+    }
+
+    // Time-history envelopes.
+    progress("envelopes");
+    let env = read_envelopes(dataset)?;
+    if !env.is_empty() {
+        let nominal = nominal_histories(dataset);
+        html.push_str("<h2>Time-history envelopes</h2>\n");
+        for ((cond, chan), e) in &env {
+            let (s, cap) =
+                envelope_chart(cond, chan, e, nominal.get(&(cond.clone(), chan.clone())));
+            figure(
+                &mut html,
+                &mut summary,
+                &format!("env-{}-{}", slug(cond), slug(chan)),
+                s,
+                &cap,
+            );
+        }
+    }
+
+    // Sensitivity.
+    if !verdicts.is_empty() {
+        progress("sensitivity");
+        let params = crate::stats::check::parameters(dataset).map_err(err)?;
+        html.push_str("<h2>Sensitivity</h2>\n");
+        for v in &verdicts {
+            if let Some((s, cap)) = sensitivity_chart(v, &params, 8) {
+                figure(
+                    &mut html,
+                    &mut summary,
+                    &format!("sens-{}", slug(&v.name)),
+                    s,
+                    &cap,
+                );
+            }
+        }
+    }
+    html.push_str("</body>\n</html>\n");
+    Ok((html, summary))
+}

@@ -1,0 +1,307 @@
+//! Minimal SVG charts for the report: framed axes with ticks and labels, polylines,
+//! bands, bars, rectangles. Output is XML-clean (escaped text, closed tags) so the
+//! whole report parses as XHTML.
+
+use std::fmt::Write;
+
+pub const WIDTH: f64 = 640.0;
+pub const HEIGHT: f64 = 400.0;
+const LEFT: f64 = 70.0;
+const RIGHT: f64 = 20.0;
+const TOP: f64 = 34.0;
+const BOTTOM: f64 = 52.0;
+
+/// Escape text for XML.
+pub fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// About `n` round tick values covering [lo, hi].
+pub fn nice_ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
+    if !(hi > lo) || !lo.is_finite() || !hi.is_finite() {
+        return vec![lo];
+    }
+    let raw = (hi - lo) / n.max(1) as f64;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 2.5, 5.0, 10.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|s| *s >= raw)
+        .unwrap_or(10.0 * mag);
+    let first = (lo / step).ceil() * step;
+    let mut out = Vec::new();
+    let mut k = 0.0;
+    while first + k * step <= hi + 1e-9 * step {
+        out.push(first + k * step);
+        k += 1.0;
+    }
+    out
+}
+
+fn fmt_tick(v: f64) -> String {
+    if v == 0.0 {
+        return "0".into();
+    }
+    let a = v.abs();
+    if (1e-3..1e5).contains(&a) {
+        let s = format!("{v:.4}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        format!("{v:.1e}")
+    }
+}
+
+/// A chart: data ranges mapped to the plot area, drawn into `body`.
+pub struct Chart {
+    pub x: (f64, f64),
+    pub y: (f64, f64),
+    pub body: String,
+    title: String,
+    xlabel: String,
+    ylabel: String,
+    y_ticks: bool,
+}
+
+impl Chart {
+    /// Ranges are widened when empty or degenerate so that every chart has a frame.
+    pub fn new(title: &str, xlabel: &str, ylabel: &str, x: (f64, f64), y: (f64, f64)) -> Chart {
+        let widen = |(a, b): (f64, f64)| {
+            if !(a.is_finite() && b.is_finite()) {
+                (0.0, 1.0)
+            } else if b > a {
+                (a, b)
+            } else {
+                let d = if a == 0.0 { 1.0 } else { 0.05 * a.abs() };
+                (a - d, b + d)
+            }
+        };
+        Chart {
+            x: widen(x),
+            y: widen(y),
+            body: String::new(),
+            title: title.into(),
+            xlabel: xlabel.into(),
+            ylabel: ylabel.into(),
+            y_ticks: true,
+        }
+    }
+
+    /// For category axes (bar charts): no numeric y ticks.
+    pub fn hide_y_ticks(&mut self) {
+        self.y_ticks = false;
+    }
+
+    pub fn px(&self, x: f64) -> f64 {
+        LEFT + (x - self.x.0) / (self.x.1 - self.x.0) * (WIDTH - LEFT - RIGHT)
+    }
+
+    pub fn py(&self, y: f64) -> f64 {
+        HEIGHT - BOTTOM - (y - self.y.0) / (self.y.1 - self.y.0) * (HEIGHT - TOP - BOTTOM)
+    }
+
+    /// A polyline in data coordinates; points closer than half a pixel to the last
+    /// kept one are dropped (invisible at this size, and they keep the file small).
+    pub fn line(&mut self, xs: &[f64], ys: &[f64], class: &str, style: &str) {
+        let mut pts = String::new();
+        let mut last: Option<(f64, f64)> = None;
+        let n = xs.len().min(ys.len());
+        for i in 0..n {
+            if !(xs[i].is_finite() && ys[i].is_finite()) {
+                continue;
+            }
+            let (a, b) = (self.px(xs[i]), self.py(ys[i]));
+            if let Some((la, lb)) = last {
+                if (a - la).abs() < 0.5 && (b - lb).abs() < 0.5 && i + 1 < n {
+                    continue;
+                }
+            }
+            let _ = write!(pts, "{a:.1},{b:.1} ");
+            last = Some((a, b));
+        }
+        let _ = writeln!(
+            self.body,
+            r#"<polyline class="{class}" points="{}" fill="none" style="{style}"/>"#,
+            pts.trim_end()
+        );
+    }
+
+    /// A filled band between lo(x) and hi(x).
+    pub fn band(&mut self, xs: &[f64], lo: &[f64], hi: &[f64], class: &str, fill: &str) {
+        let mut pts = String::new();
+        for i in 0..xs.len() {
+            if lo[i].is_finite() && hi[i].is_finite() {
+                let _ = write!(pts, "{:.1},{:.1} ", self.px(xs[i]), self.py(hi[i]));
+            }
+        }
+        for i in (0..xs.len()).rev() {
+            if lo[i].is_finite() && hi[i].is_finite() {
+                let _ = write!(pts, "{:.1},{:.1} ", self.px(xs[i]), self.py(lo[i]));
+            }
+        }
+        let _ = writeln!(
+            self.body,
+            r#"<polygon class="{class}" points="{}" style="fill:{fill};stroke:none"/>"#,
+            pts.trim_end()
+        );
+    }
+
+    /// A rectangle in data coordinates (clipped to the plot area).
+    pub fn rect(&mut self, x: (f64, f64), y: (f64, f64), class: &str, style: &str) {
+        let cx = |v: f64| v.clamp(self.x.0, self.x.1);
+        let cy = |v: f64| v.clamp(self.y.0, self.y.1);
+        let (x0, x1) = (self.px(cx(x.0)), self.px(cx(x.1)));
+        let (y0, y1) = (self.py(cy(y.1)), self.py(cy(y.0)));
+        if !(x1 - x0 >= 0.0 && y1 - y0 >= 0.0) {
+            return;
+        }
+        // At least a visible sliver (a zero PM or GM limit still shows its edge).
+        let (x0, x1) = if x1 - x0 < 1.5 {
+            (0.5 * (x0 + x1) - 0.75, 0.5 * (x0 + x1) + 0.75)
+        } else {
+            (x0, x1)
+        };
+        let (y0, y1) = if y1 - y0 < 1.5 {
+            (0.5 * (y0 + y1) - 0.75, 0.5 * (y0 + y1) + 0.75)
+        } else {
+            (y0, y1)
+        };
+        let _ = writeln!(
+            self.body,
+            r#"<rect class="{class}" x="{x0:.1}" y="{y0:.1}" width="{:.1}" height="{:.1}" style="{style}"/>"#,
+            x1 - x0,
+            y1 - y0
+        );
+    }
+
+    /// A vertical marker line at x with a label at the top.
+    pub fn vline(&mut self, x: f64, class: &str, style: &str, label: &str) {
+        if x < self.x.0 || x > self.x.1 {
+            return;
+        }
+        let a = self.px(x);
+        let _ = writeln!(
+            self.body,
+            r#"<line class="{class}" x1="{a:.1}" x2="{a:.1}" y1="{:.1}" y2="{:.1}" style="{style}"/>"#,
+            self.py(self.y.1),
+            self.py(self.y.0)
+        );
+        let _ = writeln!(
+            self.body,
+            r#"<text class="marker-label" x="{:.1}" y="{:.1}" font-size="11">{}</text>"#,
+            a + 3.0,
+            self.py(self.y.1) + 12.0,
+            esc(label)
+        );
+    }
+
+    /// Legend entries (colour, text) in the top-right corner.
+    pub fn legend(&mut self, items: &[(&str, String)]) {
+        // A translucent backing so the entries stay legible over the curves.
+        let _ = writeln!(
+            self.body,
+            r#"<rect class="legend-box" x="{:.1}" y="{:.1}" width="186" height="{:.1}" style="fill:#fff;fill-opacity:0.85;stroke:#bbb"/>"#,
+            WIDTH - RIGHT - 196.0,
+            TOP + 3.0,
+            16.0 * items.len() as f64 + 6.0
+        );
+        for (k, (color, text)) in items.iter().enumerate() {
+            let y = TOP + 14.0 + 16.0 * k as f64;
+            let x = WIDTH - RIGHT - 190.0;
+            let _ = writeln!(
+                self.body,
+                r#"<rect class="legend" x="{x:.1}" y="{:.1}" width="14" height="4" style="fill:{color}"/><text x="{:.1}" y="{:.1}" font-size="11">{}</text>"#,
+                y - 4.0,
+                x + 20.0,
+                y + 1.0,
+                esc(text)
+            );
+        }
+    }
+
+    /// The complete `<svg>` element: frame, ticks, grid, labels, then the body.
+    pub fn finish(&self, id: &str) -> String {
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" id="{}" class="chart" width="{WIDTH}" height="{HEIGHT}" viewBox="0 0 {WIDTH} {HEIGHT}" font-family="sans-serif">"#,
+            esc(id)
+        );
+        let _ = writeln!(s, r#"<g class="axes" style="stroke:#444;stroke-width:1">"#);
+        let (l, r, t, b) = (LEFT, WIDTH - RIGHT, TOP, HEIGHT - BOTTOM);
+        let _ = writeln!(
+            s,
+            r#"<rect x="{l}" y="{t}" width="{}" height="{}" style="fill:none"/>"#,
+            r - l,
+            b - t
+        );
+        let mut labels = String::new();
+        for v in nice_ticks(self.x.0, self.x.1, 8) {
+            let a = self.px(v);
+            let _ = writeln!(
+                s,
+                r##"<line x1="{a:.1}" x2="{a:.1}" y1="{t}" y2="{b}" style="stroke:#ddd"/>"##
+            );
+            let _ = writeln!(
+                labels,
+                r#"<text class="tick" x="{a:.1}" y="{:.1}" font-size="11" text-anchor="middle">{}</text>"#,
+                b + 15.0,
+                fmt_tick(v)
+            );
+        }
+        let yt = if self.y_ticks {
+            nice_ticks(self.y.0, self.y.1, 6)
+        } else {
+            Vec::new()
+        };
+        for v in yt {
+            let a = self.py(v);
+            let _ = writeln!(
+                s,
+                r##"<line x1="{l}" x2="{r}" y1="{a:.1}" y2="{a:.1}" style="stroke:#ddd"/>"##
+            );
+            let _ = writeln!(
+                labels,
+                r#"<text class="tick" x="{:.1}" y="{:.1}" font-size="11" text-anchor="end">{}</text>"#,
+                l - 5.0,
+                a + 4.0,
+                fmt_tick(v)
+            );
+        }
+        s.push_str("</g>\n");
+        s.push_str(&labels);
+        let _ = writeln!(
+            s,
+            r#"<text class="title" x="{:.1}" y="20" font-size="14" text-anchor="middle">{}</text>"#,
+            0.5 * (l + r),
+            esc(&self.title)
+        );
+        let _ = writeln!(
+            s,
+            r#"<text class="xlabel" x="{:.1}" y="{:.1}" font-size="12" text-anchor="middle">{}</text>"#,
+            0.5 * (l + r),
+            HEIGHT - 12.0,
+            esc(&self.xlabel)
+        );
+        let _ = writeln!(
+            s,
+            r#"<text class="ylabel" x="16" y="{:.1}" font-size="12" text-anchor="middle" transform="rotate(-90 16 {:.1})">{}</text>"#,
+            0.5 * (t + b),
+            0.5 * (t + b),
+            esc(&self.ylabel)
+        );
+        // Clip the data to the plot area.
+        let _ = writeln!(
+            s,
+            r#"<clipPath id="clip-{0}"><rect x="{l}" y="{t}" width="{1}" height="{2}"/></clipPath><g clip-path="url(#clip-{0})">"#,
+            esc(id),
+            r - l,
+            b - t
+        );
+        s.push_str(&self.body);
+        s.push_str("</g>\n</svg>\n");
+        s
+    }
+}
