@@ -963,7 +963,7 @@ fn check(
     );
     let v = flexmc::stats::check::check(dataset, &st.requirements)?;
     println!(
-        "{:<24} {:>14} {:>6} {:>5} {:>8} {:>10} {:>11} {:>8} {:>6}",
+        "{:<32} {:<34} {:>6} {:>5} {:>8} {:>10} {:>11} {:>8} {:>6}",
         "requirement",
         "rule",
         "N",
@@ -976,7 +976,7 @@ fn check(
     );
     for r in &v {
         println!(
-            "{:<24} {:>14} {:>6} {:>5} {:>8.5} {:>10.3e} {:>11} {:>8} {:>6}",
+            "{:<32} {:<34} {:>6} {:>5} {:>8.5} {:>10.3e} {:>11} {:>8} {:>6}",
             r.name,
             format!("{} {} {}", r.metric, r.comparator, r.limit),
             r.n,
@@ -990,7 +990,7 @@ fn check(
         );
         if r.rejected_or_failed > 0 || r.missing > 0 {
             println!(
-                "{:<24} ({} rejected/failed samples{}, {} without the metric counted as passing)",
+                "{:<32} ({} rejected/failed samples{}, {} without the metric counted as passing)",
                 "",
                 r.rejected_or_failed,
                 if r.rejected_or_failed > 0 {

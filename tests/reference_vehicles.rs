@@ -199,3 +199,53 @@ fn every_shipped_study_runs() {
     }
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// Issue 7, item 3: the full shipped studies, run as the README says, and `flexmc
+/// check` on their output: heavy-lift and fin-missile pass every requirement they
+/// ship with (closed-loop stability and first-bending gain stabilization included);
+/// Greensite fails by design, on closed-loop stability only (its published-style
+/// notch is not robust to the dispersions — see README).
+#[test]
+fn shipped_studies_pass_their_requirements_or_fail_as_documented() {
+    let d = std::env::temp_dir().join(format!("flexmc-full-studies-{}", std::process::id()));
+    let exe = env!("CARGO_BIN_EXE_flexmc");
+    for (study, pass) in [
+        ("heavy-lift", true),
+        ("fin-missile", true),
+        ("greensite-maxq", false),
+    ] {
+        let out = d.join(study);
+        let o = std::process::Command::new(exe)
+            .args([
+                "run",
+                &format!("dispersions/{study}.toml"),
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .env_remove("SLURM_ARRAY_TASK_ID")
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{study}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let c = std::process::Command::new(exe)
+            .args(["check", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let table = String::from_utf8_lossy(&c.stdout).to_string();
+        println!("{study}:\n{table}");
+        assert_eq!(
+            c.status.code(),
+            Some(if pass { 0 } else { 1 }),
+            "{study}:\n{table}"
+        );
+        if !pass {
+            let failing: Vec<&str> = table.lines().filter(|l| l.ends_with("FAIL")).collect();
+            assert_eq!(failing.len(), 1, "{table}");
+            assert!(failing[0].starts_with("closed loop stable"), "{table}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}

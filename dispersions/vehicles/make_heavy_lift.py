@@ -343,7 +343,11 @@ def vehicle_text(key, st):
     a(f"# Autopilot: PD per axis on the INS attitude and the blend of three rate gyros")
     a(f"# (weights sum to 1 and null the first two pitch bending slopes at the gyros);")
     a(f"# rigid crossover {w_c} rad/s pitch/yaw, {w_r} rad/s roll; a second-order low-pass")
-    a(f"# on each axis command gain-stabilizes the bending modes; {LOOP_DELAY_S * 1e3:.0f} ms loop")
+    a(f"# on each axis command gain-stabilizes the bending modes, and on pitch and yaw two")
+    a(f"# wide notches at the first bending frequency and 12 % above it keep that mode")
+    a(f"# gain-stabilized under the study's dispersions (with the low-pass alone its peak")
+    a(f"# reached +15 dB and 14 % of the dispersed samples were closed-loop unstable:")
+    a(f"# low modal damping and mis-blended gyro slopes); {LOOP_DELAY_S * 1e3:.0f} ms loop")
     a(f"# delay. Servos {SERVO_HZ} Hz, zeta 0.7, {ACT_LAG_S * 1e3:.0f} ms lag, {ACT_DELAY_S * 1e3:.0f} ms delay.")
     a("[control]")
     a("pade_order = 4")
@@ -358,7 +362,11 @@ def vehicle_text(key, st):
         a(f"kp = {kp_!r}")
         a(f"kd = {kd_!r}")
         a(f"delay_s = {LOOP_DELAY_S}")
-        a(f'command_filter = [{{ type = "lowpass2", freq_hz = {lp!r}, damping = 0.6 }}]')
+        filters = [f'{{ type = "lowpass2", freq_hz = {lp!r}, damping = 0.6 }}']
+        if axis != "roll":
+            filters += [f'{{ type = "notch", freq_hz = {b1!r}, damping_num = 0.03, damping_den = 0.5 }}',
+                        f'{{ type = "notch", freq_hz = {1.12 * b1!r}, damping_num = 0.05, damping_den = 0.5 }}']
+        a(f"command_filter = [{', '.join(filters)}]")
         a("")
     a("# Allocation: every engine's pitch (yaw) hinge takes the pitch (yaw) command; the")
     a("# four outboard engines deflect differentially for roll (a positive deflection about")

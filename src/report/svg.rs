@@ -102,29 +102,47 @@ impl Chart {
         HEIGHT - BOTTOM - (y - self.y.0) / (self.y.1 - self.y.0) * (HEIGHT - TOP - BOTTOM)
     }
 
-    /// A polyline in data coordinates; points closer than half a pixel to the last
-    /// kept one are dropped (invisible at this size, and they keep the file small).
+    /// A curve in data coordinates, as one `<path>`. Points outside the plot area are
+    /// dropped unless a neighbour is inside (the clip path trims those segments), and
+    /// points within half a pixel of the last kept one are dropped: neither is visible,
+    /// and a chart of hundreds of 2,000-point responses stays small.
     pub fn line(&mut self, xs: &[f64], ys: &[f64], class: &str, style: &str) {
-        let mut pts = String::new();
-        let mut last: Option<(f64, f64)> = None;
         let n = xs.len().min(ys.len());
+        let (l, r, t, b) = (LEFT, WIDTH - RIGHT, TOP, HEIGHT - BOTTOM);
+        let pts: Vec<Option<(f64, f64)>> = (0..n)
+            .map(|i| {
+                (xs[i].is_finite() && ys[i].is_finite()).then(|| (self.px(xs[i]), self.py(ys[i])))
+            })
+            .collect();
+        let inside = |i: usize| pts[i].is_some_and(|(a, c)| a >= l && a <= r && c >= t && c <= b);
+        let mut d = String::new();
+        let mut last: Option<(f64, f64)> = None;
         for i in 0..n {
-            if !(xs[i].is_finite() && ys[i].is_finite()) {
+            let Some((a, c)) = pts[i] else {
+                last = None;
+                continue;
+            };
+            let near = inside(i) || (i > 0 && inside(i - 1)) || (i + 1 < n && inside(i + 1));
+            if !near {
+                last = None;
                 continue;
             }
-            let (a, b) = (self.px(xs[i]), self.py(ys[i]));
-            if let Some((la, lb)) = last {
-                if (a - la).abs() < 0.5 && (b - lb).abs() < 0.5 && i + 1 < n {
-                    continue;
+            match last {
+                Some((la, lc)) if (a - la).abs() < 0.5 && (c - lc).abs() < 0.5 && i + 1 < n => {
+                    continue
+                }
+                Some(_) => {
+                    let _ = write!(d, "L{a:.1},{c:.1}");
+                }
+                None => {
+                    let _ = write!(d, "M{a:.1},{c:.1}");
                 }
             }
-            let _ = write!(pts, "{a:.1},{b:.1} ");
-            last = Some((a, b));
+            last = Some((a, c));
         }
         let _ = writeln!(
             self.body,
-            r#"<polyline class="{class}" points="{}" fill="none" style="{style}"/>"#,
-            pts.trim_end()
+            r#"<path class="{class}" d="{d}" fill="none" style="{style}"/>"#
         );
     }
 

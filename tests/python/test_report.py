@@ -41,7 +41,7 @@ def assert_framed(svg):
 def test_margins_study_report():
     out, root = run_and_report("dispersions/greensite-maxq.toml", 40)
     assert root.tag == "{%s}html" % NS["h"]
-    reqs = 2  # the Greensite study's two requirements
+    reqs = 3  # the Greensite study's three requirements
     rows = root.findall(".//h:table[@id='acceptance']/h:tr", NS)
     assert len(rows) == 1 + reqs
     hist = svgs(root, "hist-")
