@@ -566,7 +566,9 @@ impl LoopSystem {
             .ok()?
             .poles()
             .into_iter()
-            .filter(|p| p.im > 0.0 && p.norm() >= ws[0])
+            // Lightly damped oscillatory poles in the checked band (not the aero-unstable
+            // real pole that round-off gives a 1e-9 imaginary part).
+            .filter(|p| p.im >= ws[0] && (0.0..0.2).contains(&(-p.re / p.norm())))
             .collect();
         light.sort_by(|a, b| {
             (-a.re / a.norm())

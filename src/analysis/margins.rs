@@ -672,6 +672,43 @@ pub fn nearest_mode_pole(poles: &[C64], wn: f64) -> Option<C64> {
         .copied()
 }
 
+/// Each vehicle mode's lightly damped pole (ζ < 0.2) of the loop system, distinct
+/// poles for distinct modes: the (mode, pole) pairs are taken in order of relative
+/// distance |λ| vs ω_n. A slosh tank (one entry, two directions) takes a pole and its
+/// twin (same frequency, other axis); an elastic mode takes one pole. Nearest-only
+/// matching gave two tanks 0.02 Hz apart the same pole.
+fn assign_mode_poles(poles: &[C64], modes: &[(String, String, f64)]) -> Vec<Option<C64>> {
+    let cand: Vec<C64> = poles
+        .iter()
+        .filter(|p| p.im > 0.0 && (-p.re / p.norm()) < 0.2)
+        .copied()
+        .collect();
+    let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+    for (i, (_, _, wn)) in modes.iter().enumerate() {
+        for (j, p) in cand.iter().enumerate() {
+            pairs.push(((p.norm() - wn).abs() / wn.max(1e-300), i, j));
+        }
+    }
+    pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+    let mut out = vec![None; modes.len()];
+    let mut used = vec![false; cand.len()];
+    for (_, i, j) in pairs {
+        if out[i].is_some() || used[j] {
+            continue;
+        }
+        out[i] = Some(cand[j]);
+        used[j] = true;
+        if modes[i].1 == "slosh" {
+            let twin = (0..cand.len())
+                .find(|&k| !used[k] && (cand[k] - cand[j]).norm() <= 1e-6 * cand[j].norm());
+            if let Some(k) = twin {
+                used[k] = true;
+            }
+        }
+    }
+    out
+}
+
 /// Peak of |L| around a lightly damped pole: a local grid of ±6 ζω_n then golden
 /// section. Returns (ω_peak rad/s, peak gain dB).
 pub fn peak_near<F: FnMut(f64) -> Result<C64, LoopError>>(
@@ -685,9 +722,15 @@ pub fn peak_near<F: FnMut(f64) -> Result<C64, LoopError>>(
 
 /// The local grid of [`peak_near`]: ±6 ζω_n around the pole's damped frequency.
 fn peak_grid(pole: C64) -> Vec<f64> {
+    peak_grid_between(pole, 0.0, f64::INFINITY)
+}
+
+/// [`peak_grid`] kept inside (lo, hi) rad/s: closely spaced modes (four slosh tanks
+/// within 0.07 Hz) would otherwise all find the strongest one's peak.
+fn peak_grid_between(pole: C64, lo_bound: f64, hi_bound: f64) -> Vec<f64> {
     let (wd, zw) = (pole.im, (-pole.re).max(1e-6 * pole.norm()));
-    let lo = (wd - 6.0 * zw).max(0.5 * wd);
-    let hi = wd + 6.0 * zw;
+    let lo = (wd - 6.0 * zw).max(0.5 * wd).max(lo_bound);
+    let hi = (wd + 6.0 * zw).min(hi_bound);
     // 0.5 ζω_n spacing: at least four samples inside the half-power band, enough to
     // bracket the peak for Brent's method.
     (0..=24).map(|i| lo + (hi - lo) * i as f64 / 24.0).collect()
@@ -755,10 +798,25 @@ pub fn analyze(
     // Each vehicle mode's nearest lightly damped pole and, per loop, whether the loop
     // drives the mode's coordinates — once per sample, not once per loop.
     let mut mode_info = Vec::new();
-    for (mi, (mname, kind, wn)) in vehicle_modes(v).into_iter().enumerate() {
-        let Some(p) = nearest_mode_pole(&poles, wn) else {
+    let vmodes = vehicle_modes(v);
+    let mode_poles = assign_mode_poles(&poles, &vmodes);
+    for (mi, (mname, kind, _)) in vmodes.into_iter().enumerate() {
+        let Some(p) = mode_poles[mi] else {
             continue;
         };
+        // Search bounds: halfway to the nearest other mode's pole on either side
+        // (twins at the same frequency — pitch and yaw — are a different axis).
+        let (mut lo_b, mut hi_b) = (0.0, f64::INFINITY);
+        for q in mode_poles.iter().flatten() {
+            if (q.im - p.im).abs() > 1e-6 * p.im {
+                let mid = 0.5 * (q.im + p.im);
+                if q.im < p.im {
+                    lo_b = f64::max(lo_b, mid);
+                } else {
+                    hi_b = f64::min(hi_b, mid);
+                }
+            }
+        }
         let couplings = sys.mode_coupling(p.im, at, mi)?;
         let cmax = couplings.iter().cloned().fold(0.0, f64::max);
         let coupled: Vec<bool> = couplings
@@ -767,7 +825,7 @@ pub fn analyze(
             .collect();
         // Loop matrices on the mode's local peak grid, shared by every loop's search.
         let local = if coupled.iter().any(|c| *c) {
-            let ws = peak_grid(p);
+            let ws = peak_grid_between(p, lo_b, hi_b);
             let ls = ws
                 .iter()
                 .map(|&w| sys.loop_matrix(w, at))
