@@ -101,11 +101,15 @@ pub struct NonlinearPlant {
     pub condition: String,
     st: Structure,
     /// Lower Cholesky factor of the reduced mass Tᵀ M T.
-    l: DMatrix<f64>,
+    /// M_r⁻¹ and M_r⁻¹ Tᵀ.
+    minv: DMatrix<f64>,
+    g: DMatrix<f64>,
     effs: Vec<Eff>,
     slosh: Vec<Sl>,
     k_b: DMatrix<f64>,
     d_b: DMatrix<f64>,
+    /// The diagonals of K_b and D_b when both are diagonal.
+    kd_diag: Option<(Vec<f64>, Vec<f64>)>,
     aero: Option<[Matrix3<f64>; 6]>,
     /// Nominal thrust acceleration a_B (trajectory-frame acceleration), m/s².
     pub accel_b: Vector3<f64>,
@@ -119,7 +123,6 @@ pub struct NonlinearPlant {
     nu: DVector<f64>,
     pm: DVector<f64>,
     qf: DVector<f64>,
-    rhs: DVector<f64>,
     /// ẇ of the last evaluation.
     wd: DVector<f64>,
 }
@@ -209,10 +212,14 @@ impl NonlinearPlant {
         let st = Structure::new(v, lin);
         let lay = st.layout.clone();
         let mr = st.t.transpose() * &st.m * &st.t;
-        let l = mr
+        // M_r is constant (the paper's model): invert it once, and fold the projection
+        // Tᵀ in, so each evaluation is one matrix–vector product instead of a
+        // projection and two triangular solves.
+        let minv = mr
             .cholesky()
             .ok_or_else(|| ModelError::SingularMass(v.source.clone()))?
-            .l();
+            .inverse();
+        let g = &minv * st.t.transpose();
         let kc = &v.def.conditions[cond];
         let n_axes: usize = v.effectors.iter().map(|e| e.axes.ncols()).sum();
         if !opt.locked_rad.is_empty() && opt.locked_rad.len() != n_axes {
@@ -282,11 +289,13 @@ impl NonlinearPlant {
         let mut plant = NonlinearPlant {
             vehicle: v.source.clone(),
             condition: kc.name.clone(),
-            l,
+            minv,
+            g,
             effs,
             slosh,
             k_b: v.k_b.clone(),
             d_b: v.d_b.clone(),
+            kd_diag: None,
             aero: (opt.aero && kc.aero.is_some()).then(|| aero_matrices(v, cond)),
             accel_b: if opt.thrust {
                 thrust_accel(v, cond)
@@ -301,7 +310,6 @@ impl NonlinearPlant {
             nu: DVector::zeros(nf),
             pm: DVector::zeros(nf),
             qf: DVector::zeros(nf),
-            rhs: DVector::zeros(nv),
             wd: DVector::zeros(nv),
             st,
         };
@@ -317,12 +325,22 @@ impl NonlinearPlant {
         }
         if !opt.damping {
             plant.d_b.fill(0.0);
+            plant.kd_diag = None;
             for e in &mut plant.effs {
                 e.dh = Matrix3::zeros();
             }
             for s in &mut plant.slosh {
                 s.d = 0.0;
             }
+        }
+        let diag = |m: &DMatrix<f64>| {
+            (0..m.nrows()).all(|i| (0..m.ncols()).all(|j| i == j || m[(i, j)] == 0.0))
+        };
+        if diag(&plant.k_b) && diag(&plant.d_b) {
+            plant.kd_diag = Some((
+                plant.k_b.diagonal().iter().copied().collect(),
+                plant.d_b.diagonal().iter().copied().collect(),
+            ));
         }
         Ok(plant)
     }
@@ -378,8 +396,10 @@ impl NonlinearPlant {
         let eta_d = &x[xw + 6 + lay.n_hinge + 2 * lay.n_slosh..xw + lay.nv];
 
         // ν = T w (structured: T is identity on v, ω, η̇, axes on ω_G, basis on ρ̇); p = M ν.
-        self.fill_nu(x);
+        // Only the momenta of the base, hinges and slosh masses enter the gyroscopic
+        // terms below; the elastic rows of p = M ν are not needed here.
         let fe = self.st.fe();
+        self.fill_nu(x, fe);
         let lay = &self.st.layout;
 
         // Generalized forces in full coordinates.
@@ -432,13 +452,19 @@ impl NonlinearPlant {
                 &(-s.k * rho - s.d * rd - w.cross(&ps) - s.mass * w.cross(&rd)),
             );
         }
-        // Bending (eq. 48).
-        for r in 0..p {
-            let mut acc = 0.0;
-            for c in 0..p {
-                acc += self.k_b[(r, c)] * eta[c] + self.d_b[(r, c)] * eta_d[c];
+        // Bending (eq. 48); modal K_b, D_b are usually diagonal.
+        if let Some((kd, dd)) = &self.kd_diag {
+            for r in 0..p {
+                qf[fe + r] -= kd[r] * eta[r] + dd[r] * eta_d[r];
             }
-            qf[fe + r] -= acc;
+        } else {
+            for r in 0..p {
+                let mut acc = 0.0;
+                for c in 0..p {
+                    acc += self.k_b[(r, c)] * eta[c] + self.d_b[(r, c)] * eta_d[c];
+                }
+                qf[fe + r] -= acc;
+            }
         }
         // Boltzmann–Hamel terms of the base body (eq. 41).
         let pv = get3(&self.pm, 0);
@@ -446,27 +472,14 @@ impl NonlinearPlant {
         add3(qf, 0, &(-w.cross(&pv)));
         add3(qf, 3, &(-w.cross(&pw) - vt.cross(&pv)));
 
-        // Project, add the hinge torques (B of the linear model), solve M_r ẇ = rhs.
-        self.rhs.gemv_tr(1.0, &self.st.t, qf, 0.0);
-        for (k, t) in tau.iter().enumerate() {
-            self.rhs[6 + k] += t;
-        }
+        // ẇ = M_r⁻¹ (Tᵀ q_f + B τ): the hinge torques act on the hinge rows.
         let n = lay.nv;
-        let l = &self.l;
         let y = &mut self.wd;
-        for i in 0..n {
-            let mut s = self.rhs[i];
-            for j in 0..i {
-                s -= l[(i, j)] * y[j];
+        y.gemv(1.0, &self.g, qf, 0.0);
+        for (k, t) in tau.iter().enumerate() {
+            if *t != 0.0 {
+                y.axpy(*t, &self.minv.column(6 + k), 1.0);
             }
-            y[i] = s / l[(i, i)];
-        }
-        for i in (0..n).rev() {
-            let mut s = y[i];
-            for j in i + 1..n {
-                s -= l[(j, i)] * y[j];
-            }
-            y[i] = s / l[(i, i)];
         }
 
         // Kinematics.
@@ -527,7 +540,8 @@ impl NonlinearPlant {
         }
     }
 
-    fn fill_nu(&mut self, x: &[f64]) {
+    /// ν from x, and the first `rows` momenta p = M ν.
+    fn fill_nu(&mut self, x: &[f64], rows: usize) {
         let lay = &self.st.layout;
         let xw = 4 + lay.nq;
         self.nu.fill(0.0);
@@ -549,13 +563,16 @@ impl NonlinearPlant {
         let fe = self.st.fe();
         self.nu.as_mut_slice()[fe..]
             .copy_from_slice(&x[xw + 6 + lay.n_hinge + 2 * lay.n_slosh..xw + lay.nv]);
-        self.pm.gemv(1.0, &self.st.m, &self.nu, 0.0);
+        let rows = rows.min(self.pm.len());
+        self.pm
+            .rows_mut(0, rows)
+            .gemv(1.0, &self.st.m.rows(0, rows), &self.nu, 0.0);
     }
 
     /// Kinetic energy ½ νᵀ M ν and potential energy (eq. 31: bending, slosh and hinge
     /// springs), J — diagnostics for conservation checks.
     pub fn energy(&mut self, x: &[f64]) -> (f64, f64) {
-        self.fill_nu(x);
+        self.fill_nu(x, usize::MAX);
         let t = 0.5 * self.nu.dot(&self.pm);
         let lay = &self.st.layout;
         let p = lay.p;
@@ -584,7 +601,7 @@ impl NonlinearPlant {
     /// Total linear momentum and angular momentum about the trajectory-frame origin,
     /// in trajectory axes: P = C p_v, H = C p_ω + r × C p_v.
     pub fn momentum(&mut self, x: &[f64]) -> (Vector3<f64>, Vector3<f64>) {
-        self.fill_nu(x);
+        self.fill_nu(x, 6);
         let q = attitude(x);
         let pv = q * get3(&self.pm, 0);
         let pw = q * get3(&self.pm, 3);
