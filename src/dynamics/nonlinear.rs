@@ -104,6 +104,8 @@ pub struct NonlinearPlant {
     /// M_r⁻¹ and M_r⁻¹ Tᵀ.
     minv: DMatrix<f64>,
     g: DMatrix<f64>,
+    /// The rows of M before the elastic block (base, hinges, slosh), contiguous.
+    m_top: DMatrix<f64>,
     effs: Vec<Eff>,
     slosh: Vec<Sl>,
     k_b: DMatrix<f64>,
@@ -138,13 +140,28 @@ fn v3(s: &[f64]) -> Vector3<f64> {
 
 /// m (3×p) times η.
 fn mul3(m: &DMatrix<f64>, eta: &[f64]) -> Vector3<f64> {
-    let mut out = Vector3::zeros();
-    for (k, e) in eta.iter().enumerate() {
-        out[0] += m[(0, k)] * e;
-        out[1] += m[(1, k)] * e;
-        out[2] += m[(2, k)] * e;
+    // Column-major 3 × p: walk the storage in order (no bounds checks per entry).
+    let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
+    for (col, e) in m.as_slice().chunks_exact(3).zip(eta) {
+        a += col[0] * e;
+        b += col[1] * e;
+        c += col[2] * e;
     }
-    out
+    Vector3::new(a, b, c)
+}
+
+/// y = A x for a column-major A, as column axpys over contiguous slices (the compiler
+/// vectorizes them; nalgebra's generic gemv was a third of the simulation time).
+fn gemv_into(y: &mut [f64], a: &DMatrix<f64>, x: &[f64]) {
+    let n = a.nrows();
+    y.iter_mut().for_each(|v| *v = 0.0);
+    for (col, xj) in a.as_slice().chunks_exact(n).zip(x) {
+        if *xj != 0.0 {
+            for (yi, ai) in y.iter_mut().zip(col) {
+                *yi += ai * xj;
+            }
+        }
+    }
 }
 
 /// mᵀ f added into out (p).
@@ -291,6 +308,7 @@ impl NonlinearPlant {
             condition: kc.name.clone(),
             minv,
             g,
+            m_top: st.m.rows(0, st.fe()).into_owned(),
             effs,
             slosh,
             k_b: v.k_b.clone(),
@@ -475,7 +493,7 @@ impl NonlinearPlant {
         // ẇ = M_r⁻¹ (Tᵀ q_f + B τ): the hinge torques act on the hinge rows.
         let n = lay.nv;
         let y = &mut self.wd;
-        y.gemv(1.0, &self.g, qf, 0.0);
+        gemv_into(y.as_mut_slice(), &self.g, qf.as_slice());
         for (k, t) in tau.iter().enumerate() {
             if *t != 0.0 {
                 y.axpy(*t, &self.minv.column(6 + k), 1.0);
@@ -564,9 +582,19 @@ impl NonlinearPlant {
         self.nu.as_mut_slice()[fe..]
             .copy_from_slice(&x[xw + 6 + lay.n_hinge + 2 * lay.n_slosh..xw + lay.nv]);
         let rows = rows.min(self.pm.len());
-        self.pm
-            .rows_mut(0, rows)
-            .gemv(1.0, &self.st.m.rows(0, rows), &self.nu, 0.0);
+        if rows == self.m_top.nrows() {
+            gemv_into(
+                self.pm.as_mut_slice()[..rows].as_mut(),
+                &self.m_top,
+                self.nu.as_slice(),
+            );
+        } else if rows < self.m_top.nrows() {
+            self.pm
+                .rows_mut(0, rows)
+                .gemv(1.0, &self.m_top.rows(0, rows), &self.nu, 0.0);
+        } else {
+            self.pm.gemv(1.0, &self.st.m, &self.nu, 0.0);
+        }
     }
 
     /// Kinetic energy ½ νᵀ M ν and potential energy (eq. 31: bending, slosh and hinge
