@@ -605,6 +605,29 @@ fn breaking_at_actuators_matches_axes_for_one_to_one_mixing() {
 /// rigid-body double integrators (defective, no eigenvector basis), rotated by a
 /// random orthogonal matrix so nothing is diagonal: the Schur kernel equals a dense
 /// complex solve to 1e-9 and the Schur factors reconstruct A.
+/// A block-structured A in a random orthogonal basis, with random 3-input B and
+/// 4-output C: (A, B, C, the Lti).
+fn hide_in_random_basis(
+    a: DMatrix<f64>,
+    rng: &mut rand::rngs::StdRng,
+) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, Lti) {
+    use rand::RngExt;
+    let n = a.nrows();
+    let q = DMatrix::<f64>::from_fn(n, n, |_, _| rng.random_range(-1.0..1.0))
+        .qr()
+        .q();
+    let a = &q * a * q.transpose();
+    let b = DMatrix::<f64>::from_fn(n, 3, |_, _| rng.random_range(-1.0..1.0));
+    let c = DMatrix::<f64>::from_fn(4, n, |_, _| rng.random_range(-1.0..1.0));
+    let sys = Lti {
+        a: a.clone(),
+        b: b.clone(),
+        c: c.clone(),
+        d: DMatrix::zeros(4, 3),
+    };
+    (a, b, c, sys)
+}
+
 #[test]
 fn schur_kernel_size_sweep_with_defective_blocks() {
     use rand::{RngExt, SeedableRng};
@@ -628,18 +651,7 @@ fn schur_kernel_size_sweep_with_defective_blocks() {
         if i < n {
             a[(i, i)] = -1.0;
         }
-        let q = DMatrix::<f64>::from_fn(n, n, |_, _| rng.random_range(-1.0..1.0))
-            .qr()
-            .q();
-        let a = &q * a * q.transpose();
-        let b = DMatrix::<f64>::from_fn(n, 3, |_, _| rng.random_range(-1.0..1.0));
-        let c = DMatrix::<f64>::from_fn(4, n, |_, _| rng.random_range(-1.0..1.0));
-        let sys = Lti {
-            a: a.clone(),
-            b: b.clone(),
-            c: c.clone(),
-            d: DMatrix::zeros(4, 3),
-        };
+        let (a, b, c, sys) = hide_in_random_basis(a, &mut rng);
         let k = Kernel::new(&sys).unwrap();
         let (qs, ts) = nalgebra::linalg::Schur::try_new(a.clone(), 1e-14, 10_000)
             .unwrap()
@@ -696,18 +708,7 @@ fn block_diagonal_kernel_size_sweep_against_dense_solve() {
             a[(i, i)] = -rng.random_range(0.5..50.0);
             i += 1;
         }
-        let q = DMatrix::<f64>::from_fn(n, n, |_, _| rng.random_range(-1.0..1.0))
-            .qr()
-            .q();
-        let a = &q * a * q.transpose();
-        let b = DMatrix::<f64>::from_fn(n, 3, |_, _| rng.random_range(-1.0..1.0));
-        let c = DMatrix::<f64>::from_fn(4, n, |_, _| rng.random_range(-1.0..1.0));
-        let sys = Lti {
-            a: a.clone(),
-            b: b.clone(),
-            c: c.clone(),
-            d: DMatrix::zeros(4, 3),
-        };
+        let (a, b, c, sys) = hide_in_random_basis(a, &mut rng);
         let k = Kernel::new(&sys).unwrap();
         let bd = BlockDiag::new(&k).unwrap();
         let folded = bd.fold(&DMatrix::identity(4, 4), &DMatrix::identity(3, 3));

@@ -599,18 +599,7 @@ impl LoopSystem {
             .kernel()?
             .eval_rows(w, &self.loop_rows())
             .ok_or_else(|| LoopError::Singular(self.name.clone(), w))?;
-        for (i, t) in self.loop_delays_s.iter().enumerate() {
-            if *t > 0.0 {
-                let e = C64::from_polar(1.0, -w * t);
-                h.row_mut(i).iter_mut().for_each(|z| *z *= e);
-            }
-        }
-        for (j, t) in self.actuator_delays_s.iter().enumerate() {
-            if *t > 0.0 {
-                let e = C64::from_polar(1.0, -w * t);
-                h.column_mut(j).iter_mut().for_each(|z| *z *= e);
-            }
-        }
+        apply_delays(&mut h, w, &self.loop_delays_s, &self.actuator_delays_s);
         Ok(h)
     }
 
@@ -753,6 +742,22 @@ impl LoopSystem {
     }
 }
 
+/// Exact delays as channel factors: row i times e^{−jωτ_rᵢ}, column j times e^{−jωτ_cⱼ}.
+fn apply_delays(m: &mut DMatrix<C64>, w: f64, rows: &[f64], cols: &[f64]) {
+    for (i, t) in rows.iter().enumerate() {
+        if *t > 0.0 {
+            let e = C64::from_polar(1.0, -w * t);
+            m.row_mut(i).iter_mut().for_each(|z| *z *= e);
+        }
+    }
+    for (j, t) in cols.iter().enumerate() {
+        if *t > 0.0 {
+            let e = C64::from_polar(1.0, -w * t);
+            m.column_mut(j).iter_mut().for_each(|z| *z *= e);
+        }
+    }
+}
+
 /// Largest relative difference (to the largest entry) between the block-diagonal
 /// and the Schur loop matrix at which the fast path is still used.
 pub const FAST_TOL: f64 = 1e-9;
@@ -785,18 +790,7 @@ impl FastLoop {
             });
         }
         let mut l = -sum?;
-        for (i, t) in self.row_delays.iter().enumerate() {
-            if *t > 0.0 {
-                let e = C64::from_polar(1.0, -w * t);
-                l.row_mut(i).iter_mut().for_each(|z| *z *= e);
-            }
-        }
-        for (j, t) in self.col_delays.iter().enumerate() {
-            if *t > 0.0 {
-                let e = C64::from_polar(1.0, -w * t);
-                l.column_mut(j).iter_mut().for_each(|z| *z *= e);
-            }
-        }
+        apply_delays(&mut l, w, &self.row_delays, &self.col_delays);
         Some(l)
     }
 }
