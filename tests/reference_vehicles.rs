@@ -70,6 +70,46 @@ fn nominal_closed_loop_is_stable_and_pitch_equals_yaw() {
             (p.loop_name.as_str(), y.loop_name.as_str()),
             ("pitch", "yaw")
         );
+        // Every loop has its rigid phase margin (a mode window must never swallow the
+        // crossover: a moderately damped pole once hid every rigid crossing, and a
+        // missing metric counts as passing in `check`), and the heritage 30° holds.
+        for l in &r.loops {
+            let pm = l
+                .classical
+                .pm_deg
+                .unwrap_or_else(|| panic!("{c} {}: no PM", l.loop_name));
+            assert!(pm >= 30.0, "{c} {}: PM {pm}", l.loop_name);
+            assert!(
+                l.classical.gm_any_db.is_some(),
+                "{c} {}: no -180 crossing",
+                l.loop_name
+            );
+        }
+        if c == "maxq" {
+            // Aero-unstable at max-q: the low-frequency gain margin exists.
+            let gl = p.classical.gm_low_db.expect("max-q pitch GM low");
+            assert!(gl > 3.0, "max-q GM low {gl}");
+            // gm_any: the loop really sits on −180° there with that gain.
+            let (ga, fa) = (
+                p.classical.gm_any_db.unwrap(),
+                p.classical.gm_any_freq_hz.unwrap(),
+            );
+            assert!(ga <= gl && p.classical.gm_high_db.is_none_or(|g| ga <= g));
+            let sys = flexmc::analysis::loops::LoopSystem::build(
+                &v,
+                0,
+                &ctrl,
+                flexmc::analysis::loops::DelayModel::Exact,
+            )
+            .unwrap();
+            let l = sys
+                .loop_response(2.0 * std::f64::consts::PI * fa, BreakAt::Axes, 0)
+                .unwrap();
+            let ph = l.arg().to_degrees().rem_euclid(360.0);
+            assert!((ph - 180.0).abs() < 1e-6, "phase {ph}");
+            assert!(((20.0 * l.norm().log10()).abs() - ga).abs() < 1e-9);
+            eprintln!("max-q pitch: smallest GM over all -180 crossings {ga:.3} dB at {fa:.3} Hz");
+        }
         let same = |a: Option<f64>, b: Option<f64>, what: &str| match (a, b) {
             (Some(a), Some(b)) => {
                 eprintln!("{c} {what}: pitch {a} yaw {b} (diff {:.2e})", a - b);

@@ -55,6 +55,11 @@ pub struct SisoMargins {
     pub pm_freq_hz: Option<f64>,
     /// Smallest PM/ω_c over crossovers with positive PM, s.
     pub delay_margin_s: Option<f64>,
+    /// Smallest gain margin in either direction over every −180° crossing, the flex
+    /// and slosh windows included (|gain| at the crossing), dB: the rigid columns
+    /// skip crossings inside coupled mode windows, this one does not.
+    pub gm_any_db: Option<f64>,
+    pub gm_any_freq_hz: Option<f64>,
     pub gain_crossings: Vec<Crossing>,
     pub phase_crossings: Vec<Crossing>,
 }
@@ -245,6 +250,13 @@ pub fn summarize(gain: Vec<Crossing>, phase: Vec<Crossing>, exclude: &[(f64, f64
             if out.delay_margin_s.is_none_or(|d| dm < d) {
                 out.delay_margin_s = Some(dm);
             }
+        }
+    }
+    for c in &phase {
+        let g = c.gain_db.abs();
+        if out.gm_any_db.is_none_or(|x| g < x) {
+            out.gm_any_db = Some(g);
+            out.gm_any_freq_hz = Some(c.freq_rad_s / TWO_PI);
         }
     }
     out.gain_crossings = gain;
@@ -686,7 +698,12 @@ fn assign_mode_poles(poles: &[C64], modes: &[(String, String, f64)]) -> Vec<Opti
     let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
     for (i, (_, _, wn)) in modes.iter().enumerate() {
         for (j, p) in cand.iter().enumerate() {
-            pairs.push(((p.norm() - wn).abs() / wn.max(1e-300), i, j));
+            let d = (p.norm() - wn).abs() / wn.max(1e-300);
+            // A mode whose own pole is gone (taken, or damped beyond ζ = 0.2) is not
+            // matched to an unrelated pole far away.
+            if d <= 0.5 {
+                pairs.push((d, i, j));
+            }
         }
     }
     pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
@@ -864,7 +881,10 @@ pub fn analyze(
             let (mname, kind, p) = (mname.clone(), kind.clone(), *p);
             let (wd, zw) = (p.im, (-p.re).max(1e-6 * p.norm()));
             let coupled = coupled[k];
-            let window = 12.0 * zw + 0.02 * wd;
+            // ±12 ζω_n (+2 %) around a lightly damped mode, at most ±25 % of ω: a
+            // moderately damped pole (ζ ≈ 0.08) would otherwise claim the whole
+            // rigid band and hide every rigid crossing.
+            let window = (12.0 * zw).min(0.25 * wd) + 0.02 * wd;
             if !coupled {
                 let l = sys.loop_response(wd, at, k)?;
                 modes.push(ModeMargin {
@@ -1007,6 +1027,8 @@ pub fn report_tables(
         .col("pm_deg", "deg", f(&|l| l.classical.pm_deg))
         .col("pm_freq_hz", "Hz", f(&|l| l.classical.pm_freq_hz))
         .col("delay_margin_s", "s", f(&|l| l.classical.delay_margin_s))
+        .col("gm_any_db", "dB", f(&|l| l.classical.gm_any_db))
+        .col("gm_any_freq_hz", "Hz", f(&|l| l.classical.gm_any_freq_hz))
         .col("disk_alpha", "", f(&|l| Some(l.disk.alpha)))
         .col("disk_gm_db", "dB", f(&|l| Some(l.disk.gain_db)))
         .col("disk_pm_deg", "deg", f(&|l| Some(l.disk.phase_deg)))
