@@ -4,6 +4,7 @@
 //! stable at every condition with pitch = yaw margins (the vehicle is symmetric).
 //! Fin-missile: the aerosurfaces steer it (stable, symmetric, every bending mode
 //! gain-stabilized). Every shipped study loads and runs a sample.
+use std::path::Path;
 
 use flexmc::analysis::loops::BreakAt;
 use flexmc::analysis::margins::{analyze, GridOptions};
@@ -209,6 +210,28 @@ fn fin_missile_is_steered_by_its_aerosurfaces() {
 }
 
 /// Every shipped study loads (targets resolve at every condition) and runs a sample.
+/// `flexmc run <study> --out <out> [extra]` outside any SLURM array; panics with
+/// stderr on failure.
+fn run_study(study: &Path, out: &Path, extra: &[&str]) {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_flexmc"))
+        .args([
+            "run",
+            study.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .args(extra)
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{}: {}",
+        study.display(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
 #[test]
 fn every_shipped_study_runs() {
     let d = std::env::temp_dir().join(format!("flexmc-studies-{}", std::process::id()));
@@ -217,25 +240,7 @@ fn every_shipped_study_runs() {
         if p.extension().and_then(|e| e.to_str()) != Some("toml") {
             continue;
         }
-        let out = d.join(p.file_stem().unwrap());
-        let o = std::process::Command::new(env!("CARGO_BIN_EXE_flexmc"))
-            .args([
-                "run",
-                p.to_str().unwrap(),
-                "--samples",
-                "1",
-                "--out",
-                out.to_str().unwrap(),
-            ])
-            .env_remove("SLURM_ARRAY_TASK_ID")
-            .output()
-            .unwrap();
-        assert!(
-            o.status.success(),
-            "{}: {}",
-            p.display(),
-            String::from_utf8_lossy(&o.stderr)
-        );
+        run_study(&p, &d.join(p.file_stem().unwrap()), &["--samples", "1"]);
     }
     let _ = std::fs::remove_dir_all(&d);
 }
@@ -255,21 +260,7 @@ fn shipped_studies_pass_their_requirements_or_fail_as_documented() {
         ("greensite-maxq", false),
     ] {
         let out = d.join(study);
-        let o = std::process::Command::new(exe)
-            .args([
-                "run",
-                &format!("dispersions/{study}.toml"),
-                "--out",
-                out.to_str().unwrap(),
-            ])
-            .env_remove("SLURM_ARRAY_TASK_ID")
-            .output()
-            .unwrap();
-        assert!(
-            o.status.success(),
-            "{study}: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
+        run_study(Path::new(&format!("dispersions/{study}.toml")), &out, &[]);
         let c = std::process::Command::new(exe)
             .args(["check", out.to_str().unwrap()])
             .output()

@@ -514,13 +514,7 @@ impl LoopSystem {
                 let terms = groups(&self.actuator_delays_s)
                     .into_iter()
                     .map(|(tau, idx)| {
-                        let mg = DMatrix::from_fn(na, nl, |i, j| {
-                            if idx.contains(&i) {
-                                m[(i, j)]
-                            } else {
-                                0.0
-                            }
-                        });
+                        let mg = masked(m, |i, _| idx.contains(&i));
                         (tau, bd.fold(&sel, &mg))
                     })
                     .collect();
@@ -532,13 +526,7 @@ impl LoopSystem {
                 let terms = groups(&self.loop_delays_s)
                     .into_iter()
                     .map(|(tau, idx)| {
-                        let mg = DMatrix::from_fn(na, nl, |i, j| {
-                            if idx.contains(&j) {
-                                m[(i, j)]
-                            } else {
-                                0.0
-                            }
-                        });
+                        let mg = masked(m, |_, j| idx.contains(&j));
                         (tau, bd.fold(&(mg * &sel), &id))
                     })
                     .collect();
@@ -740,6 +728,18 @@ impl LoopSystem {
         }
         Ok(out)
     }
+}
+
+/// `m` with the entries where `keep(i, j)` is false set to zero (one delay group's
+/// share of the mixing matrix).
+fn masked(m: &DMatrix<f64>, keep: impl Fn(usize, usize) -> bool) -> DMatrix<f64> {
+    DMatrix::from_fn(m.nrows(), m.ncols(), |i, j| {
+        if keep(i, j) {
+            m[(i, j)]
+        } else {
+            0.0
+        }
+    })
 }
 
 /// Exact delays as channel factors: row i times e^{−jωτ_rᵢ}, column j times e^{−jωτ_cⱼ}.

@@ -534,6 +534,22 @@ pub fn rerun(
             sd.decimate = 1;
             sd
         });
+    // One sampler per flight condition for all requested ids.
+    let samplers = study
+        .vehicles
+        .iter()
+        .map(|(_, vdef, _)| {
+            Sampler::new(
+                &study.path,
+                vdef,
+                &study.def.dispersions,
+                &study.def.correlations,
+                m.samples,
+                m.seed,
+                study.def.scheme,
+            )
+        })
+        .collect::<Result<Vec<_>, _>>()?;
     let mut out = Vec::new();
     for &id in ids {
         if id > m.samples {
@@ -542,16 +558,7 @@ pub fn rerun(
                 m.samples
             )));
         }
-        for (vpath, vdef, cond) in &study.vehicles {
-            let s = Sampler::new(
-                &study.path,
-                vdef,
-                &study.def.dispersions,
-                &study.def.correlations,
-                m.samples,
-                m.seed,
-                study.def.scheme,
-            )?;
+        for ((vpath, vdef, cond), s) in study.vehicles.iter().zip(&samplers) {
             let applied = s.apply(vdef, vpath, id).vehicle;
             let condition = vdef.conditions[*cond].name.clone();
             let outcome = applied.and_then(|v| {
