@@ -273,40 +273,6 @@ pub fn pm_of(c: &Crossing) -> f64 {
     pm
 }
 
-/// Golden-section maximum of g on [a, b].
-fn golden_max<F: FnMut(f64) -> Option<f64>>(
-    mut g: F,
-    mut a: f64,
-    mut b: f64,
-) -> Option<(f64, f64)> {
-    let r = 0.5 * (5f64.sqrt() - 1.0);
-    let mut x1 = b - r * (b - a);
-    let mut x2 = a + r * (b - a);
-    let mut f1 = g(x1)?;
-    let mut f2 = g(x2)?;
-    for _ in 0..200 {
-        // 1e-9 of ω: the peak gain is then exact to ~1e-16 dB (flat top), and the search
-        // stops ~15 evaluations earlier than at 1e-12.
-        if (b - a).abs() <= 1e-9 * b.abs() {
-            break;
-        }
-        if f1 > f2 {
-            b = x2;
-            x2 = x1;
-            f2 = f1;
-            x1 = b - r * (b - a);
-            f1 = g(x1)?;
-        } else {
-            a = x1;
-            x1 = x2;
-            f1 = f2;
-            x2 = a + r * (b - a);
-            f2 = g(x2)?;
-        }
-    }
-    Some(if f1 > f2 { (x1, f1) } else { (x2, f2) })
-}
-
 /// Brent's method (parabolic steps with golden-section safeguards) for the maximum of
 /// g on [a, b], starting from an interior x0 with g(x0) = g0 ≥ g(a), g(b). Stops at
 /// `tol`·|x|: near a smooth maximum g is flat to second order, so tolerances below
@@ -384,8 +350,17 @@ fn brent_max<F: FnMut(f64) -> Option<f64>>(
     Some((x, -fx))
 }
 
-/// Relative frequency tolerance of peak searches (≈ 2√ε).
+/// Relative frequency tolerance of peak searches (≈ 2√ε) where the damping is not
+/// known.
 const PEAK_TOL: f64 = 3e-8;
+
+/// Relative frequency tolerance of the peak search of a mode with damping ratio ζ.
+/// Near the peak the gain falls by ≈ 4.34 (δ/ζω)² dB at a frequency error δ, so
+/// δ ≤ 0.02 ζω (Brent's bracket ends within 2 tol) keeps it below 2e-3 dB; capped at
+/// 1e-6 of ω, floored at [`PEAK_TOL`].
+fn mode_peak_tol(zeta: f64) -> f64 {
+    (0.01 * zeta).clamp(PEAK_TOL, 1e-6)
+}
 
 /// Maximum of a function sampled on a grid, refined between the neighbours of the
 /// best sample.
@@ -400,9 +375,19 @@ fn peak_over_grid<F: FnMut(f64) -> Result<f64, LoopError>>(
 /// Refines the best of `vals` (g sampled on `grid`) between its neighbours: Brent's
 /// method from the best sample, golden section when that sample is an end point.
 fn refine_peak<F: FnMut(f64) -> Result<f64, LoopError>>(
+    g: F,
+    grid: &[f64],
+    vals: &[f64],
+) -> Result<(f64, f64), LoopError> {
+    refine_peak_tol(g, grid, vals, PEAK_TOL)
+}
+
+/// [`refine_peak`] to a relative frequency tolerance `tol`.
+fn refine_peak_tol<F: FnMut(f64) -> Result<f64, LoopError>>(
     mut g: F,
     grid: &[f64],
     vals: &[f64],
+    tol: f64,
 ) -> Result<(f64, f64), LoopError> {
     let (mut best, mut bv) = (0, f64::NEG_INFINITY);
     for (i, v) in vals.iter().enumerate() {
@@ -422,10 +407,22 @@ fn refine_peak<F: FnMut(f64) -> Result<f64, LoopError>>(
         }
     };
     let r = if best > 0 && best + 1 < grid.len() {
-        brent_max(gv, a, grid[best], b, bv, PEAK_TOL)
+        brent_max(gv, a, grid[best], b, bv, tol)
+    } else if a < b {
+        // The best sample is an end point. g just inside it tells: if g rises inward,
+        // the end interval holds an interior maximum (its other end is lower) and
+        // Brent starts from there; else the end sample is the maximum (a maximum
+        // within 1e-3 of the interval from the end would differ from it only to
+        // second order).
+        let end = grid[best];
+        let inner = end + 1e-3 * (a + b - 2.0 * end);
+        let mut gv = gv;
+        match gv(inner) {
+            Some(gi) if gi > bv => brent_max(gv, a, inner, b, gi, tol),
+            _ => None,
+        }
     } else {
-        // The best sample is an end point: no interior bracket.
-        golden_max(gv, a, b)
+        None
     };
     if let Some(e) = err {
         return Err(e);
@@ -644,6 +641,12 @@ pub struct MarginReport {
     pub responses: Vec<LoopResponse>,
 }
 
+/// Offsets, in units of ζω_n, of the analysis-grid points at and around every lightly
+/// damped pole's damped frequency.
+const POLE_OFFSETS: [f64; 13] = [
+    -8.0, -4.0, -2.0, -1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0,
+];
+
 /// Log grid plus points at and around every lightly damped pole of the loop system.
 pub fn analysis_grid(sys: &LoopSystem, g: &GridOptions) -> Result<Vec<f64>, LoopError> {
     let (w0, w1) = (TWO_PI * g.f_min_hz, TWO_PI * g.f_max_hz);
@@ -655,9 +658,7 @@ pub fn analysis_grid(sys: &LoopSystem, g: &GridOptions) -> Result<Vec<f64>, Loop
         }
         let zeta = (-p.re / wn).abs();
         if zeta < 0.1 {
-            for k in [
-                -8.0, -4.0, -2.0, -1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0,
-            ] {
+            for k in POLE_OFFSETS {
                 let w = p.im + k * zeta.max(1e-4) * wn;
                 if w > w0 && w < w1 {
                     grid.push(w);
@@ -743,15 +744,35 @@ fn peak_grid(pole: C64) -> Vec<f64> {
 }
 
 /// [`peak_grid`] kept inside (lo, hi) rad/s: closely spaced modes (four slosh tanks
-/// within 0.07 Hz) would otherwise all find the strongest one's peak.
+/// within 0.07 Hz) would otherwise all find the strongest one's peak. The window's ends
+/// plus the analysis grid's pole offsets inside it (0, ±¼, ±½, ±1, ±2, ±4 ζω_n): the
+/// same samples an in-band mode gets from the analysis grid.
 fn peak_grid_between(pole: C64, lo_bound: f64, hi_bound: f64) -> Vec<f64> {
+    let (lo, hi) = peak_window(pole, lo_bound, hi_bound);
+    let (wd, zw) = (pole.im, (-pole.re).max(1e-6 * pole.norm()));
+    let mut ws = vec![lo];
+    ws.extend(
+        POLE_OFFSETS
+            .iter()
+            .map(|k| wd + k * zw)
+            .filter(|&w| w > lo && w < hi),
+    );
+    ws.push(hi);
+    ws
+}
+
+/// The peak search window around a lightly damped pole: ±6 ζω_n (at least half the
+/// damped frequency away from 0) inside (lo_bound, hi_bound) rad/s.
+fn peak_window(pole: C64, lo_bound: f64, hi_bound: f64) -> (f64, f64) {
     let (wd, zw) = (pole.im, (-pole.re).max(1e-6 * pole.norm()));
     let lo = (wd - 6.0 * zw).max(0.5 * wd).max(lo_bound);
     let hi = (wd + 6.0 * zw).min(hi_bound);
-    // 0.5 ζω_n spacing: at least four samples inside the half-power band, enough to
-    // bracket the peak for Brent's method.
-    (0..=24).map(|i| lo + (hi - lo) * i as f64 / 24.0).collect()
+    (lo, hi)
 }
+
+/// Analysis-grid samples a mode window needs before they replace its own local grid
+/// (the pole's points alone give 11 inside ±6 ζω_n).
+const MIN_PEAK_SAMPLES: usize = 9;
 
 /// Peak of |L| near the vehicle mode of nominal frequency ω_n (rad/s).
 pub fn mode_peak<F: FnMut(f64) -> Result<C64, LoopError>>(
@@ -840,14 +861,32 @@ pub fn analyze(
             .iter()
             .map(|c| *c > 1e-3 * cmax && cmax > 0.0)
             .collect();
-        // Loop matrices on the mode's local peak grid, shared by every loop's search.
+        // Loop matrices on the mode's local peak grid, shared by every loop's search:
+        // the analysis grid's own points in the window when it has enough of them (it
+        // holds 0, ±¼, ±½, ±1, ±2, ±4 ζω_n around every lightly damped pole, already
+        // evaluated), else a dedicated 25-point grid.
         let local = if coupled.iter().any(|c| *c) {
-            let ws = peak_grid_between(p, lo_b, hi_b);
-            let ls = ws
-                .iter()
-                .map(|&w| sys.loop_matrix(w, at))
-                .collect::<Result<Vec<_>, _>>()?;
-            Some((ws, ls))
+            let (lo, hi) = peak_window(p, lo_b, hi_b);
+            let first = grid.partition_point(|&w| w < lo);
+            let last = grid.partition_point(|&w| w <= hi);
+            if last - first >= MIN_PEAK_SAMPLES {
+                // The window's ends too: where |L| has no interior peak its maximum
+                // over the window is at an end.
+                let mut ws = vec![lo];
+                let mut ls = vec![sys.loop_matrix(lo, at)?];
+                ws.extend_from_slice(&grid[first..last]);
+                ls.extend_from_slice(&lmats[first..last]);
+                ws.push(hi);
+                ls.push(sys.loop_matrix(hi, at)?);
+                Some((ws, ls))
+            } else {
+                let ws = peak_grid_between(p, lo_b, hi_b);
+                let ls = ws
+                    .iter()
+                    .map(|&w| sys.loop_matrix(w, at))
+                    .collect::<Result<Vec<_>, _>>()?;
+                Some((ws, ls))
+            }
         } else {
             None
         };
@@ -909,7 +948,12 @@ pub fn analyze(
                         .ok_or(LoopError::Singular(sys.name.clone(), wd))
                 })
                 .collect::<Result<Vec<f64>, _>>()?;
-            let (wp, _) = refine_peak(|w| Ok(sys.loop_response(w, at, k)?.norm()), ws, &vals)?;
+            let (wp, _) = refine_peak_tol(
+                |w| Ok(sys.loop_response(w, at, k)?.norm()),
+                ws,
+                &vals,
+                mode_peak_tol(zw / p.norm()),
+            )?;
             let lp = sys.loop_response(wp, at, k)?;
             let peak_db = db(lp);
             // Phase margin of the mode: at its 0 dB crossings when it has any, else
