@@ -849,3 +849,70 @@ fn type2_loop_has_no_low_frequency_gain_margin() {
         m.pm_deg
     );
 }
+
+/// Parlett–Reinsch balancing as textbooks write it (EISPACK `balanc` without the
+/// permutations): rescale a dense copy row and column after every accepted factor.
+fn balance_dense_reference(a: &DMatrix<f64>) -> Vec<f64> {
+    let n = a.nrows();
+    let mut m = a.clone();
+    let mut d = vec![1.0; n];
+    for _ in 0..100 {
+        let mut done = true;
+        for i in 0..n {
+            let (mut c, mut r) = (0.0, 0.0);
+            for j in 0..n {
+                if j != i {
+                    c += m[(j, i)].abs();
+                    r += m[(i, j)].abs();
+                }
+            }
+            if c == 0.0 || r == 0.0 {
+                continue;
+            }
+            let s = c + r;
+            let mut f = 1.0;
+            while c < r / 2.0 {
+                f *= 2.0;
+                c *= 4.0;
+            }
+            while c > r * 2.0 {
+                f /= 2.0;
+                c /= 4.0;
+            }
+            if (c + r) / f < 0.95 * s {
+                done = false;
+                d[i] *= f;
+                for j in 0..n {
+                    m[(j, i)] *= f;
+                    m[(i, j)] /= f;
+                }
+            }
+        }
+        if done {
+            break;
+        }
+    }
+    d
+}
+
+/// The sparse balancing sweep gives the dense textbook sweep's scalings bit for bit on
+/// sparse matrices whose entries span twenty decades, and it reduces the norm.
+#[test]
+fn balancing_matches_the_dense_textbook_sweep() {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(20261215);
+    for &n in &[5usize, 40, 120, 263] {
+        let a = DMatrix::<f64>::from_fn(n, n, |_, _| {
+            if rng.random_range(0.0..1.0) < 0.25 {
+                rng.random_range(-1.0..1.0) * 10f64.powf(rng.random_range(-10.0..10.0))
+            } else {
+                0.0
+            }
+        });
+        let d = flexmc::control::lti::balance_scaling(&a);
+        assert_eq!(d, balance_dense_reference(&a), "n = {n}");
+        let b = DMatrix::from_fn(n, n, |i, j| a[(i, j)] * d[j] / d[i]);
+        assert!(b.norm() <= a.norm(), "n = {n}: {} > {}", b.norm(), a.norm());
+        assert!(d.iter().any(|&x| x != 1.0), "n = {n}: nothing balanced");
+    }
+}

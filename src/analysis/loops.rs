@@ -659,9 +659,15 @@ impl LoopSystem {
         Some(self.open.a.map(c) + self.open.b.map(c) * sol)
     }
 
-    /// Real closed-loop state matrix (all loops closed, nominal gains), balanced.
+    /// Real closed-loop state matrix (all loops closed, nominal gains), balanced:
+    /// [`LoopSystem::closed_loop`] with unit factors, in real arithmetic.
     pub fn closed_loop_real(&self) -> Option<DMatrix<f64>> {
-        let acl = self.closed_loop(BreakAt::Axes, None, c(1.0))?.map(|z| z.re);
+        let nl = self.n_loops();
+        let na = self.n_actuators();
+        let p = &self.mixing;
+        let lhs = DMatrix::<f64>::identity(na, na) - p * self.open.d.rows(0, nl);
+        let sol = lhs.lu().solve(&(p * self.open.c.rows(0, nl)))?;
+        let acl = &self.open.a + &self.open.b * sol;
         let d = crate::control::lti::balance_scaling(&acl);
         Some(DMatrix::from_fn(acl.nrows(), acl.ncols(), |i, j| {
             acl[(i, j)] * d[j] / d[i]

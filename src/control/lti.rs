@@ -293,20 +293,51 @@ impl Diagram {
 }
 
 /// Scaling vector d of the balancing similarity D⁻¹ A D.
+///
+/// The powers-of-2 scalings are exact, so (D⁻¹ A D)_ij = a_ij d_j / d_i is formed on
+/// the fly from A's off-diagonal nonzeros, listed once per column and per row (the
+/// sweeps then touch each nonzero twice, contiguously, instead of rescaling a dense
+/// copy row by row); the sums are the same, in the same order, bit for bit.
 pub fn balance_scaling(a: &DMatrix<f64>) -> Vec<f64> {
     let n = a.nrows();
-    let mut m = a.clone();
     let mut d = vec![1.0; n];
+    // |a_ji| of column i and |a_ij| of row i, j ≠ i, each in ascending j.
+    let mut col_start = vec![0usize; n + 1];
+    let mut col: Vec<(usize, f64)> = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            if j != i && a[(j, i)] != 0.0 {
+                col.push((j, a[(j, i)].abs()));
+            }
+        }
+        col_start[i + 1] = col.len();
+    }
+    let mut row_count = vec![0usize; n + 1];
+    for &(j, _) in &col {
+        row_count[j + 1] += 1;
+    }
+    for i in 0..n {
+        row_count[i + 1] += row_count[i];
+    }
+    let row_start = row_count.clone();
+    let mut fill = row_count;
+    let mut row = vec![(0usize, 0.0); col.len()];
+    for i in 0..n {
+        for &(j, v) in &col[col_start[i]..col_start[i + 1]] {
+            row[fill[j]] = (i, v);
+            fill[j] += 1;
+        }
+    }
     let radix = 2.0f64;
     for _ in 0..100 {
         let mut done = true;
         for i in 0..n {
             let (mut c, mut r) = (0.0, 0.0);
-            for j in 0..n {
-                if j != i {
-                    c += m[(j, i)].abs();
-                    r += m[(i, j)].abs();
-                }
+            for &(j, v) in &col[col_start[i]..col_start[i + 1]] {
+                c += v * (d[i] / d[j]);
+            }
+            for &(j, v) in &row[row_start[i]..row_start[i + 1]] {
+                r += v * (d[j] / d[i]);
             }
             if c == 0.0 || r == 0.0 {
                 continue;
@@ -326,10 +357,6 @@ pub fn balance_scaling(a: &DMatrix<f64>) -> Vec<f64> {
             if (c + r) / f < 0.95 * s {
                 done = false;
                 d[i] *= f;
-                for j in 0..n {
-                    m[(j, i)] *= f;
-                    m[(i, j)] /= f;
-                }
             }
         }
         if done {
