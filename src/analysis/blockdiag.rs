@@ -1,14 +1,16 @@
-//! Block-diagonal frequency-response kernel: H(jω) as a sum of pole residues.
+//! Block-diagonal frequency-response kernel: H(jω) as a sum of real pole residues.
 //!
-//! The real Schur form of the [`Kernel`] is turned into a complex upper-triangular
-//! one (a unitary 2×2 rotation per complex pair), then split into diagonal blocks by
-//! Sylvester solves (Bavely–Stewart, as MATLAB's `bdschur`): T = Y D Y⁻¹ with D block
-//! diagonal. A block stays 1×1 — a pole with a residue matrix — unless decoupling it
-//! needs a transformation larger than [`MAX_TRANSFORM`]; then the nearest eigenvalue
-//! is moved next to it (unitary swaps) and the two are kept together. Defective
+//! The real Schur form of the [`Kernel`] is split into diagonal blocks by Sylvester
+//! solves, in real arithmetic (Bavely–Stewart, as MATLAB's `bdschur`): T = Y D Y⁻¹
+//! with D block diagonal. A block stays a single real pole (1×1) or a single complex
+//! pair (standard 2×2) unless decoupling it needs a transformation larger than
+//! [`MAX_TRANSFORM`]; then the block with the nearest eigenvalues is moved next to it
+//! (orthogonal swaps, LAPACK `dlaexc`) and the two are kept together. Defective
 //! clusters (rigid-body double integrators at s = 0) therefore end up as small
-//! triangular blocks solved exactly per frequency, while the hundreds of separated
-//! elastic, slosh, actuator and filter poles cost one complex division each.
+//! quasi-triangular blocks solved exactly per frequency, while the hundreds of
+//! separated elastic, slosh, actuator and filter poles cost one real pole term or one
+//! conjugate-pair term (α s + β)/(s² − τ s + δ) each — a pair stays one real 2×2
+//! block, so its two complex residues never have to be matched up.
 //!
 //! Per frequency this is O(n·q·r) for q outputs and r inputs instead of the Schur
 //! back-substitution's O(n²·q). Accuracy is bounded by the transformation size; the
@@ -17,6 +19,7 @@
 use nalgebra::DMatrix;
 
 use super::loops::{Kernel, C64};
+use super::realschur::{block_sizes, SchurParts};
 
 /// Largest entry of a decoupling transformation X accepted before two blocks are
 /// merged (bdschur's condition bound): errors grow at most by about this factor.
@@ -28,15 +31,15 @@ pub const MAX_TRANSFORM: f64 = 1e4;
 /// is ill-conditioned at low frequency even when X stays small.
 pub const RIGID_RAD_S: f64 = 1e-3;
 
-/// H(s) = C Y (sI − D)⁻¹ Y⁻¹ B + D with D block-diagonal upper triangular.
+/// H(s) = C Y (sI − D)⁻¹ Y⁻¹ B + D with D block-diagonal quasi-triangular.
 #[derive(Debug, Clone)]
 pub struct BlockDiag {
     /// (start, size) of every diagonal block.
     blocks: Vec<(usize, usize)>,
-    /// Upper-triangular diagonal blocks (entries outside them are zero).
-    t: DMatrix<C64>,
-    ct: DMatrix<C64>,
-    bt: DMatrix<C64>,
+    /// Quasi-triangular diagonal blocks (entries outside them are zero).
+    t: DMatrix<f64>,
+    ct: DMatrix<f64>,
+    bt: DMatrix<f64>,
     d: DMatrix<f64>,
     /// Largest |X| of the decoupling transformations.
     pub max_transform: f64,
@@ -46,81 +49,114 @@ fn cz(x: f64) -> C64 {
     C64::new(x, 0.0)
 }
 
-/// Rotation G = [[v0, −v̄1], [v1, v̄0]] (unitary for |v| = 1) applied as T ← Gᴴ T G on
-/// indices (i, i+1), with Cᵗ ← Cᵗ G and Bᵗ ← Gᴴ Bᵗ.
-fn rotate(
-    t: &mut DMatrix<C64>,
-    ct: &mut DMatrix<C64>,
-    bt: &mut DMatrix<C64>,
-    i: usize,
-    v0: C64,
-    v1: C64,
-) {
-    let n = t.nrows();
-    let (c0, c1) = (v0.conj(), v1.conj());
-    let rows = |m: &mut DMatrix<C64>, from: usize| {
-        for j in from..m.ncols() {
-            let (r0, r1) = (m[(i, j)], m[(i + 1, j)]);
-            m[(i, j)] = c0 * r0 + c1 * r1;
-            m[(i + 1, j)] = -v1 * r0 + v0 * r1;
-        }
-    };
-    let cols = |m: &mut DMatrix<C64>, to: usize| {
-        for r in 0..to {
-            let (a0, a1) = (m[(r, i)], m[(r, i + 1)]);
-            m[(r, i)] = a0 * v0 + a1 * v1;
-            m[(r, i + 1)] = -a0 * c1 + a1 * c0;
-        }
-    };
-    rows(t, i);
-    cols(t, (i + 2).min(n));
-    cols(ct, ct.nrows());
-    rows(bt, 0);
-    t[(i + 1, i)] = cz(0.0);
+/// Eigenvalue (upper half plane) of the standard 1×1 or 2×2 block at j.
+fn block_eig(t: &DMatrix<f64>, j: usize, size: usize) -> C64 {
+    if size == 1 {
+        cz(t[(j, j)])
+    } else {
+        let bc = (t[(j, j + 1)] * t[(j + 1, j)]).abs();
+        C64::new(0.5 * (t[(j, j)] + t[(j + 1, j + 1)]), bc.sqrt())
+    }
+}
+
+/// Distance between the eigenvalue sets of two standard blocks (each pair given by
+/// its upper-half-plane member).
+fn eig_distance(a: C64, b: C64) -> f64 {
+    (a - b).norm()
 }
 
 impl BlockDiag {
-    /// From the real Schur kernel. `None` if a block cannot be formed (non-finite data).
+    /// From the real Schur kernel. `None` if a block cannot be formed (non-finite data,
+    /// or a reordering swap that would not be backward stable).
     pub fn new(k: &Kernel) -> Option<BlockDiag> {
         let n = k.t.nrows();
-        let mut t = k.t.map(cz);
-        let mut ct = k.ct.map(cz);
-        let mut bt = k.bt.map(cz);
-        // Real Schur 2×2 blocks → complex triangular.
-        for &(i, s) in &k.blocks {
-            if s != 2 {
-                continue;
+        let mut t = k.t.clone();
+        let mut ct = k.ct.clone();
+        let mut bt = k.bt.clone();
+        {
+            let mut parts = SchurParts {
+                t: &mut t,
+                bt: &mut bt,
+                ct: &mut ct,
+            };
+            // Standard 2×2 blocks: complex pairs with equal diagonal; real pairs split.
+            let mut j = 0;
+            while j < n {
+                if j + 1 < n && parts.t[(j + 1, j)] != 0.0 {
+                    parts.standardize(j);
+                    j += 2;
+                } else {
+                    j += 1;
+                }
             }
-            let (a, b, c, d) = (
-                k.t[(i, i)],
-                k.t[(i, i + 1)],
-                k.t[(i + 1, i)],
-                k.t[(i + 1, i + 1)],
-            );
-            let half = 0.5 * (a - d);
-            let disc = half * half + b * c; // < 0 for a complex pair
-            let lam = C64::new(0.5 * (a + d), (-disc).max(0.0).sqrt());
-            // Eigenvector (b, λ − a) of the block: b·c < 0 so b ≠ 0.
-            let (v0, v1) = (cz(b), lam - a);
-            let nv = (v0.norm_sqr() + v1.norm_sqr()).sqrt();
-            if !(nv > 0.0 && nv.is_finite()) {
-                return None;
+        }
+        // Block sizes in order; positions follow from the sizes.
+        let mut sizes = block_sizes(&t);
+        // Near-zero blocks are moved together once, up front, the fewer swaps way (every
+        // swap costs round-off, and the rigid chain's response is the most sensitive to
+        // it): typically one stray rigid eigenvalue deflated at the top joins the rest
+        // at the bottom.
+        {
+            let mut members = Vec::new();
+            let mut j = 0;
+            for (b, &size) in sizes.iter().enumerate() {
+                if block_eig(&t, j, size).norm() <= RIGID_RAD_S {
+                    members.push(b);
+                }
+                j += size;
             }
-            rotate(&mut t, &mut ct, &mut bt, i, v0 / nv, v1 / nv);
+            if members.len() > 1 {
+                let m = members.len();
+                let (first, last) = (members[0], members[m - 1]);
+                // Others between member i and the far end, summed, for either end.
+                let cost_end: usize = members
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &b)| (last - b) - (m - 1 - i))
+                    .sum();
+                let cost_start: usize = members
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &b)| (b - first) - i)
+                    .sum();
+                if cost_end <= cost_start {
+                    // From the second-to-last member up: each moves down to sit just
+                    // above the gathered run.
+                    let mut target = last;
+                    for &b in members[..m - 1].iter().rev() {
+                        target -= 1;
+                        move_block(&mut t, &mut bt, &mut ct, &mut sizes, b, target)?;
+                    }
+                } else {
+                    let mut target = first;
+                    for &b in &members[1..] {
+                        target += 1;
+                        move_block(&mut t, &mut bt, &mut ct, &mut sizes, b, target)?;
+                    }
+                }
+            }
         }
         let mut blocks = Vec::new();
         let mut max_transform: f64 = 0.0;
-        let mut s = 0;
+        let (mut s, mut sb) = (0usize, 0usize); // head start (state, block index)
         while s < n {
-            let mut e = s + 1;
-            if t[(s, s)].norm() <= RIGID_RAD_S {
-                let mut j = e;
-                while j < n {
-                    if t[(j, j)].norm() <= RIGID_RAD_S {
-                        bubble(&mut t, &mut ct, &mut bt, e, j);
-                        e += 1;
+            let mut e = s + sizes[sb];
+            let mut eb = sb + 1;
+            let near_zero = |t: &DMatrix<f64>, j: usize, size: usize| {
+                block_eig(t, j, size).norm() <= RIGID_RAD_S
+            };
+            if near_zero(&t, s, sizes[sb]) {
+                // Gather every other near-zero block right after the head.
+                let (mut j, mut jb) = (e, eb);
+                while jb < sizes.len() {
+                    let size = sizes[jb];
+                    if near_zero(&t, j, size) {
+                        bubble(&mut t, &mut bt, &mut ct, &mut sizes, e, eb, j, jb)?;
+                        e += size;
+                        eb += 1;
                     }
-                    j += 1;
+                    j += size;
+                    jb += 1;
                 }
             }
             loop {
@@ -128,51 +164,43 @@ impl BlockDiag {
                     blocks.push((s, e - s));
                     break;
                 }
-                if let Some(x) = sylvester(&t, s, e) {
-                    let xmax = x.iter().map(|z| z.norm()).fold(0.0, f64::max);
-                    if xmax <= MAX_TRANSFORM {
-                        max_transform = max_transform.max(xmax);
-                        // Y = [I X; 0 I]: Cᵗ ← Cᵗ Y, Bᵗ ← Y⁻¹ Bᵗ, T's (head, rest) block → 0.
-                        let k = e - s;
-                        for r in 0..ct.nrows() {
-                            for c in 0..n - e {
-                                let mut acc = cz(0.0);
-                                for h in 0..k {
-                                    acc += ct[(r, s + h)] * x[(h, c)];
-                                }
-                                ct[(r, e + c)] += acc;
-                            }
-                        }
-                        for h in 0..k {
-                            for c in 0..bt.ncols() {
-                                let mut acc = cz(0.0);
-                                for l in 0..n - e {
-                                    acc += x[(h, l)] * bt[(e + l, c)];
-                                }
-                                bt[(s + h, c)] -= acc;
-                            }
-                            for l in e..n {
-                                t[(s + h, l)] = cz(0.0);
-                            }
-                        }
-                        blocks.push((s, k));
-                        break;
-                    }
+                if let Some((x, xmax)) = sylvester(&t, &sizes[eb..], s, e) {
+                    max_transform = max_transform.max(xmax);
+                    decouple(&mut t, &mut bt, &mut ct, &x, s, e);
+                    blocks.push((s, e - s));
+                    break;
                 }
-                // Merge: bring the remaining eigenvalue nearest the head's to index e.
-                let mut best = (e, f64::INFINITY);
-                for j in e..n {
-                    let dist = (s..e)
-                        .map(|h| (t[(j, j)] - t[(h, h)]).norm())
+                // Merge: bring the remaining block nearest the head's eigenvalues to e.
+                let head: Vec<C64> = {
+                    let mut v = Vec::new();
+                    let mut j = s;
+                    for &size in &sizes[sb..eb] {
+                        v.push(block_eig(&t, j, size));
+                        j += size;
+                    }
+                    v
+                };
+                let (mut best, mut best_d) = ((e, eb), f64::INFINITY);
+                let mut j = e;
+                for (jb, &size) in sizes.iter().enumerate().skip(eb) {
+                    let lam = block_eig(&t, j, size);
+                    let dist = head
+                        .iter()
+                        .map(|h| eig_distance(*h, lam))
                         .fold(f64::INFINITY, f64::min);
-                    if dist < best.1 {
-                        best = (j, dist);
+                    if dist < best_d {
+                        best = (j, jb);
+                        best_d = dist;
                     }
+                    j += size;
                 }
-                bubble(&mut t, &mut ct, &mut bt, e, best.0);
-                e += 1;
+                let size = sizes[best.1];
+                bubble(&mut t, &mut bt, &mut ct, &mut sizes, e, eb, best.0, best.1)?;
+                e += size;
+                eb += 1;
             }
             s = e;
+            sb = eb;
         }
         if t.iter()
             .chain(ct.iter())
@@ -195,11 +223,12 @@ impl BlockDiag {
         self.t.nrows()
     }
 
-    /// Sizes of the diagonal blocks larger than 1×1.
+    /// Sizes of the diagonal blocks that are neither one real pole nor one complex
+    /// pair (clusters kept together).
     pub fn cluster_sizes(&self) -> Vec<usize> {
         self.blocks
             .iter()
-            .filter(|b| b.1 > 1)
+            .filter(|&&(s, k)| k > 2 || (k == 2 && self.t[(s + 1, s)] == 0.0))
             .map(|b| b.1)
             .collect()
     }
@@ -210,28 +239,14 @@ impl BlockDiag {
         let jw = C64::new(0.0, w);
         let mut h = DMatrix::from_fn(rows.len(), m, |r, c| cz(self.d[(rows[r], c)]));
         for &(s, k) in &self.blocks {
-            if k == 1 {
-                let piv = jw - self.t[(s, s)];
-                if piv.norm() == 0.0 {
-                    return None;
-                }
-                let z = piv.inv();
-                for (r, &row) in rows.iter().enumerate() {
-                    let cz = self.ct[(row, s)] * z;
-                    for c in 0..m {
-                        h[(r, c)] += cz * self.bt[(s, c)];
+            let x = quasi_tri_solve(&self.t, s, k, jw, |i, c| self.bt[(s + i, c)], m)?;
+            for (r, &row) in rows.iter().enumerate() {
+                for c in 0..m {
+                    let mut acc = cz(0.0);
+                    for i in 0..k {
+                        acc += x[i * m + c] * self.ct[(row, s + i)];
                     }
-                }
-            } else {
-                let x = tri_solve(&self.t, s, k, jw, |i, c| self.bt[(s + i, c)], m)?;
-                for (r, &row) in rows.iter().enumerate() {
-                    for c in 0..m {
-                        let mut acc = cz(0.0);
-                        for i in 0..k {
-                            acc += self.ct[(row, s + i)] * x[i * m + c];
-                        }
-                        h[(r, c)] += acc;
-                    }
+                    h[(r, c)] += acc;
                 }
             }
         }
@@ -242,31 +257,16 @@ impl BlockDiag {
     /// (m × r) real matrix.
     pub fn fold(&self, left: &DMatrix<f64>, right: &DMatrix<f64>) -> Folded {
         let (q, r) = (left.nrows(), right.ncols());
-        let lc = left.map(cz) * &self.ct; // q × n
-        let br = &self.bt * right.map(cz); // n × r
-        let singles: Vec<usize> = self
-            .blocks
-            .iter()
-            .filter(|b| b.1 == 1)
-            .map(|b| b.0)
-            .collect();
-        let np = singles.len();
-        let padded = np.div_ceil(LANES) * LANES;
-        let mut res_re = vec![0.0; q * r * padded];
-        let mut res_im = vec![0.0; q * r * padded];
-        for (k, &s) in singles.iter().enumerate() {
-            for i in 0..q {
-                for j in 0..r {
-                    let z = lc[(i, s)] * br[(s, j)];
-                    res_re[(i * r + j) * padded + k] = z.re;
-                    res_im[(i * r + j) * padded + k] = z.im;
-                }
-            }
-        }
+        let lc = left * &self.ct; // q × n
+        let br = &self.bt * right; // n × r
+        let mut real = Vec::new();
+        let mut pairs = Vec::new();
         let mut big = Vec::new();
         for &(s, k) in &self.blocks {
             if k == 1 {
-                continue;
+                real.push(s);
+            } else if k == 2 && self.t[(s + 1, s)] != 0.0 {
+                pairs.push(s);
             } else {
                 big.push((
                     self.t.view((s, s), (k, k)).into_owned(),
@@ -275,81 +275,210 @@ impl BlockDiag {
                 ));
             }
         }
+        let nr = real.len().div_ceil(LANES) * LANES;
+        let np = pairs.len().div_ceil(LANES) * LANES;
+        let mut real_res = vec![0.0; q * r * nr];
+        let mut alpha = vec![0.0; q * r * np];
+        let mut beta = vec![0.0; q * r * np];
+        for (i, &s) in real.iter().enumerate() {
+            for a in 0..q {
+                for b in 0..r {
+                    real_res[(a * r + b) * nr + i] = lc[(a, s)] * br[(s, b)];
+                }
+            }
+        }
+        let mut pair_tr = Vec::with_capacity(pairs.len());
+        let mut pair_det = Vec::with_capacity(pairs.len());
+        for (i, &s) in pairs.iter().enumerate() {
+            // C_b (sI − T_b)⁻¹ B_b = (s C_b B_b + C_b (T_b − τ I) B_b) / (s² − τ s + δ)
+            // for a 2×2 T_b with trace τ and determinant δ (its adjugate is τ I − T_b).
+            let (ta, tb, tc, td) = (
+                self.t[(s, s)],
+                self.t[(s, s + 1)],
+                self.t[(s + 1, s)],
+                self.t[(s + 1, s + 1)],
+            );
+            let tr = ta + td;
+            pair_tr.push(tr);
+            pair_det.push(ta * td - tb * tc);
+            for a in 0..q {
+                let (c0, c1) = (lc[(a, s)], lc[(a, s + 1)]);
+                // (C_b (T_b − τI)) = [c0 (ta − τ) + c1 tc, c0 tb + c1 (td − τ)].
+                let (m0, m1) = (c0 * (ta - tr) + c1 * tc, c0 * tb + c1 * (td - tr));
+                for b in 0..r {
+                    let (b0, b1) = (br[(s, b)], br[(s + 1, b)]);
+                    let e = (a * r + b) * np + i;
+                    alpha[e] = c0 * b0 + c1 * b1;
+                    beta[e] = m0 * b0 + m1 * b1;
+                }
+            }
+        }
         Folded {
             q,
             r,
-            poles_re: singles.iter().map(|&s| self.t[(s, s)].re).collect(),
-            poles_im: singles.iter().map(|&s| self.t[(s, s)].im).collect(),
-            res_re,
-            res_im,
+            real_poles: real.iter().map(|&s| self.t[(s, s)]).collect(),
+            real_res,
+            pair_tr,
+            pair_det,
+            alpha,
+            beta,
             big,
             d: left * &self.d * right,
         }
     }
 }
 
-/// Solve T_h X − X T_r = −T_hr for the head block [s, e) against the rest [e, n)
-/// (both upper triangular), column by column. `None` on an exact zero pivot.
-fn sylvester(t: &DMatrix<C64>, s: usize, e: usize) -> Option<DMatrix<C64>> {
-    let n = t.nrows();
-    let k = e - s;
-    let mut x = DMatrix::<C64>::zeros(k, n - e);
-    let mut rhs = vec![cz(0.0); k];
-    for c in 0..n - e {
-        let rc = t[(e + c, e + c)];
-        for h in 0..k {
-            let mut acc = -t[(s + h, e + c)];
-            for l in 0..c {
-                acc += x[(h, l)] * t[(e + l, e + c)];
-            }
-            rhs[h] = acc;
-        }
-        for h in (0..k).rev() {
-            let mut acc = rhs[h];
-            for g in h + 1..k {
-                acc -= t[(s + h, s + g)] * x[(g, c)];
-            }
-            let piv = t[(s + h, s + h)] - rc;
-            if piv.norm() == 0.0 {
-                return None;
-            }
-            x[(h, c)] = acc / piv;
-        }
-        // Stop early once the transformation is already too large.
-        if (0..k).any(|h| !(x[(h, c)].norm() <= MAX_TRANSFORM)) {
+/// Moves the block `jb` (at state j) up to block index `eb` (state e) by adjacent
+/// orthogonal swaps, keeping `sizes` in step. `None` if a swap is refused.
+#[allow(clippy::too_many_arguments)]
+fn bubble(
+    t: &mut DMatrix<f64>,
+    bt: &mut DMatrix<f64>,
+    ct: &mut DMatrix<f64>,
+    sizes: &mut [usize],
+    e: usize,
+    eb: usize,
+    j: usize,
+    jb: usize,
+) -> Option<()> {
+    let mut parts = SchurParts { t, bt, ct };
+    let (mut pos, mut b) = (j, jb);
+    while b > eb {
+        let (above, moving) = (sizes[b - 1], sizes[b]);
+        let start = pos - above;
+        if !parts.swap(start, above, moving) {
             return None;
         }
+        sizes.swap(b - 1, b);
+        pos = start;
+        b -= 1;
     }
-    Some(x)
+    debug_assert_eq!(pos, e);
+    Some(())
 }
 
-/// Move the diagonal entry at j up to index e ≤ j by adjacent unitary swaps.
-fn bubble(t: &mut DMatrix<C64>, ct: &mut DMatrix<C64>, bt: &mut DMatrix<C64>, e: usize, j: usize) {
-    for q in (e..j).rev() {
-        let (a, b, c) = (t[(q, q)], t[(q + 1, q + 1)], t[(q, q + 1)]);
-        let (v0, v1) = (c, b - a);
-        let nv = (v0.norm_sqr() + v1.norm_sqr()).sqrt();
-        if nv > 0.0 {
-            rotate(t, ct, bt, q, v0 / nv, v1 / nv);
-        } else {
-            // Equal eigenvalues, already uncoupled: a plain exchange.
-            swap_plain(t, ct, bt, q);
+/// Moves block `from` to block index `to` (either direction) by adjacent orthogonal
+/// swaps, keeping `sizes` in step. `None` if a swap is refused.
+fn move_block(
+    t: &mut DMatrix<f64>,
+    bt: &mut DMatrix<f64>,
+    ct: &mut DMatrix<f64>,
+    sizes: &mut [usize],
+    from: usize,
+    to: usize,
+) -> Option<()> {
+    let mut parts = SchurParts { t, bt, ct };
+    let mut pos: usize = sizes[..from].iter().sum();
+    let mut b = from;
+    while b < to {
+        let (moving, below) = (sizes[b], sizes[b + 1]);
+        if !parts.swap(pos, moving, below) {
+            return None;
         }
+        sizes.swap(b, b + 1);
+        pos += below;
+        b += 1;
     }
+    while b > to {
+        let (above, moving) = (sizes[b - 1], sizes[b]);
+        pos -= above;
+        if !parts.swap(pos, above, moving) {
+            return None;
+        }
+        sizes.swap(b - 1, b);
+        b -= 1;
+    }
+    Some(())
 }
 
-/// Exchange two equal, uncoupled diagonal entries (a permutation, unitary).
-fn swap_plain(t: &mut DMatrix<C64>, ct: &mut DMatrix<C64>, bt: &mut DMatrix<C64>, i: usize) {
-    t.swap_rows(i, i + 1);
-    t.swap_columns(i, i + 1);
-    ct.swap_columns(i, i + 1);
-    bt.swap_rows(i, i + 1);
-    t[(i + 1, i)] = cz(0.0);
+/// Solves T_h X − X T_r = −T_hr for the head block [s, e) against the rest [e, n)
+/// (quasi-triangular, block sizes `rest`), one block column at a time. `None` on a
+/// singular block equation or once an entry exceeds [`MAX_TRANSFORM`]. Returns X
+/// (k × (n − e)) and its largest entry.
+fn sylvester(t: &DMatrix<f64>, rest: &[usize], s: usize, e: usize) -> Option<(DMatrix<f64>, f64)> {
+    let n = t.nrows();
+    let k = e - s;
+    let mut x = DMatrix::<f64>::zeros(k, n - e);
+    let mut xmax: f64 = 0.0;
+    let mut c0 = 0;
+    for &m in rest {
+        // rhs = −T_h,J + Σ_{I<J} X_I T_IJ  (k × m, column-major).
+        let mut rhs = vec![0.0; k * m];
+        for c in 0..m {
+            let col = e + c0 + c;
+            for h in 0..k {
+                let mut acc = -t[(s + h, col)];
+                for l in 0..c0 {
+                    acc += x[(h, l)] * t[(e + l, col)];
+                }
+                rhs[h + k * c] = acc;
+            }
+        }
+        // T_h X_J − X_J T_JJ = rhs.
+        let xj = if k == 1 && m == 1 {
+            let piv = t[(s, s)] - t[(e + c0, e + c0)];
+            if piv == 0.0 {
+                return None;
+            }
+            vec![rhs[0] / piv]
+        } else {
+            let dim = k * m;
+            let mut a = DMatrix::<f64>::zeros(dim, dim);
+            for c in 0..m {
+                for h in 0..k {
+                    let row = h + k * c;
+                    for g in 0..k {
+                        a[(row, g + k * c)] += t[(s + h, s + g)];
+                    }
+                    for cc in 0..m {
+                        a[(row, h + k * cc)] -= t[(e + c0 + cc, e + c0 + c)];
+                    }
+                }
+            }
+            let sol = a.lu().solve(&DMatrix::from_column_slice(dim, 1, &rhs))?;
+            sol.as_slice().to_vec()
+        };
+        for c in 0..m {
+            for h in 0..k {
+                let v = xj[h + k * c];
+                if !(v.abs() <= MAX_TRANSFORM) {
+                    return None;
+                }
+                xmax = xmax.max(v.abs());
+                x[(h, c0 + c)] = v;
+            }
+        }
+        c0 += m;
+    }
+    Some((x, xmax))
 }
 
-/// (jωI − T_b)⁻¹ B_b for the upper-triangular k×k block at s: X row-major k × m.
-fn tri_solve<F: Fn(usize, usize) -> C64>(
-    t: &DMatrix<C64>,
+/// Applies Y = [I X; 0 I] for the head [s, e): Cᵗ ← Cᵗ Y, Bᵗ ← Y⁻¹ Bᵗ, T's
+/// (head, rest) block → 0.
+fn decouple(
+    t: &mut DMatrix<f64>,
+    bt: &mut DMatrix<f64>,
+    ct: &mut DMatrix<f64>,
+    x: &DMatrix<f64>,
+    s: usize,
+    e: usize,
+) {
+    let n = t.nrows();
+    let k = e - s;
+    let cx = ct.columns(s, k) * x;
+    let mut rest = ct.columns_mut(e, n - e);
+    rest += cx;
+    let xb = x * bt.rows(e, n - e);
+    let mut head = bt.rows_mut(s, k);
+    head -= xb;
+    t.view_mut((s, e), (k, n - e)).fill(0.0);
+}
+
+/// (jωI − T_b)⁻¹ B_b for the quasi-triangular k×k block of `t` at s (its 1×1 and
+/// standard 2×2 sub-blocks back-substituted): X row-major k × m. `None` at an exact
+/// pole.
+fn quasi_tri_solve<F: Fn(usize, usize) -> f64>(
+    t: &DMatrix<f64>,
     s: usize,
     k: usize,
     jw: C64,
@@ -357,36 +486,71 @@ fn tri_solve<F: Fn(usize, usize) -> C64>(
     m: usize,
 ) -> Option<Vec<C64>> {
     let mut x = vec![cz(0.0); k * m];
-    for i in (0..k).rev() {
-        let piv = jw - t[(s + i, s + i)];
-        if piv.norm() == 0.0 {
-            return None;
-        }
-        let inv = piv.inv();
-        for c in 0..m {
-            let mut acc = b(i, c);
-            for g in i + 1..k {
-                acc += t[(s + i, s + g)] * x[g * m + c];
+    let mut i = k;
+    while i > 0 {
+        // The sub-block ending at i − 1: 2×2 when the entry left of its last diagonal
+        // is nonzero.
+        let two = i >= 2 && t[(s + i - 1, s + i - 2)] != 0.0;
+        let top = if two { i - 2 } else { i - 1 };
+        let rhs = |r: usize, c: usize, x: &[C64]| {
+            let mut acc = cz(b(r, c));
+            for g in i..k {
+                acc += x[g * m + c] * t[(s + r, s + g)];
             }
-            x[i * m + c] = acc * inv;
+            acc
+        };
+        if two {
+            // [[jω − a, −b], [−c, jω − d]] [x0; x1] = [r0; r1]
+            let (a, bb, c, d) = (
+                t[(s + top, s + top)],
+                t[(s + top, s + top + 1)],
+                t[(s + top + 1, s + top)],
+                t[(s + top + 1, s + top + 1)],
+            );
+            let (m00, m01, m10, m11) = (jw - a, cz(-bb), cz(-c), jw - d);
+            let det = m00 * m11 - m01 * m10;
+            if det.norm() == 0.0 {
+                return None;
+            }
+            let inv = det.inv();
+            for cc in 0..m {
+                let (r0, r1) = (rhs(top, cc, &x), rhs(top + 1, cc, &x));
+                x[top * m + cc] = (r0 * m11 - r1 * m01) * inv;
+                x[(top + 1) * m + cc] = (r1 * m00 - r0 * m10) * inv;
+            }
+        } else {
+            let piv = jw - t[(s + top, s + top)];
+            if piv.norm() == 0.0 {
+                return None;
+            }
+            let inv = piv.inv();
+            for cc in 0..m {
+                x[top * m + cc] = rhs(top, cc, &x) * inv;
+            }
         }
+        i = top;
     }
     Some(x)
 }
 
-/// L·H(jω)·R as residue sums over the 1×1 blocks plus exact solves of the clusters.
+/// L·H(jω)·R as residue sums over real poles and conjugate pairs plus exact solves of
+/// the clusters.
 #[derive(Debug, Clone)]
 pub struct Folded {
     q: usize,
     r: usize,
-    poles_re: Vec<f64>,
-    poles_im: Vec<f64>,
-    /// Residues, element-major and padded to a multiple of LANES with zeros:
-    /// res[(a·r + b)·n_padded + i].
-    res_re: Vec<f64>,
-    res_im: Vec<f64>,
+    real_poles: Vec<f64>,
+    /// Residues of the real poles, element-major and padded to a multiple of LANES
+    /// with zeros: res[(a·r + b)·n_padded + i].
+    real_res: Vec<f64>,
+    /// Trace τ and determinant δ of each pair's 2×2 block.
+    pair_tr: Vec<f64>,
+    pair_det: Vec<f64>,
+    /// Pair numerators α s + β, laid out as `real_res`.
+    alpha: Vec<f64>,
+    beta: Vec<f64>,
     /// Clusters: (T_b, (L C Y)_b, (Y⁻¹ B R)_b).
-    big: Vec<(DMatrix<C64>, DMatrix<C64>, DMatrix<C64>)>,
+    big: Vec<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)>,
     d: DMatrix<f64>,
 }
 
@@ -395,35 +559,82 @@ pub struct Folded {
 /// bits (Rust never fuses a·b + c on its own).
 const LANES: usize = 8;
 
-/// z_i = 1/(jω − p_i) into (zr, zi), padded with zeros to a multiple of LANES.
-/// `false` at an exact pole.
-#[inline(always)]
-fn reciprocals(w: f64, pr: &[f64], pi: &[f64], zr: &mut [f64], zi: &mut [f64]) -> bool {
-    let mut ok = true;
-    for i in 0..pr.len() {
-        let (a, b) = (-pr[i], w - pi[i]);
-        let den = a * a + b * b;
-        ok &= den != 0.0;
-        zr[i] = a / den;
-        zi[i] = -b / den;
-    }
-    ok
+/// Per-frequency factors of the pole terms, padded with zeros to a multiple of LANES:
+/// real poles z = 1/(jω − p); pairs 1/((jω)² − τ jω + δ) = u + jv with ωu, ωv.
+struct Factors {
+    zr: Vec<f64>,
+    zi: Vec<f64>,
+    u: Vec<f64>,
+    v: Vec<f64>,
+    wu: Vec<f64>,
+    wv: Vec<f64>,
 }
 
-/// Σ_i res_i z_i in LANES partial sums.
 #[inline(always)]
-fn residue_sum(rr: &[f64], ri: &[f64], zr: &[f64], zi: &[f64]) -> (f64, f64) {
+fn factors(f: &Folded, w: f64) -> Option<Factors> {
+    let nr = f.real_res.len() / (f.q * f.r).max(1);
+    let np = f.alpha.len() / (f.q * f.r).max(1);
+    let mut out = Factors {
+        zr: vec![0.0; nr],
+        zi: vec![0.0; nr],
+        u: vec![0.0; np],
+        v: vec![0.0; np],
+        wu: vec![0.0; np],
+        wv: vec![0.0; np],
+    };
+    let mut ok = true;
+    for (i, &p) in f.real_poles.iter().enumerate() {
+        let den = p * p + w * w;
+        ok &= den != 0.0;
+        out.zr[i] = -p / den;
+        out.zi[i] = -w / den;
+    }
+    for i in 0..f.pair_tr.len() {
+        let (dr, di) = (f.pair_det[i] - w * w, -f.pair_tr[i] * w);
+        let den = dr * dr + di * di;
+        ok &= den != 0.0;
+        let (u, v) = (dr / den, -di / den);
+        out.u[i] = u;
+        out.v[i] = v;
+        out.wu[i] = w * u;
+        out.wv[i] = w * v;
+    }
+    ok.then_some(out)
+}
+
+/// Σ_i res_i (zr_i + j zi_i) in LANES partial sums.
+#[inline(always)]
+fn real_sum(res: &[f64], zr: &[f64], zi: &[f64]) -> (f64, f64) {
     let mut sr = [0.0; LANES];
     let mut si = [0.0; LANES];
-    for (((a, b), c), d) in rr
+    for ((a, c), d) in res
         .chunks_exact(LANES)
-        .zip(ri.chunks_exact(LANES))
         .zip(zr.chunks_exact(LANES))
         .zip(zi.chunks_exact(LANES))
     {
         for l in 0..LANES {
-            sr[l] += a[l] * c[l] - b[l] * d[l];
-            si[l] += a[l] * d[l] + b[l] * c[l];
+            sr[l] += a[l] * c[l];
+            si[l] += a[l] * d[l];
+        }
+    }
+    (sr.iter().sum(), si.iter().sum())
+}
+
+/// Σ_i (β_i + jω α_i)(u_i + j v_i) in LANES partial sums.
+#[inline(always)]
+fn pair_sum(al: &[f64], be: &[f64], fac: &Factors) -> (f64, f64) {
+    let mut sr = [0.0; LANES];
+    let mut si = [0.0; LANES];
+    for ((((a, b), u), v), (wu, wv)) in al
+        .chunks_exact(LANES)
+        .zip(be.chunks_exact(LANES))
+        .zip(fac.u.chunks_exact(LANES))
+        .zip(fac.v.chunks_exact(LANES))
+        .zip(fac.wu.chunks_exact(LANES).zip(fac.wv.chunks_exact(LANES)))
+    {
+        for l in 0..LANES {
+            sr[l] += b[l] * u[l] - a[l] * wv[l];
+            si[l] += b[l] * v[l] + a[l] * wu[l];
         }
     }
     (sr.iter().sum(), si.iter().sum())
@@ -431,18 +642,19 @@ fn residue_sum(rr: &[f64], ri: &[f64], zr: &[f64], zi: &[f64]) -> (f64, f64) {
 
 #[inline(always)]
 fn sums_generic(f: &Folded, w: f64, acc: &mut [C64]) -> bool {
-    let np = f.poles_re.len();
-    let padded = f.res_re.len() / f.q.max(1) / f.r.max(1);
-    let mut zr = vec![0.0; padded];
-    let mut zi = vec![0.0; padded];
-    if !reciprocals(w, &f.poles_re, &f.poles_im, &mut zr[..np], &mut zi[..np]) {
+    let Some(fac) = factors(f, w) else {
         return false;
-    }
+    };
+    let nr = fac.zr.len();
+    let np = fac.u.len();
     for (e, a) in acc.iter_mut().enumerate() {
-        let rr = &f.res_re[e * padded..(e + 1) * padded];
-        let ri = &f.res_im[e * padded..(e + 1) * padded];
-        let (x, y) = residue_sum(rr, ri, &zr, &zi);
-        *a = C64::new(x, y);
+        let (x0, y0) = real_sum(&f.real_res[e * nr..(e + 1) * nr], &fac.zr, &fac.zi);
+        let (x1, y1) = pair_sum(
+            &f.alpha[e * np..(e + 1) * np],
+            &f.beta[e * np..(e + 1) * np],
+            &fac,
+        );
+        *a = C64::new(x0 + x1, y0 + y1);
     }
     true
 }
@@ -454,7 +666,8 @@ unsafe fn sums_avx2(f: &Folded, w: f64, acc: &mut [C64]) -> bool {
 }
 
 impl Folded {
-    /// Residue sums over the 1×1 blocks (AVX2 where the CPU has it — same bits).
+    /// Residue sums over the real poles and pairs (AVX2 where the CPU has it — same
+    /// bits).
     fn sums(&self, w: f64, acc: &mut [C64]) -> bool {
         #[cfg(target_arch = "x86_64")]
         {
@@ -476,12 +689,12 @@ impl Folded {
         }
         for (tb, cb, bb) in &self.big {
             let k = tb.nrows();
-            let x = tri_solve(tb, 0, k, jw, |i, c| bb[(i, c)], r)?;
+            let x = quasi_tri_solve(tb, 0, k, jw, |i, c| bb[(i, c)], r)?;
             for a in 0..q {
                 for b in 0..r {
                     let mut s = cz(0.0);
                     for i in 0..k {
-                        s += cb[(a, i)] * x[i * r + b];
+                        s += x[i * r + b] * cb[(a, i)];
                     }
                     acc[a * r + b] += s;
                 }

@@ -6,4 +6,5 @@ pub mod freq;
 pub mod integrate;
 pub mod loops;
 pub mod margins;
+pub mod realschur;
 pub mod simulate;
