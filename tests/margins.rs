@@ -916,3 +916,80 @@ fn balancing_matches_the_dense_textbook_sweep() {
         assert!(d.iter().any(|&x| x != 1.0), "n = {n}: nothing balanced");
     }
 }
+
+/// Block swaps of a real Schur form (dlaexc) for every size pair (1,1), (1,2), (2,1),
+/// (2,2): the orthogonal transformation, tracked through Bᵗ = Qᵀ I, reconstructs the
+/// original T to 1e-13, keeps T quasi-triangular, and exchanges the eigenvalues.
+#[test]
+fn real_schur_block_swaps_reconstruct_and_exchange_eigenvalues() {
+    use flexmc::analysis::realschur::{block_sizes, SchurParts};
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+    let eig = |t: &DMatrix<f64>, j: usize, k: usize| -> (f64, f64) {
+        if k == 1 {
+            (t[(j, j)], 0.0)
+        } else {
+            let (a, b, c, d) = (t[(j, j)], t[(j, j + 1)], t[(j + 1, j)], t[(j + 1, j + 1)]);
+            (
+                0.5 * (a + d),
+                (-(0.25 * (a - d) * (a - d) + b * c)).max(0.0).sqrt(),
+            )
+        }
+    };
+    for (n1, n2) in [(1, 1), (1, 2), (2, 1), (2, 2)] {
+        for trial in 0..20 {
+            // [pre block, n1 block, n2 block, post block] with random couplings.
+            let sizes = [2usize, n1, n2, 1];
+            let n: usize = sizes.iter().sum();
+            let mut t = DMatrix::<f64>::zeros(n, n);
+            let mut j = 0;
+            for &k in &sizes {
+                let re: f64 = rng.random_range(-5.0..5.0);
+                if k == 1 {
+                    t[(j, j)] = re;
+                } else {
+                    let im: f64 = rng.random_range(0.1..5.0);
+                    let r: f64 = rng.random_range(0.3..3.0);
+                    t[(j, j)] = re;
+                    t[(j + 1, j + 1)] = re;
+                    t[(j, j + 1)] = im * r;
+                    t[(j + 1, j)] = -im / r;
+                }
+                for c in j + k..n {
+                    for r in 0..j + k {
+                        t[(r, c)] = rng.random_range(-2.0..2.0);
+                    }
+                }
+                j += k;
+            }
+            let t0 = t.clone();
+            let mut bt = DMatrix::<f64>::identity(n, n);
+            let mut ct = DMatrix::<f64>::identity(n, n);
+            let (e1, e2) = (eig(&t0, 2, n1), eig(&t0, 2 + n1, n2));
+            let ok = SchurParts {
+                t: &mut t,
+                bt: &mut bt,
+                ct: &mut ct,
+            }
+            .swap(2, n1, n2);
+            assert!(ok, "({n1},{n2}) trial {trial}: swap refused");
+            // bt = Qᵀ, ct = Q: Q T Qᵀ = T0.
+            let q = bt.transpose();
+            let recon = (&q * &t * q.transpose() - &t0).abs().max() / t0.abs().max();
+            assert!(recon < 1e-13, "({n1},{n2}) trial {trial}: {recon:e}");
+            assert!((&ct - &q).abs().max() < 1e-14);
+            assert_eq!(
+                block_sizes(&t),
+                vec![2, n2, n1, 1],
+                "({n1},{n2}) trial {trial}"
+            );
+            let (f1, f2) = (eig(&t, 2, n2), eig(&t, 2 + n2, n1));
+            for (a, b) in [(e2, f1), (e1, f2)] {
+                assert!(
+                    (a.0 - b.0).abs() + (a.1 - b.1).abs() < 1e-12,
+                    "{a:?} vs {b:?}"
+                );
+            }
+        }
+    }
+}
