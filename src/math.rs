@@ -37,19 +37,90 @@ pub fn to_rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// Eigenvalues of a real square matrix (faer's Hessenberg QR, which bounds its
-/// iterations; nalgebra's `complex_eigenvalues` can iterate forever). `None` when the
-/// iteration does not converge.
-pub fn eigenvalues(a: &DMatrix<f64>) -> Option<Vec<nalgebra::Complex<f64>>> {
+/// Strongly connected components of the state graph of A (an edge j → i wherever
+/// a_ij ≠ 0: state j drives state i), downstream components first, so that permuting
+/// the states component by component, in this order, makes A block upper triangular
+/// (Tarjan's algorithm, iterative).
+pub fn strong_components(a: &DMatrix<f64>) -> Vec<Vec<usize>> {
     let n = a.nrows();
-    if n == 0 {
-        return Some(Vec::new());
+    // Successors of j: the states it drives.
+    let succ: Vec<Vec<usize>> = (0..n)
+        .map(|j| (0..n).filter(|&i| i != j && a[(i, j)] != 0.0).collect())
+        .collect();
+    const UNSEEN: usize = usize::MAX;
+    let mut index = vec![UNSEEN; n];
+    let mut low = vec![0usize; n];
+    let mut on_stack = vec![false; n];
+    let mut stack = Vec::new();
+    let mut out = Vec::new();
+    let mut next = 0usize;
+    for root in 0..n {
+        if index[root] != UNSEEN {
+            continue;
+        }
+        // (node, next successor position) frames instead of recursion.
+        let mut frames = vec![(root, 0usize)];
+        index[root] = next;
+        low[root] = next;
+        next += 1;
+        stack.push(root);
+        on_stack[root] = true;
+        while let Some(&mut (v, ref mut pos)) = frames.last_mut() {
+            if *pos < succ[v].len() {
+                let w = succ[v][*pos];
+                *pos += 1;
+                if index[w] == UNSEEN {
+                    index[w] = next;
+                    low[w] = next;
+                    next += 1;
+                    stack.push(w);
+                    on_stack[w] = true;
+                    frames.push((w, 0));
+                } else if on_stack[w] {
+                    low[v] = low[v].min(index[w]);
+                }
+            } else {
+                frames.pop();
+                if let Some(&(u, _)) = frames.last() {
+                    low[u] = low[u].min(low[v]);
+                }
+                if low[v] == index[v] {
+                    let mut comp = Vec::new();
+                    while let Some(w) = stack.pop() {
+                        on_stack[w] = false;
+                        comp.push(w);
+                        if w == v {
+                            break;
+                        }
+                    }
+                    comp.sort_unstable();
+                    out.push(comp);
+                }
+            }
+        }
     }
-    let m = faer::Mat::<f64>::from_fn(n, n, |i, j| a[(i, j)]);
-    let ev = m.eigenvalues().ok()?;
-    Some(
-        ev.iter()
-            .map(|z| nalgebra::Complex::new(z.re, z.im))
-            .collect(),
-    )
+    out
+}
+
+/// Eigenvalues of a real square matrix: of each diagonal block of its block
+/// triangular form ([`strong_components`]) — exact zeros of the structure stay exact
+/// and the dense work shrinks to the largest coupled block — by faer's Hessenberg QR,
+/// which bounds its iterations (nalgebra's `complex_eigenvalues` can iterate
+/// forever). `None` when the iteration does not converge.
+pub fn eigenvalues(a: &DMatrix<f64>) -> Option<Vec<nalgebra::Complex<f64>>> {
+    if a.iter().any(|x| !x.is_finite()) {
+        return None;
+    }
+    let mut out = Vec::with_capacity(a.nrows());
+    for comp in strong_components(a) {
+        let k = comp.len();
+        if k == 1 {
+            out.push(nalgebra::Complex::new(a[(comp[0], comp[0])], 0.0));
+            continue;
+        }
+        let m = faer::Mat::<f64>::from_fn(k, k, |i, j| a[(comp[i], comp[j])]);
+        let ev = m.eigenvalues().ok()?;
+        out.extend(ev.iter().map(|z| nalgebra::Complex::new(z.re, z.im)));
+    }
+    Some(out)
 }

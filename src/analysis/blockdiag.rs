@@ -414,12 +414,18 @@ fn sylvester(t: &DMatrix<f64>, rest: &[usize], s: usize, e: usize) -> Option<(DM
                 rhs[h + k * c] = acc;
             }
         }
-        // T_h X_J − X_J T_JJ = rhs.
+        // T_h X_J − X_J T_JJ = rhs. Pivots below SMIN_REL of the blocks' scale are
+        // raised to it (as LAPACK's dlasy2): blocks with equal eigenvalues and no
+        // coupling (the same notch on pitch and yaw) then decouple with X_J = 0, while
+        // a coupled defective pair gets a huge X_J and is merged.
+        let smin = SMIN_REL
+            * (0..k)
+                .map(|h| t[(s + h, s + h)].abs())
+                .chain((0..m).map(|c| t[(e + c0 + c, e + c0 + c)].abs()))
+                .fold(f64::MIN_POSITIVE, f64::max);
         let xj = if k == 1 && m == 1 {
             let piv = t[(s, s)] - t[(e + c0, e + c0)];
-            if piv == 0.0 {
-                return None;
-            }
+            let piv = if piv.abs() < smin { smin } else { piv };
             vec![rhs[0] / piv]
         } else {
             let dim = k * m;
@@ -435,8 +441,7 @@ fn sylvester(t: &DMatrix<f64>, rest: &[usize], s: usize, e: usize) -> Option<(DM
                     }
                 }
             }
-            let sol = a.lu().solve(&DMatrix::from_column_slice(dim, 1, &rhs))?;
-            sol.as_slice().to_vec()
+            solve_perturbed(a, rhs, smin)
         };
         for c in 0..m {
             for h in 0..k {
@@ -451,6 +456,44 @@ fn sylvester(t: &DMatrix<f64>, rest: &[usize], s: usize, e: usize) -> Option<(DM
         c0 += m;
     }
     Some((x, xmax))
+}
+
+/// Relative size (to the diagonal entries) below which a Sylvester pivot is raised.
+const SMIN_REL: f64 = 1e-14;
+
+/// Solves a x = b by Gaussian elimination with partial pivoting, pivots below `smin`
+/// in magnitude raised to it.
+fn solve_perturbed(mut a: DMatrix<f64>, mut b: Vec<f64>, smin: f64) -> Vec<f64> {
+    let n = b.len();
+    for col in 0..n {
+        let piv_row = (col..n)
+            .max_by(|&i, &j| a[(i, col)].abs().total_cmp(&a[(j, col)].abs()))
+            .unwrap_or(col);
+        if piv_row != col {
+            a.swap_rows(col, piv_row);
+            b.swap(col, piv_row);
+        }
+        if a[(col, col)].abs() < smin {
+            a[(col, col)] = smin.copysign(a[(col, col)]);
+        }
+        for r in col + 1..n {
+            let f = a[(r, col)] / a[(col, col)];
+            if f != 0.0 {
+                for c in col..n {
+                    a[(r, c)] -= f * a[(col, c)];
+                }
+                b[r] -= f * b[col];
+            }
+        }
+    }
+    for r in (0..n).rev() {
+        let mut acc = b[r];
+        for c in r + 1..n {
+            acc -= a[(r, c)] * b[c];
+        }
+        b[r] = acc / a[(r, r)];
+    }
+    b
 }
 
 /// Applies Y = [I X; 0 I] for the head [s, e): Cᵗ ← Cᵗ Y, Bᵗ ← Y⁻¹ Bᵗ, T's

@@ -68,11 +68,7 @@ pub struct Kernel {
 impl Kernel {
     pub fn new(sys: &Lti) -> Option<Kernel> {
         let n = sys.n_states();
-        let (q, t) = if n == 0 {
-            (DMatrix::zeros(0, 0), DMatrix::zeros(0, 0))
-        } else {
-            nalgebra::linalg::Schur::try_new(sys.a.clone(), 1e-14, 10_000)?.unpack()
-        };
+        let (t, bt, ct) = super::realschur::schur(&sys.a, &sys.b, &sys.c)?;
         let mut blocks = Vec::new();
         let mut i = 0;
         while i < n {
@@ -88,8 +84,8 @@ impl Kernel {
             }
         }
         Some(Kernel {
-            bt: q.transpose() * &sys.b,
-            ct: &sys.c * &q,
+            bt,
+            ct,
             t,
             d: sys.d.clone(),
             blocks,

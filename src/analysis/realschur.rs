@@ -371,8 +371,15 @@ fn small_sylvester(d: &[[f64; 4]; 4], n1: usize, n2: usize) -> Option<[[f64; 2];
                 }
             }
         }
-        if !(best > f64::EPSILON * scale * 1e-3) {
+        if !best.is_finite() {
             return None;
+        }
+        // A pivot below ε·scale is raised to it (LAPACK dlasy2): equal, uncoupled
+        // blocks (T12 = 0) then swap as a permutation; otherwise the stability test
+        // of the swap decides.
+        let smin = (f64::EPSILON * scale).max(f64::MIN_POSITIVE);
+        if best < smin {
+            a[pr][pc] = smin.copysign(a[pr][pc]);
         }
         a.swap(col, pr);
         for row in a.iter_mut() {
@@ -405,4 +412,467 @@ fn small_sylvester(d: &[[f64; 4]; 4], n1: usize, n2: usize) -> Option<[[f64; 2];
     } else {
         None
     }
+}
+
+/// Real Schur form of A carried onto B and C: (T, Qᵀ B, C Q) with A = Q T Qᵀ (Q
+/// orthogonal, including a permutation of the states), T quasi-triangular with
+/// standard 2×2 blocks (complex pairs only). `None` if an iteration does not converge
+/// or the data are not finite.
+///
+/// The states are first permuted by the strongly connected components of A's graph
+/// ([`crate::math::strong_components`]), which makes A block upper triangular: the
+/// open loop system is a chain (actuators and vehicle → sensors → filters and control
+/// law) whose controller states, integrators and most filters are components of their
+/// own. Each diagonal block is reduced separately ([`schur_dense`]) with the couplings
+/// carried along, so the dense work is that of the largest component (142 of the
+/// 211 heavy-lift states), and eigenvalues that the structure makes exact (an
+/// integrator's 0) are not perturbed by transformations of the other blocks.
+pub fn schur(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    c: &DMatrix<f64>,
+) -> Option<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)> {
+    let n = a.nrows();
+    if a.iter()
+        .chain(b.iter())
+        .chain(c.iter())
+        .any(|x| !x.is_finite())
+    {
+        return None;
+    }
+    let (m, p) = (b.ncols(), c.nrows());
+    let comps = crate::math::strong_components(a);
+    let perm: Vec<usize> = comps.concat();
+    let mut w = DMatrix::from_fn(n, n, |i, j| a[(perm[i], perm[j])]);
+    let mut bt = DMatrix::from_fn(n, m, |i, j| b[(perm[i], j)]);
+    let mut ct = DMatrix::from_fn(p, n, |i, j| c[(i, perm[j])]);
+    let mut s = 0;
+    for size in comps.iter().map(|c| c.len()) {
+        if size > 1 {
+            // Block k with its inputs and the couplings to later blocks as "B", its
+            // outputs and the couplings from earlier blocks as "C".
+            let after = n - s - size;
+            let akk = w.view((s, s), (size, size)).into_owned();
+            let mut bx = DMatrix::zeros(size, m + after);
+            bx.columns_mut(0, m).copy_from(&bt.rows(s, size));
+            bx.columns_mut(m, after)
+                .copy_from(&w.view((s, s + size), (size, after)));
+            let mut cx = DMatrix::zeros(p + s, size);
+            cx.rows_mut(0, p).copy_from(&ct.columns(s, size));
+            cx.rows_mut(p, s).copy_from(&w.view((0, s), (s, size)));
+            let (tk, bxt, cxt) = schur_dense(&akk, &bx, &cx)?;
+            w.view_mut((s, s), (size, size)).copy_from(&tk);
+            bt.rows_mut(s, size).copy_from(&bxt.columns(0, m));
+            w.view_mut((s, s + size), (size, after))
+                .copy_from(&bxt.columns(m, after));
+            ct.columns_mut(s, size).copy_from(&cxt.rows(0, p));
+            w.view_mut((0, s), (s, size)).copy_from(&cxt.rows(p, s));
+        }
+        s += size;
+    }
+    Some((w, bt, ct))
+}
+
+/// [`schur`] of a dense A without the permutation: Hessenberg reduction by faer's
+/// blocked Householder code, then LAPACK's double-shift QR (`dlahqr`, with the
+/// Ahues–Kressner deflation test), every reflector applied to the rows of Qᵀ B and
+/// the columns of C Q instead of accumulating Q: for m inputs and p outputs that is
+/// m + p updates per reflector instead of n.
+pub fn schur_dense(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    c: &DMatrix<f64>,
+) -> Option<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)> {
+    let n = a.nrows();
+    if a.iter()
+        .chain(b.iter())
+        .chain(c.iter())
+        .any(|x| !x.is_finite())
+    {
+        return None;
+    }
+    let mut h = a.clone();
+    let mut bt = b.clone();
+    let mut ct = c.clone();
+    if n > 2 {
+        hessenberg(&mut h, &mut bt, &mut ct);
+    }
+    if !hqr(&mut h, &mut bt, &mut ct) {
+        return None;
+    }
+    Some((h, bt, ct))
+}
+
+/// A ← Qᵀ A Q upper Hessenberg, B ← Qᵀ B, C ← C Q (faer's blocked reduction).
+fn hessenberg(a: &mut DMatrix<f64>, b: &mut DMatrix<f64>, c: &mut DMatrix<f64>) {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::{evd::hessenberg as fh, householder as hh};
+    let n = a.nrows();
+    let (m, p) = (b.ncols(), c.nrows());
+    let par = faer::Par::Seq;
+    let bs = faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n - 1, n - 1);
+    let mut fa = faer::Mat::<f64>::from_fn(n, n, |i, j| a[(i, j)]);
+    let mut fb = faer::Mat::<f64>::from_fn(n, m, |i, j| b[(i, j)]);
+    let mut fc = faer::Mat::<f64>::from_fn(p, n, |i, j| c[(i, j)]);
+    let mut factor = faer::Mat::<f64>::zeros(bs, n - 1);
+    let req = fh::hessenberg_in_place_scratch::<f64>(n, bs, par, Default::default())
+        .or(
+            hh::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(
+                n - 1,
+                bs,
+                m,
+            ),
+        )
+        .or(
+            hh::apply_block_householder_sequence_on_the_right_in_place_scratch::<f64>(n - 1, bs, p),
+        );
+    let mut buf = MemBuffer::new(req);
+    let stack = MemStack::new(&mut buf);
+    fh::hessenberg_in_place(fa.as_mut(), factor.as_mut(), par, stack, Default::default());
+    // A = Q H Qᵀ with Q = diag(1, Q̃), Q̃ the reflectors stored below the subdiagonal.
+    let basis = fa.as_ref().submatrix(1, 0, n - 1, n - 1);
+    hh::apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(
+        basis,
+        factor.as_ref(),
+        faer::Conj::No,
+        fb.as_mut().submatrix_mut(1, 0, n - 1, m),
+        par,
+        stack,
+    );
+    hh::apply_block_householder_sequence_on_the_right_in_place_with_conj(
+        basis,
+        factor.as_ref(),
+        faer::Conj::No,
+        fc.as_mut().submatrix_mut(0, 1, p, n - 1),
+        par,
+        stack,
+    );
+    for j in 0..n {
+        for i in 0..n {
+            a[(i, j)] = if i > j + 1 { 0.0 } else { fa[(i, j)] };
+        }
+    }
+    for j in 0..m {
+        for i in 0..n {
+            b[(i, j)] = fb[(i, j)];
+        }
+    }
+    for j in 0..n {
+        for i in 0..p {
+            c[(i, j)] = fc[(i, j)];
+        }
+    }
+}
+
+/// √(a² + b²): the plain formula where squaring can neither overflow nor underflow
+/// (libm's `hypot` costs several times more and the QR sweep calls this per step).
+#[inline(always)]
+fn norm2(a: f64, b: f64) -> f64 {
+    let m = a.abs().max(b.abs());
+    if m > 1e-150 && m < 1e150 {
+        (a * a + b * b).sqrt()
+    } else {
+        a.hypot(b)
+    }
+}
+
+/// Householder reflector of order 2 or 3 (LAPACK `dlarfg`): returns (β, v, τ) with
+/// (I − τ [1; v][1; v]ᵀ) x = β e₁.
+fn larfg(x: &[f64]) -> (f64, [f64; 2], f64) {
+    let alpha = x[0];
+    let xnorm = if x.len() == 3 {
+        norm2(x[1], x[2])
+    } else {
+        x[1].abs()
+    };
+    if xnorm == 0.0 {
+        return (alpha, [0.0, 0.0], 0.0);
+    }
+    let beta = -norm2(alpha, xnorm).copysign(alpha);
+    let tau = (beta - alpha) / beta;
+    let s = 1.0 / (alpha - beta);
+    let v2 = if x.len() == 3 { x[2] * s } else { 0.0 };
+    (beta, [x[1] * s, v2], tau)
+}
+
+/// Double-shift QR on an upper Hessenberg H (LAPACK `dlahqr`, wantt): H ← Zᵀ H Z
+/// quasi-triangular with standard 2×2 blocks, B ← Zᵀ B, C ← C Z. `false` if it does
+/// not converge.
+fn hqr(h: &mut DMatrix<f64>, b: &mut DMatrix<f64>, c: &mut DMatrix<f64>) -> bool {
+    let n = h.nrows();
+    if n == 0 {
+        return true;
+    }
+    let (m, p) = (b.ncols(), c.nrows());
+    let ulp = f64::EPSILON;
+    let smlnum = f64::MIN_POSITIVE * (n as f64 / ulp);
+    let itmax = 30 * n.max(10);
+    let mut kdefl = 0usize;
+    let hs = h.as_mut_slice();
+    let bs = b.as_mut_slice();
+    let cs = c.as_mut_slice();
+    let idx = |i: usize, j: usize| i + j * n;
+    // Rows k..k+nr of H from column `from` to n, columns k..k+nr of H in rows
+    // 0..=last, rows of B, columns of C.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn reflect(
+        hs: &mut [f64],
+        bs: &mut [f64],
+        cs: &mut [f64],
+        (n, m, p): (usize, usize, usize),
+        k: usize,
+        v: [f64; 2],
+        tau: f64,
+        three: bool,
+        from: usize,
+        last: usize,
+    ) {
+        let (v2, v3) = (v[0], v[1]);
+        let (t1, t2, t3) = (tau, tau * v2, tau * v3);
+        // Left: rows k, k+1, (k+2) of H, columns from..n; rows of B.
+        let left = |s: &mut [f64], ld: usize, ncols: usize, c0: usize| {
+            for col in s[c0 * ld..ncols * ld].chunks_exact_mut(ld) {
+                if three {
+                    let x = &mut col[k..k + 3];
+                    let sum = x[0] + v2 * x[1] + v3 * x[2];
+                    x[0] -= sum * t1;
+                    x[1] -= sum * t2;
+                    x[2] -= sum * t3;
+                } else {
+                    let x = &mut col[k..k + 2];
+                    let sum = x[0] + v2 * x[1];
+                    x[0] -= sum * t1;
+                    x[1] -= sum * t2;
+                }
+            }
+        };
+        left(hs, n, n, from);
+        left(bs, n, m, 0);
+        // Right: columns k, k+1, (k+2) of H rows 0..=last; columns of C.
+        let right = |s: &mut [f64], ld: usize, nrows: usize| {
+            let (c0, rest) = s[k * ld..].split_at_mut(ld);
+            let (c1, rest) = rest.split_at_mut(ld);
+            let (c0, c1) = (&mut c0[..nrows], &mut c1[..nrows]);
+            if three {
+                let c2 = &mut rest[..nrows];
+                for ((x0, x1), x2) in c0.iter_mut().zip(c1.iter_mut()).zip(c2.iter_mut()) {
+                    let sum = *x0 + v2 * *x1 + v3 * *x2;
+                    *x0 -= sum * t1;
+                    *x1 -= sum * t2;
+                    *x2 -= sum * t3;
+                }
+            } else {
+                for (x0, x1) in c0.iter_mut().zip(c1.iter_mut()) {
+                    let sum = *x0 + v2 * *x1;
+                    *x0 -= sum * t1;
+                    *x1 -= sum * t2;
+                }
+            }
+        };
+        right(hs, n, last + 1);
+        right(cs, p, p);
+    }
+    // Rotation on rows/columns (i, i+1) after a 2×2 block is standardized.
+    let rot = |hs: &mut [f64], bs: &mut [f64], cs: &mut [f64], i: usize, cc: f64, sn: f64| {
+        for j in i + 2..n {
+            let (x, y) = (hs[idx(i, j)], hs[idx(i + 1, j)]);
+            hs[idx(i, j)] = cc * x + sn * y;
+            hs[idx(i + 1, j)] = cc * y - sn * x;
+        }
+        for r in 0..i {
+            let (x, y) = (hs[idx(r, i)], hs[idx(r, i + 1)]);
+            hs[idx(r, i)] = cc * x + sn * y;
+            hs[idx(r, i + 1)] = cc * y - sn * x;
+        }
+        for j in 0..m {
+            let (x, y) = (bs[i + j * n], bs[i + 1 + j * n]);
+            bs[i + j * n] = cc * x + sn * y;
+            bs[i + 1 + j * n] = cc * y - sn * x;
+        }
+        for r in 0..p {
+            let (x, y) = (cs[r + i * p], cs[r + (i + 1) * p]);
+            cs[r + i * p] = cc * x + sn * y;
+            cs[r + (i + 1) * p] = cc * y - sn * x;
+        }
+    };
+    for j in 0..n.saturating_sub(3) {
+        hs[idx(j + 2, j)] = 0.0;
+        hs[idx(j + 3, j)] = 0.0;
+    }
+    if n >= 3 {
+        hs[idx(n - 1, n - 3)] = 0.0;
+    }
+    // Active block rows/columns l..=i (0-based).
+    let mut i = n as isize - 1;
+    while i >= 0 {
+        let iu = i as usize;
+        let mut l = 0usize;
+        let mut converged = false;
+        for _its in 0..=itmax {
+            // A single small subdiagonal element.
+            let mut k = iu;
+            while k > l {
+                let hkk1 = hs[idx(k, k - 1)].abs();
+                if hkk1 <= smlnum {
+                    break;
+                }
+                let mut tst = hs[idx(k - 1, k - 1)].abs() + hs[idx(k, k)].abs();
+                if tst == 0.0 {
+                    if k >= 2 {
+                        tst += hs[idx(k - 1, k - 2)].abs();
+                    }
+                    if k + 1 < n {
+                        tst += hs[idx(k + 1, k)].abs();
+                    }
+                }
+                if hkk1 <= ulp * tst {
+                    let hk1k = hs[idx(k - 1, k)].abs();
+                    let ab = hkk1.max(hk1k);
+                    let ba = hkk1.min(hk1k);
+                    let dkk = (hs[idx(k - 1, k - 1)] - hs[idx(k, k)]).abs();
+                    let aa = hs[idx(k, k)].abs().max(dkk);
+                    let bb = hs[idx(k, k)].abs().min(dkk);
+                    let s = aa + ab;
+                    if ba * (ab / s) <= smlnum.max(ulp * (bb * (aa / s))) {
+                        break;
+                    }
+                }
+                k -= 1;
+            }
+            l = k;
+            if l > 0 {
+                hs[idx(l, l - 1)] = 0.0;
+            }
+            if l + 1 >= iu {
+                converged = true;
+                break;
+            }
+            kdefl += 1;
+            // Shifts.
+            let (mut h11, mut h12, mut h21, mut h22);
+            if kdefl % 20 == 0 {
+                let s = hs[idx(iu, iu - 1)].abs() + hs[idx(iu - 1, iu - 2)].abs();
+                h11 = 0.75 * s + hs[idx(iu, iu)];
+                h12 = -0.4375 * s;
+                h21 = s;
+                h22 = h11;
+            } else if kdefl % 10 == 0 {
+                let s = hs[idx(l + 1, l)].abs() + hs[idx(l + 2, l + 1)].abs();
+                h11 = 0.75 * s + hs[idx(l, l)];
+                h12 = -0.4375 * s;
+                h21 = s;
+                h22 = h11;
+            } else {
+                h11 = hs[idx(iu - 1, iu - 1)];
+                h21 = hs[idx(iu, iu - 1)];
+                h12 = hs[idx(iu - 1, iu)];
+                h22 = hs[idx(iu, iu)];
+            }
+            let s = h11.abs() + h12.abs() + h21.abs() + h22.abs();
+            let (rt1r, rt1i, rt2r, rt2i);
+            if s == 0.0 {
+                (rt1r, rt1i, rt2r, rt2i) = (0.0, 0.0, 0.0, 0.0);
+            } else {
+                h11 /= s;
+                h21 /= s;
+                h12 /= s;
+                h22 /= s;
+                let tr = 0.5 * (h11 + h22);
+                let det = (h11 - tr) * (h22 - tr) - h12 * h21;
+                let rtdisc = det.abs().sqrt();
+                if det >= 0.0 {
+                    rt1r = tr * s;
+                    rt2r = rt1r;
+                    rt1i = rtdisc * s;
+                    rt2i = -rt1i;
+                } else {
+                    let (a1, a2) = (tr + rtdisc, tr - rtdisc);
+                    let r = if (a1 - h22).abs() <= (a2 - h22).abs() {
+                        a1 * s
+                    } else {
+                        a2 * s
+                    };
+                    rt1r = r;
+                    rt2r = r;
+                    rt1i = 0.0;
+                    rt2i = 0.0;
+                }
+            }
+            // Two consecutive small subdiagonal elements.
+            let mut mm = iu - 2;
+            let mut v = [0.0f64; 3];
+            loop {
+                let h21s0 = hs[idx(mm + 1, mm)];
+                let hmm = hs[idx(mm, mm)];
+                let s = (hmm - rt2r).abs() + rt2i.abs() + h21s0.abs();
+                let h21s = h21s0 / s;
+                v[0] = h21s * hs[idx(mm, mm + 1)] + (hmm - rt1r) * ((hmm - rt2r) / s)
+                    - rt1i * (rt2i / s);
+                v[1] = h21s * (hmm + hs[idx(mm + 1, mm + 1)] - rt1r - rt2r);
+                v[2] = h21s * hs[idx(mm + 2, mm + 1)];
+                let s = v[0].abs() + v[1].abs() + v[2].abs();
+                v[0] /= s;
+                v[1] /= s;
+                v[2] /= s;
+                if mm == l {
+                    break;
+                }
+                let h00 = hs[idx(mm, mm - 1)].abs() * (v[1].abs() + v[2].abs());
+                let h01 = ulp
+                    * v[0].abs()
+                    * (hs[idx(mm - 1, mm - 1)].abs() + hmm.abs() + hs[idx(mm + 1, mm + 1)].abs());
+                if h00 <= h01 {
+                    break;
+                }
+                mm -= 1;
+            }
+            // Double-shift QR step: bulge chase from mm to iu.
+            for k in mm..iu {
+                let nr = (iu - k + 1).min(3);
+                let x: [f64; 3] = if k > mm {
+                    [
+                        hs[idx(k, k - 1)],
+                        hs[idx(k + 1, k - 1)],
+                        if nr == 3 { hs[idx(k + 2, k - 1)] } else { 0.0 },
+                    ]
+                } else {
+                    v
+                };
+                let (beta, vv, t1) = larfg(&x[..nr]);
+                if k > mm {
+                    hs[idx(k, k - 1)] = beta;
+                    hs[idx(k + 1, k - 1)] = 0.0;
+                    if k + 2 <= iu {
+                        hs[idx(k + 2, k - 1)] = 0.0;
+                    }
+                } else if mm > l {
+                    hs[idx(k, k - 1)] *= 1.0 - t1;
+                }
+                let last = (k + 3).min(iu);
+                reflect(hs, bs, cs, (n, m, p), k, vv, t1, nr == 3, k, last);
+            }
+        }
+        if !converged {
+            return false;
+        }
+        if l + 1 == iu {
+            // A 2×2 block has split off: standard form.
+            let (a, b2, c2, d) = (
+                hs[idx(iu - 1, iu - 1)],
+                hs[idx(iu - 1, iu)],
+                hs[idx(iu, iu - 1)],
+                hs[idx(iu, iu)],
+            );
+            let (a, b2, c2, d, cc, sn) = lanv2(a, b2, c2, d);
+            hs[idx(iu - 1, iu - 1)] = a;
+            hs[idx(iu - 1, iu)] = b2;
+            hs[idx(iu, iu - 1)] = c2;
+            hs[idx(iu, iu)] = d;
+            rot(hs, bs, cs, iu - 1, cc, sn);
+        }
+        kdefl = 0;
+        i = l as isize - 1;
+    }
+    true
 }
