@@ -742,8 +742,9 @@ fn block_diagonal_kernel_size_sweep_against_dense_solve() {
 }
 
 /// Every shipped vehicle and condition: the fast path is taken (it passed its own
-/// check against the Schur kernel) and its loop matrices on the whole analysis grid
-/// agree with a dense complex solve of (jωI − A) for the same loop matrix.
+/// check against the Schur kernel) and its loop matrices on the whole analysis grid,
+/// 0.01–50 Hz, agree with a dense complex solve of (jωI − A) for the same loop matrix
+/// to 1e-9 — as does the Schur kernel.
 #[test]
 fn shipped_vehicles_use_the_fast_kernel_and_it_matches_dense_solves() {
     for file in [
@@ -760,11 +761,11 @@ fn shipped_vehicles_use_the_fast_kernel_and_it_matches_dense_solves() {
         let o = &sys.open;
         let (n, nl, na) = (o.n_states(), sys.n_loops(), sys.n_actuators());
         let grid = analysis_grid(&sys, &GridOptions::default()).unwrap();
-        let (mut worst, mut worst_low, mut worst_high, mut vs_schur): (f64, f64, f64, f64) =
-            (0.0, 0.0, 0.0, 0.0);
-        let (mut schur_dense, mut excess): (f64, f64) = (0.0, 0.0);
-        // Every 7th grid point (a dense solve at 300 states costs ~1 ms).
-        for &w in grid.iter().step_by(7) {
+        let (mut worst, mut worst_schur, mut vs_schur): (f64, f64, f64) = (0.0, 0.0, 0.0);
+        // Every 7th grid point (a dense solve at 300 states costs ~1 ms), and both ends.
+        let mut ws: Vec<f64> = grid.iter().step_by(7).copied().collect();
+        ws.push(*grid.last().unwrap());
+        for &w in &ws {
             let lhs = DMatrix::<C>::identity(n, n) * C::new(0.0, w) - o.a.map(|x| C::new(x, 0.0));
             let x = lhs.lu().solve(&o.b.map(|x| C::new(x, 0.0))).unwrap();
             let mut h = o.c.rows(0, nl).map(|x| C::new(x, 0.0)) * x
@@ -779,50 +780,24 @@ fn shipped_vehicles_use_the_fast_kernel_and_it_matches_dense_solves() {
             let got = fast.eval(w).unwrap();
             let schur = sys.loop_matrix_schur(w, BreakAt::Axes).unwrap();
             let scale = direct.iter().map(|z| z.norm()).fold(0.0, f64::max);
-            let err = (&got - &direct)
-                .iter()
-                .map(|z| z.norm())
-                .fold(0.0, f64::max)
-                / scale;
-            let es = (&got - &schur).iter().map(|z| z.norm()).fold(0.0, f64::max) / scale;
-            let sd = (&schur - &direct)
-                .iter()
-                .map(|z| z.norm())
-                .fold(0.0, f64::max)
-                / scale;
-            schur_dense = schur_dense.max(sd);
-            excess = excess.max(err / (1e-9f64).max(2.0 * sd));
-            let f_hz = w / (2.0 * std::f64::consts::PI);
-            if f_hz < 0.05 {
-                worst_low = worst_low.max(err);
-            } else if f_hz <= 10.0 {
-                worst = worst.max(err);
-                vs_schur = vs_schur.max(es);
-            } else {
-                worst_high = worst_high.max(err);
-                vs_schur = vs_schur.max(es);
-            }
+            let rel = |a: &DMatrix<C>, b: &DMatrix<C>| {
+                (a - b).iter().map(|z| z.norm()).fold(0.0, f64::max) / scale
+            };
+            worst = worst.max(rel(&got, &direct));
+            worst_schur = worst_schur.max(rel(&schur, &direct));
+            vs_schur = vs_schur.max(rel(&got, &schur));
         }
         println!(
-            "{file}: n = {n}, fast vs dense solve {worst_low:.2e} (0.01–0.05 Hz), {worst:.2e} \
-             (0.05–10 Hz), {worst_high:.2e} (10–50 Hz); Schur vs dense {schur_dense:.2e}; \
-             fast vs Schur {vs_schur:.2e} (0.05–50 Hz); clusters {:?}",
+            "{file}: n = {n}, 0.01–50 Hz: fast vs dense solve {worst:.2e}, Schur vs dense \
+             {worst_schur:.2e}, fast vs Schur {vs_schur:.2e}; clusters {:?}",
             fast.clusters
         );
-        // As accurate as the Schur kernel, and within 1e-9 of the dense solve wherever
-        // that one is. Where it is not — the liftoff triple integrator below 0.05 Hz, the
-        // −60 dB roll-off of fin-missile at 50 Hz — both kernels, working in transformed
-        // coordinates, lose the same digits to cancellation (a 40-digit mpmath solve at
-        // fin-missile's 50 Hz: dense LU 5e-16, Schur 7.8e-9).
+        assert!(worst <= 1e-9, "{file}: fast vs dense {worst:e}");
         assert!(
-            excess <= 1.0,
-            "{file}: {worst:e} / {worst_high:e} vs Schur {schur_dense:e}"
+            worst_schur <= 1e-9,
+            "{file}: Schur vs dense {worst_schur:e}"
         );
-        assert!(vs_schur <= 1e-9, "{file}: {vs_schur:e}");
-        assert!(worst_low.max(worst).max(worst_high) <= 1e-7, "{file}");
-        // Below 0.05 Hz the liftoff triple integrator makes the problem itself this
-        // sensitive: the Schur kernel differs from the dense solve by as much.
-        assert!(worst_low <= 1e-7, "{file}: {worst_low:e}");
+        assert!(vs_schur <= 1e-9, "{file}: fast vs Schur {vs_schur:e}");
     }
 }
 
@@ -990,6 +965,188 @@ fn real_schur_block_swaps_reconstruct_and_exchange_eigenvalues() {
                     "{a:?} vs {b:?}"
                 );
             }
+        }
+    }
+}
+
+/// Strongly connected components against a brute-force transitive closure (i and j
+/// share a component iff each reaches the other), and their order makes the permuted
+/// matrix block upper triangular.
+#[test]
+fn strong_components_match_reachability_and_triangularize() {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+    for &(n, density) in &[(8usize, 0.15), (40, 0.05), (120, 0.02), (120, 0.2)] {
+        let a = DMatrix::<f64>::from_fn(n, n, |_, _| {
+            if rng.random_range(0.0..1.0) < density {
+                rng.random_range(-1.0..1.0)
+            } else {
+                0.0
+            }
+        });
+        let comps = flexmc::math::strong_components(&a);
+        // reach[i][j]: a path from state j to state i (j drives i) of length ≥ 0.
+        let mut reach = vec![vec![false; n]; n];
+        for i in 0..n {
+            reach[i][i] = true;
+            for j in 0..n {
+                if a[(i, j)] != 0.0 {
+                    reach[i][j] = true;
+                }
+            }
+        }
+        for k in 0..n {
+            for i in 0..n {
+                if reach[i][k] {
+                    for j in 0..n {
+                        if reach[k][j] {
+                            reach[i][j] = true;
+                        }
+                    }
+                }
+            }
+        }
+        let mut comp_of = vec![usize::MAX; n];
+        for (c, members) in comps.iter().enumerate() {
+            for &i in members {
+                assert_eq!(comp_of[i], usize::MAX, "state {i} in two components");
+                comp_of[i] = c;
+            }
+        }
+        for i in 0..n {
+            for j in 0..n {
+                let same = reach[i][j] && reach[j][i];
+                assert_eq!(same, comp_of[i] == comp_of[j], "n = {n}: ({i}, {j})");
+                // Block upper triangular: a nonzero a_ij never lies below the blocks.
+                if a[(i, j)] != 0.0 {
+                    assert!(
+                        comp_of[i] <= comp_of[j],
+                        "n = {n}: a[{i},{j}] below the blocks"
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// The structured real Schur form (permutation by components, Hessenberg, double-shift
+/// QR, Q never formed) on seeded block-triangular systems hidden by a random
+/// permutation, with exact integrators: with B = C = I the carried factors are Qᵀ
+/// and Q — orthogonal to 1e-13 and reconstructing A to 1e-13; T is quasi-triangular
+/// with standard 2×2 blocks; its eigenvalues are faer's, and the integrators' zeros are
+/// exactly zero.
+#[test]
+fn structured_schur_reconstructs_and_keeps_exact_zeros() {
+    use flexmc::analysis::realschur::schur;
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(12);
+    for &n in &[6usize, 30, 90, 211] {
+        // Diagonal blocks: dense random ones, integrators (zero diagonal) and damped
+        // pairs; couplings only above the block diagonal.
+        let mut a = DMatrix::<f64>::zeros(n, n);
+        let mut starts = Vec::new();
+        let mut i = 0;
+        let mut integrators = 0;
+        while i < n {
+            let kind = rng.random_range(0..3);
+            let size = match kind {
+                0 => rng.random_range(3..=20).min(n - i),
+                1 => 1,
+                _ => 2.min(n - i),
+            };
+            // A damped pair of its own frequency (distinct eigenvalues, so faer's
+            // unstructured QR is accurate enough to compare with).
+            let (sigma, w, r0): (f64, f64, f64) = (
+                rng.random_range(0.01..1.0),
+                rng.random_range(0.5..40.0),
+                rng.random_range(0.2..5.0),
+            );
+            for r in i..i + size {
+                for c in i..i + size {
+                    a[(r, c)] = match kind {
+                        0 => rng.random_range(-3.0..3.0),
+                        1 => 0.0,
+                        _ => [[-sigma, w * r0], [-w / r0, -sigma]][r - i][c - i],
+                    };
+                }
+            }
+            if kind == 1 {
+                integrators += 1;
+            }
+            starts.push((i, size));
+            i += size;
+        }
+        for &(s, k) in &starts {
+            for c in s + k..n {
+                for r in s..s + k {
+                    if rng.random_range(0.0..1.0) < 0.3 {
+                        a[(r, c)] = rng.random_range(-1.0..1.0);
+                    }
+                }
+            }
+        }
+        // Hide the structure by a random permutation.
+        let mut perm: Vec<usize> = (0..n).collect();
+        for k in (1..n).rev() {
+            perm.swap(k, rng.random_range(0..=k));
+        }
+        let a = DMatrix::from_fn(n, n, |i, j| a[(perm[i], perm[j])]);
+        let id = DMatrix::<f64>::identity(n, n);
+        let (t, qt, q) = schur(&a, &id, &id).unwrap();
+        assert!((&qt.transpose() - &q).abs().max() < 1e-13);
+        let orth = (q.transpose() * &q - &id).abs().max();
+        let recon = (&q * &t * q.transpose() - &a).abs().max() / a.abs().max();
+        assert!(
+            orth < 1e-13 && recon < 1e-13,
+            "n = {n}: orth {orth:e} recon {recon:e}"
+        );
+        let mut j = 0;
+        let mut zeros = 0;
+        let mut ours = Vec::new();
+        while j < n {
+            for r in j + 2..n {
+                assert_eq!(t[(r, j)], 0.0, "n = {n}: T[{r},{j}]");
+            }
+            if j + 1 < n && t[(j + 1, j)] != 0.0 {
+                let (p, bb, c, d) = (t[(j, j)], t[(j, j + 1)], t[(j + 1, j)], t[(j + 1, j + 1)]);
+                assert!(p == d && bb * c < 0.0, "n = {n}: block at {j} not standard");
+                let im = (bb.abs() * c.abs()).sqrt();
+                ours.push(C::new(p, im));
+                ours.push(C::new(p, -im));
+                j += 2;
+            } else {
+                if t[(j, j)] == 0.0 {
+                    zeros += 1;
+                }
+                ours.push(C::new(t[(j, j)], 0.0));
+                j += 1;
+            }
+        }
+        assert!(
+            zeros >= integrators,
+            "n = {n}: {zeros} exact zeros, {integrators} integrators"
+        );
+        let fa = faer::Mat::<f64>::from_fn(n, n, |i, j| a[(i, j)]);
+        let mut theirs: Vec<C> = fa
+            .eigenvalues()
+            .unwrap()
+            .iter()
+            .map(|z| C::new(z.re, z.im))
+            .collect();
+        // Coupled integrators are a defective zero eigenvalue: faer's unstructured QR
+        // spreads it into an ε^{1/k} star, ours stays exactly 0. Compare the counts
+        // near 0 and the rest one by one.
+        let scale = a.abs().max();
+        let small = |z: &C| z.norm() <= 1e-3 * scale;
+        let count = |v: &[C]| v.iter().filter(|z| small(z)).count();
+        assert_eq!(count(&ours), count(&theirs), "n = {n}: eigenvalues near 0");
+        let key = |z: &C| (z.re, z.im);
+        ours.retain(|z| !small(z));
+        theirs.retain(|z| !small(z));
+        ours.sort_by(|x, y| key(x).partial_cmp(&key(y)).unwrap());
+        theirs.sort_by(|x, y| key(x).partial_cmp(&key(y)).unwrap());
+        for (x, y) in ours.iter().zip(&theirs) {
+            assert!((x - y).norm() <= 1e-7 * scale, "n = {n}: {x} vs {y}");
         }
     }
 }

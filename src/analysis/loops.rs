@@ -7,10 +7,11 @@
 //! diagonal factors e^{−jωτ} on those channels in frequency response, Padé blocks
 //! inside O for eigenvalues.
 //!
-//! Kernel: O's A matrix is reduced once to real Schur form A = Q T Qᵀ; each frequency
+//! Kernel: O's A matrix is reduced once to real Schur form A = Q T Qᵀ, block by block
+//! of its strongly connected components ([`super::realschur::schur`]); each frequency
 //! is a quasi-triangular back-substitution, O(n²) per input channel, exact for
 //! defective matrices (rigid-body double integrators) and checked against a dense
-//! complex solve.
+//! complex solve. The block-diagonal fast path ([`super::blockdiag`]) is built on it.
 
 use std::sync::OnceLock;
 
@@ -537,13 +538,10 @@ impl LoopSystem {
             clusters: bd.cluster_sizes(),
             max_transform: bd.max_transform,
         };
-        // Check against the Schur kernel: a log sweep over 0.05–100 Hz and the damped
-        // frequencies of the most lightly damped poles. (Below ~0.05 Hz a rigid triple
-        // integrator at liftoff makes every double-precision kernel — Schur, this one,
-        // a dense LU solve — differ from the others by up to 1e-8 at 0.01 Hz: that is
-        // the problem's conditioning, not a failure of the decomposition.)
+        // Check against the Schur kernel: a log sweep over 0.01–100 Hz and the damped
+        // frequencies of the most lightly damped poles.
         let mut ws: Vec<f64> = (0..12)
-            .map(|i| 2.0 * std::f64::consts::PI * 10f64.powf(-1.3 + 3.3 * i as f64 / 11.0))
+            .map(|i| 2.0 * std::f64::consts::PI * 10f64.powf(-2.0 + 4.0 * i as f64 / 11.0))
             .collect();
         let mut light: Vec<C64> = self
             .kernel()
