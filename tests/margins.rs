@@ -1150,3 +1150,53 @@ fn structured_schur_reconstructs_and_keeps_exact_zeros() {
         }
     }
 }
+
+/// Double-shift QR eigenvalues (no Schur vectors) of seeded matrices with a known
+/// spectrum — damped pairs and real poles of distinct frequencies, hidden by a random
+/// orthogonal similarity — to 1e-9 of the spectral scale, n up to 263.
+#[test]
+fn dense_eigenvalues_match_known_spectra() {
+    use flexmc::analysis::realschur::eigenvalues_dense;
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(13);
+    for &n in &[1usize, 2, 5, 50, 220, 263] {
+        let mut a = DMatrix::<f64>::zeros(n, n);
+        let mut known = Vec::new();
+        let mut i = 0;
+        while i < n {
+            if i + 1 < n && rng.random_range(0.0..1.0) < 0.7 {
+                let wn: f64 = 10f64.powf(rng.random_range(-1.0..3.0));
+                let z: f64 = 10f64.powf(rng.random_range(-3.0..-0.3));
+                let (re, im) = (-z * wn, wn * (1.0 - z * z).sqrt());
+                a[(i, i)] = re;
+                a[(i + 1, i + 1)] = re;
+                a[(i, i + 1)] = im;
+                a[(i + 1, i)] = -im;
+                known.push(C::new(re, im));
+                known.push(C::new(re, -im));
+                i += 2;
+            } else {
+                let p = -10f64.powf(rng.random_range(-1.0..3.0));
+                a[(i, i)] = p;
+                known.push(C::new(p, 0.0));
+                i += 1;
+            }
+        }
+        let q = DMatrix::<f64>::from_fn(n, n, |_, _| rng.random_range(-1.0..1.0))
+            .qr()
+            .q();
+        let a = &q * a * q.transpose();
+        let mut got = eigenvalues_dense(&a).unwrap();
+        assert_eq!(got.len(), n);
+        let key = |z: &C| (z.re, z.im);
+        got.sort_by(|x, y| key(x).partial_cmp(&key(y)).unwrap());
+        known.sort_by(|x, y| key(x).partial_cmp(&key(y)).unwrap());
+        let scale = known.iter().map(|z| z.norm()).fold(0.0, f64::max);
+        let worst = got
+            .iter()
+            .zip(&known)
+            .map(|(x, y)| (x - y).norm())
+            .fold(0.0, f64::max);
+        assert!(worst <= 1e-9 * scale, "n = {n}: {worst:e} of {scale:e}");
+    }
+}

@@ -6,6 +6,8 @@
 
 use nalgebra::DMatrix;
 
+use super::loops::C64;
+
 /// A real Schur form with its transformed inputs and outputs.
 pub struct SchurParts<'a> {
     pub t: &'a mut DMatrix<f64>,
@@ -497,10 +499,28 @@ pub fn schur_dense(
     if n > 2 {
         hessenberg(&mut h, &mut bt, &mut ct);
     }
-    if !hqr(&mut h, &mut bt, &mut ct) {
+    if !hqr(&mut h, &mut bt, &mut ct, true, &mut Vec::new()) {
         return None;
     }
     Some((h, bt, ct))
+}
+
+/// Eigenvalues of a dense real matrix: Hessenberg reduction, then double-shift QR on
+/// the active block only (`dlahqr` without T). `None` if it does not converge or the
+/// data are not finite.
+pub fn eigenvalues_dense(a: &DMatrix<f64>) -> Option<Vec<C64>> {
+    let n = a.nrows();
+    if a.iter().any(|x| !x.is_finite()) {
+        return None;
+    }
+    let mut h = a.clone();
+    let mut b = DMatrix::zeros(n, 0);
+    let mut c = DMatrix::zeros(0, n);
+    if n > 2 {
+        hessenberg(&mut h, &mut b, &mut c);
+    }
+    let mut eig = Vec::with_capacity(n);
+    hqr(&mut h, &mut b, &mut c, false, &mut eig).then_some(eig)
 }
 
 /// A ← Qᵀ A Q upper Hessenberg, B ← Qᵀ B, C ← C Q (faer's blocked reduction).
@@ -598,7 +618,13 @@ fn larfg(x: &[f64]) -> (f64, [f64; 2], f64) {
 /// Double-shift QR on an upper Hessenberg H (LAPACK `dlahqr`, wantt): H ← Zᵀ H Z
 /// quasi-triangular with standard 2×2 blocks, B ← Zᵀ B, C ← C Z. `false` if it does
 /// not converge.
-fn hqr(h: &mut DMatrix<f64>, b: &mut DMatrix<f64>, c: &mut DMatrix<f64>) -> bool {
+fn hqr(
+    h: &mut DMatrix<f64>,
+    b: &mut DMatrix<f64>,
+    c: &mut DMatrix<f64>,
+    want_t: bool,
+    eig: &mut Vec<C64>,
+) -> bool {
     let n = h.nrows();
     if n == 0 {
         return true;
@@ -625,8 +651,8 @@ fn hqr(h: &mut DMatrix<f64>, b: &mut DMatrix<f64>, c: &mut DMatrix<f64>) -> bool
         v: [f64; 2],
         tau: f64,
         three: bool,
-        from: usize,
-        last: usize,
+        (from, to): (usize, usize),
+        (first, last): (usize, usize),
     ) {
         let (v2, v3) = (v[0], v[1]);
         let (t1, t2, t3) = (tau, tau * v2, tau * v3);
@@ -647,15 +673,15 @@ fn hqr(h: &mut DMatrix<f64>, b: &mut DMatrix<f64>, c: &mut DMatrix<f64>) -> bool
                 }
             }
         };
-        left(hs, n, n, from);
+        left(hs, n, to, from);
         left(bs, n, m, 0);
         // Right: columns k, k+1, (k+2) of H rows 0..=last; columns of C.
-        let right = |s: &mut [f64], ld: usize, nrows: usize| {
+        let right = |s: &mut [f64], ld: usize, r0: usize, nrows: usize| {
             let (c0, rest) = s[k * ld..].split_at_mut(ld);
             let (c1, rest) = rest.split_at_mut(ld);
-            let (c0, c1) = (&mut c0[..nrows], &mut c1[..nrows]);
+            let (c0, c1) = (&mut c0[r0..nrows], &mut c1[r0..nrows]);
             if three {
-                let c2 = &mut rest[..nrows];
+                let c2 = &mut rest[r0..nrows];
                 for ((x0, x1), x2) in c0.iter_mut().zip(c1.iter_mut()).zip(c2.iter_mut()) {
                     let sum = *x0 + v2 * *x1 + v3 * *x2;
                     *x0 -= sum * t1;
@@ -670,8 +696,8 @@ fn hqr(h: &mut DMatrix<f64>, b: &mut DMatrix<f64>, c: &mut DMatrix<f64>) -> bool
                 }
             }
         };
-        right(hs, n, last + 1);
-        right(cs, p, p);
+        right(hs, n, first, last + 1);
+        right(cs, p, 0, p);
     }
     // Rotation on rows/columns (i, i+1) after a 2×2 block is standardized.
     let rot = |hs: &mut [f64], bs: &mut [f64], cs: &mut [f64], i: usize, cc: f64, sn: f64| {
@@ -850,11 +876,20 @@ fn hqr(h: &mut DMatrix<f64>, b: &mut DMatrix<f64>, c: &mut DMatrix<f64>) -> bool
                     hs[idx(k, k - 1)] *= 1.0 - t1;
                 }
                 let last = (k + 3).min(iu);
-                reflect(hs, bs, cs, (n, m, p), k, vv, t1, nr == 3, k, last);
+                // With T wanted, whole rows and columns; else the active block only.
+                let (cols, rows) = if want_t {
+                    ((k, n), (0, last))
+                } else {
+                    ((k, iu + 1), (l, last))
+                };
+                reflect(hs, bs, cs, (n, m, p), k, vv, t1, nr == 3, cols, rows);
             }
         }
         if !converged {
             return false;
+        }
+        if l == iu {
+            eig.push(C64::new(hs[idx(iu, iu)], 0.0));
         }
         if l + 1 == iu {
             // A 2×2 block has split off: standard form.
@@ -869,7 +904,17 @@ fn hqr(h: &mut DMatrix<f64>, b: &mut DMatrix<f64>, c: &mut DMatrix<f64>) -> bool
             hs[idx(iu - 1, iu)] = b2;
             hs[idx(iu, iu - 1)] = c2;
             hs[idx(iu, iu)] = d;
-            rot(hs, bs, cs, iu - 1, cc, sn);
+            if c2 == 0.0 {
+                eig.push(C64::new(a, 0.0));
+                eig.push(C64::new(d, 0.0));
+            } else {
+                let im = b2.abs().sqrt() * c2.abs().sqrt();
+                eig.push(C64::new(a, im));
+                eig.push(C64::new(d, -im));
+            }
+            if want_t {
+                rot(hs, bs, cs, iu - 1, cc, sn);
+            }
         }
         kdefl = 0;
         i = l as isize - 1;
