@@ -1200,3 +1200,49 @@ fn dense_eigenvalues_match_known_spectra() {
         assert!(worst <= 1e-9 * scale, "n = {n}: {worst:e} of {scale:e}");
     }
 }
+
+/// The loop seen at channel k with the other loops closed, against its definition:
+/// break only channel k of the negative-feedback loop u = −L y and read the response
+/// from an injection at k, −(injected → returned), with a dense inverse; for one to
+/// five loops (closed forms up to three, LU above).
+#[test]
+fn single_loop_matches_breaking_one_channel() {
+    use flexmc::analysis::loops::single_loop;
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(14);
+    for n in 1..=5usize {
+        for _ in 0..20 {
+            let l = DMatrix::<C>::from_fn(n, n, |_, _| {
+                C::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0))
+            });
+            for k in 0..n {
+                // Signals e (n): e = r − L e with r = e_k injected and channel k cut:
+                // e_i = −Σ_j L_ij e_j for i ≠ k, e_k = 1 → solve for the others, the
+                // return at k is −Σ_j L_kj e_j and L_k = −return.
+                let o: Vec<usize> = (0..n).filter(|&i| i != k).collect();
+                let direct = if o.is_empty() {
+                    l[(0, 0)]
+                } else {
+                    let a = DMatrix::from_fn(o.len(), o.len(), |i, j| {
+                        l[(o[i], o[j])]
+                            + if i == j {
+                                C::new(1.0, 0.0)
+                            } else {
+                                C::new(0.0, 0.0)
+                            }
+                    });
+                    let rhs = DMatrix::from_fn(o.len(), 1, |i, _| -l[(o[i], k)]);
+                    let eo = a.try_inverse().unwrap() * rhs;
+                    let ret: C =
+                        -(l[(k, k)] + (0..o.len()).map(|j| l[(k, o[j])] * eo[(j, 0)]).sum::<C>());
+                    -ret
+                };
+                let got = single_loop(&l, k).unwrap();
+                assert!(
+                    (got - direct).norm() <= 1e-12 * (1.0 + direct.norm()),
+                    "n = {n}, k = {k}"
+                );
+            }
+        }
+    }
+}

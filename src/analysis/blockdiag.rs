@@ -239,6 +239,21 @@ impl BlockDiag {
         let jw = C64::new(0.0, w);
         let mut h = DMatrix::from_fn(rows.len(), m, |r, c| cz(self.d[(rows[r], c)]));
         for &(s, k) in &self.blocks {
+            if k == 1 {
+                // One real pole: (jω − p)⁻¹ c_s b_s.
+                let piv = jw - self.t[(s, s)];
+                if piv.norm() == 0.0 {
+                    return None;
+                }
+                let z = piv.inv();
+                for (r, &row) in rows.iter().enumerate() {
+                    let cz = z * self.ct[(row, s)];
+                    for c in 0..m {
+                        h[(r, c)] += cz * self.bt[(s, c)];
+                    }
+                }
+                continue;
+            }
             let x = quasi_tri_solve(&self.t, s, k, jw, |i, c| self.bt[(s + i, c)], m)?;
             for (r, &row) in rows.iter().enumerate() {
                 for c in 0..m {
@@ -602,47 +617,34 @@ pub struct Folded {
 /// bits (Rust never fuses a·b + c on its own).
 const LANES: usize = 8;
 
-/// Per-frequency factors of the pole terms, padded with zeros to a multiple of LANES:
-/// real poles z = 1/(jω − p); pairs 1/((jω)² − τ jω + δ) = u + jv with ωu, ωv.
-struct Factors {
-    zr: Vec<f64>,
-    zi: Vec<f64>,
-    u: Vec<f64>,
-    v: Vec<f64>,
-    wu: Vec<f64>,
-    wv: Vec<f64>,
-}
-
+/// Per-frequency factors of the pole terms, padded with zeros to a multiple of LANES,
+/// into `buf` = [zr | zi | u | v | ωu | ωv]: real poles z = 1/(jω − p); pairs
+/// 1/((jω)² − τ jω + δ) = u + jv. `false` at an exact pole.
 #[inline(always)]
-fn factors(f: &Folded, w: f64) -> Option<Factors> {
-    let nr = f.real_res.len() / (f.q * f.r).max(1);
-    let np = f.alpha.len() / (f.q * f.r).max(1);
-    let mut out = Factors {
-        zr: vec![0.0; nr],
-        zi: vec![0.0; nr],
-        u: vec![0.0; np],
-        v: vec![0.0; np],
-        wu: vec![0.0; np],
-        wv: vec![0.0; np],
-    };
+fn factors(f: &Folded, w: f64, nr: usize, np: usize, buf: &mut [f64]) -> bool {
+    let (zr, rest) = buf.split_at_mut(nr);
+    let (zi, rest) = rest.split_at_mut(nr);
+    let (u, rest) = rest.split_at_mut(np);
+    let (v, rest) = rest.split_at_mut(np);
+    let (wu, wv) = rest.split_at_mut(np);
     let mut ok = true;
     for (i, &p) in f.real_poles.iter().enumerate() {
         let den = p * p + w * w;
         ok &= den != 0.0;
-        out.zr[i] = -p / den;
-        out.zi[i] = -w / den;
+        zr[i] = -p / den;
+        zi[i] = -w / den;
     }
     for i in 0..f.pair_tr.len() {
         let (dr, di) = (f.pair_det[i] - w * w, -f.pair_tr[i] * w);
         let den = dr * dr + di * di;
         ok &= den != 0.0;
-        let (u, v) = (dr / den, -di / den);
-        out.u[i] = u;
-        out.v[i] = v;
-        out.wu[i] = w * u;
-        out.wv[i] = w * v;
+        let (a, b) = (dr / den, -di / den);
+        u[i] = a;
+        v[i] = b;
+        wu[i] = w * a;
+        wv[i] = w * b;
     }
-    ok.then_some(out)
+    ok
 }
 
 /// Σ_i res_i (zr_i + j zi_i) in LANES partial sums.
@@ -665,15 +667,16 @@ fn real_sum(res: &[f64], zr: &[f64], zi: &[f64]) -> (f64, f64) {
 
 /// Σ_i (β_i + jω α_i)(u_i + j v_i) in LANES partial sums.
 #[inline(always)]
-fn pair_sum(al: &[f64], be: &[f64], fac: &Factors) -> (f64, f64) {
+fn pair_sum(al: &[f64], be: &[f64], uv: [&[f64]; 4]) -> (f64, f64) {
+    let [u, v, wu, wv] = uv;
     let mut sr = [0.0; LANES];
     let mut si = [0.0; LANES];
     for ((((a, b), u), v), (wu, wv)) in al
         .chunks_exact(LANES)
         .zip(be.chunks_exact(LANES))
-        .zip(fac.u.chunks_exact(LANES))
-        .zip(fac.v.chunks_exact(LANES))
-        .zip(fac.wu.chunks_exact(LANES).zip(fac.wv.chunks_exact(LANES)))
+        .zip(u.chunks_exact(LANES))
+        .zip(v.chunks_exact(LANES))
+        .zip(wu.chunks_exact(LANES).zip(wv.chunks_exact(LANES)))
     {
         for l in 0..LANES {
             sr[l] += b[l] * u[l] - a[l] * wv[l];
@@ -683,68 +686,108 @@ fn pair_sum(al: &[f64], be: &[f64], fac: &Factors) -> (f64, f64) {
     (sr.iter().sum(), si.iter().sum())
 }
 
+/// acc[e] += factor · (residue sums of entry e), e = a·r + b.
 #[inline(always)]
-fn sums_generic(f: &Folded, w: f64, acc: &mut [C64]) -> bool {
-    let Some(fac) = factors(f, w) else {
+fn sums_generic(f: &Folded, w: f64, factor: C64, acc: &mut [C64], buf: &mut [f64]) -> bool {
+    let ne = (f.q * f.r).max(1);
+    let nr = f.real_res.len() / ne;
+    let np = f.alpha.len() / ne;
+    if !factors(f, w, nr, np, buf) {
         return false;
-    };
-    let nr = fac.zr.len();
-    let np = fac.u.len();
+    }
+    let (zr, rest) = buf.split_at(nr);
+    let (zi, rest) = rest.split_at(nr);
+    let (u, rest) = rest.split_at(np);
+    let (v, rest) = rest.split_at(np);
+    let (wu, rest) = rest.split_at(np);
+    let wv = &rest[..np];
     for (e, a) in acc.iter_mut().enumerate() {
-        let (x0, y0) = real_sum(&f.real_res[e * nr..(e + 1) * nr], &fac.zr, &fac.zi);
+        let (x0, y0) = real_sum(&f.real_res[e * nr..(e + 1) * nr], zr, zi);
         let (x1, y1) = pair_sum(
             &f.alpha[e * np..(e + 1) * np],
             &f.beta[e * np..(e + 1) * np],
-            &fac,
+            [u, v, wu, wv],
         );
-        *a = C64::new(x0 + x1, y0 + y1);
+        *a += factor * C64::new(x0 + x1, y0 + y1);
     }
     true
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn sums_avx2(f: &Folded, w: f64, acc: &mut [C64]) -> bool {
-    sums_generic(f, w, acc)
+unsafe fn sums_avx2(f: &Folded, w: f64, factor: C64, acc: &mut [C64], buf: &mut [f64]) -> bool {
+    sums_generic(f, w, factor, acc, buf)
+}
+
+thread_local! {
+    /// Per-thread scratch for the per-frequency factors (evaluations run by the
+    /// thousand per sample; the rayon workers each keep one buffer).
+    static FACTORS: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 impl Folded {
-    /// Residue sums over the real poles and pairs (AVX2 where the CPU has it — same
-    /// bits).
-    fn sums(&self, w: f64, acc: &mut [C64]) -> bool {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports AVX2 (checked just above).
-                return unsafe { sums_avx2(self, w, acc) };
-            }
-        }
-        sums_generic(self, w, acc)
+    /// Output and input counts (q, r).
+    pub fn dims(&self) -> (usize, usize) {
+        (self.q, self.r)
     }
 
-    /// The q × r matrix at s = jω; `None` at an exact pole.
-    pub fn eval(&self, w: f64) -> Option<DMatrix<C64>> {
+    /// acc += factor · L·H(jω)·R, row-major (entry a·r + b); `false` at an exact
+    /// pole. Residue sums over the real poles and pairs use AVX2 where the CPU has it
+    /// (same bits).
+    pub fn add_into(&self, w: f64, factor: C64, acc: &mut [C64]) -> bool {
         let (q, r) = (self.q, self.r);
-        let jw = C64::new(0.0, w);
-        let mut acc = vec![cz(0.0); q * r];
-        if !self.sums(w, &mut acc) {
-            return None;
+        debug_assert_eq!(acc.len(), q * r);
+        let ne = (q * r).max(1);
+        let need = 2 * (self.real_res.len() / ne) + 4 * (self.alpha.len() / ne);
+        let ok = FACTORS.with(|cell| {
+            let mut buf = cell.borrow_mut();
+            if buf.len() < need {
+                buf.resize(need, 0.0);
+            }
+            let buf = &mut buf[..need];
+            #[cfg(target_arch = "x86_64")]
+            {
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU supports AVX2 (checked just above).
+                    return unsafe { sums_avx2(self, w, factor, acc, buf) };
+                }
+            }
+            sums_generic(self, w, factor, acc, buf)
+        });
+        if !ok {
+            return false;
         }
+        let jw = C64::new(0.0, w);
         for (tb, cb, bb) in &self.big {
             let k = tb.nrows();
-            let x = quasi_tri_solve(tb, 0, k, jw, |i, c| bb[(i, c)], r)?;
+            let Some(x) = quasi_tri_solve(tb, 0, k, jw, |i, c| bb[(i, c)], r) else {
+                return false;
+            };
             for a in 0..q {
                 for b in 0..r {
                     let mut s = cz(0.0);
                     for i in 0..k {
                         s += x[i * r + b] * cb[(a, i)];
                     }
-                    acc[a * r + b] += s;
+                    acc[a * r + b] += factor * s;
                 }
             }
         }
-        Some(DMatrix::from_fn(q, r, |a, b| {
-            acc[a * r + b] + self.d[(a, b)]
-        }))
+        for a in 0..q {
+            for b in 0..r {
+                acc[a * r + b] += factor * self.d[(a, b)];
+            }
+        }
+        true
+    }
+
+    /// The q × r matrix at s = jω; `None` at an exact pole.
+    pub fn eval(&self, w: f64) -> Option<DMatrix<C64>> {
+        let (q, r) = (self.q, self.r);
+        let mut acc = vec![cz(0.0); q * r];
+        if !self.add_into(w, cz(1.0), &mut acc) {
+            return None;
+        }
+        Some(DMatrix::from_fn(q, r, |a, b| acc[a * r + b]))
     }
 }

@@ -778,37 +778,68 @@ pub struct FastLoop {
 
 impl FastLoop {
     pub fn eval(&self, w: f64) -> Option<DMatrix<C64>> {
-        let mut sum: Option<DMatrix<C64>> = None;
+        let (q, r) = self.terms.first()?.1.dims();
+        let mut acc = vec![C64::new(0.0, 0.0); q * r];
         for (tau, f) in &self.terms {
-            let mut x = f.eval(w)?;
-            if *tau > 0.0 {
-                x *= C64::from_polar(1.0, -w * tau);
+            let factor = if *tau > 0.0 {
+                C64::from_polar(1.0, -w * tau)
+            } else {
+                C64::new(1.0, 0.0)
+            };
+            if !f.add_into(w, factor, &mut acc) {
+                return None;
             }
-            sum = Some(match sum {
-                None => x,
-                Some(s) => s + x,
-            });
         }
-        let mut l = -sum?;
+        let mut l = DMatrix::from_fn(q, r, |a, b| -acc[a * r + b]);
         apply_delays(&mut l, w, &self.row_delays, &self.col_delays);
         Some(l)
     }
 }
 
 /// L_k with the other loops of L (negative-feedback convention) closed:
-/// with G = −L, g_k = G_kk + G_ko (I − G_oo)⁻¹ G_ok and L_k = −g_k.
+/// with G = −L, g_k = G_kk + G_ko (I − G_oo)⁻¹ G_ok and L_k = −g_k. Up to three loops
+/// by closed-form 1×1 / 2×2 solves (no allocation: this runs for every loop at every
+/// frequency), larger sets by LU.
 pub fn single_loop(l: &DMatrix<C64>, k: usize) -> Option<C64> {
     let n = l.nrows();
-    if n == 1 {
-        return Some(l[(0, 0)]);
+    let one = C64::new(1.0, 0.0);
+    match n {
+        1 => Some(l[(0, 0)]),
+        2 => {
+            let o = 1 - k;
+            // I − G_oo = 1 + L_oo.
+            let den = one + l[(o, o)];
+            if den.norm() == 0.0 {
+                return None;
+            }
+            Some(l[(k, k)] - l[(k, o)] * l[(o, k)] / den)
+        }
+        3 => {
+            let (a, b) = match k {
+                0 => (1, 2),
+                1 => (0, 2),
+                _ => (0, 1),
+            };
+            // In L terms: L_k = L_kk − L_ko (I + L_oo)⁻¹ L_ok.
+            let (m00, m01, m10, m11) = (one + l[(a, a)], l[(a, b)], l[(b, a)], one + l[(b, b)]);
+            let det = m00 * m11 - m01 * m10;
+            if det.norm() == 0.0 {
+                return None;
+            }
+            let (r0, r1) = (l[(a, k)], l[(b, k)]);
+            let x0 = (m11 * r0 - m01 * r1) / det;
+            let x1 = (m00 * r1 - m10 * r0) / det;
+            Some(l[(k, k)] - (l[(k, a)] * x0 + l[(k, b)] * x1))
+        }
+        _ => {
+            let o: Vec<usize> = (0..n).filter(|&i| i != k).collect();
+            let m = DMatrix::from_fn(o.len(), o.len(), |i, j| {
+                l[(o[i], o[j])] + if i == j { one } else { C64::new(0.0, 0.0) }
+            });
+            let lok = DMatrix::from_fn(o.len(), 1, |i, _| l[(o[i], k)]);
+            let sol = m.lu().solve(&lok)?;
+            let corr: C64 = (0..o.len()).map(|j| l[(k, o[j])] * sol[(j, 0)]).sum();
+            Some(l[(k, k)] - corr)
+        }
     }
-    let o: Vec<usize> = (0..n).filter(|&i| i != k).collect();
-    let g = -l.clone();
-    let goo = DMatrix::from_fn(o.len(), o.len(), |i, j| g[(o[i], o[j])]);
-    let gko = DMatrix::from_fn(1, o.len(), |_, j| g[(k, o[j])]);
-    let gok = DMatrix::from_fn(o.len(), 1, |i, _| g[(o[i], k)]);
-    let m = DMatrix::<C64>::identity(o.len(), o.len()) - goo;
-    let sol = m.lu().solve(&gok)?;
-    let gk = g[(k, k)] + (gko * sol)[(0, 0)];
-    Some(-gk)
 }
