@@ -1246,3 +1246,33 @@ fn single_loop_matches_breaking_one_channel() {
         }
     }
 }
+
+/// σ̄ by Jacobi rotations of MᴴM against nalgebra's SVD, 1×1 to 10×10 complex
+/// matrices (including rank-deficient ones), to 1e-13 relative.
+#[test]
+fn largest_singular_value_matches_svd() {
+    use flexmc::analysis::margins::sigma_max;
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(15);
+    for n in 1..=10usize {
+        for trial in 0..20 {
+            let mut m = DMatrix::<C>::from_fn(n, n, |_, _| {
+                C::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0))
+            });
+            if trial % 5 == 0 && n > 1 {
+                // Rank one.
+                let u =
+                    DMatrix::<C>::from_fn(n, 1, |_, _| C::new(rng.random_range(-1.0..1.0), 0.5));
+                let v =
+                    DMatrix::<C>::from_fn(1, n, |_, _| C::new(0.3, rng.random_range(-1.0..1.0)));
+                m = u * v;
+            }
+            let want = m.singular_values().max();
+            let got = sigma_max(&m);
+            assert!(
+                (got - want).abs() <= 1e-13 * want,
+                "n = {n}: {got} vs {want}"
+            );
+        }
+    }
+}

@@ -473,7 +473,7 @@ pub fn mu_upper(m: &DMatrix<C64>) -> f64 {
     let n = m.nrows();
     let sigma = |d: &[f64]| -> f64 {
         let s = DMatrix::from_fn(n, n, |i, j| m[(i, j)] * (d[i] - d[j]).exp());
-        s.singular_values().max()
+        sigma_max(&s)
     };
     if n == 1 {
         return m[(0, 0)].norm();
@@ -500,6 +500,73 @@ pub fn mu_upper(m: &DMatrix<C64>) -> f64 {
         }
     }
     best
+}
+
+/// Largest singular value of a complex matrix: √λ_max(MᴴM), the eigenvalue by cyclic
+/// Jacobi rotations of the Hermitian MᴴM until its off-diagonal part is below ε of its
+/// trace (exact to rounding and allocation-light — the multi-loop disk margin needs it
+/// at every grid point and inside the D-scaling search).
+pub fn sigma_max(m: &DMatrix<C64>) -> f64 {
+    let n = m.ncols();
+    if n == 0 || m.nrows() == 0 {
+        return 0.0;
+    }
+    if n == 1 {
+        return m.column(0).iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt();
+    }
+    let mut g = m.adjoint() * m;
+    let trace: f64 = (0..n).map(|i| g[(i, i)].re).sum();
+    for _sweep in 0..30 {
+        let mut off = 0.0;
+        for p in 0..n {
+            for q in p + 1..n {
+                off += g[(p, q)].norm_sqr();
+            }
+        }
+        if off.sqrt() <= f64::EPSILON * trace {
+            break;
+        }
+        for p in 0..n {
+            for q in p + 1..n {
+                let c = g[(p, q)];
+                let h = c.norm();
+                if h == 0.0 {
+                    continue;
+                }
+                // Phase e^{iφ} = c/|c| makes the pair real: [[a, h], [h, b]], then the
+                // symmetric Jacobi rotation (Golub & Van Loan, sym.schur2).
+                let ph = c / h;
+                let (a, b) = (g[(p, p)].re, g[(q, q)].re);
+                let tau = (b - a) / (2.0 * h);
+                let t = if tau >= 0.0 {
+                    1.0 / (tau + (1.0 + tau * tau).sqrt())
+                } else {
+                    -1.0 / (-tau + (1.0 + tau * tau).sqrt())
+                };
+                let cs = 1.0 / (1.0 + t * t).sqrt();
+                let sn = t * cs;
+                // V = diag(1, ē^{iφ}) R on columns (p, q): G ← Vᴴ G V.
+                let (v_qp, v_qq) = (-sn * ph.conj(), cs * ph.conj());
+                for r in 0..n {
+                    let (x, y) = (g[(r, p)], g[(r, q)]);
+                    g[(r, p)] = x * cs + y * v_qp;
+                    g[(r, q)] = x * sn + y * v_qq;
+                }
+                for r in 0..n {
+                    let (x, y) = (g[(p, r)], g[(q, r)]);
+                    g[(p, r)] = x * cs + y * v_qp.conj();
+                    g[(q, r)] = x * sn + y * v_qq.conj();
+                }
+                g[(p, q)] = C64::new(0.0, 0.0);
+                g[(q, p)] = C64::new(0.0, 0.0);
+            }
+        }
+    }
+    (0..n)
+        .map(|i| g[(i, i)].re)
+        .fold(0.0, f64::max)
+        .max(0.0)
+        .sqrt()
 }
 
 /// Multi-loop symmetric disk margin: all loops of the break set perturbed at once,
@@ -541,7 +608,7 @@ where
             .map(|&w| balanced_m(&eval(w)?, w))
             .collect::<Result<_, _>>()?,
     };
-    let sig: Vec<f64> = mats.iter().map(|m| m.singular_values().max()).collect();
+    let sig: Vec<f64> = mats.iter().map(sigma_max).collect();
     let mut order: Vec<usize> = (0..grid.len()).collect();
     order.sort_by(|&a, &b| {
         sig[b]
