@@ -327,18 +327,28 @@ impl LoopSystem {
         let ny = plant.outputs.len();
         let nx = plant.n_states();
         let lay = &plant.layout;
-        // Plant outputs: sensors, hinge angles, hinge rates, then every state (for
-        // monitors).
-        let mut cp = DMatrix::zeros(ny + 2 * nh + nx, nx);
+        // Plant outputs: sensors, hinge angles, hinge rates, then the states the mode
+        // monitors read (modal and slosh coordinate rates) — only those: every extra
+        // output widens the interconnection products.
+        let mut monitored: Vec<usize> = (0..v.mode_names.len())
+            .map(|k| lay.rate_of(lay.eta() + k))
+            .collect();
+        for j in 0..v.slosh.len() {
+            for cc in 0..2 {
+                monitored.push(lay.rate_of(lay.xi(j) + cc));
+            }
+        }
+        let nm = monitored.len();
+        let mut cp = DMatrix::zeros(ny + 2 * nh + nm, nx);
         cp.view_mut((0, 0), (ny, nx)).copy_from(&ss.c);
         for k in 0..nh {
             cp[(ny + k, 3 + k)] = 1.0;
             cp[(ny + nh + k, lay.rate_of(3 + k))] = 1.0;
         }
-        for k in 0..nx {
-            cp[(ny + 2 * nh + k, k)] = 1.0;
+        for (r, &k) in monitored.iter().enumerate() {
+            cp[(ny + 2 * nh + r, k)] = 1.0;
         }
-        let mut dp = DMatrix::zeros(ny + 2 * nh + nx, nh);
+        let mut dp = DMatrix::zeros(ny + 2 * nh + nm, nh);
         dp.view_mut((0, 0), (ny, nh)).copy_from(&ss.d);
         let plant_lti = Lti {
             a: ss.a,
@@ -389,17 +399,21 @@ impl LoopSystem {
             dg.connect(pid, h, t);
         }
         let mut outputs = c_pre;
-        // Monitors: modal and slosh coordinate rates straight from the plant states.
+        // Monitors: modal and slosh coordinate rates straight from the plant states,
+        // in the order they were listed above.
         let state0 = ny + 2 * nh;
         let mut monitors = Vec::new();
-        for (k, name) in v.mode_names.iter().enumerate() {
-            outputs.push(vec![(pout[state0 + lay.rate_of(lay.eta() + k)], 1.0)]);
+        let mut next = state0;
+        for name in &v.mode_names {
+            outputs.push(vec![(pout[next], 1.0)]);
+            next += 1;
             monitors.push((name.clone(), "elastic".to_string(), vec![outputs.len() - 1]));
         }
-        for (j, s) in v.slosh.iter().enumerate() {
+        for s in &v.slosh {
             let mut rows = Vec::new();
-            for cc in 0..2 {
-                outputs.push(vec![(pout[state0 + lay.rate_of(lay.xi(j) + cc)], 1.0)]);
+            for _ in 0..2 {
+                outputs.push(vec![(pout[next], 1.0)]);
+                next += 1;
                 rows.push(outputs.len() - 1);
             }
             monitors.push((s.name.clone(), "slosh".to_string(), rows));
