@@ -176,20 +176,33 @@ impl LinearModel {
 
     /// E⁻¹ applied blockwise (E = diag(I, M)).
     pub fn standard(&self) -> Result<StateSpace, ModelError> {
-        let nq = self.layout.nq;
-        let chol = self
-            .mass
-            .clone()
-            .cholesky()
-            .ok_or_else(|| ModelError::SingularMass(self.vehicle.clone()))?;
+        use faer::linalg::solvers::SolveCore;
+        let (nq, nv) = (self.layout.nq, self.layout.nv);
+        // M⁻¹ [A_v B_v] by faer's blocked Cholesky solve (nalgebra's column-by-column
+        // triangular solves took ~1 ms for the heavy-lift model).
+        let m = faer::Mat::<f64>::from_fn(nv, nv, |i, j| self.mass[(i, j)]);
+        let chol = m
+            .llt(faer::Side::Lower)
+            .map_err(|_| ModelError::SingularMass(self.vehicle.clone()))?;
+        let (na, nb) = (self.a.ncols(), self.b.ncols());
+        let mut rhs = faer::Mat::<f64>::from_fn(nv, na + nb, |i, j| {
+            if j < na {
+                self.a[(nq + i, j)]
+            } else {
+                self.b[(nq + i, j - na)]
+            }
+        });
+        chol.solve_in_place_with_conj(faer::Conj::No, rhs.as_mut());
         let mut a = self.a.clone();
         let mut b = self.b.clone();
-        let rows_a = a.rows(nq, self.layout.nv).into_owned();
-        a.rows_mut(nq, self.layout.nv)
-            .copy_from(&chol.solve(&rows_a));
-        let rows_b = b.rows(nq, self.layout.nv).into_owned();
-        b.rows_mut(nq, self.layout.nv)
-            .copy_from(&chol.solve(&rows_b));
+        for i in 0..nv {
+            for j in 0..na {
+                a[(nq + i, j)] = rhs[(i, j)];
+            }
+            for j in 0..nb {
+                b[(nq + i, j)] = rhs[(i, na + j)];
+            }
+        }
         Ok(StateSpace {
             a,
             b,
