@@ -413,7 +413,11 @@ fn move_block(
 fn sylvester(t: &DMatrix<f64>, rest: &[usize], s: usize, e: usize) -> Option<(DMatrix<f64>, f64)> {
     let n = t.nrows();
     let k = e - s;
-    let mut x = DMatrix::<f64>::zeros(k, n - e);
+    let ne = n - e;
+    // Xᵀ, column-major ((n − e) × k): each head row of X contiguous, so the sums below
+    // are dot products of contiguous slices.
+    let mut xt = vec![0.0f64; ne * k];
+    let ts = t.as_slice();
     let mut xmax: f64 = 0.0;
     let mut c0 = 0;
     for &m in rest {
@@ -421,12 +425,11 @@ fn sylvester(t: &DMatrix<f64>, rest: &[usize], s: usize, e: usize) -> Option<(DM
         let mut rhs = vec![0.0; k * m];
         for c in 0..m {
             let col = e + c0 + c;
+            let tcol = &ts[col * n + e..col * n + e + c0];
             for h in 0..k {
-                let mut acc = -t[(s + h, col)];
-                for l in 0..c0 {
-                    acc += x[(h, l)] * t[(e + l, col)];
-                }
-                rhs[h + k * c] = acc;
+                let xrow = &xt[h * ne..h * ne + c0];
+                let dot = dot4(xrow, tcol);
+                rhs[h + k * c] = -t[(s + h, col)] + dot;
             }
         }
         // T_h X_J − X_J T_JJ = rhs. Pivots below SMIN_REL of the blocks' scale are
@@ -465,12 +468,12 @@ fn sylvester(t: &DMatrix<f64>, rest: &[usize], s: usize, e: usize) -> Option<(DM
                     return None;
                 }
                 xmax = xmax.max(v.abs());
-                x[(h, c0 + c)] = v;
+                xt[h * ne + c0 + c] = v;
             }
         }
         c0 += m;
     }
-    Some((x, xmax))
+    Some((DMatrix::from_fn(k, ne, |h, l| xt[h * ne + l]), xmax))
 }
 
 /// Relative size (to the diagonal entries) below which a Sylvester pivot is raised.
@@ -509,6 +512,24 @@ fn solve_perturbed(mut a: DMatrix<f64>, mut b: Vec<f64>, smin: f64) -> Vec<f64> 
         b[r] = acc / a[(r, r)];
     }
     b
+}
+
+/// Σ a_i b_i in four partial sums (vectorizes; a fixed order, so reproducible).
+#[inline]
+fn dot4(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += x * y;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 /// Applies Y = [I X; 0 I] for the head [s, e): Cᵗ ← Cᵗ Y, Bᵗ ← Y⁻¹ Bᵗ, T's

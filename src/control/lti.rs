@@ -329,15 +329,18 @@ pub fn balance_scaling(a: &DMatrix<f64>) -> Vec<f64> {
         }
     }
     let radix = 2.0f64;
+    // 1/d alongside d: powers of 2, so d_i · (1/d_j) is d_i / d_j exactly, without a
+    // division per nonzero.
+    let mut inv = vec![1.0; n];
     for _ in 0..100 {
         let mut done = true;
         for i in 0..n {
             let (mut c, mut r) = (0.0, 0.0);
             for &(j, v) in &col[col_start[i]..col_start[i + 1]] {
-                c += v * (d[i] / d[j]);
+                c += v * (d[i] * inv[j]);
             }
             for &(j, v) in &row[row_start[i]..row_start[i + 1]] {
-                r += v * (d[j] / d[i]);
+                r += v * (d[j] * inv[i]);
             }
             if c == 0.0 || r == 0.0 {
                 continue;
@@ -357,6 +360,7 @@ pub fn balance_scaling(a: &DMatrix<f64>) -> Vec<f64> {
             if (c + r) / f < 0.95 * s {
                 done = false;
                 d[i] *= f;
+                inv[i] = 1.0 / d[i];
             }
         }
         if done {
