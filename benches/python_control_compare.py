@@ -16,6 +16,11 @@
    eigenvalues (numpy) — starting from the already exported matrices.
 4. Why the peer's margins come from its frequency response: `control.stability_margins`
    on the state-space loop of this size is run and its answer compared.
+
+Both sides run on one core: flexmc's timing is single-threaded, and the peer's BLAS is
+pinned to one thread (OPENBLAS/OMP/MKL_NUM_THREADS=1) unless PEER_BLAS_THREADS is set
+(e.g. PEER_BLAS_THREADS=default leaves numpy's own choice — on this 2-vCPU machine
+that is slower, 768 vs 528 ms, because the threads contend for the small solves).
 """
 import argparse
 import json
@@ -27,7 +32,13 @@ import tempfile
 import time
 import warnings
 
-import numpy as np
+PEER_BLAS_THREADS = os.environ.get("PEER_BLAS_THREADS", "1")
+if PEER_BLAS_THREADS != "default":
+    # Before numpy loads its BLAS.
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = PEER_BLAS_THREADS
+
+import numpy as np  # noqa: E402
 
 try:
     import control as ct
@@ -116,6 +127,7 @@ def main():
     peer_ms = 1e3 * float(np.median(times))
 
     print(f"flexmc (margins --timing {a.repeat}, median per sample): {flexmc_ms:9.1f} ms")
+    print(f"peer BLAS threads: {PEER_BLAS_THREADS}")
     print(f"python-control {ct.__version__} + slycot {slycot.__version__} "
           f"(grid response, margins off the grid, eigenvalues): {peer_ms:9.1f} ms")
     print(f"ratio (peer / flexmc): {peer_ms / flexmc_ms:.1f}x")
