@@ -43,9 +43,10 @@
 //!    (12), (18), (20), (23), (29), the thrust forces (33)–(34), aerodynamics (36), the
 //!    trajectory transformation (35) and the sensors (51), (53).
 //! 4. [`analysis::loops::LoopSystem`] closes it with actuators, sensors, filters, gains
-//!    and the mixer; its open system is reduced once to real Schur form and then to a
-//!    block-diagonal residue form ([`analysis::blockdiag`]), checked against the Schur
-//!    kernel; [`analysis::margins::analyze`] evaluates every loop on the grid,
+//!    and the mixer; its open system is reduced once to real Schur form, block by
+//!    block of its strongly connected components ([`analysis::realschur::schur`]),
+//!    and then to a block-diagonal residue form ([`analysis::blockdiag`]), checked
+//!    against the Schur kernel; [`analysis::margins::analyze`] evaluates every loop on the grid,
 //!    refines crossings, classifies flex and slosh modes, computes disk margins and
 //!    closed-loop eigenvalues.
 //! 5. [`runner::run`] gathers a chunk of samples computed in parallel and writes the
