@@ -201,7 +201,6 @@ impl SchurParts<'_> {
     /// `dlaexc`, Bai & Demmel 1993). `false`, with nothing changed, when the swap
     /// would not be backward stable (blocks with nearly equal eigenvalues).
     pub fn swap(&mut self, j1: usize, n1: usize, n2: usize) -> bool {
-        let n = self.n();
         let (j2, j3) = (j1 + 1, j1 + 2);
         if n1 == 1 && n2 == 1 {
             let (t11, t22) = (self.t[(j1, j1)], self.t[(j2, j2)]);
@@ -313,7 +312,6 @@ impl SchurParts<'_> {
         if n1 == 2 {
             self.standardize(j1 + n2);
         }
-        let _ = n;
         true
     }
 }
@@ -435,11 +433,7 @@ pub fn schur(
     c: &DMatrix<f64>,
 ) -> Option<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)> {
     let n = a.nrows();
-    if a.iter()
-        .chain(b.iter())
-        .chain(c.iter())
-        .any(|x| !x.is_finite())
-    {
+    if !all_finite(&[a, b, c]) {
         return None;
     }
     let (m, p) = (b.ncols(), c.nrows());
@@ -475,6 +469,10 @@ pub fn schur(
     Some((w, bt, ct))
 }
 
+fn all_finite(ms: &[&DMatrix<f64>]) -> bool {
+    ms.iter().all(|m| m.iter().all(|x| x.is_finite()))
+}
+
 /// [`schur`] of a dense A without the permutation: Hessenberg reduction by faer's
 /// blocked Householder code, then LAPACK's double-shift QR (`dlahqr`, with the
 /// Ahues–Kressner deflation test), every reflector applied to the rows of Qᵀ B and
@@ -486,11 +484,7 @@ pub fn schur_dense(
     c: &DMatrix<f64>,
 ) -> Option<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)> {
     let n = a.nrows();
-    if a.iter()
-        .chain(b.iter())
-        .chain(c.iter())
-        .any(|x| !x.is_finite())
-    {
+    if !all_finite(&[a, b, c]) {
         return None;
     }
     let mut h = a.clone();
