@@ -3,6 +3,28 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
+
+/// `println!` that stops printing once stdout is a closed pipe (`flexmc margins … |
+/// head`) instead of panicking: the command still finishes and writes its files. Any
+/// other stdout error still panics, as `println!` does.
+macro_rules! out {
+    () => {
+        write_stdout(format_args!(""))
+    };
+    ($($arg:tt)*) => {
+        write_stdout(format_args!($($arg)*))
+    };
+}
+
+fn write_stdout(args: std::fmt::Arguments) {
+    use std::io::Write;
+    let mut s = std::io::stdout().lock();
+    match s.write_fmt(args).and_then(|_| s.write_all(b"\n")) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {}
+        Err(e) => panic!("failed printing to stdout: {e}"),
+    }
+}
 use clap::{Parser, Subcommand};
 
 use flexmc::analysis::freq;
@@ -329,10 +351,10 @@ fn run(cli: Cli) -> Result<()> {
                     })
                 })
             {
-                println!("peak RSS {kb} kB");
+                out!("peak RSS {kb} kB");
             }
             let el = t0.elapsed().as_secs_f64();
-            println!(
+            out!(
                 "{}: {} samples run ({} chunks, {} skipped as complete) of {} + nominal, shard {}/{}, in {:.1} s ({:.1} samples/s); rejected {}, failed {} -> {}",
                 st.def.name,
                 s.samples_run,
@@ -454,7 +476,7 @@ fn run(cli: Cli) -> Result<()> {
             let mut table = th.to_table();
             flexmc::output::stamp(&mut table);
             table.write(&out)?;
-            println!(
+            out!(
                 "{} / {}: {:.3} s simulated in {:.3} s wall ({} steps, {} rejected, {} evaluations); {} rows x {} channels -> {}",
                 v.def.name,
                 v.def.conditions[k].name,
@@ -493,7 +515,7 @@ fn run(cli: Cli) -> Result<()> {
                                 t.write(&out.join(format!("sample-{id}-{cond}-{name}.parquet")))?;
                             }
                             for l in &rep.loops {
-                                println!(
+                                out!(
                                     "sample {id} {cond} {}: PM {} deg, GM low {} dB, GM high {} dB, disk alpha {:.4}",
                                     l.loop_name,
                                     opt(l.classical.pm_deg, 3),
@@ -508,14 +530,14 @@ fn run(cli: Cli) -> Result<()> {
                             t.meta("sample_id", id.to_string());
                             let p = out.join(format!("sample-{id}-{cond}-time_history.parquet"));
                             t.write(&p)?;
-                            println!(
+                            out!(
                                 "sample {id} {cond}: time history, {} rows x {} channels",
                                 th.columns.first().map_or(0, |c| c.len()),
                                 th.names.len()
                             );
                         }
                     }
-                    Err(msg) => println!("sample {id} {cond}: rejected or failed: {msg}"),
+                    Err(msg) => out!("sample {id} {cond}: rejected or failed: {msg}"),
                 }
             }
             eprintln!("wrote {}", out.display());
@@ -532,7 +554,7 @@ fn run(cli: Cli) -> Result<()> {
                     .to_vec()
             });
             let params = flexmc::stats::check::parameters(&dataset)?;
-            println!(
+            out!(
                 "{:<10} {:<8} {:<12} {:>6} {:>9} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}  worst ids",
                 "condition", "loop", "metric", "count", "mean", "std", "min", "p0.135", "p2.275", "p50", "p97.725", "p99.865", "max"
             );
@@ -545,7 +567,7 @@ fn run(cli: Cli) -> Result<()> {
                     continue;
                 };
                 let p = s.percentiles;
-                println!(
+                out!(
                     "{:<10} {:<8} {:<12} {:>6} {:>9.4} {:>8.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4}  {:?}",
                     m.condition, m.loop_name, m.metric, s.count, s.mean, s.std, s.min, p[0], p[1], p[2], p[3], p[4], s.max, s.worst
                 );
@@ -567,14 +589,14 @@ fn run(cli: Cli) -> Result<()> {
                     flexmc::stats::sensitivity(&cols, &y),
                 ));
             }
-            println!("\nsensitivity (Spearman rank correlation with the margin):");
+            out!("\nsensitivity (Spearman rank correlation with the margin):");
             for (what, r) in rankings {
                 let shown: Vec<String> = r
                     .iter()
                     .take(top)
                     .map(|(n, rho)| format!("{n} {rho:+.3}"))
                     .collect();
-                println!("  {what}: {}", shown.join(", "));
+                out!("  {what}: {}", shown.join(", "));
             }
             Ok(())
         }
@@ -608,7 +630,7 @@ fn run(cli: Cli) -> Result<()> {
                 "--probability and --confidence must lie strictly between 0 and 1"
             );
             let n = flexmc::stats::required_samples(probability, confidence, failures);
-            println!(
+            out!(
                 "{n} samples show P(success) >= {probability} at {:.1} % confidence with at most {failures} failure(s)",
                 100.0 * confidence
             );
@@ -627,7 +649,7 @@ fn run(cli: Cli) -> Result<()> {
             let b = vehicle::beam::load(&beam, modes)?;
             write_atomic(&out, vehicle::beam::to_toml(&b, damping).as_bytes())?;
             for m in &b.modes {
-                println!("{:<14} {:>10.4} Hz", m.name, m.freq_hz);
+                out!("{:<14} {:>10.4} Hz", m.name, m.freq_hz);
             }
             eprintln!(
                 "{} rigid-body modes removed; {} elastic modes -> {}",
@@ -769,34 +791,36 @@ fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
 fn show(path: &std::path::Path, condition: Option<&str>, lock_effectors: bool) -> Result<()> {
     let v = vehicle::load(path)?;
     let k = v.condition_index(condition)?;
-    println!("vehicle  {}  ({})", v.def.name, v.source);
-    println!("condition {}", v.def.conditions[k].name);
-    println!("m_T      {:.6e} kg", v.m_total);
+    out!("vehicle  {}  ({})", v.def.name, v.source);
+    out!("condition {}", v.def.conditions[k].name);
+    out!("m_T      {:.6e} kg", v.m_total);
     let c = v.cm_struct;
-    println!(
+    out!(
         "CM       [{:.6}, {:.6}, {:.6}] m (structural frame)",
-        c.x, c.y, c.z
+        c.x,
+        c.y,
+        c.z
     );
     let j = v.j_total;
-    println!(
+    out!(
         "J_T      diag [{:.6e}, {:.6e}, {:.6e}] kg m^2",
         j[(0, 0)],
         j[(1, 1)],
         j[(2, 2)]
     );
     let a = linear::thrust_accel(&v, k);
-    println!("a_B      [{:.4}, {:.4}, {:.4}] m/s^2", a.x, a.y, a.z);
+    out!("a_B      [{:.4}, {:.4}, {:.4}] m/s^2", a.x, a.y, a.z);
     for w in &v.warnings {
-        println!("warning: {w}");
+        out!("warning: {w}");
     }
     let m = linear::assemble(&v, k, LinearOptions { lock_effectors })?;
-    println!(
+    out!(
         "linear model: {} states, {} inputs, {} outputs",
         m.n_states(),
         m.inputs.len(),
         m.outputs.len()
     );
-    println!(
+    out!(
         "states:  {}",
         m.states
             .iter()
@@ -804,7 +828,7 @@ fn show(path: &std::path::Path, condition: Option<&str>, lock_effectors: bool) -
             .collect::<Vec<_>>()
             .join(" ")
     );
-    println!(
+    out!(
         "inputs:  {}",
         m.inputs
             .iter()
@@ -812,7 +836,7 @@ fn show(path: &std::path::Path, condition: Option<&str>, lock_effectors: bool) -
             .collect::<Vec<_>>()
             .join(" ")
     );
-    println!(
+    out!(
         "outputs: {}",
         m.outputs
             .iter()
@@ -820,14 +844,17 @@ fn show(path: &std::path::Path, condition: Option<&str>, lock_effectors: bool) -
             .collect::<Vec<_>>()
             .join(" ")
     );
-    println!("open-loop poles (rad/s):");
+    out!("open-loop poles (rad/s):");
     for p in freq::poles(&m)? {
         if p.im >= 0.0 {
             let wn = p.norm();
             let zeta = if wn > 0.0 { -p.re / wn } else { 0.0 };
-            println!(
+            out!(
                 "  {:>12.5} {:+12.5}j   |s| = {:9.4}  zeta = {:8.5}",
-                p.re, p.im, wn, zeta
+                p.re,
+                p.im,
+                wn,
+                zeta
             );
         }
     }
@@ -871,18 +898,20 @@ fn margins(
         }
         times.sort_by(|a, b| a.total_cmp(b));
         let mean = times.iter().sum::<f64>() / n as f64;
-        println!(
+        out!(
             "timing: {n} repetitions, per sample mean {:.3} ms, median {:.3} ms, min {:.3} ms",
             1e3 * mean,
             1e3 * times[n / 2],
             1e3 * times[0]
         );
     }
-    println!(
+    out!(
         "{} / {}  (loops broken at {})",
-        r.vehicle, r.condition, r.break_at
+        r.vehicle,
+        r.condition,
+        r.break_at
     );
-    println!(
+    out!(
         "{:<14} {:>9} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} {:>8}",
         "loop",
         "GMlow dB",
@@ -898,7 +927,7 @@ fn margins(
     );
     for l in &r.loops {
         let c = &l.classical;
-        println!(
+        out!(
             "{:<14} {:>9} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>8.4} {:>8.2} {:>8.2}",
             l.loop_name,
             opt(c.gm_low_db, 2),
@@ -914,16 +943,25 @@ fn margins(
         );
     }
     let m = &r.multiloop_disk;
-    println!(
+    out!(
         "multi-loop disk margin: alpha {:.4}, +/-{:.2} dB, +/-{:.2} deg at {:.3} Hz",
-        m.alpha, m.gain_db, m.phase_deg, m.freq_hz
+        m.alpha,
+        m.gain_db,
+        m.phase_deg,
+        m.freq_hz
     );
-    println!(
+    out!(
         "{:<14} {:<14} {:>9} {:>10} {:>9} {:<17} {:>8}",
-        "loop", "mode", "freq Hz", "peak dB", "phase", "class", "PM deg"
+        "loop",
+        "mode",
+        "freq Hz",
+        "peak dB",
+        "phase",
+        "class",
+        "PM deg"
     );
     for md in &r.modes {
-        println!(
+        out!(
             "{:<14} {:<14} {:>9.4} {:>10.2} {:>9.1} {:<17} {:>8}",
             md.loop_name,
             md.mode,
@@ -935,9 +973,13 @@ fn margins(
         );
     }
     let e = &r.eigen;
-    println!(
+    out!(
         "closed loop: {} states, stable {}, max Re {:.4e} 1/s, min damping {:.4} at {:.3} Hz",
-        e.n_states, e.stable, e.max_real, e.min_damping, e.min_damping_freq_hz
+        e.n_states,
+        e.stable,
+        e.max_real,
+        e.min_damping,
+        e.min_damping_freq_hz
     );
     let (tm, tmd, tr) = flexmc::analysis::margins::report_tables(&r);
     for (table, path) in [tm, tmd, tr].iter_mut().zip(outs) {
@@ -962,7 +1004,7 @@ fn check(
         "the study has no [[requirements]]"
     );
     let v = flexmc::stats::check::check(dataset, &st.requirements)?;
-    println!(
+    out!(
         "{:<32} {:<34} {:>6} {:>5} {:>8} {:>10} {:>11} {:>8} {:>6}",
         "requirement",
         "rule",
@@ -975,7 +1017,7 @@ fn check(
         "result"
     );
     for r in &v {
-        println!(
+        out!(
             "{:<32} {:<34} {:>6} {:>5} {:>8.5} {:>10.3e} {:>11} {:>8} {:>6}",
             r.name,
             format!("{} {} {}", r.metric, r.comparator, r.limit),
@@ -989,7 +1031,7 @@ fn check(
             if r.pass { "PASS" } else { "FAIL" }
         );
         if r.rejected_or_failed > 0 || r.missing > 0 {
-            println!(
+            out!(
                 "{:<32} ({} rejected/failed samples{}, {} without the metric counted as passing)",
                 "",
                 r.rejected_or_failed,
@@ -1002,7 +1044,7 @@ fn check(
             );
         }
     }
-    println!(
+    out!(
         "(R = probability, C = confidence per requirement: {})",
         v.iter()
             .map(|r| format!("{} @ {}", r.probability, r.confidence))

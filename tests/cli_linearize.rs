@@ -212,3 +212,31 @@ fn unknown_condition_is_an_error() {
         "{err}"
     );
 }
+
+/// `flexmc margins … | head`: when stdout closes early the command stops printing
+/// instead of panicking, finishes, exits 0 and still writes its Parquet file.
+#[test]
+fn closed_stdout_pipe_is_not_a_panic() {
+    use std::process::Stdio;
+    let dir = scratch("closed_pipe");
+    let out = dir.join("margins.parquet");
+    let mut child = Command::new(exe())
+        .args([
+            "margins",
+            "dispersions/vehicles/greensite-maxq.toml",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env_remove("RUST_BACKTRACE")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close the reading end before the table is printed.
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "status {:?}: {stderr}", o.status);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(out.exists(), "no margins file");
+}
