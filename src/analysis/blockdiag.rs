@@ -151,7 +151,7 @@ impl BlockDiag {
                 while jb < sizes.len() {
                     let size = sizes[jb];
                     if near_zero(&t, j, size) {
-                        bubble(&mut t, &mut bt, &mut ct, &mut sizes, e, eb, j, jb)?;
+                        move_block(&mut t, &mut bt, &mut ct, &mut sizes, jb, eb)?;
                         e += size;
                         eb += 1;
                     }
@@ -195,7 +195,7 @@ impl BlockDiag {
                     j += size;
                 }
                 let size = sizes[best.1];
-                bubble(&mut t, &mut bt, &mut ct, &mut sizes, e, eb, best.0, best.1)?;
+                move_block(&mut t, &mut bt, &mut ct, &mut sizes, best.1, eb)?;
                 e += size;
                 eb += 1;
             }
@@ -341,35 +341,6 @@ impl BlockDiag {
             d: left * &self.d * right,
         }
     }
-}
-
-/// Moves the block `jb` (at state j) up to block index `eb` (state e) by adjacent
-/// orthogonal swaps, keeping `sizes` in step. `None` if a swap is refused.
-#[allow(clippy::too_many_arguments)]
-fn bubble(
-    t: &mut DMatrix<f64>,
-    bt: &mut DMatrix<f64>,
-    ct: &mut DMatrix<f64>,
-    sizes: &mut [usize],
-    e: usize,
-    eb: usize,
-    j: usize,
-    jb: usize,
-) -> Option<()> {
-    let mut parts = SchurParts { t, bt, ct };
-    let (mut pos, mut b) = (j, jb);
-    while b > eb {
-        let (above, moving) = (sizes[b - 1], sizes[b]);
-        let start = pos - above;
-        if !parts.swap(start, above, moving) {
-            return None;
-        }
-        sizes.swap(b - 1, b);
-        pos = start;
-        b -= 1;
-    }
-    debug_assert_eq!(pos, e);
-    Some(())
 }
 
 /// Moves block `from` to block index `to` (either direction) by adjacent orthogonal

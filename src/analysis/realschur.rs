@@ -245,13 +245,17 @@ impl SchurParts<'_> {
                 }
             }
         };
+        // Similarity by one reflector on the local block (rows and columns off..off+3).
+        let reflect_both = |dm: &mut [[f64; 4]; 4], off: usize, u: &[f64; 3], tau: f64| {
+            apply_left(dm, off, u, tau);
+            apply_right(dm, off, u, tau);
+        };
         match (n1, n2) {
             (1, 2) => {
                 // Reflector taking (1, x11, x12) to a multiple of e3.
                 let (u, tau) = householder_last([1.0, x[0][0], x[0][1]]);
                 let t11 = self.t[(j1, j1)];
-                apply_left(&mut dm, 0, &u, tau);
-                apply_right(&mut dm, 0, &u, tau);
+                reflect_both(&mut dm, 0, &u, tau);
                 let err = dm[2][0]
                     .abs()
                     .max(dm[2][1].abs())
@@ -268,8 +272,7 @@ impl SchurParts<'_> {
                 // Reflector taking (−x11, −x21, 1) to a multiple of e1.
                 let (u, tau) = householder_first([-x[0][0], -x[1][0], 1.0]);
                 let t33 = self.t[(j3, j3)];
-                apply_left(&mut dm, 0, &u, tau);
-                apply_right(&mut dm, 0, &u, tau);
+                reflect_both(&mut dm, 0, &u, tau);
                 let err = dm[1][0]
                     .abs()
                     .max(dm[2][0].abs())
@@ -287,10 +290,8 @@ impl SchurParts<'_> {
                 let (u1, tau1) = householder_first([-x[0][0], -x[1][0], 1.0]);
                 let temp = -tau1 * (x[0][1] + u1[1] * x[1][1]);
                 let (u2, tau2) = householder_first([-temp * u1[1] - x[1][1], -temp * u1[2], 1.0]);
-                apply_left(&mut dm, 0, &u1, tau1);
-                apply_right(&mut dm, 0, &u1, tau1);
-                apply_left(&mut dm, 1, &u2, tau2);
-                apply_right(&mut dm, 1, &u2, tau2);
+                reflect_both(&mut dm, 0, &u1, tau1);
+                reflect_both(&mut dm, 1, &u2, tau2);
                 let err = dm[2][0]
                     .abs()
                     .max(dm[2][1].abs())
