@@ -500,6 +500,65 @@ fn closed_loop_equals_hand_assembly_and_sensitivity_identity() {
     }
 }
 
+/// The closed loop `analyze` uses (exact-delay system plus Padé blocks in series with
+/// the mixing) against the closed loop of a Padé-mode build of the whole diagram (the
+/// delays as blocks in the vehicle assembly): same state count, same eigenvalues.
+#[test]
+fn pade_closed_loop_from_the_exact_system_matches_a_pade_build() {
+    for file in [
+        "dispersions/vehicles/greensite-maxq.toml",
+        "dispersions/vehicles/fin-missile.toml",
+        "dispersions/vehicles/heavy-lift-liftoff.toml",
+        "dispersions/vehicles/heavy-lift-maxq.toml",
+        "dispersions/vehicles/heavy-lift-prestaging.toml",
+    ] {
+        let v = flexmc::vehicle::load(file).unwrap();
+        let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+        for order in [1, ctrl.pade_order] {
+            let exact = LoopSystem::build(&v, 0, &ctrl, DelayModel::Exact).unwrap();
+            let a1 = exact.closed_loop_pade_real(order).unwrap();
+            let pade = LoopSystem::build(&v, 0, &ctrl, DelayModel::Pade(order)).unwrap();
+            let a2 = pade.closed_loop_real().unwrap();
+            assert_eq!(a1.nrows(), a2.nrows(), "{file}");
+            // A Padé-mode system has no delays left: its own Padé closed loop is itself.
+            let a3 = pade.closed_loop_pade_real(order).unwrap();
+            let diff = (&a3 - &a2).amax();
+            assert!(diff <= 1e-12 * a2.amax(), "{file}: {diff:e}");
+            let e1 = flexmc::math::eigenvalues(&a1).unwrap();
+            let mut e2 = flexmc::math::eigenvalues(&a2).unwrap();
+            // Isolated eigenvalues are well conditioned and must agree to round-off;
+            // members of a cluster (ten identical actuator Padé blocks put a k-fold
+            // eigenvalue at −2N/τ) move by up to ε^(1/k) under round-off.
+            let (mut worst_isolated, mut worst): (f64, f64) = (0.0, 0.0);
+            for z in &e1 {
+                let gap = e1
+                    .iter()
+                    .filter(|y| *y != z)
+                    .map(|y| (y - z).norm() / (1.0 + z.norm()))
+                    .fold(f64::INFINITY, f64::min);
+                // Nearest unmatched partner (multiplicities respected).
+                let (i, d) = e2
+                    .iter()
+                    .enumerate()
+                    .map(|(i, y)| (i, (y - z).norm() / (1.0 + z.norm())))
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .unwrap();
+                worst = worst.max(d);
+                if gap > 1e-3 {
+                    worst_isolated = worst_isolated.max(d);
+                }
+                e2.swap_remove(i);
+            }
+            println!(
+                "{file} Padé order {order}: worst eigenvalue difference {worst_isolated:.2e} \
+                 (isolated), {worst:.2e} (all)"
+            );
+            assert!(worst_isolated < 1e-10, "{file}: {worst_isolated}");
+            assert!(worst < 1e-7, "{file}: {worst}");
+        }
+    }
+}
+
 #[test]
 fn greensite_nominal_margins_meet_heritage_criteria() {
     let v = greensite();

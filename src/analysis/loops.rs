@@ -682,6 +682,76 @@ impl LoopSystem {
         }))
     }
 
+    /// Real closed-loop state matrix with every delay of this system in its Padé form
+    /// of `order`, balanced — the closed loop of a [`DelayModel::Pade`] build, formed
+    /// from this (exact-delay) system without assembling the vehicle a second time.
+    /// The delays sit in series with the mixing, u = P_a M P_c y (P_c one block per
+    /// loop, P_a one per actuator, K = (A_k, B_k, C_k, D_k) their series realization),
+    /// closed around the open system (A, B, C, D) from actuator commands to loop
+    /// commands: with E = (I − D_k D)⁻¹,
+    /// A_cl = [A + B E D_k C, B E C_k; B_k (C + D E D_k C), A_k + B_k D E C_k].
+    /// In a Padé-mode system the delays are zero and this is [`Self::closed_loop_real`].
+    pub fn closed_loop_pade_real(&self, order: usize) -> Option<DMatrix<f64>> {
+        let (nl, na) = (self.n_loops(), self.n_actuators());
+        let diag = |delays: &[f64]| {
+            let blocks: Vec<Lti> = delays.iter().map(|&t| Lti::pade(t, order)).collect();
+            let nx: usize = blocks.iter().map(|b| b.n_states()).sum();
+            let k = delays.len();
+            let mut out = Lti {
+                a: DMatrix::zeros(nx, nx),
+                b: DMatrix::zeros(nx, k),
+                c: DMatrix::zeros(k, nx),
+                d: DMatrix::zeros(k, k),
+            };
+            let mut o = 0;
+            for (i, b) in blocks.iter().enumerate() {
+                let n = b.n_states();
+                out.a.view_mut((o, o), (n, n)).copy_from(&b.a);
+                out.b.view_mut((o, i), (n, 1)).copy_from(&b.b);
+                out.c.view_mut((i, o), (1, n)).copy_from(&b.c);
+                out.d[(i, i)] = b.d[(0, 0)];
+                o += n;
+            }
+            out
+        };
+        let pc = diag(&self.loop_delays_s);
+        let pa = diag(&self.actuator_delays_s);
+        let m = &self.mixing;
+        let (nc, nad) = (pc.n_states(), pa.n_states());
+        let nk = nc + nad;
+        let mut ak = DMatrix::zeros(nk, nk);
+        ak.view_mut((0, 0), (nc, nc)).copy_from(&pc.a);
+        ak.view_mut((nc, nc), (nad, nad)).copy_from(&pa.a);
+        ak.view_mut((nc, 0), (nad, nc))
+            .copy_from(&(&pa.b * m * &pc.c));
+        let mut bk = DMatrix::zeros(nk, nl);
+        bk.view_mut((0, 0), (nc, nl)).copy_from(&pc.b);
+        bk.view_mut((nc, 0), (nad, nl))
+            .copy_from(&(&pa.b * m * &pc.d));
+        let mut ck = DMatrix::zeros(na, nk);
+        ck.view_mut((0, 0), (na, nc))
+            .copy_from(&(&pa.d * m * &pc.c));
+        ck.view_mut((0, nc), (na, nad)).copy_from(&pa.c);
+        let dk = &pa.d * m * &pc.d;
+        let (a, b) = (&self.open.a, &self.open.b);
+        let (c, d) = (self.open.c.rows(0, nl), self.open.d.rows(0, nl));
+        let e = (DMatrix::<f64>::identity(na, na) - &dk * d).try_inverse()?;
+        let ed = &e * &dk; // u = E C_k x_k + E D_k C x
+        let ec = &e * &ck;
+        let n = a.nrows();
+        let mut acl = DMatrix::zeros(n + nk, n + nk);
+        acl.view_mut((0, 0), (n, n)).copy_from(&(a + b * &ed * c));
+        acl.view_mut((0, n), (n, nk)).copy_from(&(b * &ec));
+        acl.view_mut((n, 0), (nk, n))
+            .copy_from(&(&bk * (c + d * &ed * c)));
+        acl.view_mut((n, n), (nk, nk))
+            .copy_from(&(&ak + &bk * d * &ec));
+        let s = crate::control::lti::balance_scaling(&acl);
+        Some(DMatrix::from_fn(n + nk, n + nk, |i, j| {
+            acl[(i, j)] * s[j] / s[i]
+        }))
+    }
+
     /// Magnitude of a vehicle mode's coordinate-rate response to a signal injected at
     /// each break channel with every loop closed (delays exact): how strongly each
     /// loop drives the mode.

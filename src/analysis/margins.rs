@@ -1085,16 +1085,10 @@ pub fn analyze(
     }
     let multiloop_disk =
         multiloop_disk_margin_with(|w| sys.loop_matrix(w, at), &grid, Some(&lmats))?;
-    let pade = LoopSystem::build_from(
-        v,
-        cond,
-        ctrl,
-        DelayModel::Pade(ctrl.pade_order),
-        &plant,
-        &ss,
-    )?;
-    let acl = pade
-        .closed_loop_real()
+    // Closed loop with the delays in Padé form, from the exact system plus the Padé
+    // blocks (the same matrix as a Padé-mode build up to state order and rounding).
+    let acl = sys
+        .closed_loop_pade_real(ctrl.pade_order)
         .ok_or_else(|| LoopError::AlgebraicLoop(sys.name.clone()))?;
     let cl_poles: Vec<C64> = crate::math::eigenvalues(&acl)
         .ok_or_else(|| LoopError::Schur(format!("{} (closed-loop eigenvalues)", sys.name)))?;
