@@ -399,7 +399,7 @@ fn sylvester(t: &DMatrix<f64>, rest: &[usize], s: usize, e: usize) -> Option<(DM
             let tcol = &ts[col * n + e..col * n + e + c0];
             for h in 0..k {
                 let xrow = &xt[h * ne..h * ne + c0];
-                let dot = dot4(xrow, tcol);
+                let dot = crate::math::dot4(xrow, tcol);
                 rhs[h + k * c] = -t[(s + h, col)] + dot;
             }
         }
@@ -483,24 +483,6 @@ fn solve_perturbed(mut a: DMatrix<f64>, mut b: Vec<f64>, smin: f64) -> Vec<f64> 
         b[r] = acc / a[(r, r)];
     }
     b
-}
-
-/// Σ a_i b_i in four partial sums (vectorizes; a fixed order, so reproducible).
-#[inline]
-fn dot4(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0f64; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for l in 0..4 {
-            acc[l] += x[l] * y[l];
-        }
-    }
-    let mut tail = 0.0;
-    for (x, y) in ra.iter().zip(rb) {
-        tail += x * y;
-    }
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 /// Applies Y = [I X; 0 I] for the head [s, e): Cᵗ ← Cᵗ Y, Bᵗ ← Y⁻¹ Bᵗ, T's

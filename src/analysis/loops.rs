@@ -127,21 +127,21 @@ impl Kernel {
             return Some(DMatrix::from_fn(p, m, |i, j| h[(rows[i], j)]));
         }
         let jw = C64::new(0.0, w);
-        // Y column-major: y[col * p + r].
-        let mut y = vec![C64::new(0.0, 0.0); n * p];
+        // Y by rows, real and imaginary parts apart (yr[r·n + i]): the sum over T's
+        // column above each block is then two dot products of contiguous slices.
+        let ts = self.t.as_slice();
+        let mut yr = vec![0.0; n * p];
+        let mut yi = vec![0.0; n * p];
         for &(j, s) in &self.blocks {
             for jj in j..j + s {
+                let tcol = &ts[jj * n..jj * n + j];
                 for (r, &row) in rows.iter().enumerate() {
-                    let mut acc = C64::new(self.ct[(row, jj)], 0.0);
-                    for i in 0..j {
-                        let tij = self.t[(i, jj)];
-                        if tij != 0.0 {
-                            acc += y[i * p + r] * tij;
-                        }
-                    }
-                    y[jj * p + r] = acc;
+                    let o = r * n;
+                    yr[o + jj] = self.ct[(row, jj)] + crate::math::dot4(tcol, &yr[o..o + j]);
+                    yi[o + jj] = crate::math::dot4(tcol, &yi[o..o + j]);
                 }
             }
+            let y = |yr: &[f64], yi: &[f64], i: usize| C64::new(yr[i], yi[i]);
             if s == 1 {
                 let piv = jw - self.t[(j, j)];
                 if piv.norm() == 0.0 {
@@ -149,7 +149,8 @@ impl Kernel {
                 }
                 let inv = piv.inv();
                 for r in 0..p {
-                    y[j * p + r] *= inv;
+                    let z = y(&yr, &yi, r * n + j) * inv;
+                    (yr[r * n + j], yi[r * n + j]) = (z.re, z.im);
                 }
             } else {
                 // [y0 y1] [[jw − a, −b], [−c, jw − d]] = [r0 r1]
@@ -166,9 +167,12 @@ impl Kernel {
                 }
                 let inv = det.inv();
                 for r in 0..p {
-                    let (r0, r1) = (y[j * p + r], y[(j + 1) * p + r]);
-                    y[j * p + r] = (r0 * m11 - r1 * m10) * inv;
-                    y[(j + 1) * p + r] = (r1 * m00 - r0 * m01) * inv;
+                    let (i0, i1) = (r * n + j, r * n + j + 1);
+                    let (r0, r1) = (y(&yr, &yi, i0), y(&yr, &yi, i1));
+                    let z0 = (r0 * m11 - r1 * m10) * inv;
+                    let z1 = (r1 * m00 - r0 * m01) * inv;
+                    (yr[i0], yi[i0]) = (z0.re, z0.im);
+                    (yr[i1], yi[i1]) = (z1.re, z1.im);
                 }
             }
         }
@@ -178,7 +182,7 @@ impl Kernel {
                 let b = self.bt[(k, c)];
                 if b != 0.0 {
                     for r in 0..p {
-                        h[(r, c)] += y[k * p + r] * b;
+                        h[(r, c)] += C64::new(yr[r * n + k], yi[r * n + k]) * b;
                     }
                 }
             }
