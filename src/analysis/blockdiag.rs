@@ -380,20 +380,22 @@ fn move_block(
 /// Solves T_h X − X T_r = −T_hr for the head block [s, e) against the rest [e, n)
 /// (quasi-triangular, block sizes `rest`), one block column at a time. `None` on a
 /// singular block equation or once an entry exceeds [`MAX_TRANSFORM`]. Returns X
-/// (k × (n − e)) and its largest entry.
-fn sylvester(t: &DMatrix<f64>, rest: &[usize], s: usize, e: usize) -> Option<(DMatrix<f64>, f64)> {
+/// row-major (k rows of n − e: entry (h, l) at h·(n − e) + l) and its largest entry.
+fn sylvester(t: &DMatrix<f64>, rest: &[usize], s: usize, e: usize) -> Option<(Vec<f64>, f64)> {
     let n = t.nrows();
     let k = e - s;
     let ne = n - e;
-    // Xᵀ, column-major ((n − e) × k): each head row of X contiguous, so the sums below
-    // are dot products of contiguous slices.
+    // Each head row of X contiguous, so the sums below are dot products of
+    // contiguous slices.
     let mut xt = vec![0.0f64; ne * k];
     let ts = t.as_slice();
     let mut xmax: f64 = 0.0;
     let mut c0 = 0;
+    // Scratch for one block column (the rest's blocks are 1×1 or 2×2).
+    let mut rhs = vec![0.0; 2 * k];
+    let mut a = vec![0.0; 4 * k * k];
     for &m in rest {
         // rhs = −T_h,J + Σ_{I<J} X_I T_IJ  (k × m, column-major).
-        let mut rhs = vec![0.0; k * m];
         for c in 0..m {
             let col = e + c0 + c;
             let tcol = &ts[col * n + e..col * n + e + c0];
@@ -412,29 +414,31 @@ fn sylvester(t: &DMatrix<f64>, rest: &[usize], s: usize, e: usize) -> Option<(DM
                 .map(|h| t[(s + h, s + h)].abs())
                 .chain((0..m).map(|c| t[(e + c0 + c, e + c0 + c)].abs()))
                 .fold(f64::MIN_POSITIVE, f64::max);
-        let xj = if k == 1 && m == 1 {
+        let dim = k * m;
+        if k == 1 && m == 1 {
             let piv = t[(s, s)] - t[(e + c0, e + c0)];
             let piv = if piv.abs() < smin { smin } else { piv };
-            vec![rhs[0] / piv]
+            rhs[0] /= piv;
         } else {
-            let dim = k * m;
-            let mut a = DMatrix::<f64>::zeros(dim, dim);
+            // The Kronecker form, column-major dim × dim.
+            let a = &mut a[..dim * dim];
+            a.fill(0.0);
             for c in 0..m {
                 for h in 0..k {
                     let row = h + k * c;
                     for g in 0..k {
-                        a[(row, g + k * c)] += t[(s + h, s + g)];
+                        a[row + dim * (g + k * c)] += t[(s + h, s + g)];
                     }
                     for cc in 0..m {
-                        a[(row, h + k * cc)] -= t[(e + c0 + cc, e + c0 + c)];
+                        a[row + dim * (h + k * cc)] -= t[(e + c0 + cc, e + c0 + c)];
                     }
                 }
             }
-            solve_perturbed(a, rhs, smin)
-        };
+            solve_perturbed(a, &mut rhs[..dim], smin);
+        }
         for c in 0..m {
             for h in 0..k {
-                let v = xj[h + k * c];
+                let v = rhs[h + k * c];
                 if !(v.abs() <= MAX_TRANSFORM) {
                     return None;
                 }
@@ -444,32 +448,34 @@ fn sylvester(t: &DMatrix<f64>, rest: &[usize], s: usize, e: usize) -> Option<(DM
         }
         c0 += m;
     }
-    Some((DMatrix::from_fn(k, ne, |h, l| xt[h * ne + l]), xmax))
+    Some((xt, xmax))
 }
 
 /// Relative size (to the diagonal entries) below which a Sylvester pivot is raised.
 const SMIN_REL: f64 = 1e-14;
 
-/// Solves a x = b by Gaussian elimination with partial pivoting, pivots below `smin`
-/// in magnitude raised to it.
-fn solve_perturbed(mut a: DMatrix<f64>, mut b: Vec<f64>, smin: f64) -> Vec<f64> {
+/// Solves a x = b in place (a column-major n × n, b → x) by Gaussian elimination with
+/// partial pivoting, pivots below `smin` in magnitude raised to it.
+fn solve_perturbed(a: &mut [f64], b: &mut [f64], smin: f64) {
     let n = b.len();
     for col in 0..n {
         let piv_row = (col..n)
-            .max_by(|&i, &j| a[(i, col)].abs().total_cmp(&a[(j, col)].abs()))
+            .max_by(|&i, &j| a[i + n * col].abs().total_cmp(&a[j + n * col].abs()))
             .unwrap_or(col);
         if piv_row != col {
-            a.swap_rows(col, piv_row);
+            for c in 0..n {
+                a.swap(col + n * c, piv_row + n * c);
+            }
             b.swap(col, piv_row);
         }
-        if a[(col, col)].abs() < smin {
-            a[(col, col)] = smin.copysign(a[(col, col)]);
+        if a[col + n * col].abs() < smin {
+            a[col + n * col] = smin.copysign(a[col + n * col]);
         }
         for r in col + 1..n {
-            let f = a[(r, col)] / a[(col, col)];
+            let f = a[r + n * col] / a[col + n * col];
             if f != 0.0 {
                 for c in col..n {
-                    a[(r, c)] -= f * a[(col, c)];
+                    a[r + n * c] -= f * a[col + n * c];
                 }
                 b[r] -= f * b[col];
             }
@@ -478,32 +484,49 @@ fn solve_perturbed(mut a: DMatrix<f64>, mut b: Vec<f64>, smin: f64) -> Vec<f64> 
     for r in (0..n).rev() {
         let mut acc = b[r];
         for c in r + 1..n {
-            acc -= a[(r, c)] * b[c];
+            acc -= a[r + n * c] * b[c];
         }
-        b[r] = acc / a[(r, r)];
+        b[r] = acc / a[r + n * r];
     }
-    b
 }
 
-/// Applies Y = [I X; 0 I] for the head [s, e): Cᵗ ← Cᵗ Y, Bᵗ ← Y⁻¹ Bᵗ, T's
-/// (head, rest) block → 0.
+/// Applies Y = [I X; 0 I] for the head [s, e) (X row-major as [`sylvester`] returns
+/// it): Cᵗ ← Cᵗ Y, Bᵗ ← Y⁻¹ Bᵗ, T's (head, rest) block → 0. In place, column by
+/// column (this runs once per block, and Cᵗ has a row per monitored output).
 fn decouple(
     t: &mut DMatrix<f64>,
     bt: &mut DMatrix<f64>,
     ct: &mut DMatrix<f64>,
-    x: &DMatrix<f64>,
+    xt: &[f64],
     s: usize,
     e: usize,
 ) {
     let n = t.nrows();
     let k = e - s;
-    let cx = ct.columns(s, k) * x;
-    let mut rest = ct.columns_mut(e, n - e);
-    rest += cx;
-    let xb = x * bt.rows(e, n - e);
-    let mut head = bt.rows_mut(s, k);
-    head -= xb;
-    t.view_mut((s, e), (k, n - e)).fill(0.0);
+    let ne = n - e;
+    let p = ct.nrows();
+    // Cᵗ's rest columns += Cᵗ's head columns · X.
+    let (head, rest) = ct.as_mut_slice().split_at_mut(e * p);
+    let head = &head[s * p..];
+    for (l, col) in rest.chunks_exact_mut(p).enumerate() {
+        for h in 0..k {
+            let x = xt[h * ne + l];
+            if x != 0.0 {
+                for (y, c) in col.iter_mut().zip(&head[h * p..(h + 1) * p]) {
+                    *y += x * c;
+                }
+            }
+        }
+    }
+    // Bᵗ's head rows −= X · Bᵗ's rest rows.
+    for c in 0..bt.ncols() {
+        let col = &mut bt.as_mut_slice()[c * n..(c + 1) * n];
+        for h in 0..k {
+            let d = crate::math::dot4(&xt[h * ne..(h + 1) * ne], &col[e..]);
+            col[s + h] -= d;
+        }
+    }
+    t.view_mut((s, e), (k, ne)).fill(0.0);
 }
 
 /// (jωI − T_b)⁻¹ B_b for the quasi-triangular k×k block of `t` at s (its 1×1 and
