@@ -514,13 +514,48 @@ pub fn sigma_max(m: &DMatrix<C64>) -> f64 {
     if n == 1 {
         return m.column(0).iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt();
     }
-    let mut g = m.adjoint() * m;
-    let trace: f64 = (0..n).map(|i| g[(i, i)].re).sum();
+    // G = MᴴM column-major; on the stack for the usual three loops.
+    let gram = |g: &mut [C64]| {
+        for q in 0..n {
+            for p in 0..n {
+                g[p + n * q] = m.column(p).dotc(&m.column(q));
+            }
+        }
+    };
+    if n <= 3 {
+        let mut g = [C64::new(0.0, 0.0); 9];
+        gram(&mut g[..n * n]);
+        hermitian_max_eig(&mut g[..n * n], n)
+    } else {
+        let mut g = vec![C64::new(0.0, 0.0); n * n];
+        gram(&mut g);
+        hermitian_max_eig(&mut g, n)
+    }
+    .max(0.0)
+    .sqrt()
+}
+
+/// |z| without libm's `hypot` where squaring can neither overflow nor underflow.
+#[inline(always)]
+fn cabs(z: C64) -> f64 {
+    let m = z.re.abs().max(z.im.abs());
+    if m > 1e-150 && m < 1e150 {
+        z.norm_sqr().sqrt()
+    } else {
+        z.norm()
+    }
+}
+
+/// Largest eigenvalue of a Hermitian n × n matrix g (column-major, overwritten) by
+/// cyclic Jacobi rotations until its off-diagonal part is below ε of its trace.
+fn hermitian_max_eig(g: &mut [C64], n: usize) -> f64 {
+    let ix = |i: usize, j: usize| i + n * j;
+    let trace: f64 = (0..n).map(|i| g[ix(i, i)].re).sum();
     for _sweep in 0..30 {
         let mut off = 0.0;
         for p in 0..n {
             for q in p + 1..n {
-                off += g[(p, q)].norm_sqr();
+                off += g[ix(p, q)].norm_sqr();
             }
         }
         if off.sqrt() <= f64::EPSILON * trace {
@@ -528,15 +563,15 @@ pub fn sigma_max(m: &DMatrix<C64>) -> f64 {
         }
         for p in 0..n {
             for q in p + 1..n {
-                let c = g[(p, q)];
-                let h = c.norm();
+                let c = g[ix(p, q)];
+                let h = cabs(c);
                 if h == 0.0 {
                     continue;
                 }
                 // Phase e^{iφ} = c/|c| makes the pair real: [[a, h], [h, b]], then the
                 // symmetric Jacobi rotation (Golub & Van Loan, sym.schur2).
                 let ph = c / h;
-                let (a, b) = (g[(p, p)].re, g[(q, q)].re);
+                let (a, b) = (g[ix(p, p)].re, g[ix(q, q)].re);
                 let tau = (b - a) / (2.0 * h);
                 let t = if tau >= 0.0 {
                     1.0 / (tau + (1.0 + tau * tau).sqrt())
@@ -548,25 +583,21 @@ pub fn sigma_max(m: &DMatrix<C64>) -> f64 {
                 // V = diag(1, ē^{iφ}) R on columns (p, q): G ← Vᴴ G V.
                 let (v_qp, v_qq) = (-sn * ph.conj(), cs * ph.conj());
                 for r in 0..n {
-                    let (x, y) = (g[(r, p)], g[(r, q)]);
-                    g[(r, p)] = x * cs + y * v_qp;
-                    g[(r, q)] = x * sn + y * v_qq;
+                    let (x, y) = (g[ix(r, p)], g[ix(r, q)]);
+                    g[ix(r, p)] = x * cs + y * v_qp;
+                    g[ix(r, q)] = x * sn + y * v_qq;
                 }
                 for r in 0..n {
-                    let (x, y) = (g[(p, r)], g[(q, r)]);
-                    g[(p, r)] = x * cs + y * v_qp.conj();
-                    g[(q, r)] = x * sn + y * v_qq.conj();
+                    let (x, y) = (g[ix(p, r)], g[ix(q, r)]);
+                    g[ix(p, r)] = x * cs + y * v_qp.conj();
+                    g[ix(q, r)] = x * sn + y * v_qq.conj();
                 }
-                g[(p, q)] = C64::new(0.0, 0.0);
-                g[(q, p)] = C64::new(0.0, 0.0);
+                g[ix(p, q)] = C64::new(0.0, 0.0);
+                g[ix(q, p)] = C64::new(0.0, 0.0);
             }
         }
     }
-    (0..n)
-        .map(|i| g[(i, i)].re)
-        .fold(0.0, f64::max)
-        .max(0.0)
-        .sqrt()
+    (0..n).map(|i| g[ix(i, i)].re).fold(0.0, f64::max)
 }
 
 /// Multi-loop symmetric disk margin: all loops of the break set perturbed at once,
@@ -608,18 +639,27 @@ where
             .map(|&w| balanced_m(&eval(w)?, w))
             .collect::<Result<_, _>>()?,
     };
-    let sig: Vec<f64> = mats.iter().map(sigma_max).collect();
+    // μ ≤ σ̄ ≤ ‖·‖_F: in decreasing Frobenius norm, σ̄ only where the norm exceeds
+    // the best μ so far, μ only where σ̄ does (the same maximum and argmax as computing
+    // every σ̄, for a fraction of them).
+    let frob: Vec<f64> = mats
+        .iter()
+        .map(|m| m.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt())
+        .collect();
     let mut order: Vec<usize> = (0..grid.len()).collect();
     order.sort_by(|&a, &b| {
-        sig[b]
-            .partial_cmp(&sig[a])
+        frob[b]
+            .partial_cmp(&frob[a])
             .unwrap_or(std::cmp::Ordering::Equal)
     });
     let mut mu = vec![0.0; grid.len()];
     let mut best: f64 = 0.0;
     for &i in &order {
-        if sig[i] <= best {
+        if frob[i] <= best {
             break;
+        }
+        if sigma_max(&mats[i]) <= best {
+            continue;
         }
         mu[i] = mu_upper(&mats[i]);
         best = best.max(mu[i]);
