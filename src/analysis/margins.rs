@@ -639,30 +639,46 @@ where
             .map(|&w| balanced_m(&eval(w)?, w))
             .collect::<Result<_, _>>()?,
     };
-    // μ ≤ σ̄ ≤ ‖·‖_F: in decreasing Frobenius norm, σ̄ only where the norm exceeds
-    // the best μ so far, μ only where σ̄ does (the same maximum and argmax as computing
-    // every σ̄, for a fraction of them).
+    // Branch and bound on μ ≤ σ̄ ≤ ‖·‖_F, computing σ̄ only where needed: (a) σ̄ in
+    // decreasing Frobenius norm until the norm falls below the largest σ̄ found (that
+    // set holds the σ̄ maximum); (b) μ over that set in decreasing σ̄ until σ̄ falls
+    // below the best μ; (c) the other points whose norm still exceeds the best μ.
+    // Every point with σ̄ above the final best gets its μ, so the maximum and argmax
+    // are those of the exhaustive search.
     let frob: Vec<f64> = mats
         .iter()
         .map(|m| m.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt())
         .collect();
     let mut order: Vec<usize> = (0..grid.len()).collect();
-    order.sort_by(|&a, &b| {
-        frob[b]
-            .partial_cmp(&frob[a])
-            .unwrap_or(std::cmp::Ordering::Equal)
-    });
+    order.sort_by(|&a, &b| frob[b].total_cmp(&frob[a]));
+    let mut sig = vec![f64::NAN; grid.len()];
+    let mut sig_best: f64 = 0.0;
+    let mut head = 0;
+    while head < order.len() && frob[order[head]] > sig_best {
+        let i = order[head];
+        sig[i] = sigma_max(&mats[i]);
+        sig_best = sig_best.max(sig[i]);
+        head += 1;
+    }
+    let mut first: Vec<usize> = order[..head].to_vec();
+    first.sort_by(|&a, &b| sig[b].total_cmp(&sig[a]));
     let mut mu = vec![0.0; grid.len()];
     let mut best: f64 = 0.0;
-    for &i in &order {
-        if frob[i] <= best {
+    for &i in &first {
+        if sig[i] <= best {
             break;
-        }
-        if sigma_max(&mats[i]) <= best {
-            continue;
         }
         mu[i] = mu_upper(&mats[i]);
         best = best.max(mu[i]);
+    }
+    for &i in &order[head..] {
+        if frob[i] <= best {
+            break;
+        }
+        if sigma_max(&mats[i]) > best {
+            mu[i] = mu_upper(&mats[i]);
+            best = best.max(mu[i]);
+        }
     }
     let (w, peak) = refine_peak(|w| Ok(mu_upper(&balanced_m(&eval(w)?, w)?)), grid, &mu)?;
     Ok(DiskMargin::from_alpha(1.0 / peak, w))
