@@ -779,8 +779,20 @@ fn block_diagonal_kernel_size_sweep_against_dense_solve() {
             let scale = direct.iter().map(|z| z.norm()).fold(0.0, f64::max);
             let rel =
                 |m: &DMatrix<C>| (m - &direct).iter().map(|z| z.norm()).fold(0.0, f64::max) / scale;
-            let e =
-                rel(&folded.eval(w).unwrap()).max(rel(&bd.eval_rows(w, &[0, 1, 2, 3]).unwrap()));
+            // Rows 3 and 1 alone, in that order.
+            let mut sub = vec![C::new(0.0, 0.0); 6];
+            assert!(folded.add_rows_into(w, C::new(1.0, 0.0), &[3, 1], &mut sub));
+            let sub_err = (0..3)
+                .map(|j| {
+                    (sub[j] - direct[(3, j)])
+                        .norm()
+                        .max((sub[3 + j] - direct[(1, j)]).norm())
+                })
+                .fold(0.0, f64::max)
+                / scale;
+            let e = rel(&folded.eval(w).unwrap())
+                .max(rel(&bd.eval_rows(w, &[0, 1, 2, 3]).unwrap()))
+                .max(sub_err);
             let es = rel(&k.eval(w).unwrap());
             worst = worst.max(e);
             worst_schur = worst_schur.max(es);
@@ -797,6 +809,102 @@ fn block_diagonal_kernel_size_sweep_against_dense_solve() {
         // The rigid chains (2 + 2 + 3 states) stay together; the repeated pairs decouple.
         assert!(bd.cluster_sizes().iter().sum::<usize>() >= 7);
         assert!(bd.cluster_sizes().iter().sum::<usize>() <= 7 + n / 10);
+    }
+}
+
+/// Mode coupling (each loop's drive of a mode's coordinate rates, every loop closed,
+/// delays exact) against the definition evaluated with a dense complex solve of the
+/// open system: a = (I − M Δ_c H_c Δ_a)⁻¹ M e_k, rates = H_mon Δ_a a.
+#[test]
+fn mode_coupling_matches_its_definition_by_dense_solve() {
+    for file in ["heavy-lift-maxq", "fin-missile"] {
+        let v = flexmc::vehicle::load(&format!("dispersions/vehicles/{file}.toml")).unwrap();
+        let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+        let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Exact).unwrap();
+        assert!(sys.fast_loop(BreakAt::Axes).is_some(), "{file}");
+        let o = &sys.open;
+        let (n, nl, na) = (o.n_states(), sys.n_loops(), sys.n_actuators());
+        let cx = |m: &DMatrix<f64>| m.map(|x| C::new(x, 0.0));
+        let mut worst: f64 = 0.0;
+        for f_hz in [0.3, 2.1, 7.7, 19.0] {
+            let w = 2.0 * std::f64::consts::PI * f_hz;
+            let lhs = DMatrix::<C>::identity(n, n) * C::new(0.0, w) - cx(&o.a);
+            let h = cx(&o.c) * lhs.lu().solve(&cx(&o.b)).unwrap() + cx(&o.d);
+            let dc: Vec<C> = sys
+                .loop_delays_s
+                .iter()
+                .map(|t| C::from_polar(1.0, -w * t))
+                .collect();
+            let da: Vec<C> = sys
+                .actuator_delays_s
+                .iter()
+                .map(|t| C::from_polar(1.0, -w * t))
+                .collect();
+            let m = cx(&sys.mixing);
+            let hc = DMatrix::from_fn(nl, na, |i, j| dc[i] * h[(i, j)] * da[j]);
+            let lu = (DMatrix::<C>::identity(na, na) - &m * hc).lu();
+            // (got, want) for every monitor; errors relative to the largest coupling at
+            // this frequency (a mode no loop drives has rates at round-off level).
+            let mut pairs = Vec::new();
+            for (mi, (_, _, rows)) in sys.monitors.iter().enumerate() {
+                let got = sys.mode_coupling(w, BreakAt::Axes, mi).unwrap();
+                let want: Vec<f64> = (0..nl)
+                    .map(|k| {
+                        let a = lu.solve(&m.column(k).into_owned()).unwrap();
+                        rows.iter()
+                            .map(|&r| (0..na).map(|j| h[(r, j)] * da[j] * a[j]).sum::<C>().norm())
+                            .fold(0.0, f64::max)
+                    })
+                    .collect();
+                pairs.extend(got.into_iter().zip(want));
+            }
+            let scale = pairs.iter().map(|p| p.1).fold(0.0, f64::max);
+            assert!(scale > 0.0);
+            for (g, want) in pairs {
+                worst = worst.max((g - want).abs() / scale);
+            }
+        }
+        println!("{file}: mode coupling vs dense definition, worst {worst:.2e} (of the largest)");
+        assert!(worst < 1e-9, "{file}: {worst}");
+    }
+}
+
+/// The multi-loop disk margin's branch and bound (σ̄ and μ only where the bounds
+/// require) finds the grid maximum of μ that evaluating μ at every grid point finds.
+#[test]
+fn multiloop_disk_margin_search_matches_exhaustive_mu() {
+    for file in ["heavy-lift-maxq", "fin-missile", "greensite-maxq"] {
+        let v = flexmc::vehicle::load(&format!("dispersions/vehicles/{file}.toml")).unwrap();
+        let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+        let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Exact).unwrap();
+        let grid = analysis_grid(&sys, &GridOptions::default()).unwrap();
+        let mats: Vec<DMatrix<C>> = grid
+            .iter()
+            .map(|&w| sys.loop_matrix(w, BreakAt::Axes).unwrap())
+            .collect();
+        let n = sys.n_loops();
+        let eye = DMatrix::<C>::identity(n, n);
+        let (mut i_best, mut mu_best) = (0, 0.0);
+        for (i, l) in mats.iter().enumerate() {
+            let m = (&eye + l).try_inverse().unwrap() - &eye * C::new(0.5, 0.0);
+            let mu = mu_upper(&m);
+            if mu > mu_best {
+                (i_best, mu_best) = (i, mu);
+            }
+        }
+        let d =
+            multiloop_disk_margin_with(|w| sys.loop_matrix(w, BreakAt::Axes), &grid, Some(&mats))
+                .unwrap();
+        let w = d.freq_hz * 2.0 * std::f64::consts::PI;
+        println!(
+            "{file}: exhaustive grid max mu {mu_best:.6} at {:.4} Hz; search 1/alpha {:.6} at {:.4} Hz",
+            grid[i_best] / (2.0 * std::f64::consts::PI),
+            1.0 / d.alpha,
+            d.freq_hz
+        );
+        // Refined from the same grid point: no lower, and within its grid cell.
+        assert!(1.0 / d.alpha >= mu_best * (1.0 - 1e-12), "{file}");
+        assert!(w >= grid[i_best.saturating_sub(1)] && w <= grid[(i_best + 1).min(grid.len() - 1)]);
     }
 }
 

@@ -683,9 +683,17 @@ fn pair_sum(al: &[f64], be: &[f64], uv: [&[f64]; 4]) -> (f64, f64) {
     (sr.iter().sum(), si.iter().sum())
 }
 
-/// acc[e] += factor · (residue sums of entry e), e = a·r + b.
+/// acc[slot] += factor · (residue sums of entry a·r + b) for the rows a of `rows`
+/// (slot = i·r + b for a = rows[i]); every row when `rows` is `None`.
 #[inline(always)]
-fn sums_generic(f: &Folded, w: f64, factor: C64, acc: &mut [C64], buf: &mut [f64]) -> bool {
+fn sums_generic(
+    f: &Folded,
+    w: f64,
+    factor: C64,
+    acc: &mut [C64],
+    buf: &mut [f64],
+    rows: Option<&[usize]>,
+) -> bool {
     let ne = (f.q * f.r).max(1);
     let nr = f.real_res.len() / ne;
     let np = f.alpha.len() / ne;
@@ -698,7 +706,11 @@ fn sums_generic(f: &Folded, w: f64, factor: C64, acc: &mut [C64], buf: &mut [f64
     let (v, rest) = rest.split_at(np);
     let (wu, rest) = rest.split_at(np);
     let wv = &rest[..np];
-    for (e, a) in acc.iter_mut().enumerate() {
+    for (slot, a) in acc.iter_mut().enumerate() {
+        let e = match rows {
+            Some(rows) => rows[slot / f.r] * f.r + slot % f.r,
+            None => slot,
+        };
         let (x0, y0) = real_sum(&f.real_res[e * nr..(e + 1) * nr], zr, zi);
         let (x1, y1) = pair_sum(
             &f.alpha[e * np..(e + 1) * np],
@@ -712,8 +724,15 @@ fn sums_generic(f: &Folded, w: f64, factor: C64, acc: &mut [C64], buf: &mut [f64
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn sums_avx2(f: &Folded, w: f64, factor: C64, acc: &mut [C64], buf: &mut [f64]) -> bool {
-    sums_generic(f, w, factor, acc, buf)
+unsafe fn sums_avx2(
+    f: &Folded,
+    w: f64,
+    factor: C64,
+    acc: &mut [C64],
+    buf: &mut [f64],
+    rows: Option<&[usize]>,
+) -> bool {
+    sums_generic(f, w, factor, acc, buf, rows)
 }
 
 thread_local! {
@@ -732,8 +751,19 @@ impl Folded {
     /// pole. Residue sums over the real poles and pairs use AVX2 where the CPU has it
     /// (same bits).
     pub fn add_into(&self, w: f64, factor: C64, acc: &mut [C64]) -> bool {
+        debug_assert_eq!(acc.len(), self.q * self.r);
+        self.add_rows_impl(w, factor, None, acc)
+    }
+
+    /// [`Folded::add_into`] for the rows `rows` of L·H·R only: acc is
+    /// rows.len() × r, row-major.
+    pub fn add_rows_into(&self, w: f64, factor: C64, rows: &[usize], acc: &mut [C64]) -> bool {
+        debug_assert_eq!(acc.len(), rows.len() * self.r);
+        self.add_rows_impl(w, factor, Some(rows), acc)
+    }
+
+    fn add_rows_impl(&self, w: f64, factor: C64, rows: Option<&[usize]>, acc: &mut [C64]) -> bool {
         let (q, r) = (self.q, self.r);
-        debug_assert_eq!(acc.len(), q * r);
         let ne = (q * r).max(1);
         let need = 2 * (self.real_res.len() / ne) + 4 * (self.alpha.len() / ne);
         let ok = FACTORS.with(|cell| {
@@ -746,33 +776,37 @@ impl Folded {
             {
                 if std::arch::is_x86_feature_detected!("avx2") {
                     // SAFETY: the CPU supports AVX2 (checked just above).
-                    return unsafe { sums_avx2(self, w, factor, acc, buf) };
+                    return unsafe { sums_avx2(self, w, factor, acc, buf, rows) };
                 }
             }
-            sums_generic(self, w, factor, acc, buf)
+            sums_generic(self, w, factor, acc, buf, rows)
         });
         if !ok {
             return false;
         }
+        let row_of = |i: usize| rows.map_or(i, |rs| rs[i]);
+        let nrows = acc.len() / r.max(1);
         let jw = C64::new(0.0, w);
         for (tb, cb, bb) in &self.big {
             let k = tb.nrows();
             let Some(x) = quasi_tri_solve(tb, 0, k, jw, |i, c| bb[(i, c)], r) else {
                 return false;
             };
-            for a in 0..q {
+            for i in 0..nrows {
+                let a = row_of(i);
                 for b in 0..r {
                     let mut s = cz(0.0);
-                    for i in 0..k {
-                        s += x[i * r + b] * cb[(a, i)];
+                    for g in 0..k {
+                        s += x[g * r + b] * cb[(a, g)];
                     }
-                    acc[a * r + b] += factor * s;
+                    acc[i * r + b] += factor * s;
                 }
             }
         }
-        for a in 0..q {
+        for i in 0..nrows {
+            let a = row_of(i);
             for b in 0..r {
-                acc[a * r + b] += factor * self.d[(a, b)];
+                acc[i * r + b] += factor * self.d[(a, b)];
             }
         }
         true

@@ -523,16 +523,17 @@ impl LoopSystem {
             g
         };
         let m = &self.mixing;
+        let mut monitor_terms = Vec::new();
         let (terms, row_delays, col_delays) = match at {
             // L = −Δ_c H Δ_a M = −Δ_c Σ_g e^{−jωτ_g} H M_g.
             BreakAt::Axes => {
-                let terms = groups(&self.actuator_delays_s)
-                    .into_iter()
-                    .map(|(tau, idx)| {
-                        let mg = masked(m, |i, _| idx.contains(&i));
-                        (tau, bd.fold(&sel, &mg))
-                    })
-                    .collect();
+                let mon = DMatrix::from_fn(p - nl, p, |i, j| if j == nl + i { 1.0 } else { 0.0 });
+                let mut terms = Vec::new();
+                for (tau, idx) in groups(&self.actuator_delays_s) {
+                    let mg = masked(m, |i, _| idx.contains(&i));
+                    terms.push((tau, bd.fold(&sel, &mg)));
+                    monitor_terms.push((tau, bd.fold(&mon, &mg)));
+                }
                 (terms, self.loop_delays_s.clone(), vec![0.0; nl])
             }
             // L = −M Δ_c H Δ_a = −Σ_g e^{−jωτ_g} M_g H Δ_a.
@@ -550,6 +551,7 @@ impl LoopSystem {
         };
         let mut fast = FastLoop {
             terms,
+            monitor_terms,
             row_delays,
             col_delays,
             check_error: 0.0,
@@ -756,6 +758,41 @@ impl LoopSystem {
         }))
     }
 
+    /// [`LoopSystem::mode_coupling`] at the axes from the fast kernel: the actuator
+    /// commands for an injection e_k are a = (I − M Δ_c H Δ_a)⁻¹ M e_k
+    /// = M (I + L)⁻¹ e_k (push-through, with L = −Δ_c H Δ_a M the 3×3 loop matrix),
+    /// so the mode's rates are H_mon Δ_a M (I + L)⁻¹ e_k — the monitor rows folded
+    /// with the mixing, a few residue sums instead of every row of H.
+    fn mode_coupling_fast(
+        &self,
+        f: &FastLoop,
+        w: f64,
+        mon: &[usize],
+    ) -> Result<Vec<f64>, LoopError> {
+        let nl = self.n_loops();
+        let singular = || LoopError::Singular(self.name.clone(), w);
+        let l = f.eval(w).ok_or_else(singular)?;
+        let s_inv = (DMatrix::<C64>::identity(nl, nl) + l)
+            .try_inverse()
+            .ok_or_else(singular)?;
+        let rows: Vec<usize> = mon.iter().map(|r| r - nl).collect();
+        let mut acc = vec![c(0.0); rows.len() * nl];
+        for (tau, fm) in &f.monitor_terms {
+            let factor = if *tau > 0.0 {
+                C64::from_polar(1.0, -w * tau)
+            } else {
+                c(1.0)
+            };
+            if !fm.add_rows_into(w, factor, &rows, &mut acc) {
+                return Err(singular());
+            }
+        }
+        let y = DMatrix::from_row_slice(rows.len(), nl, &acc) * s_inv;
+        Ok((0..nl)
+            .map(|k| y.column(k).iter().map(|z| z.norm()).fold(0.0, f64::max))
+            .collect())
+    }
+
     /// Magnitude of a vehicle mode's coordinate-rate response to a signal injected at
     /// each break channel with every loop closed (delays exact): how strongly each
     /// loop drives the mode.
@@ -767,6 +804,11 @@ impl LoopSystem {
     ) -> Result<Vec<f64>, LoopError> {
         let (nl, na) = (self.n_loops(), self.n_actuators());
         let mon = &self.monitors[monitor].2;
+        if let (BreakAt::Axes, Some(f)) = (at, self.fast_loop(at)) {
+            if !f.monitor_terms.is_empty() {
+                return self.mode_coupling_fast(f, w, mon);
+            }
+        }
         let rows: Vec<usize> = (0..nl).chain(mon.iter().copied()).collect();
         // Only the loop rows and this mode's monitor rows are needed.
         let h = match (self.fast_loop(at), self.block_diag()) {
@@ -854,6 +896,9 @@ pub const FAST_TOL: f64 = 1e-9;
 #[derive(Debug, Clone)]
 pub struct FastLoop {
     terms: Vec<(f64, Folded)>,
+    /// Axes break: the monitor rows of H times each delay group's mixing share,
+    /// Σ_g e^{−jωτ_g} H_mon M_g = H_mon Δ_a M (for [`LoopSystem::mode_coupling`]).
+    monitor_terms: Vec<(f64, Folded)>,
     row_delays: Vec<f64>,
     col_delays: Vec<f64>,
     /// Largest relative difference from the Schur kernel at the check frequencies.
