@@ -501,8 +501,10 @@ fn closed_loop_equals_hand_assembly_and_sensitivity_identity() {
 }
 
 /// The closed loop `analyze` uses (exact-delay system plus Padé blocks in series with
-/// the mixing) against the closed loop of a Padé-mode build of the whole diagram (the
-/// delays as blocks in the vehicle assembly): same state count, same eigenvalues.
+/// the mixing, a shared actuator delay moved before the mixing, the Padé poles that
+/// leaves out returned apart) against the closed loop of a Padé-mode build of the
+/// whole diagram (every delay a block in the vehicle assembly, one per actuator): the
+/// same eigenvalues, counted with multiplicity.
 #[test]
 fn pade_closed_loop_from_the_exact_system_matches_a_pade_build() {
     for file in [
@@ -516,15 +518,17 @@ fn pade_closed_loop_from_the_exact_system_matches_a_pade_build() {
         let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
         for order in [1, ctrl.pade_order] {
             let exact = LoopSystem::build(&v, 0, &ctrl, DelayModel::Exact).unwrap();
-            let a1 = exact.closed_loop_pade_real(order).unwrap();
+            let (a1, left_out) = exact.closed_loop_pade_real(order).unwrap();
             let pade = LoopSystem::build(&v, 0, &ctrl, DelayModel::Pade(order)).unwrap();
             let a2 = pade.closed_loop_real().unwrap();
-            assert_eq!(a1.nrows(), a2.nrows(), "{file}");
+            assert_eq!(a1.nrows() + left_out.len(), a2.nrows(), "{file}");
             // A Padé-mode system has no delays left: its own Padé closed loop is itself.
-            let a3 = pade.closed_loop_pade_real(order).unwrap();
+            let (a3, none) = pade.closed_loop_pade_real(order).unwrap();
+            assert!(none.is_empty());
             let diff = (&a3 - &a2).amax();
             assert!(diff <= 1e-12 * a2.amax(), "{file}: {diff:e}");
-            let e1 = flexmc::math::eigenvalues(&a1).unwrap();
+            let mut e1 = flexmc::math::eigenvalues(&a1).unwrap();
+            e1.extend(left_out);
             let mut e2 = flexmc::math::eigenvalues(&a2).unwrap();
             // Isolated eigenvalues are well conditioned and must agree to round-off;
             // members of a cluster (ten identical actuator Padé blocks put a k-fold

@@ -688,57 +688,130 @@ impl LoopSystem {
         }))
     }
 
-    /// Real closed-loop state matrix with every delay of this system in its Padé form
-    /// of `order`, balanced — the closed loop of a [`DelayModel::Pade`] build, formed
-    /// from this (exact-delay) system without assembling the vehicle a second time.
+    /// Closed loop with every delay of this system in its Padé form of `order`: a
+    /// balanced real state matrix and the eigenvalues it leaves out — together the
+    /// closed-loop eigenvalues of a [`DelayModel::Pade`] build, formed from this
+    /// (exact-delay) system without assembling the vehicle a second time.
+    ///
     /// The delays sit in series with the mixing, u = P_a M P_c y (P_c one block per
-    /// loop, P_a one per actuator, K = (A_k, B_k, C_k, D_k) their series realization),
-    /// closed around the open system (A, B, C, D) from actuator commands to loop
-    /// commands: with E = (I − D_k D)⁻¹,
+    /// loop, P_a one per actuator), closed around the open system (A, B, C, D) from
+    /// actuator commands to loop commands: with K = (A_k, B_k, C_k, D_k) the series
+    /// and E = (I − D_k D)⁻¹,
     /// A_cl = [A + B E D_k C, B E C_k; B_k (C + D E D_k C), A_k + B_k D E C_k].
-    /// In a Padé-mode system the delays are zero and this is [`Self::closed_loop_real`].
-    pub fn closed_loop_pade_real(&self, order: usize) -> Option<DMatrix<f64>> {
+    /// A group of c actuators sharing one delay τ, more than the l loops, is realized
+    /// before its mixing share instead, p(s) M_g = M_g p(s) I_l: l Padé blocks instead
+    /// of c. The per-actuator realization's closed loop has exactly the extra
+    /// eigenvalues of the c − l blocks' worth of Padé poles (the part of the actuator
+    /// delays the mixing cannot reach is autonomous), so they are returned as the
+    /// second element and the eigenvalue problem shrinks by (c − l)·order.
+    pub fn closed_loop_pade_real(&self, order: usize) -> Option<(DMatrix<f64>, Vec<C64>)> {
         let (nl, na) = (self.n_loops(), self.n_actuators());
-        let diag = |delays: &[f64]| {
-            let blocks: Vec<Lti> = delays.iter().map(|&t| Lti::pade(t, order)).collect();
-            let nx: usize = blocks.iter().map(|b| b.n_states()).sum();
-            let k = delays.len();
-            let mut out = Lti {
-                a: DMatrix::zeros(nx, nx),
-                b: DMatrix::zeros(nx, k),
-                c: DMatrix::zeros(k, nx),
-                d: DMatrix::zeros(k, k),
-            };
-            let mut o = 0;
-            for (i, b) in blocks.iter().enumerate() {
-                let n = b.n_states();
-                out.a.view_mut((o, o), (n, n)).copy_from(&b.a);
-                out.b.view_mut((o, i), (n, 1)).copy_from(&b.b);
-                out.c.view_mut((i, o), (1, n)).copy_from(&b.c);
-                out.d[(i, i)] = b.d[(0, 0)];
-                o += n;
-            }
-            out
-        };
-        let pc = diag(&self.loop_delays_s);
-        let pa = diag(&self.actuator_delays_s);
         let m = &self.mixing;
-        let (nc, nad) = (pc.n_states(), pa.n_states());
-        let nk = nc + nad;
+        let pade_of = |t: f64| Lti::pade(t, order);
+        // Loop delays: one block per loop (input y, output z).
+        let pc: Vec<Lti> = self.loop_delays_s.iter().map(|&t| pade_of(t)).collect();
+        // Actuator stage z → u: (A_s, B_s, C_s, D_s), block-diagonal A_s.
+        let mut stage_blocks: Vec<(Lti, Vec<f64>, Vec<f64>)> = Vec::new(); // (block, b-row weights over z, c-column over u)
+        let mut ds = DMatrix::<f64>::zeros(na, nl);
+        let mut left_out = Vec::new();
+        let mut done = vec![false; na];
+        for i in 0..na {
+            if done[i] {
+                continue;
+            }
+            let tau = self.actuator_delays_s[i];
+            let group: Vec<usize> = (i..na)
+                .filter(|&k| self.actuator_delays_s[k] == tau)
+                .collect();
+            for &k in &group {
+                done[k] = true;
+            }
+            let p = pade_of(tau);
+            let d = p.d[(0, 0)];
+            if p.n_states() == 0 || group.len() <= nl {
+                // After the mixing, one block per actuator.
+                for &k in &group {
+                    for j in 0..nl {
+                        ds[(k, j)] += d * m[(k, j)];
+                    }
+                    if p.n_states() > 0 {
+                        let bw: Vec<f64> = (0..nl).map(|j| m[(k, j)]).collect();
+                        let cw: Vec<f64> =
+                            (0..na).map(|r| if r == k { 1.0 } else { 0.0 }).collect();
+                        stage_blocks.push((p.clone(), bw, cw));
+                    }
+                }
+            } else {
+                // Before the group's mixing share, one block per loop.
+                for j in 0..nl {
+                    let cw: Vec<f64> = (0..na)
+                        .map(|r| if group.contains(&r) { m[(r, j)] } else { 0.0 })
+                        .collect();
+                    for r in 0..na {
+                        ds[(r, j)] += d * cw[r];
+                    }
+                    let bw: Vec<f64> = (0..nl).map(|q| if q == j { 1.0 } else { 0.0 }).collect();
+                    stage_blocks.push((p.clone(), bw, cw));
+                }
+                let poles = crate::math::eigenvalues(&p.a)?;
+                for _ in 0..group.len() - nl {
+                    left_out.extend_from_slice(&poles);
+                }
+            }
+        }
+        let nc: usize = pc.iter().map(|b| b.n_states()).sum();
+        let nsd: usize = stage_blocks.iter().map(|b| b.0.n_states()).sum();
+        // P_c realization.
+        let (mut ac, mut bc, mut cc, mut dc) = (
+            DMatrix::zeros(nc, nc),
+            DMatrix::zeros(nc, nl),
+            DMatrix::zeros(nl, nc),
+            DMatrix::zeros(nl, nl),
+        );
+        let mut o = 0;
+        for (j, b) in pc.iter().enumerate() {
+            let n = b.n_states();
+            ac.view_mut((o, o), (n, n)).copy_from(&b.a);
+            bc.view_mut((o, j), (n, 1)).copy_from(&b.b);
+            cc.view_mut((j, o), (1, n)).copy_from(&b.c);
+            dc[(j, j)] = b.d[(0, 0)];
+            o += n;
+        }
+        // Actuator stage realization.
+        let (mut as_, mut bs, mut cs) = (
+            DMatrix::zeros(nsd, nsd),
+            DMatrix::zeros(nsd, nl),
+            DMatrix::zeros(na, nsd),
+        );
+        let mut o = 0;
+        for (b, bw, cw) in &stage_blocks {
+            let n = b.n_states();
+            as_.view_mut((o, o), (n, n)).copy_from(&b.a);
+            for r in 0..n {
+                for j in 0..nl {
+                    bs[(o + r, j)] = b.b[(r, 0)] * bw[j];
+                }
+            }
+            for q in 0..na {
+                for r in 0..n {
+                    cs[(q, o + r)] = cw[q] * b.c[(0, r)];
+                }
+            }
+            o += n;
+        }
+        // K = stage ∘ P_c.
+        let nk = nc + nsd;
         let mut ak = DMatrix::zeros(nk, nk);
-        ak.view_mut((0, 0), (nc, nc)).copy_from(&pc.a);
-        ak.view_mut((nc, nc), (nad, nad)).copy_from(&pa.a);
-        ak.view_mut((nc, 0), (nad, nc))
-            .copy_from(&(&pa.b * m * &pc.c));
+        ak.view_mut((0, 0), (nc, nc)).copy_from(&ac);
+        ak.view_mut((nc, nc), (nsd, nsd)).copy_from(&as_);
+        ak.view_mut((nc, 0), (nsd, nc)).copy_from(&(&bs * &cc));
         let mut bk = DMatrix::zeros(nk, nl);
-        bk.view_mut((0, 0), (nc, nl)).copy_from(&pc.b);
-        bk.view_mut((nc, 0), (nad, nl))
-            .copy_from(&(&pa.b * m * &pc.d));
+        bk.view_mut((0, 0), (nc, nl)).copy_from(&bc);
+        bk.view_mut((nc, 0), (nsd, nl)).copy_from(&(&bs * &dc));
         let mut ck = DMatrix::zeros(na, nk);
-        ck.view_mut((0, 0), (na, nc))
-            .copy_from(&(&pa.d * m * &pc.c));
-        ck.view_mut((0, nc), (na, nad)).copy_from(&pa.c);
-        let dk = &pa.d * m * &pc.d;
+        ck.view_mut((0, 0), (na, nc)).copy_from(&(&ds * &cc));
+        ck.view_mut((0, nc), (na, nsd)).copy_from(&cs);
+        let dk = &ds * &dc;
         let (a, b) = (&self.open.a, &self.open.b);
         let (c, d) = (self.open.c.rows(0, nl), self.open.d.rows(0, nl));
         let e = (DMatrix::<f64>::identity(na, na) - &dk * d).try_inverse()?;
@@ -753,9 +826,8 @@ impl LoopSystem {
         acl.view_mut((n, n), (nk, nk))
             .copy_from(&(&ak + &bk * d * &ec));
         let s = crate::control::lti::balance_scaling(&acl);
-        Some(DMatrix::from_fn(n + nk, n + nk, |i, j| {
-            acl[(i, j)] * s[j] / s[i]
-        }))
+        let acl = DMatrix::from_fn(n + nk, n + nk, |i, j| acl[(i, j)] * s[j] / s[i]);
+        Some((acl, left_out))
     }
 
     /// [`LoopSystem::mode_coupling`] at the axes from the fast kernel: the actuator

@@ -1142,12 +1142,15 @@ pub fn analyze(
     let multiloop_disk =
         multiloop_disk_margin_with(|w| sys.loop_matrix(w, at), &grid, Some(&lmats))?;
     // Closed loop with the delays in Padé form, from the exact system plus the Padé
-    // blocks (the same matrix as a Padé-mode build up to state order and rounding).
-    let acl = sys
+    // blocks (the eigenvalues of a Padé-mode build: those of the matrix plus the Padé
+    // poles its delay grouping leaves out).
+    let (acl, mut cl_poles) = sys
         .closed_loop_pade_real(ctrl.pade_order)
         .ok_or_else(|| LoopError::AlgebraicLoop(sys.name.clone()))?;
-    let cl_poles: Vec<C64> = crate::math::eigenvalues(&acl)
-        .ok_or_else(|| LoopError::Schur(format!("{} (closed-loop eigenvalues)", sys.name)))?;
+    cl_poles.extend(
+        crate::math::eigenvalues(&acl)
+            .ok_or_else(|| LoopError::Schur(format!("{} (closed-loop eigenvalues)", sys.name)))?,
+    );
     Ok(MarginReport {
         vehicle: v.def.name.clone(),
         condition: v.def.conditions[cond].name.clone(),
