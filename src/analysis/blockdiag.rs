@@ -271,8 +271,20 @@ impl BlockDiag {
     /// L · H(s) · R precomputed as residues, for a fixed left (q × p) and right
     /// (m × r) real matrix.
     pub fn fold(&self, left: &DMatrix<f64>, right: &DMatrix<f64>) -> Folded {
-        let (q, r) = (left.nrows(), right.ncols());
-        let lc = left * &self.ct; // q × n
+        self.fold_lc(left * &self.ct, left * &self.d, right)
+    }
+
+    /// [`BlockDiag::fold`] with L the selection of output rows `rows` (no product).
+    pub fn fold_rows(&self, rows: &[usize], right: &DMatrix<f64>) -> Folded {
+        let (n, m) = (self.t.nrows(), self.bt.ncols());
+        let lc = DMatrix::from_fn(rows.len(), n, |i, j| self.ct[(rows[i], j)]);
+        let ld = DMatrix::from_fn(rows.len(), m, |i, j| self.d[(rows[i], j)]);
+        self.fold_lc(lc, ld, right)
+    }
+
+    /// The residues for (L C Y) = `lc` (q × n), L D = `ld` and R.
+    fn fold_lc(&self, lc: DMatrix<f64>, ld: DMatrix<f64>, right: &DMatrix<f64>) -> Folded {
+        let (q, r) = (lc.nrows(), right.ncols());
         let br = &self.bt * right; // n × r
         let mut real = Vec::new();
         let mut pairs = Vec::new();
@@ -338,7 +350,7 @@ impl BlockDiag {
             alpha,
             beta,
             big,
-            d: left * &self.d * right,
+            d: ld * right,
         }
     }
 }

@@ -527,12 +527,12 @@ impl LoopSystem {
         let (terms, row_delays, col_delays) = match at {
             // L = −Δ_c H Δ_a M = −Δ_c Σ_g e^{−jωτ_g} H M_g.
             BreakAt::Axes => {
-                let mon = DMatrix::from_fn(p - nl, p, |i, j| if j == nl + i { 1.0 } else { 0.0 });
+                let (loops, mon): (Vec<usize>, Vec<usize>) = ((0..nl).collect(), (nl..p).collect());
                 let mut terms = Vec::new();
                 for (tau, idx) in groups(&self.actuator_delays_s) {
                     let mg = masked(m, |i, _| idx.contains(&i));
-                    terms.push((tau, bd.fold(&sel, &mg)));
-                    monitor_terms.push((tau, bd.fold(&mon, &mg)));
+                    terms.push((tau, bd.fold_rows(&loops, &mg)));
+                    monitor_terms.push((tau, bd.fold_rows(&mon, &mg)));
                 }
                 (terms, self.loop_delays_s.clone(), vec![0.0; nl])
             }
