@@ -912,6 +912,36 @@ fn multiloop_disk_margin_search_matches_exhaustive_mu() {
     }
 }
 
+/// Which loop drives which mode, on the heavy-lift vehicle (symmetric, decoupled
+/// axes): pitch bending in the pitch loop only, yaw bending in yaw only, torsion in
+/// roll only, and the axial modes — which the linear model leaves untouched by the
+/// lateral loops (their couplings are round-off, 1e-12 and below) — in none.
+#[test]
+fn heavy_lift_modes_couple_into_their_own_axis_only() {
+    let v = flexmc::vehicle::load("dispersions/vehicles/heavy-lift-maxq.toml").unwrap();
+    let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+    let r = analyze(&v, 0, &ctrl, BreakAt::Axes, &GridOptions::default()).unwrap();
+    let mut counts = BTreeMap::new();
+    for m in &r.modes {
+        let coupled = m.class != "not_coupled";
+        let family = m
+            .mode
+            .trim_end_matches(|c: char| c.is_ascii_digit())
+            .to_string();
+        let own = match family.as_str() {
+            "bend_pitch" => m.loop_name == "pitch",
+            "bend_yaw" => m.loop_name == "yaw",
+            "torsion" => m.loop_name == "roll",
+            "axial" => false,
+            _ => continue, // slosh: lateral in both pitch and yaw
+        };
+        assert_eq!(coupled, own, "{} in {}: {}", m.mode, m.loop_name, m.class);
+        *counts.entry(family).or_insert(0) += 1;
+    }
+    println!("{counts:?}");
+    assert!(counts["axial"] >= 3 * 10 && counts["bend_pitch"] >= 3 * 10);
+}
+
 /// Every shipped vehicle and condition: the fast path is taken (it passed its own
 /// check against the Schur kernel) and its loop matrices on the whole analysis grid,
 /// 0.01–50 Hz, agree with a dense complex solve of (jωI − A) for the same loop matrix

@@ -897,6 +897,17 @@ fn peak_window(pole: C64, lo_bound: f64, hi_bound: f64) -> (f64, f64) {
 /// (the pole's points alone give 11 inside ±6 ζω_n).
 const MIN_PEAK_SAMPLES: usize = 9;
 
+/// A loop drives a mode when its coupling (the mode's coordinate-rate response to an
+/// injection at the loop's break point) exceeds this fraction of the mode's largest
+/// coupling over the loops...
+const COUPLED_REL: f64 = 1e-3;
+
+/// ...and this fraction of the largest coupling of any mode into any loop of the
+/// sample. Below it the number is round-off, not physics: the heavy-lift axial modes
+/// couple into the lateral loops at 1e-12…1e-24 where bending modes reach 1e4…1e5, and
+/// without the floor their noise-level ratios decided the classification.
+const COUPLING_FLOOR: f64 = 1e-9;
+
 /// Peak of |L| near the vehicle mode of nominal frequency ω_n (rad/s).
 pub fn mode_peak<F: FnMut(f64) -> Result<C64, LoopError>>(
     eval: F,
@@ -961,8 +972,20 @@ pub fn analyze(
     let mut mode_info = Vec::new();
     let vmodes = vehicle_modes(v);
     let mode_poles = assign_mode_poles(&poles, &vmodes);
+    let couplings_all: Vec<Option<Vec<f64>>> = mode_poles
+        .iter()
+        .enumerate()
+        .map(|(mi, p)| p.map(|p| sys.mode_coupling(p.im, at, mi)).transpose())
+        .collect::<Result<_, _>>()?;
+    // Round-off floor: the largest coupling of any mode into any loop of this sample.
+    let c_all = couplings_all
+        .iter()
+        .flatten()
+        .flatten()
+        .cloned()
+        .fold(0.0, f64::max);
     for (mi, (mname, kind, _)) in vmodes.into_iter().enumerate() {
-        let Some(p) = mode_poles[mi] else {
+        let (Some(p), Some(couplings)) = (mode_poles[mi], &couplings_all[mi]) else {
             continue;
         };
         // Search bounds: halfway to the nearest other mode's pole on either side
@@ -978,11 +1001,10 @@ pub fn analyze(
                 }
             }
         }
-        let couplings = sys.mode_coupling(p.im, at, mi)?;
         let cmax = couplings.iter().cloned().fold(0.0, f64::max);
         let coupled: Vec<bool> = couplings
             .iter()
-            .map(|c| *c > 1e-3 * cmax && cmax > 0.0)
+            .map(|c| *c > COUPLED_REL * cmax && *c > COUPLING_FLOOR * c_all)
             .collect();
         // Loop matrices on the mode's local peak grid, shared by every loop's search:
         // the analysis grid's own points in the window when it has enough of them (it
