@@ -622,8 +622,8 @@ pub struct Folded {
 }
 
 /// Lanes of the residue sums: independent partial sums the compiler maps onto SIMD
-/// registers. The summation order is fixed, so every instruction set gives the same
-/// bits (Rust never fuses a·b + c on its own).
+/// registers. The summation order is fixed and every product-sum is an explicit fused
+/// multiply-add, so every instruction set gives the same bits.
 const LANES: usize = 8;
 
 /// Per-frequency factors of the pole terms, padded with zeros to a multiple of LANES,
@@ -640,14 +640,16 @@ fn factors(f: &Folded, w: f64, nr: usize, np: usize, buf: &mut [f64]) -> bool {
     for (i, &p) in f.real_poles.iter().enumerate() {
         let den = p * p + w * w;
         ok &= den != 0.0;
-        zr[i] = -p / den;
-        zi[i] = -w / den;
+        let inv = 1.0 / den;
+        zr[i] = -p * inv;
+        zi[i] = -w * inv;
     }
     for i in 0..f.pair_tr.len() {
         let (dr, di) = (f.pair_det[i] - w * w, -f.pair_tr[i] * w);
         let den = dr * dr + di * di;
         ok &= den != 0.0;
-        let (a, b) = (dr / den, -di / den);
+        let inv = 1.0 / den;
+        let (a, b) = (dr * inv, -di * inv);
         u[i] = a;
         v[i] = b;
         wu[i] = w * a;
@@ -656,7 +658,9 @@ fn factors(f: &Folded, w: f64, nr: usize, np: usize, buf: &mut [f64]) -> bool {
     ok
 }
 
-/// Σ_i res_i (zr_i + j zi_i) in LANES partial sums.
+/// Σ_i res_i (zr_i + j zi_i) in LANES partial sums, each term one fused multiply-add
+/// (hardware FMA in the AVX2 + FMA build, the same bits by libm's exact `fma`
+/// elsewhere).
 #[inline(always)]
 fn real_sum(res: &[f64], zr: &[f64], zi: &[f64]) -> (f64, f64) {
     let mut sr = [0.0; LANES];
@@ -667,32 +671,33 @@ fn real_sum(res: &[f64], zr: &[f64], zi: &[f64]) -> (f64, f64) {
         .zip(zi.chunks_exact(LANES))
     {
         for l in 0..LANES {
-            sr[l] += a[l] * c[l];
-            si[l] += a[l] * d[l];
+            sr[l] = a[l].mul_add(c[l], sr[l]);
+            si[l] = a[l].mul_add(d[l], si[l]);
         }
     }
     (sr.iter().sum(), si.iter().sum())
 }
 
-/// Σ_i (β_i + jω α_i)(u_i + j v_i) in LANES partial sums.
+/// Σ_i (β_i + jω α_i)(u_i + j v_i) for E entries at once (the factors u, v, ωu, ωv
+/// loaded once for all), each in LANES partial sums of fused multiply-adds.
 #[inline(always)]
-fn pair_sum(al: &[f64], be: &[f64], uv: [&[f64]; 4]) -> (f64, f64) {
+fn pair_sums<const E: usize>(al: [&[f64]; E], be: [&[f64]; E], uv: [&[f64]; 4]) -> [(f64, f64); E] {
     let [u, v, wu, wv] = uv;
-    let mut sr = [0.0; LANES];
-    let mut si = [0.0; LANES];
-    for ((((a, b), u), v), (wu, wv)) in al
-        .chunks_exact(LANES)
-        .zip(be.chunks_exact(LANES))
-        .zip(u.chunks_exact(LANES))
-        .zip(v.chunks_exact(LANES))
-        .zip(wu.chunks_exact(LANES).zip(wv.chunks_exact(LANES)))
-    {
-        for l in 0..LANES {
-            sr[l] += b[l] * u[l] - a[l] * wv[l];
-            si[l] += b[l] * v[l] + a[l] * wu[l];
+    let mut sr = [[0.0; LANES]; E];
+    let mut si = [[0.0; LANES]; E];
+    for c in 0..u.len() / LANES {
+        let o = c * LANES;
+        let (u, v) = (&u[o..o + LANES], &v[o..o + LANES]);
+        let (wu, wv) = (&wu[o..o + LANES], &wv[o..o + LANES]);
+        for e in 0..E {
+            let (a, b) = (&al[e][o..o + LANES], &be[e][o..o + LANES]);
+            for l in 0..LANES {
+                sr[e][l] = (-a[l]).mul_add(wv[l], b[l].mul_add(u[l], sr[e][l]));
+                si[e][l] = a[l].mul_add(wu[l], b[l].mul_add(v[l], si[e][l]));
+            }
         }
     }
-    (sr.iter().sum(), si.iter().sum())
+    std::array::from_fn(|e| (sr[e].iter().sum(), si[e].iter().sum()))
 }
 
 /// acc[slot] += factor · (residue sums of entry a·r + b) for the rows a of `rows`
@@ -718,24 +723,43 @@ fn sums_generic(
     let (v, rest) = rest.split_at(np);
     let (wu, rest) = rest.split_at(np);
     let wv = &rest[..np];
-    for (slot, a) in acc.iter_mut().enumerate() {
-        let e = match rows {
-            Some(rows) => rows[slot / f.r] * f.r + slot % f.r,
-            None => slot,
+    let entry = |slot: usize| match rows {
+        Some(rows) => rows[slot / f.r] * f.r + slot % f.r,
+        None => slot,
+    };
+    // Three entries per pass share the loads of the per-frequency factors.
+    let mut slot = 0;
+    while slot < acc.len() {
+        let k = (acc.len() - slot).min(3);
+        let mut e = [0usize; 3];
+        for (i, ei) in e.iter_mut().enumerate().take(k) {
+            *ei = entry(slot + i);
+        }
+        let al = |i: usize| &f.alpha[e[i] * np..(e[i] + 1) * np];
+        let be = |i: usize| &f.beta[e[i] * np..(e[i] + 1) * np];
+        let sums: [(f64, f64); 3] = match k {
+            3 => pair_sums([al(0), al(1), al(2)], [be(0), be(1), be(2)], [u, v, wu, wv]),
+            2 => {
+                let [a, b] = pair_sums([al(0), al(1)], [be(0), be(1)], [u, v, wu, wv]);
+                [a, b, (0.0, 0.0)]
+            }
+            _ => {
+                let [a] = pair_sums([al(0)], [be(0)], [u, v, wu, wv]);
+                [a, (0.0, 0.0), (0.0, 0.0)]
+            }
         };
-        let (x0, y0) = real_sum(&f.real_res[e * nr..(e + 1) * nr], zr, zi);
-        let (x1, y1) = pair_sum(
-            &f.alpha[e * np..(e + 1) * np],
-            &f.beta[e * np..(e + 1) * np],
-            [u, v, wu, wv],
-        );
-        *a += factor * C64::new(x0 + x1, y0 + y1);
+        for i in 0..k {
+            let (x0, y0) = real_sum(&f.real_res[e[i] * nr..(e[i] + 1) * nr], zr, zi);
+            let (x1, y1) = sums[i];
+            acc[slot + i] += factor * C64::new(x0 + x1, y0 + y1);
+        }
+        slot += k;
     }
     true
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 unsafe fn sums_avx2(
     f: &Folded,
     w: f64,
@@ -760,7 +784,7 @@ impl Folded {
     }
 
     /// acc += factor · L·H(jω)·R, row-major (entry a·r + b); `false` at an exact
-    /// pole. Residue sums over the real poles and pairs use AVX2 where the CPU has it
+    /// pole. Residue sums over the real poles and pairs use AVX2 and FMA where the CPU has them
     /// (same bits).
     pub fn add_into(&self, w: f64, factor: C64, acc: &mut [C64]) -> bool {
         debug_assert_eq!(acc.len(), self.q * self.r);
@@ -786,8 +810,10 @@ impl Folded {
             let buf = &mut buf[..need];
             #[cfg(target_arch = "x86_64")]
             {
-                if std::arch::is_x86_feature_detected!("avx2") {
-                    // SAFETY: the CPU supports AVX2 (checked just above).
+                if std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    // SAFETY: the CPU supports AVX2 and FMA (checked just above).
                     return unsafe { sums_avx2(self, w, factor, acc, buf, rows) };
                 }
             }
@@ -832,5 +858,59 @@ impl Folded {
             return None;
         }
         Some(DMatrix::from_fn(q, r, |a, b| acc[a * r + b]))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::lti::Lti;
+
+    /// The AVX2 + FMA residue sums and the portable ones give the same bits (the
+    /// fused multiply-adds are exact either way), for every row subset too.
+    #[test]
+    fn simd_and_portable_residue_sums_agree_bit_for_bit() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let n = 41;
+        let a = DMatrix::from_fn(n, n, |i, j| {
+            if i == j {
+                -rng.random_range(0.1..5.0)
+            } else {
+                rng.random_range(-1.0..1.0)
+            }
+        });
+        let sys = Lti {
+            a,
+            b: DMatrix::from_fn(n, 4, |_, _| rng.random_range(-1.0..1.0)),
+            c: DMatrix::from_fn(5, n, |_, _| rng.random_range(-1.0..1.0)),
+            d: DMatrix::zeros(5, 4),
+        };
+        let k = Kernel::new(&sys).unwrap();
+        let bd = BlockDiag::new(&k).unwrap();
+        let f = bd.fold(&DMatrix::identity(5, 5), &DMatrix::identity(4, 4));
+        let ne = f.q * f.r;
+        let need = 2 * (f.real_res.len() / ne) + 4 * (f.alpha.len() / ne);
+        for w in [0.01, 0.7, 3.0, 40.0] {
+            for rows in [None, Some(&[4usize, 0, 2][..])] {
+                let len = rows.map_or(ne, |r| r.len() * f.r);
+                let factor = C64::new(0.3, -1.1);
+                let mut portable = vec![cz(0.25); len];
+                let mut buf = vec![0.0; need];
+                assert!(sums_generic(&f, w, factor, &mut portable, &mut buf, rows));
+                #[cfg(target_arch = "x86_64")]
+                if std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    let mut simd = vec![cz(0.25); len];
+                    // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+                    assert!(unsafe { sums_avx2(&f, w, factor, &mut simd, &mut buf, rows) });
+                    for (x, y) in simd.iter().zip(&portable) {
+                        assert_eq!(x.re.to_bits(), y.re.to_bits());
+                        assert_eq!(x.im.to_bits(), y.im.to_bits());
+                    }
+                }
+            }
+        }
     }
 }
