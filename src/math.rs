@@ -2,6 +2,30 @@
 
 use nalgebra::{DMatrix, Matrix3, Vector3};
 
+/// (Σ a_i b_i, Σ a_i c_i) in four partial sums of fused multiply-adds each, `a` loaded
+/// once for both (exact fma: the same bits with or without FMA hardware).
+#[inline(always)]
+pub fn dot4_pair(a: &[f64], b: &[f64], c: &[f64]) -> (f64, f64) {
+    let (mut sb, mut sc) = ([0.0f64; 4], [0.0f64; 4]);
+    let n = a.len() / 4 * 4;
+    for o in (0..n).step_by(4) {
+        let (x, y, z) = (&a[o..o + 4], &b[o..o + 4], &c[o..o + 4]);
+        for l in 0..4 {
+            sb[l] = x[l].mul_add(y[l], sb[l]);
+            sc[l] = x[l].mul_add(z[l], sc[l]);
+        }
+    }
+    let (mut tb, mut tc) = (0.0, 0.0);
+    for i in n..a.len() {
+        tb = a[i].mul_add(b[i], tb);
+        tc = a[i].mul_add(c[i], tc);
+    }
+    (
+        (sb[0] + sb[1]) + (sb[2] + sb[3]) + tb,
+        (sc[0] + sc[1]) + (sc[2] + sc[3]) + tc,
+    )
+}
+
 /// Σ a_i b_i in four partial sums (vectorizes; a fixed order, so reproducible).
 #[inline]
 pub fn dot4(a: &[f64], b: &[f64]) -> f64 {

@@ -119,6 +119,28 @@ impl Kernel {
     /// Rows `rows` of H(jω), by the transposed (row) solve Y (jωI − T) = C̃_rows:
     /// O(n² · rows) instead of O(n² · inputs).
     pub fn eval_rows(&self, w: f64, rows: &[usize]) -> Option<DMatrix<C64>> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+                return unsafe { self.eval_rows_fma(w, rows) };
+            }
+        }
+        self.eval_rows_impl(w, rows)
+    }
+
+    /// [`Kernel::eval_rows`] compiled for AVX2 + FMA (the same bits: the dot products
+    /// are explicit fused multiply-adds either way).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn eval_rows_fma(&self, w: f64, rows: &[usize]) -> Option<DMatrix<C64>> {
+        self.eval_rows_impl(w, rows)
+    }
+
+    #[inline(always)]
+    fn eval_rows_impl(&self, w: f64, rows: &[usize]) -> Option<DMatrix<C64>> {
         let n = self.t.nrows();
         let m = self.bt.ncols();
         let p = rows.len();
@@ -137,8 +159,9 @@ impl Kernel {
                 let tcol = &ts[jj * n..jj * n + j];
                 for (r, &row) in rows.iter().enumerate() {
                     let o = r * n;
-                    yr[o + jj] = self.ct[(row, jj)] + crate::math::dot4(tcol, &yr[o..o + j]);
-                    yi[o + jj] = crate::math::dot4(tcol, &yi[o..o + j]);
+                    let (sr, si) = crate::math::dot4_pair(tcol, &yr[o..o + j], &yi[o..o + j]);
+                    yr[o + jj] = self.ct[(row, jj)] + sr;
+                    yi[o + jj] = si;
                 }
             }
             let y = |yr: &[f64], yi: &[f64], i: usize| C64::new(yr[i], yi[i]);
@@ -1045,6 +1068,48 @@ pub fn single_loop(l: &DMatrix<C64>, k: usize) -> Option<C64> {
             let sol = m.lu().solve(&lok)?;
             let corr: C64 = (0..o.len()).map(|j| l[(k, o[j])] * sol[(j, 0)]).sum();
             Some(l[(k, k)] - corr)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The AVX2 + FMA build of the Schur kernel's row solve and the portable one give
+    /// the same bits (explicit fused multiply-adds either way).
+    #[test]
+    fn simd_and_portable_row_solves_agree_bit_for_bit() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+        let n = 37;
+        let sys = Lti {
+            a: DMatrix::from_fn(n, n, |i, j| {
+                if i == j {
+                    -rng.random_range(0.1..5.0)
+                } else {
+                    rng.random_range(-1.0..1.0)
+                }
+            }),
+            b: DMatrix::from_fn(n, 6, |_, _| rng.random_range(-1.0..1.0)),
+            c: DMatrix::from_fn(4, n, |_, _| rng.random_range(-1.0..1.0)),
+            d: DMatrix::from_fn(4, 6, |_, _| rng.random_range(-1.0..1.0)),
+        };
+        let k = Kernel::new(&sys).unwrap();
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            for w in [0.01, 0.9, 7.0, 60.0] {
+                let portable = k.eval_rows_impl(w, &[3, 0, 2]).unwrap();
+                // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+                let simd = unsafe { k.eval_rows_fma(w, &[3, 0, 2]) }.unwrap();
+                for (x, y) in simd.iter().zip(portable.iter()) {
+                    assert_eq!(
+                        (x.re.to_bits(), x.im.to_bits()),
+                        (y.re.to_bits(), y.im.to_bits())
+                    );
+                }
+            }
         }
     }
 }
