@@ -471,8 +471,14 @@ where
 /// blocks). Coordinate search on log D.
 pub fn mu_upper(m: &DMatrix<C64>) -> f64 {
     let n = m.nrows();
-    let sigma = |d: &[f64]| -> f64 {
-        let s = DMatrix::from_fn(n, n, |i, j| m[(i, j)] * (d[i] - d[j]).exp());
+    // One scratch matrix for the whole search (σ̄ runs ~100 times per μ).
+    let mut s = m.clone();
+    let mut sigma = |d: &[f64]| -> f64 {
+        for j in 0..n {
+            for i in 0..n {
+                s[(i, j)] = m[(i, j)] * (d[i] - d[j]).exp();
+            }
+        }
         sigma_max(&s)
     };
     if n == 1 {

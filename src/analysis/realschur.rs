@@ -491,7 +491,7 @@ pub fn schur(
                     w[(r - p, s + i)]
                 }
             });
-            let (tk, bxt, cxt) = schur_dense(&akk, &bx, &cx)?;
+            let (tk, bxt, cxt) = schur_dense_finite(&akk, &bx, &cx)?;
             w.view_mut((s, s), (size, size)).copy_from(&tk);
             for (k, &j) in b_cols.iter().enumerate() {
                 for i in 0..size {
@@ -531,10 +531,20 @@ pub fn schur_dense(
     b: &DMatrix<f64>,
     c: &DMatrix<f64>,
 ) -> Option<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)> {
-    let n = a.nrows();
     if !all_finite(&[a, b, c]) {
         return None;
     }
+    schur_dense_finite(a, b, c)
+}
+
+/// [`schur_dense`] of data already checked finite (the component-wise [`schur`]
+/// checks the whole system once).
+fn schur_dense_finite(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    c: &DMatrix<f64>,
+) -> Option<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)> {
+    let n = a.nrows();
     let mut h = a.clone();
     let mut bt = b.clone();
     let mut ct = c.clone();
