@@ -282,13 +282,40 @@ impl Diagram {
             (&cd + &corr * rows(&cd, &j), &dl + &corr * rows(&dl, &j))
         };
         let bk = &bd * cols(&k_m, &kc); // nx × |K|
-        let a = &ad + &bk * rows(&qc, &kc);
+                                        // A = A_d + B K Q C: each column of B K feeds one block's states and each row of
+                                        // Q C reads a few blocks' states, so the product is a sum of small outer
+                                        // products (the dense product was most of the cost of a vehicle-sized build).
+        let mut a = ad;
+        sparse_mul_add(&mut a, &bk, &rows(&qc, &kc));
         let b = &bk * rows(&qdl, &kc) + &bd * &l_m;
         let hc = used(&hy);
         let hys = cols(&hy, &hc);
-        let c = &hys * rows(&qc, &hc);
+        let mut c = DMatrix::zeros(nz, nx);
+        sparse_mul_add(&mut c, &hys, &rows(&qc, &hc));
         let d = &hys * rows(&qdl, &hc) + hw;
         Some(Lti { a, b, c, d })
+    }
+}
+
+/// acc += x · y over the nonzero entries only: for each inner index k, the outer
+/// product of x's column k and y's row k restricted to their nonzeros.
+fn sparse_mul_add(acc: &mut DMatrix<f64>, x: &DMatrix<f64>, y: &DMatrix<f64>) {
+    debug_assert_eq!(x.ncols(), y.nrows());
+    let mut xr = Vec::new();
+    for k in 0..x.ncols() {
+        xr.clear();
+        xr.extend((0..x.nrows()).filter(|&r| x[(r, k)] != 0.0));
+        if xr.is_empty() {
+            continue;
+        }
+        for c in 0..y.ncols() {
+            let ykc = y[(k, c)];
+            if ykc != 0.0 {
+                for &r in &xr {
+                    acc[(r, c)] += x[(r, k)] * ykc;
+                }
+            }
+        }
     }
 }
 
