@@ -48,7 +48,9 @@
 //!    and then to a block-diagonal residue form ([`analysis::blockdiag`]), checked
 //!    against the Schur kernel; [`analysis::margins::analyze`] evaluates every loop on the grid,
 //!    refines crossings, classifies flex and slosh modes, computes disk margins and
-//!    closed-loop eigenvalues.
+//!    the closed-loop eigenvalues of the Padé-delay closed loop
+//!    ([`analysis::loops::LoopSystem::closed_loop_pade_real`], formed from the same
+//!    open system).
 //! 5. [`runner::run`] gathers a chunk of samples computed in parallel and writes the
 //!    samples, margins and modes part files ([`output::Table`]); [`stats`] reads them
 //!    back for `flexmc check` and `flexmc summary`.
