@@ -1007,14 +1007,22 @@ pub struct FastLoop {
 impl FastLoop {
     pub fn eval(&self, w: f64) -> Option<DMatrix<C64>> {
         let (q, r) = self.terms.first()?.1.dims();
-        let mut acc = vec![C64::new(0.0, 0.0); q * r];
+        // On the stack for up to three loops (this runs thousands of times a sample).
+        let mut small = [C64::new(0.0, 0.0); 9];
+        let mut large = Vec::new();
+        let acc: &mut [C64] = if q * r <= small.len() {
+            &mut small[..q * r]
+        } else {
+            large.resize(q * r, C64::new(0.0, 0.0));
+            &mut large
+        };
         for (tau, f) in &self.terms {
             let factor = if *tau > 0.0 {
                 C64::from_polar(1.0, -w * tau)
             } else {
                 C64::new(1.0, 0.0)
             };
-            if !f.add_into(w, factor, &mut acc) {
+            if !f.add_into(w, factor, acc) {
                 return None;
             }
         }
