@@ -447,70 +447,39 @@ pub fn schur(
     for size in comps.iter().map(|c| c.len()) {
         if size > 1 {
             // Block k with its inputs and the couplings to later blocks as "B", its
-            // outputs and the couplings from earlier blocks as "C" — only the columns
-            // and rows that are nonzero on the block (a zero row stays zero under the
-            // block's orthogonal transformation; the vehicle block of the heavy-lift
-            // loop system reads none of the inputs and half of the earlier states).
+            // outputs and the couplings from earlier blocks as "C".
             let after = n - s - size;
             let akk = w.view((s, s), (size, size)).into_owned();
-            let b_cols: Vec<usize> = (0..m + after)
-                .filter(|&j| {
-                    (0..size).any(|i| {
-                        if j < m {
-                            bt[(s + i, j)] != 0.0
-                        } else {
-                            w[(s + i, s + size + j - m)] != 0.0
-                        }
-                    })
-                })
+            let mut bx = DMatrix::zeros(size, m + after);
+            bx.columns_mut(0, m).copy_from(&bt.rows(s, size));
+            bx.columns_mut(m, after)
+                .copy_from(&w.view((s, s + size), (size, after)));
+            let mut cx = DMatrix::zeros(p + s, size);
+            cx.rows_mut(0, p).copy_from(&ct.columns(s, size));
+            cx.rows_mut(p, s).copy_from(&w.view((0, s), (s, size)));
+            // Only their nonzero columns and rows are carried through the reflectors
+            // (a zero row stays zero under the block's rotations; the heavy-lift
+            // vehicle block reads none of the inputs and half of the earlier states).
+            let bc: Vec<usize> = (0..bx.ncols())
+                .filter(|&j| bx.column(j).iter().any(|x| *x != 0.0))
                 .collect();
-            let c_rows: Vec<usize> = (0..p + s)
-                .filter(|&r| {
-                    (0..size).any(|i| {
-                        if r < p {
-                            ct[(r, s + i)] != 0.0
-                        } else {
-                            w[(r - p, s + i)] != 0.0
-                        }
-                    })
-                })
+            let cr: Vec<usize> = (0..cx.nrows())
+                .filter(|&r| cx.row(r).iter().any(|x| *x != 0.0))
                 .collect();
-            let bx = DMatrix::from_fn(size, b_cols.len(), |i, k| {
-                let j = b_cols[k];
-                if j < m {
-                    bt[(s + i, j)]
-                } else {
-                    w[(s + i, s + size + j - m)]
-                }
-            });
-            let cx = DMatrix::from_fn(c_rows.len(), size, |k, i| {
-                let r = c_rows[k];
-                if r < p {
-                    ct[(r, s + i)]
-                } else {
-                    w[(r - p, s + i)]
-                }
-            });
-            let (tk, bxt, cxt) = schur_dense_finite(&akk, &bx, &cx)?;
+            let (tk, bxt, cxt) =
+                schur_dense_finite(&akk, &bx.select_columns(&bc), &cx.select_rows(&cr))?;
+            for (k, &j) in bc.iter().enumerate() {
+                bx.set_column(j, &bxt.column(k));
+            }
+            for (k, &r) in cr.iter().enumerate() {
+                cx.set_row(r, &cxt.row(k));
+            }
             w.view_mut((s, s), (size, size)).copy_from(&tk);
-            for (k, &j) in b_cols.iter().enumerate() {
-                for i in 0..size {
-                    if j < m {
-                        bt[(s + i, j)] = bxt[(i, k)];
-                    } else {
-                        w[(s + i, s + size + j - m)] = bxt[(i, k)];
-                    }
-                }
-            }
-            for (k, &r) in c_rows.iter().enumerate() {
-                for i in 0..size {
-                    if r < p {
-                        ct[(r, s + i)] = cxt[(k, i)];
-                    } else {
-                        w[(r - p, s + i)] = cxt[(k, i)];
-                    }
-                }
-            }
+            bt.rows_mut(s, size).copy_from(&bx.columns(0, m));
+            w.view_mut((s, s + size), (size, after))
+                .copy_from(&bx.columns(m, after));
+            ct.columns_mut(s, size).copy_from(&cx.rows(0, p));
+            w.view_mut((0, s), (s, size)).copy_from(&cx.rows(p, s));
         }
         s += size;
     }
