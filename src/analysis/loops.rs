@@ -535,16 +535,6 @@ impl LoopSystem {
         let p = self.open.c.nrows();
         let sel = DMatrix::from_fn(nl, p, |i, j| if i == j { 1.0 } else { 0.0 });
         // Group channels with equal delays so each group's delay is one scalar factor.
-        let groups = |delays: &[f64]| {
-            let mut g: Vec<(f64, Vec<usize>)> = Vec::new();
-            for (i, &d) in delays.iter().enumerate() {
-                match g.iter_mut().find(|(t, _)| *t == d) {
-                    Some((_, v)) => v.push(i),
-                    None => g.push((d, vec![i])),
-                }
-            }
-            g
-        };
         let m = &self.mixing;
         let mut monitor_terms = Vec::new();
         let (terms, row_delays, col_delays) = match at {
@@ -552,7 +542,7 @@ impl LoopSystem {
             BreakAt::Axes => {
                 let (loops, mon): (Vec<usize>, Vec<usize>) = ((0..nl).collect(), (nl..p).collect());
                 let mut terms = Vec::new();
-                for (tau, idx) in groups(&self.actuator_delays_s) {
+                for (tau, idx) in delay_groups(&self.actuator_delays_s) {
                     let mg = masked(m, |i, _| idx.contains(&i));
                     terms.push((tau, bd.fold_rows(&loops, &mg)));
                     monitor_terms.push((tau, bd.fold_rows(&mon, &mg)));
@@ -562,7 +552,7 @@ impl LoopSystem {
             // L = −M Δ_c H Δ_a = −Σ_g e^{−jωτ_g} M_g H Δ_a.
             BreakAt::Actuators => {
                 let id = DMatrix::<f64>::identity(na, na);
-                let terms = groups(&self.loop_delays_s)
+                let terms = delay_groups(&self.loop_delays_s)
                     .into_iter()
                     .map(|(tau, idx)| {
                         let mg = masked(m, |_, j| idx.contains(&j));
@@ -737,18 +727,7 @@ impl LoopSystem {
         let mut stage_blocks: Vec<(Lti, Vec<f64>, Vec<f64>)> = Vec::new(); // (block, b-row weights over z, c-column over u)
         let mut ds = DMatrix::<f64>::zeros(na, nl);
         let mut left_out = Vec::new();
-        let mut done = vec![false; na];
-        for i in 0..na {
-            if done[i] {
-                continue;
-            }
-            let tau = self.actuator_delays_s[i];
-            let group: Vec<usize> = (i..na)
-                .filter(|&k| self.actuator_delays_s[k] == tau)
-                .collect();
-            for &k in &group {
-                done[k] = true;
-            }
+        for (tau, group) in delay_groups(&self.actuator_delays_s) {
             let p = pade_of(tau);
             let d = p.d[(0, 0)];
             if p.n_states() == 0 || group.len() <= nl {
@@ -953,6 +932,18 @@ impl LoopSystem {
         }
         Ok(out)
     }
+}
+
+/// Channels grouped by equal delay, in order of first appearance: (delay, channels).
+fn delay_groups(delays: &[f64]) -> Vec<(f64, Vec<usize>)> {
+    let mut g: Vec<(f64, Vec<usize>)> = Vec::new();
+    for (i, &d) in delays.iter().enumerate() {
+        match g.iter_mut().find(|(t, _)| *t == d) {
+            Some((_, v)) => v.push(i),
+            None => g.push((d, vec![i])),
+        }
+    }
+    g
 }
 
 /// `m` with the entries where `keep(i, j)` is false set to zero (one delay group's
