@@ -723,8 +723,9 @@ impl LoopSystem {
         let pade_of = |t: f64| Lti::pade(t, order);
         // Loop delays: one block per loop (input y, output z).
         let pc: Vec<Lti> = self.loop_delays_s.iter().map(|&t| pade_of(t)).collect();
-        // Actuator stage z → u: (A_s, B_s, C_s, D_s), block-diagonal A_s.
-        let mut stage_blocks: Vec<(Lti, Vec<f64>, Vec<f64>)> = Vec::new(); // (block, b-row weights over z, c-column over u)
+        // Actuator stage z → u: (A_s, B_s, C_s, D_s), block-diagonal A_s, from blocks
+        // (Padé block, its input's weights over z, its output's weights over u).
+        let mut stage_blocks: Vec<(Lti, Vec<f64>, Vec<f64>)> = Vec::new();
         let mut ds = DMatrix::<f64>::zeros(na, nl);
         let mut left_out = Vec::new();
         for (tau, group) in delay_groups(&self.actuator_delays_s) {
