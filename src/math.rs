@@ -26,6 +26,19 @@ pub fn dot4_pair(a: &[f64], b: &[f64], c: &[f64]) -> (f64, f64) {
     )
 }
 
+/// √(a² + b²): the plain formula where squaring can neither overflow nor underflow
+/// (libm's `hypot` costs several times more; the QR sweep and the Jacobi rotations of
+/// σ̄ call this per step).
+#[inline(always)]
+pub fn norm2(a: f64, b: f64) -> f64 {
+    let m = a.abs().max(b.abs());
+    if m > 1e-150 && m < 1e150 {
+        (a * a + b * b).sqrt()
+    } else {
+        a.hypot(b)
+    }
+}
+
 /// Σ a_i b_i in four partial sums (vectorizes; a fixed order, so reproducible).
 #[inline]
 pub fn dot4(a: &[f64], b: &[f64]) -> f64 {

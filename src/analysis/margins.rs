@@ -541,17 +541,6 @@ pub fn sigma_max(m: &DMatrix<C64>) -> f64 {
     .sqrt()
 }
 
-/// |z| without libm's `hypot` where squaring can neither overflow nor underflow.
-#[inline(always)]
-fn cabs(z: C64) -> f64 {
-    let m = z.re.abs().max(z.im.abs());
-    if m > 1e-150 && m < 1e150 {
-        z.norm_sqr().sqrt()
-    } else {
-        z.norm()
-    }
-}
-
 /// Largest eigenvalue of a Hermitian n × n matrix g (column-major, overwritten) by
 /// cyclic Jacobi rotations until its off-diagonal part is below ε of its trace.
 fn hermitian_max_eig(g: &mut [C64], n: usize) -> f64 {
@@ -570,7 +559,7 @@ fn hermitian_max_eig(g: &mut [C64], n: usize) -> f64 {
         for p in 0..n {
             for q in p + 1..n {
                 let c = g[ix(p, q)];
-                let h = cabs(c);
+                let h = crate::math::norm2(c.re, c.im);
                 if h == 0.0 {
                     continue;
                 }

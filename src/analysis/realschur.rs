@@ -605,31 +605,19 @@ fn hessenberg(a: &mut DMatrix<f64>, b: &mut DMatrix<f64>, c: &mut DMatrix<f64>) 
     }
 }
 
-/// √(a² + b²): the plain formula where squaring can neither overflow nor underflow
-/// (libm's `hypot` costs several times more and the QR sweep calls this per step).
-#[inline(always)]
-fn norm2(a: f64, b: f64) -> f64 {
-    let m = a.abs().max(b.abs());
-    if m > 1e-150 && m < 1e150 {
-        (a * a + b * b).sqrt()
-    } else {
-        a.hypot(b)
-    }
-}
-
 /// Householder reflector of order 2 or 3 (LAPACK `dlarfg`): returns (β, v, τ) with
 /// (I − τ [1; v][1; v]ᵀ) x = β e₁.
 fn larfg(x: &[f64]) -> (f64, [f64; 2], f64) {
     let alpha = x[0];
     let xnorm = if x.len() == 3 {
-        norm2(x[1], x[2])
+        crate::math::norm2(x[1], x[2])
     } else {
         x[1].abs()
     };
     if xnorm == 0.0 {
         return (alpha, [0.0, 0.0], 0.0);
     }
-    let beta = -norm2(alpha, xnorm).copysign(alpha);
+    let beta = -crate::math::norm2(alpha, xnorm).copysign(alpha);
     let tau = (beta - alpha) / beta;
     let s = 1.0 / (alpha - beta);
     let v2 = if x.len() == 3 { x[2] * s } else { 0.0 };
