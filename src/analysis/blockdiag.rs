@@ -870,22 +870,7 @@ mod tests {
     /// fused multiply-adds are exact either way), for every row subset too.
     #[test]
     fn simd_and_portable_residue_sums_agree_bit_for_bit() {
-        use rand::{RngExt, SeedableRng};
-        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
-        let n = 41;
-        let a = DMatrix::from_fn(n, n, |i, j| {
-            if i == j {
-                -rng.random_range(0.1..5.0)
-            } else {
-                rng.random_range(-1.0..1.0)
-            }
-        });
-        let sys = Lti {
-            a,
-            b: DMatrix::from_fn(n, 4, |_, _| rng.random_range(-1.0..1.0)),
-            c: DMatrix::from_fn(5, n, |_, _| rng.random_range(-1.0..1.0)),
-            d: DMatrix::zeros(5, 4),
-        };
+        let sys = Lti::random_for_tests(7, 41, 4, 5, false);
         let k = Kernel::new(&sys).unwrap();
         let bd = BlockDiag::new(&k).unwrap();
         let f = bd.fold(&DMatrix::identity(5, 5), &DMatrix::identity(4, 4));

@@ -1080,21 +1080,7 @@ mod tests {
     /// the same bits (explicit fused multiply-adds either way).
     #[test]
     fn simd_and_portable_row_solves_agree_bit_for_bit() {
-        use rand::{RngExt, SeedableRng};
-        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
-        let n = 37;
-        let sys = Lti {
-            a: DMatrix::from_fn(n, n, |i, j| {
-                if i == j {
-                    -rng.random_range(0.1..5.0)
-                } else {
-                    rng.random_range(-1.0..1.0)
-                }
-            }),
-            b: DMatrix::from_fn(n, 6, |_, _| rng.random_range(-1.0..1.0)),
-            c: DMatrix::from_fn(4, n, |_, _| rng.random_range(-1.0..1.0)),
-            d: DMatrix::from_fn(4, 6, |_, _| rng.random_range(-1.0..1.0)),
-        };
+        let sys = Lti::random_for_tests(11, 37, 6, 4, true);
         let k = Kernel::new(&sys).unwrap();
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")

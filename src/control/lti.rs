@@ -24,6 +24,29 @@ impl Lti {
     pub fn n_states(&self) -> usize {
         self.a.nrows()
     }
+
+    /// A seeded random system for unit tests: n states (diagonal −0.1…−5, couplings
+    /// ±1, so real poles and complex pairs), m inputs, p outputs, D random or zero.
+    #[cfg(test)]
+    pub(crate) fn random_for_tests(seed: u64, n: usize, m: usize, p: usize, with_d: bool) -> Lti {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let a = DMatrix::from_fn(n, n, |i, j| {
+            if i == j {
+                -rng.random_range(0.1..5.0)
+            } else {
+                rng.random_range(-1.0..1.0)
+            }
+        });
+        let b = DMatrix::from_fn(n, m, |_, _| rng.random_range(-1.0..1.0));
+        let c = DMatrix::from_fn(p, n, |_, _| rng.random_range(-1.0..1.0));
+        let d = if with_d {
+            DMatrix::from_fn(p, m, |_, _| rng.random_range(-1.0..1.0))
+        } else {
+            DMatrix::zeros(p, m)
+        };
+        Lti { a, b, c, d }
+    }
     pub fn n_inputs(&self) -> usize {
         self.b.ncols()
     }
