@@ -500,11 +500,42 @@ fn closed_loop_equals_hand_assembly_and_sensitivity_identity() {
     }
 }
 
+/// Worst relative distance between two eigenvalue multisets, matched nearest first:
+/// (over the pairs isolated in both sets, over all pairs).
+fn spectrum_distance(e1: &[C], e2: &[C]) -> (f64, f64) {
+    assert_eq!(e1.len(), e2.len());
+    let rel = |y: &C, z: &C| (y - z).norm() / (1.0 + z.norm());
+    let gap = |e: &[C], k: usize| {
+        (0..e.len())
+            .filter(|&i| i != k)
+            .map(|i| rel(&e[i], &e[k]))
+            .fold(f64::INFINITY, f64::min)
+    };
+    let mut free: Vec<usize> = (0..e2.len()).collect();
+    let (mut worst_isolated, mut worst): (f64, f64) = (0.0, 0.0);
+    for (k, z) in e1.iter().enumerate() {
+        // Nearest unmatched partner (multiplicities respected).
+        let (p, d) = free
+            .iter()
+            .enumerate()
+            .map(|(p, &i)| (p, rel(&e2[i], z)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap();
+        worst = worst.max(d);
+        if gap(e1, k) > 1e-3 && gap(e2, free[p]) > 1e-3 {
+            worst_isolated = worst_isolated.max(d);
+        }
+        free.swap_remove(p);
+    }
+    (worst_isolated, worst)
+}
+
 /// The closed loop `analyze` uses (exact-delay system plus Padé blocks in series with
-/// the mixing, a shared actuator delay moved before the mixing, the Padé poles that
-/// leaves out returned apart) against the closed loop of a Padé-mode build of the
-/// whole diagram (every delay a block in the vehicle assembly, one per actuator): the
-/// same eigenvalues, counted with multiplicity.
+/// the mixing, a shared actuator delay moved before the mixing, the actuator-lag and
+/// Padé coordinates the loops cannot reach taken out, the eigenvalues that leaves out
+/// returned apart) against the closed loop of a Padé-mode build of the whole diagram
+/// (every delay a block in the vehicle assembly, one per actuator, nothing taken out):
+/// the same eigenvalues, counted with multiplicity.
 #[test]
 fn pade_closed_loop_from_the_exact_system_matches_a_pade_build() {
     for file in [
@@ -522,43 +553,35 @@ fn pade_closed_loop_from_the_exact_system_matches_a_pade_build() {
             let pade = LoopSystem::build(&v, 0, &ctrl, DelayModel::Pade(order)).unwrap();
             let a2 = pade.closed_loop_real().unwrap();
             assert_eq!(a1.nrows() + left_out.len(), a2.nrows(), "{file}");
-            // A Padé-mode system has no delays left: its own Padé closed loop is itself.
-            let (a3, none) = pade.closed_loop_pade_real(order).unwrap();
-            assert!(none.is_empty());
-            let diff = (&a3 - &a2).amax();
-            assert!(diff <= 1e-12 * a2.amax(), "{file}: {diff:e}");
-            let mut e1 = flexmc::math::eigenvalues(&a1).unwrap();
-            e1.extend(left_out);
-            let mut e2 = flexmc::math::eigenvalues(&a2).unwrap();
-            // Isolated eigenvalues are well conditioned and must agree to round-off;
-            // members of a cluster (ten identical actuator Padé blocks put a k-fold
-            // eigenvalue at −2N/τ) move by up to ε^(1/k) under round-off.
-            let (mut worst_isolated, mut worst): (f64, f64) = (0.0, 0.0);
-            for z in &e1 {
-                let gap = e1
-                    .iter()
-                    .filter(|y| *y != z)
-                    .map(|y| (y - z).norm() / (1.0 + z.norm()))
-                    .fold(f64::INFINITY, f64::min);
-                // Nearest unmatched partner (multiplicities respected).
-                let (i, d) = e2
-                    .iter()
-                    .enumerate()
-                    .map(|(i, y)| (i, (y - z).norm() / (1.0 + z.norm())))
-                    .min_by(|a, b| a.1.total_cmp(&b.1))
-                    .unwrap();
-                worst = worst.max(d);
-                if gap > 1e-3 {
-                    worst_isolated = worst_isolated.max(d);
-                }
-                e2.swap_remove(i);
+            if file.contains("heavy-lift") {
+                // Ten actuators on three loops, one delay and one lag each: seven
+                // actuators' worth of Padé states and seven lag states are out of reach.
+                assert_eq!(left_out.len(), 7 * order + 7, "{file}");
             }
-            println!(
-                "{file} Padé order {order}: worst eigenvalue difference {worst_isolated:.2e} \
-                 (isolated), {worst:.2e} (all)"
-            );
-            assert!(worst_isolated < 1e-10, "{file}: {worst_isolated}");
-            assert!(worst < 1e-7, "{file}: {worst}");
+            let e2 = flexmc::math::eigenvalues(&a2).unwrap();
+            // A Padé-mode system has no delays left; from it the same function can
+            // only take out first-order blocks the loops cannot reach (order-1 Padé
+            // blocks are such), and the spectrum stays the same.
+            let (a3, out3) = pade.closed_loop_pade_real(order).unwrap();
+            if out3.is_empty() {
+                let diff = (&a3 - &a2).amax();
+                assert!(diff <= 1e-12 * a2.amax(), "{file}: {diff:e}");
+            }
+            for (label, a, out) in [("exact", a1, left_out), ("pade", a3, out3)] {
+                let mut e1 = flexmc::math::eigenvalues(&a).unwrap();
+                e1.extend(out);
+                // Isolated eigenvalues are well conditioned and must agree to
+                // round-off; members of a cluster (ten identical actuator Padé blocks
+                // put a k-fold eigenvalue at −2N/τ; at order 1 with τ_lag = τ/2 each
+                // lag makes it a 2×2 Jordan block) move by up to ε^(1/k).
+                let (worst_isolated, worst) = spectrum_distance(&e1, &e2);
+                println!(
+                    "{file} Padé order {order}, from the {label} system: worst eigenvalue \
+                     difference {worst_isolated:.2e} (isolated), {worst:.2e} (all)"
+                );
+                assert!(worst_isolated < 1e-10, "{file}: {worst_isolated}");
+                assert!(worst < 1e-7, "{file}: {worst}");
+            }
         }
     }
 }

@@ -728,9 +728,15 @@ impl LoopSystem {
         let mut stage_blocks: Vec<(Lti, Vec<f64>, Vec<f64>)> = Vec::new();
         let mut ds = DMatrix::<f64>::zeros(na, nl);
         let mut left_out = Vec::new();
+        // Actuator groups whose commands are u_g = M_g w_g (one n_l-vector signal w_g
+        // per group): no delay states after the mixing.
+        let mut through_mixing: Vec<Vec<usize>> = Vec::new();
         for (tau, group) in delay_groups(&self.actuator_delays_s) {
             let p = pade_of(tau);
             let d = p.d[(0, 0)];
+            if p.n_states() == 0 || group.len() > nl {
+                through_mixing.push(group.clone());
+            }
             if p.n_states() == 0 || group.len() <= nl {
                 // After the mixing, one block per actuator.
                 for &k in &group {
@@ -828,9 +834,97 @@ impl LoopSystem {
             .copy_from(&(&bk * (c + d * &ed * c)));
         acl.view_mut((n, n), (nk, nk))
             .copy_from(&(&ak + &bk * d * &ec));
+        let acl = self.without_autonomous_lags(acl, &through_mixing, &mut left_out);
         let s = crate::control::lti::balance_scaling(&acl);
-        let acl = DMatrix::from_fn(n + nk, n + nk, |i, j| acl[(i, j)] * s[j] / s[i]);
+        let acl = DMatrix::from_fn(acl.nrows(), acl.ncols(), |i, j| acl[(i, j)] * s[j] / s[i]);
         Some((acl, left_out))
+    }
+
+    /// The closed loop without the actuator-lag coordinates the loops cannot reach.
+    ///
+    /// An open-system state whose row of A is only its diagonal λ and whose row of B
+    /// has one entry β (actuator k's first-order lag, ẋ = λx + βu_k) is driven by
+    /// u_k alone. For s > n_l such lags with one λ in a group whose commands are
+    /// u_g = M_g w_g, the lag states obey ẋ_S = λ x_S + W w_g with W = diag(β) M_S
+    /// (s × n_l), so in x_S = Q y (W = Q R, Q orthogonal) the last s − n_l coordinates
+    /// are autonomous, ẏ = λ y: their rows of the transformed matrix are λ on the
+    /// diagonal and zero elsewhere, det(sI − A_cl) = (s − λ)^(s−n_l) det(sI − A_red),
+    /// and they leave the eigenvalue problem as s − n_l copies of λ in `left_out`.
+    /// The transformed rows are checked before anything is removed; a group that fails
+    /// the check (it cannot for the systems this module builds) keeps its states.
+    fn without_autonomous_lags(
+        &self,
+        mut acl: DMatrix<f64>,
+        groups: &[Vec<usize>],
+        left_out: &mut Vec<C64>,
+    ) -> DMatrix<f64> {
+        let (a, b) = (&self.open.a, &self.open.b);
+        let nl = self.n_loops();
+        let (n, nt) = (a.nrows(), acl.nrows());
+        let mut drop = vec![false; nt];
+        for group in groups {
+            // (λ, [(state, actuator)]) for the lags of this group, by exact λ.
+            let mut lags: Vec<(f64, Vec<(usize, usize)>)> = Vec::new();
+            for i in 0..n {
+                if (0..n).any(|j| j != i && a[(i, j)] != 0.0) {
+                    continue;
+                }
+                let mut driven = (0..b.ncols()).filter(|&k| b[(i, k)] != 0.0);
+                let (Some(k), None) = (driven.next(), driven.next()) else {
+                    continue;
+                };
+                if !group.contains(&k) {
+                    continue;
+                }
+                let lam = a[(i, i)];
+                match lags.iter_mut().find(|(l, _)| *l == lam) {
+                    Some((_, v)) => v.push((i, k)),
+                    None => lags.push((lam, vec![(i, k)])),
+                }
+            }
+            for (lam, st) in lags.into_iter().filter(|(_, st)| st.len() > nl) {
+                let s = st.len();
+                let w = DMatrix::from_fn(s, nl, |r, j| {
+                    b[(st[r].0, st[r].1)] * self.mixing[(st[r].1, j)]
+                });
+                let mut qt = DMatrix::<f64>::identity(s, s);
+                w.qr().q_tr_mul(&mut qt);
+                let idx: Vec<usize> = st.iter().map(|p| p.0).collect();
+                let rows = &qt * acl.select_rows(&idx);
+                // Rows n_l.. must be λ qᵀ on the lag columns and zero elsewhere.
+                let scale = rows.amax().max(lam.abs());
+                let tol = 64.0 * f64::EPSILON * s as f64 * scale;
+                let mut on_lag = vec![None; nt];
+                for (r, &i) in idx.iter().enumerate() {
+                    on_lag[i] = Some(r);
+                }
+                let autonomous = (nl..s).all(|r| {
+                    (0..nt).all(|c| {
+                        let want = on_lag[c].map_or(0.0, |q| lam * qt[(r, q)]);
+                        (rows[(r, c)] - want).abs() <= tol
+                    })
+                });
+                if !autonomous {
+                    continue;
+                }
+                for (r, &i) in idx.iter().enumerate() {
+                    acl.row_mut(i).copy_from(&rows.row(r));
+                }
+                let cols = acl.select_columns(&idx) * qt.transpose();
+                for (r, &i) in idx.iter().enumerate() {
+                    acl.column_mut(i).copy_from(&cols.column(r));
+                }
+                for &i in &idx[nl..] {
+                    drop[i] = true;
+                    left_out.push(c(lam));
+                }
+            }
+        }
+        if !drop.iter().any(|&d| d) {
+            return acl;
+        }
+        let keep: Vec<usize> = (0..nt).filter(|&i| !drop[i]).collect();
+        acl.select_rows(&keep).select_columns(&keep)
     }
 
     /// [`LoopSystem::mode_coupling`] at the axes from the fast kernel: the actuator
