@@ -98,59 +98,88 @@ pub fn to_rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
 /// (Tarjan's algorithm, iterative).
 pub fn strong_components(a: &DMatrix<f64>) -> Vec<Vec<usize>> {
     let n = a.nrows();
-    // Successors of j: the states it drives.
-    let succ: Vec<Vec<usize>> = (0..n)
-        .map(|j| (0..n).filter(|&i| i != j && a[(i, j)] != 0.0).collect())
-        .collect();
+    // Successors of j, the states it drives: succ[start[j]..start[j + 1]], one flat
+    // list. Column j is contiguous in storage; it is read 64 entries at a time into a
+    // nonzero bit mask (no branch per entry: the pattern is irregular) whose set bits
+    // are the successors.
+    let data = a.as_slice();
+    let mut start = Vec::with_capacity(n + 1);
+    let mut succ: Vec<u32> = Vec::new();
+    start.push(0);
+    for j in 0..n {
+        for (c, chunk) in data[j * n..(j + 1) * n].chunks(64).enumerate() {
+            let mut mask = chunk
+                .iter()
+                .enumerate()
+                .fold(0u64, |m, (b, x)| m | (((*x != 0.0) as u64) << b));
+            if j / 64 == c {
+                mask &= !(1u64 << (j % 64));
+            }
+            while mask != 0 {
+                succ.push((c * 64) as u32 + mask.trailing_zeros());
+                mask &= mask - 1;
+            }
+        }
+        start.push(succ.len());
+    }
     const UNSEEN: usize = usize::MAX;
     let mut index = vec![UNSEEN; n];
     let mut low = vec![0usize; n];
-    let mut on_stack = vec![false; n];
+    // index[w] while w is on the stack, usize::MAX otherwise: the low-link update of
+    // an edge to a visited state is then one min, no branch on "on the stack".
+    let mut open_index = vec![usize::MAX; n];
     let mut stack = Vec::new();
     let mut out = Vec::new();
     let mut next = 0usize;
+    // (state, next successor position) frames instead of recursion.
+    let mut frames: Vec<(usize, usize)> = Vec::new();
     for root in 0..n {
         if index[root] != UNSEEN {
             continue;
         }
-        // (node, next successor position) frames instead of recursion.
-        let mut frames = vec![(root, 0usize)];
-        index[root] = next;
-        low[root] = next;
-        next += 1;
-        stack.push(root);
-        on_stack[root] = true;
-        while let Some(&mut (v, ref mut pos)) = frames.last_mut() {
-            if *pos < succ[v].len() {
-                let w = succ[v][*pos];
+        let mut descend = Some(root);
+        loop {
+            if let Some(w) = descend.take() {
+                index[w] = next;
+                low[w] = next;
+                open_index[w] = next;
+                next += 1;
+                stack.push(w);
+                frames.push((w, start[w]));
+            }
+            let Some(&mut (v, ref mut pos)) = frames.last_mut() else {
+                break;
+            };
+            let end = start[v + 1];
+            let mut low_v = low[v];
+            while *pos < end {
+                let w = succ[*pos] as usize;
                 *pos += 1;
                 if index[w] == UNSEEN {
-                    index[w] = next;
-                    low[w] = next;
-                    next += 1;
-                    stack.push(w);
-                    on_stack[w] = true;
-                    frames.push((w, 0));
-                } else if on_stack[w] {
-                    low[v] = low[v].min(index[w]);
+                    descend = Some(w);
+                    break;
                 }
-            } else {
-                frames.pop();
-                if let Some(&(u, _)) = frames.last() {
-                    low[u] = low[u].min(low[v]);
-                }
-                if low[v] == index[v] {
-                    let mut comp = Vec::new();
-                    while let Some(w) = stack.pop() {
-                        on_stack[w] = false;
-                        comp.push(w);
-                        if w == v {
-                            break;
-                        }
+                low_v = low_v.min(open_index[w]);
+            }
+            low[v] = low_v;
+            if descend.is_some() {
+                continue;
+            }
+            frames.pop();
+            if let Some(&(u, _)) = frames.last() {
+                low[u] = low[u].min(low_v);
+            }
+            if low_v == index[v] {
+                let mut comp = Vec::new();
+                while let Some(w) = stack.pop() {
+                    open_index[w] = usize::MAX;
+                    comp.push(w);
+                    if w == v {
+                        break;
                     }
-                    comp.sort_unstable();
-                    out.push(comp);
                 }
+                comp.sort_unstable();
+                out.push(comp);
             }
         }
     }
