@@ -555,15 +555,26 @@ fn pade_closed_loop_from_the_exact_system_matches_a_pade_build() {
             assert_eq!(a1.nrows() + left_out.len(), a2.nrows(), "{file}");
             if file.contains("heavy-lift") {
                 // Ten actuators on three loops, one delay and one lag each: seven
-                // actuators' worth of Padé states and seven lag states are out of reach.
-                assert_eq!(left_out.len(), 7 * order + 7, "{file}");
+                // actuators' worth of Padé states are left out, and seven lag
+                // coordinates are autonomous rows (only their diagonal, −1/τ_lag).
+                assert_eq!(left_out.len(), 7 * order, "{file}");
+                let lag_rate = -1.0 / ctrl.actuators[0].lag_s;
+                let autonomous = (0..a1.nrows())
+                    .filter(|&i| {
+                        a1[(i, i)] == lag_rate
+                            && (0..a1.ncols()).all(|j| j == i || a1[(i, j)] == 0.0)
+                    })
+                    .count();
+                assert_eq!(autonomous, 7, "{file}");
             }
             let e2 = flexmc::math::eigenvalues(&a2).unwrap();
             // A Padé-mode system has no delays left; from it the same function can
-            // only take out first-order blocks the loops cannot reach (order-1 Padé
-            // blocks are such), and the spectrum stays the same.
+            // only separate first-order blocks the loops cannot reach (order-1 Padé
+            // blocks are such; the lags follow a Padé block, so are not), and the
+            // spectrum stays the same. Above order 1 it is the matrix itself.
             let (a3, out3) = pade.closed_loop_pade_real(order).unwrap();
-            if out3.is_empty() {
+            assert!(out3.is_empty());
+            if order > 1 {
                 let diff = (&a3 - &a2).amax();
                 assert!(diff <= 1e-12 * a2.amax(), "{file}: {diff:e}");
             }

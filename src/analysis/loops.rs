@@ -716,7 +716,9 @@ impl LoopSystem {
     /// of c. The per-actuator realization's closed loop has exactly the extra
     /// eigenvalues of the c − l blocks' worth of Padé poles (the part of the actuator
     /// delays the mixing cannot reach is autonomous), so they are returned as the
-    /// second element and the eigenvalue problem shrinks by (c − l)·order.
+    /// second element and the eigenvalue problem shrinks by (c − l)·order. The
+    /// actuator lags the mixing cannot reach are made autonomous 1×1 blocks
+    /// ([`LoopSystem::separate_autonomous_lags`]).
     pub fn closed_loop_pade_real(&self, order: usize) -> Option<(DMatrix<f64>, Vec<C64>)> {
         let (nl, na) = (self.n_loops(), self.n_actuators());
         let m = &self.mixing;
@@ -828,19 +830,28 @@ impl LoopSystem {
         let ec = &e * &ck;
         let n = a.nrows();
         let mut acl = DMatrix::zeros(n + nk, n + nk);
-        acl.view_mut((0, 0), (n, n)).copy_from(&(a + b * &ed * c));
+        // In place: the n × n products are the large temporaries here.
+        let mut top_left = acl.view_mut((0, 0), (n, n));
+        top_left.copy_from(a);
+        top_left.gemm(1.0, &(b * &ed), &c, 1.0);
         acl.view_mut((0, n), (n, nk)).copy_from(&(b * &ec));
         acl.view_mut((n, 0), (nk, n))
             .copy_from(&(&bk * (c + d * &ed * c)));
         acl.view_mut((n, n), (nk, nk))
             .copy_from(&(&ak + &bk * d * &ec));
-        let acl = self.without_autonomous_lags(acl, &through_mixing, &mut left_out);
+        let mut acl = acl;
+        self.separate_autonomous_lags(&mut acl, &through_mixing);
         let s = crate::control::lti::balance_scaling(&acl);
-        let acl = DMatrix::from_fn(acl.nrows(), acl.ncols(), |i, j| acl[(i, j)] * s[j] / s[i]);
+        for j in 0..acl.ncols() {
+            for i in 0..acl.nrows() {
+                acl[(i, j)] = acl[(i, j)] * s[j] / s[i];
+            }
+        }
         Some((acl, left_out))
     }
 
-    /// The closed loop without the actuator-lag coordinates the loops cannot reach.
+    /// Actuator-lag coordinates of the closed loop the loops cannot reach, made
+    /// autonomous in place.
     ///
     /// An open-system state whose row of A is only its diagonal λ and whose row of B
     /// has one entry β (actuator k's first-order lag, ẋ = λx + βu_k) is driven by
@@ -848,20 +859,15 @@ impl LoopSystem {
     /// u_g = M_g w_g, the lag states obey ẋ_S = λ x_S + W w_g with W = diag(β) M_S
     /// (s × n_l), so in x_S = Q y (W = Q R, Q orthogonal) the last s − n_l coordinates
     /// are autonomous, ẏ = λ y: their rows of the transformed matrix are λ on the
-    /// diagonal and zero elsewhere, det(sI − A_cl) = (s − λ)^(s−n_l) det(sI − A_red),
-    /// and they leave the eigenvalue problem as s − n_l copies of λ in `left_out`.
-    /// The transformed rows are checked before anything is removed; a group that fails
-    /// the check (it cannot for the systems this module builds) keeps its states.
-    fn without_autonomous_lags(
-        &self,
-        mut acl: DMatrix<f64>,
-        groups: &[Vec<usize>],
-        left_out: &mut Vec<C64>,
-    ) -> DMatrix<f64> {
+    /// diagonal and zero elsewhere (set exactly, after a check that they are so to
+    /// round-off), so each is a 1×1 block of the block triangular form the eigenvalue
+    /// routine splits off ([`crate::math::strong_components`]) and the dense problem
+    /// shrinks by s − n_l. A group that fails the check (it cannot for the systems
+    /// this module builds) is left as it was.
+    fn separate_autonomous_lags(&self, acl: &mut DMatrix<f64>, groups: &[Vec<usize>]) {
         let (a, b) = (&self.open.a, &self.open.b);
         let nl = self.n_loops();
         let (n, nt) = (a.nrows(), acl.nrows());
-        let mut drop = vec![false; nt];
         for group in groups {
             // (λ, [(state, actuator)]) for the lags of this group, by exact λ.
             let mut lags: Vec<(f64, Vec<(usize, usize)>)> = Vec::new();
@@ -915,16 +921,11 @@ impl LoopSystem {
                     acl.column_mut(i).copy_from(&cols.column(r));
                 }
                 for &i in &idx[nl..] {
-                    drop[i] = true;
-                    left_out.push(c(lam));
+                    acl.row_mut(i).fill(0.0);
+                    acl[(i, i)] = lam;
                 }
             }
         }
-        if !drop.iter().any(|&d| d) {
-            return acl;
-        }
-        let keep: Vec<usize> = (0..nt).filter(|&i| !drop[i]).collect();
-        acl.select_rows(&keep).select_columns(&keep)
     }
 
     /// [`LoopSystem::mode_coupling`] at the axes from the fast kernel: the actuator
