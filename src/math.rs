@@ -92,19 +92,16 @@ pub fn to_rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// Strongly connected components of the state graph of A (an edge j → i wherever
-/// a_ij ≠ 0: state j drives state i), downstream components first, so that permuting
-/// the states component by component, in this order, makes A block upper triangular
-/// (Tarjan's algorithm, iterative).
-pub fn strong_components(a: &DMatrix<f64>) -> Vec<Vec<usize>> {
+/// Row indices of the off-diagonal nonzeros of a square matrix, column by column in
+/// ascending order: column j's are `rows[start[j]..start[j + 1]]`. Each column
+/// (contiguous in storage) is read 64 entries at a time into a nonzero bit mask — no
+/// branch per entry, as the pattern of a vehicle's matrices is irregular — whose set
+/// bits are the rows.
+pub fn off_diagonal_pattern(a: &DMatrix<f64>) -> (Vec<usize>, Vec<u32>) {
     let n = a.nrows();
-    // Successors of j, the states it drives: succ[start[j]..start[j + 1]], one flat
-    // list. Column j is contiguous in storage; it is read 64 entries at a time into a
-    // nonzero bit mask (no branch per entry: the pattern is irregular) whose set bits
-    // are the successors.
     let data = a.as_slice();
     let mut start = Vec::with_capacity(n + 1);
-    let mut succ: Vec<u32> = Vec::new();
+    let mut rows: Vec<u32> = Vec::new();
     start.push(0);
     for j in 0..n {
         for (c, chunk) in data[j * n..(j + 1) * n].chunks(64).enumerate() {
@@ -116,12 +113,23 @@ pub fn strong_components(a: &DMatrix<f64>) -> Vec<Vec<usize>> {
                 mask &= !(1u64 << (j % 64));
             }
             while mask != 0 {
-                succ.push((c * 64) as u32 + mask.trailing_zeros());
+                rows.push((c * 64) as u32 + mask.trailing_zeros());
                 mask &= mask - 1;
             }
         }
-        start.push(succ.len());
+        start.push(rows.len());
     }
+    (start, rows)
+}
+
+/// Strongly connected components of the state graph of A (an edge j → i wherever
+/// a_ij ≠ 0: state j drives state i), downstream components first, so that permuting
+/// the states component by component, in this order, makes A block upper triangular
+/// (Tarjan's algorithm, iterative).
+pub fn strong_components(a: &DMatrix<f64>) -> Vec<Vec<usize>> {
+    let n = a.nrows();
+    // Successors of j, the states it drives: column j's off-diagonal nonzeros.
+    let (start, succ) = off_diagonal_pattern(a);
     const UNSEEN: usize = usize::MAX;
     let mut index = vec![UNSEEN; n];
     let mut low = vec![0usize; n];

@@ -352,46 +352,51 @@ pub fn balance_scaling(a: &DMatrix<f64>) -> Vec<f64> {
     let n = a.nrows();
     let mut d = vec![1.0; n];
     // |a_ji| of column i and |a_ij| of row i, j ≠ i, each in ascending j.
-    let mut col_start = vec![0usize; n + 1];
-    let mut col: Vec<(usize, f64)> = Vec::new();
-    for i in 0..n {
-        for j in 0..n {
-            if j != i && a[(j, i)] != 0.0 {
-                col.push((j, a[(j, i)].abs()));
-            }
-        }
-        col_start[i + 1] = col.len();
-    }
-    let mut row_count = vec![0usize; n + 1];
-    for &(j, _) in &col {
-        row_count[j + 1] += 1;
+    let (col_start, col_idx) = crate::math::off_diagonal_pattern(a);
+    let col_val: Vec<f64> = (0..n)
+        .flat_map(|i| {
+            col_idx[col_start[i]..col_start[i + 1]]
+                .iter()
+                .map(move |&j| a[(j as usize, i)].abs())
+        })
+        .collect();
+    let mut row_start = vec![0usize; n + 1];
+    for &j in &col_idx {
+        row_start[j as usize + 1] += 1;
     }
     for i in 0..n {
-        row_count[i + 1] += row_count[i];
+        row_start[i + 1] += row_start[i];
     }
-    let row_start = row_count.clone();
-    let mut fill = row_count;
-    let mut row = vec![(0usize, 0.0); col.len()];
+    let mut fill = row_start.clone();
+    let (mut row_idx, mut row_val) = (vec![0u32; col_idx.len()], vec![0.0; col_idx.len()]);
     for i in 0..n {
-        for &(j, v) in &col[col_start[i]..col_start[i + 1]] {
-            row[fill[j]] = (i, v);
+        for k in col_start[i]..col_start[i + 1] {
+            let j = col_idx[k] as usize;
+            row_idx[fill[j]] = i as u32;
+            row_val[fill[j]] = col_val[k];
             fill[j] += 1;
         }
     }
     let radix = 2.0f64;
-    // 1/d alongside d: powers of 2, so d_i · (1/d_j) is d_i / d_j exactly, without a
-    // division per nonzero.
+    // 1/d alongside d: powers of 2, so the sums scale exactly — c_i = d_i Σ|a_ji|/d_j
+    // and r_i = (1/d_i) Σ|a_ij| d_j, bit for bit the sums of the scaled entries — with
+    // no division per nonzero.
     let mut inv = vec![1.0; n];
     for _ in 0..100 {
         let mut done = true;
         for i in 0..n {
-            let (mut c, mut r) = (0.0, 0.0);
-            for &(j, v) in &col[col_start[i]..col_start[i + 1]] {
-                c += v * (d[i] * inv[j]);
-            }
-            for &(j, v) in &row[row_start[i]..row_start[i + 1]] {
-                r += v * (d[j] * inv[i]);
-            }
+            let (cs, ce) = (col_start[i], col_start[i + 1]);
+            let (rs, re) = (row_start[i], row_start[i + 1]);
+            let mut c = d[i]
+                * col_idx[cs..ce]
+                    .iter()
+                    .zip(&col_val[cs..ce])
+                    .fold(0.0, |acc, (&j, &v)| acc + v * inv[j as usize]);
+            let r = inv[i]
+                * row_idx[rs..re]
+                    .iter()
+                    .zip(&row_val[rs..re])
+                    .fold(0.0, |acc, (&j, &v)| acc + v * d[j as usize]);
             if c == 0.0 || r == 0.0 {
                 continue;
             }
