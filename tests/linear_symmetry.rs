@@ -366,3 +366,46 @@ fn tilted_accelerometer_sees_axial_acceleration_through_the_local_rotation() {
         );
     }
 }
+
+/// The margins path's single-factorization assembly gives the same model and
+/// standard form, bit for bit, as assembling and then forming the standard form —
+/// with accelerometer outputs (whose ẋ terms need the standard form during assembly)
+/// and without.
+#[test]
+fn assemble_standard_is_assemble_then_standard() {
+    use flexmc::dynamics::linear::assemble_standard;
+    let mut with_accelerometers = 0;
+    for file in [
+        "dispersions/vehicles/greensite-maxq.toml",
+        "dispersions/vehicles/fin-missile.toml",
+        "dispersions/vehicles/heavy-lift-maxq.toml",
+    ] {
+        let v = flexmc::vehicle::load(file).unwrap();
+        let m = assemble(&v, 0, LinearOptions::default()).unwrap();
+        let ss = m.standard().unwrap();
+        let (m2, ss2) = assemble_standard(&v, 0, LinearOptions::default()).unwrap();
+        for (x, y) in [
+            (&m.e, &m2.e),
+            (&m.a, &m2.a),
+            (&m.b, &m2.b),
+            (&m.c, &m2.c),
+            (&m.d, &m2.d),
+            (&ss.a, &ss2.a),
+            (&ss.b, &ss2.b),
+            (&ss.c, &ss2.c),
+            (&ss.d, &ss2.d),
+        ] {
+            assert_eq!(x, y, "{file}");
+        }
+        if v.sensors
+            .iter()
+            .any(|s| s.kind == SensorKind::Accelerometer)
+        {
+            with_accelerometers += 1;
+        }
+    }
+    assert!(
+        with_accelerometers > 0,
+        "no shipped vehicle has accelerometers"
+    );
+}

@@ -21,7 +21,9 @@ use super::blockdiag::{BlockDiag, Folded};
 
 use crate::control::lti::{Diagram, Lti, Signal};
 use crate::control::ControlSystem;
-use crate::dynamics::linear::{assemble, LinearModel, LinearOptions, ModelError, StateSpace};
+use crate::dynamics::linear::{
+    assemble_standard, LinearModel, LinearOptions, ModelError, StateSpace,
+};
 use crate::vehicle::Vehicle;
 
 pub type C64 = Complex<f64>;
@@ -334,8 +336,7 @@ impl LoopSystem {
         ctrl: &ControlSystem,
         delay: DelayModel,
     ) -> Result<LoopSystem, LoopError> {
-        let plant = assemble(v, cond, LinearOptions::default())?;
-        let ss = plant.standard()?;
+        let (plant, ss) = assemble_standard(v, cond, LinearOptions::default())?;
         Self::build_from(v, cond, ctrl, delay, &plant, &ss)
     }
 

@@ -940,8 +940,7 @@ pub fn analyze(
     at: BreakAt,
     grid_opt: &GridOptions,
 ) -> Result<MarginReport, LoopError> {
-    let plant = crate::dynamics::linear::assemble(v, cond, Default::default())?;
-    let ss = plant.standard()?;
+    let (plant, ss) = crate::dynamics::linear::assemble_standard(v, cond, Default::default())?;
     let sys = LoopSystem::build_from(v, cond, ctrl, DelayModel::Exact, &plant, &ss)?;
     let grid = analysis_grid(&sys, grid_opt)?;
     let dc = 1e-4 * grid[0];

@@ -444,6 +444,30 @@ impl Structure {
 
 /// Assembles the analytic linear model (eqs. 44–48, 51, 53) at flight condition `cond`.
 pub fn assemble(v: &Vehicle, cond: usize, opt: LinearOptions) -> Result<LinearModel, ModelError> {
+    Ok(assemble_impl(v, cond, opt, false)?.0)
+}
+
+/// [`assemble`] and the model's [`LinearModel::standard`] form, with the mass matrix
+/// factored once (accelerometer outputs need the standard form during assembly).
+pub fn assemble_standard(
+    v: &Vehicle,
+    cond: usize,
+    opt: LinearOptions,
+) -> Result<(LinearModel, StateSpace), ModelError> {
+    let (model, ss) = assemble_impl(v, cond, opt, true)?;
+    let ss = match ss {
+        Some(ss) => ss,
+        None => model.standard()?,
+    };
+    Ok((model, ss))
+}
+
+fn assemble_impl(
+    v: &Vehicle,
+    cond: usize,
+    opt: LinearOptions,
+    want_standard: bool,
+) -> Result<(LinearModel, Option<StateSpace>), ModelError> {
     let p = v.n_modes();
     let kc = &v.def.conditions[cond];
     let q_dyn = kc.dynamic_pressure_pa;
@@ -564,10 +588,6 @@ pub fn assemble(v: &Vehicle, cond: usize, opt: LinearOptions) -> Result<LinearMo
     a_mat.view_mut((nq, nq), (nv, nv)).copy_from(&kvr);
     b_mat.view_mut((nq, 0), (nv, nu)).copy_from(&br);
 
-    if mr.clone().cholesky().is_none() {
-        return Err(ModelError::SingularMass(v.source.clone()));
-    }
-
     // Names.
     let mut states = vec![
         ch("roll_rad", "rad"),
@@ -660,31 +680,9 @@ pub fn assemble(v: &Vehicle, cond: usize, opt: LinearOptions) -> Result<LinearMo
         }
     }
     let ny = outputs.len();
-    let mut c_mat = DMatrix::from_fn(ny, nx, |i, j| cx_rows[i][j]);
-    let mut d_mat = DMatrix::zeros(ny, nu);
     let cd = DMatrix::from_fn(ny, nx, |i, j| cd_rows[i][j]);
-    if cd.abs().max() > 0.0 {
-        let model_tmp = LinearModel {
-            vehicle: v.source.clone(),
-            condition: kc.name.clone(),
-            layout: lay.clone(),
-            states: vec![],
-            inputs: vec![],
-            outputs: vec![],
-            e: e_mat.clone(),
-            a: a_mat.clone(),
-            b: b_mat.clone(),
-            c: DMatrix::zeros(0, nx),
-            d: DMatrix::zeros(0, nu),
-            mass: mr.clone(),
-            accel_b: a_b,
-        };
-        let ss = model_tmp.standard()?;
-        c_mat += &cd * &ss.a;
-        d_mat += &cd * &ss.b;
-    }
-
-    Ok(LinearModel {
+    let accelerometers = cd.abs().max() > 0.0;
+    let mut model = LinearModel {
         vehicle: v.source.clone(),
         condition: kc.name.clone(),
         layout: lay,
@@ -694,9 +692,28 @@ pub fn assemble(v: &Vehicle, cond: usize, opt: LinearOptions) -> Result<LinearMo
         e: e_mat,
         a: a_mat,
         b: b_mat,
-        c: c_mat,
-        d: d_mat,
+        c: DMatrix::from_fn(ny, nx, |i, j| cx_rows[i][j]),
+        d: DMatrix::zeros(ny, nu),
         mass: mr,
         accel_b: a_b,
-    })
+    };
+    if !(accelerometers || want_standard) {
+        if model.mass.clone().cholesky().is_none() {
+            return Err(ModelError::SingularMass(v.source.clone()));
+        }
+        return Ok((model, None));
+    }
+    // The standard form's A and B do not depend on C and D: one factorization of M
+    // (which also rejects a singular one) serves the ẋ-dependent outputs and the caller.
+    let ss = model.standard()?;
+    if accelerometers {
+        model.c += &cd * &ss.a;
+        model.d += &cd * &ss.b;
+    }
+    let ss = StateSpace {
+        c: model.c.clone(),
+        d: model.d.clone(),
+        ..ss
+    };
+    Ok((model, Some(ss)))
 }
