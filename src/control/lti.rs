@@ -61,15 +61,22 @@ impl Lti {
         let d = balance_scaling(&self.a);
         let n = self.n_states();
         let mut out = self.clone();
+        // Powers of 2: d_j · (1/d_i) is d_j / d_i exactly. Column by column (the
+        // storage order).
+        let inv: Vec<f64> = d.iter().map(|x| 1.0 / x).collect();
+        for j in 0..n {
+            for (i, x) in out.a.column_mut(j).iter_mut().enumerate() {
+                *x *= d[j] * inv[i];
+            }
+        }
+        for j in 0..out.b.ncols() {
+            for (i, x) in out.b.column_mut(j).iter_mut().enumerate() {
+                *x /= d[i];
+            }
+        }
         for i in 0..n {
-            for j in 0..n {
-                out.a[(i, j)] *= d[j] / d[i];
-            }
-            for j in 0..out.b.ncols() {
-                out.b[(i, j)] /= d[i];
-            }
-            for r in 0..out.c.nrows() {
-                out.c[(r, i)] *= d[i];
+            for x in out.c.column_mut(i).iter_mut() {
+                *x *= d[i];
             }
         }
         out
