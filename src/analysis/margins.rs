@@ -176,11 +176,12 @@ where
             });
         }
     }
+    let ln_gain: Vec<f64> = vals.iter().map(|z| z.norm().ln()).collect();
     for i in 0..grid.len().saturating_sub(1) {
         let (w0, w1) = (grid[i], grid[i + 1]);
         let (z0, z1) = (vals[i], vals[i + 1]);
         // Gain crossover: ln|L| changes sign.
-        let (g0, g1) = (z0.norm().ln(), z1.norm().ln());
+        let (g0, g1) = (ln_gain[i], ln_gain[i + 1]);
         if g0 * g1 < 0.0 || g1 == 0.0 {
             let root = if g1 == 0.0 {
                 Some(w1)
