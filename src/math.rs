@@ -57,6 +57,29 @@ pub fn dot4(a: &[f64], b: &[f64]) -> f64 {
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
+/// (`dot4(a, b)`, `dot4(a, c)`) in one pass over `a`, bit for bit the two calls.
+#[inline(always)]
+pub fn dot4_two(a: &[f64], b: &[f64], c: &[f64]) -> (f64, f64) {
+    let (mut sb, mut sc) = ([0.0f64; 4], [0.0f64; 4]);
+    let n = a.len() / 4 * 4;
+    for o in (0..n).step_by(4) {
+        let (x, y, z) = (&a[o..o + 4], &b[o..o + 4], &c[o..o + 4]);
+        for l in 0..4 {
+            sb[l] += x[l] * y[l];
+            sc[l] += x[l] * z[l];
+        }
+    }
+    let (mut tb, mut tc) = (0.0, 0.0);
+    for i in n..a.len() {
+        tb += a[i] * b[i];
+        tc += a[i] * c[i];
+    }
+    (
+        (sb[0] + sb[1]) + (sb[2] + sb[3]) + tb,
+        (sc[0] + sc[1]) + (sc[2] + sc[3]) + tc,
+    )
+}
+
 /// Skew-symmetric matrix a^× with a^× b = a × b (the paper's notation).
 pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
@@ -216,4 +239,22 @@ pub fn eigenvalues(a: &DMatrix<f64>) -> Option<Vec<nalgebra::Complex<f64>>> {
         out.extend(crate::analysis::realschur::eigenvalues_dense(&m)?);
     }
     Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dot4_two_is_two_dot4_calls_bit_for_bit() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        for n in [0usize, 1, 3, 4, 5, 8, 13, 64, 211] {
+            let mut v = || -> Vec<f64> { (0..n).map(|_| rng.random_range(-1e3..1e3)).collect() };
+            let (a, b, c) = (v(), v(), v());
+            let (x, y) = dot4_two(&a, &b, &c);
+            assert_eq!(x.to_bits(), dot4(&b, &a).to_bits(), "n = {n}");
+            assert_eq!(y.to_bits(), dot4(&c, &a).to_bits(), "n = {n}");
+        }
+    }
 }

@@ -69,6 +69,24 @@ impl BlockDiag {
     /// From the real Schur kernel. `None` if a block cannot be formed (non-finite data,
     /// or a reordering swap that would not be backward stable).
     pub fn new(k: &Kernel) -> Option<BlockDiag> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { Self::new_avx2(k) };
+        }
+        Self::new_impl(k)
+    }
+
+    /// [`BlockDiag::new`] compiled for AVX2 — wider vectors for the same arithmetic
+    /// (no fused operations), so the same bits.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn new_avx2(k: &Kernel) -> Option<BlockDiag> {
+        Self::new_impl(k)
+    }
+
+    #[inline(always)]
+    fn new_impl(k: &Kernel) -> Option<BlockDiag> {
         let n = k.t.nrows();
         let mut t = k.t.clone();
         let mut ct = k.ct.clone();
@@ -393,6 +411,7 @@ fn move_block(
 /// (quasi-triangular, block sizes `rest`), one block column at a time. `None` on a
 /// singular block equation or once an entry exceeds [`MAX_TRANSFORM`]. Returns X
 /// row-major (k rows of n − e: entry (h, l) at h·(n − e) + l) and its largest entry.
+#[inline(always)]
 fn sylvester(t: &DMatrix<f64>, rest: &[usize], s: usize, e: usize) -> Option<(Vec<f64>, f64)> {
     let n = t.nrows();
     let k = e - s;
@@ -411,6 +430,12 @@ fn sylvester(t: &DMatrix<f64>, rest: &[usize], s: usize, e: usize) -> Option<(Ve
         for c in 0..m {
             let col = e + c0 + c;
             let tcol = &ts[col * n + e..col * n + e + c0];
+            if k == 2 {
+                let (d0, d1) = crate::math::dot4_two(tcol, &xt[..c0], &xt[ne..ne + c0]);
+                rhs[2 * c] = -t[(s, col)] + d0;
+                rhs[1 + 2 * c] = -t[(s + 1, col)] + d1;
+                continue;
+            }
             for h in 0..k {
                 let xrow = &xt[h * ne..h * ne + c0];
                 let dot = crate::math::dot4(xrow, tcol);
@@ -505,6 +530,7 @@ fn solve_perturbed(a: &mut [f64], b: &mut [f64], smin: f64) {
 /// Applies Y = [I X; 0 I] for the head [s, e) (X row-major as [`sylvester`] returns
 /// it): Cᵗ ← Cᵗ Y, Bᵗ ← Y⁻¹ Bᵗ, T's (head, rest) block → 0. In place, column by
 /// column (this runs once per block, and Cᵗ has a row per monitored output).
+#[inline(always)]
 fn decouple(
     t: &mut DMatrix<f64>,
     bt: &mut DMatrix<f64>,
@@ -521,6 +547,16 @@ fn decouple(
     let (head, rest) = ct.as_mut_slice().split_at_mut(e * p);
     let head = &head[s * p..];
     for (l, col) in rest.chunks_exact_mut(p).enumerate() {
+        if k == 2 && xt[l] != 0.0 && xt[ne + l] != 0.0 {
+            // Both head rows in one pass over the column: the same sums in the same
+            // order, y + x₀c₀ then + x₁c₁, with half the loads and stores of y.
+            let (x0, x1) = (xt[l], xt[ne + l]);
+            let (c0, c1) = head[..2 * p].split_at(p);
+            for ((y, a), b) in col.iter_mut().zip(c0).zip(c1) {
+                *y = (*y + x0 * a) + x1 * b;
+            }
+            continue;
+        }
         for h in 0..k {
             let x = xt[h * ne + l];
             if x != 0.0 {
