@@ -634,6 +634,36 @@ fn hqr(
     want_t: bool,
     eig: &mut Vec<C64>,
 ) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { hqr_avx2(h, b, c, want_t, eig) };
+    }
+    hqr_impl(h, b, c, want_t, eig)
+}
+
+/// [`hqr`] compiled for AVX2 — wider vectors for the same arithmetic (no fused
+/// operations), so the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn hqr_avx2(
+    h: &mut DMatrix<f64>,
+    b: &mut DMatrix<f64>,
+    c: &mut DMatrix<f64>,
+    want_t: bool,
+    eig: &mut Vec<C64>,
+) -> bool {
+    hqr_impl(h, b, c, want_t, eig)
+}
+
+#[inline(always)]
+fn hqr_impl(
+    h: &mut DMatrix<f64>,
+    b: &mut DMatrix<f64>,
+    c: &mut DMatrix<f64>,
+    want_t: bool,
+    eig: &mut Vec<C64>,
+) -> bool {
     let n = h.nrows();
     if n == 0 {
         return true;
