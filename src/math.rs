@@ -80,6 +80,13 @@ pub fn dot4_two(a: &[f64], b: &[f64], c: &[f64]) -> (f64, f64) {
     )
 }
 
+/// |z| == 0 without the square root (libm's `hypot` is most of a 3×3 loop
+/// reduction's cost): exactly when both parts are zero, as `z.norm() == 0.0`.
+#[inline(always)]
+pub fn is_zero(z: nalgebra::Complex<f64>) -> bool {
+    z.re == 0.0 && z.im == 0.0
+}
+
 /// Skew-symmetric matrix a^× with a^× b = a × b (the paper's notation).
 pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)

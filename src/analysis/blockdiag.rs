@@ -260,7 +260,7 @@ impl BlockDiag {
             if k == 1 {
                 // One real pole: (jω − p)⁻¹ c_s b_s.
                 let piv = jw - self.t[(s, s)];
-                if piv.norm() == 0.0 {
+                if crate::math::is_zero(piv) {
                     return None;
                 }
                 let z = piv.inv();
@@ -612,7 +612,7 @@ fn quasi_tri_solve<F: Fn(usize, usize) -> f64>(
             );
             let (m00, m01, m10, m11) = (jw - a, cz(-bb), cz(-c), jw - d);
             let det = m00 * m11 - m01 * m10;
-            if det.norm() == 0.0 {
+            if crate::math::is_zero(det) {
                 return None;
             }
             let inv = det.inv();
@@ -623,7 +623,7 @@ fn quasi_tri_solve<F: Fn(usize, usize) -> f64>(
             }
         } else {
             let piv = jw - t[(s + top, s + top)];
-            if piv.norm() == 0.0 {
+            if crate::math::is_zero(piv) {
                 return None;
             }
             let inv = piv.inv();

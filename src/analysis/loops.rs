@@ -169,7 +169,7 @@ impl Kernel {
             let y = |yr: &[f64], yi: &[f64], i: usize| C64::new(yr[i], yi[i]);
             if s == 1 {
                 let piv = jw - self.t[(j, j)];
-                if piv.norm() == 0.0 {
+                if crate::math::is_zero(piv) {
                     return None;
                 }
                 let inv = piv.inv();
@@ -187,7 +187,7 @@ impl Kernel {
                 );
                 let (m00, m01, m10, m11) = (jw - a, C64::new(-b, 0.0), C64::new(-c, 0.0), jw - d);
                 let det = m00 * m11 - m01 * m10;
-                if det.norm() == 0.0 {
+                if crate::math::is_zero(det) {
                     return None;
                 }
                 let inv = det.inv();
@@ -245,7 +245,7 @@ impl Kernel {
             }
             if s == 1 {
                 let piv = jw - self.t[(i, i)];
-                if piv.norm() == 0.0 {
+                if crate::math::is_zero(piv) {
                     return None;
                 }
                 let inv = piv.inv();
@@ -265,7 +265,7 @@ impl Kernel {
                 let m10 = C64::new(-cc, 0.0);
                 let m11 = jw - d;
                 let det = m00 * m11 - m01 * m10;
-                if det.norm() == 0.0 {
+                if crate::math::is_zero(det) {
                     return None;
                 }
                 let inv = det.inv();
@@ -1133,7 +1133,7 @@ pub fn single_loop(l: &DMatrix<C64>, k: usize) -> Option<C64> {
             let o = 1 - k;
             // I − G_oo = 1 + L_oo.
             let den = one + l[(o, o)];
-            if den.norm() == 0.0 {
+            if crate::math::is_zero(den) {
                 return None;
             }
             Some(l[(k, k)] - l[(k, o)] * l[(o, k)] / den)
@@ -1147,7 +1147,7 @@ pub fn single_loop(l: &DMatrix<C64>, k: usize) -> Option<C64> {
             // In L terms: L_k = L_kk − L_ko (I + L_oo)⁻¹ L_ok.
             let (m00, m01, m10, m11) = (one + l[(a, a)], l[(a, b)], l[(b, a)], one + l[(b, b)]);
             let det = m00 * m11 - m01 * m10;
-            if det.norm() == 0.0 {
+            if crate::math::is_zero(det) {
                 return None;
             }
             let (r0, r1) = (l[(a, k)], l[(b, k)]);
