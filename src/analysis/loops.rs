@@ -1057,15 +1057,25 @@ fn masked(m: &DMatrix<f64>, keep: impl Fn(usize, usize) -> bool) -> DMatrix<f64>
 
 /// Exact delays as channel factors: row i times e^{−jωτ_rᵢ}, column j times e^{−jωτ_cⱼ}.
 fn apply_delays(m: &mut DMatrix<C64>, w: f64, rows: &[f64], cols: &[f64]) {
-    for (i, t) in rows.iter().enumerate() {
-        if *t > 0.0 {
+    // Channels usually share a delay: one sin/cos per run of equal delays.
+    let mut last: Option<(f64, C64)> = None;
+    let mut factor = |t: f64| match last {
+        Some((lt, e)) if lt == t => e,
+        _ => {
             let e = C64::from_polar(1.0, -w * t);
+            last = Some((t, e));
+            e
+        }
+    };
+    for (i, &t) in rows.iter().enumerate() {
+        if t > 0.0 {
+            let e = factor(t);
             m.row_mut(i).iter_mut().for_each(|z| *z *= e);
         }
     }
-    for (j, t) in cols.iter().enumerate() {
-        if *t > 0.0 {
-            let e = C64::from_polar(1.0, -w * t);
+    for (j, &t) in cols.iter().enumerate() {
+        if t > 0.0 {
+            let e = factor(t);
             m.column_mut(j).iter_mut().for_each(|z| *z *= e);
         }
     }
