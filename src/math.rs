@@ -243,7 +243,7 @@ pub fn eigenvalues(a: &DMatrix<f64>) -> Option<Vec<nalgebra::Complex<f64>>> {
             continue;
         }
         let m = DMatrix::from_fn(k, k, |i, j| a[(comp[i], comp[j])]);
-        out.extend(crate::analysis::realschur::eigenvalues_dense(&m)?);
+        out.extend(crate::analysis::realschur::eigenvalues_dense_owned(m)?);
     }
     Some(out)
 }

@@ -530,11 +530,15 @@ fn schur_dense_finite(
 /// the active block only (`dlahqr` without T). `None` if it does not converge or the
 /// data are not finite.
 pub fn eigenvalues_dense(a: &DMatrix<f64>) -> Option<Vec<C64>> {
-    let n = a.nrows();
-    if a.iter().any(|x| !x.is_finite()) {
+    eigenvalues_dense_owned(a.clone())
+}
+
+/// [`eigenvalues_dense`] of a matrix the caller no longer needs (no copy).
+pub fn eigenvalues_dense_owned(mut h: DMatrix<f64>) -> Option<Vec<C64>> {
+    let n = h.nrows();
+    if h.iter().any(|x| !x.is_finite()) {
         return None;
     }
-    let mut h = a.clone();
     let mut b = DMatrix::zeros(n, 0);
     let mut c = DMatrix::zeros(0, n);
     if n > 2 {
