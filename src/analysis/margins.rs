@@ -605,13 +605,20 @@ where
     multiloop_disk_margin_with(eval, grid, None)
 }
 
+/// S − I/2 with S = (I + L)⁻¹, in place in one copy of L (this runs at every grid
+/// point).
 fn balanced_m(l: &DMatrix<C64>, w: f64) -> Result<DMatrix<C64>, LoopError> {
-    let n = l.nrows();
-    let eye = DMatrix::<C64>::identity(n, n);
-    let s = (&eye + l)
-        .try_inverse()
-        .ok_or(LoopError::Singular("multi-loop".into(), w))?;
-    Ok(s - eye * C64::new(0.5, 0.0))
+    let mut m = l.clone();
+    for i in 0..m.nrows() {
+        m[(i, i)] += C64::new(1.0, 0.0);
+    }
+    if !m.try_inverse_mut() {
+        return Err(LoopError::Singular("multi-loop".into(), w));
+    }
+    for i in 0..m.nrows() {
+        m[(i, i)] -= C64::new(0.5, 0.0);
+    }
+    Ok(m)
 }
 
 /// As [`multiloop_disk_margin`], reusing loop matrices already evaluated on the grid.
