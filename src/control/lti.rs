@@ -57,10 +57,10 @@ impl Lti {
     /// Diagonal similarity (powers of 2, Parlett–Reinsch) that equalizes row and
     /// column norms of A: companion forms of high-order filters and Padé delays have
     /// entries spanning twelve decades, which costs eigenvalue and response accuracy.
-    pub fn balanced(&self) -> Lti {
+    pub fn balanced(self) -> Lti {
         let d = balance_scaling(&self.a);
         let n = self.n_states();
-        let mut out = self.clone();
+        let mut out = self;
         // Powers of 2: d_j · (1/d_i) is d_j / d_i exactly. Column by column (the
         // storage order).
         let inv: Vec<f64> = d.iter().map(|x| 1.0 / x).collect();
