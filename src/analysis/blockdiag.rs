@@ -452,7 +452,11 @@ fn sylvester(t: &DMatrix<f64>, rest: &[usize], s: usize, e: usize) -> Option<(Ve
                 .chain((0..m).map(|c| t[(e + c0 + c, e + c0 + c)].abs()))
                 .fold(f64::MIN_POSITIVE, f64::max);
         let dim = k * m;
-        if k == 1 && m == 1 {
+        if rhs[..dim].iter().all(|&r| r == 0.0) {
+            // No coupling into this block (another component of the state graph, or
+            // decoupled already): X_J = 0 solves it exactly.
+            rhs[..dim].fill(0.0);
+        } else if k == 1 && m == 1 {
             let piv = t[(s, s)] - t[(e + c0, e + c0)];
             let piv = if piv.abs() < smin { smin } else { piv };
             rhs[0] /= piv;
