@@ -6,19 +6,34 @@ use nalgebra::{DMatrix, Matrix3, Vector3};
 /// once for both (exact fma: the same bits with or without FMA hardware).
 #[inline(always)]
 pub fn dot4_pair(a: &[f64], b: &[f64], c: &[f64]) -> (f64, f64) {
+    dot4_pair_with::<true>(a, b, c)
+}
+
+/// s + x·y, one rounding when `F` (fused), two otherwise.
+#[inline(always)]
+fn madd<const F: bool>(x: f64, y: f64, s: f64) -> f64 {
+    if F {
+        x.mul_add(y, s)
+    } else {
+        s + x * y
+    }
+}
+
+#[inline(always)]
+fn dot4_pair_with<const F: bool>(a: &[f64], b: &[f64], c: &[f64]) -> (f64, f64) {
     let (mut sb, mut sc) = ([0.0f64; 4], [0.0f64; 4]);
     let n = a.len() / 4 * 4;
     for o in (0..n).step_by(4) {
         let (x, y, z) = (&a[o..o + 4], &b[o..o + 4], &c[o..o + 4]);
         for l in 0..4 {
-            sb[l] = x[l].mul_add(y[l], sb[l]);
-            sc[l] = x[l].mul_add(z[l], sc[l]);
+            sb[l] = madd::<F>(x[l], y[l], sb[l]);
+            sc[l] = madd::<F>(x[l], z[l], sc[l]);
         }
     }
     let (mut tb, mut tc) = (0.0, 0.0);
     for i in n..a.len() {
-        tb = a[i].mul_add(b[i], tb);
-        tc = a[i].mul_add(c[i], tc);
+        tb = madd::<F>(a[i], b[i], tb);
+        tc = madd::<F>(a[i], c[i], tc);
     }
     (
         (sb[0] + sb[1]) + (sb[2] + sb[3]) + tb,
@@ -60,24 +75,7 @@ pub fn dot4(a: &[f64], b: &[f64]) -> f64 {
 /// (`dot4(a, b)`, `dot4(a, c)`) in one pass over `a`, bit for bit the two calls.
 #[inline(always)]
 pub fn dot4_two(a: &[f64], b: &[f64], c: &[f64]) -> (f64, f64) {
-    let (mut sb, mut sc) = ([0.0f64; 4], [0.0f64; 4]);
-    let n = a.len() / 4 * 4;
-    for o in (0..n).step_by(4) {
-        let (x, y, z) = (&a[o..o + 4], &b[o..o + 4], &c[o..o + 4]);
-        for l in 0..4 {
-            sb[l] += x[l] * y[l];
-            sc[l] += x[l] * z[l];
-        }
-    }
-    let (mut tb, mut tc) = (0.0, 0.0);
-    for i in n..a.len() {
-        tb += a[i] * b[i];
-        tc += a[i] * c[i];
-    }
-    (
-        (sb[0] + sb[1]) + (sb[2] + sb[3]) + tb,
-        (sc[0] + sc[1]) + (sc[2] + sc[3]) + tc,
-    )
+    dot4_pair_with::<false>(a, b, c)
 }
 
 /// |z| == 0 without the square root (libm's `hypot` is most of a 3×3 loop
