@@ -840,7 +840,6 @@ impl LoopSystem {
             .copy_from(&(&bk * (c + d * &ed * c)));
         acl.view_mut((n, n), (nk, nk))
             .copy_from(&(&ak + &bk * d * &ec));
-        let mut acl = acl;
         self.separate_autonomous_lags(&mut acl, &through_mixing);
         let s = crate::control::lti::balance_scaling(&acl);
         for j in 0..acl.ncols() {
