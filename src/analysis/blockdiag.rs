@@ -906,6 +906,31 @@ mod tests {
     use super::*;
     use crate::control::lti::Lti;
 
+    /// The AVX2 build of the block diagonalization and the portable one give the same
+    /// bits (no fused operations in either).
+    #[test]
+    fn simd_and_portable_block_diagonalizations_agree_bit_for_bit() {
+        let sys = Lti::random_for_tests(13, 45, 4, 5, false);
+        let k = Kernel::new(&sys).unwrap();
+        let portable = BlockDiag::new_impl(&k).unwrap();
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            let simd = unsafe { BlockDiag::new_avx2(&k) }.unwrap();
+            assert_eq!(simd.blocks, portable.blocks);
+            for (x, y) in [
+                (&simd.t, &portable.t),
+                (&simd.bt, &portable.bt),
+                (&simd.ct, &portable.ct),
+            ] {
+                assert!(x
+                    .iter()
+                    .zip(y.iter())
+                    .all(|(a, b)| a.to_bits() == b.to_bits()));
+            }
+        }
+    }
+
     /// The AVX2 + FMA residue sums and the portable ones give the same bits (the
     /// fused multiply-adds are exact either way), for every row subset too.
     #[test]

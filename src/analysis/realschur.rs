@@ -964,3 +964,43 @@ fn hqr_impl(
     }
     true
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The AVX2 build of the QR sweep and the portable one give the same bits (no
+    /// fused operations in either), with the Schur form and carries and without.
+    #[test]
+    fn simd_and_portable_qr_sweeps_agree_bit_for_bit() {
+        let sys = crate::control::lti::Lti::random_for_tests(17, 40, 3, 4, false);
+        let (mut h, mut b, mut c) = (sys.a.clone(), sys.b.clone(), sys.c.clone());
+        hessenberg(&mut h, &mut b, &mut c);
+        let bits = |m: &DMatrix<f64>| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for want_t in [true, false] {
+            let run = |simd: bool| {
+                let (mut h, mut b, mut c) = (h.clone(), b.clone(), c.clone());
+                let mut eig = Vec::new();
+                let ok = if simd {
+                    // SAFETY: only called after the feature check below.
+                    unsafe { hqr_avx2(&mut h, &mut b, &mut c, want_t, &mut eig) }
+                } else {
+                    hqr_impl(&mut h, &mut b, &mut c, want_t, &mut eig)
+                };
+                assert!(ok);
+                (bits(&h), bits(&b), bits(&c), eig)
+            };
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                let (p, s) = (run(false), run(true));
+                assert_eq!((&p.0, &p.1, &p.2), (&s.0, &s.1, &s.2), "want_t = {want_t}");
+                let eb = |e: &[C64]| {
+                    e.iter()
+                        .map(|z| (z.re.to_bits(), z.im.to_bits()))
+                        .collect::<Vec<_>>()
+                };
+                assert_eq!(eb(&p.3), eb(&s.3), "want_t = {want_t}");
+            }
+        }
+    }
+}
