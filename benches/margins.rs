@@ -3,8 +3,8 @@
 //! closed-loop eigenvalues, one core. Run: `cargo bench --bench margins`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use flexmc::analysis::loops::BreakAt;
-use flexmc::analysis::margins::{analyze, GridOptions};
+use flexmc::frequency::loops::BreakAt;
+use flexmc::frequency::margins::{analyze, GridOptions};
 use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {
@@ -15,8 +15,8 @@ fn bench(c: &mut Criterion) {
         "dispersions/vehicles/fin-missile.toml",
         "dispersions/vehicles/heavy-lift-maxq.toml",
     ] {
-        let v = flexmc::vehicle::load(file).expect("vehicle");
-        let ctrl = flexmc::control::validate(&v, v.def.control.as_ref().expect("control"))
+        let v = flexmc::model::vehicle::load(file).expect("vehicle");
+        let ctrl = flexmc::model::control::validate(&v, v.def.control.as_ref().expect("control"))
             .expect("control");
         g.bench_function(
             format!("{}: all loops, full grid, eigenvalues", v.def.name),

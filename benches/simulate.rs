@@ -3,7 +3,7 @@
 //! Run: `cargo bench --bench simulate`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use flexmc::analysis::simulate::{simulate, InputDef, IntegratorDef, SimDef};
+use flexmc::sim::simulate::{simulate, InputDef, IntegratorDef, SimDef};
 use std::hint::black_box;
 use std::path::Path;
 
@@ -17,7 +17,7 @@ fn bench(c: &mut Criterion) {
             "e_center_pitch",
         ),
     ] {
-        let v = flexmc::vehicle::load(file).expect("vehicle");
+        let v = flexmc::model::vehicle::load(file).expect("vehicle");
         let def = SimDef {
             duration_s: 10.0,
             output_dt_s: 0.01,
@@ -45,7 +45,7 @@ fn bench(c: &mut Criterion) {
 /// Time-history write throughput: one chunk part file of the gust study's shape (64
 /// samples × 401 rows: sample_id, condition, t and 7 channels), zstd, atomic rename.
 fn write(c: &mut Criterion) {
-    use flexmc::output::{Table, Values};
+    use flexmc::dataset::table::{Table, Values};
     let (samples, rows, channels) = (64u64, 401usize, 7usize);
     let n = samples as usize * rows;
     let mut t = Table::new();

@@ -27,9 +27,9 @@ fn write_stdout(args: std::fmt::Arguments) {
 }
 use clap::{Parser, Subcommand};
 
-use flexmc::analysis::freq;
+use flexmc::frequency::response;
 use flexmc::dynamics::linear::{self, LinearOptions};
-use flexmc::vehicle;
+use flexmc::model::vehicle;
 
 #[derive(Parser)]
 #[command(
@@ -311,10 +311,10 @@ fn run(cli: Cli) -> Result<()> {
             resume,
             force,
         } => {
-            let st = flexmc::runner::Study::load(&study)?;
-            let shard = flexmc::runner::shard_from(shard.as_deref()).map_err(anyhow::Error::msg)?;
+            let st = flexmc::study::Study::load(&study)?;
+            let shard = flexmc::dataset::run::shard_from(shard.as_deref()).map_err(anyhow::Error::msg)?;
             let out = out.unwrap_or_else(|| PathBuf::from("results").join(&st.def.name));
-            let opts = flexmc::runner::RunOptions {
+            let opts = flexmc::dataset::run::RunOptions {
                 out: out.clone(),
                 threads,
                 shard,
@@ -338,7 +338,7 @@ fn run(cli: Cli) -> Result<()> {
                     );
                 }
             };
-            let s = flexmc::runner::run(&st, &opts, &mut progress)?;
+            let s = flexmc::dataset::run::run(&st, &opts, &mut progress)?;
             eprintln!();
             // Peak resident memory, for the bounded-memory check (Linux).
             if let Some(kb) = std::fs::read_to_string("/proc/self/status")
@@ -391,7 +391,7 @@ fn run(cli: Cli) -> Result<()> {
             decimate,
             out,
         } => {
-            use flexmc::analysis::simulate::{self as sm, IntegratorDef, SimDef};
+            use flexmc::sim::simulate::{self as sm, IntegratorDef, SimDef};
             let (mut def, base) = match &sim {
                 Some(p) => {
                     let text = std::fs::read_to_string(p)
@@ -473,8 +473,8 @@ fn run(cli: Cli) -> Result<()> {
             let t0 = std::time::Instant::now();
             let th = sm::simulate(&v, k, &def, &source, &base)?;
             let wall = t0.elapsed().as_secs_f64();
-            let mut table = th.to_table();
-            flexmc::output::stamp(&mut table);
+            let mut table = flexmc::dataset::tables::time_history_table(&th);
+            flexmc::dataset::table::stamp(&mut table);
             table.write(&out)?;
             out!(
                 "{} / {}: {:.3} s simulated in {:.3} s wall ({} steps, {} rejected, {} evaluations); {} rows x {} channels -> {}",
@@ -503,12 +503,12 @@ fn run(cli: Cli) -> Result<()> {
             );
             let out = out.unwrap_or_else(|| dataset.join("rerun"));
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-            for case in flexmc::runner::rerun(&dataset, study.as_deref(), &samples, true)? {
+            for case in flexmc::dataset::run::rerun(&dataset, study.as_deref(), &samples, true)? {
                 let (id, cond) = (case.id, case.condition.clone());
                 match case.outcome {
                     Ok((margins, history)) => {
                         if let Some(rep) = margins {
-                            let (m, md, resp) = flexmc::analysis::margins::report_tables(&rep);
+                            let (m, md, resp) = flexmc::dataset::tables::report_tables(&rep);
                             for (name, mut t) in [("margins", m), ("modes", md), ("response", resp)]
                             {
                                 t.meta("sample_id", id.to_string());
@@ -526,7 +526,7 @@ fn run(cli: Cli) -> Result<()> {
                             }
                         }
                         if let Some(th) = history {
-                            let mut t = th.to_table();
+                            let mut t = flexmc::dataset::tables::time_history_table(&th);
                             t.meta("sample_id", id.to_string());
                             let p = out.join(format!("sample-{id}-{cond}-time_history.parquet"));
                             t.write(&p)?;
@@ -594,7 +594,10 @@ fn run(cli: Cli) -> Result<()> {
                 let shown: Vec<String> = r
                     .iter()
                     .take(top)
-                    .map(|(n, rho)| format!("{n} {rho:+.3}"))
+                    .map(|(n, r)| match r.dropped {
+                        0 => format!("{n} {:+.3}", r.rho),
+                        k => format!("{n} {:+.3} ({k} samples without a value left out)", r.rho),
+                    })
                     .collect();
                 out!("  {what}: {}", shown.join(", "));
             }
@@ -646,8 +649,8 @@ fn run(cli: Cli) -> Result<()> {
                 damping.is_finite() && damping >= 0.0,
                 "--damping must be a non-negative number"
             );
-            let b = vehicle::beam::load(&beam, modes)?;
-            write_atomic(&out, vehicle::beam::to_toml(&b, damping).as_bytes())?;
+            let b = flexmc::model::beam::load(&beam, modes)?;
+            write_atomic(&out, flexmc::model::beam::to_toml(&b, damping).as_bytes())?;
             for m in &b.modes {
                 out!("{:<14} {:>10.4} Hz", m.name, m.freq_hz);
             }
@@ -695,13 +698,13 @@ fn export_loops(
     at_actuators: bool,
     out: &std::path::Path,
 ) -> Result<()> {
-    use flexmc::analysis::loops::{BreakAt, DelayModel, LoopSystem};
+    use flexmc::frequency::loops::{BreakAt, DelayModel, LoopSystem};
     let def = v
         .def
         .control
         .as_ref()
         .with_context(|| format!("{}: no [control] section", v.source))?;
-    let ctrl = flexmc::control::validate(v, def)?;
+    let ctrl = flexmc::model::control::validate(v, def)?;
     let at = if at_actuators {
         BreakAt::Actuators
     } else {
@@ -709,7 +712,7 @@ fn export_loops(
     };
     let pade = LoopSystem::build(v, k, &ctrl, DelayModel::Pade(ctrl.pade_order))?;
     let exact = LoopSystem::build(v, k, &ctrl, DelayModel::Exact)?;
-    let grid = flexmc::analysis::margins::analysis_grid(&exact, &Default::default())?;
+    let grid = flexmc::frequency::margins::analysis_grid(&exact, &Default::default())?;
     let l = pade.broken_loop_lti(at);
     let rows = |m: &nalgebra::DMatrix<f64>| -> Vec<Vec<f64>> {
         (0..m.nrows())
@@ -762,7 +765,7 @@ fn load_vehicle_or_study(
         let k = v.condition_index(condition)?;
         return Ok((v, k));
     }
-    let st = flexmc::runner::Study::load(path)?;
+    let st = flexmc::study::Study::load(path)?;
     let mut known = Vec::new();
     for (vp, vf, k) in &st.vehicles {
         let name = &vf.conditions[*k].name;
@@ -845,7 +848,7 @@ fn show(path: &std::path::Path, condition: Option<&str>, lock_effectors: bool) -
             .join(" ")
     );
     out!("open-loop poles (rad/s):");
-    for p in freq::poles(&m)? {
+    for p in response::poles(&m)? {
         if p.im >= 0.0 {
             let wn = p.norm();
             let zeta = if wn > 0.0 { -p.re / wn } else { 0.0 };
@@ -872,8 +875,8 @@ fn margins(
     outs: [Option<PathBuf>; 3],
     timing: Option<usize>,
 ) -> Result<()> {
-    use flexmc::analysis::loops::BreakAt;
-    use flexmc::analysis::margins::{analyze, GridOptions};
+    use flexmc::frequency::loops::BreakAt;
+    use flexmc::frequency::margins::{analyze, GridOptions};
     let v = vehicle::load(path)?;
     let k = v.condition_index(condition)?;
     let def = v
@@ -881,7 +884,7 @@ fn margins(
         .control
         .as_ref()
         .with_context(|| format!("{}: no [control] section", v.source))?;
-    let ctrl = flexmc::control::validate(&v, def)?;
+    let ctrl = flexmc::model::control::validate(&v, def)?;
     let at = if at_actuators {
         BreakAt::Actuators
     } else {
@@ -981,7 +984,7 @@ fn margins(
         e.min_damping,
         e.min_damping_freq_hz
     );
-    let (tm, tmd, tr) = flexmc::analysis::margins::report_tables(&r);
+    let (tm, tmd, tr) = flexmc::dataset::tables::report_tables(&r);
     for (table, path) in [tm, tmd, tr].iter_mut().zip(outs) {
         if let Some(p) = path {
             table.meta("vehicle_file", v.source.clone());

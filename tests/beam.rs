@@ -1,7 +1,7 @@
 //! Beam mode generator against Euler–Bernoulli and bar/shaft theory, orthonormality,
 //! rigid-body removal, and use in a vehicle file.
 
-use flexmc::vehicle::beam::*;
+use flexmc::model::beam::*;
 use std::f64::consts::PI;
 
 const L: f64 = 40.0;
@@ -127,8 +127,8 @@ fn generated_modes_make_a_consistent_vehicle() {
         MPL * L.powi(3) / 12.0 * (1.0 + 2.0 / (40.0 * 40.0)),
         MPL * L.powi(3) / 12.0 * (1.0 + 2.0 / (40.0 * 40.0)),
     );
-    let def = flexmc::vehicle::parse_toml(&text, "beam-vehicle").unwrap();
-    let v = flexmc::vehicle::Vehicle::new(def, "beam-vehicle").unwrap();
+    let def = flexmc::model::vehicle::parse_toml(&text, "beam-vehicle").unwrap();
+    let v = flexmc::model::vehicle::Vehicle::new(def, "beam-vehicle").unwrap();
     // No eq. (11) or eq. (27) warnings: the shapes are orthogonal and mass-normalized.
     assert!(
         v.warnings.iter().all(|w| !w.contains("eq.")),

@@ -171,7 +171,7 @@ fn bad_input_is_rejected_with_file_field_and_reason_and_no_output() {
 #[test]
 fn json_vehicle_files_are_accepted_and_errors_carry_lines() {
     let d = scratch("json");
-    let def = flexmc::vehicle::parse_toml(&greensite_text(), "g").unwrap();
+    let def = flexmc::model::vehicle::parse_toml(&greensite_text(), "g").unwrap();
     let f = d.join("v.json");
     std::fs::write(&f, serde_json::to_string_pretty(&def).unwrap()).unwrap();
     let (ok, err) = linearize(&f, &d.join("m.json"));

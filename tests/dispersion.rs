@@ -1,7 +1,7 @@
 //! Dispersion distributions, sampling schemes, correlation, seeding and targets.
 
-use flexmc::dispersion::*;
-use flexmc::vehicle::{parse_toml, VehicleFile};
+use flexmc::study::dispersion::*;
+use flexmc::model::vehicle::{parse_toml, VehicleFile};
 
 fn greensite() -> VehicleFile {
     parse_toml(
@@ -356,7 +356,7 @@ fn targets_resolve_with_wildcards_sharing_and_conditions() {
     .unwrap();
     let a = s.apply(&v, "g", 3);
     let veh = a.vehicle.unwrap();
-    let nominal = flexmc::vehicle::Vehicle::new(v.clone(), "g").unwrap();
+    let nominal = flexmc::model::vehicle::Vehicle::new(v.clone(), "g").unwrap();
     let ratio = veh.sensors[0].psi_y[(1, 0)] / nominal.sensors[0].psi_y[(1, 0)];
     assert!((ratio - (1.0 + s.draws(3).unwrap()[0])).abs() < 1e-12);
     assert_eq!(a.values, vec![s.draws(3).unwrap()[0]]);
@@ -369,7 +369,7 @@ fn applied_samples_recompute_derived_quantities_and_unphysical_ones_are_rejected
     let mut d = def("base.cm_m[0]", DistKind::Normal, Apply::Additive);
     d.sigma = Some(0.05);
     let s = Sampler::new("study", &v, &[d], &[], 10, 3, Scheme::Random).unwrap();
-    let nominal = flexmc::vehicle::Vehicle::new(v.clone(), "g").unwrap();
+    let nominal = flexmc::model::vehicle::Vehicle::new(v.clone(), "g").unwrap();
     let a = s.apply(&v, "g", 4);
     let veh = a.vehicle.unwrap();
     let dx = s.draws(4).unwrap()[0];

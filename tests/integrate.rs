@@ -1,6 +1,6 @@
 //! Integrator order and error control on problems with known solutions.
 
-use flexmc::analysis::integrate::*;
+use flexmc::sim::integrate::*;
 
 struct Oscillator;
 impl Rhs for Oscillator {

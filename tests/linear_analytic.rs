@@ -4,9 +4,9 @@
 mod common;
 
 use common::*;
-use flexmc::analysis::freq::{poles, state_response};
+use flexmc::frequency::response::{poles, state_response};
 use flexmc::dynamics::linear::{assemble, LinearModel, LinearOptions};
-use flexmc::vehicle::*;
+use flexmc::model::vehicle::*;
 use nalgebra::Complex;
 
 type C = Complex<f64>;

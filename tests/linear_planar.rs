@@ -13,7 +13,7 @@ mod common;
 
 use common::*;
 use flexmc::dynamics::linear::{assemble, LinearOptions};
-use flexmc::vehicle::*;
+use flexmc::model::vehicle::*;
 use nalgebra::{Complex, DMatrix, DVector};
 
 type C = Complex<f64>;
@@ -348,7 +348,7 @@ fn vehicle3d(p: &Planar, x0: f64) -> VehicleFile {
 }
 
 fn grid() -> Vec<f64> {
-    flexmc::analysis::freq::log_grid_rad_s(0.01, 50.0, 240)
+    flexmc::frequency::response::log_grid_rad_s(0.01, 50.0, 240)
 }
 
 fn flexmc_response(def: VehicleFile) -> Vec<C> {
@@ -358,7 +358,7 @@ fn flexmc_response(def: VehicleFile) -> Vec<C> {
     let inp = m.input_index("n1_pitch_torque_n_m").unwrap();
     grid()
         .iter()
-        .map(|&w| flexmc::analysis::freq::response(&m, w).unwrap()[(out, inp)])
+        .map(|&w| flexmc::frequency::response::response(&m, w).unwrap()[(out, inp)])
         .collect()
 }
 
@@ -400,7 +400,7 @@ fn yaw_channel_is_decoupled_for_planar_parameterization() {
     let yaw = m.output_index("rg_z_rad_s").unwrap();
     let roll = m.output_index("rg_x_rad_s").unwrap();
     for w in [0.3, 3.0, 30.0] {
-        let g = flexmc::analysis::freq::response(&m, w).unwrap();
+        let g = flexmc::frequency::response::response(&m, w).unwrap();
         assert!(g[(yaw, inp)].norm() < 1e-14 && g[(roll, inp)].norm() < 1e-14);
     }
 }

@@ -3,9 +3,9 @@
 mod common;
 
 use common::*;
-use flexmc::analysis::freq::{response, state_response};
+use flexmc::frequency::response::{response, state_response};
 use flexmc::dynamics::linear::{assemble, LinearOptions};
-use flexmc::vehicle::*;
+use flexmc::model::vehicle::*;
 use nalgebra::{Complex, Matrix3, Vector3};
 
 type C = Complex<f64>;
@@ -24,7 +24,7 @@ fn axisymmetric_vehicle_has_identical_pitch_and_yaw() {
         m.input_index("engine_yaw_torque_n_m").unwrap(),
     );
     let pairs = [("rg_y_rad_s", "rg_z_rad_s"), ("ins_y_rad", "ins_z_rad")];
-    for w in flexmc::analysis::freq::log_grid_rad_s(0.01, 50.0, 120) {
+    for w in flexmc::frequency::response::log_grid_rad_s(0.01, 50.0, 120) {
         let g = response(&m, w).unwrap();
         for (py, yy) in pairs {
             let (a, b) = (
@@ -380,7 +380,7 @@ fn assemble_standard_is_assemble_then_standard() {
         "dispersions/vehicles/fin-missile.toml",
         "dispersions/vehicles/heavy-lift-maxq.toml",
     ] {
-        let v = flexmc::vehicle::load(file).unwrap();
+        let v = flexmc::model::vehicle::load(file).unwrap();
         let m = assemble(&v, 0, LinearOptions::default()).unwrap();
         let ss = m.standard().unwrap();
         let (m2, ss2) = assemble_standard(&v, 0, LinearOptions::default()).unwrap();

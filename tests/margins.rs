@@ -4,19 +4,20 @@
 mod common;
 
 use common::*;
-use flexmc::analysis::loops::{BreakAt, DelayModel, Kernel, LoopSystem};
-use flexmc::analysis::margins::*;
-use flexmc::control::lti::Lti;
-use flexmc::control::*;
+use flexmc::frequency::loops::{BreakAt, DelayModel, LoopSystem};
+use flexmc::test_support::Kernel;
+use flexmc::frequency::margins::*;
+use flexmc::Lti;
+use flexmc::model::control::*;
 use flexmc::dynamics::linear::{assemble, LinearOptions};
-use flexmc::vehicle::*;
+use flexmc::model::vehicle::*;
 use nalgebra::{Complex, DMatrix};
 use std::collections::BTreeMap;
 
 type C = Complex<f64>;
 
 fn greensite() -> Vehicle {
-    flexmc::vehicle::load("dispersions/vehicles/greensite-maxq.toml").unwrap()
+    flexmc::model::vehicle::load("dispersions/vehicles/greensite-maxq.toml").unwrap()
 }
 
 fn greensite_control(v: &Vehicle) -> ControlSystem {
@@ -545,7 +546,7 @@ fn pade_closed_loop_from_the_exact_system_matches_a_pade_build() {
         "dispersions/vehicles/heavy-lift-maxq.toml",
         "dispersions/vehicles/heavy-lift-prestaging.toml",
     ] {
-        let v = flexmc::vehicle::load(file).unwrap();
+        let v = flexmc::model::vehicle::load(file).unwrap();
         let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
         for order in [1, ctrl.pade_order] {
             let exact = LoopSystem::build(&v, 0, &ctrl, DelayModel::Exact).unwrap();
@@ -567,7 +568,7 @@ fn pade_closed_loop_from_the_exact_system_matches_a_pade_build() {
                     .count();
                 assert_eq!(autonomous, 7, "{file}");
             }
-            let e2 = flexmc::math::eigenvalues(&a2).unwrap();
+            let e2 = flexmc::test_support::eigenvalues(&a2).unwrap();
             // A Padé-mode system has no delays left; from it the same function can
             // only separate first-order blocks the loops cannot reach (order-1 Padé
             // blocks are such; the lags follow a Padé block, so are not), and the
@@ -579,7 +580,7 @@ fn pade_closed_loop_from_the_exact_system_matches_a_pade_build() {
                 assert!(diff <= 1e-12 * a2.amax(), "{file}: {diff:e}");
             }
             for (label, a, out) in [("exact", a1, left_out), ("pade", a3, out3)] {
-                let mut e1 = flexmc::math::eigenvalues(&a).unwrap();
+                let mut e1 = flexmc::test_support::eigenvalues(&a).unwrap();
                 e1.extend(out);
                 // Isolated eigenvalues are well conditioned and must agree to
                 // round-off; members of a cluster (ten identical actuator Padé blocks
@@ -776,7 +777,7 @@ fn schur_kernel_size_sweep_with_defective_blocks() {
 /// pairs and separated modes, against a dense complex solve of (jωI − A).
 #[test]
 fn block_diagonal_kernel_size_sweep_against_dense_solve() {
-    use flexmc::analysis::blockdiag::BlockDiag;
+    use flexmc::test_support::BlockDiag;
     use rand::{RngExt, SeedableRng};
     let mut rng = rand::rngs::StdRng::seed_from_u64(20261215);
     for &n in &[12usize, 60, 150, 300] {
@@ -856,7 +857,7 @@ fn block_diagonal_kernel_size_sweep_against_dense_solve() {
 #[test]
 fn mode_coupling_matches_its_definition_by_dense_solve() {
     for file in ["heavy-lift-maxq", "fin-missile"] {
-        let v = flexmc::vehicle::load(&format!("dispersions/vehicles/{file}.toml")).unwrap();
+        let v = flexmc::model::vehicle::load(&format!("dispersions/vehicles/{file}.toml")).unwrap();
         let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
         let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Exact).unwrap();
         assert!(sys.fast_loop(BreakAt::Axes).is_some(), "{file}");
@@ -912,7 +913,7 @@ fn mode_coupling_matches_its_definition_by_dense_solve() {
 #[test]
 fn multiloop_disk_margin_search_matches_exhaustive_mu() {
     for file in ["heavy-lift-maxq", "fin-missile", "greensite-maxq"] {
-        let v = flexmc::vehicle::load(&format!("dispersions/vehicles/{file}.toml")).unwrap();
+        let v = flexmc::model::vehicle::load(&format!("dispersions/vehicles/{file}.toml")).unwrap();
         let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
         let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Exact).unwrap();
         let grid = analysis_grid(&sys, &GridOptions::default()).unwrap();
@@ -952,7 +953,7 @@ fn multiloop_disk_margin_search_matches_exhaustive_mu() {
 /// lateral loops (their couplings are round-off, 1e-12 and below) — in none.
 #[test]
 fn heavy_lift_modes_couple_into_their_own_axis_only() {
-    let v = flexmc::vehicle::load("dispersions/vehicles/heavy-lift-maxq.toml").unwrap();
+    let v = flexmc::model::vehicle::load("dispersions/vehicles/heavy-lift-maxq.toml").unwrap();
     let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
     let r = analyze(&v, 0, &ctrl, BreakAt::Axes, &GridOptions::default()).unwrap();
     let mut counts = BTreeMap::new();
@@ -1119,7 +1120,7 @@ fn balancing_matches_the_dense_textbook_sweep() {
                 0.0
             }
         });
-        let d = flexmc::control::lti::balance_scaling(&a);
+        let d = flexmc::test_support::balance_scaling(&a);
         assert_eq!(d, balance_dense_reference(&a), "n = {n}");
         let b = DMatrix::from_fn(n, n, |i, j| a[(i, j)] * d[j] / d[i]);
         assert!(b.norm() <= a.norm(), "n = {n}: {} > {}", b.norm(), a.norm());
@@ -1132,7 +1133,7 @@ fn balancing_matches_the_dense_textbook_sweep() {
 /// original T to 1e-13, keeps T quasi-triangular, and exchanges the eigenvalues.
 #[test]
 fn real_schur_block_swaps_reconstruct_and_exchange_eigenvalues() {
-    use flexmc::analysis::realschur::{block_sizes, SchurParts};
+    use flexmc::test_support::{block_sizes, SchurParts};
     use rand::{RngExt, SeedableRng};
     let mut rng = rand::rngs::StdRng::seed_from_u64(7);
     let eig = |t: &DMatrix<f64>, j: usize, k: usize| -> (f64, f64) {
@@ -1219,7 +1220,7 @@ fn strong_components_match_reachability_and_triangularize() {
                 0.0
             }
         });
-        let comps = flexmc::math::strong_components(&a);
+        let comps = flexmc::test_support::strong_components(&a);
         // reach[i][j]: a path from state j to state i (j drives i) of length ≥ 0.
         let mut reach = vec![vec![false; n]; n];
         for i in 0..n {
@@ -1272,7 +1273,7 @@ fn strong_components_match_reachability_and_triangularize() {
 /// exactly zero.
 #[test]
 fn structured_schur_reconstructs_and_keeps_exact_zeros() {
-    use flexmc::analysis::realschur::schur;
+    use flexmc::test_support::schur;
     use rand::{RngExt, SeedableRng};
     let mut rng = rand::rngs::StdRng::seed_from_u64(12);
     for &n in &[6usize, 30, 90, 211] {
@@ -1391,7 +1392,7 @@ fn structured_schur_reconstructs_and_keeps_exact_zeros() {
 /// orthogonal similarity — to 1e-9 of the spectral scale, n up to 263.
 #[test]
 fn dense_eigenvalues_match_known_spectra() {
-    use flexmc::analysis::realschur::eigenvalues_dense;
+    use flexmc::test_support::eigenvalues_dense;
     use rand::{RngExt, SeedableRng};
     let mut rng = rand::rngs::StdRng::seed_from_u64(13);
     for &n in &[1usize, 2, 5, 50, 220, 263] {
@@ -1442,7 +1443,7 @@ fn dense_eigenvalues_match_known_spectra() {
 /// five loops (closed forms up to three, LU above).
 #[test]
 fn single_loop_matches_breaking_one_channel() {
-    use flexmc::analysis::loops::single_loop;
+    use flexmc::frequency::loops::single_loop;
     use rand::{RngExt, SeedableRng};
     let mut rng = rand::rngs::StdRng::seed_from_u64(14);
     for n in 1..=5usize {
@@ -1486,7 +1487,7 @@ fn single_loop_matches_breaking_one_channel() {
 /// matrices (including rank-deficient ones), to 1e-13 relative.
 #[test]
 fn largest_singular_value_matches_svd() {
-    use flexmc::analysis::margins::sigma_max;
+    use flexmc::frequency::margins::sigma_max;
     use rand::{RngExt, SeedableRng};
     let mut rng = rand::rngs::StdRng::seed_from_u64(15);
     for n in 1..=10usize {

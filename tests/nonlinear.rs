@@ -2,10 +2,10 @@
 //! Jacobian against the analytic linear model, conservation laws, the analytic
 //! torque-free nutation rate, and the rigid pitch acceleration R l δ / J.
 
-use flexmc::analysis::integrate::{dopri5, Rhs, Tolerance};
+use flexmc::sim::integrate::{dopri5, Rhs, Tolerance};
 use flexmc::dynamics::linear::{assemble, thrust_accel, LinearOptions};
 use flexmc::dynamics::nonlinear::{NonlinearOptions, NonlinearPlant};
-use flexmc::vehicle::{load, Vehicle};
+use flexmc::model::vehicle::{load, Vehicle};
 use nalgebra::{DMatrix, Vector3};
 
 mod common;
@@ -306,7 +306,7 @@ const RD: RigidData = RigidData {
 };
 
 impl RigidData {
-    fn def(&self) -> flexmc::vehicle::VehicleFile {
+    fn def(&self) -> flexmc::model::vehicle::VehicleFile {
         common::rigid(
             self.m_v,
             self.j_v,

@@ -6,9 +6,10 @@
 //! gain-stabilized). Every shipped study loads and runs a sample.
 use std::path::Path;
 
-use flexmc::analysis::loops::BreakAt;
-use flexmc::analysis::margins::{analyze, GridOptions};
-use flexmc::vehicle::{beam, load};
+use flexmc::frequency::loops::BreakAt;
+use flexmc::frequency::margins::{analyze, GridOptions};
+use flexmc::model::beam;
+use flexmc::model::vehicle::load;
 
 const CONDITIONS: [&str; 3] = ["liftoff", "maxq", "prestaging"];
 
@@ -27,7 +28,7 @@ fn vehicle_mass_distribution_is_the_beams() {
         let text =
             std::fs::read_to_string(format!("dispersions/vehicles/beams/heavy-lift-{c}.toml"))
                 .unwrap();
-        let b: beam::BeamFile = flexmc::vehicle::parse_toml_as(&text, c).unwrap();
+        let b: beam::BeamFile = flexmc::model::vehicle::parse_toml_as(&text, c).unwrap();
         let m: f64 = b.stations.iter().map(|s| s.mass_kg).sum();
         let xm: f64 = b.stations.iter().map(|s| s.mass_kg * s.x_m).sum::<f64>() / m;
         assert!(
@@ -48,7 +49,7 @@ fn vehicle_mass_distribution_is_the_beams() {
 fn nominal_closed_loop_is_stable_and_pitch_equals_yaw() {
     for c in CONDITIONS {
         let v = load(path(&c)).unwrap();
-        let ctrl = flexmc::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+        let ctrl = flexmc::model::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
         let r = analyze(&v, 0, &ctrl, BreakAt::Axes, &GridOptions::default()).unwrap();
         eprintln!(
             "{c}: {} closed-loop states, max Re {:.3e}, pitch PM {:.2} deg",
@@ -96,11 +97,11 @@ fn nominal_closed_loop_is_stable_and_pitch_equals_yaw() {
                 p.classical.gm_any_freq_hz.unwrap(),
             );
             assert!(ga <= gl && p.classical.gm_high_db.is_none_or(|g| ga <= g));
-            let sys = flexmc::analysis::loops::LoopSystem::build(
+            let sys = flexmc::frequency::loops::LoopSystem::build(
                 &v,
                 0,
                 &ctrl,
-                flexmc::analysis::loops::DelayModel::Exact,
+                flexmc::frequency::loops::DelayModel::Exact,
             )
             .unwrap();
             let l = sys
@@ -190,7 +191,7 @@ fn beam_reference_errors_name_the_field() {
 fn fin_missile_is_steered_by_its_aerosurfaces() {
     let v = load("dispersions/vehicles/fin-missile.toml").unwrap();
     assert!(v.warnings.is_empty(), "{:?}", v.warnings);
-    let ctrl = flexmc::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+    let ctrl = flexmc::model::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
     assert_eq!(ctrl.actuators.len(), 4);
     let r = analyze(&v, 0, &ctrl, BreakAt::Axes, &GridOptions::default()).unwrap();
     assert!(r.eigen.stable, "{:?}", r.eigen);

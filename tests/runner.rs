@@ -94,7 +94,7 @@ fn thread_count_and_shards_do_not_change_the_tables() {
     }
     assert_eq!(t1, tables(&sh));
     // The samples table: nominal sample 0 plus 40, one column per dispersed target.
-    let b = flexmc::output::read_parts(&one.join("samples")).unwrap();
+    let b = flexmc::dataset::table::read_parts(&one.join("samples")).unwrap();
     let rows: usize = b.iter().map(|x| x.num_rows()).sum();
     assert_eq!(rows, 41);
     let schema = b[0].schema();
@@ -222,9 +222,9 @@ fn recorded_sample_values_reproduce_margins_exactly() {
     let study_path = test_study(&d, 16);
     let out = d.join("ds");
     assert!(run(&[study_path.to_str().unwrap(), "--out", out.to_str().unwrap()]).0);
-    let st = flexmc::runner::Study::load(&study_path).unwrap();
+    let st = flexmc::study::Study::load(&study_path).unwrap();
     let (vpath, vdef, cond) = &st.vehicles[0];
-    let sampler = flexmc::dispersion::Sampler::new(
+    let sampler = flexmc::study::dispersion::Sampler::new(
         &st.path,
         vdef,
         &st.def.dispersions,
@@ -234,10 +234,10 @@ fn recorded_sample_values_reproduce_margins_exactly() {
         st.def.scheme,
     )
     .unwrap();
-    let samples = flexmc::output::read_parts(&out.join("samples")).unwrap();
-    let margins = flexmc::output::read_parts(&out.join("margins")).unwrap();
+    let samples = flexmc::dataset::table::read_parts(&out.join("samples")).unwrap();
+    let margins = flexmc::dataset::table::read_parts(&out.join("margins")).unwrap();
     let cols = sampler.columns();
-    let grid = flexmc::analysis::margins::GridOptions {
+    let grid = flexmc::frequency::margins::GridOptions {
         f_min_hz: 0.01,
         f_max_hz: 50.0,
         n_points: 300,
@@ -263,12 +263,12 @@ fn recorded_sample_values_reproduce_margins_exactly() {
                 })
                 .collect();
             let v = sampler.apply_values(vdef, vpath, &values).unwrap();
-            let ctrl = flexmc::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
-            let rep = flexmc::analysis::margins::analyze(
+            let ctrl = flexmc::model::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+            let rep = flexmc::frequency::margins::analyze(
                 &v,
                 *cond,
                 &ctrl,
-                flexmc::analysis::loops::BreakAt::Axes,
+                flexmc::frequency::loops::BreakAt::Axes,
                 &grid,
             )
             .unwrap();
@@ -298,8 +298,8 @@ fn rerun_reproduces_stored_margins_exactly() {
     let study = test_study(&d, 12);
     let out = d.join("ds");
     assert!(run(&[study.to_str().unwrap(), "--out", out.to_str().unwrap()]).0);
-    let again = flexmc::runner::rerun(&out, None, &[3, 7], true).unwrap();
-    let margins = flexmc::output::read_parts(&out.join("margins")).unwrap();
+    let again = flexmc::dataset::run::rerun(&out, None, &[3, 7], true).unwrap();
+    let margins = flexmc::dataset::table::read_parts(&out.join("margins")).unwrap();
     for case in again {
         let id = case.id;
         let (rep, history) = case.outcome.unwrap();
@@ -351,7 +351,7 @@ fn memory_stays_flat_as_the_sample_count_grows() {
     let study = d.join("mem.toml");
     std::fs::write(&study, text).unwrap();
     common::assert_rss_flat(&study, &d, ("2000", "small"), ("20000", "large"));
-    let rows: usize = flexmc::output::read_parts(&d.join("large").join("samples"))
+    let rows: usize = flexmc::dataset::table::read_parts(&d.join("large").join("samples"))
         .unwrap()
         .iter()
         .map(|b| b.num_rows())

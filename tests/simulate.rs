@@ -6,12 +6,12 @@
 use std::path::Path;
 use std::process::Command;
 
-use flexmc::analysis::integrate::{rk4, Rhs};
-use flexmc::analysis::simulate::{simulate, InputDef, IntegratorDef, SimDef, TimeHistory};
-use flexmc::control::lti::{Diagram, Lti, Signal};
-use flexmc::control::validate;
+use flexmc::sim::integrate::{rk4, Rhs};
+use flexmc::sim::simulate::{simulate, InputDef, IntegratorDef, SimDef, TimeHistory};
+use flexmc::{Diagram, Lti, Signal};
+use flexmc::model::control::validate;
 use flexmc::dynamics::linear::{assemble, LinearOptions};
-use flexmc::vehicle::{load, Vehicle};
+use flexmc::model::vehicle::{load, Vehicle};
 use nalgebra::{DMatrix, DVector};
 
 const GREENSITE: &str = "dispersions/vehicles/greensite-maxq.toml";
@@ -307,16 +307,16 @@ fn table_input_equals_closed_form_ramp() {
         "t,delta\n# ramp then hold\n0,0\n0.5,0\n1.5,0.002\n3,0.002\n",
     )
     .unwrap();
-    let mut t = flexmc::output::Table::new();
+    let mut t = flexmc::dataset::table::Table::new();
     t.col(
         "t",
         "s",
-        flexmc::output::Values::F64(vec![Some(0.0), Some(0.5), Some(1.5), Some(3.0)]),
+        flexmc::dataset::table::Values::F64(vec![Some(0.0), Some(0.5), Some(1.5), Some(3.0)]),
     );
     t.col(
         "delta",
         "rad",
-        flexmc::output::Values::F64(vec![Some(0.0), Some(0.0), Some(0.002), Some(0.002)]),
+        flexmc::dataset::table::Values::F64(vec![Some(0.0), Some(0.0), Some(0.002), Some(0.002)]),
     );
     t.write(&dir.join("cmd.parquet")).unwrap();
     let ramp = InputDef::Ramp {

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use flexmc::output::{Table, Values};
+use flexmc::dataset::table::{Table, Values};
 use flexmc::stats::*;
 
 #[test]
@@ -329,7 +329,7 @@ fn summaries_and_sensitivity_find_the_dominant_parameter() {
         .collect();
     let ranked = sensitivity(&[("b".into(), b), ("c".into(), c), ("a".into(), a)], &y);
     assert_eq!(ranked[0].0, "a");
-    assert!(ranked[0].1 > 0.95 && ranked[1].0 == "b" && ranked[1].1 < 0.0);
+    assert!(ranked[0].1.rho > 0.95 && ranked[1].0 == "b" && ranked[1].1.rho < 0.0);
     let s = summarize(
         &(0..n as u64)
             .map(|i| (i, y[i as usize]))
@@ -346,4 +346,73 @@ fn summaries_and_sensitivity_find_the_dominant_parameter() {
         y.iter().position(|v| *v == sorted[0]).unwrap()
     );
     assert!((s.percentiles[2] - (sorted[249] + sorted[250]) / 2.0).abs() < 1e-12);
+}
+
+/// Spearman's ρ by its definition, written independently of flexmc: pairs with a NaN
+/// removed, each value's rank = 1 + (number below) + (ties − 1)/2 by counting (O(n²),
+/// no sort), then Pearson's correlation of the ranks.
+fn spearman_by_counting(x: &[f64], y: &[f64]) -> (f64, usize) {
+    let pairs: Vec<(f64, f64)> = x
+        .iter()
+        .zip(y)
+        .filter(|(a, b)| !a.is_nan() && !b.is_nan())
+        .map(|(a, b)| (*a, *b))
+        .collect();
+    let rank = |v: &[f64]| -> Vec<f64> {
+        v.iter()
+            .map(|a| {
+                let below = v.iter().filter(|b| *b < a).count() as f64;
+                let equal = v.iter().filter(|b| *b == a).count() as f64;
+                1.0 + below + (equal - 1.0) / 2.0
+            })
+            .collect()
+    };
+    let xs: Vec<f64> = pairs.iter().map(|p| p.0).collect();
+    let ys: Vec<f64> = pairs.iter().map(|p| p.1).collect();
+    let (rx, ry) = (rank(&xs), rank(&ys));
+    let n = rx.len() as f64;
+    let (mx, my) = (rx.iter().sum::<f64>() / n, ry.iter().sum::<f64>() / n);
+    let sxy: f64 = rx.iter().zip(&ry).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let sxx: f64 = rx.iter().map(|a| (a - mx).powi(2)).sum();
+    let syy: f64 = ry.iter().map(|b| (b - my).powi(2)).sum();
+    (sxy / (sxx * syy).sqrt(), x.len() - pairs.len())
+}
+
+/// Issue 15: with ~6 % of the parameter values missing (NaN, as `summary` fills them
+/// for samples without the parameter) and some metric values missing too, the
+/// sensitivity equals the rank correlation of the complete pairs and says how many it
+/// left out. (Sorting with NaN compared "equal" left the other values unsorted and
+/// gave a wrong ρ.)
+#[test]
+fn spearman_with_missing_values_equals_an_independent_rank_correlation() {
+    use flexmc::stats::spearman;
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand::rngs::ChaCha8Rng::seed_from_u64(15);
+    let n = 400;
+    let mut x: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    // Ties, as a discrete parameter would have.
+    for v in x.iter_mut().step_by(7) {
+        *v = 0.25;
+    }
+    let mut y: Vec<f64> = x
+        .iter()
+        .map(|a| a + 0.5 * rng.random_range(-1.0..1.0))
+        .collect();
+    let mut missing = 0;
+    for i in 0..n {
+        if rng.random_range(0.0..1.0) < 0.06 {
+            x[i] = f64::NAN;
+            missing += 1;
+        } else if i % 50 == 3 {
+            y[i] = f64::NAN;
+            missing += 1;
+        }
+    }
+    assert!(missing > 15, "{missing}");
+    let (want, dropped) = spearman_by_counting(&x, &y);
+    let got = spearman(&x, &y);
+    assert_eq!(got.dropped, dropped);
+    assert_eq!(got.pairs + got.dropped, n);
+    assert!((got.rho - want).abs() < 1e-12, "{} vs {want}", got.rho);
+    assert!(want > 0.5, "{want}: the test pairs are correlated");
 }

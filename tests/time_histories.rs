@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 use arrow_array::cast::AsArray;
 use arrow_array::types::{Float64Type, UInt64Type};
 use arrow_array::{Array, RecordBatch};
-use flexmc::output::{Table, Values};
-use flexmc::stats::envelope::{envelopes, EnvelopeOptions};
+use flexmc::dataset::table::{Table, Values};
+use flexmc::dataset::envelope::{envelopes, EnvelopeOptions};
 use flexmc::stats::{summarize, PERCENTILES};
 
 mod common;
@@ -37,7 +37,7 @@ fn gust_study(dir: &Path, samples: u64, extra: &[(&str, &str)]) -> PathBuf {
 }
 
 fn batches(dir: &Path) -> Vec<RecordBatch> {
-    flexmc::output::read_parts(dir).unwrap()
+    flexmc::dataset::table::read_parts(dir).unwrap()
 }
 
 fn f64s(b: &RecordBatch, name: &str) -> Vec<Option<f64>> {
@@ -150,7 +150,7 @@ fn envelopes_equal_in_memory_order_statistics() {
     assert!(ok, "{err}");
     let th = out.join("time_histories");
     let stored =
-        flexmc::output::read_file(&out.join("envelopes").join("envelopes.parquet")).unwrap();
+        flexmc::dataset::table::read_file(&out.join("envelopes").join("envelopes.parquet")).unwrap();
     assert_eq!(stored.iter().map(|b| b.num_rows()).sum::<usize>(), 7 * 401);
     let env = envelopes(&th, EnvelopeOptions::default()).unwrap();
     let rows = check_envelope(&th, &env);
@@ -338,7 +338,7 @@ fn rerun_reproduces_stored_time_histories_with_every_channel() {
         common::flexmc_run(&[study.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert!(ok, "{err}");
     let stored = batches(&out.join("time_histories"));
-    let cases = flexmc::runner::rerun(&out, None, &[0, 4, 9], true).unwrap();
+    let cases = flexmc::dataset::run::rerun(&out, None, &[0, 4, 9], true).unwrap();
     assert_eq!(cases.len(), 3);
     for case in cases {
         let (_, th) = case.outcome.unwrap();

@@ -20,8 +20,8 @@
 use nalgebra::{DMatrix, Matrix3, Vector3};
 use serde::Serialize;
 
-use crate::math::{add_block, add_block3, dyn3, skew, to_rows};
-use crate::vehicle::{EffectorForce, SensorKind, Vehicle, VehicleError};
+use crate::linalg::{add_block, add_block3, dyn3, skew, to_rows};
+use crate::model::vehicle::{EffectorForce, SensorKind, Vehicle, VehicleError};
 
 /// Errors of model assembly.
 #[derive(Debug, thiserror::Error)]

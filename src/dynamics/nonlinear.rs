@@ -31,8 +31,8 @@
 use nalgebra::{DMatrix, DVector, Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
 
 use super::linear::{aero_matrices, thrust_accel, Channel, LinearOptions, ModelError, Structure};
-use crate::math::skew;
-use crate::vehicle::{EffectorForce, SensorKind, SensorModel, Vehicle};
+use crate::linalg::skew;
+use crate::model::vehicle::{EffectorForce, SensorKind, SensorModel, Vehicle};
 
 /// Which physics are active (all on by default; the switches exist for checks such
 /// as conservation of momentum and energy).

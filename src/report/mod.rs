@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
-use crate::runner::study::Requirement;
+use crate::study::definition::Requirement;
 use crate::stats::check::{col_f64, col_str, col_u64, Verdict};
 use svg::{esc, Chart};
 
@@ -186,6 +186,7 @@ fn sensitivity_chart(
         .collect();
     let ranked: Vec<(String, f64)> = crate::stats::sensitivity(&cols, &y)
         .into_iter()
+        .map(|(n, r)| (n, r.rho))
         .filter(|(_, r)| r.is_finite())
         .take(top)
         .collect();
@@ -250,7 +251,7 @@ fn zone_limits(
 fn nichols(
     cond: &str,
     lp: &str,
-    curves: &[(u64, &crate::analysis::margins::LoopResponse)],
+    curves: &[(u64, &crate::frequency::margins::LoopResponse)],
     reqs: &[Requirement],
 ) -> (String, String) {
     // Frame the region that matters for stability: gains above −30 dB (far below the
@@ -356,7 +357,7 @@ fn read_envelopes(dataset: &Path) -> Result<BTreeMap<(String, String), Envelope>
         return Ok(out);
     }
     let names = ["mean", "min", "max", "p0_135", "p99_865"];
-    for b in crate::output::read_file(&p).map_err(err)? {
+    for b in crate::dataset::table::read_file(&p).map_err(err)? {
         let cond = col_str(&b, "condition").map_err(err)?;
         let chan = col_str(&b, "channel").map_err(err)?;
         let unit = col_str(&b, "unit").map_err(err)?;
@@ -389,7 +390,7 @@ fn read_envelopes(dataset: &Path) -> Result<BTreeMap<(String, String), Envelope>
 /// The nominal sample's time history per (condition, channel), if stored.
 fn nominal_histories(dataset: &Path) -> BTreeMap<(String, String), (Vec<f64>, Vec<f64>)> {
     let mut out = BTreeMap::new();
-    let Ok(parts) = crate::output::read_parts(&dataset.join("time_histories")) else {
+    let Ok(parts) = crate::dataset::table::read_parts(&dataset.join("time_histories")) else {
         return out;
     };
     for b in parts.iter().take(1) {
@@ -619,9 +620,9 @@ flexmc {ver}.</p>"#,
             "re-running {} samples for the Nichols charts",
             ids.len()
         ));
-        let cases: Vec<crate::runner::RerunCase> = ids
+        let cases: Vec<crate::dataset::run::RerunCase> = ids
             .par_chunks(8)
-            .map(|c| crate::runner::rerun(dataset, opt.study.as_deref(), c, false))
+            .map(|c| crate::dataset::run::rerun(dataset, opt.study.as_deref(), c, false))
             .collect::<Result<Vec<_>, _>>()
             .map_err(err)?
             .into_iter()
@@ -629,7 +630,7 @@ flexmc {ver}.</p>"#,
             .collect();
         let mut groups: BTreeMap<
             (String, String),
-            Vec<(u64, &crate::analysis::margins::LoopResponse)>,
+            Vec<(u64, &crate::frequency::margins::LoopResponse)>,
         > = BTreeMap::new();
         let mut order: Vec<(String, String)> = Vec::new();
         for case in &cases {

@@ -7,8 +7,8 @@ use arrow_array::{Array, Float64Array, RecordBatch, StringArray, UInt64Array};
 use serde::Serialize;
 
 use super::{clopper_pearson_upper, required_samples, tolerance_rank};
-use crate::runner::study::{Requirement, StudyFile};
-use crate::runner::Manifest;
+use crate::study::definition::{Requirement, StudyFile};
+use crate::dataset::run::Manifest;
 
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -111,14 +111,14 @@ pub fn load(dataset: &Path, study: Option<&Path>) -> Result<(Manifest, StudyFile
         ),
     };
     let s: StudyFile =
-        crate::vehicle::parse_toml_as(&stext, &name).map_err(|e| CheckError(e.to_string()))?;
+        crate::model::vehicle::parse_toml_as(&stext, &name).map_err(|e| CheckError(e.to_string()))?;
     Ok((m, s))
 }
 
 /// Evaluates every requirement.
 pub fn check(dataset: &Path, reqs: &[Requirement]) -> Result<Vec<Verdict>, CheckError> {
     let read = |t: &str| {
-        crate::output::read_parts(&dataset.join(t)).map_err(|e| CheckError(e.to_string()))
+        crate::dataset::table::read_parts(&dataset.join(t)).map_err(|e| CheckError(e.to_string()))
     };
     let samples = read("samples")?;
     let margins = read("margins")?;
@@ -277,7 +277,7 @@ fn f64_columns(b: &RecordBatch) -> Vec<String> {
 
 /// Every numeric margins column, grouped by condition and loop.
 pub fn margin_metrics(dataset: &Path) -> Result<Vec<MetricData>, CheckError> {
-    let margins = crate::output::read_parts(&dataset.join("margins"))
+    let margins = crate::dataset::table::read_parts(&dataset.join("margins"))
         .map_err(|e| CheckError(e.to_string()))?;
     let Some(first) = margins.first() else {
         return Ok(vec![]);
@@ -316,7 +316,7 @@ pub fn margin_metrics(dataset: &Path) -> Result<Vec<MetricData>, CheckError> {
 
 /// Dispersed parameter columns of the samples table: (name, sample id → value).
 pub fn parameters(dataset: &Path) -> Result<Vec<(String, BTreeMap<u64, f64>)>, CheckError> {
-    let samples = crate::output::read_parts(&dataset.join("samples"))
+    let samples = crate::dataset::table::read_parts(&dataset.join("samples"))
         .map_err(|e| CheckError(e.to_string()))?;
     let Some(first) = samples.first() else {
         return Ok(vec![]);
@@ -338,8 +338,8 @@ pub fn parameters(dataset: &Path) -> Result<Vec<(String, BTreeMap<u64, f64>)>, C
 }
 
 /// The verdicts as a table (one row per requirement), for `flexmc check --parquet`.
-pub fn verdict_table(v: &[Verdict]) -> crate::output::Table {
-    use crate::output::{stamp, Table, Values::*};
+pub fn verdict_table(v: &[Verdict]) -> crate::dataset::table::Table {
+    use crate::dataset::table::{stamp, Table, Values::*};
     let s = |f: &dyn Fn(&Verdict) -> String| Str(v.iter().map(f).collect());
     let f = |f: &dyn Fn(&Verdict) -> Option<f64>| F64(v.iter().map(f).collect());
     let u = |f: &dyn Fn(&Verdict) -> u64| U64(v.iter().map(f).collect());

@@ -3,7 +3,6 @@
 //! rank-correlation sensitivity.
 
 pub mod check;
-pub mod envelope;
 
 /// ln C(n, k) via ln Γ.
 fn ln_choose(n: u64, k: u64) -> f64 {
@@ -99,7 +98,7 @@ pub struct Summary {
     pub worst: Vec<u64>,
 }
 
-pub const PERCENTILES: [f64; 5] = [0.135, 2.275, 50.0, 97.725, 99.865];
+pub use crate::dataset::envelope::PERCENTILES;
 
 pub fn summarize(values: &[(u64, f64)], n_worst: usize) -> Option<Summary> {
     let mut v: Vec<(u64, f64)> = values
@@ -142,10 +141,12 @@ pub fn summarize(values: &[(u64, f64)], n_worst: usize) -> Option<Summary> {
     })
 }
 
-/// Average ranks (ties share their mean rank).
+/// Average ranks (ties share their mean rank) of finite-or-infinite values; the
+/// caller has removed NaN. `total_cmp` orders every value, so no comparison is left
+/// undecided (a NaN treated as "equal" used to leave its neighbours unsorted).
 fn ranks(x: &[f64]) -> Vec<f64> {
     let mut idx: Vec<usize> = (0..x.len()).collect();
-    idx.sort_by(|&a, &b| x[a].partial_cmp(&x[b]).unwrap_or(std::cmp::Ordering::Equal));
+    idx.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
     let mut r = vec![0.0; x.len()];
     let mut i = 0;
     while i < idx.len() {
@@ -162,31 +163,50 @@ fn ranks(x: &[f64]) -> Vec<f64> {
     r
 }
 
-/// Spearman rank correlation.
-pub fn spearman(x: &[f64], y: &[f64]) -> f64 {
-    let (rx, ry) = (ranks(x), ranks(y));
-    let n = rx.len() as f64;
+/// A rank correlation and the pairs it was computed from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RankCorrelation {
+    /// Spearman's ρ over the pairs where both values are present (0 when either side
+    /// is constant or fewer than two pairs remain).
+    pub rho: f64,
+    /// Pairs used.
+    pub pairs: usize,
+    /// Pairs left out because either value is NaN (a parameter or metric with no value
+    /// for that sample).
+    pub dropped: usize,
+}
+
+/// Spearman rank correlation of the pairs (x_i, y_i) where neither is NaN.
+pub fn spearman(x: &[f64], y: &[f64]) -> RankCorrelation {
+    let (xs, ys): (Vec<f64>, Vec<f64>) = x
+        .iter()
+        .zip(y)
+        .filter(|(a, b)| !a.is_nan() && !b.is_nan())
+        .map(|(a, b)| (*a, *b))
+        .unzip();
+    let pairs = xs.len();
+    let dropped = x.len().min(y.len()) - pairs;
+    let (rx, ry) = (ranks(&xs), ranks(&ys));
+    let n = pairs as f64;
     let (mx, my) = (rx.iter().sum::<f64>() / n, ry.iter().sum::<f64>() / n);
     let cov: f64 = rx.iter().zip(&ry).map(|(a, b)| (a - mx) * (b - my)).sum();
     let vx: f64 = rx.iter().map(|a| (a - mx).powi(2)).sum();
     let vy: f64 = ry.iter().map(|b| (b - my).powi(2)).sum();
-    if vx == 0.0 || vy == 0.0 {
+    let rho = if pairs < 2 || vx == 0.0 || vy == 0.0 {
         0.0
     } else {
         cov / (vx * vy).sqrt()
-    }
+    };
+    RankCorrelation { rho, pairs, dropped }
 }
 
-/// Parameters ranked by |Spearman ρ| with the metric, strongest first.
-pub fn sensitivity(params: &[(String, Vec<f64>)], metric: &[f64]) -> Vec<(String, f64)> {
-    let mut out: Vec<(String, f64)> = params
+/// Parameters ranked by |Spearman ρ| with the metric, strongest first (ties keep the
+/// parameters' order).
+pub fn sensitivity(params: &[(String, Vec<f64>)], metric: &[f64]) -> Vec<(String, RankCorrelation)> {
+    let mut out: Vec<(String, RankCorrelation)> = params
         .iter()
         .map(|(n, x)| (n.clone(), spearman(x, metric)))
         .collect();
-    out.sort_by(|a, b| {
-        b.1.abs()
-            .partial_cmp(&a.1.abs())
-            .unwrap_or(std::cmp::Ordering::Equal)
-    });
+    out.sort_by(|a, b| b.1.rho.abs().total_cmp(&a.1.rho.abs()));
     out
 }

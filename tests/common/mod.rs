@@ -1,7 +1,7 @@
 //! Vehicle builders shared by the integration tests.
 #![allow(dead_code)]
 
-use flexmc::vehicle::*;
+use flexmc::model::vehicle::*;
 
 pub fn diag(a: f64, b: f64, c: f64) -> [[f64; 3]; 3] {
     [[a, 0.0, 0.0], [0.0, b, 0.0], [0.0, 0.0, c]]
@@ -130,7 +130,7 @@ pub fn dataset_columns(dir: &std::path::Path, tables: &[&str]) -> Vec<(String, V
     tables
         .iter()
         .map(|t| {
-            let batches = flexmc::output::read_parts(&dir.join(t)).unwrap();
+            let batches = flexmc::dataset::table::read_parts(&dir.join(t)).unwrap();
             let cols = batches
                 .iter()
                 .flat_map(|b| b.columns().iter().map(|c| Col(c.to_data())))

@@ -10,8 +10,8 @@ use nalgebra::DMatrix;
 use serde::Serialize;
 
 use super::loops::{BreakAt, DelayModel, LoopError, LoopSystem, C64};
-use crate::control::{ControlSystem, Criteria};
-use crate::vehicle::Vehicle;
+use crate::model::control::{ControlSystem, Criteria};
+use crate::model::vehicle::Vehicle;
 
 const TWO_PI: f64 = 2.0 * std::f64::consts::PI;
 
@@ -560,7 +560,7 @@ fn hermitian_max_eig(g: &mut [C64], n: usize) -> f64 {
         for p in 0..n {
             for q in p + 1..n {
                 let c = g[ix(p, q)];
-                let h = crate::math::norm2(c.re, c.im);
+                let h = crate::linalg::norm2(c.re, c.im);
                 if h == 0.0 {
                     continue;
                 }
@@ -776,7 +776,7 @@ const POLE_OFFSETS: [f64; 13] = [
 /// Log grid plus points at and around every lightly damped pole of the loop system.
 pub fn analysis_grid(sys: &LoopSystem, g: &GridOptions) -> Result<Vec<f64>, LoopError> {
     let (w0, w1) = (TWO_PI * g.f_min_hz, TWO_PI * g.f_max_hz);
-    let mut grid = crate::analysis::freq::log_grid_rad_s(g.f_min_hz, g.f_max_hz, g.n_points);
+    let mut grid = crate::frequency::response::log_grid_rad_s(g.f_min_hz, g.f_max_hz, g.n_points);
     for p in sys.kernel()?.poles() {
         let wn = p.norm();
         if p.im <= 0.0 || wn == 0.0 {
@@ -1172,7 +1172,7 @@ pub fn analyze(
         .closed_loop_pade_real(ctrl.pade_order)
         .ok_or_else(|| LoopError::AlgebraicLoop(sys.name.clone()))?;
     cl_poles.extend(
-        crate::math::eigenvalues(&acl)
+        crate::linalg::eigenvalues(&acl)
             .ok_or_else(|| LoopError::Schur(format!("{} (closed-loop eigenvalues)", sys.name)))?,
     );
     Ok(MarginReport {
@@ -1188,107 +1188,4 @@ pub fn analyze(
         eigen: eigen_summary(&cl_poles),
         responses,
     })
-}
-
-/// Parquet tables of a margins report: one row per loop (margins, loop and multi-loop
-/// disk margins, closed-loop eigenvalue summary), one row per (loop, mode), and the
-/// open-loop responses in long form (loop, freq_hz, gain_db, phase_deg).
-pub fn report_tables(
-    r: &MarginReport,
-) -> (
-    crate::output::Table,
-    crate::output::Table,
-    crate::output::Table,
-) {
-    use crate::output::{stamp, Table, Values::*};
-    let n = r.loops.len();
-    let s = |f: &dyn Fn(&LoopMargins) -> String| Str(r.loops.iter().map(f).collect());
-    let f = |f: &dyn Fn(&LoopMargins) -> Option<f64>| F64(r.loops.iter().map(f).collect());
-    let rep = |x: f64| F64(vec![Some(x); n]);
-    let mut m = Table::new();
-    m.col("condition", "", Str(vec![r.condition.clone(); n]))
-        .col("loop", "", s(&|l| l.loop_name.clone()))
-        .col("gm_low_db", "dB", f(&|l| l.classical.gm_low_db))
-        .col("gm_low_freq_hz", "Hz", f(&|l| l.classical.gm_low_freq_hz))
-        .col("gm_high_db", "dB", f(&|l| l.classical.gm_high_db))
-        .col("gm_high_freq_hz", "Hz", f(&|l| l.classical.gm_high_freq_hz))
-        .col("pm_deg", "deg", f(&|l| l.classical.pm_deg))
-        .col("pm_freq_hz", "Hz", f(&|l| l.classical.pm_freq_hz))
-        .col("delay_margin_s", "s", f(&|l| l.classical.delay_margin_s))
-        .col("gm_any_db", "dB", f(&|l| l.classical.gm_any_db))
-        .col("gm_any_freq_hz", "Hz", f(&|l| l.classical.gm_any_freq_hz))
-        .col("disk_alpha", "", f(&|l| Some(l.disk.alpha)))
-        .col("disk_gm_db", "dB", f(&|l| Some(l.disk.gain_db)))
-        .col("disk_pm_deg", "deg", f(&|l| Some(l.disk.phase_deg)))
-        .col("disk_freq_hz", "Hz", f(&|l| Some(l.disk.freq_hz)))
-        .col("multiloop_disk_alpha", "", rep(r.multiloop_disk.alpha))
-        .col("multiloop_disk_gm_db", "dB", rep(r.multiloop_disk.gain_db))
-        .col(
-            "multiloop_disk_pm_deg",
-            "deg",
-            rep(r.multiloop_disk.phase_deg),
-        )
-        .col("cl_stable", "", Bool(vec![r.eigen.stable; n]))
-        .col("cl_max_real_1_s", "1/s", rep(r.eigen.max_real))
-        .col("cl_min_damping", "", rep(r.eigen.min_damping))
-        .col(
-            "cl_min_damping_freq_hz",
-            "Hz",
-            rep(r.eigen.min_damping_freq_hz),
-        );
-    let mut md = Table::new();
-    let mm = &r.modes;
-    md.col("condition", "", Str(vec![r.condition.clone(); mm.len()]))
-        .col(
-            "loop",
-            "",
-            Str(mm.iter().map(|x| x.loop_name.clone()).collect()),
-        )
-        .col("mode", "", Str(mm.iter().map(|x| x.mode.clone()).collect()))
-        .col("kind", "", Str(mm.iter().map(|x| x.kind.clone()).collect()))
-        .col(
-            "freq_hz",
-            "Hz",
-            F64(mm.iter().map(|x| Some(x.freq_hz)).collect()),
-        )
-        .col(
-            "peak_gain_db",
-            "dB",
-            F64(mm.iter().map(|x| Some(x.peak_gain_db)).collect()),
-        )
-        .col(
-            "phase_deg",
-            "deg",
-            F64(mm.iter().map(|x| Some(x.phase_deg)).collect()),
-        )
-        .col(
-            "class",
-            "",
-            Str(mm.iter().map(|x| x.class.clone()).collect()),
-        )
-        .col("pm_deg", "deg", F64(mm.iter().map(|x| x.pm_deg).collect()));
-    let mut rs = Table::new();
-    let mut lp = Vec::new();
-    let (mut fr, mut g, mut ph) = (Vec::new(), Vec::new(), Vec::new());
-    for resp in &r.responses {
-        for i in 0..resp.freq_hz.len() {
-            lp.push(resp.loop_name.clone());
-            fr.push(Some(resp.freq_hz[i]));
-            g.push(Some(resp.gain_db[i]));
-            ph.push(Some(resp.phase_deg[i]));
-        }
-    }
-    let nr = lp.len();
-    rs.col("condition", "", Str(vec![r.condition.clone(); nr]))
-        .col("loop", "", Str(lp))
-        .col("freq_hz", "Hz", F64(fr))
-        .col("gain_db", "dB", F64(g))
-        .col("phase_deg", "deg", F64(ph));
-    for t in [&mut m, &mut md, &mut rs] {
-        stamp(t);
-        t.meta("vehicle", r.vehicle.clone());
-        t.meta("condition", r.condition.clone());
-        t.meta("break_at", r.break_at.clone());
-    }
-    (m, md, rs)
 }

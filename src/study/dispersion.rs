@@ -3,8 +3,6 @@
 //! and per-sample random streams keyed by (master seed, sample id), so a sample's
 //! draws never depend on thread count, shard split or resume.
 
-pub mod dist;
-
 use std::collections::BTreeMap;
 
 use nalgebra::DMatrix;
@@ -12,9 +10,9 @@ use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
-pub use dist::{norm_cdf, norm_quantile, Apply, Dist};
+pub use super::dist::{norm_cdf, norm_quantile, Apply, Dist};
 
-use crate::vehicle::{Vehicle, VehicleFile};
+use crate::model::vehicle::{Vehicle, VehicleFile};
 
 #[derive(Debug, thiserror::Error)]
 #[error("{path}: {field}: {reason}")]

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::dispersion::{CorrelationDef, DispersionDef, Scheme};
-use crate::vehicle::{self, VehicleError, VehicleFile};
+use crate::study::dispersion::{CorrelationDef, DispersionDef, Scheme};
+use crate::model::vehicle::{self, VehicleError, VehicleFile};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -35,7 +35,7 @@ pub struct StudyFile {
     /// A time simulation run for every sample at every condition (its `keep` channels
     /// go to `time_histories`, their statistics across samples to `envelopes`).
     #[serde(default)]
-    pub simulation: Option<crate::analysis::simulate::SimDef>,
+    pub simulation: Option<crate::sim::simulate::SimDef>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -158,18 +158,18 @@ impl Study {
     pub fn analysis_settings(
         &self,
     ) -> (
-        crate::analysis::loops::BreakAt,
-        crate::analysis::margins::GridOptions,
+        crate::frequency::loops::BreakAt,
+        crate::frequency::margins::GridOptions,
     ) {
         let a = &self.def.analysis;
         let at = if a.break_at == "actuators" {
-            crate::analysis::loops::BreakAt::Actuators
+            crate::frequency::loops::BreakAt::Actuators
         } else {
-            crate::analysis::loops::BreakAt::Axes
+            crate::frequency::loops::BreakAt::Axes
         };
         (
             at,
-            crate::analysis::margins::GridOptions {
+            crate::frequency::margins::GridOptions {
                 f_min_hz: a.f_min_hz,
                 f_max_hz: a.f_max_hz,
                 n_points: a.n_points,
@@ -252,7 +252,7 @@ impl Study {
                 ));
             }
             if let Some(sd) = &def.simulation {
-                crate::analysis::simulate::Simulation::new(
+                crate::sim::simulate::Simulation::new(
                     &v,
                     k,
                     sd,
@@ -261,7 +261,7 @@ impl Study {
                     dir,
                 )
                 .map_err(|e| match e {
-                    crate::analysis::simulate::SimError::Input { field, reason, .. } => {
+                    crate::sim::simulate::SimError::Input { field, reason, .. } => {
                         inv(&format!("simulation.{field}"), reason)
                     }
                     other => inv("simulation", format!("{}: {other}", vp.display())),

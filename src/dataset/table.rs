@@ -23,6 +23,9 @@ pub enum OutputError {
     },
     #[error("{path}: {message}")]
     Parquet { path: String, message: String },
+    /// Two tables that cannot be stacked: the column that differs and how.
+    #[error("appending a table: column {column}: {reason}")]
+    Append { column: String, reason: String },
 }
 
 /// One column's values.
@@ -35,6 +38,14 @@ pub enum Values {
 }
 
 impl Values {
+    fn type_name(&self) -> &'static str {
+        match self {
+            Values::F64(_) => "f64",
+            Values::U64(_) => "u64",
+            Values::Str(_) => "string",
+            Values::Bool(_) => "bool",
+        }
+    }
     fn len(&self) -> usize {
         match self {
             Values::F64(v) => v.len(),
@@ -66,17 +77,38 @@ impl Table {
         self.metadata.insert(key.to_string(), value.into());
         self
     }
-    /// Appends another table with the same columns (names and types).
-    pub fn append(&mut self, other: &Table) {
+    /// Appends another table with the same columns (names, in order, and types);
+    /// anything else is an error naming the first column that differs, and `self` is
+    /// left unchanged.
+    pub fn append(&mut self, other: &Table) -> Result<(), OutputError> {
+        let err = |column: &str, reason: String| OutputError::Append {
+            column: column.to_string(),
+            reason,
+        };
+        for (i, (name, _, a)) in self.columns.iter().enumerate() {
+            let Some((oname, _, b)) = other.columns.get(i) else {
+                return Err(err(name, "missing from the appended table".into()));
+            };
+            if oname != name {
+                return Err(err(name, format!("the appended table has '{oname}' in its place")));
+            }
+            if std::mem::discriminant(a) != std::mem::discriminant(b) {
+                return Err(err(name, format!("types differ ({} vs {})", a.type_name(), b.type_name())));
+            }
+        }
+        if let Some((oname, _, _)) = other.columns.get(self.columns.len()) {
+            return Err(err(oname, "not in the table appended to".into()));
+        }
         for ((_, _, a), (_, _, b)) in self.columns.iter_mut().zip(&other.columns) {
             match (a, b) {
                 (Values::F64(a), Values::F64(b)) => a.extend_from_slice(b),
                 (Values::U64(a), Values::U64(b)) => a.extend_from_slice(b),
                 (Values::Str(a), Values::Str(b)) => a.extend_from_slice(b),
                 (Values::Bool(a), Values::Bool(b)) => a.extend_from_slice(b),
-                _ => panic!("Table::append: column types differ"),
+                _ => unreachable!("column types were compared above"),
             }
         }
+        Ok(())
     }
     pub fn n_rows(&self) -> usize {
         self.columns.first().map_or(0, |c| c.2.len())
@@ -188,24 +220,62 @@ pub fn read_parts(dir: &Path) -> Result<Vec<RecordBatch>, OutputError> {
 
 /// Reads one Parquet file's record batches.
 pub fn read_file(path: &Path) -> Result<Vec<RecordBatch>, OutputError> {
-    let name = path.display().to_string();
-    let perr = |e: parquet::errors::ParquetError| OutputError::Parquet {
-        path: name.clone(),
-        message: e.to_string(),
-    };
-    let file = std::fs::File::open(path).map_err(|source| OutputError::Io {
-        path: name.clone(),
-        source,
-    })?;
-    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
-        .and_then(|b| b.build())
-        .map_err(perr)?;
-    reader
-        .map(|b| {
-            b.map_err(|e| OutputError::Parquet {
-                path: name.clone(),
-                message: e.to_string(),
-            })
-        })
-        .collect()
+    crate::schema::table::read_parquet(path).map_err(|e| OutputError::Parquet {
+        path: e.path,
+        message: e.message,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn table(cols: &[(&str, Values)]) -> Table {
+        let mut t = Table::new();
+        for (n, v) in cols {
+            t.col(n, "", v.clone());
+        }
+        t
+    }
+
+    /// Issue 15: appending a table whose columns differ is an error naming the column
+    /// (it used to panic on a type mismatch and silently truncate when names or column
+    /// counts differed), and leaves the table unchanged.
+    #[test]
+    fn append_refuses_mismatched_columns_and_names_the_column() {
+        let base = || table(&[("id", Values::U64(vec![1])), ("pm_deg", Values::F64(vec![Some(40.0)]))]);
+        let cases = [
+            (
+                table(&[("id", Values::U64(vec![2])), ("pm_deg", Values::Str(vec!["x".into()]))]),
+                "column pm_deg: types differ (f64 vs string)",
+            ),
+            (
+                table(&[("id", Values::U64(vec![2])), ("gm_db", Values::F64(vec![None]))]),
+                "column pm_deg: the appended table has 'gm_db' in its place",
+            ),
+            (
+                table(&[("id", Values::U64(vec![2]))]),
+                "column pm_deg: missing from the appended table",
+            ),
+            (
+                table(&[
+                    ("id", Values::U64(vec![2])),
+                    ("pm_deg", Values::F64(vec![None])),
+                    ("extra", Values::Bool(vec![true])),
+                ]),
+                "column extra: not in the table appended to",
+            ),
+        ];
+        for (other, want) in cases {
+            let mut t = base();
+            let e = t.append(&other).unwrap_err().to_string();
+            assert_eq!(e, format!("appending a table: {want}"));
+            assert_eq!(t.n_rows(), 1, "unchanged after the error");
+        }
+        let mut t = base();
+        t.append(&table(&[("id", Values::U64(vec![2])), ("pm_deg", Values::F64(vec![None]))]))
+            .unwrap();
+        assert_eq!(t.n_rows(), 2);
+        assert!(matches!(&t.columns[1].2, Values::F64(v) if v == &vec![Some(40.0), None]));
+    }
 }

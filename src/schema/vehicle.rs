@@ -34,8 +34,8 @@ pub struct VehicleFile {
     pub conditions: Vec<FlightCondition>,
     /// Flight control system and actuators (optional).
     #[serde(default)]
-    pub control: Option<crate::control::ControlDef>,
-    /// Elastic modes from a beam file instead of `[[modes]]`: [`crate::vehicle::load`]
+    pub control: Option<crate::schema::control::ControlDef>,
+    /// Elastic modes from a beam file instead of `[[modes]]`: [`crate::model::vehicle::load`]
     /// solves it and fills `modes` and the Φ/Ψ rows of gridpoints that name a station.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub beam: Option<BeamRef>,

@@ -2,16 +2,13 @@
 //! validation, and the derived CM-relative quantities of the paper (eqs. 10, 14–18,
 //! 25, 27).
 
-pub mod beam;
-pub mod schema;
-
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
 
 use nalgebra::{DMatrix, Matrix3, Vector3};
-pub use schema::*;
+pub use crate::schema::vehicle::*;
 
-use crate::math::skew;
+use crate::linalg::skew;
 
 /// Errors from reading or validating a vehicle file. Every variant names the file,
 /// and the field path where one is known.
@@ -172,7 +169,7 @@ pub fn expand_beam(def: &mut VehicleFile, path: &Path) -> Result<(), VehicleErro
     let bp = path.parent().unwrap_or(Path::new(".")).join(&b.file);
     // Solve one mode more than kept, when there is one, to see whether the cut splits
     // a degenerate (pitch/yaw) pair: that would make an axisymmetric vehicle lopsided.
-    let mut bm = beam::load(&bp, b.modes + 1).or_else(|_| beam::load(&bp, b.modes))?;
+    let mut bm = super::beam::load(&bp, b.modes + 1).or_else(|_| super::beam::load(&bp, b.modes))?;
     if bm.modes.len() > b.modes {
         let (last, next) = (&bm.modes[b.modes - 1], &bm.modes[b.modes]);
         if b.modes > 0 && (last.freq_hz - next.freq_hz).abs() <= 1e-9 * next.freq_hz {
@@ -194,7 +191,7 @@ pub fn expand_beam(def: &mut VehicleFile, path: &Path) -> Result<(), VehicleErro
     def.modes = bm
         .modes
         .iter()
-        .map(|m| schema::Mode {
+        .map(|m| crate::schema::vehicle::Mode {
             name: m.name.clone(),
             freq_hz: m.freq_hz,
             damping: b.damping,
@@ -786,11 +783,11 @@ impl Vehicle {
                 }
             };
             let g = gp(format!("{f}.gridpoint"), &e.gridpoint)?;
-            let gamma = &g.phi - crate::math::dyn3(&skew(&raw.r_e)) * &g.psi;
+            let gamma = &g.phi - crate::linalg::dyn3(&skew(&raw.r_e)) * &g.psi;
             // Eq. (27) effector term Γᵀ m Φ_G − Γᵀ m r_e^× Ψ_G = m ΓᵀΓ, plus the
             // rotary inertia about the CM, Ψᵀ J_cm Ψ.
             mu_att += raw.m * gamma.transpose() * &gamma
-                + g.psi.transpose() * crate::math::dyn3(&raw.j_cm) * &g.psi;
+                + g.psi.transpose() * crate::linalg::dyn3(&raw.j_cm) * &g.psi;
             if raw.m > 0.05 * m_t {
                 warnings.push(format!(
                     "{f}: effector mass is {:.1} % of the vehicle; the paper assumes effector masses small",
@@ -915,20 +912,20 @@ impl Vehicle {
                 let mut ang = DMatrix::zeros(3, p);
                 let mut mu27 = mu_att.clone();
                 for g in grid.values() {
-                    let r = crate::math::dyn3(&skew(&(g.pos - cm)));
-                    let jk = crate::math::dyn3(&g.inertia);
+                    let r = crate::linalg::dyn3(&skew(&(g.pos - cm)));
+                    let jk = crate::linalg::dyn3(&g.inertia);
                     lin += &g.phi * g.mass;
                     ang += &r * &g.phi * g.mass + &jk * &g.psi;
                     mu27 += g.phi.transpose() * &g.phi * g.mass + g.psi.transpose() * &jk * &g.psi;
                 }
                 for e in &effectors {
-                    let rc = crate::math::dyn3(&skew(&(e.r_g + e.r_e)));
+                    let rc = crate::linalg::dyn3(&skew(&(e.r_g + e.r_e)));
                     lin += &e.gamma * e.mass;
-                    ang += &rc * &e.gamma * e.mass + crate::math::dyn3(&e.j_cm) * &e.psi_g;
+                    ang += &rc * &e.gamma * e.mass + crate::linalg::dyn3(&e.j_cm) * &e.psi_g;
                 }
                 for s in &slosh {
                     lin += &s.phi_s * s.mass;
-                    ang += crate::math::dyn3(&skew(&s.r_s)) * &s.phi_s * s.mass;
+                    ang += crate::linalg::dyn3(&skew(&s.r_s)) * &s.phi_s * s.mass;
                 }
                 let jmax = j_t.abs().max();
                 for k in 0..p {

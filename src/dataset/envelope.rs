@@ -1,7 +1,7 @@
 //! Envelopes of time histories across samples: per condition, channel and output
 //! time, the count, mean, standard deviation, min, max and the percentiles of
-//! [`super::PERCENTILES`] — exact (the same order statistics and interpolation as
-//! [`super::summarize`]) with memory independent of the sample count.
+//! [`PERCENTILES`] — exact (the same order statistics and interpolation as
+//! `stats::summarize`) with memory independent of the sample count.
 //!
 //! The `time_histories` part files are streamed several times, one part file in
 //! memory at a time: a first pass takes count, mean and variance (Welford, in sample
@@ -16,7 +16,11 @@ use arrow_array::cast::AsArray;
 use arrow_array::types::{Float64Type, UInt64Type};
 use arrow_array::Array;
 
-use crate::output::{OutputError, Table, Values};
+use crate::dataset::table::{OutputError, Table, Values};
+
+/// The percentiles (in %) of every summary and envelope: the ±3σ and ±2σ tails of a
+/// normal distribution and the median.
+pub const PERCENTILES: [f64; 5] = [0.135, 2.275, 50.0, 97.725, 99.865];
 
 #[derive(Debug, thiserror::Error)]
 pub enum EnvelopeError {
@@ -151,7 +155,7 @@ fn scan(
             path: name.clone(),
             reason,
         };
-        for b in crate::output::read_file(f)? {
+        for b in crate::dataset::table::read_file(f)? {
             let schema = b.schema();
             let idx = |n: &str| {
                 schema
@@ -272,7 +276,7 @@ pub fn envelopes(dir: &Path, opt: EnvelopeOptions) -> Result<Table, EnvelopeErro
     // Order statistics needed per cell.
     let needed = |n: u64| -> Vec<u64> {
         let mut r = Vec::new();
-        for p in super::PERCENTILES {
+        for p in PERCENTILES {
             let pos = p / 100.0 * (n - 1) as f64;
             let (i, f) = (pos.floor() as u64, pos - pos.floor());
             r.push(i);
@@ -392,7 +396,7 @@ pub fn envelopes(dir: &Path, opt: EnvelopeOptions) -> Result<Table, EnvelopeErro
     // Rows: condition, channel, time.
     let (mut cond, mut chan, mut unit, mut tcol, mut count) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut stats: Vec<Vec<Option<f64>>> = vec![Vec::new(); 4 + super::PERCENTILES.len()];
+    let mut stats: Vec<Vec<Option<f64>>> = vec![Vec::new(); 4 + PERCENTILES.len()];
     for (ci, cname) in grid.conditions.iter().enumerate() {
         for (k, (chname, u)) in grid.channels.iter().enumerate() {
             for (ti, tv) in grid.times[ci].iter().enumerate() {
@@ -419,7 +423,7 @@ pub fn envelopes(dir: &Path, opt: EnvelopeOptions) -> Result<Table, EnvelopeErro
                 let (s, n) = span[idx];
                 let ts = &targets[s..s + n];
                 let at = |r: u64| ts.iter().find(|t| t.rank == r).map(|t| t.value);
-                for (j, p) in super::PERCENTILES.iter().enumerate() {
+                for (j, p) in PERCENTILES.iter().enumerate() {
                     let pos = p / 100.0 * (c.n - 1) as f64;
                     let (i, f) = (pos.floor() as u64, pos - pos.floor());
                     let vi = at(i).unwrap_or(f64::NAN);
@@ -441,7 +445,7 @@ pub fn envelopes(dir: &Path, opt: EnvelopeOptions) -> Result<Table, EnvelopeErro
         .col("count", "", Values::U64(count));
     let mut names = vec!["mean".to_string(), "std".into(), "min".into(), "max".into()];
     names.extend(
-        super::PERCENTILES
+        PERCENTILES
             .iter()
             .map(|p| format!("p{}", p.to_string().replace('.', "_"))),
     );

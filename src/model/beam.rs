@@ -12,7 +12,7 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use super::VehicleError;
+use super::vehicle::VehicleError;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -87,7 +87,7 @@ pub fn load(path: &std::path::Path, n_modes: usize) -> Result<BeamModes, Vehicle
         path: name.clone(),
         source,
     })?;
-    let def: BeamFile = super::parse_toml_as(&text, &name)?;
+    let def: BeamFile = super::vehicle::parse_toml_as(&text, &name)?;
     solve(&def, n_modes, &name)
 }
 

@@ -1,6 +1,20 @@
-//! Small dense-algebra helpers shared by the dynamics and analysis code.
+//! Dense linear-algebra kernels (crate-private): real Schur form and block swaps
+//! (`realschur`, LAPACK `dlahqr`/`dlaexc` ports), the Schur frequency-response kernel
+//! (`kernel`), block diagonalization into residue form (`blockdiag`), state-space
+//! blocks and diagrams with balancing (`lti`), strongly connected components, the
+//! SIMD-dispatched dot products, and the small 3×3 helpers the dynamics use.
+//!
+//! Nothing here knows about vehicles or loops; the layers above pass matrices in.
 
-use nalgebra::{DMatrix, Matrix3, Vector3};
+pub mod blockdiag;
+pub mod kernel;
+pub mod lti;
+pub mod realschur;
+
+use nalgebra::{Complex, DMatrix, Matrix3, Vector3};
+
+/// The complex scalar of every frequency response.
+pub type C64 = Complex<f64>;
 
 /// (Σ a_i b_i, Σ a_i c_i) in four partial sums of fused multiply-adds each, `a` loaded
 /// once for both (exact fma: the same bits with or without FMA hardware).
@@ -226,7 +240,7 @@ pub fn strong_components(a: &DMatrix<f64>) -> Vec<Vec<usize>> {
 /// triangular form ([`strong_components`]) — exact zeros of the structure stay exact
 /// and the dense work shrinks to the largest coupled block — by Hessenberg reduction
 /// and double-shift QR with a bounded iteration count
-/// ([`crate::analysis::realschur::eigenvalues_dense`]; 5.3 ms for the 220-state
+/// ([`crate::linalg::realschur::eigenvalues_dense`]; 5.3 ms for the 220-state
 /// heavy-lift closed-loop block where faer's multishift QR takes 8.5 ms). `None` when
 /// the iteration does not converge.
 pub fn eigenvalues(a: &DMatrix<f64>) -> Option<Vec<nalgebra::Complex<f64>>> {
@@ -241,7 +255,7 @@ pub fn eigenvalues(a: &DMatrix<f64>) -> Option<Vec<nalgebra::Complex<f64>>> {
             continue;
         }
         let m = DMatrix::from_fn(k, k, |i, j| a[(comp[i], comp[j])]);
-        out.extend(crate::analysis::realschur::eigenvalues_dense_owned(m)?);
+        out.extend(crate::linalg::realschur::eigenvalues_dense_owned(m)?);
     }
     Some(out)
 }

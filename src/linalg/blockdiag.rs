@@ -18,7 +18,8 @@
 
 use nalgebra::DMatrix;
 
-use super::loops::{Kernel, C64};
+use super::kernel::Kernel;
+use super::C64;
 use super::realschur::{block_sizes, SchurParts};
 
 /// Largest entry of a decoupling transformation X accepted before two blocks are
@@ -260,7 +261,7 @@ impl BlockDiag {
             if k == 1 {
                 // One real pole: (jω − p)⁻¹ c_s b_s.
                 let piv = jw - self.t[(s, s)];
-                if crate::math::is_zero(piv) {
+                if crate::linalg::is_zero(piv) {
                     return None;
                 }
                 let z = piv.inv();
@@ -431,14 +432,14 @@ fn sylvester(t: &DMatrix<f64>, rest: &[usize], s: usize, e: usize) -> Option<(Ve
             let col = e + c0 + c;
             let tcol = &ts[col * n + e..col * n + e + c0];
             if k == 2 {
-                let (d0, d1) = crate::math::dot4_two(tcol, &xt[..c0], &xt[ne..ne + c0]);
+                let (d0, d1) = crate::linalg::dot4_two(tcol, &xt[..c0], &xt[ne..ne + c0]);
                 rhs[2 * c] = -t[(s, col)] + d0;
                 rhs[1 + 2 * c] = -t[(s + 1, col)] + d1;
                 continue;
             }
             for h in 0..k {
                 let xrow = &xt[h * ne..h * ne + c0];
-                let dot = crate::math::dot4(xrow, tcol);
+                let dot = crate::linalg::dot4(xrow, tcol);
                 rhs[h + k * c] = -t[(s + h, col)] + dot;
             }
         }
@@ -574,7 +575,7 @@ fn decouple(
     for c in 0..bt.ncols() {
         let col = &mut bt.as_mut_slice()[c * n..(c + 1) * n];
         for h in 0..k {
-            let d = crate::math::dot4(&xt[h * ne..(h + 1) * ne], &col[e..]);
+            let d = crate::linalg::dot4(&xt[h * ne..(h + 1) * ne], &col[e..]);
             col[s + h] -= d;
         }
     }
@@ -616,7 +617,7 @@ fn quasi_tri_solve<F: Fn(usize, usize) -> f64>(
             );
             let (m00, m01, m10, m11) = (jw - a, cz(-bb), cz(-c), jw - d);
             let det = m00 * m11 - m01 * m10;
-            if crate::math::is_zero(det) {
+            if crate::linalg::is_zero(det) {
                 return None;
             }
             let inv = det.inv();
@@ -627,7 +628,7 @@ fn quasi_tri_solve<F: Fn(usize, usize) -> f64>(
             }
         } else {
             let piv = jw - t[(s + top, s + top)];
-            if crate::math::is_zero(piv) {
+            if crate::linalg::is_zero(piv) {
                 return None;
             }
             let inv = piv.inv();
@@ -904,7 +905,7 @@ impl Folded {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::lti::Lti;
+    use crate::linalg::lti::Lti;
 
     /// The AVX2 build of the block diagonalization and the portable one give the same
     /// bits (no fused operations in either).

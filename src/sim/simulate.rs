@@ -20,12 +20,12 @@ use arrow_array::types::Float64Type;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::analysis::integrate::{self, IntegrateError, Rhs, Stats, Tolerance};
-use crate::control::{lti::Lti, ControlError, ControlSystem};
+use crate::sim::integrate::{self, IntegrateError, Rhs, Stats, Tolerance};
+use crate::linalg::lti::Lti;
+use crate::model::control::{ControlError, ControlSystem};
 use crate::dynamics::linear::ModelError;
 use crate::dynamics::nonlinear::{self, NonlinearOptions, NonlinearPlant, Q0, QUAT};
-use crate::output::{Table, Values};
-use crate::vehicle::Vehicle;
+use crate::model::vehicle::Vehicle;
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
@@ -329,7 +329,7 @@ fn read_table(
     let shown = path.display().to_string();
     let (names, cols): (Vec<String>, Vec<Vec<f64>>) =
         if path.extension().and_then(|e| e.to_str()) == Some("parquet") {
-            let batches = crate::output::read_file(path)
+            let batches = crate::schema::table::read_parquet(path)
                 .map_err(|e| ctx.err(field, format!("cannot read table: {e}")))?;
             let Some(first) = batches.first() else {
                 return Err(ctx.err(field, format!("{shown}: the table has no rows")));
@@ -529,16 +529,6 @@ impl TimeHistory {
     pub fn n_rows(&self) -> usize {
         self.columns.first().map_or(0, |c| c.len())
     }
-    pub fn to_table(&self) -> Table {
-        let mut t = Table::new();
-        for ((n, u), c) in self.names.iter().zip(&self.units).zip(&self.columns) {
-            t.col(n, u, Values::F64(c.iter().map(|x| Some(*x)).collect()));
-        }
-        for (k, v) in &self.metadata {
-            t.meta(k, v.clone());
-        }
-        t
-    }
 }
 
 /// The closed system (plant, control law, actuators) as one right-hand side.
@@ -598,7 +588,7 @@ impl Simulation {
             ));
         }
         let ctrl: Option<ControlSystem> = match &v.def.control {
-            Some(d) => Some(crate::control::validate(v, d)?),
+            Some(d) => Some(crate::model::control::validate(v, d)?),
             None => None,
         };
         if plant_opt.lock_effectors && ctrl.is_some() {

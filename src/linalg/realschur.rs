@@ -6,7 +6,7 @@
 
 use nalgebra::DMatrix;
 
-use super::loops::C64;
+use super::C64;
 
 /// A real Schur form with its transformed inputs and outputs.
 pub struct SchurParts<'a> {
@@ -421,10 +421,10 @@ fn small_sylvester(d: &[[f64; 4]; 4], n1: usize, n2: usize) -> Option<[[f64; 2];
 /// or the data are not finite.
 ///
 /// The states are first permuted by the strongly connected components of A's graph
-/// ([`crate::math::strong_components`]), which makes A block upper triangular: the
+/// ([`crate::linalg::strong_components`]), which makes A block upper triangular: the
 /// open loop system is a chain (actuators and vehicle → sensors → filters and control
 /// law) whose controller states, integrators and most filters are components of their
-/// own. Each diagonal block is reduced separately ([`schur_dense`]) with the couplings
+/// own. Each diagonal block is reduced separately ([`schur_dense_finite`]) with the couplings
 /// carried along, so the dense work is that of the largest component (142 of the
 /// 211 heavy-lift states), and eigenvalues that the structure makes exact (an
 /// integrator's 0) are not perturbed by transformations of the other blocks.
@@ -438,7 +438,7 @@ pub fn schur(
         return None;
     }
     let (m, p) = (b.ncols(), c.nrows());
-    let comps = crate::math::strong_components(a);
+    let comps = crate::linalg::strong_components(a);
     let perm: Vec<usize> = comps.concat();
     let mut w = DMatrix::from_fn(n, n, |i, j| a[(perm[i], perm[j])]);
     let mut bt = DMatrix::from_fn(n, m, |i, j| b[(perm[i], j)]);
@@ -490,24 +490,11 @@ fn all_finite(ms: &[&DMatrix<f64>]) -> bool {
     ms.iter().all(|m| m.iter().all(|x| x.is_finite()))
 }
 
-/// [`schur`] of a dense A without the permutation: Hessenberg reduction by faer's
-/// blocked Householder code, then LAPACK's double-shift QR (`dlahqr`, with the
-/// Ahues–Kressner deflation test), every reflector applied to the rows of Qᵀ B and
-/// the columns of C Q instead of accumulating Q: for m inputs and p outputs that is
-/// m + p updates per reflector instead of n.
-pub fn schur_dense(
-    a: &DMatrix<f64>,
-    b: &DMatrix<f64>,
-    c: &DMatrix<f64>,
-) -> Option<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)> {
-    if !all_finite(&[a, b, c]) {
-        return None;
-    }
-    schur_dense_finite(a, b, c)
-}
-
-/// [`schur_dense`] of data already checked finite (the component-wise [`schur`]
-/// checks the whole system once).
+/// [`schur`] of a dense A (already checked finite) without the permutation:
+/// Hessenberg reduction by faer's blocked Householder code, then LAPACK's double-shift
+/// QR (`dlahqr`, with the Ahues–Kressner deflation test), every reflector applied to
+/// the rows of Qᵀ B and the columns of C Q instead of accumulating Q: for m inputs and
+/// p outputs that is m + p updates per reflector instead of n.
 fn schur_dense_finite(
     a: &DMatrix<f64>,
     b: &DMatrix<f64>,
@@ -614,14 +601,14 @@ fn hessenberg(a: &mut DMatrix<f64>, b: &mut DMatrix<f64>, c: &mut DMatrix<f64>) 
 fn larfg(x: &[f64]) -> (f64, [f64; 2], f64) {
     let alpha = x[0];
     let xnorm = if x.len() == 3 {
-        crate::math::norm2(x[1], x[2])
+        crate::linalg::norm2(x[1], x[2])
     } else {
         x[1].abs()
     };
     if xnorm == 0.0 {
         return (alpha, [0.0, 0.0], 0.0);
     }
-    let beta = -crate::math::norm2(alpha, xnorm).copysign(alpha);
+    let beta = -crate::linalg::norm2(alpha, xnorm).copysign(alpha);
     let tau = (beta - alpha) / beta;
     let s = 1.0 / (alpha - beta);
     let v2 = if x.len() == 3 { x[2] * s } else { 0.0 };
@@ -973,7 +960,7 @@ mod tests {
     /// fused operations in either), with the Schur form and carries and without.
     #[test]
     fn simd_and_portable_qr_sweeps_agree_bit_for_bit() {
-        let sys = crate::control::lti::Lti::random_for_tests(17, 40, 3, 4, false);
+        let sys = crate::linalg::lti::Lti::random_for_tests(17, 40, 3, 4, false);
         let (mut h, mut b, mut c) = (sys.a.clone(), sys.b.clone(), sys.c.clone());
         hessenberg(&mut h, &mut b, &mut c);
         let bits = |m: &DMatrix<f64>| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();

@@ -63,7 +63,7 @@ pub fn state_response(
 /// Eigenvalues (poles) of the model, from the standard form E⁻¹A.
 pub fn poles(m: &LinearModel) -> Result<Vec<C64>, crate::dynamics::linear::ModelError> {
     let ss = m.standard()?;
-    let mut v: Vec<C64> = crate::math::eigenvalues(&ss.a)
+    let mut v: Vec<C64> = crate::linalg::eigenvalues(&ss.a)
         .ok_or_else(|| crate::dynamics::linear::ModelError::Eigen(m.vehicle.clone()))?;
     v.sort_by(|x, y| y.re.partial_cmp(&x.re).unwrap_or(std::cmp::Ordering::Equal));
     Ok(v)

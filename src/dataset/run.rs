@@ -4,26 +4,26 @@
 //! chunks, which `resume` skips; a shard runs every n-th chunk into the same dataset
 //! directory, so shards need no merge step.
 
-pub mod study;
-
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::analysis::margins::{analyze, report_tables};
-use crate::dispersion::Sampler;
-use crate::output::{Table, Values};
-pub use study::Study;
+use crate::dataset::tables::{report_tables, time_history_table};
+use crate::frequency::margins::analyze;
+use crate::study::dispersion::Sampler;
+use crate::dataset::table::{Table, Values};
+use crate::study::definition as study;
+use crate::study::Study;
 
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
     #[error("{0}")]
     Setup(String),
     #[error(transparent)]
-    Dispersion(#[from] crate::dispersion::DispersionError),
+    Dispersion(#[from] crate::study::dispersion::DispersionError),
     #[error(transparent)]
-    Output(#[from] crate::output::OutputError),
+    Output(#[from] crate::dataset::table::OutputError),
     #[error("{path}: {source}")]
     Io {
         path: String,
@@ -165,17 +165,18 @@ fn with_id(mut t: Table, id: u64) -> Table {
     t
 }
 
-fn push(acc: &mut Option<Table>, t: Table) {
+fn push(acc: &mut Option<Table>, t: Table) -> Result<(), crate::dataset::table::OutputError> {
     match acc {
-        Some(a) => a.append(&t),
+        Some(a) => a.append(&t)?,
         None => *acc = Some(t),
     }
+    Ok(())
 }
 
 /// A time history as rows of the `time_histories` table: sample_id, condition, t, the
 /// kept channels.
-fn history_table(th: &crate::analysis::simulate::TimeHistory, id: u64, condition: &str) -> Table {
-    let mut t = th.to_table();
+fn history_table(th: &crate::sim::simulate::TimeHistory, id: u64, condition: &str) -> Table {
+    let mut t = time_history_table(th);
     t.metadata.clear();
     let n = t.n_rows();
     t.columns.insert(
@@ -224,7 +225,7 @@ fn run_sample(study: &Study, samplers: &[Sampler], id: u64) -> SampleOut {
                 .def
                 .control
                 .as_ref()
-                .map(|c| crate::control::validate(&v, c))
+                .map(|c| crate::model::control::validate(&v, c))
             {
                 Some(Ok(c)) => c,
                 Some(Err(e)) => return end(out, "rejected", e.to_string()),
@@ -233,8 +234,11 @@ fn run_sample(study: &Study, samplers: &[Sampler], id: u64) -> SampleOut {
             match analyze(&v, *cond, &ctrl, at, &grid) {
                 Ok(r) => {
                     let (m, md, _) = report_tables(&r);
-                    push(&mut out.margins, with_id(m, id));
-                    push(&mut out.modes, with_id(md, id));
+                    if let Err(e) = push(&mut out.margins, with_id(m, id))
+                        .and_then(|_| push(&mut out.modes, with_id(md, id)))
+                    {
+                        return end(out, "failed", e.to_string());
+                    }
                 }
                 Err(e) => return end(out, "failed", e.to_string()),
             }
@@ -242,7 +246,7 @@ fn run_sample(study: &Study, samplers: &[Sampler], id: u64) -> SampleOut {
         if let Some(sd) = &study.def.simulation {
             // Straight to the simulation: the per-file run description that `simulate`
             // serializes is dropped for dataset rows (the study text is the description).
-            let sim = crate::analysis::simulate::Simulation::new(
+            let sim = crate::sim::simulate::Simulation::new(
                 &v,
                 *cond,
                 sd,
@@ -251,7 +255,11 @@ fn run_sample(study: &Study, samplers: &[Sampler], id: u64) -> SampleOut {
                 dir,
             );
             match sim.and_then(|s| s.run(&sd.integrator)) {
-                Ok(th) => push(&mut out.histories, history_table(&th, id, &cname)),
+                Ok(th) => {
+                    if let Err(e) = push(&mut out.histories, history_table(&th, id, &cname)) {
+                        return end(out, "failed", e.to_string());
+                    }
+                }
                 Err(e) => return end(out, "failed", format!("simulation at {cname}: {e}")),
             }
         }
@@ -385,7 +393,7 @@ pub fn run(
                 (&mut histories, o.histories),
             ] {
                 if let Some(t) = t {
-                    push(acc, t);
+                    push(acc, t)?;
                 }
             }
         }
@@ -398,7 +406,7 @@ pub fn run(
         ] {
             let Some(mut table) = table else { continue };
             table.metadata.clear();
-            crate::output::stamp(&mut table);
+            crate::dataset::table::stamp(&mut table);
             table
                 .meta("study", study.def.name.clone())
                 .meta("study_hash", manifest.study_hash.clone())
@@ -423,12 +431,12 @@ pub fn run(
                 .exists()
         });
         if complete {
-            let mut env = crate::stats::envelope::envelopes(
+            let mut env = crate::dataset::envelope::envelopes(
                 &opts.out.join("time_histories"),
                 Default::default(),
             )
             .map_err(|e| RunError::Setup(format!("envelopes: {e}")))?;
-            crate::output::stamp(&mut env);
+            crate::dataset::table::stamp(&mut env);
             env.meta("study", study.def.name.clone())
                 .meta("study_hash", manifest.study_hash.clone())
                 .meta("study_text", study.text.clone())
@@ -490,8 +498,8 @@ pub struct RerunCase {
     /// study keeps), or why the sample was rejected or failed.
     pub outcome: Result<
         (
-            Option<crate::analysis::margins::MarginReport>,
-            Option<crate::analysis::simulate::TimeHistory>,
+            Option<crate::frequency::margins::MarginReport>,
+            Option<crate::sim::simulate::TimeHistory>,
         ),
         String,
     >,
@@ -568,14 +576,14 @@ pub fn rerun(
                         .control
                         .as_ref()
                         .ok_or_else(|| "no [control] section".to_string())
-                        .and_then(|c| crate::control::validate(&v, c).map_err(|e| e.to_string()))?;
+                        .and_then(|c| crate::model::control::validate(&v, c).map_err(|e| e.to_string()))?;
                     Some(analyze(&v, *cond, &ctrl, at, &grid).map_err(|e| e.to_string())?)
                 } else {
                     None
                 };
                 let history = match &sim_def {
                     Some(sd) => Some(
-                        crate::analysis::simulate::Simulation::new(
+                        crate::sim::simulate::Simulation::new(
                             &v,
                             *cond,
                             sd,

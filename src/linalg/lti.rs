@@ -359,7 +359,7 @@ pub fn balance_scaling(a: &DMatrix<f64>) -> Vec<f64> {
     let n = a.nrows();
     let mut d = vec![1.0; n];
     // |a_ji| of column i and |a_ij| of row i, j ≠ i, each in ascending j.
-    let (col_start, col_idx) = crate::math::off_diagonal_pattern(a);
+    let (col_start, col_idx) = crate::linalg::off_diagonal_pattern(a);
     let col_val: Vec<f64> = (0..n)
         .flat_map(|i| {
             col_idx[col_start[i]..col_start[i + 1]]

@@ -1,0 +1,7 @@
+//! Parquet datasets: column tables with units and run metadata, the chunked parallel
+//! runner with checkpoint/resume and shards, re-runs, and time-history envelopes.
+
+pub mod envelope;
+pub mod run;
+pub mod table;
+pub mod tables;

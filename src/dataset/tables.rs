@@ -1,0 +1,115 @@
+//! Dataset tables of in-memory results: a margins report as its margins, modes and
+//! response tables, and a time history as a table of its channels.
+
+use crate::dataset::table::{stamp, Table, Values, Values::*};
+use crate::frequency::margins::{LoopMargins, MarginReport};
+use crate::sim::simulate::TimeHistory;
+
+/// Parquet tables of a margins report: one row per loop (margins, loop and multi-loop
+/// disk margins, closed-loop eigenvalue summary), one row per (loop, mode), and the
+/// open-loop responses in long form (loop, freq_hz, gain_db, phase_deg).
+pub fn report_tables(r: &MarginReport) -> (Table, Table, Table) {
+    let n = r.loops.len();
+    let s = |f: &dyn Fn(&LoopMargins) -> String| Str(r.loops.iter().map(f).collect());
+    let f = |f: &dyn Fn(&LoopMargins) -> Option<f64>| F64(r.loops.iter().map(f).collect());
+    let rep = |x: f64| F64(vec![Some(x); n]);
+    let mut m = Table::new();
+    m.col("condition", "", Str(vec![r.condition.clone(); n]))
+        .col("loop", "", s(&|l| l.loop_name.clone()))
+        .col("gm_low_db", "dB", f(&|l| l.classical.gm_low_db))
+        .col("gm_low_freq_hz", "Hz", f(&|l| l.classical.gm_low_freq_hz))
+        .col("gm_high_db", "dB", f(&|l| l.classical.gm_high_db))
+        .col("gm_high_freq_hz", "Hz", f(&|l| l.classical.gm_high_freq_hz))
+        .col("pm_deg", "deg", f(&|l| l.classical.pm_deg))
+        .col("pm_freq_hz", "Hz", f(&|l| l.classical.pm_freq_hz))
+        .col("delay_margin_s", "s", f(&|l| l.classical.delay_margin_s))
+        .col("gm_any_db", "dB", f(&|l| l.classical.gm_any_db))
+        .col("gm_any_freq_hz", "Hz", f(&|l| l.classical.gm_any_freq_hz))
+        .col("disk_alpha", "", f(&|l| Some(l.disk.alpha)))
+        .col("disk_gm_db", "dB", f(&|l| Some(l.disk.gain_db)))
+        .col("disk_pm_deg", "deg", f(&|l| Some(l.disk.phase_deg)))
+        .col("disk_freq_hz", "Hz", f(&|l| Some(l.disk.freq_hz)))
+        .col("multiloop_disk_alpha", "", rep(r.multiloop_disk.alpha))
+        .col("multiloop_disk_gm_db", "dB", rep(r.multiloop_disk.gain_db))
+        .col(
+            "multiloop_disk_pm_deg",
+            "deg",
+            rep(r.multiloop_disk.phase_deg),
+        )
+        .col("cl_stable", "", Bool(vec![r.eigen.stable; n]))
+        .col("cl_max_real_1_s", "1/s", rep(r.eigen.max_real))
+        .col("cl_min_damping", "", rep(r.eigen.min_damping))
+        .col(
+            "cl_min_damping_freq_hz",
+            "Hz",
+            rep(r.eigen.min_damping_freq_hz),
+        );
+    let mut md = Table::new();
+    let mm = &r.modes;
+    md.col("condition", "", Str(vec![r.condition.clone(); mm.len()]))
+        .col(
+            "loop",
+            "",
+            Str(mm.iter().map(|x| x.loop_name.clone()).collect()),
+        )
+        .col("mode", "", Str(mm.iter().map(|x| x.mode.clone()).collect()))
+        .col("kind", "", Str(mm.iter().map(|x| x.kind.clone()).collect()))
+        .col(
+            "freq_hz",
+            "Hz",
+            F64(mm.iter().map(|x| Some(x.freq_hz)).collect()),
+        )
+        .col(
+            "peak_gain_db",
+            "dB",
+            F64(mm.iter().map(|x| Some(x.peak_gain_db)).collect()),
+        )
+        .col(
+            "phase_deg",
+            "deg",
+            F64(mm.iter().map(|x| Some(x.phase_deg)).collect()),
+        )
+        .col(
+            "class",
+            "",
+            Str(mm.iter().map(|x| x.class.clone()).collect()),
+        )
+        .col("pm_deg", "deg", F64(mm.iter().map(|x| x.pm_deg).collect()));
+    let mut rs = Table::new();
+    let mut lp = Vec::new();
+    let (mut fr, mut g, mut ph) = (Vec::new(), Vec::new(), Vec::new());
+    for resp in &r.responses {
+        for i in 0..resp.freq_hz.len() {
+            lp.push(resp.loop_name.clone());
+            fr.push(Some(resp.freq_hz[i]));
+            g.push(Some(resp.gain_db[i]));
+            ph.push(Some(resp.phase_deg[i]));
+        }
+    }
+    let nr = lp.len();
+    rs.col("condition", "", Str(vec![r.condition.clone(); nr]))
+        .col("loop", "", Str(lp))
+        .col("freq_hz", "Hz", F64(fr))
+        .col("gain_db", "dB", F64(g))
+        .col("phase_deg", "deg", F64(ph));
+    for t in [&mut m, &mut md, &mut rs] {
+        stamp(t);
+        t.meta("vehicle", r.vehicle.clone());
+        t.meta("condition", r.condition.clone());
+        t.meta("break_at", r.break_at.clone());
+    }
+    (m, md, rs)
+}
+
+/// A time history as a table: one column per channel (with its unit), the run
+/// description as file metadata.
+pub fn time_history_table(th: &TimeHistory) -> Table {
+    let mut t = Table::new();
+    for ((n, u), c) in th.names.iter().zip(&th.units).zip(&th.columns) {
+        t.col(n, u, Values::F64(c.iter().map(|x| Some(*x)).collect()));
+    }
+    for (k, v) in &th.metadata {
+        t.meta(k, v.clone());
+    }
+    t
+}

@@ -1,0 +1,7 @@
+//! Frequency-domain analysis: plant frequency response and poles, the loop
+//! interconnection and its fast kernels, stability margins, mode peaks, disk margins
+//! and closed-loop eigenvalues.
+
+pub mod loops;
+pub mod margins;
+pub mod response;

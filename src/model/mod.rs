@@ -1,0 +1,7 @@
+//! Validated models built from [`crate::schema`] definitions: the vehicle with its
+//! CM-relative derived quantities (eqs. 10, 14–18, 25, 27), the flight control system,
+//! and the beam mode generator.
+
+pub mod beam;
+pub mod control;
+pub mod vehicle;

@@ -1,0 +1,173 @@
+//! The `[control]` section of a vehicle file: loops, filters, mixing, actuators and
+//! margin criteria as written (validated into [`crate::model::control::ControlSystem`]).
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Axis {
+    Roll,
+    Pitch,
+    Yaw,
+}
+
+impl Axis {
+    pub fn index(self) -> usize {
+        match self {
+            Axis::Roll => 0,
+            Axis::Pitch => 1,
+            Axis::Yaw => 2,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Axis::Roll => "roll",
+            Axis::Pitch => "pitch",
+            Axis::Yaw => "yaw",
+        }
+    }
+    pub(crate) fn letter(self) -> &'static str {
+        ["x", "y", "z"][self.index()]
+    }
+}
+
+/// `[control]` in a vehicle file.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlDef {
+    pub loops: Vec<LoopDef>,
+    pub actuators: Vec<ActuatorDef>,
+    #[serde(default)]
+    pub criteria: Criteria,
+    /// Padé order used for delays in state-space and eigenvalue work.
+    #[serde(default = "default_pade")]
+    pub pade_order: usize,
+}
+
+fn default_pade() -> usize {
+    4
+}
+
+/// Thresholds for classifying flex and slosh modes.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Criteria {
+    /// A mode whose peak loop gain is at or below this is gain stabilized, dB.
+    #[serde(default = "default_gs")]
+    pub gain_stabilized_db: f64,
+    /// A mode above the gain threshold is phase stabilized when its phase margin is at
+    /// least this, deg.
+    #[serde(default = "default_ps")]
+    pub phase_stabilized_deg: f64,
+}
+
+fn default_gs() -> f64 {
+    -6.0
+}
+fn default_ps() -> f64 {
+    30.0
+}
+
+impl Default for Criteria {
+    fn default() -> Self {
+        Criteria {
+            gain_stabilized_db: default_gs(),
+            phase_stabilized_deg: default_ps(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorWeight {
+    pub sensor: String,
+    #[serde(default = "one")]
+    pub weight: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// One axis loop: c = −F_cmd( k_p F_att(θ̂) + k_d F_rate(ω̂) + k_i ∫F_att(θ̂) ), then the
+/// loop delay. Signs: a positive axis command must make a positive moment about the
+/// axis (set by the mixing coefficients), so positive gains stabilize.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoopDef {
+    pub axis: Axis,
+    /// Blended attitude: Σ weight · (attitude sensor's channel about this axis).
+    #[serde(default)]
+    pub attitude: Vec<SensorWeight>,
+    /// Blended rate: Σ weight · (rate gyro's channel about this axis).
+    #[serde(default)]
+    pub rate: Vec<SensorWeight>,
+    /// Attitude gain, rad of command per rad.
+    pub kp: f64,
+    /// Rate gain, s.
+    #[serde(default)]
+    pub kd: f64,
+    /// Integral gain, 1/s.
+    #[serde(default)]
+    pub ki: f64,
+    #[serde(default)]
+    pub delay_s: f64,
+    #[serde(default)]
+    pub attitude_filter: Vec<Filter>,
+    #[serde(default)]
+    pub rate_filter: Vec<Filter>,
+    /// Filter on the axis command (bending filters usually sit here).
+    #[serde(default)]
+    pub command_filter: Vec<Filter>,
+}
+
+/// A cascaded filter section.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Filter {
+    /// 1/(τ s + 1)
+    Lag { tau_s: f64 },
+    /// (τ₁ s + 1)/(τ₂ s + 1)
+    LeadLag { lead_s: f64, lag_s: f64 },
+    /// ω²/(s² + 2ζω s + ω²)
+    Lowpass2 { freq_hz: f64, damping: f64 },
+    /// (s² + 2ζ_n ω s + ω²)/(s² + 2ζ_d ω s + ω²)
+    Notch {
+        freq_hz: f64,
+        damping_num: f64,
+        damping_den: f64,
+    },
+    /// num(s)/den(s), descending powers of s.
+    Tf { num: Vec<f64>, den: Vec<f64> },
+}
+
+/// A servo actuator on one effector hinge axis.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActuatorDef {
+    pub effector: String,
+    pub hinge: String,
+    /// Servo stiffness K_a, N m/rad (or give bandwidth_hz and damping_ratio).
+    #[serde(default)]
+    pub stiffness_n_m_rad: Option<f64>,
+    /// Servo damping C_a, N m s/rad.
+    #[serde(default)]
+    pub damping_n_m_s_rad: Option<f64>,
+    /// Fixed-base bandwidth ω_a: K_a = J ω_a², C_a = 2 ζ_a ω_a J with J the effector
+    /// inertia about the hinge axis.
+    #[serde(default)]
+    pub bandwidth_hz: Option<f64>,
+    #[serde(default)]
+    pub damping_ratio: Option<f64>,
+    /// First-order command lag, s.
+    #[serde(default)]
+    pub lag_s: f64,
+    /// Pure delay on the command, s.
+    #[serde(default)]
+    pub delay_s: f64,
+    /// This actuator's row of the mixing matrix: deflection (rad) per unit command of
+    /// each axis.
+    pub mix: BTreeMap<Axis, f64>,
+}

@@ -1,0 +1,9 @@
+//! A dispersion study: its loaded definition (vehicles, conditions, analyses), the
+//! sampler (distributions, path targets, correlations, Latin hypercube, per-sample
+//! streams), and the evaluation of one sample.
+
+pub mod definition;
+pub mod dispersion;
+pub mod dist;
+
+pub use definition::Study;
