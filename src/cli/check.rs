@@ -1,0 +1,106 @@
+//! `flexmc check`: evaluate the study's requirements on a dataset: exit 0 when all
+//! pass, 1 when any fails, 2 on bad input.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+
+use super::*;
+
+/// The arguments of `flexmc check`.
+#[derive(clap::Args)]
+pub struct Args {
+    pub dataset: PathBuf,
+    /// Requirements from this study file instead of the dataset's own study text.
+    #[arg(long)]
+    pub study: Option<PathBuf>,
+    /// Also write the verdicts as JSON.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Also write the verdicts as Parquet (one row per requirement).
+    #[arg(long)]
+    pub parquet: Option<PathBuf>,
+}
+
+pub fn run(args: Args) -> Result<bool> {
+    let Args {
+        dataset,
+        study,
+        json,
+        parquet,
+    } = args;
+    check(
+        &dataset,
+        study.as_deref(),
+        json.as_deref(),
+        parquet.as_deref(),
+    )
+}
+
+fn check(
+    dataset: &std::path::Path,
+    study: Option<&std::path::Path>,
+    json: Option<&std::path::Path>,
+    parquet: Option<&std::path::Path>,
+) -> Result<bool> {
+    let (_, st) = flexmc::stats::check::load(dataset, study)?;
+    anyhow::ensure!(
+        !st.requirements.is_empty(),
+        "the study has no [[requirements]]"
+    );
+    let v = flexmc::stats::check::check(dataset, &st.requirements)?;
+    out!(
+        "{:<32} {:<34} {:>6} {:>5} {:>8} {:>10} {:>11} {:>8} {:>6}",
+        "requirement",
+        "rule",
+        "N",
+        "fail",
+        "success",
+        "p_fail UB",
+        "tol. bound",
+        "N need",
+        "result"
+    );
+    for r in &v {
+        out!(
+            "{:<32} {:<34} {:>6} {:>5} {:>8.5} {:>10.3e} {:>11} {:>8} {:>6}",
+            r.name,
+            format!("{} {} {}", r.metric, r.comparator, r.limit),
+            r.n,
+            r.failures,
+            r.success_fraction,
+            r.failure_upper_bound,
+            r.tolerance_bound
+                .map_or("-".to_string(), |t| format!("{t:.4}")),
+            r.n_needed,
+            if r.pass { "PASS" } else { "FAIL" }
+        );
+        if r.rejected_or_failed > 0 || r.missing > 0 {
+            out!(
+                "{:<32} ({} rejected/failed samples{}, {} without the metric counted as passing)",
+                "",
+                r.rejected_or_failed,
+                if r.rejected_or_failed > 0 {
+                    " counted as failures"
+                } else {
+                    ""
+                },
+                r.missing
+            );
+        }
+    }
+    out!(
+        "(R = probability, C = confidence per requirement: {})",
+        v.iter()
+            .map(|r| format!("{} @ {}", r.probability, r.confidence))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    if let Some(p) = parquet {
+        flexmc::stats::check::verdict_table(&v).write(p)?;
+    }
+    if let Some(p) = json {
+        write_atomic(p, serde_json::to_string_pretty(&v)?.as_bytes())?;
+    }
+    Ok(v.iter().all(|r| r.pass))
+}

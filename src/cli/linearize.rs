@@ -1,0 +1,114 @@
+//! `flexmc linearize`: write the analytic linear descriptor model as JSON (E, A, B, C,
+//! D row-major).
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+
+use flexmc::dynamics::linear::{self, LinearOptions};
+use flexmc::model::vehicle;
+
+use super::*;
+
+/// The arguments of `flexmc linearize`.
+#[derive(clap::Args)]
+pub struct Args {
+    pub vehicle: PathBuf,
+    #[arg(long)]
+    pub condition: Option<String>,
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Lock every hinge (the plant with the servos holding).
+    #[arg(long)]
+    pub lock_effectors: bool,
+    /// Write the broken-loop system L (all loops open, Padé delays) instead of the
+    /// plant: A, B, C, D, the loop names and flexmc's analysis grid (Hz).
+    #[arg(long)]
+    pub loops: bool,
+    /// With --loops: break at the actuator commands instead of the axis commands.
+    #[arg(long, requires = "loops")]
+    pub at_actuators: bool,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let Args {
+        vehicle,
+        condition,
+        out,
+        lock_effectors,
+        loops,
+        at_actuators,
+    } = args;
+    let v = vehicle::load(&vehicle)?;
+    let k = v.condition_index(condition.as_deref())?;
+    if loops {
+        return export_loops(&v, k, at_actuators, &out);
+    }
+    let m = linear::assemble(&v, k, LinearOptions { lock_effectors })?;
+    let text = serde_json::to_string(&m.to_json())?;
+    write_atomic(&out, text.as_bytes())?;
+    eprintln!(
+        "{}: {} states, {} inputs, {} outputs -> {}",
+        m.condition,
+        m.n_states(),
+        m.inputs.len(),
+        m.outputs.len(),
+        out.display()
+    );
+    Ok(())
+}
+
+/// `flexmc linearize --loops`: the broken-loop state space and the analysis grid.
+fn export_loops(
+    v: &vehicle::Vehicle,
+    k: usize,
+    at_actuators: bool,
+    out: &std::path::Path,
+) -> Result<()> {
+    use flexmc::frequency::loops::{BreakAt, DelayModel, LoopSystem};
+    let def = v
+        .def
+        .control
+        .as_ref()
+        .with_context(|| format!("{}: no [control] section", v.source))?;
+    let ctrl = flexmc::model::control::validate(v, def)?;
+    let at = if at_actuators {
+        BreakAt::Actuators
+    } else {
+        BreakAt::Axes
+    };
+    let pade = LoopSystem::build(v, k, &ctrl, DelayModel::Pade(ctrl.pade_order))?;
+    let exact = LoopSystem::build(v, k, &ctrl, DelayModel::Exact)?;
+    let grid = flexmc::frequency::margins::analysis_grid(&exact, &Default::default())?;
+    let l = pade.broken_loop_lti(at);
+    let rows = |m: &nalgebra::DMatrix<f64>| -> Vec<Vec<f64>> {
+        (0..m.nrows())
+            .map(|i| m.row(i).iter().copied().collect())
+            .collect()
+    };
+    let names = if at_actuators {
+        pade.actuator_names.clone()
+    } else {
+        pade.loop_names.clone()
+    };
+    let json = serde_json::json!({
+        "vehicle": v.def.name,
+        "condition": v.def.conditions[k].name,
+        "break_at": if at_actuators { "actuators" } else { "axes" },
+        "loops": names,
+        "delay_model": format!("pade {}", ctrl.pade_order),
+        "A": rows(&l.a), "B": rows(&l.b), "C": rows(&l.c), "D": rows(&l.d),
+        "freq_hz": grid.iter().map(|w| w / (2.0 * std::f64::consts::PI)).collect::<Vec<_>>(),
+    });
+    write_atomic(out, serde_json::to_string(&json)?.as_bytes())?;
+    eprintln!(
+        "{} / {}: broken-loop system, {} states, {} loops, {} grid points -> {}",
+        v.def.name,
+        v.def.conditions[k].name,
+        l.n_states(),
+        names.len(),
+        grid.len(),
+        out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,166 @@
+//! The command-line front end: one file per subcommand, each building options,
+//! calling the library and printing; all work happens in the library.
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+
+use flexmc::model::vehicle;
+
+/// `println!` that stops printing once stdout is a closed pipe (`flexmc margins … |
+/// head`) instead of panicking: the command still finishes and writes its files. Any
+/// other stdout error still panics, as `println!` does.
+macro_rules! out {
+    () => {
+        crate::cli::write_stdout(format_args!(""))
+    };
+    ($($arg:tt)*) => {
+        crate::cli::write_stdout(format_args!($($arg)*))
+    };
+}
+
+fn write_stdout(args: std::fmt::Arguments) {
+    use std::io::Write;
+    let mut s = std::io::stdout().lock();
+    match s.write_fmt(args).and_then(|_| s.write_all(b"\n")) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {}
+        Err(e) => panic!("failed printing to stdout: {e}"),
+    }
+}
+
+mod beam;
+mod check;
+mod linearize;
+mod margins;
+mod plan;
+mod report;
+mod rerun;
+mod run;
+mod show;
+mod simulate;
+mod summary;
+
+#[derive(Parser)]
+#[command(
+    name = "flexmc",
+    version,
+    about = "Monte Carlo dispersion engine for flexible launch vehicles"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Print a vehicle's derived quantities, its linear model's states and poles.
+    Show(show::Args),
+    /// Stability margins of every loop, flex/slosh mode peaks, disk margins and
+    /// closed-loop eigenvalues.
+    Margins(margins::Args),
+    /// Free-free modes of a lumped-mass beam model, as vehicle-file [[modes]] and
+    /// [[gridpoints]] TOML.
+    Beam(beam::Args),
+    /// Run a dispersion study: every sample's analyses on every core, written as a
+    /// Parquet dataset (samples/, margins/, modes/ part files) in sample order.
+    Run(run::Args),
+    /// Evaluate the study's requirements on a dataset: exit 0 when all pass, 1 when
+    /// any fails, 2 on bad input.
+    Check(check::Args),
+    /// Per-metric summaries of a dataset (per condition and loop): count, mean, std,
+    /// min, max, percentiles 0.135/2.275/50/97.725/99.865, worst sample ids; and the
+    /// dispersed parameters ranked by Spearman correlation with each margin.
+    Summary(summary::Args),
+    /// Re-run chosen samples with exactly their draws; writes each sample's margins,
+    /// modes and full open-loop responses as Parquet, for debugging a failure.
+    Rerun(rerun::Args),
+    /// A self-contained HTML report (inline SVG) of a dataset: acceptance table,
+    /// margin histograms with limits and tolerance bounds, Nichols charts with the
+    /// exclusion zones, time-history envelopes, sensitivity rankings.
+    Report(report::Args),
+    /// Samples needed to show probability R at confidence C with k failures allowed.
+    Plan(plan::Args),
+    /// Nonlinear time simulation of a vehicle (or a study's vehicle) with its servo
+    /// actuators and, when it has one, its flight control system closed; one Parquet
+    /// row per output time.
+    Simulate(simulate::Args),
+    /// Write the analytic linear descriptor model as JSON (E, A, B, C, D row-major).
+    Linearize(linearize::Args),
+}
+
+/// Parses the command line, runs the command, and maps the outcome to the exit code:
+/// 0 done (for `check`: every requirement passes), 1 a requirement fails, 2 bad input
+/// or any other error.
+pub fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.cmd {
+        Cmd::Check(a) => check::run(a),
+        Cmd::Show(a) => show::run(a).map(|_| true),
+        Cmd::Margins(a) => margins::run(a).map(|_| true),
+        Cmd::Beam(a) => beam::run(a).map(|_| true),
+        Cmd::Run(a) => run::run(a).map(|_| true),
+        Cmd::Summary(a) => summary::run(a).map(|_| true),
+        Cmd::Rerun(a) => rerun::run(a).map(|_| true),
+        Cmd::Report(a) => report::run(a).map(|_| true),
+        Cmd::Plan(a) => plan::run(a).map(|_| true),
+        Cmd::Simulate(a) => simulate::run(a).map(|_| true),
+        Cmd::Linearize(a) => linearize::run(a).map(|_| true),
+    };
+    match result {
+        Ok(true) => std::process::ExitCode::SUCCESS,
+        Ok(false) => std::process::ExitCode::from(1),
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::from(2)
+        }
+    }
+}
+
+/// A vehicle file, or a study file's flight condition (by condition name; default the
+/// first).
+fn load_vehicle_or_study(
+    path: &std::path::Path,
+    condition: Option<&str>,
+) -> Result<(vehicle::Vehicle, usize)> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let is_study = text
+        .parse::<toml::Table>()
+        .ok()
+        .and_then(|t| t.get("conditions").and_then(|c| c.as_array()).cloned())
+        .and_then(|c| c.first().and_then(|c| c.get("vehicle")).map(|_| ()))
+        .is_some();
+    if !is_study {
+        let v = vehicle::load(path)?;
+        let k = v.condition_index(condition)?;
+        return Ok((v, k));
+    }
+    let st = flexmc::study::Study::load(path)?;
+    let mut known = Vec::new();
+    for (vp, vf, k) in &st.vehicles {
+        let name = &vf.conditions[*k].name;
+        if condition.is_none() || condition == Some(name.as_str()) {
+            return Ok((vehicle::Vehicle::new(vf.clone(), vp.clone())?, *k));
+        }
+        known.push(name.clone());
+    }
+    anyhow::bail!(
+        "{}: no flight condition '{}' (conditions: {})",
+        path.display(),
+        condition.unwrap_or(""),
+        known.join(", ")
+    )
+}
+
+/// Writes through a temporary file and a rename, so a failure never leaves a
+/// half-written output behind.
+fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
+    let tmp = path.with_extension("tmp-flexmc");
+    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
+    Ok(())
+}
+
+fn opt(v: Option<f64>, prec: usize) -> String {
+    v.map_or("-".to_string(), |x| format!("{x:.prec$}"))
+}

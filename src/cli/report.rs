@@ -1,0 +1,46 @@
+//! `flexmc report`: a self-contained HTML report (inline SVG) of a dataset: acceptance
+//! table, margin histograms with limits and tolerance bounds, Nichols charts with the
+//! exclusion zones, time-history envelopes, sensitivity rankings.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+
+use super::*;
+
+/// The arguments of `flexmc report`.
+#[derive(clap::Args)]
+pub struct Args {
+    pub dataset: PathBuf,
+    /// Output file (default: <dataset>/report.html).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Study file, if it moved since the run.
+    #[arg(long)]
+    pub study: Option<PathBuf>,
+    /// Most samples drawn per Nichols chart.
+    #[arg(long, default_value_t = 200)]
+    pub max_curves: usize,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let Args {
+        dataset,
+        out,
+        study,
+        max_curves,
+    } = args;
+    anyhow::ensure!(max_curves > 0, "--max-curves must be at least 1");
+    let opt = flexmc::report::ReportOptions { study, max_curves };
+    let (html, summary) =
+        flexmc::report::build(&dataset, &opt, &mut |stage| eprintln!("report: {stage}"))?;
+    let out = out.unwrap_or_else(|| dataset.join("report.html"));
+    write_atomic(&out, html.as_bytes())?;
+    eprintln!(
+        "wrote {} ({} figures, {} samples in the Nichols charts)",
+        out.display(),
+        summary.figures.len(),
+        summary.nichols_samples.len()
+    );
+    Ok(())
+}

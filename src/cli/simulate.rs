@@ -1,0 +1,183 @@
+//! `flexmc simulate`: nonlinear time simulation of a vehicle (or a study's vehicle)
+//! with its servo actuators and, when it has one, its flight control system closed; one
+//! Parquet row per output time.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+
+use flexmc::model::vehicle;
+
+use super::*;
+
+/// The arguments of `flexmc simulate`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Vehicle file, or a study file (its first flight condition unless --condition).
+    pub target: PathBuf,
+    #[arg(long)]
+    pub condition: Option<String>,
+    /// Simulation definition (TOML, the [simulation] schema); flags override it.
+    #[arg(long)]
+    pub sim: Option<PathBuf>,
+    /// Simulated time, s.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// RK4 step, s (default 0.001).
+    #[arg(long)]
+    pub dt: Option<f64>,
+    /// Output spacing, s (default 0.01).
+    #[arg(long)]
+    pub output_dt: Option<f64>,
+    /// Adaptive Dormand-Prince 5(4) instead of RK4.
+    #[arg(long)]
+    pub adaptive: bool,
+    #[arg(long, requires = "adaptive")]
+    pub rtol: Option<f64>,
+    #[arg(long, requires = "adaptive")]
+    pub atol: Option<f64>,
+    /// Largest adaptive step, s.
+    #[arg(long, requires = "adaptive")]
+    pub max_step: Option<f64>,
+    /// Command profile TYPE:key=value,..., e.g.
+    /// wavelet:actuator=engine_pitch,amp_rad=0.001745,freq_hz=2,cycles=3 (repeatable).
+    #[arg(long = "input")]
+    pub inputs: Vec<String>,
+    /// Initial value NAME=VALUE, e.g. p_rad_s=1 or pitch_rad=0.01 (repeatable).
+    #[arg(long = "init")]
+    pub init: Vec<String>,
+    /// 1-cosine gust amp_m_s=..,length_s=..[,t0_s=..][,direction=[0,0,1]].
+    #[arg(long)]
+    pub gust: Option<String>,
+    /// Do not close the flight-control loops (servos still follow the inputs).
+    #[arg(long)]
+    pub open_loop: bool,
+    /// Only these channels (t always comes first).
+    #[arg(long, value_delimiter = ',')]
+    pub keep: Option<Vec<String>>,
+    /// Write every n-th output row.
+    #[arg(long)]
+    pub decimate: Option<usize>,
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let Args {
+        target,
+        condition,
+        sim,
+        duration,
+        dt,
+        output_dt,
+        adaptive,
+        rtol,
+        atol,
+        max_step,
+        inputs,
+        init,
+        gust,
+        open_loop,
+        keep,
+        decimate,
+        out,
+    } = args;
+    use flexmc::sim::simulate::{self as sm, IntegratorDef, SimDef};
+    let (mut def, base) = match &sim {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let def: SimDef = vehicle::parse_toml_as(&text, &p.display().to_string())?;
+            (
+                def,
+                p.parent()
+                    .unwrap_or(std::path::Path::new("."))
+                    .to_path_buf(),
+            )
+        }
+        None => (
+            SimDef {
+                duration_s: duration.context("--duration is required (or give --sim FILE)")?,
+                output_dt_s: 0.01,
+                integrator: IntegratorDef::default(),
+                inputs: Vec::new(),
+                initial: Default::default(),
+                gust: None,
+                closed_loop: None,
+                keep: Vec::new(),
+                decimate: 1,
+            },
+            PathBuf::from("."),
+        ),
+    };
+    if let Some(d) = duration {
+        def.duration_s = d;
+    }
+    if let Some(d) = output_dt {
+        def.output_dt_s = d;
+    }
+    anyhow::ensure!(
+        !(adaptive && dt.is_some()),
+        "--dt is the RK4 step; it cannot go with --adaptive"
+    );
+    if let Some(d) = dt {
+        def.integrator = IntegratorDef::Rk4 { dt_s: d };
+    }
+    if adaptive {
+        def.integrator = IntegratorDef::Dopri5 {
+            rtol: rtol.unwrap_or(1e-8),
+            atol: atol.unwrap_or(1e-10),
+            max_step_s: max_step.unwrap_or(0.0),
+        };
+    }
+    for s in &inputs {
+        def.inputs
+            .push(sm::input_from_spec(s).map_err(|e| anyhow::anyhow!("--input {e}"))?);
+    }
+    for s in &init {
+        let (k, v) = s
+            .split_once('=')
+            .with_context(|| format!("--init '{s}': expected NAME=VALUE"))?;
+        let v: f64 = v
+            .trim()
+            .parse()
+            .with_context(|| format!("--init '{s}': '{}' is not a number", v.trim()))?;
+        def.initial.insert(k.trim().to_string(), v);
+    }
+    if let Some(g) = &gust {
+        def.gust = Some(sm::gust_from_spec(g).map_err(|e| anyhow::anyhow!("--gust {e}"))?);
+    }
+    if open_loop {
+        def.closed_loop = Some(false);
+    }
+    if let Some(k) = keep {
+        def.keep = k;
+    }
+    if let Some(d) = decimate {
+        def.decimate = d;
+    }
+    let (v, k) = load_vehicle_or_study(&target, condition.as_deref())?;
+    let source = sim
+        .as_ref()
+        .map_or("command line".to_string(), |p| p.display().to_string());
+    let t0 = std::time::Instant::now();
+    let th = sm::simulate(&v, k, &def, &source, &base)?;
+    let wall = t0.elapsed().as_secs_f64();
+    let mut table = flexmc::dataset::tables::time_history_table(&th);
+    flexmc::dataset::table::stamp(&mut table);
+    table.write(&out)?;
+    out!(
+            "{} / {}: {:.3} s simulated in {:.3} s wall ({} steps, {} rejected, {} evaluations); {} rows x {} channels -> {}",
+            v.def.name,
+            v.def.conditions[k].name,
+            def.duration_s,
+            wall,
+            th.stats.steps,
+            th.stats.rejected,
+            th.stats.evaluations,
+            th.n_rows(),
+            th.names.len(),
+            out.display()
+        );
+    Ok(())
+}
