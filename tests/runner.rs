@@ -358,3 +358,76 @@ fn memory_stays_flat_as_the_sample_count_grows() {
         .sum();
     assert_eq!(rows, 20_001);
 }
+
+/// Issue 15, the in-memory pipeline: `run_in_memory` (the runner into a `MemorySink`)
+/// gives the same results as the Parquet dataset of `flexmc run` — statuses, draws and
+/// every margins value — and `evaluate_sample` of one id equals that sample's result.
+#[test]
+fn in_memory_results_equal_the_dataset() {
+    use arrow_array::{Float64Array, StringArray, UInt64Array};
+    let d = scratch("memory");
+    let study_path = test_study(&d, 20);
+    let out = d.join("dataset");
+    let (ok, _, err) = run(&[
+        study_path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let study = flexmc::study::Study::load(&study_path).unwrap();
+    let opts = flexmc::dataset::run::RunOptions {
+        out: out.clone(),
+        threads: Some(2),
+        shard: (0, 1),
+        resume: false,
+        force: false,
+        samples: None,
+        seed: None,
+    };
+    let results = flexmc::dataset::run::run_in_memory(&study, &opts).unwrap();
+    assert_eq!(results.len(), 21);
+    let samples = flexmc::dataset::table::read_parts(&out.join("samples")).unwrap();
+    let margins = flexmc::dataset::table::read_parts(&out.join("margins")).unwrap();
+    let mut row = 0;
+    for b in &samples {
+        let ids = b.column_by_name("sample_id").unwrap();
+        let ids = ids.as_any().downcast_ref::<UInt64Array>().unwrap();
+        let st = b.column_by_name("status").unwrap();
+        let st = st.as_any().downcast_ref::<StringArray>().unwrap();
+        for i in 0..b.num_rows() {
+            let r = &results[row];
+            assert_eq!(r.id, ids.value(i));
+            assert_eq!(r.status.as_str(), st.value(i));
+            for (j, name) in b.schema().fields().iter().enumerate().skip(3) {
+                let col = b.column(j);
+                let col = col.as_any().downcast_ref::<Float64Array>().unwrap();
+                assert_eq!(r.values[j - 3].to_bits(), col.value(i).to_bits(), "{}", name.name());
+            }
+            row += 1;
+        }
+    }
+    let mut compared = 0;
+    for r in &results {
+        for c in &r.conditions {
+            let rep = c.margins.as_ref().unwrap();
+            for l in &rep.loops {
+                for (col, v) in [
+                    ("pm_deg", l.classical.pm_deg),
+                    ("gm_high_db", l.classical.gm_high_db),
+                    ("disk_alpha", Some(l.disk.alpha)),
+                ] {
+                    let s = stored(&margins, r.id, &l.loop_name, col);
+                    assert_eq!(s.map(f64::to_bits), v.map(f64::to_bits), "{} {} {col}", r.id, l.loop_name);
+                    compared += 1;
+                }
+            }
+        }
+    }
+    assert!(compared >= 21 * 2 * 3, "{compared}");
+    let one = flexmc::study::evaluate_sample(&study, 7).unwrap();
+    let pm = |r: &flexmc::study::SampleResult| {
+        r.conditions[0].margins.as_ref().unwrap().loops[0].classical.pm_deg.map(f64::to_bits)
+    };
+    assert_eq!(one.values, results[7].values);
+    assert_eq!(pm(&one), pm(&results[7]));
+}

@@ -14,6 +14,7 @@ use crate::frequency::margins::analyze;
 use crate::study::dispersion::Sampler;
 use crate::dataset::table::{Table, Values};
 use crate::study::definition as study;
+use crate::study::evaluate::{Evaluator, SampleResult, SampleStatus};
 use crate::study::Study;
 
 #[derive(Debug, thiserror::Error)]
@@ -22,6 +23,8 @@ pub enum RunError {
     Setup(String),
     #[error(transparent)]
     Dispersion(#[from] crate::study::dispersion::DispersionError),
+    #[error(transparent)]
+    Evaluate(#[from] crate::study::evaluate::EvaluateError),
     #[error(transparent)]
     Output(#[from] crate::dataset::table::OutputError),
     #[error("{path}: {source}")]
@@ -146,16 +149,6 @@ fn prepare(out: &Path, m: &Manifest, opts: &RunOptions, tables: &[&str]) -> Resu
     Ok(())
 }
 
-struct SampleOut {
-    id: u64,
-    status: &'static str,
-    message: String,
-    values: Vec<f64>,
-    margins: Option<Table>,
-    modes: Option<Table>,
-    histories: Option<Table>,
-}
-
 fn with_id(mut t: Table, id: u64) -> Table {
     let n = t.n_rows();
     t.columns.insert(
@@ -190,88 +183,216 @@ fn history_table(th: &crate::sim::simulate::TimeHistory, id: u64, condition: &st
     with_id(t, id)
 }
 
-fn run_sample(study: &Study, samplers: &[Sampler], id: u64) -> SampleOut {
-    let (at, grid) = study.analysis_settings();
-    let mut out = SampleOut {
-        id,
-        status: "ok",
-        message: String::new(),
-        values: Vec::new(),
-        margins: None,
-        modes: None,
-        histories: None,
-    };
-    let end = |mut out: SampleOut, status: &'static str, message: String| {
-        out.status = status;
-        out.message = message;
-        out.margins = None;
-        out.modes = None;
-        out.histories = None;
-        out
-    };
-    let dir = Path::new(&study.path).parent().unwrap_or(Path::new("."));
-    for (ci, (vpath, vdef, cond)) in study.vehicles.iter().enumerate() {
-        let applied = samplers[ci].apply(vdef, vpath, id);
-        if ci == 0 {
-            out.values = applied.values.clone();
-        }
-        let v = match applied.vehicle {
-            Ok(v) => v,
-            Err(msg) => return end(out, "rejected", msg),
-        };
-        let cname = v.def.conditions[*cond].name.clone();
-        if study.def.analysis.margins {
-            let ctrl = match v
-                .def
-                .control
-                .as_ref()
-                .map(|c| crate::model::control::validate(&v, c))
-            {
-                Some(Ok(c)) => c,
-                Some(Err(e)) => return end(out, "rejected", e.to_string()),
-                None => return end(out, "rejected", "no [control] section".into()),
-            };
-            match analyze(&v, *cond, &ctrl, at, &grid) {
-                Ok(r) => {
-                    let (m, md, _) = report_tables(&r);
-                    if let Err(e) = push(&mut out.margins, with_id(m, id))
-                        .and_then(|_| push(&mut out.modes, with_id(md, id)))
-                    {
-                        return end(out, "failed", e.to_string());
-                    }
-                }
-                Err(e) => return end(out, "failed", e.to_string()),
-            }
-        }
-        if let Some(sd) = &study.def.simulation {
-            // Straight to the simulation: the per-file run description that `simulate`
-            // serializes is dropped for dataset rows (the study text is the description).
-            let sim = crate::sim::simulate::Simulation::new(
-                &v,
-                *cond,
-                sd,
-                &Default::default(),
-                &study.path,
-                dir,
-            );
-            match sim.and_then(|s| s.run(&sd.integrator)) {
-                Ok(th) => {
-                    if let Err(e) = push(&mut out.histories, history_table(&th, id, &cname)) {
-                        return end(out, "failed", e.to_string());
-                    }
-                }
-                Err(e) => return end(out, "failed", format!("simulation at {cname}: {e}")),
-            }
-        }
-    }
-    out
-}
-
 fn part_name(first: u64, last: u64) -> String {
     format!("part-{first:09}-{last:09}.parquet")
 }
 
-/// Runs (a shard of) a study. `progress(done, total)` is called after every chunk.
+/// Where a run's results go, one chunk of consecutive samples at a time, in sample
+/// order: [`ParquetSink`] for datasets, [`MemorySink`] for tests and bindings.
+pub trait Sink {
+    /// Whether the chunk of samples `first..=last` is already complete (a resumed run
+    /// skips it).
+    fn is_complete(&self, first: u64, last: u64) -> bool;
+    /// Takes the results of samples `first..=last`, in sample order.
+    fn write_chunk(&mut self, first: u64, last: u64, results: Vec<SampleResult>) -> Result<(), RunError>;
+}
+
+/// Keeps every result in memory.
+#[derive(Debug, Default)]
+pub struct MemorySink {
+    /// The results received, in sample order.
+    pub results: Vec<SampleResult>,
+}
+
+impl Sink for MemorySink {
+    fn is_complete(&self, _first: u64, _last: u64) -> bool {
+        false
+    }
+    fn write_chunk(&mut self, _first: u64, _last: u64, results: Vec<SampleResult>) -> Result<(), RunError> {
+        self.results.extend(results);
+        Ok(())
+    }
+}
+
+/// Writes each chunk as one part file per table (`samples`, `margins`, `modes`,
+/// `time_histories`) of a dataset directory, each atomically; the `samples` part goes
+/// last and marks the chunk complete for `--resume`.
+pub struct ParquetSink {
+    out: PathBuf,
+    columns: Vec<String>,
+    manifest: Manifest,
+    resume: bool,
+}
+
+impl ParquetSink {
+    /// The sink of a prepared dataset directory `out` whose manifest is `manifest`;
+    /// `columns` names the dispersed parameters; `resume` lets complete chunks be
+    /// skipped.
+    pub fn new(out: &Path, manifest: Manifest, columns: Vec<String>, resume: bool) -> ParquetSink {
+        ParquetSink {
+            out: out.to_path_buf(),
+            columns,
+            manifest,
+            resume,
+        }
+    }
+}
+
+impl Sink for ParquetSink {
+    fn is_complete(&self, first: u64, last: u64) -> bool {
+        self.resume
+            && self
+                .out
+                .join("samples")
+                .join(part_name(first, last))
+                .exists()
+    }
+
+    fn write_chunk(&mut self, first: u64, last: u64, results: Vec<SampleResult>) -> Result<(), RunError> {
+        let mut samples = Table::new();
+        samples
+            .col(
+                "sample_id",
+                "",
+                Values::U64(results.iter().map(|o| o.id).collect()),
+            )
+            .col(
+                "status",
+                "",
+                Values::Str(results.iter().map(|o| o.status.as_str().to_string()).collect()),
+            )
+            .col(
+                "message",
+                "",
+                Values::Str(results.iter().map(|o| o.message.clone()).collect()),
+            );
+        for (j, col) in self.columns.iter().enumerate() {
+            samples.col(
+                col,
+                "",
+                Values::F64(results.iter().map(|o| o.values.get(j).copied()).collect()),
+            );
+        }
+        let mut margins: Option<Table> = None;
+        let mut modes: Option<Table> = None;
+        let mut histories: Option<Table> = None;
+        for o in &results {
+            for c in &o.conditions {
+                if let Some(r) = &c.margins {
+                    let (m, md, _) = report_tables(r);
+                    push(&mut margins, with_id(m, o.id))?;
+                    push(&mut modes, with_id(md, o.id))?;
+                }
+                if let Some(th) = &c.history {
+                    push(&mut histories, history_table(th, o.id, &c.condition))?;
+                }
+            }
+        }
+        let name = part_name(first, last);
+        let m = &self.manifest;
+        // samples last: its part file marks the chunk complete for --resume.
+        for (t, table) in [
+            ("margins", margins),
+            ("modes", modes),
+            ("time_histories", histories),
+            ("samples", Some(samples)),
+        ] {
+            let Some(mut table) = table else { continue };
+            table.metadata.clear();
+            crate::dataset::table::stamp(&mut table);
+            table
+                .meta("study", m.study_name.clone())
+                .meta("study_hash", m.study_hash.clone())
+                .meta("study_text", m.study_text.clone())
+                .meta("master_seed", m.seed.to_string())
+                .meta("sample_range", format!("{first}-{last}"))
+                .meta("samples_total", m.samples.to_string());
+            table.write(&self.out.join(t).join(&name))?;
+        }
+        Ok(())
+    }
+}
+
+/// Evaluates the chunks of `chunk` samples of 0..=n whose index is `k` modulo `nshards`
+/// on `threads` threads (0: one per core), handing each chunk's results to `sink` in
+/// sample order. `progress(done, total)` is called after every chunk.
+#[allow(clippy::too_many_arguments)]
+pub fn run_into(
+    study: &Study,
+    evaluator: &Evaluator,
+    n: u64,
+    chunk: u64,
+    (k, nshards): (u64, u64),
+    threads: Option<usize>,
+    sink: &mut dyn Sink,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<RunSummary, RunError> {
+    if nshards == 0 || k >= nshards {
+        return Err(RunError::Setup(format!(
+            "shard {}/{} is out of range",
+            k + 1,
+            nshards
+        )));
+    }
+    if chunk == 0 {
+        return Err(RunError::Setup("chunk size must be at least 1".into()));
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .map_err(|e| RunError::Setup(format!("thread pool: {e}")))?;
+    let n_chunks = (n + 1).div_ceil(chunk);
+    let mine: Vec<u64> = (0..n_chunks).filter(|c| c % nshards == k).collect();
+    let total = mine.len() as u64;
+    let mut summary = RunSummary::default();
+    for (done, &c) in mine.iter().enumerate() {
+        let first = c * chunk;
+        let last = ((c + 1) * chunk - 1).min(n);
+        if sink.is_complete(first, last) {
+            summary.chunks_skipped += 1;
+            progress(done as u64 + 1, total);
+            continue;
+        }
+        let results: Vec<SampleResult> = pool.install(|| {
+            (first..=last)
+                .into_par_iter()
+                .map(|id| evaluator.evaluate(study, id))
+                .collect()
+        });
+        for o in &results {
+            summary.rejected += u64::from(o.status == SampleStatus::Rejected);
+            summary.failed += u64::from(o.status == SampleStatus::Failed);
+        }
+        sink.write_chunk(first, last, results)?;
+        summary.chunks_run += 1;
+        summary.samples_run += last - first + 1;
+        progress(done as u64 + 1, total);
+    }
+    Ok(summary)
+}
+
+/// Every sample of (a shard of) a study in memory, in sample order: the same results
+/// that [`run`] writes, for tests and bindings.
+pub fn run_in_memory(study: &Study, opts: &RunOptions) -> Result<Vec<SampleResult>, RunError> {
+    let n = opts.samples.unwrap_or(study.def.samples);
+    let seed = opts.seed.unwrap_or(study.def.seed);
+    let evaluator = Evaluator::new(study, n, seed)?;
+    let mut sink = MemorySink::default();
+    run_into(
+        study,
+        &evaluator,
+        n,
+        study.def.output.chunk_samples,
+        opts.shard,
+        opts.threads,
+        &mut sink,
+        &mut |_, _| {},
+    )?;
+    Ok(sink.results)
+}
+
+/// Runs (a shard of) a study into its dataset directory. `progress(done, total)` is
+/// called after every chunk.
 pub fn run(
     study: &Study,
     opts: &RunOptions,
@@ -299,127 +420,25 @@ pub fn run(
         study_path: std::fs::canonicalize(&study.path)
             .map_or(study.path.clone(), |p| p.display().to_string()),
     };
-    // Samplers per flight condition: identical dimensions, so one draw per parameter
-    // applies at every condition.
-    let mut samplers = Vec::new();
-    for (vpath, vdef, _) in &study.vehicles {
-        let s = Sampler::new(
-            &study.path,
-            vdef,
-            &study.def.dispersions,
-            &study.def.correlations,
-            n,
-            seed,
-            study.def.scheme,
-        )?;
-        if let Some(first) = samplers.first() {
-            let f: &Sampler = first;
-            if f.columns() != s.columns() {
-                return Err(RunError::Setup(format!(
-                    "{}: the dispersions resolve to different parameters in {} than in {} ({:?} vs {:?})",
-                    study.path,
-                    vpath,
-                    study.vehicles[0].0,
-                    s.columns(),
-                    f.columns()
-                )));
-            }
-        }
-        samplers.push(s);
-    }
+    let evaluator = Evaluator::new(study, n, seed)?;
     let tables: &[&str] = if study.def.simulation.is_some() {
         &TABLES
     } else {
         &["margins", "modes", "samples"]
     };
     prepare(&opts.out, &manifest, opts, tables)?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(opts.threads.unwrap_or(0))
-        .build()
-        .map_err(|e| RunError::Setup(format!("thread pool: {e}")))?;
+    let mut sink = ParquetSink::new(&opts.out, manifest.clone(), evaluator.columns(), opts.resume);
+    let mut summary = run_into(
+        study,
+        &evaluator,
+        n,
+        chunk,
+        opts.shard,
+        opts.threads,
+        &mut sink,
+        progress,
+    )?;
     let n_chunks = (n + 1).div_ceil(chunk);
-    let mine: Vec<u64> = (0..n_chunks).filter(|c| c % nshards == k).collect();
-    let total = mine.len() as u64;
-    let mut summary = RunSummary::default();
-    let columns = samplers[0].columns();
-    for (done, &c) in mine.iter().enumerate() {
-        let first = c * chunk;
-        let last = ((c + 1) * chunk - 1).min(n);
-        let name = part_name(first, last);
-        if opts.resume && opts.out.join("samples").join(&name).exists() {
-            summary.chunks_skipped += 1;
-            progress(done as u64 + 1, total);
-            continue;
-        }
-        let outs: Vec<SampleOut> = pool.install(|| {
-            (first..=last)
-                .into_par_iter()
-                .map(|id| run_sample(study, &samplers, id))
-                .collect()
-        });
-        let mut samples = Table::new();
-        samples
-            .col(
-                "sample_id",
-                "",
-                Values::U64(outs.iter().map(|o| o.id).collect()),
-            )
-            .col(
-                "status",
-                "",
-                Values::Str(outs.iter().map(|o| o.status.to_string()).collect()),
-            )
-            .col(
-                "message",
-                "",
-                Values::Str(outs.iter().map(|o| o.message.clone()).collect()),
-            );
-        for (j, col) in columns.iter().enumerate() {
-            samples.col(
-                col,
-                "",
-                Values::F64(outs.iter().map(|o| o.values.get(j).copied()).collect()),
-            );
-        }
-        let mut margins: Option<Table> = None;
-        let mut modes: Option<Table> = None;
-        let mut histories: Option<Table> = None;
-        for o in outs {
-            summary.rejected += u64::from(o.status == "rejected");
-            summary.failed += u64::from(o.status == "failed");
-            for (acc, t) in [
-                (&mut margins, o.margins),
-                (&mut modes, o.modes),
-                (&mut histories, o.histories),
-            ] {
-                if let Some(t) = t {
-                    push(acc, t)?;
-                }
-            }
-        }
-        // samples last: its part file marks the chunk complete for --resume.
-        for (t, table) in [
-            ("margins", margins),
-            ("modes", modes),
-            ("time_histories", histories),
-            ("samples", Some(samples)),
-        ] {
-            let Some(mut table) = table else { continue };
-            table.metadata.clear();
-            crate::dataset::table::stamp(&mut table);
-            table
-                .meta("study", study.def.name.clone())
-                .meta("study_hash", manifest.study_hash.clone())
-                .meta("study_text", study.text.clone())
-                .meta("master_seed", seed.to_string())
-                .meta("sample_range", format!("{first}-{last}"))
-                .meta("samples_total", n.to_string());
-            table.write(&opts.out.join(t).join(&name))?;
-        }
-        summary.chunks_run += 1;
-        summary.samples_run += last - first + 1;
-        progress(done as u64 + 1, total);
-    }
     // Envelopes need every sample: whichever run completes the dataset writes them
     // (shards finishing together write identical files, each atomically).
     if study.def.simulation.is_some() {

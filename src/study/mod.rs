@@ -5,5 +5,7 @@
 pub mod definition;
 pub mod dispersion;
 pub mod dist;
+pub mod evaluate;
 
 pub use definition::Study;
+pub use evaluate::{evaluate_sample, Evaluator, SampleResult, SampleStatus};

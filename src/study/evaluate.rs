@@ -1,0 +1,215 @@
+//! The evaluation of one sample, in memory: draw its parameters, build and validate the
+//! dispersed vehicle at every flight condition, run the study's analyses (margins, and
+//! the time simulation when the study has one), and return the results as data — no
+//! files. The dataset runner maps this over samples in parallel into a sink; tests and
+//! bindings call it directly.
+
+use std::path::Path;
+
+use crate::frequency::loops::BreakAt;
+use crate::frequency::margins::{analyze, GridOptions, MarginReport};
+use crate::sim::simulate::{SimDef, Simulation, TimeHistory};
+use crate::study::dispersion::{DispersionError, Sampler};
+use crate::study::Study;
+
+/// What became of a sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SampleStatus {
+    /// Every analysis ran.
+    Ok,
+    /// The dispersed vehicle (or its control system) is unphysical or invalid.
+    Rejected,
+    /// An analysis failed on a valid vehicle (e.g. a singular loop, a diverging
+    /// simulation).
+    Failed,
+}
+
+impl SampleStatus {
+    /// The name stored in the dataset's `status` column.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SampleStatus::Ok => "ok",
+            SampleStatus::Rejected => "rejected",
+            SampleStatus::Failed => "failed",
+        }
+    }
+}
+
+/// One flight condition's results of a sample.
+#[derive(Debug, Clone)]
+pub struct ConditionResult {
+    /// The condition's name in its vehicle file.
+    pub condition: String,
+    /// The margins analysis, when the study runs margins.
+    pub margins: Option<MarginReport>,
+    /// The time history, when the study has a `[simulation]`.
+    pub history: Option<TimeHistory>,
+}
+
+/// Everything one sample produced.
+#[derive(Debug, Clone)]
+pub struct SampleResult {
+    /// 0 is the nominal vehicle; 1..=N the dispersed samples.
+    pub id: u64,
+    pub status: SampleStatus,
+    /// Why the sample was rejected or failed (empty when it is ok).
+    pub message: String,
+    /// The applied value of each dispersed parameter (at the first condition; the
+    /// same draws apply at every condition), in [`Sampler::columns`] order.
+    pub values: Vec<f64>,
+    /// Per condition, in the study's order; empty unless the status is ok.
+    pub conditions: Vec<ConditionResult>,
+}
+
+/// The per-study state of an evaluation, built once and shared by every sample (and
+/// every thread): one sampler per flight condition, the analysis settings.
+#[derive(Debug)]
+pub struct Evaluator {
+    samplers: Vec<Sampler>,
+    at: BreakAt,
+    grid: GridOptions,
+    simulation: Option<SimDef>,
+}
+
+/// Why an evaluator could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum EvaluateError {
+    #[error(transparent)]
+    Dispersion(#[from] DispersionError),
+    /// The dispersions resolve to different parameters at two flight conditions.
+    #[error("{0}")]
+    Conditions(String),
+}
+
+impl Evaluator {
+    /// The evaluator of `study` with `n_samples` samples and master seed `seed` (both
+    /// define the draws: Latin hypercube strata depend on N).
+    pub fn new(study: &Study, n_samples: u64, seed: u64) -> Result<Evaluator, EvaluateError> {
+        // Samplers per flight condition: identical dimensions, so one draw per
+        // parameter applies at every condition.
+        let mut samplers: Vec<Sampler> = Vec::new();
+        for (vpath, vdef, _) in &study.vehicles {
+            let s = Sampler::new(
+                &study.path,
+                vdef,
+                &study.def.dispersions,
+                &study.def.correlations,
+                n_samples,
+                seed,
+                study.def.scheme,
+            )?;
+            if let Some(first) = samplers.first() {
+                if first.columns() != s.columns() {
+                    return Err(EvaluateError::Conditions(format!(
+                        "{}: the dispersions resolve to different parameters in {} than in {} ({:?} vs {:?})",
+                        study.path,
+                        vpath,
+                        study.vehicles[0].0,
+                        s.columns(),
+                        first.columns()
+                    )));
+                }
+            }
+            samplers.push(s);
+        }
+        let (at, grid) = study.analysis_settings();
+        Ok(Evaluator {
+            samplers,
+            at,
+            grid,
+            simulation: study.def.simulation.clone(),
+        })
+    }
+
+    /// The same evaluator with the study's simulation replaced (`None`: margins only),
+    /// e.g. every channel at every output time for a re-run.
+    pub fn with_simulation(mut self, simulation: Option<SimDef>) -> Evaluator {
+        self.simulation = simulation;
+        self
+    }
+
+    /// Names of the dispersed parameters (the `values` of every result).
+    pub fn columns(&self) -> Vec<String> {
+        self.samplers[0].columns()
+    }
+
+    /// Evaluates sample `id` at every flight condition of `study`, in order. The first
+    /// condition that rejects or fails the sample ends it: its results are dropped and
+    /// the status and message say why.
+    pub fn evaluate(&self, study: &Study, id: u64) -> SampleResult {
+        let mut out = SampleResult {
+            id,
+            status: SampleStatus::Ok,
+            message: String::new(),
+            values: Vec::new(),
+            conditions: Vec::new(),
+        };
+        let end = |mut out: SampleResult, status: SampleStatus, message: String| {
+            out.status = status;
+            out.message = message;
+            out.conditions.clear();
+            out
+        };
+        let dir = Path::new(&study.path).parent().unwrap_or(Path::new("."));
+        for (ci, (vpath, vdef, cond)) in study.vehicles.iter().enumerate() {
+            let applied = self.samplers[ci].apply(vdef, vpath, id);
+            if ci == 0 {
+                out.values = applied.values.clone();
+            }
+            let v = match applied.vehicle {
+                Ok(v) => v,
+                Err(msg) => return end(out, SampleStatus::Rejected, msg),
+            };
+            let condition = v.def.conditions[*cond].name.clone();
+            let mut result = ConditionResult {
+                condition: condition.clone(),
+                margins: None,
+                history: None,
+            };
+            if study.def.analysis.margins {
+                let ctrl = match v
+                    .def
+                    .control
+                    .as_ref()
+                    .map(|c| crate::model::control::validate(&v, c))
+                {
+                    Some(Ok(c)) => c,
+                    Some(Err(e)) => return end(out, SampleStatus::Rejected, e.to_string()),
+                    None => {
+                        return end(out, SampleStatus::Rejected, "no [control] section".into())
+                    }
+                };
+                match analyze(&v, *cond, &ctrl, self.at, &self.grid) {
+                    Ok(r) => result.margins = Some(r),
+                    Err(e) => return end(out, SampleStatus::Failed, e.to_string()),
+                }
+            }
+            if let Some(sd) = &self.simulation {
+                // Straight to the simulation: the per-file run description that
+                // `simulate` serializes is dropped for dataset rows (the study text is
+                // the description).
+                let sim = Simulation::new(&v, *cond, sd, &Default::default(), &study.path, dir);
+                match sim.and_then(|s| s.run(&sd.integrator)) {
+                    Ok(th) => result.history = Some(th),
+                    Err(e) => {
+                        return end(
+                            out,
+                            SampleStatus::Failed,
+                            format!("simulation at {condition}: {e}"),
+                        )
+                    }
+                }
+            }
+            out.conditions.push(result);
+        }
+        out
+    }
+}
+
+/// Evaluates one sample of `study` with the study's own sample count and seed (the
+/// draws of `flexmc run` without `--samples`/`--seed`): for notebooks and tests. Builds
+/// the samplers on every call; map [`Evaluator::evaluate`] for many samples.
+pub fn evaluate_sample(study: &Study, sample_id: u64) -> Result<SampleResult, EvaluateError> {
+    let e = Evaluator::new(study, study.def.samples, study.def.seed)?;
+    Ok(e.evaluate(study, sample_id))
+}
