@@ -49,14 +49,7 @@ pub enum DelayModel {
     Pade(usize),
 }
 
-/// Where the loops are broken.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum BreakAt {
-    /// At each axis command (between control law and mixer): the default.
-    Axes,
-    /// At each actuator command (between mixer and actuator).
-    Actuators,
-}
+pub use crate::schema::study::BreakAt;
 
 /// The loop system: O, its kernel, and the channel bookkeeping.
 ///

@@ -73,11 +73,11 @@ pub struct BeamModes {
 }
 
 fn err(path: &str, field: String, reason: String) -> VehicleError {
-    VehicleError::Invalid {
+    VehicleError::Invalid(crate::schema::FieldError {
         path: path.to_string(),
         field,
         reason,
-    }
+    })
 }
 
 /// Reads and solves a beam file.

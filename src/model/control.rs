@@ -9,13 +9,8 @@ use crate::model::vehicle::{SensorKind, Vehicle};
 use crate::linalg::lti::{Diagram, Lti, Signal};
 pub use crate::schema::control::*;
 
-#[derive(Debug, thiserror::Error)]
-#[error("{path}: {field}: {reason}")]
-pub struct ControlError {
-    pub path: String,
-    pub field: String,
-    pub reason: String,
-}
+/// A bad value in a `[control]` section (the field error every input shares).
+pub use crate::schema::FieldError as ControlError;
 
 /// A validated actuator.
 #[derive(Debug, Clone)]
@@ -102,40 +97,7 @@ impl ControlSystem {
     }
 }
 
-struct Ctx<'a> {
-    path: &'a str,
-}
-
-impl Ctx<'_> {
-    fn err(&self, field: impl Into<String>, reason: impl Into<String>) -> ControlError {
-        ControlError {
-            path: self.path.to_string(),
-            field: field.into(),
-            reason: reason.into(),
-        }
-    }
-    fn finite(&self, field: &str, v: f64) -> Result<f64, ControlError> {
-        if v.is_finite() {
-            Ok(v)
-        } else {
-            Err(self.err(field, format!("must be a finite number, got {v}")))
-        }
-    }
-    fn positive(&self, field: &str, v: f64) -> Result<f64, ControlError> {
-        if self.finite(field, v)? > 0.0 {
-            Ok(v)
-        } else {
-            Err(self.err(field, format!("must be positive, got {v}")))
-        }
-    }
-    fn non_negative(&self, field: &str, v: f64) -> Result<f64, ControlError> {
-        if self.finite(field, v)? >= 0.0 {
-            Ok(v)
-        } else {
-            Err(self.err(field, format!("must not be negative, got {v}")))
-        }
-    }
-}
+type Ctx<'a> = crate::schema::Ctx<'a, ControlError>;
 
 /// Roots of a polynomial (descending coefficients) from its companion matrix.
 fn roots(den: &[f64]) -> Vec<nalgebra::Complex<f64>> {
@@ -223,7 +185,7 @@ fn filter_chain(ctx: &Ctx, field: &str, sections: &[Filter]) -> Result<Lti, Cont
 /// Validates a control definition against its vehicle and plant layout.
 /// `outputs` are the plant's sensor output names, `inputs` its hinge torque names.
 pub fn validate(v: &Vehicle, def: &ControlDef) -> Result<ControlSystem, ControlError> {
-    let ctx = Ctx { path: &v.source };
+    let ctx = Ctx::new(&v.source);
     if def.loops.is_empty() {
         return Err(ctx.err("control.loops", "at least one loop is required"));
     }

@@ -239,7 +239,9 @@ fn zone_limits(
 ) -> (Option<f64>, Option<f64>, Option<f64>) {
     let lim = |metric: &str| {
         reqs.iter()
-            .filter(|r| r.metric == metric && r.comparator == ">=" && r.mode.is_none())
+            .filter(|r| r.metric == metric
+                && r.comparator == crate::schema::study::Comparator::AtLeast
+                && r.mode.is_none())
             .filter(|r| r.condition.as_deref().is_none_or(|c| c == cond))
             .filter(|r| r.loop_name.as_deref().is_none_or(|l| l == lp))
             .map(|r| r.limit)

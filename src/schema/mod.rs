@@ -1,7 +1,163 @@
 //! File formats as written: the serde definitions of vehicle, control, study,
-//! simulation and dispersion files. Nothing here is validated; [`crate::model`] and
-//! [`crate::study`] build checked models from these.
+//! simulation and dispersion files, the TOML/JSON parsers with field-path errors, and
+//! the one error type and validation context every checked input shares. Nothing here
+//! is validated against physics; [`crate::model`] and [`crate::study`] build checked
+//! models from these.
 
 pub mod control;
+pub mod dispersion;
+pub mod simulation;
+pub mod study;
 pub mod table;
 pub mod vehicle;
+
+use std::marker::PhantomData;
+
+use nalgebra::Vector3;
+
+/// A bad value in an input: the file (or other source) it came from, the field path
+/// and the reason. Every model's validation error is, or wraps, this one.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{path}: {field}: {reason}")]
+pub struct FieldError {
+    pub path: String,
+    pub field: String,
+    pub reason: String,
+}
+
+/// Errors from reading, parsing or validating an input file. Every variant names the
+/// file, and the field path where one is known.
+#[derive(Debug, thiserror::Error)]
+pub enum InputError {
+    #[error("{path}: cannot read: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}:{line}:{column}: {field}: {message}")]
+    Parse {
+        path: String,
+        line: usize,
+        column: usize,
+        field: String,
+        message: String,
+    },
+    #[error(transparent)]
+    Invalid(#[from] FieldError),
+}
+
+/// The validation context of one input: builds errors (of the caller's type `E`) that
+/// name the input and the field, and the checks every model shares.
+pub struct Ctx<'a, E> {
+    /// The input's name in messages (its path, or "command line").
+    pub path: &'a str,
+    _error: PhantomData<fn() -> E>,
+}
+
+impl<E> Clone for Ctx<'_, E> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<E> Copy for Ctx<'_, E> {}
+
+impl<'a, E: From<FieldError>> Ctx<'a, E> {
+    pub fn new(path: &'a str) -> Self {
+        Ctx {
+            path,
+            _error: PhantomData,
+        }
+    }
+    pub fn err(&self, field: impl Into<String>, reason: impl Into<String>) -> E {
+        E::from(FieldError {
+            path: self.path.to_string(),
+            field: field.into(),
+            reason: reason.into(),
+        })
+    }
+    pub fn finite(&self, field: &str, v: f64) -> Result<f64, E> {
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(self.err(field, format!("must be a finite number, got {v}")))
+        }
+    }
+    pub fn positive(&self, field: &str, v: f64) -> Result<f64, E> {
+        if self.finite(field, v)? > 0.0 {
+            Ok(v)
+        } else {
+            Err(self.err(field, format!("must be positive, got {v}")))
+        }
+    }
+    pub fn non_negative(&self, field: &str, v: f64) -> Result<f64, E> {
+        if self.finite(field, v)? >= 0.0 {
+            Ok(v)
+        } else {
+            Err(self.err(field, format!("must not be negative, got {v}")))
+        }
+    }
+    /// A finite 3-vector.
+    pub fn vec3(&self, field: &str, v: &[f64; 3]) -> Result<Vector3<f64>, E> {
+        for (i, x) in v.iter().enumerate() {
+            self.finite(&format!("{field}[{i}]"), *x)?;
+        }
+        Ok(Vector3::new(v[0], v[1], v[2]))
+    }
+    /// A unit 3-vector (to 1e-6).
+    pub fn unit(&self, field: &str, v: &[f64; 3]) -> Result<Vector3<f64>, E> {
+        let u = self.vec3(field, v)?;
+        if (u.norm() - 1.0).abs() > 1e-6 {
+            return Err(self.err(
+                field,
+                format!("must be a unit vector, has norm {}", u.norm()),
+            ));
+        }
+        Ok(u)
+    }
+}
+
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before
+        .rfind('\n')
+        .map_or(before.len(), |p| before.len() - p - 1)
+        + 1;
+    (line, col)
+}
+
+/// Parses TOML text into `T`; errors carry the line, column and field path.
+pub fn parse_toml_as<T: serde::de::DeserializeOwned>(text: &str, name: &str) -> Result<T, InputError> {
+    let to_err = |e: &toml::de::Error, field: String| {
+        let (line, column) = e.span().map_or((0, 0), |s| line_col(text, s.start));
+        InputError::Parse {
+            path: name.to_string(),
+            line,
+            column,
+            field,
+            message: e.message().to_string(),
+        }
+    };
+    let de = toml::Deserializer::parse(text).map_err(|e| to_err(&e, "(syntax)".into()))?;
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let field = e.path().to_string();
+        to_err(e.inner(), field)
+    })
+}
+
+/// Parses JSON text into `T`; errors carry the line, column and field path.
+pub fn parse_json_as<T: serde::de::DeserializeOwned>(text: &str, name: &str) -> Result<T, InputError> {
+    let mut de = serde_json::Deserializer::from_str(text);
+    serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let field = e.path().to_string();
+        let inner = e.inner();
+        InputError::Parse {
+            path: name.to_string(),
+            line: inner.line(),
+            column: inner.column(),
+            field,
+            message: inner.to_string(),
+        }
+    })
+}

@@ -18,7 +18,6 @@ use std::path::Path;
 use arrow_array::cast::AsArray;
 use arrow_array::types::Float64Type;
 use nalgebra::Vector3;
-use serde::{Deserialize, Serialize};
 
 use crate::sim::integrate::{self, IntegrateError, Rhs, Stats, Tolerance};
 use crate::linalg::lti::Lti;
@@ -30,179 +29,19 @@ use crate::model::vehicle::Vehicle;
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
     /// A bad setting: where it came from, the field, the reason.
-    #[error("{source_name}: {field}: {reason}")]
-    Input {
-        source_name: String,
-        field: String,
-        reason: String,
-    },
+    #[error(transparent)]
+    Input(#[from] crate::schema::FieldError),
     #[error(transparent)]
     Model(#[from] ModelError),
+    /// The vehicle's `[control]` section is invalid (a field error of the vehicle file,
+    /// kept apart from the simulation's own).
     #[error(transparent)]
-    Control(#[from] ControlError),
+    Control(ControlError),
     #[error("simulation failed: {0}")]
     Integrate(#[from] IntegrateError),
 }
 
-/// A simulation: `[simulation]` in a study, or built from `flexmc simulate` flags.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SimDef {
-    pub duration_s: f64,
-    /// Output grid spacing, s.
-    #[serde(default = "default_output_dt")]
-    pub output_dt_s: f64,
-    #[serde(default)]
-    pub integrator: IntegratorDef,
-    /// Command profiles added to actuator commands (before the actuator's delay and lag).
-    #[serde(default)]
-    pub inputs: Vec<InputDef>,
-    /// Initial values by channel name (`q_rad_s`, `roll_rad` as a 3-2-1 Euler angle,
-    /// `engine_pitch_rad`, `bend1_pitch_eta`, `fuel_y_m`, `pos_x_m`, …); others zero.
-    #[serde(default)]
-    pub initial: BTreeMap<String, f64>,
-    #[serde(default)]
-    pub gust: Option<GustDef>,
-    /// Close the flight-control loops (default: when the vehicle has `[control]`).
-    /// Open loop, the servos still hold and follow the input profiles.
-    #[serde(default)]
-    pub closed_loop: Option<bool>,
-    /// Channels written (empty: all); `t` always comes first.
-    #[serde(default)]
-    pub keep: Vec<String>,
-    /// Keep every n-th output row (1: all).
-    #[serde(default = "one")]
-    pub decimate: usize,
-}
-
-fn one() -> usize {
-    1
-}
-
-fn default_output_dt() -> f64 {
-    0.01
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(tag = "method", rename_all = "snake_case", deny_unknown_fields)]
-pub enum IntegratorDef {
-    /// Classical Runge–Kutta 4, fixed step.
-    Rk4 {
-        #[serde(default = "default_dt")]
-        dt_s: f64,
-    },
-    /// Dormand–Prince 5(4) with error control.
-    Dopri5 {
-        #[serde(default = "default_rtol")]
-        rtol: f64,
-        #[serde(default = "default_atol")]
-        atol: f64,
-        /// Largest step, s (0: unlimited; always capped at the shortest delay).
-        #[serde(default)]
-        max_step_s: f64,
-    },
-}
-
-fn default_dt() -> f64 {
-    1e-3
-}
-fn default_rtol() -> f64 {
-    1e-8
-}
-fn default_atol() -> f64 {
-    1e-10
-}
-
-impl Default for IntegratorDef {
-    fn default() -> Self {
-        IntegratorDef::Rk4 { dt_s: default_dt() }
-    }
-}
-
-/// A command profile on one actuator, rad (zero outside its time window).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
-pub enum InputDef {
-    /// A from t0 on.
-    Step {
-        actuator: String,
-        amp_rad: f64,
-        #[serde(default)]
-        t0_s: f64,
-    },
-    /// rate·(t − t0) from t0, held after t1.
-    Ramp {
-        actuator: String,
-        rate_rad_s: f64,
-        #[serde(default)]
-        t0_s: f64,
-        #[serde(default)]
-        t1_s: Option<f64>,
-    },
-    /// A sin(2πf(t − t0) + φ) for t0 ≤ t < t1.
-    Sine {
-        actuator: String,
-        amp_rad: f64,
-        freq_hz: f64,
-        #[serde(default)]
-        phase_deg: f64,
-        #[serde(default)]
-        t0_s: f64,
-        #[serde(default)]
-        t1_s: Option<f64>,
-    },
-    /// A sin(2πfτ)·½(1 − cos(2πfτ/N)) for 0 ≤ τ = t − t0 < N/f (the paper's wavelet).
-    Wavelet {
-        actuator: String,
-        amp_rad: f64,
-        freq_hz: f64,
-        cycles: f64,
-        #[serde(default)]
-        t0_s: f64,
-    },
-    /// A tabulated series (CSV with a header row, or Parquet), interpolated linearly
-    /// and held at its end values. A relative path is relative to the defining file.
-    Table {
-        actuator: String,
-        file: String,
-        #[serde(default = "default_time_column")]
-        time_column: String,
-        column: String,
-    },
-}
-
-fn default_time_column() -> String {
-    "t".into()
-}
-
-impl InputDef {
-    pub fn actuator(&self) -> &str {
-        match self {
-            InputDef::Step { actuator, .. }
-            | InputDef::Ramp { actuator, .. }
-            | InputDef::Sine { actuator, .. }
-            | InputDef::Wavelet { actuator, .. }
-            | InputDef::Table { actuator, .. } => actuator,
-        }
-    }
-}
-
-/// A 1-cosine gust: wind v_g(t) = A/2 (1 − cos(2π(t − t0)/L)) along `direction` for
-/// t0 ≤ t ≤ t0 + L, in the trajectory frame (the air-relative velocity is v_T − v_g).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GustDef {
-    pub amp_m_s: f64,
-    pub length_s: f64,
-    #[serde(default)]
-    pub t0_s: f64,
-    #[serde(default = "default_gust_dir")]
-    pub direction: [f64; 3],
-}
-
-fn default_gust_dir() -> [f64; 3] {
-    [0.0, 0.0, 1.0]
-}
+pub use crate::schema::simulation::*;
 
 #[derive(Debug, Clone)]
 enum Profile {
@@ -278,25 +117,10 @@ fn interp(ts: &[f64], v: &[f64], t: f64) -> f64 {
     v[k - 1] + (v[k] - v[k - 1]) * (t - t0) / (t1 - t0)
 }
 
-struct Ctx<'a> {
-    source: &'a str,
-}
+/// The validation context of a simulation definition, with its time windows.
+type Ctx<'a> = crate::schema::Ctx<'a, SimError>;
 
 impl Ctx<'_> {
-    fn err(&self, field: impl Into<String>, reason: impl Into<String>) -> SimError {
-        SimError::Input {
-            source_name: self.source.to_string(),
-            field: field.into(),
-            reason: reason.into(),
-        }
-    }
-    fn finite(&self, field: &str, x: f64) -> Result<f64, SimError> {
-        if x.is_finite() {
-            Ok(x)
-        } else {
-            Err(self.err(field, format!("must be finite, got {x}")))
-        }
-    }
     /// A time window [t0, t1) with t1 optional (open-ended).
     fn window(&self, f0: &str, f1: &str, t0: f64, t1: Option<f64>) -> Result<(f64, f64), SimError> {
         let t0 = self.finite(f0, t0)?;
@@ -307,13 +131,6 @@ impl Ctx<'_> {
             )),
             Some(t1) => Ok((t0, t1)),
             None => Ok((t0, f64::INFINITY)),
-        }
-    }
-    fn positive(&self, field: &str, x: f64) -> Result<f64, SimError> {
-        if x.is_finite() && x > 0.0 {
-            Ok(x)
-        } else {
-            Err(self.err(field, format!("must be positive and finite, got {x}")))
         }
     }
 }
@@ -578,7 +395,7 @@ impl Simulation {
         source: &str,
         base_dir: &Path,
     ) -> Result<Simulation, SimError> {
-        let ctx = Ctx { source };
+        let ctx = Ctx::new(source);
         let duration = ctx.positive("duration_s", def.duration_s)?;
         let out_dt = ctx.positive("output_dt_s", def.output_dt_s)?;
         if out_dt > duration {
@@ -588,7 +405,7 @@ impl Simulation {
             ));
         }
         let ctrl: Option<ControlSystem> = match &v.def.control {
-            Some(d) => Some(crate::model::control::validate(v, d)?),
+            Some(d) => Some(crate::model::control::validate(v, d).map_err(SimError::Control)?),
             None => None,
         };
         if plant_opt.lock_effectors && ctrl.is_some() {
@@ -1167,65 +984,9 @@ pub fn simulate(
 ) -> Result<TimeHistory, SimError> {
     let sim = Simulation::new(v, cond, def, &NonlinearOptions::default(), source, base_dir)?;
     let mut th = sim.run(&def.integrator)?;
-    let json = serde_json::to_string(def).map_err(|e| SimError::Input {
-        source_name: source.to_string(),
-        field: "simulation".into(),
-        reason: format!("cannot describe the run: {e}"),
+    let json = serde_json::to_string(def).map_err(|e| {
+        Ctx::new(source).err("simulation", format!("cannot describe the run: {e}"))
     })?;
     th.metadata.insert("simulation".into(), json);
     Ok(th)
-}
-
-/// Parses `key=value,key=value` flags; values are TOML (numbers, `[0,0,1]`) or bare
-/// words taken as strings.
-pub fn parse_spec(spec: &str) -> Result<toml::Table, String> {
-    let mut out = toml::Table::new();
-    let mut depth = 0i32;
-    let mut start = 0;
-    let mut parts = Vec::new();
-    for (i, ch) in spec.char_indices() {
-        match ch {
-            '[' => depth += 1,
-            ']' => depth -= 1,
-            ',' if depth == 0 => {
-                parts.push(&spec[start..i]);
-                start = i + 1;
-            }
-            _ => {}
-        }
-    }
-    parts.push(&spec[start..]);
-    for p in parts.into_iter().filter(|p| !p.trim().is_empty()) {
-        let Some((k, v)) = p.split_once('=') else {
-            return Err(format!("'{p}' is not key=value"));
-        };
-        let (k, v) = (k.trim(), v.trim());
-        let value = match format!("v = {v}").parse::<toml::Table>() {
-            Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(v.into())),
-            Err(_) => toml::Value::String(v.to_string()),
-        };
-        if out.insert(k.to_string(), value).is_some() {
-            return Err(format!("'{k}' given twice"));
-        }
-    }
-    Ok(out)
-}
-
-/// `--input TYPE:key=value,...`, e.g. `wavelet:actuator=engine_pitch,amp_rad=0.001745,freq_hz=2,cycles=3`.
-pub fn input_from_spec(spec: &str) -> Result<InputDef, String> {
-    let (kind, rest) = spec.split_once(':').ok_or_else(|| {
-        format!("'{spec}': expected TYPE:key=value,... (types: step, ramp, sine, wavelet, table)")
-    })?;
-    let mut t = parse_spec(rest)?;
-    t.insert("type".into(), toml::Value::String(kind.trim().to_string()));
-    toml::Value::Table(t)
-        .try_into()
-        .map_err(|e: toml::de::Error| format!("'{spec}': {}", e.message()))
-}
-
-/// `--gust key=value,...`, e.g. `amp_m_s=10,length_s=2,t0_s=1,direction=[0,0,1]`.
-pub fn gust_from_spec(spec: &str) -> Result<GustDef, String> {
-    toml::Value::Table(parse_spec(spec)?)
-        .try_into()
-        .map_err(|e: toml::de::Error| format!("'{spec}': {}", e.message()))
 }

@@ -156,7 +156,7 @@ pub fn check(dataset: &Path, reqs: &[Requirement]) -> Result<Vec<Verdict>, Check
                 cols.join(", ")
             )));
         }
-        let ge = r.comparator == ">=";
+        let ge = r.comparator == crate::schema::study::Comparator::AtLeast;
         // Worst matching value per sample; None = metric absent (no crossing).
         let mut worst: BTreeMap<u64, Option<f64>> = BTreeMap::new();
         for b in table {
@@ -238,7 +238,7 @@ pub fn check(dataset: &Path, reqs: &[Requirement]) -> Result<Vec<Verdict>, Check
         out.push(Verdict {
             name: r.name.clone(),
             metric: r.metric.clone(),
-            comparator: r.comparator.clone(),
+            comparator: r.comparator.to_string(),
             limit: r.limit,
             probability: r.probability,
             confidence: r.confidence,

@@ -1,137 +1,11 @@
-//! The study file: vehicles and flight conditions, analyses, dispersions, sampling,
-//! and requirements.
+//! A loaded study: its file (the `schema::study` definitions), checked, with every
+//! vehicle it names loaded and validated.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use serde::{Deserialize, Serialize};
-
-use crate::study::dispersion::{CorrelationDef, DispersionDef, Scheme};
 use crate::model::vehicle::{self, VehicleError, VehicleFile};
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StudyFile {
-    pub name: String,
-    #[serde(default)]
-    pub description: String,
-    /// Dispersed samples (ids 1..=N; sample 0 is the nominal vehicle).
-    pub samples: u64,
-    pub seed: u64,
-    #[serde(default)]
-    pub scheme: Scheme,
-    /// Flight conditions: a vehicle file (relative to the study) and a condition in it.
-    pub conditions: Vec<ConditionRef>,
-    #[serde(default)]
-    pub analysis: Analysis,
-    #[serde(default)]
-    pub dispersions: Vec<DispersionDef>,
-    #[serde(default)]
-    pub correlations: Vec<CorrelationDef>,
-    /// Acceptance requirements (evaluated by `flexmc check`).
-    #[serde(default)]
-    pub requirements: Vec<Requirement>,
-    #[serde(default)]
-    pub output: OutputOptions,
-    /// A time simulation run for every sample at every condition (its `keep` channels
-    /// go to `time_histories`, their statistics across samples to `envelopes`).
-    #[serde(default)]
-    pub simulation: Option<crate::sim::simulate::SimDef>,
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ConditionRef {
-    pub vehicle: PathBuf,
-    #[serde(default)]
-    pub condition: Option<String>,
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Analysis {
-    #[serde(default = "yes")]
-    pub margins: bool,
-    /// "axes" (default) or "actuators".
-    #[serde(default = "axes")]
-    pub break_at: String,
-    #[serde(default = "f_min")]
-    pub f_min_hz: f64,
-    #[serde(default = "f_max")]
-    pub f_max_hz: f64,
-    #[serde(default = "n_points")]
-    pub n_points: usize,
-}
-
-fn yes() -> bool {
-    true
-}
-fn axes() -> String {
-    "axes".into()
-}
-fn f_min() -> f64 {
-    0.01
-}
-fn f_max() -> f64 {
-    50.0
-}
-fn n_points() -> usize {
-    2000
-}
-
-impl Default for Analysis {
-    fn default() -> Self {
-        Analysis {
-            margins: true,
-            break_at: axes(),
-            f_min_hz: f_min(),
-            f_max_hz: f_max(),
-            n_points: n_points(),
-        }
-    }
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct OutputOptions {
-    /// Samples per part file (and per row group): the unit of checkpointing.
-    #[serde(default = "chunk")]
-    pub chunk_samples: u64,
-}
-
-fn chunk() -> u64 {
-    64
-}
-
-impl Default for OutputOptions {
-    fn default() -> Self {
-        OutputOptions {
-            chunk_samples: chunk(),
-        }
-    }
-}
-
-/// "metric comparator limit for probability R at confidence C", with filters.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Requirement {
-    pub name: String,
-    /// A column of the margins or modes table, e.g. `pm_deg`, `gm_low_db`.
-    pub metric: String,
-    /// ">=" or "<=".
-    pub comparator: String,
-    pub limit: f64,
-    pub probability: f64,
-    pub confidence: f64,
-    #[serde(default)]
-    pub condition: Option<String>,
-    #[serde(default, rename = "loop")]
-    pub loop_name: Option<String>,
-    #[serde(default)]
-    pub mode: Option<String>,
-    /// Count rejected and failed samples as failures (default true).
-    #[serde(default = "yes")]
-    pub failed_count_as_failures: bool,
-}
+pub use crate::schema::study::*;
 
 /// A loaded study: its text (for hashing), directory and the nominal vehicle files.
 #[derive(Debug, Clone)]
@@ -162,11 +36,7 @@ impl Study {
         crate::frequency::margins::GridOptions,
     ) {
         let a = &self.def.analysis;
-        let at = if a.break_at == "actuators" {
-            crate::frequency::loops::BreakAt::Actuators
-        } else {
-            crate::frequency::loops::BreakAt::Axes
-        };
+        let at = a.break_at;
         (
             at,
             crate::frequency::margins::GridOptions {
@@ -184,11 +54,11 @@ impl Study {
             source,
         })?;
         let def: StudyFile = vehicle::parse_toml_as(&text, &name)?;
-        let inv = |field: &str, reason: String| VehicleError::Invalid {
+        let inv = |field: &str, reason: String| VehicleError::Invalid(crate::schema::FieldError {
             path: name.clone(),
             field: field.into(),
             reason,
-        };
+        });
         if def.conditions.is_empty() {
             return Err(inv(
                 "conditions",
@@ -197,15 +67,6 @@ impl Study {
         }
         if def.output.chunk_samples == 0 {
             return Err(inv("output.chunk_samples", "must be at least 1".into()));
-        }
-        if !(def.analysis.break_at == "axes" || def.analysis.break_at == "actuators") {
-            return Err(inv(
-                "analysis.break_at",
-                format!(
-                    "must be \"axes\" or \"actuators\", got \"{}\"",
-                    def.analysis.break_at
-                ),
-            ));
         }
         if !(def.analysis.f_min_hz > 0.0
             && def.analysis.f_max_hz > def.analysis.f_min_hz
@@ -218,12 +79,6 @@ impl Study {
         }
         for (i, r) in def.requirements.iter().enumerate() {
             let f = format!("requirements[{i}]");
-            if !(r.comparator == ">=" || r.comparator == "<=") {
-                return Err(inv(
-                    &format!("{f}.comparator"),
-                    format!("must be \">=\" or \"<=\", got \"{}\"", r.comparator),
-                ));
-            }
             if !(r.probability > 0.0 && r.probability < 1.0)
                 || !(r.confidence > 0.0 && r.confidence < 1.0)
             {
@@ -261,8 +116,8 @@ impl Study {
                     dir,
                 )
                 .map_err(|e| match e {
-                    crate::sim::simulate::SimError::Input { field, reason, .. } => {
-                        inv(&format!("simulation.{field}"), reason)
+                    crate::sim::simulate::SimError::Input(f) => {
+                        inv(&format!("simulation.{}", f.field), f.reason)
                     }
                     other => inv("simulation", format!("{}: {other}", vp.display())),
                 })?;

@@ -7,86 +7,15 @@ use std::collections::BTreeMap;
 
 use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
-use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
+pub use crate::schema::dispersion::{CorrelationDef, DispersionDef, DistKind, Scheme};
 pub use super::dist::{norm_cdf, norm_quantile, Apply, Dist};
 
 use crate::model::vehicle::{Vehicle, VehicleFile};
 
-#[derive(Debug, thiserror::Error)]
-#[error("{path}: {field}: {reason}")]
-pub struct DispersionError {
-    pub path: String,
-    pub field: String,
-    pub reason: String,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum DistKind {
-    Normal,
-    TruncatedNormal,
-    Uniform,
-    Triangular,
-    Lognormal,
-    Choice,
-}
-
-/// One `[[dispersions]]` entry of a study.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DispersionDef {
-    /// Path of a numeric vehicle field: `base.mass_kg`, `slosh[lox].freq_hz`,
-    /// `modes[*].freq_hz`, `effectors[*].thrust_n`, `gridpoints[imu].psi[1]` (a whole
-    /// mode-shape row, one draw), `aero.cn_alpha` (= `conditions[*].aero.cn_alpha`).
-    /// Array selectors: `[name]`, `[index]` (0-based) or `[*]`.
-    pub target: String,
-    pub dist: DistKind,
-    pub apply: Apply,
-    #[serde(default)]
-    pub mean: Option<f64>,
-    #[serde(default)]
-    pub sigma: Option<f64>,
-    #[serde(default)]
-    pub three_sigma: Option<f64>,
-    #[serde(default)]
-    pub lower: Option<f64>,
-    #[serde(default)]
-    pub upper: Option<f64>,
-    #[serde(default)]
-    pub mode: Option<f64>,
-    #[serde(default)]
-    pub median: Option<f64>,
-    #[serde(default)]
-    pub sigma_ln: Option<f64>,
-    #[serde(default)]
-    pub values: Vec<f64>,
-    #[serde(default)]
-    pub weights: Vec<f64>,
-    /// With a wildcard: one draw for every matched element (default: one each).
-    #[serde(default)]
-    pub shared: bool,
-    /// Correlated group this dispersion belongs to.
-    #[serde(default)]
-    pub group: Option<String>,
-}
-
-/// A correlated group: the matrix orders the group's dispersions as they appear.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CorrelationDef {
-    pub group: String,
-    pub matrix: Vec<Vec<f64>>,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Scheme {
-    #[default]
-    Random,
-    LatinHypercube,
-}
+/// A bad dispersion or correlation (the field error every input shares).
+pub use crate::schema::FieldError as DispersionError;
 
 impl DispersionDef {
     fn to_dist(&self) -> Result<Dist, String> {

@@ -4,6 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::schema::dispersion::Apply;
+
 /// Standard normal CDF Φ(x).
 pub fn norm_cdf(x: f64) -> f64 {
     0.5 * libm::erfc(-x / std::f64::consts::SQRT_2)
@@ -69,31 +71,6 @@ pub fn norm_quantile(p: f64) -> f64 {
         x -= u / (1.0 + x * u / 2.0);
     }
     x
-}
-
-/// How a draw d changes the nominal value x₀.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Apply {
-    /// x = x₀ + d
-    Additive,
-    /// x = x₀ (1 + d)
-    Relative,
-    /// x = x₀ · d (a factor, e.g. lognormal)
-    Scale,
-    /// x = d
-    Absolute,
-}
-
-impl Apply {
-    pub fn apply(self, x0: f64, d: f64) -> f64 {
-        match self {
-            Apply::Additive => x0 + d,
-            Apply::Relative => x0 * (1.0 + d),
-            Apply::Scale => x0 * d,
-            Apply::Absolute => d,
-        }
-    }
 }
 
 /// A distribution of the draw d.

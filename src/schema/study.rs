@@ -1,0 +1,161 @@
+//! The study file: vehicles and flight conditions, analyses, dispersions, sampling,
+//! requirements, output and the optional time simulation, as written.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use super::dispersion::{CorrelationDef, DispersionDef, Scheme};
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyFile {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// Dispersed samples (ids 1..=N; sample 0 is the nominal vehicle).
+    pub samples: u64,
+    pub seed: u64,
+    #[serde(default)]
+    pub scheme: Scheme,
+    /// Flight conditions: a vehicle file (relative to the study) and a condition in it.
+    pub conditions: Vec<ConditionRef>,
+    #[serde(default)]
+    pub analysis: Analysis,
+    #[serde(default)]
+    pub dispersions: Vec<DispersionDef>,
+    #[serde(default)]
+    pub correlations: Vec<CorrelationDef>,
+    /// Acceptance requirements (evaluated by `flexmc check`).
+    #[serde(default)]
+    pub requirements: Vec<Requirement>,
+    #[serde(default)]
+    pub output: OutputOptions,
+    /// A time simulation run for every sample at every condition (its `keep` channels
+    /// go to `time_histories`, their statistics across samples to `envelopes`).
+    #[serde(default)]
+    pub simulation: Option<super::simulation::SimDef>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConditionRef {
+    pub vehicle: PathBuf,
+    #[serde(default)]
+    pub condition: Option<String>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Analysis {
+    #[serde(default = "yes")]
+    pub margins: bool,
+    /// Where the loops are broken: "axes" (default) or "actuators".
+    #[serde(default)]
+    pub break_at: BreakAt,
+    #[serde(default = "f_min")]
+    pub f_min_hz: f64,
+    #[serde(default = "f_max")]
+    pub f_max_hz: f64,
+    #[serde(default = "n_points")]
+    pub n_points: usize,
+}
+
+fn yes() -> bool {
+    true
+}
+fn f_min() -> f64 {
+    0.01
+}
+fn f_max() -> f64 {
+    50.0
+}
+fn n_points() -> usize {
+    2000
+}
+
+impl Default for Analysis {
+    fn default() -> Self {
+        Analysis {
+            margins: true,
+            break_at: BreakAt::Axes,
+            f_min_hz: f_min(),
+            f_max_hz: f_max(),
+            n_points: n_points(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputOptions {
+    /// Samples per part file (and per row group): the unit of checkpointing.
+    #[serde(default = "chunk")]
+    pub chunk_samples: u64,
+}
+
+fn chunk() -> u64 {
+    64
+}
+
+impl Default for OutputOptions {
+    fn default() -> Self {
+        OutputOptions {
+            chunk_samples: chunk(),
+        }
+    }
+}
+
+/// "metric comparator limit for probability R at confidence C", with filters.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Requirement {
+    pub name: String,
+    /// A column of the margins or modes table, e.g. `pm_deg`, `gm_low_db`.
+    pub metric: String,
+    /// ">=" or "<=".
+    pub comparator: Comparator,
+    pub limit: f64,
+    pub probability: f64,
+    pub confidence: f64,
+    #[serde(default)]
+    pub condition: Option<String>,
+    #[serde(default, rename = "loop")]
+    pub loop_name: Option<String>,
+    #[serde(default)]
+    pub mode: Option<String>,
+    /// Count rejected and failed samples as failures (default true).
+    #[serde(default = "yes")]
+    pub failed_count_as_failures: bool,
+}
+
+/// Where the loops are broken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BreakAt {
+    /// At each axis command (between control law and mixer): the default.
+    #[default]
+    Axes,
+    /// At each actuator command (between mixer and actuator).
+    Actuators,
+}
+
+/// How a requirement compares a metric with its limit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Comparator {
+    /// metric ≥ limit passes (margins).
+    #[serde(rename = ">=")]
+    AtLeast,
+    /// metric ≤ limit passes (peaks, closed-loop real parts).
+    #[serde(rename = "<=")]
+    AtMost,
+}
+
+impl std::fmt::Display for Comparator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Comparator::AtLeast => ">=",
+            Comparator::AtMost => "<=",
+        })
+    }
+}
