@@ -2,12 +2,13 @@
 //! kernel on the shipped Greensite vehicle. Run: `cargo bench --bench linear`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use flexmc::frequency::response;
 use flexmc::dynamics::linear::{assemble, LinearOptions};
+use flexmc::frequency::response;
 use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {
-    let v = flexmc::model::vehicle::load("dispersions/vehicles/greensite-maxq.toml").expect("vehicle");
+    let v =
+        flexmc::model::vehicle::load("dispersions/vehicles/greensite-maxq.toml").expect("vehicle");
     c.bench_function("greensite: validate + derive", |b| {
         b.iter(|| flexmc::model::vehicle::Vehicle::new(black_box(v.def.clone()), "g").unwrap())
     });

@@ -85,16 +85,16 @@
 //! servo actuators as one right-hand side, integrates it on the output grid
 //! ([`sim::integrate`]) and returns a [`sim::simulate::TimeHistory`].
 
-mod linalg;
-pub mod schema;
-pub mod model;
+pub mod dataset;
 pub mod dynamics;
 pub mod frequency;
-pub mod sim;
-pub mod study;
-pub mod dataset;
-pub mod stats;
+mod linalg;
+pub mod model;
 pub mod report;
+pub mod schema;
+pub mod sim;
+pub mod stats;
+pub mod study;
 
 pub use linalg::lti::{Diagram, Lti, Signal};
 pub use linalg::C64;

@@ -1,7 +1,7 @@
 //! Dispersion distributions, sampling schemes, correlation, seeding and targets.
 
-use flexmc::study::dispersion::*;
 use flexmc::model::vehicle::{parse_toml, VehicleFile};
+use flexmc::study::dispersion::*;
 
 fn greensite() -> VehicleFile {
     parse_toml(

@@ -44,7 +44,11 @@ fn flexmc(args: &[&str], dir: &Path) -> (i32, String, String) {
             .replace(&d, "<DIR>")
             .replace(env!("CARGO_MANIFEST_DIR"), "<ROOT>")
     };
-    (o.status.code().unwrap_or(-1), clean(&o.stdout), clean(&o.stderr))
+    (
+        o.status.code().unwrap_or(-1),
+        clean(&o.stdout),
+        clean(&o.stderr),
+    )
 }
 
 /// Wall-clock figures out of a line: the `in X s (Y samples/s)` of `run` and the
@@ -59,7 +63,12 @@ fn without_timing(text: &str) -> String {
         for (start, end) in [(" in ", " samples/s)"), (" simulated in ", " s wall")] {
             if let (Some(a), Some(b)) = (l.find(start), l.find(end)) {
                 if a < b {
-                    l = format!("{}{} <TIME>{}", &l[..a], start.trim_end(), &l[b + end.len()..]);
+                    l = format!(
+                        "{}{} <TIME>{}",
+                        &l[..a],
+                        start.trim_end(),
+                        &l[b + end.len()..]
+                    );
                 }
             }
         }
@@ -123,13 +132,21 @@ fn column_text(c: &dyn Array) -> Vec<String> {
         }
     };
     if let Some(a) = any.downcast_ref::<Float64Array>() {
-        (0..n).map(|i| cell(i, &|i| format!("{:?}", a.value(i)))).collect()
+        (0..n)
+            .map(|i| cell(i, &|i| format!("{:?}", a.value(i))))
+            .collect()
     } else if let Some(a) = any.downcast_ref::<UInt64Array>() {
-        (0..n).map(|i| cell(i, &|i| a.value(i).to_string())).collect()
+        (0..n)
+            .map(|i| cell(i, &|i| a.value(i).to_string()))
+            .collect()
     } else if let Some(a) = any.downcast_ref::<StringArray>() {
-        (0..n).map(|i| cell(i, &|i| format!("{:?}", a.value(i)))).collect()
+        (0..n)
+            .map(|i| cell(i, &|i| format!("{:?}", a.value(i))))
+            .collect()
     } else if let Some(a) = any.downcast_ref::<BooleanArray>() {
-        (0..n).map(|i| cell(i, &|i| a.value(i).to_string())).collect()
+        (0..n)
+            .map(|i| cell(i, &|i| a.value(i).to_string()))
+            .collect()
     } else {
         panic!("golden reader: column type {} not handled", c.data_type())
     }
@@ -246,7 +263,12 @@ fn compare(name: &str, actual: &str) {
     for i in 0..e.len().max(a.len()) {
         let (x, y) = (e.get(i).copied(), a.get(i).copied());
         if x != y {
-            report.push_str(&format!("line {}:\n  golden: {:?}\n  now:    {:?}\n", i + 1, x, y));
+            report.push_str(&format!(
+                "line {}:\n  golden: {:?}\n  now:    {:?}\n",
+                i + 1,
+                x,
+                y
+            ));
             shown += 1;
             if shown == 12 {
                 break;
@@ -289,32 +311,80 @@ fn vehicle_commands_match_their_golden_outputs() {
         let p = |f: &str| d.join(f).display().to_string();
         let mut out = String::new();
         section(&mut out, "show", flexmc(&["show", vs], &d));
-        section(&mut out, "show --lock-effectors", flexmc(&["show", vs, "--lock-effectors"], &d));
+        section(
+            &mut out,
+            "show --lock-effectors",
+            flexmc(&["show", vs, "--lock-effectors"], &d),
+        );
         section(
             &mut out,
             "margins",
             flexmc(
-                &["margins", vs, "--out", &p("margins.parquet"), "--modes", &p("modes.parquet"), "--response", &p("response.parquet")],
+                &[
+                    "margins",
+                    vs,
+                    "--out",
+                    &p("margins.parquet"),
+                    "--modes",
+                    &p("modes.parquet"),
+                    "--response",
+                    &p("response.parquet"),
+                ],
                 &d,
             ),
         );
         section(
             &mut out,
             "margins --at-actuators",
-            flexmc(&["margins", vs, "--at-actuators", "--out", &p("margins-act.parquet")], &d),
+            flexmc(
+                &[
+                    "margins",
+                    vs,
+                    "--at-actuators",
+                    "--out",
+                    &p("margins-act.parquet"),
+                ],
+                &d,
+            ),
         );
-        section(&mut out, "linearize", flexmc(&["linearize", vs, "--out", &p("plant.json")], &d));
+        section(
+            &mut out,
+            "linearize",
+            flexmc(&["linearize", vs, "--out", &p("plant.json")], &d),
+        );
         section(
             &mut out,
             "linearize --lock-effectors",
-            flexmc(&["linearize", vs, "--lock-effectors", "--out", &p("plant-locked.json")], &d),
+            flexmc(
+                &[
+                    "linearize",
+                    vs,
+                    "--lock-effectors",
+                    "--out",
+                    &p("plant-locked.json"),
+                ],
+                &d,
+            ),
         );
-        section(&mut out, "linearize --loops", flexmc(&["linearize", vs, "--loops", "--out", &p("loops.json")], &d));
+        section(
+            &mut out,
+            "linearize --loops",
+            flexmc(&["linearize", vs, "--loops", "--out", &p("loops.json")], &d),
+        );
         section(
             &mut out,
             "simulate",
             flexmc(
-                &["simulate", vs, "--duration", "1", "--init", "q_rad_s=0.01", "--out", &p("sim.parquet")],
+                &[
+                    "simulate",
+                    vs,
+                    "--duration",
+                    "1",
+                    "--init",
+                    "q_rad_s=0.01",
+                    "--out",
+                    &p("sim.parquet"),
+                ],
                 &d,
             ),
         );
@@ -322,7 +392,18 @@ fn vehicle_commands_match_their_golden_outputs() {
             &mut out,
             "simulate --adaptive --open-loop",
             flexmc(
-                &["simulate", vs, "--duration", "0.5", "--adaptive", "--open-loop", "--init", "r_rad_s=0.01", "--out", &p("sim-adaptive.parquet")],
+                &[
+                    "simulate",
+                    vs,
+                    "--duration",
+                    "0.5",
+                    "--adaptive",
+                    "--open-loop",
+                    "--init",
+                    "r_rad_s=0.01",
+                    "--out",
+                    &p("sim-adaptive.parquet"),
+                ],
                 &d,
             ),
         );
@@ -346,7 +427,17 @@ fn beam_generator_matches_its_golden_outputs() {
         section(
             &mut out,
             &format!("beam {}", stem(&b)),
-            flexmc(&["beam", b.to_str().unwrap(), "--modes", "8", "--out", o.to_str().unwrap()], &d),
+            flexmc(
+                &[
+                    "beam",
+                    b.to_str().unwrap(),
+                    "--modes",
+                    "8",
+                    "--out",
+                    o.to_str().unwrap(),
+                ],
+                &d,
+            ),
         );
     }
     out.push_str(&dump_tree(&d));
@@ -369,11 +460,31 @@ fn shipped_studies_match_their_golden_datasets() {
         let ds = d.join("dataset");
         let dss = ds.to_str().unwrap();
         let mut out = String::new();
-        section(&mut out, "run", flexmc(&["run", s.to_str().unwrap(), "--out", dss], &d));
-        section(&mut out, "check", flexmc(&["check", dss, "--json", &d.join("verdicts.json").display().to_string()], &d));
+        section(
+            &mut out,
+            "run",
+            flexmc(&["run", s.to_str().unwrap(), "--out", dss], &d),
+        );
+        section(
+            &mut out,
+            "check",
+            flexmc(
+                &[
+                    "check",
+                    dss,
+                    "--json",
+                    &d.join("verdicts.json").display().to_string(),
+                ],
+                &d,
+            ),
+        );
         section(&mut out, "summary", flexmc(&["summary", dss], &d));
         section(&mut out, "report", flexmc(&["report", dss], &d));
-        section(&mut out, "rerun", flexmc(&["rerun", dss, "--samples", "0,3"], &d));
+        section(
+            &mut out,
+            "rerun",
+            flexmc(&["rerun", dss, "--samples", "0,3"], &d),
+        );
         out.push_str(&dump_tree(&d));
         compare(&format!("study-{name}"), &out);
     }

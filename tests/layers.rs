@@ -29,7 +29,9 @@ fn layer_of(module: &str) -> Option<usize> {
 /// The top-level module a library source file belongs to (`src/frequency/margins.rs` →
 /// `frequency`, `src/linalg.rs` → `linalg`); `None` for lib.rs, which only re-exports.
 fn module_of(rel: &Path) -> Option<String> {
-    let mut parts = rel.components().map(|c| c.as_os_str().to_string_lossy().into_owned());
+    let mut parts = rel
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned());
     let first = parts.next()?;
     if rel.components().count() == 1 {
         let stem = first.trim_end_matches(".rs").to_string();
@@ -157,7 +159,11 @@ fn every_library_import_goes_down_the_layers() {
         checked += 1;
         bad.extend(violations(rel, &std::fs::read_to_string(f).unwrap()));
     }
-    assert!(checked > 20, "only {checked} source files found under {}", src.display());
+    assert!(
+        checked > 20,
+        "only {checked} source files found under {}",
+        src.display()
+    );
     assert!(bad.is_empty(), "layer rule broken:\n{}", bad.join("\n"));
 }
 
@@ -180,7 +186,10 @@ fn a_back_import_is_reported_with_its_file_and_line() {
     );
     assert_eq!(v.len(), 1, "{v:?}");
     assert!(v[0].ends_with("(frequency may not import sim)"), "{v:?}");
-    let v = violations(Path::new("model/vehicle.rs"), "let x = crate::dataset::Table::new();");
+    let v = violations(
+        Path::new("model/vehicle.rs"),
+        "let x = crate::dataset::Table::new();",
+    );
     assert_eq!(v.len(), 1, "{v:?}");
     // Imports down the layers and within a module are fine.
     assert!(violations(

@@ -4,8 +4,8 @@
 mod common;
 
 use common::*;
-use flexmc::frequency::response::{poles, state_response};
 use flexmc::dynamics::linear::{assemble, LinearModel, LinearOptions};
+use flexmc::frequency::response::{poles, state_response};
 use flexmc::model::vehicle::*;
 use nalgebra::Complex;
 

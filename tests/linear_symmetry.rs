@@ -3,8 +3,8 @@
 mod common;
 
 use common::*;
-use flexmc::frequency::response::{response, state_response};
 use flexmc::dynamics::linear::{assemble, LinearOptions};
+use flexmc::frequency::response::{response, state_response};
 use flexmc::model::vehicle::*;
 use nalgebra::{Complex, Matrix3, Vector3};
 

@@ -4,13 +4,13 @@
 mod common;
 
 use common::*;
-use flexmc::frequency::loops::{BreakAt, DelayModel, LoopSystem};
-use flexmc::test_support::Kernel;
-use flexmc::frequency::margins::*;
-use flexmc::Lti;
-use flexmc::model::control::*;
 use flexmc::dynamics::linear::{assemble, LinearOptions};
+use flexmc::frequency::loops::{BreakAt, DelayModel, LoopSystem};
+use flexmc::frequency::margins::*;
+use flexmc::model::control::*;
 use flexmc::model::vehicle::*;
+use flexmc::test_support::Kernel;
+use flexmc::Lti;
 use nalgebra::{Complex, DMatrix};
 use std::collections::BTreeMap;
 

@@ -2,10 +2,10 @@
 //! Jacobian against the analytic linear model, conservation laws, the analytic
 //! torque-free nutation rate, and the rigid pitch acceleration R l δ / J.
 
-use flexmc::sim::integrate::{dopri5, Rhs, Tolerance};
 use flexmc::dynamics::linear::{assemble, thrust_accel, LinearOptions};
 use flexmc::dynamics::nonlinear::{NonlinearOptions, NonlinearPlant};
 use flexmc::model::vehicle::{load, Vehicle};
+use flexmc::sim::integrate::{dopri5, Rhs, Tolerance};
 use nalgebra::{DMatrix, Vector3};
 
 mod common;

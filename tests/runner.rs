@@ -263,7 +263,8 @@ fn recorded_sample_values_reproduce_margins_exactly() {
                 })
                 .collect();
             let v = sampler.apply_values(vdef, vpath, &values).unwrap();
-            let ctrl = flexmc::model::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+            let ctrl =
+                flexmc::model::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
             let rep = flexmc::frequency::margins::analyze(
                 &v,
                 *cond,
@@ -368,11 +369,7 @@ fn in_memory_results_equal_the_dataset() {
     let d = scratch("memory");
     let study_path = test_study(&d, 20);
     let out = d.join("dataset");
-    let (ok, _, err) = run(&[
-        study_path.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (ok, _, err) = run(&[study_path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert!(ok, "{err}");
     let study = flexmc::study::Study::load(&study_path).unwrap();
     let opts = flexmc::dataset::run::RunOptions {
@@ -401,7 +398,12 @@ fn in_memory_results_equal_the_dataset() {
             for (j, name) in b.schema().fields().iter().enumerate().skip(3) {
                 let col = b.column(j);
                 let col = col.as_any().downcast_ref::<Float64Array>().unwrap();
-                assert_eq!(r.values[j - 3].to_bits(), col.value(i).to_bits(), "{}", name.name());
+                assert_eq!(
+                    r.values[j - 3].to_bits(),
+                    col.value(i).to_bits(),
+                    "{}",
+                    name.name()
+                );
             }
             row += 1;
         }
@@ -417,7 +419,13 @@ fn in_memory_results_equal_the_dataset() {
                     ("disk_alpha", Some(l.disk.alpha)),
                 ] {
                     let s = stored(&margins, r.id, &l.loop_name, col);
-                    assert_eq!(s.map(f64::to_bits), v.map(f64::to_bits), "{} {} {col}", r.id, l.loop_name);
+                    assert_eq!(
+                        s.map(f64::to_bits),
+                        v.map(f64::to_bits),
+                        "{} {} {col}",
+                        r.id,
+                        l.loop_name
+                    );
                     compared += 1;
                 }
             }
@@ -426,7 +434,10 @@ fn in_memory_results_equal_the_dataset() {
     assert!(compared >= 21 * 2 * 3, "{compared}");
     let one = flexmc::study::evaluate_sample(&study, 7).unwrap();
     let pm = |r: &flexmc::study::SampleResult| {
-        r.conditions[0].margins.as_ref().unwrap().loops[0].classical.pm_deg.map(f64::to_bits)
+        r.conditions[0].margins.as_ref().unwrap().loops[0]
+            .classical
+            .pm_deg
+            .map(f64::to_bits)
     };
     assert_eq!(one.values, results[7].values);
     assert_eq!(pm(&one), pm(&results[7]));

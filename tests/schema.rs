@@ -21,12 +21,24 @@ fn comparator_and_break_point_words_are_checked_where_they_are_written() {
     let d = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("schema-enums");
     std::fs::create_dir_all(&d).unwrap();
     let e = study_with(&d, "comparator = \">=\"", "comparator = \"=>\"").unwrap_err();
-    assert!(e.contains("study.toml:") && e.contains("requirements[0].comparator"), "{e}");
-    assert!(e.contains("unknown variant `=>`, expected `>=` or `<=`"), "{e}");
+    assert!(
+        e.contains("study.toml:") && e.contains("requirements[0].comparator"),
+        "{e}"
+    );
+    assert!(
+        e.contains("unknown variant `=>`, expected `>=` or `<=`"),
+        "{e}"
+    );
     let e = study_with(&d, "break_at = \"axes\"", "break_at = \"wings\"").unwrap_err();
-    assert!(e.contains("analysis.break_at") && e.contains("expected `axes` or `actuators`"), "{e}");
+    assert!(
+        e.contains("analysis.break_at") && e.contains("expected `axes` or `actuators`"),
+        "{e}"
+    );
     let s = study_with(&d, "break_at = \"axes\"", "break_at = \"actuators\"").unwrap();
-    assert_eq!(s.analysis_settings().0, flexmc::frequency::loops::BreakAt::Actuators);
+    assert_eq!(
+        s.analysis_settings().0,
+        flexmc::frequency::loops::BreakAt::Actuators
+    );
     assert_eq!(s.def.requirements[3].comparator.to_string(), "<=");
 }
 

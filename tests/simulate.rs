@@ -6,12 +6,12 @@
 use std::path::Path;
 use std::process::Command;
 
+use flexmc::dynamics::linear::{assemble, LinearOptions};
+use flexmc::model::control::validate;
+use flexmc::model::vehicle::{load, Vehicle};
 use flexmc::sim::integrate::{rk4, Rhs};
 use flexmc::sim::simulate::{simulate, InputDef, IntegratorDef, SimDef, TimeHistory};
 use flexmc::{Diagram, Lti, Signal};
-use flexmc::model::control::validate;
-use flexmc::dynamics::linear::{assemble, LinearOptions};
-use flexmc::model::vehicle::{load, Vehicle};
 use nalgebra::{DMatrix, DVector};
 
 const GREENSITE: &str = "dispersions/vehicles/greensite-maxq.toml";

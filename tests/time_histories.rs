@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 use arrow_array::cast::AsArray;
 use arrow_array::types::{Float64Type, UInt64Type};
 use arrow_array::{Array, RecordBatch};
-use flexmc::dataset::table::{Table, Values};
 use flexmc::dataset::envelope::{envelopes, EnvelopeOptions};
+use flexmc::dataset::table::{Table, Values};
 use flexmc::stats::{summarize, PERCENTILES};
 
 mod common;
@@ -150,7 +150,8 @@ fn envelopes_equal_in_memory_order_statistics() {
     assert!(ok, "{err}");
     let th = out.join("time_histories");
     let stored =
-        flexmc::dataset::table::read_file(&out.join("envelopes").join("envelopes.parquet")).unwrap();
+        flexmc::dataset::table::read_file(&out.join("envelopes").join("envelopes.parquet"))
+            .unwrap();
     assert_eq!(stored.iter().map(|b| b.num_rows()).sum::<usize>(), 7 * 401);
     let env = envelopes(&th, EnvelopeOptions::default()).unwrap();
     let rows = check_envelope(&th, &env);

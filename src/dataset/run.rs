@@ -9,11 +9,11 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::dataset::table::{Table, Values};
 use crate::dataset::tables::{report_tables, time_history_table};
 use crate::frequency::margins::analyze;
-use crate::study::dispersion::Sampler;
-use crate::dataset::table::{Table, Values};
 use crate::study::definition as study;
+use crate::study::dispersion::Sampler;
 use crate::study::evaluate::{Evaluator, SampleResult, SampleStatus};
 use crate::study::Study;
 
@@ -194,7 +194,12 @@ pub trait Sink {
     /// skips it).
     fn is_complete(&self, first: u64, last: u64) -> bool;
     /// Takes the results of samples `first..=last`, in sample order.
-    fn write_chunk(&mut self, first: u64, last: u64, results: Vec<SampleResult>) -> Result<(), RunError>;
+    fn write_chunk(
+        &mut self,
+        first: u64,
+        last: u64,
+        results: Vec<SampleResult>,
+    ) -> Result<(), RunError>;
 }
 
 /// Keeps every result in memory.
@@ -208,7 +213,12 @@ impl Sink for MemorySink {
     fn is_complete(&self, _first: u64, _last: u64) -> bool {
         false
     }
-    fn write_chunk(&mut self, _first: u64, _last: u64, results: Vec<SampleResult>) -> Result<(), RunError> {
+    fn write_chunk(
+        &mut self,
+        _first: u64,
+        _last: u64,
+        results: Vec<SampleResult>,
+    ) -> Result<(), RunError> {
         self.results.extend(results);
         Ok(())
     }
@@ -248,7 +258,12 @@ impl Sink for ParquetSink {
                 .exists()
     }
 
-    fn write_chunk(&mut self, first: u64, last: u64, results: Vec<SampleResult>) -> Result<(), RunError> {
+    fn write_chunk(
+        &mut self,
+        first: u64,
+        last: u64,
+        results: Vec<SampleResult>,
+    ) -> Result<(), RunError> {
         let mut samples = Table::new();
         samples
             .col(
@@ -259,7 +274,12 @@ impl Sink for ParquetSink {
             .col(
                 "status",
                 "",
-                Values::Str(results.iter().map(|o| o.status.as_str().to_string()).collect()),
+                Values::Str(
+                    results
+                        .iter()
+                        .map(|o| o.status.as_str().to_string())
+                        .collect(),
+                ),
             )
             .col(
                 "message",
@@ -427,7 +447,12 @@ pub fn run(
         &["margins", "modes", "samples"]
     };
     prepare(&opts.out, &manifest, opts, tables)?;
-    let mut sink = ParquetSink::new(&opts.out, manifest.clone(), evaluator.columns(), opts.resume);
+    let mut sink = ParquetSink::new(
+        &opts.out,
+        manifest.clone(),
+        evaluator.columns(),
+        opts.resume,
+    );
     let mut summary = run_into(
         study,
         &evaluator,
@@ -595,7 +620,9 @@ pub fn rerun(
                         .control
                         .as_ref()
                         .ok_or_else(|| "no [control] section".to_string())
-                        .and_then(|c| crate::model::control::validate(&v, c).map_err(|e| e.to_string()))?;
+                        .and_then(|c| {
+                            crate::model::control::validate(&v, c).map_err(|e| e.to_string())
+                        })?;
                     Some(analyze(&v, *cond, &ctrl, at, &grid).map_err(|e| e.to_string())?)
                 } else {
                     None

@@ -90,10 +90,16 @@ impl Table {
                 return Err(err(name, "missing from the appended table".into()));
             };
             if oname != name {
-                return Err(err(name, format!("the appended table has '{oname}' in its place")));
+                return Err(err(
+                    name,
+                    format!("the appended table has '{oname}' in its place"),
+                ));
             }
             if std::mem::discriminant(a) != std::mem::discriminant(b) {
-                return Err(err(name, format!("types differ ({} vs {})", a.type_name(), b.type_name())));
+                return Err(err(
+                    name,
+                    format!("types differ ({} vs {})", a.type_name(), b.type_name()),
+                ));
             }
         }
         if let Some((oname, _, _)) = other.columns.get(self.columns.len()) {
@@ -243,14 +249,25 @@ mod tests {
     /// counts differed), and leaves the table unchanged.
     #[test]
     fn append_refuses_mismatched_columns_and_names_the_column() {
-        let base = || table(&[("id", Values::U64(vec![1])), ("pm_deg", Values::F64(vec![Some(40.0)]))]);
+        let base = || {
+            table(&[
+                ("id", Values::U64(vec![1])),
+                ("pm_deg", Values::F64(vec![Some(40.0)])),
+            ])
+        };
         let cases = [
             (
-                table(&[("id", Values::U64(vec![2])), ("pm_deg", Values::Str(vec!["x".into()]))]),
+                table(&[
+                    ("id", Values::U64(vec![2])),
+                    ("pm_deg", Values::Str(vec!["x".into()])),
+                ]),
                 "column pm_deg: types differ (f64 vs string)",
             ),
             (
-                table(&[("id", Values::U64(vec![2])), ("gm_db", Values::F64(vec![None]))]),
+                table(&[
+                    ("id", Values::U64(vec![2])),
+                    ("gm_db", Values::F64(vec![None])),
+                ]),
                 "column pm_deg: the appended table has 'gm_db' in its place",
             ),
             (
@@ -273,8 +290,11 @@ mod tests {
             assert_eq!(t.n_rows(), 1, "unchanged after the error");
         }
         let mut t = base();
-        t.append(&table(&[("id", Values::U64(vec![2])), ("pm_deg", Values::F64(vec![None]))]))
-            .unwrap();
+        t.append(&table(&[
+            ("id", Values::U64(vec![2])),
+            ("pm_deg", Values::F64(vec![None])),
+        ]))
+        .unwrap();
         assert_eq!(t.n_rows(), 2);
         assert!(matches!(&t.columns[1].2, Values::F64(v) if v == &vec![Some(40.0), None]));
     }

@@ -20,11 +20,11 @@ use nalgebra::DMatrix;
 use crate::linalg::blockdiag::{BlockDiag, Folded};
 use crate::linalg::kernel::Kernel;
 
-use crate::linalg::lti::{Diagram, Lti, Signal};
-use crate::model::control::ControlSystem;
 use crate::dynamics::linear::{
     assemble_standard, LinearModel, LinearOptions, ModelError, StateSpace,
 };
+use crate::linalg::lti::{Diagram, Lti, Signal};
+use crate::model::control::ControlSystem;
 use crate::model::vehicle::Vehicle;
 
 pub use crate::linalg::C64;

@@ -19,8 +19,8 @@
 use nalgebra::DMatrix;
 
 use super::kernel::Kernel;
-use super::C64;
 use super::realschur::{block_sizes, SchurParts};
+use super::C64;
 
 /// Largest entry of a decoupling transformation X accepted before two blocks are
 /// merged (bdschur's condition bound): errors grow at most by about this factor.

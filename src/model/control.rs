@@ -5,8 +5,8 @@
 
 use nalgebra::DMatrix;
 
-use crate::model::vehicle::{SensorKind, Vehicle};
 use crate::linalg::lti::{Diagram, Lti, Signal};
+use crate::model::vehicle::{SensorKind, Vehicle};
 pub use crate::schema::control::*;
 
 /// A bad value in a `[control]` section (the field error every input shares).
@@ -191,114 +191,151 @@ pub fn validate(v: &Vehicle, def: &ControlDef) -> Result<ControlSystem, ControlE
     }
     let mut seen = std::collections::BTreeSet::new();
     let mut loops = Vec::new();
-    // Sensor channel index in the plant outputs: sensors in order, 3 channels each.
-    let channel =
-        |name: &str, axis: Axis, want: SensorKind, field: &str| -> Result<usize, ControlError> {
-            let (k, s) = v
-                .sensors
-                .iter()
-                .enumerate()
-                .find(|(_, s)| s.name == name)
-                .ok_or_else(|| {
-                    ctx.err(
-                        field,
-                        format!(
-                            "unknown sensor '{name}' (known: {})",
-                            v.sensors
-                                .iter()
-                                .map(|s| s.name.as_str())
-                                .collect::<Vec<_>>()
-                                .join(", ")
-                        ),
-                    )
-                })?;
-            if s.kind != want {
-                return Err(ctx.err(
-                    field,
-                    format!(
-                        "sensor '{name}' is a {:?}, this path needs a {:?}",
-                        s.kind, want
-                    ),
-                ));
-            }
-            Ok(3 * k + axis.index())
-        };
     for (i, l) in def.loops.iter().enumerate() {
-        let f = format!("control.loops[{}]", l.axis.name());
         if !seen.insert(l.axis) {
             return Err(ctx.err(
                 format!("control.loops[{i}].axis"),
                 format!("duplicate loop for axis {}", l.axis.name()),
             ));
         }
-        let kp = ctx.finite(&format!("{f}.kp"), l.kp)?;
-        let kd = ctx.finite(&format!("{f}.kd"), l.kd)?;
-        let ki = ctx.finite(&format!("{f}.ki"), l.ki)?;
-        let delay = ctx.non_negative(&format!("{f}.delay_s"), l.delay_s)?;
-        let mut att = Vec::new();
-        for (k, sw) in l.attitude.iter().enumerate() {
-            let fld = format!("{f}.attitude[{k}]");
-            att.push((
-                channel(
-                    &sw.sensor,
-                    l.axis,
-                    SensorKind::Attitude,
-                    &format!("{fld}.sensor"),
-                )?,
-                ctx.finite(&format!("{fld}.weight"), sw.weight)?,
-            ));
-        }
-        let mut rate = Vec::new();
-        for (k, sw) in l.rate.iter().enumerate() {
-            let fld = format!("{f}.rate[{k}]");
-            rate.push((
-                channel(
-                    &sw.sensor,
-                    l.axis,
-                    SensorKind::RateGyro,
-                    &format!("{fld}.sensor"),
-                )?,
-                ctx.finite(&format!("{fld}.weight"), sw.weight)?,
-            ));
-        }
-        if att.is_empty() && rate.is_empty() {
-            return Err(ctx.err(
-                &f,
-                format!(
-                    "the {} loop has no sensor (give attitude and/or rate sensors)",
-                    l.axis.name()
-                ),
-            ));
-        }
-        if (kp != 0.0 || ki != 0.0) && att.is_empty() {
-            return Err(ctx.err(
-                format!("{f}.attitude"),
-                "kp or ki is set but the loop has no attitude sensor",
-            ));
-        }
-        if kd != 0.0 && rate.is_empty() {
-            return Err(ctx.err(
-                format!("{f}.rate"),
-                "kd is set but the loop has no rate sensor",
-            ));
-        }
-        loops.push(Loop {
-            axis: l.axis,
-            attitude: att,
-            rate,
-            kp,
-            kd,
-            ki,
-            delay_s: delay,
-            attitude_filter: filter_chain(
-                &ctx,
-                &format!("{f}.attitude_filter"),
-                &l.attitude_filter,
-            )?,
-            rate_filter: filter_chain(&ctx, &format!("{f}.rate_filter"), &l.rate_filter)?,
-            command_filter: filter_chain(&ctx, &format!("{f}.command_filter"), &l.command_filter)?,
-        });
+        loops.push(validate_loop(v, &ctx, l)?);
     }
+    let (actuators, mixing) = validate_actuators(v, &ctx, def, &loops)?;
+    check_mixing(&ctx, &mixing, actuators.len(), loops.len())?;
+    if def.pade_order > 10 {
+        return Err(ctx.err(
+            "control.pade_order",
+            "Padé orders above 10 are ill-conditioned; use 1–10",
+        ));
+    }
+    Ok(ControlSystem {
+        loops,
+        actuators,
+        mixing,
+        criteria: def.criteria.clone(),
+        pade_order: def.pade_order,
+    })
+}
+
+/// The plant output index of a sensor's channel on an axis: sensors in order, three
+/// channels each; the sensor must exist and be of the kind this path needs.
+fn sensor_channel(
+    v: &Vehicle,
+    ctx: &Ctx,
+    name: &str,
+    axis: Axis,
+    want: SensorKind,
+    field: &str,
+) -> Result<usize, ControlError> {
+    let (k, s) = v
+        .sensors
+        .iter()
+        .enumerate()
+        .find(|(_, s)| s.name == name)
+        .ok_or_else(|| {
+            ctx.err(
+                field,
+                format!(
+                    "unknown sensor '{name}' (known: {})",
+                    v.sensors
+                        .iter()
+                        .map(|s| s.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            )
+        })?;
+    if s.kind != want {
+        return Err(ctx.err(
+            field,
+            format!(
+                "sensor '{name}' is a {:?}, this path needs a {:?}",
+                s.kind, want
+            ),
+        ));
+    }
+    Ok(3 * k + axis.index())
+}
+
+/// One loop: gains, delay, blended sensors and filters.
+fn validate_loop(v: &Vehicle, ctx: &Ctx, l: &LoopDef) -> Result<Loop, ControlError> {
+    let f = format!("control.loops[{}]", l.axis.name());
+    let kp = ctx.finite(&format!("{f}.kp"), l.kp)?;
+    let kd = ctx.finite(&format!("{f}.kd"), l.kd)?;
+    let ki = ctx.finite(&format!("{f}.ki"), l.ki)?;
+    let delay = ctx.non_negative(&format!("{f}.delay_s"), l.delay_s)?;
+    let mut att = Vec::new();
+    for (k, sw) in l.attitude.iter().enumerate() {
+        let fld = format!("{f}.attitude[{k}]");
+        att.push((
+            sensor_channel(
+                v,
+                ctx,
+                &sw.sensor,
+                l.axis,
+                SensorKind::Attitude,
+                &format!("{fld}.sensor"),
+            )?,
+            ctx.finite(&format!("{fld}.weight"), sw.weight)?,
+        ));
+    }
+    let mut rate = Vec::new();
+    for (k, sw) in l.rate.iter().enumerate() {
+        let fld = format!("{f}.rate[{k}]");
+        rate.push((
+            sensor_channel(
+                v,
+                ctx,
+                &sw.sensor,
+                l.axis,
+                SensorKind::RateGyro,
+                &format!("{fld}.sensor"),
+            )?,
+            ctx.finite(&format!("{fld}.weight"), sw.weight)?,
+        ));
+    }
+    if att.is_empty() && rate.is_empty() {
+        return Err(ctx.err(
+            &f,
+            format!(
+                "the {} loop has no sensor (give attitude and/or rate sensors)",
+                l.axis.name()
+            ),
+        ));
+    }
+    if (kp != 0.0 || ki != 0.0) && att.is_empty() {
+        return Err(ctx.err(
+            format!("{f}.attitude"),
+            "kp or ki is set but the loop has no attitude sensor",
+        ));
+    }
+    if kd != 0.0 && rate.is_empty() {
+        return Err(ctx.err(
+            format!("{f}.rate"),
+            "kd is set but the loop has no rate sensor",
+        ));
+    }
+    Ok(Loop {
+        axis: l.axis,
+        attitude: att,
+        rate,
+        kp,
+        kd,
+        ki,
+        delay_s: delay,
+        attitude_filter: filter_chain(ctx, &format!("{f}.attitude_filter"), &l.attitude_filter)?,
+        rate_filter: filter_chain(ctx, &format!("{f}.rate_filter"), &l.rate_filter)?,
+        command_filter: filter_chain(ctx, &format!("{f}.command_filter"), &l.command_filter)?,
+    })
+}
+
+/// The actuators in file order and the mixing matrix (actuators × loops).
+fn validate_actuators(
+    v: &Vehicle,
+    ctx: &Ctx,
+    def: &ControlDef,
+    loops: &[Loop],
+) -> Result<(Vec<Actuator>, DMatrix<f64>), ControlError> {
     // Hinge coordinates in plant order.
     let mut hinge_names = Vec::new();
     for e in &v.effectors {
@@ -382,38 +419,32 @@ pub fn validate(v: &Vehicle, def: &ControlDef) -> Result<ControlSystem, ControlE
     if actuators.is_empty() {
         return Err(ctx.err("control.actuators", "at least one actuator is required"));
     }
-    // Every loop must be able to move the vehicle independently: full column rank.
+    Ok((actuators, mixing))
+}
+
+/// Every loop must be able to move the vehicle independently: the mixing matrix has
+/// full column rank.
+fn check_mixing(
+    ctx: &Ctx,
+    mixing: &DMatrix<f64>,
+    n_actuators: usize,
+    n_loops: usize,
+) -> Result<(), ControlError> {
     let sv = mixing.clone().svd(false, false).singular_values;
     let smax = sv.max();
-    let smin = if sv.len() < loops.len() {
-        0.0
-    } else {
-        sv.min()
-    };
+    let smin = if sv.len() < n_loops { 0.0 } else { sv.min() };
     if smax == 0.0 || smin <= 1e-9 * smax {
         return Err(ctx.err(
             "control.actuators[*].mix",
             format!(
                 "singular mixing matrix ({} actuators × {} loops, rank-deficient: singular values {:?}): some axis command moves no actuator independently",
-                actuators.len(),
-                loops.len(),
+                n_actuators,
+                n_loops,
                 sv.iter().map(|x| format!("{x:.3e}")).collect::<Vec<_>>()
             ),
         ));
     }
-    if def.pade_order > 10 {
-        return Err(ctx.err(
-            "control.pade_order",
-            "Padé orders above 10 are ill-conditioned; use 1–10",
-        ));
-    }
-    Ok(ControlSystem {
-        loops,
-        actuators,
-        mixing,
-        criteria: def.criteria.clone(),
-        pade_order: def.pade_order,
-    })
+    Ok(())
 }
 
 /// Attitude-sensor channel name for an axis (documentation helper).

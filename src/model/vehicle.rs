@@ -5,8 +5,8 @@
 use std::collections::{BTreeMap, HashSet};
 use std::path::Path;
 
-use nalgebra::{DMatrix, Matrix3, Vector3};
 pub use crate::schema::vehicle::*;
+use nalgebra::{DMatrix, Matrix3, Vector3};
 
 use crate::linalg::skew;
 
@@ -128,11 +128,13 @@ pub fn expand_beam(def: &mut VehicleFile, path: &Path) -> Result<(), VehicleErro
         return Ok(());
     };
     let name = path.display().to_string();
-    let inv = |field: String, reason: String| VehicleError::Invalid(crate::schema::FieldError {
-        path: name.clone(),
-        field,
-        reason,
-    });
+    let inv = |field: String, reason: String| {
+        VehicleError::Invalid(crate::schema::FieldError {
+            path: name.clone(),
+            field,
+            reason,
+        })
+    };
     if !def.modes.is_empty() || def.elastic_matrices.is_some() {
         return Err(inv(
             "beam".into(),
@@ -148,7 +150,8 @@ pub fn expand_beam(def: &mut VehicleFile, path: &Path) -> Result<(), VehicleErro
     let bp = path.parent().unwrap_or(Path::new(".")).join(&b.file);
     // Solve one mode more than kept, when there is one, to see whether the cut splits
     // a degenerate (pitch/yaw) pair: that would make an axisymmetric vehicle lopsided.
-    let mut bm = super::beam::load(&bp, b.modes + 1).or_else(|_| super::beam::load(&bp, b.modes))?;
+    let mut bm =
+        super::beam::load(&bp, b.modes + 1).or_else(|_| super::beam::load(&bp, b.modes))?;
     if bm.modes.len() > b.modes {
         let (last, next) = (&bm.modes[b.modes - 1], &bm.modes[b.modes]);
         if b.modes > 0 && (last.freq_hz - next.freq_hz).abs() <= 1e-9 * next.freq_hz {
@@ -410,8 +413,7 @@ fn elastic_model(
         let mut d = DMatrix::zeros(p, p);
         for (i, m) in def.modes.iter().enumerate() {
             let f = format!("modes[{}]", m.name);
-            let w =
-                2.0 * std::f64::consts::PI * c.positive(&format!("{f}.freq_hz"), m.freq_hz)?;
+            let w = 2.0 * std::f64::consts::PI * c.positive(&format!("{f}.freq_hz"), m.freq_hz)?;
             let z = c.non_negative(&format!("{f}.damping"), m.damping)?;
             let g = c.positive(&format!("{f}.gen_mass"), m.gen_mass)?;
             mu[(i, i)] = g;
@@ -536,7 +538,10 @@ fn raw_effectors(
 
 /// Each tank's (position, mass, inertia) in the structural frame.
 #[allow(clippy::type_complexity)]
-fn raw_slosh(c: &Check, def: &VehicleFile) -> Result<Vec<(Vector3<f64>, f64, Matrix3<f64>)>, VehicleError> {
+fn raw_slosh(
+    c: &Check,
+    def: &VehicleFile,
+) -> Result<Vec<(Vector3<f64>, f64, Matrix3<f64>)>, VehicleError> {
     c.unique("slosh", def.slosh.iter().map(|s| &s.name))?;
     let mut slosh_raw = Vec::new();
     for s in &def.slosh {
@@ -647,9 +652,9 @@ fn effector_models(
                     .thrust_n
                     .ok_or_else(|| c.err(format!("{f}.thrust_n"), "a nozzle needs thrust_n"))?;
                 let thrust = c.non_negative(&format!("{f}.thrust_n"), thrust)?;
-                let dir = e.thrust_dir.ok_or_else(|| {
-                    c.err(format!("{f}.thrust_dir"), "a nozzle needs thrust_dir")
-                })?;
+                let dir = e
+                    .thrust_dir
+                    .ok_or_else(|| c.err(format!("{f}.thrust_dir"), "a nozzle needs thrust_dir"))?;
                 let dir = c.unit(&format!("{f}.thrust_dir"), &dir)?;
                 EffectorForce::Nozzle {
                     thrust_n: thrust,
@@ -1001,19 +1006,21 @@ impl Vehicle {
                 .conditions
                 .iter()
                 .position(|k| k.name == n)
-                .ok_or_else(|| VehicleError::Invalid(crate::schema::FieldError {
-                    path: self.source.clone(),
-                    field: "conditions".into(),
-                    reason: format!(
-                        "no flight condition named '{n}' (available: {})",
-                        self.def
-                            .conditions
-                            .iter()
-                            .map(|k| k.name.as_str())
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    ),
-                })),
+                .ok_or_else(|| {
+                    VehicleError::Invalid(crate::schema::FieldError {
+                        path: self.source.clone(),
+                        field: "conditions".into(),
+                        reason: format!(
+                            "no flight condition named '{n}' (available: {})",
+                            self.def
+                                .conditions
+                                .iter()
+                                .map(|k| k.name.as_str())
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ),
+                    })
+                }),
         }
     }
 }

@@ -16,8 +16,8 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
-use crate::study::definition::Requirement;
 use crate::stats::check::{col_f64, col_str, col_u64, Verdict};
+use crate::study::definition::Requirement;
 use svg::{esc, Chart};
 
 #[derive(Debug, thiserror::Error)]
@@ -239,9 +239,11 @@ fn zone_limits(
 ) -> (Option<f64>, Option<f64>, Option<f64>) {
     let lim = |metric: &str| {
         reqs.iter()
-            .filter(|r| r.metric == metric
-                && r.comparator == crate::schema::study::Comparator::AtLeast
-                && r.mode.is_none())
+            .filter(|r| {
+                r.metric == metric
+                    && r.comparator == crate::schema::study::Comparator::AtLeast
+                    && r.mode.is_none()
+            })
             .filter(|r| r.condition.as_deref().is_none_or(|c| c == cond))
             .filter(|r| r.loop_name.as_deref().is_none_or(|l| l == lp))
             .map(|r| r.limit)

@@ -128,7 +128,10 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
 }
 
 /// Parses TOML text into `T`; errors carry the line, column and field path.
-pub fn parse_toml_as<T: serde::de::DeserializeOwned>(text: &str, name: &str) -> Result<T, InputError> {
+pub fn parse_toml_as<T: serde::de::DeserializeOwned>(
+    text: &str,
+    name: &str,
+) -> Result<T, InputError> {
     let to_err = |e: &toml::de::Error, field: String| {
         let (line, column) = e.span().map_or((0, 0), |s| line_col(text, s.start));
         InputError::Parse {
@@ -147,7 +150,10 @@ pub fn parse_toml_as<T: serde::de::DeserializeOwned>(text: &str, name: &str) -> 
 }
 
 /// Parses JSON text into `T`; errors carry the line, column and field path.
-pub fn parse_json_as<T: serde::de::DeserializeOwned>(text: &str, name: &str) -> Result<T, InputError> {
+pub fn parse_json_as<T: serde::de::DeserializeOwned>(
+    text: &str,
+    name: &str,
+) -> Result<T, InputError> {
     let mut de = serde_json::Deserializer::from_str(text);
     serde_path_to_error::deserialize(&mut de).map_err(|e| {
         let field = e.path().to_string();

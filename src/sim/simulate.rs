@@ -19,12 +19,12 @@ use arrow_array::cast::AsArray;
 use arrow_array::types::Float64Type;
 use nalgebra::Vector3;
 
-use crate::sim::integrate::{self, IntegrateError, Rhs, Stats, Tolerance};
-use crate::linalg::lti::Lti;
-use crate::model::control::{ControlError, ControlSystem};
 use crate::dynamics::linear::ModelError;
 use crate::dynamics::nonlinear::{self, NonlinearOptions, NonlinearPlant, Q0, QUAT};
+use crate::linalg::lti::Lti;
+use crate::model::control::{ControlError, ControlSystem};
 use crate::model::vehicle::Vehicle;
+use crate::sim::integrate::{self, IntegrateError, Rhs, Stats, Tolerance};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
@@ -384,6 +384,303 @@ pub struct Simulation {
     x0: Vec<f64>,
 }
 
+/// The actuators of the control system, each lag state numbered after `*dim` (which
+/// grows by one per lagged actuator).
+fn actuators(ctrl: Option<&ControlSystem>, n_loops: usize, dim: &mut usize) -> Vec<Act> {
+    let mut acts = Vec::new();
+    if let Some(c) = ctrl {
+        for (i, a) in c.actuators.iter().enumerate() {
+            let lag_state = (a.lag_s > 0.0).then(|| {
+                *dim += 1;
+                *dim - 1
+            });
+            acts.push(Act {
+                hinge: a.hinge_index,
+                k_a: a.k_a,
+                c_a: a.c_a,
+                lag_s: a.lag_s,
+                lag_state,
+                delay_s: a.delay_s,
+                mix: (0..n_loops).map(|l| c.mixing[(i, l)]).collect(),
+                inputs: Vec::new(),
+            });
+        }
+    }
+    acts
+}
+
+/// Input `k`'s command profile, checked.
+fn input_profile(
+    ctx: &Ctx,
+    k: usize,
+    inp: &InputDef,
+    base_dir: &Path,
+) -> Result<Profile, SimError> {
+    let f = |name: &str| format!("inputs[{k}].{name}");
+    let two_pi = 2.0 * std::f64::consts::PI;
+    Ok(match inp {
+        InputDef::Step { amp_rad, t0_s, .. } => Profile::Step {
+            a: ctx.finite(&f("amp_rad"), *amp_rad)?,
+            t0: ctx.finite(&f("t0_s"), *t0_s)?,
+        },
+        InputDef::Ramp {
+            rate_rad_s,
+            t0_s,
+            t1_s,
+            ..
+        } => {
+            let (t0, t1) = ctx.window(&f("t0_s"), &f("t1_s"), *t0_s, *t1_s)?;
+            Profile::Ramp {
+                rate: ctx.finite(&f("rate_rad_s"), *rate_rad_s)?,
+                t0,
+                t1,
+            }
+        }
+        InputDef::Sine {
+            amp_rad,
+            freq_hz,
+            phase_deg,
+            t0_s,
+            t1_s,
+            ..
+        } => {
+            let (t0, t1) = ctx.window(&f("t0_s"), &f("t1_s"), *t0_s, *t1_s)?;
+            Profile::Sine {
+                a: ctx.finite(&f("amp_rad"), *amp_rad)?,
+                w: two_pi * ctx.positive(&f("freq_hz"), *freq_hz)?,
+                ph: ctx.finite(&f("phase_deg"), *phase_deg)?.to_radians(),
+                t0,
+                t1,
+            }
+        }
+        InputDef::Wavelet {
+            amp_rad,
+            freq_hz,
+            cycles,
+            t0_s,
+            ..
+        } => Profile::Wavelet {
+            a: ctx.finite(&f("amp_rad"), *amp_rad)?,
+            w: two_pi * ctx.positive(&f("freq_hz"), *freq_hz)?,
+            n: ctx.positive(&f("cycles"), *cycles)?,
+            t0: ctx.finite(&f("t0_s"), *t0_s)?,
+        },
+        InputDef::Table {
+            file,
+            time_column,
+            column,
+            ..
+        } => {
+            let path = base_dir.join(file);
+            let (t, v) = read_table(&ctx, &f("file"), &path, time_column, column)?;
+            Profile::Table { t, v }
+        }
+    })
+}
+
+/// The shortest positive and the longest delay on any actuator's command path (each
+/// delayed lookup must land in accepted history, which bounds the step).
+fn delay_bounds(acts: &[Act], loop_delay_s: &[f64]) -> (f64, f64) {
+    let mut delays: Vec<f64> = Vec::new();
+    for a in acts {
+        delays.push(a.delay_s);
+        for (l, d) in loop_delay_s.iter().enumerate() {
+            if a.mix[l] != 0.0 {
+                delays.push(d + a.delay_s);
+            }
+        }
+    }
+    let min_delay = delays
+        .iter()
+        .copied()
+        .filter(|d| *d > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let max_delay = delays.iter().copied().fold(0.0, f64::max);
+    (min_delay, max_delay)
+}
+
+/// The integrator's settings, checked against the shortest delay.
+fn check_integrator(ctx: &Ctx, integrator: &IntegratorDef, min_delay: f64) -> Result<(), SimError> {
+    match integrator {
+        IntegratorDef::Rk4 { dt_s } => {
+            let dt = ctx.positive("integrator.dt_s", *dt_s)?;
+            if dt > min_delay * (1.0 + 1e-12) {
+                return Err(ctx.err(
+                    "integrator.dt_s",
+                    format!(
+                        "{dt} s exceeds the shortest loop/actuator delay {min_delay} s; use dt_s ≤ {min_delay}"
+                    ),
+                ));
+            }
+        }
+        IntegratorDef::Dopri5 {
+            rtol,
+            atol,
+            max_step_s,
+        } => {
+            ctx.positive("integrator.rtol", *rtol)?;
+            ctx.positive("integrator.atol", *atol)?;
+            if !(max_step_s.is_finite() && *max_step_s >= 0.0) {
+                return Err(ctx.err(
+                    "integrator.max_step_s",
+                    format!("must be zero (unlimited) or positive, got {max_step_s}"),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The 1-cosine gust, checked (unit direction).
+fn gust_of(ctx: &Ctx, def: Option<&GustDef>) -> Result<Option<Gust>, SimError> {
+    Ok(match def {
+        None => None,
+        Some(g) => {
+            let d = Vector3::from(g.direction);
+            let n = d.norm();
+            if !(n.is_finite() && n > 0.0) {
+                return Err(ctx.err("gust.direction", "must be a non-zero finite vector"));
+            }
+            Some(Gust {
+                amp: ctx.finite("gust.amp_m_s", g.amp_m_s)?,
+                len: ctx.positive("gust.length_s", g.length_s)?,
+                t0: ctx.finite("gust.t0_s", g.t0_s)?,
+                dir: d / n,
+            })
+        }
+    })
+}
+
+/// The initial state: positions, 3-2-1 Euler angles (as the attitude quaternion) and
+/// any other state by its channel name; the rest zero.
+fn initial_state(
+    ctx: &Ctx,
+    def: &SimDef,
+    plant: &NonlinearPlant,
+    dim: usize,
+) -> Result<Vec<f64>, SimError> {
+    let mut x0 = vec![0.0; dim];
+    x0[QUAT] = 1.0;
+    let mut euler = [0.0; 3];
+    let state_names: Vec<&str> = plant
+        .linear_states
+        .iter()
+        .map(|c| c.name.as_str())
+        .collect();
+    for (name, val) in &def.initial {
+        let field = format!("initial.{name}");
+        let val = ctx.finite(&field, *val)?;
+        match ["pos_x_m", "pos_y_m", "pos_z_m"]
+            .iter()
+            .position(|n| n == name)
+        {
+            Some(i) => x0[i] = val,
+            None => match state_names.iter().position(|n| n == name) {
+                Some(i) if i < 3 => euler[i] = val,
+                Some(i) => x0[Q0 + i - 3] = val,
+                None => {
+                    return Err(ctx.err(
+                        "initial",
+                        format!(
+                            "unknown channel '{name}' (states: pos_x_m, pos_y_m, pos_z_m, {})",
+                            state_names.join(", ")
+                        ),
+                    ))
+                }
+            },
+        }
+    }
+    let q = nonlinear::from_euler321(euler[0], euler[1], euler[2]);
+    x0[QUAT..QUAT + 4].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+    Ok(x0)
+}
+
+/// Output times k·dt (no accumulated rounding), ending at the duration.
+fn output_grid(duration: f64, out_dt: f64) -> Vec<f64> {
+    let mut grid: Vec<f64> = (0..)
+        .map(|k| k as f64 * out_dt)
+        .take_while(|t| *t <= duration * (1.0 + 1e-12))
+        .collect();
+    if duration - grid[grid.len() - 1] > 1e-9 * out_dt {
+        grid.push(duration);
+    }
+    let last = grid.len() - 1;
+    grid[last] = grid[last].min(duration);
+    grid
+}
+
+/// Channel names and units of the time history, in column order.
+fn channels(
+    plant: &NonlinearPlant,
+    ctrl: Option<&ControlSystem>,
+    closed: bool,
+    gust: bool,
+) -> (Vec<String>, Vec<String>) {
+    let mut names: Vec<String> = Vec::new();
+    let mut units: Vec<String> = Vec::new();
+    let mut add = |n: &str, u: &str| {
+        names.push(n.to_string());
+        units.push(u.to_string());
+    };
+    add("t", "s");
+    for a in ["x", "y", "z"] {
+        add(&format!("pos_{a}_m"), "m");
+    }
+    for a in ["w", "x", "y", "z"] {
+        add(&format!("quat_{a}"), "");
+    }
+    for c in &plant.linear_states {
+        add(&c.name, &c.unit);
+    }
+    for c in &plant.sensor_outputs {
+        add(&c.name, &c.unit);
+    }
+    if let Some(c) = ctrl {
+        for a in &c.actuators {
+            add(&format!("{}_cmd_rad", a.name), "rad");
+        }
+        for a in &c.actuators {
+            add(&format!("{}_torque_n_m", a.name), "N m");
+        }
+        if closed {
+            for l in &c.loops {
+                add(&format!("{}_cmd_rad", l.axis.name()), "rad");
+            }
+        }
+    }
+    if gust {
+        for a in ["x", "y", "z"] {
+            add(&format!("gust_{a}_m_s"), "m/s");
+        }
+    }
+    (names, units)
+}
+
+/// Column indices of the `keep` channels (`t` always comes first and is not listed).
+fn kept_channels(
+    ctx: &Ctx,
+    keep_names: &[String],
+    names: &[String],
+) -> Result<Vec<usize>, SimError> {
+    let mut keep = Vec::new();
+    for (i, k) in keep_names.iter().enumerate() {
+        match names.iter().position(|n| n == k) {
+            Some(j) if j > 0 => keep.push(j),
+            Some(_) => {}
+            None => {
+                return Err(ctx.err(
+                    format!("keep[{i}]"),
+                    format!(
+                        "unknown channel '{k}' (channels: {})",
+                        names[1..].join(", ")
+                    ),
+                ))
+            }
+        }
+    }
+    Ok(keep)
+}
+
 impl Simulation {
     /// Validates `def` against the vehicle and builds the system. `source` names where
     /// `def` came from (for errors); table files are resolved against `base_dir`.
@@ -442,30 +739,12 @@ impl Simulation {
             _ => (None, 0, Vec::new(), 0),
         };
         // Actuators, lag states after the law states.
-        let mut acts = Vec::new();
         let mut dim = np + nl;
         let act_names = ctrl
             .as_ref()
             .map(|c| c.actuator_names())
             .unwrap_or_default();
-        if let Some(c) = &ctrl {
-            for (i, a) in c.actuators.iter().enumerate() {
-                let lag_state = (a.lag_s > 0.0).then(|| {
-                    dim += 1;
-                    dim - 1
-                });
-                acts.push(Act {
-                    hinge: a.hinge_index,
-                    k_a: a.k_a,
-                    c_a: a.c_a,
-                    lag_s: a.lag_s,
-                    lag_state,
-                    delay_s: a.delay_s,
-                    mix: (0..n_loops).map(|l| c.mixing[(i, l)]).collect(),
-                    inputs: Vec::new(),
-                });
-            }
-        }
+        let mut acts = actuators(ctrl.as_ref(), n_loops, &mut dim);
         // Input profiles.
         for (k, inp) in def.inputs.iter().enumerate() {
             let f = |name: &str| format!("inputs[{k}].{name}");
@@ -487,229 +766,18 @@ impl Simulation {
                     },
                 ));
             };
-            let two_pi = 2.0 * std::f64::consts::PI;
-            let p = match inp {
-                InputDef::Step { amp_rad, t0_s, .. } => Profile::Step {
-                    a: ctx.finite(&f("amp_rad"), *amp_rad)?,
-                    t0: ctx.finite(&f("t0_s"), *t0_s)?,
-                },
-                InputDef::Ramp {
-                    rate_rad_s,
-                    t0_s,
-                    t1_s,
-                    ..
-                } => {
-                    let (t0, t1) = ctx.window(&f("t0_s"), &f("t1_s"), *t0_s, *t1_s)?;
-                    Profile::Ramp {
-                        rate: ctx.finite(&f("rate_rad_s"), *rate_rad_s)?,
-                        t0,
-                        t1,
-                    }
-                }
-                InputDef::Sine {
-                    amp_rad,
-                    freq_hz,
-                    phase_deg,
-                    t0_s,
-                    t1_s,
-                    ..
-                } => {
-                    let (t0, t1) = ctx.window(&f("t0_s"), &f("t1_s"), *t0_s, *t1_s)?;
-                    Profile::Sine {
-                        a: ctx.finite(&f("amp_rad"), *amp_rad)?,
-                        w: two_pi * ctx.positive(&f("freq_hz"), *freq_hz)?,
-                        ph: ctx.finite(&f("phase_deg"), *phase_deg)?.to_radians(),
-                        t0,
-                        t1,
-                    }
-                }
-                InputDef::Wavelet {
-                    amp_rad,
-                    freq_hz,
-                    cycles,
-                    t0_s,
-                    ..
-                } => Profile::Wavelet {
-                    a: ctx.finite(&f("amp_rad"), *amp_rad)?,
-                    w: two_pi * ctx.positive(&f("freq_hz"), *freq_hz)?,
-                    n: ctx.positive(&f("cycles"), *cycles)?,
-                    t0: ctx.finite(&f("t0_s"), *t0_s)?,
-                },
-                InputDef::Table {
-                    file,
-                    time_column,
-                    column,
-                    ..
-                } => {
-                    let path = base_dir.join(file);
-                    let (t, v) = read_table(&ctx, &f("file"), &path, time_column, column)?;
-                    Profile::Table { t, v }
-                }
-            };
-            acts[ai].inputs.push(p);
+            acts[ai].inputs.push(input_profile(&ctx, k, inp, base_dir)?);
         }
-        // Delays bound the step: every delayed lookup must land in accepted history.
-        let mut delays: Vec<f64> = Vec::new();
-        for a in &acts {
-            delays.push(a.delay_s);
-            for (l, d) in loop_delay_s.iter().enumerate() {
-                if a.mix[l] != 0.0 {
-                    delays.push(d + a.delay_s);
-                }
-            }
-        }
-        let min_delay = delays
-            .iter()
-            .copied()
-            .filter(|d| *d > 0.0)
-            .fold(f64::INFINITY, f64::min);
-        let max_delay = delays.iter().copied().fold(0.0, f64::max);
-        match &def.integrator {
-            IntegratorDef::Rk4 { dt_s } => {
-                let dt = ctx.positive("integrator.dt_s", *dt_s)?;
-                if dt > min_delay * (1.0 + 1e-12) {
-                    return Err(ctx.err(
-                        "integrator.dt_s",
-                        format!(
-                            "{dt} s exceeds the shortest loop/actuator delay {min_delay} s; use dt_s ≤ {min_delay}"
-                        ),
-                    ));
-                }
-            }
-            IntegratorDef::Dopri5 {
-                rtol,
-                atol,
-                max_step_s,
-            } => {
-                ctx.positive("integrator.rtol", *rtol)?;
-                ctx.positive("integrator.atol", *atol)?;
-                if !(max_step_s.is_finite() && *max_step_s >= 0.0) {
-                    return Err(ctx.err(
-                        "integrator.max_step_s",
-                        format!("must be zero (unlimited) or positive, got {max_step_s}"),
-                    ));
-                }
-            }
-        }
-        let gust = match &def.gust {
-            None => None,
-            Some(g) => {
-                let d = Vector3::from(g.direction);
-                let n = d.norm();
-                if !(n.is_finite() && n > 0.0) {
-                    return Err(ctx.err("gust.direction", "must be a non-zero finite vector"));
-                }
-                Some(Gust {
-                    amp: ctx.finite("gust.amp_m_s", g.amp_m_s)?,
-                    len: ctx.positive("gust.length_s", g.length_s)?,
-                    t0: ctx.finite("gust.t0_s", g.t0_s)?,
-                    dir: d / n,
-                })
-            }
-        };
-        // Initial state.
-        let mut x0 = vec![0.0; dim];
-        x0[QUAT] = 1.0;
-        let mut euler = [0.0; 3];
-        let state_names: Vec<&str> = plant
-            .linear_states
-            .iter()
-            .map(|c| c.name.as_str())
-            .collect();
-        for (name, val) in &def.initial {
-            let field = format!("initial.{name}");
-            let val = ctx.finite(&field, *val)?;
-            match ["pos_x_m", "pos_y_m", "pos_z_m"]
-                .iter()
-                .position(|n| n == name)
-            {
-                Some(i) => x0[i] = val,
-                None => match state_names.iter().position(|n| n == name) {
-                    Some(i) if i < 3 => euler[i] = val,
-                    Some(i) => x0[Q0 + i - 3] = val,
-                    None => {
-                        return Err(ctx.err(
-                            "initial",
-                            format!(
-                                "unknown channel '{name}' (states: pos_x_m, pos_y_m, pos_z_m, {})",
-                                state_names.join(", ")
-                            ),
-                        ))
-                    }
-                },
-            }
-        }
-        let q = nonlinear::from_euler321(euler[0], euler[1], euler[2]);
-        x0[QUAT..QUAT + 4].copy_from_slice(&[q.w, q.i, q.j, q.k]);
-
-        // Output grid: k·dt (no accumulated rounding), ending at the duration.
-        let mut grid: Vec<f64> = (0..)
-            .map(|k| k as f64 * out_dt)
-            .take_while(|t| *t <= duration * (1.0 + 1e-12))
-            .collect();
-        if duration - grid[grid.len() - 1] > 1e-9 * out_dt {
-            grid.push(duration);
-        }
-        let last = grid.len() - 1;
-        grid[last] = grid[last].min(duration);
-
-        // Channels.
-        let mut names: Vec<String> = Vec::new();
-        let mut units: Vec<String> = Vec::new();
-        let mut add = |n: &str, u: &str| {
-            names.push(n.to_string());
-            units.push(u.to_string());
-        };
-        add("t", "s");
-        for a in ["x", "y", "z"] {
-            add(&format!("pos_{a}_m"), "m");
-        }
-        for a in ["w", "x", "y", "z"] {
-            add(&format!("quat_{a}"), "");
-        }
-        for c in &plant.linear_states {
-            add(&c.name, &c.unit);
-        }
-        for c in &plant.sensor_outputs {
-            add(&c.name, &c.unit);
-        }
-        if let Some(c) = &ctrl {
-            for a in &c.actuators {
-                add(&format!("{}_cmd_rad", a.name), "rad");
-            }
-            for a in &c.actuators {
-                add(&format!("{}_torque_n_m", a.name), "N m");
-            }
-            if closed {
-                for l in &c.loops {
-                    add(&format!("{}_cmd_rad", l.axis.name()), "rad");
-                }
-            }
-        }
-        if gust.is_some() {
-            for a in ["x", "y", "z"] {
-                add(&format!("gust_{a}_m_s"), "m/s");
-            }
-        }
+        let (min_delay, max_delay) = delay_bounds(&acts, &loop_delay_s);
+        check_integrator(&ctx, &def.integrator, min_delay)?;
+        let gust = gust_of(&ctx, def.gust.as_ref())?;
+        let x0 = initial_state(&ctx, def, &plant, dim)?;
+        let grid = output_grid(duration, out_dt);
+        let (names, units) = channels(&plant, ctrl.as_ref(), closed, gust.is_some());
         if def.decimate == 0 {
             return Err(ctx.err("decimate", "must be at least 1"));
         }
-        let mut keep = Vec::new();
-        for (i, k) in def.keep.iter().enumerate() {
-            match names.iter().position(|n| n == k) {
-                Some(j) if j > 0 => keep.push(j),
-                Some(_) => {}
-                None => {
-                    return Err(ctx.err(
-                        format!("keep[{i}]"),
-                        format!(
-                            "unknown channel '{k}' (channels: {})",
-                            names[1..].join(", ")
-                        ),
-                    ))
-                }
-            }
-        }
+        let keep = kept_channels(&ctx, &def.keep, &names)?;
         let rows = names
             .iter()
             .map(|_| Vec::with_capacity(grid.len()))
@@ -984,9 +1052,8 @@ pub fn simulate(
 ) -> Result<TimeHistory, SimError> {
     let sim = Simulation::new(v, cond, def, &NonlinearOptions::default(), source, base_dir)?;
     let mut th = sim.run(&def.integrator)?;
-    let json = serde_json::to_string(def).map_err(|e| {
-        Ctx::new(source).err("simulation", format!("cannot describe the run: {e}"))
-    })?;
+    let json = serde_json::to_string(def)
+        .map_err(|e| Ctx::new(source).err("simulation", format!("cannot describe the run: {e}")))?;
     th.metadata.insert("simulation".into(), json);
     Ok(th)
 }

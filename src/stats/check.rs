@@ -7,8 +7,8 @@ use arrow_array::{Array, Float64Array, RecordBatch, StringArray, UInt64Array};
 use serde::Serialize;
 
 use super::{clopper_pearson_upper, required_samples, tolerance_rank};
-use crate::study::definition::{Requirement, StudyFile};
 use crate::dataset::run::Manifest;
+use crate::study::definition::{Requirement, StudyFile};
 
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -110,8 +110,8 @@ pub fn load(dataset: &Path, study: Option<&Path>) -> Result<(Manifest, StudyFile
             m.study_text.clone(),
         ),
     };
-    let s: StudyFile =
-        crate::model::vehicle::parse_toml_as(&stext, &name).map_err(|e| CheckError(e.to_string()))?;
+    let s: StudyFile = crate::model::vehicle::parse_toml_as(&stext, &name)
+        .map_err(|e| CheckError(e.to_string()))?;
     Ok((m, s))
 }
 

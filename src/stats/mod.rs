@@ -197,12 +197,19 @@ pub fn spearman(x: &[f64], y: &[f64]) -> RankCorrelation {
     } else {
         cov / (vx * vy).sqrt()
     };
-    RankCorrelation { rho, pairs, dropped }
+    RankCorrelation {
+        rho,
+        pairs,
+        dropped,
+    }
 }
 
 /// Parameters ranked by |Spearman ρ| with the metric, strongest first (ties keep the
 /// parameters' order).
-pub fn sensitivity(params: &[(String, Vec<f64>)], metric: &[f64]) -> Vec<(String, RankCorrelation)> {
+pub fn sensitivity(
+    params: &[(String, Vec<f64>)],
+    metric: &[f64],
+) -> Vec<(String, RankCorrelation)> {
     let mut out: Vec<(String, RankCorrelation)> = params
         .iter()
         .map(|(n, x)| (n.clone(), spearman(x, metric)))

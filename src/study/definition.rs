@@ -54,11 +54,13 @@ impl Study {
             source,
         })?;
         let def: StudyFile = vehicle::parse_toml_as(&text, &name)?;
-        let inv = |field: &str, reason: String| VehicleError::Invalid(crate::schema::FieldError {
-            path: name.clone(),
-            field: field.into(),
-            reason,
-        });
+        let inv = |field: &str, reason: String| {
+            VehicleError::Invalid(crate::schema::FieldError {
+                path: name.clone(),
+                field: field.into(),
+                reason,
+            })
+        };
         if def.conditions.is_empty() {
             return Err(inv(
                 "conditions",
@@ -107,15 +109,8 @@ impl Study {
                 ));
             }
             if let Some(sd) = &def.simulation {
-                crate::sim::simulate::Simulation::new(
-                    &v,
-                    k,
-                    sd,
-                    &Default::default(),
-                    &name,
-                    dir,
-                )
-                .map_err(|e| match e {
+                crate::sim::simulate::Simulation::new(&v, k, sd, &Default::default(), &name, dir)
+                    .map_err(|e| match e {
                     crate::sim::simulate::SimError::Input(f) => {
                         inv(&format!("simulation.{}", f.field), f.reason)
                     }

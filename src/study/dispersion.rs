@@ -9,8 +9,8 @@ use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use serde_json::Value;
 
-pub use crate::schema::dispersion::{CorrelationDef, DispersionDef, DistKind, Scheme};
 pub use super::dist::{norm_cdf, norm_quantile, Apply, Dist};
+pub use crate::schema::dispersion::{CorrelationDef, DispersionDef, DistKind, Scheme};
 
 use crate::model::vehicle::{Vehicle, VehicleFile};
 

@@ -175,9 +175,7 @@ impl Evaluator {
                 {
                     Some(Ok(c)) => c,
                     Some(Err(e)) => return end(out, SampleStatus::Rejected, e.to_string()),
-                    None => {
-                        return end(out, SampleStatus::Rejected, "no [control] section".into())
-                    }
+                    None => return end(out, SampleStatus::Rejected, "no [control] section".into()),
                 };
                 match analyze(&v, *cond, &ctrl, self.at, &self.grid) {
                     Ok(r) => result.margins = Some(r),
