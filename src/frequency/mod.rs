@@ -2,6 +2,9 @@
 //! interconnection and its fast kernels, stability margins, mode peaks, disk margins
 //! and closed-loop eigenvalues.
 
+mod closed_loop;
+pub mod disk;
 pub mod loops;
 pub mod margins;
+pub mod peaks;
 pub mod response;

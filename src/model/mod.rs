@@ -4,4 +4,5 @@
 
 pub mod beam;
 pub mod control;
+mod validate;
 pub mod vehicle;

@@ -15,8 +15,6 @@
 use std::collections::{BTreeMap, VecDeque};
 use std::path::Path;
 
-use arrow_array::cast::AsArray;
-use arrow_array::types::Float64Type;
 use nalgebra::Vector3;
 
 use crate::dynamics::linear::ModelError;
@@ -41,88 +39,21 @@ pub enum SimError {
     Integrate(#[from] IntegrateError),
 }
 
+pub(crate) use super::inputs::*;
 pub use crate::schema::simulation::*;
 
-#[derive(Debug, Clone)]
-enum Profile {
-    Step {
-        a: f64,
-        t0: f64,
-    },
-    Ramp {
-        rate: f64,
-        t0: f64,
-        t1: f64,
-    },
-    Sine {
-        a: f64,
-        w: f64,
-        ph: f64,
-        t0: f64,
-        t1: f64,
-    },
-    Wavelet {
-        a: f64,
-        w: f64,
-        n: f64,
-        t0: f64,
-    },
-    Table {
-        t: Vec<f64>,
-        v: Vec<f64>,
-    },
-}
-
-impl Profile {
-    fn value(&self, t: f64) -> f64 {
-        match self {
-            Profile::Step { a, t0 } => {
-                if t >= *t0 {
-                    *a
-                } else {
-                    0.0
-                }
-            }
-            Profile::Ramp { rate, t0, t1 } => rate * (t.min(*t1) - t0).max(0.0),
-            Profile::Sine { a, w, ph, t0, t1 } => {
-                if t >= *t0 && t < *t1 {
-                    a * (w * (t - t0) + ph).sin()
-                } else {
-                    0.0
-                }
-            }
-            Profile::Wavelet { a, w, n, t0 } => {
-                let tau = t - t0;
-                if tau >= 0.0 && w * tau < 2.0 * std::f64::consts::PI * n {
-                    a * (w * tau).sin() * 0.5 * (1.0 - (w * tau / n).cos())
-                } else {
-                    0.0
-                }
-            }
-            Profile::Table { t: ts, v } => interp(ts, v, t),
-        }
-    }
-}
-
-/// Linear interpolation in a strictly increasing table, held at the ends.
-fn interp(ts: &[f64], v: &[f64], t: f64) -> f64 {
-    if t <= ts[0] {
-        return v[0];
-    }
-    let k = ts.partition_point(|x| *x <= t);
-    if k >= ts.len() {
-        return v[v.len() - 1];
-    }
-    let (t0, t1) = (ts[k - 1], ts[k]);
-    v[k - 1] + (v[k] - v[k - 1]) * (t - t0) / (t1 - t0)
-}
-
 /// The validation context of a simulation definition, with its time windows.
-type Ctx<'a> = crate::schema::Ctx<'a, SimError>;
+pub(crate) type Ctx<'a> = crate::schema::Ctx<'a, SimError>;
 
 impl Ctx<'_> {
     /// A time window [t0, t1) with t1 optional (open-ended).
-    fn window(&self, f0: &str, f1: &str, t0: f64, t1: Option<f64>) -> Result<(f64, f64), SimError> {
+    pub(crate) fn window(
+        &self,
+        f0: &str,
+        f1: &str,
+        t0: f64,
+        t1: Option<f64>,
+    ) -> Result<(f64, f64), SimError> {
         let t0 = self.finite(f0, t0)?;
         match t1 {
             Some(t1) if !(t1.is_finite() && t1 > t0) => Err(self.err(
@@ -135,141 +66,32 @@ impl Ctx<'_> {
     }
 }
 
-/// Reads (time, value) columns of a CSV or Parquet table.
-fn read_table(
-    ctx: &Ctx,
-    field: &str,
-    path: &Path,
-    tcol: &str,
-    vcol: &str,
-) -> Result<(Vec<f64>, Vec<f64>), SimError> {
-    let shown = path.display().to_string();
-    let (names, cols): (Vec<String>, Vec<Vec<f64>>) =
-        if path.extension().and_then(|e| e.to_str()) == Some("parquet") {
-            let batches = crate::schema::table::read_parquet(path)
-                .map_err(|e| ctx.err(field, format!("cannot read table: {e}")))?;
-            let Some(first) = batches.first() else {
-                return Err(ctx.err(field, format!("{shown}: the table has no rows")));
-            };
-            let schema = first.schema();
-            let names: Vec<String> = schema.fields().iter().map(|f| f.name().clone()).collect();
-            let mut cols = vec![Vec::new(); names.len()];
-            for b in &batches {
-                for (i, col) in cols.iter_mut().enumerate() {
-                    match b.column(i).as_primitive_opt::<Float64Type>() {
-                        Some(a) => col.extend(a.iter().map(|x| x.unwrap_or(f64::NAN))),
-                        // Non-float columns are unusable; mark them so a request fails.
-                        None => col.clear(),
-                    }
-                }
-            }
-            (names, cols)
-        } else {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| ctx.err(field, format!("cannot read {shown}: {e}")))?;
-            let mut lines = text
-                .lines()
-                .enumerate()
-                .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-            let Some((_, header)) = lines.next() else {
-                return Err(ctx.err(field, format!("{shown}: empty file")));
-            };
-            let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
-            let mut cols = vec![Vec::new(); names.len()];
-            for (ln, l) in lines {
-                let cells: Vec<&str> = l.split(',').collect();
-                if cells.len() != names.len() {
-                    return Err(ctx.err(
-                        field,
-                        format!(
-                            "{shown}:{}: {} cells, the header has {}",
-                            ln + 1,
-                            cells.len(),
-                            names.len()
-                        ),
-                    ));
-                }
-                for (i, c) in cells.iter().enumerate() {
-                    let x: f64 = c.trim().parse().map_err(|_| {
-                        ctx.err(
-                            field,
-                            format!(
-                                "{shown}:{}: column '{}': '{}' is not a number",
-                                ln + 1,
-                                names[i],
-                                c.trim()
-                            ),
-                        )
-                    })?;
-                    cols[i].push(x);
-                }
-            }
-            (names, cols)
-        };
-    let pick = |want: &str| -> Result<Vec<f64>, SimError> {
-        match names.iter().position(|n| n == want) {
-            Some(i) if !cols[i].is_empty() => Ok(cols[i].clone()),
-            Some(_) => Err(ctx.err(field, format!("{shown}: column '{want}' is not numeric"))),
-            None => Err(ctx.err(
-                field,
-                format!(
-                    "{shown}: unknown column '{want}' (columns: {})",
-                    names.join(", ")
-                ),
-            )),
-        }
-    };
-    let t = pick(tcol)?;
-    let v = pick(vcol)?;
-    if t.len() < 2 {
-        return Err(ctx.err(field, format!("{shown}: a table needs at least two rows")));
-    }
-    if let Some(i) = t.iter().chain(&v).position(|x| !x.is_finite()) {
-        return Err(ctx.err(
-            field,
-            format!("{shown}: non-finite value in row {}", i % t.len() + 1),
-        ));
-    }
-    if let Some(i) = t.windows(2).position(|w| w[1] <= w[0]) {
-        return Err(ctx.err(
-            field,
-            format!(
-                "{shown}: column '{tcol}' must increase strictly (row {}: {} after {})",
-                i + 2,
-                t[i + 1],
-                t[i]
-            ),
-        ));
-    }
-    Ok((t, v))
-}
-
 #[derive(Debug, Clone)]
-struct Act {
-    hinge: usize,
-    k_a: f64,
-    c_a: f64,
-    lag_s: f64,
+pub(crate) struct Act {
+    pub(crate) hinge: usize,
+    pub(crate) k_a: f64,
+    pub(crate) c_a: f64,
+    pub(crate) lag_s: f64,
     /// Index of the lag state in z.
-    lag_state: Option<usize>,
-    delay_s: f64,
+    pub(crate) lag_state: Option<usize>,
+    pub(crate) delay_s: f64,
     /// Mixing row: deflection per unit command of each loop.
-    mix: Vec<f64>,
-    inputs: Vec<Profile>,
+    pub(crate) mix: Vec<f64>,
+    pub(crate) inputs: Vec<Profile>,
 }
 
 /// Loop-command history c(t) at accepted steps, for delayed lookups.
 #[derive(Debug, Clone, Default)]
-struct History {
-    t: VecDeque<f64>,
+pub(crate) struct History {
+    pub(crate) t: VecDeque<f64>,
     /// n values per entry, entries in time order.
-    v: VecDeque<f64>,
-    n: usize,
-    keep_s: f64,
+    pub(crate) v: VecDeque<f64>,
+    pub(crate) n: usize,
+    pub(crate) keep_s: f64,
 }
 
 impl History {
-    fn push(&mut self, t: f64, c: &[f64]) {
+    pub(crate) fn push(&mut self, t: f64, c: &[f64]) {
         self.t.push_back(t);
         self.v.extend(c.iter().copied());
         // Drop entries no delayed lookup can reach (keep one at or before t − keep).
@@ -282,7 +104,7 @@ impl History {
     }
     /// c_k(τ), constant before the first entry; `now` is (t, c(t)) of the current
     /// stage, used for τ after the last accepted time.
-    fn at(&self, k: usize, tau: f64, now_t: f64, now: &[f64]) -> f64 {
+    pub(crate) fn at(&self, k: usize, tau: f64, now_t: f64, now: &[f64]) -> f64 {
         let m = self.t.len();
         if m == 0 || tau >= now_t {
             return now[k];
@@ -302,26 +124,6 @@ impl History {
         let (t0, t1) = (self.t[i - 1], self.t[i]);
         let (v0, v1) = (self.v[(i - 1) * self.n + k], self.v[i * self.n + k]);
         v0 + (v1 - v0) * (tau - t0) / (t1 - t0)
-    }
-}
-
-#[derive(Debug, Clone)]
-struct Gust {
-    amp: f64,
-    len: f64,
-    t0: f64,
-    dir: Vector3<f64>,
-}
-
-impl Gust {
-    fn at(&self, t: f64) -> Vector3<f64> {
-        let tau = t - self.t0;
-        if (0.0..=self.len).contains(&tau) {
-            self.dir
-                * (0.5 * self.amp * (1.0 - (2.0 * std::f64::consts::PI * tau / self.len).cos()))
-        } else {
-            Vector3::zeros()
-        }
     }
 }
 
@@ -386,7 +188,7 @@ pub struct Simulation {
 
 /// The actuators of the control system, each lag state numbered after `*dim` (which
 /// grows by one per lagged actuator).
-fn actuators(ctrl: Option<&ControlSystem>, n_loops: usize, dim: &mut usize) -> Vec<Act> {
+pub(crate) fn actuators(ctrl: Option<&ControlSystem>, n_loops: usize, dim: &mut usize) -> Vec<Act> {
     let mut acts = Vec::new();
     if let Some(c) = ctrl {
         for (i, a) in c.actuators.iter().enumerate() {
@@ -409,78 +211,9 @@ fn actuators(ctrl: Option<&ControlSystem>, n_loops: usize, dim: &mut usize) -> V
     acts
 }
 
-/// Input `k`'s command profile, checked.
-fn input_profile(
-    ctx: &Ctx,
-    k: usize,
-    inp: &InputDef,
-    base_dir: &Path,
-) -> Result<Profile, SimError> {
-    let f = |name: &str| format!("inputs[{k}].{name}");
-    let two_pi = 2.0 * std::f64::consts::PI;
-    Ok(match inp {
-        InputDef::Step { amp_rad, t0_s, .. } => Profile::Step {
-            a: ctx.finite(&f("amp_rad"), *amp_rad)?,
-            t0: ctx.finite(&f("t0_s"), *t0_s)?,
-        },
-        InputDef::Ramp {
-            rate_rad_s,
-            t0_s,
-            t1_s,
-            ..
-        } => {
-            let (t0, t1) = ctx.window(&f("t0_s"), &f("t1_s"), *t0_s, *t1_s)?;
-            Profile::Ramp {
-                rate: ctx.finite(&f("rate_rad_s"), *rate_rad_s)?,
-                t0,
-                t1,
-            }
-        }
-        InputDef::Sine {
-            amp_rad,
-            freq_hz,
-            phase_deg,
-            t0_s,
-            t1_s,
-            ..
-        } => {
-            let (t0, t1) = ctx.window(&f("t0_s"), &f("t1_s"), *t0_s, *t1_s)?;
-            Profile::Sine {
-                a: ctx.finite(&f("amp_rad"), *amp_rad)?,
-                w: two_pi * ctx.positive(&f("freq_hz"), *freq_hz)?,
-                ph: ctx.finite(&f("phase_deg"), *phase_deg)?.to_radians(),
-                t0,
-                t1,
-            }
-        }
-        InputDef::Wavelet {
-            amp_rad,
-            freq_hz,
-            cycles,
-            t0_s,
-            ..
-        } => Profile::Wavelet {
-            a: ctx.finite(&f("amp_rad"), *amp_rad)?,
-            w: two_pi * ctx.positive(&f("freq_hz"), *freq_hz)?,
-            n: ctx.positive(&f("cycles"), *cycles)?,
-            t0: ctx.finite(&f("t0_s"), *t0_s)?,
-        },
-        InputDef::Table {
-            file,
-            time_column,
-            column,
-            ..
-        } => {
-            let path = base_dir.join(file);
-            let (t, v) = read_table(&ctx, &f("file"), &path, time_column, column)?;
-            Profile::Table { t, v }
-        }
-    })
-}
-
 /// The shortest positive and the longest delay on any actuator's command path (each
 /// delayed lookup must land in accepted history, which bounds the step).
-fn delay_bounds(acts: &[Act], loop_delay_s: &[f64]) -> (f64, f64) {
+pub(crate) fn delay_bounds(acts: &[Act], loop_delay_s: &[f64]) -> (f64, f64) {
     let mut delays: Vec<f64> = Vec::new();
     for a in acts {
         delays.push(a.delay_s);
@@ -500,7 +233,11 @@ fn delay_bounds(acts: &[Act], loop_delay_s: &[f64]) -> (f64, f64) {
 }
 
 /// The integrator's settings, checked against the shortest delay.
-fn check_integrator(ctx: &Ctx, integrator: &IntegratorDef, min_delay: f64) -> Result<(), SimError> {
+pub(crate) fn check_integrator(
+    ctx: &Ctx,
+    integrator: &IntegratorDef,
+    min_delay: f64,
+) -> Result<(), SimError> {
     match integrator {
         IntegratorDef::Rk4 { dt_s } => {
             let dt = ctx.positive("integrator.dt_s", *dt_s)?;
@@ -531,29 +268,9 @@ fn check_integrator(ctx: &Ctx, integrator: &IntegratorDef, min_delay: f64) -> Re
     Ok(())
 }
 
-/// The 1-cosine gust, checked (unit direction).
-fn gust_of(ctx: &Ctx, def: Option<&GustDef>) -> Result<Option<Gust>, SimError> {
-    Ok(match def {
-        None => None,
-        Some(g) => {
-            let d = Vector3::from(g.direction);
-            let n = d.norm();
-            if !(n.is_finite() && n > 0.0) {
-                return Err(ctx.err("gust.direction", "must be a non-zero finite vector"));
-            }
-            Some(Gust {
-                amp: ctx.finite("gust.amp_m_s", g.amp_m_s)?,
-                len: ctx.positive("gust.length_s", g.length_s)?,
-                t0: ctx.finite("gust.t0_s", g.t0_s)?,
-                dir: d / n,
-            })
-        }
-    })
-}
-
 /// The initial state: positions, 3-2-1 Euler angles (as the attitude quaternion) and
 /// any other state by its channel name; the rest zero.
-fn initial_state(
+pub(crate) fn initial_state(
     ctx: &Ctx,
     def: &SimDef,
     plant: &NonlinearPlant,
@@ -596,7 +313,7 @@ fn initial_state(
 }
 
 /// Output times k·dt (no accumulated rounding), ending at the duration.
-fn output_grid(duration: f64, out_dt: f64) -> Vec<f64> {
+pub(crate) fn output_grid(duration: f64, out_dt: f64) -> Vec<f64> {
     let mut grid: Vec<f64> = (0..)
         .map(|k| k as f64 * out_dt)
         .take_while(|t| *t <= duration * (1.0 + 1e-12))
@@ -610,7 +327,7 @@ fn output_grid(duration: f64, out_dt: f64) -> Vec<f64> {
 }
 
 /// Channel names and units of the time history, in column order.
-fn channels(
+pub(crate) fn channels(
     plant: &NonlinearPlant,
     ctrl: Option<&ControlSystem>,
     closed: bool,
@@ -657,7 +374,7 @@ fn channels(
 }
 
 /// Column indices of the `keep` channels (`t` always comes first and is not listed).
-fn kept_channels(
+pub(crate) fn kept_channels(
     ctx: &Ctx,
     keep_names: &[String],
     names: &[String],
@@ -828,7 +545,7 @@ impl Simulation {
     }
 
     /// Loop commands c(t) (undelayed) from the current state into `self.c`.
-    fn law_out(&mut self, z: &[f64]) {
+    pub(crate) fn law_out(&mut self, z: &[f64]) {
         if let Some(l) = &self.law {
             self.plant.sensors(&z[..self.np], false, &mut self.y);
             let xl = &z[self.np..self.np + self.nl];
@@ -846,7 +563,7 @@ impl Simulation {
     }
 
     /// Actuator commands u_a after delays, servo torques, from `self.c` at time t.
-    fn torques(&mut self, t: f64, z: &[f64]) {
+    pub(crate) fn torques(&mut self, t: f64, z: &[f64]) {
         let xw = self.plant.xw();
         self.tau.iter_mut().for_each(|x| *x = 0.0);
         for (i, a) in self.acts.iter().enumerate() {
@@ -873,7 +590,7 @@ impl Simulation {
         }
     }
 
-    fn eval_into(&mut self, t: f64, z: &[f64], dz: &mut [f64]) -> Result<(), String> {
+    pub(crate) fn eval_into(&mut self, t: f64, z: &[f64], dz: &mut [f64]) -> Result<(), String> {
         self.law_out(z);
         self.torques(t, z);
         let g = self.gust.as_ref().map_or(Vector3::zeros(), |g| g.at(t));
@@ -900,7 +617,7 @@ impl Simulation {
         Ok(())
     }
 
-    fn record(&mut self, t: f64, z: &[f64]) {
+    pub(crate) fn record(&mut self, t: f64, z: &[f64]) {
         let mut dz = std::mem::take(&mut self.dz);
         if let Err(e) = self.eval_into(t, z, &mut dz) {
             self.fail.get_or_insert((t, e));

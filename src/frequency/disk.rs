@@ -1,0 +1,286 @@
+//! Disk margins: the balanced (σ = 0) loop-at-a-time disk margin of one loop, and
+//! the multi-loop disk margin from an upper bound of μ (D-scaled σ̄ of S − I/2).
+
+use nalgebra::DMatrix;
+use serde::Serialize;
+
+use super::loops::{LoopError, C64};
+use super::margins::*;
+
+/// Disk margin (symmetric, σ = 0).
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct DiskMargin {
+    pub alpha: f64,
+    pub gain_db: f64,
+    pub phase_deg: f64,
+    pub freq_hz: f64,
+}
+
+impl DiskMargin {
+    pub(crate) fn from_alpha(alpha: f64, w: f64) -> DiskMargin {
+        let gain_db = if alpha < 2.0 {
+            20.0 * ((2.0 + alpha) / (2.0 - alpha)).log10()
+        } else {
+            f64::INFINITY
+        };
+        DiskMargin {
+            alpha,
+            gain_db,
+            phase_deg: 2.0 * (alpha / 2.0).atan().to_degrees(),
+            freq_hz: w / TWO_PI,
+        }
+    }
+}
+
+/// Symmetric disk margin of a SISO loop: α = 1 / max_ω |S − 1/2|, S = 1/(1 + L)
+/// (Seiler, Packard & Gahinet 2020). Valid for a stable nominal closed loop.
+pub fn siso_disk_margin<F>(eval: F, grid: &[f64]) -> Result<DiskMargin, LoopError>
+where
+    F: FnMut(f64) -> Result<C64, LoopError>,
+{
+    siso_disk_margin_with(eval, grid, None)
+}
+
+pub(crate) fn balanced_s(l: C64) -> f64 {
+    (C64::new(1.0, 0.0) / (C64::new(1.0, 0.0) + l) - C64::new(0.5, 0.0)).norm()
+}
+
+/// As [`siso_disk_margin`], reusing L already evaluated on the grid.
+pub fn siso_disk_margin_with<F>(
+    mut eval: F,
+    grid: &[f64],
+    on_grid: Option<&[C64]>,
+) -> Result<DiskMargin, LoopError>
+where
+    F: FnMut(f64) -> Result<C64, LoopError>,
+{
+    let vals: Vec<f64> = match on_grid {
+        Some(v) => v.iter().map(|l| balanced_s(*l)).collect(),
+        None => grid
+            .iter()
+            .map(|&w| eval(w).map(balanced_s))
+            .collect::<Result<_, _>>()?,
+    };
+    let (w, peak) = refine_peak(|w| eval(w).map(balanced_s), grid, &vals)?;
+    Ok(DiskMargin::from_alpha(1.0 / peak, w))
+}
+
+/// Upper bound of the structured singular value of M for diagonal complex scalar
+/// perturbations: min over positive diagonal D of σ̄(D M D⁻¹) (exact for up to three
+/// blocks). Coordinate search on log D.
+pub fn mu_upper(m: &DMatrix<C64>) -> f64 {
+    let n = m.nrows();
+    // One scratch matrix for the whole search (σ̄ runs ~100 times per μ).
+    let mut s = m.clone();
+    let mut sigma = |d: &[f64]| -> f64 {
+        for j in 0..n {
+            for i in 0..n {
+                s[(i, j)] = m[(i, j)] * (d[i] - d[j]).exp();
+            }
+        }
+        sigma_max(&s)
+    };
+    if n == 1 {
+        return m[(0, 0)].norm();
+    }
+    let mut d = vec![0.0; n];
+    let mut best = sigma(&d);
+    let mut step = 1.0;
+    while step > 1e-7 {
+        let mut improved = false;
+        for i in 1..n {
+            for s in [step, -step] {
+                d[i] += s;
+                let v = sigma(&d);
+                if v < best - 1e-15 * best {
+                    best = v;
+                    improved = true;
+                } else {
+                    d[i] -= s;
+                }
+            }
+        }
+        if !improved {
+            step *= 0.5;
+        }
+    }
+    best
+}
+
+/// Largest singular value of a complex matrix: √λ_max(MᴴM), the eigenvalue by cyclic
+/// Jacobi rotations of the Hermitian MᴴM until its off-diagonal part is below ε of its
+/// trace (exact to rounding and allocation-light — the multi-loop disk margin needs it
+/// at every grid point and inside the D-scaling search).
+pub fn sigma_max(m: &DMatrix<C64>) -> f64 {
+    let n = m.ncols();
+    if n == 0 || m.nrows() == 0 {
+        return 0.0;
+    }
+    if n == 1 {
+        return m.column(0).iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt();
+    }
+    // G = MᴴM column-major; on the stack for the usual three loops.
+    let gram = |g: &mut [C64]| {
+        for q in 0..n {
+            for p in 0..n {
+                g[p + n * q] = m.column(p).dotc(&m.column(q));
+            }
+        }
+    };
+    if n <= 3 {
+        let mut g = [C64::new(0.0, 0.0); 9];
+        gram(&mut g[..n * n]);
+        hermitian_max_eig(&mut g[..n * n], n)
+    } else {
+        let mut g = vec![C64::new(0.0, 0.0); n * n];
+        gram(&mut g);
+        hermitian_max_eig(&mut g, n)
+    }
+    .max(0.0)
+    .sqrt()
+}
+
+/// Largest eigenvalue of a Hermitian n × n matrix g (column-major, overwritten) by
+/// cyclic Jacobi rotations until its off-diagonal part is below ε of its trace.
+pub(crate) fn hermitian_max_eig(g: &mut [C64], n: usize) -> f64 {
+    let ix = |i: usize, j: usize| i + n * j;
+    let trace: f64 = (0..n).map(|i| g[ix(i, i)].re).sum();
+    for _sweep in 0..30 {
+        let mut off = 0.0;
+        for p in 0..n {
+            for q in p + 1..n {
+                off += g[ix(p, q)].norm_sqr();
+            }
+        }
+        if off.sqrt() <= f64::EPSILON * trace {
+            break;
+        }
+        for p in 0..n {
+            for q in p + 1..n {
+                let c = g[ix(p, q)];
+                let h = crate::linalg::norm2(c.re, c.im);
+                if h == 0.0 {
+                    continue;
+                }
+                // Phase e^{iφ} = c/|c| makes the pair real: [[a, h], [h, b]], then the
+                // symmetric Jacobi rotation (Golub & Van Loan, sym.schur2).
+                let ph = c / h;
+                let (a, b) = (g[ix(p, p)].re, g[ix(q, q)].re);
+                let tau = (b - a) / (2.0 * h);
+                let t = if tau >= 0.0 {
+                    1.0 / (tau + (1.0 + tau * tau).sqrt())
+                } else {
+                    -1.0 / (-tau + (1.0 + tau * tau).sqrt())
+                };
+                let cs = 1.0 / (1.0 + t * t).sqrt();
+                let sn = t * cs;
+                // V = diag(1, ē^{iφ}) R on columns (p, q): G ← Vᴴ G V.
+                let (v_qp, v_qq) = (-sn * ph.conj(), cs * ph.conj());
+                for r in 0..n {
+                    let (x, y) = (g[ix(r, p)], g[ix(r, q)]);
+                    g[ix(r, p)] = x * cs + y * v_qp;
+                    g[ix(r, q)] = x * sn + y * v_qq;
+                }
+                for r in 0..n {
+                    let (x, y) = (g[ix(p, r)], g[ix(q, r)]);
+                    g[ix(p, r)] = x * cs + y * v_qp.conj();
+                    g[ix(q, r)] = x * sn + y * v_qq.conj();
+                }
+                g[ix(p, q)] = C64::new(0.0, 0.0);
+                g[ix(q, p)] = C64::new(0.0, 0.0);
+            }
+        }
+    }
+    (0..n).map(|i| g[ix(i, i)].re).fold(0.0, f64::max)
+}
+
+/// Multi-loop symmetric disk margin: all loops of the break set perturbed at once,
+/// α = 1 / max_ω μ(S − I/2), S = (I + L)⁻¹.
+pub fn multiloop_disk_margin<F>(eval: F, grid: &[f64]) -> Result<DiskMargin, LoopError>
+where
+    F: FnMut(f64) -> Result<DMatrix<C64>, LoopError>,
+{
+    multiloop_disk_margin_with(eval, grid, None)
+}
+
+/// S − I/2 with S = (I + L)⁻¹, in place in one copy of L (this runs at every grid
+/// point).
+pub(crate) fn balanced_m(l: &DMatrix<C64>, w: f64) -> Result<DMatrix<C64>, LoopError> {
+    let mut m = l.clone();
+    for i in 0..m.nrows() {
+        m[(i, i)] += C64::new(1.0, 0.0);
+    }
+    if !m.try_inverse_mut() {
+        return Err(LoopError::Singular("multi-loop".into(), w));
+    }
+    for i in 0..m.nrows() {
+        m[(i, i)] -= C64::new(0.5, 0.0);
+    }
+    Ok(m)
+}
+
+/// As [`multiloop_disk_margin`], reusing loop matrices already evaluated on the grid.
+/// μ ≤ σ̄, so μ is computed only where σ̄ exceeds the best μ so far (branch and bound).
+pub fn multiloop_disk_margin_with<F>(
+    mut eval: F,
+    grid: &[f64],
+    on_grid: Option<&[DMatrix<C64>]>,
+) -> Result<DiskMargin, LoopError>
+where
+    F: FnMut(f64) -> Result<DMatrix<C64>, LoopError>,
+{
+    let mats: Vec<DMatrix<C64>> = match on_grid {
+        Some(v) => v
+            .iter()
+            .zip(grid)
+            .map(|(l, &w)| balanced_m(l, w))
+            .collect::<Result<_, _>>()?,
+        None => grid
+            .iter()
+            .map(|&w| balanced_m(&eval(w)?, w))
+            .collect::<Result<_, _>>()?,
+    };
+    // Branch and bound on μ ≤ σ̄ ≤ ‖·‖_F, computing σ̄ only where needed: (a) σ̄ in
+    // decreasing Frobenius norm until the norm falls below the largest σ̄ found (that
+    // set holds the σ̄ maximum); (b) μ over that set in decreasing σ̄ until σ̄ falls
+    // below the best μ; (c) the other points whose norm still exceeds the best μ.
+    // Every point with σ̄ above the final best gets its μ, so the maximum and argmax
+    // are those of the exhaustive search.
+    let frob: Vec<f64> = mats
+        .iter()
+        .map(|m| m.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt())
+        .collect();
+    let mut order: Vec<usize> = (0..grid.len()).collect();
+    order.sort_by(|&a, &b| frob[b].total_cmp(&frob[a]));
+    let mut sig = vec![f64::NAN; grid.len()];
+    let mut sig_best: f64 = 0.0;
+    let mut head = 0;
+    while head < order.len() && frob[order[head]] > sig_best {
+        let i = order[head];
+        sig[i] = sigma_max(&mats[i]);
+        sig_best = sig_best.max(sig[i]);
+        head += 1;
+    }
+    let mut first: Vec<usize> = order[..head].to_vec();
+    first.sort_by(|&a, &b| sig[b].total_cmp(&sig[a]));
+    let mut mu = vec![0.0; grid.len()];
+    let mut best: f64 = 0.0;
+    for &i in &first {
+        if sig[i] <= best {
+            break;
+        }
+        mu[i] = mu_upper(&mats[i]);
+        best = best.max(mu[i]);
+    }
+    for &i in &order[head..] {
+        if frob[i] <= best {
+            break;
+        }
+        if sigma_max(&mats[i]) > best {
+            mu[i] = mu_upper(&mats[i]);
+            best = best.max(mu[i]);
+        }
+    }
+    let (w, peak) = refine_peak(|w| Ok(mu_upper(&balanced_m(&eval(w)?, w)?)), grid, &mu)?;
+    Ok(DiskMargin::from_alpha(1.0 / peak, w))
+}

@@ -1,0 +1,302 @@
+//! Command inputs of a simulation (step, ramp, sine, wavelet, tabulated profiles read
+//! from CSV or Parquet) and the 1-cosine gust, checked into their run-time forms.
+
+use std::path::Path;
+
+use arrow_array::cast::AsArray;
+use arrow_array::types::Float64Type;
+use nalgebra::Vector3;
+
+use super::simulate::*;
+
+#[derive(Debug, Clone)]
+pub(crate) enum Profile {
+    Step {
+        a: f64,
+        t0: f64,
+    },
+    Ramp {
+        rate: f64,
+        t0: f64,
+        t1: f64,
+    },
+    Sine {
+        a: f64,
+        w: f64,
+        ph: f64,
+        t0: f64,
+        t1: f64,
+    },
+    Wavelet {
+        a: f64,
+        w: f64,
+        n: f64,
+        t0: f64,
+    },
+    Table {
+        t: Vec<f64>,
+        v: Vec<f64>,
+    },
+}
+
+impl Profile {
+    pub(crate) fn value(&self, t: f64) -> f64 {
+        match self {
+            Profile::Step { a, t0 } => {
+                if t >= *t0 {
+                    *a
+                } else {
+                    0.0
+                }
+            }
+            Profile::Ramp { rate, t0, t1 } => rate * (t.min(*t1) - t0).max(0.0),
+            Profile::Sine { a, w, ph, t0, t1 } => {
+                if t >= *t0 && t < *t1 {
+                    a * (w * (t - t0) + ph).sin()
+                } else {
+                    0.0
+                }
+            }
+            Profile::Wavelet { a, w, n, t0 } => {
+                let tau = t - t0;
+                if tau >= 0.0 && w * tau < 2.0 * std::f64::consts::PI * n {
+                    a * (w * tau).sin() * 0.5 * (1.0 - (w * tau / n).cos())
+                } else {
+                    0.0
+                }
+            }
+            Profile::Table { t: ts, v } => interp(ts, v, t),
+        }
+    }
+}
+
+/// Linear interpolation in a strictly increasing table, held at the ends.
+pub(crate) fn interp(ts: &[f64], v: &[f64], t: f64) -> f64 {
+    if t <= ts[0] {
+        return v[0];
+    }
+    let k = ts.partition_point(|x| *x <= t);
+    if k >= ts.len() {
+        return v[v.len() - 1];
+    }
+    let (t0, t1) = (ts[k - 1], ts[k]);
+    v[k - 1] + (v[k] - v[k - 1]) * (t - t0) / (t1 - t0)
+}
+
+/// Reads (time, value) columns of a CSV or Parquet table.
+pub(crate) fn read_table(
+    ctx: &Ctx,
+    field: &str,
+    path: &Path,
+    tcol: &str,
+    vcol: &str,
+) -> Result<(Vec<f64>, Vec<f64>), SimError> {
+    let shown = path.display().to_string();
+    let (names, cols): (Vec<String>, Vec<Vec<f64>>) =
+        if path.extension().and_then(|e| e.to_str()) == Some("parquet") {
+            let batches = crate::schema::table::read_parquet(path)
+                .map_err(|e| ctx.err(field, format!("cannot read table: {e}")))?;
+            let Some(first) = batches.first() else {
+                return Err(ctx.err(field, format!("{shown}: the table has no rows")));
+            };
+            let schema = first.schema();
+            let names: Vec<String> = schema.fields().iter().map(|f| f.name().clone()).collect();
+            let mut cols = vec![Vec::new(); names.len()];
+            for b in &batches {
+                for (i, col) in cols.iter_mut().enumerate() {
+                    match b.column(i).as_primitive_opt::<Float64Type>() {
+                        Some(a) => col.extend(a.iter().map(|x| x.unwrap_or(f64::NAN))),
+                        // Non-float columns are unusable; mark them so a request fails.
+                        None => col.clear(),
+                    }
+                }
+            }
+            (names, cols)
+        } else {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| ctx.err(field, format!("cannot read {shown}: {e}")))?;
+            let mut lines = text
+                .lines()
+                .enumerate()
+                .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
+            let Some((_, header)) = lines.next() else {
+                return Err(ctx.err(field, format!("{shown}: empty file")));
+            };
+            let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
+            let mut cols = vec![Vec::new(); names.len()];
+            for (ln, l) in lines {
+                let cells: Vec<&str> = l.split(',').collect();
+                if cells.len() != names.len() {
+                    return Err(ctx.err(
+                        field,
+                        format!(
+                            "{shown}:{}: {} cells, the header has {}",
+                            ln + 1,
+                            cells.len(),
+                            names.len()
+                        ),
+                    ));
+                }
+                for (i, c) in cells.iter().enumerate() {
+                    let x: f64 = c.trim().parse().map_err(|_| {
+                        ctx.err(
+                            field,
+                            format!(
+                                "{shown}:{}: column '{}': '{}' is not a number",
+                                ln + 1,
+                                names[i],
+                                c.trim()
+                            ),
+                        )
+                    })?;
+                    cols[i].push(x);
+                }
+            }
+            (names, cols)
+        };
+    let pick = |want: &str| -> Result<Vec<f64>, SimError> {
+        match names.iter().position(|n| n == want) {
+            Some(i) if !cols[i].is_empty() => Ok(cols[i].clone()),
+            Some(_) => Err(ctx.err(field, format!("{shown}: column '{want}' is not numeric"))),
+            None => Err(ctx.err(
+                field,
+                format!(
+                    "{shown}: unknown column '{want}' (columns: {})",
+                    names.join(", ")
+                ),
+            )),
+        }
+    };
+    let t = pick(tcol)?;
+    let v = pick(vcol)?;
+    if t.len() < 2 {
+        return Err(ctx.err(field, format!("{shown}: a table needs at least two rows")));
+    }
+    if let Some(i) = t.iter().chain(&v).position(|x| !x.is_finite()) {
+        return Err(ctx.err(
+            field,
+            format!("{shown}: non-finite value in row {}", i % t.len() + 1),
+        ));
+    }
+    if let Some(i) = t.windows(2).position(|w| w[1] <= w[0]) {
+        return Err(ctx.err(
+            field,
+            format!(
+                "{shown}: column '{tcol}' must increase strictly (row {}: {} after {})",
+                i + 2,
+                t[i + 1],
+                t[i]
+            ),
+        ));
+    }
+    Ok((t, v))
+}
+
+#[derive(Debug, Clone)]
+pub(crate) struct Gust {
+    pub(crate) amp: f64,
+    pub(crate) len: f64,
+    pub(crate) t0: f64,
+    pub(crate) dir: Vector3<f64>,
+}
+
+impl Gust {
+    pub(crate) fn at(&self, t: f64) -> Vector3<f64> {
+        let tau = t - self.t0;
+        if (0.0..=self.len).contains(&tau) {
+            self.dir
+                * (0.5 * self.amp * (1.0 - (2.0 * std::f64::consts::PI * tau / self.len).cos()))
+        } else {
+            Vector3::zeros()
+        }
+    }
+}
+
+/// Input `k`'s command profile, checked.
+pub(crate) fn input_profile(
+    ctx: &Ctx,
+    k: usize,
+    inp: &InputDef,
+    base_dir: &Path,
+) -> Result<Profile, SimError> {
+    let f = |name: &str| format!("inputs[{k}].{name}");
+    let two_pi = 2.0 * std::f64::consts::PI;
+    Ok(match inp {
+        InputDef::Step { amp_rad, t0_s, .. } => Profile::Step {
+            a: ctx.finite(&f("amp_rad"), *amp_rad)?,
+            t0: ctx.finite(&f("t0_s"), *t0_s)?,
+        },
+        InputDef::Ramp {
+            rate_rad_s,
+            t0_s,
+            t1_s,
+            ..
+        } => {
+            let (t0, t1) = ctx.window(&f("t0_s"), &f("t1_s"), *t0_s, *t1_s)?;
+            Profile::Ramp {
+                rate: ctx.finite(&f("rate_rad_s"), *rate_rad_s)?,
+                t0,
+                t1,
+            }
+        }
+        InputDef::Sine {
+            amp_rad,
+            freq_hz,
+            phase_deg,
+            t0_s,
+            t1_s,
+            ..
+        } => {
+            let (t0, t1) = ctx.window(&f("t0_s"), &f("t1_s"), *t0_s, *t1_s)?;
+            Profile::Sine {
+                a: ctx.finite(&f("amp_rad"), *amp_rad)?,
+                w: two_pi * ctx.positive(&f("freq_hz"), *freq_hz)?,
+                ph: ctx.finite(&f("phase_deg"), *phase_deg)?.to_radians(),
+                t0,
+                t1,
+            }
+        }
+        InputDef::Wavelet {
+            amp_rad,
+            freq_hz,
+            cycles,
+            t0_s,
+            ..
+        } => Profile::Wavelet {
+            a: ctx.finite(&f("amp_rad"), *amp_rad)?,
+            w: two_pi * ctx.positive(&f("freq_hz"), *freq_hz)?,
+            n: ctx.positive(&f("cycles"), *cycles)?,
+            t0: ctx.finite(&f("t0_s"), *t0_s)?,
+        },
+        InputDef::Table {
+            file,
+            time_column,
+            column,
+            ..
+        } => {
+            let path = base_dir.join(file);
+            let (t, v) = read_table(&ctx, &f("file"), &path, time_column, column)?;
+            Profile::Table { t, v }
+        }
+    })
+}
+
+/// The 1-cosine gust, checked (unit direction).
+pub(crate) fn gust_of(ctx: &Ctx, def: Option<&GustDef>) -> Result<Option<Gust>, SimError> {
+    Ok(match def {
+        None => None,
+        Some(g) => {
+            let d = Vector3::from(g.direction);
+            let n = d.norm();
+            if !(n.is_finite() && n > 0.0) {
+                return Err(ctx.err("gust.direction", "must be a non-zero finite vector"));
+            }
+            Some(Gust {
+                amp: ctx.finite("gust.amp_m_s", g.amp_m_s)?,
+                len: ctx.positive("gust.length_s", g.length_s)?,
+                t0: ctx.finite("gust.t0_s", g.t0_s)?,
+                dir: d / n,
+            })
+        }
+    })
+}
