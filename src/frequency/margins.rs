@@ -386,12 +386,65 @@ pub fn analyze(
         .iter()
         .map(|&w| sys.loop_matrix(w, at))
         .collect::<Result<_, _>>()?;
+    let mode_info = mode_setup(v, &sys, at, &grid, &lmats)?;
     let mut loops = Vec::new();
     let mut responses = Vec::new();
     let mut modes = Vec::new();
+    for k in 0..n_break {
+        let (margins, response, loop_modes) =
+            analyze_loop(&sys, at, k, &names, &grid, &lmats, dc, &mode_info, ctrl)?;
+        loops.push(margins);
+        responses.push(response);
+        modes.extend(loop_modes);
+    }
+    let multiloop_disk =
+        multiloop_disk_margin_with(|w| sys.loop_matrix(w, at), &grid, Some(&lmats))?;
+    // Closed loop with the delays in Padé form, from the exact system plus the Padé
+    // blocks (the eigenvalues of a Padé-mode build: those of the matrix plus the Padé
+    // poles its delay grouping leaves out).
+    let (acl, mut cl_poles) = sys
+        .closed_loop_pade_real(ctrl.pade_order)
+        .ok_or_else(|| LoopError::AlgebraicLoop(sys.name.clone()))?;
+    cl_poles.extend(
+        crate::linalg::eigenvalues(&acl)
+            .ok_or_else(|| LoopError::Schur(format!("{} (closed-loop eigenvalues)", sys.name)))?,
+    );
+    Ok(MarginReport {
+        vehicle: v.def.name.clone(),
+        condition: v.def.conditions[cond].name.clone(),
+        break_at: match at {
+            BreakAt::Axes => "axes".into(),
+            BreakAt::Actuators => "actuators".into(),
+        },
+        loops,
+        multiloop_disk,
+        modes,
+        eigen: eigen_summary(&cl_poles),
+        responses,
+    })
+}
+
+/// A vehicle mode as the margins analysis sees it: its nearest lightly damped pole of
+/// the loop system, whether each loop drives its coordinates, and the loop matrices on
+/// its local peak grid (when any loop is coupled).
+struct ModeInfo {
+    name: String,
+    kind: String,
+    pole: C64,
+    coupled: Vec<bool>,
+    local: Option<(Vec<f64>, Vec<DMatrix<C64>>)>,
+}
+
+/// Each vehicle mode's nearest lightly damped pole and, per loop, whether the loop
+/// drives the mode's coordinates — once per sample, not once per loop.
+fn mode_setup(
+    v: &Vehicle,
+    sys: &LoopSystem,
+    at: BreakAt,
+    grid: &[f64],
+    lmats: &[DMatrix<C64>],
+) -> Result<Vec<ModeInfo>, LoopError> {
     let poles = sys.kernel()?.poles();
-    // Each vehicle mode's nearest lightly damped pole and, per loop, whether the loop
-    // drives the mode's coordinates — once per sample, not once per loop.
     let mut mode_info = Vec::new();
     let vmodes = vehicle_modes(v);
     let mode_poles = assign_mode_poles(&poles, &vmodes);
@@ -458,155 +511,174 @@ pub fn analyze(
         } else {
             None
         };
-        mode_info.push((mname, kind, p, coupled, local));
+        mode_info.push(ModeInfo {
+            name: mname,
+            kind,
+            pole: p,
+            coupled,
+            local,
+        });
     }
-    for k in 0..n_break {
-        let on_grid: Vec<C64> = lmats
-            .iter()
-            .map(|l| {
-                super::loops::single_loop(l, k).ok_or(LoopError::Singular(sys.name.clone(), 0.0))
-            })
-            .collect::<Result<_, _>>()?;
-        let mut idx = 0usize;
-        let grid_ref = &grid;
-        let eval = |w: f64| -> Result<C64, LoopError> {
-            // Reuse grid values where the request is a grid point.
-            while idx < grid_ref.len() && grid_ref[idx] < w {
-                idx += 1;
-            }
-            if idx < grid_ref.len() && grid_ref[idx] == w {
-                return Ok(on_grid[idx]);
-            }
-            sys.loop_response(w, at, k)
-        };
-        let all = siso_margins(eval, &grid, dc)?;
-        let disk = siso_disk_margin_with(|w| sys.loop_response(w, at, k), &grid, Some(&on_grid))?;
-        // Modes: the nearest lightly damped pole of the loop system to each vehicle
-        // mode, kept where this loop actually drives the mode's coordinates.
-        let mut windows = Vec::new();
-        for (mname, kind, p, coupled, local) in &mode_info {
-            let (mname, kind, p) = (mname.clone(), kind.clone(), *p);
-            let (wd, zw) = (p.im, (-p.re).max(1e-6 * p.norm()));
-            let coupled = coupled[k];
-            // ±12 ζω_n (+2 %) around a lightly damped mode, at most ±25 % of ω: a
-            // moderately damped pole (ζ ≈ 0.08) would otherwise claim the whole
-            // rigid band and hide every rigid crossing.
-            let window = (12.0 * zw).min(0.25 * wd) + 0.02 * wd;
-            if !coupled {
-                let l = sys.loop_response(wd, at, k)?;
-                modes.push(ModeMargin {
-                    loop_name: names[k].clone(),
-                    mode: mname,
-                    kind,
-                    freq_hz: wd / TWO_PI,
-                    peak_gain_db: db(l),
-                    phase_deg: phase_deg(l),
-                    class: "not_coupled".to_string(),
-                    pm_deg: None,
-                });
-                continue;
-            }
-            windows.push((wd - window, wd + window));
-            let (ws, ls) = local.as_ref().expect("coupled modes have a local grid");
-            let vals = ls
-                .iter()
-                .map(|l| {
-                    super::loops::single_loop(l, k)
-                        .map(|z| z.norm())
-                        .ok_or(LoopError::Singular(sys.name.clone(), wd))
-                })
-                .collect::<Result<Vec<f64>, _>>()?;
-            let (wp, _) = refine_peak_tol(
-                |w| Ok(sys.loop_response(w, at, k)?.norm()),
-                ws,
-                &vals,
-                mode_peak_tol(zw / p.norm()),
-            )?;
-            let lp = sys.loop_response(wp, at, k)?;
-            let peak_db = db(lp);
-            // Phase margin of the mode: at its 0 dB crossings when it has any, else
-            // the distance of the peak's phase from the nearest −180° (mod 360°).
-            let pm = all
-                .gain_crossings
-                .iter()
-                .filter(|c| (c.freq_rad_s - wd).abs() <= window)
-                .map(pm_of)
-                .reduce(f64::min)
-                .or_else(|| {
-                    let p = phase_deg(lp).rem_euclid(360.0); // [0, 360)
-                    Some((p - 180.0).abs())
-                });
-            let crit: &Criteria = &ctrl.criteria;
-            let class = if peak_db <= crit.gain_stabilized_db {
-                "gain_stabilized"
-            } else if pm.is_some_and(|p| p >= crit.phase_stabilized_deg) {
-                "phase_stabilized"
-            } else {
-                "unstabilized"
-            };
+    Ok(mode_info)
+}
+
+/// Loop k broken alone: its classical margins (crossings outside the coupled mode
+/// windows), disk margin, response on the grid, and its mode table.
+#[allow(clippy::too_many_arguments)]
+fn analyze_loop(
+    sys: &LoopSystem,
+    at: BreakAt,
+    k: usize,
+    names: &[String],
+    grid: &[f64],
+    lmats: &[DMatrix<C64>],
+    dc: f64,
+    mode_info: &[ModeInfo],
+    ctrl: &ControlSystem,
+) -> Result<(LoopMargins, LoopResponse, Vec<ModeMargin>), LoopError> {
+    let on_grid: Vec<C64> = lmats
+        .iter()
+        .map(|l| super::loops::single_loop(l, k).ok_or(LoopError::Singular(sys.name.clone(), 0.0)))
+        .collect::<Result<_, _>>()?;
+    let mut idx = 0usize;
+    let grid_ref = grid;
+    let eval = |w: f64| -> Result<C64, LoopError> {
+        // Reuse grid values where the request is a grid point.
+        while idx < grid_ref.len() && grid_ref[idx] < w {
+            idx += 1;
+        }
+        if idx < grid_ref.len() && grid_ref[idx] == w {
+            return Ok(on_grid[idx]);
+        }
+        sys.loop_response(w, at, k)
+    };
+    let all = siso_margins(eval, grid, dc)?;
+    let disk = siso_disk_margin_with(|w| sys.loop_response(w, at, k), grid, Some(&on_grid))?;
+    // Modes: the nearest lightly damped pole of the loop system to each vehicle
+    // mode, kept where this loop actually drives the mode's coordinates.
+    let (modes, windows) =
+        loop_mode_margins(sys, at, k, &names[k], mode_info, &all, &ctrl.criteria)?;
+    // Rigid-body margins: crossings outside the coupled mode windows.
+    let classical = summarize(all.gain_crossings, all.phase_crossings, &windows);
+    let phase_unwrapped = unwrapped_phase_deg(&on_grid);
+    let response = LoopResponse {
+        loop_name: names[k].clone(),
+        freq_hz: grid.iter().map(|w| w / TWO_PI).collect(),
+        gain_db: on_grid.iter().map(|z| db(*z)).collect(),
+        phase_deg: phase_unwrapped,
+    };
+    let margins = LoopMargins {
+        loop_name: names[k].clone(),
+        classical,
+        disk,
+    };
+    Ok((margins, response, modes))
+}
+
+/// The modes of loop k: the nearest lightly damped pole of the loop system to each
+/// vehicle mode, its peak gain and phase where this loop drives the mode's
+/// coordinates, and its class; with the frequency windows the classical margins
+/// leave to the modes.
+fn loop_mode_margins(
+    sys: &LoopSystem,
+    at: BreakAt,
+    k: usize,
+    loop_name: &str,
+    mode_info: &[ModeInfo],
+    all: &SisoMargins,
+    crit: &Criteria,
+) -> Result<(Vec<ModeMargin>, Vec<(f64, f64)>), LoopError> {
+    let mut modes = Vec::new();
+    let mut windows = Vec::new();
+    for m in mode_info {
+        let (mname, kind, p) = (m.name.clone(), m.kind.clone(), m.pole);
+        let (wd, zw) = (p.im, (-p.re).max(1e-6 * p.norm()));
+        let coupled = m.coupled[k];
+        // ±12 ζω_n (+2 %) around a lightly damped mode, at most ±25 % of ω: a
+        // moderately damped pole (ζ ≈ 0.08) would otherwise claim the whole
+        // rigid band and hide every rigid crossing.
+        let window = (12.0 * zw).min(0.25 * wd) + 0.02 * wd;
+        if !coupled {
+            let l = sys.loop_response(wd, at, k)?;
             modes.push(ModeMargin {
-                loop_name: names[k].clone(),
+                loop_name: loop_name.to_string(),
                 mode: mname,
                 kind,
-                freq_hz: wp / TWO_PI,
-                peak_gain_db: peak_db,
-                phase_deg: phase_deg(lp),
-                class: class.to_string(),
-                pm_deg: pm,
+                freq_hz: wd / TWO_PI,
+                peak_gain_db: db(l),
+                phase_deg: phase_deg(l),
+                class: "not_coupled".to_string(),
+                pm_deg: None,
             });
+            continue;
         }
-        // Rigid-body margins: crossings outside the coupled mode windows.
-        let classical = summarize(all.gain_crossings, all.phase_crossings, &windows);
-        let mut phase_unwrapped = Vec::with_capacity(grid.len());
-        let mut prev: Option<f64> = None;
-        for z in &on_grid {
-            let mut p = phase_deg(*z);
-            if let Some(q) = prev {
-                while p - q > 180.0 {
-                    p -= 360.0;
-                }
-                while p - q < -180.0 {
-                    p += 360.0;
-                }
-            }
-            prev = Some(p);
-            phase_unwrapped.push(p);
-        }
-        responses.push(LoopResponse {
-            loop_name: names[k].clone(),
-            freq_hz: grid.iter().map(|w| w / TWO_PI).collect(),
-            gain_db: on_grid.iter().map(|z| db(*z)).collect(),
-            phase_deg: phase_unwrapped,
-        });
-        loops.push(LoopMargins {
-            loop_name: names[k].clone(),
-            classical,
-            disk,
+        windows.push((wd - window, wd + window));
+        let (ws, ls) = m.local.as_ref().expect("coupled modes have a local grid");
+        let vals = ls
+            .iter()
+            .map(|l| {
+                super::loops::single_loop(l, k)
+                    .map(|z| z.norm())
+                    .ok_or(LoopError::Singular(sys.name.clone(), wd))
+            })
+            .collect::<Result<Vec<f64>, _>>()?;
+        let (wp, _) = refine_peak_tol(
+            |w| Ok(sys.loop_response(w, at, k)?.norm()),
+            ws,
+            &vals,
+            mode_peak_tol(zw / p.norm()),
+        )?;
+        let lp = sys.loop_response(wp, at, k)?;
+        let peak_db = db(lp);
+        // Phase margin of the mode: at its 0 dB crossings when it has any, else
+        // the distance of the peak's phase from the nearest −180° (mod 360°).
+        let pm = all
+            .gain_crossings
+            .iter()
+            .filter(|c| (c.freq_rad_s - wd).abs() <= window)
+            .map(pm_of)
+            .reduce(f64::min)
+            .or_else(|| {
+                let p = phase_deg(lp).rem_euclid(360.0); // [0, 360)
+                Some((p - 180.0).abs())
+            });
+        let class = if peak_db <= crit.gain_stabilized_db {
+            "gain_stabilized"
+        } else if pm.is_some_and(|p| p >= crit.phase_stabilized_deg) {
+            "phase_stabilized"
+        } else {
+            "unstabilized"
+        };
+        modes.push(ModeMargin {
+            loop_name: loop_name.to_string(),
+            mode: mname,
+            kind,
+            freq_hz: wp / TWO_PI,
+            peak_gain_db: peak_db,
+            phase_deg: phase_deg(lp),
+            class: class.to_string(),
+            pm_deg: pm,
         });
     }
-    let multiloop_disk =
-        multiloop_disk_margin_with(|w| sys.loop_matrix(w, at), &grid, Some(&lmats))?;
-    // Closed loop with the delays in Padé form, from the exact system plus the Padé
-    // blocks (the eigenvalues of a Padé-mode build: those of the matrix plus the Padé
-    // poles its delay grouping leaves out).
-    let (acl, mut cl_poles) = sys
-        .closed_loop_pade_real(ctrl.pade_order)
-        .ok_or_else(|| LoopError::AlgebraicLoop(sys.name.clone()))?;
-    cl_poles.extend(
-        crate::linalg::eigenvalues(&acl)
-            .ok_or_else(|| LoopError::Schur(format!("{} (closed-loop eigenvalues)", sys.name)))?,
-    );
-    Ok(MarginReport {
-        vehicle: v.def.name.clone(),
-        condition: v.def.conditions[cond].name.clone(),
-        break_at: match at {
-            BreakAt::Axes => "axes".into(),
-            BreakAt::Actuators => "actuators".into(),
-        },
-        loops,
-        multiloop_disk,
-        modes,
-        eigen: eigen_summary(&cl_poles),
-        responses,
-    })
+    Ok((modes, windows))
+}
+
+/// The phase of each response in degrees, unwrapped along the grid.
+fn unwrapped_phase_deg(on_grid: &[C64]) -> Vec<f64> {
+    let mut phase_unwrapped = Vec::with_capacity(on_grid.len());
+    let mut prev: Option<f64> = None;
+    for z in on_grid {
+        let mut p = phase_deg(*z);
+        if let Some(q) = prev {
+            while p - q > 180.0 {
+                p -= 360.0;
+            }
+            while p - q < -180.0 {
+                p += 360.0;
+            }
+        }
+        prev = Some(p);
+        phase_unwrapped.push(p);
+    }
+    phase_unwrapped
 }

@@ -647,6 +647,10 @@ unsafe fn hqr_avx2(
     hqr_impl(h, b, c, want_t, eig)
 }
 
+/// The body of `hqr`: LAPACK's `dlahqr` (Francis double-shift QR with the
+/// Ahues–Kressner deflation test) ported step for step, the reflectors applied to the
+/// rows of Qᵀ B and the columns of C Q instead of accumulating Q. It stays one long
+/// function, as in LAPACK, so that it can be read against the reference routine.
 #[inline(always)]
 fn hqr_impl(
     h: &mut DMatrix<f64>,
