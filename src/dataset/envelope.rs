@@ -238,10 +238,53 @@ pub fn envelopes(dir: &Path, opt: EnvelopeOptions) -> Result<Table, EnvelopeErro
         times: Vec::new(),
         channels: Vec::new(),
     };
-    // Pass 1: moments and range per cell; cells grow with the time grids.
+    let cells = moments(&files, &mut grid)?;
+    let nch = grid.channels.len();
+    let offsets: Vec<usize> = cells
+        .iter()
+        .scan(0, |acc, c| {
+            let o = *acc;
+            *acc += c.len();
+            Some(o)
+        })
+        .collect();
+    let flat: Vec<Cell> = cells.into_iter().flatten().collect();
+    let (mut targets, span) = order_targets(&flat, opt.collect_cap);
+    let bins = opt.bins.max(2);
+    let mut passes = 0;
+    while targets.iter().any(|t| t.mode != Mode::Done) {
+        passes += 1;
+        if passes > 200 {
+            return Err(EnvelopeError::Data {
+                path: dir.display().to_string(),
+                reason: "order-statistic search did not converge".into(),
+            });
+        }
+        let layout = CellLayout {
+            offsets: &offsets,
+            span: &span,
+            nch,
+        };
+        narrow(
+            &files,
+            &mut grid,
+            &layout,
+            &mut targets,
+            bins,
+            opt.collect_cap,
+        )?;
+    }
+    Ok(envelope_table(
+        &grid, &flat, &offsets, &span, &targets, passes,
+    ))
+}
+
+/// Pass 1: count, mean, variance (Welford, in sample order), min and max per cell;
+/// the cells grow with the time grids the scan discovers.
+fn moments(files: &[PathBuf], grid: &mut Grid) -> Result<Vec<Vec<Cell>>, EnvelopeError> {
     let mut cells: Vec<Vec<Cell>> = Vec::new();
     let mut nch = 0;
-    scan(&files, &mut grid, true, &mut |ci, ti, vals| {
+    scan(files, grid, true, &mut |ci, ti, vals| {
         nch = vals.len();
         if cells.len() <= ci {
             cells.resize(ci + 1, Vec::new());
@@ -263,17 +306,12 @@ pub fn envelopes(dir: &Path, opt: EnvelopeOptions) -> Result<Table, EnvelopeErro
             c.max = c.max.max(x);
         }
     })?;
-    let nch = grid.channels.len();
-    let offsets: Vec<usize> = cells
-        .iter()
-        .scan(0, |acc, c| {
-            let o = *acc;
-            *acc += c.len();
-            Some(o)
-        })
-        .collect();
-    let flat: Vec<Cell> = cells.into_iter().flatten().collect();
-    // Order statistics needed per cell.
+    Ok(cells)
+}
+
+/// The order statistics each cell's percentiles need, as search targets over the
+/// cell's value range; with each cell's (first target, count).
+fn order_targets(flat: &[Cell], collect_cap: u64) -> (Vec<Target>, Vec<(usize, usize)>) {
     let needed = |n: u64| -> Vec<u64> {
         let mut r = Vec::new();
         for p in PERCENTILES {
@@ -290,7 +328,7 @@ pub fn envelopes(dir: &Path, opt: EnvelopeOptions) -> Result<Table, EnvelopeErro
     };
     let mut targets: Vec<Target> = Vec::new();
     let mut span: Vec<(usize, usize)> = Vec::with_capacity(flat.len());
-    for c in &flat {
+    for c in flat {
         let start = targets.len();
         if c.n > 0 {
             for rank in needed(c.n) {
@@ -304,7 +342,7 @@ pub fn envelopes(dir: &Path, opt: EnvelopeOptions) -> Result<Table, EnvelopeErro
                     count: c.n,
                     mode: if done {
                         Mode::Done
-                    } else if c.n <= opt.collect_cap {
+                    } else if c.n <= collect_cap {
                         Mode::Collect
                     } else {
                         Mode::Hist
@@ -319,80 +357,106 @@ pub fn envelopes(dir: &Path, opt: EnvelopeOptions) -> Result<Table, EnvelopeErro
         }
         span.push((start, targets.len() - start));
     }
-    let bins = opt.bins.max(2);
-    let mut passes = 0;
-    while targets.iter().any(|t| t.mode != Mode::Done) {
-        passes += 1;
-        if passes > 200 {
-            return Err(EnvelopeError::Data {
-                path: dir.display().to_string(),
-                reason: "order-statistic search did not converge".into(),
-            });
+    (targets, span)
+}
+
+/// Where each cell's targets are: the cell offset of each condition, each cell's
+/// (first target, count), the channels per time.
+struct CellLayout<'a> {
+    offsets: &'a [usize],
+    span: &'a [(usize, usize)],
+    nch: usize,
+}
+
+/// One narrowing pass: a histogram (or, once few enough values remain, the values
+/// themselves) of each open target's interval, then each target's interval shrunk to
+/// the bin holding its rank.
+fn narrow(
+    files: &[PathBuf],
+    grid: &mut Grid,
+    layout: &CellLayout,
+    targets: &mut [Target],
+    bins: usize,
+    collect_cap: u64,
+) -> Result<(), EnvelopeError> {
+    let (offsets, span, nch) = (layout.offsets, layout.span, layout.nch);
+    let mut n_hist = 0;
+    for t in targets.iter_mut() {
+        t.in_min = f64::INFINITY;
+        t.in_max = f64::NEG_INFINITY;
+        if t.mode == Mode::Hist {
+            t.hist = n_hist;
+            n_hist += 1;
         }
-        let mut n_hist = 0;
-        for t in targets.iter_mut() {
-            t.in_min = f64::INFINITY;
-            t.in_max = f64::NEG_INFINITY;
-            if t.mode == Mode::Hist {
-                t.hist = n_hist;
-                n_hist += 1;
+    }
+    let mut hist = vec![0u32; n_hist * bins];
+    scan(files, grid, false, &mut |ci, ti, vals| {
+        for (k, &x) in vals.iter().enumerate() {
+            if !x.is_finite() {
+                continue;
             }
-        }
-        let mut hist = vec![0u32; n_hist * bins];
-        scan(&files, &mut grid, false, &mut |ci, ti, vals| {
-            for (k, &x) in vals.iter().enumerate() {
-                if !x.is_finite() {
+            let (s, n) = span[offsets[ci] + ti * nch + k];
+            for t in &mut targets[s..s + n] {
+                if t.mode == Mode::Done || !t.contains(x) {
                     continue;
                 }
-                let (s, n) = span[offsets[ci] + ti * nch + k];
-                for t in &mut targets[s..s + n] {
-                    if t.mode == Mode::Done || !t.contains(x) {
-                        continue;
-                    }
-                    t.in_min = t.in_min.min(x);
-                    t.in_max = t.in_max.max(x);
-                    match t.mode {
-                        Mode::Hist => hist[t.hist * bins + t.bin(x, bins)] += 1,
-                        Mode::Collect => t.vals.push(x),
-                        Mode::Done => {}
-                    }
+                t.in_min = t.in_min.min(x);
+                t.in_max = t.in_max.max(x);
+                match t.mode {
+                    Mode::Hist => hist[t.hist * bins + t.bin(x, bins)] += 1,
+                    Mode::Collect => t.vals.push(x),
+                    Mode::Done => {}
                 }
             }
-        })?;
-        for t in targets.iter_mut() {
-            match t.mode {
-                Mode::Done => {}
-                Mode::Collect => {
-                    t.vals.sort_by(f64::total_cmp);
-                    t.value = t.vals[(t.rank - t.below) as usize];
-                    t.vals = Vec::new();
-                    t.mode = Mode::Done;
+        }
+    })?;
+    for t in targets.iter_mut() {
+        match t.mode {
+            Mode::Done => {}
+            Mode::Collect => {
+                t.vals.sort_by(f64::total_cmp);
+                t.value = t.vals[(t.rank - t.below) as usize];
+                t.vals = Vec::new();
+                t.mode = Mode::Done;
+            }
+            Mode::Hist if t.in_min == t.in_max => {
+                t.value = t.in_min;
+                t.mode = Mode::Done;
+            }
+            Mode::Hist => {
+                let h = &hist[t.hist * bins..(t.hist + 1) * bins];
+                let mut below = t.below;
+                let mut b = 0;
+                while b < bins - 1 && below + h[b] as u64 <= t.rank {
+                    below += h[b] as u64;
+                    b += 1;
                 }
-                Mode::Hist if t.in_min == t.in_max => {
-                    t.value = t.in_min;
-                    t.mode = Mode::Done;
-                }
-                Mode::Hist => {
-                    let h = &hist[t.hist * bins..(t.hist + 1) * bins];
-                    let mut below = t.below;
-                    let mut b = 0;
-                    while b < bins - 1 && below + h[b] as u64 <= t.rank {
-                        below += h[b] as u64;
-                        b += 1;
-                    }
-                    let (lo, hi) = (t.edge(b, bins), t.edge(b + 1, bins));
-                    t.incl = t.incl && b == bins - 1;
-                    t.lo = lo;
-                    t.hi = hi;
-                    t.below = below;
-                    t.count = h[b] as u64;
-                    if t.count <= opt.collect_cap {
-                        t.mode = Mode::Collect;
-                    }
+                let (lo, hi) = (t.edge(b, bins), t.edge(b + 1, bins));
+                t.incl = t.incl && b == bins - 1;
+                t.lo = lo;
+                t.hi = hi;
+                t.below = below;
+                t.count = h[b] as u64;
+                if t.count <= collect_cap {
+                    t.mode = Mode::Collect;
                 }
             }
         }
     }
+    Ok(())
+}
+
+/// The envelope table: per condition, channel and output time, the count, mean, std,
+/// min, max and the percentiles.
+fn envelope_table(
+    grid: &Grid,
+    flat: &[Cell],
+    offsets: &[usize],
+    span: &[(usize, usize)],
+    targets: &[Target],
+    passes: usize,
+) -> Table {
+    let nch = grid.channels.len();
     // Rows: condition, channel, time.
     let (mut cond, mut chan, mut unit, mut tcol, mut count) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
@@ -453,5 +517,5 @@ pub fn envelopes(dir: &Path, opt: EnvelopeOptions) -> Result<Table, EnvelopeErro
         t.col(n, "", Values::F64(v));
     }
     t.meta("envelope_passes", (passes + 1).to_string());
-    Ok(t)
+    t
 }

@@ -151,6 +151,75 @@ fn element(l: f64, ei_y: f64, ei_z: f64, gj: f64, ea: f64) -> DMatrix<f64> {
 pub fn solve(def: &BeamFile, n_modes: usize, path: &str) -> Result<BeamModes, VehicleError> {
     let s = &def.stations;
     let ns = s.len();
+    check_stations(s, path)?;
+    let (k, m) = assemble(s);
+    let nd = 6 * ns;
+    let (r, c, kred, recover) = condense(&k, &m, path)?;
+    let (minv_sqrt, ev, vecs) = plane_modes(&r, &kred, &m);
+    let nr = r.len();
+    let mut order: Vec<usize> = (0..nr).collect();
+    order.sort_by(|&x, &y| {
+        ev[x]
+            .partial_cmp(&ev[y])
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let lam_max = ev.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+    // Rigid-body modes: eigenvalues at round-off level.
+    let rigid = order
+        .iter()
+        .take_while(|&&i| ev[i].abs() <= 1e-9 * lam_max)
+        .count();
+    if nr < rigid + n_modes {
+        return Err(err(
+            path,
+            "stations".into(),
+            format!(
+                "the model has only {} elastic modes; asked for {n_modes}",
+                nr - rigid
+            ),
+        ));
+    }
+    let names: Vec<String> = s
+        .iter()
+        .enumerate()
+        .map(|(i, st)| st.name.clone().unwrap_or_else(|| format!("s{i}")))
+        .collect();
+    let mut shapes = DMatrix::zeros(nd, n_modes);
+    let mut modes = Vec::new();
+    let mut counts = [0usize; 4];
+    for (q, &idx) in order.iter().skip(rigid).take(n_modes).enumerate() {
+        let full = full_shape(vecs.column(idx), &minv_sqrt, &r, &c, &recover, nd);
+        let kind = motion_kind(&full, &m, ns);
+        counts[kind] += 1;
+        let label = ["axial", "bend_yaw", "bend_pitch", "torsion"][kind];
+        let lam = ev[idx].max(0.0);
+        let phi = DMatrix::from_fn(3, ns, |d, i| full[6 * i + d]);
+        let psi = DMatrix::from_fn(3, ns, |d, i| full[6 * i + 3 + d]);
+        shapes.set_column(q, &full);
+        modes.push(BeamMode {
+            name: format!("{label}{}", counts[kind]),
+            freq_hz: lam.sqrt() / (2.0 * std::f64::consts::PI),
+            phi,
+            psi,
+        });
+    }
+    Ok(BeamModes {
+        station_names: names,
+        x_m: s.iter().map(|st| st.x_m).collect(),
+        masses: s.iter().map(|st| st.mass_kg).collect(),
+        inertias: s.iter().map(|st| st.inertia_kg_m2).collect(),
+        modes,
+        rigid_removed: rigid,
+        mass: m,
+        stiffness: k,
+        shapes,
+    })
+}
+
+/// Stations in strictly increasing x with positive masses, non-negative inertias, and
+/// positive stiffnesses for every element to the next station.
+fn check_stations(s: &[Station], path: &str) -> Result<(), VehicleError> {
+    let ns = s.len();
     if ns < 2 {
         return Err(err(
             path,
@@ -210,6 +279,12 @@ pub fn solve(def: &BeamFile, n_modes: usize, path: &str) -> Result<BeamModes, Ve
             pos(st.ea_n, "ea_n")?;
         }
     }
+    Ok(())
+}
+
+/// The free-free stiffness matrix (6 dofs per station) and the lumped mass diagonal.
+fn assemble(s: &[Station]) -> (DMatrix<f64>, DVector<f64>) {
+    let ns = s.len();
     let nd = 6 * ns;
     let mut k = DMatrix::zeros(nd, nd);
     let mut m = DVector::zeros(nd);
@@ -237,7 +312,18 @@ pub fn solve(def: &BeamFile, n_modes: usize, path: &str) -> Result<BeamModes, Ve
             }
         }
     }
-    // Static condensation of massless dofs: x_c = −K_cc⁻¹ K_cr x_r.
+    (k, m)
+}
+
+/// Static condensation of the massless dofs, x_c = −K_cc⁻¹ K_cr x_r: the retained and
+/// condensed dof lists, the reduced stiffness and the recovery matrix.
+#[allow(clippy::type_complexity)]
+fn condense(
+    k: &DMatrix<f64>,
+    m: &DVector<f64>,
+    path: &str,
+) -> Result<(Vec<usize>, Vec<usize>, DMatrix<f64>, DMatrix<f64>), VehicleError> {
+    let nd = m.len();
     let mmax = m.max();
     let r: Vec<usize> = (0..nd).filter(|&i| m[i] > 1e-12 * mmax).collect();
     let c: Vec<usize> = (0..nd).filter(|&i| m[i] <= 1e-12 * mmax).collect();
@@ -260,6 +346,16 @@ pub fn solve(def: &BeamFile, n_modes: usize, path: &str) -> Result<BeamModes, Ve
         let rec = -chol.solve(&kcr);
         (&krr + sub(&r, &c) * &rec, rec)
     };
+    Ok((r, c, kred, recover))
+}
+
+/// Eigenvalues and eigenvectors of M^{-1/2} K M^{-1/2}, each uncoupled motion solved
+/// alone; with M^{-1/2} of the retained dofs.
+fn plane_modes(
+    r: &[usize],
+    kred: &DMatrix<f64>,
+    m: &DVector<f64>,
+) -> (Vec<f64>, Vec<f64>, DMatrix<f64>) {
     // Symmetric standard form: M^{-1/2} K M^{-1/2}.
     let nr = r.len();
     let minv_sqrt: Vec<f64> = r.iter().map(|&i| 1.0 / m[i].sqrt()).collect();
@@ -291,95 +387,59 @@ pub fn solve(def: &BeamFile, n_modes: usize, path: &str) -> Result<BeamModes, Ve
             }
         }
     }
-    let mut order: Vec<usize> = (0..nr).collect();
-    order.sort_by(|&x, &y| {
-        ev[x]
-            .partial_cmp(&ev[y])
-            .unwrap_or(std::cmp::Ordering::Equal)
-    });
-    let lam_max = ev.iter().fold(0.0f64, |a, b| a.max(b.abs()));
-    // Rigid-body modes: eigenvalues at round-off level.
-    let rigid = order
-        .iter()
-        .take_while(|&&i| ev[i].abs() <= 1e-9 * lam_max)
-        .count();
-    if nr < rigid + n_modes {
-        return Err(err(
-            path,
-            "stations".into(),
-            format!(
-                "the model has only {} elastic modes; asked for {n_modes}",
-                nr - rigid
-            ),
-        ));
+    (minv_sqrt, ev, vecs)
+}
+
+/// A mode's shape on every dof (condensed dofs recovered), its largest translation
+/// positive.
+fn full_shape(
+    y: nalgebra::DVectorView<f64>,
+    minv_sqrt: &[f64],
+    r: &[usize],
+    c: &[usize],
+    recover: &DMatrix<f64>,
+    nd: usize,
+) -> DVector<f64> {
+    let nr = r.len();
+    let xr = DVector::from_fn(nr, |i, _| y[i] * minv_sqrt[i]);
+    let mut full = DVector::zeros(nd);
+    for (i, &d) in r.iter().enumerate() {
+        full[d] = xr[i];
     }
-    let names: Vec<String> = s
-        .iter()
-        .enumerate()
-        .map(|(i, st)| st.name.clone().unwrap_or_else(|| format!("s{i}")))
-        .collect();
-    let mut shapes = DMatrix::zeros(nd, n_modes);
-    let mut modes = Vec::new();
-    let mut counts = [0usize; 4];
-    for (q, &idx) in order.iter().skip(rigid).take(n_modes).enumerate() {
-        let y = vecs.column(idx);
-        let xr = DVector::from_fn(nr, |i, _| y[i] * minv_sqrt[i]);
-        let mut full = DVector::zeros(nd);
-        for (i, &d) in r.iter().enumerate() {
-            full[d] = xr[i];
+    if !c.is_empty() {
+        let xc = recover * &xr;
+        for (i, &d) in c.iter().enumerate() {
+            full[d] = xc[i];
         }
-        if !c.is_empty() {
-            let xc = &recover * &xr;
-            for (i, &d) in c.iter().enumerate() {
-                full[d] = xc[i];
-            }
-        }
-        // Fix the sign: largest translation positive.
-        let (mut big, mut bv) = (0, 0.0);
-        for i in 0..nd {
-            if i % 6 < 3 && full[i].abs() > bv {
-                bv = full[i].abs();
-                big = i;
-            }
-        }
-        if full[big] < 0.0 {
-            full = -full;
-        }
-        // Classify by kinetic-energy share of each motion type.
-        let mut e = [0.0; 4]; // axial, v (yaw plane), w (pitch plane), torsion
-        for i in 0..ns {
-            e[0] += m[6 * i] * full[6 * i].powi(2);
-            e[1] += m[6 * i + 1] * full[6 * i + 1].powi(2) + m[6 * i + 5] * full[6 * i + 5].powi(2);
-            e[2] += m[6 * i + 2] * full[6 * i + 2].powi(2) + m[6 * i + 4] * full[6 * i + 4].powi(2);
-            e[3] += m[6 * i + 3] * full[6 * i + 3].powi(2);
-        }
-        let kind = (0..4)
-            .max_by(|&a, &b| e[a].partial_cmp(&e[b]).unwrap_or(std::cmp::Ordering::Equal))
-            .unwrap_or(0);
-        counts[kind] += 1;
-        let label = ["axial", "bend_yaw", "bend_pitch", "torsion"][kind];
-        let lam = ev[idx].max(0.0);
-        let phi = DMatrix::from_fn(3, ns, |d, i| full[6 * i + d]);
-        let psi = DMatrix::from_fn(3, ns, |d, i| full[6 * i + 3 + d]);
-        shapes.set_column(q, &full);
-        modes.push(BeamMode {
-            name: format!("{label}{}", counts[kind]),
-            freq_hz: lam.sqrt() / (2.0 * std::f64::consts::PI),
-            phi,
-            psi,
-        });
     }
-    Ok(BeamModes {
-        station_names: names,
-        x_m: s.iter().map(|st| st.x_m).collect(),
-        masses: s.iter().map(|st| st.mass_kg).collect(),
-        inertias: s.iter().map(|st| st.inertia_kg_m2).collect(),
-        modes,
-        rigid_removed: rigid,
-        mass: m,
-        stiffness: k,
-        shapes,
-    })
+    // Fix the sign: largest translation positive.
+    let (mut big, mut bv) = (0, 0.0);
+    for i in 0..nd {
+        if i % 6 < 3 && full[i].abs() > bv {
+            bv = full[i].abs();
+            big = i;
+        }
+    }
+    if full[big] < 0.0 {
+        full = -full;
+    }
+    full
+}
+
+/// The motion a mode is mostly made of, by kinetic-energy share: 0 axial, 1 yaw-plane
+/// bending, 2 pitch-plane bending, 3 torsion.
+fn motion_kind(full: &DVector<f64>, m: &DVector<f64>, ns: usize) -> usize {
+    // Classify by kinetic-energy share of each motion type.
+    let mut e = [0.0; 4]; // axial, v (yaw plane), w (pitch plane), torsion
+    for i in 0..ns {
+        e[0] += m[6 * i] * full[6 * i].powi(2);
+        e[1] += m[6 * i + 1] * full[6 * i + 1].powi(2) + m[6 * i + 5] * full[6 * i + 5].powi(2);
+        e[2] += m[6 * i + 2] * full[6 * i + 2].powi(2) + m[6 * i + 4] * full[6 * i + 4].powi(2);
+        e[3] += m[6 * i + 3] * full[6 * i + 3].powi(2);
+    }
+    (0..4)
+        .max_by(|&a, &b| e[a].partial_cmp(&e[b]).unwrap_or(std::cmp::Ordering::Equal))
+        .unwrap_or(0)
 }
 
 /// The modes as vehicle-file TOML: `[[modes]]` (mass-normalized, the given damping)

@@ -573,6 +573,45 @@ flexmc {ver}.</p>"#,
     } else {
         crate::stats::check::check(dataset, &study.requirements).map_err(err)?
     };
+    acceptance_section(&mut html, &mut summary, &verdicts);
+    if study.analysis.margins {
+        nichols_section(
+            &mut html,
+            &mut summary,
+            dataset,
+            opt,
+            (manifest.samples, &verdicts, &study.requirements),
+            progress,
+        )?;
+    }
+    // Time-history envelopes.
+    progress("envelopes");
+    let env = read_envelopes(dataset)?;
+    if !env.is_empty() {
+        let nominal = nominal_histories(dataset);
+        html.push_str("<h2>Time-history envelopes</h2>\n");
+        for ((cond, chan), e) in &env {
+            let (s, cap) =
+                envelope_chart(cond, chan, e, nominal.get(&(cond.clone(), chan.clone())));
+            figure(
+                &mut html,
+                &mut summary,
+                &format!("env-{}-{}", slug(cond), slug(chan)),
+                s,
+                &cap,
+            );
+        }
+    }
+
+    if !verdicts.is_empty() {
+        sensitivity_section(&mut html, &mut summary, dataset, &verdicts, progress)?;
+    }
+    html.push_str("</body>\n</html>\n");
+    Ok((html, summary))
+}
+
+/// The acceptance table and a histogram per requirement.
+fn acceptance_section(html: &mut String, summary: &mut ReportSummary, verdicts: &[Verdict]) {
     html.push_str("<h2>Acceptance</h2>\n");
     if verdicts.is_empty() {
         html.push_str("<p>The study has no requirements.</p>\n");
@@ -582,7 +621,7 @@ flexmc {ver}.</p>"#,
              <th>R</th><th>C</th><th>N</th><th>failures</th><th>success</th>\
              <th>p_fail upper bound</th><th>tolerance bound</th><th>N needed</th><th>result</th></tr>\n",
         );
-        for v in &verdicts {
+        for v in verdicts {
             let _ = writeln!(
                 html,
                 "<tr><td class=\"l\">{}</td><td class=\"l\">{} {} {}</td><td>{}</td><td>{}</td>\
@@ -605,101 +644,83 @@ flexmc {ver}.</p>"#,
             );
         }
         html.push_str("</table>\n<h2>Margin distributions</h2>\n");
-        for v in &verdicts {
+        for v in verdicts {
             let (s, cap) = histogram(v);
-            figure(
-                &mut html,
-                &mut summary,
-                &format!("hist-{}", slug(&v.name)),
-                s,
-                &cap,
-            );
+            figure(html, summary, &format!("hist-{}", slug(&v.name)), s, &cap);
         }
     }
+}
 
-    // Nichols charts.
-    if study.analysis.margins {
-        let ids = nichols_ids(manifest.samples, &verdicts, opt.max_curves);
-        progress(&format!(
-            "re-running {} samples for the Nichols charts",
-            ids.len()
-        ));
-        let cases: Vec<crate::dataset::run::RerunCase> = ids
-            .par_chunks(8)
-            .map(|c| crate::dataset::run::rerun(dataset, opt.study.as_deref(), c, false))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(err)?
-            .into_iter()
-            .flatten()
-            .collect();
-        let mut groups: BTreeMap<
-            (String, String),
-            Vec<(u64, &crate::frequency::margins::LoopResponse)>,
-        > = BTreeMap::new();
-        let mut order: Vec<(String, String)> = Vec::new();
-        for case in &cases {
-            if let Ok((Some(rep), _)) = &case.outcome {
-                for r in &rep.responses {
-                    let key = (case.condition.clone(), r.loop_name.clone());
-                    if !groups.contains_key(&key) {
-                        order.push(key.clone());
-                    }
-                    groups.entry(key).or_default().push((case.id, r));
-                    if !summary.nichols_samples.contains(&case.id) {
-                        summary.nichols_samples.push(case.id);
-                    }
+/// Nichols charts per condition and loop, from the chosen samples re-run.
+fn nichols_section(
+    html: &mut String,
+    summary: &mut ReportSummary,
+    dataset: &Path,
+    opt: &ReportOptions,
+    (n_samples, verdicts, requirements): (u64, &[Verdict], &[Requirement]),
+    progress: &mut dyn FnMut(&str),
+) -> Result<(), ReportError> {
+    let ids = nichols_ids(n_samples, verdicts, opt.max_curves);
+    progress(&format!(
+        "re-running {} samples for the Nichols charts",
+        ids.len()
+    ));
+    let cases: Vec<crate::dataset::run::RerunCase> = ids
+        .par_chunks(8)
+        .map(|c| crate::dataset::run::rerun(dataset, opt.study.as_deref(), c, false))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(err)?
+        .into_iter()
+        .flatten()
+        .collect();
+    let mut groups: BTreeMap<
+        (String, String),
+        Vec<(u64, &crate::frequency::margins::LoopResponse)>,
+    > = BTreeMap::new();
+    let mut order: Vec<(String, String)> = Vec::new();
+    for case in &cases {
+        if let Ok((Some(rep), _)) = &case.outcome {
+            for r in &rep.responses {
+                let key = (case.condition.clone(), r.loop_name.clone());
+                if !groups.contains_key(&key) {
+                    order.push(key.clone());
+                }
+                groups.entry(key).or_default().push((case.id, r));
+                if !summary.nichols_samples.contains(&case.id) {
+                    summary.nichols_samples.push(case.id);
                 }
             }
         }
-        html.push_str("<h2>Nichols charts</h2>\n");
-        for key in &order {
-            let (s, cap) = nichols(&key.0, &key.1, &groups[key], &study.requirements);
-            figure(
-                &mut html,
-                &mut summary,
-                &format!("nichols-{}-{}", slug(&key.0), slug(&key.1)),
-                s,
-                &cap,
-            );
-        }
     }
+    html.push_str("<h2>Nichols charts</h2>\n");
+    for key in &order {
+        let (s, cap) = nichols(&key.0, &key.1, &groups[key], requirements);
+        figure(
+            html,
+            summary,
+            &format!("nichols-{}-{}", slug(&key.0), slug(&key.1)),
+            s,
+            &cap,
+        );
+    }
+    Ok(())
+}
 
-    // Time-history envelopes.
-    progress("envelopes");
-    let env = read_envelopes(dataset)?;
-    if !env.is_empty() {
-        let nominal = nominal_histories(dataset);
-        html.push_str("<h2>Time-history envelopes</h2>\n");
-        for ((cond, chan), e) in &env {
-            let (s, cap) =
-                envelope_chart(cond, chan, e, nominal.get(&(cond.clone(), chan.clone())));
-            figure(
-                &mut html,
-                &mut summary,
-                &format!("env-{}-{}", slug(cond), slug(chan)),
-                s,
-                &cap,
-            );
+/// A sensitivity ranking per requirement.
+fn sensitivity_section(
+    html: &mut String,
+    summary: &mut ReportSummary,
+    dataset: &Path,
+    verdicts: &[Verdict],
+    progress: &mut dyn FnMut(&str),
+) -> Result<(), ReportError> {
+    progress("sensitivity");
+    let params = crate::stats::check::parameters(dataset).map_err(err)?;
+    html.push_str("<h2>Sensitivity</h2>\n");
+    for v in verdicts {
+        if let Some((s, cap)) = sensitivity_chart(v, &params, 8) {
+            figure(html, summary, &format!("sens-{}", slug(&v.name)), s, &cap);
         }
     }
-
-    // Sensitivity.
-    if !verdicts.is_empty() {
-        progress("sensitivity");
-        let params = crate::stats::check::parameters(dataset).map_err(err)?;
-        html.push_str("<h2>Sensitivity</h2>\n");
-        for v in &verdicts {
-            if let Some((s, cap)) = sensitivity_chart(v, &params, 8) {
-                figure(
-                    &mut html,
-                    &mut summary,
-                    &format!("sens-{}", slug(&v.name)),
-                    s,
-                    &cap,
-                );
-            }
-        }
-    }
-    html.push_str("</body>\n</html>\n");
-    Ok((html, summary))
+    Ok(())
 }
