@@ -468,15 +468,11 @@ fn assemble_impl(
     opt: LinearOptions,
     want_standard: bool,
 ) -> Result<(LinearModel, Option<StateSpace>), ModelError> {
-    let p = v.n_modes();
     let kc = &v.def.conditions[cond];
-    let q_dyn = kc.dynamic_pressure_pa;
     let a_b = thrust_accel(v, cond);
 
     let st = Structure::new(v, opt);
-    let (fv, fw, fe, nf) = (st.fv(), st.fw(), st.fe(), st.nf);
-    let fg = |i: usize| st.fg(i);
-    let fs = |j: usize| st.fs(j);
+    let nf = st.nf;
     let lay = st.layout.clone();
     let eff = lay.eff.clone();
     let nv = lay.nv;
@@ -486,7 +482,91 @@ fn assemble_impl(
     // Tp: π = Tp q — the same map without the v_B row/column (π index = ν index − 3).
     let tp = t.view((3, 3), (nf - 3, nq)).into_owned();
 
-    // Generalized forces Q = Kp π + Kv ν + Bf τ (rows indexed like ν).
+    let (kp, kv) = generalized_forces(v, cond, &st);
+
+    // Project to reduced coordinates.
+    let tt = t.transpose();
+    // Not symmetrized: the momenta blocks are transposes of each other, and a test
+    // checks the projection stays symmetric.
+    let mr = &tt * m * t;
+    let kpr = &tt * &kp * &tp;
+    let kvr = &tt * &kv * t;
+
+    // Inputs: hinge torques about each hinge axis; generalized force H τ in the ω_G
+    // rows reduces to the identity on the δ̇ rows.
+    let nu = lay.n_hinge;
+    let mut br = DMatrix::zeros(nv, nu);
+    for k in 0..nu {
+        br[(6 + k, k)] = 1.0;
+    }
+
+    let nx = nq + nv;
+    let mut e_mat = DMatrix::zeros(nx, nx);
+    let mut a_mat = DMatrix::zeros(nx, nx);
+    let mut b_mat = DMatrix::zeros(nx, nu);
+    for k in 0..nq {
+        e_mat[(k, k)] = 1.0;
+        a_mat[(k, nq + 3 + k)] = 1.0; // q̇ = w[3..]
+    }
+    e_mat.view_mut((nq, nq), (nv, nv)).copy_from(&mr);
+    a_mat.view_mut((nq, 0), (nv, nq)).copy_from(&kpr);
+    a_mat.view_mut((nq, nq), (nv, nv)).copy_from(&kvr);
+    b_mat.view_mut((nq, 0), (nv, nu)).copy_from(&br);
+
+    let (states, inputs) = channel_names(v, &eff);
+
+    let (outputs, cx_rows, cd_rows) = sensor_rows(v, &lay, a_b, nx);
+    let ny = outputs.len();
+    let cd = DMatrix::from_fn(ny, nx, |i, j| cd_rows[i][j]);
+    let accelerometers = cd.abs().max() > 0.0;
+    let mut model = LinearModel {
+        vehicle: v.source.clone(),
+        condition: kc.name.clone(),
+        layout: lay,
+        states,
+        inputs,
+        outputs,
+        e: e_mat,
+        a: a_mat,
+        b: b_mat,
+        c: DMatrix::from_fn(ny, nx, |i, j| cx_rows[i][j]),
+        d: DMatrix::zeros(ny, nu),
+        mass: mr,
+        accel_b: a_b,
+    };
+    if !(accelerometers || want_standard) {
+        if model.mass.clone().cholesky().is_none() {
+            return Err(ModelError::SingularMass(v.source.clone()));
+        }
+        return Ok((model, None));
+    }
+    // The standard form's A and B do not depend on C and D: one factorization of M
+    // (which also rejects a singular one) serves the ẋ-dependent outputs and the caller.
+    let ss = model.standard()?;
+    if accelerometers {
+        model.c += &cd * &ss.a;
+        model.d += &cd * &ss.b;
+    }
+    let ss = StateSpace {
+        c: model.c.clone(),
+        d: model.d.clone(),
+        ..ss
+    };
+    Ok((model, Some(ss)))
+}
+
+/// Generalized forces Q = Kp π + Kv ν + Bf τ (rows indexed like ν): the
+/// trajectory-relative translation (eq. 35), effector forces (eqs. 33–34), hinge
+/// springs and dampers, aerodynamics (eq. 36), slosh springs and dampers (eq. 46) and
+/// bending (eq. 48).
+fn generalized_forces(v: &Vehicle, cond: usize, st: &Structure) -> (DMatrix<f64>, DMatrix<f64>) {
+    let p = v.n_modes();
+    let q_dyn = v.def.conditions[cond].dynamic_pressure_pa;
+    let a_b = thrust_accel(v, cond);
+    let (fv, fw, fe, nf) = (st.fv(), st.fw(), st.fe(), st.nf);
+    let fg = |i: usize| st.fg(i);
+    let fs = |j: usize| st.fs(j);
+    let m = &st.m;
     let np = nf - 3;
     let mut kp = DMatrix::zeros(nf, np);
     let mut kv = DMatrix::zeros(nf, nf);
@@ -558,37 +638,12 @@ fn assemble_impl(
         add_block(&mut kp, fe, pe, &(-&v.k_b));
         add_block(&mut kv, fe, fe, &(-&v.d_b));
     }
+    (kp, kv)
+}
 
-    // Project to reduced coordinates.
-    let tt = t.transpose();
-    // Not symmetrized: the momenta blocks are transposes of each other, and a test
-    // checks the projection stays symmetric.
-    let mr = &tt * m * t;
-    let kpr = &tt * &kp * &tp;
-    let kvr = &tt * &kv * t;
-
-    // Inputs: hinge torques about each hinge axis; generalized force H τ in the ω_G
-    // rows reduces to the identity on the δ̇ rows.
-    let nu = lay.n_hinge;
-    let mut br = DMatrix::zeros(nv, nu);
-    for k in 0..nu {
-        br[(6 + k, k)] = 1.0;
-    }
-
-    let nx = nq + nv;
-    let mut e_mat = DMatrix::zeros(nx, nx);
-    let mut a_mat = DMatrix::zeros(nx, nx);
-    let mut b_mat = DMatrix::zeros(nx, nu);
-    for k in 0..nq {
-        e_mat[(k, k)] = 1.0;
-        a_mat[(k, nq + 3 + k)] = 1.0; // q̇ = w[3..]
-    }
-    e_mat.view_mut((nq, nq), (nv, nv)).copy_from(&mr);
-    a_mat.view_mut((nq, 0), (nv, nq)).copy_from(&kpr);
-    a_mat.view_mut((nq, nq), (nv, nv)).copy_from(&kvr);
-    b_mat.view_mut((nq, 0), (nv, nu)).copy_from(&br);
-
-    // Names.
+/// State and input names with units, in the layout's order: attitude, hinge angles,
+/// slosh displacements, modal coordinates, then their rates; hinge torques.
+fn channel_names(v: &Vehicle, eff: &[(usize, usize)]) -> (Vec<Channel>, Vec<Channel>) {
     let mut states = vec![
         ch("roll_rad", "rad"),
         ch("pitch_rad", "rad"),
@@ -622,8 +677,19 @@ fn assemble_impl(
         rates.push(ch(format!("{mname}_eta_rate"), "kg^0.5 m/s"));
     }
     states.extend(rates);
+    (states, inputs)
+}
 
-    // Sensor outputs. y = Cx x + Cd ẋ; ẋ eliminated through E⁻¹.
+/// Sensor output rows y = Cx x + Cd ẋ (eqs. 51, 53), with their names; ẋ is
+/// eliminated through E⁻¹ by the caller.
+#[allow(clippy::type_complexity)]
+fn sensor_rows(
+    v: &Vehicle,
+    lay: &Layout,
+    a_b: Vector3<f64>,
+    nx: usize,
+) -> (Vec<Channel>, Vec<Vec<f64>>, Vec<Vec<f64>>) {
+    let p = v.n_modes();
     let mut outputs = Vec::new();
     let mut cx_rows: Vec<Vec<f64>> = Vec::new();
     let mut cd_rows: Vec<Vec<f64>> = Vec::new();
@@ -679,41 +745,5 @@ fn assemble_impl(
             cd_rows.push(cd);
         }
     }
-    let ny = outputs.len();
-    let cd = DMatrix::from_fn(ny, nx, |i, j| cd_rows[i][j]);
-    let accelerometers = cd.abs().max() > 0.0;
-    let mut model = LinearModel {
-        vehicle: v.source.clone(),
-        condition: kc.name.clone(),
-        layout: lay,
-        states,
-        inputs,
-        outputs,
-        e: e_mat,
-        a: a_mat,
-        b: b_mat,
-        c: DMatrix::from_fn(ny, nx, |i, j| cx_rows[i][j]),
-        d: DMatrix::zeros(ny, nu),
-        mass: mr,
-        accel_b: a_b,
-    };
-    if !(accelerometers || want_standard) {
-        if model.mass.clone().cholesky().is_none() {
-            return Err(ModelError::SingularMass(v.source.clone()));
-        }
-        return Ok((model, None));
-    }
-    // The standard form's A and B do not depend on C and D: one factorization of M
-    // (which also rejects a singular one) serves the ẋ-dependent outputs and the caller.
-    let ss = model.standard()?;
-    if accelerometers {
-        model.c += &cd * &ss.a;
-        model.d += &cd * &ss.b;
-    }
-    let ss = StateSpace {
-        c: model.c.clone(),
-        d: model.d.clone(),
-        ..ss
-    };
-    Ok((model, Some(ss)))
+    (outputs, cx_rows, cd_rows)
 }

@@ -115,17 +115,30 @@ pub fn load(dataset: &Path, study: Option<&Path>) -> Result<(Manifest, StudyFile
     Ok((m, s))
 }
 
-/// Evaluates every requirement.
+/// The record batches of one table of a dataset (every part file, in sample order).
+fn read_table(dataset: &Path, table: &str) -> Result<Vec<RecordBatch>, CheckError> {
+    crate::dataset::table::read_parts(&dataset.join(table)).map_err(|e| CheckError(e.to_string()))
+}
+
+/// Evaluates every requirement on a dataset (a thin reader over [`check_tables`]).
 pub fn check(dataset: &Path, reqs: &[Requirement]) -> Result<Vec<Verdict>, CheckError> {
-    let read = |t: &str| {
-        crate::dataset::table::read_parts(&dataset.join(t)).map_err(|e| CheckError(e.to_string()))
-    };
-    let samples = read("samples")?;
-    let margins = read("margins")?;
-    let modes = read("modes")?;
+    let samples = read_table(dataset, "samples")?;
+    let margins = read_table(dataset, "margins")?;
+    let modes = read_table(dataset, "modes")?;
+    check_tables(&samples, &margins, &modes, reqs)
+}
+
+/// Evaluates every requirement on in-memory tables: the samples, margins and modes
+/// tables of a dataset (or of a run kept in memory), as Arrow record batches.
+pub fn check_tables(
+    samples: &[RecordBatch],
+    margins: &[RecordBatch],
+    modes: &[RecordBatch],
+    reqs: &[Requirement],
+) -> Result<Vec<Verdict>, CheckError> {
     // Sample status of dispersed samples (id ≥ 1).
     let mut status: BTreeMap<u64, bool> = BTreeMap::new();
-    for b in &samples {
+    for b in samples {
         for (id, st) in col_u64(b, "sample_id")?
             .into_iter()
             .zip(col_str(b, "status")?)
@@ -138,7 +151,7 @@ pub fn check(dataset: &Path, reqs: &[Requirement]) -> Result<Vec<Verdict>, Check
     let mut out = Vec::new();
     for (ri, r) in reqs.iter().enumerate() {
         let field = format!("requirements[{ri}] ({})", r.name);
-        let table = if r.mode.is_some() { &modes } else { &margins };
+        let table = if r.mode.is_some() { modes } else { margins };
         if !(Column { batches: table }).exists(&r.metric) {
             let cols: Vec<String> = table
                 .first()
@@ -275,16 +288,19 @@ fn f64_columns(b: &RecordBatch) -> Vec<String> {
         .collect()
 }
 
-/// Every numeric margins column, grouped by condition and loop.
+/// Every numeric margins column of a dataset, grouped by condition and loop.
 pub fn margin_metrics(dataset: &Path) -> Result<Vec<MetricData>, CheckError> {
-    let margins = crate::dataset::table::read_parts(&dataset.join("margins"))
-        .map_err(|e| CheckError(e.to_string()))?;
+    margin_metrics_of(&read_table(dataset, "margins")?)
+}
+
+/// Every numeric column of an in-memory margins table, grouped by condition and loop.
+pub fn margin_metrics_of(margins: &[RecordBatch]) -> Result<Vec<MetricData>, CheckError> {
     let Some(first) = margins.first() else {
         return Ok(vec![]);
     };
     let names = f64_columns(first);
     let mut groups: BTreeMap<(String, String, String), Vec<(u64, f64)>> = BTreeMap::new();
-    for b in &margins {
+    for b in margins {
         let ids = col_u64(b, "sample_id")?;
         let conds = col_str(b, "condition")?;
         let loops = col_str(b, "loop")?;
@@ -314,17 +330,23 @@ pub fn margin_metrics(dataset: &Path) -> Result<Vec<MetricData>, CheckError> {
         .collect())
 }
 
-/// Dispersed parameter columns of the samples table: (name, sample id → value).
+/// Dispersed parameter columns of a dataset's samples table: (name, sample id → value).
 pub fn parameters(dataset: &Path) -> Result<Vec<(String, BTreeMap<u64, f64>)>, CheckError> {
-    let samples = crate::dataset::table::read_parts(&dataset.join("samples"))
-        .map_err(|e| CheckError(e.to_string()))?;
+    parameters_of(&read_table(dataset, "samples")?)
+}
+
+/// Dispersed parameter columns of an in-memory samples table.
+#[allow(clippy::type_complexity)]
+pub fn parameters_of(
+    samples: &[RecordBatch],
+) -> Result<Vec<(String, BTreeMap<u64, f64>)>, CheckError> {
     let Some(first) = samples.first() else {
         return Ok(vec![]);
     };
     let names = f64_columns(first);
     let mut out: Vec<(String, BTreeMap<u64, f64>)> =
         names.iter().map(|n| (n.clone(), BTreeMap::new())).collect();
-    for b in &samples {
+    for b in samples {
         let ids = col_u64(b, "sample_id")?;
         for (k, name) in names.iter().enumerate() {
             for (i, v) in col_f64(b, name)?.into_iter().enumerate() {
