@@ -96,8 +96,17 @@ pub mod sim;
 pub mod stats;
 pub mod study;
 
+pub use dataset::run::{run, run_in_memory, MemorySink, ParquetSink, RunOptions, Sink};
+pub use dynamics::linear::{assemble, LinearModel, LinearOptions};
+pub use frequency::loops::{BreakAt, LoopSystem};
+pub use frequency::margins::{analyze, GridOptions, MarginReport};
 pub use linalg::lti::{Diagram, Lti, Signal};
 pub use linalg::C64;
+pub use model::control::ControlSystem;
+pub use model::vehicle::{Vehicle, VehicleFile};
+pub use schema::{FieldError, InputError};
+pub use sim::simulate::{simulate, SimDef, TimeHistory};
+pub use study::{evaluate_sample, Evaluator, SampleResult, SampleStatus, Study};
 
 /// The crate-private kernels, reachable for the integration tests that check them
 /// against independent references (dense complex solves, textbook sweeps). Not API.

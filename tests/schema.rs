@@ -59,3 +59,22 @@ fn validation_errors_name_the_file_the_field_and_the_reason() {
         other => panic!("{other}"),
     }
 }
+
+/// The validated model is built from the schema type by `TryFrom`, with the same
+/// checks as `Vehicle::new`.
+#[test]
+fn vehicle_is_built_from_its_file_definition_by_try_from() {
+    let text = std::fs::read_to_string("dispersions/vehicles/greensite-maxq.toml").unwrap();
+    let def = flexmc::model::vehicle::parse_toml(&text, "g.toml").unwrap();
+    let v = flexmc::Vehicle::try_from(def.clone()).unwrap();
+    let w = flexmc::Vehicle::new(def.clone(), "g.toml").unwrap();
+    assert_eq!(v.m_total.to_bits(), w.m_total.to_bits());
+    assert_eq!(v.source, "greensite-maxq");
+    let mut bad = def;
+    bad.base.mass_kg = f64::NAN;
+    let e = flexmc::Vehicle::try_from(bad).unwrap_err().to_string();
+    assert_eq!(
+        e,
+        "greensite-maxq: base.mass_kg: must be a finite number, got NaN"
+    );
+}

@@ -23,11 +23,19 @@ use crate::dataset::table::{OutputError, Table, Values};
 pub const PERCENTILES: [f64; 5] = [0.135, 2.275, 50.0, 97.725, 99.865];
 
 #[derive(Debug, thiserror::Error)]
+/// Why the envelopes could not be computed.
 pub enum EnvelopeError {
     #[error(transparent)]
+    /// A part file could not be read.
     Output(#[from] OutputError),
     #[error("{path}: {reason}")]
-    Data { path: String, reason: String },
+    /// A part file holds data the envelopes cannot use.
+    Data {
+        /// The file.
+        path: String,
+        /// What is wrong with it.
+        reason: String,
+    },
 }
 
 /// Tuning of the order-statistic search (results do not depend on it).

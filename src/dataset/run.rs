@@ -18,44 +18,66 @@ use crate::study::evaluate::{Evaluator, SampleResult, SampleStatus};
 use crate::study::Study;
 
 #[derive(Debug, thiserror::Error)]
+/// Why a run could not start or complete.
 pub enum RunError {
     #[error("{0}")]
+    /// A bad option or dataset directory (the message says which and why).
     Setup(String),
     #[error(transparent)]
+    /// A dispersion could not be resolved against the vehicle.
     Dispersion(#[from] crate::study::dispersion::DispersionError),
     #[error(transparent)]
+    /// The study's samplers could not be built.
     Evaluate(#[from] crate::study::evaluate::EvaluateError),
     #[error(transparent)]
+    /// A part file could not be written.
     Output(#[from] crate::dataset::table::OutputError),
     #[error("{path}: {source}")]
+    /// A file or directory operation failed.
     Io {
+        /// The file or directory.
         path: String,
         #[source]
+        /// The operating system's error.
         source: std::io::Error,
     },
 }
 
 #[derive(Debug, Clone)]
+/// How to run a study.
 pub struct RunOptions {
+    /// Dataset directory.
     pub out: PathBuf,
+    /// Worker threads (None: one per core).
     pub threads: Option<usize>,
     /// (k, n): run chunks with index % n == k (0-based k).
     pub shard: (u64, u64),
+    /// Complete an interrupted run of the same study.
     pub resume: bool,
+    /// Overwrite an existing dataset of this or another study.
     pub force: bool,
+    /// Sample count instead of the study's.
     pub samples: Option<u64>,
+    /// Master seed instead of the study's.
     pub seed: Option<u64>,
 }
 
 /// `dataset.json`: what a dataset directory holds.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Manifest {
+    /// The study's name.
     pub study_name: String,
+    /// FNV-1a hash of the study text.
     pub study_hash: String,
+    /// Dispersed samples N (ids 1..=N; 0 is the nominal).
     pub samples: u64,
+    /// Master seed.
     pub seed: u64,
+    /// Samples per part file.
     pub chunk_samples: u64,
+    /// The flexmc version that created the dataset.
     pub flexmc_version: String,
+    /// The study file's text.
     pub study_text: String,
     /// Absolute path of the study file (vehicle paths are relative to it).
     #[serde(default)]
@@ -63,11 +85,17 @@ pub struct Manifest {
 }
 
 #[derive(Debug, Clone, Default)]
+/// What a run did.
 pub struct RunSummary {
+    /// Chunks computed by this run.
     pub chunks_run: u64,
+    /// Chunks found complete and skipped (resume).
     pub chunks_skipped: u64,
+    /// Samples computed by this run.
     pub samples_run: u64,
+    /// Samples rejected (unphysical or invalid vehicle).
     pub rejected: u64,
+    /// Samples whose analysis failed.
     pub failed: u64,
     /// Whether this run wrote the envelopes (it completed a dataset with simulations).
     pub envelopes: bool,
@@ -535,7 +563,9 @@ pub fn shard_from(arg: Option<&str>) -> Result<(u64, u64), String> {
 /// One re-run sample at one flight condition.
 #[derive(Debug)]
 pub struct RerunCase {
+    /// The sample id.
     pub id: u64,
+    /// The flight condition's name.
     pub condition: String,
     /// The margins analysis (when the study runs margins) and the time history (when
     /// it has a `[simulation]`: every channel at every output time, whatever the

@@ -14,26 +14,45 @@ use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 
 #[derive(Debug, thiserror::Error)]
+/// Why a table could not be written, read or appended.
 pub enum OutputError {
     #[error("{path}: {source}")]
+    /// A file operation failed.
     Io {
+        /// The file.
         path: String,
         #[source]
+        /// The operating system's error.
         source: std::io::Error,
     },
     #[error("{path}: {message}")]
-    Parquet { path: String, message: String },
+    /// The Parquet or Arrow library refused the file or the data.
+    Parquet {
+        /// The file.
+        path: String,
+        /// The library's message.
+        message: String,
+    },
     /// Two tables that cannot be stacked: the column that differs and how.
     #[error("appending a table: column {column}: {reason}")]
-    Append { column: String, reason: String },
+    Append {
+        /// The first column that differs.
+        column: String,
+        /// How it differs.
+        reason: String,
+    },
 }
 
 /// One column's values.
 #[derive(Debug, Clone)]
 pub enum Values {
+    /// Nullable floats (None is a missing value).
     F64(Vec<Option<f64>>),
+    /// Unsigned integers (sample ids, counts).
     U64(Vec<u64>),
+    /// Strings (names, statuses).
     Str(Vec<String>),
+    /// Booleans.
     Bool(Vec<bool>),
 }
 
@@ -59,11 +78,14 @@ impl Values {
 /// A table under construction.
 #[derive(Debug, Clone, Default)]
 pub struct Table {
+    /// (name, unit, values) of each column, in order.
     pub columns: Vec<(String, String, Values)>,
+    /// File (and Arrow schema) metadata: run description, study hash, sample range.
     pub metadata: BTreeMap<String, String>,
 }
 
 impl Table {
+    /// An empty table.
     pub fn new() -> Table {
         Table::default()
     }
@@ -73,6 +95,7 @@ impl Table {
             .push((name.to_string(), unit.to_string(), values));
         self
     }
+    /// Sets a file-metadata entry.
     pub fn meta(&mut self, key: &str, value: impl Into<String>) -> &mut Self {
         self.metadata.insert(key.to_string(), value.into());
         self
@@ -116,6 +139,7 @@ impl Table {
         }
         Ok(())
     }
+    /// Number of rows (of the first column).
     pub fn n_rows(&self) -> usize {
         self.columns.first().map_or(0, |c| c.2.len())
     }

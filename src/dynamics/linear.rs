@@ -27,14 +27,23 @@ use crate::model::vehicle::{EffectorForce, SensorKind, Vehicle, VehicleError};
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
     #[error(transparent)]
+    /// The vehicle could not be built.
     Vehicle(#[from] VehicleError),
     #[error(
         "{0}: generalized mass matrix is not positive definite (check effector and slosh data)"
     )]
+    /// The generalized mass matrix is not positive definite (names the vehicle).
     SingularMass(String),
     #[error("unknown channel '{name}' (known: {known})")]
-    UnknownChannel { name: String, known: String },
+    /// A channel name that the model does not have.
+    UnknownChannel {
+        /// The name asked for.
+        name: String,
+        /// The names there are, comma-separated.
+        known: String,
+    },
     #[error("{0}: the eigenvalue iteration did not converge")]
+    /// The eigenvalue iteration did not converge (names the model).
     Eigen(String),
 }
 
@@ -49,7 +58,9 @@ pub struct LinearOptions {
 /// A named signal with its unit.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Channel {
+    /// Channel name, with its unit in the name where it is not obvious (`q_rad_s`).
     pub name: String,
+    /// Unit.
     pub unit: String,
 }
 
@@ -67,7 +78,9 @@ pub struct Layout {
     pub eff: Vec<(usize, usize)>,
     /// Total hinge coordinates K.
     pub n_hinge: usize,
+    /// Slosh masses n (two in-plane coordinates each).
     pub n_slosh: usize,
+    /// Elastic modes p.
     pub p: usize,
     /// Number of position coordinates n_q = 3 + K + 2n + p.
     pub nq: usize,
@@ -76,15 +89,19 @@ pub struct Layout {
 }
 
 impl Layout {
+    /// Offset of the attitude θ_B (three coordinates) in q.
     pub fn theta(&self) -> usize {
         0
     }
+    /// Offset of effector i's hinge angles δ_i in q.
     pub fn delta(&self, i: usize) -> usize {
         3 + self.eff[i].0
     }
+    /// Offset of slosh mass j's two displacements ξ_j in q.
     pub fn xi(&self, j: usize) -> usize {
         3 + self.n_hinge + 2 * j
     }
+    /// Offset of the modal coordinates η in q.
     pub fn eta(&self) -> usize {
         3 + self.n_hinge + 2 * self.n_slosh
     }
@@ -104,6 +121,7 @@ impl Layout {
     pub fn rate_of(&self, k: usize) -> usize {
         self.nq + 3 + k
     }
+    /// States n_q + n_v of x = [q, w].
     pub fn n_states(&self) -> usize {
         self.nq + self.nv
     }
@@ -112,16 +130,27 @@ impl Layout {
 /// The linear descriptor model of one vehicle at one flight condition.
 #[derive(Debug, Clone)]
 pub struct LinearModel {
+    /// Vehicle (source name).
     pub vehicle: String,
+    /// Flight condition name.
     pub condition: String,
+    /// Index bookkeeping of the coordinates.
     pub layout: Layout,
+    /// State names: q (attitude, hinge angles, slosh displacements, η), then w (v_T, ω_B, and the rates of q after θ).
     pub states: Vec<Channel>,
+    /// Input names: the hinge torques.
     pub inputs: Vec<Channel>,
+    /// Output names: three channels per sensor.
     pub outputs: Vec<Channel>,
+    /// Descriptor matrix E of E ẋ = A x + B u.
     pub e: DMatrix<f64>,
+    /// State matrix A.
     pub a: DMatrix<f64>,
+    /// Input matrix B.
     pub b: DMatrix<f64>,
+    /// Output matrix C of y = C x + D u.
     pub c: DMatrix<f64>,
+    /// Feed-through matrix D.
     pub d: DMatrix<f64>,
     /// Reduced generalized mass M (lower-right block of E).
     pub mass: DMatrix<f64>,
@@ -132,32 +161,49 @@ pub struct LinearModel {
 /// The standard state-space form ẋ = A x + B u, y = C x + D u.
 #[derive(Debug, Clone)]
 pub struct StateSpace {
+    /// State matrix.
     pub a: DMatrix<f64>,
+    /// Input matrix.
     pub b: DMatrix<f64>,
+    /// Output matrix.
     pub c: DMatrix<f64>,
+    /// Feed-through matrix.
     pub d: DMatrix<f64>,
 }
 
 /// JSON export layout of `flexmc linearize`.
 #[derive(Debug, Serialize)]
 pub struct ModelJson<'a> {
+    /// Vehicle.
     pub vehicle: &'a str,
+    /// Flight condition.
     pub condition: &'a str,
+    /// State names.
     pub states: Vec<&'a str>,
+    /// State units.
     pub state_units: Vec<&'a str>,
+    /// Input names.
     pub inputs: Vec<&'a str>,
+    /// Input units.
     pub input_units: Vec<&'a str>,
+    /// Output names.
     pub outputs: Vec<&'a str>,
+    /// Output units.
     pub output_units: Vec<&'a str>,
     #[serde(rename = "E")]
+    /// E, row-major.
     pub e: Vec<Vec<f64>>,
     #[serde(rename = "A")]
+    /// A, row-major.
     pub a: Vec<Vec<f64>>,
     #[serde(rename = "B")]
+    /// B, row-major.
     pub b: Vec<Vec<f64>>,
     #[serde(rename = "C")]
+    /// C, row-major.
     pub c: Vec<Vec<f64>>,
     #[serde(rename = "D")]
+    /// D, row-major.
     pub d: Vec<Vec<f64>>,
 }
 
@@ -170,6 +216,7 @@ fn units(v: &[Channel]) -> Vec<&str> {
 }
 
 impl LinearModel {
+    /// Number of states.
     pub fn n_states(&self) -> usize {
         self.states.len()
     }
@@ -211,6 +258,7 @@ impl LinearModel {
         })
     }
 
+    /// The JSON form `flexmc linearize` writes.
     pub fn to_json(&self) -> ModelJson<'_> {
         ModelJson {
             vehicle: &self.vehicle,
@@ -229,12 +277,15 @@ impl LinearModel {
         }
     }
 
+    /// Index of a state by name (an error lists the known ones).
     pub fn state_index(&self, name: &str) -> Result<usize, ModelError> {
         find(&self.states, name)
     }
+    /// Index of an input by name.
     pub fn input_index(&self, name: &str) -> Result<usize, ModelError> {
         find(&self.inputs, name)
     }
+    /// Index of an output by name.
     pub fn output_index(&self, name: &str) -> Result<usize, ModelError> {
         find(&self.outputs, name)
     }
@@ -313,6 +364,7 @@ pub fn aero_matrices(v: &Vehicle, cond: usize) -> [Matrix3<f64>; 6] {
 /// (18), (20), (23), (29)), and T with ν = T w for the reduced velocities w.
 #[derive(Debug, Clone)]
 pub struct Structure {
+    /// Index bookkeeping of the reduced coordinates.
     pub layout: Layout,
     /// Size of ν.
     pub nf: usize,
@@ -323,25 +375,32 @@ pub struct Structure {
 }
 
 impl Structure {
+    /// Offset of v_B in ν.
     pub fn fv(&self) -> usize {
         0
     }
+    /// Offset of ω_B in ν.
     pub fn fw(&self) -> usize {
         3
     }
+    /// Offset of effector i's ω_G in ν.
     pub fn fg(&self, i: usize) -> usize {
         6 + 3 * i
     }
+    /// Offset of slosh mass j's ρ̇ in ν.
     pub fn fs(&self, j: usize) -> usize {
         6 + 3 * self.n_eff() + 3 * j
     }
+    /// Offset of η̇ in ν.
     pub fn fe(&self) -> usize {
         self.nf - self.layout.p
     }
+    /// Number of effectors.
     pub fn n_eff(&self) -> usize {
         self.layout.eff.len()
     }
 
+    /// The skeleton of `v` (hinges removed when `opt.lock_effectors`).
     pub fn new(v: &Vehicle, opt: LinearOptions) -> Structure {
         let p = v.n_modes();
         let r = v.effectors.len();

@@ -45,6 +45,7 @@ pub struct NonlinearOptions {
     pub locked_rad: Vec<f64>,
     /// Thrust forces and the trajectory-frame acceleration they produce.
     pub thrust: bool,
+    /// Aerodynamic forces and moments (eq. 36).
     pub aero: bool,
     /// Hinge, slosh and structural damping.
     pub damping: bool,
@@ -97,7 +98,9 @@ struct Sl {
 /// The nonlinear plant of one vehicle at one flight condition.
 #[derive(Debug, Clone)]
 pub struct NonlinearPlant {
+    /// Vehicle (source name).
     pub vehicle: String,
+    /// Flight condition name.
     pub condition: String,
     st: Structure,
     /// Lower Cholesky factor of the reduced mass Tᵀ M T.
@@ -119,7 +122,9 @@ pub struct NonlinearPlant {
     sensors: Vec<SensorModel>,
     /// Channels of the linear model's state (θ_B first), for names and initial values.
     pub linear_states: Vec<Channel>,
+    /// Sensor output channels (three per sensor).
     pub sensor_outputs: Vec<Channel>,
+    /// Hinge coordinate names (effector_hinge), in input order.
     pub hinge_names: Vec<String>,
     // Work buffers.
     nu: DVector<f64>,
@@ -218,6 +223,7 @@ pub fn rotvec_rate(phi: &Vector3<f64>, w: &Vector3<f64>) -> Vector3<f64> {
 }
 
 impl NonlinearPlant {
+    /// The plant of `v` at condition `cond` (generalized mass factored once).
     pub fn new(
         v: &Vehicle,
         cond: usize,
@@ -372,9 +378,11 @@ impl NonlinearPlant {
     pub fn dim(&self) -> usize {
         4 + self.st.layout.nq + self.st.layout.nv
     }
+    /// Number of hinge coordinates (the torque inputs).
     pub fn n_hinge(&self) -> usize {
         self.st.layout.n_hinge
     }
+    /// The coordinate layout it shares with the linear model.
     pub fn layout(&self) -> &super::linear::Layout {
         &self.st.layout
     }

@@ -10,9 +10,13 @@ use super::margins::*;
 /// Disk margin (symmetric, σ = 0).
 #[derive(Debug, Clone, Copy, Default, Serialize)]
 pub struct DiskMargin {
+    /// Disk size α: the loop tolerates simultaneous gain and phase changes inside the disk of radius α (balanced, σ = 0).
     pub alpha: f64,
+    /// The gain margin α implies, ± dB.
     pub gain_db: f64,
+    /// The phase margin α implies, ± degrees.
     pub phase_deg: f64,
+    /// Frequency of the smallest disk, Hz.
     pub freq_hz: f64,
 }
 

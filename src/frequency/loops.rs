@@ -30,18 +30,24 @@ use crate::model::vehicle::Vehicle;
 pub use crate::linalg::C64;
 
 #[derive(Debug, thiserror::Error)]
+/// Why a loop system could not be built or evaluated.
 pub enum LoopError {
     #[error(transparent)]
+    /// The plant's linear model could not be assembled.
     Model(#[from] ModelError),
     #[error("{0}: the loop interconnection has a singular algebraic loop")]
+    /// A feed-through loop that cannot be solved (singular I − D M).
     AlgebraicLoop(String),
     #[error("{0}: real Schur decomposition did not converge")]
+    /// The real Schur iteration did not converge.
     Schur(String),
     #[error("{0}: closing the loops is singular at ω = {1} rad/s")]
+    /// Closing the loops is singular at this frequency (rad/s).
     Singular(String, f64),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// How loop and actuator delays are represented.
 pub enum DelayModel {
     /// e^{−jωτ} in frequency response (delays as channels closed per frequency).
     Exact,
@@ -61,15 +67,21 @@ pub use crate::schema::study::BreakAt;
 /// channels in the kernel.
 #[derive(Debug, Clone)]
 pub struct LoopSystem {
+    /// Vehicle and condition, for messages.
     pub name: String,
+    /// Loop (axis) names, in control-system order.
     pub loop_names: Vec<String>,
+    /// Actuator names (effector_hinge), in control-system order.
     pub actuator_names: Vec<String>,
+    /// How the delays are represented.
     pub delay_model: DelayModel,
     /// Exact-mode loop and actuator delays (zero in Padé mode, where they are blocks).
     pub loop_delays_s: Vec<f64>,
+    /// Exact-mode actuator delays, s (zero in Padé mode).
     pub actuator_delays_s: Vec<f64>,
     /// Mixing matrix (actuators × loops).
     pub mixing: DMatrix<f64>,
+    /// The open system O from the actuator commands to the control-law outputs and monitor rows.
     pub open: Lti,
     /// Schur kernel of `open`, formed on first use (closed-loop eigenvalue work on the
     /// Padé system never needs it).
@@ -78,6 +90,7 @@ pub struct LoopSystem {
     /// Block-diagonal fast path per break set, formed on first use and kept only if it
     /// reproduces the Schur kernel (see [`LoopSystem::fast_loop`]).
     fast: [OnceLock<Option<FastLoop>>; 2],
+    /// States of the plant inside O.
     pub plant_states: usize,
     /// Monitor outputs after the loop rows: for each vehicle mode (name, kind, output
     /// rows of its coordinate rates) — used to tell which loop a mode couples into.
@@ -89,6 +102,7 @@ pub(crate) fn c(x: f64) -> C64 {
 }
 
 impl LoopSystem {
+    /// Builds the loop system of `v` at condition `cond` with control system `ctrl`.
     pub fn build(
         v: &Vehicle,
         cond: usize,
@@ -250,12 +264,15 @@ impl LoopSystem {
         }
     }
 
+    /// Number of loops (axes).
     pub fn n_loops(&self) -> usize {
         self.loop_names.len()
     }
+    /// Number of actuators.
     pub fn n_actuators(&self) -> usize {
         self.actuator_names.len()
     }
+    /// States of the open system O.
     pub fn n_states(&self) -> usize {
         self.open.n_states()
     }
@@ -590,6 +607,7 @@ pub struct FastLoop {
 }
 
 impl FastLoop {
+    /// The broken-loop matrix at ω (rad/s) from the block-diagonal kernel; `None` if it is singular there.
     pub fn eval(&self, w: f64) -> Option<DMatrix<C64>> {
         let (q, r) = self.terms.first()?.1.dims();
         // On the stack for up to three loops (this runs thousands of times a sample).

@@ -20,8 +20,11 @@ pub(crate) const TWO_PI: f64 = 2.0 * std::f64::consts::PI;
 /// Frequency grid options.
 #[derive(Debug, Clone)]
 pub struct GridOptions {
+    /// Lowest grid frequency, Hz.
     pub f_min_hz: f64,
+    /// Highest grid frequency, Hz.
     pub f_max_hz: f64,
+    /// Log-spaced points between them (the grid also gets points around every lightly damped pole).
     pub n_points: usize,
 }
 
@@ -38,8 +41,11 @@ impl Default for GridOptions {
 /// One refined crossing.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct Crossing {
+    /// Crossing frequency, rad/s.
     pub freq_rad_s: f64,
+    /// |L| there, dB.
     pub gain_db: f64,
+    /// Phase of L there, degrees.
     pub phase_deg: f64,
 }
 
@@ -48,12 +54,15 @@ pub struct Crossing {
 pub struct SisoMargins {
     /// Gain-reduction (low-frequency, aero) margin, dB (positive = margin).
     pub gm_low_db: Option<f64>,
+    /// Frequency of `gm_low_db`, Hz.
     pub gm_low_freq_hz: Option<f64>,
     /// Gain-increase (high-frequency, rigid) margin, dB.
     pub gm_high_db: Option<f64>,
+    /// Frequency of `gm_high_db`, Hz.
     pub gm_high_freq_hz: Option<f64>,
     /// Smallest phase margin over all gain crossovers, deg.
     pub pm_deg: Option<f64>,
+    /// Frequency of `pm_deg`, Hz.
     pub pm_freq_hz: Option<f64>,
     /// Smallest PM/ω_c over crossovers with positive PM, s.
     pub delay_margin_s: Option<f64>,
@@ -61,11 +70,15 @@ pub struct SisoMargins {
     /// and slosh windows included (|gain| at the crossing), dB: the rigid columns
     /// skip crossings inside coupled mode windows, this one does not.
     pub gm_any_db: Option<f64>,
+    /// Frequency of `gm_any_db`, Hz.
     pub gm_any_freq_hz: Option<f64>,
+    /// Every 0 dB crossing, in frequency order.
     pub gain_crossings: Vec<Crossing>,
+    /// Every −180° (mod 360°) crossing, in frequency order.
     pub phase_crossings: Vec<Crossing>,
 }
 
+/// Phase of z in degrees, in (−360°, 0] (lags negative, as on a Nichols chart).
 pub fn phase_deg(z: C64) -> f64 {
     let p = z.arg().to_degrees();
     if p > 0.0 {
@@ -258,12 +271,17 @@ pub struct EigenSummary {
     /// Jordan blocks at zero, which floating-point eigensolvers return split by about
     /// √ε·‖A‖ (1e-8…1e-7 here); growth at 1e-6 s⁻¹ takes 11 days to e-fold.
     pub stable: bool,
+    /// Largest real part of the closed-loop eigenvalues, 1/s.
     pub max_real: f64,
+    /// Smallest damping ratio of the oscillatory eigenvalues.
     pub min_damping: f64,
+    /// Frequency of that eigenvalue, Hz.
     pub min_damping_freq_hz: f64,
+    /// Number of closed-loop eigenvalues (states of the Padé closed loop).
     pub n_states: usize,
 }
 
+/// Summary of closed-loop eigenvalues: stability (max Re ≤ 1e-6 1/s), largest real part, least-damped pair.
 pub fn eigen_summary(poles: &[C64]) -> EigenSummary {
     let max_real = poles.iter().map(|p| p.re).fold(f64::NEG_INFINITY, f64::max);
     let mut min_damping = f64::INFINITY;
@@ -287,12 +305,17 @@ pub fn eigen_summary(poles: &[C64]) -> EigenSummary {
 /// A flex or slosh mode seen in one loop.
 #[derive(Debug, Clone, Serialize)]
 pub struct ModeMargin {
+    /// The loop broken.
     pub loop_name: String,
+    /// The vehicle mode (a bending mode or a slosh tank).
     pub mode: String,
     /// "elastic" or "slosh".
     pub kind: String,
+    /// Frequency of the peak (or of the pole, when not coupled), Hz.
     pub freq_hz: f64,
+    /// |L| at the peak, dB.
     pub peak_gain_db: f64,
+    /// Phase of L at the peak, degrees.
     pub phase_deg: f64,
     /// "gain_stabilized", "phase_stabilized" or "unstabilized".
     pub class: String,
@@ -304,30 +327,45 @@ pub struct ModeMargin {
 /// Margins of one loop.
 #[derive(Debug, Clone, Serialize)]
 pub struct LoopMargins {
+    /// The loop broken.
     pub loop_name: String,
+    /// Classical margins (crossings outside the coupled mode windows).
     pub classical: SisoMargins,
+    /// Balanced disk margin of this loop alone.
     pub disk: DiskMargin,
 }
 
 /// Open-loop response of one loop for Nichols plots.
 #[derive(Debug, Clone, Serialize)]
 pub struct LoopResponse {
+    /// The loop broken.
     pub loop_name: String,
+    /// Analysis grid, Hz.
     pub freq_hz: Vec<f64>,
+    /// |L| on the grid, dB.
     pub gain_db: Vec<f64>,
+    /// Phase of L on the grid, degrees, unwrapped.
     pub phase_deg: Vec<f64>,
 }
 
 /// Everything the margins analysis reports for one vehicle and condition.
 #[derive(Debug, Clone, Serialize)]
 pub struct MarginReport {
+    /// Vehicle name.
     pub vehicle: String,
+    /// Flight condition name.
     pub condition: String,
+    /// Where the loops are broken: "axes" or "actuators".
     pub break_at: String,
+    /// Per loop, broken one at a time.
     pub loops: Vec<LoopMargins>,
+    /// Multi-loop disk margin (all loops perturbed at once).
     pub multiloop_disk: DiskMargin,
+    /// Per (loop, vehicle mode).
     pub modes: Vec<ModeMargin>,
+    /// Closed-loop eigenvalues (Padé delays).
     pub eigen: EigenSummary,
+    /// Per loop, the open-loop response on the grid.
     pub responses: Vec<LoopResponse>,
 }
 

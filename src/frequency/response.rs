@@ -6,14 +6,17 @@ use nalgebra::{Complex, DMatrix};
 
 use crate::dynamics::linear::LinearModel;
 
+/// The complex scalar of a frequency response.
 pub type C64 = Complex<f64>;
 
 /// Errors of the frequency-domain analyses.
 #[derive(Debug, thiserror::Error)]
 pub enum FreqError {
     #[error("jωE − A is singular at ω = {0} rad/s (a pole on the imaginary axis)")]
+    /// The descriptor matrix jωE − A is singular at this frequency (rad/s).
     Singular(f64),
     #[error("eigenvalue computation failed to converge")]
+    /// The eigenvalue iteration did not converge.
     Eigen,
 }
 

@@ -238,6 +238,7 @@ impl BlockDiag {
         })
     }
 
+    /// States of the system.
     pub fn n_states(&self) -> usize {
         self.t.nrows()
     }

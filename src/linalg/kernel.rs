@@ -21,6 +21,7 @@ pub struct Kernel {
 }
 
 impl Kernel {
+    /// The kernel of `sys`; `None` if the Schur iteration does not converge or the data are not finite.
     pub fn new(sys: &Lti) -> Option<Kernel> {
         let n = sys.n_states();
         let (t, bt, ct) = super::realschur::schur(&sys.a, &sys.b, &sys.c)?;

@@ -6,13 +6,18 @@ use nalgebra::DMatrix;
 /// ẋ = A x + B u, y = C x + D u.
 #[derive(Debug, Clone)]
 pub struct Lti {
+    /// State matrix.
     pub a: DMatrix<f64>,
+    /// Input matrix.
     pub b: DMatrix<f64>,
+    /// Output matrix.
     pub c: DMatrix<f64>,
+    /// Feed-through matrix.
     pub d: DMatrix<f64>,
 }
 
 impl Lti {
+    /// A static gain k (no states, one input, one output).
     pub fn gain(k: f64) -> Lti {
         Lti {
             a: DMatrix::zeros(0, 0),
@@ -21,6 +26,7 @@ impl Lti {
             d: DMatrix::from_element(1, 1, k),
         }
     }
+    /// Number of states.
     pub fn n_states(&self) -> usize {
         self.a.nrows()
     }
@@ -47,9 +53,11 @@ impl Lti {
         };
         Lti { a, b, c, d }
     }
+    /// Number of inputs.
     pub fn n_inputs(&self) -> usize {
         self.b.ncols()
     }
+    /// Number of outputs.
     pub fn n_outputs(&self) -> usize {
         self.c.nrows()
     }
@@ -185,6 +193,7 @@ pub struct Diagram {
 }
 
 impl Diagram {
+    /// An empty diagram.
     pub fn new() -> Diagram {
         Diagram::default()
     }
@@ -207,6 +216,7 @@ impl Diagram {
         let m = lti.n_inputs();
         self.add(lti, vec![Vec::new(); m])
     }
+    /// Connects input `input` of a deferred block to a sum of signals (closes a loop through it).
     pub fn connect(&mut self, block: usize, input: usize, terms: Vec<(Signal, f64)>) {
         self.blocks[block].1[input] = terms;
     }
@@ -225,6 +235,7 @@ impl Diagram {
     pub fn sum(&mut self, terms: Vec<(Signal, f64)>) -> Signal {
         self.block(Lti::gain(1.0), vec![terms])[0]
     }
+    /// States of every block so far.
     pub fn n_states(&self) -> usize {
         self.blocks.iter().map(|b| b.0.n_states()).sum()
     }

@@ -10,8 +10,11 @@ use super::C64;
 
 /// A real Schur form with its transformed inputs and outputs.
 pub struct SchurParts<'a> {
+    /// The quasi-triangular T.
     pub t: &'a mut DMatrix<f64>,
+    /// Qᵀ B, updated with every reordering.
     pub bt: &'a mut DMatrix<f64>,
+    /// C Q, updated with every reordering.
     pub ct: &'a mut DMatrix<f64>,
 }
 

@@ -16,8 +16,11 @@ use super::vehicle::VehicleError;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// A lumped-mass beam model: stations along x with masses and inertias, and the element stiffnesses between them.
 pub struct BeamFile {
+    /// Beam name.
     pub name: String,
+    /// Stations in increasing x.
     pub stations: Vec<Station>,
 }
 
@@ -27,8 +30,11 @@ pub struct BeamFile {
 #[serde(deny_unknown_fields)]
 pub struct Station {
     #[serde(default)]
+    /// Station name (default s<i>), used for the gridpoints.
     pub name: Option<String>,
+    /// Axial position, m.
     pub x_m: f64,
+    /// Lumped mass, kg.
     pub mass_kg: f64,
     /// Rotary inertia of the lumped mass about its own axes [I_xx, I_yy, I_zz], kg m².
     #[serde(default)]
@@ -48,7 +54,9 @@ pub struct Station {
 /// One elastic mode of the beam.
 #[derive(Debug, Clone)]
 pub struct BeamMode {
+    /// Mode name (axial, bend_yaw, bend_pitch, torsion, numbered).
     pub name: String,
+    /// Natural frequency, Hz.
     pub freq_hz: f64,
     /// Translational shape at each station (3 × stations).
     pub phi: DMatrix<f64>,
@@ -57,16 +65,23 @@ pub struct BeamMode {
 }
 
 #[derive(Debug, Clone)]
+/// The free-free modes of a beam.
 pub struct BeamModes {
+    /// Station names, in order.
     pub station_names: Vec<String>,
+    /// Station positions, m.
     pub x_m: Vec<f64>,
+    /// Station masses, kg.
     pub masses: Vec<f64>,
+    /// Station rotary inertias (x, y, z), kg m².
     pub inertias: Vec<[f64; 3]>,
+    /// The elastic modes kept, by frequency.
     pub modes: Vec<BeamMode>,
     /// Number of (near-)zero-frequency modes removed.
     pub rigid_removed: usize,
     /// Full mass and stiffness matrices (6 dofs per station), for checks.
     pub mass: DVector<f64>,
+    /// The assembled stiffness matrix.
     pub stiffness: DMatrix<f64>,
     /// Mode shapes over all dofs (columns), mass-normalized.
     pub shapes: DMatrix<f64>,

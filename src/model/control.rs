@@ -15,49 +15,69 @@ pub use crate::schema::FieldError as ControlError;
 /// A validated actuator.
 #[derive(Debug, Clone)]
 pub struct Actuator {
+    /// Actuator name (effector_hinge).
     pub name: String,
     /// Index of the hinge coordinate in the plant's input/δ list.
     pub hinge_index: usize,
+    /// Servo stiffness K_a, N m/rad.
     pub k_a: f64,
+    /// Servo damping C_a, N m s/rad.
     pub c_a: f64,
+    /// First-order command lag, s (0: none).
     pub lag_s: f64,
+    /// Pure command delay, s.
     pub delay_s: f64,
 }
 
 /// A validated loop.
 #[derive(Debug, Clone)]
 pub struct Loop {
+    /// The axis the loop controls.
     pub axis: Axis,
     /// (output index in the plant's sensor outputs, weight)
     pub attitude: Vec<(usize, f64)>,
+    /// (output index in the plant's sensor outputs, weight) of the rate sensors.
     pub rate: Vec<(usize, f64)>,
+    /// Attitude gain.
     pub kp: f64,
+    /// Rate gain.
     pub kd: f64,
+    /// Integral gain.
     pub ki: f64,
+    /// Pure delay of the loop's command, s.
     pub delay_s: f64,
+    /// Filter on the blended attitude signal.
     pub attitude_filter: Lti,
+    /// Filter on the blended rate signal.
     pub rate_filter: Lti,
+    /// Filter on the loop's command.
     pub command_filter: Lti,
 }
 
 /// The validated flight control system of one vehicle.
 #[derive(Debug, Clone)]
 pub struct ControlSystem {
+    /// The loops, in file order.
     pub loops: Vec<Loop>,
+    /// The actuators, in file order.
     pub actuators: Vec<Actuator>,
     /// n_actuators × n_loops.
     pub mixing: DMatrix<f64>,
+    /// Mode classification criteria.
     pub criteria: Criteria,
+    /// Order of the Padé approximation of each delay in the closed-loop eigenvalues.
     pub pade_order: usize,
 }
 
 impl ControlSystem {
+    /// Loop names (the axes), in order.
     pub fn loop_names(&self) -> Vec<String> {
         self.loops
             .iter()
             .map(|l| l.axis.name().to_string())
             .collect()
     }
+    /// Actuator names, in order.
     pub fn actuator_names(&self) -> Vec<String> {
         self.actuators.iter().map(|a| a.name.clone()).collect()
     }

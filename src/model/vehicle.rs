@@ -18,6 +18,7 @@ pub use crate::schema::{parse_toml_as, FieldError};
 pub struct Vehicle {
     /// Where the definition came from (for messages).
     pub source: String,
+    /// The definition as validated (the file, beam references resolved).
     pub def: VehicleFile,
     /// Total mass m_T, kg.
     pub m_total: f64,
@@ -28,38 +29,56 @@ pub struct Vehicle {
     pub j_total: Matrix3<f64>,
     /// Base-body CM relative to the integrated CM (r_v).
     pub r_v: Vector3<f64>,
+    /// Names of the p elastic modes, in coordinate order.
     pub mode_names: Vec<String>,
     /// Generalized mass μ (p×p) of the integrated-vehicle modes.
     pub mu: DMatrix<f64>,
+    /// Modal stiffness K_b (p×p), N/m per modal coordinate.
     pub k_b: DMatrix<f64>,
+    /// Modal damping D_b (p×p).
     pub d_b: DMatrix<f64>,
     /// The effector and slosh part of eq. (27); μ − μ_attached is the base body's
     /// share and must stay positive semi-definite.
     pub mu_attached: DMatrix<f64>,
     /// μ evaluated by eq. (27) when the gridpoints carry the base body's masses.
     pub mu_eq27: Option<DMatrix<f64>>,
+    /// Effectors about the integrated CM, in file order.
     pub effectors: Vec<EffectorModel>,
+    /// Slosh masses about the integrated CM, in file order.
     pub slosh: Vec<SloshModel>,
+    /// Sensors about the integrated CM, in file order.
     pub sensors: Vec<SensorModel>,
     /// Departures from the paper's assumptions that are tolerated but worth knowing.
     pub warnings: Vec<String>,
 }
 
 #[derive(Debug, Clone)]
+/// The force an effector produces.
 pub enum EffectorForce {
     /// Thrust R along u (eqs. 32–34).
-    Nozzle { thrust_n: f64, dir: Vector3<f64> },
+    Nozzle {
+        /// Thrust, N.
+        thrust_n: f64,
+        /// Unit thrust direction at zero deflection, structural frame.
+        dir: Vector3<f64>,
+    },
     /// Force per unit dynamic pressure per rad about each hinge axis (columns).
-    Aerosurface { effectiveness: DMatrix<f64> },
+    Aerosurface {
+        /// 3×k: force per unit dynamic pressure per rad of each hinge axis, m²/rad.
+        effectiveness: DMatrix<f64>,
+    },
 }
 
 #[derive(Debug, Clone)]
+/// A validated effector (gimballed nozzle or aerosurface) about the integrated CM.
 pub struct EffectorModel {
+    /// Effector name.
     pub name: String,
     /// Gimbal pivot relative to the integrated CM (r_G).
     pub r_g: Vector3<f64>,
     /// Effector CM relative to the pivot (r_e).
     pub r_e: Vector3<f64>,
+    /// Effector mass, kg.
     pub mass: f64,
     /// Inertia about the effector's own CM.
     pub j_cm: Matrix3<f64>,
@@ -67,37 +86,57 @@ pub struct EffectorModel {
     pub j_hinge: Matrix3<f64>,
     /// Hinge axes as columns (3×k).
     pub axes: DMatrix<f64>,
+    /// Name of each hinge axis (e.g. pitch, yaw).
     pub hinge_names: Vec<String>,
+    /// Hinge spring stiffness per axis, N m/rad.
     pub k_hinge: Vec<f64>,
+    /// Hinge damping per axis, N m s/rad.
     pub d_hinge: Vec<f64>,
+    /// Mode slopes of translation Φ_G (3×p) at the effector's gridpoint.
     pub phi_g: DMatrix<f64>,
+    /// Mode slopes of rotation Ψ_G (3×p) at the effector's gridpoint.
     pub psi_g: DMatrix<f64>,
     /// Γ = Φ_G − r_e^× Ψ_G (eq. 25): modal displacement of the effector CM.
     pub gamma: DMatrix<f64>,
+    /// Thrust or aerodynamic force.
     pub force: EffectorForce,
 }
 
 #[derive(Debug, Clone)]
+/// A validated slosh mass (pendulum-equivalent spring-mass) about the integrated CM.
 pub struct SloshModel {
+    /// Tank name.
     pub name: String,
+    /// Slosh mass position relative to the integrated CM (r_s), m.
     pub r_s: Vector3<f64>,
+    /// Slosh mass, kg.
     pub mass: f64,
+    /// Inertia of the slosh mass about its own CM, kg m².
     pub j: Matrix3<f64>,
+    /// Slosh natural frequency, rad/s.
     pub omega_rad_s: f64,
+    /// Slosh damping ratio.
     pub zeta: f64,
     /// Orthonormal basis (3×2) of the plane normal to the thrust axis.
     pub basis: DMatrix<f64>,
+    /// Names of the two in-plane displacement coordinates.
     pub basis_names: [String; 2],
+    /// Mode shape Φ_s (3×p) at the tank: the mean of its centreline gridpoints.
     pub phi_s: DMatrix<f64>,
 }
 
 #[derive(Debug, Clone)]
+/// A validated sensor about the integrated CM.
 pub struct SensorModel {
+    /// Sensor name.
     pub name: String,
+    /// Rate gyro, attitude sensor or accelerometer.
     pub kind: SensorKind,
     /// Location relative to the integrated CM (r_y).
     pub r_y: Vector3<f64>,
+    /// Mode slopes of translation Φ_y (3×p) at the sensor.
     pub phi_y: DMatrix<f64>,
+    /// Mode slopes of rotation Ψ_y (3×p) at the sensor.
     pub psi_y: DMatrix<f64>,
 }
 
@@ -236,6 +275,16 @@ pub fn parse_toml(text: &str, name: &str) -> Result<VehicleFile, VehicleError> {
 /// Parses a vehicle file's JSON text; errors carry the line, column and field path.
 pub fn parse_json(text: &str, name: &str) -> Result<VehicleFile, VehicleError> {
     crate::schema::parse_json_as(text, name)
+}
+
+/// A vehicle file's definition validated into a vehicle; errors name the vehicle by
+/// its `name` (use [`Vehicle::new`] to name the file instead).
+impl TryFrom<VehicleFile> for Vehicle {
+    type Error = VehicleError;
+    fn try_from(def: VehicleFile) -> Result<Vehicle, VehicleError> {
+        let source = def.name.clone();
+        Vehicle::new(def, source)
+    }
 }
 
 impl Vehicle {

@@ -22,9 +22,11 @@ use svg::{esc, Chart};
 
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
+/// Why a report could not be built (the message names the file or step).
 pub struct ReportError(pub String);
 
 #[derive(Debug, Clone)]
+/// Options of the report.
 pub struct ReportOptions {
     /// Study file, if it moved since the run.
     pub study: Option<PathBuf>,
@@ -45,7 +47,9 @@ impl Default for ReportOptions {
 /// What went into the page, for callers and tests.
 #[derive(Debug, Default)]
 pub struct ReportSummary {
+    /// Figure ids, in page order.
     pub figures: Vec<String>,
+    /// Sample ids drawn in the Nichols charts.
     pub nichols_samples: Vec<u64>,
 }
 

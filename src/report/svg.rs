@@ -4,7 +4,9 @@
 
 use std::fmt::Write;
 
+/// Chart width, px.
 pub const WIDTH: f64 = 640.0;
+/// Chart height, px.
 pub const HEIGHT: f64 = 400.0;
 const LEFT: f64 = 70.0;
 const RIGHT: f64 = 20.0;
@@ -56,8 +58,11 @@ fn fmt_tick(v: f64) -> String {
 
 /// A chart: data ranges mapped to the plot area, drawn into `body`.
 pub struct Chart {
+    /// Data range on x.
     pub x: (f64, f64),
+    /// Data range on y.
     pub y: (f64, f64),
+    /// SVG elements drawn so far.
     pub body: String,
     title: String,
     xlabel: String,
@@ -94,10 +99,12 @@ impl Chart {
         self.y_ticks = false;
     }
 
+    /// Pixel x of data x.
     pub fn px(&self, x: f64) -> f64 {
         LEFT + (x - self.x.0) / (self.x.1 - self.x.0) * (WIDTH - LEFT - RIGHT)
     }
 
+    /// Pixel y of data y.
     pub fn py(&self, y: f64) -> f64 {
         HEIGHT - BOTTOM - (y - self.y.0) / (self.y.1 - self.y.0) * (HEIGHT - TOP - BOTTOM)
     }

@@ -7,13 +7,18 @@ use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+/// A rotation axis of the base body.
 pub enum Axis {
+    /// Roll, about x.
     Roll,
+    /// Pitch, about y.
     Pitch,
+    /// Yaw, about z.
     Yaw,
 }
 
 impl Axis {
+    /// 0, 1, 2 for roll, pitch, yaw.
     pub fn index(self) -> usize {
         match self {
             Axis::Roll => 0,
@@ -21,6 +26,7 @@ impl Axis {
             Axis::Yaw => 2,
         }
     }
+    /// "roll", "pitch" or "yaw".
     pub fn name(self) -> &'static str {
         match self {
             Axis::Roll => "roll",
@@ -37,9 +43,12 @@ impl Axis {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControlDef {
+    /// One loop per controlled axis.
     pub loops: Vec<LoopDef>,
+    /// The servo actuators, one per driven hinge axis.
     pub actuators: Vec<ActuatorDef>,
     #[serde(default)]
+    /// Criteria of the mode classification (gain and phase stabilization).
     pub criteria: Criteria,
     /// Padé order used for delays in state-space and eigenvalue work.
     #[serde(default = "default_pade")]
@@ -81,9 +90,12 @@ impl Default for Criteria {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// A sensor's share of a blended loop signal.
 pub struct SensorWeight {
+    /// Sensor name.
     pub sensor: String,
     #[serde(default = "one")]
+    /// Weight of its channel on the loop's axis (the blend is the weighted sum).
     pub weight: f64,
 }
 
@@ -97,6 +109,7 @@ fn one() -> f64 {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LoopDef {
+    /// The axis the loop controls.
     pub axis: Axis,
     /// Blended attitude: Σ weight · (attitude sensor's channel about this axis).
     #[serde(default)]
@@ -113,10 +126,13 @@ pub struct LoopDef {
     #[serde(default)]
     pub ki: f64,
     #[serde(default)]
+    /// Pure delay of the loop's command, s.
     pub delay_s: f64,
     #[serde(default)]
+    /// Filter sections on the blended attitude signal, in series.
     pub attitude_filter: Vec<Filter>,
     #[serde(default)]
+    /// Filter sections on the blended rate signal, in series.
     pub rate_filter: Vec<Filter>,
     /// Filter on the axis command (bending filters usually sit here).
     #[serde(default)]
@@ -128,26 +144,49 @@ pub struct LoopDef {
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Filter {
     /// 1/(τ s + 1)
-    Lag { tau_s: f64 },
+    Lag {
+        /// Time constant τ, s.
+        tau_s: f64,
+    },
     /// (τ₁ s + 1)/(τ₂ s + 1)
-    LeadLag { lead_s: f64, lag_s: f64 },
+    LeadLag {
+        /// Lead time constant τ₁, s.
+        lead_s: f64,
+        /// Lag time constant τ₂, s.
+        lag_s: f64,
+    },
     /// ω²/(s² + 2ζω s + ω²)
-    Lowpass2 { freq_hz: f64, damping: f64 },
+    Lowpass2 {
+        /// Corner frequency ω/2π, Hz.
+        freq_hz: f64,
+        /// Damping ratio ζ.
+        damping: f64,
+    },
     /// (s² + 2ζ_n ω s + ω²)/(s² + 2ζ_d ω s + ω²)
     Notch {
+        /// Notch frequency, Hz.
         freq_hz: f64,
+        /// Numerator damping ζ_n (depth: ζ_n/ζ_d at the notch).
         damping_num: f64,
+        /// Denominator damping ζ_d (width).
         damping_den: f64,
     },
     /// num(s)/den(s), descending powers of s.
-    Tf { num: Vec<f64>, den: Vec<f64> },
+    Tf {
+        /// Numerator coefficients, descending powers of s.
+        num: Vec<f64>,
+        /// Denominator coefficients, descending powers of s.
+        den: Vec<f64>,
+    },
 }
 
 /// A servo actuator on one effector hinge axis.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ActuatorDef {
+    /// The effector whose hinge the actuator drives.
     pub effector: String,
+    /// The hinge axis by name (e.g. pitch).
     pub hinge: String,
     /// Servo stiffness K_a, N m/rad (or give bandwidth_hz and damping_ratio).
     #[serde(default)]
@@ -160,6 +199,7 @@ pub struct ActuatorDef {
     #[serde(default)]
     pub bandwidth_hz: Option<f64>,
     #[serde(default)]
+    /// Damping ratio ζ_a with `bandwidth_hz`.
     pub damping_ratio: Option<f64>,
     /// First-order command lag, s.
     #[serde(default)]

@@ -18,6 +18,7 @@ pub enum Apply {
 }
 
 impl Apply {
+    /// The dispersed value x from the nominal x₀ and the draw d.
     pub fn apply(self, x0: f64, d: f64) -> f64 {
         match self {
             Apply::Additive => x0 + d,
@@ -30,12 +31,19 @@ impl Apply {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+/// The distribution of a dispersion's draw.
 pub enum DistKind {
+    /// Normal: `mean` (default 0) and `sigma` or `three_sigma`.
     Normal,
+    /// Normal truncated exactly to [`lower`, `upper`].
     TruncatedNormal,
+    /// Uniform on [`lower`, `upper`].
     Uniform,
+    /// Triangular on [`lower`, `upper`] with `mode`.
     Triangular,
+    /// Lognormal: ln d ~ N(ln `median`, `sigma_ln`²).
     Lognormal,
+    /// One of `values`, with `weights` (default equal).
     Choice,
 }
 
@@ -48,27 +56,39 @@ pub struct DispersionDef {
     /// mode-shape row, one draw), `aero.cn_alpha` (= `conditions[*].aero.cn_alpha`).
     /// Array selectors: `[name]`, `[index]` (0-based) or `[*]`.
     pub target: String,
+    /// The draw's distribution.
     pub dist: DistKind,
+    /// How the draw changes the nominal value.
     pub apply: Apply,
     #[serde(default)]
+    /// Mean of a normal draw (default 0; required when `apply = "absolute"`).
     pub mean: Option<f64>,
     #[serde(default)]
+    /// Standard deviation of a normal draw.
     pub sigma: Option<f64>,
     #[serde(default)]
+    /// Three standard deviations of a normal draw (instead of `sigma`).
     pub three_sigma: Option<f64>,
     #[serde(default)]
+    /// Lower bound (truncated normal, uniform, triangular).
     pub lower: Option<f64>,
     #[serde(default)]
+    /// Upper bound (truncated normal, uniform, triangular).
     pub upper: Option<f64>,
     #[serde(default)]
+    /// Mode of a triangular draw.
     pub mode: Option<f64>,
     #[serde(default)]
+    /// Median of a lognormal draw (default 1).
     pub median: Option<f64>,
     #[serde(default)]
+    /// σ of ln d for a lognormal draw.
     pub sigma_ln: Option<f64>,
     #[serde(default)]
+    /// The values of a choice.
     pub values: Vec<f64>,
     #[serde(default)]
+    /// The weights of a choice's values (default equal).
     pub weights: Vec<f64>,
     /// With a wildcard: one draw for every matched element (default: one each).
     #[serde(default)]
@@ -82,14 +102,19 @@ pub struct DispersionDef {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CorrelationDef {
+    /// The group named by the dispersions' `group`.
     pub group: String,
+    /// Correlation matrix (symmetric, positive definite, unit diagonal), in the order the group's dispersions appear.
     pub matrix: Vec<Vec<f64>>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+/// How the uniforms behind the draws are sampled.
 pub enum Scheme {
     #[default]
+    /// Independent draws per sample.
     Random,
+    /// Latin hypercube: each dimension stratified over the N samples.
     LatinHypercube,
 }

@@ -20,8 +20,11 @@ use nalgebra::Vector3;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{path}: {field}: {reason}")]
 pub struct FieldError {
+    /// The input (file path, or "command line").
     pub path: String,
+    /// The field path, e.g. `effectors[e1].mass_kg`.
     pub field: String,
+    /// Why the value is refused.
     pub reason: String,
 }
 
@@ -30,20 +33,30 @@ pub struct FieldError {
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
     #[error("{path}: cannot read: {source}")]
+    /// The file could not be read.
     Io {
+        /// The file.
         path: String,
         #[source]
+        /// The operating system's error.
         source: std::io::Error,
     },
     #[error("{path}:{line}:{column}: {field}: {message}")]
+    /// The file is not valid TOML/JSON or does not fit the schema.
     Parse {
+        /// The file.
         path: String,
+        /// Line of the error (1-based; 0 when unknown).
         line: usize,
+        /// Column of the error (1-based; 0 when unknown).
         column: usize,
+        /// The field path, or `(syntax)`.
         field: String,
+        /// The parser's message.
         message: String,
     },
     #[error(transparent)]
+    /// A value is refused by validation.
     Invalid(#[from] FieldError),
 }
 
@@ -63,12 +76,14 @@ impl<E> Clone for Ctx<'_, E> {
 impl<E> Copy for Ctx<'_, E> {}
 
 impl<'a, E: From<FieldError>> Ctx<'a, E> {
+    /// The context of the input named `path`.
     pub fn new(path: &'a str) -> Self {
         Ctx {
             path,
             _error: PhantomData,
         }
     }
+    /// An error naming the input, the field and the reason.
     pub fn err(&self, field: impl Into<String>, reason: impl Into<String>) -> E {
         E::from(FieldError {
             path: self.path.to_string(),
@@ -76,6 +91,7 @@ impl<'a, E: From<FieldError>> Ctx<'a, E> {
             reason: reason.into(),
         })
     }
+    /// `v` if it is finite.
     pub fn finite(&self, field: &str, v: f64) -> Result<f64, E> {
         if v.is_finite() {
             Ok(v)
@@ -83,6 +99,7 @@ impl<'a, E: From<FieldError>> Ctx<'a, E> {
             Err(self.err(field, format!("must be a finite number, got {v}")))
         }
     }
+    /// `v` if it is finite and positive.
     pub fn positive(&self, field: &str, v: f64) -> Result<f64, E> {
         if self.finite(field, v)? > 0.0 {
             Ok(v)
@@ -90,6 +107,7 @@ impl<'a, E: From<FieldError>> Ctx<'a, E> {
             Err(self.err(field, format!("must be positive, got {v}")))
         }
     }
+    /// `v` if it is finite and not negative.
     pub fn non_negative(&self, field: &str, v: f64) -> Result<f64, E> {
         if self.finite(field, v)? >= 0.0 {
             Ok(v)

@@ -10,11 +10,13 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimDef {
+    /// Simulated time, s.
     pub duration_s: f64,
     /// Output grid spacing, s.
     #[serde(default = "default_output_dt")]
     pub output_dt_s: f64,
     #[serde(default)]
+    /// The integrator (default RK4 with 1 ms steps).
     pub integrator: IntegratorDef,
     /// Command profiles added to actuator commands (before the actuator's delay and lag).
     #[serde(default)]
@@ -24,6 +26,7 @@ pub struct SimDef {
     #[serde(default)]
     pub initial: BTreeMap<String, f64>,
     #[serde(default)]
+    /// A 1-cosine gust.
     pub gust: Option<GustDef>,
     /// Close the flight-control loops (default: when the vehicle has `[control]`).
     /// Open loop, the servos still hold and follow the input profiles.
@@ -47,17 +50,21 @@ fn default_output_dt() -> f64 {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(tag = "method", rename_all = "snake_case", deny_unknown_fields)]
+/// The integrator of a simulation.
 pub enum IntegratorDef {
     /// Classical Runge–Kutta 4, fixed step.
     Rk4 {
         #[serde(default = "default_dt")]
+        /// Step, s (at most the shortest loop or actuator delay).
         dt_s: f64,
     },
     /// Dormand–Prince 5(4) with error control.
     Dopri5 {
         #[serde(default = "default_rtol")]
+        /// Relative tolerance.
         rtol: f64,
         #[serde(default = "default_atol")]
+        /// Absolute tolerance.
         atol: f64,
         /// Largest step, s (0: unlimited; always capped at the shortest delay).
         #[serde(default)]
@@ -87,48 +94,70 @@ impl Default for IntegratorDef {
 pub enum InputDef {
     /// A from t0 on.
     Step {
+        /// The actuator (effector_hinge) the profile drives.
         actuator: String,
+        /// Amplitude, rad.
         amp_rad: f64,
+        /// Start time, s.
         #[serde(default)]
         t0_s: f64,
     },
     /// rate·(t − t0) from t0, held after t1.
     Ramp {
+        /// The actuator (effector_hinge) the profile drives.
         actuator: String,
+        /// Ramp rate, rad/s.
         rate_rad_s: f64,
+        /// Start time, s.
         #[serde(default)]
         t0_s: f64,
+        /// End time, s (none: open-ended).
         #[serde(default)]
         t1_s: Option<f64>,
     },
     /// A sin(2πf(t − t0) + φ) for t0 ≤ t < t1.
     Sine {
+        /// The actuator (effector_hinge) the profile drives.
         actuator: String,
+        /// Amplitude, rad.
         amp_rad: f64,
+        /// Frequency, Hz.
         freq_hz: f64,
+        /// Phase at t0, degrees.
         #[serde(default)]
         phase_deg: f64,
+        /// Start time, s.
         #[serde(default)]
         t0_s: f64,
+        /// End time, s (none: open-ended).
         #[serde(default)]
         t1_s: Option<f64>,
     },
     /// A sin(2πfτ)·½(1 − cos(2πfτ/N)) for 0 ≤ τ = t − t0 < N/f (the paper's wavelet).
     Wavelet {
+        /// The actuator (effector_hinge) the profile drives.
         actuator: String,
+        /// Amplitude, rad.
         amp_rad: f64,
+        /// Frequency, Hz.
         freq_hz: f64,
+        /// Cycles N of the wavelet.
         cycles: f64,
+        /// Start time, s.
         #[serde(default)]
         t0_s: f64,
     },
     /// A tabulated series (CSV with a header row, or Parquet), interpolated linearly
     /// and held at its end values. A relative path is relative to the defining file.
     Table {
+        /// The actuator (effector_hinge) the profile drives.
         actuator: String,
+        /// The table file.
         file: String,
+        /// The time column (default `t`).
         #[serde(default = "default_time_column")]
         time_column: String,
+        /// The value column, rad.
         column: String,
     },
 }
@@ -138,6 +167,7 @@ fn default_time_column() -> String {
 }
 
 impl InputDef {
+    /// The actuator the profile drives.
     pub fn actuator(&self) -> &str {
         match self {
             InputDef::Step { actuator, .. }
@@ -154,11 +184,15 @@ impl InputDef {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GustDef {
+    /// Peak gust velocity, m/s.
     pub amp_m_s: f64,
+    /// Gust duration (the 1-cosine period), s.
     pub length_s: f64,
     #[serde(default)]
+    /// Start time, s.
     pub t0_s: f64,
     #[serde(default = "default_gust_dir")]
+    /// Gust direction in the body frame (normalized).
     pub direction: [f64; 3],
 }
 

@@ -9,27 +9,36 @@ use super::dispersion::{CorrelationDef, DispersionDef, Scheme};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// A study file: vehicles and conditions, analyses, dispersions, sampling, requirements.
 pub struct StudyFile {
+    /// Study name (also the default dataset directory under results/).
     pub name: String,
     #[serde(default)]
+    /// Free text.
     pub description: String,
     /// Dispersed samples (ids 1..=N; sample 0 is the nominal vehicle).
     pub samples: u64,
+    /// Master seed: sample i draws from the stream keyed by (seed, i).
     pub seed: u64,
     #[serde(default)]
+    /// Random or Latin-hypercube sampling.
     pub scheme: Scheme,
     /// Flight conditions: a vehicle file (relative to the study) and a condition in it.
     pub conditions: Vec<ConditionRef>,
     #[serde(default)]
+    /// Which analyses every sample runs, and their grid.
     pub analysis: Analysis,
     #[serde(default)]
+    /// Dispersed vehicle parameters.
     pub dispersions: Vec<DispersionDef>,
     #[serde(default)]
+    /// Correlated groups of dispersions.
     pub correlations: Vec<CorrelationDef>,
     /// Acceptance requirements (evaluated by `flexmc check`).
     #[serde(default)]
     pub requirements: Vec<Requirement>,
     #[serde(default)]
+    /// Dataset layout.
     pub output: OutputOptions,
     /// A time simulation run for every sample at every condition (its `keep` channels
     /// go to `time_histories`, their statistics across samples to `envelopes`).
@@ -39,25 +48,33 @@ pub struct StudyFile {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// A flight condition of a study: a vehicle file and a condition in it.
 pub struct ConditionRef {
+    /// The vehicle file, relative to the study file.
     pub vehicle: PathBuf,
     #[serde(default)]
+    /// The condition by name (default: the vehicle's first).
     pub condition: Option<String>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// The analyses of every sample.
 pub struct Analysis {
     #[serde(default = "yes")]
+    /// Run the margins analysis (default true).
     pub margins: bool,
     /// Where the loops are broken: "axes" (default) or "actuators".
     #[serde(default)]
     pub break_at: BreakAt,
     #[serde(default = "f_min")]
+    /// Lowest analysis frequency, Hz (default 0.01).
     pub f_min_hz: f64,
     #[serde(default = "f_max")]
+    /// Highest analysis frequency, Hz (default 50).
     pub f_max_hz: f64,
     #[serde(default = "n_points")]
+    /// Log-spaced grid points (default 2000).
     pub n_points: usize,
 }
 
@@ -88,6 +105,7 @@ impl Default for Analysis {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// Dataset layout.
 pub struct OutputOptions {
     /// Samples per part file (and per row group): the unit of checkpointing.
     #[serde(default = "chunk")]
@@ -110,19 +128,26 @@ impl Default for OutputOptions {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Requirement {
+    /// Requirement name (the rows of `flexmc check`).
     pub name: String,
     /// A column of the margins or modes table, e.g. `pm_deg`, `gm_low_db`.
     pub metric: String,
     /// ">=" or "<=".
     pub comparator: Comparator,
+    /// The limit the metric is compared with.
     pub limit: f64,
+    /// Success probability R to demonstrate.
     pub probability: f64,
+    /// Confidence C of the demonstration.
     pub confidence: f64,
     #[serde(default)]
+    /// Only this flight condition (default: every condition).
     pub condition: Option<String>,
     #[serde(default, rename = "loop")]
+    /// Only this loop (default: every loop).
     pub loop_name: Option<String>,
     #[serde(default)]
+    /// Only this mode: the metric is then a column of the modes table.
     pub mode: Option<String>,
     /// Count rejected and failed samples as failures (default true).
     #[serde(default = "yes")]

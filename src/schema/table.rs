@@ -9,7 +9,9 @@ use arrow_array::RecordBatch;
 #[derive(Debug, thiserror::Error)]
 #[error("{path}: {message}")]
 pub struct ReadError {
+    /// The file.
     pub path: String,
+    /// The reader's message.
     pub message: String,
 }
 

@@ -11,9 +11,12 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VehicleFile {
+    /// Vehicle name.
     pub name: String,
     #[serde(default)]
+    /// Free text.
     pub description: String,
+    /// The base body's mass properties.
     pub base: BaseBody,
     /// Structural gridpoints: location and mode-shape rows (Φ translation, Ψ rotation).
     #[serde(default)]
@@ -26,11 +29,15 @@ pub struct VehicleFile {
     #[serde(default)]
     pub elastic_matrices: Option<ElasticMatrices>,
     #[serde(default)]
+    /// Gimballed nozzles and aerosurfaces.
     pub effectors: Vec<Effector>,
     #[serde(default)]
+    /// Slosh masses (one per tank and fill).
     pub slosh: Vec<Slosh>,
     #[serde(default)]
+    /// Rate gyros, attitude sensors, accelerometers.
     pub sensors: Vec<Sensor>,
+    /// Flight conditions (at least one).
     pub conditions: Vec<FlightCondition>,
     /// Flight control system and actuators (optional).
     #[serde(default)]
@@ -55,6 +62,7 @@ pub struct BeamRef {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// The base (structure) body's rigid mass properties.
 pub struct BaseBody {
     /// Mass of the base body (structure plus non-sloshing propellant), kg.
     pub mass_kg: f64,
@@ -66,7 +74,9 @@ pub struct BaseBody {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// A structural point with its mode shapes (Φ translation, Ψ rotation, 3 × p each).
 pub struct Gridpoint {
+    /// Gridpoint name.
     pub name: String,
     /// Location in the structural frame, m.
     pub position_m: [f64; 3],
@@ -92,8 +102,11 @@ pub struct Gridpoint {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// An elastic mode with diagonal modal mass, stiffness and damping.
 pub struct Mode {
+    /// Mode name.
     pub name: String,
+    /// Natural frequency, Hz.
     pub freq_hz: f64,
     /// Fraction of critical damping.
     pub damping: f64,
@@ -108,7 +121,9 @@ fn one() -> f64 {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// The elastic model as full p × p matrices instead of [[modes]].
 pub struct ElasticMatrices {
+    /// Mode names, in coordinate order.
     pub names: Vec<String>,
     /// μ (p×p), row-major.
     pub mass: Vec<Vec<f64>>,
@@ -120,16 +135,22 @@ pub struct ElasticMatrices {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+/// What an effector is.
 pub enum EffectorKind {
+    /// A gimballed nozzle: thrust along its axis.
     Nozzle,
+    /// A movable aerosurface: an aerodynamic force per rad of deflection.
     Aerosurface,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// A gimballed nozzle or an aerosurface on one to three hinge axes.
 pub struct Effector {
+    /// Effector name.
     pub name: String,
     #[serde(rename = "type")]
+    /// Nozzle or aerosurface.
     pub kind: EffectorKind,
     /// Gridpoint the hinge hangs on (its Φ, Ψ rows are the effector's Φ_G, Ψ_G).
     pub gridpoint: String,
@@ -142,6 +163,7 @@ pub struct Effector {
     /// Names of the hinge axes (default "pitch"/"yaw" for 2 axes, "deflection" for 1).
     #[serde(default)]
     pub hinge_names: Vec<String>,
+    /// Mass of the moving part, kg.
     pub mass_kg: f64,
     /// Effector CM relative to the hinge, m (paper r_e).
     pub cm_offset_m: [f64; 3],
@@ -165,19 +187,23 @@ pub struct Effector {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// A slosh mass: a spring-mass in the plane normal to the tank axis.
 pub struct Slosh {
+    /// Tank name.
     pub name: String,
     /// Tank centreline gridpoints; the slosh Φ_s is their average (equal force
     /// distribution, slides "Modeling Assumptions IV").
     pub gridpoints: Vec<String>,
     /// Unperturbed slosh-mass location in the structural frame, m.
     pub position_m: [f64; 3],
+    /// Slosh mass, kg.
     pub mass_kg: f64,
     /// Inertia of the sloshing fluid (constant), kg m²; adds to J_T only.
     #[serde(default)]
     pub inertia_kg_m2: [[f64; 3]; 3],
     /// Slosh natural frequency at this mass state and axial acceleration, Hz.
     pub freq_hz: f64,
+    /// Slosh damping ratio.
     pub damping: f64,
     /// Mean thrust axis; the slosh mass moves in the plane normal to it.
     #[serde(default = "x_axis")]
@@ -190,18 +216,26 @@ fn x_axis() -> [f64; 3] {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+/// What a sensor measures.
 pub enum SensorKind {
+    /// Angular rate of the sensor's axes (eq. 51).
     RateGyro,
+    /// Attitude of the sensor's axes (eq. 51).
     Attitude,
+    /// Specific force at the sensor (eq. 53).
     Accelerometer,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// A sensor at a gridpoint.
 pub struct Sensor {
+    /// Sensor name.
     pub name: String,
     #[serde(rename = "type")]
+    /// Rate gyro, attitude or accelerometer.
     pub kind: SensorKind,
+    /// The gridpoint whose mode slopes it sees.
     pub gridpoint: String,
     /// Sensor location; defaults to the gridpoint's position.
     #[serde(default)]
@@ -210,15 +244,20 @@ pub struct Sensor {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// A flight condition: velocity, dynamic pressure, other axial force, aerodynamics.
 pub struct FlightCondition {
+    /// Condition name.
     pub name: String,
+    /// Airspeed, m/s.
     pub velocity_m_s: f64,
+    /// Dynamic pressure, Pa.
     pub dynamic_pressure_pa: f64,
     /// Axial force not produced by the effectors (fixed engines' thrust minus drag),
     /// N along +x. With the effector thrusts it sets the thrust acceleration a_B.
     #[serde(default)]
     pub axial_force_other_n: f64,
     #[serde(default)]
+    /// Rigid-body aerodynamics (none: a vacuum condition).
     pub aero: Option<Aero>,
 }
 
@@ -234,6 +273,7 @@ pub struct Aero {
     #[serde(default)]
     pub cy_beta: Option<f64>,
     #[serde(default)]
+    /// Reference area, m².
     pub ref_area_m2: Option<f64>,
     /// Centre of pressure in the structural frame, m.
     #[serde(default)]
@@ -245,13 +285,18 @@ pub struct Aero {
     #[serde(default)]
     pub k_tr: Option<[[f64; 3]; 3]>,
     #[serde(default)]
+    /// C_tv, N/(m/s).
     pub c_tv: Option<[[f64; 3]; 3]>,
     #[serde(default)]
+    /// C_tω, N/(rad/s).
     pub c_tw: Option<[[f64; 3]; 3]>,
     #[serde(default)]
+    /// K_rr, N m/rad.
     pub k_rr: Option<[[f64; 3]; 3]>,
     #[serde(default)]
+    /// C_rv, N m/(m/s).
     pub c_rv: Option<[[f64; 3]; 3]>,
     #[serde(default)]
+    /// C_rω, N m/(rad/s).
     pub c_rw: Option<[[f64; 3]; 3]>,
 }

@@ -5,6 +5,7 @@
 
 /// A right-hand side ẋ = f(t, x).
 pub trait Rhs {
+    /// Dimension of the state.
     fn dim(&self) -> usize;
     /// Writes f(t, x) into `dx`. An error stops the integration (e.g. a singular mass
     /// matrix or a non-physical state).
@@ -15,22 +16,35 @@ pub trait Rhs {
 }
 
 #[derive(Debug, thiserror::Error)]
+/// Why an integration stopped.
 pub enum IntegrateError {
     #[error("invalid integration setting: {0}")]
+    /// A bad setting (step, tolerance, grid).
     Setting(String),
+    /// The right-hand side failed.
     #[error("right-hand side failed at t = {t} s: {msg}")]
-    Rhs { t: f64, msg: String },
+    Rhs {
+        /// Time of the failing evaluation, s.
+        t: f64,
+        /// Its message.
+        msg: String,
+    },
     #[error("state became non-finite at t = {0} s")]
+    /// The state became NaN or infinite at this time (s).
     NonFinite(f64),
     #[error("step size underflow at t = {0} s (stiff or singular dynamics)")]
+    /// The adaptive step fell below its floor at this time (s).
     StepUnderflow(f64),
 }
 
 /// Statistics of a run.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Stats {
+    /// Accepted steps.
     pub steps: usize,
+    /// Rejected steps (adaptive only).
     pub rejected: usize,
+    /// Right-hand-side evaluations.
     pub evaluations: usize,
 }
 
@@ -135,7 +149,9 @@ pub fn rk4<R: Rhs, F: FnMut(f64, &[f64])>(
 /// Tolerances and limits of the adaptive integrator.
 #[derive(Debug, Clone, Copy)]
 pub struct Tolerance {
+    /// Relative tolerance.
     pub rtol: f64,
+    /// Absolute tolerance.
     pub atol: f64,
     /// Initial step (0: chosen automatically).
     pub h0: f64,

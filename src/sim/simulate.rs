@@ -25,17 +25,20 @@ use crate::model::vehicle::Vehicle;
 use crate::sim::integrate::{self, IntegrateError, Rhs, Stats, Tolerance};
 
 #[derive(Debug, thiserror::Error)]
+/// Why a simulation could not be built or run.
 pub enum SimError {
     /// A bad setting: where it came from, the field, the reason.
     #[error(transparent)]
     Input(#[from] crate::schema::FieldError),
     #[error(transparent)]
+    /// The plant model could not be built.
     Model(#[from] ModelError),
     /// The vehicle's `[control]` section is invalid (a field error of the vehicle file,
     /// kept apart from the simulation's own).
     #[error(transparent)]
     Control(ControlError),
     #[error("simulation failed: {0}")]
+    /// The integration failed.
     Integrate(#[from] IntegrateError),
 }
 
@@ -130,21 +133,27 @@ impl History {
 /// A time history: one column per channel, rows at the output times.
 #[derive(Debug, Clone)]
 pub struct TimeHistory {
+    /// Channel names (`t` first).
     pub names: Vec<String>,
+    /// Channel units.
     pub units: Vec<String>,
+    /// Channel values, one vector per channel, one entry per output time.
     pub columns: Vec<Vec<f64>>,
+    /// Integrator statistics.
     pub stats: Stats,
     /// File metadata: the simulation definition (JSON), vehicle, condition, integrator.
     pub metadata: BTreeMap<String, String>,
 }
 
 impl TimeHistory {
+    /// A channel by name.
     pub fn column(&self, name: &str) -> Option<&[f64]> {
         self.names
             .iter()
             .position(|n| n == name)
             .map(|i| self.columns[i].as_slice())
     }
+    /// Number of output times.
     pub fn n_rows(&self) -> usize {
         self.columns.first().map_or(0, |c| c.len())
     }
@@ -534,12 +543,15 @@ impl Simulation {
         })
     }
 
+    /// The initial state.
     pub fn initial_state(&self) -> &[f64] {
         &self.x0
     }
+    /// The output times, s.
     pub fn grid(&self) -> &[f64] {
         &self.grid
     }
+    /// The nonlinear plant.
     pub fn plant(&self) -> &NonlinearPlant {
         &self.plant
     }

@@ -12,16 +12,23 @@ use crate::study::definition::{Requirement, StudyFile};
 
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
+/// Why a dataset could not be checked (the message names the file or requirement).
 pub struct CheckError(pub String);
 
 /// One requirement's verdict.
 #[derive(Debug, Clone, Serialize)]
 pub struct Verdict {
+    /// Requirement name.
     pub name: String,
+    /// The metric judged.
     pub metric: String,
+    /// ">=" or "<=".
     pub comparator: String,
+    /// The limit.
     pub limit: f64,
+    /// Success probability R to demonstrate.
     pub probability: f64,
+    /// Confidence C.
     pub confidence: f64,
     /// Dispersed samples evaluated.
     pub n: u64,
@@ -31,6 +38,7 @@ pub struct Verdict {
     pub rejected_or_failed: u64,
     /// Samples whose metric does not exist (no crossing): counted as passing.
     pub missing: u64,
+    /// Fraction of the N samples that pass.
     pub success_fraction: f64,
     /// Clopper–Pearson upper bound on the failure probability at the confidence.
     pub failure_upper_bound: f64,
@@ -39,6 +47,7 @@ pub struct Verdict {
     pub tolerance_bound: Option<f64>,
     /// Samples needed to demonstrate (R, C) with the observed failures.
     pub n_needed: u64,
+    /// Whether the requirement is demonstrated (no more failures than R at C allows).
     pub pass: bool,
     /// Each evaluated sample's worst matching value (ok samples that have the metric),
     /// for histograms.
@@ -273,9 +282,13 @@ pub fn check_tables(
 /// One metric column of the margins table per (condition, loop), dispersed samples
 /// only, with the applied parameter values for sensitivity.
 pub struct MetricData {
+    /// Flight condition.
     pub condition: String,
+    /// Loop.
     pub loop_name: String,
+    /// Metric (a margins column).
     pub metric: String,
+    /// (sample id, value) of each dispersed sample that has it.
     pub values: Vec<(u64, f64)>,
 }
 

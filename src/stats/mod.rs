@@ -87,10 +87,15 @@ pub fn tolerance_rank(n: u64, r: f64, c: f64) -> Option<u64> {
 /// Summary of one metric.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Summary {
+    /// Number of values.
     pub count: usize,
+    /// Mean.
     pub mean: f64,
+    /// Sample standard deviation.
     pub std: f64,
+    /// Smallest value.
     pub min: f64,
+    /// Largest value.
     pub max: f64,
     /// Percentiles 0.135, 2.275, 50, 97.725, 99.865 (linear interpolation).
     pub percentiles: [f64; 5],
@@ -100,6 +105,7 @@ pub struct Summary {
 
 pub use crate::dataset::envelope::PERCENTILES;
 
+/// Count, mean, std, min, max, percentiles and the `n_worst` smallest values' sample ids of (sample id, value) pairs; `None` when empty.
 pub fn summarize(values: &[(u64, f64)], n_worst: usize) -> Option<Summary> {
     let mut v: Vec<(u64, f64)> = values
         .iter()

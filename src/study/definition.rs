@@ -10,8 +10,11 @@ pub use crate::schema::study::*;
 /// A loaded study: its text (for hashing), directory and the nominal vehicle files.
 #[derive(Debug, Clone)]
 pub struct Study {
+    /// The study file's path, as given.
     pub path: String,
+    /// The study file's text (hashed into the dataset's identity).
     pub text: String,
+    /// The study as parsed.
     pub def: StudyFile,
     /// (vehicle file path as given, parsed definition, condition index)
     pub vehicles: Vec<(String, VehicleFile, usize)>,
@@ -47,6 +50,7 @@ impl Study {
         )
     }
 
+    /// Reads the study file and every vehicle it names, and checks them.
     pub fn load(path: &Path) -> Result<Study, VehicleError> {
         let name = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| VehicleError::Io {

@@ -75,7 +75,9 @@ enum Step {
 pub struct Dim {
     /// Column name in the samples table: the resolved path.
     pub name: String,
+    /// The draw's distribution.
     pub dist: Dist,
+    /// How the draw changes the nominal value.
     pub apply: Apply,
     /// Every numeric leaf this draw changes.
     leaves: Vec<Vec<Step>>,
@@ -86,9 +88,13 @@ pub struct Dim {
 /// The sampler of a study: dimensions, correlation, scheme and seed.
 #[derive(Debug, Clone)]
 pub struct Sampler {
+    /// One dimension per dispersed parameter (or shared group).
     pub dims: Vec<Dim>,
+    /// Master seed.
     pub seed: u64,
+    /// Dispersed samples N.
     pub n_samples: u64,
+    /// Random or Latin hypercube.
     pub scheme: Scheme,
     /// (dimension indices, lower Cholesky factor of the correlation).
     groups: Vec<(Vec<usize>, DMatrix<f64>)>,

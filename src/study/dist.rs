@@ -79,42 +79,61 @@ pub fn norm_quantile(p: f64) -> f64 {
 pub enum Dist {
     /// Normal with `sigma` (or `three_sigma`) about `mean` (default 0).
     Normal {
+        /// Mean.
         #[serde(default)]
         mean: f64,
+        /// Standard deviation.
         #[serde(default)]
         sigma: Option<f64>,
+        /// Three standard deviations (instead of `sigma`).
         #[serde(default)]
         three_sigma: Option<f64>,
     },
     /// Normal truncated exactly to [lower, upper] (the truncated law, not clamping).
     TruncatedNormal {
+        /// Mean.
         #[serde(default)]
         mean: f64,
+        /// Standard deviation.
         #[serde(default)]
         sigma: Option<f64>,
+        /// Three standard deviations (instead of `sigma`).
         #[serde(default)]
         three_sigma: Option<f64>,
+        /// Lower bound.
         lower: f64,
+        /// Upper bound.
         upper: f64,
     },
+    /// Uniform on [lower, upper].
     Uniform {
+        /// Lower bound.
         lower: f64,
+        /// Upper bound.
         upper: f64,
     },
+    /// Triangular on [lower, upper] with its mode.
     Triangular {
+        /// Lower bound.
         lower: f64,
+        /// Mode.
         mode: f64,
+        /// Upper bound.
         upper: f64,
     },
     /// ln d ~ N(ln median, sigma_ln²).
     Lognormal {
+        /// Median.
         #[serde(default = "one")]
         median: f64,
+        /// σ of ln d.
         sigma_ln: f64,
     },
     /// One of `values`, with optional `weights` (default equal).
     Choice {
+        /// The values.
         values: Vec<f64>,
+        /// Their weights (empty: equal).
         #[serde(default)]
         weights: Vec<f64>,
     },

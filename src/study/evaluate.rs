@@ -51,6 +51,7 @@ pub struct ConditionResult {
 pub struct SampleResult {
     /// 0 is the nominal vehicle; 1..=N the dispersed samples.
     pub id: u64,
+    /// Ok, rejected or failed.
     pub status: SampleStatus,
     /// Why the sample was rejected or failed (empty when it is ok).
     pub message: String,
@@ -75,6 +76,7 @@ pub struct Evaluator {
 #[derive(Debug, thiserror::Error)]
 pub enum EvaluateError {
     #[error(transparent)]
+    /// A dispersion could not be resolved against the vehicle.
     Dispersion(#[from] DispersionError),
     /// The dispersions resolve to different parameters at two flight conditions.
     #[error("{0}")]
