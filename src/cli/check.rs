@@ -49,53 +49,7 @@ fn check(
         "the study has no [[requirements]]"
     );
     let v = flexmc::stats::check::check(dataset, &st.requirements)?;
-    out!(
-        "{:<32} {:<34} {:>6} {:>5} {:>8} {:>10} {:>11} {:>8} {:>6}",
-        "requirement",
-        "rule",
-        "N",
-        "fail",
-        "success",
-        "p_fail UB",
-        "tol. bound",
-        "N need",
-        "result"
-    );
-    for r in &v {
-        out!(
-            "{:<32} {:<34} {:>6} {:>5} {:>8.5} {:>10.3e} {:>11} {:>8} {:>6}",
-            r.name,
-            format!("{} {} {}", r.metric, r.comparator, r.limit),
-            r.n,
-            r.failures,
-            r.success_fraction,
-            r.failure_upper_bound,
-            r.tolerance_bound
-                .map_or("-".to_string(), |t| format!("{t:.4}")),
-            r.n_needed,
-            if r.pass { "PASS" } else { "FAIL" }
-        );
-        if r.rejected_or_failed > 0 || r.missing > 0 {
-            out!(
-                "{:<32} ({} rejected/failed samples{}, {} without the metric counted as passing)",
-                "",
-                r.rejected_or_failed,
-                if r.rejected_or_failed > 0 {
-                    " counted as failures"
-                } else {
-                    ""
-                },
-                r.missing
-            );
-        }
-    }
-    out!(
-        "(R = probability, C = confidence per requirement: {})",
-        v.iter()
-            .map(|r| format!("{} @ {}", r.probability, r.confidence))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
+    out!("{}", flexmc::stats::check::VerdictText(&v));
     if let Some(p) = parquet {
         flexmc::stats::check::verdict_table(&v).write(p)?;
     }

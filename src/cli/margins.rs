@@ -7,8 +7,6 @@ use anyhow::{Context, Result};
 
 use flexmc::model::vehicle;
 
-use super::*;
-
 /// The arguments of `flexmc margins`.
 #[derive(clap::Args)]
 pub struct Args {
@@ -78,97 +76,10 @@ fn margins(
     let r = analyze(&v, k, &ctrl, at, &GridOptions::default())?;
     if let Some(n) = timing {
         anyhow::ensure!(n > 0, "--timing: the repetition count must be at least 1");
-        let mut times = Vec::with_capacity(n);
-        for _ in 0..n {
-            let t0 = std::time::Instant::now();
-            std::hint::black_box(analyze(&v, k, &ctrl, at, &GridOptions::default())?);
-            times.push(t0.elapsed().as_secs_f64());
-        }
-        times.sort_by(|a, b| a.total_cmp(b));
-        let mean = times.iter().sum::<f64>() / n as f64;
-        out!(
-            "timing: {n} repetitions, per sample mean {:.3} ms, median {:.3} ms, min {:.3} ms",
-            1e3 * mean,
-            1e3 * times[n / 2],
-            1e3 * times[0]
-        );
+        let t = flexmc::frequency::margins::time_analysis(&v, k, &ctrl, at, n)?;
+        out!("{t}");
     }
-    out!(
-        "{} / {}  (loops broken at {})",
-        r.vehicle,
-        r.condition,
-        r.break_at
-    );
-    out!(
-        "{:<14} {:>9} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} {:>8}",
-        "loop",
-        "GMlow dB",
-        "at Hz",
-        "GMhigh dB",
-        "at Hz",
-        "PM deg",
-        "at Hz",
-        "DM s",
-        "disk a",
-        "dGM dB",
-        "dPM deg"
-    );
-    for l in &r.loops {
-        let c = &l.classical;
-        out!(
-            "{:<14} {:>9} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>8.4} {:>8.2} {:>8.2}",
-            l.loop_name,
-            opt(c.gm_low_db, 2),
-            opt(c.gm_low_freq_hz, 3),
-            opt(c.gm_high_db, 2),
-            opt(c.gm_high_freq_hz, 3),
-            opt(c.pm_deg, 2),
-            opt(c.pm_freq_hz, 3),
-            opt(c.delay_margin_s, 4),
-            l.disk.alpha,
-            l.disk.gain_db,
-            l.disk.phase_deg
-        );
-    }
-    let m = &r.multiloop_disk;
-    out!(
-        "multi-loop disk margin: alpha {:.4}, +/-{:.2} dB, +/-{:.2} deg at {:.3} Hz",
-        m.alpha,
-        m.gain_db,
-        m.phase_deg,
-        m.freq_hz
-    );
-    out!(
-        "{:<14} {:<14} {:>9} {:>10} {:>9} {:<17} {:>8}",
-        "loop",
-        "mode",
-        "freq Hz",
-        "peak dB",
-        "phase",
-        "class",
-        "PM deg"
-    );
-    for md in &r.modes {
-        out!(
-            "{:<14} {:<14} {:>9.4} {:>10.2} {:>9.1} {:<17} {:>8}",
-            md.loop_name,
-            md.mode,
-            md.freq_hz,
-            md.peak_gain_db,
-            md.phase_deg,
-            md.class,
-            opt(md.pm_deg, 1)
-        );
-    }
-    let e = &r.eigen;
-    out!(
-        "closed loop: {} states, stable {}, max Re {:.4e} 1/s, min damping {:.4} at {:.3} Hz",
-        e.n_states,
-        e.stable,
-        e.max_real,
-        e.min_damping,
-        e.min_damping_freq_hz
-    );
+    out!("{r}");
     let (tm, tmd, tr) = flexmc::dataset::tables::report_tables(&r);
     for (table, path) in [tm, tmd, tr].iter_mut().zip(outs) {
         if let Some(p) = path {

@@ -720,3 +720,55 @@ fn unwrapped_phase_deg(on_grid: &[C64]) -> Vec<f64> {
     }
     phase_unwrapped
 }
+
+/// Wall-clock time of the whole per-sample analysis over repetitions on one thread.
+#[derive(Debug, Clone, Copy)]
+pub struct Timing {
+    /// Repetitions.
+    pub n: usize,
+    /// Mean time per analysis, s.
+    pub mean_s: f64,
+    /// Median time, s.
+    pub median_s: f64,
+    /// Shortest time, s.
+    pub min_s: f64,
+}
+
+impl std::fmt::Display for Timing {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "timing: {} repetitions, per sample mean {:.3} ms, median {:.3} ms, min {:.3} ms",
+            self.n,
+            1e3 * self.mean_s,
+            1e3 * self.median_s,
+            1e3 * self.min_s
+        )
+    }
+}
+
+/// Times `n` (≥ 1) repetitions of [`analyze`] with the default grid (assembly,
+/// kernel, every loop on the full grid, mode peaks, disk margins, closed-loop
+/// eigenvalues).
+pub fn time_analysis(
+    v: &Vehicle,
+    cond: usize,
+    ctrl: &ControlSystem,
+    at: BreakAt,
+    n: usize,
+) -> Result<Timing, LoopError> {
+    let n = n.max(1);
+    let mut times = Vec::with_capacity(n);
+    for _ in 0..n {
+        let t0 = std::time::Instant::now();
+        std::hint::black_box(analyze(v, cond, ctrl, at, &GridOptions::default())?);
+        times.push(t0.elapsed().as_secs_f64());
+    }
+    times.sort_by(|a, b| a.total_cmp(b));
+    Ok(Timing {
+        n,
+        mean_s: times.iter().sum::<f64>() / n as f64,
+        median_s: times[n / 2],
+        min_s: times[0],
+    })
+}

@@ -8,3 +8,4 @@ pub mod loops;
 pub mod margins;
 pub mod peaks;
 pub mod response;
+mod text;

@@ -86,3 +86,109 @@ pub fn log_grid_rad_s(f0_hz: f64, f1_hz: f64, n: usize) -> Vec<f64> {
         })
         .collect()
 }
+
+/// What `flexmc show` prints about a vehicle at a flight condition: mass properties
+/// about the integrated CM, thrust acceleration, warnings, the linear model's
+/// channels and its open-loop poles.
+pub struct PlantReport<'a> {
+    /// The vehicle.
+    pub vehicle: &'a crate::model::vehicle::Vehicle,
+    /// The flight condition's index.
+    pub condition: usize,
+    /// Its linear model.
+    pub model: LinearModel,
+    /// The model's poles, rad/s.
+    pub poles: Vec<C64>,
+}
+
+/// The plant report of `v` at condition `cond`.
+pub fn plant_report(
+    v: &crate::model::vehicle::Vehicle,
+    cond: usize,
+    opt: crate::dynamics::linear::LinearOptions,
+) -> Result<PlantReport<'_>, crate::dynamics::linear::ModelError> {
+    let model = crate::dynamics::linear::assemble(v, cond, opt)?;
+    let poles = poles(&model)?;
+    Ok(PlantReport {
+        vehicle: v,
+        condition: cond,
+        model,
+        poles,
+    })
+}
+
+impl std::fmt::Display for PlantReport<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (v, k) = (self.vehicle, self.condition);
+        writeln!(f, "vehicle  {}  ({})", v.def.name, v.source)?;
+        writeln!(f, "condition {}", v.def.conditions[k].name)?;
+        writeln!(f, "m_T      {:.6e} kg", v.m_total)?;
+        let c = v.cm_struct;
+        writeln!(
+            f,
+            "CM       [{:.6}, {:.6}, {:.6}] m (structural frame)",
+            c.x, c.y, c.z
+        )?;
+        let j = v.j_total;
+        writeln!(
+            f,
+            "J_T      diag [{:.6e}, {:.6e}, {:.6e}] kg m^2",
+            j[(0, 0)],
+            j[(1, 1)],
+            j[(2, 2)]
+        )?;
+        let a = crate::dynamics::linear::thrust_accel(v, k);
+        writeln!(f, "a_B      [{:.4}, {:.4}, {:.4}] m/s^2", a.x, a.y, a.z)?;
+        for w in &v.warnings {
+            writeln!(f, "warning: {w}")?;
+        }
+        let m = &self.model;
+        writeln!(
+            f,
+            "linear model: {} states, {} inputs, {} outputs",
+            m.n_states(),
+            m.inputs.len(),
+            m.outputs.len()
+        )?;
+        writeln!(
+            f,
+            "states:  {}",
+            m.states
+                .iter()
+                .map(|s| s.name.as_str())
+                .collect::<Vec<_>>()
+                .join(" ")
+        )?;
+        writeln!(
+            f,
+            "inputs:  {}",
+            m.inputs
+                .iter()
+                .map(|s| s.name.as_str())
+                .collect::<Vec<_>>()
+                .join(" ")
+        )?;
+        writeln!(
+            f,
+            "outputs: {}",
+            m.outputs
+                .iter()
+                .map(|s| s.name.as_str())
+                .collect::<Vec<_>>()
+                .join(" ")
+        )?;
+        write!(f, "open-loop poles (rad/s):")?;
+        for p in &self.poles {
+            if p.im >= 0.0 {
+                let wn = p.norm();
+                let zeta = if wn > 0.0 { -p.re / wn } else { 0.0 };
+                write!(
+                    f,
+                    "\n  {:>12.5} {:+12.5}j   |s| = {:9.4}  zeta = {:8.5}",
+                    p.re, p.im, wn, zeta
+                )?;
+            }
+        }
+        Ok(())
+    }
+}

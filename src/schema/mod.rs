@@ -4,6 +4,7 @@
 //! is validated against physics; [`crate::model`] and [`crate::study`] build checked
 //! models from these.
 
+pub mod beam;
 pub mod control;
 pub mod dispersion;
 pub mod simulation;

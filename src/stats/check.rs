@@ -401,3 +401,175 @@ pub fn verdict_table(v: &[Verdict]) -> crate::dataset::table::Table {
     stamp(&mut t);
     t
 }
+
+/// The verdicts as the table `flexmc check` prints: one row per requirement (rule, N,
+/// failures, success fraction, Clopper–Pearson bound, tolerance bound, N needed,
+/// PASS/FAIL), a note where samples were rejected or had no value, and the R @ C of
+/// each requirement (no trailing newline).
+pub struct VerdictText<'a>(pub &'a [Verdict]);
+
+impl std::fmt::Display for VerdictText<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let v = self.0;
+        writeln!(
+            f,
+            "{:<32} {:<34} {:>6} {:>5} {:>8} {:>10} {:>11} {:>8} {:>6}",
+            "requirement",
+            "rule",
+            "N",
+            "fail",
+            "success",
+            "p_fail UB",
+            "tol. bound",
+            "N need",
+            "result"
+        )?;
+        for r in v {
+            writeln!(
+                f,
+                "{:<32} {:<34} {:>6} {:>5} {:>8.5} {:>10.3e} {:>11} {:>8} {:>6}",
+                r.name,
+                format!("{} {} {}", r.metric, r.comparator, r.limit),
+                r.n,
+                r.failures,
+                r.success_fraction,
+                r.failure_upper_bound,
+                r.tolerance_bound
+                    .map_or("-".to_string(), |t| format!("{t:.4}")),
+                r.n_needed,
+                if r.pass { "PASS" } else { "FAIL" }
+            )?;
+            if r.rejected_or_failed > 0 || r.missing > 0 {
+                writeln!(
+            f,
+                    "{:<32} ({} rejected/failed samples{}, {} without the metric counted as passing)",
+                    "",
+                    r.rejected_or_failed,
+                    if r.rejected_or_failed > 0 {
+                        " counted as failures"
+                    } else {
+                        ""
+                    },
+                    r.missing
+                )?;
+            }
+        }
+        write!(
+            f,
+            "(R = probability, C = confidence per requirement: {})",
+            v.iter()
+                .map(|r| format!("{} @ {}", r.probability, r.confidence))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    }
+}
+
+/// One metric's summary in a dataset: condition, loop, metric and its statistics.
+#[derive(Debug, Clone)]
+pub struct MetricSummary {
+    /// Flight condition.
+    pub condition: String,
+    /// Loop.
+    pub loop_name: String,
+    /// Metric (a margins column).
+    pub metric: String,
+    /// Count, mean, std, min, max, percentiles and worst sample ids.
+    pub summary: super::Summary,
+    /// Dispersed parameters ranked by |Spearman ρ| with the metric, strongest first.
+    pub sensitivity: Vec<(String, super::RankCorrelation)>,
+}
+
+/// What `flexmc summary` prints: per condition, loop and chosen metric its summary,
+/// then the sensitivity rankings (the `top` strongest parameters of each).
+#[derive(Debug, Clone)]
+pub struct SummaryReport {
+    /// Per (condition, loop, metric), in that order.
+    pub metrics: Vec<MetricSummary>,
+    /// Parameters shown per ranking.
+    pub top: usize,
+}
+
+/// The summaries of the metrics in `want` of a dataset's margins table, with each
+/// metric's sensitivity to every dispersed parameter (a parameter without a value for
+/// a sample leaves that pair out).
+pub fn summary_report(
+    dataset: &Path,
+    want: &[String],
+    top: usize,
+) -> Result<SummaryReport, CheckError> {
+    let params = parameters(dataset)?;
+    let mut metrics = Vec::new();
+    for m in margin_metrics(dataset)? {
+        if !want.contains(&m.metric) {
+            continue;
+        }
+        let Some(summary) = super::summarize(&m.values, 5) else {
+            continue;
+        };
+        let ids: Vec<u64> = m.values.iter().map(|v| v.0).collect();
+        let y: Vec<f64> = m.values.iter().map(|v| v.1).collect();
+        let cols: Vec<(String, Vec<f64>)> = params
+            .iter()
+            .map(|(n, map)| {
+                (
+                    n.clone(),
+                    ids.iter()
+                        .map(|i| map.get(i).copied().unwrap_or(f64::NAN))
+                        .collect(),
+                )
+            })
+            .collect();
+        metrics.push(MetricSummary {
+            sensitivity: super::sensitivity(&cols, &y),
+            condition: m.condition,
+            loop_name: m.loop_name,
+            metric: m.metric,
+            summary,
+        });
+    }
+    Ok(SummaryReport { metrics, top })
+}
+
+impl std::fmt::Display for SummaryReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "{:<10} {:<8} {:<12} {:>6} {:>9} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}  worst ids",
+            "condition", "loop", "metric", "count", "mean", "std", "min", "p0.135", "p2.275", "p50", "p97.725", "p99.865", "max"
+        )?;
+        for m in &self.metrics {
+            let s = &m.summary;
+            let p = s.percentiles;
+            writeln!(
+                f,
+                "{:<10} {:<8} {:<12} {:>6} {:>9.4} {:>8.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4}  {:?}",
+                m.condition, m.loop_name, m.metric, s.count, s.mean, s.std, s.min, p[0], p[1], p[2], p[3], p[4], s.max, s.worst
+            )?;
+        }
+        write!(
+            f,
+            "\nsensitivity (Spearman rank correlation with the margin):"
+        )?;
+        for m in &self.metrics {
+            let shown: Vec<String> = m
+                .sensitivity
+                .iter()
+                .take(self.top)
+                .map(|(n, r)| match r.dropped {
+                    0 => format!("{n} {:+.3}", r.rho),
+                    k => format!("{n} {:+.3} ({k} samples without a value left out)", r.rho),
+                })
+                .collect();
+            write!(
+                f,
+                "\n  {} / {} / {}: {}",
+                m.condition,
+                m.loop_name,
+                m.metric,
+                shown.join(", ")
+            )?;
+        }
+        Ok(())
+    }
+}

@@ -2,8 +2,6 @@
 //! u ∈ (0, 1) — which makes Latin hypercube stratification and the Gaussian copula
 //! the same code path for every family.
 
-use serde::{Deserialize, Serialize};
-
 pub use crate::schema::dispersion::Apply;
 
 /// Standard normal CDF Φ(x).
@@ -74,31 +72,24 @@ pub fn norm_quantile(p: f64) -> f64 {
 }
 
 /// A distribution of the draw d.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(tag = "dist", rename_all = "snake_case")]
+#[derive(Debug, Clone)]
 pub enum Dist {
     /// Normal with `sigma` (or `three_sigma`) about `mean` (default 0).
     Normal {
         /// Mean.
-        #[serde(default)]
         mean: f64,
         /// Standard deviation.
-        #[serde(default)]
         sigma: Option<f64>,
         /// Three standard deviations (instead of `sigma`).
-        #[serde(default)]
         three_sigma: Option<f64>,
     },
     /// Normal truncated exactly to [lower, upper] (the truncated law, not clamping).
     TruncatedNormal {
         /// Mean.
-        #[serde(default)]
         mean: f64,
         /// Standard deviation.
-        #[serde(default)]
         sigma: Option<f64>,
         /// Three standard deviations (instead of `sigma`).
-        #[serde(default)]
         three_sigma: Option<f64>,
         /// Lower bound.
         lower: f64,
@@ -124,7 +115,6 @@ pub enum Dist {
     /// ln d ~ N(ln median, sigma_ln²).
     Lognormal {
         /// Median.
-        #[serde(default = "one")]
         median: f64,
         /// σ of ln d.
         sigma_ln: f64,
@@ -134,13 +124,8 @@ pub enum Dist {
         /// The values.
         values: Vec<f64>,
         /// Their weights (empty: equal).
-        #[serde(default)]
         weights: Vec<f64>,
     },
-}
-
-fn one() -> f64 {
-    1.0
 }
 
 impl Dist {
