@@ -3,8 +3,6 @@
 
 use std::path::Path;
 
-use arrow_array::cast::AsArray;
-use arrow_array::types::Float64Type;
 use nalgebra::Vector3;
 
 use super::simulate::*;
@@ -92,68 +90,8 @@ pub(crate) fn read_table(
     vcol: &str,
 ) -> Result<(Vec<f64>, Vec<f64>), SimError> {
     let shown = path.display().to_string();
-    let (names, cols): (Vec<String>, Vec<Vec<f64>>) =
-        if path.extension().and_then(|e| e.to_str()) == Some("parquet") {
-            let batches = crate::schema::table::read_parquet(path)
-                .map_err(|e| ctx.err(field, format!("cannot read table: {e}")))?;
-            let Some(first) = batches.first() else {
-                return Err(ctx.err(field, format!("{shown}: the table has no rows")));
-            };
-            let schema = first.schema();
-            let names: Vec<String> = schema.fields().iter().map(|f| f.name().clone()).collect();
-            let mut cols = vec![Vec::new(); names.len()];
-            for b in &batches {
-                for (i, col) in cols.iter_mut().enumerate() {
-                    match b.column(i).as_primitive_opt::<Float64Type>() {
-                        Some(a) => col.extend(a.iter().map(|x| x.unwrap_or(f64::NAN))),
-                        // Non-float columns are unusable; mark them so a request fails.
-                        None => col.clear(),
-                    }
-                }
-            }
-            (names, cols)
-        } else {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| ctx.err(field, format!("cannot read {shown}: {e}")))?;
-            let mut lines = text
-                .lines()
-                .enumerate()
-                .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-            let Some((_, header)) = lines.next() else {
-                return Err(ctx.err(field, format!("{shown}: empty file")));
-            };
-            let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
-            let mut cols = vec![Vec::new(); names.len()];
-            for (ln, l) in lines {
-                let cells: Vec<&str> = l.split(',').collect();
-                if cells.len() != names.len() {
-                    return Err(ctx.err(
-                        field,
-                        format!(
-                            "{shown}:{}: {} cells, the header has {}",
-                            ln + 1,
-                            cells.len(),
-                            names.len()
-                        ),
-                    ));
-                }
-                for (i, c) in cells.iter().enumerate() {
-                    let x: f64 = c.trim().parse().map_err(|_| {
-                        ctx.err(
-                            field,
-                            format!(
-                                "{shown}:{}: column '{}': '{}' is not a number",
-                                ln + 1,
-                                names[i],
-                                c.trim()
-                            ),
-                        )
-                    })?;
-                    cols[i].push(x);
-                }
-            }
-            (names, cols)
-        };
+    let (names, cols) =
+        crate::schema::table::read_columns(path).map_err(|reason| ctx.err(field, reason))?;
     let pick = |want: &str| -> Result<Vec<f64>, SimError> {
         match names.iter().position(|n| n == want) {
             Some(i) if !cols[i].is_empty() => Ok(cols[i].clone()),
