@@ -2,6 +2,7 @@
 //! runner with checkpoint/resume and shards, re-runs, and time-history envelopes.
 
 pub mod envelope;
+pub mod manifest;
 pub mod run;
 pub mod table;
 pub mod tables;

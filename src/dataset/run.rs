@@ -7,7 +7,6 @@
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
 use crate::dataset::table::{Table, Values};
 use crate::dataset::tables::{report_tables, time_history_table};
@@ -62,27 +61,7 @@ pub struct RunOptions {
     pub seed: Option<u64>,
 }
 
-/// `dataset.json`: what a dataset directory holds.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct Manifest {
-    /// The study's name.
-    pub study_name: String,
-    /// FNV-1a hash of the study text.
-    pub study_hash: String,
-    /// Dispersed samples N (ids 1..=N; 0 is the nominal).
-    pub samples: u64,
-    /// Master seed.
-    pub seed: u64,
-    /// Samples per part file.
-    pub chunk_samples: u64,
-    /// The flexmc version that created the dataset.
-    pub flexmc_version: String,
-    /// The study file's text.
-    pub study_text: String,
-    /// Absolute path of the study file (vehicle paths are relative to it).
-    #[serde(default)]
-    pub study_path: String,
-}
+pub use super::manifest::Manifest;
 
 #[derive(Debug, Clone, Default)]
 /// What a run did.

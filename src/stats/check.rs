@@ -7,7 +7,7 @@ use arrow_array::{Array, Float64Array, RecordBatch, StringArray, UInt64Array};
 use serde::Serialize;
 
 use super::{clopper_pearson_upper, required_samples, tolerance_rank};
-use crate::dataset::run::Manifest;
+use crate::dataset::manifest::Manifest;
 use crate::study::definition::{Requirement, StudyFile};
 
 #[derive(Debug, thiserror::Error)]
