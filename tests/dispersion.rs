@@ -551,3 +551,54 @@ fn draws_agree_with_independent_samplers() {
     );
     assert!((norm_cdf(1.0) - 0.841_344_746_068_542_9).abs() < 1e-15);
 }
+
+/// Issue 16: the truncated normal's quantile is exact to 1e-12 relative however far in
+/// the tail, against mpmath at 60 digits (tests/reference/truncated_normal_mpmath.json,
+/// written by tests/python/truncnorm_reference.py and re-checked against mpmath by
+/// tests/python/test_truncnorm_reference.py) — bounds out to 40σ, where Φ underflows
+/// (the CDF-difference form returned the bound for every draw, or NaN). The CDF is its
+/// inverse there too, and σ = 0.01 on [0.40, 0.41] (the issue's case) draws inside.
+#[test]
+fn truncated_normal_matches_mpmath_to_1e12_out_to_40_sigma() {
+    let text = std::fs::read_to_string("tests/reference/truncated_normal_mpmath.json").unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let mut worst: f64 = 0.0;
+    for c in v["cases"].as_array().unwrap() {
+        let (lo, hi, u) = (
+            c["lower"].as_f64().unwrap(),
+            c["upper"].as_f64().unwrap(),
+            c["u"].as_f64().unwrap(),
+        );
+        let want: f64 = c["z"].as_str().unwrap().parse().unwrap();
+        let d = Dist::TruncatedNormal {
+            mean: 0.0,
+            sigma: Some(1.0),
+            three_sigma: None,
+            lower: lo,
+            upper: hi,
+        };
+        let z = d.quantile(u);
+        let rel = (z - want).abs() / want.abs().max(1.0);
+        worst = worst.max(rel);
+        assert!(rel <= 1e-12, "[{lo}, {hi}] u = {u}: {z} vs mpmath {want} ({rel:.2e})");
+        // The CDF inverts the quantile to 1e-12 absolute (in log space the
+        // difference ln Q(z) − ln Q(a) carries ~1e-15 of rounding).
+        let back = d.cdf(z);
+        assert!(
+            (back - u).abs() <= 1e-12,
+            "[{lo}, {hi}] cdf(quantile({u})) = {back}"
+        );
+    }
+    println!("truncated normal vs mpmath: worst relative error {worst:.2e}");
+    // σ = 0.01 on [0.40, 0.41] about 0: every draw strictly inside, spread across.
+    let d = Dist::TruncatedNormal {
+        mean: 0.0,
+        sigma: Some(0.01),
+        three_sigma: None,
+        lower: 0.40,
+        upper: 0.41,
+    };
+    let draws: Vec<f64> = (1..100).map(|k| d.quantile(k as f64 / 100.0)).collect();
+    assert!(draws.iter().all(|x| x.is_finite() && *x > 0.40 && *x < 0.41));
+    assert!(draws.windows(2).all(|w| w[1] > w[0]), "strictly increasing");
+}

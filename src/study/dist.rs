@@ -71,6 +71,55 @@ pub fn norm_quantile(p: f64) -> f64 {
     x
 }
 
+/// ln Q(z), Q(z) = 1 − Φ(z) the upper tail, accurate where Q itself underflows: erfc
+/// up to z = 5, beyond it Q = φ(z)·R(z) with the Mills ratio R by its continued
+/// fraction R(z) = 1/(z + 1/(z + 2/(z + 3/(z + …)))), evaluated backwards.
+pub fn ln_upper_tail(z: f64) -> f64 {
+    if z < 5.0 {
+        return (0.5 * libm::erfc(z / std::f64::consts::SQRT_2)).ln();
+    }
+    let mut t = z;
+    for k in (1..=120).rev() {
+        t = z + k as f64 / t;
+    }
+    -0.5 * z * z - 0.5 * (2.0 * std::f64::consts::PI).ln() - t.ln()
+}
+
+/// The quantile of the standard normal truncated to [a, b] with 0 ≤ a < b at
+/// probability u counted from a (or, with `from_top`, from b), by solving
+/// ln Q(z) = target with Newton's method in log space, where
+/// target = ln Q(a) + ln(1 − u(1 − Q(b)/Q(a))) (from a) or
+/// ln Q(a) + ln(Q(b)/Q(a) + u(1 − Q(b)/Q(a))) (from b): exact to rounding however
+/// far in the tail (Q(40) ≈ 4e−350 underflows double precision, which made the plain
+/// CDF-difference form return the bound or NaN).
+fn truncated_upper_quantile(a: f64, b: f64, u: f64, from_top: bool) -> f64 {
+    let (la, lb) = (ln_upper_tail(a), ln_upper_tail(b));
+    let d = lb - la;
+    let target = if from_top {
+        // ln(e^d + u(1 − e^d)) as a log-sum-exp.
+        let (x, y) = (d, u.ln() + (-d.exp_m1()).ln());
+        let m = x.max(y);
+        la + m + ((x - m).exp() + (y - m).exp()).ln()
+    } else {
+        // ln(1 − u(1 − e^d)) without cancellation.
+        la + (-u * (-d.exp_m1())).ln_1p()
+    };
+    // Start: the exponential approximation of the tail.
+    let mut z = (a - (target - la) / a.max(1.0)).clamp(a, b);
+    for _ in 0..100 {
+        // f(z) = ln Q(z) − target, f'(z) = −φ(z)/Q(z).
+        let lq = ln_upper_tail(z);
+        let dlq = -(-0.5 * z * z - 0.5 * (2.0 * std::f64::consts::PI).ln() - lq).exp();
+        let step = (lq - target) / dlq;
+        let next = (z - step).clamp(a, b);
+        if (next - z).abs() <= 1e-16 * z.abs().max(1.0) {
+            return next;
+        }
+        z = next;
+    }
+    z
+}
+
 /// A distribution of the draw d.
 #[derive(Debug, Clone)]
 pub enum Dist {
@@ -245,10 +294,11 @@ impl Dist {
             } => {
                 let s = Self::sigma(*sigma, *three_sigma).unwrap_or(f64::NAN);
                 let (a, b) = ((lower - mean) / s, (upper - mean) / s);
-                // Work in the tail nearer zero-probability loss: mirror when a > 0.
                 let z = if a > 0.0 {
-                    let (fa, fb) = (norm_cdf(-b), norm_cdf(-a));
-                    -norm_quantile(fb - u * (fb - fa))
+                    truncated_upper_quantile(a, b, u, false)
+                } else if b < 0.0 {
+                    // Mirrored: u counts from the top of [−b, −a] (no 1 − u rounding).
+                    -truncated_upper_quantile(-b, -a, u, true)
                 } else {
                     let (fa, fb) = (norm_cdf(a), norm_cdf(b));
                     norm_quantile(fa + u * (fb - fa))
@@ -301,8 +351,20 @@ impl Dist {
                     return 1.0;
                 }
                 let s = Self::sigma(*sigma, *three_sigma).unwrap_or(f64::NAN);
-                let (fa, fb) = (norm_cdf((lower - mean) / s), norm_cdf((upper - mean) / s));
-                (norm_cdf((x - mean) / s) - fa) / (fb - fa)
+                let (a, b, z) = ((lower - mean) / s, (upper - mean) / s, (x - mean) / s);
+                // In log space in either tail, where Φ differences underflow.
+                let frac = |a: f64, b: f64, z: f64| {
+                    let (la, lb, lz) = (ln_upper_tail(a), ln_upper_tail(b), ln_upper_tail(z));
+                    (lz - la).exp_m1() / (lb - la).exp_m1()
+                };
+                if a > 0.0 {
+                    frac(a, b, z)
+                } else if b < 0.0 {
+                    1.0 - frac(-b, -a, -z)
+                } else {
+                    let (fa, fb) = (norm_cdf(a), norm_cdf(b));
+                    (norm_cdf(z) - fa) / (fb - fa)
+                }
             }
             Dist::Uniform { lower, upper } => ((x - lower) / (upper - lower)).clamp(0.0, 1.0),
             Dist::Triangular { lower, mode, upper } => {
