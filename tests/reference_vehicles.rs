@@ -116,7 +116,7 @@ fn nominal_closed_loop_is_stable_and_pitch_equals_yaw() {
             (Some(a), Some(b)) => {
                 eprintln!("{c} {what}: pitch {a} yaw {b} (diff {:.2e})", a - b);
                 assert!(
-                    (a - b).abs() <= 1e-7 * a.abs().max(1.0),
+                    a == b || (a - b).abs() <= 1e-7 * a.abs().max(1.0),
                     "{c} {what}: {a} vs {b}"
                 )
             }
@@ -247,18 +247,21 @@ fn every_shipped_study_runs() {
 }
 
 /// Issue 7, item 3: the full shipped studies, run as the README says, and `flexmc
-/// check` on their output: heavy-lift and fin-missile pass every requirement they
-/// ship with (closed-loop stability and first-bending gain stabilization included);
+/// check` on their output: fin-missile passes every requirement it ships with;
 /// Greensite fails by design, on closed-loop stability only (its published-style
-/// notch is not robust to the dispersions — see README).
+/// notch is not robust to the dispersions — see README); heavy-lift fails on its
+/// high-frequency gain margin only, since issue 16 made the requirement use the margin
+/// that sees every crossing (`gm_high_all_db`): the max-q pitch crossing near 0.5 Hz
+/// lies inside the slosh windows, which `gm_high_db` skipped, and leaves less than
+/// 6 dB in a few percent of the samples.
 #[test]
 fn shipped_studies_pass_their_requirements_or_fail_as_documented() {
     let d = std::env::temp_dir().join(format!("flexmc-full-studies-{}", std::process::id()));
     let exe = env!("CARGO_BIN_EXE_flexmc");
-    for (study, pass) in [
-        ("heavy-lift", true),
-        ("fin-missile", true),
-        ("greensite-maxq", false),
+    for (study, failing_want) in [
+        ("heavy-lift", Some("high-frequency gain margin")),
+        ("fin-missile", None),
+        ("greensite-maxq", Some("closed loop stable")),
     ] {
         let out = d.join(study);
         run_study(Path::new(&format!("dispersions/{study}.toml")), &out, &[]);
@@ -270,13 +273,13 @@ fn shipped_studies_pass_their_requirements_or_fail_as_documented() {
         println!("{study}:\n{table}");
         assert_eq!(
             c.status.code(),
-            Some(if pass { 0 } else { 1 }),
+            Some(if failing_want.is_none() { 0 } else { 1 }),
             "{study}:\n{table}"
         );
-        if !pass {
+        if let Some(want) = failing_want {
             let failing: Vec<&str> = table.lines().filter(|l| l.ends_with("FAIL")).collect();
             assert_eq!(failing.len(), 1, "{table}");
-            assert!(failing[0].starts_with("closed loop stable"), "{table}");
+            assert!(failing[0].starts_with(want), "{table}");
         }
     }
     let _ = std::fs::remove_dir_all(&d);

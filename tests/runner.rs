@@ -148,12 +148,14 @@ fn killed_run_resumes_to_the_uninterrupted_dataset() {
         done < 8,
         "the run finished before it was killed ({done} parts)"
     );
-    // Restarting without --resume is refused; with it the dataset completes.
-    let (ok, _, err) = run(&[s, "--out", part.to_str().unwrap()]);
-    assert!(!ok && err.contains("--resume"), "{err}");
-    let (ok, out, err) = run(&[s, "--out", part.to_str().unwrap(), "--resume"]);
+    // Issue 16: the same command line joins the dataset and completes it (no
+    // --resume needed); --resume on the complete dataset finds nothing to do.
+    let (ok, out, err) = run(&[s, "--out", part.to_str().unwrap()]);
     assert!(ok, "{err}");
     assert!(out.contains("skipped as complete"), "{out}");
+    let (ok, out, err) = run(&[s, "--out", part.to_str().unwrap(), "--resume"]);
+    assert!(ok, "{err}");
+    assert!(out.contains("0 samples run"), "{out}");
     assert_eq!(tables(&full), tables(&part));
     // No temporary files are left behind.
     for t in ["samples", "margins", "modes"] {
@@ -174,10 +176,11 @@ fn another_studys_dataset_is_never_overwritten() {
     let out = d.join("ds");
     assert!(run(&[s, "--out", out.to_str().unwrap()]).0);
     let before = std::fs::read_to_string(out.join("dataset.json")).unwrap();
+    // Issue 16: the refusal names what differs.
     let (ok, _, err) = run(&[s, "--out", out.to_str().unwrap(), "--seed", "7"]);
-    assert!(!ok && err.contains("another study"), "{err}");
+    assert!(!ok && err.contains("this study with seed 20261214 (this run: 7)"), "{err}");
     let (ok, _, err) = run(&[s, "--out", out.to_str().unwrap(), "--seed", "7", "--resume"]);
-    assert!(!ok && err.contains("another study"), "{err}");
+    assert!(!ok && err.contains("this study with seed 20261214 (this run: 7)"), "{err}");
     assert_eq!(
         before,
         std::fs::read_to_string(out.join("dataset.json")).unwrap()
@@ -299,7 +302,7 @@ fn rerun_reproduces_stored_margins_exactly() {
     let study = test_study(&d, 12);
     let out = d.join("ds");
     assert!(run(&[study.to_str().unwrap(), "--out", out.to_str().unwrap()]).0);
-    let again = flexmc::dataset::run::rerun(&out, None, &[3, 7], true).unwrap();
+    let again = flexmc::dataset::run::rerun(&out, None, &[3, 7], true, false).unwrap();
     let margins = flexmc::dataset::table::read_parts(&out.join("margins")).unwrap();
     for case in again {
         let id = case.id;
@@ -380,6 +383,7 @@ fn in_memory_results_equal_the_dataset() {
         force: false,
         samples: None,
         seed: None,
+        cancel: None,
     };
     let results = flexmc::dataset::run::run_in_memory(&study, &opts).unwrap();
     assert_eq!(results.len(), 21);

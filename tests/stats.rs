@@ -113,6 +113,10 @@ fn clopper_pearson_equals_exact_incomplete_beta() {
 
 /// A dataset with N dispersed samples whose `pm_deg` values are given; sample 0 is
 /// the nominal. `status` marks rejected samples.
+fn open(d: &Path) -> flexmc::dataset::integrity::Dataset {
+    flexmc::dataset::integrity::Dataset::open(d, false).unwrap()
+}
+
 fn synthetic(dir: &Path, pm: &[f64], rejected: &[u64], reqs: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(dir);
     for t in ["samples", "margins", "modes"] {
@@ -123,7 +127,19 @@ fn synthetic(dir: &Path, pm: &[f64], rejected: &[u64], reqs: &str) -> PathBuf {
     let manifest = serde_json::json!({
         "study_name": "synthetic", "study_hash": "0", "samples": n, "seed": 1, "chunk_samples": n + 1,
         "flexmc_version": "test", "study_text": study,
+        "tables": ["margins", "modes", "samples"],
     });
+    // A consistent dataset: every part stamped as the runner stamps it.
+    let part = flexmc::dataset::layout::part_name(0, n);
+    let stamp = |t: &mut Table, parts: Option<String>| {
+        t.meta("study_hash", "0")
+            .meta("master_seed", "1")
+            .meta("samples_total", n.to_string())
+            .meta("sample_range", format!("0-{n}"));
+        if let Some(p) = parts {
+            t.meta(flexmc::dataset::layout::PARTS_KEY, p);
+        }
+    };
     std::fs::write(dir.join("dataset.json"), manifest.to_string()).unwrap();
     let ids: Vec<u64> = (0..=n).collect();
     let mut s = Table::new();
@@ -145,8 +161,7 @@ fn synthetic(dir: &Path, pm: &[f64], rejected: &[u64], reqs: &str) -> PathBuf {
             ),
         )
         .col("message", "", Values::Str(vec![String::new(); ids.len()]));
-    s.write(&dir.join("samples").join("part-0.parquet"))
-        .unwrap();
+    let n_margins = ids.len() - rejected.len();
     let kept: Vec<u64> = ids
         .iter()
         .copied()
@@ -165,14 +180,17 @@ fn synthetic(dir: &Path, pm: &[f64], rejected: &[u64], reqs: &str) -> PathBuf {
                     .collect(),
             ),
         );
-    m.write(&dir.join("margins").join("part-0.parquet"))
-        .unwrap();
+    stamp(&mut m, None);
+    m.write(&dir.join("margins").join(&part)).unwrap();
     let mut md = Table::new();
     md.col("sample_id", "", Values::U64(vec![]))
         .col("condition", "", Values::Str(vec![]))
         .col("loop", "", Values::Str(vec![]))
         .col("mode", "", Values::Str(vec![]));
-    md.write(&dir.join("modes").join("part-0.parquet")).unwrap();
+    stamp(&mut md, None);
+    md.write(&dir.join("modes").join(&part)).unwrap();
+    stamp(&mut s, Some(format!("margins={n_margins};modes=0;samples={}", ids.len())));
+    s.write(&dir.join("samples").join(&part)).unwrap();
     dir.to_path_buf()
 }
 
@@ -198,8 +216,8 @@ fn synthetic_dataset_passes_and_fails_where_it_should() {
         + &req("two failures, 0.99865/90", 20.0, 0.99865, 0.9)
         + &req("no failures", 10.0, 0.9973, 0.9);
     let d = synthetic(&scratch("known"), &pm, &[], &reqs);
-    let (_, st) = flexmc::stats::check::load(&d, None).unwrap();
-    let v = flexmc::stats::check::check(&d, &st.requirements).unwrap();
+    let (_, st) = flexmc::stats::check::load(&open(&d), None).unwrap();
+    let v = flexmc::stats::check::check(&open(&d), &st.requirements).unwrap();
     // k = 2 in N = 2000: needs 1970 at (0.9973, 0.9) → pass; 3941 at (0.99865, 0.9) → fail.
     assert_eq!(
         (v[0].n, v[0].failures, v[0].n_needed, v[0].pass),
@@ -243,8 +261,8 @@ fn rejected_samples_count_as_failures_and_are_reported() {
         &[5, 6],
         &req("pm", 20.0, 0.9973, 0.9),
     );
-    let (_, st) = flexmc::stats::check::load(&d, None).unwrap();
-    let v = flexmc::stats::check::check(&d, &st.requirements).unwrap();
+    let (_, st) = flexmc::stats::check::load(&open(&d), None).unwrap();
+    let v = flexmc::stats::check::check(&open(&d), &st.requirements).unwrap();
     assert_eq!(
         (v[0].n, v[0].failures, v[0].rejected_or_failed, v[0].pass),
         (900, 2, 2, false)
@@ -254,8 +272,8 @@ fn rejected_samples_count_as_failures_and_are_reported() {
         "confidence = 0.9\nfailed_count_as_failures = false\n",
     );
     let d = synthetic(&scratch("rejected2"), &pm, &[5, 6], &reqs);
-    let (_, st) = flexmc::stats::check::load(&d, None).unwrap();
-    let v = flexmc::stats::check::check(&d, &st.requirements).unwrap();
+    let (_, st) = flexmc::stats::check::load(&open(&d), None).unwrap();
+    let v = flexmc::stats::check::check(&open(&d), &st.requirements).unwrap();
     assert_eq!(
         (v[0].n, v[0].failures, v[0].rejected_or_failed, v[0].pass),
         (898, 0, 2, true)

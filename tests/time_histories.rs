@@ -339,7 +339,7 @@ fn rerun_reproduces_stored_time_histories_with_every_channel() {
         common::flexmc_run(&[study.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert!(ok, "{err}");
     let stored = batches(&out.join("time_histories"));
-    let cases = flexmc::dataset::run::rerun(&out, None, &[0, 4, 9], true).unwrap();
+    let cases = flexmc::dataset::run::rerun(&out, None, &[0, 4, 9], true, false).unwrap();
     assert_eq!(cases.len(), 3);
     for case in cases {
         let (_, th) = case.outcome.unwrap();

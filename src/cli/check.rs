@@ -20,6 +20,9 @@ pub struct Args {
     /// Also write the verdicts as Parquet (one row per requirement).
     #[arg(long)]
     pub parquet: Option<PathBuf>,
+    /// Check the complete chunks of an incomplete dataset (every output says N of M).
+    #[arg(long)]
+    pub allow_incomplete: bool,
 }
 
 pub fn run(args: Args) -> Result<bool> {
@@ -28,9 +31,11 @@ pub fn run(args: Args) -> Result<bool> {
         study,
         json,
         parquet,
+        allow_incomplete,
     } = args;
+    let ds = open_dataset(&dataset, allow_incomplete)?;
     check(
-        &dataset,
+        &ds,
         study.as_deref(),
         json.as_deref(),
         parquet.as_deref(),
@@ -38,7 +43,7 @@ pub fn run(args: Args) -> Result<bool> {
 }
 
 fn check(
-    dataset: &std::path::Path,
+    dataset: &flexmc::dataset::integrity::Dataset,
     study: Option<&std::path::Path>,
     json: Option<&std::path::Path>,
     parquet: Option<&std::path::Path>,
@@ -49,6 +54,9 @@ fn check(
         "the study has no [[requirements]]"
     );
     let v = flexmc::stats::check::check(dataset, &st.requirements)?;
+    if let Some(note) = dataset.completeness_note() {
+        out!("{note}");
+    }
     out!("{}", flexmc::stats::check::VerdictText(&v));
     if let Some(p) = parquet {
         flexmc::stats::check::verdict_table(&v).write(p)?;

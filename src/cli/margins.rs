@@ -30,6 +30,9 @@ pub struct Args {
     /// repetitions on this thread and print the figures.
     #[arg(long, value_name = "N")]
     pub timing: Option<usize>,
+    /// Print the loop margins and the closed-loop summary without the mode table.
+    #[arg(long)]
+    pub brief: bool,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -41,6 +44,7 @@ pub fn run(args: Args) -> Result<()> {
         modes,
         response,
         timing,
+        brief,
     } = args;
     margins(
         &vehicle,
@@ -48,6 +52,7 @@ pub fn run(args: Args) -> Result<()> {
         at_actuators,
         [out, modes, response],
         timing,
+        brief,
     )
 }
 
@@ -57,6 +62,7 @@ fn margins(
     at_actuators: bool,
     outs: [Option<PathBuf>; 3],
     timing: Option<usize>,
+    brief: bool,
 ) -> Result<()> {
     use flexmc::frequency::loops::BreakAt;
     use flexmc::frequency::margins::{analyze, GridOptions};
@@ -79,7 +85,11 @@ fn margins(
         let t = flexmc::frequency::margins::time_analysis(&v, k, &ctrl, at, n)?;
         out!("{t}");
     }
-    out!("{r}");
+    if brief {
+        out!("{}", flexmc::frequency::text::Brief(&r));
+    } else {
+        out!("{r}");
+    }
     let (tm, tmd, tr) = flexmc::dataset::tables::report_tables(&r);
     for (table, path) in [tm, tmd, tr].iter_mut().zip(outs) {
         if let Some(p) = path {

@@ -37,6 +37,7 @@ mod report;
 mod rerun;
 mod run;
 mod show;
+mod status;
 mod simulate;
 mod summary;
 
@@ -78,6 +79,10 @@ enum Cmd {
     /// margin histograms with limits and tolerance bounds, Nichols charts with the
     /// exclusion zones, time-history envelopes, sensitivity rankings.
     Report(report::Args),
+    /// A dataset's state for the operator: identity, chunks present/missing per table,
+    /// sample statuses, live writers, rate and ETA; exit 0 complete, 1 incomplete, 2
+    /// corrupt.
+    Status(status::Args),
     /// Samples needed to show probability R at confidence C with k failures allowed.
     Plan(plan::Args),
     /// Nonlinear time simulation of a vehicle (or a study's vehicle) with its servo
@@ -98,11 +103,18 @@ pub fn main() -> std::process::ExitCode {
         Cmd::Show(a) => show::run(a).map(|_| true),
         Cmd::Margins(a) => margins::run(a).map(|_| true),
         Cmd::Beam(a) => beam::run(a).map(|_| true),
-        Cmd::Run(a) => run::run(a).map(|_| true),
+        Cmd::Run(a) => match run::run(a) {
+            Ok(Err(run::Interrupted(code))) => return std::process::ExitCode::from(code),
+            r => r.map(|_| true),
+        },
         Cmd::Summary(a) => summary::run(a).map(|_| true),
         Cmd::Rerun(a) => rerun::run(a).map(|_| true),
         Cmd::Report(a) => report::run(a).map(|_| true),
         Cmd::Plan(a) => plan::run(a).map(|_| true),
+        Cmd::Status(a) => match status::run(a) {
+            Ok(code) => return std::process::ExitCode::from(code),
+            Err(e) => Err(e),
+        },
         Cmd::Simulate(a) => simulate::run(a).map(|_| true),
         Cmd::Linearize(a) => linearize::run(a).map(|_| true),
     };
@@ -150,6 +162,22 @@ fn load_vehicle_or_study(
         condition.unwrap_or(""),
         known.join(", ")
     )
+}
+
+/// Opens a dataset for reading: refuses an incomplete or mixed one unless
+/// `allow_incomplete`; warns about stray files (which are never read).
+fn open_dataset(
+    dir: &std::path::Path,
+    allow_incomplete: bool,
+) -> Result<flexmc::dataset::integrity::Dataset> {
+    let ds = flexmc::dataset::integrity::Dataset::open(dir, allow_incomplete)?;
+    for p in ds.stray.iter().take(5) {
+        eprintln!("warning: {}: not part of the dataset; ignored", p.display());
+    }
+    if ds.stray.len() > 5 {
+        eprintln!("warning: and {} more stray files", ds.stray.len() - 5);
+    }
+    Ok(ds)
 }
 
 /// Writes through a temporary file and a rename, so a failure never leaves a

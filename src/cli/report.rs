@@ -21,6 +21,9 @@ pub struct Args {
     /// Most samples drawn per Nichols chart.
     #[arg(long, default_value_t = 200)]
     pub max_curves: usize,
+    /// Report on the complete chunks of an incomplete dataset (the page says N of M).
+    #[arg(long)]
+    pub allow_incomplete: bool,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -29,11 +32,13 @@ pub fn run(args: Args) -> Result<()> {
         out,
         study,
         max_curves,
+        allow_incomplete,
     } = args;
+    let ds = open_dataset(&dataset, allow_incomplete)?;
     anyhow::ensure!(max_curves > 0, "--max-curves must be at least 1");
     let opt = flexmc::report::ReportOptions { study, max_curves };
     let (html, summary) =
-        flexmc::report::build(&dataset, &opt, &mut |stage| eprintln!("report: {stage}"))?;
+        flexmc::report::build(&ds, &opt, &mut |stage| eprintln!("report: {stage}"))?;
     let out = out.unwrap_or_else(|| dataset.join("report.html"));
     write_atomic(&out, html.as_bytes())?;
     eprintln!(

@@ -18,6 +18,9 @@ pub struct Args {
     /// Study file, if it moved since the run.
     #[arg(long)]
     pub study: Option<PathBuf>,
+    /// Re-run samples of an incomplete dataset.
+    #[arg(long)]
+    pub allow_incomplete: bool,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -26,6 +29,7 @@ pub fn run(args: Args) -> Result<()> {
         samples,
         out,
         study,
+        allow_incomplete,
     } = args;
     anyhow::ensure!(
         !samples.is_empty(),
@@ -33,7 +37,7 @@ pub fn run(args: Args) -> Result<()> {
     );
     let out = out.unwrap_or_else(|| dataset.join("rerun"));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    for case in flexmc::dataset::run::rerun(&dataset, study.as_deref(), &samples, true)? {
+    for case in flexmc::dataset::run::rerun(&dataset, study.as_deref(), &samples, true, allow_incomplete)? {
         let (id, cond) = (case.id, case.condition.clone());
         match case.outcome {
             Ok((margins, history)) => {

@@ -16,6 +16,9 @@ pub struct Args {
     /// Parameters shown in each sensitivity ranking.
     #[arg(long, default_value_t = 5)]
     pub top: usize,
+    /// Summarize the complete chunks of an incomplete dataset (the output says N of M).
+    #[arg(long)]
+    pub allow_incomplete: bool,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -23,13 +26,18 @@ pub fn run(args: Args) -> Result<()> {
         dataset,
         metrics,
         top,
+        allow_incomplete,
     } = args;
+    let ds = super::open_dataset(&dataset, allow_incomplete)?;
     let want = metrics.unwrap_or_else(|| {
         ["pm_deg", "gm_low_db", "gm_high_db", "disk_alpha"]
             .map(String::from)
             .to_vec()
     });
-    let report = flexmc::stats::check::summary_report(&dataset, &want, top)?;
+    let report = flexmc::stats::check::summary_report(&ds, &want, top)?;
+    if let Some(note) = ds.completeness_note() {
+        out!("{note}");
+    }
     out!("{report}");
     Ok(())
 }

@@ -238,15 +238,24 @@ fn scan(
     Ok(())
 }
 
-/// Computes the envelopes of a dataset's `time_histories` directory.
+/// Computes the envelopes of every part file of a `time_histories` directory.
 pub fn envelopes(dir: &Path, opt: EnvelopeOptions) -> Result<Table, EnvelopeError> {
-    let files = part_files(dir)?;
+    envelopes_of(&part_files(dir)?, opt)
+}
+
+/// Computes the envelopes of the given `time_histories` part files (a dataset's
+/// complete chunks, in sample order).
+pub fn envelopes_of(files: &[PathBuf], opt: EnvelopeOptions) -> Result<Table, EnvelopeError> {
+    let dir = files
+        .first()
+        .and_then(|f| f.parent())
+        .unwrap_or(Path::new("time_histories"));
     let mut grid = Grid {
         conditions: Vec::new(),
         times: Vec::new(),
         channels: Vec::new(),
     };
-    let cells = moments(&files, &mut grid)?;
+    let cells = moments(files, &mut grid)?;
     let nch = grid.channels.len();
     let offsets: Vec<usize> = cells
         .iter()

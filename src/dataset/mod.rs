@@ -2,6 +2,8 @@
 //! runner with checkpoint/resume and shards, re-runs, and time-history envelopes.
 
 pub mod envelope;
+pub mod integrity;
+pub mod layout;
 pub mod manifest;
 pub mod run;
 pub mod table;

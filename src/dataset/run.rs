@@ -4,10 +4,15 @@
 //! chunks, which `resume` skips; a shard runs every n-th chunk into the same dataset
 //! directory, so shards need no merge step.
 
+use std::fs::File;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 
 use rayon::prelude::*;
 
+use crate::dataset::integrity::{chunk_state, ChunkState, IntegrityError};
+use crate::dataset::layout::{self, CHUNK_TABLES, LOCKS, MANIFEST, PARTS_KEY};
 use crate::dataset::table::{Table, Values};
 use crate::dataset::tables::{report_tables, time_history_table};
 use crate::frequency::margins::analyze;
@@ -31,6 +36,9 @@ pub enum RunError {
     #[error(transparent)]
     /// A part file could not be written.
     Output(#[from] crate::dataset::table::OutputError),
+    #[error(transparent)]
+    /// The dataset is incomplete or its identity unreadable.
+    Integrity(#[from] IntegrityError),
     #[error("{path}: {source}")]
     /// A file or directory operation failed.
     Io {
@@ -42,23 +50,34 @@ pub enum RunError {
     },
 }
 
-#[derive(Debug, Clone)]
+/// Most worker threads a run starts per core: more only adds contention.
+pub const MAX_THREADS_PER_CORE: usize = 4;
+
+/// Finished chunks waiting for the writer: enough to keep the workers busy while one is
+/// encoded, few enough that memory stays bounded.
+const WRITE_QUEUE: usize = 2;
+
+#[derive(Debug, Clone, Default)]
 /// How to run a study.
 pub struct RunOptions {
     /// Dataset directory.
     pub out: PathBuf,
-    /// Worker threads (None: one per core).
+    /// Worker threads (None: one per core; at most [`MAX_THREADS_PER_CORE`] per core).
     pub threads: Option<usize>,
     /// (k, n): run chunks with index % n == k (0-based k).
     pub shard: (u64, u64),
-    /// Complete an interrupted run of the same study.
+    /// Require an existing dataset of the same identity (a run joins one anyway).
     pub resume: bool,
-    /// Overwrite an existing dataset of this or another study.
+    /// Replace an existing dataset of this or another study (refused while another
+    /// process is writing it).
     pub force: bool,
     /// Sample count instead of the study's.
     pub samples: Option<u64>,
     /// Master seed instead of the study's.
     pub seed: Option<u64>,
+    /// Set (by a signal handler, say) to stop: chunks in flight are abandoned, finished
+    /// ones are written, and the run returns with `interrupted`.
+    pub cancel: Option<Arc<AtomicBool>>,
 }
 
 pub use super::manifest::Manifest;
@@ -66,10 +85,16 @@ pub use super::manifest::Manifest;
 #[derive(Debug, Clone, Default)]
 /// What a run did.
 pub struct RunSummary {
-    /// Chunks computed by this run.
+    /// Chunks of this run's share (its shard).
+    pub chunks_share: u64,
+    /// Chunks computed and written by this run.
     pub chunks_run: u64,
-    /// Chunks found complete and skipped (resume).
+    /// Chunks found complete and skipped.
     pub chunks_skipped: u64,
+    /// Chunks completed by another live writer while this run waited for them.
+    pub chunks_by_others: u64,
+    /// Chunks found bad (unreadable, wrong rows or metadata) and recomputed.
+    pub chunks_repaired: u64,
     /// Samples computed by this run.
     pub samples_run: u64,
     /// Samples rejected (unphysical or invalid vehicle).
@@ -78,9 +103,22 @@ pub struct RunSummary {
     pub failed: u64,
     /// Whether this run wrote the envelopes (it completed a dataset with simulations).
     pub envelopes: bool,
+    /// Stopped by `cancel` before its share was complete.
+    pub interrupted: bool,
+    /// Complete chunks of the whole dataset when the run ended, and all its chunks.
+    pub dataset_chunks: (u64, u64),
 }
 
-const TABLES: [&str; 5] = ["margins", "modes", "time_histories", "envelopes", "samples"];
+/// Where a run is, after every chunk.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Progress {
+    /// Samples of this run's share done (computed, skipped or done by others).
+    pub samples_done: u64,
+    /// Samples in this run's share.
+    pub samples_total: u64,
+    /// Samples computed by this run so far (for the rate).
+    pub samples_run: u64,
+}
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> RunError + '_ {
     move |source| RunError::Io {
@@ -89,71 +127,151 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> RunError + '_ {
     }
 }
 
-/// Prepares the dataset directory: refuses another study's dataset (or an unrelated
-/// directory) unless `force`; refuses to restart this study's dataset unless `resume`
-/// or `force`.
-fn prepare(out: &Path, m: &Manifest, opts: &RunOptions, tables: &[&str]) -> Result<(), RunError> {
-    let mpath = out.join("dataset.json");
-    if mpath.exists() {
-        let text = std::fs::read_to_string(&mpath).map_err(io(&mpath))?;
-        let old: Manifest = serde_json::from_str(&text).map_err(|e| {
-            RunError::Setup(format!(
-                "{}: not a flexmc dataset manifest: {e}",
-                mpath.display()
-            ))
-        })?;
-        let same = old.study_hash == m.study_hash
-            && old.study_path == m.study_path
-            && old.samples == m.samples
-            && old.seed == m.seed
-            && old.chunk_samples == m.chunk_samples;
-        if same && opts.resume {
-            return Ok(());
+/// Opens (creating) a lock file.
+fn lock_file(path: &Path) -> Result<File, RunError> {
+    std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .read(true)
+        .write(true)
+        .open(path)
+        .map_err(io(path))
+}
+
+/// Records who holds a lock (for `flexmc status`): host, pid, start time.
+fn note_holder(f: &mut File) {
+    use std::io::{Seek, Write};
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_string())
+        .unwrap_or_else(|_| "?".into());
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let _ = f.set_len(0);
+    let _ = f.seek(std::io::SeekFrom::Start(0));
+    let _ = write!(f, "host={host} pid={} since_unix_s={now}", std::process::id());
+}
+
+/// Writes `dataset.json` durably: temporary file, fsync, rename, fsync of the directory.
+fn write_manifest(out: &Path, m: &Manifest) -> Result<(), RunError> {
+    let mpath = out.join(MANIFEST);
+    let tmp = layout::tmp_of(&mpath);
+    {
+        use std::io::Write;
+        let mut f = File::create(&tmp).map_err(io(&tmp))?;
+        f.write_all(
+            serde_json::to_string_pretty(m)
+                .expect("manifest serializes")
+                .as_bytes(),
+        )
+        .map_err(io(&tmp))?;
+        f.sync_all().map_err(io(&tmp))?;
+    }
+    std::fs::rename(&tmp, &mpath).map_err(io(&mpath))?;
+    layout::sync_dir(out).map_err(io(out))
+}
+
+/// Creates the dataset `out` with identity `m`, or joins it when it already holds the
+/// same identity, under the identity lock, so runs started at the same instant agree
+/// on one dataset. Refuses another identity (naming what differs) or an unrelated
+/// non-empty directory unless `force`; `force` is refused while another process
+/// writes. Returns the writers lock, held shared for the whole run.
+fn join_or_create(out: &Path, m: &Manifest, opts: &RunOptions) -> Result<File, RunError> {
+    let mpath = out.join(MANIFEST);
+    // A creator writes dataset.json before any table directory, so a listing that
+    // shows other entries while dataset.json is still absent afterwards is not ours.
+    let foreign = |dir: &Path| -> Result<bool, RunError> {
+        if !dir.exists() || dir.join(MANIFEST).exists() {
+            return Ok(false);
         }
-        if !opts.force {
-            return Err(RunError::Setup(if same {
-                format!("{}: already holds this study's dataset; use --resume to complete it or --force to overwrite it", out.display())
-            } else {
-                format!(
-                    "{}: holds a dataset of another study ('{}', hash {}, {} samples, seed {}); refusing to overwrite it (use another --out, or --force)",
+        let others = std::fs::read_dir(dir).map_err(io(dir))?.flatten().any(|e| {
+            let n = e.file_name();
+            n != LOCKS && n != layout::tmp_of(Path::new(MANIFEST)).as_os_str()
+        });
+        Ok(others && !dir.join(MANIFEST).exists())
+    };
+    // Checked before anything is created in a directory that is not ours.
+    if !opts.force && foreign(out)? {
+        return Err(RunError::Setup(format!("{}: exists and is not a flexmc dataset; refusing to write into it (use another --out, or --force)", out.display())));
+    }
+    let locks = out.join(LOCKS);
+    std::fs::create_dir_all(&locks).map_err(io(&locks))?;
+    let ipath = layout::identity_lock(out);
+    let identity = lock_file(&ipath)?;
+    identity.lock().map_err(io(&ipath))?;
+    let wpath = layout::writers_lock(out);
+    let writers = lock_file(&wpath)?;
+    let existing = if mpath.exists() {
+        Some(crate::dataset::integrity::read_manifest(out))
+    } else {
+        None
+    };
+    let create = match existing {
+        Some(Ok(old)) => {
+            let diffs = old.identity_differences(m);
+            if diffs.is_empty() && !opts.force {
+                false
+            } else if !opts.force {
+                let whose = if old.study_hash == m.study_hash {
+                    "this study".to_string()
+                } else {
+                    format!("another study ('{}')", old.study_name)
+                };
+                return Err(RunError::Setup(format!(
+                    "{}: holds a dataset of {whose} with {}; refusing to join it (use another --out, or --force to replace it)",
                     out.display(),
-                    old.study_name,
-                    old.study_hash,
-                    old.samples,
-                    old.seed
-                )
-            }));
-        }
-        for t in TABLES {
-            let d = out.join(t);
-            if d.exists() {
-                std::fs::remove_dir_all(&d).map_err(io(&d))?;
+                    diffs.join(", ")
+                )));
+            } else {
+                true
             }
         }
-    } else if out.exists()
-        && std::fs::read_dir(out).map_err(io(out))?.next().is_some()
-        && !opts.force
-    {
-        return Err(RunError::Setup(format!("{}: exists and is not a flexmc dataset; refusing to write into it (use another --out, or --force)", out.display())));
-    } else if opts.resume {
-        return Err(RunError::Setup(format!(
-            "{}: no dataset to resume",
-            out.display()
-        )));
+        Some(Err(e)) if !opts.force => return Err(e.into()),
+        Some(Err(_)) => true,
+        None => {
+            if opts.resume {
+                return Err(RunError::Setup(format!(
+                    "{}: no dataset to resume",
+                    out.display()
+                )));
+            }
+            true
+        }
+    };
+    if create {
+        if opts.force {
+            match writers.try_lock() {
+                Ok(()) => {}
+                Err(std::fs::TryLockError::WouldBlock) => {
+                    return Err(RunError::Setup(format!(
+                        "{}: another flexmc process is writing this dataset (see `flexmc status {}`); --force refused",
+                        out.display(),
+                        out.display()
+                    )))
+                }
+                Err(std::fs::TryLockError::Error(e)) => return Err(io(&wpath)(e)),
+            }
+            // The marker goes first: a crash part-way leaves no dataset, not a mixed one.
+            if mpath.exists() {
+                std::fs::remove_file(&mpath).map_err(io(&mpath))?;
+            }
+            for t in CHUNK_TABLES.iter().chain(&[layout::ENVELOPES]) {
+                let d = out.join(t);
+                if d.exists() {
+                    std::fs::remove_dir_all(&d).map_err(io(&d))?;
+                }
+            }
+            writers.unlock().map_err(io(&wpath))?;
+        }
+        write_manifest(out, m)?;
+        for t in &m.tables {
+            let d = out.join(t);
+            std::fs::create_dir_all(&d).map_err(io(&d))?;
+        }
     }
-    std::fs::create_dir_all(out).map_err(io(out))?;
-    for t in tables {
-        let d = out.join(t);
-        std::fs::create_dir_all(&d).map_err(io(&d))?;
-    }
-    let tmp = out.join("dataset.json.tmp");
-    std::fs::write(
-        &tmp,
-        serde_json::to_string_pretty(m).expect("manifest serializes"),
-    )
-    .map_err(io(&tmp))?;
-    std::fs::rename(&tmp, &mpath).map_err(io(&mpath))?;
-    Ok(())
+    writers.lock_shared().map_err(io(&wpath))?;
+    drop(identity);
+    Ok(writers)
 }
 
 fn with_id(mut t: Table, id: u64) -> Table {
@@ -190,83 +308,134 @@ fn history_table(th: &crate::sim::simulate::TimeHistory, id: u64, condition: &st
     with_id(t, id)
 }
 
-fn part_name(first: u64, last: u64) -> String {
-    format!("part-{first:09}-{last:09}.parquet")
+/// A chunk held by this run: the lock (released when dropped) and whether the chunk
+/// was bad on disk and is being recomputed.
+#[derive(Debug)]
+pub struct Claim {
+    _lock: Option<File>,
+    /// The chunk was present but bad.
+    pub repaired: bool,
+}
+
+impl Claim {
+    /// A claim without a lock (sinks that are not shared between processes).
+    pub fn unlocked() -> Claim {
+        Claim {
+            _lock: None,
+            repaired: false,
+        }
+    }
+}
+
+/// What [`Sink::claim`] found.
+#[derive(Debug)]
+pub enum ClaimOutcome {
+    /// The chunk is complete on disk.
+    Done,
+    /// Another live writer holds it.
+    Busy,
+    /// This run computes it.
+    Mine(Claim),
 }
 
 /// Where a run's results go, one chunk of consecutive samples at a time, in sample
-/// order: [`ParquetSink`] for datasets, [`MemorySink`] for tests and bindings.
-pub trait Sink {
-    /// Whether the chunk of samples `first..=last` is already complete (a resumed run
-    /// skips it).
-    fn is_complete(&self, first: u64, last: u64) -> bool;
+/// order: [`ParquetSink`] for datasets, [`MemorySink`] for tests and bindings. Chunks
+/// are claimed by the computing thread and written by one writer thread.
+pub trait Sink: Sync {
+    /// Claims chunk `first..=last` for this run, unless it is complete or (with
+    /// `wait` false) another writer holds it; `wait` blocks until the other writer is
+    /// done (or dead) instead.
+    fn claim(&self, first: u64, last: u64, wait: bool) -> Result<ClaimOutcome, RunError>;
     /// Takes the results of samples `first..=last`, in sample order.
-    fn write_chunk(
-        &mut self,
-        first: u64,
-        last: u64,
-        results: Vec<SampleResult>,
-    ) -> Result<(), RunError>;
+    fn write_chunk(&self, first: u64, last: u64, results: Vec<SampleResult>)
+        -> Result<(), RunError>;
 }
 
 /// Keeps every result in memory.
 #[derive(Debug, Default)]
 pub struct MemorySink {
     /// The results received, in sample order.
-    pub results: Vec<SampleResult>,
+    pub results: Mutex<Vec<SampleResult>>,
 }
 
 impl Sink for MemorySink {
-    fn is_complete(&self, _first: u64, _last: u64) -> bool {
-        false
+    fn claim(&self, _first: u64, _last: u64, _wait: bool) -> Result<ClaimOutcome, RunError> {
+        Ok(ClaimOutcome::Mine(Claim::unlocked()))
     }
     fn write_chunk(
-        &mut self,
+        &self,
         _first: u64,
         _last: u64,
         results: Vec<SampleResult>,
     ) -> Result<(), RunError> {
-        self.results.extend(results);
+        self.results
+            .lock()
+            .map_err(|_| RunError::Setup("memory sink poisoned".into()))?
+            .extend(results);
         Ok(())
     }
 }
 
-/// Writes each chunk as one part file per table (`samples`, `margins`, `modes`,
-/// `time_histories`) of a dataset directory, each atomically; the `samples` part goes
-/// last and marks the chunk complete for `--resume`.
+/// Writes each chunk as one part file per table (`margins`, `modes`, `time_histories`,
+/// then `samples`) of a dataset directory, each atomically and durably; the `samples`
+/// part goes last, marks the chunk complete and lists its siblings' row counts.
+/// Chunks are claimed through per-chunk advisory locks (`locks/`), so any number of
+/// processes can fill one dataset.
 pub struct ParquetSink {
     out: PathBuf,
     columns: Vec<String>,
     manifest: Manifest,
-    resume: bool,
 }
 
 impl ParquetSink {
     /// The sink of a prepared dataset directory `out` whose manifest is `manifest`;
-    /// `columns` names the dispersed parameters; `resume` lets complete chunks be
-    /// skipped.
-    pub fn new(out: &Path, manifest: Manifest, columns: Vec<String>, resume: bool) -> ParquetSink {
+    /// `columns` names the dispersed parameters.
+    pub fn new(out: &Path, manifest: Manifest, columns: Vec<String>) -> ParquetSink {
         ParquetSink {
             out: out.to_path_buf(),
             columns,
             manifest,
-            resume,
         }
     }
 }
 
 impl Sink for ParquetSink {
-    fn is_complete(&self, first: u64, last: u64) -> bool {
-        self.resume
-            && self
-                .out
-                .join("samples")
-                .join(part_name(first, last))
-                .exists()
+    fn claim(&self, first: u64, last: u64, wait: bool) -> Result<ClaimOutcome, RunError> {
+        let lpath = layout::chunk_lock(&self.out, first, last);
+        let mut lock = lock_file(&lpath)?;
+        if wait {
+            lock.lock().map_err(io(&lpath))?;
+        } else {
+            match lock.try_lock() {
+                Ok(()) => {}
+                Err(std::fs::TryLockError::WouldBlock) => return Ok(ClaimOutcome::Busy),
+                Err(std::fs::TryLockError::Error(e)) => return Err(io(&lpath)(e)),
+            }
+        }
+        let repaired = match chunk_state(&self.out, &self.manifest, first, last) {
+            ChunkState::Complete(_) => return Ok(ClaimOutcome::Done),
+            ChunkState::Missing => false,
+            ChunkState::Bad(_) => true,
+        };
+        // Whatever a dead writer left of this chunk goes, the completion marker first.
+        let name = layout::part_name(first, last);
+        for t in CHUNK_TABLES.iter().rev() {
+            let p = self.out.join(t).join(&name);
+            for f in [layout::tmp_of(&p), p] {
+                if f.exists() {
+                    std::fs::remove_file(&f).map_err(io(&f))?;
+                }
+            }
+        }
+        note_holder(&mut lock);
+        Ok(ClaimOutcome::Mine(Claim {
+            _lock: Some(lock),
+            repaired,
+        }))
     }
 
     fn write_chunk(
-        &mut self,
+        &self,
         first: u64,
         last: u64,
         results: Vec<SampleResult>,
@@ -315,9 +484,10 @@ impl Sink for ParquetSink {
                 }
             }
         }
-        let name = part_name(first, last);
+        let name = layout::part_name(first, last);
         let m = &self.manifest;
-        // samples last: its part file marks the chunk complete for --resume.
+        let mut parts = Vec::new();
+        // samples last: its part file marks the chunk complete.
         for (t, table) in [
             ("margins", margins),
             ("modes", modes),
@@ -325,6 +495,7 @@ impl Sink for ParquetSink {
             ("samples", Some(samples)),
         ] {
             let Some(mut table) = table else { continue };
+            parts.push(format!("{t}={}", table.n_rows()));
             table.metadata.clear();
             crate::dataset::table::stamp(&mut table);
             table
@@ -334,15 +505,31 @@ impl Sink for ParquetSink {
                 .meta("master_seed", m.seed.to_string())
                 .meta("sample_range", format!("{first}-{last}"))
                 .meta("samples_total", m.samples.to_string());
+            if t == "samples" {
+                table.meta(PARTS_KEY, parts.join(";"));
+            }
             table.write(&self.out.join(t).join(&name))?;
         }
         Ok(())
     }
 }
 
+/// The worker count: `threads` (None or 0: one per core), capped at
+/// [`MAX_THREADS_PER_CORE`] per core. Returns (threads, whether it was capped).
+pub fn worker_threads(threads: Option<usize>) -> (usize, bool) {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    match threads {
+        None | Some(0) => (cores, false),
+        Some(t) if t > cores * MAX_THREADS_PER_CORE => (cores * MAX_THREADS_PER_CORE, true),
+        Some(t) => (t, false),
+    }
+}
+
 /// Evaluates the chunks of `chunk` samples of 0..=n whose index is `k` modulo `nshards`
-/// on `threads` threads (0: one per core), handing each chunk's results to `sink` in
-/// sample order. `progress(done, total)` is called after every chunk.
+/// on `threads` threads (see [`worker_threads`]), handing each chunk's results to
+/// `sink` in sample order through one writer thread, so the workers go on with the next
+/// chunk while one is written. Chunks another writer holds are done last, after
+/// waiting for it. `progress` is called after every chunk; `cancel` stops the run.
 #[allow(clippy::too_many_arguments)]
 pub fn run_into(
     study: &Study,
@@ -351,8 +538,9 @@ pub fn run_into(
     chunk: u64,
     (k, nshards): (u64, u64),
     threads: Option<usize>,
-    sink: &mut dyn Sink,
-    progress: &mut dyn FnMut(u64, u64),
+    sink: &dyn Sink,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(&Progress),
 ) -> Result<RunSummary, RunError> {
     if nshards == 0 || k >= nshards {
         return Err(RunError::Setup(format!(
@@ -365,46 +553,102 @@ pub fn run_into(
         return Err(RunError::Setup("chunk size must be at least 1".into()));
     }
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.unwrap_or(0))
+        .num_threads(worker_threads(threads).0)
         .build()
         .map_err(|e| RunError::Setup(format!("thread pool: {e}")))?;
-    let n_chunks = (n + 1).div_ceil(chunk);
-    let mine: Vec<u64> = (0..n_chunks).filter(|c| c % nshards == k).collect();
-    let total = mine.len() as u64;
-    let mut summary = RunSummary::default();
-    for (done, &c) in mine.iter().enumerate() {
-        let first = c * chunk;
-        let last = ((c + 1) * chunk - 1).min(n);
-        if sink.is_complete(first, last) {
-            summary.chunks_skipped += 1;
-            progress(done as u64 + 1, total);
-            continue;
-        }
-        let results: Vec<SampleResult> = pool.install(|| {
-            (first..=last)
-                .into_par_iter()
-                .map(|id| evaluator.evaluate(study, id))
-                .collect()
+    let mine: Vec<(u64, u64)> = layout::chunks(n, chunk)
+        .enumerate()
+        .filter(|(c, _)| *c as u64 % nshards == k)
+        .map(|(_, r)| r)
+        .collect();
+    let mut summary = RunSummary {
+        chunks_share: mine.len() as u64,
+        ..Default::default()
+    };
+    let mut prog = Progress {
+        samples_total: mine.iter().map(|(f, l)| l - f + 1).sum(),
+        ..Default::default()
+    };
+    std::thread::scope(|s| {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<(u64, u64, Claim, Vec<SampleResult>)>(
+            WRITE_QUEUE,
+        );
+        let writer = s.spawn(move || -> Result<(), RunError> {
+            for (first, last, claim, results) in rx {
+                sink.write_chunk(first, last, results)?;
+                drop(claim);
+            }
+            Ok(())
         });
-        for o in &results {
-            summary.rejected += u64::from(o.status == SampleStatus::Rejected);
-            summary.failed += u64::from(o.status == SampleStatus::Failed);
-        }
-        sink.write_chunk(first, last, results)?;
-        summary.chunks_run += 1;
-        summary.samples_run += last - first + 1;
-        progress(done as u64 + 1, total);
-    }
+        let computed = (|| -> Result<(), RunError> {
+            let mut work: Vec<((u64, u64), bool)> = mine.iter().map(|&r| (r, false)).collect();
+            let mut i = 0;
+            while i < work.len() {
+                if cancel.load(Ordering::Relaxed) {
+                    summary.interrupted = true;
+                    return Ok(());
+                }
+                let ((first, last), wait) = work[i];
+                i += 1;
+                let size = last - first + 1;
+                match sink.claim(first, last, wait)? {
+                    ClaimOutcome::Busy => {
+                        work.push(((first, last), true));
+                        continue;
+                    }
+                    ClaimOutcome::Done if wait => summary.chunks_by_others += 1,
+                    ClaimOutcome::Done => summary.chunks_skipped += 1,
+                    ClaimOutcome::Mine(claim) => {
+                        let results: Option<Vec<SampleResult>> = pool.install(|| {
+                            (first..=last)
+                                .into_par_iter()
+                                .map(|id| {
+                                    (!cancel.load(Ordering::Relaxed))
+                                        .then(|| evaluator.evaluate(study, id))
+                                })
+                                .collect()
+                        });
+                        // Interrupted inside the chunk: it is abandoned, unwritten.
+                        let Some(results) = results else {
+                            summary.interrupted = true;
+                            return Ok(());
+                        };
+                        for o in &results {
+                            summary.rejected += u64::from(o.status == SampleStatus::Rejected);
+                            summary.failed += u64::from(o.status == SampleStatus::Failed);
+                        }
+                        summary.chunks_repaired += u64::from(claim.repaired);
+                        if tx.send((first, last, claim, results)).is_err() {
+                            // The writer stopped on an error, reported below.
+                            return Ok(());
+                        }
+                        summary.chunks_run += 1;
+                        summary.samples_run += size;
+                        prog.samples_run += size;
+                    }
+                }
+                prog.samples_done += size;
+                progress(&prog);
+            }
+            Ok(())
+        })();
+        drop(tx);
+        let written = writer
+            .join()
+            .unwrap_or_else(|_| Err(RunError::Setup("the writer thread panicked".into())));
+        written.and(computed)
+    })?;
     Ok(summary)
 }
 
 /// Every sample of (a shard of) a study in memory, in sample order: the same results
 /// that [`run`] writes, for tests and bindings.
 pub fn run_in_memory(study: &Study, opts: &RunOptions) -> Result<Vec<SampleResult>, RunError> {
-    let n = opts.samples.unwrap_or(study.def.samples);
+    let n = sample_count(study, opts)?;
     let seed = opts.seed.unwrap_or(study.def.seed);
     let evaluator = Evaluator::new(study, n, seed)?;
-    let mut sink = MemorySink::default();
+    let sink = MemorySink::default();
+    let never = AtomicBool::new(false);
     run_into(
         study,
         &evaluator,
@@ -412,20 +656,71 @@ pub fn run_in_memory(study: &Study, opts: &RunOptions) -> Result<Vec<SampleResul
         study.def.output.chunk_samples,
         opts.shard,
         opts.threads,
-        &mut sink,
-        &mut |_, _| {},
+        &sink,
+        opts.cancel.as_deref().unwrap_or(&never),
+        &mut |_| {},
     )?;
-    Ok(sink.results)
+    sink.results
+        .into_inner()
+        .map_err(|_| RunError::Setup("memory sink poisoned".into()))
 }
 
-/// Runs (a shard of) a study into its dataset directory. `progress(done, total)` is
-/// called after every chunk.
+/// Most dispersed samples a run takes: 10^9 is already core-years of margins analyses.
+pub const MAX_SAMPLES: u64 = 1_000_000_000;
+
+/// Most chunks (part files per table) a dataset has: beyond that, listing and checking
+/// the directory costs more than the samples; a larger `chunk_samples` is the answer.
+pub const MAX_CHUNKS: u64 = 1_000_000;
+
+/// N of a run: `--samples` or the study's, within [`MAX_SAMPLES`] and [`MAX_CHUNKS`].
+fn sample_count(study: &Study, opts: &RunOptions) -> Result<u64, RunError> {
+    let n = opts.samples.unwrap_or(study.def.samples);
+    if n > MAX_SAMPLES {
+        return Err(RunError::Setup(format!(
+            "samples = {n}: more than the {MAX_SAMPLES} a run takes"
+        )));
+    }
+    let chunk = study.def.output.chunk_samples.max(1);
+    let chunks = (n + 1).div_ceil(chunk);
+    if chunks > MAX_CHUNKS {
+        return Err(RunError::Setup(format!(
+            "samples = {n} in chunks of {chunk} (output.chunk_samples) makes {chunks} part files per table, more than {MAX_CHUNKS}; raise output.chunk_samples"
+        )));
+    }
+    Ok(n)
+}
+
+/// The identity a run of `study` with `opts` gives its dataset.
+fn manifest_of(study: &Study, n: u64, seed: u64) -> Manifest {
+    let mut tables: Vec<String> = vec!["margins".into(), "modes".into()];
+    if study.def.simulation.is_some() {
+        tables.push("time_histories".into());
+        tables.push(layout::ENVELOPES.into());
+    }
+    tables.push("samples".into());
+    Manifest {
+        study_name: study.def.name.clone(),
+        study_hash: study::text_hash(&study.text),
+        samples: n,
+        seed,
+        chunk_samples: study.def.output.chunk_samples,
+        flexmc_version: env!("CARGO_PKG_VERSION").into(),
+        study_text: study.text.clone(),
+        study_path: std::fs::canonicalize(&study.path)
+            .map_or(study.path.clone(), |p| p.display().to_string()),
+        tables,
+    }
+}
+
+/// Runs (a shard of) a study into its dataset directory, creating the dataset or
+/// joining it (any number of processes, started at any time, with the same identity).
+/// `progress` is called after every chunk.
 pub fn run(
     study: &Study,
     opts: &RunOptions,
-    progress: &mut dyn FnMut(u64, u64),
+    progress: &mut dyn FnMut(&Progress),
 ) -> Result<RunSummary, RunError> {
-    let n = opts.samples.unwrap_or(study.def.samples);
+    let n = sample_count(study, opts)?;
     let seed = opts.seed.unwrap_or(study.def.seed);
     let (k, nshards) = opts.shard;
     if nshards == 0 || k >= nshards {
@@ -435,31 +730,14 @@ pub fn run(
             nshards
         )));
     }
-    let chunk = study.def.output.chunk_samples;
-    let manifest = Manifest {
-        study_name: study.def.name.clone(),
-        study_hash: study::text_hash(&study.text),
-        samples: n,
-        seed,
-        chunk_samples: chunk,
-        flexmc_version: env!("CARGO_PKG_VERSION").into(),
-        study_text: study.text.clone(),
-        study_path: std::fs::canonicalize(&study.path)
-            .map_or(study.path.clone(), |p| p.display().to_string()),
-    };
+    check_requirements(study)?;
+    let manifest = manifest_of(study, n, seed);
+    let chunk = manifest.chunk_samples;
     let evaluator = Evaluator::new(study, n, seed)?;
-    let tables: &[&str] = if study.def.simulation.is_some() {
-        &TABLES
-    } else {
-        &["margins", "modes", "samples"]
-    };
-    prepare(&opts.out, &manifest, opts, tables)?;
-    let mut sink = ParquetSink::new(
-        &opts.out,
-        manifest.clone(),
-        evaluator.columns(),
-        opts.resume,
-    );
+    let _writers = join_or_create(&opts.out, &manifest, opts)?;
+    let sink = ParquetSink::new(&opts.out, manifest.clone(), evaluator.columns());
+    let never = AtomicBool::new(false);
+    let cancel = opts.cancel.as_deref().unwrap_or(&never);
     let mut summary = run_into(
         study,
         &evaluator,
@@ -467,38 +745,100 @@ pub fn run(
         chunk,
         opts.shard,
         opts.threads,
-        &mut sink,
+        &sink,
+        cancel,
         progress,
     )?;
-    let n_chunks = (n + 1).div_ceil(chunk);
-    // Envelopes need every sample: whichever run completes the dataset writes them
-    // (shards finishing together write identical files, each atomically).
-    if study.def.simulation.is_some() {
-        let complete = (0..n_chunks).all(|c| {
-            let (first, last) = (c * chunk, ((c + 1) * chunk - 1).min(n));
-            opts.out
-                .join("samples")
-                .join(part_name(first, last))
-                .exists()
-        });
-        if complete {
-            let mut env = crate::dataset::envelope::envelopes(
-                &opts.out.join("time_histories"),
-                Default::default(),
-            )
-            .map_err(|e| RunError::Setup(format!("envelopes: {e}")))?;
-            crate::dataset::table::stamp(&mut env);
-            env.meta("study", study.def.name.clone())
-                .meta("study_hash", manifest.study_hash.clone())
-                .meta("study_text", study.text.clone())
-                .meta("master_seed", seed.to_string())
-                .meta("sample_range", format!("0-{n}"))
-                .meta("samples_total", n.to_string());
-            env.write(&opts.out.join("envelopes").join("envelopes.parquet"))?;
-            summary.envelopes = true;
-        }
+    let complete = |out: &Path| {
+        layout::chunks(n, chunk)
+            .filter(|&(f, l)| matches!(chunk_state(out, &manifest, f, l), ChunkState::Complete(_)))
+            .count() as u64
+    };
+    let n_chunks = layout::chunks(n, chunk).count() as u64;
+    summary.dataset_chunks = (complete(&opts.out), n_chunks);
+    // Envelopes need every sample: whichever run completes the dataset writes them.
+    if study.def.simulation.is_some()
+        && !summary.interrupted
+        && summary.dataset_chunks.0 == n_chunks
+    {
+        summary.envelopes = write_envelopes(&opts.out, &manifest)?;
+    }
+    if summary.dataset_chunks.0 == n_chunks && !summary.interrupted {
+        remove_chunk_locks(&opts.out);
     }
     Ok(summary)
+}
+
+/// A complete dataset needs no chunk locks: every later claim finds its chunk complete.
+/// A lock still held (a writer checking a chunk right now) stays.
+fn remove_chunk_locks(out: &Path) {
+    let Ok(rd) = std::fs::read_dir(out.join(LOCKS)) else {
+        return;
+    };
+    for e in rd.flatten() {
+        let p = e.path();
+        let is_chunk = e.file_name().to_string_lossy().starts_with("chunk-");
+        if let (true, Ok(f)) = (is_chunk, File::open(&p)) {
+            if f.try_lock().is_ok() {
+                let _ = std::fs::remove_file(&p);
+            }
+        }
+    }
+}
+
+/// Refuses, before any work, a requirement that names a metric the dataset will not
+/// have (it used to surface only in `check`, after the whole run).
+fn check_requirements(study: &Study) -> Result<(), RunError> {
+    use crate::dataset::tables::{MARGIN_METRICS, MODE_METRICS};
+    for (i, r) in study.def.requirements.iter().enumerate() {
+        let (known, table): (&[&str], &str) = if r.mode.is_some() {
+            (&MODE_METRICS, "modes")
+        } else {
+            (&MARGIN_METRICS, "margins")
+        };
+        if !study.def.analysis.margins {
+            return Err(RunError::Setup(format!(
+                "{}: requirements[{i}] ('{}'): the study does not run margins (analysis.margins = false), so no requirement can be judged",
+                study.path, r.name
+            )));
+        }
+        if !known.contains(&r.metric.as_str()) {
+            return Err(RunError::Setup(format!(
+                "{}: requirements[{i}].metric: unknown metric '{}' of the {table} table (known: {})",
+                study.path,
+                r.metric,
+                known.join(", ")
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Writes the envelopes of a complete dataset under the envelopes lock, unless a
+/// consistent envelopes file is already there. Returns whether it wrote them.
+fn write_envelopes(out: &Path, m: &Manifest) -> Result<bool, RunError> {
+    let lpath = layout::envelopes_lock(out);
+    let mut lock = lock_file(&lpath)?;
+    lock.lock().map_err(io(&lpath))?;
+    let ds = crate::dataset::integrity::Dataset::inspect(out)?;
+    if matches!(ds.envelopes, Some(Ok(()))) {
+        return Ok(false);
+    }
+    note_holder(&mut lock);
+    let mut env = crate::dataset::envelope::envelopes_of(
+        &ds.part_files("time_histories"),
+        Default::default(),
+    )
+    .map_err(|e| RunError::Setup(format!("envelopes: {e}")))?;
+    crate::dataset::table::stamp(&mut env);
+    env.meta("study", m.study_name.clone())
+        .meta("study_hash", m.study_hash.clone())
+        .meta("study_text", m.study_text.clone())
+        .meta("master_seed", m.seed.to_string())
+        .meta("sample_range", format!("0-{}", m.samples))
+        .meta("samples_total", m.samples.to_string());
+    env.write(&layout::envelopes_file(out))?;
+    Ok(true)
 }
 
 /// Shard from `--shard K/N` (1-based K), else from SLURM array variables, else 1/1.
@@ -560,17 +900,16 @@ pub struct RerunCase {
 
 /// Re-runs chosen samples of a dataset with exactly their draws (same study, seed and
 /// sample count, checked by the study hash).
-/// `histories: false` skips the simulation (margins only, e.g. for the report).
+/// `histories: false` skips the simulation (margins only, e.g. for the report). An
+/// incomplete dataset is refused unless `allow_incomplete`.
 pub fn rerun(
     dataset: &Path,
     study_override: Option<&Path>,
     ids: &[u64],
     histories: bool,
+    allow_incomplete: bool,
 ) -> Result<Vec<RerunCase>, RunError> {
-    let mp = dataset.join("dataset.json");
-    let text = std::fs::read_to_string(&mp).map_err(io(&mp))?;
-    let m: Manifest = serde_json::from_str(&text)
-        .map_err(|e| RunError::Setup(format!("{}: {e}", mp.display())))?;
+    let m = crate::dataset::integrity::Dataset::open(dataset, allow_incomplete)?.manifest;
     let sp = match study_override {
         Some(p) => p.to_path_buf(),
         None => PathBuf::from(&m.study_path),

@@ -1,6 +1,7 @@
 //! Parquet output: column tables with units in the field metadata and a run
-//! description in the file metadata, zstd-compressed, written atomically (temporary
-//! file and rename) so a failure leaves nothing half-written.
+//! description in the file metadata, zstd-compressed, written atomically and durably
+//! (temporary file, fsync, rename, fsync of the directory) so a failure or a crash
+//! leaves nothing half-written.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -197,7 +198,7 @@ impl Table {
             }
         }
         let props = props.build();
-        let tmp = path.with_extension("parquet.tmp-flexmc");
+        let tmp = crate::dataset::layout::tmp_of(path);
         let io = |source| OutputError::Io {
             path: name.clone(),
             source,
@@ -207,7 +208,10 @@ impl Table {
             let mut w = ArrowWriter::try_new(file, batch.schema(), Some(props))
                 .map_err(|e| e.to_string())?;
             w.write(&batch).map_err(|e| e.to_string())?;
-            w.close().map_err(|e| e.to_string())?;
+            // Durable before the rename makes it visible: a crash never leaves a
+            // complete-looking name over incomplete data.
+            let file = w.into_inner().map_err(|e| e.to_string())?;
+            file.sync_all().map_err(|e| e.to_string())?;
             Ok::<(), String>(())
         })();
         if let Err(m) = result {
@@ -215,6 +219,9 @@ impl Table {
             return Err(perr(m));
         }
         std::fs::rename(&tmp, path).map_err(io)?;
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            crate::dataset::layout::sync_dir(dir).map_err(io)?;
+        }
         Ok(())
     }
 }

@@ -5,6 +5,38 @@ use crate::dataset::table::{stamp, Table, Values, Values::*};
 use crate::frequency::margins::{LoopMargins, MarginReport};
 use crate::sim::simulate::TimeHistory;
 
+/// The numeric columns of the margins table: the metrics a requirement without `mode`
+/// can judge.
+pub const MARGIN_METRICS: [&str; 23] = [
+    "gm_low_db",
+    "gm_low_freq_hz",
+    "gm_high_db",
+    "gm_high_freq_hz",
+    "pm_deg",
+    "pm_freq_hz",
+    "delay_margin_s",
+    "gm_any_db",
+    "gm_any_freq_hz",
+    "gm_low_all_db",
+    "gm_low_all_freq_hz",
+    "gm_high_all_db",
+    "gm_high_all_freq_hz",
+    "disk_alpha",
+    "disk_gm_db",
+    "disk_pm_deg",
+    "disk_freq_hz",
+    "multiloop_disk_alpha",
+    "multiloop_disk_gm_db",
+    "multiloop_disk_pm_deg",
+    "cl_max_real_1_s",
+    "cl_min_damping",
+    "cl_min_damping_freq_hz",
+];
+
+/// The numeric columns of the modes table: the metrics a requirement with `mode` can
+/// judge.
+pub const MODE_METRICS: [&str; 4] = ["freq_hz", "peak_gain_db", "phase_deg", "pm_deg"];
+
 /// Parquet tables of a margins report: one row per loop (margins, loop and multi-loop
 /// disk margins, closed-loop eigenvalue summary), one row per (loop, mode), and the
 /// open-loop responses in long form (loop, freq_hz, gain_db, phase_deg).
@@ -25,6 +57,10 @@ pub fn report_tables(r: &MarginReport) -> (Table, Table, Table) {
         .col("delay_margin_s", "s", f(&|l| l.classical.delay_margin_s))
         .col("gm_any_db", "dB", f(&|l| l.classical.gm_any_db))
         .col("gm_any_freq_hz", "Hz", f(&|l| l.classical.gm_any_freq_hz))
+        .col("gm_low_all_db", "dB", f(&|l| l.classical.gm_low_all_db))
+        .col("gm_low_all_freq_hz", "Hz", f(&|l| l.classical.gm_low_all_freq_hz))
+        .col("gm_high_all_db", "dB", f(&|l| l.classical.gm_high_all_db))
+        .col("gm_high_all_freq_hz", "Hz", f(&|l| l.classical.gm_high_all_freq_hz))
         .col("disk_alpha", "", f(&|l| Some(l.disk.alpha)))
         .col("disk_gm_db", "dB", f(&|l| Some(l.disk.gain_db)))
         .col("disk_pm_deg", "deg", f(&|l| Some(l.disk.phase_deg)))
@@ -112,4 +148,38 @@ pub fn time_history_table(th: &TimeHistory) -> Table {
         t.meta(k, v.clone());
     }
     t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Issue 16: the metric lists that requirements are validated against at load are
+    /// exactly the numeric columns the tables have.
+    #[test]
+    fn metric_lists_are_the_numeric_columns_of_the_tables() {
+        let v = crate::model::vehicle::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/dispersions/vehicles/greensite-maxq.toml"
+        )))
+        .unwrap();
+        let ctrl = crate::model::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+        let grid = crate::frequency::margins::GridOptions {
+            f_min_hz: 0.01,
+            f_max_hz: 50.0,
+            n_points: 200,
+        };
+        let r = crate::frequency::margins::analyze(&v, 0, &ctrl, Default::default(), &grid)
+            .unwrap();
+        let (m, md, _) = report_tables(&r);
+        let numeric = |t: &Table| -> Vec<String> {
+            t.columns
+                .iter()
+                .filter(|c| matches!(c.2, Values::F64(_)))
+                .map(|c| c.0.clone())
+                .collect()
+        };
+        assert_eq!(numeric(&m), MARGIN_METRICS.map(String::from).to_vec());
+        assert_eq!(numeric(&md), MODE_METRICS.map(String::from).to_vec());
+    }
 }

@@ -49,7 +49,9 @@ pub struct Crossing {
     pub phase_deg: f64,
 }
 
-/// Classical margins of one SISO loop.
+/// Classical margins of one SISO loop. A margin is +∞ when the loop has no crossing
+/// of its kind at all (mode windows included), and None when every such crossing lies
+/// in a coupled mode window (the mode table reports those).
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct SisoMargins {
     /// Gain-reduction (low-frequency, aero) margin, dB (positive = margin).
@@ -72,6 +74,18 @@ pub struct SisoMargins {
     pub gm_any_db: Option<f64>,
     /// Frequency of `gm_any_db`, Hz.
     pub gm_any_freq_hz: Option<f64>,
+    /// Gain-reduction margin over every −180° crossing with |L| > 1, mode windows
+    /// included, dB (+∞ when there is none): what `gm_low_db` would be without the
+    /// windows.
+    pub gm_low_all_db: Option<f64>,
+    /// Frequency of `gm_low_all_db`, Hz.
+    pub gm_low_all_freq_hz: Option<f64>,
+    /// Gain-increase margin over every −180° crossing with |L| ≤ 1, mode windows
+    /// included, dB (+∞ when there is none): the margin that sees a rigid crossing
+    /// pulled into a slosh or bending window.
+    pub gm_high_all_db: Option<f64>,
+    /// Frequency of `gm_high_all_db`, Hz.
+    pub gm_high_all_freq_hz: Option<f64>,
     /// Every 0 dB crossing, in frequency order.
     pub gain_crossings: Vec<Crossing>,
     /// Every −180° (mod 360°) crossing, in frequency order.
@@ -219,6 +233,40 @@ pub fn summarize(gain: Vec<Crossing>, phase: Vec<Crossing>, exclude: &[(f64, f64
             .any(|(lo, hi)| c.freq_rad_s >= *lo && c.freq_rad_s <= *hi)
     };
     let mut out = SisoMargins::default();
+    // No crossing of a kind at all, windows included: that margin is infinite.
+    // Crossings that all lie in mode windows leave it None — not known from the rigid
+    // crossings; a requirement then fails unless it says `missing = "pass"` (the mode
+    // table judges those crossings).
+    let (mut any_low, mut any_high) = (false, false);
+    for c in &phase {
+        any_low |= c.gain_db > 0.0;
+        any_high |= c.gain_db <= 0.0;
+    }
+    if !any_low {
+        out.gm_low_db = Some(f64::INFINITY);
+        out.gm_low_all_db = Some(f64::INFINITY);
+    }
+    if !any_high {
+        out.gm_high_db = Some(f64::INFINITY);
+        out.gm_high_all_db = Some(f64::INFINITY);
+    }
+    for c in &phase {
+        let f = Some(c.freq_rad_s / TWO_PI);
+        if c.gain_db > 0.0 {
+            if out.gm_low_all_db.is_none_or(|g| c.gain_db < g) {
+                (out.gm_low_all_db, out.gm_low_all_freq_hz) = (Some(c.gain_db), f);
+            }
+        } else if out.gm_high_all_db.is_none_or(|g| -c.gain_db < g) {
+            (out.gm_high_all_db, out.gm_high_all_freq_hz) = (Some(-c.gain_db), f);
+        }
+    }
+    if gain.is_empty() {
+        out.pm_deg = Some(f64::INFINITY);
+        out.delay_margin_s = Some(f64::INFINITY);
+    }
+    if phase.is_empty() {
+        out.gm_any_db = Some(f64::INFINITY);
+    }
     for c in phase.iter().filter(keep) {
         if c.gain_db > 0.0 {
             if out.gm_low_db.is_none_or(|g| c.gain_db < g) {
@@ -707,7 +755,8 @@ fn unwrapped_phase_deg(on_grid: &[C64]) -> Vec<f64> {
     let mut prev: Option<f64> = None;
     for z in on_grid {
         let mut p = phase_deg(*z);
-        if let Some(q) = prev {
+        // Non-finite phases are left alone: 360° steps would never reach them.
+        if let Some(q) = prev.filter(|q| q.is_finite() && p.is_finite()) {
             while p - q > 180.0 {
                 p -= 360.0;
             }

@@ -8,4 +8,4 @@ pub mod loops;
 pub mod margins;
 pub mod peaks;
 pub mod response;
-mod text;
+pub mod text;

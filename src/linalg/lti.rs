@@ -415,7 +415,8 @@ pub fn balance_scaling(a: &DMatrix<f64>) -> Vec<f64> {
                     .iter()
                     .zip(&row_val[rs..re])
                     .fold(0.0, |acc, (&j, &v)| acc + v * d[j as usize]);
-            if c == 0.0 || r == 0.0 {
+            // Non-finite sums (an overflowed model) would never satisfy the loops below.
+            if c == 0.0 || r == 0.0 || !c.is_finite() || !r.is_finite() {
                 continue;
             }
             let s = c + r;

@@ -222,10 +222,14 @@ pub fn validate(v: &Vehicle, def: &ControlDef) -> Result<ControlSystem, ControlE
     }
     let (actuators, mixing) = validate_actuators(v, &ctx, def, &loops)?;
     check_mixing(&ctx, &mixing, actuators.len(), loops.len())?;
-    if def.pade_order > 10 {
+    // 0 would silently drop every delay from the state-space and eigenvalue work.
+    if !(1..=10).contains(&def.pade_order) {
         return Err(ctx.err(
             "control.pade_order",
-            "Padé orders above 10 are ill-conditioned; use 1–10",
+            format!(
+                "{}: use 1–10 (0 would drop the delays; above 10 is ill-conditioned)",
+                def.pade_order
+            ),
         ));
     }
     Ok(ControlSystem {

@@ -12,7 +12,9 @@ pub mod svg;
 
 use std::collections::BTreeMap;
 use std::fmt::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
+
+use crate::dataset::integrity::Dataset;
 
 use rayon::prelude::*;
 
@@ -358,8 +360,8 @@ struct Envelope {
     cols: BTreeMap<String, Vec<f64>>,
 }
 
-fn read_envelopes(dataset: &Path) -> Result<BTreeMap<(String, String), Envelope>, ReportError> {
-    let p = dataset.join("envelopes").join("envelopes.parquet");
+fn read_envelopes(dataset: &Dataset) -> Result<BTreeMap<(String, String), Envelope>, ReportError> {
+    let p = crate::dataset::layout::envelopes_file(&dataset.dir);
     let mut out: BTreeMap<(String, String), Envelope> = BTreeMap::new();
     if !p.exists() {
         return Ok(out);
@@ -396,9 +398,12 @@ fn read_envelopes(dataset: &Path) -> Result<BTreeMap<(String, String), Envelope>
 }
 
 /// The nominal sample's time history per (condition, channel), if stored.
-fn nominal_histories(dataset: &Path) -> BTreeMap<(String, String), (Vec<f64>, Vec<f64>)> {
+fn nominal_histories(dataset: &Dataset) -> BTreeMap<(String, String), (Vec<f64>, Vec<f64>)> {
     let mut out = BTreeMap::new();
-    let Ok(parts) = crate::dataset::table::read_parts(&dataset.join("time_histories")) else {
+    let Some(first) = dataset.part_files("time_histories").into_iter().next() else {
+        return out;
+    };
+    let Ok(parts) = crate::dataset::table::read_file(&first) else {
         return out;
     };
     for b in parts.iter().take(1) {
@@ -540,7 +545,7 @@ fn nichols_ids(n_samples: u64, verdicts: &[Verdict], max: usize) -> Vec<u64> {
 
 /// Builds the page. `progress` gets one line per stage.
 pub fn build(
-    dataset: &Path,
+    dataset: &Dataset,
     opt: &ReportOptions,
     progress: &mut dyn FnMut(&str),
 ) -> Result<(String, ReportSummary), ReportError> {
@@ -564,11 +569,14 @@ td,th{{border:1px solid #bbb;padding:2px 8px;text-align:right}} td.l,th.l{{text-
 <p>Dataset <code>{d}</code>: {n} dispersed samples and the nominal, seed {seed}, written by
 flexmc {ver}.</p>"#,
         t = esc(&title),
-        d = esc(&dataset.display().to_string()),
+        d = esc(&dataset.dir.display().to_string()),
         n = manifest.samples,
         seed = manifest.seed,
         ver = esc(&manifest.flexmc_version)
     );
+    if let Some(note) = dataset.completeness_note() {
+        let _ = writeln!(html, r#"<p class="fail">{}</p>"#, esc(&note));
+    }
 
     // Acceptance.
     progress("acceptance");
@@ -659,7 +667,7 @@ fn acceptance_section(html: &mut String, summary: &mut ReportSummary, verdicts: 
 fn nichols_section(
     html: &mut String,
     summary: &mut ReportSummary,
-    dataset: &Path,
+    dataset: &Dataset,
     opt: &ReportOptions,
     (n_samples, verdicts, requirements): (u64, &[Verdict], &[Requirement]),
     progress: &mut dyn FnMut(&str),
@@ -671,7 +679,7 @@ fn nichols_section(
     ));
     let cases: Vec<crate::dataset::run::RerunCase> = ids
         .par_chunks(8)
-        .map(|c| crate::dataset::run::rerun(dataset, opt.study.as_deref(), c, false))
+        .map(|c| crate::dataset::run::rerun(&dataset.dir, opt.study.as_deref(), c, false, true))
         .collect::<Result<Vec<_>, _>>()
         .map_err(err)?
         .into_iter()
@@ -714,7 +722,7 @@ fn nichols_section(
 fn sensitivity_section(
     html: &mut String,
     summary: &mut ReportSummary,
-    dataset: &Path,
+    dataset: &Dataset,
     verdicts: &[Verdict],
     progress: &mut dyn FnMut(&str),
 ) -> Result<(), ReportError> {

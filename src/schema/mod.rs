@@ -69,6 +69,11 @@ pub struct Ctx<'a, E> {
     _error: PhantomData<fn() -> E>,
 }
 
+/// Largest magnitude any checked input field takes: no physical quantity of a vehicle
+/// in SI units comes near it (a dynamic pressure of 1e7 Pa, a mass of 1e7 kg, a
+/// stiffness of 1e12 N/m), and beyond it the products the models form overflow.
+pub const MAX_MAGNITUDE: f64 = 1e15;
+
 impl<E> Clone for Ctx<'_, E> {
     fn clone(&self) -> Self {
         *self
@@ -92,15 +97,21 @@ impl<'a, E: From<FieldError>> Ctx<'a, E> {
             reason: reason.into(),
         })
     }
-    /// `v` if it is finite.
+    /// `v` if it is finite and within [`MAX_MAGNITUDE`].
     pub fn finite(&self, field: &str, v: f64) -> Result<f64, E> {
-        if v.is_finite() {
-            Ok(v)
-        } else {
+        if !v.is_finite() {
             Err(self.err(field, format!("must be a finite number, got {v}")))
+        } else if v.abs() > MAX_MAGNITUDE {
+            Err(self.err(
+                field,
+                format!("{v:e} is beyond any physical value in SI units (|x| ≤ {MAX_MAGNITUDE:e}); products of such values overflow"),
+            ))
+        } else {
+            Ok(v)
         }
     }
-    /// `v` if it is finite and positive.
+    /// `v` if it is finite and positive (and, as every checked field, within
+/// [`MAX_MAGNITUDE`]).
     pub fn positive(&self, field: &str, v: f64) -> Result<f64, E> {
         if self.finite(field, v)? > 0.0 {
             Ok(v)

@@ -152,6 +152,23 @@ pub struct Requirement {
     /// Count rejected and failed samples as failures (default true).
     #[serde(default = "yes")]
     pub failed_count_as_failures: bool,
+    /// How a sample without the metric is judged (default `fail`): the margin is not
+    /// known from the rigid crossings (every crossing of its kind lies in a mode
+    /// window). A loop with no crossing of the kind at all has an infinite margin,
+    /// which is a value, not a missing one.
+    #[serde(default)]
+    pub missing: MissingPolicy,
+}
+
+/// How a requirement judges a sample whose metric has no value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MissingPolicy {
+    /// The sample fails the requirement.
+    #[default]
+    Fail,
+    /// The sample passes (another requirement, e.g. on the mode table, judges it).
+    Pass,
 }
 
 /// Where the loops are broken.

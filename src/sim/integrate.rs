@@ -15,6 +15,10 @@ pub trait Rhs {
     fn accepted(&mut self, _t: f64, _x: &[f64]) {}
 }
 
+/// Most steps one integration takes: a run that needs more is stiff or mis-set, and is
+/// stopped with an error rather than left to run for days.
+pub const MAX_STEPS: u64 = 100_000_000;
+
 #[derive(Debug, thiserror::Error)]
 /// Why an integration stopped.
 pub enum IntegrateError {
@@ -32,6 +36,9 @@ pub enum IntegrateError {
     #[error("state became non-finite at t = {0} s")]
     /// The state became NaN or infinite at this time (s).
     NonFinite(f64),
+    #[error("more than {MAX_STEPS} steps (accepted and rejected) by t = {0} s: the dynamics are too stiff for this integrator and duration")]
+    /// The adaptive integrator exceeded [`MAX_STEPS`] by this time (s).
+    TooManySteps(f64),
     #[error("step size underflow at t = {0} s (stiff or singular dynamics)")]
     /// The adaptive step fell below its floor at this time (s).
     StepUnderflow(f64),
@@ -258,6 +265,9 @@ pub fn dopri5<R: Rhs, F: FnMut(f64, &[f64])>(
             }
             if hh <= 1e-14 * t.abs().max(span) {
                 return Err(IntegrateError::StepUnderflow(t));
+            }
+            if (st.steps + st.rejected) as u64 >= MAX_STEPS {
+                return Err(IntegrateError::TooManySteps(t));
             }
             let stage = |x: &[f64], k: &[Vec<f64>], coef: &[(usize, f64)], tmp: &mut [f64]| {
                 for i in 0..n {

@@ -382,6 +382,9 @@ pub(crate) fn channels(
     (names, units)
 }
 
+/// Most output times of one simulation (held in memory until written).
+pub const MAX_OUTPUT_POINTS: u64 = 1_000_000;
+
 /// Column indices of the `keep` channels (`t` always comes first and is not listed).
 pub(crate) fn kept_channels(
     ctx: &Ctx,
@@ -390,6 +393,13 @@ pub(crate) fn kept_channels(
 ) -> Result<Vec<usize>, SimError> {
     let mut keep = Vec::new();
     for (i, k) in keep_names.iter().enumerate() {
+        // Two columns of one name make a Parquet file pyarrow cannot read.
+        if let Some(j) = keep_names[..i].iter().position(|x| x == k) {
+            return Err(ctx.err(
+                format!("keep[{i}]"),
+                format!("'{k}' is already kept (keep[{j}])"),
+            ));
+        }
         match names.iter().position(|n| n == k) {
             Some(j) if j > 0 => keep.push(j),
             Some(_) => {}
@@ -426,6 +436,28 @@ impl Simulation {
                 "output_dt_s",
                 format!("{out_dt} s is longer than the duration {duration} s"),
             ));
+        }
+        // Every output time is held in memory until the sample is written.
+        let points = duration / out_dt;
+        if points > MAX_OUTPUT_POINTS as f64 {
+            return Err(ctx.err(
+                "output_dt_s",
+                format!(
+                    "{duration} s at {out_dt} s is {points:.3e} output times, more than {MAX_OUTPUT_POINTS}; use a longer output_dt_s or a shorter duration_s"
+                ),
+            ));
+        }
+        if let IntegratorDef::Rk4 { dt_s } = &def.integrator {
+            let steps = duration / dt_s;
+            if steps > crate::sim::integrate::MAX_STEPS as f64 {
+                return Err(ctx.err(
+                    "integrator.dt_s",
+                    format!(
+                        "{duration} s at {dt_s} s is {steps:.3e} steps, more than {}",
+                        crate::sim::integrate::MAX_STEPS
+                    ),
+                ));
+            }
         }
         let ctrl: Option<ControlSystem> = match &v.def.control {
             Some(d) => Some(crate::model::control::validate(v, d).map_err(SimError::Control)?),

@@ -7,6 +7,7 @@ use arrow_array::{Array, Float64Array, RecordBatch, StringArray, UInt64Array};
 use serde::Serialize;
 
 use super::{clopper_pearson_upper, required_samples, tolerance_rank};
+use crate::dataset::integrity::Dataset;
 use crate::dataset::manifest::Manifest;
 use crate::study::definition::{Requirement, StudyFile};
 
@@ -36,8 +37,13 @@ pub struct Verdict {
     pub failures: u64,
     /// Rejected or failed samples among them.
     pub rejected_or_failed: u64,
-    /// Samples whose metric does not exist (no crossing): counted as passing.
+    /// Samples judged on a missing value (every crossing of the kind in a mode window):
+    /// failures unless the requirement says `missing = "pass"`.
     pub missing: u64,
+    /// Whether missing values counted as passing.
+    pub missing_pass: bool,
+    /// Whether rejected and failed samples counted as failures.
+    pub failed_count_as_failures: bool,
     /// Fraction of the N samples that pass.
     pub success_fraction: f64,
     /// Clopper–Pearson upper bound on the failure probability at the confidence.
@@ -102,20 +108,16 @@ impl Column<'_> {
     }
 }
 
-/// Reads the dataset and the study it was made from (its own text unless given).
-pub fn load(dataset: &Path, study: Option<&Path>) -> Result<(Manifest, StudyFile), CheckError> {
-    let mp = dataset.join("dataset.json");
-    let text = std::fs::read_to_string(&mp)
-        .map_err(|e| CheckError(format!("{}: {e} (not a flexmc dataset?)", mp.display())))?;
-    let m: Manifest =
-        serde_json::from_str(&text).map_err(|e| CheckError(format!("{}: {e}", mp.display())))?;
+/// The dataset's identity and the study it was made from (its own text unless given).
+pub fn load(dataset: &Dataset, study: Option<&Path>) -> Result<(Manifest, StudyFile), CheckError> {
+    let m = dataset.manifest.clone();
     let (name, stext) = match study {
         Some(p) => (
             p.display().to_string(),
             std::fs::read_to_string(p).map_err(|e| CheckError(format!("{}: {e}", p.display())))?,
         ),
         None => (
-            format!("{} (study text)", mp.display()),
+            format!("{} (study text)", dataset.dir.join("dataset.json").display()),
             m.study_text.clone(),
         ),
     };
@@ -124,13 +126,15 @@ pub fn load(dataset: &Path, study: Option<&Path>) -> Result<(Manifest, StudyFile
     Ok((m, s))
 }
 
-/// The record batches of one table of a dataset (every part file, in sample order).
-fn read_table(dataset: &Path, table: &str) -> Result<Vec<RecordBatch>, CheckError> {
-    crate::dataset::table::read_parts(&dataset.join(table)).map_err(|e| CheckError(e.to_string()))
+/// The record batches of one table of a dataset (its complete chunks, in sample order).
+fn read_table(dataset: &Dataset, table: &str) -> Result<Vec<RecordBatch>, CheckError> {
+    dataset
+        .read_table(table)
+        .map_err(|e| CheckError(e.to_string()))
 }
 
 /// Evaluates every requirement on a dataset (a thin reader over [`check_tables`]).
-pub fn check(dataset: &Path, reqs: &[Requirement]) -> Result<Vec<Verdict>, CheckError> {
+pub fn check(dataset: &Dataset, reqs: &[Requirement]) -> Result<Vec<Verdict>, CheckError> {
     let samples = read_table(dataset, "samples")?;
     let margins = read_table(dataset, "margins")?;
     let modes = read_table(dataset, "modes")?;
@@ -161,23 +165,24 @@ pub fn check_tables(
     for (ri, r) in reqs.iter().enumerate() {
         let field = format!("requirements[{ri}] ({})", r.name);
         let table = if r.mode.is_some() { modes } else { margins };
-        if !(Column { batches: table }).exists(&r.metric) {
-            let cols: Vec<String> = table
-                .first()
-                .map(|b| {
-                    b.schema()
-                        .fields()
-                        .iter()
-                        .map(|f| f.name().clone())
-                        .collect()
-                })
-                .unwrap_or_default();
+        let (known, tname): (&[&str], &str) = if r.mode.is_some() {
+            (&crate::dataset::tables::MODE_METRICS, "modes")
+        } else {
+            (&crate::dataset::tables::MARGIN_METRICS, "margins")
+        };
+        if !known.contains(&r.metric.as_str()) {
             return Err(CheckError(format!(
-                "{field}: unknown metric '{}' (columns: {})",
+                "{field}: unknown metric '{}' of the {tname} table (known: {})",
                 r.metric,
-                cols.join(", ")
+                known.join(", ")
             )));
         }
+        // An empty table (every sample rejected) has no columns to look in.
+        let table: &[RecordBatch] = if (Column { batches: table }).exists(&r.metric) {
+            table
+        } else {
+            &[]
+        };
         let ge = r.comparator == crate::schema::study::Comparator::AtLeast;
         // Worst matching value per sample; None = metric absent (no crossing).
         let mut worst: BTreeMap<u64, Option<f64>> = BTreeMap::new();
@@ -236,11 +241,18 @@ pub fn check_tables(
                         k += 1;
                     }
                     values.push(v);
-                    samples.push((*id, v));
+                    if v.is_finite() {
+                        samples.push((*id, v));
+                    }
                 }
                 None => {
                     missing += 1;
-                    values.push(if ge { f64::INFINITY } else { f64::NEG_INFINITY });
+                    if r.missing == crate::schema::study::MissingPolicy::Pass {
+                        values.push(if ge { f64::INFINITY } else { f64::NEG_INFINITY });
+                    } else {
+                        k += 1;
+                        values.push(if ge { f64::NEG_INFINITY } else { f64::INFINITY });
+                    }
                 }
             }
         }
@@ -268,6 +280,8 @@ pub fn check_tables(
             failures: k,
             rejected_or_failed: bad,
             missing,
+            missing_pass: r.missing == crate::schema::study::MissingPolicy::Pass,
+            failed_count_as_failures: r.failed_count_as_failures,
             success_fraction: 1.0 - k as f64 / n as f64,
             failure_upper_bound: upper,
             tolerance_bound: tol,
@@ -302,7 +316,7 @@ fn f64_columns(b: &RecordBatch) -> Vec<String> {
 }
 
 /// Every numeric margins column of a dataset, grouped by condition and loop.
-pub fn margin_metrics(dataset: &Path) -> Result<Vec<MetricData>, CheckError> {
+pub fn margin_metrics(dataset: &Dataset) -> Result<Vec<MetricData>, CheckError> {
     margin_metrics_of(&read_table(dataset, "margins")?)
 }
 
@@ -344,7 +358,7 @@ pub fn margin_metrics_of(margins: &[RecordBatch]) -> Result<Vec<MetricData>, Che
 }
 
 /// Dispersed parameter columns of a dataset's samples table: (name, sample id → value).
-pub fn parameters(dataset: &Path) -> Result<Vec<(String, BTreeMap<u64, f64>)>, CheckError> {
+pub fn parameters(dataset: &Dataset) -> Result<Vec<(String, BTreeMap<u64, f64>)>, CheckError> {
     parameters_of(&read_table(dataset, "samples")?)
 }
 
@@ -440,17 +454,19 @@ impl std::fmt::Display for VerdictText<'_> {
                 if r.pass { "PASS" } else { "FAIL" }
             )?;
             if r.rejected_or_failed > 0 || r.missing > 0 {
+                let counted = |yes: bool| if yes { "counted as failures" } else { "not counted" };
                 writeln!(
-            f,
-                    "{:<32} ({} rejected/failed samples{}, {} without the metric counted as passing)",
+                    f,
+                    "{:<32} ({} rejected/failed samples {}; {} judged on a missing value, {})",
                     "",
                     r.rejected_or_failed,
-                    if r.rejected_or_failed > 0 {
-                        " counted as failures"
+                    counted(r.failed_count_as_failures),
+                    r.missing,
+                    if r.missing_pass {
+                        "counted as passing (missing = \"pass\")"
                     } else {
-                        ""
-                    },
-                    r.missing
+                        "counted as failures"
+                    }
                 )?;
             }
         }
@@ -494,7 +510,7 @@ pub struct SummaryReport {
 /// metric's sensitivity to every dispersed parameter (a parameter without a value for
 /// a sample leaves that pair out).
 pub fn summary_report(
-    dataset: &Path,
+    dataset: &Dataset,
     want: &[String],
     top: usize,
 ) -> Result<SummaryReport, CheckError> {

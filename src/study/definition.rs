@@ -20,6 +20,32 @@ pub struct Study {
     pub vehicles: Vec<(String, VehicleFile, usize)>,
 }
 
+/// Most samples per chunk (a chunk's results are held in memory until written).
+pub const MAX_CHUNK_SAMPLES: u64 = 10_000;
+
+/// A study name as one safe directory name: characters other than ASCII letters,
+/// digits, `-`, `_` and `.` become `_`, leading dots go (no `..`, no hidden or absolute
+/// path), and an empty result is `study`. The default output directory is
+/// `results/<this>`.
+pub fn dir_name(name: &str) -> String {
+    let s: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let s = s.trim_start_matches('.');
+    if s.is_empty() {
+        "study".into()
+    } else {
+        s.to_string()
+    }
+}
+
 /// FNV-1a 64 of the study text: identifies a dataset's study.
 pub fn text_hash(s: &str) -> String {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -71,8 +97,15 @@ impl Study {
                 "a study needs at least one flight condition".into(),
             ));
         }
-        if def.output.chunk_samples == 0 {
-            return Err(inv("output.chunk_samples", "must be at least 1".into()));
+        // A chunk's results are held in memory until written.
+        if !(1..=MAX_CHUNK_SAMPLES).contains(&def.output.chunk_samples) {
+            return Err(inv(
+                "output.chunk_samples",
+                format!(
+                    "{}: must be 1–{MAX_CHUNK_SAMPLES}",
+                    def.output.chunk_samples
+                ),
+            ));
         }
         if !(def.analysis.f_min_hz > 0.0
             && def.analysis.f_max_hz > def.analysis.f_min_hz
@@ -103,6 +136,12 @@ impl Study {
             let vp = dir.join(&c.vehicle);
             let v = vehicle::load(&vp)?;
             let k = v.condition_index(c.condition.as_deref())?;
+            // The nominal vehicle's control is checked here, as `flexmc margins` checks
+            // it, so a bad gain or filter is refused before the run, not found in every
+            // sample's rejection message.
+            if let (Some(c), true) = (&v.def.control, def.analysis.margins) {
+                crate::model::control::validate(&v, c).map_err(VehicleError::Invalid)?;
+            }
             if v.def.control.is_none() && def.analysis.margins {
                 return Err(inv(
                     "conditions",

@@ -151,11 +151,13 @@ pub fn run_peak_rss_kb(study: &std::path::Path, samples: &str, out: &std::path::
         samples,
         "--threads",
         "1",
+        "--verbose",
         "--out",
         out.to_str().unwrap(),
     ]);
     assert!(ok, "{err}");
-    let line = stdout
+    let _ = stdout;
+    let line = err
         .lines()
         .find(|l| l.starts_with("peak RSS"))
         .expect("peak RSS line");

@@ -1,0 +1,138 @@
+//! `flexmc status`: what an overnight run's dataset holds, for the operator at a
+//! terminal: identity, chunks per table, sample statuses, live writers, rate and ETA.
+//! Exit 0 complete, 1 incomplete, 2 corrupt (bad chunks or foreign files).
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+
+use flexmc::dataset::integrity::{live_writers, ChunkState, Dataset};
+
+/// The arguments of `flexmc status`.
+#[derive(clap::Args)]
+pub struct Args {
+    pub dataset: PathBuf,
+}
+
+pub fn run(args: Args) -> Result<u8> {
+    let ds = Dataset::inspect(&args.dataset)?;
+    let m = &ds.manifest;
+    out!(
+        "dataset {}: study '{}' (hash {}), {} samples + nominal, seed {}, chunks of {}, flexmc {}",
+        ds.dir.display(),
+        m.study_name,
+        m.study_hash,
+        m.samples,
+        m.seed,
+        m.chunk_samples,
+        m.flexmc_version
+    );
+    out!("study file: {}", m.study_path);
+    let total = ds.chunks.len();
+    let complete = ds
+        .chunks
+        .iter()
+        .filter(|c| matches!(c.state, ChunkState::Complete(_)))
+        .count();
+    let bad: Vec<_> = ds
+        .chunks
+        .iter()
+        .filter(|c| matches!(c.state, ChunkState::Bad(_)))
+        .collect();
+    out!(
+        "chunks: {complete} complete, {} missing, {} bad, of {total}",
+        total - complete - bad.len(),
+        bad.len()
+    );
+    for t in m.tables.iter().filter(|t| *t != "envelopes") {
+        let parts = ds.part_files(t).len();
+        out!("  {t:<15} {parts} part files in complete chunks");
+    }
+    match &ds.envelopes {
+        Some(Ok(())) => out!("  envelopes       present"),
+        Some(Err(e)) => out!("  envelopes       {e}"),
+        None => {}
+    }
+    let counts = ds.status_counts()?;
+    let get = |k: &str| counts.get(k).copied().unwrap_or(0);
+    let (done, all) = ds.sample_counts();
+    out!(
+        "samples: {done} of {all} done: {} ok, {} rejected, {} failed",
+        get("ok"),
+        get("rejected"),
+        get("failed")
+    );
+    let (live, writers) = live_writers(&ds.dir);
+    if writers.is_empty() {
+        out!("writers: {}", if live { "a run holds the dataset (between chunks)" } else { "none running" });
+    }
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    for w in &writers {
+        let chunks: Vec<String> = w.chunks.iter().map(|(a, b)| format!("{a}-{b}")).collect();
+        out!(
+            "writer: host {} pid {} on chunk(s) {} ({} s)",
+            w.host,
+            w.pid,
+            chunks.join(", "),
+            now.saturating_sub(w.since_unix_s)
+        );
+    }
+    // Rate from the samples parts completed in the last ten minutes.
+    if live {
+        let window_s = 600.0;
+        let mut recent = 0u64;
+        let mut oldest = 0.0f64;
+        for c in ds
+            .chunks
+            .iter()
+            .filter(|c| matches!(c.state, ChunkState::Complete(_)))
+        {
+            let p = ds
+                .dir
+                .join("samples")
+                .join(flexmc::dataset::layout::part_name(c.first, c.last));
+            let age = std::fs::metadata(&p)
+                .and_then(|md| md.modified())
+                .ok()
+                .and_then(|t| t.elapsed().ok())
+                .map_or(f64::INFINITY, |d| d.as_secs_f64());
+            if age <= window_s {
+                recent += c.last - c.first + 1;
+                oldest = oldest.max(age);
+            }
+        }
+        if recent > 0 && oldest > 0.0 {
+            let rate = recent as f64 / oldest;
+            out!(
+                "rate: {rate:.1} samples/s over the last {oldest:.0} s; ETA {:.0} s",
+                (all - done) as f64 / rate
+            );
+        }
+    }
+    for p in ds.problems().iter().take(10) {
+        out!("problem: {p}");
+    }
+    for p in ds.stray.iter().take(10) {
+        out!("stray: {} (not part of the dataset; never read)", p.display());
+    }
+    let corrupt = !bad.is_empty()
+        || ds
+            .stray
+            .iter()
+            .any(|p| !p.to_string_lossy().ends_with(flexmc::dataset::layout::TMP_SUFFIX))
+        || matches!(&ds.envelopes, Some(Err(e)) if !e.starts_with("not written"));
+    let code = if corrupt {
+        2
+    } else if ds.is_complete() {
+        0
+    } else {
+        1
+    };
+    out!(
+        "status: {}",
+        ["complete", "incomplete", "corrupt"][code as usize]
+    );
+    Ok(code)
+}

@@ -1,0 +1,249 @@
+//! Issue 16: hostile input, bounded. Every class of nonsense a user (or a typo) can
+//! feed `flexmc run` and `flexmc margins` is refused before any work starts — exit 2,
+//! the file and field named, no dataset directory left behind — or runs bounded; no
+//! case panics and none runs longer than its time limit. The test prints the table
+//! README's "Hostile input" section reports.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const VEHICLE: &str = "dispersions/vehicles/greensite-maxq.toml";
+const STUDY: &str = "dispersions/greensite-maxq.toml";
+const LIMIT: Duration = Duration::from_secs(20);
+
+struct Outcome {
+    code: Option<i32>,
+    stderr: String,
+    elapsed: Duration,
+}
+
+/// Runs flexmc with a time limit (killed past it: the case then fails as a hang).
+fn flexmc(args: &[&str]) -> Outcome {
+    let t0 = Instant::now();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_flexmc"))
+        .args(args)
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    loop {
+        if let Some(_st) = child.try_wait().unwrap() {
+            break;
+        }
+        if t0.elapsed() > LIMIT {
+            let _ = child.kill();
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let o = child.wait_with_output().unwrap();
+    Outcome {
+        code: o.status.code(),
+        stderr: String::from_utf8_lossy(&o.stderr).into(),
+        elapsed: t0.elapsed(),
+    }
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("hostile")
+        .join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The shipped vehicle with `from` replaced by `to` (exactly once).
+fn vehicle_with(dir: &Path, name: &str, from: &str, to: &str) -> PathBuf {
+    let text = std::fs::read_to_string(VEHICLE).unwrap();
+    assert_eq!(text.matches(from).count(), 1, "'{from}' must occur once");
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, text.replacen(from, to, 1)).unwrap();
+    p
+}
+
+/// The shipped study on vehicle `v`, with `from` replaced by `to` in the study text.
+fn study_with(dir: &Path, name: &str, v: &Path, from: &str, to: &str) -> PathBuf {
+    let text = std::fs::read_to_string(STUDY)
+        .unwrap()
+        .replace(
+            "vehicle = \"vehicles/greensite-maxq.toml\"",
+            &format!("vehicle = {:?}", v.display().to_string()),
+        )
+        .replace("samples = 1000", "samples = 20");
+    if !from.is_empty() {
+        assert!(text.contains(from), "'{from}' not in the study");
+    }
+    let p = dir.join(format!("{name}-study.toml"));
+    std::fs::write(&p, text.replacen(from, to, 1)).unwrap();
+    p
+}
+
+/// A refused case: exit 2, names `field`, no panic, in time, no dataset written.
+fn refused(class: &str, case: &str, o: &Outcome, field: &str, out: Option<&Path>) {
+    assert!(o.elapsed < LIMIT, "{class} / {case}: hung ({:?})", o.elapsed);
+    assert!(!o.stderr.contains("panicked"), "{class} / {case}: panic: {}", o.stderr);
+    assert_eq!(o.code, Some(2), "{class} / {case}: {}", o.stderr);
+    assert!(
+        o.stderr.contains(field),
+        "{class} / {case}: the error does not name '{field}': {}",
+        o.stderr
+    );
+    if let Some(out) = out {
+        assert!(!out.exists(), "{class} / {case}: {} was created", out.display());
+    }
+}
+
+#[test]
+fn every_class_of_bad_input_is_refused_with_its_field_named_or_bounded() {
+    let d = scratch("all");
+    let mut table: Vec<(&str, usize, &str)> = Vec::new();
+
+    // 1. Physical vehicle fields: non-finite or beyond any physical magnitude.
+    let fields = [
+        ("mass_kg = 69800.0", "mass_kg"),
+        ("thrust_n = 1.52e6", "thrust_n"),
+        ("velocity_m_s = 937.7", "velocity_m_s"),
+        ("dynamic_pressure_pa = 80000.0", "dynamic_pressure_pa"),
+    ];
+    let mut n = 0;
+    for (line, field) in fields {
+        for bad in ["nan", "inf", "-inf", "1e300", "-1e300", "1e16"] {
+            let v = vehicle_with(&d, &format!("{field}-{n}"), line, &format!("{field} = {bad}"));
+            for cmd in ["margins", "run"] {
+                let out = d.join(format!("ds-{field}-{n}-{cmd}"));
+                let o = if cmd == "margins" {
+                    flexmc(&["margins", v.to_str().unwrap()])
+                } else {
+                    let s = study_with(&d, &format!("{field}-{n}"), &v, "", "");
+                    flexmc(&["run", s.to_str().unwrap(), "--out", out.to_str().unwrap()])
+                };
+                refused("physical field", &format!("{field} = {bad} ({cmd})"), &o, field, Some(&out));
+                n += 1;
+            }
+        }
+    }
+    table.push(("non-finite or > 1e15 physical field (base mass, thrust, V, q): nan, ±inf, ±1e300, 1e16; margins and run", n, "refused, field named"));
+
+    // 2. The nominal [control], refused by `run` at load as by `margins`.
+    let control = [
+        ("kp = 1.5", "kp = nan", "kp"),
+        ("delay_s = 0.02", "delay_s = -0.02", "delay_s"),
+        ("freq_hz = 3.03,", "freq_hz = 0.0,", "freq_hz"),
+        ("bandwidth_hz = 11.140846016432674", "bandwidth_hz = 0.0", "bandwidth_hz"),
+        ("damping_ratio = 0.7", "damping_ratio = -0.7", "damping_ratio"),
+        ("pade_order = 4", "pade_order = 1000", "pade_order"),
+        ("pade_order = 4", "pade_order = 0", "pade_order"),
+        ("hinge = \"pitch\"", "hinge = \"tilt\"", "hinge"),
+        ("effector = \"engine\"", "effector = \"engine2\"", "effector"),
+    ];
+    let mut n = 0;
+    for (i, (from, to, field)) in control.iter().enumerate() {
+        let text = std::fs::read_to_string(VEHICLE).unwrap();
+        let p = d.join(format!("control-{i}.toml"));
+        std::fs::write(&p, text.replacen(from, to, 1)).unwrap();
+        let o = flexmc(&["margins", p.to_str().unwrap()]);
+        refused("control", to, &o, field, None);
+        let s = study_with(&d, &format!("control-{i}"), &p, "", "");
+        let out = d.join(format!("ds-control-{i}"));
+        let o = flexmc(&["run", s.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        refused("control", to, &o, field, Some(&out));
+        n += 2;
+    }
+    table.push(("bad nominal [control] (NaN gain, negative delay, zero notch/bandwidth, negative damping, Padé 0 or 1000, unknown hinge/effector), margins and run", n, "refused at load, field named"));
+
+    // 3. Sizes: samples, threads, chunks, simulation length.
+    let v = PathBuf::from(VEHICLE).canonicalize().unwrap();
+    let s = study_with(&d, "sizes", &v, "", "");
+    let ss = s.to_str().unwrap();
+    let mut n = 0;
+    for (args, field) in [
+        (vec!["--samples", "1000000000000"], "samples"),
+        (vec!["--samples", "18446744073709551615"], "samples"),
+        (vec!["--threads", "0"], "--threads"),
+    ] {
+        let out = d.join(format!("ds-size-{n}"));
+        let mut a = vec!["run", ss, "--out", out.to_str().unwrap()];
+        a.extend(args.iter());
+        let o = flexmc(&a);
+        refused("sizes", &args.join(" "), &o, field, Some(&out));
+        n += 1;
+    }
+    for (from, to, field) in [
+        ("chunk_samples = 64", "chunk_samples = 0", "chunk_samples"),
+        ("chunk_samples = 64", "chunk_samples = 1000000000", "chunk_samples"),
+    ] {
+        let s = study_with(&d, &format!("chunk-{n}"), &v, from, to);
+        let out = d.join(format!("ds-size-{n}"));
+        let o = flexmc(&["run", s.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        refused("sizes", to, &o, field, Some(&out));
+        n += 1;
+    }
+    // --threads 10000 is capped (and says so), and runs in bounded time.
+    let out = d.join("ds-threads");
+    let o = flexmc(&["run", ss, "--threads", "10000", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.code, Some(0), "{}", o.stderr);
+    assert!(o.stderr.contains("using"), "{}", o.stderr);
+    assert!(o.elapsed < LIMIT);
+    n += 1;
+    table.push(("sizes: --samples 1e12 and u64::MAX, --threads 0, chunk_samples 0 and 1e9; --threads 10000", n, "refused, field named; 10000 threads capped at 4 per core"));
+
+    // 4. Simulation: unbounded length, duplicate channel.
+    let gust = std::fs::read_to_string("dispersions/greensite-maxq-gust.toml")
+        .unwrap()
+        .replace(
+            "vehicle = \"vehicles/greensite-maxq.toml\"",
+            &format!("vehicle = {:?}", v.display().to_string()),
+        );
+    let mut n = 0;
+    for (from, to, field) in [
+        ("duration_s = 4.0", "duration_s = 1e9", "output_dt_s"),
+        ("output_dt_s = 0.01", "output_dt_s = 1e-9", "output_dt_s"),
+        ("keep = [\"pitch_rad\", ", "keep = [\"pitch_rad\", \"pitch_rad\", ", "keep[1]"),
+    ] {
+        let p = d.join(format!("sim-{n}.toml"));
+        std::fs::write(&p, gust.replacen(from, to, 1)).unwrap();
+        let out = d.join(format!("ds-sim-{n}"));
+        let o = flexmc(&["run", p.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        refused("simulation", to, &o, field, Some(&out));
+        n += 1;
+    }
+    table.push(("[simulation] duration 1e9 s, output step 1e-9 s, a channel kept twice", n, "refused, field named"));
+
+    // 5. Requirements and names.
+    let mut n = 0;
+    let s = study_with(&d, "metric", &v, "metric = \"pm_deg\"", "metric = \"pm_dge\"");
+    let out = d.join("ds-metric");
+    let o = flexmc(&["run", s.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    refused("requirements", "unknown metric", &o, "requirements[0].metric", Some(&out));
+    n += 1;
+    for (name, want) in [("../../x", "_.._x"), ("/abs/olute", "_abs_olute"), ("", "study")] {
+        let s = study_with(&d, &format!("name-{n}"), &v, "name = \"greensite-maxq\"", &format!("name = {name:?}"));
+        let cwd = d.join(format!("cwd-{n}"));
+        std::fs::create_dir_all(&cwd).unwrap();
+        let o = Command::new(env!("CARGO_BIN_EXE_flexmc"))
+            .args(["run", s.to_str().unwrap(), "--samples", "2"])
+            .current_dir(&cwd)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let entries: Vec<String> = std::fs::read_dir(cwd.join("results"))
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().to_string())
+            .collect();
+        assert_eq!(entries, vec![want.to_string()], "name {name:?}");
+        n += 1;
+    }
+    table.push(("unknown requirement metric; study names '../../x', '/abs/olute', ''", n, "refused at load; names kept to one safe path component under results/"));
+
+    println!("| bad-input class | cases | outcome |\n|---|---|---|");
+    let mut total = 0;
+    for (class, n, outcome) in &table {
+        println!("| {class} | {n} | {outcome} |");
+        total += n;
+    }
+    println!("total {total} cases: 0 panics, 0 hangs");
+}
