@@ -580,7 +580,10 @@ fn truncated_normal_matches_mpmath_to_1e12_out_to_40_sigma() {
         let z = d.quantile(u);
         let rel = (z - want).abs() / want.abs().max(1.0);
         worst = worst.max(rel);
-        assert!(rel <= 1e-12, "[{lo}, {hi}] u = {u}: {z} vs mpmath {want} ({rel:.2e})");
+        assert!(
+            rel <= 1e-12,
+            "[{lo}, {hi}] u = {u}: {z} vs mpmath {want} ({rel:.2e})"
+        );
         // The CDF inverts the quantile to 1e-12 absolute (in log space the
         // difference ln Q(z) − ln Q(a) carries ~1e-15 of rounding).
         let back = d.cdf(z);
@@ -599,6 +602,8 @@ fn truncated_normal_matches_mpmath_to_1e12_out_to_40_sigma() {
         upper: 0.41,
     };
     let draws: Vec<f64> = (1..100).map(|k| d.quantile(k as f64 / 100.0)).collect();
-    assert!(draws.iter().all(|x| x.is_finite() && *x > 0.40 && *x < 0.41));
+    assert!(draws
+        .iter()
+        .all(|x| x.is_finite() && *x > 0.40 && *x < 0.41));
     assert!(draws.windows(2).all(|w| w[1] > w[0]), "strictly increasing");
 }

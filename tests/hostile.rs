@@ -83,8 +83,16 @@ fn study_with(dir: &Path, name: &str, v: &Path, from: &str, to: &str) -> PathBuf
 
 /// A refused case: exit 2, names `field`, no panic, in time, no dataset written.
 fn refused(class: &str, case: &str, o: &Outcome, field: &str, out: Option<&Path>) {
-    assert!(o.elapsed < LIMIT, "{class} / {case}: hung ({:?})", o.elapsed);
-    assert!(!o.stderr.contains("panicked"), "{class} / {case}: panic: {}", o.stderr);
+    assert!(
+        o.elapsed < LIMIT,
+        "{class} / {case}: hung ({:?})",
+        o.elapsed
+    );
+    assert!(
+        !o.stderr.contains("panicked"),
+        "{class} / {case}: panic: {}",
+        o.stderr
+    );
     assert_eq!(o.code, Some(2), "{class} / {case}: {}", o.stderr);
     assert!(
         o.stderr.contains(field),
@@ -92,7 +100,11 @@ fn refused(class: &str, case: &str, o: &Outcome, field: &str, out: Option<&Path>
         o.stderr
     );
     if let Some(out) = out {
-        assert!(!out.exists(), "{class} / {case}: {} was created", out.display());
+        assert!(
+            !out.exists(),
+            "{class} / {case}: {} was created",
+            out.display()
+        );
     }
 }
 
@@ -111,7 +123,12 @@ fn every_class_of_bad_input_is_refused_with_its_field_named_or_bounded() {
     let mut n = 0;
     for (line, field) in fields {
         for bad in ["nan", "inf", "-inf", "1e300", "-1e300", "1e16"] {
-            let v = vehicle_with(&d, &format!("{field}-{n}"), line, &format!("{field} = {bad}"));
+            let v = vehicle_with(
+                &d,
+                &format!("{field}-{n}"),
+                line,
+                &format!("{field} = {bad}"),
+            );
             for cmd in ["margins", "run"] {
                 let out = d.join(format!("ds-{field}-{n}-{cmd}"));
                 let o = if cmd == "margins" {
@@ -120,7 +137,13 @@ fn every_class_of_bad_input_is_refused_with_its_field_named_or_bounded() {
                     let s = study_with(&d, &format!("{field}-{n}"), &v, "", "");
                     flexmc(&["run", s.to_str().unwrap(), "--out", out.to_str().unwrap()])
                 };
-                refused("physical field", &format!("{field} = {bad} ({cmd})"), &o, field, Some(&out));
+                refused(
+                    "physical field",
+                    &format!("{field} = {bad} ({cmd})"),
+                    &o,
+                    field,
+                    Some(&out),
+                );
                 n += 1;
             }
         }
@@ -132,12 +155,24 @@ fn every_class_of_bad_input_is_refused_with_its_field_named_or_bounded() {
         ("kp = 1.5", "kp = nan", "kp"),
         ("delay_s = 0.02", "delay_s = -0.02", "delay_s"),
         ("freq_hz = 3.03,", "freq_hz = 0.0,", "freq_hz"),
-        ("bandwidth_hz = 11.140846016432674", "bandwidth_hz = 0.0", "bandwidth_hz"),
-        ("damping_ratio = 0.7", "damping_ratio = -0.7", "damping_ratio"),
+        (
+            "bandwidth_hz = 11.140846016432674",
+            "bandwidth_hz = 0.0",
+            "bandwidth_hz",
+        ),
+        (
+            "damping_ratio = 0.7",
+            "damping_ratio = -0.7",
+            "damping_ratio",
+        ),
         ("pade_order = 4", "pade_order = 1000", "pade_order"),
         ("pade_order = 4", "pade_order = 0", "pade_order"),
         ("hinge = \"pitch\"", "hinge = \"tilt\"", "hinge"),
-        ("effector = \"engine\"", "effector = \"engine2\"", "effector"),
+        (
+            "effector = \"engine\"",
+            "effector = \"engine2\"",
+            "effector",
+        ),
     ];
     let mut n = 0;
     for (i, (from, to, field)) in control.iter().enumerate() {
@@ -173,7 +208,11 @@ fn every_class_of_bad_input_is_refused_with_its_field_named_or_bounded() {
     }
     for (from, to, field) in [
         ("chunk_samples = 64", "chunk_samples = 0", "chunk_samples"),
-        ("chunk_samples = 64", "chunk_samples = 1000000000", "chunk_samples"),
+        (
+            "chunk_samples = 64",
+            "chunk_samples = 1000000000",
+            "chunk_samples",
+        ),
     ] {
         let s = study_with(&d, &format!("chunk-{n}"), &v, from, to);
         let out = d.join(format!("ds-size-{n}"));
@@ -183,12 +222,23 @@ fn every_class_of_bad_input_is_refused_with_its_field_named_or_bounded() {
     }
     // --threads 10000 is capped (and says so), and runs in bounded time.
     let out = d.join("ds-threads");
-    let o = flexmc(&["run", ss, "--threads", "10000", "--out", out.to_str().unwrap()]);
+    let o = flexmc(&[
+        "run",
+        ss,
+        "--threads",
+        "10000",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_eq!(o.code, Some(0), "{}", o.stderr);
     assert!(o.stderr.contains("using"), "{}", o.stderr);
     assert!(o.elapsed < LIMIT);
     n += 1;
-    table.push(("sizes: --samples 1e12 and u64::MAX, --threads 0, chunk_samples 0 and 1e9; --threads 10000", n, "refused, field named; 10000 threads capped at 4 per core"));
+    table.push((
+        "sizes: --samples 1e12 and u64::MAX, --threads 0, chunk_samples 0 and 1e9; --threads 10000",
+        n,
+        "refused, field named; 10000 threads capped at 4 per core",
+    ));
 
     // 4. Simulation: unbounded length, duplicate channel.
     let gust = std::fs::read_to_string("dispersions/greensite-maxq-gust.toml")
@@ -201,7 +251,11 @@ fn every_class_of_bad_input_is_refused_with_its_field_named_or_bounded() {
     for (from, to, field) in [
         ("duration_s = 4.0", "duration_s = 1e9", "output_dt_s"),
         ("output_dt_s = 0.01", "output_dt_s = 1e-9", "output_dt_s"),
-        ("keep = [\"pitch_rad\", ", "keep = [\"pitch_rad\", \"pitch_rad\", ", "keep[1]"),
+        (
+            "keep = [\"pitch_rad\", ",
+            "keep = [\"pitch_rad\", \"pitch_rad\", ",
+            "keep[1]",
+        ),
     ] {
         let p = d.join(format!("sim-{n}.toml"));
         std::fs::write(&p, gust.replacen(from, to, 1)).unwrap();
@@ -210,17 +264,43 @@ fn every_class_of_bad_input_is_refused_with_its_field_named_or_bounded() {
         refused("simulation", to, &o, field, Some(&out));
         n += 1;
     }
-    table.push(("[simulation] duration 1e9 s, output step 1e-9 s, a channel kept twice", n, "refused, field named"));
+    table.push((
+        "[simulation] duration 1e9 s, output step 1e-9 s, a channel kept twice",
+        n,
+        "refused, field named",
+    ));
 
     // 5. Requirements and names.
     let mut n = 0;
-    let s = study_with(&d, "metric", &v, "metric = \"pm_deg\"", "metric = \"pm_dge\"");
+    let s = study_with(
+        &d,
+        "metric",
+        &v,
+        "metric = \"pm_deg\"",
+        "metric = \"pm_dge\"",
+    );
     let out = d.join("ds-metric");
     let o = flexmc(&["run", s.to_str().unwrap(), "--out", out.to_str().unwrap()]);
-    refused("requirements", "unknown metric", &o, "requirements[0].metric", Some(&out));
+    refused(
+        "requirements",
+        "unknown metric",
+        &o,
+        "requirements[0].metric",
+        Some(&out),
+    );
     n += 1;
-    for (name, want) in [("../../x", "_.._x"), ("/abs/olute", "_abs_olute"), ("", "study")] {
-        let s = study_with(&d, &format!("name-{n}"), &v, "name = \"greensite-maxq\"", &format!("name = {name:?}"));
+    for (name, want) in [
+        ("../../x", "_.._x"),
+        ("/abs/olute", "_abs_olute"),
+        ("", "study"),
+    ] {
+        let s = study_with(
+            &d,
+            &format!("name-{n}"),
+            &v,
+            "name = \"greensite-maxq\"",
+            &format!("name = {name:?}"),
+        );
         let cwd = d.join(format!("cwd-{n}"));
         std::fs::create_dir_all(&cwd).unwrap();
         let o = Command::new(env!("CARGO_BIN_EXE_flexmc"))
@@ -237,7 +317,26 @@ fn every_class_of_bad_input_is_refused_with_its_field_named_or_bounded() {
         assert_eq!(entries, vec![want.to_string()], "name {name:?}");
         n += 1;
     }
-    table.push(("unknown requirement metric; study names '../../x', '/abs/olute', ''", n, "refused at load; names kept to one safe path component under results/"));
+    table.push((
+        "unknown requirement metric; study names '../../x', '/abs/olute', ''",
+        n,
+        "refused at load; names kept to one safe path component under results/",
+    ));
+
+    // 6. Malformed files: a duplicate key is named; an OS error is said once.
+    let mut n = 0;
+    let dup = d.join("dup.toml");
+    std::fs::write(&dup, "name = \"a\"\nname = \"b\"\nsamples = 3\n").unwrap();
+    let o = flexmc(&["run", dup.to_str().unwrap()]);
+    refused("malformed", "duplicate key", &o, "duplicate key `name`", None);
+    n += 1;
+    for cmd in ["run", "margins", "check"] {
+        let o = flexmc(&[cmd, "/nonexistent/flexmc-input.toml"]);
+        refused("malformed", "missing file", &o, "/nonexistent/flexmc-input.toml", None);
+        assert_eq!(o.stderr.matches("os error 2").count(), 1, "{cmd}: {}", o.stderr);
+        n += 1;
+    }
+    table.push(("malformed files: a duplicate key; a missing file (run, margins, check)", n, "refused, the key named, the OS error said once"));
 
     println!("| bad-input class | cases | outcome |\n|---|---|---|");
     let mut total = 0;

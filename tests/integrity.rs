@@ -150,7 +150,10 @@ fn sigkills_during_chunk_writes_and_envelopes_end_in_the_uninterrupted_dataset()
     for t in all.iter().chain(&["locks"]) {
         for e in std::fs::read_dir(out.join(t)).unwrap().flatten() {
             let n = e.file_name().to_string_lossy().to_string();
-            assert!(!n.contains(".tmp-flexmc") && !n.starts_with("chunk-"), "{t}/{n}");
+            assert!(
+                !n.contains(".tmp-flexmc") && !n.starts_with("chunk-"),
+                "{t}/{n}"
+            );
         }
     }
 }
@@ -281,7 +284,10 @@ fn force_is_refused_while_another_process_writes_and_the_dataset_completes() {
         assert!(err.contains("another flexmc process is writing"), "{err}");
         let (code, status, _) = flexmc(&["status", o]);
         assert_eq!(code, 1, "{status}");
-        assert!(status.contains("writer: host"), "live writer shown: {status}");
+        assert!(
+            status.contains("writer: host"),
+            "live writer shown: {status}"
+        );
     }
     assert!(a.wait().unwrap().success());
     assert_eq!(tables(&out, &TABLES), tables(&full, &TABLES));
@@ -299,7 +305,18 @@ fn concurrent_shards_and_concurrent_copies_fill_one_dataset_without_resume() {
     let out = d.join("shards");
     let o = out.to_str().unwrap();
     let kids: Vec<Child> = (1..=4)
-        .map(|k| spawn(&["run", s, "--threads", "1", "--shard", &format!("{k}/4"), "--out", o]))
+        .map(|k| {
+            spawn(&[
+                "run",
+                s,
+                "--threads",
+                "1",
+                "--shard",
+                &format!("{k}/4"),
+                "--out",
+                o,
+            ])
+        })
         .collect();
     for k in kids {
         let o = k.wait_with_output().unwrap();
@@ -325,7 +342,10 @@ fn concurrent_shards_and_concurrent_copies_fill_one_dataset_without_resume() {
             .unwrap_or_else(|| panic!("{line}"));
         run_chunks += n;
     }
-    assert_eq!(run_chunks, 11, "81 samples in chunks of 8: each computed once");
+    assert_eq!(
+        run_chunks, 11,
+        "81 samples in chunks of 8: each computed once"
+    );
     assert_eq!(tables(&out, &TABLES), want);
 }
 
@@ -348,7 +368,9 @@ fn sigint_and_sigterm_stop_cleanly_with_a_resume_hint_and_exit_130_143() {
         let err = String::from_utf8_lossy(&o2.stderr);
         assert_eq!(o2.status.code(), Some(code), "SIG{sig}: {err}");
         assert!(
-            err.contains("interrupted: ") && err.contains("chunks complete") && err.contains("--resume"),
+            err.contains("interrupted: ")
+                && err.contains("chunks complete")
+                && err.contains("--resume"),
             "SIG{sig}: {err}"
         );
         assert_refused(&out);

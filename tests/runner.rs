@@ -178,9 +178,15 @@ fn another_studys_dataset_is_never_overwritten() {
     let before = std::fs::read_to_string(out.join("dataset.json")).unwrap();
     // Issue 16: the refusal names what differs.
     let (ok, _, err) = run(&[s, "--out", out.to_str().unwrap(), "--seed", "7"]);
-    assert!(!ok && err.contains("this study with seed 20261214 (this run: 7)"), "{err}");
+    assert!(
+        !ok && err.contains("this study with seed 20261214 (this run: 7)"),
+        "{err}"
+    );
     let (ok, _, err) = run(&[s, "--out", out.to_str().unwrap(), "--seed", "7", "--resume"]);
-    assert!(!ok && err.contains("this study with seed 20261214 (this run: 7)"), "{err}");
+    assert!(
+        !ok && err.contains("this study with seed 20261214 (this run: 7)"),
+        "{err}"
+    );
     assert_eq!(
         before,
         std::fs::read_to_string(out.join("dataset.json")).unwrap()

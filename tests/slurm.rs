@@ -87,7 +87,10 @@ fn tables(dir: &Path) -> Vec<(String, Vec<common::Col>)> {
 fn wait_until(what: &str, limit_s: u64, mut done: impl FnMut() -> bool) {
     let t0 = Instant::now();
     while !done() {
-        assert!(t0.elapsed().as_secs() < limit_s, "timed out waiting for {what}");
+        assert!(
+            t0.elapsed().as_secs() < limit_s,
+            "timed out waiting for {what}"
+        );
         std::thread::sleep(Duration::from_millis(200));
     }
 }
@@ -124,17 +127,29 @@ fn readme_job_array_on_a_real_slurm_equals_one_process_and_survives_scancel() {
     // 1. Four array tasks started by one command line vs one process.
     let t0 = Instant::now();
     let (code, _, err) = flexmc(&[
-        "run", study, "--samples", "500", "--out", d.join("one").to_str().unwrap(),
+        "run",
+        study,
+        "--samples",
+        "500",
+        "--out",
+        d.join("one").to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{err}");
     let t_one = t0.elapsed().as_secs_f64();
     let t0 = Instant::now();
-    let id = sbatch(&d.join("array"), &d, &["--wait", SCRIPT, "--samples", "500"]);
+    let id = sbatch(
+        &d.join("array"),
+        &d,
+        &["--wait", SCRIPT, "--samples", "500"],
+    );
     let t_array = t0.elapsed().as_secs_f64();
     for task in 0..4 {
-        let log = std::fs::read_to_string(d.join(format!("slurm-{id}_{task}.out")))
-            .unwrap_or_default();
-        assert!(log.contains(&format!("shard {}/4", task + 1)), "task {task}: {log}");
+        let log =
+            std::fs::read_to_string(d.join(format!("slurm-{id}_{task}.out"))).unwrap_or_default();
+        assert!(
+            log.contains(&format!("shard {}/4", task + 1)),
+            "task {task}: {log}"
+        );
     }
     assert_eq!(tables(&d.join("one")), tables(&d.join("array")));
     let (code, status, _) = flexmc(&["status", d.join("array").to_str().unwrap()]);
@@ -147,7 +162,12 @@ fn readme_job_array_on_a_real_slurm_equals_one_process_and_survives_scancel() {
     //    incomplete and refused; task 1 resubmitted alone completes it identically.
     let out = d.join("cancel");
     let (code, _, err) = flexmc(&[
-        "run", study, "--samples", "1500", "--out", d.join("one1500").to_str().unwrap(),
+        "run",
+        study,
+        "--samples",
+        "1500",
+        "--out",
+        d.join("one1500").to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{err}");
     let id = sbatch(&out, &d, &[SCRIPT, "--samples", "1500"]);
@@ -170,7 +190,15 @@ fn readme_job_array_on_a_real_slurm_equals_one_process_and_survives_scancel() {
     sbatch(
         &out,
         &d,
-        &["--wait", "--array=1", SCRIPT, "--samples", "1500", "--shard", "2/4"],
+        &[
+            "--wait",
+            "--array=1",
+            SCRIPT,
+            "--samples",
+            "1500",
+            "--shard",
+            "2/4",
+        ],
     );
     assert_eq!(tables(&d.join("one1500")), tables(&out));
     let (code, status, _) = flexmc(&["status", out.to_str().unwrap()]);

@@ -189,7 +189,10 @@ fn synthetic(dir: &Path, pm: &[f64], rejected: &[u64], reqs: &str) -> PathBuf {
         .col("mode", "", Values::Str(vec![]));
     stamp(&mut md, None);
     md.write(&dir.join("modes").join(&part)).unwrap();
-    stamp(&mut s, Some(format!("margins={n_margins};modes=0;samples={}", ids.len())));
+    stamp(
+        &mut s,
+        Some(format!("margins={n_margins};modes=0;samples={}", ids.len())),
+    );
     s.write(&dir.join("samples").join(&part)).unwrap();
     dir.to_path_buf()
 }
@@ -433,4 +436,57 @@ fn spearman_with_missing_values_equals_an_independent_rank_correlation() {
     assert_eq!(got.pairs + got.dropped, n);
     assert!((got.rho - want).abs() < 1e-12, "{} vs {want}", got.rho);
     assert!(want > 0.5, "{want}: the test pairs are correlated");
+}
+
+/// Issue 16: missing values fail unless the requirement says `missing = "pass"`;
+/// infinite margins (no crossing at all) pass; a dataset whose every sample was
+/// rejected (no margins part at all) is judged, not refused as "unknown metric".
+#[test]
+fn missing_values_fail_by_default_and_infinite_margins_pass() {
+    use flexmc::schema::study::{MissingPolicy, StudyFile};
+    // 100 samples: ids 1-10 have no value (every crossing in a mode window), ids
+    // 11-20 an infinite margin, the rest 40°.
+    let pm: Vec<f64> = (1..=100)
+        .map(|i| match i {
+            1..=10 => f64::NAN,
+            11..=20 => f64::INFINITY,
+            _ => 40.0,
+        })
+        .collect();
+    let reqs = req("pm", 30.0, 0.9, 0.9);
+    let d = synthetic(&scratch("missing"), &pm, &[], &reqs);
+    // NaN stands in for a null in this synthetic table: make it null.
+    let ds = open(&d);
+    let samples = ds.read_table("samples").unwrap();
+    let margins: Vec<arrow_array::RecordBatch> = ds
+        .read_table("margins")
+        .unwrap()
+        .into_iter()
+        .map(|b| {
+            let i = b.schema().index_of("pm_deg").unwrap();
+            let col = b.column(i).as_any().downcast_ref::<arrow_array::Float64Array>().unwrap();
+            let nulled: arrow_array::Float64Array =
+                col.iter().map(|v| v.filter(|x| !x.is_nan())).collect();
+            let mut cols = b.columns().to_vec();
+            cols[i] = std::sync::Arc::new(nulled);
+            arrow_array::RecordBatch::try_new(b.schema(), cols).unwrap()
+        })
+        .collect();
+    let (_, st): (_, StudyFile) = flexmc::stats::check::load(&ds, None).unwrap();
+    let mut r = st.requirements[0].clone();
+    let v = flexmc::stats::check::check_tables(&samples, &margins, &[], &[r.clone()]).unwrap();
+    assert_eq!((v[0].n, v[0].missing, v[0].failures), (100, 10, 10));
+    r.missing = MissingPolicy::Pass;
+    let v = flexmc::stats::check::check_tables(&samples, &margins, &[], &[r.clone()]).unwrap();
+    assert_eq!((v[0].n, v[0].missing, v[0].failures), (100, 10, 0));
+    assert!(v[0].samples.iter().all(|(_, x)| x.is_finite()), "histogram values finite");
+    // Every sample rejected and no margins part: judged (all fail), not an error.
+    let all: Vec<u64> = (0..=100).collect();
+    let d = synthetic(&scratch("rejected"), &pm, &all, &reqs);
+    let ds = open(&d);
+    let samples = ds.read_table("samples").unwrap();
+    r.missing = MissingPolicy::Fail;
+    let v = flexmc::stats::check::check_tables(&samples, &[], &[], &[r]).unwrap();
+    assert_eq!((v[0].n, v[0].failures, v[0].rejected_or_failed), (100, 100, 100));
+    assert!(!v[0].pass);
 }

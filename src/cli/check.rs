@@ -34,12 +34,7 @@ pub fn run(args: Args) -> Result<bool> {
         allow_incomplete,
     } = args;
     let ds = open_dataset(&dataset, allow_incomplete)?;
-    check(
-        &ds,
-        study.as_deref(),
-        json.as_deref(),
-        parquet.as_deref(),
-    )
+    check(&ds, study.as_deref(), json.as_deref(), parquet.as_deref())
 }
 
 fn check(

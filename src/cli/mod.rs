@@ -37,8 +37,8 @@ mod report;
 mod rerun;
 mod run;
 mod show;
-mod status;
 mod simulate;
+mod status;
 mod summary;
 
 #[derive(Parser)]
@@ -122,10 +122,24 @@ pub fn main() -> std::process::ExitCode {
         Ok(true) => std::process::ExitCode::SUCCESS,
         Ok(false) => std::process::ExitCode::from(1),
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_text(&e));
             std::process::ExitCode::from(2)
         }
     }
+}
+
+/// An error and its causes on one line, each cause only once: library errors already
+/// quote their source (`path: No such file (os error 2)`), which `{:#}` repeated.
+fn error_text(e: &anyhow::Error) -> String {
+    let mut msg = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !msg.contains(&c) {
+            msg.push_str(": ");
+            msg.push_str(&c);
+        }
+    }
+    msg
 }
 
 /// A vehicle file, or a study file's flight condition (by condition name; default the

@@ -37,7 +37,9 @@ pub fn run(args: Args) -> Result<()> {
     );
     let out = out.unwrap_or_else(|| dataset.join("rerun"));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    for case in flexmc::dataset::run::rerun(&dataset, study.as_deref(), &samples, true, allow_incomplete)? {
+    for case in
+        flexmc::dataset::run::rerun(&dataset, study.as_deref(), &samples, true, allow_incomplete)?
+    {
         let (id, cond) = (case.id, case.condition.clone());
         match case.outcome {
             Ok((margins, history)) => {

@@ -64,7 +64,14 @@ pub fn run(args: Args) -> Result<u8> {
     );
     let (live, writers) = live_writers(&ds.dir);
     if writers.is_empty() {
-        out!("writers: {}", if live { "a run holds the dataset (between chunks)" } else { "none running" });
+        out!(
+            "writers: {}",
+            if live {
+                "a run holds the dataset (between chunks)"
+            } else {
+                "none running"
+            }
+        );
     }
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -115,13 +122,16 @@ pub fn run(args: Args) -> Result<u8> {
         out!("problem: {p}");
     }
     for p in ds.stray.iter().take(10) {
-        out!("stray: {} (not part of the dataset; never read)", p.display());
+        out!(
+            "stray: {} (not part of the dataset; never read)",
+            p.display()
+        );
     }
     let corrupt = !bad.is_empty()
-        || ds
-            .stray
-            .iter()
-            .any(|p| !p.to_string_lossy().ends_with(flexmc::dataset::layout::TMP_SUFFIX))
+        || ds.stray.iter().any(|p| {
+            !p.to_string_lossy()
+                .ends_with(flexmc::dataset::layout::TMP_SUFFIX)
+        })
         || matches!(&ds.envelopes, Some(Err(e)) if !e.starts_with("not written"));
     let code = if corrupt {
         2

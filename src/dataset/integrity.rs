@@ -135,7 +135,10 @@ pub fn chunk_state(dir: &Path, m: &Manifest, first: u64, last: u64) -> ChunkStat
         return bad(&sp, e);
     }
     if rows != last - first + 1 {
-        return bad(&sp, format!("{rows} rows, the chunk has {}", last - first + 1));
+        return bad(
+            &sp,
+            format!("{rows} rows, the chunk has {}", last - first + 1),
+        );
     }
     let Some(parts) = kv.get(PARTS_KEY) else {
         return bad(&sp, format!("metadata has no {PARTS_KEY}"));
@@ -177,8 +180,8 @@ pub fn read_manifest(dir: &Path) -> Result<Manifest, IntegrityError> {
         path: mp.display().to_string(),
         reason,
     };
-    let text = std::fs::read_to_string(&mp)
-        .map_err(|e| err(format!("{e} (not a flexmc dataset?)")))?;
+    let text =
+        std::fs::read_to_string(&mp).map_err(|e| err(format!("{e} (not a flexmc dataset?)")))?;
     serde_json::from_str(&text).map_err(|e| err(format!("not a flexmc dataset manifest: {e}")))
 }
 
@@ -196,7 +199,9 @@ impl Dataset {
         let envelopes = manifest.tables.iter().any(|t| t == ENVELOPES).then(|| {
             let p = layout::envelopes_file(dir);
             if !p.exists() {
-                return Err("not written yet (the run that completes the dataset writes it)".into());
+                return Err(
+                    "not written yet (the run that completes the dataset writes it)".into(),
+                );
             }
             let (_, kv) = footer(&p).map_err(|e| format!("{}: {e}", p.display()))?;
             check_meta(&kv, &manifest, &format!("0-{}", manifest.samples))
@@ -379,12 +384,12 @@ impl Dataset {
     pub fn read_table(&self, table: &str) -> Result<Vec<RecordBatch>, IntegrityError> {
         let mut out = Vec::new();
         for f in self.part_files(table) {
-            out.extend(
-                crate::schema::table::read_parquet(&f).map_err(|e| IntegrityError::Read {
+            out.extend(crate::schema::table::read_parquet(&f).map_err(|e| {
+                IntegrityError::Read {
                     path: e.path,
                     message: e.message,
-                })?,
-            );
+                }
+            })?);
         }
         Ok(out)
     }

@@ -40,8 +40,16 @@ impl Manifest {
                 d.push(format!("{name} {a} (this run: {b})"));
             }
         };
-        cmp("study hash", self.study_hash.clone(), other.study_hash.clone());
-        cmp("samples", self.samples.to_string(), other.samples.to_string());
+        cmp(
+            "study hash",
+            self.study_hash.clone(),
+            other.study_hash.clone(),
+        );
+        cmp(
+            "samples",
+            self.samples.to_string(),
+            other.samples.to_string(),
+        );
         cmp("seed", self.seed.to_string(), other.seed.to_string());
         cmp(
             "chunk_samples",

@@ -1,8 +1,9 @@
 //! The dispersion runner: draws every sample from its own stream, runs the analyses
-//! across cores (rayon), and writes the dataset in sample order as one part file per
-//! chunk of samples, each written atomically. A killed run leaves only complete
-//! chunks, which `resume` skips; a shard runs every n-th chunk into the same dataset
-//! directory, so shards need no merge step.
+//! across cores (rayon), and writes the dataset as one part file per table and chunk
+//! of samples, each atomically and durably. A killed run leaves only complete chunks,
+//! which the next run of the same command skips; any number of processes (shards,
+//! Slurm array tasks, copies) fill one dataset directory through per-chunk locks, so
+//! shards need no merge step.
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -14,7 +15,7 @@ use rayon::prelude::*;
 use crate::dataset::integrity::{chunk_state, ChunkState, IntegrityError};
 use crate::dataset::layout::{self, CHUNK_TABLES, LOCKS, MANIFEST, PARTS_KEY};
 use crate::dataset::table::{Table, Values};
-use crate::dataset::tables::{report_tables, time_history_table};
+use crate::dataset::tables::{margins_table, modes_table, time_history_table};
 use crate::frequency::margins::analyze;
 use crate::study::definition as study;
 use crate::study::dispersion::Sampler;
@@ -56,6 +57,9 @@ pub const MAX_THREADS_PER_CORE: usize = 4;
 /// Finished chunks waiting for the writer: enough to keep the workers busy while one is
 /// encoded, few enough that memory stays bounded.
 const WRITE_QUEUE: usize = 2;
+
+/// Chunks computing at once: with two, no worker idles at a chunk's end.
+const IN_FLIGHT: usize = 2;
 
 #[derive(Debug, Clone, Default)]
 /// How to run a study.
@@ -149,7 +153,11 @@ fn note_holder(f: &mut File) {
         .map_or(0, |d| d.as_secs());
     let _ = f.set_len(0);
     let _ = f.seek(std::io::SeekFrom::Start(0));
-    let _ = write!(f, "host={host} pid={} since_unix_s={now}", std::process::id());
+    let _ = write!(
+        f,
+        "host={host} pid={} since_unix_s={now}",
+        std::process::id()
+    );
 }
 
 /// Writes `dataset.json` durably: temporary file, fsync, rename, fsync of the directory.
@@ -347,14 +355,18 @@ pub trait Sink: Sync {
     /// done (or dead) instead.
     fn claim(&self, first: u64, last: u64, wait: bool) -> Result<ClaimOutcome, RunError>;
     /// Takes the results of samples `first..=last`, in sample order.
-    fn write_chunk(&self, first: u64, last: u64, results: Vec<SampleResult>)
-        -> Result<(), RunError>;
+    fn write_chunk(
+        &self,
+        first: u64,
+        last: u64,
+        results: Vec<SampleResult>,
+    ) -> Result<(), RunError>;
 }
 
 /// Keeps every result in memory.
 #[derive(Debug, Default)]
 pub struct MemorySink {
-    /// The results received, in sample order.
+    /// The results received, chunk by chunk in the order chunks finish.
     pub results: Mutex<Vec<SampleResult>>,
 }
 
@@ -475,9 +487,8 @@ impl Sink for ParquetSink {
         for o in &results {
             for c in &o.conditions {
                 if let Some(r) = &c.margins {
-                    let (m, md, _) = report_tables(r);
-                    push(&mut margins, with_id(m, o.id))?;
-                    push(&mut modes, with_id(md, o.id))?;
+                    push(&mut margins, with_id(margins_table(r), o.id))?;
+                    push(&mut modes, with_id(modes_table(r), o.id))?;
                 }
                 if let Some(th) = &c.history {
                     push(&mut histories, history_table(th, o.id, &c.condition))?;
@@ -526,10 +537,11 @@ pub fn worker_threads(threads: Option<usize>) -> (usize, bool) {
 }
 
 /// Evaluates the chunks of `chunk` samples of 0..=n whose index is `k` modulo `nshards`
-/// on `threads` threads (see [`worker_threads`]), handing each chunk's results to
-/// `sink` in sample order through one writer thread, so the workers go on with the next
-/// chunk while one is written. Chunks another writer holds are done last, after
-/// waiting for it. `progress` is called after every chunk; `cancel` stops the run.
+/// on `threads` threads (see [`worker_threads`]), two chunks at a time, handing each
+/// chunk's results (its samples in order; chunks in the order they finish) to `sink`
+/// through one writer thread, so the workers go on while one is written. Chunks
+/// another writer holds are done last, after waiting for it. `progress` is called
+/// after every chunk; `cancel` stops the run.
 #[allow(clippy::too_many_arguments)]
 pub fn run_into(
     study: &Study,
@@ -570,9 +582,8 @@ pub fn run_into(
         ..Default::default()
     };
     std::thread::scope(|s| {
-        let (tx, rx) = std::sync::mpsc::sync_channel::<(u64, u64, Claim, Vec<SampleResult>)>(
-            WRITE_QUEUE,
-        );
+        let (tx, rx) =
+            std::sync::mpsc::sync_channel::<(u64, u64, Claim, Vec<SampleResult>)>(WRITE_QUEUE);
         let writer = s.spawn(move || -> Result<(), RunError> {
             for (first, last, claim, results) in rx {
                 sink.write_chunk(first, last, results)?;
@@ -580,58 +591,113 @@ pub fn run_into(
             }
             Ok(())
         });
-        let computed = (|| -> Result<(), RunError> {
+        type Done = (u64, u64, Claim, Option<Vec<SampleResult>>);
+        let computed = pool.in_place_scope(|scope| -> Result<(), RunError> {
+            let (done_tx, done_rx) = std::sync::mpsc::channel::<Done>();
+            let mut in_flight = 0usize;
+            // A finished chunk: counted and handed to the writer. False: stop (the
+            // run was interrupted inside it, or the writer failed).
+            let finish = |(first, last, claim, results): Done,
+                          summary: &mut RunSummary,
+                          prog: &mut Progress,
+                          progress: &mut dyn FnMut(&Progress)|
+             -> bool {
+                // Interrupted inside the chunk: it is abandoned, unwritten.
+                let Some(results) = results else {
+                    summary.interrupted = true;
+                    return false;
+                };
+                let size = last - first + 1;
+                for o in &results {
+                    summary.rejected += u64::from(o.status == SampleStatus::Rejected);
+                    summary.failed += u64::from(o.status == SampleStatus::Failed);
+                }
+                summary.chunks_repaired += u64::from(claim.repaired);
+                if tx.send((first, last, claim, results)).is_err() {
+                    return false; // the writer stopped on an error, reported below
+                }
+                summary.chunks_run += 1;
+                summary.samples_run += size;
+                prog.samples_run += size;
+                prog.samples_done += size;
+                progress(prog);
+                true
+            };
             let mut work: Vec<((u64, u64), bool)> = mine.iter().map(|&r| (r, false)).collect();
             let mut i = 0;
-            while i < work.len() {
+            let mut stopped = false;
+            while i < work.len() && !stopped {
                 if cancel.load(Ordering::Relaxed) {
                     summary.interrupted = true;
-                    return Ok(());
+                    break;
                 }
                 let ((first, last), wait) = work[i];
                 i += 1;
-                let size = last - first + 1;
-                match sink.claim(first, last, wait)? {
-                    ClaimOutcome::Busy => {
-                        work.push(((first, last), true));
-                        continue;
+                if wait {
+                    // Never block on another writer's chunk while holding claims of
+                    // our own that it may be waiting for.
+                    while in_flight > 0 && !stopped {
+                        in_flight -= 1;
+                        stopped = !finish(
+                            done_rx.recv().expect("a chunk task reports"),
+                            &mut summary,
+                            &mut prog,
+                            progress,
+                        );
                     }
-                    ClaimOutcome::Done if wait => summary.chunks_by_others += 1,
-                    ClaimOutcome::Done => summary.chunks_skipped += 1,
+                    if stopped {
+                        break;
+                    }
+                }
+                match sink.claim(first, last, wait)? {
+                    ClaimOutcome::Busy => work.push(((first, last), true)),
+                    ClaimOutcome::Done => {
+                        if wait {
+                            summary.chunks_by_others += 1;
+                        } else {
+                            summary.chunks_skipped += 1;
+                        }
+                        prog.samples_done += last - first + 1;
+                        progress(&prog);
+                    }
                     ClaimOutcome::Mine(claim) => {
-                        let results: Option<Vec<SampleResult>> = pool.install(|| {
-                            (first..=last)
+                        // At most IN_FLIGHT chunks computing: the workers start the
+                        // next chunk while the last samples of one finish.
+                        while in_flight >= IN_FLIGHT && !stopped {
+                            in_flight -= 1;
+                            stopped = !finish(
+                                done_rx.recv().expect("a chunk task reports"),
+                                &mut summary,
+                                &mut prog,
+                                progress,
+                            );
+                        }
+                        let done_tx = done_tx.clone();
+                        scope.spawn(move |_| {
+                            let results: Option<Vec<SampleResult>> = (first..=last)
                                 .into_par_iter()
                                 .map(|id| {
                                     (!cancel.load(Ordering::Relaxed))
                                         .then(|| evaluator.evaluate(study, id))
                                 })
-                                .collect()
+                                .collect();
+                            let _ = done_tx.send((first, last, claim, results));
                         });
-                        // Interrupted inside the chunk: it is abandoned, unwritten.
-                        let Some(results) = results else {
-                            summary.interrupted = true;
-                            return Ok(());
-                        };
-                        for o in &results {
-                            summary.rejected += u64::from(o.status == SampleStatus::Rejected);
-                            summary.failed += u64::from(o.status == SampleStatus::Failed);
-                        }
-                        summary.chunks_repaired += u64::from(claim.repaired);
-                        if tx.send((first, last, claim, results)).is_err() {
-                            // The writer stopped on an error, reported below.
-                            return Ok(());
-                        }
-                        summary.chunks_run += 1;
-                        summary.samples_run += size;
-                        prog.samples_run += size;
+                        in_flight += 1;
                     }
                 }
-                prog.samples_done += size;
-                progress(&prog);
+            }
+            // Chunks still computing are finished and written, or (interrupted)
+            // abandoned.
+            while in_flight > 0 {
+                in_flight -= 1;
+                let r = done_rx.recv().expect("a chunk task reports");
+                if !stopped {
+                    stopped = !finish(r, &mut summary, &mut prog, progress);
+                }
             }
             Ok(())
-        })();
+        });
         drop(tx);
         let written = writer
             .join()
@@ -660,9 +726,13 @@ pub fn run_in_memory(study: &Study, opts: &RunOptions) -> Result<Vec<SampleResul
         opts.cancel.as_deref().unwrap_or(&never),
         &mut |_| {},
     )?;
-    sink.results
+    let mut results = sink
+        .results
         .into_inner()
-        .map_err(|_| RunError::Setup("memory sink poisoned".into()))
+        .map_err(|_| RunError::Setup("memory sink poisoned".into()))?;
+    // Chunks finish in any order.
+    results.sort_by_key(|r| r.id);
+    Ok(results)
 }
 
 /// Most dispersed samples a run takes: 10^9 is already core-years of margins analyses.

@@ -41,6 +41,20 @@ pub const MODE_METRICS: [&str; 4] = ["freq_hz", "peak_gain_db", "phase_deg", "pm
 /// disk margins, closed-loop eigenvalue summary), one row per (loop, mode), and the
 /// open-loop responses in long form (loop, freq_hz, gain_db, phase_deg).
 pub fn report_tables(r: &MarginReport) -> (Table, Table, Table) {
+    (margins_table(r), modes_table(r), response_table(r))
+}
+
+/// The report's description on a table: version, time, vehicle, condition, break point.
+fn described(mut t: Table, r: &MarginReport) -> Table {
+    stamp(&mut t);
+    t.meta("vehicle", r.vehicle.clone());
+    t.meta("condition", r.condition.clone());
+    t.meta("break_at", r.break_at.clone());
+    t
+}
+
+/// One row per loop: margins, disk margins, closed-loop eigenvalue summary.
+pub fn margins_table(r: &MarginReport) -> Table {
     let n = r.loops.len();
     let s = |f: &dyn Fn(&LoopMargins) -> String| Str(r.loops.iter().map(f).collect());
     let f = |f: &dyn Fn(&LoopMargins) -> Option<f64>| F64(r.loops.iter().map(f).collect());
@@ -58,9 +72,17 @@ pub fn report_tables(r: &MarginReport) -> (Table, Table, Table) {
         .col("gm_any_db", "dB", f(&|l| l.classical.gm_any_db))
         .col("gm_any_freq_hz", "Hz", f(&|l| l.classical.gm_any_freq_hz))
         .col("gm_low_all_db", "dB", f(&|l| l.classical.gm_low_all_db))
-        .col("gm_low_all_freq_hz", "Hz", f(&|l| l.classical.gm_low_all_freq_hz))
+        .col(
+            "gm_low_all_freq_hz",
+            "Hz",
+            f(&|l| l.classical.gm_low_all_freq_hz),
+        )
         .col("gm_high_all_db", "dB", f(&|l| l.classical.gm_high_all_db))
-        .col("gm_high_all_freq_hz", "Hz", f(&|l| l.classical.gm_high_all_freq_hz))
+        .col(
+            "gm_high_all_freq_hz",
+            "Hz",
+            f(&|l| l.classical.gm_high_all_freq_hz),
+        )
         .col("disk_alpha", "", f(&|l| Some(l.disk.alpha)))
         .col("disk_gm_db", "dB", f(&|l| Some(l.disk.gain_db)))
         .col("disk_pm_deg", "deg", f(&|l| Some(l.disk.phase_deg)))
@@ -80,6 +102,11 @@ pub fn report_tables(r: &MarginReport) -> (Table, Table, Table) {
             "Hz",
             rep(r.eigen.min_damping_freq_hz),
         );
+    described(m, r)
+}
+
+/// One row per (loop, mode): frequency, peak, phase, class and PM.
+pub fn modes_table(r: &MarginReport) -> Table {
     let mut md = Table::new();
     let mm = &r.modes;
     md.col("condition", "", Str(vec![r.condition.clone(); mm.len()]))
@@ -111,6 +138,11 @@ pub fn report_tables(r: &MarginReport) -> (Table, Table, Table) {
             Str(mm.iter().map(|x| x.class.clone()).collect()),
         )
         .col("pm_deg", "deg", F64(mm.iter().map(|x| x.pm_deg).collect()));
+    described(md, r)
+}
+
+/// The open-loop responses in long form (2,000+ rows per loop: datasets leave it out).
+pub fn response_table(r: &MarginReport) -> Table {
     let mut rs = Table::new();
     let mut lp = Vec::new();
     let (mut fr, mut g, mut ph) = (Vec::new(), Vec::new(), Vec::new());
@@ -128,13 +160,7 @@ pub fn report_tables(r: &MarginReport) -> (Table, Table, Table) {
         .col("freq_hz", "Hz", F64(fr))
         .col("gain_db", "dB", F64(g))
         .col("phase_deg", "deg", F64(ph));
-    for t in [&mut m, &mut md, &mut rs] {
-        stamp(t);
-        t.meta("vehicle", r.vehicle.clone());
-        t.meta("condition", r.condition.clone());
-        t.meta("break_at", r.break_at.clone());
-    }
-    (m, md, rs)
+    described(rs, r)
 }
 
 /// A time history as a table: one column per channel (with its unit), the run
@@ -169,8 +195,8 @@ mod tests {
             f_max_hz: 50.0,
             n_points: 200,
         };
-        let r = crate::frequency::margins::analyze(&v, 0, &ctrl, Default::default(), &grid)
-            .unwrap();
+        let r =
+            crate::frequency::margins::analyze(&v, 0, &ctrl, Default::default(), &grid).unwrap();
         let (m, md, _) = report_tables(&r);
         let numeric = |t: &Table| -> Vec<String> {
             t.columns

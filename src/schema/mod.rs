@@ -111,7 +111,7 @@ impl<'a, E: From<FieldError>> Ctx<'a, E> {
         }
     }
     /// `v` if it is finite and positive (and, as every checked field, within
-/// [`MAX_MAGNITUDE`]).
+    /// [`MAX_MAGNITUDE`]).
     pub fn positive(&self, field: &str, v: f64) -> Result<f64, E> {
         if self.finite(field, v)? > 0.0 {
             Ok(v)
@@ -164,12 +164,28 @@ pub fn parse_toml_as<T: serde::de::DeserializeOwned>(
 ) -> Result<T, InputError> {
     let to_err = |e: &toml::de::Error, field: String| {
         let (line, column) = e.span().map_or((0, 0), |s| line_col(text, s.start));
+        let mut message = e.message().to_string();
+        // The toml crate's "duplicate key" does not say which: the key is the text the
+        // error's span covers (or starts), e.g. `name = …`.
+        if message.contains("duplicate key") {
+            if let Some(sp) = e.span() {
+                let rest = &text[sp.start.min(text.len())..];
+                let key: String = rest
+                    .chars()
+                    .take_while(|c| !matches!(c, '=' | '\n' | ']'))
+                    .collect();
+                let key = key.trim().trim_start_matches('[').trim();
+                if !key.is_empty() {
+                    message = format!("duplicate key `{key}`");
+                }
+            }
+        }
         InputError::Parse {
             path: name.to_string(),
             line,
             column,
             field,
-            message: e.message().to_string(),
+            message,
         }
     };
     let de = toml::Deserializer::parse(text).map_err(|e| to_err(&e, "(syntax)".into()))?;

@@ -117,7 +117,10 @@ pub fn load(dataset: &Dataset, study: Option<&Path>) -> Result<(Manifest, StudyF
             std::fs::read_to_string(p).map_err(|e| CheckError(format!("{}: {e}", p.display())))?,
         ),
         None => (
-            format!("{} (study text)", dataset.dir.join("dataset.json").display()),
+            format!(
+                "{} (study text)",
+                dataset.dir.join("dataset.json").display()
+            ),
             m.study_text.clone(),
         ),
     };
@@ -454,7 +457,13 @@ impl std::fmt::Display for VerdictText<'_> {
                 if r.pass { "PASS" } else { "FAIL" }
             )?;
             if r.rejected_or_failed > 0 || r.missing > 0 {
-                let counted = |yes: bool| if yes { "counted as failures" } else { "not counted" };
+                let counted = |yes: bool| {
+                    if yes {
+                        "counted as failures"
+                    } else {
+                        "not counted"
+                    }
+                };
                 writeln!(
                     f,
                     "{:<32} ({} rejected/failed samples {}; {} judged on a missing value, {})",
