@@ -35,6 +35,10 @@ pub fn run(args: Args) -> Result<()> {
         !samples.is_empty(),
         "--samples needs at least one sample id"
     );
+    let ds = open_dataset(&dataset, allow_incomplete)?;
+    if let Some(note) = ds.completeness_note() {
+        out!("{note}");
+    }
     let out = out.unwrap_or_else(|| dataset.join("rerun"));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     for case in
