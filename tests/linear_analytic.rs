@@ -1,5 +1,7 @@
 //! Analytic facts of the rigid and aero-unstable vehicle (DOMAIN.md §2–3) against
-//! the assembled model.
+//! the assembled model. The classical formulas are the paper's model, so these checks
+//! run at `paper` fidelity (at `exact` the nozzle's pendulum term in the thrust field
+//! shifts them; `tests/linear_planar.rs` checks that term).
 
 mod common;
 
@@ -10,6 +12,12 @@ use flexmc::model::vehicle::*;
 use nalgebra::Complex;
 
 type C = Complex<f64>;
+
+/// The vehicle at the paper's fidelity.
+fn paper(mut def: VehicleFile) -> VehicleFile {
+    def.model.fidelity = flexmc::schema::vehicle::Fidelity::Paper;
+    def
+}
 
 /// θ_axis / δ_hinge for a torque on that hinge: the ratio of two responses to the
 /// same input equals the response to a prescribed gimbal angle.
@@ -46,7 +54,7 @@ fn rigid_vehicle_massless_nozzle_is_double_integrator() {
 #[test]
 fn tail_wags_dog_zero_pair() {
     let (m_e, l_e, i_e_cm) = (1500.0, 1.2, 1800.0);
-    let v = build(rigid(80_000.0, J, LC, m_e, l_e, i_e_cm, T));
+    let v = build(paper(rigid(80_000.0, J, LC, m_e, l_e, i_e_cm, T)));
     let m = assemble(&v, 0, LinearOptions::default()).unwrap();
     let l_c = -v.effectors[0].r_g.x; // gimbal aft of the integrated CM
     let i_e = i_e_cm + m_e * l_e * l_e; // about the gimbal
@@ -73,7 +81,7 @@ fn tail_wags_dog_zero_pair() {
 fn aero_unstable_poles_at_plus_minus_sqrt_mu_alpha() {
     let n_alpha = 1.2e6;
     let l_alpha = 9.0;
-    let mut def = rigid(80_000.0, J, LC, 1500.0, 1.2, 1800.0, T);
+    let mut def = paper(rigid(80_000.0, J, LC, 1500.0, 1.2, 1800.0, T));
     // Angle-only aero so the drift (ż/V) term does not enter: τ_y = N_α l_α θ_y.
     let mut k_rr = [[0.0; 3]; 3];
     k_rr[1][1] = -n_alpha * l_alpha;

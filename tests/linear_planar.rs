@@ -154,11 +154,13 @@ fn derive(p: &Planar) -> Derived {
 
 /// The planar model as E ẋ = A x + B τ, y = C x, states
 /// [φ, β, ξ, η1, η2, w_T, φ̇, β̇, ξ̇, η̇1, η̇2]. `extra_slosh_moment` adds the classical
-/// textbook term a·m_s·ξ to the pitch equation (DOMAIN.md §2).
+/// textbook term a·m_s·ξ to the pitch equation (DOMAIN.md §2); `nozzle_pendulum` the
+/// accelerating frame's potential on the gimbal-turned nozzle CM (DOMAIN.md §9).
 fn planar_model(
     p: &Planar,
     accel: f64,
     extra_slosh_moment: bool,
+    nozzle_pendulum: bool,
 ) -> (DMatrix<f64>, DMatrix<f64>, DVector<f64>, DVector<f64>) {
     let d = derive(p);
     // Velocity-influence rows over q̇ = (ż_B, φ̇, β̇, ξ̇, η̇1, η̇2).
@@ -224,6 +226,16 @@ fn planar_model(
     }
     if extra_slosh_moment {
         kq[(1, 2)] += accel * p.m_s;
+    }
+    // The field −m a (aft) on the nozzle CM, l_n aft of the gimbal along the nozzle
+    // axis, turned by φ + β: its axial station is −l_g − l_n cos(φ + β) (the φ part
+    // reaches it through the trajectory term above), so the potential V = m_n a X
+    // gains ½ a m_n l_n β² + a m_n l_n φ β beyond the paper's: −a m_n l_n β on the
+    // gimbal and the pitch equations (symmetric, like every potential's stiffness;
+    // restoring for an aft CM: the nozzle hangs like a pendulum).
+    if nozzle_pendulum {
+        kq[(1, 1)] -= accel * p.m_n * p.l_n;
+        kq[(2, 1)] -= accel * p.m_n * p.l_n;
     }
     let mut e = DMatrix::<f64>::identity(11, 11);
     e.view_mut((5, 5), (6, 6)).copy_from(&m);
@@ -344,6 +356,11 @@ fn vehicle3d(p: &Planar, x0: f64) -> VehicleFile {
         }],
         control: None,
         beam: None,
+        // The paper-verification checks run the paper's model; the exact-fidelity
+        // check sets Exact.
+        model: flexmc::schema::vehicle::ModelSettings {
+            fidelity: flexmc::schema::vehicle::Fidelity::Paper,
+        },
     }
 }
 
@@ -363,7 +380,11 @@ fn flexmc_response(def: VehicleFile) -> Vec<C> {
 }
 
 fn planar_response(p: &Planar, accel: f64, classical: bool) -> Vec<C> {
-    let (e, a, b, c) = planar_model(p, accel, classical);
+    planar_response_with(p, accel, classical, false)
+}
+
+fn planar_response_with(p: &Planar, accel: f64, classical: bool, pendulum: bool) -> Vec<C> {
+    let (e, a, b, c) = planar_model(p, accel, classical, pendulum);
     grid().iter().map(|&w| siso(&e, &a, &b, &c, w)).collect()
 }
 
@@ -506,4 +527,27 @@ fn lumped_base_masses_check_eq11_and_eq27() {
         "{:?}",
         bad.warnings
     );
+}
+
+/// Issue 17, item 4: at `exact` fidelity flexmc is the planar Lagrangian with the
+/// accelerating frame's potential on every displaced mass — the classical textbook
+/// slosh moment a·m_s·ξ and the nozzle pendulum −a m_n l_n β on the gimbal and pitch
+/// equations, both derived in `planar_model` — to 1e-8 at a ≠ 0, wherever the
+/// structural origin is; the paper's model differs from it at the percent level.
+#[test]
+fn exact_fidelity_equals_the_planar_lagrangian_with_the_accelerating_frame_potential() {
+    let p = data();
+    let m_t = derive(&p).base_mass() + p.m_n + p.m_s;
+    let accel = (p.thrust + p.other) / m_t;
+    let reference = planar_response_with(&p, accel, true, true);
+    for x0 in [0.0, 37.5] {
+        let mut def = vehicle3d(&p, x0);
+        def.model.fidelity = flexmc::schema::vehicle::Fidelity::Exact;
+        let err = max_rel(&flexmc_response(def), &reference);
+        println!("exact fidelity, origin offset {x0} m: max relative difference {err:.3e}");
+        assert!(err <= 1e-8, "exact model vs planar Lagrangian: {err:e}");
+    }
+    let paper = max_rel(&flexmc_response(vehicle3d(&p, 0.0)), &reference);
+    println!("paper fidelity vs the same reference: {paper:.3e}");
+    assert!(paper > 1e-3, "the terms are visible: {paper:e}");
 }

@@ -69,9 +69,21 @@ fn compare(name: &str, fd: &DMatrix<f64>, an: &DMatrix<f64>, worst: &mut (f64, S
     }
 }
 
+/// The analytic linear model is the nonlinear model's Jacobian at both fidelities
+/// (issue 17: the exact accelerating-frame terms are linearized in `linear.rs`).
 #[test]
 fn finite_difference_jacobian_equals_the_analytic_linear_model() {
-    let v = every_element();
+    use flexmc::schema::vehicle::Fidelity;
+    for fidelity in [Fidelity::Exact, Fidelity::Paper] {
+        println!("fidelity {fidelity:?}:");
+        let mut v = every_element();
+        v.def.model.fidelity = fidelity;
+        jacobian_check(&v);
+    }
+}
+
+fn jacobian_check(v: &Vehicle) {
+    let v = v.clone();
     let lin = assemble(&v, 0, LinearOptions::default()).unwrap();
     let ss = lin.standard().unwrap();
     let mut p = NonlinearPlant::new(&v, 0, &NonlinearOptions::default()).unwrap();
@@ -374,25 +386,56 @@ fn torque_free_spin_nutates_at_the_analytic_body_rate() {
     assert!((p_end - spin).abs() < 1e-9);
 }
 
+/// Issue 17, item 3: a nozzle locked at δ makes the vehicle one rigid body, whose
+/// pitch acceleration is (h − c) × F / J_yy about the *true* CM c (the nozzle CM
+/// turned by δ), with the thrust F along the turned nozzle axis (the y axis stays
+/// principal: everything lies in the x–z plane). At `exact` fidelity the field on the
+/// turned nozzle CM supplies the CM shift's first-order moment m_e (C(δ) r_e − r_e) ×
+/// (−a): agreement to 1e-4 (the constant generalized mass leaves O(δ²)); the paper's
+/// model misses that term by m_e l_e a / (R l) ≈ 2.4e-3 here. At small δ both tend to
+/// the classical R l δ / J_T.
 #[test]
 fn locked_gimbal_gives_the_rigid_pitch_acceleration() {
-    let v = common::build(RD.def());
     let delta = 1.0f64.to_radians();
-    let opt = NonlinearOptions {
-        lock_effectors: true,
-        locked_rad: vec![delta, 0.0],
-        ..Default::default()
+    // The exact rigid body, in the structural frame (base CM at the origin).
+    let (cd, sd) = (delta.cos(), delta.sin());
+    let h = Vector3::new(-RD.l_c, 0.0, 0.0);
+    let r_e = Vector3::new(-RD.l_e * cd, 0.0, RD.l_e * sd); // R_y(δ) (−l_e, 0, 0)
+    let p_n = h + r_e;
+    let m_t = RD.m_v + RD.m_e;
+    let c = p_n * (RD.m_e / m_t);
+    let f = Vector3::new(cd, 0.0, -sd) * RD.thrust; // R_y(δ) x̂ T
+    let moment = (h - c).cross(&f);
+    let j_yy = RD.j_v
+        + RD.m_v * (c.x * c.x + c.z * c.z)
+        + RD.i_e
+        + RD.m_e * ((p_n - c).x.powi(2) + (p_n - c).z.powi(2));
+    let exact = moment.y / j_yy;
+    let classical = -RD.thrust * (RD.l_c + RD.x_cm()) * delta / RD.j_t();
+    let pitch_accel = |fidelity| {
+        let mut def = RD.def();
+        def.model.fidelity = fidelity;
+        let v = common::build(def);
+        let opt = NonlinearOptions {
+            lock_effectors: true,
+            locked_rad: vec![delta, 0.0],
+            ..Default::default()
+        };
+        let mut p = NonlinearPlant::new(&v, 0, &opt).unwrap();
+        let x = p.trim();
+        let mut dx = vec![0.0; p.dim()];
+        p.eval(&x, &[], &Vector3::zeros(), &mut dx).unwrap();
+        dx[p.xw() + 4]
     };
-    let mut p = NonlinearPlant::new(&v, 0, &opt).unwrap();
-    let x = p.trim();
-    let mut dx = vec![0.0; p.dim()];
-    p.eval(&x, &[], &Vector3::zeros(), &mut dx).unwrap();
-    let q_dot = dx[p.xw() + 4];
-    // A positive rotation about +y tilts the thrust to −z at a gimbal behind the CM:
-    // a nose-down (negative) pitch moment R l δ.
-    let l = RD.l_c + RD.x_cm();
-    let expected = -RD.thrust * l * delta / RD.j_t();
-    let rel = (q_dot - expected).abs() / expected.abs();
-    println!("initial pitch acceleration {q_dot:.6e} rad/s², R l δ / J_T = {expected:.6e}, rel {rel:.1e}");
-    assert!(rel < 1e-3, "off by {rel:e}");
+    use flexmc::schema::vehicle::Fidelity;
+    let (q_exact, q_paper) = (pitch_accel(Fidelity::Exact), pitch_accel(Fidelity::Paper));
+    let rel = |q: f64| (q - exact).abs() / exact.abs();
+    println!(
+        "pitch acceleration: rigid body {exact:.9e}, exact fidelity {q_exact:.9e} (rel {:.1e}), paper {q_paper:.9e} (rel {:.1e}), classical R l δ / J_T {classical:.9e}",
+        rel(q_exact),
+        rel(q_paper)
+    );
+    assert!(rel(q_exact) < 1e-4, "exact fidelity off by {:e}", rel(q_exact));
+    assert!(rel(q_paper) > 1e-3, "the paper's model misses the CM-shift moment");
+    assert!((q_exact - classical).abs() / classical.abs() < 5e-3);
 }

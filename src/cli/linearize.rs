@@ -28,6 +28,8 @@ pub struct Args {
     /// With --loops: break at the actuator commands instead of the axis commands.
     #[arg(long, requires = "loops")]
     pub at_actuators: bool,
+    #[command(flatten)]
+    pub model: super::ModelArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -38,8 +40,10 @@ pub fn run(args: Args) -> Result<()> {
         lock_effectors,
         loops,
         at_actuators,
+        model,
     } = args;
-    let v = vehicle::load(&vehicle)?;
+    let mut v = vehicle::load(&vehicle)?;
+    model.apply(&mut v);
     let k = v.condition_index(condition.as_deref())?;
     if loops {
         return export_loops(&v, k, at_actuators, &out);

@@ -33,6 +33,8 @@ pub struct Args {
     /// Print the loop margins and the closed-loop summary without the mode table.
     #[arg(long)]
     pub brief: bool,
+    #[command(flatten)]
+    pub model: super::ModelArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -45,6 +47,7 @@ pub fn run(args: Args) -> Result<()> {
         response,
         timing,
         brief,
+        model,
     } = args;
     margins(
         &vehicle,
@@ -53,6 +56,7 @@ pub fn run(args: Args) -> Result<()> {
         [out, modes, response],
         timing,
         brief,
+        model,
     )
 }
 
@@ -63,10 +67,12 @@ fn margins(
     outs: [Option<PathBuf>; 3],
     timing: Option<usize>,
     brief: bool,
+    model: super::ModelArgs,
 ) -> Result<()> {
     use flexmc::frequency::loops::BreakAt;
     use flexmc::frequency::margins::{analyze, GridOptions};
-    let v = vehicle::load(path)?;
+    let mut v = vehicle::load(path)?;
+    model.apply(&mut v);
     let k = v.condition_index(condition)?;
     let def = v
         .def

@@ -178,6 +178,23 @@ fn load_vehicle_or_study(
     )
 }
 
+/// `--fidelity exact|paper`: overrides the vehicle file's `[model] fidelity`.
+#[derive(clap::Args, Clone, Copy)]
+pub struct ModelArgs {
+    /// Model fidelity: exact (the accelerating frame on displaced masses too) or
+    /// paper (the paper's equations); default: the vehicle file's, else exact.
+    #[arg(long)]
+    pub fidelity: Option<flexmc::schema::vehicle::Fidelity>,
+}
+
+impl ModelArgs {
+    fn apply(self, v: &mut vehicle::Vehicle) {
+        if let Some(f) = self.fidelity {
+            v.def.model.fidelity = f;
+        }
+    }
+}
+
 /// Opens a dataset for reading: refuses an incomplete or mixed one unless
 /// `allow_incomplete`; warns about stray files (which are never read).
 fn open_dataset(

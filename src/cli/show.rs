@@ -17,6 +17,8 @@ pub struct Args {
     /// Lock every hinge (the plant with the servos holding).
     #[arg(long)]
     pub lock_effectors: bool,
+    #[command(flatten)]
+    pub model: super::ModelArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -24,12 +26,19 @@ pub fn run(args: Args) -> Result<()> {
         vehicle,
         condition,
         lock_effectors,
+        model,
     } = args;
-    show(&vehicle, condition.as_deref(), lock_effectors)
+    show(&vehicle, condition.as_deref(), lock_effectors, model)
 }
 
-fn show(path: &std::path::Path, condition: Option<&str>, lock_effectors: bool) -> Result<()> {
-    let v = vehicle::load(path)?;
+fn show(
+    path: &std::path::Path,
+    condition: Option<&str>,
+    lock_effectors: bool,
+    model: super::ModelArgs,
+) -> Result<()> {
+    let mut v = vehicle::load(path)?;
+    model.apply(&mut v);
     let k = v.condition_index(condition)?;
     let report =
         flexmc::frequency::response::plant_report(&v, k, LinearOptions { lock_effectors })?;

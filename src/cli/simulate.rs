@@ -60,6 +60,8 @@ pub struct Args {
     pub decimate: Option<usize>,
     #[arg(long)]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub model: super::ModelArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -81,6 +83,7 @@ pub fn run(args: Args) -> Result<()> {
         keep,
         decimate,
         out,
+        model,
     } = args;
     use flexmc::sim::simulate::{self as sm, IntegratorDef, SimDef};
     let (mut def, base) = match &sim {
@@ -156,7 +159,8 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(d) = decimate {
         def.decimate = d;
     }
-    let (v, k) = load_vehicle_or_study(&target, condition.as_deref())?;
+    let (mut v, k) = load_vehicle_or_study(&target, condition.as_deref())?;
+    model.apply(&mut v);
     let source = sim
         .as_ref()
         .map_or("command line".to_string(), |p| p.display().to_string());

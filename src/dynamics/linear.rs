@@ -15,6 +15,11 @@
 //! −M[:, v_B] a_B^× to the stiffness on θ_B (in the translation row this is the
 //! m_T θ_B^× a_B term of eq. 44).
 //!
+//! At `exact` fidelity (the default; `[model] fidelity` in the vehicle file) the
+//! accelerating frame also acts on displaced masses: −m_e a_B^× r_e^× on each hinge
+//! and the ω rows per hinge rotation, and m_s a_B^× on the ω rows per slosh
+//! displacement (see `generalized_forces`); `paper` is the paper's model exactly.
+//!
 //! State order (eq. 50, reduced): x = [θ_B, δ_1..r, ξ_1..n, η, v_T, ω_B, δ̇_1..r, ξ̇_1..n, η̇].
 
 use nalgebra::{DMatrix, Matrix3, Vector3};
@@ -638,6 +643,24 @@ fn generalized_forces(v: &Vehicle, cond: usize, st: &Structure) -> (DMatrix<f64>
     let ax = dyn3(&skew(&a_b));
     let m_vb = m.columns(fv, 3).into_owned();
     add_block(&mut kp, 0, pth, &(-(&m_vb * &ax)));
+
+    // Exact fidelity: the accelerating frame's field −m a_B on each displaced mass
+    // (DOMAIN.md §9), which the paper's energy lacks. An effector's CM offset r_e
+    // turned by θ_G moves by θ_G × r_e; the moment m_e (θ_G × r_e) × (−a_B) =
+    // −m_e a_B^× r_e^× θ_G acts on the hinge and on the whole vehicle (the ω rows are
+    // the vehicle's total moment). A slosh displacement ρ adds m_s ρ × (−a_B) =
+    // m_s a_B^× ρ to the ω rows: the classical planar a Σ m_s ξ_s. The linearization
+    // of `nonlinear::NonlinearPlant`'s exact terms.
+    if v.def.model.fidelity == crate::schema::vehicle::Fidelity::Exact {
+        for (i, e) in v.effectors.iter().enumerate() {
+            let k = dyn3(&(-e.mass * skew(&a_b) * skew(&e.r_e)));
+            add_block(&mut kp, fw, pg(i), &k);
+            add_block(&mut kp, fg(i), pg(i), &k);
+        }
+        for (j, sl) in v.slosh.iter().enumerate() {
+            add_block(&mut kp, fw, ps(j), &(&ax * sl.mass));
+        }
+    }
 
     // Effector forces (eqs. 33–34; aerosurface: angle-dependent force).
     for (i, e) in v.effectors.iter().enumerate() {

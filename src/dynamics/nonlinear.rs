@@ -23,6 +23,11 @@
 //! aerodynamics are the stability-derivative form (36) with θ_B the attitude's
 //! rotation vector and v_T the air-relative velocity (a gust is subtracted).
 //!
+//! At `exact` fidelity the field also acts where displaced masses really are: on an
+//! effector's CM offset turned by its hinge rotation, m_e (C(θ_G) r_e − r_e) × (−a)
+//! on the hinge and the vehicle, and on a slosh mass displaced by ρ, m_s ρ × (−a) on
+//! the vehicle (DOMAIN.md §9); the generalized mass stays the paper's constant one.
+//!
 //! Attitude is a unit quaternion (body to trajectory frame), so any spin rate is
 //! exact. The state is x = [r_T (3), q (4), δ, ξ, η, v_T, ω, δ̇, ξ̇, η̇]: the linear
 //! model's state with θ_B replaced by the quaternion and the trajectory-relative
@@ -74,6 +79,8 @@ enum Force {
 #[derive(Debug, Clone)]
 struct Eff {
     r_g: Vector3<f64>,
+    /// m_e r_e: mass times CM offset from the hinge (exact fidelity's field moment).
+    m_re: Vector3<f64>,
     /// Hinge axes of the free coordinates (empty when locked).
     axes: Vec<Vector3<f64>>,
     /// Offset of this effector's coordinates in the δ block.
@@ -118,6 +125,8 @@ pub struct NonlinearPlant {
     aero: Option<[Matrix3<f64>; 6]>,
     /// Nominal thrust acceleration a_B (trajectory-frame acceleration), m/s².
     pub accel_b: Vector3<f64>,
+    /// Exact fidelity: the field −m a_B acts on displaced effector and slosh masses.
+    exact: bool,
     f_other: Vector3<f64>,
     sensors: Vec<SensorModel>,
     /// Channels of the linear model's state (θ_B first), for names and initial values.
@@ -284,6 +293,7 @@ impl NonlinearPlant {
             }
             effs.push(Eff {
                 r_g: e.r_g,
+                m_re: e.mass * e.r_e,
                 axes,
                 off: lay.eff[i].0,
                 locked,
@@ -327,6 +337,7 @@ impl NonlinearPlant {
                 Vector3::zeros()
             },
             f_other: Vector3::new(kc.axial_force_other_n, 0.0, 0.0),
+            exact: v.def.model.fidelity == crate::schema::vehicle::Fidelity::Exact,
             sensors: v.sensors.clone(),
             linear_states: model.states,
             sensor_outputs: model.outputs,
@@ -454,6 +465,14 @@ impl NonlinearPlant {
             add3(qf, 3, &e.r_g.cross(&f));
             add_mul3_tr(&mut qf.as_mut_slice()[fe..], &e.phi_g, &f);
             let fg = self.st.fg(i);
+            if self.exact {
+                // The field on the turned CM offset: m_e (C(θ_G) r_e − r_e) × (−a),
+                // on the hinge and on the vehicle's total moment.
+                let d = Rotation3::new(th) * e.m_re - e.m_re;
+                let tq = -d.cross(&g_b);
+                add3(qf, 3, &tq);
+                add3(qf, fg, &tq);
+            }
             let wg = get3(&self.nu, fg);
             add3(qf, fg, &(-(e.kh * th) - e.dh * wg));
             add3(qf, fg, &(-w.cross(&get3(&self.pm, fg))));
@@ -469,6 +488,10 @@ impl NonlinearPlant {
         let xi0 = Q0 + lay.n_hinge;
         for (j, s) in self.slosh.iter().enumerate() {
             let rho = s.basis[0] * x[xi0 + 2 * j] + s.basis[1] * x[xi0 + 2 * j + 1];
+            if self.exact {
+                // The field on the displaced slosh mass: m_s ρ × (−a) on the vehicle.
+                add3(qf, 3, &(-s.mass * rho.cross(&g_b)));
+            }
             let fs = self.st.fs(j);
             let rd = get3(&self.nu, fs);
             let ps = get3(&self.pm, fs);

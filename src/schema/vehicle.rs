@@ -46,6 +46,41 @@ pub struct VehicleFile {
     /// solves it and fills `modes` and the Φ/Ψ rows of gridpoints that name a station.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub beam: Option<BeamRef>,
+    /// Model settings (`[model]`): which physics the dynamics include.
+    #[serde(default)]
+    pub model: ModelSettings,
+}
+
+/// `[model]`: model settings of a vehicle.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSettings {
+    /// `exact` (default) or `paper`.
+    #[serde(default)]
+    pub fidelity: Fidelity,
+}
+
+/// Which physics the linear and nonlinear models include.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Fidelity {
+    /// The paper's equations plus the accelerating-frame loads on displaced effector
+    /// and slosh masses (DOMAIN.md §9), which the paper's energy leaves out.
+    #[default]
+    Exact,
+    /// The paper's equations (1)–(53), term for term.
+    Paper,
+}
+
+impl std::str::FromStr for Fidelity {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Fidelity, String> {
+        match s {
+            "exact" => Ok(Fidelity::Exact),
+            "paper" => Ok(Fidelity::Paper),
+            _ => Err(format!("fidelity '{s}': use exact or paper")),
+        }
+    }
 }
 
 /// `[beam]`: the vehicle's elastic modes come from a lumped-mass beam file.

@@ -88,6 +88,7 @@ pub fn rigid(
         conditions: vec![condition(1000.0, 0.0, 0.0, None)],
         control: None,
         beam: None,
+        model: Default::default(),
     }
 }
 
