@@ -237,10 +237,11 @@ const CHANNELS: [&str; 10] = [
     "delta_yaw_rad", "delta_pitch_rad_s", "vx_m_s", "vz_m_s",
 ];
 
-fn reference_run(dt: f64, t_end: f64, every: usize) -> Vec<[f64; 10]> {
+fn reference_run(dt: f64, t_end: f64, every: usize, roll0: f64) -> Vec<[f64; 10]> {
     let r = Reference::new();
     let mut x = vec![0.0; 17];
     x[3] = 1.0;
+    x[12] = roll0;
     let c0 = Vector3::new(-M_N * (L_C + L_E) / (M_B + M_N), 0.0, 0.0);
     let mut out = Vec::new();
     let steps = (t_end / dt).round() as usize;
@@ -262,13 +263,14 @@ fn reference_run(dt: f64, t_end: f64, every: usize) -> Vec<[f64; 10]> {
     out
 }
 
-fn flexmc_run(fidelity: Fidelity, dt: f64, t_end: f64, every: usize) -> Vec<[f64; 10]> {
+fn flexmc_run(fidelity: Fidelity, dt: f64, t_end: f64, every: usize, roll0: f64) -> Vec<[f64; 10]> {
     let mut def = common::rigid(M_B, J_B, L_C, M_N, L_E, J_N, thrust());
     def.model.fidelity = fidelity;
     let v = common::build(def);
     let mut p = NonlinearPlant::new(&v, 0, &NonlinearOptions::default()).unwrap();
     let mut x = p.trim();
     let xw = p.xw();
+    x[xw + 3] = roll0;
     let n = x.len();
     let mut out = Vec::new();
     let steps = (t_end / dt).round() as usize;
@@ -313,11 +315,11 @@ fn errors(a: &[[f64; 10]], reference: &[[f64; 10]]) -> Vec<(f64, f64)> {
 #[test]
 fn exact_fidelity_follows_the_multibody_reference_in_case_a() {
     let (dt, t_end, every) = (2e-4, 3.0, 10);
-    let reference = reference_run(dt, t_end, every);
+    let reference = reference_run(dt, t_end, every, 0.0);
     // The reference's own integration error: half the step.
-    let fine = reference_run(dt / 2.0, t_end, 2 * every);
-    let exact = flexmc_run(Fidelity::Exact, dt, t_end, every);
-    let paper = flexmc_run(Fidelity::Paper, dt, t_end, every);
+    let fine = reference_run(dt / 2.0, t_end, 2 * every, 0.0);
+    let exact = flexmc_run(Fidelity::Exact, dt, t_end, every, 0.0);
+    let paper = flexmc_run(Fidelity::Paper, dt, t_end, every, 0.0);
     let (e_ref, e_exact, e_paper) = (
         errors(&fine, &reference),
         errors(&exact, &reference),
@@ -368,4 +370,36 @@ fn exact_fidelity_follows_the_multibody_reference_in_case_a() {
     println!("exact: worst {:.2e} of peak; paper: worst {:.2e} on the pitch channels", worst.0, worst.1);
     assert!(worst.0 < 1e-4, "exact fidelity vs the multibody reference: {:e}", worst.0);
     assert!(worst.1 > 1e-3, "the paper's model should miss the field on the turned nozzle");
+}
+
+/// Case (b): the same wavelet with a 0.5 rad/s initial roll rate. The rolling nozzle's
+/// hinge inertia (J_hinge 684 vs axial 90 kg m² here) makes a gyroscopic hinge moment
+/// (J_hinge − J_axial) p δ̇ that drives the *uncommanded* yaw gimbal; it comes from the
+/// configuration-dependent generalized mass, which flexmc does not model yet (issue
+/// 17), so neither fidelity reaches 1e-4 on that channel. This test states what holds
+/// today — the commanded pitch channels follow the reference at exact fidelity far
+/// better than at paper — and prints every channel's figure.
+#[test]
+fn case_b_rolling_vehicle_commanded_channels_and_the_known_gyroscopic_gap() {
+    let (dt, t_end, every) = (2e-4, 3.0, 10);
+    let reference = reference_run(dt, t_end, every, 0.5);
+    let exact = flexmc_run(Fidelity::Exact, dt, t_end, every, 0.5);
+    let paper = flexmc_run(Fidelity::Paper, dt, t_end, every, 0.5);
+    let (e_exact, e_paper) = (errors(&exact, &reference), errors(&paper, &reference));
+    println!("case (b), roll rate 0.5 rad/s: channel, peak, exact, paper (relative to peak)");
+    for c in 0..10 {
+        let peak = e_exact[c].1;
+        let rel = |e: (f64, f64)| if peak > 0.0 { e.0 / peak } else { 0.0 };
+        println!(
+            "{:<20} {:>10.3e} {:>10.1e} {:>10.1e}",
+            CHANNELS[c],
+            peak,
+            rel(e_exact[c]),
+            rel(e_paper[c])
+        );
+    }
+    for c in [0, 3, 5, 7] {
+        let (ex, pa) = (e_exact[c].0 / e_exact[c].1, e_paper[c].0 / e_paper[c].1);
+        assert!(ex < 0.1 * pa, "{}: exact {ex:e} vs paper {pa:e}", CHANNELS[c]);
+    }
 }
