@@ -328,15 +328,36 @@ fn every_class_of_bad_input_is_refused_with_its_field_named_or_bounded() {
     let dup = d.join("dup.toml");
     std::fs::write(&dup, "name = \"a\"\nname = \"b\"\nsamples = 3\n").unwrap();
     let o = flexmc(&["run", dup.to_str().unwrap()]);
-    refused("malformed", "duplicate key", &o, "duplicate key `name`", None);
+    refused(
+        "malformed",
+        "duplicate key",
+        &o,
+        "duplicate key `name`",
+        None,
+    );
     n += 1;
     for cmd in ["run", "margins", "check"] {
         let o = flexmc(&[cmd, "/nonexistent/flexmc-input.toml"]);
-        refused("malformed", "missing file", &o, "/nonexistent/flexmc-input.toml", None);
-        assert_eq!(o.stderr.matches("os error 2").count(), 1, "{cmd}: {}", o.stderr);
+        refused(
+            "malformed",
+            "missing file",
+            &o,
+            "/nonexistent/flexmc-input.toml",
+            None,
+        );
+        assert_eq!(
+            o.stderr.matches("os error 2").count(),
+            1,
+            "{cmd}: {}",
+            o.stderr
+        );
         n += 1;
     }
-    table.push(("malformed files: a duplicate key; a missing file (run, margins, check)", n, "refused, the key named, the OS error said once"));
+    table.push((
+        "malformed files: a duplicate key; a missing file (run, margins, check)",
+        n,
+        "refused, the key named, the OS error said once",
+    ));
 
     println!("| bad-input class | cases | outcome |\n|---|---|---|");
     let mut total = 0;

@@ -56,7 +56,10 @@ fn servo(t: f64, d: [f64; 2], dd: [f64; 2]) -> [f64; 2] {
     let w = std::f64::consts::TAU * SERVO_HZ;
     let (k, c) = (j_hinge() * w * w, 2.0 * SERVO_ZETA * w * j_hinge());
     let dc = command(t);
-    [k * (dc[0] - d[0]) - c * dd[0], k * (dc[1] - d[1]) - c * dd[1]]
+    [
+        k * (dc[0] - d[0]) - c * dd[0],
+        k * (dc[1] - d[1]) - c * dd[1],
+    ]
 }
 
 // ---------- the reference: Kane's equations, inertial frame ----------
@@ -189,7 +192,10 @@ impl Reference {
         let wn = &kin.w_n * &uv;
         let ib = kin.r_b.matrix() * self.j_b * kin.r_b.matrix().transpose();
         let inn = kin.r_n.matrix() * self.j_n * kin.r_n.matrix().transpose();
-        let (wb, wn) = (Vector3::new(wb[0], wb[1], wb[2]), Vector3::new(wn[0], wn[1], wn[2]));
+        let (wb, wn) = (
+            Vector3::new(wb[0], wb[1], wb[2]),
+            Vector3::new(wn[0], wn[1], wn[2]),
+        );
         let v3 = |d: DVector<f64>| Vector3::new(d[0], d[1], d[2]);
         // Kane: Σ Vᵀ m (V u̇ + V̇u) + Wᵀ (I (W u̇ + Ẇu) + ω × I ω) = Vₕᵀ F + Q_servo.
         let mut mass = DMatrix::zeros(8, 8);
@@ -233,8 +239,16 @@ fn rk4(f: &mut dyn FnMut(f64, &[f64]) -> Vec<f64>, x: &mut Vec<f64>, t: f64, dt:
 /// angles and rates, and the velocity of the base-fixed point at the undeflected
 /// system CM relative to the accelerating frame, in base axes.
 const CHANNELS: [&str; 10] = [
-    "pitch_rad", "yaw_rad", "p_rad_s", "q_rad_s", "r_rad_s", "delta_pitch_rad",
-    "delta_yaw_rad", "delta_pitch_rad_s", "vx_m_s", "vz_m_s",
+    "pitch_rad",
+    "yaw_rad",
+    "p_rad_s",
+    "q_rad_s",
+    "r_rad_s",
+    "delta_pitch_rad",
+    "delta_yaw_rad",
+    "delta_pitch_rad_s",
+    "vx_m_s",
+    "vz_m_s",
 ];
 
 fn reference_run(dt: f64, t_end: f64, every: usize, roll0: f64) -> Vec<[f64; 10]> {
@@ -249,7 +263,8 @@ fn reference_run(dt: f64, t_end: f64, every: usize, roll0: f64) -> Vec<[f64; 10]
     for s in 0..=steps {
         let t = s as f64 * dt;
         if s % every == 0 {
-            let rb = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(x[3], x[4], x[5], x[6]));
+            let rb =
+                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(x[3], x[4], x[5], x[6]));
             let th = rb.scaled_axis();
             let w = Vector3::new(x[12], x[13], x[14]);
             let v = Vector3::new(x[9], x[10], x[11]) + rb * w.cross(&c0) - a_frame * t;
@@ -280,7 +295,15 @@ fn flexmc_run(fidelity: Fidelity, dt: f64, t_end: f64, every: usize, roll0: f64)
             let q = flexmc::dynamics::nonlinear::attitude(&x);
             let th = q.scaled_axis();
             out.push([
-                th.y, th.z, x[xw + 3], x[xw + 4], x[xw + 5], x[7], x[8], x[xw + 6], x[xw],
+                th.y,
+                th.z,
+                x[xw + 3],
+                x[xw + 4],
+                x[xw + 5],
+                x[7],
+                x[8],
+                x[xw + 6],
+                x[xw],
                 x[xw + 2],
             ]);
         }
@@ -325,7 +348,9 @@ fn exact_fidelity_follows_the_multibody_reference_in_case_a() {
         errors(&exact, &reference),
         errors(&paper, &reference),
     );
-    println!("channel                 peak        ref dt/2   exact      paper   (relative to peak)");
+    println!(
+        "channel                 peak        ref dt/2   exact      paper   (relative to peak)"
+    );
     let mut worst = (0.0f64, 0.0f64);
     for c in 0..10 {
         let peak = e_ref[c].1;
@@ -342,10 +367,21 @@ fn exact_fidelity_follows_the_multibody_reference_in_case_a() {
         // second-order 3e-3 m/s; see below); channels that stay zero are exact.
         if peak > 1e-9 && !CHANNELS[c].starts_with('v') {
             worst.0 = worst.0.max(rel(e_exact[c]));
-            if ["pitch_rad", "q_rad_s", "delta_pitch_rad", "delta_pitch_rad_s"].contains(&CHANNELS[c]) {
+            if [
+                "pitch_rad",
+                "q_rad_s",
+                "delta_pitch_rad",
+                "delta_pitch_rad_s",
+            ]
+            .contains(&CHANNELS[c])
+            {
                 worst.1 = worst.1.max(rel(e_paper[c]));
             }
-            assert!(rel(e_ref[c]) < 1e-7, "{}: reference not converged", CHANNELS[c]);
+            assert!(
+                rel(e_ref[c]) < 1e-7,
+                "{}: reference not converged",
+                CHANNELS[c]
+            );
         }
     }
     // Velocity of the reference point as a vector: |Δv| against the peak |v|.
@@ -355,7 +391,11 @@ fn exact_fidelity_follows_the_multibody_reference_in_case_a() {
     let (vr, vf, ve, vp) = (vel(&reference), vel(&fine), vel(&exact), vel(&paper));
     let vpeak = vr.iter().map(|v| v.norm()).fold(0.0, f64::max);
     let vdiff = |a: &[Vector3<f64>]| {
-        a.iter().zip(&vr).map(|(x, r)| (x - r).norm()).fold(0.0, f64::max) / vpeak
+        a.iter()
+            .zip(&vr)
+            .map(|(x, r)| (x - r).norm())
+            .fold(0.0, f64::max)
+            / vpeak
     };
     println!(
         "{:<20} {:>10.3e} {:>10.1e} {:>10.1e} {:>10.1e}",
@@ -367,9 +407,19 @@ fn exact_fidelity_follows_the_multibody_reference_in_case_a() {
     );
     assert!(vdiff(&vf) < 1e-7);
     worst.0 = worst.0.max(vdiff(&ve));
-    println!("exact: worst {:.2e} of peak; paper: worst {:.2e} on the pitch channels", worst.0, worst.1);
-    assert!(worst.0 < 1e-4, "exact fidelity vs the multibody reference: {:e}", worst.0);
-    assert!(worst.1 > 1e-3, "the paper's model should miss the field on the turned nozzle");
+    println!(
+        "exact: worst {:.2e} of peak; paper: worst {:.2e} on the pitch channels",
+        worst.0, worst.1
+    );
+    assert!(
+        worst.0 < 1e-4,
+        "exact fidelity vs the multibody reference: {:e}",
+        worst.0
+    );
+    assert!(
+        worst.1 > 1e-3,
+        "the paper's model should miss the field on the turned nozzle"
+    );
 }
 
 /// Case (b): the same wavelet with a 0.5 rad/s initial roll rate. The rolling nozzle's
@@ -400,6 +450,10 @@ fn case_b_rolling_vehicle_commanded_channels_and_the_known_gyroscopic_gap() {
     }
     for c in [0, 3, 5, 7] {
         let (ex, pa) = (e_exact[c].0 / e_exact[c].1, e_paper[c].0 / e_paper[c].1);
-        assert!(ex < 0.1 * pa, "{}: exact {ex:e} vs paper {pa:e}", CHANNELS[c]);
+        assert!(
+            ex < 0.1 * pa,
+            "{}: exact {ex:e} vs paper {pa:e}",
+            CHANNELS[c]
+        );
     }
 }

@@ -435,7 +435,14 @@ fn locked_gimbal_gives_the_rigid_pitch_acceleration() {
         rel(q_exact),
         rel(q_paper)
     );
-    assert!(rel(q_exact) < 1e-4, "exact fidelity off by {:e}", rel(q_exact));
-    assert!(rel(q_paper) > 1e-3, "the paper's model misses the CM-shift moment");
+    assert!(
+        rel(q_exact) < 1e-4,
+        "exact fidelity off by {:e}",
+        rel(q_exact)
+    );
+    assert!(
+        rel(q_paper) > 1e-3,
+        "the paper's model misses the CM-shift moment"
+    );
     assert!((q_exact - classical).abs() / classical.abs() < 5e-3);
 }

@@ -98,10 +98,9 @@ fn readme_fidelity_table_is_what_the_library_computes() {
         ("fin-missile", "pitch"),
     ] {
         for fidelity in [Fidelity::Paper, Fidelity::Exact] {
-            let mut v = flexmc::model::vehicle::load(format!(
-                "{root}/dispersions/vehicles/{file}.toml"
-            ))
-            .unwrap();
+            let mut v =
+                flexmc::model::vehicle::load(format!("{root}/dispersions/vehicles/{file}.toml"))
+                    .unwrap();
             v.def.model.fidelity = fidelity;
             let ctrl =
                 flexmc::model::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
@@ -109,7 +108,11 @@ fn readme_fidelity_table_is_what_the_library_computes() {
             let l = r.loops.iter().find(|l| l.loop_name == lp).unwrap();
             table.push_str(&format!(
                 "| {file} | {lp} | {} | {} | {} | {} | {:.4} | {} | {} |\n",
-                if fidelity == Fidelity::Paper { "paper" } else { "exact" },
+                if fidelity == Fidelity::Paper {
+                    "paper"
+                } else {
+                    "exact"
+                },
                 f(l.classical.gm_low_db),
                 f(l.classical.gm_high_all_db),
                 f(l.classical.pm_deg),

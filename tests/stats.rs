@@ -464,7 +464,11 @@ fn missing_values_fail_by_default_and_infinite_margins_pass() {
         .into_iter()
         .map(|b| {
             let i = b.schema().index_of("pm_deg").unwrap();
-            let col = b.column(i).as_any().downcast_ref::<arrow_array::Float64Array>().unwrap();
+            let col = b
+                .column(i)
+                .as_any()
+                .downcast_ref::<arrow_array::Float64Array>()
+                .unwrap();
             let nulled: arrow_array::Float64Array =
                 col.iter().map(|v| v.filter(|x| !x.is_nan())).collect();
             let mut cols = b.columns().to_vec();
@@ -479,7 +483,10 @@ fn missing_values_fail_by_default_and_infinite_margins_pass() {
     r.missing = MissingPolicy::Pass;
     let v = flexmc::stats::check::check_tables(&samples, &margins, &[], &[r.clone()]).unwrap();
     assert_eq!((v[0].n, v[0].missing, v[0].failures), (100, 10, 0));
-    assert!(v[0].samples.iter().all(|(_, x)| x.is_finite()), "histogram values finite");
+    assert!(
+        v[0].samples.iter().all(|(_, x)| x.is_finite()),
+        "histogram values finite"
+    );
     // Every sample rejected and no margins part: judged (all fail), not an error.
     let all: Vec<u64> = (0..=100).collect();
     let d = synthetic(&scratch("rejected"), &pm, &all, &reqs);
@@ -487,6 +494,9 @@ fn missing_values_fail_by_default_and_infinite_margins_pass() {
     let samples = ds.read_table("samples").unwrap();
     r.missing = MissingPolicy::Fail;
     let v = flexmc::stats::check::check_tables(&samples, &[], &[], &[r]).unwrap();
-    assert_eq!((v[0].n, v[0].failures, v[0].rejected_or_failed), (100, 100, 100));
+    assert_eq!(
+        (v[0].n, v[0].failures, v[0].rejected_or_failed),
+        (100, 100, 100)
+    );
     assert!(!v[0].pass);
 }

@@ -457,8 +457,9 @@ impl NonlinearPlant {
                 th += a * x[Q0 + e.off + c];
             }
             let tilt = mul3(&e.psi_g, eta);
+            let rot = Rotation3::new(th);
             let f = match &e.force {
-                Force::Thrust(ru) => Rotation3::new(tilt) * (Rotation3::new(th) * ru),
+                Force::Thrust(ru) => Rotation3::new(tilt) * (rot * ru),
                 Force::Aero(g) => g * (th + tilt),
             };
             add3(qf, 0, &f);
@@ -468,7 +469,7 @@ impl NonlinearPlant {
             if self.exact {
                 // The field on the turned CM offset: m_e (C(θ_G) r_e − r_e) × (−a),
                 // on the hinge and on the vehicle's total moment.
-                let d = Rotation3::new(th) * e.m_re - e.m_re;
+                let d = rot * e.m_re - e.m_re;
                 let tq = -d.cross(&g_b);
                 add3(qf, 3, &tq);
                 add3(qf, fg, &tq);
