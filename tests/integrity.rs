@@ -8,28 +8,13 @@
 mod common;
 
 use std::path::{Path, PathBuf};
+
+use common::flexmc;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 fn exe() -> &'static str {
     env!("CARGO_BIN_EXE_flexmc")
-}
-
-/// Greensite max-q with `samples`, coarse grid, chunks of 8 (fast, many chunks).
-fn study(dir: &Path, samples: u64) -> PathBuf {
-    let text = std::fs::read_to_string("dispersions/greensite-maxq.toml").unwrap();
-    let vehicle = std::fs::canonicalize("dispersions/vehicles/greensite-maxq.toml").unwrap();
-    let text = text
-        .replace("samples = 1000", &format!("samples = {samples}"))
-        .replace(
-            "vehicle = \"vehicles/greensite-maxq.toml\"",
-            &format!("vehicle = {:?}", vehicle.display().to_string()),
-        )
-        .replace("chunk_samples = 64", "chunk_samples = 8")
-        .replace("break_at = \"axes\"", "break_at = \"axes\"\nn_points = 300");
-    let p = dir.join("study.toml");
-    std::fs::write(&p, text).unwrap();
-    p
 }
 
 /// The gust study (margins, a simulation and envelopes) with `samples`, chunks of 8.
@@ -43,19 +28,6 @@ fn gust_study(dir: &Path, samples: u64) -> PathBuf {
     let p = dir.join("gust.toml");
     std::fs::write(&p, text).unwrap();
     p
-}
-
-fn flexmc(args: &[&str]) -> (i32, String, String) {
-    let o = Command::new(exe())
-        .args(args)
-        .env_remove("SLURM_ARRAY_TASK_ID")
-        .output()
-        .unwrap();
-    (
-        o.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&o.stdout).into(),
-        String::from_utf8_lossy(&o.stderr).into(),
-    )
 }
 
 fn spawn(args: &[&str]) -> Child {
@@ -162,7 +134,7 @@ fn sigkills_during_chunk_writes_and_envelopes_end_in_the_uninterrupted_dataset()
 /// stray file, ignore it), then shows the same run command repairs it exactly.
 fn damaged_then_repaired(name: &str, damage: impl Fn(&Path), refused: bool) {
     let d = common::scratch("integrity", name);
-    let s = study(&d, 40);
+    let s = common::greensite_study(&d, 40);
     let s = s.to_str().unwrap();
     let full = d.join("full");
     assert_eq!(flexmc(&["run", s, "--out", full.to_str().unwrap()]).0, 0);
@@ -269,7 +241,7 @@ fn stray_part_file_is_reported_and_never_read() {
 #[test]
 fn force_is_refused_while_another_process_writes_and_the_dataset_completes() {
     let d = common::scratch("integrity", "force");
-    let s = study(&d, 120);
+    let s = common::greensite_study(&d, 120);
     let s = s.to_str().unwrap();
     let full = d.join("full");
     assert_eq!(flexmc(&["run", s, "--out", full.to_str().unwrap()]).0, 0);
@@ -296,7 +268,7 @@ fn force_is_refused_while_another_process_writes_and_the_dataset_completes() {
 #[test]
 fn concurrent_shards_and_concurrent_copies_fill_one_dataset_without_resume() {
     let d = common::scratch("integrity", "concurrent");
-    let s = study(&d, 80);
+    let s = common::greensite_study(&d, 80);
     let s = s.to_str().unwrap();
     let full = d.join("full");
     assert_eq!(flexmc(&["run", s, "--out", full.to_str().unwrap()]).0, 0);
@@ -352,7 +324,7 @@ fn concurrent_shards_and_concurrent_copies_fill_one_dataset_without_resume() {
 #[test]
 fn sigint_and_sigterm_stop_cleanly_with_a_resume_hint_and_exit_130_143() {
     let d = common::scratch("integrity", "signals");
-    let s = study(&d, 400);
+    let s = common::greensite_study(&d, 400);
     let s = s.to_str().unwrap();
     for (sig, code) in [("INT", 130), ("TERM", 143)] {
         let out = d.join(sig);

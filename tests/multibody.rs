@@ -51,11 +51,17 @@ fn command(t: f64) -> [f64; 2] {
     [c, 0.0]
 }
 
-/// Linear servo: τ = k (δ_c − δ) − c δ̇ on each hinge coordinate.
-fn servo(t: f64, d: [f64; 2], dd: [f64; 2]) -> [f64; 2] {
+/// The servo stiffness k = J_hinge ω² and damping 2ζω J_hinge.
+fn servo_gains() -> (f64, f64) {
     let w = std::f64::consts::TAU * SERVO_HZ;
-    let (k, c) = (j_hinge() * w * w, 2.0 * SERVO_ZETA * w * j_hinge());
-    let dc = command(t);
+    (j_hinge() * w * w, 2.0 * SERVO_ZETA * w * j_hinge())
+}
+
+/// Linear servo: τ = k (δ_c − δ) − c δ̇ on each hinge coordinate (δ_c the wavelet, or
+/// zero without `wavelet`).
+fn servo(t: f64, d: [f64; 2], dd: [f64; 2], wavelet: bool) -> [f64; 2] {
+    let (k, c) = servo_gains();
+    let dc = if wavelet { command(t) } else { [0.0, 0.0] };
     [
         k * (dc[0] - d[0]) - c * dd[0],
         k * (dc[1] - d[1]) - c * dd[1],
@@ -64,114 +70,115 @@ fn servo(t: f64, d: [f64; 2], dd: [f64; 2]) -> [f64; 2] {
 
 // ---------- the reference: Kane's equations, inertial frame ----------
 
-/// q = [r (3, base CM, inertial), quaternion (4: w, i, j, k, base to inertial),
-/// δ (2)]; u = [v (3, base CM velocity, inertial), ω (3, base rate, base axes),
-/// δ̇ (2)].
-struct Reference {
+/// One gimballed nozzle of the reference, in base axes at zero gimbal angles.
+struct RefNozzle {
     axes: [Vector3<f64>; 2],
     hinge: Vector3<f64>,
+    /// CM offset from the hinge.
     c_n: Vector3<f64>,
-    j_b: Matrix3<f64>,
+    /// Thrust direction.
+    dir: Vector3<f64>,
+    /// Inertia about its CM.
     j_n: Matrix3<f64>,
 }
 
+/// q = [r (3, base CM, inertial), quaternion (4: w, i, j, k, base to inertial),
+/// δ (2 per nozzle)]; u = [v (3, base CM velocity, inertial), ω (3, base rate, base
+/// axes), δ̇ (2 per nozzle)].
+struct Reference {
+    j_b: Matrix3<f64>,
+    nozzles: Vec<RefNozzle>,
+    wavelet: bool,
+}
+
+/// Partial velocities (3 × n_u) of one body: CM velocity and angular velocity,
+/// inertial axes, and its orientation.
+struct Body {
+    v: DMatrix<f64>,
+    w: DMatrix<f64>,
+    rot: Rotation3<f64>,
+}
+
+/// The base, the nozzles, and each hinge point's partial velocities.
 struct Kinematics {
-    /// Partial velocities (3×8) and angular velocities (3×8), inertial axes.
-    v_b: DMatrix<f64>,
-    w_b: DMatrix<f64>,
-    v_n: DMatrix<f64>,
-    w_n: DMatrix<f64>,
-    v_h: DMatrix<f64>,
-    r_b: Rotation3<f64>,
-    r_n: Rotation3<f64>,
+    bodies: Vec<Body>,
+    hinges: Vec<DMatrix<f64>>,
+}
+
+/// exp([θ]×) and the angular velocity J_l(θ) θ̇ it turns at (left Jacobian of the
+/// exponential map), θ = a₁δ₁ + a₂δ₂ in base axes.
+fn relative(axes: &[Vector3<f64>; 2], d: [f64; 2], dd: [f64; 2]) -> (Rotation3<f64>, Vector3<f64>) {
+    let th = axes[0] * d[0] + axes[1] * d[1];
+    let thd = axes[0] * dd[0] + axes[1] * dd[1];
+    let a = th.norm();
+    let k = Matrix3::new(0.0, -th.z, th.y, th.z, 0.0, -th.x, -th.y, th.x, 0.0);
+    let jl = if a < 1e-8 {
+        Matrix3::identity() + 0.5 * k
+    } else {
+        Matrix3::identity() + (1.0 - a.cos()) / (a * a) * k + (a - a.sin()) / (a * a * a) * k * k
+    };
+    (Rotation3::new(th), jl * thd)
 }
 
 impl Reference {
-    fn new() -> Reference {
-        Reference {
-            axes: [Vector3::y(), Vector3::z()],
-            hinge: Vector3::new(-L_C, 0.0, 0.0),
-            c_n: Vector3::new(-L_E, 0.0, 0.0),
-            j_b: Matrix3::from_diagonal(&Vector3::new(0.2 * J_B, J_B, J_B)),
-            j_n: Matrix3::from_diagonal(&Vector3::new(0.3 * J_N, J_N, J_N)),
-        }
-    }
-
-    /// The nozzle's rotation relative to the base, exp([θ]×) with θ = a₁δ₁ + a₂δ₂, and
-    /// its rate as an angular velocity in base axes: J_l(θ) θ̇ (left Jacobian of the
-    /// exponential map).
-    fn relative(&self, d: [f64; 2], dd: [f64; 2]) -> (Rotation3<f64>, Vector3<f64>) {
-        let th = self.axes[0] * d[0] + self.axes[1] * d[1];
-        let thd = self.axes[0] * dd[0] + self.axes[1] * dd[1];
-        let a = th.norm();
-        let k = nalgebra::Matrix3::new(0.0, -th.z, th.y, th.z, 0.0, -th.x, -th.y, th.x, 0.0);
-        let jl = if a < 1e-8 {
-            Matrix3::identity() + 0.5 * k
-        } else {
-            Matrix3::identity()
-                + (1.0 - a.cos()) / (a * a) * k
-                + (a - a.sin()) / (a * a * a) * k * k
-        };
-        (Rotation3::new(th), jl * thd)
+    fn n_u(&self) -> usize {
+        6 + 2 * self.nozzles.len()
     }
 
     /// Velocities as linear maps of u at configuration q (each column: u = e_k).
     fn kinematics(&self, q: &[f64]) -> Kinematics {
+        let n_u = self.n_u();
         let rb = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[4], q[5], q[6]))
             .to_rotation_matrix();
-        let d = [q[7], q[8]];
-        let (rrel, _) = self.relative(d, [0.0, 0.0]);
-        let rn = rb * rrel;
-        let (mut v_b, mut w_b, mut v_n, mut w_n, mut v_h) = (
-            DMatrix::zeros(3, 8),
-            DMatrix::zeros(3, 8),
-            DMatrix::zeros(3, 8),
-            DMatrix::zeros(3, 8),
-            DMatrix::zeros(3, 8),
-        );
-        for k in 0..8 {
-            let mut u = [0.0; 8];
+        let mut bodies = vec![Body {
+            v: DMatrix::zeros(3, n_u),
+            w: DMatrix::zeros(3, n_u),
+            rot: rb,
+        }];
+        let mut hinges = Vec::new();
+        for (i, n) in self.nozzles.iter().enumerate() {
+            let d = [q[7 + 2 * i], q[8 + 2 * i]];
+            let (rrel, _) = relative(&n.axes, d, [0.0, 0.0]);
+            bodies.push(Body {
+                v: DMatrix::zeros(3, n_u),
+                w: DMatrix::zeros(3, n_u),
+                rot: rb * rrel,
+            });
+            hinges.push(DMatrix::zeros(3, n_u));
+        }
+        for k in 0..n_u {
+            let mut u = vec![0.0; n_u];
             u[k] = 1.0;
             let v = Vector3::new(u[0], u[1], u[2]);
             let w = Vector3::new(u[3], u[4], u[5]);
-            let (_, wrel) = self.relative(d, [u[6], u[7]]);
-            let arm = self.hinge + rrel * self.c_n;
-            let vb = v;
-            let wb = rb * w;
-            let vn = v + rb * (w.cross(&arm) + wrel.cross(&(rrel * self.c_n)));
-            let wn = rb * (w + wrel);
-            let vh = v + rb * w.cross(&self.hinge);
-            for (m, x) in [
-                (&mut v_b, vb),
-                (&mut w_b, wb),
-                (&mut v_n, vn),
-                (&mut w_n, wn),
-                (&mut v_h, vh),
-            ] {
-                m.set_column(k, &x);
+            bodies[0].v.set_column(k, &v);
+            bodies[0].w.set_column(k, &(rb * w));
+            for (i, n) in self.nozzles.iter().enumerate() {
+                let d = [q[7 + 2 * i], q[8 + 2 * i]];
+                let (rrel, wrel) = relative(&n.axes, d, [u[6 + 2 * i], u[7 + 2 * i]]);
+                let cm = rrel * n.c_n;
+                let vn = v + rb * (w.cross(&(n.hinge + cm)) + wrel.cross(&cm));
+                bodies[1 + i].v.set_column(k, &vn);
+                bodies[1 + i].w.set_column(k, &(rb * (w + wrel)));
+                hinges[i].set_column(k, &(v + rb * w.cross(&n.hinge)));
             }
         }
-        Kinematics {
-            v_b,
-            w_b,
-            v_n,
-            w_n,
-            v_h,
-            r_b: rb,
-            r_n: rn,
-        }
+        Kinematics { bodies, hinges }
     }
 
     /// q̇ from (q, u).
     fn qdot(q: &[f64], u: &[f64]) -> Vec<f64> {
         let quat = nalgebra::Quaternion::new(q[3], q[4], q[5], q[6]);
         let qd = quat * nalgebra::Quaternion::new(0.0, u[3], u[4], u[5]) * 0.5;
-        vec![u[0], u[1], u[2], qd.w, qd.i, qd.j, qd.k, u[6], u[7]]
+        let mut out = vec![u[0], u[1], u[2], qd.w, qd.i, qd.j, qd.k];
+        out.extend_from_slice(&u[6..]);
+        out
     }
 
-    /// ẋ for x = [q (9), u (8)].
+    /// ẋ for x = [q, u].
     fn rhs(&self, t: f64, x: &[f64]) -> Vec<f64> {
-        let (q, u) = (&x[..9], &x[9..]);
+        let (n_u, nq) = (self.n_u(), self.n_u() + 1);
+        let (q, u) = (&x[..nq], &x[nq..]);
         let uv = DVector::from_column_slice(u);
         let kin = self.kinematics(q);
         let qd = Self::qdot(q, u);
@@ -183,37 +190,41 @@ impl Reference {
             self.kinematics(&qs)
         };
         let (kp, km) = (shifted(h), shifted(-h));
-        let dot = |a: &DMatrix<f64>, b: &DMatrix<f64>| (a - b) / (2.0 * h) * &uv;
-        let ab_rest = dot(&kp.v_b, &km.v_b);
-        let an_rest = dot(&kp.v_n, &km.v_n);
-        let alb_rest = dot(&kp.w_b, &km.w_b);
-        let aln_rest = dot(&kp.w_n, &km.w_n);
-        let wb = &kin.w_b * &uv;
-        let wn = &kin.w_n * &uv;
-        let ib = kin.r_b.matrix() * self.j_b * kin.r_b.matrix().transpose();
-        let inn = kin.r_n.matrix() * self.j_n * kin.r_n.matrix().transpose();
-        let (wb, wn) = (
-            Vector3::new(wb[0], wb[1], wb[2]),
-            Vector3::new(wn[0], wn[1], wn[2]),
-        );
         let v3 = |d: DVector<f64>| Vector3::new(d[0], d[1], d[2]);
-        // Kane: Σ Vᵀ m (V u̇ + V̇u) + Wᵀ (I (W u̇ + Ẇu) + ω × I ω) = Vₕᵀ F + Q_servo.
-        let mut mass = DMatrix::zeros(8, 8);
-        mass += kin.v_b.transpose() * &kin.v_b * M_B;
-        mass += kin.v_n.transpose() * &kin.v_n * M_N;
-        mass += kin.w_b.transpose() * DMatrix::from_column_slice(3, 3, ib.as_slice()) * &kin.w_b;
-        mass += kin.w_n.transpose() * DMatrix::from_column_slice(3, 3, inn.as_slice()) * &kin.w_n;
         let tvec = |v: Vector3<f64>| DVector::from_column_slice(v.as_slice());
-        let mut f = DVector::zeros(8);
-        f -= kin.v_b.transpose() * tvec(v3(ab_rest) * M_B);
-        f -= kin.v_n.transpose() * tvec(v3(an_rest) * M_N);
-        f -= kin.w_b.transpose() * tvec(ib * v3(alb_rest) + wb.cross(&(ib * wb)));
-        f -= kin.w_n.transpose() * tvec(inn * v3(aln_rest) + wn.cross(&(inn * wn)));
-        let thrust_dir = kin.r_n * Vector3::x();
-        f += kin.v_h.transpose() * tvec(thrust_dir * thrust());
-        let tau = servo(t, [q[7], q[8]], [u[6], u[7]]);
-        f[6] += tau[0];
-        f[7] += tau[1];
+        // Kane: Σ Vᵀ m (V u̇ + V̇u) + Wᵀ (I (W u̇ + Ẇu) + ω × I ω) = Σ Vₕᵀ F + Q_servo.
+        let mut mass = DMatrix::zeros(n_u, n_u);
+        let mut f = DVector::zeros(n_u);
+        for (b, body) in kin.bodies.iter().enumerate() {
+            let (m, j) = if b == 0 {
+                (M_B, self.j_b)
+            } else {
+                (M_N, self.nozzles[b - 1].j_n)
+            };
+            let a_rest = v3((&kp.bodies[b].v - &km.bodies[b].v) / (2.0 * h) * &uv);
+            let al_rest = v3((&kp.bodies[b].w - &km.bodies[b].w) / (2.0 * h) * &uv);
+            let w = v3(&body.w * &uv);
+            let i_w = body.rot.matrix() * j * body.rot.matrix().transpose();
+            let i_dyn = DMatrix::from_column_slice(3, 3, i_w.as_slice());
+            mass += body.v.transpose() * &body.v * m + body.w.transpose() * &i_dyn * &body.w;
+            f -= body.v.transpose() * tvec(a_rest * m);
+            f -= body.w.transpose() * tvec(i_w * al_rest + w.cross(&(i_w * w)));
+        }
+        for (i, n) in self.nozzles.iter().enumerate() {
+            let rn = kin.bodies[1 + i].rot;
+            // The thrust turns with the nozzle: its base-axes direction at zero gimbal
+            // angles, carried by the nozzle's rotation relative to that state.
+            let dir = rn * n.dir;
+            f += kin.hinges[i].transpose() * tvec(dir * thrust() / self.nozzles.len() as f64);
+            let tau = servo(
+                t,
+                [q[7 + 2 * i], q[8 + 2 * i]],
+                [u[6 + 2 * i], u[7 + 2 * i]],
+                self.wavelet,
+            );
+            f[6 + 2 * i] += tau[0];
+            f[7 + 2 * i] += tau[1];
+        }
         let ud = mass.lu().solve(&f).expect("mass matrix nonsingular");
         let mut out = qd;
         out.extend(ud.iter());
@@ -251,25 +262,117 @@ const CHANNELS: [&str; 10] = [
     "vz_m_s",
 ];
 
-fn reference_run(dt: f64, t_end: f64, every: usize, roll0: f64) -> Vec<[f64; 10]> {
-    let r = Reference::new();
-    let mut x = vec![0.0; 17];
+/// A test case: nozzles at (lateral y of the hinge, cant about z), initial roll rate.
+struct Case {
+    nozzles: Vec<(f64, f64)>,
+    roll0: f64,
+    /// Command the pitch wavelet (else hold zero).
+    wavelet: bool,
+}
+
+impl Case {
+    /// Per nozzle, in base axes: hinge, hinge axes, thrust direction, CM offset and
+    /// inertia about the CM, canted by `cant` about z (the nozzle's own frame has the
+    /// thrust along x, the CM L_E aft, inertia diag(0.3 J_N, J_N, J_N)).
+    fn geometry(
+        &self,
+    ) -> Vec<(
+        Vector3<f64>,
+        [Vector3<f64>; 2],
+        Vector3<f64>,
+        Vector3<f64>,
+        Matrix3<f64>,
+    )> {
+        self.nozzles
+            .iter()
+            .map(|&(y, cant)| {
+                let r0 = Rotation3::from_axis_angle(&Vector3::z_axis(), cant);
+                let jn = Matrix3::from_diagonal(&Vector3::new(0.3 * J_N, J_N, J_N));
+                (
+                    Vector3::new(-L_C, y, 0.0),
+                    [r0 * Vector3::y(), Vector3::z()],
+                    r0 * Vector3::x(),
+                    r0 * Vector3::new(-L_E, 0.0, 0.0),
+                    r0.matrix() * jn * r0.matrix().transpose(),
+                )
+            })
+            .collect()
+    }
+
+    fn reference(&self) -> Reference {
+        Reference {
+            j_b: Matrix3::from_diagonal(&Vector3::new(0.2 * J_B, J_B, J_B)),
+            nozzles: self
+                .geometry()
+                .into_iter()
+                .map(|(hinge, axes, dir, c_n, j_n)| RefNozzle {
+                    axes,
+                    hinge,
+                    c_n,
+                    dir,
+                    j_n,
+                })
+                .collect(),
+            wavelet: self.wavelet,
+        }
+    }
+
+    fn vehicle(&self, fidelity: Fidelity) -> flexmc::model::vehicle::VehicleFile {
+        let mut def = common::rigid(M_B, J_B, L_C, M_N, L_E, J_N, thrust());
+        let template = def.effectors[0].clone();
+        let t = thrust() / self.nozzles.len() as f64;
+        let a = |v: Vector3<f64>| [v.x, v.y, v.z];
+        def.effectors = self
+            .geometry()
+            .into_iter()
+            .enumerate()
+            .map(|(k, (hinge, axes, dir, c_n, j_n))| {
+                let mut e = template.clone();
+                e.name = format!("n{k}");
+                e.hinge_m = Some(a(hinge));
+                e.hinge_axes = vec![a(axes[0]), a(axes[1])];
+                e.thrust_dir = Some(a(dir));
+                e.thrust_n = Some(t);
+                e.cm_offset_m = a(c_n);
+                e.inertia_kg_m2 = [0, 1, 2].map(|r| [0, 1, 2].map(|c| j_n[(r, c)]));
+                e
+            })
+            .collect();
+        def.model.fidelity = fidelity;
+        def
+    }
+}
+
+fn reference_run(case: &Case, dt: f64, t_end: f64, every: usize) -> Vec<[f64; 10]> {
+    let r = case.reference();
+    let nq = r.n_u() + 1;
+    let mut x = vec![0.0; nq + r.n_u()];
     x[3] = 1.0;
-    x[12] = roll0;
-    let c0 = Vector3::new(-M_N * (L_C + L_E) / (M_B + M_N), 0.0, 0.0);
+    x[nq + 3] = case.roll0;
+    // The base-fixed point at the undeflected system CM.
+    let m_t = M_B + M_N * case.nozzles.len() as f64;
+    let c0 = r
+        .nozzles
+        .iter()
+        .fold(Vector3::zeros(), |acc, n| acc + (n.hinge + n.c_n) * M_N)
+        / m_t;
+    // The frame flexmc integrates in accelerates at the nominal thrust acceleration:
+    // every nozzle's thrust along its undeflected direction, over the total mass.
+    let a_frame = r.nozzles.iter().fold(Vector3::zeros(), |acc, n| {
+        acc + n.dir * (thrust() / r.nozzles.len() as f64)
+    }) / m_t;
     let mut out = Vec::new();
     let steps = (t_end / dt).round() as usize;
-    let a_frame = Vector3::new(thrust() / (M_B + M_N), 0.0, 0.0);
     for s in 0..=steps {
         let t = s as f64 * dt;
         if s % every == 0 {
             let rb =
                 UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(x[3], x[4], x[5], x[6]));
             let th = rb.scaled_axis();
-            let w = Vector3::new(x[12], x[13], x[14]);
-            let v = Vector3::new(x[9], x[10], x[11]) + rb * w.cross(&c0) - a_frame * t;
+            let w = Vector3::new(x[nq + 3], x[nq + 4], x[nq + 5]);
+            let v = Vector3::new(x[nq], x[nq + 1], x[nq + 2]) + rb * w.cross(&c0) - a_frame * t;
             let vb = rb.inverse() * v;
-            out.push([th.y, th.z, w.x, w.y, w.z, x[7], x[8], x[15], vb.x, vb.z]);
+            out.push([th.y, th.z, w.x, w.y, w.z, x[7], x[8], x[nq + 6], vb.x, vb.z]);
         }
         if s < steps {
             rk4(&mut |t, x| r.rhs(t, x), &mut x, t, dt);
@@ -278,14 +381,19 @@ fn reference_run(dt: f64, t_end: f64, every: usize, roll0: f64) -> Vec<[f64; 10]
     out
 }
 
-fn flexmc_run(fidelity: Fidelity, dt: f64, t_end: f64, every: usize, roll0: f64) -> Vec<[f64; 10]> {
-    let mut def = common::rigid(M_B, J_B, L_C, M_N, L_E, J_N, thrust());
-    def.model.fidelity = fidelity;
-    let v = common::build(def);
+fn flexmc_run(
+    case: &Case,
+    fidelity: Fidelity,
+    dt: f64,
+    t_end: f64,
+    every: usize,
+) -> Vec<[f64; 10]> {
+    let v = common::build(case.vehicle(fidelity));
     let mut p = NonlinearPlant::new(&v, 0, &NonlinearOptions::default()).unwrap();
     let mut x = p.trim();
     let xw = p.xw();
-    x[xw + 3] = roll0;
+    let nh = p.n_hinge();
+    x[xw + 3] = case.roll0;
     let n = x.len();
     let mut out = Vec::new();
     let steps = (t_end / dt).round() as usize;
@@ -309,7 +417,14 @@ fn flexmc_run(fidelity: Fidelity, dt: f64, t_end: f64, every: usize, roll0: f64)
         }
         if s < steps {
             let mut f = |t: f64, y: &[f64]| {
-                let tau = servo(t, [y[7], y[8]], [y[xw + 6], y[xw + 7]]);
+                let mut tau = Vec::with_capacity(nh);
+                for k in 0..nh / 2 {
+                    let (d, dd) = (
+                        [y[7 + 2 * k], y[8 + 2 * k]],
+                        [y[xw + 6 + 2 * k], y[xw + 7 + 2 * k]],
+                    );
+                    tau.extend(servo(t, d, dd, case.wavelet));
+                }
                 let mut dx = vec![0.0; n];
                 p.eval(y, &tau, &Vector3::zeros(), &mut dx).unwrap();
                 dx
@@ -338,11 +453,16 @@ fn errors(a: &[[f64; 10]], reference: &[[f64; 10]]) -> Vec<(f64, f64)> {
 #[test]
 fn exact_fidelity_follows_the_multibody_reference_in_case_a() {
     let (dt, t_end, every) = (2e-4, 3.0, 10);
-    let reference = reference_run(dt, t_end, every, 0.0);
+    let case = Case {
+        nozzles: vec![(0.0, 0.0)],
+        roll0: 0.0,
+        wavelet: true,
+    };
+    let reference = reference_run(&case, dt, t_end, every);
     // The reference's own integration error: half the step.
-    let fine = reference_run(dt / 2.0, t_end, 2 * every, 0.0);
-    let exact = flexmc_run(Fidelity::Exact, dt, t_end, every, 0.0);
-    let paper = flexmc_run(Fidelity::Paper, dt, t_end, every, 0.0);
+    let fine = reference_run(&case, dt / 2.0, t_end, 2 * every);
+    let exact = flexmc_run(&case, Fidelity::Exact, dt, t_end, every);
+    let paper = flexmc_run(&case, Fidelity::Paper, dt, t_end, every);
     let (e_ref, e_exact, e_paper) = (
         errors(&fine, &reference),
         errors(&exact, &reference),
@@ -432,9 +552,14 @@ fn exact_fidelity_follows_the_multibody_reference_in_case_a() {
 #[test]
 fn case_b_rolling_vehicle_commanded_channels_and_the_known_gyroscopic_gap() {
     let (dt, t_end, every) = (2e-4, 3.0, 10);
-    let reference = reference_run(dt, t_end, every, 0.5);
-    let exact = flexmc_run(Fidelity::Exact, dt, t_end, every, 0.5);
-    let paper = flexmc_run(Fidelity::Paper, dt, t_end, every, 0.5);
+    let case = Case {
+        nozzles: vec![(0.0, 0.0)],
+        roll0: 0.5,
+        wavelet: true,
+    };
+    let reference = reference_run(&case, dt, t_end, every);
+    let exact = flexmc_run(&case, Fidelity::Exact, dt, t_end, every);
+    let paper = flexmc_run(&case, Fidelity::Paper, dt, t_end, every);
     let (e_exact, e_paper) = (errors(&exact, &reference), errors(&paper, &reference));
     println!("case (b), roll rate 0.5 rad/s: channel, peak, exact, paper (relative to peak)");
     for c in 0..10 {
@@ -456,4 +581,93 @@ fn case_b_rolling_vehicle_commanded_channels_and_the_known_gyroscopic_gap() {
             CHANNELS[c]
         );
     }
+}
+
+/// Case (c): two nozzles at y = ±2 m canted ±5°, the pitch wavelet on both. The canted
+/// CMs hang in the thrust field, so the yaw gimbals sag from the first instant; flexmc
+/// `exact` follows the reference on every channel (the sag included), `paper` keeps
+/// the field moment at its undeflected value. Held without a command, the sag settles
+/// at the closed-form equilibrium k δ = −m_e a l_e sin(c + δ) of a pendulum in the
+/// field a = T cos(c + δ) / m_T (the thrust that remains axial).
+#[test]
+fn case_c_canted_nozzles_and_their_sag_in_the_thrust_field() {
+    let (dt, t_end, every) = (2e-4, 3.0, 10);
+    let c = 5f64.to_radians();
+    let case = Case {
+        nozzles: vec![(2.0, c), (-2.0, -c)],
+        roll0: 0.0,
+        wavelet: true,
+    };
+    let reference = reference_run(&case, dt, t_end, every);
+    let exact = flexmc_run(&case, Fidelity::Exact, dt, t_end, every);
+    let paper = flexmc_run(&case, Fidelity::Paper, dt, t_end, every);
+    let (e_exact, e_paper) = (errors(&exact, &reference), errors(&paper, &reference));
+    println!("case (c), two nozzles canted 5°: channel, peak, exact, paper (relative to peak)");
+    for k in 0..10 {
+        let peak = e_exact[k].1;
+        let rel = |e: (f64, f64)| if peak > 0.0 { e.0 / peak } else { 0.0 };
+        println!(
+            "{:<20} {:>10.3e} {:>10.1e} {:>10.1e}",
+            CHANNELS[k],
+            peak,
+            rel(e_exact[k]),
+            rel(e_paper[k])
+        );
+    }
+    for k in [0, 3, 5, 6, 7] {
+        let (ex, pa) = (e_exact[k].0 / e_exact[k].1, e_paper[k].0 / e_paper[k].1);
+        assert!(ex < 1e-4, "{}: exact {ex:e} of peak", CHANNELS[k]);
+        assert!(pa > 1e-3, "{}: paper {pa:e}", CHANNELS[k]);
+    }
+    // The lateral and roll channels stay zero by symmetry (1e-17 here) in all three.
+    for k in [1, 2, 4] {
+        assert!(
+            e_exact[k].1 < 1e-12 && e_exact[k].0 < 1e-12,
+            "{}",
+            CHANNELS[k]
+        );
+    }
+    let vel = |a: &[[f64; 10]]| -> Vec<Vector3<f64>> {
+        a.iter().map(|r| Vector3::new(r[8], 0.0, r[9])).collect()
+    };
+    let (vr, ve) = (vel(&reference), vel(&exact));
+    let vpeak = vr.iter().map(|v| v.norm()).fold(0.0, f64::max);
+    let vdiff = ve
+        .iter()
+        .zip(&vr)
+        .map(|(x, r)| (x - r).norm())
+        .fold(0.0, f64::max)
+        / vpeak;
+    println!("velocity (vector): exact {vdiff:.1e} of its peak {vpeak:.3e} m/s");
+    assert!(vdiff < 1e-4);
+    // The sag, held without a command: the reference's settled yaw gimbal against the
+    // closed form, and flexmc's.
+    let held = Case {
+        wavelet: false,
+        ..case
+    };
+    let settle = |run: &[[f64; 10]]| run[run.len() - 1][6];
+    let (r_ref, r_exact, r_paper) = (
+        settle(&reference_run(&held, dt, 1.0, every)),
+        settle(&flexmc_run(&held, Fidelity::Exact, dt, 1.0, every)),
+        settle(&flexmc_run(&held, Fidelity::Paper, dt, 1.0, every)),
+    );
+    let (k, _) = servo_gains();
+    let m_t = M_B + 2.0 * M_N;
+    let mut sag = 0.0f64;
+    for _ in 0..50 {
+        let a = thrust() * (c + sag).cos() / m_t;
+        sag = -M_N * a * L_E * (c + sag).sin() / k;
+    }
+    println!(
+        "sag of nozzle 0: closed form {sag:.6e} rad, reference {r_ref:.6e}, exact {r_exact:.6e}, paper {r_paper:.6e}"
+    );
+    assert!(
+        (r_ref - sag).abs() < 1e-3 * sag.abs(),
+        "reference vs closed form"
+    );
+    assert!(
+        (r_exact - r_ref).abs() < 1e-3 * sag.abs(),
+        "exact fidelity sag"
+    );
 }

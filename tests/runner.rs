@@ -18,19 +18,7 @@ fn scratch(name: &str) -> PathBuf {
 
 /// The shipped study, shrunk for tests: fewer samples, small chunks, coarser grid.
 fn test_study(dir: &Path, samples: u64) -> PathBuf {
-    let text = std::fs::read_to_string("dispersions/greensite-maxq.toml").unwrap();
-    let vehicle = std::fs::canonicalize("dispersions/vehicles/greensite-maxq.toml").unwrap();
-    let text = text
-        .replace("samples = 1000", &format!("samples = {samples}"))
-        .replace(
-            "vehicle = \"vehicles/greensite-maxq.toml\"",
-            &format!("vehicle = {:?}", vehicle.display().to_string()),
-        )
-        .replace("chunk_samples = 64", "chunk_samples = 8")
-        .replace("break_at = \"axes\"", "break_at = \"axes\"\nn_points = 300");
-    let p = dir.join("study.toml");
-    std::fs::write(&p, text).unwrap();
-    p
+    common::greensite_study(dir, samples)
 }
 
 fn run(args: &[&str]) -> (bool, String, String) {

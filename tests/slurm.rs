@@ -8,6 +8,8 @@
 mod common;
 
 use std::path::{Path, PathBuf};
+
+use common::flexmc;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -65,19 +67,6 @@ fn sbatch(out: &Path, logs: &Path, args: &[&str]) -> String {
         String::from_utf8_lossy(&o.stderr)
     );
     String::from_utf8_lossy(&o.stdout).trim().to_string()
-}
-
-fn flexmc(args: &[&str]) -> (i32, String, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_flexmc"))
-        .args(args)
-        .env_remove("SLURM_ARRAY_TASK_ID")
-        .output()
-        .unwrap();
-    (
-        o.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&o.stdout).into(),
-        String::from_utf8_lossy(&o.stderr).into(),
-    )
 }
 
 fn tables(dir: &Path) -> Vec<(String, Vec<common::Col>)> {

@@ -633,21 +633,21 @@ pub fn run_into(
                 }
                 let ((first, last), wait) = work[i];
                 i += 1;
-                if wait {
-                    // Never block on another writer's chunk while holding claims of
-                    // our own that it may be waiting for.
-                    while in_flight > 0 && !stopped {
-                        in_flight -= 1;
-                        stopped = !finish(
-                            done_rx.recv().expect("a chunk task reports"),
-                            &mut summary,
-                            &mut prog,
-                            progress,
-                        );
-                    }
-                    if stopped {
-                        break;
-                    }
+                // At most IN_FLIGHT chunks computing (the workers start the next chunk
+                // while the last samples of one finish); none before blocking on
+                // another writer's chunk, whose writer may wait for claims of ours.
+                let limit = if wait { 0 } else { IN_FLIGHT - 1 };
+                while in_flight > limit && !stopped {
+                    in_flight -= 1;
+                    stopped = !finish(
+                        done_rx.recv().expect("a chunk task reports"),
+                        &mut summary,
+                        &mut prog,
+                        progress,
+                    );
+                }
+                if stopped {
+                    break;
                 }
                 match sink.claim(first, last, wait)? {
                     ClaimOutcome::Busy => work.push(((first, last), true)),
@@ -661,17 +661,6 @@ pub fn run_into(
                         progress(&prog);
                     }
                     ClaimOutcome::Mine(claim) => {
-                        // At most IN_FLIGHT chunks computing: the workers start the
-                        // next chunk while the last samples of one finish.
-                        while in_flight >= IN_FLIGHT && !stopped {
-                            in_flight -= 1;
-                            stopped = !finish(
-                                done_rx.recv().expect("a chunk task reports"),
-                                &mut summary,
-                                &mut prog,
-                                progress,
-                            );
-                        }
                         let done_tx = done_tx.clone();
                         scope.spawn(move |_| {
                             let results: Option<Vec<SampleResult>> = (first..=last)

@@ -183,3 +183,35 @@ pub fn assert_rss_flat(
     );
     assert!((b as f64) <= 1.2 * a as f64, "{b} kB vs {a} kB");
 }
+
+/// The shipped Greensite study with `samples`, its vehicle by absolute path, chunks of
+/// 8 and a 300-point grid (fast, many chunks), written to `dir/study.toml`.
+pub fn greensite_study(dir: &std::path::Path, samples: u64) -> std::path::PathBuf {
+    let text = std::fs::read_to_string("dispersions/greensite-maxq.toml").unwrap();
+    let vehicle = std::fs::canonicalize("dispersions/vehicles/greensite-maxq.toml").unwrap();
+    let text = text
+        .replace("samples = 1000", &format!("samples = {samples}"))
+        .replace(
+            "vehicle = \"vehicles/greensite-maxq.toml\"",
+            &format!("vehicle = {:?}", vehicle.display().to_string()),
+        )
+        .replace("chunk_samples = 64", "chunk_samples = 8")
+        .replace("break_at = \"axes\"", "break_at = \"axes\"\nn_points = 300");
+    let p = dir.join("study.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// `flexmc ARGS` (SLURM variables cleared): (exit code, stdout, stderr).
+pub fn flexmc(args: &[&str]) -> (i32, String, String) {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_flexmc"))
+        .args(args)
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .output()
+        .unwrap();
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stdout).into(),
+        String::from_utf8_lossy(&o.stderr).into(),
+    )
+}
