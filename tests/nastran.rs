@@ -1,0 +1,170 @@
+//! Issue 19 (first part): the NASTRAN punch-file reader against an independent small
+//! writer that follows the documented layout (DOMAIN.md §8: 80-column records, the
+//! sequence number in columns 73–80, `$` headers, a `G` record with T1 T2 T3 and a
+//! `-CONT-` record with R1 R2 R3 per grid, `S` records for scalar points), and its
+//! refusals: complex output, a grid without its continuation, a truncated file, data
+//! before any eigenvalue, a duplicated grid, a non-number.
+
+use flexmc::schema::nastran::parse_punch;
+
+/// NASTRAN's E13.6 number (`-1.234568E-01`: 7 significant digits, a signed two-digit
+/// exponent) right-justified in an 18-column field.
+fn e(x: f64) -> String {
+    let s = format!("{x:.6E}");
+    let (mant, exp) = s.split_once('E').unwrap();
+    let exp: i32 = exp.parse().unwrap();
+    let sign = if exp < 0 { '-' } else { '+' };
+    format!("{:>18}", format!("{mant}E{sign}{:02}", exp.abs()))
+}
+
+/// A punch writer: records padded to 72 columns and numbered in 73–80.
+struct Writer {
+    out: String,
+    seq: usize,
+}
+
+impl Writer {
+    fn rec(&mut self, s: &str) {
+        self.seq += 1;
+        self.out.push_str(&format!("{s:<72}{:>8}\n", self.seq));
+    }
+    fn header(&mut self, title: &str, subcase: u32) {
+        self.rec(&format!("$TITLE   = {title}"));
+        self.rec("$SUBTITLE=");
+        self.rec("$LABEL   =");
+        self.rec("$EIGENVECTOR");
+        self.rec("$REAL OUTPUT");
+        self.rec(&format!("$SUBCASE ID = {subcase:>11}"));
+    }
+    fn mode(&mut self, lambda: f64, mode: u32, grids: &[(u64, [f64; 6])], scalar: Option<u64>) {
+        self.rec(&format!(
+            "$EIGENVALUE = {}  MODE = {mode:>5}",
+            e(lambda).trim()
+        ));
+        for (id, v) in grids {
+            self.rec(&format!(
+                "{id:>10}       G{}{}{}",
+                e(v[0]),
+                e(v[1]),
+                e(v[2])
+            ));
+            self.rec(&format!(
+                "-CONT-            {}{}{}",
+                e(v[3]),
+                e(v[4]),
+                e(v[5])
+            ));
+        }
+        if let Some(s) = scalar {
+            self.rec(&format!("{s:>10}       S{}", e(0.5)));
+        }
+    }
+}
+
+/// Deterministic shapes: mode k, grid g, component c.
+fn shape(k: u32, g: u64, c: usize) -> f64 {
+    let x = (k as f64 * 1.7 + g as f64 * 0.31 + c as f64 * 2.3).sin();
+    x * 10f64.powi((c as i32 % 3) - 1)
+}
+
+fn sample() -> (String, Vec<(f64, u32, Vec<(u64, [f64; 6])>)>) {
+    let mut w = Writer {
+        out: String::new(),
+        seq: 0,
+    };
+    w.header("BEAM FREE-FREE MODES", 1);
+    let mut modes = Vec::new();
+    for k in 1..=8u32 {
+        // Six rigid-body modes near zero (one slightly negative), then elastic ones.
+        let lambda = if k <= 2 {
+            [-1.2e-6, 3.4e-7][k as usize - 1]
+        } else {
+            (std::f64::consts::TAU * 1.37 * k as f64).powi(2)
+        };
+        let grids: Vec<(u64, [f64; 6])> = [101u64, 102, 205, 3001]
+            .iter()
+            .map(|&g| (g, std::array::from_fn(|c| shape(k, g, c))))
+            .collect();
+        w.mode(lambda, k, &grids, (k == 3).then_some(9001));
+        modes.push((lambda, k, grids));
+    }
+    (w.out, modes)
+}
+
+#[test]
+fn punch_reader_reads_what_an_independent_writer_wrote_to_print_precision() {
+    let (text, want) = sample();
+    let p = parse_punch(&text, "beam.pch").unwrap();
+    assert_eq!(p.title, "BEAM FREE-FREE MODES");
+    assert_eq!(p.modes.len(), want.len());
+    assert_eq!(p.scalar_points_skipped, 1);
+    for (m, (lambda, k, grids)) in p.modes.iter().zip(&want) {
+        assert_eq!((m.mode, m.subcase), (*k, 1));
+        assert!(
+            (m.eigenvalue - lambda).abs() <= 1e-6 * lambda.abs(),
+            "mode {k}"
+        );
+        assert_eq!(m.grids.len(), grids.len());
+        for (g, v) in grids {
+            let got = m.grids[g];
+            let big = v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+            for c in 0..6 {
+                assert!(
+                    (got[c] - v[c]).abs() <= 1e-6 * big,
+                    "mode {k} grid {g} component {c}: {} vs {}",
+                    got[c],
+                    v[c]
+                );
+            }
+        }
+    }
+    // √λ / 2π, and a negative rigid-body eigenvalue reads as 0 Hz.
+    assert_eq!(p.modes[0].freq_hz(), 0.0);
+    assert!((p.modes[4].freq_hz() - 1.37 * 5.0).abs() < 1e-6 * 1.37 * 5.0);
+}
+
+#[test]
+fn punch_reader_refuses_what_it_cannot_read_naming_the_line() {
+    let (text, _) = sample();
+    let lines: Vec<&str> = text.lines().collect();
+    let join = |l: &[&str]| l.join("\n") + "\n";
+    // The line of the first -CONT- record.
+    let cont = lines.iter().position(|l| l.starts_with("-CONT-")).unwrap();
+    let cases: Vec<(String, &str)> = vec![
+        (
+            text.replace("$REAL OUTPUT", "$REAL-IMAGINARY OUTPUT"),
+            "complex output",
+        ),
+        (
+            join(&[&lines[..cont], &lines[cont + 1..]].concat()),
+            "no -CONT- record",
+        ),
+        (
+            join(&lines[..cont]),
+            "the file ends before its -CONT- record",
+        ),
+        (
+            join(&[&lines[..6], &lines[8..]].concat()),
+            "eigenvector data before any $EIGENVALUE record",
+        ),
+        (
+            join(&[&lines[..cont + 1], &lines[cont - 1..]].concat()),
+            "appears twice",
+        ),
+        (text.replacen("E+", "X+", 1), "is not a number"),
+        ("$TITLE = nothing\n".to_string(), "no $EIGENVECTOR data"),
+    ];
+    for (bad, want) in cases {
+        let e = parse_punch(&bad, "bad.pch").unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.starts_with("bad.pch:"), "{msg}");
+        assert!(msg.contains(want), "expected '{want}': {msg}");
+    }
+    // The line number points at the record: the grid whose continuation is missing.
+    let e = parse_punch(
+        &join(&[&lines[..cont], &lines[cont + 1..]].concat()),
+        "bad.pch",
+    )
+    .unwrap_err();
+    assert_eq!(e.line, cont, "{e}");
+}
