@@ -168,3 +168,64 @@ fn punch_reader_refuses_what_it_cannot_read_naming_the_line() {
     .unwrap_err();
     assert_eq!(e.line, cont, "{e}");
 }
+
+/// The neutral modal table (CSV) carries the same modes, plus generalized masses and
+/// damping; inconsistent or incomplete tables are refused naming the row.
+#[test]
+fn neutral_table_reads_the_same_modes_and_refuses_inconsistent_rows() {
+    use flexmc::schema::nastran::read_neutral;
+    let (_, want) = sample();
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("nastran");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut csv =
+        String::from("# exported modes\nmode,freq_hz,gen_mass,grid,t1,t2,t3,r1,r2,r3,damping\n");
+    for (lambda, k, grids) in &want {
+        let f = lambda.max(0.0).sqrt() / std::f64::consts::TAU;
+        for (g, v) in grids {
+            csv.push_str(&format!(
+                "{k},{f:e},{:e},{g},{:e},{:e},{:e},{:e},{:e},{:e},0.02\n",
+                1.0 + *k as f64,
+                v[0],
+                v[1],
+                v[2],
+                v[3],
+                v[4],
+                v[5]
+            ));
+        }
+    }
+    let p = dir.join("modes.csv");
+    std::fs::write(&p, &csv).unwrap();
+    let m = read_neutral(&p).unwrap();
+    assert_eq!(m.modes.len(), want.len());
+    for (got, (lambda, k, grids)) in m.modes.iter().zip(&want) {
+        assert_eq!(got.mode, *k);
+        assert_eq!(got.gen_mass, Some(1.0 + *k as f64));
+        assert_eq!(got.damping, Some(0.02));
+        let f = lambda.max(0.0).sqrt() / std::f64::consts::TAU;
+        assert!((got.freq_hz() - f).abs() <= 1e-12 * f.max(1.0));
+        for (g, v) in grids {
+            assert_eq!(got.grids[g], *v, "exact: shortest round-trip text");
+        }
+    }
+    let bad = |text: String, want: &str| {
+        let p = dir.join("bad.csv");
+        std::fs::write(&p, text).unwrap();
+        let e = read_neutral(&p).unwrap_err().to_string();
+        assert!(e.contains(want), "expected '{want}': {e}");
+    };
+    bad(csv.replace(",gen_mass,", ",mass,"), "no column 'gen_mass'");
+    let mut lines: Vec<String> = csv.lines().map(String::from).collect();
+    lines[3] = format!("1.5{}", &lines[3][1..]); // a fractional mode number
+    bad(lines.join("\n"), "is not a whole number");
+    let mut lines: Vec<String> = csv.lines().map(String::from).collect();
+    let row: Vec<&str> = lines[3].split(',').collect();
+    let changed = format!(
+        "{},{}e0,{}",
+        row[0],
+        2.0 * row[1].parse::<f64>().unwrap() + 1.0,
+        row[2..].join(",")
+    );
+    lines[3] = changed;
+    bad(lines.join("\n"), "differ from its first row");
+}

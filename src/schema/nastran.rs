@@ -5,7 +5,9 @@
 //! `-CONT-` record (R1 R2 R3); a scalar point is one `S` record and is skipped (and
 //! counted). Columns 73–80 hold NASTRAN's record sequence number and are ignored, so
 //! the values are read as whitespace-separated fields (small and large field output
-//! alike). This module reads; mapping grids, frames, units and normalization into a
+//! alike). Also the neutral modal table (CSV or Parquet: `mode, freq_hz, gen_mass,
+//! grid, t1, t2, t3, r1, r2, r3`, optional `damping`) for programs whose FEM tool is not
+//! NASTRAN. This module reads; mapping grids, frames, units and normalization into a
 //! vehicle is the model layer's job.
 
 use std::collections::BTreeMap;
@@ -24,18 +26,23 @@ pub struct PunchError {
 
 /// One mode's eigenvector.
 #[derive(Debug, Clone, PartialEq)]
-pub struct PunchMode {
+pub struct FemMode {
     /// Mode number (`MODE =`).
     pub mode: u32,
     /// Eigenvalue λ = ω², (rad/s)².
     pub eigenvalue: f64,
-    /// Subcase (`$SUBCASE ID =`).
+    /// Subcase (`$SUBCASE ID =`; 0 in a neutral table).
     pub subcase: u32,
+    /// Generalized mass as the FEM printed it (the f06 table or a neutral table's
+    /// `gen_mass`; a punch file has none).
+    pub gen_mass: Option<f64>,
+    /// Modal damping ratio ζ, when the source gives one.
+    pub damping: Option<f64>,
     /// Grid ID → [T1, T2, T3, R1, R2, R3] in the FEM's output frame and units.
     pub grids: BTreeMap<u64, [f64; 6]>,
 }
 
-impl PunchMode {
+impl FemMode {
     /// Natural frequency, Hz (√λ / 2π; a slightly negative λ of a rigid-body mode
     /// gives 0).
     pub fn freq_hz(&self) -> f64 {
@@ -43,19 +50,19 @@ impl PunchMode {
     }
 }
 
-/// A punch file's eigenvectors.
+/// Normal modes read from a FEM output: a punch file's eigenvectors or a neutral table.
 #[derive(Debug, Clone, PartialEq, Default)]
-pub struct Punch {
+pub struct FemModes {
     /// `$TITLE` of the first block.
     pub title: String,
     /// Every mode, in file order.
-    pub modes: Vec<PunchMode>,
+    pub modes: Vec<FemMode>,
     /// Scalar-point records skipped.
     pub scalar_points_skipped: usize,
 }
 
 /// Reads punch text; `path` names it in errors.
-pub fn parse_punch(text: &str, path: &str) -> Result<Punch, PunchError> {
+pub fn parse_punch(text: &str, path: &str) -> Result<FemModes, PunchError> {
     let err = |line: usize, reason: String| PunchError {
         path: path.to_string(),
         line,
@@ -71,13 +78,13 @@ pub fn parse_punch(text: &str, path: &str) -> Result<Punch, PunchError> {
             Err(err(line, format!("{what}: '{s}' is not finite")))
         }
     };
-    let mut out = Punch::default();
+    let mut out = FemModes::default();
     let mut subcase = 0u32;
     let mut in_vectors = false;
-    let mut current: Option<PunchMode> = None;
+    let mut current: Option<FemMode> = None;
     // A grid record waiting for its -CONT- record: (grid, T1..T3, its line).
     let mut pending: Option<(u64, [f64; 3], usize)> = None;
-    let finish = |m: Option<PunchMode>, out: &mut Punch| {
+    let finish = |m: Option<FemMode>, out: &mut FemModes| {
         if let Some(m) = m {
             out.modes.push(m);
         }
@@ -139,10 +146,12 @@ pub fn parse_punch(text: &str, path: &str) -> Result<Punch, PunchError> {
                     }
                     .ok_or_else(|| err(line, "$EIGENVALUE record without MODE = n".into()))?;
                     finish(current.take(), &mut out);
-                    current = Some(PunchMode {
+                    current = Some(FemMode {
                         mode,
                         eigenvalue: ev,
                         subcase,
+                        gen_mass: None,
+                        damping: None,
                         grids: BTreeMap::new(),
                     });
                 }
@@ -241,6 +250,120 @@ pub fn parse_punch(text: &str, path: &str) -> Result<Punch, PunchError> {
             0,
             "no $EIGENVECTOR data (not a SOL 103 punch file?)".into(),
         ));
+    }
+    Ok(out)
+}
+
+/// Reads a neutral modal table: one row per (mode, grid) with the columns `mode,
+/// freq_hz, gen_mass, grid, t1, t2, t3, r1, r2, r3` and optionally `damping`; a mode's
+/// frequency, generalized mass and damping must agree on all its rows.
+pub fn read_neutral(path: &std::path::Path) -> Result<FemModes, PunchError> {
+    let shown = path.display().to_string();
+    let err = |line: usize, reason: String| PunchError {
+        path: shown.clone(),
+        line,
+        reason,
+    };
+    let (names, cols) = crate::schema::table::read_columns(path).map_err(|e| err(0, e))?;
+    let col = |name: &str| -> Result<Option<&Vec<f64>>, PunchError> {
+        match names.iter().position(|n| n == name) {
+            Some(i) if cols[i].is_empty() && !cols.iter().all(|c| c.is_empty()) => {
+                Err(err(0, format!("column {name}: not numeric")))
+            }
+            Some(i) => Ok(Some(&cols[i])),
+            None => Ok(None),
+        }
+    };
+    let need = |name: &str| -> Result<&Vec<f64>, PunchError> {
+        col(name)?.ok_or_else(|| {
+            err(
+                0,
+                format!("no column '{name}' (columns: {})", names.join(", ")),
+            )
+        })
+    };
+    let (mode, freq, gm, grid) = (
+        need("mode")?,
+        need("freq_hz")?,
+        need("gen_mass")?,
+        need("grid")?,
+    );
+    let comps = [
+        need("t1")?,
+        need("t2")?,
+        need("t3")?,
+        need("r1")?,
+        need("r2")?,
+        need("r3")?,
+    ];
+    let damping = col("damping")?;
+    let mut out = FemModes {
+        title: shown.clone(),
+        ..Default::default()
+    };
+    let whole = |x: f64, what: &str, row: usize| -> Result<u64, PunchError> {
+        if x.is_finite() && x >= 0.0 && x.fract() == 0.0 {
+            Ok(x as u64)
+        } else {
+            Err(err(row, format!("{what}: {x} is not a whole number")))
+        }
+    };
+    for r in 0..mode.len() {
+        // Rows are numbered as in the file (header line 1) for CSV; as data rows for Parquet.
+        let row = r + 2;
+        let m = whole(mode[r], "mode", row)? as u32;
+        let g = whole(grid[r], "grid", row)?;
+        let (f, gmass) = (freq[r], gm[r]);
+        if !(f.is_finite() && f >= 0.0) || !(gmass.is_finite() && gmass > 0.0) {
+            return Err(err(
+                row,
+                format!(
+                    "mode {m}: freq_hz {f} and gen_mass {gmass} must be finite, gen_mass positive"
+                ),
+            ));
+        }
+        let z = damping.map(|d| d[r]);
+        let mut v = [0.0; 6];
+        for (c, vals) in comps.iter().enumerate() {
+            v[c] = vals[r];
+            if !v[c].is_finite() {
+                return Err(err(
+                    row,
+                    format!(
+                        "mode {m} grid {g}: component {} is not finite",
+                        ["t1", "t2", "t3", "r1", "r2", "r3"][c]
+                    ),
+                ));
+            }
+        }
+        let idx = match out.modes.iter().position(|x| x.mode == m) {
+            Some(i) => i,
+            None => {
+                out.modes.push(FemMode {
+                    mode: m,
+                    eigenvalue: (std::f64::consts::TAU * f).powi(2),
+                    subcase: 0,
+                    gen_mass: Some(gmass),
+                    damping: z,
+                    grids: BTreeMap::new(),
+                });
+                out.modes.len() - 1
+            }
+        };
+        let md = &mut out.modes[idx];
+        let f0 = md.freq_hz();
+        if (f0 - f).abs() > 1e-12 * f.max(1.0) || md.gen_mass != Some(gmass) || md.damping != z {
+            return Err(err(
+                row,
+                format!("mode {m}: freq_hz, gen_mass or damping differ from its first row"),
+            ));
+        }
+        if md.grids.insert(g, v).is_some() {
+            return Err(err(row, format!("grid {g} appears twice in mode {m}")));
+        }
+    }
+    if out.modes.is_empty() {
+        return Err(err(0, "no rows".into()));
     }
     Ok(out)
 }
