@@ -412,7 +412,7 @@ pub struct Writer {
 /// writers holding chunk locks now, read without disturbing them (a lock that is
 /// free is released at once).
 pub fn live_writers(dir: &Path) -> (bool, Vec<Writer>) {
-    let held = |p: &Path| -> Option<File> {
+    let held = |p: &Path| -> Option<std::fs::File> {
         let f = std::fs::OpenOptions::new().read(true).open(p).ok()?;
         match f.try_lock_shared() {
             Ok(()) => None,
@@ -420,7 +420,6 @@ pub fn live_writers(dir: &Path) -> (bool, Vec<Writer>) {
             Err(_) => None,
         }
     };
-    use std::fs::File;
     let mut live = false;
     if let Ok(f) = std::fs::OpenOptions::new()
         .read(true)
