@@ -6,9 +6,11 @@
 //! in its trajectory frame accelerating at the nominal a_B.
 //!
 //! Case (a) of the issue: a 0.5° pitch-gimbal wavelet at 1 Hz, ~36 m/s², a 600 kg
-//! nozzle with its CM 0.8 m aft of the hinge, 8 Hz servos. flexmc `exact` follows the
-//! reference to 1e-4 of every channel's peak; `paper` (no field on the turned nozzle
-//! CM) is off by a few tenths of a percent.
+//! nozzle with its CM 0.8 m aft of the hinge, 8 Hz servos; (b) the same rolling at
+//! 0.5 rad/s; (c) two nozzles canted 5°. flexmc `exact` follows the reference to 1e-4
+//! of every channel's peak (1e-11 in fact: the two are the same equations, reached
+//! separately); `paper` (constant generalized mass, no field on the turned nozzle
+//! CM) is off by about a percent, 30 % on case (b)'s uncommanded yaw gimbal.
 
 mod common;
 
@@ -543,14 +545,13 @@ fn exact_fidelity_follows_the_multibody_reference_in_case_a() {
 }
 
 /// Case (b): the same wavelet with a 0.5 rad/s initial roll rate. The rolling nozzle's
-/// hinge inertia (J_hinge 684 vs axial 90 kg m² here) makes a gyroscopic hinge moment
+/// hinge inertia (684 vs axial 90 kg m² here) makes a gyroscopic hinge moment
 /// (J_hinge − J_axial) p δ̇ that drives the *uncommanded* yaw gimbal; it comes from the
-/// configuration-dependent generalized mass, which flexmc does not model yet (issue
-/// 17), so neither fidelity reaches 1e-4 on that channel. This test states what holds
-/// today — the commanded pitch channels follow the reference at exact fidelity far
-/// better than at paper — and prints every channel's figure.
+/// configuration-dependent generalized mass, which `exact` models and `paper` freezes.
+/// Exact follows every channel to 1e-4 of its peak; paper is a percent off on the
+/// commanded channels and ~30 % on the uncommanded yaw gimbal.
 #[test]
-fn case_b_rolling_vehicle_commanded_channels_and_the_known_gyroscopic_gap() {
+fn case_b_rolling_vehicle_every_channel_and_the_gyroscopic_yaw_gimbal() {
     let (dt, t_end, every) = (2e-4, 3.0, 10);
     let case = Case {
         nozzles: vec![(0.0, 0.0)],
@@ -572,15 +573,17 @@ fn case_b_rolling_vehicle_commanded_channels_and_the_known_gyroscopic_gap() {
             rel(e_exact[c]),
             rel(e_paper[c])
         );
+        let (ex, pa) = (e_exact[c].0 / peak, e_paper[c].0 / peak);
+        assert!(ex < 1e-4, "{}: exact {ex:e} of peak", CHANNELS[c]);
+        if CHANNELS[c] != "p_rad_s" {
+            assert!(pa > 1e-3, "{}: paper {pa:e}", CHANNELS[c]);
+        }
     }
-    for c in [0, 3, 5, 7] {
-        let (ex, pa) = (e_exact[c].0 / e_exact[c].1, e_paper[c].0 / e_paper[c].1);
-        assert!(
-            ex < 0.1 * pa,
-            "{}: exact {ex:e} vs paper {pa:e}",
-            CHANNELS[c]
-        );
-    }
+    let yaw = CHANNELS.iter().position(|c| *c == "delta_yaw_rad").unwrap();
+    assert!(
+        e_paper[yaw].0 / e_paper[yaw].1 > 0.1,
+        "the paper's yaw gimbal"
+    );
 }
 
 /// Case (c): two nozzles at y = ±2 m canted ±5°, the pitch wavelet on both. The canted
@@ -660,14 +663,15 @@ fn case_c_canted_nozzles_and_their_sag_in_the_thrust_field() {
         sag = -M_N * a * L_E * (c + sag).sin() / k;
     }
     println!(
-        "sag of nozzle 0: closed form {sag:.6e} rad, reference {r_ref:.6e}, exact {r_exact:.6e}, paper {r_paper:.6e}"
+        "sag of nozzle 0: closed form {sag:.10e} rad, reference {r_ref:.10e}, exact {r_exact:.10e} (rel {:.1e}), paper {r_paper:.6e}",
+        (r_exact - r_ref).abs() / sag.abs()
     );
     assert!(
         (r_ref - sag).abs() < 1e-3 * sag.abs(),
         "reference vs closed form"
     );
     assert!(
-        (r_exact - r_ref).abs() < 1e-3 * sag.abs(),
+        (r_exact - r_ref).abs() < 1e-6 * sag.abs(),
         "exact fidelity sag"
     );
 }

@@ -79,7 +79,50 @@ fn finite_difference_jacobian_equals_the_analytic_linear_model() {
         let mut v = every_element();
         v.def.model.fidelity = fidelity;
         jacobian_check(&v);
+        // Not vacuous: the model has accelerometer (feed-through) terms too.
+        assert!(
+            assemble(&v, 0, LinearOptions::default())
+                .unwrap()
+                .d
+                .abs()
+                .max()
+                > 0.0
+        );
     }
+}
+
+/// A lateral thrust acceleration: two nozzles hinged at the CM station, their thrust
+/// canted 5° about z while their hinge axes stay y and z, each CM 5 cm off the nozzle
+/// axis in z. The static field moment m r_e × a_B then has a part along the nozzle's
+/// own axis (held by the bearing, not the servos), which the exact gimbal kinematics
+/// pass to the hinges at first order through J_l(θ)ᵀ — the −½ m (r_e × a_B)^× θ term of
+/// the linear model. The base CM is placed so the zero state is an equilibrium.
+#[test]
+fn finite_difference_jacobian_with_a_lateral_thrust_acceleration() {
+    let (m_b, m_n, l_e, eps) = (30_000.0, 600.0, 0.8, 0.05);
+    let mut def = common::rigid(m_b, 4.0e5, 0.0, m_n, l_e, 300.0, 1.0e6);
+    def.base.cm_m = [2.0 * m_n * l_e / m_b, 0.0, -2.0 * m_n * eps / m_b];
+    let c = 5f64.to_radians();
+    let template = def.effectors[0].clone();
+    def.effectors = [2.0, -2.0]
+        .iter()
+        .enumerate()
+        .map(|(k, &y)| {
+            let mut e = template.clone();
+            e.name = format!("n{k}");
+            e.hinge_m = Some([0.0, y, 0.0]);
+            e.cm_offset_m = [-l_e, 0.0, eps];
+            e.thrust_dir = Some([c.cos(), c.sin(), 0.0]);
+            e
+        })
+        .collect();
+    let v = common::build(def);
+    let a_b = thrust_accel(&v, 0);
+    let e = &v.effectors[0];
+    let along_axis = e.r_e.cross(&a_b).dot(&Vector3::x()) * e.mass;
+    println!("field moment along the nozzle axis {along_axis:.3e} N m (a_B = {a_b:?})");
+    assert!(along_axis.abs() > 1.0 && e.r_g.norm() > 1.0);
+    jacobian_check(&v);
 }
 
 fn jacobian_check(v: &Vehicle) {
@@ -152,8 +195,7 @@ fn jacobian_check(v: &Vehicle) {
         }
     }
     assert!(worst.0 <= 1.0, "{}", worst.1);
-    // Not vacuous: the model has nozzle, slosh, bending, aero and accelerometer terms.
-    assert!(ss.a.abs().max() > 1.0 && lin.d.abs().max() > 0.0);
+    assert!(ss.a.abs().max() > 1.0);
 }
 
 fn conservative() -> NonlinearOptions {
@@ -233,20 +275,40 @@ fn rigid_flexible() -> (Vehicle, NonlinearOptions) {
     (v, opt)
 }
 
+/// Issue 17, item 2: with hinges, slosh and modes all moving freely (no thrust, aero or
+/// damping), the `exact` model is the Boltzmann–Hamel/Lagrange system of one kinetic
+/// energy: energy and angular momentum hold to 1e-10 over 10 s. The paper's constant
+/// mass conserves the angular momentum but not the energy (figure printed, asserted
+/// open at 1e-5).
 #[test]
-fn angular_momentum_is_conserved_with_every_element_moving() {
-    let v = every_element();
-    let mut p = NonlinearPlant::new(&v, 0, &conservative()).unwrap();
-    let x0 = tumbling(&mut p);
-    let (p0, h0) = p.momentum(&x0);
-    assert!(p0.norm() < 1e-9 * h0.norm());
-    let states = integrate(&mut p, &x0, 10.0, 100);
-    let (dh, de) = drifts(&mut p, &states);
-    // The energy figure is reported, not asserted: with a constant E, the transport
-    // terms ω×p of the slosh (46) and nozzle (47) momenta do work that the exact
-    // system would take from the configuration-dependent inertia the paper freezes.
-    println!("every element, 10 s: max |ΔH|/|H| = {dh:.2e}, max |ΔE|/E = {de:.2e}");
-    assert!(dh < 1e-9, "angular momentum drift {dh:e}");
+fn angular_momentum_and_energy_are_conserved_with_every_element_moving() {
+    use flexmc::schema::vehicle::Fidelity;
+    for fidelity in [Fidelity::Exact, Fidelity::Paper] {
+        let mut v = every_element();
+        v.def.model.fidelity = fidelity;
+        let mut p = NonlinearPlant::new(&v, 0, &conservative()).unwrap();
+        let x0 = tumbling(&mut p);
+        let (p0, h0) = p.momentum(&x0);
+        assert!(p0.norm() < 1e-9 * h0.norm());
+        let states = integrate(&mut p, &x0, 10.0, 100);
+        let (dh, de) = drifts(&mut p, &states);
+        let xw = p.xw();
+        let moved = (7..xw)
+            .flat_map(|k| states.iter().map(move |x| x[k].abs()))
+            .fold(0.0f64, f64::max);
+        println!(
+            "{fidelity:?}, every element, 10 s: max |ΔH|/|H| = {dh:.2e}, max |ΔE|/E = {de:.2e}; internal coordinates up to {moved:.3e}"
+        );
+        assert!(dh < 1e-10, "angular momentum drift {dh:e}");
+        if fidelity == Fidelity::Exact {
+            assert!(de < 1e-10, "energy drift {de:e}");
+        } else {
+            assert!(
+                de > 1e-5,
+                "the paper's constant mass should not conserve energy"
+            );
+        }
+    }
 }
 
 #[test]
@@ -293,6 +355,213 @@ fn with_damping_energy_never_increases() {
         e[e.len() - 1] < e[0] * (1.0 - 1e-6),
         "damping dissipated nothing"
     );
+}
+
+/// The every-element vehicle with thrust and hinge torques, aero and damping off,
+/// integrated with the work and impulse of the external loads alongside, all in the
+/// inertial frame (the trajectory frame moves at V(t) = a_B t, X(t) = ½ a_B t²).
+struct Powered<'a> {
+    p: &'a mut NonlinearPlant,
+    v: &'a Vehicle,
+    a_b: Vector3<f64>,
+}
+
+impl Powered<'_> {
+    /// Hinge torques: a servo on each hinge coordinate (8 Hz, ζ 0.7 on a 2000 kg m²
+    /// hinge inertia) following a 1° sine command.
+    fn tau(&self, t: f64, x: &[f64]) -> Vec<f64> {
+        let xw = self.p.xw();
+        let w = std::f64::consts::TAU * 8.0;
+        let (k, c) = (2.0e3 * w * w, 2.0 * 0.7 * w * 2.0e3);
+        (0..self.p.n_hinge())
+            .map(|j| {
+                let cmd = 1f64.to_radians() * (2.1 * t + j as f64).sin();
+                k * (cmd - x[7 + j]) - c * x[xw + 6 + j]
+            })
+            .collect()
+    }
+
+    /// Each nozzle's thrust (body axes) and the velocity of its hinge point relative to
+    /// the trajectory frame, from the vehicle data: the thrust along the nozzle axis
+    /// turned by the hinge rotation and the elastic tilt Ψ_G η, applied at the hinge
+    /// (velocity v + ω × r_G + Φ_G η̇), as the model's equations (32)–(34) define it.
+    fn loads(&self, x: &[f64]) -> Vec<(Vector3<f64>, Vector3<f64>, Vector3<f64>)> {
+        use nalgebra::Rotation3;
+        let lay = self.p.layout().clone();
+        let xw = self.p.xw();
+        let eta = &x[7 + lay.eta() - 3..7 + lay.eta() - 3 + lay.p];
+        let eta_d = &x[xw + lay.nv - lay.p..xw + lay.nv];
+        let (v, w) = (
+            Vector3::new(x[xw], x[xw + 1], x[xw + 2]),
+            Vector3::new(x[xw + 3], x[xw + 4], x[xw + 5]),
+        );
+        let mut out = Vec::new();
+        for (i, e) in self.v.effectors.iter().enumerate() {
+            let flexmc::model::vehicle::EffectorForce::Nozzle { thrust_n, dir } = &e.force else {
+                continue;
+            };
+            let (off, k) = lay.eff[i];
+            let mut th = Vector3::zeros();
+            for c in 0..k {
+                th += Vector3::new(e.axes[(0, c)], e.axes[(1, c)], e.axes[(2, c)]) * x[7 + off + c];
+            }
+            let tilt = &e.psi_g * nalgebra::DVector::from_column_slice(eta);
+            let f = Rotation3::new(Vector3::new(tilt[0], tilt[1], tilt[2]))
+                * (Rotation3::new(th) * (dir * *thrust_n));
+            let phid = &e.phi_g * nalgebra::DVector::from_column_slice(eta_d);
+            let vh = v + w.cross(&e.r_g) + Vector3::new(phid[0], phid[1], phid[2]);
+            out.push((f, e.r_g, vh));
+        }
+        out
+    }
+
+    /// The body-axes first moment of mass about the base origin: Σ m_e C(θ) r_e +
+    /// Σ m_s ρ (zero at zero deflection; the modes leave it alone, eq. 27's mean axes).
+    fn first_moment(&self, x: &[f64]) -> Vector3<f64> {
+        use nalgebra::Rotation3;
+        let lay = self.p.layout().clone();
+        let mut s = Vector3::zeros();
+        for (i, e) in self.v.effectors.iter().enumerate() {
+            let (off, k) = lay.eff[i];
+            let mut th = Vector3::zeros();
+            for c in 0..k {
+                th += Vector3::new(e.axes[(0, c)], e.axes[(1, c)], e.axes[(2, c)]) * x[7 + off + c];
+            }
+            s += e.mass * (Rotation3::new(th) * e.r_e - e.r_e);
+        }
+        for (j, sl) in self.v.slosh.iter().enumerate() {
+            let xi = 7 + lay.n_hinge + 2 * j;
+            for c in 0..2 {
+                s += sl.mass
+                    * x[xi + c]
+                    * Vector3::new(sl.basis[(0, c)], sl.basis[(1, c)], sl.basis[(2, c)]);
+            }
+        }
+        s
+    }
+
+    /// Inertial kinetic energy + spring energy, and inertial angular momentum about the
+    /// inertial origin, at time t.
+    /// Also returns the energy and angular momentum of the motion relative to the
+    /// trajectory frame, the scale the balances are judged against (the frame's bulk
+    /// motion, ½ m V² and the like, would hide any internal error).
+    fn invariants(&mut self, t: f64, x: &[f64]) -> (f64, Vector3<f64>, f64, f64) {
+        let (vel, big_x) = (self.a_b * t, self.a_b * (0.5 * t * t));
+        let (t_rel, springs) = self.p.energy(x);
+        let (pm, h_rel) = self.p.momentum(x);
+        let m = self.p.mass_total();
+        let q = flexmc::dynamics::nonlinear::attitude(x);
+        let r_cm = Vector3::new(x[0], x[1], x[2]) + q * self.first_moment(x) / m;
+        let t_in = t_rel + vel.dot(&pm) + 0.5 * m * vel.norm_squared();
+        let h_in = h_rel + big_x.cross(&pm) + (r_cm * m).cross(&vel) + (big_x * m).cross(&vel);
+        (t_in + springs, h_in, t_rel + springs, h_rel.norm())
+    }
+}
+
+impl Rhs for Powered<'_> {
+    fn dim(&self) -> usize {
+        self.p.dim() + 4
+    }
+    fn eval(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), String> {
+        let n = self.p.dim();
+        let tau = self.tau(t, &x[..n]);
+        self.p
+            .eval(&x[..n], &tau, &Vector3::zeros(), &mut dx[..n])?;
+        let xs = &x[..n];
+        let q = flexmc::dynamics::nonlinear::attitude(xs);
+        let xw = self.p.xw();
+        let (vel, big_x) = (self.a_b * t, self.a_b * (0.5 * t * t));
+        let r_t = Vector3::new(x[0], x[1], x[2]);
+        // Work rate of the thrusts and the hinge torques; moment about the inertial origin.
+        let mut power = 0.0;
+        let mut moment = Vector3::zeros();
+        for (f, r_g, vh) in self.loads(xs) {
+            let ft = q * f;
+            power += ft.dot(&(q * vh + vel));
+            moment += (big_x + r_t + q * r_g).cross(&ft);
+        }
+        let f_other = q * Vector3::new(self.v.def.conditions[0].axial_force_other_n, 0.0, 0.0);
+        power += f_other.dot(&(q * Vector3::new(x[xw], x[xw + 1], x[xw + 2]) + vel));
+        moment += (big_x + r_t).cross(&f_other);
+        for (k, t) in tau.iter().enumerate() {
+            power += t * x[xw + 6 + k];
+        }
+        dx[n] = power;
+        dx[n + 1..n + 4].copy_from_slice(moment.as_slice());
+        Ok(())
+    }
+}
+
+/// Issue 17, item 2, with thrust: over 10 s of the every-element vehicle under thrust
+/// and open-loop hinge torques (slosh, modes and hinges all moving), the inertial
+/// energy changes by the work of the thrusts and torques, and the angular momentum by
+/// the angular impulse of the thrusts, to 1e-9 of the energy and angular momentum of
+/// the motion relative to the trajectory frame. At `paper` fidelity the constant mass
+/// leaves both balances open.
+#[test]
+fn with_thrust_energy_and_angular_momentum_balance_the_work_and_impulse() {
+    use flexmc::schema::vehicle::Fidelity;
+    for fidelity in [Fidelity::Exact, Fidelity::Paper] {
+        let mut v = every_element();
+        v.def.model.fidelity = fidelity;
+        let opt = NonlinearOptions {
+            aero: false,
+            damping: false,
+            ..Default::default()
+        };
+        let mut p = NonlinearPlant::new(&v, 0, &opt).unwrap();
+        let a_b = p.accel_b;
+        let x0 = tumbling(&mut p);
+        let mut sys = Powered {
+            p: &mut p,
+            v: &v,
+            a_b,
+        };
+        let mut xa = x0.clone();
+        xa.extend([0.0; 4]);
+        let (e0, h0, ..) = sys.invariants(0.0, &x0);
+        let grid: Vec<f64> = (0..=100).map(|i| 0.1 * i as f64).collect();
+        let mut states = Vec::new();
+        let tol = Tolerance {
+            rtol: 1e-12,
+            atol: 1e-14,
+            ..Default::default()
+        };
+        dopri5(&mut sys, &xa, &grid, tol, |t, x| {
+            states.push((t, x.to_vec()))
+        })
+        .unwrap();
+        let n = x0.len();
+        let (mut de, mut dh, mut work_max) = (0.0f64, 0.0f64, 0.0f64);
+        let (mut e_rel, mut h_rel) = (0.0f64, 0.0f64);
+        for (t, x) in &states {
+            let (e, h, er, hr) = sys.invariants(*t, &x[..n]);
+            let (w, imp) = (x[n], Vector3::new(x[n + 1], x[n + 2], x[n + 3]));
+            e_rel = e_rel.max(er);
+            h_rel = h_rel.max(hr);
+            work_max = work_max.max(w.abs());
+            de = de.max(((e - e0) - w).abs());
+            dh = dh.max(((h - h0) - imp).norm());
+        }
+        let (de, dh) = (de / e_rel, dh / h_rel);
+        let hinge_max = (7..7 + sys.p.n_hinge())
+            .flat_map(|k| states.iter().map(move |(_, x)| x[k].abs()))
+            .fold(0.0f64, f64::max);
+        println!(
+            "{fidelity:?}: |ΔE − W| {de:.2e} of the relative-motion energy {e_rel:.3e} J (work {work_max:.3e} J); |ΔH − ∫M| {dh:.2e} of the relative |H| {h_rel:.3e} N m s; hinge angles up to {hinge_max:.3} rad"
+        );
+        if fidelity == Fidelity::Exact {
+            assert!(de < 1e-9, "energy balance {de:e}");
+            assert!(dh < 1e-9, "angular momentum balance {dh:e}");
+            // Not vacuous: the hinges moved, and the loads did work.
+            assert!(hinge_max > 1e-2 && work_max > e_rel);
+        } else {
+            assert!(
+                de > 1e-6,
+                "paper fidelity should leave the energy balance open"
+            );
+        }
+    }
 }
 
 /// Common rigid vehicle (tests/common): base body at the origin, axisymmetric about x,
@@ -390,10 +659,10 @@ fn torque_free_spin_nutates_at_the_analytic_body_rate() {
 /// pitch acceleration is (h − c) × F / J_yy about the *true* CM c (the nozzle CM
 /// turned by δ), with the thrust F along the turned nozzle axis (the y axis stays
 /// principal: everything lies in the x–z plane). At `exact` fidelity the field on the
-/// turned nozzle CM supplies the CM shift's first-order moment m_e (C(δ) r_e − r_e) ×
-/// (−a): agreement to 1e-4 (the constant generalized mass leaves O(δ²)); the paper's
-/// model misses that term by m_e l_e a / (R l) ≈ 2.4e-3 here. At small δ both tend to
-/// the classical R l δ / J_T.
+/// turned nozzle CM is where the nozzle really is and the generalized mass is the
+/// deflected one: agreement to rounding (1e-12); the paper's model misses the CM
+/// shift's moment m_e (C(δ) r_e − r_e) × (−a) by m_e l_e a / (R l) ≈ 2.4e-3 here. At
+/// small δ both tend to the classical R l δ / J_T.
 #[test]
 fn locked_gimbal_gives_the_rigid_pitch_acceleration() {
     let delta = 1.0f64.to_radians();
@@ -436,7 +705,7 @@ fn locked_gimbal_gives_the_rigid_pitch_acceleration() {
         rel(q_paper)
     );
     assert!(
-        rel(q_exact) < 1e-4,
+        rel(q_exact) < 1e-12,
         "exact fidelity off by {:e}",
         rel(q_exact)
     );

@@ -650,12 +650,17 @@ fn generalized_forces(v: &Vehicle, cond: usize, st: &Structure) -> (DMatrix<f64>
     // −m_e a_B^× r_e^× θ_G acts on the hinge and on the whole vehicle (the ω rows are
     // the vehicle's total moment). A slosh displacement ρ adds m_s ρ × (−a_B) =
     // m_s a_B^× ρ to the ω rows: the classical planar a Σ m_s ξ_s. The linearization
-    // of `nonlinear::NonlinearPlant`'s exact terms.
+    // of `nonlinear::NonlinearPlant`'s exact terms. The hinge rows also see the
+    // static field moment m_e r_e × a_B (held by the servo at trim) through the
+    // exact gimbal kinematics: the hinge generalized force is J_l(θ_G)ᵀ of the
+    // moment, and J_lᵀ ≈ I − ½ θ_G^× adds −½ m_e (r_e × a_B)^× θ_G (`exact`).
     if v.def.model.fidelity == crate::schema::vehicle::Fidelity::Exact {
         for (i, e) in v.effectors.iter().enumerate() {
             let k = dyn3(&(-e.mass * skew(&a_b) * skew(&e.r_e)));
             add_block(&mut kp, fw, pg(i), &k);
             add_block(&mut kp, fg(i), pg(i), &k);
+            let hold = dyn3(&(-0.5 * e.mass * skew(&e.r_e.cross(&a_b))));
+            add_block(&mut kp, fg(i), pg(i), &hold);
         }
         for (j, sl) in v.slosh.iter().enumerate() {
             add_block(&mut kp, fw, ps(j), &(&ax * sl.mass));

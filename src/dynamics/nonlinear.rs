@@ -23,10 +23,11 @@
 //! aerodynamics are the stability-derivative form (36) with θ_B the attitude's
 //! rotation vector and v_T the air-relative velocity (a gust is subtracted).
 //!
-//! At `exact` fidelity the field also acts where displaced masses really are: on an
-//! effector's CM offset turned by its hinge rotation, m_e (C(θ_G) r_e − r_e) × (−a)
-//! on the hinge and the vehicle, and on a slosh mass displaced by ρ, m_s ρ × (−a) on
-//! the vehicle (DOMAIN.md §9); the generalized mass stays the paper's constant one.
+//! At `exact` fidelity (`super::exact`) the effectors and slosh masses are bodies in
+//! their true configuration instead: the generalized mass depends on the hinge angles
+//! and slosh displacements, the velocity products are those of the exact multibody
+//! system, and the field acts where each mass really is (DOMAIN.md §9); the base body
+//! and the elastic modes keep the form above.
 //!
 //! Attitude is a unit quaternion (body to trajectory frame), so any spin rate is
 //! exact. The state is x = [r_T (3), q (4), δ, ξ, η, v_T, ω, δ̇, ξ̇, η̇]: the linear
@@ -79,8 +80,6 @@ enum Force {
 #[derive(Debug, Clone)]
 struct Eff {
     r_g: Vector3<f64>,
-    /// m_e r_e: mass times CM offset from the hinge (exact fidelity's field moment).
-    m_re: Vector3<f64>,
     /// Hinge axes of the free coordinates (empty when locked).
     axes: Vec<Vector3<f64>>,
     /// Offset of this effector's coordinates in the δ block.
@@ -125,8 +124,8 @@ pub struct NonlinearPlant {
     aero: Option<[Matrix3<f64>; 6]>,
     /// Nominal thrust acceleration a_B (trajectory-frame acceleration), m/s².
     pub accel_b: Vector3<f64>,
-    /// Exact fidelity: the field −m a_B acts on displaced effector and slosh masses.
-    exact: bool,
+    /// Exact fidelity: the configuration-dependent effector and slosh terms.
+    ex: Option<super::exact::ExactMass>,
     f_other: Vector3<f64>,
     sensors: Vec<SensorModel>,
     /// Channels of the linear model's state (θ_B first), for names and initial values.
@@ -141,6 +140,8 @@ pub struct NonlinearPlant {
     qf: DVector<f64>,
     /// ẇ of the last evaluation.
     wd: DVector<f64>,
+    /// Reduced generalized forces (exact fidelity).
+    qr: DVector<f64>,
 }
 
 /// Index of the quaternion's scalar part in x.
@@ -244,6 +245,7 @@ impl NonlinearPlant {
         let st = Structure::new(v, lin);
         let lay = st.layout.clone();
         let mr = st.t.transpose() * &st.m * &st.t;
+        let mr_paper = mr.clone();
         // M_r is constant (the paper's model): invert it once, and fold the projection
         // Tᵀ in, so each evaluation is one matrix–vector product instead of a
         // projection and two triangular solves.
@@ -293,7 +295,6 @@ impl NonlinearPlant {
             }
             effs.push(Eff {
                 r_g: e.r_g,
-                m_re: e.mass * e.r_e,
                 axes,
                 off: lay.eff[i].0,
                 locked,
@@ -304,7 +305,7 @@ impl NonlinearPlant {
                 dh,
             });
         }
-        let slosh = v
+        let slosh: Vec<Sl> = v
             .slosh
             .iter()
             .map(|s| Sl {
@@ -317,6 +318,38 @@ impl NonlinearPlant {
                 d: s.mass * 2.0 * s.zeta * s.omega_rad_s,
             })
             .collect();
+        let ex = if v.def.model.fidelity == crate::schema::vehicle::Fidelity::Exact {
+            let bodies = effs
+                .iter()
+                .zip(&v.effectors)
+                .map(|(e, m)| super::exact::EffBody {
+                    r_g: e.r_g,
+                    r_e: m.r_e,
+                    mass: m.mass,
+                    j_cm: m.j_cm,
+                    axes: e.axes.clone(),
+                    off: e.off,
+                    locked: e.locked,
+                })
+                .collect();
+            let sl = v
+                .slosh
+                .iter()
+                .enumerate()
+                .map(|(j, s)| super::exact::SloshBody {
+                    r_s: s.r_s,
+                    mass: s.mass,
+                    basis: slosh[j].basis,
+                    at: 6 + lay.n_hinge + 2 * j,
+                })
+                .collect();
+            Some(
+                super::exact::ExactMass::new(&mr_paper, bodies, sl, lay.p)
+                    .ok_or_else(|| ModelError::SingularMass(v.source.clone()))?,
+            )
+        } else {
+            None
+        };
         let model = super::linear::assemble(v, cond, lin)?;
         let (nf, nv) = (st.nf, lay.nv);
         let mut plant = NonlinearPlant {
@@ -337,7 +370,7 @@ impl NonlinearPlant {
                 Vector3::zeros()
             },
             f_other: Vector3::new(kc.axial_force_other_n, 0.0, 0.0),
-            exact: v.def.model.fidelity == crate::schema::vehicle::Fidelity::Exact,
+            ex,
             sensors: v.sensors.clone(),
             linear_states: model.states,
             sensor_outputs: model.outputs,
@@ -346,6 +379,7 @@ impl NonlinearPlant {
             pm: DVector::zeros(nf),
             qf: DVector::zeros(nf),
             wd: DVector::zeros(nv),
+            qr: DVector::zeros(nv),
             st,
         };
         for e in &mut plant.effs {
@@ -436,18 +470,23 @@ impl NonlinearPlant {
         // Only the momenta of the base, hinges and slosh masses enter the gyroscopic
         // terms below; the elastic rows of p = M ν are not needed here.
         let fe = self.st.fe();
-        self.fill_nu(x, fe);
+        // At exact fidelity the momenta come from the configuration (`exact`).
+        let paper = self.ex.is_none();
+        self.fill_nu(x, if paper { fe } else { 0 });
         let lay = &self.st.layout;
 
         // Generalized forces in full coordinates.
         let qf = &mut self.qf;
         qf.fill(0.0);
-        // Trajectory-frame acceleration: uniform field −a on every mass (eq. 35).
+        // Trajectory-frame acceleration: uniform field −a on every mass (eq. 35); at
+        // exact fidelity it acts on each body where it is (`exact`).
         let g_b = c_bt * self.accel_b;
-        for r in 0..self.st.nf {
-            qf[r] -= self.st.m[(r, 0)] * g_b[0]
-                + self.st.m[(r, 1)] * g_b[1]
-                + self.st.m[(r, 2)] * g_b[2];
+        if paper {
+            for r in 0..self.st.nf {
+                qf[r] -= self.st.m[(r, 0)] * g_b[0]
+                    + self.st.m[(r, 1)] * g_b[1]
+                    + self.st.m[(r, 2)] * g_b[2];
+            }
         }
         add3(qf, 0, &self.f_other);
         // Effectors (eqs. 32–34, 47, 48).
@@ -466,17 +505,11 @@ impl NonlinearPlant {
             add3(qf, 3, &e.r_g.cross(&f));
             add_mul3_tr(&mut qf.as_mut_slice()[fe..], &e.phi_g, &f);
             let fg = self.st.fg(i);
-            if self.exact {
-                // The field on the turned CM offset: m_e (C(θ_G) r_e − r_e) × (−a),
-                // on the hinge and on the vehicle's total moment.
-                let d = rot * e.m_re - e.m_re;
-                let tq = -d.cross(&g_b);
-                add3(qf, 3, &tq);
-                add3(qf, fg, &tq);
-            }
             let wg = get3(&self.nu, fg);
             add3(qf, fg, &(-(e.kh * th) - e.dh * wg));
-            add3(qf, fg, &(-w.cross(&get3(&self.pm, fg))));
+            if paper {
+                add3(qf, fg, &(-w.cross(&get3(&self.pm, fg))));
+            }
         }
         // Aerodynamics (eq. 36).
         if let Some([k_tr, c_tv, c_tw, k_rr, c_rv, c_rw]) = &self.aero {
@@ -489,18 +522,13 @@ impl NonlinearPlant {
         let xi0 = Q0 + lay.n_hinge;
         for (j, s) in self.slosh.iter().enumerate() {
             let rho = s.basis[0] * x[xi0 + 2 * j] + s.basis[1] * x[xi0 + 2 * j + 1];
-            if self.exact {
-                // The field on the displaced slosh mass: m_s ρ × (−a) on the vehicle.
-                add3(qf, 3, &(-s.mass * rho.cross(&g_b)));
-            }
             let fs = self.st.fs(j);
             let rd = get3(&self.nu, fs);
-            let ps = get3(&self.pm, fs);
-            add3(
-                qf,
-                fs,
-                &(-s.k * rho - s.d * rd - w.cross(&ps) - s.mass * w.cross(&rd)),
-            );
+            add3(qf, fs, &(-s.k * rho - s.d * rd));
+            if paper {
+                let ps = get3(&self.pm, fs);
+                add3(qf, fs, &(-w.cross(&ps) - s.mass * w.cross(&rd)));
+            }
         }
         // Bending (eq. 48); modal K_b, D_b are usually diagonal.
         if let Some((kd, dd)) = &self.kd_diag {
@@ -516,21 +544,44 @@ impl NonlinearPlant {
                 qf[fe + r] -= acc;
             }
         }
-        // Boltzmann–Hamel terms of the base body (eq. 41).
-        let pv = get3(&self.pm, 0);
-        let pw = get3(&self.pm, 3);
-        add3(qf, 0, &(-w.cross(&pv)));
-        add3(qf, 3, &(-w.cross(&pw) - vt.cross(&pv)));
-
-        // ẇ = M_r⁻¹ (Tᵀ q_f + B τ): the hinge torques act on the hinge rows.
         let n = lay.nv;
-        let y = &mut self.wd;
-        gemv_into(y.as_mut_slice(), &self.g, qf.as_slice());
-        for (k, t) in tau.iter().enumerate() {
-            if *t != 0.0 {
-                y.axpy(*t, &self.minv.column(6 + k), 1.0);
+        if let Some(ex) = &mut self.ex {
+            // Tᵀ q_f + B τ, then the configuration-dependent mass and inertia terms.
+            let qr = self.qr.as_mut_slice();
+            qr[..6].copy_from_slice(&qf.as_slice()[..6]);
+            for (i, e) in self.effs.iter().enumerate() {
+                let f = get3(qf, self.st.fg(i));
+                for (c, a) in e.axes.iter().enumerate() {
+                    qr[6 + e.off + c] = a.dot(&f);
+                }
+            }
+            for (j, s) in self.slosh.iter().enumerate() {
+                let f = get3(qf, self.st.fs(j));
+                qr[6 + lay.n_hinge + 2 * j] = s.basis[0].dot(&f);
+                qr[7 + lay.n_hinge + 2 * j] = s.basis[1].dot(&f);
+            }
+            qr[n - p..].copy_from_slice(&qf.as_slice()[fe..]);
+            for (k, t) in tau.iter().enumerate() {
+                qr[6 + k] += t;
+            }
+            ex.accel(x, xw, &g_b, qr, self.wd.as_mut_slice())?;
+        } else {
+            // Boltzmann–Hamel terms of the base body (eq. 41).
+            let pv = get3(&self.pm, 0);
+            let pw = get3(&self.pm, 3);
+            add3(qf, 0, &(-w.cross(&pv)));
+            add3(qf, 3, &(-w.cross(&pw) - vt.cross(&pv)));
+
+            // ẇ = M_r⁻¹ (Tᵀ q_f + B τ): the hinge torques act on the hinge rows.
+            let y = &mut self.wd;
+            gemv_into(y.as_mut_slice(), &self.g, qf.as_slice());
+            for (k, t) in tau.iter().enumerate() {
+                if *t != 0.0 {
+                    y.axpy(*t, &self.minv.column(6 + k), 1.0);
+                }
             }
         }
+        let y = &self.wd;
 
         // Kinematics.
         let r_dot = q * vt;
@@ -632,8 +683,12 @@ impl NonlinearPlant {
     /// Kinetic energy ½ νᵀ M ν and potential energy (eq. 31: bending, slosh and hinge
     /// springs), J — diagnostics for conservation checks.
     pub fn energy(&mut self, x: &[f64]) -> (f64, f64) {
-        self.fill_nu(x, usize::MAX);
-        let t = 0.5 * self.nu.dot(&self.pm);
+        let t = if let Some(ex) = &self.ex {
+            ex.kinetic_energy(x, self.xw())
+        } else {
+            self.fill_nu(x, usize::MAX);
+            0.5 * self.nu.dot(&self.pm)
+        };
         let lay = &self.st.layout;
         let p = lay.p;
         let eta = &x[Q0 + lay.eta() - 3..Q0 + lay.eta() - 3 + p];
@@ -661,10 +716,15 @@ impl NonlinearPlant {
     /// Total linear momentum and angular momentum about the trajectory-frame origin,
     /// in trajectory axes: P = C p_v, H = C p_ω + r × C p_v.
     pub fn momentum(&mut self, x: &[f64]) -> (Vector3<f64>, Vector3<f64>) {
-        self.fill_nu(x, 6);
+        let (pv, pw) = if let Some(ex) = &self.ex {
+            ex.base_momenta(x, self.xw())
+        } else {
+            self.fill_nu(x, 6);
+            (get3(&self.pm, 0), get3(&self.pm, 3))
+        };
         let q = attitude(x);
-        let pv = q * get3(&self.pm, 0);
-        let pw = q * get3(&self.pm, 3);
+        let pv = q * pv;
+        let pw = q * pw;
         (pv, pw + v3(x).cross(&pv))
     }
 

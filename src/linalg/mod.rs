@@ -122,6 +122,48 @@ pub fn add_block(m: &mut DMatrix<f64>, r: usize, c: usize, b: &DMatrix<f64>) {
     }
 }
 
+/// Solves A x = b in place for a symmetric positive definite A (n × n, column-major,
+/// lower triangle read; overwritten by its Cholesky factor): no allocation, for the
+/// per-evaluation mass matrices of the nonlinear model. False when A is not positive
+/// definite.
+pub fn cholesky_solve_in_place(a: &mut [f64], n: usize, b: &mut [f64]) -> bool {
+    debug_assert!(a.len() >= n * n && b.len() >= n);
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for k in 0..j {
+            d -= a[k * n + j] * a[k * n + j];
+        }
+        if !(d > 0.0) {
+            return false;
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = a[j * n + i];
+            for k in 0..j {
+                s -= a[k * n + i] * a[k * n + j];
+            }
+            a[j * n + i] = s / d;
+        }
+    }
+    // L y = b, then Lᵀ x = y.
+    for i in 0..n {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= a[k * n + i] * b[k];
+        }
+        b[i] = s / a[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for k in i + 1..n {
+            s -= a[i * n + k] * b[k];
+        }
+        b[i] = s / a[i * n + i];
+    }
+    true
+}
+
 /// Copy a fixed 3×3 matrix into a dynamic one.
 pub fn dyn3(b: &Matrix3<f64>) -> DMatrix<f64> {
     DMatrix::from_fn(3, 3, |i, j| b[(i, j)])
@@ -275,5 +317,29 @@ mod tests {
             assert_eq!(x.to_bits(), dot4(&b, &a).to_bits(), "n = {n}");
             assert_eq!(y.to_bits(), dot4(&c, &a).to_bits(), "n = {n}");
         }
+    }
+
+    /// Seeded size sweep: the in-place solve against nalgebra's Cholesky, and a
+    /// matrix with a negative pivot refused.
+    #[test]
+    fn cholesky_solve_in_place_matches_nalgebra_on_random_spd_matrices() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(17);
+        for n in [1usize, 2, 3, 7, 24, 40] {
+            let g = DMatrix::from_fn(n, n, |_, _| rng.random_range(-1.0..1.0));
+            let a = &g * g.transpose() + DMatrix::identity(n, n) * 0.1;
+            let b: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let want = a
+                .clone()
+                .cholesky()
+                .unwrap()
+                .solve(&nalgebra::DVector::from_column_slice(&b));
+            let (mut f, mut x) = (a.as_slice().to_vec(), b.clone());
+            assert!(cholesky_solve_in_place(&mut f, n, &mut x));
+            let err = (0..n).map(|i| (x[i] - want[i]).abs()).fold(0.0, f64::max);
+            assert!(err < 1e-10 * want.amax().max(1.0), "n = {n}: {err:e}");
+        }
+        let mut f = vec![1.0, 2.0, 2.0, 1.0];
+        assert!(!cholesky_solve_in_place(&mut f, 2, &mut [1.0, 1.0]));
     }
 }

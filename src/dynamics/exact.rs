@@ -1,0 +1,439 @@
+//! The configuration-dependent generalized mass of `exact` fidelity (issue 17).
+//!
+//! The paper freezes the generalized mass at zero deflection ("the change in
+//! integrated MOI due to effector motion is small"): the momenta (12), (18), (20),
+//! (23) keep r_e, J_e and r_s at their reference values, and the transport terms ω×p
+//! of (46), (47) stand in for the rest. At `exact` fidelity the kinetic energy is
+//!
+//!   T(q, w) = ½ wᵀ M_c w + Σ_b T_b(q_b, w),
+//!
+//! where each effector and slosh mass b is a rigid body (a point mass for slosh) in
+//! its true configuration, and M_c is the paper's reduced mass M_r (eqs. 12–29
+//! projected) with each body's reference contribution removed: the base body, the
+//! elastic modes and the body–mode couplings (23), (29), (20) stay in the paper's
+//! small-displacement form, because the modal data describe the structure about its
+//! undeformed state and a mode shape says nothing of how it would change with a
+//! gimbal angle (axial-load stiffening and the like belong in the modal data too).
+//!
+//! Body b in base axes, with θ = Σ a_c δ_c its hinge rotation vector, C = exp(θ^×),
+//! and the relative angular velocity s = J_l(θ) H δ̇ (J_l the left Jacobian of the
+//! exponential map, so that Ċ Cᵀ = s^× exactly; the paper's ω_G = H δ̇ is its value
+//! at θ = 0):
+//!
+//! - effector: CM at R = r_G + C r_e, velocity u = v + ω × R + s × (C r_e), angular
+//!   velocity Ω = ω + s, inertia C J_cm Cᵀ about its CM (eqs. 12, 18 with r_e → C r_e,
+//!   J_e → C J_cm Cᵀ + m (C r_e)^×ᵀ(C r_e)^×);
+//! - slosh mass: at R = r_s + ρ, velocity u = v + ω × R + ρ̇ (eq. 20 with r_s → r_s + ρ).
+//!
+//! Each body enters by Kane's equations, exact for any generalized speeds: with
+//! u = V w, Ω = W w its partial velocities, the body adds m VᵀV + Wᵀ I W to the mass
+//! matrix and m Vᵀ a° + Wᵀ (I α° + Ω × I Ω) to the inertia forces, where a°, α° are its
+//! inertial accelerations with ẇ = 0 (the velocity products, and the trajectory
+//! frame's acceleration g = C_BT a_B: the uniform field of eq. (35) on the body where
+//! it really is). The constant part M_c enters by the Boltzmann–Hamel form (41) of
+//! the base quasi-velocities, ṗ_v + ω × p_v, ṗ_ω + ω × p_ω + v × p_v, and Lagrange's
+//! equations (43) for the rest. The whole is the Boltzmann–Hamel/Lagrange system of
+//! one kinetic energy, so with no external work T + V is conserved exactly, and with
+//! no hinge or slosh deflection it is the paper's model.
+//!
+//! Only the rows and columns of v, ω, δ, ξ depend on the configuration (the first
+//! k = 6 + K + 2n of w); the elastic block is constant, so each evaluation solves
+//! with the Schur complement S(q) = A(q) − B D⁻¹ Bᵀ of the k × k part (B D⁻¹ Bᵀ
+//! precomputed) — one small Cholesky factorization, no allocation.
+
+use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
+
+use super::nonlinear::Q0;
+use crate::linalg::cholesky_solve_in_place;
+
+/// Most generalized speeds one body touches: v, ω and three hinge axes.
+const MAX_LOCAL: usize = 9;
+
+/// One effector's rigid-body data (about the integrated CM).
+#[derive(Debug, Clone)]
+pub(super) struct EffBody {
+    pub r_g: Vector3<f64>,
+    pub r_e: Vector3<f64>,
+    pub mass: f64,
+    pub j_cm: Matrix3<f64>,
+    /// Free hinge axes (empty when locked).
+    pub axes: Vec<Vector3<f64>>,
+    /// Offset of its hinge coordinates in the δ block.
+    pub off: usize,
+    /// Rotation held when locked.
+    pub locked: Vector3<f64>,
+}
+
+/// One slosh mass (about the integrated CM).
+#[derive(Debug, Clone)]
+pub(super) struct SloshBody {
+    pub r_s: Vector3<f64>,
+    pub mass: f64,
+    pub basis: [Vector3<f64>; 2],
+    /// Offset of its two coordinates in w (6 + K + 2j).
+    pub at: usize,
+}
+
+/// One body's partial velocities and velocity-product accelerations at (q, w).
+struct Kin {
+    n: usize,
+    idx: [usize; MAX_LOCAL],
+    /// Columns of V (CM velocity per generalized speed), base axes.
+    v: [Vector3<f64>; MAX_LOCAL],
+    /// Columns of W (angular velocity per generalized speed).
+    w: [Vector3<f64>; MAX_LOCAL],
+    mass: f64,
+    /// Inertia about the CM in base axes (zero for a point mass).
+    inertia: Matrix3<f64>,
+    /// CM velocity u and angular velocity Ω.
+    u: Vector3<f64>,
+    omega: Vector3<f64>,
+    /// m a° and I α° + Ω × I Ω.
+    f_rest: Vector3<f64>,
+    l_rest: Vector3<f64>,
+}
+
+impl Kin {
+    fn base(mass: f64, r: &Vector3<f64>) -> Kin {
+        let z = Vector3::zeros();
+        let mut k = Kin {
+            n: 6,
+            idx: [0; MAX_LOCAL],
+            v: [z; MAX_LOCAL],
+            w: [z; MAX_LOCAL],
+            mass,
+            inertia: Matrix3::zeros(),
+            u: z,
+            omega: z,
+            f_rest: z,
+            l_rest: z,
+        };
+        for c in 0..3 {
+            let e = Vector3::ith(c, 1.0);
+            k.idx[c] = c;
+            k.v[c] = e;
+            k.idx[3 + c] = 3 + c;
+            // −R^× e = e × R.
+            k.v[3 + c] = e.cross(r);
+            k.w[3 + c] = e;
+        }
+        k
+    }
+
+    fn push(&mut self, at: usize, v: Vector3<f64>, w: Vector3<f64>) {
+        self.idx[self.n] = at;
+        self.v[self.n] = v;
+        self.w[self.n] = w;
+        self.n += 1;
+    }
+
+    /// m VᵀV + Wᵀ I W into the column-major k × k matrix `s`.
+    fn add_mass(&self, s: &mut [f64], k: usize) {
+        for j in 0..self.n {
+            let iw = self.inertia * self.w[j];
+            for i in 0..self.n {
+                s[self.idx[j] * k + self.idx[i]] +=
+                    self.mass * self.v[i].dot(&self.v[j]) + self.w[i].dot(&iw);
+            }
+        }
+    }
+
+    /// Vᵀ f + Wᵀ l subtracted from `q` (the inertia forces moved to the right side).
+    fn sub_rest(&self, q: &mut [f64]) {
+        for i in 0..self.n {
+            q[self.idx[i]] -= self.v[i].dot(&self.f_rest) + self.w[i].dot(&self.l_rest);
+        }
+    }
+
+    /// The body's momenta Vᵀ m u + Wᵀ I Ω added into `p` (indices below `rows`).
+    fn add_momenta(&self, p: &mut [f64], rows: usize) {
+        let (mu, io) = (self.mass * self.u, self.inertia * self.omega);
+        for i in 0..self.n {
+            if self.idx[i] < rows {
+                p[self.idx[i]] += self.v[i].dot(&mu) + self.w[i].dot(&io);
+            }
+        }
+    }
+
+    fn kinetic_energy(&self) -> f64 {
+        0.5 * (self.mass * self.u.norm_squared() + self.omega.dot(&(self.inertia * self.omega)))
+    }
+}
+
+/// J_l(θ) = I + α θ^× + β θ^×θ^× and its rate along θ̇, with α = (1 − cos a)/a²,
+/// β = (a − sin a)/a³, a = |θ| (series below 0.1 rad, where the closed forms cancel).
+pub(super) fn left_jacobian(th: &Vector3<f64>, thd: &Vector3<f64>) -> (Matrix3<f64>, Matrix3<f64>) {
+    let a2 = th.norm_squared();
+    let (al, be, dal, dbe) = if a2 < 0.01 {
+        // dal, dbe: α'(a)/a and β'(a)/a (α̇ = α'/a · θ·θ̇).
+        (
+            0.5 - a2 / 24.0 + a2 * a2 / 720.0 - a2 * a2 * a2 / 40320.0,
+            1.0 / 6.0 - a2 / 120.0 + a2 * a2 / 5040.0 - a2 * a2 * a2 / 362880.0,
+            -1.0 / 12.0 + a2 / 180.0 - a2 * a2 / 6720.0 + a2 * a2 * a2 / 453600.0,
+            -1.0 / 60.0 + a2 / 1260.0 - a2 * a2 / 60480.0 + a2 * a2 * a2 / 4989600.0,
+        )
+    } else {
+        let a = a2.sqrt();
+        let (s, c) = a.sin_cos();
+        (
+            (1.0 - c) / a2,
+            (a - s) / (a2 * a),
+            (a * s - 2.0 * (1.0 - c)) / (a2 * a2),
+            ((1.0 - c) - 3.0 * (a - s) / a) / (a2 * a2),
+        )
+    };
+    let k = crate::linalg::skew(th);
+    let kd = crate::linalg::skew(thd);
+    let k2 = k * k;
+    let jl = Matrix3::identity() + al * k + be * k2;
+    let r = th.dot(thd);
+    let jd = (dal * r) * k + al * kd + (dbe * r) * k2 + be * (kd * k + k * kd);
+    (jl, jd)
+}
+
+/// The exact-fidelity mass and inertia terms of one nonlinear plant.
+#[derive(Debug, Clone)]
+pub(super) struct ExactMass {
+    /// Configuration-dependent size k = 6 + K + 2n and modes p.
+    k: usize,
+    p: usize,
+    /// Constant part M_c (n_v × n_v).
+    mc: DMatrix<f64>,
+    /// A_c − B D⁻¹ Bᵀ (k × k, column-major).
+    s_c: Vec<f64>,
+    /// B = M_c[a, b] (k × p), D⁻¹ (p × p), D⁻¹ Bᵀ (p × k).
+    b: DMatrix<f64>,
+    dinv: DMatrix<f64>,
+    e: DMatrix<f64>,
+    pub effs: Vec<EffBody>,
+    pub slosh: Vec<SloshBody>,
+    // Work buffers.
+    s: Vec<f64>,
+    yb: DVector<f64>,
+}
+
+impl ExactMass {
+    /// From the paper's reduced mass `mr` (at zero deflection) and the bodies; None
+    /// when the constant part's elastic block is singular.
+    pub fn new(
+        mr: &DMatrix<f64>,
+        effs: Vec<EffBody>,
+        slosh: Vec<SloshBody>,
+        p: usize,
+    ) -> Option<ExactMass> {
+        let nv = mr.nrows();
+        let k = nv - p;
+        let mut ex = ExactMass {
+            k,
+            p,
+            mc: mr.clone(),
+            s_c: Vec::new(),
+            b: DMatrix::zeros(k, p),
+            dinv: DMatrix::zeros(p, p),
+            e: DMatrix::zeros(p, k),
+            effs,
+            slosh,
+            s: vec![0.0; k * k],
+            yb: DVector::zeros(p),
+        };
+        // M_c = M_r − Σ_b (body b at zero deflection, with ω_G = H δ̇).
+        // The plant state is [r (3), quaternion (4), q after θ (n_v − 6), w (n_v)].
+        let xw = nv + 1;
+        let zero = vec![0.0; xw + nv];
+        let mut refm = vec![0.0; k * k];
+        let g = Vector3::zeros();
+        for i in 0..ex.effs.len() {
+            ex.effector(i, &zero, xw, &g, true).add_mass(&mut refm, k);
+        }
+        for j in 0..ex.slosh.len() {
+            ex.slosh_kin(j, &zero, xw, &g).add_mass(&mut refm, k);
+        }
+        for c in 0..k {
+            for r in 0..k {
+                ex.mc[(r, c)] -= refm[c * k + r];
+            }
+        }
+        let a = ex.mc.view((0, 0), (k, k)).into_owned();
+        ex.b = ex.mc.view((0, k), (k, p)).into_owned();
+        if p > 0 {
+            let d = ex.mc.view((k, k), (p, p)).into_owned();
+            ex.dinv = d.cholesky()?.inverse();
+        }
+        ex.e = &ex.dinv * ex.b.transpose();
+        let s_c = a - &ex.b * &ex.e;
+        ex.s_c = s_c.as_slice().to_vec();
+        Some(ex)
+    }
+
+    /// Effector i at state x (velocities from `xw`); `reference` evaluates it at zero
+    /// deflection whatever x holds in the hinge angles.
+    fn effector(&self, i: usize, x: &[f64], xw: usize, g: &Vector3<f64>, reference: bool) -> Kin {
+        let b = &self.effs[i];
+        let (v, w) = (v3(&x[xw..]), v3(&x[xw + 3..]));
+        let (mut th, mut thd) = (
+            if reference {
+                Vector3::zeros()
+            } else {
+                b.locked
+            },
+            Vector3::zeros(),
+        );
+        for (c, a) in b.axes.iter().enumerate() {
+            if !reference {
+                th += a * x[Q0 + b.off + c];
+            }
+            thd += a * x[xw + 6 + b.off + c];
+        }
+        let rot = Rotation3::new(th);
+        let (jl, jd) = left_jacobian(&th, &thd);
+        let d = rot * b.r_e;
+        let r = b.r_g + d;
+        let mut k = Kin::base(b.mass, &r);
+        k.inertia = rot.matrix() * b.j_cm * rot.matrix().transpose();
+        for (c, a) in b.axes.iter().enumerate() {
+            let gc = jl * a;
+            // −d^× G_c = G_c × d.
+            k.push(6 + b.off + c, gc.cross(&d), gc);
+        }
+        let s = jl * thd;
+        let sd = jd * thd;
+        k.u = v + w.cross(&r) + s.cross(&d);
+        k.omega = w + s;
+        let a_rest =
+            w.cross(&s.cross(&d)) + sd.cross(&d) + s.cross(&s.cross(&d)) + w.cross(&k.u) + g;
+        k.f_rest = b.mass * a_rest;
+        k.l_rest = k.inertia * (sd + w.cross(&s)) + k.omega.cross(&(k.inertia * k.omega));
+        k
+    }
+
+    fn slosh_kin(&self, j: usize, x: &[f64], xw: usize, g: &Vector3<f64>) -> Kin {
+        let s = &self.slosh[j];
+        let (v, w) = (v3(&x[xw..]), v3(&x[xw + 3..]));
+        let xi = Q0 - 6 + s.at;
+        let rho = s.basis[0] * x[xi] + s.basis[1] * x[xi + 1];
+        let rd = s.basis[0] * x[xw + s.at] + s.basis[1] * x[xw + s.at + 1];
+        let r = s.r_s + rho;
+        let mut k = Kin::base(s.mass, &r);
+        let z = Vector3::zeros();
+        k.push(s.at, s.basis[0], z);
+        k.push(s.at + 1, s.basis[1], z);
+        k.u = v + w.cross(&r) + rd;
+        k.f_rest = s.mass * (w.cross(&rd) + w.cross(&k.u) + g);
+        k
+    }
+
+    fn bodies<'a>(
+        &'a self,
+        x: &'a [f64],
+        xw: usize,
+        g: &'a Vector3<f64>,
+    ) -> impl Iterator<Item = Kin> + 'a {
+        (0..self.effs.len())
+            .map(move |i| self.effector(i, x, xw, g, false))
+            .chain((0..self.slosh.len()).map(move |j| self.slosh_kin(j, x, xw, g)))
+    }
+
+    /// ẇ from the generalized forces `q` (reduced, hinge torques included; consumed)
+    /// at state x, with g = C_BT a_B the frame's acceleration in base axes.
+    pub fn accel(
+        &mut self,
+        x: &[f64],
+        xw: usize,
+        g: &Vector3<f64>,
+        q: &mut [f64],
+        wd: &mut [f64],
+    ) -> Result<(), String> {
+        let (k, p) = (self.k, self.p);
+        let nv = k + p;
+        let wv = &x[xw..xw + nv];
+        // The constant part: Boltzmann–Hamel terms of its base momenta, and its field.
+        let (mut pv, mut pw) = (Vector3::zeros(), Vector3::zeros());
+        for (c, wc) in wv.iter().enumerate() {
+            if *wc != 0.0 {
+                let col = self.mc.column(c);
+                pv += Vector3::new(col[0], col[1], col[2]) * *wc;
+                pw += Vector3::new(col[3], col[4], col[5]) * *wc;
+            }
+        }
+        let (v, w) = (v3(wv), v3(&wv[3..]));
+        let bv = w.cross(&pv);
+        let bw = w.cross(&pw) + v.cross(&pv);
+        for c in 0..3 {
+            q[c] -= bv[c];
+            q[3 + c] -= bw[c];
+        }
+        for r in 0..nv {
+            q[r] -= self.mc[(r, 0)] * g[0] + self.mc[(r, 1)] * g[1] + self.mc[(r, 2)] * g[2];
+        }
+        // The bodies.
+        self.s.copy_from_slice(&self.s_c);
+        let mut s = std::mem::take(&mut self.s);
+        for kin in self.bodies(x, xw, g) {
+            kin.add_mass(&mut s, k);
+            kin.sub_rest(q);
+        }
+        // Schur complement on the elastic block.
+        let (qa, qb) = q.split_at_mut(k);
+        if p > 0 {
+            for r in 0..p {
+                let mut acc = 0.0;
+                for (c, qc) in qb.iter().enumerate() {
+                    acc += self.dinv[(r, c)] * qc;
+                }
+                self.yb[r] = acc;
+            }
+            for c in 0..p {
+                let y = self.yb[c];
+                for r in 0..k {
+                    qa[r] -= self.b[(r, c)] * y;
+                }
+            }
+        }
+        let ok = cholesky_solve_in_place(&mut s, k, qa);
+        self.s = s;
+        if !ok {
+            return Err(
+                "the generalized mass is not positive definite at this configuration".into(),
+            );
+        }
+        wd[..k].copy_from_slice(qa);
+        for r in 0..p {
+            let mut acc = self.yb[r];
+            for c in 0..k {
+                acc -= self.e[(r, c)] * qa[c];
+            }
+            wd[k + r] = acc;
+        }
+        Ok(())
+    }
+
+    /// Kinetic energy ½ wᵀ M(q) w.
+    pub fn kinetic_energy(&self, x: &[f64], xw: usize) -> f64 {
+        let nv = self.k + self.p;
+        let wv = DVector::from_column_slice(&x[xw..xw + nv]);
+        let g = Vector3::zeros();
+        0.5 * wv.dot(&(&self.mc * &wv))
+            + self
+                .bodies(x, xw, &g)
+                .map(|b| b.kinetic_energy())
+                .sum::<f64>()
+    }
+
+    /// The base momenta (p_v, p_ω) = rows v, ω of M(q) w.
+    pub fn base_momenta(&self, x: &[f64], xw: usize) -> (Vector3<f64>, Vector3<f64>) {
+        let nv = self.k + self.p;
+        let wv = DVector::from_column_slice(&x[xw..xw + nv]);
+        let top = self.mc.rows(0, 6) * &wv;
+        let mut p = [0.0; 6];
+        p.copy_from_slice(top.as_slice());
+        let g = Vector3::zeros();
+        for b in self.bodies(x, xw, &g) {
+            b.add_momenta(&mut p, 6);
+        }
+        (v3(&p), v3(&p[3..]))
+    }
+}
+
+fn v3(s: &[f64]) -> Vector3<f64> {
+    Vector3::new(s[0], s[1], s[2])
+}
