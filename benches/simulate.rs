@@ -1,5 +1,6 @@
 //! A 10-s closed-loop nonlinear simulation (RK4, 1 ms steps, 10 ms output) of each
-//! shipped vehicle with a gimbal wavelet, one core, including building the plant.
+//! shipped vehicle with a gimbal wavelet, one core, including building the plant, at
+//! the vehicle's fidelity (`exact`) and at `paper`.
 //! Run: `cargo bench --bench simulate`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -37,6 +38,13 @@ fn bench(c: &mut Criterion) {
         };
         g.bench_function(format!("{}: 10 s, RK4 1 ms", v.def.name), |b| {
             b.iter(|| simulate(black_box(&v), 0, &def, "bench", Path::new(".")).unwrap())
+        });
+        // The same at the paper's constant generalized mass (issue 17: `exact` must
+        // stay within 0.3 s on heavy-lift).
+        let mut paper = v.clone();
+        paper.def.model.fidelity = flexmc::schema::vehicle::Fidelity::Paper;
+        g.bench_function(format!("{}: 10 s, RK4 1 ms, paper", v.def.name), |b| {
+            b.iter(|| simulate(black_box(&paper), 0, &def, "bench", Path::new(".")).unwrap())
         });
     }
     g.finish();

@@ -94,30 +94,40 @@ struct Kin {
 }
 
 impl Kin {
-    fn base(mass: f64, r: &Vector3<f64>) -> Kin {
+    fn new() -> Kin {
         let z = Vector3::zeros();
-        let mut k = Kin {
+        Kin {
             n: 6,
             idx: [0; MAX_LOCAL],
             v: [z; MAX_LOCAL],
             w: [z; MAX_LOCAL],
-            mass,
+            mass: 0.0,
             inertia: Matrix3::zeros(),
             u: z,
             omega: z,
             f_rest: z,
             l_rest: z,
-        };
+        }
+    }
+
+    /// The base speeds' columns for a body of `mass` with its CM at r (filled in place:
+    /// the evaluation reuses one `Kin` for every body).
+    fn reset(&mut self, mass: f64, r: &Vector3<f64>) {
+        let z = Vector3::zeros();
+        self.n = 6;
+        self.mass = mass;
+        self.inertia = Matrix3::zeros();
+        (self.u, self.omega, self.f_rest, self.l_rest) = (z, z, z, z);
         for c in 0..3 {
             let e = Vector3::ith(c, 1.0);
-            k.idx[c] = c;
-            k.v[c] = e;
-            k.idx[3 + c] = 3 + c;
+            self.idx[c] = c;
+            self.v[c] = e;
+            self.w[c] = z;
+            self.idx[3 + c] = 3 + c;
             // −R^× e = e × R.
-            k.v[3 + c] = e.cross(r);
-            k.w[3 + c] = e;
+            self.v[3 + c] = e.cross(r);
+            self.w[3 + c] = e;
         }
-        k
     }
 
     fn push(&mut self, at: usize, v: Vector3<f64>, w: Vector3<f64>) {
@@ -127,13 +137,27 @@ impl Kin {
         self.n += 1;
     }
 
-    /// m VᵀV + Wᵀ I W into the column-major k × k matrix `s`.
+    /// m VᵀV + Wᵀ I W into the lower triangle of the column-major k × k matrix `s`
+    /// (the local order has increasing global indices: v, ω, own coordinates), all but
+    /// the constant v–v block m I, which `ExactMass::new` keeps in the constant part.
     fn add_mass(&self, s: &mut [f64], k: usize) {
-        for j in 0..self.n {
+        // The v columns: V's first three columns are the unit vectors, W's are zero.
+        for j in 0..3 {
+            let col = &mut s[j * k..(j + 1) * k];
+            for i in 3..self.n {
+                col[self.idx[i]] += self.mass * self.v[i][j];
+            }
+        }
+        let rigid = self.inertia != Matrix3::zeros();
+        for j in 3..self.n {
             let iw = self.inertia * self.w[j];
-            for i in 0..self.n {
-                s[self.idx[j] * k + self.idx[i]] +=
-                    self.mass * self.v[i].dot(&self.v[j]) + self.w[i].dot(&iw);
+            let col = &mut s[self.idx[j] * k..(self.idx[j] + 1) * k];
+            for i in j..self.n {
+                let mut m = self.mass * self.v[i].dot(&self.v[j]);
+                if rigid {
+                    m += self.w[i].dot(&iw);
+                }
+                col[self.idx[i]] += m;
             }
         }
     }
@@ -160,35 +184,66 @@ impl Kin {
     }
 }
 
-/// J_l(θ) = I + α θ^× + β θ^×θ^× and its rate along θ̇, with α = (1 − cos a)/a²,
-/// β = (a − sin a)/a³, a = |θ| (series below 0.1 rad, where the closed forms cancel).
-pub(super) fn left_jacobian(th: &Vector3<f64>, thd: &Vector3<f64>) -> (Matrix3<f64>, Matrix3<f64>) {
-    let a2 = th.norm_squared();
-    let (al, be, dal, dbe) = if a2 < 0.01 {
+/// The left Jacobian of the exponential map, J_l(θ) = I + α θ^× + β θ^×θ^× with
+/// α = (1 − cos a)/a², β = (a − sin a)/a³, a = |θ| (so d/dt exp(θ^×) = (J_l θ̇)^×
+/// exp(θ^×)), and its rate along θ̇, both applied to vectors (series below 0.1 rad,
+/// where the closed forms cancel).
+pub(super) struct LeftJacobian {
+    th: Vector3<f64>,
+    thd: Vector3<f64>,
+    al: f64,
+    be: f64,
+    /// α̇ and β̇ along θ̇.
+    al_dot: f64,
+    be_dot: f64,
+}
+
+impl LeftJacobian {
+    pub fn new(th: &Vector3<f64>, thd: &Vector3<f64>) -> LeftJacobian {
+        let a2 = th.norm_squared();
         // dal, dbe: α'(a)/a and β'(a)/a (α̇ = α'/a · θ·θ̇).
-        (
-            0.5 - a2 / 24.0 + a2 * a2 / 720.0 - a2 * a2 * a2 / 40320.0,
-            1.0 / 6.0 - a2 / 120.0 + a2 * a2 / 5040.0 - a2 * a2 * a2 / 362880.0,
-            -1.0 / 12.0 + a2 / 180.0 - a2 * a2 / 6720.0 + a2 * a2 * a2 / 453600.0,
-            -1.0 / 60.0 + a2 / 1260.0 - a2 * a2 / 60480.0 + a2 * a2 * a2 / 4989600.0,
-        )
-    } else {
-        let a = a2.sqrt();
-        let (s, c) = a.sin_cos();
-        (
-            (1.0 - c) / a2,
-            (a - s) / (a2 * a),
-            (a * s - 2.0 * (1.0 - c)) / (a2 * a2),
-            ((1.0 - c) - 3.0 * (a - s) / a) / (a2 * a2),
-        )
-    };
-    let k = crate::linalg::skew(th);
-    let kd = crate::linalg::skew(thd);
-    let k2 = k * k;
-    let jl = Matrix3::identity() + al * k + be * k2;
-    let r = th.dot(thd);
-    let jd = (dal * r) * k + al * kd + (dbe * r) * k2 + be * (kd * k + k * kd);
-    (jl, jd)
+        let (al, be, dal, dbe) = if a2 < 0.01 {
+            (
+                0.5 - a2 / 24.0 + a2 * a2 / 720.0 - a2 * a2 * a2 / 40320.0,
+                1.0 / 6.0 - a2 / 120.0 + a2 * a2 / 5040.0 - a2 * a2 * a2 / 362880.0,
+                -1.0 / 12.0 + a2 / 180.0 - a2 * a2 / 6720.0 + a2 * a2 * a2 / 453600.0,
+                -1.0 / 60.0 + a2 / 1260.0 - a2 * a2 / 60480.0 + a2 * a2 * a2 / 4989600.0,
+            )
+        } else {
+            let a = a2.sqrt();
+            let (s, c) = a.sin_cos();
+            (
+                (1.0 - c) / a2,
+                (a - s) / (a2 * a),
+                (a * s - 2.0 * (1.0 - c)) / (a2 * a2),
+                ((1.0 - c) - 3.0 * (a - s) / a) / (a2 * a2),
+            )
+        };
+        let r = th.dot(thd);
+        LeftJacobian {
+            th: *th,
+            thd: *thd,
+            al,
+            be,
+            al_dot: dal * r,
+            be_dot: dbe * r,
+        }
+    }
+
+    /// J_l v.
+    pub fn apply(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        let tv = self.th.cross(v);
+        v + self.al * tv + self.be * self.th.cross(&tv)
+    }
+
+    /// J̇_l v.
+    pub fn rate(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        let (tv, dv) = (self.th.cross(v), self.thd.cross(v));
+        self.al_dot * tv
+            + self.al * dv
+            + self.be_dot * self.th.cross(&tv)
+            + self.be * (self.thd.cross(&tv) + self.th.cross(&dv))
+    }
 }
 
 /// The exact-fidelity mass and inertia terms of one nonlinear plant.
@@ -201,15 +256,19 @@ pub(super) struct ExactMass {
     mc: DMatrix<f64>,
     /// A_c − B D⁻¹ Bᵀ (k × k, column-major).
     s_c: Vec<f64>,
-    /// B = M_c[a, b] (k × p), D⁻¹ (p × p), D⁻¹ Bᵀ (p × k).
-    b: DMatrix<f64>,
+    /// D⁻¹ (p × p; its diagonal alone when D is diagonal, as modal masses are) and
+    /// E = D⁻¹ Bᵀ (p × k), with B = M_c[a, b]: B D⁻¹ = Eᵀ.
     dinv: DMatrix<f64>,
+    dinv_diag: Option<Vec<f64>>,
     e: DMatrix<f64>,
+    /// The columns of E that are not zero (v and ω couple to no mode about mean axes).
+    e_cols: Vec<usize>,
+    /// Rows below which M_c's first six columns (the base body's) have all nonzeros.
+    base_rows: usize,
     pub effs: Vec<EffBody>,
     pub slosh: Vec<SloshBody>,
-    // Work buffers.
+    // Work buffer.
     s: Vec<f64>,
-    yb: DVector<f64>,
 }
 
 impl ExactMass {
@@ -228,13 +287,14 @@ impl ExactMass {
             p,
             mc: mr.clone(),
             s_c: Vec::new(),
-            b: DMatrix::zeros(k, p),
             dinv: DMatrix::zeros(p, p),
+            dinv_diag: None,
+            e_cols: Vec::new(),
+            base_rows: nv,
             e: DMatrix::zeros(p, k),
             effs,
             slosh,
             s: vec![0.0; k * k],
-            yb: DVector::zeros(p),
         };
         // M_c = M_r − Σ_b (body b at zero deflection, with ω_G = H δ̇).
         // The plant state is [r (3), quaternion (4), q after θ (n_v − 6), w (n_v)].
@@ -248,19 +308,45 @@ impl ExactMass {
         for j in 0..ex.slosh.len() {
             ex.slosh_kin(j, &zero, xw, &g).add_mass(&mut refm, k);
         }
+        // `add_mass` fills the lower triangle, all but the v–v block.
+        let bodies_mass: f64 = ex.effs.iter().map(|b| b.mass).sum::<f64>()
+            + ex.slosh.iter().map(|b| b.mass).sum::<f64>();
+        for c in 0..3 {
+            refm[c * k + c] += bodies_mass;
+        }
+        for c in 0..k {
+            for r in 0..c {
+                refm[c * k + r] = refm[r * k + c];
+            }
+        }
         for c in 0..k {
             for r in 0..k {
                 ex.mc[(r, c)] -= refm[c * k + r];
             }
         }
         let a = ex.mc.view((0, 0), (k, k)).into_owned();
-        ex.b = ex.mc.view((0, k), (k, p)).into_owned();
+        let b = ex.mc.view((0, k), (k, p)).into_owned();
         if p > 0 {
             let d = ex.mc.view((k, k), (p, p)).into_owned();
-            ex.dinv = d.cholesky()?.inverse();
+            let diagonal = (0..p).all(|c| (0..p).all(|r| r == c || d[(r, c)] == 0.0));
+            ex.dinv = d.clone().cholesky()?.inverse();
+            if diagonal {
+                ex.dinv_diag = Some((0..p).map(|r| 1.0 / d[(r, r)]).collect());
+            }
         }
-        ex.e = &ex.dinv * ex.b.transpose();
-        let s_c = a - &ex.b * &ex.e;
+        ex.e = &ex.dinv * b.transpose();
+        ex.e_cols = (0..k)
+            .filter(|&c| ex.e.column(c).iter().any(|x| *x != 0.0))
+            .collect();
+        ex.base_rows = (0..nv)
+            .rev()
+            .find(|&r| (0..6).any(|c| ex.mc[(r, c)] != 0.0))
+            .map_or(0, |r| r + 1);
+        let mut s_c = a - &b * &ex.e;
+        // The bodies' v–v block m I does not depend on the configuration.
+        for c in 0..3 {
+            s_c[(c, c)] += bodies_mass;
+        }
         ex.s_c = s_c.as_slice().to_vec();
         Some(ex)
     }
@@ -268,6 +354,20 @@ impl ExactMass {
     /// Effector i at state x (velocities from `xw`); `reference` evaluates it at zero
     /// deflection whatever x holds in the hinge angles.
     fn effector(&self, i: usize, x: &[f64], xw: usize, g: &Vector3<f64>, reference: bool) -> Kin {
+        let mut k = Kin::new();
+        self.effector_into(i, x, xw, g, reference, &mut k);
+        k
+    }
+
+    fn effector_into(
+        &self,
+        i: usize,
+        x: &[f64],
+        xw: usize,
+        g: &Vector3<f64>,
+        reference: bool,
+        k: &mut Kin,
+    ) {
         let b = &self.effs[i];
         let (v, w) = (v3(&x[xw..]), v3(&x[xw + 3..]));
         let (mut th, mut thd) = (
@@ -285,41 +385,45 @@ impl ExactMass {
             thd += a * x[xw + 6 + b.off + c];
         }
         let rot = Rotation3::new(th);
-        let (jl, jd) = left_jacobian(&th, &thd);
+        let jl = LeftJacobian::new(&th, &thd);
         let d = rot * b.r_e;
         let r = b.r_g + d;
-        let mut k = Kin::base(b.mass, &r);
+        k.reset(b.mass, &r);
         k.inertia = rot.matrix() * b.j_cm * rot.matrix().transpose();
         for (c, a) in b.axes.iter().enumerate() {
-            let gc = jl * a;
+            let gc = jl.apply(a);
             // −d^× G_c = G_c × d.
             k.push(6 + b.off + c, gc.cross(&d), gc);
         }
-        let s = jl * thd;
-        let sd = jd * thd;
+        let s = jl.apply(&thd);
+        let sd = jl.rate(&thd);
         k.u = v + w.cross(&r) + s.cross(&d);
         k.omega = w + s;
         let a_rest =
             w.cross(&s.cross(&d)) + sd.cross(&d) + s.cross(&s.cross(&d)) + w.cross(&k.u) + g;
         k.f_rest = b.mass * a_rest;
         k.l_rest = k.inertia * (sd + w.cross(&s)) + k.omega.cross(&(k.inertia * k.omega));
-        k
     }
 
     fn slosh_kin(&self, j: usize, x: &[f64], xw: usize, g: &Vector3<f64>) -> Kin {
+        let mut k = Kin::new();
+        self.slosh_into(j, x, xw, g, &mut k);
+        k
+    }
+
+    fn slosh_into(&self, j: usize, x: &[f64], xw: usize, g: &Vector3<f64>, k: &mut Kin) {
         let s = &self.slosh[j];
         let (v, w) = (v3(&x[xw..]), v3(&x[xw + 3..]));
         let xi = Q0 - 6 + s.at;
         let rho = s.basis[0] * x[xi] + s.basis[1] * x[xi + 1];
         let rd = s.basis[0] * x[xw + s.at] + s.basis[1] * x[xw + s.at + 1];
         let r = s.r_s + rho;
-        let mut k = Kin::base(s.mass, &r);
+        k.reset(s.mass, &r);
         let z = Vector3::zeros();
         k.push(s.at, s.basis[0], z);
         k.push(s.at + 1, s.basis[1], z);
         k.u = v + w.cross(&r) + rd;
         k.f_rest = s.mass * (w.cross(&rd) + w.cross(&k.u) + g);
-        k
     }
 
     fn bodies<'a>(
@@ -347,14 +451,14 @@ impl ExactMass {
         let nv = k + p;
         let wv = &x[xw..xw + nv];
         // The constant part: Boltzmann–Hamel terms of its base momenta, and its field.
-        let (mut pv, mut pw) = (Vector3::zeros(), Vector3::zeros());
-        for (c, wc) in wv.iter().enumerate() {
-            if *wc != 0.0 {
-                let col = self.mc.column(c);
-                pv += Vector3::new(col[0], col[1], col[2]) * *wc;
-                pw += Vector3::new(col[3], col[4], col[5]) * *wc;
-            }
+        // M_c is symmetric: its rows v, ω are its first six columns (contiguous).
+        let m = self.mc.as_slice();
+        let nb = self.base_rows;
+        let mut top = [0.0; 6];
+        for (i, t) in top.iter_mut().enumerate() {
+            *t = crate::linalg::dot4(&m[i * nv..i * nv + nb], &wv[..nb]);
         }
+        let (pv, pw) = (v3(&top), v3(&top[3..]));
         let (v, w) = (v3(wv), v3(&wv[3..]));
         let bv = w.cross(&pv);
         let bw = w.cross(&pw) + v.cross(&pv);
@@ -362,31 +466,31 @@ impl ExactMass {
             q[c] -= bv[c];
             q[3 + c] -= bw[c];
         }
-        for r in 0..nv {
-            q[r] -= self.mc[(r, 0)] * g[0] + self.mc[(r, 1)] * g[1] + self.mc[(r, 2)] * g[2];
+        let (c0, c1, c2) = (&m[..nv], &m[nv..2 * nv], &m[2 * nv..3 * nv]);
+        for (r, qr) in q.iter_mut().enumerate().take(nb) {
+            *qr -= c0[r] * g[0] + c1[r] * g[1] + c2[r] * g[2];
         }
         // The bodies.
         self.s.copy_from_slice(&self.s_c);
         let mut s = std::mem::take(&mut self.s);
-        for kin in self.bodies(x, xw, g) {
+        let mut kin = Kin::new();
+        for i in 0..self.effs.len() {
+            self.effector_into(i, x, xw, g, false, &mut kin);
             kin.add_mass(&mut s, k);
             kin.sub_rest(q);
         }
-        // Schur complement on the elastic block.
+        for j in 0..self.slosh.len() {
+            self.slosh_into(j, x, xw, g, &mut kin);
+            kin.add_mass(&mut s, k);
+            kin.sub_rest(q);
+        }
+        // Schur complement on the elastic block: S x_a = q_a − Eᵀ q_b, then
+        // x_b = D⁻¹ q_b − E x_a (column-major E: contiguous dots and axpys).
         let (qa, qb) = q.split_at_mut(k);
+        let e = self.e.as_slice();
         if p > 0 {
-            for r in 0..p {
-                let mut acc = 0.0;
-                for (c, qc) in qb.iter().enumerate() {
-                    acc += self.dinv[(r, c)] * qc;
-                }
-                self.yb[r] = acc;
-            }
-            for c in 0..p {
-                let y = self.yb[c];
-                for r in 0..k {
-                    qa[r] -= self.b[(r, c)] * y;
-                }
+            for &c in &self.e_cols {
+                qa[c] -= crate::linalg::dot4(&e[c * p..(c + 1) * p], qb);
             }
         }
         let ok = cholesky_solve_in_place(&mut s, k, qa);
@@ -397,12 +501,28 @@ impl ExactMass {
             );
         }
         wd[..k].copy_from_slice(qa);
-        for r in 0..p {
-            let mut acc = self.yb[r];
-            for c in 0..k {
-                acc -= self.e[(r, c)] * qa[c];
+        let xb = &mut wd[k..k + p];
+        match &self.dinv_diag {
+            Some(d) => {
+                for ((x, q), d) in xb.iter_mut().zip(qb.iter()).zip(d) {
+                    *x = q * d;
+                }
             }
-            wd[k + r] = acc;
+            None => {
+                xb.iter_mut().for_each(|x| *x = 0.0);
+                for (c, qc) in qb.iter().enumerate() {
+                    let col = &self.dinv.as_slice()[c * p..(c + 1) * p];
+                    for (x, dv) in xb.iter_mut().zip(col) {
+                        *x += dv * qc;
+                    }
+                }
+            }
+        }
+        for &c in &self.e_cols {
+            let xc = qa[c];
+            for (x, ev) in xb.iter_mut().zip(&e[c * p..(c + 1) * p]) {
+                *x -= ev * xc;
+            }
         }
         Ok(())
     }
@@ -436,4 +556,36 @@ impl ExactMass {
 
 fn v3(s: &[f64]) -> Vector3<f64> {
     Vector3::new(s[0], s[1], s[2])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// d/dt exp(θ^×) = (J_l θ̇)^× exp(θ^×) and the rate of J_l, by central differences
+    /// along θ̇, at small (series) and large (closed-form) angles.
+    #[test]
+    fn left_jacobian_is_the_rate_of_the_exponential_map() {
+        let h = 1e-6;
+        for (th, thd) in [
+            (
+                Vector3::new(0.01, -0.02, 0.005),
+                Vector3::new(0.3, 0.1, -0.2),
+            ),
+            (Vector3::new(0.4, 0.7, -0.3), Vector3::new(-0.2, 0.5, 0.9)),
+            (Vector3::new(0.0, 0.0, 0.0), Vector3::new(1.0, 2.0, 3.0)),
+        ] {
+            let c = |t: f64| Rotation3::new(th + thd * t).into_inner();
+            let cdot = (c(h) - c(-h)) / (2.0 * h);
+            let omega = cdot * c(0.0).transpose();
+            let s = LeftJacobian::new(&th, &thd).apply(&thd);
+            let want = Vector3::new(omega[(2, 1)], omega[(0, 2)], omega[(1, 0)]);
+            assert!((s - want).norm() < 1e-8 * want.norm(), "{s} vs {want}");
+            let v = Vector3::new(0.3, -1.1, 0.4);
+            let jv = |t: f64| LeftJacobian::new(&(th + thd * t), &thd).apply(&v);
+            let fd = (jv(h) - jv(-h)) / (2.0 * h);
+            let an = LeftJacobian::new(&th, &thd).rate(&v);
+            assert!((an - fd).norm() < 1e-8 * (1.0 + fd.norm()), "{an} vs {fd}");
+        }
+    }
 }

@@ -123,43 +123,63 @@ pub fn add_block(m: &mut DMatrix<f64>, r: usize, c: usize, b: &DMatrix<f64>) {
 }
 
 /// Solves A x = b in place for a symmetric positive definite A (n × n, column-major,
-/// lower triangle read; overwritten by its Cholesky factor): no allocation, for the
+/// lower triangle read; overwritten by its Cholesky factor L): no allocation, for the
 /// per-evaluation mass matrices of the nonlinear model. False when A is not positive
 /// definite.
 pub fn cholesky_solve_in_place(a: &mut [f64], n: usize, b: &mut [f64]) -> bool {
     debug_assert!(a.len() >= n * n && b.len() >= n);
+    // Column by column (left-looking): every inner loop runs down a column, which is
+    // contiguous in column-major storage; four earlier columns per pass over this one.
     for j in 0..n {
-        let mut d = a[j * n + j];
-        for k in 0..j {
-            d -= a[k * n + j] * a[k * n + j];
+        let (done, rest) = a.split_at_mut(j * n);
+        let m = n - j;
+        let col = &mut rest[j..n];
+        let mut k = 0;
+        while k + 4 <= j {
+            let c0 = &done[k * n + j..k * n + n];
+            let c1 = &done[(k + 1) * n + j..(k + 1) * n + n];
+            let c2 = &done[(k + 2) * n + j..(k + 2) * n + n];
+            let c3 = &done[(k + 3) * n + j..(k + 3) * n + n];
+            let (l0, l1, l2, l3) = (c0[0], c1[0], c2[0], c3[0]);
+            let (c0, c1, c2, c3, out) = (&c0[..m], &c1[..m], &c2[..m], &c3[..m], &mut col[..m]);
+            for i in 0..m {
+                out[i] -= (c0[i] * l0 + c1[i] * l1) + (c2[i] * l2 + c3[i] * l3);
+            }
+            k += 4;
         }
+        for k in k..j {
+            let ck = &done[k * n + j..k * n + n];
+            let l = ck[0];
+            for (c, x) in col.iter_mut().zip(ck) {
+                *c -= x * l;
+            }
+        }
+        let d = col[0];
         if !(d > 0.0) {
             return false;
         }
         let d = d.sqrt();
-        a[j * n + j] = d;
-        for i in j + 1..n {
-            let mut s = a[j * n + i];
-            for k in 0..j {
-                s -= a[k * n + i] * a[k * n + j];
-            }
-            a[j * n + i] = s / d;
+        col[0] = d;
+        let inv = 1.0 / d;
+        for c in &mut col[1..] {
+            *c *= inv;
         }
     }
     // L y = b, then Lᵀ x = y.
-    for i in 0..n {
-        let mut s = b[i];
-        for k in 0..i {
-            s -= a[k * n + i] * b[k];
+    for j in 0..n {
+        let col = &a[j * n..(j + 1) * n];
+        b[j] /= col[j];
+        let bj = b[j];
+        if bj != 0.0 {
+            for (bi, l) in b[j + 1..n].iter_mut().zip(&col[j + 1..]) {
+                *bi -= l * bj;
+            }
         }
-        b[i] = s / a[i * n + i];
     }
     for i in (0..n).rev() {
-        let mut s = b[i];
-        for k in i + 1..n {
-            s -= a[i * n + k] * b[k];
-        }
-        b[i] = s / a[i * n + i];
+        let col = &a[i * n..(i + 1) * n];
+        let s = dot4(&col[i + 1..n], &b[i + 1..n]);
+        b[i] = (b[i] - s) / col[i];
     }
     true
 }
