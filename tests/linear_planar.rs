@@ -356,6 +356,7 @@ fn vehicle3d(p: &Planar, x0: f64) -> VehicleFile {
         }],
         control: None,
         beam: None,
+        modal: None,
         // The paper-verification checks run the paper's model; the exact-fidelity
         // check sets Exact.
         model: flexmc::schema::vehicle::ModelSettings {

@@ -174,6 +174,7 @@ fn small_vehicle(offset: [f64; 3]) -> VehicleFile {
         }],
         control: None,
         beam: None,
+        modal: None,
         model: Default::default(),
     }
 }

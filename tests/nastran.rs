@@ -7,59 +7,8 @@
 
 use flexmc::schema::nastran::parse_punch;
 
-/// NASTRAN's E13.6 number (`-1.234568E-01`: 7 significant digits, a signed two-digit
-/// exponent) right-justified in an 18-column field.
-fn e(x: f64) -> String {
-    let s = format!("{x:.6E}");
-    let (mant, exp) = s.split_once('E').unwrap();
-    let exp: i32 = exp.parse().unwrap();
-    let sign = if exp < 0 { '-' } else { '+' };
-    format!("{:>18}", format!("{mant}E{sign}{:02}", exp.abs()))
-}
-
-/// A punch writer: records padded to 72 columns and numbered in 73–80.
-struct Writer {
-    out: String,
-    seq: usize,
-}
-
-impl Writer {
-    fn rec(&mut self, s: &str) {
-        self.seq += 1;
-        self.out.push_str(&format!("{s:<72}{:>8}\n", self.seq));
-    }
-    fn header(&mut self, title: &str, subcase: u32) {
-        self.rec(&format!("$TITLE   = {title}"));
-        self.rec("$SUBTITLE=");
-        self.rec("$LABEL   =");
-        self.rec("$EIGENVECTOR");
-        self.rec("$REAL OUTPUT");
-        self.rec(&format!("$SUBCASE ID = {subcase:>11}"));
-    }
-    fn mode(&mut self, lambda: f64, mode: u32, grids: &[(u64, [f64; 6])], scalar: Option<u64>) {
-        self.rec(&format!(
-            "$EIGENVALUE = {}  MODE = {mode:>5}",
-            e(lambda).trim()
-        ));
-        for (id, v) in grids {
-            self.rec(&format!(
-                "{id:>10}       G{}{}{}",
-                e(v[0]),
-                e(v[1]),
-                e(v[2])
-            ));
-            self.rec(&format!(
-                "-CONT-            {}{}{}",
-                e(v[3]),
-                e(v[4]),
-                e(v[5])
-            ));
-        }
-        if let Some(s) = scalar {
-            self.rec(&format!("{s:>10}       S{}", e(0.5)));
-        }
-    }
-}
+mod common;
+use common::fem::Writer;
 
 /// Deterministic shapes: mode k, grid g, component c.
 fn shape(k: u32, g: u64, c: usize) -> f64 {
@@ -68,10 +17,7 @@ fn shape(k: u32, g: u64, c: usize) -> f64 {
 }
 
 fn sample() -> (String, Vec<(f64, u32, Vec<(u64, [f64; 6])>)>) {
-    let mut w = Writer {
-        out: String::new(),
-        seq: 0,
-    };
+    let mut w = Writer::new();
     w.header("BEAM FREE-FREE MODES", 1);
     let mut modes = Vec::new();
     for k in 1..=8u32 {

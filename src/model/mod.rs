@@ -4,5 +4,6 @@
 
 pub mod beam;
 pub mod control;
+pub mod modal;
 mod validate;
 pub mod vehicle;

@@ -154,6 +154,7 @@ pub fn load(path: impl AsRef<Path>) -> Result<Vehicle, VehicleError> {
         parse_toml(&text, &name)?
     };
     expand_beam(&mut def, path)?;
+    super::modal::expand_modal(&mut def, path)?;
     Vehicle::new(def, name)
 }
 

@@ -367,3 +367,271 @@ pub fn read_neutral(path: &std::path::Path) -> Result<FemModes, PunchError> {
     }
     Ok(out)
 }
+
+/// True for a NASTRAN spaced title such as `R E A L   E I G E N V A L U E S`: a run of
+/// at least six single capitals each followed by a blank.
+fn spaced_title(line: &str) -> bool {
+    let b = line.as_bytes();
+    let mut run = 0;
+    let mut i = 0;
+    while i + 1 < b.len() {
+        if b[i].is_ascii_uppercase() && b[i + 1] == b' ' && (i == 0 || b[i - 1] == b' ') {
+            run += 1;
+            if run >= 6 {
+                return true;
+            }
+            i += 2;
+            while i < b.len() && b[i] == b' ' {
+                i += 1;
+            }
+        } else {
+            run = 0;
+            i += 1;
+        }
+    }
+    false
+}
+
+/// Reads the f06 printed output of a real-eigenvalue analysis: the `R E A L   E I G E N
+/// V A L U E S` table (mode, extraction order, eigenvalue, radians, cycles, generalized
+/// mass, generalized stiffness) and every `R E A L   E I G E N V E C T O R   N O .  n`
+/// table (point ID, type, T1 T2 T3 R1 R2 R3), across page breaks: a line whose first
+/// character is `1` starts a page (title, date, `PAGE n`), `0` is a blank-line carriage
+/// control, and a table that continues on the next page repeats its `EIGENVALUE =` /
+/// `CYCLES =` header. Generalized masses come from the eigenvalue table; eigenvectors
+/// without a table entry keep `gen_mass` empty.
+pub fn parse_f06(text: &str, path: &str) -> Result<FemModes, PunchError> {
+    let err = |line: usize, reason: String| PunchError {
+        path: path.to_string(),
+        line,
+        reason,
+    };
+    let num = |s: &str, line: usize, what: &str| -> Result<f64, PunchError> {
+        let v: f64 = s
+            .parse()
+            .map_err(|_| err(line, format!("{what}: '{s}' is not a number")))?;
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(err(line, format!("{what}: '{s}' is not finite")))
+        }
+    };
+    #[derive(PartialEq)]
+    enum State {
+        Other,
+        Table,
+        Vectors,
+    }
+    let mut state = State::Other;
+    let mut out = FemModes::default();
+    // (mode → generalized mass, eigenvalue) from the eigenvalue table.
+    let mut table: BTreeMap<u32, (f64, f64, usize)> = BTreeMap::new();
+    let mut subcase = 0u32;
+    let mut eigenvalue: Option<(f64, usize)> = None;
+    let mut current: Option<usize> = None;
+    for (k, raw) in text.lines().enumerate() {
+        let line = k + 1;
+        let (cc, body) = match raw.chars().next() {
+            Some(c @ ('1' | '0' | '+')) => (c, &raw[1..]),
+            _ => (' ', raw),
+        };
+        if cc == '1' {
+            // Page header: title, date, page number.
+            if out.title.is_empty() {
+                out.title = body
+                    .split("  ")
+                    .find(|s| !s.trim().is_empty())
+                    .unwrap_or("")
+                    .trim()
+                    .to_string();
+            }
+            continue;
+        }
+        let t = body.trim();
+        if t.is_empty() {
+            continue;
+        }
+        if t.contains("C O M P L E X") {
+            return Err(err(
+                line,
+                "complex eigenvalue output where real modes are expected (SOL 103)".into(),
+            ));
+        }
+        if let Some(rest) = t.strip_prefix("SUBCASE") {
+            if let Some(v) = rest.split_whitespace().next().and_then(|v| v.parse().ok()) {
+                subcase = v;
+            }
+            continue;
+        }
+        if t.contains("R E A L   E I G E N V A L U E S") {
+            state = State::Table;
+            continue;
+        }
+        if let Some(v) = t.strip_prefix("EIGENVALUE =") {
+            let v = v.split_whitespace().next().unwrap_or("");
+            eigenvalue = Some((num(v, line, "EIGENVALUE")?, line));
+            state = State::Vectors;
+            continue;
+        }
+        if t.starts_with("CYCLES =") && t.contains("R E A L   E I G E N V E C T O R   N O .") {
+            let n: u32 = t
+                .rsplit(' ')
+                .next()
+                .and_then(|v| v.parse().ok())
+                .ok_or_else(|| err(line, format!("no eigenvector number in '{t}'")))?;
+            let (ev, _) = eigenvalue.take().ok_or_else(|| {
+                err(
+                    line,
+                    format!("eigenvector {n} without an EIGENVALUE = line before it"),
+                )
+            })?;
+            state = State::Vectors;
+            // The same number again: the table continues after a page break.
+            let same = current.map(|i| out.modes[i].mode == n && out.modes[i].subcase == subcase);
+            if same != Some(true) {
+                if out
+                    .modes
+                    .iter()
+                    .any(|m| m.mode == n && m.subcase == subcase)
+                {
+                    return Err(err(
+                        line,
+                        format!("eigenvector {n} appears twice (subcase {subcase})"),
+                    ));
+                }
+                out.modes.push(FemMode {
+                    mode: n,
+                    eigenvalue: ev,
+                    subcase,
+                    gen_mass: None,
+                    damping: None,
+                    grids: BTreeMap::new(),
+                });
+                current = Some(out.modes.len() - 1);
+            }
+            continue;
+        }
+        if spaced_title(t) {
+            // Another result table: the eigenvector (or eigenvalue) data end here.
+            state = State::Other;
+            current = None;
+            continue;
+        }
+        let f: Vec<&str> = t.split_whitespace().collect();
+        match state {
+            State::Other => {}
+            State::Table => {
+                // Rows: MODE NO., EXTRACTION ORDER, then five numbers; headers skipped.
+                if let (Some(m), true) = (f[0].parse::<u32>().ok(), f.len() == 7) {
+                    let ev = num(f[2], line, "EIGENVALUE")?;
+                    let gm = num(f[5], line, "GENERALIZED MASS")?;
+                    if table.insert(m, (gm, ev, line)).is_some() {
+                        return Err(err(
+                            line,
+                            format!("mode {m} appears twice in the eigenvalue table"),
+                        ));
+                    }
+                } else if f[0].parse::<u32>().is_ok() {
+                    return Err(err(
+                        line,
+                        format!("eigenvalue table row needs 7 fields, got {}", f.len()),
+                    ));
+                }
+            }
+            State::Vectors => {
+                let Ok(id) = f[0].parse::<u64>() else {
+                    // Column headers (POINT ID. TYPE T1 …) and messages.
+                    continue;
+                };
+                let Some(i) = current else {
+                    return Err(err(
+                        line,
+                        "eigenvector data before any eigenvector header".into(),
+                    ));
+                };
+                match f.get(1) {
+                    Some(&"G") => {
+                        if f.len() != 8 {
+                            return Err(err(
+                                line,
+                                format!(
+                                    "grid {id}: needs T1 T2 T3 R1 R2 R3, got {} values",
+                                    f.len() - 2
+                                ),
+                            ));
+                        }
+                        let mut v = [0.0; 6];
+                        for (c, name) in ["T1", "T2", "T3", "R1", "R2", "R3"].iter().enumerate() {
+                            v[c] = num(f[2 + c], line, name)?;
+                        }
+                        let m = &mut out.modes[i];
+                        if m.grids.insert(id, v).is_some() {
+                            return Err(err(
+                                line,
+                                format!("grid {id} appears twice in eigenvector {}", m.mode),
+                            ));
+                        }
+                    }
+                    Some(&"S") => out.scalar_points_skipped += 1,
+                    other => {
+                        return Err(err(
+                            line,
+                            format!(
+                                "point {id}: unknown point type '{}' (G or S)",
+                                other.unwrap_or(&"")
+                            ),
+                        ));
+                    }
+                }
+            }
+        }
+    }
+    if out.modes.is_empty() {
+        return Err(err(
+            0,
+            "no R E A L   E I G E N V E C T O R tables (not SOL 103 printed output?)".into(),
+        ));
+    }
+    for m in &mut out.modes {
+        if let Some((gm, _, _)) = table.get(&m.mode) {
+            m.gen_mass = Some(*gm);
+        }
+    }
+    Ok(out)
+}
+
+/// Every mode must carry the same grid points: a mode with fewer is a truncated file or
+/// a lost page.
+pub fn check_complete(m: &FemModes, path: &str) -> Result<(), PunchError> {
+    let Some(first) = m.modes.first() else {
+        return Ok(());
+    };
+    for md in &m.modes[1..] {
+        if md.grids.len() != first.grids.len() || !md.grids.keys().eq(first.grids.keys()) {
+            let missing: Vec<String> = first
+                .grids
+                .keys()
+                .filter(|g| !md.grids.contains_key(g))
+                .take(5)
+                .map(|g| g.to_string())
+                .collect();
+            return Err(PunchError {
+                path: path.to_string(),
+                line: 0,
+                reason: format!(
+                    "mode {} has {} grid points, mode {} has {}{} (a truncated file or a lost page?)",
+                    md.mode,
+                    md.grids.len(),
+                    first.mode,
+                    first.grids.len(),
+                    if missing.is_empty() {
+                        String::new()
+                    } else {
+                        format!("; missing grids {}", missing.join(", "))
+                    }
+                ),
+            });
+        }
+    }
+    Ok(())
+}

@@ -46,6 +46,11 @@ pub struct VehicleFile {
     /// solves it and fills `modes` and the Φ/Ψ rows of gridpoints that name a station.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub beam: Option<BeamRef>,
+    /// Elastic modes from FEM normal-modes output (NASTRAN punch or f06, or a neutral
+    /// table) instead of `[[modes]]`: [`crate::model::vehicle::load`] maps them into
+    /// `modes` and the Φ/Ψ rows of gridpoints that name a `fem_grid`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub modal: Option<ModalRef>,
     /// Model settings (`[model]`): which physics the dynamics include.
     #[serde(default)]
     pub model: ModelSettings,
@@ -95,6 +100,71 @@ pub struct BeamRef {
     pub damping: f64,
 }
 
+/// `[modal]`: which FEM output, in which units and frame, normalized how, and which
+/// modes of it the vehicle keeps.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModalRef {
+    /// FEM output, relative to the vehicle file: a punch file (`.pch`), printed output
+    /// (`.f06`), or a neutral table (`.csv`, `.parquet`).
+    pub file: String,
+    /// With a punch file of MAX- or POINT-normalized shapes: the f06 of the same run,
+    /// whose eigenvalue table gives the generalized masses.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gen_mass_file: Option<String>,
+    /// The FEM's length unit: `m`, `mm`, `cm`, `in` or `ft`.
+    pub length_unit: String,
+    /// The FEM's mass unit: `kg`, `t` (tonne, as in mm–t–s models), `slinch`
+    /// (lbf·s²/in = 175.1268 kg) or `slug` (lbf·s²/ft = 14.5939 kg).
+    pub mass_unit: String,
+    /// flexmc's x, y and z axes as signed FEM axes (`["-x", "y", "-z"]` for a FEM with
+    /// x aft and z the other way); a proper rotation. Default: the same axes.
+    #[serde(default = "same_axes")]
+    pub axes: [String; 3],
+    /// How the file's shapes are normalized: `mass` (generalized mass 1, the default),
+    /// `max` or `point` (rescaled by the generalized masses).
+    #[serde(default = "mass_norm")]
+    pub normalization: String,
+    /// Keep the shapes as delivered (in SI) with their generalized masses, instead of
+    /// rescaling them to unit generalized mass.
+    #[serde(default)]
+    pub keep_gen_mass: bool,
+    /// Modes below this frequency are rigid-body modes and are removed, Hz.
+    #[serde(default = "rigid_hz")]
+    pub rigid_below_hz: f64,
+    /// Keep the first `count` elastic modes (exactly one of `count`, `band_hz`, `ids`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub count: Option<usize>,
+    /// Keep the elastic modes with lo ≤ f ≤ hi, Hz.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub band_hz: Option<[f64; 2]>,
+    /// Keep these FEM mode numbers.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ids: Option<Vec<u32>>,
+    /// One modal damping ratio for every kept mode.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub damping: Option<f64>,
+    /// Damping ratio per FEM mode number, `[[mode, zeta], …]` (with `damping`: the
+    /// others get that value).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub damping_table: Vec<(u32, f64)>,
+    /// The subcase to read when the file has several.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub subcase: Option<u32>,
+}
+
+fn same_axes() -> [String; 3] {
+    ["x".into(), "y".into(), "z".into()]
+}
+
+fn mass_norm() -> String {
+    "mass".into()
+}
+
+fn rigid_hz() -> f64 {
+    0.1
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 /// The base (structure) body's rigid mass properties.
@@ -133,6 +203,10 @@ pub struct Gridpoint {
     /// station, carried rigidly to `position_m` (Φ = Φ_s + Ψ_s × (r − r_s), Ψ = Ψ_s).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub station: Option<String>,
+    /// With `[modal]`: the FEM grid ID whose eigenvector rows this point takes
+    /// (converted to flexmc's frame and units).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fem_grid: Option<u64>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -1,6 +1,8 @@
 //! Vehicle builders shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod fem;
+
 use flexmc::model::vehicle::*;
 
 pub fn diag(a: f64, b: f64, c: f64) -> [[f64; 3]; 3] {
@@ -16,6 +18,7 @@ pub fn gridpoint(name: &str, pos: [f64; 3], phi: Vec<Vec<f64>>, psi: Vec<Vec<f64
         mass_kg: 0.0,
         inertia_kg_m2: [[0.0; 3]; 3],
         station: None,
+        fem_grid: None,
     }
 }
 
@@ -88,6 +91,7 @@ pub fn rigid(
         conditions: vec![condition(1000.0, 0.0, 0.0, None)],
         control: None,
         beam: None,
+        modal: None,
         model: Default::default(),
     }
 }

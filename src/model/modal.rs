@@ -1,0 +1,507 @@
+//! `[modal]`: FEM normal modes mapped into a vehicle (issue 19, DOMAIN.md §8).
+//!
+//! The file's modes (`schema::nastran`: punch, f06 or neutral table) are converted to
+//! flexmc's conventions in this order:
+//!
+//! 1. **Units to SI, keeping the FEM's modal coordinate**: a translation row T (FEM
+//!    length per unit coordinate) becomes c_L T, a rotation row R (rad per unit
+//!    coordinate) stays R, and the generalized mass m (FEM mass × length² per unit
+//!    coordinate²; 1 for MASS normalization) becomes m c_M c_L². The kinetic energy
+//!    ½ m q̇² is then the same number in joules.
+//! 2. **Frame**: flexmc's axis i is the signed FEM axis `axes[i]`, a proper rotation
+//!    (translations and rotations, both vectors in a right-handed frame, turn alike).
+//!    Positions come from the vehicle file's gridpoints (an eigenvector output carries
+//!    no grid coordinates), so the FEM origin does not enter.
+//! 3. **Normalization**: shapes divided by √m′ (unit generalized mass, flexmc's η in
+//!    kg^½ m), or kept with `gen_mass = m′` when `keep_gen_mass` — the same dynamics.
+//!
+//! Rigid-body modes (below `rigid_below_hz`) are removed and reported; the kept modes
+//! are named `fem<n>` after their FEM mode number.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use crate::schema::nastran::{self, FemModes, PunchError};
+use crate::schema::vehicle::{Mode, VehicleFile};
+use crate::schema::{FieldError, InputError};
+
+/// What an import kept and removed.
+#[derive(Debug, Clone, Default)]
+pub struct ModalSummary {
+    /// The FEM file read.
+    pub file: String,
+    /// Kept modes: (FEM mode number, frequency Hz), in coordinate order.
+    pub kept: Vec<(u32, f64)>,
+    /// Rigid-body modes removed: (FEM mode number, frequency Hz).
+    pub rigid_removed: Vec<(u32, f64)>,
+    /// Elastic modes in the file not kept by the selection.
+    pub not_selected: usize,
+    /// Scalar points skipped while reading.
+    pub scalar_points_skipped: usize,
+    /// Length and mass factors to SI.
+    pub length_m: f64,
+    /// kg per FEM mass unit.
+    pub mass_kg: f64,
+}
+
+fn punch_err(e: PunchError) -> InputError {
+    InputError::Parse {
+        path: e.path,
+        line: e.line,
+        column: 0,
+        field: "modal".into(),
+        message: e.reason,
+    }
+}
+
+/// m per FEM length unit.
+pub fn length_factor(unit: &str) -> Option<f64> {
+    Some(match unit {
+        "m" => 1.0,
+        "mm" => 1e-3,
+        "cm" => 1e-2,
+        "in" => 0.0254,
+        "ft" => 0.3048,
+        _ => return None,
+    })
+}
+
+/// kg per FEM mass unit (slinch = lbf·s²/in = 0.45359237 × 9.80665 / 0.0254 kg).
+pub fn mass_factor(unit: &str) -> Option<f64> {
+    Some(match unit {
+        "kg" => 1.0,
+        "t" => 1e3,
+        "slinch" => 0.453_592_37 * 9.806_65 / 0.0254,
+        "slug" => 0.453_592_37 * 9.806_65 / 0.3048,
+        _ => return None,
+    })
+}
+
+/// Reads any supported FEM output by its extension.
+pub fn read_fem(path: &Path) -> Result<FemModes, InputError> {
+    let shown = path.display().to_string();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase())
+        .unwrap_or_default();
+    let text = || {
+        std::fs::read_to_string(path).map_err(|source| InputError::Io {
+            path: shown.clone(),
+            source,
+        })
+    };
+    let m = match ext.as_str() {
+        "pch" | "punch" => nastran::parse_punch(&text()?, &shown).map_err(punch_err)?,
+        "f06" => nastran::parse_f06(&text()?, &shown).map_err(punch_err)?,
+        "csv" | "parquet" => nastran::read_neutral(path).map_err(punch_err)?,
+        _ => {
+            return Err(InputError::Invalid(FieldError {
+                path: shown,
+                field: "modal.file".into(),
+                reason: format!(
+                    "'.{ext}': expected a punch file (.pch), printed output (.f06) or a neutral table (.csv, .parquet)"
+                ),
+            }))
+        }
+    };
+    Ok(m)
+}
+
+/// The signed-axis map of `axes`: row i of the result picks flexmc's axis i from FEM
+/// components.
+fn axis_map(
+    axes: &[String; 3],
+    inv: &dyn Fn(String, String) -> InputError,
+) -> Result<[[f64; 3]; 3], InputError> {
+    let mut r = [[0.0; 3]; 3];
+    let mut used = [false; 3];
+    for (i, a) in axes.iter().enumerate() {
+        let t = a.trim();
+        let (sign, name) = match t.strip_prefix('-') {
+            Some(n) => (-1.0, n),
+            None => (1.0, t.strip_prefix('+').unwrap_or(t)),
+        };
+        let j = match name {
+            "x" | "X" => 0,
+            "y" | "Y" => 1,
+            "z" | "Z" => 2,
+            _ => {
+                return Err(inv(
+                    format!("modal.axes[{i}]"),
+                    format!("'{a}': expected x, y or z with an optional sign"),
+                ))
+            }
+        };
+        if used[j] {
+            return Err(inv(
+                "modal.axes".into(),
+                format!("FEM axis {name} is used twice: {axes:?} is not a permutation"),
+            ));
+        }
+        used[j] = true;
+        r[i][j] = sign;
+    }
+    let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1])
+        - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
+        + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
+    if det < 0.0 {
+        return Err(inv(
+            "modal.axes".into(),
+            format!(
+                "{axes:?} is a reflection: a right-handed FEM frame maps to flexmc's by a rotation (flip the sign of one axis)"
+            ),
+        ));
+    }
+    Ok(r)
+}
+
+/// Resolves `[modal]` in place: fills `modes` and the Φ/Ψ rows of every gridpoint that
+/// names a `fem_grid`; afterwards the definition is an ordinary vehicle file. `path` is
+/// the vehicle file (FEM files are relative to it).
+pub fn expand_modal(
+    def: &mut VehicleFile,
+    path: &Path,
+) -> Result<Option<ModalSummary>, InputError> {
+    let Some(m) = def.modal.take() else {
+        return Ok(None);
+    };
+    let name = path.display().to_string();
+    let inv = |field: String, reason: String| {
+        InputError::Invalid(FieldError {
+            path: name.clone(),
+            field,
+            reason,
+        })
+    };
+    if !def.modes.is_empty() || def.elastic_matrices.is_some() || def.beam.is_some() {
+        return Err(inv(
+            "modal".into(),
+            "give one elastic model: [modal], [beam] or [[modes]] / [elastic_matrices]".into(),
+        ));
+    }
+    let c_l = length_factor(&m.length_unit).ok_or_else(|| {
+        inv(
+            "modal.length_unit".into(),
+            format!("'{}': expected m, mm, cm, in or ft", m.length_unit),
+        )
+    })?;
+    let c_m = mass_factor(&m.mass_unit).ok_or_else(|| {
+        inv(
+            "modal.mass_unit".into(),
+            format!("'{}': expected kg, t, slinch or slug", m.mass_unit),
+        )
+    })?;
+    let rot = axis_map(&m.axes, &inv)?;
+    let normalized = match m.normalization.as_str() {
+        "mass" => true,
+        "max" | "point" => false,
+        other => {
+            return Err(inv(
+                "modal.normalization".into(),
+                format!("'{other}': expected mass, max or point"),
+            ))
+        }
+    };
+    if !(m.rigid_below_hz.is_finite() && m.rigid_below_hz >= 0.0) {
+        return Err(inv(
+            "modal.rigid_below_hz".into(),
+            format!("must be finite and non-negative, got {}", m.rigid_below_hz),
+        ));
+    }
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let fem_path = dir.join(&m.file);
+    let shown = fem_path.display().to_string();
+    let mut fem = read_fem(&fem_path)?;
+    load_subcase(&mut fem, m.subcase, &shown, &inv)?;
+    nastran::check_complete(&fem, &shown).map_err(punch_err)?;
+    if let Some(g) = &m.gen_mass_file {
+        let gp = dir.join(g);
+        let gm = read_fem(&gp)?;
+        for md in &mut fem.modes {
+            if let Some(src) = gm
+                .modes
+                .iter()
+                .find(|x| x.mode == md.mode && x.gen_mass.is_some())
+            {
+                md.gen_mass = src.gen_mass;
+            }
+        }
+    }
+
+    // Rigid-body modes, then the selection, in frequency order.
+    let mut order: Vec<usize> = (0..fem.modes.len()).collect();
+    order.sort_by(|&a, &b| {
+        fem.modes[a]
+            .eigenvalue
+            .total_cmp(&fem.modes[b].eigenvalue)
+            .then(fem.modes[a].mode.cmp(&fem.modes[b].mode))
+    });
+    let mut summary = ModalSummary {
+        file: shown.clone(),
+        scalar_points_skipped: fem.scalar_points_skipped,
+        length_m: c_l,
+        mass_kg: c_m,
+        ..Default::default()
+    };
+    let mut elastic = Vec::new();
+    for &i in &order {
+        let md = &fem.modes[i];
+        if md.freq_hz() < m.rigid_below_hz {
+            summary.rigid_removed.push((md.mode, md.freq_hz()));
+        } else {
+            elastic.push(i);
+        }
+    }
+    let chosen: Vec<usize> = match (&m.count, &m.band_hz, &m.ids) {
+        (Some(n), None, None) => {
+            if *n > elastic.len() {
+                return Err(inv(
+                    "modal.count".into(),
+                    format!(
+                        "{n} modes asked for; {} has {} elastic modes above {} Hz",
+                        shown,
+                        elastic.len(),
+                        m.rigid_below_hz
+                    ),
+                ));
+            }
+            if *n > 0 && *n < elastic.len() {
+                let (a, b) = (&fem.modes[elastic[n - 1]], &fem.modes[elastic[*n]]);
+                if (a.freq_hz() - b.freq_hz()).abs() <= 1e-6 * b.freq_hz() {
+                    return Err(inv(
+                        "modal.count".into(),
+                        format!(
+                            "keeping {n} modes splits the degenerate pair {} / {} at {:.6} Hz; keep {} or {}",
+                            a.mode,
+                            b.mode,
+                            b.freq_hz(),
+                            n - 1,
+                            n + 1
+                        ),
+                    ));
+                }
+            }
+            elastic[..*n].to_vec()
+        }
+        (None, Some([lo, hi]), None) => {
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return Err(inv(
+                    "modal.band_hz".into(),
+                    format!("[{lo}, {hi}] is not a band (lo ≤ hi, finite)"),
+                ));
+            }
+            elastic
+                .iter()
+                .copied()
+                .filter(|&i| {
+                    let f = fem.modes[i].freq_hz();
+                    f >= *lo && f <= *hi
+                })
+                .collect()
+        }
+        (None, None, Some(ids)) => {
+            let mut out = Vec::new();
+            for id in ids {
+                let Some(i) = fem.modes.iter().position(|x| x.mode == *id) else {
+                    return Err(inv(
+                        "modal.ids".into(),
+                        format!("mode {id} has no eigenvector in {shown}"),
+                    ));
+                };
+                if !elastic.contains(&i) {
+                    return Err(inv(
+                        "modal.ids".into(),
+                        format!(
+                            "mode {id} ({:.3e} Hz) is a rigid-body mode (below rigid_below_hz = {} Hz)",
+                            fem.modes[i].freq_hz(),
+                            m.rigid_below_hz
+                        ),
+                    ));
+                }
+                if out.contains(&i) {
+                    return Err(inv(
+                        "modal.ids".into(),
+                        format!("mode {id} is listed twice"),
+                    ));
+                }
+                out.push(i);
+            }
+            out
+        }
+        _ => {
+            return Err(inv(
+                "modal".into(),
+                "say which modes to keep with exactly one of count, band_hz or ids".into(),
+            ))
+        }
+    };
+    if chosen.is_empty() {
+        return Err(inv("modal".into(), "the selection keeps no mode".into()));
+    }
+    summary.not_selected = elastic.len() - chosen.len();
+
+    // Damping: the table, then the one value, then the file's own column.
+    let table: BTreeMap<u32, f64> = m.damping_table.iter().copied().collect();
+    for (id, z) in &m.damping_table {
+        if !chosen.iter().any(|&i| fem.modes[i].mode == *id) {
+            return Err(inv(
+                "modal.damping_table".into(),
+                format!("mode {id} is not among the kept modes"),
+            ));
+        }
+        if !(z.is_finite() && *z >= 0.0) {
+            return Err(inv(
+                "modal.damping_table".into(),
+                format!("mode {id}: damping {z} must be finite and non-negative"),
+            ));
+        }
+    }
+    if let Some(z) = m.damping {
+        if !(z.is_finite() && z >= 0.0) {
+            return Err(inv(
+                "modal.damping".into(),
+                format!("must be finite and non-negative, got {z}"),
+            ));
+        }
+    }
+
+    let mut modes = Vec::new();
+    let mut scale = Vec::new();
+    for &i in &chosen {
+        let md = &fem.modes[i];
+        let gm_fem = match (normalized, md.gen_mass) {
+            (true, None) => 1.0,
+            (true, Some(g)) => {
+                if (g - 1.0).abs() > 1e-4 {
+                    return Err(inv(
+                        "modal.normalization".into(),
+                        format!(
+                            "mode {}: the file's generalized mass is {g}, not 1: MAX- or POINT-normalized shapes? (set normalization)",
+                            md.mode
+                        ),
+                    ));
+                }
+                g
+            }
+            (false, Some(g)) if g.is_finite() && g > 0.0 => g,
+            (false, _) => {
+                return Err(inv(
+                    "modal.normalization".into(),
+                    format!(
+                        "mode {}: {} normalization needs the generalized mass, which {} does not give (a punch file has none: name the run's f06 in gen_mass_file)",
+                        md.mode, m.normalization, shown
+                    ),
+                ))
+            }
+        };
+        let gm_si = gm_fem * c_m * c_l * c_l;
+        let damping = match (table.get(&md.mode), m.damping, md.damping) {
+            (Some(z), _, _) => *z,
+            (None, Some(z), _) => z,
+            (None, None, Some(z)) => z,
+            (None, None, None) => {
+                return Err(inv(
+                    "modal.damping".into(),
+                    format!(
+                        "no damping for mode {}: give damping (one ζ) or damping_table",
+                        md.mode
+                    ),
+                ))
+            }
+        };
+        let (s, gen_mass) = if m.keep_gen_mass {
+            (1.0, gm_si)
+        } else {
+            (1.0 / gm_si.sqrt(), 1.0)
+        };
+        scale.push(s);
+        summary.kept.push((md.mode, md.freq_hz()));
+        modes.push(Mode {
+            name: format!("fem{}", md.mode),
+            freq_hz: md.freq_hz(),
+            damping,
+            gen_mass,
+        });
+    }
+
+    for (gi, g) in def.gridpoints.iter_mut().enumerate() {
+        let Some(id) = g.fem_grid else {
+            if g.phi.is_empty() && g.psi.is_empty() && g.station.is_none() {
+                return Err(inv(
+                    format!("gridpoints[{}].fem_grid", g.name),
+                    "with [modal], a gridpoint needs a fem_grid (or explicit phi and psi)".into(),
+                ));
+            }
+            continue;
+        };
+        if !g.phi.is_empty() || !g.psi.is_empty() || g.station.is_some() {
+            return Err(inv(
+                format!("gridpoints[{}]", g.name),
+                "give a fem_grid or phi/psi rows (or a station), not more than one".into(),
+            ));
+        }
+        let first = &fem.modes[chosen[0]];
+        if !first.grids.contains_key(&id) {
+            let known: Vec<String> = first.grids.keys().take(8).map(|k| k.to_string()).collect();
+            return Err(inv(
+                format!("gridpoints[{gi}].fem_grid"),
+                format!(
+                    "grid {id} (gridpoint '{}') is not in {shown} ({} grids: {}{})",
+                    g.name,
+                    first.grids.len(),
+                    known.join(", "),
+                    if first.grids.len() > 8 { ", …" } else { "" }
+                ),
+            ));
+        }
+        let (mut phi, mut psi) = (vec![Vec::new(); 3], vec![Vec::new(); 3]);
+        for (k, &i) in chosen.iter().enumerate() {
+            let v = fem.modes[i].grids[&id];
+            for d in 0..3 {
+                let (mut t, mut r) = (0.0, 0.0);
+                for j in 0..3 {
+                    t += rot[d][j] * v[j];
+                    r += rot[d][j] * v[3 + j];
+                }
+                phi[d].push(t * c_l * scale[k]);
+                psi[d].push(r * scale[k]);
+            }
+        }
+        g.phi = phi;
+        g.psi = psi;
+        g.fem_grid = None;
+    }
+    def.modes = modes;
+    Ok(Some(summary))
+}
+
+/// Keeps one subcase's modes: the one asked for, or the only one there is.
+fn load_subcase(
+    fem: &mut FemModes,
+    want: Option<u32>,
+    shown: &str,
+    inv: &dyn Fn(String, String) -> InputError,
+) -> Result<u32, InputError> {
+    let mut subs: Vec<u32> = fem.modes.iter().map(|m| m.subcase).collect();
+    subs.sort_unstable();
+    subs.dedup();
+    let sub = match (want, subs.as_slice()) {
+        (Some(s), _) if subs.contains(&s) => s,
+        (Some(s), _) => {
+            return Err(inv(
+                "modal.subcase".into(),
+                format!("{shown} has no subcase {s} (subcases: {subs:?})"),
+            ))
+        }
+        (None, [one]) => *one,
+        (None, _) => {
+            return Err(inv(
+                "modal.subcase".into(),
+                format!("{shown} has subcases {subs:?}: say which one"),
+            ))
+        }
+    };
+    fem.modes.retain(|m| m.subcase == sub);
+    Ok(sub)
+}

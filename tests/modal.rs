@@ -1,0 +1,648 @@
+//! Issue 19: FEM normal modes into a vehicle. The beam generator's free-free modes of
+//! the fin missile, written by independent NASTRAN writers (tests/common/fem.rs) in
+//! inches and slinch, in a FEM frame with x aft and z reversed, six rigid-body modes
+//! in front — as a punch file (the shipped `dispersions/vehicles/fem/fin-missile.pch`)
+//! and as f06 printed output — and imported through `[modal]`, give back the beam
+//! vehicle: frequencies and shapes to the print precision (1e-6), the linear model and
+//! the margins to 1e-6. Then MAX normalization, rigid-body removal and every refusal.
+
+mod common;
+
+use common::fem::{self, Mode};
+use flexmc::dynamics::linear::{assemble, LinearOptions};
+use flexmc::frequency::margins::{analyze, GridOptions};
+use flexmc::model::vehicle::{load, parse_toml, Vehicle};
+use std::path::{Path, PathBuf};
+
+const BEAM_VEHICLE: &str = "dispersions/vehicles/fin-missile.toml";
+const FEM_VEHICLE: &str = "dispersions/vehicles/fin-missile-fem.toml";
+const SHIPPED_PUNCH: &str = "dispersions/vehicles/fem/fin-missile.pch";
+/// Elastic modes written (the vehicle keeps 6).
+const WRITTEN: usize = 10;
+
+const INCH: f64 = 0.0254;
+
+/// kg per slinch (lbf·s²/in), from the definitions of the pound and g.
+fn slinch() -> f64 {
+    0.453_592_37 * 9.806_65 / INCH
+}
+
+/// flexmc axes → the FEM's: x aft, y the same, z reversed (a rotation by π about y).
+fn to_fem(v: [f64; 3]) -> [f64; 3] {
+    [-v[0], v[1], -v[2]]
+}
+
+/// The FEM model's grids: one per beam station (100 + k, on the axis) and one per
+/// vehicle gridpoint (its `fem_grid`), rigidly attached to its beam station as the
+/// beam vehicle's gridpoints are: (grid ID, station index, position m, flexmc frame).
+fn grids() -> (flexmc::model::beam::BeamModes, Vec<(u64, usize, [f64; 3])>) {
+    let beam = flexmc::model::beam::load(
+        Path::new("dispersions/vehicles/beams/fin-missile.toml"),
+        WRITTEN,
+    )
+    .unwrap();
+    let text = |p: &str| std::fs::read_to_string(p).unwrap();
+    let (b, f) = (
+        parse_toml(&text(BEAM_VEHICLE), BEAM_VEHICLE).unwrap(),
+        parse_toml(&text(FEM_VEHICLE), FEM_VEHICLE).unwrap(),
+    );
+    let mut out: Vec<(u64, usize, [f64; 3])> = beam
+        .x_m
+        .iter()
+        .enumerate()
+        .map(|(k, x)| (100 + k as u64, k, [*x, 0.0, 0.0]))
+        .collect();
+    for (gb, gf) in b.gridpoints.iter().zip(&f.gridpoints) {
+        assert_eq!(gb.name, gf.name);
+        assert_eq!(gb.position_m, gf.position_m);
+        let st = gb.station.as_ref().unwrap();
+        let k = beam.station_names.iter().position(|n| n == st).unwrap();
+        out.push((gf.fem_grid.unwrap(), k, gf.position_m));
+    }
+    (beam, out)
+}
+
+/// The modes in FEM units and frame: six rigid-body modes (tiny eigenvalues, two
+/// negative), then the beam's elastic modes, MASS-normalized in slinch and inches —
+/// or MAX-normalized (largest component 1) with their generalized masses.
+fn fem_modes(max_norm: bool) -> Vec<Mode> {
+    let (beam, grids) = grids();
+    let sm = slinch().sqrt();
+    let mut modes = Vec::new();
+    let rigid_lambda = [-2.1e-9, 1.3e-9, 4.0e-10, -7.7e-10, 2.2e-9, 9.1e-10];
+    for (k, lambda) in rigid_lambda.iter().enumerate() {
+        let rows = grids
+            .iter()
+            .map(|(id, _, pos)| {
+                let p = to_fem(pos.map(|x| x / INCH));
+                let mut v = [0.0; 6];
+                if k < 3 {
+                    v[k] = 1.0;
+                } else {
+                    let a = k - 3;
+                    let e = [0, 1, 2].map(|i| if i == a { 1.0 } else { 0.0 });
+                    let t = [
+                        e[1] * p[2] - e[2] * p[1],
+                        e[2] * p[0] - e[0] * p[2],
+                        e[0] * p[1] - e[1] * p[0],
+                    ];
+                    v[..3].copy_from_slice(&t);
+                    v[3 + a] = 1.0;
+                }
+                (*id, v)
+            })
+            .collect();
+        modes.push(Mode {
+            lambda: *lambda,
+            id: 1 + k as u32,
+            gen_mass: 1.0,
+            grids: rows,
+        });
+    }
+    for (i, bm) in beam.modes.iter().enumerate() {
+        let mut rows: Vec<(u64, [f64; 6])> = grids
+            .iter()
+            .map(|(id, st, pos)| {
+                let (f, p) = (bm.phi.column(*st), bm.psi.column(*st));
+                let r = [pos[0] - beam.x_m[*st], pos[1], pos[2]];
+                let phi = [
+                    f[0] + p[1] * r[2] - p[2] * r[1],
+                    f[1] + p[2] * r[0] - p[0] * r[2],
+                    f[2] + p[0] * r[1] - p[1] * r[0],
+                ];
+                // φ_FEM = φ_SI √c_M (translation), ψ_FEM = ψ_SI √c_M c_L (rotation): the
+                // FEM's modal coordinate is in slinch^½ in.
+                let (t, w) = (to_fem(phi), to_fem([p[0], p[1], p[2]]));
+                let mut v = [0.0; 6];
+                for c in 0..3 {
+                    v[c] = t[c] * sm;
+                    v[3 + c] = w[c] * sm * INCH;
+                }
+                (*id, v)
+            })
+            .collect();
+        let mut gen_mass = 1.0;
+        if max_norm {
+            let big = rows
+                .iter()
+                .flat_map(|(_, v)| v.iter())
+                .fold(0.0f64, |a, x| a.max(x.abs()));
+            for (_, v) in &mut rows {
+                v.iter_mut().for_each(|x| *x /= big);
+            }
+            gen_mass = 1.0 / (big * big);
+        }
+        modes.push(Mode {
+            lambda: (std::f64::consts::TAU * bm.freq_hz).powi(2),
+            id: 7 + i as u32,
+            gen_mass,
+            grids: rows,
+        });
+    }
+    modes
+}
+
+const TITLE: &str = "FIN MISSILE FREE-FREE NORMAL MODES";
+
+/// A scratch copy of the FEM vehicle whose `[modal]` reads `fem_file` with `edits`
+/// (key = value lines replacing the shipped ones, or added).
+fn vehicle_with(name: &str, fem_file: &Path, edits: &[(&str, &str)]) -> PathBuf {
+    let dir = common::scratch("modal", name);
+    let mut text = std::fs::read_to_string(FEM_VEHICLE).unwrap().replace(
+        "file = \"fem/fin-missile.pch\"",
+        &format!("file = {:?}", fem_file.display().to_string()),
+    );
+    for (k, v) in edits {
+        let start = text.find("[modal]").unwrap();
+        let end = start + text[start..].find("\n\n").unwrap();
+        let block = &text[start..end];
+        let new_block = match block.lines().position(|l| l.starts_with(&format!("{k} ="))) {
+            Some(i) => block
+                .lines()
+                .enumerate()
+                .filter_map(|(j, l)| {
+                    if j != i {
+                        Some(l.to_string())
+                    } else if v.is_empty() {
+                        None
+                    } else {
+                        Some(format!("{k} = {v}"))
+                    }
+                })
+                .collect::<Vec<_>>()
+                .join("\n"),
+            None => format!("{block}\n{k} = {v}"),
+        };
+        text = text.replacen(block, &new_block, 1);
+    }
+    let p = dir.join("vehicle.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Largest differences between two vehicles of the same structure: (frequency
+/// relative, shapes relative to each mode's largest entry, linear-model rows
+/// relative to their largest entry, margins relative).
+fn differences(a: &Vehicle, b: &Vehicle) -> (f64, f64, f64, f64) {
+    assert_eq!(a.def.modes.len(), b.def.modes.len());
+    let df = a
+        .def
+        .modes
+        .iter()
+        .zip(&b.def.modes)
+        .map(|(x, y)| (x.freq_hz - y.freq_hz).abs() / y.freq_hz)
+        .fold(0.0, f64::max);
+    let mut ds: f64 = 0.0;
+    for k in 0..b.def.modes.len() {
+        let big = b
+            .def
+            .gridpoints
+            .iter()
+            .flat_map(|g| g.phi.iter().chain(&g.psi).map(move |r| r[k].abs()))
+            .fold(0.0, f64::max);
+        for (ga, gb) in a.def.gridpoints.iter().zip(&b.def.gridpoints) {
+            for (ra, rb) in ga.phi.iter().zip(&gb.phi).chain(ga.psi.iter().zip(&gb.psi)) {
+                ds = ds.max((ra[k] - rb[k]).abs() / big);
+            }
+        }
+    }
+    let (la, lb) = (
+        assemble(a, 0, LinearOptions::default()).unwrap(),
+        assemble(b, 0, LinearOptions::default()).unwrap(),
+    );
+    let mut dl: f64 = 0.0;
+    for (x, y) in [
+        (&la.e, &lb.e),
+        (&la.a, &lb.a),
+        (&la.b, &lb.b),
+        (&la.c, &lb.c),
+        (&la.d, &lb.d),
+    ] {
+        // Each row against its largest entry (rows mix terms of very different size
+        // that cancel, so single entries can carry the inputs' rounding amplified).
+        for i in 0..y.nrows() {
+            let scale = y.row(i).abs().max();
+            if scale > 0.0 {
+                let d = (x.row(i) - y.row(i)).abs().max();
+                dl = dl.max(d / scale);
+            }
+        }
+    }
+    let margins = |v: &Vehicle| {
+        let ctrl = flexmc::model::control::validate(v, v.def.control.as_ref().unwrap()).unwrap();
+        let r = analyze(v, 0, &ctrl, Default::default(), &GridOptions::default()).unwrap();
+        let mut out = Vec::new();
+        for l in &r.loops {
+            out.extend(
+                [l.classical.gm_high_all_db, l.classical.pm_deg]
+                    .into_iter()
+                    .flatten(),
+            );
+            out.push(l.disk.alpha);
+        }
+        out.extend(r.modes.iter().map(|m| m.peak_gain_db));
+        out
+    };
+    let (ma, mb) = (margins(a), margins(b));
+    assert_eq!(ma.len(), mb.len());
+    let dm = ma
+        .iter()
+        .zip(&mb)
+        .map(|(x, y)| (x - y).abs() / y.abs().max(1e-3))
+        .fold(0.0, f64::max);
+    (df, ds, dl, dm)
+}
+
+fn assert_same_vehicle(what: &str, a: &Vehicle, b: &Vehicle) {
+    let (df, ds, dl, dm) = differences(a, b);
+    println!(
+        "{what}: frequencies {df:.1e}, shapes {ds:.1e} of the largest entry, linear model {dl:.1e}, margins {dm:.1e}"
+    );
+    assert!(
+        df <= 1e-6 && ds <= 1e-6 && dl <= 1e-6 && dm <= 1e-6,
+        "{what}"
+    );
+}
+
+/// The shipped punch file is the independent writer's output (re-record with
+/// FLEXMC_BLESS=1), and the vehicle that reads it is the beam vehicle again.
+#[test]
+fn shipped_punch_file_in_inches_and_slinch_x_aft_gives_back_the_beam_vehicle() {
+    let text = fem::punch(TITLE, &fem_modes(false));
+    if std::env::var_os("FLEXMC_BLESS").is_some() {
+        std::fs::write(SHIPPED_PUNCH, &text).unwrap();
+    }
+    assert_eq!(
+        std::fs::read_to_string(SHIPPED_PUNCH).unwrap(),
+        text,
+        "{SHIPPED_PUNCH} is not the writer's output (FLEXMC_BLESS=1 re-records it)"
+    );
+    let (beam, fem) = (load(BEAM_VEHICLE).unwrap(), load(FEM_VEHICLE).unwrap());
+    assert_same_vehicle("punch, MASS, in/slinch, x aft", &fem, &beam);
+    // Not vacuous: the FEM numbers are not SI numbers, and the frame is turned.
+    let m = flexmc::schema::nastran::parse_punch(&text, "x.pch").unwrap();
+    let imu = m.modes[6].grids[&205];
+    let g = &beam.def.gridpoints[4];
+    assert!((imu[2] / g.phi[2][0] + slinch().sqrt()).abs() < 1e-5 * slinch().sqrt());
+}
+
+/// f06 printed output of MAX-normalized shapes with their generalized masses, a new
+/// page every 4 rows (so every eigenvector table breaks across pages): the same vehicle.
+#[test]
+fn f06_with_max_normalization_and_page_breaks_inside_tables_gives_back_the_beam_vehicle() {
+    let dir = common::scratch("modal", "f06");
+    let f06 = dir.join("fin.f06");
+    std::fs::write(&f06, fem::f06(TITLE, &fem_modes(true), 4)).unwrap();
+    let p = vehicle_with("f06-vehicle", &f06, &[("normalization", "\"max\"")]);
+    let (beam, fem) = (load(BEAM_VEHICLE).unwrap(), load(&p).unwrap());
+    assert_same_vehicle("f06, MAX, page breaks", &fem, &beam);
+    // Kept as delivered: the same dynamics with generalized masses ≠ 1.
+    let p = vehicle_with(
+        "f06-keep",
+        &f06,
+        &[("normalization", "\"max\""), ("keep_gen_mass", "true")],
+    );
+    let kept = load(&p).unwrap();
+    assert!(kept
+        .def
+        .modes
+        .iter()
+        .all(|m| (m.gen_mass - 1.0).abs() > 1e-3));
+    let (la, lb) = (
+        assemble(&kept, 0, LinearOptions::default())
+            .unwrap()
+            .standard()
+            .unwrap(),
+        assemble(&beam, 0, LinearOptions::default())
+            .unwrap()
+            .standard()
+            .unwrap(),
+    );
+    // Transfer functions agree (the modal coordinates are scaled, the outputs not).
+    let s = nalgebra::Complex::new(0.0, std::f64::consts::TAU * 7.0);
+    let tf = |ss: &flexmc::dynamics::linear::StateSpace| {
+        let n = ss.a.nrows();
+        let m = nalgebra::DMatrix::<nalgebra::Complex<f64>>::identity(n, n) * s
+            - ss.a.map(|x| nalgebra::Complex::new(x, 0.0));
+        let x = m
+            .lu()
+            .solve(&ss.b.map(|x| nalgebra::Complex::new(x, 0.0)))
+            .unwrap();
+        ss.c.map(|x| nalgebra::Complex::new(x, 0.0)) * x
+    };
+    let (ga, gb) = (tf(&la), tf(&lb));
+    let worst = ga
+        .iter()
+        .zip(gb.iter())
+        .map(|(x, y)| (x - y).norm() / gb.iter().map(|z| z.norm()).fold(0.0, f64::max))
+        .fold(0.0, f64::max);
+    println!("keep_gen_mass: transfer functions at 7 Hz differ by {worst:.1e}");
+    assert!(worst < 1e-6);
+}
+
+/// MAX-normalized shapes in a punch file, generalized masses from the run's f06: the
+/// same vehicle as the MASS-normalized punch; without the f06 the import says what is
+/// missing.
+#[test]
+fn max_normalized_punch_rescaled_by_the_f06_generalized_masses_equals_mass_normalized() {
+    let dir = common::scratch("modal", "max-punch");
+    let (pch, f06) = (dir.join("max.pch"), dir.join("max.f06"));
+    let max = fem_modes(true);
+    std::fs::write(&pch, fem::punch(TITLE, &max)).unwrap();
+    std::fs::write(&f06, fem::f06(TITLE, &max, 1000)).unwrap();
+    let p = vehicle_with(
+        "max-punch-vehicle",
+        &pch,
+        &[
+            ("normalization", "\"max\""),
+            ("gen_mass_file", &format!("{:?}", f06.display().to_string())),
+        ],
+    );
+    let (mass, maxv) = (load(FEM_VEHICLE).unwrap(), load(&p).unwrap());
+    assert_same_vehicle("punch MAX + f06 masses vs punch MASS", &maxv, &mass);
+    let p = vehicle_with("max-punch-no-f06", &pch, &[("normalization", "\"max\"")]);
+    let e = load(&p).unwrap_err().to_string();
+    assert!(
+        e.contains("mode 7") && e.contains("gen_mass_file") && e.contains("modal.normalization"),
+        "{e}"
+    );
+}
+
+/// Rigid-body modes below the threshold are removed and reported; the selection keeps
+/// what it says (count, band, ids).
+#[test]
+fn rigid_body_modes_are_removed_and_reported_and_selections_keep_what_they_say() {
+    let text = std::fs::read_to_string(FEM_VEHICLE).unwrap();
+    let mut def = parse_toml(&text, FEM_VEHICLE).unwrap();
+    let s = flexmc::model::modal::expand_modal(&mut def, Path::new(FEM_VEHICLE))
+        .unwrap()
+        .unwrap();
+    let rigid: Vec<u32> = s.rigid_removed.iter().map(|r| r.0).collect();
+    let mut sorted = rigid.clone();
+    sorted.sort_unstable();
+    assert_eq!(sorted, vec![1, 2, 3, 4, 5, 6]);
+    assert_eq!(
+        s.kept.iter().map(|k| k.0).collect::<Vec<_>>(),
+        vec![7, 8, 9, 10, 11, 12]
+    );
+    assert_eq!(s.not_selected, WRITTEN - 6);
+    assert!((s.mass_kg - 175.126_835).abs() < 1e-5 && s.length_m == INCH);
+    let names: Vec<&str> = def.modes.iter().map(|m| m.name.as_str()).collect();
+    assert_eq!(names, ["fem7", "fem8", "fem9", "fem10", "fem11", "fem12"]);
+    let shipped = Path::new(SHIPPED_PUNCH).canonicalize().unwrap();
+    // A band and a list.
+    let all = load(FEM_VEHICLE).unwrap();
+    let (f3, f6) = (all.def.modes[2].freq_hz, all.def.modes[5].freq_hz);
+    let band = format!("[{}, {}]", f3 * 0.999, f6 * 1.001);
+    let v = load(vehicle_with(
+        "band",
+        &shipped,
+        &[("count", ""), ("band_hz", &band)],
+    ))
+    .unwrap();
+    assert_eq!(v.def.modes.len(), 4);
+    assert_eq!(v.def.modes[0].name, all.def.modes[2].name);
+    let v = load(vehicle_with(
+        "ids",
+        &shipped,
+        &[("count", ""), ("ids", "[12, 7]")],
+    ))
+    .unwrap();
+    assert_eq!(
+        v.def
+            .modes
+            .iter()
+            .map(|m| m.name.as_str())
+            .collect::<Vec<_>>(),
+        ["fem12", "fem7"]
+    );
+    // Per-mode damping overrides the one value.
+    let v = load(vehicle_with(
+        "damping",
+        &shipped,
+        &[("damping_table", "[[8, 0.03]]")],
+    ))
+    .unwrap();
+    assert_eq!(v.def.modes[1].damping, 0.03);
+    assert_eq!(v.def.modes[0].damping, 0.01);
+}
+
+/// Each refusal names the file and the field, line, grid or mode.
+#[test]
+fn bad_modal_input_is_refused_naming_what_is_wrong() {
+    let dir = common::scratch("modal", "refusals");
+    let shipped = Path::new(SHIPPED_PUNCH).canonicalize().unwrap();
+    let text = std::fs::read_to_string(&shipped).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let write = |name: &str, body: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, body).unwrap();
+        p
+    };
+    // Cut at a record boundary (four grids of the last mode lost) and inside a grid's
+    // G / -CONT- pair.
+    let truncated = write(
+        "truncated.pch",
+        &(lines[..lines.len() - 8].join("\n") + "\n"),
+    );
+    let cut = write("cut.pch", &(lines[..lines.len() - 7].join("\n") + "\n"));
+    let complex = write(
+        "complex.pch",
+        &text.replace("$REAL OUTPUT", "$REAL-IMAGINARY OUTPUT"),
+    );
+    let f06_complex = write(
+        "complex.f06",
+        &fem::f06(TITLE, &fem_modes(false), 1000).replace(
+            "R E A L   E I G E N V A L U E S",
+            "C O M P L E X   E I G E N V A L U E S",
+        ),
+    );
+    let f06_max = write("max.f06", &fem::f06(TITLE, &fem_modes(true), 1000));
+    let gp = |g: &str| format!("fem_grid = {g}");
+    let cases: Vec<(
+        PathBuf,
+        Vec<(&str, &str)>,
+        Option<(&str, String)>,
+        Vec<&str>,
+    )> = vec![
+        (
+            truncated,
+            vec![],
+            None,
+            vec![
+                "truncated.pch",
+                "mode 16 has 18 grid points, mode 1 has 22",
+                "missing grids 202, 203, 204, 205",
+                "truncated file",
+            ],
+        ),
+        (
+            cut,
+            vec![],
+            None,
+            vec!["cut.pch:", "the file ends before its -CONT- record"],
+        ),
+        (complex, vec![], None, vec!["complex.pch", "complex output"]),
+        (
+            f06_complex,
+            vec![],
+            None,
+            vec!["complex.f06", "complex eigenvalue output"],
+        ),
+        (
+            f06_max.clone(),
+            vec![],
+            None,
+            vec!["modal.normalization", "mode 7", "not 1"],
+        ),
+        (
+            shipped.clone(),
+            vec![],
+            Some(("fem_grid = 205", gp("999"))),
+            vec![
+                "gridpoints[4].fem_grid",
+                "grid 999",
+                "'imu'",
+                "fin-missile.pch",
+            ],
+        ),
+        (
+            shipped.clone(),
+            vec![("axes", "[\"-x\", \"y\", \"z\"]")],
+            None,
+            vec!["modal.axes", "reflection"],
+        ),
+        (
+            shipped.clone(),
+            vec![("axes", "[\"x\", \"x\", \"z\"]")],
+            None,
+            vec!["modal.axes", "used twice"],
+        ),
+        (
+            shipped.clone(),
+            vec![("length_unit", "\"furlong\"")],
+            None,
+            vec!["modal.length_unit", "furlong"],
+        ),
+        (
+            shipped.clone(),
+            vec![("mass_unit", "\"lbm\"")],
+            None,
+            vec!["modal.mass_unit", "slinch"],
+        ),
+        (
+            shipped.clone(),
+            vec![("damping", "")],
+            None,
+            vec!["modal.damping", "no damping for mode 7"],
+        ),
+        (
+            shipped.clone(),
+            vec![("count", "40")],
+            None,
+            vec!["modal.count", "10 elastic modes"],
+        ),
+        (
+            shipped.clone(),
+            vec![("count", "5")],
+            None,
+            vec!["modal.count", "degenerate pair"],
+        ),
+        (
+            shipped.clone(),
+            vec![("count", ""), ("ids", "[3]")],
+            None,
+            vec!["modal.ids", "rigid-body mode"],
+        ),
+        (
+            shipped.clone(),
+            vec![("count", ""), ("ids", "[77]")],
+            None,
+            vec!["modal.ids", "mode 77 has no eigenvector"],
+        ),
+        (
+            shipped.clone(),
+            vec![("count", "")],
+            None,
+            vec!["modal", "exactly one of count, band_hz or ids"],
+        ),
+        (
+            shipped.clone(),
+            vec![("damping_table", "[[3, 0.02]]")],
+            None,
+            vec!["modal.damping_table", "mode 3 is not among the kept modes"],
+        ),
+        (
+            write("modes.txt", "x"),
+            vec![],
+            None,
+            vec!["modal.file", ".txt"],
+        ),
+    ];
+    for (i, (fem_file, edits, grid_edit, want)) in cases.into_iter().enumerate() {
+        let p = vehicle_with(&format!("case{i}"), &fem_file, &edits);
+        if let Some((from, to)) = grid_edit {
+            let t = std::fs::read_to_string(&p).unwrap().replace(from, &to);
+            std::fs::write(&p, t).unwrap();
+        }
+        let e = load(&p).unwrap_err().to_string();
+        for w in &want {
+            assert!(e.contains(w), "case {i}: expected '{w}' in: {e}");
+        }
+    }
+}
+
+/// An excerpt in the layout of a real solver's f06, values checked by hand: page
+/// headers (`1` in column 1, title, date, `PAGE n`), `0` carriage controls, the
+/// eigenvalue table with its two-line column header, and an eigenvector table that
+/// breaks across a page with its `EIGENVALUE =` / `CYCLES =` header repeated; a scalar
+/// point is skipped.
+#[test]
+fn f06_reader_reads_a_hand_checked_excerpt_in_a_solver_layout() {
+    let text = "\
+1    BEAM MODES                                                             DECEMBER  18, 2026  NASTRAN  6/ 1/26   PAGE     9
+     FREE-FREE
+0                                                                                                            SUBCASE 1
+ 
+                                              R E A L   E I G E N V A L U E S
+   MODE    EXTRACTION      EIGENVALUE            RADIANS             CYCLES            GENERALIZED         GENERALIZED
+    NO.       ORDER                                                                       MASS              STIFFNESS
+        1         1        -3.125000E-08        1.767767E-04        2.813488E-05        1.000000E+00       -3.125000E-08
+        2         2         3.947842E+03        6.283185E+01        1.000000E+01        2.500000E+00        9.869604E+03
+1    BEAM MODES                                                             DECEMBER  18, 2026  NASTRAN  6/ 1/26   PAGE    10
+     FREE-FREE
+0                                                                                                            SUBCASE 1
+      EIGENVALUE =  3.947842E+03
+          CYCLES =  1.000000E+01         R E A L   E I G E N V E C T O R   N O .          2
+ 
+      POINT ID.   TYPE          T1             T2             T3             R1             R2             R3
+0           11      G      0.0            1.000000E+00   0.0            0.0            0.0           -2.500000E-02
+            12      G      0.0            5.000000E-01   0.0            0.0            0.0           -3.000000E-02
+1    BEAM MODES                                                             DECEMBER  18, 2026  NASTRAN  6/ 1/26   PAGE    11
+     FREE-FREE
+0                                                                                                            SUBCASE 1
+      EIGENVALUE =  3.947842E+03
+          CYCLES =  1.000000E+01         R E A L   E I G E N V E C T O R   N O .          2
+ 
+      POINT ID.   TYPE          T1             T2             T3             R1             R2             R3
+0           13      G      0.0           -7.500000E-01   0.0            0.0            0.0            1.250000E-02
+           901      S      4.000000E-01
+";
+    let m = flexmc::schema::nastran::parse_f06(text, "excerpt.f06").unwrap();
+    assert_eq!(m.title, "BEAM MODES");
+    assert_eq!(m.modes.len(), 1);
+    assert_eq!(m.scalar_points_skipped, 1);
+    let md = &m.modes[0];
+    assert_eq!((md.mode, md.subcase), (2, 1));
+    assert_eq!(md.gen_mass, Some(2.5));
+    assert!((md.freq_hz() - 10.0).abs() < 1e-6);
+    assert_eq!(md.grids.len(), 3);
+    assert_eq!(md.grids[&11], [0.0, 1.0, 0.0, 0.0, 0.0, -0.025]);
+    assert_eq!(md.grids[&12], [0.0, 0.5, 0.0, 0.0, 0.0, -0.03]);
+    assert_eq!(md.grids[&13], [0.0, -0.75, 0.0, 0.0, 0.0, 0.0125]);
+    // A row with a missing component names its line.
+    let bad = text.replace("-3.000000E-02\n", "\n");
+    let e = flexmc::schema::nastran::parse_f06(&bad, "excerpt.f06").unwrap_err();
+    assert_eq!(e.line, 18, "{e}");
+    assert!(e.to_string().contains("grid 12"), "{e}");
+}
