@@ -646,3 +646,92 @@ fn f06_reader_reads_a_hand_checked_excerpt_in_a_solver_layout() {
     assert_eq!(e.line, 18, "{e}");
     assert!(e.to_string().contains("grid 12"), "{e}");
 }
+
+/// `flexmc modes import FILE --map MAP --out OUT` writes [[modes]] and [[gridpoints]]
+/// blocks that, in place of the beam, make the beam vehicle again; it reports the
+/// rigid-body modes it removed.
+#[test]
+fn modes_import_writes_blocks_that_make_the_beam_vehicle_again() {
+    let dir = common::scratch("modal", "import");
+    let fem_text = std::fs::read_to_string(FEM_VEHICLE).unwrap();
+    let start = fem_text.find("[modal]").unwrap();
+    let end = start + fem_text[start..].find("\n\n").unwrap();
+    let modal: String = fem_text[start..end]
+        .lines()
+        .filter(|l| !l.starts_with("file ="))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let fem_def = parse_toml(&fem_text, FEM_VEHICLE).unwrap();
+    let mut map = modal;
+    for g in &fem_def.gridpoints {
+        map.push_str(&format!(
+            "\n[[gridpoints]]\nname = {:?}\nposition_m = {:?}\nfem_grid = {}\n",
+            g.name,
+            g.position_m,
+            g.fem_grid.unwrap()
+        ));
+    }
+    let map_path = dir.join("map.toml");
+    std::fs::write(&map_path, map).unwrap();
+    let out = dir.join("modes.toml");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_flexmc"))
+        .args(["modes", "import", SHIPPED_PUNCH, "--map"])
+        .arg(&map_path)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
+    assert!(o.status.success(), "{stderr}");
+    println!("{stdout}{stderr}");
+    assert!(stderr.contains("6 rigid-body modes removed"), "{stderr}");
+    assert!(
+        stdout.contains("fem7") && stdout.lines().count() == 6,
+        "{stdout}"
+    );
+    #[derive(serde::Deserialize)]
+    struct Blocks {
+        modes: Vec<flexmc::schema::vehicle::Mode>,
+        gridpoints: Vec<flexmc::schema::vehicle::Gridpoint>,
+    }
+    let blocks: Blocks =
+        flexmc::schema::parse_toml_as(&std::fs::read_to_string(&out).unwrap(), "modes.toml")
+            .unwrap();
+    let mut def = parse_toml(
+        &std::fs::read_to_string(BEAM_VEHICLE).unwrap(),
+        BEAM_VEHICLE,
+    )
+    .unwrap();
+    def.beam = None;
+    def.modes = blocks.modes;
+    def.gridpoints = blocks.gridpoints;
+    let imported = Vehicle::new(def, "imported").unwrap();
+    assert_same_vehicle("modes import", &imported, &load(BEAM_VEHICLE).unwrap());
+}
+
+/// The neutral modal table (CSV), for programs whose FEM tool is not NASTRAN, with a
+/// damping column the import takes when [modal] gives none: the same vehicle.
+#[test]
+fn neutral_csv_table_gives_back_the_beam_vehicle() {
+    let dir = common::scratch("modal", "neutral");
+    let mut csv = String::from("mode,freq_hz,gen_mass,grid,t1,t2,t3,r1,r2,r3,damping\n");
+    for m in fem_modes(false) {
+        let f = m.lambda.max(0.0).sqrt() / std::f64::consts::TAU;
+        for (g, v) in &m.grids {
+            csv.push_str(&format!(
+                "{},{f:.15e},1,{g},{:.15e},{:.15e},{:.15e},{:.15e},{:.15e},{:.15e},0.01\n",
+                m.id, v[0], v[1], v[2], v[3], v[4], v[5]
+            ));
+        }
+    }
+    let p = dir.join("modes.csv");
+    std::fs::write(&p, csv).unwrap();
+    let v = load(vehicle_with("neutral-vehicle", &p, &[("damping", "")])).unwrap();
+    let (df, ds, dl, dm) = differences(&v, &load(BEAM_VEHICLE).unwrap());
+    println!("neutral CSV (full precision): frequencies {df:.1e}, shapes {ds:.1e}, linear model {dl:.1e}, margins {dm:.1e}");
+    assert!(df < 1e-12 && ds < 1e-12 && dl < 1e-9 && dm < 1e-9);
+    assert!(v.def.modes.iter().all(|m| m.damping == 0.01));
+}

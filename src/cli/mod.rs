@@ -32,6 +32,7 @@ mod beam;
 mod check;
 mod linearize;
 mod margins;
+mod modes;
 mod plan;
 mod report;
 mod rerun;
@@ -62,6 +63,9 @@ enum Cmd {
     /// Free-free modes of a lumped-mass beam model, as vehicle-file [[modes]] and
     /// [[gridpoints]] TOML.
     Beam(beam::Args),
+    /// FEM normal modes (NASTRAN punch or f06, or a neutral table) as vehicle-file
+    /// [[modes]] and [[gridpoints]] TOML (`flexmc modes import FILE --map MAP --out OUT`).
+    Modes(modes::Args),
     /// Run a dispersion study: every sample's analyses on every core, written as a
     /// Parquet dataset (samples/, margins/, modes/ part files) in sample order.
     Run(run::Args),
@@ -103,6 +107,7 @@ pub fn main() -> std::process::ExitCode {
         Cmd::Show(a) => show::run(a).map(|_| true),
         Cmd::Margins(a) => margins::run(a).map(|_| true),
         Cmd::Beam(a) => beam::run(a).map(|_| true),
+        Cmd::Modes(a) => modes::run(a).map(|_| true),
         Cmd::Run(a) => match run::run(a) {
             Ok(Err(run::Interrupted(code))) => return std::process::ExitCode::from(code),
             r => r.map(|_| true),

@@ -22,7 +22,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use crate::schema::nastran::{self, FemModes, PunchError};
-use crate::schema::vehicle::{Mode, VehicleFile};
+use crate::schema::vehicle::{Gridpoint, ModalRef, Mode, VehicleFile};
 use crate::schema::{FieldError, InputError};
 
 /// What an import kept and removed.
@@ -167,6 +167,30 @@ pub fn expand_modal(
         return Ok(None);
     };
     let name = path.display().to_string();
+    if !def.modes.is_empty() || def.elastic_matrices.is_some() || def.beam.is_some() {
+        return Err(InputError::Invalid(FieldError {
+            path: name,
+            field: "modal".into(),
+            reason: "give one elastic model: [modal], [beam] or [[modes]] / [elastic_matrices]"
+                .into(),
+        }));
+    }
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let (modes, summary) = map_modes(&m, &mut def.gridpoints, dir, &name)?;
+    def.modes = modes;
+    Ok(Some(summary))
+}
+
+/// The mapping itself: the modes `m` selects, and the Φ/Ψ rows of every gridpoint
+/// naming a `fem_grid` (filled in place). FEM files are relative to `dir`; `name`
+/// names the mapping's own file in errors.
+pub fn map_modes(
+    m: &ModalRef,
+    gridpoints: &mut [Gridpoint],
+    dir: &Path,
+    name: &str,
+) -> Result<(Vec<Mode>, ModalSummary), InputError> {
+    let name = name.to_string();
     let inv = |field: String, reason: String| {
         InputError::Invalid(FieldError {
             path: name.clone(),
@@ -174,10 +198,10 @@ pub fn expand_modal(
             reason,
         })
     };
-    if !def.modes.is_empty() || def.elastic_matrices.is_some() || def.beam.is_some() {
+    if m.file.trim().is_empty() {
         return Err(inv(
-            "modal".into(),
-            "give one elastic model: [modal], [beam] or [[modes]] / [elastic_matrices]".into(),
+            "modal.file".into(),
+            "missing: which FEM output to read".into(),
         ));
     }
     let c_l = length_factor(&m.length_unit).ok_or_else(|| {
@@ -209,7 +233,6 @@ pub fn expand_modal(
             format!("must be finite and non-negative, got {}", m.rigid_below_hz),
         ));
     }
-    let dir = path.parent().unwrap_or(Path::new("."));
     let fem_path = dir.join(&m.file);
     let shown = fem_path.display().to_string();
     let mut fem = read_fem(&fem_path)?;
@@ -425,7 +448,7 @@ pub fn expand_modal(
         });
     }
 
-    for (gi, g) in def.gridpoints.iter_mut().enumerate() {
+    for (gi, g) in gridpoints.iter_mut().enumerate() {
         let Some(id) = g.fem_grid else {
             if g.phi.is_empty() && g.psi.is_empty() && g.station.is_none() {
                 return Err(inv(
@@ -472,8 +495,7 @@ pub fn expand_modal(
         g.psi = psi;
         g.fem_grid = None;
     }
-    def.modes = modes;
-    Ok(Some(summary))
+    Ok((modes, summary))
 }
 
 /// Keeps one subcase's modes: the one asked for, or the only one there is.

@@ -106,7 +106,9 @@ pub struct BeamRef {
 #[serde(deny_unknown_fields)]
 pub struct ModalRef {
     /// FEM output, relative to the vehicle file: a punch file (`.pch`), printed output
-    /// (`.f06`), or a neutral table (`.csv`, `.parquet`).
+    /// (`.f06`), or a neutral table (`.csv`, `.parquet`). (In a `flexmc modes import`
+    /// map the command line names it.)
+    #[serde(default)]
     pub file: String,
     /// With a punch file of MAX- or POINT-normalized shapes: the f06 of the same run,
     /// whose eigenvalue table gives the generalized masses.
@@ -151,6 +153,18 @@ pub struct ModalRef {
     /// The subcase to read when the file has several.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub subcase: Option<u32>,
+}
+
+/// The map file of `flexmc modes import`: a `[modal]` table and the gridpoints that
+/// take FEM grids, as in a vehicle file.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModalMap {
+    /// Units, frame, normalization, selection and damping.
+    pub modal: ModalRef,
+    /// Gridpoints with their `fem_grid`.
+    #[serde(default)]
+    pub gridpoints: Vec<Gridpoint>,
 }
 
 fn same_axes() -> [String; 3] {
