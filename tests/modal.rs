@@ -458,6 +458,11 @@ fn bad_modal_input_is_refused_naming_what_is_wrong() {
         ),
     );
     let f06_max = write("max.f06", &fem::f06(TITLE, &fem_modes(true), 1000));
+    // Two subcases (the second a copy): the import must be told which.
+    let two = write(
+        "two.pch",
+        &(text.clone() + &text.replace("$SUBCASE ID =           1", "$SUBCASE ID =           2")),
+    );
     let gp = |g: &str| format!("fem_grid = {g}");
     let cases: Vec<(
         PathBuf,
@@ -573,12 +578,27 @@ fn bad_modal_input_is_refused_naming_what_is_wrong() {
             vec!["modal.damping_table", "mode 3 is not among the kept modes"],
         ),
         (
+            two.clone(),
+            vec![],
+            None,
+            vec!["modal.subcase", "subcases [1, 2]: say which one"],
+        ),
+        (
+            two.clone(),
+            vec![("subcase", "3")],
+            None,
+            vec!["modal.subcase", "no subcase 3"],
+        ),
+        (
             write("modes.txt", "x"),
             vec![],
             None,
             vec!["modal.file", ".txt"],
         ),
     ];
+    // Told which, it reads that one.
+    let v = load(vehicle_with("two-ok", &two, &[("subcase", "2")])).unwrap();
+    assert_same_vehicle("subcase 2 of two", &v, &load(FEM_VEHICLE).unwrap());
     for (i, (fem_file, edits, grid_edit, want)) in cases.into_iter().enumerate() {
         let p = vehicle_with(&format!("case{i}"), &fem_file, &edits);
         if let Some((from, to)) = grid_edit {
