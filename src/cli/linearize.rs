@@ -42,8 +42,7 @@ pub fn run(args: Args) -> Result<()> {
         at_actuators,
         model,
     } = args;
-    let mut v = vehicle::load(&vehicle)?;
-    model.apply(&mut v);
+    let v = model.load(&vehicle)?;
     let k = v.condition_index(condition.as_deref())?;
     if loops {
         return export_loops(&v, k, at_actuators, &out);

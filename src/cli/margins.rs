@@ -33,6 +33,10 @@ pub struct Args {
     /// Print the loop margins and the closed-loop summary without the mode table.
     #[arg(long)]
     pub brief: bool,
+    /// With a flight definition: the flight times to analyse, `start:step:end` or a
+    /// list `a,b,c` (s); the tables gain a t_s column, one block per time.
+    #[arg(long)]
+    pub times: Option<String>,
     #[command(flatten)]
     pub model: super::ModelArgs,
 }
@@ -47,17 +51,73 @@ pub fn run(args: Args) -> Result<()> {
         response,
         timing,
         brief,
+        times,
         model,
     } = args;
-    margins(
-        &vehicle,
-        condition.as_deref(),
-        at_actuators,
-        [out, modes, response],
-        timing,
-        brief,
-        model,
-    )
+    let Some(times) = times else {
+        return margins(
+            &vehicle,
+            condition.as_deref(),
+            at_actuators,
+            [out, modes, response],
+            timing,
+            brief,
+            model,
+        );
+    };
+    anyhow::ensure!(model.t_s.is_none(), "give --t or --times, not both");
+    anyhow::ensure!(timing.is_none(), "--timing analyses one time: use --t");
+    let times = super::parse_times(&times)?;
+    let flight = flexmc::model::flight::Flight::load(&vehicle)?;
+    let mut tables: [Option<flexmc::dataset::table::Table>; 3] = [None, None, None];
+    for t in times {
+        let mut v = flight.vehicle_at(t)?;
+        model.apply(&mut v);
+        out!("== t = {t} s");
+        let r = analyze_one(&v, condition.as_deref(), at_actuators, brief)?;
+        let (tm, tmd, tr) = flexmc::dataset::tables::report_tables(&r);
+        for (acc, mut table) in tables.iter_mut().zip([tm, tmd, tr]) {
+            let n = table.n_rows();
+            table.columns.insert(
+                0,
+                (
+                    "t_s".into(),
+                    "s".into(),
+                    flexmc::dataset::table::Values::F64(vec![Some(t); n]),
+                ),
+            );
+            match acc {
+                Some(a) => a.append(&table)?,
+                None => *acc = Some(table),
+            }
+        }
+    }
+    for (table, path) in tables.iter_mut().zip([out, modes, response]) {
+        if let (Some(table), Some(p)) = (table, path) {
+            table.meta("flight_file", flight.source.clone());
+            table.write(&p)?;
+            eprintln!("wrote {} ({} rows)", p.display(), table.n_rows());
+        }
+    }
+    Ok(())
+}
+
+/// Margins of one vehicle, printed; the report.
+fn analyze_one(
+    v: &vehicle::Vehicle,
+    condition: Option<&str>,
+    at_actuators: bool,
+    brief: bool,
+) -> Result<flexmc::frequency::margins::MarginReport> {
+    use flexmc::frequency::margins::{analyze, GridOptions};
+    let (k, ctrl, at) = setup(v, condition, at_actuators)?;
+    let r = analyze(v, k, &ctrl, at, &GridOptions::default())?;
+    if brief {
+        out!("{}", flexmc::frequency::text::Brief(&r));
+    } else {
+        out!("{r}");
+    }
+    Ok(r)
 }
 
 fn margins(
@@ -69,33 +129,14 @@ fn margins(
     brief: bool,
     model: super::ModelArgs,
 ) -> Result<()> {
-    use flexmc::frequency::loops::BreakAt;
-    use flexmc::frequency::margins::{analyze, GridOptions};
-    let mut v = vehicle::load(path)?;
-    model.apply(&mut v);
-    let k = v.condition_index(condition)?;
-    let def = v
-        .def
-        .control
-        .as_ref()
-        .with_context(|| format!("{}: no [control] section", v.source))?;
-    let ctrl = flexmc::model::control::validate(&v, def)?;
-    let at = if at_actuators {
-        BreakAt::Actuators
-    } else {
-        BreakAt::Axes
-    };
-    let r = analyze(&v, k, &ctrl, at, &GridOptions::default())?;
+    let v = model.load(path)?;
     if let Some(n) = timing {
         anyhow::ensure!(n > 0, "--timing: the repetition count must be at least 1");
+        let (k, ctrl, at) = setup(&v, condition, at_actuators)?;
         let t = flexmc::frequency::margins::time_analysis(&v, k, &ctrl, at, n)?;
         out!("{t}");
     }
-    if brief {
-        out!("{}", flexmc::frequency::text::Brief(&r));
-    } else {
-        out!("{r}");
-    }
+    let r = analyze_one(&v, condition, at_actuators, brief)?;
     let (tm, tmd, tr) = flexmc::dataset::tables::report_tables(&r);
     for (table, path) in [tm, tmd, tr].iter_mut().zip(outs) {
         if let Some(p) = path {
@@ -105,4 +146,30 @@ fn margins(
         }
     }
     Ok(())
+}
+
+/// The condition index, the validated control system and where the loops break.
+fn setup(
+    v: &vehicle::Vehicle,
+    condition: Option<&str>,
+    at_actuators: bool,
+) -> Result<(
+    usize,
+    flexmc::model::control::ControlSystem,
+    flexmc::frequency::loops::BreakAt,
+)> {
+    use flexmc::frequency::loops::BreakAt;
+    let k = v.condition_index(condition)?;
+    let def = v
+        .def
+        .control
+        .as_ref()
+        .with_context(|| format!("{}: no [control] section", v.source))?;
+    let ctrl = flexmc::model::control::validate(v, def)?;
+    let at = if at_actuators {
+        BreakAt::Actuators
+    } else {
+        BreakAt::Axes
+    };
+    Ok((k, ctrl, at))
 }

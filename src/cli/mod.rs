@@ -190,6 +190,10 @@ pub struct ModelArgs {
     /// paper (the paper's equations); default: the vehicle file's, else exact.
     #[arg(long)]
     pub fidelity: Option<flexmc::schema::vehicle::Fidelity>,
+    /// Flight time, s, when the file is a flight definition (mass states
+    /// interpolated, modes tracked).
+    #[arg(long = "t", value_name = "T_S")]
+    pub t_s: Option<f64>,
 }
 
 impl ModelArgs {
@@ -198,6 +202,55 @@ impl ModelArgs {
             v.def.model.fidelity = f;
         }
     }
+
+    /// The vehicle of `path`: a vehicle file, or a flight definition at `--t`.
+    fn load(self, path: &std::path::Path) -> Result<vehicle::Vehicle> {
+        let mut v = if flexmc::model::flight::is_flight_file(path) {
+            let t = self.t_s.with_context(|| {
+                format!(
+                    "{} is a flight definition: give the flight time with --t",
+                    path.display()
+                )
+            })?;
+            flexmc::model::flight::Flight::load(path)?.vehicle_at(t)?
+        } else {
+            anyhow::ensure!(
+                self.t_s.is_none(),
+                "--t is for flight definitions; {} is a vehicle file",
+                path.display()
+            );
+            vehicle::load(path)?
+        };
+        self.apply(&mut v);
+        Ok(v)
+    }
+}
+
+/// Flight times: `a:step:b` (both ends included when on the grid) or a list `a,b,c`.
+fn parse_times(s: &str) -> Result<Vec<f64>> {
+    let bad =
+        || anyhow::anyhow!("--times '{s}': expected start:step:end or a comma-separated list");
+    let parts: Vec<&str> = s.split(':').collect();
+    let out = if parts.len() == 3 {
+        let v: Vec<f64> = parts
+            .iter()
+            .map(|p| p.trim().parse::<f64>().map_err(|_| bad()))
+            .collect::<Result<_>>()?;
+        let (a, step, b) = (v[0], v[1], v[2]);
+        anyhow::ensure!(
+            a.is_finite() && b.is_finite() && step.is_finite() && step > 0.0 && b >= a,
+            "--times '{s}': needs start ≤ end and a positive step"
+        );
+        let n = ((b - a) / step + 1e-9).floor() as usize;
+        anyhow::ensure!(n < 1_000_000, "--times '{s}': more than a million times");
+        (0..=n).map(|i| a + i as f64 * step).collect()
+    } else {
+        s.split(',')
+            .map(|p| p.trim().parse::<f64>().map_err(|_| bad()))
+            .collect::<Result<Vec<_>>>()?
+    };
+    anyhow::ensure!(!out.is_empty() && out.iter().all(|t| t.is_finite()), bad());
+    Ok(out)
 }
 
 /// Opens a dataset for reading: refuses an incomplete or mixed one unless

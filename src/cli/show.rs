@@ -6,7 +6,6 @@ use std::path::PathBuf;
 use anyhow::Result;
 
 use flexmc::dynamics::linear::LinearOptions;
-use flexmc::model::vehicle;
 
 /// The arguments of `flexmc show`.
 #[derive(clap::Args)]
@@ -37,8 +36,7 @@ fn show(
     lock_effectors: bool,
     model: super::ModelArgs,
 ) -> Result<()> {
-    let mut v = vehicle::load(path)?;
-    model.apply(&mut v);
+    let v = model.load(path)?;
     let k = v.condition_index(condition)?;
     let report =
         flexmc::frequency::response::plant_report(&v, k, LinearOptions { lock_effectors })?;

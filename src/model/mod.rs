@@ -4,6 +4,7 @@
 
 pub mod beam;
 pub mod control;
+pub mod flight;
 pub mod modal;
 mod validate;
 pub mod vehicle;

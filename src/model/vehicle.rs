@@ -143,6 +143,11 @@ pub struct SensorModel {
 /// Reads a vehicle file (TOML, or JSON when the name ends in `.json`).
 pub fn load(path: impl AsRef<Path>) -> Result<Vehicle, VehicleError> {
     let path = path.as_ref();
+    Vehicle::new(load_definition(path)?, path.display().to_string())
+}
+
+/// A vehicle file's definition with `[beam]` and `[modal]` resolved (not yet validated).
+pub fn load_definition(path: &Path) -> Result<VehicleFile, VehicleError> {
     let name = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| VehicleError::Io {
         path: name.clone(),
@@ -155,7 +160,7 @@ pub fn load(path: impl AsRef<Path>) -> Result<Vehicle, VehicleError> {
     };
     expand_beam(&mut def, path)?;
     super::modal::expand_modal(&mut def, path)?;
-    Vehicle::new(def, name)
+    Ok(def)
 }
 
 /// Resolves `[beam]`: solves the beam, writes its modes into `modes` and the shape

@@ -7,6 +7,7 @@
 pub mod beam;
 pub mod control;
 pub mod dispersion;
+pub mod flight;
 pub mod nastran;
 pub mod simulation;
 pub mod study;

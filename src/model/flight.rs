@@ -1,0 +1,491 @@
+//! A flight (issue 18): one vehicle configuration along its ascent, given as vehicle
+//! files at key flight times (mass states, `schema::flight`), and the vehicle at any
+//! time between them.
+//!
+//! **Mode tracking.** Neighbouring mass states are matched mode by mode with the
+//! mass-weighted modal assurance criterion, MAC_ij = (a_iᵀ W b_j)² / (a_iᵀ W a_i ·
+//! b_jᵀ W b_j): on the beam's stations with its lumped masses and inertias when both
+//! states come from `[beam]` files with the same stations (the beam's own mass matrix,
+//! in which its modes are orthonormal), else on the gridpoint shapes, weighted by their
+//! lumped masses and rotary inertias when the file gives them, or by 1 on translations
+//! and L² on rotations (L: the RMS distance of the gridpoints from their centroid). Pairs are taken
+//! greedily by decreasing MAC; every mode of the earlier state must find a partner of
+//! at least `mac_min`, or the flight is refused naming both states and the mode (a
+//! crossing must not silently mix shapes). The later state's modes are then reordered
+//! and renamed to the earlier state's and their signs aligned (a_iᵀ W b_j > 0), so a
+//! mode keeps its name — and its dispersions — along the flight.
+//!
+//! **Interpolation.** Between states every number of the vehicle definition (mass
+//! properties, positions, slosh masses and frequencies, tracked mode frequencies and
+//! shapes, thrust, flight conditions, controller gains) is linear in time,
+//! (1 − w) a + w b, which reproduces each state exactly at its own time; the
+//! definitions must agree in everything that is not a number (names, kinds, counts),
+//! which is checked with the path of the first difference. The paper's assumption
+//! holds: parameters vary slowly, their time derivatives are not modelled.
+
+use std::path::Path;
+
+use serde_json::Value;
+
+use crate::schema::flight::FlightFile;
+use crate::schema::vehicle::VehicleFile;
+use crate::schema::{FieldError, InputError};
+
+use super::vehicle::{load_definition, parse_toml_as, Vehicle};
+
+/// A loaded flight: its mass states with modes tracked to the first state's.
+#[derive(Debug, Clone)]
+pub struct Flight {
+    /// The flight file.
+    pub source: String,
+    /// The definition as read.
+    pub def: FlightFile,
+    /// (t_s, vehicle file, definition with modes reordered, renamed and sign-aligned
+    /// to the first state's: what is interpolated).
+    pub states: Vec<(f64, String, VehicleFile)>,
+    /// Each state's definition as its file gives it, only its modes renamed to the
+    /// tracked names: the vehicle at the state's own time, bit for bit the file's.
+    pub own: Vec<VehicleFile>,
+    /// For each state after the first, the MAC of each tracked mode with its partner.
+    pub tracking_mac: Vec<Vec<f64>>,
+}
+
+/// True when the TOML file at `path` is a flight definition (it has `mass_states`).
+pub fn is_flight_file(path: &Path) -> bool {
+    std::fs::read_to_string(path)
+        .ok()
+        .and_then(|t| t.parse::<toml::Table>().ok())
+        .is_some_and(|t| t.contains_key("mass_states"))
+}
+
+impl Flight {
+    /// Reads a flight file and its vehicle files, validates each, tracks the modes.
+    pub fn load(path: &Path) -> Result<Flight, InputError> {
+        let name = path.display().to_string();
+        let inv = |field: String, reason: String| {
+            InputError::Invalid(FieldError {
+                path: name.clone(),
+                field,
+                reason,
+            })
+        };
+        let text = std::fs::read_to_string(path).map_err(|source| InputError::Io {
+            path: name.clone(),
+            source,
+        })?;
+        let def: FlightFile = parse_toml_as(&text, &name)?;
+        if def.mass_states.len() < 2 {
+            return Err(inv(
+                "mass_states".into(),
+                format!(
+                    "needs at least two mass states, got {}",
+                    def.mass_states.len()
+                ),
+            ));
+        }
+        let mac_min = def.mode_tracking.mac_min;
+        if !(mac_min > 0.0 && mac_min <= 1.0) {
+            return Err(inv(
+                "mode_tracking.mac_min".into(),
+                format!("must be in (0, 1], got {mac_min}"),
+            ));
+        }
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let mut states: Vec<(f64, String, VehicleFile)> = Vec::new();
+        let mut tracking_mac = Vec::new();
+        let mut bases: Vec<Basis> = Vec::new();
+        let mut owns: Vec<VehicleFile> = Vec::new();
+        for (k, ms) in def.mass_states.iter().enumerate() {
+            if !ms.t_s.is_finite() {
+                return Err(inv(
+                    format!("mass_states[{k}].t_s"),
+                    "must be finite".into(),
+                ));
+            }
+            if let Some((t0, _, _)) = states.last() {
+                if ms.t_s <= *t0 {
+                    return Err(inv(
+                        format!("mass_states[{k}].t_s"),
+                        format!("{} s is not after the previous state's {t0} s", ms.t_s),
+                    ));
+                }
+            }
+            let vp = dir.join(&ms.vehicle);
+            let vname = vp.display().to_string();
+            let beam = beam_of(&vp)?;
+            let mut vdef = load_definition(&vp)?;
+            if vdef.elastic_matrices.is_some() {
+                return Err(inv(
+                    format!("mass_states[{k}].vehicle"),
+                    format!("{vname}: modes given as [elastic_matrices] cannot be tracked; give [[modes]], [beam] or [modal]"),
+                ));
+            }
+            // Each state is a valid vehicle on its own.
+            Vehicle::new(vdef.clone(), vname.clone())?;
+            // Beam stations when this state and the previous have the same beam
+            // stations, else the gridpoints.
+            let mut own = vdef.clone();
+            let mut basis = match &beam {
+                Some(b) => beam_basis(b),
+                None => gridpoint_basis(&vdef),
+            };
+            if let Some((t0, prev_name, prev)) = states.last() {
+                let prev_basis: &Basis = bases.last().expect("a basis per state");
+                let mut pb = prev_basis.clone();
+                if pb.weights.len() != basis.weights.len() {
+                    pb = gridpoint_basis(prev);
+                    basis = gridpoint_basis(&vdef);
+                }
+                let order = track(prev, &pb, &mut vdef, &mut basis, mac_min).map_err(|reason| {
+                    inv(
+                        format!("mass_states[{k}]"),
+                        format!(
+                            "{prev_name} (t = {t0} s) → {vname} (t = {} s): {reason}",
+                            ms.t_s
+                        ),
+                    )
+                })?;
+                for (i, (j, _, _)) in order.iter().enumerate() {
+                    own.modes[*j].name = prev.modes[i].name.clone();
+                }
+                tracking_mac.push(order.iter().map(|(_, mac, _)| *mac).collect());
+                // The definitions must agree in all but numbers.
+                let (a, b) = (normalized(prev, &def.name)?, normalized(&vdef, &def.name)?);
+                lerp(&a, &b, 0.5, "").map_err(|reason| {
+                    inv(
+                        format!("mass_states[{k}]"),
+                        format!("{vname} differs from {prev_name} in more than numbers: {reason}"),
+                    )
+                })?;
+            }
+            bases.push(basis);
+            owns.push(own);
+            states.push((ms.t_s, vname, vdef));
+        }
+        Ok(Flight {
+            source: name,
+            def,
+            states,
+            own: owns,
+            tracking_mac,
+        })
+    }
+
+    /// First and last mass-state times, s.
+    pub fn t_range(&self) -> (f64, f64) {
+        (self.states[0].0, self.states[self.states.len() - 1].0)
+    }
+
+    /// The vehicle definition at flight time `t_s` (a mass state's own definition,
+    /// unchanged, at its time).
+    pub fn definition_at(&self, t_s: f64) -> Result<VehicleFile, InputError> {
+        let (lo, hi) = self.t_range();
+        if !(t_s >= lo && t_s <= hi) {
+            return Err(InputError::Invalid(FieldError {
+                path: self.source.clone(),
+                field: "t_s".into(),
+                reason: format!("{t_s} s is outside the mass states' {lo}..{hi} s"),
+            }));
+        }
+        if let Some(k) = self.states.iter().position(|(t, _, _)| *t == t_s) {
+            return Ok(self.own[k].clone());
+        }
+        let k = self
+            .states
+            .iter()
+            .rposition(|(t, _, _)| *t < t_s)
+            .unwrap_or(0);
+        let ((ta, _, a), (tb, _, b)) = (&self.states[k], &self.states[k + 1]);
+        let w = (t_s - ta) / (tb - ta);
+        let err = |reason: String| {
+            InputError::Invalid(FieldError {
+                path: self.source.clone(),
+                field: format!("t_s = {t_s}"),
+                reason,
+            })
+        };
+        let (va, vb) = (
+            normalized(a, &self.def.name)?,
+            normalized(b, &self.def.name)?,
+        );
+        let v = lerp(&va, &vb, w, "").map_err(err)?;
+        serde_json::from_value(v).map_err(|e| err(format!("interpolated definition: {e}")))
+    }
+
+    /// The validated vehicle at flight time `t_s`.
+    pub fn vehicle_at(&self, t_s: f64) -> Result<Vehicle, InputError> {
+        let def = self.definition_at(t_s)?;
+        Vehicle::new(def, format!("{} @ t = {t_s} s", self.source))
+    }
+}
+
+/// A definition as JSON with the strings that name the file rather than the vehicle
+/// (the vehicle name, description, condition names) set alike.
+fn normalized(d: &VehicleFile, flight: &str) -> Result<Value, InputError> {
+    let mut d = d.clone();
+    d.name = flight.to_string();
+    d.description.clear();
+    for c in &mut d.conditions {
+        c.name = "flight".into();
+    }
+    serde_json::to_value(&d).map_err(|e| {
+        InputError::Invalid(FieldError {
+            path: flight.to_string(),
+            field: "mass_states".into(),
+            reason: format!("cannot represent the definition: {e}"),
+        })
+    })
+}
+
+/// (1 − w) a + w b on every number; everything else must be equal.
+fn lerp(a: &Value, b: &Value, w: f64, at: &str) -> Result<Value, String> {
+    Ok(match (a, b) {
+        (Value::Number(x), Value::Number(y)) => {
+            if x.is_f64() || y.is_f64() {
+                let (p, q) = (x.as_f64().unwrap_or(0.0), y.as_f64().unwrap_or(0.0));
+                let v = (1.0 - w) * p + w * q;
+                Value::from(v)
+            } else if x == y {
+                a.clone()
+            } else {
+                return Err(format!("{at}: whole number {x} vs {y}"));
+            }
+        }
+        (Value::Array(x), Value::Array(y)) => {
+            if x.len() != y.len() {
+                return Err(format!("{at}: {} vs {} entries", x.len(), y.len()));
+            }
+            let mut out = Vec::with_capacity(x.len());
+            for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                out.push(lerp(p, q, w, &format!("{at}[{i}]"))?);
+            }
+            Value::Array(out)
+        }
+        (Value::Object(x), Value::Object(y)) => {
+            let mut out = serde_json::Map::new();
+            for (k, p) in x {
+                let q = y
+                    .get(k)
+                    .ok_or_else(|| format!("{at}.{k}: only in the first"))?;
+                let here = if at.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{at}.{k}")
+                };
+                out.insert(k.clone(), lerp(p, q, w, &here)?);
+            }
+            if let Some(k) = y.keys().find(|k| !x.contains_key(*k)) {
+                return Err(format!("{at}.{k}: only in the second"));
+            }
+            Value::Object(out)
+        }
+        _ if a == b => a.clone(),
+        _ => {
+            return Err(format!(
+                "{}: {a} vs {b}",
+                if at.is_empty() { "(top)" } else { at }
+            ))
+        }
+    })
+}
+
+/// The coordinates modes are compared on: each mode's shape as a vector (in the
+/// state's current mode order) and a weight per entry (a lumped mass matrix).
+#[derive(Debug, Clone)]
+struct Basis {
+    shapes: Vec<Vec<f64>>,
+    weights: Vec<f64>,
+}
+
+/// A `[beam]` state's basis: every station's translation and rotation weighted by its
+/// lumped mass and rotary inertia — the beam's own mass matrix, in which its modes are
+/// orthonormal, so that neighbouring states' modes separate cleanly (a vehicle's few
+/// gridpoints cannot tell its higher modes apart).
+fn beam_basis(b: &super::beam::BeamModes) -> Basis {
+    let shapes = b
+        .modes
+        .iter()
+        .map(|m| {
+            (0..b.x_m.len())
+                .flat_map(|k| {
+                    let (f, p) = (m.phi.column(k), m.psi.column(k));
+                    [f[0], f[1], f[2], p[0], p[1], p[2]]
+                })
+                .collect()
+        })
+        .collect();
+    let weights = b
+        .masses
+        .iter()
+        .zip(&b.inertias)
+        .flat_map(|(m, i)| [*m, *m, *m, i[0], i[1], i[2]])
+        .collect();
+    Basis { shapes, weights }
+}
+
+/// A state's basis on its gridpoints: their lumped masses and rotary inertias when
+/// the file gives them, else 1 on translations and L² on rotations (L: the RMS
+/// distance of the gridpoints from their centroid, so both count alike).
+fn gridpoint_basis(d: &VehicleFile) -> Basis {
+    let g = &d.gridpoints;
+    let massive = g.iter().any(|p| p.mass_kg > 0.0);
+    let n = g.len().max(1) as f64;
+    let c: [f64; 3] = std::array::from_fn(|k| g.iter().map(|p| p.position_m[k]).sum::<f64>() / n);
+    let l2 = g
+        .iter()
+        .map(|p| {
+            (0..3)
+                .map(|k| (p.position_m[k] - c[k]).powi(2))
+                .sum::<f64>()
+        })
+        .sum::<f64>()
+        / n;
+    let l2 = if l2 > 0.0 { l2 } else { 1.0 };
+    let weights = g
+        .iter()
+        .flat_map(|p| {
+            let (wt, wr) = if massive {
+                let i = &p.inertia_kg_m2;
+                (p.mass_kg, (i[0][0] + i[1][1] + i[2][2]) / 3.0)
+            } else {
+                (1.0, l2)
+            };
+            [wt, wt, wt, wr, wr, wr]
+        })
+        .collect();
+    let at = |rows: &Vec<Vec<f64>>, r: usize, k: usize| {
+        rows.get(r)
+            .and_then(|row| row.get(k))
+            .copied()
+            .unwrap_or(0.0)
+    };
+    let shapes = (0..d.modes.len())
+        .map(|k| {
+            g.iter()
+                .flat_map(|p| {
+                    [
+                        at(&p.phi, 0, k),
+                        at(&p.phi, 1, k),
+                        at(&p.phi, 2, k),
+                        at(&p.psi, 0, k),
+                        at(&p.psi, 1, k),
+                        at(&p.psi, 2, k),
+                    ]
+                })
+                .collect()
+        })
+        .collect();
+    Basis { shapes, weights }
+}
+
+/// Matches `b`'s modes to `a`'s on their bases (the same points, `a`'s weights),
+/// then reorders, renames and sign-aligns `b` — its modes, its gridpoint rows and its
+/// basis — in place; for each of `a`'s modes, its partner's index in `b` as it was, the
+/// MAC, and the sign-deciding product a_iᵀ W b_j.
+fn track(
+    a: &VehicleFile,
+    ba: &Basis,
+    b: &mut VehicleFile,
+    bb: &mut Basis,
+    mac_min: f64,
+) -> Result<Vec<(usize, f64, f64)>, String> {
+    let (pa, pb) = (a.modes.len(), b.modes.len());
+    if pa == 0 {
+        return Ok(Vec::new());
+    }
+    if ba.weights.len() != bb.weights.len() || ba.shapes.len() != pa || bb.shapes.len() != pb {
+        return Err(
+            "the two states' modes are given on different points (gridpoints or beam stations differ): they cannot be compared"
+                .into(),
+        );
+    }
+    let w = &ba.weights;
+    let dot =
+        |x: &[f64], y: &[f64]| -> f64 { x.iter().zip(y).zip(w).map(|((p, q), w)| w * p * q).sum() };
+    let mut pairs = Vec::new();
+    for (i, x) in ba.shapes.iter().enumerate() {
+        for (j, y) in bb.shapes.iter().enumerate() {
+            let (xx, yy, xy) = (dot(x, x), dot(y, y), dot(x, y));
+            let mac = if xx > 0.0 && yy > 0.0 {
+                xy * xy / (xx * yy)
+            } else {
+                0.0
+            };
+            pairs.push((mac, i, j, xy));
+        }
+    }
+    pairs.sort_by(|p, q| q.0.total_cmp(&p.0).then(p.1.cmp(&q.1)).then(p.2.cmp(&q.2)));
+    let mut of_a: Vec<Option<(usize, f64, f64)>> = vec![None; pa];
+    let mut used = vec![false; pb];
+    for (mac, i, j, xy) in &pairs {
+        if of_a[*i].is_none() && !used[*j] && *mac >= mac_min {
+            of_a[*i] = Some((*j, *mac, *xy));
+            used[*j] = true;
+        }
+    }
+    let mut order = Vec::with_capacity(pa);
+    for (i, m) in of_a.into_iter().enumerate() {
+        let Some(m) = m else {
+            let best = pairs
+                .iter()
+                .find(|p| p.1 == i)
+                .map_or((0.0, 0), |p| (p.0, p.2));
+            return Err(format!(
+                "mode '{}' ({:.4} Hz) has no partner with MAC ≥ {mac_min} (best: '{}' at {:.4} Hz, MAC {:.3}{}): a mode crossing or a changed mode set",
+                a.modes[i].name,
+                a.modes[i].freq_hz,
+                b.modes[best.1].name,
+                b.modes[best.1].freq_hz,
+                best.0,
+                if used[best.1] { ", taken by a closer match" } else { "" }
+            ));
+        };
+        order.push(m);
+    }
+    let sign = |xy: f64| if xy < 0.0 { -1.0 } else { 1.0 };
+    b.modes = order
+        .iter()
+        .enumerate()
+        .map(|(i, (j, _, _))| {
+            let mut m = b.modes[*j].clone();
+            m.name = a.modes[i].name.clone();
+            m
+        })
+        .collect();
+    bb.shapes = order
+        .iter()
+        .map(|(j, _, xy)| bb.shapes[*j].iter().map(|x| sign(*xy) * x).collect())
+        .collect();
+    for g in &mut b.gridpoints {
+        for rows in [&mut g.phi, &mut g.psi] {
+            for row in rows.iter_mut() {
+                let old = std::mem::take(row);
+                *row = order
+                    .iter()
+                    .map(|(j, _, xy)| sign(*xy) * old.get(*j).copied().unwrap_or(0.0))
+                    .collect();
+            }
+        }
+    }
+    Ok(order)
+}
+
+/// The solved beam of a vehicle file with `[beam]` (as many modes as it keeps), for
+/// tracking on the beam's stations.
+fn beam_of(path: &Path) -> Result<Option<super::beam::BeamModes>, InputError> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| InputError::Io {
+        path: name.clone(),
+        source,
+    })?;
+    let raw: VehicleFile = if path.extension().and_then(|e| e.to_str()) == Some("json") {
+        crate::schema::parse_json_as(&text, &name)?
+    } else {
+        parse_toml_as(&text, &name)?
+    };
+    let Some(b) = raw.beam else {
+        return Ok(None);
+    };
+    let bp = path.parent().unwrap_or(Path::new(".")).join(&b.file);
+    Ok(Some(super::beam::load(&bp, b.modes)?))
+}

@@ -1,0 +1,50 @@
+//! The flight definition (issue 18): one vehicle configuration along its ascent, as
+//! vehicle files at key flight times (mass states), between which every property is
+//! interpolated with the elastic modes tracked from state to state.
+
+use serde::{Deserialize, Serialize};
+
+/// A flight definition file.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FlightFile {
+    /// Flight name.
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// The vehicle at key flight times, in increasing time (at least two).
+    pub mass_states: Vec<MassState>,
+    /// Mode tracking between neighbouring mass states.
+    #[serde(default)]
+    pub mode_tracking: ModeTracking,
+}
+
+/// The vehicle at one flight time.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MassState {
+    /// Flight time, s.
+    pub t_s: f64,
+    /// Vehicle file, relative to the flight file.
+    pub vehicle: String,
+}
+
+/// `[mode_tracking]`: how modes of neighbouring mass states are matched.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModeTracking {
+    /// Least modal assurance criterion (0–1) a match must reach.
+    #[serde(default = "mac_min")]
+    pub mac_min: f64,
+}
+
+fn mac_min() -> f64 {
+    0.8
+}
+
+impl Default for ModeTracking {
+    fn default() -> Self {
+        ModeTracking { mac_min: mac_min() }
+    }
+}

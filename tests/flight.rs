@@ -1,0 +1,375 @@
+//! Issue 18 (first part): a flight of mass states. A family of fin-missile states is
+//! generated here by burning "propellant" out of the mid-body beam stations (mass
+//! falling linearly in time; the beam re-solved per state): at a mass state's own time
+//! the flight *is* that state's vehicle (bit for bit); between states the linear
+//! interpolation converges at second order to the vehicle generated directly at that
+//! time; mode tracking undoes permuted and sign-flipped mode files exactly and refuses
+//! a mixed mode, naming both states and the mode.
+
+mod common;
+
+use flexmc::dynamics::linear::{assemble, LinearOptions};
+use flexmc::frequency::margins::{analyze, GridOptions};
+use flexmc::model::flight::Flight;
+use flexmc::model::vehicle::{load, load_definition, Vehicle};
+use std::path::{Path, PathBuf};
+
+const VEHICLE: &str = "dispersions/vehicles/fin-missile.toml";
+const BEAM: &str = "dispersions/vehicles/beams/fin-missile.toml";
+/// Stations that lose mass, and the fraction left at t = 10 s.
+const BURN_X: (f64, f64) = (1.0, 3.0);
+const LEFT_AT_10: f64 = 0.55;
+
+/// The missile at flight time t (s): mid-body station masses fall linearly to
+/// LEFT_AT_10 at 10 s, the base mass by the same amount; every beam station is also a
+/// gridpoint (so modes can be compared on the vehicle file alone). Returns the vehicle
+/// file.
+fn state(dir: &Path, t: f64) -> PathBuf {
+    let f = 1.0 - (1.0 - LEFT_AT_10) * t / 10.0;
+    let mut beam: toml::Table = std::fs::read_to_string(BEAM).unwrap().parse().unwrap();
+    let mut lost = 0.0;
+    let mut stations = Vec::new();
+    for s in beam["stations"].as_array_mut().unwrap() {
+        let s = s.as_table_mut().unwrap();
+        let x = s["x_m"].as_float().unwrap();
+        stations.push((s["name"].as_str().unwrap().to_string(), x));
+        if x >= BURN_X.0 && x <= BURN_X.1 {
+            let m = s["mass_kg"].as_float().unwrap();
+            lost += m * (1.0 - f);
+            s.insert("mass_kg".into(), toml::Value::Float(m * f));
+        }
+    }
+    let tag = format!("t{:07.3}", t);
+    let beam_file = dir.join(format!("beam-{tag}.toml"));
+    std::fs::write(&beam_file, toml::to_string(&beam).unwrap()).unwrap();
+    let mut v: toml::Table = std::fs::read_to_string(VEHICLE).unwrap().parse().unwrap();
+    let bt = v["beam"].as_table_mut().unwrap();
+    bt.insert(
+        "file".into(),
+        toml::Value::String(beam_file.display().to_string()),
+    );
+    // Two bending pairs: the third pair and the torsion mode trade places as the
+    // mid-body lightens (a change of the kept set, which tracking refuses).
+    bt.insert("modes".into(), toml::Value::Integer(4));
+    let base = v["base"].as_table_mut().unwrap();
+    let m = base["mass_kg"].as_float().unwrap();
+    base.insert("mass_kg".into(), toml::Value::Float(m - lost));
+    let gps = v["gridpoints"].as_array_mut().unwrap();
+    for (name, x) in stations {
+        let mut g = toml::Table::new();
+        g.insert("name".into(), toml::Value::String(format!("st_{name}")));
+        g.insert("station".into(), toml::Value::String(name));
+        g.insert(
+            "position_m".into(),
+            toml::Value::Array(vec![x.into(), 0.0.into(), 0.0.into()]),
+        );
+        gps.push(toml::Value::Table(g));
+    }
+    let p = dir.join(format!("missile-{tag}.toml"));
+    std::fs::write(&p, toml::to_string(&v).unwrap()).unwrap();
+    p
+}
+
+/// A flight file over the given (t, vehicle file) states.
+fn flight_file(dir: &Path, name: &str, states: &[(f64, PathBuf)]) -> PathBuf {
+    let mut s = format!("name = \"{name}\"\n");
+    for (t, p) in states {
+        s.push_str(&format!(
+            "\n[[mass_states]]\nt_s = {t:?}\nvehicle = {:?}\n",
+            p.display().to_string()
+        ));
+    }
+    let p = dir.join(format!("flight-{name}.toml"));
+    std::fs::write(&p, s).unwrap();
+    p
+}
+
+/// Every margin the analysis reports (loops, disk, mode peaks), in order.
+fn margins(v: &Vehicle) -> Vec<f64> {
+    let ctrl = flexmc::model::control::validate(v, v.def.control.as_ref().unwrap()).unwrap();
+    let r = analyze(v, 0, &ctrl, Default::default(), &GridOptions::default()).unwrap();
+    let mut out = Vec::new();
+    for l in &r.loops {
+        let c = &l.classical;
+        out.extend(
+            [
+                c.gm_high_all_db,
+                c.pm_deg,
+                c.pm_freq_hz,
+                c.gm_high_all_freq_hz,
+            ]
+            .into_iter()
+            .flatten(),
+        );
+        out.extend([l.disk.alpha, l.disk.freq_hz]);
+    }
+    // Mode peaks by (loop, mode): a degenerate pitch/yaw pair may be listed in either
+    // order.
+    let mut modes: Vec<_> = r.modes.iter().collect();
+    modes.sort_by(|a, b| (&a.loop_name, &a.mode).cmp(&(&b.loop_name, &b.mode)));
+    out.extend(modes.iter().flat_map(|m| [m.freq_hz, m.peak_gain_db]));
+    out
+}
+
+#[test]
+fn at_a_mass_state_time_the_flight_is_that_state_bit_for_bit() {
+    let dir = common::scratch("flight", "exact-at-states");
+    let states: Vec<(f64, PathBuf)> = [0.0, 4.0, 10.0]
+        .iter()
+        .map(|&t| (t, state(&dir, t)))
+        .collect();
+    let f = Flight::load(&flight_file(&dir, "three", &states)).unwrap();
+    println!("tracking MAC per state: {:?}", f.tracking_mac);
+    for (t, p) in &states {
+        let (a, b) = (f.vehicle_at(*t).unwrap(), load(p).unwrap());
+        let (la, lb) = (
+            assemble(&a, 0, LinearOptions::default()).unwrap(),
+            assemble(&b, 0, LinearOptions::default()).unwrap(),
+        );
+        // The same matrices up to the sign of a modal coordinate (tracking aligns each
+        // state's mode signs with the first state's), bit for bit in magnitude.
+        let abs =
+            |m: &nalgebra::DMatrix<f64>| m.iter().map(|x| x.abs().to_bits()).collect::<Vec<_>>();
+        for (x, y) in [
+            (&la.a, &lb.a),
+            (&la.b, &lb.b),
+            (&la.c, &lb.c),
+            (&la.d, &lb.d),
+            (&la.e, &lb.e),
+        ] {
+            assert_eq!(abs(x), abs(y), "t = {t}");
+        }
+        let (ma, mb) = (margins(&a), margins(&b));
+        assert_eq!(
+            ma.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            mb.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            "t = {t}"
+        );
+    }
+    // Between states it is neither: the mass moves linearly.
+    let mid = f.vehicle_at(2.0).unwrap();
+    let (m0, m4) = (
+        load(&states[0].1).unwrap().m_total,
+        load(&states[1].1).unwrap().m_total,
+    );
+    assert!((mid.m_total - 0.5 * (m0 + m4)).abs() < 1e-9 * m0);
+    // Outside the states: refused.
+    let e = f.vehicle_at(10.5).unwrap_err().to_string();
+    assert!(e.contains("outside the mass states' 0..10 s"), "{e}");
+}
+
+/// The vehicle between two states against the vehicle generated directly at that time:
+/// the error of linear interpolation falls as h² when the state spacing h halves.
+#[test]
+fn interpolation_between_states_converges_at_second_order() {
+    let dir = common::scratch("flight", "convergence");
+    let t_mid = 5.0;
+    let truth = margins(&load(state(&dir, t_mid)).unwrap());
+    let mut errs = Vec::new();
+    for h in [4.0, 2.0, 1.0] {
+        let (a, b) = (t_mid - h / 2.0, t_mid + h / 2.0);
+        let f = Flight::load(&flight_file(
+            &dir,
+            &format!("h{h}"),
+            &[(a, state(&dir, a)), (b, state(&dir, b))],
+        ))
+        .unwrap();
+        let m = margins(&f.vehicle_at(t_mid).unwrap());
+        let e = m
+            .iter()
+            .zip(&truth)
+            .map(|(x, y)| (x - y).abs() / y.abs().max(1e-3))
+            .fold(0.0, f64::max);
+        errs.push(e);
+    }
+    let change = {
+        let (m0, m1) = (
+            margins(&load(state(&dir, 3.0)).unwrap()),
+            margins(&load(state(&dir, 7.0)).unwrap()),
+        );
+        m0.iter()
+            .zip(&m1)
+            .map(|(x, y)| (x - y).abs() / y.abs().max(1e-3))
+            .fold(0.0, f64::max)
+    };
+    println!(
+        "margins at t = 5 s, interpolated vs generated: h = 4 s {:.2e}, 2 s {:.2e}, 1 s {:.2e} (ratios {:.2}, {:.2}); change between the h = 4 s states {change:.2e}",
+        errs[0],
+        errs[1],
+        errs[2],
+        errs[0] / errs[1],
+        errs[1] / errs[2]
+    );
+    assert!(
+        errs[0] < change,
+        "interpolation error above the change between the states"
+    );
+    for k in 0..2 {
+        let r = errs[k] / errs[k + 1];
+        assert!(r > 3.0 && r < 5.5, "order: ratio {r} (second order: 4)");
+    }
+}
+
+/// The definition of `p` with its modes permuted and some signs flipped, written out
+/// as explicit [[modes]] / gridpoint rows.
+fn scrambled(
+    p: &Path,
+    out: &Path,
+    perm: &[usize],
+    flip: &[usize],
+    mix: Option<(usize, usize)>,
+) -> PathBuf {
+    let mut d = load_definition(p).unwrap();
+    let modes = d.modes.clone();
+    d.modes = perm.iter().map(|&j| modes[j].clone()).collect();
+    for g in &mut d.gridpoints {
+        g.station = None;
+        for rows in [&mut g.phi, &mut g.psi] {
+            for row in rows.iter_mut() {
+                let old = row.clone();
+                *row = perm
+                    .iter()
+                    .map(|&j| {
+                        let s = if flip.contains(&j) { -1.0 } else { 1.0 };
+                        let x = match mix {
+                            Some((a, b)) if j == a => {
+                                (old[a] + old[b]) * std::f64::consts::FRAC_1_SQRT_2
+                            }
+                            _ => old[j],
+                        };
+                        s * x
+                    })
+                    .collect();
+            }
+        }
+    }
+    std::fs::write(out, toml::to_string(&d).unwrap()).unwrap();
+    out.to_path_buf()
+}
+
+#[test]
+fn mode_tracking_undoes_permuted_and_sign_flipped_modes_and_refuses_a_mixed_one() {
+    let dir = common::scratch("flight", "tracking");
+    let (a, b) = (state(&dir, 0.0), state(&dir, 10.0));
+    let plain = Flight::load(&flight_file(
+        &dir,
+        "plain",
+        &[(0.0, a.clone()), (10.0, b.clone())],
+    ))
+    .unwrap();
+    let perm = [3, 0, 1, 2];
+    let s = scrambled(&b, &dir.join("scrambled.toml"), &perm, &[0, 2], None);
+    let f = Flight::load(&flight_file(
+        &dir,
+        "scrambled",
+        &[(0.0, a.clone()), (10.0, s)],
+    ))
+    .unwrap();
+    println!("MAC, beam stations: {:?}", plain.tracking_mac);
+    println!(
+        "MAC, gridpoints of the scrambled file: {:?}",
+        f.tracking_mac
+    );
+    // Between the states (and in the tracked form of the last one, which the
+    // interpolation uses; at its own time each state is its file, in its file's order)
+    // the scrambled flight is the plain one, bit for bit.
+    let tracked = |fl: &Flight| fl.states[1].2.clone();
+    for t in [0.0, 3.3, 9.99, 10.0] {
+        let (x, y) = if t == 10.0 {
+            (tracked(&plain), tracked(&f))
+        } else {
+            (plain.definition_at(t).unwrap(), f.definition_at(t).unwrap())
+        };
+        assert_eq!(
+            serde_json::to_string(&x.modes).unwrap(),
+            serde_json::to_string(&y.modes).unwrap(),
+            "t = {t}"
+        );
+        for (g, h) in x.gridpoints.iter().zip(&y.gridpoints) {
+            assert_eq!((&g.phi, &g.psi), (&h.phi, &h.psi), "t = {t}, {}", g.name);
+        }
+    }
+    // Two modes mixed 45°: neither matches well; refused naming the states and the mode.
+    let bad = scrambled(
+        &b,
+        &dir.join("mixed.toml"),
+        &[0, 1, 2, 3],
+        &[],
+        Some((0, 2)),
+    );
+    let e = Flight::load(&flight_file(
+        &dir,
+        "mixed",
+        &[(0.0, a.clone()), (10.0, bad)],
+    ))
+    .unwrap_err()
+    .to_string();
+    println!("{e}");
+    assert!(
+        e.contains("missile-t000.000.toml (t = 0 s)")
+            && e.contains("mixed.toml (t = 10 s)")
+            && e.contains("no partner with MAC"),
+        "{e}"
+    );
+    // A state that differs in more than numbers.
+    let mut d = load_definition(&b).unwrap();
+    let k = d
+        .gridpoints
+        .iter()
+        .position(|g| g.name == "st_x100")
+        .unwrap();
+    d.gridpoints[k].name = "renamed".into();
+    for g in &mut d.gridpoints {
+        g.station = None;
+    }
+    let r = dir.join("renamed.toml");
+    std::fs::write(&r, toml::to_string(&d).unwrap()).unwrap();
+    let e = Flight::load(&flight_file(&dir, "renamed", &[(0.0, a), (10.0, r)]))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains(&format!("gridpoints[{k}].name")) && e.contains("more than numbers"),
+        "{e}"
+    );
+}
+
+/// `flexmc margins FLIGHT --times a:step:b --out` writes one block per time with a
+/// t_s column; `show --t` names the time; a vehicle file refuses --t.
+#[test]
+fn margins_over_flight_times_from_the_command_line() {
+    let dir = common::scratch("flight", "cli");
+    let states: Vec<(f64, PathBuf)> = [0.0, 10.0].iter().map(|&t| (t, state(&dir, t))).collect();
+    let f = flight_file(&dir, "cli", &states);
+    let out = dir.join("m.parquet");
+    let run = |args: &[&str]| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_flexmc"))
+            .args(args)
+            .output()
+            .unwrap();
+        (
+            o.status.success(),
+            String::from_utf8_lossy(&o.stdout).to_string(),
+            String::from_utf8_lossy(&o.stderr).to_string(),
+        )
+    };
+    let fs = f.display().to_string();
+    let (ok, so, se) = run(&[
+        "margins",
+        &fs,
+        "--times",
+        "0:2.5:10",
+        "--brief",
+        "--out",
+        &out.display().to_string(),
+    ]);
+    assert!(ok, "{se}");
+    assert_eq!(so.matches("== t = ").count(), 5, "{so}");
+    // Three loops per time.
+    assert!(se.contains("m.parquet (15 rows)"), "{se}");
+    let (ok, so, se) = run(&["show", &fs, "--t", "7.5"]);
+    assert!(ok && so.contains("@ t = 7.5 s"), "{so}{se}");
+    let (ok, _, se) = run(&["show", &fs]);
+    assert!(!ok && se.contains("give the flight time with --t"), "{se}");
+    let (ok, _, se) = run(&["show", VEHICLE, "--t", "3"]);
+    assert!(!ok && se.contains("--t is for flight definitions"), "{se}");
+}
