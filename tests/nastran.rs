@@ -175,4 +175,3 @@ fn neutral_table_reads_the_same_modes_and_refuses_inconsistent_rows() {
     lines[3] = changed;
     bad(lines.join("\n"), "differ from its first row");
 }
-

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 
 use flexmc::dynamics::linear::{self, LinearOptions};
 use flexmc::model::vehicle;
@@ -68,18 +68,8 @@ fn export_loops(
     at_actuators: bool,
     out: &std::path::Path,
 ) -> Result<()> {
-    use flexmc::frequency::loops::{BreakAt, DelayModel, LoopSystem};
-    let def = v
-        .def
-        .control
-        .as_ref()
-        .with_context(|| format!("{}: no [control] section", v.source))?;
-    let ctrl = flexmc::model::control::validate(v, def)?;
-    let at = if at_actuators {
-        BreakAt::Actuators
-    } else {
-        BreakAt::Axes
-    };
+    use flexmc::frequency::loops::{DelayModel, LoopSystem};
+    let (ctrl, at) = super::control_of(v, at_actuators)?;
     let pade = LoopSystem::build(v, k, &ctrl, DelayModel::Pade(ctrl.pade_order))?;
     let exact = LoopSystem::build(v, k, &ctrl, DelayModel::Exact)?;
     let grid = flexmc::frequency::margins::analysis_grid(&exact, &Default::default())?;

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 
 use flexmc::model::vehicle;
 
@@ -92,9 +92,23 @@ pub fn run(args: Args) -> Result<()> {
             }
         }
     }
-    for (table, path) in tables.iter_mut().zip([out, modes, response]) {
-        if let (Some(table), Some(p)) = (table, path) {
-            table.meta("flight_file", flight.source.clone());
+    let tables = tables.map(|t| t.unwrap_or_default());
+    write_tables(
+        tables,
+        [out, modes, response],
+        ("flight_file", &flight.source),
+    )
+}
+
+/// Writes each table that has a path, with one file-metadata entry.
+fn write_tables(
+    tables: [flexmc::dataset::table::Table; 3],
+    paths: [Option<PathBuf>; 3],
+    meta: (&str, &str),
+) -> Result<()> {
+    for (mut table, path) in tables.into_iter().zip(paths) {
+        if let Some(p) = path {
+            table.meta(meta.0, meta.1);
             table.write(&p)?;
             eprintln!("wrote {} ({} rows)", p.display(), table.n_rows());
         }
@@ -138,14 +152,7 @@ fn margins(
     }
     let r = analyze_one(&v, condition, at_actuators, brief)?;
     let (tm, tmd, tr) = flexmc::dataset::tables::report_tables(&r);
-    for (table, path) in [tm, tmd, tr].iter_mut().zip(outs) {
-        if let Some(p) = path {
-            table.meta("vehicle_file", v.source.clone());
-            table.write(&p)?;
-            eprintln!("wrote {} ({} rows)", p.display(), table.n_rows());
-        }
-    }
-    Ok(())
+    write_tables([tm, tmd, tr], outs, ("vehicle_file", &v.source))
 }
 
 /// The condition index, the validated control system and where the loops break.
@@ -158,18 +165,7 @@ fn setup(
     flexmc::model::control::ControlSystem,
     flexmc::frequency::loops::BreakAt,
 )> {
-    use flexmc::frequency::loops::BreakAt;
     let k = v.condition_index(condition)?;
-    let def = v
-        .def
-        .control
-        .as_ref()
-        .with_context(|| format!("{}: no [control] section", v.source))?;
-    let ctrl = flexmc::model::control::validate(v, def)?;
-    let at = if at_actuators {
-        BreakAt::Actuators
-    } else {
-        BreakAt::Axes
-    };
+    let (ctrl, at) = super::control_of(v, at_actuators)?;
     Ok((k, ctrl, at))
 }

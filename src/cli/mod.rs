@@ -226,6 +226,29 @@ impl ModelArgs {
     }
 }
 
+/// The vehicle's validated control system, and where its loops break.
+fn control_of(
+    v: &vehicle::Vehicle,
+    at_actuators: bool,
+) -> Result<(
+    flexmc::model::control::ControlSystem,
+    flexmc::frequency::loops::BreakAt,
+)> {
+    use flexmc::frequency::loops::BreakAt;
+    let def = v
+        .def
+        .control
+        .as_ref()
+        .with_context(|| format!("{}: no [control] section", v.source))?;
+    let ctrl = flexmc::model::control::validate(v, def)?;
+    let at = if at_actuators {
+        BreakAt::Actuators
+    } else {
+        BreakAt::Axes
+    };
+    Ok((ctrl, at))
+}
+
 /// Flight times: `a:step:b` (both ends included when on the grid) or a list `a,b,c`.
 fn parse_times(s: &str) -> Result<Vec<f64>> {
     let bad =

@@ -61,23 +61,36 @@ pub struct FemModes {
     pub scalar_points_skipped: usize,
 }
 
-/// Reads punch text; `path` names it in errors.
-pub fn parse_punch(text: &str, path: &str) -> Result<FemModes, PunchError> {
-    let err = |line: usize, reason: String| PunchError {
-        path: path.to_string(),
-        line,
-        reason,
-    };
-    let num = |s: &str, line: usize, what: &str| -> Result<f64, PunchError> {
+/// The file being read: its errors and its numbers.
+struct Src<'a> {
+    path: &'a str,
+}
+
+impl Src<'_> {
+    fn err(&self, line: usize, reason: String) -> PunchError {
+        PunchError {
+            path: self.path.to_string(),
+            line,
+            reason,
+        }
+    }
+
+    /// A finite number, or an error naming the line and the field.
+    fn num(&self, s: &str, line: usize, what: &str) -> Result<f64, PunchError> {
         let v: f64 = s
             .parse()
-            .map_err(|_| err(line, format!("{what}: '{s}' is not a number")))?;
+            .map_err(|_| self.err(line, format!("{what}: '{s}' is not a number")))?;
         if v.is_finite() {
             Ok(v)
         } else {
-            Err(err(line, format!("{what}: '{s}' is not finite")))
+            Err(self.err(line, format!("{what}: '{s}' is not finite")))
         }
-    };
+    }
+}
+
+/// Reads punch text; `path` names it in errors.
+pub fn parse_punch(text: &str, path: &str) -> Result<FemModes, PunchError> {
+    let src = Src { path };
     let mut out = FemModes::default();
     let mut subcase = 0u32;
     let mut in_vectors = false;
@@ -99,7 +112,7 @@ pub fn parse_punch(text: &str, path: &str) -> Result<FemModes, PunchError> {
         }
         if let Some(h) = rec.strip_prefix('$') {
             if let Some((g, _, gl)) = pending.take() {
-                return Err(err(gl, format!("grid {g}: no -CONT- record with R1 R2 R3")));
+                return Err(src.err(gl, format!("grid {g}: no -CONT- record with R1 R2 R3")));
             }
             let h = h.trim();
             let (key, val) = match h.split_once('=') {
@@ -116,7 +129,7 @@ pub fn parse_punch(text: &str, path: &str) -> Result<FemModes, PunchError> {
                 "EIGENVECTOR" => in_vectors = true,
                 "REAL OUTPUT" => {}
                 k if k.contains("REAL-IMAGINARY") || k.contains("MAGNITUDE-PHASE") => {
-                    return Err(err(
+                    return Err(src.err(
                         line,
                         format!(
                             "complex output (${}) where real eigenvectors are expected (SOL 103)",
@@ -129,22 +142,22 @@ pub fn parse_punch(text: &str, path: &str) -> Result<FemModes, PunchError> {
                         .split_whitespace()
                         .next()
                         .and_then(|v| v.parse().ok())
-                        .ok_or_else(|| err(line, format!("bad subcase '{val}'")))?;
+                        .ok_or_else(|| src.err(line, format!("bad subcase '{val}'")))?;
                 }
                 "EIGENVALUE" => {
                     // "$EIGENVALUE = λ  MODE = m"
                     let mut parts = val.split_whitespace();
                     let ev = parts
                         .next()
-                        .ok_or_else(|| err(line, "no eigenvalue".into()))?;
-                    let ev = num(ev, line, "eigenvalue")?;
+                        .ok_or_else(|| src.err(line, "no eigenvalue".into()))?;
+                    let ev = src.num(ev, line, "eigenvalue")?;
                     let rest: Vec<&str> = parts.collect();
                     let mode = match rest.as_slice() {
                         ["MODE", "=", m, ..] => m.parse::<u32>().ok(),
                         [m, ..] if m.starts_with("MODE=") => m[5..].parse::<u32>().ok(),
                         _ => None,
                     }
-                    .ok_or_else(|| err(line, "$EIGENVALUE record without MODE = n".into()))?;
+                    .ok_or_else(|| src.err(line, "$EIGENVALUE record without MODE = n".into()))?;
                     finish(current.take(), &mut out);
                     current = Some(FemMode {
                         mode,
@@ -167,20 +180,17 @@ pub fn parse_punch(text: &str, path: &str) -> Result<FemModes, PunchError> {
         }
         let f: Vec<&str> = rec.split_whitespace().collect();
         let Some(mode) = current.as_mut() else {
-            return Err(err(
+            return Err(src.err(
                 line,
                 "eigenvector data before any $EIGENVALUE record".into(),
             ));
         };
         if f.first() == Some(&"-CONT-") {
             let Some((g, t, _)) = pending.take() else {
-                return Err(err(
-                    line,
-                    "-CONT- record without a grid record before it".into(),
-                ));
+                return Err(src.err(line, "-CONT- record without a grid record before it".into()));
             };
             if f.len() != 4 {
-                return Err(err(
+                return Err(src.err(
                     line,
                     format!(
                         "grid {g}: -CONT- needs R1 R2 R3, got {} fields",
@@ -189,16 +199,16 @@ pub fn parse_punch(text: &str, path: &str) -> Result<FemModes, PunchError> {
                 ));
             }
             let r = [
-                num(f[1], line, "R1")?,
-                num(f[2], line, "R2")?,
-                num(f[3], line, "R3")?,
+                src.num(f[1], line, "R1")?,
+                src.num(f[2], line, "R2")?,
+                src.num(f[3], line, "R3")?,
             ];
             if mode
                 .grids
                 .insert(g, [t[0], t[1], t[2], r[0], r[1], r[2]])
                 .is_some()
             {
-                return Err(err(
+                return Err(src.err(
                     line,
                     format!("grid {g} appears twice in mode {}", mode.mode),
                 ));
@@ -206,32 +216,32 @@ pub fn parse_punch(text: &str, path: &str) -> Result<FemModes, PunchError> {
             continue;
         }
         if let Some((g, _, gl)) = pending.take() {
-            return Err(err(gl, format!("grid {g}: no -CONT- record with R1 R2 R3")));
+            return Err(src.err(gl, format!("grid {g}: no -CONT- record with R1 R2 R3")));
         }
         if f.len() < 2 {
-            return Err(err(line, format!("unreadable record '{}'", rec.trim())));
+            return Err(src.err(line, format!("unreadable record '{}'", rec.trim())));
         }
         let id: u64 = f[0]
             .parse()
-            .map_err(|_| err(line, format!("'{}' is not a grid ID", f[0])))?;
+            .map_err(|_| src.err(line, format!("'{}' is not a grid ID", f[0])))?;
         match f[1] {
             "G" => {
                 if f.len() != 5 {
-                    return Err(err(
+                    return Err(src.err(
                         line,
                         format!("grid {id}: needs T1 T2 T3, got {} fields", f.len() - 2),
                     ));
                 }
                 let t = [
-                    num(f[2], line, "T1")?,
-                    num(f[3], line, "T2")?,
-                    num(f[4], line, "T3")?,
+                    src.num(f[2], line, "T1")?,
+                    src.num(f[3], line, "T2")?,
+                    src.num(f[4], line, "T3")?,
                 ];
                 pending = Some((id, t, line));
             }
             "S" => out.scalar_points_skipped += 1,
             other => {
-                return Err(err(
+                return Err(src.err(
                     line,
                     format!("point {id}: unknown point type '{other}' (G or S)"),
                 ));
@@ -239,17 +249,14 @@ pub fn parse_punch(text: &str, path: &str) -> Result<FemModes, PunchError> {
         }
     }
     if let Some((g, _, gl)) = pending {
-        return Err(err(
+        return Err(src.err(
             gl,
             format!("grid {g}: the file ends before its -CONT- record"),
         ));
     }
     finish(current, &mut out);
     if out.modes.is_empty() {
-        return Err(err(
-            0,
-            "no $EIGENVECTOR data (not a SOL 103 punch file?)".into(),
-        ));
+        return Err(src.err(0, "no $EIGENVECTOR data (not a SOL 103 punch file?)".into()));
     }
     Ok(out)
 }
@@ -401,21 +408,7 @@ fn spaced_title(line: &str) -> bool {
 /// `CYCLES =` header. Generalized masses come from the eigenvalue table; eigenvectors
 /// without a table entry keep `gen_mass` empty.
 pub fn parse_f06(text: &str, path: &str) -> Result<FemModes, PunchError> {
-    let err = |line: usize, reason: String| PunchError {
-        path: path.to_string(),
-        line,
-        reason,
-    };
-    let num = |s: &str, line: usize, what: &str| -> Result<f64, PunchError> {
-        let v: f64 = s
-            .parse()
-            .map_err(|_| err(line, format!("{what}: '{s}' is not a number")))?;
-        if v.is_finite() {
-            Ok(v)
-        } else {
-            Err(err(line, format!("{what}: '{s}' is not finite")))
-        }
-    };
+    let src = Src { path };
     #[derive(PartialEq)]
     enum State {
         Other,
@@ -452,7 +445,7 @@ pub fn parse_f06(text: &str, path: &str) -> Result<FemModes, PunchError> {
             continue;
         }
         if t.contains("C O M P L E X") {
-            return Err(err(
+            return Err(src.err(
                 line,
                 "complex eigenvalue output where real modes are expected (SOL 103)".into(),
             ));
@@ -469,7 +462,7 @@ pub fn parse_f06(text: &str, path: &str) -> Result<FemModes, PunchError> {
         }
         if let Some(v) = t.strip_prefix("EIGENVALUE =") {
             let v = v.split_whitespace().next().unwrap_or("");
-            eigenvalue = Some((num(v, line, "EIGENVALUE")?, line));
+            eigenvalue = Some((src.num(v, line, "EIGENVALUE")?, line));
             state = State::Vectors;
             continue;
         }
@@ -478,9 +471,9 @@ pub fn parse_f06(text: &str, path: &str) -> Result<FemModes, PunchError> {
                 .rsplit(' ')
                 .next()
                 .and_then(|v| v.parse().ok())
-                .ok_or_else(|| err(line, format!("no eigenvector number in '{t}'")))?;
+                .ok_or_else(|| src.err(line, format!("no eigenvector number in '{t}'")))?;
             let (ev, _) = eigenvalue.take().ok_or_else(|| {
-                err(
+                src.err(
                     line,
                     format!("eigenvector {n} without an EIGENVALUE = line before it"),
                 )
@@ -494,7 +487,7 @@ pub fn parse_f06(text: &str, path: &str) -> Result<FemModes, PunchError> {
                     .iter()
                     .any(|m| m.mode == n && m.subcase == subcase)
                 {
-                    return Err(err(
+                    return Err(src.err(
                         line,
                         format!("eigenvector {n} appears twice (subcase {subcase})"),
                     ));
@@ -523,16 +516,16 @@ pub fn parse_f06(text: &str, path: &str) -> Result<FemModes, PunchError> {
             State::Table => {
                 // Rows: MODE NO., EXTRACTION ORDER, then five numbers; headers skipped.
                 if let (Some(m), true) = (f[0].parse::<u32>().ok(), f.len() == 7) {
-                    let ev = num(f[2], line, "EIGENVALUE")?;
-                    let gm = num(f[5], line, "GENERALIZED MASS")?;
+                    let ev = src.num(f[2], line, "EIGENVALUE")?;
+                    let gm = src.num(f[5], line, "GENERALIZED MASS")?;
                     if table.insert(m, (gm, ev, line)).is_some() {
-                        return Err(err(
+                        return Err(src.err(
                             line,
                             format!("mode {m} appears twice in the eigenvalue table"),
                         ));
                     }
                 } else if f[0].parse::<u32>().is_ok() {
-                    return Err(err(
+                    return Err(src.err(
                         line,
                         format!("eigenvalue table row needs 7 fields, got {}", f.len()),
                     ));
@@ -544,7 +537,7 @@ pub fn parse_f06(text: &str, path: &str) -> Result<FemModes, PunchError> {
                     continue;
                 };
                 let Some(i) = current else {
-                    return Err(err(
+                    return Err(src.err(
                         line,
                         "eigenvector data before any eigenvector header".into(),
                     ));
@@ -552,7 +545,7 @@ pub fn parse_f06(text: &str, path: &str) -> Result<FemModes, PunchError> {
                 match f.get(1) {
                     Some(&"G") => {
                         if f.len() != 8 {
-                            return Err(err(
+                            return Err(src.err(
                                 line,
                                 format!(
                                     "grid {id}: needs T1 T2 T3 R1 R2 R3, got {} values",
@@ -562,11 +555,11 @@ pub fn parse_f06(text: &str, path: &str) -> Result<FemModes, PunchError> {
                         }
                         let mut v = [0.0; 6];
                         for (c, name) in ["T1", "T2", "T3", "R1", "R2", "R3"].iter().enumerate() {
-                            v[c] = num(f[2 + c], line, name)?;
+                            v[c] = src.num(f[2 + c], line, name)?;
                         }
                         let m = &mut out.modes[i];
                         if m.grids.insert(id, v).is_some() {
-                            return Err(err(
+                            return Err(src.err(
                                 line,
                                 format!("grid {id} appears twice in eigenvector {}", m.mode),
                             ));
@@ -574,7 +567,7 @@ pub fn parse_f06(text: &str, path: &str) -> Result<FemModes, PunchError> {
                     }
                     Some(&"S") => out.scalar_points_skipped += 1,
                     other => {
-                        return Err(err(
+                        return Err(src.err(
                             line,
                             format!(
                                 "point {id}: unknown point type '{}' (G or S)",
@@ -587,7 +580,7 @@ pub fn parse_f06(text: &str, path: &str) -> Result<FemModes, PunchError> {
         }
     }
     if out.modes.is_empty() {
-        return Err(err(
+        return Err(src.err(
             0,
             "no R E A L   E I G E N V E C T O R tables (not SOL 103 printed output?)".into(),
         ));
