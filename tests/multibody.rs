@@ -8,7 +8,7 @@
 //! Case (a) of the issue: a 0.5° pitch-gimbal wavelet at 1 Hz, ~36 m/s², a 600 kg
 //! nozzle with its CM 0.8 m aft of the hinge, 8 Hz servos; (b) the same rolling at
 //! 0.5 rad/s; (c) two nozzles canted 5°. flexmc `exact` follows the reference to 1e-4
-//! of every channel's peak (1e-11 in fact: the two are the same equations, reached
+//! of every channel's peak (6.3e-10 at most, ~1e-12 on most channels: the same equations, reached
 //! separately); `paper` (constant generalized mass, no field on the turned nozzle
 //! CM) is off by about a percent, 30 % on case (b)'s uncommanded yaw gimbal.
 
