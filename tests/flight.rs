@@ -373,3 +373,105 @@ fn margins_over_flight_times_from_the_command_line() {
     let (ok, _, se) = run(&["show", VEHICLE, "--t", "3"]);
     assert!(!ok && se.contains("--t is for flight definitions"), "{se}");
 }
+
+/// `[trajectory]`: the flight condition against time from a table. Between rows the
+/// columns are linear in time; at a mass state's time the vehicle is that state's file
+/// with its condition set to the table's row, bit for bit; a misspelt column, a time
+/// outside the table and a non-increasing time column are refused.
+#[test]
+fn a_trajectory_table_sets_the_condition_at_every_time() {
+    let dir = common::scratch("flight", "trajectory");
+    let (a, b) = (state(&dir, 0.0), state(&dir, 10.0));
+    let rows = [
+        (0.0, 700.0, 200e3, -3000.0, 9.0, 1.90),
+        (5.0, 800.0, 266e3, -4000.0, 10.0, 1.94),
+        (10.0, 900.0, 240e3, -4500.0, 10.5, 1.98),
+    ];
+    let write_table = |name: &str, header: &str, rows: &[(f64, f64, f64, f64, f64, f64)]| {
+        let mut csv = format!("{header}\n");
+        for r in rows {
+            csv.push_str(&format!(
+                "{},{},{},{},{},{}\n",
+                r.0, r.1, r.2, r.3, r.4, r.5
+            ));
+        }
+        let p = dir.join(name);
+        std::fs::write(&p, csv).unwrap();
+        p
+    };
+    let header = "t_s,velocity_m_s,dynamic_pressure_pa,axial_force_other_n,cn_alpha,cp_x_m";
+    let flight = |name: &str, table: &Path| {
+        let mut s = format!(
+            "name = \"{name}\"\n[trajectory]\nfile = {:?}\n",
+            table.display().to_string()
+        );
+        for (t, p) in [(0.0, &a), (10.0, &b)] {
+            s.push_str(&format!(
+                "\n[[mass_states]]\nt_s = {t:?}\nvehicle = {:?}\n",
+                p.display().to_string()
+            ));
+        }
+        let p = dir.join(format!("flight-{name}.toml"));
+        std::fs::write(&p, s).unwrap();
+        p
+    };
+    let table = write_table("traj.csv", header, &rows);
+    let f = Flight::load(&flight("traj", &table)).unwrap();
+    let v = f.vehicle_at(2.5).unwrap();
+    assert_eq!(v.def.conditions.len(), 1);
+    let c = &v.def.conditions[0];
+    let aero = c.aero.as_ref().unwrap();
+    assert_eq!(
+        (c.velocity_m_s, c.dynamic_pressure_pa, c.axial_force_other_n),
+        (750.0, 233e3, -3500.0)
+    );
+    assert_eq!(
+        (aero.cn_alpha, aero.cp_m.unwrap()[0]),
+        (Some(9.5), 0.5 * (1.90 + 1.94))
+    );
+    // At a mass state: its file with the row's condition, bit for bit.
+    let mut d = load_definition(&a).unwrap();
+    let c0 = &mut d.conditions[0];
+    c0.name = "t=0s".into();
+    c0.velocity_m_s = 700.0;
+    c0.dynamic_pressure_pa = 200e3;
+    c0.axial_force_other_n = -3000.0;
+    let ae = c0.aero.as_mut().unwrap();
+    ae.cn_alpha = Some(9.0);
+    ae.cp_m = Some([1.90, ae.cp_m.unwrap()[1], ae.cp_m.unwrap()[2]]);
+    d.conditions.truncate(1);
+    let want = Vehicle::new(d, "edited").unwrap();
+    let got = f.vehicle_at(0.0).unwrap();
+    assert_eq!(
+        margins(&got)
+            .iter()
+            .map(|x| x.to_bits())
+            .collect::<Vec<_>>(),
+        margins(&want)
+            .iter()
+            .map(|x| x.to_bits())
+            .collect::<Vec<_>>()
+    );
+    // Refusals.
+    let bad = write_table("mach.csv", &header.replace("cp_x_m", "mach"), &rows);
+    let e = Flight::load(&flight("mach", &bad)).unwrap_err().to_string();
+    assert!(
+        e.contains("mach") && e.contains("unknown trajectory column"),
+        "{e}"
+    );
+    let mut back = rows;
+    back[2].0 = 4.0;
+    let bad = write_table("back.csv", header, &back);
+    let e = Flight::load(&flight("back", &bad)).unwrap_err().to_string();
+    assert!(
+        e.contains("t_s") && e.contains("strictly increasing"),
+        "{e}"
+    );
+    let short = write_table("short.csv", header, &rows[..2]);
+    let e = Flight::load(&flight("short", &short))
+        .unwrap()
+        .vehicle_at(7.0)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("outside the trajectory's 0..5 s"), "{e}");
+}

@@ -48,7 +48,18 @@ pub struct Flight {
     pub own: Vec<VehicleFile>,
     /// For each state after the first, the MAC of each tracked mode with its partner.
     pub tracking_mac: Vec<Vec<f64>>,
+    /// The trajectory table: its column names (t_s first) and columns.
+    pub trajectory: Option<(Vec<String>, Vec<Vec<f64>>)>,
 }
+
+/// Trajectory columns besides `t_s`.
+pub const TRAJECTORY_COLUMNS: [&str; 5] = [
+    "velocity_m_s",
+    "dynamic_pressure_pa",
+    "axial_force_other_n",
+    "cn_alpha",
+    "cp_x_m",
+];
 
 /// True when the TOML file at `path` is a flight definition (it has `mass_states`).
 pub fn is_flight_file(path: &Path) -> bool {
@@ -162,12 +173,17 @@ impl Flight {
             owns.push(own);
             states.push((ms.t_s, vname, vdef));
         }
+        let trajectory = match &def.trajectory {
+            Some(t) => Some(read_trajectory(&dir.join(&t.file))?),
+            None => None,
+        };
         Ok(Flight {
             source: name,
             def,
             states,
             own: owns,
             tracking_mac,
+            trajectory,
         })
     }
 
@@ -214,7 +230,10 @@ impl Flight {
 
     /// The validated vehicle at flight time `t_s`.
     pub fn vehicle_at(&self, t_s: f64) -> Result<Vehicle, InputError> {
-        let def = self.definition_at(t_s)?;
+        let mut def = self.definition_at(t_s)?;
+        if let Some((names, cols)) = &self.trajectory {
+            apply_trajectory(&mut def, names, cols, t_s, &self.source)?;
+        }
         Vehicle::new(def, format!("{} @ t = {t_s} s", self.source))
     }
 }
@@ -488,4 +507,163 @@ fn beam_of(path: &Path) -> Result<Option<super::beam::BeamModes>, InputError> {
     };
     let bp = path.parent().unwrap_or(Path::new(".")).join(&b.file);
     Ok(Some(super::beam::load(&bp, b.modes)?))
+}
+
+/// Reads a trajectory table: `t_s` strictly increasing, `velocity_m_s` and
+/// `dynamic_pressure_pa` required, the other [`TRAJECTORY_COLUMNS`] optional, nothing
+/// else (a misspelt column is refused, not ignored).
+fn read_trajectory(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), InputError> {
+    let shown = path.display().to_string();
+    let inv = |field: String, reason: String| {
+        InputError::Invalid(FieldError {
+            path: shown.clone(),
+            field,
+            reason,
+        })
+    };
+    let (names, cols) =
+        crate::schema::table::read_columns(path).map_err(|e| inv("trajectory".into(), e))?;
+    let mut out_names = vec!["t_s".to_string()];
+    let mut out_cols = Vec::new();
+    let find = |n: &str| names.iter().position(|x| x == n);
+    let t = find("t_s").ok_or_else(|| {
+        inv(
+            "t_s".into(),
+            format!("no t_s column (columns: {})", names.join(", ")),
+        )
+    })?;
+    out_cols.push(cols[t].clone());
+    for n in &names {
+        if n != "t_s" && !TRAJECTORY_COLUMNS.contains(&n.as_str()) {
+            return Err(inv(
+                n.clone(),
+                format!(
+                    "unknown trajectory column (known: t_s, {})",
+                    TRAJECTORY_COLUMNS.join(", ")
+                ),
+            ));
+        }
+    }
+    for n in TRAJECTORY_COLUMNS {
+        match find(n) {
+            Some(i) => {
+                out_names.push(n.to_string());
+                out_cols.push(cols[i].clone());
+            }
+            None if n == "velocity_m_s" || n == "dynamic_pressure_pa" => {
+                return Err(inv(n.into(), "required column missing".into()));
+            }
+            None => {}
+        }
+    }
+    let ts = &out_cols[0];
+    if ts.len() < 2 {
+        return Err(inv("t_s".into(), "needs at least two rows".into()));
+    }
+    for (r, w) in ts.windows(2).enumerate() {
+        if !(w[0].is_finite() && w[1] > w[0]) {
+            return Err(inv(
+                "t_s".into(),
+                format!(
+                    "row {}: {} s does not follow {} s (strictly increasing, finite)",
+                    r + 3,
+                    w[1],
+                    w[0]
+                ),
+            ));
+        }
+    }
+    for (n, c) in out_names.iter().zip(&out_cols) {
+        if let Some((r, v)) = c.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(inv(n.clone(), format!("row {}: {v} is not finite", r + 2)));
+        }
+        let bad = match n.as_str() {
+            "velocity_m_s" => c.iter().position(|v| *v <= 0.0),
+            "dynamic_pressure_pa" => c.iter().position(|v| *v < 0.0),
+            _ => None,
+        };
+        if let Some(r) = bad {
+            return Err(inv(
+                n.clone(),
+                format!(
+                    "row {}: {} must be {}",
+                    r + 2,
+                    c[r],
+                    if n == "velocity_m_s" {
+                        "positive"
+                    } else {
+                        "non-negative"
+                    }
+                ),
+            ));
+        }
+    }
+    Ok((out_names, out_cols))
+}
+
+/// Replaces `def`'s conditions by one: the first condition with the trajectory's
+/// columns at `t_s` (linear in time between rows).
+fn apply_trajectory(
+    def: &mut VehicleFile,
+    names: &[String],
+    cols: &[Vec<f64>],
+    t_s: f64,
+    source: &str,
+) -> Result<(), InputError> {
+    let err = |field: &str, reason: String| {
+        InputError::Invalid(FieldError {
+            path: source.to_string(),
+            field: field.to_string(),
+            reason,
+        })
+    };
+    let ts = &cols[0];
+    if !(t_s >= ts[0] && t_s <= ts[ts.len() - 1]) {
+        return Err(err(
+            "trajectory",
+            format!(
+                "{t_s} s is outside the trajectory's {}..{} s",
+                ts[0],
+                ts[ts.len() - 1]
+            ),
+        ));
+    }
+    let k = ts.partition_point(|t| *t <= t_s).clamp(1, ts.len() - 1) - 1;
+    let w = (t_s - ts[k]) / (ts[k + 1] - ts[k]);
+    let at = |c: &Vec<f64>| (1.0 - w) * c[k] + w * c[k + 1];
+    let Some(mut c) = def.conditions.first().cloned() else {
+        return Err(err(
+            "conditions",
+            "the mass states have no condition to take the rest from".into(),
+        ));
+    };
+    c.name = format!("t={t_s}s");
+    for (n, col) in names.iter().zip(cols).skip(1) {
+        let v = at(col);
+        match n.as_str() {
+            "velocity_m_s" => c.velocity_m_s = v,
+            "dynamic_pressure_pa" => c.dynamic_pressure_pa = v,
+            "axial_force_other_n" => c.axial_force_other_n = v,
+            "cn_alpha" | "cp_x_m" => {
+                let Some(a) = c.aero.as_mut() else {
+                    return Err(err(
+                        n,
+                        "the mass states' condition has no [conditions.aero] to set it in".into(),
+                    ));
+                };
+                if n == "cn_alpha" {
+                    a.cn_alpha = Some(v);
+                } else {
+                    let mut cp = a
+                        .cp_m
+                        .ok_or_else(|| err(n, "the condition's aero has no cp_m".into()))?;
+                    cp[0] = v;
+                    a.cp_m = Some(cp);
+                }
+            }
+            _ => unreachable!("read_trajectory keeps only known columns"),
+        }
+    }
+    def.conditions = vec![c];
+    Ok(())
 }

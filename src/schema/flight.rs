@@ -18,6 +18,21 @@ pub struct FlightFile {
     /// Mode tracking between neighbouring mass states.
     #[serde(default)]
     pub mode_tracking: ModeTracking,
+    /// The flight condition against time, replacing the mass states' conditions.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trajectory: Option<TrajectoryRef>,
+}
+
+/// `[trajectory]`: a table (CSV or Parquet, header names with units) of flight time
+/// `t_s` against `velocity_m_s` and `dynamic_pressure_pa`, and optionally
+/// `axial_force_other_n`, `cn_alpha` and `cp_x_m` (the centre of pressure's x): at any
+/// time the vehicle has one condition, these columns interpolated linearly in time
+/// and the rest of the condition from the mass states.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrajectoryRef {
+    /// The table, relative to the flight file.
+    pub file: String,
 }
 
 /// The vehicle at one flight time.
