@@ -29,9 +29,11 @@ use serde_json::Value;
 
 use crate::schema::flight::FlightFile;
 use crate::schema::vehicle::VehicleFile;
-use crate::schema::{FieldError, InputError};
+use crate::schema::InputError;
 
-use super::vehicle::{load_definition, parse_toml_as, Vehicle};
+use super::vehicle::{load_definition_and_beam, parse_toml_as, Vehicle};
+
+type Ctx<'a> = crate::schema::Ctx<'a, InputError>;
 
 /// A loaded flight: its mass states with modes tracked to the first state's.
 #[derive(Debug, Clone)]
@@ -46,6 +48,9 @@ pub struct Flight {
     /// Each state's definition as its file gives it, only its modes renamed to the
     /// tracked names: the vehicle at the state's own time, bit for bit the file's.
     pub own: Vec<VehicleFile>,
+    /// Each tracked definition as JSON with the file-naming strings set alike (see
+    /// `normalized`): what `definition_at` interpolates, built once.
+    values: Vec<Value>,
     /// For each state after the first, the MAC of each tracked mode with its partner.
     pub tracking_mac: Vec<Vec<f64>>,
     /// The trajectory table: its column names (t_s first) and columns.
@@ -73,31 +78,25 @@ impl Flight {
     /// Reads a flight file and its vehicle files, validates each, tracks the modes.
     pub fn load(path: &Path) -> Result<Flight, InputError> {
         let name = path.display().to_string();
-        let inv = |field: String, reason: String| {
-            InputError::Invalid(FieldError {
-                path: name.clone(),
-                field,
-                reason,
-            })
-        };
+        let c = Ctx::new(&name);
         let text = std::fs::read_to_string(path).map_err(|source| InputError::Io {
             path: name.clone(),
             source,
         })?;
         let def: FlightFile = parse_toml_as(&text, &name)?;
         if def.mass_states.len() < 2 {
-            return Err(inv(
-                "mass_states".into(),
+            return Err(c.err(
+                "mass_states",
                 format!(
                     "needs at least two mass states, got {}",
                     def.mass_states.len()
                 ),
             ));
         }
-        let mac_min = def.mode_tracking.mac_min;
-        if !(mac_min > 0.0 && mac_min <= 1.0) {
-            return Err(inv(
-                "mode_tracking.mac_min".into(),
+        let mac_min = c.positive("mode_tracking.mac_min", def.mode_tracking.mac_min)?;
+        if mac_min > 1.0 {
+            return Err(c.err(
+                "mode_tracking.mac_min",
                 format!("must be in (0, 1], got {mac_min}"),
             ));
         }
@@ -106,16 +105,12 @@ impl Flight {
         let mut tracking_mac = Vec::new();
         let mut bases: Vec<Basis> = Vec::new();
         let mut owns: Vec<VehicleFile> = Vec::new();
+        let mut values: Vec<Value> = Vec::new();
         for (k, ms) in def.mass_states.iter().enumerate() {
-            if !ms.t_s.is_finite() {
-                return Err(inv(
-                    format!("mass_states[{k}].t_s"),
-                    "must be finite".into(),
-                ));
-            }
+            c.finite(&format!("mass_states[{k}].t_s"), ms.t_s)?;
             if let Some((t0, _, _)) = states.last() {
                 if ms.t_s <= *t0 {
-                    return Err(inv(
+                    return Err(c.err(
                         format!("mass_states[{k}].t_s"),
                         format!("{} s is not after the previous state's {t0} s", ms.t_s),
                     ));
@@ -123,10 +118,9 @@ impl Flight {
             }
             let vp = dir.join(&ms.vehicle);
             let vname = vp.display().to_string();
-            let beam = beam_of(&vp)?;
-            let mut vdef = load_definition(&vp)?;
+            let (mut vdef, beam) = load_definition_and_beam(&vp)?;
             if vdef.elastic_matrices.is_some() {
-                return Err(inv(
+                return Err(c.err(
                     format!("mass_states[{k}].vehicle"),
                     format!("{vname}: modes given as [elastic_matrices] cannot be tracked; give [[modes]], [beam] or [modal]"),
                 ));
@@ -148,7 +142,7 @@ impl Flight {
                     basis = gridpoint_basis(&vdef);
                 }
                 let order = track(prev, &pb, &mut vdef, &mut basis, mac_min).map_err(|reason| {
-                    inv(
+                    c.err(
                         format!("mass_states[{k}]"),
                         format!(
                             "{prev_name} (t = {t0} s) → {vname} (t = {} s): {reason}",
@@ -160,15 +154,18 @@ impl Flight {
                     own.modes[*j].name = prev.modes[i].name.clone();
                 }
                 tracking_mac.push(order.iter().map(|(_, mac, _)| *mac).collect());
-                // The definitions must agree in all but numbers.
-                let (a, b) = (normalized(prev, &def.name)?, normalized(&vdef, &def.name)?);
-                lerp(&a, &b, 0.5, "").map_err(|reason| {
-                    inv(
+            }
+            // The definitions must agree in all but numbers.
+            let value = normalized(&vdef, &def.name)?;
+            if let (Some(a), Some((_, prev_name, _))) = (values.last(), states.last()) {
+                lerp(a, &value, 0.5, "").map_err(|reason| {
+                    c.err(
                         format!("mass_states[{k}]"),
                         format!("{vname} differs from {prev_name} in more than numbers: {reason}"),
                     )
                 })?;
             }
+            values.push(value);
             bases.push(basis);
             owns.push(own);
             states.push((ms.t_s, vname, vdef));
@@ -182,6 +179,7 @@ impl Flight {
             def,
             states,
             own: owns,
+            values,
             tracking_mac,
             trajectory,
         })
@@ -197,11 +195,10 @@ impl Flight {
     pub fn definition_at(&self, t_s: f64) -> Result<VehicleFile, InputError> {
         let (lo, hi) = self.t_range();
         if !(t_s >= lo && t_s <= hi) {
-            return Err(InputError::Invalid(FieldError {
-                path: self.source.clone(),
-                field: "t_s".into(),
-                reason: format!("{t_s} s is outside the mass states' {lo}..{hi} s"),
-            }));
+            return Err(Ctx::new(&self.source).err(
+                "t_s",
+                format!("{t_s} s is outside the mass states' {lo}..{hi} s"),
+            ));
         }
         if let Some(k) = self.states.iter().position(|(t, _, _)| *t == t_s) {
             return Ok(self.own[k].clone());
@@ -211,21 +208,13 @@ impl Flight {
             .iter()
             .rposition(|(t, _, _)| *t < t_s)
             .unwrap_or(0);
-        let ((ta, _, a), (tb, _, b)) = (&self.states[k], &self.states[k + 1]);
+        let (ta, tb) = (self.states[k].0, self.states[k + 1].0);
         let w = (t_s - ta) / (tb - ta);
-        let err = |reason: String| {
-            InputError::Invalid(FieldError {
-                path: self.source.clone(),
-                field: format!("t_s = {t_s}"),
-                reason,
-            })
-        };
-        let (va, vb) = (
-            normalized(a, &self.def.name)?,
-            normalized(b, &self.def.name)?,
-        );
-        let v = lerp(&va, &vb, w, "").map_err(err)?;
-        serde_json::from_value(v).map_err(|e| err(format!("interpolated definition: {e}")))
+        let c = Ctx::new(&self.source);
+        let field = format!("t_s = {t_s}");
+        let v = lerp(&self.values[k], &self.values[k + 1], w, "").map_err(|e| c.err(&field, e))?;
+        serde_json::from_value(v)
+            .map_err(|e| c.err(&field, format!("interpolated definition: {e}")))
     }
 
     /// The validated vehicle at flight time `t_s`.
@@ -248,11 +237,10 @@ fn normalized(d: &VehicleFile, flight: &str) -> Result<Value, InputError> {
         c.name = "flight".into();
     }
     serde_json::to_value(&d).map_err(|e| {
-        InputError::Invalid(FieldError {
-            path: flight.to_string(),
-            field: "mass_states".into(),
-            reason: format!("cannot represent the definition: {e}"),
-        })
+        Ctx::new(flight).err(
+            "mass_states",
+            format!("cannot represent the definition: {e}"),
+        )
     })
 }
 
@@ -489,53 +477,27 @@ fn track(
     Ok(order)
 }
 
-/// The solved beam of a vehicle file with `[beam]` (as many modes as it keeps), for
-/// tracking on the beam's stations.
-fn beam_of(path: &Path) -> Result<Option<super::beam::BeamModes>, InputError> {
-    let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| InputError::Io {
-        path: name.clone(),
-        source,
-    })?;
-    let raw: VehicleFile = if path.extension().and_then(|e| e.to_str()) == Some("json") {
-        crate::schema::parse_json_as(&text, &name)?
-    } else {
-        parse_toml_as(&text, &name)?
-    };
-    let Some(b) = raw.beam else {
-        return Ok(None);
-    };
-    let bp = path.parent().unwrap_or(Path::new(".")).join(&b.file);
-    Ok(Some(super::beam::load(&bp, b.modes)?))
-}
-
 /// Reads a trajectory table: `t_s` strictly increasing, `velocity_m_s` and
 /// `dynamic_pressure_pa` required, the other [`TRAJECTORY_COLUMNS`] optional, nothing
 /// else (a misspelt column is refused, not ignored).
 fn read_trajectory(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), InputError> {
     let shown = path.display().to_string();
-    let inv = |field: String, reason: String| {
-        InputError::Invalid(FieldError {
-            path: shown.clone(),
-            field,
-            reason,
-        })
-    };
+    let c = Ctx::new(&shown);
     let (names, cols) =
-        crate::schema::table::read_columns(path).map_err(|e| inv("trajectory".into(), e))?;
+        crate::schema::table::read_columns(path).map_err(|e| c.err("trajectory", e))?;
     let mut out_names = vec!["t_s".to_string()];
     let mut out_cols = Vec::new();
     let find = |n: &str| names.iter().position(|x| x == n);
     let t = find("t_s").ok_or_else(|| {
-        inv(
-            "t_s".into(),
+        c.err(
+            "t_s",
             format!("no t_s column (columns: {})", names.join(", ")),
         )
     })?;
     out_cols.push(cols[t].clone());
     for n in &names {
         if n != "t_s" && !TRAJECTORY_COLUMNS.contains(&n.as_str()) {
-            return Err(inv(
+            return Err(c.err(
                 n.clone(),
                 format!(
                     "unknown trajectory column (known: t_s, {})",
@@ -551,19 +513,19 @@ fn read_trajectory(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), InputErr
                 out_cols.push(cols[i].clone());
             }
             None if n == "velocity_m_s" || n == "dynamic_pressure_pa" => {
-                return Err(inv(n.into(), "required column missing".into()));
+                return Err(c.err(n, "required column missing"));
             }
             None => {}
         }
     }
     let ts = &out_cols[0];
     if ts.len() < 2 {
-        return Err(inv("t_s".into(), "needs at least two rows".into()));
+        return Err(c.err("t_s", "needs at least two rows"));
     }
     for (r, w) in ts.windows(2).enumerate() {
         if !(w[0].is_finite() && w[1] > w[0]) {
-            return Err(inv(
-                "t_s".into(),
+            return Err(c.err(
+                "t_s",
                 format!(
                     "row {}: {} s does not follow {} s (strictly increasing, finite)",
                     r + 3,
@@ -573,22 +535,22 @@ fn read_trajectory(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), InputErr
             ));
         }
     }
-    for (n, c) in out_names.iter().zip(&out_cols) {
-        if let Some((r, v)) = c.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            return Err(inv(n.clone(), format!("row {}: {v} is not finite", r + 2)));
+    for (n, col) in out_names.iter().zip(&out_cols) {
+        if let Some((r, v)) = col.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(c.err(n.clone(), format!("row {}: {v} is not finite", r + 2)));
         }
         let bad = match n.as_str() {
-            "velocity_m_s" => c.iter().position(|v| *v <= 0.0),
-            "dynamic_pressure_pa" => c.iter().position(|v| *v < 0.0),
+            "velocity_m_s" => col.iter().position(|v| *v <= 0.0),
+            "dynamic_pressure_pa" => col.iter().position(|v| *v < 0.0),
             _ => None,
         };
         if let Some(r) = bad {
-            return Err(inv(
+            return Err(c.err(
                 n.clone(),
                 format!(
                     "row {}: {} must be {}",
                     r + 2,
-                    c[r],
+                    col[r],
                     if n == "velocity_m_s" {
                         "positive"
                     } else {
@@ -610,16 +572,10 @@ fn apply_trajectory(
     t_s: f64,
     source: &str,
 ) -> Result<(), InputError> {
-    let err = |field: &str, reason: String| {
-        InputError::Invalid(FieldError {
-            path: source.to_string(),
-            field: field.to_string(),
-            reason,
-        })
-    };
+    let c = Ctx::new(source);
     let ts = &cols[0];
     if !(t_s >= ts[0] && t_s <= ts[ts.len() - 1]) {
-        return Err(err(
+        return Err(c.err(
             "trajectory",
             format!(
                 "{t_s} s is outside the trajectory's {}..{} s",
@@ -630,25 +586,25 @@ fn apply_trajectory(
     }
     let k = ts.partition_point(|t| *t <= t_s).clamp(1, ts.len() - 1) - 1;
     let w = (t_s - ts[k]) / (ts[k + 1] - ts[k]);
-    let at = |c: &Vec<f64>| (1.0 - w) * c[k] + w * c[k + 1];
-    let Some(mut c) = def.conditions.first().cloned() else {
-        return Err(err(
+    let at = |col: &Vec<f64>| (1.0 - w) * col[k] + w * col[k + 1];
+    let Some(mut cond) = def.conditions.first().cloned() else {
+        return Err(c.err(
             "conditions",
-            "the mass states have no condition to take the rest from".into(),
+            "the mass states have no condition to take the rest from",
         ));
     };
-    c.name = format!("t={t_s}s");
+    cond.name = format!("t={t_s}s");
     for (n, col) in names.iter().zip(cols).skip(1) {
         let v = at(col);
         match n.as_str() {
-            "velocity_m_s" => c.velocity_m_s = v,
-            "dynamic_pressure_pa" => c.dynamic_pressure_pa = v,
-            "axial_force_other_n" => c.axial_force_other_n = v,
+            "velocity_m_s" => cond.velocity_m_s = v,
+            "dynamic_pressure_pa" => cond.dynamic_pressure_pa = v,
+            "axial_force_other_n" => cond.axial_force_other_n = v,
             "cn_alpha" | "cp_x_m" => {
-                let Some(a) = c.aero.as_mut() else {
-                    return Err(err(
+                let Some(a) = cond.aero.as_mut() else {
+                    return Err(c.err(
                         n,
-                        "the mass states' condition has no [conditions.aero] to set it in".into(),
+                        "the mass states' condition has no [conditions.aero] to set it in",
                     ));
                 };
                 if n == "cn_alpha" {
@@ -656,7 +612,7 @@ fn apply_trajectory(
                 } else {
                     let mut cp = a
                         .cp_m
-                        .ok_or_else(|| err(n, "the condition's aero has no cp_m".into()))?;
+                        .ok_or_else(|| c.err(n, "the condition's aero has no cp_m"))?;
                     cp[0] = v;
                     a.cp_m = Some(cp);
                 }
@@ -664,6 +620,6 @@ fn apply_trajectory(
             _ => unreachable!("read_trajectory keeps only known columns"),
         }
     }
-    def.conditions = vec![c];
+    def.conditions = vec![cond];
     Ok(())
 }

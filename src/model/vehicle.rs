@@ -148,6 +148,14 @@ pub fn load(path: impl AsRef<Path>) -> Result<Vehicle, VehicleError> {
 
 /// A vehicle file's definition with `[beam]` and `[modal]` resolved (not yet validated).
 pub fn load_definition(path: &Path) -> Result<VehicleFile, VehicleError> {
+    Ok(load_definition_and_beam(path)?.0)
+}
+
+/// [`load_definition`], and the beam it solved when the file has `[beam]` (its kept
+/// modes: mode tracking compares them on the beam's stations).
+pub fn load_definition_and_beam(
+    path: &Path,
+) -> Result<(VehicleFile, Option<super::beam::BeamModes>), VehicleError> {
     let name = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| VehicleError::Io {
         path: name.clone(),
@@ -158,17 +166,20 @@ pub fn load_definition(path: &Path) -> Result<VehicleFile, VehicleError> {
     } else {
         parse_toml(&text, &name)?
     };
-    expand_beam(&mut def, path)?;
+    let beam = expand_beam(&mut def, path)?;
     super::modal::expand_modal(&mut def, path)?;
-    Ok(def)
+    Ok((def, beam))
 }
 
 /// Resolves `[beam]`: solves the beam, writes its modes into `modes` and the shape
 /// rows of every gridpoint that names a station; afterwards the file is an ordinary
 /// vehicle definition (so dispersions address `modes[*].freq_hz` as usual).
-pub fn expand_beam(def: &mut VehicleFile, path: &Path) -> Result<(), VehicleError> {
+pub fn expand_beam(
+    def: &mut VehicleFile,
+    path: &Path,
+) -> Result<Option<super::beam::BeamModes>, VehicleError> {
     let Some(b) = def.beam.take() else {
-        return Ok(());
+        return Ok(None);
     };
     let name = path.display().to_string();
     let inv = |field: String, reason: String| {
@@ -270,7 +281,7 @@ pub fn expand_beam(def: &mut VehicleFile, path: &Path) -> Result<(), VehicleErro
         g.phi = phi;
         g.psi = psi;
     }
-    Ok(())
+    Ok(Some(bm))
 }
 
 /// Parses a vehicle file's TOML text; errors carry the line, column and field path.
