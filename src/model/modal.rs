@@ -23,7 +23,9 @@ use std::path::Path;
 
 use crate::schema::nastran::{self, FemModes, PunchError};
 use crate::schema::vehicle::{Gridpoint, ModalRef, Mode, VehicleFile};
-use crate::schema::{FieldError, InputError};
+use crate::schema::InputError;
+
+type Ctx<'a> = crate::schema::Ctx<'a, InputError>;
 
 /// What an import kept and removed.
 #[derive(Debug, Clone, Default)]
@@ -96,13 +98,12 @@ pub fn read_fem(path: &Path) -> Result<FemModes, InputError> {
         "f06" => nastran::parse_f06(&text()?, &shown).map_err(punch_err)?,
         "csv" | "parquet" => nastran::read_neutral(path).map_err(punch_err)?,
         _ => {
-            return Err(InputError::Invalid(FieldError {
-                path: shown,
-                field: "modal.file".into(),
-                reason: format!(
+            return Err(Ctx::new(&shown).err(
+                "modal.file",
+                format!(
                     "'.{ext}': expected a punch file (.pch), printed output (.f06) or a neutral table (.csv, .parquet)"
                 ),
-            }))
+            ))
         }
     };
     Ok(m)
@@ -110,10 +111,7 @@ pub fn read_fem(path: &Path) -> Result<FemModes, InputError> {
 
 /// The signed-axis map of `axes`: row i of the result picks flexmc's axis i from FEM
 /// components.
-fn axis_map(
-    axes: &[String; 3],
-    inv: &dyn Fn(String, String) -> InputError,
-) -> Result<[[f64; 3]; 3], InputError> {
+fn axis_map(axes: &[String; 3], c: Ctx) -> Result<[[f64; 3]; 3], InputError> {
     let mut r = [[0.0; 3]; 3];
     let mut used = [false; 3];
     for (i, a) in axes.iter().enumerate() {
@@ -127,15 +125,15 @@ fn axis_map(
             "y" | "Y" => 1,
             "z" | "Z" => 2,
             _ => {
-                return Err(inv(
+                return Err(c.err(
                     format!("modal.axes[{i}]"),
                     format!("'{a}': expected x, y or z with an optional sign"),
                 ))
             }
         };
         if used[j] {
-            return Err(inv(
-                "modal.axes".into(),
+            return Err(c.err(
+                "modal.axes",
                 format!("FEM axis {name} is used twice: {axes:?} is not a permutation"),
             ));
         }
@@ -146,8 +144,8 @@ fn axis_map(
         - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
         + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
     if det < 0.0 {
-        return Err(inv(
-            "modal.axes".into(),
+        return Err(c.err(
+            "modal.axes",
             format!(
                 "{axes:?} is a reflection: a right-handed FEM frame maps to flexmc's by a rotation (flip the sign of one axis)"
             ),
@@ -168,12 +166,10 @@ pub fn expand_modal(
     };
     let name = path.display().to_string();
     if !def.modes.is_empty() || def.elastic_matrices.is_some() || def.beam.is_some() {
-        return Err(InputError::Invalid(FieldError {
-            path: name,
-            field: "modal".into(),
-            reason: "give one elastic model: [modal], [beam] or [[modes]] / [elastic_matrices]"
-                .into(),
-        }));
+        return Err(Ctx::new(&name).err(
+            "modal",
+            "give one elastic model: [modal], [beam] or [[modes]] / [elastic_matrices]",
+        ));
     }
     let dir = path.parent().unwrap_or(Path::new("."));
     let (modes, summary) = map_modes(&m, &mut def.gridpoints, dir, &name)?;
@@ -190,53 +186,38 @@ pub fn map_modes(
     dir: &Path,
     name: &str,
 ) -> Result<(Vec<Mode>, ModalSummary), InputError> {
-    let name = name.to_string();
-    let inv = |field: String, reason: String| {
-        InputError::Invalid(FieldError {
-            path: name.clone(),
-            field,
-            reason,
-        })
-    };
+    let c = Ctx::new(name);
     if m.file.trim().is_empty() {
-        return Err(inv(
-            "modal.file".into(),
-            "missing: which FEM output to read".into(),
-        ));
+        return Err(c.err("modal.file", "missing: which FEM output to read"));
     }
     let c_l = length_factor(&m.length_unit).ok_or_else(|| {
-        inv(
-            "modal.length_unit".into(),
+        c.err(
+            "modal.length_unit",
             format!("'{}': expected m, mm, cm, in or ft", m.length_unit),
         )
     })?;
     let c_m = mass_factor(&m.mass_unit).ok_or_else(|| {
-        inv(
-            "modal.mass_unit".into(),
+        c.err(
+            "modal.mass_unit",
             format!("'{}': expected kg, t, slinch or slug", m.mass_unit),
         )
     })?;
-    let rot = axis_map(&m.axes, &inv)?;
+    let rot = axis_map(&m.axes, c)?;
     let normalized = match m.normalization.as_str() {
         "mass" => true,
         "max" | "point" => false,
         other => {
-            return Err(inv(
-                "modal.normalization".into(),
+            return Err(c.err(
+                "modal.normalization",
                 format!("'{other}': expected mass, max or point"),
             ))
         }
     };
-    if !(m.rigid_below_hz.is_finite() && m.rigid_below_hz >= 0.0) {
-        return Err(inv(
-            "modal.rigid_below_hz".into(),
-            format!("must be finite and non-negative, got {}", m.rigid_below_hz),
-        ));
-    }
+    c.non_negative("modal.rigid_below_hz", m.rigid_below_hz)?;
     let fem_path = dir.join(&m.file);
     let shown = fem_path.display().to_string();
     let mut fem = read_fem(&fem_path)?;
-    load_subcase(&mut fem, m.subcase, &shown, &inv)?;
+    load_subcase(&mut fem, m.subcase, &shown, c)?;
     nastran::check_complete(&fem, &shown).map_err(punch_err)?;
     if let Some(g) = &m.gen_mass_file {
         let gp = dir.join(g);
@@ -279,8 +260,8 @@ pub fn map_modes(
     let chosen: Vec<usize> = match (&m.count, &m.band_hz, &m.ids) {
         (Some(n), None, None) => {
             if *n > elastic.len() {
-                return Err(inv(
-                    "modal.count".into(),
+                return Err(c.err(
+                    "modal.count",
                     format!(
                         "{n} modes asked for; {} has {} elastic modes above {} Hz",
                         shown,
@@ -292,8 +273,8 @@ pub fn map_modes(
             if *n > 0 && *n < elastic.len() {
                 let (a, b) = (&fem.modes[elastic[n - 1]], &fem.modes[elastic[*n]]);
                 if (a.freq_hz() - b.freq_hz()).abs() <= 1e-6 * b.freq_hz() {
-                    return Err(inv(
-                        "modal.count".into(),
+                    return Err(c.err(
+                        "modal.count",
                         format!(
                             "keeping {n} modes splits the degenerate pair {} / {} at {:.6} Hz; keep {} or {}",
                             a.mode,
@@ -308,10 +289,12 @@ pub fn map_modes(
             elastic[..*n].to_vec()
         }
         (None, Some([lo, hi]), None) => {
-            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                return Err(inv(
-                    "modal.band_hz".into(),
-                    format!("[{lo}, {hi}] is not a band (lo ≤ hi, finite)"),
+            c.non_negative("modal.band_hz[0]", *lo)?;
+            c.non_negative("modal.band_hz[1]", *hi)?;
+            if lo > hi {
+                return Err(c.err(
+                    "modal.band_hz",
+                    format!("[{lo}, {hi}] is not a band (lo ≤ hi)"),
                 ));
             }
             elastic
@@ -327,14 +310,14 @@ pub fn map_modes(
             let mut out = Vec::new();
             for id in ids {
                 let Some(i) = fem.modes.iter().position(|x| x.mode == *id) else {
-                    return Err(inv(
-                        "modal.ids".into(),
+                    return Err(c.err(
+                        "modal.ids",
                         format!("mode {id} has no eigenvector in {shown}"),
                     ));
                 };
                 if !elastic.contains(&i) {
-                    return Err(inv(
-                        "modal.ids".into(),
+                    return Err(c.err(
+                        "modal.ids",
                         format!(
                             "mode {id} ({:.3e} Hz) is a rigid-body mode (below rigid_below_hz = {} Hz)",
                             fem.modes[i].freq_hz(),
@@ -343,24 +326,21 @@ pub fn map_modes(
                     ));
                 }
                 if out.contains(&i) {
-                    return Err(inv(
-                        "modal.ids".into(),
-                        format!("mode {id} is listed twice"),
-                    ));
+                    return Err(c.err("modal.ids", format!("mode {id} is listed twice")));
                 }
                 out.push(i);
             }
             out
         }
         _ => {
-            return Err(inv(
-                "modal".into(),
-                "say which modes to keep with exactly one of count, band_hz or ids".into(),
+            return Err(c.err(
+                "modal",
+                "say which modes to keep with exactly one of count, band_hz or ids",
             ))
         }
     };
     if chosen.is_empty() {
-        return Err(inv("modal".into(), "the selection keeps no mode".into()));
+        return Err(c.err("modal", "the selection keeps no mode"));
     }
     summary.not_selected = elastic.len() - chosen.len();
 
@@ -368,25 +348,15 @@ pub fn map_modes(
     let table: BTreeMap<u32, f64> = m.damping_table.iter().copied().collect();
     for (id, z) in &m.damping_table {
         if !chosen.iter().any(|&i| fem.modes[i].mode == *id) {
-            return Err(inv(
-                "modal.damping_table".into(),
+            return Err(c.err(
+                "modal.damping_table",
                 format!("mode {id} is not among the kept modes"),
             ));
         }
-        if !(z.is_finite() && *z >= 0.0) {
-            return Err(inv(
-                "modal.damping_table".into(),
-                format!("mode {id}: damping {z} must be finite and non-negative"),
-            ));
-        }
+        c.non_negative(&format!("modal.damping_table[mode {id}]"), *z)?;
     }
     if let Some(z) = m.damping {
-        if !(z.is_finite() && z >= 0.0) {
-            return Err(inv(
-                "modal.damping".into(),
-                format!("must be finite and non-negative, got {z}"),
-            ));
-        }
+        c.non_negative("modal.damping", z)?;
     }
 
     let mut modes = Vec::new();
@@ -397,8 +367,8 @@ pub fn map_modes(
             (true, None) => 1.0,
             (true, Some(g)) => {
                 if (g - 1.0).abs() > 1e-4 {
-                    return Err(inv(
-                        "modal.normalization".into(),
+                    return Err(c.err(
+                        "modal.normalization",
                         format!(
                             "mode {}: the file's generalized mass is {g}, not 1: MAX- or POINT-normalized shapes? (set normalization)",
                             md.mode
@@ -409,8 +379,8 @@ pub fn map_modes(
             }
             (false, Some(g)) if g.is_finite() && g > 0.0 => g,
             (false, _) => {
-                return Err(inv(
-                    "modal.normalization".into(),
+                return Err(c.err(
+                    "modal.normalization",
                     format!(
                         "mode {}: {} normalization needs the generalized mass, which {} does not give (a punch file has none: name the run's f06 in gen_mass_file)",
                         md.mode, m.normalization, shown
@@ -424,8 +394,8 @@ pub fn map_modes(
             (None, Some(z), _) => z,
             (None, None, Some(z)) => z,
             (None, None, None) => {
-                return Err(inv(
-                    "modal.damping".into(),
+                return Err(c.err(
+                    "modal.damping",
                     format!(
                         "no damping for mode {}: give damping (one ζ) or damping_table",
                         md.mode
@@ -451,23 +421,23 @@ pub fn map_modes(
     for (gi, g) in gridpoints.iter_mut().enumerate() {
         let Some(id) = g.fem_grid else {
             if g.phi.is_empty() && g.psi.is_empty() && g.station.is_none() {
-                return Err(inv(
+                return Err(c.err(
                     format!("gridpoints[{}].fem_grid", g.name),
-                    "with [modal], a gridpoint needs a fem_grid (or explicit phi and psi)".into(),
+                    "with [modal], a gridpoint needs a fem_grid (or explicit phi and psi)",
                 ));
             }
             continue;
         };
         if !g.phi.is_empty() || !g.psi.is_empty() || g.station.is_some() {
-            return Err(inv(
+            return Err(c.err(
                 format!("gridpoints[{}]", g.name),
-                "give a fem_grid or phi/psi rows (or a station), not more than one".into(),
+                "give a fem_grid or phi/psi rows (or a station), not more than one",
             ));
         }
         let first = &fem.modes[chosen[0]];
         if !first.grids.contains_key(&id) {
             let known: Vec<String> = first.grids.keys().take(8).map(|k| k.to_string()).collect();
-            return Err(inv(
+            return Err(c.err(
                 format!("gridpoints[{gi}].fem_grid"),
                 format!(
                     "grid {id} (gridpoint '{}') is not in {shown} ({} grids: {}{})",
@@ -503,27 +473,27 @@ fn load_subcase(
     fem: &mut FemModes,
     want: Option<u32>,
     shown: &str,
-    inv: &dyn Fn(String, String) -> InputError,
-) -> Result<u32, InputError> {
+    c: Ctx,
+) -> Result<(), InputError> {
     let mut subs: Vec<u32> = fem.modes.iter().map(|m| m.subcase).collect();
     subs.sort_unstable();
     subs.dedup();
     let sub = match (want, subs.as_slice()) {
         (Some(s), _) if subs.contains(&s) => s,
         (Some(s), _) => {
-            return Err(inv(
-                "modal.subcase".into(),
+            return Err(c.err(
+                "modal.subcase",
                 format!("{shown} has no subcase {s} (subcases: {subs:?})"),
             ))
         }
         (None, [one]) => *one,
         (None, _) => {
-            return Err(inv(
-                "modal.subcase".into(),
+            return Err(c.err(
+                "modal.subcase",
                 format!("{shown} has subcases {subs:?}: say which one"),
             ))
         }
     };
     fem.modes.retain(|m| m.subcase == sub);
-    Ok(sub)
+    Ok(())
 }
