@@ -265,8 +265,8 @@ pub(super) struct ExactMass {
     e_cols: Vec<usize>,
     /// Rows below which M_c's first six columns (the base body's) have all nonzeros.
     base_rows: usize,
-    pub effs: Vec<EffBody>,
-    pub slosh: Vec<SloshBody>,
+    effs: Vec<EffBody>,
+    slosh: Vec<SloshBody>,
     // Work buffer.
     s: Vec<f64>,
 }
@@ -355,10 +355,13 @@ impl ExactMass {
     /// deflection whatever x holds in the hinge angles.
     fn effector(&self, i: usize, x: &[f64], xw: usize, g: &Vector3<f64>, reference: bool) -> Kin {
         let mut k = Kin::new();
-        self.effector_into(i, x, xw, g, reference, &mut k);
+        self.effector_into(i, x, xw, g, reference, None, &mut k);
         k
     }
 
+    /// `rot`: the hinge rotation C(θ) when the caller has it (the plant's evaluation
+    /// turns the thrust with the same rotation).
+    #[allow(clippy::too_many_arguments)]
     fn effector_into(
         &self,
         i: usize,
@@ -366,6 +369,7 @@ impl ExactMass {
         xw: usize,
         g: &Vector3<f64>,
         reference: bool,
+        rot: Option<&Rotation3<f64>>,
         k: &mut Kin,
     ) {
         let b = &self.effs[i];
@@ -384,7 +388,7 @@ impl ExactMass {
             }
             thd += a * x[xw + 6 + b.off + c];
         }
-        let rot = Rotation3::new(th);
+        let rot = rot.copied().unwrap_or_else(|| Rotation3::new(th));
         let jl = LeftJacobian::new(&th, &thd);
         let d = rot * b.r_e;
         let r = b.r_g + d;
@@ -438,12 +442,14 @@ impl ExactMass {
     }
 
     /// ẇ from the generalized forces `q` (reduced, hinge torques included; consumed)
-    /// at state x, with g = C_BT a_B the frame's acceleration in base axes.
+    /// at state x, with g = C_BT a_B the frame's acceleration in base axes and `rots`
+    /// each effector's hinge rotation at x.
     pub fn accel(
         &mut self,
         x: &[f64],
         xw: usize,
         g: &Vector3<f64>,
+        rots: &[Rotation3<f64>],
         q: &mut [f64],
         wd: &mut [f64],
     ) -> Result<(), String> {
@@ -475,7 +481,7 @@ impl ExactMass {
         let mut s = std::mem::take(&mut self.s);
         let mut kin = Kin::new();
         for i in 0..self.effs.len() {
-            self.effector_into(i, x, xw, g, false, &mut kin);
+            self.effector_into(i, x, xw, g, false, rots.get(i), &mut kin);
             kin.add_mass(&mut s, k);
             kin.sub_rest(q);
         }

@@ -142,6 +142,8 @@ pub struct NonlinearPlant {
     wd: DVector<f64>,
     /// Reduced generalized forces (exact fidelity).
     qr: DVector<f64>,
+    /// Each effector's hinge rotation at the last evaluation (thrust and exact terms).
+    rots: Vec<Rotation3<f64>>,
 }
 
 /// Index of the quaternion's scalar part in x.
@@ -380,6 +382,7 @@ impl NonlinearPlant {
             qf: DVector::zeros(nf),
             wd: DVector::zeros(nv),
             qr: DVector::zeros(nv),
+            rots: vec![Rotation3::identity(); v.effectors.len()],
             st,
         };
         for e in &mut plant.effs {
@@ -497,6 +500,7 @@ impl NonlinearPlant {
             }
             let tilt = mul3(&e.psi_g, eta);
             let rot = Rotation3::new(th);
+            self.rots[i] = rot;
             let f = match &e.force {
                 Force::Thrust(ru) => Rotation3::new(tilt) * (rot * ru),
                 Force::Aero(g) => g * (th + tilt),
@@ -564,7 +568,7 @@ impl NonlinearPlant {
             for (k, t) in tau.iter().enumerate() {
                 qr[6 + k] += t;
             }
-            ex.accel(x, xw, &g_b, qr, self.wd.as_mut_slice())?;
+            ex.accel(x, xw, &g_b, &self.rots, qr, self.wd.as_mut_slice())?;
         } else {
             // Boltzmann–Hamel terms of the base body (eq. 41).
             let pv = get3(&self.pm, 0);
