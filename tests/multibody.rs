@@ -544,25 +544,16 @@ fn exact_fidelity_follows_the_multibody_reference_in_case_a() {
     );
 }
 
-/// Case (b): the same wavelet with a 0.5 rad/s initial roll rate. The rolling nozzle's
-/// hinge inertia (684 vs axial 90 kg m² here) makes a gyroscopic hinge moment
-/// (J_hinge − J_axial) p δ̇ that drives the *uncommanded* yaw gimbal; it comes from the
-/// configuration-dependent generalized mass, which `exact` models and `paper` freezes.
-/// Exact follows every channel to 1e-4 of its peak; paper is a percent off on the
-/// commanded channels and ~30 % on the uncommanded yaw gimbal.
-#[test]
-fn case_b_rolling_vehicle_every_channel_and_the_gyroscopic_yaw_gimbal() {
+/// Each channel's (largest difference, reference peak) at `exact` and at `paper`
+/// fidelity, the table printed under `title`; and the reference and `exact` runs.
+type Runs = Vec<[f64; 10]>;
+fn compare_fidelities(case: &Case, title: &str) -> (Vec<(f64, f64)>, Vec<(f64, f64)>, Runs, Runs) {
     let (dt, t_end, every) = (2e-4, 3.0, 10);
-    let case = Case {
-        nozzles: vec![(0.0, 0.0)],
-        roll0: 0.5,
-        wavelet: true,
-    };
-    let reference = reference_run(&case, dt, t_end, every);
-    let exact = flexmc_run(&case, Fidelity::Exact, dt, t_end, every);
-    let paper = flexmc_run(&case, Fidelity::Paper, dt, t_end, every);
+    let reference = reference_run(case, dt, t_end, every);
+    let exact = flexmc_run(case, Fidelity::Exact, dt, t_end, every);
+    let paper = flexmc_run(case, Fidelity::Paper, dt, t_end, every);
     let (e_exact, e_paper) = (errors(&exact, &reference), errors(&paper, &reference));
-    println!("case (b), roll rate 0.5 rad/s: channel, peak, exact, paper (relative to peak)");
+    println!("{title}: channel, peak, exact, paper (relative to peak)");
     for c in 0..10 {
         let peak = e_exact[c].1;
         let rel = |e: (f64, f64)| if peak > 0.0 { e.0 / peak } else { 0.0 };
@@ -573,6 +564,26 @@ fn case_b_rolling_vehicle_every_channel_and_the_gyroscopic_yaw_gimbal() {
             rel(e_exact[c]),
             rel(e_paper[c])
         );
+    }
+    (e_exact, e_paper, reference, exact)
+}
+
+/// Case (b): the same wavelet with a 0.5 rad/s initial roll rate. The rolling nozzle's
+/// hinge inertia (684 vs axial 90 kg m² here) makes a gyroscopic hinge moment
+/// (J_hinge − J_axial) p δ̇ that drives the *uncommanded* yaw gimbal; it comes from the
+/// configuration-dependent generalized mass, which `exact` models and `paper` freezes.
+/// Exact follows every channel to 1e-4 of its peak; paper is a percent off on the
+/// commanded channels and ~30 % on the uncommanded yaw gimbal.
+#[test]
+fn case_b_rolling_vehicle_every_channel_and_the_gyroscopic_yaw_gimbal() {
+    let case = Case {
+        nozzles: vec![(0.0, 0.0)],
+        roll0: 0.5,
+        wavelet: true,
+    };
+    let (e_exact, e_paper, _, _) = compare_fidelities(&case, "case (b), roll rate 0.5 rad/s");
+    for c in 0..10 {
+        let peak = e_exact[c].1;
         let (ex, pa) = (e_exact[c].0 / peak, e_paper[c].0 / peak);
         assert!(ex < 1e-4, "{}: exact {ex:e} of peak", CHANNELS[c]);
         if CHANNELS[c] != "p_rad_s" {
@@ -594,29 +605,15 @@ fn case_b_rolling_vehicle_every_channel_and_the_gyroscopic_yaw_gimbal() {
 /// field a = T cos(c + δ) / m_T (the thrust that remains axial).
 #[test]
 fn case_c_canted_nozzles_and_their_sag_in_the_thrust_field() {
-    let (dt, t_end, every) = (2e-4, 3.0, 10);
+    let (dt, every) = (2e-4, 10);
     let c = 5f64.to_radians();
     let case = Case {
         nozzles: vec![(2.0, c), (-2.0, -c)],
         roll0: 0.0,
         wavelet: true,
     };
-    let reference = reference_run(&case, dt, t_end, every);
-    let exact = flexmc_run(&case, Fidelity::Exact, dt, t_end, every);
-    let paper = flexmc_run(&case, Fidelity::Paper, dt, t_end, every);
-    let (e_exact, e_paper) = (errors(&exact, &reference), errors(&paper, &reference));
-    println!("case (c), two nozzles canted 5°: channel, peak, exact, paper (relative to peak)");
-    for k in 0..10 {
-        let peak = e_exact[k].1;
-        let rel = |e: (f64, f64)| if peak > 0.0 { e.0 / peak } else { 0.0 };
-        println!(
-            "{:<20} {:>10.3e} {:>10.1e} {:>10.1e}",
-            CHANNELS[k],
-            peak,
-            rel(e_exact[k]),
-            rel(e_paper[k])
-        );
-    }
+    let (e_exact, e_paper, reference, exact) =
+        compare_fidelities(&case, "case (c), two nozzles canted 5°");
     for k in [0, 3, 5, 6, 7] {
         let (ex, pa) = (e_exact[k].0 / e_exact[k].1, e_paper[k].0 / e_paper[k].1);
         assert!(ex < 1e-4, "{}: exact {ex:e} of peak", CHANNELS[k]);
