@@ -210,3 +210,50 @@ fn beam_cli_writes_modes_toml() {
     assert!(!o.status.success() && !bad.exists());
     assert!(String::from_utf8_lossy(&o.stderr).contains("at least two stations"));
 }
+
+/// `Keep::PerKind` keeps the lowest modes of each kind — the same modes, names,
+/// frequencies and shapes as a long lowest-first list filtered by kind — and the
+/// bending ones are the Euler–Bernoulli free-free modes (β L = 4.7300, 7.8532, 10.9956).
+#[test]
+fn per_kind_selection_is_the_lowest_of_each_kind() {
+    let b = uniform(150);
+    let all = solve(&b, 60, "uniform").unwrap();
+    let want = [1, 3, 2, 2]; // axial, bend_yaw, bend_pitch, torsion
+    let sel = solve_keep(&b, Keep::PerKind(want), "uniform").unwrap();
+    assert_eq!(sel.modes.len(), 8);
+    let expected: Vec<&BeamMode> = all
+        .modes
+        .iter()
+        .filter(|m| {
+            let (kind, rank) = m
+                .name
+                .split_at(m.name.find(|c: char| c.is_ascii_digit()).unwrap());
+            let k = KINDS.iter().position(|x| *x == kind).unwrap();
+            rank.parse::<usize>().unwrap() <= want[k]
+        })
+        .collect();
+    assert_eq!(expected.len(), 8, "the long list holds all of them");
+    for (a, b) in sel.modes.iter().zip(&expected) {
+        assert_eq!(a.name, b.name);
+        assert_eq!(a.freq_hz, b.freq_hz);
+        assert_eq!(a.phi, b.phi);
+        assert_eq!(a.psi, b.psi);
+    }
+    for (k, b_l) in [4.7300f64, 7.8532, 10.9956].iter().enumerate() {
+        let exact = b_l * b_l * (EI / (MPL * L.powi(4))).sqrt() / (2.0 * PI);
+        let m = sel
+            .modes
+            .iter()
+            .find(|m| m.name == format!("bend_yaw{}", k + 1))
+            .unwrap();
+        assert!(
+            (m.freq_hz - exact).abs() / exact < 0.005,
+            "{} vs {exact}",
+            m.freq_hz
+        );
+    }
+    let e = solve_keep(&uniform(4), Keep::PerKind([0, 9, 0, 0]), "b.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("bend_yaw") && e.contains("of 9"), "{e}");
+}

@@ -24,6 +24,13 @@ import tomllib
 HERE = os.path.dirname(os.path.abspath(__file__))
 FLEXMC = os.path.join(HERE, "..", "..", "target", "release", "flexmc")
 N_MODES = 71
+# The ascent's states (write_ascent) lump slosh masses continuously and hang each tank's
+# gridpoint on a fixed station, so that nothing jumps between states; the three frozen
+# slices keep the nearest-station lumping they were written with.
+CONTINUOUS = False
+# The ascent keeps the lowest modes of each kind (a count cut would swap modes at its
+# edge between mass states); None: the N_MODES lowest.
+PER_KIND = None
 DAMPING = 0.005
 RADIUS = 5.0  # vehicle radius, m
 ENGINE_R = 4.5  # outboard engine radius, m
@@ -139,7 +146,14 @@ def beam_text(m, slosh, name):
             f"ei_n_m2 = [{100 * ei!r}, {100 * ei!r}]", f"gj_n_m2 = {100 * gj!r}", f"ea_n = {100 * ea!r}", ""]
     extra = [0.0] * len(xs)
     for _, sx, ms_, _, _ in slosh:
-        extra[xs.index(min(xs, key=lambda x: abs(x - sx)))] += ms_
+        if CONTINUOUS:
+            # Linear hat functions: the lumps move smoothly as the level falls.
+            i = min(int(sx // DX), len(xs) - 2)
+            f = (sx - xs[i]) / DX
+            extra[i] += ms_ * (1 - f)
+            extra[i + 1] += ms_ * f
+        else:
+            extra[xs.index(min(xs, key=lambda x: abs(x - sx)))] += ms_
     for i, x in enumerate(xs):
         ixx, iyy = station_inertia(m[i])
         out.append("[[stations]]")
@@ -252,7 +266,10 @@ def vehicle_text(key, st):
     a("")
     a("[beam]")
     a(f'file = "{beam_rel}"')
-    a(f"modes = {N_MODES}")
+    if PER_KIND:
+        a("modes_per_kind = { " + ", ".join(f"{k} = {v}" for k, v in PER_KIND.items()) + " }")
+    else:
+        a(f"modes = {N_MODES}")
     a(f"damping = {DAMPING}")
     a("")
     a("[base]")
@@ -267,13 +284,18 @@ def vehicle_text(key, st):
         a(f'station = "{sname(0.0)}"')
         a(f"position_m = [0.0, {y!r}, {z!r}]")
         a("")
-    for name, *_ in TANKS:
+    for name, xa, xb, *_ in TANKS:
         sx = [s for s in slosh if s[0] == name][0][1]
         near = min(xs, key=lambda x: abs(x - sx))
+        if CONTINUOUS:
+            # Fixed station at the tank's mid-height, carried rigidly to the slosh mass.
+            station, pos = min(xs, key=lambda x: abs(x - (xa + xb) / 2)), sx
+        else:
+            station, pos = near, near
         a("[[gridpoints]]")
         a(f'name = "tank_{name}"')
-        a(f'station = "{sname(near)}"')
-        a(f"position_m = [{near!r}, 0.0, 0.0]")
+        a(f'station = "{sname(station)}"')
+        a(f"position_m = [{pos!r}, 0.0, 0.0]")
         a("")
     for k, x in enumerate(GYRO_X):
         a("[[gridpoints]]")
@@ -306,7 +328,7 @@ def vehicle_text(key, st):
         a(f"thrust_dir = [{d[0]!r}, {d[1]!r}, {d[2]!r}]")
         a("")
     for name, sx, ms_, h, rad in slosh:
-        near = min(xs, key=lambda x: abs(x - sx))
+        near = sx if CONTINUOUS else min(xs, key=lambda x: abs(x - sx))
         a("[[slosh]]")
         a(f'name = "{name}"')
         a(f'gridpoints = ["tank_{name}"]')

@@ -59,15 +59,34 @@ fn err(path: &str, field: String, reason: String) -> VehicleError {
     })
 }
 
+/// Which elastic modes a beam keeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Keep {
+    /// The lowest n, whatever their kind.
+    Lowest(usize),
+    /// The lowest of each kind: [axial, bend_yaw, bend_pitch, torsion]. A set that
+    /// stays the same physical modes as the mass distribution changes along a flight
+    /// (a count cut can swap modes at its edge from one mass state to the next).
+    PerKind([usize; 4]),
+}
+
+/// Mode-kind names, in `Keep::PerKind` order.
+pub const KINDS: [&str; 4] = ["axial", "bend_yaw", "bend_pitch", "torsion"];
+
 /// Reads and solves a beam file.
 pub fn load(path: &std::path::Path, n_modes: usize) -> Result<BeamModes, VehicleError> {
+    load_keep(path, Keep::Lowest(n_modes))
+}
+
+/// Reads and solves a beam file, keeping the modes `keep` selects.
+pub fn load_keep(path: &std::path::Path, keep: Keep) -> Result<BeamModes, VehicleError> {
     let name = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| VehicleError::Io {
         path: name.clone(),
         source,
     })?;
     let def: BeamFile = super::vehicle::parse_toml_as(&text, &name)?;
-    solve(&def, n_modes, &name)
+    solve_keep(&def, keep, &name)
 }
 
 /// Element stiffness in local dofs [u, v, w, θx, θy, θz] at both ends (12 × 12).
@@ -128,6 +147,17 @@ fn element(l: f64, ei_y: f64, ei_z: f64, gj: f64, ea: f64) -> DMatrix<f64> {
 /// Assembles and solves the free-free eigenproblem; keeps the first `n_modes`
 /// elastic modes.
 pub fn solve(def: &BeamFile, n_modes: usize, path: &str) -> Result<BeamModes, VehicleError> {
+    solve_keep(def, Keep::Lowest(n_modes), path)
+}
+
+/// Assembles and solves the free-free eigenproblem; keeps the elastic modes `keep`
+/// selects, lowest first; each is named by its kind and its rank among all the
+/// beam's modes of that kind.
+pub fn solve_keep(def: &BeamFile, keep: Keep, path: &str) -> Result<BeamModes, VehicleError> {
+    let n_modes = match keep {
+        Keep::Lowest(n) => n,
+        Keep::PerKind(k) => k.iter().sum(),
+    };
     let s = &def.stations;
     let ns = s.len();
     check_stations(s, path)?;
@@ -148,7 +178,7 @@ pub fn solve(def: &BeamFile, n_modes: usize, path: &str) -> Result<BeamModes, Ve
         .iter()
         .take_while(|&&i| ev[i].abs() <= 1e-9 * lam_max)
         .count();
-    if nr < rigid + n_modes {
+    if matches!(keep, Keep::Lowest(_)) && nr < rigid + n_modes {
         return Err(err(
             path,
             "stations".into(),
@@ -166,10 +196,19 @@ pub fn solve(def: &BeamFile, n_modes: usize, path: &str) -> Result<BeamModes, Ve
     let mut shapes = DMatrix::zeros(nd, n_modes);
     let mut modes = Vec::new();
     let mut counts = [0usize; 4];
-    for (q, &idx) in order.iter().skip(rigid).take(n_modes).enumerate() {
+    let mut q = 0;
+    for &idx in order.iter().skip(rigid) {
+        if q == n_modes {
+            break;
+        }
         let full = full_shape(vecs.column(idx), &minv_sqrt, &r, &c, &recover, nd);
         let kind = motion_kind(&full, &m, ns);
         counts[kind] += 1;
+        if let Keep::PerKind(want) = keep {
+            if counts[kind] > want[kind] {
+                continue;
+            }
+        }
         let label = ["axial", "bend_yaw", "bend_pitch", "torsion"][kind];
         let lam = ev[idx].max(0.0);
         let phi = DMatrix::from_fn(3, ns, |d, i| full[6 * i + d]);
@@ -181,6 +220,24 @@ pub fn solve(def: &BeamFile, n_modes: usize, path: &str) -> Result<BeamModes, Ve
             phi,
             psi,
         });
+        q += 1;
+    }
+    if q < n_modes {
+        let Keep::PerKind(want) = keep else {
+            unreachable!("the count was checked");
+        };
+        let short: Vec<String> = (0..4)
+            .filter(|&k| counts[k] < want[k])
+            .map(|k| format!("{} {} of {}", KINDS[k], counts[k], want[k]))
+            .collect();
+        return Err(err(
+            path,
+            "stations".into(),
+            format!(
+                "the model has too few elastic modes of a kind: {}",
+                short.join(", ")
+            ),
+        ));
     }
     Ok(BeamModes {
         station_names: names,

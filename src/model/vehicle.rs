@@ -202,28 +202,42 @@ pub fn expand_beam(
         ));
     }
     let bp = path.parent().unwrap_or(Path::new(".")).join(&b.file);
-    // Solve one mode more than kept, when there is one, to see whether the cut splits
-    // a degenerate (pitch/yaw) pair: that would make an axisymmetric vehicle lopsided.
-    let mut bm =
-        super::beam::load(&bp, b.modes + 1).or_else(|_| super::beam::load(&bp, b.modes))?;
-    if bm.modes.len() > b.modes {
-        let (last, next) = (&bm.modes[b.modes - 1], &bm.modes[b.modes]);
-        if b.modes > 0 && (last.freq_hz - next.freq_hz).abs() <= 1e-9 * next.freq_hz {
-            return Err(inv(
-                "beam.modes".into(),
-                format!(
-                    "keeping {} modes splits the degenerate pair '{}' / '{}' at {:.6} Hz; keep {} or {}",
-                    b.modes,
-                    last.name,
-                    next.name,
-                    next.freq_hz,
-                    b.modes - 1,
-                    b.modes + 1
-                ),
-            ));
+    let bm = match (b.modes, b.modes_per_kind) {
+        (Some(n), None) => {
+            // Solve one mode more than kept, when there is one, to see whether the cut
+            // splits a degenerate (pitch/yaw) pair: that would make an axisymmetric
+            // vehicle lopsided.
+            let mut bm = super::beam::load(&bp, n + 1).or_else(|_| super::beam::load(&bp, n))?;
+            if bm.modes.len() > n {
+                let (last, next) = (&bm.modes[n - 1], &bm.modes[n]);
+                if n > 0 && (last.freq_hz - next.freq_hz).abs() <= 1e-9 * next.freq_hz {
+                    return Err(inv(
+                        "beam.modes".into(),
+                        format!(
+                            "keeping {n} modes splits the degenerate pair '{}' / '{}' at {:.6} Hz; keep {} or {}",
+                            last.name,
+                            next.name,
+                            next.freq_hz,
+                            n - 1,
+                            n + 1
+                        ),
+                    ));
+                }
+                bm.modes.truncate(n);
+            }
+            bm
         }
-        bm.modes.truncate(b.modes);
-    }
+        (None, Some(k)) => super::beam::load_keep(
+            &bp,
+            super::beam::Keep::PerKind([k.axial, k.bend_yaw, k.bend_pitch, k.torsion]),
+        )?,
+        _ => {
+            return Err(inv(
+                "beam".into(),
+                "give exactly one of modes (a count, lowest first) and modes_per_kind".into(),
+            ))
+        }
+    };
     def.modes = bm
         .modes
         .iter()

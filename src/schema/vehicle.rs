@@ -95,9 +95,33 @@ pub struct BeamRef {
     /// Beam file, relative to the vehicle file.
     pub file: String,
     /// Elastic modes kept (lowest first, rigid-body modes removed).
-    pub modes: usize,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub modes: Option<usize>,
+    /// Instead of `modes`: the lowest modes of each kind, e.g. `{ bend_yaw = 6,
+    /// bend_pitch = 6, torsion = 3 }` — the same physical modes at every mass state of
+    /// a flight, where a count cut can swap modes at its edge.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub modes_per_kind: Option<ModesPerKind>,
     /// Modal damping ratio given to every mode.
     pub damping: f64,
+}
+
+/// `[beam] modes_per_kind`: how many of each kind of beam mode to keep (missing: 0).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModesPerKind {
+    /// Axial (u) modes.
+    #[serde(default)]
+    pub axial: usize,
+    /// Bending modes in the x–y plane (v, θz).
+    #[serde(default)]
+    pub bend_yaw: usize,
+    /// Bending modes in the x–z plane (w, θy).
+    #[serde(default)]
+    pub bend_pitch: usize,
+    /// Torsion modes (θx).
+    #[serde(default)]
+    pub torsion: usize,
 }
 
 /// `[modal]`: which FEM output, in which units and frame, normalized how, and which
