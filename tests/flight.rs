@@ -475,3 +475,220 @@ fn a_trajectory_table_sets_the_condition_at_every_time() {
         .to_string();
     assert!(e.contains("outside the trajectory's 0..5 s"), "{e}");
 }
+
+/// Studies over flight time: `[[conditions]] flight = …, times_s = "0,5,10"` analyses
+/// every sample at every time with the same draws. At the mass states' own times the
+/// margins rows equal, bit for bit, those of a study over the states' vehicle files
+/// with the same dispersions and seed (the draws of a sample are the same at every
+/// time); the dataset's margins_envelopes (count, min, max, mean per loop, metric and
+/// time) equal the statistics computed here from the margins table; a requirement with
+/// `t_range_s` judges each sample on its worst value over those times only.
+#[test]
+fn a_study_over_flight_times_is_the_state_studies_at_their_times() {
+    use arrow_array::cast::AsArray;
+    use arrow_array::types::{Float64Type, UInt64Type};
+    use arrow_array::Array;
+    let dir = common::scratch("flight", "study");
+    let states: Vec<(f64, PathBuf)> = [0.0, 10.0].iter().map(|&t| (t, state(&dir, t))).collect();
+    let f = flight_file(&dir, "ascent", &states);
+    let disp = r#"
+[analysis]
+margins = true
+
+[output]
+chunk_samples = 8
+
+[[dispersions]]
+target = "base.mass_kg"
+dist = "normal"
+three_sigma = 0.03
+apply = "relative"
+
+[[dispersions]]
+target = "modes[bend_pitch1].freq_hz"
+dist = "uniform"
+lower = -0.05
+upper = 0.05
+apply = "relative"
+
+[[requirements]]
+name = "pm-late"
+metric = "pm_deg"
+comparator = ">="
+limit = 20.0
+probability = 0.9
+confidence = 0.9
+t_range_s = [5.0, 10.0]
+"#;
+    let flight_study = dir.join("flight-study.toml");
+    std::fs::write(
+        &flight_study,
+        format!(
+            "name = \"fs\"\nsamples = 20\nseed = 7\n\n[[conditions]]\nflight = {:?}\ntimes_s = \"0:5:10\"\n{disp}",
+            f.display().to_string()
+        ),
+    )
+    .unwrap();
+    let mut conds = String::new();
+    for (_, p) in &states {
+        conds.push_str(&format!(
+            "\n[[conditions]]\nvehicle = {:?}\n",
+            p.display().to_string()
+        ));
+    }
+    let plain_study = dir.join("plain-study.toml");
+    std::fs::write(
+        &plain_study,
+        format!(
+            "name = \"ps\"\nsamples = 20\nseed = 7\n{conds}{}",
+            disp.replace("t_range_s = [5.0, 10.0]\n", "")
+        ),
+    )
+    .unwrap();
+    let (fo, po) = (dir.join("fds"), dir.join("pds"));
+    for (s, o) in [(&flight_study, &fo), (&plain_study, &po)] {
+        let (ok, _, se) = common::flexmc_run(&[s.to_str().unwrap(), "--out", o.to_str().unwrap()]);
+        assert!(ok, "{se}");
+    }
+    let read = |d: &Path, t: &str| flexmc::dataset::table::read_parts(&d.join(t)).unwrap();
+    let fm = read(&fo, "margins");
+    let pm = read(&po, "margins");
+    // Rows as (sample, t or condition index, loop) → pm_deg, gm_high_all_db, disk_alpha.
+    let metrics = ["pm_deg", "gm_high_all_db", "disk_alpha", "cl_max_real_1_s"];
+    let rows = |bs: &[arrow_array::RecordBatch], timed: bool| {
+        let mut out = Vec::new();
+        for b in bs {
+            let id = b
+                .column_by_name("sample_id")
+                .unwrap()
+                .as_primitive::<UInt64Type>();
+            let lp = b.column_by_name("loop").unwrap().as_string::<i32>();
+            let key: Vec<f64> = if timed {
+                let t = b
+                    .column_by_name("t_s")
+                    .unwrap()
+                    .as_primitive::<Float64Type>();
+                (0..b.num_rows()).map(|r| t.value(r)).collect()
+            } else {
+                // The plain study's two conditions (both named as the file's) are the
+                // 0-s and 10-s states, in order: three loop rows each per sample.
+                (0..b.num_rows())
+                    .map(|r| if r % 6 < 3 { 0.0 } else { 10.0 })
+                    .collect()
+            };
+            for r in 0..b.num_rows() {
+                let vals: Vec<Option<f64>> = metrics
+                    .iter()
+                    .map(|m| {
+                        let c = b.column_by_name(m).unwrap().as_primitive::<Float64Type>();
+                        (!c.is_null(r)).then(|| c.value(r))
+                    })
+                    .collect();
+                out.push((id.value(r), key[r], lp.value(r).to_string(), vals));
+            }
+        }
+        out
+    };
+    let fr = rows(&fm, true);
+    let pr = rows(&pm, false);
+    assert_eq!(
+        fr.len(),
+        21 * 3 * 3,
+        "21 samples (nominal included) × 3 times × 3 loops"
+    );
+    let at_states: Vec<_> = fr.iter().filter(|r| r.1 != 5.0).cloned().collect();
+    assert_eq!(at_states.len(), pr.len());
+    let mut compared = 0;
+    for (a, b) in at_states.iter().zip(&pr) {
+        assert_eq!((a.0, a.1, &a.2), (b.0, b.1, &b.2));
+        for (x, y) in a.3.iter().zip(&b.3) {
+            assert_eq!(x.map(f64::to_bits), y.map(f64::to_bits), "{a:?} vs {b:?}");
+            compared += 1;
+        }
+    }
+    println!("{compared} margins values at the mass-state times equal bit for bit");
+    // Envelopes against the margins table (dispersed samples only).
+    let env = read(&fo, "margins_envelopes");
+    let mut checked = 0;
+    for b in &env {
+        let lp = b.column_by_name("loop").unwrap().as_string::<i32>();
+        let metric = b.column_by_name("metric").unwrap().as_string::<i32>();
+        let t = b
+            .column_by_name("t_s")
+            .unwrap()
+            .as_primitive::<Float64Type>();
+        let count = b
+            .column_by_name("count")
+            .unwrap()
+            .as_primitive::<UInt64Type>();
+        let col = |n: &str| {
+            b.column_by_name(n)
+                .unwrap()
+                .as_primitive::<Float64Type>()
+                .clone()
+        };
+        let (mn, mx, mean) = (col("min"), col("max"), col("mean"));
+        for r in 0..b.num_rows() {
+            let Some(k) = metrics.iter().position(|m| *m == metric.value(r)) else {
+                continue;
+            };
+            let vals: Vec<f64> = fr
+                .iter()
+                .filter(|x| x.0 > 0 && x.1 == t.value(r) && x.2 == lp.value(r))
+                .filter_map(|x| x.3[k])
+                .filter(|v| v.is_finite())
+                .collect();
+            assert_eq!(
+                count.value(r),
+                vals.len() as u64,
+                "{} {} {}",
+                lp.value(r),
+                metric.value(r),
+                t.value(r)
+            );
+            if vals.is_empty() {
+                continue;
+            }
+            let lo = vals.iter().cloned().fold(f64::INFINITY, f64::min);
+            let hi = vals.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            let m = vals.iter().sum::<f64>() / vals.len() as f64;
+            assert_eq!(mn.value(r), lo);
+            assert_eq!(mx.value(r), hi);
+            assert!((mean.value(r) - m).abs() <= 1e-12 * m.abs().max(1.0));
+            checked += 1;
+        }
+    }
+    assert!(checked >= 3 * 3 * 3, "{checked}");
+    // t_range_s = [5, 10]: each sample's worst PM over those times, not over 0 s.
+    let ds = flexmc::dataset::integrity::Dataset::open(&fo, false).unwrap();
+    let (_, sf) = flexmc::stats::check::load(&ds, None).unwrap();
+    let v = flexmc::stats::check::check(&ds, &sf.requirements).unwrap();
+    let worst_late: Vec<(u64, f64)> = (1..=20)
+        .map(|id| {
+            let w = fr
+                .iter()
+                .filter(|x| x.0 == id && x.1 >= 5.0)
+                .filter_map(|x| x.3[0])
+                .fold(f64::INFINITY, f64::min);
+            (id, w)
+        })
+        .collect();
+    let mut got = v[0].samples.clone();
+    got.sort_by_key(|s| s.0);
+    assert_eq!(got, worst_late);
+    // A flight condition without times, and t_range_s on a study without flights.
+    std::fs::write(
+        dir.join("bad.toml"),
+        format!(
+            "name = \"b\"\nsamples = 2\nseed = 1\n\n[[conditions]]\nflight = {:?}\n{disp}",
+            f.display().to_string()
+        ),
+    )
+    .unwrap();
+    let (ok, _, se) = common::flexmc_run(&[
+        dir.join("bad.toml").to_str().unwrap(),
+        "--out",
+        dir.join("b").to_str().unwrap(),
+    ]);
+    assert!(!ok && se.contains("conditions[0].times_s"), "{se}");
+}

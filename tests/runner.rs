@@ -220,7 +220,8 @@ fn recorded_sample_values_reproduce_margins_exactly() {
     let out = d.join("ds");
     assert!(run(&[study_path.to_str().unwrap(), "--out", out.to_str().unwrap()]).0);
     let st = flexmc::study::Study::load(&study_path).unwrap();
-    let (vpath, vdef, cond) = &st.vehicles[0];
+    let sc = &st.vehicles[0];
+    let (vpath, vdef, cond) = (&sc.path, &sc.def, &sc.cond);
     let sampler = flexmc::study::dispersion::Sampler::new(
         &st.path,
         vdef,

@@ -168,10 +168,13 @@ fn load_vehicle_or_study(
     }
     let st = flexmc::study::Study::load(path)?;
     let mut known = Vec::new();
-    for (vp, vf, k) in &st.vehicles {
-        let name = &vf.conditions[*k].name;
+    for sc in &st.vehicles {
+        let name = &sc.def.conditions[sc.cond].name;
         if condition.is_none() || condition == Some(name.as_str()) {
-            return Ok((vehicle::Vehicle::new(vf.clone(), vp.clone())?, *k));
+            return Ok((
+                vehicle::Vehicle::new(sc.def.clone(), sc.path.clone())?,
+                sc.cond,
+            ));
         }
         known.push(name.clone());
     }
@@ -251,29 +254,7 @@ fn control_of(
 
 /// Flight times: `a:step:b` (both ends included when on the grid) or a list `a,b,c`.
 fn parse_times(s: &str) -> Result<Vec<f64>> {
-    let bad =
-        || anyhow::anyhow!("--times '{s}': expected start:step:end or a comma-separated list");
-    let parts: Vec<&str> = s.split(':').collect();
-    let out = if parts.len() == 3 {
-        let v: Vec<f64> = parts
-            .iter()
-            .map(|p| p.trim().parse::<f64>().map_err(|_| bad()))
-            .collect::<Result<_>>()?;
-        let (a, step, b) = (v[0], v[1], v[2]);
-        anyhow::ensure!(
-            a.is_finite() && b.is_finite() && step.is_finite() && step > 0.0 && b >= a,
-            "--times '{s}': needs start ≤ end and a positive step"
-        );
-        let n = ((b - a) / step + 1e-9).floor() as usize;
-        anyhow::ensure!(n < 1_000_000, "--times '{s}': more than a million times");
-        (0..=n).map(|i| a + i as f64 * step).collect()
-    } else {
-        s.split(',')
-            .map(|p| p.trim().parse::<f64>().map_err(|_| bad()))
-            .collect::<Result<Vec<_>>>()?
-    };
-    anyhow::ensure!(!out.is_empty() && out.iter().all(|t| t.is_finite()), bad());
-    Ok(out)
+    flexmc::model::flight::parse_times(s).map_err(|e| anyhow::anyhow!("--times {e}"))
 }
 
 /// Opens a dataset for reading: refuses an incomplete or mixed one unless

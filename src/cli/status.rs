@@ -44,14 +44,23 @@ pub fn run(args: Args) -> Result<u8> {
         total - complete - bad.len(),
         bad.len()
     );
-    for t in m.tables.iter().filter(|t| *t != "envelopes") {
+    for t in m
+        .tables
+        .iter()
+        .filter(|t| !flexmc::dataset::layout::DERIVED.contains(&t.as_str()))
+    {
         let parts = ds.part_files(t).len();
         out!("  {t:<15} {parts} part files in complete chunks");
     }
-    match &ds.envelopes {
-        Some(Ok(())) => out!("  envelopes       present"),
-        Some(Err(e)) => out!("  envelopes       {e}"),
-        None => {}
+    for (name, state) in [
+        ("envelopes", &ds.envelopes),
+        ("margins_envelopes", &ds.margins_envelopes),
+    ] {
+        match state {
+            Some(Ok(())) => out!("  {name:<15} present"),
+            Some(Err(e)) => out!("  {name:<15} {e}"),
+            None => {}
+        }
     }
     let counts = ds.status_counts()?;
     let get = |k: &str| counts.get(k).copied().unwrap_or(0);
@@ -132,7 +141,9 @@ pub fn run(args: Args) -> Result<u8> {
             !p.to_string_lossy()
                 .ends_with(flexmc::dataset::layout::TMP_SUFFIX)
         })
-        || matches!(&ds.envelopes, Some(Err(e)) if !e.starts_with("not written"));
+        || [&ds.envelopes, &ds.margins_envelopes]
+            .iter()
+            .any(|s| matches!(s, Some(Err(e)) if !e.starts_with("not written")));
     let code = if corrupt {
         2
     } else if ds.is_complete() {

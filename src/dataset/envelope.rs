@@ -126,8 +126,39 @@ impl Target {
     }
 }
 
-/// Cell addressing: conditions in order of appearance, each with its time grid.
+/// Which columns make a cell: the group columns (joined into one key), the time
+/// column, and whether each (sample, group)'s rows come in time order on one common
+/// grid (time histories) or are looked up by their time value (margins, whose rows
+/// are time-major with the loops interleaved).
+#[derive(Debug, Clone, Copy)]
+struct Keys {
+    groups: &'static [&'static str],
+    time: &'static str,
+    sequential: bool,
+    /// Leave out sample 0 (the nominal vehicle).
+    dispersed_only: bool,
+}
+
+const HISTORIES: Keys = Keys {
+    groups: &["condition"],
+    time: "t",
+    sequential: true,
+    dispersed_only: false,
+};
+
+const MARGINS: Keys = Keys {
+    groups: &["condition", "loop"],
+    time: "t_s",
+    sequential: false,
+    dispersed_only: true,
+};
+
+/// Separates the group columns' values in a cell key.
+const SEP: char = '\u{1f}';
+
+/// Cell addressing: groups in order of appearance, each with its time grid.
 struct Grid {
+    keys: Keys,
     conditions: Vec<String>,
     times: Vec<Vec<f64>>,
     channels: Vec<(String, String)>,
@@ -175,20 +206,26 @@ fn scan(
                 .as_primitive_opt::<UInt64Type>()
                 .ok_or_else(|| bad("sample_id is not uint64".into()))?
                 .clone();
-            let cond = b
-                .column(idx("condition")?)
-                .as_string_opt::<i32>()
-                .ok_or_else(|| bad("condition is not a string".into()))?
-                .clone();
+            let keys = grid.keys;
+            let groups = keys
+                .groups
+                .iter()
+                .map(|g| {
+                    Ok(b.column(idx(g)?)
+                        .as_string_opt::<i32>()
+                        .ok_or_else(|| bad(format!("{g} is not a string")))?
+                        .clone())
+                })
+                .collect::<Result<Vec<_>, EnvelopeError>>()?;
             let t = b
-                .column(idx("t")?)
+                .column(idx(keys.time)?)
                 .as_primitive_opt::<Float64Type>()
-                .ok_or_else(|| bad("t is not float64".into()))?
+                .ok_or_else(|| bad(format!("{} is not float64", keys.time)))?
                 .clone();
             if discover && grid.channels.is_empty() {
                 for fld in schema.fields() {
                     let n = fld.name();
-                    if n != "t" && fld.data_type() == &arrow_schema::DataType::Float64 {
+                    if n != keys.time && fld.data_type() == &arrow_schema::DataType::Float64 {
                         let unit = fld.metadata().get("unit").cloned().unwrap_or_default();
                         grid.channels.push((n.clone(), unit));
                     }
@@ -204,8 +241,20 @@ fn scan(
                 );
             }
             vals.resize(chans.len(), 0.0);
+            let mut key = String::new();
             for r in 0..b.num_rows() {
-                let c = cond.value(r);
+                if t.is_null(r) || (keys.dispersed_only && sid.value(r) == 0) {
+                    // A vehicle condition's rows in a study with flights: no time.
+                    continue;
+                }
+                key.clear();
+                for (j, g) in groups.iter().enumerate() {
+                    if j > 0 {
+                        key.push(SEP);
+                    }
+                    key.push_str(g.value(r));
+                }
+                let c = key.as_str();
                 let ci = match grid.conditions.iter().position(|x| x == c) {
                     Some(i) => i,
                     None if discover => {
@@ -215,18 +264,35 @@ fn scan(
                     }
                     None => return Err(bad(format!("condition '{c}' appeared between passes"))),
                 };
-                let key = (sid.value(r), ci);
-                pos = if last == Some(key) { pos + 1 } else { 0 };
-                last = Some(key);
                 let tv = t.value(r);
                 let ts = &mut grid.times[ci];
-                if pos == ts.len() && discover {
-                    ts.push(tv);
-                } else if pos >= ts.len() || ts[pos] != tv {
-                    return Err(bad(format!(
-                        "sample {}: time {tv} s at row {pos} of condition '{c}' is off the common output grid",
-                        key.0
-                    )));
+                if keys.sequential {
+                    let k = (sid.value(r), ci);
+                    pos = if last == Some(k) { pos + 1 } else { 0 };
+                    last = Some(k);
+                    if pos == ts.len() && discover {
+                        ts.push(tv);
+                    } else if pos >= ts.len() || ts[pos] != tv {
+                        return Err(bad(format!(
+                            "sample {}: time {tv} s at row {pos} of condition '{c}' is off the common output grid",
+                            k.0
+                        )));
+                    }
+                } else {
+                    pos = match ts.iter().position(|x| *x == tv) {
+                        Some(p) => p,
+                        None if discover => {
+                            ts.push(tv);
+                            ts.len() - 1
+                        }
+                        None => {
+                            return Err(bad(format!(
+                                "sample {}: time {tv} s of '{}' appeared between passes",
+                                sid.value(r),
+                                c.replace(SEP, "/")
+                            )))
+                        }
+                    };
                 }
                 for (v, a) in vals.iter_mut().zip(&chans) {
                     *v = if a.is_null(r) { f64::NAN } else { a.value(r) };
@@ -246,11 +312,31 @@ pub fn envelopes(dir: &Path, opt: EnvelopeOptions) -> Result<Table, EnvelopeErro
 /// Computes the envelopes of the given `time_histories` part files (a dataset's
 /// complete chunks, in sample order).
 pub fn envelopes_of(files: &[PathBuf], opt: EnvelopeOptions) -> Result<Table, EnvelopeError> {
+    envelopes_keyed(files, opt, HISTORIES)
+}
+
+/// Envelopes of the flight conditions' margins across samples (the `margins` part
+/// files of a dataset with flight conditions): per condition, loop, metric and flight
+/// time `t_s`, the statistics of [`envelopes_of`], with the same bounded memory. Rows
+/// without a flight time (vehicle conditions) are left out.
+pub fn margins_envelopes_of(
+    files: &[PathBuf],
+    opt: EnvelopeOptions,
+) -> Result<Table, EnvelopeError> {
+    envelopes_keyed(files, opt, MARGINS)
+}
+
+fn envelopes_keyed(
+    files: &[PathBuf],
+    opt: EnvelopeOptions,
+    keys: Keys,
+) -> Result<Table, EnvelopeError> {
     let dir = files
         .first()
         .and_then(|f| f.parent())
         .unwrap_or(Path::new("time_histories"));
     let mut grid = Grid {
+        keys,
         conditions: Vec::new(),
         times: Vec::new(),
         channels: Vec::new(),
@@ -474,16 +560,20 @@ fn envelope_table(
     passes: usize,
 ) -> Table {
     let nch = grid.channels.len();
-    // Rows: condition, channel, time.
-    let (mut cond, mut chan, mut unit, mut tcol, mut count) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let ng = grid.keys.groups.len();
+    // Rows: group, channel, time.
+    let mut group: Vec<Vec<String>> = vec![Vec::new(); ng];
+    let (mut chan, mut unit, mut tcol, mut count) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut stats: Vec<Vec<Option<f64>>> = vec![Vec::new(); 4 + PERCENTILES.len()];
     for (ci, cname) in grid.conditions.iter().enumerate() {
         for (k, (chname, u)) in grid.channels.iter().enumerate() {
             for (ti, tv) in grid.times[ci].iter().enumerate() {
                 let idx = offsets[ci] + ti * nch + k;
                 let c = flat[idx];
-                cond.push(cname.clone());
+                for (g, v) in group.iter_mut().zip(cname.split(SEP)) {
+                    g.push(v.to_string());
+                }
                 chan.push(chname.clone());
                 unit.push(u.clone());
                 tcol.push(Some(*tv));
@@ -519,10 +609,17 @@ fn envelope_table(
         }
     }
     let mut t = Table::new();
-    t.col("condition", "", Values::Str(cond))
-        .col("channel", "", Values::Str(chan))
+    for (g, v) in grid.keys.groups.iter().zip(group) {
+        t.col(g, "", Values::Str(v));
+    }
+    let channel = if grid.keys.sequential {
+        "channel"
+    } else {
+        "metric"
+    };
+    t.col(channel, "", Values::Str(chan))
         .col("unit", "", Values::Str(unit))
-        .col("t", "s", Values::F64(tcol))
+        .col(grid.keys.time, "s", Values::F64(tcol))
         .col("count", "", Values::U64(count));
     let mut names = vec!["mean".to_string(), "std".into(), "min".into(), "max".into()];
     names.extend(

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use arrow_array::RecordBatch;
 
-use super::layout::{self, CHUNK_TABLES, ENVELOPES, LOCKS, MANIFEST, PARTS_KEY, TMP_SUFFIX};
+use super::layout::{self, CHUNK_TABLES, DERIVED, LOCKS, MANIFEST, PARTS_KEY, TMP_SUFFIX};
 use super::manifest::Manifest;
 
 #[derive(Debug, thiserror::Error)]
@@ -79,6 +79,9 @@ pub struct Dataset {
     /// Envelopes: None when the study has no simulation, else whether a consistent
     /// envelopes file is present (or why not).
     pub envelopes: Option<Result<(), String>>,
+    /// Whether the study has flight conditions, and then whether the margins
+    /// envelopes file is present (or why not).
+    pub margins_envelopes: Option<Result<(), String>>,
     /// Files that are not on the dataset's map (never read), and temporary files.
     pub stray: Vec<PathBuf>,
 }
@@ -196,22 +199,27 @@ impl Dataset {
                 state: chunk_state(dir, &manifest, first, last),
             })
             .collect();
-        let envelopes = manifest.tables.iter().any(|t| t == ENVELOPES).then(|| {
-            let p = layout::envelopes_file(dir);
-            if !p.exists() {
-                return Err(
-                    "not written yet (the run that completes the dataset writes it)".into(),
-                );
-            }
-            let (_, kv) = footer(&p).map_err(|e| format!("{}: {e}", p.display()))?;
-            check_meta(&kv, &manifest, &format!("0-{}", manifest.samples))
-                .map_err(|e| format!("{}: {e}", p.display()))
-        });
+        let derived = |name: &str| {
+            manifest.tables.iter().any(|t| t == name).then(|| {
+                let p = layout::derived_file(dir, name);
+                if !p.exists() {
+                    return Err(
+                        "not written yet (the run that completes the dataset writes it)".into(),
+                    );
+                }
+                let (_, kv) = footer(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+                check_meta(&kv, &manifest, &format!("0-{}", manifest.samples))
+                    .map_err(|e| format!("{}: {e}", p.display()))
+            })
+        };
+        let envelopes = derived(layout::ENVELOPES);
+        let margins_envelopes = derived(layout::MARGINS_ENVELOPES);
         let mut ds = Dataset {
             dir: dir.to_path_buf(),
             manifest,
             chunks,
             envelopes,
+            margins_envelopes,
             stray: Vec::new(),
         };
         ds.stray = ds.strays();
@@ -229,7 +237,9 @@ impl Dataset {
                 }
             }
         }
-        expected.insert(layout::envelopes_file(&self.dir));
+        for d in DERIVED {
+            expected.insert(layout::derived_file(&self.dir, d));
+        }
         let mut out = Vec::new();
         let Ok(top) = std::fs::read_dir(&self.dir) else {
             return out;
@@ -240,7 +250,8 @@ impl Dataset {
             if name == MANIFEST || name == LOCKS || layout::SIDE_OUTPUTS.contains(&name.as_str()) {
                 continue;
             }
-            let is_table = CHUNK_TABLES.contains(&name.as_str()) || name == ENVELOPES;
+            let is_table =
+                CHUNK_TABLES.contains(&name.as_str()) || DERIVED.contains(&name.as_str());
             if !(is_table && p.is_dir()) {
                 out.push(p);
                 continue;
@@ -289,6 +300,7 @@ impl Dataset {
             .iter()
             .all(|c| matches!(c.state, ChunkState::Complete(_)))
             && self.envelopes.as_ref().is_none_or(|e| e.is_ok())
+            && self.margins_envelopes.as_ref().is_none_or(|e| e.is_ok())
     }
 
     /// Chunks that are not complete, with the reason.
@@ -304,6 +316,9 @@ impl Dataset {
             .collect();
         if let Some(Err(e)) = &self.envelopes {
             out.push(format!("envelopes: {e}"));
+        }
+        if let Some(Err(e)) = &self.margins_envelopes {
+            out.push(format!("margins_envelopes: {e}"));
         }
         out
     }

@@ -40,9 +40,20 @@ pub fn chunks(n: u64, chunk: u64) -> impl Iterator<Item = (u64, u64)> {
     (0..count).map(move |c| (c * chunk, ((c + 1) * chunk - 1).min(n)))
 }
 
+/// The margins envelopes table's directory (datasets with flight conditions).
+pub const MARGINS_ENVELOPES: &str = "margins_envelopes";
+
+/// Tables computed from the complete chunks by the run that completes the dataset.
+pub const DERIVED: [&str; 2] = [ENVELOPES, MARGINS_ENVELOPES];
+
 /// The dataset's envelopes file.
 pub fn envelopes_file(dir: &Path) -> PathBuf {
-    dir.join(ENVELOPES).join("envelopes.parquet")
+    derived_file(dir, ENVELOPES)
+}
+
+/// A derived table's file (`name` one of [`DERIVED`]).
+pub fn derived_file(dir: &Path, name: &str) -> PathBuf {
+    dir.join(name).join(format!("{name}.parquet"))
 }
 
 /// The lock file a writer holds while it computes and writes chunk `first..=last`.

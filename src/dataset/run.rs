@@ -263,7 +263,7 @@ fn join_or_create(out: &Path, m: &Manifest, opts: &RunOptions) -> Result<File, R
             if mpath.exists() {
                 std::fs::remove_file(&mpath).map_err(io(&mpath))?;
             }
-            for t in CHUNK_TABLES.iter().chain(&[layout::ENVELOPES]) {
+            for t in CHUNK_TABLES.iter().chain(&layout::DERIVED) {
                 let d = out.join(t);
                 if d.exists() {
                     std::fs::remove_dir_all(&d).map_err(io(&d))?;
@@ -288,6 +288,17 @@ fn with_id(mut t: Table, id: u64) -> Table {
         0,
         ("sample_id".into(), String::new(), Values::U64(vec![id; n])),
     );
+    t
+}
+
+/// With `timed` (the study has a flight condition), a leading `t_s` column: the
+/// flight time, null for a vehicle condition.
+fn with_time(mut t: Table, timed: bool, t_s: Option<f64>) -> Table {
+    if timed {
+        let n = t.n_rows();
+        t.columns
+            .insert(0, ("t_s".into(), "s".into(), Values::F64(vec![t_s; n])));
+    }
     t
 }
 
@@ -484,11 +495,17 @@ impl Sink for ParquetSink {
         let mut margins: Option<Table> = None;
         let mut modes: Option<Table> = None;
         let mut histories: Option<Table> = None;
+        // A t_s column when the study has flight conditions (every ok sample has rows
+        // at all conditions, so every chunk with rows agrees).
+        let timed = results
+            .iter()
+            .any(|o| o.conditions.iter().any(|c| c.t_s.is_some()));
         for o in &results {
             for c in &o.conditions {
                 if let Some(r) = &c.margins {
-                    push(&mut margins, with_id(margins_table(r), o.id))?;
-                    push(&mut modes, with_id(modes_table(r), o.id))?;
+                    let timed = |t: Table| with_id(with_time(t, timed, c.t_s), o.id);
+                    push(&mut margins, timed(margins_table(r)))?;
+                    push(&mut modes, timed(modes_table(r)))?;
                 }
                 if let Some(th) = &c.history {
                     push(&mut histories, history_table(th, o.id, &c.condition))?;
@@ -756,6 +773,9 @@ fn manifest_of(study: &Study, n: u64, seed: u64) -> Manifest {
         tables.push("time_histories".into());
         tables.push(layout::ENVELOPES.into());
     }
+    if study.def.analysis.margins && study.vehicles.iter().any(|v| v.t_s.is_some()) {
+        tables.push(layout::MARGINS_ENVELOPES.into());
+    }
     tables.push("samples".into());
     Manifest {
         study_name: study.def.name.clone(),
@@ -816,7 +836,10 @@ pub fn run(
     let n_chunks = layout::chunks(n, chunk).count() as u64;
     summary.dataset_chunks = (complete(&opts.out), n_chunks);
     // Envelopes need every sample: whichever run completes the dataset writes them.
-    if study.def.simulation.is_some()
+    if manifest
+        .tables
+        .iter()
+        .any(|t| layout::DERIVED.contains(&t.as_str()))
         && !summary.interrupted
         && summary.dataset_chunks.0 == n_chunks
     {
@@ -873,31 +896,46 @@ fn check_requirements(study: &Study) -> Result<(), RunError> {
     Ok(())
 }
 
-/// Writes the envelopes of a complete dataset under the envelopes lock, unless a
-/// consistent envelopes file is already there. Returns whether it wrote them.
+/// Writes the envelopes (time histories; margins over flight time) of a complete
+/// dataset under the envelopes lock, unless consistent files are already there.
+/// Returns whether it wrote any.
 fn write_envelopes(out: &Path, m: &Manifest) -> Result<bool, RunError> {
     let lpath = layout::envelopes_lock(out);
     let mut lock = lock_file(&lpath)?;
     lock.lock().map_err(io(&lpath))?;
     let ds = crate::dataset::integrity::Dataset::inspect(out)?;
-    if matches!(ds.envelopes, Some(Ok(()))) {
-        return Ok(false);
+    let mut wrote = false;
+    for (name, state) in [
+        (layout::ENVELOPES, &ds.envelopes),
+        (layout::MARGINS_ENVELOPES, &ds.margins_envelopes),
+    ] {
+        if !matches!(state, Some(Err(_))) {
+            continue;
+        }
+        note_holder(&mut lock);
+        let mut env = if name == layout::ENVELOPES {
+            crate::dataset::envelope::envelopes_of(
+                &ds.part_files("time_histories"),
+                Default::default(),
+            )
+        } else {
+            crate::dataset::envelope::margins_envelopes_of(
+                &ds.part_files("margins"),
+                Default::default(),
+            )
+        }
+        .map_err(|e| RunError::Setup(format!("{name}: {e}")))?;
+        crate::dataset::table::stamp(&mut env);
+        env.meta("study", m.study_name.clone())
+            .meta("study_hash", m.study_hash.clone())
+            .meta("study_text", m.study_text.clone())
+            .meta("master_seed", m.seed.to_string())
+            .meta("sample_range", format!("0-{}", m.samples))
+            .meta("samples_total", m.samples.to_string());
+        env.write(&layout::derived_file(out, name))?;
+        wrote = true;
     }
-    note_holder(&mut lock);
-    let mut env = crate::dataset::envelope::envelopes_of(
-        &ds.part_files("time_histories"),
-        Default::default(),
-    )
-    .map_err(|e| RunError::Setup(format!("envelopes: {e}")))?;
-    crate::dataset::table::stamp(&mut env);
-    env.meta("study", m.study_name.clone())
-        .meta("study_hash", m.study_hash.clone())
-        .meta("study_text", m.study_text.clone())
-        .meta("master_seed", m.seed.to_string())
-        .meta("sample_range", format!("0-{}", m.samples))
-        .meta("samples_total", m.samples.to_string());
-    env.write(&layout::envelopes_file(out))?;
-    Ok(true)
+    Ok(wrote)
 }
 
 /// Shard from `--shard K/N` (1-based K), else from SLURM array variables, else 1/1.
@@ -945,6 +983,8 @@ pub struct RerunCase {
     pub id: u64,
     /// The flight condition's name.
     pub condition: String,
+    /// The flight time, for a flight condition.
+    pub t_s: Option<f64>,
     /// The margins analysis (when the study runs margins) and the time history (when
     /// it has a `[simulation]`: every channel at every output time, whatever the
     /// study keeps), or why the sample was rejected or failed.
@@ -997,10 +1037,10 @@ pub fn rerun(
     let samplers = study
         .vehicles
         .iter()
-        .map(|(_, vdef, _)| {
+        .map(|sc| {
             Sampler::new(
                 &study.path,
-                vdef,
+                &sc.def,
                 &study.def.dispersions,
                 &study.def.correlations,
                 m.samples,
@@ -1017,9 +1057,10 @@ pub fn rerun(
                 m.samples
             )));
         }
-        for ((vpath, vdef, cond), s) in study.vehicles.iter().zip(&samplers) {
-            let applied = s.apply(vdef, vpath, id).vehicle;
-            let condition = vdef.conditions[*cond].name.clone();
+        for (sc, s) in study.vehicles.iter().zip(&samplers) {
+            let cond = &sc.cond;
+            let applied = s.apply(&sc.def, &sc.path, id).vehicle;
+            let condition = sc.name.clone();
             let outcome = applied.and_then(|v| {
                 let margins = if study.def.analysis.margins {
                     let ctrl = v
@@ -1030,7 +1071,9 @@ pub fn rerun(
                         .and_then(|c| {
                             crate::model::control::validate(&v, c).map_err(|e| e.to_string())
                         })?;
-                    Some(analyze(&v, *cond, &ctrl, at, &grid).map_err(|e| e.to_string())?)
+                    let mut r = analyze(&v, *cond, &ctrl, at, &grid).map_err(|e| e.to_string())?;
+                    r.condition = condition.clone();
+                    Some(r)
                 } else {
                     None
                 };
@@ -1054,6 +1097,7 @@ pub fn rerun(
             out.push(RerunCase {
                 id,
                 condition,
+                t_s: sc.t_s,
                 outcome,
             });
         }

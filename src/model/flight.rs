@@ -66,6 +66,37 @@ pub const TRAJECTORY_COLUMNS: [&str; 5] = [
     "cp_x_m",
 ];
 
+/// Flight times from `start:step:end` (both ends included when the step divides the
+/// span; start + i·step, so whole-second steps give exact whole numbers) or a
+/// comma-separated list.
+pub fn parse_times(s: &str) -> Result<Vec<f64>, String> {
+    let bad = || format!("'{s}': expected start:step:end or a comma-separated list");
+    let parts: Vec<&str> = s.split(':').collect();
+    let out = if parts.len() == 3 {
+        let v: Vec<f64> = parts
+            .iter()
+            .map(|p| p.trim().parse::<f64>().map_err(|_| bad()))
+            .collect::<Result<_, _>>()?;
+        let (a, step, b) = (v[0], v[1], v[2]);
+        if !(a.is_finite() && b.is_finite() && step.is_finite() && step > 0.0 && b >= a) {
+            return Err(format!("'{s}': needs start ≤ end and a positive step"));
+        }
+        let n = ((b - a) / step + 1e-9).floor() as usize;
+        if n >= 1_000_000 {
+            return Err(format!("'{s}': more than a million times"));
+        }
+        (0..=n).map(|i| a + i as f64 * step).collect()
+    } else {
+        s.split(',')
+            .map(|p| p.trim().parse::<f64>().map_err(|_| bad()))
+            .collect::<Result<Vec<_>, _>>()?
+    };
+    if out.is_empty() || !out.iter().all(|t| t.is_finite()) {
+        return Err(bad());
+    }
+    Ok(out)
+}
+
 /// True when the TOML file at `path` is a flight definition (it has `mass_states`).
 pub fn is_flight_file(path: &Path) -> bool {
     std::fs::read_to_string(path)

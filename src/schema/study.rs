@@ -48,13 +48,23 @@ pub struct StudyFile {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-/// A flight condition of a study: a vehicle file and a condition in it.
+/// A flight condition of a study: a vehicle file and a condition in it, or a flight
+/// definition and the flight times at which it is analysed.
 pub struct ConditionRef {
     /// The vehicle file, relative to the study file.
-    pub vehicle: PathBuf,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vehicle: Option<PathBuf>,
     #[serde(default)]
     /// The condition by name (default: the vehicle's first).
     pub condition: Option<String>,
+    /// Instead of `vehicle`: a flight definition (`model::flight`), relative to the
+    /// study file; every sample is analysed at every one of `times_s` with the same
+    /// draws.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flight: Option<PathBuf>,
+    /// With `flight`: `start:step:end` or a list `a,b,c`, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub times_s: Option<String>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -149,6 +159,10 @@ pub struct Requirement {
     #[serde(default)]
     /// Only this mode: the metric is then a column of the modes table.
     pub mode: Option<String>,
+    /// Only flight times in `[from, to]` s of flight conditions (a flight phase); each
+    /// sample is judged on its worst value over them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t_range_s: Option<[f64; 2]>,
     /// Count rejected and failed samples as failures (default true).
     #[serde(default = "yes")]
     pub failed_count_as_failures: bool,

@@ -199,8 +199,22 @@ pub fn check_tables(
                 None
             };
             let vals = col_f64(b, &r.metric)?;
+            let times = match r.t_range_s {
+                Some(_) if b.schema().index_of("t_s").is_err() => {
+                    return Err(CheckError(format!(
+                        "{field}: t_range_s needs flight conditions; the {tname} table has no t_s column"
+                    )))
+                }
+                Some(_) => Some(col_f64(b, "t_s")?),
+                None => None,
+            };
+            let outside = |i: usize| match (r.t_range_s, &times) {
+                (Some([a, b]), Some(t)) => !t[i].is_some_and(|t| t >= a && t <= b),
+                _ => false,
+            };
             for i in 0..ids.len() {
                 if ids[i] == 0
+                    || outside(i)
                     || r.condition.as_ref().is_some_and(|c| *c != conds[i])
                     || r.loop_name.as_ref().is_some_and(|l| *l != loops[i])
                     || r.mode

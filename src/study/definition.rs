@@ -16,8 +16,26 @@ pub struct Study {
     pub text: String,
     /// The study as parsed.
     pub def: StudyFile,
-    /// (vehicle file path as given, parsed definition, condition index)
-    pub vehicles: Vec<(String, VehicleFile, usize)>,
+    /// Every analysed vehicle, in order: one per plain condition, one per flight time
+    /// of a flight condition.
+    pub vehicles: Vec<StudyCondition>,
+}
+
+/// One analysed vehicle of a study: a vehicle file's condition, or a flight at one
+/// flight time.
+#[derive(Debug, Clone)]
+pub struct StudyCondition {
+    /// The vehicle (or flight) file, as the study names it, joined to its directory.
+    pub path: String,
+    /// The nominal definition (a flight's: interpolated at `t_s`).
+    pub def: VehicleFile,
+    /// The condition's index in `def`.
+    pub cond: usize,
+    /// The name in the dataset's `condition` column: the vehicle's condition name, or
+    /// the flight's name at every one of its times.
+    pub name: String,
+    /// The flight time, for a flight condition.
+    pub t_s: Option<f64>,
 }
 
 /// Most samples per chunk (a chunk's results are held in memory until written).
@@ -129,44 +147,115 @@ impl Study {
             if !r.limit.is_finite() {
                 return Err(inv(&format!("{f}.limit"), "must be finite".into()));
             }
+            if let Some([a, b]) = r.t_range_s {
+                if !(a.is_finite() && b.is_finite() && a <= b) {
+                    return Err(inv(
+                        &format!("{f}.t_range_s"),
+                        format!("[{a}, {b}]: needs finite from ≤ to, s"),
+                    ));
+                }
+            }
         }
         let dir = path.parent().unwrap_or(Path::new("."));
         let mut vehicles = Vec::new();
-        for c in &def.conditions {
-            let vp = dir.join(&c.vehicle);
-            let v = vehicle::load(&vp)?;
-            let k = v.condition_index(c.condition.as_deref())?;
-            // The nominal vehicle's control is checked here, as `flexmc margins` checks
-            // it, so a bad gain or filter is refused before the run, not found in every
-            // sample's rejection message.
-            if let (Some(c), true) = (&v.def.control, def.analysis.margins) {
-                crate::model::control::validate(&v, c).map_err(VehicleError::Invalid)?;
-            }
-            if v.def.control.is_none() && def.analysis.margins {
-                return Err(inv(
-                    "conditions",
-                    format!(
-                        "{}: margins need a [control] section in the vehicle",
-                        vp.display()
-                    ),
-                ));
-            }
-            if let Some(sd) = &def.simulation {
-                crate::sim::simulate::Simulation::new(&v, k, sd, &Default::default(), &name, dir)
-                    .map_err(|e| match e {
-                    crate::sim::simulate::SimError::Input(f) => {
-                        inv(&format!("simulation.{}", f.field), f.reason)
+        for (ci, c) in def.conditions.iter().enumerate() {
+            let f = format!("conditions[{ci}]");
+            // (path, vehicle, condition index, t_s) per analysed vehicle.
+            let mut here: Vec<(String, crate::model::vehicle::Vehicle, usize, Option<f64>)> =
+                Vec::new();
+            let mut cname = None;
+            match (&c.vehicle, &c.flight) {
+                (Some(vp), None) => {
+                    if c.times_s.is_some() {
+                        return Err(inv(
+                            &format!("{f}.times_s"),
+                            "times_s needs a flight, not a vehicle".into(),
+                        ));
                     }
-                    other => inv("simulation", format!("{}: {other}", vp.display())),
-                })?;
+                    let vp = dir.join(vp);
+                    let v = vehicle::load(&vp)?;
+                    let k = v.condition_index(c.condition.as_deref())?;
+                    here.push((vp.display().to_string(), v, k, None));
+                }
+                (None, Some(fp)) => {
+                    if c.condition.is_some() {
+                        return Err(inv(
+                            &format!("{f}.condition"),
+                            "a flight has one condition per flight time; give times_s".into(),
+                        ));
+                    }
+                    if def.simulation.is_some() {
+                        return Err(inv(
+                            "simulation",
+                            "a [simulation] over a flight condition (time-varying simulation) is not implemented yet; run it on vehicle conditions".into(),
+                        ));
+                    }
+                    let times = c.times_s.as_deref().ok_or_else(|| {
+                        inv(
+                            &format!("{f}.times_s"),
+                            "a flight condition needs times_s (start:step:end or a list), s".into(),
+                        )
+                    })?;
+                    let times = crate::model::flight::parse_times(times)
+                        .map_err(|e| inv(&format!("{f}.times_s"), e))?;
+                    let fpath = dir.join(fp);
+                    let flight = crate::model::flight::Flight::load(&fpath)?;
+                    cname = Some(flight.def.name.clone());
+                    for t in times {
+                        let v = flight.vehicle_at(t)?;
+                        here.push((fpath.display().to_string(), v, 0, Some(t)));
+                    }
+                }
+                _ => {
+                    return Err(inv(&f, "give exactly one of vehicle and flight".into()));
+                }
             }
-            if !def.analysis.margins && def.simulation.is_none() {
-                return Err(inv(
-                    "analysis",
-                    "nothing to run: margins = false and no [simulation]".into(),
-                ));
+            for (vp, v, k, t_s) in here {
+                // The nominal vehicle's control is checked here, as `flexmc margins`
+                // checks it, so a bad gain or filter is refused before the run, not
+                // found in every sample's rejection message.
+                if let (Some(c), true) = (&v.def.control, def.analysis.margins) {
+                    crate::model::control::validate(&v, c).map_err(VehicleError::Invalid)?;
+                }
+                if v.def.control.is_none() && def.analysis.margins {
+                    return Err(inv(
+                        "conditions",
+                        format!("{vp}: margins need a [control] section in the vehicle"),
+                    ));
+                }
+                if let Some(sd) = &def.simulation {
+                    crate::sim::simulate::Simulation::new(
+                        &v,
+                        k,
+                        sd,
+                        &Default::default(),
+                        &name,
+                        dir,
+                    )
+                    .map_err(|e| match e {
+                        crate::sim::simulate::SimError::Input(f) => {
+                            inv(&format!("simulation.{}", f.field), f.reason)
+                        }
+                        other => inv("simulation", format!("{vp}: {other}")),
+                    })?;
+                }
+                if !def.analysis.margins && def.simulation.is_none() {
+                    return Err(inv(
+                        "analysis",
+                        "nothing to run: margins = false and no [simulation]".into(),
+                    ));
+                }
+                let name = cname
+                    .clone()
+                    .unwrap_or_else(|| v.def.conditions[k].name.clone());
+                vehicles.push(StudyCondition {
+                    path: vp,
+                    def: v.def,
+                    cond: k,
+                    name,
+                    t_s,
+                });
             }
-            vehicles.push((vp.display().to_string(), v.def, k));
         }
         Ok(Study {
             path: name,

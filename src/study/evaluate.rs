@@ -38,8 +38,10 @@ impl SampleStatus {
 /// One flight condition's results of a sample.
 #[derive(Debug, Clone)]
 pub struct ConditionResult {
-    /// The condition's name in its vehicle file.
+    /// The condition's name in its vehicle file (a flight's name at each of its times).
     pub condition: String,
+    /// The flight time, for a flight condition.
+    pub t_s: Option<f64>,
     /// The margins analysis, when the study runs margins.
     pub margins: Option<MarginReport>,
     /// The time history, when the study has a `[simulation]`.
@@ -90,10 +92,10 @@ impl Evaluator {
         // Samplers per flight condition: identical dimensions, so one draw per
         // parameter applies at every condition.
         let mut samplers: Vec<Sampler> = Vec::new();
-        for (vpath, vdef, _) in &study.vehicles {
+        for sc in &study.vehicles {
             let s = Sampler::new(
                 &study.path,
-                vdef,
+                &sc.def,
                 &study.def.dispersions,
                 &study.def.correlations,
                 n_samples,
@@ -105,8 +107,8 @@ impl Evaluator {
                     return Err(EvaluateError::Conditions(format!(
                         "{}: the dispersions resolve to different parameters in {} than in {} ({:?} vs {:?})",
                         study.path,
-                        vpath,
-                        study.vehicles[0].0,
+                        sc.path,
+                        study.vehicles[0].path,
                         s.columns(),
                         first.columns()
                     )));
@@ -153,8 +155,9 @@ impl Evaluator {
             out
         };
         let dir = Path::new(&study.path).parent().unwrap_or(Path::new("."));
-        for (ci, (vpath, vdef, cond)) in study.vehicles.iter().enumerate() {
-            let applied = self.samplers[ci].apply(vdef, vpath, id);
+        for (ci, sc) in study.vehicles.iter().enumerate() {
+            let cond = &sc.cond;
+            let applied = self.samplers[ci].apply(&sc.def, &sc.path, id);
             if ci == 0 {
                 out.values = applied.values.clone();
             }
@@ -162,9 +165,10 @@ impl Evaluator {
                 Ok(v) => v,
                 Err(msg) => return end(out, SampleStatus::Rejected, msg),
             };
-            let condition = v.def.conditions[*cond].name.clone();
+            let condition = sc.name.clone();
             let mut result = ConditionResult {
                 condition: condition.clone(),
+                t_s: sc.t_s,
                 margins: None,
                 history: None,
             };
@@ -180,7 +184,10 @@ impl Evaluator {
                     None => return end(out, SampleStatus::Rejected, "no [control] section".into()),
                 };
                 match analyze(&v, *cond, &ctrl, self.at, &self.grid) {
-                    Ok(r) => result.margins = Some(r),
+                    Ok(mut r) => {
+                        r.condition = condition.clone();
+                        result.margins = Some(r)
+                    }
                     Err(e) => return end(out, SampleStatus::Failed, e.to_string()),
                 }
             }
