@@ -460,11 +460,17 @@ fn shipped_studies_match_their_golden_datasets() {
         let ds = d.join("dataset");
         let dss = ds.to_str().unwrap();
         let mut out = String::new();
-        section(
-            &mut out,
-            "run",
-            flexmc(&["run", s.to_str().unwrap(), "--out", dss], &d),
-        );
+        // A study over flight times ships with its full sample count (2,000 × 161
+        // sample-times, the overnight job); its golden takes the first 16.
+        let over_flight = std::fs::read_to_string(&s)
+            .unwrap()
+            .lines()
+            .any(|l| l.trim_start().starts_with("flight ="));
+        let mut args = vec!["run", s.to_str().unwrap(), "--out", dss];
+        if over_flight {
+            args.extend(["--samples", "16"]);
+        }
+        section(&mut out, "run", flexmc(&args, &d));
         section(
             &mut out,
             "check",
