@@ -676,6 +676,32 @@ t_range_s = [5.0, 10.0]
     let mut got = v[0].samples.clone();
     got.sort_by_key(|s| s.0);
     assert_eq!(got, worst_late);
+    // summary: one value per sample (its smallest PM over all times), and the flight
+    // time of the smallest of them.
+    let rep = flexmc::stats::check::summary_report(&ds, &["pm_deg".to_string()], 3).unwrap();
+    for m in &rep.metrics {
+        let rows: Vec<_> = fr
+            .iter()
+            .filter(|x| x.0 > 0 && x.2 == m.loop_name)
+            .collect();
+        let per_sample = |id: u64| {
+            rows.iter()
+                .filter(|x| x.0 == id)
+                .filter_map(|x| x.3[0].map(|v| (v, x.1)))
+                .fold(
+                    (f64::INFINITY, f64::NAN),
+                    |a, b| if b.0 < a.0 { b } else { a },
+                )
+        };
+        let worst: Vec<(f64, f64)> = (1..=20).map(per_sample).collect();
+        assert_eq!(m.summary.count, 20);
+        let lo = worst.iter().fold(
+            (f64::INFINITY, f64::NAN),
+            |a, b| if b.0 < a.0 { *b } else { a },
+        );
+        assert_eq!(m.summary.min, lo.0);
+        assert_eq!(m.worst_t_s, Some(lo.1), "{}", m.loop_name);
+    }
     // A flight condition without times, and t_range_s on a study without flights.
     std::fs::write(
         dir.join("bad.toml"),

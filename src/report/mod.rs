@@ -22,6 +22,8 @@ use crate::stats::check::{col_f64, col_str, col_u64, Verdict};
 use crate::study::definition::Requirement;
 use svg::{esc, Chart};
 
+mod flight;
+
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
 /// Why a report could not be built (the message names the file or step).
@@ -596,6 +598,21 @@ flexmc {ver}.</p>"#,
             progress,
         )?;
     }
+    // Margins against flight time.
+    if manifest
+        .tables
+        .iter()
+        .any(|t| t == crate::dataset::layout::MARGINS_ENVELOPES)
+    {
+        progress("margins against flight time");
+        let charts = flight::margin_time_charts(dataset, &study.requirements)?;
+        if !charts.is_empty() {
+            html.push_str("<h2>Margins against flight time</h2>\n");
+            for (id, s, cap) in charts {
+                figure(&mut html, &mut summary, &id, s, &cap);
+            }
+        }
+    }
     // Time-history envelopes.
     progress("envelopes");
     let env = read_envelopes(dataset)?;
@@ -690,10 +707,17 @@ fn nichols_section(
         Vec<(u64, &crate::frequency::margins::LoopResponse)>,
     > = BTreeMap::new();
     let mut order: Vec<(String, String)> = Vec::new();
+    // A flight condition is shown at its worst slice only.
+    let slices = flight::worst_slices(dataset)?;
     for case in &cases {
+        let cond = match (case.t_s, slices.get(&case.condition)) {
+            (Some(t), Some(w)) if t == *w => format!("{} at t = {t} s", case.condition),
+            (Some(_), _) => continue,
+            (None, _) => case.condition.clone(),
+        };
         if let Ok((Some(rep), _)) = &case.outcome {
             for r in &rep.responses {
-                let key = (case.condition.clone(), r.loop_name.clone());
+                let key = (cond.clone(), r.loop_name.clone());
                 if !groups.contains_key(&key) {
                     order.push(key.clone());
                 }

@@ -319,8 +319,17 @@ pub struct MetricData {
     pub loop_name: String,
     /// Metric (a margins column).
     pub metric: String,
-    /// (sample id, value) of each dispersed sample that has it.
+    /// (sample id, value) of each dispersed sample that has it. For a flight
+    /// condition: each sample's worst value over the flight times (the smallest; the
+    /// largest for `cl_max_real_1_s`), one per sample as requirements judge them.
     pub values: Vec<(u64, f64)>,
+    /// For a flight condition, the flight time of each value (else empty).
+    pub t_s: Vec<f64>,
+}
+
+/// Whether a larger value of a margins column is the worse one.
+pub fn higher_is_worse(metric: &str) -> bool {
+    metric == "cl_max_real_1_s"
 }
 
 fn f64_columns(b: &RecordBatch) -> Vec<String> {
@@ -342,34 +351,55 @@ pub fn margin_metrics_of(margins: &[RecordBatch]) -> Result<Vec<MetricData>, Che
     let Some(first) = margins.first() else {
         return Ok(vec![]);
     };
-    let names = f64_columns(first);
-    let mut groups: BTreeMap<(String, String, String), Vec<(u64, f64)>> = BTreeMap::new();
+    let names: Vec<String> = f64_columns(first)
+        .into_iter()
+        .filter(|n| n != "t_s")
+        .collect();
+    // (condition, loop, metric) → sample id → (value, flight time).
+    type Groups = BTreeMap<(String, String, String), BTreeMap<u64, (f64, Option<f64>)>>;
+    let mut groups: Groups = BTreeMap::new();
     for b in margins {
         let ids = col_u64(b, "sample_id")?;
         let conds = col_str(b, "condition")?;
         let loops = col_str(b, "loop")?;
+        let times = if b.schema().index_of("t_s").is_ok() {
+            col_f64(b, "t_s")?
+        } else {
+            vec![None; ids.len()]
+        };
         for name in &names {
             let vals = col_f64(b, name)?;
+            let up = higher_is_worse(name);
             for i in 0..ids.len() {
                 if ids[i] == 0 {
                     continue;
                 }
-                if let Some(v) = vals[i] {
-                    groups
-                        .entry((conds[i].clone(), loops[i].clone(), name.clone()))
-                        .or_default()
-                        .push((ids[i], v));
+                let Some(v) = vals[i] else { continue };
+                let g = groups
+                    .entry((conds[i].clone(), loops[i].clone(), name.clone()))
+                    .or_default();
+                let e = g.entry(ids[i]).or_insert((v, times[i]));
+                if (up && v > e.0) || (!up && v < e.0) {
+                    *e = (v, times[i]);
                 }
             }
         }
     }
     Ok(groups
         .into_iter()
-        .map(|((condition, loop_name, metric), values)| MetricData {
-            condition,
-            loop_name,
-            metric,
-            values,
+        .map(|((condition, loop_name, metric), per)| {
+            let timed = per.values().any(|(_, t)| t.is_some());
+            MetricData {
+                condition,
+                loop_name,
+                metric,
+                values: per.iter().map(|(id, (v, _))| (*id, *v)).collect(),
+                t_s: if timed {
+                    per.values().map(|(_, t)| t.unwrap_or(f64::NAN)).collect()
+                } else {
+                    Vec::new()
+                },
+            }
         })
         .collect())
 }
@@ -517,6 +547,8 @@ pub struct MetricSummary {
     pub summary: super::Summary,
     /// Dispersed parameters ranked by |Spearman ρ| with the metric, strongest first.
     pub sensitivity: Vec<(String, super::RankCorrelation)>,
+    /// For a flight condition: the flight time of the worst sample's worst value.
+    pub worst_t_s: Option<f64>,
 }
 
 /// What `flexmc summary` prints: per condition, loop and chosen metric its summary,
@@ -559,7 +591,21 @@ pub fn summary_report(
                 )
             })
             .collect();
+        let worst_t_s = (!m.t_s.is_empty())
+            .then(|| {
+                let up = higher_is_worse(&m.metric);
+                let k = (0..y.len()).reduce(|a, b| {
+                    if (up && y[b] > y[a]) || (!up && y[b] < y[a]) {
+                        b
+                    } else {
+                        a
+                    }
+                })?;
+                Some(m.t_s[k])
+            })
+            .flatten();
         metrics.push(MetricSummary {
+            worst_t_s,
             sensitivity: super::sensitivity(&cols, &y),
             condition: m.condition,
             loop_name: m.loop_name,
@@ -580,10 +626,20 @@ impl std::fmt::Display for SummaryReport {
         for m in &self.metrics {
             let s = &m.summary;
             let p = s.percentiles;
-            writeln!(
+            write!(
                 f,
                 "{:<10} {:<8} {:<12} {:>6} {:>9.4} {:>8.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4}  {:?}",
                 m.condition, m.loop_name, m.metric, s.count, s.mean, s.std, s.min, p[0], p[1], p[2], p[3], p[4], s.max, s.worst
+            )?;
+            match m.worst_t_s {
+                Some(t) => writeln!(f, "  worst at t = {t} s")?,
+                None => writeln!(f)?,
+            }
+        }
+        if self.metrics.iter().any(|m| m.worst_t_s.is_some()) {
+            writeln!(
+                f,
+                "(flight conditions: one value per sample, its worst over the flight times)"
             )?;
         }
         write!(

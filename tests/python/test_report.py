@@ -5,6 +5,7 @@ import subprocess
 import tempfile
 import xml.etree.ElementTree as ET
 
+import numpy as np
 import pandas as pd
 
 BIN = os.environ.get("FLEXMC_BIN", "target/release/flexmc")
@@ -78,3 +79,40 @@ def test_time_history_study_report_and_curve_limit():
     for n in svgs(root, "nichols-"):
         assert len(classes(n, "curve")) == 5
     assert not svgs(root, "hist-")  # no requirements in this study
+
+
+def test_flight_study_report_margins_against_time():
+    """Issue 18: the whole-ascent study's report charts every loop's margins against
+    flight time — two bands, the nominal, the worst samples and each requirement's
+    limit — with band outlines made from the margins_envelopes table as pandas reads
+    it, and shows the Nichols charts at the worst slice (smallest 0.135 % disk margin)."""
+    n = 4
+    out, root = run_and_report("dispersions/heavy-lift-ascent.toml", n)
+    env = pd.read_parquet(os.path.join(out, "margins_envelopes"))
+    margins = pd.read_parquet(os.path.join(out, "margins"))
+    loops = sorted(margins["loop"].unique())
+    req_metrics = ["pm_deg", "gm_low_db", "gm_high_all_db", "cl_max_real_1_s"]
+    metrics = req_metrics + ["disk_alpha"]
+    charts = {s.get("id"): s for s in svgs(root, "time-")}
+    slug = lambda s: "".join(c if c.isalnum() else "-" for c in s)
+    expected = {f"time-heavy-lift-ascent-{l}-{slug(m)}" for l in loops for m in metrics}
+    assert set(charts) == expected, sorted(set(charts) ^ expected)
+    for l in loops:
+        for m in metrics:
+            svg = charts[f"time-heavy-lift-ascent-{l}-{slug(m)}"]
+            assert_framed(svg)
+            e = env[(env["loop"] == l) & (env["metric"] == m)].sort_values("t_s")
+            assert len(e) == 161 and e["count"].max() <= n
+            for band, lo, hi in [("band-minmax", "min", "max"), ("band-3sigma", "p0_135", "p99_865")]:
+                b = classes(svg, band)
+                assert len(b) == 1
+                finite = (np.isfinite(e[lo]) & np.isfinite(e[hi])).sum()
+                assert len(b[0].get("points").split()) == 2 * finite, (l, m, band)
+            assert len(classes(svg, "nominal")) == 1
+            assert len(classes(svg, "worst")) == min(3, n)
+            assert len(classes(svg, "limit")) == (1 if m in req_metrics else 0)
+    d = env[env["metric"] == "disk_alpha"]
+    worst_t = d.loc[d["p0_135"].idxmin(), "t_s"]
+    nichols = sorted(s.get("id") for s in svgs(root, "nichols-"))
+    tag = slug(f" at t = {worst_t:g} s")
+    assert nichols == sorted(f"nichols-heavy-lift-ascent{tag}-{l}" for l in loops), (nichols, worst_t)

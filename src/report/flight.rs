@@ -1,0 +1,276 @@
+//! Margins against flight time (issue 18): per flight condition, loop and metric, the
+//! dispersed samples' min–max and 0.135–99.865 % bands from `margins_envelopes`, the
+//! nominal line, the worst samples' lines and every requirement's limit over its
+//! flight phase. The margins part files are streamed one at a time (memory grows with
+//! the samples × loops kept per pass, not with the rows).
+
+use std::collections::BTreeMap;
+
+use super::svg::Chart;
+use super::{err, slug, ReportError};
+use crate::dataset::integrity::Dataset;
+use crate::stats::check::{col_f64, col_str, col_u64, higher_is_worse};
+use crate::study::definition::Requirement;
+
+/// The metrics charted besides the requirements' own.
+pub const TIME_METRICS: [&str; 4] = ["pm_deg", "gm_low_db", "gm_high_all_db", "disk_alpha"];
+
+/// Worst sample lines per chart.
+const N_WORST: usize = 3;
+
+/// (condition, loop, metric) → per t_s: mean, min, max, p0_135, p99_865.
+type Bands = BTreeMap<(String, String, String), Vec<(f64, [f64; 5])>>;
+/// (condition, loop, metric) → (t_s, value) points of one sample.
+type Curves = BTreeMap<(String, String, String), Vec<(f64, f64)>>;
+
+fn read_bands(dataset: &Dataset, metrics: &[String]) -> Result<Bands, ReportError> {
+    let p = crate::dataset::layout::derived_file(
+        &dataset.dir,
+        crate::dataset::layout::MARGINS_ENVELOPES,
+    );
+    let mut out = Bands::new();
+    if !p.exists() {
+        return Ok(out);
+    }
+    let names = ["mean", "min", "max", "p0_135", "p99_865"];
+    for b in crate::dataset::table::read_file(&p).map_err(err)? {
+        let cond = col_str(&b, "condition").map_err(err)?;
+        let lp = col_str(&b, "loop").map_err(err)?;
+        let metric = col_str(&b, "metric").map_err(err)?;
+        let t = col_f64(&b, "t_s").map_err(err)?;
+        let cols: Vec<Vec<Option<f64>>> = names
+            .iter()
+            .map(|n| col_f64(&b, n))
+            .collect::<Result<_, _>>()
+            .map_err(err)?;
+        for i in 0..cond.len() {
+            if !metrics.contains(&metric[i]) {
+                continue;
+            }
+            let v: [f64; 5] = std::array::from_fn(|k| cols[k][i].unwrap_or(f64::NAN));
+            out.entry((cond[i].clone(), lp[i].clone(), metric[i].clone()))
+                .or_default()
+                .push((t[i].unwrap_or(f64::NAN), v));
+        }
+    }
+    for v in out.values_mut() {
+        v.sort_by(|a, b| a.0.total_cmp(&b.0));
+    }
+    Ok(out)
+}
+
+/// Streams the margins part files: `row(sample, condition, loop, metric, t_s, value)`
+/// for the charted metrics of rows with a flight time.
+fn scan_margins(
+    dataset: &Dataset,
+    metrics: &[String],
+    row: &mut dyn FnMut(u64, &str, &str, &str, f64, f64),
+) -> Result<(), ReportError> {
+    for f in dataset.part_files("margins") {
+        for b in crate::dataset::table::read_file(&f).map_err(err)? {
+            if b.schema().index_of("t_s").is_err() {
+                continue;
+            }
+            let ids = col_u64(&b, "sample_id").map_err(err)?;
+            let cond = col_str(&b, "condition").map_err(err)?;
+            let lp = col_str(&b, "loop").map_err(err)?;
+            let t = col_f64(&b, "t_s").map_err(err)?;
+            for m in metrics {
+                let Ok(v) = col_f64(&b, m) else { continue };
+                for i in 0..ids.len() {
+                    if let (Some(t), Some(v)) = (t[i], v[i]) {
+                        row(ids[i], &cond[i], &lp[i], m, t, v);
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The section: one chart per flight condition, loop and metric (the requirements'
+/// metrics of the margins table, then [`TIME_METRICS`]); nothing without flight
+/// conditions. Returns the figures as (id, svg, caption).
+pub fn margin_time_charts(
+    dataset: &Dataset,
+    requirements: &[Requirement],
+) -> Result<Vec<(String, String, String)>, ReportError> {
+    let mut metrics: Vec<String> = requirements
+        .iter()
+        .filter(|r| r.mode.is_none())
+        .map(|r| r.metric.clone())
+        .collect();
+    metrics.extend(TIME_METRICS.iter().map(|m| m.to_string()));
+    let mut seen = std::collections::BTreeSet::new();
+    metrics.retain(|m| seen.insert(m.clone()));
+    let bands = read_bands(dataset, &metrics)?;
+    if bands.is_empty() {
+        return Ok(Vec::new());
+    }
+    // Pass 1: the nominal curves and each sample's worst value per chart.
+    let mut nominal = Curves::new();
+    let mut worst: BTreeMap<(String, String, String), BTreeMap<u64, f64>> = BTreeMap::new();
+    scan_margins(dataset, &metrics, &mut |id, c, l, m, t, v| {
+        let key = (c.to_string(), l.to_string(), m.to_string());
+        if id == 0 {
+            nominal.entry(key).or_default().push((t, v));
+            return;
+        }
+        let up = higher_is_worse(m);
+        let e = worst.entry(key).or_default().entry(id).or_insert(v);
+        if (up && v > *e) || (!up && v < *e) {
+            *e = v;
+        }
+    })?;
+    let mut chosen: BTreeMap<(String, String, String), Vec<u64>> = BTreeMap::new();
+    for (key, per) in &worst {
+        let mut s: Vec<(u64, f64)> = per.iter().map(|(a, b)| (*a, *b)).collect();
+        if higher_is_worse(&key.2) {
+            s.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+        } else {
+            s.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+        }
+        chosen.insert(key.clone(), s.iter().take(N_WORST).map(|x| x.0).collect());
+    }
+    // Pass 2: the chosen samples' curves.
+    let mut curves: BTreeMap<(String, String, String), BTreeMap<u64, Vec<(f64, f64)>>> =
+        BTreeMap::new();
+    scan_margins(dataset, &metrics, &mut |id, c, l, m, t, v| {
+        let key = (c.to_string(), l.to_string(), m.to_string());
+        if chosen.get(&key).is_some_and(|ids| ids.contains(&id)) {
+            curves
+                .entry(key)
+                .or_default()
+                .entry(id)
+                .or_default()
+                .push((t, v));
+        }
+    })?;
+    let mut out = Vec::new();
+    for (key, rows) in &bands {
+        let (cond, lp, metric) = key;
+        let t: Vec<f64> = rows.iter().map(|r| r.0).collect();
+        let col = |k: usize| -> Vec<f64> { rows.iter().map(|r| r.1[k]).collect() };
+        let (mean, lo, hi, p_lo, p_hi) = (col(0), col(1), col(2), col(3), col(4));
+        let reqs: Vec<&Requirement> = requirements
+            .iter()
+            .filter(|r| {
+                r.mode.is_none()
+                    && r.metric == *metric
+                    && r.condition.as_ref().is_none_or(|c| c == cond)
+                    && r.loop_name.as_ref().is_none_or(|l| l == lp)
+            })
+            .collect();
+        let mut finite: Vec<f64> = lo
+            .iter()
+            .chain(&hi)
+            .copied()
+            .filter(|v| v.is_finite())
+            .collect();
+        finite.extend(reqs.iter().map(|r| r.limit));
+        if let Some(n) = nominal.get(key) {
+            finite.extend(n.iter().map(|p| p.1).filter(|v| v.is_finite()));
+        }
+        let (ymin, ymax) = finite
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
+        if !(ymin.is_finite() && ymax.is_finite()) {
+            continue; // no finite value at any time (e.g. no crossing of that kind)
+        }
+        let pad = 0.05 * (ymax - ymin).abs().max(1e-9);
+        let (t0, t1) = (t[0], t[t.len() - 1].max(t[0] + 1e-9));
+        let mut c = Chart::new(
+            &format!("{metric}, {lp} loop, {cond}"),
+            "flight time (s)",
+            metric,
+            (t0, t1),
+            (ymin - pad, ymax + pad),
+        );
+        c.band(&t, &lo, &hi, "band-minmax", "#dde6f3");
+        c.band(&t, &p_lo, &p_hi, "band-3sigma", "#9db4d8");
+        c.line(&t, &mean, "curve mean", "stroke:#124;stroke-width:1");
+        let mut legend = vec![
+            ("#dde6f3", "min – max".to_string()),
+            ("#9db4d8", "0.135 – 99.865 %".to_string()),
+            ("#124", "mean".to_string()),
+        ];
+        if let Some(n) = nominal.get(key) {
+            let (x, y): (Vec<f64>, Vec<f64>) = n.iter().copied().unzip();
+            c.line(
+                &x,
+                &y,
+                "curve nominal",
+                "stroke:#c00;stroke-width:1.2;stroke-dasharray:4,2",
+            );
+            legend.push(("#c00", "nominal (sample 0)".into()));
+        }
+        let ids = chosen.get(key).cloned().unwrap_or_default();
+        for id in &ids {
+            if let Some(pts) = curves.get(key).and_then(|m| m.get(id)) {
+                let (x, y): (Vec<f64>, Vec<f64>) = pts.iter().copied().unzip();
+                c.line(&x, &y, "curve worst", "stroke:#a60;stroke-width:0.8");
+            }
+        }
+        if !ids.is_empty() {
+            legend.push(("#a60", format!("worst samples {ids:?}")));
+        }
+        for r in &reqs {
+            let (a, b) = r
+                .t_range_s
+                .map_or((t0, t1), |[a, b]| (a.max(t0), b.min(t1)));
+            c.line(
+                &[a, b],
+                &[r.limit, r.limit],
+                "limit",
+                "stroke:#f44;stroke-width:2",
+            );
+        }
+        if !reqs.is_empty() {
+            legend.push(("#f44", "requirement limit".into()));
+        }
+        c.legend(&legend);
+        let id = format!("time-{}-{}-{}", slug(cond), slug(lp), slug(metric));
+        let caption = format!(
+            "{metric} of the {lp} loop against flight time, {cond}: bands over the dispersed \
+             samples at every analysed time (margins_envelopes), the nominal, the {} samples \
+             with the worst value over the flight{}.",
+            ids.len(),
+            if reqs.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    ", and the limit of {} over its flight phase",
+                    reqs.iter()
+                        .map(|r| format!("'{}'", r.name))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )
+            }
+        );
+        out.push((id.clone(), c.finish(&id), caption));
+    }
+    Ok(out)
+}
+
+/// Per flight condition, the flight time of its worst slice: where the 0.135 %
+/// percentile of the disk margin α over the dispersed samples is smallest in any loop
+/// (the Nichols charts show that time).
+pub fn worst_slices(dataset: &Dataset) -> Result<BTreeMap<String, f64>, ReportError> {
+    let bands = read_bands(dataset, &["disk_alpha".to_string()])?;
+    let mut out: BTreeMap<String, (f64, f64)> = BTreeMap::new();
+    for ((cond, _, _), rows) in &bands {
+        for (t, v) in rows {
+            let p = v[3];
+            if !p.is_finite() {
+                continue;
+            }
+            let e = out.entry(cond.clone()).or_insert((p, *t));
+            if p < e.0 {
+                *e = (p, *t);
+            }
+        }
+    }
+    Ok(out.into_iter().map(|(c, (_, t))| (c, t)).collect())
+}
