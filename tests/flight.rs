@@ -718,3 +718,85 @@ t_range_s = [5.0, 10.0]
     ]);
     assert!(!ok && se.contains("conditions[0].times_s"), "{se}");
 }
+
+/// `[schedule]`: gains against flight time or dynamic pressure. At t = 5 s between
+/// rows at 0 and 10 s the pitch kp is the rows' midpoint, and the margins equal those
+/// of the unscheduled flight's vehicle with that kp written in by hand (bit for bit);
+/// a schedule on dynamic pressure reads the vehicle's condition; an unknown parameter
+/// column and a wrong first column are refused, naming them.
+#[test]
+fn a_gain_schedule_sets_the_gains_at_every_time() {
+    let dir = common::scratch("flight", "schedule");
+    let states: Vec<(f64, PathBuf)> = [0.0, 10.0].iter().map(|&t| (t, state(&dir, t))).collect();
+    let plain = flight_file(&dir, "plain", &states);
+    let base = Flight::load(&plain).unwrap();
+    let v5 = base.vehicle_at(5.0).unwrap();
+    let kp0 = v5.def.control.as_ref().unwrap().loops[0].kp;
+    let axis = format!("{:?}", v5.def.control.as_ref().unwrap().loops[0].axis).to_lowercase();
+    let (ka, kb) = (0.8 * kp0, 1.3 * kp0);
+    let with_schedule = |name: &str, table: &str| {
+        let csv = dir.join(format!("{name}.csv"));
+        std::fs::write(&csv, table).unwrap();
+        let text = std::fs::read_to_string(&plain).unwrap();
+        let f = dir.join(format!("flight-{name}.toml"));
+        std::fs::write(
+            &f,
+            format!(
+                "{text}\n[schedule]\nfile = {:?}\n",
+                csv.display().to_string()
+            ),
+        )
+        .unwrap();
+        Flight::load(&f)
+    };
+    let fl = with_schedule(
+        "t",
+        &format!("t_s,control.loops[{axis}].kp\n0.0,{ka:?}\n10.0,{kb:?}\n"),
+    )
+    .unwrap();
+    let v = fl.vehicle_at(5.0).unwrap();
+    assert_eq!(
+        v.def.control.as_ref().unwrap().loops[0].kp,
+        0.5 * ka + 0.5 * kb
+    );
+    let mut by_hand = v5.def.clone();
+    by_hand.control.as_mut().unwrap().loops[0].kp = 0.5 * ka + 0.5 * kb;
+    let by_hand = Vehicle::new(by_hand, "by hand".to_string()).unwrap();
+    let (a, b) = (margins(&v), margins(&by_hand));
+    assert_eq!(a, b);
+    assert_ne!(a, margins(&v5), "the schedule changed the margins");
+    // On dynamic pressure: the condition's q (constant here) at the rows' midpoint.
+    let q = v5.def.conditions[0].dynamic_pressure_pa;
+    let fq = with_schedule(
+        "q",
+        &format!(
+            "dynamic_pressure_pa,control.loops[{axis}].kp\n{:?},{ka:?}\n{:?},{kb:?}\n",
+            q - 100.0,
+            q + 100.0
+        ),
+    )
+    .unwrap();
+    let kq = fq.vehicle_at(5.0).unwrap().def.control.unwrap().loops[0].kp;
+    assert!((kq - 0.5 * (ka + kb)).abs() <= 1e-12 * kq.abs(), "{kq}");
+    let e = with_schedule("bad", "t_s,control.loops[sideways].kp\n0,1\n10,2\n")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("control.loops[sideways].kp") && e.contains("no element 'sideways'"),
+        "{e}"
+    );
+    let e = with_schedule("bad2", "time,control.loops[0].kp\n0,1\n10,2\n")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("time") && e.contains("t_s or dynamic_pressure_pa"),
+        "{e}"
+    );
+    let short = with_schedule(
+        "short",
+        &format!("t_s,control.loops[{axis}].kp\n0.0,1.0\n4.0,2.0\n"),
+    )
+    .unwrap();
+    let e = short.vehicle_at(5.0).unwrap_err().to_string();
+    assert!(e.contains("outside the schedule"), "{e}");
+}

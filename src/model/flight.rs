@@ -55,6 +55,9 @@ pub struct Flight {
     pub tracking_mac: Vec<Vec<f64>>,
     /// The trajectory table: its column names (t_s first) and columns.
     pub trajectory: Option<(Vec<String>, Vec<Vec<f64>>)>,
+    /// The gain schedule: its column names (`t_s` or `dynamic_pressure_pa` first, then
+    /// parameter paths) and columns.
+    pub schedule: Option<(Vec<String>, Vec<Vec<f64>>)>,
 }
 
 /// Trajectory columns besides `t_s`.
@@ -205,6 +208,10 @@ impl Flight {
             Some(t) => Some(read_trajectory(&dir.join(&t.file))?),
             None => None,
         };
+        let schedule = match &def.schedule {
+            Some(t) => Some(read_schedule(&dir.join(&t.file), &values[0])?),
+            None => None,
+        };
         Ok(Flight {
             source: name,
             def,
@@ -213,6 +220,7 @@ impl Flight {
             values,
             tracking_mac,
             trajectory,
+            schedule,
         })
     }
 
@@ -253,6 +261,39 @@ impl Flight {
         let mut def = self.definition_at(t_s)?;
         if let Some((names, cols)) = &self.trajectory {
             apply_trajectory(&mut def, names, cols, t_s, &self.source)?;
+        }
+        if let Some((names, cols)) = &self.schedule {
+            let c = Ctx::new(&self.source);
+            let x = if names[0] == "t_s" {
+                t_s
+            } else {
+                def.conditions
+                    .first()
+                    .map(|c| c.dynamic_pressure_pa)
+                    .ok_or_else(|| c.err("schedule", "the vehicle has no condition"))?
+            };
+            let mut v = serde_json::to_value(&def)
+                .map_err(|e| c.err("schedule", format!("cannot represent the definition: {e}")))?;
+            let xs = &cols[0];
+            if !(x >= xs[0] && x <= xs[xs.len() - 1]) {
+                return Err(c.err(
+                    "schedule",
+                    format!(
+                        "{} = {x} (at t = {t_s} s) is outside the schedule's {}..{}",
+                        names[0],
+                        xs[0],
+                        xs[xs.len() - 1]
+                    ),
+                ));
+            }
+            let k = xs.partition_point(|a| *a <= x).clamp(1, xs.len() - 1) - 1;
+            let w = (x - xs[k]) / (xs[k + 1] - xs[k]);
+            for (n, col) in names.iter().zip(cols).skip(1) {
+                let leaf = path_mut(&mut v, n).map_err(|e| c.err(format!("schedule.{n}"), e))?;
+                *leaf = Value::from((1.0 - w) * col[k] + w * col[k + 1]);
+            }
+            def = serde_json::from_value(v)
+                .map_err(|e| c.err("schedule", format!("scheduled definition: {e}")))?;
         }
         Vehicle::new(def, format!("{} @ t = {t_s} s", self.source))
     }
@@ -506,6 +547,95 @@ fn track(
         }
     }
     Ok(order)
+}
+
+/// The number at `path` (`a.b[sel].c`, a list element selected by its `name` or
+/// `axis`, or by index) of a definition as JSON.
+fn path_mut<'a>(v: &'a mut Value, path: &str) -> Result<&'a mut Value, String> {
+    let mut cur = v;
+    for seg in path.split('.') {
+        let (key, mut rest) = match seg.find('[') {
+            Some(p) => (&seg[..p], &seg[p..]),
+            None => (seg, ""),
+        };
+        cur = cur
+            .get_mut(key)
+            .filter(|x| !x.is_null())
+            .ok_or_else(|| format!("no field '{key}' in '{path}'"))?;
+        while !rest.is_empty() {
+            let end = rest
+                .find(']')
+                .filter(|_| rest.starts_with('['))
+                .ok_or_else(|| format!("malformed selector in '{seg}'"))?;
+            let sel = &rest[1..end];
+            rest = &rest[end + 1..];
+            let arr = cur
+                .as_array_mut()
+                .ok_or_else(|| format!("'{key}' in '{path}' is not a list"))?;
+            let n = arr.len();
+            let i = match sel.parse::<usize>() {
+                Ok(i) if i < n => i,
+                Ok(i) => return Err(format!("index {i} out of range ({n} elements) in '{path}'")),
+                Err(_) => arr
+                    .iter()
+                    .position(|x| {
+                        ["name", "axis"]
+                            .iter()
+                            .any(|f| x.get(f).and_then(|n| n.as_str()) == Some(sel))
+                    })
+                    .ok_or_else(|| format!("no element '{sel}' in '{key}' of '{path}'"))?,
+            };
+            cur = &mut arr[i];
+        }
+    }
+    if !cur.is_number() {
+        return Err(format!("'{path}' is not a number of the definition"));
+    }
+    Ok(cur)
+}
+
+/// Reads a schedule table: the first column `t_s` or `dynamic_pressure_pa`, strictly
+/// increasing; every other column a number of the definition (checked on `sample`).
+fn read_schedule(path: &Path, sample: &Value) -> Result<(Vec<String>, Vec<Vec<f64>>), InputError> {
+    let shown = path.display().to_string();
+    let c = Ctx::new(&shown);
+    let (names, cols) =
+        crate::schema::table::read_columns(path).map_err(|e| c.err("schedule", e))?;
+    let first = names.first().map(String::as_str).unwrap_or("");
+    if first != "t_s" && first != "dynamic_pressure_pa" {
+        return Err(c.err(
+            first,
+            "the first column must be t_s or dynamic_pressure_pa (what the gains are scheduled on)",
+        ));
+    }
+    if names.len() < 2 {
+        return Err(c.err("schedule", "no parameter columns"));
+    }
+    let xs = &cols[0];
+    if xs.len() < 2 {
+        return Err(c.err(first, "needs at least two rows"));
+    }
+    for (r, w) in xs.windows(2).enumerate() {
+        if !(w[0].is_finite() && w[1] > w[0]) {
+            return Err(c.err(
+                first,
+                format!(
+                    "row {}: {} does not follow {} (strictly increasing, finite)",
+                    r + 3,
+                    w[1],
+                    w[0]
+                ),
+            ));
+        }
+    }
+    let mut probe = sample.clone();
+    for (n, col) in names.iter().zip(&cols).skip(1) {
+        path_mut(&mut probe, n).map_err(|e| c.err(n.clone(), e))?;
+        if let Some((r, v)) = col.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(c.err(n.clone(), format!("row {}: {v} is not finite", r + 2)));
+        }
+    }
+    Ok((names, cols))
 }
 
 /// Reads a trajectory table: `t_s` strictly increasing, `velocity_m_s` and

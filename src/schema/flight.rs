@@ -21,6 +21,23 @@ pub struct FlightFile {
     /// The flight condition against time, replacing the mass states' conditions.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trajectory: Option<TrajectoryRef>,
+    /// Controller gains and filter parameters against flight time or dynamic pressure,
+    /// replacing the mass states' values.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schedule: Option<ScheduleRef>,
+}
+
+/// `[schedule]`: a table (CSV or Parquet) whose first column is `t_s` or
+/// `dynamic_pressure_pa` (strictly increasing) and whose other columns name one number
+/// of the vehicle definition each, e.g. `control.loops[pitch].kp` or
+/// `control.loops[yaw].command_filter[1].freq_hz` (a list element by its `name` or
+/// `axis`, or by index). At any time each is linear between the rows; the filters keep
+/// their structure, only these parameters change.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduleRef {
+    /// The table, relative to the flight file.
+    pub file: String,
 }
 
 /// `[trajectory]`: a table (CSV or Parquet, header names with units) of flight time

@@ -1,0 +1,59 @@
+//! The whole-ascent study per sample-time (issue 18): one dispersed sample of
+//! `dispersions/heavy-lift-ascent.toml` at all 161 flight times (draws applied,
+//! dispersed vehicle validated, every loop's margins on the full grid, mode peaks, disk
+//! margins, closed-loop eigenvalues), one core; divide by 161 for the figure per
+//! sample-time. Also its two parts at one time: the dispersed vehicle (apply +
+//! validate) and the margins analysis. Run: `cargo bench --bench ascent`.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use flexmc::frequency::margins::analyze;
+use flexmc::study::dispersion::Sampler;
+use flexmc::study::evaluate::Evaluator;
+use flexmc::study::Study;
+use std::hint::black_box;
+
+fn bench(c: &mut Criterion) {
+    let study =
+        Study::load(std::path::Path::new("dispersions/heavy-lift-ascent.toml")).expect("study");
+    assert_eq!(study.vehicles.len(), 161);
+    let ev = Evaluator::new(&study, 2000, study.def.seed).expect("evaluator");
+    let mut g = c.benchmark_group("ascent");
+    g.sample_size(10);
+    g.bench_function("one sample at 161 flight times", |b| {
+        b.iter(|| {
+            let r = ev.evaluate(&study, black_box(7));
+            assert_eq!(r.status.as_str(), "ok");
+            r
+        })
+    });
+    let sc = &study.vehicles[80];
+    let sampler = Sampler::new(
+        &study.path,
+        &sc.def,
+        &study.def.dispersions,
+        &study.def.correlations,
+        2000,
+        study.def.seed,
+        study.def.scheme,
+    )
+    .expect("sampler");
+    g.bench_function("t = 80 s: dispersed vehicle (apply + validate)", |b| {
+        b.iter(|| {
+            sampler
+                .apply(&sc.def, &sc.path, black_box(7))
+                .vehicle
+                .expect("valid")
+        })
+    });
+    let v = sampler.apply(&sc.def, &sc.path, 7).vehicle.expect("valid");
+    let ctrl = flexmc::model::control::validate(&v, v.def.control.as_ref().expect("control"))
+        .expect("control");
+    let (at, grid) = study.analysis_settings();
+    g.bench_function("t = 80 s: margins", |b| {
+        b.iter(|| analyze(black_box(&v), sc.cond, &ctrl, at, &grid).expect("margins"))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
