@@ -453,12 +453,17 @@ fn a_trajectory_table_sets_the_condition_at_every_time() {
             .collect::<Vec<_>>()
     );
     // Refusals.
-    let bad = write_table("mach.csv", &header.replace("cp_x_m", "mach"), &rows);
-    let e = Flight::load(&flight("mach", &bad)).unwrap_err().to_string();
+    let bad = write_table("alpha.csv", &header.replace("cp_x_m", "alpha_deg"), &rows);
+    let e = Flight::load(&flight("alpha", &bad))
+        .unwrap_err()
+        .to_string();
     assert!(
-        e.contains("mach") && e.contains("unknown trajectory column"),
+        e.contains("alpha_deg") && e.contains("unknown trajectory column"),
         "{e}"
     );
+    let bad = write_table("mach.csv", &header.replace("cp_x_m", "mach"), &rows);
+    let e = Flight::load(&flight("mach", &bad)).unwrap_err().to_string();
+    assert!(e.contains("mach") && e.contains("[aero_table]"), "{e}");
     let mut back = rows;
     back[2].0 = 4.0;
     let bad = write_table("back.csv", header, &back);
@@ -799,4 +804,74 @@ fn a_gain_schedule_sets_the_gains_at_every_time() {
     .unwrap();
     let e = short.vehicle_at(5.0).unwrap_err().to_string();
     assert!(e.contains("outside the schedule"), "{e}");
+}
+
+/// `[aero_table]`: aero coefficients against Mach, the trajectory giving Mach against
+/// time: at 2.5 s (Mach 0.875, between the table's 0.5 and 1.0 rows) and 5 s (Mach
+/// 1.25, between 1.0 and 3.0) the condition has the hand-interpolated coefficients; a
+/// coefficient in both tables, a Mach outside the table and an unknown column are
+/// refused.
+#[test]
+fn aero_coefficients_follow_mach_along_the_trajectory() {
+    let dir = common::scratch("flight", "aero_table");
+    let (a, b) = (state(&dir, 0.0), state(&dir, 10.0));
+    let write = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    let traj = write(
+        "traj.csv",
+        "t_s,velocity_m_s,dynamic_pressure_pa,mach\n0,700,200000,0.5\n10,900,240000,2.0\n",
+    );
+    let flight = |name: &str, traj: &Path, aero: &Path| {
+        let mut s = format!(
+            "name = \"{name}\"\n[trajectory]\nfile = {:?}\n[aero_table]\nfile = {:?}\n",
+            traj.display().to_string(),
+            aero.display().to_string()
+        );
+        for (t, p) in [(0.0, &a), (10.0, &b)] {
+            s.push_str(&format!(
+                "\n[[mass_states]]\nt_s = {t:?}\nvehicle = {:?}\n",
+                p.display().to_string()
+            ));
+        }
+        let p = dir.join(format!("flight-{name}.toml"));
+        std::fs::write(&p, s).unwrap();
+        Flight::load(&p)
+    };
+    let aero = write(
+        "aero.csv",
+        "mach,cn_alpha,cp_x_m\n0.5,8,1.8\n1.0,12,1.9\n3.0,10,2.0\n",
+    );
+    let f = flight("ok", &traj, &aero).unwrap();
+    for (t, cn, cp) in [(2.5, 11.0, 1.875), (5.0, 11.75, 1.9125)] {
+        let v = f.vehicle_at(t).unwrap();
+        let ae = v.def.conditions[0].aero.clone().unwrap();
+        let (got_cn, got_cp) = (ae.cn_alpha.unwrap(), ae.cp_m.unwrap()[0]);
+        println!("t = {t} s: cn_alpha {got_cn} (by hand {cn}), cp_x {got_cp} (by hand {cp})");
+        assert!((got_cn - cn).abs() <= 1e-12 * cn && (got_cp - cp).abs() <= 1e-12 * cp);
+    }
+    let both = write(
+        "both.csv",
+        "t_s,velocity_m_s,dynamic_pressure_pa,mach,cn_alpha\n0,700,200000,0.5,9\n10,900,240000,2.0,9\n",
+    );
+    let e = flight("both", &both, &aero).unwrap_err().to_string();
+    assert!(e.contains("cn_alpha is given by both"), "{e}");
+    let narrow = write("narrow.csv", "mach,cn_alpha\n0.5,8\n1.5,12\n");
+    let e = flight("narrow", &traj, &narrow)
+        .unwrap()
+        .vehicle_at(8.0)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("Mach 1.7") && e.contains("outside the table's 0.5..1.5"),
+        "{e}"
+    );
+    let odd = write("odd.csv", "mach,cl_beta\n0.5,8\n1.5,12\n");
+    let e = flight("odd", &traj, &odd).unwrap_err().to_string();
+    assert!(
+        e.contains("cl_beta") && e.contains("unknown aero column"),
+        "{e}"
+    );
 }

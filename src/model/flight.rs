@@ -58,11 +58,14 @@ pub struct Flight {
     /// The gain schedule: its column names (`t_s` or `dynamic_pressure_pa` first, then
     /// parameter paths) and columns.
     pub schedule: Option<(Vec<String>, Vec<Vec<f64>>)>,
+    /// Aero coefficients against Mach: column names (`mach` first) and columns.
+    pub aero_table: Option<(Vec<String>, Vec<Vec<f64>>)>,
 }
 
 /// Trajectory columns besides `t_s`.
-pub const TRAJECTORY_COLUMNS: [&str; 5] = [
+pub const TRAJECTORY_COLUMNS: [&str; 6] = [
     "velocity_m_s",
+    "mach",
     "dynamic_pressure_pa",
     "axial_force_other_n",
     "cn_alpha",
@@ -208,6 +211,41 @@ impl Flight {
             Some(t) => Some(read_trajectory(&dir.join(&t.file))?),
             None => None,
         };
+        let aero_table = match &def.aero_table {
+            Some(t) => {
+                let p = dir.join(&t.file);
+                let table = read_aero_table(&p)?;
+                let traj = trajectory
+                    .as_ref()
+                    .map(|(n, _)| n.clone())
+                    .unwrap_or_default();
+                if !traj.iter().any(|n| n == "mach") {
+                    return Err(c.err(
+                        "aero_table",
+                        "aero coefficients against Mach need a [trajectory] with a mach column",
+                    ));
+                }
+                if let Some(n) = table.0.iter().skip(1).find(|n| traj.contains(n)) {
+                    return Err(c.err(
+                        "aero_table",
+                        format!("{n} is given by both the trajectory and the aero table"),
+                    ));
+                }
+                Some(table)
+            }
+            None => {
+                if trajectory
+                    .as_ref()
+                    .is_some_and(|(n, _)| n.iter().any(|x| x == "mach"))
+                {
+                    return Err(c.err(
+                        "trajectory",
+                        "the trajectory's mach column is used only with an [aero_table]; give one or drop the column",
+                    ));
+                }
+                None
+            }
+        };
         let schedule = match &def.schedule {
             Some(t) => Some(read_schedule(&dir.join(&t.file), &values[0])?),
             None => None,
@@ -221,6 +259,7 @@ impl Flight {
             tracking_mac,
             trajectory,
             schedule,
+            aero_table,
         })
     }
 
@@ -259,8 +298,32 @@ impl Flight {
     /// The validated vehicle at flight time `t_s`.
     pub fn vehicle_at(&self, t_s: f64) -> Result<Vehicle, InputError> {
         let mut def = self.definition_at(t_s)?;
+        let mut mach = None;
         if let Some((names, cols)) = &self.trajectory {
-            apply_trajectory(&mut def, names, cols, t_s, &self.source)?;
+            mach = apply_trajectory(&mut def, names, cols, t_s, &self.source)?;
+        }
+        if let (Some((names, cols)), Some(m)) = (&self.aero_table, mach) {
+            let c = Ctx::new(&self.source);
+            let ms = &cols[0];
+            if !(m >= ms[0] && m <= ms[ms.len() - 1]) {
+                return Err(c.err(
+                    "aero_table",
+                    format!(
+                        "Mach {m} (at t = {t_s} s) is outside the table's {}..{}",
+                        ms[0],
+                        ms[ms.len() - 1]
+                    ),
+                ));
+            }
+            let k = ms.partition_point(|a| *a <= m).clamp(1, ms.len() - 1) - 1;
+            let w = (m - ms[k]) / (ms[k + 1] - ms[k]);
+            let cond = def
+                .conditions
+                .first_mut()
+                .ok_or_else(|| c.err("aero_table", "the vehicle has no condition"))?;
+            for (n, col) in names.iter().zip(cols).skip(1) {
+                set_aero(cond, n, (1.0 - w) * col[k] + w * col[k + 1], &c)?;
+            }
         }
         if let Some((names, cols)) = &self.schedule {
             let c = Ctx::new(&self.source);
@@ -732,7 +795,7 @@ fn apply_trajectory(
     cols: &[Vec<f64>],
     t_s: f64,
     source: &str,
-) -> Result<(), InputError> {
+) -> Result<Option<f64>, InputError> {
     let c = Ctx::new(source);
     let ts = &cols[0];
     if !(t_s >= ts[0] && t_s <= ts[ts.len() - 1]) {
@@ -755,32 +818,86 @@ fn apply_trajectory(
         ));
     };
     cond.name = format!("t={t_s}s");
+    let mut mach = None;
     for (n, col) in names.iter().zip(cols).skip(1) {
         let v = at(col);
         match n.as_str() {
             "velocity_m_s" => cond.velocity_m_s = v,
             "dynamic_pressure_pa" => cond.dynamic_pressure_pa = v,
             "axial_force_other_n" => cond.axial_force_other_n = v,
-            "cn_alpha" | "cp_x_m" => {
-                let Some(a) = cond.aero.as_mut() else {
-                    return Err(c.err(
-                        n,
-                        "the mass states' condition has no [conditions.aero] to set it in",
-                    ));
-                };
-                if n == "cn_alpha" {
-                    a.cn_alpha = Some(v);
-                } else {
-                    let mut cp = a
-                        .cp_m
-                        .ok_or_else(|| c.err(n, "the condition's aero has no cp_m"))?;
-                    cp[0] = v;
-                    a.cp_m = Some(cp);
-                }
-            }
+            "mach" => mach = Some(v),
+            "cn_alpha" | "cp_x_m" => set_aero(&mut cond, n, v, &c)?,
             _ => unreachable!("read_trajectory keeps only known columns"),
         }
     }
     def.conditions = vec![cond];
+    Ok(mach)
+}
+
+/// Sets `cn_alpha` or `cp_x_m` (the centre of pressure's x) of a condition's aero.
+fn set_aero(
+    cond: &mut crate::schema::vehicle::FlightCondition,
+    n: &str,
+    v: f64,
+    c: &Ctx,
+) -> Result<(), InputError> {
+    let Some(a) = cond.aero.as_mut() else {
+        return Err(c.err(
+            n,
+            "the mass states' condition has no [conditions.aero] to set it in",
+        ));
+    };
+    if n == "cn_alpha" {
+        a.cn_alpha = Some(v);
+    } else {
+        let mut cp = a
+            .cp_m
+            .ok_or_else(|| c.err(n, "the condition's aero has no cp_m"))?;
+        cp[0] = v;
+        a.cp_m = Some(cp);
+    }
     Ok(())
+}
+
+/// Reads an aero table: `mach` strictly increasing and non-negative, then `cn_alpha`
+/// and/or `cp_x_m`, nothing else.
+fn read_aero_table(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), InputError> {
+    let shown = path.display().to_string();
+    let c = Ctx::new(&shown);
+    let (names, cols) =
+        crate::schema::table::read_columns(path).map_err(|e| c.err("aero_table", e))?;
+    if names.first().map(String::as_str) != Some("mach") {
+        return Err(c.err("mach", "the first column must be mach"));
+    }
+    if names.len() < 2 {
+        return Err(c.err("aero_table", "no coefficient columns (cn_alpha, cp_x_m)"));
+    }
+    for n in names.iter().skip(1) {
+        if n != "cn_alpha" && n != "cp_x_m" {
+            return Err(c.err(n.clone(), "unknown aero column (known: cn_alpha, cp_x_m)"));
+        }
+    }
+    let ms = &cols[0];
+    if ms.len() < 2 || ms[0] < 0.0 {
+        return Err(c.err("mach", "needs at least two rows from Mach ≥ 0"));
+    }
+    for (r, w) in ms.windows(2).enumerate() {
+        if !(w[0].is_finite() && w[1] > w[0]) {
+            return Err(c.err(
+                "mach",
+                format!(
+                    "row {}: {} does not follow {} (strictly increasing, finite)",
+                    r + 3,
+                    w[1],
+                    w[0]
+                ),
+            ));
+        }
+    }
+    for (n, col) in names.iter().zip(&cols) {
+        if let Some((r, v)) = col.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(c.err(n.clone(), format!("row {}: {v} is not finite", r + 2)));
+        }
+    }
+    Ok((names, cols))
 }

@@ -25,6 +25,19 @@ pub struct FlightFile {
     /// replacing the mass states' values.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub schedule: Option<ScheduleRef>,
+    /// Aero coefficients against Mach (the trajectory then gives `mach`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub aero_table: Option<AeroTableRef>,
+}
+
+/// `[aero_table]`: a table (CSV or Parquet) of `mach` (strictly increasing) against
+/// `cn_alpha` and/or `cp_x_m`; at any time the coefficients are linear in the
+/// trajectory's Mach number between rows.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AeroTableRef {
+    /// The table, relative to the flight file.
+    pub file: String,
 }
 
 /// `[schedule]`: a table (CSV or Parquet) whose first column is `t_s` or
