@@ -487,6 +487,43 @@ fn missing_values_fail_by_default_and_infinite_margins_pass() {
         v[0].samples.iter().all(|(_, x)| x.is_finite()),
         "histogram values finite"
     );
+    // A second row per sample (another flight time or condition) where ids 1-10 have
+    // 40°: a known value elsewhere does not make up for the missing one.
+    let known: Vec<arrow_array::RecordBatch> = ds
+        .read_table("margins")
+        .unwrap()
+        .into_iter()
+        .map(|b| {
+            let i = b.schema().index_of("pm_deg").unwrap();
+            let col = b
+                .column(i)
+                .as_any()
+                .downcast_ref::<arrow_array::Float64Array>()
+                .unwrap();
+            let filled: arrow_array::Float64Array = col
+                .iter()
+                .map(|v| v.map(|x| if x.is_nan() { 40.0 } else { x }))
+                .collect();
+            let mut cols = b.columns().to_vec();
+            cols[i] = std::sync::Arc::new(filled);
+            arrow_array::RecordBatch::try_new(b.schema(), cols).unwrap()
+        })
+        .collect();
+    let both: Vec<_> = margins.iter().chain(&known).cloned().collect();
+    let v = flexmc::stats::check::check_tables(&samples, &both, &[], &[r.clone()]).unwrap();
+    assert_eq!(
+        (v[0].n, v[0].missing, v[0].failures),
+        (100, 10, 0),
+        "pass: known values decide"
+    );
+    r.missing = MissingPolicy::Fail;
+    let v = flexmc::stats::check::check_tables(&samples, &both, &[], &[r.clone()]).unwrap();
+    assert_eq!(
+        (v[0].n, v[0].missing, v[0].failures),
+        (100, 10, 10),
+        "fail: missing anywhere fails"
+    );
+    r.missing = MissingPolicy::Pass;
     // Every sample rejected and no margins part: judged (all fail), not an error.
     let all: Vec<u64> = (0..=100).collect();
     let d = synthetic(&scratch("rejected"), &pm, &all, &reqs);

@@ -187,8 +187,11 @@ pub fn check_tables(
             &[]
         };
         let ge = r.comparator == crate::schema::study::Comparator::AtLeast;
-        // Worst matching value per sample; None = metric absent (no crossing).
+        // Worst matching value per sample, and whether any matching row lacks the
+        // metric (its margin is not known there: at another condition or flight time,
+        // a value does not make up for it).
         let mut worst: BTreeMap<u64, Option<f64>> = BTreeMap::new();
+        let mut lacking: std::collections::BTreeSet<u64> = Default::default();
         for b in table {
             let ids = col_u64(b, "sample_id")?;
             let conds = col_str(b, "condition")?;
@@ -224,6 +227,9 @@ pub fn check_tables(
                     continue;
                 }
                 let e = worst.entry(ids[i]).or_insert(None);
+                if vals[i].is_none() {
+                    lacking.insert(ids[i]);
+                }
                 if let Some(v) = vals[i] {
                     *e = Some(match *e {
                         None => v,
@@ -252,8 +258,20 @@ pub fn check_tables(
                 continue;
             }
             n += 1;
-            match worst.get(id).copied().flatten() {
+            let known = worst.get(id).copied().flatten();
+            // A sample lacking the metric somewhere is judged as missing, unless the
+            // policy passes missing values (then its known values decide).
+            let pass_missing = r.missing == crate::schema::study::MissingPolicy::Pass;
+            let known = if lacking.contains(id) && !pass_missing {
+                None
+            } else {
+                known
+            };
+            match known {
                 Some(v) => {
+                    if lacking.contains(id) {
+                        missing += 1;
+                    }
                     if (ge && v < r.limit) || (!ge && v > r.limit) {
                         k += 1;
                     }
