@@ -61,10 +61,6 @@ pub struct Verdict {
     pub samples: Vec<(u64, f64)>,
 }
 
-struct Column<'a> {
-    batches: &'a [RecordBatch],
-}
-
 pub(crate) fn col_u64(b: &RecordBatch, name: &str) -> Result<Vec<u64>, CheckError> {
     let c = b
         .column_by_name(name)
@@ -100,14 +96,6 @@ pub(crate) fn col_f64(b: &RecordBatch, name: &str) -> Result<Vec<Option<f64>>, C
         .collect())
 }
 
-impl Column<'_> {
-    fn exists(&self, name: &str) -> bool {
-        self.batches
-            .first()
-            .is_some_and(|b| b.column_by_name(name).is_some())
-    }
-}
-
 /// The dataset's identity and the study it was made from (its own text unless given).
 pub fn load(dataset: &Dataset, study: Option<&Path>) -> Result<(Manifest, StudyFile), CheckError> {
     let m = dataset.manifest.clone();
@@ -136,12 +124,25 @@ fn read_table(dataset: &Dataset, table: &str) -> Result<Vec<RecordBatch>, CheckE
         .map_err(|e| CheckError(e.to_string()))
 }
 
-/// Evaluates every requirement on a dataset (a thin reader over [`check_tables`]).
+/// Evaluates every requirement on a dataset, streaming its part files one at a time
+/// (memory grows with the samples and requirements, not with the rows: a study over
+/// flight times has a row per sample, time and loop).
 pub fn check(dataset: &Dataset, reqs: &[Requirement]) -> Result<Vec<Verdict>, CheckError> {
-    let samples = read_table(dataset, "samples")?;
-    let margins = read_table(dataset, "margins")?;
-    let modes = read_table(dataset, "modes")?;
-    check_tables(&samples, &margins, &modes, reqs)
+    let mut acc = Judge::new(reqs)?;
+    for (table, kind) in [
+        ("samples", Kind::Samples),
+        ("margins", Kind::Margins),
+        ("modes", Kind::Modes),
+    ] {
+        for f in dataset.part_files(table) {
+            let batches = crate::schema::table::read_parquet(&f)
+                .map_err(|e| CheckError(format!("{}: {}", e.path, e.message)))?;
+            for b in &batches {
+                acc.add(b, kind)?;
+            }
+        }
+    }
+    acc.finish()
 }
 
 /// Evaluates every requirement on in-memory tables: the samples, margins and modes
@@ -152,47 +153,91 @@ pub fn check_tables(
     modes: &[RecordBatch],
     reqs: &[Requirement],
 ) -> Result<Vec<Verdict>, CheckError> {
-    // Sample status of dispersed samples (id ≥ 1).
-    let mut status: BTreeMap<u64, bool> = BTreeMap::new();
-    for b in samples {
-        for (id, st) in col_u64(b, "sample_id")?
-            .into_iter()
-            .zip(col_str(b, "status")?)
-        {
-            if id > 0 {
-                status.insert(id, st == "ok");
-            }
+    let mut acc = Judge::new(reqs)?;
+    for (batches, kind) in [
+        (samples, Kind::Samples),
+        (margins, Kind::Margins),
+        (modes, Kind::Modes),
+    ] {
+        for b in batches {
+            acc.add(b, kind)?;
         }
     }
-    let mut out = Vec::new();
-    for (ri, r) in reqs.iter().enumerate() {
-        let field = format!("requirements[{ri}] ({})", r.name);
-        let table = if r.mode.is_some() { modes } else { margins };
-        let (known, tname): (&[&str], &str) = if r.mode.is_some() {
-            (&crate::dataset::tables::MODE_METRICS, "modes")
-        } else {
-            (&crate::dataset::tables::MARGIN_METRICS, "margins")
-        };
-        if !known.contains(&r.metric.as_str()) {
-            return Err(CheckError(format!(
-                "{field}: unknown metric '{}' of the {tname} table (known: {})",
-                r.metric,
-                known.join(", ")
-            )));
+    acc.finish()
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    Samples,
+    Margins,
+    Modes,
+}
+
+/// Requirements being judged over a stream of record batches.
+struct Judge<'a> {
+    reqs: &'a [Requirement],
+    /// Sample status of dispersed samples (id ≥ 1): ok or not.
+    status: BTreeMap<u64, bool>,
+    /// Per requirement: the worst matching value per sample (None: the metric absent
+    /// in every row), and the samples lacking it in some matching row (its margin is
+    /// not known there: at another condition or flight time, a value does not make up
+    /// for it).
+    worst: Vec<BTreeMap<u64, Option<f64>>>,
+    lacking: Vec<std::collections::BTreeSet<u64>>,
+}
+
+impl<'a> Judge<'a> {
+    fn new(reqs: &'a [Requirement]) -> Result<Judge<'a>, CheckError> {
+        for (ri, r) in reqs.iter().enumerate() {
+            let (known, tname): (&[&str], &str) = if r.mode.is_some() {
+                (&crate::dataset::tables::MODE_METRICS, "modes")
+            } else {
+                (&crate::dataset::tables::MARGIN_METRICS, "margins")
+            };
+            if !known.contains(&r.metric.as_str()) {
+                return Err(CheckError(format!(
+                    "requirements[{ri}] ({}): unknown metric '{}' of the {tname} table (known: {})",
+                    r.name,
+                    r.metric,
+                    known.join(", ")
+                )));
+            }
         }
-        // An empty table (every sample rejected) has no columns to look in.
-        let table: &[RecordBatch] = if (Column { batches: table }).exists(&r.metric) {
-            table
-        } else {
-            &[]
-        };
-        let ge = r.comparator == crate::schema::study::Comparator::AtLeast;
-        // Worst matching value per sample, and whether any matching row lacks the
-        // metric (its margin is not known there: at another condition or flight time,
-        // a value does not make up for it).
-        let mut worst: BTreeMap<u64, Option<f64>> = BTreeMap::new();
-        let mut lacking: std::collections::BTreeSet<u64> = Default::default();
-        for b in table {
+        Ok(Judge {
+            reqs,
+            status: BTreeMap::new(),
+            worst: vec![BTreeMap::new(); reqs.len()],
+            lacking: vec![Default::default(); reqs.len()],
+        })
+    }
+
+    fn add(&mut self, b: &RecordBatch, kind: Kind) -> Result<(), CheckError> {
+        if kind == Kind::Samples {
+            for (id, st) in col_u64(b, "sample_id")?
+                .into_iter()
+                .zip(col_str(b, "status")?)
+            {
+                if id > 0 {
+                    self.status.insert(id, st == "ok");
+                }
+            }
+            return Ok(());
+        }
+        for (ri, r) in self.reqs.iter().enumerate() {
+            if (kind == Kind::Modes) != r.mode.is_some() {
+                continue;
+            }
+            // A table without the column (every sample rejected) has nothing to judge.
+            if b.column_by_name(&r.metric).is_none() {
+                continue;
+            }
+            let field = format!("requirements[{ri}] ({})", r.name);
+            let tname = if kind == Kind::Modes {
+                "modes"
+            } else {
+                "margins"
+            };
+            let ge = r.comparator == crate::schema::study::Comparator::AtLeast;
             let ids = col_u64(b, "sample_id")?;
             let conds = col_str(b, "condition")?;
             let loops = col_str(b, "loop")?;
@@ -215,6 +260,7 @@ pub fn check_tables(
                 (Some([a, b]), Some(t)) => !t[i].is_some_and(|t| t >= a && t <= b),
                 _ => false,
             };
+            let (worst, lacking) = (&mut self.worst[ri], &mut self.lacking[ri]);
             for i in 0..ids.len() {
                 if ids[i] == 0
                     || outside(i)
@@ -227,105 +273,112 @@ pub fn check_tables(
                     continue;
                 }
                 let e = worst.entry(ids[i]).or_insert(None);
-                if vals[i].is_none() {
-                    lacking.insert(ids[i]);
-                }
-                if let Some(v) = vals[i] {
-                    *e = Some(match *e {
-                        None => v,
-                        Some(w) => {
-                            if ge {
-                                w.min(v)
-                            } else {
-                                w.max(v)
-                            }
-                        }
-                    });
+                match vals[i] {
+                    None => {
+                        lacking.insert(ids[i]);
+                    }
+                    Some(v) => {
+                        *e = Some(match *e {
+                            None => v,
+                            Some(w) if ge => w.min(v),
+                            Some(w) => w.max(v),
+                        });
+                    }
                 }
             }
         }
-        let (mut n, mut k, mut bad, mut missing) = (0u64, 0u64, 0u64, 0u64);
-        let mut values: Vec<f64> = Vec::new();
-        let mut samples: Vec<(u64, f64)> = Vec::new();
-        for (id, ok) in &status {
-            if !ok {
-                bad += 1;
-                if r.failed_count_as_failures {
-                    n += 1;
-                    k += 1;
-                    values.push(if ge { f64::NEG_INFINITY } else { f64::INFINITY });
-                }
-                continue;
-            }
-            n += 1;
-            let known = worst.get(id).copied().flatten();
-            // A sample lacking the metric somewhere is judged as missing, unless the
-            // policy passes missing values (then its known values decide).
+        Ok(())
+    }
+
+    fn finish(self) -> Result<Vec<Verdict>, CheckError> {
+        let mut out = Vec::new();
+        for (ri, r) in self.reqs.iter().enumerate() {
+            let field = format!("requirements[{ri}] ({})", r.name);
+            let ge = r.comparator == crate::schema::study::Comparator::AtLeast;
+            let (worst, lacking) = (&self.worst[ri], &self.lacking[ri]);
             let pass_missing = r.missing == crate::schema::study::MissingPolicy::Pass;
-            let known = if lacking.contains(id) && !pass_missing {
-                None
-            } else {
-                known
-            };
-            match known {
-                Some(v) => {
-                    if lacking.contains(id) {
-                        missing += 1;
-                    }
-                    if (ge && v < r.limit) || (!ge && v > r.limit) {
-                        k += 1;
-                    }
-                    values.push(v);
-                    if v.is_finite() {
-                        samples.push((*id, v));
-                    }
-                }
-                None => {
-                    missing += 1;
-                    if r.missing == crate::schema::study::MissingPolicy::Pass {
-                        values.push(if ge { f64::INFINITY } else { f64::NEG_INFINITY });
-                    } else {
+            let (mut n, mut k, mut bad, mut missing) = (0u64, 0u64, 0u64, 0u64);
+            let mut values: Vec<f64> = Vec::new();
+            let mut samples: Vec<(u64, f64)> = Vec::new();
+            for (id, ok) in &self.status {
+                if !ok {
+                    bad += 1;
+                    if r.failed_count_as_failures {
+                        n += 1;
                         k += 1;
                         values.push(if ge { f64::NEG_INFINITY } else { f64::INFINITY });
                     }
+                    continue;
+                }
+                n += 1;
+                let is_lacking = lacking.contains(id);
+                // A sample lacking the metric somewhere is judged as missing, unless
+                // the policy passes missing values (then its known values decide).
+                let known = worst
+                    .get(id)
+                    .copied()
+                    .flatten()
+                    .filter(|_| !is_lacking || pass_missing);
+                match known {
+                    Some(v) => {
+                        if is_lacking {
+                            missing += 1;
+                        }
+                        if (ge && v < r.limit) || (!ge && v > r.limit) {
+                            k += 1;
+                        }
+                        values.push(v);
+                        if v.is_finite() {
+                            samples.push((*id, v));
+                        }
+                    }
+                    None => {
+                        missing += 1;
+                        if pass_missing {
+                            values.push(if ge { f64::INFINITY } else { f64::NEG_INFINITY });
+                        } else {
+                            k += 1;
+                            values.push(if ge { f64::NEG_INFINITY } else { f64::INFINITY });
+                        }
+                    }
                 }
             }
+            if n == 0 {
+                return Err(CheckError(format!(
+                    "{field}: no sample matches the requirement's filters"
+                )));
+            }
+            // Order statistic: (k+1)-th worst.
+            values.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+            if !ge {
+                values.reverse();
+            }
+            let tol = tolerance_rank(n, r.probability, r.confidence).map(|kk| values[kk as usize]);
+            let upper = clopper_pearson_upper(k, n, r.confidence);
+            let n_needed = required_samples(r.probability, r.confidence, k);
+            out.push(Verdict {
+                name: r.name.clone(),
+                metric: r.metric.clone(),
+                comparator: r.comparator.to_string(),
+                limit: r.limit,
+                probability: r.probability,
+                confidence: r.confidence,
+                n,
+                failures: k,
+                rejected_or_failed: bad,
+                missing,
+                missing_pass: pass_missing,
+                failed_count_as_failures: r.failed_count_as_failures,
+                success_fraction: 1.0 - k as f64 / n as f64,
+                failure_upper_bound: upper,
+                tolerance_bound: tol,
+                n_needed,
+                pass: upper <= 1.0 - r.probability,
+                samples,
+            });
         }
-        if n == 0 {
-            return Err(CheckError(format!(
-                "{field}: no sample matches the requirement's filters"
-            )));
-        }
-        // Order statistic: (k+1)-th worst.
-        values.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
-        if !ge {
-            values.reverse();
-        }
-        let tol = tolerance_rank(n, r.probability, r.confidence).map(|kk| values[kk as usize]);
-        let upper = clopper_pearson_upper(k, n, r.confidence);
-        let n_needed = required_samples(r.probability, r.confidence, k);
-        out.push(Verdict {
-            name: r.name.clone(),
-            metric: r.metric.clone(),
-            comparator: r.comparator.to_string(),
-            limit: r.limit,
-            probability: r.probability,
-            confidence: r.confidence,
-            n,
-            failures: k,
-            rejected_or_failed: bad,
-            missing,
-            missing_pass: r.missing == crate::schema::study::MissingPolicy::Pass,
-            failed_count_as_failures: r.failed_count_as_failures,
-            success_fraction: 1.0 - k as f64 / n as f64,
-            failure_upper_bound: upper,
-            tolerance_bound: tol,
-            n_needed,
-            pass: upper <= 1.0 - r.probability,
-            samples,
-        });
+        Ok(out)
     }
-    Ok(out)
 }
 
 /// One metric column of the margins table per (condition, loop), dispersed samples
@@ -359,24 +412,42 @@ fn f64_columns(b: &RecordBatch) -> Vec<String> {
         .collect()
 }
 
-/// Every numeric margins column of a dataset, grouped by condition and loop.
+/// Every numeric margins column of a dataset, grouped by condition and loop; the part
+/// files are streamed one at a time.
 pub fn margin_metrics(dataset: &Dataset) -> Result<Vec<MetricData>, CheckError> {
-    margin_metrics_of(&read_table(dataset, "margins")?)
+    let mut g = MetricGroups::default();
+    for f in dataset.part_files("margins") {
+        let batches = crate::schema::table::read_parquet(&f)
+            .map_err(|e| CheckError(format!("{}: {}", e.path, e.message)))?;
+        for b in &batches {
+            g.add(b)?;
+        }
+    }
+    Ok(g.finish())
 }
 
 /// Every numeric column of an in-memory margins table, grouped by condition and loop.
 pub fn margin_metrics_of(margins: &[RecordBatch]) -> Result<Vec<MetricData>, CheckError> {
-    let Some(first) = margins.first() else {
-        return Ok(vec![]);
-    };
-    let names: Vec<String> = f64_columns(first)
-        .into_iter()
-        .filter(|n| n != "t_s")
-        .collect();
-    // (condition, loop, metric) → sample id → (value, flight time).
-    type Groups = BTreeMap<(String, String, String), BTreeMap<u64, (f64, Option<f64>)>>;
-    let mut groups: Groups = BTreeMap::new();
+    let mut g = MetricGroups::default();
     for b in margins {
+        g.add(b)?;
+    }
+    Ok(g.finish())
+}
+
+/// (condition, loop, metric) → sample id → (worst value, its flight time).
+#[derive(Default)]
+struct MetricGroups {
+    names: Option<Vec<String>>,
+    groups: BTreeMap<(String, String, String), BTreeMap<u64, (f64, Option<f64>)>>,
+}
+
+impl MetricGroups {
+    fn add(&mut self, b: &RecordBatch) -> Result<(), CheckError> {
+        let names = self
+            .names
+            .get_or_insert_with(|| f64_columns(b).into_iter().filter(|n| n != "t_s").collect())
+            .clone();
         let ids = col_u64(b, "sample_id")?;
         let conds = col_str(b, "condition")?;
         let loops = col_str(b, "loop")?;
@@ -393,7 +464,8 @@ pub fn margin_metrics_of(margins: &[RecordBatch]) -> Result<Vec<MetricData>, Che
                     continue;
                 }
                 let Some(v) = vals[i] else { continue };
-                let g = groups
+                let g = self
+                    .groups
                     .entry((conds[i].clone(), loops[i].clone(), name.clone()))
                     .or_default();
                 let e = g.entry(ids[i]).or_insert((v, times[i]));
@@ -402,24 +474,28 @@ pub fn margin_metrics_of(margins: &[RecordBatch]) -> Result<Vec<MetricData>, Che
                 }
             }
         }
+        Ok(())
     }
-    Ok(groups
-        .into_iter()
-        .map(|((condition, loop_name, metric), per)| {
-            let timed = per.values().any(|(_, t)| t.is_some());
-            MetricData {
-                condition,
-                loop_name,
-                metric,
-                values: per.iter().map(|(id, (v, _))| (*id, *v)).collect(),
-                t_s: if timed {
-                    per.values().map(|(_, t)| t.unwrap_or(f64::NAN)).collect()
-                } else {
-                    Vec::new()
-                },
-            }
-        })
-        .collect())
+
+    fn finish(self) -> Vec<MetricData> {
+        self.groups
+            .into_iter()
+            .map(|((condition, loop_name, metric), per)| {
+                let timed = per.values().any(|(_, t)| t.is_some());
+                MetricData {
+                    condition,
+                    loop_name,
+                    metric,
+                    values: per.iter().map(|(id, (v, _))| (*id, *v)).collect(),
+                    t_s: if timed {
+                        per.values().map(|(_, t)| t.unwrap_or(f64::NAN)).collect()
+                    } else {
+                        Vec::new()
+                    },
+                }
+            })
+            .collect()
+    }
 }
 
 /// Dispersed parameter columns of a dataset's samples table: (name, sample id → value).
