@@ -875,3 +875,90 @@ fn aero_coefficients_follow_mach_along_the_trajectory() {
         "{e}"
     );
 }
+
+/// `interpolate_in = "propellant"`: with the vehicle mass falling as (t/10)² (a
+/// throttle-up), at 5 s a quarter of the propellant between the states is burnt, so the
+/// vehicle is the time-interpolated one at 2.5 s (every number to 1e-12); the
+/// trajectory's mass must match each state's total mass, and a mass column without
+/// propellant interpolation is refused.
+#[test]
+fn interpolation_in_propellant_consumed_follows_the_burnt_mass() {
+    let dir = common::scratch("flight", "propellant");
+    let (a, b) = (state(&dir, 0.0), state(&dir, 10.0));
+    let (ma, mb) = (load(&a).unwrap().m_total, load(&b).unwrap().m_total);
+    let mut csv = String::from("t_s,velocity_m_s,dynamic_pressure_pa,mass_kg\n");
+    for i in 0..=10 {
+        let t = i as f64;
+        csv.push_str(&format!(
+            "{t:?},800.0,266000.0,{:?}\n",
+            ma - (ma - mb) * (t / 10.0).powi(2)
+        ));
+    }
+    let traj = dir.join("traj.csv");
+    std::fs::write(&traj, &csv).unwrap();
+    let flight = |name: &str, extra: &str, traj: &Path| {
+        let mut s = format!(
+            "name = \"{name}\"\n{extra}\n[trajectory]\nfile = {:?}\n",
+            traj.display().to_string()
+        );
+        for (t, p) in [(0.0, &a), (10.0, &b)] {
+            s.push_str(&format!(
+                "\n[[mass_states]]\nt_s = {t:?}\nvehicle = {:?}\n",
+                p.display().to_string()
+            ));
+        }
+        let p = dir.join(format!("flight-{name}.toml"));
+        std::fs::write(&p, s).unwrap();
+        Flight::load(&p)
+    };
+    let fp = flight("p", "interpolate_in = \"propellant\"", &traj).unwrap();
+    let by_time = flight_file(&dir, "time", &[(0.0, a.clone()), (10.0, b.clone())]);
+    let ft = Flight::load(&by_time).unwrap();
+    let numbers = |d: &flexmc::schema::vehicle::VehicleFile| {
+        let mut out = Vec::new();
+        fn walk(v: &serde_json::Value, out: &mut Vec<f64>) {
+            match v {
+                serde_json::Value::Number(n) => out.push(n.as_f64().unwrap()),
+                serde_json::Value::Array(a) => a.iter().for_each(|x| walk(x, out)),
+                serde_json::Value::Object(m) => m.values().for_each(|x| walk(x, out)),
+                _ => {}
+            }
+        }
+        walk(&serde_json::to_value(d).unwrap(), &mut out);
+        out
+    };
+    let (p5, t25) = (
+        fp.definition_at(5.0).unwrap(),
+        ft.definition_at(2.5).unwrap(),
+    );
+    let (x, y) = (numbers(&p5), numbers(&t25));
+    assert_eq!(x.len(), y.len());
+    let worst = x
+        .iter()
+        .zip(&y)
+        .map(|(p, q)| (p - q).abs() / q.abs().max(1e-300).max(1.0))
+        .fold(0.0, f64::max);
+    println!("propellant at 5 s vs time at 2.5 s: largest difference {worst:.1e}");
+    assert!(worst <= 1e-12, "{worst}");
+    assert_ne!(
+        numbers(&ft.definition_at(5.0).unwrap()),
+        x,
+        "time interpolation differs"
+    );
+    // The trajectory's mass must be the states' own.
+    let off = dir.join("off.csv");
+    std::fs::write(
+        &off,
+        csv.replacen(&format!("{ma:?}"), &format!("{:?}", ma * 1.01), 1),
+    )
+    .unwrap();
+    let e = flight("off", "interpolate_in = \"propellant\"", &off)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("mass_states[0]") && e.contains("must agree"),
+        "{e}"
+    );
+    let e = flight("plain", "", &traj).unwrap_err().to_string();
+    assert!(e.contains("mass_kg") && e.contains("propellant"), "{e}");
+}

@@ -60,12 +60,15 @@ pub struct Flight {
     pub schedule: Option<(Vec<String>, Vec<Vec<f64>>)>,
     /// Aero coefficients against Mach: column names (`mach` first) and columns.
     pub aero_table: Option<(Vec<String>, Vec<Vec<f64>>)>,
+    /// Each mass state's total mass m_T, kg.
+    pub state_mass_kg: Vec<f64>,
 }
 
 /// Trajectory columns besides `t_s`.
-pub const TRAJECTORY_COLUMNS: [&str; 6] = [
+pub const TRAJECTORY_COLUMNS: [&str; 7] = [
     "velocity_m_s",
     "mach",
+    "mass_kg",
     "dynamic_pressure_pa",
     "axial_force_other_n",
     "cn_alpha",
@@ -143,6 +146,7 @@ impl Flight {
         let mut bases: Vec<Basis> = Vec::new();
         let mut owns: Vec<VehicleFile> = Vec::new();
         let mut values: Vec<Value> = Vec::new();
+        let mut state_mass_kg: Vec<f64> = Vec::new();
         for (k, ms) in def.mass_states.iter().enumerate() {
             c.finite(&format!("mass_states[{k}].t_s"), ms.t_s)?;
             if let Some((t0, _, _)) = states.last() {
@@ -163,7 +167,7 @@ impl Flight {
                 ));
             }
             // Each state is a valid vehicle on its own.
-            Vehicle::new(vdef.clone(), vname.clone())?;
+            state_mass_kg.push(Vehicle::new(vdef.clone(), vname.clone())?.m_total);
             // Beam stations when this state and the previous have the same beam
             // stations, else the gridpoints.
             let mut own = vdef.clone();
@@ -246,6 +250,48 @@ impl Flight {
                 None
             }
         };
+        // Propellant-consumed interpolation: the trajectory's mass at each state's time
+        // must be the state's own, and the mass must fall from state to state.
+        let has_mass = trajectory
+            .as_ref()
+            .is_some_and(|(n, _)| n.iter().any(|x| x == "mass_kg"));
+        match (def.interpolate_in, has_mass) {
+            (crate::schema::flight::InterpolateIn::Propellant, false) => {
+                return Err(c.err(
+                    "interpolate_in",
+                    "propellant needs a [trajectory] with a mass_kg column (the vehicle mass against time)",
+                ))
+            }
+            (crate::schema::flight::InterpolateIn::Time, true) => {
+                return Err(c.err(
+                    "trajectory",
+                    "the trajectory's mass_kg column is used only with interpolate_in = \"propellant\"; set it or drop the column",
+                ))
+            }
+            (crate::schema::flight::InterpolateIn::Propellant, true) => {
+                let (names, cols) = trajectory.as_ref().expect("checked");
+                let mi = names.iter().position(|x| x == "mass_kg").expect("checked");
+                for (k, (t, vname, _)) in states.iter().enumerate() {
+                    let m = table_at(&cols[0], &cols[mi], *t).ok_or_else(|| {
+                        c.err("trajectory", format!("no row covers mass state {k} at {t} s"))
+                    })?;
+                    let own = state_mass_kg[k];
+                    if (m - own).abs() > 1e-6 * own {
+                        return Err(c.err(
+                            format!("mass_states[{k}]"),
+                            format!("{vname}: total mass {own} kg, but the trajectory's mass_kg at {t} s is {m} kg (they must agree to 1e-6)"),
+                        ));
+                    }
+                    if k > 0 && own >= state_mass_kg[k - 1] {
+                        return Err(c.err(
+                            format!("mass_states[{k}]"),
+                            format!("{vname}: {own} kg is not less than the previous state's {} kg (propellant interpolation needs the mass to fall)", state_mass_kg[k - 1]),
+                        ));
+                    }
+                }
+            }
+            _ => {}
+        }
         let schedule = match &def.schedule {
             Some(t) => Some(read_schedule(&dir.join(&t.file), &values[0])?),
             None => None,
@@ -260,6 +306,7 @@ impl Flight {
             trajectory,
             schedule,
             aero_table,
+            state_mass_kg,
         })
     }
 
@@ -287,8 +334,21 @@ impl Flight {
             .rposition(|(t, _, _)| *t < t_s)
             .unwrap_or(0);
         let (ta, tb) = (self.states[k].0, self.states[k + 1].0);
-        let w = (t_s - ta) / (tb - ta);
         let c = Ctx::new(&self.source);
+        let w = match (self.def.interpolate_in, &self.trajectory) {
+            (crate::schema::flight::InterpolateIn::Propellant, Some((names, cols))) => {
+                let mi = names
+                    .iter()
+                    .position(|x| x == "mass_kg")
+                    .expect("checked at load");
+                let m = table_at(&cols[0], &cols[mi], t_s).ok_or_else(|| {
+                    c.err("trajectory", format!("{t_s} s is outside the trajectory"))
+                })?;
+                let (ma, mb) = (self.state_mass_kg[k], self.state_mass_kg[k + 1]);
+                (ma - m) / (ma - mb)
+            }
+            _ => (t_s - ta) / (tb - ta),
+        };
         let field = format!("t_s = {t_s}");
         let v = lerp(&self.values[k], &self.values[k + 1], w, "").map_err(|e| c.err(&field, e))?;
         serde_json::from_value(v)
@@ -612,6 +672,17 @@ fn track(
     Ok(order)
 }
 
+/// A column linear between the rows of a strictly increasing `xs`, at x (None
+/// outside).
+fn table_at(xs: &[f64], ys: &[f64], x: f64) -> Option<f64> {
+    if !(x >= xs[0] && x <= xs[xs.len() - 1]) {
+        return None;
+    }
+    let k = xs.partition_point(|a| *a <= x).clamp(1, xs.len() - 1) - 1;
+    let w = (x - xs[k]) / (xs[k + 1] - xs[k]);
+    Some((1.0 - w) * ys[k] + w * ys[k + 1])
+}
+
 /// The number at `path` (`a.b[sel].c`, a list element selected by its `name` or
 /// `axis`, or by index) of a definition as JSON.
 fn path_mut<'a>(v: &'a mut Value, path: &str) -> Result<&'a mut Value, String> {
@@ -764,7 +835,7 @@ fn read_trajectory(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), InputErr
             return Err(c.err(n.clone(), format!("row {}: {v} is not finite", r + 2)));
         }
         let bad = match n.as_str() {
-            "velocity_m_s" => col.iter().position(|v| *v <= 0.0),
+            "velocity_m_s" | "mass_kg" => col.iter().position(|v| *v <= 0.0),
             "dynamic_pressure_pa" => col.iter().position(|v| *v < 0.0),
             _ => None,
         };
@@ -775,7 +846,7 @@ fn read_trajectory(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), InputErr
                     "row {}: {} must be {}",
                     r + 2,
                     col[r],
-                    if n == "velocity_m_s" {
+                    if n == "velocity_m_s" || n == "mass_kg" {
                         "positive"
                     } else {
                         "non-negative"
@@ -826,6 +897,7 @@ fn apply_trajectory(
             "dynamic_pressure_pa" => cond.dynamic_pressure_pa = v,
             "axial_force_other_n" => cond.axial_force_other_n = v,
             "mach" => mach = Some(v),
+            "mass_kg" => {} // sets the interpolation weight (definition_at)
             "cn_alpha" | "cp_x_m" => set_aero(&mut cond, n, v, &c)?,
             _ => unreachable!("read_trajectory keeps only known columns"),
         }

@@ -25,6 +25,10 @@ pub struct FlightFile {
     /// replacing the mass states' values.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub schedule: Option<ScheduleRef>,
+    /// What the mass states are interpolated in: `time` (default) or `propellant`
+    /// consumed (the trajectory then gives the vehicle mass `mass_kg` against time).
+    #[serde(default)]
+    pub interpolate_in: InterpolateIn,
     /// Aero coefficients against Mach (the trajectory then gives `mach`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub aero_table: Option<AeroTableRef>,
@@ -92,4 +96,18 @@ impl Default for ModeTracking {
     fn default() -> Self {
         ModeTracking { mac_min: mac_min() }
     }
+}
+
+/// `interpolate_in`: the variable the mass states are linear in.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InterpolateIn {
+    /// Flight time.
+    #[default]
+    Time,
+    /// Propellant consumed: w = (m_a − m(t)) / (m_a − m_b), m(t) the trajectory's
+    /// `mass_kg`, m_a and m_b the states' total masses (which the trajectory must match
+    /// at the states' times). With a throttle bucket the propellant burnt, not the
+    /// time elapsed, sets the tanks' fill.
+    Propellant,
 }
