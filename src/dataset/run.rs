@@ -1008,6 +1008,26 @@ pub fn rerun(
     histories: bool,
     allow_incomplete: bool,
 ) -> Result<Vec<RerunCase>, RunError> {
+    rerun_at(
+        dataset,
+        study_override,
+        ids,
+        histories,
+        allow_incomplete,
+        None,
+    )
+}
+
+/// [`rerun`] with a flight condition's times limited to `times` (when given; vehicle
+/// conditions always run): the report's Nichols charts need one slice of a flight.
+pub fn rerun_at(
+    dataset: &Path,
+    study_override: Option<&Path>,
+    ids: &[u64],
+    histories: bool,
+    allow_incomplete: bool,
+    times: Option<&[f64]>,
+) -> Result<Vec<RerunCase>, RunError> {
     let m = crate::dataset::integrity::Dataset::open(dataset, allow_incomplete)?.manifest;
     let sp = match study_override {
         Some(p) => p.to_path_buf(),
@@ -1058,6 +1078,11 @@ pub fn rerun(
             )));
         }
         for (sc, s) in study.vehicles.iter().zip(&samplers) {
+            if let (Some(ts), Some(t)) = (times, sc.t_s) {
+                if !ts.contains(&t) {
+                    continue;
+                }
+            }
             let cond = &sc.cond;
             let applied = s.apply(&sc.def, &sc.path, id).vehicle;
             let condition = sc.name.clone();

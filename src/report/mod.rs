@@ -694,9 +694,21 @@ fn nichols_section(
         "re-running {} samples for the Nichols charts",
         ids.len()
     ));
+    // A flight condition is shown at its worst slice only, so only that time is re-run.
+    let slices = flight::worst_slices(dataset)?;
+    let slice_times: Vec<f64> = slices.values().copied().collect();
     let cases: Vec<crate::dataset::run::RerunCase> = ids
         .par_chunks(8)
-        .map(|c| crate::dataset::run::rerun(&dataset.dir, opt.study.as_deref(), c, false, true))
+        .map(|c| {
+            crate::dataset::run::rerun_at(
+                &dataset.dir,
+                opt.study.as_deref(),
+                c,
+                false,
+                true,
+                Some(&slice_times),
+            )
+        })
         .collect::<Result<Vec<_>, _>>()
         .map_err(err)?
         .into_iter()
@@ -707,8 +719,6 @@ fn nichols_section(
         Vec<(u64, &crate::frequency::margins::LoopResponse)>,
     > = BTreeMap::new();
     let mut order: Vec<(String, String)> = Vec::new();
-    // A flight condition is shown at its worst slice only.
-    let slices = flight::worst_slices(dataset)?;
     for case in &cases {
         let cond = match (case.t_s, slices.get(&case.condition)) {
             (Some(t), Some(w)) if t == *w => format!("{} at t = {t} s", case.condition),
