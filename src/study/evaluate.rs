@@ -72,6 +72,10 @@ pub struct Evaluator {
     at: BreakAt,
     grid: GridOptions,
     simulation: Option<SimDef>,
+    /// Keep each margins report's open-loop responses (2,000+ points per loop). Off
+    /// for dataset runs, which do not store them: a chunk of a study over 161 flight
+    /// times would hold 650 MB of them.
+    responses: bool,
 }
 
 /// Why an evaluator could not be built.
@@ -122,6 +126,7 @@ impl Evaluator {
             at,
             grid,
             simulation: study.def.simulation.clone(),
+            responses: false,
         })
     }
 
@@ -129,6 +134,12 @@ impl Evaluator {
     /// e.g. every channel at every output time for a re-run.
     pub fn with_simulation(mut self, simulation: Option<SimDef>) -> Evaluator {
         self.simulation = simulation;
+        self
+    }
+
+    /// The same evaluator keeping (or not) each margins report's open-loop responses.
+    pub fn with_responses(mut self, keep: bool) -> Evaluator {
+        self.responses = keep;
         self
     }
 
@@ -186,6 +197,9 @@ impl Evaluator {
                 match analyze(&v, *cond, &ctrl, self.at, &self.grid) {
                     Ok(mut r) => {
                         r.condition = condition.clone();
+                        if !self.responses {
+                            r.responses = Vec::new();
+                        }
                         result.margins = Some(r)
                     }
                     Err(e) => return end(out, SampleStatus::Failed, e.to_string()),
@@ -217,6 +231,6 @@ impl Evaluator {
 /// draws of `flexmc run` without `--samples`/`--seed`): for notebooks and tests. Builds
 /// the samplers on every call; map [`Evaluator::evaluate`] for many samples.
 pub fn evaluate_sample(study: &Study, sample_id: u64) -> Result<SampleResult, EvaluateError> {
-    let e = Evaluator::new(study, study.def.samples, study.def.seed)?;
+    let e = Evaluator::new(study, study.def.samples, study.def.seed)?.with_responses(true);
     Ok(e.evaluate(study, sample_id))
 }
