@@ -722,6 +722,20 @@ t_range_s = [5.0, 10.0]
         dir.join("b").to_str().unwrap(),
     ]);
     assert!(!ok && se.contains("conditions[0].times_s"), "{se}");
+    std::fs::write(
+        dir.join("twice.toml"),
+        format!(
+            "name = \"b\"\nsamples = 2\nseed = 1\n\n[[conditions]]\nflight = {:?}\ntimes_s = \"0,5,5\"\n{disp}",
+            f.display().to_string()
+        ),
+    )
+    .unwrap();
+    let (ok, _, se) = common::flexmc_run(&[
+        dir.join("twice.toml").to_str().unwrap(),
+        "--out",
+        dir.join("t").to_str().unwrap(),
+    ]);
+    assert!(!ok && se.contains("times must increase"), "{se}");
 }
 
 /// `[schedule]`: gains against flight time or dynamic pressure. At t = 5 s between

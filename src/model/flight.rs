@@ -77,7 +77,7 @@ pub const TRAJECTORY_COLUMNS: [&str; 7] = [
 
 /// Flight times from `start:step:end` (both ends included when the step divides the
 /// span; start + i·step, so whole-second steps give exact whole numbers) or a
-/// comma-separated list.
+/// comma-separated list, increasing.
 pub fn parse_times(s: &str) -> Result<Vec<f64>, String> {
     let bad = || format!("'{s}': expected start:step:end or a comma-separated list");
     let parts: Vec<&str> = s.split(':').collect();
@@ -102,6 +102,14 @@ pub fn parse_times(s: &str) -> Result<Vec<f64>, String> {
     };
     if out.is_empty() || !out.iter().all(|t| t.is_finite()) {
         return Err(bad());
+    }
+    // Each time once, in order: a repeated time would count its samples twice in the
+    // margins envelopes.
+    if let Some(w) = out.windows(2).find(|w| w[1] <= w[0]) {
+        return Err(format!(
+            "'{s}': {} does not follow {} (times must increase)",
+            w[1], w[0]
+        ));
     }
     Ok(out)
 }
