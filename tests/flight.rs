@@ -707,35 +707,27 @@ t_range_s = [5.0, 10.0]
         assert_eq!(m.summary.min, lo.0);
         assert_eq!(m.worst_t_s, Some(lo.1), "{}", m.loop_name);
     }
-    // A flight condition without times, and t_range_s on a study without flights.
-    std::fs::write(
-        dir.join("bad.toml"),
-        format!(
-            "name = \"b\"\nsamples = 2\nseed = 1\n\n[[conditions]]\nflight = {:?}\n{disp}",
-            f.display().to_string()
-        ),
-    )
-    .unwrap();
-    let (ok, _, se) = common::flexmc_run(&[
-        dir.join("bad.toml").to_str().unwrap(),
-        "--out",
-        dir.join("b").to_str().unwrap(),
-    ]);
-    assert!(!ok && se.contains("conditions[0].times_s"), "{se}");
-    std::fs::write(
-        dir.join("twice.toml"),
-        format!(
-            "name = \"b\"\nsamples = 2\nseed = 1\n\n[[conditions]]\nflight = {:?}\ntimes_s = \"0,5,5\"\n{disp}",
-            f.display().to_string()
-        ),
-    )
-    .unwrap();
-    let (ok, _, se) = common::flexmc_run(&[
-        dir.join("twice.toml").to_str().unwrap(),
-        "--out",
-        dir.join("t").to_str().unwrap(),
-    ]);
-    assert!(!ok && se.contains("times must increase"), "{se}");
+    // A flight condition without times, and with a repeated time: refused.
+    let refused = |name: &str, times: &str| {
+        let p = dir.join(format!("{name}.toml"));
+        std::fs::write(
+            &p,
+            format!(
+                "name = \"b\"\nsamples = 2\nseed = 1\n\n[[conditions]]\nflight = {:?}\n{times}\n{disp}",
+                f.display().to_string()
+            ),
+        )
+        .unwrap();
+        let out = dir.join(format!("{name}-ds"));
+        let (ok, _, se) =
+            common::flexmc_run(&[p.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        assert!(!ok, "{name} ran");
+        se
+    };
+    let se = refused("no-times", "");
+    assert!(se.contains("conditions[0].times_s"), "{se}");
+    let se = refused("twice", "times_s = \"0,5,5\"");
+    assert!(se.contains("times must increase"), "{se}");
 }
 
 /// `[schedule]`: gains against flight time or dynamic pressure. At t = 5 s between

@@ -438,6 +438,29 @@ fn spearman_with_missing_values_equals_an_independent_rank_correlation() {
     assert!(want > 0.5, "{want}: the test pairs are correlated");
 }
 
+/// The dataset's margins batches with `f` applied to every pm_deg value.
+fn with_pm(
+    ds: &flexmc::dataset::integrity::Dataset,
+    f: impl Fn(Option<f64>) -> Option<f64>,
+) -> Vec<arrow_array::RecordBatch> {
+    ds.read_table("margins")
+        .unwrap()
+        .into_iter()
+        .map(|b| {
+            let i = b.schema().index_of("pm_deg").unwrap();
+            let col = b
+                .column(i)
+                .as_any()
+                .downcast_ref::<arrow_array::Float64Array>()
+                .unwrap();
+            let mapped: arrow_array::Float64Array = col.iter().map(&f).collect();
+            let mut cols = b.columns().to_vec();
+            cols[i] = std::sync::Arc::new(mapped);
+            arrow_array::RecordBatch::try_new(b.schema(), cols).unwrap()
+        })
+        .collect()
+}
+
 /// Issue 16: missing values fail unless the requirement says `missing = "pass"`;
 /// infinite margins (no crossing at all) pass; a dataset whose every sample was
 /// rejected (no margins part at all) is judged, not refused as "unknown metric".
@@ -458,24 +481,7 @@ fn missing_values_fail_by_default_and_infinite_margins_pass() {
     // NaN stands in for a null in this synthetic table: make it null.
     let ds = open(&d);
     let samples = ds.read_table("samples").unwrap();
-    let margins: Vec<arrow_array::RecordBatch> = ds
-        .read_table("margins")
-        .unwrap()
-        .into_iter()
-        .map(|b| {
-            let i = b.schema().index_of("pm_deg").unwrap();
-            let col = b
-                .column(i)
-                .as_any()
-                .downcast_ref::<arrow_array::Float64Array>()
-                .unwrap();
-            let nulled: arrow_array::Float64Array =
-                col.iter().map(|v| v.filter(|x| !x.is_nan())).collect();
-            let mut cols = b.columns().to_vec();
-            cols[i] = std::sync::Arc::new(nulled);
-            arrow_array::RecordBatch::try_new(b.schema(), cols).unwrap()
-        })
-        .collect();
+    let margins = with_pm(&ds, |v| v.filter(|x| !x.is_nan()));
     let (_, st): (_, StudyFile) = flexmc::stats::check::load(&ds, None).unwrap();
     let mut r = st.requirements[0].clone();
     let v = flexmc::stats::check::check_tables(&samples, &margins, &[], &[r.clone()]).unwrap();
@@ -489,26 +495,7 @@ fn missing_values_fail_by_default_and_infinite_margins_pass() {
     );
     // A second row per sample (another flight time or condition) where ids 1-10 have
     // 40°: a known value elsewhere does not make up for the missing one.
-    let known: Vec<arrow_array::RecordBatch> = ds
-        .read_table("margins")
-        .unwrap()
-        .into_iter()
-        .map(|b| {
-            let i = b.schema().index_of("pm_deg").unwrap();
-            let col = b
-                .column(i)
-                .as_any()
-                .downcast_ref::<arrow_array::Float64Array>()
-                .unwrap();
-            let filled: arrow_array::Float64Array = col
-                .iter()
-                .map(|v| v.map(|x| if x.is_nan() { 40.0 } else { x }))
-                .collect();
-            let mut cols = b.columns().to_vec();
-            cols[i] = std::sync::Arc::new(filled);
-            arrow_array::RecordBatch::try_new(b.schema(), cols).unwrap()
-        })
-        .collect();
+    let known = with_pm(&ds, |v| v.map(|x| if x.is_nan() { 40.0 } else { x }));
     let both: Vec<_> = margins.iter().chain(&known).cloned().collect();
     let v = flexmc::stats::check::check_tables(&samples, &both, &[], &[r.clone()]).unwrap();
     assert_eq!(

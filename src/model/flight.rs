@@ -383,8 +383,7 @@ impl Flight {
                     ),
                 ));
             }
-            let k = ms.partition_point(|a| *a <= m).clamp(1, ms.len() - 1) - 1;
-            let w = (m - ms[k]) / (ms[k + 1] - ms[k]);
+            let (k, w) = bracket(ms, m);
             let cond = def
                 .conditions
                 .first_mut()
@@ -417,8 +416,7 @@ impl Flight {
                     ),
                 ));
             }
-            let k = xs.partition_point(|a| *a <= x).clamp(1, xs.len() - 1) - 1;
-            let w = (x - xs[k]) / (xs[k + 1] - xs[k]);
+            let (k, w) = bracket(xs, x);
             for (n, col) in names.iter().zip(cols).skip(1) {
                 let leaf = path_mut(&mut v, n).map_err(|e| c.err(format!("schedule.{n}"), e))?;
                 *leaf = Value::from((1.0 - w) * col[k] + w * col[k + 1]);
@@ -680,14 +678,20 @@ fn track(
     Ok(order)
 }
 
+/// The row k with xs[k] ≤ x ≤ xs[k + 1] of a strictly increasing `xs` (≥ 2 rows, x
+/// within them) and the weight w of row k + 1: a column at x is (1 − w) y_k + w y_k+1.
+fn bracket(xs: &[f64], x: f64) -> (usize, f64) {
+    let k = xs.partition_point(|a| *a <= x).clamp(1, xs.len() - 1) - 1;
+    (k, (x - xs[k]) / (xs[k + 1] - xs[k]))
+}
+
 /// A column linear between the rows of a strictly increasing `xs`, at x (None
 /// outside).
 fn table_at(xs: &[f64], ys: &[f64], x: f64) -> Option<f64> {
     if !(x >= xs[0] && x <= xs[xs.len() - 1]) {
         return None;
     }
-    let k = xs.partition_point(|a| *a <= x).clamp(1, xs.len() - 1) - 1;
-    let w = (x - xs[k]) / (xs[k + 1] - xs[k]);
+    let (k, w) = bracket(xs, x);
     Some((1.0 - w) * ys[k] + w * ys[k + 1])
 }
 
@@ -736,6 +740,28 @@ fn path_mut<'a>(v: &'a mut Value, path: &str) -> Result<&'a mut Value, String> {
     Ok(cur)
 }
 
+/// A table's first column: at least two rows, finite and strictly increasing (the
+/// row numbers in messages count the header as row 1).
+fn check_increasing(c: &Ctx, name: &str, xs: &[f64]) -> Result<(), InputError> {
+    if xs.len() < 2 {
+        return Err(c.err(name, "needs at least two rows"));
+    }
+    for (r, w) in xs.windows(2).enumerate() {
+        if !(w[0].is_finite() && w[1] > w[0]) {
+            return Err(c.err(
+                name,
+                format!(
+                    "row {}: {} does not follow {} (strictly increasing, finite)",
+                    r + 3,
+                    w[1],
+                    w[0]
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Reads a schedule table: the first column `t_s` or `dynamic_pressure_pa`, strictly
 /// increasing; every other column a number of the definition (checked on `sample`).
 fn read_schedule(path: &Path, sample: &Value) -> Result<(Vec<String>, Vec<Vec<f64>>), InputError> {
@@ -753,23 +779,7 @@ fn read_schedule(path: &Path, sample: &Value) -> Result<(Vec<String>, Vec<Vec<f6
     if names.len() < 2 {
         return Err(c.err("schedule", "no parameter columns"));
     }
-    let xs = &cols[0];
-    if xs.len() < 2 {
-        return Err(c.err(first, "needs at least two rows"));
-    }
-    for (r, w) in xs.windows(2).enumerate() {
-        if !(w[0].is_finite() && w[1] > w[0]) {
-            return Err(c.err(
-                first,
-                format!(
-                    "row {}: {} does not follow {} (strictly increasing, finite)",
-                    r + 3,
-                    w[1],
-                    w[0]
-                ),
-            ));
-        }
-    }
+    check_increasing(&c, first, &cols[0])?;
     let mut probe = sample.clone();
     for (n, col) in names.iter().zip(&cols).skip(1) {
         path_mut(&mut probe, n).map_err(|e| c.err(n.clone(), e))?;
@@ -887,8 +897,7 @@ fn apply_trajectory(
             ),
         ));
     }
-    let k = ts.partition_point(|t| *t <= t_s).clamp(1, ts.len() - 1) - 1;
-    let w = (t_s - ts[k]) / (ts[k + 1] - ts[k]);
+    let (k, w) = bracket(ts, t_s);
     let at = |col: &Vec<f64>| (1.0 - w) * col[k] + w * col[k + 1];
     let Some(mut cond) = def.conditions.first().cloned() else {
         return Err(c.err(
@@ -957,22 +966,9 @@ fn read_aero_table(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), InputErr
             return Err(c.err(n.clone(), "unknown aero column (known: cn_alpha, cp_x_m)"));
         }
     }
-    let ms = &cols[0];
-    if ms.len() < 2 || ms[0] < 0.0 {
-        return Err(c.err("mach", "needs at least two rows from Mach ≥ 0"));
-    }
-    for (r, w) in ms.windows(2).enumerate() {
-        if !(w[0].is_finite() && w[1] > w[0]) {
-            return Err(c.err(
-                "mach",
-                format!(
-                    "row {}: {} does not follow {} (strictly increasing, finite)",
-                    r + 3,
-                    w[1],
-                    w[0]
-                ),
-            ));
-        }
+    check_increasing(&c, "mach", &cols[0])?;
+    if cols[0][0] < 0.0 {
+        return Err(c.err("mach", format!("starts at {} (Mach ≥ 0)", cols[0][0])));
     }
     for (n, col) in names.iter().zip(&cols) {
         if let Some((r, v)) = col.iter().enumerate().find(|(_, v)| !v.is_finite()) {
