@@ -373,17 +373,16 @@ impl Flight {
         if let (Some((names, cols)), Some(m)) = (&self.aero_table, mach) {
             let c = Ctx::new(&self.source);
             let ms = &cols[0];
-            if !(m >= ms[0] && m <= ms[ms.len() - 1]) {
-                return Err(c.err(
+            let (k, w) = bracket(ms, m).ok_or_else(|| {
+                c.err(
                     "aero_table",
                     format!(
                         "Mach {m} (at t = {t_s} s) is outside the table's {}..{}",
                         ms[0],
                         ms[ms.len() - 1]
                     ),
-                ));
-            }
-            let (k, w) = bracket(ms, m);
+                )
+            })?;
             let cond = def
                 .conditions
                 .first_mut()
@@ -405,8 +404,8 @@ impl Flight {
             let mut v = serde_json::to_value(&def)
                 .map_err(|e| c.err("schedule", format!("cannot represent the definition: {e}")))?;
             let xs = &cols[0];
-            if !(x >= xs[0] && x <= xs[xs.len() - 1]) {
-                return Err(c.err(
+            let (k, w) = bracket(xs, x).ok_or_else(|| {
+                c.err(
                     "schedule",
                     format!(
                         "{} = {x} (at t = {t_s} s) is outside the schedule's {}..{}",
@@ -414,9 +413,8 @@ impl Flight {
                         xs[0],
                         xs[xs.len() - 1]
                     ),
-                ));
-            }
-            let (k, w) = bracket(xs, x);
+                )
+            })?;
             for (n, col) in names.iter().zip(cols).skip(1) {
                 let leaf = path_mut(&mut v, n).map_err(|e| c.err(format!("schedule.{n}"), e))?;
                 *leaf = Value::from((1.0 - w) * col[k] + w * col[k + 1]);
@@ -678,20 +676,21 @@ fn track(
     Ok(order)
 }
 
-/// The row k with xs[k] ≤ x ≤ xs[k + 1] of a strictly increasing `xs` (≥ 2 rows, x
-/// within them) and the weight w of row k + 1: a column at x is (1 − w) y_k + w y_k+1.
-fn bracket(xs: &[f64], x: f64) -> (usize, f64) {
+/// The row k with xs[k] ≤ x ≤ xs[k + 1] of a strictly increasing `xs` (≥ 2 rows) and
+/// the weight w of row k + 1 (a column at x is (1 − w) y_k + w y_k+1); None when x is
+/// outside the rows.
+fn bracket(xs: &[f64], x: f64) -> Option<(usize, f64)> {
+    if !(x >= xs[0] && x <= xs[xs.len() - 1]) {
+        return None;
+    }
     let k = xs.partition_point(|a| *a <= x).clamp(1, xs.len() - 1) - 1;
-    (k, (x - xs[k]) / (xs[k + 1] - xs[k]))
+    Some((k, (x - xs[k]) / (xs[k + 1] - xs[k])))
 }
 
 /// A column linear between the rows of a strictly increasing `xs`, at x (None
 /// outside).
 fn table_at(xs: &[f64], ys: &[f64], x: f64) -> Option<f64> {
-    if !(x >= xs[0] && x <= xs[xs.len() - 1]) {
-        return None;
-    }
-    let (k, w) = bracket(xs, x);
+    let (k, w) = bracket(xs, x)?;
     Some((1.0 - w) * ys[k] + w * ys[k + 1])
 }
 
@@ -887,17 +886,16 @@ fn apply_trajectory(
 ) -> Result<Option<f64>, InputError> {
     let c = Ctx::new(source);
     let ts = &cols[0];
-    if !(t_s >= ts[0] && t_s <= ts[ts.len() - 1]) {
-        return Err(c.err(
+    let (k, w) = bracket(ts, t_s).ok_or_else(|| {
+        c.err(
             "trajectory",
             format!(
                 "{t_s} s is outside the trajectory's {}..{} s",
                 ts[0],
                 ts[ts.len() - 1]
             ),
-        ));
-    }
-    let (k, w) = bracket(ts, t_s);
+        )
+    })?;
     let at = |col: &Vec<f64>| (1.0 - w) * col[k] + w * col[k + 1];
     let Some(mut cond) = def.conditions.first().cloned() else {
         return Err(c.err(
