@@ -18,7 +18,8 @@
 //! **Interpolation.** Between states every number of the vehicle definition (mass
 //! properties, positions, slosh masses and frequencies, tracked mode frequencies and
 //! shapes, thrust, flight conditions, controller gains) is linear in time,
-//! (1 − w) a + w b, which reproduces each state exactly at its own time; the
+//! (1 − w) a + w b (a itself where a = b, so a constant property stays exactly
+//! constant), which reproduces each state exactly at its own time; the
 //! definitions must agree in everything that is not a number (names, kinds, counts),
 //! which is checked with the path of the first difference. The paper's assumption
 //! holds: parameters vary slowly, their time derivatives are not modelled.
@@ -388,7 +389,7 @@ impl Flight {
                 .first_mut()
                 .ok_or_else(|| c.err("aero_table", "the vehicle has no condition"))?;
             for (n, col) in names.iter().zip(cols).skip(1) {
-                set_aero(cond, n, (1.0 - w) * col[k] + w * col[k + 1], &c)?;
+                set_aero(cond, n, mix(col[k], col[k + 1], w), &c)?;
             }
         }
         if let Some((names, cols)) = &self.schedule {
@@ -417,7 +418,7 @@ impl Flight {
             })?;
             for (n, col) in names.iter().zip(cols).skip(1) {
                 let leaf = path_mut(&mut v, n).map_err(|e| c.err(format!("schedule.{n}"), e))?;
-                *leaf = Value::from((1.0 - w) * col[k] + w * col[k + 1]);
+                *leaf = Value::from(mix(col[k], col[k + 1], w));
             }
             def = serde_json::from_value(v)
                 .map_err(|e| c.err("schedule", format!("scheduled definition: {e}")))?;
@@ -449,8 +450,7 @@ fn lerp(a: &Value, b: &Value, w: f64, at: &str) -> Result<Value, String> {
         (Value::Number(x), Value::Number(y)) => {
             if x.is_f64() || y.is_f64() {
                 let (p, q) = (x.as_f64().unwrap_or(0.0), y.as_f64().unwrap_or(0.0));
-                let v = (1.0 - w) * p + w * q;
-                Value::from(v)
+                Value::from(mix(p, q, w))
             } else if x == y {
                 a.clone()
             } else {
@@ -687,11 +687,22 @@ fn bracket(xs: &[f64], x: f64) -> Option<(usize, f64)> {
     Some((k, (x - xs[k]) / (xs[k + 1] - xs[k])))
 }
 
+/// (1 − w) a + w b, and a itself when a = b: a property constant across two states
+/// stays bit for bit constant between them (the time-varying simulation with constant
+/// parameters must equal the time-invariant one exactly).
+pub(crate) fn mix(a: f64, b: f64, w: f64) -> f64 {
+    if a == b {
+        a
+    } else {
+        (1.0 - w) * a + w * b
+    }
+}
+
 /// A column linear between the rows of a strictly increasing `xs`, at x (None
 /// outside).
 fn table_at(xs: &[f64], ys: &[f64], x: f64) -> Option<f64> {
     let (k, w) = bracket(xs, x)?;
-    Some((1.0 - w) * ys[k] + w * ys[k + 1])
+    Some(mix(ys[k], ys[k + 1], w))
 }
 
 /// The number at `path` (`a.b[sel].c`, a list element selected by its `name` or
@@ -896,7 +907,7 @@ fn apply_trajectory(
             ),
         )
     })?;
-    let at = |col: &Vec<f64>| (1.0 - w) * col[k] + w * col[k + 1];
+    let at = |col: &Vec<f64>| mix(col[k], col[k + 1], w);
     let Some(mut cond) = def.conditions.first().cloned() else {
         return Err(c.err(
             "conditions",
