@@ -181,18 +181,117 @@ pub struct Simulation {
     /// Servo torque of each actuator.
     act_tau: Vec<f64>,
     dz: Vec<f64>,
-    // Recording.
-    grid: Vec<f64>,
+    /// Channel values at the current time (one row, before unwrapping).
+    row: Vec<f64>,
+    pub(crate) rec: Recorder,
+    fail: Option<(f64, String)>,
+    x0: Vec<f64>,
+}
+
+/// The rows of a time history as they are accepted at the output times: the Euler
+/// angles unwrapped across rows, the kept channels and decimation applied at the end.
+#[derive(Debug, Clone)]
+pub(crate) struct Recorder {
+    pub(crate) grid: Vec<f64>,
     next_row: usize,
-    names: Vec<String>,
-    units: Vec<String>,
+    pub(crate) names: Vec<String>,
+    pub(crate) units: Vec<String>,
     rows: Vec<Vec<f64>>,
     euler_prev: Option<[f64; 3]>,
     /// Kept channel indices (empty: all) and row decimation.
     keep: Vec<usize>,
     decimate: usize,
-    fail: Option<(f64, String)>,
-    x0: Vec<f64>,
+}
+
+/// Column of the roll angle in a row (after t, the position and the quaternion).
+const EULER: usize = 8;
+
+impl Recorder {
+    /// `record` false: a recorder that only describes the channels (the knot systems
+    /// of a time-varying simulation record nothing themselves).
+    pub(crate) fn new(
+        grid: Vec<f64>,
+        names: Vec<String>,
+        units: Vec<String>,
+        keep: Vec<usize>,
+        decimate: usize,
+        record: bool,
+    ) -> Recorder {
+        let cap = if record { grid.len() } else { 0 };
+        let rows = names.iter().map(|_| Vec::with_capacity(cap)).collect();
+        Recorder {
+            grid,
+            next_row: 0,
+            names,
+            units,
+            rows,
+            euler_prev: None,
+            keep,
+            decimate,
+        }
+    }
+
+    /// True when `t` is the next output time.
+    pub(crate) fn due(&self, t: f64) -> bool {
+        self.next_row < self.grid.len() && t == self.grid[self.next_row]
+    }
+
+    /// Appends one row (channel order), unwrapping its 3-2-1 Euler angles so a
+    /// spinning vehicle's roll is continuous.
+    pub(crate) fn push(&mut self, row: &[f64]) {
+        let mut e = [row[EULER], row[EULER + 1], row[EULER + 2]];
+        if let Some(prev) = self.euler_prev {
+            for i in 0..3 {
+                let two_pi = 2.0 * std::f64::consts::PI;
+                e[i] += two_pi * ((prev[i] - e[i]) / two_pi).round();
+            }
+        }
+        self.euler_prev = Some(e);
+        for (i, (r, v)) in self.rows.iter_mut().zip(row).enumerate() {
+            r.push(if (EULER..EULER + 3).contains(&i) {
+                e[i - EULER]
+            } else {
+                *v
+            });
+        }
+        self.next_row += 1;
+    }
+
+    /// The kept channels at the kept rows; `extra` columns (name, unit, one value per
+    /// output time) follow `t`.
+    pub(crate) fn finish(
+        &self,
+        stats: Stats,
+        metadata: BTreeMap<String, String>,
+        extra: Vec<(String, String, Vec<f64>)>,
+    ) -> TimeHistory {
+        let cols: Vec<usize> = if self.keep.is_empty() {
+            (0..self.names.len()).collect()
+        } else {
+            std::iter::once(0)
+                .chain(self.keep.iter().copied())
+                .collect()
+        };
+        let d = self.decimate;
+        let mut names: Vec<String> = cols.iter().map(|&c| self.names[c].clone()).collect();
+        let mut units: Vec<String> = cols.iter().map(|&c| self.units[c].clone()).collect();
+        let mut columns: Vec<Vec<f64>> = cols
+            .iter()
+            .map(|&c| self.rows[c].iter().copied().step_by(d).collect())
+            .collect();
+        for (i, (n, u, v)) in extra.into_iter().enumerate() {
+            names.insert(1 + i, n);
+            units.insert(1 + i, u);
+            columns.insert(1 + i, v.into_iter().step_by(d).collect());
+        }
+        TimeHistory {
+            names,
+            units,
+            columns,
+            stats,
+            metadata,
+        }
+    }
 }
 
 /// The actuators of the control system, each lag state numbered after `*dim` (which
@@ -428,6 +527,20 @@ impl Simulation {
         source: &str,
         base_dir: &Path,
     ) -> Result<Simulation, SimError> {
+        Self::build(v, cond, def, plant_opt, source, base_dir, true)
+    }
+
+    /// [`Simulation::new`]; `record` false for a system that is only evaluated (a
+    /// knot of a time-varying simulation: its rows are not held).
+    pub(crate) fn build(
+        v: &Vehicle,
+        cond: usize,
+        def: &SimDef,
+        plant_opt: &NonlinearOptions,
+        source: &str,
+        base_dir: &Path,
+        record: bool,
+    ) -> Result<Simulation, SimError> {
         let ctx = Ctx::new(source);
         let duration = ctx.positive("duration_s", def.duration_s)?;
         let out_dt = ctx.positive("output_dt_s", def.output_dt_s)?;
@@ -536,10 +649,8 @@ impl Simulation {
             return Err(ctx.err("decimate", "must be at least 1"));
         }
         let keep = kept_channels(&ctx, &def.keep, &names)?;
-        let rows = names
-            .iter()
-            .map(|_| Vec::with_capacity(grid.len()))
-            .collect();
+        let row = Vec::with_capacity(names.len());
+        let rec = Recorder::new(grid, names, units, keep, def.decimate, record);
         let nh = plant.n_hinge();
         Ok(Simulation {
             y: vec![0.0; ny],
@@ -562,14 +673,8 @@ impl Simulation {
             gust,
             dim,
             min_delay_s: min_delay,
-            grid,
-            next_row: 0,
-            names,
-            units,
-            rows,
-            euler_prev: None,
-            keep,
-            decimate: def.decimate,
+            row,
+            rec,
             fail: None,
             x0,
         })
@@ -581,7 +686,7 @@ impl Simulation {
     }
     /// The output times, s.
     pub fn grid(&self) -> &[f64] {
-        &self.grid
+        &self.rec.grid
     }
     /// The nonlinear plant.
     pub fn plant(&self) -> &NonlinearPlant {
@@ -661,7 +766,9 @@ impl Simulation {
         Ok(())
     }
 
-    pub(crate) fn record(&mut self, t: f64, z: &[f64]) {
+    /// The channel values at (t, z) into `self.row`, in channel order (Euler angles
+    /// not yet unwrapped); a failed evaluation is remembered.
+    pub(crate) fn sample(&mut self, t: f64, z: &[f64]) {
         let mut dz = std::mem::take(&mut self.dz);
         if let Err(e) = self.eval_into(t, z, &mut dz) {
             self.fail.get_or_insert((t, e));
@@ -669,61 +776,36 @@ impl Simulation {
         self.dz = dz;
         let np = self.np;
         let x = &z[..np];
-        let mut k = 0;
-        let rows = &mut self.rows;
-        let mut put = |v: f64| {
-            rows[k].push(v);
-            k += 1;
-        };
-        put(t);
-        for &v in &x[..7] {
-            put(v);
-        }
-        // 3-2-1 Euler angles, unwrapped across rows so a spinning vehicle's roll is
-        // continuous.
+        let row = &mut self.row;
+        row.clear();
+        row.push(t);
+        row.extend_from_slice(&x[..7]);
         let (r, p, yw) = nonlinear::euler321(&nonlinear::attitude(x));
-        let mut e = [r, p, yw];
-        if let Some(prev) = self.euler_prev {
-            for i in 0..3 {
-                let two_pi = 2.0 * std::f64::consts::PI;
-                e[i] += two_pi * ((prev[i] - e[i]) / two_pi).round();
-            }
-        }
-        self.euler_prev = Some(e);
-        for v in e {
-            put(v);
-        }
-        for &v in &x[Q0..] {
-            put(v);
-        }
+        row.extend_from_slice(&[r, p, yw]);
+        row.extend_from_slice(&x[Q0..]);
         self.plant.sensors(x, true, &mut self.y);
-        for &v in &self.y {
-            put(v);
-        }
+        row.extend_from_slice(&self.y);
         if !self.acts.is_empty() {
-            for &v in &self.u {
-                put(v);
-            }
-            for &v in &self.act_tau {
-                put(v);
-            }
+            row.extend_from_slice(&self.u);
+            row.extend_from_slice(&self.act_tau);
             if self.law.is_some() {
-                for &v in &self.c {
-                    put(v);
-                }
+                row.extend_from_slice(&self.c);
             }
         }
         if let Some(g) = &self.gust {
-            for v in g.at(t).iter() {
-                put(*v);
-            }
+            row.extend(g.at(t).iter().copied());
         }
+    }
+
+    pub(crate) fn record(&mut self, t: f64, z: &[f64]) {
+        self.sample(t, z);
+        self.rec.push(&self.row);
     }
 
     /// Integrates over the grid and returns the time history.
     pub fn run(mut self, integrator: &IntegratorDef) -> Result<TimeHistory, SimError> {
         let x0 = self.x0.clone();
-        let grid = self.grid.clone();
+        let grid = self.rec.grid.clone();
         let stats = match integrator {
             IntegratorDef::Rk4 { dt_s } => integrate::rk4(&mut self, &x0, &grid, *dt_s, |_, _| {})?,
             IntegratorDef::Dopri5 {
@@ -760,25 +842,7 @@ impl Simulation {
                 stats.steps, stats.rejected, stats.evaluations
             ),
         );
-        let cols: Vec<usize> = if self.keep.is_empty() {
-            (0..self.names.len()).collect()
-        } else {
-            std::iter::once(0)
-                .chain(self.keep.iter().copied())
-                .collect()
-        };
-        let d = self.decimate;
-        let columns = cols
-            .iter()
-            .map(|&c| self.rows[c].iter().copied().step_by(d).collect())
-            .collect();
-        Ok(TimeHistory {
-            names: cols.iter().map(|&c| self.names[c].clone()).collect(),
-            units: cols.iter().map(|&c| self.units[c].clone()).collect(),
-            columns,
-            stats,
-            metadata,
-        })
+        Ok(self.rec.finish(stats, metadata, Vec::new()))
     }
 }
 
@@ -796,9 +860,8 @@ impl Rhs for Simulation {
             self.hist.push(t, &c);
             self.c = c;
         }
-        if self.next_row < self.grid.len() && t == self.grid[self.next_row] {
+        if self.rec.due(t) {
             self.record(t, x);
-            self.next_row += 1;
         }
     }
 }
