@@ -1,6 +1,7 @@
 //! `flexmc simulate`: nonlinear time simulation of a vehicle (or a study's vehicle)
 //! with its servo actuators and, when it has one, its flight control system closed; one
-//! Parquet row per output time.
+//! Parquet row per output time. On a flight definition: frozen at `--t`, or
+//! time-varying over `--from`..`--to` (every parameter following the flight time).
 
 use std::path::PathBuf;
 
@@ -13,8 +14,19 @@ use super::*;
 /// The arguments of `flexmc simulate`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Vehicle file, or a study file (its first flight condition unless --condition).
+    /// Vehicle file, a study file (its first flight condition unless --condition), or a
+    /// flight definition (with --t, or --from and --to).
     pub target: PathBuf,
+    /// Flight time at which a time-varying simulation of a flight starts, s.
+    #[arg(long, conflicts_with = "t_s")]
+    pub from: Option<f64>,
+    /// Flight time at which it ends, s (or give --duration).
+    #[arg(long, requires = "from", conflicts_with = "duration")]
+    pub to: Option<f64>,
+    /// Spacing of the knot times at which the time-varying system is built (plus every
+    /// breakpoint of the flight's tables), s.
+    #[arg(long, requires = "from", default_value_t = 0.1)]
+    pub param_dt: f64,
     #[arg(long)]
     pub condition: Option<String>,
     /// Simulation definition (TOML, the [simulation] schema); flags override it.
@@ -67,6 +79,9 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let Args {
         target,
+        from,
+        to,
+        param_dt,
         condition,
         sim,
         duration,
@@ -100,7 +115,12 @@ pub fn run(args: Args) -> Result<()> {
         }
         None => (
             SimDef {
-                duration_s: duration.context("--duration is required (or give --sim FILE)")?,
+                duration_s: match (from, to) {
+                    (Some(a), Some(b)) => b - a,
+                    _ => duration.context(
+                        "--duration is required (or give --sim FILE, or --from and --to)",
+                    )?,
+                },
                 output_dt_s: 0.01,
                 integrator: IntegratorDef::default(),
                 inputs: Vec::new(),
@@ -159,21 +179,57 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(d) = decimate {
         def.decimate = d;
     }
-    let (mut v, k) = load_vehicle_or_study(&target, condition.as_deref())?;
-    model.apply(&mut v);
+    if let (Some(a), Some(b)) = (from, to) {
+        def.duration_s = b - a;
+    }
     let source = sim
         .as_ref()
         .map_or("command line".to_string(), |p| p.display().to_string());
+    let is_flight = flexmc::model::flight::is_flight_file(&target);
     let t0 = std::time::Instant::now();
-    let th = sm::simulate(&v, k, &def, &source, &base)?;
+    let (th, what) = if let Some(start) = from {
+        anyhow::ensure!(
+            is_flight,
+            "--from is for flight definitions; {} is not one",
+            target.display()
+        );
+        anyhow::ensure!(condition.is_none(), "a flight has no --condition");
+        let flight = flexmc::model::flight::Flight::load(&target)?;
+        let th = flexmc::sim::varying::simulate_flight(
+            &flight,
+            start,
+            param_dt,
+            model.fidelity,
+            &def,
+            &source,
+            &base,
+        )?;
+        let what = format!(
+            "{} from {start} s to {} s",
+            flight.def.name,
+            start + def.duration_s
+        );
+        (th, what)
+    } else {
+        let (v, k) = if is_flight {
+            anyhow::ensure!(condition.is_none(), "a flight has no --condition");
+            (model.load(&target)?, 0)
+        } else {
+            let (mut v, k) = load_vehicle_or_study(&target, condition.as_deref())?;
+            model.apply(&mut v);
+            (v, k)
+        };
+        let th = sm::simulate(&v, k, &def, &source, &base)?;
+        let what = format!("{} / {}", v.def.name, v.def.conditions[k].name);
+        (th, what)
+    };
     let wall = t0.elapsed().as_secs_f64();
     let mut table = flexmc::dataset::tables::time_history_table(&th);
     flexmc::dataset::table::stamp(&mut table);
     table.write(&out)?;
     out!(
-            "{} / {}: {:.3} s simulated in {:.3} s wall ({} steps, {} rejected, {} evaluations); {} rows x {} channels -> {}",
-            v.def.name,
-            v.def.conditions[k].name,
+            "{}: {:.3} s simulated in {:.3} s wall ({} steps, {} rejected, {} evaluations); {} rows x {} channels -> {}",
+            what,
             def.duration_s,
             wall,
             th.stats.steps,

@@ -319,6 +319,23 @@ impl Flight {
         })
     }
 
+    /// Flight times where the interpolated parameters change slope, s: the mass
+    /// states, the trajectory rows and the rows of a schedule against time.
+    pub fn breakpoints_s(&self) -> Vec<f64> {
+        let mut t: Vec<f64> = self.states.iter().map(|s| s.0).collect();
+        if let Some((_, cols)) = &self.trajectory {
+            t.extend_from_slice(&cols[0]);
+        }
+        if let Some((names, cols)) = &self.schedule {
+            if names[0] == "t_s" {
+                t.extend_from_slice(&cols[0]);
+            }
+        }
+        t.sort_by(f64::total_cmp);
+        t.dedup();
+        t
+    }
+
     /// First and last mass-state times, s.
     pub fn t_range(&self) -> (f64, f64) {
         (self.states[0].0, self.states[self.states.len() - 1].0)
@@ -327,6 +344,18 @@ impl Flight {
     /// The vehicle definition at flight time `t_s` (a mass state's own definition,
     /// unchanged, at its time).
     pub fn definition_at(&self, t_s: f64) -> Result<VehicleFile, InputError> {
+        self.definition(t_s, true)
+    }
+
+    /// The definition at `t_s` with every mode in the tracked order and sign, at a
+    /// mass state's time too (where [`Flight::definition_at`] gives the file as
+    /// written): the same physical vehicle, its modal coordinates continuous along the
+    /// flight, as a time-varying simulation needs.
+    pub fn tracked_definition_at(&self, t_s: f64) -> Result<VehicleFile, InputError> {
+        self.definition(t_s, false)
+    }
+
+    fn definition(&self, t_s: f64, own: bool) -> Result<VehicleFile, InputError> {
         let (lo, hi) = self.t_range();
         if !(t_s >= lo && t_s <= hi) {
             return Err(Ctx::new(&self.source).err(
@@ -334,7 +363,7 @@ impl Flight {
                 format!("{t_s} s is outside the mass states' {lo}..{hi} s"),
             ));
         }
-        if let Some(k) = self.states.iter().position(|(t, _, _)| *t == t_s) {
+        if let Some(k) = self.states.iter().position(|(t, _, _)| *t == t_s && own) {
             return Ok(self.own[k].clone());
         }
         let k = self
@@ -366,7 +395,16 @@ impl Flight {
 
     /// The validated vehicle at flight time `t_s`.
     pub fn vehicle_at(&self, t_s: f64) -> Result<Vehicle, InputError> {
-        let mut def = self.definition_at(t_s)?;
+        self.vehicle(t_s, true)
+    }
+
+    /// The validated vehicle at `t_s` from [`Flight::tracked_definition_at`].
+    pub fn tracked_vehicle_at(&self, t_s: f64) -> Result<Vehicle, InputError> {
+        self.vehicle(t_s, false)
+    }
+
+    fn vehicle(&self, t_s: f64, own: bool) -> Result<Vehicle, InputError> {
+        let mut def = self.definition(t_s, own)?;
         let mut mach = None;
         if let Some((names, cols)) = &self.trajectory {
             mach = apply_trajectory(&mut def, names, cols, t_s, &self.source)?;

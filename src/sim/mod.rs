@@ -1,6 +1,8 @@
 //! Time-domain simulation: fixed-step RK4 and adaptive Dormand–Prince integrators,
-//! and the closed-loop nonlinear simulation (inputs, gusts, delays, servo actuators).
+//! the closed-loop nonlinear simulation (inputs, gusts, delays, servo actuators), and
+//! the time-varying simulation over a flight window.
 
 mod inputs;
 pub mod integrate;
 pub mod simulate;
+pub mod varying;

@@ -37,6 +37,15 @@ pub enum SimError {
     /// kept apart from the simulation's own).
     #[error(transparent)]
     Control(ControlError),
+    /// A knot of a time-varying simulation could not be built or does not fit the
+    /// others.
+    #[error("at flight time {t_s} s: {msg}")]
+    Knot {
+        /// The knot's flight time, s.
+        t_s: f64,
+        /// Why.
+        msg: String,
+    },
     #[error("simulation failed: {0}")]
     /// The integration failed.
     Integrate(#[from] IntegrateError),
@@ -161,31 +170,31 @@ impl TimeHistory {
 
 /// The closed system (plant, control law, actuators) as one right-hand side.
 pub struct Simulation {
-    plant: NonlinearPlant,
+    pub(super) plant: NonlinearPlant,
     np: usize,
     /// Control law (none when open loop) and the offset of its states in z.
-    law: Option<Lti>,
+    pub(super) law: Option<Lti>,
     nl: usize,
-    loop_delay_s: Vec<f64>,
-    acts: Vec<Act>,
+    pub(super) loop_delay_s: Vec<f64>,
+    pub(super) acts: Vec<Act>,
     gust: Option<Gust>,
-    hist: History,
-    dim: usize,
+    pub(super) hist: History,
+    pub(super) dim: usize,
     /// Shortest positive command delay (∞: none); bounds the step.
-    min_delay_s: f64,
+    pub(super) min_delay_s: f64,
     // Work buffers.
     y: Vec<f64>,
-    c: Vec<f64>,
+    pub(super) c: Vec<f64>,
     tau: Vec<f64>,
     u: Vec<f64>,
     /// Servo torque of each actuator.
     act_tau: Vec<f64>,
     dz: Vec<f64>,
     /// Channel values at the current time (one row, before unwrapping).
-    row: Vec<f64>,
+    pub(super) row: Vec<f64>,
     pub(crate) rec: Recorder,
-    fail: Option<(f64, String)>,
-    x0: Vec<f64>,
+    pub(super) fail: Option<(f64, String)>,
+    pub(super) x0: Vec<f64>,
 }
 
 /// The rows of a time history as they are accepted at the output times: the Euler
@@ -229,6 +238,19 @@ impl Recorder {
             keep,
             decimate,
         }
+    }
+
+    /// An empty recorder of the same channels, kept channels and decimation that
+    /// holds its rows.
+    pub(crate) fn recording(&self) -> Recorder {
+        Recorder::new(
+            self.grid.clone(),
+            self.names.clone(),
+            self.units.clone(),
+            self.keep.clone(),
+            self.decimate,
+            true,
+        )
     }
 
     /// True when `t` is the next output time.
@@ -514,6 +536,41 @@ pub(crate) fn kept_channels(
         }
     }
     Ok(keep)
+}
+
+/// Integrates `rhs` over `grid` with the simulation's integrator; adaptive steps are
+/// capped at the shortest command delay `min_delay_s` (every delayed lookup must land
+/// in accepted history).
+pub(crate) fn integrate_with<R: Rhs>(
+    rhs: &mut R,
+    x0: &[f64],
+    grid: &[f64],
+    integrator: &IntegratorDef,
+    min_delay_s: f64,
+) -> Result<Stats, IntegrateError> {
+    match integrator {
+        IntegratorDef::Rk4 { dt_s } => integrate::rk4(rhs, x0, grid, *dt_s, |_, _| {}),
+        IntegratorDef::Dopri5 {
+            rtol,
+            atol,
+            max_step_s,
+        } => {
+            let cap = min_delay_s;
+            let h_max = match (*max_step_s > 0.0, cap.is_finite()) {
+                (true, true) => max_step_s.min(cap),
+                (true, false) => *max_step_s,
+                (false, true) => cap,
+                (false, false) => 0.0,
+            };
+            let tol = Tolerance {
+                rtol: *rtol,
+                atol: *atol,
+                h0: 0.0,
+                h_max,
+            };
+            integrate::dopri5(rhs, x0, grid, tol, |_, _| {})
+        }
+    }
 }
 
 impl Simulation {
@@ -806,29 +863,8 @@ impl Simulation {
     pub fn run(mut self, integrator: &IntegratorDef) -> Result<TimeHistory, SimError> {
         let x0 = self.x0.clone();
         let grid = self.rec.grid.clone();
-        let stats = match integrator {
-            IntegratorDef::Rk4 { dt_s } => integrate::rk4(&mut self, &x0, &grid, *dt_s, |_, _| {})?,
-            IntegratorDef::Dopri5 {
-                rtol,
-                atol,
-                max_step_s,
-            } => {
-                let cap = self.min_delay_s;
-                let h_max = match (*max_step_s > 0.0, cap.is_finite()) {
-                    (true, true) => max_step_s.min(cap),
-                    (true, false) => *max_step_s,
-                    (false, true) => cap,
-                    (false, false) => 0.0,
-                };
-                let tol = Tolerance {
-                    rtol: *rtol,
-                    atol: *atol,
-                    h0: 0.0,
-                    h_max,
-                };
-                integrate::dopri5(&mut self, &x0, &grid, tol, |_, _| {})?
-            }
-        };
+        let cap = self.min_delay_s;
+        let stats = integrate_with(&mut self, &x0, &grid, integrator, cap)?;
         if let Some((t, msg)) = self.fail {
             return Err(SimError::Integrate(IntegrateError::Rhs { t, msg }));
         }
