@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod fem;
+pub mod linear;
 
 use flexmc::model::vehicle::*;
 

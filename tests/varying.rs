@@ -1,0 +1,517 @@
+//! Issue 18, time-varying simulation, against independent references: with constant
+//! parameters it is the time-invariant simulation bit for bit; a rigid vehicle in a
+//! tabulated dynamic-pressure ramp follows its closed-form planar equations integrated
+//! here; small inputs on the time-varying nonlinear model follow a linear time-varying
+//! simulation built from the analytic linear model at every step.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use common::linear::linear_closed_loop;
+use flexmc::model::flight::Flight;
+use flexmc::model::vehicle::load;
+use flexmc::sim::integrate::{rk4, Rhs};
+use flexmc::sim::simulate::{simulate, InputDef, IntegratorDef, SimDef, TimeHistory};
+use flexmc::sim::varying::simulate_flight;
+use flexmc::Lti;
+use nalgebra::DVector;
+
+const GREENSITE: &str = "dispersions/vehicles/greensite-maxq.toml";
+
+fn tempdir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("flexmc-varying-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A flight file over (t, vehicle file) states, with an optional trajectory table.
+fn flight_file(dir: &Path, states: &[(f64, PathBuf)], trajectory: Option<&str>) -> PathBuf {
+    let mut s = "name = \"test-flight\"\n".to_string();
+    if let Some(csv) = trajectory {
+        std::fs::write(dir.join("trajectory.csv"), csv).unwrap();
+        s.push_str("[trajectory]\nfile = \"trajectory.csv\"\n");
+    }
+    for (t, p) in states {
+        s.push_str(&format!(
+            "\n[[mass_states]]\nt_s = {t:?}\nvehicle = {:?}\n",
+            std::fs::canonicalize(p).unwrap().display().to_string()
+        ));
+    }
+    let p = dir.join("flight.toml");
+    std::fs::write(&p, s).unwrap();
+    p
+}
+
+fn wavelet(amp_rad: f64) -> InputDef {
+    InputDef::Wavelet {
+        actuator: "engine_pitch".into(),
+        amp_rad,
+        freq_hz: 1.0,
+        cycles: 3.0,
+        t0_s: 0.1,
+    }
+}
+
+/// The wavelet of [`wavelet`] as the linear model's actuator commands.
+fn wavelet_u(amp_rad: f64, t: f64) -> Vec<f64> {
+    let tau = t - 0.1;
+    let w = 2.0 * std::f64::consts::PI;
+    let a = if (0.0..3.0).contains(&tau) {
+        amp_rad * (w * tau).sin() * 0.5 * (1.0 - (w * tau / 3.0).cos())
+    } else {
+        0.0
+    };
+    vec![a, 0.0]
+}
+
+fn def(duration_s: f64, integrator: IntegratorDef, inputs: Vec<InputDef>) -> SimDef {
+    SimDef {
+        duration_s,
+        output_dt_s: 0.01,
+        integrator,
+        inputs,
+        initial: Default::default(),
+        gust: None,
+        closed_loop: None,
+        keep: Vec::new(),
+        decimate: 1,
+    }
+}
+
+fn run_flight(f: &Flight, start_s: f64, d: &SimDef) -> TimeHistory {
+    simulate_flight(f, start_s, 0.1, None, d, "test", Path::new(".")).expect("time-varying run")
+}
+
+/// Issue check 3a: a flight whose two mass states are the same Greensite file is the
+/// fixed vehicle at every time, so the time-varying closed-loop run (knots every 0.1 s,
+/// blended) equals `simulate` on the vehicle in every channel, bit for bit, with RK4
+/// and with the adaptive integrator; `t_flight_s` is the start plus `t`.
+#[test]
+fn constant_parameters_equal_the_time_invariant_simulation_bit_for_bit() {
+    let dir = tempdir("constant");
+    let g = PathBuf::from(GREENSITE);
+    let f = Flight::load(&flight_file(&dir, &[(0.0, g.clone()), (10.0, g)], None)).unwrap();
+    let v = load(GREENSITE).unwrap();
+    for integ in [
+        IntegratorDef::Rk4 { dt_s: 1e-3 },
+        IntegratorDef::Dopri5 {
+            rtol: 1e-8,
+            atol: 1e-10,
+            max_step_s: 0.0,
+        },
+    ] {
+        let d = def(3.0, integ, vec![wavelet(0.5f64.to_radians())]);
+        let lti = simulate(&v, 0, &d, "test", Path::new(".")).unwrap();
+        let tv = run_flight(&f, 4.25, &d);
+        assert_eq!(tv.stats.steps, lti.stats.steps);
+        let mut n = 0;
+        for (name, col) in lti.names.iter().zip(&lti.columns) {
+            let other = tv.column(name).unwrap_or_else(|| panic!("{name} missing"));
+            assert_eq!(other.len(), col.len());
+            for (i, (a, b)) in col.iter().zip(other).enumerate() {
+                assert_eq!(
+                    a.to_bits(),
+                    b.to_bits(),
+                    "{name} row {i}: LTI {a:e} vs time-varying {b:e}"
+                );
+            }
+            n += 1;
+        }
+        let t = tv.column("t").unwrap();
+        for (tf, t) in tv.column("t_flight_s").unwrap().iter().zip(t) {
+            assert_eq!(*tf, 4.25 + t);
+        }
+        let peak = lti
+            .column("q_rad_s")
+            .unwrap()
+            .iter()
+            .fold(0.0f64, |m, x| m.max(x.abs()));
+        eprintln!(
+            "{n} channels x {} rows equal; peak q {peak:.3e} rad/s",
+            t.len()
+        );
+        assert!(peak > 1e-3, "the run must move");
+    }
+}
+
+/// A rigid body (CM at the origin) with normal-force aerodynamics: no thrust, no
+/// effectors.
+const RIGID: &str = r#"
+name = "rigid"
+[base]
+mass_kg = 70000.0
+cm_m = [0.0, 0.0, 0.0]
+inertia_kg_m2 = [[3.0e5, 0.0, 0.0], [0.0, 3.0e6, 0.0], [0.0, 0.0, 3.0e6]]
+[[conditions]]
+name = "c"
+velocity_m_s = 900.0
+dynamic_pressure_pa = 20000.0
+axial_force_other_n = 0.0
+[conditions.aero]
+cn_alpha = 1.3
+ref_area_m2 = 10.0
+cp_m = [-4.0, 0.0, 0.0]
+"#;
+
+/// Dynamic pressure rising from 10 to 40 kPa over 6 s, then falling to 20 kPa at 20 s.
+const RAMP: &str = "t_s,velocity_m_s,dynamic_pressure_pa\n0,900,10000\n6,900,40000\n20,900,20000\n";
+
+fn q_dyn(t: f64) -> f64 {
+    if t <= 6.0 {
+        10_000.0 + 30_000.0 * t / 6.0
+    } else {
+        40_000.0 - 20_000.0 * (t - 6.0) / 14.0
+    }
+}
+
+/// The planar pitch equations of a rigid body in body axes (u forward, w down, pitch
+/// rate q, pitch θ) with the normal force Z = −q̄ S C_Nα (θ + w/V) at the centre of
+/// pressure l = x_cp − x_cm ahead of the CM:
+/// m(u̇ + q w) = 0, m(ẇ − q u) = Z, J q̇ = −l Z, θ̇ = q.
+fn planar(t_flight: f64, s: &[f64; 4]) -> [f64; 4] {
+    let (m, j, sref, cn, vel, l) = (70_000.0, 3.0e6, 10.0, 1.3, 900.0, -4.0);
+    let [u, w, q, th] = *s;
+    let z = -q_dyn(t_flight) * sref * cn * (th + w / vel);
+    [-q * w, q * u + z / m, -l * z / j, q]
+}
+
+/// Issue check 3b: a rigid vehicle through a tabulated dynamic-pressure ramp (with a
+/// breakpoint inside the window, at 6 s), released with a pitch rate of 0.05 rad/s at
+/// 2 s, follows its closed-form planar equations integrated here by RK4 at 25 µs to
+/// 1e-10 of each channel's peak, with knots every 0.1 s or every 5 s; the same vehicle frozen at the start's dynamic
+/// pressure is off by more than 10 %.
+#[test]
+fn rigid_vehicle_in_a_dynamic_pressure_ramp_follows_its_planar_equations() {
+    let dir = tempdir("rigid");
+    let veh = dir.join("rigid.toml");
+    std::fs::write(&veh, RIGID).unwrap();
+    let f = Flight::load(&flight_file(
+        &dir,
+        &[(0.0, veh.clone()), (20.0, veh)],
+        Some(RAMP),
+    ))
+    .unwrap();
+    let mut d = def(8.0, IntegratorDef::Rk4 { dt_s: 1e-4 }, vec![]);
+    d.initial.insert("q_rad_s".into(), 0.05);
+    let tv = run_flight(&f, 2.0, &d);
+    // The reference: RK4 at 25 µs on the planar equations.
+    let grid = tv.column("t").unwrap();
+    let h = 2.5e-5;
+    let mut s = [0.0, 0.0, 0.05, 0.0];
+    let mut refs: Vec<[f64; 4]> = vec![s];
+    let mut t = 0.0;
+    for k in 1..grid.len() {
+        let n = ((grid[k] - grid[k - 1]) / h).round() as usize;
+        let hh = (grid[k] - grid[k - 1]) / n as f64;
+        for _ in 0..n {
+            let add = |a: &[f64; 4], b: &[f64; 4], c: f64| {
+                [
+                    a[0] + c * b[0],
+                    a[1] + c * b[1],
+                    a[2] + c * b[2],
+                    a[3] + c * b[3],
+                ]
+            };
+            let k1 = planar(2.0 + t, &s);
+            let k2 = planar(2.0 + t + hh / 2.0, &add(&s, &k1, hh / 2.0));
+            let k3 = planar(2.0 + t + hh / 2.0, &add(&s, &k2, hh / 2.0));
+            let k4 = planar(2.0 + t + hh, &add(&s, &k3, hh));
+            for i in 0..4 {
+                s[i] += hh / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            }
+            t += hh;
+        }
+        refs.push(s);
+    }
+    for (i, name) in ["vt_x_m_s", "vt_z_m_s", "q_rad_s", "pitch_rad"]
+        .iter()
+        .enumerate()
+    {
+        let col = tv.column(name).unwrap();
+        let peak = refs.iter().fold(0.0f64, |m, r| m.max(r[i].abs()));
+        let err = col
+            .iter()
+            .zip(&refs)
+            .fold(0.0f64, |m, (a, r)| m.max((a - r[i]).abs()));
+        eprintln!(
+            "{name}: peak {peak:.4e}, worst difference {err:.2e} ({:.1e} of peak)",
+            err / peak
+        );
+        assert!(err < 1e-10 * peak, "{name}: {err:e} vs peak {peak:e}");
+    }
+    // The right-hand side is affine in the dynamic pressure and the table is linear
+    // between its rows, so knots 5 s apart (plus the 6-s breakpoint, always a knot)
+    // give the same history to rounding.
+    let coarse = simulate_flight(&f, 2.0, 5.0, None, &d, "test", Path::new(".")).unwrap();
+    let (a, b) = (
+        coarse.column("q_rad_s").unwrap(),
+        tv.column("q_rad_s").unwrap(),
+    );
+    let diff = a
+        .iter()
+        .zip(b)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    eprintln!("knots every 5 s instead of 0.1 s: q differs by {diff:.1e} rad/s");
+    assert!(diff < 1e-13);
+    // The ramp matters: frozen at 2 s the pitch history is far off.
+    let v0 = f.vehicle_at(2.0).unwrap();
+    let frozen = simulate(&v0, 0, &d, "test", Path::new(".")).unwrap();
+    let (a, b) = (
+        frozen.column("pitch_rad").unwrap(),
+        tv.column("pitch_rad").unwrap(),
+    );
+    let peak = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let off = a
+        .iter()
+        .zip(b)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    eprintln!("frozen at 2 s: pitch off by {:.2} of its peak", off / peak);
+    assert!(off > 0.1 * peak);
+}
+
+/// The Greensite vehicle 10 s later, lighter and stiffer: base mass −20 %, pitch/yaw
+/// inertia −25 %, slosh mass −40 % at +25 % frequency, bending +15 %.
+fn greensite_later(dir: &Path) -> PathBuf {
+    let mut v: toml::Table = std::fs::read_to_string(GREENSITE).unwrap().parse().unwrap();
+    let scale = |t: &mut toml::Table, k: &str, f: f64| {
+        let x = t[k].as_float().unwrap();
+        t.insert(k.into(), toml::Value::Float(x * f));
+    };
+    let base = v["base"].as_table_mut().unwrap();
+    scale(base, "mass_kg", 0.8);
+    let inertia = base["inertia_kg_m2"].as_array_mut().unwrap();
+    for i in 1..3 {
+        let row = inertia[i].as_array_mut().unwrap();
+        let x = row[i].as_float().unwrap();
+        row[i] = toml::Value::Float(x * 0.75);
+    }
+    for s in v["slosh"].as_array_mut().unwrap() {
+        let s = s.as_table_mut().unwrap();
+        scale(s, "mass_kg", 0.6);
+        scale(s, "freq_hz", 1.25);
+    }
+    for m in v["modes"].as_array_mut().unwrap() {
+        scale(m.as_table_mut().unwrap(), "freq_hz", 1.15);
+    }
+    let p = dir.join("greensite-later.toml");
+    std::fs::write(&p, toml::to_string(&v).unwrap()).unwrap();
+    p
+}
+
+/// ẋ = A(t) x + B(t) u(t): the analytic closed loop of the flight's vehicle at every
+/// evaluation time (rebuilt from the interpolated vehicle file, cached per time).
+struct Ltv<'a> {
+    flight: &'a Flight,
+    start_s: f64,
+    amp_rad: f64,
+    cache: Vec<(f64, Lti)>,
+    builds: usize,
+}
+
+impl Ltv<'_> {
+    fn at(&mut self, t: f64) -> &Lti {
+        if let Some(i) = self.cache.iter().position(|(s, _)| *s == t) {
+            return &self.cache[i].1;
+        }
+        let v = self.flight.tracked_vehicle_at(self.start_s + t).unwrap();
+        let (sys, _) = linear_closed_loop(&v, 6);
+        self.builds += 1;
+        if self.cache.len() == 3 {
+            self.cache.remove(0);
+        }
+        self.cache.push((t, sys));
+        &self.cache.last().unwrap().1
+    }
+}
+
+impl Rhs for Ltv<'_> {
+    fn dim(&self) -> usize {
+        self.cache[0].1.n_states()
+    }
+    fn eval(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), String> {
+        let u = DVector::from_vec(wavelet_u(self.amp_rad, t));
+        let sys = self.at(t);
+        let r = &sys.a * DVector::from_column_slice(x) + &sys.b * u;
+        dx.copy_from_slice(r.as_slice());
+        Ok(())
+    }
+}
+
+/// Issue check 3c: a 0.1° gimbal wavelet through the closed loop while the vehicle
+/// lightens and stiffens and the dynamic pressure climbs from 60 to 95 kPa (and the
+/// speed from 800 to 1000 m/s) over 10 s, simulated from 3 to 6 s on the nonlinear
+/// time-varying model, matches a linear time-varying simulation whose matrices are
+/// the analytic closed loop (Padé order 6 for the 20-ms loop delays) rebuilt from the
+/// vehicle at every evaluation time, to 1e-4 of each in-plane channel's peak. The
+/// linear model frozen at 3 s misses by more than 5 times that in some channel.
+#[test]
+fn small_inputs_on_the_time_varying_model_match_the_linear_time_varying_model() {
+    let dir = tempdir("ltv");
+    let later = greensite_later(&dir);
+    let traj = "t_s,velocity_m_s,dynamic_pressure_pa\n0,800,60000\n10,1000,95000\n";
+    let f = Flight::load(&flight_file(
+        &dir,
+        &[(0.0, PathBuf::from(GREENSITE)), (10.0, later)],
+        Some(traj),
+    ))
+    .unwrap();
+    let (start, dur, amp) = (3.0, 3.0, 0.1f64.to_radians());
+    let d = def(dur, IntegratorDef::Rk4 { dt_s: 5e-4 }, vec![wavelet(amp)]);
+    let nl = run_flight(&f, start, &d);
+    let free = run_flight(
+        &f,
+        start,
+        &def(dur, IntegratorDef::Rk4 { dt_s: 5e-4 }, vec![]),
+    );
+    let grid = nl.column("t").unwrap().to_vec();
+    // The linear time-varying run at 1 ms steps.
+    let mut ltv = Ltv {
+        flight: &f,
+        start_s: start,
+        amp_rad: amp,
+        cache: Vec::new(),
+        builds: 0,
+    };
+    let names = linear_closed_loop(&f.tracked_vehicle_at(start).unwrap(), 6).1;
+    ltv.at(0.0);
+    let x0 = vec![0.0; ltv.dim()];
+    let mut xs: Vec<Vec<f64>> = Vec::new();
+    rk4(&mut ltv, &x0, &grid, 1e-3, |_, x| xs.push(x.to_vec())).unwrap();
+    let mut lin = vec![Vec::new(); names.len()];
+    for (t, x) in grid.iter().zip(&xs) {
+        let u = DVector::from_vec(wavelet_u(amp, *t));
+        let sys = ltv.at(*t);
+        let y = &sys.c * DVector::from_column_slice(x) + &sys.d * u;
+        for (o, v) in lin.iter_mut().zip(y.iter()) {
+            o.push(*v);
+        }
+    }
+    eprintln!("linear time-varying run: {} closed-loop builds", ltv.builds);
+    // The frozen linear model at 3 s.
+    let (sys0, _) = linear_closed_loop(&f.tracked_vehicle_at(start).unwrap(), 6);
+    let mut frozen_sim = Ltv {
+        flight: &f,
+        start_s: start,
+        amp_rad: amp,
+        cache: vec![(f64::NAN, sys0.clone())],
+        builds: 0,
+    };
+    struct Frozen<'a, 'b>(&'a mut Ltv<'b>);
+    impl Rhs for Frozen<'_, '_> {
+        fn dim(&self) -> usize {
+            self.0.cache[0].1.n_states()
+        }
+        fn eval(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), String> {
+            let u = DVector::from_vec(wavelet_u(self.0.amp_rad, t));
+            let sys = &self.0.cache[0].1;
+            let r = &sys.a * DVector::from_column_slice(x) + &sys.b * u;
+            dx.copy_from_slice(r.as_slice());
+            Ok(())
+        }
+    }
+    let mut fx: Vec<Vec<f64>> = Vec::new();
+    rk4(&mut Frozen(&mut frozen_sim), &x0, &grid, 1e-3, |_, x| {
+        fx.push(x.to_vec())
+    })
+    .unwrap();
+    let frozen: Vec<Vec<f64>> = (0..names.len())
+        .map(|i| {
+            grid.iter()
+                .zip(&fx)
+                .map(|(t, x)| {
+                    let u = DVector::from_vec(wavelet_u(amp, *t));
+                    (sys0.c.row(i) * DVector::from_column_slice(x) + sys0.d.row(i) * u)[0]
+                })
+                .collect()
+        })
+        .collect();
+    let mut worst = (String::new(), 0.0);
+    let mut frozen_worst = (String::new(), 0.0f64);
+    let mut checked = 0;
+    for ((name, l), fr) in names.iter().zip(&lin).zip(&frozen) {
+        if name == "vt_x_m_s" || name == "acc_x_m_s2" {
+            continue; // no first-order axial response
+        }
+        let a = nl.column(name).unwrap_or_else(|| panic!("channel {name}"));
+        let z = free.column(name).unwrap();
+        let peak = l.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        if peak == 0.0 {
+            continue; // out-of-plane
+        }
+        let err = a
+            .iter()
+            .zip(z)
+            .zip(l)
+            .fold(0.0f64, |m, ((a, z), l)| m.max((a - z - l).abs()));
+        let ferr = a
+            .iter()
+            .zip(z)
+            .zip(fr)
+            .fold(0.0f64, |m, ((a, z), l)| m.max((a - z - l).abs()));
+        let rel = err / peak;
+        assert!(
+            rel < 1e-4,
+            "{name}: {err:e} is {rel:e} of the peak {peak:e}"
+        );
+        if rel > worst.1 {
+            worst = (name.clone(), rel);
+        }
+        if ferr / peak > frozen_worst.1 {
+            frozen_worst = (name.clone(), ferr / peak);
+        }
+        checked += 1;
+    }
+    eprintln!(
+        "{checked} in-plane channels; worst {} at {:.2e} of peak; frozen at 3 s: worst {} at {:.2e}",
+        worst.0, worst.1, frozen_worst.0, frozen_worst.1
+    );
+    assert!(checked >= 12);
+    assert!(frozen_worst.1 > 1e-2, "the variation must matter");
+}
+
+/// The knot blend is second order in the knot spacing where a parameter enters
+/// non-affinely (mass and inertia through M⁻¹): on the lightening Greensite flight the
+/// difference from knots every 1/32 s falls about fourfold per halving of the spacing
+/// from 1 s.
+#[test]
+fn knot_spacing_converges_at_second_order() {
+    let dir = tempdir("knots");
+    let later = greensite_later(&dir);
+    let f = Flight::load(&flight_file(
+        &dir,
+        &[(0.0, PathBuf::from(GREENSITE)), (10.0, later)],
+        None,
+    ))
+    .unwrap();
+    let d = def(
+        4.0,
+        IntegratorDef::Rk4 { dt_s: 1e-3 },
+        vec![wavelet(0.5f64.to_radians())],
+    );
+    let run = |dt: f64| simulate_flight(&f, 2.0, dt, None, &d, "test", Path::new(".")).unwrap();
+    let fine = run(1.0 / 32.0);
+    let diff = |th: &TimeHistory| {
+        ["q_rad_s", "pitch_rad", "fuel_z_m", "bend1_pitch_eta"]
+            .iter()
+            .map(|n| {
+                let (a, b) = (th.column(n).unwrap(), fine.column(n).unwrap());
+                let peak = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+                a.iter()
+                    .zip(b)
+                    .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()))
+                    / peak
+            })
+            .fold(0.0, f64::max)
+    };
+    let errs: Vec<f64> = [1.0, 0.5, 0.25].iter().map(|dt| diff(&run(*dt))).collect();
+    eprintln!("knots every 1, 1/2, 1/4 s: relative difference from 1/32 s {errs:?}");
+    for w in errs.windows(2) {
+        let ratio = w[0] / w[1];
+        assert!(
+            (3.0..5.5).contains(&ratio),
+            "ratio {ratio} (errors {errs:?})"
+        );
+    }
+}
