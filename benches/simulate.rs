@@ -32,6 +32,7 @@ fn bench(c: &mut Criterion) {
             }],
             initial: Default::default(),
             gust: None,
+            wind: None,
             closed_loop: None,
             keep: Vec::new(),
             decimate: 1,

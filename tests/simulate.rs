@@ -39,6 +39,7 @@ fn def(duration_s: f64, inputs: Vec<InputDef>) -> SimDef {
         inputs,
         initial: Default::default(),
         gust: None,
+        wind: None,
         closed_loop: None,
         keep: Vec::new(),
         decimate: 1,

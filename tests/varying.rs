@@ -74,6 +74,7 @@ fn def(duration_s: f64, integrator: IntegratorDef, inputs: Vec<InputDef>) -> Sim
         inputs,
         initial: Default::default(),
         gust: None,
+        wind: None,
         closed_loop: None,
         keep: Vec::new(),
         decimate: 1,
@@ -171,10 +172,75 @@ fn q_dyn(t: f64) -> f64 {
 /// pressure l = x_cp − x_cm ahead of the CM:
 /// m(u̇ + q w) = 0, m(ẇ − q u) = Z, J q̇ = −l Z, θ̇ = q.
 fn planar(t_flight: f64, s: &[f64; 4]) -> [f64; 4] {
+    planar_in_wind(t_flight, s, 0.0)
+}
+
+/// [`planar`] in a wind g along the trajectory frame's z (down): the air-relative
+/// body velocity is v − C_BT g, so w_air = w − g cos θ (u_air does not enter Z).
+fn planar_in_wind(t_flight: f64, s: &[f64; 4], g: f64) -> [f64; 4] {
     let (m, j, sref, cn, vel, l) = (70_000.0, 3.0e6, 10.0, 1.3, 900.0, -4.0);
     let [u, w, q, th] = *s;
-    let z = -q_dyn(t_flight) * sref * cn * (th + w / vel);
+    let z = -q_dyn(t_flight) * sref * cn * (th + (w - g * th.cos()) / vel);
     [-q * w, q * u + z / m, -l * z / j, q]
+}
+
+/// RK4 at about `h` between the grid times of `grid` (from flight time `start`).
+fn reference<F: Fn(f64, &[f64; 4]) -> [f64; 4]>(
+    f: F,
+    start: f64,
+    grid: &[f64],
+    s0: [f64; 4],
+    h: f64,
+) -> Vec<[f64; 4]> {
+    let mut s = s0;
+    let mut out = vec![s];
+    let mut t = 0.0;
+    let add = |a: &[f64; 4], b: &[f64; 4], c: f64| {
+        [
+            a[0] + c * b[0],
+            a[1] + c * b[1],
+            a[2] + c * b[2],
+            a[3] + c * b[3],
+        ]
+    };
+    for k in 1..grid.len() {
+        let n = ((grid[k] - grid[k - 1]) / h).round() as usize;
+        let hh = (grid[k] - grid[k - 1]) / n as f64;
+        for _ in 0..n {
+            let k1 = f(start + t, &s);
+            let k2 = f(start + t + hh / 2.0, &add(&s, &k1, hh / 2.0));
+            let k3 = f(start + t + hh / 2.0, &add(&s, &k2, hh / 2.0));
+            let k4 = f(start + t + hh, &add(&s, &k3, hh));
+            for i in 0..4 {
+                s[i] += hh / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            }
+            t += hh;
+        }
+        out.push(s);
+    }
+    out
+}
+
+/// Worst difference of the four planar channels from `refs`, relative to each peak.
+fn planar_error(th: &TimeHistory, refs: &[[f64; 4]]) -> f64 {
+    let mut worst = 0.0f64;
+    for (i, name) in ["vt_x_m_s", "vt_z_m_s", "q_rad_s", "pitch_rad"]
+        .iter()
+        .enumerate()
+    {
+        let col = th.column(name).unwrap();
+        let peak = refs.iter().fold(0.0f64, |m, r| m.max(r[i].abs()));
+        let err = col
+            .iter()
+            .zip(refs)
+            .fold(0.0f64, |m, (a, r)| m.max((a - r[i]).abs()));
+        eprintln!(
+            "{name}: peak {peak:.4e}, worst difference {err:.2e} ({:.1e} of peak)",
+            err / peak
+        );
+        worst = worst.max(err / peak);
+    }
+    worst
 }
 
 /// Issue check 3b: a rigid vehicle through a tabulated dynamic-pressure ramp (with a
@@ -198,49 +264,9 @@ fn rigid_vehicle_in_a_dynamic_pressure_ramp_follows_its_planar_equations() {
     let tv = run_flight(&f, 2.0, &d);
     // The reference: RK4 at 25 µs on the planar equations.
     let grid = tv.column("t").unwrap();
-    let h = 2.5e-5;
-    let mut s = [0.0, 0.0, 0.05, 0.0];
-    let mut refs: Vec<[f64; 4]> = vec![s];
-    let mut t = 0.0;
-    for k in 1..grid.len() {
-        let n = ((grid[k] - grid[k - 1]) / h).round() as usize;
-        let hh = (grid[k] - grid[k - 1]) / n as f64;
-        for _ in 0..n {
-            let add = |a: &[f64; 4], b: &[f64; 4], c: f64| {
-                [
-                    a[0] + c * b[0],
-                    a[1] + c * b[1],
-                    a[2] + c * b[2],
-                    a[3] + c * b[3],
-                ]
-            };
-            let k1 = planar(2.0 + t, &s);
-            let k2 = planar(2.0 + t + hh / 2.0, &add(&s, &k1, hh / 2.0));
-            let k3 = planar(2.0 + t + hh / 2.0, &add(&s, &k2, hh / 2.0));
-            let k4 = planar(2.0 + t + hh, &add(&s, &k3, hh));
-            for i in 0..4 {
-                s[i] += hh / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-            }
-            t += hh;
-        }
-        refs.push(s);
-    }
-    for (i, name) in ["vt_x_m_s", "vt_z_m_s", "q_rad_s", "pitch_rad"]
-        .iter()
-        .enumerate()
-    {
-        let col = tv.column(name).unwrap();
-        let peak = refs.iter().fold(0.0f64, |m, r| m.max(r[i].abs()));
-        let err = col
-            .iter()
-            .zip(&refs)
-            .fold(0.0f64, |m, (a, r)| m.max((a - r[i]).abs()));
-        eprintln!(
-            "{name}: peak {peak:.4e}, worst difference {err:.2e} ({:.1e} of peak)",
-            err / peak
-        );
-        assert!(err < 1e-10 * peak, "{name}: {err:e} vs peak {peak:e}");
-    }
+    let refs = reference(planar, 2.0, grid, [0.0, 0.0, 0.05, 0.0], 2.5e-5);
+    let worst = planar_error(&tv, &refs);
+    assert!(worst < 1e-10, "worst {worst:e} of peak");
     // The right-hand side is affine in the dynamic pressure and the table is linear
     // between its rows, so knots 5 s apart (plus the 6-s breakpoint, always a knot)
     // give the same history to rounding.
@@ -514,4 +540,87 @@ fn knot_spacing_converges_at_second_order() {
             "ratio {ratio} (errors {errs:?})"
         );
     }
+}
+
+/// The trajectory climbing from 1 to 9 km over 20 s (altitude column) with the ramp's
+/// dynamic pressure.
+const CLIMB: &str = "t_s,velocity_m_s,dynamic_pressure_pa,altitude_m\n0,900,10000,1000\n6,900,40000,3400\n20,900,20000,9000\n";
+
+/// A wind shear against altitude: zero at 1 km, 20 m/s down at 5 km, zero at 10 km.
+const SHEAR: &str = "altitude_m,wind_z_m_s\n1000,0\n5000,20\n10000,0\n";
+
+fn shear_at(t_flight: f64) -> f64 {
+    let alt = if t_flight <= 6.0 {
+        1000.0 + 2400.0 * t_flight / 6.0
+    } else {
+        3400.0 + 5600.0 * (t_flight - 6.0) / 14.0
+    };
+    if alt <= 5000.0 {
+        20.0 * (alt - 1000.0) / 4000.0
+    } else {
+        20.0 * (10_000.0 - alt) / 5000.0
+    }
+}
+
+/// A wind table against altitude on a flight: the rigid vehicle of the ramp test,
+/// climbing through a shear (the trajectory's altitude at each flight time looked up
+/// in the wind table), follows the planar equations with the air-relative velocity to
+/// 1e-10 of each channel's peak; the wind channel is the table's value. Against
+/// altitude without a flight the table is refused, naming the field.
+#[test]
+fn a_wind_table_against_altitude_follows_the_planar_equations_in_wind() {
+    let dir = tempdir("wind");
+    let veh = dir.join("rigid.toml");
+    std::fs::write(&veh, RIGID).unwrap();
+    std::fs::write(dir.join("shear.csv"), SHEAR).unwrap();
+    let f = Flight::load(&flight_file(
+        &dir,
+        &[(0.0, veh.clone()), (20.0, veh)],
+        Some(CLIMB),
+    ))
+    .unwrap();
+    let mut d = def(10.0, IntegratorDef::Rk4 { dt_s: 1e-4 }, vec![]);
+    d.wind = Some(flexmc::sim::simulate::WindDef {
+        file: "shear.csv".into(),
+    });
+    let tv = simulate_flight(&f, 2.0, 0.1, None, &d, "test", &dir).unwrap();
+    let grid = tv.column("t").unwrap();
+    let refs = reference(
+        |t, s| planar_in_wind(t, s, shear_at(t)),
+        2.0,
+        grid,
+        [0.0; 4],
+        2.5e-5,
+    );
+    let worst = planar_error(&tv, &refs);
+    assert!(worst < 1e-10, "worst {worst:e} of peak");
+    let wz = tv.column("wind_z_m_s").unwrap();
+    for (t, w) in tv.column("t_flight_s").unwrap().iter().zip(wz) {
+        assert!((w - shear_at(*t)).abs() < 1e-9, "wind at {t} s: {w}");
+    }
+    let peak = tv
+        .column("pitch_rad")
+        .unwrap()
+        .iter()
+        .fold(0.0f64, |m, x| m.max(x.abs()));
+    eprintln!(
+        "peak wind {:.2} m/s, peak pitch {peak:.3e} rad",
+        wz.iter().fold(0.0f64, |m, x| m.max(*x))
+    );
+    assert!(peak > 1e-3, "the shear must move the vehicle");
+    // Without a flight an altitude has no meaning.
+    let v = load(veh_path(&dir)).unwrap();
+    let e = simulate(&v, 0, &d, "wind-test", &dir)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("wind-test")
+            && e.contains("wind.file")
+            && e.contains("needs a simulation over a flight"),
+        "{e}"
+    );
+}
+
+fn veh_path(dir: &Path) -> PathBuf {
+    dir.join("rigid.toml")
 }

@@ -61,6 +61,10 @@ pub struct Args {
     /// 1-cosine gust amp_m_s=..,length_s=..[,t0_s=..][,direction=[0,0,1]].
     #[arg(long)]
     pub gust: Option<String>,
+    /// Wind table (CSV or Parquet): first column t, t_flight_s or altitude_m, then any
+    /// of wind_x_m_s, wind_y_m_s, wind_z_m_s (trajectory frame, added to the gust).
+    #[arg(long)]
+    pub wind: Option<PathBuf>,
     /// Do not close the flight-control loops (servos still follow the inputs).
     #[arg(long)]
     pub open_loop: bool,
@@ -94,6 +98,7 @@ pub fn run(args: Args) -> Result<()> {
         inputs,
         init,
         gust,
+        wind,
         open_loop,
         keep,
         decimate,
@@ -126,6 +131,7 @@ pub fn run(args: Args) -> Result<()> {
                 inputs: Vec::new(),
                 initial: Default::default(),
                 gust: None,
+                wind: None,
                 closed_loop: None,
                 keep: Vec::new(),
                 decimate: 1,
@@ -169,6 +175,15 @@ pub fn run(args: Args) -> Result<()> {
     }
     if let Some(g) = &gust {
         def.gust = Some(sm::gust_from_spec(g).map_err(|e| anyhow::anyhow!("--gust {e}"))?);
+    }
+    if let Some(w) = &wind {
+        // Relative to the working directory, as every other path on the command line.
+        let abs = std::env::current_dir()
+            .context("the working directory")?
+            .join(w);
+        def.wind = Some(sm::WindDef {
+            file: abs.display().to_string(),
+        });
     }
     if open_loop {
         def.closed_loop = Some(false);

@@ -66,8 +66,9 @@ pub struct Flight {
 }
 
 /// Trajectory columns besides `t_s`.
-pub const TRAJECTORY_COLUMNS: [&str; 7] = [
+pub const TRAJECTORY_COLUMNS: [&str; 8] = [
     "velocity_m_s",
+    "altitude_m",
     "mach",
     "mass_kg",
     "dynamic_pressure_pa",
@@ -334,6 +335,13 @@ impl Flight {
         t.sort_by(f64::total_cmp);
         t.dedup();
         t
+    }
+
+    /// The trajectory's altitude against flight time (t_s, altitude_m), when it has one.
+    pub fn altitude(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        let (names, cols) = self.trajectory.as_ref()?;
+        let i = names.iter().position(|n| n == "altitude_m")?;
+        Some((cols[0].clone(), cols[i].clone()))
     }
 
     /// First and last mass-state times, s.
@@ -961,7 +969,8 @@ fn apply_trajectory(
             "dynamic_pressure_pa" => cond.dynamic_pressure_pa = v,
             "axial_force_other_n" => cond.axial_force_other_n = v,
             "mach" => mach = Some(v),
-            "mass_kg" => {} // sets the interpolation weight (definition_at)
+            "mass_kg" => {}    // sets the interpolation weight (definition_at)
+            "altitude_m" => {} // where a wind table against altitude is read (simulation)
             "cn_alpha" | "cp_x_m" => set_aero(&mut cond, n, v, &c)?,
             _ => unreachable!("read_trajectory keeps only known columns"),
         }

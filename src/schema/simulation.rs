@@ -28,6 +28,9 @@ pub struct SimDef {
     #[serde(default)]
     /// A 1-cosine gust.
     pub gust: Option<GustDef>,
+    /// A wind profile from a table, added to the gust.
+    #[serde(default)]
+    pub wind: Option<WindDef>,
     /// Close the flight-control loops (default: when the vehicle has `[control]`).
     /// Open loop, the servos still hold and follow the input profiles.
     #[serde(default)]
@@ -194,6 +197,20 @@ pub struct GustDef {
     #[serde(default = "default_gust_dir")]
     /// Gust direction in the body frame (normalized).
     pub direction: [f64; 3],
+}
+
+/// A wind profile: a table (CSV with a header row, or Parquet) whose first column is
+/// `t` (time from the start of the simulation, s), `t_flight_s` (flight time, for a
+/// simulation over a flight) or `altitude_m` (the flight trajectory's altitude at the
+/// current flight time: the trajectory needs an `altitude_m` column), and whose other
+/// columns are any of `wind_x_m_s`, `wind_y_m_s`, `wind_z_m_s` (wind velocity in the
+/// trajectory frame like the gust's; a missing component is zero). Linear between
+/// rows, held at the end rows. A relative path is relative to the defining file.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WindDef {
+    /// The table file.
+    pub file: String,
 }
 
 fn default_gust_dir() -> [f64; 3] {

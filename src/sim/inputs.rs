@@ -238,3 +238,119 @@ pub(crate) fn gust_of(ctx: &Ctx, def: Option<&GustDef>) -> Result<Option<Gust>, 
         }
     })
 }
+
+/// Where a simulation sits in a flight: its start's flight time and the trajectory's
+/// altitude against flight time (for a wind table against altitude).
+#[derive(Debug, Clone)]
+pub struct FlightClock {
+    /// Flight time at t = 0, s.
+    pub start_s: f64,
+    /// (t_s, altitude_m) of the trajectory, when it has an altitude column.
+    pub altitude: Option<(Vec<f64>, Vec<f64>)>,
+}
+
+/// What a wind table is tabulated against.
+#[derive(Debug, Clone)]
+pub(crate) enum WindKey {
+    /// Time from the start.
+    Time,
+    /// Flight time (start plus t).
+    FlightTime(f64),
+    /// The trajectory's altitude at the flight time: (start, t_s, altitude_m).
+    Altitude(f64, Vec<f64>, Vec<f64>),
+}
+
+/// A tabulated wind profile.
+#[derive(Debug, Clone)]
+pub(crate) struct Wind {
+    pub(crate) key: WindKey,
+    pub(crate) x: Vec<f64>,
+    /// x, y, z components (empty: zero).
+    pub(crate) v: [Vec<f64>; 3],
+}
+
+/// Wind components a table may give.
+pub(crate) const WIND_COLUMNS: [&str; 3] = ["wind_x_m_s", "wind_y_m_s", "wind_z_m_s"];
+
+impl Wind {
+    pub(crate) fn at(&self, t: f64) -> Vector3<f64> {
+        let x = match &self.key {
+            WindKey::Time => t,
+            WindKey::FlightTime(s) => s + t,
+            WindKey::Altitude(s, ts, alt) => interp(ts, alt, s + t),
+        };
+        let c = |v: &Vec<f64>| {
+            if v.is_empty() {
+                0.0
+            } else {
+                interp(&self.x, v, x)
+            }
+        };
+        Vector3::new(c(&self.v[0]), c(&self.v[1]), c(&self.v[2]))
+    }
+}
+
+/// The wind table of `def`, checked; `clock` is the flight a simulation runs in.
+pub(crate) fn wind_of(
+    ctx: &Ctx,
+    def: Option<&WindDef>,
+    base_dir: &Path,
+    clock: Option<&FlightClock>,
+) -> Result<Option<Wind>, SimError> {
+    let Some(w) = def else { return Ok(None) };
+    let path = base_dir.join(&w.file);
+    let shown = path.display().to_string();
+    let (names, _) =
+        crate::schema::table::read_columns(&path).map_err(|r| ctx.err("wind.file", r))?;
+    let Some(first) = names.first() else {
+        return Err(ctx.err("wind.file", format!("{shown}: no columns")));
+    };
+    let key = match (first.as_str(), clock) {
+        ("t", _) => WindKey::Time,
+        ("t_flight_s", Some(c)) => WindKey::FlightTime(c.start_s),
+        ("altitude_m", Some(FlightClock { start_s, altitude: Some((ts, alt)) })) => {
+            WindKey::Altitude(*start_s, ts.clone(), alt.clone())
+        }
+        ("altitude_m", Some(_)) => {
+            return Err(ctx.err(
+                "wind.file",
+                format!("{shown}: a wind against altitude_m needs an altitude_m column in the flight's trajectory"),
+            ))
+        }
+        ("t_flight_s" | "altitude_m", None) => {
+            return Err(ctx.err(
+                "wind.file",
+                format!("{shown}: a wind against {first} needs a simulation over a flight (flexmc simulate <flight> --from --to); against the time from the start, name the first column t"),
+            ))
+        }
+        (other, _) => {
+            return Err(ctx.err(
+                "wind.file",
+                format!("{shown}: the first column must be t, t_flight_s or altitude_m, not '{other}'"),
+            ))
+        }
+    };
+    let mut v: [Vec<f64>; 3] = Default::default();
+    let mut x = Vec::new();
+    for n in &names[1..] {
+        let Some(i) = WIND_COLUMNS.iter().position(|c| c == n) else {
+            return Err(ctx.err(
+                "wind.file",
+                format!(
+                    "{shown}: unknown column '{n}' (wind columns: {})",
+                    WIND_COLUMNS.join(", ")
+                ),
+            ));
+        };
+        let (t, c) = read_table(ctx, "wind.file", &path, first, n)?;
+        x = t;
+        v[i] = c;
+    }
+    if x.is_empty() {
+        return Err(ctx.err(
+            "wind.file",
+            format!("{shown}: no wind column ({})", WIND_COLUMNS.join(", ")),
+        ));
+    }
+    Ok(Some(Wind { key, x, v }))
+}

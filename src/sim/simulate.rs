@@ -51,6 +51,7 @@ pub enum SimError {
     Integrate(#[from] IntegrateError),
 }
 
+pub use super::inputs::FlightClock;
 pub(crate) use super::inputs::*;
 pub use crate::schema::simulation::*;
 
@@ -178,6 +179,7 @@ pub struct Simulation {
     pub(super) loop_delay_s: Vec<f64>,
     pub(super) acts: Vec<Act>,
     gust: Option<Gust>,
+    wind: Option<Wind>,
     pub(super) hist: History,
     pub(super) dim: usize,
     /// Shortest positive command delay (∞: none); bounds the step.
@@ -462,6 +464,7 @@ pub(crate) fn channels(
     ctrl: Option<&ControlSystem>,
     closed: bool,
     gust: bool,
+    wind: bool,
 ) -> (Vec<String>, Vec<String>) {
     let mut names: Vec<String> = Vec::new();
     let mut units: Vec<String> = Vec::new();
@@ -498,6 +501,11 @@ pub(crate) fn channels(
     if gust {
         for a in ["x", "y", "z"] {
             add(&format!("gust_{a}_m_s"), "m/s");
+        }
+    }
+    if wind {
+        for c in WIND_COLUMNS {
+            add(c, "m/s");
         }
     }
     (names, units)
@@ -584,11 +592,13 @@ impl Simulation {
         source: &str,
         base_dir: &Path,
     ) -> Result<Simulation, SimError> {
-        Self::build(v, cond, def, plant_opt, source, base_dir, true)
+        Self::build(v, cond, def, plant_opt, source, base_dir, true, None)
     }
 
     /// [`Simulation::new`]; `record` false for a system that is only evaluated (a
-    /// knot of a time-varying simulation: its rows are not held).
+    /// knot of a time-varying simulation: its rows are not held); `clock` places it
+    /// in a flight (a wind table against flight time or altitude).
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn build(
         v: &Vehicle,
         cond: usize,
@@ -597,6 +607,7 @@ impl Simulation {
         source: &str,
         base_dir: &Path,
         record: bool,
+        clock: Option<&FlightClock>,
     ) -> Result<Simulation, SimError> {
         let ctx = Ctx::new(source);
         let duration = ctx.positive("duration_s", def.duration_s)?;
@@ -699,9 +710,16 @@ impl Simulation {
         let (min_delay, max_delay) = delay_bounds(&acts, &loop_delay_s);
         check_integrator(&ctx, &def.integrator, min_delay)?;
         let gust = gust_of(&ctx, def.gust.as_ref())?;
+        let wind = wind_of(&ctx, def.wind.as_ref(), base_dir, clock)?;
         let x0 = initial_state(&ctx, def, &plant, dim)?;
         let grid = output_grid(duration, out_dt);
-        let (names, units) = channels(&plant, ctrl.as_ref(), closed, gust.is_some());
+        let (names, units) = channels(
+            &plant,
+            ctrl.as_ref(),
+            closed,
+            gust.is_some(),
+            wind.is_some(),
+        );
         if def.decimate == 0 {
             return Err(ctx.err("decimate", "must be at least 1"));
         }
@@ -728,6 +746,7 @@ impl Simulation {
             loop_delay_s,
             acts,
             gust,
+            wind,
             dim,
             min_delay_s: min_delay,
             row,
@@ -799,7 +818,10 @@ impl Simulation {
     pub(crate) fn eval_into(&mut self, t: f64, z: &[f64], dz: &mut [f64]) -> Result<(), String> {
         self.law_out(z);
         self.torques(t, z);
-        let g = self.gust.as_ref().map_or(Vector3::zeros(), |g| g.at(t));
+        let mut g = self.gust.as_ref().map_or(Vector3::zeros(), |g| g.at(t));
+        if let Some(w) = &self.wind {
+            g += w.at(t);
+        }
         let np = self.np;
         self.plant.eval(&z[..np], &self.tau, &g, &mut dz[..np])?;
         if let Some(l) = &self.law {
@@ -851,6 +873,9 @@ impl Simulation {
         }
         if let Some(g) = &self.gust {
             row.extend(g.at(t).iter().copied());
+        }
+        if let Some(w) = &self.wind {
+            row.extend(w.at(t).iter().copied());
         }
     }
 

@@ -30,7 +30,7 @@ use std::path::Path;
 
 use super::integrate::{IntegrateError, Rhs};
 use super::simulate::{
-    integrate_with, History, Recorder, SimDef, SimError, Simulation, TimeHistory,
+    integrate_with, FlightClock, History, Recorder, SimDef, SimError, Simulation, TimeHistory,
 };
 use crate::dynamics::nonlinear::NonlinearOptions;
 use crate::model::flight::Flight;
@@ -354,6 +354,10 @@ pub fn simulate_flight(
     }
     let knots = knot_times(start_s, end.min(hi), dt, &flight.breakpoints_s());
     let times = knots.clone();
+    let clock = FlightClock {
+        start_s,
+        altitude: flight.altitude(),
+    };
     let build: KnotBuilder = Box::new(move |k| {
         let t_s = times[k];
         let mut v = flight.tracked_vehicle_at(t_s).map_err(|e| SimError::Knot {
@@ -371,6 +375,7 @@ pub fn simulate_flight(
             source,
             base_dir,
             false,
+            Some(&clock),
         )
     });
     let tv = TimeVarying::new(&knots, build)?;
