@@ -33,6 +33,8 @@ fn bench(c: &mut Criterion) {
             initial: Default::default(),
             gust: None,
             wind: None,
+            start_s: None,
+            param_dt_s: None,
             closed_loop: None,
             keep: Vec::new(),
             decimate: 1,

@@ -40,6 +40,8 @@ fn def(duration_s: f64, inputs: Vec<InputDef>) -> SimDef {
         initial: Default::default(),
         gust: None,
         wind: None,
+        start_s: None,
+        param_dt_s: None,
         closed_loop: None,
         keep: Vec::new(),
         decimate: 1,

@@ -75,6 +75,8 @@ fn def(duration_s: f64, integrator: IntegratorDef, inputs: Vec<InputDef>) -> Sim
         initial: Default::default(),
         gust: None,
         wind: None,
+        start_s: None,
+        param_dt_s: None,
         closed_loop: None,
         keep: Vec::new(),
         decimate: 1,
@@ -82,7 +84,14 @@ fn def(duration_s: f64, integrator: IntegratorDef, inputs: Vec<InputDef>) -> Sim
 }
 
 fn run_flight(f: &Flight, start_s: f64, d: &SimDef) -> TimeHistory {
-    simulate_flight(f, start_s, 0.1, None, d, "test", Path::new(".")).expect("time-varying run")
+    run_knots(f, start_s, 0.1, d, Path::new("."))
+}
+
+fn run_knots(f: &Flight, start_s: f64, param_dt_s: f64, d: &SimDef, dir: &Path) -> TimeHistory {
+    let mut d = d.clone();
+    d.start_s = Some(start_s);
+    d.param_dt_s = Some(param_dt_s);
+    simulate_flight(f, None, &d, "test", dir).expect("time-varying run")
 }
 
 /// Issue check 3a: a flight whose two mass states are the same Greensite file is the
@@ -270,7 +279,7 @@ fn rigid_vehicle_in_a_dynamic_pressure_ramp_follows_its_planar_equations() {
     // The right-hand side is affine in the dynamic pressure and the table is linear
     // between its rows, so knots 5 s apart (plus the 6-s breakpoint, always a knot)
     // give the same history to rounding.
-    let coarse = simulate_flight(&f, 2.0, 5.0, None, &d, "test", Path::new(".")).unwrap();
+    let coarse = run_knots(&f, 2.0, 5.0, &d, Path::new("."));
     let (a, b) = (
         coarse.column("q_rad_s").unwrap(),
         tv.column("q_rad_s").unwrap(),
@@ -516,7 +525,7 @@ fn knot_spacing_converges_at_second_order() {
         IntegratorDef::Rk4 { dt_s: 1e-3 },
         vec![wavelet(0.5f64.to_radians())],
     );
-    let run = |dt: f64| simulate_flight(&f, 2.0, dt, None, &d, "test", Path::new(".")).unwrap();
+    let run = |dt: f64| run_knots(&f, 2.0, dt, &d, Path::new("."));
     let fine = run(1.0 / 32.0);
     let diff = |th: &TimeHistory| {
         ["q_rad_s", "pitch_rad", "fuel_z_m", "bend1_pitch_eta"]
@@ -583,7 +592,7 @@ fn a_wind_table_against_altitude_follows_the_planar_equations_in_wind() {
     d.wind = Some(flexmc::sim::simulate::WindDef {
         file: "shear.csv".into(),
     });
-    let tv = simulate_flight(&f, 2.0, 0.1, None, &d, "test", &dir).unwrap();
+    let tv = run_knots(&f, 2.0, 0.1, &d, &dir);
     let grid = tv.column("t").unwrap();
     let refs = reference(
         |t, s| planar_in_wind(t, s, shear_at(t)),
@@ -623,4 +632,125 @@ fn a_wind_table_against_altitude_follows_the_planar_equations_in_wind() {
 
 fn veh_path(dir: &Path) -> PathBuf {
     dir.join("rigid.toml")
+}
+
+/// The study text shared by the vehicle and the flight form of the check below.
+const STUDY_TAIL: &str = r#"
+samples = 6
+seed = 7
+scheme = "latin_hypercube"
+
+[analysis]
+margins = false
+
+[[dispersions]]
+target = "base.mass_kg"
+dist = "normal"
+three_sigma = 0.05
+apply = "relative"
+
+[[dispersions]]
+target = "slosh[fuel].freq_hz"
+dist = "normal"
+three_sigma = 0.2
+apply = "relative"
+
+[[dispersions]]
+target = "modes[*].freq_hz"
+dist = "normal"
+three_sigma = 0.1
+apply = "relative"
+shared = true
+"#;
+
+const STUDY_SIM: &str = r#"
+duration_s = 2.0
+integrator = { method = "rk4", dt_s = 0.001 }
+inputs = [{ type = "wavelet", actuator = "engine_pitch", amp_rad = 0.01, freq_hz = 1.0, cycles = 2.0, t0_s = 0.1 }]
+keep = ["pitch_rad", "q_rad_s", "engine_pitch_rad", "fuel_z_m", "bend1_pitch_eta"]
+"#;
+
+/// A study's `[simulation]` over a flight applies each sample's draws at every knot:
+/// on a flight whose mass states are all the Greensite file, every dispersed sample's
+/// time history equals (bit for bit) the time-invariant simulation of the same study
+/// on the vehicle file — the same draws, a different path (sampler on each knot's
+/// tracked definition, blended knot systems). The flight form needs start_s, and a
+/// window outside the mass states is refused naming it.
+#[test]
+fn a_study_simulation_over_a_flight_applies_the_draws_at_every_knot() {
+    let dir = tempdir("study");
+    let g = std::fs::canonicalize(GREENSITE).unwrap();
+    let f = flight_file(&dir, &[(0.0, g.clone()), (10.0, g.clone())], None);
+    let vehicle_study = dir.join("vehicle.toml");
+    std::fs::write(
+        &vehicle_study,
+        format!(
+            "name = \"v\"\n{STUDY_TAIL}\n[[conditions]]\nvehicle = {:?}\n\n[simulation]\n{STUDY_SIM}",
+            g.display().to_string()
+        ),
+    )
+    .unwrap();
+    let flight_study = |extra: &str| {
+        let p = dir.join("flight-study.toml");
+        std::fs::write(
+            &p,
+            format!(
+                "name = \"f\"\n{STUDY_TAIL}\n[[conditions]]\nflight = {:?}\n\n[simulation]\n{extra}{STUDY_SIM}",
+                f.display().to_string()
+            ),
+        )
+        .unwrap();
+        p
+    };
+    use flexmc::study::{evaluate_sample, SampleStatus, Study};
+    let sv = Study::load(&vehicle_study).unwrap();
+    let sf = Study::load(&flight_study("start_s = 5.5\nparam_dt_s = 0.25\n")).unwrap();
+    let mut moved = 0.0f64;
+    for id in 0..=6 {
+        let a = evaluate_sample(&sv, id).unwrap();
+        let b = evaluate_sample(&sf, id).unwrap();
+        assert_eq!(a.status, SampleStatus::Ok);
+        assert_eq!(b.status, SampleStatus::Ok, "{}", b.message);
+        assert_eq!(a.values, b.values, "sample {id}: the same draws");
+        let (ha, hb) = (
+            a.conditions[0].history.as_ref().unwrap(),
+            b.conditions[0].history.as_ref().unwrap(),
+        );
+        for (name, col) in ha.names.iter().zip(&ha.columns) {
+            let other = hb.column(name).unwrap();
+            assert!(
+                col.iter()
+                    .zip(other)
+                    .all(|(x, y)| x.to_bits() == y.to_bits()),
+                "sample {id}: {name} differs"
+            );
+        }
+        assert_eq!(hb.column("t_flight_s").unwrap()[0], 5.5);
+        if id > 0 {
+            let nominal = evaluate_sample(&sv, 0).unwrap();
+            let h0 = nominal.conditions[0].history.as_ref().unwrap();
+            let (x, y) = (
+                h0.column("fuel_z_m").unwrap(),
+                ha.column("fuel_z_m").unwrap(),
+            );
+            moved = moved.max(
+                x.iter()
+                    .zip(y)
+                    .fold(0.0f64, |m, (x, y)| m.max((x - y).abs())),
+            );
+        }
+    }
+    assert!(
+        moved > 1e-6,
+        "the dispersions must change the histories ({moved:e})"
+    );
+    let e = Study::load(&flight_study("")).unwrap_err().to_string();
+    assert!(e.contains("simulation.start_s"), "{e}");
+    let e = Study::load(&flight_study("start_s = 9.0\n"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("start_s") && e.contains("outside the flight"),
+        "{e}"
+    );
 }

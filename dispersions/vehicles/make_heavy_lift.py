@@ -533,6 +533,13 @@ def row_condition(r, name):
                  cp_m=[table(CP_X, r["mach"]), 0.0, 0.0]))
 
 
+# (altitude m, wind m/s) of the synthetic design wind: still air to 5.5 km (a run from
+# 60 s, 5.2 km, starts undisturbed), building to 20 m/s at 9.5 km, a shear to a 40 m/s
+# peak at 11 km (where max q falls, 81 s), decaying above.
+WIND_PROFILE = [(0.0, 0.0), (5500.0, 0.0), (8000.0, 15.0), (9500.0, 20.0), (11000.0, 40.0),
+                (12500.0, 25.0), (14000.0, 10.0), (20000.0, 3.0), (60000.0, 0.0)]
+
+
 def write_ascent():
     """heavy-lift-ascent/: the mass states, their beams, the trajectory table and the
     flight file."""
@@ -544,11 +551,17 @@ def write_ascent():
     rows = trajectory()
     fr = TANKS[0][3] / (TANKS[0][3] + TANKS[1][3])
     with open(os.path.join(out, "trajectory.csv"), "w") as f:
-        f.write("t_s,velocity_m_s,dynamic_pressure_pa,axial_force_other_n,mach\n")
+        f.write("t_s,velocity_m_s,dynamic_pressure_pa,axial_force_other_n,mach,altitude_m\n")
         for r in rows:
             c, a = row_condition(r, "")
             f.write(f"{float(r['t'])!r},{c['velocity_m_s']!r},{c['dynamic_pressure_pa']!r},"
-                    f"{c['axial_force_other_n']!r},{r['mach']!r}\n")
+                    f"{c['axial_force_other_n']!r},{r['mach']!r},{r['h']!r}\n")
+    # The synthetic design wind (its component normal to the vehicle axis in the pitch
+    # plane) against altitude.
+    with open(os.path.join(out, "wind.csv"), "w") as f:
+        f.write("altitude_m,wind_z_m_s\n")
+        for h, w in WIND_PROFILE:
+            f.write(f"{h!r},{w!r}\n")
     # The aero coefficients against Mach on the union of both tables' breakpoints (the
     # same piecewise-linear functions).
     with open(os.path.join(out, "aero.csv"), "w") as f:

@@ -25,8 +25,9 @@ pub struct Args {
     pub to: Option<f64>,
     /// Spacing of the knot times at which the time-varying system is built (plus every
     /// breakpoint of the flight's tables), s.
-    #[arg(long, requires = "from", default_value_t = 0.1)]
-    pub param_dt: f64,
+    /// (default 0.1, or the --sim file's param_dt_s).
+    #[arg(long, requires = "from")]
+    pub param_dt: Option<f64>,
     #[arg(long)]
     pub condition: Option<String>,
     /// Simulation definition (TOML, the [simulation] schema); flags override it.
@@ -132,6 +133,8 @@ pub fn run(args: Args) -> Result<()> {
                 initial: Default::default(),
                 gust: None,
                 wind: None,
+                start_s: None,
+                param_dt_s: None,
                 closed_loop: None,
                 keep: Vec::new(),
                 decimate: 1,
@@ -210,15 +213,12 @@ pub fn run(args: Args) -> Result<()> {
         );
         anyhow::ensure!(condition.is_none(), "a flight has no --condition");
         let flight = flexmc::model::flight::Flight::load(&target)?;
-        let th = flexmc::sim::varying::simulate_flight(
-            &flight,
-            start,
-            param_dt,
-            model.fidelity,
-            &def,
-            &source,
-            &base,
-        )?;
+        def.start_s = Some(start);
+        if let Some(p) = param_dt {
+            def.param_dt_s = Some(p);
+        }
+        let th =
+            flexmc::sim::varying::simulate_flight(&flight, model.fidelity, &def, &source, &base)?;
         let what = format!(
             "{} from {start} s to {} s",
             flight.def.name,

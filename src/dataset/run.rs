@@ -1069,6 +1069,12 @@ pub fn rerun_at(
             )
         })
         .collect::<Result<Vec<_>, _>>()?;
+    let flight_samplers = study
+        .vehicles
+        .iter()
+        .map(|sc| crate::study::evaluate::flight_sampler(&study, sc, m.samples, m.seed))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| RunError::Setup(e.to_string()))?;
     let mut out = Vec::new();
     for &id in ids {
         if id > m.samples {
@@ -1077,7 +1083,7 @@ pub fn rerun_at(
                 m.samples
             )));
         }
-        for (sc, s) in study.vehicles.iter().zip(&samplers) {
+        for ((sc, s), fs) in study.vehicles.iter().zip(&samplers).zip(&flight_samplers) {
             if let (Some(ts), Some(t)) = (times, sc.t_s) {
                 if !ts.contains(&t) {
                     continue;
@@ -1102,8 +1108,14 @@ pub fn rerun_at(
                 } else {
                     None
                 };
-                let history = match &sim_def {
-                    Some(sd) => Some(
+                let history = match (&sim_def, &sc.sim_flight, fs, sc.t_s) {
+                    (Some(sd), Some(fl), Some(fs), _) => Some(
+                        crate::study::evaluate::flight_history(
+                            &study, fl, fs, &sc.path, sd, id, dir,
+                        )
+                        .map_err(|e| format!("simulation at {condition}: {e}"))?,
+                    ),
+                    (Some(sd), _, _, None) => Some(
                         crate::sim::simulate::Simulation::new(
                             &v,
                             *cond,
@@ -1115,7 +1127,7 @@ pub fn rerun_at(
                         .and_then(|sim| sim.run(&sd.integrator))
                         .map_err(|e| format!("simulation at {condition}: {e}"))?,
                     ),
-                    None => None,
+                    _ => None,
                 };
                 Ok((margins, history))
             });

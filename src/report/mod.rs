@@ -435,12 +435,24 @@ fn nominal_histories(dataset: &Dataset) -> BTreeMap<(String, String), (Vec<f64>,
     out
 }
 
+/// `offset_s`: the flight time at t = 0 for a simulation over a flight (the charts
+/// are drawn against flight time), else None.
 fn envelope_chart(
     cond: &str,
     chan: &str,
     e: &Envelope,
     nominal: Option<&(Vec<f64>, Vec<f64>)>,
+    offset_s: Option<f64>,
 ) -> (String, String) {
+    let shift = |t: &[f64]| -> Vec<f64> { t.iter().map(|x| x + offset_s.unwrap_or(0.0)).collect() };
+    let et = shift(&e.t);
+    let nominal = nominal.map(|(t, v)| (shift(t), v.clone()));
+    let nominal = nominal.as_ref();
+    let x_label = if offset_s.is_some() {
+        "flight time (s)"
+    } else {
+        "time (s)"
+    };
     let fin = |v: &Vec<f64>| {
         v.iter()
             .cloned()
@@ -454,8 +466,8 @@ fn envelope_chart(
         .into_iter()
         .fold(f64::NEG_INFINITY, f64::max);
     let pad = 0.05 * (hi - lo).abs().max(1e-12);
-    let t0 = e.t.first().copied().unwrap_or(0.0);
-    let t1 = e.t.last().copied().unwrap_or(1.0);
+    let t0 = et.first().copied().unwrap_or(0.0);
+    let t1 = et.last().copied().unwrap_or(1.0);
     let unit = if e.unit.is_empty() {
         String::new()
     } else {
@@ -463,27 +475,27 @@ fn envelope_chart(
     };
     let mut c = Chart::new(
         &format!("{chan} at {cond}"),
-        "time (s)",
+        x_label,
         &format!("{chan}{unit}"),
         (t0, t1),
         (lo - pad, hi + pad),
     );
     c.band(
-        &e.t,
+        &et,
         &e.cols["min"],
         &e.cols["max"],
         "band-minmax",
         "#dde6f3",
     );
     c.band(
-        &e.t,
+        &et,
         &e.cols["p0_135"],
         &e.cols["p99_865"],
         "band-3sigma",
         "#9db4d8",
     );
     c.line(
-        &e.t,
+        &et,
         &e.cols["mean"],
         "curve mean",
         "stroke:#124;stroke-width:1.2",
@@ -620,8 +632,21 @@ flexmc {ver}.</p>"#,
         let nominal = nominal_histories(dataset);
         html.push_str("<h2>Time-history envelopes</h2>\n");
         for ((cond, chan), e) in &env {
-            let (s, cap) =
-                envelope_chart(cond, chan, e, nominal.get(&(cond.clone(), chan.clone())));
+            // A simulation over a flight: drawn against flight time, which is not
+            // itself charted.
+            if chan == "t_flight_s" {
+                continue;
+            }
+            let offset = env
+                .get(&(cond.clone(), "t_flight_s".to_string()))
+                .and_then(|f| Some(f.cols["mean"].first()? - f.t.first()?));
+            let (s, cap) = envelope_chart(
+                cond,
+                chan,
+                e,
+                nominal.get(&(cond.clone(), chan.clone())),
+                offset,
+            );
             figure(
                 &mut html,
                 &mut summary,

@@ -41,7 +41,18 @@ pub struct SimDef {
     /// Keep every n-th output row (1: all).
     #[serde(default = "one")]
     pub decimate: usize,
+    /// Over a flight: the flight time at which the simulation starts, s (it runs
+    /// `duration_s` from there, every parameter following the flight time).
+    #[serde(default)]
+    pub start_s: Option<f64>,
+    /// Over a flight: the spacing of the knot times at which the closed loop is built
+    /// (plus every breakpoint of the flight's tables), s; default 0.1.
+    #[serde(default)]
+    pub param_dt_s: Option<f64>,
 }
+
+/// Default knot spacing of a simulation over a flight, s.
+pub const DEFAULT_PARAM_DT_S: f64 = 0.1;
 
 fn one() -> usize {
     1

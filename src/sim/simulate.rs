@@ -610,6 +610,22 @@ impl Simulation {
         clock: Option<&FlightClock>,
     ) -> Result<Simulation, SimError> {
         let ctx = Ctx::new(source);
+        if clock.is_none() {
+            for (f, given) in [
+                ("start_s", def.start_s.is_some()),
+                ("param_dt_s", def.param_dt_s.is_some()),
+            ] {
+                if given {
+                    return Err(ctx.err(
+                        f,
+                        format!(
+                            "is for a simulation over a flight; {} is a vehicle",
+                            v.source
+                        ),
+                    ));
+                }
+            }
+        }
         let duration = ctx.positive("duration_s", def.duration_s)?;
         let out_dt = ctx.positive("output_dt_s", def.output_dt_s)?;
         if out_dt > duration {

@@ -34,6 +34,7 @@ use super::simulate::{
 };
 use crate::dynamics::nonlinear::NonlinearOptions;
 use crate::model::flight::Flight;
+use crate::model::vehicle::Vehicle;
 
 /// Builds the closed-loop system at knot k (its vehicle at the knot's flight time).
 pub type KnotBuilder<'a> = Box<dyn FnMut(usize) -> Result<Simulation, SimError> + 'a>;
@@ -326,28 +327,44 @@ impl Rhs for TimeVarying<'_> {
     }
 }
 
-/// Simulates `def` on `flight` from flight time `start_s` for `def.duration_s`, with
-/// knots every `param_dt_s` and at the flight's breakpoints (the `flexmc simulate
-/// <flight> --from --to` path; `fidelity` overrides the vehicle files').
-pub fn simulate_flight(
+/// The dispersed or nominal vehicle at a knot's flight time.
+pub type VehicleAt<'a> = Box<dyn FnMut(f64) -> Result<Vehicle, String> + 'a>;
+
+/// The time-varying system of `def` on `flight`: from `def.start_s` for
+/// `def.duration_s`, knots every `def.param_dt_s` and at the flight's breakpoints,
+/// the vehicle at each knot from `vehicle_at` (a flight's tracked vehicle, or a
+/// study's dispersed one).
+pub fn flight_system<'a>(
     flight: &Flight,
-    start_s: f64,
-    param_dt_s: f64,
-    fidelity: Option<crate::schema::vehicle::Fidelity>,
-    def: &SimDef,
-    source: &str,
-    base_dir: &Path,
-) -> Result<TimeHistory, SimError> {
+    def: &'a SimDef,
+    source: &'a str,
+    base_dir: &'a Path,
+    mut vehicle_at: VehicleAt<'a>,
+) -> Result<TimeVarying<'a>, SimError> {
     let ctx = super::simulate::Ctx::new(source);
-    let dt = ctx.positive("param_dt_s", param_dt_s)?;
+    let start_s = def.start_s.ok_or_else(|| {
+        ctx.err(
+            "start_s",
+            format!(
+                "a simulation over the flight {} needs the flight time it starts at, s",
+                flight.source
+            ),
+        )
+    })?;
+    let start_s = ctx.finite("start_s", start_s)?;
+    let dt = ctx.positive(
+        "param_dt_s",
+        def.param_dt_s
+            .unwrap_or(super::simulate::DEFAULT_PARAM_DT_S),
+    )?;
     let dur = ctx.positive("duration_s", def.duration_s)?;
     let (lo, hi) = flight.t_range();
     let end = start_s + dur;
     if !(start_s >= lo && end <= hi * (1.0 + 1e-12)) {
         return Err(ctx.err(
-            "window",
+            "start_s",
             format!(
-                "{start_s}..{end} s is outside the flight's mass states {lo}..{hi} s ({})",
+                "{start_s}..{end} s (start_s plus duration_s) is outside the flight's mass states {lo}..{hi} s ({})",
                 flight.source
             ),
         ));
@@ -360,13 +377,7 @@ pub fn simulate_flight(
     };
     let build: KnotBuilder = Box::new(move |k| {
         let t_s = times[k];
-        let mut v = flight.tracked_vehicle_at(t_s).map_err(|e| SimError::Knot {
-            t_s,
-            msg: e.to_string(),
-        })?;
-        if let Some(f) = fidelity {
-            v.def.model.fidelity = f;
-        }
+        let v = vehicle_at(t_s).map_err(|msg| SimError::Knot { t_s, msg })?;
         Simulation::build(
             &v,
             0,
@@ -378,10 +389,30 @@ pub fn simulate_flight(
             Some(&clock),
         )
     });
-    let tv = TimeVarying::new(&knots, build)?;
+    TimeVarying::new(&knots, build)
+}
+
+/// Simulates `def` on `flight` (the `flexmc simulate <flight> --from --to` path);
+/// `fidelity` overrides the vehicle files'.
+pub fn simulate_flight(
+    flight: &Flight,
+    fidelity: Option<crate::schema::vehicle::Fidelity>,
+    def: &SimDef,
+    source: &str,
+    base_dir: &Path,
+) -> Result<TimeHistory, SimError> {
+    let at: VehicleAt = Box::new(move |t_s| {
+        let mut v = flight.tracked_vehicle_at(t_s).map_err(|e| e.to_string())?;
+        if let Some(f) = fidelity {
+            v.def.model.fidelity = f;
+        }
+        Ok(v)
+    });
+    let tv = flight_system(flight, def, source, base_dir, at)?;
     let mut th = tv.run(&def.integrator)?;
-    let json = serde_json::to_string(def)
-        .map_err(|e| ctx.err("simulation", format!("cannot describe the run: {e}")))?;
+    let json = serde_json::to_string(def).map_err(|e| {
+        super::simulate::Ctx::new(source).err("simulation", format!("cannot describe the run: {e}"))
+    })?;
     th.metadata.insert("simulation".into(), json);
     th.metadata
         .insert("flight_file".into(), flight.source.clone());

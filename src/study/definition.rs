@@ -36,6 +36,9 @@ pub struct StudyCondition {
     pub name: String,
     /// The flight time, for a flight condition.
     pub t_s: Option<f64>,
+    /// The flight, on the first time of a flight condition when the study has a
+    /// `[simulation]`: the one time-varying simulation of the condition runs there.
+    pub sim_flight: Option<std::sync::Arc<crate::model::flight::Flight>>,
 }
 
 /// Most samples per chunk (a chunk's results are held in memory until written).
@@ -160,9 +163,16 @@ impl Study {
         let mut vehicles = Vec::new();
         for (ci, c) in def.conditions.iter().enumerate() {
             let f = format!("conditions[{ci}]");
-            // (path, vehicle, condition index, t_s) per analysed vehicle.
-            let mut here: Vec<(String, crate::model::vehicle::Vehicle, usize, Option<f64>)> =
-                Vec::new();
+            // (path, vehicle, condition index, t_s, flight to simulate) per analysed
+            // vehicle.
+            type Here = (
+                String,
+                crate::model::vehicle::Vehicle,
+                usize,
+                Option<f64>,
+                Option<std::sync::Arc<crate::model::flight::Flight>>,
+            );
+            let mut here: Vec<Here> = Vec::new();
             let mut cname = None;
             match (&c.vehicle, &c.flight) {
                 (Some(vp), None) => {
@@ -175,7 +185,7 @@ impl Study {
                     let vp = dir.join(vp);
                     let v = vehicle::load(&vp)?;
                     let k = v.condition_index(c.condition.as_deref())?;
-                    here.push((vp.display().to_string(), v, k, None));
+                    here.push((vp.display().to_string(), v, k, None, None));
                 }
                 (None, Some(fp)) => {
                     if c.condition.is_some() {
@@ -184,33 +194,44 @@ impl Study {
                             "a flight has one condition per flight time; give times_s".into(),
                         ));
                     }
-                    if def.simulation.is_some() {
-                        return Err(inv(
-                            "simulation",
-                            "a [simulation] over a flight condition (time-varying simulation) is not implemented yet; run it on vehicle conditions".into(),
-                        ));
-                    }
-                    let times = c.times_s.as_deref().ok_or_else(|| {
-                        inv(
-                            &format!("{f}.times_s"),
-                            "a flight condition needs times_s (start:step:end or a list), s".into(),
-                        )
-                    })?;
-                    let times = crate::model::flight::parse_times(times)
-                        .map_err(|e| inv(&format!("{f}.times_s"), e))?;
                     let fpath = dir.join(fp);
                     let flight = crate::model::flight::Flight::load(&fpath)?;
                     cname = Some(flight.def.name.clone());
-                    for t in times {
+                    let times = match (c.times_s.as_deref(), &def.simulation) {
+                        (Some(times), _) => crate::model::flight::parse_times(times)
+                            .map_err(|e| inv(&format!("{f}.times_s"), e))?,
+                        // A simulation only: the condition is the flight at its start.
+                        (None, Some(sd)) if !def.analysis.margins => {
+                            vec![sd.start_s.ok_or_else(|| {
+                                inv(
+                                    "simulation.start_s",
+                                    format!("a simulation over the flight {} needs the flight time it starts at, s", fpath.display()),
+                                )
+                            })?]
+                        }
+                        (None, _) => {
+                            return Err(inv(
+                                &format!("{f}.times_s"),
+                                "a flight condition needs times_s (start:step:end or a list), s"
+                                    .into(),
+                            ))
+                        }
+                    };
+                    let sim = def
+                        .simulation
+                        .as_ref()
+                        .map(|_| std::sync::Arc::new(flight.clone()));
+                    for (i, t) in times.into_iter().enumerate() {
                         let v = flight.vehicle_at(t)?;
-                        here.push((fpath.display().to_string(), v, 0, Some(t)));
+                        let sf = if i == 0 { sim.clone() } else { None };
+                        here.push((fpath.display().to_string(), v, 0, Some(t), sf));
                     }
                 }
                 _ => {
                     return Err(inv(&f, "give exactly one of vehicle and flight".into()));
                 }
             }
-            for (vp, v, k, t_s) in here {
+            for (vp, v, k, t_s, sim_flight) in here {
                 // The nominal vehicle's control is checked here, as `flexmc margins`
                 // checks it, so a bad gain or filter is refused before the run, not
                 // found in every sample's rejection message.
@@ -223,16 +244,28 @@ impl Study {
                         format!("{vp}: margins need a [control] section in the vehicle"),
                     ));
                 }
-                if let Some(sd) = &def.simulation {
-                    crate::sim::simulate::Simulation::new(
-                        &v,
-                        k,
-                        sd,
-                        &Default::default(),
-                        &name,
-                        dir,
-                    )
-                    .map_err(|e| match e {
+                let sim_check = match (&def.simulation, &sim_flight, t_s) {
+                    (Some(sd), Some(fl), _) => {
+                        // Builds the first knot: the definition's errors surface here.
+                        let at: crate::sim::varying::VehicleAt =
+                            Box::new(|t| fl.tracked_vehicle_at(t).map_err(|e| e.to_string()));
+                        Some(crate::sim::varying::flight_system(fl, sd, &name, dir, at).map(|_| ()))
+                    }
+                    (Some(sd), None, None) => Some(
+                        crate::sim::simulate::Simulation::new(
+                            &v,
+                            k,
+                            sd,
+                            &Default::default(),
+                            &name,
+                            dir,
+                        )
+                        .map(|_| ()),
+                    ),
+                    _ => None,
+                };
+                if let Some(r) = sim_check {
+                    r.map_err(|e| match e {
                         crate::sim::simulate::SimError::Input(f) => {
                             inv(&format!("simulation.{}", f.field), f.reason)
                         }
@@ -254,6 +287,7 @@ impl Study {
                     cond: k,
                     name,
                     t_s,
+                    sim_flight,
                 });
             }
         }

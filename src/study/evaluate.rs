@@ -69,6 +69,9 @@ pub struct SampleResult {
 #[derive(Debug)]
 pub struct Evaluator {
     samplers: Vec<Sampler>,
+    /// Per condition: the sampler of its flight's time-varying simulation (resolved
+    /// on the tracked definition at the start, whose mode order every knot shares).
+    flight_samplers: Vec<Option<Sampler>>,
     at: BreakAt,
     grid: GridOptions,
     simulation: Option<SimDef>,
@@ -120,9 +123,27 @@ impl Evaluator {
             }
             samplers.push(s);
         }
+        let mut flight_samplers = Vec::new();
+        for sc in &study.vehicles {
+            let s = flight_sampler(study, sc, n_samples, seed)?;
+            if let (Some(s), Some(first)) = (&s, samplers.first()) {
+                if first.columns() != s.columns() {
+                    return Err(EvaluateError::Conditions(format!(
+                        "{}: the dispersions resolve to different parameters on the simulated flight {} than in {} ({:?} vs {:?})",
+                        study.path,
+                        sc.path,
+                        study.vehicles[0].path,
+                        s.columns(),
+                        first.columns()
+                    )));
+                }
+            }
+            flight_samplers.push(s);
+        }
         let (at, grid) = study.analysis_settings();
         Ok(Evaluator {
             samplers,
+            flight_samplers,
             at,
             grid,
             simulation: study.def.simulation.clone(),
@@ -208,11 +229,23 @@ impl Evaluator {
             if let Some(sd) = &self.simulation {
                 // Straight to the simulation: the per-file run description that
                 // `simulate` serializes is dropped for dataset rows (the study text is
-                // the description).
-                let sim = Simulation::new(&v, *cond, sd, &Default::default(), &study.path, dir);
-                match sim.and_then(|s| s.run(&sd.integrator)) {
-                    Ok(th) => result.history = Some(th),
-                    Err(e) => {
+                // the description). A flight condition has one time-varying
+                // simulation, at its first time; its other times none.
+                let run = match (&sc.sim_flight, &self.flight_samplers[ci], sc.t_s) {
+                    (Some(fl), Some(s), _) => {
+                        Some(flight_history(study, fl, s, &sc.path, sd, id, dir))
+                    }
+                    (_, _, None) => Some(
+                        Simulation::new(&v, *cond, sd, &Default::default(), &study.path, dir)
+                            .and_then(|s| s.run(&sd.integrator))
+                            .map_err(|e| e.to_string()),
+                    ),
+                    _ => None,
+                };
+                match run {
+                    None => {}
+                    Some(Ok(th)) => result.history = Some(th),
+                    Some(Err(e)) => {
                         return end(
                             out,
                             SampleStatus::Failed,
@@ -233,4 +266,50 @@ impl Evaluator {
 pub fn evaluate_sample(study: &Study, sample_id: u64) -> Result<SampleResult, EvaluateError> {
     let e = Evaluator::new(study, study.def.samples, study.def.seed)?.with_responses(true);
     Ok(e.evaluate(study, sample_id))
+}
+
+/// The sampler of the time-varying simulation of `sc`'s flight, when it has one: built
+/// on the flight's tracked definition at the simulation's start.
+pub fn flight_sampler(
+    study: &Study,
+    sc: &crate::study::definition::StudyCondition,
+    n_samples: u64,
+    seed: u64,
+) -> Result<Option<Sampler>, EvaluateError> {
+    let (Some(fl), Some(sd)) = (&sc.sim_flight, &study.def.simulation) else {
+        return Ok(None);
+    };
+    let t0 = sd.start_s.unwrap_or(fl.t_range().0);
+    let nominal = fl
+        .tracked_vehicle_at(t0)
+        .map_err(|e| EvaluateError::Conditions(e.to_string()))?;
+    Ok(Some(Sampler::new(
+        &study.path,
+        &nominal.def,
+        &study.def.dispersions,
+        &study.def.correlations,
+        n_samples,
+        seed,
+        study.def.scheme,
+    )?))
+}
+
+/// Sample `id`'s time-varying simulation over `flight`: at every knot the flight's
+/// tracked vehicle with the sample's draws applied.
+pub fn flight_history(
+    study: &Study,
+    flight: &crate::model::flight::Flight,
+    sampler: &Sampler,
+    path: &str,
+    sd: &SimDef,
+    id: u64,
+    dir: &Path,
+) -> Result<TimeHistory, String> {
+    let at: crate::sim::varying::VehicleAt = Box::new(move |t| {
+        let nominal = flight.tracked_vehicle_at(t).map_err(|e| e.to_string())?;
+        sampler.apply(&nominal.def, path, id).vehicle
+    });
+    crate::sim::varying::flight_system(flight, sd, &study.path, dir, at)
+        .and_then(|tv| tv.run(&sd.integrator))
+        .map_err(|e| e.to_string())
 }
