@@ -1515,3 +1515,93 @@ fn largest_singular_value_matches_svd() {
         }
     }
 }
+
+/// σ̄ by nalgebra's SVD (independent of flexmc's Jacobi σ̄).
+fn svd_sigma(m: &DMatrix<C>, d: &[f64]) -> f64 {
+    let n = m.nrows();
+    let s = DMatrix::from_fn(n, n, |i, j| m[(i, j)] * (d[i] - d[j]).exp());
+    s.singular_values().max()
+}
+
+/// Golden-section minimum of a convex function on [a, b] (100 iterations: the
+/// bracket shrinks to 1e-19 of its width).
+fn golden(mut f: impl FnMut(f64) -> f64, mut a: f64, mut b: f64) -> f64 {
+    let r = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut x1, mut x2) = (b - r * (b - a), a + r * (b - a));
+    let (mut f1, mut f2) = (f(x1), f(x2));
+    for _ in 0..100 {
+        if f1 < f2 {
+            b = x2;
+            (x2, f2) = (x1, f1);
+            x1 = b - r * (b - a);
+            f1 = f(x1);
+        } else {
+            a = x1;
+            (x1, f1) = (x2, f2);
+            x2 = a + r * (b - a);
+            f2 = f(x2);
+        }
+    }
+    f1.min(f2)
+}
+
+/// μ's upper bound min_D σ̄(D M D⁻¹) (three scalar blocks) against a reference
+/// written here: σ̄(e^d M e^−d) is convex in d (Sezginer & Overton 1990), so nested
+/// golden sections over (d1, d2) ∈ [−25, 25]² find its minimum, with σ̄ from nalgebra's
+/// SVD. 150 seeded random complex 3×3 matrices: a third dense, a third with loop 0
+/// weakly coupled to the others (1e-3: the optimum on a ridge of repeated σ̄, where a
+/// plain coordinate search crawled for 36,000 steps on dispersed heavy-lift loops),
+/// a third one-way coupled (lower triangle 1e-7: the infimum only as d → ∞). Agreement
+/// to 1e-9 relative, never more than 1e-12 below the reference (it is an upper bound
+/// of the same minimum); 2×2 matrices against the 1-D minimum likewise.
+#[test]
+fn mu_upper_bound_matches_a_convex_reference_search() {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(20261218);
+    let mut worst: f64 = 0.0;
+    for k in 0..150 {
+        let mut m = DMatrix::from_fn(3, 3, |_, _| {
+            C::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0))
+        });
+        match k % 3 {
+            1 => {
+                for j in 1..3 {
+                    m[(0, j)] *= 1e-3;
+                    m[(j, 0)] *= 1e-3;
+                }
+            }
+            2 => {
+                for i in 0..3 {
+                    for j in 0..i {
+                        m[(i, j)] *= 1e-7;
+                    }
+                }
+            }
+            _ => {}
+        }
+        let reference = golden(
+            |d1| golden(|d2| svd_sigma(&m, &[0.0, d1, d2]), -25.0, 25.0),
+            -25.0,
+            25.0,
+        );
+        let mu = mu_upper(&m);
+        let rel = (mu - reference) / reference;
+        assert!(
+            rel < 1e-9 && rel > -1e-12,
+            "matrix {k}: mu {mu:e} vs {reference:e} ({rel:e})"
+        );
+        worst = worst.max(rel.abs());
+    }
+    for _ in 0..50 {
+        let m = DMatrix::from_fn(2, 2, |_, _| {
+            C::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0))
+        });
+        let reference = golden(|d1| svd_sigma(&m, &[0.0, d1]), -25.0, 25.0);
+        let rel = (mu_upper(&m) - reference) / reference;
+        assert!(rel < 1e-9 && rel > -1e-12, "2x2: {rel:e}");
+        worst = worst.max(rel.abs());
+    }
+    println!(
+        "mu upper bound vs the nested golden reference: worst relative difference {worst:.2e}"
+    );
+}

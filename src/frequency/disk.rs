@@ -71,15 +71,24 @@ where
 
 /// Upper bound of the structured singular value of M for diagonal complex scalar
 /// perturbations: min over positive diagonal D of σ̄(D M D⁻¹) (exact for up to three
-/// blocks). Coordinate search on log D.
+/// blocks). σ̄(e^d M e^−d) is convex in d (Sezginer & Overton 1990) but not smooth
+/// where the largest singular value is repeated — at the optimum, typically — so the
+/// search is a pattern search on log D over the coordinate directions and, for each
+/// pair, their sum and difference (a coordinate-only search crawls along the ridge of
+/// a repeated σ̄: tens of thousands of steps on weakly coupled loops). A move must
+/// improve σ̄ by 1e-12 relative; the step halves to 1e-7.
 pub fn mu_upper(m: &DMatrix<C64>) -> f64 {
     let n = m.nrows();
-    // One scratch matrix for the whole search (σ̄ runs ~100 times per μ).
+    // One scratch matrix for the whole search.
     let mut s = m.clone();
+    let mut e = vec![0.0; n];
     let mut sigma = |d: &[f64]| -> f64 {
+        for (e, d) in e.iter_mut().zip(d) {
+            *e = d.exp();
+        }
         for j in 0..n {
             for i in 0..n {
-                s[(i, j)] = m[(i, j)] * (d[i] - d[j]).exp();
+                s[(i, j)] = m[(i, j)] * (e[i] / e[j]);
             }
         }
         sigma_max(&s)
@@ -87,20 +96,31 @@ pub fn mu_upper(m: &DMatrix<C64>) -> f64 {
     if n == 1 {
         return m[(0, 0)].norm();
     }
+    // Directions on the free coordinates 1..n (d_0 = 0 fixes the scale).
+    let mut dirs: Vec<Vec<(usize, f64)>> = (1..n).map(|i| vec![(i, 1.0)]).collect();
+    for i in 1..n {
+        for j in i + 1..n {
+            dirs.push(vec![(i, 1.0), (j, 1.0)]);
+            dirs.push(vec![(i, 1.0), (j, -1.0)]);
+        }
+    }
     let mut d = vec![0.0; n];
     let mut best = sigma(&d);
     let mut step = 1.0;
+    let mut trial = vec![0.0; n];
     while step > 1e-7 {
         let mut improved = false;
-        for i in 1..n {
-            for s in [step, -step] {
-                d[i] += s;
-                let v = sigma(&d);
-                if v < best - 1e-15 * best {
+        for dir in &dirs {
+            for sg in [step, -step] {
+                trial.copy_from_slice(&d);
+                for &(i, c) in dir {
+                    trial[i] += sg * c;
+                }
+                let v = sigma(&trial);
+                if v < best * (1.0 - 1e-12) {
                     best = v;
+                    d.copy_from_slice(&trial);
                     improved = true;
-                } else {
-                    d[i] -= s;
                 }
             }
         }
