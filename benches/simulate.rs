@@ -1,6 +1,7 @@
 //! A 10-s closed-loop nonlinear simulation (RK4, 1 ms steps, 10 ms output) of each
 //! shipped vehicle with a gimbal wavelet, one core, including building the plant, at
-//! the vehicle's fidelity (`exact`) and at `paper`.
+//! the vehicle's fidelity (`exact`) and at `paper`; 10 s of the heavy-lift ascent
+//! flight through max q, time-varying and frozen.
 //! Run: `cargo bench --bench simulate`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -50,6 +51,53 @@ fn bench(c: &mut Criterion) {
             b.iter(|| simulate(black_box(&paper), 0, &def, "bench", Path::new(".")).unwrap())
         });
     }
+    // Time-varying (issue 18): 10 s of the heavy-lift ascent flight from 75 s through
+    // max q, knots every 0.1 s (and every trajectory/schedule row), against the same
+    // vehicle frozen at 75 s.
+    let flight = flexmc::model::flight::Flight::load(std::path::Path::new(
+        "dispersions/vehicles/heavy-lift-ascent/flight.toml",
+    ))
+    .expect("flight");
+    let mut def = SimDef {
+        duration_s: 10.0,
+        output_dt_s: 0.01,
+        integrator: IntegratorDef::Rk4 { dt_s: 1e-3 },
+        inputs: vec![InputDef::Wavelet {
+            actuator: "e_center_pitch".into(),
+            amp_rad: 0.1f64.to_radians(),
+            freq_hz: 1.0,
+            cycles: 3.0,
+            t0_s: 0.1,
+        }],
+        initial: Default::default(),
+        gust: None,
+        wind: None,
+        start_s: None,
+        param_dt_s: None,
+        closed_loop: None,
+        keep: Vec::new(),
+        decimate: 1,
+    };
+    let frozen = flight.tracked_vehicle_at(75.0).expect("vehicle at 75 s");
+    g.bench_function("heavy-lift-ascent: 10 s frozen at 75 s, RK4 1 ms", |b| {
+        b.iter(|| simulate(black_box(&frozen), 0, &def, "bench", Path::new(".")).unwrap())
+    });
+    def.start_s = Some(75.0);
+    g.bench_function(
+        "heavy-lift-ascent: 10 s time-varying from 75 s, knots 0.1 s, RK4 1 ms",
+        |b| {
+            b.iter(|| {
+                flexmc::sim::varying::simulate_flight(
+                    black_box(&flight),
+                    None,
+                    &def,
+                    "bench",
+                    Path::new("."),
+                )
+                .unwrap()
+            })
+        },
+    );
     g.finish();
 }
 

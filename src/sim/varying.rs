@@ -22,8 +22,9 @@
 //! the blended command c_a + w (c_b − c_a) at each accepted step; the loop and actuator
 //! delays themselves must not change along the window. Output rows are blended alike
 //! and carry the flight time in `t_flight_s` (t stays the time from the start, on
-//! which inputs, gusts and the output grid are defined). At most three knot systems
-//! are alive: memory does not grow with the window.
+//! which inputs, gusts and the output grid are defined). Only the knots the current
+//! step reaches are alive (knots behind the last accepted step are dropped): memory
+//! does not grow with the window.
 
 use std::collections::BTreeMap;
 use std::path::Path;
