@@ -968,3 +968,83 @@ fn interpolation_in_propellant_consumed_follows_the_burnt_mass() {
     let e = flight("plain", "", &traj).unwrap_err().to_string();
     assert!(e.contains("mass_kg") && e.contains("propellant"), "{e}");
 }
+
+/// Trajectory columns for thrust and the eq. (36) matrices: a `throttle` fraction
+/// scales every effector's thrust, a definition-path column (`effectors[engine].
+/// thrust_n`, `conditions[0].aero.k_tr[2][1]`) sets that number. Half-way between rows
+/// the Greensite flight's margins equal, bit for bit, those of the Greensite file
+/// edited by hand to the same numbers; a path that names nothing is refused, naming
+/// the column.
+#[test]
+fn trajectory_columns_set_the_thrust_and_the_aero_matrices() {
+    let dir = common::scratch("flight", "thrust-columns");
+    let text = std::fs::read_to_string("dispersions/vehicles/greensite-maxq.toml").unwrap();
+    // Matrix-form aero needs its moment reference (here the centre of pressure).
+    let zero = "k_tr = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]\nmoment_ref_m = [20.23, 0.0, 0.0]";
+    let text = text.replace(
+        "cp_m = [20.23, 0.0, 0.0]",
+        &format!("cp_m = [20.23, 0.0, 0.0]\n{zero}"),
+    );
+    assert!(text.contains(zero));
+    let veh = dir.join("greensite-ktr.toml");
+    std::fs::write(&veh, &text).unwrap();
+    let flight = |name: &str, csv: &str| {
+        std::fs::write(dir.join(format!("{name}.csv")), csv).unwrap();
+        let mut s = format!("name = \"{name}\"\n[trajectory]\nfile = \"{name}.csv\"\n");
+        for t in [0.0, 10.0] {
+            s.push_str(&format!(
+                "\n[[mass_states]]\nt_s = {t:?}\nvehicle = {:?}\n",
+                veh.display().to_string()
+            ));
+        }
+        let p = dir.join(format!("{name}.toml"));
+        std::fs::write(&p, s).unwrap();
+        Flight::load(&p)
+    };
+    // By hand: the file with the thrust and k_tr[2][1] of t = 5 s.
+    let by_hand = |thrust: f64, k21: f64| {
+        let mut d = load_definition(&veh).unwrap();
+        d.effectors[0].thrust_n = Some(thrust);
+        d.conditions[0]
+            .aero
+            .as_mut()
+            .unwrap()
+            .k_tr
+            .as_mut()
+            .unwrap()[2][1] = k21;
+        Vehicle::new(d, "by hand").unwrap()
+    };
+    let bits = |v: &Vehicle| margins(v).iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let f = flight(
+        "throttle",
+        "t_s,velocity_m_s,dynamic_pressure_pa,axial_force_other_n,throttle,conditions[0].aero.k_tr[2][1]\n\
+         0,937.7,80000,190000,1.0,0\n10,937.7,80000,190000,0.5,2.0e5\n",
+    )
+    .unwrap();
+    let v = f.vehicle_at(5.0).unwrap();
+    assert_eq!(v.def.effectors[0].thrust_n, Some(1.52e6 * 0.75));
+    assert_eq!(bits(&v), bits(&by_hand(1.52e6 * 0.75, 1.0e5)));
+    // Both columns matter: without either number the margins differ.
+    assert_ne!(bits(&v), bits(&by_hand(1.52e6 * 0.75, 0.0)));
+    assert_ne!(bits(&v), bits(&by_hand(1.52e6, 1.0e5)));
+    let f = flight(
+        "thrust",
+        "t_s,velocity_m_s,dynamic_pressure_pa,axial_force_other_n,effectors[engine].thrust_n\n\
+         0,937.7,80000,190000,1.5e6\n10,937.7,80000,190000,1.0e6\n",
+    )
+    .unwrap();
+    assert_eq!(
+        bits(&f.vehicle_at(5.0).unwrap()),
+        bits(&by_hand(1.25e6, 0.0))
+    );
+    let e = flight(
+        "bad",
+        "t_s,velocity_m_s,dynamic_pressure_pa,effectors[booster].thrust_n\n0,900,8e4,1e6\n10,900,8e4,1e6\n",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("effectors[booster].thrust_n") && e.contains("booster"),
+        "{e}"
+    );
+}

@@ -66,8 +66,9 @@ pub struct Flight {
 }
 
 /// Trajectory columns besides `t_s`.
-pub const TRAJECTORY_COLUMNS: [&str; 8] = [
+pub const TRAJECTORY_COLUMNS: [&str; 9] = [
     "velocity_m_s",
+    "throttle",
     "altitude_m",
     "mach",
     "mass_kg",
@@ -222,7 +223,7 @@ impl Flight {
             states.push((ms.t_s, vname, vdef));
         }
         let trajectory = match &def.trajectory {
-            Some(t) => Some(read_trajectory(&dir.join(&t.file))?),
+            Some(t) => Some(read_trajectory(&dir.join(&t.file), &values[0])?),
             None => None,
         };
         let aero_table = match &def.aero_table {
@@ -847,9 +848,14 @@ fn read_schedule(path: &Path, sample: &Value) -> Result<(Vec<String>, Vec<Vec<f6
 }
 
 /// Reads a trajectory table: `t_s` strictly increasing, `velocity_m_s` and
-/// `dynamic_pressure_pa` required, the other [`TRAJECTORY_COLUMNS`] optional, nothing
-/// else (a misspelt column is refused, not ignored).
-fn read_trajectory(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), InputError> {
+/// `dynamic_pressure_pa` required, the other [`TRAJECTORY_COLUMNS`] optional, and any
+/// column named by a definition path with a dot (`effectors[e_center].thrust_n`,
+/// `conditions[0].aero.c_tv[2][2]`: thrust per effector, the eq. 36 matrices), checked
+/// on `sample`; nothing else (a misspelt column is refused, not ignored).
+fn read_trajectory(
+    path: &Path,
+    sample: &Value,
+) -> Result<(Vec<String>, Vec<Vec<f64>>), InputError> {
     let shown = path.display().to_string();
     let c = Ctx::new(&shown);
     let (names, cols) =
@@ -864,12 +870,17 @@ fn read_trajectory(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), InputErr
         )
     })?;
     out_cols.push(cols[t].clone());
-    for n in &names {
-        if n != "t_s" && !TRAJECTORY_COLUMNS.contains(&n.as_str()) {
+    let mut paths = Vec::new();
+    let mut probe = sample.clone();
+    for (i, n) in names.iter().enumerate() {
+        if n.contains('.') {
+            path_mut(&mut probe, n).map_err(|e| c.err(n.clone(), e))?;
+            paths.push(i);
+        } else if n != "t_s" && !TRAJECTORY_COLUMNS.contains(&n.as_str()) {
             return Err(c.err(
                 n.clone(),
                 format!(
-                    "unknown trajectory column (known: t_s, {})",
+                    "unknown trajectory column (known: t_s, {}, or a definition path such as effectors[NAME].thrust_n)",
                     TRAJECTORY_COLUMNS.join(", ")
                 ),
             ));
@@ -886,6 +897,10 @@ fn read_trajectory(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), InputErr
             }
             None => {}
         }
+    }
+    for i in paths {
+        out_names.push(names[i].clone());
+        out_cols.push(cols[i].clone());
     }
     let ts = &out_cols[0];
     if ts.len() < 2 {
@@ -910,7 +925,7 @@ fn read_trajectory(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), InputErr
         }
         let bad = match n.as_str() {
             "velocity_m_s" | "mass_kg" => col.iter().position(|v| *v <= 0.0),
-            "dynamic_pressure_pa" => col.iter().position(|v| *v < 0.0),
+            "dynamic_pressure_pa" | "throttle" => col.iter().position(|v| *v < 0.0),
             _ => None,
         };
         if let Some(r) = bad {
@@ -962,9 +977,13 @@ fn apply_trajectory(
     };
     cond.name = format!("t={t_s}s");
     let mut mach = None;
+    let mut throttle = None;
+    let mut paths = Vec::new();
     for (n, col) in names.iter().zip(cols).skip(1) {
         let v = at(col);
         match n.as_str() {
+            "throttle" => throttle = Some(v),
+            p if p.contains('.') => paths.push((p, v)),
             "velocity_m_s" => cond.velocity_m_s = v,
             "dynamic_pressure_pa" => cond.dynamic_pressure_pa = v,
             "axial_force_other_n" => cond.axial_force_other_n = v,
@@ -976,6 +995,32 @@ fn apply_trajectory(
         }
     }
     def.conditions = vec![cond];
+    // A throttle fraction scales every effector's thrust (the mass state's, as
+    // interpolated); a thrust path column then sets its effector's outright.
+    if let Some(f) = throttle {
+        for e in &mut def.effectors {
+            if let Some(t) = e.thrust_n.as_mut() {
+                *t *= f;
+            }
+        }
+    }
+    if !paths.is_empty() {
+        let mut v = serde_json::to_value(&*def).map_err(|e| {
+            c.err(
+                "trajectory",
+                format!("cannot represent the definition: {e}"),
+            )
+        })?;
+        for (p, x) in paths {
+            *path_mut(&mut v, p).map_err(|e| c.err(format!("trajectory.{p}"), e))? = Value::from(x);
+        }
+        *def = serde_json::from_value(v).map_err(|e| {
+            c.err(
+                "trajectory",
+                format!("the definition with the trajectory's paths: {e}"),
+            )
+        })?;
+    }
     Ok(mach)
 }
 
