@@ -1048,3 +1048,69 @@ fn trajectory_columns_set_the_thrust_and_the_aero_matrices() {
         "{e}"
     );
 }
+
+/// Mass states as inline overrides: a state without a vehicle file takes the previous
+/// state's file with its `set` paths (numbers and arrays) applied. At its time the
+/// flight is, bit for bit, the Greensite file edited by hand to those values; half-way
+/// its margins are those of the hand-edited file with each overridden number
+/// interpolated. A negative mass, a path to nothing and a first state without a file
+/// are refused, naming the state and the field.
+#[test]
+fn mass_states_given_as_inline_overrides_of_the_previous_file() {
+    let dir = common::scratch("flight", "inline-states");
+    let g = std::fs::canonicalize("dispersions/vehicles/greensite-maxq.toml").unwrap();
+    let write = |name: &str, second: &str| {
+        let s = format!(
+            "name = \"{name}\"\n\n[[mass_states]]\nt_s = 0.0\nvehicle = {:?}\n\n[[mass_states]]\nt_s = 10.0\n{second}",
+            g.display().to_string()
+        );
+        let p = dir.join(format!("{name}.toml"));
+        std::fs::write(&p, s).unwrap();
+        p
+    };
+    let set = "[mass_states.set]\n\"base.mass_kg\" = 55840.0\n\"slosh[fuel].freq_hz\" = 1.0\n\
+               \"modes[bend1_pitch].freq_hz\" = 3.4\n\"effectors[engine].thrust_n\" = 1.4e6\n\
+               \"gridpoints[imu].phi\" = [[0.0, 0.0], [0.0, 0.9], [0.9, 0.0]]\n";
+    let f = Flight::load(&write("inline", set)).unwrap();
+    let by_hand = |w: f64| {
+        let mut d = load_definition(&g).unwrap();
+        let mix = |a: f64, b: f64| if a == b { a } else { (1.0 - w) * a + w * b };
+        d.base.mass_kg = mix(d.base.mass_kg, 55840.0);
+        d.slosh[0].freq_hz = mix(d.slosh[0].freq_hz, 1.0);
+        d.modes[0].freq_hz = mix(d.modes[0].freq_hz, 3.4);
+        d.effectors[0].thrust_n = Some(mix(d.effectors[0].thrust_n.unwrap(), 1.4e6));
+        let imu = d.gridpoints.iter_mut().find(|p| p.name == "imu").unwrap();
+        imu.phi[1][1] = mix(imu.phi[1][1], 0.9);
+        imu.phi[2][0] = mix(imu.phi[2][0], 0.9);
+        Vehicle::new(d, "by hand").unwrap()
+    };
+    let bits = |v: &Vehicle| margins(v).iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&f.vehicle_at(10.0).unwrap()), bits(&by_hand(1.0)));
+    assert_eq!(bits(&f.vehicle_at(5.0).unwrap()), bits(&by_hand(0.5)));
+    assert_ne!(bits(&by_hand(0.5)), bits(&by_hand(0.0)));
+    let e = Flight::load(&write(
+        "neg",
+        "[mass_states.set]\n\"base.mass_kg\" = -1.0\n",
+    ))
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("mass_states[1].set") && e.contains("base.mass_kg"),
+        "{e}"
+    );
+    let e = Flight::load(&write(
+        "nothing",
+        "[mass_states.set]\n\"slosh[lox].mass_kg\" = 1.0\n",
+    ))
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("mass_states[1].set.slosh[lox].mass_kg"), "{e}");
+    let p = dir.join("first.toml");
+    std::fs::write(
+        &p,
+        "name = \"first\"\n[[mass_states]]\nt_s = 0.0\n[[mass_states]]\nt_s = 1.0\n",
+    )
+    .unwrap();
+    let e = Flight::load(&p).unwrap_err().to_string();
+    assert!(e.contains("mass_states[0].vehicle"), "{e}");
+}

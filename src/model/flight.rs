@@ -158,6 +158,7 @@ impl Flight {
         let mut owns: Vec<VehicleFile> = Vec::new();
         let mut values: Vec<Value> = Vec::new();
         let mut state_mass_kg: Vec<f64> = Vec::new();
+        let mut last_file: Option<String> = None;
         for (k, ms) in def.mass_states.iter().enumerate() {
             c.finite(&format!("mass_states[{k}].t_s"), ms.t_s)?;
             if let Some((t0, _, _)) = states.last() {
@@ -168,9 +169,39 @@ impl Flight {
                     ));
                 }
             }
-            let vp = dir.join(&ms.vehicle);
-            let vname = vp.display().to_string();
+            let file = match (&ms.vehicle, last_file.as_ref()) {
+                (Some(f), _) => f.clone(),
+                (None, Some(f)) => f.clone(),
+                (None, None) => {
+                    return Err(c.err(
+                        format!("mass_states[{k}].vehicle"),
+                        "the first mass state needs a vehicle file (later ones default to the previous state's)",
+                    ))
+                }
+            };
+            last_file = Some(file.clone());
+            let vp = dir.join(&file);
             let (mut vdef, beam) = load_definition_and_beam(&vp)?;
+            let vname = if ms.set.is_empty() {
+                vp.display().to_string()
+            } else {
+                format!("{} with mass_states[{k}].set", vp.display())
+            };
+            if !ms.set.is_empty() {
+                let mut v = serde_json::to_value(&vdef).map_err(|e| {
+                    c.err(
+                        format!("mass_states[{k}]"),
+                        format!("cannot represent {}: {e}", vp.display()),
+                    )
+                })?;
+                for (p, x) in &ms.set {
+                    let field = format!("mass_states[{k}].set.{p}");
+                    let x = serde_json::to_value(x).map_err(|e| c.err(&field, e.to_string()))?;
+                    set_path(&mut v, p, x).map_err(|e| c.err(&field, e))?;
+                }
+                vdef = serde_json::from_value(v)
+                    .map_err(|e| c.err(format!("mass_states[{k}].set"), e.to_string()))?;
+            }
             if vdef.elastic_matrices.is_some() {
                 return Err(c.err(
                     format!("mass_states[{k}].vehicle"),
@@ -182,9 +213,10 @@ impl Flight {
             // Beam stations when this state and the previous have the same beam
             // stations, else the gridpoints.
             let mut own = vdef.clone();
-            let mut basis = match &beam {
-                Some(b) => beam_basis(b),
-                None => gridpoint_basis(&vdef),
+            // Overrides may change the gridpoint shapes: track those then.
+            let mut basis = match (&beam, ms.set.is_empty()) {
+                (Some(b), true) => beam_basis(b),
+                _ => gridpoint_basis(&vdef),
             };
             if let Some((t0, prev_name, prev)) = states.last() {
                 let prev_basis: &Basis = bases.last().expect("a basis per state");
@@ -755,6 +787,15 @@ fn table_at(xs: &[f64], ys: &[f64], x: f64) -> Option<f64> {
 /// The number at `path` (`a.b[sel].c`, a list element selected by its `name` or
 /// `axis`, or by index) of a definition as JSON.
 fn path_mut<'a>(v: &'a mut Value, path: &str) -> Result<&'a mut Value, String> {
+    let cur = path_value(v, path)?;
+    if !cur.is_number() {
+        return Err(format!("'{path}' is not a number of the definition"));
+    }
+    Ok(cur)
+}
+
+/// The value at `path`, whatever it is.
+fn path_value<'a>(v: &'a mut Value, path: &str) -> Result<&'a mut Value, String> {
     let mut cur = v;
     for seg in path.split('.') {
         let (key, mut rest) = match seg.find('[') {
@@ -791,10 +832,29 @@ fn path_mut<'a>(v: &'a mut Value, path: &str) -> Result<&'a mut Value, String> {
             cur = &mut arr[i];
         }
     }
-    if !cur.is_number() {
-        return Err(format!("'{path}' is not a number of the definition"));
-    }
     Ok(cur)
+}
+
+/// Sets the number or array at `path` to `x`, which must have the same shape (an
+/// array of numbers as deep and as long as the definition's; numbers anywhere).
+fn set_path(v: &mut Value, path: &str, x: Value) -> Result<(), String> {
+    fn same_shape(a: &Value, b: &Value) -> bool {
+        match (a, b) {
+            (Value::Number(_), Value::Number(_)) => true,
+            (Value::Array(p), Value::Array(q)) => {
+                p.len() == q.len() && p.iter().zip(q).all(|(p, q)| same_shape(p, q))
+            }
+            _ => false,
+        }
+    }
+    let leaf = path_value(v, path)?;
+    if !same_shape(leaf, &x) {
+        return Err(format!(
+            "'{path}': {x} does not have the shape of the definition's {leaf}"
+        ));
+    }
+    *leaf = x;
+    Ok(())
 }
 
 /// A table's first column: at least two rows, finite and strictly increasing (the

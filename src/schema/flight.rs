@@ -69,14 +69,23 @@ pub struct TrajectoryRef {
     pub file: String,
 }
 
-/// The vehicle at one flight time.
+/// The vehicle at one flight time: a vehicle file, and/or inline overrides of its
+/// numbers.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MassState {
     /// Flight time, s.
     pub t_s: f64,
-    /// Vehicle file, relative to the flight file.
-    pub vehicle: String,
+    /// Vehicle file, relative to the flight file (default: the previous state's file;
+    /// the first state must name one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vehicle: Option<String>,
+    /// Inline overrides of the mass-varying fields: definition paths (as in a
+    /// schedule: `base.mass_kg`, `slosh[lox1].freq_hz`, `modes[bend1].freq_hz`,
+    /// `gridpoints[imu].phi`, `effectors[e_center].thrust_n`) to the value at this
+    /// time (a number, or an array for a vector, matrix or mode-shape row set).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub set: std::collections::BTreeMap<String, toml::Value>,
 }
 
 /// `[mode_tracking]`: how modes of neighbouring mass states are matched.
