@@ -9,6 +9,21 @@ use flexmc::sim::simulate::{simulate, InputDef, IntegratorDef, SimDef};
 use std::hint::black_box;
 use std::path::Path;
 
+/// 10 s, RK4 at 1 ms, a 0.1° three-cycle 1-Hz wavelet on `actuator` at 0.1 s.
+fn wavelet_def(actuator: &str) -> SimDef {
+    SimDef {
+        integrator: IntegratorDef::Rk4 { dt_s: 1e-3 },
+        inputs: vec![InputDef::Wavelet {
+            actuator: actuator.into(),
+            amp_rad: 0.1f64.to_radians(),
+            freq_hz: 1.0,
+            cycles: 3.0,
+            t0_s: 0.1,
+        }],
+        ..SimDef::new(10.0)
+    }
+}
+
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("simulate");
     g.sample_size(20);
@@ -20,26 +35,7 @@ fn bench(c: &mut Criterion) {
         ),
     ] {
         let v = flexmc::model::vehicle::load(file).expect("vehicle");
-        let def = SimDef {
-            duration_s: 10.0,
-            output_dt_s: 0.01,
-            integrator: IntegratorDef::Rk4 { dt_s: 1e-3 },
-            inputs: vec![InputDef::Wavelet {
-                actuator: actuator.into(),
-                amp_rad: 0.1f64.to_radians(),
-                freq_hz: 1.0,
-                cycles: 3.0,
-                t0_s: 0.1,
-            }],
-            initial: Default::default(),
-            gust: None,
-            wind: None,
-            start_s: None,
-            param_dt_s: None,
-            closed_loop: None,
-            keep: Vec::new(),
-            decimate: 1,
-        };
+        let def = wavelet_def(actuator);
         g.bench_function(format!("{}: 10 s, RK4 1 ms", v.def.name), |b| {
             b.iter(|| simulate(black_box(&v), 0, &def, "bench", Path::new(".")).unwrap())
         });
@@ -58,26 +54,7 @@ fn bench(c: &mut Criterion) {
         "dispersions/vehicles/heavy-lift-ascent/flight.toml",
     ))
     .expect("flight");
-    let mut def = SimDef {
-        duration_s: 10.0,
-        output_dt_s: 0.01,
-        integrator: IntegratorDef::Rk4 { dt_s: 1e-3 },
-        inputs: vec![InputDef::Wavelet {
-            actuator: "e_center_pitch".into(),
-            amp_rad: 0.1f64.to_radians(),
-            freq_hz: 1.0,
-            cycles: 3.0,
-            t0_s: 0.1,
-        }],
-        initial: Default::default(),
-        gust: None,
-        wind: None,
-        start_s: None,
-        param_dt_s: None,
-        closed_loop: None,
-        keep: Vec::new(),
-        decimate: 1,
-    };
+    let mut def = wavelet_def("e_center_pitch");
     let frozen = flight.tracked_vehicle_at(75.0).expect("vehicle at 75 s");
     g.bench_function("heavy-lift-ascent: 10 s frozen at 75 s, RK4 1 ms", |b| {
         b.iter(|| simulate(black_box(&frozen), 0, &def, "bench", Path::new(".")).unwrap())

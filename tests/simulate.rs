@@ -33,18 +33,10 @@ fn wavelet(amp_rad: f64) -> InputDef {
 
 fn def(duration_s: f64, inputs: Vec<InputDef>) -> SimDef {
     SimDef {
-        duration_s,
         output_dt_s: 0.01,
         integrator: IntegratorDef::Rk4 { dt_s: 5e-4 },
         inputs,
-        initial: Default::default(),
-        gust: None,
-        wind: None,
-        start_s: None,
-        param_dt_s: None,
-        closed_loop: None,
-        keep: Vec::new(),
-        decimate: 1,
+        ..SimDef::new(duration_s)
     }
 }
 

@@ -68,18 +68,10 @@ fn wavelet_u(amp_rad: f64, t: f64) -> Vec<f64> {
 
 fn def(duration_s: f64, integrator: IntegratorDef, inputs: Vec<InputDef>) -> SimDef {
     SimDef {
-        duration_s,
         output_dt_s: 0.01,
         integrator,
         inputs,
-        initial: Default::default(),
-        gust: None,
-        wind: None,
-        start_s: None,
-        param_dt_s: None,
-        closed_loop: None,
-        keep: Vec::new(),
-        decimate: 1,
+        ..SimDef::new(duration_s)
     }
 }
 

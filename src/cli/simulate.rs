@@ -120,25 +120,11 @@ pub fn run(args: Args) -> Result<()> {
             )
         }
         None => (
-            SimDef {
-                duration_s: match (from, to) {
-                    (Some(a), Some(b)) => b - a,
-                    _ => duration.context(
-                        "--duration is required (or give --sim FILE, or --from and --to)",
-                    )?,
-                },
-                output_dt_s: 0.01,
-                integrator: IntegratorDef::default(),
-                inputs: Vec::new(),
-                initial: Default::default(),
-                gust: None,
-                wind: None,
-                start_s: None,
-                param_dt_s: None,
-                closed_loop: None,
-                keep: Vec::new(),
-                decimate: 1,
-            },
+            SimDef::new(match (from, to) {
+                (Some(a), Some(b)) => b - a,
+                _ => duration
+                    .context("--duration is required (or give --sim FILE, or --from and --to)")?,
+            }),
             PathBuf::from("."),
         ),
     };

@@ -51,6 +51,28 @@ pub struct SimDef {
     pub param_dt_s: Option<f64>,
 }
 
+impl SimDef {
+    /// A simulation of `duration_s` with every other setting at its default: output
+    /// every 0.01 s, RK4 at 1 ms, no inputs, gust or wind, zero initial state, the
+    /// loops closed when the vehicle has `[control]`, every channel and row kept.
+    pub fn new(duration_s: f64) -> SimDef {
+        SimDef {
+            duration_s,
+            output_dt_s: default_output_dt(),
+            integrator: IntegratorDef::default(),
+            inputs: Vec::new(),
+            initial: BTreeMap::new(),
+            gust: None,
+            wind: None,
+            closed_loop: None,
+            keep: Vec::new(),
+            decimate: one(),
+            start_s: None,
+            param_dt_s: None,
+        }
+    }
+}
+
 /// Default knot spacing of a simulation over a flight, s.
 pub const DEFAULT_PARAM_DT_S: f64 = 0.1;
 

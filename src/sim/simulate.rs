@@ -546,6 +546,14 @@ pub(crate) fn kept_channels(
     Ok(keep)
 }
 
+/// The integrator statistics as the JSON of a time history's metadata.
+pub(crate) fn stats_json(stats: &Stats) -> String {
+    format!(
+        "{{\"steps\": {}, \"rejected\": {}, \"evaluations\": {}}}",
+        stats.steps, stats.rejected, stats.evaluations
+    )
+}
+
 /// Integrates `rhs` over `grid` with the simulation's integrator; adaptive steps are
 /// capped at the shortest command delay `min_delay_s` (every delayed lookup must land
 /// in accepted history).
@@ -912,13 +920,7 @@ impl Simulation {
         let mut metadata = BTreeMap::new();
         metadata.insert("vehicle_file".into(), self.plant.vehicle.clone());
         metadata.insert("condition".into(), self.plant.condition.clone());
-        metadata.insert(
-            "integrator_stats".into(),
-            format!(
-                "{{\"steps\": {}, \"rejected\": {}, \"evaluations\": {}}}",
-                stats.steps, stats.rejected, stats.evaluations
-            ),
-        );
+        metadata.insert("integrator_stats".into(), stats_json(&stats));
         Ok(self.rec.finish(stats, metadata, Vec::new()))
     }
 }

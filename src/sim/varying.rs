@@ -235,10 +235,7 @@ impl<'a> TimeVarying<'a> {
         }
         metadata.insert(
             "integrator_stats".into(),
-            format!(
-                "{{\"steps\": {}, \"rejected\": {}, \"evaluations\": {}}}",
-                stats.steps, stats.rejected, stats.evaluations
-            ),
+            super::simulate::stats_json(&stats),
         );
         metadata.insert(
             "time_varying".into(),
