@@ -13,7 +13,7 @@ use flexmc::Lti;
 use nalgebra::DVector;
 
 mod common;
-use common::linear::linear_closed_loop;
+use common::linear::{linear_closed_loop, wavelet_u};
 
 const GREENSITE: &str = "dispersions/vehicles/greensite-maxq.toml";
 
@@ -65,16 +65,7 @@ impl<F: Fn(f64) -> Vec<f64>> Rhs for LinearSim<F> {
 /// Linear response on `grid`, one Vec per output.
 fn linear_response(v: &Vehicle, amp_rad: f64, grid: &[f64]) -> (Vec<Vec<f64>>, Vec<String>) {
     let (sys, names) = linear_closed_loop(v, 8);
-    let prof = move |t: f64| {
-        let tau = t - 0.1;
-        let w = 2.0 * std::f64::consts::PI;
-        let a = if (0.0..3.0).contains(&tau) {
-            amp_rad * (w * tau).sin() * 0.5 * (1.0 - (w * tau / 3.0).cos())
-        } else {
-            0.0
-        };
-        vec![a, 0.0]
-    };
+    let prof = move |t: f64| wavelet_u(amp_rad, t);
     let (c, d) = (sys.c.clone(), sys.d.clone());
     let mut sim = LinearSim { sys, u: prof };
     let mut out = vec![Vec::new(); names.len()];

@@ -8,7 +8,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use common::linear::linear_closed_loop;
+use common::linear::{linear_closed_loop, wavelet_u};
 use flexmc::model::flight::Flight;
 use flexmc::model::vehicle::load;
 use flexmc::sim::integrate::{rk4, Rhs};
@@ -52,18 +52,6 @@ fn wavelet(amp_rad: f64) -> InputDef {
         cycles: 3.0,
         t0_s: 0.1,
     }
-}
-
-/// The wavelet of [`wavelet`] as the linear model's actuator commands.
-fn wavelet_u(amp_rad: f64, t: f64) -> Vec<f64> {
-    let tau = t - 0.1;
-    let w = 2.0 * std::f64::consts::PI;
-    let a = if (0.0..3.0).contains(&tau) {
-        amp_rad * (w * tau).sin() * 0.5 * (1.0 - (w * tau / 3.0).cos())
-    } else {
-        0.0
-    };
-    vec![a, 0.0]
 }
 
 fn def(duration_s: f64, integrator: IntegratorDef, inputs: Vec<InputDef>) -> SimDef {

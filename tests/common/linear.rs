@@ -75,3 +75,16 @@ pub fn linear_closed_loop(v: &Vehicle, pade_order: usize) -> (Lti, Vec<String>) 
         .collect();
     (dg.build(&outs).expect("no algebraic loop"), names)
 }
+
+/// The gimbal wavelet of the simulation tests (amplitude `amp_rad`, 1 Hz, three
+/// cycles from 0.1 s) as the linear model's two actuator commands (pitch, yaw) at t.
+pub fn wavelet_u(amp_rad: f64, t: f64) -> Vec<f64> {
+    let tau = t - 0.1;
+    let w = 2.0 * std::f64::consts::PI;
+    let a = if (0.0..3.0).contains(&tau) {
+        amp_rad * (w * tau).sin() * 0.5 * (1.0 - (w * tau / 3.0).cos())
+    } else {
+        0.0
+    };
+    vec![a, 0.0]
+}
