@@ -13,22 +13,12 @@ use flexmc::Lti;
 use nalgebra::DVector;
 
 mod common;
-use common::linear::{linear_closed_loop, wavelet_u};
+use common::linear::{linear_closed_loop, wavelet, wavelet_u};
 
 const GREENSITE: &str = "dispersions/vehicles/greensite-maxq.toml";
 
 fn greensite() -> Vehicle {
     load(GREENSITE).expect("shipped vehicle loads")
-}
-
-fn wavelet(amp_rad: f64) -> InputDef {
-    InputDef::Wavelet {
-        actuator: "engine_pitch".into(),
-        amp_rad,
-        freq_hz: 1.0,
-        cycles: 3.0,
-        t0_s: 0.1,
-    }
 }
 
 fn def(duration_s: f64, inputs: Vec<InputDef>) -> SimDef {

@@ -8,7 +8,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use common::linear::{linear_closed_loop, wavelet_u};
+use common::linear::{linear_closed_loop, wavelet, wavelet_u};
 use flexmc::model::flight::Flight;
 use flexmc::model::vehicle::load;
 use flexmc::sim::integrate::{rk4, Rhs};
@@ -42,16 +42,6 @@ fn flight_file(dir: &Path, states: &[(f64, PathBuf)], trajectory: Option<&str>) 
     let p = dir.join("flight.toml");
     std::fs::write(&p, s).unwrap();
     p
-}
-
-fn wavelet(amp_rad: f64) -> InputDef {
-    InputDef::Wavelet {
-        actuator: "engine_pitch".into(),
-        amp_rad,
-        freq_hz: 1.0,
-        cycles: 3.0,
-        t0_s: 0.1,
-    }
 }
 
 fn def(duration_s: f64, integrator: IntegratorDef, inputs: Vec<InputDef>) -> SimDef {

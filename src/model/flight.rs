@@ -188,19 +188,13 @@ impl Flight {
                 format!("{} with mass_states[{k}].set", vp.display())
             };
             if !ms.set.is_empty() {
-                let mut v = serde_json::to_value(&vdef).map_err(|e| {
-                    c.err(
-                        format!("mass_states[{k}]"),
-                        format!("cannot represent {}: {e}", vp.display()),
-                    )
-                })?;
+                let mut sets = Vec::new();
                 for (p, x) in &ms.set {
-                    let field = format!("mass_states[{k}].set.{p}");
-                    let x = serde_json::to_value(x).map_err(|e| c.err(&field, e.to_string()))?;
-                    set_path(&mut v, p, x).map_err(|e| c.err(&field, e))?;
+                    let x = serde_json::to_value(x)
+                        .map_err(|e| c.err(format!("mass_states[{k}].set.{p}"), e.to_string()))?;
+                    sets.push((p.clone(), x));
                 }
-                vdef = serde_json::from_value(v)
-                    .map_err(|e| c.err(format!("mass_states[{k}].set"), e.to_string()))?;
+                vdef = with_paths(&vdef, sets, &c, &format!("mass_states[{k}].set"))?;
             }
             if vdef.elastic_matrices.is_some() {
                 return Err(c.err(
@@ -481,8 +475,6 @@ impl Flight {
                     .map(|c| c.dynamic_pressure_pa)
                     .ok_or_else(|| c.err("schedule", "the vehicle has no condition"))?
             };
-            let mut v = serde_json::to_value(&def)
-                .map_err(|e| c.err("schedule", format!("cannot represent the definition: {e}")))?;
             let xs = &cols[0];
             let (k, w) = bracket(xs, x).ok_or_else(|| {
                 c.err(
@@ -495,12 +487,12 @@ impl Flight {
                     ),
                 )
             })?;
-            for (n, col) in names.iter().zip(cols).skip(1) {
-                let leaf = path_mut(&mut v, n).map_err(|e| c.err(format!("schedule.{n}"), e))?;
-                *leaf = Value::from(mix(col[k], col[k + 1], w));
-            }
-            def = serde_json::from_value(v)
-                .map_err(|e| c.err("schedule", format!("scheduled definition: {e}")))?;
+            let sets = names
+                .iter()
+                .zip(cols)
+                .skip(1)
+                .map(|(n, col)| (n.clone(), Value::from(mix(col[k], col[k + 1], w))));
+            def = with_paths(&def, sets, &c, "schedule")?;
         }
         Vehicle::new(def, format!("{} @ t = {t_s} s", self.source))
     }
@@ -835,6 +827,23 @@ fn path_value<'a>(v: &'a mut Value, path: &str) -> Result<&'a mut Value, String>
     Ok(cur)
 }
 
+/// `def` with each (path, value) of `sets` in place (numbers, or same-shape arrays);
+/// errors name `what` (the section) and, for a path, `what.path`.
+fn with_paths(
+    def: &VehicleFile,
+    sets: impl IntoIterator<Item = (String, Value)>,
+    c: &Ctx,
+    what: &str,
+) -> Result<VehicleFile, InputError> {
+    let mut v = serde_json::to_value(def)
+        .map_err(|e| c.err(what, format!("cannot represent the definition: {e}")))?;
+    for (p, x) in sets {
+        set_path(&mut v, &p, x).map_err(|e| c.err(format!("{what}.{p}"), e))?;
+    }
+    serde_json::from_value(v)
+        .map_err(|e| c.err(what, format!("the definition with its paths set: {e}")))
+}
+
 /// Sets the number or array at `path` to `x`, which must have the same shape (an
 /// array of numbers as deep and as long as the definition's; numbers anywhere).
 fn set_path(v: &mut Value, path: &str, x: Value) -> Result<(), String> {
@@ -962,23 +971,7 @@ fn read_trajectory(
         out_names.push(names[i].clone());
         out_cols.push(cols[i].clone());
     }
-    let ts = &out_cols[0];
-    if ts.len() < 2 {
-        return Err(c.err("t_s", "needs at least two rows"));
-    }
-    for (r, w) in ts.windows(2).enumerate() {
-        if !(w[0].is_finite() && w[1] > w[0]) {
-            return Err(c.err(
-                "t_s",
-                format!(
-                    "row {}: {} s does not follow {} s (strictly increasing, finite)",
-                    r + 3,
-                    w[1],
-                    w[0]
-                ),
-            ));
-        }
-    }
+    check_increasing(&c, "t_s", &out_cols[0])?;
     for (n, col) in out_names.iter().zip(&out_cols) {
         if let Some((r, v)) = col.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(c.err(n.clone(), format!("row {}: {v} is not finite", r + 2)));
@@ -1065,21 +1058,10 @@ fn apply_trajectory(
         }
     }
     if !paths.is_empty() {
-        let mut v = serde_json::to_value(&*def).map_err(|e| {
-            c.err(
-                "trajectory",
-                format!("cannot represent the definition: {e}"),
-            )
-        })?;
-        for (p, x) in paths {
-            *path_mut(&mut v, p).map_err(|e| c.err(format!("trajectory.{p}"), e))? = Value::from(x);
-        }
-        *def = serde_json::from_value(v).map_err(|e| {
-            c.err(
-                "trajectory",
-                format!("the definition with the trajectory's paths: {e}"),
-            )
-        })?;
+        let sets = paths
+            .into_iter()
+            .map(|(p, x)| (p.to_string(), Value::from(x)));
+        *def = with_paths(def, sets, &c, "trajectory")?;
     }
     Ok(mach)
 }

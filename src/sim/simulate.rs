@@ -546,6 +546,34 @@ pub(crate) fn kept_channels(
     Ok(keep)
 }
 
+/// The table files a simulation definition reads (input profiles, the wind), read
+/// once for all knots of a time-varying run.
+pub(crate) struct Tables {
+    /// One profile per `def.inputs` entry.
+    pub(crate) profiles: Vec<Profile>,
+    pub(crate) wind: Option<Wind>,
+}
+
+impl Tables {
+    /// Reads and checks `def`'s tables; `clock` places the run in a flight.
+    pub(crate) fn read(
+        source: &str,
+        def: &SimDef,
+        base_dir: &Path,
+        clock: &FlightClock,
+    ) -> Result<Tables, SimError> {
+        let ctx = Ctx::new(source);
+        let profiles = def
+            .inputs
+            .iter()
+            .enumerate()
+            .map(|(k, inp)| input_profile(&ctx, k, inp, base_dir))
+            .collect::<Result<_, _>>()?;
+        let wind = wind_of(&ctx, def.wind.as_ref(), base_dir, Some(clock))?;
+        Ok(Tables { profiles, wind })
+    }
+}
+
 /// The integrator statistics as the JSON of a time history's metadata.
 pub(crate) fn stats_json(stats: &Stats) -> String {
     format!(
@@ -604,8 +632,9 @@ impl Simulation {
     }
 
     /// [`Simulation::new`]; `record` false for a system that is only evaluated (a
-    /// knot of a time-varying simulation: its rows are not held); `clock` places it
-    /// in a flight (a wind table against flight time or altitude).
+    /// knot of a time-varying simulation: its rows are not held); `tables`: the
+    /// definition's input and wind tables read once for every knot of a run over a
+    /// flight (None: read here, for a vehicle).
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn build(
         v: &Vehicle,
@@ -615,10 +644,10 @@ impl Simulation {
         source: &str,
         base_dir: &Path,
         record: bool,
-        clock: Option<&FlightClock>,
+        tables: Option<&Tables>,
     ) -> Result<Simulation, SimError> {
         let ctx = Ctx::new(source);
-        if clock.is_none() {
+        if tables.is_none() {
             for (f, given) in [
                 ("start_s", def.start_s.is_some()),
                 ("param_dt_s", def.param_dt_s.is_some()),
@@ -729,12 +758,18 @@ impl Simulation {
                     },
                 ));
             };
-            acts[ai].inputs.push(input_profile(&ctx, k, inp, base_dir)?);
+            acts[ai].inputs.push(match tables {
+                Some(t) => t.profiles[k].clone(),
+                None => input_profile(&ctx, k, inp, base_dir)?,
+            });
         }
         let (min_delay, max_delay) = delay_bounds(&acts, &loop_delay_s);
         check_integrator(&ctx, &def.integrator, min_delay)?;
         let gust = gust_of(&ctx, def.gust.as_ref())?;
-        let wind = wind_of(&ctx, def.wind.as_ref(), base_dir, clock)?;
+        let wind = match tables {
+            Some(t) => t.wind.clone(),
+            None => wind_of(&ctx, def.wind.as_ref(), base_dir, None)?,
+        };
         let x0 = initial_state(&ctx, def, &plant, dim)?;
         let grid = output_grid(duration, out_dt);
         let (names, units) = channels(

@@ -31,7 +31,8 @@ use std::path::Path;
 
 use super::integrate::{IntegrateError, Rhs};
 use super::simulate::{
-    integrate_with, FlightClock, History, Recorder, SimDef, SimError, Simulation, TimeHistory,
+    integrate_with, FlightClock, History, Recorder, SimDef, SimError, Simulation, Tables,
+    TimeHistory,
 };
 use crate::dynamics::nonlinear::NonlinearOptions;
 use crate::model::flight::Flight;
@@ -59,6 +60,9 @@ pub struct TimeVarying<'a> {
     /// Knot 0's loop delays and per-actuator delays: every knot must have the same.
     delays: (Vec<f64>, Vec<f64>),
     names: Vec<String>,
+    /// Knot 0's vehicle and condition (the run's metadata).
+    vehicle: String,
+    condition: String,
     x0: Vec<f64>,
     /// The first failure inside an evaluation (a knot that could not be built).
     err: Option<SimError>,
@@ -143,6 +147,8 @@ impl<'a> TimeVarying<'a> {
             min_delay_s: k0.min_delay_s,
             delays: delays_of(&k0),
             names: k0.rec.names.clone(),
+            vehicle: k0.plant.vehicle.clone(),
+            condition: k0.plant.condition.clone(),
             x0: k0.x0.clone(),
             err: None,
             fail: None,
@@ -203,13 +209,18 @@ impl<'a> TimeVarying<'a> {
         Ok(self.live.len() - 1)
     }
 
-    /// Evaluates knot system `i` at (t, z) into `out` with the shared command history.
-    fn eval_knot(&mut self, i: usize, t: f64, z: &[f64], out: &mut [f64]) -> Result<(), String> {
+    /// Runs `f` on knot system `i` holding the shared command history.
+    fn with_history<R>(&mut self, i: usize, f: impl FnOnce(&mut Simulation) -> R) -> R {
         let s = &mut self.live[i].1;
         std::mem::swap(&mut s.hist, &mut self.hist);
-        let r = s.eval_into(t, z, out);
+        let r = f(s);
         std::mem::swap(&mut s.hist, &mut self.hist);
         r
+    }
+
+    /// Evaluates knot system `i` at (t, z) into `out` with the shared command history.
+    fn eval_knot(&mut self, i: usize, t: f64, z: &[f64], out: &mut [f64]) -> Result<(), String> {
+        self.with_history(i, |s| s.eval_into(t, z, out))
     }
 
     /// Integrates over the grid and returns the time history.
@@ -229,10 +240,8 @@ impl<'a> TimeVarying<'a> {
             return Err(SimError::Integrate(IntegrateError::Rhs { t, msg }));
         }
         let mut metadata = BTreeMap::new();
-        if let Some((_, s)) = self.live.first() {
-            metadata.insert("vehicle_file".into(), s.plant.vehicle.clone());
-            metadata.insert("condition".into(), s.plant.condition.clone());
-        }
+        metadata.insert("vehicle_file".into(), self.vehicle.clone());
+        metadata.insert("condition".into(), self.condition.clone());
         metadata.insert(
             "integrator_stats".into(),
             super::simulate::stats_json(&stats),
@@ -304,10 +313,8 @@ impl Rhs for TimeVarying<'_> {
         if self.rec.due(t) {
             for (slot, i) in [(0, Some(ia)), (1, ib)] {
                 let Some(i) = i else { continue };
+                self.with_history(i, |s| s.sample(t, z));
                 let s = &mut self.live[i].1;
-                std::mem::swap(&mut s.hist, &mut self.hist);
-                s.sample(t, z);
-                std::mem::swap(&mut s.hist, &mut self.hist);
                 if let Some(f) = s.fail.take() {
                     self.fail.get_or_insert(f);
                 }
@@ -373,6 +380,8 @@ pub fn flight_system<'a>(
         start_s,
         altitude: flight.altitude(),
     };
+    // Input and wind tables once, not at every knot.
+    let tables = Tables::read(source, def, base_dir, &clock)?;
     let build: KnotBuilder = Box::new(move |k| {
         let t_s = times[k];
         let v = vehicle_at(t_s).map_err(|msg| SimError::Knot { t_s, msg })?;
@@ -384,7 +393,7 @@ pub fn flight_system<'a>(
             source,
             base_dir,
             false,
-            Some(&clock),
+            Some(&tables),
         )
     });
     TimeVarying::new(&knots, build)

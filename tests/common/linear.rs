@@ -76,6 +76,18 @@ pub fn linear_closed_loop(v: &Vehicle, pade_order: usize) -> (Lti, Vec<String>) 
     (dg.build(&outs).expect("no algebraic loop"), names)
 }
 
+/// The gimbal wavelet of the simulation tests on the Greensite engine's pitch hinge:
+/// amplitude `amp_rad`, 1 Hz, three cycles from 0.1 s.
+pub fn wavelet(amp_rad: f64) -> flexmc::sim::simulate::InputDef {
+    flexmc::sim::simulate::InputDef::Wavelet {
+        actuator: "engine_pitch".into(),
+        amp_rad,
+        freq_hz: 1.0,
+        cycles: 3.0,
+        t0_s: 0.1,
+    }
+}
+
 /// The gimbal wavelet of the simulation tests (amplitude `amp_rad`, 1 Hz, three
 /// cycles from 0.1 s) as the linear model's two actuator commands (pitch, yaw) at t.
 pub fn wavelet_u(amp_rad: f64, t: f64) -> Vec<f64> {
