@@ -614,9 +614,9 @@ fn greensite_nominal_margins_meet_heritage_criteria() {
             "{c:?}"
         );
     }
-    for m in r.modes.iter().filter(|m| m.class != "not_coupled") {
+    for m in r.modes.iter().filter(|m| m.class != ModeClass::NotCoupled) {
         assert!(
-            m.class == "gain_stabilized" || m.class == "phase_stabilized",
+            m.class == ModeClass::GainStabilized || m.class == ModeClass::PhaseStabilized,
             "{m:?}"
         );
     }
@@ -959,7 +959,7 @@ fn heavy_lift_modes_couple_into_their_own_axis_only() {
     let r = analyze(&v, 0, &ctrl, BreakAt::Axes, &GridOptions::default()).unwrap();
     let mut counts = BTreeMap::new();
     for m in &r.modes {
-        let coupled = m.class != "not_coupled";
+        let coupled = m.class != ModeClass::NotCoupled;
         let family = m
             .mode
             .trim_end_matches(|c: char| c.is_ascii_digit())

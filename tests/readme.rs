@@ -82,7 +82,7 @@ fn readme_fidelity_table_is_what_the_library_computes() {
     let peak = |r: &MarginReport, lp: &str, kind: &str| {
         r.modes
             .iter()
-            .filter(|m| m.loop_name == lp && (m.kind == "slosh") == (kind == "slosh"))
+            .filter(|m| m.loop_name == lp && (m.kind.as_str() == "slosh") == (kind == "slosh"))
             .map(|m| m.peak_gain_db)
             .fold(None, |a: Option<f64>, b| Some(a.map_or(b, |a| a.max(b))))
     };

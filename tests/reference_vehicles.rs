@@ -7,7 +7,7 @@
 use std::path::Path;
 
 use flexmc::frequency::loops::BreakAt;
-use flexmc::frequency::margins::{analyze, GridOptions};
+use flexmc::frequency::margins::{analyze, GridOptions, ModeClass};
 use flexmc::model::beam;
 use flexmc::model::vehicle::load;
 
@@ -205,8 +205,14 @@ fn fin_missile_is_steered_by_its_aerosurfaces() {
     assert!((pp - yp).abs() < 1e-7 * pp, "pitch PM {pp} vs yaw {yp}");
     assert!(pp > 30.0 && roll.pm_deg.unwrap() > 30.0);
     assert!(p.gm_high_db.unwrap() > 6.0);
-    for m in r.modes.iter().filter(|m| m.class != "not_coupled") {
-        assert_eq!(m.class, "gain_stabilized", "{} in {}", m.mode, m.loop_name);
+    for m in r.modes.iter().filter(|m| m.class != ModeClass::NotCoupled) {
+        assert_eq!(
+            m.class,
+            ModeClass::GainStabilized,
+            "{} in {}",
+            m.mode,
+            m.loop_name
+        );
     }
 }
 

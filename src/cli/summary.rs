@@ -30,7 +30,7 @@ pub fn run(args: Args) -> Result<()> {
     } = args;
     let ds = super::open_dataset(&dataset, allow_incomplete)?;
     let want = metrics.unwrap_or_else(|| {
-        ["pm_deg", "gm_low_db", "gm_high_db", "disk_alpha"]
+        flexmc::frequency::metrics::SUMMARY_DEFAULT
             .map(String::from)
             .to_vec()
     });

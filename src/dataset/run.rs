@@ -871,16 +871,16 @@ fn remove_chunk_locks(out: &Path) {
 /// Refuses, before any work, a requirement that names a metric the dataset will not
 /// have (it used to surface only in `check`, after the whole run).
 fn check_requirements(study: &Study) -> Result<(), RunError> {
-    use crate::dataset::tables::{MARGIN_METRICS, MODE_METRICS};
+    use crate::frequency::metrics::{names, MARGIN_METRICS, MODE_METRICS};
     for (i, r) in study.def.requirements.iter().enumerate() {
         // On a time-history channel: checked against the stored channels at load.
         if r.channel.is_some() {
             continue;
         }
-        let (known, table): (&[&str], &str) = if r.mode.is_some() {
-            (&MODE_METRICS, "modes")
+        let (known, table) = if r.mode.is_some() {
+            (names(&MODE_METRICS), "modes")
         } else {
-            (&MARGIN_METRICS, "margins")
+            (names(&MARGIN_METRICS), "margins")
         };
         if !study.def.analysis.margins {
             return Err(RunError::Setup(format!(

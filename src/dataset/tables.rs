@@ -6,39 +6,8 @@ use crate::frequency::anyloop::{Feedback, LoopReport};
 use crate::frequency::margins::{
     pm_of, Crossing, DiskMargin, EigenSummary, LoopMargins, LoopResponse, MarginReport, SkewedDisk,
 };
+use crate::frequency::metrics::{Source, MARGIN_METRICS, MODE_METRICS};
 use crate::sim::simulate::TimeHistory;
-
-/// The numeric columns of the margins table: the metrics a requirement without `mode`
-/// can judge.
-pub const MARGIN_METRICS: [&str; 23] = [
-    "gm_low_db",
-    "gm_low_freq_hz",
-    "gm_high_db",
-    "gm_high_freq_hz",
-    "pm_deg",
-    "pm_freq_hz",
-    "delay_margin_s",
-    "gm_any_db",
-    "gm_any_freq_hz",
-    "gm_low_all_db",
-    "gm_low_all_freq_hz",
-    "gm_high_all_db",
-    "gm_high_all_freq_hz",
-    "disk_alpha",
-    "disk_gm_db",
-    "disk_pm_deg",
-    "disk_freq_hz",
-    "multiloop_disk_alpha",
-    "multiloop_disk_gm_db",
-    "multiloop_disk_pm_deg",
-    "cl_max_real_1_s",
-    "cl_min_damping",
-    "cl_min_damping_freq_hz",
-];
-
-/// The numeric columns of the modes table: the metrics a requirement with `mode` can
-/// judge.
-pub const MODE_METRICS: [&str; 4] = ["freq_hz", "peak_gain_db", "phase_deg", "pm_deg"];
 
 /// Parquet tables of a margins report: one row per loop (margins, loop and multi-loop
 /// disk margins, closed-loop eigenvalue summary), one row per (loop, mode), and the
@@ -52,7 +21,7 @@ fn described(mut t: Table, r: &MarginReport) -> Table {
     stamp(&mut t);
     t.meta("vehicle", r.vehicle.clone());
     t.meta("condition", r.condition.clone());
-    t.meta("break_at", r.break_at.clone());
+    t.meta("break_at", r.break_at.as_str());
     t
 }
 
@@ -76,47 +45,33 @@ fn loop_rows(
     eigen: Option<&EigenSummary>,
 ) -> Table {
     let n = loops.len();
-    let s = |f: &dyn Fn(&LoopMargins) -> String| Str(loops.iter().map(f).collect());
-    let f = |f: &dyn Fn(&LoopMargins) -> Option<f64>| F64(loops.iter().map(f).collect());
-    let rep = |x: f64| F64(vec![Some(x); n]);
     let mut m = Table::new();
     m.col("condition", "", Runs(vec![(condition.to_string(), n)]))
-        .col("loop", "", s(&|l| l.loop_name.clone()))
-        .col("gm_low_db", "dB", f(&|l| l.classical.gm_low_db))
-        .col("gm_low_freq_hz", "Hz", f(&|l| l.classical.gm_low_freq_hz))
-        .col("gm_high_db", "dB", f(&|l| l.classical.gm_high_db))
-        .col("gm_high_freq_hz", "Hz", f(&|l| l.classical.gm_high_freq_hz))
-        .col("pm_deg", "deg", f(&|l| l.classical.pm_deg))
-        .col("pm_freq_hz", "Hz", f(&|l| l.classical.pm_freq_hz))
-        .col("delay_margin_s", "s", f(&|l| l.classical.delay_margin_s))
-        .col("gm_any_db", "dB", f(&|l| l.classical.gm_any_db))
-        .col("gm_any_freq_hz", "Hz", f(&|l| l.classical.gm_any_freq_hz))
-        .col("gm_low_all_db", "dB", f(&|l| l.classical.gm_low_all_db))
         .col(
-            "gm_low_all_freq_hz",
-            "Hz",
-            f(&|l| l.classical.gm_low_all_freq_hz),
-        )
-        .col("gm_high_all_db", "dB", f(&|l| l.classical.gm_high_all_db))
-        .col(
-            "gm_high_all_freq_hz",
-            "Hz",
-            f(&|l| l.classical.gm_high_all_freq_hz),
-        )
-        .col("disk_alpha", "", f(&|l| Some(l.disk.alpha)))
-        .col("disk_gm_db", "dB", f(&|l| Some(l.disk.gain_db)))
-        .col("disk_pm_deg", "deg", f(&|l| Some(l.disk.phase_deg)))
-        .col("disk_freq_hz", "Hz", f(&|l| Some(l.disk.freq_hz)));
-    if let Some(d) = multiloop_disk {
-        m.col("multiloop_disk_alpha", "", rep(d.alpha))
-            .col("multiloop_disk_gm_db", "dB", rep(d.gain_db))
-            .col("multiloop_disk_pm_deg", "deg", rep(d.phase_deg));
-    }
-    if let Some(e) = eigen {
-        m.col("cl_stable", "", Bool(vec![e.stable; n]))
-            .col("cl_max_real_1_s", "1/s", rep(e.max_real))
-            .col("cl_min_damping", "", rep(e.min_damping))
-            .col("cl_min_damping_freq_hz", "Hz", rep(e.min_damping_freq_hz));
+            "loop",
+            "",
+            Str(loops.iter().map(|l| l.loop_name.clone()).collect()),
+        );
+    for spec in &MARGIN_METRICS {
+        let vals = match spec.source {
+            Source::Loop(f) => loops.iter().map(f).collect(),
+            Source::MultiLoop(f) => match multiloop_disk {
+                Some(d) => vec![Some(f(d)); n],
+                None => continue,
+            },
+            Source::Eigen(f) => match eigen {
+                Some(e) => vec![Some(f(e)); n],
+                None => continue,
+            },
+            Source::Mode(_) => continue,
+        };
+        // The verdict column goes before the eigenvalue metrics it summarizes.
+        if let (Source::Eigen(_), Some(e)) = (spec.source, eigen) {
+            if m.columns.iter().all(|c| c.0 != "cl_stable") {
+                m.col("cl_stable", "", Bool(vec![e.stable; n]));
+            }
+        }
+        m.col(spec.name, spec.unit, F64(vals));
     }
     m
 }
@@ -216,28 +171,25 @@ pub fn modes_table(r: &MarginReport) -> Table {
             Str(mm.iter().map(|x| x.loop_name.clone()).collect()),
         )
         .col("mode", "", Str(mm.iter().map(|x| x.mode.clone()).collect()))
-        .col("kind", "", Str(mm.iter().map(|x| x.kind.clone()).collect()))
         .col(
-            "freq_hz",
-            "Hz",
-            F64(mm.iter().map(|x| Some(x.freq_hz)).collect()),
-        )
-        .col(
-            "peak_gain_db",
-            "dB",
-            F64(mm.iter().map(|x| Some(x.peak_gain_db)).collect()),
-        )
-        .col(
-            "phase_deg",
-            "deg",
-            F64(mm.iter().map(|x| Some(x.phase_deg)).collect()),
-        )
-        .col(
-            "class",
+            "kind",
             "",
-            Str(mm.iter().map(|x| x.class.clone()).collect()),
-        )
-        .col("pm_deg", "deg", F64(mm.iter().map(|x| x.pm_deg).collect()));
+            Str(mm.iter().map(|x| x.kind.as_str().into()).collect()),
+        );
+    for spec in &MODE_METRICS {
+        let Source::Mode(f) = spec.source else {
+            continue;
+        };
+        // The stabilization class stands before the mode's phase margin it explains.
+        if spec.name == "pm_deg" {
+            md.col(
+                "class",
+                "",
+                Str(mm.iter().map(|x| x.class.as_str().into()).collect()),
+            );
+        }
+        md.col(spec.name, spec.unit, F64(mm.iter().map(f).collect()));
+    }
     described(md, r)
 }
 
@@ -309,7 +261,10 @@ mod tests {
                 .map(|c| c.0.clone())
                 .collect()
         };
-        assert_eq!(numeric(&m), MARGIN_METRICS.map(String::from).to_vec());
-        assert_eq!(numeric(&md), MODE_METRICS.map(String::from).to_vec());
+        let names = |l: &[crate::frequency::metrics::MetricSpec]| -> Vec<String> {
+            l.iter().map(|s| s.name.to_string()).collect()
+        };
+        assert_eq!(numeric(&m), names(&MARGIN_METRICS));
+        assert_eq!(numeric(&md), names(&MODE_METRICS));
     }
 }

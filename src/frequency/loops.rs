@@ -94,7 +94,7 @@ pub struct LoopSystem {
     pub plant_states: usize,
     /// Monitor outputs after the loop rows: for each vehicle mode (name, kind, output
     /// rows of its coordinate rates) — used to tell which loop a mode couples into.
-    pub monitors: Vec<(String, String, Vec<usize>)>,
+    pub monitors: Vec<(String, super::peaks::ModeKind, Vec<usize>)>,
 }
 
 pub(crate) fn c(x: f64) -> C64 {
@@ -208,7 +208,11 @@ impl LoopSystem {
         for name in &v.mode_names {
             outputs.push(vec![(pout[next], 1.0)]);
             next += 1;
-            monitors.push((name.clone(), "elastic".to_string(), vec![outputs.len() - 1]));
+            monitors.push((
+                name.clone(),
+                super::peaks::ModeKind::Elastic,
+                vec![outputs.len() - 1],
+            ));
         }
         for s in &v.slosh {
             let mut rows = Vec::new();
@@ -217,7 +221,7 @@ impl LoopSystem {
                 next += 1;
                 rows.push(outputs.len() - 1);
             }
-            monitors.push((s.name.clone(), "slosh".to_string(), rows));
+            monitors.push((s.name.clone(), super::peaks::ModeKind::Slosh, rows));
         }
         let open = dg
             .build(&outputs)

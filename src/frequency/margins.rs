@@ -370,16 +370,16 @@ pub struct ModeMargin {
     pub loop_name: String,
     /// The vehicle mode (a bending mode or a slosh tank).
     pub mode: String,
-    /// "elastic" or "slosh".
-    pub kind: String,
+    /// Elastic or slosh.
+    pub kind: ModeKind,
     /// Frequency of the peak (or of the pole, when not coupled), Hz.
     pub freq_hz: f64,
     /// |L| at the peak, dB.
     pub peak_gain_db: f64,
     /// Phase of L at the peak, degrees.
     pub phase_deg: f64,
-    /// "gain_stabilized", "phase_stabilized" or "unstabilized".
-    pub class: String,
+    /// How the loop stabilizes it.
+    pub class: ModeClass,
     /// Phase margin of the mode, deg: the smallest PM at its 0 dB crossings when the
     /// peak exceeds 0 dB, else the distance of the peak's phase from −180° (mod 360°).
     pub pm_deg: Option<f64>,
@@ -416,8 +416,8 @@ pub struct MarginReport {
     pub vehicle: String,
     /// Flight condition name.
     pub condition: String,
-    /// Where the loops are broken: "axes" or "actuators".
-    pub break_at: String,
+    /// Where the loops are broken.
+    pub break_at: BreakAt,
     /// Per loop, broken one at a time.
     pub loops: Vec<LoopMargins>,
     /// Multi-loop disk margin (all loops perturbed at once).
@@ -525,10 +525,7 @@ pub fn analyze_with_delays(
     Ok(MarginReport {
         vehicle: v.def.name.clone(),
         condition: v.def.conditions[cond].name.clone(),
-        break_at: match at {
-            BreakAt::Axes => "axes".into(),
-            BreakAt::Actuators => "actuators".into(),
-        },
+        break_at: at,
         loops,
         multiloop_disk,
         modes,
@@ -542,7 +539,7 @@ pub fn analyze_with_delays(
 /// its local peak grid (when any loop is coupled).
 struct ModeInfo {
     name: String,
-    kind: String,
+    kind: ModeKind,
     pole: C64,
     coupled: Vec<bool>,
     local: Option<(Vec<f64>, Vec<DMatrix<C64>>)>,
@@ -704,7 +701,7 @@ fn loop_mode_margins(
     let mut modes = Vec::new();
     let mut windows = Vec::new();
     for m in mode_info {
-        let (mname, kind, p) = (m.name.clone(), m.kind.clone(), m.pole);
+        let (mname, kind, p) = (m.name.clone(), m.kind, m.pole);
         let (wd, zw) = (p.im, (-p.re).max(1e-6 * p.norm()));
         let coupled = m.coupled[k];
         // ±12 ζω_n (+2 %) around a lightly damped mode, at most ±25 % of ω: a
@@ -720,7 +717,7 @@ fn loop_mode_margins(
                 freq_hz: wd / TWO_PI,
                 peak_gain_db: db(l),
                 phase_deg: phase_deg(l),
-                class: "not_coupled".to_string(),
+                class: ModeClass::NotCoupled,
                 pm_deg: None,
             });
             continue;
@@ -756,11 +753,11 @@ fn loop_mode_margins(
                 Some((p - 180.0).abs())
             });
         let class = if peak_db <= crit.gain_stabilized_db {
-            "gain_stabilized"
+            ModeClass::GainStabilized
         } else if pm.is_some_and(|p| p >= crit.phase_stabilized_deg) {
-            "phase_stabilized"
+            ModeClass::PhaseStabilized
         } else {
-            "unstabilized"
+            ModeClass::Unstabilized
         };
         modes.push(ModeMargin {
             loop_name: loop_name.to_string(),
@@ -769,7 +766,7 @@ fn loop_mode_margins(
             freq_hz: wp / TWO_PI,
             peak_gain_db: peak_db,
             phase_deg: phase_deg(lp),
-            class: class.to_string(),
+            class,
             pm_deg: pm,
         });
     }

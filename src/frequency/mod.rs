@@ -7,6 +7,7 @@ mod closed_loop;
 pub mod disk;
 pub mod loops;
 pub mod margins;
+pub mod metrics;
 pub mod peaks;
 pub mod response;
 pub mod text;

@@ -186,7 +186,7 @@ pub fn nearest_mode_pole(poles: &[C64], wn: f64) -> Option<C64> {
 /// matching gave two tanks 0.02 Hz apart the same pole.
 pub(crate) fn assign_mode_poles(
     poles: &[C64],
-    modes: &[(String, String, f64)],
+    modes: &[(String, ModeKind, f64)],
 ) -> Vec<Option<C64>> {
     let cand: Vec<C64> = poles
         .iter()
@@ -213,7 +213,7 @@ pub(crate) fn assign_mode_poles(
         }
         out[i] = Some(cand[j]);
         used[j] = true;
-        if modes[i].1 == "slosh" {
+        if modes[i].1 == ModeKind::Slosh {
             let twin = (0..cand.len())
                 .find(|&k| !used[k] && (cand[k] - cand[j]).norm() <= 1e-6 * cand[j].norm());
             if let Some(k) = twin {
@@ -295,18 +295,70 @@ pub fn mode_peak<F: FnMut(f64) -> Result<C64, LoopError>>(
     peak_near(eval, p)
 }
 
+/// What a vehicle mode is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModeKind {
+    /// An elastic (bending) mode.
+    Elastic,
+    /// A slosh mass (one per tank, each axis).
+    Slosh,
+}
+
+impl ModeKind {
+    /// The name tables and reports use.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ModeKind::Elastic => "elastic",
+            ModeKind::Slosh => "slosh",
+        }
+    }
+}
+
+/// How a loop stabilizes a mode (the criteria of `[control.criteria]`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModeClass {
+    /// The loop does not drive the mode's coordinates.
+    NotCoupled,
+    /// The peak stays below the gain-stabilization level.
+    GainStabilized,
+    /// The peak exceeds it, with a phase margin at least the phase-stabilization one.
+    PhaseStabilized,
+    /// Neither.
+    Unstabilized,
+}
+
+impl ModeClass {
+    /// The name tables and reports use.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ModeClass::NotCoupled => "not_coupled",
+            ModeClass::GainStabilized => "gain_stabilized",
+            ModeClass::PhaseStabilized => "phase_stabilized",
+            ModeClass::Unstabilized => "unstabilized",
+        }
+    }
+}
+
+impl std::fmt::Display for ModeClass {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.as_str())
+    }
+}
+
 /// Nominal mode list of a vehicle: (name, kind, ω rad/s).
-pub(crate) fn vehicle_modes(v: &Vehicle) -> Vec<(String, String, f64)> {
+pub(crate) fn vehicle_modes(v: &Vehicle) -> Vec<(String, ModeKind, f64)> {
     let mut out = Vec::new();
     for (k, n) in v.mode_names.iter().enumerate() {
         out.push((
             n.clone(),
-            "elastic".to_string(),
+            ModeKind::Elastic,
             (v.k_b[(k, k)] / v.mu[(k, k)]).abs().sqrt(),
         ));
     }
     for s in &v.slosh {
-        out.push((s.name.clone(), "slosh".to_string(), s.omega_rad_s));
+        out.push((s.name.clone(), ModeKind::Slosh, s.omega_rad_s));
     }
     out
 }

@@ -12,9 +12,6 @@ use crate::dataset::integrity::Dataset;
 use crate::stats::check::{col_f64, col_str, col_u64, higher_is_worse};
 use crate::study::definition::Requirement;
 
-/// The metrics charted besides the requirements' own.
-pub const TIME_METRICS: [&str; 4] = ["pm_deg", "gm_low_db", "gm_high_all_db", "disk_alpha"];
-
 /// Worst sample lines per chart.
 const N_WORST: usize = 3;
 
@@ -89,7 +86,7 @@ fn scan_margins(
 }
 
 /// The section: one chart per flight condition, loop and metric (the requirements'
-/// metrics of the margins table, then [`TIME_METRICS`]); nothing without flight
+/// metrics of the margins table, then [`crate::frequency::metrics::FLIGHT_CHART_DEFAULT`]); nothing without flight
 /// conditions. Returns the figures as (id, svg, caption).
 pub fn margin_time_charts(
     dataset: &Dataset,
@@ -100,7 +97,11 @@ pub fn margin_time_charts(
         .filter(|r| r.mode.is_none() && r.channel.is_none())
         .map(|r| r.metric.clone())
         .collect();
-    metrics.extend(TIME_METRICS.iter().map(|m| m.to_string()));
+    metrics.extend(
+        crate::frequency::metrics::FLIGHT_CHART_DEFAULT
+            .iter()
+            .map(|m| m.to_string()),
+    );
     let mut seen = std::collections::BTreeSet::new();
     metrics.retain(|m| seen.insert(m.clone()));
     let bands = read_bands(dataset, &metrics)?;
@@ -185,7 +186,8 @@ pub fn margin_time_charts(
         let mut c = Chart::new(
             &format!("{metric}, {lp} loop, {cond}"),
             "flight time (s)",
-            metric,
+            &crate::frequency::metrics::margin_metric(metric)
+                .map_or(metric.to_string(), |m| m.label()),
             (t0, t1),
             (ymin - pad, ymax + pad),
         );

@@ -61,25 +61,13 @@ fn err<E: std::fmt::Display>(e: E) -> ReportError {
     ReportError(e.to_string())
 }
 
-/// Unit of a metric from its name's suffix.
-fn unit_of(metric: &str) -> &'static str {
-    if metric.ends_with("_deg") {
-        "deg"
-    } else if metric.ends_with("_db") {
-        "dB"
-    } else if metric.ends_with("_hz") {
-        "Hz"
-    } else if metric.ends_with("_s") {
-        "s"
-    } else {
-        ""
-    }
-}
-
-fn label(metric: &str) -> String {
-    match unit_of(metric) {
-        "" => metric.to_string(),
-        u => format!("{metric} ({u})"),
+/// Axis label of a requirement's metric: its name and unit from the metric registry
+/// (a time-history statistic names its channel, whose unit the channel name carries).
+fn label(r: &Requirement) -> String {
+    match &r.channel {
+        Some(ch) => format!("{}({ch})", r.metric),
+        None => crate::frequency::metrics::lookup(&r.metric, r.mode.is_some())
+            .map_or(r.metric.clone(), |m| m.label()),
     }
 }
 
@@ -92,7 +80,7 @@ fn figure(out: &mut String, summary: &mut ReportSummary, id: &str, svg: String, 
     summary.figures.push(id.to_string());
 }
 
-fn histogram(v: &Verdict) -> (String, String) {
+fn histogram(v: &Verdict, r: &Requirement) -> (String, String) {
     let vals: Vec<f64> = v.samples.iter().map(|s| s.1).collect();
     let mut lo = vals.iter().cloned().fold(v.limit, f64::min);
     let mut hi = vals.iter().cloned().fold(v.limit, f64::max);
@@ -112,7 +100,7 @@ fn histogram(v: &Verdict) -> (String, String) {
     let top = counts.iter().copied().max().unwrap_or(1).max(1) as f64 * 1.1;
     let mut c = Chart::new(
         &format!("{}: {} {} {}", v.name, v.metric, v.comparator, v.limit),
-        &label(&v.metric),
+        &label(r),
         "samples",
         (lo, hi),
         (0.0, top),
@@ -239,26 +227,34 @@ fn sensitivity_chart(
     Some((c.finish(&format!("sens-{}", slug(&v.name))), caption))
 }
 
-/// Exclusion zone limits for one (condition, loop) from the requirements: PM (deg),
-/// GM low (dB, gain increase... upward) and GM high (dB, downward).
+/// Exclusion zone limits for one (condition, loop) from the requirements, whatever
+/// the metric bounding each is called (the registry's `keepout`): phase (deg), gain
+/// upward (dB, a gain-reduction margin) and gain downward (dB, a gain-increase
+/// margin); the largest `>=` limit of each kind.
 fn zone_limits(
     reqs: &[Requirement],
     cond: &str,
     lp: &str,
 ) -> (Option<f64>, Option<f64>, Option<f64>) {
-    let lim = |metric: &str| {
+    use crate::frequency::metrics::{margin_metric, Keepout};
+    let lim = |zone: Keepout| {
         reqs.iter()
             .filter(|r| {
-                r.metric == metric
-                    && r.comparator == crate::schema::study::Comparator::AtLeast
+                r.comparator == crate::schema::study::Comparator::AtLeast
                     && r.mode.is_none()
+                    && r.channel.is_none()
+                    && margin_metric(&r.metric).is_some_and(|m| m.keepout == Some(zone))
             })
             .filter(|r| r.condition.as_deref().is_none_or(|c| c == cond))
             .filter(|r| r.loop_name.as_deref().is_none_or(|l| l == lp))
             .map(|r| r.limit)
             .reduce(f64::max)
     };
-    (lim("pm_deg"), lim("gm_low_db"), lim("gm_high_db"))
+    (
+        lim(Keepout::Phase),
+        lim(Keepout::GainLow),
+        lim(Keepout::GainHigh),
+    )
 }
 
 fn nichols(
@@ -296,6 +292,7 @@ fn nichols(
     );
     let (pm, gl, gh) = zone_limits(reqs, cond, lp);
     let mut zone_text = String::from("no PM/GM requirement applies");
+    let mut zone_drawn = false;
     if pm.is_some() || gl.is_some() || gh.is_some() {
         let (pm, gl, gh) = (pm.unwrap_or(0.0), gl.unwrap_or(0.0), gh.unwrap_or(0.0));
         let mut k = ((p1 + 180.0) / 360.0).floor();
@@ -307,11 +304,12 @@ fn nichols(
                 "exclusion",
                 "fill:#f44;fill-opacity:0.25;stroke:#c00;stroke-width:1",
             );
+            zone_drawn = true;
             k -= 1.0;
         }
         zone_text = format!(
             "exclusion zones: phase within ±{pm}° of −180° (mod 360°), gain from −{gh} dB \
-             to +{gl} dB (the study's PM, GM-high and GM-low limits)"
+             to +{gl} dB (the study's phase, gain-increase and gain-reduction margin limits)"
         );
     }
     let mut nominal = None;
@@ -335,7 +333,7 @@ fn nichols(
             "stroke:#000;stroke-width:1.8",
         );
     }
-    c.legend(&[
+    let mut legend = vec![
         ("#000", "nominal (sample 0)".into()),
         (
             "#36c",
@@ -344,8 +342,11 @@ fn nichols(
                 curves.len() - nominal.is_some() as usize
             ),
         ),
-        ("#f44", "exclusion zone".into()),
-    ]);
+    ];
+    if zone_drawn {
+        legend.push(("#f44", "exclusion zone".into()));
+    }
+    c.legend(&legend);
     let caption = format!(
         "Nichols chart of the {lp} loop at {cond}, loop broken there with the other loops \
          closed, {} samples re-run from their recorded draws; {zone_text}.",
@@ -600,7 +601,7 @@ flexmc {ver}.</p>"#,
     } else {
         crate::stats::check::check(dataset, &study.requirements).map_err(err)?
     };
-    acceptance_section(&mut html, &mut summary, &verdicts);
+    acceptance_section(&mut html, &mut summary, &verdicts, &study.requirements);
     if study.analysis.margins {
         nichols_section(
             &mut html,
@@ -666,7 +667,12 @@ flexmc {ver}.</p>"#,
 }
 
 /// The acceptance table and a histogram per requirement.
-fn acceptance_section(html: &mut String, summary: &mut ReportSummary, verdicts: &[Verdict]) {
+fn acceptance_section(
+    html: &mut String,
+    summary: &mut ReportSummary,
+    verdicts: &[Verdict],
+    requirements: &[Requirement],
+) {
     html.push_str("<h2>Acceptance</h2>\n");
     if verdicts.is_empty() {
         html.push_str("<p>The study has no requirements.</p>\n");
@@ -699,8 +705,8 @@ fn acceptance_section(html: &mut String, summary: &mut ReportSummary, verdicts: 
             );
         }
         html.push_str("</table>\n<h2>Margin distributions</h2>\n");
-        for v in verdicts {
-            let (s, cap) = histogram(v);
+        for (v, r) in verdicts.iter().zip(requirements) {
+            let (s, cap) = histogram(v, r);
             figure(html, summary, &format!("hist-{}", slug(&v.name)), s, &cap);
         }
     }
@@ -795,4 +801,30 @@ fn sensitivity_section(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shipped whole-ascent study bounds the gain-increase side by
+    /// `gm_high_all_db >= 6` (not a metric named `gm_high_db`): its Nichols keep-out
+    /// spans −6 dB to +3 dB (`gm_low_db >= 3`) and ±30° (`pm_deg >= 30`).
+    #[test]
+    fn keepout_zones_come_from_the_registry_whatever_the_metric_is_called() {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/dispersions/heavy-lift-ascent.toml"
+        ))
+        .unwrap();
+        let study: crate::schema::study::StudyFile = toml::from_str(&text).unwrap();
+        let (pm, gl, gh) = zone_limits(&study.requirements, "heavy-lift-ascent", "pitch");
+        assert_eq!((pm, gl, gh), (Some(30.0), Some(3.0), Some(6.0)));
+        // A channel statistic or a mode requirement bounds no zone.
+        let mut reqs = study.requirements.clone();
+        for r in &mut reqs {
+            r.mode = Some("bend1".into());
+        }
+        assert_eq!(zone_limits(&reqs, "c", "pitch"), (None, None, None));
+    }
 }

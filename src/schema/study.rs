@@ -202,6 +202,22 @@ pub enum BreakAt {
     Actuators,
 }
 
+impl BreakAt {
+    /// The name files and tables use.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            BreakAt::Axes => "axes",
+            BreakAt::Actuators => "actuators",
+        }
+    }
+}
+
+impl std::fmt::Display for BreakAt {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.as_str())
+    }
+}
+
 /// How a requirement compares a metric with its limit.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Comparator {

@@ -198,15 +198,16 @@ struct Judge<'a> {
 impl<'a> Judge<'a> {
     fn new(reqs: &'a [Requirement]) -> Result<Judge<'a>, CheckError> {
         for (ri, r) in reqs.iter().enumerate() {
-            let (known, tname): (&[&str], &str) = if r.channel.is_some() {
+            use crate::frequency::metrics::{names, MARGIN_METRICS, MODE_METRICS};
+            let (known, tname): (Vec<&str>, &str) = if r.channel.is_some() {
                 (
-                    &crate::study::definition::CHANNEL_METRICS,
+                    crate::study::definition::CHANNEL_METRICS.to_vec(),
                     "time-history channel statistics",
                 )
             } else if r.mode.is_some() {
-                (&crate::dataset::tables::MODE_METRICS, "modes")
+                (names(&MODE_METRICS), "modes")
             } else {
-                (&crate::dataset::tables::MARGIN_METRICS, "margins")
+                (names(&MARGIN_METRICS), "margins")
             };
             if !known.contains(&r.metric.as_str()) {
                 return Err(CheckError(format!(
@@ -469,9 +470,11 @@ pub struct MetricData {
     pub t_s: Vec<f64>,
 }
 
-/// Whether a larger value of a margins column is the worse one.
+/// Whether a larger value of a margins column is the worse one (the registry's
+/// direction; a column it does not list ranks smallest first).
 pub fn higher_is_worse(metric: &str) -> bool {
-    metric == "cl_max_real_1_s"
+    crate::frequency::metrics::margin_metric(metric)
+        .is_some_and(|m| m.better == crate::frequency::metrics::Better::Lower)
 }
 
 fn f64_columns(b: &RecordBatch) -> Vec<String> {
