@@ -1,4 +1,4 @@
-//! Issue 18 (first part): a flight of mass states. A family of fin-missile states is
+//! A flight of mass states. A family of fin-missile states is
 //! generated here by burning "propellant" out of the mid-body beam stations (mass
 //! falling linearly in time; the beam re-solved per state): at a mass state's own time
 //! the flight *is* that state's vehicle (bit for bit); between states the linear
@@ -793,7 +793,7 @@ fn a_gain_schedule_sets_the_gains_at_every_time() {
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("control.loops[sideways].kp") && e.contains("no element 'sideways'"),
+        e.contains("control.loops[sideways].kp") && e.contains("no element named 'sideways'"),
         "{e}"
     );
     let e = with_schedule("bad2", "time,control.loops[0].kp\n0,1\n10,2\n")

@@ -1,4 +1,4 @@
-//! A flight (issue 18): one vehicle configuration along its ascent, given as vehicle
+//! A flight: one vehicle configuration along its ascent, given as vehicle
 //! files at key flight times (mass states, `schema::flight`), and the vehicle at any
 //! time between them.
 //!
@@ -24,6 +24,7 @@
 //! which is checked with the path of the first difference. The paper's assumption
 //! holds: parameters vary slowly, their time derivatives are not modelled.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde_json::Value;
@@ -33,6 +34,7 @@ use crate::schema::vehicle::VehicleFile;
 use crate::schema::InputError;
 
 use super::vehicle::{load_definition_and_beam, parse_toml_as, Vehicle};
+use crate::schema::path::{self as defpath, mix, Path as DefPath, Step};
 
 type Ctx<'a> = crate::schema::Ctx<'a, InputError>;
 
@@ -59,6 +61,10 @@ pub struct Flight {
     /// The gain schedule: its column names (`t_s` or `dynamic_pressure_pa` first, then
     /// parameter paths) and columns.
     pub schedule: Option<(Vec<String>, Vec<Vec<f64>>)>,
+    /// Per schedule column after the first, the places of the definition it sets.
+    schedule_steps: Vec<Vec<Vec<Step>>>,
+    /// Per trajectory column named by a definition path, the places it sets.
+    trajectory_steps: BTreeMap<String, Vec<Vec<Step>>>,
     /// Aero coefficients against Mach: column names (`mach` first) and columns.
     pub aero_table: Option<(Vec<String>, Vec<Vec<f64>>)>,
     /// Each mass state's total mass m_T, kg.
@@ -236,7 +242,7 @@ impl Flight {
             // The definitions must agree in all but numbers.
             let value = normalized(&vdef, &def.name)?;
             if let (Some(a), Some((_, prev_name, _))) = (values.last(), states.last()) {
-                lerp(a, &value, 0.5, "").map_err(|reason| {
+                defpath::interpolate(a, &value, 0.5).map_err(|reason| {
                     c.err(
                         format!("mass_states[{k}]"),
                         format!("{vname} differs from {prev_name} in more than numbers: {reason}"),
@@ -248,8 +254,14 @@ impl Flight {
             owns.push(own);
             states.push((ms.t_s, vname, vdef));
         }
+        let mut trajectory_steps = BTreeMap::new();
         let trajectory = match &def.trajectory {
-            Some(t) => Some(read_trajectory(&dir.join(&t.file), &values[0])?),
+            Some(t) => {
+                let p = dir.join(&t.file);
+                let (names, cols) =
+                    read_trajectory(&p, &values[0], &states[0].2, &mut trajectory_steps)?;
+                Some((names, cols))
+            }
             None => None,
         };
         let aero_table = match &def.aero_table {
@@ -329,8 +341,14 @@ impl Flight {
             }
             _ => {}
         }
+        let mut schedule_steps = Vec::new();
         let schedule = match &def.schedule {
-            Some(t) => Some(read_schedule(&dir.join(&t.file), &values[0])?),
+            Some(t) => Some(read_schedule(
+                &dir.join(&t.file),
+                &values[0],
+                &states[0].2,
+                &mut schedule_steps,
+            )?),
             None => None,
         };
         Ok(Flight {
@@ -342,6 +360,8 @@ impl Flight {
             tracking_mac,
             trajectory,
             schedule,
+            schedule_steps,
+            trajectory_steps,
             aero_table,
             state_mass_kg,
         })
@@ -423,7 +443,8 @@ impl Flight {
             _ => (t_s - ta) / (tb - ta),
         };
         let field = format!("t_s = {t_s}");
-        let v = lerp(&self.values[k], &self.values[k + 1], w, "").map_err(|e| c.err(&field, e))?;
+        let v = defpath::interpolate(&self.values[k], &self.values[k + 1], w)
+            .map_err(|e| c.err(&field, e.to_string()))?;
         serde_json::from_value(v)
             .map_err(|e| c.err(&field, format!("interpolated definition: {e}")))
     }
@@ -442,7 +463,14 @@ impl Flight {
         let mut def = self.definition(t_s, own)?;
         let mut mach = None;
         if let Some((names, cols)) = &self.trajectory {
-            mach = apply_trajectory(&mut def, names, cols, t_s, &self.source)?;
+            mach = apply_trajectory(
+                &mut def,
+                names,
+                cols,
+                &self.trajectory_steps,
+                t_s,
+                &self.source,
+            )?;
         }
         if let (Some((names, cols)), Some(m)) = (&self.aero_table, mach) {
             let c = Ctx::new(&self.source);
@@ -487,12 +515,9 @@ impl Flight {
                     ),
                 )
             })?;
-            let sets = names
-                .iter()
-                .zip(cols)
-                .skip(1)
-                .map(|(n, col)| (n.clone(), Value::from(mix(col[k], col[k + 1], w))));
-            def = with_paths(&def, sets, &c, "schedule")?;
+            for (steps, col) in self.schedule_steps.iter().zip(cols.iter().skip(1)) {
+                set_steps(&mut def, steps, mix(col[k], col[k + 1], w));
+            }
         }
         Vehicle::new(def, format!("{} @ t = {t_s} s", self.source))
     }
@@ -512,57 +537,6 @@ fn normalized(d: &VehicleFile, flight: &str) -> Result<Value, InputError> {
             "mass_states",
             format!("cannot represent the definition: {e}"),
         )
-    })
-}
-
-/// (1 − w) a + w b on every number; everything else must be equal.
-fn lerp(a: &Value, b: &Value, w: f64, at: &str) -> Result<Value, String> {
-    Ok(match (a, b) {
-        (Value::Number(x), Value::Number(y)) => {
-            if x.is_f64() || y.is_f64() {
-                let (p, q) = (x.as_f64().unwrap_or(0.0), y.as_f64().unwrap_or(0.0));
-                Value::from(mix(p, q, w))
-            } else if x == y {
-                a.clone()
-            } else {
-                return Err(format!("{at}: whole number {x} vs {y}"));
-            }
-        }
-        (Value::Array(x), Value::Array(y)) => {
-            if x.len() != y.len() {
-                return Err(format!("{at}: {} vs {} entries", x.len(), y.len()));
-            }
-            let mut out = Vec::with_capacity(x.len());
-            for (i, (p, q)) in x.iter().zip(y).enumerate() {
-                out.push(lerp(p, q, w, &format!("{at}[{i}]"))?);
-            }
-            Value::Array(out)
-        }
-        (Value::Object(x), Value::Object(y)) => {
-            let mut out = serde_json::Map::new();
-            for (k, p) in x {
-                let q = y
-                    .get(k)
-                    .ok_or_else(|| format!("{at}.{k}: only in the first"))?;
-                let here = if at.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{at}.{k}")
-                };
-                out.insert(k.clone(), lerp(p, q, w, &here)?);
-            }
-            if let Some(k) = y.keys().find(|k| !x.contains_key(*k)) {
-                return Err(format!("{at}.{k}: only in the second"));
-            }
-            Value::Object(out)
-        }
-        _ if a == b => a.clone(),
-        _ => {
-            return Err(format!(
-                "{}: {a} vs {b}",
-                if at.is_empty() { "(top)" } else { at }
-            ))
-        }
     })
 }
 
@@ -758,17 +732,6 @@ fn bracket(xs: &[f64], x: f64) -> Option<(usize, f64)> {
     Some((k, (x - xs[k]) / (xs[k + 1] - xs[k])))
 }
 
-/// (1 − w) a + w b, and a itself when a = b: a property constant across two states
-/// stays bit for bit constant between them (the time-varying simulation with constant
-/// parameters must equal the time-invariant one exactly).
-pub(crate) fn mix(a: f64, b: f64, w: f64) -> f64 {
-    if a == b {
-        a
-    } else {
-        (1.0 - w) * a + w * b
-    }
-}
-
 /// A column linear between the rows of a strictly increasing `xs`, at x (None
 /// outside).
 fn table_at(xs: &[f64], ys: &[f64], x: f64) -> Option<f64> {
@@ -776,55 +739,30 @@ fn table_at(xs: &[f64], ys: &[f64], x: f64) -> Option<f64> {
     Some(mix(ys[k], ys[k + 1], w))
 }
 
-/// The number at `path` (`a.b[sel].c`, a list element selected by its `name` or
-/// `axis`, or by index) of a definition as JSON.
-fn path_mut<'a>(v: &'a mut Value, path: &str) -> Result<&'a mut Value, String> {
-    let cur = path_value(v, path)?;
-    if !cur.is_number() {
-        return Err(format!("'{path}' is not a number of the definition"));
-    }
-    Ok(cur)
+/// The places of the definition a path column sets, resolved on `sample` (a state's
+/// definition as JSON; every state and time has its shape): each a real number. A
+/// `[*]` sets every element it picks.
+fn column_steps(sample: &Value, typed: &VehicleFile, p: &str) -> Result<Vec<Vec<Step>>, String> {
+    let parsed = DefPath::parse(p).map_err(|e| e.to_string())?;
+    let matches = defpath::select(sample, &parsed).map_err(|e| e.to_string())?;
+    let mut typed = typed.clone();
+    matches
+        .into_iter()
+        .map(|m| match m.value {
+            Value::Null => Err(format!("'{}' is not set in the definition", m.display)),
+            v if v.is_number() && defpath::number_at(&mut typed, &m.steps).is_some() => Ok(m.steps),
+            _ => Err(format!("'{}' is not a number of the definition", m.display)),
+        })
+        .collect()
 }
 
-/// The value at `path`, whatever it is.
-fn path_value<'a>(v: &'a mut Value, path: &str) -> Result<&'a mut Value, String> {
-    let mut cur = v;
-    for seg in path.split('.') {
-        let (key, mut rest) = match seg.find('[') {
-            Some(p) => (&seg[..p], &seg[p..]),
-            None => (seg, ""),
-        };
-        cur = cur
-            .get_mut(key)
-            .filter(|x| !x.is_null())
-            .ok_or_else(|| format!("no field '{key}' in '{path}'"))?;
-        while !rest.is_empty() {
-            let end = rest
-                .find(']')
-                .filter(|_| rest.starts_with('['))
-                .ok_or_else(|| format!("malformed selector in '{seg}'"))?;
-            let sel = &rest[1..end];
-            rest = &rest[end + 1..];
-            let arr = cur
-                .as_array_mut()
-                .ok_or_else(|| format!("'{key}' in '{path}' is not a list"))?;
-            let n = arr.len();
-            let i = match sel.parse::<usize>() {
-                Ok(i) if i < n => i,
-                Ok(i) => return Err(format!("index {i} out of range ({n} elements) in '{path}'")),
-                Err(_) => arr
-                    .iter()
-                    .position(|x| {
-                        ["name", "axis"]
-                            .iter()
-                            .any(|f| x.get(f).and_then(|n| n.as_str()) == Some(sel))
-                    })
-                    .ok_or_else(|| format!("no element '{sel}' in '{key}' of '{path}'"))?,
-            };
-            cur = &mut arr[i];
+/// Sets the number at every place of `steps` to `x`.
+fn set_steps(def: &mut VehicleFile, steps: &[Vec<Step>], x: f64) {
+    for s in steps {
+        if let Some(slot) = defpath::number_at(def, s) {
+            *slot = x;
         }
     }
-    Ok(cur)
 }
 
 /// `def` with each (path, value) of `sets` in place (numbers, or same-shape arrays);
@@ -835,35 +773,34 @@ fn with_paths(
     c: &Ctx,
     what: &str,
 ) -> Result<VehicleFile, InputError> {
-    let mut v = serde_json::to_value(def)
+    let json = serde_json::to_value(def)
         .map_err(|e| c.err(what, format!("cannot represent the definition: {e}")))?;
+    let mut out = def.clone();
     for (p, x) in sets {
-        set_path(&mut v, &p, x).map_err(|e| c.err(format!("{what}.{p}"), e))?;
-    }
-    serde_json::from_value(v)
-        .map_err(|e| c.err(what, format!("the definition with its paths set: {e}")))
-}
-
-/// Sets the number or array at `path` to `x`, which must have the same shape (an
-/// array of numbers as deep and as long as the definition's; numbers anywhere).
-fn set_path(v: &mut Value, path: &str, x: Value) -> Result<(), String> {
-    fn same_shape(a: &Value, b: &Value) -> bool {
-        match (a, b) {
-            (Value::Number(_), Value::Number(_)) => true,
-            (Value::Array(p), Value::Array(q)) => {
-                p.len() == q.len() && p.iter().zip(q).all(|(p, q)| same_shape(p, q))
+        let field = format!("{what}.{p}");
+        let parsed = DefPath::parse(&p).map_err(|e| c.err(&field, e.to_string()))?;
+        let matches = defpath::select(&json, &parsed).map_err(|e| c.err(&field, e.to_string()))?;
+        for m in matches {
+            if m.value.is_null() {
+                return Err(c.err(
+                    &field,
+                    format!("'{}' is not set in the definition", m.display),
+                ));
             }
-            _ => false,
+            defpath::set_at(&mut out, &m.steps, &m.display, &x).map_err(|e| {
+                let reason = match e {
+                    defpath::PathError::Shape { at, value, .. } => defpath::PathError::Shape {
+                        at,
+                        value,
+                        current: m.value.to_string(),
+                    },
+                    e => e,
+                };
+                c.err(&field, reason.to_string())
+            })?;
         }
     }
-    let leaf = path_value(v, path)?;
-    if !same_shape(leaf, &x) {
-        return Err(format!(
-            "'{path}': {x} does not have the shape of the definition's {leaf}"
-        ));
-    }
-    *leaf = x;
-    Ok(())
+    Ok(out)
 }
 
 /// A table's first column: at least two rows, finite and strictly increasing (the
@@ -890,7 +827,12 @@ fn check_increasing(c: &Ctx, name: &str, xs: &[f64]) -> Result<(), InputError> {
 
 /// Reads a schedule table: the first column `t_s` or `dynamic_pressure_pa`, strictly
 /// increasing; every other column a number of the definition (checked on `sample`).
-fn read_schedule(path: &Path, sample: &Value) -> Result<(Vec<String>, Vec<Vec<f64>>), InputError> {
+fn read_schedule(
+    path: &Path,
+    sample: &Value,
+    typed: &VehicleFile,
+    steps: &mut Vec<Vec<Vec<Step>>>,
+) -> Result<(Vec<String>, Vec<Vec<f64>>), InputError> {
     let shown = path.display().to_string();
     let c = Ctx::new(&shown);
     let (names, cols) =
@@ -906,9 +848,8 @@ fn read_schedule(path: &Path, sample: &Value) -> Result<(Vec<String>, Vec<Vec<f6
         return Err(c.err("schedule", "no parameter columns"));
     }
     check_increasing(&c, first, &cols[0])?;
-    let mut probe = sample.clone();
     for (n, col) in names.iter().zip(&cols).skip(1) {
-        path_mut(&mut probe, n).map_err(|e| c.err(n.clone(), e))?;
+        steps.push(column_steps(sample, typed, n).map_err(|e| c.err(n.clone(), e))?);
         if let Some((r, v)) = col.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(c.err(n.clone(), format!("row {}: {v} is not finite", r + 2)));
         }
@@ -924,6 +865,8 @@ fn read_schedule(path: &Path, sample: &Value) -> Result<(Vec<String>, Vec<Vec<f6
 fn read_trajectory(
     path: &Path,
     sample: &Value,
+    typed: &VehicleFile,
+    steps: &mut BTreeMap<String, Vec<Vec<Step>>>,
 ) -> Result<(Vec<String>, Vec<Vec<f64>>), InputError> {
     let shown = path.display().to_string();
     let c = Ctx::new(&shown);
@@ -940,10 +883,10 @@ fn read_trajectory(
     })?;
     out_cols.push(cols[t].clone());
     let mut paths = Vec::new();
-    let mut probe = sample.clone();
     for (i, n) in names.iter().enumerate() {
         if n.contains('.') {
-            path_mut(&mut probe, n).map_err(|e| c.err(n.clone(), e))?;
+            let s = column_steps(sample, typed, n).map_err(|e| c.err(n.clone(), e))?;
+            steps.insert(n.clone(), s);
             paths.push(i);
         } else if n != "t_s" && !TRAJECTORY_COLUMNS.contains(&n.as_str()) {
             return Err(c.err(
@@ -1006,6 +949,7 @@ fn apply_trajectory(
     def: &mut VehicleFile,
     names: &[String],
     cols: &[Vec<f64>],
+    steps: &BTreeMap<String, Vec<Vec<Step>>>,
     t_s: f64,
     source: &str,
 ) -> Result<Option<f64>, InputError> {
@@ -1057,11 +1001,8 @@ fn apply_trajectory(
             }
         }
     }
-    if !paths.is_empty() {
-        let sets = paths
-            .into_iter()
-            .map(|(p, x)| (p.to_string(), Value::from(x)));
-        *def = with_paths(def, sets, &c, "trajectory")?;
+    for (p, x) in paths {
+        set_steps(def, &steps[p], x);
     }
     Ok(mach)
 }

@@ -211,3 +211,53 @@ pub struct ActuatorDef {
     /// each axis.
     pub mix: BTreeMap<Axis, f64>,
 }
+
+// Definition paths (`crate::schema::path`) address these records by the names the
+// file uses.
+use crate::schema::path::{opaque_nodes, record_node, Node};
+opaque_nodes!(Axis);
+record_node!(ControlDef {
+    "loops" => loops, "actuators" => actuators, "criteria" => criteria, "pade_order" => pade_order,
+});
+record_node!(Criteria {
+    "gain_stabilized_db" => gain_stabilized_db, "phase_stabilized_deg" => phase_stabilized_deg,
+});
+record_node!(SensorWeight { "sensor" => sensor, "weight" => weight });
+record_node!(LoopDef {
+    "axis" => axis, "attitude" => attitude, "rate" => rate, "kp" => kp, "kd" => kd,
+    "ki" => ki, "delay_s" => delay_s, "attitude_filter" => attitude_filter,
+    "rate_filter" => rate_filter, "command_filter" => command_filter,
+});
+record_node!(ActuatorDef {
+    "effector" => effector, "hinge" => hinge, "stiffness_n_m_rad" => stiffness_n_m_rad,
+    "damping_n_m_s_rad" => damping_n_m_s_rad, "bandwidth_hz" => bandwidth_hz,
+    "damping_ratio" => damping_ratio, "lag_s" => lag_s, "delay_s" => delay_s, "mix" => mix,
+});
+
+impl Node for Filter {
+    fn field(&mut self, key: &str) -> Option<&mut dyn Node> {
+        Some(match (self, key) {
+            (Filter::Lag { tau_s }, "tau_s") => tau_s,
+            (Filter::LeadLag { lead_s, .. }, "lead_s") => lead_s,
+            (Filter::LeadLag { lag_s, .. }, "lag_s") => lag_s,
+            (Filter::Lowpass2 { freq_hz, .. }, "freq_hz") => freq_hz,
+            (Filter::Lowpass2 { damping, .. }, "damping") => damping,
+            (Filter::Notch { freq_hz, .. }, "freq_hz") => freq_hz,
+            (Filter::Notch { damping_num, .. }, "damping_num") => damping_num,
+            (Filter::Notch { damping_den, .. }, "damping_den") => damping_den,
+            (Filter::Tf { num, .. }, "num") => num,
+            (Filter::Tf { den, .. }, "den") => den,
+            _ => return None,
+        })
+    }
+}
+
+/// An actuator's mix row, by axis name.
+impl Node for BTreeMap<Axis, f64> {
+    fn field(&mut self, key: &str) -> Option<&mut dyn Node> {
+        let axis = [Axis::Roll, Axis::Pitch, Axis::Yaw]
+            .into_iter()
+            .find(|a| a.name() == key)?;
+        self.get_mut(&axis).map(|x| x as &mut dyn Node)
+    }
+}

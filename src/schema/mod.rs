@@ -10,6 +10,7 @@ pub mod dispersion;
 pub mod flight;
 pub mod loops;
 pub mod nastran;
+pub mod path;
 pub mod simulation;
 pub mod study;
 pub mod table;

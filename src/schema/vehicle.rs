@@ -70,7 +70,7 @@ pub struct ModelSettings {
 #[serde(rename_all = "snake_case")]
 pub enum Fidelity {
     /// The paper's equations plus the accelerating-frame loads on displaced effector
-    /// and slosh masses (DOMAIN.md §9), which the paper's energy leaves out.
+    /// and slosh masses (docs/theory.md, the accelerating frame), which the paper's energy leaves out.
     #[default]
     Exact,
     /// The paper's equations (1)–(53), term for term.
@@ -447,3 +447,62 @@ pub struct Aero {
     /// C_rω, N m/(rad/s).
     pub c_rw: Option<[[f64; 3]; 3]>,
 }
+
+// Definition paths (`crate::schema::path`) address these records by the names the
+// file uses.
+use crate::schema::path::{opaque_nodes, record_node};
+opaque_nodes!(Fidelity, EffectorKind, SensorKind);
+record_node!(VehicleFile {
+    "name" => name, "description" => description, "base" => base,
+    "gridpoints" => gridpoints, "modes" => modes, "elastic_matrices" => elastic_matrices,
+    "effectors" => effectors, "slosh" => slosh, "sensors" => sensors,
+    "conditions" => conditions, "control" => control, "beam" => beam, "modal" => modal,
+    "model" => model,
+});
+record_node!(ModelSettings { "fidelity" => fidelity });
+record_node!(BeamRef {
+    "file" => file, "modes" => modes, "modes_per_kind" => modes_per_kind, "damping" => damping,
+});
+record_node!(ModesPerKind {
+    "axial" => axial, "bend_yaw" => bend_yaw, "bend_pitch" => bend_pitch, "torsion" => torsion,
+});
+record_node!(ModalRef {
+    "file" => file, "gen_mass_file" => gen_mass_file, "length_unit" => length_unit,
+    "mass_unit" => mass_unit, "axes" => axes, "normalization" => normalization,
+    "keep_gen_mass" => keep_gen_mass, "rigid_below_hz" => rigid_below_hz, "count" => count,
+    "band_hz" => band_hz, "ids" => ids, "damping" => damping,
+    "damping_table" => damping_table, "subcase" => subcase,
+});
+record_node!(BaseBody { "mass_kg" => mass_kg, "cm_m" => cm_m, "inertia_kg_m2" => inertia_kg_m2 });
+record_node!(Gridpoint {
+    "name" => name, "position_m" => position_m, "phi" => phi, "psi" => psi,
+    "mass_kg" => mass_kg, "inertia_kg_m2" => inertia_kg_m2, "station" => station,
+    "fem_grid" => fem_grid,
+});
+record_node!(Mode { "name" => name, "freq_hz" => freq_hz, "damping" => damping, "gen_mass" => gen_mass });
+record_node!(ElasticMatrices {
+    "names" => names, "mass" => mass, "stiffness" => stiffness, "damping" => damping,
+});
+record_node!(Effector {
+    "name" => name, "type" => kind, "gridpoint" => gridpoint, "hinge_m" => hinge_m,
+    "hinge_axes" => hinge_axes, "hinge_names" => hinge_names, "mass_kg" => mass_kg,
+    "cm_offset_m" => cm_offset_m, "inertia_kg_m2" => inertia_kg_m2,
+    "hinge_stiffness_n_m_rad" => hinge_stiffness_n_m_rad,
+    "hinge_damping_n_m_s_rad" => hinge_damping_n_m_s_rad, "thrust_n" => thrust_n,
+    "thrust_dir" => thrust_dir, "effectiveness_m2_per_rad" => effectiveness_m2_per_rad,
+});
+record_node!(Slosh {
+    "name" => name, "gridpoints" => gridpoints, "position_m" => position_m,
+    "mass_kg" => mass_kg, "inertia_kg_m2" => inertia_kg_m2, "freq_hz" => freq_hz,
+    "damping" => damping, "axis" => axis,
+});
+record_node!(Sensor { "name" => name, "type" => kind, "gridpoint" => gridpoint, "position_m" => position_m });
+record_node!(FlightCondition {
+    "name" => name, "velocity_m_s" => velocity_m_s, "dynamic_pressure_pa" => dynamic_pressure_pa,
+    "axial_force_other_n" => axial_force_other_n, "aero" => aero,
+});
+record_node!(Aero {
+    "cn_alpha" => cn_alpha, "cy_beta" => cy_beta, "ref_area_m2" => ref_area_m2,
+    "cp_m" => cp_m, "moment_ref_m" => moment_ref_m, "k_tr" => k_tr, "c_tv" => c_tv,
+    "c_tw" => c_tw, "k_rr" => k_rr, "c_rv" => c_rv, "c_rw" => c_rw,
+});

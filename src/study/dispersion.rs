@@ -13,6 +13,7 @@ pub use super::dist::{norm_cdf, norm_quantile, Apply, Dist};
 pub use crate::schema::dispersion::{CorrelationDef, DispersionDef, DistKind, Scheme};
 
 use crate::model::vehicle::{Vehicle, VehicleFile};
+use crate::schema::path::{self as defpath, Path, Selector, Step};
 
 /// A bad dispersion or correlation (the field error every input shares).
 pub use crate::schema::FieldError as DispersionError;
@@ -60,13 +61,6 @@ impl DispersionDef {
         d.validate()?;
         Ok(d)
     }
-}
-
-/// One step into the vehicle's JSON form.
-#[derive(Debug, Clone, PartialEq)]
-enum Step {
-    Key(String),
-    Index(usize),
 }
 
 /// One random dimension: a dispersion applied to one element (or to all elements
@@ -144,60 +138,6 @@ impl Permutation {
     }
 }
 
-fn split_path(path: &str) -> Result<Vec<(String, Vec<String>)>, String> {
-    let mut out = Vec::new();
-    for seg in path.split('.') {
-        let (key, mut rest) = match seg.find('[') {
-            Some(p) => (&seg[..p], &seg[p..]),
-            None => (seg, ""),
-        };
-        if key.is_empty() {
-            return Err(format!("empty field name in '{path}'"));
-        }
-        let mut sels = Vec::new();
-        while !rest.is_empty() {
-            if !rest.starts_with('[') {
-                return Err(format!("malformed selector in '{seg}'"));
-            }
-            let end = rest
-                .find(']')
-                .ok_or_else(|| format!("unclosed '[' in '{seg}'"))?;
-            sels.push(rest[1..end].to_string());
-            rest = &rest[end + 1..];
-        }
-        out.push((key.to_string(), sels));
-    }
-    Ok(out)
-}
-
-/// All numeric leaf paths of a JSON value, with `[name]` selectors where array
-/// elements carry a name (for suggestions).
-fn numeric_paths(v: &Value, prefix: &str, out: &mut Vec<String>) {
-    match v {
-        Value::Number(_) => out.push(prefix.to_string()),
-        Value::Object(m) => {
-            for (k, x) in m {
-                let p = if prefix.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{prefix}.{k}")
-                };
-                numeric_paths(x, &p, out);
-            }
-        }
-        Value::Array(a) => {
-            for (i, x) in a.iter().enumerate() {
-                let sel = x
-                    .get("name")
-                    .and_then(|n| n.as_str())
-                    .map_or(i.to_string(), |n| n.to_string());
-                numeric_paths(x, &format!("{prefix}[{sel}]"), out);
-            }
-        }
-        _ => {}
-    }
-}
-
 fn edit_distance(a: &str, b: &str) -> usize {
     let a: Vec<char> = a.chars().collect();
     let b: Vec<char> = b.chars().collect();
@@ -214,152 +154,70 @@ fn edit_distance(a: &str, b: &str) -> usize {
 }
 
 /// Resolves a target path to groups of leaves: each group is one independent element
-/// (wildcards other than over conditions split groups unless `shared`).
+/// (`[*]` over a list other than `conditions` splits groups unless `shared`). Every
+/// leaf must be a real number of the typed definition (a count or an id cannot be
+/// dispersed).
 fn resolve(
     root: &Value,
+    typed: &VehicleFile,
     path: &str,
     shared: bool,
 ) -> Result<Vec<(String, Vec<Vec<Step>>)>, String> {
-    let path = if let Some(rest) = path.strip_prefix("aero.") {
-        format!("conditions[*].aero.{rest}")
-    } else {
-        path.to_string()
-    };
-    let segs = split_path(&path)?;
-    // (display path, steps, element key)
-    let mut cur: Vec<(String, Vec<Step>, String, &Value)> =
-        vec![(String::new(), Vec::new(), String::new(), root)];
-    for (key, sels) in &segs {
-        let mut next = Vec::new();
-        for (disp, steps, elem, v) in cur {
-            let child = v.get(key).ok_or_else(|| {
-                format!(
-                    "no field '{key}' under '{}'",
-                    if disp.is_empty() { "(vehicle)" } else { &disp }
-                )
-            })?;
-            let d = if disp.is_empty() {
-                key.clone()
-            } else {
-                format!("{disp}.{key}")
-            };
-            let mut st = steps.clone();
-            st.push(Step::Key(key.clone()));
-            let mut items = vec![(d, st, elem, child)];
-            for sel in sels {
-                let mut expanded = Vec::new();
-                for (d, st, elem, v) in items {
-                    let arr = v
-                        .as_array()
-                        .ok_or_else(|| format!("'{d}' is not a list, cannot select [{sel}]"))?;
-                    let is_cond = d.ends_with("conditions");
-                    if sel == "*" {
-                        for (i, x) in arr.iter().enumerate() {
-                            let label = x
-                                .get("name")
-                                .and_then(|n| n.as_str())
-                                .map_or(i.to_string(), |n| n.to_string());
-                            let mut s2 = st.clone();
-                            s2.push(Step::Index(i));
-                            // Conditions always share the draw; other wildcards split.
-                            let (dd, ee) = if is_cond || shared {
-                                (format!("{d}[*]"), elem.clone())
-                            } else {
-                                (format!("{d}[{label}]"), format!("{elem}/{label}"))
-                            };
-                            expanded.push((dd, s2, ee, x));
-                        }
-                    } else {
-                        let idx = match sel.parse::<usize>() {
-                            Ok(i) if i < arr.len() => i,
-                            Ok(i) => {
-                                return Err(format!(
-                                    "'{d}' has {} elements, index {i} is out of range",
-                                    arr.len()
-                                ))
-                            }
-                            Err(_) => arr
-                                .iter()
-                                .position(|x| {
-                                    x.get("name").and_then(|n| n.as_str()) == Some(sel.as_str())
-                                })
-                                .ok_or_else(|| {
-                                    let names: Vec<&str> = arr
-                                        .iter()
-                                        .filter_map(|x| x.get("name").and_then(|n| n.as_str()))
-                                        .collect();
-                                    format!(
-                                        "no element named '{sel}' in '{d}' (names: {})",
-                                        names.join(", ")
-                                    )
-                                })?,
-                        };
-                        let mut s2 = st.clone();
-                        s2.push(Step::Index(idx));
-                        expanded.push((format!("{d}[{sel}]"), s2, elem.clone(), &arr[idx]));
-                    }
-                }
-                items = expanded;
-            }
-            next.extend(items);
-        }
-        cur = next;
-    }
-    // Collect numeric leaves under each match, grouped by element key.
+    let parsed = Path::parse(path).map_err(|e| e.to_string())?;
+    let matches = defpath::select(root, &parsed).map_err(|e| e.to_string())?;
+    let mut typed = typed.clone();
+    // Grouped by the labels `[*]` picked ("/a/b"): the order of the dimensions, and so
+    // of the draws, is that of these keys.
     let mut groups: BTreeMap<String, (String, Vec<Vec<Step>>)> = BTreeMap::new();
-    for (disp, steps, elem, v) in cur {
-        let mut leaves = Vec::new();
-        collect_leaves(v, &steps, &mut leaves).map_err(|e| format!("'{disp}': {e}"))?;
+    for m in matches {
+        let (display, key) = if shared {
+            (shared_display(&parsed), String::new())
+        } else {
+            (
+                m.display.clone(),
+                m.picked.iter().map(|l| format!("/{l}")).collect(),
+            )
+        };
+        let leaves =
+            defpath::numbers_under(m.value, &m.steps, &display).map_err(|e| e.to_string())?;
         if leaves.is_empty() {
-            return Err(format!("'{disp}' holds no number"));
+            return Err(format!("'{display}' holds no number"));
         }
-        let entry = groups
-            .entry(elem)
-            .or_insert_with(|| (disp.clone(), Vec::new()));
-        entry.1.extend(leaves);
+        if leaves
+            .iter()
+            .any(|l| defpath::number_at(&mut typed, l).is_none())
+        {
+            return Err(format!(
+                "'{display}' is not a real-valued field (a count or an id cannot be dispersed)"
+            ));
+        }
+        groups
+            .entry(key)
+            .or_insert_with(|| (display, Vec::new()))
+            .1
+            .extend(leaves);
     }
     Ok(groups.into_values().collect())
 }
 
-fn collect_leaves(v: &Value, steps: &[Step], out: &mut Vec<Vec<Step>>) -> Result<(), String> {
-    match v {
-        Value::Number(_) => {
-            out.push(steps.to_vec());
-            Ok(())
-        }
-        Value::Array(a) => {
-            for (i, x) in a.iter().enumerate() {
-                let mut s = steps.to_vec();
-                s.push(Step::Index(i));
-                collect_leaves(x, &s, out)?;
+/// The column name of a shared draw: the path with its selectors as written (`[*]`
+/// stays `[*]`).
+fn shared_display(p: &Path) -> String {
+    p.segments()
+        .iter()
+        .map(|s| {
+            let mut t = s.key.clone();
+            for sel in &s.selectors {
+                match sel {
+                    Selector::All => t.push_str("[*]"),
+                    Selector::Index(i) => t.push_str(&format!("[{i}]")),
+                    Selector::Name(n) => t.push_str(&format!("[{n}]")),
+                }
             }
-            Ok(())
-        }
-        Value::Null => Err("the field is not set in the vehicle file".into()),
-        _ => Err("not a numeric field".into()),
-    }
-}
-
-fn leaf_mut<'a>(v: &'a mut Value, steps: &[Step]) -> Option<&'a mut Value> {
-    let mut cur = v;
-    for s in steps {
-        cur = match s {
-            Step::Key(k) => cur.get_mut(k)?,
-            Step::Index(i) => cur.get_mut(*i)?,
-        };
-    }
-    Some(cur)
-}
-
-fn leaf<'a>(v: &'a Value, steps: &[Step]) -> Option<&'a Value> {
-    let mut cur = v;
-    for s in steps {
-        cur = match s {
-            Step::Key(k) => cur.get(k)?,
-            Step::Index(i) => cur.get(*i)?,
-        };
-    }
-    Some(cur)
+            t
+        })
+        .collect::<Vec<_>>()
+        .join(".")
 }
 
 fn splitmix(mut z: u64) -> u64 {
@@ -417,15 +275,14 @@ impl Sampler {
             ));
         }
         let root = serde_json::to_value(nominal).map_err(|x| e("vehicle".into(), x.to_string()))?;
-        let mut all_paths = Vec::new();
-        numeric_paths(&root, "", &mut all_paths);
+        let all_paths = defpath::numeric_paths(&root);
         let mut dims = Vec::new();
         for (i, d) in defs.iter().enumerate() {
             let f = format!("dispersions[{i}]");
             let dist = d
                 .to_dist()
                 .map_err(|r| e(format!("{f} ({})", d.target), r))?;
-            let groups = resolve(&root, &d.target, d.shared).map_err(|r| {
+            let groups = resolve(&root, nominal, &d.target, d.shared).map_err(|r| {
                 let mut near: Vec<(usize, &String)> = all_paths
                     .iter()
                     .map(|p| (edit_distance(p, &d.target), p))
@@ -580,49 +437,44 @@ impl Sampler {
         source: &str,
         values: &[f64],
     ) -> Result<Vehicle, String> {
-        let mut v = serde_json::to_value(nominal).map_err(|x| x.to_string())?;
+        let mut def = nominal.clone();
         for (d, x) in self.dims.iter().zip(values) {
             for steps in &d.leaves {
-                let x0 = leaf(&v, steps).and_then(|y| y.as_f64()).unwrap_or(f64::NAN);
-                let new = if d.leaves.len() > 1 {
-                    d.apply.apply(x0, *x)
-                } else {
-                    *x
-                };
-                if let Some(slot) = leaf_mut(&mut v, steps) {
-                    *slot = serde_json::Number::from_f64(new).map_or(Value::Null, Value::Number);
+                if let Some(slot) = defpath::number_at(&mut def, steps) {
+                    *slot = if d.leaves.len() > 1 {
+                        d.apply.apply(*slot, *x)
+                    } else {
+                        *x
+                    };
+                    if !slot.is_finite() {
+                        return Err(not_finite(d, *slot));
+                    }
                 }
             }
         }
-        let def = serde_json::from_value::<VehicleFile>(v).map_err(|x| x.to_string())?;
         Vehicle::new(def, source).map_err(|x| x.to_string())
     }
 
     /// Applies a sample's draws to the nominal vehicle and re-validates it.
     pub fn apply(&self, nominal: &VehicleFile, source: &str, sample_id: u64) -> Applied {
-        let mut v = match serde_json::to_value(nominal) {
-            Ok(v) => v,
-            Err(x) => {
-                return Applied {
-                    values: vec![],
-                    vehicle: Err(x.to_string()),
-                }
-            }
-        };
+        let mut def = nominal.clone();
         let draws = self.draws(sample_id);
         let mut values = Vec::with_capacity(self.dims.len());
+        let mut bad = None;
         for (k, d) in self.dims.iter().enumerate() {
             let mut first = None;
             for steps in &d.leaves {
-                let x0 = leaf(&v, steps).and_then(|x| x.as_f64()).unwrap_or(f64::NAN);
-                let x = match &draws {
-                    Some(dr) => d.apply.apply(x0, dr[k]),
-                    None => x0,
+                // Every leaf was checked to be a number of the definition at `new`.
+                let Some(slot) = defpath::number_at(&mut def, steps) else {
+                    continue;
                 };
-                first.get_or_insert(x);
-                if let Some(slot) = leaf_mut(&mut v, steps) {
-                    *slot = serde_json::Number::from_f64(x).map_or(Value::Null, Value::Number);
+                if let Some(dr) = &draws {
+                    *slot = d.apply.apply(*slot, dr[k]);
                 }
+                if !slot.is_finite() && bad.is_none() {
+                    bad = Some(not_finite(d, *slot));
+                }
+                first.get_or_insert(*slot);
             }
             // A vector target (a mode-shape row, a matrix) records its draw; the
             // nominal sample records the identity draw.
@@ -640,12 +492,11 @@ impl Sampler {
             };
             values.push(recorded);
         }
-        let vehicle = serde_json::from_value::<VehicleFile>(v)
-            .map_err(|x| format!("dispersed vehicle is not representable: {x}"))
-            .and_then(|def| {
-                Vehicle::new(def, format!("{source} (sample {sample_id})"))
-                    .map_err(|x| x.to_string())
-            });
+        let vehicle = match bad {
+            Some(e) => Err(e),
+            None => Vehicle::new(def, format!("{source} (sample {sample_id})"))
+                .map_err(|x| x.to_string()),
+        };
         Applied { values, vehicle }
     }
 
@@ -663,4 +514,10 @@ impl Sampler {
             })
             .collect()
     }
+}
+
+/// The error of a draw that is not a finite number (an infinite or undefined
+/// distribution tail): the dispersed vehicle is refused.
+fn not_finite(d: &Dim, x: f64) -> String {
+    format!("dispersed vehicle is not representable: {} = {x}", d.name)
 }
