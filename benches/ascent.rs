@@ -1,4 +1,4 @@
-//! The whole-ascent study per sample-time (issue 18): one dispersed sample of
+//! The whole-ascent study per sample-time: one dispersed sample of
 //! `dispersions/heavy-lift-ascent.toml` at all 161 flight times (draws applied,
 //! dispersed vehicle validated, every loop's margins on the full grid, mode peaks, disk
 //! margins, closed-loop eigenvalues), one core; divide by 161 for the figure per

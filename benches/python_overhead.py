@@ -1,5 +1,5 @@
 """Cost of `flexmc.Vehicle.margins()` called from Python against the same analysis in
-Rust (issue 20, check 3), interleaved in one run so both see the same machine.
+Rust, interleaved in one run so both see the same machine.
 
     .ci/run   (builds the wheel into target/ci-venv), then
     target/ci-venv/bin/python benches/python_overhead.py [--vehicle FILE] [--repeat N] [--rounds R]

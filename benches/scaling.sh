@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Parallel scaling of `flexmc run` against this machine's own ceiling (issue 16).
+# Parallel scaling of `flexmc run` against this machine's own ceiling.
 # For each study, in one go on an otherwise idle machine:
 #   t1       one single-thread run of N samples;
 #   ceiling  T single-thread runs of N samples started together (independent

@@ -39,7 +39,7 @@ fn bench(c: &mut Criterion) {
         g.bench_function(format!("{}: 10 s, RK4 1 ms", v.def.name), |b| {
             b.iter(|| simulate(black_box(&v), 0, &def, "bench", Path::new(".")).unwrap())
         });
-        // The same at the paper's constant generalized mass (issue 17: `exact` must
+        // The same at the paper's constant generalized mass (`exact` must
         // stay within 0.3 s on heavy-lift).
         let mut paper = v.clone();
         paper.def.model.fidelity = flexmc::schema::vehicle::Fidelity::Paper;
@@ -47,7 +47,7 @@ fn bench(c: &mut Criterion) {
             b.iter(|| simulate(black_box(&paper), 0, &def, "bench", Path::new(".")).unwrap())
         });
     }
-    // Time-varying (issue 18): 10 s of the heavy-lift ascent flight from 75 s through
+    // Time-varying: 10 s of the heavy-lift ascent flight from 75 s through
     // max q, knots every 0.1 s (and every trajectory/schedule row), against the same
     // vehicle frozen at 75 s.
     let flight = flexmc::model::flight::Flight::load(std::path::Path::new(

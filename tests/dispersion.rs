@@ -552,7 +552,7 @@ fn draws_agree_with_independent_samplers() {
     assert!((norm_cdf(1.0) - 0.841_344_746_068_542_9).abs() < 1e-15);
 }
 
-/// Issue 16: the truncated normal's quantile is exact to 1e-12 relative however far in
+/// The truncated normal's quantile is exact to 1e-12 relative however far in
 /// the tail, against mpmath at 60 digits (tests/reference/truncated_normal_mpmath.json,
 /// written by tests/python/truncnorm_reference.py and re-checked against mpmath by
 /// tests/python/test_truncnorm_reference.py) — bounds out to 40σ, where Φ underflows

@@ -1,4 +1,4 @@
-//! Golden outputs (issue 15, item 1): everything a user sees from the shipped files —
+//! Golden outputs: everything a user sees from the shipped files —
 //! every shipped study run in full (every table of the dataset, rows sorted, compared by
 //! value, floats bit for bit), `check`/`summary` output and the report's figure count,
 //! and `show`/`margins`/`linearize`/`simulate`/`beam` of every shipped vehicle — recorded

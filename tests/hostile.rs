@@ -1,8 +1,8 @@
-//! Issue 16: hostile input, bounded. Every class of nonsense a user (or a typo) can
+//! Hostile input, bounded. Every class of nonsense a user (or a typo) can
 //! feed `flexmc run` and `flexmc margins` is refused before any work starts — exit 2,
 //! the file and field named, no dataset directory left behind — or runs bounded; no
 //! case panics and none runs longer than its time limit. The test prints the table
-//! README's "Hostile input" section reports.
+//! the "Hostile input" section of docs/validation.md reports.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

@@ -1,4 +1,4 @@
-//! Issue 16: datasets you can trust overnight. Every hostile thing that happens to a
+//! Datasets you can trust overnight. Every hostile thing that happens to a
 //! dataset directory — SIGKILLs during chunk writes and during the envelope phase,
 //! truncated, zero-byte and foreign part files, a deleted `margins/` part, a second
 //! `--force` writer, concurrent shards and concurrent copies of one run, SIGINT and

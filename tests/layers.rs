@@ -1,4 +1,4 @@
-//! The layer rule of ARCHITECTURE.md, enforced (issue 15, item 2): every `crate::…` path
+//! The layer rule of ARCHITECTURE.md, enforced: every `crate::…` path
 //! in every library source file names a module of a lower layer, or its own module.
 //! Siblings of one layer (`frequency` and `sim`; `stats` and `report` are not siblings:
 //! `report` sits above `stats`) do not import each other.

@@ -1,4 +1,4 @@
-//! Analytic facts of the rigid and aero-unstable vehicle (DOMAIN.md §2–3) against
+//! Analytic facts of the rigid and aero-unstable vehicle (docs/theory.md, planar equations; docs/reference-vehicles.md) against
 //! the assembled model. The classical formulas are the paper's model, so these checks
 //! run at `paper` fidelity (at `exact` the nozzle's pendulum term in the thrust field
 //! shifts them; `tests/linear_planar.rs` checks that term).
@@ -127,7 +127,7 @@ fn aero_unstable_poles_at_plus_minus_sqrt_mu_alpha() {
     }
 }
 
-/// The published Greensite poles (DOMAIN.md §3): aero-unstable +1.84 rad/s and first
+/// The published Greensite poles (docs/reference-vehicles.md): aero-unstable +1.84 rad/s and first
 /// bending at 18.9 rad/s. The comparison is with the published data alone: the
 /// shipped file's assumed slosh mass is folded back into the base body (same totals),
 /// and the nozzle is locked, as in the published rigid-plus-bending model.

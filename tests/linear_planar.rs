@@ -154,8 +154,8 @@ fn derive(p: &Planar) -> Derived {
 
 /// The planar model as E ẋ = A x + B τ, y = C x, states
 /// [φ, β, ξ, η1, η2, w_T, φ̇, β̇, ξ̇, η̇1, η̇2]. `extra_slosh_moment` adds the classical
-/// textbook term a·m_s·ξ to the pitch equation (DOMAIN.md §2); `nozzle_pendulum` the
-/// accelerating frame's potential on the gimbal-turned nozzle CM (DOMAIN.md §9).
+/// textbook term a·m_s·ξ to the pitch equation (docs/theory.md, planar equations); `nozzle_pendulum` the
+/// accelerating frame's potential on the gimbal-turned nozzle CM (docs/theory.md, the accelerating frame).
 fn planar_model(
     p: &Planar,
     accel: f64,
@@ -427,7 +427,7 @@ fn yaw_channel_is_decoupled_for_planar_parameterization() {
     }
 }
 
-/// Comparison with the classical textbook planar form (DOMAIN.md §2). The one term
+/// Comparison with the classical textbook planar form (docs/theory.md, planar equations). The one term
 /// the textbook form has and the paper's model lacks is the axial-acceleration
 /// moment of a displaced slosh mass, a·Σ m_s ξ_s in the pitch equation (the paper's
 /// energy has no potential of the accelerating frame; its trajectory transformation
@@ -530,7 +530,7 @@ fn lumped_base_masses_check_eq11_and_eq27() {
     );
 }
 
-/// Issue 17, item 4: at `exact` fidelity flexmc is the planar Lagrangian with the
+/// At `exact` fidelity flexmc is the planar Lagrangian with the
 /// accelerating frame's potential on every displaced mass — the classical textbook
 /// slosh moment a·m_s·ξ and the nozzle pendulum −a m_n l_n β on the gimbal and pitch
 /// equations, both derived in `planar_model` — to 1e-8 at a ≠ 0, wherever the

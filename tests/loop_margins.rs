@@ -1,4 +1,4 @@
-//! Margins of any loop (issue 21): `flexmc loop-margins` and
+//! Margins of any loop: `flexmc loop-margins` and
 //! `frequency::anyloop::margins_of` on state-space, transfer-function and measured
 //! frequency-response loops, checked against closed forms derived here, published
 //! disk margins, the vehicle analysis of the same loop, an independent dense-grid
@@ -374,7 +374,7 @@ fn positive_feedback_of_l_is_negative_feedback_of_minus_l() {
     assert_eq!(js(&rp), js(&rn));
 }
 
-/// Issue 21, check 2: the heavy-lift broken loop exported by `flexmc linearize --loops`
+/// The heavy-lift broken loop exported by `flexmc linearize --loops`
 /// (Padé delays) and fed back through `flexmc loop-margins` gives the margins `flexmc
 /// margins --pade` finds on the vehicle: every crossing, gm_any and the *_all margins
 /// (the columns without mode windows — a loop file has no vehicle modes), the disk
@@ -754,7 +754,7 @@ fn dense_margins(l: &Zpk) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
     (gain, phase)
 }
 
-/// Issue 21, check 3: 1,000 seeded random SISO loops (orders 1–12, stable and
+/// 1,000 seeded random SISO loops (orders 1–12, stable and
 /// unstable, integrators, right-half-plane zeros, a fifth with delays): flexmc's
 /// crossings and margins equal the independent dense-grid computation, and scaling a
 /// rational loop by each phase crossing's gain margin puts a closed-loop eigenvalue
@@ -896,7 +896,7 @@ fn random_loops_match_an_independent_dense_computation() {
     );
 }
 
-/// Issue 21, check 4: a frequency response tabulated from a known loop on 2,000
+/// A frequency response tabulated from a known loop on 2,000
 /// log-spaced points over four decades (a CSV as a test rig would write it: freq_hz
 /// and re/im, or gain_db/phase_deg) reproduces that loop's margins within the
 /// accuracy `frequency::anyloop` states: 1e-7 dB (2e-5 dB on a ζ = 0.05 resonance),

@@ -68,7 +68,7 @@ fn textbook_type1_loop() {
         "{:?} vs {pm}",
         m.pm_deg
     );
-    // No gain-reduction crossing at all: an infinite margin (issue 16), not a missing one.
+    // No gain-reduction crossing at all: an infinite margin, not a missing one.
     assert_eq!(m.gm_low_db, Some(f64::INFINITY));
     assert!((m.delay_margin_s.unwrap() - pm.to_radians() / wc).abs() < 1e-9);
 }
@@ -1051,7 +1051,7 @@ fn type2_loop_has_no_low_frequency_gain_margin() {
     };
     let grid = log_grid(0.01, 100.0, 2000);
     let m = siso_margins(l, &grid, 1e-6).unwrap();
-    // No phase crossing: both gain margins infinite (issue 16: a value, not missing).
+    // No phase crossing: both gain margins infinite (a value, not missing).
     assert_eq!(m.gm_low_db, Some(f64::INFINITY));
     assert_eq!(m.gm_high_db, Some(f64::INFINITY));
     assert_eq!(m.gm_any_db, Some(f64::INFINITY));

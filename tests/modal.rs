@@ -1,4 +1,4 @@
-//! Issue 19: FEM normal modes into a vehicle. The beam generator's free-free modes of
+//! FEM normal modes into a vehicle. The beam generator's free-free modes of
 //! the fin missile, written by independent NASTRAN writers (tests/common/fem.rs) in
 //! inches and slinch, in a FEM frame with x aft and z reversed, six rigid-body modes
 //! in front — as a punch file (the shipped `dispersions/vehicles/fem/fin-missile.pch`)

@@ -1,4 +1,4 @@
-//! Issue 17: an exact multibody reference, coded here apart from `src/` — Kane's
+//! An exact multibody reference, coded here apart from `src/` — Kane's
 //! equations for two rigid bodies (a free base and a two-axis gimballed nozzle driven
 //! by a linear servo, thrust along the turned nozzle axis at the hinge, no gravity, no
 //! aero) in an inertial frame, the velocity-product terms taken by central

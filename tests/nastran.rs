@@ -1,5 +1,5 @@
-//! Issue 19 (first part): the NASTRAN punch-file reader against an independent small
-//! writer that follows the documented layout (DOMAIN.md §8: 80-column records, the
+//! The NASTRAN punch-file reader against an independent small
+//! writer that follows the documented layout (docs/nastran.md: 80-column records, the
 //! sequence number in columns 73–80, `$` headers, a `G` record with T1 T2 T3 and a
 //! `-CONT-` record with R1 R2 R3 per grid, `S` records for scalar points), and its
 //! refusals: complex output, a grid without its continuation, a truncated file, data

@@ -70,7 +70,7 @@ fn compare(name: &str, fd: &DMatrix<f64>, an: &DMatrix<f64>, worst: &mut (f64, S
 }
 
 /// The analytic linear model is the nonlinear model's Jacobian at both fidelities
-/// (issue 17: the exact accelerating-frame terms are linearized in `linear.rs`).
+/// (the exact accelerating-frame terms are linearized in `linear.rs`).
 #[test]
 fn finite_difference_jacobian_equals_the_analytic_linear_model() {
     use flexmc::schema::vehicle::Fidelity;
@@ -275,7 +275,7 @@ fn rigid_flexible() -> (Vehicle, NonlinearOptions) {
     (v, opt)
 }
 
-/// Issue 17, item 2: with hinges, slosh and modes all moving freely (no thrust, aero or
+/// With hinges, slosh and modes all moving freely (no thrust, aero or
 /// damping), the `exact` model is the Boltzmann–Hamel/Lagrange system of one kinetic
 /// energy: energy and angular momentum hold to 1e-10 over 10 s. The paper's constant
 /// mass conserves the angular momentum but not the energy (figure printed, asserted
@@ -492,7 +492,7 @@ impl Rhs for Powered<'_> {
     }
 }
 
-/// Issue 17, item 2, with thrust: over 10 s of the every-element vehicle under thrust
+/// With thrust: over 10 s of the every-element vehicle under thrust
 /// and open-loop hinge torques (slosh, modes and hinges all moving), the inertial
 /// energy changes by the work of the thrusts and torques, and the angular momentum by
 /// the angular impulse of the thrusts, to 1e-9 of the energy and angular momentum of
@@ -655,7 +655,7 @@ fn torque_free_spin_nutates_at_the_analytic_body_rate() {
     assert!((p_end - spin).abs() < 1e-9);
 }
 
-/// Issue 17, item 3: a nozzle locked at δ makes the vehicle one rigid body, whose
+/// A nozzle locked at δ makes the vehicle one rigid body, whose
 /// pitch acceleration is (h − c) × F / J_yy about the *true* CM c (the nozzle CM
 /// turned by δ), with the thrust F along the turned nozzle axis (the y axis stays
 /// principal: everything lies in the x–z plane). At `exact` fidelity the field on the

@@ -1,6 +1,7 @@
-//! README's sample outputs are what the program prints (issue 15): every fenced block
-//! in README.md whose first line is `$ flexmc …` is run, and its stdout must equal the
-//! rest of the block line for line.
+//! The documentation's sample outputs are what the program prints: every fenced block
+//! in README.md and `docs/*.md` whose first line is `$ flexmc …` is run, and its stdout
+//! must equal the rest of the block line for line; every relative link of README.md,
+//! ARCHITECTURE.md and `docs/*.md` resolves (the file, and the heading of an anchor).
 
 use std::process::Command;
 
@@ -26,13 +27,129 @@ fn command_blocks(readme: &str) -> Vec<(String, Vec<String>)> {
     out
 }
 
+/// README.md, ARCHITECTURE.md and every `docs/*.md`, as (path relative to the
+/// repository, text).
+fn documents() -> Vec<(String, String)> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut names = vec!["README.md".to_string(), "ARCHITECTURE.md".to_string()];
+    let mut docs: Vec<String> = std::fs::read_dir(root.join("docs"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".md"))
+        .map(|n| format!("docs/{n}"))
+        .collect();
+    docs.sort();
+    names.extend(docs);
+    names
+        .into_iter()
+        .map(|n| {
+            let text = std::fs::read_to_string(root.join(&n)).unwrap();
+            (n, text)
+        })
+        .collect()
+}
+
+/// GitHub's anchor of a heading: lower case, spaces to `-`, punctuation dropped.
+fn anchor(heading: &str) -> String {
+    heading
+        .trim()
+        .to_lowercase()
+        .chars()
+        .filter_map(|c| match c {
+            ' ' => Some('-'),
+            c if c.is_alphanumeric() || c == '-' || c == '_' => Some(c),
+            _ => None,
+        })
+        .collect()
+}
+
+/// The relative links `[text](target)` of a Markdown text, outside code blocks.
+fn links(text: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut in_code = false;
+    for line in text.lines() {
+        if line.starts_with("```") {
+            in_code = !in_code;
+            continue;
+        }
+        if in_code {
+            continue;
+        }
+        let mut rest = line;
+        while let Some(i) = rest.find("](") {
+            rest = &rest[i + 2..];
+            let Some(end) = rest.find(')') else { break };
+            let target = &rest[..end];
+            if !target.contains("://") && !target.starts_with("mailto:") {
+                out.push(target.to_string());
+            }
+            rest = &rest[end..];
+        }
+    }
+    out
+}
+
+#[test]
+fn every_relative_link_of_the_documentation_resolves() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut checked = 0;
+    for (name, text) in documents() {
+        let dir = root.join(&name).parent().unwrap().to_path_buf();
+        for target in links(&text) {
+            let (file, frag) = match target.split_once('#') {
+                Some((f, a)) => (f, Some(a)),
+                None => (target.as_str(), None),
+            };
+            let path = if file.is_empty() {
+                root.join(&name)
+            } else {
+                dir.join(file)
+            };
+            assert!(
+                path.exists(),
+                "{name}: link to {target}: no {}",
+                path.display()
+            );
+            if let Some(a) = frag {
+                let t = std::fs::read_to_string(&path).unwrap();
+                assert!(
+                    t.lines()
+                        .filter_map(|l| l
+                            .trim_start_matches('#')
+                            .strip_prefix(' ')
+                            .filter(|_| l.starts_with('#')))
+                        .any(|h| anchor(h) == a),
+                    "{name}: link to {target}: no heading with anchor #{a}"
+                );
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked > 10, "only {checked} links found");
+}
+
+#[test]
+fn link_anchors_follow_the_heading_text() {
+    assert_eq!(anchor("Margins of any loop"), "margins-of-any-loop");
+    assert_eq!(
+        anchor("Beyond the paper: the `exact` fidelity"),
+        "beyond-the-paper-the-exact-fidelity"
+    );
+    assert_eq!(
+        links("a [b](c.md#d) `x` [e](https://f)\n```\n[g](h)\n```"),
+        vec!["c.md#d"]
+    );
+}
+
 #[test]
 fn readme_command_outputs_are_what_the_binary_prints() {
-    let readme =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
-    let blocks = command_blocks(&readme);
+    let docs = documents();
+    let blocks: Vec<(String, Vec<String>)> =
+        docs.iter().flat_map(|(_, t)| command_blocks(t)).collect();
     assert!(
-        blocks.iter().any(|(c, _)| c.starts_with("margins ")),
+        command_blocks(&docs[0].1)
+            .iter()
+            .any(|(c, _)| c.starts_with("margins ")),
         "README shows no `$ flexmc margins` block"
     );
     for (cmd, want) in blocks {
@@ -70,9 +187,9 @@ fn a_drifted_readme_block_is_found() {
     );
 }
 
-/// Issue 17: README's table of how the nominal margins change between the `paper`
-/// and `exact` fidelities is computed here from the library (FLEXMC_BLESS=1 prints
-/// it); the README must hold it verbatim.
+/// The table of how the nominal margins change between the `paper` and `exact`
+/// fidelities (docs/theory.md) is computed here from the library (FLEXMC_BLESS=1
+/// prints it); the document must hold it verbatim.
 #[test]
 fn readme_fidelity_table_is_what_the_library_computes() {
     use flexmc::frequency::margins::{analyze, GridOptions, MarginReport};
@@ -125,9 +242,9 @@ fn readme_fidelity_table_is_what_the_library_computes() {
     if std::env::var("FLEXMC_BLESS").is_ok() {
         println!("{table}");
     }
-    let readme = std::fs::read_to_string(format!("{root}/README.md")).unwrap();
+    let theory = std::fs::read_to_string(format!("{root}/docs/theory.md")).unwrap();
     assert!(
-        readme.contains(&table),
-        "README's fidelity table differs from the library's:\n{table}"
+        theory.contains(&table),
+        "docs/theory.md's fidelity table differs from the library's:\n{table}"
     );
 }

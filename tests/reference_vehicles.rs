@@ -252,11 +252,11 @@ fn every_shipped_study_runs() {
     let _ = std::fs::remove_dir_all(&d);
 }
 
-/// Issue 7, item 3: the full shipped studies, run as the README says, and `flexmc
+/// The full shipped studies, run as docs/studies.md says, and `flexmc
 /// check` on their output: fin-missile passes every requirement it ships with;
 /// Greensite fails by design, on closed-loop stability only (its published-style
-/// notch is not robust to the dispersions — see README); heavy-lift fails on its
-/// high-frequency gain margin only, since issue 16 made the requirement use the margin
+/// notch is not robust to the dispersions — see docs/reference-vehicles.md); heavy-lift fails on its
+/// high-frequency gain margin only, since the requirement uses the margin
 /// that sees every crossing (`gm_high_all_db`): the max-q pitch crossing near 0.5 Hz
 /// lies inside the slosh windows, which `gm_high_db` skipped, and leaves less than
 /// 6 dB in a few percent of the samples.

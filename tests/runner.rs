@@ -136,7 +136,7 @@ fn killed_run_resumes_to_the_uninterrupted_dataset() {
         done < 8,
         "the run finished before it was killed ({done} parts)"
     );
-    // Issue 16: the same command line joins the dataset and completes it (no
+    // The same command line joins the dataset and completes it (no
     // --resume needed); --resume on the complete dataset finds nothing to do.
     let (ok, out, err) = run(&[s, "--out", part.to_str().unwrap()]);
     assert!(ok, "{err}");
@@ -164,7 +164,7 @@ fn another_studys_dataset_is_never_overwritten() {
     let out = d.join("ds");
     assert!(run(&[s, "--out", out.to_str().unwrap()]).0);
     let before = std::fs::read_to_string(out.join("dataset.json")).unwrap();
-    // Issue 16: the refusal names what differs.
+    // The refusal names what differs.
     let (ok, _, err) = run(&[s, "--out", out.to_str().unwrap(), "--seed", "7"]);
     assert!(
         !ok && err.contains("this study with seed 20261214 (this run: 7)"),
@@ -358,7 +358,7 @@ fn memory_stays_flat_as_the_sample_count_grows() {
     assert_eq!(rows, 20_001);
 }
 
-/// Issue 15, the in-memory pipeline: `run_in_memory` (the runner into a `MemorySink`)
+/// The in-memory pipeline: `run_in_memory` (the runner into a `MemorySink`)
 /// gives the same results as the Parquet dataset of `flexmc run` — statuses, draws and
 /// every margins value — and `evaluate_sample` of one id equals that sample's result.
 #[test]

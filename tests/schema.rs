@@ -1,4 +1,4 @@
-//! The file schema (issue 15): fields that take one of a few words are enums, so a
+//! The file schema: fields that take one of a few words are enums, so a
 //! wrong word is refused while parsing, with the file, line, column and field path.
 
 fn study_with(dir: &std::path::Path, from: &str, to: &str) -> Result<flexmc::study::Study, String> {

@@ -1,4 +1,4 @@
-//! Issue 16, on a real Slurm: README's job-array script, submitted verbatim to a
+//! On a real Slurm: the job-array script, submitted verbatim to a
 //! single-node Slurm started from the distribution's packages (`tests/slurm/start.sh`;
 //! needs root, which CI has), fills one dataset identical, table by table, to a
 //! single-process run; a task cancelled mid-run (`scancel`) and resubmitted alone
@@ -94,12 +94,12 @@ fn job_finished(id: &str) -> bool {
 
 #[test]
 fn readme_job_array_on_a_real_slurm_equals_one_process_and_survives_scancel() {
-    // The script submitted is README's, byte for byte.
-    let readme = std::fs::read_to_string("README.md").unwrap();
+    // The script submitted is the one docs/studies.md shows, byte for byte.
+    let readme = std::fs::read_to_string("docs/studies.md").unwrap();
     let script = std::fs::read_to_string(SCRIPT).unwrap();
     assert!(
         readme.contains(&format!("```sh\n{script}```")),
-        "README's job script and {SCRIPT} differ"
+        "docs/studies.md's job script and {SCRIPT} differ"
     );
     assert!(!script.contains("sleep") && !script.contains("--resume"));
     let _daemons = match start_slurm() {

@@ -1,4 +1,4 @@
-//! Acceptance statistics against DOMAIN.md §5, an independent incomplete-beta
+//! Acceptance statistics against the success-run and binomial tables (docs/acceptance.md), an independent incomplete-beta
 //! computation, and synthetic datasets with known outcomes.
 
 use std::path::{Path, PathBuf};
@@ -9,7 +9,7 @@ use flexmc::stats::*;
 
 #[test]
 fn required_sample_counts_match_the_domain_table() {
-    // R, C, [0, 1, 2, 3 failures allowed] (DOMAIN.md §5).
+    // R, C, [0, 1, 2, 3 failures allowed] (docs/acceptance.md).
     let table: [(f64, f64, [u64; 4]); 8] = [
         (0.9973, 0.90, [852, 1440, 1970, 2473]),
         (0.9973, 0.95, [1109, 1756, 2330, 2870]),
@@ -320,7 +320,7 @@ fn check_exit_codes() {
     let o = Command::new(exe).arg("check").arg(&bad).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("unknown metric 'pm_dg'"));
-    // plan prints the DOMAIN table value.
+    // plan prints the table value.
     let o = Command::new(exe)
         .args([
             "plan",
@@ -399,7 +399,7 @@ fn spearman_by_counting(x: &[f64], y: &[f64]) -> (f64, usize) {
     (sxy / (sxx * syy).sqrt(), x.len() - pairs.len())
 }
 
-/// Issue 15: with ~6 % of the parameter values missing (NaN, as `summary` fills them
+/// With ~6 % of the parameter values missing (NaN, as `summary` fills them
 /// for samples without the parameter) and some metric values missing too, the
 /// sensitivity equals the rank correlation of the complete pairs and says how many it
 /// left out. (Sorting with NaN compared "equal" left the other values unsorted and
@@ -461,7 +461,7 @@ fn with_pm(
         .collect()
 }
 
-/// Issue 16: missing values fail unless the requirement says `missing = "pass"`;
+/// Missing values fail unless the requirement says `missing = "pass"`;
 /// infinite margins (no crossing at all) pass; a dataset whose every sample was
 /// rejected (no margins part at all) is judged, not refused as "unknown metric".
 #[test]

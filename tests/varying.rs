@@ -1,4 +1,4 @@
-//! Issue 18, time-varying simulation, against independent references: with constant
+//! Time-varying simulation, against independent references: with constant
 //! parameters it is the time-invariant simulation bit for bit; a rigid vehicle in a
 //! tabulated dynamic-pressure ramp follows its closed-form planar equations integrated
 //! here; small inputs on the time-varying nonlinear model follow a linear time-varying

@@ -303,7 +303,7 @@ mod tests {
         t
     }
 
-    /// Issue 15: appending a table whose columns differ is an error naming the column
+    /// Appending a table whose columns differ is an error naming the column
     /// (it used to panic on a type mismatch and silently truncate when names or column
     /// counts differed), and leaves the table unchanged.
     #[test]

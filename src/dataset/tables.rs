@@ -236,7 +236,7 @@ pub fn time_history_table(th: &TimeHistory) -> Table {
 mod tests {
     use super::*;
 
-    /// Issue 16: the metric lists that requirements are validated against at load are
+    /// The metric lists that requirements are validated against at load are
     /// exactly the numeric columns the tables have.
     #[test]
     fn metric_lists_are_the_numeric_columns_of_the_tables() {

@@ -1,4 +1,4 @@
-//! The configuration-dependent generalized mass of `exact` fidelity (issue 17).
+//! The configuration-dependent generalized mass of `exact` fidelity.
 //!
 //! The paper freezes the generalized mass at zero deflection ("the change in
 //! integrated MOI due to effector motion is small"): the momenta (12), (18), (20),

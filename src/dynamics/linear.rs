@@ -645,7 +645,7 @@ fn generalized_forces(v: &Vehicle, cond: usize, st: &Structure) -> (DMatrix<f64>
     add_block(&mut kp, 0, pth, &(-(&m_vb * &ax)));
 
     // Exact fidelity: the accelerating frame's field −m a_B on each displaced mass
-    // (DOMAIN.md §9), which the paper's energy lacks. An effector's CM offset r_e
+    // (docs/theory.md, the accelerating frame), which the paper's energy lacks. An effector's CM offset r_e
     // turned by θ_G moves by θ_G × r_e; the moment m_e (θ_G × r_e) × (−a_B) =
     // −m_e a_B^× r_e^× θ_G acts on the hinge and on the whole vehicle (the ω rows are
     // the vehicle's total moment). A slosh displacement ρ adds m_s ρ × (−a_B) =

@@ -26,7 +26,7 @@
 //! At `exact` fidelity (`super::exact`) the effectors and slosh masses are bodies in
 //! their true configuration instead: the generalized mass depends on the hinge angles
 //! and slosh displacements, the velocity products are those of the exact multibody
-//! system, and the field acts where each mass really is (DOMAIN.md §9); the base body
+//! system, and the field acts where each mass really is (docs/theory.md, the accelerating frame); the base body
 //! and the elastic modes keep the form above.
 //!
 //! Attitude is a unit quaternion (body to trajectory frame), so any spin rate is

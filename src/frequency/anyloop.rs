@@ -1,4 +1,4 @@
-//! Margins of any loop (issue 21): a state-space, transfer-function or measured
+//! Margins of any loop: a state-space, transfer-function or measured
 //! frequency-response loop from outside flexmc through the same margin engine as a
 //! vehicle's loops — every crossing refined by root finding, loop-at-a-time
 //! classical and disk margins (each loop broken with the others closed), the

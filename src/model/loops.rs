@@ -1,4 +1,4 @@
-//! A loop brought from elsewhere (issue 21): a validated broken-loop model for
+//! A loop brought from elsewhere: a validated broken-loop model for
 //! [`crate::frequency::anyloop::margins_of`] — state space, transfer functions or a
 //! measured frequency response — from a loop file or built in code (the Python
 //! package hands a python-control system over this way).

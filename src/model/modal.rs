@@ -1,4 +1,4 @@
-//! `[modal]`: FEM normal modes mapped into a vehicle (issue 19, DOMAIN.md §8).
+//! `[modal]`: FEM normal modes mapped into a vehicle (formats and conversions: docs/nastran.md).
 //!
 //! The file's modes (`schema::nastran`: punch, f06 or neutral table) are converted to
 //! flexmc's conventions in this order:

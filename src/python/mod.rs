@@ -1,4 +1,4 @@
-//! Python bindings (issue 20), behind the `python` cargo feature: the extension module
+//! Python bindings, behind the `python` cargo feature: the extension module
 //! `flexmc._flexmc` that the pure-Python package `flexmc` (`src/python/flexmc/`) wraps.
 //! A front end like the CLI — it sits above every layer and only calls the library.
 //!

@@ -1,4 +1,4 @@
-//! Margins against flight time (issue 18): per flight condition, loop and metric, the
+//! Margins against flight time: per flight condition, loop and metric, the
 //! dispersed samples' min–max and 0.135–99.865 % bands from `margins_envelopes`, the
 //! nominal line, the worst samples' lines and every requirement's limit over its
 //! flight phase. The margins part files are streamed one at a time (memory grows with

@@ -1,4 +1,4 @@
-//! The flight definition (issue 18): one vehicle configuration along its ascent, as
+//! The flight definition: one vehicle configuration along its ascent, as
 //! vehicle files at key flight times (mass states), between which every property is
 //! interpolated with the elastic modes tracked from state to state.
 

@@ -1,4 +1,4 @@
-//! Loop files for `flexmc loop-margins` (issue 21), as written: a state-space loop (the
+//! Loop files for `flexmc loop-margins`, as written: a state-space loop (the
 //! JSON `flexmc linearize --loops` writes, or TOML with the same fields) or transfer
 //! functions (`num`/`den` or `zeros`/`poles`/`gain`, one per loop or a matrix of them).
 //! Frequency-response tables are CSV/Parquet and read by [`crate::schema::table`].

@@ -1,5 +1,5 @@
 //! NASTRAN real-eigenvalue (SOL 103) output as data: the punch file (`.pch`) of
-//! `$EIGENVECTOR` blocks (DOMAIN.md §8). Each block starts with `$TITLE`, `$SUBTITLE`,
+//! `$EIGENVECTOR` blocks (formats: docs/nastran.md). Each block starts with `$TITLE`, `$SUBTITLE`,
 //! `$LABEL`, `$EIGENVECTOR`, `$REAL OUTPUT`, `$SUBCASE ID = n` and `$EIGENVALUE = λ
 //! MODE = m` records; each grid point is a `G` record (ID, type, T1 T2 T3) and a
 //! `-CONT-` record (R1 R2 R3); a scalar point is one `S` record and is skipped (and

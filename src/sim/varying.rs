@@ -1,4 +1,4 @@
-//! Time-varying simulation over a window of a flight (issue 18): the nonlinear model of
+//! Time-varying simulation over a window of a flight: the nonlinear model of
 //! [`super::simulate`] with every parameter — mass properties, slosh, tracked modes,
 //! trajectory (velocity, dynamic pressure, thrust, aero coefficients), gain schedule —
 //! following the flight time.

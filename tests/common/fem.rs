@@ -1,5 +1,5 @@
 //! Independent writers of NASTRAN SOL 103 output for the import tests, following the
-//! documented layouts (DOMAIN.md §8), apart from `src/`'s readers: the punch file
+//! documented layouts (docs/nastran.md), apart from `src/`'s readers: the punch file
 //! (80-column records, sequence number in 73–80, `$` headers, `G` + `-CONT-` records)
 //! and the f06 printed output (page headers, the eigenvalue table, eigenvector tables
 //! that continue across pages).

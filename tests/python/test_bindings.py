@@ -1,4 +1,4 @@
-"""The Python package (issue 20): every binding returns the CLI's numbers, tables are
+"""The Python package: every binding returns the CLI's numbers, tables are
 zero-copy, bad input raises flexmc.InputError with the CLI's message, a run stopped by
 Ctrl-C resumes to exactly the CLI's dataset, and to_control() has flexmc's frequency
 response."""

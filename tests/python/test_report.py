@@ -82,7 +82,7 @@ def test_time_history_study_report_and_curve_limit():
 
 
 def test_flight_study_report_margins_against_time():
-    """Issue 18: the whole-ascent study's report charts every loop's margins against
+    """The whole-ascent study's report charts every loop's margins against
     flight time — two bands, the nominal, the worst samples and each requirement's
     limit — with band outlines made from the margins_envelopes table as pandas reads
     it, and shows the Nichols charts at the worst slice (smallest 0.135 % disk margin)."""

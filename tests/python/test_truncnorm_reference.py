@@ -1,4 +1,4 @@
-"""Issue 16: the truncated-normal reference the Rust test compares with is mpmath's."""
+"""The truncated-normal reference the Rust test compares with is mpmath's."""
 import json
 import pathlib
 

@@ -1,7 +1,7 @@
 """High-precision quantiles of the truncated standard normal, by mpmath at 60 digits.
 
-The cases (bounds in standard deviations, probabilities u) are the far-tail ones of
-issue 16 and a few in the body; the Rust test `truncated_normal_matches_mpmath_to_1e12`
+The cases (bounds in standard deviations, probabilities u) are far-tail ones and a
+few in the body; the Rust test `truncated_normal_matches_mpmath_to_1e12`
 reads the JSON this writes, and `test_truncnorm_reference.py` checks the JSON is what
 mpmath gives. Run: python tests/python/truncnorm_reference.py > tests/reference/truncated_normal_mpmath.json
 """
