@@ -193,11 +193,11 @@ pub fn margin_time_charts(
         );
         c.band(&t, &lo, &hi, "band-minmax", "#dde6f3");
         c.band(&t, &p_lo, &p_hi, "band-3sigma", "#9db4d8");
-        c.line(&t, &mean, "curve mean", "stroke:#124;stroke-width:1");
+        c.line(&t, &mean, "curve mean", "stroke:rgb(17,34,68);stroke-width:1");
         let mut legend = vec![
             ("#dde6f3", "min – max".to_string()),
             ("#9db4d8", "0.135 – 99.865 %".to_string()),
-            ("#124", "mean".to_string()),
+            ("rgb(17,34,68)", "mean".to_string()),
         ];
         if let Some(n) = nominal.get(key) {
             let (x, y): (Vec<f64>, Vec<f64>) = n.iter().copied().unzip();

@@ -122,11 +122,11 @@ fn histogram(v: &Verdict, r: &Requirement) -> (String, String) {
         c.vline(
             t,
             "tolerance-bound",
-            "stroke:#06c;stroke-width:2;stroke-dasharray:6,3",
+            "stroke:rgb(0,102,204);stroke-width:2;stroke-dasharray:6,3",
             "tolerance bound",
         );
         legend.push((
-            "#06c",
+            "rgb(0,102,204)",
             format!("{}/{} bound {t:.3}", v.probability, v.confidence),
         ));
     }
@@ -322,7 +322,7 @@ fn nichols(
             &r.phase_deg,
             &r.gain_db,
             "curve",
-            "stroke:#36c;stroke-opacity:0.35;stroke-width:0.8",
+            "stroke:rgb(51,102,204);stroke-opacity:0.35;stroke-width:0.8",
         );
     }
     if let Some(r) = nominal {
@@ -330,13 +330,13 @@ fn nichols(
             &r.phase_deg,
             &r.gain_db,
             "curve nominal",
-            "stroke:#000;stroke-width:1.8",
+            "stroke:black;stroke-width:1.8",
         );
     }
     let mut legend = vec![
-        ("#000", "nominal (sample 0)".into()),
+        ("black", "nominal (sample 0)".into()),
         (
-            "#36c",
+            "rgb(51,102,204)",
             format!(
                 "{} dispersed samples",
                 curves.len() - nominal.is_some() as usize
@@ -500,12 +500,12 @@ fn envelope_chart(
         &et,
         &e.cols["mean"],
         "curve mean",
-        "stroke:#124;stroke-width:1.2",
+        "stroke:rgb(17,34,68);stroke-width:1.2",
     );
     let mut legend = vec![
         ("#dde6f3", "min – max".to_string()),
         ("#9db4d8", "0.135 – 99.865 %".to_string()),
-        ("#124", "mean".to_string()),
+        ("rgb(17,34,68)", "mean".to_string()),
     ];
     if let Some((t, v)) = nominal {
         c.line(
@@ -577,9 +577,9 @@ pub fn build(
 <head><meta charset="utf-8"/><title>{t}</title>
 <style>body{{font-family:sans-serif;max-width:1360px;margin:1em auto;padding:0 1em}}
 figure{{display:inline-block;margin:0.5em;vertical-align:top;width:640px}}
-figcaption{{font-size:0.85em;color:#333}} table{{border-collapse:collapse}}
+figcaption{{font-size:0.85em;color:rgb(51,51,51)}} table{{border-collapse:collapse}}
 td,th{{border:1px solid #bbb;padding:2px 8px;text-align:right}} td.l,th.l{{text-align:left}}
-.pass{{color:#070;font-weight:bold}} .fail{{color:#b00;font-weight:bold}}</style></head>
+.pass{{color:rgb(0,119,0);font-weight:bold}} .fail{{color:#b00;font-weight:bold}}</style></head>
 <body>
 <h1>{t}</h1>
 <p>Dataset <code>{d}</code>: {n} dispersed samples and the nominal, seed {seed}, written by
