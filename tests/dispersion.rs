@@ -133,7 +133,7 @@ fn every_family_passes_kolmogorov_smirnov_at_alpha_001() {
         assert!(stat < ks_crit(), "{name}: D = {stat}");
         // Against an independent reference where one exists: Φ via the error function.
         if let Dist::Normal { mean, .. } = d {
-            let s = if name == "normal σ" { 0.02 } else { 0.02 };
+            let s = 0.02; // both normal cases have σ = 0.02
             let stat2 = ks(x, |v| {
                 0.5 * libm::erfc(-(v - mean) / (s * std::f64::consts::SQRT_2))
             });

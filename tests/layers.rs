@@ -201,3 +201,239 @@ fn a_back_import_is_reported_with_its_file_and_line() {
     .is_empty());
     assert!(violations(Path::new("lib.rs"), "pub use crate::cli::x;").is_empty());
 }
+
+// ---- The size rule: no function over 150 lines, no file over 800 ----
+
+/// Most lines of one function, from its `fn` line to its closing brace.
+const MAX_FN_LINES: usize = 150;
+/// Most lines of one source file.
+const MAX_FILE_LINES: usize = 800;
+/// The only files the size rule spares: ports of LAPACK kernels, kept step for step
+/// beside the routines they follow (`dlahqr`, `dlaexc`, the block diagonalization).
+const SIZE_EXEMPT: [&str; 2] = ["linalg/realschur.rs", "linalg/blockdiag.rs"];
+
+/// The text with comments, string and character literals blanked (newlines kept), so
+/// that braces and `fn` inside them do not count.
+fn code_only(text: &str) -> String {
+    let b: Vec<char> = text.chars().collect();
+    let mut out = String::with_capacity(text.len());
+    let mut i = 0;
+    let keep_newlines = |s: &[char], out: &mut String| {
+        for c in s {
+            out.push(if *c == '\n' { '\n' } else { ' ' });
+        }
+    };
+    while i < b.len() {
+        let c = b[i];
+        let next = b.get(i + 1).copied();
+        let prev_ident = i > 0 && (b[i - 1].is_alphanumeric() || b[i - 1] == '_');
+        if c == '/' && next == Some('/') {
+            while i < b.len() && b[i] != '\n' {
+                i += 1;
+            }
+        } else if c == '/' && next == Some('*') {
+            let (start, mut depth) = (i, 0);
+            while i < b.len() {
+                if b[i] == '/' && b.get(i + 1) == Some(&'*') {
+                    depth += 1;
+                    i += 2;
+                } else if b[i] == '*' && b.get(i + 1) == Some(&'/') {
+                    depth -= 1;
+                    i += 2;
+                    if depth == 0 {
+                        break;
+                    }
+                } else {
+                    i += 1;
+                }
+            }
+            keep_newlines(&b[start..i.min(b.len())], &mut out);
+        } else if c == 'r' && !prev_ident && matches!(next, Some('"') | Some('#')) {
+            // Raw string r"…" / r#"…"#.
+            let mut j = i + 1;
+            let mut hashes = 0;
+            while b.get(j) == Some(&'#') {
+                hashes += 1;
+                j += 1;
+            }
+            if b.get(j) != Some(&'"') {
+                out.push(c);
+                i += 1;
+                continue;
+            }
+            let start = i;
+            j += 1;
+            loop {
+                if j >= b.len() {
+                    break;
+                }
+                if b[j] == '"' && (0..hashes).all(|h| b.get(j + 1 + h) == Some(&'#')) {
+                    j += 1 + hashes;
+                    break;
+                }
+                j += 1;
+            }
+            keep_newlines(&b[start..j.min(b.len())], &mut out);
+            i = j;
+        } else if c == '"' {
+            let start = i;
+            i += 1;
+            while i < b.len() && b[i] != '"' {
+                i += if b[i] == '\\' { 2 } else { 1 };
+            }
+            i += 1;
+            keep_newlines(&b[start..i.min(b.len())], &mut out);
+        } else if c == '\'' {
+            // A character literal ('x', '\n', '\u{..}'), not a lifetime ('a).
+            let end = if next == Some('\\') {
+                (i + 2..b.len().min(i + 12)).find(|&k| b[k] == '\'')
+            } else if b.get(i + 2) == Some(&'\'') {
+                Some(i + 2)
+            } else {
+                None
+            };
+            match end {
+                Some(e) => {
+                    keep_newlines(&b[i..=e], &mut out);
+                    i = e + 1;
+                }
+                None => {
+                    out.push(c);
+                    i += 1;
+                }
+            }
+        } else {
+            out.push(c);
+            i += 1;
+        }
+    }
+    out
+}
+
+/// (name, first line, lines) of every function with a body in a source text.
+fn functions(text: &str) -> Vec<(String, usize, usize)> {
+    let code = code_only(text);
+    let b: Vec<char> = code.chars().collect();
+    let line_of = |k: usize| b[..k].iter().filter(|c| **c == '\n').count() + 1;
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i + 3 < b.len() {
+        let is_fn = b[i] == 'f'
+            && b[i + 1] == 'n'
+            && b[i + 2].is_whitespace()
+            && (i == 0 || !(b[i - 1].is_alphanumeric() || b[i - 1] == '_'));
+        if !is_fn {
+            i += 1;
+            continue;
+        }
+        let name: String = b[i + 3..]
+            .iter()
+            .skip_while(|c| c.is_whitespace())
+            .take_while(|c| c.is_alphanumeric() || **c == '_')
+            .collect();
+        // The body: the first `{` at bracket depth 0 of the signature (a `;` first: a
+        // declaration without body).
+        let mut j = i + 3;
+        let mut depth = 0i32;
+        while j < b.len() {
+            match b[j] {
+                '(' | '[' | '<' => depth += 1,
+                ')' | ']' => depth -= 1,
+                '>' if b[j - 1] != '-' && b[j - 1] != '=' => depth -= 1,
+                '{' if depth <= 0 => break,
+                ';' if depth <= 0 => break,
+                _ => {}
+            }
+            j += 1;
+        }
+        if j >= b.len() || b[j] == ';' {
+            i = j;
+            continue;
+        }
+        let mut k = j;
+        let mut braces = 0;
+        while k < b.len() {
+            if b[k] == '{' {
+                braces += 1;
+            } else if b[k] == '}' {
+                braces -= 1;
+                if braces == 0 {
+                    break;
+                }
+            }
+            k += 1;
+        }
+        let (l0, l1) = (line_of(i), line_of(k.min(b.len() - 1)));
+        out.push((name, l0, l1 - l0 + 1));
+        i += 3;
+    }
+    out
+}
+
+/// Breaks of the size rule in one file: "file: … lines" and "file:line: fn … lines".
+fn size_violations(rel: &str, text: &str) -> Vec<String> {
+    if SIZE_EXEMPT.contains(&rel) {
+        return Vec::new();
+    }
+    let mut out = Vec::new();
+    let n = text.lines().count();
+    if n > MAX_FILE_LINES {
+        out.push(format!("{rel}: {n} lines (at most {MAX_FILE_LINES})"));
+    }
+    for (name, line, len) in functions(text) {
+        if len > MAX_FN_LINES {
+            out.push(format!(
+                "{rel}:{line}: fn {name} has {len} lines (at most {MAX_FN_LINES})"
+            ));
+        }
+    }
+    out
+}
+
+#[test]
+fn no_function_over_150_lines_and_no_file_over_800_outside_the_ported_kernels() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut files = Vec::new();
+    sources(&src, &mut files);
+    files.sort();
+    let mut bad = Vec::new();
+    let mut fns = 0;
+    for f in &files {
+        let rel = f
+            .strip_prefix(&src)
+            .unwrap()
+            .to_string_lossy()
+            .replace('\\', "/");
+        let text = std::fs::read_to_string(f).unwrap();
+        fns += functions(&text).len();
+        bad.extend(size_violations(&rel, &text));
+    }
+    assert!(fns > 500, "only {fns} functions found");
+    assert!(bad.is_empty(), "size rule broken:\n{}", bad.join("\n"));
+}
+
+#[test]
+fn a_long_function_or_file_is_reported_and_the_scanner_skips_literals() {
+    let body = |n: usize| "    let x = 1;\n".repeat(n);
+    // 151 lines: the fn line, 149 body lines, the closing brace.
+    let long = format!("fn long() {{\n{}}}\n", body(149));
+    let v = size_violations("model/x.rs", &long);
+    assert_eq!(v, vec!["model/x.rs:1: fn long has 151 lines (at most 150)"]);
+    let ok = format!("fn fits() {{\n{}}}\n", body(148));
+    assert!(size_violations("model/x.rs", &ok).is_empty());
+    let file = "// a line\n".repeat(801);
+    assert_eq!(
+        size_violations("model/y.rs", &file),
+        vec!["model/y.rs: 801 lines (at most 800)"]
+    );
+    assert!(size_violations("linalg/realschur.rs", &file).is_empty());
+    // Braces and `fn` in strings, raw strings, chars and comments do not count; a
+    // generic signature with `->` and a where clause finds its body.
+    let tricky = "fn a<T: Into<f64>>(x: T) -> Vec<f64> where T: Copy {\n    let s = \"} fn b() {\";\n    let r = r#\"{\"#;\n    let c = '{';\n    // fn c() {\n    vec![x.into()]\n}\nfn d(&self) -> &'static str { \"x\" }\ntrait T { fn e(&self); }\n";
+    let f = functions(tricky);
+    assert_eq!(
+        f,
+        vec![("a".to_string(), 1, 7), ("d".to_string(), 8, 1)],
+        "{f:?}"
+    );
+}

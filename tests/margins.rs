@@ -292,7 +292,11 @@ fn schur_kernel_matches_dense_complex_solve() {
     let o = &sys.open;
     let n = o.n_states();
     let mut worst: f64 = 0.0;
-    for w in log_grid(0.01 * 6.283, 50.0 * 6.283, 300) {
+    for w in log_grid(
+        0.01 * std::f64::consts::TAU,
+        50.0 * std::f64::consts::TAU,
+        300,
+    ) {
         let fast = sys.kernel().unwrap().eval(w).unwrap();
         // The transposed (row) solve gives the same rows.
         let rows = sys.kernel().unwrap().eval_rows(w, &[0]).unwrap();
@@ -858,7 +862,7 @@ fn block_diagonal_kernel_size_sweep_against_dense_solve() {
 #[test]
 fn mode_coupling_matches_its_definition_by_dense_solve() {
     for file in ["heavy-lift-maxq", "fin-missile"] {
-        let v = flexmc::model::vehicle::load(&format!("dispersions/vehicles/{file}.toml")).unwrap();
+        let v = flexmc::model::vehicle::load(format!("dispersions/vehicles/{file}.toml")).unwrap();
         let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
         let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Exact).unwrap();
         assert!(sys.fast_loop(BreakAt::Axes).is_some(), "{file}");
@@ -914,7 +918,7 @@ fn mode_coupling_matches_its_definition_by_dense_solve() {
 #[test]
 fn multiloop_disk_margin_search_matches_exhaustive_mu() {
     for file in ["heavy-lift-maxq", "fin-missile", "greensite-maxq"] {
-        let v = flexmc::model::vehicle::load(&format!("dispersions/vehicles/{file}.toml")).unwrap();
+        let v = flexmc::model::vehicle::load(format!("dispersions/vehicles/{file}.toml")).unwrap();
         let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
         let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Exact).unwrap();
         let grid = analysis_grid(&sys, &GridOptions::default()).unwrap();

@@ -235,7 +235,7 @@ impl Reference {
 }
 
 /// Classical RK4 with a fixed step.
-fn rk4(f: &mut dyn FnMut(f64, &[f64]) -> Vec<f64>, x: &mut Vec<f64>, t: f64, dt: f64) {
+fn rk4(f: &mut dyn FnMut(f64, &[f64]) -> Vec<f64>, x: &mut [f64], t: f64, dt: f64) {
     let k1 = f(t, x);
     let x2: Vec<f64> = x.iter().zip(&k1).map(|(a, b)| a + 0.5 * dt * b).collect();
     let k2 = f(t + 0.5 * dt, &x2);

@@ -22,7 +22,7 @@ fn path(c: &str) -> String {
 #[test]
 fn vehicle_mass_distribution_is_the_beams() {
     for c in CONDITIONS {
-        let v = load(path(&c)).expect("loads");
+        let v = load(path(c)).expect("loads");
         assert!(v.warnings.is_empty(), "{c}: {:?}", v.warnings);
         assert!(v.n_modes() >= 30, "{c}: {} modes", v.n_modes());
         let text =
@@ -48,7 +48,7 @@ fn vehicle_mass_distribution_is_the_beams() {
 #[test]
 fn nominal_closed_loop_is_stable_and_pitch_equals_yaw() {
     for c in CONDITIONS {
-        let v = load(path(&c)).unwrap();
+        let v = load(path(c)).unwrap();
         let ctrl = flexmc::model::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
         let r = analyze(&v, 0, &ctrl, BreakAt::Axes, &GridOptions::default()).unwrap();
         eprintln!(

@@ -179,8 +179,7 @@ fn envelopes_handle_ties_constants_and_missing_values() {
     let d = common::scratch("time_histories", "synthetic");
     let th = d.join("time_histories");
     std::fs::create_dir_all(&th).unwrap();
-    let mut part = 0;
-    for chunk in 0..5u64 {
+    for (part, chunk) in (0..5u64).enumerate() {
         let mut t = Table::new();
         let (mut id, mut cond, mut time, mut ties, mut spread, mut holes, mut flat) =
             (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
@@ -210,7 +209,6 @@ fn envelopes_handle_ties_constants_and_missing_values() {
             .col("flat", "", Values::F64(flat));
         t.write(&th.join(format!("part-{part:03}.parquet")))
             .unwrap();
-        part += 1;
     }
     for opt in [
         EnvelopeOptions::default(),

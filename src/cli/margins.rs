@@ -66,9 +66,7 @@ pub fn run(args: Args) -> Result<()> {
             condition.as_deref(),
             at_actuators,
             [out, modes, response],
-            timing,
-            brief,
-            pade,
+            (timing, brief, pade),
             model,
         );
     };
@@ -153,9 +151,7 @@ fn margins(
     condition: Option<&str>,
     at_actuators: bool,
     outs: [Option<PathBuf>; 3],
-    timing: Option<usize>,
-    brief: bool,
-    pade: bool,
+    (timing, brief, pade): (Option<usize>, bool, bool),
     model: super::ModelArgs,
 ) -> Result<()> {
     let v = model.load(path)?;

@@ -63,7 +63,7 @@ pub fn run(args: Args) -> Result<std::result::Result<(), Interrupted>> {
         "--threads 0: need at least 1 (leave it out for one per core)"
     );
     let st = flexmc::study::Study::load(&study)?;
-    let shard = flexmc::dataset::run::shard_from(shard.as_deref()).map_err(anyhow::Error::msg)?;
+    let shard = shard_from(shard.as_deref()).map_err(anyhow::Error::msg)?;
     let out = out.unwrap_or_else(|| {
         PathBuf::from("results").join(flexmc::study::definition::dir_name(&st.def.name))
     });
@@ -169,4 +169,42 @@ pub fn run(args: Args) -> Result<std::result::Result<(), Interrupted>> {
         out.display()
     );
     Ok(Ok(()))
+}
+
+/// Shard from `--shard K/N` (1-based K), else from SLURM array variables, else 1/1.
+pub fn shard_from(arg: Option<&str>) -> Result<(u64, u64), String> {
+    let parse = |k: &str, n: &str| -> Result<(u64, u64), String> {
+        let k: u64 = k
+            .trim()
+            .parse()
+            .map_err(|_| format!("bad shard index '{k}'"))?;
+        let n: u64 = n
+            .trim()
+            .parse()
+            .map_err(|_| format!("bad shard count '{n}'"))?;
+        if n == 0 || k == 0 || k > n {
+            return Err(format!("shard {k}/{n}: need 1 ≤ K ≤ N"));
+        }
+        Ok((k - 1, n))
+    };
+    if let Some(s) = arg {
+        let (k, n) = s
+            .split_once('/')
+            .ok_or_else(|| format!("--shard takes K/N, got '{s}'"))?;
+        return parse(k, n);
+    }
+    match (
+        std::env::var("SLURM_ARRAY_TASK_ID"),
+        std::env::var("SLURM_ARRAY_TASK_COUNT"),
+    ) {
+        // SLURM task ids of `--array=0-(N-1)` start at 0.
+        (Ok(id), Ok(count)) => {
+            let id: u64 = id
+                .trim()
+                .parse()
+                .map_err(|_| format!("bad SLURM_ARRAY_TASK_ID '{id}'"))?;
+            parse(&(id + 1).to_string(), &count)
+        }
+        _ => Ok((0, 1)),
+    }
 }

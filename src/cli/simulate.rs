@@ -82,110 +82,18 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    let (mut def, base) = sim_def(&args)?;
     let Args {
         target,
         from,
-        to,
         param_dt,
         condition,
         sim,
-        duration,
-        dt,
-        output_dt,
-        adaptive,
-        rtol,
-        atol,
-        max_step,
-        inputs,
-        init,
-        gust,
-        wind,
-        open_loop,
-        keep,
-        decimate,
         out,
         model,
+        ..
     } = args;
-    use flexmc::sim::simulate::{self as sm, IntegratorDef, SimDef};
-    let (mut def, base) = match &sim {
-        Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            let def: SimDef = vehicle::parse_toml_as(&text, &p.display().to_string())?;
-            (
-                def,
-                p.parent()
-                    .unwrap_or(std::path::Path::new("."))
-                    .to_path_buf(),
-            )
-        }
-        None => (
-            SimDef::new(match (from, to) {
-                (Some(a), Some(b)) => b - a,
-                _ => duration
-                    .context("--duration is required (or give --sim FILE, or --from and --to)")?,
-            }),
-            PathBuf::from("."),
-        ),
-    };
-    if let Some(d) = duration {
-        def.duration_s = d;
-    }
-    if let Some(d) = output_dt {
-        def.output_dt_s = d;
-    }
-    anyhow::ensure!(
-        !(adaptive && dt.is_some()),
-        "--dt is the RK4 step; it cannot go with --adaptive"
-    );
-    if let Some(d) = dt {
-        def.integrator = IntegratorDef::Rk4 { dt_s: d };
-    }
-    if adaptive {
-        def.integrator = IntegratorDef::Dopri5 {
-            rtol: rtol.unwrap_or(1e-8),
-            atol: atol.unwrap_or(1e-10),
-            max_step_s: max_step.unwrap_or(0.0),
-        };
-    }
-    for s in &inputs {
-        def.inputs
-            .push(sm::input_from_spec(s).map_err(|e| anyhow::anyhow!("--input {e}"))?);
-    }
-    for s in &init {
-        let (k, v) = s
-            .split_once('=')
-            .with_context(|| format!("--init '{s}': expected NAME=VALUE"))?;
-        let v: f64 = v
-            .trim()
-            .parse()
-            .with_context(|| format!("--init '{s}': '{}' is not a number", v.trim()))?;
-        def.initial.insert(k.trim().to_string(), v);
-    }
-    if let Some(g) = &gust {
-        def.gust = Some(sm::gust_from_spec(g).map_err(|e| anyhow::anyhow!("--gust {e}"))?);
-    }
-    if let Some(w) = &wind {
-        // Relative to the working directory, as every other path on the command line.
-        let abs = std::env::current_dir()
-            .context("the working directory")?
-            .join(w);
-        def.wind = Some(sm::WindDef {
-            file: abs.display().to_string(),
-        });
-    }
-    if open_loop {
-        def.closed_loop = Some(false);
-    }
-    if let Some(k) = keep {
-        def.keep = k;
-    }
-    if let Some(d) = decimate {
-        def.decimate = d;
-    }
-    if let (Some(a), Some(b)) = (from, to) {
-        def.duration_s = b - a;
-    }
+    use flexmc::sim::simulate as sm;
     let source = sim
         .as_ref()
         .map_or("command line".to_string(), |p| p.display().to_string());
@@ -241,4 +149,92 @@ pub fn run(args: Args) -> Result<()> {
             out.display()
         );
     Ok(())
+}
+
+/// The simulation definition: the `--sim` file (or the defaults for the duration),
+/// then every option given on the command line over it; and the directory its relative
+/// paths start from.
+fn sim_def(a: &Args) -> Result<(flexmc::sim::simulate::SimDef, PathBuf)> {
+    use flexmc::sim::simulate::{self as sm, IntegratorDef, SimDef};
+    let (mut def, base) = match &a.sim {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let def: SimDef = vehicle::parse_toml_as(&text, &p.display().to_string())?;
+            (
+                def,
+                p.parent()
+                    .unwrap_or(std::path::Path::new("."))
+                    .to_path_buf(),
+            )
+        }
+        None => (
+            SimDef::new(match (a.from, a.to) {
+                (Some(a), Some(b)) => b - a,
+                _ => a
+                    .duration
+                    .context("--duration is required (or give --sim FILE, or --from and --to)")?,
+            }),
+            PathBuf::from("."),
+        ),
+    };
+    if let Some(d) = a.duration {
+        def.duration_s = d;
+    }
+    if let Some(d) = a.output_dt {
+        def.output_dt_s = d;
+    }
+    anyhow::ensure!(
+        !(a.adaptive && a.dt.is_some()),
+        "--dt is the RK4 step; it cannot go with --adaptive"
+    );
+    if let Some(d) = a.dt {
+        def.integrator = IntegratorDef::Rk4 { dt_s: d };
+    }
+    if a.adaptive {
+        def.integrator = IntegratorDef::Dopri5 {
+            rtol: a.rtol.unwrap_or(1e-8),
+            atol: a.atol.unwrap_or(1e-10),
+            max_step_s: a.max_step.unwrap_or(0.0),
+        };
+    }
+    for s in &a.inputs {
+        def.inputs
+            .push(sm::input_from_spec(s).map_err(|e| anyhow::anyhow!("--input {e}"))?);
+    }
+    for s in &a.init {
+        let (k, v) = s
+            .split_once('=')
+            .with_context(|| format!("--init '{s}': expected NAME=VALUE"))?;
+        let v: f64 = v
+            .trim()
+            .parse()
+            .with_context(|| format!("--init '{s}': '{}' is not a number", v.trim()))?;
+        def.initial.insert(k.trim().to_string(), v);
+    }
+    if let Some(g) = &a.gust {
+        def.gust = Some(sm::gust_from_spec(g).map_err(|e| anyhow::anyhow!("--gust {e}"))?);
+    }
+    if let Some(w) = &a.wind {
+        // Relative a.to the working directory, as every other path on the command line.
+        let abs = std::env::current_dir()
+            .context("the working directory")?
+            .join(w);
+        def.wind = Some(sm::WindDef {
+            file: abs.display().to_string(),
+        });
+    }
+    if a.open_loop {
+        def.closed_loop = Some(false);
+    }
+    if let Some(k) = &a.keep {
+        def.keep = k.clone();
+    }
+    if let Some(d) = a.decimate {
+        def.decimate = d;
+    }
+    if let (Some(a), Some(b)) = (a.from, a.to) {
+        def.duration_s = b - a;
+    }
+    Ok((def, base))
 }

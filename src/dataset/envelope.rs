@@ -369,7 +369,7 @@ fn envelopes_keyed(
             nch,
         };
         narrow(
-            &files,
+            files,
             &mut grid,
             &layout,
             &mut targets,

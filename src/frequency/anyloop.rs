@@ -393,137 +393,14 @@ fn grid_with_poles(w0: f64, w1: f64, n: usize, poles: &[C64]) -> Vec<f64> {
 pub fn margins_of(input: &LoopInput, opt: &LoopOptions) -> Result<LoopReport, AnyLoopError> {
     let name = input.source.as_str();
     let bad = |m: String| AnyLoopError::Option(name.to_string(), m);
-    for s in &opt.sigmas {
-        if !s.is_finite() {
-            return Err(bad(format!("skew σ = {s}: must be a finite number")));
-        }
-    }
-    if !(1..=10).contains(&opt.pade_order) {
-        return Err(bad(format!(
-            "Padé order {}: expected 1 to 10",
-            opt.pade_order
-        )));
-    }
-    if let Some(g) = &opt.grid {
-        if !(g.f_min_hz > 0.0
-            && g.f_max_hz > g.f_min_hz
-            && g.f_max_hz.is_finite()
-            && g.n_points >= 2)
-        {
-            return Err(bad(format!(
-                "grid {} to {} Hz, {} points: expected 0 < f_min < f_max and at least 2 points",
-                g.f_min_hz, g.f_max_hz, g.n_points
-            )));
-        }
-    }
+    check_options(opt, &bad)?;
     let sign = match opt.feedback {
         Feedback::Negative => 1.0,
         Feedback::Positive => -1.0,
     };
     let n = input.n_loops();
-    let (form, eval, poles, corners) = match &input.model {
-        LoopModel::StateSpace {
-            a,
-            b,
-            c,
-            d,
-            delay_s,
-        } => {
-            let k = Kernel::new(&Lti {
-                a: a.clone(),
-                b: b.clone(),
-                c: c.clone(),
-                d: d.clone(),
-            })
-            .ok_or_else(|| LoopError::Schur(name.to_string()))?;
-            let poles = k.poles();
-            let mut corners: Vec<f64> = poles.iter().map(|p| p.norm()).collect();
-            corners.extend(delay_s.iter().filter(|t| **t > 0.0).map(|t| 1.0 / t));
-            let eval = Eval::Kernel {
-                k,
-                delay_s: delay_s.clone(),
-                sign,
-            };
-            ("state_space", eval, poles, corners)
-        }
-        LoopModel::Transfer { entries, delay_s } => {
-            let poles: Vec<C64> = entries.iter().flatten().flat_map(|e| e.poles()).collect();
-            let mut corners: Vec<f64> = poles.iter().map(|p| p.norm()).collect();
-            corners.extend(
-                entries
-                    .iter()
-                    .flatten()
-                    .flat_map(|e| e.zeros())
-                    .map(|z| z.norm()),
-            );
-            corners.extend(delay_s.iter().filter(|t| **t > 0.0).map(|t| 1.0 / t));
-            let eval = Eval::Transfer {
-                entries: entries.clone(),
-                delay_s: delay_s.clone(),
-                sign,
-            };
-            ("transfer", eval, poles, corners)
-        }
-        LoopModel::Response { freq_rad_s, values } => {
-            if opt.grid.is_some() {
-                return Err(bad("a measured frequency response is analysed on its own frequencies: no grid options".into()));
-            }
-            let loops = values.iter().map(|v| Interp::new(freq_rad_s, v)).collect();
-            (
-                "response",
-                Eval::Response { loops, sign },
-                Vec::new(),
-                Vec::new(),
-            )
-        }
-    };
-    let grid: Vec<f64> = match (&input.model, &opt.grid, &input.freq_hz) {
-        (LoopModel::Response { freq_rad_s, .. }, _, _) => freq_rad_s.clone(),
-        (_, Some(g), _) => {
-            grid_with_poles(TWO_PI * g.f_min_hz, TWO_PI * g.f_max_hz, g.n_points, &poles)
-        }
-        (_, None, Some(f)) => f.iter().map(|f| f * TWO_PI).collect(),
-        (_, None, None) => {
-            let c: Vec<f64> = corners
-                .into_iter()
-                .filter(|w| *w > 1e-9 && w.is_finite())
-                .collect();
-            let (lo, hi) = if c.is_empty() {
-                (1e-2, 1e2)
-            } else {
-                let lo = c.iter().cloned().fold(f64::INFINITY, f64::min);
-                let hi = c.iter().cloned().fold(0.0, f64::max);
-                // Four decades below the slowest corner: a disk margin may peak as
-                // ω → 0 (MATLAB's spinning satellite does).
-                (lo / 1e4, hi * 100.0)
-            };
-            let points = ((300.0 * (hi / lo).log10()).ceil() as usize).max(2000);
-            grid_with_poles(lo, hi, points, &poles)
-        }
-    };
-    // A delay turns the phase by ωτ: where the log grid's steps exceed π/8 of that
-    // turn, crossings would slip between points (the grid a file gives is kept).
-    let max_delay = match &input.model {
-        LoopModel::StateSpace { delay_s, .. } | LoopModel::Transfer { delay_s, .. } => {
-            delay_s.iter().cloned().fold(0.0, f64::max)
-        }
-        LoopModel::Response { .. } => 0.0,
-    };
-    let grid = if max_delay > 0.0 && !(opt.grid.is_none() && input.freq_hz.is_some()) {
-        let step = std::f64::consts::PI / (8.0 * max_delay);
-        let mut fine = Vec::with_capacity(grid.len());
-        for w in grid.windows(2) {
-            fine.push(w[0]);
-            let k = ((w[1] - w[0]) / step).ceil() as usize;
-            for j in 1..k {
-                fine.push(w[0] + (w[1] - w[0]) * j as f64 / k as f64);
-            }
-        }
-        fine.extend(grid.last());
-        fine
-    } else {
-        grid
-    };
+    let (form, eval, poles, corners) = evaluator(input, opt, sign, &bad)?;
+    let grid = analysis_grid_of(input, opt, &poles, corners);
     let measured = matches!(input.model, LoopModel::Response { .. });
     let dc = (!measured).then(|| 1e-4 * grid[0]);
     let lmats: Option<Vec<DMatrix<C64>>> = if measured {
@@ -635,4 +512,162 @@ pub fn margins_of(input: &LoopInput, opt: &LoopOptions) -> Result<LoopReport, An
         n_grid: grid.len(),
         meta: input.meta.clone(),
     })
+}
+
+/// Refuses options no analysis can use: a non-finite skew, a Padé order outside
+/// 1..=10, an empty or inverted grid.
+fn check_options(
+    opt: &LoopOptions,
+    bad: &dyn Fn(String) -> AnyLoopError,
+) -> Result<(), AnyLoopError> {
+    for s in &opt.sigmas {
+        if !s.is_finite() {
+            return Err(bad(format!("skew σ = {s}: must be a finite number")));
+        }
+    }
+    if !(1..=10).contains(&opt.pade_order) {
+        return Err(bad(format!(
+            "Padé order {}: expected 1 to 10",
+            opt.pade_order
+        )));
+    }
+    if let Some(g) = &opt.grid {
+        if !(g.f_min_hz > 0.0
+            && g.f_max_hz > g.f_min_hz
+            && g.f_max_hz.is_finite()
+            && g.n_points >= 2)
+        {
+            return Err(bad(format!(
+                "grid {} to {} Hz, {} points: expected 0 < f_min < f_max and at least 2 points",
+                g.f_min_hz, g.f_max_hz, g.n_points
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The loop's evaluator by form, with its poles and the corner frequencies (poles,
+/// zeros, 1/delay) that bound the default grid.
+fn evaluator(
+    input: &LoopInput,
+    opt: &LoopOptions,
+    sign: f64,
+    bad: &dyn Fn(String) -> AnyLoopError,
+) -> Result<(&'static str, Eval, Vec<C64>, Vec<f64>), AnyLoopError> {
+    let name = input.source.as_str();
+    Ok(match &input.model {
+        LoopModel::StateSpace {
+            a,
+            b,
+            c,
+            d,
+            delay_s,
+        } => {
+            let k = Kernel::new(&Lti {
+                a: a.clone(),
+                b: b.clone(),
+                c: c.clone(),
+                d: d.clone(),
+            })
+            .ok_or_else(|| LoopError::Schur(name.to_string()))?;
+            let poles = k.poles();
+            let mut corners: Vec<f64> = poles.iter().map(|p| p.norm()).collect();
+            corners.extend(delay_s.iter().filter(|t| **t > 0.0).map(|t| 1.0 / t));
+            let eval = Eval::Kernel {
+                k,
+                delay_s: delay_s.clone(),
+                sign,
+            };
+            ("state_space", eval, poles, corners)
+        }
+        LoopModel::Transfer { entries, delay_s } => {
+            let poles: Vec<C64> = entries.iter().flatten().flat_map(|e| e.poles()).collect();
+            let mut corners: Vec<f64> = poles.iter().map(|p| p.norm()).collect();
+            corners.extend(
+                entries
+                    .iter()
+                    .flatten()
+                    .flat_map(|e| e.zeros())
+                    .map(|z| z.norm()),
+            );
+            corners.extend(delay_s.iter().filter(|t| **t > 0.0).map(|t| 1.0 / t));
+            let eval = Eval::Transfer {
+                entries: entries.clone(),
+                delay_s: delay_s.clone(),
+                sign,
+            };
+            ("transfer", eval, poles, corners)
+        }
+        LoopModel::Response { freq_rad_s, values } => {
+            if opt.grid.is_some() {
+                return Err(bad("a measured frequency response is analysed on its own frequencies: no grid options".into()));
+            }
+            let loops = values.iter().map(|v| Interp::new(freq_rad_s, v)).collect();
+            (
+                "response",
+                Eval::Response { loops, sign },
+                Vec::new(),
+                Vec::new(),
+            )
+        }
+    })
+}
+
+/// The analysis grid, rad/s: a measured response's own frequencies, the options' or
+/// the file's grid, or a log grid over the corners; refined where a delay turns the
+/// phase by more than π/8 between points.
+fn analysis_grid_of(
+    input: &LoopInput,
+    opt: &LoopOptions,
+    poles: &[C64],
+    corners: Vec<f64>,
+) -> Vec<f64> {
+    let grid: Vec<f64> = match (&input.model, &opt.grid, &input.freq_hz) {
+        (LoopModel::Response { freq_rad_s, .. }, _, _) => freq_rad_s.clone(),
+        (_, Some(g), _) => {
+            grid_with_poles(TWO_PI * g.f_min_hz, TWO_PI * g.f_max_hz, g.n_points, poles)
+        }
+        (_, None, Some(f)) => f.iter().map(|f| f * TWO_PI).collect(),
+        (_, None, None) => {
+            let c: Vec<f64> = corners
+                .into_iter()
+                .filter(|w| *w > 1e-9 && w.is_finite())
+                .collect();
+            let (lo, hi) = if c.is_empty() {
+                (1e-2, 1e2)
+            } else {
+                let lo = c.iter().cloned().fold(f64::INFINITY, f64::min);
+                let hi = c.iter().cloned().fold(0.0, f64::max);
+                // Four decades below the slowest corner: a disk margin may peak as
+                // ω → 0 (MATLAB's spinning satellite does).
+                (lo / 1e4, hi * 100.0)
+            };
+            let points = ((300.0 * (hi / lo).log10()).ceil() as usize).max(2000);
+            grid_with_poles(lo, hi, points, poles)
+        }
+    };
+    // A delay turns the phase by ωτ: where the log grid's steps exceed π/8 of that
+    // turn, crossings would slip between points (the grid a file gives is kept).
+    let max_delay = match &input.model {
+        LoopModel::StateSpace { delay_s, .. } | LoopModel::Transfer { delay_s, .. } => {
+            delay_s.iter().cloned().fold(0.0, f64::max)
+        }
+        LoopModel::Response { .. } => 0.0,
+    };
+    let grid = if max_delay > 0.0 && !(opt.grid.is_none() && input.freq_hz.is_some()) {
+        let step = std::f64::consts::PI / (8.0 * max_delay);
+        let mut fine = Vec::with_capacity(grid.len());
+        for w in grid.windows(2) {
+            fine.push(w[0]);
+            let k = ((w[1] - w[0]) / step).ceil() as usize;
+            for j in 1..k {
+                fine.push(w[0] + (w[1] - w[0]) * j as f64 / k as f64);
+            }
+        }
+        fine.extend(grid.last());
+        fine
+    } else {
+        grid
+    };
+    grid
 }

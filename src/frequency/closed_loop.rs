@@ -71,7 +71,7 @@ impl LoopSystem {
     /// delays the mixing cannot reach is autonomous), so they are returned as the
     /// second element and the eigenvalue problem shrinks by (c − l)·order. The
     /// actuator lags the mixing cannot reach are made autonomous 1×1 blocks
-    /// ([`LoopSystem::separate_autonomous_lags`]).
+    /// (`LoopSystem::separate_autonomous_lags`).
     pub fn closed_loop_pade_real(&self, order: usize) -> Option<(DMatrix<f64>, Vec<C64>)> {
         let (nl, na) = (self.n_loops(), self.n_actuators());
         let m = &self.mixing;

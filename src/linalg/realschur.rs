@@ -427,7 +427,7 @@ fn small_sylvester(d: &[[f64; 4]; 4], n1: usize, n2: usize) -> Option<[[f64; 2];
 /// ([`crate::linalg::strong_components`]), which makes A block upper triangular: the
 /// open loop system is a chain (actuators and vehicle → sensors → filters and control
 /// law) whose controller states, integrators and most filters are components of their
-/// own. Each diagonal block is reduced separately ([`schur_dense_finite`]) with the couplings
+/// own. Each diagonal block is reduced separately (`schur_dense_finite`) with the couplings
 /// carried along, so the dense work is that of the largest component (142 of the
 /// 211 heavy-lift states), and eigenvalues that the structure makes exact (an
 /// integrator's 0) are not perturbed by transformations of the other blocks.
@@ -814,13 +814,13 @@ fn hqr_impl(
             kdefl += 1;
             // Shifts.
             let (mut h11, mut h12, mut h21, mut h22);
-            if kdefl % 20 == 0 {
+            if kdefl.is_multiple_of(20) {
                 let s = hs[idx(iu, iu - 1)].abs() + hs[idx(iu - 1, iu - 2)].abs();
                 h11 = 0.75 * s + hs[idx(iu, iu)];
                 h12 = -0.4375 * s;
                 h21 = s;
                 h22 = h11;
-            } else if kdefl % 10 == 0 {
+            } else if kdefl.is_multiple_of(10) {
                 let s = hs[idx(l + 1, l)].abs() + hs[idx(l + 2, l + 1)].abs();
                 h11 = 0.75 * s + hs[idx(l, l)];
                 h12 = -0.4375 * s;

@@ -257,7 +257,118 @@ pub fn map_modes(
             elastic.push(i);
         }
     }
-    let chosen: Vec<usize> = match (&m.count, &m.band_hz, &m.ids) {
+    let chosen = select_modes(m, &fem, &elastic, &shown, c)?;
+    if chosen.is_empty() {
+        return Err(c.err("modal", "the selection keeps no mode"));
+    }
+    summary.not_selected = elastic.len() - chosen.len();
+
+    // Damping: the table, then the one value, then the file's own column.
+    let table = damping_table(m, &fem, &chosen, c)?;
+
+    let mut modes = Vec::new();
+    let mut scale = Vec::new();
+    for &i in &chosen {
+        let md = &fem.modes[i];
+        let gm_fem = match (normalized, md.gen_mass) {
+            (true, None) => 1.0,
+            (true, Some(g)) => {
+                if (g - 1.0).abs() > 1e-4 {
+                    return Err(c.err(
+                        "modal.normalization",
+                        format!(
+                            "mode {}: the file's generalized mass is {g}, not 1: MAX- or POINT-normalized shapes? (set normalization)",
+                            md.mode
+                        ),
+                    ));
+                }
+                g
+            }
+            (false, Some(g)) if g.is_finite() && g > 0.0 => g,
+            (false, _) => {
+                return Err(c.err(
+                    "modal.normalization",
+                    format!(
+                        "mode {}: {} normalization needs the generalized mass, which {} does not give (a punch file has none: name the run's f06 in gen_mass_file)",
+                        md.mode, m.normalization, shown
+                    ),
+                ))
+            }
+        };
+        let gm_si = gm_fem * c_m * c_l * c_l;
+        let damping = match (table.get(&md.mode), m.damping, md.damping) {
+            (Some(z), _, _) => *z,
+            (None, Some(z), _) => z,
+            (None, None, Some(z)) => z,
+            (None, None, None) => {
+                return Err(c.err(
+                    "modal.damping",
+                    format!(
+                        "no damping for mode {}: give damping (one ζ) or damping_table",
+                        md.mode
+                    ),
+                ))
+            }
+        };
+        let (s, gen_mass) = if m.keep_gen_mass {
+            (1.0, gm_si)
+        } else {
+            (1.0 / gm_si.sqrt(), 1.0)
+        };
+        scale.push(s);
+        summary.kept.push((md.mode, md.freq_hz()));
+        modes.push(Mode {
+            name: format!("fem{}", md.mode),
+            freq_hz: md.freq_hz(),
+            damping,
+            gen_mass,
+        });
+    }
+
+    fill_gridpoints(gridpoints, &fem, &chosen, &scale, (c_l, &rot), (&shown, c))?;
+    Ok((modes, summary))
+}
+
+/// Keeps one subcase's modes: the one asked for, or the only one there is.
+fn load_subcase(
+    fem: &mut FemModes,
+    want: Option<u32>,
+    shown: &str,
+    c: Ctx,
+) -> Result<(), InputError> {
+    let mut subs: Vec<u32> = fem.modes.iter().map(|m| m.subcase).collect();
+    subs.sort_unstable();
+    subs.dedup();
+    let sub = match (want, subs.as_slice()) {
+        (Some(s), _) if subs.contains(&s) => s,
+        (Some(s), _) => {
+            return Err(c.err(
+                "modal.subcase",
+                format!("{shown} has no subcase {s} (subcases: {subs:?})"),
+            ))
+        }
+        (None, [one]) => *one,
+        (None, _) => {
+            return Err(c.err(
+                "modal.subcase",
+                format!("{shown} has subcases {subs:?}: say which one"),
+            ))
+        }
+    };
+    fem.modes.retain(|m| m.subcase == sub);
+    Ok(())
+}
+
+/// The elastic modes `m` keeps (indices into `fem.modes`, frequency order): exactly
+/// one of `count`, `band_hz` or `ids`.
+fn select_modes(
+    m: &ModalRef,
+    fem: &nastran::FemModes,
+    elastic: &[usize],
+    shown: &str,
+    c: Ctx,
+) -> Result<Vec<usize>, InputError> {
+    Ok(match (&m.count, &m.band_hz, &m.ids) {
         (Some(n), None, None) => {
             if *n > elastic.len() {
                 return Err(c.err(
@@ -338,86 +449,19 @@ pub fn map_modes(
                 "say which modes to keep with exactly one of count, band_hz or ids",
             ))
         }
-    };
-    if chosen.is_empty() {
-        return Err(c.err("modal", "the selection keeps no mode"));
-    }
-    summary.not_selected = elastic.len() - chosen.len();
+    })
+}
 
-    // Damping: the table, then the one value, then the file's own column.
-    let table: BTreeMap<u32, f64> = m.damping_table.iter().copied().collect();
-    for (id, z) in &m.damping_table {
-        if !chosen.iter().any(|&i| fem.modes[i].mode == *id) {
-            return Err(c.err(
-                "modal.damping_table",
-                format!("mode {id} is not among the kept modes"),
-            ));
-        }
-        c.non_negative(&format!("modal.damping_table[mode {id}]"), *z)?;
-    }
-    if let Some(z) = m.damping {
-        c.non_negative("modal.damping", z)?;
-    }
-
-    let mut modes = Vec::new();
-    let mut scale = Vec::new();
-    for &i in &chosen {
-        let md = &fem.modes[i];
-        let gm_fem = match (normalized, md.gen_mass) {
-            (true, None) => 1.0,
-            (true, Some(g)) => {
-                if (g - 1.0).abs() > 1e-4 {
-                    return Err(c.err(
-                        "modal.normalization",
-                        format!(
-                            "mode {}: the file's generalized mass is {g}, not 1: MAX- or POINT-normalized shapes? (set normalization)",
-                            md.mode
-                        ),
-                    ));
-                }
-                g
-            }
-            (false, Some(g)) if g.is_finite() && g > 0.0 => g,
-            (false, _) => {
-                return Err(c.err(
-                    "modal.normalization",
-                    format!(
-                        "mode {}: {} normalization needs the generalized mass, which {} does not give (a punch file has none: name the run's f06 in gen_mass_file)",
-                        md.mode, m.normalization, shown
-                    ),
-                ))
-            }
-        };
-        let gm_si = gm_fem * c_m * c_l * c_l;
-        let damping = match (table.get(&md.mode), m.damping, md.damping) {
-            (Some(z), _, _) => *z,
-            (None, Some(z), _) => z,
-            (None, None, Some(z)) => z,
-            (None, None, None) => {
-                return Err(c.err(
-                    "modal.damping",
-                    format!(
-                        "no damping for mode {}: give damping (one ζ) or damping_table",
-                        md.mode
-                    ),
-                ))
-            }
-        };
-        let (s, gen_mass) = if m.keep_gen_mass {
-            (1.0, gm_si)
-        } else {
-            (1.0 / gm_si.sqrt(), 1.0)
-        };
-        scale.push(s);
-        summary.kept.push((md.mode, md.freq_hz()));
-        modes.push(Mode {
-            name: format!("fem{}", md.mode),
-            freq_hz: md.freq_hz(),
-            damping,
-            gen_mass,
-        });
-    }
-
+/// Fills the Φ/Ψ rows of every gridpoint naming a `fem_grid` from the kept modes
+/// (`scale`: each mode's normalization), in the vehicle's frame (`rot`) and metres.
+fn fill_gridpoints(
+    gridpoints: &mut [Gridpoint],
+    fem: &nastran::FemModes,
+    chosen: &[usize],
+    scale: &[f64],
+    (c_l, rot): (f64, &[[f64; 3]; 3]),
+    (shown, c): (&str, Ctx),
+) -> Result<(), InputError> {
     for (gi, g) in gridpoints.iter_mut().enumerate() {
         let Some(id) = g.fem_grid else {
             if g.phi.is_empty() && g.psi.is_empty() && g.station.is_none() {
@@ -465,35 +509,29 @@ pub fn map_modes(
         g.psi = psi;
         g.fem_grid = None;
     }
-    Ok((modes, summary))
+    Ok(())
 }
 
-/// Keeps one subcase's modes: the one asked for, or the only one there is.
-fn load_subcase(
-    fem: &mut FemModes,
-    want: Option<u32>,
-    shown: &str,
+/// The per-mode damping table, checked: every mode it names is kept, every ζ ≥ 0
+/// (and `damping`, the one value, too).
+fn damping_table(
+    m: &ModalRef,
+    fem: &nastran::FemModes,
+    chosen: &[usize],
     c: Ctx,
-) -> Result<(), InputError> {
-    let mut subs: Vec<u32> = fem.modes.iter().map(|m| m.subcase).collect();
-    subs.sort_unstable();
-    subs.dedup();
-    let sub = match (want, subs.as_slice()) {
-        (Some(s), _) if subs.contains(&s) => s,
-        (Some(s), _) => {
+) -> Result<BTreeMap<u32, f64>, InputError> {
+    let table: BTreeMap<u32, f64> = m.damping_table.iter().copied().collect();
+    for (id, z) in &m.damping_table {
+        if !chosen.iter().any(|&i| fem.modes[i].mode == *id) {
             return Err(c.err(
-                "modal.subcase",
-                format!("{shown} has no subcase {s} (subcases: {subs:?})"),
-            ))
+                "modal.damping_table",
+                format!("mode {id} is not among the kept modes"),
+            ));
         }
-        (None, [one]) => *one,
-        (None, _) => {
-            return Err(c.err(
-                "modal.subcase",
-                format!("{shown} has subcases {subs:?}: say which one"),
-            ))
-        }
-    };
-    fem.modes.retain(|m| m.subcase == sub);
-    Ok(())
+        c.non_negative(&format!("modal.damping_table[mode {id}]"), *z)?;
+    }
+    if let Some(z) = m.damping {
+        c.non_negative("modal.damping", z)?;
+    }
+    Ok(table)
 }

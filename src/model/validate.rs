@@ -414,51 +414,7 @@ pub(crate) fn effector_models(
                 ));
             }
         }
-        let force = match e.kind {
-            EffectorKind::Nozzle => {
-                if !e.effectiveness_m2_per_rad.is_empty() {
-                    return Err(c.err(
-                        format!("{f}.effectiveness_m2_per_rad"),
-                        "a nozzle has thrust, not an aerosurface effectiveness",
-                    ));
-                }
-                let thrust = e
-                    .thrust_n
-                    .ok_or_else(|| c.err(format!("{f}.thrust_n"), "a nozzle needs thrust_n"))?;
-                let thrust = c.non_negative(&format!("{f}.thrust_n"), thrust)?;
-                let dir = e
-                    .thrust_dir
-                    .ok_or_else(|| c.err(format!("{f}.thrust_dir"), "a nozzle needs thrust_dir"))?;
-                let dir = c.unit(&format!("{f}.thrust_dir"), &dir)?;
-                EffectorForce::Nozzle {
-                    thrust_n: thrust,
-                    dir,
-                }
-            }
-            EffectorKind::Aerosurface => {
-                if e.thrust_n.is_some() || e.thrust_dir.is_some() {
-                    return Err(c.err(
-                        format!("{f}.thrust_n"),
-                        "an aerosurface has an effectiveness, not thrust",
-                    ));
-                }
-                if e.effectiveness_m2_per_rad.len() != k {
-                    return Err(c.err(
-                        format!("{f}.effectiveness_m2_per_rad"),
-                        format!(
-                            "needs one 3-vector per hinge axis ({k}), has {}",
-                            e.effectiveness_m2_per_rad.len()
-                        ),
-                    ));
-                }
-                let mut eff = DMatrix::zeros(3, k);
-                for (i, v) in e.effectiveness_m2_per_rad.iter().enumerate() {
-                    let col = c.vec3(&format!("{f}.effectiveness_m2_per_rad[{i}]"), v)?;
-                    eff.set_column(i, &col);
-                }
-                EffectorForce::Aerosurface { effectiveness: eff }
-            }
-        };
+        let force = effector_force(c, e, &f, k)?;
         let g = gridpoint(c, grid, format!("{f}.gridpoint"), &e.gridpoint)?;
         let gamma = &g.phi - crate::linalg::dyn3(&skew(&raw.r_e)) * &g.psi;
         // Eq. (27) effector term Γᵀ m Φ_G − Γᵀ m r_e^× Ψ_G = m ΓᵀΓ, plus the
@@ -587,7 +543,7 @@ pub(crate) fn check_conditions(c: &Check, def: &VehicleFile) -> Result<(), Vehic
         c.non_negative(&format!("{f}.dynamic_pressure_pa"), k.dynamic_pressure_pa)?;
         c.finite(&format!("{f}.axial_force_other_n"), k.axial_force_other_n)?;
         if let Some(a) = &k.aero {
-            check_aero(&c, &f, a)?;
+            check_aero(c, &f, a)?;
         }
     }
     Ok(())
@@ -724,4 +680,59 @@ pub(crate) fn check_aero(c: &Check, f: &str, a: &Aero) -> Result<(), VehicleErro
         (None, false) => {}
     }
     Ok(())
+}
+
+/// An effector's force model: a nozzle's thrust and direction, or an aerosurface's
+/// effectiveness per hinge axis (`k` axes); each kind refuses the other's fields.
+fn effector_force(
+    c: &Check,
+    e: &crate::schema::vehicle::Effector,
+    f: &str,
+    k: usize,
+) -> Result<EffectorForce, VehicleError> {
+    Ok(match e.kind {
+        EffectorKind::Nozzle => {
+            if !e.effectiveness_m2_per_rad.is_empty() {
+                return Err(c.err(
+                    format!("{f}.effectiveness_m2_per_rad"),
+                    "a nozzle has thrust, not an aerosurface effectiveness",
+                ));
+            }
+            let thrust = e
+                .thrust_n
+                .ok_or_else(|| c.err(format!("{f}.thrust_n"), "a nozzle needs thrust_n"))?;
+            let thrust = c.non_negative(&format!("{f}.thrust_n"), thrust)?;
+            let dir = e
+                .thrust_dir
+                .ok_or_else(|| c.err(format!("{f}.thrust_dir"), "a nozzle needs thrust_dir"))?;
+            let dir = c.unit(&format!("{f}.thrust_dir"), &dir)?;
+            EffectorForce::Nozzle {
+                thrust_n: thrust,
+                dir,
+            }
+        }
+        EffectorKind::Aerosurface => {
+            if e.thrust_n.is_some() || e.thrust_dir.is_some() {
+                return Err(c.err(
+                    format!("{f}.thrust_n"),
+                    "an aerosurface has an effectiveness, not thrust",
+                ));
+            }
+            if e.effectiveness_m2_per_rad.len() != k {
+                return Err(c.err(
+                    format!("{f}.effectiveness_m2_per_rad"),
+                    format!(
+                        "needs one 3-vector per hinge axis ({k}), has {}",
+                        e.effectiveness_m2_per_rad.len()
+                    ),
+                ));
+            }
+            let mut eff = DMatrix::zeros(3, k);
+            for (i, v) in e.effectiveness_m2_per_rad.iter().enumerate() {
+                let col = c.vec3(&format!("{f}.effectiveness_m2_per_rad[{i}]"), v)?;
+                eff.set_column(i, &col);
+            }
+            EffectorForce::Aerosurface { effectiveness: eff }
+        }
+    })
 }

@@ -108,10 +108,49 @@ pub fn margin_time_charts(
     if bands.is_empty() {
         return Ok(Vec::new());
     }
+    let (nominal, chosen, curves) = worst_curves(dataset, &metrics)?;
+    Ok(bands
+        .iter()
+        .filter_map(|(key, rows)| time_chart(key, rows, requirements, (&nominal, &chosen, &curves)))
+        .collect())
+}
+
+/// Per flight condition, the flight time of its worst slice: where the 0.135 %
+/// percentile of the disk margin α over the dispersed samples is smallest in any loop
+/// (the Nichols charts show that time).
+pub fn worst_slices(dataset: &Dataset) -> Result<BTreeMap<String, f64>, ReportError> {
+    let bands = read_bands(dataset, &["disk_alpha".to_string()])?;
+    let mut out: BTreeMap<String, (f64, f64)> = BTreeMap::new();
+    for ((cond, _, _), rows) in &bands {
+        for (t, v) in rows {
+            let p = v[3];
+            if !p.is_finite() {
+                continue;
+            }
+            let e = out.entry(cond.clone()).or_insert((p, *t));
+            if p < e.0 {
+                *e = (p, *t);
+            }
+        }
+    }
+    Ok(out.into_iter().map(|(c, (_, t))| (c, t)).collect())
+}
+
+/// (condition, loop, metric) → the chosen samples' ids.
+type Chosen = BTreeMap<(String, String, String), Vec<u64>>;
+/// (condition, loop, metric) → sample id → its (t_s, value) points.
+type SampleCurves = BTreeMap<(String, String, String), BTreeMap<u64, Vec<(f64, f64)>>>;
+
+/// Two passes over the margins parts: the nominal curves and each sample's worst value
+/// per chart, then the curves of each chart's [`N_WORST`] worst samples.
+fn worst_curves(
+    dataset: &Dataset,
+    metrics: &[String],
+) -> Result<(Curves, Chosen, SampleCurves), ReportError> {
     // Pass 1: the nominal curves and each sample's worst value per chart.
     let mut nominal = Curves::new();
     let mut worst: BTreeMap<(String, String, String), BTreeMap<u64, f64>> = BTreeMap::new();
-    scan_margins(dataset, &metrics, &mut |id, c, l, m, t, v| {
+    scan_margins(dataset, metrics, &mut |id, c, l, m, t, v| {
         let key = (c.to_string(), l.to_string(), m.to_string());
         if id == 0 {
             nominal.entry(key).or_default().push((t, v));
@@ -136,7 +175,7 @@ pub fn margin_time_charts(
     // Pass 2: the chosen samples' curves.
     let mut curves: BTreeMap<(String, String, String), BTreeMap<u64, Vec<(f64, f64)>>> =
         BTreeMap::new();
-    scan_margins(dataset, &metrics, &mut |id, c, l, m, t, v| {
+    scan_margins(dataset, metrics, &mut |id, c, l, m, t, v| {
         let key = (c.to_string(), l.to_string(), m.to_string());
         if chosen.get(&key).is_some_and(|ids| ids.contains(&id)) {
             curves
@@ -147,133 +186,124 @@ pub fn margin_time_charts(
                 .push((t, v));
         }
     })?;
-    let mut out = Vec::new();
-    for (key, rows) in &bands {
-        let (cond, lp, metric) = key;
-        let t: Vec<f64> = rows.iter().map(|r| r.0).collect();
-        let col = |k: usize| -> Vec<f64> { rows.iter().map(|r| r.1[k]).collect() };
-        let (mean, lo, hi, p_lo, p_hi) = (col(0), col(1), col(2), col(3), col(4));
-        let reqs: Vec<&Requirement> = requirements
-            .iter()
-            .filter(|r| {
-                r.mode.is_none()
-                    && r.channel.is_none()
-                    && r.metric == *metric
-                    && r.condition.as_ref().is_none_or(|c| c == cond)
-                    && r.loop_name.as_ref().is_none_or(|l| l == lp)
-            })
-            .collect();
-        let mut finite: Vec<f64> = lo
-            .iter()
-            .chain(&hi)
-            .copied()
-            .filter(|v| v.is_finite())
-            .collect();
-        finite.extend(reqs.iter().map(|r| r.limit));
-        if let Some(n) = nominal.get(key) {
-            finite.extend(n.iter().map(|p| p.1).filter(|v| v.is_finite()));
-        }
-        let (ymin, ymax) = finite
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-                (a.min(v), b.max(v))
-            });
-        if !(ymin.is_finite() && ymax.is_finite()) {
-            continue; // no finite value at any time (e.g. no crossing of that kind)
-        }
-        let pad = 0.05 * (ymax - ymin).abs().max(1e-9);
-        let (t0, t1) = (t[0], t[t.len() - 1].max(t[0] + 1e-9));
-        let mut c = Chart::new(
-            &format!("{metric}, {lp} loop, {cond}"),
-            "flight time (s)",
-            &crate::frequency::metrics::margin_metric(metric)
-                .map_or(metric.to_string(), |m| m.label()),
-            (t0, t1),
-            (ymin - pad, ymax + pad),
-        );
-        c.band(&t, &lo, &hi, "band-minmax", "#dde6f3");
-        c.band(&t, &p_lo, &p_hi, "band-3sigma", "#9db4d8");
-        c.line(&t, &mean, "curve mean", "stroke:rgb(17,34,68);stroke-width:1");
-        let mut legend = vec![
-            ("#dde6f3", "min – max".to_string()),
-            ("#9db4d8", "0.135 – 99.865 %".to_string()),
-            ("rgb(17,34,68)", "mean".to_string()),
-        ];
-        if let Some(n) = nominal.get(key) {
-            let (x, y): (Vec<f64>, Vec<f64>) = n.iter().copied().unzip();
-            c.line(
-                &x,
-                &y,
-                "curve nominal",
-                "stroke:#c00;stroke-width:1.2;stroke-dasharray:4,2",
-            );
-            legend.push(("#c00", "nominal (sample 0)".into()));
-        }
-        let ids = chosen.get(key).cloned().unwrap_or_default();
-        for id in &ids {
-            if let Some(pts) = curves.get(key).and_then(|m| m.get(id)) {
-                let (x, y): (Vec<f64>, Vec<f64>) = pts.iter().copied().unzip();
-                c.line(&x, &y, "curve worst", "stroke:#a60;stroke-width:0.8");
-            }
-        }
-        if !ids.is_empty() {
-            legend.push(("#a60", format!("worst samples {ids:?}")));
-        }
-        for r in &reqs {
-            let (a, b) = r
-                .t_range_s
-                .map_or((t0, t1), |[a, b]| (a.max(t0), b.min(t1)));
-            c.line(
-                &[a, b],
-                &[r.limit, r.limit],
-                "limit",
-                "stroke:#f44;stroke-width:2",
-            );
-        }
-        if !reqs.is_empty() {
-            legend.push(("#f44", "requirement limit".into()));
-        }
-        c.legend(&legend);
-        let id = format!("time-{}-{}-{}", slug(cond), slug(lp), slug(metric));
-        let caption = format!(
-            "{metric} of the {lp} loop against flight time, {cond}: bands over the dispersed \
-             samples at every analysed time (margins_envelopes), the nominal, the {} samples \
-             with the worst value over the flight{}.",
-            ids.len(),
-            if reqs.is_empty() {
-                String::new()
-            } else {
-                format!(
-                    ", and the limit of {} over its flight phase",
-                    reqs.iter()
-                        .map(|r| format!("'{}'", r.name))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                )
-            }
-        );
-        out.push((id.clone(), c.finish(&id), caption));
-    }
-    Ok(out)
+    Ok((nominal, chosen, curves))
 }
 
-/// Per flight condition, the flight time of its worst slice: where the 0.135 %
-/// percentile of the disk margin α over the dispersed samples is smallest in any loop
-/// (the Nichols charts show that time).
-pub fn worst_slices(dataset: &Dataset) -> Result<BTreeMap<String, f64>, ReportError> {
-    let bands = read_bands(dataset, &["disk_alpha".to_string()])?;
-    let mut out: BTreeMap<String, (f64, f64)> = BTreeMap::new();
-    for ((cond, _, _), rows) in &bands {
-        for (t, v) in rows {
-            let p = v[3];
-            if !p.is_finite() {
-                continue;
-            }
-            let e = out.entry(cond.clone()).or_insert((p, *t));
-            if p < e.0 {
-                *e = (p, *t);
-            }
+/// One margin-against-flight-time chart: the bands, the nominal, the worst samples and
+/// each requirement's limit over its flight phase; None when no value is finite.
+fn time_chart(
+    key: &(String, String, String),
+    rows: &[(f64, [f64; 5])],
+    requirements: &[Requirement],
+    charts: (&Curves, &Chosen, &SampleCurves),
+) -> Option<(String, String, String)> {
+    let (cond, lp, metric) = key;
+    let (nominal, chosen, curves) = charts;
+    let t: Vec<f64> = rows.iter().map(|r| r.0).collect();
+    let col = |k: usize| -> Vec<f64> { rows.iter().map(|r| r.1[k]).collect() };
+    let (mean, lo, hi, p_lo, p_hi) = (col(0), col(1), col(2), col(3), col(4));
+    let reqs: Vec<&Requirement> = requirements
+        .iter()
+        .filter(|r| {
+            r.mode.is_none()
+                && r.channel.is_none()
+                && r.metric == *metric
+                && r.condition.as_ref().is_none_or(|c| c == cond)
+                && r.loop_name.as_ref().is_none_or(|l| l == lp)
+        })
+        .collect();
+    let mut finite: Vec<f64> = lo
+        .iter()
+        .chain(&hi)
+        .copied()
+        .filter(|v| v.is_finite())
+        .collect();
+    finite.extend(reqs.iter().map(|r| r.limit));
+    if let Some(n) = nominal.get(key) {
+        finite.extend(n.iter().map(|p| p.1).filter(|v| v.is_finite()));
+    }
+    let (ymin, ymax) = finite
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    if !(ymin.is_finite() && ymax.is_finite()) {
+        return None; // no finite value at any time (e.g. no crossing of that kind)
+    }
+    let pad = 0.05 * (ymax - ymin).abs().max(1e-9);
+    let (t0, t1) = (t[0], t[t.len() - 1].max(t[0] + 1e-9));
+    let mut c = Chart::new(
+        &format!("{metric}, {lp} loop, {cond}"),
+        "flight time (s)",
+        &crate::frequency::metrics::margin_metric(metric).map_or(metric.to_string(), |m| m.label()),
+        (t0, t1),
+        (ymin - pad, ymax + pad),
+    );
+    c.band(&t, &lo, &hi, "band-minmax", "#dde6f3");
+    c.band(&t, &p_lo, &p_hi, "band-3sigma", "#9db4d8");
+    c.line(
+        &t,
+        &mean,
+        "curve mean",
+        "stroke:rgb(17,34,68);stroke-width:1",
+    );
+    let mut legend = vec![
+        ("#dde6f3", "min – max".to_string()),
+        ("#9db4d8", "0.135 – 99.865 %".to_string()),
+        ("rgb(17,34,68)", "mean".to_string()),
+    ];
+    if let Some(n) = nominal.get(key) {
+        let (x, y): (Vec<f64>, Vec<f64>) = n.iter().copied().unzip();
+        c.line(
+            &x,
+            &y,
+            "curve nominal",
+            "stroke:#c00;stroke-width:1.2;stroke-dasharray:4,2",
+        );
+        legend.push(("#c00", "nominal (sample 0)".into()));
+    }
+    let ids = chosen.get(key).cloned().unwrap_or_default();
+    for id in &ids {
+        if let Some(pts) = curves.get(key).and_then(|m| m.get(id)) {
+            let (x, y): (Vec<f64>, Vec<f64>) = pts.iter().copied().unzip();
+            c.line(&x, &y, "curve worst", "stroke:#a60;stroke-width:0.8");
         }
     }
-    Ok(out.into_iter().map(|(c, (_, t))| (c, t)).collect())
+    if !ids.is_empty() {
+        legend.push(("#a60", format!("worst samples {ids:?}")));
+    }
+    for r in &reqs {
+        let (a, b) = r
+            .t_range_s
+            .map_or((t0, t1), |[a, b]| (a.max(t0), b.min(t1)));
+        c.line(
+            &[a, b],
+            &[r.limit, r.limit],
+            "limit",
+            "stroke:#f44;stroke-width:2",
+        );
+    }
+    if !reqs.is_empty() {
+        legend.push(("#f44", "requirement limit".into()));
+    }
+    c.legend(&legend);
+    let id = format!("time-{}-{}-{}", slug(cond), slug(lp), slug(metric));
+    let caption = format!(
+        "{metric} of the {lp} loop against flight time, {cond}: bands over the dispersed \
+         samples at every analysed time (margins_envelopes), the nominal, the {} samples \
+         with the worst value over the flight{}.",
+        ids.len(),
+        if reqs.is_empty() {
+            String::new()
+        } else {
+            format!(
+                ", and the limit of {} over its flight phase",
+                reqs.iter()
+                    .map(|r| format!("'{}'", r.name))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        }
+    );
+    Some((id.clone(), c.finish(&id), caption))
 }

@@ -254,7 +254,10 @@ impl Chart {
             r#"<svg xmlns="http://www.w3.org/2000/svg" id="{}" class="chart" width="{WIDTH}" height="{HEIGHT}" viewBox="0 0 {WIDTH} {HEIGHT}" font-family="sans-serif">"#,
             esc(id)
         );
-        let _ = writeln!(s, r#"<g class="axes" style="stroke:rgb(68,68,68);stroke-width:1">"#);
+        let _ = writeln!(
+            s,
+            r#"<g class="axes" style="stroke:rgb(68,68,68);stroke-width:1">"#
+        );
         let (l, r, t, b) = (LEFT, WIDTH - RIGHT, TOP, HEIGHT - BOTTOM);
         let _ = writeln!(
             s,

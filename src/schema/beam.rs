@@ -20,7 +20,7 @@ pub struct BeamFile {
 #[serde(deny_unknown_fields)]
 pub struct Station {
     #[serde(default)]
-    /// Station name (default s<i>), used for the gridpoints.
+    /// Station name (default `s<i>`), used for the gridpoints.
     pub name: Option<String>,
     /// Axial position, m.
     pub x_m: f64,

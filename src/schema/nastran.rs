@@ -145,28 +145,8 @@ pub fn parse_punch(text: &str, path: &str) -> Result<FemModes, PunchError> {
                         .ok_or_else(|| src.err(line, format!("bad subcase '{val}'")))?;
                 }
                 "EIGENVALUE" => {
-                    // "$EIGENVALUE = λ  MODE = m"
-                    let mut parts = val.split_whitespace();
-                    let ev = parts
-                        .next()
-                        .ok_or_else(|| src.err(line, "no eigenvalue".into()))?;
-                    let ev = src.num(ev, line, "eigenvalue")?;
-                    let rest: Vec<&str> = parts.collect();
-                    let mode = match rest.as_slice() {
-                        ["MODE", "=", m, ..] => m.parse::<u32>().ok(),
-                        [m, ..] if m.starts_with("MODE=") => m[5..].parse::<u32>().ok(),
-                        _ => None,
-                    }
-                    .ok_or_else(|| src.err(line, "$EIGENVALUE record without MODE = n".into()))?;
                     finish(current.take(), &mut out);
-                    current = Some(FemMode {
-                        mode,
-                        eigenvalue: ev,
-                        subcase,
-                        gen_mass: None,
-                        damping: None,
-                        grids: BTreeMap::new(),
-                    });
+                    current = Some(punch_eigenvalue(&src, line, val, subcase)?);
                 }
                 _ => {
                     // Other headers of other result types end an eigenvector block.
@@ -186,33 +166,7 @@ pub fn parse_punch(text: &str, path: &str) -> Result<FemModes, PunchError> {
             ));
         };
         if f.first() == Some(&"-CONT-") {
-            let Some((g, t, _)) = pending.take() else {
-                return Err(src.err(line, "-CONT- record without a grid record before it".into()));
-            };
-            if f.len() != 4 {
-                return Err(src.err(
-                    line,
-                    format!(
-                        "grid {g}: -CONT- needs R1 R2 R3, got {} fields",
-                        f.len() - 1
-                    ),
-                ));
-            }
-            let r = [
-                src.num(f[1], line, "R1")?,
-                src.num(f[2], line, "R2")?,
-                src.num(f[3], line, "R3")?,
-            ];
-            if mode
-                .grids
-                .insert(g, [t[0], t[1], t[2], r[0], r[1], r[2]])
-                .is_some()
-            {
-                return Err(src.err(
-                    line,
-                    format!("grid {g} appears twice in mode {}", mode.mode),
-                ));
-            }
+            punch_cont(&src, line, &f, pending.take(), mode)?;
             continue;
         }
         if let Some((g, _, gl)) = pending.take() {
@@ -321,7 +275,7 @@ pub fn read_neutral(path: &std::path::Path) -> Result<FemModes, PunchError> {
         let m = whole(mode[r], "mode", row)? as u32;
         let g = whole(grid[r], "grid", row)?;
         let (f, gmass) = (freq[r], gm[r]);
-        if !(f.is_finite() && f >= 0.0) || !(gmass.is_finite() && gmass > 0.0) {
+        if !(f.is_finite() && f >= 0.0 && gmass.is_finite() && gmass > 0.0) {
             return Err(err(
                 row,
                 format!(
@@ -513,70 +467,8 @@ pub fn parse_f06(text: &str, path: &str) -> Result<FemModes, PunchError> {
         let f: Vec<&str> = t.split_whitespace().collect();
         match state {
             State::Other => {}
-            State::Table => {
-                // Rows: MODE NO., EXTRACTION ORDER, then five numbers; headers skipped.
-                if let (Some(m), true) = (f[0].parse::<u32>().ok(), f.len() == 7) {
-                    let ev = src.num(f[2], line, "EIGENVALUE")?;
-                    let gm = src.num(f[5], line, "GENERALIZED MASS")?;
-                    if table.insert(m, (gm, ev, line)).is_some() {
-                        return Err(src.err(
-                            line,
-                            format!("mode {m} appears twice in the eigenvalue table"),
-                        ));
-                    }
-                } else if f[0].parse::<u32>().is_ok() {
-                    return Err(src.err(
-                        line,
-                        format!("eigenvalue table row needs 7 fields, got {}", f.len()),
-                    ));
-                }
-            }
-            State::Vectors => {
-                let Ok(id) = f[0].parse::<u64>() else {
-                    // Column headers (POINT ID. TYPE T1 …) and messages.
-                    continue;
-                };
-                let Some(i) = current else {
-                    return Err(src.err(
-                        line,
-                        "eigenvector data before any eigenvector header".into(),
-                    ));
-                };
-                match f.get(1) {
-                    Some(&"G") => {
-                        if f.len() != 8 {
-                            return Err(src.err(
-                                line,
-                                format!(
-                                    "grid {id}: needs T1 T2 T3 R1 R2 R3, got {} values",
-                                    f.len() - 2
-                                ),
-                            ));
-                        }
-                        let mut v = [0.0; 6];
-                        for (c, name) in ["T1", "T2", "T3", "R1", "R2", "R3"].iter().enumerate() {
-                            v[c] = src.num(f[2 + c], line, name)?;
-                        }
-                        let m = &mut out.modes[i];
-                        if m.grids.insert(id, v).is_some() {
-                            return Err(src.err(
-                                line,
-                                format!("grid {id} appears twice in eigenvector {}", m.mode),
-                            ));
-                        }
-                    }
-                    Some(&"S") => out.scalar_points_skipped += 1,
-                    other => {
-                        return Err(src.err(
-                            line,
-                            format!(
-                                "point {id}: unknown point type '{}' (G or S)",
-                                other.unwrap_or(&"")
-                            ),
-                        ));
-                    }
-                }
-            }
+            State::Table => f06_table_row(&src, line, &f, &mut table)?,
+            State::Vectors => f06_vector_row(&src, line, &f, current, &mut out)?,
         }
     }
     if out.modes.is_empty() {
@@ -625,6 +517,158 @@ pub fn check_complete(m: &FemModes, path: &str) -> Result<(), PunchError> {
                 ),
             });
         }
+    }
+    Ok(())
+}
+
+/// One line of the f06 eigenvalue table: a row (mode number, extraction order, then
+/// five numbers) into `table` (mode → generalized mass, eigenvalue, line); headers
+/// are skipped.
+fn f06_table_row(
+    src: &Src,
+    line: usize,
+    f: &[&str],
+    table: &mut BTreeMap<u32, (f64, f64, usize)>,
+) -> Result<(), PunchError> {
+    // Rows: MODE NO., EXTRACTION ORDER, then five numbers; headers skipped.
+    if let (Some(m), true) = (f[0].parse::<u32>().ok(), f.len() == 7) {
+        let ev = src.num(f[2], line, "EIGENVALUE")?;
+        let gm = src.num(f[5], line, "GENERALIZED MASS")?;
+        if table.insert(m, (gm, ev, line)).is_some() {
+            return Err(src.err(
+                line,
+                format!("mode {m} appears twice in the eigenvalue table"),
+            ));
+        }
+    } else if f[0].parse::<u32>().is_ok() {
+        return Err(src.err(
+            line,
+            format!("eigenvalue table row needs 7 fields, got {}", f.len()),
+        ));
+    }
+    Ok(())
+}
+
+/// One line of an f06 eigenvector table: a grid row (`G`, six values) into the
+/// current mode, a scalar point (`S`) counted and skipped; headers skipped.
+fn f06_vector_row(
+    src: &Src,
+    line: usize,
+    f: &[&str],
+    current: Option<usize>,
+    out: &mut FemModes,
+) -> Result<(), PunchError> {
+    let Ok(id) = f[0].parse::<u64>() else {
+        // Column headers (POINT ID. TYPE T1 …) and messages.
+        return Ok(());
+    };
+    let Some(i) = current else {
+        return Err(src.err(
+            line,
+            "eigenvector data before any eigenvector header".into(),
+        ));
+    };
+    match f.get(1) {
+        Some(&"G") => {
+            if f.len() != 8 {
+                return Err(src.err(
+                    line,
+                    format!(
+                        "grid {id}: needs T1 T2 T3 R1 R2 R3, got {} values",
+                        f.len() - 2
+                    ),
+                ));
+            }
+            let mut v = [0.0; 6];
+            for (c, name) in ["T1", "T2", "T3", "R1", "R2", "R3"].iter().enumerate() {
+                v[c] = src.num(f[2 + c], line, name)?;
+            }
+            let m = &mut out.modes[i];
+            if m.grids.insert(id, v).is_some() {
+                return Err(src.err(
+                    line,
+                    format!("grid {id} appears twice in eigenvector {}", m.mode),
+                ));
+            }
+        }
+        Some(&"S") => out.scalar_points_skipped += 1,
+        other => {
+            return Err(src.err(
+                line,
+                format!(
+                    "point {id}: unknown point type '{}' (G or S)",
+                    other.unwrap_or(&"")
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// A punch `$EIGENVALUE = λ  MODE = m` record's value part: the mode it starts.
+fn punch_eigenvalue(
+    src: &Src,
+    line: usize,
+    val: &str,
+    subcase: u32,
+) -> Result<FemMode, PunchError> {
+    let mut parts = val.split_whitespace();
+    let ev = parts
+        .next()
+        .ok_or_else(|| src.err(line, "no eigenvalue".into()))?;
+    let ev = src.num(ev, line, "eigenvalue")?;
+    let rest: Vec<&str> = parts.collect();
+    let mode = match rest.as_slice() {
+        ["MODE", "=", m, ..] => m.parse::<u32>().ok(),
+        [m, ..] if m.starts_with("MODE=") => m[5..].parse::<u32>().ok(),
+        _ => None,
+    }
+    .ok_or_else(|| src.err(line, "$EIGENVALUE record without MODE = n".into()))?;
+    Ok(FemMode {
+        mode,
+        eigenvalue: ev,
+        subcase,
+        gen_mass: None,
+        damping: None,
+        grids: BTreeMap::new(),
+    })
+}
+
+/// A punch `-CONT-` record: R1 R2 R3 of the grid record before it (`pending`: grid,
+/// translations, line), stored in `mode`.
+fn punch_cont(
+    src: &Src,
+    line: usize,
+    f: &[&str],
+    pending: Option<(u64, [f64; 3], usize)>,
+    mode: &mut FemMode,
+) -> Result<(), PunchError> {
+    let Some((g, t, _)) = pending else {
+        return Err(src.err(line, "-CONT- record without a grid record before it".into()));
+    };
+    if f.len() != 4 {
+        return Err(src.err(
+            line,
+            format!(
+                "grid {g}: -CONT- needs R1 R2 R3, got {} fields",
+                f.len() - 1
+            ),
+        ));
+    }
+    let r = [
+        src.num(f[1], line, "R1")?,
+        src.num(f[2], line, "R2")?,
+        src.num(f[3], line, "R3")?,
+    ];
+    if mode
+        .grids
+        .insert(g, [t[0], t[1], t[2], r[0], r[1], r[2]])
+        .is_some()
+    {
+        return Err(src.err(
+            line,
+            format!("grid {g} appears twice in mode {}", mode.mode),
+        ));
     }
     Ok(())
 }

@@ -268,7 +268,7 @@ fn one() -> f64 {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-/// The elastic model as full p × p matrices instead of [[modes]].
+/// The elastic model as full p × p matrices instead of `[[modes]]`.
 pub struct ElasticMatrices {
     /// Mode names, in coordinate order.
     pub names: Vec<String>,

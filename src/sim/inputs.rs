@@ -213,7 +213,7 @@ pub(crate) fn input_profile(
             ..
         } => {
             let path = base_dir.join(file);
-            let (t, v) = read_table(&ctx, &f("file"), &path, time_column, column)?;
+            let (t, v) = read_table(ctx, &f("file"), &path, time_column, column)?;
             Profile::Table { t, v }
         }
     })

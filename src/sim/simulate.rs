@@ -55,6 +55,11 @@ pub use super::inputs::FlightClock;
 pub(crate) use super::inputs::*;
 pub use crate::schema::simulation::*;
 
+mod recorder;
+mod setup;
+#[allow(unused_imports)]
+pub(crate) use {recorder::*, setup::*};
+
 /// The validation context of a simulation definition, with its time windows.
 pub(crate) type Ctx<'a> = crate::schema::Ctx<'a, SimError>;
 
@@ -199,449 +204,6 @@ pub struct Simulation {
     pub(super) x0: Vec<f64>,
 }
 
-/// The rows of a time history as they are accepted at the output times: the Euler
-/// angles unwrapped across rows, the kept channels and decimation applied at the end.
-#[derive(Debug, Clone)]
-pub(crate) struct Recorder {
-    pub(crate) grid: Vec<f64>,
-    next_row: usize,
-    pub(crate) names: Vec<String>,
-    pub(crate) units: Vec<String>,
-    rows: Vec<Vec<f64>>,
-    euler_prev: Option<[f64; 3]>,
-    /// Kept channel indices (empty: all) and row decimation.
-    keep: Vec<usize>,
-    decimate: usize,
-}
-
-/// Column of the roll angle in a row (after t, the position and the quaternion).
-const EULER: usize = 8;
-
-impl Recorder {
-    /// `record` false: a recorder that only describes the channels (the knot systems
-    /// of a time-varying simulation record nothing themselves).
-    pub(crate) fn new(
-        grid: Vec<f64>,
-        names: Vec<String>,
-        units: Vec<String>,
-        keep: Vec<usize>,
-        decimate: usize,
-        record: bool,
-    ) -> Recorder {
-        let cap = if record { grid.len() } else { 0 };
-        let rows = names.iter().map(|_| Vec::with_capacity(cap)).collect();
-        Recorder {
-            grid,
-            next_row: 0,
-            names,
-            units,
-            rows,
-            euler_prev: None,
-            keep,
-            decimate,
-        }
-    }
-
-    /// An empty recorder of the same channels, kept channels and decimation that
-    /// holds its rows.
-    pub(crate) fn recording(&self) -> Recorder {
-        Recorder::new(
-            self.grid.clone(),
-            self.names.clone(),
-            self.units.clone(),
-            self.keep.clone(),
-            self.decimate,
-            true,
-        )
-    }
-
-    /// True when `t` is the next output time.
-    pub(crate) fn due(&self, t: f64) -> bool {
-        self.next_row < self.grid.len() && t == self.grid[self.next_row]
-    }
-
-    /// Appends one row (channel order), unwrapping its 3-2-1 Euler angles so a
-    /// spinning vehicle's roll is continuous.
-    pub(crate) fn push(&mut self, row: &[f64]) {
-        let mut e = [row[EULER], row[EULER + 1], row[EULER + 2]];
-        if let Some(prev) = self.euler_prev {
-            for i in 0..3 {
-                let two_pi = 2.0 * std::f64::consts::PI;
-                e[i] += two_pi * ((prev[i] - e[i]) / two_pi).round();
-            }
-        }
-        self.euler_prev = Some(e);
-        for (i, (r, v)) in self.rows.iter_mut().zip(row).enumerate() {
-            r.push(if (EULER..EULER + 3).contains(&i) {
-                e[i - EULER]
-            } else {
-                *v
-            });
-        }
-        self.next_row += 1;
-    }
-
-    /// Names of the channels a finished history holds (`t` and the kept ones).
-    pub(crate) fn kept_names(&self) -> Vec<String> {
-        if self.keep.is_empty() {
-            self.names.clone()
-        } else {
-            std::iter::once(0)
-                .chain(self.keep.iter().copied())
-                .map(|c| self.names[c].clone())
-                .collect()
-        }
-    }
-
-    /// The kept channels at the kept rows; `extra` columns (name, unit, one value per
-    /// output time) follow `t`.
-    pub(crate) fn finish(
-        &self,
-        stats: Stats,
-        metadata: BTreeMap<String, String>,
-        extra: Vec<(String, String, Vec<f64>)>,
-    ) -> TimeHistory {
-        let cols: Vec<usize> = if self.keep.is_empty() {
-            (0..self.names.len()).collect()
-        } else {
-            std::iter::once(0)
-                .chain(self.keep.iter().copied())
-                .collect()
-        };
-        let d = self.decimate;
-        let mut names: Vec<String> = cols.iter().map(|&c| self.names[c].clone()).collect();
-        let mut units: Vec<String> = cols.iter().map(|&c| self.units[c].clone()).collect();
-        let mut columns: Vec<Vec<f64>> = cols
-            .iter()
-            .map(|&c| self.rows[c].iter().copied().step_by(d).collect())
-            .collect();
-        for (i, (n, u, v)) in extra.into_iter().enumerate() {
-            names.insert(1 + i, n);
-            units.insert(1 + i, u);
-            columns.insert(1 + i, v.into_iter().step_by(d).collect());
-        }
-        TimeHistory {
-            names,
-            units,
-            columns,
-            stats,
-            metadata,
-        }
-    }
-}
-
-/// The actuators of the control system, each lag state numbered after `*dim` (which
-/// grows by one per lagged actuator).
-pub(crate) fn actuators(ctrl: Option<&ControlSystem>, n_loops: usize, dim: &mut usize) -> Vec<Act> {
-    let mut acts = Vec::new();
-    if let Some(c) = ctrl {
-        for (i, a) in c.actuators.iter().enumerate() {
-            let lag_state = (a.lag_s > 0.0).then(|| {
-                *dim += 1;
-                *dim - 1
-            });
-            acts.push(Act {
-                hinge: a.hinge_index,
-                k_a: a.k_a,
-                c_a: a.c_a,
-                lag_s: a.lag_s,
-                lag_state,
-                delay_s: a.delay_s,
-                mix: (0..n_loops).map(|l| c.mixing[(i, l)]).collect(),
-                inputs: Vec::new(),
-            });
-        }
-    }
-    acts
-}
-
-/// The shortest positive and the longest delay on any actuator's command path (each
-/// delayed lookup must land in accepted history, which bounds the step).
-pub(crate) fn delay_bounds(acts: &[Act], loop_delay_s: &[f64]) -> (f64, f64) {
-    let mut delays: Vec<f64> = Vec::new();
-    for a in acts {
-        delays.push(a.delay_s);
-        for (l, d) in loop_delay_s.iter().enumerate() {
-            if a.mix[l] != 0.0 {
-                delays.push(d + a.delay_s);
-            }
-        }
-    }
-    let min_delay = delays
-        .iter()
-        .copied()
-        .filter(|d| *d > 0.0)
-        .fold(f64::INFINITY, f64::min);
-    let max_delay = delays.iter().copied().fold(0.0, f64::max);
-    (min_delay, max_delay)
-}
-
-/// The integrator's settings, checked against the shortest delay.
-pub(crate) fn check_integrator(
-    ctx: &Ctx,
-    integrator: &IntegratorDef,
-    min_delay: f64,
-) -> Result<(), SimError> {
-    match integrator {
-        IntegratorDef::Rk4 { dt_s } => {
-            let dt = ctx.positive("integrator.dt_s", *dt_s)?;
-            if dt > min_delay * (1.0 + 1e-12) {
-                return Err(ctx.err(
-                    "integrator.dt_s",
-                    format!(
-                        "{dt} s exceeds the shortest loop/actuator delay {min_delay} s; use dt_s ≤ {min_delay}"
-                    ),
-                ));
-            }
-        }
-        IntegratorDef::Dopri5 {
-            rtol,
-            atol,
-            max_step_s,
-        } => {
-            ctx.positive("integrator.rtol", *rtol)?;
-            ctx.positive("integrator.atol", *atol)?;
-            if !(max_step_s.is_finite() && *max_step_s >= 0.0) {
-                return Err(ctx.err(
-                    "integrator.max_step_s",
-                    format!("must be zero (unlimited) or positive, got {max_step_s}"),
-                ));
-            }
-        }
-    }
-    Ok(())
-}
-
-/// The initial state: positions, 3-2-1 Euler angles (as the attitude quaternion) and
-/// any other state by its channel name; the rest zero.
-pub(crate) fn initial_state(
-    ctx: &Ctx,
-    def: &SimDef,
-    plant: &NonlinearPlant,
-    dim: usize,
-) -> Result<Vec<f64>, SimError> {
-    let mut x0 = vec![0.0; dim];
-    x0[QUAT] = 1.0;
-    let mut euler = [0.0; 3];
-    let state_names: Vec<&str> = plant
-        .linear_states
-        .iter()
-        .map(|c| c.name.as_str())
-        .collect();
-    for (name, val) in &def.initial {
-        let field = format!("initial.{name}");
-        let val = ctx.finite(&field, *val)?;
-        match ["pos_x_m", "pos_y_m", "pos_z_m"]
-            .iter()
-            .position(|n| n == name)
-        {
-            Some(i) => x0[i] = val,
-            None => match state_names.iter().position(|n| n == name) {
-                Some(i) if i < 3 => euler[i] = val,
-                Some(i) => x0[Q0 + i - 3] = val,
-                None => {
-                    return Err(ctx.err(
-                        "initial",
-                        format!(
-                            "unknown channel '{name}' (states: pos_x_m, pos_y_m, pos_z_m, {})",
-                            state_names.join(", ")
-                        ),
-                    ))
-                }
-            },
-        }
-    }
-    let q = nonlinear::from_euler321(euler[0], euler[1], euler[2]);
-    x0[QUAT..QUAT + 4].copy_from_slice(&[q.w, q.i, q.j, q.k]);
-    Ok(x0)
-}
-
-/// Output times k·dt (no accumulated rounding), ending at the duration.
-pub(crate) fn output_grid(duration: f64, out_dt: f64) -> Vec<f64> {
-    let mut grid: Vec<f64> = (0..)
-        .map(|k| k as f64 * out_dt)
-        .take_while(|t| *t <= duration * (1.0 + 1e-12))
-        .collect();
-    if duration - grid[grid.len() - 1] > 1e-9 * out_dt {
-        grid.push(duration);
-    }
-    let last = grid.len() - 1;
-    grid[last] = grid[last].min(duration);
-    grid
-}
-
-/// Flow-angle channels of a condition with aerodynamics ([`NonlinearPlant::air_angles`]).
-pub(crate) const AIR_COLUMNS: [(&str, &str); 4] = [
-    ("alpha_rad", "rad"),
-    ("beta_rad", "rad"),
-    ("alpha_total_rad", "rad"),
-    ("q_alpha_pa_rad", "Pa rad"),
-];
-
-/// Channel names and units of the time history, in column order.
-pub(crate) fn channels(
-    plant: &NonlinearPlant,
-    ctrl: Option<&ControlSystem>,
-    closed: bool,
-    gust: bool,
-    wind: bool,
-) -> (Vec<String>, Vec<String>) {
-    let mut names: Vec<String> = Vec::new();
-    let mut units: Vec<String> = Vec::new();
-    let mut add = |n: &str, u: &str| {
-        names.push(n.to_string());
-        units.push(u.to_string());
-    };
-    add("t", "s");
-    for a in ["x", "y", "z"] {
-        add(&format!("pos_{a}_m"), "m");
-    }
-    for a in ["w", "x", "y", "z"] {
-        add(&format!("quat_{a}"), "");
-    }
-    for c in &plant.linear_states {
-        add(&c.name, &c.unit);
-    }
-    for c in &plant.sensor_outputs {
-        add(&c.name, &c.unit);
-    }
-    if let Some(c) = ctrl {
-        for a in &c.actuators {
-            add(&format!("{}_cmd_rad", a.name), "rad");
-        }
-        for a in &c.actuators {
-            add(&format!("{}_torque_n_m", a.name), "N m");
-        }
-        if closed {
-            for l in &c.loops {
-                add(&format!("{}_cmd_rad", l.axis.name()), "rad");
-            }
-        }
-    }
-    if gust {
-        for a in ["x", "y", "z"] {
-            add(&format!("gust_{a}_m_s"), "m/s");
-        }
-    }
-    if wind {
-        for c in WIND_COLUMNS {
-            add(c, "m/s");
-        }
-    }
-    if plant.air.is_some() {
-        for (n, u) in AIR_COLUMNS {
-            add(n, u);
-        }
-    }
-    (names, units)
-}
-
-/// Most output times of one simulation (held in memory until written).
-pub const MAX_OUTPUT_POINTS: u64 = 1_000_000;
-
-/// Column indices of the `keep` channels (`t` always comes first and is not listed).
-pub(crate) fn kept_channels(
-    ctx: &Ctx,
-    keep_names: &[String],
-    names: &[String],
-) -> Result<Vec<usize>, SimError> {
-    let mut keep = Vec::new();
-    for (i, k) in keep_names.iter().enumerate() {
-        // Two columns of one name make a Parquet file pyarrow cannot read.
-        if let Some(j) = keep_names[..i].iter().position(|x| x == k) {
-            return Err(ctx.err(
-                format!("keep[{i}]"),
-                format!("'{k}' is already kept (keep[{j}])"),
-            ));
-        }
-        match names.iter().position(|n| n == k) {
-            Some(j) if j > 0 => keep.push(j),
-            Some(_) => {}
-            None => {
-                return Err(ctx.err(
-                    format!("keep[{i}]"),
-                    format!(
-                        "unknown channel '{k}' (channels: {})",
-                        names[1..].join(", ")
-                    ),
-                ))
-            }
-        }
-    }
-    Ok(keep)
-}
-
-/// The table files a simulation definition reads (input profiles, the wind), read
-/// once for all knots of a time-varying run.
-pub(crate) struct Tables {
-    /// One profile per `def.inputs` entry.
-    pub(crate) profiles: Vec<Profile>,
-    pub(crate) wind: Option<Wind>,
-}
-
-impl Tables {
-    /// Reads and checks `def`'s tables; `clock` places the run in a flight.
-    pub(crate) fn read(
-        source: &str,
-        def: &SimDef,
-        base_dir: &Path,
-        clock: &FlightClock,
-    ) -> Result<Tables, SimError> {
-        let ctx = Ctx::new(source);
-        let profiles = def
-            .inputs
-            .iter()
-            .enumerate()
-            .map(|(k, inp)| input_profile(&ctx, k, inp, base_dir))
-            .collect::<Result<_, _>>()?;
-        let wind = wind_of(&ctx, def.wind.as_ref(), base_dir, Some(clock))?;
-        Ok(Tables { profiles, wind })
-    }
-}
-
-/// The integrator statistics as the JSON of a time history's metadata.
-pub(crate) fn stats_json(stats: &Stats) -> String {
-    format!(
-        "{{\"steps\": {}, \"rejected\": {}, \"evaluations\": {}}}",
-        stats.steps, stats.rejected, stats.evaluations
-    )
-}
-
-/// Integrates `rhs` over `grid` with the simulation's integrator; adaptive steps are
-/// capped at the shortest command delay `min_delay_s` (every delayed lookup must land
-/// in accepted history).
-pub(crate) fn integrate_with<R: Rhs>(
-    rhs: &mut R,
-    x0: &[f64],
-    grid: &[f64],
-    integrator: &IntegratorDef,
-    min_delay_s: f64,
-) -> Result<Stats, IntegrateError> {
-    match integrator {
-        IntegratorDef::Rk4 { dt_s } => integrate::rk4(rhs, x0, grid, *dt_s, |_, _| {}),
-        IntegratorDef::Dopri5 {
-            rtol,
-            atol,
-            max_step_s,
-        } => {
-            let cap = min_delay_s;
-            let h_max = match (*max_step_s > 0.0, cap.is_finite()) {
-                (true, true) => max_step_s.min(cap),
-                (true, false) => *max_step_s,
-                (false, true) => cap,
-                (false, false) => 0.0,
-            };
-            let tol = Tolerance {
-                rtol: *rtol,
-                atol: *atol,
-                h0: 0.0,
-                h_max,
-            };
-            integrate::dopri5(rhs, x0, grid, tol, |_, _| {})
-        }
-    }
-}
-
 impl Simulation {
     /// The channels its time history will hold, in column order (`t` first).
     pub fn stored_channels(&self) -> Vec<String> {
@@ -677,52 +239,7 @@ impl Simulation {
         tables: Option<&Tables>,
     ) -> Result<Simulation, SimError> {
         let ctx = Ctx::new(source);
-        if tables.is_none() {
-            for (f, given) in [
-                ("start_s", def.start_s.is_some()),
-                ("param_dt_s", def.param_dt_s.is_some()),
-            ] {
-                if given {
-                    return Err(ctx.err(
-                        f,
-                        format!(
-                            "is for a simulation over a flight; {} is a vehicle",
-                            v.source
-                        ),
-                    ));
-                }
-            }
-        }
-        let duration = ctx.positive("duration_s", def.duration_s)?;
-        let out_dt = ctx.positive("output_dt_s", def.output_dt_s)?;
-        if out_dt > duration {
-            return Err(ctx.err(
-                "output_dt_s",
-                format!("{out_dt} s is longer than the duration {duration} s"),
-            ));
-        }
-        // Every output time is held in memory until the sample is written.
-        let points = duration / out_dt;
-        if points > MAX_OUTPUT_POINTS as f64 {
-            return Err(ctx.err(
-                "output_dt_s",
-                format!(
-                    "{duration} s at {out_dt} s is {points:.3e} output times, more than {MAX_OUTPUT_POINTS}; use a longer output_dt_s or a shorter duration_s"
-                ),
-            ));
-        }
-        if let IntegratorDef::Rk4 { dt_s } = &def.integrator {
-            let steps = duration / dt_s;
-            if steps > crate::sim::integrate::MAX_STEPS as f64 {
-                return Err(ctx.err(
-                    "integrator.dt_s",
-                    format!(
-                        "{duration} s at {dt_s} s is {steps:.3e} steps, more than {}",
-                        crate::sim::integrate::MAX_STEPS
-                    ),
-                ));
-            }
-        }
+        let (duration, out_dt) = check_window(&ctx, def, v, tables.is_some())?;
         let ctrl: Option<ControlSystem> = match &v.def.control {
             Some(d) => Some(crate::model::control::validate(v, d).map_err(SimError::Control)?),
             None => None,
@@ -1034,4 +551,62 @@ pub fn simulate(
         .map_err(|e| Ctx::new(source).err("simulation", format!("cannot describe the run: {e}")))?;
     th.metadata.insert("simulation".into(), json);
     Ok(th)
+}
+
+/// The run's window: flight-only settings refused on a vehicle, a positive duration
+/// and output step, the output times and RK4 steps within their limits. Returns
+/// (duration, output step), s.
+fn check_window(
+    ctx: &Ctx,
+    def: &SimDef,
+    v: &Vehicle,
+    over_flight: bool,
+) -> Result<(f64, f64), SimError> {
+    if !over_flight {
+        for (f, given) in [
+            ("start_s", def.start_s.is_some()),
+            ("param_dt_s", def.param_dt_s.is_some()),
+        ] {
+            if given {
+                return Err(ctx.err(
+                    f,
+                    format!(
+                        "is for a simulation over a flight; {} is a vehicle",
+                        v.source
+                    ),
+                ));
+            }
+        }
+    }
+    let duration = ctx.positive("duration_s", def.duration_s)?;
+    let out_dt = ctx.positive("output_dt_s", def.output_dt_s)?;
+    if out_dt > duration {
+        return Err(ctx.err(
+            "output_dt_s",
+            format!("{out_dt} s is longer than the duration {duration} s"),
+        ));
+    }
+    // Every output time is held in memory until the sample is written.
+    let points = duration / out_dt;
+    if points > MAX_OUTPUT_POINTS as f64 {
+        return Err(ctx.err(
+            "output_dt_s",
+            format!(
+                "{duration} s at {out_dt} s is {points:.3e} output times, more than {MAX_OUTPUT_POINTS}; use a longer output_dt_s or a shorter duration_s"
+            ),
+        ));
+    }
+    if let IntegratorDef::Rk4 { dt_s } = &def.integrator {
+        let steps = duration / dt_s;
+        if steps > crate::sim::integrate::MAX_STEPS as f64 {
+            return Err(ctx.err(
+                "integrator.dt_s",
+                format!(
+                    "{duration} s at {dt_s} s is {steps:.3e} steps, more than {}",
+                    crate::sim::integrate::MAX_STEPS
+                ),
+            ));
+        }
+    }
+    Ok((duration, out_dt))
 }

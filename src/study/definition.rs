@@ -112,53 +112,7 @@ impl Study {
                 reason,
             })
         };
-        if def.conditions.is_empty() {
-            return Err(inv(
-                "conditions",
-                "a study needs at least one flight condition".into(),
-            ));
-        }
-        // A chunk's results are held in memory until written.
-        if !(1..=MAX_CHUNK_SAMPLES).contains(&def.output.chunk_samples) {
-            return Err(inv(
-                "output.chunk_samples",
-                format!(
-                    "{}: must be 1–{MAX_CHUNK_SAMPLES}",
-                    def.output.chunk_samples
-                ),
-            ));
-        }
-        if !(def.analysis.f_min_hz > 0.0
-            && def.analysis.f_max_hz > def.analysis.f_min_hz
-            && def.analysis.n_points >= 10)
-        {
-            return Err(inv(
-                "analysis",
-                "need 0 < f_min_hz < f_max_hz and n_points ≥ 10".into(),
-            ));
-        }
-        for (i, r) in def.requirements.iter().enumerate() {
-            let f = format!("requirements[{i}]");
-            if !(r.probability > 0.0 && r.probability < 1.0)
-                || !(r.confidence > 0.0 && r.confidence < 1.0)
-            {
-                return Err(inv(
-                    &f,
-                    "probability and confidence must lie strictly between 0 and 1".into(),
-                ));
-            }
-            if !r.limit.is_finite() {
-                return Err(inv(&format!("{f}.limit"), "must be finite".into()));
-            }
-            if let Some([a, b]) = r.t_range_s {
-                if !(a.is_finite() && b.is_finite() && a <= b) {
-                    return Err(inv(
-                        &format!("{f}.t_range_s"),
-                        format!("[{a}, {b}]: needs finite from ≤ to, s"),
-                    ));
-                }
-            }
-        }
+        check_settings(&def, &inv)?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let mut vehicles = Vec::new();
         // (condition name, the channels its time histories hold).
@@ -249,36 +203,14 @@ impl Study {
                 let cond_name = cname
                     .clone()
                     .unwrap_or_else(|| v.def.conditions[k].name.clone());
-                let sim_check = match (&def.simulation, &sim_flight, t_s) {
-                    (Some(sd), Some(fl), _) => {
-                        // Builds the first knot: the definition's errors surface here.
-                        let at: crate::sim::varying::VehicleAt =
-                            Box::new(|t| fl.tracked_vehicle_at(t).map_err(|e| e.to_string()));
-                        Some(
-                            crate::sim::varying::flight_system(fl, sd, &name, dir, at)
-                                .map(|s| s.stored_channels()),
-                        )
-                    }
-                    (Some(sd), None, None) => Some(
-                        crate::sim::simulate::Simulation::new(
-                            &v,
-                            k,
-                            sd,
-                            &Default::default(),
-                            &name,
-                            dir,
-                        )
-                        .map(|s| s.stored_channels()),
-                    ),
-                    _ => None,
-                };
-                if let Some(r) = sim_check {
-                    let names = r.map_err(|e| match e {
-                        crate::sim::simulate::SimError::Input(f) => {
-                            inv(&format!("simulation.{}", f.field), f.reason)
-                        }
-                        other => inv("simulation", format!("{vp}: {other}")),
-                    })?;
+                if let Some(names) = simulation_channels(
+                    &def,
+                    (&v, k, t_s),
+                    sim_flight.as_deref(),
+                    (&name, dir),
+                    &vp,
+                    &inv,
+                )? {
                     stored.push((cond_name.clone(), names));
                 }
                 if !def.analysis.margins && def.simulation.is_none() {
@@ -370,4 +302,98 @@ fn check_channel_requirements(
         }
     }
     Ok(())
+}
+
+/// The study's own settings: at least one condition, a chunk size within bounds, a
+/// frequency grid, and requirements with probability and confidence in (0, 1), a
+/// finite limit and an ordered flight phase.
+fn check_settings(
+    def: &StudyFile,
+    inv: &dyn Fn(&str, String) -> VehicleError,
+) -> Result<(), VehicleError> {
+    if def.conditions.is_empty() {
+        return Err(inv(
+            "conditions",
+            "a study needs at least one flight condition".into(),
+        ));
+    }
+    // A chunk's results are held in memory until written.
+    if !(1..=MAX_CHUNK_SAMPLES).contains(&def.output.chunk_samples) {
+        return Err(inv(
+            "output.chunk_samples",
+            format!(
+                "{}: must be 1–{MAX_CHUNK_SAMPLES}",
+                def.output.chunk_samples
+            ),
+        ));
+    }
+    if !(def.analysis.f_min_hz > 0.0
+        && def.analysis.f_max_hz > def.analysis.f_min_hz
+        && def.analysis.n_points >= 10)
+    {
+        return Err(inv(
+            "analysis",
+            "need 0 < f_min_hz < f_max_hz and n_points ≥ 10".into(),
+        ));
+    }
+    for (i, r) in def.requirements.iter().enumerate() {
+        let f = format!("requirements[{i}]");
+        if !(r.probability > 0.0 && r.probability < 1.0 && r.confidence > 0.0 && r.confidence < 1.0)
+        {
+            return Err(inv(
+                &f,
+                "probability and confidence must lie strictly between 0 and 1".into(),
+            ));
+        }
+        if !r.limit.is_finite() {
+            return Err(inv(&format!("{f}.limit"), "must be finite".into()));
+        }
+        if let Some([a, b]) = r.t_range_s {
+            if !(a.is_finite() && b.is_finite() && a <= b) {
+                return Err(inv(
+                    &format!("{f}.t_range_s"),
+                    format!("[{a}, {b}]: needs finite from ≤ to, s"),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The channels a condition's simulation stores, found by building it once (its
+/// definition's errors surface at load); None without a `[simulation]`.
+fn simulation_channels(
+    def: &StudyFile,
+    (v, k, t_s): (&crate::model::vehicle::Vehicle, usize, Option<f64>),
+    sim_flight: Option<&crate::model::flight::Flight>,
+    (name, dir): (&str, &Path),
+    vp: &str,
+    inv: &dyn Fn(&str, String) -> VehicleError,
+) -> Result<Option<Vec<String>>, VehicleError> {
+    let sim_check = match (&def.simulation, sim_flight, t_s) {
+        (Some(sd), Some(fl), _) => {
+            // Builds the first knot: the definition's errors surface here.
+            let at: crate::sim::varying::VehicleAt =
+                Box::new(|t| fl.tracked_vehicle_at(t).map_err(|e| e.to_string()));
+            Some(
+                crate::sim::varying::flight_system(fl, sd, &name, dir, at)
+                    .map(|s| s.stored_channels()),
+            )
+        }
+        (Some(sd), None, None) => Some(
+            crate::sim::simulate::Simulation::new(&v, k, sd, &Default::default(), &name, dir)
+                .map(|s| s.stored_channels()),
+        ),
+        _ => None,
+    };
+    sim_check
+        .map(|r| {
+            r.map_err(|e| match e {
+                crate::sim::simulate::SimError::Input(f) => {
+                    inv(&format!("simulation.{}", f.field), f.reason)
+                }
+                other => inv("simulation", format!("{vp}: {other}")),
+            })
+        })
+        .transpose()
 }

@@ -18,6 +18,8 @@ pub fn norm_quantile(p: f64) -> f64 {
     if p >= 1.0 {
         return f64::INFINITY;
     }
+    // Acklam's published coefficients, digit for digit.
+    #[allow(clippy::excessive_precision)]
     const A: [f64; 6] = [
         -3.969683028665376e1,
         2.209460984245205e2,

@@ -1,0 +1,344 @@
+//! The dispersion runner: draws every sample from its own stream, runs the analyses
+//! across cores (rayon), and writes the dataset as one part file per table and chunk
+//! of samples, each atomically and durably. A killed run leaves only complete chunks,
+//! which the next run of the same command skips; any number of processes (shards,
+//! Slurm array tasks, copies) fill one dataset directory through per-chunk locks, so
+//! shards need no merge step.
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+
+use rayon::prelude::*;
+
+use crate::dataset::integrity::{chunk_state, ChunkState, IntegrityError};
+use crate::dataset::layout::{self, CHUNK_TABLES, LOCKS, MANIFEST, PARTS_KEY};
+use crate::dataset::table::{Table, Values};
+use crate::dataset::tables::{margins_table, modes_table, time_history_table};
+use crate::frequency::margins::analyze;
+use crate::study::definition as study;
+use crate::study::dispersion::Sampler;
+use crate::study::evaluate::{Evaluator, SampleResult, SampleStatus};
+use crate::study::Study;
+
+mod locks;
+mod rerun;
+mod scheduler;
+mod sink;
+
+pub use rerun::{rerun, rerun_at, RerunCase};
+pub use scheduler::{run_in_memory, run_into, worker_threads};
+pub use sink::{Claim, ClaimOutcome, MemorySink, ParquetSink, Sink};
+#[allow(unused_imports)]
+use {locks::*, rerun::*, scheduler::*, sink::*};
+
+#[derive(Debug, thiserror::Error)]
+/// Why a run could not start or complete.
+pub enum RunError {
+    #[error("{0}")]
+    /// A bad option or dataset directory (the message says which and why).
+    Setup(String),
+    #[error(transparent)]
+    /// A dispersion could not be resolved against the vehicle.
+    Dispersion(#[from] crate::study::dispersion::DispersionError),
+    #[error(transparent)]
+    /// The study's samplers could not be built.
+    Evaluate(#[from] crate::study::evaluate::EvaluateError),
+    #[error(transparent)]
+    /// A part file could not be written.
+    Output(#[from] crate::dataset::table::OutputError),
+    #[error(transparent)]
+    /// The dataset is incomplete or its identity unreadable.
+    Integrity(#[from] IntegrityError),
+    #[error("{path}: {source}")]
+    /// A file or directory operation failed.
+    Io {
+        /// The file or directory.
+        path: String,
+        #[source]
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+}
+
+/// Most worker threads a run starts per core: more only adds contention.
+pub const MAX_THREADS_PER_CORE: usize = 4;
+
+/// Finished chunks waiting for the writer: enough to keep the workers busy while one is
+/// encoded, few enough that memory stays bounded.
+const WRITE_QUEUE: usize = 2;
+
+/// Chunks computing at once: with two, no worker idles at a chunk's end.
+const IN_FLIGHT: usize = 2;
+
+#[derive(Debug, Clone, Default)]
+/// How to run a study.
+pub struct RunOptions {
+    /// Dataset directory.
+    pub out: PathBuf,
+    /// Worker threads (None: one per core; at most [`MAX_THREADS_PER_CORE`] per core).
+    pub threads: Option<usize>,
+    /// (k, n): run chunks with index % n == k (0-based k).
+    pub shard: (u64, u64),
+    /// Require an existing dataset of the same identity (a run joins one anyway).
+    pub resume: bool,
+    /// Replace an existing dataset of this or another study (refused while another
+    /// process is writing it).
+    pub force: bool,
+    /// Sample count instead of the study's.
+    pub samples: Option<u64>,
+    /// Master seed instead of the study's.
+    pub seed: Option<u64>,
+    /// Set (by a signal handler, say) to stop: chunks in flight are abandoned, finished
+    /// ones are written, and the run returns with `interrupted`.
+    pub cancel: Option<Arc<AtomicBool>>,
+}
+
+pub use super::manifest::Manifest;
+
+#[derive(Debug, Clone, Default)]
+/// What a run did.
+pub struct RunSummary {
+    /// Chunks of this run's share (its shard).
+    pub chunks_share: u64,
+    /// Chunks computed and written by this run.
+    pub chunks_run: u64,
+    /// Chunks found complete and skipped.
+    pub chunks_skipped: u64,
+    /// Chunks completed by another live writer while this run waited for them.
+    pub chunks_by_others: u64,
+    /// Chunks found bad (unreadable, wrong rows or metadata) and recomputed.
+    pub chunks_repaired: u64,
+    /// Samples computed by this run.
+    pub samples_run: u64,
+    /// Samples rejected (unphysical or invalid vehicle).
+    pub rejected: u64,
+    /// Samples whose analysis failed.
+    pub failed: u64,
+    /// Whether this run wrote the envelopes (it completed a dataset with simulations).
+    pub envelopes: bool,
+    /// Stopped by `cancel` before its share was complete.
+    pub interrupted: bool,
+    /// Complete chunks of the whole dataset when the run ended, and all its chunks.
+    pub dataset_chunks: (u64, u64),
+}
+
+/// Where a run is, after every chunk.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Progress {
+    /// Samples of this run's share done (computed, skipped or done by others).
+    pub samples_done: u64,
+    /// Samples in this run's share.
+    pub samples_total: u64,
+    /// Samples computed by this run so far (for the rate).
+    pub samples_run: u64,
+}
+
+fn io(path: &Path) -> impl Fn(std::io::Error) -> RunError + '_ {
+    move |source| RunError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+/// Most dispersed samples a run takes: 10^9 is already core-years of margins analyses.
+pub const MAX_SAMPLES: u64 = 1_000_000_000;
+
+/// Most chunks (part files per table) a dataset has: beyond that, listing and checking
+/// the directory costs more than the samples; a larger `chunk_samples` is the answer.
+pub const MAX_CHUNKS: u64 = 1_000_000;
+
+/// N of a run: `--samples` or the study's, within [`MAX_SAMPLES`] and [`MAX_CHUNKS`].
+fn sample_count(study: &Study, opts: &RunOptions) -> Result<u64, RunError> {
+    let n = opts.samples.unwrap_or(study.def.samples);
+    if n > MAX_SAMPLES {
+        return Err(RunError::Setup(format!(
+            "samples = {n}: more than the {MAX_SAMPLES} a run takes"
+        )));
+    }
+    let chunk = study.def.output.chunk_samples.max(1);
+    let chunks = (n + 1).div_ceil(chunk);
+    if chunks > MAX_CHUNKS {
+        return Err(RunError::Setup(format!(
+            "samples = {n} in chunks of {chunk} (output.chunk_samples) makes {chunks} part files per table, more than {MAX_CHUNKS}; raise output.chunk_samples"
+        )));
+    }
+    Ok(n)
+}
+
+/// The identity a run of `study` with `opts` gives its dataset.
+fn manifest_of(study: &Study, n: u64, seed: u64) -> Manifest {
+    let mut tables: Vec<String> = vec!["margins".into(), "modes".into()];
+    if study.def.simulation.is_some() {
+        tables.push("time_histories".into());
+        tables.push(layout::ENVELOPES.into());
+    }
+    if study.def.analysis.margins && study.vehicles.iter().any(|v| v.t_s.is_some()) {
+        tables.push(layout::MARGINS_ENVELOPES.into());
+    }
+    tables.push("samples".into());
+    Manifest {
+        study_name: study.def.name.clone(),
+        study_hash: study::text_hash(&study.text),
+        samples: n,
+        seed,
+        chunk_samples: study.def.output.chunk_samples,
+        flexmc_version: env!("CARGO_PKG_VERSION").into(),
+        study_text: study.text.clone(),
+        study_path: std::fs::canonicalize(&study.path)
+            .map_or(study.path.clone(), |p| p.display().to_string()),
+        tables,
+    }
+}
+
+/// Runs (a shard of) a study into its dataset directory, creating the dataset or
+/// joining it (any number of processes, started at any time, with the same identity).
+/// `progress` is called after every chunk.
+pub fn run(
+    study: &Study,
+    opts: &RunOptions,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<RunSummary, RunError> {
+    let n = sample_count(study, opts)?;
+    let seed = opts.seed.unwrap_or(study.def.seed);
+    let (k, nshards) = opts.shard;
+    if nshards == 0 || k >= nshards {
+        return Err(RunError::Setup(format!(
+            "shard {}/{} is out of range",
+            k + 1,
+            nshards
+        )));
+    }
+    check_requirements(study)?;
+    let manifest = manifest_of(study, n, seed);
+    let chunk = manifest.chunk_samples;
+    let evaluator = Evaluator::new(study, n, seed)?;
+    let _writers = join_or_create(&opts.out, &manifest, opts)?;
+    let sink = ParquetSink::new(&opts.out, manifest.clone(), evaluator.columns());
+    let never = AtomicBool::new(false);
+    let cancel = opts.cancel.as_deref().unwrap_or(&never);
+    let mut summary = run_into(
+        study,
+        &evaluator,
+        n,
+        chunk,
+        opts.shard,
+        opts.threads,
+        &sink,
+        cancel,
+        progress,
+    )?;
+    let complete = |out: &Path| {
+        layout::chunks(n, chunk)
+            .filter(|&(f, l)| matches!(chunk_state(out, &manifest, f, l), ChunkState::Complete(_)))
+            .count() as u64
+    };
+    let n_chunks = layout::chunks(n, chunk).count() as u64;
+    summary.dataset_chunks = (complete(&opts.out), n_chunks);
+    // Envelopes need every sample: whichever run completes the dataset writes them.
+    if manifest
+        .tables
+        .iter()
+        .any(|t| layout::DERIVED.contains(&t.as_str()))
+        && !summary.interrupted
+        && summary.dataset_chunks.0 == n_chunks
+    {
+        summary.envelopes = write_envelopes(&opts.out, &manifest)?;
+    }
+    if summary.dataset_chunks.0 == n_chunks && !summary.interrupted {
+        remove_chunk_locks(&opts.out);
+    }
+    Ok(summary)
+}
+
+/// A complete dataset needs no chunk locks: every later claim finds its chunk complete.
+/// A lock still held (a writer checking a chunk right now) stays.
+fn remove_chunk_locks(out: &Path) {
+    let Ok(rd) = std::fs::read_dir(out.join(LOCKS)) else {
+        return;
+    };
+    for e in rd.flatten() {
+        let p = e.path();
+        let is_chunk = e.file_name().to_string_lossy().starts_with("chunk-");
+        if let (true, Ok(f)) = (is_chunk, File::open(&p)) {
+            if f.try_lock().is_ok() {
+                let _ = std::fs::remove_file(&p);
+            }
+        }
+    }
+}
+
+/// Refuses, before any work, a requirement that names a metric the dataset will not
+/// have (it used to surface only in `check`, after the whole run).
+fn check_requirements(study: &Study) -> Result<(), RunError> {
+    use crate::frequency::metrics::{names, MARGIN_METRICS, MODE_METRICS};
+    for (i, r) in study.def.requirements.iter().enumerate() {
+        // On a time-history channel: checked against the stored channels at load.
+        if r.channel.is_some() {
+            continue;
+        }
+        let (known, table) = if r.mode.is_some() {
+            (names(&MODE_METRICS), "modes")
+        } else {
+            (names(&MARGIN_METRICS), "margins")
+        };
+        if !study.def.analysis.margins {
+            return Err(RunError::Setup(format!(
+                "{}: requirements[{i}] ('{}'): the study does not run margins (analysis.margins = false), so no requirement can be judged",
+                study.path, r.name
+            )));
+        }
+        if !known.contains(&r.metric.as_str()) {
+            return Err(RunError::Setup(format!(
+                "{}: requirements[{i}].metric: unknown metric '{}' of the {table} table (known: {})",
+                study.path,
+                r.metric,
+                known.join(", ")
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Writes the envelopes (time histories; margins over flight time) of a complete
+/// dataset under the envelopes lock, unless consistent files are already there.
+/// Returns whether it wrote any.
+fn write_envelopes(out: &Path, m: &Manifest) -> Result<bool, RunError> {
+    let lpath = layout::envelopes_lock(out);
+    let mut lock = lock_file(&lpath)?;
+    lock.lock().map_err(io(&lpath))?;
+    let ds = crate::dataset::integrity::Dataset::inspect(out)?;
+    let mut wrote = false;
+    for (name, state) in [
+        (layout::ENVELOPES, &ds.envelopes),
+        (layout::MARGINS_ENVELOPES, &ds.margins_envelopes),
+    ] {
+        if !matches!(state, Some(Err(_))) {
+            continue;
+        }
+        note_holder(&mut lock);
+        let mut env = if name == layout::ENVELOPES {
+            crate::dataset::envelope::envelopes_of(
+                &ds.part_files("time_histories"),
+                Default::default(),
+            )
+        } else {
+            crate::dataset::envelope::margins_envelopes_of(
+                &ds.part_files("margins"),
+                Default::default(),
+            )
+        }
+        .map_err(|e| RunError::Setup(format!("{name}: {e}")))?;
+        crate::dataset::table::stamp(&mut env);
+        env.meta("study", m.study_name.clone())
+            .meta("study_hash", m.study_hash.clone())
+            .meta("study_text", m.study_text.clone())
+            .meta("master_seed", m.seed.to_string())
+            .meta("sample_range", format!("0-{}", m.samples))
+            .meta("samples_total", m.samples.to_string());
+        env.write(&layout::derived_file(out, name))?;
+        wrote = true;
+    }
+    Ok(wrote)
+}

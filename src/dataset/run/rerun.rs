@@ -1,0 +1,170 @@
+//! Re-runs of chosen samples of a dataset with exactly their recorded draws.
+
+#[allow(unused_imports)]
+use super::*;
+
+/// One re-run sample at one flight condition.
+#[derive(Debug)]
+pub struct RerunCase {
+    /// The sample id.
+    pub id: u64,
+    /// The flight condition's name.
+    pub condition: String,
+    /// The flight time, for a flight condition.
+    pub t_s: Option<f64>,
+    /// The margins analysis (when the study runs margins) and the time history (when
+    /// it has a `[simulation]`: every channel at every output time, whatever the
+    /// study keeps), or why the sample was rejected or failed.
+    pub outcome: Result<
+        (
+            Option<crate::frequency::margins::MarginReport>,
+            Option<crate::sim::simulate::TimeHistory>,
+        ),
+        String,
+    >,
+}
+
+/// Re-runs chosen samples of a dataset with exactly their draws (same study, seed and
+/// sample count, checked by the study hash).
+/// `histories: false` skips the simulation (margins only, e.g. for the report). An
+/// incomplete dataset is refused unless `allow_incomplete`.
+pub fn rerun(
+    dataset: &Path,
+    study_override: Option<&Path>,
+    ids: &[u64],
+    histories: bool,
+    allow_incomplete: bool,
+) -> Result<Vec<RerunCase>, RunError> {
+    rerun_at(
+        dataset,
+        study_override,
+        ids,
+        histories,
+        allow_incomplete,
+        None,
+    )
+}
+
+/// [`rerun`] with a flight condition's times limited to `times` (when given; vehicle
+/// conditions always run): the report's Nichols charts need one slice of a flight.
+pub fn rerun_at(
+    dataset: &Path,
+    study_override: Option<&Path>,
+    ids: &[u64],
+    histories: bool,
+    allow_incomplete: bool,
+    times: Option<&[f64]>,
+) -> Result<Vec<RerunCase>, RunError> {
+    let m = crate::dataset::integrity::Dataset::open(dataset, allow_incomplete)?.manifest;
+    let sp = match study_override {
+        Some(p) => p.to_path_buf(),
+        None => PathBuf::from(&m.study_path),
+    };
+    let study = Study::load(&sp).map_err(|e| RunError::Setup(e.to_string()))?;
+    if study::text_hash(&study.text) != m.study_hash {
+        return Err(RunError::Setup(format!(
+            "{}: the study file changed since the dataset was made (hash differs)",
+            sp.display()
+        )));
+    }
+    let (at, grid) = study.analysis_settings();
+    let dir = Path::new(&study.path).parent().unwrap_or(Path::new("."));
+    // Full histories for debugging: every channel, every output time.
+    let sim_def = study
+        .def
+        .simulation
+        .clone()
+        .filter(|_| histories)
+        .map(|mut sd| {
+            sd.keep.clear();
+            sd.decimate = 1;
+            sd
+        });
+    // One sampler per flight condition for all requested ids.
+    let samplers = study
+        .vehicles
+        .iter()
+        .map(|sc| {
+            Sampler::new(
+                &study.path,
+                &sc.def,
+                &study.def.dispersions,
+                &study.def.correlations,
+                m.samples,
+                m.seed,
+                study.def.scheme,
+            )
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let flight_samplers = study
+        .vehicles
+        .iter()
+        .map(|sc| crate::study::evaluate::flight_sampler(&study, sc, m.samples, m.seed))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| RunError::Setup(e.to_string()))?;
+    let mut out = Vec::new();
+    for &id in ids {
+        if id > m.samples {
+            return Err(RunError::Setup(format!(
+                "sample {id} is not in the dataset (0..={})",
+                m.samples
+            )));
+        }
+        for ((sc, s), fs) in study.vehicles.iter().zip(&samplers).zip(&flight_samplers) {
+            if let (Some(ts), Some(t)) = (times, sc.t_s) {
+                if !ts.contains(&t) {
+                    continue;
+                }
+            }
+            let cond = &sc.cond;
+            let applied = s.apply(&sc.def, &sc.path, id).vehicle;
+            let condition = sc.name.clone();
+            let outcome = applied.and_then(|v| {
+                let margins = if study.def.analysis.margins {
+                    let ctrl = v
+                        .def
+                        .control
+                        .as_ref()
+                        .ok_or_else(|| "no [control] section".to_string())
+                        .and_then(|c| {
+                            crate::model::control::validate(&v, c).map_err(|e| e.to_string())
+                        })?;
+                    let mut r = analyze(&v, *cond, &ctrl, at, &grid).map_err(|e| e.to_string())?;
+                    r.condition = condition.clone();
+                    Some(r)
+                } else {
+                    None
+                };
+                let history = match (&sim_def, &sc.sim_flight, fs, sc.t_s) {
+                    (Some(sd), Some(fl), Some(fs), _) => Some(
+                        crate::study::evaluate::flight_history(
+                            &study, fl, fs, &sc.path, sd, id, dir,
+                        )
+                        .map_err(|(_, e)| format!("simulation at {condition}: {e}"))?,
+                    ),
+                    (Some(sd), _, _, None) => Some(
+                        crate::sim::simulate::Simulation::new(
+                            &v,
+                            *cond,
+                            sd,
+                            &Default::default(),
+                            &study.path,
+                            dir,
+                        )
+                        .and_then(|sim| sim.run(&sd.integrator))
+                        .map_err(|e| format!("simulation at {condition}: {e}"))?,
+                    ),
+                    _ => None,
+                };
+                Ok((margins, history))
+            });
+            out.push(RerunCase {
+                id,
+                condition,
+                t_s: sc.t_s,
+                outcome,
+            });
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,223 @@
+//! The chunked parallel scheduler: chunks of a shard evaluated on the worker pool, two
+//! in flight, handed to one writer thread through a bounded queue.
+
+#[allow(unused_imports)]
+use super::*;
+
+/// The worker count: `threads` (None or 0: one per core), capped at
+/// [`MAX_THREADS_PER_CORE`] per core. Returns (threads, whether it was capped).
+pub fn worker_threads(threads: Option<usize>) -> (usize, bool) {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    match threads {
+        None | Some(0) => (cores, false),
+        Some(t) if t > cores * MAX_THREADS_PER_CORE => (cores * MAX_THREADS_PER_CORE, true),
+        Some(t) => (t, false),
+    }
+}
+
+/// Evaluates the chunks of `chunk` samples of 0..=n whose index is `k` modulo `nshards`
+/// on `threads` threads (see [`worker_threads`]), two chunks at a time, handing each
+/// chunk's results (its samples in order; chunks in the order they finish) to `sink`
+/// through one writer thread, so the workers go on while one is written. Chunks
+/// another writer holds are done last, after waiting for it. `progress` is called
+/// after every chunk; `cancel` stops the run.
+#[allow(clippy::too_many_arguments)]
+pub fn run_into(
+    study: &Study,
+    evaluator: &Evaluator,
+    n: u64,
+    chunk: u64,
+    (k, nshards): (u64, u64),
+    threads: Option<usize>,
+    sink: &dyn Sink,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<RunSummary, RunError> {
+    let mine = shard_chunks(n, chunk, (k, nshards))?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(worker_threads(threads).0)
+        .build()
+        .map_err(|e| RunError::Setup(format!("thread pool: {e}")))?;
+    let mut summary = RunSummary {
+        chunks_share: mine.len() as u64,
+        ..Default::default()
+    };
+    let mut prog = Progress {
+        samples_total: mine.iter().map(|(f, l)| l - f + 1).sum(),
+        ..Default::default()
+    };
+    std::thread::scope(|s| {
+        let (tx, rx) =
+            std::sync::mpsc::sync_channel::<(u64, u64, Claim, Vec<SampleResult>)>(WRITE_QUEUE);
+        let writer = s.spawn(move || -> Result<(), RunError> {
+            for (first, last, claim, results) in rx {
+                sink.write_chunk(first, last, results)?;
+                drop(claim);
+            }
+            Ok(())
+        });
+        let computed = pool.in_place_scope(|scope| -> Result<(), RunError> {
+            let (done_tx, done_rx) = std::sync::mpsc::channel::<Done>();
+            let mut in_flight = 0usize;
+            // A finished chunk: counted and handed to the writer. False: stop (the
+            // run was interrupted inside it, or the writer failed).
+            let finish = |d: Done,
+                          summary: &mut RunSummary,
+                          prog: &mut Progress,
+                          progress: &mut dyn FnMut(&Progress)| {
+                finish_chunk(d, &tx, summary, prog, progress)
+            };
+            let mut work: Vec<((u64, u64), bool)> = mine.iter().map(|&r| (r, false)).collect();
+            let mut i = 0;
+            let mut stopped = false;
+            while i < work.len() && !stopped {
+                if cancel.load(Ordering::Relaxed) {
+                    summary.interrupted = true;
+                    break;
+                }
+                let ((first, last), wait) = work[i];
+                i += 1;
+                // At most IN_FLIGHT chunks computing (the workers start the next chunk
+                // while the last samples of one finish); none before blocking on
+                // another writer's chunk, whose writer may wait for claims of ours.
+                let limit = if wait { 0 } else { IN_FLIGHT - 1 };
+                while in_flight > limit && !stopped {
+                    in_flight -= 1;
+                    stopped = !finish(
+                        done_rx.recv().expect("a chunk task reports"),
+                        &mut summary,
+                        &mut prog,
+                        progress,
+                    );
+                }
+                if stopped {
+                    break;
+                }
+                match sink.claim(first, last, wait)? {
+                    ClaimOutcome::Busy => work.push(((first, last), true)),
+                    ClaimOutcome::Done => {
+                        if wait {
+                            summary.chunks_by_others += 1;
+                        } else {
+                            summary.chunks_skipped += 1;
+                        }
+                        prog.samples_done += last - first + 1;
+                        progress(&prog);
+                    }
+                    ClaimOutcome::Mine(claim) => {
+                        let done_tx = done_tx.clone();
+                        scope.spawn(move |_| {
+                            let results: Option<Vec<SampleResult>> = (first..=last)
+                                .into_par_iter()
+                                .map(|id| {
+                                    (!cancel.load(Ordering::Relaxed))
+                                        .then(|| evaluator.evaluate(study, id))
+                                })
+                                .collect();
+                            let _ = done_tx.send((first, last, claim, results));
+                        });
+                        in_flight += 1;
+                    }
+                }
+            }
+            // Chunks still computing are finished and written, or (interrupted)
+            // abandoned.
+            while in_flight > 0 {
+                in_flight -= 1;
+                let r = done_rx.recv().expect("a chunk task reports");
+                if !stopped {
+                    stopped = !finish(r, &mut summary, &mut prog, progress);
+                }
+            }
+            Ok(())
+        });
+        drop(tx);
+        let written = writer
+            .join()
+            .unwrap_or_else(|_| Err(RunError::Setup("the writer thread panicked".into())));
+        written.and(computed)
+    })?;
+    Ok(summary)
+}
+
+/// Every sample of (a shard of) a study in memory, in sample order: the same results
+/// that [`run`] writes, for tests and bindings.
+pub fn run_in_memory(study: &Study, opts: &RunOptions) -> Result<Vec<SampleResult>, RunError> {
+    let n = sample_count(study, opts)?;
+    let seed = opts.seed.unwrap_or(study.def.seed);
+    let evaluator = Evaluator::new(study, n, seed)?;
+    let sink = MemorySink::default();
+    let never = AtomicBool::new(false);
+    run_into(
+        study,
+        &evaluator,
+        n,
+        study.def.output.chunk_samples,
+        opts.shard,
+        opts.threads,
+        &sink,
+        opts.cancel.as_deref().unwrap_or(&never),
+        &mut |_| {},
+    )?;
+    let mut results = sink
+        .results
+        .into_inner()
+        .map_err(|_| RunError::Setup("memory sink poisoned".into()))?;
+    // Chunks finish in any order.
+    results.sort_by_key(|r| r.id);
+    Ok(results)
+}
+
+/// A finished chunk, as its task reports it: (first, last, claim, results; None when
+/// interrupted inside it).
+type Done = (u64, u64, Claim, Option<Vec<SampleResult>>);
+
+/// The chunks of 0..=n, `chunk` samples each, whose index is k modulo `nshards`.
+fn shard_chunks(n: u64, chunk: u64, (k, nshards): (u64, u64)) -> Result<Vec<(u64, u64)>, RunError> {
+    if nshards == 0 || k >= nshards {
+        return Err(RunError::Setup(format!(
+            "shard {}/{} is out of range",
+            k + 1,
+            nshards
+        )));
+    }
+    if chunk == 0 {
+        return Err(RunError::Setup("chunk size must be at least 1".into()));
+    }
+    Ok(layout::chunks(n, chunk)
+        .enumerate()
+        .filter(|(c, _)| *c as u64 % nshards == k)
+        .map(|(_, r)| r)
+        .collect())
+}
+
+/// A finished chunk: counted and handed to the writer. False: stop (the run was
+/// interrupted inside it, or the writer failed).
+fn finish_chunk(
+    (first, last, claim, results): Done,
+    tx: &std::sync::mpsc::SyncSender<(u64, u64, Claim, Vec<SampleResult>)>,
+    summary: &mut RunSummary,
+    prog: &mut Progress,
+    progress: &mut dyn FnMut(&Progress),
+) -> bool {
+    // Interrupted inside the chunk: it is abandoned, unwritten.
+    let Some(results) = results else {
+        summary.interrupted = true;
+        return false;
+    };
+    let size = last - first + 1;
+    for o in &results {
+        summary.rejected += u64::from(o.status == SampleStatus::Rejected);
+        summary.failed += u64::from(o.status == SampleStatus::Failed);
+    }
+    summary.chunks_repaired += u64::from(claim.repaired);
+    if tx.send((first, last, claim, results)).is_err() {
+        return false; // the writer stopped on an error, reported below
+    }
+    summary.chunks_run += 1;
+    summary.samples_run += size;
+    prog.samples_run += size;
+    prog.samples_done += size;
+    progress(prog);
+    true
+}

@@ -1,0 +1,136 @@
+//! Nichols charts: the sampled open-loop responses of one condition and loop with the
+//! keep-out zones the study's requirements bound.
+
+#[allow(unused_imports)]
+use super::*;
+
+/// Exclusion zone limits for one (condition, loop) from the requirements, whatever
+/// the metric bounding each is called (the registry's `keepout`): phase (deg), gain
+/// upward (dB, a gain-reduction margin) and gain downward (dB, a gain-increase
+/// margin); the largest `>=` limit of each kind.
+pub(super) fn zone_limits(
+    reqs: &[Requirement],
+    cond: &str,
+    lp: &str,
+) -> (Option<f64>, Option<f64>, Option<f64>) {
+    use crate::frequency::metrics::{margin_metric, Keepout};
+    let lim = |zone: Keepout| {
+        reqs.iter()
+            .filter(|r| {
+                r.comparator == crate::schema::study::Comparator::AtLeast
+                    && r.mode.is_none()
+                    && r.channel.is_none()
+                    && margin_metric(&r.metric).is_some_and(|m| m.keepout == Some(zone))
+            })
+            .filter(|r| r.condition.as_deref().is_none_or(|c| c == cond))
+            .filter(|r| r.loop_name.as_deref().is_none_or(|l| l == lp))
+            .map(|r| r.limit)
+            .reduce(f64::max)
+    };
+    (
+        lim(Keepout::Phase),
+        lim(Keepout::GainLow),
+        lim(Keepout::GainHigh),
+    )
+}
+
+pub(super) fn nichols(
+    cond: &str,
+    lp: &str,
+    curves: &[(u64, &crate::frequency::margins::LoopResponse)],
+    reqs: &[Requirement],
+) -> (String, String) {
+    // Frame the region that matters for stability: gains above −30 dB (far below the
+    // critical points the curves only unwind phase), at most 1080° of phase.
+    const FLOOR_DB: f64 = -30.0;
+    let (mut p0, mut p1, mut g1) = (f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for (_, r) in curves {
+        for (p, g) in r.phase_deg.iter().zip(&r.gain_db) {
+            if p.is_finite() && g.is_finite() && *g >= FLOOR_DB {
+                p0 = p0.min(*p);
+                p1 = p1.max(*p);
+                g1 = g1.max(*g);
+            }
+        }
+    }
+    if !(p0.is_finite() && p1.is_finite()) {
+        (p0, p1, g1) = (-360.0, 0.0, 10.0);
+    }
+    let p1 = (p1.min(360.0) / 90.0).ceil() * 90.0;
+    let p0 = ((p0 / 90.0).floor() * 90.0).max(p1 - 1080.0);
+    let g0 = FLOOR_DB;
+    let g1 = g1.clamp(10.0, 60.0).ceil();
+    let mut c = Chart::new(
+        &format!("Nichols: {cond} / {lp}"),
+        "open-loop phase (deg)",
+        "open-loop gain (dB)",
+        (p0, p1),
+        (g0, g1),
+    );
+    let (pm, gl, gh) = zone_limits(reqs, cond, lp);
+    let mut zone_text = String::from("no PM/GM requirement applies");
+    let mut zone_drawn = false;
+    if pm.is_some() || gl.is_some() || gh.is_some() {
+        let (pm, gl, gh) = (pm.unwrap_or(0.0), gl.unwrap_or(0.0), gh.unwrap_or(0.0));
+        let mut k = ((p1 + 180.0) / 360.0).floor();
+        while -180.0 + 360.0 * k >= p0 - pm {
+            let cx = -180.0 + 360.0 * k;
+            c.rect(
+                (cx - pm.max(0.5), cx + pm.max(0.5)),
+                (-gh.max(0.25), gl.max(0.25)),
+                "exclusion",
+                "fill:#f44;fill-opacity:0.25;stroke:#c00;stroke-width:1",
+            );
+            zone_drawn = true;
+            k -= 1.0;
+        }
+        zone_text = format!(
+            "exclusion zones: phase within ±{pm}° of −180° (mod 360°), gain from −{gh} dB \
+             to +{gl} dB (the study's phase, gain-increase and gain-reduction margin limits)"
+        );
+    }
+    let mut nominal = None;
+    for (id, r) in curves {
+        if *id == 0 {
+            nominal = Some(*r);
+            continue;
+        }
+        c.line(
+            &r.phase_deg,
+            &r.gain_db,
+            "curve",
+            "stroke:rgb(51,102,204);stroke-opacity:0.35;stroke-width:0.8",
+        );
+    }
+    if let Some(r) = nominal {
+        c.line(
+            &r.phase_deg,
+            &r.gain_db,
+            "curve nominal",
+            "stroke:black;stroke-width:1.8",
+        );
+    }
+    let mut legend = vec![
+        ("black", "nominal (sample 0)".into()),
+        (
+            "rgb(51,102,204)",
+            format!(
+                "{} dispersed samples",
+                curves.len() - nominal.is_some() as usize
+            ),
+        ),
+    ];
+    if zone_drawn {
+        legend.push(("#f44", "exclusion zone".into()));
+    }
+    c.legend(&legend);
+    let caption = format!(
+        "Nichols chart of the {lp} loop at {cond}, loop broken there with the other loops \
+         closed, {} samples re-run from their recorded draws; {zone_text}.",
+        curves.len()
+    );
+    (
+        c.finish(&format!("nichols-{}-{}", slug(cond), slug(lp))),
+        caption,
+    )
+}
