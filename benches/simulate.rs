@@ -5,7 +5,8 @@
 //! Run: `cargo bench --bench simulate`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use flexmc::sim::simulate::{simulate, InputDef, IntegratorDef, SimDef};
+use flexmc::schema::simulation::InputDef;
+use flexmc::sim::simulate::{simulate, IntegratorDef, SimDef};
 use std::hint::black_box;
 use std::path::Path;
 

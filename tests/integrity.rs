@@ -72,6 +72,11 @@ fn assert_refused(dir: &Path) {
         let (code, out, err) = flexmc(&cmd);
         assert_eq!(code, 2, "{cmd:?} on an incomplete dataset: {out}{err}");
         assert!(err.contains("incomplete dataset"), "{cmd:?}: {err}");
+        // The command line says which option uses the complete chunks anyway.
+        assert!(
+            err.contains("(pass --allow-incomplete to use the "),
+            "{cmd:?}: {err}"
+        );
         assert!(!out.contains("PASS"), "{cmd:?}: {out}");
     }
     let (code, out, _) = flexmc(&["status", d]);
@@ -354,4 +359,32 @@ fn sigint_and_sigterm_stop_cleanly_with_a_resume_hint_and_exit_130_143() {
         tables(&d.join("INT"), &TABLES),
         tables(&d.join("TERM"), &TABLES)
     );
+}
+
+/// Library errors carry the facts and name no command-line option: the CLI and the
+/// Python package each add the hint in their own words.
+#[test]
+fn library_errors_name_no_command_line_option() {
+    use flexmc::dataset::integrity::IntegrityError;
+    use flexmc::dataset::run::RunError;
+    let incomplete = IntegrityError::Incomplete {
+        dir: "d".into(),
+        detail: "chunk 3 missing".into(),
+        complete: 8,
+        total: 12,
+    };
+    let errors: Vec<Box<dyn std::error::Error>> = vec![
+        Box::new(incomplete),
+        Box::new(RunError::NotADataset { dir: "d".into() }),
+        Box::new(RunError::OtherDataset {
+            dir: "d".into(),
+            whose: "this study".into(),
+            differences: vec!["seed 7 vs 8".into()],
+        }),
+        Box::new(RunError::WriterActive { dir: "d".into() }),
+    ];
+    for e in errors {
+        let m = e.to_string();
+        assert!(!m.contains("--") && !m.contains("`flexmc"), "{m}");
+    }
 }

@@ -9,6 +9,7 @@ use common::*;
 use flexmc::dynamics::linear::{assemble, LinearModel, LinearOptions};
 use flexmc::frequency::response::{poles, state_response};
 use flexmc::model::vehicle::*;
+use flexmc::schema::vehicle::*;
 use nalgebra::Complex;
 
 type C = Complex<f64>;

@@ -14,6 +14,7 @@ mod common;
 use common::*;
 use flexmc::dynamics::linear::{assemble, LinearOptions};
 use flexmc::model::vehicle::*;
+use flexmc::schema::vehicle::*;
 use nalgebra::{Complex, DMatrix, DVector};
 
 type C = Complex<f64>;

@@ -6,6 +6,7 @@ use common::*;
 use flexmc::dynamics::linear::{assemble, LinearOptions};
 use flexmc::frequency::response::{response, state_response};
 use flexmc::model::vehicle::*;
+use flexmc::schema::vehicle::*;
 use nalgebra::{Complex, Matrix3, Vector3};
 
 type C = Complex<f64>;

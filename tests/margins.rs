@@ -9,6 +9,8 @@ use flexmc::frequency::loops::{BreakAt, DelayModel, LoopSystem};
 use flexmc::frequency::margins::*;
 use flexmc::model::control::*;
 use flexmc::model::vehicle::*;
+use flexmc::schema::control::*;
+use flexmc::schema::vehicle::*;
 use flexmc::test_support::Kernel;
 use flexmc::Lti;
 use nalgebra::{Complex, DMatrix};

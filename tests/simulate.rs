@@ -7,8 +7,9 @@ use std::path::Path;
 use std::process::Command;
 
 use flexmc::model::vehicle::{load, Vehicle};
+use flexmc::schema::simulation::InputDef;
 use flexmc::sim::integrate::{rk4, Rhs};
-use flexmc::sim::simulate::{simulate, InputDef, IntegratorDef, SimDef, TimeHistory};
+use flexmc::sim::simulate::{simulate, IntegratorDef, SimDef, TimeHistory};
 use flexmc::Lti;
 use nalgebra::DVector;
 
@@ -434,7 +435,7 @@ fn flow_angles_equal_their_closed_forms() {
         "t,wind_y_m_s,wind_z_m_s\n0,12,-30\n1,12,-30\n",
     )
     .unwrap();
-    d.wind = Some(flexmc::sim::simulate::WindDef {
+    d.wind = Some(flexmc::schema::simulation::WindDef {
         file: "wind.csv".into(),
     });
     let [a, b, t, qa] = first(&d, &dir);

@@ -11,8 +11,9 @@ use std::path::{Path, PathBuf};
 use common::linear::{linear_closed_loop, wavelet, wavelet_u};
 use flexmc::model::flight::Flight;
 use flexmc::model::vehicle::load;
+use flexmc::schema::simulation::InputDef;
 use flexmc::sim::integrate::{rk4, Rhs};
-use flexmc::sim::simulate::{simulate, InputDef, IntegratorDef, SimDef, TimeHistory};
+use flexmc::sim::simulate::{simulate, IntegratorDef, SimDef, TimeHistory};
 use flexmc::sim::varying::simulate_flight;
 use flexmc::Lti;
 use nalgebra::DVector;
@@ -561,7 +562,7 @@ fn a_wind_table_against_altitude_follows_the_planar_equations_in_wind() {
     ))
     .unwrap();
     let mut d = def(10.0, IntegratorDef::Rk4 { dt_s: 1e-4 }, vec![]);
-    d.wind = Some(flexmc::sim::simulate::WindDef {
+    d.wind = Some(flexmc::schema::simulation::WindDef {
         file: "shear.csv".into(),
     });
     let tv = run_knots(&f, 2.0, 0.1, &d, &dir);

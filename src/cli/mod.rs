@@ -143,7 +143,7 @@ pub fn main() -> std::process::ExitCode {
 /// An error and its causes on one line, each cause only once: library errors already
 /// quote their source (`path: No such file (os error 2)`), which `{:#}` repeated.
 fn error_text(e: &anyhow::Error) -> String {
-    let mut msg = e.to_string();
+    let mut msg = with_hint(e);
     for cause in e.chain().skip(1) {
         let c = cause.to_string();
         if !msg.contains(&c) {
@@ -291,4 +291,45 @@ fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
 
 fn opt(v: Option<f64>, prec: usize) -> String {
     v.map_or("-".to_string(), |x| format!("{x:.prec$}"))
+}
+
+/// An error's message with what to do about it on the command line: the library's
+/// errors carry the facts, the options that change them are this front end's.
+fn with_hint(e: &anyhow::Error) -> String {
+    use flexmc::dataset::integrity::IntegrityError;
+    use flexmc::dataset::run::RunError;
+    let msg = e.to_string();
+    for cause in e.chain() {
+        let run = cause.downcast_ref::<RunError>();
+        let integrity = cause.downcast_ref::<IntegrityError>().or(match run {
+            Some(RunError::Integrity(i)) => Some(i),
+            _ => None,
+        });
+        if let Some(
+            i @ IntegrityError::Incomplete {
+                complete, total, ..
+            },
+        ) = integrity
+        {
+            let old = i.to_string();
+            let new = old.replace(
+                &format!("({complete} complete samples of {total})"),
+                &format!("(pass --allow-incomplete to use the {complete} complete samples of {total} anyway)"),
+            );
+            return msg.replace(&old, &new);
+        }
+        let hint = match run {
+            Some(RunError::NotADataset { .. }) => " (use another --out, or --force)".to_string(),
+            Some(RunError::OtherDataset { .. }) => {
+                " (use another --out, or --force to replace it)".to_string()
+            }
+            Some(RunError::WriterActive { dir }) => {
+                format!(" (see `flexmc status {dir}`); --force refused")
+            }
+            _ => continue,
+        };
+        let inner = cause.to_string();
+        return msg.replace(&inner, &format!("{inner}{hint}"));
+    }
+    msg
 }

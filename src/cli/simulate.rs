@@ -155,7 +155,7 @@ pub fn run(args: Args) -> Result<()> {
 /// then every option given on the command line over it; and the directory its relative
 /// paths start from.
 fn sim_def(a: &Args) -> Result<(flexmc::sim::simulate::SimDef, PathBuf)> {
-    use flexmc::sim::simulate::{self as sm, IntegratorDef, SimDef};
+    use flexmc::sim::simulate::{IntegratorDef, SimDef};
     let (mut def, base) = match &a.sim {
         Some(p) => {
             let text =
@@ -199,8 +199,10 @@ fn sim_def(a: &Args) -> Result<(flexmc::sim::simulate::SimDef, PathBuf)> {
         };
     }
     for s in &a.inputs {
-        def.inputs
-            .push(sm::input_from_spec(s).map_err(|e| anyhow::anyhow!("--input {e}"))?);
+        def.inputs.push(
+            flexmc::schema::simulation::input_from_spec(s)
+                .map_err(|e| anyhow::anyhow!("--input {e}"))?,
+        );
     }
     for s in &a.init {
         let (k, v) = s
@@ -213,14 +215,17 @@ fn sim_def(a: &Args) -> Result<(flexmc::sim::simulate::SimDef, PathBuf)> {
         def.initial.insert(k.trim().to_string(), v);
     }
     if let Some(g) = &a.gust {
-        def.gust = Some(sm::gust_from_spec(g).map_err(|e| anyhow::anyhow!("--gust {e}"))?);
+        def.gust = Some(
+            flexmc::schema::simulation::gust_from_spec(g)
+                .map_err(|e| anyhow::anyhow!("--gust {e}"))?,
+        );
     }
     if let Some(w) = &a.wind {
         // Relative a.to the working directory, as every other path on the command line.
         let abs = std::env::current_dir()
             .context("the working directory")?
             .join(w);
-        def.wind = Some(sm::WindDef {
+        def.wind = Some(flexmc::schema::simulation::WindDef {
             file: abs.display().to_string(),
         });
     }

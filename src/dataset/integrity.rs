@@ -23,8 +23,8 @@ pub enum IntegrityError {
         /// What is wrong with it.
         reason: String,
     },
-    #[error("{dir}: incomplete dataset: {detail} (pass --allow-incomplete to use the {complete} complete samples of {total} anyway)")]
-    /// Chunks are missing or bad.
+    #[error("{dir}: incomplete dataset: {detail} ({complete} complete samples of {total})")]
+    /// Chunks are missing or bad (a front end says how to use the complete ones).
     Incomplete {
         /// The dataset directory.
         dir: String,

@@ -67,7 +67,7 @@ pub fn identity_lock(dir: &Path) -> PathBuf {
     dir.join(LOCKS).join("identity.lock")
 }
 
-/// Held shared by every live writer for its whole run; `--force` needs it exclusively.
+/// Held shared by every live writer for its whole run; replacing the dataset needs it exclusively.
 pub fn writers_lock(dir: &Path) -> PathBuf {
     dir.join(LOCKS).join("writers.lock")
 }

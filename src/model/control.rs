@@ -7,7 +7,8 @@ use nalgebra::DMatrix;
 
 use crate::linalg::lti::{Diagram, Lti, Signal};
 use crate::model::vehicle::{SensorKind, Vehicle};
-pub use crate::schema::control::*;
+use crate::schema::control::*;
+pub use crate::schema::control::{Axis, ControlDef, Criteria, Filter};
 
 /// A bad value in a `[control]` section (the field error every input shares).
 pub use crate::schema::FieldError as ControlError;

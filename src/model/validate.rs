@@ -8,6 +8,7 @@ use nalgebra::{DMatrix, Matrix3, Vector3};
 
 use super::vehicle::*;
 use crate::linalg::skew;
+use crate::schema::vehicle::{Aero, EffectorKind};
 
 pub(crate) fn m3(a: &[[f64; 3]; 3]) -> Matrix3<f64> {
     Matrix3::from_fn(|i, j| a[i][j])

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-pub use crate::schema::vehicle::*;
+pub use crate::schema::vehicle::{Fidelity, SensorKind, VehicleFile};
 use nalgebra::{DMatrix, Matrix3, Vector3};
 
 pub(crate) use super::validate::*;

@@ -37,12 +37,55 @@ create_exception!(
 
 /// Maps a library error to `InputError` when it is about the input, else `FlexmcError`.
 fn err<E: std::error::Error + 'static>(e: E) -> PyErr {
-    let msg = e.to_string();
+    let msg = with_hint(&e);
     if is_input(&e) {
         InputError::new_err(msg)
     } else {
         FlexmcError::new_err(msg)
     }
+}
+
+/// The message with what to do about it in Python (the library's errors carry the
+/// facts; the arguments that change them are this front end's).
+fn with_hint(e: &(dyn std::error::Error + 'static)) -> String {
+    use crate::dataset::integrity::IntegrityError;
+    use crate::dataset::run::RunError;
+    let msg = e.to_string();
+    let mut cur: Option<&(dyn std::error::Error + 'static)> = Some(e);
+    while let Some(x) = cur {
+        let run = x.downcast_ref::<RunError>();
+        let integrity = x.downcast_ref::<IntegrityError>().or(match run {
+            Some(RunError::Integrity(i)) => Some(i),
+            _ => None,
+        });
+        if let Some(
+            i @ IntegrityError::Incomplete {
+                complete, total, ..
+            },
+        ) = integrity
+        {
+            let old = i.to_string();
+            let new = old.replace(
+                &format!("({complete} complete samples of {total})"),
+                &format!("(pass allow_incomplete=True to use the {complete} complete samples of {total} anyway)"),
+            );
+            return msg.replace(&old, &new);
+        }
+        let hint = match run {
+            Some(RunError::NotADataset { .. }) => " (choose another out, or force=True)",
+            Some(RunError::OtherDataset { .. }) => {
+                " (choose another out, or force=True to replace it)"
+            }
+            Some(RunError::WriterActive { .. }) => "; force=True is refused while it writes",
+            _ => {
+                cur = x.source();
+                continue;
+            }
+        };
+        let inner = x.to_string();
+        return msg.replace(&inner, &format!("{inner}{hint}"));
+    }
+    msg
 }
 
 fn is_input(e: &(dyn std::error::Error + 'static)) -> bool {
@@ -279,7 +322,7 @@ impl Vehicle {
             }
             for s in &inputs {
                 def.inputs.push(
-                    crate::sim::simulate::input_from_spec(s)
+                    crate::schema::simulation::input_from_spec(s)
                         .map_err(|e| InputError::new_err(format!("input {e}")))?,
                 );
             }

@@ -6,6 +6,7 @@ use std::path::Path;
 use nalgebra::Vector3;
 
 use super::simulate::*;
+use crate::schema::simulation::{GustDef, InputDef, WindDef};
 
 #[derive(Debug, Clone)]
 pub(crate) enum Profile {

@@ -53,7 +53,7 @@ pub enum SimError {
 
 pub use super::inputs::FlightClock;
 pub(crate) use super::inputs::*;
-pub use crate::schema::simulation::*;
+pub use crate::schema::simulation::{IntegratorDef, SimDef, DEFAULT_PARAM_DT_S};
 
 mod recorder;
 mod setup;

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use crate::model::vehicle::{self, VehicleError, VehicleFile};
 
-pub use crate::schema::study::*;
+pub use crate::schema::study::{Requirement, StudyFile};
 
 /// A loaded study: its text (for hashing), directory and the nominal vehicle files.
 #[derive(Debug, Clone)]

@@ -78,8 +78,8 @@ pub fn linear_closed_loop(v: &Vehicle, pade_order: usize) -> (Lti, Vec<String>) 
 
 /// The gimbal wavelet of the simulation tests on the Greensite engine's pitch hinge:
 /// amplitude `amp_rad`, 1 Hz, three cycles from 0.1 s.
-pub fn wavelet(amp_rad: f64) -> flexmc::sim::simulate::InputDef {
-    flexmc::sim::simulate::InputDef::Wavelet {
+pub fn wavelet(amp_rad: f64) -> flexmc::schema::simulation::InputDef {
+    flexmc::schema::simulation::InputDef::Wavelet {
         actuator: "engine_pitch".into(),
         amp_rad,
         freq_hz: 1.0,

@@ -5,6 +5,7 @@ pub mod fem;
 pub mod linear;
 
 use flexmc::model::vehicle::*;
+use flexmc::schema::vehicle::*;
 
 pub fn diag(a: f64, b: f64, c: f64) -> [[f64; 3]; 3] {
     [[a, 0.0, 0.0], [0.0, b, 0.0], [0.0, 0.0, c]]

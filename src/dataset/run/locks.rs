@@ -77,7 +77,9 @@ pub(super) fn join_or_create(
     };
     // Checked before anything is created in a directory that is not ours.
     if !opts.force && foreign(out)? {
-        return Err(RunError::Setup(format!("{}: exists and is not a flexmc dataset; refusing to write into it (use another --out, or --force)", out.display())));
+        return Err(RunError::NotADataset {
+            dir: out.display().to_string(),
+        });
     }
     let locks = out.join(LOCKS);
     std::fs::create_dir_all(&locks).map_err(io(&locks))?;
@@ -102,11 +104,11 @@ pub(super) fn join_or_create(
                 } else {
                     format!("another study ('{}')", old.study_name)
                 };
-                return Err(RunError::Setup(format!(
-                    "{}: holds a dataset of {whose} with {}; refusing to join it (use another --out, or --force to replace it)",
-                    out.display(),
-                    diffs.join(", ")
-                )));
+                return Err(RunError::OtherDataset {
+                    dir: out.display().to_string(),
+                    whose,
+                    differences: diffs,
+                });
             } else {
                 true
             }
@@ -128,11 +130,9 @@ pub(super) fn join_or_create(
             match writers.try_lock() {
                 Ok(()) => {}
                 Err(std::fs::TryLockError::WouldBlock) => {
-                    return Err(RunError::Setup(format!(
-                        "{}: another flexmc process is writing this dataset (see `flexmc status {}`); --force refused",
-                        out.display(),
-                        out.display()
-                    )))
+                    return Err(RunError::WriterActive {
+                        dir: out.display().to_string(),
+                    })
                 }
                 Err(std::fs::TryLockError::Error(e)) => return Err(io(&wpath)(e)),
             }

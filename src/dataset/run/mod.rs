@@ -39,6 +39,28 @@ pub enum RunError {
     #[error("{0}")]
     /// A bad option or dataset directory (the message says which and why).
     Setup(String),
+    #[error("{dir}: exists and is not a flexmc dataset; refusing to write into it")]
+    /// The output directory holds other files and no dataset.
+    NotADataset {
+        /// The directory.
+        dir: String,
+    },
+    #[error("{dir}: holds a dataset of {whose} with {}; refusing to join it", differences.join(", "))]
+    /// The output directory holds a dataset of another identity.
+    OtherDataset {
+        /// The directory.
+        dir: String,
+        /// "this study" or "another study ('name')".
+        whose: String,
+        /// What differs (seed, N, study hash, …).
+        differences: Vec<String>,
+    },
+    #[error("{dir}: another flexmc process is writing this dataset; replacing it is refused")]
+    /// Replacing a dataset was asked while another process writes it.
+    WriterActive {
+        /// The directory.
+        dir: String,
+    },
     #[error(transparent)]
     /// A dispersion could not be resolved against the vehicle.
     Dispersion(#[from] crate::study::dispersion::DispersionError),
