@@ -303,6 +303,7 @@ fn section(out: &mut String, title: &str, (code, stdout, stderr): (i32, String, 
 /// `show`, `margins` (both break points, all three tables), `linearize` (plant, locked
 /// hinges, broken loops) and a closed-loop `simulate` of every shipped vehicle.
 #[test]
+#[ignore = "full tier: cargo test --release -- --include-ignored (.ci/run)"]
 fn vehicle_commands_match_their_golden_outputs() {
     for v in shipped_vehicles() {
         let name = stem(&v);
@@ -414,6 +415,7 @@ fn vehicle_commands_match_their_golden_outputs() {
 
 /// The beam mode generator on every shipped beam file.
 #[test]
+#[ignore = "full tier: cargo test --release -- --include-ignored (.ci/run)"]
 fn beam_generator_matches_its_golden_outputs() {
     let mut beams: Vec<PathBuf> = std::fs::read_dir("dispersions/vehicles/beams")
         .unwrap()
@@ -447,6 +449,7 @@ fn beam_generator_matches_its_golden_outputs() {
 /// Every shipped study run in full, then `check`, `summary`, `report` and a `rerun` of
 /// two samples on its dataset.
 #[test]
+#[ignore = "full tier: cargo test --release -- --include-ignored (.ci/run)"]
 fn shipped_studies_match_their_golden_datasets() {
     let mut studies: Vec<PathBuf> = std::fs::read_dir("dispersions")
         .unwrap()

@@ -760,6 +760,7 @@ fn dense_margins(l: &Zpk) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
 /// rational loop by each phase crossing's gain margin puts a closed-loop eigenvalue
 /// (of a cascade realization built here) on the imaginary axis within 1e-6 rad/s.
 #[test]
+#[ignore = "full tier: cargo test --release -- --include-ignored (.ci/run)"]
 fn random_loops_match_an_independent_dense_computation() {
     use rand::SeedableRng;
     let mut rng = rand::rngs::StdRng::seed_from_u64(21);

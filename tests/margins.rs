@@ -734,6 +734,7 @@ fn hide_in_random_basis(
 }
 
 #[test]
+#[ignore = "full tier: cargo test --release -- --include-ignored (.ci/run)"]
 fn schur_kernel_size_sweep_with_defective_blocks() {
     use rand::{RngExt, SeedableRng};
     let mut rng = rand::rngs::StdRng::seed_from_u64(20261214);
@@ -783,6 +784,7 @@ fn schur_kernel_size_sweep_with_defective_blocks() {
 /// with two double integrators, a triple integrator, exactly repeated (semisimple)
 /// pairs and separated modes, against a dense complex solve of (jωI − A).
 #[test]
+#[ignore = "full tier: cargo test --release -- --include-ignored (.ci/run)"]
 fn block_diagonal_kernel_size_sweep_against_dense_solve() {
     use flexmc::test_support::BlockDiag;
     use rand::{RngExt, SeedableRng};

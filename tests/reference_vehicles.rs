@@ -240,6 +240,7 @@ fn run_study(study: &Path, out: &Path, extra: &[&str]) {
 }
 
 #[test]
+#[ignore = "full tier: cargo test --release -- --include-ignored (.ci/run)"]
 fn every_shipped_study_runs() {
     let d = std::env::temp_dir().join(format!("flexmc-studies-{}", std::process::id()));
     for entry in std::fs::read_dir("dispersions").unwrap() {
@@ -261,6 +262,7 @@ fn every_shipped_study_runs() {
 /// lies inside the slosh windows, which `gm_high_db` skipped, and leaves less than
 /// 6 dB in a few percent of the samples.
 #[test]
+#[ignore = "full tier: cargo test --release -- --include-ignored (.ci/run)"]
 fn shipped_studies_pass_their_requirements_or_fail_as_documented() {
     let d = std::env::temp_dir().join(format!("flexmc-full-studies-{}", std::process::id()));
     let exe = env!("CARGO_BIN_EXE_flexmc");

@@ -341,6 +341,7 @@ fn rerun_reproduces_stored_margins_exactly() {
 /// Peak RSS of a 20,000-sample margins run stays within 20 % of a 2,000-sample run:
 /// results stream out chunk by chunk (coarse grid to keep the test short).
 #[test]
+#[ignore = "full tier: cargo test --release -- --include-ignored (.ci/run)"]
 fn memory_stays_flat_as_the_sample_count_grows() {
     let d = scratch("memory");
     let text = std::fs::read_to_string(test_study(&d, 2000))

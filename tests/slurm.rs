@@ -93,6 +93,7 @@ fn job_finished(id: &str) -> bool {
 }
 
 #[test]
+#[ignore = "full tier: cargo test --release -- --include-ignored (.ci/run)"]
 fn readme_job_array_on_a_real_slurm_equals_one_process_and_survives_scancel() {
     // The script submitted is the one docs/studies.md shows, byte for byte.
     let readme = std::fs::read_to_string("docs/studies.md").unwrap();

@@ -227,6 +227,7 @@ fn envelopes_handle_ties_constants_and_missing_values() {
 }
 
 #[test]
+#[ignore = "full tier: cargo test --release -- --include-ignored (.ci/run)"]
 fn time_histories_identical_for_threads_shards_and_resume() {
     let d = common::scratch("time_histories", "determinism");
     let study = gust_study(&d, 30, &[]);
@@ -269,6 +270,7 @@ fn time_histories_identical_for_threads_shards_and_resume() {
 /// 1,000-sample run: histories stream out per chunk and the envelope passes keep
 /// per-cell state only.
 #[test]
+#[ignore = "full tier: cargo test --release -- --include-ignored (.ci/run)"]
 fn time_history_memory_stays_flat() {
     let d = common::scratch("time_histories", "memory");
     let study = gust_study(

@@ -376,12 +376,12 @@ fn simulation_channels(
             let at: crate::sim::varying::VehicleAt =
                 Box::new(|t| fl.tracked_vehicle_at(t).map_err(|e| e.to_string()));
             Some(
-                crate::sim::varying::flight_system(fl, sd, &name, dir, at)
+                crate::sim::varying::flight_system(fl, sd, name, dir, at)
                     .map(|s| s.stored_channels()),
             )
         }
         (Some(sd), None, None) => Some(
-            crate::sim::simulate::Simulation::new(&v, k, sd, &Default::default(), &name, dir)
+            crate::sim::simulate::Simulation::new(v, k, sd, &Default::default(), name, dir)
                 .map(|s| s.stored_channels()),
         ),
         _ => None,
