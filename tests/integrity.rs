@@ -387,4 +387,21 @@ fn library_errors_name_no_command_line_option() {
         let m = e.to_string();
         assert!(!m.contains("--") && !m.contains("`flexmc"), "{m}");
     }
+    // A front end finds the refusal and its facts however the error is wrapped.
+    use flexmc::dataset::run::{refusal, Refusal};
+    let wrapped = RunError::Integrity(IntegrityError::Incomplete {
+        dir: "d".into(),
+        detail: "chunk 3 missing".into(),
+        complete: 8,
+        total: 12,
+    });
+    assert_eq!(
+        refusal(&wrapped),
+        Some(Refusal::Incomplete {
+            message: "d: incomplete dataset: chunk 3 missing (8 complete samples of 12)".into(),
+            complete: 8,
+            total: 12
+        })
+    );
+    assert_eq!(refusal(&RunError::Setup("x".into())), None);
 }

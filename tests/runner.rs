@@ -186,6 +186,11 @@ fn another_studys_dataset_is_never_overwritten() {
     std::fs::write(other.join("notes.txt"), "mine").unwrap();
     let (ok, _, err) = run(&[s, "--out", other.to_str().unwrap()]);
     assert!(!ok && err.contains("not a flexmc dataset"), "{err}");
+    // The command line's own hint, added to the library's facts.
+    assert!(
+        err.contains("refusing to write into it (use another --out, or --force)"),
+        "{err}"
+    );
     assert_eq!(
         std::fs::read_to_string(other.join("notes.txt")).unwrap(),
         "mine"

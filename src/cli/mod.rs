@@ -296,40 +296,33 @@ fn opt(v: Option<f64>, prec: usize) -> String {
 /// An error's message with what to do about it on the command line: the library's
 /// errors carry the facts, the options that change them are this front end's.
 fn with_hint(e: &anyhow::Error) -> String {
-    use flexmc::dataset::integrity::IntegrityError;
-    use flexmc::dataset::run::RunError;
+    use flexmc::dataset::run::{refusal, Refusal};
     let msg = e.to_string();
-    for cause in e.chain() {
-        let run = cause.downcast_ref::<RunError>();
-        let integrity = cause.downcast_ref::<IntegrityError>().or(match run {
-            Some(RunError::Integrity(i)) => Some(i),
-            _ => None,
-        });
-        if let Some(
-            i @ IntegrityError::Incomplete {
-                complete, total, ..
-            },
-        ) = integrity
-        {
-            let old = i.to_string();
-            let new = old.replace(
+    let (inner, hinted) = match refusal(e.as_ref()) {
+        Some(Refusal::Incomplete {
+            message,
+            complete,
+            total,
+        }) => {
+            let hinted = message.replace(
                 &format!("({complete} complete samples of {total})"),
                 &format!("(pass --allow-incomplete to use the {complete} complete samples of {total} anyway)"),
             );
-            return msg.replace(&old, &new);
+            (message, hinted)
         }
-        let hint = match run {
-            Some(RunError::NotADataset { .. }) => " (use another --out, or --force)".to_string(),
-            Some(RunError::OtherDataset { .. }) => {
-                " (use another --out, or --force to replace it)".to_string()
-            }
-            Some(RunError::WriterActive { dir }) => {
-                format!(" (see `flexmc status {dir}`); --force refused")
-            }
-            _ => continue,
-        };
-        let inner = cause.to_string();
-        return msg.replace(&inner, &format!("{inner}{hint}"));
-    }
-    msg
+        Some(Refusal::NotADataset { message }) => {
+            let h = format!("{message} (use another --out, or --force)");
+            (message, h)
+        }
+        Some(Refusal::OtherDataset { message }) => {
+            let h = format!("{message} (use another --out, or --force to replace it)");
+            (message, h)
+        }
+        Some(Refusal::WriterActive { message, dir }) => {
+            let h = format!("{message} (see `flexmc status {dir}`); --force refused");
+            (message, h)
+        }
+        None => return msg,
+    };
+    msg.replace(&inner, &hinted)
 }

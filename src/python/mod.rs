@@ -48,44 +48,35 @@ fn err<E: std::error::Error + 'static>(e: E) -> PyErr {
 /// The message with what to do about it in Python (the library's errors carry the
 /// facts; the arguments that change them are this front end's).
 fn with_hint(e: &(dyn std::error::Error + 'static)) -> String {
-    use crate::dataset::integrity::IntegrityError;
-    use crate::dataset::run::RunError;
+    use crate::dataset::run::{refusal, Refusal};
     let msg = e.to_string();
-    let mut cur: Option<&(dyn std::error::Error + 'static)> = Some(e);
-    while let Some(x) = cur {
-        let run = x.downcast_ref::<RunError>();
-        let integrity = x.downcast_ref::<IntegrityError>().or(match run {
-            Some(RunError::Integrity(i)) => Some(i),
-            _ => None,
-        });
-        if let Some(
-            i @ IntegrityError::Incomplete {
-                complete, total, ..
-            },
-        ) = integrity
-        {
-            let old = i.to_string();
-            let new = old.replace(
+    let (inner, hinted) = match refusal(e) {
+        Some(Refusal::Incomplete {
+            message,
+            complete,
+            total,
+        }) => {
+            let hinted = message.replace(
                 &format!("({complete} complete samples of {total})"),
                 &format!("(pass allow_incomplete=True to use the {complete} complete samples of {total} anyway)"),
             );
-            return msg.replace(&old, &new);
+            (message, hinted)
         }
-        let hint = match run {
-            Some(RunError::NotADataset { .. }) => " (choose another out, or force=True)",
-            Some(RunError::OtherDataset { .. }) => {
-                " (choose another out, or force=True to replace it)"
-            }
-            Some(RunError::WriterActive { .. }) => "; force=True is refused while it writes",
-            _ => {
-                cur = x.source();
-                continue;
-            }
-        };
-        let inner = x.to_string();
-        return msg.replace(&inner, &format!("{inner}{hint}"));
-    }
-    msg
+        Some(Refusal::NotADataset { message }) => {
+            let h = format!("{message} (choose another out, or force=True)");
+            (message, h)
+        }
+        Some(Refusal::OtherDataset { message }) => {
+            let h = format!("{message} (choose another out, or force=True to replace it)");
+            (message, h)
+        }
+        Some(Refusal::WriterActive { message, .. }) => {
+            let h = format!("{message}; force=True is refused while it writes");
+            (message, h)
+        }
+        None => return msg,
+    };
+    msg.replace(&inner, &hinted)
 }
 
 fn is_input(e: &(dyn std::error::Error + 'static)) -> bool {

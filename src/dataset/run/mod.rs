@@ -84,6 +84,76 @@ pub enum RunError {
     },
 }
 
+/// A refusal a front end can tell its user how to get past, found in an error's chain:
+/// the refusing error's own message and its facts. The front end words the hint (a
+/// command-line option, a keyword argument).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Refusal {
+    /// An incomplete dataset, with the samples of its complete chunks and all samples.
+    Incomplete {
+        /// The incomplete-dataset message.
+        message: String,
+        /// Samples in complete chunks.
+        complete: u64,
+        /// Samples in the dataset.
+        total: u64,
+    },
+    /// The output directory holds files and no dataset.
+    NotADataset {
+        /// The refusal's message.
+        message: String,
+    },
+    /// The output directory holds a dataset of another identity.
+    OtherDataset {
+        /// The refusal's message.
+        message: String,
+    },
+    /// Replacing a dataset that another process writes.
+    WriterActive {
+        /// The refusal's message.
+        message: String,
+        /// The dataset directory.
+        dir: String,
+    },
+}
+
+/// The first [`Refusal`] in the chain of `e` (itself, then its sources).
+pub fn refusal(e: &(dyn std::error::Error + 'static)) -> Option<Refusal> {
+    let mut cur = Some(e);
+    while let Some(x) = cur {
+        let run = x.downcast_ref::<RunError>();
+        let integrity = x.downcast_ref::<IntegrityError>().or(match run {
+            Some(RunError::Integrity(i)) => Some(i),
+            _ => None,
+        });
+        if let Some(
+            i @ IntegrityError::Incomplete {
+                complete, total, ..
+            },
+        ) = integrity
+        {
+            return Some(Refusal::Incomplete {
+                message: i.to_string(),
+                complete: *complete,
+                total: *total,
+            });
+        }
+        let message = x.to_string();
+        match run {
+            Some(RunError::NotADataset { .. }) => return Some(Refusal::NotADataset { message }),
+            Some(RunError::OtherDataset { .. }) => return Some(Refusal::OtherDataset { message }),
+            Some(RunError::WriterActive { dir }) => {
+                return Some(Refusal::WriterActive {
+                    message,
+                    dir: dir.clone(),
+                })
+            }
+            _ => cur = x.source(),
+        }
+    }
+    None
+}
+
 /// Most worker threads a run starts per core: more only adds contention.
 pub const MAX_THREADS_PER_CORE: usize = 4;
 
