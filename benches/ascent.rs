@@ -16,7 +16,7 @@ fn bench(c: &mut Criterion) {
     let study =
         Study::load(std::path::Path::new("dispersions/heavy-lift-ascent.toml")).expect("study");
     assert_eq!(study.vehicles.len(), 161);
-    let ev = Evaluator::new(&study, 2000, study.def.seed).expect("evaluator");
+    let ev = Evaluator::new(&study, 2000, study.definition().seed).expect("evaluator");
     let mut g = c.benchmark_group("ascent");
     g.sample_size(10);
     g.bench_function("one sample at 161 flight times", |b| {
@@ -29,28 +29,40 @@ fn bench(c: &mut Criterion) {
     let sc = &study.vehicles[80];
     let sampler = Sampler::new(
         &study.path,
-        &sc.def,
-        &study.def.dispersions,
-        &study.def.correlations,
+        &sc.nominal,
+        &study.definition().dispersions,
+        &study.definition().correlations,
         2000,
-        study.def.seed,
-        study.def.scheme,
+        study.definition().seed,
+        study.definition().scheme,
     )
     .expect("sampler");
     g.bench_function("t = 80 s: dispersed vehicle (apply + validate)", |b| {
         b.iter(|| {
             sampler
-                .apply(&sc.def, &sc.path, black_box(7))
+                .apply(&sc.nominal, &sc.path, black_box(7))
                 .vehicle
                 .expect("valid")
         })
     });
-    let v = sampler.apply(&sc.def, &sc.path, 7).vehicle.expect("valid");
-    let ctrl = flexmc::model::control::validate(&v, v.def.control.as_ref().expect("control"))
-        .expect("control");
+    let v = sampler
+        .apply(&sc.nominal, &sc.path, 7)
+        .vehicle
+        .expect("valid");
+    let ctrl = v.control().expect("control").clone();
     let (at, grid) = study.analysis_settings();
     g.bench_function("t = 80 s: margins", |b| {
-        b.iter(|| analyze(black_box(&v), sc.cond, &ctrl, at, &grid).expect("margins"))
+        b.iter(|| {
+            analyze(
+                &black_box(&v)
+                    .condition(sc.cond)
+                    .unwrap()
+                    .with_control(&ctrl),
+                at,
+                &grid,
+            )
+            .expect("margins")
+        })
     });
     g.finish();
 }

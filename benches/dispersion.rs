@@ -16,10 +16,10 @@ fn bench(c: &mut Criterion) {
     ] {
         let study = Study::load(Path::new(file)).expect("study");
         let cond = &study.vehicles[0];
-        let s = &study.def;
+        let s = &study.definition();
         let sampler = Sampler::new(
             &study.path,
-            &cond.def,
+            &cond.nominal,
             &s.dispersions,
             &s.correlations,
             s.samples,
@@ -31,7 +31,7 @@ fn bench(c: &mut Criterion) {
         g.bench_function(format!("{file}: apply one sample's draws"), |b| {
             b.iter(|| {
                 id = id % s.samples + 1;
-                let a = sampler.apply(black_box(&cond.def), &cond.path, id);
+                let a = sampler.apply(black_box(&cond.nominal), &cond.path, id);
                 black_box(a.values.len())
             })
         });

@@ -10,12 +10,20 @@ fn bench(c: &mut Criterion) {
     let v =
         flexmc::model::vehicle::load("dispersions/vehicles/greensite-maxq.toml").expect("vehicle");
     c.bench_function("greensite: validate + derive", |b| {
-        b.iter(|| flexmc::model::vehicle::Vehicle::new(black_box(v.def.clone()), "g").unwrap())
+        b.iter(|| {
+            flexmc::model::vehicle::Vehicle::new(black_box(v.definition().clone()), "g").unwrap()
+        })
     });
     c.bench_function("greensite: assemble linear model (21 states)", |b| {
-        b.iter(|| assemble(black_box(&v), 0, LinearOptions::default()).unwrap())
+        b.iter(|| {
+            assemble(
+                &black_box(&v).condition(0).unwrap(),
+                LinearOptions::default(),
+            )
+            .unwrap()
+        })
     });
-    let m = assemble(&v, 0, LinearOptions::default()).unwrap();
+    let m = assemble(&v.condition(0).unwrap(), LinearOptions::default()).unwrap();
     let grid = response::log_grid_rad_s(0.01, 50.0, 2000);
     c.bench_function("greensite: dense LU response, 2000 frequencies", |b| {
         b.iter(|| {

@@ -16,16 +16,13 @@ fn bench(c: &mut Criterion) {
         "dispersions/vehicles/heavy-lift-maxq.toml",
     ] {
         let v = flexmc::model::vehicle::load(file).expect("vehicle");
-        let ctrl = flexmc::model::control::validate(&v, v.def.control.as_ref().expect("control"))
-            .expect("control");
+        let ctrl = v.control().expect("control").clone();
         g.bench_function(
-            format!("{}: all loops, full grid, eigenvalues", v.def.name),
+            format!("{}: all loops, full grid, eigenvalues", v.definition().name),
             |b| {
                 b.iter(|| {
                     analyze(
-                        black_box(&v),
-                        0,
-                        &ctrl,
+                        &black_box(&v).condition(0).unwrap().with_control(&ctrl),
                         BreakAt::Axes,
                         &GridOptions::default(),
                     )

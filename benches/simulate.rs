@@ -37,16 +37,36 @@ fn bench(c: &mut Criterion) {
     ] {
         let v = flexmc::model::vehicle::load(file).expect("vehicle");
         let def = wavelet_def(actuator);
-        g.bench_function(format!("{}: 10 s, RK4 1 ms", v.def.name), |b| {
-            b.iter(|| simulate(black_box(&v), 0, &def, "bench", Path::new(".")).unwrap())
+        g.bench_function(format!("{}: 10 s, RK4 1 ms", v.definition().name), |b| {
+            b.iter(|| {
+                simulate(
+                    &black_box(&v).condition(0).unwrap(),
+                    &def,
+                    "bench",
+                    Path::new("."),
+                )
+                .unwrap()
+            })
         });
         // The same at the paper's constant generalized mass (`exact` must
         // stay within 0.3 s on heavy-lift).
-        let mut paper = v.clone();
-        paper.def.model.fidelity = flexmc::schema::vehicle::Fidelity::Paper;
-        g.bench_function(format!("{}: 10 s, RK4 1 ms, paper", v.def.name), |b| {
-            b.iter(|| simulate(black_box(&paper), 0, &def, "bench", Path::new(".")).unwrap())
-        });
+        let paper = v
+            .clone()
+            .with_fidelity(flexmc::schema::vehicle::Fidelity::Paper);
+        g.bench_function(
+            format!("{}: 10 s, RK4 1 ms, paper", v.definition().name),
+            |b| {
+                b.iter(|| {
+                    simulate(
+                        &black_box(&paper).condition(0).unwrap(),
+                        &def,
+                        "bench",
+                        Path::new("."),
+                    )
+                    .unwrap()
+                })
+            },
+        );
     }
     // Time-varying: 10 s of the heavy-lift ascent flight from 75 s through
     // max q, knots every 0.1 s (and every trajectory/schedule row), against the same
@@ -58,7 +78,15 @@ fn bench(c: &mut Criterion) {
     let mut def = wavelet_def("e_center_pitch");
     let frozen = flight.tracked_vehicle_at(75.0).expect("vehicle at 75 s");
     g.bench_function("heavy-lift-ascent: 10 s frozen at 75 s, RK4 1 ms", |b| {
-        b.iter(|| simulate(black_box(&frozen), 0, &def, "bench", Path::new(".")).unwrap())
+        b.iter(|| {
+            simulate(
+                &black_box(&frozen).condition(0).unwrap(),
+                &def,
+                "bench",
+                Path::new("."),
+            )
+            .unwrap()
+        })
     });
     def.start_s = Some(75.0);
     g.bench_function(

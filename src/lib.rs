@@ -37,11 +37,11 @@
 //! ```
 //! use flexmc::frequency::loops::BreakAt;
 //! use flexmc::frequency::margins::{analyze, GridOptions};
-//! use flexmc::model::{control, vehicle};
+//! use flexmc::model::vehicle;
 //!
+//! // Validated on load: the vehicle, its flight conditions and its control system.
 //! let v = vehicle::load("dispersions/vehicles/greensite-maxq.toml")?;
-//! let ctrl = control::validate(&v, v.def.control.as_ref().expect("a [control] section"))?;
-//! let report = analyze(&v, 0, &ctrl, BreakAt::Axes, &GridOptions::default())?;
+//! let report = analyze(&v.condition("max-q")?, BreakAt::Axes, &GridOptions::default())?;
 //! for l in &report.loops {
 //!     let pm = l.classical.pm_deg.expect("a gain crossover");
 //!     assert!(pm > 30.0, "{}: PM {pm} deg", l.loop_name);

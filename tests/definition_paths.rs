@@ -47,7 +47,7 @@ fn definition(file: &str) -> VehicleFile {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
     flexmc::model::vehicle::load(&path)
         .unwrap_or_else(|e| panic!("{file}: {e}"))
-        .def
+        .into_definition()
 }
 
 #[test]

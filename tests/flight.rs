@@ -86,8 +86,13 @@ fn flight_file(dir: &Path, name: &str, states: &[(f64, PathBuf)]) -> PathBuf {
 
 /// Every margin the analysis reports (loops, disk, mode peaks), in order.
 fn margins(v: &Vehicle) -> Vec<f64> {
-    let ctrl = flexmc::model::control::validate(v, v.def.control.as_ref().unwrap()).unwrap();
-    let r = analyze(v, 0, &ctrl, Default::default(), &GridOptions::default()).unwrap();
+    let ctrl = v.control().unwrap().clone();
+    let r = analyze(
+        &v.condition(0).unwrap().with_control(&ctrl),
+        Default::default(),
+        &GridOptions::default(),
+    )
+    .unwrap();
     let mut out = Vec::new();
     for l in &r.loops {
         let c = &l.classical;
@@ -123,8 +128,8 @@ fn at_a_mass_state_time_the_flight_is_that_state_bit_for_bit() {
     for (t, p) in &states {
         let (a, b) = (f.vehicle_at(*t).unwrap(), load(p).unwrap());
         let (la, lb) = (
-            assemble(&a, 0, LinearOptions::default()).unwrap(),
-            assemble(&b, 0, LinearOptions::default()).unwrap(),
+            assemble(&a.condition(0).unwrap(), LinearOptions::default()).unwrap(),
+            assemble(&b.condition(0).unwrap(), LinearOptions::default()).unwrap(),
         );
         // The same matrices up to the sign of a modal coordinate (tracking aligns each
         // state's mode signs with the first state's), bit for bit in magnitude.
@@ -418,8 +423,8 @@ fn a_trajectory_table_sets_the_condition_at_every_time() {
     let table = write_table("traj.csv", header, &rows);
     let f = Flight::load(&flight("traj", &table)).unwrap();
     let v = f.vehicle_at(2.5).unwrap();
-    assert_eq!(v.def.conditions.len(), 1);
-    let c = &v.def.conditions[0];
+    assert_eq!(v.definition().conditions.len(), 1);
+    let c = &v.definition().conditions[0];
     let aero = c.aero.as_ref().unwrap();
     assert_eq!(
         (c.velocity_m_s, c.dynamic_pressure_pa, c.axial_force_other_n),
@@ -742,8 +747,12 @@ fn a_gain_schedule_sets_the_gains_at_every_time() {
     let plain = flight_file(&dir, "plain", &states);
     let base = Flight::load(&plain).unwrap();
     let v5 = base.vehicle_at(5.0).unwrap();
-    let kp0 = v5.def.control.as_ref().unwrap().loops[0].kp;
-    let axis = format!("{:?}", v5.def.control.as_ref().unwrap().loops[0].axis).to_lowercase();
+    let kp0 = v5.definition().control.as_ref().unwrap().loops[0].kp;
+    let axis = format!(
+        "{:?}",
+        v5.definition().control.as_ref().unwrap().loops[0].axis
+    )
+    .to_lowercase();
     let (ka, kb) = (0.8 * kp0, 1.3 * kp0);
     let with_schedule = |name: &str, table: &str| {
         let csv = dir.join(format!("{name}.csv"));
@@ -767,17 +776,17 @@ fn a_gain_schedule_sets_the_gains_at_every_time() {
     .unwrap();
     let v = fl.vehicle_at(5.0).unwrap();
     assert_eq!(
-        v.def.control.as_ref().unwrap().loops[0].kp,
+        v.definition().control.as_ref().unwrap().loops[0].kp,
         0.5 * ka + 0.5 * kb
     );
-    let mut by_hand = v5.def.clone();
+    let mut by_hand = v5.definition().clone();
     by_hand.control.as_mut().unwrap().loops[0].kp = 0.5 * ka + 0.5 * kb;
     let by_hand = Vehicle::new(by_hand, "by hand".to_string()).unwrap();
     let (a, b) = (margins(&v), margins(&by_hand));
     assert_eq!(a, b);
     assert_ne!(a, margins(&v5), "the schedule changed the margins");
     // On dynamic pressure: the condition's q (constant here) at the rows' midpoint.
-    let q = v5.def.conditions[0].dynamic_pressure_pa;
+    let q = v5.definition().conditions[0].dynamic_pressure_pa;
     let fq = with_schedule(
         "q",
         &format!(
@@ -787,7 +796,15 @@ fn a_gain_schedule_sets_the_gains_at_every_time() {
         ),
     )
     .unwrap();
-    let kq = fq.vehicle_at(5.0).unwrap().def.control.unwrap().loops[0].kp;
+    let kq = fq
+        .vehicle_at(5.0)
+        .unwrap()
+        .definition()
+        .control
+        .as_ref()
+        .unwrap()
+        .loops[0]
+        .kp;
     assert!((kq - 0.5 * (ka + kb)).abs() <= 1e-12 * kq.abs(), "{kq}");
     let e = with_schedule("bad", "t_s,control.loops[sideways].kp\n0,1\n10,2\n")
         .unwrap_err()
@@ -853,7 +870,7 @@ fn aero_coefficients_follow_mach_along_the_trajectory() {
     let f = flight("ok", &traj, &aero).unwrap();
     for (t, cn, cp) in [(2.5, 11.0, 1.875), (5.0, 11.75, 1.9125)] {
         let v = f.vehicle_at(t).unwrap();
-        let ae = v.def.conditions[0].aero.clone().unwrap();
+        let ae = v.definition().conditions[0].aero.clone().unwrap();
         let (got_cn, got_cp) = (ae.cn_alpha.unwrap(), ae.cp_m.unwrap()[0]);
         println!("t = {t} s: cn_alpha {got_cn} (by hand {cn}), cp_x {got_cp} (by hand {cp})");
         assert!((got_cn - cn).abs() <= 1e-12 * cn && (got_cp - cp).abs() <= 1e-12 * cp);
@@ -1022,7 +1039,7 @@ fn trajectory_columns_set_the_thrust_and_the_aero_matrices() {
     )
     .unwrap();
     let v = f.vehicle_at(5.0).unwrap();
-    assert_eq!(v.def.effectors[0].thrust_n, Some(1.52e6 * 0.75));
+    assert_eq!(v.definition().effectors[0].thrust_n, Some(1.52e6 * 0.75));
     assert_eq!(bits(&v), bits(&by_hand(1.52e6 * 0.75, 1.0e5)));
     // Both columns matter: without either number the margins differ.
     assert_ne!(bits(&v), bits(&by_hand(1.52e6 * 0.75, 0.0)));

@@ -38,7 +38,7 @@ const J: f64 = 4.0e6;
 fn rigid_vehicle_massless_nozzle_is_double_integrator() {
     // θ/δ = −T l_c / (J s²) (sign: +δ about +y tilts the thrust up at the tail, nose down).
     let v = build(rigid(80_000.0, J, LC, 1e-6, 0.5, 1e-6, T));
-    let m = assemble(&v, 0, LinearOptions::default()).unwrap();
+    let m = assemble(&v.condition(0).unwrap(), LinearOptions::default()).unwrap();
     for w in [0.05, 0.7, 3.0, 40.0] {
         let s = C::new(0.0, w);
         let expect = -T * LC / (v.j_total[(1, 1)] * s * s);
@@ -56,7 +56,7 @@ fn rigid_vehicle_massless_nozzle_is_double_integrator() {
 fn tail_wags_dog_zero_pair() {
     let (m_e, l_e, i_e_cm) = (1500.0, 1.2, 1800.0);
     let v = build(paper(rigid(80_000.0, J, LC, m_e, l_e, i_e_cm, T)));
-    let m = assemble(&v, 0, LinearOptions::default()).unwrap();
+    let m = assemble(&v.condition(0).unwrap(), LinearOptions::default()).unwrap();
     let l_c = -v.effectors[0].r_g.x; // gimbal aft of the integrated CM
     let i_e = i_e_cm + m_e * l_e * l_e; // about the gimbal
     let c = i_e + m_e * l_e * l_c;
@@ -102,8 +102,7 @@ fn aero_unstable_poles_at_plus_minus_sqrt_mu_alpha() {
     let mu_a = n_alpha * l_alpha / jt;
     // Locked nozzle: pitch is J θ̈ = N_α l_α θ, poles ±√μ_α exactly.
     let locked = assemble(
-        &v,
-        0,
+        &v.condition(0).unwrap(),
         LinearOptions {
             lock_effectors: true,
         },
@@ -117,7 +116,7 @@ fn aero_unstable_poles_at_plus_minus_sqrt_mu_alpha() {
         .iter()
         .any(|z| (z.re + mu_a.sqrt()).abs() < 1e-9 && z.im.abs() < 1e-9));
     // Free nozzle: θ/δ = −(T l_c + c s²)/(J s² − N_α l_α).
-    let m = assemble(&v, 0, LinearOptions::default()).unwrap();
+    let m = assemble(&v.condition(0).unwrap(), LinearOptions::default()).unwrap();
     let l_c = -v.effectors[0].r_g.x;
     let c = 1800.0 + 1500.0 * 1.2 * 1.2 + 1500.0 * 1.2 * l_c;
     for w in [0.05, 1.0, 8.0] {
@@ -150,8 +149,7 @@ fn greensite_open_loop_poles() {
     assert!((v.j_total[(1, 1)] - 3.28e6).abs() < 1e-3);
     assert!((v.cm_struct.x - 9.84).abs() < 1e-9);
     let m = assemble(
-        &v,
-        0,
+        &v.condition(0).unwrap(),
         LinearOptions {
             lock_effectors: true,
         },
@@ -171,7 +169,18 @@ fn greensite_open_loop_poles() {
     let mu_alpha = na * la / ii;
     // The file's N_α reproduces the published μ_α = 3.3818 (its 1.07e6 is rounded).
     assert!((mu_alpha - 3.3818).abs() < 1e-9, "μ_α = {mu_alpha}");
-    assert!((v.def.conditions[0].aero.as_ref().unwrap().cn_alpha.unwrap() * 8e5 - na).abs() < 1e-6);
+    assert!(
+        (v.definition().conditions[0]
+            .aero
+            .as_ref()
+            .unwrap()
+            .cn_alpha
+            .unwrap()
+            * 8e5
+            - na)
+            .abs()
+            < 1e-6
+    );
     assert!((mu_alpha.sqrt() - 1.84).abs() / 1.84 < 1e-3);
     let cubic = |s: f64| {
         ii * mm * s.powi(3) + ii * na / vel * s * s - na * la * mm * s + na * la * mm * a / vel
@@ -208,13 +217,12 @@ fn greensite_open_loop_poles() {
         assert!((-b.re / b.norm() - 0.005).abs() < 1e-6);
     }
     // Without the drift term (angle-only aero, V → ∞) the pole is √μ_α = 1.839.
-    let mut def2 = v.def.clone();
+    let mut def2 = v.definition().clone();
     def2.conditions[0].velocity_m_s = 1e12;
     let v2 = build(def2);
     let p2 = poles(
         &assemble(
-            &v2,
-            0,
+            &v2.condition(0).unwrap(),
             LinearOptions {
                 lock_effectors: true,
             },

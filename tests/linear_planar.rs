@@ -372,7 +372,7 @@ fn grid() -> Vec<f64> {
 
 fn flexmc_response(def: VehicleFile) -> Vec<C> {
     let v = build(def);
-    let m = assemble(&v, 0, LinearOptions::default()).unwrap();
+    let m = assemble(&v.condition(0).unwrap(), LinearOptions::default()).unwrap();
     let out = m.output_index("rg_y_rad_s").unwrap();
     let inp = m.input_index("n1_pitch_torque_n_m").unwrap();
     grid()
@@ -418,7 +418,7 @@ fn planar_lagrangian_matches_3axis_model() {
 fn yaw_channel_is_decoupled_for_planar_parameterization() {
     let p = data();
     let v = build(vehicle3d(&p, 0.0));
-    let m = assemble(&v, 0, LinearOptions::default()).unwrap();
+    let m = assemble(&v.condition(0).unwrap(), LinearOptions::default()).unwrap();
     let inp = m.input_index("n1_pitch_torque_n_m").unwrap();
     let yaw = m.output_index("rg_z_rad_s").unwrap();
     let roll = m.output_index("rg_x_rad_s").unwrap();

@@ -19,7 +19,7 @@ fn greensite() -> VehicleFile {
 #[test]
 fn axisymmetric_vehicle_has_identical_pitch_and_yaw() {
     let v = build(greensite());
-    let m = assemble(&v, 0, LinearOptions::default()).unwrap();
+    let m = assemble(&v.condition(0).unwrap(), LinearOptions::default()).unwrap();
     let (up, uy) = (
         m.input_index("engine_pitch_torque_n_m").unwrap(),
         m.input_index("engine_yaw_torque_n_m").unwrap(),
@@ -66,7 +66,7 @@ fn offset_canted_nozzle_couples_roll_with_hand_calculated_sign_and_size() {
     e.hinge_axes = vec![[0.0, 1.0, 0.0], [a2.x, a2.y, a2.z]];
     e.hinge_names = vec!["rock".into(), "tilt".into()];
     let v = build(def);
-    let m = assemble(&v, 0, LinearOptions::default()).unwrap();
+    let m = assemble(&v.condition(0).unwrap(), LinearOptions::default()).unwrap();
     let (sx, sz, st) = (
         m.state_index("roll_rad").unwrap(),
         m.state_index("yaw_rad").unwrap(),
@@ -252,10 +252,15 @@ fn inconsistent_generalized_mass_is_reported() {
 
 #[test]
 fn moving_the_structural_origin_changes_nothing() {
-    let a = assemble(&build(small_vehicle([0.0; 3])), 0, LinearOptions::default()).unwrap();
+    let a = assemble(
+        &(&build(small_vehicle([0.0; 3]))).condition(0).unwrap(),
+        LinearOptions::default(),
+    )
+    .unwrap();
     let b = assemble(
-        &build(small_vehicle([7.0, -2.0, 3.5])),
-        0,
+        &(&build(small_vehicle([7.0, -2.0, 3.5])))
+            .condition(0)
+            .unwrap(),
         LinearOptions::default(),
     )
     .unwrap();
@@ -274,7 +279,7 @@ fn moving_the_structural_origin_changes_nothing() {
 #[test]
 fn generalized_mass_is_symmetric_positive_definite() {
     for def in [small_vehicle([0.0; 3]), greensite()] {
-        let m = assemble(&build(def), 0, LinearOptions::default()).unwrap();
+        let m = assemble(&build(def).condition(0).unwrap(), LinearOptions::default()).unwrap();
         // The momenta (12), (18), (20), (23), (29) give a symmetric matrix.
         assert!((&m.e - m.e.transpose()).abs().max() <= 1e-12 * m.e.abs().max());
         assert!(m.mass.clone().cholesky().is_some());
@@ -309,7 +314,7 @@ fn cm_accelerometer_reads_side_force_over_mass() {
         position_m: Some([cm.x, cm.y, cm.z]),
     });
     let v = build(def);
-    let m = assemble(&v, 0, LinearOptions::default()).unwrap();
+    let m = assemble(&v.condition(0).unwrap(), LinearOptions::default()).unwrap();
     let (az, ax) = (
         m.output_index("acc_z_m_s2").unwrap(),
         m.output_index("acc_x_m_s2").unwrap(),
@@ -348,7 +353,7 @@ fn tilted_accelerometer_sees_axial_acceleration_through_the_local_rotation() {
         position_m: None,
     });
     let v = build(def);
-    let m = assemble(&v, 0, LinearOptions::default()).unwrap();
+    let m = assemble(&v.condition(0).unwrap(), LinearOptions::default()).unwrap();
     let a = m.accel_b.x;
     assert!(a > 0.0);
     let y = m.output_index("acc0_z_m_s2").unwrap();
@@ -384,9 +389,10 @@ fn assemble_standard_is_assemble_then_standard() {
         "dispersions/vehicles/heavy-lift-maxq.toml",
     ] {
         let v = flexmc::model::vehicle::load(file).unwrap();
-        let m = assemble(&v, 0, LinearOptions::default()).unwrap();
+        let m = assemble(&v.condition(0).unwrap(), LinearOptions::default()).unwrap();
         let ss = m.standard().unwrap();
-        let (m2, ss2) = assemble_standard(&v, 0, LinearOptions::default()).unwrap();
+        let (m2, ss2) =
+            assemble_standard(&v.condition(0).unwrap(), LinearOptions::default()).unwrap();
         for (x, y) in [
             (&m.e, &m2.e),
             (&m.a, &m2.a),

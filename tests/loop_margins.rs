@@ -404,11 +404,9 @@ fn heavy_lift_exported_loop_gives_the_vehicle_margins() {
     assert_eq!(code, 0, "{err}");
     println!("{out}");
     let v = flexmc::model::vehicle::load(vehicle).unwrap();
-    let ctrl = flexmc::model::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+    let ctrl = v.control().unwrap().clone();
     let want = analyze_with_delays(
-        &v,
-        0,
-        &ctrl,
+        &v.condition(0).unwrap().with_control(&ctrl),
         flexmc::frequency::loops::BreakAt::Axes,
         &GridOptions::default(),
         DelayModel::Pade(ctrl.pade_order),

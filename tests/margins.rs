@@ -23,7 +23,7 @@ fn greensite() -> Vehicle {
 }
 
 fn greensite_control(v: &Vehicle) -> ControlSystem {
-    validate(v, v.def.control.as_ref().unwrap()).unwrap()
+    v.control().unwrap().clone()
 }
 
 fn log_grid(w0: f64, w1: f64, n: usize) -> Vec<f64> {
@@ -176,9 +176,13 @@ fn conditionally_stable_rigid_vehicle_with_pd_and_actuator() {
         (kp + kd * s) * mu_c / (s * s - mu_a) * (wa * wa) / (s * s + 2.0 * za * wa * s + wa * wa)
             * servo
     };
-    let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+    let ctrl = v.control().unwrap().clone();
     // The pipeline's loop equals the closed form (negligible nozzle inertia).
-    let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Exact).unwrap();
+    let sys = LoopSystem::build(
+        &v.condition(0).unwrap().with_control(&ctrl),
+        DelayModel::Exact,
+    )
+    .unwrap();
     for w in [0.3, 2.0, 15.0] {
         let got = sys.loop_response(w, BreakAt::Axes, 0).unwrap();
         assert!(
@@ -187,7 +191,12 @@ fn conditionally_stable_rigid_vehicle_with_pd_and_actuator() {
             lform(w)
         );
     }
-    let r = analyze(&v, 0, &ctrl, BreakAt::Axes, &GridOptions::default()).unwrap();
+    let r = analyze(
+        &v.condition(0).unwrap().with_control(&ctrl),
+        BreakAt::Axes,
+        &GridOptions::default(),
+    )
+    .unwrap();
     let m = &r.loops[0].classical;
     let gm_low = 20.0 * (kp * mu_c / mu_a).log10();
     let w_pc = bisect(|w| lform(w).im, 10.0, 39.0); // ≈ √(ω_a² − 2ζω_a K_p/K_d) with the stiff servo's tiny lag
@@ -290,7 +299,11 @@ fn disk_margin_published_mimo_example() {
 fn schur_kernel_matches_dense_complex_solve() {
     let v = greensite();
     let ctrl = greensite_control(&v);
-    let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Exact).unwrap();
+    let sys = LoopSystem::build(
+        &v.condition(0).unwrap().with_control(&ctrl),
+        DelayModel::Exact,
+    )
+    .unwrap();
     let o = &sys.open;
     let n = o.n_states();
     let mut worst: f64 = 0.0;
@@ -336,7 +349,11 @@ fn schur_kernel_matches_dense_complex_solve() {
 fn margins_are_consistent_with_closed_loop_eigenvalues() {
     let v = greensite();
     let ctrl = greensite_control(&v);
-    let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Pade(4)).unwrap();
+    let sys = LoopSystem::build(
+        &v.condition(0).unwrap().with_control(&ctrl),
+        DelayModel::Pade(4),
+    )
+    .unwrap();
     let grid = analysis_grid(&sys, &GridOptions::default()).unwrap();
     let m = siso_margins(|w| sys.loop_response(w, BreakAt::Axes, 0), &grid, 1e-6).unwrap();
     let nearest = |factor: C, w: f64| {
@@ -426,15 +443,15 @@ fn lightly_damped_mode_between_grid_points_is_found() {
 #[test]
 fn closed_loop_equals_hand_assembly_and_sensitivity_identity() {
     let v = greensite();
-    let mut def = v.def.control.clone().unwrap();
+    let mut def = v.definition().control.clone().unwrap();
     // No filters or delays: the hand assembly is τ = K_a(δ_c − δ) − C_a δ̇ with
     // δ_c = −mix (k_p θ̂ + k_d ω̂).
     for l in &mut def.loops {
         l.command_filter.clear();
         l.delay_s = 0.0;
     }
-    let ctrl = validate(&v, &def).unwrap();
-    let plant = assemble(&v, 0, LinearOptions::default()).unwrap();
+    let ctrl = v.control_for(&def).unwrap();
+    let plant = assemble(&v.condition(0).unwrap(), LinearOptions::default()).unwrap();
     let ss = plant.standard().unwrap();
     let n = plant.n_states();
     let mut kx = DMatrix::zeros(plant.inputs.len(), n);
@@ -458,7 +475,11 @@ fn closed_loop_equals_hand_assembly_and_sensitivity_identity() {
     }
     let hand = &ss.a + &ss.b * kx;
     let mut e_hand: Vec<C> = hand.complex_eigenvalues().iter().copied().collect();
-    let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Pade(4)).unwrap();
+    let sys = LoopSystem::build(
+        &v.condition(0).unwrap().with_control(&ctrl),
+        DelayModel::Pade(4),
+    )
+    .unwrap();
     let mut e_sys: Vec<C> = sys
         .closed_loop_real()
         .unwrap()
@@ -554,11 +575,19 @@ fn pade_closed_loop_from_the_exact_system_matches_a_pade_build() {
         "dispersions/vehicles/heavy-lift-prestaging.toml",
     ] {
         let v = flexmc::model::vehicle::load(file).unwrap();
-        let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+        let ctrl = v.control().unwrap().clone();
         for order in [1, ctrl.pade_order] {
-            let exact = LoopSystem::build(&v, 0, &ctrl, DelayModel::Exact).unwrap();
+            let exact = LoopSystem::build(
+                &v.condition(0).unwrap().with_control(&ctrl),
+                DelayModel::Exact,
+            )
+            .unwrap();
             let (a1, left_out) = exact.closed_loop_pade_real(order).unwrap();
-            let pade = LoopSystem::build(&v, 0, &ctrl, DelayModel::Pade(order)).unwrap();
+            let pade = LoopSystem::build(
+                &v.condition(0).unwrap().with_control(&ctrl),
+                DelayModel::Pade(order),
+            )
+            .unwrap();
             let a2 = pade.closed_loop_real().unwrap();
             assert_eq!(a1.nrows() + left_out.len(), a2.nrows(), "{file}");
             if file.contains("heavy-lift") {
@@ -609,7 +638,12 @@ fn pade_closed_loop_from_the_exact_system_matches_a_pade_build() {
 fn greensite_nominal_margins_meet_heritage_criteria() {
     let v = greensite();
     let ctrl = greensite_control(&v);
-    let r = analyze(&v, 0, &ctrl, BreakAt::Axes, &GridOptions::default()).unwrap();
+    let r = analyze(
+        &v.condition(0).unwrap().with_control(&ctrl),
+        BreakAt::Axes,
+        &GridOptions::default(),
+    )
+    .unwrap();
     assert!(r.eigen.stable);
     for l in &r.loops {
         let c = &l.classical;
@@ -639,7 +673,7 @@ fn greensite_text() -> String {
 fn control_error(text: &str) -> String {
     let def = parse_toml(text, "g.toml").unwrap();
     let v = Vehicle::new(def, "g.toml").unwrap();
-    validate(&v, v.def.control.as_ref().unwrap())
+    v.control_for(v.definition().control.as_ref().unwrap())
         .unwrap_err()
         .to_string()
 }
@@ -696,8 +730,18 @@ fn breaking_at_actuators_matches_axes_for_one_to_one_mixing() {
     // the loop broken at the actuator command is the same loop.
     let v = greensite();
     let ctrl = greensite_control(&v);
-    let a = analyze(&v, 0, &ctrl, BreakAt::Axes, &GridOptions::default()).unwrap();
-    let b = analyze(&v, 0, &ctrl, BreakAt::Actuators, &GridOptions::default()).unwrap();
+    let a = analyze(
+        &v.condition(0).unwrap().with_control(&ctrl),
+        BreakAt::Axes,
+        &GridOptions::default(),
+    )
+    .unwrap();
+    let b = analyze(
+        &v.condition(0).unwrap().with_control(&ctrl),
+        BreakAt::Actuators,
+        &GridOptions::default(),
+    )
+    .unwrap();
     assert_eq!(b.loops[0].loop_name, "engine_pitch");
     for (x, y) in a.loops.iter().zip(&b.loops) {
         assert!((x.classical.pm_deg.unwrap() - y.classical.pm_deg.unwrap()).abs() < 1e-6);
@@ -867,8 +911,12 @@ fn block_diagonal_kernel_size_sweep_against_dense_solve() {
 fn mode_coupling_matches_its_definition_by_dense_solve() {
     for file in ["heavy-lift-maxq", "fin-missile"] {
         let v = flexmc::model::vehicle::load(format!("dispersions/vehicles/{file}.toml")).unwrap();
-        let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
-        let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Exact).unwrap();
+        let ctrl = v.control().unwrap().clone();
+        let sys = LoopSystem::build(
+            &v.condition(0).unwrap().with_control(&ctrl),
+            DelayModel::Exact,
+        )
+        .unwrap();
         assert!(sys.fast_loop(BreakAt::Axes).is_some(), "{file}");
         let o = &sys.open;
         let (n, nl, na) = (o.n_states(), sys.n_loops(), sys.n_actuators());
@@ -923,8 +971,12 @@ fn mode_coupling_matches_its_definition_by_dense_solve() {
 fn multiloop_disk_margin_search_matches_exhaustive_mu() {
     for file in ["heavy-lift-maxq", "fin-missile", "greensite-maxq"] {
         let v = flexmc::model::vehicle::load(format!("dispersions/vehicles/{file}.toml")).unwrap();
-        let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
-        let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Exact).unwrap();
+        let ctrl = v.control().unwrap().clone();
+        let sys = LoopSystem::build(
+            &v.condition(0).unwrap().with_control(&ctrl),
+            DelayModel::Exact,
+        )
+        .unwrap();
         let grid = analysis_grid(&sys, &GridOptions::default()).unwrap();
         let mats: Vec<DMatrix<C>> = grid
             .iter()
@@ -963,8 +1015,13 @@ fn multiloop_disk_margin_search_matches_exhaustive_mu() {
 #[test]
 fn heavy_lift_modes_couple_into_their_own_axis_only() {
     let v = flexmc::model::vehicle::load("dispersions/vehicles/heavy-lift-maxq.toml").unwrap();
-    let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
-    let r = analyze(&v, 0, &ctrl, BreakAt::Axes, &GridOptions::default()).unwrap();
+    let ctrl = v.control().unwrap().clone();
+    let r = analyze(
+        &v.condition(0).unwrap().with_control(&ctrl),
+        BreakAt::Axes,
+        &GridOptions::default(),
+    )
+    .unwrap();
     let mut counts = BTreeMap::new();
     for m in &r.modes {
         let coupled = m.class != ModeClass::NotCoupled;
@@ -1000,8 +1057,12 @@ fn shipped_vehicles_use_the_fast_kernel_and_it_matches_dense_solves() {
         "heavy-lift-prestaging",
     ] {
         let v = load(format!("dispersions/vehicles/{file}.toml")).unwrap();
-        let ctrl = validate(&v, v.def.control.as_ref().unwrap()).unwrap();
-        let sys = LoopSystem::build(&v, 0, &ctrl, DelayModel::Exact).unwrap();
+        let ctrl = v.control().unwrap().clone();
+        let sys = LoopSystem::build(
+            &v.condition(0).unwrap().with_control(&ctrl),
+            DelayModel::Exact,
+        )
+        .unwrap();
         let fast = sys.fast_loop(BreakAt::Axes).expect("fast path rejected");
         let o = &sys.open;
         let (n, nl, na) = (o.n_states(), sys.n_loops(), sys.n_actuators());

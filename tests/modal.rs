@@ -184,31 +184,36 @@ fn vehicle_with(name: &str, fem_file: &Path, edits: &[(&str, &str)]) -> PathBuf 
 /// relative, shapes relative to each mode's largest entry, linear-model rows
 /// relative to their largest entry, margins relative).
 fn differences(a: &Vehicle, b: &Vehicle) -> (f64, f64, f64, f64) {
-    assert_eq!(a.def.modes.len(), b.def.modes.len());
+    assert_eq!(a.definition().modes.len(), b.definition().modes.len());
     let df = a
-        .def
+        .definition()
         .modes
         .iter()
-        .zip(&b.def.modes)
+        .zip(&b.definition().modes)
         .map(|(x, y)| (x.freq_hz - y.freq_hz).abs() / y.freq_hz)
         .fold(0.0, f64::max);
     let mut ds: f64 = 0.0;
-    for k in 0..b.def.modes.len() {
+    for k in 0..b.definition().modes.len() {
         let big = b
-            .def
+            .definition()
             .gridpoints
             .iter()
             .flat_map(|g| g.phi.iter().chain(&g.psi).map(move |r| r[k].abs()))
             .fold(0.0, f64::max);
-        for (ga, gb) in a.def.gridpoints.iter().zip(&b.def.gridpoints) {
+        for (ga, gb) in a
+            .definition()
+            .gridpoints
+            .iter()
+            .zip(&b.definition().gridpoints)
+        {
             for (ra, rb) in ga.phi.iter().zip(&gb.phi).chain(ga.psi.iter().zip(&gb.psi)) {
                 ds = ds.max((ra[k] - rb[k]).abs() / big);
             }
         }
     }
     let (la, lb) = (
-        assemble(a, 0, LinearOptions::default()).unwrap(),
-        assemble(b, 0, LinearOptions::default()).unwrap(),
+        assemble(&a.condition(0).unwrap(), LinearOptions::default()).unwrap(),
+        assemble(&b.condition(0).unwrap(), LinearOptions::default()).unwrap(),
     );
     let mut dl: f64 = 0.0;
     for (x, y) in [
@@ -229,8 +234,13 @@ fn differences(a: &Vehicle, b: &Vehicle) -> (f64, f64, f64, f64) {
         }
     }
     let margins = |v: &Vehicle| {
-        let ctrl = flexmc::model::control::validate(v, v.def.control.as_ref().unwrap()).unwrap();
-        let r = analyze(v, 0, &ctrl, Default::default(), &GridOptions::default()).unwrap();
+        let ctrl = v.control().unwrap().clone();
+        let r = analyze(
+            &v.condition(0).unwrap().with_control(&ctrl),
+            Default::default(),
+            &GridOptions::default(),
+        )
+        .unwrap();
         let mut out = Vec::new();
         for l in &r.loops {
             out.extend(
@@ -282,7 +292,7 @@ fn shipped_punch_file_in_inches_and_slinch_x_aft_gives_back_the_beam_vehicle() {
     // Not vacuous: the FEM numbers are not SI numbers, and the frame is turned.
     let m = flexmc::schema::nastran::parse_punch(&text, "x.pch").unwrap();
     let imu = m.modes[6].grids[&205];
-    let g = &beam.def.gridpoints[4];
+    let g = &beam.definition().gridpoints[4];
     assert!((imu[2] / g.phi[2][0] + slinch().sqrt()).abs() < 1e-5 * slinch().sqrt());
 }
 
@@ -304,16 +314,16 @@ fn f06_with_max_normalization_and_page_breaks_inside_tables_gives_back_the_beam_
     );
     let kept = load(&p).unwrap();
     assert!(kept
-        .def
+        .definition()
         .modes
         .iter()
         .all(|m| (m.gen_mass - 1.0).abs() > 1e-3));
     let (la, lb) = (
-        assemble(&kept, 0, LinearOptions::default())
+        assemble(&kept.condition(0).unwrap(), LinearOptions::default())
             .unwrap()
             .standard()
             .unwrap(),
-        assemble(&beam, 0, LinearOptions::default())
+        assemble(&beam.condition(0).unwrap(), LinearOptions::default())
             .unwrap()
             .standard()
             .unwrap(),
@@ -392,7 +402,10 @@ fn rigid_body_modes_are_removed_and_reported_and_selections_keep_what_they_say()
     let shipped = Path::new(SHIPPED_PUNCH).canonicalize().unwrap();
     // A band and a list.
     let all = load(FEM_VEHICLE).unwrap();
-    let (f3, f6) = (all.def.modes[2].freq_hz, all.def.modes[5].freq_hz);
+    let (f3, f6) = (
+        all.definition().modes[2].freq_hz,
+        all.definition().modes[5].freq_hz,
+    );
     let band = format!("[{}, {}]", f3 * 0.999, f6 * 1.001);
     let v = load(vehicle_with(
         "band",
@@ -400,8 +413,8 @@ fn rigid_body_modes_are_removed_and_reported_and_selections_keep_what_they_say()
         &[("count", ""), ("band_hz", &band)],
     ))
     .unwrap();
-    assert_eq!(v.def.modes.len(), 4);
-    assert_eq!(v.def.modes[0].name, all.def.modes[2].name);
+    assert_eq!(v.definition().modes.len(), 4);
+    assert_eq!(v.definition().modes[0].name, all.definition().modes[2].name);
     let v = load(vehicle_with(
         "ids",
         &shipped,
@@ -409,7 +422,7 @@ fn rigid_body_modes_are_removed_and_reported_and_selections_keep_what_they_say()
     ))
     .unwrap();
     assert_eq!(
-        v.def
+        v.definition()
             .modes
             .iter()
             .map(|m| m.name.as_str())
@@ -423,8 +436,8 @@ fn rigid_body_modes_are_removed_and_reported_and_selections_keep_what_they_say()
         &[("damping_table", "[[8, 0.03]]")],
     ))
     .unwrap();
-    assert_eq!(v.def.modes[1].damping, 0.03);
-    assert_eq!(v.def.modes[0].damping, 0.01);
+    assert_eq!(v.definition().modes[1].damping, 0.03);
+    assert_eq!(v.definition().modes[0].damping, 0.01);
 }
 
 /// Each refusal names the file and the field, line, grid or mode.
@@ -753,5 +766,5 @@ fn neutral_csv_table_gives_back_the_beam_vehicle() {
     let (df, ds, dl, dm) = differences(&v, &load(BEAM_VEHICLE).unwrap());
     println!("neutral CSV (full precision): frequencies {df:.1e}, shapes {ds:.1e}, linear model {dl:.1e}, margins {dm:.1e}");
     assert!(df < 1e-12 && ds < 1e-12 && dl < 1e-9 && dm < 1e-9);
-    assert!(v.def.modes.iter().all(|m| m.damping == 0.01));
+    assert!(v.definition().modes.iter().all(|m| m.damping == 0.01));
 }

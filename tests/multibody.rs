@@ -391,7 +391,8 @@ fn flexmc_run(
     every: usize,
 ) -> Vec<[f64; 10]> {
     let v = common::build(case.vehicle(fidelity));
-    let mut p = NonlinearPlant::new(&v, 0, &NonlinearOptions::default()).unwrap();
+    let mut p =
+        NonlinearPlant::new(&v.condition(0).unwrap(), &NonlinearOptions::default()).unwrap();
     let mut x = p.trim();
     let xw = p.xw();
     let nh = p.n_hinge();

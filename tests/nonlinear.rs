@@ -76,12 +76,11 @@ fn finite_difference_jacobian_equals_the_analytic_linear_model() {
     use flexmc::schema::vehicle::Fidelity;
     for fidelity in [Fidelity::Exact, Fidelity::Paper] {
         println!("fidelity {fidelity:?}:");
-        let mut v = every_element();
-        v.def.model.fidelity = fidelity;
+        let v = every_element().with_fidelity(fidelity);
         jacobian_check(&v);
         // Not vacuous: the model has accelerometer (feed-through) terms too.
         assert!(
-            assemble(&v, 0, LinearOptions::default())
+            assemble(&v.condition(0).unwrap(), LinearOptions::default())
                 .unwrap()
                 .d
                 .abs()
@@ -117,7 +116,7 @@ fn finite_difference_jacobian_with_a_lateral_thrust_acceleration() {
         })
         .collect();
     let v = common::build(def);
-    let a_b = thrust_accel(&v, 0);
+    let a_b = thrust_accel(&v.condition(0).unwrap());
     let e = &v.effectors[0];
     let along_axis = e.r_e.cross(&a_b).dot(&Vector3::x()) * e.mass;
     println!("field moment along the nozzle axis {along_axis:.3e} N m (a_B = {a_b:?})");
@@ -127,9 +126,10 @@ fn finite_difference_jacobian_with_a_lateral_thrust_acceleration() {
 
 fn jacobian_check(v: &Vehicle) {
     let v = v.clone();
-    let lin = assemble(&v, 0, LinearOptions::default()).unwrap();
+    let lin = assemble(&v.condition(0).unwrap(), LinearOptions::default()).unwrap();
     let ss = lin.standard().unwrap();
-    let mut p = NonlinearPlant::new(&v, 0, &NonlinearOptions::default()).unwrap();
+    let mut p =
+        NonlinearPlant::new(&v.condition(0).unwrap(), &NonlinearOptions::default()).unwrap();
     let n = lin.n_states();
     let nu = lin.inputs.len();
     let ny = lin.outputs.len();
@@ -137,7 +137,7 @@ fn jacobian_check(v: &Vehicle) {
     let x0 = vec![0.0; n];
     // Trim: the servos hold each nozzle's weight in the acceleration field,
     // τ0 = Hᵀ (m r_e × a_B) (the linear model leaves such constants out).
-    let a_b = thrust_accel(&v, 0);
+    let a_b = thrust_accel(&v.condition(0).unwrap());
     let mut u0 = Vec::new();
     for e in &v.effectors {
         let hold = e.mass * e.r_e.cross(&a_b);
@@ -265,7 +265,7 @@ fn drifts(p: &mut NonlinearPlant, states: &[Vec<f64>]) -> (f64, f64) {
 /// The every-element vehicle without slosh and with the effectors locked: rigid body
 /// plus elastic modes, where the constant-mass equations are exactly conservative.
 fn rigid_flexible() -> (Vehicle, NonlinearOptions) {
-    let mut def = every_element().def;
+    let mut def = every_element().into_definition();
     def.slosh.clear();
     let v = Vehicle::new(def, "every-element without slosh").unwrap();
     let opt = NonlinearOptions {
@@ -284,9 +284,8 @@ fn rigid_flexible() -> (Vehicle, NonlinearOptions) {
 fn angular_momentum_and_energy_are_conserved_with_every_element_moving() {
     use flexmc::schema::vehicle::Fidelity;
     for fidelity in [Fidelity::Exact, Fidelity::Paper] {
-        let mut v = every_element();
-        v.def.model.fidelity = fidelity;
-        let mut p = NonlinearPlant::new(&v, 0, &conservative()).unwrap();
+        let v = every_element().with_fidelity(fidelity);
+        let mut p = NonlinearPlant::new(&v.condition(0).unwrap(), &conservative()).unwrap();
         let x0 = tumbling(&mut p);
         let (p0, h0) = p.momentum(&x0);
         assert!(p0.norm() < 1e-9 * h0.norm());
@@ -314,7 +313,7 @@ fn angular_momentum_and_energy_are_conserved_with_every_element_moving() {
 #[test]
 fn rigid_flexible_vehicle_conserves_angular_momentum_and_energy() {
     let (v, opt) = rigid_flexible();
-    let mut p = NonlinearPlant::new(&v, 0, &opt).unwrap();
+    let mut p = NonlinearPlant::new(&v.condition(0).unwrap(), &opt).unwrap();
     let x0 = tumbling(&mut p);
     let states = integrate(&mut p, &x0, 10.0, 100);
     let (dh, de) = drifts(&mut p, &states);
@@ -333,7 +332,7 @@ fn rigid_flexible_vehicle_conserves_angular_momentum_and_energy() {
 fn with_damping_energy_never_increases() {
     let (v, mut opt) = rigid_flexible();
     opt.damping = true;
-    let mut p = NonlinearPlant::new(&v, 0, &opt).unwrap();
+    let mut p = NonlinearPlant::new(&v.condition(0).unwrap(), &opt).unwrap();
     let x0 = tumbling(&mut p);
     let states = integrate(&mut p, &x0, 10.0, 400);
     let e: Vec<f64> = states
@@ -480,7 +479,11 @@ impl Rhs for Powered<'_> {
             power += ft.dot(&(q * vh + vel));
             moment += (big_x + r_t + q * r_g).cross(&ft);
         }
-        let f_other = q * Vector3::new(self.v.def.conditions[0].axial_force_other_n, 0.0, 0.0);
+        let f_other = q * Vector3::new(
+            self.v.definition().conditions[0].axial_force_other_n,
+            0.0,
+            0.0,
+        );
         power += f_other.dot(&(q * Vector3::new(x[xw], x[xw + 1], x[xw + 2]) + vel));
         moment += (big_x + r_t).cross(&f_other);
         for (k, t) in tau.iter().enumerate() {
@@ -502,14 +505,13 @@ impl Rhs for Powered<'_> {
 fn with_thrust_energy_and_angular_momentum_balance_the_work_and_impulse() {
     use flexmc::schema::vehicle::Fidelity;
     for fidelity in [Fidelity::Exact, Fidelity::Paper] {
-        let mut v = every_element();
-        v.def.model.fidelity = fidelity;
+        let v = every_element().with_fidelity(fidelity);
         let opt = NonlinearOptions {
             aero: false,
             damping: false,
             ..Default::default()
         };
-        let mut p = NonlinearPlant::new(&v, 0, &opt).unwrap();
+        let mut p = NonlinearPlant::new(&v.condition(0).unwrap(), &opt).unwrap();
         let a_b = p.accel_b;
         let x0 = tumbling(&mut p);
         let mut sys = Powered {
@@ -620,7 +622,7 @@ fn torque_free_spin_nutates_at_the_analytic_body_rate() {
         lock_effectors: true,
         ..conservative()
     };
-    let mut p = NonlinearPlant::new(&v, 0, &opt).unwrap();
+    let mut p = NonlinearPlant::new(&v.condition(0).unwrap(), &opt).unwrap();
     let spin = 2.0;
     let mut x0 = p.trim();
     let xw = p.xw();
@@ -690,7 +692,7 @@ fn locked_gimbal_gives_the_rigid_pitch_acceleration() {
             locked_rad: vec![delta, 0.0],
             ..Default::default()
         };
-        let mut p = NonlinearPlant::new(&v, 0, &opt).unwrap();
+        let mut p = NonlinearPlant::new(&v.condition(0).unwrap(), &opt).unwrap();
         let x = p.trim();
         let mut dx = vec![0.0; p.dim()];
         p.eval(&x, &[], &Vector3::zeros(), &mut dx).unwrap();

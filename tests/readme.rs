@@ -215,13 +215,17 @@ fn readme_fidelity_table_is_what_the_library_computes() {
         ("fin-missile", "pitch"),
     ] {
         for fidelity in [Fidelity::Paper, Fidelity::Exact] {
-            let mut v =
+            let v =
                 flexmc::model::vehicle::load(format!("{root}/dispersions/vehicles/{file}.toml"))
-                    .unwrap();
-            v.def.model.fidelity = fidelity;
-            let ctrl =
-                flexmc::model::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
-            let r = analyze(&v, 0, &ctrl, Default::default(), &GridOptions::default()).unwrap();
+                    .unwrap()
+                    .with_fidelity(fidelity);
+            let ctrl = v.control().unwrap().clone();
+            let r = analyze(
+                &v.condition(0).unwrap().with_control(&ctrl),
+                Default::default(),
+                &GridOptions::default(),
+            )
+            .unwrap();
             let l = r.loops.iter().find(|l| l.loop_name == lp).unwrap();
             table.push_str(&format!(
                 "| {file} | {lp} | {} | {} | {} | {} | {:.4} | {} | {} |\n",

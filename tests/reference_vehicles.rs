@@ -49,8 +49,13 @@ fn vehicle_mass_distribution_is_the_beams() {
 fn nominal_closed_loop_is_stable_and_pitch_equals_yaw() {
     for c in CONDITIONS {
         let v = load(path(c)).unwrap();
-        let ctrl = flexmc::model::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
-        let r = analyze(&v, 0, &ctrl, BreakAt::Axes, &GridOptions::default()).unwrap();
+        let ctrl = v.control().unwrap().clone();
+        let r = analyze(
+            &v.condition(0).unwrap().with_control(&ctrl),
+            BreakAt::Axes,
+            &GridOptions::default(),
+        )
+        .unwrap();
         eprintln!(
             "{c}: {} closed-loop states, max Re {:.3e}, pitch PM {:.2} deg",
             r.eigen.n_states,
@@ -98,9 +103,7 @@ fn nominal_closed_loop_is_stable_and_pitch_equals_yaw() {
             );
             assert!(ga <= gl && p.classical.gm_high_db.is_none_or(|g| ga <= g));
             let sys = flexmc::frequency::loops::LoopSystem::build(
-                &v,
-                0,
-                &ctrl,
+                &v.condition(0).unwrap().with_control(&ctrl),
                 flexmc::frequency::loops::DelayModel::Exact,
             )
             .unwrap();
@@ -191,9 +194,14 @@ fn beam_reference_errors_name_the_field() {
 fn fin_missile_is_steered_by_its_aerosurfaces() {
     let v = load("dispersions/vehicles/fin-missile.toml").unwrap();
     assert!(v.warnings.is_empty(), "{:?}", v.warnings);
-    let ctrl = flexmc::model::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+    let ctrl = v.control().unwrap().clone();
     assert_eq!(ctrl.actuators.len(), 4);
-    let r = analyze(&v, 0, &ctrl, BreakAt::Axes, &GridOptions::default()).unwrap();
+    let r = analyze(
+        &v.condition(0).unwrap().with_control(&ctrl),
+        BreakAt::Axes,
+        &GridOptions::default(),
+    )
+    .unwrap();
     assert!(r.eigen.stable, "{:?}", r.eigen);
     let (p, y, roll) = (
         &r.loops[0].classical,

@@ -226,15 +226,15 @@ fn recorded_sample_values_reproduce_margins_exactly() {
     assert!(run(&[study_path.to_str().unwrap(), "--out", out.to_str().unwrap()]).0);
     let st = flexmc::study::Study::load(&study_path).unwrap();
     let sc = &st.vehicles[0];
-    let (vpath, vdef, cond) = (&sc.path, &sc.def, &sc.cond);
+    let (vpath, vdef, cond) = (&sc.path, &sc.nominal, &sc.cond);
     let sampler = flexmc::study::dispersion::Sampler::new(
         &st.path,
         vdef,
-        &st.def.dispersions,
-        &st.def.correlations,
+        &st.definition().dispersions,
+        &st.definition().correlations,
         16,
-        st.def.seed,
-        st.def.scheme,
+        st.definition().seed,
+        st.definition().scheme,
     )
     .unwrap();
     let samples = flexmc::dataset::table::read_parts(&out.join("samples")).unwrap();
@@ -266,12 +266,9 @@ fn recorded_sample_values_reproduce_margins_exactly() {
                 })
                 .collect();
             let v = sampler.apply_values(vdef, vpath, &values).unwrap();
-            let ctrl =
-                flexmc::model::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+            let ctrl = v.control().unwrap().clone();
             let rep = flexmc::frequency::margins::analyze(
-                &v,
-                *cond,
-                &ctrl,
+                &v.condition(*cond).unwrap().with_control(&ctrl),
                 flexmc::frequency::loops::BreakAt::Axes,
                 &grid,
             )

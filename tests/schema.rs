@@ -39,7 +39,7 @@ fn comparator_and_break_point_words_are_checked_where_they_are_written() {
         s.analysis_settings().0,
         flexmc::frequency::loops::BreakAt::Actuators
     );
-    assert_eq!(s.def.requirements[3].comparator.to_string(), "<=");
+    assert_eq!(s.definition().requirements[3].comparator.to_string(), "<=");
 }
 
 /// Every validated input reports one error type: file, field, reason.

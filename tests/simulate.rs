@@ -32,7 +32,7 @@ fn def(duration_s: f64, inputs: Vec<InputDef>) -> SimDef {
 }
 
 fn run(v: &Vehicle, d: &SimDef) -> TimeHistory {
-    simulate(v, 0, d, "test", Path::new(".")).expect("simulation runs")
+    simulate(&v.condition(0).unwrap(), d, "test", Path::new(".")).expect("simulation runs")
 }
 
 /// ẋ = A x + B u(t) with u the actuator commands.
@@ -163,7 +163,7 @@ fn large_wavelet_with_roll_rate_differs_from_linear() {
 }
 
 fn with_actuator_delay(v: &Vehicle, delay_s: f64) -> Vehicle {
-    let mut def = v.def.clone();
+    let mut def = v.definition().clone();
     let c = def.control.as_mut().unwrap();
     for a in &mut c.actuators {
         a.delay_s = delay_s;
@@ -242,7 +242,13 @@ fn table_input_equals_closed_form_ramp() {
             time_column: "t".into(),
             column: "delta".into(),
         };
-        let th = simulate(&v, 0, &def(2.0, vec![table]), "test", &dir).expect("runs");
+        let th = simulate(
+            &v.condition(0).unwrap(),
+            &def(2.0, vec![table]),
+            "test",
+            &dir,
+        )
+        .expect("runs");
         for n in ["q_rad_s", "pitch_rad", "engine_pitch_cmd_rad"] {
             let (a, b) = (reference.column(n).unwrap(), th.column(n).unwrap());
             let peak = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
@@ -389,7 +395,7 @@ fn flow_angles_equal_their_closed_forms() {
     let v = greensite();
     let (vel, qbar) = (937.7, 80_000.0);
     let first = |d: &SimDef, dir: &Path| -> [f64; 4] {
-        let th = simulate(&v, 0, d, "test", dir).expect("simulation runs");
+        let th = simulate(&v.condition(0).unwrap(), d, "test", dir).expect("simulation runs");
         ["alpha_rad", "beta_rad", "alpha_total_rad", "q_alpha_pa_rad"]
             .map(|c| th.column(c).expect("flow-angle channel")[0])
     };

@@ -84,7 +84,7 @@ fn constant_parameters_equal_the_time_invariant_simulation_bit_for_bit() {
         },
     ] {
         let d = def(3.0, integ, vec![wavelet(0.5f64.to_radians())]);
-        let lti = simulate(&v, 0, &d, "test", Path::new(".")).unwrap();
+        let lti = simulate(&v.condition(0).unwrap(), &d, "test", Path::new(".")).unwrap();
         let tv = run_flight(&f, 4.25, &d);
         assert_eq!(tv.stats.steps, lti.stats.steps);
         let mut n = 0;
@@ -263,7 +263,7 @@ fn rigid_vehicle_in_a_dynamic_pressure_ramp_follows_its_planar_equations() {
     assert!(diff < 1e-13);
     // The ramp matters: frozen at 2 s the pitch history is far off.
     let v0 = f.vehicle_at(2.0).unwrap();
-    let frozen = simulate(&v0, 0, &d, "test", Path::new(".")).unwrap();
+    let frozen = simulate(&v0.condition(0).unwrap(), &d, "test", Path::new(".")).unwrap();
     let (a, b) = (
         frozen.column("pitch_rad").unwrap(),
         tv.column("pitch_rad").unwrap(),
@@ -620,7 +620,7 @@ fn a_wind_table_against_altitude_follows_the_planar_equations_in_wind() {
     assert!(peak > 1e-3, "the shear must move the vehicle");
     // Without a flight an altitude has no meaning.
     let v = load(veh_path(&dir)).unwrap();
-    let e = simulate(&v, 0, &d, "wind-test", &dir)
+    let e = simulate(&v.condition(0).unwrap(), &d, "wind-test", &dir)
         .unwrap_err()
         .to_string();
     assert!(

@@ -47,7 +47,7 @@ pub fn run(args: Args) -> Result<()> {
     if loops {
         return export_loops(&v, k, at_actuators, &out);
     }
-    let m = linear::assemble(&v, k, LinearOptions { lock_effectors })?;
+    let m = linear::assemble(&v.condition(k)?, LinearOptions { lock_effectors })?;
     let text = serde_json::to_string(&m.to_json())?;
     write_atomic(&out, text.as_bytes())?;
     eprintln!(
@@ -70,8 +70,9 @@ fn export_loops(
 ) -> Result<()> {
     use flexmc::frequency::loops::{DelayModel, LoopSystem};
     let (ctrl, at) = super::control_of(v, at_actuators)?;
-    let pade = LoopSystem::build(v, k, &ctrl, DelayModel::Pade(ctrl.pade_order))?;
-    let exact = LoopSystem::build(v, k, &ctrl, DelayModel::Exact)?;
+    let c = v.condition(k)?;
+    let pade = LoopSystem::build(&c, DelayModel::Pade(ctrl.pade_order))?;
+    let exact = LoopSystem::build(&c, DelayModel::Exact)?;
     let grid = flexmc::frequency::margins::analysis_grid(&exact, &Default::default())?;
     let l = pade.broken_loop_lti(at);
     let rows = |m: &nalgebra::DMatrix<f64>| -> Vec<Vec<f64>> {
@@ -85,8 +86,8 @@ fn export_loops(
         pade.loop_names.clone()
     };
     let json = serde_json::json!({
-        "vehicle": v.def.name,
-        "condition": v.def.conditions[k].name,
+        "vehicle": v.name(),
+        "condition": c.name(),
         "break_at": if at_actuators { "actuators" } else { "axes" },
         "loops": names,
         "delay_model": format!("pade {}", ctrl.pade_order),
@@ -96,8 +97,8 @@ fn export_loops(
     write_atomic(out, serde_json::to_string(&json)?.as_bytes())?;
     eprintln!(
         "{} / {}: broken-loop system, {} states, {} loops, {} grid points -> {}",
-        v.def.name,
-        v.def.conditions[k].name,
+        v.name(),
+        c.name(),
         l.n_states(),
         names.len(),
         grid.len(),

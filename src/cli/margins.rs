@@ -76,8 +76,7 @@ pub fn run(args: Args) -> Result<()> {
     let flight = flexmc::model::flight::Flight::load(&vehicle)?;
     let mut tables: [Option<flexmc::dataset::table::Table>; 3] = [None, None, None];
     for t in times {
-        let mut v = flight.vehicle_at(t)?;
-        model.apply(&mut v);
+        let v = model.apply(flight.vehicle_at(t)?);
         out!("== t = {t} s");
         let r = analyze_one(&v, condition.as_deref(), at_actuators, brief, pade)?;
         let (tm, tmd, tr) = flexmc::dataset::tables::report_tables(&r);
@@ -137,7 +136,7 @@ fn analyze_one(
     } else {
         DelayModel::Exact
     };
-    let r = analyze_with_delays(v, k, &ctrl, at, &GridOptions::default(), delays)?;
+    let r = analyze_with_delays(&v.condition(k)?, at, &GridOptions::default(), delays)?;
     if brief {
         out!("{}", flexmc::frequency::text::Brief(&r));
     } else {
@@ -157,8 +156,8 @@ fn margins(
     let v = model.load(path)?;
     if let Some(n) = timing {
         anyhow::ensure!(n > 0, "--timing: the repetition count must be at least 1");
-        let (k, ctrl, at) = setup(&v, condition, at_actuators)?;
-        let t = flexmc::frequency::margins::time_analysis(&v, k, &ctrl, at, n)?;
+        let (k, _, at) = setup(&v, condition, at_actuators)?;
+        let t = flexmc::frequency::margins::time_analysis(&v.condition(k)?, at, n)?;
         out!("{t}");
     }
     let r = analyze_one(&v, condition, at_actuators, brief, pade)?;
@@ -167,13 +166,13 @@ fn margins(
 }
 
 /// The condition index, the validated control system and where the loops break.
-fn setup(
-    v: &vehicle::Vehicle,
+fn setup<'v>(
+    v: &'v vehicle::Vehicle,
     condition: Option<&str>,
     at_actuators: bool,
 ) -> Result<(
     usize,
-    flexmc::model::control::ControlSystem,
+    &'v flexmc::model::control::ControlSystem,
     flexmc::frequency::loops::BreakAt,
 )> {
     let k = v.condition_index(condition)?;

@@ -176,10 +176,10 @@ fn load_vehicle_or_study(
     let st = flexmc::study::Study::load(path)?;
     let mut known = Vec::new();
     for sc in &st.vehicles {
-        let name = &sc.def.conditions[sc.cond].name;
+        let name = &sc.nominal.conditions[sc.cond].name;
         if condition.is_none() || condition == Some(name.as_str()) {
             return Ok((
-                vehicle::Vehicle::new(sc.def.clone(), sc.path.clone())?,
+                vehicle::Vehicle::new(sc.nominal.clone(), sc.path.clone())?,
                 sc.cond,
             ));
         }
@@ -207,15 +207,16 @@ pub struct ModelArgs {
 }
 
 impl ModelArgs {
-    fn apply(self, v: &mut vehicle::Vehicle) {
-        if let Some(f) = self.fidelity {
-            v.def.model.fidelity = f;
+    fn apply(self, v: vehicle::Vehicle) -> vehicle::Vehicle {
+        match self.fidelity {
+            Some(f) => v.with_fidelity(f),
+            None => v,
         }
     }
 
     /// The vehicle of `path`: a vehicle file, or a flight definition at `--t`.
     fn load(self, path: &std::path::Path) -> Result<vehicle::Vehicle> {
-        let mut v = if flexmc::model::flight::is_flight_file(path) {
+        let v = if flexmc::model::flight::is_flight_file(path) {
             let t = self.t_s.with_context(|| {
                 format!(
                     "{} is a flight definition: give the flight time with --t",
@@ -231,8 +232,7 @@ impl ModelArgs {
             );
             vehicle::load(path)?
         };
-        self.apply(&mut v);
-        Ok(v)
+        Ok(self.apply(v))
     }
 }
 
@@ -241,16 +241,13 @@ fn control_of(
     v: &vehicle::Vehicle,
     at_actuators: bool,
 ) -> Result<(
-    flexmc::model::control::ControlSystem,
+    &flexmc::model::control::ControlSystem,
     flexmc::frequency::loops::BreakAt,
 )> {
     use flexmc::frequency::loops::BreakAt;
-    let def = v
-        .def
-        .control
-        .as_ref()
+    let ctrl = v
+        .control()
         .with_context(|| format!("{}: no [control] section", v.source))?;
-    let ctrl = flexmc::model::control::validate(v, def)?;
     let at = if at_actuators {
         BreakAt::Actuators
     } else {

@@ -65,7 +65,7 @@ pub fn run(args: Args) -> Result<std::result::Result<(), Interrupted>> {
     let st = flexmc::study::Study::load(&study)?;
     let shard = shard_from(shard.as_deref()).map_err(anyhow::Error::msg)?;
     let out = out.unwrap_or_else(|| {
-        PathBuf::from("results").join(flexmc::study::definition::dir_name(&st.def.name))
+        PathBuf::from("results").join(flexmc::study::definition::dir_name(&st.definition().name))
     });
     let (nthreads, capped) = flexmc::dataset::run::worker_threads(threads);
     if capped {
@@ -93,7 +93,7 @@ pub fn run(args: Args) -> Result<std::result::Result<(), Interrupted>> {
         seed,
         cancel: Some(cancel),
     };
-    let n = samples.unwrap_or(st.def.samples);
+    let n = samples.unwrap_or(st.definition().samples);
     let t0 = std::time::Instant::now();
     let show = show_progress || std::io::stderr().is_terminal();
     let mut last = -1.0;
@@ -155,7 +155,7 @@ pub fn run(args: Args) -> Result<std::result::Result<(), Interrupted>> {
     }
     out!(
         "{}: {} samples run ({} chunks, {} skipped as complete{extra}) of {} + nominal, shard {}/{}, in {:.1} s ({:.1} samples/s); rejected {}, failed {}; dataset {complete}/{all} chunks -> {}",
-        st.def.name,
+        st.definition().name,
         s.samples_run,
         s.chunks_run,
         s.chunks_skipped,

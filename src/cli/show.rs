@@ -38,8 +38,10 @@ fn show(
 ) -> Result<()> {
     let v = model.load(path)?;
     let k = v.condition_index(condition)?;
-    let report =
-        flexmc::frequency::response::plant_report(&v, k, LinearOptions { lock_effectors })?;
+    let report = flexmc::frequency::response::plant_report(
+        &v.condition(k)?,
+        LinearOptions { lock_effectors },
+    )?;
     out!("{report}");
     Ok(())
 }

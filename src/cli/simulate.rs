@@ -115,7 +115,7 @@ pub fn run(args: Args) -> Result<()> {
             flexmc::sim::varying::simulate_flight(&flight, model.fidelity, &def, &source, &base)?;
         let what = format!(
             "{} from {start} s to {} s",
-            flight.def.name,
+            flight.name,
             start + def.duration_s
         );
         (th, what)
@@ -124,12 +124,12 @@ pub fn run(args: Args) -> Result<()> {
             anyhow::ensure!(condition.is_none(), "a flight has no --condition");
             (model.load(&target)?, 0)
         } else {
-            let (mut v, k) = load_vehicle_or_study(&target, condition.as_deref())?;
-            model.apply(&mut v);
-            (v, k)
+            let (v, k) = load_vehicle_or_study(&target, condition.as_deref())?;
+            (model.apply(v), k)
         };
-        let th = sm::simulate(&v, k, &def, &source, &base)?;
-        let what = format!("{} / {}", v.def.name, v.def.conditions[k].name);
+        let c = v.condition(k)?;
+        let th = sm::simulate(&c, &def, &source, &base)?;
+        let what = format!("{} / {}", v.name(), c.name());
         (th, what)
     };
     let wall = t0.elapsed().as_secs_f64();

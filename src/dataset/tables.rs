@@ -245,14 +245,18 @@ mod tests {
             "/dispersions/vehicles/greensite-maxq.toml"
         )))
         .unwrap();
-        let ctrl = crate::model::control::validate(&v, v.def.control.as_ref().unwrap()).unwrap();
+        let ctrl = v.control().unwrap().clone();
         let grid = crate::frequency::margins::GridOptions {
             f_min_hz: 0.01,
             f_max_hz: 50.0,
             n_points: 200,
         };
-        let r =
-            crate::frequency::margins::analyze(&v, 0, &ctrl, Default::default(), &grid).unwrap();
+        let r = crate::frequency::margins::analyze(
+            &v.condition(0).unwrap().with_control(&ctrl),
+            Default::default(),
+            &grid,
+        )
+        .unwrap();
         let (m, md, _) = report_tables(&r);
         let numeric = |t: &Table| -> Vec<String> {
             t.columns

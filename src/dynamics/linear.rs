@@ -26,7 +26,9 @@ use nalgebra::{DMatrix, Matrix3, Vector3};
 use serde::Serialize;
 
 use crate::linalg::{add_block, add_block3, dyn3, skew, to_rows};
-use crate::model::vehicle::{EffectorForce, SensorKind, Vehicle, VehicleError};
+use crate::model::vehicle::{
+    Condition, EffectorForce, Fidelity, SensorKind, Vehicle, VehicleError,
+};
 
 mod forces;
 mod outputs;
@@ -316,9 +318,9 @@ fn find(list: &[Channel], name: &str) -> Result<usize, ModelError> {
 
 /// Thrust acceleration a_B in body axes: effector thrust plus the other axial force,
 /// over the total mass.
-pub fn thrust_accel(v: &Vehicle, cond: usize) -> Vector3<f64> {
-    let k = &v.def.conditions[cond];
-    let mut f = Vector3::new(k.axial_force_other_n, 0.0, 0.0);
+pub fn thrust_accel(c: &Condition) -> Vector3<f64> {
+    let v = c.vehicle();
+    let mut f = Vector3::new(c.axial_force_other_n(), 0.0, 0.0);
     for e in &v.effectors {
         if let EffectorForce::Nozzle { thrust_n, dir } = &e.force {
             f += *thrust_n * dir;
@@ -329,10 +331,10 @@ pub fn thrust_accel(v: &Vehicle, cond: usize) -> Vector3<f64> {
 
 /// Aero matrices about the integrated CM at a flight condition, as
 /// (K_tr, C_tv, C_tω, K_rr, C_rv, C_rω) in f = −(K_tr θ + C_tv v_T + C_tω ω) etc.
-pub fn aero_matrices(v: &Vehicle, cond: usize) -> [Matrix3<f64>; 6] {
-    let k = &v.def.conditions[cond];
+pub fn aero_matrices(c: &Condition) -> [Matrix3<f64>; 6] {
+    let v = c.vehicle();
     let mut out = [Matrix3::zeros(); 6];
-    let Some(a) = &k.aero else { return out };
+    let Some(a) = c.aero() else { return out };
     let m3 = |m: &Option<[[f64; 3]; 3]>| {
         m.map_or(Matrix3::zeros(), |m| Matrix3::from_fn(|i, j| m[i][j]))
     };
@@ -349,8 +351,8 @@ pub fn aero_matrices(v: &Vehicle, cond: usize) -> [Matrix3<f64>; 6] {
     if let (Some(cn), Some(s), Some(cp)) = (a.cn_alpha, a.ref_area_m2, a.cp_m) {
         // α = θ_y + v_Tz/V, β = −θ_z + v_Ty/V; normal force Z = −N_α α, side force
         // Y = −N_β β, both at the centre of pressure.
-        let q = k.dynamic_pressure_pa;
-        let vel = k.velocity_m_s;
+        let q = c.dynamic_pressure_pa();
+        let vel = c.velocity_m_s();
         let n_a = q * s * cn;
         let n_b = q * s * a.cy_beta.unwrap_or(cn);
         let mut kf = Matrix3::zeros();
@@ -511,19 +513,19 @@ impl Structure {
     }
 }
 
-/// Assembles the analytic linear model (eqs. 44–48, 51, 53) at flight condition `cond`.
-pub fn assemble(v: &Vehicle, cond: usize, opt: LinearOptions) -> Result<LinearModel, ModelError> {
-    Ok(assemble_impl(v, cond, opt, false)?.0)
+/// Assembles the analytic linear model (eqs. 44–48, 51, 53) of a vehicle at one
+/// flight condition.
+pub fn assemble(c: &Condition, opt: LinearOptions) -> Result<LinearModel, ModelError> {
+    Ok(assemble_impl(c, opt, false)?.0)
 }
 
 /// [`assemble`] and the model's [`LinearModel::standard`] form, with the mass matrix
 /// factored once (accelerometer outputs need the standard form during assembly).
 pub fn assemble_standard(
-    v: &Vehicle,
-    cond: usize,
+    c: &Condition,
     opt: LinearOptions,
 ) -> Result<(LinearModel, StateSpace), ModelError> {
-    let (model, ss) = assemble_impl(v, cond, opt, true)?;
+    let (model, ss) = assemble_impl(c, opt, true)?;
     let ss = match ss {
         Some(ss) => ss,
         None => model.standard()?,
@@ -532,13 +534,12 @@ pub fn assemble_standard(
 }
 
 fn assemble_impl(
-    v: &Vehicle,
-    cond: usize,
+    c: &Condition,
     opt: LinearOptions,
     want_standard: bool,
 ) -> Result<(LinearModel, Option<StateSpace>), ModelError> {
-    let kc = &v.def.conditions[cond];
-    let a_b = thrust_accel(v, cond);
+    let v = c.vehicle();
+    let a_b = thrust_accel(c);
 
     let st = Structure::new(v, opt);
     let nf = st.nf;
@@ -551,7 +552,7 @@ fn assemble_impl(
     // Tp: π = Tp q — the same map without the v_B row/column (π index = ν index − 3).
     let tp = t.view((3, 3), (nf - 3, nq)).into_owned();
 
-    let (kp, kv) = generalized_forces(v, cond, &st);
+    let (kp, kv) = generalized_forces(c, &st);
 
     // Project to reduced coordinates.
     let tt = t.transpose();
@@ -590,7 +591,7 @@ fn assemble_impl(
     let accelerometers = cd.abs().max() > 0.0;
     let mut model = LinearModel {
         vehicle: v.source.clone(),
-        condition: kc.name.clone(),
+        condition: c.name().to_string(),
         layout: lay,
         states,
         inputs,

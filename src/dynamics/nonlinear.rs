@@ -38,7 +38,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, Quaternion, Rotation3, UnitQuaternion,
 
 use super::linear::{aero_matrices, thrust_accel, Channel, LinearOptions, ModelError, Structure};
 use crate::linalg::skew;
-use crate::model::vehicle::{EffectorForce, SensorKind, SensorModel, Vehicle};
+use crate::model::vehicle::{Condition, EffectorForce, SensorKind, SensorModel};
 
 mod setup;
 #[allow(unused_imports)]
@@ -242,12 +242,9 @@ pub fn rotvec_rate(phi: &Vector3<f64>, w: &Vector3<f64>) -> Vector3<f64> {
 }
 
 impl NonlinearPlant {
-    /// The plant of `v` at condition `cond` (generalized mass factored once).
-    pub fn new(
-        v: &Vehicle,
-        cond: usize,
-        opt: &NonlinearOptions,
-    ) -> Result<NonlinearPlant, ModelError> {
+    /// The plant of a vehicle at one flight condition (generalized mass factored once).
+    pub fn new(c: &Condition, opt: &NonlinearOptions) -> Result<NonlinearPlant, ModelError> {
+        let v = c.vehicle();
         let lin = LinearOptions {
             lock_effectors: opt.lock_effectors,
         };
@@ -263,8 +260,7 @@ impl NonlinearPlant {
             .ok_or_else(|| ModelError::SingularMass(v.source.clone()))?
             .inverse();
         let g = &minv * st.t.transpose();
-        let kc = &v.def.conditions[cond];
-        let (effs, hinge_names) = effector_models(v, kc, &lay, opt)?;
+        let (effs, hinge_names) = effector_models(c, &lay, opt)?;
         let slosh: Vec<Sl> = v
             .slosh
             .iter()
@@ -278,12 +274,12 @@ impl NonlinearPlant {
                 d: s.mass * 2.0 * s.zeta * s.omega_rad_s,
             })
             .collect();
-        let ex = exact_mass(v, &effs, &slosh, &mr_paper, &lay)?;
-        let model = super::linear::assemble(v, cond, lin)?;
+        let ex = exact_mass(c, &effs, &slosh, &mr_paper, &lay)?;
+        let model = super::linear::assemble(c, lin)?;
         let (nf, nv) = (st.nf, lay.nv);
         let mut plant = NonlinearPlant {
             vehicle: v.source.clone(),
-            condition: kc.name.clone(),
+            condition: c.name().to_string(),
             minv,
             g,
             m_top: st.m.rows(0, st.fe()).into_owned(),
@@ -292,17 +288,17 @@ impl NonlinearPlant {
             k_b: v.k_b.clone(),
             d_b: v.d_b.clone(),
             kd_diag: None,
-            aero: (opt.aero && kc.aero.is_some()).then(|| aero_matrices(v, cond)),
-            air: kc
-                .aero
+            aero: (opt.aero && c.aero().is_some()).then(|| aero_matrices(c)),
+            air: c
+                .aero()
                 .is_some()
-                .then_some((kc.velocity_m_s, kc.dynamic_pressure_pa)),
+                .then_some((c.velocity_m_s(), c.dynamic_pressure_pa())),
             accel_b: if opt.thrust {
-                thrust_accel(v, cond)
+                thrust_accel(c)
             } else {
                 Vector3::zeros()
             },
-            f_other: Vector3::new(kc.axial_force_other_n, 0.0, 0.0),
+            f_other: Vector3::new(c.axial_force_other_n(), 0.0, 0.0),
             ex,
             sensors: v.sensors.clone(),
             linear_states: model.states,

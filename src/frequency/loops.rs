@@ -25,7 +25,7 @@ use crate::dynamics::linear::{
 };
 use crate::linalg::lti::{Diagram, Lti, Signal};
 use crate::model::control::ControlSystem;
-use crate::model::vehicle::Vehicle;
+use crate::model::vehicle::Condition;
 
 pub use crate::linalg::C64;
 
@@ -44,6 +44,9 @@ pub enum LoopError {
     #[error("{0}: closing the loops is singular at ω = {1} rad/s")]
     /// Closing the loops is singular at this frequency (rad/s).
     Singular(String, f64),
+    #[error("{0}: no control system to close the loops with (the vehicle has no [control])")]
+    /// The condition carries no control system.
+    NoControl(String),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -56,6 +59,12 @@ pub enum DelayModel {
 }
 
 pub use crate::schema::study::BreakAt;
+
+/// The control system a condition carries, or [`LoopError::NoControl`].
+pub(crate) fn control_of<'a>(c: &Condition<'a>) -> Result<&'a ControlSystem, LoopError> {
+    c.control()
+        .ok_or_else(|| LoopError::NoControl(c.vehicle().source.clone()))
+}
 
 /// The loop system: O, its kernel, and the channel bookkeeping.
 ///
@@ -102,27 +111,23 @@ pub(crate) fn c(x: f64) -> C64 {
 }
 
 impl LoopSystem {
-    /// Builds the loop system of `v` at condition `cond` with control system `ctrl`.
-    pub fn build(
-        v: &Vehicle,
-        cond: usize,
-        ctrl: &ControlSystem,
-        delay: DelayModel,
-    ) -> Result<LoopSystem, LoopError> {
-        let (plant, ss) = assemble_standard(v, cond, LinearOptions::default())?;
-        Self::build_from(v, cond, ctrl, delay, &plant, &ss)
+    /// Builds the loop system of a vehicle at one flight condition with the
+    /// condition's control system.
+    pub fn build(c: &Condition, delay: DelayModel) -> Result<LoopSystem, LoopError> {
+        let (plant, ss) = assemble_standard(c, LinearOptions::default())?;
+        Self::build_from(c, delay, &plant, &ss)
     }
 
     /// [`LoopSystem::build`] from an already assembled plant and its standard form,
     /// so the exact-delay and Padé systems of one sample share the assembly.
     pub fn build_from(
-        v: &Vehicle,
-        cond: usize,
-        ctrl: &ControlSystem,
+        c: &Condition,
         delay: DelayModel,
         plant: &LinearModel,
         ss: &StateSpace,
     ) -> Result<LoopSystem, LoopError> {
+        let v = c.vehicle();
+        let ctrl = control_of(c)?;
         let ss = ss.clone();
         let nh = plant.inputs.len();
         let ny = plant.outputs.len();
@@ -229,7 +234,7 @@ impl LoopSystem {
             .balanced();
         let pick = |d: f64| if exact { d } else { 0.0 };
         Ok(LoopSystem {
-            name: format!("{} / {}", v.def.name, v.def.conditions[cond].name),
+            name: format!("{} / {}", v.name(), c.name()),
             loop_names: ctrl.loop_names(),
             actuator_names: ctrl.actuator_names(),
             delay_model: delay,

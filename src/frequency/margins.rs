@@ -13,7 +13,7 @@ pub use super::disk::*;
 use super::loops::{BreakAt, DelayModel, LoopError, LoopSystem, C64};
 pub use super::peaks::*;
 use crate::model::control::{ControlSystem, Criteria};
-use crate::model::vehicle::Vehicle;
+use crate::model::vehicle::{Condition, Vehicle};
 
 mod per_loop;
 #[allow(unused_imports)]
@@ -466,28 +466,26 @@ pub fn analysis_grid(sys: &LoopSystem, g: &GridOptions) -> Result<Vec<f64>, Loop
 
 /// Full margins analysis of one vehicle and flight condition.
 pub fn analyze(
-    v: &Vehicle,
-    cond: usize,
-    ctrl: &ControlSystem,
+    c: &Condition,
     at: BreakAt,
     grid_opt: &GridOptions,
 ) -> Result<MarginReport, LoopError> {
-    analyze_with_delays(v, cond, ctrl, at, grid_opt, DelayModel::Exact)
+    analyze_with_delays(c, at, grid_opt, DelayModel::Exact)
 }
 
 /// [`analyze`] with the delays as given: exact (e^{−jωτ}, the default) or as Padé
 /// blocks inside the loop system — the system `flexmc linearize --loops` exports, for
 /// comparing with an analysis of that export.
 pub fn analyze_with_delays(
-    v: &Vehicle,
-    cond: usize,
-    ctrl: &ControlSystem,
+    c: &Condition,
     at: BreakAt,
     grid_opt: &GridOptions,
     delays: DelayModel,
 ) -> Result<MarginReport, LoopError> {
-    let (plant, ss) = crate::dynamics::linear::assemble_standard(v, cond, Default::default())?;
-    let sys = LoopSystem::build_from(v, cond, ctrl, delays, &plant, &ss)?;
+    let v = c.vehicle();
+    let ctrl = super::loops::control_of(c)?;
+    let (plant, ss) = crate::dynamics::linear::assemble_standard(c, Default::default())?;
+    let sys = LoopSystem::build_from(c, delays, &plant, &ss)?;
     let grid = analysis_grid(&sys, grid_opt)?;
     let dc = 1e-4 * grid[0];
     let n_break = match at {
@@ -527,8 +525,8 @@ pub fn analyze_with_delays(
             .ok_or_else(|| LoopError::Schur(format!("{} (closed-loop eigenvalues)", sys.name)))?,
     );
     Ok(MarginReport {
-        vehicle: v.def.name.clone(),
-        condition: v.def.conditions[cond].name.clone(),
+        vehicle: v.name().to_string(),
+        condition: c.name().to_string(),
         break_at: at,
         loops,
         multiloop_disk,
@@ -588,18 +586,12 @@ impl std::fmt::Display for Timing {
 /// Times `n` (≥ 1) repetitions of [`analyze`] with the default grid (assembly,
 /// kernel, every loop on the full grid, mode peaks, disk margins, closed-loop
 /// eigenvalues).
-pub fn time_analysis(
-    v: &Vehicle,
-    cond: usize,
-    ctrl: &ControlSystem,
-    at: BreakAt,
-    n: usize,
-) -> Result<Timing, LoopError> {
+pub fn time_analysis(c: &Condition, at: BreakAt, n: usize) -> Result<Timing, LoopError> {
     let n = n.max(1);
     let mut times = Vec::with_capacity(n);
     for _ in 0..n {
         let t0 = std::time::Instant::now();
-        std::hint::black_box(analyze(v, cond, ctrl, at, &GridOptions::default())?);
+        std::hint::black_box(analyze(c, at, &GridOptions::default())?);
         times.push(t0.elapsed().as_secs_f64());
     }
     times.sort_by(|a, b| a.total_cmp(b));

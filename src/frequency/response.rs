@@ -93,25 +93,27 @@ pub fn log_grid_rad_s(f0_hz: f64, f1_hz: f64, n: usize) -> Vec<f64> {
 pub struct PlantReport<'a> {
     /// The vehicle.
     pub vehicle: &'a crate::model::vehicle::Vehicle,
-    /// The flight condition's index.
-    pub condition: usize,
+    /// The flight condition's name.
+    pub condition: String,
+    /// Thrust acceleration a_B at the condition, m/s² (body axes).
+    pub thrust_accel_m_s2: nalgebra::Vector3<f64>,
     /// Its linear model.
     pub model: LinearModel,
     /// The model's poles, rad/s.
     pub poles: Vec<C64>,
 }
 
-/// The plant report of `v` at condition `cond`.
-pub fn plant_report(
-    v: &crate::model::vehicle::Vehicle,
-    cond: usize,
+/// The plant report of a vehicle at one flight condition.
+pub fn plant_report<'a>(
+    c: &crate::model::vehicle::Condition<'a>,
     opt: crate::dynamics::linear::LinearOptions,
-) -> Result<PlantReport<'_>, crate::dynamics::linear::ModelError> {
-    let model = crate::dynamics::linear::assemble(v, cond, opt)?;
+) -> Result<PlantReport<'a>, crate::dynamics::linear::ModelError> {
+    let model = crate::dynamics::linear::assemble(c, opt)?;
     let poles = poles(&model)?;
     Ok(PlantReport {
-        vehicle: v,
-        condition: cond,
+        vehicle: c.vehicle(),
+        condition: c.name().to_string(),
+        thrust_accel_m_s2: crate::dynamics::linear::thrust_accel(c),
         model,
         poles,
     })
@@ -119,9 +121,9 @@ pub fn plant_report(
 
 impl std::fmt::Display for PlantReport<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let (v, k) = (self.vehicle, self.condition);
-        writeln!(f, "vehicle  {}  ({})", v.def.name, v.source)?;
-        writeln!(f, "condition {}", v.def.conditions[k].name)?;
+        let v = self.vehicle;
+        writeln!(f, "vehicle  {}  ({})", v.name(), v.source)?;
+        writeln!(f, "condition {}", self.condition)?;
         writeln!(f, "m_T      {:.6e} kg", v.m_total)?;
         let c = v.cm_struct;
         writeln!(
@@ -137,7 +139,7 @@ impl std::fmt::Display for PlantReport<'_> {
             j[(1, 1)],
             j[(2, 2)]
         )?;
-        let a = crate::dynamics::linear::thrust_accel(v, k);
+        let a = self.thrust_accel_m_s2;
         writeln!(f, "a_B      [{:.4}, {:.4}, {:.4}] m/s^2", a.x, a.y, a.z)?;
         for w in &v.warnings {
             writeln!(f, "warning: {w}")?;

@@ -11,7 +11,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::vehicle::VehicleError;
+use crate::schema::InputError as VehicleError;
 
 pub use crate::schema::beam::{BeamFile, Station};
 
@@ -85,7 +85,7 @@ pub fn load_keep(path: &std::path::Path, keep: Keep) -> Result<BeamModes, Vehicl
         path: name.clone(),
         source,
     })?;
-    let def: BeamFile = super::vehicle::parse_toml_as(&text, &name)?;
+    let def: BeamFile = crate::schema::parse_toml_as(&text, &name)?;
     solve_keep(&def, keep, &name)
 }
 

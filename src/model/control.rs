@@ -6,9 +6,10 @@
 use nalgebra::DMatrix;
 
 use crate::linalg::lti::{Diagram, Lti, Signal};
-use crate::model::vehicle::{SensorKind, Vehicle};
+use crate::model::parts::{EffectorModel, SensorModel};
 use crate::schema::control::*;
 pub use crate::schema::control::{Axis, ControlDef, Criteria, Filter};
+use crate::schema::vehicle::SensorKind;
 
 /// A bad value in a `[control]` section (the field error every input shares).
 pub use crate::schema::FieldError as ControlError;
@@ -203,9 +204,17 @@ fn filter_chain(ctx: &Ctx, field: &str, sections: &[Filter]) -> Result<Lti, Cont
     Ok(out)
 }
 
-/// Validates a control definition against its vehicle and plant layout.
-/// `outputs` are the plant's sensor output names, `inputs` its hinge torque names.
-pub fn validate(v: &Vehicle, def: &ControlDef) -> Result<ControlSystem, ControlError> {
+/// What a control definition is checked against: the vehicle's sensors and effectors
+/// (about the integrated CM) and where the definition came from.
+pub(crate) struct Parts<'a> {
+    pub(crate) source: &'a str,
+    pub(crate) sensors: &'a [SensorModel],
+    pub(crate) effectors: &'a [EffectorModel],
+}
+
+/// Validates a control definition against its vehicle's sensors and effectors
+/// ([`crate::model::vehicle::Vehicle::control_for`] is the public entry).
+pub(crate) fn validate(v: &Parts, def: &ControlDef) -> Result<ControlSystem, ControlError> {
     let ctx = Ctx::new(&v.source);
     if def.loops.is_empty() {
         return Err(ctx.err("control.loops", "at least one loop is required"));
@@ -245,7 +254,7 @@ pub fn validate(v: &Vehicle, def: &ControlDef) -> Result<ControlSystem, ControlE
 /// The plant output index of a sensor's channel on an axis: sensors in order, three
 /// channels each; the sensor must exist and be of the kind this path needs.
 fn sensor_channel(
-    v: &Vehicle,
+    v: &Parts,
     ctx: &Ctx,
     name: &str,
     axis: Axis,
@@ -283,7 +292,7 @@ fn sensor_channel(
 }
 
 /// One loop: gains, delay, blended sensors and filters.
-fn validate_loop(v: &Vehicle, ctx: &Ctx, l: &LoopDef) -> Result<Loop, ControlError> {
+fn validate_loop(v: &Parts, ctx: &Ctx, l: &LoopDef) -> Result<Loop, ControlError> {
     let f = format!("control.loops[{}]", l.axis.name());
     let kp = ctx.finite(&format!("{f}.kp"), l.kp)?;
     let kd = ctx.finite(&format!("{f}.kd"), l.kd)?;
@@ -356,14 +365,14 @@ fn validate_loop(v: &Vehicle, ctx: &Ctx, l: &LoopDef) -> Result<Loop, ControlErr
 
 /// The actuators in file order and the mixing matrix (actuators × loops).
 fn validate_actuators(
-    v: &Vehicle,
+    v: &Parts,
     ctx: &Ctx,
     def: &ControlDef,
     loops: &[Loop],
 ) -> Result<(Vec<Actuator>, DMatrix<f64>), ControlError> {
     // Hinge coordinates in plant order.
     let mut hinge_names = Vec::new();
-    for e in &v.effectors {
+    for e in v.effectors {
         for h in &e.hinge_names {
             hinge_names.push((e.name.clone(), h.clone()));
         }

@@ -3,9 +3,11 @@
 //! and the beam mode generator.
 
 pub mod beam;
+pub mod condition;
 pub mod control;
 pub mod flight;
 pub mod loops;
 pub mod modal;
+pub mod parts;
 mod validate;
 pub mod vehicle;

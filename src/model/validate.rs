@@ -1,4 +1,4 @@
-//! The checks and derived quantities of [`Vehicle::new`]: the elastic model, gridpoint
+//! The checks and derived quantities of [`super::vehicle::Vehicle::new`]: the elastic model, gridpoint
 //! shapes, the integrated CM (eq. 10), J_T, effectors with Γ (eq. 25), slosh, sensors,
 //! flight conditions, and the modes against the paper's assumptions (eqs. 10, 11, 27).
 
@@ -6,9 +6,11 @@ use std::collections::{BTreeMap, HashSet};
 
 use nalgebra::{DMatrix, Matrix3, Vector3};
 
-use super::vehicle::*;
+use super::parts::{EffectorForce, EffectorModel, SensorModel, SloshModel};
 use crate::linalg::skew;
+use crate::schema::vehicle::VehicleFile;
 use crate::schema::vehicle::{Aero, EffectorKind};
+use crate::schema::InputError as VehicleError;
 
 pub(crate) fn m3(a: &[[f64; 3]; 3]) -> Matrix3<f64> {
     Matrix3::from_fn(|i, j| a[i][j])

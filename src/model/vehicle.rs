@@ -4,10 +4,16 @@
 
 use std::path::Path;
 
-pub use crate::schema::vehicle::{Fidelity, SensorKind, VehicleFile};
 use nalgebra::{DMatrix, Matrix3, Vector3};
 
-pub(crate) use super::validate::*;
+pub use super::condition::{Condition, ConditionSel};
+use super::control::{ControlDef, ControlError, ControlSystem};
+pub use super::parts::{EffectorForce, EffectorModel, SensorModel, SloshModel};
+use super::validate::{
+    check_conditions, check_modes, effector_models, elastic_model, gridpoint_shapes, parallel_axis,
+    raw_effectors, raw_slosh, sensor_models, slosh_models, Check,
+};
+pub use crate::schema::vehicle::{Fidelity, SensorKind, VehicleFile};
 /// Errors from reading or validating a vehicle file (the error every input shares):
 /// every variant names the file, and the field path where one is known.
 pub use crate::schema::InputError as VehicleError;
@@ -18,8 +24,14 @@ pub use crate::schema::{parse_toml_as, FieldError};
 pub struct Vehicle {
     /// Where the definition came from (for messages).
     pub source: String,
-    /// The definition as validated (the file, beam references resolved).
-    pub def: VehicleFile,
+    /// The definition as validated (the file, beam references resolved): read through
+    /// [`Vehicle::definition`] to edit a copy and validate it again.
+    file: VehicleFile,
+    /// Model fidelity of every condition (the file's `[model] fidelity`, or
+    /// [`Vehicle::with_fidelity`]).
+    fidelity: Fidelity,
+    /// The validated control system, when the file has `[control]`.
+    control: Option<ControlSystem>,
     /// Total mass m_T, kg.
     pub m_total: f64,
     /// Integrated CM in the structural frame (eq. 10), m.
@@ -50,94 +62,6 @@ pub struct Vehicle {
     pub sensors: Vec<SensorModel>,
     /// Departures from the paper's assumptions that are tolerated but worth knowing.
     pub warnings: Vec<String>,
-}
-
-#[derive(Debug, Clone)]
-/// The force an effector produces.
-pub enum EffectorForce {
-    /// Thrust R along u (eqs. 32–34).
-    Nozzle {
-        /// Thrust, N.
-        thrust_n: f64,
-        /// Unit thrust direction at zero deflection, structural frame.
-        dir: Vector3<f64>,
-    },
-    /// Force per unit dynamic pressure per rad about each hinge axis (columns).
-    Aerosurface {
-        /// 3×k: force per unit dynamic pressure per rad of each hinge axis, m²/rad.
-        effectiveness: DMatrix<f64>,
-    },
-}
-
-#[derive(Debug, Clone)]
-/// A validated effector (gimballed nozzle or aerosurface) about the integrated CM.
-pub struct EffectorModel {
-    /// Effector name.
-    pub name: String,
-    /// Gimbal pivot relative to the integrated CM (r_G).
-    pub r_g: Vector3<f64>,
-    /// Effector CM relative to the pivot (r_e).
-    pub r_e: Vector3<f64>,
-    /// Effector mass, kg.
-    pub mass: f64,
-    /// Inertia about the effector's own CM.
-    pub j_cm: Matrix3<f64>,
-    /// Inertia about the hinge: J_cm − m r_e^× r_e^× (the J_e of eqs. 17, 23, 47).
-    pub j_hinge: Matrix3<f64>,
-    /// Hinge axes as columns (3×k).
-    pub axes: DMatrix<f64>,
-    /// Name of each hinge axis (e.g. pitch, yaw).
-    pub hinge_names: Vec<String>,
-    /// Hinge spring stiffness per axis, N m/rad.
-    pub k_hinge: Vec<f64>,
-    /// Hinge damping per axis, N m s/rad.
-    pub d_hinge: Vec<f64>,
-    /// Mode slopes of translation Φ_G (3×p) at the effector's gridpoint.
-    pub phi_g: DMatrix<f64>,
-    /// Mode slopes of rotation Ψ_G (3×p) at the effector's gridpoint.
-    pub psi_g: DMatrix<f64>,
-    /// Γ = Φ_G − r_e^× Ψ_G (eq. 25): modal displacement of the effector CM.
-    pub gamma: DMatrix<f64>,
-    /// Thrust or aerodynamic force.
-    pub force: EffectorForce,
-}
-
-#[derive(Debug, Clone)]
-/// A validated slosh mass (pendulum-equivalent spring-mass) about the integrated CM.
-pub struct SloshModel {
-    /// Tank name.
-    pub name: String,
-    /// Slosh mass position relative to the integrated CM (r_s), m.
-    pub r_s: Vector3<f64>,
-    /// Slosh mass, kg.
-    pub mass: f64,
-    /// Inertia of the slosh mass about its own CM, kg m².
-    pub j: Matrix3<f64>,
-    /// Slosh natural frequency, rad/s.
-    pub omega_rad_s: f64,
-    /// Slosh damping ratio.
-    pub zeta: f64,
-    /// Orthonormal basis (3×2) of the plane normal to the thrust axis.
-    pub basis: DMatrix<f64>,
-    /// Names of the two in-plane displacement coordinates.
-    pub basis_names: [String; 2],
-    /// Mode shape Φ_s (3×p) at the tank: the mean of its centreline gridpoints.
-    pub phi_s: DMatrix<f64>,
-}
-
-#[derive(Debug, Clone)]
-/// A validated sensor about the integrated CM.
-pub struct SensorModel {
-    /// Sensor name.
-    pub name: String,
-    /// Rate gyro, attitude sensor or accelerometer.
-    pub kind: SensorKind,
-    /// Location relative to the integrated CM (r_y).
-    pub r_y: Vector3<f64>,
-    /// Mode slopes of translation Φ_y (3×p) at the sensor.
-    pub phi_y: DMatrix<f64>,
-    /// Mode slopes of rotation Ψ_y (3×p) at the sensor.
-    pub psi_y: DMatrix<f64>,
 }
 
 /// Reads a vehicle file (TOML, or JSON when the name ends in `.json`).
@@ -395,9 +319,26 @@ impl Vehicle {
             }
         }
 
+        let fidelity = def.model.fidelity;
+        let control = match &def.control {
+            Some(cd) => Some(
+                super::control::validate(
+                    &super::control::Parts {
+                        source: &source,
+                        sensors: &sensors,
+                        effectors: &effectors,
+                    },
+                    cd,
+                )
+                .map_err(VehicleError::Invalid)?,
+            ),
+            None => None,
+        };
         Ok(Vehicle {
             source,
-            def,
+            file: def,
+            fidelity,
+            control,
             m_total: m_t,
             cm_struct: cm,
             j_total: j_t,
@@ -420,12 +361,93 @@ impl Vehicle {
         self.mode_names.len()
     }
 
+    /// The definition this vehicle was validated from (beam and modal references
+    /// resolved): clone it to edit by path and validate the copy again.
+    pub fn definition(&self) -> &VehicleFile {
+        &self.file
+    }
+
+    /// The definition this vehicle was validated from, taken out of it.
+    pub fn into_definition(self) -> VehicleFile {
+        self.file
+    }
+
+    /// Vehicle name.
+    pub fn name(&self) -> &str {
+        &self.file.name
+    }
+
+    /// Model fidelity every condition of this vehicle is assembled and simulated at.
+    pub fn fidelity(&self) -> Fidelity {
+        self.fidelity
+    }
+
+    /// This vehicle at another model fidelity (a per-run choice; the definition is
+    /// unchanged).
+    pub fn with_fidelity(mut self, fidelity: Fidelity) -> Vehicle {
+        self.fidelity = fidelity;
+        self
+    }
+
+    /// The validated control system (None: the file has no `[control]`).
+    pub fn control(&self) -> Option<&ControlSystem> {
+        self.control.as_ref()
+    }
+
+    /// Validates another control definition against this vehicle's sensors and
+    /// effectors (a retuned or edited control law).
+    pub fn control_for(&self, def: &ControlDef) -> Result<ControlSystem, ControlError> {
+        super::control::validate(
+            &super::control::Parts {
+                source: &self.source,
+                sensors: &self.sensors,
+                effectors: &self.effectors,
+            },
+            def,
+        )
+    }
+
+    /// Number of flight conditions.
+    pub fn n_conditions(&self) -> usize {
+        self.file.conditions.len()
+    }
+
+    /// One flight condition, by index or by name.
+    pub fn condition<'s>(
+        &self,
+        sel: impl Into<ConditionSel<'s>>,
+    ) -> Result<Condition<'_>, VehicleError> {
+        let k = match sel.into() {
+            ConditionSel::Index(k) if k < self.n_conditions() => k,
+            ConditionSel::Index(k) => {
+                return Err(Check::new(&self.source).err(
+                    "conditions",
+                    format!(
+                        "no flight condition {k} (the vehicle has {})",
+                        self.n_conditions()
+                    ),
+                ))
+            }
+            ConditionSel::Name(n) => self.condition_index(Some(n))?,
+        };
+        Ok(Condition::new(self, k, &self.file.conditions[k]))
+    }
+
+    /// Every flight condition, in file order.
+    pub fn conditions(&self) -> impl Iterator<Item = Condition<'_>> {
+        self.file
+            .conditions
+            .iter()
+            .enumerate()
+            .map(|(k, d)| Condition::new(self, k, d))
+    }
+
     /// Index of a flight condition by name (`None`: the first one).
     pub fn condition_index(&self, name: Option<&str>) -> Result<usize, VehicleError> {
         match name {
             None => Ok(0),
             Some(n) => self
-                .def
+                .file
                 .conditions
                 .iter()
                 .position(|k| k.name == n)
@@ -435,7 +457,7 @@ impl Vehicle {
                         field: "conditions".into(),
                         reason: format!(
                             "no flight condition named '{n}' (available: {})",
-                            self.def
+                            self.file
                                 .conditions
                                 .iter()
                                 .map(|k| k.name.as_str())

@@ -144,7 +144,7 @@ impl Vehicle {
     /// The vehicle's name.
     #[getter]
     fn name(&self) -> String {
-        self.v.def.name.clone()
+        self.v.name().to_string()
     }
 
     /// The file it was loaded from.
@@ -156,12 +156,7 @@ impl Vehicle {
     /// Flight condition names, in file order.
     #[getter]
     fn conditions(&self) -> Vec<String> {
-        self.v
-            .def
-            .conditions
-            .iter()
-            .map(|c| c.name.clone())
-            .collect()
+        self.v.conditions().map(|c| c.name().to_string()).collect()
     }
 
     /// The `flexmc show` report as text.
@@ -169,8 +164,7 @@ impl Vehicle {
     fn show(&self, condition: Option<&str>, lock_effectors: bool) -> PyResult<String> {
         let k = self.v.condition_index(condition).map_err(err)?;
         let r = crate::frequency::response::plant_report(
-            &self.v,
-            k,
+            &self.v.condition(k).map_err(err)?,
             crate::dynamics::linear::LinearOptions { lock_effectors },
         )
         .map_err(err)?;
@@ -182,8 +176,7 @@ impl Vehicle {
     fn linearize_json(&self, condition: Option<&str>, lock_effectors: bool) -> PyResult<String> {
         let k = self.v.condition_index(condition).map_err(err)?;
         let m = crate::dynamics::linear::assemble(
-            &self.v,
-            k,
+            &self.v.condition(k).map_err(err)?,
             crate::dynamics::linear::LinearOptions { lock_effectors },
         )
         .map_err(err)?;
@@ -205,8 +198,7 @@ impl Vehicle {
         py.detach(|| {
             let k = v.condition_index(condition).map_err(err)?;
             let m = crate::dynamics::linear::assemble(
-                v,
-                k,
+                &v.condition(k).map_err(err)?,
                 crate::dynamics::linear::LinearOptions { lock_effectors },
             )
             .map_err(err)?;
@@ -238,17 +230,19 @@ impl Vehicle {
         let v = &self.v;
         let tables = py.detach(|| -> Result<[Table; 3], PyErr> {
             let k = v.condition_index(condition).map_err(err)?;
-            let def = v.def.control.as_ref().ok_or_else(|| {
-                InputError::new_err(format!("{}: no [control] section", v.source))
-            })?;
-            let ctrl = crate::model::control::validate(v, def).map_err(err)?;
+            if v.control().is_none() {
+                return Err(InputError::new_err(format!(
+                    "{}: no [control] section",
+                    v.source
+                )));
+            }
             let at = if at_actuators {
                 crate::frequency::loops::BreakAt::Actuators
             } else {
                 crate::frequency::loops::BreakAt::Axes
             };
-            let r = crate::frequency::margins::analyze(v, k, &ctrl, at, &Default::default())
-                .map_err(err)?;
+            let c = v.condition(k).map_err(err)?;
+            let r = crate::frequency::margins::analyze(&c, at, &Default::default()).map_err(err)?;
             let (mut m, mut md, mut resp) = crate::dataset::tables::report_tables(&r);
             for t in [&mut m, &mut md, &mut resp] {
                 t.meta("vehicle_file", v.source.clone());
@@ -268,14 +262,14 @@ impl Vehicle {
     fn _analysis_seconds(&self, py: Python<'_>) -> PyResult<f64> {
         let v = &self.v;
         py.detach(|| -> Result<f64, PyErr> {
-            let def = v.def.control.as_ref().ok_or_else(|| {
-                InputError::new_err(format!("{}: no [control] section", v.source))
-            })?;
-            let ctrl = crate::model::control::validate(v, def).map_err(err)?;
+            if v.control().is_none() {
+                return Err(InputError::new_err(format!(
+                    "{}: no [control] section",
+                    v.source
+                )));
+            }
             let t = crate::frequency::margins::time_analysis(
-                v,
-                0,
-                &ctrl,
+                &v.condition(0).map_err(err)?,
                 crate::frequency::loops::BreakAt::Axes,
                 1,
             )
@@ -317,9 +311,13 @@ impl Vehicle {
                         .map_err(|e| InputError::new_err(format!("input {e}")))?,
                 );
             }
-            let th =
-                crate::sim::simulate::simulate(v, k, &def, "python", std::path::Path::new("."))
-                    .map_err(err)?;
+            let th = crate::sim::simulate::simulate(
+                &v.condition(k).map_err(err)?,
+                &def,
+                "python",
+                std::path::Path::new("."),
+            )
+            .map_err(err)?;
             Ok(crate::dataset::tables::time_history_table(&th))
         })?;
         batch(py, &t)
@@ -351,19 +349,21 @@ impl Study {
     /// The study's name.
     #[getter]
     fn name(&self) -> String {
-        self.st.def.name.clone()
+        self.st.definition().name.clone()
     }
 
     /// The study's sample count.
     #[getter]
     fn samples(&self) -> u64 {
-        self.st.def.samples
+        self.st.definition().samples
     }
 
     /// The default dataset directory (`results/<study name>`).
     #[getter]
     fn default_out(&self) -> PathBuf {
-        PathBuf::from("results").join(crate::study::definition::dir_name(&self.st.def.name))
+        PathBuf::from("results").join(crate::study::definition::dir_name(
+            &self.st.definition().name,
+        ))
     }
 
     /// Runs the study into the dataset `out` (as `flexmc run`). `progress(done,
@@ -483,15 +483,16 @@ impl Study {
     )> {
         let st = &self.st;
         let (r, cols) = py.detach(|| -> Result<_, PyErr> {
-            let n = samples.unwrap_or(st.def.samples);
+            let n = samples.unwrap_or(st.definition().samples);
             if sample_id > n {
                 return Err(InputError::new_err(format!(
                     "sample {sample_id}: a run of {n} samples has ids 0 (nominal) to {n}"
                 )));
             }
-            let ev = crate::study::evaluate::Evaluator::new(st, n, seed.unwrap_or(st.def.seed))
-                .map_err(err)?
-                .with_responses(true);
+            let ev =
+                crate::study::evaluate::Evaluator::new(st, n, seed.unwrap_or(st.definition().seed))
+                    .map_err(err)?
+                    .with_responses(true);
             Ok((ev.evaluate(st, sample_id), ev.columns()))
         })?;
         let draws = pyo3::types::PyDict::new(py);

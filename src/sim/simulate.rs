@@ -20,8 +20,8 @@ use nalgebra::Vector3;
 use crate::dynamics::linear::ModelError;
 use crate::dynamics::nonlinear::{self, NonlinearOptions, NonlinearPlant, Q0, QUAT};
 use crate::linalg::lti::Lti;
-use crate::model::control::{ControlError, ControlSystem};
-use crate::model::vehicle::Vehicle;
+use crate::model::control::ControlSystem;
+use crate::model::vehicle::{Condition, Vehicle};
 use crate::sim::integrate::{self, IntegrateError, Rhs, Stats, Tolerance};
 
 #[derive(Debug, thiserror::Error)]
@@ -33,10 +33,6 @@ pub enum SimError {
     #[error(transparent)]
     /// The plant model could not be built.
     Model(#[from] ModelError),
-    /// The vehicle's `[control]` section is invalid (a field error of the vehicle file,
-    /// kept apart from the simulation's own).
-    #[error(transparent)]
-    Control(ControlError),
     /// A knot of a time-varying simulation could not be built or does not fit the
     /// others.
     #[error("at flight time {t_s} s: {msg}")]
@@ -210,17 +206,17 @@ impl Simulation {
         self.rec.kept_names()
     }
 
-    /// Validates `def` against the vehicle and builds the system. `source` names where
+    /// Validates `def` against the vehicle at condition `c` and builds the system
+    /// (the loops closed with the condition's control system). `source` names where
     /// `def` came from (for errors); table files are resolved against `base_dir`.
     pub fn new(
-        v: &Vehicle,
-        cond: usize,
+        c: &Condition,
         def: &SimDef,
         plant_opt: &NonlinearOptions,
         source: &str,
         base_dir: &Path,
     ) -> Result<Simulation, SimError> {
-        Self::build(v, cond, def, plant_opt, source, base_dir, true, None)
+        Self::build(c, def, plant_opt, source, base_dir, true, None)
     }
 
     /// [`Simulation::new`]; `record` false for a system that is only evaluated (a
@@ -229,8 +225,7 @@ impl Simulation {
     /// flight (None: read here, for a vehicle).
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn build(
-        v: &Vehicle,
-        cond: usize,
+        c: &Condition,
         def: &SimDef,
         plant_opt: &NonlinearOptions,
         source: &str,
@@ -238,12 +233,10 @@ impl Simulation {
         record: bool,
         tables: Option<&Tables>,
     ) -> Result<Simulation, SimError> {
+        let v = c.vehicle();
         let ctx = Ctx::new(source);
         let (duration, out_dt) = check_window(&ctx, def, v, tables.is_some())?;
-        let ctrl: Option<ControlSystem> = match &v.def.control {
-            Some(d) => Some(crate::model::control::validate(v, d).map_err(SimError::Control)?),
-            None => None,
-        };
+        let ctrl: Option<&ControlSystem> = c.control();
         if plant_opt.lock_effectors && ctrl.is_some() {
             return Err(ctx.err(
                 "lock_effectors",
@@ -260,10 +253,10 @@ impl Simulation {
             (Some(c), _) => c,
             (None, c) => c.is_some(),
         };
-        let plant = NonlinearPlant::new(v, cond, plant_opt)?;
+        let plant = NonlinearPlant::new(c, plant_opt)?;
         let np = plant.dim();
         let ny = plant.sensor_outputs.len();
-        let (law, nl, loop_delay_s, n_loops) = match (&ctrl, closed) {
+        let (law, nl, loop_delay_s, n_loops): (_, _, Vec<f64>, _) = match (&ctrl, closed) {
             (Some(c), true) => {
                 let l = c.law(ny);
                 let n = l.n_states();
@@ -283,7 +276,7 @@ impl Simulation {
             .as_ref()
             .map(|c| c.actuator_names())
             .unwrap_or_default();
-        let mut acts = actuators(ctrl.as_ref(), n_loops, &mut dim);
+        let mut acts = actuators(ctrl, n_loops, &mut dim);
         // Input profiles.
         for (k, inp) in def.inputs.iter().enumerate() {
             let f = |name: &str| format!("inputs[{k}].{name}");
@@ -319,13 +312,7 @@ impl Simulation {
         };
         let x0 = initial_state(&ctx, def, &plant, dim)?;
         let grid = output_grid(duration, out_dt);
-        let (names, units) = channels(
-            &plant,
-            ctrl.as_ref(),
-            closed,
-            gust.is_some(),
-            wind.is_some(),
-        );
+        let (names, units) = channels(&plant, ctrl, closed, gust.is_some(), wind.is_some());
         if def.decimate == 0 {
             return Err(ctx.err("decimate", "must be at least 1"));
         }
@@ -539,13 +526,12 @@ impl Rhs for Simulation {
 
 /// Builds, runs and describes one simulation (the `flexmc simulate` path).
 pub fn simulate(
-    v: &Vehicle,
-    cond: usize,
+    c: &Condition,
     def: &SimDef,
     source: &str,
     base_dir: &Path,
 ) -> Result<TimeHistory, SimError> {
-    let sim = Simulation::new(v, cond, def, &NonlinearOptions::default(), source, base_dir)?;
+    let sim = Simulation::new(c, def, &NonlinearOptions::default(), source, base_dir)?;
     let mut th = sim.run(&def.integrator)?;
     let json = serde_json::to_string(def)
         .map_err(|e| Ctx::new(source).err("simulation", format!("cannot describe the run: {e}")))?;

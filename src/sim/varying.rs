@@ -393,9 +393,12 @@ pub fn flight_system<'a>(
     let build: KnotBuilder = Box::new(move |k| {
         let t_s = times[k];
         let v = vehicle_at(t_s).map_err(|msg| SimError::Knot { t_s, msg })?;
+        let c = v.condition(0).map_err(|e| SimError::Knot {
+            t_s,
+            msg: e.to_string(),
+        })?;
         Simulation::build(
-            &v,
-            0,
+            &c,
             def,
             &NonlinearOptions::default(),
             source,
@@ -417,11 +420,11 @@ pub fn simulate_flight(
     base_dir: &Path,
 ) -> Result<TimeHistory, SimError> {
     let at: VehicleAt = Box::new(move |t_s| {
-        let mut v = flight.tracked_vehicle_at(t_s).map_err(|e| e.to_string())?;
-        if let Some(f) = fidelity {
-            v.def.model.fidelity = f;
-        }
-        Ok(v)
+        let v = flight.tracked_vehicle_at(t_s).map_err(|e| e.to_string())?;
+        Ok(match fidelity {
+            Some(f) => v.with_fidelity(f),
+            None => v,
+        })
     });
     let tv = flight_system(flight, def, source, base_dir, at)?;
     let mut th = tv.run(&def.integrator)?;

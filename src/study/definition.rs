@@ -14,8 +14,8 @@ pub struct Study {
     pub path: String,
     /// The study file's text (hashed into the dataset's identity).
     pub text: String,
-    /// The study as parsed.
-    pub def: StudyFile,
+    /// The study as parsed and checked ([`Study::definition`]).
+    file: StudyFile,
     /// Every analysed vehicle, in order: one per plain condition, one per flight time
     /// of a flight condition.
     pub vehicles: Vec<StudyCondition>,
@@ -27,9 +27,10 @@ pub struct Study {
 pub struct StudyCondition {
     /// The vehicle (or flight) file, as the study names it, joined to its directory.
     pub path: String,
-    /// The nominal definition (a flight's: interpolated at `t_s`).
-    pub def: VehicleFile,
-    /// The condition's index in `def`.
+    /// The nominal definition (a flight's: interpolated at `t_s`): what the sampler
+    /// disperses.
+    pub nominal: VehicleFile,
+    /// The condition's index in `nominal`.
     pub cond: usize,
     /// The name in the dataset's `condition` column: the vehicle's condition name, or
     /// the flight's name at every one of its times.
@@ -78,6 +79,11 @@ pub fn text_hash(s: &str) -> String {
 }
 
 impl Study {
+    /// The study definition as parsed and checked.
+    pub fn definition(&self) -> &StudyFile {
+        &self.file
+    }
+
     /// Loop-breaking point and frequency grid of the margins analysis.
     pub fn analysis_settings(
         &self,
@@ -85,7 +91,7 @@ impl Study {
         crate::frequency::loops::BreakAt,
         crate::frequency::margins::GridOptions,
     ) {
-        let a = &self.def.analysis;
+        let a = &self.file.analysis;
         let at = a.break_at;
         (
             at,
@@ -152,7 +158,7 @@ impl Study {
                     }
                     let fpath = dir.join(fp);
                     let flight = crate::model::flight::Flight::load(&fpath)?;
-                    cname = Some(flight.def.name.clone());
+                    cname = Some(flight.name.clone());
                     let times = match (c.times_s.as_deref(), &def.simulation) {
                         (Some(times), _) => crate::model::flight::parse_times(times)
                             .map_err(|e| inv(&format!("{f}.times_s"), e))?,
@@ -188,13 +194,10 @@ impl Study {
                 }
             }
             for (vp, v, k, t_s, sim_flight) in here {
-                // The nominal vehicle's control is checked here, as `flexmc margins`
-                // checks it, so a bad gain or filter is refused before the run, not
-                // found in every sample's rejection message.
-                if let (Some(c), true) = (&v.def.control, def.analysis.margins) {
-                    crate::model::control::validate(&v, c).map_err(VehicleError::Invalid)?;
-                }
-                if v.def.control.is_none() && def.analysis.margins {
+                // The nominal vehicle's control was checked when it was validated, so a
+                // bad gain or filter is refused before the run, not found in every
+                // sample's rejection message.
+                if v.control().is_none() && def.analysis.margins {
                     return Err(inv(
                         "conditions",
                         format!("{vp}: margins need a [control] section in the vehicle"),
@@ -202,7 +205,7 @@ impl Study {
                 }
                 let cond_name = cname
                     .clone()
-                    .unwrap_or_else(|| v.def.conditions[k].name.clone());
+                    .unwrap_or_else(|| v.definition().conditions[k].name.clone());
                 if let Some(names) = simulation_channels(
                     &def,
                     (&v, k, t_s),
@@ -221,7 +224,7 @@ impl Study {
                 }
                 vehicles.push(StudyCondition {
                     path: vp,
-                    def: v.def,
+                    nominal: v.into_definition(),
                     cond: k,
                     name: cond_name,
                     t_s,
@@ -233,7 +236,7 @@ impl Study {
         Ok(Study {
             path: name,
             text: text.clone(),
-            def,
+            file: def,
             vehicles,
         })
     }
@@ -381,8 +384,14 @@ fn simulation_channels(
             )
         }
         (Some(sd), None, None) => Some(
-            crate::sim::simulate::Simulation::new(v, k, sd, &Default::default(), name, dir)
-                .map(|s| s.stored_channels()),
+            crate::sim::simulate::Simulation::new(
+                &v.condition(k)?,
+                sd,
+                &Default::default(),
+                name,
+                dir,
+            )
+            .map(|s| s.stored_channels()),
         ),
         _ => None,
     };

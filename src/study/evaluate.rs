@@ -102,12 +102,12 @@ impl Evaluator {
         for sc in &study.vehicles {
             let s = Sampler::new(
                 &study.path,
-                &sc.def,
-                &study.def.dispersions,
-                &study.def.correlations,
+                &sc.nominal,
+                &study.definition().dispersions,
+                &study.definition().correlations,
                 n_samples,
                 seed,
-                study.def.scheme,
+                study.definition().scheme,
             )?;
             if let Some(first) = samplers.first() {
                 if first.columns() != s.columns() {
@@ -146,7 +146,7 @@ impl Evaluator {
             flight_samplers,
             at,
             grid,
-            simulation: study.def.simulation.clone(),
+            simulation: study.definition().simulation.clone(),
             responses: false,
         })
     }
@@ -189,13 +189,17 @@ impl Evaluator {
         let dir = Path::new(&study.path).parent().unwrap_or(Path::new("."));
         for (ci, sc) in study.vehicles.iter().enumerate() {
             let cond = &sc.cond;
-            let applied = self.samplers[ci].apply(&sc.def, &sc.path, id);
+            let applied = self.samplers[ci].apply(&sc.nominal, &sc.path, id);
             if ci == 0 {
                 out.values = applied.values.clone();
             }
             let v = match applied.vehicle {
                 Ok(v) => v,
                 Err(msg) => return end(out, SampleStatus::Rejected, msg),
+            };
+            let c = match v.condition(*cond) {
+                Ok(c) => c,
+                Err(e) => return end(out, SampleStatus::Rejected, e.to_string()),
             };
             let condition = sc.name.clone();
             let mut result = ConditionResult {
@@ -204,18 +208,11 @@ impl Evaluator {
                 margins: None,
                 history: None,
             };
-            if study.def.analysis.margins {
-                let ctrl = match v
-                    .def
-                    .control
-                    .as_ref()
-                    .map(|c| crate::model::control::validate(&v, c))
-                {
-                    Some(Ok(c)) => c,
-                    Some(Err(e)) => return end(out, SampleStatus::Rejected, e.to_string()),
-                    None => return end(out, SampleStatus::Rejected, "no [control] section".into()),
-                };
-                match analyze(&v, *cond, &ctrl, self.at, &self.grid) {
+            if study.definition().analysis.margins {
+                if c.control().is_none() {
+                    return end(out, SampleStatus::Rejected, "no [control] section".into());
+                }
+                match analyze(&c, self.at, &self.grid) {
                     Ok(mut r) => {
                         r.condition = condition.clone();
                         if !self.responses {
@@ -236,7 +233,7 @@ impl Evaluator {
                         Some(flight_history(study, fl, s, &sc.path, sd, id, dir))
                     }
                     (_, _, None) => Some(
-                        Simulation::new(&v, *cond, sd, &Default::default(), &study.path, dir)
+                        Simulation::new(&c, sd, &Default::default(), &study.path, dir)
                             .and_then(|s| s.run(&sd.integrator))
                             .map_err(|e| (SampleStatus::Failed, e.to_string())),
                     ),
@@ -260,7 +257,8 @@ impl Evaluator {
 /// draws of `flexmc run` without `--samples`/`--seed`): for notebooks and tests. Builds
 /// the samplers on every call; map [`Evaluator::evaluate`] for many samples.
 pub fn evaluate_sample(study: &Study, sample_id: u64) -> Result<SampleResult, EvaluateError> {
-    let e = Evaluator::new(study, study.def.samples, study.def.seed)?.with_responses(true);
+    let e = Evaluator::new(study, study.definition().samples, study.definition().seed)?
+        .with_responses(true);
     Ok(e.evaluate(study, sample_id))
 }
 
@@ -272,7 +270,7 @@ pub fn flight_sampler(
     n_samples: u64,
     seed: u64,
 ) -> Result<Option<Sampler>, EvaluateError> {
-    let (Some(fl), Some(sd)) = (&sc.sim_flight, &study.def.simulation) else {
+    let (Some(fl), Some(sd)) = (&sc.sim_flight, &study.definition().simulation) else {
         return Ok(None);
     };
     let t0 = sd.start_s.unwrap_or(fl.t_range().0);
@@ -281,12 +279,12 @@ pub fn flight_sampler(
         .map_err(|e| EvaluateError::Conditions(e.to_string()))?;
     Ok(Some(Sampler::new(
         &study.path,
-        &nominal.def,
-        &study.def.dispersions,
-        &study.def.correlations,
+        nominal.definition(),
+        &study.definition().dispersions,
+        &study.definition().correlations,
         n_samples,
         seed,
-        study.def.scheme,
+        study.definition().scheme,
     )?))
 }
 
@@ -306,7 +304,7 @@ pub fn flight_history(
     let rejected = std::cell::Cell::new(false);
     let at: crate::sim::varying::VehicleAt = Box::new(|t| {
         let nominal = flight.tracked_vehicle_at(t).map_err(|e| e.to_string())?;
-        let v = sampler.apply(&nominal.def, path, id).vehicle;
+        let v = sampler.apply(nominal.definition(), path, id).vehicle;
         if v.is_err() {
             rejected.set(true);
         }

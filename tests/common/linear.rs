@@ -2,7 +2,6 @@
 //! that the simulation tests compare the nonlinear simulation with.
 
 use flexmc::dynamics::linear::{assemble, LinearOptions};
-use flexmc::model::control::validate;
 use flexmc::model::vehicle::Vehicle;
 use flexmc::{Diagram, Lti, Signal};
 use nalgebra::DMatrix;
@@ -12,8 +11,8 @@ use nalgebra::DMatrix;
 /// τ = K_a(δ_c − δ) − C_a δ̇; inputs are the actuator commands. Outputs: the linear
 /// model's states then its sensor outputs, named like the simulation's channels.
 pub fn linear_closed_loop(v: &Vehicle, pade_order: usize) -> (Lti, Vec<String>) {
-    let ctrl = validate(v, v.def.control.as_ref().expect("control")).expect("valid control");
-    let m = assemble(v, 0, LinearOptions::default()).expect("model");
+    let ctrl = v.control().expect("control").clone();
+    let m = assemble(&v.condition(0).unwrap(), LinearOptions::default()).expect("model");
     let ss = m.standard().expect("standard form");
     let (nx, ny, nh) = (m.n_states(), m.outputs.len(), m.inputs.len());
     let mut c = DMatrix::zeros(nx + ny, nx);

@@ -243,13 +243,13 @@ pub const MAX_CHUNKS: u64 = 1_000_000;
 
 /// N of a run: `--samples` or the study's, within [`MAX_SAMPLES`] and [`MAX_CHUNKS`].
 fn sample_count(study: &Study, opts: &RunOptions) -> Result<u64, RunError> {
-    let n = opts.samples.unwrap_or(study.def.samples);
+    let n = opts.samples.unwrap_or(study.definition().samples);
     if n > MAX_SAMPLES {
         return Err(RunError::Setup(format!(
             "samples = {n}: more than the {MAX_SAMPLES} a run takes"
         )));
     }
-    let chunk = study.def.output.chunk_samples.max(1);
+    let chunk = study.definition().output.chunk_samples.max(1);
     let chunks = (n + 1).div_ceil(chunk);
     if chunks > MAX_CHUNKS {
         return Err(RunError::Setup(format!(
@@ -262,20 +262,20 @@ fn sample_count(study: &Study, opts: &RunOptions) -> Result<u64, RunError> {
 /// The identity a run of `study` with `opts` gives its dataset.
 fn manifest_of(study: &Study, n: u64, seed: u64) -> Manifest {
     let mut tables: Vec<String> = vec!["margins".into(), "modes".into()];
-    if study.def.simulation.is_some() {
+    if study.definition().simulation.is_some() {
         tables.push("time_histories".into());
         tables.push(layout::ENVELOPES.into());
     }
-    if study.def.analysis.margins && study.vehicles.iter().any(|v| v.t_s.is_some()) {
+    if study.definition().analysis.margins && study.vehicles.iter().any(|v| v.t_s.is_some()) {
         tables.push(layout::MARGINS_ENVELOPES.into());
     }
     tables.push("samples".into());
     Manifest {
-        study_name: study.def.name.clone(),
+        study_name: study.definition().name.clone(),
         study_hash: study::text_hash(&study.text),
         samples: n,
         seed,
-        chunk_samples: study.def.output.chunk_samples,
+        chunk_samples: study.definition().output.chunk_samples,
         flexmc_version: env!("CARGO_PKG_VERSION").into(),
         study_text: study.text.clone(),
         study_path: std::fs::canonicalize(&study.path)
@@ -293,7 +293,7 @@ pub fn run(
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<RunSummary, RunError> {
     let n = sample_count(study, opts)?;
-    let seed = opts.seed.unwrap_or(study.def.seed);
+    let seed = opts.seed.unwrap_or(study.definition().seed);
     let (k, nshards) = opts.shard;
     if nshards == 0 || k >= nshards {
         return Err(RunError::Setup(format!(
@@ -365,7 +365,7 @@ fn remove_chunk_locks(out: &Path) {
 /// have (it used to surface only in `check`, after the whole run).
 fn check_requirements(study: &Study) -> Result<(), RunError> {
     use crate::frequency::metrics::{names, MARGIN_METRICS, MODE_METRICS};
-    for (i, r) in study.def.requirements.iter().enumerate() {
+    for (i, r) in study.definition().requirements.iter().enumerate() {
         // On a time-history channel: checked against the stored channels at load.
         if r.channel.is_some() {
             continue;
@@ -375,7 +375,7 @@ fn check_requirements(study: &Study) -> Result<(), RunError> {
         } else {
             (names(&MARGIN_METRICS), "margins")
         };
-        if !study.def.analysis.margins {
+        if !study.definition().analysis.margins {
             return Err(RunError::Setup(format!(
                 "{}: requirements[{i}] ('{}'): the study does not run margins (analysis.margins = false), so no requirement can be judged",
                 study.path, r.name

@@ -71,7 +71,7 @@ pub fn rerun_at(
     let dir = Path::new(&study.path).parent().unwrap_or(Path::new("."));
     // Full histories for debugging: every channel, every output time.
     let sim_def = study
-        .def
+        .definition()
         .simulation
         .clone()
         .filter(|_| histories)
@@ -87,12 +87,12 @@ pub fn rerun_at(
         .map(|sc| {
             Sampler::new(
                 &study.path,
-                &sc.def,
-                &study.def.dispersions,
-                &study.def.correlations,
+                &sc.nominal,
+                &study.definition().dispersions,
+                &study.definition().correlations,
                 m.samples,
                 m.seed,
-                study.def.scheme,
+                study.definition().scheme,
             )
         })
         .collect::<Result<Vec<_>, _>>()?;
@@ -117,19 +117,15 @@ pub fn rerun_at(
                 }
             }
             let cond = &sc.cond;
-            let applied = s.apply(&sc.def, &sc.path, id).vehicle;
+            let applied = s.apply(&sc.nominal, &sc.path, id).vehicle;
             let condition = sc.name.clone();
             let outcome = applied.and_then(|v| {
-                let margins = if study.def.analysis.margins {
-                    let ctrl = v
-                        .def
-                        .control
-                        .as_ref()
-                        .ok_or_else(|| "no [control] section".to_string())
-                        .and_then(|c| {
-                            crate::model::control::validate(&v, c).map_err(|e| e.to_string())
-                        })?;
-                    let mut r = analyze(&v, *cond, &ctrl, at, &grid).map_err(|e| e.to_string())?;
+                let c = v.condition(*cond).map_err(|e| e.to_string())?;
+                let margins = if study.definition().analysis.margins {
+                    if c.control().is_none() {
+                        return Err("no [control] section".to_string());
+                    }
+                    let mut r = analyze(&c, at, &grid).map_err(|e| e.to_string())?;
                     r.condition = condition.clone();
                     Some(r)
                 } else {
@@ -144,8 +140,7 @@ pub fn rerun_at(
                     ),
                     (Some(sd), _, _, None) => Some(
                         crate::sim::simulate::Simulation::new(
-                            &v,
-                            *cond,
+                            &c,
                             sd,
                             &Default::default(),
                             &study.path,

@@ -144,7 +144,7 @@ pub fn run_into(
 /// that [`run`] writes, for tests and bindings.
 pub fn run_in_memory(study: &Study, opts: &RunOptions) -> Result<Vec<SampleResult>, RunError> {
     let n = sample_count(study, opts)?;
-    let seed = opts.seed.unwrap_or(study.def.seed);
+    let seed = opts.seed.unwrap_or(study.definition().seed);
     let evaluator = Evaluator::new(study, n, seed)?;
     let sink = MemorySink::default();
     let never = AtomicBool::new(false);
@@ -152,7 +152,7 @@ pub fn run_in_memory(study: &Study, opts: &RunOptions) -> Result<Vec<SampleResul
         study,
         &evaluator,
         n,
-        study.def.output.chunk_samples,
+        study.definition().output.chunk_samples,
         opts.shard,
         opts.threads,
         &sink,

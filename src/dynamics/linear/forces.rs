@@ -8,14 +8,11 @@ use super::*;
 /// trajectory-relative translation (eq. 35), effector forces (eqs. 33–34), hinge
 /// springs and dampers, aerodynamics (eq. 36), slosh springs and dampers (eq. 46) and
 /// bending (eq. 48).
-pub(super) fn generalized_forces(
-    v: &Vehicle,
-    cond: usize,
-    st: &Structure,
-) -> (DMatrix<f64>, DMatrix<f64>) {
+pub(super) fn generalized_forces(c: &Condition, st: &Structure) -> (DMatrix<f64>, DMatrix<f64>) {
+    let v = c.vehicle();
     let p = v.n_modes();
-    let q_dyn = v.def.conditions[cond].dynamic_pressure_pa;
-    let a_b = thrust_accel(v, cond);
+    let q_dyn = c.dynamic_pressure_pa();
+    let a_b = thrust_accel(c);
     let (fv, fw, fe, nf) = (st.fv(), st.fw(), st.fe(), st.nf);
     let fg = |i: usize| st.fg(i);
     let fs = |j: usize| st.fs(j);
@@ -43,7 +40,7 @@ pub(super) fn generalized_forces(
     // static field moment m_e r_e × a_B (held by the servo at trim) through the
     // exact gimbal kinematics: the hinge generalized force is J_l(θ_G)ᵀ of the
     // moment, and J_lᵀ ≈ I − ½ θ_G^× adds −½ m_e (r_e × a_B)^× θ_G (`exact`).
-    if v.def.model.fidelity == crate::schema::vehicle::Fidelity::Exact {
+    if c.fidelity() == Fidelity::Exact {
         for (i, e) in v.effectors.iter().enumerate() {
             let k = dyn3(&(-e.mass * skew(&a_b) * skew(&e.r_e)));
             add_block(&mut kp, fw, pg(i), &k);
@@ -94,7 +91,7 @@ pub(super) fn generalized_forces(
     }
 
     // Aerodynamics (eq. 36).
-    let [k_tr, c_tv, c_tw, k_rr, c_rv, c_rw] = aero_matrices(v, cond);
+    let [k_tr, c_tv, c_tw, k_rr, c_rv, c_rw] = aero_matrices(c);
     add_block3(&mut kp, fv, pth, &(-k_tr));
     add_block3(&mut kp, fw, pth, &(-k_rr));
     add_block3(&mut kv, fv, fv, &(-c_tv));

@@ -8,11 +8,11 @@ use super::*;
 /// effectiveness at the condition's q̄) and hinge stiffness and damping; and the hinge
 /// names.
 pub(super) fn effector_models(
-    v: &Vehicle,
-    kc: &crate::schema::vehicle::FlightCondition,
+    c: &Condition,
     lay: &crate::dynamics::linear::Layout,
     opt: &NonlinearOptions,
 ) -> Result<(Vec<Eff>, Vec<String>), ModelError> {
+    let v = c.vehicle();
     let n_axes: usize = v.effectors.iter().map(|e| e.axes.ncols()).sum();
     if !opt.locked_rad.is_empty() && opt.locked_rad.len() != n_axes {
         return Err(ModelError::UnknownChannel {
@@ -40,7 +40,7 @@ pub(super) fn effector_models(
         let force = match &e.force {
             EffectorForce::Nozzle { thrust_n, dir } => Force::Thrust(*thrust_n * dir),
             EffectorForce::Aerosurface { effectiveness } => {
-                let g = effectiveness * e.axes.transpose() * kc.dynamic_pressure_pa;
+                let g = effectiveness * e.axes.transpose() * c.dynamic_pressure_pa();
                 Force::Aero(Matrix3::from_fn(|r, c| g[(r, c)]))
             }
         };
@@ -69,44 +69,43 @@ pub(super) fn effector_models(
 /// The configuration-dependent generalized mass of `exact` fidelity (None for
 /// `paper`): the effectors and slosh masses as bodies beside the paper's M.
 pub(super) fn exact_mass(
-    v: &Vehicle,
+    c: &Condition,
     effs: &[Eff],
     slosh: &[Sl],
     mr_paper: &DMatrix<f64>,
     lay: &crate::dynamics::linear::Layout,
 ) -> Result<Option<crate::dynamics::exact::ExactMass>, ModelError> {
-    Ok(
-        if v.def.model.fidelity == crate::schema::vehicle::Fidelity::Exact {
-            let bodies = effs
-                .iter()
-                .zip(&v.effectors)
-                .map(|(e, m)| crate::dynamics::exact::EffBody {
-                    r_g: e.r_g,
-                    r_e: m.r_e,
-                    mass: m.mass,
-                    j_cm: m.j_cm,
-                    axes: e.axes.clone(),
-                    off: e.off,
-                    locked: e.locked,
-                })
-                .collect();
-            let sl = v
-                .slosh
-                .iter()
-                .enumerate()
-                .map(|(j, s)| crate::dynamics::exact::SloshBody {
-                    r_s: s.r_s,
-                    mass: s.mass,
-                    basis: slosh[j].basis,
-                    at: 6 + lay.n_hinge + 2 * j,
-                })
-                .collect();
-            Some(
-                crate::dynamics::exact::ExactMass::new(mr_paper, bodies, sl, lay.p)
-                    .ok_or_else(|| ModelError::SingularMass(v.source.clone()))?,
-            )
-        } else {
-            None
-        },
-    )
+    let v = c.vehicle();
+    Ok(if c.fidelity() == crate::schema::vehicle::Fidelity::Exact {
+        let bodies = effs
+            .iter()
+            .zip(&v.effectors)
+            .map(|(e, m)| crate::dynamics::exact::EffBody {
+                r_g: e.r_g,
+                r_e: m.r_e,
+                mass: m.mass,
+                j_cm: m.j_cm,
+                axes: e.axes.clone(),
+                off: e.off,
+                locked: e.locked,
+            })
+            .collect();
+        let sl = v
+            .slosh
+            .iter()
+            .enumerate()
+            .map(|(j, s)| crate::dynamics::exact::SloshBody {
+                r_s: s.r_s,
+                mass: s.mass,
+                basis: slosh[j].basis,
+                at: 6 + lay.n_hinge + 2 * j,
+            })
+            .collect();
+        Some(
+            crate::dynamics::exact::ExactMass::new(mr_paper, bodies, sl, lay.p)
+                .ok_or_else(|| ModelError::SingularMass(v.source.clone()))?,
+        )
+    } else {
+        None
+    })
 }

@@ -29,7 +29,7 @@ use std::path::Path;
 
 use serde_json::Value;
 
-use crate::schema::flight::FlightFile;
+use crate::schema::flight::{FlightFile, InterpolateIn};
 use crate::schema::vehicle::VehicleFile;
 use crate::schema::InputError;
 
@@ -49,8 +49,10 @@ type Ctx<'a> = crate::schema::Ctx<'a, InputError>;
 pub struct Flight {
     /// The flight file.
     pub source: String,
-    /// The definition as read.
-    pub def: FlightFile,
+    /// The flight's name.
+    pub name: String,
+    /// The variable the mass states are interpolated in.
+    interpolate_in: InterpolateIn,
     /// (t_s, vehicle file, definition with modes reordered, renamed and sign-aligned
     /// to the first state's: what is interpolated).
     pub states: Vec<(f64, String, VehicleFile)>,
@@ -258,7 +260,8 @@ impl Flight {
         };
         Ok(Flight {
             source: name,
-            def,
+            name: def.name.clone(),
+            interpolate_in: def.interpolate_in,
             states,
             own: owns,
             values,
@@ -333,7 +336,7 @@ impl Flight {
             .unwrap_or(0);
         let (ta, tb) = (self.states[k].0, self.states[k + 1].0);
         let c = Ctx::new(&self.source);
-        let w = match (self.def.interpolate_in, &self.trajectory) {
+        let w = match (self.interpolate_in, &self.trajectory) {
             (crate::schema::flight::InterpolateIn::Propellant, Some((names, cols))) => {
                 let mi = names
                     .iter()
