@@ -385,7 +385,7 @@ fn applied_samples_recompute_derived_quantities_and_unphysical_ones_are_rejected
     bad.lower = Some(-10.0);
     bad.upper = Some(-1.0);
     let s = Sampler::new("study", &v, &[bad], &[], 10, 3, Scheme::Random).unwrap();
-    let r = s.apply(&v, "g", 1).vehicle.unwrap_err();
+    let r = s.apply(&v, "g", 1).vehicle.unwrap_err().to_string();
     assert!(
         r.contains("slosh[fuel].mass_kg") && r.contains("must be positive"),
         "{r}"

@@ -7,7 +7,12 @@ impl Rhs for Oscillator {
     fn dim(&self) -> usize {
         2
     }
-    fn eval(&mut self, _t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), String> {
+    fn eval(
+        &mut self,
+        _t: f64,
+        x: &[f64],
+        dx: &mut [f64],
+    ) -> Result<(), flexmc::sim::integrate::RhsError> {
         dx[0] = x[1];
         dx[1] = -x[0];
         Ok(())
@@ -20,7 +25,12 @@ impl Rhs for Riccati {
     fn dim(&self) -> usize {
         1
     }
-    fn eval(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), String> {
+    fn eval(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        dx: &mut [f64],
+    ) -> Result<(), flexmc::sim::integrate::RhsError> {
         dx[0] = -2.0 * t * x[0] * x[0];
         Ok(())
     }

@@ -24,8 +24,13 @@ impl Rhs for Free<'_> {
     fn dim(&self) -> usize {
         self.p.dim()
     }
-    fn eval(&mut self, _t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), String> {
-        self.p.eval(x, &self.tau, &Vector3::zeros(), dx)
+    fn eval(
+        &mut self,
+        _t: f64,
+        x: &[f64],
+        dx: &mut [f64],
+    ) -> Result<(), flexmc::sim::integrate::RhsError> {
+        Ok(self.p.eval(x, &self.tau, &Vector3::zeros(), dx)?)
     }
 }
 
@@ -461,7 +466,12 @@ impl Rhs for Powered<'_> {
     fn dim(&self) -> usize {
         self.p.dim() + 4
     }
-    fn eval(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), String> {
+    fn eval(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        dx: &mut [f64],
+    ) -> Result<(), flexmc::sim::integrate::RhsError> {
         let n = self.p.dim();
         let tau = self.tau(t, &x[..n]);
         self.p

@@ -45,7 +45,12 @@ impl<F: Fn(f64) -> Vec<f64>> Rhs for LinearSim<F> {
     fn dim(&self) -> usize {
         self.sys.n_states()
     }
-    fn eval(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), String> {
+    fn eval(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        dx: &mut [f64],
+    ) -> Result<(), flexmc::sim::integrate::RhsError> {
         let r = &self.sys.a * DVector::from_column_slice(x)
             + &self.sys.b * DVector::from_vec((self.u)(t));
         dx.copy_from_slice(r.as_slice());

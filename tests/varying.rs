@@ -336,7 +336,12 @@ impl Rhs for Ltv<'_> {
     fn dim(&self) -> usize {
         self.cache[0].1.n_states()
     }
-    fn eval(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), String> {
+    fn eval(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        dx: &mut [f64],
+    ) -> Result<(), flexmc::sim::integrate::RhsError> {
         let u = DVector::from_vec(wavelet_u(self.amp_rad, t));
         let sys = self.at(t);
         let r = &sys.a * DVector::from_column_slice(x) + &sys.b * u;
@@ -409,7 +414,12 @@ fn small_inputs_on_the_time_varying_model_match_the_linear_time_varying_model() 
         fn dim(&self) -> usize {
             self.0.cache[0].1.n_states()
         }
-        fn eval(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), String> {
+        fn eval(
+            &mut self,
+            t: f64,
+            x: &[f64],
+            dx: &mut [f64],
+        ) -> Result<(), flexmc::sim::integrate::RhsError> {
             let u = DVector::from_vec(wavelet_u(self.0.amp_rad, t));
             let sys = &self.0.cache[0].1;
             let r = &sys.a * DVector::from_column_slice(x) + &sys.b * u;

@@ -143,7 +143,9 @@ pub fn run(args: Args) -> Result<u8> {
         })
         || [&ds.envelopes, &ds.margins_envelopes]
             .iter()
-            .any(|s| matches!(s, Some(Err(e)) if !e.starts_with("not written")));
+            .any(|s| {
+                matches!(s, Some(Err(e)) if *e != flexmc::dataset::integrity::DerivedProblem::NotWritten)
+            });
     let code = if corrupt {
         2
     } else if ds.is_complete() {

@@ -67,6 +67,49 @@ pub struct Chunk {
     pub state: ChunkState,
 }
 
+/// Why one part file cannot be trusted.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PartProblem {
+    /// The file cannot be opened.
+    #[error("{0}")]
+    Open(String),
+    /// The file is not readable Parquet.
+    #[error("unreadable Parquet: {0}")]
+    Unreadable(String),
+    /// A metadata entry disagrees with the dataset's identity.
+    #[error("metadata {key} = {found}, dataset.json says {expected}")]
+    Mismatch {
+        /// The metadata key.
+        key: &'static str,
+        /// Its value in the file.
+        found: String,
+        /// The value the manifest implies.
+        expected: String,
+    },
+    /// A metadata entry is missing.
+    #[error("metadata has no {key}")]
+    NoKey {
+        /// The metadata key.
+        key: &'static str,
+    },
+}
+
+/// The state of a derived file (the envelopes) that is not usable.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum DerivedProblem {
+    /// Not written yet: the run that completes the dataset writes it.
+    #[error("not written yet (the run that completes the dataset writes it)")]
+    NotWritten,
+    /// Present but not consistent with the dataset.
+    #[error("{}: {problem}", path.display())]
+    Bad {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        problem: PartProblem,
+    },
+}
+
 /// A dataset directory, inspected.
 #[derive(Debug, Clone)]
 pub struct Dataset {
@@ -78,19 +121,22 @@ pub struct Dataset {
     pub chunks: Vec<Chunk>,
     /// Envelopes: None when the study has no simulation, else whether a consistent
     /// envelopes file is present (or why not).
-    pub envelopes: Option<Result<(), String>>,
+    pub envelopes: Option<Result<(), DerivedProblem>>,
     /// Whether the study has flight conditions, and then whether the margins
     /// envelopes file is present (or why not).
-    pub margins_envelopes: Option<Result<(), String>>,
+    pub margins_envelopes: Option<Result<(), DerivedProblem>>,
     /// Files that are not on the dataset's map (never read), and temporary files.
     pub stray: Vec<PathBuf>,
 }
 
+/// A Parquet file's key-value metadata.
+pub type Metadata = BTreeMap<String, String>;
+
 /// The footer of a part file: rows and key-value metadata.
-pub fn footer(path: &Path) -> Result<(u64, BTreeMap<String, String>), String> {
+pub fn footer(path: &Path) -> Result<(u64, Metadata), PartProblem> {
     use parquet::file::reader::{FileReader, SerializedFileReader};
-    let f = std::fs::File::open(path).map_err(|e| e.to_string())?;
-    let r = SerializedFileReader::new(f).map_err(|e| format!("unreadable Parquet: {e}"))?;
+    let f = std::fs::File::open(path).map_err(|e| PartProblem::Open(e.to_string()))?;
+    let r = SerializedFileReader::new(f).map_err(|e| PartProblem::Unreadable(e.to_string()))?;
     let md = r.metadata().file_metadata();
     let kv = md
         .key_value_metadata()
@@ -104,7 +150,7 @@ pub fn footer(path: &Path) -> Result<(u64, BTreeMap<String, String>), String> {
 }
 
 /// Checks a part's metadata against the identity and its sample range.
-fn check_meta(kv: &BTreeMap<String, String>, m: &Manifest, range: &str) -> Result<(), String> {
+fn check_meta(kv: &BTreeMap<String, String>, m: &Manifest, range: &str) -> Result<(), PartProblem> {
     let want = [
         ("study_hash", m.study_hash.clone()),
         ("master_seed", m.seed.to_string()),
@@ -114,8 +160,14 @@ fn check_meta(kv: &BTreeMap<String, String>, m: &Manifest, range: &str) -> Resul
     for (k, v) in want {
         match kv.get(k) {
             Some(x) if *x == v => {}
-            Some(x) => return Err(format!("metadata {k} = {x}, dataset.json says {v}")),
-            None => return Err(format!("metadata has no {k}")),
+            Some(x) => {
+                return Err(PartProblem::Mismatch {
+                    key: k,
+                    found: x.clone(),
+                    expected: v,
+                })
+            }
+            None => return Err(PartProblem::NoKey { key: k }),
         }
     }
     Ok(())
@@ -132,10 +184,10 @@ pub fn chunk_state(dir: &Path, m: &Manifest, first: u64, last: u64) -> ChunkStat
     let bad = |p: &Path, r: String| ChunkState::Bad(format!("{}: {r}", p.display()));
     let (rows, kv) = match footer(&sp) {
         Ok(x) => x,
-        Err(e) => return bad(&sp, e),
+        Err(e) => return bad(&sp, e.to_string()),
     };
     if let Err(e) = check_meta(&kv, m, &range) {
-        return bad(&sp, e);
+        return bad(&sp, e.to_string());
     }
     if rows != last - first + 1 {
         return bad(
@@ -160,10 +212,10 @@ pub fn chunk_state(dir: &Path, m: &Manifest, first: u64, last: u64) -> ChunkStat
         if t != "samples" {
             let p = dir.join(t).join(&name);
             match footer(&p) {
-                Err(e) => return bad(&p, e),
+                Err(e) => return bad(&p, e.to_string()),
                 Ok((r, kv)) => {
                     if let Err(e) = check_meta(&kv, m, &range) {
-                        return bad(&p, e);
+                        return bad(&p, e.to_string());
                     }
                     if r != n {
                         return bad(&p, format!("{r} rows, the chunk's samples part says {n}"));
@@ -203,13 +255,14 @@ impl Dataset {
             manifest.tables.iter().any(|t| t == name).then(|| {
                 let p = layout::derived_file(dir, name);
                 if !p.exists() {
-                    return Err(
-                        "not written yet (the run that completes the dataset writes it)".into(),
-                    );
+                    return Err(DerivedProblem::NotWritten);
                 }
-                let (_, kv) = footer(&p).map_err(|e| format!("{}: {e}", p.display()))?;
-                check_meta(&kv, &manifest, &format!("0-{}", manifest.samples))
-                    .map_err(|e| format!("{}: {e}", p.display()))
+                let bad = |problem| DerivedProblem::Bad {
+                    path: p.clone(),
+                    problem,
+                };
+                let (_, kv) = footer(&p).map_err(bad)?;
+                check_meta(&kv, &manifest, &format!("0-{}", manifest.samples)).map_err(bad)
             })
         };
         let envelopes = derived(layout::ENVELOPES);

@@ -155,7 +155,7 @@ impl Table {
         self.columns.first().map_or(0, |c| c.2.len())
     }
 
-    pub(crate) fn batch(&self) -> Result<RecordBatch, String> {
+    pub(crate) fn batch(&self) -> Result<RecordBatch, arrow_schema::ArrowError> {
         let mut fields = Vec::new();
         let mut arrays: Vec<ArrayRef> = Vec::new();
         for (name, unit, v) in &self.columns {
@@ -194,7 +194,7 @@ impl Table {
         // Schema-level metadata too: readers that take the embedded Arrow schema
         // (pyarrow, polars) show it from there.
         let schema = Arc::new(Schema::new(fields).with_metadata(self.metadata.clone()));
-        RecordBatch::try_new(schema, arrays).map_err(|e| e.to_string())
+        RecordBatch::try_new(schema, arrays)
     }
 
     /// Writes the table to `path` (zstd level 1).
@@ -204,7 +204,7 @@ impl Table {
             path: name.clone(),
             message: m,
         };
-        let batch = self.batch().map_err(perr)?;
+        let batch = self.batch().map_err(|e| perr(e.to_string()))?;
         let kv: Vec<KeyValue> = self
             .metadata
             .iter()

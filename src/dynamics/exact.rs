@@ -43,7 +43,7 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
 
-use super::nonlinear::Q0;
+use super::state::{EvalError, Q0};
 use crate::linalg::cholesky_solve_in_place;
 
 /// Most generalized speeds one body touches: v, ω and three hinge axes.
@@ -452,7 +452,7 @@ impl ExactMass {
         rots: &[Rotation3<f64>],
         q: &mut [f64],
         wd: &mut [f64],
-    ) -> Result<(), String> {
+    ) -> Result<(), EvalError> {
         let (k, p) = (self.k, self.p);
         let nv = k + p;
         let wv = &x[xw..xw + nv];
@@ -502,9 +502,7 @@ impl ExactMass {
         let ok = cholesky_solve_in_place(&mut s, k, qa);
         self.s = s;
         if !ok {
-            return Err(
-                "the generalized mass is not positive definite at this configuration".into(),
-            );
+            return Err(EvalError::MassNotPositiveDefinite);
         }
         wd[..k].copy_from_slice(qa);
         let xb = &mut wd[k..k + p];

@@ -3,3 +3,4 @@
 mod exact;
 pub mod linear;
 pub mod nonlinear;
+mod state;

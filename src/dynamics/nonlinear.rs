@@ -153,10 +153,7 @@ pub struct NonlinearPlant {
     rots: Vec<Rotation3<f64>>,
 }
 
-/// Index of the quaternion's scalar part in x.
-pub const QUAT: usize = 3;
-/// First hinge angle in x (linear index i ≥ 3 maps to i + 4).
-pub const Q0: usize = 7;
+pub use super::state::{EvalError, Q0, QUAT};
 
 fn v3(s: &[f64]) -> Vector3<f64> {
     Vector3::new(s[0], s[1], s[2])
@@ -406,7 +403,7 @@ impl NonlinearPlant {
         tau: &[f64],
         gust_t: &Vector3<f64>,
         dx: &mut [f64],
-    ) -> Result<(), String> {
+    ) -> Result<(), EvalError> {
         let lay = &self.st.layout;
         let (nq, p) = (lay.nq, lay.p);
         let xw = 4 + nq;
@@ -546,7 +543,7 @@ impl NonlinearPlant {
         dx[Q0..xw].copy_from_slice(&x[xw + 6..xw + lay.nv]);
         dx[xw..xw + n].copy_from_slice(y.as_slice());
         if dx.iter().any(|v| !v.is_finite()) {
-            return Err("non-finite state derivative".into());
+            return Err(EvalError::NonFinite);
         }
         Ok(())
     }

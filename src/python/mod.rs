@@ -96,7 +96,7 @@ fn is_input(e: &(dyn std::error::Error + 'static)) -> bool {
 }
 
 fn batch(py: Python<'_>, t: &Table) -> PyResult<Py<PyAny>> {
-    let b: RecordBatch = t.batch().map_err(FlexmcError::new_err)?;
+    let b: RecordBatch = t.batch().map_err(|e| FlexmcError::new_err(e.to_string()))?;
     Ok(b.to_pyarrow(py)?.unbind())
 }
 
@@ -702,7 +702,7 @@ fn _batch_with_address(py: Python<'_>, n: usize) -> PyResult<(Py<PyAny>, usize)>
         "",
         crate::dataset::table::Values::F64((0..n).map(|i| Some(i as f64)).collect()),
     );
-    let b = t.batch().map_err(FlexmcError::new_err)?;
+    let b = t.batch().map_err(|e| FlexmcError::new_err(e.to_string()))?;
     let addr = b.column(0).to_data().buffers()[0].as_ptr() as usize;
     Ok((b.to_pyarrow(py)?.unbind(), addr))
 }

@@ -327,7 +327,11 @@ fn pick<'a>(m: Match<'a>, sel: &Selector) -> Result<Vec<Match<'a>>, PathError> {
 /// The steps to every number under `v` (itself, or the entries of a number array),
 /// appended to `steps`.
 pub fn numbers_under(v: &Value, steps: &[Step], at: &str) -> Result<Vec<Vec<Step>>, PathError> {
-    fn walk(v: &Value, steps: &mut Vec<Step>, out: &mut Vec<Vec<Step>>) -> Result<(), String> {
+    fn walk(
+        v: &Value,
+        steps: &mut Vec<Step>,
+        out: &mut Vec<Vec<Step>>,
+    ) -> Result<(), &'static str> {
         match v {
             Value::Number(_) => {
                 out.push(steps.clone());
@@ -341,14 +345,14 @@ pub fn numbers_under(v: &Value, steps: &[Step], at: &str) -> Result<Vec<Vec<Step
                 }
                 Ok(())
             }
-            Value::Null => Err("the field is not set in the vehicle file".into()),
-            _ => Err("not a numeric field".into()),
+            Value::Null => Err("the field is not set in the vehicle file"),
+            _ => Err("not a numeric field"),
         }
     }
     let mut out = Vec::new();
     walk(v, &mut steps.to_vec(), &mut out).map_err(|reason| PathError::NotNumeric {
         at: at.to_string(),
-        reason,
+        reason: reason.to_string(),
     })?;
     Ok(out)
 }

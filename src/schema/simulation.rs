@@ -251,9 +251,40 @@ fn default_gust_dir() -> [f64; 3] {
     [0.0, 0.0, 1.0]
 }
 
+/// Why a `key=value,...` flag string (`--input`, `--gust`) cannot be read.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SpecError {
+    /// A comma-separated part without `=`.
+    #[error("'{part}' is not key=value")]
+    NotKeyValue {
+        /// The part as given.
+        part: String,
+    },
+    /// A key given twice.
+    #[error("'{key}' given twice")]
+    Twice {
+        /// The key.
+        key: String,
+    },
+    /// An input spec without its `TYPE:` prefix.
+    #[error("'{spec}': expected TYPE:key=value,... (types: step, ramp, sine, wavelet, table)")]
+    NoType {
+        /// The spec as given.
+        spec: String,
+    },
+    /// The keys do not make a valid input or gust.
+    #[error("'{spec}': {reason}")]
+    Invalid {
+        /// The spec as given.
+        spec: String,
+        /// What the definition's schema says.
+        reason: String,
+    },
+}
+
 /// Parses `key=value,key=value` flags; values are TOML (numbers, `[0,0,1]`) or bare
 /// words taken as strings.
-pub fn parse_spec(spec: &str) -> Result<toml::Table, String> {
+pub fn parse_spec(spec: &str) -> Result<toml::Table, SpecError> {
     let mut out = toml::Table::new();
     let mut depth = 0i32;
     let mut start = 0;
@@ -272,7 +303,9 @@ pub fn parse_spec(spec: &str) -> Result<toml::Table, String> {
     parts.push(&spec[start..]);
     for p in parts.into_iter().filter(|p| !p.trim().is_empty()) {
         let Some((k, v)) = p.split_once('=') else {
-            return Err(format!("'{p}' is not key=value"));
+            return Err(SpecError::NotKeyValue {
+                part: p.to_string(),
+            });
         };
         let (k, v) = (k.trim(), v.trim());
         let value = match format!("v = {v}").parse::<toml::Table>() {
@@ -280,27 +313,33 @@ pub fn parse_spec(spec: &str) -> Result<toml::Table, String> {
             Err(_) => toml::Value::String(v.to_string()),
         };
         if out.insert(k.to_string(), value).is_some() {
-            return Err(format!("'{k}' given twice"));
+            return Err(SpecError::Twice { key: k.to_string() });
         }
     }
     Ok(out)
 }
 
 /// `--input TYPE:key=value,...`, e.g. `wavelet:actuator=engine_pitch,amp_rad=0.001745,freq_hz=2,cycles=3`.
-pub fn input_from_spec(spec: &str) -> Result<InputDef, String> {
-    let (kind, rest) = spec.split_once(':').ok_or_else(|| {
-        format!("'{spec}': expected TYPE:key=value,... (types: step, ramp, sine, wavelet, table)")
+pub fn input_from_spec(spec: &str) -> Result<InputDef, SpecError> {
+    let (kind, rest) = spec.split_once(':').ok_or_else(|| SpecError::NoType {
+        spec: spec.to_string(),
     })?;
     let mut t = parse_spec(rest)?;
     t.insert("type".into(), toml::Value::String(kind.trim().to_string()));
     toml::Value::Table(t)
         .try_into()
-        .map_err(|e: toml::de::Error| format!("'{spec}': {}", e.message()))
+        .map_err(|e: toml::de::Error| SpecError::Invalid {
+            spec: spec.to_string(),
+            reason: e.message().to_string(),
+        })
 }
 
 /// `--gust key=value,...`, e.g. `amp_m_s=10,length_s=2,t0_s=1,direction=[0,0,1]`.
-pub fn gust_from_spec(spec: &str) -> Result<GustDef, String> {
+pub fn gust_from_spec(spec: &str) -> Result<GustDef, SpecError> {
     toml::Value::Table(parse_spec(spec)?)
         .try_into()
-        .map_err(|e: toml::de::Error| format!("'{spec}': {}", e.message()))
+        .map_err(|e: toml::de::Error| SpecError::Invalid {
+            spec: spec.to_string(),
+            reason: e.message().to_string(),
+        })
 }

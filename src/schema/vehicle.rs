@@ -77,13 +77,18 @@ pub enum Fidelity {
     Paper,
 }
 
+/// A fidelity name that is neither `exact` nor `paper`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("fidelity '{0}': use exact or paper")]
+pub struct UnknownFidelity(pub String);
+
 impl std::str::FromStr for Fidelity {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Fidelity, String> {
+    type Err = UnknownFidelity;
+    fn from_str(s: &str) -> Result<Fidelity, UnknownFidelity> {
         match s {
             "exact" => Ok(Fidelity::Exact),
             "paper" => Ok(Fidelity::Paper),
-            _ => Err(format!("fidelity '{s}': use exact or paper")),
+            _ => Err(UnknownFidelity(s.to_string())),
         }
     }
 }

@@ -3,13 +3,28 @@
 //! land on every output time). Work buffers are allocated once per run; the inner loop
 //! allocates nothing.
 
+/// Why a right-hand side could not be evaluated.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum RhsError {
+    /// The nonlinear plant's evaluation failed.
+    #[error(transparent)]
+    Plant(#[from] crate::dynamics::nonlinear::EvalError),
+    /// The system of a time-varying run's knot could not be built (the run's own error
+    /// says why).
+    #[error("the system at the knot at flight time {t_s} s could not be built")]
+    Knot {
+        /// The knot's flight time, s.
+        t_s: f64,
+    },
+}
+
 /// A right-hand side ẋ = f(t, x).
 pub trait Rhs {
     /// Dimension of the state.
     fn dim(&self) -> usize;
     /// Writes f(t, x) into `dx`. An error stops the integration (e.g. a singular mass
     /// matrix or a non-physical state).
-    fn eval(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), String>;
+    fn eval(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), RhsError>;
     /// Called with the initial state and after every accepted step, in time order
     /// (delay lines record their history here; rejected trial stages never reach it).
     fn accepted(&mut self, _t: f64, _x: &[f64]) {}
@@ -26,12 +41,12 @@ pub enum IntegrateError {
     /// A bad setting (step, tolerance, grid).
     Setting(String),
     /// The right-hand side failed.
-    #[error("right-hand side failed at t = {t} s: {msg}")]
+    #[error("right-hand side failed at t = {t} s: {why}")]
     Rhs {
         /// Time of the failing evaluation, s.
         t: f64,
-        /// Its message.
-        msg: String,
+        /// Why.
+        why: RhsError,
     },
     #[error("state became non-finite at t = {0} s")]
     /// The state became NaN or infinite at this time (s).
@@ -81,7 +96,7 @@ fn call<R: Rhs>(
 ) -> Result<(), IntegrateError> {
     st.evaluations += 1;
     rhs.eval(t, x, dx)
-        .map_err(|msg| IntegrateError::Rhs { t, msg })
+        .map_err(|why| IntegrateError::Rhs { t, why })
 }
 
 /// Classical RK4 with steps of at most `dt`, cut to land on every grid time.

@@ -22,7 +22,7 @@ use crate::dynamics::nonlinear::{self, NonlinearOptions, NonlinearPlant, Q0, QUA
 use crate::linalg::lti::Lti;
 use crate::model::control::ControlSystem;
 use crate::model::vehicle::{Condition, Vehicle};
-use crate::sim::integrate::{self, IntegrateError, Rhs, Stats, Tolerance};
+use crate::sim::integrate::{self, IntegrateError, Rhs, RhsError, Stats, Tolerance};
 
 #[derive(Debug, thiserror::Error)]
 /// Why a simulation could not be built or run.
@@ -196,7 +196,7 @@ pub struct Simulation {
     /// Channel values at the current time (one row, before unwrapping).
     pub(super) row: Vec<f64>,
     pub(crate) rec: Recorder,
-    pub(super) fail: Option<(f64, String)>,
+    pub(super) fail: Option<(f64, RhsError)>,
     pub(super) x0: Vec<f64>,
 }
 
@@ -417,7 +417,7 @@ impl Simulation {
         g
     }
 
-    pub(crate) fn eval_into(&mut self, t: f64, z: &[f64], dz: &mut [f64]) -> Result<(), String> {
+    pub(crate) fn eval_into(&mut self, t: f64, z: &[f64], dz: &mut [f64]) -> Result<(), RhsError> {
         self.law_out(z);
         self.torques(t, z);
         let g = self.air_velocity(t);
@@ -493,8 +493,8 @@ impl Simulation {
         let grid = self.rec.grid.clone();
         let cap = self.min_delay_s;
         let stats = integrate_with(&mut self, &x0, &grid, integrator, cap)?;
-        if let Some((t, msg)) = self.fail {
-            return Err(SimError::Integrate(IntegrateError::Rhs { t, msg }));
+        if let Some((t, why)) = self.fail {
+            return Err(SimError::Integrate(IntegrateError::Rhs { t, why }));
         }
         let mut metadata = BTreeMap::new();
         metadata.insert("vehicle_file".into(), self.plant.vehicle.clone());
@@ -508,7 +508,7 @@ impl Rhs for Simulation {
     fn dim(&self) -> usize {
         self.dim
     }
-    fn eval(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), String> {
+    fn eval(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), RhsError> {
         self.eval_into(t, x, dx)
     }
     fn accepted(&mut self, t: f64, x: &[f64]) {

@@ -29,7 +29,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use super::integrate::{IntegrateError, Rhs};
+use super::integrate::{IntegrateError, Rhs, RhsError};
 use super::simulate::{
     integrate_with, FlightClock, History, Recorder, SimDef, SimError, Simulation, Tables,
     TimeHistory,
@@ -66,7 +66,7 @@ pub struct TimeVarying<'a> {
     x0: Vec<f64>,
     /// The first failure inside an evaluation (a knot that could not be built).
     err: Option<SimError>,
-    fail: Option<(f64, String)>,
+    fail: Option<(f64, RhsError)>,
     tmp: Vec<f64>,
     /// Knots built over the run.
     built: usize,
@@ -180,7 +180,7 @@ impl<'a> TimeVarying<'a> {
     }
 
     /// The position in `live` of knot k, built when needed and checked against knot 0.
-    fn knot(&mut self, k: usize) -> Result<usize, String> {
+    fn knot(&mut self, k: usize) -> Result<usize, RhsError> {
         if let Some(i) = self.live.iter().position(|(j, _)| *j == k) {
             return Ok(i);
         }
@@ -189,12 +189,11 @@ impl<'a> TimeVarying<'a> {
         let s = match (self.build)(k) {
             Ok(s) => s,
             Err(e) => {
-                let msg = e.to_string();
                 self.err.get_or_insert(match e {
                     SimError::Knot { .. } => e,
                     other => knot_err(other.to_string()),
                 });
-                return Err(msg);
+                return Err(RhsError::Knot { t_s });
             }
         };
         let problem = if s.dim != self.dim || s.rec.names != self.names {
@@ -209,8 +208,8 @@ impl<'a> TimeVarying<'a> {
             None
         };
         if let Some(p) = problem {
-            self.err.get_or_insert(knot_err(p.clone()));
-            return Err(p);
+            self.err.get_or_insert(knot_err(p));
+            return Err(RhsError::Knot { t_s });
         }
         self.built += 1;
         self.live.push((k, s));
@@ -227,7 +226,7 @@ impl<'a> TimeVarying<'a> {
     }
 
     /// Evaluates knot system `i` at (t, z) into `out` with the shared command history.
-    fn eval_knot(&mut self, i: usize, t: f64, z: &[f64], out: &mut [f64]) -> Result<(), String> {
+    fn eval_knot(&mut self, i: usize, t: f64, z: &[f64], out: &mut [f64]) -> Result<(), RhsError> {
         self.with_history(i, |s| s.eval_into(t, z, out))
     }
 
@@ -244,8 +243,8 @@ impl<'a> TimeVarying<'a> {
             return Err(e);
         }
         let stats = res?;
-        if let Some((t, msg)) = self.fail {
-            return Err(SimError::Integrate(IntegrateError::Rhs { t, msg }));
+        if let Some((t, why)) = self.fail {
+            return Err(SimError::Integrate(IntegrateError::Rhs { t, why }));
         }
         let mut metadata = BTreeMap::new();
         metadata.insert("vehicle_file".into(), self.vehicle.clone());
@@ -276,7 +275,7 @@ impl Rhs for TimeVarying<'_> {
     fn dim(&self) -> usize {
         self.dim
     }
-    fn eval(&mut self, t: f64, z: &[f64], dz: &mut [f64]) -> Result<(), String> {
+    fn eval(&mut self, t: f64, z: &[f64], dz: &mut [f64]) -> Result<(), RhsError> {
         let (k, w) = self.segment(t);
         let ia = self.knot(k)?;
         self.eval_knot(ia, t, z, dz)?;
@@ -341,7 +340,8 @@ impl Rhs for TimeVarying<'_> {
 }
 
 /// The dispersed or nominal vehicle at a knot's flight time.
-pub type VehicleAt<'a> = Box<dyn FnMut(f64) -> Result<Vehicle, String> + 'a>;
+pub type VehicleAt<'a> =
+    Box<dyn FnMut(f64) -> Result<Vehicle, Box<dyn std::error::Error + Send + Sync>> + 'a>;
 
 /// The time-varying system of `def` on `flight`: from `def.start_s` for
 /// `def.duration_s`, knots every `def.param_dt_s` and at the flight's breakpoints,
@@ -392,7 +392,10 @@ pub fn flight_system<'a>(
     let tables = Tables::read(source, def, base_dir, &clock)?;
     let build: KnotBuilder = Box::new(move |k| {
         let t_s = times[k];
-        let v = vehicle_at(t_s).map_err(|msg| SimError::Knot { t_s, msg })?;
+        let v = vehicle_at(t_s).map_err(|e| SimError::Knot {
+            t_s,
+            msg: e.to_string(),
+        })?;
         let c = v.condition(0).map_err(|e| SimError::Knot {
             t_s,
             msg: e.to_string(),
@@ -420,7 +423,7 @@ pub fn simulate_flight(
     base_dir: &Path,
 ) -> Result<TimeHistory, SimError> {
     let at: VehicleAt = Box::new(move |t_s| {
-        let v = flight.tracked_vehicle_at(t_s).map_err(|e| e.to_string())?;
+        let v = flight.tracked_vehicle_at(t_s)?;
         Ok(match fidelity {
             Some(f) => v.with_fidelity(f),
             None => v,

@@ -376,8 +376,7 @@ fn simulation_channels(
     let sim_check = match (&def.simulation, sim_flight, t_s) {
         (Some(sd), Some(fl), _) => {
             // Builds the first knot: the definition's errors surface here.
-            let at: crate::sim::varying::VehicleAt =
-                Box::new(|t| fl.tracked_vehicle_at(t).map_err(|e| e.to_string()));
+            let at: crate::sim::varying::VehicleAt = Box::new(|t| Ok(fl.tracked_vehicle_at(t)?));
             Some(
                 crate::sim::varying::flight_system(fl, sd, name, dir, at)
                     .map(|s| s.stored_channels()),

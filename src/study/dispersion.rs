@@ -9,7 +9,7 @@ use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use serde_json::Value;
 
-pub use super::dist::{norm_cdf, norm_quantile, Apply, Dist};
+pub use super::dist::{norm_cdf, norm_quantile, Apply, Dist, DistError};
 pub use crate::schema::dispersion::{CorrelationDef, DispersionDef, DistKind, Scheme};
 
 use crate::model::vehicle::{Vehicle, VehicleFile};
@@ -19,8 +19,13 @@ use crate::schema::path::{self as defpath, Path, Selector, Step};
 pub use crate::schema::FieldError as DispersionError;
 
 impl DispersionDef {
-    fn to_dist(&self) -> Result<Dist, String> {
-        let need = |v: Option<f64>, k: &str| v.ok_or_else(|| format!("{:?} needs {k}", self.dist));
+    fn to_dist(&self) -> Result<Dist, DistError> {
+        let need = |v: Option<f64>, field: &'static str| {
+            v.ok_or_else(|| DistError::Missing {
+                dist: format!("{:?}", self.dist),
+                field,
+            })
+        };
         let d = match self.dist {
             DistKind::Normal => Dist::Normal {
                 mean: self.mean.unwrap_or(0.0),
@@ -56,7 +61,7 @@ impl DispersionDef {
             && matches!(self.dist, DistKind::Normal | DistKind::TruncatedNormal)
             && self.mean.is_none()
         {
-            return Err("an absolute normal dispersion needs its mean".into());
+            return Err(DistError::NoMean);
         }
         d.validate()?;
         Ok(d)
@@ -242,13 +247,29 @@ fn open_unit(rng: &mut impl rand::Rng) -> f64 {
     }
 }
 
+/// Why a sample's dispersed vehicle is refused (the sample is rejected, not failed).
+#[derive(Debug, thiserror::Error)]
+pub enum Rejection {
+    /// A draw made a value NaN or infinite.
+    #[error("dispersed vehicle is not representable: {column} = {value}")]
+    NotFinite {
+        /// The samples-table column of the dimension.
+        column: String,
+        /// The value it produced.
+        value: f64,
+    },
+    /// The dispersed definition fails the vehicle's validation.
+    #[error(transparent)]
+    Invalid(#[from] crate::model::vehicle::VehicleError),
+}
+
 /// The outcome of applying one sample.
 #[derive(Debug)]
 pub struct Applied {
     /// The applied value of each dimension (the draw for a vector target).
     pub values: Vec<f64>,
     /// The dispersed vehicle, or why it is unphysical.
-    pub vehicle: Result<Vehicle, String>,
+    pub vehicle: Result<Vehicle, Rejection>,
 }
 
 impl Sampler {
@@ -281,7 +302,7 @@ impl Sampler {
             let f = format!("dispersions[{i}]");
             let dist = d
                 .to_dist()
-                .map_err(|r| e(format!("{f} ({})", d.target), r))?;
+                .map_err(|r| e(format!("{f} ({})", d.target), r.to_string()))?;
             let groups = resolve(&root, nominal, &d.target, d.shared).map_err(|r| {
                 let mut near: Vec<(usize, &String)> = all_paths
                     .iter()
@@ -436,7 +457,7 @@ impl Sampler {
         nominal: &VehicleFile,
         source: &str,
         values: &[f64],
-    ) -> Result<Vehicle, String> {
+    ) -> Result<Vehicle, Rejection> {
         let mut def = nominal.clone();
         for (d, x) in self.dims.iter().zip(values) {
             for steps in &d.leaves {
@@ -452,7 +473,7 @@ impl Sampler {
                 }
             }
         }
-        Vehicle::new(def, source).map_err(|x| x.to_string())
+        Ok(Vehicle::new(def, source)?)
     }
 
     /// Applies a sample's draws to the nominal vehicle and re-validates it.
@@ -495,7 +516,7 @@ impl Sampler {
         let vehicle = match bad {
             Some(e) => Err(e),
             None => Vehicle::new(def, format!("{source} (sample {sample_id})"))
-                .map_err(|x| x.to_string()),
+                .map_err(Rejection::Invalid),
         };
         Applied { values, vehicle }
     }
@@ -518,6 +539,9 @@ impl Sampler {
 
 /// The error of a draw that is not a finite number (an infinite or undefined
 /// distribution tail): the dispersed vehicle is refused.
-fn not_finite(d: &Dim, x: f64) -> String {
-    format!("dispersed vehicle is not representable: {} = {x}", d.name)
+fn not_finite(d: &Dim, x: f64) -> Rejection {
+    Rejection::NotFinite {
+        column: d.name.clone(),
+        value: x,
+    }
 }

@@ -179,27 +179,100 @@ pub enum Dist {
     },
 }
 
+/// Why a distribution's parameters are unusable.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DistError {
+    /// Both spreads given.
+    #[error("give sigma or three_sigma, not both")]
+    SigmaTwice,
+    /// No spread given.
+    #[error("needs sigma or three_sigma")]
+    NoSigma,
+    /// A parameter that must be positive is not.
+    #[error("{what} must be positive, got {value}")]
+    NotPositive {
+        /// The parameter.
+        what: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// A parameter that must be finite is not.
+    #[error("{what} must be finite, got {value}")]
+    NotFinite {
+        /// The parameter.
+        what: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// Bounds in the wrong order.
+    #[error("lower bound {lower} must be below upper bound {upper}")]
+    Inverted {
+        /// Lower bound.
+        lower: f64,
+        /// Upper bound.
+        upper: f64,
+    },
+    /// A triangular mode outside its bounds.
+    #[error("need lower ≤ mode ≤ upper with lower < upper, got {lower}, {mode}, {upper}")]
+    Triangle {
+        /// Lower bound.
+        lower: f64,
+        /// Mode.
+        mode: f64,
+        /// Upper bound.
+        upper: f64,
+    },
+    /// A choice among nothing.
+    #[error("choice needs at least one value")]
+    NoChoices,
+    /// Weights and values of different counts.
+    #[error("{weights} weights for {values} values")]
+    WeightCount {
+        /// Number of weights.
+        weights: usize,
+        /// Number of values.
+        values: usize,
+    },
+    /// Negative weights or a zero sum.
+    #[error("weights must be non-negative with a positive sum")]
+    BadWeights,
+    /// A parameter the distribution needs is missing.
+    #[error("{dist} needs {field}")]
+    Missing {
+        /// The distribution.
+        dist: String,
+        /// The missing parameter.
+        field: &'static str,
+    },
+    /// An absolute normal dispersion without its mean.
+    #[error("an absolute normal dispersion needs its mean")]
+    NoMean,
+}
+
 impl Dist {
-    fn sigma(sigma: Option<f64>, three: Option<f64>) -> Result<f64, String> {
+    fn sigma(sigma: Option<f64>, three: Option<f64>) -> Result<f64, DistError> {
         let s = match (sigma, three) {
             (Some(s), None) => s,
             (None, Some(t)) => t / 3.0,
-            (Some(_), Some(_)) => return Err("give sigma or three_sigma, not both".into()),
-            (None, None) => return Err("needs sigma or three_sigma".into()),
+            (Some(_), Some(_)) => return Err(DistError::SigmaTwice),
+            (None, None) => return Err(DistError::NoSigma),
         };
         if !(s.is_finite() && s > 0.0) {
-            return Err(format!("sigma must be positive, got {s}"));
+            return Err(DistError::NotPositive {
+                what: "sigma",
+                value: s,
+            });
         }
         Ok(s)
     }
 
     /// Checks the parameters; returns the reason when they are unusable.
-    pub fn validate(&self) -> Result<(), String> {
-        let fin = |x: f64, what: &str| {
+    pub fn validate(&self) -> Result<(), DistError> {
+        let fin = |x: f64, what: &'static str| {
             if x.is_finite() {
                 Ok(())
             } else {
-                Err(format!("{what} must be finite, got {x}"))
+                Err(DistError::NotFinite { what, value: x })
             }
         };
         match self {
@@ -223,18 +296,20 @@ impl Dist {
                 fin(*lower, "lower")?;
                 fin(*upper, "upper")?;
                 if lower >= upper {
-                    return Err(format!(
-                        "lower bound {lower} must be below upper bound {upper}"
-                    ));
+                    return Err(DistError::Inverted {
+                        lower: *lower,
+                        upper: *upper,
+                    });
                 }
             }
             Dist::Uniform { lower, upper } => {
                 fin(*lower, "lower")?;
                 fin(*upper, "upper")?;
                 if lower >= upper {
-                    return Err(format!(
-                        "lower bound {lower} must be below upper bound {upper}"
-                    ));
+                    return Err(DistError::Inverted {
+                        lower: *lower,
+                        upper: *upper,
+                    });
                 }
             }
             Dist::Triangular { lower, mode, upper } => {
@@ -242,36 +317,45 @@ impl Dist {
                 fin(*mode, "mode")?;
                 fin(*upper, "upper")?;
                 if !(lower < upper && lower <= mode && mode <= upper) {
-                    return Err(format!("need lower ≤ mode ≤ upper with lower < upper, got {lower}, {mode}, {upper}"));
+                    return Err(DistError::Triangle {
+                        lower: *lower,
+                        mode: *mode,
+                        upper: *upper,
+                    });
                 }
             }
             Dist::Lognormal { median, sigma_ln } => {
                 if !(median.is_finite() && *median > 0.0) {
-                    return Err(format!("median must be positive, got {median}"));
+                    return Err(DistError::NotPositive {
+                        what: "median",
+                        value: *median,
+                    });
                 }
                 if !(sigma_ln.is_finite() && *sigma_ln > 0.0) {
-                    return Err(format!("sigma_ln must be positive, got {sigma_ln}"));
+                    return Err(DistError::NotPositive {
+                        what: "sigma_ln",
+                        value: *sigma_ln,
+                    });
                 }
             }
             Dist::Choice { values, weights } => {
                 if values.is_empty() {
-                    return Err("choice needs at least one value".into());
+                    return Err(DistError::NoChoices);
                 }
                 for v in values {
                     fin(*v, "value")?;
                 }
                 if !weights.is_empty() {
                     if weights.len() != values.len() {
-                        return Err(format!(
-                            "{} weights for {} values",
-                            weights.len(),
-                            values.len()
-                        ));
+                        return Err(DistError::WeightCount {
+                            weights: weights.len(),
+                            values: values.len(),
+                        });
                     }
                     if weights.iter().any(|w| !w.is_finite() || *w < 0.0)
                         || weights.iter().sum::<f64>() <= 0.0
                     {
-                        return Err("weights must be non-negative with a positive sum".into());
+                        return Err(DistError::BadWeights);
                     }
                 }
             }

@@ -195,7 +195,7 @@ impl Evaluator {
             }
             let v = match applied.vehicle {
                 Ok(v) => v,
-                Err(msg) => return end(out, SampleStatus::Rejected, msg),
+                Err(why) => return end(out, SampleStatus::Rejected, why.to_string()),
             };
             let c = match v.condition(*cond) {
                 Ok(c) => c,
@@ -303,12 +303,12 @@ pub fn flight_history(
 ) -> Result<TimeHistory, (SampleStatus, String)> {
     let rejected = std::cell::Cell::new(false);
     let at: crate::sim::varying::VehicleAt = Box::new(|t| {
-        let nominal = flight.tracked_vehicle_at(t).map_err(|e| e.to_string())?;
+        let nominal = flight.tracked_vehicle_at(t)?;
         let v = sampler.apply(nominal.definition(), path, id).vehicle;
         if v.is_err() {
             rejected.set(true);
         }
-        v
+        Ok(v?)
     });
     crate::sim::varying::flight_system(flight, sd, &study.path, dir, at)
         .and_then(|tv| tv.run(&sd.integrator))

@@ -117,7 +117,10 @@ pub fn rerun_at(
                 }
             }
             let cond = &sc.cond;
-            let applied = s.apply(&sc.nominal, &sc.path, id).vehicle;
+            let applied = s
+                .apply(&sc.nominal, &sc.path, id)
+                .vehicle
+                .map_err(|e| e.to_string());
             let condition = sc.name.clone();
             let outcome = applied.and_then(|v| {
                 let c = v.condition(*cond).map_err(|e| e.to_string())?;
