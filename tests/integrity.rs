@@ -403,5 +403,5 @@ fn library_errors_name_no_command_line_option() {
             total: 12
         })
     );
-    assert_eq!(refusal(&RunError::Setup("x".into())), None);
+    assert_eq!(refusal(&RunError::EmptyChunks), None);
 }

@@ -216,21 +216,16 @@ impl ModelArgs {
 
     /// The vehicle of `path`: a vehicle file, or a flight definition at `--t`.
     fn load(self, path: &std::path::Path) -> Result<vehicle::Vehicle> {
-        let v = if flexmc::model::flight::is_flight_file(path) {
-            let t = self.t_s.with_context(|| {
-                format!(
-                    "{} is a flight definition: give the flight time with --t",
-                    path.display()
-                )
-            })?;
-            flexmc::model::flight::Flight::load(path)?.vehicle_at(t)?
-        } else {
-            anyhow::ensure!(
-                self.t_s.is_none(),
-                "--t is for flight definitions; {} is a vehicle file",
-                path.display()
-            );
-            vehicle::load(path)?
+        use flexmc::model::flight::{load_vehicle_or_flight, VehicleOrFlightError as E};
+        let v = match load_vehicle_or_flight(path, self.t_s) {
+            Ok(v) => v,
+            Err(E::NeedsTime { path }) => {
+                anyhow::bail!("{path} is a flight definition: give the flight time with --t")
+            }
+            Err(E::TimeForVehicle { path }) => {
+                anyhow::bail!("--t is for flight definitions; {path} is a vehicle file")
+            }
+            Err(E::Input(e)) => return Err(e.into()),
         };
         Ok(self.apply(v))
     }

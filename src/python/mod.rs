@@ -79,15 +79,43 @@ fn with_hint(e: &(dyn std::error::Error + 'static)) -> String {
     msg.replace(&inner, &hinted)
 }
 
+/// Whether an error is about the user's input, by type: an input or field error, or a
+/// module error's variant that wraps one (`#[error(transparent)]` variants hand on
+/// their inner error's source, not the inner error, so they are matched here).
 fn is_input(e: &(dyn std::error::Error + 'static)) -> bool {
+    use crate::dataset::run::RunError;
+    use crate::dynamics::linear::ModelError;
+    use crate::frequency::loops::LoopError;
     use crate::schema::{FieldError, InputError as In};
+    use crate::sim::simulate::SimError;
+    use crate::stats::check::CheckError;
+    use crate::study::evaluate::EvaluateError;
+    let model = |m: &ModelError| matches!(m, ModelError::Vehicle(_));
     let mut cur: Option<&(dyn std::error::Error + 'static)> = Some(e);
     while let Some(x) = cur {
-        if x.is::<In>() || x.is::<FieldError>() {
-            return true;
-        }
-        // Input errors wrapped by a module's error type show as their message.
-        if x.to_string().contains(": cannot read") {
+        let wraps_input = x.is::<In>()
+            || x.is::<FieldError>()
+            || x.downcast_ref::<ModelError>().is_some_and(model)
+            || x.downcast_ref::<LoopError>()
+                .is_some_and(|l| matches!(l, LoopError::Model(m) if model(m)))
+            || x.downcast_ref::<SimError>().is_some_and(|s| match s {
+                SimError::Input(_) => true,
+                SimError::Model(m) => model(m),
+                _ => false,
+            })
+            || x.downcast_ref::<EvaluateError>().is_some_and(|v| {
+                matches!(v, EvaluateError::Dispersion(_) | EvaluateError::Flight(_))
+            })
+            || x.downcast_ref::<RunError>().is_some_and(|r| {
+                matches!(r, RunError::Study(_) | RunError::Dispersion(_))
+                    || matches!(
+                        r,
+                        RunError::Evaluate(EvaluateError::Dispersion(_) | EvaluateError::Flight(_))
+                    )
+            })
+            || x.downcast_ref::<CheckError>()
+                .is_some_and(|c| matches!(c, CheckError::Study(_)));
+        if wraps_input {
             return true;
         }
         cur = x.source();
@@ -116,27 +144,16 @@ impl Vehicle {
     #[staticmethod]
     #[pyo3(signature = (path, t=None))]
     fn load(py: Python<'_>, path: PathBuf, t: Option<f64>) -> PyResult<Vehicle> {
-        let v = py.detach(|| -> Result<vehicle::Vehicle, PyErr> {
-            if crate::model::flight::is_flight_file(&path) {
-                let t = t.ok_or_else(|| {
-                    InputError::new_err(format!(
-                        "{} is a flight definition: give the flight time t",
-                        path.display()
-                    ))
-                })?;
-                crate::model::flight::Flight::load(&path)
-                    .map_err(err)?
-                    .vehicle_at(t)
-                    .map_err(err)
-            } else {
-                if t.is_some() {
-                    return Err(InputError::new_err(format!(
-                        "t is for flight definitions; {} is a vehicle file",
-                        path.display()
-                    )));
-                }
-                vehicle::load(&path).map_err(err)
-            }
+        use crate::model::flight::{load_vehicle_or_flight, VehicleOrFlightError as E};
+        let v = py.detach(|| match load_vehicle_or_flight(&path, t) {
+            Ok(v) => Ok(v),
+            Err(E::NeedsTime { path }) => Err(InputError::new_err(format!(
+                "{path} is a flight definition: give the flight time t"
+            ))),
+            Err(E::TimeForVehicle { path }) => Err(InputError::new_err(format!(
+                "t is for flight definitions; {path} is a vehicle file"
+            ))),
+            Err(E::Input(e)) => Err(err(e)),
         })?;
         Ok(Vehicle { v })
     }

@@ -7,7 +7,7 @@
 use std::collections::BTreeMap;
 
 use super::svg::Chart;
-use super::{err, slug, ReportError};
+use super::{slug, ReportError};
 use crate::dataset::integrity::Dataset;
 use crate::stats::check::{col_f64, col_str, col_u64, higher_is_worse};
 use crate::study::definition::Requirement;
@@ -30,16 +30,15 @@ fn read_bands(dataset: &Dataset, metrics: &[String]) -> Result<Bands, ReportErro
         return Ok(out);
     }
     let names = ["mean", "min", "max", "p0_135", "p99_865"];
-    for b in crate::dataset::table::read_file(&p).map_err(err)? {
-        let cond = col_str(&b, "condition").map_err(err)?;
-        let lp = col_str(&b, "loop").map_err(err)?;
-        let metric = col_str(&b, "metric").map_err(err)?;
-        let t = col_f64(&b, "t_s").map_err(err)?;
+    for b in crate::dataset::table::read_file(&p)? {
+        let cond = col_str(&b, "condition")?;
+        let lp = col_str(&b, "loop")?;
+        let metric = col_str(&b, "metric")?;
+        let t = col_f64(&b, "t_s")?;
         let cols: Vec<Vec<Option<f64>>> = names
             .iter()
             .map(|n| col_f64(&b, n))
-            .collect::<Result<_, _>>()
-            .map_err(err)?;
+            .collect::<Result<_, _>>()?;
         for i in 0..cond.len() {
             if !metrics.contains(&metric[i]) {
                 continue;
@@ -64,14 +63,14 @@ fn scan_margins(
     row: &mut dyn FnMut(u64, &str, &str, &str, f64, f64),
 ) -> Result<(), ReportError> {
     for f in dataset.part_files("margins") {
-        for b in crate::dataset::table::read_file(&f).map_err(err)? {
+        for b in crate::dataset::table::read_file(&f)? {
             if b.schema().index_of("t_s").is_err() {
                 continue;
             }
-            let ids = col_u64(&b, "sample_id").map_err(err)?;
-            let cond = col_str(&b, "condition").map_err(err)?;
-            let lp = col_str(&b, "loop").map_err(err)?;
-            let t = col_f64(&b, "t_s").map_err(err)?;
+            let ids = col_u64(&b, "sample_id")?;
+            let cond = col_str(&b, "condition")?;
+            let lp = col_str(&b, "loop")?;
+            let t = col_f64(&b, "t_s")?;
             for m in metrics {
                 let Ok(v) = col_f64(&b, m) else { continue };
                 for i in 0..ids.len() {

@@ -29,9 +29,18 @@ use nichols::*;
 mod flight;
 
 #[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-/// Why a report could not be built (the message names the file or step).
-pub struct ReportError(pub String);
+/// Why a report could not be built (each variant names the file or step).
+pub enum ReportError {
+    /// The requirements could not be evaluated, or a table lacks a column.
+    #[error(transparent)]
+    Check(#[from] crate::stats::check::CheckError),
+    /// A dataset file could not be read.
+    #[error(transparent)]
+    Output(#[from] crate::dataset::table::OutputError),
+    /// A sample could not be re-run for the Nichols charts.
+    #[error(transparent)]
+    Rerun(#[from] crate::dataset::run::RunError),
+}
 
 #[derive(Debug, Clone)]
 /// Options of the report.
@@ -59,10 +68,6 @@ pub struct ReportSummary {
     pub figures: Vec<String>,
     /// Sample ids drawn in the Nichols charts.
     pub nichols_samples: Vec<u64>,
-}
-
-fn err<E: std::fmt::Display>(e: E) -> ReportError {
-    ReportError(e.to_string())
 }
 
 /// Axis label of a requirement's metric: its name and unit from the metric registry
@@ -244,16 +249,15 @@ fn read_envelopes(dataset: &Dataset) -> Result<BTreeMap<(String, String), Envelo
         return Ok(out);
     }
     let names = ["mean", "min", "max", "p0_135", "p99_865"];
-    for b in crate::dataset::table::read_file(&p).map_err(err)? {
-        let cond = col_str(&b, "condition").map_err(err)?;
-        let chan = col_str(&b, "channel").map_err(err)?;
-        let unit = col_str(&b, "unit").map_err(err)?;
-        let t = col_f64(&b, "t").map_err(err)?;
+    for b in crate::dataset::table::read_file(&p)? {
+        let cond = col_str(&b, "condition")?;
+        let chan = col_str(&b, "channel")?;
+        let unit = col_str(&b, "unit")?;
+        let t = col_f64(&b, "t")?;
         let cols: Vec<Vec<Option<f64>>> = names
             .iter()
             .map(|n| col_f64(&b, n))
-            .collect::<Result<_, _>>()
-            .map_err(err)?;
+            .collect::<Result<_, _>>()?;
         for i in 0..cond.len() {
             let e = out
                 .entry((cond[i].clone(), chan[i].clone()))
@@ -438,8 +442,7 @@ pub fn build(
     opt: &ReportOptions,
     progress: &mut dyn FnMut(&str),
 ) -> Result<(String, ReportSummary), ReportError> {
-    let (manifest, study) =
-        crate::stats::check::load(dataset, opt.study.as_deref()).map_err(err)?;
+    let (manifest, study) = crate::stats::check::load(dataset, opt.study.as_deref())?;
     let mut summary = ReportSummary::default();
     let mut html = String::new();
     let title = format!("flexmc report: {}", manifest.study_name);
@@ -472,7 +475,7 @@ flexmc {ver}.</p>"#,
     let verdicts = if study.requirements.is_empty() {
         Vec::new()
     } else {
-        crate::stats::check::check(dataset, &study.requirements).map_err(err)?
+        crate::stats::check::check(dataset, &study.requirements)?
     };
     acceptance_section(&mut html, &mut summary, &verdicts, &study.requirements);
     if study.analysis.margins {
@@ -614,8 +617,7 @@ fn nichols_section(
                 Some(&slice_times),
             )
         })
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(err)?
+        .collect::<Result<Vec<_>, _>>()?
         .into_iter()
         .flatten()
         .collect();
@@ -666,7 +668,7 @@ fn sensitivity_section(
     progress: &mut dyn FnMut(&str),
 ) -> Result<(), ReportError> {
     progress("sensitivity");
-    let params = crate::stats::check::parameters(dataset).map_err(err)?;
+    let params = crate::stats::check::parameters(dataset)?;
     html.push_str("<h2>Sensitivity</h2>\n");
     for v in verdicts {
         if let Some((s, cap)) = sensitivity_chart(v, &params, 8) {

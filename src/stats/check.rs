@@ -17,9 +17,89 @@ mod summary;
 pub use {metrics::*, summary::*};
 
 #[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-/// Why a dataset could not be checked (the message names the file or requirement).
-pub struct CheckError(pub String);
+/// Why a dataset could not be checked (each variant names the file or requirement).
+pub enum CheckError {
+    /// A part file could not be read.
+    #[error(transparent)]
+    Read(#[from] crate::schema::table::ReadError),
+    /// The dataset's tables could not be read.
+    #[error(transparent)]
+    Dataset(#[from] crate::dataset::integrity::IntegrityError),
+    /// The study file given could not be read.
+    #[error("{path}: {source}")]
+    StudyFile {
+        /// The file.
+        path: String,
+        #[source]
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+    /// The study text does not parse.
+    #[error(transparent)]
+    Study(#[from] crate::schema::InputError),
+    /// A table lacks a column, or holds it with another type.
+    #[error("{}", column_message(column, problem))]
+    Column {
+        /// The column.
+        column: String,
+        /// What is wrong with it.
+        problem: ColumnProblem,
+    },
+    /// A requirement names a metric its table does not have.
+    #[error("requirements[{index}] ({name}): unknown metric '{metric}' of the {table} table (known: {})", known.join(", "))]
+    UnknownMetric {
+        /// The requirement's position.
+        index: usize,
+        /// Its name.
+        name: String,
+        /// The metric named.
+        metric: String,
+        /// The table the requirement reads.
+        table: String,
+        /// The metrics the table has.
+        known: Vec<String>,
+    },
+    /// A requirement with a flight-time window on a table without flight times.
+    #[error("{field}: t_range_s needs flight conditions; the {table} table has no t_s column")]
+    NoFlightTimes {
+        /// The requirement's field path.
+        field: String,
+        /// The table.
+        table: String,
+    },
+    /// No sample has a row the requirement's filters match.
+    #[error("{field}: no sample matches the requirement's filters")]
+    NoMatch {
+        /// The requirement's field path.
+        field: String,
+    },
+}
+
+/// What is wrong with a column.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ColumnProblem {
+    /// Not in the table.
+    Missing,
+    /// A metric column that is not in the table.
+    NoMetric,
+    /// Not of the type expected (its name).
+    NotA(&'static str),
+}
+
+fn column_message(column: &str, p: &ColumnProblem) -> String {
+    match p {
+        ColumnProblem::Missing => format!("column '{column}' missing"),
+        ColumnProblem::NoMetric => format!("no metric column '{column}'"),
+        ColumnProblem::NotA(t) => format!("column '{column}' is not {t}"),
+    }
+}
+
+fn column_err(column: &str, problem: ColumnProblem) -> CheckError {
+    CheckError::Column {
+        column: column.to_string(),
+        problem,
+    }
+}
 
 /// One requirement's verdict.
 #[derive(Debug, Clone, Serialize)]
@@ -69,33 +149,33 @@ pub struct Verdict {
 pub(crate) fn col_u64(b: &RecordBatch, name: &str) -> Result<Vec<u64>, CheckError> {
     let c = b
         .column_by_name(name)
-        .ok_or_else(|| CheckError(format!("column '{name}' missing")))?;
+        .ok_or_else(|| column_err(name, ColumnProblem::Missing))?;
     let a = c
         .as_any()
         .downcast_ref::<UInt64Array>()
-        .ok_or_else(|| CheckError(format!("column '{name}' is not u64")))?;
+        .ok_or_else(|| column_err(name, ColumnProblem::NotA("u64")))?;
     Ok(a.values().to_vec())
 }
 
 pub(crate) fn col_str(b: &RecordBatch, name: &str) -> Result<Vec<String>, CheckError> {
     let c = b
         .column_by_name(name)
-        .ok_or_else(|| CheckError(format!("column '{name}' missing")))?;
+        .ok_or_else(|| column_err(name, ColumnProblem::Missing))?;
     let a = c
         .as_any()
         .downcast_ref::<StringArray>()
-        .ok_or_else(|| CheckError(format!("column '{name}' is not a string")))?;
+        .ok_or_else(|| column_err(name, ColumnProblem::NotA("a string")))?;
     Ok((0..a.len()).map(|i| a.value(i).to_string()).collect())
 }
 
 pub(crate) fn col_f64(b: &RecordBatch, name: &str) -> Result<Vec<Option<f64>>, CheckError> {
     let c = b
         .column_by_name(name)
-        .ok_or_else(|| CheckError(format!("no metric column '{name}'")))?;
+        .ok_or_else(|| column_err(name, ColumnProblem::NoMetric))?;
     let a = c
         .as_any()
         .downcast_ref::<Float64Array>()
-        .ok_or_else(|| CheckError(format!("column '{name}' is not a number")))?;
+        .ok_or_else(|| column_err(name, ColumnProblem::NotA("a number")))?;
     Ok((0..a.len())
         .map(|i| if a.is_null(i) { None } else { Some(a.value(i)) })
         .collect())
@@ -107,7 +187,10 @@ pub fn load(dataset: &Dataset, study: Option<&Path>) -> Result<(Manifest, StudyF
     let (name, stext) = match study {
         Some(p) => (
             p.display().to_string(),
-            std::fs::read_to_string(p).map_err(|e| CheckError(format!("{}: {e}", p.display())))?,
+            std::fs::read_to_string(p).map_err(|source| CheckError::StudyFile {
+                path: p.display().to_string(),
+                source,
+            })?,
         ),
         None => (
             format!(
@@ -117,16 +200,13 @@ pub fn load(dataset: &Dataset, study: Option<&Path>) -> Result<(Manifest, StudyF
             m.study_text.clone(),
         ),
     };
-    let s: StudyFile = crate::model::vehicle::parse_toml_as(&stext, &name)
-        .map_err(|e| CheckError(e.to_string()))?;
+    let s: StudyFile = crate::schema::parse_toml_as(&stext, &name)?;
     Ok((m, s))
 }
 
 /// The record batches of one table of a dataset (its complete chunks, in sample order).
 fn read_table(dataset: &Dataset, table: &str) -> Result<Vec<RecordBatch>, CheckError> {
-    dataset
-        .read_table(table)
-        .map_err(|e| CheckError(e.to_string()))
+    Ok(dataset.read_table(table)?)
 }
 
 /// Evaluates every requirement on a dataset, streaming its part files one at a time
@@ -145,8 +225,7 @@ pub fn check(dataset: &Dataset, reqs: &[Requirement]) -> Result<Vec<Verdict>, Ch
             continue;
         }
         for f in dataset.part_files(table) {
-            let batches = crate::schema::table::read_parquet(&f)
-                .map_err(|e| CheckError(format!("{}: {}", e.path, e.message)))?;
+            let batches = crate::schema::table::read_parquet(&f)?;
             for b in &batches {
                 acc.add(b, kind)?;
             }
@@ -215,12 +294,13 @@ impl<'a> Judge<'a> {
                 (names(&MARGIN_METRICS), "margins")
             };
             if !known.contains(&r.metric.as_str()) {
-                return Err(CheckError(format!(
-                    "requirements[{ri}] ({}): unknown metric '{}' of the {tname} table (known: {})",
-                    r.name,
-                    r.metric,
-                    known.join(", ")
-                )));
+                return Err(CheckError::UnknownMetric {
+                    index: ri,
+                    name: r.name.clone(),
+                    metric: r.metric.clone(),
+                    table: tname.to_string(),
+                    known: known.iter().map(|k| k.to_string()).collect(),
+                });
             }
         }
         Ok(Judge {
@@ -272,9 +352,10 @@ impl<'a> Judge<'a> {
             let vals = col_f64(b, &r.metric)?;
             let times = match r.t_range_s {
                 Some(_) if b.schema().index_of("t_s").is_err() => {
-                    return Err(CheckError(format!(
-                        "{field}: t_range_s needs flight conditions; the {tname} table has no t_s column"
-                    )))
+                    return Err(CheckError::NoFlightTimes {
+                        field: field.clone(),
+                        table: tname.to_string(),
+                    })
                 }
                 Some(_) => Some(col_f64(b, "t_s")?),
                 None => None,
@@ -418,9 +499,9 @@ impl<'a> Judge<'a> {
                 }
             }
             if n == 0 {
-                return Err(CheckError(format!(
-                    "{field}: no sample matches the requirement's filters"
-                )));
+                return Err(CheckError::NoMatch {
+                    field: field.clone(),
+                });
             }
             // Order statistic: (k+1)-th worst.
             values.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));

@@ -87,9 +87,24 @@ pub enum EvaluateError {
     #[error(transparent)]
     /// A dispersion could not be resolved against the vehicle.
     Dispersion(#[from] DispersionError),
-    /// The dispersions resolve to different parameters at two flight conditions.
-    #[error("{0}")]
-    Conditions(String),
+    /// The dispersions resolve to different parameters at two flight conditions
+    /// (`where_` says which: "in <file>" or "on the simulated flight <file>").
+    #[error("{study}: the dispersions resolve to different parameters {where_} than in {first} ({columns:?} vs {first_columns:?})")]
+    Conditions {
+        /// The study file.
+        study: String,
+        /// The condition that differs.
+        where_: String,
+        /// The study's first condition.
+        first: String,
+        /// Its parameters.
+        columns: Vec<String>,
+        /// The first condition's parameters.
+        first_columns: Vec<String>,
+    },
+    /// The simulated flight's vehicle at the simulation's start cannot be built.
+    #[error(transparent)]
+    Flight(#[from] crate::schema::InputError),
 }
 
 impl Evaluator {
@@ -111,14 +126,13 @@ impl Evaluator {
             )?;
             if let Some(first) = samplers.first() {
                 if first.columns() != s.columns() {
-                    return Err(EvaluateError::Conditions(format!(
-                        "{}: the dispersions resolve to different parameters in {} than in {} ({:?} vs {:?})",
-                        study.path,
-                        sc.path,
-                        study.vehicles[0].path,
-                        s.columns(),
-                        first.columns()
-                    )));
+                    return Err(EvaluateError::Conditions {
+                        study: study.path.clone(),
+                        where_: format!("in {}", sc.path),
+                        first: study.vehicles[0].path.clone(),
+                        columns: s.columns(),
+                        first_columns: first.columns(),
+                    });
                 }
             }
             samplers.push(s);
@@ -128,14 +142,13 @@ impl Evaluator {
             let s = flight_sampler(study, sc, n_samples, seed)?;
             if let (Some(s), Some(first)) = (&s, samplers.first()) {
                 if first.columns() != s.columns() {
-                    return Err(EvaluateError::Conditions(format!(
-                        "{}: the dispersions resolve to different parameters on the simulated flight {} than in {} ({:?} vs {:?})",
-                        study.path,
-                        sc.path,
-                        study.vehicles[0].path,
-                        s.columns(),
-                        first.columns()
-                    )));
+                    return Err(EvaluateError::Conditions {
+                        study: study.path.clone(),
+                        where_: format!("on the simulated flight {}", sc.path),
+                        first: study.vehicles[0].path.clone(),
+                        columns: s.columns(),
+                        first_columns: first.columns(),
+                    });
                 }
             }
             flight_samplers.push(s);
@@ -274,9 +287,7 @@ pub fn flight_sampler(
         return Ok(None);
     };
     let t0 = sd.start_s.unwrap_or(fl.t_range().0);
-    let nominal = fl
-        .tracked_vehicle_at(t0)
-        .map_err(|e| EvaluateError::Conditions(e.to_string()))?;
+    let nominal = fl.tracked_vehicle_at(t0)?;
     Ok(Some(Sampler::new(
         &study.path,
         nominal.definition(),

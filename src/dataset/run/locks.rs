@@ -117,10 +117,9 @@ pub(super) fn join_or_create(
         Some(Err(_)) => true,
         None => {
             if opts.resume {
-                return Err(RunError::Setup(format!(
-                    "{}: no dataset to resume",
-                    out.display()
-                )));
+                return Err(RunError::NothingToResume {
+                    dir: out.display().to_string(),
+                });
             }
             true
         }

@@ -36,9 +36,99 @@ use {locks::*, rerun::*, scheduler::*, sink::*};
 #[derive(Debug, thiserror::Error)]
 /// Why a run could not start or complete.
 pub enum RunError {
+    #[error(transparent)]
+    /// The study file could not be read or checked.
+    Study(#[from] crate::model::vehicle::VehicleError),
+    #[error("{path}: the study file changed since the dataset was made (hash differs)")]
+    /// A rerun's study file is not the dataset's.
+    StudyChanged {
+        /// The study file.
+        path: String,
+    },
+    #[error("sample {id} is not in the dataset (0..={samples})")]
+    /// A rerun asked for a sample the dataset does not have.
+    NoSuchSample {
+        /// The sample asked for.
+        id: u64,
+        /// The dataset's last sample id.
+        samples: u64,
+    },
+    #[error("{dir}: no dataset to resume")]
+    /// Resuming was asked where no dataset is.
+    NothingToResume {
+        /// The directory.
+        dir: String,
+    },
+    #[error("samples = {samples}: more than the {max} a run takes")]
+    /// More samples than a run takes.
+    TooManySamples {
+        /// Samples asked for.
+        samples: u64,
+        /// The limit.
+        max: u64,
+    },
+    #[error("samples = {samples} in chunks of {chunk} (output.chunk_samples) makes {chunks} part files per table, more than {max}; raise output.chunk_samples")]
+    /// More part files than a dataset may hold.
+    TooManyChunks {
+        /// Samples asked for.
+        samples: u64,
+        /// Samples per chunk.
+        chunk: u64,
+        /// The chunks that makes.
+        chunks: u64,
+        /// The limit.
+        max: u64,
+    },
+    #[error("chunk size must be at least 1")]
+    /// A chunk size of zero.
+    EmptyChunks,
+    #[error("shard {}/{count} is out of range", index + 1)]
+    /// A shard index not below the shard count (`index` from 0).
+    ShardOutOfRange {
+        /// The shard, from 0.
+        index: u64,
+        /// Number of shards.
+        count: u64,
+    },
+    #[error("{study}: requirements[{index}] ('{name}'): the study does not run margins (analysis.margins = false), so no requirement can be judged")]
+    /// A requirement in a study that computes no margins.
+    NoMarginsToJudge {
+        /// The study file.
+        study: String,
+        /// The requirement's position.
+        index: usize,
+        /// Its name.
+        name: String,
+    },
+    #[error("{study}: requirements[{index}].metric: unknown metric '{metric}' of the {table} table (known: {})", known.join(", "))]
+    /// A requirement on a metric the table does not have.
+    UnknownMetric {
+        /// The study file.
+        study: String,
+        /// The requirement's position.
+        index: usize,
+        /// The metric named.
+        metric: String,
+        /// The table the requirement reads.
+        table: String,
+        /// The metrics the table has.
+        known: Vec<String>,
+    },
+    #[error("{name}: {source}")]
+    /// An envelopes file could not be computed from the parts.
+    Envelope {
+        /// The envelopes table.
+        name: String,
+        #[source]
+        /// Why.
+        source: crate::dataset::envelope::EnvelopeError,
+    },
+    #[error("thread pool: {0}")]
+    /// The worker pool could not be started.
+    ThreadPool(#[from] rayon::ThreadPoolBuildError),
     #[error("{0}")]
-    /// A bad option or dataset directory (the message says which and why).
-    Setup(String),
+    /// A worker or the writer thread stopped abnormally (a bug, not an input problem).
+    Internal(&'static str),
     #[error("{dir}: exists and is not a flexmc dataset; refusing to write into it")]
     /// The output directory holds other files and no dataset.
     NotADataset {
@@ -245,16 +335,20 @@ pub const MAX_CHUNKS: u64 = 1_000_000;
 fn sample_count(study: &Study, opts: &RunOptions) -> Result<u64, RunError> {
     let n = opts.samples.unwrap_or(study.definition().samples);
     if n > MAX_SAMPLES {
-        return Err(RunError::Setup(format!(
-            "samples = {n}: more than the {MAX_SAMPLES} a run takes"
-        )));
+        return Err(RunError::TooManySamples {
+            samples: n,
+            max: MAX_SAMPLES,
+        });
     }
     let chunk = study.definition().output.chunk_samples.max(1);
     let chunks = (n + 1).div_ceil(chunk);
     if chunks > MAX_CHUNKS {
-        return Err(RunError::Setup(format!(
-            "samples = {n} in chunks of {chunk} (output.chunk_samples) makes {chunks} part files per table, more than {MAX_CHUNKS}; raise output.chunk_samples"
-        )));
+        return Err(RunError::TooManyChunks {
+            samples: n,
+            chunk,
+            chunks,
+            max: MAX_CHUNKS,
+        });
     }
     Ok(n)
 }
@@ -296,11 +390,10 @@ pub fn run(
     let seed = opts.seed.unwrap_or(study.definition().seed);
     let (k, nshards) = opts.shard;
     if nshards == 0 || k >= nshards {
-        return Err(RunError::Setup(format!(
-            "shard {}/{} is out of range",
-            k + 1,
-            nshards
-        )));
+        return Err(RunError::ShardOutOfRange {
+            index: k,
+            count: nshards,
+        });
     }
     check_requirements(study)?;
     let manifest = manifest_of(study, n, seed);
@@ -376,18 +469,20 @@ fn check_requirements(study: &Study) -> Result<(), RunError> {
             (names(&MARGIN_METRICS), "margins")
         };
         if !study.definition().analysis.margins {
-            return Err(RunError::Setup(format!(
-                "{}: requirements[{i}] ('{}'): the study does not run margins (analysis.margins = false), so no requirement can be judged",
-                study.path, r.name
-            )));
+            return Err(RunError::NoMarginsToJudge {
+                study: study.path.clone(),
+                index: i,
+                name: r.name.clone(),
+            });
         }
         if !known.contains(&r.metric.as_str()) {
-            return Err(RunError::Setup(format!(
-                "{}: requirements[{i}].metric: unknown metric '{}' of the {table} table (known: {})",
-                study.path,
-                r.metric,
-                known.join(", ")
-            )));
+            return Err(RunError::UnknownMetric {
+                study: study.path.clone(),
+                index: i,
+                metric: r.metric.clone(),
+                table: table.to_string(),
+                known: known.iter().map(|k| k.to_string()).collect(),
+            });
         }
     }
     Ok(())
@@ -421,7 +516,10 @@ fn write_envelopes(out: &Path, m: &Manifest) -> Result<bool, RunError> {
                 Default::default(),
             )
         }
-        .map_err(|e| RunError::Setup(format!("{name}: {e}")))?;
+        .map_err(|source| RunError::Envelope {
+            name: name.to_string(),
+            source,
+        })?;
         crate::dataset::table::stamp(&mut env);
         env.meta("study", m.study_name.clone())
             .meta("study_hash", m.study_hash.clone())

@@ -60,12 +60,11 @@ pub fn rerun_at(
         Some(p) => p.to_path_buf(),
         None => PathBuf::from(&m.study_path),
     };
-    let study = Study::load(&sp).map_err(|e| RunError::Setup(e.to_string()))?;
+    let study = Study::load(&sp)?;
     if study::text_hash(&study.text) != m.study_hash {
-        return Err(RunError::Setup(format!(
-            "{}: the study file changed since the dataset was made (hash differs)",
-            sp.display()
-        )));
+        return Err(RunError::StudyChanged {
+            path: sp.display().to_string(),
+        });
     }
     let (at, grid) = study.analysis_settings();
     let dir = Path::new(&study.path).parent().unwrap_or(Path::new("."));
@@ -100,15 +99,14 @@ pub fn rerun_at(
         .vehicles
         .iter()
         .map(|sc| crate::study::evaluate::flight_sampler(&study, sc, m.samples, m.seed))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| RunError::Setup(e.to_string()))?;
+        .collect::<Result<Vec<_>, _>>()?;
     let mut out = Vec::new();
     for &id in ids {
         if id > m.samples {
-            return Err(RunError::Setup(format!(
-                "sample {id} is not in the dataset (0..={})",
-                m.samples
-            )));
+            return Err(RunError::NoSuchSample {
+                id,
+                samples: m.samples,
+            });
         }
         for ((sc, s), fs) in study.vehicles.iter().zip(&samplers).zip(&flight_samplers) {
             if let (Some(ts), Some(t)) = (times, sc.t_s) {

@@ -37,7 +37,7 @@ pub fn run_into(
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(worker_threads(threads).0)
         .build()
-        .map_err(|e| RunError::Setup(format!("thread pool: {e}")))?;
+        .map_err(RunError::ThreadPool)?;
     let mut summary = RunSummary {
         chunks_share: mine.len() as u64,
         ..Default::default()
@@ -134,7 +134,7 @@ pub fn run_into(
         drop(tx);
         let written = writer
             .join()
-            .unwrap_or_else(|_| Err(RunError::Setup("the writer thread panicked".into())));
+            .unwrap_or_else(|_| Err(RunError::Internal("the writer thread panicked")));
         written.and(computed)
     })?;
     Ok(summary)
@@ -162,7 +162,7 @@ pub fn run_in_memory(study: &Study, opts: &RunOptions) -> Result<Vec<SampleResul
     let mut results = sink
         .results
         .into_inner()
-        .map_err(|_| RunError::Setup("memory sink poisoned".into()))?;
+        .map_err(|_| RunError::Internal("memory sink poisoned"))?;
     // Chunks finish in any order.
     results.sort_by_key(|r| r.id);
     Ok(results)
@@ -175,14 +175,13 @@ type Done = (u64, u64, Claim, Option<Vec<SampleResult>>);
 /// The chunks of 0..=n, `chunk` samples each, whose index is k modulo `nshards`.
 fn shard_chunks(n: u64, chunk: u64, (k, nshards): (u64, u64)) -> Result<Vec<(u64, u64)>, RunError> {
     if nshards == 0 || k >= nshards {
-        return Err(RunError::Setup(format!(
-            "shard {}/{} is out of range",
-            k + 1,
-            nshards
-        )));
+        return Err(RunError::ShardOutOfRange {
+            index: k,
+            count: nshards,
+        });
     }
     if chunk == 0 {
-        return Err(RunError::Setup("chunk size must be at least 1".into()));
+        return Err(RunError::EmptyChunks);
     }
     Ok(layout::chunks(n, chunk)
         .enumerate()

@@ -123,7 +123,7 @@ impl Sink for MemorySink {
     ) -> Result<(), RunError> {
         self.results
             .lock()
-            .map_err(|_| RunError::Setup("memory sink poisoned".into()))?
+            .map_err(|_| RunError::Internal("memory sink poisoned"))?
             .extend(results);
         Ok(())
     }

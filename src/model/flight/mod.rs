@@ -139,6 +139,42 @@ pub fn is_flight_file(path: &Path) -> bool {
         .is_some_and(|t| t.contains_key("mass_states"))
 }
 
+/// Why a file and an optional flight time do not name a vehicle
+/// ([`load_vehicle_or_flight`]); the front ends word the remedy.
+#[derive(Debug, thiserror::Error)]
+pub enum VehicleOrFlightError {
+    /// A flight definition without the flight time to take its vehicle at.
+    #[error("{path} is a flight definition: it needs the flight time")]
+    NeedsTime {
+        /// The file.
+        path: String,
+    },
+    /// A flight time for a plain vehicle file.
+    #[error("{path} is a vehicle file: a flight time is for flight definitions")]
+    TimeForVehicle {
+        /// The file.
+        path: String,
+    },
+    /// The file could not be read or validated.
+    #[error(transparent)]
+    Input(#[from] InputError),
+}
+
+/// The vehicle of `path`: a vehicle file (`t_s` None), or a flight definition at flight
+/// time `t_s` (mass states interpolated, modes tracked).
+pub fn load_vehicle_or_flight(
+    path: &Path,
+    t_s: Option<f64>,
+) -> Result<Vehicle, VehicleOrFlightError> {
+    let shown = || path.display().to_string();
+    match (is_flight_file(path), t_s) {
+        (true, Some(t)) => Ok(Flight::load(path)?.vehicle_at(t)?),
+        (true, None) => Err(VehicleOrFlightError::NeedsTime { path: shown() }),
+        (false, None) => Ok(super::vehicle::load(path)?),
+        (false, Some(_)) => Err(VehicleOrFlightError::TimeForVehicle { path: shown() }),
+    }
+}
+
 impl Flight {
     /// Reads a flight file and its vehicle files, validates each, tracks the modes.
     pub fn load(path: &Path) -> Result<Flight, InputError> {

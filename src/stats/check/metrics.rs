@@ -43,8 +43,7 @@ pub(super) fn f64_columns(b: &RecordBatch) -> Vec<String> {
 pub fn margin_metrics(dataset: &Dataset) -> Result<Vec<MetricData>, CheckError> {
     let mut g = MetricGroups::default();
     for f in dataset.part_files("margins") {
-        let batches = crate::schema::table::read_parquet(&f)
-            .map_err(|e| CheckError(format!("{}: {}", e.path, e.message)))?;
+        let batches = crate::schema::table::read_parquet(&f)?;
         for b in &batches {
             g.add(b)?;
         }
