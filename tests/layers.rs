@@ -437,3 +437,139 @@ fn a_long_function_or_file_is_reported_and_the_scanner_skips_literals() {
         "{f:?}"
     );
 }
+
+// ---- Within a layer: no two modules import each other ----
+
+/// The module path of a library source file (`frequency/margins.rs` →
+/// `frequency::margins`, `frequency/mod.rs` → `frequency`).
+fn module_path(rel: &Path) -> String {
+    let mut parts: Vec<String> = rel
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect();
+    if let Some(last) = parts.last_mut() {
+        *last = last.trim_end_matches(".rs").to_string();
+        if last == "mod" || last == "lib" {
+            parts.pop();
+        }
+    }
+    parts.join("::")
+}
+
+/// The known modules a source text names through `crate::…` or `super::…` paths
+/// (comments skipped), each resolved to the longest module path it starts with.
+fn module_refs(own: &str, text: &str, known: &[String]) -> Vec<String> {
+    let code = code_only(text);
+    let parent = own.rsplit_once("::").map_or("", |(p, _)| p);
+    let mut out = Vec::new();
+    for (prefix, base) in [("crate::", ""), ("super::", parent)] {
+        let mut rest = code.as_str();
+        while let Some(i) = rest.find(prefix) {
+            let before = rest[..i].chars().last();
+            rest = &rest[i + prefix.len()..];
+            if before.is_some_and(|c| c.is_alphanumeric() || c == '_' || c == ':') {
+                continue;
+            }
+            let path: String = rest
+                .chars()
+                .take_while(|c| c.is_alphanumeric() || *c == '_' || *c == ':')
+                .collect();
+            let mut segs: Vec<&str> = path.split("::").filter(|s| !s.is_empty()).collect();
+            let full = |segs: &[&str]| {
+                let tail = segs.join("::");
+                match (base.is_empty(), tail.is_empty()) {
+                    (true, _) => tail,
+                    (false, true) => base.to_string(),
+                    (false, false) => format!("{base}::{tail}"),
+                }
+            };
+            while !segs.is_empty() && !known.contains(&full(&segs)) {
+                segs.pop();
+            }
+            let m = full(&segs);
+            if !m.is_empty() && m != own && known.contains(&m) {
+                out.push(m);
+            }
+        }
+    }
+    out.sort();
+    out.dedup();
+    out
+}
+
+/// Pairs of modules that import each other, neither inside the other (a parent and
+/// its own child files may share items both ways).
+fn mutual_imports(files: &[(String, String)]) -> Vec<String> {
+    let known: Vec<String> = files.iter().map(|(m, _)| m.clone()).collect();
+    let refs: Vec<(String, Vec<String>)> = files
+        .iter()
+        .map(|(m, text)| (m.clone(), module_refs(m, text, &known)))
+        .collect();
+    let inside = |a: &str, b: &str| a.starts_with(&format!("{b}::"));
+    let mut out = Vec::new();
+    for (a, ra) in &refs {
+        for b in ra {
+            let back = refs.iter().any(|(m, rb)| m == b && rb.contains(a));
+            if back && a < b && !inside(a, b) && !inside(b, a) {
+                out.push(format!("{a} <-> {b}"));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn no_two_library_modules_import_each_other() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut paths = Vec::new();
+    sources(&src, &mut paths);
+    paths.sort();
+    let files: Vec<(String, String)> = paths
+        .iter()
+        .filter_map(|f| {
+            let rel = f.strip_prefix(&src).unwrap();
+            let lib = rel != Path::new("main.rs") && !rel.starts_with("cli");
+            lib.then(|| (module_path(rel), std::fs::read_to_string(f).unwrap()))
+        })
+        .collect();
+    assert!(files.len() > 20, "only {} source files", files.len());
+    let cycles = mutual_imports(&files);
+    assert!(
+        cycles.is_empty(),
+        "modules importing each other:\n{}",
+        cycles.join("\n")
+    );
+}
+
+#[test]
+fn a_mutual_import_between_siblings_is_reported_and_a_parent_child_pair_is_not() {
+    let f = |m: &str, t: &str| (m.to_string(), t.to_string());
+    let files = vec![
+        f("frequency", "pub mod disk;\npub mod margins;\n"),
+        f(
+            "frequency::margins",
+            "pub use super::disk::*;\nuse super::TWO_PI;\n",
+        ),
+        f(
+            "frequency::disk",
+            "use crate::frequency::margins::refine;\n// use super::peaks;\n",
+        ),
+        f("frequency::margins::per_loop", "use super::*;\n"),
+    ];
+    assert_eq!(
+        mutual_imports(&files),
+        vec!["frequency::disk <-> frequency::margins".to_string()]
+    );
+    // The same files without the back import: nothing to report (margins → disk, and
+    // margins with its own child per_loop both ways through `super::*`).
+    let mut fixed = files.clone();
+    fixed[2] = f("frequency::disk", "use super::TWO_PI;\n");
+    fixed[1]
+        .1
+        .push_str("mod per_loop;\npub use per_loop::*;\nuse self::per_loop::x;\n");
+    assert!(
+        mutual_imports(&fixed).is_empty(),
+        "{:?}",
+        mutual_imports(&fixed)
+    );
+}

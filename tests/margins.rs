@@ -670,12 +670,10 @@ fn greensite_text() -> String {
     std::fs::read_to_string("dispersions/vehicles/greensite-maxq.toml").unwrap()
 }
 
+/// A bad `[control]` is refused when the vehicle is validated, naming the field.
 fn control_error(text: &str) -> String {
     let def = parse_toml(text, "g.toml").unwrap();
-    let v = Vehicle::new(def, "g.toml").unwrap();
-    v.control_for(v.definition().control.as_ref().unwrap())
-        .unwrap_err()
-        .to_string()
+    Vehicle::new(def, "g.toml").unwrap_err().to_string()
 }
 
 #[test]

@@ -26,9 +26,8 @@ use nalgebra::{DMatrix, Matrix3, Vector3};
 use serde::Serialize;
 
 use crate::linalg::{add_block, add_block3, dyn3, skew, to_rows};
-use crate::model::vehicle::{
-    Condition, EffectorForce, Fidelity, SensorKind, Vehicle, VehicleError,
-};
+use crate::model::condition::Condition;
+use crate::model::vehicle::{EffectorForce, Fidelity, SensorKind, Vehicle, VehicleError};
 
 mod forces;
 mod outputs;

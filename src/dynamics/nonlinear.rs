@@ -38,7 +38,8 @@ use nalgebra::{DMatrix, DVector, Matrix3, Quaternion, Rotation3, UnitQuaternion,
 
 use super::linear::{aero_matrices, thrust_accel, Channel, LinearOptions, ModelError, Structure};
 use crate::linalg::skew;
-use crate::model::vehicle::{Condition, EffectorForce, SensorKind, SensorModel};
+use crate::model::condition::Condition;
+use crate::model::vehicle::{EffectorForce, SensorKind, SensorModel};
 
 mod setup;
 #[allow(unused_imports)]

@@ -5,7 +5,8 @@ use nalgebra::DMatrix;
 use serde::Serialize;
 
 use super::loops::{LoopError, C64};
-use super::margins::*;
+use super::peaks::refine_peak;
+use super::TWO_PI;
 
 /// Disk margin (symmetric, σ = 0).
 #[derive(Debug, Clone, Copy, Default, Serialize)]

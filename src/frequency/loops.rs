@@ -24,8 +24,8 @@ use crate::dynamics::linear::{
     assemble_standard, LinearModel, LinearOptions, ModelError, StateSpace,
 };
 use crate::linalg::lti::{Diagram, Lti, Signal};
+use crate::model::condition::Condition;
 use crate::model::control::ControlSystem;
-use crate::model::vehicle::Condition;
 
 pub use crate::linalg::C64;
 
@@ -59,6 +59,26 @@ pub enum DelayModel {
 }
 
 pub use crate::schema::study::BreakAt;
+
+/// What a vehicle mode is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModeKind {
+    /// An elastic (bending) mode.
+    Elastic,
+    /// A slosh mass (one per tank, each axis).
+    Slosh,
+}
+
+impl ModeKind {
+    /// The name tables and reports use.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ModeKind::Elastic => "elastic",
+            ModeKind::Slosh => "slosh",
+        }
+    }
+}
 
 /// The control system a condition carries, or [`LoopError::NoControl`].
 pub(crate) fn control_of<'a>(c: &Condition<'a>) -> Result<&'a ControlSystem, LoopError> {
@@ -103,7 +123,7 @@ pub struct LoopSystem {
     pub plant_states: usize,
     /// Monitor outputs after the loop rows: for each vehicle mode (name, kind, output
     /// rows of its coordinate rates) — used to tell which loop a mode couples into.
-    pub monitors: Vec<(String, super::peaks::ModeKind, Vec<usize>)>,
+    pub monitors: Vec<(String, ModeKind, Vec<usize>)>,
 }
 
 pub(crate) fn c(x: f64) -> C64 {
@@ -213,11 +233,7 @@ impl LoopSystem {
         for name in &v.mode_names {
             outputs.push(vec![(pout[next], 1.0)]);
             next += 1;
-            monitors.push((
-                name.clone(),
-                super::peaks::ModeKind::Elastic,
-                vec![outputs.len() - 1],
-            ));
+            monitors.push((name.clone(), ModeKind::Elastic, vec![outputs.len() - 1]));
         }
         for s in &v.slosh {
             let mut rows = Vec::new();
@@ -226,7 +242,7 @@ impl LoopSystem {
                 next += 1;
                 rows.push(outputs.len() - 1);
             }
-            monitors.push((s.name.clone(), super::peaks::ModeKind::Slosh, rows));
+            monitors.push((s.name.clone(), ModeKind::Slosh, rows));
         }
         let open = dg
             .build(&outputs)

@@ -12,14 +12,15 @@ use serde::Serialize;
 pub use super::disk::*;
 use super::loops::{BreakAt, DelayModel, LoopError, LoopSystem, C64};
 pub use super::peaks::*;
+use crate::model::condition::Condition;
 use crate::model::control::{ControlSystem, Criteria};
-use crate::model::vehicle::{Condition, Vehicle};
+use crate::model::vehicle::Vehicle;
 
 mod per_loop;
 #[allow(unused_imports)]
 pub use per_loop::*;
 
-pub(crate) const TWO_PI: f64 = 2.0 * std::f64::consts::PI;
+pub(crate) use super::TWO_PI;
 
 /// Frequency grid options.
 #[derive(Debug, Clone)]
@@ -433,12 +434,6 @@ pub struct MarginReport {
     /// Per loop, the open-loop response on the grid.
     pub responses: Vec<LoopResponse>,
 }
-
-/// Offsets, in units of ζω_n, of the analysis-grid points at and around every lightly
-/// damped pole's damped frequency.
-pub(crate) const POLE_OFFSETS: [f64; 13] = [
-    -8.0, -4.0, -2.0, -1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0,
-];
 
 /// Log grid plus points at and around every lightly damped pole of the loop system.
 pub fn analysis_grid(sys: &LoopSystem, g: &GridOptions) -> Result<Vec<f64>, LoopError> {

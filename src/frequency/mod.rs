@@ -11,3 +11,6 @@ pub mod metrics;
 pub mod peaks;
 pub mod response;
 pub mod text;
+
+/// 2π: rad/s per Hz.
+pub(crate) const TWO_PI: f64 = 2.0 * std::f64::consts::PI;

@@ -1,8 +1,14 @@
 //! Flex and slosh mode peaks: each vehicle mode's nearest lightly damped closed-loop
 //! pole, the local grid around it, and the refined peak of the loop gain there.
 
+pub use super::loops::ModeKind;
 use super::loops::{LoopError, C64};
-use super::margins::*;
+
+/// Offsets, in units of ζω_n, of the analysis-grid points at and around every lightly
+/// damped pole's damped frequency.
+pub(crate) const POLE_OFFSETS: [f64; 13] = [
+    -8.0, -4.0, -2.0, -1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0,
+];
 use crate::model::vehicle::Vehicle;
 
 /// Brent's method (parabolic steps with golden-section safeguards) for the maximum of
@@ -293,26 +299,6 @@ pub fn mode_peak<F: FnMut(f64) -> Result<C64, LoopError>>(
         wn,
     ))?;
     peak_near(eval, p)
-}
-
-/// What a vehicle mode is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ModeKind {
-    /// An elastic (bending) mode.
-    Elastic,
-    /// A slosh mass (one per tank, each axis).
-    Slosh,
-}
-
-impl ModeKind {
-    /// The name tables and reports use.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            ModeKind::Elastic => "elastic",
-            ModeKind::Slosh => "slosh",
-        }
-    }
 }
 
 /// How a loop stabilizes a mode (the criteria of `[control.criteria]`).

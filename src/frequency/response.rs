@@ -105,7 +105,7 @@ pub struct PlantReport<'a> {
 
 /// The plant report of a vehicle at one flight condition.
 pub fn plant_report<'a>(
-    c: &crate::model::vehicle::Condition<'a>,
+    c: &crate::model::condition::Condition<'a>,
     opt: crate::dynamics::linear::LinearOptions,
 ) -> Result<PlantReport<'a>, crate::dynamics::linear::ModelError> {
     let model = crate::dynamics::linear::assemble(c, opt)?;

@@ -3,7 +3,7 @@
 //! control system they use.
 
 use super::control::ControlSystem;
-use super::vehicle::{Fidelity, Vehicle};
+use super::vehicle::{Fidelity, Vehicle, VehicleError};
 use crate::schema::vehicle::{Aero, FlightCondition};
 
 /// How a flight condition is chosen: by its index in the file or by its name.
@@ -112,5 +112,37 @@ impl<'a> Condition<'a> {
     pub fn with_control(mut self, control: &'a ControlSystem) -> Self {
         self.control = Some(control);
         self
+    }
+}
+
+impl Vehicle {
+    /// One flight condition, by index or by name.
+    pub fn condition<'s>(
+        &self,
+        sel: impl Into<ConditionSel<'s>>,
+    ) -> Result<Condition<'_>, VehicleError> {
+        let k = match sel.into() {
+            ConditionSel::Index(k) if k < self.n_conditions() => k,
+            ConditionSel::Index(k) => {
+                return Err(crate::schema::Ctx::<VehicleError>::new(&self.source).err(
+                    "conditions",
+                    format!(
+                        "no flight condition {k} (the vehicle has {})",
+                        self.n_conditions()
+                    ),
+                ))
+            }
+            ConditionSel::Name(n) => self.condition_index(Some(n))?,
+        };
+        Ok(Condition::new(self, k, &self.definition().conditions[k]))
+    }
+
+    /// Every flight condition, in file order.
+    pub fn conditions(&self) -> impl Iterator<Item = Condition<'_>> {
+        self.definition()
+            .conditions
+            .iter()
+            .enumerate()
+            .map(|(k, d)| Condition::new(self, k, d))
     }
 }

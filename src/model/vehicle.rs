@@ -6,7 +6,6 @@ use std::path::Path;
 
 use nalgebra::{DMatrix, Matrix3, Vector3};
 
-pub use super::condition::{Condition, ConditionSel};
 use super::control::{ControlDef, ControlError, ControlSystem};
 pub use super::parts::{EffectorForce, EffectorModel, SensorModel, SloshModel};
 use super::validate::{
@@ -410,36 +409,6 @@ impl Vehicle {
     /// Number of flight conditions.
     pub fn n_conditions(&self) -> usize {
         self.file.conditions.len()
-    }
-
-    /// One flight condition, by index or by name.
-    pub fn condition<'s>(
-        &self,
-        sel: impl Into<ConditionSel<'s>>,
-    ) -> Result<Condition<'_>, VehicleError> {
-        let k = match sel.into() {
-            ConditionSel::Index(k) if k < self.n_conditions() => k,
-            ConditionSel::Index(k) => {
-                return Err(Check::new(&self.source).err(
-                    "conditions",
-                    format!(
-                        "no flight condition {k} (the vehicle has {})",
-                        self.n_conditions()
-                    ),
-                ))
-            }
-            ConditionSel::Name(n) => self.condition_index(Some(n))?,
-        };
-        Ok(Condition::new(self, k, &self.file.conditions[k]))
-    }
-
-    /// Every flight condition, in file order.
-    pub fn conditions(&self) -> impl Iterator<Item = Condition<'_>> {
-        self.file
-            .conditions
-            .iter()
-            .enumerate()
-            .map(|(k, d)| Condition::new(self, k, d))
     }
 
     /// Index of a flight condition by name (`None`: the first one).

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use nalgebra::Vector3;
 
-use super::simulate::*;
+use super::error::{Ctx, SimError};
 use crate::schema::simulation::{GustDef, InputDef, WindDef};
 
 #[derive(Debug, Clone)]

@@ -2,6 +2,7 @@
 //! the closed-loop nonlinear simulation (inputs, gusts, delays, servo actuators), and
 //! the time-varying simulation over a flight window.
 
+mod error;
 mod inputs;
 pub mod integrate;
 pub mod simulate;
