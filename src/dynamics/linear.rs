@@ -31,8 +31,8 @@ use crate::model::vehicle::{EffectorForce, Fidelity, SensorKind, Vehicle, Vehicl
 
 mod forces;
 mod outputs;
-#[allow(unused_imports)]
-pub use {forces::*, outputs::*};
+use forces::generalized_forces;
+use outputs::{channel_names, sensor_rows};
 
 /// Errors of model assembly.
 #[derive(Debug, thiserror::Error)]

@@ -43,7 +43,7 @@ use crate::model::vehicle::{EffectorForce, SensorKind, SensorModel};
 
 mod setup;
 #[allow(unused_imports)]
-use setup::*;
+use setup::{effector_models, exact_mass};
 
 /// Which physics are active (all on by default; the switches exist for checks such
 /// as conservation of momentum and energy).

@@ -30,7 +30,11 @@ use nalgebra::DMatrix;
 use serde::Serialize;
 
 use super::loops::{single_loop, LoopError, C64};
-use super::margins::*;
+use super::margins::{
+    eigen_summary, multiloop_disk_margin_with, multiloop_skewed_margin, siso_disk_margin_with,
+    siso_margins_dc, siso_skewed_margin, unwrapped_phase_deg, DiskMargin, EigenSummary,
+    GridOptions, LoopMargins, LoopResponse, SkewedDisk, POLE_OFFSETS, TWO_PI,
+};
 use crate::linalg::kernel::Kernel;
 use crate::linalg::lti::Lti;
 use crate::model::loops::{LoopInput, LoopModel, Rational};

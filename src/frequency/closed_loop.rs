@@ -5,7 +5,7 @@
 
 use nalgebra::DMatrix;
 
-use super::loops::*;
+use super::loops::{c, delay_groups, BreakAt, DelayModel, LoopSystem, C64};
 use crate::linalg::lti::Lti;
 
 impl LoopSystem {

@@ -9,16 +9,22 @@
 use nalgebra::DMatrix;
 use serde::Serialize;
 
-pub use super::disk::*;
 use super::loops::{BreakAt, DelayModel, LoopError, LoopSystem, C64};
-pub use super::peaks::*;
 use crate::model::condition::Condition;
 use crate::model::control::{ControlSystem, Criteria};
 use crate::model::vehicle::Vehicle;
 
 mod per_loop;
-#[allow(unused_imports)]
-pub use per_loop::*;
+pub use super::disk::{
+    mu_upper, multiloop_disk_margin, multiloop_disk_margin_with, multiloop_skewed_margin,
+    sigma_max, siso_disk_margin, siso_disk_margin_with, siso_skewed_margin, DiskMargin, SkewedDisk,
+};
+pub(crate) use super::peaks::{
+    assign_mode_poles, mode_peak_tol, peak_grid_between, peak_window, refine_peak_tol,
+    vehicle_modes, COUPLED_REL, COUPLING_FLOOR, MIN_PEAK_SAMPLES, POLE_OFFSETS,
+};
+pub use super::peaks::{mode_peak, nearest_mode_pole, peak_near, ModeClass, ModeKind};
+use per_loop::{analyze_loop, mode_setup};
 
 pub(crate) use super::TWO_PI;
 

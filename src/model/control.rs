@@ -7,7 +7,7 @@ use nalgebra::DMatrix;
 
 use crate::linalg::lti::{Diagram, Lti, Signal};
 use crate::model::parts::{EffectorModel, SensorModel};
-use crate::schema::control::*;
+use crate::schema::control::LoopDef;
 pub use crate::schema::control::{Axis, ControlDef, Criteria, Filter};
 use crate::schema::vehicle::SensorKind;
 

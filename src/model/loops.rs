@@ -15,8 +15,7 @@ use crate::schema::loops::{LoopFileDef, Root, TfDef};
 use crate::schema::{Ctx, FieldError, InputError};
 
 mod forms;
-#[allow(unused_imports)]
-pub use forms::*;
+use forms::{check_state_space, delays_of, grid_hz, names_or_default, rational, state_space_def};
 
 type C64 = Complex<f64>;
 

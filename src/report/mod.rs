@@ -24,7 +24,7 @@ use svg::{esc, Chart};
 
 mod nichols;
 #[allow(unused_imports)]
-use nichols::*;
+use nichols::nichols;
 
 mod flight;
 
@@ -680,7 +680,7 @@ fn sensitivity_section(
 
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use super::nichols::zone_limits;
 
     /// The shipped whole-ascent study bounds the gain-increase side by
     /// `gm_high_all_db >= 6` (not a metric named `gm_high_db`): its Nichols keep-out

@@ -1,8 +1,7 @@
 //! Nichols charts: the sampled open-loop responses of one condition and loop with the
 //! keep-out zones the study's requirements bound.
 
-#[allow(unused_imports)]
-use super::*;
+use super::{slug, Chart, Requirement};
 
 /// Exclusion zone limits for one (condition, loop) from the requirements, whatever
 /// the metric bounding each is called (the registry's `keepout`): phase (deg), gain

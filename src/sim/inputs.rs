@@ -321,7 +321,7 @@ pub(crate) fn wind_of(
         ("t_flight_s" | "altitude_m", None) => {
             return Err(ctx.err(
                 "wind.file",
-                format!("{shown}: a wind against {first} needs a simulation over a flight (flexmc simulate <flight> --from --to); against the time from the start, name the first column t"),
+                format!("{shown}: a wind against {first} needs a simulation over a flight (a flight file with start_s); against the time from the start, name the first column t"),
             ))
         }
         (other, _) => {

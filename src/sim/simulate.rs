@@ -27,13 +27,19 @@ use crate::sim::integrate::{self, IntegrateError, Rhs, RhsError, Stats, Toleranc
 pub(crate) use super::error::Ctx;
 pub use super::error::SimError;
 pub use super::inputs::FlightClock;
-pub(crate) use super::inputs::*;
 pub use crate::schema::simulation::{IntegratorDef, SimDef, DEFAULT_PARAM_DT_S};
 
 mod recorder;
 mod setup;
-#[allow(unused_imports)]
-pub(crate) use {recorder::*, setup::*};
+pub(crate) use super::inputs::{
+    gust_of, input_profile, wind_of, Gust, Profile, Wind, WIND_COLUMNS,
+};
+pub(crate) use recorder::Recorder;
+pub(crate) use setup::MAX_OUTPUT_POINTS;
+pub(crate) use setup::{
+    actuators, channels, check_integrator, delay_bounds, initial_state, integrate_with,
+    kept_channels, output_grid, stats_json, Tables,
+};
 
 #[derive(Debug, Clone)]
 pub(crate) struct Act {

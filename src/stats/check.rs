@@ -13,8 +13,10 @@ use crate::study::definition::{Requirement, StudyFile};
 
 mod metrics;
 mod summary;
-#[allow(unused_imports)]
-pub use {metrics::*, summary::*};
+pub use metrics::{
+    higher_is_worse, margin_metrics, margin_metrics_of, parameters, parameters_of, MetricData,
+};
+pub use summary::{summary_report, MetricSummary, SummaryReport};
 
 #[derive(Debug, thiserror::Error)]
 /// Why a dataset could not be checked (each variant names the file or requirement).

@@ -1,8 +1,9 @@
 //! The dataset's identity file and locks: `dataset.json` written durably, created or
 //! joined under the identity lock, lock files that name their holder.
 
-#[allow(unused_imports)]
-use super::*;
+use super::{
+    io, layout, File, Manifest, Path, RunError, RunOptions, CHUNK_TABLES, LOCKS, MANIFEST,
+};
 
 /// Opens (creating) a lock file.
 pub(super) fn lock_file(path: &Path) -> Result<File, RunError> {

@@ -10,8 +10,6 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
-use rayon::prelude::*;
-
 use crate::dataset::integrity::{chunk_state, ChunkState, IntegrityError};
 use crate::dataset::layout::{self, CHUNK_TABLES, LOCKS, MANIFEST, PARTS_KEY};
 use crate::dataset::table::{Table, Values};
@@ -26,12 +24,11 @@ mod locks;
 mod rerun;
 mod scheduler;
 mod sink;
+use locks::{join_or_create, lock_file, note_holder};
 
 pub use rerun::{rerun, rerun_at, RerunCase};
 pub use scheduler::{run_in_memory, run_into, worker_threads};
 pub use sink::{Claim, ClaimOutcome, MemorySink, ParquetSink, Sink};
-#[allow(unused_imports)]
-use {locks::*, rerun::*, scheduler::*, sink::*};
 
 #[derive(Debug, thiserror::Error)]
 /// Why a run could not start or complete.

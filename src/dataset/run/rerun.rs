@@ -1,7 +1,6 @@
 //! Re-runs of chosen samples of a dataset with exactly their recorded draws.
 
-#[allow(unused_imports)]
-use super::*;
+use super::{analyze, study, Path, PathBuf, RunError, Sampler, Study};
 
 /// One re-run sample at one flight condition.
 #[derive(Debug)]

@@ -1,8 +1,12 @@
 //! The chunked parallel scheduler: chunks of a shard evaluated on the worker pool, two
 //! in flight, handed to one writer thread through a bounded queue.
 
-#[allow(unused_imports)]
-use super::*;
+use super::{
+    layout, sample_count, AtomicBool, Claim, ClaimOutcome, Evaluator, MemorySink, Ordering,
+    Progress, RunError, RunOptions, RunSummary, SampleResult, SampleStatus, Sink, Study, IN_FLIGHT,
+    MAX_THREADS_PER_CORE, WRITE_QUEUE,
+};
+use rayon::prelude::*;
 
 /// The worker count: `threads` (None or 0: one per core), capped at
 /// [`MAX_THREADS_PER_CORE`] per core. Returns (threads, whether it was capped).

@@ -2,8 +2,11 @@
 //! `ParquetSink` (a dataset directory, one part file per table and chunk, claimed
 //! through per-chunk locks), and the rows each table gets.
 
-#[allow(unused_imports)]
-use super::*;
+use super::{
+    chunk_state, io, layout, lock_file, margins_table, modes_table, note_holder,
+    time_history_table, ChunkState, File, Manifest, Mutex, Path, PathBuf, RunError, SampleResult,
+    Table, Values, CHUNK_TABLES, PARTS_KEY,
+};
 
 pub(super) fn with_id(mut t: Table, id: u64) -> Table {
     let n = t.n_rows();

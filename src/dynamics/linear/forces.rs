@@ -1,8 +1,10 @@
 //! The generalized forces of the linear model: thrust, aerodynamics and the
 //! accelerating frame on displaced masses, on every state and input.
 
-#[allow(unused_imports)]
-use super::*;
+use super::{
+    add_block, add_block3, aero_matrices, dyn3, skew, thrust_accel, Condition, DMatrix,
+    EffectorForce, Fidelity, Matrix3, Structure,
+};
 
 /// Generalized forces Q = Kp π + Kv ν + Bf τ (rows indexed like ν): the
 /// trajectory-relative translation (eq. 35), effector forces (eqs. 33–34), hinge

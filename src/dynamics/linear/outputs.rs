@@ -1,8 +1,7 @@
 //! The linear model's channels: state, input and output names with units, and the
 //! sensor rows (eqs. 49-53).
 
-#[allow(unused_imports)]
-use super::*;
+use super::{ch, skew, Channel, Layout, SensorKind, Vector3, Vehicle};
 
 /// State and input names with units, in the layout's order: attitude, hinge angles,
 /// slosh displacements, modal coordinates, then their rates; hinge torques.

@@ -1,8 +1,10 @@
 //! What the nonlinear plant is built from: each effector's axes, force model and
 //! hinge stiffness, and the configuration-dependent mass of `exact` fidelity.
 
-#[allow(unused_imports)]
-use super::*;
+use super::{
+    Condition, DMatrix, Eff, EffectorForce, Force, Matrix3, ModelError, NonlinearOptions, Sl,
+    Vector3,
+};
 
 /// Each effector's hinge axes, locked offset, force model (thrust, or aerosurface
 /// effectiveness at the condition's q̄) and hinge stiffness and damping; and the hinge

@@ -2,8 +2,13 @@
 //! sample), one loop's margins on the grid with its crossings refined, and the mode
 //! peaks with their stabilization class.
 
-#[allow(unused_imports)]
-use super::*;
+use super::{
+    assign_mode_poles, db, mode_peak_tol, peak_grid_between, peak_window, phase_deg, pm_of,
+    refine_peak_tol, siso_disk_margin_with, siso_margins, summarize, unwrapped_phase_deg,
+    vehicle_modes, BreakAt, ControlSystem, Criteria, DMatrix, LoopError, LoopMargins, LoopResponse,
+    LoopSystem, ModeClass, ModeKind, ModeMargin, SisoMargins, Vehicle, C64, COUPLED_REL,
+    COUPLING_FLOOR, MIN_PEAK_SAMPLES, TWO_PI,
+};
 
 /// A vehicle mode as the margins analysis sees it: its nearest lightly damped pole of
 /// the loop system, whether each loop drives its coordinates, and the loop matrices on

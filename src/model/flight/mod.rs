@@ -38,9 +38,11 @@ use crate::schema::path::{self as defpath, mix, Path as DefPath, Step};
 
 mod tables;
 mod tracking;
-
-#[allow(unused_imports)]
-use {tables::*, tracking::*};
+use tables::{
+    apply_trajectory, bracket, read_aero_table, read_schedule, read_trajectory, set_aero,
+    set_steps, table_at, with_paths,
+};
+use tracking::{beam_basis, gridpoint_basis, track, Basis};
 
 type Ctx<'a> = crate::schema::Ctx<'a, InputError>;
 

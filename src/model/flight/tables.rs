@@ -2,8 +2,10 @@
 //! checked at load, their definition-path columns compiled, and their rows applied at a
 //! flight time (linear between rows).
 
-#[allow(unused_imports)]
-use super::*;
+use super::{
+    defpath, mix, BTreeMap, Ctx, DefPath, InputError, Path, Step, Value, VehicleFile,
+    TRAJECTORY_COLUMNS,
+};
 
 /// The row k with xs[k] ≤ x ≤ xs[k + 1] of a strictly increasing `xs` (≥ 2 rows) and
 /// the weight w of row k + 1 (a column at x is (1 − w) y_k + w y_k+1); None when x is

@@ -2,8 +2,7 @@
 //! own mass matrix, or the vehicle's gridpoints) and the MAC matching with sign
 //! alignment.
 
-#[allow(unused_imports)]
-use super::*;
+use super::VehicleFile;
 
 /// The coordinates modes are compared on: each mode's shape as a vector (in the
 /// state's current mode order) and a weight per entry (a lumped mass matrix).

@@ -1,8 +1,7 @@
 //! Reading a loop file's forms: names and delays, grids, matrices, the state-space
 //! form and its checks, and transfer functions as num/den or zeros/poles/gain.
 
-#[allow(unused_imports)]
-use super::*;
+use super::{Cx, DMatrix, InputError, LoopFileDef, LoopModel, Rational, Root, TfDef, C64};
 
 pub(super) fn names_or_default(
     names: Option<&Vec<String>>,

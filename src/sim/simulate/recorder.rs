@@ -1,8 +1,7 @@
 //! The output recorder: rows sampled on the output grid, Euler angles unwrapped,
 //! kept channels and decimation, then the time history.
 
-#[allow(unused_imports)]
-use super::*;
+use super::{BTreeMap, Stats, TimeHistory};
 
 /// The rows of a time history as they are accepted at the output times: the Euler
 /// angles unwrapped across rows, the kept channels and decimation applied at the end.

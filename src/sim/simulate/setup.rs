@@ -1,8 +1,11 @@
 //! What a simulation is built from: servo actuators, delay bounds, the integrator's
 //! checks, the initial state, the output grid and channels, input tables.
 
-#[allow(unused_imports)]
-use super::*;
+use super::{
+    input_profile, integrate, nonlinear, wind_of, Act, ControlSystem, Ctx, FlightClock,
+    IntegrateError, IntegratorDef, NonlinearPlant, Path, Profile, Rhs, SimDef, SimError, Stats,
+    Tolerance, Wind, Q0, QUAT, WIND_COLUMNS,
+};
 
 /// The actuators of the control system, each lag state numbered after `*dim` (which
 /// grows by one per lagged actuator).

@@ -2,8 +2,7 @@
 //! value over flight times), and its dispersed parameter values: what `summary` and
 //! the report's sensitivity read.
 
-#[allow(unused_imports)]
-use super::*;
+use super::{col_f64, col_str, col_u64, read_table, BTreeMap, CheckError, Dataset, RecordBatch};
 
 /// One metric column of the margins table per (condition, loop), dispersed samples
 /// only, with the applied parameter values for sensitivity.

@@ -1,8 +1,7 @@
 //! `flexmc summary`: distributions and worst samples of each margin, with the
 //! parameters ranked by their correlation with it.
 
-#[allow(unused_imports)]
-use super::*;
+use super::{higher_is_worse, margin_metrics, parameters, CheckError, Dataset};
 
 /// One metric's summary in a dataset: condition, loop, metric and its statistics.
 #[derive(Debug, Clone)]
