@@ -97,6 +97,7 @@ pub mod schema;
 pub mod sim;
 pub mod stats;
 pub mod study;
+pub mod tune;
 
 pub use dataset::run::{run, run_in_memory, MemorySink, ParquetSink, RunOptions, Sink};
 pub use dynamics::linear::{assemble, LinearModel, LinearOptions};

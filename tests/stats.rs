@@ -524,3 +524,20 @@ fn missing_values_fail_by_default_and_infinite_margins_pass() {
     );
     assert!(!v[0].pass);
 }
+
+/// For a metric where lower is better (a closed-loop real part), the summary's worst
+/// sample ids are the largest values: a slow divergence, not the best-damped sample.
+#[test]
+fn worst_ids_of_a_lower_is_better_metric_are_its_largest_values() {
+    let vals = [
+        (1, -0.5),
+        (2, 0.0117),
+        (3, -0.2),
+        (4, 0.002),
+        (5, f64::NAN),
+        (6, 0.002),
+    ];
+    assert_eq!(flexmc::stats::largest_ids(&vals, 3), vec![2, 4, 6]);
+    assert!(flexmc::stats::check::higher_is_worse("cl_max_real_1_s"));
+    assert!(!flexmc::stats::check::higher_is_worse("pm_deg"));
+}

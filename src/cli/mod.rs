@@ -42,6 +42,7 @@ mod show;
 mod simulate;
 mod status;
 mod summary;
+mod tune;
 
 #[derive(Parser)]
 #[command(
@@ -101,6 +102,10 @@ enum Cmd {
     Simulate(simulate::Args),
     /// Write the analytic linear descriptor model as JSON (E, A, B, C, D row-major).
     Linearize(linearize::Args),
+    /// Tune gains and filters so that a study's requirements hold over a design set of
+    /// dispersed plants; write the tuned files and verify them on a fresh Monte Carlo:
+    /// exit 0 when the tuned design passes, 1 when it does not.
+    Tune(tune::Args),
 }
 
 /// Parses the command line, runs the command, and maps the outcome to the exit code:
@@ -129,6 +134,7 @@ pub fn main() -> std::process::ExitCode {
         },
         Cmd::Simulate(a) => simulate::run(a).map(|_| true),
         Cmd::Linearize(a) => linearize::run(a).map(|_| true),
+        Cmd::Tune(a) => tune::run(a),
     };
     match result {
         Ok(true) => std::process::ExitCode::SUCCESS,

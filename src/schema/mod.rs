@@ -14,6 +14,7 @@ pub mod path;
 pub mod simulation;
 pub mod study;
 pub mod table;
+pub mod tune;
 pub mod vehicle;
 
 use std::marker::PhantomData;

@@ -105,6 +105,18 @@ pub struct Summary {
 
 pub use crate::dataset::envelope::PERCENTILES;
 
+/// The sample ids of the `n` largest finite values, largest first (ties: smaller id
+/// first).
+pub fn largest_ids(values: &[(u64, f64)], n: usize) -> Vec<u64> {
+    let mut v: Vec<(u64, f64)> = values
+        .iter()
+        .copied()
+        .filter(|(_, x)| x.is_finite())
+        .collect();
+    v.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+    v.iter().take(n).map(|x| x.0).collect()
+}
+
 /// Count, mean, std, min, max, percentiles and the `n_worst` smallest values' sample ids of (sample id, value) pairs; `None` when empty.
 pub fn summarize(values: &[(u64, f64)], n_worst: usize) -> Option<Summary> {
     let mut v: Vec<(u64, f64)> = values

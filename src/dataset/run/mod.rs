@@ -28,7 +28,7 @@ use locks::{join_or_create, lock_file, note_holder};
 
 pub use rerun::{rerun, rerun_at, RerunCase};
 pub use scheduler::{run_in_memory, run_into, worker_threads};
-pub use sink::{Claim, ClaimOutcome, MemorySink, ParquetSink, Sink};
+pub use sink::{result_tables, Claim, ClaimOutcome, MemorySink, ParquetSink, ResultTables, Sink};
 
 #[derive(Debug, thiserror::Error)]
 /// Why a run could not start or complete.

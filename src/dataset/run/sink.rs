@@ -60,6 +60,82 @@ pub(super) fn history_table(
     with_id(t, id)
 }
 
+/// The tables of in-memory results, as a run writes them into a chunk's part files
+/// (without the part files' metadata).
+pub struct ResultTables {
+    /// One row per sample: id, status, message, drawn values.
+    pub samples: Table,
+    /// One row per sample, condition (and flight time) and loop.
+    pub margins: Option<Table>,
+    /// One row per sample, condition and mode.
+    pub modes: Option<Table>,
+    /// Time histories, when the study simulates.
+    pub histories: Option<Table>,
+}
+
+/// [`ResultTables`] of `results`; `columns` names the drawn values (the samples
+/// table's parameter columns).
+pub fn result_tables(
+    results: &[SampleResult],
+    columns: &[String],
+) -> Result<ResultTables, crate::dataset::table::OutputError> {
+    let mut samples = Table::new();
+    samples
+        .col(
+            "sample_id",
+            "",
+            Values::U64(results.iter().map(|o| o.id).collect()),
+        )
+        .col(
+            "status",
+            "",
+            Values::Str(
+                results
+                    .iter()
+                    .map(|o| o.status.as_str().to_string())
+                    .collect(),
+            ),
+        )
+        .col(
+            "message",
+            "",
+            Values::Str(results.iter().map(|o| o.message.clone()).collect()),
+        );
+    for (j, col) in columns.iter().enumerate() {
+        samples.col(
+            col,
+            "",
+            Values::F64(results.iter().map(|o| o.values.get(j).copied()).collect()),
+        );
+    }
+    let mut margins: Option<Table> = None;
+    let mut modes: Option<Table> = None;
+    let mut histories: Option<Table> = None;
+    // A t_s column when the study has flight conditions (every ok sample has rows
+    // at all conditions, so every chunk with rows agrees).
+    let timed = results
+        .iter()
+        .any(|o| o.conditions.iter().any(|c| c.t_s.is_some()));
+    for o in results {
+        for c in &o.conditions {
+            if let Some(r) = &c.margins {
+                let timed = |t: Table| with_id(with_time(t, timed, c.t_s), o.id);
+                push(&mut margins, timed(margins_table(r)))?;
+                push(&mut modes, timed(modes_table(r)))?;
+            }
+            if let Some(th) = &c.history {
+                push(&mut histories, history_table(th, o.id, &c.condition))?;
+            }
+        }
+    }
+    Ok(ResultTables {
+        samples,
+        margins,
+        modes,
+        histories,
+    })
+}
+
 /// A chunk held by this run: the lock (released when dropped) and whether the chunk
 /// was bad on disk and is being recomputed.
 #[derive(Debug)]
@@ -196,55 +272,12 @@ impl Sink for ParquetSink {
         last: u64,
         results: Vec<SampleResult>,
     ) -> Result<(), RunError> {
-        let mut samples = Table::new();
-        samples
-            .col(
-                "sample_id",
-                "",
-                Values::U64(results.iter().map(|o| o.id).collect()),
-            )
-            .col(
-                "status",
-                "",
-                Values::Str(
-                    results
-                        .iter()
-                        .map(|o| o.status.as_str().to_string())
-                        .collect(),
-                ),
-            )
-            .col(
-                "message",
-                "",
-                Values::Str(results.iter().map(|o| o.message.clone()).collect()),
-            );
-        for (j, col) in self.columns.iter().enumerate() {
-            samples.col(
-                col,
-                "",
-                Values::F64(results.iter().map(|o| o.values.get(j).copied()).collect()),
-            );
-        }
-        let mut margins: Option<Table> = None;
-        let mut modes: Option<Table> = None;
-        let mut histories: Option<Table> = None;
-        // A t_s column when the study has flight conditions (every ok sample has rows
-        // at all conditions, so every chunk with rows agrees).
-        let timed = results
-            .iter()
-            .any(|o| o.conditions.iter().any(|c| c.t_s.is_some()));
-        for o in &results {
-            for c in &o.conditions {
-                if let Some(r) = &c.margins {
-                    let timed = |t: Table| with_id(with_time(t, timed, c.t_s), o.id);
-                    push(&mut margins, timed(margins_table(r)))?;
-                    push(&mut modes, timed(modes_table(r)))?;
-                }
-                if let Some(th) = &c.history {
-                    push(&mut histories, history_table(th, o.id, &c.condition))?;
-                }
-            }
-        }
+        let ResultTables {
+            samples,
+            margins,
+            modes,
+            histories,
+        } = result_tables(&results, &self.columns)?;
         let name = layout::part_name(first, last);
         let m = &self.manifest;
         let mut parts = Vec::new();

@@ -44,9 +44,14 @@ pub fn summary_report(
         if !want.contains(&m.metric) {
             continue;
         }
-        let Some(summary) = crate::stats::summarize(&m.values, 5) else {
+        let Some(mut summary) = crate::stats::summarize(&m.values, 5) else {
             continue;
         };
+        if higher_is_worse(&m.metric) {
+            // The worst of a lower-is-better metric (a closed-loop real part, a peak)
+            // are its largest values.
+            summary.worst = crate::stats::largest_ids(&m.values, 5);
+        }
         let ids: Vec<u64> = m.values.iter().map(|v| v.0).collect();
         let y: Vec<f64> = m.values.iter().map(|v| v.1).collect();
         let cols: Vec<(String, Vec<f64>)> = params

@@ -1,0 +1,455 @@
+//! The tuning objective: at a candidate design, every requirement of the study on
+//! every design plant, judged by the acceptance check itself (the worst value per
+//! plant over loops, conditions and flight times that `flexmc check` reads), and every
+//! performance goal, as normalized slacks (positive: met with room to spare).
+
+use rayon::prelude::*;
+
+use crate::dataset::run::result_tables;
+use crate::dataset::table::{Table, Values};
+use crate::frequency::metrics::lookup;
+use crate::schema::study::{Comparator, Requirement};
+use crate::schema::tune::{Goal, GoalPlants, TuneFile};
+use crate::stats::check::check_tables;
+use crate::study::definition::Study;
+use crate::study::evaluate::{Evaluator, SampleResult, SampleStatus};
+
+use super::params::{study_at, Parameter};
+use super::TuneError;
+
+/// The slack of a requirement or goal that has no value on a plant (the sample
+/// failed, or every crossing lies in a mode window): clearly violated, finite for the
+/// optimizer.
+pub const MISSING_SLACK: f64 = -2.0;
+/// Slacks are capped here (an infinite margin is no better than a large one).
+pub const MAX_SLACK: f64 = 10.0;
+
+/// What one slack judges.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Constraint {
+    /// The requirement's or goal's name.
+    pub name: String,
+    /// The metric.
+    pub metric: String,
+    /// `metric >= bound` or `<=`.
+    pub comparator: Comparator,
+    /// The bound on the design plants (the requirement's limit with its pad, or the
+    /// goal's limit).
+    pub bound: f64,
+    /// Metric change per unit of slack.
+    pub scale: f64,
+    /// The design plant: 0 for the nominal, else the design sample id.
+    pub plant: u64,
+    /// A goal (true) or a requirement of the study.
+    pub goal: bool,
+    /// A feasibility constraint (must hold, does not count toward the margin
+    /// objective).
+    pub hard: bool,
+}
+
+impl Constraint {
+    fn slack(&self, value: Option<f64>) -> f64 {
+        match value {
+            None => MISSING_SLACK,
+            Some(v) if v.is_nan() => MISSING_SLACK,
+            Some(v) => {
+                let d = match self.comparator {
+                    Comparator::AtLeast => v - self.bound,
+                    Comparator::AtMost => self.bound - v,
+                };
+                (d / self.scale).min(MAX_SLACK)
+            }
+        }
+    }
+}
+
+/// A goal with its bound fixed (a relative goal against the baseline).
+#[derive(Debug, Clone)]
+struct ResolvedGoal {
+    def: Goal,
+    bound: f64,
+    scale: f64,
+}
+
+/// The objective of one tuning problem.
+pub struct Objective {
+    study: Study,
+    /// Dispersed design samples drawn (ids 1..=k).
+    k: u64,
+    params: Vec<Parameter>,
+    evaluator: Evaluator,
+    columns: Vec<String>,
+    /// Design sample ids judged (those the baseline does not reject).
+    pub plants: Vec<u64>,
+    /// Design samples the baseline rejects (their draws make the vehicle invalid
+    /// whatever the control): left out, listed in the output.
+    pub rejected: Vec<u64>,
+    reqs: Vec<Requirement>,
+    req_scale: Vec<f64>,
+    req_hard: Vec<bool>,
+    goals: Vec<ResolvedGoal>,
+    /// What each slack judges, in slack order.
+    pub constraints: Vec<Constraint>,
+}
+
+/// The label of the nominal plant in the tables the check reads (the check leaves
+/// sample 0, a dataset's nominal, out of its verdicts).
+fn nominal_label(k: u64) -> u64 {
+    k + 1
+}
+
+/// Default metric change per unit of slack: by unit, else the bound's magnitude.
+fn default_scale(metric: &str, bound: f64, modes: bool) -> f64 {
+    match lookup(metric, modes).map(|m| m.unit) {
+        Some("deg") => 10.0,
+        Some("dB") => 3.0,
+        Some("1/s") => 0.1,
+        _ if bound.abs() > 0.0 => bound.abs(),
+        _ => 1.0,
+    }
+}
+
+impl Objective {
+    /// The objective of `tune` on `study` with resolved `params`; evaluates the
+    /// baseline (the parameters' initial values) to fix relative goals and leave out
+    /// plants it rejects.
+    pub fn new(
+        source: &str,
+        tune: &TuneFile,
+        study: &Study,
+        params: Vec<Parameter>,
+    ) -> Result<Objective, TuneError> {
+        let def = study.definition();
+        let k = tune.design.samples;
+        if def.requirements.is_empty() {
+            return Err(TuneError::Field {
+                path: source.to_string(),
+                field: "study".into(),
+                reason: format!("{} states no requirements to tune for", study.path),
+            });
+        }
+        if let Some((i, r)) = def
+            .requirements
+            .iter()
+            .enumerate()
+            .find(|(_, r)| r.channel.is_some())
+        {
+            return Err(TuneError::Field {
+                path: source.to_string(),
+                field: "study".into(),
+                reason: format!(
+                    "requirements[{i}] ('{}') is on a time-history channel: tuning judges margins and modes requirements only",
+                    r.name
+                ),
+            });
+        }
+        let seed = tune.design.seed;
+        if seed == def.seed {
+            return Err(TuneError::Field {
+                path: source.to_string(),
+                field: "design.seed".into(),
+                reason: format!(
+                    "{seed} is the study's own seed: the design set must not be the verification draw"
+                ),
+            });
+        }
+        let evaluator = Evaluator::new(study, k, seed)?;
+        let columns = crate::study::dispersion::Sampler::new(
+            &study.path,
+            &study.vehicles[0].nominal,
+            &def.dispersions,
+            &def.correlations,
+            k,
+            seed,
+            def.scheme,
+        )?
+        .columns();
+        let mut reqs = def.requirements.clone();
+        let mut req_scale = Vec::new();
+        for r in &mut reqs {
+            let pad = tune.pad.get(&r.metric).copied().unwrap_or(0.0);
+            r.limit = match r.comparator {
+                Comparator::AtLeast => r.limit + pad,
+                Comparator::AtMost => r.limit - pad,
+            };
+            let scale = tune
+                .scale
+                .get(&r.metric)
+                .copied()
+                .unwrap_or_else(|| default_scale(&r.metric, r.limit, r.mode.is_some()));
+            req_scale.push(scale);
+        }
+        let mut obj = Objective {
+            study: study.clone(),
+            k,
+            params,
+            evaluator,
+            columns,
+            plants: (1..=k).collect(),
+            rejected: Vec::new(),
+            reqs,
+            req_scale,
+            req_hard: def
+                .requirements
+                .iter()
+                .map(|r| tune.feasibility.contains(&r.metric))
+                .collect(),
+            goals: Vec::new(),
+            constraints: Vec::new(),
+        };
+        let x0: Vec<f64> = obj.params.iter().map(|p| p.initial).collect();
+        let base = obj.results(&x0);
+        obj.rejected = base
+            .iter()
+            .filter(|r| r.id <= k && r.status == SampleStatus::Rejected)
+            .map(|r| r.id)
+            .collect();
+        obj.plants.retain(|id| !obj.rejected.contains(id));
+        let nominal = base.last().expect("the nominal result");
+        if nominal.status != SampleStatus::Ok {
+            return Err(TuneError::Baseline(nominal.message.clone()));
+        }
+        for (i, g) in tune.goals.iter().enumerate() {
+            let field = |f: &str| format!("goals[{i}].{f}");
+            let bad = |f: &str, reason: String| TuneError::Field {
+                path: source.to_string(),
+                field: field(f),
+                reason,
+            };
+            let modes = g.mode.is_some();
+            if lookup(&g.metric, modes).is_none() {
+                return Err(bad(
+                    "metric",
+                    format!(
+                        "'{}' is not a {}-table metric",
+                        g.metric,
+                        if modes { "modes" } else { "margins" }
+                    ),
+                ));
+            }
+            if let Some(m) = &g.mode {
+                let known = nominal.conditions.iter().any(|c| {
+                    c.margins.as_ref().is_some_and(|r| {
+                        r.modes.iter().any(|x| x.mode == *m || x.kind.as_str() == m)
+                    })
+                });
+                if !known {
+                    return Err(bad(
+                        "mode",
+                        format!("no mode '{m}' (a mode's name, or elastic or slosh) in the nominal plant's modes table"),
+                    ));
+                }
+            }
+            let bound = match (g.limit, g.relative) {
+                (Some(l), None) => l,
+                (None, Some(f)) => {
+                    let v = goal_value(g, nominal).ok_or_else(|| {
+                        bad(
+                            "relative",
+                            format!("the baseline design has no {} to be relative to", g.metric),
+                        )
+                    })?;
+                    f * v
+                }
+                _ => {
+                    return Err(bad(
+                        "limit",
+                        "give exactly one of limit and relative".into(),
+                    ))
+                }
+            };
+            let scale = tune
+                .scale
+                .get(&g.metric)
+                .copied()
+                .unwrap_or_else(|| default_scale(&g.metric, bound, modes));
+            obj.goals.push(ResolvedGoal {
+                def: g.clone(),
+                bound,
+                scale,
+            });
+        }
+        obj.constraints = obj.labels();
+        Ok(obj)
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &[Parameter] {
+        &self.params
+    }
+
+    /// Every constraint's label, in slack order: per requirement, the design plants
+    /// then the nominal; then per goal its plants.
+    fn labels(&self) -> Vec<Constraint> {
+        let mut out = Vec::new();
+        let plants: Vec<u64> = self.plants.iter().copied().chain([0]).collect();
+        for ((r, scale), hard) in self.reqs.iter().zip(&self.req_scale).zip(&self.req_hard) {
+            for &p in &plants {
+                out.push(Constraint {
+                    name: r.name.clone(),
+                    metric: r.metric.clone(),
+                    comparator: r.comparator,
+                    bound: r.limit,
+                    scale: *scale,
+                    plant: p,
+                    goal: false,
+                    hard: *hard,
+                });
+            }
+        }
+        for g in &self.goals {
+            let on: Vec<u64> = match g.def.plants {
+                GoalPlants::Nominal => vec![0],
+                GoalPlants::All => plants.clone(),
+            };
+            for p in on {
+                out.push(Constraint {
+                    name: g.def.name.clone(),
+                    metric: g.def.metric.clone(),
+                    comparator: g.def.comparator,
+                    bound: g.bound,
+                    scale: g.scale,
+                    plant: p,
+                    goal: true,
+                    hard: !g.def.margin,
+                });
+            }
+        }
+        out
+    }
+
+    /// The design plants' results at parameter values `x` (the nominal last, with its
+    /// id relabelled for the check), analysed in parallel.
+    fn results(&self, x: &[f64]) -> Vec<SampleResult> {
+        let st = study_at(&self.study, &self.params, x);
+        let k = self.evaluator_samples();
+        let ids: Vec<u64> = self.plants.iter().copied().chain([0]).collect();
+        let mut out: Vec<SampleResult> = ids
+            .par_iter()
+            .map(|&id| self.evaluator.evaluate(&st, id))
+            .collect();
+        if let Some(n) = out.last_mut() {
+            n.id = nominal_label(k);
+        }
+        out
+    }
+
+    fn evaluator_samples(&self) -> u64 {
+        self.k
+    }
+
+    /// The slacks at parameter values `x`, in [`Objective::constraints`] order.
+    pub fn slacks(&self, x: &[f64]) -> Result<Vec<f64>, TuneError> {
+        let results = self.results(x);
+        let k = self.evaluator_samples();
+        let t = result_tables(&results, &self.columns)?;
+        let batch = |t: &Option<Table>| -> Result<Vec<_>, TuneError> {
+            Ok(match t {
+                Some(t) => vec![t.batch().map_err(|e| TuneError::Internal(e.to_string()))?],
+                None => Vec::new(),
+            })
+        };
+        let samples = vec![t
+            .samples
+            .batch()
+            .map_err(|e| TuneError::Internal(e.to_string()))?];
+        let verdicts = check_tables(
+            &samples,
+            &batch(&t.margins)?,
+            &batch(&t.modes)?,
+            &[],
+            &self.reqs,
+        )?;
+        let label = |p: u64| if p == 0 { nominal_label(k) } else { p };
+        let mut out = Vec::with_capacity(self.constraints.len());
+        let mut c = self.constraints.iter();
+        for v in &verdicts {
+            let worst: std::collections::BTreeMap<u64, f64> = v.samples.iter().copied().collect();
+            for _ in 0..=self.plants.len() {
+                let con = c.next().expect("a label per slack");
+                out.push(con.slack(worst.get(&label(con.plant)).copied()));
+            }
+        }
+        for con in c {
+            let g = self
+                .goals
+                .iter()
+                .find(|g| g.def.name == con.name)
+                .expect("a goal per goal label");
+            let r = results.iter().find(|r| r.id == label(con.plant));
+            out.push(con.slack(r.and_then(|r| goal_value(&g.def, r))));
+        }
+        Ok(out)
+    }
+
+    /// The parameter values at unit coordinates `u`.
+    pub fn values(&self, u: &[f64]) -> Vec<f64> {
+        self.params
+            .iter()
+            .zip(u)
+            .map(|(p, u)| p.value(*u))
+            .collect()
+    }
+}
+
+/// A goal's value on one plant's result: the worst over its conditions and loops (the
+/// goal's loop only, if it names one); None when the sample failed or has no value.
+fn goal_value(g: &Goal, r: &SampleResult) -> Option<f64> {
+    if r.status != SampleStatus::Ok {
+        return None;
+    }
+    let mut worst: Option<f64> = None;
+    for c in &r.conditions {
+        let Some(m) = &c.margins else { continue };
+        let t = match &g.mode {
+            Some(_) => crate::dataset::tables::modes_table(m),
+            None => crate::dataset::tables::margins_table(m),
+        };
+        let (Some(vals), Some(loops)) = (column_f64(&t, &g.metric), column_str(&t, "loop")) else {
+            continue;
+        };
+        let modes = column_str(&t, "mode").unwrap_or_default();
+        let kinds = column_str(&t, "kind").unwrap_or_default();
+        for (i, (v, l)) in vals.iter().zip(loops).enumerate() {
+            if g.loop_name.as_ref().is_some_and(|n| *n != l) {
+                continue;
+            }
+            if let Some(want) = &g.mode {
+                let hit = modes.get(i) == Some(want) || kinds.get(i) == Some(want);
+                if !hit {
+                    continue;
+                }
+            }
+            let Some(v) = v else { return None };
+            worst = Some(match (worst, g.comparator) {
+                (None, _) => *v,
+                (Some(w), Comparator::AtLeast) => w.min(*v),
+                (Some(w), Comparator::AtMost) => w.max(*v),
+            });
+        }
+    }
+    worst
+}
+
+fn column<'t>(t: &'t Table, name: &str) -> Option<&'t Values> {
+    t.columns.iter().find(|c| c.0 == name).map(|c| &c.2)
+}
+
+fn column_f64<'t>(t: &'t Table, name: &str) -> Option<&'t Vec<Option<f64>>> {
+    match column(t, name)? {
+        Values::F64(v) => Some(v),
+        _ => None,
+    }
+}
+
+fn column_str(t: &Table, name: &str) -> Option<Vec<String>> {
+    match column(t, name)? {
+        Values::Str(v) => Some(v.clone()),
+        Values::Runs(r) => Some(
+            r.iter()
+                .flat_map(|(s, n)| std::iter::repeat_n(s.clone(), *n))
+                .collect(),
+        ),
+        _ => None,
+    }
+}

@@ -1,0 +1,172 @@
+//! Tunable parameters: a definition path resolved once against every analysed
+//! vehicle of the study, bounds, and the unit-cube coordinates the optimizer works in
+//! (linear, or log10 of the value).
+
+use crate::schema::path::{self as defpath, Path as DefPath, Step};
+use crate::schema::tune::TuneParameter;
+use crate::schema::vehicle::VehicleFile;
+use crate::study::definition::Study;
+
+use super::TuneError;
+
+/// One tunable value, resolved.
+#[derive(Debug, Clone)]
+pub struct Parameter {
+    /// The path as written.
+    pub path: String,
+    /// Lower bound.
+    pub lower: f64,
+    /// Upper bound.
+    pub upper: f64,
+    /// Searched in log10.
+    pub log: bool,
+    /// The starting value.
+    pub initial: f64,
+    /// Per analysed vehicle of the study, the numbers the path selects.
+    leaves: Vec<Vec<Vec<Step>>>,
+}
+
+impl Parameter {
+    /// Resolves `def` (the `parameters[index]` of `source`) against every analysed
+    /// vehicle of `study`: the path must select at least one number in each, bounds
+    /// ordered and finite (positive for a log parameter), the start inside them.
+    pub fn resolve(
+        source: &str,
+        index: usize,
+        def: &TuneParameter,
+        study: &Study,
+    ) -> Result<Parameter, TuneError> {
+        let field = |f: &str| format!("parameters[{index}].{f}");
+        let bad = |f: &str, reason: String| TuneError::Field {
+            path: source.to_string(),
+            field: field(f),
+            reason,
+        };
+        if !(def.lower.is_finite() && def.upper.is_finite()) {
+            return Err(bad("lower", "bounds must be finite".into()));
+        }
+        if def.lower >= def.upper {
+            return Err(bad(
+                "upper",
+                format!("must be above lower = {}, got {}", def.lower, def.upper),
+            ));
+        }
+        if def.log && def.lower <= 0.0 {
+            return Err(bad(
+                "lower",
+                format!(
+                    "a log parameter needs a positive lower bound, got {}",
+                    def.lower
+                ),
+            ));
+        }
+        let parsed = DefPath::parse(&def.path).map_err(|e| bad("path", e.to_string()))?;
+        let mut leaves = Vec::with_capacity(study.vehicles.len());
+        let mut first = None;
+        for sc in &study.vehicles {
+            let root = serde_json::to_value(&sc.nominal)
+                .map_err(|e| bad("path", format!("{}: {e}", sc.path)))?;
+            let found = defpath::select(&root, &parsed)
+                .map_err(|e| bad("path", format!("{} in {}", e, sc.path)))?;
+            let mut here = Vec::new();
+            for m in &found {
+                let nums = defpath::numbers_under(m.value, &m.steps, &m.display)
+                    .map_err(|e| bad("path", format!("{} in {}", e, sc.path)))?;
+                for steps in nums {
+                    if steps.len() != m.steps.len() {
+                        return Err(bad(
+                            "path",
+                            format!(
+                                "'{}' is a list of numbers in {}: a tunable parameter is one number (select an element)",
+                                m.display, sc.path
+                            ),
+                        ));
+                    }
+                    here.push(steps);
+                }
+            }
+            if here.is_empty() {
+                return Err(bad(
+                    "path",
+                    format!("'{}' selects no number in {}", def.path, sc.path),
+                ));
+            }
+            if first.is_none() {
+                let mut d = sc.nominal.clone();
+                first = defpath::number_at(&mut d, &here[0]).map(|x| *x);
+            }
+            leaves.push(here);
+        }
+        let initial = def
+            .initial
+            .or(first)
+            .ok_or_else(|| bad("path", format!("'{}' selects no number", def.path)))?;
+        if !(initial >= def.lower && initial <= def.upper) {
+            return Err(bad(
+                "initial",
+                format!(
+                    "the starting value {initial} is outside [{}, {}]{}",
+                    def.lower,
+                    def.upper,
+                    if def.initial.is_none() {
+                        " (the definition's own value; give `initial` or widen the bounds)"
+                    } else {
+                        ""
+                    }
+                ),
+            ));
+        }
+        Ok(Parameter {
+            path: def.path.clone(),
+            lower: def.lower,
+            upper: def.upper,
+            log: def.log,
+            initial,
+            leaves,
+        })
+    }
+
+    /// The value at unit coordinate `u` (0: lower bound, 1: upper).
+    pub fn value(&self, u: f64) -> f64 {
+        let u = u.clamp(0.0, 1.0);
+        if self.log {
+            let (a, b) = (self.lower.log10(), self.upper.log10());
+            10f64.powf(a + u * (b - a))
+        } else {
+            self.lower + u * (self.upper - self.lower)
+        }
+    }
+
+    /// The unit coordinate of value `x`.
+    pub fn unit(&self, x: f64) -> f64 {
+        let u = if self.log {
+            let (a, b) = (self.lower.log10(), self.upper.log10());
+            (x.log10() - a) / (b - a)
+        } else {
+            (x - self.lower) / (self.upper - self.lower)
+        };
+        u.clamp(0.0, 1.0)
+    }
+
+    /// Writes `x` into every number the path selects in analysed vehicle `k`'s
+    /// definition.
+    pub fn apply(&self, k: usize, def: &mut VehicleFile, x: f64) {
+        for steps in &self.leaves[k] {
+            // Every leaf was found a number at `resolve`.
+            if let Some(slot) = defpath::number_at(def, steps) {
+                *slot = x;
+            }
+        }
+    }
+}
+
+/// The study with every parameter set to its value in `x` (one per parameter).
+pub fn study_at(study: &Study, params: &[Parameter], x: &[f64]) -> Study {
+    let mut s = study.clone();
+    for (k, sc) in s.vehicles.iter_mut().enumerate() {
+        for (p, v) in params.iter().zip(x) {
+            p.apply(k, &mut sc.nominal, *v);
+        }
+    }
+    s
+}
