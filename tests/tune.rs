@@ -1,0 +1,231 @@
+//! `flexmc tune`: the max–min search against problems solved in closed form, the
+//! tuning file's refusals, and determinism of a real tuning whatever the thread count.
+
+use std::path::{Path, PathBuf};
+
+use flexmc::tune::optimize::{maximize_min, score, Settings};
+
+fn settings(max_evaluations: usize, starts: usize) -> Settings {
+    Settings {
+        max_evaluations,
+        starts,
+        seed: 3,
+        step: 0.2,
+        tolerance: 1e-7,
+    }
+}
+
+/// max over the unit square of min(u0, 1 − u0 − u1/2, u1 − 0.2): the linear program's
+/// optimum has all three equal, t = u0 = 0.36, u1 = 0.56 (0.9 = 2.5 t); found from
+/// the given start and from random ones to 1e-3 relative.
+#[test]
+fn max_min_of_three_linear_slacks_is_the_point_where_they_are_equal() {
+    let slacks =
+        |u: &[f64]| -> Result<Vec<f64>, ()> { Ok(vec![u[0], 1.0 - u[0] - 0.5 * u[1], u[1] - 0.2]) };
+    for u0 in [[0.9, 0.1], [0.05, 0.95], [0.5, 0.5]] {
+        let out = maximize_min(&u0, &[false; 3], &settings(400, 3), slacks, |_| true).unwrap();
+        let s = score(&out.best.slacks, &[false; 3]);
+        assert!(
+            (s.margin - 0.36).abs() < 0.36e-3,
+            "{u0:?}: t = {}",
+            s.margin
+        );
+        assert!((out.best.u[0] - 0.36).abs() < 1e-3 && (out.best.u[1] - 0.56).abs() < 1e-3);
+    }
+}
+
+/// A nonlinear max–min: min(sin(π u0), 1 − u1², u1 − u0/2) on [0,1]². On the
+/// optimum all three are equal: with u1 = u0/2 + t, 1 − u1² = t and sin(π u0) = t;
+/// solved here by bisection on t, independently of the tuner.
+#[test]
+fn nonlinear_max_min_matches_the_equal_slack_point_found_by_bisection() {
+    let f = |u: &[f64]| -> Result<Vec<f64>, ()> {
+        Ok(vec![
+            (std::f64::consts::PI * u[0]).sin(),
+            1.0 - u[1] * u[1],
+            u[1] - 0.5 * u[0],
+        ])
+    };
+    // For t, u0 = asin(t)/π (the smaller root), u1 = u0/2 + t; residual 1 − u1² − t.
+    let resid = |t: f64| {
+        let u0 = t.asin() / std::f64::consts::PI;
+        let u1 = 0.5 * u0 + t;
+        1.0 - u1 * u1 - t
+    };
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..200 {
+        let m = 0.5 * (lo + hi);
+        if resid(m) > 0.0 {
+            lo = m
+        } else {
+            hi = m
+        }
+    }
+    let t_star = 0.5 * (lo + hi);
+    let out = maximize_min(&[0.8, 0.9], &[false; 3], &settings(600, 4), f, |_| true).unwrap();
+    let s = score(&out.best.slacks, &[false; 3]);
+    assert!(
+        (s.margin - t_star).abs() < 1e-3 * t_star,
+        "t = {} vs {t_star}",
+        s.margin
+    );
+}
+
+/// The same linear problem with a feasibility constraint u0 ≤ 0.3: the optimum moves
+/// to t = 0.3 on the constraint (u1 anywhere in [0.5, 0.8]), reported as binding, and
+/// the constraint holds to the search's accuracy.
+#[test]
+fn a_feasibility_constraint_that_binds_is_met_and_bounds_the_margin() {
+    let f = |u: &[f64]| -> Result<Vec<f64>, ()> {
+        Ok(vec![u[0], 1.0 - u[0] - 0.5 * u[1], u[1] - 0.2, 0.3 - u[0]])
+    };
+    let hard = [false, false, false, true];
+    let out = maximize_min(&[0.9, 0.1], &hard, &settings(400, 2), f, |_| true).unwrap();
+    let s = score(&out.best.slacks, &hard);
+    assert!(s.violation >= -1e-6, "violation {}", s.violation);
+    assert!((s.margin - 0.3).abs() < 1e-3, "t = {}", s.margin);
+    assert!(
+        out.best.slacks[3].abs() < 1e-3,
+        "u0 ≤ 0.3 is active: {:?}",
+        out.best.slacks
+    );
+    assert!((0.5 - 1e-3..=0.8 + 1e-3).contains(&out.best.u[1]));
+}
+
+/// An infeasible problem (u0 ≥ 0.6 and u0 ≤ 0.4) is reported as such: the best point
+/// has the smallest violation, 0.1 at u0 = 0.5.
+#[test]
+fn an_infeasible_problem_ends_at_the_least_violation() {
+    let f = |u: &[f64]| -> Result<Vec<f64>, ()> { Ok(vec![u[1], u[0] - 0.6, 0.4 - u[0]]) };
+    let hard = [false, true, true];
+    let out = maximize_min(&[0.1, 0.5], &hard, &settings(300, 2), f, |_| true).unwrap();
+    let s = score(&out.best.slacks, &hard);
+    assert!(
+        (s.violation + 0.1).abs() < 2e-3,
+        "violation {}",
+        s.violation
+    );
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("tune-{name}"));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A copy of the Greensite study and vehicle in `dir`, and a tuning file there with
+/// `body` after the study line.
+fn tuning_in(dir: &Path, body: &str) -> PathBuf {
+    std::fs::create_dir_all(dir.join("vehicles")).unwrap();
+    std::fs::copy(
+        root().join("dispersions/greensite-maxq.toml"),
+        dir.join("greensite-maxq.toml"),
+    )
+    .unwrap();
+    std::fs::copy(
+        root().join("dispersions/vehicles/greensite-maxq.toml"),
+        dir.join("vehicles/greensite-maxq.toml"),
+    )
+    .unwrap();
+    let p = dir.join("tune.toml");
+    std::fs::write(&p, format!("study = \"greensite-maxq.toml\"\n{body}")).unwrap();
+    p
+}
+
+fn load_err(name: &str, body: &str) -> String {
+    let p = tuning_in(&scratch(name), body);
+    flexmc::tune::Tuning::load(&p).unwrap_err().to_string()
+}
+
+/// Each refusal names the field: a path that selects nothing, inverted bounds, a start
+/// outside the bounds, a log parameter with a non-positive bound, a list where one
+/// number is needed, and the study's own seed as the design seed.
+#[test]
+fn bad_tuning_files_are_refused_naming_the_field() {
+    let p = |path: &str, lo: f64, hi: f64, extra: &str| {
+        format!("[[parameters]]\npath = \"{path}\"\nlower = {lo}\nupper = {hi}\n{extra}\n")
+    };
+    let e = load_err("nothing", &p("control.loops[*].kq", 0.1, 2.0, ""));
+    assert!(e.contains("parameters[0].path") && e.contains("kq"), "{e}");
+    let e = load_err("inverted", &p("control.loops[*].kp", 2.0, 1.0, ""));
+    assert!(
+        e.contains("parameters[0].upper") && e.contains("above lower"),
+        "{e}"
+    );
+    let e = load_err("outside", &p("control.loops[*].kp", 2.0, 3.0, ""));
+    assert!(
+        e.contains("parameters[0].initial") && e.contains("1.5"),
+        "{e}"
+    );
+    let e = load_err("log", &p("control.loops[*].kp", 0.0, 3.0, "log = true"));
+    assert!(
+        e.contains("parameters[0].lower") && e.contains("positive"),
+        "{e}"
+    );
+    let e = load_err("list", &p("base.cm_m", 0.0, 30.0, ""));
+    assert!(
+        e.contains("parameters[0].path") && e.contains("one number"),
+        "{e}"
+    );
+    let ok = p("control.loops[*].kp", 1.0, 3.0, "");
+    let t = flexmc::tune::Tuning::load(&tuning_in(
+        &scratch("seed"),
+        &format!("{ok}[design]\nsamples = 4\nseed = 20261214\n"),
+    ))
+    .unwrap();
+    let e = match flexmc::tune::tune(&t, None, &mut |_| {}) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("the study's own seed was accepted as the design seed"),
+    };
+    assert!(
+        e.contains("design.seed") && e.contains("study's own seed"),
+        "{e}"
+    );
+}
+
+/// A small real tuning (PD gains of the Greensite autopilot, 8 design plants, 30
+/// evaluations) gives the same tuned values bit for bit on one and on two threads,
+/// improves the smallest slack over the baseline, and writes tuned files that load as
+/// a study whose vehicle carries the tuned gains.
+#[test]
+fn a_tuning_is_the_same_on_one_and_two_threads_and_its_files_run() {
+    let body = "[[parameters]]\npath = \"control.loops[*].kp\"\nlower = 0.8\nupper = 4.0\nlog = true\n\
+                [[parameters]]\npath = \"control.loops[*].kd\"\nlower = 0.2\nupper = 2.0\nlog = true\n\
+                [design]\nsamples = 8\nseed = 5\n\
+                [optimizer]\nmax_evaluations = 30\nstarts = 1\n";
+    let dir = scratch("threads");
+    let t = flexmc::tune::Tuning::load(&tuning_in(&dir, body)).unwrap();
+    let run = |n: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+            .install(|| flexmc::tune::tune(&t, None, &mut |_| {}).unwrap().0)
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(
+        a.tuned.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+        b.tuned.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+    );
+    assert_eq!(a.history.len(), b.history.len());
+    let (s0, s1) = (a.score(&a.slacks_initial), a.score(&a.slacks_tuned));
+    assert!(
+        !s0.better_than(&s1),
+        "the tuned design scores below the baseline: {s0:?} vs {s1:?}"
+    );
+    let files = flexmc::tune::write_tuned(&t, &a.tuned).unwrap();
+    let st = flexmc::study::Study::load(&files.study).unwrap();
+    let v = flexmc::model::vehicle::Vehicle::new(st.vehicles[0].nominal.clone(), "tuned").unwrap();
+    let kp = v.definition().control.as_ref().unwrap().loops[0].kp;
+    assert_eq!(kp.to_bits(), a.tuned[0].to_bits());
+    assert!(std::fs::read_dir(&dir).unwrap().all(|e| !e
+        .unwrap()
+        .path()
+        .to_string_lossy()
+        .ends_with(".tmp")));
+}
