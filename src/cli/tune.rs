@@ -208,7 +208,7 @@ fn verify(
     let samples = t.file.verify.samples;
     let tuned = flexmc::study::Study::load(tuned_study)?;
     let mut verdicts = Vec::new();
-    for (label, st) in [("baseline", &t.study), ("tuned", &tuned)] {
+    for (label, st) in [("baseline", &t.baseline), ("tuned", &tuned)] {
         let dir = out.join(format!("verify-{label}"));
         let opts = flexmc::dataset::run::RunOptions {
             out: dir.clone(),

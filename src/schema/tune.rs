@@ -17,6 +17,11 @@ pub struct TuneFile {
     /// Free text.
     #[serde(default)]
     pub description: String,
+    /// Structural changes applied before tuning (another filter section, a different
+    /// blend): each replaces what a definition path selects with a value of any shape.
+    /// The tuned files carry them; the verification's baseline does not.
+    #[serde(default)]
+    pub structure: Vec<StructureChange>,
     /// The values the tuner moves.
     pub parameters: Vec<TuneParameter>,
     /// The plants the design is judged on.
@@ -50,6 +55,17 @@ pub struct TuneFile {
 
 fn default_feasibility() -> Vec<String> {
     vec!["cl_max_real_1_s".into()]
+}
+
+/// One structural change: `path` (a definition path) is replaced by `value`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StructureChange {
+    /// What to replace, e.g. `control.loops[*].command_filter`.
+    pub path: String,
+    /// The new value, in the vehicle file's own form (a table, a list of tables, a
+    /// number).
+    pub value: toml::Value,
 }
 
 /// One tunable value: every number a definition path selects takes the same value.

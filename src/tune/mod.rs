@@ -78,8 +78,11 @@ pub struct Tuning {
     pub source: String,
     /// Its definition.
     pub file: TuneFile,
-    /// The study it tunes (its file resolved against the tuning file's directory).
+    /// The study it tunes (its file resolved against the tuning file's directory), with
+    /// the tuning file's structural changes applied.
     pub study: Study,
+    /// The study as its file defines it (the verification's baseline).
+    pub baseline: Study,
     /// The resolved parameters, in file order.
     pub params: Vec<Parameter>,
 }
@@ -95,7 +98,8 @@ impl Tuning {
         })?;
         let file: TuneFile = crate::schema::parse_toml_as(&text, &source)?;
         let dir = path.parent().unwrap_or(Path::new("."));
-        let study = Study::load(&dir.join(&file.study))?;
+        let baseline = Study::load(&normalize(&dir.join(&file.study)))?;
+        let mut study = baseline.clone();
         if let Some(sc) = study.vehicles.iter().find(|sc| sc.t_s.is_some()) {
             return Err(TuneError::Field {
                 path: source,
@@ -131,6 +135,7 @@ impl Tuning {
                 "max_evaluations and starts must be at least 1",
             ));
         }
+        params::apply_structure(&source, &file.structure, &mut study)?;
         let params = file
             .parameters
             .iter()
@@ -141,6 +146,7 @@ impl Tuning {
             source,
             file,
             study,
+            baseline,
             params,
         })
     }
@@ -267,7 +273,7 @@ pub fn tune(
     cancel: Option<&std::sync::atomic::AtomicBool>,
     progress: &mut dyn FnMut(&TuneProgress),
 ) -> Result<(TuneResult, Objective), TuneError> {
-    let obj = Objective::new(&t.source, &t.file, &t.study, t.params.clone())?;
+    let obj = Objective::new(&t.source, &t.file, &t.study, &t.baseline, t.params.clone())?;
     let o = &t.file.optimizer;
     let settings = Settings {
         max_evaluations: o.max_evaluations,
@@ -327,6 +333,23 @@ pub struct TunedFiles {
     pub vehicles: Vec<PathBuf>,
 }
 
+/// `p` with `.` and `name/..` components removed (lexically: the tuned files are
+/// named beside the study as the user would write it).
+fn normalize(p: &Path) -> PathBuf {
+    use std::path::Component;
+    let mut out: Vec<Component> = Vec::new();
+    for c in p.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir if matches!(out.last(), Some(Component::Normal(_))) => {
+                out.pop();
+            }
+            c => out.push(c),
+        }
+    }
+    out.iter().collect()
+}
+
 /// `<stem>-tuned.toml` beside `p`.
 fn tuned_name(p: &Path) -> PathBuf {
     let stem = p
@@ -373,18 +396,16 @@ pub fn write_tuned(t: &Tuning, values: &[f64]) -> Result<TunedFiles, TuneError> 
             .ok_or_else(|| wr(&src, "not among the study's analysed vehicles".into()))?;
         let out = tuned_name(&src);
         if !vehicles.contains(&out) {
-            let body = toml::to_string(&sc.nominal).map_err(|e| wr(&out, e.to_string()))?;
-            let head = format!(
-                "# Tuned by `flexmc tune {}` from {}: {}.\n",
-                t.source,
-                rel,
-                t.params
-                    .iter()
-                    .zip(values)
-                    .map(|(p, v)| format!("{} = {v}", p.path))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            );
+            let mut def = sc.nominal.clone();
+            def.name = format!("{}-tuned", def.name);
+            let body = toml::to_string(&def).map_err(|e| wr(&out, e.to_string()))?;
+            let mut head = format!("# {rel} tuned by `flexmc tune {}`:\n", t.source);
+            for ch in &t.file.structure {
+                head.push_str(&format!("#   {} replaced (structure)\n", ch.path));
+            }
+            for (p, v) in t.params.iter().zip(values) {
+                head.push_str(&format!("#   {} = {v}\n", p.path));
+            }
             write_atomic(&out, &(head + &body)).map_err(|e| wr(&out, e))?;
             vehicles.push(out.clone());
         }

@@ -110,13 +110,15 @@ fn default_scale(metric: &str, bound: f64, modes: bool) -> f64 {
 }
 
 impl Objective {
-    /// The objective of `tune` on `study` with resolved `params`; evaluates the
-    /// baseline (the parameters' initial values) to fix relative goals and leave out
-    /// plants it rejects.
+    /// The objective of `tune` on `study` (its structural changes applied) with
+    /// resolved `params`; evaluates the starting design to leave out plants it
+    /// rejects, and `baseline` (the study as its file defines it) to fix relative
+    /// goals.
     pub fn new(
         source: &str,
         tune: &TuneFile,
         study: &Study,
+        baseline: &Study,
         params: Vec<Parameter>,
     ) -> Result<Objective, TuneError> {
         let def = study.definition();
@@ -205,7 +207,11 @@ impl Objective {
             .map(|r| r.id)
             .collect();
         obj.plants.retain(|id| !obj.rejected.contains(id));
-        let nominal = base.last().expect("the nominal result");
+        let start = base.last().expect("the nominal result");
+        if start.status != SampleStatus::Ok {
+            return Err(TuneError::Baseline(start.message.clone()));
+        }
+        let nominal = &obj.evaluator.evaluate(baseline, 0);
         if nominal.status != SampleStatus::Ok {
             return Err(TuneError::Baseline(nominal.message.clone()));
         }

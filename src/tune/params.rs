@@ -170,3 +170,62 @@ pub fn study_at(study: &Study, params: &[Parameter], x: &[f64]) -> Study {
     }
     s
 }
+
+/// Applies the tuning file's structural changes to every analysed vehicle of `study`:
+/// each path's selections replaced by the change's value, and the changed definition
+/// validated as a vehicle (errors name the tuning file's `structure[i]`).
+pub fn apply_structure(
+    source: &str,
+    changes: &[crate::schema::tune::StructureChange],
+    study: &mut Study,
+) -> Result<(), TuneError> {
+    if changes.is_empty() {
+        return Ok(());
+    }
+    for sc in &mut study.vehicles {
+        let mut root = serde_json::to_value(&sc.nominal)
+            .map_err(|e| TuneError::Internal(format!("{}: {e}", sc.path)))?;
+        for (i, ch) in changes.iter().enumerate() {
+            let bad = |f: &str, reason: String| TuneError::Field {
+                path: source.to_string(),
+                field: format!("structure[{i}].{f}"),
+                reason,
+            };
+            let parsed = DefPath::parse(&ch.path).map_err(|e| bad("path", e.to_string()))?;
+            let value = serde_json::to_value(&ch.value).map_err(|e| bad("value", e.to_string()))?;
+            let steps: Vec<Vec<Step>> = defpath::select(&root, &parsed)
+                .map_err(|e| bad("path", format!("{e} in {}", sc.path)))?
+                .into_iter()
+                .map(|m| m.steps)
+                .collect();
+            if steps.is_empty() {
+                return Err(bad("path", format!("selects nothing in {}", sc.path)));
+            }
+            for s in steps {
+                let mut node = &mut root;
+                for st in &s {
+                    node = match st {
+                        Step::Key(k) => node.get_mut(k.as_str()),
+                        Step::Index(j) => node.get_mut(*j),
+                    }
+                    .ok_or_else(|| TuneError::Internal(format!("{}: lost {:?}", ch.path, st)))?;
+                }
+                *node = value.clone();
+            }
+            let def: VehicleFile = serde_json::from_value(root.clone()).map_err(|e| {
+                bad(
+                    "value",
+                    format!(
+                        "the changed definition of {} is not a vehicle: {e}",
+                        sc.path
+                    ),
+                )
+            })?;
+            crate::model::vehicle::Vehicle::new(def, sc.path.clone())
+                .map_err(|e| bad("value", format!("the changed vehicle is invalid: {e}")))?;
+        }
+        sc.nominal = serde_json::from_value(root)
+            .map_err(|e| TuneError::Internal(format!("{}: {e}", sc.path)))?;
+    }
+    Ok(())
+}
