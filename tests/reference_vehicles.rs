@@ -278,6 +278,9 @@ fn shipped_studies_pass_their_requirements_or_fail_as_documented() {
         ("heavy-lift", Some("high-frequency gain margin")),
         ("fin-missile", None),
         ("greensite-maxq", Some("closed loop stable")),
+        // The design `flexmc tune dispersions/tune/greensite-maxq.toml` wrote: two
+        // staggered notches and retuned PD gains pass every requirement.
+        ("greensite-maxq-tuned", None),
     ] {
         let out = d.join(study);
         run_study(Path::new(&format!("dispersions/{study}.toml")), &out, &[]);

@@ -123,7 +123,7 @@ pub fn run(args: Args) -> Result<bool> {
             binding.name,
             binding.metric,
             binding.comparator,
-            binding.bound,
+            short(binding.bound),
             plant_name(binding.plant)
         );
     }
@@ -131,6 +131,13 @@ pub fn run(args: Args) -> Result<bool> {
         return Ok(result.feasible());
     }
     verify(&t, &files.study, &out, nthreads, &cancel)
+}
+
+/// A bound with at most 6 significant digits (goal bounds are products like 0.9 × f).
+fn short(x: f64) -> String {
+    let s = format!("{x:.6e}");
+    let v: f64 = s.parse().unwrap_or(x);
+    format!("{v}")
 }
 
 fn plant_name(p: u64) -> String {
@@ -180,7 +187,7 @@ fn print_constraints(r: &TuneResult) {
         out!(
             "{:<28} {:<18} {:>+10.4} {:>+10.4}  {}{}",
             n,
-            format!("{} {} {}", c.metric, c.comparator, c.bound),
+            format!("{} {} {}", c.metric, c.comparator, short(c.bound)),
             before,
             after,
             plant_name(c.plant),
