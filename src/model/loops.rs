@@ -220,7 +220,7 @@ impl LoopInput {
                     InputError::Invalid(FieldError {
                         path: name.clone(),
                         field: "(table)".into(),
-                        reason: m,
+                        reason: m.to_string(),
                     })
                 })?;
                 LoopInput::from_columns(&cols, &data, &name)

@@ -225,7 +225,8 @@ pub fn read_neutral(path: &std::path::Path) -> Result<FemModes, PunchError> {
         line,
         reason,
     };
-    let (names, cols) = crate::schema::table::read_columns(path).map_err(|e| err(0, e))?;
+    let (names, cols) =
+        crate::schema::table::read_columns(path).map_err(|e| err(0, e.to_string()))?;
     let col = |name: &str| -> Result<Option<&Vec<f64>>, PunchError> {
         match names.iter().position(|n| n == name) {
             Some(i) if cols[i].is_empty() && !cols.iter().all(|c| c.is_empty()) => {

@@ -8,6 +8,56 @@ use arrow_array::cast::AsArray;
 use arrow_array::types::Float64Type;
 use arrow_array::RecordBatch;
 
+/// Why a named-column table (CSV or Parquet) could not be read; every variant names
+/// the file (and the line where there is one).
+#[derive(Debug, thiserror::Error)]
+pub enum TableError {
+    /// The Parquet file could not be read.
+    #[error("cannot read table: {0}")]
+    Parquet(#[from] ReadError),
+    /// The CSV file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        #[source]
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+    /// A Parquet table without rows, or a CSV file without a header.
+    #[error("{path}: {what}")]
+    Empty {
+        /// The file.
+        path: String,
+        /// "the table has no rows" or "empty file".
+        what: &'static str,
+    },
+    /// A CSV row whose cell count differs from the header's.
+    #[error("{path}:{line}: {cells} cells, the header has {header}")]
+    Cells {
+        /// The file.
+        path: String,
+        /// The line, from 1.
+        line: usize,
+        /// Cells on the line.
+        cells: usize,
+        /// Cells in the header.
+        header: usize,
+    },
+    /// A CSV cell that is not a number.
+    #[error("{path}:{line}: column '{column}': '{cell}' is not a number")]
+    NotANumber {
+        /// The file.
+        path: String,
+        /// The line, from 1.
+        line: usize,
+        /// The column's name.
+        column: String,
+        /// The cell as written.
+        cell: String,
+    },
+}
+
 /// Why a table file could not be read: the file and the reader's message.
 #[derive(Debug, thiserror::Error)]
 #[error("{path}: {message}")]
@@ -37,13 +87,16 @@ pub fn read_parquet(path: &Path) -> Result<Vec<RecordBatch>, ReadError> {
 /// (Float64 columns; a column of another type comes back empty so that asking for it
 /// fails). Errors say which file, line and column.
 #[allow(clippy::type_complexity)]
-pub fn read_columns(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), String> {
+pub fn read_columns(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), TableError> {
     let shown = path.display().to_string();
     Ok(
         if path.extension().and_then(|e| e.to_str()) == Some("parquet") {
-            let batches = read_parquet(path).map_err(|e| format!("cannot read table: {e}"))?;
+            let batches = read_parquet(path)?;
             let Some(first) = batches.first() else {
-                return Err(format!("{shown}: the table has no rows"));
+                return Err(TableError::Empty {
+                    path: shown,
+                    what: "the table has no rows",
+                });
             };
             let schema = first.schema();
             let names: Vec<String> = schema.fields().iter().map(|f| f.name().clone()).collect();
@@ -59,35 +112,38 @@ pub fn read_columns(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), String>
             }
             (names, cols)
         } else {
-            let text =
-                std::fs::read_to_string(path).map_err(|e| format!("cannot read {shown}: {e}"))?;
+            let text = std::fs::read_to_string(path).map_err(|source| TableError::Io {
+                path: shown.clone(),
+                source,
+            })?;
             let mut lines = text
                 .lines()
                 .enumerate()
                 .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
             let Some((_, header)) = lines.next() else {
-                return Err(format!("{shown}: empty file"));
+                return Err(TableError::Empty {
+                    path: shown,
+                    what: "empty file",
+                });
             };
             let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
             let mut cols = vec![Vec::new(); names.len()];
             for (ln, l) in lines {
                 let cells: Vec<&str> = l.split(',').collect();
                 if cells.len() != names.len() {
-                    return Err(format!(
-                        "{shown}:{}: {} cells, the header has {}",
-                        ln + 1,
-                        cells.len(),
-                        names.len()
-                    ));
+                    return Err(TableError::Cells {
+                        path: shown,
+                        line: ln + 1,
+                        cells: cells.len(),
+                        header: names.len(),
+                    });
                 }
                 for (i, c) in cells.iter().enumerate() {
-                    let x: f64 = c.trim().parse().map_err(|_| {
-                        format!(
-                            "{shown}:{}: column '{}': '{}' is not a number",
-                            ln + 1,
-                            names[i],
-                            c.trim()
-                        )
+                    let x: f64 = c.trim().parse().map_err(|_| TableError::NotANumber {
+                        path: shown.clone(),
+                        line: ln + 1,
+                        column: names[i].clone(),
+                        cell: c.trim().to_string(),
                     })?;
                     cols[i].push(x);
                 }

@@ -91,8 +91,8 @@ pub(crate) fn read_table(
     vcol: &str,
 ) -> Result<(Vec<f64>, Vec<f64>), SimError> {
     let shown = path.display().to_string();
-    let (names, cols) =
-        crate::schema::table::read_columns(path).map_err(|reason| ctx.err(field, reason))?;
+    let (names, cols) = crate::schema::table::read_columns(path)
+        .map_err(|reason| ctx.err(field, reason.to_string()))?;
     let pick = |want: &str| -> Result<Vec<f64>, SimError> {
         match names.iter().position(|n| n == want) {
             Some(i) if !cols[i].is_empty() => Ok(cols[i].clone()),
@@ -301,8 +301,8 @@ pub(crate) fn wind_of(
     let Some(w) = def else { return Ok(None) };
     let path = base_dir.join(&w.file);
     let shown = path.display().to_string();
-    let (names, _) =
-        crate::schema::table::read_columns(&path).map_err(|r| ctx.err("wind.file", r))?;
+    let (names, _) = crate::schema::table::read_columns(&path)
+        .map_err(|r| ctx.err("wind.file", r.to_string()))?;
     let Some(first) = names.first() else {
         return Err(ctx.err("wind.file", format!("{shown}: no columns")));
     };

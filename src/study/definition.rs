@@ -161,7 +161,7 @@ impl Study {
                     cname = Some(flight.name.clone());
                     let times = match (c.times_s.as_deref(), &def.simulation) {
                         (Some(times), _) => crate::model::flight::parse_times(times)
-                            .map_err(|e| inv(&format!("{f}.times_s"), e))?,
+                            .map_err(|e| inv(&format!("{f}.times_s"), e.to_string()))?,
                         // A simulation only: the condition is the flight at its start.
                         (None, Some(sd)) if !def.analysis.margins => {
                             vec![sd.start_s.ok_or_else(|| {

@@ -167,9 +167,9 @@ fn resolve(
     typed: &VehicleFile,
     path: &str,
     shared: bool,
-) -> Result<Vec<(String, Vec<Vec<Step>>)>, String> {
-    let parsed = Path::parse(path).map_err(|e| e.to_string())?;
-    let matches = defpath::select(root, &parsed).map_err(|e| e.to_string())?;
+) -> Result<Vec<(String, Vec<Vec<Step>>)>, defpath::PathError> {
+    let parsed = Path::parse(path)?;
+    let matches = defpath::select(root, &parsed)?;
     let mut typed = typed.clone();
     // Grouped by the labels `[*]` picked ("/a/b"): the order of the dimensions, and so
     // of the draws, is that of these keys.
@@ -183,18 +183,21 @@ fn resolve(
                 m.picked.iter().map(|l| format!("/{l}")).collect(),
             )
         };
-        let leaves =
-            defpath::numbers_under(m.value, &m.steps, &display).map_err(|e| e.to_string())?;
+        let leaves = defpath::numbers_under(m.value, &m.steps, &display)?;
         if leaves.is_empty() {
-            return Err(format!("'{display}' holds no number"));
+            return Err(defpath::PathError::NotNumeric {
+                at: display,
+                reason: "holds no number".into(),
+            });
         }
         if leaves
             .iter()
             .any(|l| defpath::number_at(&mut typed, l).is_none())
         {
-            return Err(format!(
-                "'{display}' is not a real-valued field (a count or an id cannot be dispersed)"
-            ));
+            return Err(defpath::PathError::NotNumeric {
+                at: display,
+                reason: "not a real-valued field (a count or an id cannot be dispersed)".into(),
+            });
         }
         groups
             .entry(key)

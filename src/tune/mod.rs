@@ -406,7 +406,7 @@ pub fn write_tuned(t: &Tuning, values: &[f64]) -> Result<TunedFiles, TuneError> 
             for (p, v) in t.params.iter().zip(values) {
                 head.push_str(&format!("#   {} = {v}\n", p.path));
             }
-            write_atomic(&out, &(head + &body)).map_err(|e| wr(&out, e))?;
+            write_atomic(&out, &(head + &body)).map_err(|e| wr(&out, e.to_string()))?;
             vehicles.push(out.clone());
         }
         let new_rel = tuned_name(Path::new(&rel));
@@ -427,19 +427,18 @@ pub fn write_tuned(t: &Tuning, values: &[f64]) -> Result<TunedFiles, TuneError> 
         study_path.display(),
         t.source
     );
-    write_atomic(&out, &(head + &body)).map_err(|e| wr(&out, e))?;
+    write_atomic(&out, &(head + &body)).map_err(|e| wr(&out, e.to_string()))?;
     Ok(TunedFiles {
         study: out,
         vehicles,
     })
 }
 
-fn write_atomic(p: &Path, text: &str) -> Result<(), String> {
+fn write_atomic(p: &Path, text: &str) -> std::io::Result<()> {
     let tmp = p.with_extension("toml.tmp");
-    std::fs::write(&tmp, text).map_err(|e| e.to_string())?;
-    std::fs::rename(&tmp, p).map_err(|e| {
+    std::fs::write(&tmp, text)?;
+    std::fs::rename(&tmp, p).inspect_err(|_| {
         let _ = std::fs::remove_file(&tmp);
-        e.to_string()
     })
 }
 

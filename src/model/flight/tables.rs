@@ -32,16 +32,22 @@ pub(super) fn column_steps(
     sample: &Value,
     typed: &VehicleFile,
     p: &str,
-) -> Result<Vec<Vec<Step>>, String> {
-    let parsed = DefPath::parse(p).map_err(|e| e.to_string())?;
-    let matches = defpath::select(sample, &parsed).map_err(|e| e.to_string())?;
+) -> Result<Vec<Vec<Step>>, defpath::PathError> {
+    let parsed = DefPath::parse(p)?;
+    let matches = defpath::select(sample, &parsed)?;
     let mut typed = typed.clone();
     matches
         .into_iter()
         .map(|m| match m.value {
-            Value::Null => Err(format!("'{}' is not set in the definition", m.display)),
+            Value::Null => Err(defpath::PathError::NotNumeric {
+                at: m.display,
+                reason: "not set in the definition".into(),
+            }),
             v if v.is_number() && defpath::number_at(&mut typed, &m.steps).is_some() => Ok(m.steps),
-            _ => Err(format!("'{}' is not a number of the definition", m.display)),
+            _ => Err(defpath::PathError::NotNumeric {
+                at: m.display,
+                reason: "not a number of the definition".into(),
+            }),
         })
         .collect()
 }
@@ -126,7 +132,7 @@ pub(super) fn read_schedule(
     let shown = path.display().to_string();
     let c = Ctx::new(&shown);
     let (names, cols) =
-        crate::schema::table::read_columns(path).map_err(|e| c.err("schedule", e))?;
+        crate::schema::table::read_columns(path).map_err(|e| c.err("schedule", e.to_string()))?;
     let first = names.first().map(String::as_str).unwrap_or("");
     if first != "t_s" && first != "dynamic_pressure_pa" {
         return Err(c.err(
@@ -139,7 +145,7 @@ pub(super) fn read_schedule(
     }
     check_increasing(&c, first, &cols[0])?;
     for (n, col) in names.iter().zip(&cols).skip(1) {
-        steps.push(column_steps(sample, typed, n).map_err(|e| c.err(n.clone(), e))?);
+        steps.push(column_steps(sample, typed, n).map_err(|e| c.err(n.clone(), e.to_string()))?);
         if let Some((r, v)) = col.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(c.err(n.clone(), format!("row {}: {v} is not finite", r + 2)));
         }
@@ -161,7 +167,7 @@ pub(super) fn read_trajectory(
     let shown = path.display().to_string();
     let c = Ctx::new(&shown);
     let (names, cols) =
-        crate::schema::table::read_columns(path).map_err(|e| c.err("trajectory", e))?;
+        crate::schema::table::read_columns(path).map_err(|e| c.err("trajectory", e.to_string()))?;
     let mut out_names = vec!["t_s".to_string()];
     let mut out_cols = Vec::new();
     let find = |n: &str| names.iter().position(|x| x == n);
@@ -175,7 +181,7 @@ pub(super) fn read_trajectory(
     let mut paths = Vec::new();
     for (i, n) in names.iter().enumerate() {
         if n.contains('.') {
-            let s = column_steps(sample, typed, n).map_err(|e| c.err(n.clone(), e))?;
+            let s = column_steps(sample, typed, n).map_err(|e| c.err(n.clone(), e.to_string()))?;
             steps.insert(n.clone(), s);
             paths.push(i);
         } else if n != "t_s" && !TRAJECTORY_COLUMNS.contains(&n.as_str()) {
@@ -328,7 +334,7 @@ pub(super) fn read_aero_table(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>
     let shown = path.display().to_string();
     let c = Ctx::new(&shown);
     let (names, cols) =
-        crate::schema::table::read_columns(path).map_err(|e| c.err("aero_table", e))?;
+        crate::schema::table::read_columns(path).map_err(|e| c.err("aero_table", e.to_string()))?;
     if names.first().map(String::as_str) != Some("mach") {
         return Err(c.err("mach", "the first column must be mach"));
     }

@@ -96,6 +96,32 @@ pub(super) fn gridpoint_basis(d: &VehicleFile) -> Basis {
 /// Matches `b`'s modes to `a`'s on their bases (the same points, `a`'s weights),
 /// then reorders, renames and sign-aligns `b` — its modes, its gridpoint rows and its
 /// basis — in place; for each of `a`'s modes, its partner's index in `b` as it was, the
+/// Why the modes of two mass states cannot be matched.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrackError {
+    /// The states' modes are given on different points.
+    #[error("the two states' modes are given on different points (gridpoints or beam stations differ): they cannot be compared")]
+    DifferentPoints,
+    /// A mode of the earlier state matches none of the later one's well enough.
+    #[error("mode '{mode}' ({freq_hz:.4} Hz) has no partner with MAC ≥ {mac_min} (best: '{best}' at {best_freq_hz:.4} Hz, MAC {best_mac:.3}{}): a mode crossing or a changed mode set", if *taken { ", taken by a closer match" } else { "" })]
+    NoPartner {
+        /// The earlier state's mode.
+        mode: String,
+        /// Its frequency, Hz.
+        freq_hz: f64,
+        /// The MAC threshold.
+        mac_min: f64,
+        /// The best candidate.
+        best: String,
+        /// Its frequency, Hz.
+        best_freq_hz: f64,
+        /// Their MAC.
+        best_mac: f64,
+        /// Whether the best candidate went to a closer match.
+        taken: bool,
+    },
+}
+
 /// MAC, and the sign-deciding product a_iᵀ W b_j.
 pub(super) fn track(
     a: &VehicleFile,
@@ -103,16 +129,13 @@ pub(super) fn track(
     b: &mut VehicleFile,
     bb: &mut Basis,
     mac_min: f64,
-) -> Result<Vec<(usize, f64, f64)>, String> {
+) -> Result<Vec<(usize, f64, f64)>, TrackError> {
     let (pa, pb) = (a.modes.len(), b.modes.len());
     if pa == 0 {
         return Ok(Vec::new());
     }
     if ba.weights.len() != bb.weights.len() || ba.shapes.len() != pa || bb.shapes.len() != pb {
-        return Err(
-            "the two states' modes are given on different points (gridpoints or beam stations differ): they cannot be compared"
-                .into(),
-        );
+        return Err(TrackError::DifferentPoints);
     }
     let w = &ba.weights;
     let dot =
@@ -145,15 +168,15 @@ pub(super) fn track(
                 .iter()
                 .find(|p| p.1 == i)
                 .map_or((0.0, 0), |p| (p.0, p.2));
-            return Err(format!(
-                "mode '{}' ({:.4} Hz) has no partner with MAC ≥ {mac_min} (best: '{}' at {:.4} Hz, MAC {:.3}{}): a mode crossing or a changed mode set",
-                a.modes[i].name,
-                a.modes[i].freq_hz,
-                b.modes[best.1].name,
-                b.modes[best.1].freq_hz,
-                best.0,
-                if used[best.1] { ", taken by a closer match" } else { "" }
-            ));
+            return Err(TrackError::NoPartner {
+                mode: a.modes[i].name.clone(),
+                freq_hz: a.modes[i].freq_hz,
+                mac_min,
+                best: b.modes[best.1].name.clone(),
+                best_freq_hz: b.modes[best.1].freq_hz,
+                best_mac: best.0,
+                taken: used[best.1],
+            });
         };
         order.push(m);
     }
