@@ -229,3 +229,99 @@ fn a_tuning_is_the_same_on_one_and_two_threads_and_its_files_run() {
         .to_string_lossy()
         .ends_with(".tmp")));
 }
+
+/// The hat functions of the knots sum to one at every time and interpolate linearly
+/// between knots, holding beyond the ends.
+#[test]
+fn knot_hat_functions_are_a_partition_of_unity_that_interpolates_linearly() {
+    use flexmc::tune::params::hat;
+    let k = [0.0, 40.0, 80.0, 160.0];
+    let v = [1.0, 3.0, 2.0, 6.0];
+    for i in 0..=400 {
+        let t = -20.0 + 0.5 * i as f64;
+        let s: f64 = (0..k.len()).map(|j| hat(&k, j, t)).sum();
+        assert!((s - 1.0).abs() < 1e-15, "t = {t}: {s}");
+        let x: f64 = (0..k.len()).map(|j| hat(&k, j, t) * v[j]).sum();
+        let want = if t <= 0.0 {
+            1.0
+        } else if t <= 40.0 {
+            1.0 + 2.0 * t / 40.0
+        } else if t <= 80.0 {
+            3.0 - (t - 40.0) / 40.0
+        } else if t <= 160.0 {
+            2.0 + 4.0 * (t - 80.0) / 80.0
+        } else {
+            6.0
+        };
+        assert!((x - want).abs() < 1e-12, "t = {t}: {x} vs {want}");
+    }
+}
+
+/// A gain schedule tuned by knots over the heavy-lift ascent (a few evaluations): the
+/// written schedule table holds the knot values at the knots and linear blends between,
+/// the tuned flight names it, and the tuned study's vehicle at a flight time between
+/// knots carries the interpolated gain.
+#[test]
+fn a_schedule_tuned_by_knots_is_written_back_as_the_flights_gain_schedule() {
+    let dir = scratch("schedule");
+    // The shipped ascent study and its flight, copied so the tuned files land here.
+    let src = root().join("dispersions");
+    let copy = |rel: &str| {
+        let to = dir.join(rel);
+        std::fs::create_dir_all(to.parent().unwrap()).unwrap();
+        std::fs::copy(src.join(rel), &to).unwrap();
+    };
+    copy("heavy-lift-ascent.toml");
+    for e in std::fs::read_dir(src.join("vehicles/heavy-lift-ascent")).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_file() {
+            copy(&format!(
+                "vehicles/heavy-lift-ascent/{}",
+                p.file_name().unwrap().to_string_lossy()
+            ));
+        }
+    }
+    if src.join("vehicles/heavy-lift-ascent/beams").is_dir() {
+        for e in std::fs::read_dir(src.join("vehicles/heavy-lift-ascent/beams")).unwrap() {
+            let p = e.unwrap().path();
+            copy(&format!(
+                "vehicles/heavy-lift-ascent/beams/{}",
+                p.file_name().unwrap().to_string_lossy()
+            ));
+        }
+    }
+    let tf = dir.join("tune.toml");
+    std::fs::write(
+        &tf,
+        "study = \"heavy-lift-ascent.toml\"\n\
+         [[schedule]]\npath = \"control.loops[pitch].kp\"\nknots_s = [0.0, 80.0, 160.0]\nlower = 0.05\nupper = 1.5\nlog = true\n\
+         [design]\nsamples = 1\nseed = 7\ntimes_s = \"0:80:160\"\n\
+         [optimizer]\nmax_evaluations = 8\nstarts = 1\n",
+    )
+    .unwrap();
+    let t = flexmc::tune::Tuning::load(&tf).unwrap();
+    assert_eq!(t.study.vehicles.len(), 3, "the design's three flight times");
+    assert_eq!(t.params.len(), 3, "one parameter per knot");
+    let (r, _) = flexmc::tune::tune(&t, None, &mut |_| {}).unwrap();
+    let files = flexmc::tune::write_tuned(&t, &r.tuned).unwrap();
+    let st = flexmc::study::Study::load(&files.study).unwrap();
+    let kp_at = |t_s: f64| {
+        let sc = st.vehicles.iter().find(|sc| sc.t_s == Some(t_s)).unwrap();
+        sc.nominal.control.as_ref().unwrap().loops[0].kp
+    };
+    assert_eq!(kp_at(80.0).to_bits(), r.tuned[1].to_bits());
+    assert_eq!(kp_at(160.0).to_bits(), r.tuned[2].to_bits());
+    let mid = r.tuned[0] + (r.tuned[1] - r.tuned[0]) * 30.0 / 80.0;
+    assert!(
+        (kp_at(30.0) - mid).abs() < 1e-12 * mid,
+        "{} vs {mid}",
+        kp_at(30.0)
+    );
+    // The other columns of the schedule are unchanged (yaw kp at 30 s).
+    let base = flexmc::study::Study::load(&dir.join("heavy-lift-ascent.toml")).unwrap();
+    let yaw = |s: &flexmc::study::Study| {
+        let sc = s.vehicles.iter().find(|sc| sc.t_s == Some(30.0)).unwrap();
+        sc.nominal.control.as_ref().unwrap().loops[1].kp
+    };
+    assert!((yaw(&st) - yaw(&base)).abs() < 1e-12 * yaw(&base));
+}

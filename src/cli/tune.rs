@@ -118,13 +118,24 @@ pub fn run(args: Args) -> Result<bool> {
     );
     let (slack, binding) = result.binding();
     if !result.feasible() {
+        let sc = result.score(&result.slacks_tuned);
         out!(
-            "infeasible on the design set for this structure: best smallest slack {slack:+.4}, binding '{}' ({} {} {}) on {}",
+            "{}: best smallest slack {slack:+.4}, binding '{}' ({} {} {}) on {}{}",
+            if sc.violation < 0.0 {
+                "infeasible on the design set for this structure (a goal or feasibility requirement cannot be met in the bounds)"
+            } else {
+                "no design found that meets every requirement on the design set"
+            },
             binding.name,
             binding.metric,
             binding.comparator,
             short(binding.bound),
-            plant_name(binding.plant)
+            plant_name(binding.plant),
+            if result.budget_exhausted {
+                " (the evaluation budget ran out)"
+            } else {
+                ""
+            }
         );
     }
     if args.no_verify {

@@ -23,7 +23,12 @@ pub struct TuneFile {
     #[serde(default)]
     pub structure: Vec<StructureChange>,
     /// The values the tuner moves.
+    #[serde(default)]
     pub parameters: Vec<TuneParameter>,
+    /// Gain-schedule columns over flight time, each parametrized by its values at a
+    /// few knots (linear between, held beyond the ends): for studies over a flight.
+    #[serde(default)]
+    pub schedule: Vec<ScheduleParameter>,
     /// The plants the design is judged on.
     #[serde(default)]
     pub design: DesignSet,
@@ -87,6 +92,23 @@ pub struct TuneParameter {
     pub initial: Option<f64>,
 }
 
+/// A gain-schedule column tuned by its values at knots in flight time.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduleParameter {
+    /// Definition path the column sets, e.g. `control.loops[pitch].kp`.
+    pub path: String,
+    /// Knot times, s, increasing; they must span the design's flight times.
+    pub knots_s: Vec<f64>,
+    /// Lower bound of every knot value.
+    pub lower: f64,
+    /// Upper bound of every knot value.
+    pub upper: f64,
+    /// Search each knot value in log10.
+    #[serde(default)]
+    pub log: bool,
+}
+
 /// The design set: the nominal plant plus `samples` dispersed plants drawn by the
 /// study's own sampler with the design seed (never the study's or the verification
 /// seed).
@@ -99,6 +121,10 @@ pub struct DesignSet {
     /// Seed of the design draw.
     #[serde(default = "default_design_seed")]
     pub seed: u64,
+    /// For a study over a flight: the flight times the design judges (`start:step:end`
+    /// or a list; each one of the study's times). Default: all of them.
+    #[serde(default)]
+    pub times_s: Option<String>,
 }
 
 fn default_design_samples() -> u64 {
@@ -114,6 +140,7 @@ impl Default for DesignSet {
         DesignSet {
             samples: default_design_samples(),
             seed: default_design_seed(),
+            times_s: None,
         }
     }
 }

@@ -100,22 +100,50 @@ impl Tuning {
         let dir = path.parent().unwrap_or(Path::new("."));
         let baseline = Study::load(&normalize(&dir.join(&file.study)))?;
         let mut study = baseline.clone();
-        if let Some(sc) = study.vehicles.iter().find(|sc| sc.t_s.is_some()) {
-            return Err(TuneError::Field {
-                path: source,
-                field: "study".into(),
-                reason: format!(
-                    "{} analyses the flight {} over flight time: tuning a flight's states and gain schedule is not supported yet (tune a study of vehicle conditions)",
-                    study.path, sc.path
-                ),
-            });
-        }
-        if file.parameters.is_empty() {
+        let over_flight = study.vehicles.iter().any(|sc| sc.t_s.is_some());
+        if over_flight && !file.parameters.is_empty() {
             return Err(TuneError::Field {
                 path: source,
                 field: "parameters".into(),
-                reason: "at least one parameter is needed".into(),
+                reason: format!(
+                    "{} analyses a flight over flight time: tune its gain schedule with [[schedule]] knots (per-state control values are not tuned yet)",
+                    study.path
+                ),
             });
+        }
+        if !over_flight && !file.schedule.is_empty() {
+            return Err(TuneError::Field {
+                path: source,
+                field: "schedule".into(),
+                reason: format!("{} has no flight condition to schedule over", study.path),
+            });
+        }
+        if file.parameters.is_empty() && file.schedule.is_empty() {
+            return Err(TuneError::Field {
+                path: source,
+                field: "parameters".into(),
+                reason: "at least one parameter (or schedule column) is needed".into(),
+            });
+        }
+        if let Some(ts) = &file.design.times_s {
+            let want = crate::model::flight::parse_times(ts).map_err(|e| TuneError::Field {
+                path: source.clone(),
+                field: "design.times_s".into(),
+                reason: e.to_string(),
+            })?;
+            if let Some(t) = want
+                .iter()
+                .find(|t| !study.vehicles.iter().any(|sc| sc.t_s == Some(**t)))
+            {
+                return Err(TuneError::Field {
+                    path: source,
+                    field: "design.times_s".into(),
+                    reason: format!("{t} s is not one of the study's flight times"),
+                });
+            }
+            study
+                .vehicles
+                .retain(|sc| sc.t_s.is_some_and(|t| want.contains(&t)));
         }
         let o = &file.optimizer;
         let bad = |f: &str, r: &str| TuneError::Field {
@@ -136,12 +164,16 @@ impl Tuning {
             ));
         }
         params::apply_structure(&source, &file.structure, &mut study)?;
-        let params = file
+        let mut params = file
             .parameters
             .iter()
             .enumerate()
             .map(|(i, p)| Parameter::resolve(&source, i, p, &study))
             .collect::<Result<Vec<_>, _>>()?;
+        for (i, sp) in file.schedule.iter().enumerate() {
+            let group = file.parameters.len() + i;
+            params.extend(Parameter::resolve_schedule(&source, i, sp, &study, group)?);
+        }
         Ok(Tuning {
             source,
             file,
@@ -273,7 +305,15 @@ pub fn tune(
     cancel: Option<&std::sync::atomic::AtomicBool>,
     progress: &mut dyn FnMut(&TuneProgress),
 ) -> Result<(TuneResult, Objective), TuneError> {
-    let obj = Objective::new(&t.source, &t.file, &t.study, &t.baseline, t.params.clone())?;
+    // Relative goals on the baseline at the design's own conditions and times.
+    let mut baseline = t.baseline.clone();
+    baseline.vehicles.retain(|sc| {
+        t.study
+            .vehicles
+            .iter()
+            .any(|d| d.t_s == sc.t_s && d.path == sc.path)
+    });
+    let obj = Objective::new(&t.source, &t.file, &t.study, &baseline, t.params.clone())?;
     let o = &t.file.optimizer;
     let settings = Settings {
         max_evaluations: o.max_evaluations,
@@ -381,6 +421,18 @@ pub fn write_tuned(t: &Tuning, values: &[f64]) -> Result<TunedFiles, TuneError> 
         .and_then(|c| c.as_array_mut())
         .ok_or_else(|| wr(&study_path, "no [[conditions]]".into()))?;
     for c in conds.iter_mut() {
+        if let Some(rel) = c.get("flight").and_then(|v| v.as_str()).map(str::to_string) {
+            let out = write_tuned_flight(t, &dir.join(&rel), values)?;
+            vehicles.push(out);
+            let new_rel = tuned_name(Path::new(&rel));
+            c.as_table_mut()
+                .ok_or_else(|| wr(&study_path, "a [[conditions]] entry is not a table".into()))?
+                .insert(
+                    "flight".into(),
+                    toml::Value::String(new_rel.to_string_lossy().into_owned()),
+                );
+            continue;
+        }
         let Some(rel) = c
             .get("vehicle")
             .and_then(|v| v.as_str())
@@ -434,8 +486,149 @@ pub fn write_tuned(t: &Tuning, values: &[f64]) -> Result<TunedFiles, TuneError> 
     })
 }
 
+/// The tuned flight beside `flight`: its gain schedule with every tuned column
+/// (`[[schedule]]` knots, linear between, held beyond the ends) written as
+/// `<schedule>-tuned.csv` on the union of the schedule's rows and the knots (the other
+/// columns interpolated there, which the flight's linear interpolation leaves
+/// unchanged), and `<flight>-tuned.toml` naming it.
+fn write_tuned_flight(t: &Tuning, flight: &Path, values: &[f64]) -> Result<PathBuf, TuneError> {
+    let wr = |p: &Path, e: String| TuneError::Write {
+        path: p.display().to_string(),
+        reason: e,
+    };
+    let fdir = flight.parent().unwrap_or(Path::new("."));
+    let text = std::fs::read_to_string(flight).map_err(|e| wr(flight, e.to_string()))?;
+    let mut ft: toml::Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| wr(flight, e.to_string()))?;
+    let sched_rel = ft
+        .get("schedule")
+        .and_then(|s| s.get("file"))
+        .and_then(|f| f.as_str())
+        .map(str::to_string);
+    let (mut names, mut cols) = match &sched_rel {
+        Some(r) => crate::schema::table::read_columns(&fdir.join(r))
+            .map_err(|e| wr(&fdir.join(r), e.to_string()))?,
+        None => (vec!["t_s".to_string()], vec![Vec::new()]),
+    };
+    if names.first().map(String::as_str) != Some("t_s") {
+        return Err(wr(
+            flight,
+            "the gain schedule is not over t_s: knots in flight time cannot be written into it"
+                .into(),
+        ));
+    }
+    // Tuned columns: (path, knots, values).
+    let mut tuned: Vec<(String, Vec<f64>, Vec<f64>)> = Vec::new();
+    for (p, v) in t.params.iter().zip(values) {
+        let Some(tk) = p.knot_s else { continue };
+        let path = p
+            .path
+            .rsplit_once('@')
+            .map_or(p.path.clone(), |(a, _)| a.to_string());
+        match tuned.iter_mut().find(|c| c.0 == path) {
+            Some(c) => {
+                c.1.push(tk);
+                c.2.push(*v);
+            }
+            None => tuned.push((path, vec![tk], vec![*v])),
+        }
+    }
+    let mut times: Vec<f64> = cols[0].clone();
+    for c in &tuned {
+        times.extend(&c.1);
+    }
+    times.sort_by(f64::total_cmp);
+    times.dedup();
+    let old_t = cols[0].clone();
+    let at = |col: &[f64], x: f64| -> f64 {
+        let pairs: Vec<(f64, f64)> = old_t.iter().copied().zip(col.iter().copied()).collect();
+        match pairs.iter().position(|p| p.0 >= x) {
+            None => pairs.last().map_or(f64::NAN, |p| p.1),
+            Some(0) => pairs[0].1,
+            Some(i) => {
+                let (a, b) = (pairs[i - 1], pairs[i]);
+                a.1 + (b.1 - a.1) * (x - a.0) / (b.0 - a.0)
+            }
+        }
+    };
+    for c in cols.iter_mut().skip(1) {
+        let old = c.clone();
+        *c = times.iter().map(|&x| at(&old, x)).collect();
+    }
+    cols[0] = times.clone();
+    for (path, knots, vals) in &tuned {
+        let col: Vec<f64> = times
+            .iter()
+            .map(|&x| {
+                (0..knots.len())
+                    .map(|j| params::hat(knots, j, x) * vals[j])
+                    .sum()
+            })
+            .collect();
+        match names.iter().position(|n| n == path) {
+            Some(i) => cols[i] = col,
+            None => {
+                names.push(path.clone());
+                cols.push(col);
+            }
+        }
+    }
+    let sched_out = fdir.join(match &sched_rel {
+        Some(r) => {
+            let p = Path::new(r);
+            let stem = p
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            p.with_file_name(format!("{stem}-tuned.csv"))
+        }
+        None => PathBuf::from("schedule-tuned.csv"),
+    });
+    let mut csv = format!(
+        "# Gain schedule tuned by `flexmc tune {}` (knot columns: {}).\n{}\n",
+        t.source,
+        tuned
+            .iter()
+            .map(|c| c.0.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
+        names.join(",")
+    );
+    for r in 0..times.len() {
+        let row: Vec<String> = cols.iter().map(|c| format!("{}", c[r])).collect();
+        csv.push_str(&row.join(","));
+        csv.push('\n');
+    }
+    write_atomic(&sched_out, &csv).map_err(|e| wr(&sched_out, e.to_string()))?;
+    let rel = sched_out
+        .strip_prefix(fdir)
+        .map(|p| p.to_string_lossy().into_owned())
+        .unwrap_or_else(|_| sched_out.display().to_string());
+    let mut tab = toml::Table::new();
+    tab.insert("file".into(), toml::Value::String(rel));
+    ft.insert("schedule".into(), toml::Value::Table(tab));
+    if let Some(n) = ft.get("name").and_then(|n| n.as_str()).map(str::to_string) {
+        ft.insert("name".into(), toml::Value::String(format!("{n}-tuned")));
+    }
+    let out = tuned_name(flight);
+    let body = toml::to_string(&ft).map_err(|e| wr(&out, e.to_string()))?;
+    let head = format!(
+        "# The flight {} with its gain schedule tuned by `flexmc tune {}`.\n",
+        flight.display(),
+        t.source
+    );
+    write_atomic(&out, &(head + &body)).map_err(|e| wr(&out, e.to_string()))?;
+    Ok(out)
+}
+
 fn write_atomic(p: &Path, text: &str) -> std::io::Result<()> {
-    let tmp = p.with_extension("toml.tmp");
+    let tmp = p.with_file_name(format!(
+        "{}.tmp",
+        p.file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    ));
     std::fs::write(&tmp, text)?;
     std::fs::rename(&tmp, p).inspect_err(|_| {
         let _ = std::fs::remove_file(&tmp);

@@ -155,7 +155,8 @@ impl Objective {
                 ),
             });
         }
-        let evaluator = Evaluator::new(study, k, seed)?;
+        // Margins only: the requirements tuned are margins and modes requirements.
+        let evaluator = Evaluator::new(study, k, seed)?.with_simulation(None);
         let columns = crate::study::dispersion::Sampler::new(
             &study.path,
             &study.vehicles[0].nominal,
@@ -215,66 +216,7 @@ impl Objective {
         if nominal.status != SampleStatus::Ok {
             return Err(TuneError::Baseline(nominal.message.clone()));
         }
-        for (i, g) in tune.goals.iter().enumerate() {
-            let field = |f: &str| format!("goals[{i}].{f}");
-            let bad = |f: &str, reason: String| TuneError::Field {
-                path: source.to_string(),
-                field: field(f),
-                reason,
-            };
-            let modes = g.mode.is_some();
-            if lookup(&g.metric, modes).is_none() {
-                return Err(bad(
-                    "metric",
-                    format!(
-                        "'{}' is not a {}-table metric",
-                        g.metric,
-                        if modes { "modes" } else { "margins" }
-                    ),
-                ));
-            }
-            if let Some(m) = &g.mode {
-                let known = nominal.conditions.iter().any(|c| {
-                    c.margins.as_ref().is_some_and(|r| {
-                        r.modes.iter().any(|x| x.mode == *m || x.kind.as_str() == m)
-                    })
-                });
-                if !known {
-                    return Err(bad(
-                        "mode",
-                        format!("no mode '{m}' (a mode's name, or elastic or slosh) in the nominal plant's modes table"),
-                    ));
-                }
-            }
-            let bound = match (g.limit, g.relative) {
-                (Some(l), None) => l,
-                (None, Some(f)) => {
-                    let v = goal_value(g, nominal).ok_or_else(|| {
-                        bad(
-                            "relative",
-                            format!("the baseline design has no {} to be relative to", g.metric),
-                        )
-                    })?;
-                    f * v
-                }
-                _ => {
-                    return Err(bad(
-                        "limit",
-                        "give exactly one of limit and relative".into(),
-                    ))
-                }
-            };
-            let scale = tune
-                .scale
-                .get(&g.metric)
-                .copied()
-                .unwrap_or_else(|| default_scale(&g.metric, bound, modes));
-            obj.goals.push(ResolvedGoal {
-                def: g.clone(),
-                bound,
-                scale,
-            });
-        }
+        obj.goals = resolve_goals(source, tune, nominal)?;
         obj.constraints = obj.labels();
         Ok(obj)
     }
@@ -396,6 +338,78 @@ impl Objective {
             .map(|(p, u)| p.value(*u))
             .collect()
     }
+}
+
+/// The tuning file's goals with their bounds fixed: a relative goal against the
+/// baseline's nominal result; refused naming the field when the metric or mode is
+/// unknown or the bound is not given exactly once.
+fn resolve_goals(
+    source: &str,
+    tune: &TuneFile,
+    nominal: &SampleResult,
+) -> Result<Vec<ResolvedGoal>, TuneError> {
+    let mut out = Vec::new();
+    for (i, g) in tune.goals.iter().enumerate() {
+        let field = |f: &str| format!("goals[{i}].{f}");
+        let bad = |f: &str, reason: String| TuneError::Field {
+            path: source.to_string(),
+            field: field(f),
+            reason,
+        };
+        let modes = g.mode.is_some();
+        if lookup(&g.metric, modes).is_none() {
+            return Err(bad(
+                "metric",
+                format!(
+                    "'{}' is not a {}-table metric",
+                    g.metric,
+                    if modes { "modes" } else { "margins" }
+                ),
+            ));
+        }
+        if let Some(m) = &g.mode {
+            let known = nominal.conditions.iter().any(|c| {
+                c.margins
+                    .as_ref()
+                    .is_some_and(|r| r.modes.iter().any(|x| x.mode == *m || x.kind.as_str() == m))
+            });
+            if !known {
+                return Err(bad(
+                    "mode",
+                    format!("no mode '{m}' (a mode's name, or elastic or slosh) in the nominal plant's modes table"),
+                ));
+            }
+        }
+        let bound = match (g.limit, g.relative) {
+            (Some(l), None) => l,
+            (None, Some(f)) => {
+                let v = goal_value(g, nominal).ok_or_else(|| {
+                    bad(
+                        "relative",
+                        format!("the baseline design has no {} to be relative to", g.metric),
+                    )
+                })?;
+                f * v
+            }
+            _ => {
+                return Err(bad(
+                    "limit",
+                    "give exactly one of limit and relative".into(),
+                ))
+            }
+        };
+        let scale = tune
+            .scale
+            .get(&g.metric)
+            .copied()
+            .unwrap_or_else(|| default_scale(&g.metric, bound, modes));
+        out.push(ResolvedGoal {
+            def: g.clone(),
+            bound,
+            scale,
+        });
+    }
+    Ok(out)
 }
 
 /// A goal's value on one plant's result: the worst over its conditions and loops (the
