@@ -253,14 +253,12 @@ fn inconsistent_generalized_mass_is_reported() {
 #[test]
 fn moving_the_structural_origin_changes_nothing() {
     let a = assemble(
-        &(&build(small_vehicle([0.0; 3]))).condition(0).unwrap(),
+        &build(small_vehicle([0.0; 3])).condition(0).unwrap(),
         LinearOptions::default(),
     )
     .unwrap();
     let b = assemble(
-        &(&build(small_vehicle([7.0, -2.0, 3.5])))
-            .condition(0)
-            .unwrap(),
+        &build(small_vehicle([7.0, -2.0, 3.5])).condition(0).unwrap(),
         LinearOptions::default(),
     )
     .unwrap();

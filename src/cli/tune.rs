@@ -61,6 +61,7 @@ pub fn run(args: Args) -> Result<bool> {
     let t0 = std::time::Instant::now();
     let mut shown = false;
     let (result, objective) = pool.install(|| {
+        // anyhow inside: TuneError is large (it can carry a run's error).
         tune::tune(&t, Some(&cancel), &mut |p| {
             if show {
                 eprint!(
@@ -74,6 +75,7 @@ pub fn run(args: Args) -> Result<bool> {
                 shown = true;
             }
         })
+        .map_err(anyhow::Error::from)
     })?;
     if shown {
         eprintln!();

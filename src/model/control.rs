@@ -215,7 +215,7 @@ pub(crate) struct Parts<'a> {
 /// Validates a control definition against its vehicle's sensors and effectors
 /// ([`crate::model::vehicle::Vehicle::control_for`] is the public entry).
 pub(crate) fn validate(v: &Parts, def: &ControlDef) -> Result<ControlSystem, ControlError> {
-    let ctx = Ctx::new(&v.source);
+    let ctx = Ctx::new(v.source);
     if def.loops.is_empty() {
         return Err(ctx.err("control.loops", "at least one loop is required"));
     }

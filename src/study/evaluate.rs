@@ -88,7 +88,7 @@ pub enum EvaluateError {
     /// A dispersion could not be resolved against the vehicle.
     Dispersion(#[from] DispersionError),
     /// The dispersions resolve to different parameters at two flight conditions
-    /// (`where_` says which: "in <file>" or "on the simulated flight <file>").
+    /// (`where_` says which: `in <file>` or `on the simulated flight <file>`).
     #[error("{study}: the dispersions resolve to different parameters {where_} than in {first} ({columns:?} vs {first_columns:?})")]
     Conditions {
         /// The study file.

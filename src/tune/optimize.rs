@@ -211,8 +211,9 @@ pub fn maximize_min<E>(
             cobyla::RhoBeg::All(settings.step),
             Some(tol),
         );
+        // The closures borrow `state`; they end here.
         drop(cons);
-        drop(slacks_at);
+        let _ = slacks_at;
         let st = state.into_inner();
         if let Some(e) = st.error {
             return Err(e);

@@ -25,7 +25,7 @@ pub struct Parameter {
     /// Per analysed vehicle of the study, the numbers the path selects.
     leaves: Vec<Vec<Vec<Step>>>,
     /// Parameters of one group set the same numbers together: the value written at
-    /// analysed vehicle k is Σ weight[k] · x over the group (a schedule's knots; a
+    /// analysed vehicle k is Σ weight(k) · x over the group (a schedule's knots; a
     /// plain parameter is a group of its own with weight 1).
     pub group: usize,
     /// Per analysed vehicle, this parameter's weight (None: 1 everywhere).

@@ -138,14 +138,14 @@ pub fn run_into(
         drop(tx);
         let written = writer
             .join()
-            .unwrap_or_else(|_| Err(RunError::Internal("the writer thread panicked")));
+            .unwrap_or(Err(RunError::Internal("the writer thread panicked")));
         written.and(computed)
     })?;
     Ok(summary)
 }
 
 /// Every sample of (a shard of) a study in memory, in sample order: the same results
-/// that [`run`] writes, for tests and bindings.
+/// that [`super::run`] writes, for tests and bindings.
 pub fn run_in_memory(study: &Study, opts: &RunOptions) -> Result<Vec<SampleResult>, RunError> {
     let n = sample_count(study, opts)?;
     let seed = opts.seed.unwrap_or(study.definition().seed);
