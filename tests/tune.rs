@@ -178,7 +178,7 @@ fn bad_tuning_files_are_refused_naming_the_field() {
         &format!("{ok}[design]\nsamples = 4\nseed = 20261214\n"),
     ))
     .unwrap();
-    let e = match flexmc::tune::tune(&t, None, &mut |_| {}) {
+    let e = match flexmc::tune::tune(&t, &Default::default(), &mut |_| {}) {
         Err(e) => e.to_string(),
         Ok(_) => panic!("the study's own seed was accepted as the design seed"),
     };
@@ -205,7 +205,11 @@ fn a_tuning_is_the_same_on_one_and_two_threads_and_its_files_run() {
             .num_threads(n)
             .build()
             .unwrap()
-            .install(|| flexmc::tune::tune(&t, None, &mut |_| {}).unwrap().0)
+            .install(|| {
+                flexmc::tune::tune(&t, &Default::default(), &mut |_| {})
+                    .unwrap()
+                    .0
+            })
     };
     let (a, b) = (run(1), run(2));
     assert_eq!(
@@ -302,7 +306,7 @@ fn a_schedule_tuned_by_knots_is_written_back_as_the_flights_gain_schedule() {
     let t = flexmc::tune::Tuning::load(&tf).unwrap();
     assert_eq!(t.study.vehicles.len(), 3, "the design's three flight times");
     assert_eq!(t.params.len(), 3, "one parameter per knot");
-    let (r, _) = flexmc::tune::tune(&t, None, &mut |_| {}).unwrap();
+    let (r, _) = flexmc::tune::tune(&t, &Default::default(), &mut |_| {}).unwrap();
     let files = flexmc::tune::write_tuned(&t, &r.tuned).unwrap();
     let st = flexmc::study::Study::load(&files.study).unwrap();
     let kp_at = |t_s: f64| {
@@ -324,4 +328,63 @@ fn a_schedule_tuned_by_knots_is_written_back_as_the_flights_gain_schedule() {
         sc.nominal.control.as_ref().unwrap().loops[1].kp
     };
     assert!((yaw(&st) - yaw(&base)).abs() < 1e-12 * yaw(&base));
+}
+
+/// A search stopped after 12 evaluations and resumed from its checkpoint ends exactly
+/// where the uninterrupted search ends: the same tuned values bit for bit and the same
+/// evaluation history; a checkpoint of another tuning problem is refused.
+#[test]
+fn an_interrupted_tuning_resumed_from_its_checkpoint_equals_the_uninterrupted_one() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let body = "[[parameters]]\npath = \"control.loops[*].kp\"\nlower = 0.8\nupper = 4.0\nlog = true\n\
+                [[parameters]]\npath = \"control.loops[*].kd\"\nlower = 0.2\nupper = 2.0\nlog = true\n\
+                [design]\nsamples = 4\nseed = 5\n\
+                [optimizer]\nmax_evaluations = 30\nstarts = 2\n";
+    let dir = scratch("resume");
+    let t = flexmc::tune::Tuning::load(&tuning_in(&dir, body)).unwrap();
+    let whole = flexmc::tune::tune(&t, &Default::default(), &mut |_| {})
+        .unwrap()
+        .0;
+    let ck = dir.join("checkpoint.jsonl");
+    let stop = AtomicBool::new(false);
+    let first = flexmc::tune::RunControl {
+        cancel: Some(&stop),
+        checkpoint: Some(ck.clone()),
+        resume: false,
+    };
+    let cut = flexmc::tune::tune(&t, &first, &mut |p| {
+        if p.evaluations == 12 {
+            stop.store(true, Ordering::SeqCst);
+        }
+    })
+    .unwrap()
+    .0;
+    assert!(
+        cut.history.len() < whole.history.len(),
+        "the stop had no effect"
+    );
+    let again = flexmc::tune::RunControl {
+        cancel: None,
+        checkpoint: Some(ck.clone()),
+        resume: true,
+    };
+    let resumed = flexmc::tune::tune(&t, &again, &mut |_| {}).unwrap().0;
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&resumed.tuned), bits(&whole.tuned));
+    assert_eq!(resumed.history.len(), whole.history.len());
+    for (a, b) in resumed.history.iter().zip(&whole.history) {
+        assert_eq!(bits(&a.u), bits(&b.u));
+        assert_eq!(bits(&a.slacks), bits(&b.slacks));
+    }
+    // Another problem (one more design plant) refuses this checkpoint.
+    let other = flexmc::tune::Tuning::load(&tuning_in(
+        &scratch("resume-other"),
+        &body.replace("samples = 4", "samples = 5"),
+    ))
+    .unwrap();
+    let e = match flexmc::tune::tune(&other, &again, &mut |_| {}) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("a checkpoint of another problem was replayed"),
+    };
+    assert!(e.contains("checkpoint of another tuning problem"), "{e}");
 }

@@ -28,6 +28,11 @@ pub struct Args {
     /// Stop after the search and the tuned files (no verification Monte Carlo).
     #[arg(long)]
     pub no_verify: bool,
+    /// Continue an interrupted search from `<out>/checkpoint.jsonl` (every evaluation
+    /// is recorded there; the resumed search retraces them and goes on, ending where
+    /// the uninterrupted one would).
+    #[arg(long)]
+    pub resume: bool,
     /// Show progress on stderr even when it is not a terminal.
     #[arg(long)]
     pub progress: bool,
@@ -51,6 +56,12 @@ pub fn run(args: Args) -> Result<bool> {
         ))
     });
     std::fs::create_dir_all(&out)?;
+    let checkpoint = out.join("checkpoint.jsonl");
+    anyhow::ensure!(
+        !args.resume || checkpoint.exists(),
+        "--resume: no checkpoint {} to continue from",
+        checkpoint.display()
+    );
     // A signal stops the search with the best design so far.
     let cancel = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
@@ -62,7 +73,12 @@ pub fn run(args: Args) -> Result<bool> {
     let mut shown = false;
     let (result, objective) = pool.install(|| {
         // anyhow inside: TuneError is large (it can carry a run's error).
-        tune::tune(&t, Some(&cancel), &mut |p| {
+        let control = tune::RunControl {
+            cancel: Some(&cancel),
+            checkpoint: Some(checkpoint.clone()),
+            resume: args.resume,
+        };
+        tune::tune(&t, &control, &mut |p| {
             if show {
                 eprint!(
                     "\r  evaluation {}/{}  best: smallest slack {:+.4}, violation {:.4}  {:.1} s   ",

@@ -298,13 +298,90 @@ pub struct TuneProgress {
     pub violation: f64,
 }
 
-/// Runs the search on `t`'s design set; `cancel` set stops it with the best design so
-/// far.
+/// How a search runs: a stop flag, and a checkpoint file to record every evaluation
+/// in (and, with `resume`, to replay first).
+#[derive(Debug, Default)]
+pub struct RunControl<'a> {
+    /// Set (by a signal handler) to stop with the best design so far.
+    pub cancel: Option<&'a std::sync::atomic::AtomicBool>,
+    /// Where every evaluated point is appended (JSON lines of the values' bit patterns
+    /// after an identity line).
+    pub checkpoint: Option<PathBuf>,
+    /// Replay the checkpoint's evaluations before evaluating anything new.
+    pub resume: bool,
+}
+
+/// The identity line of a checkpoint: the tuning file's definition and the study's
+/// text, hashed (a checkpoint of another problem is refused).
+fn checkpoint_identity(t: &Tuning) -> Result<String, TuneError> {
+    let def = serde_json::to_string(&t.file).map_err(|e| TuneError::Internal(e.to_string()))?;
+    Ok(format!(
+        "flexmc tune checkpoint {} {}",
+        crate::study::definition::text_hash(&def),
+        crate::study::definition::text_hash(&t.study.text)
+    ))
+}
+
+/// The evaluations a checkpoint holds, after checking its identity.
+fn read_checkpoint(t: &Tuning, path: &Path) -> Result<Vec<(Vec<f64>, Vec<f64>)>, TuneError> {
+    let bad = |reason: String| TuneError::Field {
+        path: path.display().to_string(),
+        field: "(checkpoint)".into(),
+        reason,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read: {e}")))?;
+    let mut lines = text.lines();
+    if lines.next() != Some(checkpoint_identity(t)?.as_str()) {
+        return Err(bad(format!(
+            "is the checkpoint of another tuning problem (the tuning file or its study changed since); tune without resuming to start over, t = {}",
+            t.source
+        )));
+    }
+    lines
+        .filter(|l| !l.trim().is_empty())
+        .enumerate()
+        .map(|(i, l)| {
+            // Bit patterns: a decimal round trip through JSON is not exact for every
+            // double, and the replay must match the search's points bit for bit.
+            let (u, s) = serde_json::from_str::<(Vec<u64>, Vec<u64>)>(l)
+                .map_err(|e| bad(format!("line {}: {e}", i + 2)))?;
+            Ok((
+                u.into_iter().map(f64::from_bits).collect(),
+                s.into_iter().map(f64::from_bits).collect(),
+            ))
+        })
+        .collect()
+}
+
+/// Runs the search on `t`'s design set; `run.cancel` set stops it with the best design
+/// so far; with a checkpoint, every evaluation is recorded, and a resumed search
+/// replays them (the search is deterministic, so it retraces the same points) and goes
+/// on where it stopped: the result equals the uninterrupted search's.
 pub fn tune(
     t: &Tuning,
-    cancel: Option<&std::sync::atomic::AtomicBool>,
+    run: &RunControl,
     progress: &mut dyn FnMut(&TuneProgress),
 ) -> Result<(TuneResult, Objective), TuneError> {
+    let cancel = run.cancel;
+    let mut replay = match (&run.checkpoint, run.resume) {
+        (Some(p), true) => read_checkpoint(t, p)?.into_iter(),
+        _ => Vec::new().into_iter(),
+    };
+    let mut log = match &run.checkpoint {
+        Some(p) => {
+            use std::io::Write;
+            let mut f = std::fs::File::create(p).map_err(|e| TuneError::Write {
+                path: p.display().to_string(),
+                reason: e.to_string(),
+            })?;
+            writeln!(f, "{}", checkpoint_identity(t)?).map_err(|e| TuneError::Write {
+                path: p.display().to_string(),
+                reason: e.to_string(),
+            })?;
+            Some((f, p.clone()))
+        }
+        None => None,
+    };
     // Relative goals on the baseline at the design's own conditions and times.
     let mut baseline = t.baseline.clone();
     baseline.vehicles.retain(|sc| {
@@ -330,7 +407,30 @@ pub fn tune(
         &u0,
         &hard,
         &settings,
-        |u| obj.slacks(&obj.values(u)),
+        |u| {
+            let s = match replay.next() {
+                Some((ru, rs)) if ru == u => rs,
+                Some(_) => {
+                    return Err(TuneError::Internal(
+                        "the resumed search left the checkpoint's path (a different build?)".into(),
+                    ))
+                }
+                None => obj.slacks(&obj.values(u))?,
+            };
+            if let Some((f, p)) = &mut log {
+                use std::io::Write;
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<u64>>();
+                let line = serde_json::to_string(&(bits(u), bits(&s)))
+                    .map_err(|e| TuneError::Internal(e.to_string()))?;
+                writeln!(f, "{line}")
+                    .and_then(|_| f.flush())
+                    .map_err(|e| TuneError::Write {
+                        path: p.display().to_string(),
+                        reason: e.to_string(),
+                    })?;
+            }
+            Ok(s)
+        },
         |p| {
             done += 1;
             let s = optimize::score(&p.slacks, &hard);

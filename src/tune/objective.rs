@@ -23,6 +23,8 @@ use super::TuneError;
 pub const MISSING_SLACK: f64 = -2.0;
 /// Slacks are capped here (an infinite margin is no better than a large one).
 pub const MAX_SLACK: f64 = 10.0;
+/// And floored here (a margin of −∞ is a violation like any large one).
+pub const MIN_SLACK: f64 = -1e3;
 
 /// What one slack judges.
 #[derive(Debug, Clone, PartialEq)]
@@ -57,7 +59,8 @@ impl Constraint {
                     Comparator::AtLeast => v - self.bound,
                     Comparator::AtMost => self.bound - v,
                 };
-                (d / self.scale).min(MAX_SLACK)
+                // Finite both ways (a checkpoint stores slacks as JSON numbers).
+                (d / self.scale).clamp(MIN_SLACK, MAX_SLACK)
             }
         }
     }
