@@ -388,3 +388,66 @@ fn an_interrupted_tuning_resumed_from_its_checkpoint_equals_the_uninterrupted_on
     };
     assert!(e.contains("checkpoint of another tuning problem"), "{e}");
 }
+
+/// The worst samples of an existing dataset of the study join the design set with
+/// their own draws: at the starting design their slacks are exactly those of the
+/// dataset's own values (as `flexmc check` reads them), and a dataset of another study
+/// text is refused.
+#[test]
+fn the_worst_samples_of_a_dataset_join_the_design_set_with_their_own_values() {
+    let dir = scratch("from-dataset");
+    let body =
+        "[[parameters]]\npath = \"control.loops[*].kp\"\nlower = 0.8\nupper = 4.0\nlog = true\n\
+                [design]\nsamples = 2\nseed = 5\nfrom_dataset = \"ds\"\nworst = 2\n\
+                [optimizer]\nmax_evaluations = 4\nstarts = 1\n";
+    let tf = tuning_in(&dir, body);
+    let study = flexmc::study::Study::load(&dir.join("greensite-maxq.toml")).unwrap();
+    let opts = flexmc::dataset::run::RunOptions {
+        out: dir.join("ds"),
+        shard: (0, 1),
+        samples: Some(40),
+        ..Default::default()
+    };
+    flexmc::dataset::run::run(&study, &opts, &mut |_| {}).unwrap();
+    let t = flexmc::tune::Tuning::load(&tf).unwrap();
+    let (r, _) = flexmc::tune::tune(&t, &Default::default(), &mut |_| {}).unwrap();
+    assert!(!r.dataset_plants.is_empty() && r.dataset_plants.len() <= 6);
+    let ds = flexmc::dataset::integrity::Dataset::open(&dir.join("ds"), false).unwrap();
+    let reqs = &study.definition().requirements;
+    let verdicts = flexmc::stats::check::check(&ds, reqs).unwrap();
+    let mut seen = 0;
+    for (c, s) in r.constraints.iter().zip(&r.slacks_initial) {
+        let Some(id) = c.plant_name.strip_prefix("dataset sample ") else {
+            continue;
+        };
+        let id: u64 = id.parse().unwrap();
+        let v = verdicts.iter().find(|v| v.name == c.name).unwrap();
+        let value = v.samples.iter().find(|p| p.0 == id).map(|p| p.1).unwrap();
+        let want = match c.comparator {
+            flexmc::schema::study::Comparator::AtLeast => (value - c.bound) / c.scale,
+            flexmc::schema::study::Comparator::AtMost => (c.bound - value) / c.scale,
+        }
+        .clamp(-1e3, 10.0);
+        assert_eq!(s.to_bits(), want.to_bits(), "{} on sample {id}", c.name);
+        seen += 1;
+    }
+    assert!(seen >= 3, "{seen} dataset slacks compared");
+    // The same dataset is refused for a study whose text differs.
+    let other = scratch("from-dataset-other");
+    let tf2 = tuning_in(
+        &other,
+        &body.replace("\"ds\"", "\"../tune-from-dataset/ds\""),
+    );
+    let mut text = std::fs::read_to_string(other.join("greensite-maxq.toml")).unwrap();
+    text.push_str("\n# another study text\n");
+    std::fs::write(other.join("greensite-maxq.toml"), text).unwrap();
+    let t2 = flexmc::tune::Tuning::load(&tf2).unwrap();
+    let e = match flexmc::tune::tune(&t2, &Default::default(), &mut |_| {}) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("a dataset of another study text was used"),
+    };
+    assert!(
+        e.contains("design.from_dataset") && e.contains("another study"),
+        "{e}"
+    );
+}

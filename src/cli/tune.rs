@@ -25,6 +25,13 @@ pub struct Args {
     /// Worker threads (default: one per core).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Add the worst samples of this dataset of the study to the design set (overrides
+    /// the tuning file's `design.from_dataset`).
+    #[arg(long)]
+    pub from_dataset: Option<PathBuf>,
+    /// Samples per requirement taken from `--from-dataset` (default 10).
+    #[arg(long)]
+    pub worst: Option<usize>,
     /// Stop after the search and the tuned files (no verification Monte Carlo).
     #[arg(long)]
     pub no_verify: bool,
@@ -39,7 +46,16 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<bool> {
-    let t = Tuning::load(&args.file)?;
+    let mut t = Tuning::load(&args.file)?;
+    if let Some(d) = &args.from_dataset {
+        // Absolute: the tuning file's own path is relative to the tuning file.
+        let abs = std::fs::canonicalize(d)
+            .map_err(|e| anyhow::anyhow!("--from-dataset {}: {e}", d.display()))?;
+        t.file.design.from_dataset = Some(abs.display().to_string());
+    }
+    if let Some(n) = args.worst {
+        t.file.design.worst = n;
+    }
     anyhow::ensure!(
         args.threads != Some(0),
         "--threads 0: need at least 1 (leave it out for one per core)"
@@ -99,11 +115,16 @@ pub fn run(args: Args) -> Result<bool> {
     let el = t0.elapsed().as_secs_f64();
     let evals = result.history.len();
     out!(
-        "{}: {} design plants (design seed {}, {} left out as rejected) + nominal, {} constraints; {evals} evaluations in {el:.1} s ({:.1} ms each){}",
+        "{}: {} design plants (design seed {}, {} left out as rejected){} + nominal, {} constraints; {evals} evaluations in {el:.1} s ({:.1} ms each){}",
         t.source,
         result.plants.0.len(),
         t.file.design.seed,
         result.plants.1.len(),
+        if result.dataset_plants.is_empty() {
+            String::new()
+        } else {
+            format!(" + {} worst samples of a dataset", result.dataset_plants.len())
+        },
         result.constraints.len(),
         1e3 * el / evals.max(1) as f64,
         if result.budget_exhausted {
@@ -148,7 +169,7 @@ pub fn run(args: Args) -> Result<bool> {
             binding.metric,
             binding.comparator,
             short(binding.bound),
-            plant_name(binding.plant),
+            binding.plant_name,
             if result.budget_exhausted {
                 " (the evaluation budget ran out)"
             } else {
@@ -167,14 +188,6 @@ fn short(x: f64) -> String {
     let s = format!("{x:.6e}");
     let v: f64 = s.parse().unwrap_or(x);
     format!("{v}")
-}
-
-fn plant_name(p: u64) -> String {
-    if p == 0 {
-        "the nominal plant".into()
-    } else {
-        format!("design sample {p}")
-    }
 }
 
 fn print_parameters(r: &TuneResult) {
@@ -219,7 +232,7 @@ fn print_constraints(r: &TuneResult) {
             format!("{} {} {}", c.metric, c.comparator, short(c.bound)),
             before,
             after,
-            plant_name(c.plant),
+            c.plant_name,
             if c.goal {
                 " (goal)"
             } else if c.hard {

@@ -121,6 +121,14 @@ pub struct DesignSet {
     /// Seed of the design draw.
     #[serde(default = "default_design_seed")]
     pub seed: u64,
+    /// An existing dataset of the study (relative to the tuning file) whose worst
+    /// samples join the design set: per requirement, the `worst` samples with the
+    /// worst values, re-run with their own draws.
+    #[serde(default)]
+    pub from_dataset: Option<String>,
+    /// Samples taken per requirement from `from_dataset`.
+    #[serde(default = "default_worst")]
+    pub worst: usize,
     /// For a study over a flight: the flight times the design judges (`start:step:end`
     /// or a list; each one of the study's times). Default: all of them.
     #[serde(default)]
@@ -129,6 +137,10 @@ pub struct DesignSet {
 
 fn default_design_samples() -> u64 {
     32
+}
+
+fn default_worst() -> usize {
+    10
 }
 
 fn default_design_seed() -> u64 {
@@ -141,6 +153,8 @@ impl Default for DesignSet {
             samples: default_design_samples(),
             seed: default_design_seed(),
             times_s: None,
+            from_dataset: None,
+            worst: default_worst(),
         }
     }
 }

@@ -203,6 +203,8 @@ pub struct TuneResult {
     pub history: Vec<Point>,
     /// Design samples judged, and those left out (rejected by the baseline).
     pub plants: (Vec<u64>, Vec<u64>),
+    /// Samples taken from an existing dataset (their ids there).
+    pub dataset_plants: Vec<u64>,
     /// Whether the evaluation budget ran out.
     pub budget_exhausted: bool,
 }
@@ -280,6 +282,16 @@ impl TuneResult {
             "binding_plant",
             "",
             Values::U64(worst.iter().map(|w| self.constraints[w.1].plant).collect()),
+        )
+        .col(
+            "binding_plant_name",
+            "",
+            Values::Str(
+                worst
+                    .iter()
+                    .map(|w| self.constraints[w.1].plant_name.clone())
+                    .collect(),
+            ),
         );
         t
     }
@@ -458,6 +470,7 @@ pub fn tune(
         slacks_tuned: outcome.best.slacks.clone(),
         history: outcome.history,
         plants: (obj.plants.clone(), obj.rejected.clone()),
+        dataset_plants: obj.dataset_plants.clone(),
         budget_exhausted: outcome.budget_exhausted,
     };
     Ok((result, obj))

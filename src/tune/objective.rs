@@ -40,8 +40,11 @@ pub struct Constraint {
     pub bound: f64,
     /// Metric change per unit of slack.
     pub scale: f64,
-    /// The design plant: 0 for the nominal, else the design sample id.
+    /// The plant's label in the tables the check reads: a design sample's id, k + 1 for
+    /// the nominal, k + 2 + j for the j-th sample taken from a dataset.
     pub plant: u64,
+    /// The plant in words: "the nominal plant", "design sample 5", "dataset sample 812".
+    pub plant_name: String,
     /// A goal (true) or a requirement of the study.
     pub goal: bool,
     /// A feasibility constraint (must hold, does not count toward the margin
@@ -87,6 +90,10 @@ pub struct Objective {
     /// Design samples the baseline rejects (their draws make the vehicle invalid
     /// whatever the control): left out, listed in the output.
     pub rejected: Vec<u64>,
+    /// Samples of an existing dataset in the design set (their ids there).
+    pub dataset_plants: Vec<u64>,
+    /// The evaluator of that dataset's draws (its N and seed).
+    dataset: Option<Evaluator>,
     reqs: Vec<Requirement>,
     req_scale: Vec<f64>,
     req_hard: Vec<bool>,
@@ -193,6 +200,8 @@ impl Objective {
             columns,
             plants: (1..=k).collect(),
             rejected: Vec::new(),
+            dataset_plants: Vec::new(),
+            dataset: None,
             reqs,
             req_scale,
             req_hard: def
@@ -220,6 +229,11 @@ impl Objective {
             return Err(TuneError::Baseline(nominal.message.clone()));
         }
         obj.goals = resolve_goals(source, tune, nominal)?;
+        if let Some(dir) = &tune.design.from_dataset {
+            let (ev, ids) = worst_of_dataset(source, dir, tune.design.worst, baseline)?;
+            obj.dataset = Some(ev);
+            obj.dataset_plants = ids;
+        }
         obj.constraints = obj.labels();
         Ok(obj)
     }
@@ -229,31 +243,59 @@ impl Objective {
         &self.params
     }
 
-    /// Every constraint's label, in slack order: per requirement, the design plants
-    /// then the nominal; then per goal its plants.
+    /// The plants in slack order: (label in the check's tables, evaluator, sample id,
+    /// name); the design samples, the dataset's, then the nominal.
+    fn order(&self) -> Vec<(u64, &Evaluator, u64, String)> {
+        let k = self.k;
+        let mut out: Vec<(u64, &Evaluator, u64, String)> = self
+            .plants
+            .iter()
+            .map(|&id| (id, &self.evaluator, id, format!("design sample {id}")))
+            .collect();
+        if let Some(ev) = &self.dataset {
+            for (j, &id) in self.dataset_plants.iter().enumerate() {
+                out.push((k + 2 + j as u64, ev, id, format!("dataset sample {id}")));
+            }
+        }
+        out.push((
+            nominal_label(k),
+            &self.evaluator,
+            0,
+            "the nominal plant".into(),
+        ));
+        out
+    }
+
+    /// Every constraint's label, in slack order: per requirement, every plant of
+    /// [`Objective::order`]; then per goal its plants.
     fn labels(&self) -> Vec<Constraint> {
         let mut out = Vec::new();
-        let plants: Vec<u64> = self.plants.iter().copied().chain([0]).collect();
+        let plants: Vec<(u64, String)> = self
+            .order()
+            .into_iter()
+            .map(|(l, _, _, n)| (l, n))
+            .collect();
         for ((r, scale), hard) in self.reqs.iter().zip(&self.req_scale).zip(&self.req_hard) {
-            for &p in &plants {
+            for (p, name) in &plants {
                 out.push(Constraint {
                     name: r.name.clone(),
                     metric: r.metric.clone(),
                     comparator: r.comparator,
                     bound: r.limit,
                     scale: *scale,
-                    plant: p,
+                    plant: *p,
+                    plant_name: name.clone(),
                     goal: false,
                     hard: *hard,
                 });
             }
         }
         for g in &self.goals {
-            let on: Vec<u64> = match g.def.plants {
-                GoalPlants::Nominal => vec![0],
+            let on: Vec<(u64, String)> = match g.def.plants {
+                GoalPlants::Nominal => plants.last().cloned().into_iter().collect(),
                 GoalPlants::All => plants.clone(),
             };
-            for p in on {
+            for (p, name) in on {
                 out.push(Constraint {
                     name: g.def.name.clone(),
                     metric: g.def.metric.clone(),
@@ -261,6 +303,7 @@ impl Objective {
                     bound: g.bound,
                     scale: g.scale,
                     plant: p,
+                    plant_name: name,
                     goal: true,
                     hard: !g.def.margin,
                 });
@@ -273,26 +316,19 @@ impl Objective {
     /// id relabelled for the check), analysed in parallel.
     fn results(&self, x: &[f64]) -> Vec<SampleResult> {
         let st = study_at(&self.study, &self.params, x);
-        let k = self.evaluator_samples();
-        let ids: Vec<u64> = self.plants.iter().copied().chain([0]).collect();
-        let mut out: Vec<SampleResult> = ids
+        self.order()
             .par_iter()
-            .map(|&id| self.evaluator.evaluate(&st, id))
-            .collect();
-        if let Some(n) = out.last_mut() {
-            n.id = nominal_label(k);
-        }
-        out
-    }
-
-    fn evaluator_samples(&self) -> u64 {
-        self.k
+            .map(|(label, ev, id, _)| {
+                let mut r = ev.evaluate(&st, *id);
+                r.id = *label;
+                r
+            })
+            .collect()
     }
 
     /// The slacks at parameter values `x`, in [`Objective::constraints`] order.
     pub fn slacks(&self, x: &[f64]) -> Result<Vec<f64>, TuneError> {
         let results = self.results(x);
-        let k = self.evaluator_samples();
         let t = result_tables(&results, &self.columns)?;
         let batch = |t: &Option<Table>| -> Result<Vec<_>, TuneError> {
             Ok(match t {
@@ -311,14 +347,14 @@ impl Objective {
             &[],
             &self.reqs,
         )?;
-        let label = |p: u64| if p == 0 { nominal_label(k) } else { p };
+        let n_plants = self.plants.len() + self.dataset_plants.len() + 1;
         let mut out = Vec::with_capacity(self.constraints.len());
         let mut c = self.constraints.iter();
         for v in &verdicts {
             let worst: std::collections::BTreeMap<u64, f64> = v.samples.iter().copied().collect();
-            for _ in 0..=self.plants.len() {
+            for _ in 0..n_plants {
                 let con = c.next().expect("a label per slack");
-                out.push(con.slack(worst.get(&label(con.plant)).copied()));
+                out.push(con.slack(worst.get(&con.plant).copied()));
             }
         }
         for con in c {
@@ -327,7 +363,7 @@ impl Objective {
                 .iter()
                 .find(|g| g.def.name == con.name)
                 .expect("a goal per goal label");
-            let r = results.iter().find(|r| r.id == label(con.plant));
+            let r = results.iter().find(|r| r.id == con.plant);
             out.push(con.slack(r.and_then(|r| goal_value(&g.def, r))));
         }
         Ok(out)
@@ -413,6 +449,49 @@ fn resolve_goals(
         });
     }
     Ok(out)
+}
+
+/// The evaluator of dataset `dir`'s draws (relative to the tuning file `source`) and,
+/// per requirement of `study`, the ids of its `n` samples with the worst values, in
+/// id order; refused when the dataset is incomplete or of another study.
+fn worst_of_dataset(
+    source: &str,
+    dir: &str,
+    n: usize,
+    study: &Study,
+) -> Result<(Evaluator, Vec<u64>), TuneError> {
+    let path = std::path::Path::new(source)
+        .parent()
+        .unwrap_or(std::path::Path::new("."))
+        .join(dir);
+    let ds = crate::dataset::integrity::Dataset::open(&path, false)?;
+    let m = &ds.manifest;
+    if m.study_hash != crate::study::definition::text_hash(&study.text) {
+        return Err(TuneError::Field {
+            path: source.to_string(),
+            field: "design.from_dataset".into(),
+            reason: format!(
+                "{} is a dataset of another study text than {} (its study hash differs)",
+                path.display(),
+                study.path
+            ),
+        });
+    }
+    let reqs = &study.definition().requirements;
+    let verdicts = crate::stats::check::check(&ds, reqs)?;
+    let mut ids = Vec::new();
+    for (v, r) in verdicts.iter().zip(reqs) {
+        let mut s = v.samples.clone();
+        match r.comparator {
+            Comparator::AtLeast => s.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0))),
+            Comparator::AtMost => s.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0))),
+        }
+        ids.extend(s.iter().take(n).map(|p| p.0));
+    }
+    ids.sort_unstable();
+    ids.dedup();
+    let ev = Evaluator::new(study, m.samples, m.seed)?.with_simulation(None);
+    Ok((ev, ids))
 }
 
 /// A goal's value on one plant's result: the worst over its conditions and loops (the
