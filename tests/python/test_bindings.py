@@ -225,3 +225,34 @@ def test_the_gil_is_released_while_margins_compute():
     during = [t for t in ticks if t0 <= t <= t1]
     print(f"{len(during)} ticks of the other thread during {1e3 * (t1 - t0):.0f} ms of margins")
     assert len(during) >= 30
+
+
+def test_study_tune_equals_the_cli_tuning(tmp_path):
+    """Study.tune finds the design `flexmc tune --no-verify` finds, bit for bit, and
+    writes the same tuned files; a tuning file of another study is refused."""
+    d = {}
+    for name in ("a", "b"):
+        root = tmp_path / name
+        (root / "vehicles").mkdir(parents=True)
+        shutil.copy("dispersions/greensite-maxq.toml", root / "greensite-maxq.toml")
+        shutil.copy(GREENSITE, root / "vehicles" / "greensite-maxq.toml")
+        (root / "tune.toml").write_text(
+            'study = "greensite-maxq.toml"\n'
+            '[[parameters]]\npath = "control.loops[*].kp"\nlower = 0.8\nupper = 4.0\nlog = true\n'
+            '[[parameters]]\npath = "control.loops[*].kd"\nlower = 0.2\nupper = 2.0\nlog = true\n'
+            "[design]\nsamples = 4\nseed = 5\n[optimizer]\nmax_evaluations = 12\nstarts = 1\n"
+        )
+        d[name] = root
+    r = cli("tune", str(d["a"] / "tune.toml"), "--no-verify", "--out", str(tmp_path / "out"))
+    assert r.returncode in (0, 1), r.stderr
+    st = flexmc.Study.load(d["b"] / "greensite-maxq.toml")
+    t = st.tune(d["b"] / "tune.toml")
+    assert t.parameters == ["control.loops[*].kp", "control.loops[*].kd"]
+    assert t.history.num_rows == 12 and t.constraints.num_rows > 0
+    cli_vehicle = (d["a"] / "vehicles" / "greensite-maxq-tuned.toml").read_text()
+    py_vehicle = (d["b"] / "vehicles" / "greensite-maxq-tuned.toml").read_text()
+    strip = lambda s: "\n".join(l for l in s.splitlines() if not l.startswith("#"))
+    assert strip(cli_vehicle) == strip(py_vehicle)
+    assert f"kp = {t.tuned[0]!r}" in py_vehicle
+    with pytest.raises(flexmc.InputError, match="not this study"):
+        flexmc.Study.load(d["a"] / "greensite-maxq.toml").tune(d["b"] / "tune.toml")

@@ -36,6 +36,7 @@ __all__ = [
     "LinearModel",
     "Sample",
     "Rerun",
+    "TuneResult",
     "open_dataset",
     "loop_margins",
     "FlexmcError",
@@ -261,8 +262,47 @@ class Study:
             ms[key] = Margins(_table(m), _table(md), _table(r))
         return Sample(sample_id, status, message, dict(draws), ms)
 
+    def tune(self, tuning: PathLike, threads: Optional[int] = None) -> "TuneResult":
+        """Runs the tuning file ``tuning`` (it must name this study), as ``flexmc tune
+        --no-verify`` does: the tuned study and vehicle files are written beside the
+        originals. Verify on a fresh seed with ``Study.load(result.study).run(seed=...)``
+        and ``Dataset.check()``."""
+        (study, paths, initial, tuned, feasible, cons, hist, out_study, files) = _flexmc.tune(str(tuning), threads)
+        if Path(study).resolve() != Path(self._s.path).resolve():
+            raise InputError(f"{tuning}: tunes {study}, not this study ({self._s.path})")
+        return TuneResult(
+            parameters=list(paths),
+            initial=list(initial),
+            tuned=list(tuned),
+            feasible=feasible,
+            constraints=_table(cons),
+            history=_table(hist),
+            study=Path(out_study),
+            files=[Path(f) for f in files],
+        )
+
     def __repr__(self) -> str:
         return f"Study({self.name!r}, samples={self.samples})"
+
+
+@dataclass
+class TuneResult:
+    """What ``Study.tune`` found: parameter paths with their initial and tuned values,
+    whether every requirement and goal holds on the design set, one row per constraint
+    (requirement or goal on a plant) with its slack before and after, the iteration
+    history (one row per evaluation), and the tuned files."""
+
+    parameters: List[str]
+    initial: List[float]
+    tuned: List[float]
+    feasible: bool
+    constraints: pa.Table
+    history: pa.Table
+    study: Path
+    files: List[Path]
+
+    def __repr__(self) -> str:
+        return f"TuneResult({len(self.parameters)} parameters, feasible={self.feasible}, {self.history.num_rows} evaluations -> {self.study})"
 
 
 @dataclass
