@@ -72,7 +72,7 @@ impl Constraint {
 /// A goal with its bound fixed (a relative goal against the baseline).
 #[derive(Debug, Clone)]
 struct ResolvedGoal {
-    def: Goal,
+    spec: Goal,
     bound: f64,
     scale: f64,
 }
@@ -291,21 +291,21 @@ impl Objective {
             }
         }
         for g in &self.goals {
-            let on: Vec<(u64, String)> = match g.def.plants {
+            let on: Vec<(u64, String)> = match g.spec.plants {
                 GoalPlants::Nominal => plants.last().cloned().into_iter().collect(),
                 GoalPlants::All => plants.clone(),
             };
             for (p, name) in on {
                 out.push(Constraint {
-                    name: g.def.name.clone(),
-                    metric: g.def.metric.clone(),
-                    comparator: g.def.comparator,
+                    name: g.spec.name.clone(),
+                    metric: g.spec.metric.clone(),
+                    comparator: g.spec.comparator,
                     bound: g.bound,
                     scale: g.scale,
                     plant: p,
                     plant_name: name,
                     goal: true,
-                    hard: !g.def.margin,
+                    hard: !g.spec.margin,
                 });
             }
         }
@@ -361,10 +361,10 @@ impl Objective {
             let g = self
                 .goals
                 .iter()
-                .find(|g| g.def.name == con.name)
+                .find(|g| g.spec.name == con.name)
                 .expect("a goal per goal label");
             let r = results.iter().find(|r| r.id == con.plant);
-            out.push(con.slack(r.and_then(|r| goal_value(&g.def, r))));
+            out.push(con.slack(r.and_then(|r| goal_value(&g.spec, r))));
         }
         Ok(out)
     }
@@ -443,7 +443,7 @@ fn resolve_goals(
             .copied()
             .unwrap_or_else(|| default_scale(&g.metric, bound, modes));
         out.push(ResolvedGoal {
-            def: g.clone(),
+            spec: g.clone(),
             bound,
             scale,
         });
