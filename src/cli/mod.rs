@@ -259,7 +259,7 @@ fn control_of(
 
 /// Flight times: `a:step:b` (both ends included when on the grid) or a list `a,b,c`.
 fn parse_times(s: &str) -> Result<Vec<f64>> {
-    flexmc::model::flight::parse_times(s).map_err(|e| anyhow::anyhow!("--times {e}"))
+    flexmc::schema::flight::parse_times(s).map_err(|e| anyhow::anyhow!("--times {e}"))
 }
 
 /// Opens a dataset for reading: refuses an incomplete or mixed one unless

@@ -120,3 +120,67 @@ pub enum InterpolateIn {
     /// time elapsed, sets the tanks' fill.
     Propellant,
 }
+
+/// Why a flight-time list cannot be read (each variant holds the text as given).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TimesError {
+    /// Neither `start:step:end` nor a list of numbers.
+    #[error("'{0}': expected start:step:end or a comma-separated list")]
+    Syntax(String),
+    /// A range with start after end or a non-positive step.
+    #[error("'{0}': needs start ≤ end and a positive step")]
+    Range(String),
+    /// More than a million times.
+    #[error("'{0}': more than a million times")]
+    TooMany(String),
+    /// A time not after the one before it.
+    #[error("'{text}': {time} does not follow {after} (times must increase)")]
+    NotIncreasing {
+        /// The text as given.
+        text: String,
+        /// The time out of order.
+        time: f64,
+        /// The time before it.
+        after: f64,
+    },
+}
+
+/// Flight times from `start:step:end` (both ends included when the step divides the
+/// span; start + i·step, so whole-second steps give exact whole numbers) or a
+/// comma-separated list, increasing.
+pub fn parse_times(s: &str) -> Result<Vec<f64>, TimesError> {
+    let bad = || TimesError::Syntax(s.to_string());
+    let parts: Vec<&str> = s.split(':').collect();
+    let out = if parts.len() == 3 {
+        let v: Vec<f64> = parts
+            .iter()
+            .map(|p| p.trim().parse::<f64>().map_err(|_| bad()))
+            .collect::<Result<_, _>>()?;
+        let (a, step, b) = (v[0], v[1], v[2]);
+        if !(a.is_finite() && b.is_finite() && step.is_finite() && step > 0.0 && b >= a) {
+            return Err(TimesError::Range(s.to_string()));
+        }
+        let n = ((b - a) / step + 1e-9).floor() as usize;
+        if n >= 1_000_000 {
+            return Err(TimesError::TooMany(s.to_string()));
+        }
+        (0..=n).map(|i| a + i as f64 * step).collect()
+    } else {
+        s.split(',')
+            .map(|p| p.trim().parse::<f64>().map_err(|_| bad()))
+            .collect::<Result<Vec<_>, _>>()?
+    };
+    if out.is_empty() || !out.iter().all(|t| t.is_finite()) {
+        return Err(bad());
+    }
+    // Each time once, in order: a repeated time would count its samples twice in the
+    // margins envelopes.
+    if let Some(w) = out.windows(2).find(|w| w[1] <= w[0]) {
+        return Err(TimesError::NotIncreasing {
+            text: s.to_string(),
+            time: w[1],
+            after: w[0],
+        });
+    }
+    Ok(out)
+}

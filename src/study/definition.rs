@@ -160,7 +160,7 @@ impl Study {
                     let flight = crate::model::flight::Flight::load(&fpath)?;
                     cname = Some(flight.name.clone());
                     let times = match (c.times_s.as_deref(), &def.simulation) {
-                        (Some(times), _) => crate::model::flight::parse_times(times)
+                        (Some(times), _) => crate::schema::flight::parse_times(times)
                             .map_err(|e| inv(&format!("{f}.times_s"), e.to_string()))?,
                         // A simulation only: the condition is the flight at its start.
                         (None, Some(sd)) if !def.analysis.margins => {

@@ -126,7 +126,7 @@ impl Tuning {
             });
         }
         if let Some(ts) = &file.design.times_s {
-            let want = crate::model::flight::parse_times(ts).map_err(|e| TuneError::Field {
+            let want = crate::schema::flight::parse_times(ts).map_err(|e| TuneError::Field {
                 path: source.clone(),
                 field: "design.times_s".into(),
                 reason: e.to_string(),
