@@ -177,6 +177,13 @@ pub fn run(args: Args) -> Result<bool> {
             }
         );
     }
+    if cancel.load(std::sync::atomic::Ordering::SeqCst) {
+        out!(
+            "stopped: the best design so far is written; `flexmc tune {} --resume` continues the search",
+            args.file.display()
+        );
+        return Ok(false);
+    }
     if args.no_verify {
         return Ok(result.feasible());
     }
