@@ -186,6 +186,19 @@ fn bad_tuning_files_are_refused_naming_the_field() {
         e.contains("design.seed") && e.contains("study's own seed"),
         "{e}"
     );
+    // A goal named like a requirement of the study would be merged with it.
+    let t = flexmc::tune::Tuning::load(&tuning_in(&scratch("goal-name"), &format!(
+        "{ok}[design]\nsamples = 2\nseed = 5\n[[goals]]\nname = \"rigid phase margin\"\nmetric = \"pm_freq_hz\"\ncomparator = \">=\"\nlimit = 0.3\n"
+    )))
+    .unwrap();
+    let e = match flexmc::tune::tune(&t, &Default::default(), &mut |_| {}) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("a goal named like a requirement was accepted"),
+    };
+    assert!(
+        e.contains("goals[0].name") && e.contains("already names"),
+        "{e}"
+    );
 }
 
 /// A small real tuning (PD gains of the Greensite autopilot, 8 design plants, 30

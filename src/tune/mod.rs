@@ -654,20 +654,9 @@ fn write_tuned_flight(t: &Tuning, flight: &Path, values: &[f64]) -> Result<PathB
     times.sort_by(f64::total_cmp);
     times.dedup();
     let old_t = cols[0].clone();
-    let at = |col: &[f64], x: f64| -> f64 {
-        let pairs: Vec<(f64, f64)> = old_t.iter().copied().zip(col.iter().copied()).collect();
-        match pairs.iter().position(|p| p.0 >= x) {
-            None => pairs.last().map_or(f64::NAN, |p| p.1),
-            Some(0) => pairs[0].1,
-            Some(i) => {
-                let (a, b) = (pairs[i - 1], pairs[i]);
-                a.1 + (b.1 - a.1) * (x - a.0) / (b.0 - a.0)
-            }
-        }
-    };
     for c in cols.iter_mut().skip(1) {
-        let old = c.clone();
-        *c = times.iter().map(|&x| at(&old, x)).collect();
+        let pairs: Vec<(f64, f64)> = old_t.iter().copied().zip(c.iter().copied()).collect();
+        *c = times.iter().map(|&x| params::interp(&pairs, x)).collect();
     }
     cols[0] = times.clone();
     for (path, knots, vals) in &tuned {

@@ -167,16 +167,8 @@ impl Objective {
         }
         // Margins only: the requirements tuned are margins and modes requirements.
         let evaluator = Evaluator::new(study, k, seed)?.with_simulation(None);
-        let columns = crate::study::dispersion::Sampler::new(
-            &study.path,
-            &study.vehicles[0].nominal,
-            &def.dispersions,
-            &def.correlations,
-            k,
-            seed,
-            def.scheme,
-        )?
-        .columns();
+        // The evaluator's samplers already resolved the dispersions.
+        let columns = evaluator.columns();
         let mut reqs = def.requirements.clone();
         let mut req_scale = Vec::new();
         for r in &mut reqs {
@@ -228,7 +220,7 @@ impl Objective {
         if nominal.status != SampleStatus::Ok {
             return Err(TuneError::Baseline(nominal.message.clone()));
         }
-        obj.goals = resolve_goals(source, tune, nominal)?;
+        obj.goals = resolve_goals(source, tune, nominal, &obj.reqs)?;
         if let Some(dir) = &tune.design.from_dataset {
             let (ev, ids) = worst_of_dataset(source, dir, tune.design.worst, baseline)?;
             obj.dataset = Some(ev);
@@ -386,6 +378,7 @@ fn resolve_goals(
     source: &str,
     tune: &TuneFile,
     nominal: &SampleResult,
+    reqs: &[Requirement],
 ) -> Result<Vec<ResolvedGoal>, TuneError> {
     let mut out = Vec::new();
     for (i, g) in tune.goals.iter().enumerate() {
@@ -395,6 +388,17 @@ fn resolve_goals(
             field: field(f),
             reason,
         };
+        // Slacks, tables and printouts name a goal by its name: one name, one goal.
+        if tune.goals[..i].iter().any(|o| o.name == g.name) || reqs.iter().any(|r| r.name == g.name)
+        {
+            return Err(bad(
+                "name",
+                format!(
+                    "'{}' already names another goal or a requirement of the study",
+                    g.name
+                ),
+            ));
+        }
         let modes = g.mode.is_some();
         if lookup(&g.metric, modes).is_none() {
             return Err(bad(

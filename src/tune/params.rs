@@ -324,7 +324,7 @@ pub fn hat(knots: &[f64], j: usize, t: f64) -> f64 {
 }
 
 /// Linear interpolation in (t, value) pairs sorted by t, held beyond the ends.
-fn interp(at: &[(f64, f64)], t: f64) -> f64 {
+pub(crate) fn interp(at: &[(f64, f64)], t: f64) -> f64 {
     match at.iter().position(|p| p.0 >= t) {
         None => at.last().map_or(f64::NAN, |p| p.1),
         Some(0) => at[0].1,
