@@ -476,6 +476,22 @@ fn bad_modal_input_is_refused_naming_what_is_wrong() {
         "two.pch",
         &(text.clone() + &text.replace("$SUBCASE ID =           1", "$SUBCASE ID =           2")),
     );
+    // An elastic mode with a negative eigenvalue (−3.9e4): a mechanism, not a rigid mode.
+    let mut neg = fem_modes(false);
+    neg[7].lambda = -3.9e4;
+    let negative = write("negative.f06", &fem::f06(TITLE, &neg, 1000));
+    // Two superelements: the import must be told which.
+    let two_se = write(
+        "se.f06",
+        &(fem::f06_as(
+            fem::Vendor::Msc,
+            TITLE,
+            &fem_modes(false),
+            1000,
+            1,
+            Some(10),
+        ) + &fem::f06(TITLE, &fem_modes(false), 1000)),
+    );
     let gp = |g: &str| format!("fem_grid = {g}");
     let cases: Vec<(
         PathBuf,
@@ -595,6 +611,22 @@ fn bad_modal_input_is_refused_naming_what_is_wrong() {
             vec![],
             None,
             vec!["modal.subcase", "subcases [1, 2]: say which one"],
+        ),
+        (
+            negative,
+            vec![],
+            None,
+            vec!["negative.f06", "mode 8", "-3.9e4", "mechanism"],
+        ),
+        (
+            two_se,
+            vec![],
+            None,
+            vec![
+                "se.f06",
+                "modal.superelement",
+                "superelements [0, 10]: say which one",
+            ],
         ),
         (
             two.clone(),

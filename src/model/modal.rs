@@ -217,11 +217,12 @@ pub fn map_modes(
     let fem_path = dir.join(&m.file);
     let shown = fem_path.display().to_string();
     let mut fem = read_fem(&fem_path)?;
-    load_subcase(&mut fem, m.subcase, &shown, c)?;
+    load_subcase(&mut fem, m, &shown, c)?;
     nastran::check_complete(&fem, &shown).map_err(punch_err)?;
     if let Some(g) = &m.gen_mass_file {
         let gp = dir.join(g);
-        let gm = read_fem(&gp)?;
+        let mut gm = read_fem(&gp)?;
+        load_subcase(&mut gm, m, &gp.display().to_string(), c)?;
         for md in &mut fem.modes {
             if let Some(src) = gm
                 .modes
@@ -248,15 +249,7 @@ pub fn map_modes(
         mass_kg: c_m,
         ..Default::default()
     };
-    let mut elastic = Vec::new();
-    for &i in &order {
-        let md = &fem.modes[i];
-        if md.freq_hz() < m.rigid_below_hz {
-            summary.rigid_removed.push((md.mode, md.freq_hz()));
-        } else {
-            elastic.push(i);
-        }
-    }
+    let elastic = split_rigid(m, &fem, &order, &mut summary, (&shown, c))?;
     let chosen = select_modes(m, &fem, &elastic, &shown, c)?;
     if chosen.is_empty() {
         return Err(c.err("modal", "the selection keeps no mode"));
@@ -329,33 +322,70 @@ pub fn map_modes(
     Ok((modes, summary))
 }
 
-/// Keeps one subcase's modes: the one asked for, or the only one there is.
-fn load_subcase(
-    fem: &mut FemModes,
-    want: Option<u32>,
-    shown: &str,
-    c: Ctx,
-) -> Result<(), InputError> {
-    let mut subs: Vec<u32> = fem.modes.iter().map(|m| m.subcase).collect();
-    subs.sort_unstable();
-    subs.dedup();
-    let sub = match (want, subs.as_slice()) {
-        (Some(s), _) if subs.contains(&s) => s,
-        (Some(s), _) => {
+/// The elastic modes (indices in `order`'s frequency order); the rigid-body ones go
+/// to `summary`. A negative eigenvalue far from zero is refused.
+fn split_rigid(
+    m: &ModalRef,
+    fem: &FemModes,
+    order: &[usize],
+    summary: &mut ModalSummary,
+    (shown, c): (&str, Ctx),
+) -> Result<Vec<usize>, InputError> {
+    let mut elastic = Vec::new();
+    for &i in order {
+        let md = &fem.modes[i];
+        // A negative eigenvalue far from zero is a mechanism or a bad constraint in the
+        // FEM, not a rigid-body mode to drop.
+        let neg_hz = (-md.eigenvalue).max(0.0).sqrt() / std::f64::consts::TAU;
+        if neg_hz >= m.rigid_below_hz {
             return Err(c.err(
-                "modal.subcase",
-                format!("{shown} has no subcase {s} (subcases: {subs:?})"),
-            ))
+                "modal",
+                format!(
+                    "{shown}: mode {} has the eigenvalue {:e} (an imaginary {neg_hz:.4} Hz, above rigid_below_hz = {} Hz): a mechanism or bad constraint in the FEM, not a rigid-body mode",
+                    md.mode, md.eigenvalue, m.rigid_below_hz
+                ),
+            ));
         }
-        (None, [one]) => *one,
-        (None, _) => {
-            return Err(c.err(
-                "modal.subcase",
-                format!("{shown} has subcases {subs:?}: say which one"),
-            ))
+        if md.freq_hz() < m.rigid_below_hz {
+            summary.rigid_removed.push((md.mode, md.freq_hz()));
+        } else {
+            elastic.push(i);
+        }
+    }
+    Ok(elastic)
+}
+
+/// Keeps one superelement's and subcase's modes: the ones asked for, or the only ones
+/// there are.
+fn load_subcase(fem: &mut FemModes, m: &ModalRef, shown: &str, c: Ctx) -> Result<(), InputError> {
+    let pick = |what: &str, want: Option<u32>, mut have: Vec<u32>| -> Result<u32, InputError> {
+        have.sort_unstable();
+        have.dedup();
+        match (want, have.as_slice()) {
+            (Some(s), _) if have.contains(&s) => Ok(s),
+            (Some(s), _) => Err(c.err(
+                format!("modal.{what}"),
+                format!("{shown} has no {what} {s} ({what}s: {have:?})"),
+            )),
+            (None, [one]) => Ok(*one),
+            (None, _) => Err(c.err(
+                format!("modal.{what}"),
+                format!("{shown} has modes of {what}s {have:?}: say which one ({what} = n)"),
+            )),
         }
     };
-    fem.modes.retain(|m| m.subcase == sub);
+    let se = pick(
+        "superelement",
+        m.superelement,
+        fem.modes.iter().map(|x| x.superelement).collect(),
+    )?;
+    fem.modes.retain(|x| x.superelement == se);
+    let sub = pick(
+        "subcase",
+        m.subcase,
+        fem.modes.iter().map(|x| x.subcase).collect(),
+    )?;
+    fem.modes.retain(|x| x.subcase == sub);
     Ok(())
 }
 

@@ -182,6 +182,9 @@ pub struct ModalRef {
     /// The subcase to read when the file has several.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub subcase: Option<u32>,
+    /// The superelement to read when the file has several (0: the residual structure).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub superelement: Option<u32>,
 }
 
 /// The map file of `flexmc modes import`: a `[modal]` table and the gridpoints that

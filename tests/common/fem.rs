@@ -88,19 +88,79 @@ pub fn punch(title: &str, modes: &[Mode]) -> String {
     w.out
 }
 
+/// A punch file of `modes` as a solver punches them: every mode with its whole header
+/// (`$TITLE` … `$EIGENVALUE`), in `subcase`.
+pub fn punch_per_mode(title: &str, modes: &[Mode], subcase: u32) -> String {
+    let mut w = Writer::new();
+    for m in modes {
+        w.header(title, subcase);
+        w.mode(m.lambda, m.id, &m.grids, None);
+    }
+    w.out
+}
+
+/// Whose page layout an f06 has.
+#[derive(Clone, Copy, Debug)]
+pub enum Vendor {
+    /// The layout of the original tests: title, blank subtitle, `SUBCASE 1` on its own.
+    Plain,
+    /// MSC: `MSC.NASTRAN JOB CREATED ON … PAGE n`, subtitle, `SUBCASE n` on its own line.
+    Msc,
+    /// Simcenter (NX): the title, the program and version, `PAGE n`; the label line
+    /// carries `SUBCASE n` at its right.
+    Simcenter,
+}
+
 /// f06 printed output of `modes`: the eigenvalue table, then each eigenvector table, a
 /// new page every `rows_per_page` grid rows (the table continuing with its repeated
 /// `EIGENVALUE =` / `CYCLES =` header). Zeros print as `0.0`, as NASTRAN does.
 pub fn f06(title: &str, modes: &[Mode], rows_per_page: usize) -> String {
+    f06_as(Vendor::Plain, title, modes, rows_per_page, 1, None)
+}
+
+/// [`f06`] in a vendor's page layout, for `subcase`, with `SUPERELEMENT n` on the
+/// pages when `superelement` is given.
+pub fn f06_as(
+    vendor: Vendor,
+    title: &str,
+    modes: &[Mode],
+    rows_per_page: usize,
+    subcase: u32,
+    superelement: Option<u32>,
+) -> String {
     let mut out = String::new();
     let mut page = 0;
+    let se = superelement
+        .map(|s| format!("SUPERELEMENT {s:<8}"))
+        .unwrap_or_default();
     let mut new_page = |out: &mut String| {
         page += 1;
-        out.push_str(&format!(
-            "1    {title:<60}DECEMBER  18, 2026  FLEXMC-TEST   PAGE {page:>5}\n"
-        ));
-        out.push_str(&format!("     {:<60}\n", ""));
-        out.push_str("0                                                                                                            SUBCASE 1\n");
+        match vendor {
+            Vendor::Plain => {
+                out.push_str(&format!(
+                    "1    {title:<60}DECEMBER  18, 2026  FLEXMC-TEST   PAGE {page:>5}\n"
+                ));
+                out.push_str(&format!("     {:<60}\n", ""));
+                out.push_str(&format!("0{:>108}{se}SUBCASE {subcase}\n", ""));
+            }
+            Vendor::Msc => {
+                out.push_str(&format!(
+                    "1    MSC.NASTRAN JOB CREATED ON 18-DEC-26 AT 09:12:44                       DECEMBER  18, 2026  MSC Nastran 11/ 7/25   PAGE {page:>5}\n"
+                ));
+                out.push_str(&format!("     {title:<60}\n"));
+                out.push_str(&format!("0{:>100}{se}SUBCASE {subcase}\n", ""));
+            }
+            Vendor::Simcenter => {
+                out.push_str(&format!(
+                    "1    {title:<60}DECEMBER  18, 2026  SIMCENTER NASTRAN 2406   PAGE {page:>5}\n"
+                ));
+                out.push_str("     FREE-FREE NORMAL MODES\n");
+                out.push_str(&format!(
+                    "0    MODES OF THE STACK{:>74}{se}SUBCASE {subcase}\n",
+                    ""
+                ));
+            }
+        }
     };
     let f = |x: f64| {
         if x == 0.0 {
