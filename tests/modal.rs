@@ -800,3 +800,116 @@ fn neutral_csv_table_gives_back_the_beam_vehicle() {
     assert!(df < 1e-12 && ds < 1e-12 && dl < 1e-9 && dm < 1e-9);
     assert!(v.definition().modes.iter().all(|m| m.damping == 0.01));
 }
+
+/// Large-field GRID cards of the FEM grids the vehicle uses, in a CORD2R system turned
+/// 90° about basic x (so CP ≠ 0), with the IMU grid's output in that system (CD ≠ 0);
+/// the FEM's basic origin lies at `origin` (m, vehicle frame).
+fn deck_of_the_fem_grids(origin: [f64; 3]) -> String {
+    // System 7: origin A, z along basic y, x along basic x, so y along basic −z;
+    // local coordinates of a basic point x are (dx, −dz, dy) with d = x − A.
+    let a = [-20.0, 3.0, 0.0];
+    let mut d = String::from("BEGIN BULK\n");
+    d += &format!(
+        "CORD2R*{:>17}{:>16}{:>16}{:>16}\n*       {:>16}{:>16}{:>16}{:>16}\n*       {:>16}{:>16}{:>16}\n",
+        7, 0, "-20.", "3.", "0.", "-20.", "4.", "0.", "-19.", "3.", "0."
+    );
+    let (_, grids) = grids();
+    for (id, _, p) in grids.iter().filter(|g| g.0 >= 200) {
+        let rel = [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]];
+        let x = to_fem(rel).map(|v| v / INCH);
+        let dl = [x[0] - a[0], x[1] - a[1], x[2] - a[2]];
+        let local = [dl[0], -dl[2], dl[1]];
+        let cd = if *id == 205 { 7 } else { 0 };
+        let f = |v: f64| format!("{v:>16.9E}");
+        d += &format!(
+            "GRID*   {id:>16}{:>16}{}{}\n*       {}{cd:>16}\n",
+            7,
+            f(local[0]),
+            f(local[1]),
+            f(local[2])
+        );
+    }
+    d + "ENDDATA\n"
+}
+
+/// `[modal] bulk`: positions from the deck's GRID cards (CP ≠ 0) and the FEM origin's
+/// place give the typed positions, and an eigenvector printed in a grid's output
+/// system (CD ≠ 0) is turned into basic: the same vehicle as the shipped one. Leaving
+/// a position out without a deck, or typing one the deck contradicts, is refused.
+#[test]
+fn positions_from_the_bulk_data_give_the_vehicle_with_typed_positions() {
+    let origin = [0.5, 0.0, 0.0];
+    // The IMU grid's rows printed in system 7: (v_x, −v_z, v_y), exact in print.
+    let mut modes = fem_modes(false);
+    for m in &mut modes {
+        for (g, v) in &mut m.grids {
+            if *g == 205 {
+                *v = [v[0], -v[2], v[1], v[3], -v[5], v[4]];
+            }
+        }
+    }
+    let dir = common::scratch("modal", "deck-files");
+    let pch = dir.join("cd.pch");
+    std::fs::write(&pch, fem::punch(TITLE, &modes)).unwrap();
+    let untyped = |p: &Path| {
+        let t = std::fs::read_to_string(p).unwrap();
+        let mut out = Vec::new();
+        let mut after_grid = false;
+        for l in t.lines() {
+            if !(after_grid && l.starts_with("position_m")) {
+                out.push(l);
+            }
+            after_grid = l.starts_with("fem_grid");
+        }
+        std::fs::write(p, out.join("\n") + "\n").unwrap();
+    };
+    let p = vehicle_with(
+        "deck-positions",
+        &pch,
+        &[("bulk", "\"deck.bdf\""), ("origin_m", "[0.5, 0.0, 0.0]")],
+    );
+    untyped(&p);
+    std::fs::write(p.with_file_name("deck.bdf"), deck_of_the_fem_grids(origin)).unwrap();
+    let (deck, typed) = (load(&p).unwrap(), load(FEM_VEHICLE).unwrap());
+    for (a, b) in deck
+        .definition()
+        .gridpoints
+        .iter()
+        .zip(&typed.definition().gridpoints)
+    {
+        for k in 0..3 {
+            assert!(
+                (a.position_m[k] - b.position_m[k]).abs() < 1e-9,
+                "{}: {:?} vs {:?}",
+                a.name,
+                a.position_m,
+                b.position_m
+            );
+        }
+    }
+    assert_same_vehicle("positions from the deck, CP and CD systems", &deck, &typed);
+    // Not vacuous: read without turning CD, the IMU's shapes differ.
+    let m = flexmc::schema::nastran::parse_punch(&std::fs::read_to_string(&pch).unwrap(), "cd.pch")
+        .unwrap();
+    assert_ne!(m.modes[6].grids[&205][1], fem_modes(false)[6].grids[5].1[1]);
+    // No deck: the missing positions are refused by name.
+    let p = vehicle_with("deck-missing", &pch, &[]);
+    untyped(&p);
+    let e = load(&p).unwrap_err().to_string();
+    assert!(
+        e.contains("position_m") && e.contains("missing") && e.contains("bulk"),
+        "{e}"
+    );
+    // A typed position the deck contradicts.
+    let p = vehicle_with(
+        "deck-contradicted",
+        &pch,
+        &[("bulk", "\"deck.bdf\""), ("origin_m", "[0.6, 0.0, 0.0]")],
+    );
+    std::fs::write(p.with_file_name("deck.bdf"), deck_of_the_fem_grids(origin)).unwrap();
+    let e = load(&p).unwrap_err().to_string();
+    assert!(
+        e.contains("gridpoints[0].position_m") && e.contains("bulk data"),
+        "{e}"
+    );
+}

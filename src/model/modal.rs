@@ -318,7 +318,13 @@ pub fn map_modes(
         });
     }
 
-    fill_gridpoints(gridpoints, &fem, &chosen, &scale, (c_l, &rot), (&shown, c))?;
+    let bulk = read_deck(m, dir, c)?;
+    let frame = Frame {
+        c_l,
+        rot: &rot,
+        bulk: bulk.as_ref().map(|b| (b, m.origin_m)),
+    };
+    fill_gridpoints(gridpoints, &fem, &chosen, &scale, &frame, (&shown, c))?;
     Ok((modes, summary))
 }
 
@@ -484,14 +490,71 @@ fn select_modes(
 
 /// Fills the Φ/Ψ rows of every gridpoint naming a `fem_grid` from the kept modes
 /// (`scale`: each mode's normalization), in the vehicle's frame (`rot`) and metres.
+/// The FEM deck `bulk` names, read (with its origin checked).
+fn read_deck(m: &ModalRef, dir: &Path, c: Ctx) -> Result<Option<nastran::Bulk>, InputError> {
+    let Some(b) = &m.bulk else {
+        return Ok(None);
+    };
+    c.vec3("modal.origin_m", &m.origin_m)?;
+    Ok(Some(nastran::read_bulk(&dir.join(b)).map_err(punch_err)?))
+}
+
+/// How FEM numbers become the vehicle's: the length factor, the axis map, and the
+/// deck (with the FEM origin's place in the vehicle frame) when `bulk` names one.
+struct Frame<'a> {
+    c_l: f64,
+    rot: &'a [[f64; 3]; 3],
+    bulk: Option<(&'a nastran::Bulk, [f64; 3])>,
+}
+
+/// The deck's position of `id` in the vehicle frame, checked against a typed one.
+fn deck_position(
+    g: &Gridpoint,
+    gi: usize,
+    id: u64,
+    (bulk, origin): (&nastran::Bulk, [f64; 3]),
+    f: &Frame,
+    c: Ctx,
+) -> Result<[f64; 3], InputError> {
+    let b = bulk.grids.get(&id).ok_or_else(|| {
+        c.err(
+            format!("gridpoints[{gi}].fem_grid"),
+            format!(
+                "grid {id} (gridpoint '{}') has no GRID card in the bulk data",
+                g.name
+            ),
+        )
+    })?;
+    let p: [f64; 3] = std::array::from_fn(|d| {
+        origin[d] + f.c_l * (0..3).map(|j| f.rot[d][j] * b.basic[j]).sum::<f64>()
+    });
+    if !crate::schema::vehicle::position_unset(&g.position_m) {
+        let off = (0..3)
+            .map(|d| (g.position_m[d] - p[d]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        if !(off <= 1e-6) {
+            return Err(c.err(
+                format!("gridpoints[{gi}].position_m"),
+                format!(
+                    "{:?} m, but grid {id} of the bulk data is at {p:?} m in the vehicle frame ({off:.3e} m apart): leave position_m out or make them agree",
+                    g.position_m
+                ),
+            ));
+        }
+    }
+    Ok(p)
+}
+
 fn fill_gridpoints(
     gridpoints: &mut [Gridpoint],
     fem: &nastran::FemModes,
     chosen: &[usize],
     scale: &[f64],
-    (c_l, rot): (f64, &[[f64; 3]; 3]),
+    f: &Frame,
     (shown, c): (&str, Ctx),
 ) -> Result<(), InputError> {
+    let (c_l, rot) = (f.c_l, f.rot);
     for (gi, g) in gridpoints.iter_mut().enumerate() {
         let Some(id) = g.fem_grid else {
             if g.phi.is_empty() && g.psi.is_empty() && g.station.is_none() {
@@ -522,9 +585,18 @@ fn fill_gridpoints(
                 ),
             ));
         }
+        if let Some(b) = f.bulk {
+            g.position_m = deck_position(g, gi, id, b, f, c)?;
+        }
         let (mut phi, mut psi) = (vec![Vec::new(); 3], vec![Vec::new(); 3]);
         for (k, &i) in chosen.iter().enumerate() {
-            let v = fem.modes[i].grids[&id];
+            let mut v = fem.modes[i].grids[&id];
+            if let Some((b, _)) = f.bulk {
+                // Printed in the grid's output system CD: into basic first.
+                v = b
+                    .to_basic_components(id, v)
+                    .expect("the grid and its CD were resolved");
+            }
             for d in 0..3 {
                 let (mut t, mut r) = (0.0, 0.0);
                 for j in 0..3 {

@@ -211,6 +211,12 @@ pub(crate) fn gridpoint_shapes<'d>(
     let mut grid: BTreeMap<&str, Shapes> = BTreeMap::new();
     for g in &def.gridpoints {
         let f = format!("gridpoints[{}]", g.name);
+        if crate::schema::vehicle::position_unset(&g.position_m) {
+            return Err(c.err(
+                format!("{f}.position_m"),
+                "missing: give it, or a fem_grid with the FEM deck in [modal] bulk".to_string(),
+            ));
+        }
         let pos = c.vec3(&format!("{f}.position_m"), &g.position_m)?;
         let rows = |key: &str, m: &Vec<Vec<f64>>| -> Result<DMatrix<f64>, VehicleError> {
             if p == 0 && m.is_empty() {

@@ -185,6 +185,16 @@ pub struct ModalRef {
     /// The superelement to read when the file has several (0: the residual structure).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub superelement: Option<u32>,
+    /// The FEM's bulk data (`.bdf`, `.dat`, relative to this file): `GRID` positions and
+    /// `CORD2R`/`CORD1R` systems, so a gridpoint with a `fem_grid` needs no
+    /// `position_m`, and eigenvectors printed in a grid's output system (CD ≠ 0) are
+    /// turned into the basic system first.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bulk: Option<String>,
+    /// Where the FEM's basic origin lies in the vehicle's structural frame, m (for
+    /// positions from `bulk`).
+    #[serde(default, skip_serializing_if = "is_zero3")]
+    pub origin_m: [f64; 3],
 }
 
 /// The map file of `flexmc modes import`: a `[modal]` table and the gridpoints that
@@ -197,6 +207,20 @@ pub struct ModalMap {
     /// Gridpoints with their `fem_grid`.
     #[serde(default)]
     pub gridpoints: Vec<Gridpoint>,
+}
+
+/// A position not given in the file (NaN: filled from the FEM deck or refused).
+fn unset_position() -> [f64; 3] {
+    [f64::NAN; 3]
+}
+
+/// True for a position the file left out.
+pub fn position_unset(p: &[f64; 3]) -> bool {
+    p.iter().all(|x| x.is_nan())
+}
+
+fn is_zero3(v: &[f64; 3]) -> bool {
+    v.iter().all(|x| *x == 0.0)
 }
 
 fn same_axes() -> [String; 3] {
@@ -229,7 +253,9 @@ pub struct BaseBody {
 pub struct Gridpoint {
     /// Gridpoint name.
     pub name: String,
-    /// Location in the structural frame, m.
+    /// Location in the structural frame, m. With `[modal] bulk` and a `fem_grid` it may
+    /// be left out: the deck's grid position gives it.
+    #[serde(default = "unset_position")]
     pub position_m: [f64; 3],
     /// Translational mode-shape rows Φ: 3 rows (x, y, z) of p entries each.
     #[serde(default)]

@@ -1,15 +1,17 @@
 //! FEM normal-mode output as data (formats: docs/nastran.md): NASTRAN SOL 103 punch
 //! files ([`parse_punch`]), printed output ([`parse_f06`], with the grid point weight
-//! generator, [`Gpwg`]), and the neutral
+//! generator, [`Gpwg`]), grid positions from the bulk data ([`read_bulk`]), and the neutral
 //! modal table ([`read_neutral`]) for FEM tools other than NASTRAN. Each reader takes
 //! the modal tables and skips every other block a solver writes around them. This
 //! module reads; mapping grids, frames, units and normalization into a vehicle is the
 //! model layer's job.
 
+mod bulk;
 mod f06;
 mod neutral;
 mod punch;
 
+pub use bulk::{read_bulk, Bulk, BulkGrid, CoordSys};
 pub use f06::{parse_f06, Gpwg};
 pub use neutral::read_neutral;
 pub use punch::parse_punch;
