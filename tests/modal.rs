@@ -913,3 +913,121 @@ fn positions_from_the_bulk_data_give_the_vehicle_with_typed_positions() {
         "{e}"
     );
 }
+
+/// `[modal] base_from_gpwg`: the vehicle without `[base]` takes the FEM's mass, CM
+/// and inertia, converted from slinch and inches (printed divided by WTMASS), x aft,
+/// with the FEM origin placed, equal to the point masses' direct sums turned into the
+/// vehicle frame by hand; with `[base]` typed and different, the vehicle warns; a
+/// reference point at a grid needs the deck.
+#[test]
+fn base_from_the_grid_point_weight_generator_is_the_fem_mass_in_the_vehicle_frame() {
+    // Point masses in slinch at FEM basic positions (inches, x aft, z reversed).
+    let masses = [
+        (0.30, [-10.0, 0.5, 0.0]),
+        (0.25, [-60.0, 2.0, -1.0]),
+        (0.20, [-100.0, 0.0, 3.0]),
+        (0.10, [-30.0, -4.0, -1.5]),
+    ];
+    let (wtmass, origin) = (0.00259, [0.5, 0.0, 0.0]);
+    let (block, sums) = fem::gpwg(0, [0.0; 3], &masses, wtmass);
+    let dir = common::scratch("modal", "gpwg-files");
+    let f06 = dir.join("run.f06");
+    let mut text = fem::f06(TITLE, &fem_modes(false), 1000);
+    let at = text
+        .find("                                              R E A L")
+        .unwrap();
+    text.insert_str(at, &block);
+    std::fs::write(&f06, &text).unwrap();
+    let edits = [
+        ("base_from_gpwg", format!("{:?}", f06.display().to_string())),
+        ("gpwg_wtmass", "0.00259".to_string()),
+        ("origin_m", "[0.5, 0.0, 0.0]".to_string()),
+    ];
+    let edits: Vec<(&str, &str)> = edits.iter().map(|(k, v)| (*k, v.as_str())).collect();
+    let without_base = |p: &Path| {
+        let t = std::fs::read_to_string(p).unwrap();
+        let a = t.find("[base]").unwrap();
+        let b = a + t[a..].find("\n\n").unwrap();
+        std::fs::write(p, format!("{}{}", &t[..a], &t[b + 2..])).unwrap();
+    };
+    let p = vehicle_with(
+        "gpwg-base",
+        Path::new(SHIPPED_PUNCH).canonicalize().unwrap().as_path(),
+        &edits,
+    );
+    without_base(&p);
+    let v = load(&p).unwrap();
+    let base = &v.definition().base;
+    // By hand: kg = slinch × c_M, m = in × 0.0254, flexmc axes = (−x, y, −z) of the FEM's.
+    let sign = [-1.0, 1.0, -1.0];
+    let (c_m, c_l) = (slinch(), INCH);
+    assert!(
+        (base.mass_kg - sums.mass * c_m).abs() <= 1e-6 * base.mass_kg,
+        "{}",
+        base.mass_kg
+    );
+    for k in 0..3 {
+        let want = origin[k] + c_l * sign[k] * sums.cg[k];
+        // Print precision: 7 digits of MO's first moments over 100 inches.
+        assert!((base.cm_m[k] - want).abs() <= 2e-6 * 100.0 * c_l, "cm {:?}", base.cm_m);
+    }
+    let big = sums
+        .inertia_cg
+        .iter()
+        .flatten()
+        .fold(0.0_f64, |a, x| a.max(x.abs()))
+        * c_m
+        * c_l
+        * c_l;
+    for a in 0..3 {
+        for b in 0..3 {
+            let want = sign[a] * sign[b] * sums.inertia_cg[a][b] * c_m * c_l * c_l;
+            assert!(
+                (base.inertia_kg_m2[a][b] - want).abs() <= 2e-6 * big,
+                "J {:?}",
+                base.inertia_kg_m2
+            );
+        }
+    }
+    // Typed [base] that the FEM contradicts: kept, and warned about.
+    let p = vehicle_with(
+        "gpwg-typed",
+        Path::new(SHIPPED_PUNCH).canonicalize().unwrap().as_path(),
+        &edits,
+    );
+    let v = load(&p).unwrap();
+    assert_eq!(v.definition().base.mass_kg, 144.0);
+    assert!(
+        v.warnings
+            .iter()
+            .any(|w| w.contains("[base] differs from the FEM's grid point weight generator")),
+        "{:?}",
+        v.warnings
+    );
+    // About a grid, without the deck: refused naming what is needed.
+    let (block, _) = fem::gpwg(205, [0.0; 3], &masses, 1.0);
+    std::fs::write(&f06, block).unwrap();
+    let p = vehicle_with(
+        "gpwg-grid",
+        Path::new(SHIPPED_PUNCH).canonicalize().unwrap().as_path(),
+        &edits,
+    );
+    without_base(&p);
+    let e = load(&p).unwrap_err().to_string();
+    assert!(
+        e.contains("REFERENCE POINT is grid 205") && e.contains("modal.bulk"),
+        "{e}"
+    );
+    // No [base] and no generator: refused by name.
+    let p = vehicle_with(
+        "no-base",
+        Path::new(SHIPPED_PUNCH).canonicalize().unwrap().as_path(),
+        &[],
+    );
+    without_base(&p);
+    let e = load(&p).unwrap_err().to_string();
+    assert!(
+        e.contains("base") && e.contains("missing") && e.contains("base_from_gpwg"),
+        "{e}"
+    );
+}

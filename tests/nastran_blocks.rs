@@ -252,3 +252,71 @@ fn subcases_and_superelements_are_told_apart() {
     let e = parse_f06(&dup, "dup.f06").unwrap_err();
     assert!(e.to_string().contains("appears twice"), "{e}");
 }
+
+/// Point masses with products of inertia, about a basic origin and about a grid: the
+/// generator block read at every place of both vendors' f06 gives the directly summed
+/// mass, CG and inertia (print precision), and leaves the modes unchanged.
+#[test]
+fn grid_point_weight_generator_gives_the_summed_mass_properties_anywhere_in_the_file() {
+    let masses = [
+        (0.30, [-10.0, 0.5, 0.0]),
+        (0.25, [-60.0, 2.0, -1.0]),
+        (0.20, [-100.0, 0.0, 3.0]),
+        (0.10, [-30.0, -4.0, -1.5]),
+    ];
+    for (reference, ref_pos, wtmass) in [(0u64, [0.0; 3], 1.0), (12, [-40.0, 1.0, 0.5], 0.00259)] {
+        let (block, want) = fem::gpwg(reference, ref_pos, &masses, wtmass);
+        for (name, text) in clean_files().into_iter().filter(|f| f.0.ends_with(".f06")) {
+            let modes = read(parse(&name, &text));
+            for p in f06_places(&text) {
+                let t = insert(&text, &[(p, &block)]);
+                let got = parse_f06(&t, &name).unwrap();
+                assert_eq!(read(got.clone()), modes, "{name}: GPWG before line {p}");
+                let g = got.gpwg.expect("the block is read");
+                assert_eq!(g.reference_point, reference);
+                let close = |a: f64, b: f64, scale: f64| (a - b).abs() <= 2e-6 * scale;
+                assert!(
+                    close(g.mass * wtmass, want.mass, want.mass),
+                    "{name}: mass {}",
+                    g.mass
+                );
+                for k in 0..3 {
+                    assert!(
+                        close(g.cg_from_reference[k], want.cg[k], 100.0),
+                        "{name}: cg {:?} vs {:?}",
+                        g.cg_from_reference,
+                        want.cg
+                    );
+                }
+                let big = want
+                    .inertia_cg
+                    .iter()
+                    .flatten()
+                    .fold(0.0_f64, |a, x| a.max(x.abs()));
+                for a in 0..3 {
+                    for b in 0..3 {
+                        assert!(
+                            close(
+                                g.inertia_cg[a][b] * wtmass,
+                                want.inertia_cg[a][b],
+                                50.0 * big
+                            ),
+                            "{name}: J {:?} vs {:?}",
+                            g.inertia_cg,
+                            want.inertia_cg
+                        );
+                    }
+                }
+            }
+        }
+    }
+    // Not vacuous: the products of inertia are there, and a garbled I(S) is refused.
+    let (block, want) = fem::gpwg(0, [0.0; 3], &masses, 1.0);
+    assert!(want.inertia_cg[0][1].abs() > 1.0 && want.inertia_cg[0][2].abs() > 1.0);
+    let lines: Vec<&str> = block.lines().collect();
+    let is = lines.iter().position(|l| l.trim() == "I(S)").unwrap();
+    let garbled = block.replace(lines[is + 1], &lines[is + 1].replacen("E+0", "E+1", 1));
+    let text = clean_files()[1].1.clone() + &garbled;
+    let e = parse_f06(&text, "garbled.f06").unwrap_err();
+    assert!(e.to_string().contains("I(S)"), "{e}");
+}

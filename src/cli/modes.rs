@@ -37,6 +37,8 @@ pub struct ImportArgs {
 
 #[derive(serde::Serialize)]
 struct Blocks<'a> {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    base: Option<flexmc::schema::vehicle::BaseBody>,
     modes: &'a [flexmc::schema::vehicle::Mode],
     gridpoints: &'a [flexmc::schema::vehicle::Gridpoint],
 }
@@ -71,7 +73,10 @@ pub fn run(args: Args) -> Result<()> {
         s.mass_kg,
         if s.rigid_removed.is_empty() { "none".to_string() } else { ids(&s.rigid_removed) }
     );
+    // The map's base_from_gpwg is relative to the map, like gen_mass_file.
+    let base = flexmc::model::gpwg::base_of(&map.modal, &a.map)?.map(|(b, _)| b);
     let body = toml::to_string(&Blocks {
+        base,
         modes: &modes,
         gridpoints: &map.gridpoints,
     })?;

@@ -6,6 +6,7 @@ pub mod beam;
 pub mod condition;
 pub mod control;
 pub mod flight;
+pub mod gpwg;
 pub mod loops;
 pub mod modal;
 pub mod parts;

@@ -46,7 +46,7 @@ pub struct ModalSummary {
     pub mass_kg: f64,
 }
 
-fn punch_err(e: PunchError) -> InputError {
+pub(crate) fn punch_err(e: PunchError) -> InputError {
     InputError::Parse {
         path: e.path,
         line: e.line,
@@ -111,7 +111,7 @@ pub fn read_fem(path: &Path) -> Result<FemModes, InputError> {
 
 /// The signed-axis map of `axes`: row i of the result picks flexmc's axis i from FEM
 /// components.
-fn axis_map(axes: &[String; 3], c: Ctx) -> Result<[[f64; 3]; 3], InputError> {
+pub(crate) fn axis_map(axes: &[String; 3], c: Ctx) -> Result<[[f64; 3]; 3], InputError> {
     let mut r = [[0.0; 3]; 3];
     let mut used = [false; 3];
     for (i, a) in axes.iter().enumerate() {
@@ -491,7 +491,11 @@ fn select_modes(
 /// Fills the Φ/Ψ rows of every gridpoint naming a `fem_grid` from the kept modes
 /// (`scale`: each mode's normalization), in the vehicle's frame (`rot`) and metres.
 /// The FEM deck `bulk` names, read (with its origin checked).
-fn read_deck(m: &ModalRef, dir: &Path, c: Ctx) -> Result<Option<nastran::Bulk>, InputError> {
+pub(crate) fn read_deck(
+    m: &ModalRef,
+    dir: &Path,
+    c: Ctx,
+) -> Result<Option<nastran::Bulk>, InputError> {
     let Some(b) = &m.bulk else {
         return Ok(None);
     };

@@ -66,7 +66,10 @@ pub struct Vehicle {
 /// Reads a vehicle file (TOML, or JSON when the name ends in `.json`).
 pub fn load(path: impl AsRef<Path>) -> Result<Vehicle, VehicleError> {
     let path = path.as_ref();
-    Vehicle::new(load_definition(path)?, path.display().to_string())
+    let (def, _, notes) = load_definition_with_notes(path)?;
+    let mut v = Vehicle::new(def, path.display().to_string())?;
+    v.warnings.extend(notes);
+    Ok(v)
 }
 
 /// A vehicle file's definition with `[beam]` and `[modal]` resolved (not yet validated).
@@ -79,6 +82,16 @@ pub fn load_definition(path: &Path) -> Result<VehicleFile, VehicleError> {
 pub fn load_definition_and_beam(
     path: &Path,
 ) -> Result<(VehicleFile, Option<super::beam::BeamModes>), VehicleError> {
+    let (def, beam, _) = load_definition_with_notes(path)?;
+    Ok((def, beam))
+}
+
+/// [`load_definition_and_beam`] with the notes of the FEM import (a typed `[base]`
+/// differing from the FEM's grid point weight generator), which [`load`] keeps as
+/// warnings.
+fn load_definition_with_notes(
+    path: &Path,
+) -> Result<(VehicleFile, Option<super::beam::BeamModes>, Vec<String>), VehicleError> {
     let name = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| VehicleError::Io {
         path: name.clone(),
@@ -90,8 +103,13 @@ pub fn load_definition_and_beam(
         parse_toml(&text, &name)?
     };
     let beam = expand_beam(&mut def, path)?;
+    let modal = def.modal.clone();
     super::modal::expand_modal(&mut def, path)?;
-    Ok((def, beam))
+    let notes = match &modal {
+        Some(m) => super::gpwg::apply(&mut def, m, path)?,
+        None => Vec::new(),
+    };
+    Ok((def, beam, notes))
 }
 
 /// Resolves `[beam]`: solves the beam, writes its modes into `modes` and the shape
@@ -258,6 +276,13 @@ impl Vehicle {
         let grid = gridpoint_shapes(&c, &def, p)?;
 
         // Base body, effectors and slosh in the structural frame.
+        if crate::schema::vehicle::base_unset(&def.base) {
+            return Err(c.err(
+                "base",
+                "missing: give [base] (mass_kg, cm_m, inertia_kg_m2), or [modal] base_from_gpwg"
+                    .to_string(),
+            ));
+        }
         let m_v = c.positive("base.mass_kg", def.base.mass_kg)?;
         let cm_v = c.vec3("base.cm_m", &def.base.cm_m)?;
         let j_v = c.inertia("base.inertia_kg_m2", &def.base.inertia_kg_m2, false)?;

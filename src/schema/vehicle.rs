@@ -16,7 +16,9 @@ pub struct VehicleFile {
     #[serde(default)]
     /// Free text.
     pub description: String,
-    /// The base body's mass properties.
+    /// The base body's mass properties. With `[modal] base_from_gpwg` it may be left out:
+    /// the FEM's grid point weight generator gives it.
+    #[serde(default = "unset_base")]
     pub base: BaseBody,
     /// Structural gridpoints: location and mode-shape rows (Φ translation, Ψ rotation).
     #[serde(default)]
@@ -192,9 +194,17 @@ pub struct ModalRef {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bulk: Option<String>,
     /// Where the FEM's basic origin lies in the vehicle's structural frame, m (for
-    /// positions from `bulk`).
+    /// positions from `bulk` and the CM from `base_from_gpwg`).
     #[serde(default, skip_serializing_if = "is_zero3")]
     pub origin_m: [f64; 3],
+    /// An f06 with the grid point weight generator output (relative to this file): the
+    /// base body's mass, CM and inertia when `[base]` is left out, converted to the
+    /// vehicle's units and frame; with `[base]` given, a difference is a warning.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base_from_gpwg: Option<String>,
+    /// `PARAM,WTMASS` of the FEM run: the generator prints mass divided by it.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub gpwg_wtmass: f64,
 }
 
 /// The map file of `flexmc modes import`: a `[modal]` table and the gridpoints that
@@ -209,6 +219,22 @@ pub struct ModalMap {
     pub gridpoints: Vec<Gridpoint>,
 }
 
+/// A base body not given in the file (NaN mass: filled from the FEM or refused).
+fn unset_base() -> BaseBody {
+    BaseBody {
+        mass_kg: f64::NAN,
+        cm_m: [f64::NAN; 3],
+        inertia_kg_m2: [[f64::NAN; 3]; 3],
+    }
+}
+
+/// True for a `[base]` the file left out.
+pub fn base_unset(b: &BaseBody) -> bool {
+    b.mass_kg.is_nan()
+        && b.cm_m.iter().all(|x| x.is_nan())
+        && b.inertia_kg_m2.iter().flatten().all(|x| x.is_nan())
+}
+
 /// A position not given in the file (NaN: filled from the FEM deck or refused).
 fn unset_position() -> [f64; 3] {
     [f64::NAN; 3]
@@ -217,6 +243,10 @@ fn unset_position() -> [f64; 3] {
 /// True for a position the file left out.
 pub fn position_unset(p: &[f64; 3]) -> bool {
     p.iter().all(|x| x.is_nan())
+}
+
+fn is_one(v: &f64) -> bool {
+    *v == 1.0
 }
 
 fn is_zero3(v: &[f64; 3]) -> bool {

@@ -217,3 +217,118 @@ pub fn f06_as(
     }
     out
 }
+
+/// A rigid body of point masses as the grid point weight generator sees it: mass,
+/// CG relative to the reference point, and inertia about the CG (products with their
+/// tensor sign), all by direct sums over the points.
+pub struct RigidSums {
+    pub mass: f64,
+    pub cg: [f64; 3],
+    pub inertia_cg: [[f64; 3]; 3],
+}
+
+/// The grid point weight generator block of `masses` (mass, basic position) about
+/// the reference point `reference` at `ref_pos`, each printed mass divided by
+/// `wtmass`: MO = Σ m AᵀA with A = [1, −[d×]] the rigid-body motion of a point at d
+/// from the reference (u + θ × d), S = 1, the mass and CG per direction, I(S), I(Q)
+/// and Q = 1. Returns the text and the sums.
+pub fn gpwg(
+    reference: u64,
+    ref_pos: [f64; 3],
+    masses: &[(f64, [f64; 3])],
+    wtmass: f64,
+) -> (String, RigidSums) {
+    let mut mo = [[0.0; 6]; 6];
+    let (mut mt, mut first) = (0.0, [0.0; 3]);
+    for (m, r) in masses {
+        let d = [r[0] - ref_pos[0], r[1] - ref_pos[1], r[2] - ref_pos[2]];
+        // A: 3 × 6, u_point = A q.
+        let a = [
+            [1.0, 0.0, 0.0, 0.0, d[2], -d[1]],
+            [0.0, 1.0, 0.0, -d[2], 0.0, d[0]],
+            [0.0, 0.0, 1.0, d[1], -d[0], 0.0],
+        ];
+        for i in 0..6 {
+            for j in 0..6 {
+                mo[i][j] += m * (0..3).map(|k| a[k][i] * a[k][j]).sum::<f64>();
+            }
+        }
+        mt += m;
+        for k in 0..3 {
+            first[k] += m * d[k];
+        }
+    }
+    let cg = first.map(|x| x / mt);
+    let mut j = [[0.0; 3]; 3];
+    for (m, r) in masses {
+        let rho: [f64; 3] = std::array::from_fn(|k| r[k] - ref_pos[k] - cg[k]);
+        let rr: f64 = rho.iter().map(|x| x * x).sum();
+        for a in 0..3 {
+            for b in 0..3 {
+                j[a][b] += m * (if a == b { rr } else { 0.0 } - rho[a] * rho[b]);
+            }
+        }
+    }
+    let p = |x: f64| format!(" {:>13}", e13(x / wtmass));
+    let row = |v: &[f64]| {
+        format!(
+            "{:>22}*{} *\n",
+            "",
+            v.iter().map(|x| p(*x)).collect::<String>()
+        )
+    };
+    let mut s = format!(
+        "{:>27}O U T P U T   F R O M   G R I D   P O I N T   W E I G H T   G E N E R A T O R\n0{:>53}REFERENCE POINT = {reference:>8}\n{:>64}M O\n",
+        "", "", ""
+    );
+    for r in &mo {
+        s += &row(r);
+    }
+    s += &format!("{:>65}S\n", "");
+    let one = |i: usize| -> [f64; 3] { std::array::from_fn(|k| if k == i { wtmass } else { 0.0 }) };
+    for i in 0..3 {
+        s += &row(&one(i));
+    }
+    s += &format!("{:>31}DIRECTION\n{:>26}MASS AXIS SYSTEM (S)     MASS              X-C.G.        Y-C.G.        Z-C.G.\n", "", "");
+    for (i, n) in ["X", "Y", "Z"].iter().enumerate() {
+        let c: Vec<String> = (0..3)
+            .map(|k| e13(if k == i { 0.0 } else { cg[k] }))
+            .collect();
+        s += &format!(
+            "{:>34}{:>15}{:>18}{:>14}{:>14}\n",
+            n,
+            e13(mt / wtmass),
+            c[0],
+            c[1],
+            c[2]
+        );
+    }
+    s += &format!("{:>64}I(S)\n", "");
+    for r in &j {
+        s += &row(r);
+    }
+    s += &format!("{:>64}I(Q)\n", "");
+    for i in 0..3 {
+        let mut line = format!("{:>43}*", "");
+        for k in 0..3 {
+            line += &if k == i {
+                p(j[i][i])
+            } else {
+                format!(" {:>13}", "")
+            };
+        }
+        s += &(line + " *\n");
+    }
+    s += &format!("{:>65}Q\n", "");
+    for i in 0..3 {
+        s += &row(&one(i));
+    }
+    (
+        s,
+        RigidSums {
+            mass: mt,
+            cg,
+            inertia_cg: j,
+        },
+    )
+}

@@ -66,24 +66,7 @@ struct Reader<'a> {
 /// superelement its page header names. Generalized masses come from the eigenvalue
 /// table; eigenvectors without a table entry keep `gen_mass` empty.
 pub fn parse_f06(text: &str, path: &str) -> Result<FemModes, PunchError> {
-    let mut r = Reader {
-        src: Src { path },
-        out: FemModes::default(),
-        table: EigenTable::new(),
-        state: State::Other,
-        subcase: 0,
-        superelement: 0,
-        header_left: 0,
-        eigenvalue: None,
-        last: None,
-        gpwg: None,
-    };
-    for (k, raw) in text.lines().enumerate() {
-        r.line(k + 1, raw)?;
-    }
-    if let Some(g) = r.gpwg.take() {
-        r.out.gpwg = Some(g.finish(&r.src)?);
-    }
+    let r = read(text, path)?;
     let Reader {
         src,
         mut out,
@@ -106,6 +89,40 @@ pub fn parse_f06(text: &str, path: &str) -> Result<FemModes, PunchError> {
         }
     }
     Ok(out)
+}
+
+/// Reads every line into a [`Reader`].
+fn read<'a>(text: &str, path: &'a str) -> Result<Reader<'a>, PunchError> {
+    let mut r = Reader {
+        src: Src { path },
+        out: FemModes::default(),
+        table: EigenTable::new(),
+        state: State::Other,
+        subcase: 0,
+        superelement: 0,
+        header_left: 0,
+        eigenvalue: None,
+        last: None,
+        gpwg: None,
+    };
+    for (k, raw) in text.lines().enumerate() {
+        r.line(k + 1, raw)?;
+    }
+    if let Some(g) = r.gpwg.take() {
+        r.out.gpwg = Some(g.finish(&r.src)?);
+    }
+    Ok(r)
+}
+
+/// The grid point weight generator output of an f06 (any solution sequence).
+pub fn parse_gpwg(text: &str, path: &str) -> Result<Gpwg, PunchError> {
+    let r = read(text, path)?;
+    r.out.gpwg.ok_or_else(|| {
+        r.src.err(
+            0,
+            format!("no '{}' block (the run needs PARAM,GRDPNT)", gpwg::TITLE),
+        )
+    })
 }
 
 impl Reader<'_> {

@@ -12,7 +12,7 @@ mod neutral;
 mod punch;
 
 pub use bulk::{read_bulk, Bulk, BulkGrid, CoordSys};
-pub use f06::{parse_f06, Gpwg};
+pub use f06::{parse_f06, parse_gpwg, Gpwg};
 pub use neutral::read_neutral;
 pub use punch::parse_punch;
 

@@ -204,8 +204,9 @@ impl Parse {
                 }
             }
         }
-        // MO's lower-left block is m·[r×]: [r×] = [[0, −z, y], [z, 0, −x], [−y, x, 0]].
-        let r = [mo[5][4] / m, mo[3][5] / m, mo[4][3] / m];
+        // MO's lower-left block (rotation rows, translation columns) is m·[r×], with
+        // [r×] = [[0, −z, y], [z, 0, −x], [−y, x, 0]].
+        let r = [mo[5][1] / m, mo[3][2] / m, mo[4][0] / m];
         let cross = [[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]];
         let mut j = [[0.0; 3]; 3];
         for a in 0..3 {
