@@ -969,7 +969,11 @@ fn base_from_the_grid_point_weight_generator_is_the_fem_mass_in_the_vehicle_fram
     for k in 0..3 {
         let want = origin[k] + c_l * sign[k] * sums.cg[k];
         // Print precision: 7 digits of MO's first moments over 100 inches.
-        assert!((base.cm_m[k] - want).abs() <= 2e-6 * 100.0 * c_l, "cm {:?}", base.cm_m);
+        assert!(
+            (base.cm_m[k] - want).abs() <= 2e-6 * 100.0 * c_l,
+            "cm {:?}",
+            base.cm_m
+        );
     }
     let big = sums
         .inertia_cg
@@ -1030,4 +1034,142 @@ fn base_from_the_grid_point_weight_generator_is_the_fem_mass_in_the_vehicle_fram
         e.contains("base") && e.contains("missing") && e.contains("base_from_gpwg"),
         "{e}"
     );
+}
+
+const DECK_VEHICLE: &str = "dispersions/vehicles/fin-missile-fem-deck.toml";
+const SHIPPED_DECK: &str = "dispersions/vehicles/fem/fin-missile.bdf";
+const SHIPPED_F06: &str = "dispersions/vehicles/fem/fin-missile.f06";
+
+/// The FEM files of the shipped deck vehicle, as the independent writers make them:
+/// the bulk data (GRID cards of every FEM grid in small, large and free field, the
+/// gridpoints' in a CORD2R system) and the run's f06 (the modes, solver blocks around
+/// them, and the grid point weight generator of the beam vehicle's base body as six
+/// point masses: M/6 at CG ± a_i along each axis, a_i² from the principal inertias).
+fn shipped_deck_files() -> (String, String) {
+    let beam = parse_toml(
+        &std::fs::read_to_string(BEAM_VEHICLE).unwrap(),
+        BEAM_VEHICLE,
+    )
+    .unwrap();
+    let (_, grids) = grids();
+    // The FEM's basic origin at the nose, x aft.
+    let nose = grids.iter().map(|g| g.2[0]).fold(f64::MIN, f64::max);
+    let origin = [nose, 0.0, 0.0];
+    let fem_pos = |p: [f64; 3]| {
+        to_fem([p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]]).map(|v| v / INCH)
+    };
+    let mut deck =
+        String::from("SOL 103\nCEND\nTITLE = FIN MISSILE FREE-FREE NORMAL MODES\nBEGIN BULK\n");
+    deck += "$ the gridpoints' grids in system 5: basic turned 90 degrees about x\n";
+    deck += "CORD2R*                5               0              0.              0.\n*                     0.              0.              1.              0.\n*                     1.              0.              0.\n";
+    for (id, _, p) in &grids {
+        let x = fem_pos(*p);
+        if *id >= 200 {
+            // System 5: z along basic y, x along basic x, so local (x, −z, y).
+            let l = [x[0], -x[2], x[1]];
+            deck += &format!(
+                "GRID*   {id:>16}{:>16}{:>16.9E}{:>16.9E}\n*       {:>16.9E}\n",
+                5, l[0], l[1], l[2]
+            );
+        } else if id % 2 == 0 {
+            deck += &format!("GRID,{id},,{:.9E},{:.9E},{:.9E}\n", x[0], x[1], x[2]);
+        } else {
+            deck += &format!(
+                "GRID    {id:>8}        {:>8.4}{:>8}{:>8}\n",
+                x[0], "0.", "0."
+            );
+        }
+    }
+    deck += "ENDDATA\n";
+    let b = &beam.base;
+    let m = b.mass_kg / slinch();
+    let j = b.inertia_kg_m2;
+    let j_fem = [j[0][0], j[1][1], j[2][2]].map(|x| x / (slinch() * INCH * INCH));
+    let a2 = [
+        1.5 / m * (j_fem[1] + j_fem[2] - j_fem[0]),
+        1.5 / m * (j_fem[0] + j_fem[2] - j_fem[1]),
+        1.5 / m * (j_fem[0] + j_fem[1] - j_fem[2]),
+    ];
+    let c = fem_pos(b.cm_m);
+    let mut points = Vec::new();
+    for k in 0..3 {
+        for s in [-1.0, 1.0] {
+            let mut p = c;
+            p[k] += s * a2[k].sqrt();
+            points.push((m / 6.0, p));
+        }
+    }
+    let (block, _) = fem::gpwg(0, [0.0; 3], &points, 1.0);
+    let mut f06 = fem::f06(TITLE, &fem_modes(false), 8);
+    let at = f06
+        .find("                                              R E A L")
+        .unwrap();
+    f06.insert_str(at, &block);
+    f06.push_str(common::solver_blocks::F06_BLOCKS[3].1);
+    f06.push_str(common::solver_blocks::F06_BLOCKS[6].1);
+    (deck, f06)
+}
+
+/// The shipped deck vehicle (`fin-missile-fem-deck.toml`) leaves out `[base]` and every
+/// `position_m`: its base comes from the f06's grid point weight generator, its
+/// positions from the bulk data, and it is the typed-position FEM vehicle again (base
+/// to print precision, positions to 1e-9 m, model and margins to 1e-5).
+#[test]
+fn shipped_deck_vehicle_takes_base_and_positions_from_the_fem_files() {
+    let (deck, f06) = shipped_deck_files();
+    if std::env::var_os("FLEXMC_BLESS").is_some() {
+        std::fs::write(SHIPPED_DECK, &deck).unwrap();
+        std::fs::write(SHIPPED_F06, &f06).unwrap();
+    }
+    assert_eq!(
+        std::fs::read_to_string(SHIPPED_DECK).unwrap(),
+        deck,
+        "FLEXMC_BLESS=1 re-records it"
+    );
+    assert_eq!(
+        std::fs::read_to_string(SHIPPED_F06).unwrap(),
+        f06,
+        "FLEXMC_BLESS=1 re-records it"
+    );
+    let text = std::fs::read_to_string(DECK_VEHICLE).unwrap();
+    assert!(!text.contains("[base]") && !text.contains("position_m"));
+    let (d, typed) = (load(DECK_VEHICLE).unwrap(), load(FEM_VEHICLE).unwrap());
+    let (bd, bt) = (&d.definition().base, &typed.definition().base);
+    assert!(
+        (bd.mass_kg - bt.mass_kg).abs() <= 1e-6 * bt.mass_kg,
+        "{} vs {}",
+        bd.mass_kg,
+        bt.mass_kg
+    );
+    for k in 0..3 {
+        assert!(
+            (bd.cm_m[k] - bt.cm_m[k]).abs() <= 1e-6,
+            "{:?} vs {:?}",
+            bd.cm_m,
+            bt.cm_m
+        );
+        for l in 0..3 {
+            assert!(
+                (bd.inertia_kg_m2[k][l] - bt.inertia_kg_m2[k][l]).abs()
+                    <= 2e-6 * bt.inertia_kg_m2[1][1]
+            );
+        }
+    }
+    for (a, b) in d
+        .definition()
+        .gridpoints
+        .iter()
+        .zip(&typed.definition().gridpoints)
+    {
+        for k in 0..3 {
+            assert!(
+                (a.position_m[k] - b.position_m[k]).abs() <= 1e-9,
+                "{}",
+                a.name
+            );
+        }
+    }
+    let (df, ds, dl, dm) = differences(&d, &typed);
+    println!("deck vehicle: frequencies {df:.1e}, shapes {ds:.1e}, linear model {dl:.1e}, margins {dm:.1e}");
+    assert!(df <= 1e-6 && ds <= 1e-6 && dl <= 1e-5 && dm <= 1e-5);
 }
