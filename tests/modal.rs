@@ -1173,3 +1173,27 @@ fn shipped_deck_vehicle_takes_base_and_positions_from_the_fem_files() {
     println!("deck vehicle: frequencies {df:.1e}, shapes {ds:.1e}, linear model {dl:.1e}, margins {dm:.1e}");
     assert!(df <= 1e-6 && ds <= 1e-6 && dl <= 1e-5 && dm <= 1e-5);
 }
+
+/// OP2 binary output of the beam modes (inches and slinch, x aft, 4- and 8-byte words
+/// in both byte orders, other tables and a matrix around the modal ones): the same
+/// vehicle as the shipped punch file; MAX-normalized shapes take LAMA's generalized
+/// masses.
+#[test]
+fn op2_of_both_byte_orders_and_word_sizes_gives_the_punch_vehicle() {
+    let dir = common::scratch("modal", "op2-files");
+    let punch = load(FEM_VEHICLE).unwrap();
+    for (big, w) in [(false, 4), (true, 4), (false, 8), (true, 8)] {
+        let p = dir.join(format!("fin-{}-{w}.op2", if big { "be" } else { "le" }));
+        std::fs::write(&p, common::op2::file(&fem_modes(false), big, w)).unwrap();
+        let v = load(vehicle_with(&format!("op2-{big}-{w}"), &p, &[])).unwrap();
+        assert_same_vehicle(
+            &format!("op2, big endian {big}, {w}-byte words"),
+            &v,
+            &punch,
+        );
+    }
+    let p = dir.join("max.op2");
+    std::fs::write(&p, common::op2::file(&fem_modes(true), true, 4)).unwrap();
+    let v = load(vehicle_with("op2-max", &p, &[("normalization", "\"max\"")])).unwrap();
+    assert_same_vehicle("op2, MAX normalization, LAMA masses", &v, &punch);
+}

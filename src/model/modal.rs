@@ -97,11 +97,18 @@ pub fn read_fem(path: &Path) -> Result<FemModes, InputError> {
         "pch" | "punch" => nastran::parse_punch(&text()?, &shown).map_err(punch_err)?,
         "f06" => nastran::parse_f06(&text()?, &shown).map_err(punch_err)?,
         "csv" | "parquet" => nastran::read_neutral(path).map_err(punch_err)?,
+        "op2" => {
+            let bytes = std::fs::read(path).map_err(|source| InputError::Io {
+                path: shown.clone(),
+                source,
+            })?;
+            nastran::read_op2(&bytes, &shown).map_err(punch_err)?
+        }
         _ => {
             return Err(Ctx::new(&shown).err(
                 "modal.file",
                 format!(
-                    "'.{ext}': expected a punch file (.pch), printed output (.f06) or a neutral table (.csv, .parquet)"
+                    "'.{ext}': expected a punch file (.pch), printed output (.f06), OP2 binary output (.op2) or a neutral table (.csv, .parquet)"
                 ),
             ))
         }

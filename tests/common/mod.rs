@@ -3,6 +3,7 @@
 
 pub mod fem;
 pub mod linear;
+pub mod op2;
 pub mod solver_blocks;
 
 use flexmc::model::vehicle::*;

@@ -1,5 +1,5 @@
 //! FEM normal-mode output as data (formats: docs/nastran.md): NASTRAN SOL 103 punch
-//! files ([`parse_punch`]), printed output ([`parse_f06`], with the grid point weight
+//! files ([`parse_punch`]), OP2 binary output ([`read_op2`]), printed output ([`parse_f06`], with the grid point weight
 //! generator, [`Gpwg`]), grid positions from the bulk data ([`read_bulk`]), and the neutral
 //! modal table ([`read_neutral`]) for FEM tools other than NASTRAN. Each reader takes
 //! the modal tables and skips every other block a solver writes around them. This
@@ -9,11 +9,13 @@
 mod bulk;
 mod f06;
 mod neutral;
+mod op2;
 mod punch;
 
 pub use bulk::{read_bulk, Bulk, BulkGrid, CoordSys};
 pub use f06::{parse_f06, parse_gpwg, Gpwg};
 pub use neutral::read_neutral;
+pub use op2::read_op2;
 pub use punch::parse_punch;
 
 use std::collections::BTreeMap;
