@@ -189,6 +189,42 @@ fn a_thousand_random_insertions_never_change_the_modes() {
     }
 }
 
+/// The eigenvector title on a line of its own, before its `EIGENVALUE =` and
+/// `CYCLES =` lines: the same modes.
+#[test]
+fn eigenvector_titles_in_either_form_read_alike() {
+    let text = fem::f06_as(
+        Vendor::Simcenter,
+        "MODES OF THE STACK",
+        &modes(),
+        3,
+        1,
+        None,
+    );
+    let lines: Vec<&str> = text.lines().collect();
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < lines.len() {
+        if lines[i].trim_start().starts_with("EIGENVALUE =") {
+            let (ev, cy) = (lines[i], lines[i + 1]);
+            let at = cy.find("R E A L").unwrap();
+            out.push(format!("{:>45}{}", "", &cy[at..]));
+            out.push(ev.to_string());
+            out.push(cy[..at].trim_end().to_string());
+            i += 2;
+        } else {
+            out.push(lines[i].to_string());
+            i += 1;
+        }
+    }
+    let swapped = out.join("\n") + "\n";
+    assert_ne!(swapped, text);
+    assert_eq!(
+        read(parse("swapped.f06", &swapped)),
+        read(parse("simcenter.f06", &text))
+    );
+}
+
 #[test]
 fn a_fatal_message_anywhere_and_complex_output_are_refused_naming_the_line() {
     let text = fem::f06_as(Vendor::Msc, "MODES OF THE STACK", &modes(), 3, 1, None);

@@ -180,7 +180,12 @@ impl Reader<'_> {
                     self.state = State::Vectors { i, rows: rows + 1 };
                     return Ok(());
                 }
-                if rows == 0 && (f.is_empty() || t.starts_with("POINT ID")) {
+                // Before the first row: the table's own header lines, whichever order
+                // the vendor prints them in.
+                let header = t.starts_with("POINT ID")
+                    || t.starts_with("EIGENVALUE =")
+                    || t.starts_with("CYCLES =");
+                if rows == 0 && (f.is_empty() || header) {
                     return Ok(());
                 }
                 self.state = State::Other;
