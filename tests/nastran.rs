@@ -175,3 +175,37 @@ fn neutral_table_reads_the_same_modes_and_refuses_inconsistent_rows() {
     lines[3] = changed;
     bad(lines.join("\n"), "differ from its first row");
 }
+
+/// Wider value fields spread a grid's six values over more continuation records (two
+/// per record here, 16 significant digits): the same modes, to the digits printed.
+#[test]
+fn punch_records_with_wide_fields_spread_over_more_continuations_read_alike() {
+    let (text, modes) = sample();
+    let mut wide = String::new();
+    let mut it = text.lines().peekable();
+    while let Some(l) = it.next() {
+        let f: Vec<&str> = l[..72.min(l.len())].split_whitespace().collect();
+        if f.len() == 5 && f[1] == "G" {
+            let c: Vec<&str> = it.next().unwrap()[..72].split_whitespace().collect();
+            let v: Vec<f64> = f[2..]
+                .iter()
+                .chain(&c[1..])
+                .map(|x| x.parse().unwrap())
+                .collect();
+            let e = |x: f64| format!("{x:>24.15E}");
+            wide += &format!("{:>10}       G{}{}\n", f[0], e(v[0]), e(v[1]));
+            wide += &format!("-CONT-           {}{}\n", e(v[2]), e(v[3]));
+            wide += &format!("-CONT-           {}{}\n", e(v[4]), e(v[5]));
+        } else {
+            wide += l;
+            wide.push('\n');
+        }
+    }
+    let (a, b) = (
+        parse_punch(&text, "small.pch").unwrap(),
+        parse_punch(&wide, "wide.pch").unwrap(),
+    );
+    assert_eq!(a.modes.len(), modes.len());
+    assert_eq!(a.modes, b.modes);
+    assert_eq!(a.scalar_points_skipped, b.scalar_points_skipped);
+}

@@ -29,8 +29,8 @@ pub fn parse_punch(text: &str, path: &str) -> Result<FemModes, PunchError> {
     let mut subcase = 0u32;
     let mut block = Block::Unknown;
     let mut current: Option<FemMode> = None;
-    // A grid record waiting for its -CONT- record: (grid, T1..T3, its line).
-    let mut pending: Option<(u64, [f64; 3], usize)> = None;
+    // A grid record waiting for its -CONT- records: (grid, the values so far, its line).
+    let mut pending: Option<(u64, Vec<f64>, usize)> = None;
     for (k, raw) in text.lines().enumerate() {
         let line = k + 1;
         // Columns 73–80: the record sequence number.
@@ -40,8 +40,8 @@ pub fn parse_punch(text: &str, path: &str) -> Result<FemModes, PunchError> {
             continue;
         }
         if let Some(h) = rec.strip_prefix('$') {
-            if let Some((g, _, gl)) = pending.take() {
-                return Err(src.err(gl, format!("grid {g}: no -CONT- record with R1 R2 R3")));
+            if let Some(p) = pending.take() {
+                return Err(incomplete(&src, p));
             }
             punch_header(
                 &src,
@@ -68,13 +68,17 @@ pub fn parse_punch(text: &str, path: &str) -> Result<FemModes, PunchError> {
             ));
         };
         if f.first() == Some(&"-CONT-") {
-            punch_cont(&src, line, &f, pending.take(), mode)?;
+            pending = punch_cont(&src, line, &f, pending.take(), mode)?;
             continue;
         }
-        if let Some((g, _, gl)) = pending.take() {
-            return Err(src.err(gl, format!("grid {g}: no -CONT- record with R1 R2 R3")));
+        if let Some(p) = pending.take() {
+            return Err(incomplete(&src, p));
         }
         pending = punch_point(&src, line, &f, &mut out.scalar_points_skipped)?;
+        if pending.as_ref().is_some_and(|p| p.1.len() == 6) {
+            // All six on one record: nothing continues it.
+            pending = punch_cont(&src, line, &["-CONT-"], pending.take(), mode)?;
+        }
     }
     if let Some((g, _, gl)) = pending {
         return Err(src.err(
@@ -172,7 +176,7 @@ fn punch_point(
     line: usize,
     f: &[&str],
     scalars: &mut usize,
-) -> Result<Option<(u64, [f64; 3], usize)>, PunchError> {
+) -> Result<Option<(u64, Vec<f64>, usize)>, PunchError> {
     if f.len() < 2 {
         return Err(src.err(line, format!("unreadable record '{}'", f.join(" "))));
     }
@@ -181,18 +185,20 @@ fn punch_point(
         .map_err(|_| src.err(line, format!("'{}' is not a grid ID", f[0])))?;
     match f[1] {
         "G" => {
-            if f.len() != 5 {
+            // T1 T2 T3 in small field; the rest on -CONT- records.
+            if f.len() < 3 || f.len() > 8 {
                 return Err(src.err(
                     line,
                     format!("grid {id}: needs T1 T2 T3, got {} fields", f.len() - 2),
                 ));
             }
-            let t = [
-                src.num(f[2], line, "T1")?,
-                src.num(f[3], line, "T2")?,
-                src.num(f[4], line, "T3")?,
-            ];
-            Ok(Some((id, t, line)))
+            let names = ["T1", "T2", "T3", "R1", "R2", "R3"];
+            let v = f[2..]
+                .iter()
+                .zip(names)
+                .map(|(x, n)| src.num(x, line, n))
+                .collect::<Result<Vec<f64>, _>>()?;
+            Ok(Some((id, v, line)))
         }
         "S" => {
             *scalars += 1;
@@ -235,19 +241,33 @@ fn punch_eigenvalue(
     })
 }
 
-/// A punch `-CONT-` record: R1 R2 R3 of the grid record before it (`pending`: grid,
-/// translations, line), stored in `mode`.
+/// A grid whose values ended before its sixth.
+fn incomplete(src: &Src, (g, v, gl): (u64, Vec<f64>, usize)) -> PunchError {
+    src.err(
+        gl,
+        format!(
+            "grid {g}: {} of its 6 values (T1 T2 T3 R1 R2 R3): no -CONT- record with R1 R2 R3",
+            v.len()
+        ),
+    )
+}
+
+/// A punch `-CONT-` record: more values of the grid record before it (`pending`:
+/// grid, values so far, line); with all six, the grid is stored in `mode` and nothing
+/// is pending any more. Small field has R1 R2 R3 on one continuation; wider fields
+/// spread the six values over more records.
 fn punch_cont(
     src: &Src,
     line: usize,
     f: &[&str],
-    pending: Option<(u64, [f64; 3], usize)>,
+    pending: Option<(u64, Vec<f64>, usize)>,
     mode: &mut FemMode,
-) -> Result<(), PunchError> {
-    let Some((g, t, _)) = pending else {
+) -> Result<Option<(u64, Vec<f64>, usize)>, PunchError> {
+    let Some((g, mut v, gl)) = pending else {
         return Err(src.err(line, "-CONT- record without a grid record before it".into()));
     };
-    if f.len() != 4 {
+    let names = ["T1", "T2", "T3", "R1", "R2", "R3"];
+    if (f.len() < 2 && v.len() < 6) || v.len() + f.len() - 1 > 6 {
         return Err(src.err(
             line,
             format!(
@@ -256,20 +276,19 @@ fn punch_cont(
             ),
         ));
     }
-    let r = [
-        src.num(f[1], line, "R1")?,
-        src.num(f[2], line, "R2")?,
-        src.num(f[3], line, "R3")?,
-    ];
-    if mode
-        .grids
-        .insert(g, [t[0], t[1], t[2], r[0], r[1], r[2]])
-        .is_some()
-    {
+    for x in &f[1..] {
+        let n = names[v.len()];
+        v.push(src.num(x, line, n)?);
+    }
+    if v.len() < 6 {
+        return Ok(Some((g, v, gl)));
+    }
+    let row: [f64; 6] = v.try_into().expect("six values");
+    if mode.grids.insert(g, row).is_some() {
         return Err(src.err(
             line,
             format!("grid {g} appears twice in mode {}", mode.mode),
         ));
     }
-    Ok(())
+    Ok(None)
 }
