@@ -128,3 +128,31 @@ fn foreign_eigenvector_tables_and_non_op2_files_are_refused_naming_the_record() 
     let e = read_op2(&o.out, "lama-only.op2").unwrap_err();
     assert!(e.to_string().contains("no eigenvector table"), "{e}");
 }
+
+/// With OUGV1 (output systems) and BOUGV1 (basic) both in the file, BOUGV1's modes are
+/// read and marked as basic components (no output-system rotation from a deck).
+#[test]
+fn bougv1_in_basic_is_preferred_over_ougv1() {
+    let basic = modes();
+    let mut other = modes();
+    for m in &mut other {
+        for (_, v) in &mut m.grids {
+            v[0] += 1.0;
+        }
+    }
+    let mut o = Op2::new(false, 4);
+    o.header("XXXXXXXX");
+    let u = o.oug(&other, 1);
+    o.table("OUGV1", &u, 1000);
+    let b = o.oug(&basic, 1);
+    o.table("BOUGV1", &b, 1000);
+    o.end();
+    let got = read_op2(&o.out, "both.op2").unwrap();
+    assert!(got.in_basic);
+    assert_eq!(
+        got.modes[2].grids[&12][0],
+        basic[2].grids[1].1[0] as f32 as f64
+    );
+    let only = read_op2(&op2::file(&modes(), false, 4), "ougv1.op2").unwrap();
+    assert!(!only.in_basic);
+}

@@ -602,7 +602,7 @@ fn fill_gridpoints(
         let (mut phi, mut psi) = (vec![Vec::new(); 3], vec![Vec::new(); 3]);
         for (k, &i) in chosen.iter().enumerate() {
             let mut v = fem.modes[i].grids[&id];
-            if let Some((b, _)) = f.bulk {
+            if let (Some((b, _)), false) = (f.bulk, fem.in_basic) {
                 // Printed in the grid's output system CD: into basic first.
                 v = b
                     .to_basic_components(id, v)

@@ -71,6 +71,9 @@ pub struct FemModes {
     pub scalar_points_skipped: usize,
     /// The f06's grid point weight generator output, when it has one.
     pub gpwg: Option<Gpwg>,
+    /// Eigenvector components already in the basic system (OP2 `BOUGV1`), not in each
+    /// grid's output system.
+    pub in_basic: bool,
 }
 
 /// The file being read: its errors and its numbers.

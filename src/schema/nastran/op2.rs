@@ -199,7 +199,7 @@ pub fn read_op2(b: &[u8], path: &str) -> Result<FemModes, PunchError> {
                     .into(),
         });
     };
-    let mut modes = tables.swap_remove(i).1;
+    let (table, mut modes) = tables.swap_remove(i);
     for m in &mut modes {
         if let Some((gm, _)) = lama.get(&m.mode) {
             m.gen_mass = Some(*gm);
@@ -210,6 +210,7 @@ pub fn read_op2(b: &[u8], path: &str) -> Result<FemModes, PunchError> {
         modes,
         scalar_points_skipped: scalars,
         gpwg: None,
+        in_basic: table == "BOUGV1",
     })
 }
 
@@ -435,8 +436,8 @@ fn read_oug(
                         ));
                     }
                 }
-                // Scalar and extra points.
-                2 | 3 => *scalars += 1,
+                // Scalar, extra and Lagrange points.
+                2 | 3 | 7 => *scalars += 1,
                 t => {
                     return Err(refuse(
                         *drec,
