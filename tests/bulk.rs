@@ -138,6 +138,7 @@ fn bad_bulk_data_is_refused_naming_file_line_and_field() {
         ("INCLUDE 'missing.bdf'\n", "", &["missing.bdf", "cannot read"]),
         ("INCLUDE 'loop.bdf'\n", "INCLUDE 'bad.bdf'\n", &["nested more than 20"]),
         ("+       1.\n", "", &["bad.bdf:1", "continuation line before any card"]),
+        ("GRID           1       0     é5.      0.      0.\n", "", &["bad.bdf:1", "X1", "not a number"]),
     ];
     for (deck, other, want) in cases {
         std::fs::write(dir.join("bad.bdf"), deck).unwrap();

@@ -156,3 +156,37 @@ fn bougv1_in_basic_is_preferred_over_ougv1() {
     let only = read_op2(&op2::file(&modes(), false, 4), "ougv1.op2").unwrap();
     assert!(!only.in_basic);
 }
+
+/// Hostile bytes: 3,000 seeded mutations of a valid file (flipped bytes, cut and
+/// spliced ranges) never panic or hang; each either reads or is refused naming a
+/// record.
+#[test]
+fn mutated_files_are_read_or_refused_never_a_panic() {
+    use rand::{RngExt, SeedableRng};
+    let full = op2::file(&modes(), true, 8);
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0x0B2);
+    for _ in 0..3000 {
+        let mut b = full.clone();
+        match rng.random_range(0..3) {
+            0 => {
+                for _ in 0..rng.random_range(1..8) {
+                    let i = rng.random_range(0..b.len());
+                    b[i] = rng.random();
+                }
+            }
+            1 => {
+                let i = rng.random_range(0..b.len());
+                let j = rng.random_range(i..b.len());
+                b.drain(i..j);
+            }
+            _ => {
+                let i = rng.random_range(0..b.len());
+                let piece: Vec<u8> = full[rng.random_range(0..full.len() / 2)..][..64].to_vec();
+                b.splice(i..i, piece);
+            }
+        }
+        if let Err(e) = read_op2(&b, "m.op2") {
+            assert!(e.to_string().starts_with("m.op2:"), "{e}");
+        }
+    }
+}

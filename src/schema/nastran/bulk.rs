@@ -240,8 +240,12 @@ fn real(s: &str) -> Option<Result<f64, ()>> {
     let t = s.to_ascii_uppercase().replace('D', "E");
     let fixed = if t.contains('E') {
         t
-    } else if let Some(p) = t[1..].find(['+', '-']) {
-        format!("{}E{}", &t[..p + 1], &t[p + 1..])
+    } else if let Some((p, _)) = t
+        .char_indices()
+        .skip(1)
+        .find(|(_, c)| *c == '+' || *c == '-')
+    {
+        format!("{}E{}", &t[..p], &t[p..])
     } else {
         t
     };
