@@ -157,6 +157,31 @@ fn bougv1_in_basic_is_preferred_over_ougv1() {
     assert!(!only.in_basic);
 }
 
+/// Files without the tape header (written by `PARAM,POST,-2` in some versions) and
+/// with a Simcenter label read alike.
+#[test]
+fn files_with_another_label_or_no_header_read_alike() {
+    let want = read_op2(&op2::file(&modes(), true, 4), "msc.op2")
+        .unwrap()
+        .modes;
+    for header in [Some("NX2306"), None] {
+        let mut o = Op2::new(true, 4);
+        if let Some(l) = header {
+            o.header(l);
+        }
+        let l = o.lama(&modes());
+        o.table("LAMA", &l, 1000);
+        let u = o.oug(&modes(), 1);
+        o.table("OUGV1", &u, 37);
+        o.end();
+        assert_eq!(
+            read_op2(&o.out, "nx.op2").unwrap().modes,
+            want,
+            "{header:?}"
+        );
+    }
+}
+
 /// Hostile bytes: 3,000 seeded mutations of a valid file (flipped bytes, cut and
 /// spliced ranges) never panic or hang; each either reads or is refused naming a
 /// record.
