@@ -205,7 +205,9 @@ fn dump_tree(dir: &Path) -> String {
                 let text = std::fs::read_to_string(f).unwrap_or_default();
                 out.push_str(&format!("{}:\n", rel(f)));
                 for line in text.lines() {
-                    if line.contains("created") || line.contains("_unix") {
+                    // Creation times, and the content hashes of files that hold them.
+                    if line.contains("created") || line.contains("_unix") || line.contains("blake3")
+                    {
                         continue;
                     }
                     let line = line

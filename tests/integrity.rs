@@ -4,6 +4,7 @@
 //! `--force` writer, concurrent shards and concurrent copies of one run, SIGINT and
 //! SIGTERM — ends either in a dataset identical (every table, by value) to the
 //! uninterrupted run or in a clear refusal; nothing reports PASS on incomplete data.
+//! Any byte changed after a part was sealed is corrupt (the seeded test below).
 
 mod common;
 
@@ -71,12 +72,17 @@ fn assert_refused(dir: &Path) {
     for cmd in [vec!["check", d], vec!["summary", d], vec!["report", d]] {
         let (code, out, err) = flexmc(&cmd);
         assert_eq!(code, 2, "{cmd:?} on an incomplete dataset: {out}{err}");
-        assert!(err.contains("incomplete dataset"), "{cmd:?}: {err}");
-        // The command line says which option uses the complete chunks anyway.
-        assert!(
-            err.contains("(pass --allow-incomplete to use the "),
-            "{cmd:?}: {err}"
-        );
+        if err.contains("corrupt dataset") {
+            // Changed after it was written: no option reads it.
+            assert!(err.contains("the next `flexmc run`"), "{cmd:?}: {err}");
+        } else {
+            assert!(err.contains("incomplete dataset"), "{cmd:?}: {err}");
+            // The command line says which option uses the complete chunks anyway.
+            assert!(
+                err.contains("(pass --allow-incomplete to use the "),
+                "{cmd:?}: {err}"
+            );
+        }
         assert!(!out.contains("PASS"), "{cmd:?}: {out}");
     }
     let (code, out, _) = flexmc(&["status", d]);
@@ -159,8 +165,8 @@ fn damaged_then_repaired(name: &str, damage: impl Fn(&Path), refused: bool) {
         assert_eq!(tables(&out, &TABLES), want, "{name}: repaired exactly");
         assert_eq!(flexmc(&["status", o]).0, 0);
     } else {
-        // A stray file: reported, never read.
-        assert_eq!(code, 2, "status reports the stray file: {status}");
+        // A stray file: reported (a warning, not corruption), never read.
+        assert_eq!(code, 0, "status reports the stray file: {status}");
         assert!(status.contains("stray"), "{status}");
         let (code, check, err) = flexmc(&["check", o]);
         assert!(code == 0 || code == 1, "{err}");
@@ -404,4 +410,81 @@ fn library_errors_name_no_command_line_option() {
         })
     );
     assert_eq!(refusal(&RunError::EmptyChunks), None);
+}
+
+/// 1,000 seeded corruptions — one flipped byte, or an 8- or 256-byte run overwritten,
+/// at a random offset of a random part file (samples, margins, modes, or a seal): every
+/// one is corrupt for `status --verify` and refused by every reader (`Dataset::open`),
+/// none yields a verdict; a few of them through the command line too, where the next
+/// `run` restores the dataset exactly. Prints the verification speed.
+#[test]
+fn any_byte_changed_after_sealing_is_corrupt_and_the_next_run_repairs_it() {
+    use flexmc::dataset::integrity::Dataset;
+    use rand::{RngExt, SeedableRng};
+    let d = common::scratch("integrity", "seeded-corruption");
+    let s = common::greensite_study(&d, 40);
+    let s = s.to_str().unwrap();
+    let out = d.join("ds");
+    let o = out.to_str().unwrap();
+    assert_eq!(flexmc(&["run", s, "--out", o]).0, 0);
+    let want = tables(&out, &TABLES);
+    let mut files: Vec<PathBuf> = Vec::new();
+    for t in ["samples", "margins", "modes", "seals"] {
+        for e in std::fs::read_dir(out.join(t)).unwrap().flatten() {
+            files.push(e.path());
+        }
+    }
+    files.sort();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0x0C02_20F7);
+    let t0 = Instant::now();
+    let mut hashed = 0u64;
+    for case in 0..1000 {
+        let f = &files[rng.random_range(0..files.len())];
+        let orig = std::fs::read(f).unwrap();
+        let mut bad = orig.clone();
+        let len = [1usize, 8, 256][case % 3].min(bad.len());
+        let at = rng.random_range(0..=bad.len() - len);
+        for b in &mut bad[at..at + len] {
+            *b ^= rng.random_range(1..=255u8);
+        }
+        std::fs::write(f, &bad).unwrap();
+        let mut ds = Dataset::inspect(&out).unwrap();
+        hashed += ds.verify(None);
+        assert!(
+            !ds.corruption().is_empty(),
+            "case {case}: {} bytes at {at} of {} unnoticed",
+            len,
+            f.display()
+        );
+        let e = Dataset::open(&out, true).unwrap_err().to_string();
+        assert!(e.contains("corrupt dataset"), "case {case}: {e}");
+        if case % 200 == 0 {
+            // Through the command line: status --verify says corrupt, check gives no
+            // verdict, the next run recomputes the chunk exactly.
+            let (code, status, _) = flexmc(&["status", o, "--verify"]);
+            assert_eq!(code, 2, "{status}");
+            assert!(status.contains("status: corrupt"), "{status}");
+            let (code, check, err) = flexmc(&["check", o, "--allow-incomplete"]);
+            assert_eq!(code, 2, "{err}");
+            assert!(
+                !check.contains("PASS") && err.contains("corrupt dataset"),
+                "{check}{err}"
+            );
+            let (code, _, err) = flexmc(&["run", s, "--out", o]);
+            assert_eq!(code, 0, "case {case}: {err}");
+            assert_eq!(tables(&out, &TABLES), want, "case {case}: repaired exactly");
+            assert_eq!(flexmc(&["status", o, "--verify"]).0, 0);
+            // The repaired chunk has new part files: take the current bytes as pristine.
+            continue;
+        }
+        std::fs::write(f, &orig).unwrap();
+    }
+    let s_total = t0.elapsed().as_secs_f64();
+    println!(
+        "1000 corruptions detected; verification hashed {:.1} MB in {s_total:.2} s with the inspections ({:.0} MB/s)",
+        hashed as f64 / 1e6,
+        hashed as f64 / 1e6 / s_total
+    );
+    let (code, status, _) = flexmc(&["status", o, "--verify"]);
+    assert_eq!(code, 0, "{status}");
 }

@@ -119,10 +119,11 @@ fn open(d: &Path) -> flexmc::dataset::integrity::Dataset {
 
 fn synthetic(dir: &Path, pm: &[f64], rejected: &[u64], reqs: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(dir);
-    for t in ["samples", "margins", "modes"] {
+    for t in ["samples", "margins", "modes", "seals"] {
         std::fs::create_dir_all(dir.join(t)).unwrap();
     }
     let n = pm.len() as u64;
+    let mut seal = flexmc::dataset::seal::Seal::default();
     let study = format!("name = \"synthetic\"\nsamples = {n}\nseed = 1\n[[conditions]]\nvehicle = \"v.toml\"\n{reqs}");
     let manifest = serde_json::json!({
         "study_name": "synthetic", "study_hash": "0", "samples": n, "seed": 1, "chunk_samples": n + 1,
@@ -181,19 +182,29 @@ fn synthetic(dir: &Path, pm: &[f64], rejected: &[u64], reqs: &str) -> PathBuf {
             ),
         );
     stamp(&mut m, None);
-    m.write(&dir.join("margins").join(&part)).unwrap();
+    seal.parts.insert(
+        "margins".into(),
+        m.write(&dir.join("margins").join(&part)).unwrap(),
+    );
     let mut md = Table::new();
     md.col("sample_id", "", Values::U64(vec![]))
         .col("condition", "", Values::Str(vec![]))
         .col("loop", "", Values::Str(vec![]))
         .col("mode", "", Values::Str(vec![]));
     stamp(&mut md, None);
-    md.write(&dir.join("modes").join(&part)).unwrap();
+    seal.parts.insert(
+        "modes".into(),
+        md.write(&dir.join("modes").join(&part)).unwrap(),
+    );
     stamp(
         &mut s,
         Some(format!("margins={n_margins};modes=0;samples={}", ids.len())),
     );
-    s.write(&dir.join("samples").join(&part)).unwrap();
+    seal.parts.insert(
+        "samples".into(),
+        s.write(&dir.join("samples").join(&part)).unwrap(),
+    );
+    flexmc::dataset::seal::write(&flexmc::dataset::layout::seal_file(dir, 0, n), &seal).unwrap();
     dir.to_path_buf()
 }
 

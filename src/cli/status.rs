@@ -1,6 +1,7 @@
 //! `flexmc status`: what an overnight run's dataset holds, for the operator at a
 //! terminal: identity, chunks per table, sample statuses, live writers, rate and ETA.
-//! Exit 0 complete, 1 incomplete, 2 corrupt (bad chunks or foreign files).
+//! Exit 0 complete, 1 incomplete, 2 corrupt (a part or seal that changed after it was
+//! written; stray files are reported, not corrupt).
 
 use std::path::PathBuf;
 
@@ -12,10 +13,28 @@ use flexmc::dataset::integrity::{live_writers, ChunkState, Dataset};
 #[derive(clap::Args)]
 pub struct Args {
     pub dataset: PathBuf,
+    /// Read every byte of every part and compare its content hash with its seal (by
+    /// default: sizes of all parts, hashes of the samples parts status reads).
+    #[arg(long)]
+    pub verify: bool,
 }
 
 pub fn run(args: Args) -> Result<u8> {
-    let ds = Dataset::inspect(&args.dataset)?;
+    let mut ds = Dataset::inspect(&args.dataset)?;
+    let t0 = std::time::Instant::now();
+    let hashed = ds.verify(if args.verify {
+        None
+    } else {
+        Some(&["samples"])
+    });
+    if args.verify {
+        let s = t0.elapsed().as_secs_f64();
+        out!(
+            "verified: {:.1} MB of parts hashed in {s:.2} s ({:.0} MB/s)",
+            hashed as f64 / 1e6,
+            hashed as f64 / 1e6 / s.max(1e-9)
+        );
+    }
     let m = &ds.manifest;
     out!(
         "dataset {}: study '{}' (hash {}), {} samples + nominal, seed {}, chunks of {}, flexmc {}",
@@ -136,16 +155,7 @@ pub fn run(args: Args) -> Result<u8> {
             p.display()
         );
     }
-    let corrupt = !bad.is_empty()
-        || ds.stray.iter().any(|p| {
-            !p.to_string_lossy()
-                .ends_with(flexmc::dataset::layout::TMP_SUFFIX)
-        })
-        || [&ds.envelopes, &ds.margins_envelopes]
-            .iter()
-            .any(|s| {
-                matches!(s, Some(Err(e)) if *e != flexmc::dataset::integrity::DerivedProblem::NotWritten)
-            });
+    let corrupt = !ds.corruption().is_empty();
     let code = if corrupt {
         2
     } else if ds.is_complete() {

@@ -11,6 +11,7 @@ use arrow_array::RecordBatch;
 
 use super::layout::{self, CHUNK_TABLES, DERIVED, LOCKS, MANIFEST, PARTS_KEY, TMP_SUFFIX};
 use super::manifest::Manifest;
+use super::seal;
 
 #[derive(Debug, thiserror::Error)]
 /// Why a dataset cannot be read as asked.
@@ -34,6 +35,15 @@ pub enum IntegrityError {
         complete: u64,
         /// Samples in the dataset (N + 1 with the nominal).
         total: u64,
+    },
+    #[error("{dir}: corrupt dataset: {detail} (the next `flexmc run` of the dataset recomputes the chunks named)")]
+    /// A part or seal changed after it was written (or is not a regular file): no
+    /// reader uses such a dataset, complete chunks or not.
+    Corrupt {
+        /// The dataset directory.
+        dir: String,
+        /// The parts and why (first few).
+        detail: String,
     },
     #[error("{path}: {message}")]
     /// A part file could not be read.
@@ -173,59 +183,126 @@ fn check_meta(kv: &BTreeMap<String, String>, m: &Manifest, range: &str) -> Resul
     Ok(())
 }
 
-/// The state of chunk `first..=last` of dataset `dir` with identity `m`.
+/// The state of chunk `first..=last` of dataset `dir` with identity `m`: its seal
+/// (the completion record) read, every sealed part a regular file of the sealed size
+/// whose footer agrees with the identity and the seal's rows. Content hashes are
+/// checked by [`Dataset::verify`].
 pub fn chunk_state(dir: &Path, m: &Manifest, first: u64, last: u64) -> ChunkState {
     let name = layout::part_name(first, last);
     let range = format!("{first}-{last}");
-    let sp = dir.join("samples").join(&name);
-    if !sp.exists() {
+    let seal_path = layout::seal_file(dir, first, last);
+    if std::fs::symlink_metadata(&seal_path).is_err() {
+        // Never written, or its writer died before sealing it.
         return ChunkState::Missing;
     }
     let bad = |p: &Path, r: String| ChunkState::Bad(format!("{}: {r}", p.display()));
-    let (rows, kv) = match footer(&sp) {
-        Ok(x) => x,
-        Err(e) => return bad(&sp, e.to_string()),
+    let seal = match seal::read_seal(&seal_path) {
+        Ok(s) => s,
+        Err(e) => return bad(&seal_path, e),
     };
-    if let Err(e) = check_meta(&kv, m, &range) {
-        return bad(&sp, e.to_string());
+    if !seal.parts.contains_key("samples") {
+        return bad(&seal_path, "seals no samples part".into());
     }
-    if rows != last - first + 1 {
-        return bad(
-            &sp,
-            format!("{rows} rows, the chunk has {}", last - first + 1),
-        );
-    }
-    let Some(parts) = kv.get(PARTS_KEY) else {
-        return bad(&sp, format!("metadata has no {PARTS_KEY}"));
-    };
-    let mut out = BTreeMap::new();
-    for item in parts.split(';').filter(|s| !s.is_empty()) {
-        let Some((t, n)) = item.split_once('=') else {
-            return bad(&sp, format!("bad {PARTS_KEY} entry '{item}'"));
-        };
-        let Ok(n) = n.parse::<u64>() else {
-            return bad(&sp, format!("bad {PARTS_KEY} entry '{item}'"));
-        };
-        if !CHUNK_TABLES.contains(&t) {
-            return bad(&sp, format!("{PARTS_KEY} names an unknown table '{t}'"));
+    let mut listed = BTreeMap::new();
+    for (t, part) in &seal.parts {
+        if !CHUNK_TABLES.contains(&t.as_str()) {
+            return bad(&seal_path, format!("seals an unknown table '{t}'"));
         }
-        if t != "samples" {
-            let p = dir.join(t).join(&name);
-            match footer(&p) {
-                Err(e) => return bad(&p, e.to_string()),
-                Ok((r, kv)) => {
-                    if let Err(e) = check_meta(&kv, m, &range) {
-                        return bad(&p, e.to_string());
-                    }
-                    if r != n {
-                        return bad(&p, format!("{r} rows, the chunk's samples part says {n}"));
-                    }
-                }
+        let p = dir.join(t).join(&name);
+        if let Err(e) = seal::check_part(&p, part, false) {
+            return bad(&p, e);
+        }
+        let (rows, kv) = match footer(&p) {
+            Ok(x) => x,
+            Err(e) => return bad(&p, e.to_string()),
+        };
+        if let Err(e) = check_meta(&kv, m, &range) {
+            return bad(&p, e.to_string());
+        }
+        if rows != part.rows {
+            return bad(&p, format!("{rows} rows, its seal says {}", part.rows));
+        }
+        if t == "samples" {
+            if rows != last - first + 1 {
+                return bad(
+                    &p,
+                    format!("{rows} rows, the chunk has {}", last - first + 1),
+                );
+            }
+            match kv.get(PARTS_KEY) {
+                Some(v) => listed = parse_parts(v),
+                None => return bad(&p, format!("metadata has no {PARTS_KEY}")),
             }
         }
-        out.insert(t.to_string(), n);
     }
-    ChunkState::Complete(out)
+    let sealed: BTreeMap<String, u64> = seal
+        .parts
+        .iter()
+        .map(|(t, p)| (t.clone(), p.rows))
+        .collect();
+    if listed != sealed {
+        return bad(
+            &seal_path,
+            format!("seals {sealed:?}, the samples part lists {listed:?}"),
+        );
+    }
+    ChunkState::Complete(sealed)
+}
+
+/// [`chunk_state`] with every part's content hash checked too (what a writer deciding
+/// whether to recompute a chunk needs).
+pub fn verified_chunk_state(dir: &Path, m: &Manifest, first: u64, last: u64) -> ChunkState {
+    let state = chunk_state(dir, m, first, last);
+    if !matches!(state, ChunkState::Complete(_)) {
+        return state;
+    }
+    let sp = layout::seal_file(dir, first, last);
+    let s = match seal::read_seal(&sp) {
+        Ok(s) => s,
+        Err(e) => return ChunkState::Bad(format!("{}: {e}", sp.display())),
+    };
+    for (t, part) in &s.parts {
+        let p = dir.join(t).join(layout::part_name(first, last));
+        if let Err(e) = seal::check_part(&p, part, true) {
+            return ChunkState::Bad(format!("{}: {e}", p.display()));
+        }
+    }
+    state
+}
+
+/// A samples part's `chunk_parts` entry as table → rows (malformed entries dropped, so
+/// the comparison with the seal fails).
+fn parse_parts(v: &str) -> BTreeMap<String, u64> {
+    v.split(';')
+        .filter_map(|item| {
+            let (t, n) = item.split_once('=')?;
+            Some((t.to_string(), n.parse().ok()?))
+        })
+        .collect()
+}
+
+/// The state of derived table `name` (sealed like a chunk), checked as in
+/// [`chunk_state`].
+fn derived_state(dir: &Path, m: &Manifest, name: &str) -> Result<(), DerivedProblem> {
+    let p = layout::derived_file(dir, name);
+    let seal_path = layout::derived_seal(dir, name);
+    if std::fs::symlink_metadata(&seal_path).is_err() {
+        return Err(DerivedProblem::NotWritten);
+    }
+    let bad = |path: &Path, problem| DerivedProblem::Bad {
+        path: path.to_path_buf(),
+        problem,
+    };
+    let s = seal::read_seal(&seal_path).map_err(|e| bad(&seal_path, PartProblem::Open(e)))?;
+    let part = s.parts.get(name).ok_or_else(|| {
+        bad(
+            &seal_path,
+            PartProblem::Open(format!("seals no {name} part")),
+        )
+    })?;
+    seal::check_part(&p, part, false).map_err(|e| bad(&p, PartProblem::Open(e)))?;
+    let (_, kv) = footer(&p).map_err(|e| bad(&p, e))?;
+    check_meta(&kv, m, &format!("0-{}", m.samples)).map_err(|e| bad(&p, e))
 }
 
 /// Reads `dir/dataset.json`.
@@ -235,6 +312,7 @@ pub fn read_manifest(dir: &Path) -> Result<Manifest, IntegrityError> {
         path: mp.display().to_string(),
         reason,
     };
+    seal::regular_file(&mp).map_err(|e| err(format!("{e} (not a flexmc dataset?)")))?;
     let text =
         std::fs::read_to_string(&mp).map_err(|e| err(format!("{e} (not a flexmc dataset?)")))?;
     serde_json::from_str(&text).map_err(|e| err(format!("not a flexmc dataset manifest: {e}")))
@@ -252,18 +330,11 @@ impl Dataset {
             })
             .collect();
         let derived = |name: &str| {
-            manifest.tables.iter().any(|t| t == name).then(|| {
-                let p = layout::derived_file(dir, name);
-                if !p.exists() {
-                    return Err(DerivedProblem::NotWritten);
-                }
-                let bad = |problem| DerivedProblem::Bad {
-                    path: p.clone(),
-                    problem,
-                };
-                let (_, kv) = footer(&p).map_err(bad)?;
-                check_meta(&kv, &manifest, &format!("0-{}", manifest.samples)).map_err(bad)
-            })
+            manifest
+                .tables
+                .iter()
+                .any(|t| t == name)
+                .then(|| derived_state(dir, &manifest, name))
         };
         let envelopes = derived(layout::ENVELOPES);
         let margins_envelopes = derived(layout::MARGINS_ENVELOPES);
@@ -303,6 +374,10 @@ impl Dataset {
             if name == MANIFEST || name == LOCKS || layout::SIDE_OUTPUTS.contains(&name.as_str()) {
                 continue;
             }
+            if name == layout::SEALS && p.is_dir() {
+                out.extend(self.stray_seals(&p));
+                continue;
+            }
             let is_table =
                 CHUNK_TABLES.contains(&name.as_str()) || DERIVED.contains(&name.as_str());
             if !(is_table && p.is_dir()) {
@@ -326,6 +401,29 @@ impl Dataset {
         }
         out.sort();
         out
+    }
+
+    /// Files in `seals/` that are no chunk's or derived table's seal (or its
+    /// temporary).
+    fn stray_seals(&self, seals: &Path) -> Vec<PathBuf> {
+        let mut known: std::collections::BTreeSet<PathBuf> = self
+            .chunks
+            .iter()
+            .map(|c| layout::seal_file(&self.dir, c.first, c.last))
+            .collect();
+        known.extend(DERIVED.iter().map(|d| layout::derived_seal(&self.dir, d)));
+        let Ok(rd) = std::fs::read_dir(seals) else {
+            return Vec::new();
+        };
+        rd.flatten()
+            .map(|f| f.path())
+            .filter(|fp| {
+                let base = fp
+                    .to_str()
+                    .map(|s| PathBuf::from(s.strip_suffix(TMP_SUFFIX).unwrap_or(s)));
+                !base.is_some_and(|b| known.contains(&b))
+            })
+            .collect()
     }
 
     fn is_pending_part(&self, file: &str) -> bool {
@@ -376,9 +474,27 @@ impl Dataset {
         out
     }
 
-    /// Opens a dataset for reading: refuses an incomplete one unless `allow_incomplete`.
+    /// Opens a dataset for reading: every sealed part's content hash checked; refuses
+    /// a corrupt one always, an incomplete one unless `allow_incomplete`.
     pub fn open(dir: &Path, allow_incomplete: bool) -> Result<Dataset, IntegrityError> {
-        let ds = Dataset::inspect(dir)?;
+        let mut ds = Dataset::inspect(dir)?;
+        ds.verify(None);
+        let corrupt = ds.corruption();
+        if !corrupt.is_empty() {
+            let mut detail = corrupt
+                .iter()
+                .take(4)
+                .cloned()
+                .collect::<Vec<_>>()
+                .join("; ");
+            if corrupt.len() > 4 {
+                detail.push_str(&format!("; and {} more", corrupt.len() - 4));
+            }
+            return Err(IntegrityError::Corrupt {
+                dir: dir.display().to_string(),
+                detail,
+            });
+        }
         if !ds.is_complete() && !allow_incomplete {
             let p = ds.problems();
             let mut detail = p.iter().take(4).cloned().collect::<Vec<_>>().join("; ");
@@ -394,6 +510,79 @@ impl Dataset {
             });
         }
         Ok(ds)
+    }
+
+    /// Reads every byte of the sealed parts of `tables` (all when `None`) in complete
+    /// chunks and derived tables and compares each hash with its seal: a part that
+    /// differs makes its chunk bad (corrupt). Returns the bytes hashed.
+    pub fn verify(&mut self, tables: Option<&[&str]>) -> u64 {
+        let wanted = |t: &str| tables.is_none_or(|ts| ts.contains(&t));
+        let mut bytes = 0;
+        for c in &mut self.chunks {
+            if !matches!(c.state, ChunkState::Complete(_)) {
+                continue;
+            }
+            let sp = layout::seal_file(&self.dir, c.first, c.last);
+            let Ok(s) = seal::read_seal(&sp) else {
+                c.state =
+                    ChunkState::Bad(format!("{}: seal changed while it was read", sp.display()));
+                continue;
+            };
+            for (t, part) in s.parts.iter().filter(|(t, _)| wanted(t)) {
+                let p = self.dir.join(t).join(layout::part_name(c.first, c.last));
+                if let Err(e) = seal::check_part(&p, part, true) {
+                    c.state = ChunkState::Bad(format!("{}: {e}", p.display()));
+                    break;
+                }
+                bytes += part.bytes;
+            }
+        }
+        for (name, state) in [
+            (layout::ENVELOPES, &mut self.envelopes),
+            (layout::MARGINS_ENVELOPES, &mut self.margins_envelopes),
+        ] {
+            if !matches!(state, Some(Ok(()))) || !wanted(name) {
+                continue;
+            }
+            let p = layout::derived_file(&self.dir, name);
+            let part = seal::read_seal(&layout::derived_seal(&self.dir, name))
+                .map_err(PartProblem::Open)
+                .and_then(|s| {
+                    s.parts
+                        .get(name)
+                        .cloned()
+                        .ok_or(PartProblem::Open("no part".into()))
+                });
+            let checked = part.and_then(|part| {
+                bytes += part.bytes;
+                seal::check_part(&p, &part, true).map_err(PartProblem::Open)
+            });
+            if let Err(problem) = checked {
+                *state = Some(Err(DerivedProblem::Bad { path: p, problem }));
+            }
+        }
+        bytes
+    }
+
+    /// What is corrupt: bad chunks and derived tables present but wrong.
+    pub fn corruption(&self) -> Vec<String> {
+        let mut out: Vec<String> = self
+            .chunks
+            .iter()
+            .filter_map(|c| match &c.state {
+                ChunkState::Bad(why) => Some(format!("samples {}-{}: {why}", c.first, c.last)),
+                _ => None,
+            })
+            .collect();
+        for (name, state) in [
+            ("envelopes", &self.envelopes),
+            ("margins_envelopes", &self.margins_envelopes),
+        ] {
+            if let Some(Err(e @ DerivedProblem::Bad { .. })) = state {
+                out.push(format!("{name}: {e}"));
+            }
+        }
+        out
     }
 
     /// A line for every output of a dataset read incomplete: "N of M samples".

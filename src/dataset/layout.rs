@@ -1,12 +1,14 @@
 //! Where everything of a dataset directory lives: `dataset.json`, one directory per
-//! table with one part file per chunk of consecutive samples, the envelopes file, and
-//! `locks/` (the advisory locks of live writers). Writers, readers and `status` all
+//! table with one part file per chunk of consecutive samples, the envelopes file,
+//! `seals/` (each chunk's and derived table's content hashes, the completion record),
+//! and `locks/` (the advisory locks of live writers). Writers, readers and `status` all
 //! name files through here, so a file that is not on this map is a stray.
 
 use std::path::{Path, PathBuf};
 
 /// The per-chunk tables, in the order a chunk's parts are written (`samples` last: its
-/// part marks the chunk complete and lists its siblings' row counts).
+/// part lists its siblings' row counts; the chunk's seal, written after all of them,
+/// marks it complete).
 pub const CHUNK_TABLES: [&str; 4] = ["margins", "modes", "time_histories", "samples"];
 
 /// The dataset-wide envelopes table's directory.
@@ -17,6 +19,20 @@ pub const MANIFEST: &str = "dataset.json";
 
 /// The lock directory.
 pub const LOCKS: &str = "locks";
+
+/// The seal directory.
+pub const SEALS: &str = "seals";
+
+/// The seal of chunk `first..=last`: every part's rows, size and content hash.
+pub fn seal_file(dir: &Path, first: u64, last: u64) -> PathBuf {
+    dir.join(SEALS)
+        .join(format!("part-{first:09}-{last:09}.json"))
+}
+
+/// The seal of a derived table (`name` one of [`DERIVED`]).
+pub fn derived_seal(dir: &Path, name: &str) -> PathBuf {
+    dir.join(SEALS).join(format!("{name}.seal"))
+}
 
 /// flexmc outputs that live in a dataset directory but are not part of the dataset
 /// (`flexmc rerun`'s default directory, `flexmc report`'s page).

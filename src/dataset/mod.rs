@@ -6,5 +6,6 @@ pub mod integrity;
 pub mod layout;
 pub mod manifest;
 pub mod run;
+pub mod seal;
 pub mod table;
 pub mod tables;

@@ -197,8 +197,9 @@ impl Table {
         RecordBatch::try_new(schema, arrays)
     }
 
-    /// Writes the table to `path` (zstd level 1).
-    pub fn write(&self, path: &Path) -> Result<(), OutputError> {
+    /// Writes the table to `path` (zstd level 1); returns its seal (rows, bytes and
+    /// the content hash of the file as written).
+    pub fn write(&self, path: &Path) -> Result<crate::dataset::seal::PartSeal, OutputError> {
         let name = path.display().to_string();
         let perr = |m: String| OutputError::Parquet {
             path: name.clone(),
@@ -233,24 +234,32 @@ impl Table {
         };
         let file = std::fs::File::create(&tmp).map_err(io)?;
         let result = (|| {
-            let mut w = ArrowWriter::try_new(file, batch.schema(), Some(props))
+            let hashing = crate::dataset::seal::HashingWriter::new(file);
+            let mut w = ArrowWriter::try_new(hashing, batch.schema(), Some(props))
                 .map_err(|e| e.to_string())?;
             w.write(&batch).map_err(|e| e.to_string())?;
             // Durable before the rename makes it visible: a crash never leaves a
             // complete-looking name over incomplete data.
-            let file = w.into_inner().map_err(|e| e.to_string())?;
+            let (file, bytes, blake3) = w.into_inner().map_err(|e| e.to_string())?.finish();
             file.sync_all().map_err(|e| e.to_string())?;
-            Ok::<(), String>(())
+            Ok::<_, String>(crate::dataset::seal::PartSeal {
+                rows: batch.num_rows() as u64,
+                bytes,
+                blake3,
+            })
         })();
-        if let Err(m) = result {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(perr(m));
-        }
+        let seal = match result {
+            Ok(s) => s,
+            Err(m) => {
+                let _ = std::fs::remove_file(&tmp);
+                return Err(perr(m));
+            }
+        };
         std::fs::rename(&tmp, path).map_err(io)?;
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             crate::dataset::layout::sync_dir(dir).map_err(io)?;
         }
-        Ok(())
+        Ok(seal)
     }
 }
 

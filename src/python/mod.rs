@@ -547,7 +547,8 @@ impl Study {
 }
 
 /// The record batches of one dataset table (`margins`, `samples`, `modes`,
-/// `histories`, …), read from its part files in order.
+/// `histories`, …), read from its complete chunks' part files in order, after every
+/// part's content hash is checked.
 #[pyfunction]
 #[pyo3(signature = (dataset, table, allow_incomplete=false))]
 fn read_table(
@@ -566,7 +567,14 @@ fn read_table(
                 dataset.display()
             )));
         }
-        crate::dataset::table::read_parts(&dir).map_err(err)
+        // Only what the dataset vouches for: the complete chunks' sealed parts (never
+        // a stray or an unfinished file), or the derived table's one file.
+        if crate::dataset::layout::DERIVED.contains(&table) {
+            crate::dataset::table::read_file(&crate::dataset::layout::derived_file(&ds.dir, table))
+                .map_err(err)
+        } else {
+            ds.read_table(table).map_err(err)
+        }
     })?;
     batches(py, &b)
 }

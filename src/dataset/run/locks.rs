@@ -140,7 +140,11 @@ pub(super) fn join_or_create(
             if mpath.exists() {
                 std::fs::remove_file(&mpath).map_err(io(&mpath))?;
             }
-            for t in CHUNK_TABLES.iter().chain(&layout::DERIVED) {
+            for t in CHUNK_TABLES
+                .iter()
+                .chain(&layout::DERIVED)
+                .chain(&[layout::SEALS])
+            {
                 let d = out.join(t);
                 if d.exists() {
                     std::fs::remove_dir_all(&d).map_err(io(&d))?;
@@ -149,7 +153,7 @@ pub(super) fn join_or_create(
             writers.unlock().map_err(io(&wpath))?;
         }
         write_manifest(out, m)?;
-        for t in &m.tables {
+        for t in m.tables.iter().map(String::as_str).chain([layout::SEALS]) {
             let d = out.join(t);
             std::fs::create_dir_all(&d).map_err(io(&d))?;
         }

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
-use crate::dataset::integrity::{chunk_state, ChunkState, IntegrityError};
+use crate::dataset::integrity::{chunk_state, verified_chunk_state, ChunkState, IntegrityError};
 use crate::dataset::layout::{self, CHUNK_TABLES, LOCKS, MANIFEST, PARTS_KEY};
 use crate::dataset::table::{Table, Values};
 use crate::dataset::tables::{margins_table, modes_table, time_history_table};
@@ -492,7 +492,24 @@ fn write_envelopes(out: &Path, m: &Manifest) -> Result<bool, RunError> {
     let lpath = layout::envelopes_lock(out);
     let mut lock = lock_file(&lpath)?;
     lock.lock().map_err(io(&lpath))?;
-    let ds = crate::dataset::integrity::Dataset::inspect(out)?;
+    let mut ds = crate::dataset::integrity::Dataset::inspect(out)?;
+    // The envelopes are computed from the parts: their content is checked first, and
+    // derived files that changed after their seal are rewritten.
+    ds.verify(None);
+    let corrupt: Vec<String> = ds
+        .chunks
+        .iter()
+        .filter_map(|c| match &c.state {
+            ChunkState::Bad(why) => Some(why.clone()),
+            _ => None,
+        })
+        .collect();
+    if !corrupt.is_empty() {
+        return Err(RunError::Integrity(IntegrityError::Corrupt {
+            dir: out.display().to_string(),
+            detail: corrupt.join("; "),
+        }));
+    }
     let mut wrote = false;
     for (name, state) in [
         (layout::ENVELOPES, &ds.envelopes),
@@ -524,7 +541,10 @@ fn write_envelopes(out: &Path, m: &Manifest) -> Result<bool, RunError> {
             .meta("master_seed", m.seed.to_string())
             .meta("sample_range", format!("0-{}", m.samples))
             .meta("samples_total", m.samples.to_string());
-        env.write(&layout::derived_file(out, name))?;
+        let part = env.write(&layout::derived_file(out, name))?;
+        let mut seal = crate::dataset::seal::Seal::default();
+        seal.parts.insert(name.to_string(), part);
+        sink::write_seal(&layout::derived_seal(out, name), &seal)?;
         wrote = true;
     }
     Ok(wrote)

@@ -3,8 +3,8 @@
 //! through per-chunk locks), and the rows each table gets.
 
 use super::{
-    chunk_state, io, layout, lock_file, margins_table, modes_table, note_holder,
-    time_history_table, ChunkState, File, Manifest, Mutex, Path, PathBuf, RunError, SampleResult,
+    io, layout, lock_file, margins_table, modes_table, note_holder, time_history_table,
+    verified_chunk_state, ChunkState, File, Manifest, Mutex, Path, PathBuf, RunError, SampleResult,
     Table, Values, CHUNK_TABLES, PARTS_KEY,
 };
 
@@ -244,12 +244,19 @@ impl Sink for ParquetSink {
                 Err(std::fs::TryLockError::Error(e)) => return Err(io(&lpath)(e)),
             }
         }
-        let repaired = match chunk_state(&self.out, &self.manifest, first, last) {
+        let repaired = match verified_chunk_state(&self.out, &self.manifest, first, last) {
             ChunkState::Complete(_) => return Ok(ClaimOutcome::Done),
             ChunkState::Missing => false,
             ChunkState::Bad(_) => true,
         };
-        // Whatever a dead writer left of this chunk goes, the completion marker first.
+        // Whatever a dead writer (or a corruption) left of this chunk goes, the
+        // completion record first.
+        let seal = layout::seal_file(&self.out, first, last);
+        for f in [layout::tmp_of(&seal), seal.clone()] {
+            if std::fs::symlink_metadata(&f).is_ok() {
+                std::fs::remove_file(&f).map_err(io(&f))?;
+            }
+        }
         let name = layout::part_name(first, last);
         for t in CHUNK_TABLES.iter().rev() {
             let p = self.out.join(t).join(&name);
@@ -281,6 +288,7 @@ impl Sink for ParquetSink {
         let name = layout::part_name(first, last);
         let m = &self.manifest;
         let mut parts = Vec::new();
+        let mut seal = crate::dataset::seal::Seal::default();
         // samples last: its part file marks the chunk complete.
         for (t, table) in [
             ("margins", margins),
@@ -302,8 +310,15 @@ impl Sink for ParquetSink {
             if t == "samples" {
                 table.meta(PARTS_KEY, parts.join(";"));
             }
-            table.write(&self.out.join(t).join(&name))?;
+            let p = table.write(&self.out.join(t).join(&name))?;
+            seal.parts.insert(t.to_string(), p);
         }
-        Ok(())
+        // Last: the seal, the chunk's completion record.
+        write_seal(&layout::seal_file(&self.out, first, last), &seal)
     }
+}
+
+/// Writes a seal atomically and durably.
+pub(crate) fn write_seal(path: &Path, seal: &crate::dataset::seal::Seal) -> Result<(), RunError> {
+    crate::dataset::seal::write(path, seal).map_err(io(path))
 }
