@@ -367,3 +367,231 @@ fn every_class_of_bad_input_is_refused_with_its_field_named_or_bounded() {
     }
     println!("total {total} cases: 0 panics, 0 hangs");
 }
+
+/// The cases a later hostile-input suite found: counts bounded before anything is
+/// allocated (each refused in well under the time limit), a FIFO in place of a part
+/// file, and nonsense that used to be accepted; every refusal names its field or
+/// option. Prints its table (docs/validation.md).
+#[test]
+fn counts_are_bounded_before_allocating_and_the_last_nonsense_is_refused() {
+    let d = scratch("bounded");
+    let mut table: Vec<(&str, usize, &str)> = Vec::new();
+    let fast = Duration::from_secs(5);
+    let tf = |name: &str, body: &str| {
+        let p = d.join(format!("{name}.toml"));
+        std::fs::write(&p, body).unwrap();
+        p
+    };
+    // Work and memory: a long delay, a huge grid, a tiny knot spacing, a huge plan.
+    let delay = tf(
+        "delay",
+        "[[loop]]\nname = \"L\"\nnum = [1.0]\nden = [1.0, 1.0]\ndelay_s = 1e9\n",
+    );
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec!["loop-margins".into(), delay.display().to_string()],
+            "delay_s = 1000000000",
+        ),
+        (
+            vec![
+                "loop-margins".into(),
+                tf(
+                    "grid",
+                    "[[loop]]\nname = \"L\"\nnum = [1.0]\nden = [1.0, 1.0]\n",
+                )
+                .display()
+                .to_string(),
+                "--f-min-hz".into(),
+                "0.01".into(),
+                "--f-max-hz".into(),
+                "100".into(),
+                "--points".into(),
+                "1000000000".into(),
+            ],
+            "1000000000 points",
+        ),
+        (
+            vec![
+                "plan".into(),
+                "--probability".into(),
+                "0.99".into(),
+                "--confidence".into(),
+                "0.9".into(),
+                "--failures".into(),
+                "1000000000".into(),
+            ],
+            "--failures 1000000000",
+        ),
+        (
+            vec![
+                "simulate".into(),
+                "dispersions/vehicles/heavy-lift-ascent/flight.toml".into(),
+                "--from".into(),
+                "0".into(),
+                "--to".into(),
+                "2".into(),
+                "--param-dt".into(),
+                "1e-12".into(),
+                "--out".into(),
+                d.join("th.parquet").display().to_string(),
+            ],
+            "param_dt_s",
+        ),
+    ];
+    let mut n = 0;
+    for (args, field) in &cases {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = flexmc(&a);
+        refused("bounded", field, &o, field, None);
+        assert!(o.elapsed < fast, "{field}: {:?}", o.elapsed);
+        n += 1;
+    }
+    table.push((
+        "counts: delay 1e9 s, --points 1e9, plan --failures 1e9, --param-dt 1e-12",
+        n,
+        "refused before allocating (< 5 s), the field and the estimate named",
+    ));
+
+    // Nonsense once accepted.
+    let mut n = 0;
+    let empty_num = tf(
+        "empty-num",
+        "[[loop]]\nname = \"L\"\nnum = []\nden = [1.0, 1.0]\n",
+    );
+    let o = flexmc(&["loop-margins", empty_num.to_str().unwrap()]);
+    refused("nonsense", "num = []", &o, "num", None);
+    n += 1;
+    let short = d.join("short.csv");
+    std::fs::write(&short, "freq_hz,L_re,L_im\n1,0.5,-0.5\n2,0.2,-0.4\n").unwrap();
+    let o = flexmc(&["loop-margins", short.to_str().unwrap()]);
+    refused("nonsense", "a 2-row measured response", &o, "freq_hz", None);
+    n += 1;
+    let dup = d.join("dup.csv");
+    let mut text = String::from("freq_hz,L_re,L_im,L_re\n");
+    for i in 1..20 {
+        text += &format!("{i},0.5,-0.5,0.1\n");
+    }
+    std::fs::write(&dup, text).unwrap();
+    let o = flexmc(&["loop-margins", dup.to_str().unwrap()]);
+    refused(
+        "nonsense",
+        "a column given twice",
+        &o,
+        "column 'L_re' appears twice",
+        None,
+    );
+    n += 1;
+    let v = PathBuf::from(VEHICLE).canonicalize().unwrap();
+    let s = study_with(
+        &d,
+        "dup-req",
+        &v,
+        "[[requirements]]",
+        "[[requirements]]\nname = \"rigid phase margin\"\nmetric = \"pm_deg\"\ncomparator = \">=\"\nlimit = 30.0\nprobability = 0.9973\nconfidence = 0.9\n\n[[requirements]]",
+    );
+    let out = d.join("ds-dup-req");
+    let o = flexmc(&["run", s.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    refused(
+        "nonsense",
+        "two requirements of one name",
+        &o,
+        "requirements[1].name",
+        Some(&out),
+    );
+    n += 1;
+    let s = study_with(
+        &d,
+        "all-rejected",
+        &v,
+        "three_sigma = 0.05",
+        "three_sigma = 1e300",
+    );
+    let out = d.join("ds-all-rejected");
+    let o = flexmc(&["run", s.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_ne!(o.code, Some(0), "{}", o.stderr);
+    assert!(
+        o.stderr.contains("every one of the") && o.stderr.contains("rejected"),
+        "{}",
+        o.stderr
+    );
+    n += 1;
+    let o = flexmc(&[
+        "simulate",
+        "dispersions/vehicles/heavy-lift-ascent/flight.toml",
+        "--from",
+        "10",
+        "--to",
+        "0",
+        "--out",
+        d.join("x.parquet").to_str().unwrap(),
+    ]);
+    refused(
+        "nonsense",
+        "--to before --from",
+        &o,
+        "--to 0 s is not after --from 10 s",
+        None,
+    );
+    n += 1;
+    // Negative numbers after a space are values, not options.
+    let o = flexmc(&[
+        "simulate",
+        "dispersions/vehicles/heavy-lift-ascent/flight.toml",
+        "--from",
+        "-50",
+        "--to",
+        "1",
+        "--out",
+        d.join("y.parquet").to_str().unwrap(),
+    ]);
+    assert!(!o.stderr.contains("unexpected argument"), "{}", o.stderr);
+    n += 1;
+    table.push((
+        "nonsense: num = [], 2 measured points, a duplicate column, duplicate requirement names, every sample rejected, --to before --from, --from -50",
+        n,
+        "refused naming the field or option (a negative value is read as a value)",
+    ));
+
+    // A FIFO in place of a part file: refused promptly, never opened.
+    let mut n = 0;
+    let out = d.join("ds-fifo");
+    let s = study_with(&d, "fifo", &v, "", "");
+    assert_eq!(
+        flexmc(&[
+            "run",
+            s.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--samples",
+            "3"
+        ])
+        .code,
+        Some(0)
+    );
+    let part = out
+        .join("margins")
+        .join(flexmc::dataset::layout::part_name(0, 3));
+    std::fs::remove_file(&part).unwrap();
+    let ok = Command::new("mkfifo")
+        .arg(&part)
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok);
+    for cmd in ["status", "check", "summary", "report"] {
+        let o = flexmc(&[cmd, out.to_str().unwrap()]);
+        assert!(o.elapsed < fast, "{cmd} blocked on a FIFO");
+        assert_eq!(o.code, Some(2), "{cmd}: {}", o.stderr);
+        n += 1;
+    }
+    table.push((
+        "a FIFO in place of a part file (status, check, summary, report)",
+        n,
+        "corrupt, named, returns at once",
+    ));
+
+    println!("| bad-input class | cases | outcome |\n|---|---|---|");
+    for (class, n, outcome) in &table {
+        println!("| {class} | {n} | {outcome} |");
+    }
+}

@@ -55,10 +55,10 @@ pub struct Args {
     #[arg(long)]
     pub json: Option<PathBuf>,
     /// Lowest analysis frequency, Hz (with --f-max-hz; default: from the loop).
-    #[arg(long, requires = "f_max_hz")]
+    #[arg(long, requires = "f_max_hz", allow_negative_numbers = true)]
     pub f_min_hz: Option<f64>,
     /// Highest analysis frequency, Hz.
-    #[arg(long, requires = "f_min_hz")]
+    #[arg(long, requires = "f_min_hz", allow_negative_numbers = true)]
     pub f_max_hz: Option<f64>,
     /// Log-spaced analysis points between them.
     #[arg(long, default_value_t = 2000)]

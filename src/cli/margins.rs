@@ -40,7 +40,7 @@ pub struct Args {
     pub pade: bool,
     /// With a flight definition: the flight times to analyse, `start:step:end` or a
     /// list `a,b,c` (s); the tables gain a t_s column, one block per time.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub times: Option<String>,
     #[command(flatten)]
     pub model: super::ModelArgs,

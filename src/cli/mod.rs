@@ -208,7 +208,7 @@ pub struct ModelArgs {
     pub fidelity: Option<flexmc::schema::vehicle::Fidelity>,
     /// Flight time, s, when the file is a flight definition (mass states
     /// interpolated, modes tracked).
-    #[arg(long = "t", value_name = "T_S")]
+    #[arg(long = "t", value_name = "T_S", allow_negative_numbers = true)]
     pub t_s: Option<f64>,
 }
 

@@ -24,6 +24,13 @@ pub fn run(args: Args) -> Result<()> {
         probability > 0.0 && probability < 1.0 && confidence > 0.0 && confidence < 1.0,
         "--probability and --confidence must lie strictly between 0 and 1"
     );
+    // Each step sums k + 1 binomial terms: bounded so the answer comes in well under a
+    // second (and a plan with that many failures needs billions of samples anyway).
+    anyhow::ensure!(
+        failures <= flexmc::stats::MAX_PLAN_FAILURES,
+        "--failures {failures}: at most {} (the demonstration would need more samples than any study runs)",
+        flexmc::stats::MAX_PLAN_FAILURES
+    );
     let n = flexmc::stats::required_samples(probability, confidence, failures);
     out!(
             "{n} samples show P(success) >= {probability} at {:.1} % confidence with at most {failures} failure(s)",

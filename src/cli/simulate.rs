@@ -18,15 +18,20 @@ pub struct Args {
     /// flight definition (with --t, or --from and --to).
     pub target: PathBuf,
     /// Flight time at which a time-varying simulation of a flight starts, s.
-    #[arg(long, conflicts_with = "t_s")]
+    #[arg(long, conflicts_with = "t_s", allow_negative_numbers = true)]
     pub from: Option<f64>,
     /// Flight time at which it ends, s (or give --duration).
-    #[arg(long, requires = "from", conflicts_with = "duration")]
+    #[arg(
+        long,
+        requires = "from",
+        conflicts_with = "duration",
+        allow_negative_numbers = true
+    )]
     pub to: Option<f64>,
     /// Spacing of the knot times at which the time-varying system is built (plus every
     /// breakpoint of the flight's tables), s.
     /// (default 0.1, or the --sim file's param_dt_s).
-    #[arg(long, requires = "from")]
+    #[arg(long, requires = "from", allow_negative_numbers = true)]
     pub param_dt: Option<f64>,
     #[arg(long)]
     pub condition: Option<String>,
@@ -239,6 +244,10 @@ fn sim_def(a: &Args) -> Result<(flexmc::sim::simulate::SimDef, PathBuf)> {
         def.decimate = d;
     }
     if let (Some(a), Some(b)) = (a.from, a.to) {
+        anyhow::ensure!(
+            b > a,
+            "--to {b} s is not after --from {a} s: the simulation runs forward in flight time"
+        );
         def.duration_s = b - a;
     }
     Ok((def, base))

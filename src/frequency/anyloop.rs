@@ -404,7 +404,7 @@ pub fn margins_of(input: &LoopInput, opt: &LoopOptions) -> Result<LoopReport, An
     };
     let n = input.n_loops();
     let (form, eval, poles, corners) = evaluator(input, opt, sign, &bad)?;
-    let grid = analysis_grid_of(input, opt, &poles, corners);
+    let grid = analysis_grid_of(input, opt, &poles, corners, &bad)?;
     let measured = matches!(input.model, LoopModel::Response { .. });
     let dc = (!measured).then(|| 1e-4 * grid[0]);
     let lmats: Option<Vec<DMatrix<C64>>> = if measured {
@@ -539,10 +539,11 @@ fn check_options(
         if !(g.f_min_hz > 0.0
             && g.f_max_hz > g.f_min_hz
             && g.f_max_hz.is_finite()
-            && g.n_points >= 2)
+            && g.n_points >= 2
+            && g.n_points <= MAX_GRID_POINTS)
         {
             return Err(bad(format!(
-                "grid {} to {} Hz, {} points: expected 0 < f_min < f_max and at least 2 points",
+                "grid {} to {} Hz, {} points: expected 0 < f_min < f_max and 2 to {MAX_GRID_POINTS} points",
                 g.f_min_hz, g.f_max_hz, g.n_points
             )));
         }
@@ -625,7 +626,8 @@ fn analysis_grid_of(
     opt: &LoopOptions,
     poles: &[C64],
     corners: Vec<f64>,
-) -> Vec<f64> {
+    bad: &dyn Fn(String) -> AnyLoopError,
+) -> Result<Vec<f64>, AnyLoopError> {
     let grid: Vec<f64> = match (&input.model, &opt.grid, &input.freq_hz) {
         (LoopModel::Response { freq_rad_s, .. }, _, _) => freq_rad_s.clone(),
         (_, Some(g), _) => {
@@ -660,6 +662,18 @@ fn analysis_grid_of(
     };
     let grid = if max_delay > 0.0 && !(opt.grid.is_none() && input.freq_hz.is_some()) {
         let step = std::f64::consts::PI / (8.0 * max_delay);
+        // Bounded before allocating: a long delay over a wide band is millions of points.
+        let (lo, hi) = (
+            grid.first().copied().unwrap_or(0.0),
+            grid.last().copied().unwrap_or(0.0),
+        );
+        let estimate = (hi - lo) / step + grid.len() as f64;
+        if estimate > MAX_GRID_POINTS as f64 {
+            return Err(bad(format!(
+                "delay_s = {max_delay} s turns the phase by π/8 every {step:.3e} rad/s: {estimate:.3e} analysis points up to {:.3e} Hz, more than {MAX_GRID_POINTS}; give a grid (f_min_hz, f_max_hz) that ends lower, or check the delay's unit",
+                hi / TWO_PI
+            )));
+        }
         let mut fine = Vec::with_capacity(grid.len());
         for w in grid.windows(2) {
             fine.push(w[0]);
@@ -673,5 +687,8 @@ fn analysis_grid_of(
     } else {
         grid
     };
-    grid
+    Ok(grid)
 }
+
+/// Most frequencies a loop is analysed at (each a complex solve of the loop's size).
+pub const MAX_GRID_POINTS: usize = 1_000_000;

@@ -451,6 +451,15 @@ impl LoopInput {
                 "no response columns (<loop>_re/<loop>_im or <loop>_gain_db/<loop>_phase_deg)",
             ));
         }
+        if freq.len() < MIN_RESPONSE_POINTS {
+            return Err(cx.err(
+                "freq_hz",
+                format!(
+                    "{} measured frequencies: the analysis interpolates between points and needs at least {MIN_RESPONSE_POINTS}",
+                    freq.len()
+                ),
+            ));
+        }
         let input = LoopInput {
             source: source.to_string(),
             names,
@@ -575,3 +584,7 @@ impl LoopInput {
         Ok(())
     }
 }
+
+/// Fewest frequencies of a measured response the analysis accepts (crossings and
+/// peaks are interpolated between neighbouring points).
+pub const MIN_RESPONSE_POINTS: usize = 8;

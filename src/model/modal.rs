@@ -325,6 +325,7 @@ pub fn map_modes(
         });
     }
 
+    unique_names(gridpoints, c)?;
     let bulk = read_deck(m, dir, c)?;
     let frame = Frame {
         c_l,
@@ -497,6 +498,22 @@ fn select_modes(
 
 /// Fills the Φ/Ψ rows of every gridpoint naming a `fem_grid` from the kept modes
 /// (`scale`: each mode's normalization), in the vehicle's frame (`rot`) and metres.
+/// Every gridpoint named once (a map's duplicate would be written out twice).
+fn unique_names(gridpoints: &[Gridpoint], c: Ctx) -> Result<(), InputError> {
+    let mut seen = std::collections::BTreeSet::new();
+    match gridpoints
+        .iter()
+        .enumerate()
+        .find(|(_, g)| !seen.insert(g.name.as_str()))
+    {
+        Some((i, g)) => Err(c.err(
+            format!("gridpoints[{i}].name"),
+            format!("'{}' names an earlier gridpoint too", g.name),
+        )),
+        None => Ok(()),
+    }
+}
+
 /// The FEM deck `bulk` names, read (with its origin checked).
 pub(crate) fn read_deck(
     m: &ModalRef,

@@ -32,6 +32,14 @@ pub enum TableError {
         /// "the table has no rows" or "empty file".
         what: &'static str,
     },
+    /// A column name given twice (the second would silently shadow the first).
+    #[error("{path}: column '{column}' appears twice in the header")]
+    DuplicateColumn {
+        /// The file.
+        path: String,
+        /// The column's name.
+        column: String,
+    },
     /// A CSV row whose cell count differs from the header's.
     #[error("{path}:{line}: {cells} cells, the header has {header}")]
     Cells {
@@ -89,6 +97,23 @@ pub fn read_parquet(path: &Path) -> Result<Vec<RecordBatch>, ReadError> {
 #[allow(clippy::type_complexity)]
 pub fn read_columns(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), TableError> {
     let shown = path.display().to_string();
+    let (names, cols) = read_columns_unchecked(path, &shown)?;
+    let mut seen = std::collections::BTreeSet::new();
+    if let Some(d) = names.iter().find(|n| !seen.insert(n.as_str())) {
+        return Err(TableError::DuplicateColumn {
+            path: shown,
+            column: d.clone(),
+        });
+    }
+    Ok((names, cols))
+}
+
+#[allow(clippy::type_complexity)]
+fn read_columns_unchecked(
+    path: &Path,
+    shown: &str,
+) -> Result<(Vec<String>, Vec<Vec<f64>>), TableError> {
+    let shown = shown.to_string();
     Ok(
         if path.extension().and_then(|e| e.to_str()) == Some("parquet") {
             let batches = read_parquet(path)?;

@@ -72,6 +72,9 @@ pub struct TimeVarying<'a> {
     built: usize,
 }
 
+/// Most parameter knots a time-varying simulation holds.
+pub const MAX_KNOTS: usize = 20_000;
+
 /// Knot flight times over [from, to]: every `param_dt_s` from `from`, every breakpoint
 /// strictly inside, and `to`.
 pub fn knot_times(from_s: f64, to_s: f64, param_dt_s: f64, breakpoints: &[f64]) -> Vec<f64> {
@@ -379,6 +382,16 @@ pub fn flight_system<'a>(
             format!(
                 "{start_s}..{end} s (start_s plus duration_s) is outside the flight's mass states {lo}..{hi} s ({})",
                 flight.source
+            ),
+        ));
+    }
+    // Each knot holds a linearized vehicle: bounded before anything is allocated.
+    let n_knots = (end.min(hi) - start_s) / dt;
+    if n_knots > MAX_KNOTS as f64 {
+        return Err(ctx.err(
+            "param_dt_s",
+            format!(
+                "{dt} s over {dur} s is {n_knots:.3e} parameter knots, more than {MAX_KNOTS} (each holds the vehicle at that flight time); use a larger param_dt_s"
             ),
         ));
     }

@@ -24,6 +24,10 @@ pub fn binom_cdf(k: u64, n: u64, p: f64) -> f64 {
         .min(1.0)
 }
 
+/// Most allowed failures [`required_samples`] is asked for by the front ends (its cost
+/// grows as k log N).
+pub const MAX_PLAN_FAILURES: u64 = 100_000;
+
 /// Smallest N such that observing at most `k` failures in N samples demonstrates a
 /// success probability of at least `r` with confidence `c`:
 /// Σ_{i≤k} C(N,i)(1−R)^i R^(N−i) ≤ 1 − C.

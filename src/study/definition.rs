@@ -339,8 +339,18 @@ fn check_settings(
             "need 0 < f_min_hz < f_max_hz and n_points ≥ 10".into(),
         ));
     }
+    let mut names = std::collections::BTreeSet::new();
     for (i, r) in def.requirements.iter().enumerate() {
         let f = format!("requirements[{i}]");
+        if !names.insert(r.name.as_str()) {
+            return Err(inv(
+                &format!("{f}.name"),
+                format!(
+                    "'{}' is the name of an earlier requirement (check's rows are found by name)",
+                    r.name
+                ),
+            ));
+        }
         if !(r.probability > 0.0 && r.probability < 1.0 && r.confidence > 0.0 && r.confidence < 1.0)
         {
             return Err(inv(

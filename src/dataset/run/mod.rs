@@ -87,6 +87,17 @@ pub enum RunError {
         /// Number of shards.
         count: u64,
     },
+    #[error("{study}: every one of the {count} dispersed samples this run computed was rejected (the nominal is valid): the dispersions make no valid vehicle; the first reason: {first}")]
+    /// The dispersions reject every sample: a dataset of nothing but rejections is
+    /// no evidence, so the run fails (the dataset written says which draws).
+    AllRejected {
+        /// The study file.
+        study: String,
+        /// Dispersed samples computed (all rejected).
+        count: u64,
+        /// The first rejection's message.
+        first: String,
+    },
     #[error("{study}: requirements[{index}] ('{name}'): the study does not run margins (analysis.margins = false), so no requirement can be judged")]
     /// A requirement in a study that computes no margins.
     NoMarginsToJudge {
@@ -301,6 +312,9 @@ pub struct RunSummary {
     pub interrupted: bool,
     /// Complete chunks of the whole dataset when the run ended, and all its chunks.
     pub dataset_chunks: (u64, u64),
+    /// Dispersed samples (not the nominal) computed by this run, and how many of them
+    /// were rejected, with the first rejection's message.
+    pub dispersed: (u64, u64, Option<String>),
 }
 
 /// Where a run is, after every chunk.
@@ -430,6 +444,15 @@ pub fn run(
     }
     if summary.dataset_chunks.0 == n_chunks && !summary.interrupted {
         remove_chunk_locks(&opts.out);
+    }
+    if let (count, rejected, Some(first)) = &summary.dispersed {
+        if *count > 0 && rejected == count {
+            return Err(RunError::AllRejected {
+                study: study.path.clone(),
+                count: *count,
+                first: first.clone(),
+            });
+        }
     }
     Ok(summary)
 }

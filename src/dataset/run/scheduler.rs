@@ -210,8 +210,16 @@ fn finish_chunk(
     };
     let size = last - first + 1;
     for o in &results {
-        summary.rejected += u64::from(o.status == SampleStatus::Rejected);
+        let rejected = o.status == SampleStatus::Rejected;
+        summary.rejected += u64::from(rejected);
         summary.failed += u64::from(o.status == SampleStatus::Failed);
+        if o.id > 0 {
+            summary.dispersed.0 += 1;
+            summary.dispersed.1 += u64::from(rejected);
+            if rejected && summary.dispersed.2.is_none() {
+                summary.dispersed.2 = Some(o.message.clone());
+            }
+        }
     }
     summary.chunks_repaired += u64::from(claim.repaired);
     if tx.send((first, last, claim, results)).is_err() {

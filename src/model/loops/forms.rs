@@ -231,6 +231,13 @@ pub(super) fn rational(t: &TfDef, field: &str, cx: Cx) -> Result<Rational, Input
             Ok(v[first..].to_vec())
         };
         let (num, den) = (strip(num, "num")?, strip(den, "den")?);
+        if num.is_empty() {
+            // An empty or all-zero numerator is L = 0: no loop to have margins.
+            return Err(cx.err(
+                format!("{field}.num"),
+                "empty or all zero: L = 0 has no crossing and no margin (give the loop's numerator)",
+            ));
+        }
         if den.is_empty() {
             return Err(cx.err(format!("{field}.den"), "a zero denominator"));
         }
