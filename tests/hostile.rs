@@ -595,3 +595,49 @@ fn counts_are_bounded_before_allocating_and_the_last_nonsense_is_refused() {
         println!("| {class} | {n} | {outcome} |");
     }
 }
+
+/// A 2,001-state loop is refused before its analysis (which is O(n³)); `modes import
+/// --out` naming a directory is refused leaving no temporary file.
+#[test]
+fn oversized_loops_and_an_output_directory_are_refused_by_name() {
+    use nalgebra::DMatrix;
+    let n = 2001;
+    let e = flexmc::model::loops::LoopInput::state_space(
+        vec!["L".into()],
+        DMatrix::identity(n, n) * -1.0,
+        DMatrix::from_element(n, 1, 1.0),
+        DMatrix::from_element(1, n, 1.0),
+        DMatrix::zeros(1, 1),
+        vec![0.0],
+        "big.json",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("big.json") && e.contains("2001 states") && e.contains("at most 2000"),
+        "{e}"
+    );
+    let d = scratch("out-dir");
+    let map = d.join("map.toml");
+    std::fs::write(
+        &map,
+        "[modal]\nlength_unit = \"in\"\nmass_unit = \"slinch\"\naxes = [\"-x\", \"y\", \"-z\"]\ncount = 2\ndamping = 0.01\n\n[[gridpoints]]\nname = \"imu\"\nfem_grid = 205\nposition_m = [2.5, 0.0, 0.0]\n",
+    )
+    .unwrap();
+    let o = flexmc(&[
+        "modes",
+        "import",
+        "dispersions/vehicles/fem/fin-missile.pch",
+        "--map",
+        map.to_str().unwrap(),
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    refused("output", "--out a directory", &o, "is a directory", None);
+    let left: Vec<_> = std::fs::read_dir(&d)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().contains("tmp"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}

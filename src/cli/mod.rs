@@ -281,9 +281,19 @@ fn open_dataset(
 /// Writes through a temporary file and a rename, so a failure never leaves a
 /// half-written output behind.
 fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
+    // A directory (or anything but a file) in the way: refused before a temporary
+    // file is made, so nothing is left behind.
+    anyhow::ensure!(
+        !path.is_dir(),
+        "{} is a directory: give the file to write",
+        path.display()
+    );
     let tmp = path.with_extension("tmp-flexmc");
     std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
+    if let Err(e) = std::fs::rename(&tmp, path) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e).with_context(|| format!("renaming to {}", path.display()));
+    }
     Ok(())
 }
 

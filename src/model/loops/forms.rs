@@ -126,6 +126,9 @@ pub(super) fn state_space_def(
     Ok((names, check_state_space(a, b, c, d, e, delays, cx)?))
 }
 
+/// Most states a loop file's state space may have.
+pub const MAX_LOOP_STATES: usize = 2_000;
+
 pub(super) fn check_state_space(
     a: DMatrix<f64>,
     b: DMatrix<f64>,
@@ -136,6 +139,14 @@ pub(super) fn check_state_space(
     cx: Cx,
 ) -> Result<LoopModel, InputError> {
     let n = a.nrows();
+    if n > MAX_LOOP_STATES {
+        // The analysis is O(n³) per Schur form and O(n²) per frequency: refused before
+        // minutes of work and gigabytes of memory.
+        return Err(cx.err(
+            "A",
+            format!("{n} states: at most {MAX_LOOP_STATES} (reduce the model first, e.g. a balanced truncation)"),
+        ));
+    }
     if a.ncols() != n || b.nrows() != n || c.ncols() != n {
         return Err(cx.err(
             "A",
