@@ -445,6 +445,22 @@ pub fn set_at(root: &mut dyn Node, steps: &[Step], at: &str, x: &Value) -> Resul
         at: at.to_string(),
         reason: "not a number of the definition".into(),
     })?;
+    fn has_null(x: &Value) -> bool {
+        match x {
+            Value::Null => true,
+            Value::Array(a) => a.iter().any(has_null),
+            _ => false,
+        }
+    }
+    if has_null(x) {
+        // TOML's nan and inf arrive here as null: say what they were.
+        return Err(PathError::NotNumeric {
+            at: at.to_string(),
+            reason: format!(
+                "{x}: not a finite number (nan and inf are never a definition's value)"
+            ),
+        });
+    }
     if !same_shape(node, x) {
         return Err(PathError::Shape {
             at: at.to_string(),
@@ -616,6 +632,20 @@ pub(crate) use record_node;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// TOML's nan arrives as null: refused saying what it was, the number unchanged.
+    #[test]
+    fn set_at_refuses_a_non_finite_value_by_name() {
+        let mut x = 2.0_f64;
+        let e = set_at(&mut x, &[], "base.mass_kg", &Value::Null)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("base.mass_kg") && e.contains("not a finite number"),
+            "{e}"
+        );
+        assert_eq!(x, 2.0);
+    }
 
     #[test]
     fn parse_reads_selectors_and_expands_the_aero_shorthand() {
