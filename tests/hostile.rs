@@ -46,6 +46,27 @@ fn flexmc(args: &[&str]) -> Outcome {
     }
 }
 
+/// [`flexmc`] with its address space limited to 2 GiB (`ulimit -v`): a case that
+/// allocated before checking its count would abort instead of exiting 2.
+fn flexmc_limited(args: &[&str]) -> Outcome {
+    let t0 = Instant::now();
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 2097152; exec \"$0\" \"$@\"")
+        .arg(env!("CARGO_BIN_EXE_flexmc"))
+        .args(args)
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    Outcome {
+        code: o.status.code(),
+        stderr: String::from_utf8_lossy(&o.stderr).into(),
+        elapsed: t0.elapsed(),
+    }
+}
+
 fn scratch(name: &str) -> PathBuf {
     let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
         .join("hostile")
@@ -441,7 +462,7 @@ fn counts_are_bounded_before_allocating_and_the_last_nonsense_is_refused() {
     let mut n = 0;
     for (args, field) in &cases {
         let a: Vec<&str> = args.iter().map(String::as_str).collect();
-        let o = flexmc(&a);
+        let o = flexmc_limited(&a);
         refused("bounded", field, &o, field, None);
         assert!(o.elapsed < fast, "{field}: {:?}", o.elapsed);
         n += 1;
@@ -449,7 +470,7 @@ fn counts_are_bounded_before_allocating_and_the_last_nonsense_is_refused() {
     table.push((
         "counts: delay 1e9 s, --points 1e9, plan --failures 1e9, --param-dt 1e-12",
         n,
-        "refused before allocating (< 5 s), the field and the estimate named",
+        "refused before allocating (< 5 s, in a 2 GiB address space), the field and the estimate named",
     ));
 
     // Nonsense once accepted.
