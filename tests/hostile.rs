@@ -554,6 +554,15 @@ fn counts_are_bounded_before_allocating_and_the_last_nonsense_is_refused() {
         None,
     );
     n += 1;
+    let o = flexmc(&["margins", VEHICLE, "--times", "0:1:2"]);
+    refused(
+        "nonsense",
+        "--times on a vehicle file",
+        &o,
+        "--times needs a flight definition",
+        None,
+    );
+    n += 1;
     // Negative numbers after a space are values, not options.
     let o = flexmc(&[
         "simulate",
@@ -568,7 +577,7 @@ fn counts_are_bounded_before_allocating_and_the_last_nonsense_is_refused() {
     assert!(!o.stderr.contains("unexpected argument"), "{}", o.stderr);
     n += 1;
     table.push((
-        "nonsense: num = [], 2 measured points, a duplicate column, duplicate requirement names, every sample rejected, --to before --from, --from -50",
+        "nonsense: num = [], 2 measured points, a duplicate column, duplicate requirement names, every sample rejected, --to before --from, --times on a vehicle, --from -50",
         n,
         "refused naming the field or option (a negative value is read as a value)",
     ));

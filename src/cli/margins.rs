@@ -73,6 +73,11 @@ pub fn run(args: Args) -> Result<()> {
     anyhow::ensure!(model.t_s.is_none(), "give --t or --times, not both");
     anyhow::ensure!(timing.is_none(), "--timing analyses one time: use --t");
     let times = super::parse_times(&times)?;
+    anyhow::ensure!(
+        flexmc::model::flight::is_flight_file(&vehicle),
+        "--times needs a flight definition (mass states over flight time); {} is a vehicle file (analyse it without --times)",
+        vehicle.display()
+    );
     let flight = flexmc::model::flight::Flight::load(&vehicle)?;
     let mut tables: [Option<flexmc::dataset::table::Table>; 3] = [None, None, None];
     for t in times {
