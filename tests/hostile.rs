@@ -647,6 +647,20 @@ fn oversized_loops_and_an_output_directory_are_refused_by_name() {
         e.contains("big.json") && e.contains("2001 states") && e.contains("at most 2000"),
         "{e}"
     );
+    // freq_hz stored as text reads as an empty column: named, not "0 frequencies".
+    let cols = vec![
+        "freq_hz".to_string(),
+        "L_re".to_string(),
+        "L_im".to_string(),
+    ];
+    let data = vec![vec![], vec![0.5; 10], vec![-0.5; 10]];
+    let e = flexmc::model::loops::LoopInput::from_columns(&cols, &data, "text.parquet")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("freq_hz") && e.contains("not a column of numbers"),
+        "{e}"
+    );
     let d = scratch("out-dir");
     let map = d.join("map.toml");
     std::fs::write(

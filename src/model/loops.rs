@@ -383,10 +383,15 @@ impl LoopInput {
                 ))
             }
         };
+        // A column of another type reads empty while the others have rows.
+        let rows = data.iter().map(Vec::len).max().unwrap_or(0);
         let column = |i: usize| -> Result<&Vec<f64>, InputError> {
             let c = &data[i];
-            if c.is_empty() && !data[fi].is_empty() {
-                return Err(cx.err(&cols[i], "not a column of numbers"));
+            if c.is_empty() && rows > 0 {
+                return Err(cx.err(
+                    &cols[i],
+                    "not a column of numbers (a Parquet table needs Float64 columns)",
+                ));
             }
             Ok(c)
         };
