@@ -26,7 +26,7 @@ pub const SEALS: &str = "seals";
 /// The seal of chunk `first..=last`: every part's rows, size and content hash.
 pub fn seal_file(dir: &Path, first: u64, last: u64) -> PathBuf {
     dir.join(SEALS)
-        .join(format!("part-{first:09}-{last:09}.json"))
+        .join(format!("part-{first:09}-{last:09}.seal"))
 }
 
 /// The seal of a derived table (`name` one of [`DERIVED`]).
