@@ -464,3 +464,96 @@ fn the_worst_samples_of_a_dataset_join_the_design_set_with_their_own_values() {
         "{e}"
     );
 }
+
+/// A rigid body J θ̈ = u under a PD law u = −(kp + kd s) e^{−sτ} θ: with |L| = 1 at the
+/// crossover ω_c, kp² + kd² ω_c² = J² ω_c⁴ and PM = atan2(kd ω_c, kp) − ω_c τ =
+/// acos(kp / (J ω_c²)) − ω_c τ. PM falls with kp, so kp sits on its lower bound; in
+/// ω_c it is largest where d/dω [acos(x) − ωτ] = 0, x = kp/(Jω²), i.e. 2x / (ω √(1 − x²))
+/// = τ (solved here by bisection). With the crossover floor ω_min above that ω* the
+/// floor is active: ω_c = ω_min. The tuner's search on flexmc's own margins of the loop
+/// (PM as the soft slack, the crossover floor hard) finds both optima to 1e-3 relative
+/// in kp, kd and PM from four starts, and reports the floor as binding (slack ≈ 0).
+#[test]
+fn tuner_finds_the_closed_form_pm_optimal_pd_gains_of_a_rigid_body_with_delay() {
+    use flexmc::frequency::anyloop::{margins_of, LoopOptions};
+    use flexmc::model::loops::{LoopInput, Rational};
+    let (j, tau) = (1.0e5_f64, 0.04_f64);
+    let (kp_lo, kp_hi, kd_lo, kd_hi) = (1.0e5_f64, 2.0e6_f64, 1.0e4_f64, 1.0e6_f64);
+    let gains = |u: &[f64]| {
+        (
+            kp_lo * (kp_hi / kp_lo).powf(u[0]),
+            kd_lo * (kd_hi / kd_lo).powf(u[1]),
+        )
+    };
+    let margins = |kp: f64, kd: f64| {
+        let input = LoopInput::transfer(
+            vec!["pitch".into()],
+            vec![vec![Rational::Poly {
+                num: vec![kd, kp],
+                den: vec![j, 0.0, 0.0],
+            }]],
+            vec![tau],
+            "rigid-pd",
+        )
+        .unwrap();
+        let r = margins_of(&input, &LoopOptions::default()).unwrap();
+        let c = &r.loops[0].classical;
+        (
+            c.pm_deg.unwrap_or(f64::NAN),
+            c.pm_freq_hz.unwrap_or(f64::NAN) * std::f64::consts::TAU,
+        )
+    };
+    // ω* of kp_lo by bisection of 2x/(ω√(1−x²)) − τ (decreasing in ω).
+    let g = |w: f64| {
+        let x = kp_lo / (j * w * w);
+        2.0 * x / (w * (1.0 - x * x).sqrt()) - tau
+    };
+    let (mut lo, mut hi) = (((kp_lo / j).sqrt()) * 1.0001, 100.0);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if g(mid) > 0.0 {
+            lo = mid
+        } else {
+            hi = mid
+        }
+    }
+    let w_star = 0.5 * (lo + hi);
+    for (case, w_min) in [
+        ("floor inactive", 0.2 * w_star),
+        ("floor active", 1.7 * w_star),
+    ] {
+        let wc = w_min.max(w_star);
+        let kd_want = ((j * wc * wc).powi(2) - kp_lo * kp_lo).sqrt() / wc;
+        let pm_want = ((kp_lo / (j * wc * wc)).acos() - wc * tau).to_degrees();
+        let slacks = |u: &[f64]| -> Result<Vec<f64>, ()> {
+            let (kp, kd) = gains(u);
+            let (pm, w) = margins(kp, kd);
+            Ok(vec![pm / 90.0, (w - w_min) / w_min])
+        };
+        let hard = [false, true];
+        for u0 in [[0.5, 0.5], [0.9, 0.1], [0.2, 0.9]] {
+            let out = maximize_min(&u0, &hard, &settings(800, 4), slacks, |_| true).unwrap();
+            let (kp, kd) = gains(&out.best.u);
+            let (pm, w) = margins(kp, kd);
+            println!("{case} from {u0:?}: kp {kp:.6e} (want {kp_lo:.6e}), kd {kd:.6e} (want {kd_want:.6e}), PM {pm:.6} (want {pm_want:.6}) deg, ω_c {w:.6} (ω* {w_star:.6}, floor {w_min:.6})");
+            assert!((kp - kp_lo).abs() <= 1e-3 * kp_lo, "{case} {u0:?}: kp {kp}");
+            assert!(
+                (kd - kd_want).abs() <= 1e-3 * kd_want,
+                "{case} {u0:?}: kd {kd} vs {kd_want}"
+            );
+            assert!(
+                (pm - pm_want).abs() <= 1e-3 * pm_want,
+                "{case} {u0:?}: PM {pm} vs {pm_want}"
+            );
+            let floor_slack = out.best.slacks[1];
+            if case == "floor active" {
+                assert!(
+                    floor_slack.abs() < 1e-3,
+                    "the floor binds: slack {floor_slack}"
+                );
+            } else {
+                assert!(floor_slack > 0.5, "the floor is slack: {floor_slack}");
+            }
+        }
+    }
+}
