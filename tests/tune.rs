@@ -557,3 +557,101 @@ fn tuner_finds_the_closed_form_pm_optimal_pd_gains_of_a_rigid_body_with_delay() 
         }
     }
 }
+
+/// `flexmc tune` writes its history and both verification datasets; `flexmc report`
+/// on the tuned one with `--tuning` and `--baseline` adds the tuning section: the
+/// parameters before and after as the history has them, the progress chart, and each
+/// requirement's failures before and after equal to `flexmc check` on each dataset.
+#[test]
+fn the_report_has_a_tuning_section_with_the_history_and_the_verdicts_before_and_after() {
+    let body =
+        "[[parameters]]\npath = \"control.loops[*].kp\"\nlower = 0.8\nupper = 4.0\nlog = true\n\
+                [design]\nsamples = 6\nseed = 5\n\
+                [optimizer]\nmax_evaluations = 12\nstarts = 1\n\
+                [verify]\nsamples = 24\n";
+    let dir = scratch("report");
+    let tf = tuning_in(&dir, body);
+    let out = dir.join("out");
+    let exe = env!("CARGO_BIN_EXE_flexmc");
+    let o = std::process::Command::new(exe)
+        .args(["tune", tf.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        o.status.code().is_some(),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let (hist, tuned, base) = (
+        out.join("history.parquet"),
+        out.join("verify-tuned"),
+        out.join("verify-baseline"),
+    );
+    let page = dir.join("report.html");
+    let r = std::process::Command::new(exe)
+        .args([
+            "report",
+            tuned.to_str().unwrap(),
+            "--tuning",
+            hist.to_str().unwrap(),
+            "--baseline",
+            base.to_str().unwrap(),
+            "--out",
+            page.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let html = std::fs::read_to_string(&page).unwrap();
+    assert!(html.contains("<h2 id=\"tuning\">Tuning</h2>") && html.contains("tuning-progress"));
+    // The parameter row: initial = the history's first row, tuned = its best row.
+    let batches = flexmc::dataset::table::read_file(&hist).unwrap();
+    use arrow_array::cast::AsArray;
+    let col = |name: &str| -> Vec<f64> {
+        batches
+            .iter()
+            .flat_map(|b| {
+                b.column_by_name(name)
+                    .unwrap()
+                    .as_primitive::<arrow_array::types::Float64Type>()
+                    .values()
+                    .to_vec()
+            })
+            .collect()
+    };
+    let (kp, slack, viol) = (
+        col("control.loops[*].kp"),
+        col("min_slack"),
+        col("violation"),
+    );
+    let best = (0..kp.len())
+        .max_by(|&a, &b| {
+            (viol[a], slack[a])
+                .partial_cmp(&(viol[b], slack[b]))
+                .unwrap()
+        })
+        .unwrap();
+    let row = format!(
+        "<td class=\"l\">control.loops[*].kp</td><td>{:.6}</td><td>{:.6}</td>",
+        kp[0], kp[best]
+    );
+    assert!(html.contains(&row), "no row {row}");
+    // Before/after equal to check on each dataset.
+    let check = |d: &Path| {
+        let ds = flexmc::dataset::integrity::Dataset::open(d, false).unwrap();
+        let st = flexmc::study::Study::load(&dir.join("greensite-maxq.toml")).unwrap();
+        flexmc::stats::check::check(&ds, &st.definition().requirements).unwrap()
+    };
+    let (b, t) = (check(&base), check(&tuned));
+    for (vb, vt) in b.iter().zip(&t) {
+        let cells = format!(
+            "<td class=\"l\">{}</td><td>{}/{}</td><td class=\"{}\">",
+            vt.name,
+            vb.failures,
+            vb.n,
+            if vb.pass { "pass" } else { "fail" }
+        );
+        assert!(html.contains(&cells), "no before/after row for {}", vt.name);
+        assert!(html.contains(&format!("<td>{}/{}</td>", vt.failures, vt.n)));
+    }
+}

@@ -24,6 +24,14 @@ pub struct Args {
     /// Report on the complete chunks of an incomplete dataset (the page says N of M).
     #[arg(long)]
     pub allow_incomplete: bool,
+    /// A `flexmc tune` history (`<out>/history.parquet`): adds a tuning section (the
+    /// search's progress, the parameters before and after).
+    #[arg(long)]
+    pub tuning: Option<PathBuf>,
+    /// With --tuning: the baseline design's dataset (`<out>/verify-baseline`), for each
+    /// requirement's failures before and after.
+    #[arg(long, requires = "tuning")]
+    pub baseline: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -33,10 +41,17 @@ pub fn run(args: Args) -> Result<()> {
         study,
         max_curves,
         allow_incomplete,
+        tuning,
+        baseline,
     } = args;
     let ds = open_dataset(&dataset, allow_incomplete)?;
     anyhow::ensure!(max_curves > 0, "--max-curves must be at least 1");
-    let opt = flexmc::report::ReportOptions { study, max_curves };
+    let opt = flexmc::report::ReportOptions {
+        study,
+        tuning,
+        baseline,
+        max_curves,
+    };
     let (html, summary) =
         flexmc::report::build(&ds, &opt, &mut |stage| eprintln!("report: {stage}"))?;
     let out = out.unwrap_or_else(|| dataset.join("report.html"));

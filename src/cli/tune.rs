@@ -313,5 +313,11 @@ fn verify(
         "tuned design {} its requirements on the verification run",
         if pass { "passes" } else { "does NOT pass" }
     );
+    out!(
+        "report: flexmc report {} --tuning {} --baseline {}",
+        out.join("verify-tuned").display(),
+        out.join("history.parquet").display(),
+        out.join("verify-baseline").display()
+    );
     Ok(pass)
 }

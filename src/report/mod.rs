@@ -23,6 +23,7 @@ use crate::study::definition::Requirement;
 use svg::{esc, Chart};
 
 mod nichols;
+mod tuning;
 #[allow(unused_imports)]
 use nichols::nichols;
 
@@ -47,6 +48,11 @@ pub enum ReportError {
 pub struct ReportOptions {
     /// Study file, if it moved since the run.
     pub study: Option<PathBuf>,
+    /// A `flexmc tune` history (`history.parquet`): adds the tuning section.
+    pub tuning: Option<PathBuf>,
+    /// With `tuning`: the baseline design's dataset (the tuned study's requirements
+    /// before and after).
+    pub baseline: Option<PathBuf>,
     /// Most samples drawn in each Nichols chart (nominal, each requirement's worst
     /// five, then evenly spread ids).
     pub max_curves: usize,
@@ -56,6 +62,8 @@ impl Default for ReportOptions {
     fn default() -> Self {
         ReportOptions {
             study: None,
+            tuning: None,
+            baseline: None,
             max_curves: 200,
         }
     }
@@ -478,6 +486,18 @@ flexmc {ver}.</p>"#,
         crate::stats::check::check(dataset, &study.requirements)?
     };
     acceptance_section(&mut html, &mut summary, &verdicts, &study.requirements);
+    if let Some(h) = &opt.tuning {
+        progress("tuning");
+        let baseline = match &opt.baseline {
+            Some(b) => {
+                let ds = crate::dataset::integrity::Dataset::open(b, false)
+                    .map_err(crate::stats::check::CheckError::from)?;
+                Some(crate::stats::check::check(&ds, &study.requirements)?)
+            }
+            None => None,
+        };
+        tuning::section(&mut html, &mut summary, h, baseline.as_deref(), &verdicts)?;
+    }
     if study.analysis.margins {
         nichols_section(
             &mut html,
