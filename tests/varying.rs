@@ -810,3 +810,30 @@ fn a_draw_invalid_at_a_later_knot_rejects_the_sample() {
         );
     }
 }
+
+/// A loop delay that differs between mass states cannot be simulated over a window
+/// (the delay line's length is fixed): refused naming the loop, both delays and the
+/// flight file that sets them.
+#[test]
+fn a_delay_that_varies_along_the_window_is_refused_naming_the_flight_and_the_loop() {
+    let dir = tempdir("delay-varies");
+    let text = std::fs::read_to_string(GREENSITE).unwrap();
+    let later = dir.join("later.toml");
+    std::fs::write(&later, text.replacen("delay_s = 0.02", "delay_s = 0.03", 1)).unwrap();
+    let f = flight_file(
+        &dir,
+        &[(0.0, PathBuf::from(GREENSITE)), (10.0, later)],
+        None,
+    );
+    let flight = Flight::load(&f).unwrap();
+    let mut d = def(1.0, IntegratorDef::Rk4 { dt_s: 0.005 }, vec![]);
+    d.start_s = Some(0.0);
+    d.param_dt_s = Some(0.5);
+    let e = simulate_flight(&flight, None, &d, "test", &dir)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("loop 0 delay") && e.contains("0.02 s") && e.contains("flight.toml"),
+        "{e}"
+    );
+}

@@ -64,6 +64,8 @@ pub struct TimeVarying<'a> {
     vehicle: String,
     condition: String,
     x0: Vec<f64>,
+    /// Where a varying delay comes from, for the message that refuses it.
+    delay_hint: String,
     /// The first failure inside an evaluation (a knot that could not be built).
     err: Option<SimError>,
     fail: Option<(f64, RhsError)>,
@@ -161,6 +163,7 @@ impl<'a> TimeVarying<'a> {
             vehicle: k0.plant.vehicle.clone(),
             condition: k0.plant.condition.clone(),
             x0: k0.x0.clone(),
+            delay_hint: "the vehicle at each knot sets them".into(),
             err: None,
             fail: None,
             tmp: vec![0.0; k0.dim],
@@ -202,10 +205,19 @@ impl<'a> TimeVarying<'a> {
         let problem = if s.dim != self.dim || s.rec.names != self.names {
             Some("its states or channels differ from the start's".to_string())
         } else if delays_of(&s) != self.delays {
+            let (now, start) = (delays_of(&s), &self.delays);
+            let mut diff: Vec<String> = Vec::new();
+            for (what, a, b) in [("loop", &now.0, &start.0), ("actuator", &now.1, &start.1)] {
+                for (i, (x, y)) in a.iter().zip(b.iter()).enumerate() {
+                    if x != y {
+                        diff.push(format!("{what} {i} delay {x} s (at the start {y} s)"));
+                    }
+                }
+            }
             Some(format!(
-                "its loop and actuator delays {:?} differ from the start's {:?} (delays may not vary along the window)",
-                delays_of(&s),
-                self.delays
+                "{}: delays may not vary along a simulation window; {}",
+                diff.join(", "),
+                self.delay_hint
             ))
         } else {
             None
@@ -423,7 +435,12 @@ pub fn flight_system<'a>(
             Some(&tables),
         )
     });
-    TimeVarying::new(&knots, build)
+    let mut tv = TimeVarying::new(&knots, build)?;
+    tv.delay_hint = format!(
+        "they come from {}: its gain schedule or mass-state vehicles set control.loops[…].delay_s or an effector's delay_s differently along the window (hold them constant, or simulate windows between the changes)",
+        flight.source
+    );
+    Ok(tv)
 }
 
 /// Simulates `def` on `flight` (the `flexmc simulate <flight> --from --to` path);
