@@ -459,7 +459,29 @@ fn counts_are_bounded_before_allocating_and_the_last_nonsense_is_refused() {
             "param_dt_s",
         ),
     ];
-    let mut n = 0;
+    // Samples × times × output rows held per chunk.
+    let root = std::fs::canonicalize("dispersions").unwrap();
+    let gust = std::fs::read_to_string("dispersions/greensite-maxq-gust.toml")
+        .unwrap()
+        .replace("chunk_samples = 32", "chunk_samples = 10000")
+        .replace("output_dt_s = 0.01", "output_dt_s = 0.001")
+        .replace("\"vehicles/", &format!("\"{}/vehicles/", root.display()));
+    let gust_path = d.join("gust-big-chunks.toml");
+    std::fs::write(&gust_path, gust).unwrap();
+    let o = flexmc_limited(&[
+        "run",
+        gust_path.to_str().unwrap(),
+        "--out",
+        d.join("ds-gust").to_str().unwrap(),
+    ]);
+    refused(
+        "bounded",
+        "chunk rows",
+        &o,
+        "output.chunk_samples",
+        Some(&d.join("ds-gust")),
+    );
+    let mut n = 1;
     for (args, field) in &cases {
         let a: Vec<&str> = args.iter().map(String::as_str).collect();
         let o = flexmc_limited(&a);
@@ -468,7 +490,7 @@ fn counts_are_bounded_before_allocating_and_the_last_nonsense_is_refused() {
         n += 1;
     }
     table.push((
-        "counts: delay 1e9 s, --points 1e9, plan --failures 1e9, --param-dt 1e-12",
+        "counts: delay 1e9 s, --points 1e9, plan --failures 1e9, --param-dt 1e-12, 10,000-sample chunks of 4,001-row histories",
         n,
         "refused before allocating (< 5 s, in a 2 GiB address space), the field and the estimate named",
     ));
