@@ -598,8 +598,34 @@ fn counts_are_bounded_before_allocating_and_the_last_nonsense_is_refused() {
     ]);
     assert!(!o.stderr.contains("unexpected argument"), "{}", o.stderr);
     n += 1;
+    // Every subcommand reads a negative number as a value: the message is flexmc's.
+    let o = flexmc(&[
+        "simulate",
+        VEHICLE,
+        "--duration",
+        "-1",
+        "--out",
+        d.join("z.parquet").to_str().unwrap(),
+    ]);
+    refused(
+        "nonsense",
+        "--duration -1",
+        &o,
+        "duration_s: must be positive, got -1",
+        None,
+    );
+    n += 1;
+    let o = flexmc(&["plan", "--probability", "-0.5", "--confidence", "0.9"]);
+    refused(
+        "nonsense",
+        "--probability -0.5",
+        &o,
+        "--probability and --confidence must lie strictly between 0 and 1",
+        None,
+    );
+    n += 1;
     table.push((
-        "nonsense: num = [], 2 measured points, a duplicate column, duplicate requirement names, every sample rejected, --to before --from, --times on a vehicle, --from -50",
+        "nonsense: num = [], 2 measured points, a duplicate column, duplicate requirement names, every sample rejected, --to before --from, --times on a vehicle, --from -50, --duration -1, --probability -0.5",
         n,
         "refused naming the field or option (a negative value is read as a value)",
     ));

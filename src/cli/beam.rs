@@ -9,6 +9,7 @@ use super::*;
 
 /// The arguments of `flexmc beam`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct Args {
     pub beam: PathBuf,
     /// Number of elastic modes to keep.

@@ -9,6 +9,7 @@ use super::*;
 
 /// The arguments of `flexmc check`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct Args {
     pub dataset: PathBuf,
     /// Requirements from this study file instead of the dataset's own study text.

@@ -12,6 +12,7 @@ use super::*;
 
 /// The arguments of `flexmc linearize`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct Args {
     pub vehicle: PathBuf,
     #[arg(long)]

@@ -23,6 +23,7 @@ pub enum Sign {
 
 /// The arguments of `flexmc loop-margins`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct Args {
     /// The loop: .json/.toml (state space A, B, C, D[, E] or transfer functions) or
     /// .csv/.parquet (frequency response: freq_hz or freq_rad_s, and per loop

@@ -9,6 +9,7 @@ use flexmc::model::vehicle;
 
 /// The arguments of `flexmc margins`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct Args {
     pub vehicle: PathBuf,
     #[arg(long)]

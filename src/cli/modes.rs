@@ -9,6 +9,7 @@ use super::*;
 
 /// The arguments of `flexmc modes`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct Args {
     #[command(subcommand)]
     pub cmd: ModesCmd,
@@ -23,6 +24,7 @@ pub enum ModesCmd {
 }
 
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct ImportArgs {
     /// FEM output: .pch, .f06, .csv or .parquet.
     pub file: PathBuf,

@@ -5,6 +5,7 @@ use anyhow::Result;
 
 /// The arguments of `flexmc plan`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct Args {
     #[arg(long)]
     pub probability: f64,

@@ -10,6 +10,7 @@ use super::*;
 
 /// The arguments of `flexmc report`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct Args {
     pub dataset: PathBuf,
     /// Output file (default: <dataset>/report.html).

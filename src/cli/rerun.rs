@@ -9,6 +9,7 @@ use super::*;
 
 /// The arguments of `flexmc rerun`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct Args {
     pub dataset: PathBuf,
     #[arg(long, value_delimiter = ',')]

@@ -12,6 +12,7 @@ use anyhow::Result;
 
 /// The arguments of `flexmc run`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct Args {
     pub study: PathBuf,
     #[arg(long)]

@@ -9,6 +9,7 @@ use flexmc::dynamics::linear::LinearOptions;
 
 /// The arguments of `flexmc show`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct Args {
     pub vehicle: PathBuf,
     #[arg(long)]

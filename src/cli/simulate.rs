@@ -13,6 +13,7 @@ use super::*;
 
 /// The arguments of `flexmc simulate`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct Args {
     /// Vehicle file, a study file (its first flight condition unless --condition), or a
     /// flight definition (with --t, or --from and --to).

@@ -11,6 +11,7 @@ use flexmc::dataset::integrity::{live_writers, ChunkState, Dataset};
 
 /// The arguments of `flexmc status`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct Args {
     pub dataset: PathBuf,
     /// Read every byte of every part and compare its content hash with its seal (by

@@ -8,6 +8,7 @@ use anyhow::Result;
 
 /// The arguments of `flexmc summary`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct Args {
     pub dataset: PathBuf,
     /// Only these metrics (default: pm_deg, gm_low_db, gm_high_db, disk_alpha).

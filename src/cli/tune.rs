@@ -15,6 +15,7 @@ use flexmc::tune::{self, TuneResult, Tuning};
 
 /// The arguments of `flexmc tune`.
 #[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct Args {
     /// The tuning file (`[tune]`: study, parameters, design set, goals).
     pub file: PathBuf,
