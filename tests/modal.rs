@@ -1197,3 +1197,47 @@ fn op2_of_both_byte_orders_and_word_sizes_gives_the_punch_vehicle() {
     let v = load(vehicle_with("op2-max", &p, &[("normalization", "\"max\"")])).unwrap();
     assert_same_vehicle("op2, MAX normalization, LAMA masses", &v, &punch);
 }
+
+/// `flexmc modes import` with `base_from_gpwg` (and `bulk`) in the map writes a `[base]`
+/// block equal to the deck vehicle's base, and gridpoints placed from the deck.
+#[test]
+fn modes_import_writes_the_base_from_the_weight_generator_and_positions_from_the_deck() {
+    let dir = common::scratch("modal", "import-gpwg");
+    let abs = |p: &str| Path::new(p).canonicalize().unwrap().display().to_string();
+    let map = format!(
+        "[modal]\nbulk = {:?}\nbase_from_gpwg = {:?}\norigin_m = [4.0, 0.0, 0.0]\nlength_unit = \"in\"\nmass_unit = \"slinch\"\naxes = [\"-x\", \"y\", \"-z\"]\ncount = 6\ndamping = 0.01\n\n[[gridpoints]]\nname = \"imu\"\nfem_grid = 205\n",
+        abs(SHIPPED_DECK),
+        abs(SHIPPED_F06)
+    );
+    let map_path = dir.join("map.toml");
+    std::fs::write(&map_path, map).unwrap();
+    let out = dir.join("modes.toml");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_flexmc"))
+        .args(["modes", "import", SHIPPED_F06, "--map"])
+        .arg(&map_path)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    #[derive(serde::Deserialize)]
+    struct Blocks {
+        base: flexmc::schema::vehicle::BaseBody,
+        gridpoints: Vec<flexmc::schema::vehicle::Gridpoint>,
+    }
+    let text = std::fs::read_to_string(&out).unwrap();
+    let b: Blocks = toml::from_str(&text).unwrap();
+    let deck = load(DECK_VEHICLE).unwrap();
+    assert_eq!(
+        b.base.mass_kg.to_bits(),
+        deck.definition().base.mass_kg.to_bits()
+    );
+    assert_eq!(b.base.cm_m, deck.definition().base.cm_m);
+    let imu = deck
+        .definition()
+        .gridpoints
+        .iter()
+        .find(|g| g.name == "imu")
+        .unwrap();
+    assert_eq!(b.gridpoints[0].position_m, imu.position_m);
+}
