@@ -9,7 +9,7 @@
 
 use std::path::Path;
 
-use super::modal::{axis_map, length_factor, mass_factor, read_deck};
+use super::modal::{read_deck, units_and_axes};
 use crate::schema::nastran;
 use crate::schema::vehicle::{base_unset, BaseBody, ModalRef, VehicleFile};
 use crate::schema::InputError;
@@ -56,20 +56,8 @@ fn to_vehicle(
     dir: &Path,
     (shown, c): (&str, Ctx),
 ) -> Result<BaseBody, InputError> {
-    let c_l = length_factor(&m.length_unit).ok_or_else(|| {
-        c.err(
-            "modal.length_unit",
-            format!("'{}': expected m, mm, cm, in or ft", m.length_unit),
-        )
-    })?;
-    let c_m = mass_factor(&m.mass_unit).ok_or_else(|| {
-        c.err(
-            "modal.mass_unit",
-            format!("'{}': expected kg, t, slinch or slug", m.mass_unit),
-        )
-    })?;
+    let (c_l, c_m, rot) = units_and_axes(m, c)?;
     let w = c.positive("modal.gpwg_wtmass", m.gpwg_wtmass)?;
-    let rot = axis_map(&m.axes, c)?;
     let reference = if g.reference_point == 0 {
         [0.0; 3]
     } else {

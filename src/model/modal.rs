@@ -116,6 +116,26 @@ pub fn read_fem(path: &Path) -> Result<FemModes, InputError> {
     Ok(m)
 }
 
+/// The FEM's length and mass factors to SI and its axis map, checked.
+pub(crate) fn units_and_axes(
+    m: &ModalRef,
+    c: Ctx,
+) -> Result<(f64, f64, [[f64; 3]; 3]), InputError> {
+    let c_l = length_factor(&m.length_unit).ok_or_else(|| {
+        c.err(
+            "modal.length_unit",
+            format!("'{}': expected m, mm, cm, in or ft", m.length_unit),
+        )
+    })?;
+    let c_m = mass_factor(&m.mass_unit).ok_or_else(|| {
+        c.err(
+            "modal.mass_unit",
+            format!("'{}': expected kg, t, slinch or slug", m.mass_unit),
+        )
+    })?;
+    Ok((c_l, c_m, axis_map(&m.axes, c)?))
+}
+
 /// The signed-axis map of `axes`: row i of the result picks flexmc's axis i from FEM
 /// components.
 pub(crate) fn axis_map(axes: &[String; 3], c: Ctx) -> Result<[[f64; 3]; 3], InputError> {
@@ -197,19 +217,7 @@ pub fn map_modes(
     if m.file.trim().is_empty() {
         return Err(c.err("modal.file", "missing: which FEM output to read"));
     }
-    let c_l = length_factor(&m.length_unit).ok_or_else(|| {
-        c.err(
-            "modal.length_unit",
-            format!("'{}': expected m, mm, cm, in or ft", m.length_unit),
-        )
-    })?;
-    let c_m = mass_factor(&m.mass_unit).ok_or_else(|| {
-        c.err(
-            "modal.mass_unit",
-            format!("'{}': expected kg, t, slinch or slug", m.mass_unit),
-        )
-    })?;
-    let rot = axis_map(&m.axes, c)?;
+    let (c_l, c_m, rot) = units_and_axes(m, c)?;
     let normalized = match m.normalization.as_str() {
         "mass" => true,
         "max" | "point" => false,

@@ -233,24 +233,7 @@ impl Study {
             }
         }
         check_channel_requirements(&def, &stored).map_err(|(f, m)| inv(&f, m))?;
-        // A chunk's results (every condition, every output time) are held in memory
-        // until written: bounded before the run starts.
-        let per_condition = 1.0
-            + def
-                .simulation
-                .as_ref()
-                .map_or(0.0, |s| (s.duration_s / s.output_dt_s).max(0.0) + 1.0);
-        let rows = def.output.chunk_samples as f64 * vehicles.len() as f64 * per_condition;
-        if rows > MAX_CHUNK_ROWS {
-            return Err(inv(
-                "output.chunk_samples",
-                format!(
-                    "{} samples per chunk × {} conditions × {per_condition:.0} rows each is {rows:.3e} rows held in memory per chunk, more than {MAX_CHUNK_ROWS:.0e}; lower output.chunk_samples (or analyse fewer flight times)",
-                    def.output.chunk_samples,
-                    vehicles.len()
-                ),
-            ));
-        }
+        check_chunk_rows(&def, vehicles.len()).map_err(|m| inv("output.chunk_samples", m))?;
         Ok(Study {
             path: name,
             text: text.clone(),
@@ -262,6 +245,24 @@ impl Study {
 
 /// Most result rows (condition results and time-history rows) a chunk may hold.
 pub const MAX_CHUNK_ROWS: f64 = 2.0e7;
+
+/// A chunk's results (every condition, every output time) are held in memory until
+/// written: bounded before the run starts.
+fn check_chunk_rows(def: &StudyFile, conditions: usize) -> Result<(), String> {
+    let per_condition = 1.0
+        + def
+            .simulation
+            .as_ref()
+            .map_or(0.0, |s| (s.duration_s / s.output_dt_s).max(0.0) + 1.0);
+    let rows = def.output.chunk_samples as f64 * conditions as f64 * per_condition;
+    if rows > MAX_CHUNK_ROWS {
+        return Err(format!(
+            "{} samples per chunk × {conditions} conditions × {per_condition:.0} rows each is {rows:.3e} rows held in memory per chunk, more than {MAX_CHUNK_ROWS:.0e}; lower output.chunk_samples (or analyse fewer flight times)",
+            def.output.chunk_samples
+        ));
+    }
+    Ok(())
+}
 
 /// The statistics a requirement on a time-history channel can judge.
 pub const CHANNEL_METRICS: [&str; 3] = ["max_abs", "max", "min"];
