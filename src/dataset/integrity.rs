@@ -1,6 +1,7 @@
 //! What a dataset directory really holds, checked against its identity: every chunk's
-//! parts (footer readable, row count and metadata as `dataset.json` and the chunk's
-//! `samples` part say), the envelopes, and every file that should not be there.
+//! seal and parts (regular files of the sealed sizes and, verified, content hashes;
+//! footer readable, row count and metadata as `dataset.json` and the chunk's `samples`
+//! part say), the envelopes, and every file that should not be there.
 //! Readers go through [`Dataset`], so an incomplete or mixed dataset is refused (or,
 //! when allowed, read with its N of M stated) and a stray file is never read.
 
@@ -60,7 +61,7 @@ pub enum IntegrityError {
 pub enum ChunkState {
     /// Every part present and consistent: rows per table.
     Complete(BTreeMap<String, u64>),
-    /// No `samples` part: never written, or its writer died before finishing.
+    /// No seal: never written, or its writer died before sealing it.
     Missing,
     /// Present but wrong (unreadable footer, wrong rows or metadata, missing sibling).
     Bad(String),
