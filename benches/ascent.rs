@@ -6,7 +6,7 @@
 //! validate) and the margins analysis. Run: `cargo bench --bench ascent`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use flexmc::frequency::margins::analyze;
+use flexmc::frequency::analysis::analyze;
 use flexmc::study::dispersion::Sampler;
 use flexmc::study::evaluate::Evaluator;
 use flexmc::study::Study;

@@ -4,7 +4,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use flexmc::frequency::loops::BreakAt;
-use flexmc::frequency::margins::{analyze, GridOptions};
+use flexmc::frequency::{analysis::analyze, margins::GridOptions};
 use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {

@@ -36,7 +36,7 @@
 //!
 //! ```
 //! use flexmc::frequency::loops::BreakAt;
-//! use flexmc::frequency::margins::{analyze, GridOptions};
+//! use flexmc::frequency::{analysis::analyze, margins::GridOptions};
 //! use flexmc::model::vehicle;
 //!
 //! // Validated on load: the vehicle, its flight conditions and its control system.
@@ -70,7 +70,7 @@
 //! 4. [`frequency::loops::LoopSystem`] closes it with actuators, sensors, filters,
 //!    gains and the mixer; its open system is reduced once to real Schur form, block by
 //!    block of its strongly connected components, and then to a block-diagonal residue
-//!    form, checked against the Schur kernel; [`frequency::margins::analyze`]
+//!    form, checked against the Schur kernel; [`frequency::analysis::analyze`]
 //!    evaluates every loop on the grid, refines crossings, classifies flex and slosh
 //!    modes, computes disk margins and the closed-loop eigenvalues of the Padé-delay
 //!    closed loop ([`frequency::loops::LoopSystem::closed_loop_pade_real`], formed
@@ -102,7 +102,10 @@ pub mod tune;
 pub use dataset::run::{run, run_in_memory, MemorySink, ParquetSink, RunOptions, Sink};
 pub use dynamics::linear::{assemble, LinearModel, LinearOptions};
 pub use frequency::loops::{BreakAt, LoopSystem};
-pub use frequency::margins::{analyze, GridOptions, MarginReport};
+pub use frequency::{
+    analysis::analyze,
+    margins::{GridOptions, MarginReport},
+};
 pub use linalg::lti::{Diagram, Lti, Signal};
 pub use linalg::C64;
 pub use model::control::ControlSystem;

@@ -9,7 +9,7 @@
 mod common;
 
 use flexmc::dynamics::linear::{assemble, LinearOptions};
-use flexmc::frequency::margins::{analyze, GridOptions};
+use flexmc::frequency::{analysis::analyze, margins::GridOptions};
 use flexmc::model::flight::Flight;
 use flexmc::model::vehicle::{load, load_definition, Vehicle};
 use std::path::{Path, PathBuf};

@@ -382,7 +382,7 @@ fn positive_feedback_of_l_is_negative_feedback_of_minus_l() {
 #[test]
 fn heavy_lift_exported_loop_gives_the_vehicle_margins() {
     use flexmc::frequency::loops::DelayModel;
-    use flexmc::frequency::margins::{analyze_with_delays, GridOptions};
+    use flexmc::frequency::{analysis::analyze_with_delays, margins::GridOptions};
     let d = common::scratch("loop_margins", "heavy_lift");
     let json = d.join("loops.json");
     let vehicle = "dispersions/vehicles/heavy-lift-maxq.toml";

@@ -5,6 +5,7 @@ mod common;
 
 use common::*;
 use flexmc::dynamics::linear::{assemble, LinearOptions};
+use flexmc::frequency::analysis::analyze;
 use flexmc::frequency::loops::{BreakAt, DelayModel, LoopSystem};
 use flexmc::frequency::margins::*;
 use flexmc::model::control::*;

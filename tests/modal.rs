@@ -10,7 +10,7 @@ mod common;
 
 use common::fem::{self, Mode};
 use flexmc::dynamics::linear::{assemble, LinearOptions};
-use flexmc::frequency::margins::{analyze, GridOptions};
+use flexmc::frequency::{analysis::analyze, margins::GridOptions};
 use flexmc::model::vehicle::{load, parse_toml, Vehicle};
 use std::path::{Path, PathBuf};
 

@@ -192,7 +192,10 @@ fn a_drifted_readme_block_is_found() {
 /// prints it); the document must hold it verbatim.
 #[test]
 fn readme_fidelity_table_is_what_the_library_computes() {
-    use flexmc::frequency::margins::{analyze, GridOptions, MarginReport};
+    use flexmc::frequency::{
+        analysis::analyze,
+        margins::{GridOptions, MarginReport},
+    };
     use flexmc::schema::vehicle::Fidelity;
     let root = env!("CARGO_MANIFEST_DIR");
     let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.2}"));

@@ -7,7 +7,10 @@
 use std::path::Path;
 
 use flexmc::frequency::loops::BreakAt;
-use flexmc::frequency::margins::{analyze, GridOptions, ModeClass};
+use flexmc::frequency::{
+    analysis::analyze,
+    margins::{GridOptions, ModeClass},
+};
 use flexmc::model::beam;
 use flexmc::model::vehicle::load;
 

@@ -267,7 +267,7 @@ fn recorded_sample_values_reproduce_margins_exactly() {
                 .collect();
             let v = sampler.apply_values(vdef, vpath, &values).unwrap();
             let ctrl = v.control().unwrap().clone();
-            let rep = flexmc::frequency::margins::analyze(
+            let rep = flexmc::frequency::analysis::analyze(
                 &v.condition(*cond).unwrap().with_control(&ctrl),
                 flexmc::frequency::loops::BreakAt::Axes,
                 &grid,

@@ -135,7 +135,7 @@ fn analyze_one(
     pade: bool,
 ) -> Result<flexmc::frequency::margins::MarginReport> {
     use flexmc::frequency::loops::DelayModel;
-    use flexmc::frequency::margins::{analyze_with_delays, GridOptions};
+    use flexmc::frequency::{analysis::analyze_with_delays, margins::GridOptions};
     let (k, ctrl, at) = setup(v, condition, at_actuators)?;
     let delays = if pade {
         DelayModel::Pade(ctrl.pade_order)
@@ -163,7 +163,7 @@ fn margins(
     if let Some(n) = timing {
         anyhow::ensure!(n > 0, "--timing: the repetition count must be at least 1");
         let (k, _, at) = setup(&v, condition, at_actuators)?;
-        let t = flexmc::frequency::margins::time_analysis(&v.condition(k)?, at, n)?;
+        let t = flexmc::frequency::analysis::time_analysis(&v.condition(k)?, at, n)?;
         out!("{t}");
     }
     let r = analyze_one(&v, condition, at_actuators, brief, pade)?;

@@ -251,7 +251,7 @@ mod tests {
             f_max_hz: 50.0,
             n_points: 200,
         };
-        let r = crate::frequency::margins::analyze(
+        let r = crate::frequency::analysis::analyze(
             &v.condition(0).unwrap().with_control(&ctrl),
             Default::default(),
             &grid,

@@ -47,6 +47,13 @@ pub enum LoopError {
     #[error("{0}: no control system to close the loops with (the vehicle has no [control])")]
     /// The condition carries no control system.
     NoControl(String),
+    #[error("{0}: the Nyquist criterion cannot be applied: {1}")]
+    /// The generalized Nyquist count is undefined or could not be resolved.
+    Nyquist(String, String),
+    #[error("{0}: controller-only re-evaluation needs the plant it was cached for: {1}")]
+    /// A controller-only re-evaluation was given a control system whose actuators (part
+    /// of the cached plant) differ from the cached ones.
+    PlantChanged(String, String),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -148,102 +155,28 @@ impl LoopSystem {
     ) -> Result<LoopSystem, LoopError> {
         let v = c.vehicle();
         let ctrl = control_of(c)?;
-        let ss = ss.clone();
-        let nh = plant.inputs.len();
         let ny = plant.outputs.len();
         let nx = plant.n_states();
-        let lay = &plant.layout;
-        // Plant outputs: sensors, hinge angles, hinge rates, then the states the mode
-        // monitors read (modal and slosh coordinate rates) — only those: every extra
-        // output widens the interconnection products.
-        let mut monitored: Vec<usize> = (0..v.mode_names.len())
-            .map(|k| lay.rate_of(lay.eta() + k))
-            .collect();
-        for j in 0..v.slosh.len() {
-            for cc in 0..2 {
-                monitored.push(lay.rate_of(lay.xi(j) + cc));
-            }
-        }
-        let nm = monitored.len();
-        let mut cp = DMatrix::zeros(ny + 2 * nh + nm, nx);
-        cp.view_mut((0, 0), (ny, nx)).copy_from(&ss.c);
-        for k in 0..nh {
-            cp[(ny + k, 3 + k)] = 1.0;
-            cp[(ny + nh + k, lay.rate_of(3 + k))] = 1.0;
-        }
-        for (r, &k) in monitored.iter().enumerate() {
-            cp[(ny + 2 * nh + r, k)] = 1.0;
-        }
-        let mut dp = DMatrix::zeros(ny + 2 * nh + nm, nh);
-        dp.view_mut((0, 0), (ny, nh)).copy_from(&ss.d);
-        let plant_lti = Lti {
-            a: ss.a,
-            b: ss.b,
-            c: cp,
-            d: dp,
-        };
-
-        let na = ctrl.actuators.len();
         let exact = delay == DelayModel::Exact;
         let pade_order = match delay {
             DelayModel::Pade(n) => n,
             DelayModel::Exact => 0,
         };
         let mut dg = Diagram::new();
-        let a_in: Vec<Signal> = (0..na).map(|_| dg.input()).collect();
-        let (pid, pout) = dg.deferred(plant_lti);
+        let (_, pout) = actuated_plant(&mut dg, plant, ss, &ctrl.actuators, exact, pade_order);
         // Control law, then the loop delays (Padé blocks in state-space mode).
         let law_in: Vec<Vec<(Signal, f64)>> = (0..ny).map(|i| vec![(pout[i], 1.0)]).collect();
         let law = dg.block(ctrl.law(ny), law_in);
-        let mut c_pre: Vec<Vec<(Signal, f64)>> = Vec::new();
+        let mut outputs: Vec<Vec<(Signal, f64)>> = Vec::new();
         for (l, cmd) in ctrl.loops.iter().zip(law) {
             if l.delay_s > 0.0 && !exact {
                 let p = dg.block(Lti::pade(l.delay_s, pade_order), vec![vec![(cmd, 1.0)]])[0];
-                c_pre.push(vec![(p, 1.0)]);
+                outputs.push(vec![(p, 1.0)]);
             } else {
-                c_pre.push(vec![(cmd, 1.0)]);
+                outputs.push(vec![(cmd, 1.0)]);
             }
         }
-        // Actuators.
-        let mut torque: Vec<Vec<(Signal, f64)>> = vec![Vec::new(); nh];
-        for (i, a) in ctrl.actuators.iter().enumerate() {
-            let mut x = a_in[i];
-            if a.delay_s > 0.0 && !exact {
-                x = dg.block(Lti::pade(a.delay_s, pade_order), vec![vec![(x, 1.0)]])[0];
-            }
-            if a.lag_s > 0.0 {
-                x = dg.block(Lti::from_tf(&[1.0], &[a.lag_s, 1.0]), vec![vec![(x, 1.0)]])[0];
-            }
-            let h = a.hinge_index;
-            torque[h] = vec![
-                (x, a.k_a),
-                (pout[ny + h], -a.k_a),
-                (pout[ny + nh + h], -a.c_a),
-            ];
-        }
-        for (h, t) in torque.into_iter().enumerate() {
-            dg.connect(pid, h, t);
-        }
-        let mut outputs = c_pre;
-        // Monitors: modal and slosh coordinate rates straight from the plant states,
-        // in the order they were listed above.
-        let state0 = ny + 2 * nh;
-        let mut monitors = Vec::new();
-        let mut next = state0;
-        for name in &v.mode_names {
-            outputs.push(vec![(pout[next], 1.0)]);
-            next += 1;
-            monitors.push((name.clone(), ModeKind::Elastic, vec![outputs.len() - 1]));
-        }
-        for s in &v.slosh {
-            let mut rows = Vec::new();
-            for _ in 0..2 {
-                outputs.push(vec![(pout[next], 1.0)]);
-                next += 1;
-                rows.push(outputs.len() - 1);
-            }
-            monitors.push((s.name.clone(), ModeKind::Slosh, rows));
-        }
+        let monitors = monitor_outputs(v, &pout, ny + 2 * plant.inputs.len(), &mut outputs);
         let open = dg
             .build(&outputs)
             .ok_or_else(|| LoopError::AlgebraicLoop(v.source.clone()))?
@@ -502,7 +435,7 @@ impl LoopSystem {
         at: BreakAt,
         monitor: usize,
     ) -> Result<Vec<f64>, LoopError> {
-        let (nl, na) = (self.n_loops(), self.n_actuators());
+        let nl = self.n_loops();
         let mon = &self.monitors[monitor].2;
         if let (BreakAt::Axes, Some(f)) = (at, self.fast_loop(at)) {
             if !f.monitor_terms.is_empty() {
@@ -516,48 +449,166 @@ impl LoopSystem {
             _ => self.kernel()?.eval_rows(w, &rows),
         }
         .ok_or_else(|| LoopError::Singular(self.name.clone(), w))?;
-        let dc: Vec<C64> = self
-            .loop_delays_s
-            .iter()
-            .map(|t| C64::from_polar(1.0, -w * t))
-            .collect();
-        let da: Vec<C64> = self
-            .actuator_delays_s
-            .iter()
-            .map(|t| C64::from_polar(1.0, -w * t))
-            .collect();
-        let m = self.mixing.map(c);
-        // Loop gain around the actuator commands: M Δ_c H_c Δ_a.
-        let hc = DMatrix::from_fn(nl, na, |i, j| dc[i] * h[(i, j)] * da[j]);
-        let lhs = DMatrix::<C64>::identity(na, na) - &m * hc;
-        let lu = lhs.lu();
-        let n_break = match at {
-            BreakAt::Axes => nl,
-            BreakAt::Actuators => na,
-        };
-        let mut out = Vec::with_capacity(n_break);
-        for k in 0..n_break {
-            // a_in (before Δ_a) = M (Δ_c H Δ_a a + e_c)  or  M Δ_c H Δ_a a + e_a.
-            let mut e = DMatrix::<C64>::zeros(na, 1);
-            match at {
-                BreakAt::Axes => e.copy_from(&m.column(k)),
-                BreakAt::Actuators => e[(k, 0)] = c(1.0),
-            }
-            let a = lu
-                .solve(&e)
-                .ok_or_else(|| LoopError::Singular(self.name.clone(), w))?;
-            let mut mag: f64 = 0.0;
-            for r in nl..rows.len() {
-                let mut acc = c(0.0);
-                for j in 0..na {
-                    acc += h[(r, j)] * da[j] * a[(j, 0)];
-                }
-                mag = mag.max(acc.norm());
-            }
-            out.push(mag);
-        }
-        Ok(out)
+        coupling_from_rows(
+            &h,
+            nl,
+            &self.loop_delays_s,
+            &self.actuator_delays_s,
+            &self.mixing,
+            at,
+            &self.name,
+            w,
+        )
     }
+}
+
+/// The mode coupling from the rows of H (loop rows first, then one mode's monitor
+/// rows) at ω: the actuator commands for an injection at break channel k solve
+/// (I − M Δ_c H_c Δ_a) a = M e_k (axes) or e_k (actuators), and the mode's rates are
+/// H_mon Δ_a a. Shared by both loop sources so they couple modes alike.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn coupling_from_rows(
+    h: &DMatrix<C64>,
+    nl: usize,
+    loop_delays_s: &[f64],
+    actuator_delays_s: &[f64],
+    mixing: &DMatrix<f64>,
+    at: BreakAt,
+    name: &str,
+    w: f64,
+) -> Result<Vec<f64>, LoopError> {
+    let na = mixing.nrows();
+    let dc: Vec<C64> = loop_delays_s
+        .iter()
+        .map(|t| C64::from_polar(1.0, -w * t))
+        .collect();
+    let da: Vec<C64> = actuator_delays_s
+        .iter()
+        .map(|t| C64::from_polar(1.0, -w * t))
+        .collect();
+    let m = mixing.map(|x| C64::new(x, 0.0));
+    // Loop gain around the actuator commands: M Δ_c H_c Δ_a.
+    let hc = DMatrix::from_fn(nl, na, |i, j| dc[i] * h[(i, j)] * da[j]);
+    let lhs = DMatrix::<C64>::identity(na, na) - &m * hc;
+    let lu = lhs.lu();
+    let n_break = match at {
+        BreakAt::Axes => nl,
+        BreakAt::Actuators => na,
+    };
+    let singular = || LoopError::Singular(name.to_string(), w);
+    let mut out = Vec::with_capacity(n_break);
+    for k in 0..n_break {
+        let mut e = DMatrix::<C64>::zeros(na, 1);
+        match at {
+            BreakAt::Axes => e.copy_from(&m.column(k)),
+            BreakAt::Actuators => e[(k, 0)] = C64::new(1.0, 0.0),
+        }
+        let a = lu.solve(&e).ok_or_else(singular)?;
+        let mut mag: f64 = 0.0;
+        for r in nl..h.nrows() {
+            let mut acc = C64::new(0.0, 0.0);
+            for j in 0..na {
+                acc += h[(r, j)] * da[j] * a[(j, 0)];
+            }
+            mag = mag.max(acc.norm());
+        }
+        out.push(mag);
+    }
+    Ok(out)
+}
+
+/// The plant with its servos closed around the hinges, added to `dg`: the actuator
+/// command inputs (one per actuator, before any delay) and the plant's outputs —
+/// sensors, hinge angles, hinge rates, then the modal and slosh coordinate rates the
+/// mode monitors read (only those: every extra output widens the interconnection
+/// products). Delays are Padé blocks unless `exact` (then they are channel factors
+/// outside).
+pub(crate) fn actuated_plant(
+    dg: &mut Diagram,
+    plant: &LinearModel,
+    ss: &StateSpace,
+    actuators: &[crate::model::control::Actuator],
+    exact: bool,
+    pade_order: usize,
+) -> (Vec<Signal>, Vec<Signal>) {
+    let nh = plant.inputs.len();
+    let ny = plant.outputs.len();
+    let nx = plant.n_states();
+    let lay = &plant.layout;
+    let mut monitored: Vec<usize> = (0..lay.p).map(|k| lay.rate_of(lay.eta() + k)).collect();
+    for j in 0..lay.n_slosh {
+        for cc in 0..2 {
+            monitored.push(lay.rate_of(lay.xi(j) + cc));
+        }
+    }
+    let nm = monitored.len();
+    let mut cp = DMatrix::zeros(ny + 2 * nh + nm, nx);
+    cp.view_mut((0, 0), (ny, nx)).copy_from(&ss.c);
+    for k in 0..nh {
+        cp[(ny + k, 3 + k)] = 1.0;
+        cp[(ny + nh + k, lay.rate_of(3 + k))] = 1.0;
+    }
+    for (r, &k) in monitored.iter().enumerate() {
+        cp[(ny + 2 * nh + r, k)] = 1.0;
+    }
+    let mut dp = DMatrix::zeros(ny + 2 * nh + nm, nh);
+    dp.view_mut((0, 0), (ny, nh)).copy_from(&ss.d);
+    let plant_lti = Lti {
+        a: ss.a.clone(),
+        b: ss.b.clone(),
+        c: cp,
+        d: dp,
+    };
+    let a_in: Vec<Signal> = (0..actuators.len()).map(|_| dg.input()).collect();
+    let (pid, pout) = dg.deferred(plant_lti);
+    let mut torque: Vec<Vec<(Signal, f64)>> = vec![Vec::new(); nh];
+    for (i, a) in actuators.iter().enumerate() {
+        let mut x = a_in[i];
+        if a.delay_s > 0.0 && !exact {
+            x = dg.block(Lti::pade(a.delay_s, pade_order), vec![vec![(x, 1.0)]])[0];
+        }
+        if a.lag_s > 0.0 {
+            x = dg.block(Lti::from_tf(&[1.0], &[a.lag_s, 1.0]), vec![vec![(x, 1.0)]])[0];
+        }
+        let h = a.hinge_index;
+        torque[h] = vec![
+            (x, a.k_a),
+            (pout[ny + h], -a.k_a),
+            (pout[ny + nh + h], -a.c_a),
+        ];
+    }
+    for (h, t) in torque.into_iter().enumerate() {
+        dg.connect(pid, h, t);
+    }
+    (a_in, pout)
+}
+
+/// Appends the mode monitors to `outputs` (modal and slosh coordinate rates straight
+/// from the plant outputs from `first`, in [`actuated_plant`]'s order): per vehicle
+/// mode its name, kind and output rows.
+pub(crate) fn monitor_outputs(
+    v: &crate::model::vehicle::Vehicle,
+    pout: &[Signal],
+    first: usize,
+    outputs: &mut Vec<Vec<(Signal, f64)>>,
+) -> Vec<(String, ModeKind, Vec<usize>)> {
+    let mut monitors = Vec::new();
+    let mut next = first;
+    for name in &v.mode_names {
+        outputs.push(vec![(pout[next], 1.0)]);
+        next += 1;
+        monitors.push((name.clone(), ModeKind::Elastic, vec![outputs.len() - 1]));
+    }
+    for s in &v.slosh {
+        let mut rows = Vec::new();
+        for _ in 0..2 {
+            outputs.push(vec![(pout[next], 1.0)]);
+            next += 1;
+            rows.push(outputs.len() - 1);
+        }
+        monitors.push((s.name.clone(), ModeKind::Slosh, rows));
+    }
+    monitors
 }
 
 /// Channels grouped by equal delay, in order of first appearance: (delay, channels).

@@ -9,10 +9,9 @@
 use nalgebra::DMatrix;
 use serde::Serialize;
 
-use super::loops::{BreakAt, DelayModel, LoopError, LoopSystem, C64};
-use crate::model::condition::Condition;
+use super::loops::{BreakAt, LoopError, LoopSystem, C64};
+use super::source::LoopSource;
 use crate::model::control::{ControlSystem, Criteria};
-use crate::model::vehicle::Vehicle;
 
 mod per_loop;
 pub use super::disk::{
@@ -20,8 +19,8 @@ pub use super::disk::{
     sigma_max, siso_disk_margin, siso_disk_margin_with, siso_skewed_margin, DiskMargin, SkewedDisk,
 };
 pub(crate) use super::peaks::{
-    assign_mode_poles, mode_peak_tol, peak_grid_between, peak_window, refine_peak_tol,
-    vehicle_modes, COUPLED_REL, COUPLING_FLOOR, MIN_PEAK_SAMPLES, POLE_OFFSETS,
+    assign_mode_poles, mode_peak_tol, peak_grid_between, peak_window, refine_peak_tol, COUPLED_REL,
+    COUPLING_FLOOR, MIN_PEAK_SAMPLES, POLE_OFFSETS,
 };
 pub use super::peaks::{mode_peak, nearest_mode_pole, peak_near, ModeClass, ModeKind};
 use per_loop::{analyze_loop, mode_setup};
@@ -443,9 +442,23 @@ pub struct MarginReport {
 
 /// Log grid plus points at and around every lightly damped pole of the loop system.
 pub fn analysis_grid(sys: &LoopSystem, g: &GridOptions) -> Result<Vec<f64>, LoopError> {
-    let (w0, w1) = (TWO_PI * g.f_min_hz, TWO_PI * g.f_max_hz);
+    Ok(grid_with_poles(&sys.kernel()?.poles(), g))
+}
+
+/// The log grid of `g` plus points at and around every lightly damped pole in `poles`.
+pub(crate) fn grid_with_poles(poles: &[C64], g: &GridOptions) -> Vec<f64> {
     let mut grid = crate::frequency::response::log_grid_rad_s(g.f_min_hz, g.f_max_hz, g.n_points);
-    for p in sys.kernel()?.poles() {
+    grid.extend(pole_points(poles, g));
+    sort_dedup(&mut grid);
+    grid
+}
+
+/// The analysis-grid points at and around the lightly damped poles in `poles`
+/// (0, ±¼, ±½, ±1, ±2, ±4 ζω_n about each damped frequency inside the band).
+pub(crate) fn pole_points(poles: &[C64], g: &GridOptions) -> Vec<f64> {
+    let (w0, w1) = (TWO_PI * g.f_min_hz, TWO_PI * g.f_max_hz);
+    let mut out = Vec::new();
+    for p in poles {
         let wn = p.norm();
         if p.im <= 0.0 || wn == 0.0 {
             continue;
@@ -455,85 +468,65 @@ pub fn analysis_grid(sys: &LoopSystem, g: &GridOptions) -> Result<Vec<f64>, Loop
             for k in POLE_OFFSETS {
                 let w = p.im + k * zeta.max(1e-4) * wn;
                 if w > w0 && w < w1 {
-                    grid.push(w);
+                    out.push(w);
                 }
             }
         }
     }
+    out
+}
+
+/// Sorts a frequency list and merges points closer than 1e-12 relative.
+pub(crate) fn sort_dedup(grid: &mut Vec<f64>) {
     grid.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
     grid.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * *b);
-    Ok(grid)
 }
 
-/// Full margins analysis of one vehicle and flight condition.
-pub fn analyze(
-    c: &Condition,
-    at: BreakAt,
-    grid_opt: &GridOptions,
-) -> Result<MarginReport, LoopError> {
-    analyze_with_delays(c, at, grid_opt, DelayModel::Exact)
+/// What the open loop gives on the grid: every loop's margins, response and mode
+/// table, the multi-loop disk margin, and the loop matrices on the grid.
+pub(crate) struct OpenLoop {
+    pub(crate) loops: Vec<LoopMargins>,
+    pub(crate) multiloop_disk: DiskMargin,
+    pub(crate) modes: Vec<ModeMargin>,
+    pub(crate) responses: Vec<LoopResponse>,
+    pub(crate) lmats: Vec<DMatrix<C64>>,
 }
 
-/// [`analyze`] with the delays as given: exact (e^{−jωτ}, the default) or as Padé
-/// blocks inside the loop system — the system `flexmc linearize --loops` exports, for
-/// comparing with an analysis of that export.
-pub fn analyze_with_delays(
-    c: &Condition,
+/// The open-loop part of the analysis on any loop source: loop-at-a-time margins with
+/// refined crossings, mode peaks, disk margins (loop at a time and multi-loop).
+pub(crate) fn open_loop_margins(
+    sys: &dyn LoopSource,
+    vmodes: &[(String, ModeKind, f64)],
+    ctrl: &ControlSystem,
     at: BreakAt,
-    grid_opt: &GridOptions,
-    delays: DelayModel,
-) -> Result<MarginReport, LoopError> {
-    let v = c.vehicle();
-    let ctrl = super::loops::control_of(c)?;
-    let (plant, ss) = crate::dynamics::linear::assemble_standard(c, Default::default())?;
-    let sys = LoopSystem::build_from(c, delays, &plant, &ss)?;
-    let grid = analysis_grid(&sys, grid_opt)?;
+    grid: &[f64],
+) -> Result<OpenLoop, LoopError> {
     let dc = 1e-4 * grid[0];
-    let n_break = match at {
-        BreakAt::Axes => sys.n_loops(),
-        BreakAt::Actuators => sys.n_actuators(),
-    };
-    let names = match at {
-        BreakAt::Axes => sys.loop_names.clone(),
-        BreakAt::Actuators => sys.actuator_names.clone(),
-    };
+    let names = sys.break_names(at).to_vec();
     // One pass over the grid gives every loop's response.
     let lmats: Vec<DMatrix<C64>> = grid
         .iter()
         .map(|&w| sys.loop_matrix(w, at))
         .collect::<Result<_, _>>()?;
-    let mode_info = mode_setup(v, &sys, at, &grid, &lmats)?;
+    let mode_info = mode_setup(vmodes, sys, at, grid, &lmats)?;
     let mut loops = Vec::new();
     let mut responses = Vec::new();
     let mut modes = Vec::new();
-    for k in 0..n_break {
+    for k in 0..names.len() {
         let (margins, response, loop_modes) =
-            analyze_loop(&sys, at, k, &names, &grid, &lmats, dc, &mode_info, ctrl)?;
+            analyze_loop(sys, at, k, &names, grid, &lmats, dc, &mode_info, ctrl)?;
         loops.push(margins);
         responses.push(response);
         modes.extend(loop_modes);
     }
     let multiloop_disk =
-        multiloop_disk_margin_with(|w| sys.loop_matrix(w, at), &grid, Some(&lmats))?;
-    // Closed loop with the delays in Padé form, from the exact system plus the Padé
-    // blocks (the eigenvalues of a Padé-mode build: those of the matrix plus the Padé
-    // poles its delay grouping leaves out).
-    let (acl, mut cl_poles) = sys
-        .closed_loop_pade_real(ctrl.pade_order)
-        .ok_or_else(|| LoopError::AlgebraicLoop(sys.name.clone()))?;
-    cl_poles.extend(
-        crate::linalg::eigenvalues(&acl)
-            .ok_or_else(|| LoopError::Schur(format!("{} (closed-loop eigenvalues)", sys.name)))?,
-    );
-    Ok(MarginReport {
-        vehicle: v.name().to_string(),
-        condition: c.name().to_string(),
-        break_at: at,
+        multiloop_disk_margin_with(|w| sys.loop_matrix(w, at), grid, Some(&lmats))?;
+    Ok(OpenLoop {
         loops,
         multiloop_disk,
         modes,
-        eigen: eigen_summary(&cl_poles),
         responses,
+        lmats,
     })
 }
 
@@ -556,50 +549,4 @@ pub(crate) fn unwrapped_phase_deg(on_grid: &[C64]) -> Vec<f64> {
         phase_unwrapped.push(p);
     }
     phase_unwrapped
-}
-
-/// Wall-clock time of the whole per-sample analysis over repetitions on one thread.
-#[derive(Debug, Clone, Copy)]
-pub struct Timing {
-    /// Repetitions.
-    pub n: usize,
-    /// Mean time per analysis, s.
-    pub mean_s: f64,
-    /// Median time, s.
-    pub median_s: f64,
-    /// Shortest time, s.
-    pub min_s: f64,
-}
-
-impl std::fmt::Display for Timing {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "timing: {} repetitions, per sample mean {:.3} ms, median {:.3} ms, min {:.3} ms",
-            self.n,
-            1e3 * self.mean_s,
-            1e3 * self.median_s,
-            1e3 * self.min_s
-        )
-    }
-}
-
-/// Times `n` (≥ 1) repetitions of [`analyze`] with the default grid (assembly,
-/// kernel, every loop on the full grid, mode peaks, disk margins, closed-loop
-/// eigenvalues).
-pub fn time_analysis(c: &Condition, at: BreakAt, n: usize) -> Result<Timing, LoopError> {
-    let n = n.max(1);
-    let mut times = Vec::with_capacity(n);
-    for _ in 0..n {
-        let t0 = std::time::Instant::now();
-        std::hint::black_box(analyze(c, at, &GridOptions::default())?);
-        times.push(t0.elapsed().as_secs_f64());
-    }
-    times.sort_by(|a, b| a.total_cmp(b));
-    Ok(Timing {
-        n,
-        mean_s: times.iter().sum::<f64>() / n as f64,
-        median_s: times[n / 2],
-        min_s: times[0],
-    })
 }

@@ -54,6 +54,42 @@ pub struct Loop {
     pub rate_filter: Lti,
     /// Filter on the loop's command.
     pub command_filter: Lti,
+    /// The same three filters as their sections' transfer functions, for evaluating
+    /// the law per frequency without a state-space solve.
+    pub sections: FilterSections,
+}
+
+/// A loop's filters as products of rational sections (numerator, denominator;
+/// descending powers of s), the same transfer functions as the `Lti` fields.
+#[derive(Debug, Clone, Default)]
+pub struct FilterSections {
+    /// Sections of the attitude filter.
+    pub attitude: Vec<(Vec<f64>, Vec<f64>)>,
+    /// Sections of the rate filter.
+    pub rate: Vec<(Vec<f64>, Vec<f64>)>,
+    /// Sections of the command filter.
+    pub command: Vec<(Vec<f64>, Vec<f64>)>,
+}
+
+/// Π num(s)/den(s) over a filter's sections at s (1 for no section).
+pub fn sections_at(
+    sections: &[(Vec<f64>, Vec<f64>)],
+    s: nalgebra::Complex<f64>,
+) -> nalgebra::Complex<f64> {
+    let horner = |p: &[f64]| {
+        p.iter()
+            .fold(nalgebra::Complex::new(0.0, 0.0), |acc, &c| acc * s + c)
+    };
+    sections
+        .iter()
+        .fold(nalgebra::Complex::new(1.0, 0.0), |acc, (n, d)| {
+            acc * horner(n) / horner(d)
+        })
+}
+
+/// The poles of a filter's sections (roots of every denominator).
+pub fn sections_poles(sections: &[(Vec<f64>, Vec<f64>)]) -> Vec<nalgebra::Complex<f64>> {
+    sections.iter().flat_map(|(_, d)| roots(d)).collect()
 }
 
 /// The validated flight control system of one vehicle.
@@ -139,8 +175,15 @@ fn roots(den: &[f64]) -> Vec<nalgebra::Complex<f64>> {
     c.complex_eigenvalues().iter().copied().collect()
 }
 
-fn filter_chain(ctx: &Ctx, field: &str, sections: &[Filter]) -> Result<Lti, ControlError> {
+type Sections = Vec<(Vec<f64>, Vec<f64>)>;
+
+fn filter_chain(
+    ctx: &Ctx,
+    field: &str,
+    sections: &[Filter],
+) -> Result<(Lti, Sections), ControlError> {
     let mut out = Lti::gain(1.0);
+    let mut tf = Vec::new();
     let two_pi = 2.0 * std::f64::consts::PI;
     for (i, f) in sections.iter().enumerate() {
         let fld = format!("{field}[{i}]");
@@ -200,8 +243,9 @@ fn filter_chain(ctx: &Ctx, field: &str, sections: &[Filter]) -> Result<Lti, Cont
             ));
         }
         out = out.then(&Lti::from_tf(&num, &den));
+        tf.push((num, den));
     }
-    Ok(out)
+    Ok((out, tf))
 }
 
 /// What a control definition is checked against: the vehicle's sensors and effectors
@@ -349,6 +393,11 @@ fn validate_loop(v: &Parts, ctx: &Ctx, l: &LoopDef) -> Result<Loop, ControlError
             "kd is set but the loop has no rate sensor",
         ));
     }
+    let (attitude_filter, att_tf) =
+        filter_chain(ctx, &format!("{f}.attitude_filter"), &l.attitude_filter)?;
+    let (rate_filter, rate_tf) = filter_chain(ctx, &format!("{f}.rate_filter"), &l.rate_filter)?;
+    let (command_filter, cmd_tf) =
+        filter_chain(ctx, &format!("{f}.command_filter"), &l.command_filter)?;
     Ok(Loop {
         axis: l.axis,
         attitude: att,
@@ -357,9 +406,14 @@ fn validate_loop(v: &Parts, ctx: &Ctx, l: &LoopDef) -> Result<Loop, ControlError
         kd,
         ki,
         delay_s: delay,
-        attitude_filter: filter_chain(ctx, &format!("{f}.attitude_filter"), &l.attitude_filter)?,
-        rate_filter: filter_chain(ctx, &format!("{f}.rate_filter"), &l.rate_filter)?,
-        command_filter: filter_chain(ctx, &format!("{f}.command_filter"), &l.command_filter)?,
+        attitude_filter,
+        rate_filter,
+        command_filter,
+        sections: FilterSections {
+            attitude: att_tf,
+            rate: rate_tf,
+            command: cmd_tf,
+        },
     })
 }
 

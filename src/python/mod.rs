@@ -261,7 +261,8 @@ impl Vehicle {
                 crate::frequency::loops::BreakAt::Axes
             };
             let c = v.condition(k).map_err(err)?;
-            let r = crate::frequency::margins::analyze(&c, at, &Default::default()).map_err(err)?;
+            let r =
+                crate::frequency::analysis::analyze(&c, at, &Default::default()).map_err(err)?;
             let (mut m, mut md, mut resp) = crate::dataset::tables::report_tables(&r);
             for t in [&mut m, &mut md, &mut resp] {
                 t.meta("vehicle_file", v.source.clone());
@@ -287,7 +288,7 @@ impl Vehicle {
                     v.source
                 )));
             }
-            let t = crate::frequency::margins::time_analysis(
+            let t = crate::frequency::analysis::time_analysis(
                 &v.condition(0).map_err(err)?,
                 crate::frequency::loops::BreakAt::Axes,
                 1,

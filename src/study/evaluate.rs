@@ -7,7 +7,10 @@
 use std::path::Path;
 
 use crate::frequency::loops::BreakAt;
-use crate::frequency::margins::{analyze, GridOptions, MarginReport};
+use crate::frequency::{
+    analysis::analyze,
+    margins::{GridOptions, MarginReport},
+};
 use crate::sim::simulate::{SimDef, Simulation, TimeHistory};
 use crate::study::dispersion::{DispersionError, Sampler};
 use crate::study::Study;

@@ -14,7 +14,7 @@ use crate::dataset::integrity::{chunk_state, verified_chunk_state, ChunkState, I
 use crate::dataset::layout::{self, CHUNK_TABLES, LOCKS, MANIFEST, PARTS_KEY};
 use crate::dataset::table::{Table, Values};
 use crate::dataset::tables::{margins_table, modes_table, time_history_table};
-use crate::frequency::margins::analyze;
+use crate::frequency::analysis::analyze;
 use crate::study::definition as study;
 use crate::study::dispersion::Sampler;
 use crate::study::evaluate::{Evaluator, SampleResult, SampleStatus};

@@ -2,12 +2,12 @@
 //! sample), one loop's margins on the grid with its crossings refined, and the mode
 //! peaks with their stabilization class.
 
+use super::super::source::LoopSource;
 use super::{
     assign_mode_poles, db, mode_peak_tol, peak_grid_between, peak_window, phase_deg, pm_of,
-    refine_peak_tol, siso_disk_margin_with, siso_margins, summarize, unwrapped_phase_deg,
-    vehicle_modes, BreakAt, ControlSystem, Criteria, DMatrix, LoopError, LoopMargins, LoopResponse,
-    LoopSystem, ModeClass, ModeKind, ModeMargin, SisoMargins, Vehicle, C64, COUPLED_REL,
-    COUPLING_FLOOR, MIN_PEAK_SAMPLES, TWO_PI,
+    refine_peak_tol, siso_disk_margin_with, siso_margins, summarize, unwrapped_phase_deg, BreakAt,
+    ControlSystem, Criteria, DMatrix, LoopError, LoopMargins, LoopResponse, ModeClass, ModeKind,
+    ModeMargin, SisoMargins, C64, COUPLED_REL, COUPLING_FLOOR, MIN_PEAK_SAMPLES, TWO_PI,
 };
 
 /// A vehicle mode as the margins analysis sees it: its nearest lightly damped pole of
@@ -24,16 +24,15 @@ pub(super) struct ModeInfo {
 /// Each vehicle mode's nearest lightly damped pole and, per loop, whether the loop
 /// drives the mode's coordinates — once per sample, not once per loop.
 pub(super) fn mode_setup(
-    v: &Vehicle,
-    sys: &LoopSystem,
+    vmodes: &[(String, ModeKind, f64)],
+    sys: &dyn LoopSource,
     at: BreakAt,
     grid: &[f64],
     lmats: &[DMatrix<C64>],
 ) -> Result<Vec<ModeInfo>, LoopError> {
-    let poles = sys.kernel()?.poles();
+    let poles = sys.open_loop_poles()?;
     let mut mode_info = Vec::new();
-    let vmodes = vehicle_modes(v);
-    let mode_poles = assign_mode_poles(&poles, &vmodes);
+    let mode_poles = assign_mode_poles(&poles, vmodes);
     let couplings_all: Vec<Option<Vec<f64>>> = mode_poles
         .iter()
         .enumerate()
@@ -46,7 +45,7 @@ pub(super) fn mode_setup(
         .flatten()
         .cloned()
         .fold(0.0, f64::max);
-    for (mi, (mname, kind, _)) in vmodes.into_iter().enumerate() {
+    for (mi, (mname, kind, _)) in vmodes.iter().cloned().enumerate() {
         let (Some(p), Some(couplings)) = (mode_poles[mi], &couplings_all[mi]) else {
             continue;
         };
@@ -112,7 +111,7 @@ pub(super) fn mode_setup(
 /// windows), disk margin, response on the grid, and its mode table.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn analyze_loop(
-    sys: &LoopSystem,
+    sys: &dyn LoopSource,
     at: BreakAt,
     k: usize,
     names: &[String],
@@ -126,7 +125,7 @@ pub(super) fn analyze_loop(
         .iter()
         .map(|l| {
             crate::frequency::loops::single_loop(l, k)
-                .ok_or(LoopError::Singular(sys.name.clone(), 0.0))
+                .ok_or_else(|| LoopError::Singular(sys.name().to_string(), 0.0))
         })
         .collect::<Result<_, _>>()?;
     let mut idx = 0usize;
@@ -169,7 +168,7 @@ pub(super) fn analyze_loop(
 /// coordinates, and its class; with the frequency windows the classical margins
 /// leave to the modes.
 pub(super) fn loop_mode_margins(
-    sys: &LoopSystem,
+    sys: &dyn LoopSource,
     at: BreakAt,
     k: usize,
     loop_name: &str,
@@ -208,7 +207,7 @@ pub(super) fn loop_mode_margins(
             .map(|l| {
                 crate::frequency::loops::single_loop(l, k)
                     .map(|z| z.norm())
-                    .ok_or(LoopError::Singular(sys.name.clone(), wd))
+                    .ok_or_else(|| LoopError::Singular(sys.name().to_string(), wd))
             })
             .collect::<Result<Vec<f64>, _>>()?;
         let (wp, _) = refine_peak_tol(
