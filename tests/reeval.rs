@@ -243,3 +243,63 @@ fn the_nyquist_count_agrees_with_the_closed_loop_eigenvalues_on_10000_random_ret
     println!("{agree} agree ({unstable} unstable), {marginal} marginal");
     assert!(agree + marginal == 10_000 && unstable >= 500);
 }
+
+/// Over the whole ascent (every flight time the study analyses), for the nominal and
+/// two dispersed vehicles: cached plants give a full evaluation's sample result bit
+/// for bit (the closed-loop eigenvalues computed too), and without the eigenvalues the
+/// Nyquist verdict equals their verdict at every time.
+#[test]
+fn over_the_ascent_cached_plants_give_the_full_evaluation_and_the_nyquist_verdict_its_stability() {
+    let st = flexmc::study::Study::load(std::path::Path::new("dispersions/heavy-lift-ascent.toml"))
+        .unwrap();
+    let ev = flexmc::study::Evaluator::new(&st, 2000, 2)
+        .unwrap()
+        .with_simulation(None);
+    let (mut times, mut unstable) = (0, 0);
+    for id in [0, 17, 1234] {
+        let full = ev.evaluate(&st, id);
+        let cs = ev.cache_sample(&st, id);
+        let cached = ev.evaluate_cached(&st, &cs, true);
+        let nyq = ev.evaluate_cached(&st, &cs, false);
+        assert_eq!(
+            full.status,
+            flexmc::study::SampleStatus::Ok,
+            "{}",
+            full.message
+        );
+        assert_eq!(
+            nyq.status,
+            flexmc::study::SampleStatus::Ok,
+            "{}",
+            nyq.message
+        );
+        for ((f, c), n) in full
+            .conditions
+            .iter()
+            .zip(&cached.conditions)
+            .zip(&nyq.conditions)
+        {
+            let (f, c, n) = (
+                f.margins.as_ref().unwrap(),
+                c.margins.as_ref().unwrap(),
+                n.margins.as_ref().unwrap(),
+            );
+            let what = format!("sample {id} at {}", f.condition);
+            assert_same_margins(f, c, &what);
+            assert_eq!(
+                serde_json::to_string(&f.eigen).unwrap(),
+                serde_json::to_string(&c.eigen).unwrap(),
+                "{what}"
+            );
+            assert_eq!(
+                n.eigen.stable, f.eigen.stable,
+                "{what}: Nyquist vs eigenvalues {:?}",
+                f.eigen
+            );
+            times += 1;
+            unstable += usize::from(!f.eigen.stable);
+        }
+    }
+    assert_eq!(times, 3 * st.vehicles.len());
+    println!("{times} sample-times, {unstable} unstable");
+}

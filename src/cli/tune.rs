@@ -134,6 +134,7 @@ pub fn run(args: Args) -> Result<bool> {
             ""
         }
     );
+    out!("candidates evaluated {}", objective.evaluation);
     print_parameters(&result);
     print_constraints(&result);
     let hist = out.join("history.parquet");
@@ -142,7 +143,8 @@ pub fn run(args: Args) -> Result<bool> {
     table
         .meta("tuning_file", t.source.clone())
         .meta("design_seed", t.file.design.seed.to_string())
-        .meta("design_samples", t.file.design.samples.to_string());
+        .meta("design_samples", t.file.design.samples.to_string())
+        .meta("evaluation", objective.evaluation.clone());
     table.write(&hist)?;
     let files = tune::write_tuned(&t, &result.tuned)?;
     out!(

@@ -84,12 +84,11 @@ pub fn nyquist_verdict(
     let rho = *low
         .first()
         .ok_or_else(|| fail("no frequencies below the grid".into()))?;
-    let mut origin = 0usize;
     let mut unstable = 0usize;
     for p in poles {
         let r = p.norm();
         if r < rho {
-            origin += 1;
+            continue;
         } else if p.re.abs() <= 1e-10 * r {
             return Err(fail(format!(
                 "an open-loop pole lies on the imaginary axis at {:.6} rad/s: the contour passes through it",
@@ -106,11 +105,46 @@ pub fn nyquist_verdict(
         }
         Ok(f)
     };
-    // The samples in ascending ω: the low band, the grid (matrices already formed),
-    // the tail.
-    let mut ws: Vec<f64> = Vec::with_capacity(low.len() + grid.len() + tail.len());
+    // Low-frequency asymptote: det(I + L(s)) ≈ c s^k with c real, so |F| ∝ ω^k and
+    // arg F(jρ) ≡ kπ/2 (mod π). Where a pole or zero of the closed or open loop lies
+    // within a decade or two of ρ (slow drift late in flight) the asymptote starts
+    // lower: ρ shrinks by decades, the path gaining ten points per decade.
+    let mut start: Option<(f64, f64, Vec<f64>)> = None;
+    let mut last = String::new();
+    for shrink in [1.0, 1e-1, 1e-2, 1e-3] {
+        let r = rho * shrink;
+        let (f0, f1) = (f_at(r)?, f_at(2.0 * r)?);
+        let k_est = (f1.norm() / f0.norm()).ln() / 2f64.ln();
+        let k = k_est.round();
+        let off = (f0.arg() - k * std::f64::consts::FRAC_PI_2).rem_euclid(std::f64::consts::PI);
+        let off = off.min(std::f64::consts::PI - off);
+        if (k_est - k).abs() <= 0.05 && off <= 0.05 {
+            let decades = -shrink.log10();
+            let extra: Vec<f64> = (0..(10.0 * decades).round() as usize)
+                .map(|i| r * 10f64.powf(i as f64 / 10.0))
+                .collect();
+            start = Some((r, k, extra));
+            break;
+        }
+        last = format!("at ρ = {r:.3e} rad/s slope {k_est:.3}, phase off by {off:.3} rad");
+    }
+    let Some((rho, k, extra)) = start else {
+        return Err(fail(format!(
+            "det(I + L) does not reach its low-frequency asymptote c·s^k down to 1e-3 of the grid's zero-frequency limit ({last}): a pole or zero at the origin's scale"
+        )));
+    };
+    // Open-loop poles inside the (possibly smaller) indentation.
+    let origin = poles.iter().filter(|p| p.norm() < rho).count();
+    let unstable = unstable
+        + poles
+            .iter()
+            .filter(|p| p.norm() < low[0] && p.norm() >= rho && p.re > 0.0)
+            .count();
+    // The samples in ascending ω: the extra low decades, the low band, the grid
+    // (matrices already formed), the tail.
+    let mut ws: Vec<f64> = Vec::with_capacity(extra.len() + low.len() + grid.len() + tail.len());
     let mut fs: Vec<C64> = Vec::with_capacity(ws.capacity());
-    for &w in low.iter().filter(|&&w| w < grid[0]) {
+    for &w in extra.iter().chain(low.iter().filter(|&&w| w < grid[0])) {
         ws.push(w);
         fs.push(f_at(w)?);
     }
@@ -122,48 +156,7 @@ pub fn nyquist_verdict(
         ws.push(w);
         fs.push(f_at(w)?);
     }
-    // Low-frequency asymptote: det(I + L(s)) ≈ c s^k with c real, so |F| ∝ ω^k and
-    // arg F(jρ) ≡ kπ/2 (mod π).
-    let (f0, f1) = (fs[0], f_at(2.0 * rho)?);
-    let k_est = (f1.norm() / f0.norm()).ln() / 2f64.ln();
-    let k = k_est.round();
-    let off = (f0.arg() - k * std::f64::consts::FRAC_PI_2).rem_euclid(std::f64::consts::PI);
-    let off = off.min(std::f64::consts::PI - off);
-    if (k_est - k).abs() > 0.05 || off > 0.05 {
-        return Err(fail(format!(
-            "det(I + L) is not in its low-frequency asymptote c·s^k at ρ = {rho:.3e} rad/s (slope {k_est:.3}, phase off by {off:.3} rad): a pole or zero near the origin"
-        )));
-    }
-    // Φ with every step below MAX_STEP_RAD (bisection in log ω).
-    let mut phi = 0.0;
-    let mut refinements = 0usize;
-    for i in 1..ws.len() {
-        let mut stack = vec![(ws[i - 1], fs[i - 1], ws[i], fs[i], 0u32)];
-        while let Some((wa, fa, wb, fb, depth)) = stack.pop() {
-            let d = step(fa, fb);
-            if d.abs() <= MAX_STEP_RAD || depth >= 60 || wb - wa <= 1e-13 * wb {
-                if d.abs() > MAX_STEP_RAD {
-                    return Err(fail(format!(
-                        "det(I + L) turns by {:.1}° within {wa:.9e}…{wb:.9e} rad/s: a closed-loop pole on the imaginary axis",
-                        d.to_degrees()
-                    )));
-                }
-                phi += d;
-                continue;
-            }
-            refinements += 1;
-            if refinements > MAX_REFINEMENTS {
-                return Err(fail(format!(
-                    "more than {MAX_REFINEMENTS} refinements of the phase of det(I + L)"
-                )));
-            }
-            let wm = (wa * wb).sqrt();
-            let fm = f_at(wm)?;
-            // Right half first off the stack: push it last.
-            stack.push((wm, fm, wb, fb, depth + 1));
-            stack.push((wa, fa, wm, fm, depth + 1));
-        }
-    }
+    let (mut phi, refinements) = unwrapped_change(&ws, &fs, &f_at, &fail)?;
     // Close at infinity: L has rolled off, F → 1 (arg 0).
     let top = *ws.last().expect("the grid is not empty");
     let l_top = sys.loop_matrix(top, at)?;
@@ -214,4 +207,44 @@ pub fn contour_bands(w_min: f64, w_max: f64) -> (Vec<f64>, Vec<f64>) {
         .map(|i| w_max * 10f64.powf(i as f64 / 10.0))
         .collect();
     (low, tail)
+}
+
+/// The change of arg F along the samples `ws` (ascending, F = `fs`), every step below
+/// [`MAX_STEP_RAD`] by bisection in log ω; and the refinements it took.
+fn unwrapped_change(
+    ws: &[f64],
+    fs: &[C64],
+    f_at: &dyn Fn(f64) -> Result<C64, LoopError>,
+    fail: &dyn Fn(String) -> LoopError,
+) -> Result<(f64, usize), LoopError> {
+    let mut phi = 0.0;
+    let mut refinements = 0usize;
+    for i in 1..ws.len() {
+        let mut stack = vec![(ws[i - 1], fs[i - 1], ws[i], fs[i], 0u32)];
+        while let Some((wa, fa, wb, fb, depth)) = stack.pop() {
+            let d = step(fa, fb);
+            if d.abs() <= MAX_STEP_RAD || depth >= 60 || wb - wa <= 1e-13 * wb {
+                if d.abs() > MAX_STEP_RAD {
+                    return Err(fail(format!(
+                        "det(I + L) turns by {:.1}° within {wa:.9e}…{wb:.9e} rad/s: a closed-loop pole on the imaginary axis",
+                        d.to_degrees()
+                    )));
+                }
+                phi += d;
+                continue;
+            }
+            refinements += 1;
+            if refinements > MAX_REFINEMENTS {
+                return Err(fail(format!(
+                    "more than {MAX_REFINEMENTS} refinements of the phase of det(I + L)"
+                )));
+            }
+            let wm = (wa * wb).sqrt();
+            let fm = f_at(wm)?;
+            // Right half first off the stack: push it last.
+            stack.push((wm, fm, wb, fb, depth + 1));
+            stack.push((wa, fa, wm, fm, depth + 1));
+        }
+    }
+    Ok((phi, refinements))
 }

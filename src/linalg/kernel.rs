@@ -48,6 +48,18 @@ impl Kernel {
         })
     }
 
+    /// The kernel of the same system with outputs `left`·y and inputs u = `right`·v:
+    /// C → left C, B → B right, D → left D right (the Schur form is shared).
+    pub fn with_io(&self, left: &DMatrix<f64>, right: &DMatrix<f64>) -> Kernel {
+        Kernel {
+            t: self.t.clone(),
+            bt: &self.bt * right,
+            ct: left * &self.ct,
+            d: left * &self.d * right,
+            blocks: self.blocks.clone(),
+        }
+    }
+
     /// Eigenvalues from the diagonal blocks of T.
     pub fn poles(&self) -> Vec<C64> {
         let mut out = Vec::new();

@@ -71,17 +71,17 @@ pub struct SampleResult {
 /// every thread): one sampler per flight condition, the analysis settings.
 #[derive(Debug)]
 pub struct Evaluator {
-    samplers: Vec<Sampler>,
+    pub(super) samplers: Vec<Sampler>,
     /// Per condition: the sampler of its flight's time-varying simulation (resolved
     /// on the tracked definition at the start, whose mode order every knot shares).
     flight_samplers: Vec<Option<Sampler>>,
-    at: BreakAt,
-    grid: GridOptions,
+    pub(super) at: BreakAt,
+    pub(super) grid: GridOptions,
     simulation: Option<SimDef>,
     /// Keep each margins report's open-loop responses (2,000+ points per loop). Off
     /// for dataset runs, which do not store them: a chunk of a study over 161 flight
     /// times would hold 650 MB of them.
-    responses: bool,
+    pub(super) responses: bool,
 }
 
 /// Why an evaluator could not be built.

@@ -2,6 +2,7 @@
 //! sampler (distributions, path targets, correlations, Latin hypercube, per-sample
 //! streams), and the evaluation of one sample.
 
+pub mod cached;
 pub mod definition;
 pub mod dispersion;
 pub mod dist;

@@ -7,10 +7,11 @@ use rayon::prelude::*;
 
 use crate::dataset::run::result_tables;
 use crate::dataset::table::{Table, Values};
-use crate::frequency::metrics::lookup;
+use crate::frequency::metrics::{lookup, Source};
 use crate::schema::study::{Comparator, Requirement};
 use crate::schema::tune::{Goal, GoalPlants, TuneFile};
 use crate::stats::check::check_tables;
+use crate::study::cached::{controller_only_blocker, CachedSample};
 use crate::study::definition::Study;
 use crate::study::evaluate::{Evaluator, SampleResult, SampleStatus};
 
@@ -100,6 +101,14 @@ pub struct Objective {
     goals: Vec<ResolvedGoal>,
     /// What each slack judges, in slack order.
     pub constraints: Vec<Constraint>,
+    /// The plants of [`Objective::order`] assembled once, when the candidates are
+    /// evaluated controller-only (empty: every evaluation is a full one).
+    cached: Vec<CachedSample>,
+    /// Whether a requirement or goal reads the closed-loop eigenvalues (then every
+    /// controller-only evaluation computes them too).
+    eigen: bool,
+    /// How candidates are evaluated, in words (recorded in the output).
+    pub evaluation: String,
 }
 
 /// The label of the nominal plant in the tables the check reads (the check leaves
@@ -203,6 +212,9 @@ impl Objective {
                 .collect(),
             goals: Vec::new(),
             constraints: Vec::new(),
+            cached: Vec::new(),
+            eigen: false,
+            evaluation: String::new(),
         };
         let x0: Vec<f64> = obj.params.iter().map(|p| p.initial).collect();
         let base = obj.results(&x0);
@@ -227,7 +239,70 @@ impl Objective {
             obj.dataset_plants = ids;
         }
         obj.constraints = obj.labels();
+        obj.eigen = obj.reads_eigenvalues();
+        obj.controller_only(&x0)?;
         Ok(obj)
+    }
+
+    /// Whether a requirement or goal reads the closed-loop eigenvalue summary.
+    fn reads_eigenvalues(&self) -> bool {
+        let eig = |metric: &str, modes: bool| {
+            lookup(metric, modes).is_some_and(|m| matches!(m.source, Source::Eigen(_)))
+        };
+        self.reqs.iter().any(|r| eig(&r.metric, r.mode.is_some()))
+            || self
+                .goals
+                .iter()
+                .any(|g| eig(&g.spec.metric, g.spec.mode.is_some()))
+    }
+
+    /// Switches to controller-only evaluation when the problem allows it (only
+    /// control-law numbers are tuned and none is dispersed): assembles every plant of
+    /// [`Objective::order`] once and checks that the cached evaluation of the starting
+    /// design gives the full evaluation's slacks bit for bit.
+    fn controller_only(&mut self, x0: &[f64]) -> Result<(), TuneError> {
+        let servo = self.params.iter().find(|p| {
+            !p.path.starts_with("control.")
+                || (p.path.contains("actuators")
+                    && !(p.path.ends_with(".delay_s") || p.path.contains(".mix")))
+        });
+        let blocker = controller_only_blocker(&self.study).or_else(|| {
+            servo.map(|p| {
+                format!("'{}' changes the plant (only control-law numbers are re-evaluated on cached plants)", p.path)
+            })
+        });
+        if let Some(why) = blocker {
+            self.evaluation = format!("full (every candidate assembles its plants: {why})");
+            return Ok(());
+        }
+        let full = self.slacks(x0)?;
+        self.cached = self
+            .order()
+            .par_iter()
+            .map(|(_, ev, id, _)| ev.cache_sample(&self.study, *id))
+            .collect();
+        let cached = self.slacks(x0)?;
+        if let Some(((a, b), c)) = full
+            .iter()
+            .zip(&cached)
+            .zip(&self.constraints)
+            .find(|((a, b), _)| a.to_bits() != b.to_bits())
+        {
+            return Err(TuneError::Internal(format!(
+                "the controller-only evaluation of the starting design differs from its full evaluation: '{}' on {} has slack {a} fully evaluated, {b} controller-only",
+                c.name, c.plant_name
+            )));
+        }
+        self.evaluation = format!(
+            "controller-only ({} plants assembled once{})",
+            self.cached.len(),
+            if self.eigen {
+                "; closed-loop eigenvalues per candidate, a requirement reads them"
+            } else {
+                ""
+            }
+        );
+        Ok(())
     }
 
     /// The parameters.
@@ -308,6 +383,18 @@ impl Objective {
     /// id relabelled for the check), analysed in parallel.
     fn results(&self, x: &[f64]) -> Vec<SampleResult> {
         let st = study_at(&self.study, &self.params, x);
+        if !self.cached.is_empty() {
+            return self
+                .order()
+                .par_iter()
+                .zip(&self.cached)
+                .map(|((label, ev, _, _), cs)| {
+                    let mut r = ev.evaluate_cached(&st, cs, self.eigen);
+                    r.id = *label;
+                    r
+                })
+                .collect();
+        }
         self.order()
             .par_iter()
             .map(|(label, ev, id, _)| {

@@ -7,6 +7,7 @@ use nalgebra::DMatrix;
 use super::{cz, Plant};
 use crate::frequency::loops::{delay_groups, masked, BreakAt, LoopError, C64};
 use crate::linalg::blockdiag::Folded;
+use crate::linalg::kernel::Kernel;
 use crate::model::control::ControlSystem;
 
 /// What the blend depends on besides the plant: the sensor weights, the mixer and the
@@ -45,13 +46,15 @@ impl BlendKey {
 #[derive(Debug, Clone)]
 pub(super) struct Blend {
     pub(super) key: BlendKey,
-    at: BreakAt,
     pub(super) cols: usize,
     /// Per delay group (one group at the actuators): delay and folded residues.
     pub(super) fast: Option<Vec<(f64, Folded)>>,
     /// The mode monitors' rows of P, folded like the blend (P_mon M_g at the axes,
     /// P_mon at the actuators).
     pub(super) monitors: Option<Vec<(f64, Folded)>>,
+    /// The same per group by the Schur kernel (outputs W y, inputs M_g): the
+    /// reference the residue form is checked against.
+    slow: Vec<(f64, Kernel)>,
     /// B on the cache's frequencies (exact delays), 2n_l × cols row-major each.
     pub(super) values: Vec<C64>,
 }
@@ -103,12 +106,16 @@ impl Blend {
             }
             None => (None, None),
         };
+        let slow = groups
+            .iter()
+            .map(|(t, r)| (*t, plant.kernel.with_io(&left, r)))
+            .collect();
         let mut b = Blend {
             key,
-            at,
             cols,
             fast,
             monitors,
+            slow,
             values: Vec::new(),
         };
         if !b.reproduces_kernel(plant) {
@@ -177,35 +184,27 @@ impl Blend {
         Ok(acc)
     }
 
-    /// The blend from P_y by the Schur kernel (the reference the residue form is
-    /// checked against, and its replacement where it is not accurate).
+    /// The blend by the Schur kernel (the reference the residue form is checked
+    /// against, and its replacement where it is not accurate).
     fn eval_kernel(&self, plant: &Plant, w: f64, delays: Delays) -> Result<Vec<C64>, LoopError> {
-        let rows: Vec<usize> = (0..plant.ny).collect();
-        let py = plant
-            .kernel
-            .eval_rows(w, &rows)
-            .ok_or_else(|| LoopError::Singular(plant.name.clone(), w))?;
-        let wp = self.key.w.map(cz) * py; // 2n_l × n_a
-        Ok(match self.at {
-            BreakAt::Axes => {
-                let mut dm = self.key.mixing.map(cz);
-                for (j, &t) in self.key.actuator_delays_s.iter().enumerate() {
-                    if t > 0.0 {
-                        let e = delay_factor(delays, t, w);
-                        dm.row_mut(j).iter_mut().for_each(|z| *z *= e);
-                    }
+        let mut acc = vec![cz(0.0); self.key.w.nrows() * self.cols];
+        for (tau, k) in &self.slow {
+            let factor = if *tau > 0.0 {
+                delay_factor(delays, *tau, w)
+            } else {
+                cz(1.0)
+            };
+            let rows: Vec<usize> = (0..self.key.w.nrows()).collect();
+            let h = k
+                .eval_rows(w, &rows)
+                .ok_or_else(|| LoopError::Singular(plant.name.clone(), w))?;
+            for i in 0..h.nrows() {
+                for j in 0..h.ncols() {
+                    acc[i * self.cols + j] += factor * h[(i, j)];
                 }
-                let b = wp * dm;
-                (0..b.nrows())
-                    .flat_map(|i| (0..b.ncols()).map(move |j| (i, j)))
-                    .map(|(i, j)| b[(i, j)])
-                    .collect()
             }
-            BreakAt::Actuators => (0..wp.nrows())
-                .flat_map(|i| (0..wp.ncols()).map(move |j| (i, j)))
-                .map(|(i, j)| wp[(i, j)])
-                .collect(),
-        })
+        }
+        Ok(acc)
     }
 }
 

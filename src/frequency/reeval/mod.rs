@@ -214,6 +214,22 @@ impl PlantCache {
         })
     }
 
+    /// The margins of the plant under `ctrl` (exact delays) without a closed-loop
+    /// verdict: the report's eigenvalue summary is NaN and unstable until the caller
+    /// fills it (from the closed-loop eigenvalues, say).
+    pub fn margins(&self, ctrl: &ControlSystem) -> Result<MarginReport, LoopError> {
+        let (re, _, ol) = self.open_loop(ctrl)?;
+        let nan = f64::NAN;
+        let eigen = EigenSummary {
+            stable: false,
+            max_real: nan,
+            min_damping: nan,
+            min_damping_freq_hz: nan,
+            n_states: self.n_states() + re.law_states(),
+        };
+        Ok(self.report(ol, eigen))
+    }
+
     /// The Nyquist verdict of the plant under `ctrl` with every delay as its Padé
     /// approximant of `order`: the frequency-domain twin of the closed-loop
     /// eigenvalues the full analysis reports (same system, same count).
@@ -573,7 +589,25 @@ impl LoopSource for Reevaluation<'_> {
                     .map(|k| y.column(k).iter().map(|z| z.norm()).fold(0.0, f64::max))
                     .collect())
             }
-            // At the actuators (or without residues): the rows of H and P_mon.
+            // At the actuators: the rows of H_c (the blend) and of P_mon (folded).
+            (BreakAt::Actuators, Some(mon)) => {
+                let na = self.actuator_names.len();
+                let b = self.blend_at(w)?;
+                let hc = self.h_actuators(w, &b);
+                let mut acc = vec![cz(0.0); rows.len() * na];
+                if !mon[0].1.add_rows_into(w, cz(1.0), &rows, &mut acc) {
+                    return Err(singular());
+                }
+                let mut h = DMatrix::<C64>::zeros(nl + rows.len(), na);
+                h.view_mut((0, 0), (nl, na)).copy_from(&hc);
+                for (r, chunk) in acc.chunks(na).enumerate() {
+                    for (j, z) in chunk.iter().enumerate() {
+                        h[(nl + r, j)] = *z;
+                    }
+                }
+                self.couplings(&h, w, at)
+            }
+            // Without residue forms: the rows of H and P_mon by the Schur kernel.
             _ => {
                 let na = self.actuator_names.len();
                 let ny = self.cache.plant.ny;
@@ -585,27 +619,48 @@ impl LoopSource for Reevaluation<'_> {
                     .eval_rows(w, &all)
                     .ok_or_else(singular)?;
                 let wp = blend.key.w.map(cz) * p.rows(0, ny);
-                let b: Vec<C64> = (0..wp.nrows())
-                    .flat_map(|i| (0..na).map(move |j| (i, j)))
-                    .map(|(i, j)| wp[(i, j)])
-                    .collect();
-                let hc = self.h_actuators(w, &b);
+                let h_c = match at {
+                    BreakAt::Actuators => {
+                        let b: Vec<C64> = (0..wp.nrows())
+                            .flat_map(|i| (0..na).map(move |j| (i, j)))
+                            .map(|(i, j)| wp[(i, j)])
+                            .collect();
+                        self.h_actuators(w, &b)
+                    }
+                    BreakAt::Axes => {
+                        let mut hc = DMatrix::zeros(nl, na);
+                        for (l, law) in self.laws.iter().enumerate() {
+                            let (a, r) = law.at(w);
+                            for j in 0..na {
+                                hc[(l, j)] = a * wp[(2 * l, j)] + r * wp[(2 * l + 1, j)];
+                            }
+                        }
+                        hc
+                    }
+                };
                 let mut h = DMatrix::<C64>::zeros(nl + rows.len(), na);
-                h.view_mut((0, 0), (nl, na)).copy_from(&hc);
+                h.view_mut((0, 0), (nl, na)).copy_from(&h_c);
                 h.view_mut((nl, 0), (rows.len(), na))
                     .copy_from(&p.rows(ny, rows.len()));
-                // Exact factors in either delay model: the couplings only classify modes.
-                coupling_from_rows(
-                    &h,
-                    nl,
-                    &self.loop_delays_s,
-                    &self.actuator_delays_s,
-                    &self.mixing,
-                    at,
-                    &self.cache.plant.name,
-                    w,
-                )
+                self.couplings(&h, w, at)
             }
         }
+    }
+}
+
+impl Reevaluation<'_> {
+    /// The couplings from the rows of H (loop rows, then the mode's monitor rows).
+    fn couplings(&self, h: &DMatrix<C64>, w: f64, at: BreakAt) -> Result<Vec<f64>, LoopError> {
+        // Exact factors in either delay model: the couplings only classify modes.
+        coupling_from_rows(
+            h,
+            self.laws.len(),
+            &self.loop_delays_s,
+            &self.actuator_delays_s,
+            &self.mixing,
+            at,
+            &self.cache.plant.name,
+            w,
+        )
     }
 }
