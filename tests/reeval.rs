@@ -303,3 +303,30 @@ fn over_the_ascent_cached_plants_give_the_full_evaluation_and_the_nyquist_verdic
     assert_eq!(times, 3 * st.vehicles.len());
     println!("{times} sample-times, {unstable} unstable");
 }
+
+#[test]
+#[ignore]
+fn time_ascent() {
+    let st = flexmc::study::Study::load(std::path::Path::new("dispersions/heavy-lift-ascent.toml"))
+        .unwrap();
+    let ev = flexmc::study::Evaluator::new(&st, 2000, 2)
+        .unwrap()
+        .with_simulation(None);
+    let t = std::time::Instant::now();
+    let _ = ev.evaluate(&st, 0);
+    let full = t.elapsed().as_secs_f64();
+    let cs = ev.cache_sample(&st, 0);
+    let t = std::time::Instant::now();
+    let _ = ev.evaluate_cached(&st, &cs, true);
+    let eig = t.elapsed().as_secs_f64();
+    let t = std::time::Instant::now();
+    let _ = ev.evaluate_cached(&st, &cs, false);
+    let nyq = t.elapsed().as_secs_f64();
+    let n = st.vehicles.len() as f64;
+    println!(
+        "per time: full {:.2} ms, cached+eig {:.2} ms, cached+nyquist {:.2} ms",
+        1e3 * full / n,
+        1e3 * eig / n,
+        1e3 * nyq / n
+    );
+}

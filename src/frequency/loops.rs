@@ -163,8 +163,9 @@ impl LoopSystem {
             DelayModel::Exact => 0,
         };
         let mut dg = Diagram::new();
-        let (_, pout) = actuated_plant(&mut dg, plant, ss, &ctrl.actuators, exact, pade_order);
-        // Control law, then the loop delays (Padé blocks in state-space mode).
+        let (a_in, pid, pout) = plant_block(&mut dg, plant, ss, ctrl.actuators.len());
+        // Control law, then the loop delays (Padé blocks in state-space mode), then the
+        // servos (this order is the exported system's state order).
         let law_in: Vec<Vec<(Signal, f64)>> = (0..ny).map(|i| vec![(pout[i], 1.0)]).collect();
         let law = dg.block(ctrl.law(ny), law_in);
         let mut outputs: Vec<Vec<(Signal, f64)>> = Vec::new();
@@ -176,6 +177,16 @@ impl LoopSystem {
                 outputs.push(vec![(cmd, 1.0)]);
             }
         }
+        close_servos(
+            &mut dg,
+            plant,
+            &ctrl.actuators,
+            &a_in,
+            pid,
+            &pout,
+            exact,
+            pade_order,
+        );
         let monitors = monitor_outputs(v, &pout, ny + 2 * plant.inputs.len(), &mut outputs);
         let open = dg
             .build(&outputs)
@@ -531,6 +542,19 @@ pub(crate) fn actuated_plant(
     exact: bool,
     pade_order: usize,
 ) -> (Vec<Signal>, Vec<Signal>) {
+    let (a_in, pid, pout) = plant_block(dg, plant, ss, actuators.len());
+    close_servos(dg, plant, actuators, &a_in, pid, &pout, exact, pade_order);
+    (a_in, pout)
+}
+
+/// The actuator command inputs and the (not yet driven) plant block of
+/// [`actuated_plant`]: (inputs, plant block, plant outputs).
+pub(crate) fn plant_block(
+    dg: &mut Diagram,
+    plant: &LinearModel,
+    ss: &StateSpace,
+    n_actuators: usize,
+) -> (Vec<Signal>, usize, Vec<Signal>) {
     let nh = plant.inputs.len();
     let ny = plant.outputs.len();
     let nx = plant.n_states();
@@ -559,8 +583,26 @@ pub(crate) fn actuated_plant(
         c: cp,
         d: dp,
     };
-    let a_in: Vec<Signal> = (0..actuators.len()).map(|_| dg.input()).collect();
+    let a_in: Vec<Signal> = (0..n_actuators).map(|_| dg.input()).collect();
     let (pid, pout) = dg.deferred(plant_lti);
+    (a_in, pid, pout)
+}
+
+/// The servos of [`actuated_plant`]: each actuator's command (delayed, lagged) drives
+/// its hinge torque τ = K_a(δ_c − δ) − C_a δ̇ of the plant block `pid`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn close_servos(
+    dg: &mut Diagram,
+    plant: &LinearModel,
+    actuators: &[crate::model::control::Actuator],
+    a_in: &[Signal],
+    pid: usize,
+    pout: &[Signal],
+    exact: bool,
+    pade_order: usize,
+) {
+    let nh = plant.inputs.len();
+    let ny = plant.outputs.len();
     let mut torque: Vec<Vec<(Signal, f64)>> = vec![Vec::new(); nh];
     for (i, a) in actuators.iter().enumerate() {
         let mut x = a_in[i];
@@ -580,7 +622,6 @@ pub(crate) fn actuated_plant(
     for (h, t) in torque.into_iter().enumerate() {
         dg.connect(pid, h, t);
     }
-    (a_in, pout)
 }
 
 /// Appends the mode monitors to `outputs` (modal and slosh coordinate rates straight
