@@ -3,7 +3,9 @@
 //! dispersed vehicle validated, every loop's margins on the full grid, mode peaks, disk
 //! margins, closed-loop eigenvalues), one core; divide by 161 for the figure per
 //! sample-time. Also its two parts at one time: the dispersed vehicle (apply +
-//! validate) and the margins analysis. Run: `cargo bench --bench ascent`.
+//! validate) and the margins analysis; and the same sample's 161 times re-evaluated
+//! controller-only on plants assembled once (what `flexmc tune` does per candidate),
+//! with and without the closed-loop eigenvalues. Run: `cargo bench --bench ascent`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use flexmc::frequency::analysis::analyze;
@@ -64,6 +66,26 @@ fn bench(c: &mut Criterion) {
             .expect("margins")
         })
     });
+    let cached = ev.cache_sample(&study, 7);
+    for eigen in [true, false] {
+        g.bench_function(
+            format!(
+                "one sample at 161 flight times, controller-only ({})",
+                if eigen {
+                    "eigenvalues"
+                } else {
+                    "Nyquist verdict"
+                }
+            ),
+            |b| {
+                b.iter(|| {
+                    let r = ev.evaluate_cached(&study, black_box(&cached), eigen);
+                    assert_eq!(r.status.as_str(), "ok");
+                    r
+                })
+            },
+        );
+    }
     g.finish();
 }
 
