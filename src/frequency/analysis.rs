@@ -24,6 +24,19 @@ pub fn analyze_with_delays(
     grid_opt: &GridOptions,
     delays: DelayModel,
 ) -> Result<MarginReport, LoopError> {
+    analyze_keeping(c, at, grid_opt, delays, true)
+}
+
+/// [`analyze_with_delays`], keeping each loop's response on the grid or not (a study
+/// run does not store them; they cost three transcendental functions per point and
+/// loop).
+pub fn analyze_keeping(
+    c: &Condition,
+    at: BreakAt,
+    grid_opt: &GridOptions,
+    delays: DelayModel,
+    keep_responses: bool,
+) -> Result<MarginReport, LoopError> {
     let v = c.vehicle();
     let ctrl = super::loops::control_of(c)?;
     let (plant, ss) = crate::dynamics::linear::assemble_standard(c, Default::default())?;
@@ -35,13 +48,16 @@ pub fn analyze_with_delays(
         // controller-only re-evaluation computes it.
         DelayModel::Exact => {
             let cache = super::reeval::PlantCache::from_plant(c, &plant, &ss, grid_opt, at)?;
-            let (_, _, ol) = cache.open_loop(ctrl)?;
+            let (_, _, ol) = cache.open_loop(ctrl, keep_responses)?;
             (Some(cache), ol)
         }
         DelayModel::Pade(_) => {
             let grid = analysis_grid(&sys, grid_opt)?;
             let vmodes = super::peaks::vehicle_modes(v);
-            (None, open_loop_margins(&sys, &vmodes, ctrl, at, &grid)?)
+            (
+                None,
+                open_loop_margins(&sys, &vmodes, ctrl, at, &grid, keep_responses)?,
+            )
         }
     };
     // Closed loop with the delays in Padé form, from the exact system plus the Padé

@@ -500,6 +500,7 @@ pub(crate) fn open_loop_margins(
     ctrl: &ControlSystem,
     at: BreakAt,
     grid: &[f64],
+    keep_responses: bool,
 ) -> Result<OpenLoop, LoopError> {
     let dc = 1e-4 * grid[0];
     let names = sys.break_names(at).to_vec();
@@ -513,8 +514,18 @@ pub(crate) fn open_loop_margins(
     let mut responses = Vec::new();
     let mut modes = Vec::new();
     for k in 0..names.len() {
-        let (margins, response, loop_modes) =
-            analyze_loop(sys, at, k, &names, grid, &lmats, dc, &mode_info, ctrl)?;
+        let (margins, response, loop_modes) = analyze_loop(
+            sys,
+            at,
+            k,
+            &names,
+            grid,
+            &lmats,
+            dc,
+            &mode_info,
+            ctrl,
+            keep_responses,
+        )?;
         loops.push(margins);
         responses.push(response);
         modes.extend(loop_modes);

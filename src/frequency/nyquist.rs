@@ -57,6 +57,12 @@ fn det_i_plus(l: &DMatrix<C64>) -> C64 {
     match n {
         1 => one + l[(0, 0)],
         2 => (one + l[(0, 0)]) * (one + l[(1, 1)]) - l[(0, 1)] * l[(1, 0)],
+        3 => {
+            let m = |i: usize, j: usize| if i == j { one + l[(i, j)] } else { l[(i, j)] };
+            m(0, 0) * (m(1, 1) * m(2, 2) - m(1, 2) * m(2, 1))
+                - m(0, 1) * (m(1, 0) * m(2, 2) - m(1, 2) * m(2, 0))
+                + m(0, 2) * (m(1, 0) * m(2, 1) - m(1, 1) * m(2, 0))
+        }
         _ => (DMatrix::<C64>::identity(n, n) + l).lu().determinant(),
     }
 }

@@ -86,6 +86,19 @@ impl Kernel {
     /// Rows `rows` of H(jω), by the transposed (row) solve Y (jωI − T) = C̃_rows:
     /// O(n² · rows) instead of O(n² · inputs).
     pub fn eval_rows(&self, w: f64, rows: &[usize]) -> Option<DMatrix<C64>> {
+        if rows.len() >= self.bt.ncols() {
+            let h = self.eval(w)?;
+            return Some(DMatrix::from_fn(rows.len(), self.bt.ncols(), |i, j| {
+                h[(rows[i], j)]
+            }));
+        }
+        self.eval_by_rows(w, rows)
+    }
+
+    /// [`Kernel::eval_rows`] by the transposed (row) solve whatever the row count: its
+    /// dot products are vectorized, which beats the column solve for a few more rows
+    /// than inputs.
+    pub fn eval_by_rows(&self, w: f64, rows: &[usize]) -> Option<DMatrix<C64>> {
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx2")
@@ -111,10 +124,6 @@ impl Kernel {
         let n = self.t.nrows();
         let m = self.bt.ncols();
         let p = rows.len();
-        if p >= m {
-            let h = self.eval(w)?;
-            return Some(DMatrix::from_fn(p, m, |i, j| h[(rows[i], j)]));
-        }
         let jw = C64::new(0.0, w);
         // Y by rows, real and imaginary parts apart (yr[r·n + i]): the sum over T's
         // column above each block is then two dot products of contiguous slices.

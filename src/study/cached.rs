@@ -149,9 +149,9 @@ impl Evaluator {
             };
             let analysed = (|| {
                 if !eigen {
-                    return Ok(cc.cache.evaluate(&ctrl)?.report);
+                    return Ok(cc.cache.evaluate_with(&ctrl, self.responses)?.report);
                 }
-                let mut r = cc.cache.margins(&ctrl)?;
+                let mut r = cc.cache.margins(&ctrl, self.responses)?;
                 {
                     let c = cc.vehicle.condition(cc.cond).map_err(|e| {
                         crate::frequency::loops::LoopError::NoControl(e.to_string())

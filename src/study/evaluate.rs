@@ -8,7 +8,7 @@ use std::path::Path;
 
 use crate::frequency::loops::BreakAt;
 use crate::frequency::{
-    analysis::analyze,
+    analysis::analyze_keeping,
     margins::{GridOptions, MarginReport},
 };
 use crate::sim::simulate::{SimDef, Simulation, TimeHistory};
@@ -228,7 +228,8 @@ impl Evaluator {
                 if c.control().is_none() {
                     return end(out, SampleStatus::Rejected, "no [control] section".into());
                 }
-                match analyze(&c, self.at, &self.grid) {
+                let exact = crate::frequency::loops::DelayModel::Exact;
+                match analyze_keeping(&c, self.at, &self.grid, exact, self.responses) {
                     Ok(mut r) => {
                         r.condition = condition.clone();
                         if !self.responses {

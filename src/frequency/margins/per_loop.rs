@@ -120,6 +120,7 @@ pub(super) fn analyze_loop(
     dc: f64,
     mode_info: &[ModeInfo],
     ctrl: &ControlSystem,
+    keep_response: bool,
 ) -> Result<(LoopMargins, LoopResponse, Vec<ModeMargin>), LoopError> {
     let on_grid: Vec<C64> = lmats
         .iter()
@@ -148,12 +149,22 @@ pub(super) fn analyze_loop(
         loop_mode_margins(sys, at, k, &names[k], mode_info, &all, &ctrl.criteria)?;
     // Rigid-body margins: crossings outside the coupled mode windows.
     let classical = summarize(all.gain_crossings, all.phase_crossings, &windows);
-    let phase_unwrapped = unwrapped_phase_deg(&on_grid);
-    let response = LoopResponse {
-        loop_name: names[k].clone(),
-        freq_hz: grid.iter().map(|w| w / TWO_PI).collect(),
-        gain_db: on_grid.iter().map(|z| db(*z)).collect(),
-        phase_deg: phase_unwrapped,
+    // The response on the grid, for Nichols plots (left empty when nobody keeps it:
+    // three transcendental functions per point and loop).
+    let response = if keep_response {
+        LoopResponse {
+            loop_name: names[k].clone(),
+            freq_hz: grid.iter().map(|w| w / TWO_PI).collect(),
+            gain_db: on_grid.iter().map(|z| db(*z)).collect(),
+            phase_deg: unwrapped_phase_deg(&on_grid),
+        }
+    } else {
+        LoopResponse {
+            loop_name: names[k].clone(),
+            freq_hz: Vec::new(),
+            gain_db: Vec::new(),
+            phase_deg: Vec::new(),
+        }
     };
     let margins = LoopMargins {
         loop_name: names[k].clone(),

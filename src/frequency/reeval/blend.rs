@@ -10,6 +10,14 @@ use crate::linalg::blockdiag::Folded;
 use crate::linalg::kernel::Kernel;
 use crate::model::control::ControlSystem;
 
+/// Largest relative difference (to the largest entry at that frequency) between the
+/// residue form of the blend and the Schur kernel at which the residue form is used.
+/// The rate blend of a vehicle whose gyros null the bending slopes cancels by about
+/// 1e3 at the bending frequencies, so the residue form's 1e-12 shows as up to 3e-9
+/// there (heavy-lift, 183 dispersed conditions); 1e-8 in B moves a gain by < 1e-7 dB
+/// and a phase by < 1e-6°.
+pub const BLEND_TOL: f64 = 1e-8;
+
 /// What the blend depends on besides the plant: the sensor weights, the mixer and the
 /// actuator delays.
 #[derive(Debug, Clone, PartialEq)]
@@ -151,7 +159,7 @@ impl Blend {
                 .zip(&slow)
                 .map(|(a, b)| (a - b).norm())
                 .fold(0.0, f64::max);
-            err <= crate::frequency::loops::FAST_TOL * scale.max(f64::MIN_POSITIVE)
+            err <= BLEND_TOL * scale.max(f64::MIN_POSITIVE)
         })
     }
 
@@ -196,7 +204,7 @@ impl Blend {
             };
             let rows: Vec<usize> = (0..self.key.w.nrows()).collect();
             let h = k
-                .eval_rows(w, &rows)
+                .eval_by_rows(w, &rows)
                 .ok_or_else(|| LoopError::Singular(plant.name.clone(), w))?;
             for i in 0..h.nrows() {
                 for j in 0..h.ncols() {

@@ -184,10 +184,11 @@ impl PlantCache {
     pub(crate) fn open_loop(
         &self,
         ctrl: &ControlSystem,
+        keep_responses: bool,
     ) -> Result<(Reevaluation<'_>, Vec<f64>, OpenLoop), LoopError> {
         let re = Reevaluation::new(self, ctrl, DelayModel::Exact)?;
         let grid = re.grid();
-        let ol = open_loop_margins(&re, &self.modes, ctrl, self.at, &grid)?;
+        let ol = open_loop_margins(&re, &self.modes, ctrl, self.at, &grid, keep_responses)?;
         Ok((re, grid, ol))
     }
 
@@ -195,7 +196,17 @@ impl PlantCache {
     /// analysis reports but the closed-loop eigenvalues, whose place the Nyquist
     /// verdict takes.
     pub fn evaluate(&self, ctrl: &ControlSystem) -> Result<Reevaluated, LoopError> {
-        let (re, grid, ol) = self.open_loop(ctrl)?;
+        self.evaluate_with(ctrl, true)
+    }
+
+    /// [`PlantCache::evaluate`], keeping the loops' responses on the grid or not (their
+    /// gains and phases cost three transcendental functions per point and loop).
+    pub fn evaluate_with(
+        &self,
+        ctrl: &ControlSystem,
+        keep_responses: bool,
+    ) -> Result<Reevaluated, LoopError> {
+        let (re, grid, ol) = self.open_loop(ctrl, keep_responses)?;
         let poles = re.open_loop_poles()?;
         let nyquist = nyquist_verdict(
             &re, &poles, self.at, &grid, &ol.lmats, &self.low, &self.tail,
@@ -217,8 +228,12 @@ impl PlantCache {
     /// The margins of the plant under `ctrl` (exact delays) without a closed-loop
     /// verdict: the report's eigenvalue summary is NaN and unstable until the caller
     /// fills it (from the closed-loop eigenvalues, say).
-    pub fn margins(&self, ctrl: &ControlSystem) -> Result<MarginReport, LoopError> {
-        let (re, _, ol) = self.open_loop(ctrl)?;
+    pub fn margins(
+        &self,
+        ctrl: &ControlSystem,
+        keep_responses: bool,
+    ) -> Result<MarginReport, LoopError> {
+        let (re, _, ol) = self.open_loop(ctrl, keep_responses)?;
         let nan = f64::NAN;
         let eigen = EigenSummary {
             stable: false,
@@ -518,11 +533,20 @@ impl LoopSource for Reevaluation<'_> {
             BreakAt::Axes => {
                 // L = −Δ_c K B with B = W P_y Δ_a M.
                 let mut l = DMatrix::zeros(nl, nl);
+                // Loops usually share a delay: one sin/cos per run of equal delays.
+                let mut last: Option<(f64, C64)> = None;
                 for (i, law) in self.laws.iter().enumerate() {
                     let (mut a, mut r) = law.at(w);
                     let t = self.loop_delays_s[i];
                     if t > 0.0 {
-                        let e = self.delay(t, w);
+                        let e = match last {
+                            Some((lt, e)) if lt == t => e,
+                            _ => {
+                                let e = self.delay(t, w);
+                                last = Some((t, e));
+                                e
+                            }
+                        };
                         (a, r) = (a * e, r * e);
                     }
                     for m in 0..nl {
