@@ -1,6 +1,8 @@
 //! One evaluation of the tuning objective: every design plant of the shipped Greensite
-//! tuning (its design set, the nominal) assembled, analysed and judged by the
-//! acceptance check at the baseline design. Run: `cargo bench --bench tune`.
+//! tuning (its design set, the nominal) analysed and judged by the acceptance check at
+//! the baseline design — controller-only, on the plants `Objective::new` assembled
+//! once, with the closed-loop eigenvalues its stability requirement reads. Run:
+//! `cargo bench --bench tune`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;

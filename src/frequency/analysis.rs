@@ -1,6 +1,6 @@
 //! The full margins analysis of one vehicle at one flight condition: the cached plant
 //! and the law in cascade for the open-loop margins ([`super::reeval`]), the loop
-//! system's matrices for the closed-loop eigenvalues ([`super::closed_loop`]).
+//! system's matrices for the closed-loop eigenvalues (`closed_loop`).
 
 use super::loops::{BreakAt, DelayModel, LoopError, LoopSystem};
 use super::margins::{analysis_grid, eigen_summary, open_loop_margins, GridOptions, MarginReport};

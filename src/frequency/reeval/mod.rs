@@ -9,9 +9,9 @@
 //! (attitude, rate): b = W y, W with 2·n_loops rows; loop l's command is
 //! c_l = a_l(s) b_att,l + r_l(s) b_rate,l with a_l = −F_cmd (k_p + k_i/s) F_att and
 //! r_l = −F_cmd k_d F_rate. So the loop matrix at the axes is
-//! L = −Δ_c K(jω) [W P_y Δ_a M](jω) and at the actuators L = −M Δ_c K [W P_y] Δ_a,
+//! L = −Δ_c K(jω) (W P_y Δ_a M)(jω) and at the actuators L = −M Δ_c K (W P_y) Δ_a,
 //! with K(jω) two scalars per loop. [`PlantCache`] keeps P's Schur kernel and residue
-//! form and the bracket (the *blend*) on every frequency that does not depend on
+//! form and the product in parentheses (the *blend*) on every frequency that does not depend on
 //! the filters and gains: the log grid, the points around the plant's lightly damped
 //! poles, the Nyquist contour's low band and tail. Changing gains or filters then
 //! costs a few complex products per frequency; changing the blend weights, the
@@ -91,6 +91,9 @@ pub struct PlantCache {
     at: BreakAt,
     /// The controller-independent frequencies, ascending.
     cached_w: Vec<f64>,
+    /// The analysis grid's plant part: the log grid and the points around the plant's
+    /// lightly damped poles.
+    plant_grid: Vec<f64>,
     low: Vec<f64>,
     tail: Vec<f64>,
     blend: Blend,
@@ -146,6 +149,7 @@ impl PlantCache {
         cached_w.push(2.0 * low[0]);
         sort_dedup(&mut cached_w);
         let blend = Blend::new(&plant_part, BlendKey::of(ctrl, ny), at, &cached_w)?;
+        let plant_grid = grid_with_poles(&plant_part.poles, grid);
         Ok(PlantCache {
             plant: plant_part,
             vehicle: v.name().to_string(),
@@ -156,6 +160,7 @@ impl PlantCache {
             grid_opt: grid.clone(),
             at,
             cached_w,
+            plant_grid,
             low,
             tail,
             blend,
@@ -452,10 +457,12 @@ impl<'c> Reevaluation<'c> {
     /// The analysis grid: the log grid and the points around the lightly damped poles
     /// of the plant and of the control law.
     pub fn grid(&self) -> Vec<f64> {
-        let g = &self.cache.grid_opt;
-        let mut grid = grid_with_poles(&self.cache.plant.poles, g);
-        grid.extend(pole_points(&self.law_poles, g));
-        sort_dedup(&mut grid);
+        let mut grid = self.cache.plant_grid.clone();
+        let law = pole_points(&self.law_poles, &self.cache.grid_opt);
+        if !law.is_empty() {
+            grid.extend(law);
+            sort_dedup(&mut grid);
+        }
         grid
     }
 
