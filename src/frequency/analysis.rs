@@ -3,7 +3,9 @@
 //! system's matrices for the closed-loop eigenvalues (`closed_loop`).
 
 use super::loops::{BreakAt, DelayModel, LoopError, LoopSystem};
-use super::margins::{analysis_grid, eigen_summary, open_loop_margins, GridOptions, MarginReport};
+use super::margins::{
+    analysis_grid, eigen_summary, open_loop_margins, EigenSummary, GridOptions, MarginReport,
+};
 use crate::model::condition::Condition;
 
 /// Full margins analysis of one vehicle and flight condition.
@@ -47,7 +49,7 @@ pub fn analyze_keeping(
         // Exact delays: the cascade of the cached plant and the law, as every
         // controller-only re-evaluation computes it.
         DelayModel::Exact => {
-            let cache = super::reeval::PlantCache::from_plant(c, &plant, &ss, grid_opt, at)?;
+            let cache = super::reeval::PlantCache::for_full_analysis(c, &plant, &ss, grid_opt, at)?;
             let (_, _, ol) = cache.open_loop(ctrl, keep_responses)?;
             (Some(cache), ol)
         }
@@ -60,17 +62,7 @@ pub fn analyze_keeping(
             )
         }
     };
-    // Closed loop with the delays in Padé form, from the exact system plus the Padé
-    // blocks (the eigenvalues of a Padé-mode build: those of the matrix plus the Padé
-    // poles its delay grouping leaves out).
-    let (acl, mut cl_poles) = sys
-        .closed_loop_pade_real(ctrl.pade_order)
-        .ok_or_else(|| LoopError::AlgebraicLoop(sys.name.clone()))?;
-    cl_poles.extend(
-        crate::linalg::eigenvalues(&acl)
-            .ok_or_else(|| LoopError::Schur(format!("{} (closed-loop eigenvalues)", sys.name)))?,
-    );
-    let eigen = eigen_summary(&cl_poles);
+    let eigen = closed_loop_eigen(&sys, ctrl.pade_order)?;
     Ok(match cl {
         Some(cache) => cache.report(report_of, eigen),
         None => MarginReport {
@@ -84,6 +76,24 @@ pub fn analyze_keeping(
             responses: report_of.responses,
         },
     })
+}
+
+/// The closed-loop eigenvalue summary of a loop system with every delay in Padé form
+/// of `pade_order`: the eigenvalues of its balanced closed-loop matrix and the Padé
+/// poles its delay grouping leaves out (those of a Padé-mode build), from an
+/// exact-delay system without assembling the vehicle again.
+pub(crate) fn closed_loop_eigen(
+    sys: &LoopSystem,
+    pade_order: usize,
+) -> Result<EigenSummary, LoopError> {
+    let (acl, mut cl_poles) = sys
+        .closed_loop_pade_real(pade_order)
+        .ok_or_else(|| LoopError::AlgebraicLoop(sys.name.clone()))?;
+    cl_poles.extend(
+        crate::linalg::eigenvalues(&acl)
+            .ok_or_else(|| LoopError::Schur(format!("{} (closed-loop eigenvalues)", sys.name)))?,
+    );
+    Ok(eigen_summary(&cl_poles))
 }
 
 /// Wall-clock time of the whole per-sample analysis over repetitions on one thread.

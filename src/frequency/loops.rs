@@ -417,27 +417,11 @@ impl LoopSystem {
         mon: &[usize],
     ) -> Result<Vec<f64>, LoopError> {
         let nl = self.n_loops();
-        let singular = || LoopError::Singular(self.name.clone(), w);
-        let l = f.eval(w).ok_or_else(singular)?;
-        let s_inv = (DMatrix::<C64>::identity(nl, nl) + l)
-            .try_inverse()
-            .ok_or_else(singular)?;
+        let l = f
+            .eval(w)
+            .ok_or_else(|| LoopError::Singular(self.name.clone(), w))?;
         let rows: Vec<usize> = mon.iter().map(|r| r - nl).collect();
-        let mut acc = vec![c(0.0); rows.len() * nl];
-        for (tau, fm) in &f.monitor_terms {
-            let factor = if *tau > 0.0 {
-                C64::from_polar(1.0, -w * tau)
-            } else {
-                c(1.0)
-            };
-            if !fm.add_rows_into(w, factor, &rows, &mut acc) {
-                return Err(singular());
-            }
-        }
-        let y = DMatrix::from_row_slice(rows.len(), nl, &acc) * s_inv;
-        Ok((0..nl)
-            .map(|k| y.column(k).iter().map(|z| z.norm()).fold(0.0, f64::max))
-            .collect())
+        coupling_through_loops(l, &f.monitor_terms, &rows, w, &self.name)
     }
 
     /// Magnitude of a vehicle mode's coordinate-rate response to a signal injected at
@@ -529,6 +513,40 @@ pub(crate) fn coupling_from_rows(
         out.push(mag);
     }
     Ok(out)
+}
+
+/// The mode couplings at the axes from the loop matrix `l` and the monitor rows folded
+/// with the mixer per actuator-delay group (`monitor_terms`: H_mon Δ_a M = Σ_g
+/// e^{−jωτ_g} H_mon M_g): the actuator commands for an injection e_k are
+/// M (I + L)⁻¹ e_k (push-through), so the mode's rates are H_mon Δ_a M (I + L)⁻¹ e_k;
+/// per loop the largest over the mode's rows `rows` (of the folded terms).
+pub(crate) fn coupling_through_loops(
+    l: DMatrix<C64>,
+    monitor_terms: &[(f64, Folded)],
+    rows: &[usize],
+    w: f64,
+    name: &str,
+) -> Result<Vec<f64>, LoopError> {
+    let nl = l.nrows();
+    let singular = || LoopError::Singular(name.to_string(), w);
+    let s_inv = (DMatrix::<C64>::identity(nl, nl) + l)
+        .try_inverse()
+        .ok_or_else(singular)?;
+    let mut acc = vec![c(0.0); rows.len() * nl];
+    for (tau, fm) in monitor_terms {
+        let factor = if *tau > 0.0 {
+            C64::from_polar(1.0, -w * tau)
+        } else {
+            c(1.0)
+        };
+        if !fm.add_rows_into(w, factor, rows, &mut acc) {
+            return Err(singular());
+        }
+    }
+    let y = DMatrix::from_row_slice(rows.len(), nl, &acc) * s_inv;
+    Ok((0..nl)
+        .map(|k| y.column(k).iter().map(|z| z.norm()).fold(0.0, f64::max))
+        .collect())
 }
 
 /// Channels grouped by equal delay, in order of first appearance: (delay, channels).

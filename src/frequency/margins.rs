@@ -352,6 +352,20 @@ pub struct EigenSummary {
     pub n_states: usize,
 }
 
+impl EigenSummary {
+    /// A summary whose eigenvalue numbers were not computed (NaN), with a stability
+    /// verdict from elsewhere (the Nyquist criterion) and the closed loop's order.
+    pub fn not_computed(stable: bool, n_states: usize) -> EigenSummary {
+        EigenSummary {
+            stable,
+            max_real: f64::NAN,
+            min_damping: f64::NAN,
+            min_damping_freq_hz: f64::NAN,
+            n_states,
+        }
+    }
+}
+
 /// Summary of closed-loop eigenvalues: stability (max Re ≤ 1e-6 1/s), largest real part, least-damped pair.
 pub fn eigen_summary(poles: &[C64]) -> EigenSummary {
     let max_real = poles.iter().map(|p| p.re).fold(f64::NEG_INFINITY, f64::max);

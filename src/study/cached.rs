@@ -5,8 +5,8 @@
 //! full evaluation of the same sample under that law gives.
 
 use crate::dynamics::linear::{assemble_standard, LinearModel, StateSpace};
+use crate::frequency::analysis::closed_loop_eigen;
 use crate::frequency::loops::{DelayModel, LoopSystem};
-use crate::frequency::margins::eigen_summary;
 use crate::frequency::reeval::PlantCache;
 use crate::model::vehicle::Vehicle;
 use crate::study::evaluate::{ConditionResult, Evaluator, SampleResult, SampleStatus};
@@ -147,31 +147,22 @@ impl Evaluator {
                 Ok(c) => c,
                 Err(e) => return end(out, SampleStatus::Rejected, e.to_string()),
             };
-            let analysed = (|| {
-                if !eigen {
-                    return Ok(cc.cache.evaluate_with(&ctrl, self.responses)?.report);
-                }
-                let mut r = cc.cache.margins(&ctrl, self.responses)?;
-                {
-                    let c = cc.vehicle.condition(cc.cond).map_err(|e| {
-                        crate::frequency::loops::LoopError::NoControl(e.to_string())
-                    })?;
-                    let c = c.with_control(&ctrl);
+            let c = match cc.vehicle.condition(cc.cond) {
+                Ok(c) => c.with_control(&ctrl),
+                Err(e) => return end(out, SampleStatus::Rejected, e.to_string()),
+            };
+            let analysed = if eigen {
+                // The margins, then the eigenvalues of the full analysis's loop system.
+                cc.cache.margins(&ctrl, self.responses).and_then(|mut r| {
                     let sys = LoopSystem::build_from(&c, DelayModel::Exact, &cc.plant, &cc.ss)?;
-                    let (acl, mut poles) =
-                        sys.closed_loop_pade_real(ctrl.pade_order).ok_or_else(|| {
-                            crate::frequency::loops::LoopError::AlgebraicLoop(sys.name.clone())
-                        })?;
-                    poles.extend(crate::linalg::eigenvalues(&acl).ok_or_else(|| {
-                        crate::frequency::loops::LoopError::Schur(format!(
-                            "{} (closed-loop eigenvalues)",
-                            sys.name
-                        ))
-                    })?);
-                    r.eigen = eigen_summary(&poles);
-                }
-                Ok::<_, crate::frequency::loops::LoopError>(r)
-            })();
+                    r.eigen = closed_loop_eigen(&sys, ctrl.pade_order)?;
+                    Ok(r)
+                })
+            } else {
+                cc.cache
+                    .evaluate_with(&ctrl, self.responses)
+                    .map(|re| re.report)
+            };
             match analysed {
                 Ok(mut r) => {
                     r.condition = cc.name.clone();

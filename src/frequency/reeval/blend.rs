@@ -196,13 +196,13 @@ impl Blend {
     /// against, and its replacement where it is not accurate).
     fn eval_kernel(&self, plant: &Plant, w: f64, delays: Delays) -> Result<Vec<C64>, LoopError> {
         let mut acc = vec![cz(0.0); self.key.w.nrows() * self.cols];
+        let rows: Vec<usize> = (0..self.key.w.nrows()).collect();
         for (tau, k) in &self.slow {
             let factor = if *tau > 0.0 {
                 delay_factor(delays, *tau, w)
             } else {
                 cz(1.0)
             };
-            let rows: Vec<usize> = (0..self.key.w.nrows()).collect();
             let h = k
                 .eval_by_rows(w, &rows)
                 .ok_or_else(|| LoopError::Singular(plant.name.clone(), w))?;

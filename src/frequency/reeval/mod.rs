@@ -27,10 +27,10 @@ use serde::Serialize;
 mod blend;
 use blend::{delay_factor, Blend, BlendKey, Delays};
 
-use super::loops::coupling_from_rows;
 use super::loops::{
     actuated_plant, apply_delays, monitor_outputs, BreakAt, DelayModel, LoopError, ModeKind, C64,
 };
+use super::loops::{coupling_from_rows, coupling_through_loops};
 use super::margins::{
     grid_with_poles, open_loop_margins, pole_points, sort_dedup, EigenSummary, GridOptions,
     MarginReport, OpenLoop,
@@ -117,6 +117,30 @@ impl PlantCache {
         grid: &GridOptions,
         at: BreakAt,
     ) -> Result<PlantCache, LoopError> {
+        Self::build(c, plant, ss, grid, at, true)
+    }
+
+    /// The cache of one full analysis: the same, but the blend is not formed ahead on
+    /// the Nyquist contour's bands, which only a re-evaluation's verdict reads (it would
+    /// evaluate them on demand, to the same bits).
+    pub(crate) fn for_full_analysis(
+        c: &Condition,
+        plant: &LinearModel,
+        ss: &StateSpace,
+        grid: &GridOptions,
+        at: BreakAt,
+    ) -> Result<PlantCache, LoopError> {
+        Self::build(c, plant, ss, grid, at, false)
+    }
+
+    fn build(
+        c: &Condition,
+        plant: &LinearModel,
+        ss: &StateSpace,
+        grid: &GridOptions,
+        at: BreakAt,
+        contour: bool,
+    ) -> Result<PlantCache, LoopError> {
         let v = c.vehicle();
         let ctrl = super::loops::control_of(c)?;
         let ny = plant.outputs.len();
@@ -145,8 +169,10 @@ impl PlantCache {
             crate::frequency::response::log_grid_rad_s(grid.f_min_hz, grid.f_max_hz, grid.n_points);
         let (low, tail) = contour_bands(cached_w[0], cached_w[cached_w.len() - 1]);
         cached_w.extend(pole_points(&plant_part.poles, grid));
-        cached_w.extend(low.iter().chain(&tail).copied());
-        cached_w.push(2.0 * low[0]);
+        if contour {
+            cached_w.extend(low.iter().chain(&tail).copied());
+            cached_w.push(2.0 * low[0]);
+        }
         sort_dedup(&mut cached_w);
         let blend = Blend::new(&plant_part, BlendKey::of(ctrl, ny), at, &cached_w)?;
         let plant_grid = grid_with_poles(&plant_part.poles, grid);
@@ -216,14 +242,7 @@ impl PlantCache {
         let nyquist = nyquist_verdict(
             &re, &poles, self.at, &grid, &ol.lmats, &self.low, &self.tail,
         )?;
-        let nan = f64::NAN;
-        let eigen = EigenSummary {
-            stable: nyquist.stable,
-            max_real: nan,
-            min_damping: nan,
-            min_damping_freq_hz: nan,
-            n_states: self.n_states() + re.law_states(),
-        };
+        let eigen = EigenSummary::not_computed(nyquist.stable, self.n_states() + re.law_states());
         Ok(Reevaluated {
             report: self.report(ol, eigen),
             nyquist,
@@ -239,14 +258,7 @@ impl PlantCache {
         keep_responses: bool,
     ) -> Result<MarginReport, LoopError> {
         let (re, _, ol) = self.open_loop(ctrl, keep_responses)?;
-        let nan = f64::NAN;
-        let eigen = EigenSummary {
-            stable: false,
-            max_real: nan,
-            min_damping: nan,
-            min_damping_freq_hz: nan,
-            n_states: self.n_states() + re.law_states(),
-        };
+        let eigen = EigenSummary::not_computed(false, self.n_states() + re.law_states());
         Ok(self.report(ol, eigen))
     }
 
@@ -600,25 +612,7 @@ impl LoopSource for Reevaluation<'_> {
         match (at, &blend.monitors) {
             // Mode rates for an injection e_k at the axes: P_mon Δ_a M (I + L)⁻¹ e_k.
             (BreakAt::Axes, Some(mon)) => {
-                let l = self.loop_matrix(w, at)?;
-                let s_inv = (DMatrix::<C64>::identity(nl, nl) + l)
-                    .try_inverse()
-                    .ok_or_else(singular)?;
-                let mut acc = vec![cz(0.0); rows.len() * nl];
-                for (tau, f) in mon {
-                    let factor = if *tau > 0.0 {
-                        C64::from_polar(1.0, -w * tau)
-                    } else {
-                        cz(1.0)
-                    };
-                    if !f.add_rows_into(w, factor, &rows, &mut acc) {
-                        return Err(singular());
-                    }
-                }
-                let y = DMatrix::from_row_slice(rows.len(), nl, &acc) * s_inv;
-                Ok((0..nl)
-                    .map(|k| y.column(k).iter().map(|z| z.norm()).fold(0.0, f64::max))
-                    .collect())
+                coupling_through_loops(self.loop_matrix(w, at)?, mon, &rows, w, self.name())
             }
             // At the actuators: the rows of H_c (the blend) and of P_mon (folded).
             (BreakAt::Actuators, Some(mon)) => {
