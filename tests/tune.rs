@@ -1,6 +1,8 @@
 //! `flexmc tune`: the max–min search against problems solved in closed form, the
 //! tuning file's refusals, and determinism of a real tuning whatever the thread count.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 
 use flexmc::tune::optimize::{maximize_min, score, Settings};
@@ -282,31 +284,7 @@ fn knot_hat_functions_are_a_partition_of_unity_that_interpolates_linearly() {
 fn a_schedule_tuned_by_knots_is_written_back_as_the_flights_gain_schedule() {
     let dir = scratch("schedule");
     // The shipped ascent study and its flight, copied so the tuned files land here.
-    let src = root().join("dispersions");
-    let copy = |rel: &str| {
-        let to = dir.join(rel);
-        std::fs::create_dir_all(to.parent().unwrap()).unwrap();
-        std::fs::copy(src.join(rel), &to).unwrap();
-    };
-    copy("heavy-lift-ascent.toml");
-    for e in std::fs::read_dir(src.join("vehicles/heavy-lift-ascent")).unwrap() {
-        let p = e.unwrap().path();
-        if p.is_file() {
-            copy(&format!(
-                "vehicles/heavy-lift-ascent/{}",
-                p.file_name().unwrap().to_string_lossy()
-            ));
-        }
-    }
-    if src.join("vehicles/heavy-lift-ascent/beams").is_dir() {
-        for e in std::fs::read_dir(src.join("vehicles/heavy-lift-ascent/beams")).unwrap() {
-            let p = e.unwrap().path();
-            copy(&format!(
-                "vehicles/heavy-lift-ascent/beams/{}",
-                p.file_name().unwrap().to_string_lossy()
-            ));
-        }
-    }
+    common::copy_ascent(&dir);
     let tf = dir.join("tune.toml");
     std::fs::write(
         &tf,

@@ -201,16 +201,30 @@ fn short(x: f64) -> String {
 }
 
 fn print_parameters(r: &TuneResult) {
-    out!("{:<48} {:>14} {:>14}", "parameter", "initial", "tuned");
+    let w = r
+        .paths
+        .iter()
+        .map(|p| p.chars().count())
+        .max()
+        .unwrap_or(0)
+        .max(9);
+    out!("{:<w$} {:>14} {:>14}", "parameter", "initial", "tuned");
     for ((p, a), b) in r.paths.iter().zip(&r.initial).zip(&r.tuned) {
-        out!("{p:<48} {a:>14.6} {b:>14.6}");
+        out!("{p:<w$} {a:>14.6} {b:>14.6}");
     }
 }
 
 /// Per requirement and goal: the smallest slack before and after, and where.
 fn print_constraints(r: &TuneResult) {
+    let w = r
+        .constraints
+        .iter()
+        .map(|c| c.name.chars().count())
+        .max()
+        .unwrap_or(0)
+        .max(18);
     out!(
-        "{:<28} {:<18} {:>10} {:>10}  {}",
+        "{:<w$} {:<18} {:>10} {:>10}  {}",
         "requirement / goal",
         "metric",
         "slack before",
@@ -237,7 +251,7 @@ fn print_constraints(r: &TuneResult) {
             .fold((f64::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a });
         let c = &r.constraints[at];
         out!(
-            "{:<28} {:<18} {:>+10.4} {:>+10.4}  {}{}",
+            "{:<w$} {:<18} {:>+10.4} {:>+10.4}  {}{}",
             n,
             format!("{} {} {}", c.metric, c.comparator, short(c.bound)),
             before,
@@ -294,15 +308,21 @@ fn verify(
         verdicts.push(v);
     }
     let pass = verdicts[1].iter().all(|v| v.pass);
+    let w = verdicts[0]
+        .iter()
+        .map(|v| v.name.chars().count())
+        .max()
+        .unwrap_or(0)
+        .max(11);
     out!(
-        "{:<28} {:>18} {:>18}",
+        "{:<w$} {:>18} {:>18}",
         "requirement",
         "baseline failures",
         "tuned failures"
     );
     for (a, b) in verdicts[0].iter().zip(&verdicts[1]) {
         out!(
-            "{:<28} {:>12}/{:<5} {} {:>12}/{:<5} {}",
+            "{:<w$} {:>12}/{:<5} {} {:>12}/{:<5} {}",
             a.name,
             a.failures,
             a.n,

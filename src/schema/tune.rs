@@ -29,6 +29,10 @@ pub struct TuneFile {
     /// few knots (linear between, held beyond the ends): for studies over a flight.
     #[serde(default)]
     pub schedule: Vec<ScheduleParameter>,
+    /// Control values tuned per mass state of a flight (one value per state, linear
+    /// between states as the flight interpolates them): for studies over a flight.
+    #[serde(default)]
+    pub per_state: Vec<StateParameter>,
     /// The plants the design is judged on.
     #[serde(default)]
     pub design: DesignSet,
@@ -62,15 +66,43 @@ fn default_feasibility() -> Vec<String> {
     vec!["cl_max_real_1_s".into()]
 }
 
-/// One structural change: `path` (a definition path) is replaced by `value`.
+/// One structural change: what `path` (a definition path) selects is replaced by
+/// `value`, or, when it is a list, gets `append` added at its end (exactly one of the
+/// two).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StructureChange {
-    /// What to replace, e.g. `control.loops[*].command_filter`.
+    /// What to change, e.g. `control.loops[*].command_filter`.
     pub path: String,
     /// The new value, in the vehicle file's own form (a table, a list of tables, a
     /// number).
-    pub value: toml::Value,
+    #[serde(default)]
+    pub value: Option<toml::Value>,
+    /// An element added at the end of the list the path selects (another filter
+    /// section), keeping what each vehicle or mass state already has there.
+    #[serde(default)]
+    pub append: Option<toml::Value>,
+}
+
+/// A control value tuned per mass state of a flight: one parameter per mass state,
+/// starting at the state's own value; between states the flight interpolates them.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StateParameter {
+    /// Definition path under `control`, e.g.
+    /// `control.loops[pitch].command_filter[3].freq_hz`.
+    pub path: String,
+    /// Further paths set to the same value in each state (the yaw loop's twin of a
+    /// pitch filter, say).
+    #[serde(default)]
+    pub also: Vec<String>,
+    /// Lower bound of every state's value.
+    pub lower: f64,
+    /// Upper bound of every state's value.
+    pub upper: f64,
+    /// Search each value in log10.
+    #[serde(default)]
+    pub log: bool,
 }
 
 /// One tunable value: every number a definition path selects takes the same value.

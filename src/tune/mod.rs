@@ -7,6 +7,7 @@
 //! and goal ([`objective`]), judged by the acceptance check itself; the search is
 //! COBYLA on its epigraph from several starts ([`optimize`]).
 
+mod files;
 pub mod objective;
 pub mod optimize;
 pub mod params;
@@ -17,6 +18,7 @@ use crate::dataset::table::{Table, Values};
 use crate::schema::tune::TuneFile;
 use crate::study::definition::Study;
 
+pub use files::{write_tuned, TunedFiles};
 pub use objective::{Constraint, Objective};
 pub use optimize::{Outcome, Point, Score, Settings};
 pub use params::Parameter;
@@ -106,7 +108,7 @@ impl Tuning {
                 path: source,
                 field: "parameters".into(),
                 reason: format!(
-                    "{} analyses a flight over flight time: tune its gain schedule with [[schedule]] knots (per-state control values are not tuned yet)",
+                    "{} analyses a flight over flight time: tune its gain schedule with [[schedule]] knots and its mass states' control values with [[per_state]]",
                     study.path
                 ),
             });
@@ -118,7 +120,14 @@ impl Tuning {
                 reason: format!("{} has no flight condition to schedule over", study.path),
             });
         }
-        if file.parameters.is_empty() && file.schedule.is_empty() {
+        if !over_flight && !file.per_state.is_empty() {
+            return Err(TuneError::Field {
+                path: source,
+                field: "per_state".into(),
+                reason: format!("{} has no flight condition with mass states", study.path),
+            });
+        }
+        if file.parameters.is_empty() && file.schedule.is_empty() && file.per_state.is_empty() {
             return Err(TuneError::Field {
                 path: source,
                 field: "parameters".into(),
@@ -173,6 +182,17 @@ impl Tuning {
         for (i, sp) in file.schedule.iter().enumerate() {
             let group = file.parameters.len() + i;
             params.extend(Parameter::resolve_schedule(&source, i, sp, &study, group)?);
+        }
+        for (i, sp) in file.per_state.iter().enumerate() {
+            let group = file.parameters.len() + file.schedule.len() + i;
+            params.extend(Parameter::resolve_per_state(
+                &source,
+                i,
+                sp,
+                &study,
+                &file.structure,
+                group,
+            )?);
         }
         Ok(Tuning {
             source,
@@ -476,16 +496,6 @@ pub fn tune(
     Ok((result, obj))
 }
 
-/// Files a tuning writes beside the study: the tuned vehicle files and the tuned study
-/// that runs them.
-#[derive(Debug, Clone)]
-pub struct TunedFiles {
-    /// The tuned study file.
-    pub study: PathBuf,
-    /// The tuned vehicle files.
-    pub vehicles: Vec<PathBuf>,
-}
-
 /// `p` with `.` and `name/..` components removed (lexically: the tuned files are
 /// named beside the study as the user would write it).
 fn normalize(p: &Path) -> PathBuf {
@@ -501,240 +511,6 @@ fn normalize(p: &Path) -> PathBuf {
         }
     }
     out.iter().collect()
-}
-
-/// `<stem>-tuned.toml` beside `p`.
-fn tuned_name(p: &Path) -> PathBuf {
-    let stem = p
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    p.with_file_name(format!("{stem}-tuned.toml"))
-}
-
-/// Writes the tuned design: each vehicle file the study names, with the tuned values,
-/// as `<vehicle>-tuned.toml` beside it, and the study as `<study>-tuned.toml` beside
-/// it naming those (every other relative path of the study still resolves). Each file
-/// is written to a temporary name and renamed, so none is left half-written.
-pub fn write_tuned(t: &Tuning, values: &[f64]) -> Result<TunedFiles, TuneError> {
-    let study_path = PathBuf::from(&t.study.path);
-    let dir = study_path.parent().unwrap_or(Path::new(".")).to_path_buf();
-    let wr = |p: &Path, e: String| TuneError::Write {
-        path: p.display().to_string(),
-        reason: e,
-    };
-    let tuned = params::study_at(&t.study, &t.params, values);
-    let text = std::fs::read_to_string(&study_path).map_err(|e| wr(&study_path, e.to_string()))?;
-    let mut st: toml::Table = text
-        .parse()
-        .map_err(|e: toml::de::Error| wr(&study_path, e.to_string()))?;
-    let mut vehicles = Vec::new();
-    let conds = st
-        .get_mut("conditions")
-        .and_then(|c| c.as_array_mut())
-        .ok_or_else(|| wr(&study_path, "no [[conditions]]".into()))?;
-    for c in conds.iter_mut() {
-        if let Some(rel) = c.get("flight").and_then(|v| v.as_str()).map(str::to_string) {
-            let out = write_tuned_flight(t, &dir.join(&rel), values)?;
-            vehicles.push(out);
-            let new_rel = tuned_name(Path::new(&rel));
-            c.as_table_mut()
-                .ok_or_else(|| wr(&study_path, "a [[conditions]] entry is not a table".into()))?
-                .insert(
-                    "flight".into(),
-                    toml::Value::String(new_rel.to_string_lossy().into_owned()),
-                );
-            continue;
-        }
-        let Some(rel) = c
-            .get("vehicle")
-            .and_then(|v| v.as_str())
-            .map(str::to_string)
-        else {
-            continue;
-        };
-        let src = dir.join(&rel);
-        let sc = tuned
-            .vehicles
-            .iter()
-            .find(|sc| Path::new(&sc.path) == src)
-            .ok_or_else(|| wr(&src, "not among the study's analysed vehicles".into()))?;
-        let out = tuned_name(&src);
-        if !vehicles.contains(&out) {
-            let mut def = sc.nominal.clone();
-            def.name = format!("{}-tuned", def.name);
-            let body = toml::to_string(&def).map_err(|e| wr(&out, e.to_string()))?;
-            let mut head = format!("# {rel} tuned by `flexmc tune {}`:\n", t.source);
-            for ch in &t.file.structure {
-                head.push_str(&format!("#   {} replaced (structure)\n", ch.path));
-            }
-            for (p, v) in t.params.iter().zip(values) {
-                head.push_str(&format!("#   {} = {v}\n", p.path));
-            }
-            write_atomic(&out, &(head + &body)).map_err(|e| wr(&out, e.to_string()))?;
-            vehicles.push(out.clone());
-        }
-        let new_rel = tuned_name(Path::new(&rel));
-        c.as_table_mut()
-            .ok_or_else(|| wr(&study_path, "a [[conditions]] entry is not a table".into()))?
-            .insert(
-                "vehicle".into(),
-                toml::Value::String(new_rel.to_string_lossy().into_owned()),
-            );
-    }
-    if let Some(n) = st.get("name").and_then(|n| n.as_str()).map(str::to_string) {
-        st.insert("name".into(), toml::Value::String(format!("{n}-tuned")));
-    }
-    let out = tuned_name(&study_path);
-    let body = toml::to_string(&st).map_err(|e| wr(&out, e.to_string()))?;
-    let head = format!(
-        "# The study {} with the design tuned by `flexmc tune {}`.\n",
-        study_path.display(),
-        t.source
-    );
-    write_atomic(&out, &(head + &body)).map_err(|e| wr(&out, e.to_string()))?;
-    Ok(TunedFiles {
-        study: out,
-        vehicles,
-    })
-}
-
-/// The tuned flight beside `flight`: its gain schedule with every tuned column
-/// (`[[schedule]]` knots, linear between, held beyond the ends) written as
-/// `<schedule>-tuned.csv` on the union of the schedule's rows and the knots (the other
-/// columns interpolated there, which the flight's linear interpolation leaves
-/// unchanged), and `<flight>-tuned.toml` naming it.
-fn write_tuned_flight(t: &Tuning, flight: &Path, values: &[f64]) -> Result<PathBuf, TuneError> {
-    let wr = |p: &Path, e: String| TuneError::Write {
-        path: p.display().to_string(),
-        reason: e,
-    };
-    let fdir = flight.parent().unwrap_or(Path::new("."));
-    let text = std::fs::read_to_string(flight).map_err(|e| wr(flight, e.to_string()))?;
-    let mut ft: toml::Table = text
-        .parse()
-        .map_err(|e: toml::de::Error| wr(flight, e.to_string()))?;
-    let sched_rel = ft
-        .get("schedule")
-        .and_then(|s| s.get("file"))
-        .and_then(|f| f.as_str())
-        .map(str::to_string);
-    let (mut names, mut cols) = match &sched_rel {
-        Some(r) => crate::schema::table::read_columns(&fdir.join(r))
-            .map_err(|e| wr(&fdir.join(r), e.to_string()))?,
-        None => (vec!["t_s".to_string()], vec![Vec::new()]),
-    };
-    if names.first().map(String::as_str) != Some("t_s") {
-        return Err(wr(
-            flight,
-            "the gain schedule is not over t_s: knots in flight time cannot be written into it"
-                .into(),
-        ));
-    }
-    // Tuned columns: (path, knots, values).
-    let mut tuned: Vec<(String, Vec<f64>, Vec<f64>)> = Vec::new();
-    for (p, v) in t.params.iter().zip(values) {
-        let Some(tk) = p.knot_s else { continue };
-        let path = p
-            .path
-            .rsplit_once('@')
-            .map_or(p.path.clone(), |(a, _)| a.to_string());
-        match tuned.iter_mut().find(|c| c.0 == path) {
-            Some(c) => {
-                c.1.push(tk);
-                c.2.push(*v);
-            }
-            None => tuned.push((path, vec![tk], vec![*v])),
-        }
-    }
-    let mut times: Vec<f64> = cols[0].clone();
-    for c in &tuned {
-        times.extend(&c.1);
-    }
-    times.sort_by(f64::total_cmp);
-    times.dedup();
-    let old_t = cols[0].clone();
-    for c in cols.iter_mut().skip(1) {
-        let pairs: Vec<(f64, f64)> = old_t.iter().copied().zip(c.iter().copied()).collect();
-        *c = times.iter().map(|&x| params::interp(&pairs, x)).collect();
-    }
-    cols[0] = times.clone();
-    for (path, knots, vals) in &tuned {
-        let col: Vec<f64> = times
-            .iter()
-            .map(|&x| {
-                (0..knots.len())
-                    .map(|j| params::hat(knots, j, x) * vals[j])
-                    .sum()
-            })
-            .collect();
-        match names.iter().position(|n| n == path) {
-            Some(i) => cols[i] = col,
-            None => {
-                names.push(path.clone());
-                cols.push(col);
-            }
-        }
-    }
-    let sched_out = fdir.join(match &sched_rel {
-        Some(r) => {
-            let p = Path::new(r);
-            let stem = p
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_default();
-            p.with_file_name(format!("{stem}-tuned.csv"))
-        }
-        None => PathBuf::from("schedule-tuned.csv"),
-    });
-    let mut csv = format!(
-        "# Gain schedule tuned by `flexmc tune {}` (knot columns: {}).\n{}\n",
-        t.source,
-        tuned
-            .iter()
-            .map(|c| c.0.as_str())
-            .collect::<Vec<_>>()
-            .join(", "),
-        names.join(",")
-    );
-    for r in 0..times.len() {
-        let row: Vec<String> = cols.iter().map(|c| format!("{}", c[r])).collect();
-        csv.push_str(&row.join(","));
-        csv.push('\n');
-    }
-    write_atomic(&sched_out, &csv).map_err(|e| wr(&sched_out, e.to_string()))?;
-    let rel = sched_out
-        .strip_prefix(fdir)
-        .map(|p| p.to_string_lossy().into_owned())
-        .unwrap_or_else(|_| sched_out.display().to_string());
-    let mut tab = toml::Table::new();
-    tab.insert("file".into(), toml::Value::String(rel));
-    ft.insert("schedule".into(), toml::Value::Table(tab));
-    if let Some(n) = ft.get("name").and_then(|n| n.as_str()).map(str::to_string) {
-        ft.insert("name".into(), toml::Value::String(format!("{n}-tuned")));
-    }
-    let out = tuned_name(flight);
-    let body = toml::to_string(&ft).map_err(|e| wr(&out, e.to_string()))?;
-    let head = format!(
-        "# The flight {} with its gain schedule tuned by `flexmc tune {}`.\n",
-        flight.display(),
-        t.source
-    );
-    write_atomic(&out, &(head + &body)).map_err(|e| wr(&out, e.to_string()))?;
-    Ok(out)
-}
-
-fn write_atomic(p: &Path, text: &str) -> std::io::Result<()> {
-    let tmp = p.with_file_name(format!(
-        "{}.tmp",
-        p.file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default()
-    ));
-    std::fs::write(&tmp, text)?;
-    std::fs::rename(&tmp, p).inspect_err(|_| {
-        let _ = std::fs::remove_file(&tmp);
-    })
 }
 
 /// The verification seed: the tuning file's, else one derived from the study's seed

@@ -261,14 +261,13 @@ impl Objective {
     /// [`Objective::order`] once and checks that the cached evaluation of the starting
     /// design gives the full evaluation's slacks bit for bit.
     fn controller_only(&mut self, x0: &[f64]) -> Result<(), TuneError> {
-        let servo = self.params.iter().find(|p| {
-            !p.path.starts_with("control.")
-                || (p.path.contains("actuators")
-                    && !(p.path.ends_with(".delay_s") || p.path.contains(".mix")))
+        let servo = self.params.iter().flat_map(|p| p.sets()).find(|p| {
+            !p.starts_with("control.")
+                || (p.contains("actuators") && !(p.ends_with(".delay_s") || p.contains(".mix")))
         });
         let blocker = controller_only_blocker(&self.study).or_else(|| {
             servo.map(|p| {
-                format!("'{}' changes the plant (only control-law numbers are re-evaluated on cached plants)", p.path)
+                format!("'{p}' changes the plant (only control-law numbers are re-evaluated on cached plants)")
             })
         });
         if let Some(why) = blocker {

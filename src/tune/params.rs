@@ -3,6 +3,8 @@
 //! (linear, or log10 of the value).
 
 use crate::schema::path::{self as defpath, Path as DefPath, Step};
+use std::path::Path;
+
 use crate::schema::tune::TuneParameter;
 use crate::schema::vehicle::VehicleFile;
 use crate::study::definition::Study;
@@ -32,6 +34,22 @@ pub struct Parameter {
     weights: Option<Vec<f64>>,
     /// For a schedule knot: its flight time, s.
     pub knot_s: Option<f64>,
+    /// For a per-state value: the mass state it belongs to.
+    pub state: Option<StateSlot>,
+}
+
+/// Where a per-state parameter lives: mass state `index` (at `t_s`) of the flight
+/// file `flight`, and the definition paths it sets there.
+#[derive(Debug, Clone)]
+pub struct StateSlot {
+    /// The flight file, as the study names it joined to its directory.
+    pub flight: String,
+    /// The mass state's index in the flight file.
+    pub index: usize,
+    /// The mass state's time, s.
+    pub t_s: f64,
+    /// The paths set to this value (the declaration's `path` and `also`).
+    pub paths: Vec<String>,
 }
 
 impl Parameter {
@@ -134,6 +152,7 @@ impl Parameter {
             group: index,
             weights: None,
             knot_s: None,
+            state: None,
         })
     }
 
@@ -236,9 +255,160 @@ impl Parameter {
                 group,
                 weights: Some(weights),
                 knot_s: Some(tk),
+                state: None,
             });
         }
         Ok(out)
+    }
+
+    /// The control value `def` (the `per_state[index]` of `source`) as one parameter
+    /// per mass state of each flight the study analyses, in group `group`: weighted at
+    /// each analysed vehicle by the flight's own interpolation weight of the state
+    /// ([`Flight::state_weights`]), starting at the state's own value (after the
+    /// structural changes). Refused naming the field: a path outside `control`, one
+    /// the flight's gain schedule sets, a vehicle condition, a start outside the bounds.
+    pub fn resolve_per_state(
+        source: &str,
+        index: usize,
+        def: &crate::schema::tune::StateParameter,
+        study: &Study,
+        changes: &[crate::schema::tune::StructureChange],
+        group: usize,
+    ) -> Result<Vec<Parameter>, TuneError> {
+        use crate::model::flight::Flight;
+        let bad = |f: &str, reason: String| TuneError::Field {
+            path: source.to_string(),
+            field: format!("per_state[{index}].{f}"),
+            reason,
+        };
+        let paths: Vec<String> = std::iter::once(def.path.clone())
+            .chain(def.also.iter().cloned())
+            .collect();
+        if let Some(p) = paths.iter().find(|p| !p.starts_with("control.")) {
+            return Err(bad(
+                "path",
+                format!("'{p}' is not under `control`: per-state tuning moves each state's control values"),
+            ));
+        }
+        // Every path as a plain parameter: the leaves at each analysed vehicle.
+        let mut leaves: Vec<Vec<Vec<Step>>> = vec![Vec::new(); study.vehicles.len()];
+        for p in &paths {
+            let plain = TuneParameter {
+                path: p.clone(),
+                lower: def.lower,
+                upper: def.upper,
+                log: def.log,
+                initial: Some(def.lower),
+            };
+            let base = Parameter::resolve(source, index, &plain, study).map_err(|e| match e {
+                TuneError::Field {
+                    path,
+                    field,
+                    reason,
+                } => TuneError::Field {
+                    path,
+                    field: field.replace("parameters[", "per_state["),
+                    reason,
+                },
+                e => e,
+            })?;
+            for (l, b) in leaves.iter_mut().zip(base.leaves) {
+                l.extend(b);
+            }
+        }
+        // The flights, in the order the study first analyses them.
+        let mut flights: Vec<(String, Flight)> = Vec::new();
+        for sc in &study.vehicles {
+            if sc.t_s.is_none() {
+                return Err(bad(
+                    "path",
+                    format!(
+                        "{} is a vehicle condition: per-state values are a flight's",
+                        sc.path
+                    ),
+                ));
+            }
+            if !flights.iter().any(|(f, _)| *f == sc.path) {
+                flights.push((sc.path.clone(), Flight::load(Path::new(&sc.path))?));
+            }
+        }
+        let mut out = Vec::new();
+        for (fpath, flight) in &flights {
+            let first = study
+                .vehicles
+                .iter()
+                .position(|sc| sc.path == *fpath)
+                .unwrap_or(0);
+            refuse_scheduled(
+                flight,
+                &study.vehicles[first].nominal,
+                &leaves[first],
+                &paths,
+            )
+            .map_err(|r| bad("path", r))?;
+            let weights: Vec<Vec<f64>> = study
+                .vehicles
+                .iter()
+                .map(|sc| match sc.t_s {
+                    Some(t) if sc.path == *fpath => flight.state_weights(t),
+                    _ => Ok(vec![0.0; flight.states.len()]),
+                })
+                .collect::<Result<_, _>>()?;
+            for (j, own) in flight.own.iter().enumerate() {
+                let t_s = flight.states[j].0;
+                let mut d = structured(source, changes, own, &flight.states[j].1)?;
+                let initial = leaves[first]
+                    .first()
+                    .and_then(|s| defpath::number_at(&mut d, s).map(|x| *x))
+                    .ok_or_else(|| {
+                        bad(
+                            "path",
+                            format!(
+                                "'{}' selects no number in the mass state at {t_s} s",
+                                def.path
+                            ),
+                        )
+                    })?;
+                if !(initial >= def.lower && initial <= def.upper) {
+                    return Err(bad(
+                        "lower",
+                        format!(
+                            "the mass state at {t_s} s has {initial}, outside [{}, {}]",
+                            def.lower, def.upper
+                        ),
+                    ));
+                }
+                out.push(Parameter {
+                    path: format!("{}@state{t_s}s", def.path),
+                    lower: def.lower,
+                    upper: def.upper,
+                    log: def.log,
+                    initial,
+                    leaves: leaves.clone(),
+                    group,
+                    weights: Some(weights.iter().map(|w| w[j]).collect()),
+                    knot_s: None,
+                    state: Some(StateSlot {
+                        flight: fpath.clone(),
+                        index: j,
+                        t_s,
+                        paths: paths.clone(),
+                    }),
+                });
+            }
+        }
+        Ok(out)
+    }
+
+    /// The definition paths this parameter sets (without a knot's or state's `@…`).
+    pub fn sets(&self) -> Vec<String> {
+        match &self.state {
+            Some(s) => s.paths.clone(),
+            None => vec![self
+                .path
+                .rsplit_once('@')
+                .map_or(self.path.clone(), |(a, _)| a.to_string())],
+        }
     }
 
     /// The weight of this parameter at analysed vehicle `k`.
@@ -278,6 +448,67 @@ impl Parameter {
             }
         }
     }
+}
+
+/// Sets every number `path` selects in `root` (a vehicle file's table as written) to
+/// `x`; the path must select at least one number there.
+pub(crate) fn set_number(root: &mut serde_json::Value, path: &str, x: f64) -> Result<(), String> {
+    let parsed = DefPath::parse(path).map_err(|e| e.to_string())?;
+    let steps: Vec<Vec<Step>> = defpath::select(root, &parsed)
+        .map_err(|e| format!("{path}: {e} (the file as written)"))?
+        .into_iter()
+        .map(|m| m.steps)
+        .collect();
+    if steps.is_empty() {
+        return Err(format!("{path} selects no number in the file as written"));
+    }
+    for s in steps {
+        let mut node = &mut *root;
+        for st in &s {
+            node = match st {
+                Step::Key(k) => node.get_mut(k.as_str()),
+                Step::Index(j) => node.get_mut(*j),
+            }
+            .ok_or_else(|| format!("{path}: lost at {st:?}"))?;
+        }
+        if !node.is_number() {
+            return Err(format!("{path} is not a number in the file as written"));
+        }
+        *node = serde_json::json!(x);
+    }
+    Ok(())
+}
+
+/// Refuses per-state `paths` (whose numbers in `def` are `leaves`) when the flight's
+/// gain schedule sets one of those numbers: the schedule would override the state.
+fn refuse_scheduled(
+    flight: &crate::model::flight::Flight,
+    def: &VehicleFile,
+    leaves: &[Vec<Step>],
+    paths: &[String],
+) -> Result<(), String> {
+    let Some((names, _)) = &flight.schedule else {
+        return Ok(());
+    };
+    let root = serde_json::to_value(def).map_err(|e| e.to_string())?;
+    for col in names.iter().skip(1) {
+        let Ok(parsed) = DefPath::parse(col) else {
+            continue;
+        };
+        let Ok(found) = defpath::select(&root, &parsed) else {
+            continue;
+        };
+        for m in &found {
+            if leaves.iter().any(|l| *l == m.steps) {
+                return Err(format!(
+                    "{} sets a number of {} through its gain schedule column '{col}': tune it with [[schedule]] knots",
+                    flight.source,
+                    paths.join(", ")
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The study with every parameter set to its value in `x` (one per parameter): each
@@ -335,9 +566,8 @@ pub(crate) fn interp(at: &[(f64, f64)], t: f64) -> f64 {
     }
 }
 
-/// Applies the tuning file's structural changes to every analysed vehicle of `study`:
-/// each path's selections replaced by the change's value, and the changed definition
-/// validated as a vehicle (errors name the tuning file's `structure[i]`).
+/// Applies the tuning file's structural changes to every analysed vehicle of `study`
+/// (see [`change_structure`]), each changed definition validated as a vehicle.
 pub fn apply_structure(
     source: &str,
     changes: &[crate::schema::tune::StructureChange],
@@ -347,49 +577,97 @@ pub fn apply_structure(
         return Ok(());
     }
     for sc in &mut study.vehicles {
-        let mut root = serde_json::to_value(&sc.nominal)
-            .map_err(|e| TuneError::Internal(format!("{}: {e}", sc.path)))?;
-        for (i, ch) in changes.iter().enumerate() {
-            let bad = |f: &str, reason: String| TuneError::Field {
-                path: source.to_string(),
-                field: format!("structure[{i}].{f}"),
-                reason,
-            };
-            let parsed = DefPath::parse(&ch.path).map_err(|e| bad("path", e.to_string()))?;
-            let value = serde_json::to_value(&ch.value).map_err(|e| bad("value", e.to_string()))?;
-            let steps: Vec<Vec<Step>> = defpath::select(&root, &parsed)
-                .map_err(|e| bad("path", format!("{e} in {}", sc.path)))?
-                .into_iter()
-                .map(|m| m.steps)
-                .collect();
-            if steps.is_empty() {
-                return Err(bad("path", format!("selects nothing in {}", sc.path)));
+        sc.nominal = structured(source, changes, &sc.nominal, &sc.path)?;
+    }
+    Ok(())
+}
+
+/// `def` (named `name` in messages) with the structural changes applied, validated as
+/// a vehicle.
+pub fn structured(
+    source: &str,
+    changes: &[crate::schema::tune::StructureChange],
+    def: &VehicleFile,
+    name: &str,
+) -> Result<VehicleFile, TuneError> {
+    let mut root =
+        serde_json::to_value(def).map_err(|e| TuneError::Internal(format!("{name}: {e}")))?;
+    change_structure(source, changes, &mut root, name)?;
+    let changed: VehicleFile = serde_json::from_value(root).map_err(|e| TuneError::Field {
+        path: source.to_string(),
+        field: "structure".into(),
+        reason: format!("the changed definition of {name} is not a vehicle: {e}"),
+    })?;
+    crate::model::vehicle::Vehicle::new(changed.clone(), name.to_string()).map_err(|e| {
+        TuneError::Field {
+            path: source.to_string(),
+            field: "structure".into(),
+            reason: format!("the changed vehicle {name} is invalid: {e}"),
+        }
+    })?;
+    Ok(changed)
+}
+
+/// Applies each structural change to `root` (a definition in its serialized form, or
+/// a vehicle file's table as written): what the path selects replaced by `value`, or
+/// `append` pushed onto the list it selects. Errors name `structure[i]`.
+pub fn change_structure(
+    source: &str,
+    changes: &[crate::schema::tune::StructureChange],
+    root: &mut serde_json::Value,
+    name: &str,
+) -> Result<(), TuneError> {
+    for (i, ch) in changes.iter().enumerate() {
+        let bad = |f: &str, reason: String| TuneError::Field {
+            path: source.to_string(),
+            field: format!("structure[{i}].{f}"),
+            reason,
+        };
+        let (new, append) = match (&ch.value, &ch.append) {
+            (Some(v), None) => (v, false),
+            (None, Some(v)) => (v, true),
+            _ => {
+                return Err(bad(
+                    "value",
+                    "give exactly one of `value` (replace) and `append` (add to a list)".into(),
+                ))
             }
-            for s in steps {
-                let mut node = &mut root;
-                for st in &s {
-                    node = match st {
-                        Step::Key(k) => node.get_mut(k.as_str()),
-                        Step::Index(j) => node.get_mut(*j),
-                    }
-                    .ok_or_else(|| TuneError::Internal(format!("{}: lost {:?}", ch.path, st)))?;
+        };
+        let parsed = DefPath::parse(&ch.path).map_err(|e| bad("path", e.to_string()))?;
+        let value = serde_json::to_value(new).map_err(|e| bad("value", e.to_string()))?;
+        let steps: Vec<Vec<Step>> = defpath::select(root, &parsed)
+            .map_err(|e| bad("path", format!("{e} in {name}")))?
+            .into_iter()
+            .map(|m| m.steps)
+            .collect();
+        if steps.is_empty() {
+            return Err(bad("path", format!("selects nothing in {name}")));
+        }
+        for s in steps {
+            let mut node = &mut *root;
+            for st in &s {
+                node = match st {
+                    Step::Key(k) => node.get_mut(k.as_str()),
+                    Step::Index(j) => node.get_mut(*j),
                 }
+                .ok_or_else(|| TuneError::Internal(format!("{}: lost {:?}", ch.path, st)))?;
+            }
+            if append {
+                node.as_array_mut()
+                    .ok_or_else(|| {
+                        bad(
+                            "append",
+                            format!(
+                                "'{}' is not a list in {name}: nothing to append to",
+                                ch.path
+                            ),
+                        )
+                    })?
+                    .push(value.clone());
+            } else {
                 *node = value.clone();
             }
-            let def: VehicleFile = serde_json::from_value(root.clone()).map_err(|e| {
-                bad(
-                    "value",
-                    format!(
-                        "the changed definition of {} is not a vehicle: {e}",
-                        sc.path
-                    ),
-                )
-            })?;
-            crate::model::vehicle::Vehicle::new(def, sc.path.clone())
-                .map_err(|e| bad("value", format!("the changed vehicle is invalid: {e}")))?;
         }
-        sc.nominal = serde_json::from_value(root)
-            .map_err(|e| TuneError::Internal(format!("{}: {e}", sc.path)))?;
     }
     Ok(())
 }

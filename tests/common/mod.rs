@@ -223,3 +223,25 @@ pub fn flexmc(args: &[&str]) -> (i32, String, String) {
         String::from_utf8_lossy(&o.stderr).into(),
     )
 }
+
+/// A copy of the shipped whole-ascent study, its flight and every file the flight
+/// reads (beams included) under `dir`, so files a tuning writes beside them land there.
+pub fn copy_ascent(dir: &std::path::Path) {
+    let src = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("dispersions");
+    let copy_dir = |rel: &str| {
+        std::fs::create_dir_all(dir.join(rel)).unwrap();
+        for e in std::fs::read_dir(src.join(rel)).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_file() {
+                std::fs::copy(&p, dir.join(rel).join(p.file_name().unwrap())).unwrap();
+            }
+        }
+    };
+    std::fs::copy(
+        src.join("heavy-lift-ascent.toml"),
+        dir.join("heavy-lift-ascent.toml"),
+    )
+    .unwrap();
+    copy_dir("vehicles/heavy-lift-ascent");
+    copy_dir("vehicles/heavy-lift-ascent/beams");
+}

@@ -318,15 +318,41 @@ impl Flight {
     }
 
     fn definition(&self, t_s: f64, own: bool) -> Result<VehicleFile, InputError> {
+        if let Some(k) = self.states.iter().position(|(t, _, _)| *t == t_s && own) {
+            return Ok(self.own[k].clone());
+        }
+        let (k, w) = self.bracket_weight(t_s)?;
+        let c = Ctx::new(&self.source);
+        let field = format!("t_s = {t_s}");
+        let v = defpath::interpolate(&self.values[k], &self.values[k + 1], w)
+            .map_err(|e| c.err(&field, e.to_string()))?;
+        serde_json::from_value(v)
+            .map_err(|e| c.err(&field, format!("interpolated definition: {e}")))
+    }
+
+    /// Each mass state's weight in the definition at `t_s` (inside the states' range):
+    /// every number there is Σ weight_k · (state k's number), where states agree, that
+    /// number itself.
+    pub fn state_weights(&self, t_s: f64) -> Result<Vec<f64>, InputError> {
+        let mut out = vec![0.0; self.states.len()];
+        if let Some(k) = self.states.iter().position(|(t, _, _)| *t == t_s) {
+            out[k] = 1.0;
+            return Ok(out);
+        }
+        let (k, w) = self.bracket_weight(t_s)?;
+        out[k] = 1.0 - w;
+        out[k + 1] = w;
+        Ok(out)
+    }
+
+    /// The states `k`, `k + 1` around `t_s` and the weight w of the later one.
+    fn bracket_weight(&self, t_s: f64) -> Result<(usize, f64), InputError> {
         let (lo, hi) = self.t_range();
         if !(t_s >= lo && t_s <= hi) {
             return Err(Ctx::new(&self.source).err(
                 "t_s",
                 format!("{t_s} s is outside the mass states' {lo}..{hi} s"),
             ));
-        }
-        if let Some(k) = self.states.iter().position(|(t, _, _)| *t == t_s && own) {
-            return Ok(self.own[k].clone());
         }
         let k = self
             .states
@@ -349,11 +375,7 @@ impl Flight {
             }
             _ => (t_s - ta) / (tb - ta),
         };
-        let field = format!("t_s = {t_s}");
-        let v = defpath::interpolate(&self.values[k], &self.values[k + 1], w)
-            .map_err(|e| c.err(&field, e.to_string()))?;
-        serde_json::from_value(v)
-            .map_err(|e| c.err(&field, format!("interpolated definition: {e}")))
+        Ok((k, w))
     }
 
     /// The validated vehicle at flight time `t_s`.
