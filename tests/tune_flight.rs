@@ -46,6 +46,8 @@ fn per_state_values_are_the_tuned_flights_mass_states_and_interpolate_between_th
     let body = format!(
         "{NOTCH}[[per_state]]\npath = \"control.loops[pitch].command_filter[3].freq_hz\"\n\
          also = [\"control.loops[yaw].command_filter[3].freq_hz\"]\nlower = 0.3\nupper = 0.8\nlog = true\n\
+         [[schedule]]\npath = \"control.loops[pitch].kd\"\nalso = [\"control.loops[yaw].kd\"]\n\
+         knots_s = [0.0, 80.0, 160.0]\nlower = 0.1\nupper = 3.0\nlog = true\n\
          [design]\nsamples = 1\nseed = 7\ntimes_s = \"0:20:160\"\n\
          [optimizer]\nmax_evaluations = 20\nstarts = 1\n"
     );
@@ -53,11 +55,13 @@ fn per_state_values_are_the_tuned_flights_mass_states_and_interpolate_between_th
     let states = [
         0.0, 20.0, 40.0, 60.0, 80.0, 100.0, 110.0, 120.0, 130.0, 140.0, 150.0, 160.0,
     ];
-    assert_eq!(t.params.len(), states.len(), "one parameter per mass state");
-    assert!(t.params.iter().all(|p| p.initial == 0.5));
+    // The schedule's 3 knots come first, then one parameter per mass state.
+    assert_eq!(t.params.len(), 3 + states.len());
+    assert!(t.params[3..].iter().all(|p| p.initial == 0.5));
     let (r, _) = flexmc::tune::tune(&t, &Default::default(), &mut |_| {}).unwrap();
+    let (knot, state) = r.tuned.split_at(3);
     assert!(
-        r.tuned.iter().zip(&r.initial).any(|(a, b)| a != b),
+        state.iter().zip(&r.initial[3..]).any(|(a, b)| a != b),
         "the search moved no state's value"
     );
     let files = flexmc::tune::write_tuned(&t, &r.tuned).unwrap();
@@ -65,7 +69,7 @@ fn per_state_values_are_the_tuned_flights_mass_states_and_interpolate_between_th
     let base = flexmc::study::Study::load(&dir.join("heavy-lift-ascent.toml")).unwrap();
     for (k, &ts) in states.iter().enumerate() {
         for axis in [0, 1] {
-            assert_eq!(notch_hz(&tuned, ts, axis).to_bits(), r.tuned[k].to_bits());
+            assert_eq!(notch_hz(&tuned, ts, axis).to_bits(), state[k].to_bits());
         }
     }
     for s in 0..=160 {
@@ -76,7 +80,7 @@ fn per_state_values_are_the_tuned_flights_mass_states_and_interpolate_between_th
             .unwrap()
             .min(states.len() - 2);
         let w = (ts - states[k]) / (states[k + 1] - states[k]);
-        let want = (1.0 - w) * r.tuned[k] + w * r.tuned[k + 1];
+        let want = (1.0 - w) * state[k] + w * state[k + 1];
         for axis in [0, 1] {
             let got = notch_hz(&tuned, ts, axis);
             assert!(
@@ -84,6 +88,18 @@ fn per_state_values_are_the_tuned_flights_mass_states_and_interpolate_between_th
                 "{ts} s: {got} vs {want}"
             );
         }
+        // The kd knots set pitch and yaw alike; roll keeps its own schedule.
+        let kd = |st: &flexmc::study::Study, axis: usize| {
+            let sc = st.vehicles.iter().find(|sc| sc.t_s == Some(ts)).unwrap();
+            sc.nominal.control.as_ref().unwrap().loops[axis].kd
+        };
+        let knots = [0.0, 80.0, 160.0];
+        let j = if ts < 80.0 { 0 } else { 1 };
+        let w = (ts - knots[j]) / 80.0;
+        let want = (1.0 - w) * knot[j] + w * knot[j + 1];
+        assert!((kd(&tuned, 0) - want).abs() <= 1e-12 * want, "{ts} s kd");
+        assert_eq!(kd(&tuned, 0).to_bits(), kd(&tuned, 1).to_bits());
+        assert_eq!(kd(&tuned, 2).to_bits(), kd(&base, 2).to_bits());
         let bend = |st: &flexmc::study::Study| {
             let sc = st.vehicles.iter().find(|sc| sc.t_s == Some(ts)).unwrap();
             format!(

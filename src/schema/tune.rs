@@ -130,6 +130,9 @@ pub struct TuneParameter {
 pub struct ScheduleParameter {
     /// Definition path the column sets, e.g. `control.loops[pitch].kp`.
     pub path: String,
+    /// Further columns set to the same knot values (the yaw loop's twin, say).
+    #[serde(default)]
+    pub also: Vec<String>,
     /// Knot times, s, increasing; they must span the design's flight times.
     pub knots_s: Vec<f64>,
     /// Lower bound of every knot value.

@@ -190,16 +190,14 @@ fn write_tuned_schedule(
     let mut tuned: Vec<(String, Vec<f64>, Vec<f64>)> = Vec::new();
     for (p, v) in t.params.iter().zip(values) {
         let Some(tk) = p.knot_s else { continue };
-        let path = p
-            .path
-            .rsplit_once('@')
-            .map_or(p.path.clone(), |(a, _)| a.to_string());
-        match tuned.iter_mut().find(|c| c.0 == path) {
-            Some(c) => {
-                c.1.push(tk);
-                c.2.push(*v);
+        for path in &p.paths {
+            match tuned.iter_mut().find(|c| c.0 == *path) {
+                Some(c) => {
+                    c.1.push(tk);
+                    c.2.push(*v);
+                }
+                None => tuned.push((path.clone(), vec![tk], vec![*v])),
             }
-            None => tuned.push((path, vec![tk], vec![*v])),
         }
     }
     let mut times: Vec<f64> = cols[0].clone();
@@ -284,12 +282,12 @@ fn write_tuned_states(
         path: p.display().to_string(),
         reason: e,
     };
-    let mine: Vec<(&params::StateSlot, f64)> = t
+    let mine: Vec<(&params::StateSlot, &[String], f64)> = t
         .params
         .iter()
         .zip(values)
-        .filter_map(|(p, v)| p.state.as_ref().map(|s| (s, *v)))
-        .filter(|(s, _)| Path::new(&s.flight) == flight)
+        .filter_map(|(p, v)| p.state.as_ref().map(|s| (s, &p.paths[..], *v)))
+        .filter(|(s, _, _)| Path::new(&s.flight) == flight)
         .collect();
     if t.file.structure.is_empty() && mine.is_empty() {
         return Ok(false);
@@ -335,11 +333,11 @@ fn write_tuned_states(
         let table = ms
             .as_table_mut()
             .ok_or_else(|| wr(flight, format!("mass_states[{k}] is not a table")))?;
-        for (slot, v) in mine.iter().filter(|(s, _)| s.index == k) {
-            for p in &slot.paths {
+        for (_, paths, v) in mine.iter().filter(|(s, _, _)| s.index == k) {
+            for p in paths.iter() {
                 params::set_number(&mut root, p, *v).map_err(|r| wr(&src, r))?;
                 if let Some(set) = table.get_mut("set").and_then(|s| s.as_table_mut()) {
-                    set.remove(p.as_str());
+                    set.remove(p);
                 }
                 head.push_str(&format!("#   {p} = {v}\n"));
             }

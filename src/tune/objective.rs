@@ -261,7 +261,7 @@ impl Objective {
     /// [`Objective::order`] once and checks that the cached evaluation of the starting
     /// design gives the full evaluation's slacks bit for bit.
     fn controller_only(&mut self, x0: &[f64]) -> Result<(), TuneError> {
-        let servo = self.params.iter().flat_map(|p| p.sets()).find(|p| {
+        let servo = self.params.iter().flat_map(|p| p.paths.iter()).find(|p| {
             !p.starts_with("control.")
                 || (p.contains("actuators") && !(p.ends_with(".delay_s") || p.contains(".mix")))
         });

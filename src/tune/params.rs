@@ -36,6 +36,8 @@ pub struct Parameter {
     pub knot_s: Option<f64>,
     /// For a per-state value: the mass state it belongs to.
     pub state: Option<StateSlot>,
+    /// The definition paths this parameter sets (the declaration's `path` and `also`).
+    pub paths: Vec<String>,
 }
 
 /// Where a per-state parameter lives: mass state `index` (at `t_s`) of the flight
@@ -48,8 +50,6 @@ pub struct StateSlot {
     pub index: usize,
     /// The mass state's time, s.
     pub t_s: f64,
-    /// The paths set to this value (the declaration's `path` and `also`).
-    pub paths: Vec<String>,
 }
 
 impl Parameter {
@@ -62,67 +62,17 @@ impl Parameter {
         def: &TuneParameter,
         study: &Study,
     ) -> Result<Parameter, TuneError> {
-        let field = |f: &str| format!("parameters[{index}].{f}");
         let bad = |f: &str, reason: String| TuneError::Field {
             path: source.to_string(),
-            field: field(f),
+            field: format!("parameters[{index}].{f}"),
             reason,
         };
-        if !(def.lower.is_finite() && def.upper.is_finite()) {
-            return Err(bad("lower", "bounds must be finite".into()));
-        }
-        if def.lower >= def.upper {
-            return Err(bad(
-                "upper",
-                format!("must be above lower = {}, got {}", def.lower, def.upper),
-            ));
-        }
-        if def.log && def.lower <= 0.0 {
-            return Err(bad(
-                "lower",
-                format!(
-                    "a log parameter needs a positive lower bound, got {}",
-                    def.lower
-                ),
-            ));
-        }
-        let parsed = DefPath::parse(&def.path).map_err(|e| bad("path", e.to_string()))?;
-        let mut leaves = Vec::with_capacity(study.vehicles.len());
-        let mut first = None;
-        for sc in &study.vehicles {
-            let root = serde_json::to_value(&sc.nominal)
-                .map_err(|e| bad("path", format!("{}: {e}", sc.path)))?;
-            let found = defpath::select(&root, &parsed)
-                .map_err(|e| bad("path", format!("{} in {}", e, sc.path)))?;
-            let mut here = Vec::new();
-            for m in &found {
-                let nums = defpath::numbers_under(m.value, &m.steps, &m.display)
-                    .map_err(|e| bad("path", format!("{} in {}", e, sc.path)))?;
-                for steps in nums {
-                    if steps.len() != m.steps.len() {
-                        return Err(bad(
-                            "path",
-                            format!(
-                                "'{}' is a list of numbers in {}: a tunable parameter is one number (select an element)",
-                                m.display, sc.path
-                            ),
-                        ));
-                    }
-                    here.push(steps);
-                }
-            }
-            if here.is_empty() {
-                return Err(bad(
-                    "path",
-                    format!("'{}' selects no number in {}", def.path, sc.path),
-                ));
-            }
-            if first.is_none() {
-                let mut d = sc.nominal.clone();
-                first = defpath::number_at(&mut d, &here[0]).map(|x| *x);
-            }
-            leaves.push(here);
-        }
+        check_bounds(def.lower, def.upper, def.log).map_err(|(f, r)| bad(f, r))?;
+        let leaves = Parameter::resolve_leaves(source, index, def, study)?;
+        let first = study.vehicles.first().and_then(|sc| {
+            let mut d = sc.nominal.clone();
+            defpath::number_at(&mut d, &leaves[0][0]).map(|x| *x)
+        });
         let initial = def
             .initial
             .or(first)
@@ -153,7 +103,56 @@ impl Parameter {
             weights: None,
             knot_s: None,
             state: None,
+            paths: vec![def.path.clone()],
         })
+    }
+
+    /// The numbers `def.path` selects in every analysed vehicle (at least one in each,
+    /// each a single number).
+    fn resolve_leaves(
+        source: &str,
+        index: usize,
+        def: &TuneParameter,
+        study: &Study,
+    ) -> Result<Vec<Vec<Vec<Step>>>, TuneError> {
+        let bad = |f: &str, reason: String| TuneError::Field {
+            path: source.to_string(),
+            field: format!("parameters[{index}].{f}"),
+            reason,
+        };
+        let parsed = DefPath::parse(&def.path).map_err(|e| bad("path", e.to_string()))?;
+        let mut leaves = Vec::with_capacity(study.vehicles.len());
+        for sc in &study.vehicles {
+            let root = serde_json::to_value(&sc.nominal)
+                .map_err(|e| bad("path", format!("{}: {e}", sc.path)))?;
+            let found = defpath::select(&root, &parsed)
+                .map_err(|e| bad("path", format!("{} in {}", e, sc.path)))?;
+            let mut here = Vec::new();
+            for m in &found {
+                let nums = defpath::numbers_under(m.value, &m.steps, &m.display)
+                    .map_err(|e| bad("path", format!("{} in {}", e, sc.path)))?;
+                for steps in nums {
+                    if steps.len() != m.steps.len() {
+                        return Err(bad(
+                            "path",
+                            format!(
+                                "'{}' is a list of numbers in {}: a tunable parameter is one number (select an element)",
+                                m.display, sc.path
+                            ),
+                        ));
+                    }
+                    here.push(steps);
+                }
+            }
+            if here.is_empty() {
+                return Err(bad(
+                    "path",
+                    format!("'{}' selects no number in {}", def.path, sc.path),
+                ));
+            }
+            leaves.push(here);
+        }
+        Ok(leaves)
     }
 
     /// The knots of schedule column `def` (the `schedule[index]` of `source`) as
@@ -173,6 +172,7 @@ impl Parameter {
             field: format!("schedule[{index}].{f}"),
             reason,
         };
+        check_bounds(def.lower, def.upper, def.log).map_err(|(f, r)| bad(f, r))?;
         let k = &def.knots_s;
         if k.is_empty() || !k.iter().all(|t| t.is_finite()) || k.windows(2).any(|w| w[1] <= w[0]) {
             return Err(bad("knots_s", "needs finite, increasing knot times".into()));
@@ -207,33 +207,17 @@ impl Parameter {
                 ),
             ));
         }
-        // The column as a plain parameter gives the leaves and the value at each time.
-        let plain = crate::schema::tune::TuneParameter {
-            path: def.path.clone(),
-            lower: def.lower,
-            upper: def.upper,
-            log: def.log,
-            initial: Some(def.lower),
-        };
-        let base = Parameter::resolve(source, index, &plain, study).map_err(|e| match e {
-            TuneError::Field {
-                path,
-                field,
-                reason,
-            } => TuneError::Field {
-                path,
-                field: field.replace("parameters[", "schedule["),
-                reason,
-            },
-            e => e,
-        })?;
+        let paths: Vec<String> = std::iter::once(def.path.clone())
+            .chain(def.also.iter().cloned())
+            .collect();
+        let leaves = union_leaves(source, "schedule", index, &paths, study)?;
         let mut at: Vec<(f64, f64)> = study
             .vehicles
             .iter()
             .zip(&times)
             .map(|(sc, t)| {
                 let mut d = sc.nominal.clone();
-                let v = base.leaves[0]
+                let v = leaves[0]
                     .first()
                     .and_then(|s| defpath::number_at(&mut d, s).map(|x| *x))
                     .unwrap_or(f64::NAN);
@@ -251,11 +235,12 @@ impl Parameter {
                 upper: def.upper,
                 log: def.log,
                 initial,
-                leaves: base.leaves.clone(),
+                leaves: leaves.clone(),
                 group,
                 weights: Some(weights),
                 knot_s: Some(tk),
                 state: None,
+                paths: paths.clone(),
             });
         }
         Ok(out)
@@ -281,6 +266,7 @@ impl Parameter {
             field: format!("per_state[{index}].{f}"),
             reason,
         };
+        check_bounds(def.lower, def.upper, def.log).map_err(|(f, r)| bad(f, r))?;
         let paths: Vec<String> = std::iter::once(def.path.clone())
             .chain(def.also.iter().cloned())
             .collect();
@@ -290,32 +276,7 @@ impl Parameter {
                 format!("'{p}' is not under `control`: per-state tuning moves each state's control values"),
             ));
         }
-        // Every path as a plain parameter: the leaves at each analysed vehicle.
-        let mut leaves: Vec<Vec<Vec<Step>>> = vec![Vec::new(); study.vehicles.len()];
-        for p in &paths {
-            let plain = TuneParameter {
-                path: p.clone(),
-                lower: def.lower,
-                upper: def.upper,
-                log: def.log,
-                initial: Some(def.lower),
-            };
-            let base = Parameter::resolve(source, index, &plain, study).map_err(|e| match e {
-                TuneError::Field {
-                    path,
-                    field,
-                    reason,
-                } => TuneError::Field {
-                    path,
-                    field: field.replace("parameters[", "per_state["),
-                    reason,
-                },
-                e => e,
-            })?;
-            for (l, b) in leaves.iter_mut().zip(base.leaves) {
-                l.extend(b);
-            }
-        }
+        let leaves = union_leaves(source, "per_state", index, &paths, study)?;
         // The flights, in the order the study first analyses them.
         let mut flights: Vec<(String, Flight)> = Vec::new();
         for sc in &study.vehicles {
@@ -392,23 +353,12 @@ impl Parameter {
                         flight: fpath.clone(),
                         index: j,
                         t_s,
-                        paths: paths.clone(),
                     }),
+                    paths: paths.clone(),
                 });
             }
         }
         Ok(out)
-    }
-
-    /// The definition paths this parameter sets (without a knot's or state's `@…`).
-    pub fn sets(&self) -> Vec<String> {
-        match &self.state {
-            Some(s) => s.paths.clone(),
-            None => vec![self
-                .path
-                .rsplit_once('@')
-                .map_or(self.path.clone(), |(a, _)| a.to_string())],
-        }
     }
 
     /// The weight of this parameter at analysed vehicle `k`.
@@ -448,6 +398,64 @@ impl Parameter {
             }
         }
     }
+}
+
+/// Bounds finite and ordered, positive for a log parameter: else (field, reason).
+fn check_bounds(lower: f64, upper: f64, log: bool) -> Result<(), (&'static str, String)> {
+    if !(lower.is_finite() && upper.is_finite()) {
+        return Err(("lower", "bounds must be finite".into()));
+    }
+    if lower >= upper {
+        return Err((
+            "upper",
+            format!("must be above lower = {lower}, got {upper}"),
+        ));
+    }
+    if log && lower <= 0.0 {
+        return Err((
+            "lower",
+            format!("a log parameter needs a positive lower bound, got {lower}"),
+        ));
+    }
+    Ok(())
+}
+
+/// The numbers `paths` select at each analysed vehicle of `study` (each path must
+/// select at least one number in every vehicle; errors name `<what>[index]`).
+fn union_leaves(
+    source: &str,
+    what: &str,
+    index: usize,
+    paths: &[String],
+    study: &Study,
+) -> Result<Vec<Vec<Vec<Step>>>, TuneError> {
+    let mut leaves: Vec<Vec<Vec<Step>>> = vec![Vec::new(); study.vehicles.len()];
+    for p in paths {
+        let plain = TuneParameter {
+            path: p.clone(),
+            lower: 0.0,
+            upper: 1.0,
+            log: false,
+            initial: None,
+        };
+        let base =
+            Parameter::resolve_leaves(source, index, &plain, study).map_err(|e| match e {
+                TuneError::Field {
+                    path,
+                    field,
+                    reason,
+                } => TuneError::Field {
+                    path,
+                    field: field.replace("parameters[", &format!("{what}[")),
+                    reason,
+                },
+                e => e,
+            })?;
+        for (l, b) in leaves.iter_mut().zip(base) {
+            l.extend(b);
+        }
+    }
+    Ok(leaves)
 }
 
 /// Sets every number `path` selects in `root` (a vehicle file's table as written) to
