@@ -306,3 +306,42 @@ fn shipped_studies_pass_their_requirements_or_fail_as_documented() {
     }
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// The whole ascent before and after `flexmc tune dispersions/tune/heavy-lift-ascent.toml`
+/// (a per-state slosh notch and the retuned kp/kd schedule), on the first 100 samples of
+/// the study's own seed at all 161 flight times: the baseline fails its high-frequency
+/// gain margin (the slosh crossings near 0.5 Hz), the tuned design passes every
+/// requirement. (The tuner's own verification ran all 2,000 samples on a fresh seed;
+/// docs/tuning.md has its table.)
+#[test]
+#[ignore = "full tier: cargo test --release -- --include-ignored (.ci/run)"]
+fn the_tuned_ascent_passes_where_the_baseline_fails_its_high_frequency_gain_margin() {
+    let d = std::env::temp_dir().join(format!("flexmc-ascent-tuned-{}", std::process::id()));
+    let exe = env!("CARGO_BIN_EXE_flexmc");
+    for (study, failing_want) in [
+        ("heavy-lift-ascent", Some("high-frequency gain margin")),
+        ("heavy-lift-ascent-tuned", None),
+    ] {
+        let out = d.join(study);
+        run_study(
+            Path::new(&format!("dispersions/{study}.toml")),
+            &out,
+            &["--samples", "100"],
+        );
+        let c = std::process::Command::new(exe)
+            .args(["check", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let table = String::from_utf8_lossy(&c.stdout).to_string();
+        println!("{study}:\n{table}");
+        let failing: Vec<&str> = table.lines().filter(|l| l.ends_with("FAIL")).collect();
+        match failing_want {
+            None => assert_eq!(c.status.code(), Some(0), "{study}:\n{table}"),
+            Some(want) => {
+                assert_eq!(c.status.code(), Some(1), "{study}:\n{table}");
+                assert!(failing.iter().any(|l| l.starts_with(want)), "{table}");
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}

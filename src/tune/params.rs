@@ -62,11 +62,7 @@ impl Parameter {
         def: &TuneParameter,
         study: &Study,
     ) -> Result<Parameter, TuneError> {
-        let bad = |f: &str, reason: String| TuneError::Field {
-            path: source.to_string(),
-            field: format!("parameters[{index}].{f}"),
-            reason,
-        };
+        let bad = field_error(source, "parameters", index);
         check_bounds(def.lower, def.upper, def.log).map_err(|(f, r)| bad(f, r))?;
         let leaves = Parameter::resolve_leaves(source, index, def, study)?;
         let first = study.vehicles.first().and_then(|sc| {
@@ -115,11 +111,7 @@ impl Parameter {
         def: &TuneParameter,
         study: &Study,
     ) -> Result<Vec<Vec<Vec<Step>>>, TuneError> {
-        let bad = |f: &str, reason: String| TuneError::Field {
-            path: source.to_string(),
-            field: format!("parameters[{index}].{f}"),
-            reason,
-        };
+        let bad = field_error(source, "parameters", index);
         let parsed = DefPath::parse(&def.path).map_err(|e| bad("path", e.to_string()))?;
         let mut leaves = Vec::with_capacity(study.vehicles.len());
         for sc in &study.vehicles {
@@ -167,11 +159,7 @@ impl Parameter {
         study: &Study,
         group: usize,
     ) -> Result<Vec<Parameter>, TuneError> {
-        let bad = |f: &str, reason: String| TuneError::Field {
-            path: source.to_string(),
-            field: format!("schedule[{index}].{f}"),
-            reason,
-        };
+        let bad = field_error(source, "schedule", index);
         check_bounds(def.lower, def.upper, def.log).map_err(|(f, r)| bad(f, r))?;
         let k = &def.knots_s;
         if k.is_empty() || !k.iter().all(|t| t.is_finite()) || k.windows(2).any(|w| w[1] <= w[0]) {
@@ -261,11 +249,7 @@ impl Parameter {
         group: usize,
     ) -> Result<Vec<Parameter>, TuneError> {
         use crate::model::flight::Flight;
-        let bad = |f: &str, reason: String| TuneError::Field {
-            path: source.to_string(),
-            field: format!("per_state[{index}].{f}"),
-            reason,
-        };
+        let bad = field_error(source, "per_state", index);
         check_bounds(def.lower, def.upper, def.log).map_err(|(f, r)| bad(f, r))?;
         let paths: Vec<String> = std::iter::once(def.path.clone())
             .chain(def.also.iter().cloned())
@@ -397,6 +381,19 @@ impl Parameter {
                 *slot = x;
             }
         }
+    }
+}
+
+/// The error naming field `<what>[index].<f>` of tuning file `source`.
+fn field_error<'a>(
+    source: &'a str,
+    what: &'a str,
+    index: usize,
+) -> impl Fn(&str, String) -> TuneError + 'a {
+    move |f, reason| TuneError::Field {
+        path: source.to_string(),
+        field: format!("{what}[{index}].{f}"),
+        reason,
     }
 }
 
