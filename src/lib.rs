@@ -92,6 +92,7 @@ mod linalg;
 pub mod model;
 #[cfg(feature = "python")]
 mod python;
+pub mod reliability;
 pub mod report;
 pub mod schema;
 pub mod sim;

@@ -19,7 +19,7 @@ const LAYERS: &[&[&str]] = &[
     &["study"],
     &["dataset"],
     &["stats"],
-    &["tune"],
+    &["tune", "reliability"],
     &["report"],
     // The Python bindings: a front end like the CLI, above every library layer.
     &["python"],

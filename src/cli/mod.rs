@@ -43,6 +43,7 @@ mod simulate;
 mod status;
 mod summary;
 mod tune;
+mod worst_case;
 
 #[derive(Parser)]
 #[command(
@@ -106,6 +107,9 @@ enum Cmd {
     /// dispersed plants; write the tuned files and verify them on a fresh Monte Carlo:
     /// exit 0 when the tuned design passes, 1 when it does not.
     Tune(tune::Args),
+    /// The worst combination of dispersions within a radius (σ) for one requirement,
+    /// and its FORM design point (reliability index β, P(fail) ≈ Φ(−β)).
+    WorstCase(worst_case::Args),
 }
 
 /// Parses the command line, runs the command, and maps the outcome to the exit code:
@@ -135,6 +139,7 @@ pub fn main() -> std::process::ExitCode {
         Cmd::Simulate(a) => simulate::run(a).map(|_| true),
         Cmd::Linearize(a) => linearize::run(a).map(|_| true),
         Cmd::Tune(a) => tune::run(a),
+        Cmd::WorstCase(a) => worst_case::run(a),
     };
     match result {
         Ok(true) => std::process::ExitCode::SUCCESS,

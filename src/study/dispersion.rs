@@ -453,6 +453,37 @@ impl Sampler {
         )
     }
 
+    /// The draws at a point ξ of the sampler's standard-normal space (one coordinate
+    /// per dimension, before the correlation): each correlated group's z = L ξ, then
+    /// u = Φ(z) and the marginal quantile, as [`Sampler::draws`] maps Φ⁻¹ of its
+    /// uniforms. Every draw lies within its distribution's bounds for any ξ.
+    pub fn draws_from_normals(&self, xi: &[f64]) -> Vec<f64> {
+        let clamp = |p: f64| p.clamp(f64::MIN_POSITIVE, 1.0 - f64::EPSILON);
+        let mut u: Vec<f64> = xi.iter().map(|&x| clamp(norm_cdf(x))).collect();
+        for (members, l) in &self.groups {
+            for (r, &k) in members.iter().enumerate() {
+                let zr: f64 = (0..=r).map(|c| l[(r, c)] * xi[members[c]]).sum();
+                u[k] = clamp(norm_cdf(zr));
+            }
+        }
+        u.iter()
+            .zip(&self.dims)
+            .map(|(u, d)| d.dist.quantile(*u))
+            .collect()
+    }
+
+    /// A sample's point in the standard-normal space: Φ⁻¹ of its uniforms (the
+    /// nominal, sample 0, is the origin).
+    pub fn normals(&self, sample_id: u64) -> Vec<f64> {
+        if sample_id == 0 {
+            return vec![0.0; self.dims.len()];
+        }
+        self.uniforms(sample_id)
+            .into_iter()
+            .map(norm_quantile)
+            .collect()
+    }
+
     /// Applies recorded sample values (a samples-table row): scalar targets take the
     /// value itself, vector targets (`#draw` columns) re-apply the draw.
     pub fn apply_values(
@@ -481,8 +512,19 @@ impl Sampler {
 
     /// Applies a sample's draws to the nominal vehicle and re-validates it.
     pub fn apply(&self, nominal: &VehicleFile, source: &str, sample_id: u64) -> Applied {
+        self.apply_draws(nominal, source, self.draws(sample_id), sample_id)
+    }
+
+    /// Applies `draws` (one per dimension; `None`: the nominal) as sample `sample_id`
+    /// (its label in messages) and re-validates the vehicle.
+    pub fn apply_draws(
+        &self,
+        nominal: &VehicleFile,
+        source: &str,
+        draws: Option<Vec<f64>>,
+        sample_id: u64,
+    ) -> Applied {
         let mut def = nominal.clone();
-        let draws = self.draws(sample_id);
         let mut values = Vec::with_capacity(self.dims.len());
         let mut bad = None;
         for (k, d) in self.dims.iter().enumerate() {

@@ -189,6 +189,24 @@ impl Evaluator {
     /// condition that rejects or fails the sample ends it: its results are dropped and
     /// the status and message say why.
     pub fn evaluate(&self, study: &Study, id: u64) -> SampleResult {
+        self.evaluate_from(study, id, None)
+    }
+
+    /// Evaluates the draws `draws` (one per dispersed parameter, as the sampler's
+    /// [`Sampler::draws`] gives them) at every flight condition, labelled `id`: a point
+    /// the sampler did not draw (a worst-case search's). Margins only: a study's
+    /// simulation needs a sample of its own sampler.
+    pub fn evaluate_draws(&self, study: &Study, id: u64, draws: &[f64]) -> SampleResult {
+        self.evaluate_from(study, id, Some(Given::Draws(draws)))
+    }
+
+    /// The sampler of the study's first condition (every condition's has the same
+    /// dimensions).
+    pub fn sampler(&self) -> &Sampler {
+        &self.samplers[0]
+    }
+
+    fn evaluate_from(&self, study: &Study, id: u64, given: Option<Given>) -> SampleResult {
         let mut out = SampleResult {
             id,
             status: SampleStatus::Ok,
@@ -205,7 +223,13 @@ impl Evaluator {
         let dir = Path::new(&study.path).parent().unwrap_or(Path::new("."));
         for (ci, sc) in study.vehicles.iter().enumerate() {
             let cond = &sc.cond;
-            let applied = self.samplers[ci].apply(&sc.nominal, &sc.path, id);
+            let sampler = &self.samplers[ci];
+            let applied = match given {
+                None => sampler.apply(&sc.nominal, &sc.path, id),
+                Some(Given::Draws(d)) => {
+                    sampler.apply_draws(&sc.nominal, &sc.path, Some(d.to_vec()), id)
+                }
+            };
             if ci == 0 {
                 out.values = applied.values.clone();
             }
@@ -240,7 +264,7 @@ impl Evaluator {
                     Err(e) => return end(out, SampleStatus::Failed, e.to_string()),
                 }
             }
-            if let Some(sd) = &self.simulation {
+            if let (Some(sd), None) = (&self.simulation, given) {
                 // Straight to the simulation: the per-file run description that
                 // `simulate` serializes is dropped for dataset rows (the study text is
                 // the description). A flight condition has one time-varying
@@ -268,6 +292,13 @@ impl Evaluator {
         }
         out
     }
+}
+
+/// Where a sample's draws come from when they are not its sampler's.
+#[derive(Debug, Clone, Copy)]
+enum Given<'a> {
+    /// Draws, one per dimension.
+    Draws(&'a [f64]),
 }
 
 /// Evaluates one sample of `study` with the study's own sample count and seed (the

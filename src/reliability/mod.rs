@@ -1,0 +1,147 @@
+//! Beyond plain Monte Carlo: the worst case of a requirement within a radius of the
+//! dispersion space and its FORM design point (the most probable failure point), in
+//! the standard-normal space of the study's own sampler — correlations and marginals
+//! as the sampler applies them, every distribution's bounds honoured by construction
+//! (a draw is a marginal quantile of Φ(z)). See docs/reliability.md.
+//!
+//! `search` holds the two searches on any limit state (tested against closed forms);
+//! `limit` makes a study requirement one.
+
+pub mod limit;
+pub mod search;
+
+pub use limit::{StudyLimit, WorstAt};
+pub use search::{design_point, worst_case, DesignPoint, SearchSettings, WorstPoint};
+
+use crate::study::dispersion::norm_cdf;
+
+/// Why a search cannot be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum ReliabilityError {
+    /// The requirement asked for cannot be searched.
+    #[error("{study}: requirement: {reason}")]
+    Requirement {
+        /// The study file.
+        study: String,
+        /// Why.
+        reason: String,
+    },
+    /// The study's sampler or conditions cannot be built.
+    #[error(transparent)]
+    Evaluate(#[from] crate::study::evaluate::EvaluateError),
+    /// A dataset of starts cannot be read.
+    #[error(transparent)]
+    Integrity(#[from] crate::dataset::integrity::IntegrityError),
+    /// A dataset of starts cannot be checked.
+    #[error(transparent)]
+    Check(#[from] crate::stats::check::CheckError),
+    /// A dataset of starts is of another study.
+    #[error("{dataset}: a dataset of another study text than {study} (its study hash differs)")]
+    OtherStudy {
+        /// The dataset.
+        dataset: String,
+        /// The study searched.
+        study: String,
+    },
+}
+
+/// One dispersed parameter at a point of the search.
+#[derive(Debug, Clone)]
+pub struct Coordinate {
+    /// The parameter (a samples-table column).
+    pub name: String,
+    /// ξ_k, σ units.
+    pub sigma: f64,
+    /// Its marginal percentile Φ(ξ_k) before the correlation.
+    pub percentile: f64,
+    /// The draw the sampler applies (the value, or the relative / additive / scale
+    /// change, per the dispersion's `apply`).
+    pub draw: f64,
+    /// The value recorded in the samples table for this point (the applied value; a
+    /// vector target's draw).
+    pub value: f64,
+}
+
+/// The worst case of a study requirement, and its FORM design point.
+#[derive(Debug, Clone)]
+pub struct StudyWorstCase {
+    /// The requirement's name and `metric cmp limit`.
+    pub requirement: String,
+    /// `metric >= limit` (or `<=`).
+    pub criterion: String,
+    /// The radius searched, σ.
+    pub radius: f64,
+    /// The worst point.
+    pub worst: WorstPoint,
+    /// The metric's value there (the worst the check reads).
+    pub worst_value: f64,
+    /// Where it happens.
+    pub worst_at: Option<WorstAt>,
+    /// The point's parameters.
+    pub coordinates: Vec<Coordinate>,
+    /// The metric re-evaluated at the reported draws by a fresh evaluator (equal to
+    /// `worst_value` when the search's evaluation is reproducible).
+    pub verified_value: Option<f64>,
+    /// The nominal vehicle's value.
+    pub nominal_value: Option<f64>,
+    /// The design point, when a failure point was reached (within |ξ_k| ≤ 8).
+    pub design: Option<DesignPoint>,
+    /// The design point's parameters.
+    pub design_coordinates: Vec<Coordinate>,
+}
+
+impl StudyLimit<'_> {
+    /// The coordinates of ξ in words: each parameter's σ, percentile, draw and value.
+    pub fn coordinates(&self, xi: &[f64]) -> Vec<Coordinate> {
+        let draws = self.sampler().draws_from_normals(xi);
+        let r = self.result(xi);
+        self.names()
+            .iter()
+            .enumerate()
+            .map(|(k, n)| Coordinate {
+                name: n.clone(),
+                sigma: xi[k],
+                percentile: norm_cdf(xi[k]),
+                draw: draws[k],
+                value: r.values.get(k).copied().unwrap_or(f64::NAN),
+            })
+            .collect()
+    }
+}
+
+/// The worst case of `limit` within `settings.radius`, then its FORM design point
+/// (started from the worst point and the origin), each point's parameters, and the
+/// worst value re-evaluated by a fresh evaluator.
+pub fn study_worst_case(
+    limit: &StudyLimit,
+    settings: &SearchSettings,
+) -> Result<StudyWorstCase, ReliabilityError> {
+    let d = limit.dims();
+    let g = |x: &[f64]| limit.g(x);
+    let worst = worst_case(d, g, settings);
+    let r = limit.result(&worst.xi);
+    let worst_value = limit.value_of(&r).unwrap_or(f64::NAN);
+    let worst_at = limit.worst_at(&r);
+    let fresh = StudyLimit::new(limit.study(), Some(&limit.requirement.name))?;
+    let verified_value = fresh.value_of(&fresh.result(&worst.xi));
+    let nominal_value = limit.value_of(&limit.result(&vec![0.0; d]));
+    let design = design_point(d, g, std::slice::from_ref(&worst.xi), 8.0, settings);
+    let design_coordinates = design
+        .as_ref()
+        .map(|p| limit.coordinates(&p.xi))
+        .unwrap_or_default();
+    let req = &limit.requirement;
+    Ok(StudyWorstCase {
+        requirement: req.name.clone(),
+        criterion: format!("{} {} {}", req.metric, req.comparator, req.limit),
+        radius: settings.radius,
+        coordinates: limit.coordinates(&worst.xi),
+        worst,
+        worst_value,
+        worst_at,
+        verified_value,
+        nominal_value,
+        design,
+        design_coordinates,
+    })
+}
