@@ -1,7 +1,10 @@
 //! The worst-case search and the FORM design point against limit states solved in
-//! closed form, and determinism whatever the thread count.
+//! closed form, determinism whatever the thread count, and on a shipped study against
+//! a plain Monte Carlo ten times its cost.
 
-use flexmc::reliability::{design_point, worst_case, SearchSettings};
+mod common;
+
+use flexmc::reliability::{design_point, study_worst_case, worst_case, SearchSettings, StudyLimit};
 use flexmc::study::dispersion::norm_cdf;
 
 fn settings() -> SearchSettings {
@@ -104,4 +107,52 @@ fn the_search_is_the_same_on_one_and_two_threads() {
         })
     };
     assert_eq!(run(1), run(2));
+}
+
+/// Greensite's rigid phase margin: the worst case within 3σ is at least as bad as the
+/// worst of a 20,000-sample Monte Carlo restricted to the same ball (the samples whose
+/// standard-normal point has ‖ξ‖ ≤ 3), found with at most 2,000 evaluations; the worst
+/// point's value is reproduced by a fresh evaluator.
+#[test]
+#[ignore = "full tier: cargo test --release -- --include-ignored (.ci/run)"]
+fn the_worst_case_within_3_sigma_is_at_least_as_bad_as_a_ten_times_larger_monte_carlo() {
+    let dir = std::env::temp_dir().join(format!("flexmc-worst-mc-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let study_path = "dispersions/greensite-maxq.toml";
+    let (ok, _, err) = common::flexmc_run(&[
+        study_path,
+        "--samples",
+        "20000",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let study = flexmc::Study::load(std::path::Path::new(study_path)).unwrap();
+    let limit = StudyLimit::new(&study, Some("rigid phase margin")).unwrap();
+    let ds = flexmc::dataset::integrity::Dataset::open(&dir, false).unwrap();
+    let v = flexmc::stats::check::check(&ds, std::slice::from_ref(&limit.requirement)).unwrap();
+    let ev = flexmc::Evaluator::new(&study, 20000, study.definition().seed).unwrap();
+    let (mut inside, mut worst_mc) = (0, f64::INFINITY);
+    for (id, x) in &v[0].samples {
+        let xi = ev.sampler().normals(*id);
+        if *id > 0 && xi.iter().map(|v| v * v).sum::<f64>() <= 9.0 {
+            inside += 1;
+            worst_mc = worst_mc.min(*x);
+        }
+    }
+    // Five starts (the nominal and four random), at most 391 evaluations each.
+    let settings = SearchSettings {
+        evaluations_per_start: 390,
+        ..Default::default()
+    };
+    let w = study_worst_case(&limit, &settings).unwrap();
+    println!(
+        "Monte Carlo: {inside} of 20000 samples within 3 sigma, worst PM {worst_mc}; search: {} in {} evaluations",
+        w.worst_value, w.worst.evaluations
+    );
+    assert!(inside > 1000, "{inside}");
+    assert!(w.worst.evaluations <= 2000, "{}", w.worst.evaluations);
+    assert!(w.worst_value <= worst_mc, "{} > {worst_mc}", w.worst_value);
+    assert_eq!(w.verified_value.map(f64::to_bits), Some(w.worst_value.to_bits()));
+    let _ = std::fs::remove_dir_all(&dir);
 }
