@@ -153,6 +153,9 @@ fn the_worst_case_within_3_sigma_is_at_least_as_bad_as_a_ten_times_larger_monte_
     assert!(inside > 1000, "{inside}");
     assert!(w.worst.evaluations <= 2000, "{}", w.worst.evaluations);
     assert!(w.worst_value <= worst_mc, "{} > {worst_mc}", w.worst_value);
-    assert_eq!(w.verified_value.map(f64::to_bits), Some(w.worst_value.to_bits()));
+    assert_eq!(
+        w.verified_value.map(f64::to_bits),
+        Some(w.worst_value.to_bits())
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

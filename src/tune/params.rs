@@ -237,7 +237,7 @@ impl Parameter {
     /// The control value `def` (the `per_state[index]` of `source`) as one parameter
     /// per mass state of each flight the study analyses, in group `group`: weighted at
     /// each analysed vehicle by the flight's own interpolation weight of the state
-    /// ([`Flight::state_weights`]), starting at the state's own value (after the
+    /// ([`crate::model::flight::Flight::state_weights`]), starting at the state's own value (after the
     /// structural changes). Refused naming the field: a path outside `control`, one
     /// the flight's gain schedule sets, a vehicle condition, a start outside the bounds.
     pub fn resolve_per_state(
@@ -504,7 +504,7 @@ fn refuse_scheduled(
             continue;
         };
         for m in &found {
-            if leaves.iter().any(|l| *l == m.steps) {
+            if leaves.contains(&m.steps) {
                 return Err(format!(
                     "{} sets a number of {} through its gain schedule column '{col}': tune it with [[schedule]] knots",
                     flight.source,
