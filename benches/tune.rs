@@ -24,14 +24,14 @@ fn bench(c: &mut Criterion) {
             &t.source,
             &t.file,
             &t.study,
-            &t.baseline,
+            &t.design_baseline(),
             t.params.clone(),
         )
         .expect("objective");
         let x: Vec<f64> = t.params.iter().map(|p| p.initial).collect();
         g.bench_function(
             format!(
-                "{name}: one objective evaluation ({} plants x {} conditions or flight times)",
+                "{name}: one objective evaluation ({} design plants and the nominal x {} conditions or flight times)",
                 obj.plants.len(),
                 t.study.vehicles.len()
             ),

@@ -204,6 +204,21 @@ impl Tuning {
     }
 }
 
+impl Tuning {
+    /// The baseline at the design's own conditions and flight times (what relative
+    /// goals are measured on, and what [`Objective::new`] takes as its baseline).
+    pub fn design_baseline(&self) -> Study {
+        let mut baseline = self.baseline.clone();
+        baseline.vehicles.retain(|sc| {
+            self.study
+                .vehicles
+                .iter()
+                .any(|d| d.t_s == sc.t_s && d.path == sc.path)
+        });
+        baseline
+    }
+}
+
 /// What a tuning found.
 #[derive(Debug, Clone)]
 pub struct TuneResult {
@@ -414,14 +429,7 @@ pub fn tune(
         }
         None => None,
     };
-    // Relative goals on the baseline at the design's own conditions and times.
-    let mut baseline = t.baseline.clone();
-    baseline.vehicles.retain(|sc| {
-        t.study
-            .vehicles
-            .iter()
-            .any(|d| d.t_s == sc.t_s && d.path == sc.path)
-    });
+    let baseline = t.design_baseline();
     let obj = Objective::new(&t.source, &t.file, &t.study, &baseline, t.params.clone())?;
     let o = &t.file.optimizer;
     let settings = Settings {

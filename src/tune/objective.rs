@@ -131,8 +131,8 @@ fn default_scale(metric: &str, bound: f64, modes: bool) -> f64 {
 impl Objective {
     /// The objective of `tune` on `study` (its structural changes applied) with
     /// resolved `params`; evaluates the starting design to leave out plants it
-    /// rejects, and `baseline` (the study as its file defines it) to fix relative
-    /// goals.
+    /// rejects, and `baseline` (the study as its file defines it, at the design's
+    /// conditions and times: [`super::Tuning::design_baseline`]) to fix relative goals.
     pub fn new(
         source: &str,
         tune: &TuneFile,
@@ -140,6 +140,13 @@ impl Objective {
         baseline: &Study,
         params: Vec<Parameter>,
     ) -> Result<Objective, TuneError> {
+        if baseline.vehicles.len() != study.vehicles.len() {
+            return Err(TuneError::Internal(format!(
+                "the baseline has {} analysed conditions and times, the design {}: pass Tuning::design_baseline",
+                baseline.vehicles.len(),
+                study.vehicles.len()
+            )));
+        }
         let def = study.definition();
         let k = tune.design.samples;
         if def.requirements.is_empty() {
