@@ -117,4 +117,7 @@ pub enum Scheme {
     Random,
     /// Latin hypercube: each dimension stratified over the N samples.
     LatinHypercube,
+    /// Owen-scrambled Sobol' points (quasi-random: every dimension and every pair
+    /// stratified at once; `replicates` independent scrambles for an error estimate).
+    Sobol,
 }

@@ -21,8 +21,12 @@ pub struct StudyFile {
     /// Master seed: sample i draws from the stream keyed by (seed, i).
     pub seed: u64,
     #[serde(default)]
-    /// Random or Latin-hypercube sampling.
+    /// Random, Latin-hypercube or Sobol' sampling.
     pub scheme: Scheme,
+    #[serde(default = "one_replicate", skip_serializing_if = "is_one")]
+    /// With `scheme = "sobol"`: independently scrambled replicates; sample i belongs
+    /// to replicate (i − 1) mod R (their means' spread estimates the error).
+    pub replicates: u64,
     /// Flight conditions: a vehicle file (relative to the study) and a condition in it.
     pub conditions: Vec<ConditionRef>,
     #[serde(default)]
@@ -236,4 +240,12 @@ impl std::fmt::Display for Comparator {
             Comparator::AtMost => "<=",
         })
     }
+}
+
+fn one_replicate() -> u64 {
+    1
+}
+
+fn is_one(r: &u64) -> bool {
+    *r == 1
 }

@@ -100,6 +100,8 @@ pub struct Sampler {
     /// LHS: per dimension, a keyed permutation of the N strata (computed on demand,
     /// so the sampler's memory does not grow with N).
     strata: Vec<Permutation>,
+    /// Sobol': the scrambled point set and the number of replicates.
+    sobol: Option<(super::sobol::SobolPoints, u64)>,
 }
 
 /// A keyed pseudo-random permutation of 0..n: a 4-round Feistel network on the
@@ -405,6 +407,23 @@ impl Sampler {
                 strata.push(Permutation::new(n_samples, key));
             }
         }
+        let sobol = match scheme {
+            Scheme::Sobol => Some((
+                super::sobol::SobolPoints::new(dims.len(), splitmix(seed ^ 0x50B0_1D1C_E5EE_D5A1))
+                    .ok_or_else(|| {
+                        e(
+                            "scheme".into(),
+                            format!(
+                                "sobol sampling holds at most {} dispersed parameters, the study has {}",
+                                super::sobol::MAX_DIMS,
+                                dims.len()
+                            ),
+                        )
+                    })?,
+                1,
+            )),
+            _ => None,
+        };
         Ok(Sampler {
             dims,
             seed,
@@ -412,15 +431,42 @@ impl Sampler {
             scheme,
             groups,
             strata,
+            sobol,
         })
+    }
+
+    /// The same sampler with `r` Sobol' replicates (sample i in replicate (i − 1) mod
+    /// r); refused for other schemes unless r = 1 (`path` names the study file).
+    pub fn with_replicates(mut self, path: &str, r: u64) -> Result<Sampler, DispersionError> {
+        let e = |reason: String| DispersionError {
+            path: path.to_string(),
+            field: "replicates".into(),
+            reason,
+        };
+        if r == 0 {
+            return Err(e("must be at least 1".into()));
+        }
+        match &mut self.sobol {
+            Some((_, reps)) => *reps = r,
+            None if r == 1 => {}
+            None => return Err(e(format!("{r} replicates need scheme = \"sobol\""))),
+        }
+        Ok(self)
     }
 
     /// The uniforms of a dispersed sample (ids 1..=N), before the copula.
     pub fn uniforms(&self, sample_id: u64) -> Vec<f64> {
+        if let Some((points, reps)) = &self.sobol {
+            let i = sample_id - 1;
+            let (n, r) = (i / reps, i % reps);
+            return (0..self.dims.len())
+                .map(|k| points.uniform(n, k, r))
+                .collect();
+        }
         let mut rng = sample_rng(self.seed, sample_id);
         let raw: Vec<f64> = self.dims.iter().map(|_| open_unit(&mut rng)).collect();
         match self.scheme {
-            Scheme::Random => raw,
+            Scheme::Random | Scheme::Sobol => raw,
             Scheme::LatinHypercube => {
                 let n = self.n_samples as f64;
                 raw.iter()

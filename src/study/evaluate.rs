@@ -126,7 +126,8 @@ impl Evaluator {
                 n_samples,
                 seed,
                 study.definition().scheme,
-            )?;
+            )?
+            .with_replicates(&study.path, study.definition().replicates)?;
             if let Some(first) = samplers.first() {
                 if first.columns() != s.columns() {
                     return Err(EvaluateError::Conditions {
@@ -323,15 +324,18 @@ pub fn flight_sampler(
     };
     let t0 = sd.start_s.unwrap_or(fl.t_range().0);
     let nominal = fl.tracked_vehicle_at(t0)?;
-    Ok(Some(Sampler::new(
-        &study.path,
-        nominal.definition(),
-        &study.definition().dispersions,
-        &study.definition().correlations,
-        n_samples,
-        seed,
-        study.definition().scheme,
-    )?))
+    Ok(Some(
+        Sampler::new(
+            &study.path,
+            nominal.definition(),
+            &study.definition().dispersions,
+            &study.definition().correlations,
+            n_samples,
+            seed,
+            study.definition().scheme,
+        )?
+        .with_replicates(&study.path, study.definition().replicates)?,
+    ))
 }
 
 /// Sample `id`'s time-varying simulation over `flight`: at every knot the flight's

@@ -7,6 +7,7 @@ pub mod definition;
 pub mod dispersion;
 pub mod dist;
 pub mod evaluate;
+pub mod sobol;
 
 pub use definition::Study;
 pub use evaluate::{evaluate_sample, Evaluator, SampleResult, SampleStatus};

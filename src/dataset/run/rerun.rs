@@ -92,6 +92,7 @@ pub fn rerun_at(
                 m.seed,
                 study.definition().scheme,
             )
+            .and_then(|s| s.with_replicates(&study.path, study.definition().replicates))
         })
         .collect::<Result<Vec<_>, _>>()?;
     let flight_samplers = study
