@@ -141,3 +141,14 @@ fn sobol_means_converge_faster_than_random_sampling() {
     );
     assert!(err < 4.0 * se, "error {err} vs replicate SE {se}");
 }
+
+/// The replicate standard error: replicate means 1 and 3 (ids 1, 3 and 2, 4 of two
+/// replicates) have s = √2, so s/√2 = 1; one replicate, or the nominal alone, gives none.
+#[test]
+fn the_replicate_standard_error_is_the_spread_of_the_replicate_means() {
+    use flexmc::stats::replicate_standard_error as se;
+    let v = [(0, 100.0), (1, 1.0), (2, 3.0), (3, 1.0), (4, 3.0)];
+    assert!((se(&v, 2).unwrap() - 1.0).abs() < 1e-15);
+    assert_eq!(se(&v, 1), None);
+    assert_eq!(se(&[(0, 1.0)], 4), None);
+}

@@ -110,8 +110,8 @@ impl StudyLimit<'_> {
 }
 
 /// The worst case of `limit` within `settings.radius`, then its FORM design point
-/// (started from the worst point and the origin), each point's parameters, and the
-/// worst value re-evaluated by a fresh evaluator.
+/// (started from the origin, the worst point and the given starts), each point's
+/// parameters, and the worst value re-evaluated by a fresh evaluator.
 pub fn study_worst_case(
     limit: &StudyLimit,
     settings: &SearchSettings,
@@ -125,7 +125,11 @@ pub fn study_worst_case(
     let fresh = StudyLimit::new(limit.study(), Some(&limit.requirement.name))?;
     let verified_value = fresh.value_of(&fresh.result(&worst.xi));
     let nominal_value = limit.value_of(&limit.result(&vec![0.0; d]));
-    let design = design_point(d, g, std::slice::from_ref(&worst.xi), 8.0, settings);
+    // From the worst point and from the given starts as they are (a dataset's failed
+    // samples lie on the failure side, usually outside the ball).
+    let mut from = vec![worst.xi.clone()];
+    from.extend(settings.starts.iter().cloned());
+    let design = design_point(d, g, &from, 8.0, settings);
     let design_coordinates = design
         .as_ref()
         .map(|p| limit.coordinates(&p.xi))

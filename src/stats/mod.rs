@@ -109,6 +109,36 @@ pub struct Summary {
 
 pub use crate::dataset::envelope::PERCENTILES;
 
+/// The standard error of the mean from `replicates` randomized replicates (a Sobol'
+/// study's independent scrambles: dispersed sample i belongs to replicate
+/// (i − 1) mod R): s/√R of the R replicate means. `None` for fewer than two replicates
+/// with values; the nominal (id 0) and non-finite values are left out.
+pub fn replicate_standard_error(values: &[(u64, f64)], replicates: u64) -> Option<f64> {
+    if replicates < 2 {
+        return None;
+    }
+    let mut sums = vec![(0.0, 0u64); replicates as usize];
+    for &(id, x) in values {
+        if id > 0 && x.is_finite() {
+            let r = ((id - 1) % replicates) as usize;
+            sums[r].0 += x;
+            sums[r].1 += 1;
+        }
+    }
+    let means: Vec<f64> = sums
+        .iter()
+        .filter(|(_, n)| *n > 0)
+        .map(|(s, n)| s / *n as f64)
+        .collect();
+    let k = means.len();
+    if k < 2 {
+        return None;
+    }
+    let m = means.iter().sum::<f64>() / k as f64;
+    let var = means.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (k - 1) as f64;
+    Some((var / k as f64).sqrt())
+}
+
 /// The sample ids of the `n` largest finite values, largest first (ties: smaller id
 /// first).
 pub fn largest_ids(values: &[(u64, f64)], n: usize) -> Vec<u64> {

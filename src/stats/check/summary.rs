@@ -18,6 +18,8 @@ pub struct MetricSummary {
     pub sensitivity: Vec<(String, crate::stats::RankCorrelation)>,
     /// For a flight condition: the flight time of the worst sample's worst value.
     pub worst_t_s: Option<f64>,
+    /// A Sobol' study with replicates: the standard error of the mean from them.
+    pub mean_se: Option<f64>,
 }
 
 /// What `flexmc summary` prints: per condition, loop and chosen metric its summary,
@@ -39,6 +41,10 @@ pub fn summary_report(
     top: usize,
 ) -> Result<SummaryReport, CheckError> {
     let params = parameters(dataset)?;
+    // A Sobol' study's replicates (the dataset keeps the study's text).
+    let replicates =
+        toml::from_str::<crate::schema::study::StudyFile>(&dataset.manifest.study_text)
+            .map_or(1, |s| s.replicates);
     let mut metrics = Vec::new();
     for m in margin_metrics(dataset)? {
         if !want.contains(&m.metric) {
@@ -80,6 +86,7 @@ pub fn summary_report(
             .flatten();
         metrics.push(MetricSummary {
             worst_t_s,
+            mean_se: crate::stats::replicate_standard_error(&m.values, replicates),
             sensitivity: crate::stats::sensitivity(&cols, &y),
             condition: m.condition,
             loop_name: m.loop_name,
@@ -109,6 +116,17 @@ impl std::fmt::Display for SummaryReport {
                 Some(t) => writeln!(f, "  worst at t = {t} s")?,
                 None => writeln!(f)?,
             }
+        }
+        for m in self.metrics.iter().filter(|m| m.mean_se.is_some()) {
+            writeln!(
+                f,
+                "{} {} {}: mean {:.6} ± {:.2e} (standard error from the Sobol' replicates)",
+                m.condition,
+                m.loop_name,
+                m.metric,
+                m.summary.mean,
+                m.mean_se.unwrap_or(f64::NAN)
+            )?;
         }
         if self.metrics.iter().any(|m| m.worst_t_s.is_some()) {
             writeln!(
