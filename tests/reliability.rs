@@ -11,6 +11,7 @@ fn settings() -> SearchSettings {
     SearchSettings {
         radius: 3.0,
         random_starts: 3,
+        tolerance: 1e-8,
         ..Default::default()
     }
 }
@@ -73,6 +74,21 @@ fn a_failing_origin_gives_a_negative_reliability_index() {
     let p = design_point(2, g, &[], 8.0, &settings()).expect("a design point");
     assert!((p.beta + 1.0).abs() < 1e-6, "{}", p.beta);
     assert!((p.pf - norm_cdf(1.0)).abs() < 1e-6);
+}
+
+/// A search that runs out of evaluations says so: 12 evaluations per start cannot
+/// converge in 5 dimensions.
+#[test]
+fn a_search_out_of_evaluations_reports_it() {
+    let g = |x: &[f64]| 4.0 - x.iter().sum::<f64>();
+    let s = SearchSettings {
+        evaluations_per_start: 12,
+        ..settings()
+    };
+    let w = worst_case(5, g, &s);
+    assert!(w.converged.iter().all(|c| !*c), "{:?}", w.converged);
+    let p = design_point(5, g, std::slice::from_ref(&w.xi), 8.0, &s);
+    assert!(p.is_none_or(|p| !p.converged));
 }
 
 /// A point where g has no value (NaN: a rejected vehicle) is never the worst case.

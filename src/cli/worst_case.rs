@@ -27,7 +27,7 @@ pub struct Args {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Most evaluations per start.
-    #[arg(long, default_value_t = 400)]
+    #[arg(long, default_value_t = 800)]
     pub evaluations: usize,
     /// Also start from the worst samples of this dataset of the study.
     #[arg(long)]
@@ -103,23 +103,34 @@ pub fn run(args: Args) -> Result<bool> {
         num(w.verified_value)
     );
     out!(
-        "best value per start: {}",
+        "best value per start: {}{}",
         w.worst
             .per_start
             .iter()
-            .map(|v| format!("{v:+.4}"))
+            .zip(&w.worst.converged)
+            .map(|(v, c)| format!("{v:+.4}{}", if *c { "" } else { "*" }))
             .collect::<Vec<_>>()
-            .join(" ")
+            .join(" "),
+        if w.worst.converged.iter().all(|c| *c) {
+            ""
+        } else {
+            "  (* used up its evaluations before converging: raise --evaluations)"
+        }
     );
     print_coordinates(&w.coordinates);
     match &w.design {
         Some(p) => {
             out!(
-                "design point (FORM): beta = {:.6}, P(fail) ~ Phi(-beta) = {:.4e} (limit state there {:+.2e}; {} evaluations)",
+                "design point (FORM): beta = {:.6}, P(fail) ~ Phi(-beta) = {:.4e} (limit state there {:+.2e}; {} evaluations){}",
                 p.beta,
                 p.pf,
                 p.value,
-                p.evaluations
+                p.evaluations,
+                if p.converged {
+                    ""
+                } else {
+                    "; NOT converged (the evaluations ran out): beta is an upper bound, raise --evaluations"
+                }
             );
             let mut order: Vec<usize> = (0..p.alpha.len()).collect();
             order.sort_by(|&a, &b| p.alpha[b].abs().total_cmp(&p.alpha[a].abs()));

@@ -43,9 +43,9 @@ impl Default for SearchSettings {
             starts: Vec::new(),
             random_starts: 4,
             seed: 1,
-            evaluations_per_start: 400,
+            evaluations_per_start: 800,
             step: 0.5,
-            tolerance: 1e-7,
+            tolerance: 1e-5,
         }
     }
 }
@@ -66,6 +66,8 @@ pub struct WorstPoint {
     pub evaluations: usize,
     /// The best value reached from each start (how consistent the starts are).
     pub per_start: Vec<f64>,
+    /// Whether each start's search converged (false: it used up its evaluations).
+    pub converged: Vec<bool>,
 }
 
 impl WorstPoint {
@@ -90,6 +92,9 @@ pub struct DesignPoint {
     pub alpha: Vec<f64>,
     /// Evaluations of g over all starts.
     pub evaluations: usize,
+    /// Whether the search that found it converged; when it used up its evaluations β
+    /// is only an upper bound of the distance to the nearest failure point.
+    pub converged: bool,
 }
 
 /// The starting points: the origin, the given ones (pulled into the ball), and
@@ -141,7 +146,7 @@ pub fn worst_case(
     settings: &SearchSettings,
 ) -> WorstPoint {
     let r = settings.radius;
-    let runs: Vec<(Vec<f64>, f64, usize)> = starting_points(d, settings)
+    let runs: Vec<(Vec<f64>, f64, usize, bool)> = starting_points(d, settings)
         .par_iter()
         .map(|x0| {
             let count = std::sync::atomic::AtomicUsize::new(0);
@@ -152,7 +157,7 @@ pub fn worst_case(
             let ball = |x: &[f64], _: &mut ()| r * r - x.iter().map(|v| v * v).sum::<f64>();
             let cons = [&ball as &dyn Fn(&[f64], &mut ()) -> f64];
             let bounds = vec![(-r, r); d];
-            let (x, v) = run_cobyla(objective, x0, &bounds, &cons, settings);
+            let (x, v, converged) = run_cobyla(objective, x0, &bounds, &cons, settings);
             // The best point must lie in the ball (COBYLA may end a hair outside).
             let n = norm(&x);
             let (x, v) = if n > r {
@@ -163,11 +168,12 @@ pub fn worst_case(
             } else {
                 (x, v)
             };
-            (x, v, count.into_inner())
+            (x, v, count.into_inner(), converged)
         })
         .collect();
     let evaluations = runs.iter().map(|r| r.2).sum();
     let per_start: Vec<f64> = runs.iter().map(|r| r.1).collect();
+    let converged = runs.iter().map(|r| r.3).collect();
     let (start, best) =
         runs.iter().enumerate().fold(
             (0, &runs[0]),
@@ -180,6 +186,7 @@ pub fn worst_case(
         start,
         evaluations,
         per_start,
+        converged,
     }
 }
 
@@ -197,7 +204,7 @@ pub fn design_point(
     let sign = if g0 > 0.0 { 1.0 } else { -1.0 };
     let mut starts = vec![vec![0.0; d]];
     starts.extend(from.iter().cloned());
-    let runs: Vec<(Vec<f64>, f64, usize)> = starts
+    let runs: Vec<(Vec<f64>, f64, usize, bool)> = starts
         .par_iter()
         .map(|x0| {
             let count = std::sync::atomic::AtomicUsize::new(0);
@@ -209,7 +216,7 @@ pub fn design_point(
             };
             let cons = [&side as &dyn Fn(&[f64], &mut ()) -> f64];
             let bounds = vec![(-max_radius, max_radius); d];
-            let (x, _) = run_cobyla(objective, x0, &bounds, &cons, settings);
+            let (x, _, converged) = run_cobyla(objective, x0, &bounds, &cons, settings);
             let v = guarded(&g, &x, NO_VALUE);
             let mut n = 1;
             // COBYLA may end a hair on the origin's side: then the point nearest to
@@ -227,7 +234,7 @@ pub fn design_point(
             } else {
                 (x, v)
             };
-            (x, v, count.into_inner() + n)
+            (x, v, count.into_inner() + n, converged)
         })
         .collect();
     let evaluations = runs.iter().map(|r| r.2).sum();
@@ -249,6 +256,7 @@ pub fn design_point(
             .map(|x| sign * x / n.max(f64::MIN_POSITIVE))
             .collect(),
         evaluations,
+        converged: best.3,
     })
 }
 
@@ -277,14 +285,15 @@ fn bisect_far_side(
     (at(lo), v_lo, k)
 }
 
-/// One COBYLA run from `x0`: the best point and value it returns.
+/// One COBYLA run from `x0`: the best point and value it returns, and whether it
+/// converged (rather than used up its evaluations or failed).
 fn run_cobyla(
     objective: impl Fn(&[f64], &mut ()) -> f64,
     x0: &[f64],
     bounds: &[(f64, f64)],
     cons: &[&dyn Fn(&[f64], &mut ()) -> f64],
     s: &SearchSettings,
-) -> (Vec<f64>, f64) {
+) -> (Vec<f64>, f64, bool) {
     let tol = cobyla::StopTols {
         xtol_abs: vec![s.tolerance; x0.len()],
         ..Default::default()
@@ -299,6 +308,13 @@ fn run_cobyla(
         cobyla::RhoBeg::All(s.step),
         Some(tol),
     ) {
-        Ok((_, x, v)) | Err((_, x, v)) => (x, v),
+        Ok((status, x, v)) => {
+            let converged = !matches!(
+                status,
+                cobyla::SuccessStatus::MaxEvalReached | cobyla::SuccessStatus::MaxTimeReached
+            );
+            (x, v, converged)
+        }
+        Err((_, x, v)) => (x, v, false),
     }
 }

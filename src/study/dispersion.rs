@@ -409,17 +409,7 @@ impl Sampler {
         }
         let sobol = match scheme {
             Scheme::Sobol => Some((
-                super::sobol::SobolPoints::new(dims.len(), splitmix(seed ^ 0x50B0_1D1C_E5EE_D5A1))
-                    .ok_or_else(|| {
-                        e(
-                            "scheme".into(),
-                            format!(
-                                "sobol sampling holds at most {} dispersed parameters, the study has {}",
-                                super::sobol::MAX_DIMS,
-                                dims.len()
-                            ),
-                        )
-                    })?,
+                sobol_points(dims.len(), seed).map_err(|r| e("scheme".into(), r))?,
                 1,
             )),
             _ => None,
@@ -626,6 +616,16 @@ impl Sampler {
             })
             .collect()
     }
+}
+
+/// The scrambled Sobol' points of a sampler with `dims` dimensions and master `seed`.
+fn sobol_points(dims: usize, seed: u64) -> Result<super::sobol::SobolPoints, String> {
+    super::sobol::SobolPoints::new(dims, splitmix(seed ^ 0x50B0_1D1C_E5EE_D5A1)).ok_or_else(|| {
+        format!(
+            "sobol sampling holds at most {} dispersed parameters, the study has {dims}",
+            super::sobol::MAX_DIMS
+        )
+    })
 }
 
 /// The error of a draw that is not a finite number (an infinite or undefined
