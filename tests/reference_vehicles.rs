@@ -276,7 +276,6 @@ fn every_shipped_study_runs() {
 #[ignore = "full tier: cargo test --release -- --include-ignored (.ci/run)"]
 fn shipped_studies_pass_their_requirements_or_fail_as_documented() {
     let d = std::env::temp_dir().join(format!("flexmc-full-studies-{}", std::process::id()));
-    let exe = env!("CARGO_BIN_EXE_flexmc");
     for (study, failing_want) in [
         ("heavy-lift", Some("high-frequency gain margin")),
         ("fin-missile", None),
@@ -285,16 +284,9 @@ fn shipped_studies_pass_their_requirements_or_fail_as_documented() {
         // staggered notches and retuned PD gains pass every requirement.
         ("greensite-maxq-tuned", None),
     ] {
-        let out = d.join(study);
-        run_study(Path::new(&format!("dispersions/{study}.toml")), &out, &[]);
-        let c = std::process::Command::new(exe)
-            .args(["check", out.to_str().unwrap()])
-            .output()
-            .unwrap();
-        let table = String::from_utf8_lossy(&c.stdout).to_string();
-        println!("{study}:\n{table}");
+        let (code, table) = run_and_check(study, &d, &[]);
         assert_eq!(
-            c.status.code(),
+            code,
             Some(if failing_want.is_none() { 0 } else { 1 }),
             "{study}:\n{table}"
         );
@@ -317,31 +309,33 @@ fn shipped_studies_pass_their_requirements_or_fail_as_documented() {
 #[ignore = "full tier: cargo test --release -- --include-ignored (.ci/run)"]
 fn the_tuned_ascent_passes_where_the_baseline_fails_its_high_frequency_gain_margin() {
     let d = std::env::temp_dir().join(format!("flexmc-ascent-tuned-{}", std::process::id()));
-    let exe = env!("CARGO_BIN_EXE_flexmc");
     for (study, failing_want) in [
         ("heavy-lift-ascent", Some("high-frequency gain margin")),
         ("heavy-lift-ascent-tuned", None),
     ] {
-        let out = d.join(study);
-        run_study(
-            Path::new(&format!("dispersions/{study}.toml")),
-            &out,
-            &["--samples", "100"],
-        );
-        let c = std::process::Command::new(exe)
-            .args(["check", out.to_str().unwrap()])
-            .output()
-            .unwrap();
-        let table = String::from_utf8_lossy(&c.stdout).to_string();
-        println!("{study}:\n{table}");
+        let (code, table) = run_and_check(study, &d, &["--samples", "100"]);
         let failing: Vec<&str> = table.lines().filter(|l| l.ends_with("FAIL")).collect();
         match failing_want {
-            None => assert_eq!(c.status.code(), Some(0), "{study}:\n{table}"),
+            None => assert_eq!(code, Some(0), "{study}:\n{table}"),
             Some(want) => {
-                assert_eq!(c.status.code(), Some(1), "{study}:\n{table}");
+                assert_eq!(code, Some(1), "{study}:\n{table}");
                 assert!(failing.iter().any(|l| l.starts_with(want)), "{table}");
             }
         }
     }
     let _ = std::fs::remove_dir_all(&d);
+}
+
+/// Runs `dispersions/<study>.toml` into `dir/<study>` with `args`, then `flexmc check`
+/// on it: (check's exit code, its table, also printed).
+fn run_and_check(study: &str, dir: &Path, args: &[&str]) -> (Option<i32>, String) {
+    let out = dir.join(study);
+    run_study(Path::new(&format!("dispersions/{study}.toml")), &out, args);
+    let c = std::process::Command::new(env!("CARGO_BIN_EXE_flexmc"))
+        .args(["check", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let table = String::from_utf8_lossy(&c.stdout).to_string();
+    println!("{study}:\n{table}");
+    (c.status.code(), table)
 }

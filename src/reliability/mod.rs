@@ -14,6 +14,7 @@ pub use limit::{StudyLimit, WorstAt};
 pub use search::{design_point, worst_case, DesignPoint, SearchSettings, WorstPoint};
 
 use crate::study::dispersion::norm_cdf;
+use crate::study::evaluate::SampleResult;
 
 /// Why a search cannot be set up.
 #[derive(Debug, thiserror::Error)]
@@ -91,10 +92,10 @@ pub struct StudyWorstCase {
 }
 
 impl StudyLimit<'_> {
-    /// The coordinates of ξ in words: each parameter's σ, percentile, draw and value.
-    pub fn coordinates(&self, xi: &[f64]) -> Vec<Coordinate> {
+    /// The coordinates of ξ in words: each parameter's σ, percentile, draw and the
+    /// value `r` (the evaluation at ξ) recorded.
+    pub fn coordinates(&self, xi: &[f64], r: &SampleResult) -> Vec<Coordinate> {
         let draws = self.sampler().draws_from_normals(xi);
-        let r = self.result(xi);
         self.names()
             .iter()
             .enumerate()
@@ -132,14 +133,14 @@ pub fn study_worst_case(
     let design = design_point(d, g, &from, 8.0, settings);
     let design_coordinates = design
         .as_ref()
-        .map(|p| limit.coordinates(&p.xi))
+        .map(|p| limit.coordinates(&p.xi, &limit.result(&p.xi)))
         .unwrap_or_default();
     let req = &limit.requirement;
     Ok(StudyWorstCase {
         requirement: req.name.clone(),
         criterion: format!("{} {} {}", req.metric, req.comparator, req.limit),
         radius: settings.radius,
-        coordinates: limit.coordinates(&worst.xi),
+        coordinates: limit.coordinates(&worst.xi, &r),
         worst,
         worst_value,
         worst_at,

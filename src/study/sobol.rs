@@ -52,15 +52,14 @@ impl SobolPoints {
         if dims > MAX_DIMS {
             return None;
         }
-        let table = if dims > 1 {
-            Some(sobol::params::JoeKuoD6::standard())
-        } else {
-            None
-        };
+        // The table is decompressed once per process, not per sampler (a flight study
+        // builds one sampler per flight time).
+        static TABLE: std::sync::OnceLock<sobol::params::JoeKuoD6> = std::sync::OnceLock::new();
+        let table = (dims > 1).then(|| TABLE.get_or_init(sobol::params::JoeKuoD6::standard));
         let mut directions = Vec::with_capacity(dims);
         for j in 0..dims {
             let mut v = [0u32; 32];
-            match (j, &table) {
+            match (j, table) {
                 (0, _) | (_, None) => {
                     for (k, vk) in v.iter_mut().enumerate() {
                         *vk = 1u32 << (31 - k);

@@ -213,22 +213,17 @@ impl Parameter {
             })
             .collect();
         at.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let member = Parameter::member(
+            &def.path, def.lower, def.upper, def.log, leaves, group, paths,
+        );
         let mut out = Vec::with_capacity(k.len());
         for (j, &tk) in k.iter().enumerate() {
-            let initial = interp(&at, tk).clamp(def.lower, def.upper);
-            let weights = times.iter().map(|&t| hat(k, j, t)).collect();
             out.push(Parameter {
                 path: format!("{}@{tk}s", def.path),
-                lower: def.lower,
-                upper: def.upper,
-                log: def.log,
-                initial,
-                leaves: leaves.clone(),
-                group,
-                weights: Some(weights),
+                initial: interp(&at, tk).clamp(def.lower, def.upper),
+                weights: Some(times.iter().map(|&t| hat(k, j, t)).collect()),
                 knot_s: Some(tk),
-                state: None,
-                paths: paths.clone(),
+                ..member.clone()
             });
         }
         Ok(out)
@@ -277,6 +272,15 @@ impl Parameter {
                 flights.push((sc.path.clone(), Flight::load(Path::new(&sc.path))?));
             }
         }
+        let member = Parameter::member(
+            &def.path,
+            def.lower,
+            def.upper,
+            def.log,
+            leaves.clone(),
+            group,
+            paths.clone(),
+        );
         let mut out = Vec::new();
         for (fpath, flight) in &flights {
             let first = study
@@ -325,24 +329,44 @@ impl Parameter {
                 }
                 out.push(Parameter {
                     path: format!("{}@state{t_s}s", def.path),
-                    lower: def.lower,
-                    upper: def.upper,
-                    log: def.log,
                     initial,
-                    leaves: leaves.clone(),
-                    group,
                     weights: Some(weights.iter().map(|w| w[j]).collect()),
-                    knot_s: None,
                     state: Some(StateSlot {
                         flight: fpath.clone(),
                         index: j,
                         t_s,
                     }),
-                    paths: paths.clone(),
+                    ..member.clone()
                 });
             }
         }
         Ok(out)
+    }
+
+    /// A member of a weighted group (a knot, a mass state's value) before its own
+    /// path, start, weights and place are set.
+    fn member(
+        path: &str,
+        lower: f64,
+        upper: f64,
+        log: bool,
+        leaves: Vec<Vec<Vec<Step>>>,
+        group: usize,
+        paths: Vec<String>,
+    ) -> Parameter {
+        Parameter {
+            path: path.to_string(),
+            lower,
+            upper,
+            log,
+            initial: lower,
+            leaves,
+            group,
+            weights: None,
+            knot_s: None,
+            state: None,
+            paths,
+        }
     }
 
     /// The weight of this parameter at analysed vehicle `k`.
