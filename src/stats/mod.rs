@@ -3,6 +3,7 @@
 //! rank-correlation sensitivity.
 
 pub mod check;
+pub mod sensitivity;
 
 /// ln C(n, k) via ln Γ.
 fn ln_choose(n: u64, k: u64) -> f64 {
