@@ -4,8 +4,9 @@
 //! the null distributions the significance thresholds claim.
 
 use flexmc::stats::sensitivity::{
-    failure_drivers, first_order_given_data, given_data_indices, kolmogorov_q, ks_critical,
-    ks_distance, ks_p_value, saltelli_indices, spearman_threshold, SaltelliRows, CONFIDENCE,
+    chi2_upper, failure_drivers, first_order_given_data, given_data_indices,
+    given_data_significant, kolmogorov_q, ks_critical, ks_distance, ks_p_value, saltelli_indices,
+    spearman_threshold, SaltelliRows, CONFIDENCE,
 };
 use rand::{Rng, RngExt, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
@@ -93,7 +94,7 @@ fn given_data_first_order_indices_of_ishigami_are_within_0_02_of_the_analytic_va
 
 #[test]
 fn saltelli_first_order_and_total_indices_of_ishigami_are_within_0_02_of_the_analytic_values() {
-    let rows = saltelli(20_000, 3, 2, |r| uniform_pi(r), ishigami);
+    let rows = saltelli(20_000, 3, 2, uniform_pi, ishigami);
     let (s, st) = ishigami_indices();
     let idx = saltelli_indices(&names(3), &rows, 9);
     for (j, name) in names(3).iter().enumerate() {
@@ -268,4 +269,60 @@ fn failure_drivers_rank_the_parameter_that_causes_the_failures_first_and_only_it
         d.drivers
     );
     assert!(d.drivers[0].failed_median > d.drivers[0].passed_median);
+}
+
+#[test]
+fn the_chi_square_tail_matches_its_published_quantiles() {
+    // Upper 5 % and 1 % points of χ² with 1, 10 and 30 degrees of freedom; χ²(2) is
+    // exponential, P = e^{−x/2}.
+    for (x, k, p) in [
+        (3.841459, 1.0, 0.05),
+        (18.307038, 10.0, 0.05),
+        (50.892181, 30.0, 0.01),
+        (6.634897, 1.0, 0.01),
+    ] {
+        assert!(
+            (chi2_upper(x, k) - p).abs() < 1e-6,
+            "χ²({k}) > {x}: {}",
+            chi2_upper(x, k)
+        );
+    }
+    for x in [0.1, 1.0, 7.0, 40.0] {
+        assert!((chi2_upper(x, 2.0) - (-x / 2.0f64).exp()).abs() < 1e-13);
+    }
+}
+
+#[test]
+fn the_given_data_significance_rejects_an_irrelevant_parameter_at_its_stated_rate_and_finds_a_weak_one(
+) {
+    // Kruskal–Wallis across the estimator's classes: about 5 % of 1000 null cases at
+    // 5 % (one test), and a parameter carrying 3 % of the variance found at N = 1000
+    // in more than 80 % of cases (87 % measured; Spearman finds a linear one sooner).
+    let (mut null, mut weak) = (0, 0);
+    let reps = 1000;
+    for seed in 0..reps {
+        let mut r = rng(20_000 + seed);
+        let n = 1000;
+        let x: Vec<f64> = (0..n).map(|_| normal(&mut r)).collect();
+        let e: Vec<f64> = (0..n).map(|_| normal(&mut r)).collect();
+        let params = vec![("x".to_string(), x.clone())];
+        null += usize::from(given_data_significant(
+            &given_data_indices(&params, &e, seed)[0],
+            1,
+        ));
+        let y: Vec<f64> = x.iter().zip(&e).map(|(x, e)| 0.176 * x + e).collect();
+        weak += usize::from(given_data_significant(
+            &given_data_indices(&params, &y, seed)[0],
+            1,
+        ));
+    }
+    let null = null as f64 / reps as f64;
+    assert!(
+        (0.03..=0.07).contains(&null),
+        "rejects {null:.3} of null cases at 5 %"
+    );
+    assert!(
+        weak as f64 / reps as f64 > 0.8,
+        "finds the 3 % parameter in {weak} of {reps}"
+    );
 }

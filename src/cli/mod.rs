@@ -81,15 +81,17 @@ enum Cmd {
     /// any fails, 2 on bad input.
     Check(check::Args),
     /// Per-metric summaries of a dataset (per condition and loop): count, mean, std,
-    /// min, max, percentiles 0.135/2.275/50/97.725/99.865, worst sample ids; and the
-    /// dispersed parameters ranked by Spearman correlation with each margin.
+    /// min, max, percentiles 0.135/2.275/50/97.725/99.865, worst sample ids; what drives
+    /// each margin (variance-based indices with intervals) and each requirement's
+    /// failures (Kolmogorov–Smirnov distances with their significance threshold).
     Summary(summary::Args),
     /// Re-run chosen samples with exactly their draws; writes each sample's margins,
     /// modes and full open-loop responses as Parquet, for debugging a failure.
     Rerun(rerun::Args),
     /// A self-contained HTML report (inline SVG) of a dataset: acceptance table,
     /// margin histograms with limits and tolerance bounds, Nichols charts with the
-    /// exclusion zones, time-history envelopes, sensitivity rankings.
+    /// exclusion zones, time-history envelopes, what drives each requirement and its
+    /// failures.
     Report(report::Args),
     /// A dataset's state for the operator: identity, chunks present/missing per table,
     /// sample statuses, live writers, rate and ETA; exit 0 complete, 1 incomplete, 2

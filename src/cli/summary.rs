@@ -1,6 +1,6 @@
 //! `flexmc summary`: per-metric summaries of a dataset (per condition and loop): count,
-//! mean, std, min, max, percentiles 0.135/2.275/50/97.725/99.865, worst sample ids; and
-//! the dispersed parameters ranked by Spearman correlation with each margin.
+//! mean, std, min, max, percentiles 0.135/2.275/50/97.725/99.865, worst sample ids; what
+//! drives each margin and each requirement's failures (docs/sensitivity.md).
 
 use std::path::PathBuf;
 

@@ -22,6 +22,7 @@ use pyo3::prelude::*;
 use crate::dataset::table::Table;
 use crate::model::vehicle;
 
+mod stats;
 mod tune;
 
 create_exception!(
@@ -650,25 +651,6 @@ fn rerun(
     Ok(out)
 }
 
-/// The `flexmc summary` report of a dataset as text.
-#[pyfunction]
-#[pyo3(signature = (dataset, metrics=None, top=5, allow_incomplete=false))]
-fn summary(
-    py: Python<'_>,
-    dataset: PathBuf,
-    metrics: Option<Vec<String>>,
-    top: usize,
-    allow_incomplete: bool,
-) -> PyResult<String> {
-    py.detach(|| {
-        let ds =
-            crate::dataset::integrity::Dataset::open(&dataset, allow_incomplete).map_err(err)?;
-        let want = metrics.unwrap_or_default();
-        let r = crate::stats::check::summary_report(&ds, &want, top).map_err(err)?;
-        Ok(r.to_string())
-    })
-}
-
 /// Margins of a loop from elsewhere (a python-control system, say) as a state space:
 /// the margins, crossings, skewed-disk and response tables of `flexmc loop-margins`.
 #[pyfunction]
@@ -743,7 +725,9 @@ fn flexmc_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Study>()?;
     m.add_function(wrap_pyfunction!(read_table, m)?)?;
     m.add_function(wrap_pyfunction!(check, m)?)?;
-    m.add_function(wrap_pyfunction!(summary, m)?)?;
+    m.add_function(wrap_pyfunction!(stats::summary, m)?)?;
+    m.add_function(wrap_pyfunction!(stats::sensitivity, m)?)?;
+    m.add_function(wrap_pyfunction!(stats::failure_drivers, m)?)?;
     m.add_function(wrap_pyfunction!(rerun, m)?)?;
     m.add_function(wrap_pyfunction!(loop_margins, m)?)?;
     m.add_function(wrap_pyfunction!(tune::tune, m)?)?;

@@ -2,7 +2,7 @@
 //! files) for a dataset — the acceptance table, a histogram per requirement with its
 //! limit and tolerance bound, Nichols charts per condition and loop with the sampled
 //! open-loop responses and the requirement exclusion zones, time-history envelopes,
-//! and each requirement's sensitivity ranking.
+//! and what drives each requirement's metric and its failures (`drivers`).
 //!
 //! The open-loop responses are not stored in datasets (2,000+ points per loop and
 //! sample); the report re-runs the chosen samples from their recorded draws, which
@@ -27,6 +27,7 @@ mod tuning;
 #[allow(unused_imports)]
 use nichols::nichols;
 
+mod drivers;
 mod flight;
 
 #[derive(Debug, thiserror::Error)]
@@ -175,73 +176,6 @@ fn slug(s: &str) -> String {
             }
         })
         .collect()
-}
-
-fn sensitivity_chart(
-    v: &Verdict,
-    params: &[(String, BTreeMap<u64, f64>)],
-    top: usize,
-) -> Option<(String, String)> {
-    if v.samples.len() < 3 || params.is_empty() {
-        return None;
-    }
-    let y: Vec<f64> = v.samples.iter().map(|s| s.1).collect();
-    let cols: Vec<(String, Vec<f64>)> = params
-        .iter()
-        .map(|(n, m)| {
-            (
-                n.clone(),
-                v.samples
-                    .iter()
-                    .map(|(id, _)| m.get(id).copied().unwrap_or(f64::NAN))
-                    .collect(),
-            )
-        })
-        .collect();
-    let ranked: Vec<(String, f64)> = crate::stats::sensitivity(&cols, &y)
-        .into_iter()
-        .map(|(n, r)| (n, r.rho))
-        .filter(|(_, r)| r.is_finite())
-        .take(top)
-        .collect();
-    if ranked.is_empty() {
-        return None;
-    }
-    let k = ranked.len() as f64;
-    let mut c = Chart::new(
-        &format!("{}: sensitivity of {}", v.name, v.metric),
-        "Spearman rank correlation with the margin",
-        "parameter (most influential on top)",
-        (-1.0, 1.0),
-        (0.0, k),
-    );
-    c.hide_y_ticks();
-    for (i, (name, rho)) in ranked.iter().enumerate() {
-        let yc = k - i as f64 - 0.5;
-        let color = if *rho >= 0.0 { "#4a8" } else { "#c64" };
-        c.rect(
-            (rho.min(0.0), rho.max(0.0)),
-            (yc - 0.35, yc + 0.35),
-            "bar",
-            &format!("fill:{color}"),
-        );
-        let tx = if *rho >= 0.0 { c.px(-0.98) } else { c.px(0.02) };
-        let _ = writeln!(
-            c.body,
-            r#"<text class="category" x="{tx:.1}" y="{:.1}" font-size="11">{} ({rho:+.3})</text>"#,
-            c.py(yc) + 4.0,
-            esc(name)
-        );
-    }
-    let caption = format!(
-        "{}: the dispersed parameters ranked by |Spearman ρ| with each sample's worst {} \
-         (top {} of {}).",
-        v.name,
-        v.metric,
-        ranked.len(),
-        params.len()
-    );
-    Some((c.finish(&format!("sens-{}", slug(&v.name))), caption))
 }
 
 struct Envelope {
@@ -556,7 +490,14 @@ flexmc {ver}.</p>"#,
     }
 
     if !verdicts.is_empty() {
-        sensitivity_section(&mut html, &mut summary, dataset, &verdicts, progress)?;
+        drivers::section(
+            &mut html,
+            &mut summary,
+            dataset,
+            &study,
+            &verdicts,
+            progress,
+        )?;
     }
     html.push_str("</body>\n</html>\n");
     Ok((html, summary))
@@ -675,25 +616,6 @@ fn nichols_section(
             s,
             &cap,
         );
-    }
-    Ok(())
-}
-
-/// A sensitivity ranking per requirement.
-fn sensitivity_section(
-    html: &mut String,
-    summary: &mut ReportSummary,
-    dataset: &Dataset,
-    verdicts: &[Verdict],
-    progress: &mut dyn FnMut(&str),
-) -> Result<(), ReportError> {
-    progress("sensitivity");
-    let params = crate::stats::check::parameters(dataset)?;
-    html.push_str("<h2>Sensitivity</h2>\n");
-    for v in verdicts {
-        if let Some((s, cap)) = sensitivity_chart(v, &params, 8) {
-            figure(html, summary, &format!("sens-{}", slug(&v.name)), s, &cap);
-        }
     }
     Ok(())
 }

@@ -120,4 +120,8 @@ pub enum Scheme {
     /// Owen-scrambled Sobol' points (quasi-random: every dimension and every pair
     /// stratified at once; `replicates` independent scrambles for an error estimate).
     Sobol,
+    /// A Saltelli design for Sobol' sensitivity indices: base rows of two independent
+    /// draws A and B, each followed by A with one dimension taken from B, so the
+    /// samples come in blocks of d + 2 (`samples` a multiple of it).
+    Saltelli,
 }

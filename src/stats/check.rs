@@ -11,8 +11,13 @@ use crate::dataset::integrity::Dataset;
 use crate::dataset::manifest::Manifest;
 use crate::study::definition::{Requirement, StudyFile};
 
+mod drivers;
 mod metrics;
 mod summary;
+pub use drivers::{
+    aligned, drivers_of, drivers_table, failure_drivers_report, sensitivity_of, sensitivity_table,
+    Sensitivity,
+};
 pub use metrics::{
     higher_is_worse, margin_metrics, margin_metrics_of, parameters, parameters_of, MetricData,
 };

@@ -5,7 +5,8 @@
 //!   between-class share of the variance, adjusted for the classes' own degrees of
 //!   freedom so an irrelevant parameter scores 0 on average);
 //! - first-order and total Sobol' indices from a `saltelli` study (Saltelli 2010's
-//!   first-order and Jansen's total estimator on the A, B and A_B^j rows);
+//!   first-order estimator, on outputs about their mean, and Jansen's total estimator
+//!   on the A, B and A_B^j rows);
 //! - a failure-driver ranking: the two-sample Kolmogorov–Smirnov distance between a
 //!   parameter's values in failed and in passed samples, with the critical distance
 //!   for the sample sizes at hand (Bonferroni over the parameters);
@@ -146,8 +147,105 @@ pub struct GivenData {
     pub first: Estimate,
     /// Spearman's ρ with the metric.
     pub rho: f64,
+    /// The Kruskal–Wallis p-value of the metric's ranks across the estimator's classes
+    /// (whether the conditional mean varies at all: distribution-free, not corrected
+    /// for the number of parameters).
+    pub p_value: f64,
     /// Pairs used.
     pub pairs: usize,
+}
+
+/// The Kruskal–Wallis test of y's ranks across the equal-count classes of x (the
+/// estimator's classes), with the ties correction: H against χ²(M − 1).
+fn kruskal_wallis(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len();
+    if n < 8 {
+        return 1.0;
+    }
+    let mut idx: Vec<usize> = (0..n).collect();
+    idx.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
+    let m = ((n as f64).sqrt().ceil() as usize).clamp(2, 200);
+    let r = super::ranks(y);
+    let nf = n as f64;
+    let mut h = 0.0;
+    for c in 0..m {
+        let class = &idx[c * n / m..(c + 1) * n / m];
+        let mean = class.iter().map(|&i| r[i]).sum::<f64>() / class.len() as f64;
+        h += class.len() as f64 * (mean - (nf + 1.0) / 2.0).powi(2);
+    }
+    h *= 12.0 / (nf * (nf + 1.0));
+    // Ties: divide by 1 − Σ(t³ − t)/(n³ − n) over the groups of tied y.
+    let mut sorted = y.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let mut ties = 0.0;
+    let mut i = 0;
+    while i < n {
+        let mut j = i;
+        while j + 1 < n && sorted[j + 1] == sorted[i] {
+            j += 1;
+        }
+        let t = (j - i + 1) as f64;
+        ties += t * t * t - t;
+        i = j + 1;
+    }
+    let corr = 1.0 - ties / (nf * nf * nf - nf);
+    if corr <= 0.0 {
+        return 1.0;
+    }
+    chi2_upper(h / corr, (m - 1) as f64)
+}
+
+/// P(χ²_k > x): the regularized upper incomplete gamma Q(k/2, x/2), by its series
+/// below a + 1 and its continued fraction above (Lentz).
+pub fn chi2_upper(x: f64, k: f64) -> f64 {
+    let (a, x) = (k / 2.0, x / 2.0);
+    if x <= 0.0 {
+        return 1.0;
+    }
+    let front = (-x + a * x.ln() - libm::lgamma(a)).exp();
+    if x < a + 1.0 {
+        let (mut ap, mut del) = (a, 1.0 / a);
+        let mut sum = del;
+        for _ in 0..10_000 {
+            ap += 1.0;
+            del *= x / ap;
+            sum += del;
+            if del.abs() < sum.abs() * 1e-16 {
+                break;
+            }
+        }
+        return (1.0 - sum * front).clamp(0.0, 1.0);
+    }
+    let tiny = 1e-300;
+    let mut b = x + 1.0 - a;
+    let mut c = 1.0 / tiny;
+    let mut d = 1.0 / b;
+    let mut h = d;
+    for i in 1..10_000 {
+        let an = -(i as f64) * (i as f64 - a);
+        b += 2.0;
+        d = an * d + b;
+        if d.abs() < tiny {
+            d = tiny;
+        }
+        c = b + an / c;
+        if c.abs() < tiny {
+            c = tiny;
+        }
+        d = 1.0 / d;
+        let del = d * c;
+        h *= del;
+        if (del - 1.0).abs() < 1e-16 {
+            break;
+        }
+    }
+    (front * h).clamp(0.0, 1.0)
+}
+
+/// Whether a given-data index is significant at the family-wise [`ALPHA`] over
+/// `tests` parameters: its Kruskal–Wallis p-value below ALPHA / tests.
+pub fn given_data_significant(g: &GivenData, tests: usize) -> bool {
+    g.p_value < ALPHA / tests.max(1) as f64
 }
 
 /// Every parameter's given-data first-order index of `metric`, largest first (a
@@ -173,6 +271,7 @@ pub fn given_data_indices(
                 name: name.clone(),
                 first,
                 rho: super::spearman(&xs, &ys).rho,
+                p_value: kruskal_wallis(&xs, &ys),
                 pairs: xs.len(),
             })
         })
@@ -238,7 +337,13 @@ fn saltelli_stat(s: &SaltelliRows, j: usize, rows: Option<&[usize]>, total: bool
     let num = if total {
         rows.iter().map(|&r| (s.a[r] - ab[r]).powi(2)).sum::<f64>() / (2.0 * n)
     } else {
-        rows.iter().map(|&r| s.b[r] * (ab[r] - s.a[r])).sum::<f64>() / n
+        // f(B) about the mean: the same expectation (E f(A_B^j) = E f(A)), without
+        // the variance a large mean multiplies in (a 32° phase margin that varies by
+        // half a degree).
+        rows.iter()
+            .map(|&r| (s.b[r] - mean) * (ab[r] - s.a[r]))
+            .sum::<f64>()
+            / n
     };
     Some(num / var)
 }

@@ -407,6 +407,10 @@ impl Sampler {
                 strata.push(Permutation::new(n_samples, key));
             }
         }
+        if scheme == Scheme::Saltelli {
+            saltelli_design(dims.len(), !groups.is_empty(), n_samples)
+                .map_err(|(field, reason)| e(field.into(), reason))?;
+        }
         let sobol = match scheme {
             Scheme::Sobol => Some((
                 sobol_points(dims.len(), seed).map_err(|r| e("scheme".into(), r))?,
@@ -453,16 +457,55 @@ impl Sampler {
                 .map(|k| points.uniform(n, k, r))
                 .collect();
         }
+        if self.scheme == Scheme::Saltelli {
+            return self.saltelli_uniforms(sample_id);
+        }
         let mut rng = sample_rng(self.seed, sample_id);
         let raw: Vec<f64> = self.dims.iter().map(|_| open_unit(&mut rng)).collect();
         match self.scheme {
-            Scheme::Random | Scheme::Sobol => raw,
+            Scheme::Random | Scheme::Sobol | Scheme::Saltelli => raw,
             Scheme::LatinHypercube => {
                 let n = self.n_samples as f64;
                 raw.iter()
                     .enumerate()
                     .map(|(k, v)| (self.strata[k].at(sample_id - 1) as f64 + v) / n)
                     .collect()
+            }
+        }
+    }
+
+    /// A Saltelli sample's place in its design: (base row from 0, kind), kind 0 for
+    /// A, 1 for B and 2 + j for A with dimension j from B. `None` for other schemes
+    /// and the nominal.
+    pub fn saltelli_place(&self, sample_id: u64) -> Option<(u64, usize)> {
+        if self.scheme != Scheme::Saltelli || sample_id == 0 {
+            return None;
+        }
+        let block = self.dims.len() as u64 + 2;
+        Some(((sample_id - 1) / block, ((sample_id - 1) % block) as usize))
+    }
+
+    /// The uniforms of a Saltelli sample: rows A and B from their own streams keyed
+    /// by the base row, so every sample is the same whatever thread or shard draws it.
+    fn saltelli_uniforms(&self, sample_id: u64) -> Vec<f64> {
+        let Some((row, kind)) = self.saltelli_place(sample_id) else {
+            return Vec::new();
+        };
+        let stream = |salt: u64| {
+            let mut rng = sample_rng(splitmix(self.seed ^ salt), row + 1);
+            self.dims
+                .iter()
+                .map(|_| open_unit(&mut rng))
+                .collect::<Vec<f64>>()
+        };
+        let (a, b) = (stream(0x5A17_E111_A000_0001), stream(0x5A17_E111_B000_0002));
+        match kind {
+            0 => a,
+            1 => b,
+            k => {
+                let mut x = a;
+                x[k - 2] = b[k - 2];
+                x
             }
         }
     }
@@ -616,6 +659,34 @@ impl Sampler {
             })
             .collect()
     }
+}
+
+/// Whether a Saltelli design of `dims` dimensions can be run as `samples` samples:
+/// whole blocks of d + 2, and independent dispersions (else the field and reason).
+fn saltelli_design(
+    dims: usize,
+    correlated: bool,
+    n_samples: u64,
+) -> Result<(), (&'static str, String)> {
+    let block = dims as u64 + 2;
+    if correlated {
+        return Err((
+            "correlations",
+            "scheme = \"saltelli\" needs independent dispersions: with correlated ones a single dispersion's Sobol' index is not defined (the given-data first-order indices of `flexmc summary` work on any random study)".into(),
+        ));
+    }
+    if !n_samples.is_multiple_of(block) {
+        let below = n_samples / block * block;
+        return Err((
+            "samples",
+            format!(
+                "scheme = \"saltelli\" with {dims} dispersed dimensions runs blocks of d + 2 = {block} samples (A, B and A with each dimension from B): {n_samples} is not a multiple; take {} or {}",
+                below.max(block),
+                below + block
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// The scrambled Sobol' points of a sampler with `dims` dimensions and master `seed`.

@@ -66,6 +66,15 @@ def test_margins_study_report():
     for s in sens:
         assert_framed(s)
         assert 1 <= len(classes(s, "category")) <= 8
+        assert len(classes(s, "interval")) == len(classes(s, "category"))  # one whisker per bar
+    # The stability requirement fails in some of the 40 samples: its failure drivers
+    # with the significance threshold drawn.
+    drivers = svgs(root, "drivers-")
+    assert [d.get("id") for d in drivers] == ["drivers-closed-loop-stable"]
+    for d in drivers:
+        assert_framed(d)
+        assert len(classes(d, "threshold")) == 1
+        assert 1 <= len(classes(d, "category")) <= 8
 
 
 def test_time_history_study_report_and_curve_limit():

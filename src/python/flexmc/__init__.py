@@ -369,6 +369,21 @@ class Dataset:
         """The ``flexmc summary`` report as text."""
         return _flexmc.summary(str(self.path), None if metrics is None else list(metrics), top, self.allow_incomplete)
 
+    def sensitivity(self, metrics: Optional[Sequence[str]] = None) -> pa.Table:
+        """What drives each metric (``flexmc summary``'s sensitivity), one row per
+        condition, loop, metric and parameter: ``method`` is ``given_data``
+        (first-order share of the variance, ``first`` with its 90 % bootstrap interval
+        ``first_lo``/``first_hi``, and Spearman's ``rho``) or ``saltelli`` (a Saltelli
+        study: ``first`` and ``total`` Sobol' indices with their intervals)."""
+        return _table(_flexmc.sensitivity(str(self.path), None if metrics is None else list(metrics), self.allow_incomplete))
+
+    def failure_drivers(self, study: Optional[PathLike] = None) -> pa.Table:
+        """Each requirement's failure drivers: per parameter the two-sample
+        Kolmogorov-Smirnov ``distance`` between its failed and passed samples, its
+        ``p_value``, the Bonferroni ``threshold`` at 5 % and whether it is
+        ``significant``, with the group sizes and medians."""
+        return _table(_flexmc.failure_drivers(str(self.path), None if study is None else str(study), self.allow_incomplete))
+
     def __repr__(self) -> str:
         return f"Dataset({str(self.path)!r})"
 

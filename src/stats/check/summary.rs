@@ -1,7 +1,10 @@
-//! `flexmc summary`: distributions and worst samples of each margin, with the
-//! parameters ranked by their correlation with it.
+//! `flexmc summary`: distributions and worst samples of each margin, the parameters
+//! that drive each (variance-based indices with intervals, significant correlations
+//! only), and each requirement's failure drivers.
 
+use super::drivers::{failure_drivers_report, sensitivity_of, Sensitivity};
 use super::{higher_is_worse, margin_metrics, parameters, CheckError, Dataset};
+use crate::stats::sensitivity::{given_data_significant, FailureDrivers, ALPHA, CONFIDENCE};
 
 /// One metric's summary in a dataset: condition, loop, metric and its statistics.
 #[derive(Debug, Clone)]
@@ -14,8 +17,8 @@ pub struct MetricSummary {
     pub metric: String,
     /// Count, mean, std, min, max, percentiles and worst sample ids.
     pub summary: crate::stats::Summary,
-    /// Dispersed parameters ranked by |Spearman ρ| with the metric, strongest first.
-    pub sensitivity: Vec<(String, crate::stats::RankCorrelation)>,
+    /// What drives the metric: variance-based indices of each dispersed parameter.
+    pub sensitivity: Sensitivity,
     /// For a flight condition: the flight time of the worst sample's worst value.
     pub worst_t_s: Option<f64>,
     /// A Sobol' study with replicates: the standard error of the mean from them.
@@ -30,6 +33,17 @@ pub struct SummaryReport {
     pub metrics: Vec<MetricSummary>,
     /// Parameters shown per ranking.
     pub top: usize,
+    /// Dispersed parameters.
+    pub parameters: usize,
+    /// Per requirement of the study with both failed and passed samples: its failure
+    /// drivers.
+    pub drivers: Vec<(String, FailureDrivers)>,
+}
+
+/// The bootstrap seed of a dataset's intervals: its own seed, so a dataset always
+/// shows the same intervals.
+fn bootstrap_seed(dataset: &Dataset) -> u64 {
+    dataset.manifest.seed ^ 0xB007_5712_A9C0_FFEE
 }
 
 /// The summaries of the metrics in `want` of a dataset's margins table, with each
@@ -41,10 +55,10 @@ pub fn summary_report(
     top: usize,
 ) -> Result<SummaryReport, CheckError> {
     let params = parameters(dataset)?;
-    // A Sobol' study's replicates (the dataset keeps the study's text).
-    let replicates =
-        toml::from_str::<crate::schema::study::StudyFile>(&dataset.manifest.study_text)
-            .map_or(1, |s| s.replicates);
+    // The scheme and a Sobol' study's replicates (the dataset keeps the study's text).
+    let (_, study) = super::load(dataset, None)?;
+    let saltelli = study.scheme == crate::schema::dispersion::Scheme::Saltelli;
+    let seed = bootstrap_seed(dataset);
     let mut metrics = Vec::new();
     for m in margin_metrics(dataset)? {
         if !want.contains(&m.metric) {
@@ -58,19 +72,7 @@ pub fn summary_report(
             // are its largest values.
             summary.worst = crate::stats::largest_ids(&m.values, 5);
         }
-        let ids: Vec<u64> = m.values.iter().map(|v| v.0).collect();
         let y: Vec<f64> = m.values.iter().map(|v| v.1).collect();
-        let cols: Vec<(String, Vec<f64>)> = params
-            .iter()
-            .map(|(n, map)| {
-                (
-                    n.clone(),
-                    ids.iter()
-                        .map(|i| map.get(i).copied().unwrap_or(f64::NAN))
-                        .collect(),
-                )
-            })
-            .collect();
         let worst_t_s = (!m.t_s.is_empty())
             .then(|| {
                 let up = higher_is_worse(&m.metric);
@@ -86,15 +88,21 @@ pub fn summary_report(
             .flatten();
         metrics.push(MetricSummary {
             worst_t_s,
-            mean_se: crate::stats::replicate_standard_error(&m.values, replicates),
-            sensitivity: crate::stats::sensitivity(&cols, &y),
+            mean_se: crate::stats::replicate_standard_error(&m.values, study.replicates),
+            sensitivity: sensitivity_of(&params, &m.values, saltelli, seed),
             condition: m.condition,
             loop_name: m.loop_name,
             metric: m.metric,
             summary,
         });
     }
-    Ok(SummaryReport { metrics, top })
+    let drivers = failure_drivers_report(dataset, None)?;
+    Ok(SummaryReport {
+        metrics,
+        top,
+        parameters: params.len(),
+        drivers,
+    })
 }
 
 impl std::fmt::Display for SummaryReport {
@@ -134,26 +142,128 @@ impl std::fmt::Display for SummaryReport {
                 "(flight conditions: one value per sample, its worst over the flight times)"
             )?;
         }
+        self.fmt_sensitivity(f)?;
+        self.fmt_drivers(f)
+    }
+}
+
+impl SummaryReport {
+    fn fmt_sensitivity(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let pct = CONFIDENCE * 100.0;
+        for (k, m) in self.metrics.iter().enumerate() {
+            let head = format!("  {} / {} / {}", m.condition, m.loop_name, m.metric);
+            match &m.sensitivity {
+                Sensitivity::GivenData {
+                    indices,
+                    rho_threshold,
+                } => {
+                    if k == 0 {
+                        write!(
+                            f,
+                            "\nsensitivity (first-order share of the margin's variance from the given data, {pct:.0} % bootstrap interval; \
+                             a parameter is shown when the margin differs across its classes (Kruskal–Wallis) or its Spearman ρ is significant, \
+                             each at {:.0} % over {} parameters (Bonferroni; |ρ| > {rho_threshold:.3}); ρ is shown where significant):",
+                            ALPHA * 100.0,
+                            self.parameters
+                        )?;
+                    }
+                    let shown: Vec<String> = indices
+                        .iter()
+                        .filter(|g| {
+                            given_data_significant(g, self.parameters)
+                                || g.rho.abs() > *rho_threshold
+                        })
+                        .take(self.top)
+                        .map(|g| {
+                            let rho = if g.rho.abs() > *rho_threshold {
+                                format!(" ρ {:+.3}", g.rho)
+                            } else {
+                                String::new()
+                            };
+                            format!(
+                                "{} {:.3} [{:.3}, {:.3}]{rho}",
+                                g.name, g.first.value, g.first.lo, g.first.hi
+                            )
+                        })
+                        .collect();
+                    if shown.is_empty() {
+                        let n = indices.first().map_or(0, |g| g.pairs);
+                        write!(
+                            f,
+                            "\n{head}: no parameter stands out from sampling noise at N = {n}"
+                        )?;
+                    } else {
+                        write!(f, "\n{head}: {}", shown.join(", "))?;
+                    }
+                }
+                Sensitivity::Saltelli {
+                    indices,
+                    rows,
+                    incomplete,
+                } => {
+                    if k == 0 {
+                        write!(
+                            f,
+                            "\nsensitivity (Sobol' indices of the Saltelli design: first-order S and total ST, {pct:.0} % bootstrap intervals over base rows):"
+                        )?;
+                    }
+                    let shown: Vec<String> = indices
+                        .iter()
+                        .take(self.top)
+                        .map(|g| {
+                            format!(
+                                "{} S {:.3} [{:.3}, {:.3}] ST {:.3} [{:.3}, {:.3}]",
+                                g.name,
+                                g.first.value,
+                                g.first.lo,
+                                g.first.hi,
+                                g.total.value,
+                                g.total.lo,
+                                g.total.hi
+                            )
+                        })
+                        .collect();
+                    let left = match incomplete {
+                        0 => String::new(),
+                        k => format!("; {k} incomplete rows left out"),
+                    };
+                    write!(f, "\n{head} ({rows} rows{left}): {}", shown.join(", "))?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn fmt_drivers(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.drivers.is_empty() {
+            return Ok(());
+        }
         write!(
             f,
-            "\nsensitivity (Spearman rank correlation with the margin):"
+            "\n\nfailure drivers (two-sample Kolmogorov–Smirnov distance D between each parameter's values in failed and in passed samples; \
+             * significant at {:.0} % with Bonferroni over {} parameters):",
+            ALPHA * 100.0,
+            self.parameters
         )?;
-        for m in &self.metrics {
-            let shown: Vec<String> = m
-                .sensitivity
+        for (name, d) in &self.drivers {
+            let shown: Vec<String> = d
+                .drivers
                 .iter()
                 .take(self.top)
-                .map(|(n, r)| match r.dropped {
-                    0 => format!("{n} {:+.3}", r.rho),
-                    k => format!("{n} {:+.3} ({k} samples without a value left out)", r.rho),
+                .map(|x| {
+                    let star = if x.distance > d.threshold { "*" } else { "" };
+                    format!(
+                        "{} D {:.3}{star} (median {:.4} failed, {:.4} passed)",
+                        x.name, x.distance, x.failed_median, x.passed_median
+                    )
                 })
                 .collect();
             write!(
                 f,
-                "\n  {} / {} / {}: {}",
-                m.condition,
-                m.loop_name,
-                m.metric,
+                "\n  {name} ({} failed, {} passed; significant above D = {:.3}): {}",
+                d.failed,
+                d.passed,
+                d.threshold,
                 shown.join(", ")
             )?;
         }
