@@ -35,6 +35,7 @@ mod loop_margins;
 mod margins;
 mod modes;
 mod plan;
+mod rare_event;
 mod report;
 mod rerun;
 mod run;
@@ -112,6 +113,9 @@ enum Cmd {
     /// The worst combination of dispersions within a radius (σ) for one requirement,
     /// and its FORM design point (reliability index β, P(fail) ≈ Φ(−β)).
     WorstCase(worst_case::Args),
+    /// The probability that one requirement fails, by subset simulation (levels of
+    /// conditional samples), for probabilities too small for plain Monte Carlo.
+    RareEvent(rare_event::Args),
 }
 
 /// Parses the command line, runs the command, and maps the outcome to the exit code:
@@ -142,6 +146,7 @@ pub fn main() -> std::process::ExitCode {
         Cmd::Linearize(a) => linearize::run(a).map(|_| true),
         Cmd::Tune(a) => tune::run(a),
         Cmd::WorstCase(a) => worst_case::run(a),
+        Cmd::RareEvent(a) => rare_event::run(a),
     };
     match result {
         Ok(true) => std::process::ExitCode::SUCCESS,

@@ -9,9 +9,11 @@
 
 pub mod limit;
 pub mod search;
+pub mod subset;
 
 pub use limit::{StudyLimit, WorstAt};
 pub use search::{design_point, worst_case, DesignPoint, SearchSettings, WorstPoint};
+pub use subset::{subset_simulation, SubsetResult, SubsetSettings};
 
 use crate::study::dispersion::norm_cdf;
 use crate::study::evaluate::SampleResult;

@@ -1,0 +1,144 @@
+//! `flexmc rare-event STUDY`: the probability that one requirement fails, by subset
+//! simulation in the sampler's standard-normal space — for probabilities too small for
+//! the study's plain Monte Carlo (docs/reliability.md#rare-event-probability).
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+
+use flexmc::dataset::table::{Table, Values};
+use flexmc::reliability::{subset_simulation, StudyLimit, SubsetSettings};
+
+/// The arguments of `flexmc rare-event`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The study file.
+    pub study: PathBuf,
+    /// The requirement (default: the study's first).
+    #[arg(long)]
+    pub requirement: Option<String>,
+    /// Points per level N.
+    #[arg(long, default_value_t = 1000)]
+    pub per_level: usize,
+    /// Conditional probability of each intermediate level.
+    #[arg(long, default_value_t = 0.1)]
+    pub p0: f64,
+    /// Most levels after the first.
+    #[arg(long, default_value_t = 12)]
+    pub max_levels: usize,
+    /// Seed of every draw.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Write every level's points (level, g, σ coordinates and draws) to this Parquet file.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Worker threads (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+pub fn run(args: Args) -> Result<bool> {
+    let study = flexmc::Study::load(&args.study)?;
+    let limit = StudyLimit::new(&study, args.requirement.as_deref())?;
+    let settings = SubsetSettings {
+        per_level: args.per_level,
+        p0: args.p0,
+        max_levels: args.max_levels,
+        seed: args.seed,
+        ..Default::default()
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()?;
+    let t0 = std::time::Instant::now();
+    let r = pool.install(|| subset_simulation(limit.dims(), |x| limit.g(x), &settings))?;
+    let secs = t0.elapsed().as_secs_f64();
+    let req = &limit.requirement;
+    out!(
+        "P(fail) of '{}' ({} {} {}) in {}: {}{:.4e}, CoV {:.3}, {:.0} % interval [{:.4e}, {:.4e}]{}",
+        req.name,
+        req.metric,
+        req.comparator,
+        req.limit,
+        study.path,
+        if r.reached { "" } else { "below " },
+        r.probability,
+        r.cov,
+        settings.confidence * 100.0,
+        r.interval.0,
+        r.interval.1,
+        if r.reached {
+            ""
+        } else {
+            " (no point failed within --max-levels levels: an upper bound, from the last level's slack quantile)"
+        }
+    );
+    out!(
+        "subset simulation: {} levels of {} points (p0 = {}), {} evaluations in {secs:.1} s; plain Monte Carlo needs about {:.0} samples for the same CoV",
+        r.levels.len(),
+        settings.per_level,
+        settings.p0,
+        r.evaluations,
+        (1.0 - r.probability) / (r.probability * r.cov * r.cov)
+    );
+    out!(
+        "{:>5} {:>14} {:>14} {:>12} {:>8} {:>10}",
+        "level",
+        "given slack <=",
+        "next slack <=",
+        "P(level)",
+        "CoV",
+        "accepted"
+    );
+    for (i, l) in r.levels.iter().enumerate() {
+        out!(
+            "{i:>5} {:>14.6} {:>14.6} {:>12.4e} {:>8.3} {:>10.3}",
+            l.conditioned_on,
+            l.threshold,
+            l.probability,
+            l.cov2.sqrt(),
+            l.acceptance
+        );
+    }
+    if let Some(path) = &args.out {
+        let mut t = Table::new();
+        t.col(
+            "level",
+            "",
+            Values::U64(r.points.iter().map(|p| p.level as u64).collect()),
+        )
+        .col(
+            "slack",
+            "",
+            Values::F64(
+                r.points
+                    .iter()
+                    .map(|p| p.g.is_finite().then_some(p.g))
+                    .collect(),
+            ),
+        );
+        let draws: Vec<Vec<f64>> = r
+            .points
+            .iter()
+            .map(|p| limit.sampler().draws_from_normals(&p.xi))
+            .collect();
+        for (k, name) in limit.names().iter().enumerate() {
+            t.col(
+                &format!("{name}#sigma"),
+                "1",
+                Values::F64(r.points.iter().map(|p| Some(p.xi[k])).collect()),
+            );
+            t.col(
+                &format!("{name}#draw"),
+                "",
+                Values::F64(draws.iter().map(|d| Some(d[k])).collect()),
+            );
+        }
+        t.meta("requirement", req.name.clone())
+            .meta("probability", r.probability.to_string())
+            .meta("cov", r.cov.to_string());
+        t.write(path)?;
+        out!("points of every level -> {}", path.display());
+    }
+    Ok(true)
+}
