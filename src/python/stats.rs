@@ -48,7 +48,7 @@ pub(super) fn sensitivity(
         let groups: Vec<_> = r
             .metrics
             .into_iter()
-            .map(|m| (m.condition, m.loop_name, m.metric, m.sensitivity))
+            .map(|m| (m.condition, m.loop_name, m.metric, None, m.sensitivity))
             .collect();
         Ok::<_, PyErr>(crate::stats::check::sensitivity_table(&groups))
     })?;
@@ -70,6 +70,37 @@ pub(super) fn failure_drivers(
             crate::dataset::integrity::Dataset::open(&dataset, allow_incomplete).map_err(err)?;
         let d = crate::stats::check::failure_drivers_report(&ds, study.as_deref()).map_err(err)?;
         Ok::<_, PyErr>(crate::stats::check::drivers_table(&d))
+    })?;
+    batch(py, &t)
+}
+
+/// The sensitivity of one loop's metric at every flight time of a flight dataset, as
+/// a table with a `t_s` column.
+#[pyfunction]
+#[pyo3(signature = (dataset, loop_name, metric, condition=None, allow_incomplete=false))]
+pub(super) fn sensitivity_over_time(
+    py: Python<'_>,
+    dataset: PathBuf,
+    loop_name: String,
+    metric: String,
+    condition: Option<String>,
+    allow_incomplete: bool,
+) -> PyResult<Py<PyAny>> {
+    let t = py.detach(|| {
+        let ds =
+            crate::dataset::integrity::Dataset::open(&dataset, allow_incomplete).map_err(err)?;
+        let per = crate::stats::check::sensitivity_over_time(
+            &ds,
+            condition.as_deref(),
+            &loop_name,
+            &metric,
+        )
+        .map_err(err)?;
+        let groups: Vec<_> = per
+            .into_iter()
+            .map(|(c, t, s)| (c, loop_name.clone(), metric.clone(), Some(t), s))
+            .collect();
+        Ok::<_, PyErr>(crate::stats::check::sensitivity_table(&groups))
     })?;
     batch(py, &t)
 }

@@ -15,8 +15,8 @@ mod drivers;
 mod metrics;
 mod summary;
 pub use drivers::{
-    aligned, drivers_of, drivers_table, failure_drivers_report, sensitivity_of, sensitivity_table,
-    Sensitivity,
+    aligned, drivers_of, drivers_table, failure_drivers_report, sensitivity_of,
+    sensitivity_over_time, sensitivity_table, Sensitivity,
 };
 pub use metrics::{
     higher_is_worse, margin_metrics, margin_metrics_of, parameters, parameters_of, MetricData,

@@ -64,3 +64,33 @@ def test_sensitivity_table_has_every_parameter_and_scipys_spearman():
         for _, row in g.iterrows():
             rho = stats.spearmanr(samples.loc[m.index, row.parameter], m).statistic
             assert abs(row.rho - rho) < 1e-12, (lp, row.parameter)
+
+
+def test_sensitivity_over_flight_time_has_each_times_spearman():
+    """A flight study's sensitivity at each flight time: the ascent at five times,
+    every parameter at each, and Spearman's rho per time equal to scipy's on the
+    margins rows of that time."""
+    d = tempfile.mkdtemp()
+    text = open("dispersions/heavy-lift-ascent.toml").read()
+    flight = os.path.abspath("dispersions/vehicles/heavy-lift-ascent/flight.toml")
+    text = text.replace('flight = "vehicles/heavy-lift-ascent/flight.toml"', f'flight = "{flight}"')
+    text = text.replace('times_s = "0:1:160"', 'times_s = "0:40:160"')
+    study = os.path.join(d, "ascent.toml")
+    open(study, "w").write(text)
+    out = os.path.join(d, "ds")
+    subprocess.run([BIN, "run", study, "--samples", "12", "--out", out], check=True, capture_output=True)
+    ds = flexmc.open_dataset(out)
+    t = ds.sensitivity_over_time("pitch", "pm_deg").to_pandas()
+    samples = ds.samples().to_pandas().set_index("sample_id")
+    params = [c for c in samples.columns if samples[c].dtype == np.float64]
+    margins = ds.margins().to_pandas()
+    assert sorted(t.t_s.unique()) == [0.0, 40.0, 80.0, 120.0, 160.0]
+    for ts, g in t.groupby("t_s"):
+        assert sorted(g.parameter) == sorted(params)
+        m = margins[(margins.loop == "pitch") & (margins.sample_id > 0) & (margins.t_s == ts)].set_index("sample_id").pm_deg
+        for _, row in g.iterrows():
+            x = samples.loc[m.index, row.parameter]
+            if x.nunique() < 2:
+                continue
+            rho = stats.spearmanr(x, m).statistic
+            assert abs(row.rho - rho) < 1e-12, (ts, row.parameter)

@@ -377,6 +377,12 @@ class Dataset:
         study: ``first`` and ``total`` Sobol' indices with their intervals)."""
         return _table(_flexmc.sensitivity(str(self.path), None if metrics is None else list(metrics), self.allow_incomplete))
 
+    def sensitivity_over_time(self, loop: str, metric: str, condition: Optional[str] = None) -> pa.Table:
+        """The sensitivity of one loop's metric at every flight time of a flight
+        dataset (the columns of ``sensitivity()``, ``t_s`` set), each time with its
+        bootstrap intervals."""
+        return _table(_flexmc.sensitivity_over_time(str(self.path), loop, metric, condition, self.allow_incomplete))
+
     def failure_drivers(self, study: Optional[PathLike] = None) -> pa.Table:
         """Each requirement's failure drivers: per parameter the two-sample
         Kolmogorov-Smirnov ``distance`` between its failed and passed samples, its

@@ -3,12 +3,15 @@
 //! and the Kolmogorov–Smirnov failure drivers of each requirement, as `summary`, the
 //! report and Python show them.
 
-use super::{check, load, parameters, BTreeMap, CheckError, Dataset, Verdict};
+use super::{
+    check, col_f64, col_str, col_u64, load, parameters, BTreeMap, CheckError, Dataset, Verdict,
+};
 use crate::dataset::table::{Table, Values};
 use crate::stats::sensitivity::{
     failure_drivers, given_data_indices, saltelli_indices, spearman_threshold, FailureDrivers,
     GivenData, SaltelliRows, SobolIndex,
 };
+use rayon::prelude::*;
 
 /// The sensitivity of one metric to the dispersed parameters.
 #[derive(Debug, Clone)]
@@ -130,14 +133,67 @@ pub fn failure_drivers_report(
         .collect())
 }
 
+/// The sensitivity of one loop's metric at every flight time of a flight dataset
+/// (condition `condition`, or every condition with flight times), in time order: each
+/// time's values across the samples, with their bootstrap intervals (times in
+/// parallel). Empty for a dataset without flight times.
+pub fn sensitivity_over_time(
+    dataset: &Dataset,
+    condition: Option<&str>,
+    loop_name: &str,
+    metric: &str,
+) -> Result<Vec<(String, f64, Sensitivity)>, CheckError> {
+    let (_, study) = load(dataset, None)?;
+    let saltelli = study.scheme == crate::schema::dispersion::Scheme::Saltelli;
+    let params = parameters(dataset)?;
+    // (condition, t_s bits) → (sample id, value); t_s ≥ 0, so its bits order as it.
+    let mut at: BTreeMap<(String, u64), Vec<(u64, f64)>> = BTreeMap::new();
+    for f in dataset.part_files("margins") {
+        for b in crate::schema::table::read_parquet(&f)? {
+            if b.schema().index_of("t_s").is_err() {
+                return Ok(Vec::new());
+            }
+            let (ids, conds, loops) = (
+                col_u64(&b, "sample_id")?,
+                col_str(&b, "condition")?,
+                col_str(&b, "loop")?,
+            );
+            let (t, v) = (col_f64(&b, "t_s")?, col_f64(&b, metric)?);
+            for i in 0..ids.len() {
+                let keep =
+                    ids[i] > 0 && loops[i] == loop_name && condition.is_none_or(|c| c == conds[i]);
+                if let (true, Some(t), Some(v)) = (keep, t[i], v[i]) {
+                    at.entry((conds[i].clone(), t.to_bits()))
+                        .or_default()
+                        .push((ids[i], v));
+                }
+            }
+        }
+    }
+    let seed = dataset.manifest.seed ^ 0xB007_5712_A9C0_FFEE;
+    Ok(at
+        .into_par_iter()
+        .map(|((c, t), mut values)| {
+            values.sort_by_key(|v| v.0);
+            (
+                c,
+                f64::from_bits(t),
+                sensitivity_of(&params, &values, saltelli, seed),
+            )
+        })
+        .collect())
+}
+
 /// One row per (metric group, parameter) of the sensitivity of each summarized metric:
-/// condition, loop, metric, method, parameter, first (with lo/hi), total (with lo/hi;
+/// condition, loop, metric, t_s (the flight time, or null for the per-sample value),
+/// method, parameter, first (with lo/hi), total (with lo/hi;
 /// null for given data), rho and p_value (Kruskal–Wallis across the classes; both
 /// null for Saltelli).
-pub fn sensitivity_table(groups: &[(String, String, String, Sensitivity)]) -> Table {
+pub fn sensitivity_table(groups: &[(String, String, String, Option<f64>, Sensitivity)]) -> Table {
     let mut c: [Vec<String>; 5] = Default::default();
     let mut f: [Vec<Option<f64>>; 8] = Default::default();
-    for (cond, lp, metric, s) in groups {
+    let mut times = Vec::new();
+    for (cond, lp, metric, t_s, s) in groups {
         let mut push = |method: &str, name: &str, vals: [Option<f64>; 8]| {
             for (col, v) in c.iter_mut().zip([cond, lp, metric, method, name]) {
                 col.push(v.to_string());
@@ -145,6 +201,7 @@ pub fn sensitivity_table(groups: &[(String, String, String, Sensitivity)]) -> Ta
             for (col, v) in f.iter_mut().zip(vals) {
                 col.push(v);
             }
+            times.push(*t_s);
         };
         match s {
             Sensitivity::GivenData { indices, .. } => {
@@ -192,6 +249,7 @@ pub fn sensitivity_table(groups: &[(String, String, String, Sensitivity)]) -> Ta
     t.col("condition", "", Values::Str(cond))
         .col("loop", "", Values::Str(lp))
         .col("metric", "", Values::Str(metric))
+        .col("t_s", "s", Values::F64(times))
         .col("method", "", Values::Str(method))
         .col("parameter", "", Values::Str(name));
     for (n, v) in [
