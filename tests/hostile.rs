@@ -227,6 +227,64 @@ fn every_class_of_bad_input_is_refused_with_its_field_named_or_bounded() {
         refused("sizes", &args.join(" "), &o, field, Some(&out));
         n += 1;
     }
+    // Sampling schemes: a Saltelli design of correlated dispersions, or off its
+    // blocks of d + 2; Sobol' replicates of zero.
+    for (from, to, field) in [
+        (
+            "scheme = \"latin_hypercube\"",
+            "scheme = \"saltelli\"",
+            "correlations",
+        ),
+        (
+            "scheme = \"latin_hypercube\"",
+            "scheme = \"sobol\"\nreplicates = 0",
+            "replicates",
+        ),
+    ] {
+        let s = study_with(&d, &format!("scheme-{n}"), &v, from, to);
+        let out = d.join(format!("ds-scheme-{n}"));
+        let o = flexmc(&["run", s.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        refused("sizes", to, &o, field, Some(&out));
+        n += 1;
+    }
+    let text = std::fs::read_to_string(STUDY).unwrap();
+    let independent: String = text
+        .lines()
+        .filter(|l| {
+            !l.starts_with("group")
+                && !l.starts_with("matrix")
+                && !l.starts_with("[[correlations]]")
+        })
+        .map(|l| format!("{l}\n"))
+        .collect::<String>()
+        .replace("scheme = \"latin_hypercube\"", "scheme = \"saltelli\"")
+        .replace(
+            "vehicle = \"vehicles/greensite-maxq.toml\"",
+            &format!("vehicle = {:?}", v.display().to_string()),
+        );
+    let s = d.join("saltelli-study.toml");
+    std::fs::write(&s, independent).unwrap();
+    let out = d.join("ds-saltelli");
+    let o = flexmc(&["run", s.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    refused(
+        "sizes",
+        "saltelli off its blocks",
+        &o,
+        "take 990 or 1005",
+        Some(&out),
+    );
+    n += 1;
+    // Subset simulation settings.
+    for (args, field) in [
+        (["--p0", "0.3"], "p0 = 0.3"),
+        (["--per-level", "0"], "--per-level"),
+    ] {
+        let mut a = vec!["rare-event", ss];
+        a.extend(args.iter());
+        let o = flexmc(&a);
+        refused("sizes", &args.join(" "), &o, field, None);
+        n += 1;
+    }
     for (from, to, field) in [
         ("chunk_samples = 64", "chunk_samples = 0", "chunk_samples"),
         (

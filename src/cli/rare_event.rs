@@ -38,6 +38,16 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<bool> {
+    anyhow::ensure!(
+        (10..=10_000_000).contains(&args.per_level),
+        "--per-level: between 10 and 10,000,000 points per level, got {}",
+        args.per_level
+    );
+    anyhow::ensure!(
+        args.max_levels <= 100,
+        "--max-levels: at most 100 (p0^100 is beyond any probability), got {}",
+        args.max_levels
+    );
     let study = flexmc::Study::load(&args.study)?;
     let limit = StudyLimit::new(&study, args.requirement.as_deref())?;
     let settings = SubsetSettings {
@@ -51,7 +61,9 @@ pub fn run(args: Args) -> Result<bool> {
         .num_threads(args.threads.unwrap_or(0))
         .build()?;
     let t0 = std::time::Instant::now();
-    let r = pool.install(|| subset_simulation(limit.dims(), |x| limit.g(x), &settings))?;
+    let r = pool
+        .install(|| subset_simulation(limit.dims(), |x| limit.g(x), &settings))
+        .map_err(|e| anyhow::anyhow!("--p0 / --per-level: {e}"))?;
     let secs = t0.elapsed().as_secs_f64();
     let req = &limit.requirement;
     out!(
