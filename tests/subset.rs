@@ -148,24 +148,11 @@ fn rare_event_on_greensite_stability_agrees_with_the_monte_carlo_count() {
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let line = text.lines().next().unwrap();
-    let p: f64 = line
-        .split(": ")
-        .nth(1)
-        .unwrap()
-        .split(',')
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
-    let cov: f64 = line
-        .split("CoV ")
-        .nth(1)
-        .unwrap()
-        .split(',')
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
+    let number_after = |tag: &str| -> f64 {
+        let rest = line.split(tag).nth(1).unwrap();
+        rest.split(',').next().unwrap().parse().unwrap()
+    };
+    let (p, cov) = (number_after(": "), number_after("CoV "));
     let mc = 109.0 / 1000.0;
     let se = (p * cov).hypot((mc * (1.0 - mc) / 1000.0f64).sqrt());
     assert!(

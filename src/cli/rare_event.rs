@@ -6,7 +6,6 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 
-use flexmc::dataset::table::{Table, Values};
 use flexmc::reliability::{subset_simulation, StudyLimit, SubsetSettings};
 
 /// The arguments of `flexmc rare-event`.
@@ -113,43 +112,7 @@ pub fn run(args: Args) -> Result<bool> {
         );
     }
     if let Some(path) = &args.out {
-        let mut t = Table::new();
-        t.col(
-            "level",
-            "",
-            Values::U64(r.points.iter().map(|p| p.level as u64).collect()),
-        )
-        .col(
-            "slack",
-            "",
-            Values::F64(
-                r.points
-                    .iter()
-                    .map(|p| p.g.is_finite().then_some(p.g))
-                    .collect(),
-            ),
-        );
-        let draws: Vec<Vec<f64>> = r
-            .points
-            .iter()
-            .map(|p| limit.sampler().draws_from_normals(&p.xi))
-            .collect();
-        for (k, name) in limit.names().iter().enumerate() {
-            t.col(
-                &format!("{name}#sigma"),
-                "1",
-                Values::F64(r.points.iter().map(|p| Some(p.xi[k])).collect()),
-            );
-            t.col(
-                &format!("{name}#draw"),
-                "",
-                Values::F64(draws.iter().map(|d| Some(d[k])).collect()),
-            );
-        }
-        t.meta("requirement", req.name.clone())
-            .meta("probability", r.probability.to_string())
-            .meta("cov", r.cov.to_string());
-        t.write(path)?;
+        flexmc::reliability::subset_points_table(&r, &limit).write(path)?;
         out!("points of every level -> {}", path.display());
     }
     Ok(true)

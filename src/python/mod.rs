@@ -729,6 +729,7 @@ fn flexmc_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(stats::sensitivity, m)?)?;
     m.add_function(wrap_pyfunction!(stats::failure_drivers, m)?)?;
     m.add_function(wrap_pyfunction!(stats::sensitivity_over_time, m)?)?;
+    m.add_function(wrap_pyfunction!(stats::rare_event, m)?)?;
     m.add_function(wrap_pyfunction!(rerun, m)?)?;
     m.add_function(wrap_pyfunction!(loop_margins, m)?)?;
     m.add_function(wrap_pyfunction!(tune::tune, m)?)?;

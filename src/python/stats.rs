@@ -104,3 +104,70 @@ pub(super) fn sensitivity_over_time(
     })?;
     batch(py, &t)
 }
+
+/// What `rare_event` returns: (requirement, probability, CoV, interval low, interval
+/// high, failures found, evaluations, levels table, points table).
+type RareEventRow = (
+    String,
+    f64,
+    f64,
+    f64,
+    f64,
+    bool,
+    usize,
+    Py<PyAny>,
+    Py<PyAny>,
+);
+
+/// Subset simulation of one requirement of the study `path` (as `flexmc rare-event`,
+/// GIL released).
+#[pyfunction]
+#[pyo3(signature = (path, requirement=None, per_level=1000, p0=0.1, max_levels=12, seed=1, threads=None))]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn rare_event(
+    py: Python<'_>,
+    path: PathBuf,
+    requirement: Option<String>,
+    per_level: usize,
+    p0: f64,
+    max_levels: usize,
+    seed: u64,
+    threads: Option<usize>,
+) -> PyResult<RareEventRow> {
+    let (name, r, levels, points) = py.detach(|| -> Result<_, PyErr> {
+        let study = crate::study::Study::load(&path).map_err(err)?;
+        let limit =
+            crate::reliability::StudyLimit::new(&study, requirement.as_deref()).map_err(err)?;
+        let settings = crate::reliability::SubsetSettings {
+            per_level,
+            p0,
+            max_levels,
+            seed,
+            ..Default::default()
+        };
+        let (n, _) = crate::dataset::run::worker_threads(threads);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .map_err(|e| super::FlexmcError::new_err(e.to_string()))?;
+        let r = pool
+            .install(|| {
+                crate::reliability::subset_simulation(limit.dims(), |x| limit.g(x), &settings)
+            })
+            .map_err(err)?;
+        let levels = crate::reliability::subset_levels_table(&r);
+        let points = crate::reliability::subset_points_table(&r, &limit);
+        Ok((limit.requirement.name.clone(), r, levels, points))
+    })?;
+    Ok((
+        name,
+        r.probability,
+        r.cov,
+        r.interval.0,
+        r.interval.1,
+        r.reached,
+        r.evaluations,
+        batch(py, &levels)?,
+        batch(py, &points)?,
+    ))
+}

@@ -152,3 +152,68 @@ pub fn study_worst_case(
         design_coordinates,
     })
 }
+
+/// Every level's points of a subset simulation of `limit` as a table: `level`,
+/// `slack` (null where undefined), and per parameter its σ coordinate (`<name>#sigma`)
+/// and the draw the sampler applies (`<name>#draw`); the estimate in the metadata.
+pub fn subset_points_table(r: &SubsetResult, limit: &StudyLimit) -> crate::dataset::table::Table {
+    use crate::dataset::table::{Table, Values};
+    let mut t = Table::new();
+    t.col(
+        "level",
+        "",
+        Values::U64(r.points.iter().map(|p| p.level as u64).collect()),
+    )
+    .col(
+        "slack",
+        "",
+        Values::F64(
+            r.points
+                .iter()
+                .map(|p| p.g.is_finite().then_some(p.g))
+                .collect(),
+        ),
+    );
+    let draws: Vec<Vec<f64>> = r
+        .points
+        .iter()
+        .map(|p| limit.sampler().draws_from_normals(&p.xi))
+        .collect();
+    for (k, name) in limit.names().iter().enumerate() {
+        t.col(
+            &format!("{name}#sigma"),
+            "1",
+            Values::F64(r.points.iter().map(|p| Some(p.xi[k])).collect()),
+        );
+        t.col(
+            &format!("{name}#draw"),
+            "",
+            Values::F64(draws.iter().map(|d| Some(d[k])).collect()),
+        );
+    }
+    t.meta("requirement", limit.requirement.name.clone())
+        .meta("probability", r.probability.to_string())
+        .meta("cov", r.cov.to_string());
+    t
+}
+
+/// The levels of a subset simulation as a table: `level`, `conditioned_on`,
+/// `threshold`, `probability`, `cov`, `acceptance`.
+pub fn subset_levels_table(r: &SubsetResult) -> crate::dataset::table::Table {
+    use crate::dataset::table::{Table, Values};
+    let col = |f: fn(&subset::LevelSummary) -> f64| {
+        Values::F64(r.levels.iter().map(|l| Some(f(l))).collect())
+    };
+    let mut t = Table::new();
+    t.col(
+        "level",
+        "",
+        Values::U64((0..r.levels.len() as u64).collect()),
+    )
+    .col("conditioned_on", "", col(|l| l.conditioned_on))
+    .col("threshold", "", col(|l| l.threshold))
+    .col("probability", "1", col(|l| l.probability))
+    .col("cov", "1", col(|l| l.cov2.sqrt()))
+    .col("acceptance", "1", col(|l| l.acceptance));
+    t
+}

@@ -94,3 +94,19 @@ def test_sensitivity_over_flight_time_has_each_times_spearman():
                 continue
             rho = stats.spearmanr(x, m).statistic
             assert abs(row.rho - rho) < 1e-12, (ts, row.parameter)
+
+
+def test_rare_event_equals_the_cli_and_returns_every_level():
+    """Study.rare_event is flexmc rare-event: the same estimate for the same seed, a
+    levels table whose probabilities multiply to it, and every point with its level."""
+    st = flexmc.Study.load("dispersions/greensite-maxq.toml")
+    r = st.rare_event("closed loop stable", per_level=500, seed=4)
+    out = subprocess.run([BIN, "rare-event", "dispersions/greensite-maxq.toml", "--requirement", "closed loop stable",
+                          "--per-level", "500", "--seed", "4"], check=True, capture_output=True, text=True).stdout
+    cli_p = float(out.splitlines()[0].split(": ")[1].split(",")[0])
+    assert abs(cli_p / r.probability - 1) < 1e-4, (cli_p, r.probability)
+    levels = r.levels.to_pandas()
+    assert abs(np.prod(levels.probability) - r.probability) < 1e-15
+    points = r.points.to_pandas()
+    assert len(points) == 500 * len(levels) and set(points.level) == set(range(len(levels)))
+    assert r.reached and r.interval[0] < r.probability < r.interval[1]

@@ -19,7 +19,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Dict, List, Optional, Sequence, Union
+from typing import Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import pyarrow as pa
@@ -281,8 +281,38 @@ class Study:
             files=[Path(f) for f in files],
         )
 
+    def rare_event(self, requirement: Optional[str] = None, per_level: int = 1000, p0: float = 0.1,
+                   max_levels: int = 12, seed: int = 1, threads: Optional[int] = None) -> "RareEvent":
+        """The probability that one requirement fails, by subset simulation
+        (``flexmc rare-event``): the estimate, its CoV and 90 % interval, each level's
+        threshold and acceptance, and every level's points (a ``level`` column, the
+        slack, each parameter's sigma coordinate and draw)."""
+        (name, p, cov, lo, hi, reached, evals, levels, points) = _flexmc.rare_event(
+            str(self._s.path), requirement, per_level, p0, max_levels, seed, threads)
+        return RareEvent(name, p, cov, (lo, hi), reached, evals, _table(levels), _table(points))
+
     def __repr__(self) -> str:
         return f"Study({self.name!r}, samples={self.samples})"
+
+
+@dataclass
+class RareEvent:
+    """What ``Study.rare_event`` found: P(fail) with its coefficient of variation and
+    interval; ``reached`` is False when no point failed within the levels (then
+    ``probability`` is an upper bound)."""
+
+    requirement: str
+    probability: float
+    cov: float
+    interval: Tuple[float, float]
+    reached: bool
+    evaluations: int
+    levels: pa.Table
+    points: pa.Table
+
+    def __repr__(self) -> str:
+        bound = "" if self.reached else "below "
+        return f"RareEvent({self.requirement!r}: P = {bound}{self.probability:.3e}, CoV {self.cov:.2f}, {self.evaluations} evaluations)"
 
 
 @dataclass
