@@ -13,9 +13,9 @@
 //! variation is Au & Beck's: per level δ² = (1 − P_i)/(N P_i) · (1 + γ_i), with γ_i from
 //! the correlation of the failure indicators along the chains, summed over levels.
 //!
-//! Every random number is keyed by (seed, level, chain, step), and chains are
-//! evaluated in parallel but taken in chain order: the same result on any thread
-//! count.
+//! Every random number comes from a stream keyed by (seed, level, chain) — level 0
+//! keys one per point — drawn in step order, and chains are evaluated in parallel but
+//! taken in chain order: the same result on any thread count.
 
 use rand::RngExt;
 use rayon::prelude::*;
