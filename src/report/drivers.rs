@@ -34,7 +34,7 @@ pub(super) fn section(
         return Ok(());
     }
     let saltelli = study.scheme == Scheme::Saltelli;
-    let seed = dataset.manifest.seed ^ 0xB007_5712_A9C0_FFEE;
+    let seed = crate::stats::check::bootstrap_seed(dataset);
     html.push_str("<h2>Sensitivity and failure drivers</h2>\n");
     for v in verdicts {
         if v.samples.len() >= 8 {

@@ -15,7 +15,7 @@ mod drivers;
 mod metrics;
 mod summary;
 pub use drivers::{
-    aligned, drivers_of, drivers_table, failure_drivers_report, sensitivity_of,
+    aligned, bootstrap_seed, drivers_of, drivers_table, failure_drivers_report, sensitivity_of,
     sensitivity_over_time, sensitivity_table, Sensitivity,
 };
 pub use metrics::{

@@ -126,11 +126,26 @@ pub fn failure_drivers_report(
     study: Option<&std::path::Path>,
 ) -> Result<Vec<(String, FailureDrivers)>, CheckError> {
     let (_, s) = load(dataset, study)?;
-    let params = parameters(dataset)?;
-    Ok(check(dataset, &s.requirements)?
+    drivers_with(dataset, &s.requirements, &parameters(dataset)?)
+}
+
+/// The failure drivers of `requirements` on a dataset whose parameters the caller
+/// already read (`summary` has them).
+pub(super) fn drivers_with(
+    dataset: &Dataset,
+    requirements: &[crate::study::definition::Requirement],
+    params: &[(String, BTreeMap<u64, f64>)],
+) -> Result<Vec<(String, FailureDrivers)>, CheckError> {
+    Ok(check(dataset, requirements)?
         .iter()
-        .filter_map(|v| Some((v.name.clone(), drivers_of(v, &params)?)))
+        .filter_map(|v| Some((v.name.clone(), drivers_of(v, params)?)))
         .collect())
+}
+
+/// The seed of a dataset's bootstrap intervals: derived from its own seed, so a
+/// dataset always shows the same intervals (summary, report, Python alike).
+pub fn bootstrap_seed(dataset: &Dataset) -> u64 {
+    dataset.manifest.seed ^ 0xB007_5712_A9C0_FFEE
 }
 
 /// The sensitivity of one loop's metric at every flight time of a flight dataset
@@ -170,7 +185,7 @@ pub fn sensitivity_over_time(
             }
         }
     }
-    let seed = dataset.manifest.seed ^ 0xB007_5712_A9C0_FFEE;
+    let seed = bootstrap_seed(dataset);
     Ok(at
         .into_par_iter()
         .map(|((c, t), mut values)| {

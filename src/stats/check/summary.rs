@@ -2,7 +2,7 @@
 //! that drive each (variance-based indices with intervals, significant correlations
 //! only), and each requirement's failure drivers.
 
-use super::drivers::{failure_drivers_report, sensitivity_of, Sensitivity};
+use super::drivers::{bootstrap_seed, drivers_with, sensitivity_of, Sensitivity};
 use super::{higher_is_worse, margin_metrics, parameters, CheckError, Dataset};
 use crate::stats::sensitivity::{given_data_significant, FailureDrivers, ALPHA, CONFIDENCE};
 
@@ -38,12 +38,6 @@ pub struct SummaryReport {
     /// Per requirement of the study with both failed and passed samples: its failure
     /// drivers.
     pub drivers: Vec<(String, FailureDrivers)>,
-}
-
-/// The bootstrap seed of a dataset's intervals: its own seed, so a dataset always
-/// shows the same intervals.
-fn bootstrap_seed(dataset: &Dataset) -> u64 {
-    dataset.manifest.seed ^ 0xB007_5712_A9C0_FFEE
 }
 
 /// The summaries of the metrics in `want` of a dataset's margins table, with each
@@ -96,7 +90,7 @@ pub fn summary_report(
             summary,
         });
     }
-    let drivers = failure_drivers_report(dataset, None)?;
+    let drivers = drivers_with(dataset, &study.requirements, &params)?;
     Ok(SummaryReport {
         metrics,
         top,
