@@ -20,6 +20,8 @@
 use rand::RngExt;
 use rayon::prelude::*;
 
+use crate::stats::subset::{assess_level, chain_shape, estimate};
+pub use crate::stats::subset::{LevelSummary, SubsetError};
 use crate::study::dispersion::{norm_quantile, sample_rng};
 
 /// How subset simulation runs.
@@ -63,22 +65,6 @@ pub struct SubsetPoint {
     pub g: f64,
 }
 
-/// One level's figures.
-#[derive(Debug, Clone, PartialEq)]
-pub struct LevelSummary {
-    /// The threshold this level's points are conditioned on (+∞ for level 0).
-    pub conditioned_on: f64,
-    /// The next threshold (this level's p₀-quantile of g), or 0 at the last level
-    /// (unless no point failed there: then its p₀-quantile, an upper bound).
-    pub threshold: f64,
-    /// P(g ≤ threshold | g ≤ conditioned_on) as estimated.
-    pub probability: f64,
-    /// Its squared coefficient of variation.
-    pub cov2: f64,
-    /// Fraction of the chains' candidates accepted (level 0: 1).
-    pub acceptance: f64,
-}
-
 /// What subset simulation found.
 #[derive(Debug, Clone)]
 pub struct SubsetResult {
@@ -99,20 +85,7 @@ pub struct SubsetResult {
     pub reached: bool,
 }
 
-/// Why subset simulation cannot run with these settings.
-#[derive(Debug, thiserror::Error, PartialEq)]
-pub enum SubsetError {
-    /// p₀ N or 1/p₀ is not whole, or p₀ is outside (0, 0.5].
-    #[error("p0 = {p0} with {per_level} points per level: p0 must be in (0, 0.5] with 1/p0 and p0 * N whole numbers")]
-    Settings {
-        /// p₀.
-        p0: f64,
-        /// N.
-        per_level: usize,
-    },
-}
-
-fn g_or_fail(g: &(impl Fn(&[f64]) -> f64 + Sync), x: &[f64]) -> f64 {
+pub(crate) fn g_or_fail(g: &(impl Fn(&[f64]) -> f64 + Sync), x: &[f64]) -> f64 {
     let v = g(x);
     if v.is_nan() {
         f64::NEG_INFINITY
@@ -138,26 +111,44 @@ fn normal(r: &mut rand::rngs::ChaCha12Rng) -> f64 {
     }
 }
 
-/// Au & Beck's γ of a level from its chains' failure indicators (chains of equal length).
-fn gamma(chains: &[Vec<bool>], p: f64) -> f64 {
-    let (nc, ns) = (chains.len(), chains.first().map_or(0, Vec::len));
-    if ns < 2 || p <= 0.0 || p >= 1.0 {
-        return 0.0;
-    }
-    let n = (nc * ns) as f64;
-    let r0 = p * (1.0 - p);
-    let mut gamma = 0.0;
-    for k in 1..ns {
-        let mut s = 0.0;
-        for c in chains {
-            for l in 0..ns - k {
-                s += f64::from(u8::from(c[l] && c[l + k]));
-            }
+/// ξ of level 0's point `i` (from 0): d standard normals from its own stream.
+pub fn level_zero_point(seed: u64, i: usize, d: usize) -> Vec<f64> {
+    let mut r = rng(seed, 0, i);
+    (0..d).map(|_| normal(&mut r)).collect()
+}
+
+/// Chain `c` of level `level`: `states` states from `seed_point` (its first state),
+/// each candidate ρ ξ + √(1 − ρ²) Z accepted iff its g ≤ `b`; `eval` gives g (NaN,
+/// undefined, counts as failed) and whatever else the caller keeps of a point. Returns
+/// each state's (ξ, g, what `eval` kept) and the accepted candidates.
+pub fn grow_chain<T: Clone>(
+    (seed, level, c): (u64, usize, usize),
+    seed_point: (Vec<f64>, f64, T),
+    states: usize,
+    (b, rho): (f64, f64),
+    eval: impl Fn(&[f64]) -> (f64, T),
+) -> (Vec<(Vec<f64>, f64, T)>, usize) {
+    let spread = (1.0 - rho * rho).sqrt();
+    let mut r = rng(seed, level, c);
+    let mut chain = Vec::with_capacity(states);
+    let mut state = seed_point;
+    let mut accepted = 0;
+    chain.push(state.clone());
+    for _ in 1..states {
+        let cand: Vec<f64> = state
+            .0
+            .iter()
+            .map(|x| rho * x + spread * normal(&mut r))
+            .collect();
+        let (gc, kept) = eval(&cand);
+        let gc = if gc.is_nan() { f64::NEG_INFINITY } else { gc };
+        if gc <= b {
+            state = (cand, gc, kept);
+            accepted += 1;
         }
-        let rk = s / (n - (k * nc) as f64) - p * p;
-        gamma += 2.0 * (1.0 - k as f64 / ns as f64) * rk / r0;
+        chain.push(state.clone());
     }
-    gamma.max(0.0)
+    (chain, accepted)
 }
 
 /// Subset simulation of P(g(ξ) ≤ 0) for ξ ~ N(0, I_d).
@@ -167,20 +158,12 @@ pub fn subset_simulation(
     settings: &SubsetSettings,
 ) -> Result<SubsetResult, SubsetError> {
     let n = settings.per_level;
-    let p0 = settings.p0;
-    let nc = (p0 * n as f64).round() as usize;
-    let ns = (1.0 / p0).round() as usize;
-    if !(p0 > 0.0 && p0 <= 0.5) || nc * ns != n || (nc as f64 - p0 * n as f64).abs() > 1e-9 {
-        return Err(SubsetError::Settings { p0, per_level: n });
-    }
-    let rho = settings.rho;
-    let spread = (1.0 - rho * rho).sqrt();
+    let (nc, ns) = chain_shape(n, settings.p0)?;
     // Level 0: independent draws, one keyed stream per point.
     let mut current: Vec<SubsetPoint> = (0..n)
         .into_par_iter()
         .map(|i| {
-            let mut r = rng(settings.seed, 0, i);
-            let xi: Vec<f64> = (0..d).map(|_| normal(&mut r)).collect();
+            let xi = level_zero_point(settings.seed, i, d);
             let g = g_or_fail(&g, &xi);
             SubsetPoint { level: 0, xi, g }
         })
@@ -190,97 +173,57 @@ pub fn subset_simulation(
     let mut levels = Vec::new();
     let mut conditioned_on = f64::INFINITY;
     let mut acceptance = 1.0;
-    let mut product = 1.0;
-    let mut cov2_sum = 0.0;
     let mut level = 0;
     loop {
-        let mut order: Vec<usize> = (0..n).collect();
-        order.sort_by(|&a, &b| current[a].g.total_cmp(&current[b].g).then(a.cmp(&b)));
-        let failures = current.iter().filter(|p| p.g <= 0.0).count();
-        let last = failures >= nc || level == settings.max_levels;
-        // At the last level: the failures' fraction; with none (the levels ran out
-        // first), this level's p₀-quantile still bounds P from above.
-        let bound = last && failures == 0;
-        let (b, p_level) = if last && !bound {
-            (0.0, failures as f64 / n as f64)
-        } else {
-            (0.5 * (current[order[nc - 1]].g + current[order[nc]].g), p0)
-        };
-        // γ from the indicators along this level's chains (level 0 is independent).
-        let gam = if level == 0 {
-            0.0
-        } else {
-            let ind: Vec<Vec<bool>> = (0..nc)
-                .map(|c| (0..ns).map(|s| current[c * ns + s].g <= b).collect())
-                .collect();
-            gamma(&ind, p_level)
-        };
-        let cov2 = if p_level > 0.0 {
-            (1.0 - p_level) / (n as f64 * p_level) * (1.0 + gam)
-        } else {
-            f64::INFINITY
-        };
-        levels.push(LevelSummary {
+        let gs: Vec<f64> = current.iter().map(|p| p.g).collect();
+        let a = assess_level(
+            &gs,
+            level,
+            (nc, ns),
+            settings.p0,
+            settings.max_levels,
             conditioned_on,
-            threshold: b,
-            probability: p_level,
-            cov2,
+        );
+        levels.push(LevelSummary {
             acceptance,
+            ..a.summary.clone()
         });
-        product *= p_level;
-        cov2_sum += cov2;
-        if last {
-            let cov = cov2_sum.sqrt();
-            let z = norm_quantile(0.5 + settings.confidence / 2.0);
-            let s = (1.0 + cov * cov).ln().sqrt();
+        if a.last {
+            let e = estimate(&levels, settings.confidence);
             return Ok(SubsetResult {
-                probability: product,
-                cov,
-                interval: (product * (-z * s).exp(), product * (z * s).exp()),
+                probability: e.probability,
+                cov: e.cov,
+                interval: e.interval,
                 levels,
                 points,
                 evaluations,
-                reached: !bound,
+                reached: !a.bound,
             });
         }
-        // The seeds: the nc points with the smallest g (all ≤ b), in that order.
-        let seeds: Vec<SubsetPoint> = order[..nc].iter().map(|&i| current[i].clone()).collect();
+        let b = a.summary.threshold;
         let next = level + 1;
-        let grown: Vec<(Vec<SubsetPoint>, usize)> = seeds
+        let grown: Vec<(Vec<(Vec<f64>, f64, ())>, usize)> = a
+            .seeds
             .par_iter()
             .enumerate()
-            .map(|(c, seed)| {
-                let mut r = rng(settings.seed, next, c);
-                let mut chain = Vec::with_capacity(ns);
-                let mut state = SubsetPoint {
-                    level: next,
-                    ..seed.clone()
-                };
-                let mut accepted = 0;
-                chain.push(state.clone());
-                for _ in 1..ns {
-                    let cand: Vec<f64> = state
-                        .xi
-                        .iter()
-                        .map(|x| rho * x + spread * normal(&mut r))
-                        .collect();
-                    let gc = g_or_fail(&g, &cand);
-                    if gc <= b {
-                        state = SubsetPoint {
-                            level: next,
-                            xi: cand,
-                            g: gc,
-                        };
-                        accepted += 1;
-                    }
-                    chain.push(state.clone());
-                }
-                (chain, accepted)
+            .map(|(c, &i)| {
+                let p = &current[i];
+                grow_chain(
+                    (settings.seed, next, c),
+                    (p.xi.clone(), p.g, ()),
+                    ns,
+                    (b, settings.rho),
+                    |x| (g(x), ()),
+                )
             })
             .collect();
         evaluations += nc * (ns - 1);
         acceptance = grown.iter().map(|g| g.1).sum::<usize>() as f64 / (nc * (ns - 1)) as f64;
-        current = grown.into_iter().flat_map(|g| g.0).collect();
+        current = grown
+            .into_iter()
+            .flat_map(|g| g.0)
+            .map(|(xi, g, ())| SubsetPoint { level: next, xi, g })
+            .collect();
         points.extend(current.iter().cloned());
         conditioned_on = b;
         level += 1;

@@ -4,6 +4,7 @@
 
 pub mod check;
 pub mod sensitivity;
+pub mod subset;
 
 /// ln C(n, k) via ln Γ.
 fn ln_choose(n: u64, k: u64) -> f64 {
