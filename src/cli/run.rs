@@ -117,7 +117,15 @@ pub fn run(args: Args) -> Result<std::result::Result<(), Interrupted>> {
             shown = true;
         }
     };
-    let s = flexmc::dataset::run::run(&st, &opts, &mut progress)?;
+    let subset = if st.definition().subset.is_some() {
+        Some(flexmc::reliability::run_subset(&st, &opts, &mut progress)?)
+    } else {
+        None
+    };
+    let s = match &subset {
+        Some(r) => r.summary.clone(),
+        None => flexmc::dataset::run::run(&st, &opts, &mut progress)?,
+    };
     if shown {
         eprintln!();
     }
@@ -169,6 +177,9 @@ pub fn run(args: Args) -> Result<std::result::Result<(), Interrupted>> {
         s.failed,
         out.display()
     );
+    if let Some(r) = &subset {
+        subset_lines(r, st.definition());
+    }
     Ok(Ok(()))
 }
 
@@ -207,5 +218,41 @@ pub fn shard_from(arg: Option<&str>) -> Result<(u64, u64), String> {
             parse(&(id + 1).to_string(), &count)
         }
         _ => Ok((0, 1)),
+    }
+}
+
+/// A subset study's levels and estimate, after its run.
+fn subset_lines(r: &flexmc::reliability::SubsetRun, def: &flexmc::schema::study::StudyFile) {
+    let Some(sub) = &def.subset else { return };
+    out!(
+        "{:>5} {:>14} {:>14} {:>12} {:>8} {:>10}",
+        "level",
+        "given slack <=",
+        "next slack <=",
+        "P(level)",
+        "CoV",
+        "moved"
+    );
+    for (i, l) in r.levels.iter().enumerate() {
+        out!(
+            "{i:>5} {:>14.6} {:>14.6} {:>12.4e} {:>8.3} {:>10.3}",
+            l.conditioned_on,
+            l.threshold,
+            l.probability,
+            l.cov2.sqrt(),
+            l.acceptance
+        );
+    }
+    if let Some(e) = &r.estimate {
+        out!(
+            "P(fail) of '{}' by subset simulation: {}{:.4e}, CoV {:.3}, 90 % interval [{:.4e}, {:.4e}] ({} levels; `flexmc check` judges it)",
+            sub.requirement,
+            if r.reached { "" } else { "below " },
+            e.probability,
+            e.cov,
+            e.interval.0,
+            e.interval.1,
+            r.levels.len()
+        );
     }
 }

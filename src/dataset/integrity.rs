@@ -138,6 +138,16 @@ pub struct Dataset {
     pub margins_envelopes: Option<Result<(), DerivedProblem>>,
     /// Files that are not on the dataset's map (never read), and temporary files.
     pub stray: Vec<PathBuf>,
+    /// A subset dataset's levels as its end record says (None: not a subset dataset,
+    /// or its run has not ended).
+    pub subset_levels: Option<u64>,
+}
+
+/// The levels of a subset dataset's end record, when it is there and readable.
+pub fn read_levels(dir: &Path) -> Option<u64> {
+    let text = std::fs::read_to_string(layout::levels_file(dir)).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    v.get("levels")?.as_u64()
 }
 
 /// A Parquet file's key-value metadata.
@@ -323,7 +333,13 @@ impl Dataset {
     /// Inspects every chunk, the envelopes and the directory tree of dataset `dir`.
     pub fn inspect(dir: &Path) -> Result<Dataset, IntegrityError> {
         let manifest = read_manifest(dir)?;
-        let chunks: Vec<Chunk> = layout::chunks(manifest.samples, manifest.chunk_samples)
+        let subset_levels = manifest
+            .subset
+            .as_ref()
+            .and_then(|s| read_levels(dir).filter(|l| (1..=s.max_levels + 1).contains(l)));
+        let chunks: Vec<Chunk> = manifest
+            .chunks(subset_levels)
+            .into_iter()
             .map(|(first, last)| Chunk {
                 first,
                 last,
@@ -346,6 +362,7 @@ impl Dataset {
             envelopes,
             margins_envelopes,
             stray: Vec::new(),
+            subset_levels,
         };
         ds.stray = ds.strays();
         Ok(ds)
@@ -413,6 +430,9 @@ impl Dataset {
             .map(|c| layout::seal_file(&self.dir, c.first, c.last))
             .collect();
         known.extend(DERIVED.iter().map(|d| layout::derived_seal(&self.dir, d)));
+        if self.manifest.subset.is_some() {
+            known.insert(layout::levels_file(&self.dir));
+        }
         let Ok(rd) = std::fs::read_dir(seals) else {
             return Vec::new();
         };
@@ -443,7 +463,11 @@ impl Dataset {
             .filter(|c| matches!(c.state, ChunkState::Complete(_)))
             .map(|c| c.last - c.first + 1)
             .sum();
-        (complete, self.manifest.samples + 1)
+        let total = match (&self.manifest.subset, self.subset_levels) {
+            (Some(s), Some(l)) => l * s.per_level + 1,
+            _ => self.manifest.samples + 1,
+        };
+        (complete, total)
     }
 
     /// Whether every chunk (and the envelopes, when the study has them) is complete.
@@ -453,6 +477,7 @@ impl Dataset {
             .all(|c| matches!(c.state, ChunkState::Complete(_)))
             && self.envelopes.as_ref().is_none_or(|e| e.is_ok())
             && self.margins_envelopes.as_ref().is_none_or(|e| e.is_ok())
+            && (self.manifest.subset.is_none() || self.subset_levels.is_some())
     }
 
     /// Chunks that are not complete, with the reason.
@@ -471,6 +496,15 @@ impl Dataset {
         }
         if let Some(Err(e)) = &self.margins_envelopes {
             out.push(format!("margins_envelopes: {e}"));
+        }
+        if self.manifest.subset.is_some() && self.subset_levels.is_none() {
+            // The levels not yet run are listed above as missing; which of them the
+            // run will need is known only when it reaches its last level.
+            out.insert(
+                0,
+                "the subset simulation has not reached its last level (no seals/levels.json)"
+                    .into(),
+            );
         }
         out
     }

@@ -29,6 +29,12 @@ pub fn seal_file(dir: &Path, first: u64, last: u64) -> PathBuf {
         .join(format!("part-{first:09}-{last:09}.seal"))
 }
 
+/// A subset-simulation dataset's end record: the levels its run ended with (written
+/// when the last level is complete; until then the dataset is incomplete).
+pub fn levels_file(dir: &Path) -> PathBuf {
+    dir.join(SEALS).join("levels.json")
+}
+
 /// The seal of a derived table (`name` one of [`DERIVED`]).
 pub fn derived_seal(dir: &Path, name: &str) -> PathBuf {
     dir.join(SEALS).join(format!("{name}.seal"))

@@ -8,10 +8,12 @@
 //! `limit` makes a study requirement one.
 
 pub mod limit;
+pub mod scheme;
 pub mod search;
 pub mod subset;
 
 pub use limit::{StudyLimit, WorstAt};
+pub use scheme::{run_subset, SubsetRun};
 pub use search::{design_point, worst_case, DesignPoint, SearchSettings, WorstPoint};
 pub use subset::{subset_simulation, SubsetResult, SubsetSettings};
 
@@ -32,6 +34,9 @@ pub enum ReliabilityError {
     /// The study's sampler or conditions cannot be built.
     #[error(transparent)]
     Evaluate(#[from] crate::study::evaluate::EvaluateError),
+    /// A subset study's dataset cannot be written.
+    #[error(transparent)]
+    Run(#[from] crate::dataset::run::RunError),
     /// A dataset of starts cannot be read.
     #[error(transparent)]
     Integrity(#[from] crate::dataset::integrity::IntegrityError),

@@ -124,4 +124,8 @@ pub enum Scheme {
     /// draws A and B, each followed by A with one dimension taken from B, so the
     /// samples come in blocks of d + 2 (`samples` a multiple of it).
     Saltelli,
+    /// Subset simulation of one requirement's failure probability (`[subset]`): level
+    /// 0 independent draws, then levels of Markov chains conditioned on ever smaller
+    /// slack, `samples` points per level.
+    Subset,
 }

@@ -27,6 +27,10 @@ pub struct StudyFile {
     /// With `scheme = "sobol"`: independently scrambled replicates; sample i belongs
     /// to replicate (i − 1) mod R (their means' spread estimates the error).
     pub replicates: u64,
+    /// With `scheme = "subset"`: the requirement whose failure probability subset
+    /// simulation estimates (`samples` is then the points per level).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub subset: Option<SubsetDef>,
     /// Flight conditions: a vehicle file (relative to the study) and a condition in it.
     pub conditions: Vec<ConditionRef>,
     #[serde(default)]
@@ -48,6 +52,29 @@ pub struct StudyFile {
     /// go to `time_histories`, their statistics across samples to `envelopes`).
     #[serde(default)]
     pub simulation: Option<super::simulation::SimDef>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+/// `[subset]`: a subset-simulation study of one requirement's failure probability.
+pub struct SubsetDef {
+    /// The requirement (by name; on a margins or modes metric).
+    pub requirement: String,
+    /// Conditional probability of each intermediate level (1/p0 and p0 * samples whole).
+    #[serde(default = "default_p0")]
+    pub p0: f64,
+    /// Most levels after level 0 (the smallest probability reachable is about
+    /// p0^(max_levels + 1)).
+    #[serde(default = "default_max_levels")]
+    pub max_levels: u64,
+}
+
+fn default_p0() -> f64 {
+    0.1
+}
+
+fn default_max_levels() -> u64 {
+    12
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -10,7 +10,7 @@
 //! coefficient of variation is (1 − P_i)/(N P_i) · (1 + γ_i), γ_i from the correlation
 //! of the failure indicators along its chains (0 for level 0), and the squares add up.
 
-use crate::study::dispersion::norm_quantile;
+use crate::study::dispersion::{norm_quantile, subset_chains};
 
 /// One level's figures.
 #[derive(Debug, Clone, PartialEq)]
@@ -57,14 +57,7 @@ pub enum SubsetError {
 
 /// (chains p₀ N, states per chain 1/p₀) of a level of `per_level` points.
 pub fn chain_shape(per_level: usize, p0: f64) -> Result<(usize, usize), SubsetError> {
-    let nc = (p0 * per_level as f64).round() as usize;
-    let ns = (1.0 / p0).round() as usize;
-    let whole =
-        (nc as f64 - p0 * per_level as f64).abs() <= 1e-9 && (ns as f64 - 1.0 / p0).abs() <= 1e-9;
-    if !(p0 > 0.0 && p0 <= 0.5) || nc == 0 || nc * ns != per_level || !whole {
-        return Err(SubsetError::Settings { p0, per_level });
-    }
-    Ok((nc, ns))
+    subset_chains(per_level, p0).ok_or(SubsetError::Settings { p0, per_level })
 }
 
 /// Au & Beck's γ of a level from its chains' failure indicators (chains of equal length).

@@ -361,6 +361,7 @@ fn check_settings(
             "need 0 < f_min_hz < f_max_hz and n_points ≥ 10".into(),
         ));
     }
+    check_subset(def, inv)?;
     let mut names = std::collections::BTreeSet::new();
     for (i, r) in def.requirements.iter().enumerate() {
         let f = format!("requirements[{i}]");
@@ -391,6 +392,86 @@ fn check_settings(
                 ));
             }
         }
+    }
+    Ok(())
+}
+
+/// `scheme = "subset"` and `[subset]` go together; its requirement is one of the
+/// study's on a margins or modes metric, p0 makes whole chains of the samples per
+/// level, and there are levels to run and a space to run them in.
+fn check_subset(
+    def: &StudyFile,
+    inv: &dyn Fn(&str, String) -> VehicleError,
+) -> Result<(), VehicleError> {
+    use crate::schema::dispersion::Scheme;
+    let sub = match (&def.subset, def.scheme == Scheme::Subset) {
+        (None, false) => return Ok(()),
+        (Some(_), false) => {
+            return Err(inv(
+                "subset",
+                "[subset] needs scheme = \"subset\"".into(),
+            ))
+        }
+        (None, true) => {
+            return Err(inv(
+                "scheme",
+                "scheme = \"subset\" needs a [subset] table naming the requirement (requirement = \"…\")".into(),
+            ))
+        }
+        (Some(s), true) => s,
+    };
+    let Some(req) = def.requirements.iter().find(|r| r.name == sub.requirement) else {
+        return Err(inv(
+            "subset.requirement",
+            format!(
+                "no requirement named '{}' (requirements: {})",
+                sub.requirement,
+                def.requirements
+                    .iter()
+                    .map(|r| r.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        ));
+    };
+    if req.channel.is_some() {
+        return Err(inv(
+            "subset.requirement",
+            format!(
+                "'{}' is on a time-history channel: subset simulation runs on margins and modes requirements",
+                req.name
+            ),
+        ));
+    }
+    if crate::study::dispersion::subset_chains(def.samples as usize, sub.p0).is_none() {
+        return Err(inv(
+            "subset.p0",
+            format!(
+                "{} with samples = {} points per level: p0 must be in (0, 0.5] with 1/p0 and p0 * samples whole numbers",
+                sub.p0, def.samples
+            ),
+        ));
+    }
+    if !(1..=100).contains(&sub.max_levels) {
+        return Err(inv(
+            "subset.max_levels",
+            format!(
+                "{}: must be 1–100 (p0^100 is beyond any probability)",
+                sub.max_levels
+            ),
+        ));
+    }
+    if def.simulation.is_some() {
+        return Err(inv(
+            "simulation",
+            "scheme = \"subset\" runs the margins and modes analyses only (the chains' states are points of the standard-normal space, not samples of the sampler a simulation draws from): remove [simulation]".into(),
+        ));
+    }
+    if def.dispersions.is_empty() {
+        return Err(inv(
+            "dispersions",
+            "scheme = \"subset\" needs dispersions: there is no space to run chains in".into(),
+        ));
     }
     Ok(())
 }

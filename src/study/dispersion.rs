@@ -463,7 +463,9 @@ impl Sampler {
         let mut rng = sample_rng(self.seed, sample_id);
         let raw: Vec<f64> = self.dims.iter().map(|_| open_unit(&mut rng)).collect();
         match self.scheme {
-            Scheme::Random | Scheme::Sobol | Scheme::Saltelli => raw,
+            // Subset: a point's ξ comes from its chain, not its id (the runner applies
+            // it through `draws_from_normals`; id-keyed evaluation is refused there).
+            Scheme::Random | Scheme::Sobol | Scheme::Saltelli | Scheme::Subset => raw,
             Scheme::LatinHypercube => {
                 let n = self.n_samples as f64;
                 raw.iter()
@@ -659,6 +661,20 @@ impl Sampler {
             })
             .collect()
     }
+}
+
+/// The chains of a subset-simulation level of `per_level` points with conditional
+/// probability `p0`: (p₀ N chains, 1/p₀ states each), or None unless p₀ ∈ (0, 0.5]
+/// with 1/p₀ and p₀ N whole.
+pub fn subset_chains(per_level: usize, p0: f64) -> Option<(usize, usize)> {
+    if !(p0 > 0.0 && p0 <= 0.5) {
+        return None;
+    }
+    let nc = (p0 * per_level as f64).round() as usize;
+    let ns = (1.0 / p0).round() as usize;
+    let whole =
+        (nc as f64 - p0 * per_level as f64).abs() <= 1e-9 && (ns as f64 - 1.0 / p0).abs() <= 1e-9;
+    (whole && nc > 0 && nc * ns == per_level).then_some((nc, ns))
 }
 
 /// Whether a Saltelli design of `dims` dimensions can be run as `samples` samples:

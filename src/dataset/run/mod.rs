@@ -20,14 +20,16 @@ use crate::study::dispersion::Sampler;
 use crate::study::evaluate::{Evaluator, SampleResult, SampleStatus};
 use crate::study::Study;
 
+mod levels;
 mod locks;
 mod rerun;
 mod scheduler;
 mod sink;
 use locks::{join_or_create, lock_file, note_holder};
 
+pub use levels::LevelRun;
 pub use rerun::{rerun, rerun_at, RerunCase};
-pub use scheduler::{run_in_memory, run_into, worker_threads};
+pub use scheduler::{run_chunks, run_in_memory, run_into, worker_threads, ChunkEval};
 pub use sink::{result_tables, Claim, ClaimOutcome, MemorySink, ParquetSink, ResultTables, Sink};
 
 #[derive(Debug, thiserror::Error)]
@@ -130,6 +132,12 @@ pub enum RunError {
         #[source]
         /// Why.
         source: crate::dataset::envelope::EnvelopeError,
+    },
+    #[error("{study}: scheme = \"subset\" runs level by level (reliability::run_subset; `flexmc run` does it)")]
+    /// A subset study handed to the plain runner.
+    SubsetStudy {
+        /// The study file.
+        study: String,
     },
     #[error("thread pool: {0}")]
     /// The worker pool could not be started.
@@ -386,6 +394,7 @@ fn manifest_of(study: &Study, n: u64, seed: u64) -> Manifest {
         study_path: std::fs::canonicalize(&study.path)
             .map_or(study.path.clone(), |p| p.display().to_string()),
         tables,
+        subset: None,
     }
 }
 
@@ -397,6 +406,11 @@ pub fn run(
     opts: &RunOptions,
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<RunSummary, RunError> {
+    if study.definition().subset.is_some() {
+        return Err(RunError::SubsetStudy {
+            study: study.path.clone(),
+        });
+    }
     let n = sample_count(study, opts)?;
     let seed = opts.seed.unwrap_or(study.definition().seed);
     let (k, nshards) = opts.shard;

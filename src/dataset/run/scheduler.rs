@@ -38,6 +38,30 @@ pub fn run_into(
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<RunSummary, RunError> {
     let mine = shard_chunks(n, chunk, (k, nshards))?;
+    let eval = |first: u64, last: u64| -> Option<Vec<SampleResult>> {
+        (first..=last)
+            .into_par_iter()
+            .map(|id| (!cancel.load(Ordering::Relaxed)).then(|| evaluator.evaluate(study, id)))
+            .collect()
+    };
+    run_chunks(&mine, &eval, threads, sink, cancel, progress)
+}
+
+/// How a chunk `first..=last` is computed: its samples' results in order, or None when
+/// the run was cancelled inside it. Called on the worker pool.
+pub type ChunkEval<'a> = dyn Fn(u64, u64) -> Option<Vec<SampleResult>> + Sync + 'a;
+
+/// Computes the chunks `mine` with `eval` on `threads` threads, two at a time, handing
+/// each to `sink` through one writer thread (as [`run_into`] does for a study's own
+/// sampler; a subset simulation's levels use it with their chains).
+pub fn run_chunks(
+    mine: &[(u64, u64)],
+    eval: &ChunkEval,
+    threads: Option<usize>,
+    sink: &dyn Sink,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<RunSummary, RunError> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(worker_threads(threads).0)
         .build()
@@ -111,13 +135,7 @@ pub fn run_into(
                     ClaimOutcome::Mine(claim) => {
                         let done_tx = done_tx.clone();
                         scope.spawn(move |_| {
-                            let results: Option<Vec<SampleResult>> = (first..=last)
-                                .into_par_iter()
-                                .map(|id| {
-                                    (!cancel.load(Ordering::Relaxed))
-                                        .then(|| evaluator.evaluate(study, id))
-                                })
-                                .collect();
+                            let results = eval(first, last);
                             let _ = done_tx.send((first, last, claim, results));
                         });
                         in_flight += 1;

@@ -280,13 +280,17 @@ impl Sink for ParquetSink {
         results: Vec<SampleResult>,
     ) -> Result<(), RunError> {
         let ResultTables {
-            samples,
+            mut samples,
             margins,
             modes,
             histories,
         } = result_tables(&results, &self.columns)?;
         let name = layout::part_name(first, last);
         let m = &self.manifest;
+        if let Some(l) = &m.subset {
+            let levels = results.iter().map(|r| l.level_of(r.id)).collect();
+            samples.col("level", "", Values::U64(levels));
+        }
         let mut parts = Vec::new();
         let mut seal = crate::dataset::seal::Seal::default();
         // samples last: its part file marks the chunk complete.

@@ -1,0 +1,269 @@
+//! `scheme = "subset"`: subset simulation run as a study, every level's points written
+//! to the dataset as it completes (ids l·N + 1 ..= (l + 1)·N for level l, a `level`
+//! column, each parameter's ξ in a `<name>#sigma` column), resumable and shardable like
+//! an ordinary run. The chains and streams are those of [`super::subset`], so the
+//! dataset's estimate is `flexmc rare-event`'s for the same seed and N; `check`
+//! recomputes it from the rows (`stats::subset`).
+//!
+//! A level's points depend on the previous level's values, so the run goes level by
+//! level: each process computes the level's chunks (whole chains), then reads the
+//! level back from the dataset — the same rows whoever wrote them — and draws the
+//! next. A chain's first state is its seed, evaluated again (one evaluation per chain
+//! more than the in-memory simulation).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use rayon::prelude::*;
+
+use crate::dataset::integrity::Dataset;
+use crate::dataset::manifest::SubsetLayout;
+use crate::dataset::run::{LevelRun, Progress, RunOptions, RunSummary};
+use crate::stats::check::parameters_of;
+use crate::stats::subset::{assess_level, chain_shape, estimate, LevelSummary, SubsetEstimate};
+use crate::study::definition::Study;
+use crate::study::evaluate::SampleResult;
+
+use super::limit::StudyLimit;
+use super::subset::{grow_chain, level_zero_point, SubsetSettings};
+use super::ReliabilityError;
+
+/// What a subset study's run did and, when it reached its last level, found.
+#[derive(Debug, Clone, Default)]
+pub struct SubsetRun {
+    /// The chunks and samples as an ordinary run counts them, over all levels.
+    pub summary: RunSummary,
+    /// Every level read back so far.
+    pub levels: Vec<LevelSummary>,
+    /// The estimate, once the last level is complete.
+    pub estimate: Option<SubsetEstimate>,
+    /// Whether failures were reached (false: the levels ran out, an upper bound).
+    pub reached: bool,
+}
+
+/// A level's points as read back: ξ and g (−∞ where undefined), in id order.
+type LevelPoints = Vec<(Vec<f64>, f64)>;
+
+fn sigma_name(c: &str) -> String {
+    format!("{c}#sigma")
+}
+
+/// Runs (a shard of) subset study `study` into `opts.out`; `progress` after every chunk.
+pub fn run_subset(
+    study: &Study,
+    opts: &RunOptions,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<SubsetRun, ReliabilityError> {
+    let def = study.definition();
+    let sub = def
+        .subset
+        .as_ref()
+        .ok_or_else(|| ReliabilityError::Requirement {
+            study: study.path.clone(),
+            reason: "not a subset study (scheme = \"subset\" with a [subset] table)".into(),
+        })?;
+    let n = opts.samples.unwrap_or(def.samples) as usize;
+    let (nc, ns) = chain_shape(n, sub.p0).map_err(|e| ReliabilityError::Requirement {
+        study: study.path.clone(),
+        reason: format!("samples: {e}"),
+    })?;
+    let settings = SubsetSettings {
+        per_level: n,
+        p0: sub.p0,
+        max_levels: sub.max_levels as usize,
+        seed: opts.seed.unwrap_or(def.seed),
+        ..Default::default()
+    };
+    let limit = StudyLimit::new(study, Some(&sub.requirement))?;
+    let names = limit.names().to_vec();
+    let mut columns = names.clone();
+    columns.extend(names.iter().map(|c| sigma_name(c)));
+    let layout = SubsetLayout {
+        per_level: n as u64,
+        max_levels: sub.max_levels,
+        chain: ns as u64,
+        p0: sub.p0,
+        requirement: sub.requirement.clone(),
+    };
+    let run = LevelRun::start(study, opts, settings.seed, layout.clone(), columns)?;
+    let never = AtomicBool::new(false);
+    let cancel = opts.cancel.as_deref().unwrap_or(&never);
+    let d = limit.dims();
+    // Evaluated as a dispersed sample (the check leaves the nominal, id 0, out of a
+    // requirement's values), then labelled with its id.
+    let point = |xi: &[f64], id: u64| -> (f64, SampleResult) {
+        let mut r = limit.result(xi);
+        let g = limit.value_of(&r).map_or(f64::NAN, |v| limit.slack(v));
+        r.id = id;
+        r.values.extend_from_slice(xi);
+        (g, r)
+    };
+    let mut out = SubsetRun::default();
+    let mut prev: LevelPoints = Vec::new();
+    let mut seeds: Vec<usize> = Vec::new();
+    let mut conditioned_on = f64::INFINITY;
+    for level in 0..=sub.max_levels {
+        let base = 1 + level * n as u64;
+        let eval = |first: u64, last: u64| -> Option<Vec<SampleResult>> {
+            if level == 0 {
+                return (first..=last)
+                    .into_par_iter()
+                    .map(|id| {
+                        if cancel.load(Ordering::Relaxed) {
+                            return None;
+                        }
+                        let xi = if id == 0 {
+                            vec![0.0; d]
+                        } else {
+                            level_zero_point(settings.seed, (id - 1) as usize, d)
+                        };
+                        Some(point(&xi, id).1)
+                    })
+                    .collect();
+            }
+            let (c0, c1) = (
+                (first - base) as usize / ns,
+                (last + 1 - base) as usize / ns,
+            );
+            let chains: Option<Vec<Vec<SampleResult>>> = (c0..c1)
+                .into_par_iter()
+                .map(|c| {
+                    if cancel.load(Ordering::Relaxed) {
+                        return None;
+                    }
+                    let (xi, g) = &prev[seeds[c]];
+                    let (_, r) = point(xi, 0);
+                    let (states, _) = grow_chain(
+                        (settings.seed, level as usize, c),
+                        (xi.clone(), *g, r),
+                        ns,
+                        (conditioned_on, settings.rho),
+                        |x| point(x, 0),
+                    );
+                    Some(
+                        states
+                            .into_iter()
+                            .enumerate()
+                            .map(|(s, (_, _, mut r))| {
+                                r.id = base + (c * ns + s) as u64;
+                                r
+                            })
+                            .collect(),
+                    )
+                })
+                .collect();
+            chains.map(|c| c.into_iter().flatten().collect())
+        };
+        let s = run.run_level(level, opts.shard, &eval, cancel, progress)?;
+        add_summary(&mut out.summary, &s);
+        if s.interrupted {
+            out.summary.interrupted = true;
+            return Ok(out);
+        }
+        let points = read_level(study, &limit, &opts.out, &layout, level)?;
+        let gs: Vec<f64> = points.iter().map(|p| p.1).collect();
+        let a = assess_level(
+            &gs,
+            level as usize,
+            (nc, ns),
+            sub.p0,
+            sub.max_levels as usize,
+            conditioned_on,
+        );
+        out.levels.push(LevelSummary {
+            acceptance: acceptance(&points, level, ns),
+            ..a.summary.clone()
+        });
+        if a.last {
+            run.finish(level + 1)?;
+            out.estimate = Some(estimate(&out.levels, settings.confidence));
+            out.reached = !a.bound;
+            let chunks = run.manifest().chunks(Some(level + 1)).len() as u64;
+            out.summary.dataset_chunks = (chunks, chunks);
+            return Ok(out);
+        }
+        conditioned_on = a.summary.threshold;
+        seeds = a.seeds;
+        prev = points;
+    }
+    Err(ReliabilityError::Requirement {
+        study: study.path.clone(),
+        reason: "the levels ended without a last level (a bug)".into(),
+    })
+}
+
+/// The fraction of a level's chain steps that moved (level 0: 1).
+fn acceptance(points: &LevelPoints, level: u64, ns: usize) -> f64 {
+    if level == 0 || ns < 2 {
+        return 1.0;
+    }
+    let (mut moved, mut steps) = (0usize, 0usize);
+    for chain in points.chunks(ns) {
+        for w in chain.windows(2) {
+            steps += 1;
+            moved += usize::from(w[0].0 != w[1].0);
+        }
+    }
+    moved as f64 / steps.max(1) as f64
+}
+
+fn add_summary(total: &mut RunSummary, s: &RunSummary) {
+    total.chunks_share += s.chunks_share;
+    total.chunks_run += s.chunks_run;
+    total.chunks_skipped += s.chunks_skipped;
+    total.chunks_by_others += s.chunks_by_others;
+    total.chunks_repaired += s.chunks_repaired;
+    total.samples_run += s.samples_run;
+    total.rejected += s.rejected;
+    total.failed += s.failed;
+}
+
+/// Level `level` of the dataset at `dir` as written: each point's ξ from the `#sigma`
+/// columns and g from the requirement's value as `check` reads it (−∞ without one).
+fn read_level(
+    study: &Study,
+    limit: &StudyLimit,
+    dir: &std::path::Path,
+    layout: &SubsetLayout,
+    level: u64,
+) -> Result<LevelPoints, ReliabilityError> {
+    let ds = Dataset::open(dir, true)?;
+    let (lo, hi) = (1 + level * layout.per_level, (level + 1) * layout.per_level);
+    let params = parameters_of(&ds.read_table("samples")?)?;
+    let xi_cols: Vec<&std::collections::BTreeMap<u64, f64>> = limit
+        .names()
+        .iter()
+        .map(|c| {
+            let name = sigma_name(c);
+            params
+                .iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, m)| m)
+                .ok_or_else(|| ReliabilityError::Requirement {
+                    study: study.path.clone(),
+                    reason: format!("{}: the samples table has no {name} column", dir.display()),
+                })
+        })
+        .collect::<Result<_, _>>()?;
+    let v = crate::stats::check::check(&ds, std::slice::from_ref(&limit.requirement))?;
+    let values: std::collections::BTreeMap<u64, f64> = v
+        .first()
+        .map(|v| v.samples.iter().copied().collect())
+        .unwrap_or_default();
+    (lo..=hi)
+        .map(|id| {
+            let xi: Option<Vec<f64>> = xi_cols.iter().map(|m| m.get(&id).copied()).collect();
+            let xi = xi.ok_or_else(|| ReliabilityError::Requirement {
+                study: study.path.clone(),
+                reason: format!(
+                    "{}: sample {id} of level {level} is missing after the level ran (another writer's chunk failed?)",
+                    dir.display()
+                ),
+            })?;
+            let g = values
+                .get(&id)
+                .filter(|x| x.is_finite())
+                .map_or(f64::NEG_INFINITY, |&x| limit.slack(x));
+            Ok((xi, g))
+        })
+        .collect()
+}
