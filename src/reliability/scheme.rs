@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use crate::dataset::integrity::Dataset;
 use crate::dataset::manifest::SubsetLayout;
 use crate::dataset::run::{LevelRun, Progress, RunOptions, RunSummary};
-use crate::stats::check::parameters_of;
+use crate::stats::check::{coordinates_of, SIGMA_SUFFIX};
 use crate::stats::subset::{assess_level, chain_shape, estimate, LevelSummary, SubsetEstimate};
 use crate::study::definition::Study;
 use crate::study::evaluate::SampleResult;
@@ -44,7 +44,7 @@ pub struct SubsetRun {
 type LevelPoints = Vec<(Vec<f64>, f64)>;
 
 fn sigma_name(c: &str) -> String {
-    format!("{c}#sigma")
+    format!("{c}{SIGMA_SUFFIX}")
 }
 
 /// Runs (a shard of) subset study `study` into `opts.out`; `progress` after every chunk.
@@ -228,7 +228,7 @@ fn read_level(
 ) -> Result<LevelPoints, ReliabilityError> {
     let ds = Dataset::open(dir, true)?;
     let (lo, hi) = (1 + level * layout.per_level, (level + 1) * layout.per_level);
-    let params = parameters_of(&ds.read_table("samples")?)?;
+    let params = coordinates_of(&ds.read_table("samples")?)?;
     let xi_cols: Vec<&std::collections::BTreeMap<u64, f64>> = limit
         .names()
         .iter()

@@ -12,14 +12,17 @@ use crate::dataset::manifest::Manifest;
 use crate::study::definition::{Requirement, StudyFile};
 
 mod drivers;
+mod levels;
 mod metrics;
 mod summary;
 pub use drivers::{
     aligned, bootstrap_seed, drivers_of, drivers_table, failure_drivers_report, sensitivity_of,
     sensitivity_over_time, sensitivity_table, Sensitivity,
 };
+pub use levels::SubsetVerdict;
 pub use metrics::{
-    higher_is_worse, margin_metrics, margin_metrics_of, parameters, parameters_of, MetricData,
+    coordinates_of, higher_is_worse, margin_metrics, margin_metrics_of, parameters, parameters_of,
+    MetricData, SIGMA_SUFFIX,
 };
 pub use summary::{summary_report, MetricSummary, SummaryReport};
 
@@ -145,8 +148,12 @@ pub struct Verdict {
     pub tolerance_bound: Option<f64>,
     /// Samples needed to demonstrate (R, C) with the observed failures.
     pub n_needed: u64,
-    /// Whether the requirement is demonstrated (no more failures than R at C allows).
+    /// Whether the requirement is demonstrated (no more failures than R at C allows;
+    /// on a subset dataset, the upper bound of its estimate at C at most 1 − R).
     pub pass: bool,
+    /// On a subset-simulation dataset: the estimate the verdict rests on.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub subset: Option<SubsetVerdict>,
     /// Each evaluated sample's worst matching value (ok samples that have the metric),
     /// for histograms.
     #[serde(skip)]
@@ -238,7 +245,11 @@ pub fn check(dataset: &Dataset, reqs: &[Requirement]) -> Result<Vec<Verdict>, Ch
             }
         }
     }
-    acc.finish()
+    let verdicts = acc.finish()?;
+    Ok(match &dataset.manifest.subset {
+        Some(l) => levels::subset_verdicts(verdicts, l, dataset.subset_levels),
+        None => verdicts,
+    })
 }
 
 /// Evaluates every requirement on in-memory tables: the samples, margins, modes and
@@ -539,6 +550,7 @@ impl<'a> Judge<'a> {
                 tolerance_bound: tol,
                 n_needed,
                 pass: upper <= 1.0 - r.probability,
+                subset: None,
                 samples,
             });
         }
@@ -610,9 +622,27 @@ impl std::fmt::Display for VerdictText<'_> {
                 r.failure_upper_bound,
                 r.tolerance_bound
                     .map_or("-".to_string(), |t| format!("{t:.4}")),
-                r.n_needed,
+                if r.subset.is_some() {
+                    "-".to_string()
+                } else {
+                    r.n_needed.to_string()
+                },
                 if r.pass { "PASS" } else { "FAIL" }
             )?;
+            if let Some(s) = &r.subset {
+                writeln!(
+                    f,
+                    "{:<32} (subset simulation, {} levels of {}: P(fail) {}{:.4e}, CoV {:.3}, 90 % interval [{:.3e}, {:.3e}]; p_fail UB is its one-sided bound at C; fail counts the last level's)",
+                    "",
+                    s.levels.len(),
+                    s.per_level,
+                    if s.reached { "" } else { "below " },
+                    s.probability,
+                    s.cov,
+                    s.interval.0,
+                    s.interval.1
+                )?;
+            }
             if r.rejected_or_failed > 0 || r.missing > 0 {
                 let counted = |yes: bool| {
                     if yes {

@@ -13,7 +13,7 @@
 use crate::study::dispersion::{norm_quantile, subset_chains};
 
 /// One level's figures.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct LevelSummary {
     /// The threshold this level's points are conditioned on (+∞ for level 0).
     pub conditioned_on: f64,
@@ -174,7 +174,7 @@ pub fn assess_levels(
     max_levels: usize,
 ) -> Result<Option<Vec<LevelAssessment>>, SubsetError> {
     let shape = chain_shape(per_level, p0)?;
-    if g.is_empty() || g.len() % per_level != 0 {
+    if g.is_empty() || !g.len().is_multiple_of(per_level) {
         return Ok(None);
     }
     let count = g.len() / per_level;

@@ -28,6 +28,9 @@ pub fn higher_is_worse(metric: &str) -> bool {
         .is_some_and(|m| m.better == crate::frequency::metrics::Better::Lower)
 }
 
+/// The suffix of a subset dataset's standard-normal coordinate columns.
+pub const SIGMA_SUFFIX: &str = "#sigma";
+
 pub(super) fn f64_columns(b: &RecordBatch) -> Vec<String> {
     b.schema()
         .fields()
@@ -132,10 +135,27 @@ pub fn parameters(dataset: &Dataset) -> Result<Vec<(String, BTreeMap<u64, f64>)>
 pub fn parameters_of(
     samples: &[RecordBatch],
 ) -> Result<Vec<(String, BTreeMap<u64, f64>)>, CheckError> {
+    columns_of(samples, &|n| !n.ends_with(SIGMA_SUFFIX))
+}
+
+/// A subset dataset's standard-normal coordinates: each `<parameter>#sigma` column of
+/// the samples table by sample id, named as the samples table names it.
+pub fn coordinates_of(
+    samples: &[RecordBatch],
+) -> Result<Vec<(String, BTreeMap<u64, f64>)>, CheckError> {
+    columns_of(samples, &|n| n.ends_with(SIGMA_SUFFIX))
+}
+
+fn columns_of(
+    samples: &[RecordBatch],
+    keep: &dyn Fn(&str) -> bool,
+) -> Result<Vec<(String, BTreeMap<u64, f64>)>, CheckError> {
     let Some(first) = samples.first() else {
         return Ok(vec![]);
     };
-    let names = f64_columns(first);
+    // A subset dataset's `#sigma` columns are the points' coordinates, not further
+    // parameters.
+    let names: Vec<String> = f64_columns(first).into_iter().filter(|n| keep(n)).collect();
     let mut out: Vec<(String, BTreeMap<u64, f64>)> =
         names.iter().map(|n| (n.clone(), BTreeMap::new())).collect();
     for b in samples {

@@ -38,6 +38,11 @@ pub struct SummaryReport {
     /// Per requirement of the study with both failed and passed samples: its failure
     /// drivers.
     pub drivers: Vec<(String, FailureDrivers)>,
+    /// A subset dataset: its requirement's verdict, and the failure region (the last
+    /// level's failing points and each parameter's mean coordinate over them, σ). The
+    /// statistics and indices are then of level 0 only, and no failure drivers are
+    /// computed (the levels' points are not a sample of the dispersions).
+    pub subset: Option<(super::Verdict, usize, Vec<(String, f64)>)>,
 }
 
 /// The summaries of the metrics in `want` of a dataset's margins table, with each
@@ -48,15 +53,31 @@ pub fn summary_report(
     want: &[String],
     top: usize,
 ) -> Result<SummaryReport, CheckError> {
-    let params = parameters(dataset)?;
+    // A subset dataset: level 0 (its N independent points) is the sample of the
+    // dispersions; later levels are conditioned on the requirement's slack.
+    let level0 = dataset.manifest.subset.as_ref().map(|l| l.per_level);
+    let keep = |id: u64| level0.is_none_or(|n| id <= n);
+    let mut params = parameters(dataset)?;
+    for (_, m) in params.iter_mut() {
+        m.retain(|id, _| keep(*id));
+    }
     // The scheme and a Sobol' study's replicates (the dataset keeps the study's text).
     let (_, study) = super::load(dataset, None)?;
     let saltelli = study.scheme == crate::schema::dispersion::Scheme::Saltelli;
     let seed = bootstrap_seed(dataset);
     let mut metrics = Vec::new();
-    for m in margin_metrics(dataset)? {
+    for mut m in margin_metrics(dataset)? {
         if !want.contains(&m.metric) {
             continue;
+        }
+        if level0.is_some() {
+            let kept: Vec<bool> = m.values.iter().map(|v| keep(v.0)).collect();
+            let mut it = kept.iter();
+            m.values.retain(|_| *it.next().unwrap_or(&false));
+            if !m.t_s.is_empty() {
+                let mut it = kept.iter();
+                m.t_s.retain(|_| *it.next().unwrap_or(&false));
+            }
         }
         let Some(mut summary) = crate::stats::summarize(&m.values, 5) else {
             continue;
@@ -90,17 +111,48 @@ pub fn summary_report(
             summary,
         });
     }
-    let drivers = drivers_with(dataset, &study.requirements, &params)?;
+    let (drivers, subset) = if level0.is_some() {
+        let v = super::check(dataset, &study.requirements)?;
+        let coords = super::coordinates_of(&dataset.read_table("samples")?)?;
+        let subset = v.into_iter().next().map(|v| {
+            let (n, region) = super::levels::failure_region(&v, &coords);
+            (v, n, region)
+        });
+        (Vec::new(), subset)
+    } else {
+        (drivers_with(dataset, &study.requirements, &params)?, None)
+    };
     Ok(SummaryReport {
         metrics,
         top,
         parameters: params.len(),
         drivers,
+        subset,
     })
 }
 
 impl std::fmt::Display for SummaryReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if let Some((v, _, _)) = &self.subset {
+            if let Some(s) = &v.subset {
+                writeln!(
+                    f,
+                    "subset simulation of '{}' ({} {} {}): P(fail) {}{:.4e}, CoV {:.3}, 90 % interval [{:.3e}, {:.3e}], {} levels of {}; the statistics below are of level 0 (its {} independent samples; later levels are conditioned on the slack)",
+                    v.name,
+                    v.metric,
+                    v.comparator,
+                    v.limit,
+                    if s.reached { "" } else { "below " },
+                    s.probability,
+                    s.cov,
+                    s.interval.0,
+                    s.interval.1,
+                    s.levels.len(),
+                    s.per_level,
+                    s.per_level
+                )?;
+            }
+        }
         writeln!(
             f,
             "{:<10} {:<8} {:<12} {:>6} {:>9} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}  worst ids",
@@ -137,7 +189,21 @@ impl std::fmt::Display for SummaryReport {
             )?;
         }
         self.fmt_sensitivity(f)?;
-        self.fmt_drivers(f)
+        self.fmt_drivers(f)?;
+        if let Some((v, n, region)) = &self.subset {
+            let shown: Vec<String> = region
+                .iter()
+                .take(self.top)
+                .map(|(name, m)| format!("{name} {m:+.2}σ"))
+                .collect();
+            write!(
+                f,
+                "\nfailure region of '{}' (mean coordinate of the last level's {n} failing points, σ; the failure domain lies that way): {}",
+                v.name,
+                if shown.is_empty() { "no failing point".to_string() } else { shown.join(", ") }
+            )?;
+        }
+        Ok(())
     }
 }
 
