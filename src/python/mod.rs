@@ -428,7 +428,11 @@ impl Study {
                     *g = (p.samples_done, p.samples_total, p.samples_run);
                 }
             };
-            crate::dataset::run::run(&st, &opts, &mut cb)
+            if st.definition().subset.is_some() {
+                crate::reliability::run_subset(&st, &opts, &mut cb).map(|r| r.summary)
+            } else {
+                crate::dataset::run::run(&st, &opts, &mut cb).map_err(Into::into)
+            }
         });
         let mut interrupted = None;
         let mut last = (u64::MAX, 0, 0);

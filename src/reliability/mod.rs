@@ -34,9 +34,10 @@ pub enum ReliabilityError {
     /// The study's sampler or conditions cannot be built.
     #[error(transparent)]
     Evaluate(#[from] crate::study::evaluate::EvaluateError),
-    /// A subset study's dataset cannot be written.
-    #[error(transparent)]
-    Run(#[from] crate::dataset::run::RunError),
+    /// A subset study's dataset cannot be written (not transparent: front ends find
+    /// the run's refusals in the error's chain).
+    #[error("{0}")]
+    Run(#[source] Box<crate::dataset::run::RunError>),
     /// A dataset of starts cannot be read.
     #[error(transparent)]
     Integrity(#[from] crate::dataset::integrity::IntegrityError),
@@ -51,6 +52,12 @@ pub enum ReliabilityError {
         /// The study searched.
         study: String,
     },
+}
+
+impl From<crate::dataset::run::RunError> for ReliabilityError {
+    fn from(e: crate::dataset::run::RunError) -> Self {
+        ReliabilityError::Run(Box::new(e))
+    }
 }
 
 /// One dispersed parameter at a point of the search.
