@@ -97,6 +97,18 @@ fn a_subset_dataset_gives_the_in_memory_subset_simulations_estimate_and_check_re
     assert_eq!(v[0].failure_upper_bound, ub);
     assert_eq!(v[0].pass, ub <= 1.0 - 0.9973);
 
+    // A rerun of a chain state (its ξ from the samples table, not its id's stream)
+    // gives its recorded value: here the last level's first point.
+    let id = PER_LEVEL * (run.levels.len() as u64 - 1) + 1;
+    let recorded = v[0].samples.iter().find(|s| s.0 == id).unwrap().1;
+    let cases = flexmc::dataset::run::rerun(&d.join("ds"), None, &[id], false, false).unwrap();
+    let pm = cases
+        .iter()
+        .flat_map(|c| c.outcome.as_ref().unwrap().0.as_ref().unwrap().loops.iter())
+        .filter_map(|l| l.classical.pm_deg)
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(pm, recorded, "sample {id}");
+
     // Every row has its level; the σ coordinates are not parameters.
     let samples = ds.read_table("samples").unwrap();
     let params = flexmc::stats::check::parameters_of(&samples).unwrap();

@@ -105,6 +105,11 @@ impl<'a> StudyLimit<'a> {
         self.evaluator.sampler()
     }
 
+    /// The evaluation of the nominal vehicle (sample 0: no draws applied).
+    pub fn nominal(&self) -> SampleResult {
+        self.evaluator.evaluate(self.study, 0)
+    }
+
     /// The evaluation of the vehicle with the draws at ξ.
     pub fn result(&self, xi: &[f64]) -> SampleResult {
         let draws = self.sampler().draws_from_normals(xi);

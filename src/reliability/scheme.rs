@@ -111,11 +111,13 @@ pub fn run_subset(
                         if cancel.load(Ordering::Relaxed) {
                             return None;
                         }
-                        let xi = if id == 0 {
-                            vec![0.0; d]
-                        } else {
-                            level_zero_point(settings.seed, (id - 1) as usize, d)
-                        };
+                        if id == 0 {
+                            // The nominal vehicle itself (no coordinates: NaN).
+                            let mut r = limit.nominal();
+                            r.values.extend(std::iter::repeat_n(f64::NAN, d));
+                            return Some(r);
+                        }
+                        let xi = level_zero_point(settings.seed, (id - 1) as usize, d);
                         Some(point(&xi, id).1)
                     })
                     .collect();

@@ -54,7 +54,8 @@ pub fn rerun_at(
     allow_incomplete: bool,
     times: Option<&[f64]>,
 ) -> Result<Vec<RerunCase>, RunError> {
-    let m = crate::dataset::integrity::Dataset::open(dataset, allow_incomplete)?.manifest;
+    let ds = crate::dataset::integrity::Dataset::open(dataset, allow_incomplete)?;
+    let m = ds.manifest.clone();
     let sp = match study_override {
         Some(p) => p.to_path_buf(),
         None => PathBuf::from(&m.study_path),
@@ -100,12 +101,19 @@ pub fn rerun_at(
         .iter()
         .map(|sc| crate::study::evaluate::flight_sampler(&study, sc, m.samples, m.seed))
         .collect::<Result<Vec<_>, _>>()?;
+    // A subset dataset's points are chain states: their ξ is in the samples table.
+    let points = match &m.subset {
+        Some(_) => Some(subset_points(&ds, &samplers[0].columns(), ids)?),
+        None => None,
+    };
     let mut out = Vec::new();
     for &id in ids {
-        if id > m.samples {
+        // The nominal is the nominal vehicle in any dataset.
+        let xi = points.as_ref().and_then(|p| p.get(&id)).filter(|_| id > 0);
+        if id > m.samples || (points.is_some() && id > 0 && xi.is_none()) {
             return Err(RunError::NoSuchSample {
                 id,
-                samples: m.samples,
+                samples: ds.sample_counts().1 - 1,
             });
         }
         for ((sc, s), fs) in study.vehicles.iter().zip(&samplers).zip(&flight_samplers) {
@@ -115,10 +123,14 @@ pub fn rerun_at(
                 }
             }
             let cond = &sc.cond;
-            let applied = s
-                .apply(&sc.nominal, &sc.path, id)
-                .vehicle
-                .map_err(|e| e.to_string());
+            let applied = match xi {
+                Some(xi) => {
+                    s.apply_draws(&sc.nominal, &sc.path, Some(s.draws_from_normals(xi)), id)
+                }
+                None => s.apply(&sc.nominal, &sc.path, id),
+            }
+            .vehicle
+            .map_err(|e| e.to_string());
             let condition = sc.name.clone();
             let outcome = applied.and_then(|v| {
                 let c = v.condition(*cond).map_err(|e| e.to_string())?;
@@ -160,6 +172,44 @@ pub fn rerun_at(
                 t_s: sc.t_s,
                 outcome,
             });
+        }
+    }
+    Ok(out)
+}
+
+/// ξ of the samples `ids` of a subset dataset, from its `<column>#sigma` columns.
+fn subset_points(
+    ds: &crate::dataset::integrity::Dataset,
+    columns: &[String],
+    ids: &[u64],
+) -> Result<std::collections::BTreeMap<u64, Vec<f64>>, RunError> {
+    use arrow_array::{Array, Float64Array, UInt64Array};
+    let mut out = std::collections::BTreeMap::new();
+    let bad = |what: String| {
+        RunError::Integrity(crate::dataset::integrity::IntegrityError::Read {
+            path: ds.dir.join("samples").display().to_string(),
+            message: what,
+        })
+    };
+    for b in ds.read_table("samples")? {
+        let sid = b
+            .column_by_name("sample_id")
+            .and_then(|c| c.as_any().downcast_ref::<UInt64Array>().cloned())
+            .ok_or_else(|| bad("no sample_id column".into()))?;
+        let cols = columns
+            .iter()
+            .map(|c| {
+                let name = format!("{c}#sigma");
+                b.column_by_name(&name)
+                    .and_then(|a| a.as_any().downcast_ref::<Float64Array>().cloned())
+                    .ok_or_else(|| bad(format!("no {name} column of f64")))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        for i in 0..b.num_rows() {
+            let id = sid.value(i);
+            if ids.contains(&id) {
+                out.insert(id, cols.iter().map(|c| c.value(i)).collect());
+            }
         }
     }
     Ok(out)
