@@ -274,6 +274,41 @@ fn every_class_of_bad_input_is_refused_with_its_field_named_or_bounded() {
         Some(&out),
     );
     n += 1;
+    // A subset study: its requirement unknown, chains not whole (also through
+    // --samples), a simulation; refused before anything is written.
+    let sub = std::fs::read_to_string("dispersions/greensite-maxq-subset.toml")
+        .unwrap()
+        .replace(
+            "vehicle = \"vehicles/greensite-maxq.toml\"",
+            &format!("vehicle = {:?}", v.display().to_string()),
+        );
+    for (from, to, extra, field) in [
+        (
+            "requirement = \"rigid phase margin 30.5\"",
+            "requirement = \"rigid phase margin\"",
+            None,
+            "subset.requirement",
+        ),
+        ("p0 = 0.1", "p0 = 0.07", None, "subset.p0"),
+        ("p0 = 0.1", "p0 = 0.1", Some("15"), "15 points per level"),
+        (
+            "max_levels = 8",
+            "max_levels = 1000",
+            None,
+            "subset.max_levels",
+        ),
+    ] {
+        let s = d.join(format!("subset-{n}.toml"));
+        std::fs::write(&s, sub.replace(from, to)).unwrap();
+        let out = d.join(format!("ds-subset-{n}"));
+        let mut a = vec!["run", s.to_str().unwrap(), "--out", out.to_str().unwrap()];
+        if let Some(k) = extra {
+            a.extend(["--samples", k]);
+        }
+        let o = flexmc(&a);
+        refused("sizes", to, &o, field, Some(&out));
+        n += 1;
+    }
     // Subset simulation settings.
     for (args, field) in [
         (["--p0", "0.3"], "p0 = 0.3"),

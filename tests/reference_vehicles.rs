@@ -259,7 +259,12 @@ fn every_shipped_study_runs() {
         if p.extension().and_then(|e| e.to_str()) != Some("toml") {
             continue;
         }
-        run_study(&p, &d.join(p.file_stem().unwrap()), &["--samples", "1"]);
+        // A subset study's samples are per level, whole chains of 1/p0 = 10.
+        let subset = std::fs::read_to_string(&p)
+            .unwrap()
+            .contains("scheme = \"subset\"");
+        let n = if subset { "10" } else { "1" };
+        run_study(&p, &d.join(p.file_stem().unwrap()), &["--samples", n]);
     }
     let _ = std::fs::remove_dir_all(&d);
 }
@@ -283,6 +288,8 @@ fn shipped_studies_pass_their_requirements_or_fail_as_documented() {
         // The design `flexmc tune dispersions/tune/greensite-maxq.toml` wrote: two
         // staggered notches and retuned PD gains pass every requirement.
         ("greensite-maxq-tuned", None),
+        // Subset simulation of P(PM < 30.5 deg): about 1e-3, below the 2.7e-3 allowed.
+        ("greensite-maxq-subset", None),
     ] {
         let (code, table) = run_and_check(study, &d, &[]);
         assert_eq!(

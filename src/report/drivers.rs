@@ -29,7 +29,15 @@ pub(super) fn section(
     progress: &mut dyn FnMut(&str),
 ) -> Result<(), ReportError> {
     progress("sensitivity");
-    let params = crate::stats::check::parameters(dataset)?;
+    let mut params = crate::stats::check::parameters(dataset)?;
+    // A subset dataset: level 0 is the sample of the dispersions (later levels are
+    // conditioned on the slack), and its failures are too few for drivers.
+    let level0 = dataset.manifest.subset.as_ref().map(|l| l.per_level);
+    if let Some(n) = level0 {
+        for (_, m) in params.iter_mut() {
+            m.retain(|id, _| *id <= n);
+        }
+    }
     if params.is_empty() {
         return Ok(());
     }
@@ -37,12 +45,17 @@ pub(super) fn section(
     let seed = crate::stats::check::bootstrap_seed(dataset);
     html.push_str("<h2>Sensitivity and failure drivers</h2>\n");
     for v in verdicts {
+        let mut v = v.clone();
+        if let Some(n) = level0 {
+            v.samples.retain(|x| x.0 <= n);
+        }
+        let v = &v;
         if v.samples.len() >= 8 {
             let s = sensitivity_of(&params, &v.samples, saltelli, seed);
             let (svg, cap) = indices_chart(v, &s, params.len());
             figure(html, summary, &format!("sens-{}", slug(&v.name)), svg, &cap);
         }
-        if let Some(d) = drivers_of(v, &params) {
+        if let Some(d) = drivers_of(v, &params).filter(|_| level0.is_none()) {
             let (svg, cap) = drivers_chart(v, &d, params.len());
             figure(
                 html,

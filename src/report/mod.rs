@@ -29,6 +29,7 @@ use nichols::nichols;
 
 mod drivers;
 mod flight;
+mod levels;
 
 #[derive(Debug, thiserror::Error)]
 /// Why a report could not be built (each variant names the file or step).
@@ -404,7 +405,7 @@ td,th{{border:1px solid #bbb;padding:2px 8px;text-align:right}} td.l,th.l{{text-
 flexmc {ver}.</p>"#,
         t = esc(&title),
         d = esc(&dataset.dir.display().to_string()),
-        n = manifest.samples,
+        n = dataset.sample_counts().1 - 1,
         seed = manifest.seed,
         ver = esc(&manifest.flexmc_version)
     );
@@ -438,7 +439,11 @@ flexmc {ver}.</p>"#,
             &mut summary,
             dataset,
             opt,
-            (manifest.samples, &verdicts, &study.requirements),
+            (
+                dataset.sample_counts().1 - 1,
+                &verdicts,
+                &study.requirements,
+            ),
             progress,
         )?;
     }
@@ -536,15 +541,35 @@ fn acceptance_section(
                 v.success_fraction,
                 v.failure_upper_bound,
                 v.tolerance_bound.map_or("–".into(), |t| format!("{t:.4}")),
-                v.n_needed,
+                if v.subset.is_some() {
+                    "–".to_string()
+                } else {
+                    v.n_needed.to_string()
+                },
                 if v.pass { "pass" } else { "fail" },
                 if v.pass { "PASS" } else { "FAIL" }
             );
         }
         html.push_str("</table>\n<h2>Margin distributions</h2>\n");
-        for (v, r) in verdicts.iter().zip(requirements) {
-            let (s, cap) = histogram(v, r);
+        for v in verdicts {
+            let Some(r) = requirements.iter().find(|r| r.name == v.name) else {
+                continue;
+            };
+            let (s, cap) = match &v.subset {
+                // The population's distribution: level 0, the independent draws.
+                Some(sub) => {
+                    let mut v0 = v.clone();
+                    v0.samples.retain(|x| x.0 <= sub.per_level);
+                    v0.n = sub.per_level;
+                    let (s, cap) = histogram(&v0, r);
+                    (s, format!("Level 0 of the subset simulation (its {} independent samples; the estimate is in the acceptance table). {cap}", sub.per_level))
+                }
+                None => histogram(v, r),
+            };
             figure(html, summary, &format!("hist-{}", slug(&v.name)), s, &cap);
+        }
+        for v in verdicts.iter().filter(|v| v.subset.is_some()) {
+            levels::section(html, summary, v);
         }
     }
 }

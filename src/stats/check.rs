@@ -584,6 +584,17 @@ pub fn verdict_table(v: &[Verdict]) -> crate::dataset::table::Table {
         .col("tolerance_bound", "", f(&|r| r.tolerance_bound))
         .col("n_needed", "", u(&|r| r.n_needed))
         .col("pass", "", Bool(v.iter().map(|r| r.pass).collect()));
+    // A subset dataset's verdict: the estimate it rests on (other datasets' tables are
+    // as before).
+    if v.iter().any(|r| r.subset.is_some()) {
+        let sub = |g: &dyn Fn(&SubsetVerdict) -> f64| f(&|r| r.subset.as_ref().map(g));
+        t.col("subset_probability", "", sub(&|s| s.probability))
+            .col("subset_cov", "", sub(&|s| s.cov))
+            .col("subset_interval_lo", "", sub(&|s| s.interval.0))
+            .col("subset_interval_hi", "", sub(&|s| s.interval.1))
+            .col("subset_levels", "", sub(&|s| s.levels.len() as f64))
+            .col("subset_per_level", "", sub(&|s| s.per_level as f64));
+    }
     stamp(&mut t);
     t
 }

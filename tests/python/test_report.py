@@ -125,3 +125,25 @@ def test_flight_study_report_margins_against_time():
     nichols = sorted(s.get("id") for s in svgs(root, "nichols-"))
     tag = slug(f" at t = {worst_t:g} s")
     assert nichols == sorted(f"nichols-heavy-lift-ascent{tag}-{l}" for l in loops), (nichols, worst_t)
+
+
+def test_subset_study_report_shows_the_levels_and_level_zero():
+    """A subset dataset's page: the acceptance row judged on the estimate, a levels
+    table with one row per level, the chart of each level's values with a threshold
+    per conditioned level and the limit, and the histogram of level 0 only."""
+    out, root = run_and_report("dispersions/greensite-maxq-subset.toml", 200)
+    rows = root.findall(".//h:table[@id='acceptance']/h:tr", NS)
+    assert len(rows) == 2  # only the subset requirement is judged
+    levels = root.findall(".//h:table[@id='levels']/h:tr", NS)
+    samples = pd.read_parquet(os.path.join(out, "samples"))
+    n_levels = int(samples.level.max()) + 1
+    assert len(levels) == 1 + n_levels >= 3
+    (chart,) = svgs(root, "levels-")
+    assert_framed(chart)
+    assert len(classes(chart, "threshold")) == n_levels - 1
+    assert len(classes(chart, "limit")) == 1
+    assert 0 < len(classes(chart, "point")) <= 200 * n_levels
+    (hist,) = svgs(root, "hist-")
+    text = ET.tostring(root, encoding="unicode")
+    assert "Level 0 of the subset simulation (its 200 independent samples" in text
+    assert not svgs(root, "drivers-")  # chain states are no sample for KS drivers

@@ -110,3 +110,29 @@ def test_rare_event_equals_the_cli_and_returns_every_level():
     points = r.points.to_pandas()
     assert len(points) == 500 * len(levels) and set(points.level) == set(range(len(levels)))
     assert r.reached and r.interval[0] < r.probability < r.interval[1]
+
+
+def test_a_subset_study_runs_from_python_into_a_dataset_that_check_and_pandas_read():
+    """scheme = "subset" from Python: Study.run writes the levels (a level column, σ
+    coordinates), Dataset.check judges the estimate (the same as the CLI's check of the
+    dataset), and the estimate equals Study.rare_event's at the same seed and N."""
+    d = tempfile.mkdtemp()
+    out = os.path.join(d, "ds")
+    st = flexmc.Study.load("dispersions/greensite-maxq-subset.toml")
+    st.run(out=out, samples=200)
+    ds = flexmc.open_dataset(out)
+    v = ds.check().to_pandas()
+    assert list(v.requirement) == ["rigid phase margin 30.5"]
+    p = float(v.subset_probability[0])
+    r = st.rare_event("rigid phase margin 30.5", per_level=200, seed=20261224, max_levels=8)
+    assert p == r.probability and float(v.subset_cov[0]) == r.cov
+    samples = pd.read_parquet(os.path.join(out, "samples"))
+    levels = int(v.subset_levels[0])
+    assert len(samples) == 1 + 200 * levels
+    dispersed = samples[samples.sample_id > 0]
+    assert (dispersed.level == (dispersed.sample_id - 1) // 200).all()
+    sigma = [c for c in samples.columns if c.endswith("#sigma")]
+    assert len(sigma) == 13 and dispersed[sigma].notna().all().all()
+    cli = subprocess.run([BIN, "check", out], capture_output=True, text=True).stdout
+    cli_p = float(cli.split("P(fail) ")[1].split(",")[0])
+    assert abs(cli_p / p - 1) < 1e-4, cli
