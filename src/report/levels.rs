@@ -92,7 +92,7 @@ fn chart(v: &Verdict) -> (String, String) {
     let step = (n as usize).div_ceil(DRAWN).max(1);
     for (id, x) in &values {
         let j = ((id - 1) % n) as usize;
-        if j % step != 0 {
+        if !j.is_multiple_of(step) {
             continue;
         }
         let l = ((id - 1) / n) as f64;
