@@ -92,25 +92,7 @@ pub fn run(args: Args) -> Result<bool> {
         r.evaluations,
         (1.0 - r.probability) / (r.probability * r.cov * r.cov)
     );
-    out!(
-        "{:>5} {:>14} {:>14} {:>12} {:>8} {:>10}",
-        "level",
-        "given slack <=",
-        "next slack <=",
-        "P(level)",
-        "CoV",
-        "accepted"
-    );
-    for (i, l) in r.levels.iter().enumerate() {
-        out!(
-            "{i:>5} {:>14.6} {:>14.6} {:>12.4e} {:>8.3} {:>10.3}",
-            l.conditioned_on,
-            l.threshold,
-            l.probability,
-            l.cov2.sqrt(),
-            l.acceptance
-        );
-    }
+    out!("{}", flexmc::stats::subset::LevelsText(&r.levels));
     if let Some(path) = &args.out {
         flexmc::reliability::subset_points_table(&r, &limit).write(path)?;
         out!("points of every level -> {}", path.display());

@@ -163,12 +163,16 @@ pub fn run(args: Args) -> Result<std::result::Result<(), Interrupted>> {
         extra.push_str(&format!(", {} bad chunks recomputed", s.chunks_repaired));
     }
     out!(
-        "{}: {} samples run ({} chunks, {} skipped as complete{extra}) of {} + nominal, shard {}/{}, in {:.1} s ({:.1} samples/s); rejected {}, failed {}; dataset {complete}/{all} chunks -> {}",
+        "{}: {} samples run ({} chunks, {} skipped as complete{extra}) of {}, shard {}/{}, in {:.1} s ({:.1} samples/s); rejected {}, failed {}; dataset {complete}/{all} chunks -> {}",
         st.definition().name,
         s.samples_run,
         s.chunks_run,
         s.chunks_skipped,
-        n,
+        if subset.is_some() {
+            format!("{n} per level")
+        } else {
+            format!("{n} + nominal")
+        },
         shard.0 + 1,
         shard.1,
         el,
@@ -224,25 +228,7 @@ pub fn shard_from(arg: Option<&str>) -> Result<(u64, u64), String> {
 /// A subset study's levels and estimate, after its run.
 fn subset_lines(r: &flexmc::reliability::SubsetRun, def: &flexmc::schema::study::StudyFile) {
     let Some(sub) = &def.subset else { return };
-    out!(
-        "{:>5} {:>14} {:>14} {:>12} {:>8} {:>10}",
-        "level",
-        "given slack <=",
-        "next slack <=",
-        "P(level)",
-        "CoV",
-        "moved"
-    );
-    for (i, l) in r.levels.iter().enumerate() {
-        out!(
-            "{i:>5} {:>14.6} {:>14.6} {:>12.4e} {:>8.3} {:>10.3}",
-            l.conditioned_on,
-            l.threshold,
-            l.probability,
-            l.cov2.sqrt(),
-            l.acceptance
-        );
-    }
+    out!("{}", flexmc::stats::subset::LevelsText(&r.levels));
     if let Some(e) = &r.estimate {
         out!(
             "P(fail) of '{}' by subset simulation: {}{:.4e}, CoV {:.3}, 90 % interval [{:.4e}, {:.4e}] ({} levels; `flexmc check` judges it)",

@@ -159,6 +159,16 @@ pub fn run_subset(
         add_summary(&mut out.summary, &s);
         if s.interrupted {
             out.summary.interrupted = true;
+            // Chunks of the levels begun (the later levels' are not known yet).
+            let ds = Dataset::inspect(&opts.out)?;
+            let begun = run.manifest().chunks(Some(level + 1));
+            let complete = ds
+                .chunks
+                .iter()
+                .filter(|c| begun.contains(&(c.first, c.last)))
+                .filter(|c| matches!(c.state, crate::dataset::integrity::ChunkState::Complete(_)))
+                .count() as u64;
+            out.summary.dataset_chunks = (complete, begun.len() as u64);
             return Ok(out);
         }
         let points = read_level(study, &limit, &opts.out, &layout, level)?;

@@ -198,3 +198,30 @@ pub fn assess_levels(
     }
     Ok((out.len() == count && out.last().is_some_and(|a| a.last)).then_some(out))
 }
+
+/// The levels as `flexmc rare-event` and `flexmc run` print them: one row per level
+/// (the threshold it is conditioned on, the next, its probability, CoV and the
+/// fraction of chain candidates accepted); no trailing newline.
+pub struct LevelsText<'a>(pub &'a [LevelSummary]);
+
+impl std::fmt::Display for LevelsText<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{:>5} {:>14} {:>14} {:>12} {:>8} {:>10}",
+            "level", "given slack <=", "next slack <=", "P(level)", "CoV", "accepted"
+        )?;
+        for (i, l) in self.0.iter().enumerate() {
+            write!(
+                f,
+                "\n{i:>5} {:>14.6} {:>14.6} {:>12.4e} {:>8.3} {:>10.3}",
+                l.conditioned_on,
+                l.threshold,
+                l.probability,
+                l.cov2.sqrt(),
+                l.acceptance
+            )?;
+        }
+        Ok(())
+    }
+}
