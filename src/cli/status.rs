@@ -37,14 +37,26 @@ pub fn run(args: Args) -> Result<u8> {
         );
     }
     let m = &ds.manifest;
+    let size = match (&m.subset, ds.subset_levels) {
+        (Some(l), levels) => format!(
+            "subset simulation of '{}': {} points per level, {} (at most {}), seed {}, chunks of {}",
+            l.requirement,
+            l.per_level,
+            levels.map_or("run not ended".to_string(), |k| format!("{k} levels")),
+            l.max_levels + 1,
+            m.seed,
+            l.chunk(m.chunk_samples)
+        ),
+        (None, _) => format!(
+            "{} samples + nominal, seed {}, chunks of {}",
+            m.samples, m.seed, m.chunk_samples
+        ),
+    };
     out!(
-        "dataset {}: study '{}' (hash {}), {} samples + nominal, seed {}, chunks of {}, flexmc {}",
+        "dataset {}: study '{}' (hash {}), {size}, flexmc {}",
         ds.dir.display(),
         m.study_name,
         m.study_hash,
-        m.samples,
-        m.seed,
-        m.chunk_samples,
         m.flexmc_version
     );
     out!("study file: {}", m.study_path);
