@@ -509,6 +509,11 @@ impl Study {
         let st = &self.st;
         let (r, cols) = py.detach(|| -> Result<_, PyErr> {
             let n = samples.unwrap_or(st.definition().samples);
+            if st.definition().subset.is_some() && sample_id > 0 {
+                return Err(InputError::new_err(format!(
+                    "sample {sample_id}: a subset study's samples are the states of its chains, drawn from the previous level's results; re-run one from its dataset (Dataset.rerun), which reads its recorded coordinates"
+                )));
+            }
             if sample_id > n {
                 return Err(InputError::new_err(format!(
                     "sample {sample_id}: a run of {n} samples has ids 0 (nominal) to {n}"

@@ -136,3 +136,16 @@ def test_a_subset_study_runs_from_python_into_a_dataset_that_check_and_pandas_re
     cli = subprocess.run([BIN, "check", out], capture_output=True, text=True).stdout
     cli_p = float(cli.split("P(fail) ")[1].split(",")[0])
     assert abs(cli_p / p - 1) < 1e-4, cli
+
+
+def test_a_subset_studys_chain_states_are_not_evaluated_by_id():
+    """Study.evaluate(i) of a subset study would draw from sample i's stream, which is
+    not the dataset's point i: refused as an input error (the nominal still works)."""
+    st = flexmc.Study.load("dispersions/greensite-maxq-subset.toml")
+    assert st.evaluate(0).status == "ok"
+    try:
+        st.evaluate(5)
+    except flexmc.InputError as e:
+        assert "Dataset.rerun" in str(e)
+    else:
+        raise AssertionError("evaluate(5) of a subset study was not refused")

@@ -37,6 +37,19 @@ impl LevelRun {
                 max: MAX_SAMPLES,
             });
         }
+        let chunks = (levels.max_levels + 1).saturating_mul(
+            levels
+                .per_level
+                .div_ceil(levels.chunk(study.definition().output.chunk_samples)),
+        );
+        if chunks > super::MAX_CHUNKS {
+            return Err(RunError::TooManyChunks {
+                samples: n,
+                chunk: levels.chunk(study.definition().output.chunk_samples),
+                chunks,
+                max: super::MAX_CHUNKS,
+            });
+        }
         let mut manifest = super::manifest_of(study, n, seed);
         manifest.subset = Some(levels);
         let writers = join_or_create(&opts.out, &manifest, opts)?;
