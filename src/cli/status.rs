@@ -37,21 +37,7 @@ pub fn run(args: Args) -> Result<u8> {
         );
     }
     let m = &ds.manifest;
-    let size = match (&m.subset, ds.subset_levels) {
-        (Some(l), levels) => format!(
-            "subset simulation of '{}': {} points per level, {} (at most {}), seed {}, chunks of {}",
-            l.requirement,
-            l.per_level,
-            levels.map_or("run not ended".to_string(), |k| format!("{k} levels")),
-            l.max_levels + 1,
-            m.seed,
-            l.chunk(m.chunk_samples)
-        ),
-        (None, _) => format!(
-            "{} samples + nominal, seed {}, chunks of {}",
-            m.samples, m.seed, m.chunk_samples
-        ),
-    };
+    let size = size_line(&ds);
     out!(
         "dataset {}: study '{}' (hash {}), {size}, flexmc {}",
         ds.dir.display(),
@@ -181,4 +167,25 @@ pub fn run(args: Args) -> Result<u8> {
         ["complete", "incomplete", "corrupt"][code as usize]
     );
     Ok(code)
+}
+
+/// The dataset's size as the first line gives it: samples, seed and chunks, or a subset
+/// dataset's levels.
+fn size_line(ds: &Dataset) -> String {
+    let m = &ds.manifest;
+    match (&m.subset, ds.subset_levels) {
+        (Some(l), levels) => format!(
+            "subset simulation of '{}': {} points per level, {} (at most {}), seed {}, chunks of {}",
+            l.requirement,
+            l.per_level,
+            levels.map_or("run not ended".to_string(), |k| format!("{k} levels")),
+            l.max_levels + 1,
+            m.seed,
+            l.chunk(m.chunk_samples)
+        ),
+        (None, _) => format!(
+            "{} samples + nominal, seed {}, chunks of {}",
+            m.samples, m.seed, m.chunk_samples
+        ),
+    }
 }

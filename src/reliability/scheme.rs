@@ -87,15 +87,12 @@ pub fn run_subset(
     let run = LevelRun::start(study, opts, settings.seed, layout.clone(), columns)?;
     let never = AtomicBool::new(false);
     let cancel = opts.cancel.as_deref().unwrap_or(&never);
-    let d = limit.dims();
-    // Evaluated as a dispersed sample (the check leaves the nominal, id 0, out of a
-    // requirement's values), then labelled with its id.
-    let point = |xi: &[f64], id: u64| -> (f64, SampleResult) {
-        let mut r = limit.result(xi);
-        let g = limit.value_of(&r).map_or(f64::NAN, |v| limit.slack(v));
-        r.id = id;
-        r.values.extend_from_slice(xi);
-        (g, r)
+    let points = Points {
+        limit: &limit,
+        seed: settings.seed,
+        rho: settings.rho,
+        ns,
+        cancel,
     };
     let mut out = SubsetRun::default();
     let mut prev: LevelPoints = Vec::new();
@@ -105,55 +102,11 @@ pub fn run_subset(
         let base = 1 + level * n as u64;
         let eval = |first: u64, last: u64| -> Option<Vec<SampleResult>> {
             if level == 0 {
-                return (first..=last)
-                    .into_par_iter()
-                    .map(|id| {
-                        if cancel.load(Ordering::Relaxed) {
-                            return None;
-                        }
-                        if id == 0 {
-                            // The nominal vehicle itself (no coordinates: NaN).
-                            let mut r = limit.nominal();
-                            r.values.extend(std::iter::repeat_n(f64::NAN, d));
-                            return Some(r);
-                        }
-                        let xi = level_zero_point(settings.seed, (id - 1) as usize, d);
-                        Some(point(&xi, id).1)
-                    })
-                    .collect();
+                points.level_zero(first, last)
+            } else {
+                let chains = ((first - base) as usize / ns)..((last + 1 - base) as usize / ns);
+                points.chains(level, base, chains, (&prev, &seeds), conditioned_on)
             }
-            let (c0, c1) = (
-                (first - base) as usize / ns,
-                (last + 1 - base) as usize / ns,
-            );
-            let chains: Option<Vec<Vec<SampleResult>>> = (c0..c1)
-                .into_par_iter()
-                .map(|c| {
-                    if cancel.load(Ordering::Relaxed) {
-                        return None;
-                    }
-                    let (xi, g) = &prev[seeds[c]];
-                    let (_, r) = point(xi, 0);
-                    let (states, _) = grow_chain(
-                        (settings.seed, level as usize, c),
-                        (xi.clone(), *g, r),
-                        ns,
-                        (conditioned_on, settings.rho),
-                        |x| point(x, 0),
-                    );
-                    Some(
-                        states
-                            .into_iter()
-                            .enumerate()
-                            .map(|(s, (_, _, mut r))| {
-                                r.id = base + (c * ns + s) as u64;
-                                r
-                            })
-                            .collect(),
-                    )
-                })
-                .collect();
-            chains.map(|c| c.into_iter().flatten().collect())
         };
         let s = run.run_level(level, opts.shard, &eval, cancel, progress)?;
         add_summary(&mut out.summary, &s);
@@ -201,6 +154,92 @@ pub fn run_subset(
         study: study.path.clone(),
         reason: "the levels ended without a last level (a bug)".into(),
     })
+}
+
+/// How a subset run evaluates its points: each as a dispersed sample at its ξ (the
+/// check leaves the nominal, id 0, out of a requirement's values), labelled with its
+/// id, its ξ appended to its values for the `#sigma` columns.
+struct Points<'a> {
+    limit: &'a StudyLimit<'a>,
+    seed: u64,
+    rho: f64,
+    ns: usize,
+    cancel: &'a AtomicBool,
+}
+
+impl Points<'_> {
+    fn point(&self, xi: &[f64], id: u64) -> (f64, SampleResult) {
+        let mut r = self.limit.result(xi);
+        let g = self
+            .limit
+            .value_of(&r)
+            .map_or(f64::NAN, |v| self.limit.slack(v));
+        r.id = id;
+        r.values.extend_from_slice(xi);
+        (g, r)
+    }
+
+    /// Level 0's samples first..=last: independent points (and the nominal vehicle).
+    fn level_zero(&self, first: u64, last: u64) -> Option<Vec<SampleResult>> {
+        let d = self.limit.dims();
+        (first..=last)
+            .into_par_iter()
+            .map(|id| {
+                if self.cancel.load(Ordering::Relaxed) {
+                    return None;
+                }
+                if id == 0 {
+                    // The nominal vehicle itself (no coordinates: NaN).
+                    let mut r = self.limit.nominal();
+                    r.values.extend(std::iter::repeat_n(f64::NAN, d));
+                    return Some(r);
+                }
+                let xi = level_zero_point(self.seed, (id - 1) as usize, d);
+                Some(self.point(&xi, id).1)
+            })
+            .collect()
+    }
+
+    /// The chains `chains` of level `level` (ids from `base`), seeded by `seeds` into
+    /// the previous level's points, conditioned on slack ≤ `b`.
+    fn chains(
+        &self,
+        level: u64,
+        base: u64,
+        chains: std::ops::Range<usize>,
+        (prev, seeds): (&LevelPoints, &[usize]),
+        b: f64,
+    ) -> Option<Vec<SampleResult>> {
+        let ns = self.ns;
+        let grown: Option<Vec<Vec<SampleResult>>> = chains
+            .into_par_iter()
+            .map(|c| {
+                if self.cancel.load(Ordering::Relaxed) {
+                    return None;
+                }
+                let (xi, g) = &prev[seeds[c]];
+                let (_, r) = self.point(xi, 0);
+                let (states, _) = grow_chain(
+                    (self.seed, level as usize, c),
+                    (xi.clone(), *g, r),
+                    ns,
+                    (b, self.rho),
+                    |x| self.point(x, 0),
+                );
+                Some(
+                    states
+                        .into_iter()
+                        .enumerate()
+                        .map(|(s, (_, _, mut r))| {
+                            r.id = base + (c * ns + s) as u64;
+                            r
+                        })
+                        .collect(),
+                )
+            })
+            .collect();
+        grown.map(|c| c.into_iter().flatten().collect())
+    }
 }
 
 /// The fraction of a level's chain steps that moved (level 0: 1).
