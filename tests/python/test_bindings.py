@@ -134,11 +134,18 @@ def test_ctrl_c_leaves_a_dataset_that_resume_completes_exactly(tmp_path):
     out = tmp_path / "py"
     seen = []
     # Ctrl-C as a notebook sends it: SIGINT to this process while the run is busy.
+    # Python keeps SIGINT ignored when it starts as a background job of a
+    # non-interactive shell (as CI may start it); a notebook kernel handles it, so the
+    # test installs Python's own handler for its duration.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     timer = threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
-    timer.start()
-    with pytest.raises(KeyboardInterrupt):
-        st.run(out, samples=n, progress=lambda d, t, r: seen.append(d))
-    timer.join()
+    try:
+        timer.start()
+        with pytest.raises(KeyboardInterrupt):
+            st.run(out, samples=n, progress=lambda d, t, r: seen.append(d))
+        timer.join()
+    finally:
+        signal.signal(signal.SIGINT, previous)
     status = cli("status", str(out))
     assert status.returncode == 1, status.stdout  # incomplete, not corrupt
     ds = st.run(out, samples=n, resume=True, progress=False)
