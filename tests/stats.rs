@@ -266,6 +266,56 @@ fn synthetic_dataset_passes_and_fails_where_it_should() {
     assert!((v[0].failure_upper_bound - clopper_pearson_upper(2, 2000, 0.9)).abs() < 1e-15);
 }
 
+/// Three statuses, not two: 200 samples without a violation cannot demonstrate
+/// R = 0.9973 at C = 0.9 (N needed ln(0.1)/ln(0.9973) = 851.6 → 852), which is NOT
+/// DEMONSTRATED; one sample below the limit is a FAIL whatever N; 2,000 samples without
+/// a violation PASS. check prints the status, the Parquet table carries it.
+#[test]
+fn too_few_samples_without_a_violation_are_not_demonstrated_rather_than_failed() {
+    let n_needed = ((0.1f64).ln() / (0.9973f64).ln()).ceil() as u64;
+    assert_eq!(n_needed, 852);
+    let pm: Vec<f64> = (0..200).map(|i| 40.0 + 0.01 * i as f64).collect();
+    let mut with_one = pm.clone();
+    with_one[50] = 25.0;
+    let reqs = req("pm", 30.0, 0.9973, 0.9);
+    use flexmc::stats::check::Status;
+    for (name, values, n_big, want) in [
+        ("clean-200", &pm, false, Status::NotDemonstrated),
+        ("one-bad-200", &with_one, false, Status::Fail),
+        ("clean-2000", &pm, true, Status::Pass),
+    ] {
+        let values: Vec<f64> = if n_big {
+            (0..2000).map(|i| values[i % 200]).collect()
+        } else {
+            values.clone()
+        };
+        let d = synthetic(&scratch(name), &values, &[], &reqs);
+        let (_, st) = flexmc::stats::check::load(&open(&d), None).unwrap();
+        let v = flexmc::stats::check::check(&open(&d), &st.requirements).unwrap();
+        assert_eq!(v[0].status, want, "{name}");
+        assert_eq!(v[0].pass, want == Status::Pass, "{name}");
+        if want == Status::NotDemonstrated {
+            assert_eq!(v[0].n_needed, n_needed);
+        }
+        let text = flexmc::stats::check::VerdictText(&v).to_string();
+        let row = text.lines().nth(1).unwrap();
+        assert!(row.ends_with(want.as_str()), "{name}: {row}");
+        let t = flexmc::stats::check::verdict_table(&v);
+        let p = scratch(name).join("verdicts.parquet");
+        t.write(&p).unwrap();
+        let b = &flexmc::dataset::table::read_file(&p).unwrap()[0];
+        let col = b
+            .column_by_name("status")
+            .unwrap()
+            .as_any()
+            .downcast_ref::<arrow_array::StringArray>()
+            .unwrap()
+            .value(0)
+            .to_string();
+        assert_eq!(col, want.as_str());
+    }
+}
+
 #[test]
 fn rejected_samples_count_as_failures_and_are_reported() {
     let pm: Vec<f64> = vec![35.0; 900];

@@ -320,16 +320,21 @@ fn verify(
         "baseline failures",
         "tuned failures"
     );
+    let ws = verdicts[0]
+        .iter()
+        .map(|v| v.status.as_str().len())
+        .max()
+        .unwrap_or(4);
     for (a, b) in verdicts[0].iter().zip(&verdicts[1]) {
         out!(
-            "{:<w$} {:>12}/{:<5} {} {:>12}/{:<5} {}",
+            "{:<w$} {:>12}/{:<5} {:<ws$} {:>12}/{:<5} {}",
             a.name,
             a.failures,
             a.n,
-            if a.pass { "PASS" } else { "FAIL" },
+            a.status.as_str(),
             b.failures,
             b.n,
-            if b.pass { "PASS" } else { "FAIL" }
+            b.status
         );
     }
     out!(

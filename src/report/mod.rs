@@ -162,7 +162,7 @@ fn histogram(v: &Verdict, r: &Requirement) -> (String, String) {
         v.rejected_or_failed,
         v.probability,
         v.confidence,
-        if v.pass { "PASS" } else { "FAIL" }
+        v.status
     );
     (c.finish(&format!("hist-{}", slug(&v.name))), caption)
 }
@@ -398,7 +398,8 @@ pub fn build(
 figure{{display:inline-block;margin:0.5em;vertical-align:top;width:640px}}
 figcaption{{font-size:0.85em;color:rgb(51,51,51)}} table{{border-collapse:collapse}}
 td,th{{border:1px solid #bbb;padding:2px 8px;text-align:right}} td.l,th.l{{text-align:left}}
-.pass{{color:rgb(0,119,0);font-weight:bold}} .fail{{color:#b00;font-weight:bold}}</style></head>
+.pass{{color:rgb(0,119,0);font-weight:bold}} .fail{{color:#b00;font-weight:bold}}
+.notdem{{color:rgb(170,102,0);font-weight:bold}}</style></head>
 <body>
 <h1>{t}</h1>
 <p>Dataset <code>{d}</code>: {n} dispersed samples and the nominal, seed {seed}, written by
@@ -540,14 +541,14 @@ fn acceptance_section(
                 v.failures,
                 v.success_fraction,
                 v.failure_upper_bound,
-                v.tolerance_bound.map_or("–".into(), |t| format!("{t:.4}")),
+                tolerance_cell(v),
                 if v.subset.is_some() {
                     "–".to_string()
                 } else {
                     v.n_needed.to_string()
                 },
-                if v.pass { "pass" } else { "fail" },
-                if v.pass { "PASS" } else { "FAIL" }
+                status_class(v.status),
+                v.status
             );
         }
         html.push_str("</table>\n<h2>Margin distributions</h2>\n");
@@ -571,6 +572,29 @@ fn acceptance_section(
         for v in verdicts.iter().filter(|v| v.subset.is_some()) {
             levels::section(html, summary, v);
         }
+    }
+}
+
+/// The CSS class of a status (NOT DEMONSTRATED is neither green nor red).
+pub(super) fn status_class(s: crate::stats::check::Status) -> &'static str {
+    use crate::stats::check::Status;
+    match s {
+        Status::Pass => "pass",
+        Status::Fail => "fail",
+        Status::NotDemonstrated => "notdem",
+    }
+}
+
+/// The tolerance bound, or why there is none: N below the zero-failure N needed
+/// for R at C gives no order statistic (a subset estimate has none by design).
+fn tolerance_cell(v: &Verdict) -> String {
+    match (v.tolerance_bound, &v.subset) {
+        (Some(t), _) => format!("{t:.4}"),
+        (None, Some(_)) => "– (subset estimate)".into(),
+        (None, None) => format!(
+            "– (N &lt; {})",
+            crate::stats::required_samples(v.probability, v.confidence, 0)
+        ),
     }
 }
 

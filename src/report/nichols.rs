@@ -70,23 +70,38 @@ pub(super) fn nichols(
     let mut zone_text = String::from("no PM/GM requirement applies");
     let mut zone_drawn = false;
     if pm.is_some() || gl.is_some() || gh.is_some() {
+        let says = |v: Option<f64>, what: &str, unit: &str| {
+            v.map_or(format!("no {what} requirement"), |v| {
+                format!("{what} ≥ {v}{unit}")
+            })
+        };
+        let said = [
+            says(pm, "phase margin", "°"),
+            says(gh, "gain-increase margin", " dB"),
+            says(gl, "gain-reduction margin", " dB"),
+        ]
+        .join(", ");
         let (pm, gl, gh) = (pm.unwrap_or(0.0), gl.unwrap_or(0.0), gh.unwrap_or(0.0));
         let mut k = ((p1 + 180.0) / 360.0).floor();
         while -180.0 + 360.0 * k >= p0 - pm {
             let cx = -180.0 + 360.0 * k;
-            c.rect(
+            // Only a zone inside the frame counts as drawn (and enters the legend).
+            zone_drawn |= c.rect(
                 (cx - pm.max(0.5), cx + pm.max(0.5)),
                 (-gh.max(0.25), gl.max(0.25)),
                 "exclusion",
                 "fill:#f44;fill-opacity:0.25;stroke:#c00;stroke-width:1",
             );
-            zone_drawn = true;
             k -= 1.0;
         }
-        zone_text = format!(
-            "exclusion zones: phase within ±{pm}° of −180° (mod 360°), gain from −{gh} dB \
-             to +{gl} dB (the study's phase, gain-increase and gain-reduction margin limits)"
-        );
+        zone_text = if zone_drawn {
+            format!(
+                "exclusion zones: phase within ±{pm}° of −180° (mod 360°), gain from −{gh} dB \
+                 to +{gl} dB ({said})"
+            )
+        } else {
+            format!("the exclusion zones ({said}) lie outside the charted region")
+        };
     }
     let mut nominal = None;
     for (id, r) in curves {

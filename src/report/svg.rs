@@ -68,6 +68,7 @@ pub struct Chart {
     xlabel: String,
     ylabel: String,
     y_ticks: bool,
+    legend: Vec<(String, String)>,
 }
 
 impl Chart {
@@ -91,6 +92,7 @@ impl Chart {
             xlabel: xlabel.into(),
             ylabel: ylabel.into(),
             y_ticks: true,
+            legend: Vec::new(),
         }
     }
 
@@ -173,14 +175,15 @@ impl Chart {
         );
     }
 
-    /// A rectangle in data coordinates (clipped to the plot area).
-    pub fn rect(&mut self, x: (f64, f64), y: (f64, f64), class: &str, style: &str) {
+    /// A rectangle in data coordinates (clipped to the plot area); false when none of
+    /// it is inside, and nothing is drawn.
+    pub fn rect(&mut self, x: (f64, f64), y: (f64, f64), class: &str, style: &str) -> bool {
         let cx = |v: f64| v.clamp(self.x.0, self.x.1);
         let cy = |v: f64| v.clamp(self.y.0, self.y.1);
         let (x0, x1) = (self.px(cx(x.0)), self.px(cx(x.1)));
         let (y0, y1) = (self.py(cy(y.1)), self.py(cy(y.0)));
         if !(x1 - x0 >= 0.0 && y1 - y0 >= 0.0) {
-            return;
+            return false;
         }
         // At least a visible sliver (a zero PM or GM limit still shows its edge).
         let (x0, x1) = if x1 - x0 < 1.5 {
@@ -199,6 +202,7 @@ impl Chart {
             x1 - x0,
             y1 - y0
         );
+        true
     }
 
     /// A vertical marker line at x with a label at the top.
@@ -222,21 +226,43 @@ impl Chart {
         );
     }
 
-    /// Legend entries (colour, text) in the top-right corner.
+    /// Legend entries (colour, text), drawn by [`Chart::finish`] below the plot area
+    /// (never over the data).
     pub fn legend(&mut self, items: &[(&str, String)]) {
-        // A translucent backing so the entries stay legible over the curves.
+        self.legend = items
+            .iter()
+            .map(|(c, t)| (c.to_string(), t.clone()))
+            .collect();
+    }
+
+    /// The legend strip under the x-axis label: two columns when every entry fits half
+    /// the width, else one; returns its height.
+    fn draw_legend(&self, s: &mut String) -> f64 {
+        if self.legend.is_empty() {
+            return 0.0;
+        }
+        const ROW: f64 = 16.0;
+        // About 6 px per character at 11 px.
+        let widest = self.legend.iter().map(|(_, t)| t.chars().count()).max();
+        let cols = if widest.unwrap_or(0) as f64 * 6.0 + 30.0 <= 0.5 * (WIDTH - LEFT - RIGHT) {
+            2
+        } else {
+            1
+        };
+        let rows = self.legend.len().div_ceil(cols);
+        let h = ROW * rows as f64 + 8.0;
+        let (x0, y0) = (LEFT, HEIGHT);
         let _ = writeln!(
-            self.body,
-            r#"<rect class="legend-box" x="{:.1}" y="{:.1}" width="186" height="{:.1}" style="fill:#fff;fill-opacity:0.85;stroke:#bbb"/>"#,
-            WIDTH - RIGHT - 196.0,
-            TOP + 3.0,
-            16.0 * items.len() as f64 + 6.0
+            s,
+            r#"<rect class="legend-box" x="{x0:.1}" y="{y0:.1}" width="{:.1}" height="{h:.1}" style="fill:#fff;stroke:#bbb"/>"#,
+            WIDTH - LEFT - RIGHT
         );
-        for (k, (color, text)) in items.iter().enumerate() {
-            let y = TOP + 14.0 + 16.0 * k as f64;
-            let x = WIDTH - RIGHT - 190.0;
+        let col_w = (WIDTH - LEFT - RIGHT) / cols as f64;
+        for (k, (color, text)) in self.legend.iter().enumerate() {
+            let x = x0 + 6.0 + col_w * (k % cols) as f64;
+            let y = y0 + 14.0 + ROW * (k / cols) as f64;
             let _ = writeln!(
-                self.body,
+                s,
                 r#"<rect class="legend" x="{x:.1}" y="{:.1}" width="14" height="4" style="fill:{color}"/><text x="{:.1}" y="{:.1}" font-size="11">{}</text>"#,
                 y - 4.0,
                 x + 20.0,
@@ -244,14 +270,17 @@ impl Chart {
                 esc(text)
             );
         }
+        h + 4.0
     }
 
     /// The complete `<svg>` element: frame, ticks, grid, labels, then the body.
     pub fn finish(&self, id: &str) -> String {
         let mut s = String::new();
+        let mut legend = String::new();
+        let h = HEIGHT + self.draw_legend(&mut legend);
         let _ = writeln!(
             s,
-            r#"<svg xmlns="http://www.w3.org/2000/svg" id="{}" class="chart" width="{WIDTH}" height="{HEIGHT}" viewBox="0 0 {WIDTH} {HEIGHT}" font-family="sans-serif">"#,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" id="{}" class="chart" width="{WIDTH}" height="{h}" viewBox="0 0 {WIDTH} {h}" font-family="sans-serif">"#,
             esc(id)
         );
         let _ = writeln!(
@@ -329,7 +358,9 @@ impl Chart {
             b - t
         );
         s.push_str(&self.body);
-        s.push_str("</g>\n</svg>\n");
+        s.push_str("</g>\n");
+        s.push_str(&legend);
+        s.push_str("</svg>\n");
         s
     }
 }

@@ -194,8 +194,8 @@ pub(super) fn section(
                     "<td>{}/{}</td><td class=\"{}\">{}</td>",
                     x.failures,
                     x.n,
-                    if x.pass { "pass" } else { "fail" },
-                    if x.pass { "PASS" } else { "FAIL" }
+                    super::status_class(x.status),
+                    x.status
                 ),
                 None => "<td>–</td><td>–</td>".into(),
             };

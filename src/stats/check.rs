@@ -151,6 +151,9 @@ pub struct Verdict {
     /// Whether the requirement is demonstrated (no more failures than R at C allows;
     /// on a subset dataset, the upper bound of its estimate at C at most 1 − R).
     pub pass: bool,
+    /// PASS, FAIL (violations drawn, or a subset estimate above 1 − R) or NOT
+    /// DEMONSTRATED (no violation, but N below the N needed): set with `pass`.
+    pub status: Status,
     /// On a subset-simulation dataset: the estimate the verdict rests on.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub subset: Option<SubsetVerdict>,
@@ -158,6 +161,49 @@ pub struct Verdict {
     /// for histograms.
     #[serde(skip)]
     pub samples: Vec<(u64, f64)>,
+}
+
+/// A requirement's verdict in three words: `pass` alone calls a requirement with no
+/// violation but too few samples a failure, which a review reads as a violation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Status {
+    /// Demonstrated at R and C.
+    #[serde(rename = "PASS")]
+    Pass,
+    /// Samples violate the limit (a violation drawn is a failure to explain, whatever
+    /// N), or a subset estimate's bound exceeds 1 − R.
+    #[serde(rename = "FAIL")]
+    Fail,
+    /// No sample violates the limit, but N is below the N needed for R at C.
+    #[serde(rename = "NOT DEMONSTRATED")]
+    NotDemonstrated,
+}
+
+impl Status {
+    /// The status of a verdict from its pass flag and failures (a subset estimate has
+    /// no N needed: it passes or fails).
+    pub fn of(pass: bool, failures: u64, subset: bool) -> Status {
+        match (pass, failures, subset) {
+            (true, _, _) => Status::Pass,
+            (false, 0, false) => Status::NotDemonstrated,
+            _ => Status::Fail,
+        }
+    }
+
+    /// As `check` prints it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Status::Pass => "PASS",
+            Status::Fail => "FAIL",
+            Status::NotDemonstrated => "NOT DEMONSTRATED",
+        }
+    }
+}
+
+impl std::fmt::Display for Status {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
 }
 
 pub(crate) fn col_u64(b: &RecordBatch, name: &str) -> Result<Vec<u64>, CheckError> {
@@ -550,6 +596,7 @@ impl<'a> Judge<'a> {
                 tolerance_bound: tol,
                 n_needed,
                 pass: upper <= 1.0 - r.probability,
+                status: Status::of(upper <= 1.0 - r.probability, k, false),
                 subset: None,
                 samples,
             });
@@ -583,7 +630,8 @@ pub fn verdict_table(v: &[Verdict]) -> crate::dataset::table::Table {
         )
         .col("tolerance_bound", "", f(&|r| r.tolerance_bound))
         .col("n_needed", "", u(&|r| r.n_needed))
-        .col("pass", "", Bool(v.iter().map(|r| r.pass).collect()));
+        .col("pass", "", Bool(v.iter().map(|r| r.pass).collect()))
+        .col("status", "", s(&|r| r.status.to_string()));
     // A subset dataset's verdict: the estimate it rests on (other datasets' tables are
     // as before).
     if v.iter().any(|r| r.subset.is_some()) {
@@ -638,7 +686,7 @@ impl std::fmt::Display for VerdictText<'_> {
                 } else {
                     r.n_needed.to_string()
                 },
-                if r.pass { "PASS" } else { "FAIL" }
+                r.status
             )?;
             if let Some(s) = &r.subset {
                 writeln!(

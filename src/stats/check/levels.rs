@@ -8,7 +8,7 @@
 
 use serde::Serialize;
 
-use super::Verdict;
+use super::{Status, Verdict};
 use crate::dataset::manifest::SubsetLayout;
 use crate::stats::subset::{assess_levels, estimate, upper_bound, LevelSummary};
 
@@ -71,6 +71,7 @@ fn judge(mut v: Verdict, layout: &SubsetLayout, levels: Option<u64>) -> Verdict 
     let Some(a) = assessed else {
         // Not ended (or not a run of these levels): nothing is demonstrated.
         v.pass = false;
+        v.status = Status::NotDemonstrated;
         v.failure_upper_bound = 1.0;
         v.success_fraction = f64::NAN;
         v.subset = None;
@@ -89,6 +90,7 @@ fn judge(mut v: Verdict, layout: &SubsetLayout, levels: Option<u64>) -> Verdict 
     v.success_fraction = 1.0 - e.probability;
     v.failure_upper_bound = upper_bound(e.probability, e.cov, v.confidence);
     v.pass = v.failure_upper_bound <= 1.0 - v.probability;
+    v.status = Status::of(v.pass, v.failures, true);
     v.subset = Some(SubsetVerdict {
         probability: e.probability,
         cov: e.cov,
