@@ -6,6 +6,7 @@
 
 use std::collections::BTreeMap;
 
+use super::nichols::{FAILING, WORST_COLOURS};
 use super::svg::Chart;
 use super::{slug, ReportError};
 use crate::dataset::integrity::Dataset;
@@ -107,7 +108,7 @@ pub fn margin_time_charts(
     if bands.is_empty() {
         return Ok(Vec::new());
     }
-    let (nominal, chosen, curves) = worst_curves(dataset, &metrics)?;
+    let (nominal, chosen, curves) = worst_curves(dataset, &metrics, requirements)?;
     Ok(bands
         .iter()
         .filter_map(|(key, rows)| time_chart(key, rows, requirements, (&nominal, &chosen, &curves)))
@@ -135,8 +136,50 @@ pub fn worst_slices(dataset: &Dataset) -> Result<BTreeMap<String, f64>, ReportEr
     Ok(out.into_iter().map(|(c, (_, t))| (c, t)).collect())
 }
 
-/// (condition, loop, metric) → the chosen samples' ids.
-type Chosen = BTreeMap<(String, String, String), Vec<u64>>;
+/// Failing curves drawn per chart at most (the rest are counted in the legend).
+const MAX_FAILING: usize = 30;
+
+/// Per chart: the [`N_WORST`] worst samples' ids, then the ids of samples that violate
+/// a requirement on the chart's metric (at most [`MAX_FAILING`]) and their count.
+#[derive(Debug, Default, Clone)]
+struct Picked {
+    worst: Vec<u64>,
+    failing: Vec<u64>,
+    failing_total: usize,
+}
+
+/// (condition, loop, metric) → the chosen samples.
+type Chosen = BTreeMap<(String, String, String), Picked>;
+
+/// The requirements a chart's limit lines come from: margins metrics of that
+/// condition and loop.
+fn chart_requirements<'a>(
+    requirements: &'a [Requirement],
+    (cond, lp, metric): (&str, &str, &str),
+) -> Vec<&'a Requirement> {
+    requirements
+        .iter()
+        .filter(|r| {
+            r.mode.is_none()
+                && r.channel.is_none()
+                && r.metric == metric
+                && r.condition.as_ref().is_none_or(|c| c == cond)
+                && r.loop_name.as_ref().is_none_or(|l| l == lp)
+        })
+        .collect()
+}
+
+/// Whether a value at flight time t violates one of the requirements.
+fn violates(reqs: &[&Requirement], t: f64, v: f64) -> bool {
+    use crate::schema::study::Comparator;
+    reqs.iter().any(|r| {
+        r.t_range_s.is_none_or(|[a, b]| t >= a && t <= b)
+            && match r.comparator {
+                Comparator::AtLeast => v < r.limit,
+                Comparator::AtMost => v > r.limit,
+            }
+    })
+}
 /// (condition, loop, metric) → sample id → its (t_s, value) points.
 type SampleCurves = BTreeMap<(String, String, String), BTreeMap<u64, Vec<(f64, f64)>>>;
 
@@ -145,15 +188,26 @@ type SampleCurves = BTreeMap<(String, String, String), BTreeMap<u64, Vec<(f64, f
 fn worst_curves(
     dataset: &Dataset,
     metrics: &[String],
+    requirements: &[Requirement],
 ) -> Result<(Curves, Chosen, SampleCurves), ReportError> {
-    // Pass 1: the nominal curves and each sample's worst value per chart.
+    // Pass 1: the nominal curves, each sample's worst value per chart and the samples
+    // that violate a requirement of the chart.
     let mut nominal = Curves::new();
     let mut worst: BTreeMap<(String, String, String), BTreeMap<u64, f64>> = BTreeMap::new();
+    let mut failing: BTreeMap<(String, String, String), std::collections::BTreeSet<u64>> =
+        BTreeMap::new();
+    let mut reqs: BTreeMap<(String, String, String), Vec<&Requirement>> = BTreeMap::new();
     scan_margins(dataset, metrics, &mut |id, c, l, m, t, v| {
         let key = (c.to_string(), l.to_string(), m.to_string());
         if id == 0 {
             nominal.entry(key).or_default().push((t, v));
             return;
+        }
+        let rs = reqs
+            .entry(key.clone())
+            .or_insert_with(|| chart_requirements(requirements, (c, l, m)));
+        if violates(rs, t, v) {
+            failing.entry(key.clone()).or_default().insert(id);
         }
         let up = higher_is_worse(m);
         let e = worst.entry(key).or_default().entry(id).or_insert(v);
@@ -161,7 +215,7 @@ fn worst_curves(
             *e = v;
         }
     })?;
-    let mut chosen: BTreeMap<(String, String, String), Vec<u64>> = BTreeMap::new();
+    let mut chosen = Chosen::new();
     for (key, per) in &worst {
         let mut s: Vec<(u64, f64)> = per.iter().map(|(a, b)| (*a, *b)).collect();
         if higher_is_worse(&key.2) {
@@ -169,14 +223,31 @@ fn worst_curves(
         } else {
             s.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
         }
-        chosen.insert(key.clone(), s.iter().take(N_WORST).map(|x| x.0).collect());
+        let worst: Vec<u64> = s.iter().take(N_WORST).map(|x| x.0).collect();
+        let bad = failing.remove(key).unwrap_or_default();
+        chosen.insert(
+            key.clone(),
+            Picked {
+                failing: bad
+                    .iter()
+                    .copied()
+                    .filter(|id| !worst.contains(id))
+                    .take(MAX_FAILING)
+                    .collect(),
+                failing_total: bad.len(),
+                worst,
+            },
+        );
     }
     // Pass 2: the chosen samples' curves.
     let mut curves: BTreeMap<(String, String, String), BTreeMap<u64, Vec<(f64, f64)>>> =
         BTreeMap::new();
     scan_margins(dataset, metrics, &mut |id, c, l, m, t, v| {
         let key = (c.to_string(), l.to_string(), m.to_string());
-        if chosen.get(&key).is_some_and(|ids| ids.contains(&id)) {
+        if chosen
+            .get(&key)
+            .is_some_and(|p| p.worst.contains(&id) || p.failing.contains(&id))
+        {
             curves
                 .entry(key)
                 .or_default()
@@ -201,16 +272,7 @@ fn time_chart(
     let t: Vec<f64> = rows.iter().map(|r| r.0).collect();
     let col = |k: usize| -> Vec<f64> { rows.iter().map(|r| r.1[k]).collect() };
     let (mean, lo, hi, p_lo, p_hi) = (col(0), col(1), col(2), col(3), col(4));
-    let reqs: Vec<&Requirement> = requirements
-        .iter()
-        .filter(|r| {
-            r.mode.is_none()
-                && r.channel.is_none()
-                && r.metric == *metric
-                && r.condition.as_ref().is_none_or(|c| c == cond)
-                && r.loop_name.as_ref().is_none_or(|l| l == lp)
-        })
-        .collect();
+    let reqs = chart_requirements(requirements, (cond, lp, metric));
     let mut finite: Vec<f64> = lo
         .iter()
         .chain(&hi)
@@ -261,15 +323,72 @@ fn time_chart(
         );
         legend.push(("#c00", "nominal (sample 0)".into()));
     }
-    let ids = chosen.get(key).cloned().unwrap_or_default();
-    for id in &ids {
+    let picked = chosen.get(key).cloned().unwrap_or_default();
+    let ids = &picked.worst;
+    for id in &picked.failing {
         if let Some(pts) = curves.get(key).and_then(|m| m.get(id)) {
             let (x, y): (Vec<f64>, Vec<f64>) = pts.iter().copied().unzip();
-            c.line(&x, &y, "curve worst", "stroke:#a60;stroke-width:0.8");
+            c.line(
+                &x,
+                &y,
+                "curve failing",
+                "stroke:rgb(200,0,0);stroke-opacity:0.5;stroke-width:0.7",
+            );
         }
     }
-    if !ids.is_empty() {
-        legend.push(("#a60", format!("worst samples {ids:?}")));
+    if picked.failing_total > 0 {
+        legend.push((
+            FAILING,
+            format!(
+                "{} samples violating a limit ({} more drawn red)",
+                picked.failing_total,
+                picked.failing.len()
+            ),
+        ));
+    }
+    let up = higher_is_worse(metric);
+    let unit = crate::frequency::metrics::margin_metric(metric).map_or("", |m| m.unit);
+    let mut worst_text = String::new();
+    for (k, id) in ids.iter().enumerate() {
+        let Some(pts) = curves.get(key).and_then(|m| m.get(id)) else {
+            continue;
+        };
+        let (x, y): (Vec<f64>, Vec<f64>) = pts.iter().copied().unzip();
+        let colour = WORST_COLOURS[k % WORST_COLOURS.len()];
+        c.line(
+            &x,
+            &y,
+            &format!("curve worst sample-{id}"),
+            &format!("stroke:{colour};stroke-width:1.3"),
+        );
+        // Where this sample is worst: marked on the chart and named in the legend.
+        let at = pts
+            .iter()
+            .copied()
+            .filter(|p| p.1.is_finite())
+            .reduce(|a, b| {
+                if (up && b.1 > a.1) || (!up && b.1 < a.1) {
+                    b
+                } else {
+                    a
+                }
+            });
+        if let Some((ta, va)) = at {
+            let text = format!("sample {id}: {va:.3} {unit} at t = {ta} s");
+            if k == 0 {
+                c.marker(
+                    ta,
+                    va,
+                    "worst-point",
+                    colour,
+                    &format!("{va:.2} {unit}, t = {ta} s, sample {id}"),
+                );
+                worst_text = format!(
+                    "; the worst, sample {id}, reaches {va:.4} {unit} at t = {ta} s (marked)"
+                );
+            }
+            legend.push((colour, text));
+        }
     }
     for r in &reqs {
         let (a, b) = r
@@ -290,7 +409,8 @@ fn time_chart(
     let caption = format!(
         "{metric} of the {lp} loop against flight time, {cond}: bands over the dispersed \
          samples at every analysed time (margins_envelopes), the nominal, the {} samples \
-         with the worst value over the flight{}.",
+         with the worst value over the flight, each in its own colour{worst_text}, samples \
+         that violate a limit in red{}.",
         ids.len(),
         if reqs.is_empty() {
             String::new()

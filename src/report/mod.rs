@@ -655,9 +655,10 @@ fn nichols_section(
             }
         }
     }
+    let marks = nichols::Marks::of(verdicts);
     html.push_str("<h2>Nichols charts</h2>\n");
     for key in &order {
-        let (s, cap) = nichols(&key.0, &key.1, &groups[key], requirements);
+        let (s, cap) = nichols(&key.0, &key.1, &groups[key], requirements, &marks);
         figure(
             html,
             summary,

@@ -33,11 +33,65 @@ pub(super) fn zone_limits(
     )
 }
 
+/// Which samples a chart singles out: those that violate a requirement (drawn in the
+/// failure style) and each requirement's worst (its own colour, labelled with its id).
+#[derive(Debug, Default)]
+pub(super) struct Marks {
+    /// Ids of samples that violate at least one requirement.
+    pub failing: std::collections::BTreeSet<u64>,
+    /// (id, legend text) of each requirement's worst sample, in requirement order.
+    pub worst: Vec<(u64, String)>,
+}
+
+/// Colours of the labelled worst samples (distinct from the blue samples, the black
+/// nominal and the red failure style).
+pub(super) const WORST_COLOURS: [&str; 6] = [
+    "rgb(230,140,0)",
+    "rgb(0,150,130)",
+    "rgb(150,60,200)",
+    "rgb(120,90,40)",
+    "rgb(220,60,160)",
+    "rgb(90,130,0)",
+];
+
+/// The failure style of a sample's curve.
+pub(super) const FAILING: &str = "rgb(200,0,0)";
+
+impl Marks {
+    /// From the verdicts: a sample fails when its value violates the limit; the worst
+    /// is the smallest value of an at-least rule, the largest of an at-most rule.
+    pub fn of(verdicts: &[crate::stats::check::Verdict]) -> Marks {
+        let mut m = Marks::default();
+        for v in verdicts {
+            let ge = v.comparator == ">=";
+            let bad = |x: f64| if ge { x < v.limit } else { x > v.limit };
+            m.failing
+                .extend(v.samples.iter().filter(|s| bad(s.1)).map(|s| s.0));
+            let worst = v.samples.iter().copied().reduce(|a, b| {
+                let b_worse = if ge { b.1 < a.1 } else { b.1 > a.1 };
+                if b_worse || (b.1 == a.1 && b.0 < a.0) {
+                    b
+                } else {
+                    a
+                }
+            });
+            if let Some((id, x)) = worst {
+                if m.worst.len() < WORST_COLOURS.len() && m.worst.iter().all(|w| w.0 != id) {
+                    m.worst
+                        .push((id, format!("sample {id}: worst '{}' ({x:.4})", v.name)));
+                }
+            }
+        }
+        m
+    }
+}
+
 pub(super) fn nichols(
     cond: &str,
     lp: &str,
     curves: &[(u64, &crate::frequency::margins::LoopResponse)],
     reqs: &[Requirement],
+    marks: &Marks,
 ) -> (String, String) {
     // Frame the region that matters for stability: gains above −30 dB (far below the
     // critical points the curves only unwind phase), at most 1080° of phase.
@@ -103,18 +157,65 @@ pub(super) fn nichols(
             format!("the exclusion zones ({said}) lie outside the charted region")
         };
     }
+    // Passing samples first, then failing ones over them, then the labelled worst and
+    // the nominal on top.
+    let is_worst = |id: u64| marks.worst.iter().any(|w| w.0 == id);
     let mut nominal = None;
-    for (id, r) in curves {
-        if *id == 0 {
-            nominal = Some(*r);
-            continue;
+    let (mut passing, mut failing) = (0usize, 0usize);
+    for fail_pass in [false, true] {
+        for (id, r) in curves {
+            if *id == 0 {
+                nominal = Some(*r);
+                continue;
+            }
+            if marks.failing.contains(id) != fail_pass || is_worst(*id) {
+                continue;
+            }
+            let (class, style) = if fail_pass {
+                failing += 1;
+                (
+                    "curve failing",
+                    "stroke:rgb(200,0,0);stroke-opacity:0.6;stroke-width:0.9",
+                )
+            } else {
+                passing += 1;
+                (
+                    "curve",
+                    "stroke:rgb(51,102,204);stroke-opacity:0.35;stroke-width:0.8",
+                )
+            };
+            c.line(&r.phase_deg, &r.gain_db, class, style);
         }
-        c.line(
-            &r.phase_deg,
-            &r.gain_db,
-            "curve",
-            "stroke:rgb(51,102,204);stroke-opacity:0.35;stroke-width:0.8",
-        );
+    }
+    let mut legend = vec![("black", "nominal (sample 0)".to_string())];
+    if passing > 0 {
+        legend.push((
+            "rgb(51,102,204)",
+            format!("{passing} samples meeting every requirement"),
+        ));
+    }
+    if failing > 0 {
+        legend.push((
+            FAILING,
+            format!("{failing} samples violating a requirement"),
+        ));
+    }
+    for (k, (wid, text)) in marks.worst.iter().enumerate() {
+        if let Some((_, r)) = curves.iter().find(|(id, _)| id == wid) {
+            let colour = WORST_COLOURS[k];
+            let dash = if marks.failing.contains(wid) {
+                ";stroke-dasharray:5,2"
+            } else {
+                ""
+            };
+            c.line(
+                &r.phase_deg,
+                &r.gain_db,
+                &format!("curve worst sample-{wid}"),
+                &format!("stroke:{colour};stroke-width:1.6{dash}"),
+            );
+            legend.push((colour, text.clone()));
+        }
     }
     if let Some(r) = nominal {
         c.line(
@@ -124,23 +225,15 @@ pub(super) fn nichols(
             "stroke:black;stroke-width:1.8",
         );
     }
-    let mut legend = vec![
-        ("black", "nominal (sample 0)".into()),
-        (
-            "rgb(51,102,204)",
-            format!(
-                "{} dispersed samples",
-                curves.len() - nominal.is_some() as usize
-            ),
-        ),
-    ];
     if zone_drawn {
         legend.push(("#f44", "exclusion zone".into()));
     }
     c.legend(&legend);
     let caption = format!(
         "Nichols chart of the {lp} loop at {cond}, loop broken there with the other loops \
-         closed, {} samples re-run from their recorded draws; {zone_text}.",
+         closed, {} samples re-run from their recorded draws; samples that violate any \
+         requirement in red, each requirement's worst sample in its own colour (dashed \
+         when it violates); {zone_text}.",
         curves.len()
     );
     (

@@ -205,6 +205,31 @@ impl Chart {
         true
     }
 
+    /// A point marked by a ring with a label beside it (placed left of the ring in
+    /// the right half of the plot, so it stays inside the frame).
+    pub fn marker(&mut self, x: f64, y: f64, class: &str, colour: &str, label: &str) {
+        if !(x.is_finite() && y.is_finite()) {
+            return;
+        }
+        let (a, b) = (self.px(x), self.py(y));
+        let right_half = a > 0.5 * (LEFT + WIDTH - RIGHT);
+        let (tx, anchor) = if right_half {
+            (a - 8.0, "end")
+        } else {
+            (a + 8.0, "start")
+        };
+        let ty = if b - 8.0 < TOP + 10.0 {
+            b + 16.0
+        } else {
+            b - 8.0
+        };
+        let _ = writeln!(
+            self.body,
+            r#"<circle class="{class}" cx="{a:.1}" cy="{b:.1}" r="5" style="fill:none;stroke:{colour};stroke-width:2"/><text class="{class}-label" x="{tx:.1}" y="{ty:.1}" font-size="11" text-anchor="{anchor}">{}</text>"#,
+            esc(label)
+        );
+    }
+
     /// A vertical marker line at x with a label at the top.
     pub fn vline(&mut self, x: f64, class: &str, style: &str, label: &str) {
         if x < self.x.0 || x > self.x.1 {

@@ -39,6 +39,36 @@ def assert_framed(svg):
     assert classes(svg, "axes"), svg.get("id")
 
 
+def frame(svg):
+    """The plot rectangle: the first rect of the axes group."""
+    r = next(classes(svg, "axes")[0].iter("{%s}rect" % NS["s"]))
+    x, y = float(r.get("x")), float(r.get("y"))
+    return x, y, x + float(r.get("width")), y + float(r.get("height"))
+
+
+def assert_legends_outside(root):
+    """Every chart's legend box lies outside its plot rectangle (it never hides data)."""
+    n = 0
+    for svg in root.iter("{%s}svg" % NS["s"]):
+        x0, y0, x1, y1 = frame(svg)
+        for box in classes(svg, "legend-box"):
+            bx, by = float(box.get("x")), float(box.get("y"))
+            bx1, by1 = bx + float(box.get("width")), by + float(box.get("height"))
+            assert bx1 <= x0 or bx >= x1 or by1 <= y0 or by >= y1, (svg.get("id"), (bx, by, bx1, by1))
+            assert by1 <= float(svg.get("height")), svg.get("id")  # and inside the picture
+            n += 1
+    assert n > 0
+
+
+def y_of_pixel(svg):
+    """Data y of a pixel row, from the y-axis tick labels (their text and position)."""
+    ticks = [t for t in classes(svg, "tick") if t.get("text-anchor") == "end"]
+    py = np.array([float(t.get("y")) - 4.0 for t in ticks])
+    val = np.array([float(t.text) for t in ticks])
+    a, b = np.polyfit(py, val, 1)
+    return lambda p: a * p + b
+
+
 def test_margins_study_report():
     out, root = run_and_report("dispersions/greensite-maxq.toml", 40)
     assert root.tag == "{%s}html" % NS["h"]
@@ -61,6 +91,30 @@ def test_margins_study_report():
         assert len(curves) == ok, (len(curves), ok)  # every sample re-run, nominal included
         assert len(classes(n, "nominal")) == 1
         assert classes(n, "exclusion")  # PM/GM requirements give a zone
+    # Failing samples in the failure style: every re-run sample that violates a
+    # requirement (from the margins table in pandas, each sample's worst value against
+    # the study's limits) is red, or one of the labelled worst samples.
+    m = pd.read_parquet(os.path.join(out, "margins"))
+    per = m[m["sample_id"] > 0].groupby("sample_id").agg(
+        pm=("pm_deg", "min"), gm=("gm_low_db", "min"), cl=("cl_max_real_1_s", "max"))
+    bad = set(per.index[(per.pm < 20.0) | (per.gm < 3.0) | (per.cl > 1e-6)])
+    assert bad, "the 40-sample Greensite run has closed-loop-unstable samples"
+    for n in nichols:
+        worst = {int(c.get("class").split("sample-")[1]) for c in classes(n, "worst")}
+        assert len(worst) == len(classes(n, "worst")) >= 2  # one colour and label per id
+        strokes = {c.get("style").split(";")[0] for c in classes(n, "worst")}
+        assert len(strokes) == len(worst)
+        legend = [t.text for t in n.iter("{%s}text" % NS["s"]) if t.text and t.text.startswith("sample ")]
+        assert {int(t.split()[1].rstrip(":")) for t in legend} == worst
+        assert len(classes(n, "failing")) == len(bad - worst)
+    # Statuses: a requirement with no violation at N = 40 < 852 is not demonstrated.
+    result = {r[0].text: r[-1].text for r in rows[1:]}
+    assert result["closed loop stable"] == "FAIL"
+    for name, res in result.items():
+        if name != "closed loop stable":
+            assert res in ("NOT DEMONSTRATED", "FAIL"), (name, res)
+    assert "NOT DEMONSTRATED" in result.values()
+    assert_legends_outside(root)
     sens = svgs(root, "sens-")
     assert len(sens) == reqs
     for s in sens:
@@ -119,12 +173,25 @@ def test_flight_study_report_margins_against_time():
                 assert len(b[0].get("points").split()) == 2 * finite, (l, m, band)
             assert len(classes(svg, "nominal")) == 1
             assert len(classes(svg, "worst")) == min(3, n)
+            # Each worst sample in its own colour; the worst point marked.
+            assert len({c.get("style") for c in classes(svg, "worst")}) == min(3, n)
+            assert len(classes(svg, "worst-point")) == 1
             assert len(classes(svg, "limit")) == (1 if m in req_metrics else 0)
     d = env[env["metric"] == "disk_alpha"]
     worst_t = d.loc[d["p0_135"].idxmin(), "t_s"]
     nichols = sorted(s.get("id") for s in svgs(root, "nichols-"))
     tag = slug(f" at t = {worst_t:g} s")
     assert nichols == sorted(f"nichols-heavy-lift-ascent{tag}-{l}" for l in loops), (nichols, worst_t)
+    # The keep-out zone from the requirements whatever the metric is called:
+    # gm_high_all_db >= 6 below 0 dB, gm_low_db >= 3 above, read back in dB from the
+    # chart's own tick labels.
+    for n in svgs(root, "nichols-"):
+        y = y_of_pixel(n)
+        for z in classes(n, "exclusion"):
+            top, h = float(z.get("y")), float(z.get("height"))
+            assert abs(y(top) - 3.0) < 0.05 and abs(y(top + h) + 6.0) < 0.05, (y(top), y(top + h))
+        assert classes(n, "exclusion")
+    assert_legends_outside(root)
 
 
 def test_subset_study_report_shows_the_levels_and_level_zero():
