@@ -30,6 +30,7 @@ use nichols::nichols;
 mod drivers;
 mod flight;
 mod levels;
+mod overview;
 
 #[derive(Debug, thiserror::Error)]
 /// Why a report could not be built (each variant names the file or step).
@@ -413,6 +414,11 @@ flexmc {ver}.</p>"#,
     if let Some(note) = dataset.completeness_note() {
         let _ = writeln!(html, r#"<p class="fail">{}</p>"#, esc(&note));
     }
+    if let Some(d) = Some(study.description.trim()).filter(|d| !d.is_empty()) {
+        let _ = writeln!(html, "<p class=\"description\">{}</p>", esc(d));
+    }
+    // The summary and contents go here once the sections exist.
+    let head_len = html.len();
 
     // Acceptance.
     progress("acceptance");
@@ -505,8 +511,18 @@ flexmc {ver}.</p>"#,
             progress,
         )?;
     }
-    html.push_str("</body>\n</html>\n");
-    Ok((html, summary))
+    let (body, mut toc) = overview::anchor_sections(&html[head_len..]);
+    let mut top = String::new();
+    if !verdicts.is_empty() {
+        top = overview::summary(&verdicts, &study.requirements, &summary.figures);
+        toc.insert(0, ("summary".into(), "Summary".into()));
+    }
+    let mut page = html[..head_len].to_string();
+    page.push_str(&overview::contents(&toc));
+    page.push_str(&top);
+    page.push_str(&body);
+    page.push_str("</body>\n</html>\n");
+    Ok((page, summary))
 }
 
 /// The acceptance table and a histogram per requirement.

@@ -12,6 +12,7 @@ use crate::dataset::manifest::Manifest;
 use crate::study::definition::{Requirement, StudyFile};
 
 mod drivers;
+mod extreme;
 mod levels;
 mod metrics;
 mod summary;
@@ -19,6 +20,7 @@ pub use drivers::{
     aligned, bootstrap_seed, drivers_of, drivers_table, failure_drivers_report, sensitivity_of,
     sensitivity_over_time, sensitivity_table, Sensitivity,
 };
+pub use extreme::{Extremes, WorstAt};
 pub use levels::SubsetVerdict;
 pub use metrics::{
     coordinates_of, higher_is_worse, margin_metrics, margin_metrics_of, parameters, parameters_of,
@@ -154,6 +156,8 @@ pub struct Verdict {
     /// PASS, FAIL (violations drawn, or a subset estimate above 1 − R) or NOT
     /// DEMONSTRATED (no violation, but N below the N needed): set with `pass`.
     pub status: Status,
+    /// Where the metric is worst over the dispersed samples, and its nominal value.
+    pub extremes: Extremes,
     /// On a subset-simulation dataset: the estimate the verdict rests on.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub subset: Option<SubsetVerdict>,
@@ -341,6 +345,8 @@ struct Judge<'a> {
     /// for it).
     worst: Vec<BTreeMap<u64, Option<f64>>>,
     lacking: Vec<std::collections::BTreeSet<u64>>,
+    /// Per requirement: the worst row and the nominal value.
+    extremes: Vec<Extremes>,
 }
 
 impl<'a> Judge<'a> {
@@ -372,6 +378,7 @@ impl<'a> Judge<'a> {
             status: BTreeMap::new(),
             worst: vec![BTreeMap::new(); reqs.len()],
             lacking: vec![Default::default(); reqs.len()],
+            extremes: vec![Extremes::default(); reqs.len()],
         })
     }
 
@@ -429,15 +436,33 @@ impl<'a> Judge<'a> {
                 _ => false,
             };
             let (worst, lacking) = (&mut self.worst[ri], &mut self.lacking[ri]);
+            let extremes = &mut self.extremes[ri];
+            let flight_t = match &times {
+                Some(t) => Some(t.clone()),
+                None if b.schema().index_of("t_s").is_ok() => Some(col_f64(b, "t_s")?),
+                None => None,
+            };
             for i in 0..ids.len() {
-                if ids[i] == 0
-                    || outside(i)
+                if outside(i)
                     || r.condition.as_ref().is_some_and(|c| *c != conds[i])
                     || r.loop_name.as_ref().is_some_and(|l| *l != loops[i])
                     || r.mode
                         .as_ref()
                         .is_some_and(|m| Some(m) != mode_col.as_ref().map(|mc| &mc[i]))
                 {
+                    continue;
+                }
+                if let Some(v) = vals[i] {
+                    extremes.see(ge, ids[i], v, || {
+                        (
+                            conds[i].clone(),
+                            Some(loops[i].clone()),
+                            mode_col.as_ref().map(|m| m[i].clone()),
+                            flight_t.as_ref().and_then(|t| t[i]),
+                        )
+                    });
+                }
+                if ids[i] == 0 {
                     continue;
                 }
                 let e = worst.entry(ids[i]).or_insert(None);
@@ -489,14 +514,28 @@ impl<'a> Judge<'a> {
                 Some(_) => Some(col_f64(b, "t")?),
             };
             let (worst, lacking) = (&mut self.worst[ri], &mut self.lacking[ri]);
+            let extremes = &mut self.extremes[ri];
+            let ge = r.comparator == crate::schema::study::Comparator::AtLeast;
+            let t_row = match &times {
+                Some(t) => t.clone(),
+                None => col_f64(b, "t")?,
+            };
             for i in 0..ids.len() {
-                if ids[i] == 0 || r.condition.as_ref().is_some_and(|c| *c != conds[i]) {
+                if r.condition.as_ref().is_some_and(|c| *c != conds[i]) {
                     continue;
                 }
                 if let (Some([a, z]), Some(t)) = (r.t_range_s, &times) {
                     if !t[i].is_some_and(|t| t >= a && t <= z) {
                         continue;
                     }
+                }
+                if let Some(v) = vals[i].filter(|v| !v.is_nan()) {
+                    // The row's contribution to the statistic (|v| for max_abs).
+                    let x = fold(None, v);
+                    extremes.see(ge, ids[i], x, || (conds[i].clone(), None, None, t_row[i]));
+                }
+                if ids[i] == 0 {
+                    continue;
                 }
                 let e = worst.entry(ids[i]).or_insert(None);
                 let Some(v) = vals[i].filter(|v| !v.is_nan()) else {
@@ -597,6 +636,7 @@ impl<'a> Judge<'a> {
                 n_needed,
                 pass: upper <= 1.0 - r.probability,
                 status: Status::of(upper <= 1.0 - r.probability, k, false),
+                extremes: self.extremes[ri].clone(),
                 subset: None,
                 samples,
             });

@@ -115,6 +115,30 @@ def test_margins_study_report():
             assert res in ("NOT DEMONSTRATED", "FAIL"), (name, res)
     assert "NOT DEMONSTRATED" in result.values()
     assert_legends_outside(root)
+    # The summary at the top: per requirement its status, the worst sample and where
+    # (pandas' own argmin/argmax over the margins rows), the nominal value, and links
+    # that resolve to figures of the page; a contents list of every section.
+    summ = root.findall(".//h:table[@id='summary-table']/h:tr", NS)[1:]
+    assert len(summ) == reqs
+    ids = {e.get("id") for e in root.iter() if e.get("id")}
+    rules = {"rigid phase margin": ("pm_deg", min), "aero gain margin": ("gm_low_db", min),
+             "closed loop stable": ("cl_max_real_1_s", max)}
+    for tr in summ:
+        cells = tr.findall("h:td", NS)
+        name = cells[0].text
+        col, pick = rules[name]
+        disp = m[m["sample_id"] > 0].dropna(subset=[col])
+        row = disp.loc[disp[col].idxmin() if pick is min else disp[col].idxmax()]
+        worst = cells[2].text
+        assert f"(sample {int(row.sample_id)}, max-q, {row['loop']} loop)" in worst, (worst, row)
+        nominal = m[m["sample_id"] == 0][col]
+        assert abs(float(cells[3].text) - pick(nominal)) <= 1e-3 * max(1.0, abs(pick(nominal))), name
+        assert cells[1].text.split(":")[0] == result[name]
+        links = [a.get("href")[1:] for a in cells[4].findall("h:a", NS)]
+        assert links and all(l in ids for l in links), links
+    toc = [a.get("href")[1:] for a in root.findall(".//h:nav[@id='contents']//h:a", NS)]
+    h2 = [h.get("id") for h in root.iter("{%s}h2" % NS["h"])]
+    assert toc == h2 and "summary" in toc
     sens = svgs(root, "sens-")
     assert len(sens) == reqs
     for s in sens:
