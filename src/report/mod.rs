@@ -261,12 +261,29 @@ fn nominal_histories(dataset: &Dataset) -> BTreeMap<(String, String), (Vec<f64>,
 /// `offset_s`: the flight time at t = 0 for a simulation over a flight (the charts
 /// are drawn against flight time), else None.
 fn envelope_chart(
-    cond: &str,
-    chan: &str,
+    (cond, chan): (&str, &str),
     e: &Envelope,
     nominal: Option<&(Vec<f64>, Vec<f64>)>,
     offset_s: Option<f64>,
+    requirements: &[Requirement],
 ) -> (String, String) {
+    // The channel's requirements: their limits drawn over their time ranges (±limit
+    // for a max_abs statistic).
+    let reqs: Vec<&Requirement> = requirements
+        .iter()
+        .filter(|r| r.channel.as_deref() == Some(chan))
+        .filter(|r| r.condition.as_deref().is_none_or(|c| c == cond))
+        .collect();
+    let limits: Vec<f64> = reqs
+        .iter()
+        .flat_map(|r| {
+            if r.metric == "max_abs" {
+                vec![r.limit, -r.limit]
+            } else {
+                vec![r.limit]
+            }
+        })
+        .collect();
     let shift = |t: &[f64]| -> Vec<f64> { t.iter().map(|x| x + offset_s.unwrap_or(0.0)).collect() };
     let et = shift(&e.t);
     let nominal = nominal.map(|(t, v)| (shift(t), v.clone()));
@@ -284,9 +301,11 @@ fn envelope_chart(
     };
     let lo = fin(&e.cols["min"])
         .into_iter()
+        .chain(limits.iter().copied())
         .fold(f64::INFINITY, f64::min);
     let hi = fin(&e.cols["max"])
         .into_iter()
+        .chain(limits.iter().copied())
         .fold(f64::NEG_INFINITY, f64::max);
     let pad = 0.05 * (hi - lo).abs().max(1e-12);
     let t0 = et.first().copied().unwrap_or(0.0);
@@ -337,15 +356,42 @@ fn envelope_chart(
         );
         legend.push(("#c00", "nominal (sample 0)".into()));
     }
+    for r in &reqs {
+        let (a, b) = r
+            .t_range_s
+            .map_or((t0, t1), |[a, b]| (a.max(t0), b.min(t1)));
+        let ys = if r.metric == "max_abs" {
+            vec![r.limit, -r.limit]
+        } else {
+            vec![r.limit]
+        };
+        for y in ys {
+            c.line(&[a, b], &[y, y], "limit", "stroke:#f44;stroke-width:2");
+        }
+    }
+    if !reqs.is_empty() {
+        legend.push(("#f44", "requirement limit".into()));
+    }
     c.legend(&legend);
     let caption = format!(
         "{chan} at {cond}: envelope over the dispersed samples at every output time \
-         (exact order statistics, as `flexmc summary`), mean{}.",
+         (exact order statistics, as `flexmc summary`), mean{}{}.",
         if nominal.is_some() {
             " and the nominal history"
         } else {
             ""
-        }
+        },
+        reqs.iter()
+            .map(|r| format!(
+                "; the limit of '{}' ({} {} {}) over {}",
+                r.name,
+                r.metric,
+                r.comparator,
+                r.limit,
+                r.t_range_s
+                    .map_or("the whole run".to_string(), |[a, b]| format!("{a}–{b} s"))
+            ))
+            .collect::<String>()
     );
     (
         c.finish(&format!("env-{}-{}", slug(cond), slug(chan))),
@@ -485,11 +531,11 @@ flexmc {ver}.</p>"#,
                 .get(&(cond.clone(), "t_flight_s".to_string()))
                 .and_then(|f| Some(f.cols["mean"].first()? - f.t.first()?));
             let (s, cap) = envelope_chart(
-                cond,
-                chan,
+                (cond, chan),
                 e,
                 nominal.get(&(cond.clone(), chan.clone())),
                 offset,
+                &study.requirements,
             );
             figure(
                 &mut html,

@@ -238,3 +238,19 @@ def test_subset_study_report_shows_the_levels_and_level_zero():
     text = ET.tostring(root, encoding="unicode")
     assert "Level 0 of the subset simulation (its 200 independent samples" in text
     assert not svgs(root, "drivers-")  # chain states are no sample for KS drivers
+
+
+def test_wind_study_envelope_draws_the_q_alpha_limit():
+    """The wind-shear study requires max |q·α| <= 3500 Pa·rad: its envelope chart draws
+    the limit at +3500 and -3500 (read back from the chart's tick labels), named in the
+    legend, and every legend stays outside the plot."""
+    out, root = run_and_report("dispersions/heavy-lift-maxq-wind.toml", 2)
+    (chart,) = [s for s in svgs(root, "env-") if s.get("id").endswith("q-alpha-pa-rad")]
+    y = y_of_pixel(chart)
+    lines = classes(chart, "limit")
+    assert len(lines) == 2
+    levels = sorted(y(float(l.get("d").split("L")[1].split(",")[1])) for l in lines)
+    assert abs(levels[0] + 3500) < 5 and abs(levels[1] - 3500) < 5, levels
+    legend = [t.text for t in chart.iter("{%s}text" % NS["s"])]
+    assert "requirement limit" in legend
+    assert_legends_outside(root)
