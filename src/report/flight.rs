@@ -16,8 +16,9 @@ use crate::study::definition::Requirement;
 /// Worst sample lines per chart.
 const N_WORST: usize = 3;
 
-/// (condition, loop, metric) → per t_s: mean, min, max, p0_135, p99_865.
-type Bands = BTreeMap<(String, String, String), Vec<(f64, [f64; 5])>>;
+/// (condition, loop, metric) → per t_s: mean, min, max, p0_135, p99_865 and the
+/// sample count.
+type Bands = BTreeMap<(String, String, String), Vec<(f64, [f64; 5], u64)>>;
 /// (condition, loop, metric) → (t_s, value) points of one sample.
 type Curves = BTreeMap<(String, String, String), Vec<(f64, f64)>>;
 
@@ -36,6 +37,7 @@ fn read_bands(dataset: &Dataset, metrics: &[String]) -> Result<Bands, ReportErro
         let lp = col_str(&b, "loop")?;
         let metric = col_str(&b, "metric")?;
         let t = col_f64(&b, "t_s")?;
+        let count = col_u64(&b, "count")?;
         let cols: Vec<Vec<Option<f64>>> = names
             .iter()
             .map(|n| col_f64(&b, n))
@@ -47,7 +49,7 @@ fn read_bands(dataset: &Dataset, metrics: &[String]) -> Result<Bands, ReportErro
             let v: [f64; 5] = std::array::from_fn(|k| cols[k][i].unwrap_or(f64::NAN));
             out.entry((cond[i].clone(), lp[i].clone(), metric[i].clone()))
                 .or_default()
-                .push((t[i].unwrap_or(f64::NAN), v));
+                .push((t[i].unwrap_or(f64::NAN), v, count[i]));
         }
     }
     for v in out.values_mut() {
@@ -122,7 +124,7 @@ pub fn worst_slices(dataset: &Dataset) -> Result<BTreeMap<String, f64>, ReportEr
     let bands = read_bands(dataset, &["disk_alpha".to_string()])?;
     let mut out: BTreeMap<String, (f64, f64)> = BTreeMap::new();
     for ((cond, _, _), rows) in &bands {
-        for (t, v) in rows {
+        for (t, v, _) in rows {
             let p = v[3];
             if !p.is_finite() {
                 continue;
@@ -263,7 +265,7 @@ fn worst_curves(
 /// each requirement's limit over its flight phase; None when no value is finite.
 fn time_chart(
     key: &(String, String, String),
-    rows: &[(f64, [f64; 5])],
+    rows: &[(f64, [f64; 5], u64)],
     requirements: &[Requirement],
     charts: (&Curves, &Chosen, &SampleCurves),
 ) -> Option<(String, String, String)> {
@@ -300,19 +302,21 @@ fn time_chart(
         (t0, t1),
         (ymin - pad, ymax + pad),
     );
+    let n = rows.iter().map(|r| r.2).max().unwrap_or(0);
+    let (minmax, sigma3) = super::svg::percentile_bands(n);
     c.band(&t, &lo, &hi, "band-minmax", "#dde6f3");
-    c.band(&t, &p_lo, &p_hi, "band-3sigma", "#9db4d8");
+    let mut legend = vec![("#dde6f3", minmax)];
+    if let Some(text) = sigma3 {
+        c.band(&t, &p_lo, &p_hi, "band-3sigma", "#9db4d8");
+        legend.push(("#9db4d8", text));
+    }
     c.line(
         &t,
         &mean,
         "curve mean",
         "stroke:rgb(17,34,68);stroke-width:1",
     );
-    let mut legend = vec![
-        ("#dde6f3", "min – max".to_string()),
-        ("#9db4d8", "0.135 – 99.865 %".to_string()),
-        ("rgb(17,34,68)", "mean".to_string()),
-    ];
+    legend.push(("rgb(17,34,68)", "mean".to_string()));
     if let Some(n) = nominal.get(key) {
         let (x, y): (Vec<f64>, Vec<f64>) = n.iter().copied().unzip();
         c.line(

@@ -184,6 +184,8 @@ struct Envelope {
     unit: String,
     t: Vec<f64>,
     cols: BTreeMap<String, Vec<f64>>,
+    /// Most samples at any output time.
+    count: u64,
 }
 
 fn read_envelopes(dataset: &Dataset) -> Result<BTreeMap<(String, String), Envelope>, ReportError> {
@@ -198,6 +200,7 @@ fn read_envelopes(dataset: &Dataset) -> Result<BTreeMap<(String, String), Envelo
         let chan = col_str(&b, "channel")?;
         let unit = col_str(&b, "unit")?;
         let t = col_f64(&b, "t")?;
+        let count = col_u64(&b, "count")?;
         let cols: Vec<Vec<Option<f64>>> = names
             .iter()
             .map(|n| col_f64(&b, n))
@@ -209,7 +212,9 @@ fn read_envelopes(dataset: &Dataset) -> Result<BTreeMap<(String, String), Envelo
                     unit: unit[i].clone(),
                     t: Vec::new(),
                     cols: BTreeMap::new(),
+                    count: 0,
                 });
+            e.count = e.count.max(count[i]);
             e.t.push(t[i].unwrap_or(f64::NAN));
             for (n, c) in names.iter().zip(&cols) {
                 e.cols
@@ -329,24 +334,25 @@ fn envelope_chart(
         "band-minmax",
         "#dde6f3",
     );
-    c.band(
-        &et,
-        &e.cols["p0_135"],
-        &e.cols["p99_865"],
-        "band-3sigma",
-        "#9db4d8",
-    );
+    let (minmax, sigma3) = svg::percentile_bands(e.count);
+    let mut legend = vec![("#dde6f3", minmax)];
+    if let Some(text) = sigma3 {
+        c.band(
+            &et,
+            &e.cols["p0_135"],
+            &e.cols["p99_865"],
+            "band-3sigma",
+            "#9db4d8",
+        );
+        legend.push(("#9db4d8", text));
+    }
     c.line(
         &et,
         &e.cols["mean"],
         "curve mean",
         "stroke:rgb(17,34,68);stroke-width:1.2",
     );
-    let mut legend = vec![
-        ("#dde6f3", "min – max".to_string()),
-        ("#9db4d8", "0.135 – 99.865 %".to_string()),
-        ("rgb(17,34,68)", "mean".to_string()),
-    ];
+    legend.push(("rgb(17,34,68)", "mean".to_string()));
     if let Some((t, v)) = nominal {
         c.line(
             t,

@@ -13,6 +13,24 @@ const RIGHT: f64 = 20.0;
 const TOP: f64 = 34.0;
 const BOTTOM: f64 = 52.0;
 
+/// The smallest N whose extreme samples resolve the 0.135 % and 99.865 % percentiles
+/// (at least one sample expected beyond each: N ≥ 1/0.00135); below it the order
+/// statistics are only the minimum and maximum and are shown as such.
+pub const N_RESOLVES_3SIGMA: u64 = 741;
+
+/// The percentile bands of an envelope over `n` samples: the min–max band always,
+/// the 0.135–99.865 % band when N resolves it; each with its legend text.
+pub fn percentile_bands(n: u64) -> (String, Option<String>) {
+    if n >= N_RESOLVES_3SIGMA {
+        ("min – max".into(), Some("0.135 – 99.865 %".into()))
+    } else {
+        (
+            format!("min – max (N = {n}; 0.135–99.865 % needs N ≥ {N_RESOLVES_3SIGMA})"),
+            None,
+        )
+    }
+}
+
 /// Escape text for XML.
 pub fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
@@ -387,5 +405,20 @@ impl Chart {
         s.push_str(&legend);
         s.push_str("</svg>\n");
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// N·0.00135 ≥ 1 from N = 741 (740·0.00135 = 0.999): below it no sample is
+    /// expected beyond the 0.135 % percentile and only min–max is drawn.
+    #[test]
+    fn the_three_sigma_band_needs_one_expected_sample_in_each_tail() {
+        assert!(740.0 * 0.00135 < 1.0 && 741.0 * 0.00135 >= 1.0);
+        assert!(percentile_bands(740).1.is_none());
+        assert!(percentile_bands(741).1.is_some());
+        assert!(percentile_bands(12).0.contains("N = 12"));
     }
 }

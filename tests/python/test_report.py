@@ -161,7 +161,12 @@ def test_time_history_study_report_and_curve_limit():
     assert len(env) == 7  # the study keeps seven channels at one condition
     for e in env:
         assert_framed(e)
-        assert len(classes(e, "band-minmax")) == 1 and len(classes(e, "band-3sigma")) == 1
+        # 12 samples cannot resolve the 0.135 % percentile: only min-max, named so
+        # with the envelope's own count.
+        assert len(classes(e, "band-minmax")) == 1 and not classes(e, "band-3sigma")
+        texts = [t.text or "" for t in e.iter("{%s}text" % NS["s"])]
+        n = int(pd.read_parquet(os.path.join(out, "envelopes"))["count"].max())
+        assert any(t.startswith(f"min – max (N = {n}; 0.135–99.865 % needs N ≥ 741)") for t in texts)
         assert len(classes(e, "curve")) == 2  # mean and the nominal history
     for n in svgs(root, "nichols-"):
         assert len(classes(n, "curve")) == 5
@@ -190,11 +195,12 @@ def test_flight_study_report_margins_against_time():
             assert_framed(svg)
             e = env[(env["loop"] == l) & (env["metric"] == m)].sort_values("t_s")
             assert len(e) == 161 and e["count"].max() <= n
-            for band, lo, hi in [("band-minmax", "min", "max"), ("band-3sigma", "p0_135", "p99_865")]:
+            for band, lo, hi in [("band-minmax", "min", "max")]:
                 b = classes(svg, band)
                 assert len(b) == 1
                 finite = (np.isfinite(e[lo]) & np.isfinite(e[hi])).sum()
                 assert len(b[0].get("points").split()) == 2 * finite, (l, m, band)
+            assert not classes(svg, "band-3sigma")  # N = 4 resolves no 0.135 % band
             assert len(classes(svg, "nominal")) == 1
             assert len(classes(svg, "worst")) == min(3, n)
             # Each worst sample in its own colour; the worst point marked.
