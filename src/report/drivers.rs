@@ -18,6 +18,13 @@ use crate::study::definition::StudyFile;
 /// Parameters drawn per chart.
 const TOP: usize = 8;
 
+/// Bar colours of the given-data indices: helps, hurts, significant without a
+/// monotone trend, not significant.
+const HELPS: &str = "rgb(68,170,136)";
+const HURTS: &str = "rgb(210,90,40)";
+const NONMONOTONE: &str = "rgb(70,130,200)";
+const GREY: &str = "rgb(187,187,187)";
+
 /// The sensitivity section: per requirement its indices chart and, when it has both
 /// failed and passed samples, its failure-driver chart.
 pub(super) fn section(
@@ -50,7 +57,8 @@ pub(super) fn section(
             v.samples.retain(|x| x.0 <= n);
         }
         let v = &v;
-        if v.samples.len() >= 8 {
+        // A constant metric has no variance to share out.
+        if v.samples.len() >= 8 && super::constant(&v.samples).is_none() {
             let s = sensitivity_of(&params, &v.samples, saltelli, seed);
             let (svg, cap) = indices_chart(v, &s, params.len());
             figure(html, summary, &format!("sens-{}", slug(&v.name)), svg, &cap);
@@ -115,9 +123,20 @@ fn indices_chart(v: &Verdict, s: &Sensitivity, n_params: usize) -> (String, Stri
                 (0.0, k),
             );
             c.hide_y_ticks();
+            // Colour by what the parameter does to the requirement: a significant
+            // monotone trend (Spearman) helps when it moves the metric away from the
+            // limit, hurts when towards it; a significant share without a monotone
+            // trend is blue, an insignificant one grey.
+            let ge = v.comparator == ">=";
             for (i, g) in shown.iter().enumerate() {
-                let sig = given_data_significant(g, n_params) || g.rho.abs() > *rho_threshold;
-                let color = if sig { "#4a8" } else { "#bbb" };
+                let monotone = g.rho.abs() > *rho_threshold;
+                let sig = given_data_significant(g, n_params) || monotone;
+                let color = match (sig, monotone, (g.rho > 0.0) == ge) {
+                    (false, _, _) => GREY,
+                    (true, false, _) => NONMONOTONE,
+                    (true, true, true) => HELPS,
+                    (true, true, false) => HURTS,
+                };
                 bar(&mut c, i, k, 0.0, g.first, color);
                 let rho = if g.rho.abs() > *rho_threshold {
                     format!(", ρ {:+.2}", g.rho)
@@ -131,9 +150,23 @@ fn indices_chart(v: &Verdict, s: &Sensitivity, n_params: usize) -> (String, Stri
                     &format!("{} {:.3}{rho}", g.name, g.first.value),
                 );
             }
+            c.legend(&[
+                (
+                    HELPS,
+                    "raising it moves the metric away from the limit".into(),
+                ),
+                (
+                    HURTS,
+                    "raising it moves the metric towards the limit".into(),
+                ),
+                (NONMONOTONE, "significant share, no monotone trend".into()),
+                (GREY, "not significant at this N".into()),
+            ]);
             caption = format!(
                 "{}: first-order share of each dispersed parameter in the variance of each sample's {} \
-                 (given-data estimator, {pct:.0} % bootstrap interval; top {} of {n_params}). Grey: neither \
+                 (given-data estimator, {pct:.0} % bootstrap interval; top {} of {n_params}). Green where \
+                 raising the parameter helps the requirement, red where it hurts (the sign of a significant \
+                 Spearman ρ against the rule's direction). Grey: neither \
                  the margin's ranks differ across the parameter's classes (Kruskal–Wallis) nor Spearman's ρ is \
                  significant, each at {:.0} % with Bonferroni over the {n_params} parameters (|ρ| > {rho_threshold:.3}); \
                  ρ is shown only where significant. Correlated dispersions can share variance, so the shares \

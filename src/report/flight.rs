@@ -293,6 +293,33 @@ fn time_chart(
     if !(ymin.is_finite() && ymax.is_finite()) {
         return None; // no finite value at any time (e.g. no crossing of that kind)
     }
+    // The same value in every sample at every time (and the limit, if any): one
+    // line of text instead of an empty chart.
+    let data: Vec<f64> = lo
+        .iter()
+        .chain(&hi)
+        .chain(nominal.get(key).iter().flat_map(|n| n.iter().map(|p| &p.1)))
+        .copied()
+        .filter(|v| v.is_finite())
+        .collect();
+    if let Some(x) = data
+        .first()
+        .copied()
+        .filter(|x| data.iter().all(|v| v == x))
+    {
+        let id = format!("time-{}-{}-{}", slug(cond), slug(lp), slug(metric));
+        let limits: String = reqs
+            .iter()
+            .map(|r| format!(" ('{}': {} {} {})", r.name, metric, r.comparator, r.limit))
+            .collect();
+        return Some((
+            id,
+            String::new(),
+            format!(
+                "{metric} of the {lp} loop, {cond}: {x} in every sample at every analysed time{limits}."
+            ),
+        ));
+    }
     let pad = 0.05 * (ymax - ymin).abs().max(1e-9);
     let (t0, t1) = (t[0], t[t.len() - 1].max(t[0] + 1e-9));
     let mut c = Chart::new(

@@ -517,7 +517,12 @@ flexmc {ver}.</p>"#,
         if !charts.is_empty() {
             html.push_str("<h2>Margins against flight time</h2>\n");
             for (id, s, cap) in charts {
-                figure(&mut html, &mut summary, &id, s, &cap);
+                if s.is_empty() {
+                    // A constant metric: its one line.
+                    let _ = writeln!(html, "<p class=\"constant\" id=\"{id}\">{}</p>", esc(&cap));
+                } else {
+                    figure(&mut html, &mut summary, &id, s, &cap);
+                }
             }
         }
     }
@@ -624,6 +629,19 @@ fn acceptance_section(
             let Some(r) = requirements.iter().find(|r| r.name == v.name) else {
                 continue;
             };
+            // A metric with one value in every sample: a line, not an empty chart.
+            if let Some(x) = constant(&v.samples) {
+                let _ = writeln!(
+                    html,
+                    "<p class=\"constant\" id=\"hist-{}\">{}: {} = {x} in all {} samples with a value ({}).</p>",
+                    slug(&v.name),
+                    esc(&v.name),
+                    esc(&v.metric),
+                    v.samples.len(),
+                    v.status
+                );
+                continue;
+            }
             let (s, cap) = match &v.subset {
                 // The population's distribution: level 0, the independent draws.
                 Some(sub) => {
@@ -641,6 +659,12 @@ fn acceptance_section(
             levels::section(html, summary, v);
         }
     }
+}
+
+/// The one value of every sample, if they share one (none for no samples).
+pub(super) fn constant(samples: &[(u64, f64)]) -> Option<f64> {
+    let first = samples.first()?.1;
+    samples.iter().all(|s| s.1 == first).then_some(first)
 }
 
 /// The CSS class of a status (NOT DEMONSTRATED is neither green nor red).

@@ -141,10 +141,29 @@ def test_margins_study_report():
     assert toc == h2 and "summary" in toc
     sens = svgs(root, "sens-")
     assert len(sens) == reqs
+    samples = pd.read_parquet(os.path.join(out, "samples")).set_index("sample_id")
+    helps, hurts = "fill:rgb(68,170,136)", "fill:rgb(210,90,40)"
+    signed = 0
     for s in sens:
         assert_framed(s)
         assert 1 <= len(classes(s, "category")) <= 8
         assert len(classes(s, "interval")) == len(classes(s, "category"))  # one whisker per bar
+        # A bar with a significant rho: green when raising the parameter moves the
+        # metric away from the limit, red when towards it (rho's sign from pandas).
+        name = s.get("id")[len("sens-"):]
+        rule = {"rigid-phase-margin": ("pm", True), "aero-gain-margin": ("gm", True),
+                "closed-loop-stable": ("cl", False)}[name]
+        for bar, lab in zip(classes(s, "bar"), classes(s, "category")):
+            if "ρ" not in lab.text:
+                assert bar.get("style") not in (helps, hurts), lab.text
+                continue
+            param = lab.text.rsplit(" ", 3)[0]
+            worst = per[rule[0]]
+            rho = samples.loc[worst.index, param].rank().corr(worst.rank())
+            assert np.sign(rho) == np.sign(float(lab.text.split("ρ")[1].split()[0])), lab.text
+            assert bar.get("style") == (helps if (rho > 0) == rule[1] else hurts), (lab.text, rho)
+            signed += 1
+    assert signed >= 2
     # The stability requirement fails in some of the 40 samples: its failure drivers
     # with the significance threshold drawn.
     drivers = svgs(root, "drivers-")
@@ -188,10 +207,21 @@ def test_flight_study_report_margins_against_time():
     charts = {s.get("id"): s for s in svgs(root, "time-")}
     slug = lambda s: "".join(c if c.isalnum() else "-" for c in s)
     expected = {f"time-heavy-lift-ascent-{l}-{slug(m)}" for l in loops for m in metrics}
-    assert set(charts) == expected, sorted(set(charts) ^ expected)
+    # A metric with one value in every sample at every time (pandas says which) is
+    # one line of text, not a chart.
+    const = {f"time-heavy-lift-ascent-{l}-{slug(m)}" for l in loops for m in metrics
+             if margins[margins["loop"] == l][m].dropna().nunique() == 1}
+    lines = {p.get("id"): p.text for p in root.iter("{%s}p" % NS["h"]) if p.get("class") == "constant"}
+    assert set(charts) == expected - const, sorted(set(charts) ^ (expected - const))
+    assert const <= set(lines), (const, lines)
     for l in loops:
         for m in metrics:
-            svg = charts[f"time-heavy-lift-ascent-{l}-{slug(m)}"]
+            key = f"time-heavy-lift-ascent-{l}-{slug(m)}"
+            if key in const:
+                v = margins[margins["loop"] == l][m].dropna().unique()[0]
+                assert f"{v:g} in every sample at every analysed time" in lines[key].replace(f"{v}", f"{v:g}")
+                continue
+            svg = charts[key]
             assert_framed(svg)
             e = env[(env["loop"] == l) & (env["metric"] == m)].sort_values("t_s")
             assert len(e) == 161 and e["count"].max() <= n
