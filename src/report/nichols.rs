@@ -76,7 +76,10 @@ impl Marks {
                 }
             });
             if let Some((id, x)) = worst {
-                if m.worst.len() < WORST_COLOURS.len() && m.worst.iter().all(|w| w.0 != id) {
+                // One entry per sample, naming every requirement it is the worst of.
+                if let Some(w) = m.worst.iter_mut().find(|w| w.0 == id) {
+                    w.1.push_str(&format!(", '{}' ({x:.4})", v.name));
+                } else if m.worst.len() < WORST_COLOURS.len() {
                     m.worst
                         .push((id, format!("sample {id}: worst '{}' ({x:.4})", v.name)));
                 }

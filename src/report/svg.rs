@@ -31,6 +31,52 @@ pub fn percentile_bands(n: u64) -> (String, Option<String>) {
     }
 }
 
+/// How far (px) a drawn curve may depart from the full polyline: below what a screen
+/// or a print at the chart's size shows.
+pub const THIN_PX: f64 = 0.25;
+
+/// Ramer–Douglas–Peucker: the fewest of `pts` (first and last kept) whose polyline
+/// stays within `tol` of every dropped point.
+pub fn simplify(pts: &[(f64, f64)], tol: f64) -> Vec<(f64, f64)> {
+    if pts.len() <= 2 {
+        return pts.to_vec();
+    }
+    let mut keep = vec![false; pts.len()];
+    keep[0] = true;
+    keep[pts.len() - 1] = true;
+    let mut stack = vec![(0usize, pts.len() - 1)];
+    while let Some((a, b)) = stack.pop() {
+        if b <= a + 1 {
+            continue;
+        }
+        let (p, q) = (pts[a], pts[b]);
+        let (dx, dy) = (q.0 - p.0, q.1 - p.1);
+        let len = dx.hypot(dy);
+        let (mut far, mut at) = (0.0, a);
+        for (i, r) in pts.iter().enumerate().take(b).skip(a + 1) {
+            // Distance to the segment (to p itself when p and q coincide).
+            let dist = if len == 0.0 {
+                (r.0 - p.0).hypot(r.1 - p.1)
+            } else {
+                let t = (((r.0 - p.0) * dx + (r.1 - p.1) * dy) / (len * len)).clamp(0.0, 1.0);
+                (r.0 - p.0 - t * dx).hypot(r.1 - p.1 - t * dy)
+            };
+            if dist > far {
+                (far, at) = (dist, i);
+            }
+        }
+        if far > tol {
+            keep[at] = true;
+            stack.push((a, at));
+            stack.push((at, b));
+        }
+    }
+    pts.iter()
+        .zip(keep)
+        .filter_map(|(p, k)| k.then_some(*p))
+        .collect()
+}
+
 /// Escape text for XML.
 pub fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
@@ -131,8 +177,8 @@ impl Chart {
 
     /// A curve in data coordinates, as one `<path>`. Points outside the plot area are
     /// dropped unless a neighbour is inside (the clip path trims those segments), and
-    /// points within half a pixel of the last kept one are dropped: neither is visible,
-    /// and a chart of hundreds of 2,000-point responses stays small.
+    /// each run is simplified to within [`THIN_PX`] pixels ([`simplify`]): neither is
+    /// visible, and a chart of hundreds of 2,000-point responses stays small.
     pub fn line(&mut self, xs: &[f64], ys: &[f64], class: &str, style: &str) {
         let n = xs.len().min(ys.len());
         let (l, r, t, b) = (LEFT, WIDTH - RIGHT, TOP, HEIGHT - BOTTOM);
@@ -142,31 +188,24 @@ impl Chart {
             })
             .collect();
         let inside = |i: usize| pts[i].is_some_and(|(a, c)| a >= l && a <= r && c >= t && c <= b);
+        // Runs of drawable points (finite, inside or next to the plot area), each
+        // simplified to within THIN_PX of the full polyline.
         let mut d = String::new();
-        let mut last: Option<(f64, f64)> = None;
+        let mut run: Vec<(f64, f64)> = Vec::new();
+        let flush = |run: &mut Vec<(f64, f64)>, d: &mut String| {
+            for (k, (a, c)) in simplify(run, THIN_PX).into_iter().enumerate() {
+                let _ = write!(d, "{}{a:.1},{c:.1}", if k == 0 { 'M' } else { 'L' });
+            }
+            run.clear();
+        };
         for i in 0..n {
-            let Some((a, c)) = pts[i] else {
-                last = None;
-                continue;
-            };
             let near = inside(i) || (i > 0 && inside(i - 1)) || (i + 1 < n && inside(i + 1));
-            if !near {
-                last = None;
-                continue;
+            match pts[i].filter(|_| near) {
+                Some(p) => run.push(p),
+                None => flush(&mut run, &mut d),
             }
-            match last {
-                Some((la, lc)) if (a - la).abs() < 0.5 && (c - lc).abs() < 0.5 && i + 1 < n => {
-                    continue
-                }
-                Some(_) => {
-                    let _ = write!(d, "L{a:.1},{c:.1}");
-                }
-                None => {
-                    let _ = write!(d, "M{a:.1},{c:.1}");
-                }
-            }
-            last = Some((a, c));
         }
+        flush(&mut run, &mut d);
         let _ = writeln!(
             self.body,
             r#"<path class="{class}" d="{d}" fill="none" style="{style}"/>"#
@@ -414,6 +453,40 @@ mod tests {
 
     /// N·0.00135 ≥ 1 from N = 741 (740·0.00135 = 0.999): below it no sample is
     /// expected beyond the 0.135 % percentile and only min–max is drawn.
+    /// Every dropped point of a random walk lies within the tolerance of the kept
+    /// polyline (distance computed here by brute force over all kept segments), and a
+    /// straight line keeps only its ends.
+    #[test]
+    fn thinned_curves_stay_within_the_tolerance_of_every_dropped_point() {
+        let mut y = 0.0f64;
+        let mut state = 12345u64;
+        let pts: Vec<(f64, f64)> = (0..2000)
+            .map(|i| {
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                y += ((state >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.8;
+                (i as f64 * 0.3, y)
+            })
+            .collect();
+        let kept = simplify(&pts, THIN_PX);
+        assert!(kept.len() < pts.len() && kept.len() > 2);
+        let seg = |p: (f64, f64), a: (f64, f64), b: (f64, f64)| {
+            let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+            let t = (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / (dx * dx + dy * dy)).clamp(0.0, 1.0);
+            (p.0 - a.0 - t * dx).hypot(p.1 - a.1 - t * dy)
+        };
+        for p in &pts {
+            let d = kept
+                .windows(2)
+                .map(|w| seg(*p, w[0], w[1]))
+                .fold(f64::INFINITY, f64::min);
+            assert!(d <= THIN_PX + 1e-12, "{p:?} is {d} px off");
+        }
+        let line: Vec<(f64, f64)> = (0..100).map(|i| (i as f64, 2.0 * i as f64)).collect();
+        assert_eq!(simplify(&line, THIN_PX), vec![(0.0, 0.0), (99.0, 198.0)]);
+    }
+
     #[test]
     fn the_three_sigma_band_needs_one_expected_sample_in_each_tail() {
         assert!(740.0 * 0.00135 < 1.0 && 741.0 * 0.00135 >= 1.0);

@@ -290,3 +290,21 @@ def test_wind_study_envelope_draws_the_q_alpha_limit():
     legend = [t.text for t in chart.iter("{%s}text" % NS["s"])]
     assert "requirement limit" in legend
     assert_legends_outside(root)
+
+
+def test_a_2000_sample_report_stays_under_2_mb():
+    """Curves are thinned to within a quarter pixel of the full responses: the
+    2,000-sample Greensite page (200 curves per Nichols chart) stays under 2 MB."""
+    d = tempfile.mkdtemp()
+    out, html = os.path.join(d, "ds"), os.path.join(d, "r.html")
+    subprocess.run([BIN, "run", "dispersions/greensite-maxq.toml", "--samples", "2000", "--out", out],
+                   check=True, capture_output=True)
+    r = subprocess.run([BIN, "report", out, "--out", html], check=True, capture_output=True, text=True)
+    size = os.path.getsize(html)
+    assert size < 2_000_000, size
+    said = r.stdout + r.stderr
+    drawn = int(said.split(" samples in the Nichols charts")[0].rsplit(", ", 1)[1])
+    assert 150 <= drawn <= 200, said
+    root = ET.parse(html).getroot()
+    for n in svgs(root, "nichols-"):
+        assert len(classes(n, "curve")) == drawn
