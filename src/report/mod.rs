@@ -705,8 +705,39 @@ fn nichols_section(
         ids.len()
     ));
     // A flight condition is shown at its worst slice only, so only that time is re-run.
-    let slices = flight::worst_slices(dataset)?;
-    let slice_times: Vec<f64> = slices.values().copied().collect();
+    // A flight condition is shown at the time of its smallest 0.135 % disk margin
+    // and at each requirement's worst flight time; why each time is shown goes into
+    // its captions.
+    let mut slices: BTreeMap<String, Vec<(f64, String)>> = BTreeMap::new();
+    for (c, t) in flight::worst_slices(dataset)? {
+        slices.entry(c).or_default().push((
+            t,
+            "the smallest 0.135 % percentile of the disk margin over the flight".into(),
+        ));
+    }
+    for v in verdicts {
+        // A constant metric has no worst time.
+        let Some(w) = v
+            .extremes
+            .worst
+            .as_ref()
+            .filter(|_| constant(&v.samples).is_none())
+        else {
+            continue;
+        };
+        let (Some(t), Some(times)) = (w.t_s, slices.get_mut(&w.condition)) else {
+            continue;
+        };
+        let why = format!("where '{}' is worst (sample {})", v.name, w.sample_id);
+        match times.iter_mut().find(|x| x.0 == t) {
+            Some(x) => x.1 = format!("{}; {why}", x.1),
+            None => times.push((t, why)),
+        }
+    }
+    for times in slices.values_mut() {
+        times.sort_by(|a, b| a.0.total_cmp(&b.0));
+    }
+    let slice_times: Vec<f64> = slices.values().flatten().map(|x| x.0).collect();
     let cases: Vec<crate::dataset::run::RerunCase> = ids
         .par_chunks(8)
         .map(|c| {
@@ -728,11 +759,26 @@ fn nichols_section(
         Vec<(u64, &crate::frequency::margins::LoopResponse)>,
     > = BTreeMap::new();
     let mut order: Vec<(String, String)> = Vec::new();
+    // Display name → (condition, flight time, why that time).
+    let mut shown: BTreeMap<String, (String, Option<f64>, Option<String>)> = BTreeMap::new();
     for case in &cases {
         let cond = match (case.t_s, slices.get(&case.condition)) {
-            (Some(t), Some(w)) if t == *w => format!("{} at t = {t} s", case.condition),
-            (Some(_), _) => continue,
-            (None, _) => case.condition.clone(),
+            (Some(t), Some(times)) => match times.iter().find(|x| x.0 == t) {
+                Some((_, why)) => {
+                    let name = format!("{} at t = {t} s", case.condition);
+                    shown.insert(
+                        name.clone(),
+                        (case.condition.clone(), Some(t), Some(why.clone())),
+                    );
+                    name
+                }
+                None => continue,
+            },
+            (Some(_), None) => continue,
+            (None, _) => {
+                shown.insert(case.condition.clone(), (case.condition.clone(), None, None));
+                case.condition.clone()
+            }
         };
         if let Ok((Some(rep), _)) = &case.outcome {
             for r in &rep.responses {
@@ -750,7 +796,17 @@ fn nichols_section(
     let marks = nichols::Marks::of(verdicts);
     html.push_str("<h2>Nichols charts</h2>\n");
     for key in &order {
-        let (s, cap) = nichols(&key.0, &key.1, &groups[key], requirements, &marks);
+        let (raw, t, why) = &shown[&key.0];
+        let (s, mut cap) = nichols(
+            (&key.0, raw, *t),
+            &key.1,
+            &groups[key],
+            requirements,
+            &marks,
+        );
+        if let (Some(t), Some(why)) = (t, why) {
+            cap.push_str(&format!(" Shown at t = {t} s: {why}."));
+        }
         figure(
             html,
             summary,
@@ -777,13 +833,24 @@ mod tests {
         ))
         .unwrap();
         let study: crate::schema::study::StudyFile = toml::from_str(&text).unwrap();
-        let (pm, gl, gh) = zone_limits(&study.requirements, "heavy-lift-ascent", "pitch");
+        let (pm, gl, gh) = zone_limits(
+            &study.requirements,
+            ("heavy-lift-ascent", Some(72.0)),
+            "pitch",
+        );
         assert_eq!((pm, gl, gh), (Some(30.0), Some(3.0), Some(6.0)));
+        // gm_low_db >= 3 holds over 40-120 s only: no gain-reduction zone at 136 s.
+        let at_136 = zone_limits(
+            &study.requirements,
+            ("heavy-lift-ascent", Some(136.0)),
+            "pitch",
+        );
+        assert_eq!(at_136, (Some(30.0), None, Some(6.0)));
         // A channel statistic or a mode requirement bounds no zone.
         let mut reqs = study.requirements.clone();
         for r in &mut reqs {
             r.mode = Some("bend1".into());
         }
-        assert_eq!(zone_limits(&reqs, "c", "pitch"), (None, None, None));
+        assert_eq!(zone_limits(&reqs, ("c", None), "pitch"), (None, None, None));
     }
 }

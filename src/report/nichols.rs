@@ -7,9 +7,12 @@ use super::{slug, Chart, Requirement};
 /// the metric bounding each is called (the registry's `keepout`): phase (deg), gain
 /// upward (dB, a gain-reduction margin) and gain downward (dB, a gain-increase
 /// margin); the largest `>=` limit of each kind.
+/// The (phase, gain-reduction, gain-increase) margin limits that bound the keep-out
+/// zone of a loop at a condition (and flight time: a requirement over a flight phase
+/// applies only within it).
 pub(super) fn zone_limits(
     reqs: &[Requirement],
-    cond: &str,
+    (cond, t): (&str, Option<f64>),
     lp: &str,
 ) -> (Option<f64>, Option<f64>, Option<f64>) {
     use crate::frequency::metrics::{margin_metric, Keepout};
@@ -23,6 +26,10 @@ pub(super) fn zone_limits(
             })
             .filter(|r| r.condition.as_deref().is_none_or(|c| c == cond))
             .filter(|r| r.loop_name.as_deref().is_none_or(|l| l == lp))
+            .filter(|r| match (r.t_range_s, t) {
+                (Some([a, b]), Some(t)) => t >= a && t <= b,
+                _ => true,
+            })
             .map(|r| r.limit)
             .reduce(f64::max)
     };
@@ -89,8 +96,9 @@ impl Marks {
     }
 }
 
+/// `cond`: (the name shown, the condition, the flight time charted).
 pub(super) fn nichols(
-    cond: &str,
+    (cond, raw_cond, t): (&str, &str, Option<f64>),
     lp: &str,
     curves: &[(u64, &crate::frequency::margins::LoopResponse)],
     reqs: &[Requirement],
@@ -123,7 +131,7 @@ pub(super) fn nichols(
         (p0, p1),
         (g0, g1),
     );
-    let (pm, gl, gh) = zone_limits(reqs, cond, lp);
+    let (pm, gl, gh) = zone_limits(reqs, (raw_cond, t), lp);
     let mut zone_text = String::from("no PM/GM requirement applies");
     let mut zone_drawn = false;
     if pm.is_some() || gl.is_some() || gh.is_some() {
@@ -236,8 +244,14 @@ pub(super) fn nichols(
         "Nichols chart of the {lp} loop at {cond}, loop broken there with the other loops \
          closed, {} samples re-run from their recorded draws; samples that violate any \
          requirement in red, each requirement's worst sample in its own colour (dashed \
-         when it violates); {zone_text}.",
-        curves.len()
+         when it violates); {zone_text}.{}",
+        curves.len(),
+        marks
+            .worst
+            .iter()
+            .filter(|w| curves.iter().any(|(id, _)| *id == w.0))
+            .map(|w| format!(" {}.", w.1))
+            .collect::<String>()
     );
     (
         c.finish(&format!("nichols-{}-{}", slug(cond), slug(lp))),

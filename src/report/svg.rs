@@ -340,7 +340,15 @@ impl Chart {
             WIDTH - LEFT - RIGHT
         );
         let col_w = (WIDTH - LEFT - RIGHT) / cols as f64;
+        // Entries longer than a column holds are cut (the caption has the whole text).
+        let room = ((col_w - 30.0) / 6.0) as usize;
         for (k, (color, text)) in self.legend.iter().enumerate() {
+            let text = if text.chars().count() > room {
+                let cut: String = text.chars().take(room.saturating_sub(1)).collect();
+                format!("{cut}…")
+            } else {
+                text.clone()
+            };
             let x = x0 + 6.0 + col_w * (k % cols) as f64;
             let y = y0 + 14.0 + ROW * (k / cols) as f64;
             let _ = writeln!(
@@ -349,7 +357,7 @@ impl Chart {
                 y - 4.0,
                 x + 20.0,
                 y + 1.0,
-                esc(text)
+                esc(&text)
             );
         }
         h + 4.0

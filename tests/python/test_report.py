@@ -1,8 +1,11 @@
 """`flexmc report`: valid (X)HTML with one SVG per expected figure, each with axes,
 labels and the expected number of curves (issue: acceptance, summaries and plots)."""
+import glob
 import os
+import shutil
 import subprocess
 import tempfile
+import time
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -239,17 +242,29 @@ def test_flight_study_report_margins_against_time():
             assert len(classes(svg, "limit")) == (1 if m in req_metrics else 0)
     d = env[env["metric"] == "disk_alpha"]
     worst_t = d.loc[d["p0_135"].idxmin(), "t_s"]
+    # Nichols charts at the worst disk-margin slice and at each requirement's worst
+    # flight time (pandas' first argmin/argmax within its t_range_s; none for a
+    # metric constant over the samples), each caption saying why.
+    times = {worst_t}
+    disp = margins[margins["sample_id"] > 0]
+    for m, lo, hi, pick in [("pm_deg", 0, 160, "min"), ("gm_low_db", 40, 120, "min"),
+                            ("gm_high_all_db", 0, 160, "min"), ("cl_max_real_1_s", 0, 160, "max")]:
+        rows = disp[(disp["t_s"] >= lo) & (disp["t_s"] <= hi)].dropna(subset=[m])
+        if rows[m].nunique() > 1:
+            times.add(rows.loc[getattr(rows[m], "idx" + pick)(), "t_s"])
     nichols = sorted(s.get("id") for s in svgs(root, "nichols-"))
-    tag = slug(f" at t = {worst_t:g} s")
-    assert nichols == sorted(f"nichols-heavy-lift-ascent{tag}-{l}" for l in loops), (nichols, worst_t)
+    want = sorted(f"nichols-heavy-lift-ascent{slug(f' at t = {t:g} s')}-{l}" for t in times for l in loops)
+    assert nichols == want, (nichols, want)
     # The keep-out zone from the requirements whatever the metric is called:
-    # gm_high_all_db >= 6 below 0 dB, gm_low_db >= 3 above, read back in dB from the
-    # chart's own tick labels.
+    # gm_high_all_db >= 6 below 0 dB; gm_low_db >= 3 above, within its 40-120 s only
+    # (else a sliver at 0 dB), read back in dB from the chart's own tick labels.
     for n in svgs(root, "nichols-"):
+        t = float(n.get("id").split("-at-t---")[1].split("-s-")[0])
+        top_db = 3.0 if 40 <= t <= 120 else 0.25
         y = y_of_pixel(n)
         for z in classes(n, "exclusion"):
             top, h = float(z.get("y")), float(z.get("height"))
-            assert abs(y(top) - 3.0) < 0.05 and abs(y(top + h) + 6.0) < 0.05, (y(top), y(top + h))
+            assert abs(y(top) - top_db) < 0.05 and abs(y(top + h) + 6.0) < 0.05, (t, y(top), y(top + h))
         assert classes(n, "exclusion")
     assert_legends_outside(root)
 
@@ -308,3 +323,39 @@ def test_a_2000_sample_report_stays_under_2_mb():
     root = ET.parse(html).getroot()
     for n in svgs(root, "nichols-"):
         assert len(classes(n, "curve")) == drawn
+
+
+def chromium(*args, timeout=180):
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    assert exe, "headless Chromium is needed (.ci/run installs the distribution's chromium)"
+    return subprocess.run([exe, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
+                           "--enable-logging=stderr", "--v=0", *args],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def test_every_shipped_study_report_renders_in_headless_chromium():
+    """Each shipped study's report (a few samples each) opened in headless Chromium:
+    the parsed page holds every SVG of the file and no XML parser error, the console
+    logs no error, and a screenshot is kept in target/report-screenshots/ (CI
+    artefacts)."""
+    shots = os.path.abspath("target/report-screenshots")
+    os.makedirs(shots, exist_ok=True)
+    studies = sorted(glob.glob("dispersions/*.toml"))
+    assert len(studies) >= 9
+    for study in studies:
+        name = os.path.basename(study)[:-5]
+        n = 10 if 'scheme = "subset"' in open(study).read() else 6
+        out, root = run_and_report(study, n)
+        html = os.path.join(os.path.dirname(out), "report.html")
+        url = "file://" + html
+        t0 = time.time()
+        dom = chromium("--dump-dom", url)
+        assert dom.returncode == 0, (name, dom.stderr[-2000:])
+        assert "parsererror" not in dom.stdout, name
+        assert dom.stdout.count("<svg") == len(list(root.iter("{%s}svg" % NS["s"]))) > 0, name
+        console = [l for l in dom.stderr.splitlines() if "CONSOLE" in l]
+        assert not console, (name, console)
+        png = os.path.join(shots, f"{name}.png")
+        shot = chromium(f"--screenshot={png}", "--window-size=1400,3000", url)
+        assert shot.returncode == 0 and os.path.getsize(png) > 20_000, (name, shot.stderr[-2000:])
+        print(f"{name}: {os.path.getsize(html)} bytes, rendered in {time.time() - t0:.1f} s")
