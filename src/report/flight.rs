@@ -356,8 +356,57 @@ fn time_chart(
     }
     let picked = chosen.get(key).cloned().unwrap_or_default();
     let ids = &picked.worst;
+    let worst_text = draw_samples(&mut c, &mut legend, metric, &picked, curves.get(key));
+    for r in &reqs {
+        let (a, b) = r
+            .t_range_s
+            .map_or((t0, t1), |[a, b]| (a.max(t0), b.min(t1)));
+        c.line(
+            &[a, b],
+            &[r.limit, r.limit],
+            "limit",
+            "stroke:#f44;stroke-width:2",
+        );
+    }
+    if !reqs.is_empty() {
+        legend.push(("#f44", "requirement limit".into()));
+    }
+    c.legend(&legend);
+    let id = format!("time-{}-{}-{}", slug(cond), slug(lp), slug(metric));
+    let caption = format!(
+        "{metric} of the {lp} loop against flight time, {cond}: bands over the dispersed \
+         samples at every analysed time (margins_envelopes), the nominal, the {} samples \
+         with the worst value over the flight, each in its own colour{worst_text}, samples \
+         that violate a limit in red{}.",
+        ids.len(),
+        if reqs.is_empty() {
+            String::new()
+        } else {
+            format!(
+                ", and the limit of {} over its flight phase",
+                reqs.iter()
+                    .map(|r| format!("'{}'", r.name))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        }
+    );
+    Some((id.clone(), c.finish(&id), caption))
+}
+
+/// The failing samples (red) and the worst samples (each its own colour, the worst
+/// point of the first marked) of a margin-against-time chart, with their legend
+/// entries; returns the caption's words on the worst point.
+fn draw_samples(
+    c: &mut Chart,
+    legend: &mut Vec<(&str, String)>,
+    metric: &str,
+    picked: &Picked,
+    curves: Option<&BTreeMap<u64, Vec<(f64, f64)>>>,
+) -> String {
+    let ids = &picked.worst;
     for id in &picked.failing {
-        if let Some(pts) = curves.get(key).and_then(|m| m.get(id)) {
+        if let Some(pts) = curves.and_then(|m| m.get(id)) {
             let (x, y): (Vec<f64>, Vec<f64>) = pts.iter().copied().unzip();
             c.line(
                 &x,
@@ -381,7 +430,7 @@ fn time_chart(
     let unit = crate::frequency::metrics::margin_metric(metric).map_or("", |m| m.unit);
     let mut worst_text = String::new();
     for (k, id) in ids.iter().enumerate() {
-        let Some(pts) = curves.get(key).and_then(|m| m.get(id)) else {
+        let Some(pts) = curves.and_then(|m| m.get(id)) else {
             continue;
         };
         let (x, y): (Vec<f64>, Vec<f64>) = pts.iter().copied().unzip();
@@ -421,39 +470,5 @@ fn time_chart(
             legend.push((colour, text));
         }
     }
-    for r in &reqs {
-        let (a, b) = r
-            .t_range_s
-            .map_or((t0, t1), |[a, b]| (a.max(t0), b.min(t1)));
-        c.line(
-            &[a, b],
-            &[r.limit, r.limit],
-            "limit",
-            "stroke:#f44;stroke-width:2",
-        );
-    }
-    if !reqs.is_empty() {
-        legend.push(("#f44", "requirement limit".into()));
-    }
-    c.legend(&legend);
-    let id = format!("time-{}-{}-{}", slug(cond), slug(lp), slug(metric));
-    let caption = format!(
-        "{metric} of the {lp} loop against flight time, {cond}: bands over the dispersed \
-         samples at every analysed time (margins_envelopes), the nominal, the {} samples \
-         with the worst value over the flight, each in its own colour{worst_text}, samples \
-         that violate a limit in red{}.",
-        ids.len(),
-        if reqs.is_empty() {
-            String::new()
-        } else {
-            format!(
-                ", and the limit of {} over its flight phase",
-                reqs.iter()
-                    .map(|r| format!("'{}'", r.name))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            )
-        }
-    );
-    Some((id.clone(), c.finish(&id), caption))
+    worst_text
 }

@@ -131,43 +131,7 @@ pub(super) fn nichols(
         (p0, p1),
         (g0, g1),
     );
-    let (pm, gl, gh) = zone_limits(reqs, (raw_cond, t), lp);
-    let mut zone_text = String::from("no PM/GM requirement applies");
-    let mut zone_drawn = false;
-    if pm.is_some() || gl.is_some() || gh.is_some() {
-        let says = |v: Option<f64>, what: &str, unit: &str| {
-            v.map_or(format!("no {what} requirement"), |v| {
-                format!("{what} ≥ {v}{unit}")
-            })
-        };
-        let said = [
-            says(pm, "phase margin", "°"),
-            says(gh, "gain-increase margin", " dB"),
-            says(gl, "gain-reduction margin", " dB"),
-        ]
-        .join(", ");
-        let (pm, gl, gh) = (pm.unwrap_or(0.0), gl.unwrap_or(0.0), gh.unwrap_or(0.0));
-        let mut k = ((p1 + 180.0) / 360.0).floor();
-        while -180.0 + 360.0 * k >= p0 - pm {
-            let cx = -180.0 + 360.0 * k;
-            // Only a zone inside the frame counts as drawn (and enters the legend).
-            zone_drawn |= c.rect(
-                (cx - pm.max(0.5), cx + pm.max(0.5)),
-                (-gh.max(0.25), gl.max(0.25)),
-                "exclusion",
-                "fill:#f44;fill-opacity:0.25;stroke:#c00;stroke-width:1",
-            );
-            k -= 1.0;
-        }
-        zone_text = if zone_drawn {
-            format!(
-                "exclusion zones: phase within ±{pm}° of −180° (mod 360°), gain from −{gh} dB \
-                 to +{gl} dB ({said})"
-            )
-        } else {
-            format!("the exclusion zones ({said}) lie outside the charted region")
-        };
-    }
+    let (zone_drawn, zone_text) = draw_zones(&mut c, reqs, (raw_cond, t), lp, (p0, p1));
     // Passing samples first, then failing ones over them, then the labelled worst and
     // the nominal on top.
     let is_worst = |id: u64| marks.worst.iter().any(|w| w.0 == id);
@@ -257,4 +221,53 @@ pub(super) fn nichols(
         c.finish(&format!("nichols-{}-{}", slug(cond), slug(lp))),
         caption,
     )
+}
+
+/// The keep-out zones of the loop's margin requirements around every −180° (mod 360°)
+/// point in the phase range; (whether any is drawn, the caption's words on them).
+fn draw_zones(
+    c: &mut Chart,
+    reqs: &[Requirement],
+    (raw_cond, t): (&str, Option<f64>),
+    lp: &str,
+    (p0, p1): (f64, f64),
+) -> (bool, String) {
+    let (pm, gl, gh) = zone_limits(reqs, (raw_cond, t), lp);
+    let mut zone_text = String::from("no PM/GM requirement applies");
+    let mut zone_drawn = false;
+    if pm.is_some() || gl.is_some() || gh.is_some() {
+        let says = |v: Option<f64>, what: &str, unit: &str| {
+            v.map_or(format!("no {what} requirement"), |v| {
+                format!("{what} ≥ {v}{unit}")
+            })
+        };
+        let said = [
+            says(pm, "phase margin", "°"),
+            says(gh, "gain-increase margin", " dB"),
+            says(gl, "gain-reduction margin", " dB"),
+        ]
+        .join(", ");
+        let (pm, gl, gh) = (pm.unwrap_or(0.0), gl.unwrap_or(0.0), gh.unwrap_or(0.0));
+        let mut k = ((p1 + 180.0) / 360.0).floor();
+        while -180.0 + 360.0 * k >= p0 - pm {
+            let cx = -180.0 + 360.0 * k;
+            // Only a zone inside the frame counts as drawn (and enters the legend).
+            zone_drawn |= c.rect(
+                (cx - pm.max(0.5), cx + pm.max(0.5)),
+                (-gh.max(0.25), gl.max(0.25)),
+                "exclusion",
+                "fill:#f44;fill-opacity:0.25;stroke:#c00;stroke-width:1",
+            );
+            k -= 1.0;
+        }
+        zone_text = if zone_drawn {
+            format!(
+                "exclusion zones: phase within ±{pm}° of −180° (mod 360°), gain from −{gh} dB \
+                 to +{gl} dB ({said})"
+            )
+        } else {
+            format!("the exclusion zones ({said}) lie outside the charted region")
+        };
+    }
+    (zone_drawn, zone_text)
 }
