@@ -623,11 +623,16 @@ fn the_report_has_a_tuning_section_with_the_history_and_the_verdicts_before_and_
     let (b, t) = (check(&base), check(&tuned));
     for (vb, vt) in b.iter().zip(&t) {
         let cells = format!(
-            "<td class=\"l\">{}</td><td>{}/{}</td><td class=\"{}\">",
+            "<td class=\"l\">{}</td><td>{}/{}</td><td class=\"{}\">{}</td>",
             vt.name,
             vb.failures,
             vb.n,
-            if vb.pass { "pass" } else { "fail" }
+            match vb.status {
+                flexmc::stats::check::Status::Pass => "pass",
+                flexmc::stats::check::Status::Fail => "fail",
+                flexmc::stats::check::Status::NotDemonstrated => "notdem",
+            },
+            vb.status
         );
         assert!(html.contains(&cells), "no before/after row for {}", vt.name);
         assert!(html.contains(&format!("<td>{}/{}</td>", vt.failures, vt.n)));
