@@ -32,6 +32,7 @@ mod envelopes;
 mod flight;
 mod levels;
 mod overview;
+mod worst;
 
 #[derive(Debug, thiserror::Error)]
 /// Why a report could not be built (each variant names the file or step).
@@ -256,6 +257,7 @@ flexmc {ver}.</p>"#,
         crate::stats::check::check(dataset, &study.requirements)?
     };
     acceptance_section(&mut html, &mut summary, &verdicts, &study.requirements);
+    worst::section(&mut html, dataset, opt.study.as_deref(), &study, &verdicts)?;
     if let Some(h) = &opt.tuning {
         progress("tuning");
         let baseline = match &opt.baseline {

@@ -9,6 +9,7 @@ import time
 import xml.etree.ElementTree as ET
 
 import numpy as np
+import pytest
 import pandas as pd
 
 BIN = os.environ.get("FLEXMC_BIN", "target/release/flexmc")
@@ -139,6 +140,29 @@ def test_margins_study_report():
         assert cells[1].text.split(":")[0] == result[name]
         links = [a.get("href")[1:] for a in cells[4].findall("h:a", NS)]
         assert links and all(l in ids for l in links), links
+    # The worst-sample table: one column per worst sample of the summary, every
+    # dispersed parameter's recorded value (pandas) and its draw in σ units; for the
+    # additive normal CM offset (3σ = 0.05 m) that is (x - x_nominal) / (0.05 / 3).
+    wt = root.findall(".//h:table[@id='worst-samples']/h:tr", NS)
+    heads = [th.text for th in wt[0].findall("h:th", NS)[3:]]
+    worst_ids = [int(h.split()[1]) for h in heads]
+    summary_ids = {int(tr.findall("h:td", NS)[2].text.split("(sample ")[1].split(",")[0]) for tr in summ}
+    assert set(worst_ids) == summary_ids
+    allsamples = pd.read_parquet(os.path.join(out, "samples")).set_index("sample_id")
+    for tr in wt[1:]:
+        cells = tr.findall("h:td", NS)
+        col = cells[1].find("h:code", NS).text
+        assert cells[0].text and cells[0].text != col  # words, not the path
+        assert float(cells[2].text) == pytest.approx(allsamples.loc[0, col], rel=1e-3)
+        for sid, cell in zip(worst_ids, cells[3:]):
+            value, sigma = cell.text.split(" (")
+            x = allsamples.loc[sid, col]
+            assert float(value) == pytest.approx(x, rel=1e-3, abs=1e-9), (col, sid)
+            if col == "base.cm_m[0]":
+                z = (x - allsamples.loc[0, col]) / (0.05 / 3)
+                assert abs(float(sigma.rstrip("σ)")) - z) <= 0.006, (sid, z, sigma)
+    disp = root.findall(".//h:table[@id='dispersions']/h:tr", NS)
+    assert len(disp) == 1 + 13  # the Greensite study's thirteen dispersions
     toc = [a.get("href")[1:] for a in root.findall(".//h:nav[@id='contents']//h:a", NS)]
     h2 = [h.get("id") for h in root.iter("{%s}h2" % NS["h"])]
     assert toc == h2 and "summary" in toc

@@ -28,7 +28,7 @@ mod sink;
 use locks::{join_or_create, lock_file, note_holder};
 
 pub use levels::LevelRun;
-pub use rerun::{rerun, rerun_at, RerunCase};
+pub use rerun::{rerun, rerun_at, sigma_units, RerunCase};
 pub use scheduler::{run_chunks, run_in_memory, run_into, worker_threads, ChunkEval};
 pub use sink::{result_tables, Claim, ClaimOutcome, MemorySink, ParquetSink, ResultTables, Sink};
 

@@ -56,16 +56,7 @@ pub fn rerun_at(
 ) -> Result<Vec<RerunCase>, RunError> {
     let ds = crate::dataset::integrity::Dataset::open(dataset, allow_incomplete)?;
     let m = ds.manifest.clone();
-    let sp = match study_override {
-        Some(p) => p.to_path_buf(),
-        None => PathBuf::from(&m.study_path),
-    };
-    let study = Study::load(&sp)?;
-    if study::text_hash(&study.text) != m.study_hash {
-        return Err(RunError::StudyChanged {
-            path: sp.display().to_string(),
-        });
-    }
+    let study = study_of(&m, study_override)?;
     let (at, grid) = study.analysis_settings();
     let dir = Path::new(&study.path).parent().unwrap_or(Path::new("."));
     // Full histories for debugging: every channel, every output time.
@@ -178,6 +169,76 @@ pub fn rerun_at(
 }
 
 /// ξ of the samples `ids` of a subset dataset, from its `<column>#sigma` columns.
+/// The study a dataset was made from (its recorded path, or `study_override`),
+/// refused when its text changed since the run.
+fn study_of(
+    m: &crate::dataset::manifest::Manifest,
+    study_override: Option<&Path>,
+) -> Result<Study, RunError> {
+    let sp = match study_override {
+        Some(p) => p.to_path_buf(),
+        None => PathBuf::from(&m.study_path),
+    };
+    let study = Study::load(&sp)?;
+    if study::text_hash(&study.text) != m.study_hash {
+        return Err(RunError::StudyChanged {
+            path: sp.display().to_string(),
+        });
+    }
+    Ok(study)
+}
+
+/// Chosen samples' draws in σ units of each dispersion's own distribution,
+/// Φ⁻¹(F(draw)) (the nominal at 0), with the samples-table column of each: the
+/// report's worst-sample table. A subset dataset's points come from their recorded ξ.
+pub fn sigma_units(
+    ds: &crate::dataset::integrity::Dataset,
+    study_override: Option<&Path>,
+    ids: &[u64],
+) -> Result<(Vec<String>, std::collections::BTreeMap<u64, Vec<f64>>), RunError> {
+    use crate::study::dist::norm_quantile;
+    let m = &ds.manifest;
+    let study = study_of(m, study_override)?;
+    let def = study.definition();
+    let Some(sc) = study.vehicles.first() else {
+        return Ok((Vec::new(), Default::default()));
+    };
+    let sampler = Sampler::new(
+        &study.path,
+        &sc.nominal,
+        &def.dispersions,
+        &def.correlations,
+        m.samples,
+        m.seed,
+        def.scheme,
+    )
+    .and_then(|s| s.with_replicates(&study.path, def.replicates))?;
+    let columns = sampler.columns();
+    let points = match &m.subset {
+        Some(_) => Some(subset_points(ds, &columns, ids)?),
+        None => None,
+    };
+    let mut out = std::collections::BTreeMap::new();
+    for &id in ids {
+        let draws = match (&points, id) {
+            (_, 0) => None,
+            (Some(p), _) => p.get(&id).map(|xi| sampler.draws_from_normals(xi)),
+            (None, _) if id <= m.samples => sampler.draws(id),
+            _ => None,
+        };
+        let z = match draws {
+            Some(d) => d
+                .iter()
+                .zip(&sampler.dims)
+                .map(|(x, dim)| norm_quantile(dim.dist.cdf(*x)))
+                .collect(),
+            None => vec![0.0; columns.len()],
+        };
+        out.insert(id, z);
+    }
+    Ok((columns, out))
+}
+
 fn subset_points(
     ds: &crate::dataset::integrity::Dataset,
     columns: &[String],
