@@ -7,7 +7,7 @@ use std::fmt::Write;
 use super::svg::esc;
 use super::{constant, ReportError};
 use crate::dataset::integrity::Dataset;
-use crate::schema::path::describe;
+use crate::schema::describe::describe;
 use crate::stats::check::Verdict;
 use crate::study::definition::StudyFile;
 

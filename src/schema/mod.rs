@@ -6,6 +6,7 @@
 
 pub mod beam;
 pub mod control;
+pub mod describe;
 pub mod dispersion;
 pub mod flight;
 pub mod loops;
