@@ -206,7 +206,8 @@ impl Status {
 
 impl std::fmt::Display for Status {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
+        // pad, not write_str: table columns give it a width.
+        f.pad(self.as_str())
     }
 }
 
