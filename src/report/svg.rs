@@ -497,7 +497,8 @@ mod tests {
 
     #[test]
     fn the_three_sigma_band_needs_one_expected_sample_in_each_tail() {
-        assert!(740.0 * 0.00135 < 1.0 && 741.0 * 0.00135 >= 1.0);
+        let tail = crate::stats::PERCENTILES[0] / 100.0;
+        assert_eq!((1.0 / tail).ceil() as u64, N_RESOLVES_3SIGMA);
         assert!(percentile_bands(740).1.is_none());
         assert!(percentile_bands(741).1.is_some());
         assert!(percentile_bands(12).0.contains("N = 12"));
