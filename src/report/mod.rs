@@ -439,6 +439,15 @@ fn acceptance_section(
     }
 }
 
+/// Where a requirement is worst, unless its metric is constant (then no sample or
+/// time is worse than another).
+pub(super) fn worst_of(v: &Verdict) -> Option<&crate::stats::check::WorstAt> {
+    v.extremes
+        .worst
+        .as_ref()
+        .filter(|_| constant(&v.samples).is_none())
+}
+
 /// The one value of every sample, if they share one (none for no samples).
 pub(super) fn constant(samples: &[(u64, f64)]) -> Option<f64> {
     let first = samples.first()?.1;
@@ -495,12 +504,7 @@ fn nichols_section(
     }
     for v in verdicts {
         // A constant metric has no worst time.
-        let Some(w) = v
-            .extremes
-            .worst
-            .as_ref()
-            .filter(|_| constant(&v.samples).is_none())
-        else {
+        let Some(w) = worst_of(v) else {
             continue;
         };
         let (Some(t), Some(times)) = (w.t_s, slices.get_mut(&w.condition)) else {

@@ -5,7 +5,7 @@
 use std::fmt::Write;
 
 use super::svg::esc;
-use super::{constant, ReportError};
+use super::ReportError;
 use crate::dataset::integrity::Dataset;
 use crate::schema::describe::describe;
 use crate::stats::check::Verdict;
@@ -35,12 +35,7 @@ pub(super) fn section(
     // (sample, the requirements it is the worst of), in requirement order.
     let mut worst: Vec<(u64, Vec<String>)> = Vec::new();
     for v in verdicts {
-        let Some(w) = v
-            .extremes
-            .worst
-            .as_ref()
-            .filter(|_| constant(&v.samples).is_none())
-        else {
+        let Some(w) = super::worst_of(v) else {
             continue;
         };
         match worst.iter_mut().find(|x| x.0 == w.sample_id) {
