@@ -111,9 +111,13 @@ pub fn margin_time_charts(
         return Ok(Vec::new());
     }
     let (nominal, chosen, curves) = worst_curves(dataset, &metrics, requirements)?;
-    Ok(bands
-        .iter()
-        .filter_map(|(key, rows)| time_chart(key, rows, requirements, (&nominal, &chosen, &curves)))
+    // Requirements' metrics first, in the study's order, then the default metrics;
+    // within a metric by condition, then loop.
+    let mut keys: Vec<&(String, String, String)> = bands.keys().collect();
+    keys.sort_by_key(|k| (metrics.iter().position(|m| *m == k.2), &k.0, &k.1));
+    Ok(keys
+        .into_iter()
+        .filter_map(|key| time_chart(key, &bands[key], requirements, (&nominal, &chosen, &curves)))
         .collect())
 }
 

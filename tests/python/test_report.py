@@ -240,6 +240,9 @@ def test_flight_study_report_margins_against_time():
              if margins[margins["loop"] == l][m].dropna().nunique() == 1}
     lines = {p.get("id"): p.text for p in root.iter("{%s}p" % NS["h"]) if p.get("class") == "constant"}
     assert set(charts) == expected - const, sorted(set(charts) ^ (expected - const))
+    # In the order of the requirements (then the default metrics), then by loop.
+    order = [f"time-heavy-lift-ascent-{l}-{slug(m)}" for m in metrics for l in loops]
+    assert [c.get("id") for c in svgs(root, "time-")] == [o for o in order if o in charts]
     assert const <= set(lines), (const, lines)
     for l in loops:
         for m in metrics:
