@@ -26,7 +26,7 @@ pub(super) fn read_envelopes(
     if !p.exists() {
         return Ok(out);
     }
-    let names = ["mean", "min", "max", "p0_135", "p99_865"];
+    let names = super::svg::BAND_COLUMNS;
     for b in crate::dataset::table::read_file(&p)? {
         let cond = col_str(&b, "condition")?;
         let chan = col_str(&b, "channel")?;

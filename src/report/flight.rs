@@ -31,7 +31,7 @@ fn read_bands(dataset: &Dataset, metrics: &[String]) -> Result<Bands, ReportErro
     if !p.exists() {
         return Ok(out);
     }
-    let names = ["mean", "min", "max", "p0_135", "p99_865"];
+    let names = super::svg::BAND_COLUMNS;
     for b in crate::dataset::table::read_file(&p)? {
         let cond = col_str(&b, "condition")?;
         let lp = col_str(&b, "loop")?;

@@ -13,6 +13,10 @@ const RIGHT: f64 = 20.0;
 const TOP: f64 = 34.0;
 const BOTTOM: f64 = 52.0;
 
+/// The envelope tables' columns the band charts read (time-history envelopes and
+/// margins_envelopes share them), in the order the charts index them.
+pub const BAND_COLUMNS: [&str; 5] = ["mean", "min", "max", "p0_135", "p99_865"];
+
 /// The smallest N whose extreme samples resolve the 0.135 % and 99.865 % percentiles
 /// (at least one sample expected beyond each: N ≥ 1/0.00135); below it the order
 /// statistics are only the minimum and maximum and are shown as such.

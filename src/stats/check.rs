@@ -438,9 +438,15 @@ impl<'a> Judge<'a> {
             };
             let (worst, lacking) = (&mut self.worst[ri], &mut self.lacking[ri]);
             let extremes = &mut self.extremes[ri];
+            // The rows' flight times for `extremes`: the column read above when the
+            // requirement has a time range, else read here (not copied).
+            let read_t;
             let flight_t = match &times {
-                Some(t) => Some(t.clone()),
-                None if b.schema().index_of("t_s").is_ok() => Some(col_f64(b, "t_s")?),
+                Some(t) => Some(t),
+                None if b.schema().index_of("t_s").is_ok() => {
+                    read_t = col_f64(b, "t_s")?;
+                    Some(&read_t)
+                }
                 None => None,
             };
             for i in 0..ids.len() {
@@ -517,9 +523,13 @@ impl<'a> Judge<'a> {
             let (worst, lacking) = (&mut self.worst[ri], &mut self.lacking[ri]);
             let extremes = &mut self.extremes[ri];
             let ge = r.comparator == crate::schema::study::Comparator::AtLeast;
+            let read_t;
             let t_row = match &times {
-                Some(t) => t.clone(),
-                None => col_f64(b, "t")?,
+                Some(t) => t,
+                None => {
+                    read_t = col_f64(b, "t")?;
+                    &read_t
+                }
             };
             for i in 0..ids.len() {
                 if r.condition.as_ref().is_some_and(|c| *c != conds[i]) {
