@@ -33,6 +33,10 @@ pub struct Args {
     /// requirement's failures before and after.
     #[arg(long, requires = "tuning")]
     pub baseline: Option<PathBuf>,
+    /// A `flexmc worst-case --json` record of the same study (repeatable): adds the
+    /// worst-case section (worst point, FORM design point, each parameter there).
+    #[arg(long)]
+    pub worst_case: Vec<PathBuf>,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -44,6 +48,7 @@ pub fn run(args: Args) -> Result<()> {
         allow_incomplete,
         tuning,
         baseline,
+        worst_case,
     } = args;
     let ds = open_dataset(&dataset, allow_incomplete)?;
     anyhow::ensure!(max_curves > 0, "--max-curves must be at least 1");
@@ -52,6 +57,7 @@ pub fn run(args: Args) -> Result<()> {
         tuning,
         baseline,
         max_curves,
+        worst_cases: worst_case,
     };
     let (html, summary) =
         flexmc::report::build(&ds, &opt, &mut |stage| eprintln!("report: {stage}"))?;

@@ -7,7 +7,9 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 
-use flexmc::reliability::{study_worst_case, Coordinate, SearchSettings, StudyLimit};
+use flexmc::reliability::{
+    study_worst_case, Coordinate, SearchSettings, StudyLimit, WorstCaseRecord,
+};
 
 /// The arguments of `flexmc worst-case`.
 #[derive(clap::Args)]
@@ -35,6 +37,9 @@ pub struct Args {
     /// Samples taken from `--from-dataset`.
     #[arg(long, default_value_t = 5)]
     pub worst: usize,
+    /// Also write the result as JSON (what `flexmc report --worst-case` reads).
+    #[arg(long)]
+    pub json: Option<PathBuf>,
     /// Worker threads (default: one per core).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -161,6 +166,11 @@ pub fn run(args: Args) -> Result<bool> {
         None => {
             out!("design point (FORM): no failure point reached within 8 sigma of every parameter")
         }
+    }
+    if let Some(p) = &args.json {
+        let record = WorstCaseRecord::new(&w, &study.path, &study.text);
+        super::write_atomic(p, record.to_json()?.as_bytes())?;
+        eprintln!("wrote {}", p.display());
     }
     Ok(true)
 }

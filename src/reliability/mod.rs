@@ -5,14 +5,16 @@
 //! (a draw is a marginal quantile of Φ(z)). See docs/reliability.md.
 //!
 //! `search` holds the two searches on any limit state (tested against closed forms);
-//! `limit` makes a study requirement one.
+//! `limit` makes a study requirement one; `record` is a search as a file.
 
 pub mod limit;
+pub mod record;
 pub mod scheme;
 pub mod search;
 pub mod subset;
 
 pub use limit::{StudyLimit, WorstAt};
+pub use record::WorstCaseRecord;
 pub use scheme::{run_subset, SubsetRun};
 pub use search::{design_point, worst_case, DesignPoint, SearchSettings, WorstPoint};
 pub use subset::{subset_simulation, SubsetResult, SubsetSettings};
@@ -44,6 +46,14 @@ pub enum ReliabilityError {
     /// A dataset of starts cannot be checked.
     #[error(transparent)]
     Check(#[from] crate::stats::check::CheckError),
+    /// A worst-case record (`flexmc worst-case --json`) cannot be read.
+    #[error("{path}: {reason}")]
+    Record {
+        /// The file.
+        path: String,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// A dataset of starts is of another study.
     #[error("{dataset}: a dataset of another study text than {study} (its study hash differs)")]
     OtherStudy {

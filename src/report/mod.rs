@@ -33,6 +33,7 @@ mod flight;
 mod levels;
 mod overview;
 mod worst;
+mod worst_case;
 
 #[derive(Debug, thiserror::Error)]
 /// Why a report could not be built (each variant names the file or step).
@@ -46,6 +47,17 @@ pub enum ReportError {
     /// A sample could not be re-run for the Nichols charts.
     #[error(transparent)]
     Rerun(#[from] crate::dataset::run::RunError),
+    /// A worst-case record cannot be read.
+    #[error(transparent)]
+    Reliability(#[from] crate::reliability::ReliabilityError),
+    /// A worst-case record of another study than the dataset's.
+    #[error("{file}: a worst-case search of {study}, whose text differs from the dataset's study (the study hashes differ)")]
+    OtherStudy {
+        /// The record.
+        file: String,
+        /// The study it searched.
+        study: String,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -61,6 +73,8 @@ pub struct ReportOptions {
     /// Most samples drawn in each Nichols chart (nominal, each requirement's worst
     /// five, then evenly spread ids).
     pub max_curves: usize,
+    /// `flexmc worst-case --json` records of the same study: the worst-case section.
+    pub worst_cases: Vec<PathBuf>,
 }
 
 impl Default for ReportOptions {
@@ -70,6 +84,7 @@ impl Default for ReportOptions {
             tuning: None,
             baseline: None,
             max_curves: 200,
+            worst_cases: Vec::new(),
         }
     }
 }
@@ -209,14 +224,12 @@ fn nichols_ids(n_samples: u64, verdicts: &[Verdict], max: usize) -> Vec<u64> {
     ids
 }
 
-/// Builds the page. `progress` gets one line per stage.
-pub fn build(
+/// The page head: title, styles, the dataset line, completeness and description.
+fn page_head(
     dataset: &Dataset,
-    opt: &ReportOptions,
-    progress: &mut dyn FnMut(&str),
-) -> Result<(String, ReportSummary), ReportError> {
-    let (manifest, study) = crate::stats::check::load(dataset, opt.study.as_deref())?;
-    let mut summary = ReportSummary::default();
+    manifest: &crate::dataset::manifest::Manifest,
+    study: &crate::study::definition::StudyFile,
+) -> String {
     let mut html = String::new();
     let title = format!("flexmc report: {}", manifest.study_name);
     let _ = writeln!(
@@ -246,6 +259,20 @@ flexmc {ver}.</p>"#,
     if let Some(d) = Some(study.description.trim()).filter(|d| !d.is_empty()) {
         let _ = writeln!(html, "<p class=\"description\">{}</p>", esc(d));
     }
+    html
+}
+
+/// Builds the page. `progress` gets one line per stage.
+pub fn build(
+    dataset: &Dataset,
+    opt: &ReportOptions,
+    progress: &mut dyn FnMut(&str),
+) -> Result<(String, ReportSummary), ReportError> {
+    let (manifest, study) = crate::stats::check::load(dataset, opt.study.as_deref())?;
+    // Refused before any work: a record of another study.
+    let worst_cases = worst_case::read(&opt.worst_cases, &manifest.study_hash)?;
+    let mut summary = ReportSummary::default();
+    let mut html = page_head(dataset, &manifest, &study);
     // The summary and contents go here once the sections exist.
     let head_len = html.len();
 
@@ -270,6 +297,7 @@ flexmc {ver}.</p>"#,
         };
         tuning::section(&mut html, &mut summary, h, baseline.as_deref(), &verdicts)?;
     }
+    worst_case::section(&mut html, &mut summary, &worst_cases);
     if study.analysis.margins {
         nichols_section(
             &mut html,

@@ -46,6 +46,7 @@ fn figures_of<'a>(v: &Verdict, loop_name: Option<&str>, figures: &'a [String]) -
         format!("levels-{name}"),
         format!("sens-{name}"),
         format!("drivers-{name}"),
+        format!("worstcase-{name}"),
     ];
     let metric = format!("-{}", slug(&v.metric));
     let on_loop =

@@ -12,7 +12,7 @@ use crate::stats::check::Verdict;
 use crate::study::definition::StudyFile;
 
 /// A number for a table cell: four significant digits.
-fn num(x: f64) -> String {
+pub(super) fn num(x: f64) -> String {
     if x == 0.0 || !x.is_finite() {
         return format!("{x}");
     }

@@ -1,6 +1,7 @@
 """`flexmc report`: valid (X)HTML with one SVG per expected figure, each with axes,
 labels and the expected number of curves (issue: acceptance, summaries and plots)."""
 import glob
+import json
 import os
 import shutil
 import subprocess
@@ -386,3 +387,67 @@ def test_every_shipped_study_report_renders_in_headless_chromium():
         shot = chromium(f"--screenshot={png}", "--window-size=1400,3000", url)
         assert shot.returncode == 0 and os.path.getsize(png) > 20_000, (name, shot.stderr[-2000:])
         print(f"{name}: {os.path.getsize(html)} bytes, rendered in {time.time() - t0:.1f} s")
+
+
+def test_worst_case_section_shows_the_search_it_is_given():
+    """`flexmc worst-case --json` on the Greensite study, then `report --worst-case`:
+    the record holds what the command printed (worst value, β), the section states it
+    (worst value, β, Φ(−β)), charts the worst point's coordinates with the legend
+    outside the plot, tables every dispersed parameter with its recorded ξ, and the
+    summary links the requirement to it. A record of another study text, or a
+    malformed one, is refused naming the file, and no page is written."""
+    study = "dispersions/greensite-maxq.toml"
+    d = tempfile.mkdtemp()
+    out = os.path.join(d, "ds")
+    subprocess.run([BIN, "run", study, "--samples", "40", "--out", out],
+                   check=True, capture_output=True)
+    rec = os.path.join(d, "wc.json")
+    r = subprocess.run([BIN, "worst-case", study, "--requirement", "rigid phase margin",
+                        "--starts", "1", "--evaluations", "150", "--json", rec],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    w = json.load(open(rec))
+    assert w["format"] == "flexmc worst-case 1" and w["requirement"] == "rigid phase margin"
+    printed = {l.split()[0]: l for l in r.stdout.splitlines() if l}
+    assert f"worst value {w['worst_value']}" in printed["nominal"]
+    assert w["verified_value"] == w["worst_value"]
+    html = os.path.join(d, "report.html")
+    r = subprocess.run([BIN, "report", out, "--out", html, "--worst-case", rec],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    root = ET.parse(html).getroot()
+    text = ET.tostring(root, encoding="unicode", method="text")
+    assert "Worst case and design point" in text
+    assert w["design"] is not None  # PM >= 20 deg fails within 8 sigma of the nominal
+    assert f"β = {w['design']['beta']:.4f}" in text
+    assert f"Φ(−β) = {w['design']['pf']:.3e}" in text
+    (chart,) = svgs(root, "worstcase-rigid-phase-margin")
+    assert_framed(chart)
+    assert_legends_outside(root)
+    assert len(classes(chart, "bar")) == 2 * min(12, len(w["coordinates"]))
+    rows = root.findall(".//h:table[@id='worstcase-rigid-phase-margin-table']/h:tr", NS)
+    assert len(rows) == 1 + len(w["coordinates"])
+    recorded = {c["name"]: c["sigma"] for c in w["coordinates"]}
+    for row in rows[1:]:
+        cells = row.findall("h:td", NS)
+        name = cells[1].find("h:code", NS).text
+        assert float(cells[2].text) == pytest.approx(recorded.pop(name), abs=5e-4)
+    assert not recorded
+    links = [a.get("href") for a in root.findall(".//h:table[@id='summary-table']//h:a", NS)]
+    assert "#worstcase-rigid-phase-margin" in links
+
+    other = dict(w, study_hash="0" * 16)
+    bad = os.path.join(d, "other.json")
+    json.dump(other, open(bad, "w"))
+    fresh = os.path.join(d, "refused.html")
+    r = subprocess.run([BIN, "report", out, "--out", fresh, "--worst-case", bad],
+                       capture_output=True, text=True)
+    assert r.returncode != 0 and bad in r.stderr and "study hashes differ" in r.stderr, r.stderr
+    assert not os.path.exists(fresh)
+    broken = dict(w)
+    del broken["radius"]
+    json.dump(broken, open(bad, "w"))
+    r = subprocess.run([BIN, "report", out, "--out", fresh, "--worst-case", bad],
+                       capture_output=True, text=True)
+    assert r.returncode != 0 and bad in r.stderr and "radius" in r.stderr, r.stderr
+    assert not os.path.exists(fresh)
