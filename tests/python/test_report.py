@@ -361,11 +361,63 @@ def chromium(*args, timeout=180):
                           capture_output=True, text=True, timeout=timeout)
 
 
+# Run in a copy of the page: every pair of non-empty SVG texts whose rendered boxes
+# (getBoundingClientRect, so rotated labels too) overlap by more than a pixel.
+OVERLAP_PROBE = """
+(function () {
+  var out = [];
+  document.querySelectorAll('svg').forEach(function (svg) {
+    var t = Array.prototype.filter.call(svg.querySelectorAll('text'), function (e) {
+      return e.textContent.trim(); }).map(function (e) {
+      return {s: e.textContent.trim(), b: e.getBoundingClientRect()}; });
+    for (var i = 0; i < t.length; i++) for (var j = i + 1; j < t.length; j++) {
+      var a = t[i].b, b = t[j].b, m = 1.0;
+      if (a.left + m < b.right && b.left + m < a.right && a.top + m < b.bottom && b.top + m < a.bottom)
+        out.push(svg.id + ': ' + t[i].s + ' / ' + t[j].s);
+    }
+  });
+  var pre = document.createElement('pre');
+  pre.id = 'label-overlaps';
+  pre.textContent = JSON.stringify({probed: document.querySelectorAll('svg').length, overlaps: out});
+  document.body.appendChild(pre);
+})();
+"""
+
+
+def label_overlaps(html):
+    """The overlapping label pairs of a page as Chromium lays it out (and how many SVGs
+    were probed)."""
+    probe = html[:-5] + "-probe.html"
+    page = open(html).read().replace(
+        "</body>", "<script>//<![CDATA[\n" + OVERLAP_PROBE + "\n//]]></script></body>")
+    open(probe, "w").write(page)
+    dom = chromium("--window-size=1400,3000", "--dump-dom", "file://" + probe)
+    assert dom.returncode == 0, dom.stderr[-2000:]
+    start = dom.stdout.index('<pre id="label-overlaps">') + len('<pre id="label-overlaps">')
+    text = dom.stdout[start:dom.stdout.index("</pre>", start)]
+    for k, v in (("&quot;", '"'), ("&lt;", "<"), ("&gt;", ">"), ("&amp;", "&")):
+        text = text.replace(k, v)
+    r = json.loads(text)
+    return r["probed"], r["overlaps"]
+
+
+def test_the_overlap_probe_finds_overlapping_labels():
+    """The probe the report tests use, on a page with two labels drawn over each other
+    and one apart: it finds exactly the one pair."""
+    d = tempfile.mkdtemp()
+    html = os.path.join(d, "syn.html")
+    open(html, "w").write(
+        '<!DOCTYPE html><html><body><svg id="x" width="200" height="100">'
+        '<text x="10" y="20">hello world</text><text x="20" y="22">overlap</text>'
+        '<text x="10" y="80">apart</text></svg></body></html>')
+    assert label_overlaps(html) == (1, ["x: hello world / overlap"])
+
+
 def test_every_shipped_study_report_renders_in_headless_chromium():
     """Each shipped study's report (a few samples each) opened in headless Chromium:
     the parsed page holds every SVG of the file and no XML parser error, the console
-    logs no error, and a screenshot is kept in target/report-screenshots/ (CI
-    artefacts)."""
+    logs no error, no two labels of a chart overlap as Chromium lays them out, and a
+    screenshot is kept in target/report-screenshots/ (CI artefacts)."""
     shots = os.path.abspath("target/report-screenshots")
     os.makedirs(shots, exist_ok=True)
     studies = sorted(glob.glob("dispersions/*.toml"))
@@ -383,6 +435,8 @@ def test_every_shipped_study_report_renders_in_headless_chromium():
         assert dom.stdout.count("<svg") == len(list(root.iter("{%s}svg" % NS["s"]))) > 0, name
         console = [l for l in dom.stderr.splitlines() if "CONSOLE" in l]
         assert not console, (name, console)
+        probed, overlaps = label_overlaps(html)
+        assert probed == dom.stdout.count("<svg") and not overlaps, (name, overlaps)
         png = os.path.join(shots, f"{name}.png")
         shot = chromium(f"--screenshot={png}", "--window-size=1400,3000", url)
         assert shot.returncode == 0 and os.path.getsize(png) > 20_000, (name, shot.stderr[-2000:])
@@ -435,6 +489,8 @@ def test_worst_case_section_shows_the_search_it_is_given():
     assert not recorded
     links = [a.get("href") for a in root.findall(".//h:table[@id='summary-table']//h:a", NS)]
     assert "#worstcase-rigid-phase-margin" in links
+    probed, overlaps = label_overlaps(html)
+    assert probed > 0 and not overlaps, overlaps
 
     other = dict(w, study_hash="0" * 16)
     bad = os.path.join(d, "other.json")
