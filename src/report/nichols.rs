@@ -65,7 +65,8 @@ pub(super) const WORST_COLOURS: [&str; 6] = [
 pub(super) const FAILING: &str = "rgb(200,0,0)";
 
 impl Marks {
-    /// From the verdicts: a sample fails when its value violates the limit; the worst
+    /// From the verdicts: a sample fails when its value violates the limit or it is
+    /// counted as a failure without a value (a missing value); the worst
     /// is the smallest value of an at-least rule, the largest of an at-most rule.
     pub fn of(verdicts: &[crate::stats::check::Verdict]) -> Marks {
         let mut m = Marks::default();
@@ -74,6 +75,7 @@ impl Marks {
             let bad = |x: f64| if ge { x < v.limit } else { x > v.limit };
             m.failing
                 .extend(v.samples.iter().filter(|s| bad(s.1)).map(|s| s.0));
+            m.failing.extend(v.unvalued_failures.iter().copied());
             let worst = v.samples.iter().copied().reduce(|a, b| {
                 let b_worse = if ge { b.1 < a.1 } else { b.1 > a.1 };
                 if b_worse || (b.1 == a.1 && b.0 < a.0) {

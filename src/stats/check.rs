@@ -165,6 +165,10 @@ pub struct Verdict {
     /// for histograms.
     #[serde(skip)]
     pub samples: Vec<(u64, f64)>,
+    /// Samples counted as failures without a value in `samples`: a missing value
+    /// (unless `missing = "pass"`), or a rejected or failed sample when those count.
+    #[serde(skip)]
+    pub unvalued_failures: Vec<u64>,
 }
 
 /// A requirement's verdict in three words: `pass` alone calls a requirement with no
@@ -569,12 +573,14 @@ impl<'a> Judge<'a> {
             let (mut n, mut k, mut bad, mut missing) = (0u64, 0u64, 0u64, 0u64);
             let mut values: Vec<f64> = Vec::new();
             let mut samples: Vec<(u64, f64)> = Vec::new();
+            let mut unvalued_failures: Vec<u64> = Vec::new();
             for (id, ok) in &self.status {
                 if !ok {
                     bad += 1;
                     if r.failed_count_as_failures {
                         n += 1;
                         k += 1;
+                        unvalued_failures.push(*id);
                         values.push(if ge { f64::NEG_INFINITY } else { f64::INFINITY });
                     }
                     continue;
@@ -607,6 +613,7 @@ impl<'a> Judge<'a> {
                             values.push(if ge { f64::INFINITY } else { f64::NEG_INFINITY });
                         } else {
                             k += 1;
+                            unvalued_failures.push(*id);
                             values.push(if ge { f64::NEG_INFINITY } else { f64::INFINITY });
                         }
                     }
@@ -650,6 +657,7 @@ impl<'a> Judge<'a> {
                 extremes: self.extremes[ri].clone(),
                 subset: None,
                 samples,
+                unvalued_failures,
             });
         }
         Ok(out)

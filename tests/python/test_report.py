@@ -507,3 +507,45 @@ def test_worst_case_section_shows_the_search_it_is_given():
                        capture_output=True, text=True)
     assert r.returncode != 0 and bad in r.stderr and "radius" in r.stderr, r.stderr
     assert not os.path.exists(fresh)
+
+
+def test_samples_failing_on_a_missing_value_are_drawn_as_failing():
+    """A requirement on a mode's phase margin that no sample has (the yaw bending mode
+    is not coupled into the pitch loop, so its pm_deg is null in the modes table) with
+    `missing = "fail"` fails every sample: check counts them all as missing, and the
+    Nichols charts draw every dispersed sample in the failure style (or as a labelled
+    worst sample); without that requirement only the value violations are red."""
+    d = tempfile.mkdtemp()
+    text = open("dispersions/greensite-maxq.toml").read()
+    base = os.path.abspath("dispersions")
+    text = text.replace('"vehicles/', '"%s/vehicles/' % base)
+    assert base in text
+    study = os.path.join(d, "study.toml")
+    open(study, "w").write(text + """
+[[requirements]]
+name = "yaw bending in pitch"
+metric = "pm_deg"
+loop = "pitch"
+mode = "bend1_yaw"
+comparator = ">="
+limit = 30.0
+probability = 0.9973
+confidence = 0.9
+missing = "fail"
+""")
+    out = os.path.join(d, "ds")
+    subprocess.run([BIN, "run", study, "--samples", "20", "--out", out], check=True, capture_output=True)
+    modes = pd.read_parquet(os.path.join(out, "modes"))
+    sel = modes[(modes["loop"] == "pitch") & (modes["mode"] == "bend1_yaw") & (modes["sample_id"] > 0)]
+    assert len(sel) == 20 and sel["pm_deg"].isna().all()
+    subprocess.run([BIN, "check", out, "--json", os.path.join(d, "c.json")],
+                         capture_output=True, text=True)
+    v = {r["name"]: r for r in json.load(open(os.path.join(d, "c.json")))}
+    assert v["yaw bending in pitch"]["failures"] == 20 and v["yaw bending in pitch"]["missing"] == 20
+    html = os.path.join(d, "report.html")
+    subprocess.run([BIN, "report", out, "--out", html], check=True, capture_output=True)
+    root = ET.parse(html).getroot()
+    for n in svgs(root, "nichols-"):
+        assert not [c for c in classes(n, "curve") if "failing" not in c.get("class")
+                    and "worst" not in c.get("class") and "nominal" not in c.get("class")]
+        assert classes(n, "failing")
