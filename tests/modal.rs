@@ -1241,3 +1241,39 @@ fn modes_import_writes_the_base_from_the_weight_generator_and_positions_from_the
         .unwrap();
     assert_eq!(b.gridpoints[0].position_m, imu.position_m);
 }
+
+/// A vehicle file copied away from its beam and FEM files: the error names the vehicle
+/// file, the field that referred to the missing file, the path as written there and
+/// where it was looked for (relative to the vehicle file's folder).
+#[test]
+fn a_copied_vehicle_names_the_field_of_its_missing_relative_file() {
+    let dir = std::env::temp_dir().join(format!("flexmc-copied-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (src, field, given) in [
+        (
+            "dispersions/vehicles/heavy-lift-maxq.toml",
+            "beam.file",
+            "beams/heavy-lift-maxq.toml",
+        ),
+        (
+            "dispersions/vehicles/fin-missile-fem.toml",
+            "modal.file",
+            "fem/fin-missile.pch",
+        ),
+    ] {
+        let to = dir.join(std::path::Path::new(src).file_name().unwrap());
+        std::fs::copy(src, &to).unwrap();
+        let e = flexmc::model::vehicle::load(&to).unwrap_err().to_string();
+        let looked = dir.join(given).display().to_string();
+        for want in [
+            &to.display().to_string(),
+            field,
+            given,
+            "no such file",
+            &looked,
+        ] {
+            assert!(e.contains(want), "expected '{want}' in: {e}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -19,7 +19,7 @@
 //! are named `fem<n>` after their FEM mode number.
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use crate::schema::nastran::{self, FemModes, PunchError};
 use crate::schema::vehicle::{Gridpoint, ModalRef, Mode, VehicleFile};
@@ -204,6 +204,22 @@ pub fn expand_modal(
     Ok(Some(summary))
 }
 
+/// `dir/given`, or an error naming `field` (a copied vehicle file loses its relative
+/// references: say which field referred to the file and where it was looked for).
+fn existing(dir: &Path, given: &str, field: &str, c: Ctx) -> Result<PathBuf, InputError> {
+    let p = dir.join(given);
+    if p.is_file() {
+        return Ok(p);
+    }
+    Err(c.err(
+        field,
+        format!(
+            "'{given}': no such file ({}; a relative path is resolved against the folder of this file)",
+            p.display()
+        ),
+    ))
+}
+
 /// The mapping itself: the modes `m` selects, and the Φ/Ψ rows of every gridpoint
 /// naming a `fem_grid` (filled in place). FEM files are relative to `dir`; `name`
 /// names the mapping's own file in errors.
@@ -229,13 +245,13 @@ pub fn map_modes(
         }
     };
     c.non_negative("modal.rigid_below_hz", m.rigid_below_hz)?;
-    let fem_path = dir.join(&m.file);
+    let fem_path = existing(dir, &m.file, "modal.file", c)?;
     let shown = fem_path.display().to_string();
     let mut fem = read_fem(&fem_path)?;
     load_subcase(&mut fem, m, &shown, c)?;
     nastran::check_complete(&fem, &shown).map_err(punch_err)?;
     if let Some(g) = &m.gen_mass_file {
-        let gp = dir.join(g);
+        let gp = existing(dir, g, "modal.gen_mass_file", c)?;
         let mut gm = read_fem(&gp)?;
         load_subcase(&mut gm, m, &gp.display().to_string(), c)?;
         for md in &mut fem.modes {

@@ -143,6 +143,18 @@ pub fn expand_beam(
         ));
     }
     let bp = path.parent().unwrap_or(Path::new(".")).join(&b.file);
+    if !bp.is_file() {
+        // Name the field that referred to it: a copied vehicle file loses its
+        // relative references.
+        return Err(inv(
+            "beam.file".into(),
+            format!(
+                "'{}': no such file ({}; a relative path is resolved against the folder of this file)",
+                b.file,
+                bp.display()
+            ),
+        ));
+    }
     let bm = match (b.modes, b.modes_per_kind) {
         (Some(n), None) => {
             // Solve one mode more than kept, when there is one, to see whether the cut
@@ -260,6 +272,19 @@ impl TryFrom<VehicleFile> for Vehicle {
 }
 
 impl Vehicle {
+    /// This vehicle with each (definition path, value) of `sets` in place — a number,
+    /// or a same-shape array — validated as a file would be. Paths address the
+    /// definition as loaded (`[beam]` and `[modal]` already resolved into modes and
+    /// gridpoints); errors name the source, `with_values.<path>` and the reason.
+    pub fn with_values(
+        &self,
+        sets: impl IntoIterator<Item = (String, serde_json::Value)>,
+    ) -> Result<Vehicle, VehicleError> {
+        let c = Check::new(&self.source);
+        let def = with_paths(self.definition(), sets, &c, "with_values")?;
+        Ok(Vehicle::new(def, self.source.clone())?.with_fidelity(self.fidelity()))
+    }
+
     /// Validates a definition and computes every derived quantity.
     pub fn new(def: VehicleFile, source: impl Into<String>) -> Result<Vehicle, VehicleError> {
         let source = source.into();
@@ -462,4 +487,43 @@ impl Vehicle {
                 }),
         }
     }
+}
+
+/// `def` with each (path, value) of `sets` in place (numbers, or same-shape arrays);
+/// errors name `what` (the section) and, for a path, `what.path`.
+pub fn with_paths(
+    def: &VehicleFile,
+    sets: impl IntoIterator<Item = (String, serde_json::Value)>,
+    c: &Check,
+    what: &str,
+) -> Result<VehicleFile, VehicleError> {
+    use crate::schema::path::{self as defpath, Path as DefPath};
+    let json = serde_json::to_value(def)
+        .map_err(|e| c.err(what, format!("cannot represent the definition: {e}")))?;
+    let mut out = def.clone();
+    for (p, x) in sets {
+        let field = format!("{what}.{p}");
+        let parsed = DefPath::parse(&p).map_err(|e| c.err(&field, e.to_string()))?;
+        let matches = defpath::select(&json, &parsed).map_err(|e| c.err(&field, e.to_string()))?;
+        for m in matches {
+            if m.value.is_null() {
+                return Err(c.err(
+                    &field,
+                    format!("'{}' is not set in the definition", m.display),
+                ));
+            }
+            defpath::set_at(&mut out, &m.steps, &m.display, &x).map_err(|e| {
+                let reason = match e {
+                    defpath::PathError::Shape { at, value, .. } => defpath::PathError::Shape {
+                        at,
+                        value,
+                        current: m.value.to_string(),
+                    },
+                    e => e,
+                };
+                c.err(&field, reason.to_string())
+            })?;
+        }
+    }
+    Ok(out)
 }

@@ -38,9 +38,10 @@ use crate::schema::path::{self as defpath, mix, Path as DefPath, Step};
 
 mod tables;
 mod tracking;
+use super::vehicle::with_paths;
 use tables::{
     apply_trajectory, bracket, read_aero_table, read_schedule, read_trajectory, set_aero,
-    set_steps, table_at, with_paths,
+    set_steps, table_at,
 };
 use tracking::{beam_basis, gridpoint_basis, track, Basis};
 

@@ -61,44 +61,6 @@ pub(super) fn set_steps(def: &mut VehicleFile, steps: &[Vec<Step>], x: f64) {
     }
 }
 
-/// `def` with each (path, value) of `sets` in place (numbers, or same-shape arrays);
-/// errors name `what` (the section) and, for a path, `what.path`.
-pub(super) fn with_paths(
-    def: &VehicleFile,
-    sets: impl IntoIterator<Item = (String, Value)>,
-    c: &Ctx,
-    what: &str,
-) -> Result<VehicleFile, InputError> {
-    let json = serde_json::to_value(def)
-        .map_err(|e| c.err(what, format!("cannot represent the definition: {e}")))?;
-    let mut out = def.clone();
-    for (p, x) in sets {
-        let field = format!("{what}.{p}");
-        let parsed = DefPath::parse(&p).map_err(|e| c.err(&field, e.to_string()))?;
-        let matches = defpath::select(&json, &parsed).map_err(|e| c.err(&field, e.to_string()))?;
-        for m in matches {
-            if m.value.is_null() {
-                return Err(c.err(
-                    &field,
-                    format!("'{}' is not set in the definition", m.display),
-                ));
-            }
-            defpath::set_at(&mut out, &m.steps, &m.display, &x).map_err(|e| {
-                let reason = match e {
-                    defpath::PathError::Shape { at, value, .. } => defpath::PathError::Shape {
-                        at,
-                        value,
-                        current: m.value.to_string(),
-                    },
-                    e => e,
-                };
-                c.err(&field, reason.to_string())
-            })?;
-        }
-    }
-    Ok(out)
-}
-
 /// A table's first column: at least two rows, finite and strictly increasing (the
 /// row numbers in messages count the header as row 1).
 pub(super) fn check_increasing(c: &Ctx, name: &str, xs: &[f64]) -> Result<(), InputError> {

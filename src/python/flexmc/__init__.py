@@ -17,9 +17,10 @@ code 2, with the same message) or :class:`FlexmcError` (its base class).
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Dict, List, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import pyarrow as pa
@@ -159,6 +160,36 @@ class Vehicle:
         """Loop-at-a-time margins, flex/slosh mode table, disk margins and closed-loop
         eigenvalues — the tables of ``flexmc margins``."""
         m, md, r = self._v.margins(condition, at_actuators)
+        return Margins(_table(m), _table(md), _table(r))
+
+    def with_values(self, values: Mapping[str, Any]) -> "Vehicle":
+        """This vehicle with each definition path set to its value — a number, or a
+        list of the same shape as what the path selects — validated as a file would
+        be; no file is written. Paths are those of dispersions and tuning
+        (``"control.loops[pitch].kp"``, ``"modes[*].freq_hz"``), on the definition as
+        loaded (``[beam]`` and ``[modal]`` resolved); a later path wins where two select
+        the same number. Bad paths or values raise ``InputError`` naming
+        ``with_values.<path>``."""
+        items = []
+        for k, x in values.items():
+            try:
+                json.dumps(x, allow_nan=False)
+            except (TypeError, ValueError):
+                raise InputError(f"with_values.{k}: {x!r} is not a finite number or a list of them") from None
+            items.append([str(k), x])
+        return Vehicle(self._v.with_values(json.dumps(items)))
+
+    def sweep(self, path: str, values: Sequence[float], condition: Optional[str] = None,
+              at_actuators: bool = False) -> Margins:
+        """The margins, modes and response tables with ``path`` set to each value in
+        turn (``with_values({path: x}).margins()`` for every x, run on every core in
+        one call), stacked in the order of ``values``, each table led by a column named
+        ``path``."""
+        xs = [float(x) for x in values]
+        bad = [x for x in xs if not math.isfinite(x)]
+        if bad:
+            raise InputError(f"sweep of {path}: {bad[0]!r} is not a finite number")
+        m, md, r = self._v.sweep(path, xs, condition, at_actuators)
         return Margins(_table(m), _table(md), _table(r))
 
     def simulate(
