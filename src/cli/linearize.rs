@@ -69,40 +69,17 @@ fn export_loops(
     at_actuators: bool,
     out: &std::path::Path,
 ) -> Result<()> {
-    use flexmc::frequency::loops::{DelayModel, LoopSystem};
     let (ctrl, at) = super::control_of(v, at_actuators)?;
     let c = v.condition(k)?;
-    let pade = LoopSystem::build(&c, DelayModel::Pade(ctrl.pade_order))?;
-    let exact = LoopSystem::build(&c, DelayModel::Exact)?;
-    let grid = flexmc::frequency::margins::analysis_grid(&exact, &Default::default())?;
-    let l = pade.broken_loop_lti(at);
-    let rows = |m: &nalgebra::DMatrix<f64>| -> Vec<Vec<f64>> {
-        (0..m.nrows())
-            .map(|i| m.row(i).iter().copied().collect())
-            .collect()
-    };
-    let names = if at_actuators {
-        pade.actuator_names.clone()
-    } else {
-        pade.loop_names.clone()
-    };
-    let json = serde_json::json!({
-        "vehicle": v.name(),
-        "condition": c.name(),
-        "break_at": if at_actuators { "actuators" } else { "axes" },
-        "loops": names,
-        "delay_model": format!("pade {}", ctrl.pade_order),
-        "A": rows(&l.a), "B": rows(&l.b), "C": rows(&l.c), "D": rows(&l.d),
-        "freq_hz": grid.iter().map(|w| w / (2.0 * std::f64::consts::PI)).collect::<Vec<_>>(),
-    });
+    let (json, size) = flexmc::frequency::export::broken_loop_json(&c, ctrl.pade_order, at)?;
     write_atomic(out, serde_json::to_string(&json)?.as_bytes())?;
     eprintln!(
         "{} / {}: broken-loop system, {} states, {} loops, {} grid points -> {}",
         v.name(),
         c.name(),
-        l.n_states(),
-        names.len(),
-        grid.len(),
+        size.states,
+        size.loops,
+        size.grid_points,
         out.display()
     );
     Ok(())

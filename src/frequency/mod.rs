@@ -6,6 +6,7 @@ pub mod analysis;
 pub mod anyloop;
 mod closed_loop;
 pub mod disk;
+pub mod export;
 pub mod loops;
 pub mod margins;
 pub mod metrics;

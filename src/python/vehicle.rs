@@ -115,20 +115,43 @@ impl Vehicle {
 
     /// Margins: the margins, modes and response tables of `flexmc margins` as
     /// pyarrow record batches (GIL released during the analysis).
-    #[pyo3(signature = (condition=None, at_actuators=false))]
+    /// `pade`: None for the exact delays, else the Padé order of the delay blocks (0:
+    /// the control file's `pade_order`), as `flexmc margins --pade` analyses.
+    #[pyo3(signature = (condition=None, at_actuators=false, pade=None))]
     fn margins(
         &self,
         py: Python<'_>,
         condition: Option<&str>,
         at_actuators: bool,
+        pade: Option<usize>,
     ) -> PyResult<(Py<PyAny>, Py<PyAny>, Py<PyAny>)> {
         let v = &self.v;
-        let tables = py.detach(|| analysis_tables(v, condition, at_actuators))?;
+        let tables = py.detach(|| analysis_tables_with(v, condition, at_actuators, pade))?;
         Ok((
             batch(py, &tables[0])?,
             batch(py, &tables[1])?,
             batch(py, &tables[2])?,
         ))
+    }
+
+    /// The broken-loop system L (all loops open, Padé delays of order `pade`, 0: the
+    /// control file's) as the JSON `flexmc linearize --loops` writes.
+    #[pyo3(signature = (condition=None, at_actuators=false, pade=0))]
+    fn loops_json(
+        &self,
+        py: Python<'_>,
+        condition: Option<&str>,
+        at_actuators: bool,
+        pade: usize,
+    ) -> PyResult<String> {
+        let v = &self.v;
+        py.detach(|| {
+            let (k, order, at) = setup(v, condition, at_actuators, pade)?;
+            let c = v.condition(k).map_err(err)?;
+            let (json, _) =
+                crate::frequency::export::broken_loop_json(&c, order, at).map_err(err)?;
+            serde_json::to_string(&json).map_err(|e| FlexmcError::new_err(e.to_string()))
+        })
     }
 
     /// This vehicle with each definition path of the JSON object `values_json` set to
@@ -268,26 +291,56 @@ impl Vehicle {
     }
 }
 
-/// The analysis of one condition as the `margins`, `modes` and `response` tables.
-fn analysis_tables(
+/// The condition index, the Padé order (`pade`, 0: the control file's) and where the
+/// loops break; an `InputError` without a control system.
+fn setup(
     v: &vehicle::Vehicle,
     condition: Option<&str>,
     at_actuators: bool,
-) -> Result<[Table; 3], PyErr> {
+    pade: usize,
+) -> Result<(usize, usize, crate::frequency::loops::BreakAt), PyErr> {
     let k = v.condition_index(condition).map_err(err)?;
-    if v.control().is_none() {
+    let Some(ctrl) = v.control() else {
         return Err(InputError::new_err(format!(
             "{}: no [control] section",
             v.source
         )));
-    }
+    };
     let at = if at_actuators {
         crate::frequency::loops::BreakAt::Actuators
     } else {
         crate::frequency::loops::BreakAt::Axes
     };
+    let order = if pade == 0 { ctrl.pade_order } else { pade };
+    Ok((k, order, at))
+}
+
+/// The analysis of one condition (exact delays) as the `margins`, `modes` and
+/// `response` tables.
+fn analysis_tables(
+    v: &vehicle::Vehicle,
+    condition: Option<&str>,
+    at_actuators: bool,
+) -> Result<[Table; 3], PyErr> {
+    analysis_tables_with(v, condition, at_actuators, None)
+}
+
+/// [`analysis_tables`], with Padé delays of order `pade` (0: the file's) when given.
+fn analysis_tables_with(
+    v: &vehicle::Vehicle,
+    condition: Option<&str>,
+    at_actuators: bool,
+    pade: Option<usize>,
+) -> Result<[Table; 3], PyErr> {
+    use crate::frequency::loops::DelayModel;
+    let (k, order, at) = setup(v, condition, at_actuators, pade.unwrap_or(0))?;
+    let delays = match pade {
+        Some(_) => DelayModel::Pade(order),
+        None => DelayModel::Exact,
+    };
     let c = v.condition(k).map_err(err)?;
-    let r = crate::frequency::analysis::analyze(&c, at, &Default::default()).map_err(err)?;
+    let r = crate::frequency::analysis::analyze_with_delays(&c, at, &Default::default(), delays)
+        .map_err(err)?;
     let (mut m, mut md, mut resp) = crate::dataset::tables::report_tables(&r);
     for t in [&mut m, &mut md, &mut resp] {
         t.meta("vehicle_file", v.source.clone());

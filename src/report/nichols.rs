@@ -137,6 +137,11 @@ pub(super) fn nichols(
     // Passing samples first, then failing ones over them, then the labelled worst and
     // the nominal on top.
     let is_worst = |id: u64| marks.worst.iter().any(|w| w.0 == id);
+    // The many sample curves share two styles, kept once in the chart.
+    c.css(
+        "path.curve{stroke:rgb(51,102,204);stroke-opacity:0.35;stroke-width:0.8}\
+         path.failing{stroke:rgb(200,0,0);stroke-opacity:0.6;stroke-width:0.9}",
+    );
     let mut nominal = None;
     let (mut passing, mut failing) = (0usize, 0usize);
     for fail_pass in [false, true] {
@@ -150,16 +155,10 @@ pub(super) fn nichols(
             }
             let (class, style) = if fail_pass {
                 failing += 1;
-                (
-                    "curve failing",
-                    "stroke:rgb(200,0,0);stroke-opacity:0.6;stroke-width:0.9",
-                )
+                ("curve failing", "")
             } else {
                 passing += 1;
-                (
-                    "curve",
-                    "stroke:rgb(51,102,204);stroke-opacity:0.35;stroke-width:0.8",
-                )
+                ("curve", "")
             };
             c.line(&r.phase_deg, &r.gain_db, class, style);
         }
@@ -168,13 +167,13 @@ pub(super) fn nichols(
     if passing > 0 {
         legend.push((
             "rgb(51,102,204)",
-            format!("{passing} samples meeting every requirement"),
+            format!("{passing} {} meeting every requirement", samples(passing)),
         ));
     }
     if failing > 0 {
         legend.push((
             FAILING,
-            format!("{failing} samples violating a requirement"),
+            format!("{failing} {} violating a requirement", samples(failing)),
         ));
     }
     for (k, (wid, text)) in marks.worst.iter().enumerate() {
@@ -272,4 +271,13 @@ fn draw_zones(
         };
     }
     (zone_drawn, zone_text)
+}
+
+/// "sample" or "samples", for a count.
+fn samples(n: usize) -> &'static str {
+    if n == 1 {
+        "sample"
+    } else {
+        "samples"
+    }
 }

@@ -37,7 +37,7 @@ pub fn percentile_bands(n: u64) -> (String, Option<String>) {
 
 /// How far (px) a drawn curve may depart from the full polyline: below what a screen
 /// or a print at the chart's size shows.
-pub const THIN_PX: f64 = 0.25;
+pub const THIN_PX: f64 = 0.5;
 
 /// Ramer–Douglas–Peucker: the fewest of `pts` (first and last kept) whose polyline
 /// stays within `tol` of every dropped point.
@@ -79,6 +79,52 @@ pub fn simplify(pts: &[(f64, f64)], tol: f64) -> Vec<(f64, f64)> {
         .zip(keep)
         .filter_map(|(p, k)| k.then_some(*p))
         .collect()
+}
+
+/// Appends one polyline to a path's `d`: the first point absolute (`M`), then relative
+/// steps (`l`), every coordinate on a 0.1 px lattice with the steps taken between
+/// lattice points, so the decoded points are the rounded absolute ones exactly (no
+/// drift) at about half the characters of absolute `L` commands; a step of zero is left
+/// out.
+pub fn push_path(d: &mut String, pts: &[(f64, f64)]) {
+    fn tenths(t: i64, out: &mut String) {
+        let (sign, a) = if t < 0 { ("-", -t) } else { ("", t) };
+        let _ = match (a / 10, a % 10) {
+            (w, 0) => write!(out, "{sign}{w}"),
+            (0, f) => write!(out, "{sign}.{f}"),
+            (w, f) => write!(out, "{sign}{w}.{f}"),
+        };
+    }
+    let q = |v: f64| (v * 10.0).round() as i64;
+    let mut prev: Option<(i64, i64)> = None;
+    for &(x, y) in pts {
+        let (xi, yi) = (q(x), q(y));
+        match prev {
+            None => {
+                d.push('M');
+                tenths(xi, d);
+                d.push(',');
+                tenths(yi, d);
+                d.push('l');
+            }
+            Some((px, py)) => {
+                if (xi, yi) == (px, py) {
+                    continue;
+                }
+                if !d.ends_with('l') {
+                    d.push(' ');
+                }
+                tenths(xi - px, d);
+                d.push(',');
+                tenths(yi - py, d);
+            }
+        }
+        prev = Some((xi, yi));
+    }
+    // A lone point: no empty `l`.
+    if d.ends_with('l') {
+        d.pop();
+    }
 }
 
 /// Escape text for XML.
@@ -137,6 +183,9 @@ pub struct Chart {
     ylabel: String,
     y_ticks: bool,
     legend: Vec<(String, String)>,
+    css: String,
+    /// Marker labels placed so far: (x from, x to, baseline y), px.
+    marker_labels: Vec<(f64, f64, f64)>,
 }
 
 impl Chart {
@@ -161,6 +210,8 @@ impl Chart {
             ylabel: ylabel.into(),
             y_ticks: true,
             legend: Vec::new(),
+            css: String::new(),
+            marker_labels: Vec::new(),
         }
     }
 
@@ -179,7 +230,14 @@ impl Chart {
         HEIGHT - BOTTOM - (y - self.y.0) / (self.y.1 - self.y.0) * (HEIGHT - TOP - BOTTOM)
     }
 
-    /// A curve in data coordinates, as one `<path>`. Points outside the plot area are
+    /// Style rules kept in the chart's own `<style>` (for what hundreds of paths share:
+    /// each then carries only its class).
+    pub fn css(&mut self, rules: &str) {
+        self.css.push_str(rules);
+    }
+
+    /// A curve in data coordinates, as one `<path>` (no style attribute when `style`
+    /// is empty: the chart's [`Chart::css`] styles it by class). Points outside the plot area are
     /// dropped unless a neighbour is inside (the clip path trims those segments), and
     /// each run is simplified to within [`THIN_PX`] pixels ([`simplify`]): neither is
     /// visible, and a chart of hundreds of 2,000-point responses stays small.
@@ -197,8 +255,8 @@ impl Chart {
         let mut d = String::new();
         let mut run: Vec<(f64, f64)> = Vec::new();
         let flush = |run: &mut Vec<(f64, f64)>, d: &mut String| {
-            for (k, (a, c)) in simplify(run, THIN_PX).into_iter().enumerate() {
-                let _ = write!(d, "{}{a:.1},{c:.1}", if k == 0 { 'M' } else { 'L' });
+            if !run.is_empty() {
+                push_path(d, &simplify(run, THIN_PX));
             }
             run.clear();
         };
@@ -210,10 +268,14 @@ impl Chart {
             }
         }
         flush(&mut run, &mut d);
-        let _ = writeln!(
-            self.body,
-            r#"<path class="{class}" d="{d}" fill="none" style="{style}"/>"#
-        );
+        if style.is_empty() {
+            let _ = writeln!(self.body, r#"<path class="{class}" d="{d}" fill="none"/>"#);
+        } else {
+            let _ = writeln!(
+                self.body,
+                r#"<path class="{class}" d="{d}" fill="none" style="{style}"/>"#
+            );
+        }
     }
 
     /// A filled band between lo(x) and hi(x).
@@ -303,11 +365,23 @@ impl Chart {
             self.py(self.y.1),
             self.py(self.y.0)
         );
+        // Below any earlier marker label it would overlap (a limit and a tolerance
+        // bound close together); widths estimated generously for 11 px sans-serif.
+        let (x0, x1) = (a + 3.0, a + 3.0 + 7.0 * label.chars().count() as f64);
+        let mut y = self.py(self.y.1) + 12.0;
+        while self
+            .marker_labels
+            .iter()
+            .any(|&(u0, u1, v)| (v - y).abs() < 13.0 && x0 < u1 && u0 < x1)
+        {
+            y += 14.0;
+        }
+        if !label.is_empty() {
+            self.marker_labels.push((x0, x1, y));
+        }
         let _ = writeln!(
             self.body,
-            r#"<text class="marker-label" x="{:.1}" y="{:.1}" font-size="11">{}</text>"#,
-            a + 3.0,
-            self.py(self.y.1) + 12.0,
+            r#"<text class="marker-label" x="{x0:.1}" y="{y:.1}" font-size="11">{}</text>"#,
             esc(label)
         );
     }
@@ -377,6 +451,9 @@ impl Chart {
             r#"<svg xmlns="http://www.w3.org/2000/svg" id="{}" class="chart" width="{WIDTH}" height="{h}" viewBox="0 0 {WIDTH} {h}" font-family="sans-serif">"#,
             esc(id)
         );
+        if !self.css.is_empty() {
+            let _ = writeln!(s, "<style>{}</style>", self.css);
+        }
         let _ = writeln!(
             s,
             r#"<g class="axes" style="stroke:rgb(68,68,68);stroke-width:1">"#
@@ -497,6 +574,92 @@ mod tests {
         }
         let line: Vec<(f64, f64)> = (0..100).map(|i| (i as f64, 2.0 * i as f64)).collect();
         assert_eq!(simplify(&line, THIN_PX), vec![(0.0, 0.0), (99.0, 198.0)]);
+    }
+
+    /// The relative path decodes (by the SVG grammar, parsed here by hand) to the
+    /// absolute points rounded to 0.1 px, exactly: no drift over 2,000 steps; on a
+    /// curve's few-pixel steps it takes under 75 % of the absolute form's characters.
+    #[test]
+    fn relative_paths_decode_to_the_rounded_absolute_points() {
+        let mut state = 99u64;
+        let mut r = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        // A curve's steps: a random walk of a few pixels per point.
+        let (mut x, mut y) = (60.0, 300.0);
+        let pts: Vec<(f64, f64)> = (0..2000)
+            .map(|_| {
+                x += 8.0 * (r() - 0.5);
+                y += 8.0 * (r() - 0.5);
+                (x, y)
+            })
+            .collect();
+        let mut d = String::new();
+        push_path(&mut d, &pts);
+        let body = d.strip_prefix('M').unwrap();
+        let (first, rest) = body.split_once('l').unwrap();
+        let pair = |s: &str| -> (f64, f64) {
+            let (a, b) = s.split_once(',').unwrap();
+            (a.parse().unwrap(), b.parse().unwrap())
+        };
+        let (mut x, mut y) = pair(first);
+        let mut got = vec![(x, y)];
+        for step in rest.split(' ') {
+            let (dx, dy) = pair(step);
+            x += dx;
+            y += dy;
+            got.push((x, y));
+        }
+        let want: Vec<(f64, f64)> = pts
+            .iter()
+            .map(|p| ((p.0 * 10.0).round() / 10.0, (p.1 * 10.0).round() / 10.0))
+            .collect();
+        assert_eq!(got.len(), want.len());
+        for (g, w) in got.iter().zip(&want) {
+            assert!(
+                (g.0 - w.0).abs() < 1e-6 && (g.1 - w.1).abs() < 1e-6,
+                "{g:?} vs {w:?}"
+            );
+        }
+        let absolute: usize = want
+            .iter()
+            .map(|p| format!("L{:.1},{:.1}", p.0, p.1).len())
+            .sum();
+        assert!(d.len() * 4 < absolute * 3, "{} vs {absolute}", d.len());
+        let mut one = String::new();
+        push_path(&mut one, &[(1.25, 2.0)]);
+        assert_eq!(one, "M1.3,2");
+    }
+
+    /// Two marker lines a few pixels apart (a limit and a tolerance bound): the second
+    /// label goes below the first instead of over it; a third far away stays on top.
+    #[test]
+    fn close_marker_labels_are_stacked_not_overlapped() {
+        let mut c = Chart::new("t", "x", "y", (0.0, 100.0), (0.0, 1.0));
+        c.vline(50.0, "limit", "", "limit");
+        c.vline(51.0, "bound", "", "tolerance bound");
+        c.vline(95.0, "far", "", "far");
+        let ys: Vec<f64> = c
+            .body
+            .lines()
+            .filter(|l| l.contains("marker-label"))
+            .map(|l| {
+                l.split("y=\"")
+                    .nth(1)
+                    .unwrap()
+                    .split('"')
+                    .next()
+                    .unwrap()
+                    .parse()
+                    .unwrap()
+            })
+            .collect();
+        assert_eq!(ys.len(), 3);
+        assert!(ys[1] >= ys[0] + 13.0, "{ys:?}");
+        assert_eq!(ys[2], ys[0]);
     }
 
     #[test]

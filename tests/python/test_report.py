@@ -3,6 +3,7 @@ labels and the expected number of curves (issue: acceptance, summaries and plots
 import glob
 import json
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -63,6 +64,21 @@ def assert_legends_outside(root):
             assert by1 <= float(svg.get("height")), svg.get("id")  # and inside the picture
             n += 1
     assert n > 0
+
+
+def path_points(d):
+    """The absolute points of a path of M (absolute) and l (relative) polylines, as
+    the report writes them."""
+    pts = []
+    for part in re.findall(r"M[^M]*", d):
+        head, _, steps = part[1:].partition("l")
+        x, y = (float(v) for v in head.split(","))
+        pts.append((x, y))
+        for s in steps.split():
+            dx, dy = (float(v) for v in s.split(","))
+            x, y = x + dx, y + dy
+            pts.append((x, y))
+    return pts
 
 
 def y_of_pixel(svg):
@@ -328,7 +344,7 @@ def test_wind_study_envelope_draws_the_q_alpha_limit():
     y = y_of_pixel(chart)
     lines = classes(chart, "limit")
     assert len(lines) == 2
-    levels = sorted(y(float(l.get("d").split("L")[1].split(",")[1])) for l in lines)
+    levels = sorted(y(path_points(l.get("d"))[1][1]) for l in lines)
     assert abs(levels[0] + 3500) < 5 and abs(levels[1] - 3500) < 5, levels
     legend = [t.text for t in chart.iter("{%s}text" % NS["s"])]
     assert "requirement limit" in legend
@@ -336,8 +352,10 @@ def test_wind_study_envelope_draws_the_q_alpha_limit():
 
 
 def test_a_2000_sample_report_stays_under_2_mb():
-    """Curves are thinned to within a quarter pixel of the full responses: the
-    2,000-sample Greensite page (200 curves per Nichols chart) stays under 2 MB."""
+    """Curves are thinned to within half a pixel of the full responses and written as
+    relative steps: the 2,000-sample Greensite page (200 curves per Nichols chart)
+    stays under 2 MB, every Nichols curve decodes to points inside the picture, and
+    no two labels overlap."""
     d = tempfile.mkdtemp()
     out, html = os.path.join(d, "ds"), os.path.join(d, "r.html")
     subprocess.run([BIN, "run", "dispersions/greensite-maxq.toml", "--samples", "2000", "--out", out],
@@ -351,6 +369,13 @@ def test_a_2000_sample_report_stays_under_2_mb():
     root = ET.parse(html).getroot()
     for n in svgs(root, "nichols-"):
         assert len(classes(n, "curve")) == drawn
+        w, h = float(n.get("width")), float(n.get("height"))
+        for c in classes(n, "curve"):
+            pts = path_points(c.get("d"))
+            assert len(pts) >= 2
+            assert all(-w <= x <= 2 * w and -h <= y <= 2 * h for x, y in pts), c.get("class")
+    probed, overlaps = label_overlaps(html)
+    assert probed > 0 and not overlaps, overlaps
 
 
 def chromium(*args, timeout=180):
