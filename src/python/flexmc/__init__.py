@@ -35,6 +35,7 @@ __all__ = [
     "Dataset",
     "Margins",
     "LinearModel",
+    "LoopSystem",
     "Sample",
     "Rerun",
     "TuneResult",
@@ -115,6 +116,56 @@ class LinearModel:
         return f"LinearModel({self.condition}: {len(self.states)} states, {len(self.inputs)} inputs, {len(self.outputs)} outputs)"
 
 
+@dataclass
+class LoopSystem:
+    """The broken-loop system L (``flexmc linearize --loops``): all loops open at the
+    break point, the delays as Padé blocks, x' = A x + B u, y = C x + D u with one input
+    and one output per loop, in ``loops`` order. L = −H·M (the plant and controller with
+    the feedback sign folded in), so the loops close through I + L: with python-control,
+    ``control.feedback(L.to_control(), np.eye(n))`` is the closed loop, and
+    ``control.margin`` of one loop's element with the others closed gives
+    ``Vehicle.margins(pade=…)``'s margins. ``freq_hz`` is flexmc's analysis grid."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    loops: List[str]
+    break_at: str
+    delay_model: str
+    condition: str
+    freq_hz: np.ndarray
+
+    def to_control(self):
+        """A ``control.StateSpace`` with inputs ``<loop>_u`` and outputs ``<loop>_y``."""
+        import control
+
+        return control.ss(self.A, self.B, self.C, self.D,
+                          inputs=[f"{l}_u" for l in self.loops],
+                          outputs=[f"{l}_y" for l in self.loops])
+
+    def frequency_response(self, omega_rad_s: Sequence[float]) -> np.ndarray:
+        """L(jω) = C (jωI − A)⁻¹ B + D at each ω, shape (len(ω), loops, loops)."""
+        eye = np.eye(self.A.shape[0])
+        return np.array([self.C @ np.linalg.solve(1j * w * eye - self.A, self.B) + self.D
+                         for w in omega_rad_s])
+
+    def __repr__(self) -> str:
+        return (f"LoopSystem({self.condition}: {self.A.shape[0]} states, loops {self.loops}, "
+                f"broken at the {self.break_at}, {self.delay_model})")
+
+
+def _pade_order(pade) -> Optional[int]:
+    """None (exact delays), True (the control file's order) or an order ≥ 1."""
+    if pade is None or pade is False:
+        return None
+    if pade is True:
+        return 0
+    if isinstance(pade, int) and pade >= 1:
+        return pade
+    raise InputError(f"pade: {pade!r}: give None (exact delays), True (the control file's pade_order) or an order >= 1")
+
+
 class Vehicle:
     """A validated vehicle (``Vehicle.load(path)``; a flight definition needs ``t``)."""
 
@@ -156,11 +207,29 @@ class Vehicle:
         """``self.linearize(...).to_control()``."""
         return self.linearize(condition, lock_effectors).to_control()
 
-    def margins(self, condition: Optional[str] = None, at_actuators: bool = False) -> Margins:
+    def margins(self, condition: Optional[str] = None, at_actuators: bool = False,
+                pade: Union[None, bool, int] = None) -> Margins:
         """Loop-at-a-time margins, flex/slosh mode table, disk margins and closed-loop
-        eigenvalues — the tables of ``flexmc margins``."""
-        m, md, r = self._v.margins(condition, at_actuators)
+        eigenvalues — the tables of ``flexmc margins``. ``pade=True`` (or an order)
+        analyses the delays as Padé blocks, as ``flexmc margins --pade`` does: the
+        system ``loops()`` returns."""
+        m, md, r = self._v.margins(condition, at_actuators, _pade_order(pade))
         return Margins(_table(m), _table(md), _table(r))
+
+    def loops(self, condition: Optional[str] = None, at_actuators: bool = False,
+              pade: Union[bool, int] = True) -> LoopSystem:
+        """The broken-loop system L, as ``flexmc linearize --loops`` writes it (Padé
+        delays of the control file's order, or of order ``pade``)."""
+        order = _pade_order(pade)
+        if order is None:
+            raise InputError("loops: a state space needs the delays as Padé blocks (pade=True or an order)")
+        j = json.loads(self._v.loops_json(condition, at_actuators, order))
+        n = len(j["loops"])
+        arr = lambda k, r, c: np.array(j[k], dtype=float).reshape(r, c)
+        nx = len(j["A"])
+        return LoopSystem(arr("A", nx, nx), arr("B", nx, n), arr("C", n, nx), arr("D", n, n),
+                          j["loops"], j["break_at"], j["delay_model"], j["condition"],
+                          np.array(j["freq_hz"], dtype=float))
 
     def with_values(self, values: Mapping[str, Any]) -> "Vehicle":
         """This vehicle with each definition path set to its value — a number, or a
