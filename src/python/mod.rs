@@ -342,7 +342,13 @@ impl Study {
         ))
     }
 
-    /// The study file.
+    /// The study text's hash (a dataset's `study_hash` when it is of this study).
+    #[getter]
+    fn study_hash(&self) -> String {
+        crate::study::definition::text_hash(&self.st.text)
+    }
+
+    /// The study file's path.
     #[getter]
     fn path(&self) -> PathBuf {
         self.path.clone()
@@ -380,6 +386,74 @@ fn read_table(
         }
     })?;
     batches(py, &b)
+}
+
+/// A dataset's identity, read and checked as every reader opens it (an `InputError`
+/// for a directory that is no dataset, or an incomplete one unless
+/// `allow_incomplete`): (study name, study hash, N, seed, flexmc version, study file,
+/// samples of the complete chunks and of the whole run, nominal included).
+#[pyfunction]
+#[pyo3(signature = (dataset, allow_incomplete=false))]
+#[allow(clippy::type_complexity)]
+fn dataset_identity(
+    py: Python<'_>,
+    dataset: PathBuf,
+    allow_incomplete: bool,
+) -> PyResult<(String, String, u64, u64, String, String, u64, u64)> {
+    py.detach(|| {
+        // Whatever keeps a directory from being read as a dataset is about the input.
+        let ds = crate::dataset::integrity::Dataset::open(&dataset, allow_incomplete)
+            .map_err(|e| InputError::new_err(with_hint(&e)))?;
+        let (done, total) = ds.sample_counts();
+        let m = ds.manifest;
+        Ok((
+            m.study_name,
+            m.study_hash,
+            m.samples,
+            m.seed,
+            m.flexmc_version,
+            m.study_path,
+            done,
+            total,
+        ))
+    })
+}
+
+/// `flexmc report`: the HTML page of a dataset written to `out` (atomically: a page
+/// or nothing); returns the figure ids.
+#[pyfunction]
+#[pyo3(signature = (dataset, out, study=None, max_curves=200, allow_incomplete=false, worst_cases=Vec::new()))]
+fn report(
+    py: Python<'_>,
+    dataset: PathBuf,
+    out: PathBuf,
+    study: Option<PathBuf>,
+    max_curves: usize,
+    allow_incomplete: bool,
+    worst_cases: Vec<PathBuf>,
+) -> PyResult<Vec<String>> {
+    if max_curves == 0 {
+        return Err(InputError::new_err("max_curves: at least 1"));
+    }
+    py.detach(|| {
+        let ds =
+            crate::dataset::integrity::Dataset::open(&dataset, allow_incomplete).map_err(err)?;
+        let opt = crate::report::ReportOptions {
+            study,
+            max_curves,
+            worst_cases,
+            ..Default::default()
+        };
+        let (html, summary) = crate::report::build(&ds, &opt, &mut |_| {}).map_err(err)?;
+        let tmp = out.with_extension("html.partial");
+        std::fs::write(&tmp, html.as_bytes())
+            .and_then(|_| std::fs::rename(&tmp, &out))
+            .map_err(|e| {
+                let _ = std::fs::remove_file(&tmp);
+                FlexmcError::new_err(format!("{}: {e}", out.display()))
+            })?;
+        Ok(summary.figures)
+    })
 }
 
 /// The verdicts of the study's requirements on a dataset, as a record batch (the
@@ -525,6 +599,8 @@ fn flexmc_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Vehicle>()?;
     m.add_class::<Study>()?;
     m.add_function(wrap_pyfunction!(read_table, m)?)?;
+    m.add_function(wrap_pyfunction!(dataset_identity, m)?)?;
+    m.add_function(wrap_pyfunction!(report, m)?)?;
     m.add_function(wrap_pyfunction!(check, m)?)?;
     m.add_function(wrap_pyfunction!(stats::summary, m)?)?;
     m.add_function(wrap_pyfunction!(stats::sensitivity, m)?)?;

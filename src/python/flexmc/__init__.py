@@ -38,6 +38,7 @@ __all__ = [
     "LoopSystem",
     "Sample",
     "Rerun",
+    "Identity",
     "TuneResult",
     "open_dataset",
     "loop_margins",
@@ -331,7 +332,12 @@ class Study:
 
     @property
     def samples(self) -> int:
+        """N in the study file (a run may override it: see ``Dataset.identity``)."""
         return self._s.samples
+
+    @property
+    def path(self) -> Path:
+        return Path(self._s.path)
 
     def run(
         self,
@@ -351,10 +357,26 @@ class Study:
         self.last_run = self._s.run(str(out), samples, seed, threads, resume, force, _progress_callback(progress))
         return Dataset(out)
 
-    def evaluate(self, sample_id: int, samples: Optional[int] = None, seed: Optional[int] = None) -> Sample:
+    def evaluate(self, sample_id: int, samples: Optional[int] = None, seed: Optional[int] = None,
+                 dataset: Optional["Dataset"] = None) -> Sample:
         """One sample (0 = nominal) in memory, with its draws and margins tables: the
         sample as a run of ``samples`` samples from ``seed`` has it (default: the
-        study's count and seed)."""
+        dataset's N and seed when ``dataset`` is given — it must be of this study —
+        else the study file's). A sample's draws depend on N (Latin hypercube strata,
+        Sobol' points), so sample 46 of a 200-sample run needs N = 200."""
+        if isinstance(sample_id, bool) or not isinstance(sample_id, int) or sample_id < 0:
+            raise InputError(f"sample_id: {sample_id!r}: a sample id is an integer >= 0 (0 is the nominal)")
+        if dataset is not None:
+            ident = dataset.identity
+            if ident.study_hash != self._s.study_hash:
+                raise InputError(f"dataset {str(dataset.path)!r} is of another study text than {str(self._s.path)!r} (its study hash differs)")
+            for name, given, theirs in (("samples", samples, ident.samples), ("seed", seed, ident.seed)):
+                if given is not None and given != theirs:
+                    raise InputError(f"{name}={given} contradicts the dataset's {name} = {theirs}")
+            samples, seed = ident.samples, ident.seed
+        for name, x in (("samples", samples), ("seed", seed)):
+            if x is not None and (isinstance(x, bool) or not isinstance(x, int) or x < 0):
+                raise InputError(f"{name}: {x!r}: a non-negative integer")
         status, message, draws, conds = self._s.evaluate(sample_id, samples, seed)
         ms = {}
         for cond, t_s, m, md, r in conds:
@@ -448,12 +470,45 @@ class Rerun:
     history: Optional[pa.Table]
 
 
+@dataclass(frozen=True)
+class Identity:
+    """Which run a dataset holds: its study (name, the hash of its text, the file it
+    was run from), N, seed and the flexmc that wrote it, and how many samples (nominal
+    included) its complete chunks hold of the run's."""
+
+    study: str
+    study_hash: str
+    samples: int
+    seed: int
+    flexmc_version: str
+    study_file: str
+    complete_samples: int
+    total_samples: int
+
+
 class Dataset:
-    """A dataset directory written by ``flexmc run`` or ``Study.run``."""
+    """A dataset directory written by ``flexmc run`` or ``Study.run``; opening one
+    reads and checks its manifest (``InputError`` for a directory that is no dataset,
+    or an incomplete one unless ``allow_incomplete``)."""
 
     def __init__(self, path: PathLike, allow_incomplete: bool = False):
         self.path = Path(path)
         self.allow_incomplete = allow_incomplete
+        self._identity = Identity(*_flexmc.dataset_identity(str(self.path), allow_incomplete))
+
+    @property
+    def identity(self) -> Identity:
+        return self._identity
+
+    def report(self, out: Optional[PathLike] = None, study: Optional[PathLike] = None,
+               max_curves: int = 200, worst_cases: Sequence[PathLike] = ()) -> Path:
+        """``flexmc report``: the HTML page (default ``<dataset>/report.html``),
+        written whole or not at all; ``worst_cases`` are ``flexmc worst-case --json``
+        records of the same study. Returns the page's path."""
+        out = Path(out) if out is not None else self.path / "report.html"
+        _flexmc.report(str(self.path), str(out), None if study is None else str(study),
+                       int(max_curves), self.allow_incomplete, [str(w) for w in worst_cases])
+        return out
 
     def table(self, name: str) -> pa.Table:
         """One table of the dataset (``samples``, ``margins``, ``modes``,
@@ -521,7 +576,8 @@ class Dataset:
         return _table(_flexmc.failure_drivers(str(self.path), None if study is None else str(study), self.allow_incomplete))
 
     def __repr__(self) -> str:
-        return f"Dataset({str(self.path)!r})"
+        i = self._identity
+        return f"Dataset({str(self.path)!r}: study {i.study!r}, N = {i.samples}, seed {i.seed})"
 
 
 def open_dataset(path: PathLike, allow_incomplete: bool = False) -> Dataset:
