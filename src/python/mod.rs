@@ -21,6 +21,7 @@ use pyo3::prelude::*;
 
 use crate::dataset::table::Table;
 
+mod flight;
 mod stats;
 mod tune;
 mod vehicle;
@@ -597,6 +598,8 @@ fn _batch_with_address(py: Python<'_>, n: usize) -> PyResult<(Py<PyAny>, usize)>
 #[pyo3(name = "_flexmc")]
 fn flexmc_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Vehicle>()?;
+    m.add_class::<flight::Flight>()?;
+    m.add_function(wrap_pyfunction!(flight::parse_times, m)?)?;
     m.add_class::<Study>()?;
     m.add_function(wrap_pyfunction!(read_table, m)?)?;
     m.add_function(wrap_pyfunction!(dataset_identity, m)?)?;

@@ -326,7 +326,7 @@ fn analysis_tables(
 }
 
 /// [`analysis_tables`], with Padé delays of order `pade` (0: the file's) when given.
-fn analysis_tables_with(
+pub(super) fn analysis_tables_with(
     v: &vehicle::Vehicle,
     condition: Option<&str>,
     at_actuators: bool,

@@ -31,6 +31,7 @@ from ._flexmc import FlexmcError, InputError
 __version__ = _flexmc.__version__
 __all__ = [
     "Vehicle",
+    "Flight",
     "Study",
     "Dataset",
     "Margins",
@@ -278,6 +279,49 @@ class Vehicle:
 
     def __repr__(self) -> str:
         return f"Vehicle({self.name!r}, conditions={self.conditions})"
+
+
+class Flight:
+    """A flight definition (``Flight.load(path)``): mass states over flight time, the
+    modes tracked between them, trajectory and gain schedule."""
+
+    def __init__(self, inner):
+        self._f = inner
+
+    @staticmethod
+    def load(path: PathLike) -> "Flight":
+        return Flight(_flexmc.Flight.load(str(path)))
+
+    @property
+    def name(self) -> str:
+        return self._f.name
+
+    @property
+    def state_times(self) -> List[float]:
+        """The flight times of the mass states, s."""
+        return self._f.state_times
+
+    def vehicle(self, t: float) -> Vehicle:
+        """The vehicle at flight time ``t`` (s), as ``Vehicle.load(path, t=t)``."""
+        return Vehicle(self._f.vehicle(float(t)))
+
+    def margins(self, times: Union[str, Sequence[float]], condition: Optional[str] = None,
+                at_actuators: bool = False, pade: Union[None, bool, int] = None) -> Margins:
+        """The margins, modes and response tables at every flight time of ``times``
+        (``"0:1:160"``, ``"0,72,140"`` or a sequence, s), each table led by a ``t_s``
+        column: ``flexmc margins FLIGHT --times`` by value, the times run on every
+        core in one call."""
+        ts = _flexmc.parse_times(times) if isinstance(times, str) else [float(t) for t in times]
+        m, md, r = self._f.margins(ts, condition, at_actuators, _pade_order(pade))
+        return Margins(_table(m), _table(md), _table(r))
+
+    def loops(self, t: float, condition: Optional[str] = None, at_actuators: bool = False,
+              pade: Union[bool, int] = True) -> LoopSystem:
+        """The broken-loop system at flight time ``t`` (``Vehicle.loops``)."""
+        return self.vehicle(t).loops(condition, at_actuators, pade)
+
+    def __repr__(self) -> str:
+        return f"Flight({self.name!r}, mass states at {self.state_times} s)"
 
 
 @dataclass
