@@ -82,3 +82,15 @@ def test_report_from_python_is_the_cli_page(run20, tmp_path):
     with pytest.raises(flexmc.InputError, match="max_curves"):
         ds.report(tmp_path / "x.html", max_curves=0)
     assert not (tmp_path / "x.html").exists()
+
+
+def test_progress_without_tqdm_is_a_plain_line(tmp_path, monkeypatch, capsys):
+    """With tqdm missing (an import that fails), `progress=True` still shows progress:
+    one line on stderr ending at N/N samples (before: nothing at all)."""
+    import sys
+    monkeypatch.setitem(sys.modules, "tqdm.auto", None)
+    monkeypatch.setitem(sys.modules, "tqdm", None)
+    st = flexmc.Study.load(STUDY)
+    st.run(str(tmp_path / "p"), samples=40, progress=True)
+    err = capsys.readouterr().err
+    assert "flexmc: 41/41 samples (100 %)" in err, err

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
@@ -346,7 +347,7 @@ def _progress_callback(progress):
     try:
         from tqdm.auto import tqdm
     except ImportError:
-        return None
+        return _plain_progress()
     bar = {"t": None}
 
     def cb(done, total, run):
@@ -356,6 +357,28 @@ def _progress_callback(progress):
         bar["t"].refresh()
         if done >= total:
             bar["t"].close()
+
+    return cb
+
+
+def _plain_progress(stream=None, min_interval_s: float = 0.5):
+    """Progress without tqdm (``pip install flexmc[progress]`` for a bar): one line on
+    stderr, rewritten in place at most every ``min_interval_s`` and at the end."""
+    import sys
+
+    state = {"t0": time.monotonic(), "last": -1.0}
+
+    def cb(done, total, run):
+        out = stream or sys.stderr
+        now = time.monotonic()
+        if done < total and now - state["last"] < min_interval_s:
+            return
+        state["last"] = now
+        rate = run / max(now - state["t0"], 1e-9)
+        eta = f", {(total - done) / rate:.0f} s left" if 0 < rate and done < total else ""
+        end = "\n" if done >= total else ""
+        out.write(f"\rflexmc: {done}/{total} samples ({100.0 * done / max(total, 1):.0f} %){eta}   {end}")
+        out.flush()
 
     return cb
 
