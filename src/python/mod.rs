@@ -97,6 +97,13 @@ fn is_input(e: &(dyn std::error::Error + 'static)) -> bool {
     use crate::stats::check::CheckError;
     use crate::study::evaluate::EvaluateError;
     let model = |m: &ModelError| matches!(m, ModelError::Vehicle(_));
+    let run_input = |r: &RunError| {
+        matches!(r, RunError::Study(_) | RunError::Dispersion(_))
+            || matches!(
+                r,
+                RunError::Evaluate(EvaluateError::Dispersion(_) | EvaluateError::Flight(_))
+            )
+    };
     let mut cur: Option<&(dyn std::error::Error + 'static)> = Some(e);
     while let Some(x) = cur {
         let wraps_input = x.is::<In>()
@@ -112,13 +119,10 @@ fn is_input(e: &(dyn std::error::Error + 'static)) -> bool {
             || x.downcast_ref::<EvaluateError>().is_some_and(|v| {
                 matches!(v, EvaluateError::Dispersion(_) | EvaluateError::Flight(_))
             })
-            || x.downcast_ref::<RunError>().is_some_and(|r| {
-                matches!(r, RunError::Study(_) | RunError::Dispersion(_))
-                    || matches!(
-                        r,
-                        RunError::Evaluate(EvaluateError::Dispersion(_) | EvaluateError::Flight(_))
-                    )
-            })
+            || x.downcast_ref::<RunError>().is_some_and(run_input)
+            // A run behind the subset driver's error: boxed.
+            || x.downcast_ref::<Box<RunError>>().is_some_and(|r| run_input(r))
+            || x.is::<crate::study::dispersion::DispersionError>()
             || x.downcast_ref::<CheckError>()
                 .is_some_and(|c| matches!(c, CheckError::Study(_)));
         if wraps_input {

@@ -94,3 +94,14 @@ def test_progress_without_tqdm_is_a_plain_line(tmp_path, monkeypatch, capsys):
     st.run(str(tmp_path / "p"), samples=40, progress=True)
     err = capsys.readouterr().err
     assert "flexmc: 41/41 samples (100 %)" in err, err
+
+
+def test_bad_run_arguments_raise_input_error(tmp_path):
+    """samples=0 (the sampler's refusal, behind the run) and a negative N or seed are
+    bad input: InputError, naming the argument (before: FlexmcError and OverflowError)."""
+    st = flexmc.Study.load(STUDY)
+    with pytest.raises(flexmc.InputError, match="samples"):
+        st.run(str(tmp_path / "a"), samples=0, progress=False)
+    for kw in (dict(samples=-1), dict(seed=-2), dict(samples=2.5)):
+        with pytest.raises(flexmc.InputError, match=next(iter(kw))):
+            st.run(str(tmp_path / "b"), progress=False, **kw)

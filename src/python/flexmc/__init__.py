@@ -420,6 +420,9 @@ class Study:
         the dataset. ``progress``: a callable ``(done, total, run)``, or True for a
         tqdm bar when tqdm is installed. Ctrl-C stops between chunks and raises
         KeyboardInterrupt; ``run(..., resume=True)`` completes the dataset."""
+        for name, x in (("samples", samples), ("seed", seed), ("threads", threads)):
+            if x is not None and (isinstance(x, bool) or not isinstance(x, int) or x < 0):
+                raise InputError(f"{name}: {x!r}: a non-negative integer")
         out = Path(out) if out is not None else Path(self._s.default_out)
         self.last_run = self._s.run(str(out), samples, seed, threads, resume, force, _progress_callback(progress))
         return Dataset(out)
