@@ -449,6 +449,13 @@ impl Flight {
                 set_steps(&mut def, steps, mix(col[k], col[k + 1], w));
             }
         }
+        // One name at every flight time, a mass state's time included: the flight's,
+        // for the vehicle and its one condition (the time is `t_s`, apart), as a
+        // study's dataset names the condition.
+        def.name = self.name.clone();
+        for c in &mut def.conditions {
+            c.name = self.name.clone();
+        }
         Vehicle::new(def, format!("{} @ t = {t_s} s", self.source))
     }
 }

@@ -230,7 +230,6 @@ pub(super) fn apply_trajectory(
             "the mass states have no condition to take the rest from",
         ));
     };
-    cond.name = format!("t={t_s}s");
     let mut mach = None;
     let mut throttle = None;
     let mut paths = Vec::new();
