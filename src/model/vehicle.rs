@@ -280,8 +280,19 @@ impl Vehicle {
         &self,
         sets: impl IntoIterator<Item = (String, serde_json::Value)>,
     ) -> Result<Vehicle, VehicleError> {
-        let c = Check::new(&self.source);
-        let def = with_paths(self.definition(), sets, &c, "with_values")?;
+        let source = self.source.clone();
+        self.with_values_named(sets, &source, "with_values")
+    }
+
+    /// [`Vehicle::with_values`] with errors naming `source` and `what.<path>` (a
+    /// study's `[[set]]`, say).
+    pub fn with_values_named(
+        &self,
+        sets: impl IntoIterator<Item = (String, serde_json::Value)>,
+        source: &str,
+        what: &str,
+    ) -> Result<Vehicle, VehicleError> {
+        let def = with_paths(self.definition(), sets, &Check::new(source), what)?;
         Ok(Vehicle::new(def, self.source.clone())?.with_fidelity(self.fidelity()))
     }
 

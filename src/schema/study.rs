@@ -52,6 +52,22 @@ pub struct StudyFile {
     /// go to `time_histories`, their statistics across samples to `envelopes`).
     #[serde(default)]
     pub simulation: Option<super::simulation::SimDef>,
+    /// `[[set]]`: definition paths set on every analysed vehicle when the study is
+    /// loaded (the nominal design the dispersions perturb), in order, a later entry
+    /// winning; what `Study.with_values` in Python writes into the study text.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub set: Vec<SetDef>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+/// One `[[set]]` entry: a definition path and its value (a number, or an array of the
+/// shape the path selects).
+pub struct SetDef {
+    /// A definition path (`control.loops[pitch].kp`, `modes[*].freq_hz`).
+    pub path: String,
+    /// The value set there.
+    pub value: serde_json::Value,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]

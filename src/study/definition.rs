@@ -105,11 +105,18 @@ impl Study {
 
     /// Reads the study file and every vehicle it names, and checks them.
     pub fn load(path: &Path) -> Result<Study, VehicleError> {
-        let name = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| VehicleError::Io {
-            path: name.clone(),
+            path: path.display().to_string(),
             source,
         })?;
+        Study::from_text(&text, path)
+    }
+
+    /// A study from its text, as if read from `path` (relative vehicle and flight
+    /// files resolve against its folder; errors name it).
+    pub fn from_text(text: &str, path: &Path) -> Result<Study, VehicleError> {
+        let text = text.to_string();
+        let name = path.display().to_string();
         let def: StudyFile = vehicle::parse_toml_as(&text, &name)?;
         let inv = |field: &str, reason: String| {
             VehicleError::Invalid(crate::schema::FieldError {
@@ -145,7 +152,7 @@ impl Study {
                         ));
                     }
                     let vp = dir.join(vp);
-                    let v = vehicle::load(&vp)?;
+                    let v = with_set(vehicle::load(&vp)?, &def, &name)?;
                     let k = v.condition_index(c.condition.as_deref())?;
                     here.push((vp.display().to_string(), v, k, None, None));
                 }
@@ -179,12 +186,18 @@ impl Study {
                             ))
                         }
                     };
+                    if !def.set.is_empty() && def.simulation.is_some() {
+                        return Err(inv(
+                            "set",
+                            format!("the time-varying simulation over the flight {} reads the flight's mass states, which [[set]] does not edit: set the values in the mass-state files", fpath.display()),
+                        ));
+                    }
                     let sim = def
                         .simulation
                         .as_ref()
                         .map(|_| std::sync::Arc::new(flight.clone()));
                     for (i, t) in times.into_iter().enumerate() {
-                        let v = flight.vehicle_at(t)?;
+                        let v = with_set(flight.vehicle_at(t)?, &def, &name)?;
                         let sf = if i == 0 { sim.clone() } else { None };
                         here.push((fpath.display().to_string(), v, 0, Some(t), sf));
                     }
@@ -241,6 +254,20 @@ impl Study {
             vehicles,
         })
     }
+}
+
+/// `v` with the study's `[[set]]` values in place, validated (errors name the study
+/// file and `set.<path>`).
+fn with_set(
+    v: crate::model::vehicle::Vehicle,
+    def: &StudyFile,
+    study: &str,
+) -> Result<crate::model::vehicle::Vehicle, VehicleError> {
+    if def.set.is_empty() {
+        return Ok(v);
+    }
+    let sets = def.set.iter().map(|s| (s.path.clone(), s.value.clone()));
+    v.with_values_named(sets, study, "set")
 }
 
 /// Most result rows (condition results and time-history rows) a chunk may hold.

@@ -101,6 +101,18 @@ impl Tuning {
         let file: TuneFile = crate::schema::parse_toml_as(&text, &source)?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let baseline = Study::load(&normalize(&dir.join(&file.study)))?;
+        if !baseline.definition().set.is_empty() {
+            // The tuned files are written from the vehicle files; a [[set]] kept in the
+            // tuned study would then override a tuned parameter it names.
+            return Err(TuneError::Field {
+                path: source,
+                field: "study".into(),
+                reason: format!(
+                    "{} sets values with [[set]]: write them into its vehicle files before tuning",
+                    baseline.path
+                ),
+            });
+        }
         let mut study = baseline.clone();
         let over_flight = study.vehicles.iter().any(|sc| sc.t_s.is_some());
         if over_flight && !file.parameters.is_empty() {

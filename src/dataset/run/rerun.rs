@@ -180,12 +180,35 @@ fn study_of(
         None => PathBuf::from(&m.study_path),
     };
     let study = Study::load(&sp)?;
-    if study::text_hash(&study.text) != m.study_hash {
-        return Err(RunError::StudyChanged {
-            path: sp.display().to_string(),
-        });
+    if study::text_hash(&study.text) == m.study_hash {
+        return Ok(study);
     }
-    Ok(study)
+    // A run of the file with values set in memory (Python's `Study.with_values`)
+    // recorded the file's text with `[[set]]` entries added: that text, at the file.
+    if only_set_added(&study.text, &m.study_text) {
+        return Ok(Study::from_text(&m.study_text, &sp)?);
+    }
+    Err(RunError::StudyChanged {
+        path: sp.display().to_string(),
+    })
+}
+
+/// Whether `recorded` is `file` with entries appended to its `[[set]]` array and
+/// nothing else changed.
+fn only_set_added(file: &str, recorded: &str) -> bool {
+    let (Ok(mut f), Ok(mut r)) = (file.parse::<toml::Table>(), recorded.parse::<toml::Table>())
+    else {
+        return false;
+    };
+    let fs = f
+        .remove("set")
+        .and_then(|v| v.as_array().cloned())
+        .unwrap_or_default();
+    let rs = r
+        .remove("set")
+        .and_then(|v| v.as_array().cloned())
+        .unwrap_or_default();
+    f == r && rs.len() > fs.len() && rs[..fs.len()] == fs[..]
 }
 
 /// Chosen samples' draws in σ units of each dispersion's own distribution,
@@ -274,4 +297,36 @@ fn subset_points(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::only_set_added;
+
+    const FILE: &str = "name = \"s\"\nsamples = 10\n";
+
+    #[test]
+    fn a_recorded_text_is_the_file_only_when_set_entries_were_appended() {
+        let added = format!("{FILE}[[set]]\npath = \"base.mass_kg\"\nvalue = 2.0\n");
+        assert!(only_set_added(FILE, &added));
+        // Comments and layout do not matter; the order of the other keys neither.
+        assert!(only_set_added(
+            FILE,
+            &format!(
+                "# edited\nsamples = 10\nname = \"s\"\n{}",
+                &added[FILE.len()..]
+            )
+        ));
+        // Nothing added, another field changed, or the file's own entries changed.
+        assert!(!only_set_added(FILE, FILE));
+        assert!(!only_set_added(
+            FILE,
+            &added.replace("samples = 10", "samples = 11")
+        ));
+        let own = format!("{FILE}[[set]]\npath = \"base.mass_kg\"\nvalue = 1.0\n");
+        let more = format!("{own}[[set]]\npath = \"base.mass_kg\"\nvalue = 3.0\n");
+        assert!(only_set_added(&own, &more));
+        assert!(!only_set_added(&own, &added));
+        assert!(!only_set_added(FILE, "not toml ="));
+    }
 }
