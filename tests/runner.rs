@@ -382,6 +382,7 @@ fn in_memory_results_equal_the_dataset() {
         samples: None,
         seed: None,
         cancel: None,
+        evaluated: None,
     };
     let results = flexmc::dataset::run::run_in_memory(&study, &opts).unwrap();
     assert_eq!(results.len(), 21);

@@ -44,6 +44,7 @@ fn opts(out: std::path::PathBuf, threads: usize) -> RunOptions {
         samples: None,
         seed: None,
         cancel: None,
+        evaluated: None,
     }
 }
 

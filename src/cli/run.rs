@@ -93,6 +93,7 @@ pub fn run(args: Args) -> Result<std::result::Result<(), Interrupted>> {
         samples,
         seed,
         cancel: Some(cancel),
+        evaluated: None,
     };
     let n = samples.unwrap_or(st.definition().samples);
     let t0 = std::time::Instant::now();

@@ -291,6 +291,7 @@ fn verify(
             samples,
             seed: Some(seed),
             cancel: Some(cancel.clone()),
+            evaluated: None,
             ..Default::default()
         };
         let s = flexmc::dataset::run::run(st, &opts, &mut |_| {})?;

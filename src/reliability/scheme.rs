@@ -93,6 +93,7 @@ pub fn run_subset(
         rho: settings.rho,
         ns,
         cancel,
+        evaluated: opts.evaluated.as_deref(),
     };
     let mut out = SubsetRun::default();
     let mut prev: LevelPoints = Vec::new();
@@ -165,6 +166,8 @@ struct Points<'a> {
     rho: f64,
     ns: usize,
     cancel: &'a AtomicBool,
+    /// Counts the samples done inside unfinished chunks (a point, a whole chain).
+    evaluated: Option<&'a std::sync::atomic::AtomicU64>,
 }
 
 impl Points<'_> {
@@ -177,6 +180,12 @@ impl Points<'_> {
         r.id = id;
         r.values.extend_from_slice(xi);
         (g, r)
+    }
+
+    fn count(&self, k: u64) {
+        if let Some(c) = self.evaluated {
+            c.fetch_add(k, Ordering::Relaxed);
+        }
     }
 
     /// Level 0's samples first..=last: independent points (and the nominal vehicle).
@@ -195,7 +204,9 @@ impl Points<'_> {
                     return Some(r);
                 }
                 let xi = level_zero_point(self.seed, (id - 1) as usize, d);
-                Some(self.point(&xi, id).1)
+                let r = self.point(&xi, id).1;
+                self.count(1);
+                Some(r)
             })
             .collect()
     }
@@ -226,6 +237,7 @@ impl Points<'_> {
                     (b, self.rho),
                     |x| self.point(x, 0),
                 );
+                self.count(ns as u64);
                 Some(
                     states
                         .into_iter()

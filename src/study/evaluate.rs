@@ -311,6 +311,25 @@ pub fn evaluate_sample(study: &Study, sample_id: u64) -> Result<SampleResult, Ev
     Ok(e.evaluate(study, sample_id))
 }
 
+/// Checks every dispersion's target, distribution and correlation against each
+/// analysed vehicle, as a run would before its first sample, without the sample count
+/// (which a run may override): an unknown target is refused when a study is loaded.
+pub fn check_dispersions(study: &Study) -> Result<(), DispersionError> {
+    let d = study.definition();
+    for sc in &study.vehicles {
+        Sampler::new(
+            &study.path,
+            &sc.nominal,
+            &d.dispersions,
+            &d.correlations,
+            1,
+            d.seed,
+            crate::schema::dispersion::Scheme::Random,
+        )?;
+    }
+    Ok(())
+}
+
 /// The sampler of the time-varying simulation of `sc`'s flight, when it has one: built
 /// on the flight's tracked definition at the simulation's start.
 pub fn flight_sampler(

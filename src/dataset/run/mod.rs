@@ -291,6 +291,10 @@ pub struct RunOptions {
     /// Set (by a signal handler, say) to stop: chunks in flight are abandoned, finished
     /// ones are written, and the run returns with `interrupted`.
     pub cancel: Option<Arc<AtomicBool>>,
+    /// Counts every sample this run evaluates as it finishes, inside unfinished chunks
+    /// too: progress between the per-chunk [`Progress`] calls, for a front end that
+    /// polls it (a notebook's bar).
+    pub evaluated: Option<Arc<std::sync::atomic::AtomicU64>>,
 }
 
 pub use super::manifest::Manifest;
@@ -325,7 +329,7 @@ pub struct RunSummary {
     pub dispersed: (u64, u64, Option<String>),
 }
 
-/// Where a run is, after every chunk.
+/// Where a run is, at the start and after every chunk.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Progress {
     /// Samples of this run's share done (computed, skipped or done by others).
@@ -400,7 +404,7 @@ fn manifest_of(study: &Study, n: u64, seed: u64) -> Manifest {
 
 /// Runs (a shard of) a study into its dataset directory, creating the dataset or
 /// joining it (any number of processes, started at any time, with the same identity).
-/// `progress` is called after every chunk.
+/// `progress` is called at the start and after every chunk.
 pub fn run(
     study: &Study,
     opts: &RunOptions,
@@ -436,7 +440,7 @@ pub fn run(
         opts.shard,
         opts.threads,
         &sink,
-        cancel,
+        (cancel, opts.evaluated.as_deref()),
         progress,
     )?;
     let complete = |out: &Path| {

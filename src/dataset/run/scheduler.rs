@@ -24,7 +24,8 @@ pub fn worker_threads(threads: Option<usize>) -> (usize, bool) {
 /// chunk's results (its samples in order; chunks in the order they finish) to `sink`
 /// through one writer thread, so the workers go on while one is written. Chunks
 /// another writer holds are done last, after waiting for it. `progress` is called
-/// after every chunk; `cancel` stops the run.
+/// after every chunk; `cancel` stops the run; `evaluated`, when given, counts each
+/// sample as it is evaluated.
 #[allow(clippy::too_many_arguments)]
 pub fn run_into(
     study: &Study,
@@ -34,14 +35,22 @@ pub fn run_into(
     (k, nshards): (u64, u64),
     threads: Option<usize>,
     sink: &dyn Sink,
-    cancel: &AtomicBool,
+    (cancel, evaluated): (&AtomicBool, Option<&std::sync::atomic::AtomicU64>),
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<RunSummary, RunError> {
     let mine = shard_chunks(n, chunk, (k, nshards))?;
     let eval = |first: u64, last: u64| -> Option<Vec<SampleResult>> {
         (first..=last)
             .into_par_iter()
-            .map(|id| (!cancel.load(Ordering::Relaxed)).then(|| evaluator.evaluate(study, id)))
+            .map(|id| {
+                (!cancel.load(Ordering::Relaxed)).then(|| {
+                    let r = evaluator.evaluate(study, id);
+                    if let Some(c) = evaluated {
+                        c.fetch_add(1, Ordering::Relaxed);
+                    }
+                    r
+                })
+            })
             .collect()
     };
     run_chunks(&mine, &eval, threads, sink, cancel, progress)
@@ -74,6 +83,8 @@ pub fn run_chunks(
         samples_total: mine.iter().map(|(f, l)| l - f + 1).sum(),
         ..Default::default()
     };
+    // The share's size before the first chunk ends (a front end's bar starts at once).
+    progress(&prog);
     std::thread::scope(|s| {
         let (tx, rx) =
             std::sync::mpsc::sync_channel::<(u64, u64, Claim, Vec<SampleResult>)>(WRITE_QUEUE);
@@ -178,7 +189,10 @@ pub fn run_in_memory(study: &Study, opts: &RunOptions) -> Result<Vec<SampleResul
         opts.shard,
         opts.threads,
         &sink,
-        opts.cancel.as_deref().unwrap_or(&never),
+        (
+            opts.cancel.as_deref().unwrap_or(&never),
+            opts.evaluated.as_deref(),
+        ),
         &mut |_| {},
     )?;
     let mut results = sink
