@@ -81,17 +81,16 @@ impl Flight {
                 "times: {t} is not a finite flight time"
             )));
         }
-        let f = &self.f;
-        let tables = py.detach(|| -> Result<[Table; 3], PyErr> {
+        let (f, condition) = (self.f.clone(), condition.map(str::to_string));
+        let tables = super::interruptible(py, super::OnInterrupt::Abandon, move |_| {
+            let (f, condition) = (&f, condition.as_deref());
             let blocks: Vec<[Table; 3]> = times
                 .par_iter()
                 .map(|&t| {
                     let v = f.vehicle_at(t).map_err(err)?;
                     let mut ts = analysis_tables_with(&v, condition, at_actuators, pade)?;
                     for tb in &mut ts {
-                        let n = tb.n_rows();
-                        tb.columns
-                            .insert(0, ("t_s".into(), "s".into(), Values::F64(vec![Some(t); n])));
+                        lead_t_s(tb, t);
                         tb.metadata.remove("vehicle_file");
                         tb.meta("flight_file", f.source.clone());
                     }
@@ -115,6 +114,14 @@ impl Flight {
             batch(py, &tables[2])?,
         ))
     }
+}
+
+/// A flight time's table led by its `t_s` column, as the datasets and `flexmc margins
+/// FLIGHT --times` have it.
+pub(super) fn lead_t_s(tb: &mut Table, t: f64) {
+    let n = tb.n_rows();
+    tb.columns
+        .insert(0, ("t_s".into(), "s".into(), Values::F64(vec![Some(t); n])));
 }
 
 /// `a:step:b` (both ends included when on the grid) or `a,b,c`, as the CLI's `--times`.

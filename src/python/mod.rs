@@ -21,6 +21,7 @@ use pyo3::prelude::*;
 
 use crate::dataset::table::Table;
 
+mod dataset;
 mod flight;
 mod stats;
 mod tune;
@@ -98,11 +99,16 @@ fn is_input(e: &(dyn std::error::Error + 'static)) -> bool {
     use crate::study::evaluate::EvaluateError;
     let model = |m: &ModelError| matches!(m, ModelError::Vehicle(_));
     let run_input = |r: &RunError| {
-        matches!(r, RunError::Study(_) | RunError::Dispersion(_))
-            || matches!(
-                r,
-                RunError::Evaluate(EvaluateError::Dispersion(_) | EvaluateError::Flight(_))
-            )
+        matches!(
+            r,
+            RunError::Study(_)
+                | RunError::Dispersion(_)
+                | RunError::NotADataset { .. }
+                | RunError::OtherDataset { .. }
+        ) || matches!(
+            r,
+            RunError::Evaluate(EvaluateError::Dispersion(_) | EvaluateError::Flight(_))
+        )
     };
     let mut cur: Option<&(dyn std::error::Error + 'static)> = Some(e);
     while let Some(x) = cur {
@@ -133,6 +139,59 @@ fn is_input(e: &(dyn std::error::Error + 'static)) -> bool {
     false
 }
 
+/// Waits up to `ms` for `worker` to finish, GIL released; whether it has.
+fn wait_for<T>(py: Python<'_>, worker: &std::thread::JoinHandle<T>, ms: u64) -> bool {
+    py.detach(|| {
+        let t0 = std::time::Instant::now();
+        while t0.elapsed() < std::time::Duration::from_millis(ms) {
+            if worker.is_finished() {
+                return true;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        worker.is_finished()
+    })
+}
+
+/// What a long call does with its work when Ctrl-C arrives.
+#[derive(Clone, Copy, PartialEq)]
+pub(crate) enum OnInterrupt {
+    /// Work only in memory: raise at once; the worker's result is dropped when it ends.
+    Abandon,
+    /// Work that writes: set the cancel flag and wait for the worker to stop (it
+    /// must then write nothing).
+    Wait,
+}
+
+/// Runs `f` on a worker thread (GIL released) while this thread checks Python's
+/// signals every 20 ms: Ctrl-C sets the flag `f` is given and raises
+/// KeyboardInterrupt, so a notebook's long call stops when asked.
+pub(crate) fn interruptible<T: Send + 'static>(
+    py: Python<'_>,
+    on: OnInterrupt,
+    f: impl FnOnce(Arc<AtomicBool>) -> PyResult<T> + Send + 'static,
+) -> PyResult<T> {
+    let cancel = Arc::new(AtomicBool::new(false));
+    let c = cancel.clone();
+    let worker = std::thread::spawn(move || f(c));
+    loop {
+        let done = wait_for(py, &worker, 20);
+        if done {
+            break;
+        }
+        if let Err(e) = py.check_signals() {
+            cancel.store(true, Ordering::SeqCst);
+            if on == OnInterrupt::Wait {
+                let _ = py.detach(|| worker.join());
+            }
+            return Err(e);
+        }
+    }
+    worker
+        .join()
+        .map_err(|_| FlexmcError::new_err("the worker thread panicked"))?
+}
+
 fn batch(py: Python<'_>, t: &Table) -> PyResult<Py<PyAny>> {
     let b: RecordBatch = t.batch().map_err(|e| FlexmcError::new_err(e.to_string()))?;
     Ok(b.to_pyarrow(py)?.unbind())
@@ -157,7 +216,11 @@ impl Study {
     /// Loads a study file (and its vehicles).
     #[staticmethod]
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<Study> {
-        let st = py.detach(|| crate::study::Study::load(&path).map_err(err))?;
+        let st = py.detach(|| {
+            let st = crate::study::Study::load(&path).map_err(err)?;
+            crate::study::evaluate::check_dispersions(&st).map_err(err)?;
+            Ok::<_, PyErr>(st)
+        })?;
         Ok(Study {
             st: Arc::new(st),
             path,
@@ -207,6 +270,7 @@ impl Study {
             ));
         }
         let cancel = Arc::new(AtomicBool::new(false));
+        let evaluated = Arc::new(std::sync::atomic::AtomicU64::new(0));
         let opts = crate::dataset::run::RunOptions {
             out,
             threads: Some(crate::dataset::run::worker_threads(threads).0),
@@ -216,6 +280,7 @@ impl Study {
             samples,
             seed,
             cancel: Some(cancel.clone()),
+            evaluated: Some(evaluated.clone()),
         };
         let shared: Shared = Arc::new(Mutex::new((0, 0, 0)));
         let (st, sh) = (self.st.clone(), shared.clone());
@@ -225,34 +290,38 @@ impl Study {
                     *g = (p.samples_done, p.samples_total, p.samples_run);
                 }
             };
+            // Each error mapped as itself (a RunError behind the subset driver's
+            // transparent wrapper would hide its refusal from the hints).
             if st.definition().subset.is_some() {
-                crate::reliability::run_subset(&st, &opts, &mut cb).map(|r| r.summary)
+                crate::reliability::run_subset(&st, &opts, &mut cb)
+                    .map(|r| r.summary)
+                    .map_err(err)
             } else {
-                crate::dataset::run::run(&st, &opts, &mut cb).map_err(Into::into)
+                crate::dataset::run::run(&st, &opts, &mut cb).map_err(err)
             }
         });
         let mut interrupted = None;
         let mut last = (u64::MAX, 0, 0);
         loop {
-            let done = py.detach(|| {
-                let t0 = std::time::Instant::now();
-                while t0.elapsed() < std::time::Duration::from_millis(50) {
-                    if worker.is_finished() {
-                        return true;
-                    }
-                    std::thread::sleep(std::time::Duration::from_millis(2));
-                }
-                worker.is_finished()
-            });
+            let done = wait_for(py, &worker, 50);
             if interrupted.is_none() {
                 if let Err(e) = py.check_signals() {
                     cancel.store(true, Ordering::SeqCst);
                     interrupted = Some(e);
                 }
             }
-            let now = *shared
+            let chunks = *shared
                 .lock()
                 .map_err(|_| FlexmcError::new_err("progress lock poisoned"))?;
+            // Between chunks: the samples evaluated so far inside unfinished ones too
+            // (done = skipped + every sample evaluated, at least what chunks report).
+            let (finished, total, run) = chunks;
+            let inside = evaluated.load(Ordering::Relaxed).max(run);
+            let now = (
+                (finished + (inside - run)).min(total.max(finished)),
+                total,
+                inside,
+            );
             if let Some(cb) = &progress {
                 if now != last && now.1 > 0 && interrupted.is_none() {
                     last = now;
@@ -268,11 +337,7 @@ impl Study {
         }
         let s = worker
             .join()
-            .map_err(|_| FlexmcError::new_err("the run thread panicked"))?
-            .map_err(err)?;
-        if let Some(e) = interrupted {
-            return Err(e);
-        }
+            .map_err(|_| FlexmcError::new_err("the run thread panicked"))??;
         let d = pyo3::types::PyDict::new(py);
         d.set_item("samples_run", s.samples_run)?;
         d.set_item("chunks_run", s.chunks_run)?;
@@ -282,6 +347,11 @@ impl Study {
         d.set_item("interrupted", s.interrupted)?;
         d.set_item("chunks_complete", s.dataset_chunks.0)?;
         d.set_item("chunks_total", s.dataset_chunks.1)?;
+        if let Some(e) = interrupted {
+            // What the stopped run did goes with the exception (Study.last_run).
+            e.value(py).setattr("run_summary", d)?;
+            return Err(e);
+        }
         Ok(d.into_any().unbind())
     }
 
@@ -303,8 +373,9 @@ impl Study {
         Py<PyAny>,
         Vec<(String, Option<f64>, Py<PyAny>, Py<PyAny>, Py<PyAny>)>,
     )> {
-        let st = &self.st;
-        let (r, cols) = py.detach(|| -> Result<_, PyErr> {
+        let st = self.st.clone();
+        let (r, cols) = interruptible(py, OnInterrupt::Abandon, move |_| {
+            let st = &st;
             let n = samples.unwrap_or(st.definition().samples);
             if st.definition().subset.is_some() && sample_id > 0 {
                 return Err(InputError::new_err(format!(
@@ -329,7 +400,12 @@ impl Study {
         let mut conds = Vec::new();
         for c in &r.conditions {
             if let Some(m) = &c.margins {
-                let (a, b, resp) = crate::dataset::tables::report_tables(m);
+                let (mut a, mut b, mut resp) = crate::dataset::tables::report_tables(m);
+                if let Some(t) = c.t_s {
+                    for tb in [&mut a, &mut b, &mut resp] {
+                        flight::lead_t_s(tb, t);
+                    }
+                }
                 conds.push((
                     c.condition.clone(),
                     c.t_s,
@@ -345,6 +421,47 @@ impl Study {
             draws.into_any().unbind(),
             conds,
         ))
+    }
+
+    /// This study with each definition path of `values_json` (`[[path, value], …]`)
+    /// set on every vehicle it analyses: its text with those `[[set]]` entries added
+    /// (the dataset of a run records that text, so check, report and rerun see the
+    /// edited design), validated as a file would be; no file is written.
+    fn with_values(&self, py: Python<'_>, values_json: &str) -> PyResult<Study> {
+        let sets = vehicle::parse_values(values_json)?;
+        let (st, path) = (&self.st, &self.path);
+        let st = py.detach(|| -> PyResult<crate::study::Study> {
+            let shown = path.display().to_string();
+            let mut t: toml::Table = st
+                .text
+                .parse()
+                .map_err(|e| InputError::new_err(format!("{shown}: {e}")))?;
+            let entry = t
+                .entry("set")
+                .or_insert_with(|| toml::Value::Array(Vec::new()));
+            let toml::Value::Array(arr) = entry else {
+                return Err(InputError::new_err(format!(
+                    "{shown}: set: an array of tables [[set]]"
+                )));
+            };
+            for (p, x) in sets {
+                let value = toml::Value::try_from(&x)
+                    .map_err(|e| InputError::new_err(format!("with_values.{p}: {x}: {e}")))?;
+                let mut row = toml::Table::new();
+                row.insert("path".into(), toml::Value::String(p));
+                row.insert("value".into(), value);
+                arr.push(toml::Value::Table(row));
+            }
+            let body = toml::to_string(&t).map_err(|e| FlexmcError::new_err(e.to_string()))?;
+            let text = format!("# {shown} with values set in memory (Study.with_values)\n{body}");
+            let st = crate::study::Study::from_text(&text, path).map_err(err)?;
+            crate::study::evaluate::check_dispersions(&st).map_err(err)?;
+            Ok(st)
+        })?;
+        Ok(Study {
+            st: Arc::new(st),
+            path: self.path.clone(),
+        })
     }
 
     /// The study text's hash (a dataset's `study_hash` when it is of this study).
@@ -440,7 +557,8 @@ fn report(
     if max_curves == 0 {
         return Err(InputError::new_err("max_curves: at least 1"));
     }
-    py.detach(|| {
+    // Ctrl-C raises at once; the page, built on, is then not written.
+    interruptible(py, OnInterrupt::Abandon, move |stop| {
         let ds =
             crate::dataset::integrity::Dataset::open(&dataset, allow_incomplete).map_err(err)?;
         let opt = crate::report::ReportOptions {
@@ -450,6 +568,9 @@ fn report(
             ..Default::default()
         };
         let (html, summary) = crate::report::build(&ds, &opt, &mut |_| {}).map_err(err)?;
+        if stop.load(Ordering::SeqCst) {
+            return Err(FlexmcError::new_err("report interrupted: no page written"));
+        }
         let tmp = out.with_extension("html.partial");
         std::fs::write(&tmp, html.as_bytes())
             .and_then(|_| std::fs::rename(&tmp, &out))
@@ -471,7 +592,7 @@ fn check(
     study: Option<PathBuf>,
     allow_incomplete: bool,
 ) -> PyResult<Py<PyAny>> {
-    let t = py.detach(|| -> Result<Table, PyErr> {
+    let t = interruptible(py, OnInterrupt::Abandon, move |_| {
         let ds =
             crate::dataset::integrity::Dataset::open(&dataset, allow_incomplete).map_err(err)?;
         let (_, st) = crate::stats::check::load(&ds, study.as_deref()).map_err(err)?;
@@ -503,7 +624,7 @@ fn rerun(
     study: Option<PathBuf>,
     allow_incomplete: bool,
 ) -> PyResult<Vec<RerunRow>> {
-    let cases = py.detach(|| {
+    let cases = interruptible(py, OnInterrupt::Abandon, move |_| {
         crate::dataset::run::rerun(&dataset, study.as_deref(), &ids, true, allow_incomplete)
             .map_err(err)
     })?;
@@ -514,7 +635,12 @@ fn rerun(
             Ok((m, th)) => {
                 let m = match m {
                     Some(rep) => {
-                        let (a, b, r) = crate::dataset::tables::report_tables(&rep);
+                        let (mut a, mut b, mut r) = crate::dataset::tables::report_tables(&rep);
+                        if let Some(t) = c.t_s {
+                            for tb in [&mut a, &mut b, &mut r] {
+                                flight::lead_t_s(tb, t);
+                            }
+                        }
                         Some(vec![batch(py, &a)?, batch(py, &b)?, batch(py, &r)?])
                     }
                     None => None,
@@ -607,6 +733,8 @@ fn flexmc_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Study>()?;
     m.add_function(wrap_pyfunction!(read_table, m)?)?;
     m.add_function(wrap_pyfunction!(dataset_identity, m)?)?;
+    m.add_function(wrap_pyfunction!(dataset::dataset_status, m)?)?;
+    m.add_function(wrap_pyfunction!(dataset::plan, m)?)?;
     m.add_function(wrap_pyfunction!(report, m)?)?;
     m.add_function(wrap_pyfunction!(check, m)?)?;
     m.add_function(wrap_pyfunction!(stats::summary, m)?)?;

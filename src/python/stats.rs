@@ -17,7 +17,7 @@ pub(super) fn summary(
     top: usize,
     allow_incomplete: bool,
 ) -> PyResult<String> {
-    py.detach(|| {
+    super::interruptible(py, super::OnInterrupt::Abandon, move |_| {
         let ds =
             crate::dataset::integrity::Dataset::open(&dataset, allow_incomplete).map_err(err)?;
         let want = metrics.unwrap_or_default();
@@ -36,7 +36,7 @@ pub(super) fn sensitivity(
     metrics: Option<Vec<String>>,
     allow_incomplete: bool,
 ) -> PyResult<Py<PyAny>> {
-    let t = py.detach(|| {
+    let t = super::interruptible(py, super::OnInterrupt::Abandon, move |_| {
         let ds =
             crate::dataset::integrity::Dataset::open(&dataset, allow_incomplete).map_err(err)?;
         let want = metrics.unwrap_or_else(|| {
@@ -65,7 +65,7 @@ pub(super) fn failure_drivers(
     study: Option<PathBuf>,
     allow_incomplete: bool,
 ) -> PyResult<Py<PyAny>> {
-    let t = py.detach(|| {
+    let t = super::interruptible(py, super::OnInterrupt::Abandon, move |_| {
         let ds =
             crate::dataset::integrity::Dataset::open(&dataset, allow_incomplete).map_err(err)?;
         let d = crate::stats::check::failure_drivers_report(&ds, study.as_deref()).map_err(err)?;
@@ -86,7 +86,7 @@ pub(super) fn sensitivity_over_time(
     condition: Option<String>,
     allow_incomplete: bool,
 ) -> PyResult<Py<PyAny>> {
-    let t = py.detach(|| {
+    let t = super::interruptible(py, super::OnInterrupt::Abandon, move |_| {
         let ds =
             crate::dataset::integrity::Dataset::open(&dataset, allow_incomplete).map_err(err)?;
         let per = crate::stats::check::sensitivity_over_time(
@@ -134,31 +134,32 @@ pub(super) fn rare_event(
     seed: u64,
     threads: Option<usize>,
 ) -> PyResult<RareEventRow> {
-    let (name, r, levels, points) = py.detach(|| -> Result<_, PyErr> {
-        let study = crate::study::Study::load(&path).map_err(err)?;
-        let limit =
-            crate::reliability::StudyLimit::new(&study, requirement.as_deref()).map_err(err)?;
-        let settings = crate::reliability::SubsetSettings {
-            per_level,
-            p0,
-            max_levels,
-            seed,
-            ..Default::default()
-        };
-        let (n, _) = crate::dataset::run::worker_threads(threads);
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .map_err(|e| super::FlexmcError::new_err(e.to_string()))?;
-        let r = pool
-            .install(|| {
-                crate::reliability::subset_simulation(limit.dims(), |x| limit.g(x), &settings)
-            })
-            .map_err(err)?;
-        let levels = crate::reliability::subset_levels_table(&r);
-        let points = crate::reliability::subset_points_table(&r, &limit);
-        Ok((limit.requirement.name.clone(), r, levels, points))
-    })?;
+    let (name, r, levels, points) =
+        super::interruptible(py, super::OnInterrupt::Abandon, move |_| {
+            let study = crate::study::Study::load(&path).map_err(err)?;
+            let limit =
+                crate::reliability::StudyLimit::new(&study, requirement.as_deref()).map_err(err)?;
+            let settings = crate::reliability::SubsetSettings {
+                per_level,
+                p0,
+                max_levels,
+                seed,
+                ..Default::default()
+            };
+            let (n, _) = crate::dataset::run::worker_threads(threads);
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| super::FlexmcError::new_err(e.to_string()))?;
+            let r = pool
+                .install(|| {
+                    crate::reliability::subset_simulation(limit.dims(), |x| limit.g(x), &settings)
+                })
+                .map_err(err)?;
+            let levels = crate::reliability::subset_levels_table(&r);
+            let points = crate::reliability::subset_points_table(&r, &limit);
+            Ok((limit.requirement.name.clone(), r, levels, points))
+        })?;
     Ok((
         name,
         r.probability,

@@ -28,20 +28,33 @@ type TuneRow = (
 #[pyfunction]
 #[pyo3(signature = (path, threads=None))]
 pub(super) fn tune(py: Python<'_>, path: PathBuf, threads: Option<usize>) -> PyResult<TuneRow> {
-    let (study, r, hist, files) = py.detach(|| -> Result<_, PyErr> {
-        let t = crate::tune::Tuning::load(&path).map_err(err)?;
-        let (n, _) = crate::dataset::run::worker_threads(threads);
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .map_err(|e| FlexmcError::new_err(e.to_string()))?;
-        let (r, obj) = pool
-            .install(|| crate::tune::tune(&t, &Default::default(), &mut |_| {}))
-            .map_err(err)?;
-        let hist = r.history_table(&obj);
-        let files = crate::tune::write_tuned(&t, &r.tuned).map_err(err)?;
-        Ok((PathBuf::from(&t.study.path), r, hist, files))
-    })?;
+    // Ctrl-C stops the search (the tuning's own cancel) and writes no tuned file.
+    let (study, r, hist, files) =
+        super::interruptible(py, super::OnInterrupt::Wait, move |stop| {
+            let t = crate::tune::Tuning::load(&path).map_err(err)?;
+            let (n, _) = crate::dataset::run::worker_threads(threads);
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| FlexmcError::new_err(e.to_string()))?;
+            let (r, obj) = pool
+                .install(|| {
+                    let control = crate::tune::RunControl {
+                        cancel: Some(&stop),
+                        ..Default::default()
+                    };
+                    crate::tune::tune(&t, &control, &mut |_| {})
+                })
+                .map_err(err)?;
+            if stop.load(std::sync::atomic::Ordering::SeqCst) {
+                return Err(FlexmcError::new_err(
+                    "tuning interrupted: no tuned file written",
+                ));
+            }
+            let hist = r.history_table(&obj);
+            let files = crate::tune::write_tuned(&t, &r.tuned).map_err(err)?;
+            Ok((PathBuf::from(&t.study.path), r, hist, files))
+        })?;
     let mut c = Table::new();
     let cs = &r.constraints;
     c.col(

@@ -181,8 +181,13 @@ impl Vehicle {
                 "sweep of {path}: no values given"
             )));
         }
-        let v = &self.v;
-        let tables = py.detach(|| -> Result<[Table; 3], PyErr> {
+        let (v, path, condition) = (
+            self.v.clone(),
+            path.to_string(),
+            condition.map(str::to_string),
+        );
+        let tables = super::interruptible(py, super::OnInterrupt::Abandon, move |_| {
+            let (v, path, condition) = (&v, path.as_str(), condition.as_deref());
             let blocks: Vec<[Table; 3]> = values
                 .par_iter()
                 .map(|x| {
@@ -350,7 +355,7 @@ pub(super) fn analysis_tables_with(
 
 /// `[[path, value], …]` (the Python mapping's items, in its order: a later path wins
 /// where two select the same number) as pairs; anything else is an `InputError`.
-fn parse_values(text: &str) -> PyResult<Vec<(String, serde_json::Value)>> {
+pub(super) fn parse_values(text: &str) -> PyResult<Vec<(String, serde_json::Value)>> {
     let bad = || {
         InputError::new_err(
             "with_values: give a mapping {definition path: number or list of numbers}",

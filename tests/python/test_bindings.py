@@ -137,15 +137,24 @@ def test_ctrl_c_leaves_a_dataset_that_resume_completes_exactly(tmp_path):
     # Python keeps SIGINT ignored when it starts as a background job of a
     # non-interactive shell (as CI may start it); a notebook kernel handles it, so the
     # test installs Python's own handler for its duration.
+    # The signal goes once a chunk is sealed (not after a fixed time, which a busy
+    # machine may not reach a chunk's end in).
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    timer = threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
+
+    sent = []
+
+    def progress(d, t, r):
+        seen.append(d)
+        if not sent and list((out / "seals").glob("*.seal")):
+            sent.append(d)
+            os.kill(os.getpid(), signal.SIGINT)
+
     try:
-        timer.start()
         with pytest.raises(KeyboardInterrupt):
-            st.run(out, samples=n, progress=lambda d, t, r: seen.append(d))
-        timer.join()
+            st.run(out, samples=n, progress=progress)
     finally:
         signal.signal(signal.SIGINT, previous)
+    assert sent and sent[0] < n
     status = cli("status", str(out))
     assert status.returncode == 1, status.stdout  # incomplete, not corrupt
     ds = st.run(out, samples=n, resume=True, progress=False)

@@ -42,8 +42,13 @@ __all__ = [
     "Rerun",
     "Identity",
     "TuneResult",
+    "Status",
     "open_dataset",
     "loop_margins",
+    "plan",
+    "units",
+    "to_pandas",
+    "to_polars",
     "FlexmcError",
     "InputError",
 ]
@@ -62,6 +67,44 @@ def _tables(batches: Sequence, empty_schema=None) -> pa.Table:
     return pa.Table.from_batches(list(batches))
 
 
+def units(table: pa.Table) -> Dict[str, str]:
+    """The unit of every column that has one (``{"gm_low_db": "dB", "t_s": "s", …}``),
+    from the Arrow field metadata flexmc writes (pandas and polars drop it)."""
+    out = {}
+    for f in table.schema:
+        u = (f.metadata or {}).get(b"unit")
+        if u:
+            out[f.name] = u.decode()
+    return out
+
+
+def to_pandas(table: pa.Table):
+    """``table.to_pandas()`` with the units kept: ``df.attrs["units"]`` maps each
+    column to its unit, ``df.attrs["metadata"]`` holds the table's metadata (study,
+    hash, vehicle file)."""
+    df = table.to_pandas()
+    df.attrs["units"] = units(table)
+    meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items() if k != b"pandas"}
+    df.attrs["metadata"] = meta
+    return df
+
+
+def to_polars(table: pa.Table):
+    """``polars.from_arrow(table)``. A polars DataFrame holds no metadata: the units
+    are ``flexmc.units(table)`` (a dict by column name), kept beside it."""
+    import polars as pl
+
+    return pl.from_arrow(table)
+
+
+def plan(probability: float, confidence: float, failures: int = 0) -> int:
+    """Samples needed to show P(success) >= ``probability`` at ``confidence`` with at
+    most ``failures`` failures (``flexmc plan``): ``plan(0.9973, 0.9)`` is 852."""
+    if isinstance(failures, bool) or not isinstance(failures, int) or failures < 0:
+        raise InputError(f"failures: {failures!r}: a non-negative integer")
+    return _flexmc.plan(float(probability), float(confidence), failures)
+
+
 @dataclass
 class Margins:
     """The three tables of ``flexmc margins``: per loop (``margins``), per loop and
@@ -72,14 +115,17 @@ class Margins:
     response: pa.Table
 
     def to_pandas(self):
-        """The margins table as a pandas DataFrame."""
-        return self.margins.to_pandas()
+        """The margins table as a pandas DataFrame (units in ``df.attrs["units"]``)."""
+        return to_pandas(self.margins)
 
     def to_polars(self):
-        """The margins table as a polars DataFrame."""
-        import polars as pl
+        """The margins table as a polars DataFrame (units: ``self.units``)."""
+        return to_polars(self.margins)
 
-        return pl.from_arrow(self.margins)
+    @property
+    def units(self) -> Dict[str, str]:
+        """The unit of each column of the margins table."""
+        return units(self.margins)
 
     def __repr__(self) -> str:
         return f"Margins({self.margins.num_rows} loops, {self.modes.num_rows} mode rows, {self.response.num_rows} response points)"
@@ -169,6 +215,22 @@ def _pade_order(pade) -> Optional[int]:
     raise InputError(f"pade: {pade!r}: give None (exact delays), True (the control file's pade_order) or an order >= 1")
 
 
+def _values_json(values: Mapping[str, Any]) -> str:
+    """``with_values``' mapping as the JSON ``[[path, value], …]`` the binding reads."""
+    if not isinstance(values, Mapping):
+        raise InputError("with_values: give a mapping {definition path: number or list of numbers}")
+    items = []
+    for k, x in values.items():
+        if hasattr(x, "tolist"):
+            x = x.tolist()
+        try:
+            json.dumps(x, allow_nan=False)
+        except (TypeError, ValueError):
+            raise InputError(f"with_values.{k}: {x!r} is not a finite number or a list of them") from None
+        items.append([str(k), x])
+    return json.dumps(items)
+
+
 class Vehicle:
     """A validated vehicle (``Vehicle.load(path)``; a flight definition needs ``t``)."""
 
@@ -242,14 +304,7 @@ class Vehicle:
         loaded (``[beam]`` and ``[modal]`` resolved); a later path wins where two select
         the same number. Bad paths or values raise ``InputError`` naming
         ``with_values.<path>``."""
-        items = []
-        for k, x in values.items():
-            try:
-                json.dumps(x, allow_nan=False)
-            except (TypeError, ValueError):
-                raise InputError(f"with_values.{k}: {x!r} is not a finite number or a list of them") from None
-            items.append([str(k), x])
-        return Vehicle(self._v.with_values(json.dumps(items)))
+        return Vehicle(self._v.with_values(_values_json(values)))
 
     def sweep(self, path: str, values: Sequence[float], condition: Optional[str] = None,
               at_actuators: bool = False) -> Margins:
@@ -325,18 +380,36 @@ class Flight:
         return f"Flight({self.name!r}, mass states at {self.state_times} s)"
 
 
+ConditionKey = Union[str, Tuple[str, float]]
+
+
 @dataclass
 class Sample:
-    """One sample evaluated in memory (``Study.evaluate``)."""
+    """One sample evaluated in memory (``Study.evaluate``). ``margins`` is keyed by
+    condition name, or for a flight by ``(flight name, t_s)`` — the ``condition`` and
+    ``t_s`` columns of the dataset's tables, whose rows these tables are (a flight's
+    tables lead with ``t_s``)."""
 
     id: int
     status: str
     message: str
     draws: Dict[str, float]
-    margins: Dict[str, Margins]
+    margins: Dict[ConditionKey, Margins]
+
+    def table(self, which: str = "margins") -> pa.Table:
+        """One table (``"margins"``, ``"modes"`` or ``"response"``) of every
+        condition stacked, as the dataset holds the sample's rows."""
+        if which not in ("margins", "modes", "response"):
+            raise InputError(f"table: {which!r}: one of 'margins', 'modes', 'response'")
+        ts = [getattr(m, which) for m in self.margins.values()]
+        if not ts:
+            return pa.table({})
+        return pa.concat_tables(ts, promote_options="default")
 
     def __repr__(self) -> str:
-        return f"Sample({self.id}, {self.status}, {len(self.draws)} draws, conditions={list(self.margins)})"
+        keys = list(self.margins)
+        shown = keys if len(keys) <= 4 else keys[:3] + ["…"]
+        return f"Sample({self.id}, {self.status}, {len(self.draws)} draws, {len(keys)} conditions {shown})"
 
 
 def _progress_callback(progress):
@@ -388,10 +461,23 @@ class Study:
 
     def __init__(self, inner):
         self._s = inner
+        #: The summary of the last ``run`` (after Ctrl-C: the interrupted run's).
+        self.last_run: Optional[Dict[str, Any]] = None
 
     @staticmethod
     def load(path: PathLike) -> "Study":
+        """Loads a study file and its vehicles, checking every dispersion's target
+        (an unknown one is an ``InputError`` here, not at the run)."""
         return Study(_flexmc.Study.load(str(path)))
+
+    def with_values(self, values: Mapping[str, Any]) -> "Study":
+        """This study with each definition path set to its value on every vehicle it
+        analyses (every condition and flight time): the nominal design the
+        dispersions perturb, validated as files would be; no file is written. The
+        study's text gains ``[[set]]`` entries, so a run's dataset records the edited
+        design (its study hash differs from the file's) and ``check``, ``report``
+        and ``rerun`` use it. Paths as in ``Vehicle.with_values``."""
+        return Study(self._s.with_values(_values_json(values)))
 
     @property
     def name(self) -> str:
@@ -424,7 +510,13 @@ class Study:
             if x is not None and (isinstance(x, bool) or not isinstance(x, int) or x < 0):
                 raise InputError(f"{name}: {x!r}: a non-negative integer")
         out = Path(out) if out is not None else Path(self._s.default_out)
-        self.last_run = self._s.run(str(out), samples, seed, threads, resume, force, _progress_callback(progress))
+        self.last_run = None
+        try:
+            self.last_run = self._s.run(str(out), samples, seed, threads, resume, force, _progress_callback(progress))
+        except BaseException as e:
+            # An interrupted run's summary (interrupted=True, the chunks written).
+            self.last_run = getattr(e, "run_summary", None)
+            raise
         return Dataset(out)
 
     def evaluate(self, sample_id: int, samples: Optional[int] = None, seed: Optional[int] = None,
@@ -450,7 +542,7 @@ class Study:
         status, message, draws, conds = self._s.evaluate(sample_id, samples, seed)
         ms = {}
         for cond, t_s, m, md, r in conds:
-            key = cond if t_s is None else f"{cond}@{t_s:g}"
+            key: ConditionKey = cond if t_s is None else (cond, t_s)
             ms[key] = Margins(_table(m), _table(md), _table(r))
         return Sample(sample_id, status, message, dict(draws), ms)
 
@@ -539,6 +631,19 @@ class Rerun:
     margins: Optional[Margins]
     history: Optional[pa.Table]
 
+    def __repr__(self) -> str:
+        at = self.condition if self.t_s is None else f"{self.condition}, t_s={self.t_s:g}"
+        if self.error is not None:
+            what = f"error: {self.error[:80]}"
+        else:
+            parts = []
+            if self.margins is not None:
+                parts.append(f"{self.margins.margins.num_rows} margin rows")
+            if self.history is not None:
+                parts.append(f"history {self.history.num_rows}×{self.history.num_columns}")
+            what = ", ".join(parts) or "no results"
+        return f"Rerun({self.id}, {at}: {what})"
+
 
 @dataclass(frozen=True)
 class Identity:
@@ -556,6 +661,35 @@ class Identity:
     total_samples: int
 
 
+@dataclass(frozen=True)
+class Status:
+    """What ``Dataset.status()`` found: whether every sample is done, the samples
+    done and in the run (nominal included), their ok/rejected/failed counts, the
+    chunks complete, missing (not yet run) and bad (``(first, last, reason)``, to be
+    recomputed by ``run(resume=True)``), part files per table, whether a run holds
+    the dataset now (``live``) and its writers ``(host, pid, chunks)``."""
+
+    complete: bool
+    samples_done: int
+    samples_total: int
+    ok: int
+    rejected: int
+    failed: int
+    chunks_complete: int
+    chunks_missing: int
+    chunks_total: int
+    bad_chunks: List[Tuple[int, int, str]]
+    part_files: Dict[str, int]
+    live: bool
+    writers: List[Tuple[str, int, List[Tuple[int, int]]]]
+
+    def __repr__(self) -> str:
+        bad = f", {len(self.bad_chunks)} bad chunks" if self.bad_chunks else ""
+        live = ", a run is writing" if self.live else ""
+        return (f"Status({self.samples_done}/{self.samples_total} samples: {self.ok} ok, "
+                f"{self.rejected} rejected, {self.failed} failed; chunks {self.chunks_complete}/{self.chunks_total}{bad}{live})")
+
+
 class Dataset:
     """A dataset directory written by ``flexmc run`` or ``Study.run``; opening one
     reads and checks its manifest (``InputError`` for a directory that is no dataset,
@@ -569,6 +703,12 @@ class Dataset:
     @property
     def identity(self) -> Identity:
         return self._identity
+
+    def status(self, verify: bool = False) -> "Status":
+        """``flexmc status``: chunks complete, missing and bad, samples by status,
+        part files per table, and the writers at work (``verify`` hashes every part,
+        not only the samples table's). An incomplete dataset is reported, not refused."""
+        return Status(**_flexmc.dataset_status(str(self.path), verify))
 
     def report(self, out: Optional[PathLike] = None, study: Optional[PathLike] = None,
                max_curves: int = 200, worst_cases: Sequence[PathLike] = ()) -> Path:
