@@ -80,29 +80,25 @@ pub fn run(args: Args) -> Result<()> {
         vehicle.display()
     );
     let flight = flexmc::model::flight::Flight::load(&vehicle)?;
-    let mut tables: [Option<flexmc::dataset::table::Table>; 3] = [None, None, None];
-    for t in times {
-        let v = model.apply(flight.vehicle_at(t)?);
+    // The times on every core; each time's report printed and its tables stacked in
+    // the order of the times.
+    use rayon::prelude::*;
+    let blocks: Vec<(f64, String, [flexmc::dataset::table::Table; 3])> = times
+        .par_iter()
+        .map(|&t| -> Result<_> {
+            let v = model.apply(flight.vehicle_at(t)?);
+            let (r, text) = analyze_one(&v, condition.as_deref(), at_actuators, brief, pade)?;
+            let (tm, tmd, tr) = flexmc::dataset::tables::report_tables(&r);
+            Ok((t, text, [tm, tmd, tr]))
+        })
+        .collect::<Result<_>>()?;
+    let mut stacked = Vec::with_capacity(blocks.len());
+    for (t, text, ts) in blocks {
         out!("== t = {t} s");
-        let r = analyze_one(&v, condition.as_deref(), at_actuators, brief, pade)?;
-        let (tm, tmd, tr) = flexmc::dataset::tables::report_tables(&r);
-        for (acc, mut table) in tables.iter_mut().zip([tm, tmd, tr]) {
-            let n = table.n_rows();
-            table.columns.insert(
-                0,
-                (
-                    "t_s".into(),
-                    "s".into(),
-                    flexmc::dataset::table::Values::F64(vec![Some(t); n]),
-                ),
-            );
-            match acc {
-                Some(a) => a.append(&table)?,
-                None => *acc = Some(table),
-            }
-        }
+        out!("{text}");
+        stacked.push((t, ts));
     }
-    let tables = tables.map(|t| t.unwrap_or_default());
+    let tables = flexmc::dataset::tables::stack_blocks(stacked, ("t_s", "s"))?;
     write_tables(
         tables,
         [out, modes, response],
@@ -126,14 +122,14 @@ fn write_tables(
     Ok(())
 }
 
-/// Margins of one vehicle, printed; the report.
+/// Margins of one vehicle: the report and its text.
 fn analyze_one(
     v: &vehicle::Vehicle,
     condition: Option<&str>,
     at_actuators: bool,
     brief: bool,
     pade: bool,
-) -> Result<flexmc::frequency::margins::MarginReport> {
+) -> Result<(flexmc::frequency::margins::MarginReport, String)> {
     use flexmc::frequency::loops::DelayModel;
     use flexmc::frequency::{analysis::analyze_with_delays, margins::GridOptions};
     let (k, ctrl, at) = setup(v, condition, at_actuators)?;
@@ -143,12 +139,12 @@ fn analyze_one(
         DelayModel::Exact
     };
     let r = analyze_with_delays(&v.condition(k)?, at, &GridOptions::default(), delays)?;
-    if brief {
-        out!("{}", flexmc::frequency::text::Brief(&r));
+    let text = if brief {
+        flexmc::frequency::text::Brief(&r).to_string()
     } else {
-        out!("{r}");
-    }
-    Ok(r)
+        r.to_string()
+    };
+    Ok((r, text))
 }
 
 fn margins(
@@ -166,7 +162,8 @@ fn margins(
         let t = flexmc::frequency::analysis::time_analysis(&v.condition(k)?, at, n)?;
         out!("{t}");
     }
-    let r = analyze_one(&v, condition, at_actuators, brief, pade)?;
+    let (r, text) = analyze_one(&v, condition, at_actuators, brief, pade)?;
+    out!("{text}");
     let (tm, tmd, tr) = flexmc::dataset::tables::report_tables(&r);
     write_tables([tm, tmd, tr], outs, ("vehicle_file", &v.source))
 }

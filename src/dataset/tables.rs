@@ -9,6 +9,33 @@ use crate::frequency::margins::{
 use crate::frequency::metrics::{Source, MARGIN_METRICS, MODE_METRICS};
 use crate::sim::simulate::TimeHistory;
 
+/// Blocks of tables (one `[margins, modes, response]` per value of a sweep or flight
+/// time, in order), each led by a column `lead` = (name, unit) holding its value, stacked
+/// into one of each: the tables `flexmc margins FLIGHT --times` and Python's sweeps
+/// write.
+pub fn stack_blocks(
+    blocks: Vec<(f64, [Table; 3])>,
+    lead: (&str, &str),
+) -> Result<[Table; 3], crate::dataset::table::OutputError> {
+    let mut all: Option<[Table; 3]> = None;
+    for (x, mut ts) in blocks {
+        for t in &mut ts {
+            let n = t.n_rows();
+            t.columns
+                .insert(0, (lead.0.into(), lead.1.into(), F64(vec![Some(x); n])));
+        }
+        match &mut all {
+            None => all = Some(ts),
+            Some(a) => {
+                for (acc, t) in a.iter_mut().zip(&ts) {
+                    acc.append(t)?;
+                }
+            }
+        }
+    }
+    Ok(all.unwrap_or_default())
+}
+
 /// Parquet tables of a margins report: one row per loop (margins, loop and multi-loop
 /// disk margins, closed-loop eigenvalue summary), one row per (loop, mode), and the
 /// open-loop responses in long form (loop, freq_hz, gain_db, phase_deg).

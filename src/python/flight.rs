@@ -84,29 +84,19 @@ impl Flight {
         let (f, condition) = (self.f.clone(), condition.map(str::to_string));
         let tables = super::interruptible(py, super::OnInterrupt::Abandon, move |_| {
             let (f, condition) = (&f, condition.as_deref());
-            let blocks: Vec<[Table; 3]> = times
+            let blocks: Vec<(f64, [Table; 3])> = times
                 .par_iter()
                 .map(|&t| {
                     let v = f.vehicle_at(t).map_err(err)?;
                     let mut ts = analysis_tables_with(&v, condition, at_actuators, pade)?;
                     for tb in &mut ts {
-                        lead_t_s(tb, t);
                         tb.metadata.remove("vehicle_file");
                         tb.meta("flight_file", f.source.clone());
                     }
-                    Ok(ts)
+                    Ok((t, ts))
                 })
                 .collect::<Result<_, PyErr>>()?;
-            let mut it = blocks.into_iter();
-            let Some(mut all) = it.next() else {
-                return Err(InputError::new_err("times: no flight time given"));
-            };
-            for b in it {
-                for (a, t) in all.iter_mut().zip(&b) {
-                    a.append(t).map_err(err)?;
-                }
-            }
-            Ok(all)
+            crate::dataset::tables::stack_blocks(blocks, ("t_s", "s")).map_err(err)
         })?;
         Ok((
             batch(py, &tables[0])?,

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use pyo3::prelude::*;
 
 use super::{batch, err, FlexmcError, InputError};
-use crate::dataset::table::{Table, Values};
+use crate::dataset::table::Table;
 use crate::model::vehicle;
 
 /// A validated vehicle.
@@ -188,34 +188,16 @@ impl Vehicle {
         );
         let tables = super::interruptible(py, super::OnInterrupt::Abandon, move |_| {
             let (v, path, condition) = (&v, path.as_str(), condition.as_deref());
-            let blocks: Vec<[Table; 3]> = values
+            let blocks: Vec<(f64, [Table; 3])> = values
                 .par_iter()
                 .map(|x| {
                     let one = v
                         .with_values([(path.to_string(), serde_json::json!(x))])
                         .map_err(err)?;
-                    let mut ts = analysis_tables(&one, condition, at_actuators)?;
-                    for t in &mut ts {
-                        let n = t.n_rows();
-                        t.columns.insert(
-                            0,
-                            (
-                                path.to_string(),
-                                String::new(),
-                                Values::F64(vec![Some(*x); n]),
-                            ),
-                        );
-                    }
-                    Ok(ts)
+                    Ok((*x, analysis_tables(&one, condition, at_actuators)?))
                 })
                 .collect::<Result<_, PyErr>>()?;
-            let mut it = blocks.into_iter();
-            let mut all = it.next().ok_or_else(|| FlexmcError::new_err("no block"))?;
-            for b in it {
-                for (a, t) in all.iter_mut().zip(&b) {
-                    a.append(t).map_err(err)?;
-                }
-            }
+            let mut all = crate::dataset::tables::stack_blocks(blocks, (path, "")).map_err(err)?;
             for t in &mut all {
                 t.meta("sweep_path", path);
             }
