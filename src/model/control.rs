@@ -29,6 +29,26 @@ pub struct Actuator {
     pub lag_s: f64,
     /// Pure command delay, s.
     pub delay_s: f64,
+    /// Servo limits of the nonlinear simulations (the linear model has none).
+    pub limits: ServoLimits,
+}
+
+/// An actuator's limits (None: unlimited), applied by the simulations' servo model.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ServoLimits {
+    /// The command is held within ±this, rad.
+    pub position_rad: Option<f64>,
+    /// The rate the servo asks for is held within ±this, rad/s.
+    pub rate_rad_s: Option<f64>,
+    /// The servo torque is held within ±this, N m.
+    pub torque_n_m: Option<f64>,
+}
+
+impl ServoLimits {
+    /// Whether any limit is set.
+    pub fn any(&self) -> bool {
+        self.position_rad.is_some() || self.rate_rad_s.is_some() || self.torque_n_m.is_some()
+    }
 }
 
 /// A validated loop.
@@ -495,6 +515,21 @@ fn validate_actuators(
             })?;
             mixing[(i, li)] = ctx.finite(&format!("{f}.mix.{}", ax.name()), *coef)?;
         }
+        let limit = |name: &str, x: Option<f64>| -> Result<Option<f64>, _> {
+            x.map(|x| ctx.positive(&format!("{f}.{name}"), x))
+                .transpose()
+        };
+        let limits = ServoLimits {
+            position_rad: limit("position_limit_rad", a.position_limit_rad)?,
+            rate_rad_s: limit("rate_limit_rad_s", a.rate_limit_rad_s)?,
+            torque_n_m: limit("torque_limit_n_m", a.torque_limit_n_m)?,
+        };
+        if limits.rate_rad_s.is_some() && c_a <= 0.0 {
+            return Err(ctx.err(
+                format!("{f}.rate_limit_rad_s"),
+                "a rate limit needs servo damping (C_a > 0): the servo's asked-for rate is (K_a/C_a)·(command − deflection)",
+            ));
+        }
         actuators.push(Actuator {
             name: format!("{}_{}", a.effector, a.hinge),
             hinge_index: idx,
@@ -502,6 +537,7 @@ fn validate_actuators(
             c_a,
             lag_s: ctx.non_negative(&format!("{f}.lag_s"), a.lag_s)?,
             delay_s: ctx.non_negative(&format!("{f}.delay_s"), a.delay_s)?,
+            limits,
         });
     }
     if actuators.is_empty() {

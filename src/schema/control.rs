@@ -207,6 +207,17 @@ pub struct ActuatorDef {
     /// Pure delay on the command, s.
     #[serde(default)]
     pub delay_s: f64,
+    /// Position limit of the servo, rad: its command is held within ±this (nonlinear
+    /// simulations only; the linear analysis is the small-signal model).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position_limit_rad: Option<f64>,
+    /// Rate limit of the servo, rad/s: the deflection rate the servo asks for,
+    /// (K_a/C_a)·(command − deflection), is held within ±this (needs C_a > 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_limit_rad_s: Option<f64>,
+    /// Hinge-torque limit of the servo, N m: its torque is held within ±this.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub torque_limit_n_m: Option<f64>,
     /// This actuator's row of the mixing matrix: deflection (rad) per unit command of
     /// each axis.
     pub mix: BTreeMap<Axis, f64>,
@@ -232,6 +243,8 @@ record_node!(ActuatorDef {
     "effector" => effector, "hinge" => hinge, "stiffness_n_m_rad" => stiffness_n_m_rad,
     "damping_n_m_s_rad" => damping_n_m_s_rad, "bandwidth_hz" => bandwidth_hz,
     "damping_ratio" => damping_ratio, "lag_s" => lag_s, "delay_s" => delay_s, "mix" => mix,
+    "position_limit_rad" => position_limit_rad, "rate_limit_rad_s" => rate_limit_rad_s,
+    "torque_limit_n_m" => torque_limit_n_m,
 });
 
 impl Node for Filter {

@@ -53,6 +53,45 @@ pub(crate) struct Act {
     /// Mixing row: deflection per unit command of each loop.
     pub(crate) mix: Vec<f64>,
     pub(crate) inputs: Vec<Profile>,
+    pub(crate) limits: crate::model::control::ServoLimits,
+}
+
+/// Which of an actuator's limits hold at an instant: position, rate, torque.
+pub(crate) type Saturated = [bool; 3];
+
+impl Act {
+    /// The servo torque about the hinge for the (lagged) command `r`, deflection `d`
+    /// and deflection rate `rate`: τ = K_a (r − d) − C_a ḋ (the paper's servo), written
+    /// as τ = C_a (v − ḋ) with the asked-for rate v = (K_a/C_a)(r − d), with the
+    /// command clamped to the position limit, v to the rate limit and τ to the torque
+    /// limit. Each clamp is Lipschitz (no event, no step-size collapse); where no limit
+    /// holds it is the linear servo, bit for bit.
+    pub(crate) fn servo_torque(&self, r: f64, d: f64, rate: f64) -> (f64, Saturated) {
+        let mut sat = [false; 3];
+        let l = &self.limits;
+        let r = match l.position_rad {
+            Some(p) if r.abs() > p => {
+                sat[0] = true;
+                p.copysign(r)
+            }
+            _ => r,
+        };
+        let mut tau = self.k_a * (r - d) - self.c_a * rate;
+        if let Some(rl) = l.rate_rad_s {
+            let v = self.k_a / self.c_a * (r - d);
+            if v.abs() > rl {
+                sat[1] = true;
+                tau = self.c_a * (rl.copysign(v) - rate);
+            }
+        }
+        if let Some(tl) = l.torque_n_m {
+            if tau.abs() > tl {
+                sat[2] = true;
+                tau = tl.copysign(tau);
+            }
+        }
+        (tau, sat)
+    }
 }
 
 /// Loop-command history c(t) at accepted steps, for delayed lookups.
@@ -153,6 +192,8 @@ pub struct Simulation {
     u: Vec<f64>,
     /// Servo torque of each actuator.
     act_tau: Vec<f64>,
+    /// Which limits of each actuator hold at the last evaluation.
+    act_sat: Vec<Saturated>,
     dz: Vec<f64>,
     /// Channel values at the current time (one row, before unwrapping).
     pub(super) row: Vec<f64>,
@@ -287,6 +328,7 @@ impl Simulation {
             tau: vec![0.0; nh],
             u: vec![0.0; acts.len()],
             act_tau: vec![0.0; acts.len()],
+            act_sat: vec![[false; 3]; acts.len()],
             dz: vec![0.0; dim],
             hist: History {
                 n: n_loops,
@@ -364,8 +406,10 @@ impl Simulation {
                 None => u,
             };
             let h = a.hinge;
-            self.act_tau[i] = a.k_a * (r - z[Q0 + h]) - a.c_a * z[xw + 6 + h];
-            self.tau[h] += self.act_tau[i];
+            let (tau, sat) = a.servo_torque(r, z[Q0 + h], z[xw + 6 + h]);
+            self.act_tau[i] = tau;
+            self.act_sat[i] = sat;
+            self.tau[h] += tau;
         }
     }
 
@@ -430,6 +474,19 @@ impl Simulation {
             row.extend_from_slice(&self.act_tau);
             if self.law.is_some() {
                 row.extend_from_slice(&self.c);
+            }
+            // 1 where a limit holds, 0 where not: a limit's time fraction is its mean.
+            for (a, sat) in self.acts.iter().zip(&self.act_sat) {
+                let set = [
+                    a.limits.position_rad.is_some(),
+                    a.limits.rate_rad_s.is_some(),
+                    a.limits.torque_n_m.is_some(),
+                ];
+                for (s, on) in sat.iter().zip(set) {
+                    if on {
+                        row.push(f64::from(u8::from(*s)));
+                    }
+                }
             }
         }
         if let Some(g) = &self.gust {

@@ -26,6 +26,7 @@ pub(crate) fn actuators(ctrl: Option<&ControlSystem>, n_loops: usize, dim: &mut 
                 delay_s: a.delay_s,
                 mix: (0..n_loops).map(|l| c.mixing[(i, l)]).collect(),
                 inputs: Vec::new(),
+                limits: a.limits,
             });
         }
     }
@@ -192,6 +193,19 @@ pub(crate) fn channels(
         if closed {
             for l in &c.loops {
                 add(&format!("{}_cmd_rad", l.axis.name()), "rad");
+            }
+        }
+        // Saturation channels of the limits each actuator has (1: holding).
+        for a in &c.actuators {
+            let l = &a.limits;
+            for (set, what) in [
+                (l.position_rad.is_some(), "position"),
+                (l.rate_rad_s.is_some(), "rate"),
+                (l.torque_n_m.is_some(), "torque"),
+            ] {
+                if set {
+                    add(&format!("{}_{what}_sat", a.name), "");
+                }
             }
         }
     }
