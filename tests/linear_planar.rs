@@ -318,6 +318,7 @@ fn vehicle3d(p: &Planar, x0: f64) -> VehicleFile {
             hinge_m: None,
             hinge_axes: vec![[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
             hinge_names: vec![],
+            gimbal: None,
             mass_kg: p.m_n,
             cm_offset_m: [-p.l_n, 0.0, 0.0],
             inertia_kg_m2: diag(300.0, p.i_n, p.i_n),

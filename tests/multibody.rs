@@ -15,7 +15,7 @@
 mod common;
 
 use flexmc::dynamics::nonlinear::{NonlinearOptions, NonlinearPlant};
-use flexmc::schema::vehicle::Fidelity;
+use flexmc::schema::vehicle::{Fidelity, Gimbal};
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, UnitQuaternion, Vector3};
 
 // Base: mass, transverse inertia (roll 0.2 of it), hinge 10 m aft of the base CM.
@@ -40,17 +40,16 @@ fn j_hinge() -> f64 {
     J_N + M_N * L_E * L_E
 }
 
-/// The commanded pitch gimbal angle: one 1-Hz sine cycle under a raised-cosine window
-/// (0 ≤ t ≤ 2 s), 0.5° peak.
-fn command(t: f64) -> [f64; 2] {
-    let a = 0.5f64.to_radians();
+/// The commanded gimbal wavelet: one 1-Hz sine cycle under a raised-cosine window
+/// (0 ≤ t ≤ 2 s), `amp_deg` peak.
+fn wavelet(t: f64, amp_deg: f64) -> f64 {
+    let a = amp_deg.to_radians();
     let w = std::f64::consts::TAU;
-    let c = if t < 2.0 {
+    if t < 2.0 {
         a * (w * t).sin() * 0.5 * (1.0 - (w * t / 2.0).cos())
     } else {
         0.0
-    };
-    [c, 0.0]
+    }
 }
 
 /// The servo stiffness k = J_hinge ω² and damping 2ζω J_hinge.
@@ -59,11 +58,9 @@ fn servo_gains() -> (f64, f64) {
     (j_hinge() * w * w, 2.0 * SERVO_ZETA * w * j_hinge())
 }
 
-/// Linear servo: τ = k (δ_c − δ) − c δ̇ on each hinge coordinate (δ_c the wavelet, or
-/// zero without `wavelet`).
-fn servo(t: f64, d: [f64; 2], dd: [f64; 2], wavelet: bool) -> [f64; 2] {
+/// Linear servo: τ = k (δ_c − δ) − c δ̇ on each hinge coordinate, δ_c the command.
+fn servo(dc: [f64; 2], d: [f64; 2], dd: [f64; 2]) -> [f64; 2] {
     let (k, c) = servo_gains();
-    let dc = if wavelet { command(t) } else { [0.0, 0.0] };
     [
         k * (dc[0] - d[0]) - c * dd[0],
         k * (dc[1] - d[1]) - c * dd[1],
@@ -82,6 +79,8 @@ struct RefNozzle {
     dir: Vector3<f64>,
     /// Inertia about its CM.
     j_n: Matrix3<f64>,
+    /// The wavelet's share on each hinge axis.
+    drive: [f64; 2],
 }
 
 /// q = [r (3, base CM, inertial), quaternion (4: w, i, j, k, base to inertial),
@@ -91,6 +90,9 @@ struct Reference {
     j_b: Matrix3<f64>,
     nozzles: Vec<RefNozzle>,
     wavelet: bool,
+    amp_deg: f64,
+    /// Ring gimbals (else the exponential map).
+    ring: bool,
 }
 
 /// Partial velocities (3 × n_u) of one body: CM velocity and angular velocity,
@@ -107,9 +109,21 @@ struct Kinematics {
     hinges: Vec<DMatrix<f64>>,
 }
 
-/// exp([θ]×) and the angular velocity J_l(θ) θ̇ it turns at (left Jacobian of the
-/// exponential map), θ = a₁δ₁ + a₂δ₂ in base axes.
-fn relative(axes: &[Vector3<f64>; 2], d: [f64; 2], dd: [f64; 2]) -> (Rotation3<f64>, Vector3<f64>) {
+/// The nozzle's rotation relative to the base and its angular velocity, base axes.
+/// A ring: exp([a₁]× δ₁) exp([a₂]× δ₂), the second axis carried by the ring turned
+/// about the first, angular velocity a₁δ̇₁ + exp([a₁]× δ₁) a₂ δ̇₂. The exponential
+/// map: exp([θ]×) and J_l(θ) θ̇ (left Jacobian), θ = a₁δ₁ + a₂δ₂.
+fn relative(
+    axes: &[Vector3<f64>; 2],
+    d: [f64; 2],
+    dd: [f64; 2],
+    ring: bool,
+) -> (Rotation3<f64>, Vector3<f64>) {
+    if ring {
+        let outer = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axes[0]), d[0]);
+        let inner = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axes[1]), d[1]);
+        return (outer * inner, axes[0] * dd[0] + outer * axes[1] * dd[1]);
+    }
     let th = axes[0] * d[0] + axes[1] * d[1];
     let thd = axes[0] * dd[0] + axes[1] * dd[1];
     let a = th.norm();
@@ -140,7 +154,7 @@ impl Reference {
         let mut hinges = Vec::new();
         for (i, n) in self.nozzles.iter().enumerate() {
             let d = [q[7 + 2 * i], q[8 + 2 * i]];
-            let (rrel, _) = relative(&n.axes, d, [0.0, 0.0]);
+            let (rrel, _) = relative(&n.axes, d, [0.0, 0.0], self.ring);
             bodies.push(Body {
                 v: DMatrix::zeros(3, n_u),
                 w: DMatrix::zeros(3, n_u),
@@ -157,7 +171,7 @@ impl Reference {
             bodies[0].w.set_column(k, &(rb * w));
             for (i, n) in self.nozzles.iter().enumerate() {
                 let d = [q[7 + 2 * i], q[8 + 2 * i]];
-                let (rrel, wrel) = relative(&n.axes, d, [u[6 + 2 * i], u[7 + 2 * i]]);
+                let (rrel, wrel) = relative(&n.axes, d, [u[6 + 2 * i], u[7 + 2 * i]], self.ring);
                 let cm = rrel * n.c_n;
                 let vn = v + rb * (w.cross(&(n.hinge + cm)) + wrel.cross(&cm));
                 bodies[1 + i].v.set_column(k, &vn);
@@ -218,11 +232,15 @@ impl Reference {
             // angles, carried by the nozzle's rotation relative to that state.
             let dir = rn * n.dir;
             f += kin.hinges[i].transpose() * tvec(dir * thrust() / self.nozzles.len() as f64);
+            let w = if self.wavelet {
+                wavelet(t, self.amp_deg)
+            } else {
+                0.0
+            };
             let tau = servo(
-                t,
+                [n.drive[0] * w, n.drive[1] * w],
                 [q[7 + 2 * i], q[8 + 2 * i]],
                 [u[6 + 2 * i], u[7 + 2 * i]],
-                self.wavelet,
             );
             f[6 + 2 * i] += tau[0];
             f[7 + 2 * i] += tau[1];
@@ -268,11 +286,46 @@ const CHANNELS: [&str; 10] = [
 struct Case {
     nozzles: Vec<(f64, f64)>,
     roll0: f64,
-    /// Command the pitch wavelet (else hold zero).
+    /// Command the wavelet (else hold zero).
     wavelet: bool,
+    /// Its peak, degrees.
+    amp_deg: f64,
+    /// The wavelet's share on each nozzle's (pitch, yaw) axes; empty: pitch on all.
+    drive: Vec<[f64; 2]>,
+    gimbal: Gimbal,
+}
+
+impl Default for Case {
+    /// One nozzle on the axis, the 0.5° pitch wavelet, ring gimbals (the default).
+    fn default() -> Case {
+        Case {
+            nozzles: vec![(0.0, 0.0)],
+            roll0: 0.0,
+            wavelet: true,
+            amp_deg: 0.5,
+            drive: Vec::new(),
+            gimbal: Gimbal::Ring,
+        }
+    }
 }
 
 impl Case {
+    fn drive(&self, k: usize) -> [f64; 2] {
+        self.drive.get(k).copied().unwrap_or([1.0, 0.0])
+    }
+
+    /// Each nozzle's servo command at t.
+    fn commands(&self, t: f64) -> Vec<[f64; 2]> {
+        let w = if self.wavelet {
+            wavelet(t, self.amp_deg)
+        } else {
+            0.0
+        };
+        (0..self.nozzles.len())
+            .map(|k| [self.drive(k)[0] * w, self.drive(k)[1] * w])
+            .collect()
+    }
+
     /// Per nozzle, in base axes: hinge, hinge axes, thrust direction, CM offset and
     /// inertia about the CM, canted by `cant` about z (the nozzle's own frame has the
     /// thrust along x, the CM L_E aft, inertia diag(0.3 J_N, J_N, J_N)).
@@ -307,15 +360,19 @@ impl Case {
             nozzles: self
                 .geometry()
                 .into_iter()
-                .map(|(hinge, axes, dir, c_n, j_n)| RefNozzle {
+                .enumerate()
+                .map(|(k, (hinge, axes, dir, c_n, j_n))| RefNozzle {
                     axes,
                     hinge,
                     c_n,
                     dir,
                     j_n,
+                    drive: self.drive(k),
                 })
                 .collect(),
             wavelet: self.wavelet,
+            amp_deg: self.amp_deg,
+            ring: self.gimbal == Gimbal::Ring,
         }
     }
 
@@ -337,6 +394,8 @@ impl Case {
                 e.thrust_n = Some(t);
                 e.cm_offset_m = a(c_n);
                 e.inertia_kg_m2 = [0, 1, 2].map(|r| [0, 1, 2].map(|c| j_n[(r, c)]));
+                // Ring is the default: say so only for the exponential map.
+                e.gimbal = (self.gimbal == Gimbal::Exp).then_some(Gimbal::Exp);
                 e
             })
             .collect();
@@ -421,12 +480,13 @@ fn flexmc_run(
         if s < steps {
             let mut f = |t: f64, y: &[f64]| {
                 let mut tau = Vec::with_capacity(nh);
-                for k in 0..nh / 2 {
+                let cmd = case.commands(t);
+                for (k, dc) in cmd.iter().enumerate().take(nh / 2) {
                     let (d, dd) = (
                         [y[7 + 2 * k], y[8 + 2 * k]],
                         [y[xw + 6 + 2 * k], y[xw + 7 + 2 * k]],
                     );
-                    tau.extend(servo(t, d, dd, case.wavelet));
+                    tau.extend(servo(*dc, d, dd));
                 }
                 let mut dx = vec![0.0; n];
                 p.eval(y, &tau, &Vector3::zeros(), &mut dx).unwrap();
@@ -456,11 +516,7 @@ fn errors(a: &[[f64; 10]], reference: &[[f64; 10]]) -> Vec<(f64, f64)> {
 #[test]
 fn exact_fidelity_follows_the_multibody_reference_in_case_a() {
     let (dt, t_end, every) = (2e-4, 3.0, 10);
-    let case = Case {
-        nozzles: vec![(0.0, 0.0)],
-        roll0: 0.0,
-        wavelet: true,
-    };
+    let case = Case::default();
     let reference = reference_run(&case, dt, t_end, every);
     // The reference's own integration error: half the step.
     let fine = reference_run(&case, dt / 2.0, t_end, 2 * every);
@@ -578,9 +634,8 @@ fn compare_fidelities(case: &Case, title: &str) -> (Vec<(f64, f64)>, Vec<(f64, f
 #[test]
 fn case_b_rolling_vehicle_every_channel_and_the_gyroscopic_yaw_gimbal() {
     let case = Case {
-        nozzles: vec![(0.0, 0.0)],
         roll0: 0.5,
-        wavelet: true,
+        ..Case::default()
     };
     let (e_exact, e_paper, _, _) = compare_fidelities(&case, "case (b), roll rate 0.5 rad/s");
     for c in 0..10 {
@@ -610,8 +665,7 @@ fn case_c_canted_nozzles_and_their_sag_in_the_thrust_field() {
     let c = 5f64.to_radians();
     let case = Case {
         nozzles: vec![(2.0, c), (-2.0, -c)],
-        roll0: 0.0,
-        wavelet: true,
+        ..Case::default()
     };
     let (e_exact, e_paper, reference, exact) =
         compare_fidelities(&case, "case (c), two nozzles canted 5°");
@@ -672,4 +726,99 @@ fn case_c_canted_nozzles_and_their_sag_in_the_thrust_field() {
         (r_exact - r_ref).abs() < 1e-6 * sag.abs(),
         "exact fidelity sag"
     );
+}
+
+/// Largest channel difference relative to the channel's peak in `reference`, over
+/// the channels that move (peak above 1e-9), the velocity taken as a vector.
+fn worst_rel(a: &[[f64; 10]], reference: &[[f64; 10]]) -> f64 {
+    let mut worst = errors(a, reference)
+        .iter()
+        .enumerate()
+        .filter(|(c, (_, peak))| *peak > 1e-9 && !CHANNELS[*c].starts_with('v'))
+        .map(|(_, (d, peak))| d / peak)
+        .fold(0.0, f64::max);
+    let vel = |a: &[[f64; 10]]| -> Vec<Vector3<f64>> {
+        a.iter().map(|r| Vector3::new(r[8], 0.0, r[9])).collect()
+    };
+    let (va, vr) = (vel(a), vel(reference));
+    let vpeak = vr.iter().map(|v| v.norm()).fold(0.0, f64::max);
+    let vdiff = va
+        .iter()
+        .zip(&vr)
+        .map(|(x, r)| (x - r).norm())
+        .fold(0.0, f64::max);
+    worst = worst.max(vdiff / vpeak);
+    worst
+}
+
+/// Case (d): ring gimbals. Two nozzles canted 5°, nozzle 0 driven by the wavelet in
+/// pitch and nozzle 1 in yaw, so the vehicle pitches and yaws at once and each
+/// nozzle's other gimbal follows the base (and sags in the thrust field): both ring
+/// axes of each nozzle move. flexmc `exact` with `gimbal = "ring"` (the default)
+/// follows the reference's ring (outer axis fixed in the base, the inner carried by
+/// it) on every channel to 1e-4 of its peak at 0.5° and 1°, and with `exp` follows
+/// the reference's exponential map; the exponential map against the ring is the
+/// second-order difference of the two kinematics, relative to the peaks growing with
+/// the amplitude.
+#[test]
+fn case_d_ring_gimbals_follow_the_multibody_ring_and_differ_from_exp_at_second_order() {
+    let (dt, t_end, every) = (2e-4, 3.0, 10);
+    let c = 5f64.to_radians();
+    let mut exp_vs_ring = Vec::new();
+    let mut agreement = 0.0f64;
+    for amp_deg in [0.5, 1.0] {
+        let case = |gimbal| Case {
+            nozzles: vec![(2.0, c), (-2.0, -c)],
+            drive: vec![[1.0, 0.0], [0.0, 1.0]],
+            amp_deg,
+            gimbal,
+            ..Case::default()
+        };
+        let (ring, exp) = (case(Gimbal::Ring), case(Gimbal::Exp));
+        let ring_ref = reference_run(&ring, dt, t_end, every);
+        let exp_ref = reference_run(&exp, dt, t_end, every);
+        let ring_fx = flexmc_run(&ring, Fidelity::Exact, dt, t_end, every);
+        let exp_fx = flexmc_run(&exp, Fidelity::Exact, dt, t_end, every);
+        let e = errors(&ring_fx, &ring_ref);
+        println!("{amp_deg}°: channel, peak, ring vs ring reference, exp vs ring reference (relative to peak)");
+        let e_exp = errors(&exp_fx, &ring_ref);
+        for k in 0..10 {
+            let rel = |x: (f64, f64)| if x.1 > 0.0 { x.0 / x.1 } else { 0.0 };
+            println!(
+                "{:<20} {:>10.3e} {:>10.1e} {:>10.1e}",
+                CHANNELS[k],
+                e[k].1,
+                rel(e[k]),
+                rel(e_exp[k])
+            );
+        }
+        let (w_ring, w_exp, w_cross, w_refs) = (
+            worst_rel(&ring_fx, &ring_ref),
+            worst_rel(&exp_fx, &exp_ref),
+            worst_rel(&exp_fx, &ring_ref),
+            worst_rel(&exp_ref, &ring_ref),
+        );
+        println!(
+            "{amp_deg}°: ring {w_ring:.1e}, exp {w_exp:.1e} of peak against their references; \
+             exp against the ring reference {w_cross:.2e} (the references' own difference {w_refs:.2e})"
+        );
+        assert!(w_ring < 1e-4, "ring at {amp_deg}°: {w_ring:e}");
+        assert!(w_exp < 1e-4, "exp at {amp_deg}°: {w_exp:e}");
+        exp_vs_ring.push(w_cross);
+        agreement = agreement.max(w_ring).max(w_exp);
+    }
+    // Second order: the difference, relative to first-order peaks, grows with the
+    // amplitude, and it is well above the models' agreement with their references.
+    let ratio = exp_vs_ring[1] / exp_vs_ring[0];
+    println!(
+        "exp against ring: {:.2e} at 0.5°, {:.2e} at 1°, ratio {ratio:.2}",
+        exp_vs_ring[0], exp_vs_ring[1]
+    );
+    // Here 2.9e-5 at 0.5° and 6.0e-5 at 1° (ratio 2.05), against the 1e-12 to
+    // which each model follows its reference.
+    assert!(
+        exp_vs_ring[0] > 1e4 * agreement,
+        "the kinematics should differ well above the models' agreement"
+    );
+    assert!((1.8..2.3).contains(&ratio), "second order: ratio {ratio}");
 }

@@ -100,9 +100,73 @@ fn finite_difference_jacobian_equals_the_analytic_linear_model() {
 /// axis in z. The static field moment m r_e × a_B then has a part along the nozzle's
 /// own axis (held by the bearing, not the servos), which the exact gimbal kinematics
 /// pass to the hinges at first order through J_l(θ)ᵀ — the −½ m (r_e × a_B)^× θ term of
-/// the linear model. The base CM is placed so the zero state is an equilibrium.
+/// the linear model for the exponential map, and a_cᵀ M^× a_j δ_j on the inner axis
+/// c of each outer axis j for a ring gimbal (the one place the two kinematics differ
+/// at first order). The base CM is placed so the zero state is an equilibrium.
 #[test]
 fn finite_difference_jacobian_with_a_lateral_thrust_acceleration() {
+    use flexmc::schema::vehicle::Gimbal;
+    let mut a_mats = Vec::new();
+    for gimbal in [Gimbal::Ring, Gimbal::Exp] {
+        println!("gimbal {gimbal:?}:");
+        let v = lateral_thrust_vehicle(gimbal);
+        jacobian_check(&v);
+        let lin = assemble(&v.condition(0).unwrap(), LinearOptions::default()).unwrap();
+        a_mats.push(lin.standard().unwrap().a);
+    }
+    // Not vacuous: the hinge rows differ between the kinematics here.
+    let diff = (&a_mats[0] - &a_mats[1]).abs().max();
+    println!("largest A difference ring vs exp: {diff:.3e}");
+    assert!(diff > 1e-2);
+}
+
+/// The linear model is the same for `ring` and `exp` on every shipped vehicle and the
+/// every-element test vehicle (no static moment along a nozzle's own axis there):
+/// identical matrices, the gimbal kinematics entering the nonlinear model only.
+#[test]
+fn ring_and_exp_gimbals_give_the_same_linear_model_on_every_shipped_vehicle() {
+    use flexmc::schema::vehicle::Fidelity;
+    let mut files: Vec<String> = std::fs::read_dir("dispersions/vehicles")
+        .unwrap()
+        .filter_map(|e| {
+            let p = e.unwrap().path();
+            (p.extension().is_some_and(|x| x == "toml")).then(|| p.display().to_string())
+        })
+        .collect();
+    files.sort();
+    files.push("tests/vehicles/every-element.toml".into());
+    for f in files {
+        let v = load(&f).unwrap().with_fidelity(Fidelity::Exact);
+        let mut def = v.definition().clone();
+        for e in &mut def.effectors {
+            e.gimbal = Some(flexmc::schema::vehicle::Gimbal::Exp);
+        }
+        let two_axis = v.effectors.iter().filter(|e| e.axes.ncols() > 1).count();
+        let w = Vehicle::new(def, f.clone())
+            .unwrap()
+            .with_fidelity(Fidelity::Exact);
+        assert!(v
+            .effectors
+            .iter()
+            .all(|e| e.gimbal == flexmc::schema::vehicle::Gimbal::Ring));
+        assert!(w
+            .effectors
+            .iter()
+            .all(|e| e.gimbal == flexmc::schema::vehicle::Gimbal::Exp));
+        for i in 0..v.n_conditions() {
+            let a = assemble(&v.condition(i).unwrap(), LinearOptions::default()).unwrap();
+            let b = assemble(&w.condition(i).unwrap(), LinearOptions::default()).unwrap();
+            let (sa, sb) = (a.standard().unwrap(), b.standard().unwrap());
+            assert!(
+                sa.a == sb.a && sa.b == sb.b && a.c == b.c && a.d == b.d,
+                "{f}"
+            );
+        }
+        println!("{f}: {two_axis} multi-axis effectors, linear model identical");
+    }
+}
+
+fn lateral_thrust_vehicle(gimbal: flexmc::schema::vehicle::Gimbal) -> Vehicle {
     let (m_b, m_n, l_e, eps) = (30_000.0, 600.0, 0.8, 0.05);
     let mut def = common::rigid(m_b, 4.0e5, 0.0, m_n, l_e, 300.0, 1.0e6);
     def.base.cm_m = [2.0 * m_n * l_e / m_b, 0.0, -2.0 * m_n * eps / m_b];
@@ -117,6 +181,7 @@ fn finite_difference_jacobian_with_a_lateral_thrust_acceleration() {
             e.hinge_m = Some([0.0, y, 0.0]);
             e.cm_offset_m = [-l_e, 0.0, eps];
             e.thrust_dir = Some([c.cos(), c.sin(), 0.0]);
+            e.gimbal = Some(gimbal);
             e
         })
         .collect();
@@ -126,7 +191,7 @@ fn finite_difference_jacobian_with_a_lateral_thrust_acceleration() {
     let along_axis = e.r_e.cross(&a_b).dot(&Vector3::x()) * e.mass;
     println!("field moment along the nozzle axis {along_axis:.3e} N m (a_B = {a_b:?})");
     assert!(along_axis.abs() > 1.0 && e.r_g.norm() > 1.0);
-    jacobian_check(&v);
+    v
 }
 
 fn jacobian_check(v: &Vehicle) {
@@ -405,13 +470,9 @@ impl Powered<'_> {
                 continue;
             };
             let (off, k) = lay.eff[i];
-            let mut th = Vector3::zeros();
-            for c in 0..k {
-                th += Vector3::new(e.axes[(0, c)], e.axes[(1, c)], e.axes[(2, c)]) * x[7 + off + c];
-            }
             let tilt = &e.psi_g * nalgebra::DVector::from_column_slice(eta);
             let f = Rotation3::new(Vector3::new(tilt[0], tilt[1], tilt[2]))
-                * (Rotation3::new(th) * (dir * *thrust_n));
+                * (hinge_rotation(e, &x[7 + off..7 + off + k]) * (dir * *thrust_n));
             let phid = &e.phi_g * nalgebra::DVector::from_column_slice(eta_d);
             let vh = v + w.cross(&e.r_g) + Vector3::new(phid[0], phid[1], phid[2]);
             out.push((f, e.r_g, vh));
@@ -422,16 +483,11 @@ impl Powered<'_> {
     /// The body-axes first moment of mass about the base origin: Σ m_e C(θ) r_e +
     /// Σ m_s ρ (zero at zero deflection; the modes leave it alone, eq. 27's mean axes).
     fn first_moment(&self, x: &[f64]) -> Vector3<f64> {
-        use nalgebra::Rotation3;
         let lay = self.p.layout().clone();
         let mut s = Vector3::zeros();
         for (i, e) in self.v.effectors.iter().enumerate() {
             let (off, k) = lay.eff[i];
-            let mut th = Vector3::zeros();
-            for c in 0..k {
-                th += Vector3::new(e.axes[(0, c)], e.axes[(1, c)], e.axes[(2, c)]) * x[7 + off + c];
-            }
-            s += e.mass * (Rotation3::new(th) * e.r_e - e.r_e);
+            s += e.mass * (hinge_rotation(e, &x[7 + off..7 + off + k]) * e.r_e - e.r_e);
         }
         for (j, sl) in self.v.slosh.iter().enumerate() {
             let xi = 7 + lay.n_hinge + 2 * j;
@@ -505,17 +561,49 @@ impl Rhs for Powered<'_> {
     }
 }
 
+/// The nozzle's rotation at hinge angles `d`, from the vehicle data: a ring turns
+/// about each axis in turn, outer first, each later axis carried by the rings before
+/// it (the product of the axis rotations); the exponential map turns once about
+/// θ = Σ a_c δ_c.
+fn hinge_rotation(
+    e: &flexmc::model::vehicle::EffectorModel,
+    d: &[f64],
+) -> nalgebra::Rotation3<f64> {
+    use flexmc::schema::vehicle::Gimbal;
+    use nalgebra::{Rotation3, Unit};
+    let axis = |c: usize| Vector3::new(e.axes[(0, c)], e.axes[(1, c)], e.axes[(2, c)]);
+    match e.gimbal {
+        Gimbal::Ring => d
+            .iter()
+            .enumerate()
+            .fold(Rotation3::identity(), |r, (c, a)| {
+                r * Rotation3::from_axis_angle(&Unit::new_normalize(axis(c)), *a)
+            }),
+        Gimbal::Exp => Rotation3::new(d.iter().enumerate().map(|(c, a)| axis(c) * *a).sum()),
+    }
+}
+
 /// With thrust: over 10 s of the every-element vehicle under thrust
 /// and open-loop hinge torques (slosh, modes and hinges all moving), the inertial
 /// energy changes by the work of the thrusts and torques, and the angular momentum by
 /// the angular impulse of the thrusts, to 1e-9 of the energy and angular momentum of
-/// the motion relative to the trajectory frame. At `paper` fidelity the constant mass
-/// leaves both balances open.
+/// the motion relative to the trajectory frame, with ring gimbals and with the
+/// exponential map. At `paper` fidelity the constant mass leaves both balances open.
 #[test]
 fn with_thrust_energy_and_angular_momentum_balance_the_work_and_impulse() {
-    use flexmc::schema::vehicle::Fidelity;
-    for fidelity in [Fidelity::Exact, Fidelity::Paper] {
-        let v = every_element().with_fidelity(fidelity);
+    use flexmc::schema::vehicle::{Fidelity, Gimbal};
+    for (fidelity, gimbal) in [
+        (Fidelity::Exact, Gimbal::Ring),
+        (Fidelity::Exact, Gimbal::Exp),
+        (Fidelity::Paper, Gimbal::Ring),
+    ] {
+        let mut def = every_element().definition().clone();
+        for e in &mut def.effectors {
+            e.gimbal = Some(gimbal);
+        }
+        let v = Vehicle::new(def, "every-element")
+            .unwrap()
+            .with_fidelity(fidelity);
         let opt = NonlinearOptions {
             aero: false,
             damping: false,
@@ -560,7 +648,7 @@ fn with_thrust_energy_and_angular_momentum_balance_the_work_and_impulse() {
             .flat_map(|k| states.iter().map(move |(_, x)| x[k].abs()))
             .fold(0.0f64, f64::max);
         println!(
-            "{fidelity:?}: |ΔE − W| {de:.2e} of the relative-motion energy {e_rel:.3e} J (work {work_max:.3e} J); |ΔH − ∫M| {dh:.2e} of the relative |H| {h_rel:.3e} N m s; hinge angles up to {hinge_max:.3} rad"
+            "{fidelity:?} {gimbal:?}: |ΔE − W| {de:.2e} of the relative-motion energy {e_rel:.3e} J (work {work_max:.3e} J); |ΔH − ∫M| {dh:.2e} of the relative |H| {h_rel:.3e} N m s; hinge angles up to {hinge_max:.3} rad"
         );
         if fidelity == Fidelity::Exact {
             assert!(de < 1e-9, "energy balance {de:e}");

@@ -15,10 +15,9 @@
 //! undeformed state and a mode shape says nothing of how it would change with a
 //! gimbal angle (axial-load stiffening and the like belong in the modal data too).
 //!
-//! Body b in base axes, with θ = Σ a_c δ_c its hinge rotation vector, C = exp(θ^×),
-//! and the relative angular velocity s = J_l(θ) H δ̇ (J_l the left Jacobian of the
-//! exponential map, so that Ċ Cᵀ = s^× exactly; the paper's ω_G = H δ̇ is its value
-//! at θ = 0):
+//! Body b in base axes, with C its hinge rotation and s = Σ G_c δ̇_c its relative
+//! angular velocity (Ċ Cᵀ = s^× exactly; `gimbal`: a ring of axes or one exponential
+//! map, both the paper's ω_G = H δ̇ at zero deflection):
 //!
 //! - effector: CM at R = r_G + C r_e, velocity u = v + ω × R + s × (C r_e), angular
 //!   velocity Ω = ω + s, inertia C J_cm Cᵀ about its CM (eqs. 12, 18 with r_e → C r_e,
@@ -43,6 +42,7 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
 
+use super::gimbal::Hinge;
 use super::state::{EvalError, Q0};
 use crate::linalg::cholesky_solve_in_place;
 
@@ -56,12 +56,10 @@ pub(super) struct EffBody {
     pub r_e: Vector3<f64>,
     pub mass: f64,
     pub j_cm: Matrix3<f64>,
-    /// Free hinge axes (empty when locked).
-    pub axes: Vec<Vector3<f64>>,
+    /// Its hinge (no free axes when locked).
+    pub hinge: Hinge,
     /// Offset of its hinge coordinates in the δ block.
     pub off: usize,
-    /// Rotation held when locked.
-    pub locked: Vector3<f64>,
 }
 
 /// One slosh mass (about the integrated CM).
@@ -181,68 +179,6 @@ impl Kin {
 
     fn kinetic_energy(&self) -> f64 {
         0.5 * (self.mass * self.u.norm_squared() + self.omega.dot(&(self.inertia * self.omega)))
-    }
-}
-
-/// The left Jacobian of the exponential map, J_l(θ) = I + α θ^× + β θ^×θ^× with
-/// α = (1 − cos a)/a², β = (a − sin a)/a³, a = |θ| (so d/dt exp(θ^×) = (J_l θ̇)^×
-/// exp(θ^×)), and its rate along θ̇, both applied to vectors (series below 0.1 rad,
-/// where the closed forms cancel).
-pub(super) struct LeftJacobian {
-    th: Vector3<f64>,
-    thd: Vector3<f64>,
-    al: f64,
-    be: f64,
-    /// α̇ and β̇ along θ̇.
-    al_dot: f64,
-    be_dot: f64,
-}
-
-impl LeftJacobian {
-    pub fn new(th: &Vector3<f64>, thd: &Vector3<f64>) -> LeftJacobian {
-        let a2 = th.norm_squared();
-        // dal, dbe: α'(a)/a and β'(a)/a (α̇ = α'/a · θ·θ̇).
-        let (al, be, dal, dbe) = if a2 < 0.01 {
-            (
-                0.5 - a2 / 24.0 + a2 * a2 / 720.0 - a2 * a2 * a2 / 40320.0,
-                1.0 / 6.0 - a2 / 120.0 + a2 * a2 / 5040.0 - a2 * a2 * a2 / 362880.0,
-                -1.0 / 12.0 + a2 / 180.0 - a2 * a2 / 6720.0 + a2 * a2 * a2 / 453600.0,
-                -1.0 / 60.0 + a2 / 1260.0 - a2 * a2 / 60480.0 + a2 * a2 * a2 / 4989600.0,
-            )
-        } else {
-            let a = a2.sqrt();
-            let (s, c) = a.sin_cos();
-            (
-                (1.0 - c) / a2,
-                (a - s) / (a2 * a),
-                (a * s - 2.0 * (1.0 - c)) / (a2 * a2),
-                ((1.0 - c) - 3.0 * (a - s) / a) / (a2 * a2),
-            )
-        };
-        let r = th.dot(thd);
-        LeftJacobian {
-            th: *th,
-            thd: *thd,
-            al,
-            be,
-            al_dot: dal * r,
-            be_dot: dbe * r,
-        }
-    }
-
-    /// J_l v.
-    pub fn apply(&self, v: &Vector3<f64>) -> Vector3<f64> {
-        let tv = self.th.cross(v);
-        v + self.al * tv + self.be * self.th.cross(&tv)
-    }
-
-    /// J̇_l v.
-    pub fn rate(&self, v: &Vector3<f64>) -> Vector3<f64> {
-        let (tv, dv) = (self.th.cross(v), self.thd.cross(v));
-        self.al_dot * tv
-            + self.al * dv
-            + self.be_dot * self.th.cross(&tv)
-            + self.be * (self.thd.cross(&tv) + self.th.cross(&dv))
     }
 }
 
@@ -374,33 +310,20 @@ impl ExactMass {
     ) {
         let b = &self.effs[i];
         let (v, w) = (v3(&x[xw..]), v3(&x[xw + 3..]));
-        let (mut th, mut thd) = (
-            if reference {
-                Vector3::zeros()
-            } else {
-                b.locked
-            },
-            Vector3::zeros(),
-        );
-        for (c, a) in b.axes.iter().enumerate() {
-            if !reference {
-                th += a * x[Q0 + b.off + c];
-            }
-            thd += a * x[xw + 6 + b.off + c];
-        }
-        let rot = rot.copied().unwrap_or_else(|| Rotation3::new(th));
-        let jl = LeftJacobian::new(&th, &thd);
+        let nf = b.hinge.free;
+        let angles = (!reference).then(|| &x[Q0 + b.off..Q0 + b.off + nf]);
+        let rates = &x[xw + 6 + b.off..xw + 6 + b.off + nf];
+        let rot = rot.copied().unwrap_or_else(|| b.hinge.rotation(angles));
+        let m = b.hinge.motion(angles, rates);
         let d = rot * b.r_e;
         let r = b.r_g + d;
         k.reset(b.mass, &r);
         k.inertia = rot.matrix() * b.j_cm * rot.matrix().transpose();
-        for (c, a) in b.axes.iter().enumerate() {
-            let gc = jl.apply(a);
+        for (c, gc) in m.g.iter().enumerate().take(nf) {
             // −d^× G_c = G_c × d.
-            k.push(6 + b.off + c, gc.cross(&d), gc);
+            k.push(6 + b.off + c, gc.cross(&d), *gc);
         }
-        let s = jl.apply(&thd);
-        let sd = jl.rate(&thd);
+        let (s, sd) = (m.s, m.s_dot);
         k.u = v + w.cross(&r) + s.cross(&d);
         k.omega = w + s;
         let a_rest =
@@ -560,36 +483,4 @@ impl ExactMass {
 
 fn v3(s: &[f64]) -> Vector3<f64> {
     Vector3::new(s[0], s[1], s[2])
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// d/dt exp(θ^×) = (J_l θ̇)^× exp(θ^×) and the rate of J_l, by central differences
-    /// along θ̇, at small (series) and large (closed-form) angles.
-    #[test]
-    fn left_jacobian_is_the_rate_of_the_exponential_map() {
-        let h = 1e-6;
-        for (th, thd) in [
-            (
-                Vector3::new(0.01, -0.02, 0.005),
-                Vector3::new(0.3, 0.1, -0.2),
-            ),
-            (Vector3::new(0.4, 0.7, -0.3), Vector3::new(-0.2, 0.5, 0.9)),
-            (Vector3::new(0.0, 0.0, 0.0), Vector3::new(1.0, 2.0, 3.0)),
-        ] {
-            let c = |t: f64| Rotation3::new(th + thd * t).into_inner();
-            let cdot = (c(h) - c(-h)) / (2.0 * h);
-            let omega = cdot * c(0.0).transpose();
-            let s = LeftJacobian::new(&th, &thd).apply(&thd);
-            let want = Vector3::new(omega[(2, 1)], omega[(0, 2)], omega[(1, 0)]);
-            assert!((s - want).norm() < 1e-8 * want.norm(), "{s} vs {want}");
-            let v = Vector3::new(0.3, -1.1, 0.4);
-            let jv = |t: f64| LeftJacobian::new(&(th + thd * t), &thd).apply(&v);
-            let fd = (jv(h) - jv(-h)) / (2.0 * h);
-            let an = LeftJacobian::new(&th, &thd).rate(&v);
-            assert!((an - fd).norm() < 1e-8 * (1.0 + fd.norm()), "{an} vs {fd}");
-        }
-    }
 }

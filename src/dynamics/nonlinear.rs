@@ -89,8 +89,8 @@ struct Eff {
     axes: Vec<Vector3<f64>>,
     /// Offset of this effector's coordinates in the δ block.
     off: usize,
-    /// Rotation held when locked.
-    locked: Vector3<f64>,
+    /// The hinge's kinematics and the angles it holds when locked.
+    hinge: super::gimbal::Hinge,
     force: Force,
     phi_g: DMatrix<f64>,
     psi_g: DMatrix<f64>,
@@ -440,12 +440,10 @@ impl NonlinearPlant {
         add3(qf, 0, &self.f_other);
         // Effectors (eqs. 32–34, 47, 48).
         for (i, e) in self.effs.iter().enumerate() {
-            let mut th = e.locked;
-            for (c, a) in e.axes.iter().enumerate() {
-                th += a * x[Q0 + e.off + c];
-            }
+            let angles = &x[Q0 + e.off..Q0 + e.off + e.axes.len()];
+            let th = e.hinge.rotation_vector(angles);
             let tilt = mul3(&e.psi_g, eta);
-            let rot = Rotation3::new(th);
+            let rot = e.hinge.rotation(Some(angles));
             self.rots[i] = rot;
             let f = match &e.force {
                 Force::Thrust(ru) => Rotation3::new(tilt) * (rot * ru),
@@ -654,10 +652,9 @@ impl NonlinearPlant {
             v += 0.5 * s.k * rho.norm_squared();
         }
         for e in &self.effs {
-            let mut th = e.locked;
-            for (c, a) in e.axes.iter().enumerate() {
-                th += a * x[Q0 + e.off + c];
-            }
+            let th = e
+                .hinge
+                .rotation_vector(&x[Q0 + e.off..Q0 + e.off + e.axes.len()]);
             v += 0.5 * th.dot(&(e.kh * th));
         }
         (t, v)

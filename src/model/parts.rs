@@ -41,6 +41,8 @@ pub struct EffectorModel {
     pub axes: DMatrix<f64>,
     /// Name of each hinge axis (e.g. pitch, yaw).
     pub hinge_names: Vec<String>,
+    /// How the axes compose in the nonlinear model (outer axis first).
+    pub gimbal: crate::schema::vehicle::Gimbal,
     /// Hinge spring stiffness per axis, N m/rad.
     pub k_hinge: Vec<f64>,
     /// Hinge damping per axis, N m s/rad.

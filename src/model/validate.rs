@@ -445,6 +445,7 @@ pub(crate) fn effector_models(
             j_hinge,
             axes,
             hinge_names,
+            gimbal: e.gimbal.unwrap_or_default(),
             k_hinge,
             d_hinge,
             phi_g: g.phi.clone(),

@@ -354,6 +354,20 @@ pub enum EffectorKind {
     Aerosurface,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+/// The kinematics of a multi-axis hinge.
+pub enum Gimbal {
+    /// A ring: rotation about the first hinge axis (the outer one, fixed in the
+    /// base), then about the second as the ring carries it, then the third; each
+    /// servo torques about its own ring axis and the hinge rates are the ring's angle
+    /// rates.
+    #[default]
+    Ring,
+    /// One rotation exp(θ^×) by the vector θ = Σ a_c δ_c.
+    Exp,
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 /// A gimballed nozzle or an aerosurface on one to three hinge axes.
@@ -374,6 +388,11 @@ pub struct Effector {
     /// Names of the hinge axes (default "pitch"/"yaw" for 2 axes, "deflection" for 1).
     #[serde(default)]
     pub hinge_names: Vec<String>,
+    /// How a hinge of two or three axes turns in the nonlinear model (default
+    /// `ring`); one axis turns the same either way, and the linear model is the
+    /// first-order model of both.
+    #[serde(default)]
+    pub gimbal: Option<Gimbal>,
     /// Mass of the moving part, kg.
     pub mass_kg: f64,
     /// Effector CM relative to the hinge, m (paper r_e).
@@ -515,7 +534,7 @@ pub struct Aero {
 // Definition paths (`crate::schema::path`) address these records by the names the
 // file uses.
 use crate::schema::path::{opaque_nodes, record_node};
-opaque_nodes!(Fidelity, EffectorKind, SensorKind);
+opaque_nodes!(Fidelity, EffectorKind, SensorKind, Gimbal);
 record_node!(VehicleFile {
     "name" => name, "description" => description, "base" => base,
     "gridpoints" => gridpoints, "modes" => modes, "elastic_matrices" => elastic_matrices,
@@ -549,7 +568,8 @@ record_node!(ElasticMatrices {
 });
 record_node!(Effector {
     "name" => name, "type" => kind, "gridpoint" => gridpoint, "hinge_m" => hinge_m,
-    "hinge_axes" => hinge_axes, "hinge_names" => hinge_names, "mass_kg" => mass_kg,
+    "hinge_axes" => hinge_axes, "hinge_names" => hinge_names, "gimbal" => gimbal,
+    "mass_kg" => mass_kg,
     "cm_offset_m" => cm_offset_m, "inertia_kg_m2" => inertia_kg_m2,
     "hinge_stiffness_n_m_rad" => hinge_stiffness_n_m_rad,
     "hinge_damping_n_m_s_rad" => hinge_damping_n_m_s_rad, "thrust_n" => thrust_n,

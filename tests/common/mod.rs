@@ -42,6 +42,7 @@ pub fn nozzle(
         hinge_m: Some(hinge),
         hinge_axes: vec![[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
         hinge_names: vec!["pitch".into(), "yaw".into()],
+        gimbal: None,
         mass_kg: mass,
         cm_offset_m: [-l_e, 0.0, 0.0],
         inertia_kg_m2: diag(0.3 * i_cm, i_cm, i_cm),

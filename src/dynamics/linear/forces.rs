@@ -5,6 +5,7 @@ use super::{
     add_block, add_block3, aero_matrices, dyn3, skew, thrust_accel, Condition, DMatrix,
     EffectorForce, Fidelity, Matrix3, Structure,
 };
+use crate::schema::vehicle::Gimbal;
 
 /// Generalized forces Q = Kp π + Kv ν + Bf τ (rows indexed like ν): the
 /// trajectory-relative translation (eq. 35), effector forces (eqs. 33–34), hinge
@@ -39,16 +40,33 @@ pub(super) fn generalized_forces(c: &Condition, st: &Structure) -> (DMatrix<f64>
     // the vehicle's total moment). A slosh displacement ρ adds m_s ρ × (−a_B) =
     // m_s a_B^× ρ to the ω rows: the classical planar a Σ m_s ξ_s. The linearization
     // of `nonlinear::NonlinearPlant`'s exact terms. The hinge rows also see the
-    // static field moment m_e r_e × a_B (held by the servo at trim) through the
-    // exact gimbal kinematics: the hinge generalized force is J_l(θ_G)ᵀ of the
-    // moment, and J_lᵀ ≈ I − ½ θ_G^× adds −½ m_e (r_e × a_B)^× θ_G (`exact`).
+    // static field moment M = −m_e r_e × a_B (its part along a hinge axis held by
+    // the servo at trim, the rest by the bearing) through the hinge's partial angular
+    // velocities G_c(δ), the generalized force of δ_c being G_c · M. `exp`:
+    // G_c = J_l(θ_G) a_c, J_lᵀ ≈ I − ½ θ_G^×, adding ½ M^× θ_G. `ring`: G_c = C_{<c} a_c
+    // ≈ a_c + Σ_{j<c} δ_j a_j × a_c, adding a_cᵀ M^× a_j δ_j for the inner axis c
+    // of each outer axis j. The two agree unless M has a part along no hinge axis
+    // (the nozzle's own axis, for two): a lateral thrust acceleration on an offset CM.
     if c.fidelity() == Fidelity::Exact {
         for (i, e) in v.effectors.iter().enumerate() {
             let k = dyn3(&(-e.mass * skew(&a_b) * skew(&e.r_e)));
             add_block(&mut kp, fw, pg(i), &k);
             add_block(&mut kp, fg(i), pg(i), &k);
-            let hold = dyn3(&(-0.5 * e.mass * skew(&e.r_e.cross(&a_b))));
-            add_block(&mut kp, fg(i), pg(i), &hold);
+            let mx = skew(&(-e.mass * e.r_e.cross(&a_b)));
+            let hold = match e.gimbal {
+                Gimbal::Exp => 0.5 * mx,
+                Gimbal::Ring => {
+                    let a = |c: usize| e.axes.fixed_view::<3, 1>(0, c).into_owned();
+                    let mut h = Matrix3::zeros();
+                    for c in 0..e.axes.ncols() {
+                        for j in 0..c {
+                            h += a(c) * (a(c).transpose() * mx * a(j)) * a(j).transpose();
+                        }
+                    }
+                    h
+                }
+            };
+            add_block(&mut kp, fg(i), pg(i), &dyn3(&hold));
         }
         for (j, sl) in v.slosh.iter().enumerate() {
             add_block(&mut kp, fw, ps(j), &(&ax * sl.mass));

@@ -28,14 +28,19 @@ pub(super) fn effector_models(
     for (i, e) in v.effectors.iter().enumerate() {
         let k = e.axes.ncols();
         let col = |c: usize| Vector3::new(e.axes[(0, c)], e.axes[(1, c)], e.axes[(2, c)]);
-        let mut locked = Vector3::zeros();
-        for c in 0..k {
-            if !opt.locked_rad.is_empty() {
-                locked += col(c) * opt.locked_rad[li + c];
-            }
-        }
+        let held_rad = if opt.locked_rad.is_empty() {
+            vec![0.0; k]
+        } else {
+            opt.locked_rad[li..li + k].to_vec()
+        };
         li += k;
         let axes: Vec<_> = (0..lay.eff[i].1).map(col).collect();
+        let hinge = crate::dynamics::gimbal::Hinge {
+            kind: e.gimbal,
+            axes: (0..k).map(col).collect(),
+            held_rad,
+            free: axes.len(),
+        };
         for c in 0..lay.eff[i].1 {
             hinge_names.push(format!("{}_{}", e.name, e.hinge_names[c]));
         }
@@ -57,7 +62,7 @@ pub(super) fn effector_models(
             r_g: e.r_g,
             axes,
             off: lay.eff[i].0,
-            locked,
+            hinge,
             force,
             phi_g: e.phi_g.clone(),
             psi_g: e.psi_g.clone(),
@@ -87,9 +92,8 @@ pub(super) fn exact_mass(
                 r_e: m.r_e,
                 mass: m.mass,
                 j_cm: m.j_cm,
-                axes: e.axes.clone(),
+                hinge: e.hinge.clone(),
                 off: e.off,
-                locked: e.locked,
             })
             .collect();
         let sl = v
