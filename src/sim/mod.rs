@@ -5,5 +5,6 @@
 mod error;
 mod inputs;
 pub mod integrate;
+pub mod response;
 pub mod simulate;
 pub mod varying;

@@ -37,8 +37,8 @@ pub(crate) use super::inputs::{
 pub(crate) use recorder::Recorder;
 pub(crate) use setup::MAX_OUTPUT_POINTS;
 pub(crate) use setup::{
-    actuators, channels, check_integrator, delay_bounds, initial_state, integrate_with,
-    kept_channels, output_grid, stats_json, Tables,
+    actuators, channels, check_integrator, delay_bounds, initial_state, integrate_observed,
+    integrate_with, kept_channels, output_grid, stats_json, Tables,
 };
 
 #[derive(Debug, Clone)]
@@ -184,10 +184,10 @@ pub struct Simulation {
     pub(super) hist: History,
     pub(super) dim: usize,
     /// Shortest positive command delay (∞: none); bounds the step.
-    pub(super) min_delay_s: f64,
+    pub(crate) min_delay_s: f64,
     // Work buffers.
     y: Vec<f64>,
-    pub(super) c: Vec<f64>,
+    pub(crate) c: Vec<f64>,
     tau: Vec<f64>,
     u: Vec<f64>,
     /// Servo torque of each actuator.
@@ -198,8 +198,36 @@ pub struct Simulation {
     /// Channel values at the current time (one row, before unwrapping).
     pub(super) row: Vec<f64>,
     pub(crate) rec: Recorder,
-    pub(super) fail: Option<(f64, RhsError)>,
+    pub(crate) fail: Option<(f64, RhsError)>,
     pub(super) x0: Vec<f64>,
+    /// A loop broken at its command (sim-response): None in every other run.
+    pub(crate) brk: Option<LoopBreak>,
+}
+
+/// A loop broken at its command c_l (before the loop and actuator delays): the
+/// actuators see e_l = gain · c_l + a(t) sin(ω t), and c_l, the loop's return, is kept.
+#[derive(Debug, Clone)]
+pub(crate) struct LoopBreak {
+    pub(crate) lp: usize,
+    pub(crate) gain: f64,
+    pub(crate) amplitude: f64,
+    pub(crate) omega_rad_s: f64,
+    /// The amplitude rises as a raised cosine over this time (a softer start).
+    pub(crate) ramp_s: f64,
+    /// c_l at the last evaluation.
+    pub(crate) ret: f64,
+}
+
+impl LoopBreak {
+    /// The injected signal at t.
+    pub(crate) fn injection(&self, t: f64) -> f64 {
+        let env = if t < self.ramp_s {
+            0.5 * (1.0 - (std::f64::consts::PI * t / self.ramp_s).cos())
+        } else {
+            1.0
+        };
+        self.amplitude * env * (self.omega_rad_s * t).sin()
+    }
 }
 
 impl Simulation {
@@ -349,6 +377,7 @@ impl Simulation {
             rec,
             fail: None,
             x0,
+            brk: None,
         })
     }
 
@@ -422,8 +451,17 @@ impl Simulation {
         g
     }
 
+    /// Breaks the loop (when one is broken): c_l kept, e_l in its place.
+    pub(crate) fn apply_break(&mut self, t: f64) {
+        if let Some(b) = &mut self.brk {
+            b.ret = self.c[b.lp];
+            self.c[b.lp] = b.gain * b.ret + b.injection(t);
+        }
+    }
+
     pub(crate) fn eval_into(&mut self, t: f64, z: &[f64], dz: &mut [f64]) -> Result<(), RhsError> {
         self.law_out(z);
+        self.apply_break(t);
         self.torques(t, z);
         let g = self.air_velocity(t);
         let np = self.np;
@@ -532,6 +570,7 @@ impl Rhs for Simulation {
     fn accepted(&mut self, t: f64, x: &[f64]) {
         if self.law.is_some() {
             self.law_out(x);
+            self.apply_break(t);
             let c = std::mem::take(&mut self.c);
             self.hist.push(t, &c);
             self.c = c;

@@ -308,8 +308,20 @@ pub(crate) fn integrate_with<R: Rhs>(
     integrator: &IntegratorDef,
     min_delay_s: f64,
 ) -> Result<Stats, IntegrateError> {
+    integrate_observed(rhs, x0, grid, integrator, min_delay_s, |_, _| {})
+}
+
+/// [`integrate_with`], handing each grid time's state to `out`.
+pub(crate) fn integrate_observed<R: Rhs, F: FnMut(f64, &[f64])>(
+    rhs: &mut R,
+    x0: &[f64],
+    grid: &[f64],
+    integrator: &IntegratorDef,
+    min_delay_s: f64,
+    out: F,
+) -> Result<Stats, IntegrateError> {
     match integrator {
-        IntegratorDef::Rk4 { dt_s } => integrate::rk4(rhs, x0, grid, *dt_s, |_, _| {}),
+        IntegratorDef::Rk4 { dt_s } => integrate::rk4(rhs, x0, grid, *dt_s, out),
         IntegratorDef::Dopri5 {
             rtol,
             atol,
@@ -328,7 +340,7 @@ pub(crate) fn integrate_with<R: Rhs>(
                 h0: 0.0,
                 h_max,
             };
-            integrate::dopri5(rhs, x0, grid, tol, |_, _| {})
+            integrate::dopri5(rhs, x0, grid, tol, out)
         }
     }
 }
