@@ -1,7 +1,8 @@
 //! A 10-s closed-loop nonlinear simulation (RK4, 1 ms steps, 10 ms output) of each
 //! shipped vehicle with a gimbal wavelet, one core, including building the plant, at
 //! the vehicle's fidelity (`exact`) and at `paper`; 10 s of the heavy-lift ascent
-//! flight through max q, time-varying and frozen.
+//! flight through max q, time-varying and frozen; one point of a simulated
+//! frequency response.
 //! Run: `cargo bench --bench simulate`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -148,5 +149,25 @@ fn write(c: &mut Criterion) {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-criterion_group!(benches, bench, write);
+/// One point of a simulated frequency response (`flexmc sim-response`): Greensite
+/// max-q's pitch loop at 0.45 Hz (its crossover) and 3 Hz (first bending), 1e-3 rad,
+/// the default settling (20 s, then 4-period blocks until two agree), one core.
+fn response(c: &mut Criterion) {
+    use flexmc::sim::response::{sim_response, SineStream};
+    let v =
+        flexmc::model::vehicle::load("dispersions/vehicles/greensite-maxq.toml").expect("vehicle");
+    let mut g = c.benchmark_group("sim_response");
+    g.sample_size(10);
+    for f in [0.45, 3.0] {
+        let s = SineStream::new(vec![f], 1e-3);
+        g.bench_function(format!("greensite-maxq pitch, one point at {f} Hz"), |b| {
+            b.iter(|| {
+                sim_response(&black_box(&v).condition(0).unwrap(), "pitch", &s, "bench").unwrap()
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench, write, response);
 criterion_main!(benches);

@@ -40,6 +40,7 @@ mod report;
 mod rerun;
 mod run;
 mod show;
+mod sim_response;
 mod simulate;
 mod status;
 mod summary;
@@ -104,6 +105,10 @@ enum Cmd {
     /// actuators and, when it has one, its flight control system closed; one Parquet
     /// row per output time.
     Simulate(simulate::Args),
+    /// One loop's broken-loop frequency response measured from the nonlinear
+    /// simulation by injected sinusoids at its command (a sinestream), as the table
+    /// `loop-margins` reads.
+    SimResponse(sim_response::Args),
     /// Write the analytic linear descriptor model as JSON (E, A, B, C, D row-major).
     Linearize(linearize::Args),
     /// Tune gains and filters so that a study's requirements hold over a design set of
@@ -143,6 +148,7 @@ pub fn main() -> std::process::ExitCode {
             Err(e) => Err(e),
         },
         Cmd::Simulate(a) => simulate::run(a).map(|_| true),
+        Cmd::SimResponse(a) => sim_response::run(a).map(|_| true),
         Cmd::Linearize(a) => linearize::run(a).map(|_| true),
         Cmd::Tune(a) => tune::run(a),
         Cmd::WorstCase(a) => worst_case::run(a),
