@@ -327,7 +327,7 @@ fn bad_simulation_settings_in_a_study() {
         (
             "[simulation]",
             &format!("{}\n[simulation]", QA_REQ.replace("max_abs", "peak")),
-            "requirements[0].metric: 'peak' is not a statistic of a time-history channel (known: max_abs, max, min)",
+            "requirements[0].metric: 'peak' is not a statistic of a time-history channel (known: max_abs, max, min, mean)",
         ),
         (
             "[simulation]",
@@ -417,7 +417,8 @@ fn rerun_reproduces_stored_time_histories_with_every_channel() {
 }
 
 /// Requirements on time-history channels judge each dispersed sample on its statistic
-/// of the channel, computed here from the stored rows: peak |q̄ α| (`max_abs`), the
+/// of the channel, computed here from the stored rows (and its mean over 1–3 s,
+/// `mean`): peak |q̄ α| (`max_abs`), the
 /// largest α (`max`), the smallest α over t in [1, 3] s (`min` with `t_range_s`); the
 /// verdicts' per-sample values equal them bit for bit and the failures are the samples
 /// beyond each limit (the median, so about half fail). The study runs with the
@@ -446,6 +447,8 @@ fn channel_requirements_judge_each_samples_statistic_of_its_history() {
         BTreeMap::<u64, f64>::new(),
         BTreeMap::<u64, f64>::new(),
     );
+    // (sum, rows) of alpha over 1..3 s: the `mean` statistic.
+    let mut sum_a = BTreeMap::<u64, (f64, f64)>::new();
     for b in batches(&out.join("time_histories")) {
         let ids = b
             .column_by_name("sample_id")
@@ -471,10 +474,13 @@ fn channel_requirements_judge_each_samples_statistic_of_its_history() {
             if (1.0..=3.0).contains(&t) {
                 let e = min_a.entry(id).or_insert(a);
                 *e = e.min(a);
+                let e = sum_a.entry(id).or_insert((0.0, 0.0));
+                *e = (e.0 + a, e.1 + 1.0);
             }
         }
     }
     assert_eq!(peak_qa.len(), 30, "every dispersed sample has a history");
+    let mean_a: BTreeMap<u64, f64> = sum_a.iter().map(|(k, (s, n))| (*k, s / n)).collect();
     let median = |m: &BTreeMap<u64, f64>| {
         let mut v: Vec<f64> = m.values().copied().collect();
         v.sort_by(f64::total_cmp);
@@ -513,12 +519,35 @@ fn channel_requirements_judge_each_samples_statistic_of_its_history() {
             median(&min_a),
             Some([1.0, 3.0]),
         ),
+        req(
+            "mean",
+            "alpha_rad",
+            Comparator::AtMost,
+            median(&mean_a),
+            Some([1.0, 3.0]),
+        ),
     ];
     let ds = flexmc::dataset::integrity::Dataset::inspect(&out).unwrap();
     let verdicts = flexmc::stats::check::check(&ds, &reqs).unwrap();
-    for ((v, r), want) in verdicts.iter().zip(&reqs).zip([&peak_qa, &max_a, &min_a]) {
+    for ((v, r), want) in verdicts
+        .iter()
+        .zip(&reqs)
+        .zip([&peak_qa, &max_a, &min_a, &mean_a])
+    {
         let got: BTreeMap<u64, f64> = v.samples.iter().copied().collect();
-        assert_eq!(&got, want, "{}: per-sample values", v.name);
+        if r.metric == "mean" {
+            // A sum over the rows: equal to rounding.
+            assert_eq!(got.len(), want.len());
+            for (k, x) in &got {
+                assert!(
+                    (x - want[k]).abs() <= 1e-12 * want[k].abs(),
+                    "{}: sample {k}",
+                    v.name
+                );
+            }
+        } else {
+            assert_eq!(&got, want, "{}: per-sample values", v.name);
+        }
         let ge = r.comparator == Comparator::AtLeast;
         let fails = want
             .values()

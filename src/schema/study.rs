@@ -188,7 +188,9 @@ pub struct Requirement {
     /// Requirement name (the rows of `flexmc check`).
     pub name: String,
     /// A column of the margins or modes table, e.g. `pm_deg`, `gm_low_db`; with
-    /// `channel`, the statistic of that channel judged: `max_abs`, `max` or `min`.
+    /// `channel`, the statistic of that channel judged: `max_abs`, `max`, `min` or
+    /// `mean` (over the output rows: of a `*_sat` channel, the fraction of the time at
+    /// the limit).
     pub metric: String,
     /// A time-history channel (e.g. `q_alpha_pa_rad`): each sample is judged on the
     /// `metric` of it over its simulation (every matching condition, `t_range_s` on

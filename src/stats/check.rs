@@ -352,6 +352,9 @@ struct Judge<'a> {
     lacking: Vec<std::collections::BTreeSet<u64>>,
     /// Per requirement: the worst row and the nominal value.
     extremes: Vec<Extremes>,
+    /// Per `mean` requirement: each sample's (sum, rows, first condition) over its
+    /// matching rows.
+    means: Vec<BTreeMap<u64, (f64, u64, String)>>,
 }
 
 impl<'a> Judge<'a> {
@@ -384,6 +387,7 @@ impl<'a> Judge<'a> {
             worst: vec![BTreeMap::new(); reqs.len()],
             lacking: vec![Default::default(); reqs.len()],
             extremes: vec![Extremes::default(); reqs.len()],
+            means: vec![BTreeMap::new(); reqs.len()],
         })
     }
 
@@ -526,6 +530,10 @@ impl<'a> Judge<'a> {
             };
             let (worst, lacking) = (&mut self.worst[ri], &mut self.lacking[ri]);
             let extremes = &mut self.extremes[ri];
+            // The mean over the output rows: for a saturation channel (1 at the
+            // limit), the fraction of the time at the limit on the uniform output grid.
+            let mean = r.metric == "mean";
+            let means = &mut self.means[ri];
             let ge = r.comparator == crate::schema::study::Comparator::AtLeast;
             let read_t;
             let t_row = match &times {
@@ -544,7 +552,16 @@ impl<'a> Judge<'a> {
                         continue;
                     }
                 }
-                if let Some(v) = vals[i].filter(|v| !v.is_nan()) {
+                if mean {
+                    // A sample's mean is known only at its end (see `finish`).
+                    if let Some(v) = vals[i].filter(|v| !v.is_nan()) {
+                        let e = means
+                            .entry(ids[i])
+                            .or_insert_with(|| (0.0, 0, conds[i].clone()));
+                        e.0 += v;
+                        e.1 += 1;
+                    }
+                } else if let Some(v) = vals[i].filter(|v| !v.is_nan()) {
                     // The row's contribution to the statistic (|v| for max_abs).
                     let x = fold(None, v);
                     extremes.see(ge, ids[i], x, || (conds[i].clone(), None, None, t_row[i]));
@@ -557,13 +574,25 @@ impl<'a> Judge<'a> {
                     lacking.insert(ids[i]);
                     continue;
                 };
-                *e = Some(fold(*e, v));
+                if !mean {
+                    *e = Some(fold(*e, v));
+                }
             }
         }
         Ok(())
     }
 
-    fn finish(self) -> Result<Vec<Verdict>, CheckError> {
+    fn finish(mut self) -> Result<Vec<Verdict>, CheckError> {
+        for ri in 0..self.reqs.len() {
+            let ge = self.reqs[ri].comparator == crate::schema::study::Comparator::AtLeast;
+            for (id, (sum, n, cond)) in std::mem::take(&mut self.means[ri]) {
+                let m = sum / n as f64;
+                if id != 0 {
+                    self.worst[ri].insert(id, Some(m));
+                }
+                self.extremes[ri].see(ge, id, m, || (cond, None, None, None));
+            }
+        }
         let mut out = Vec::new();
         for (ri, r) in self.reqs.iter().enumerate() {
             let field = format!("requirements[{ri}] ({})", r.name);

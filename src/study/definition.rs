@@ -292,7 +292,7 @@ fn check_chunk_rows(def: &StudyFile, conditions: usize) -> Result<(), String> {
 }
 
 /// The statistics a requirement on a time-history channel can judge.
-pub const CHANNEL_METRICS: [&str; 3] = ["max_abs", "max", "min"];
+pub const CHANNEL_METRICS: [&str; 4] = ["max_abs", "max", "min", "mean"];
 
 /// A requirement on a time-history channel: a known statistic, no loop or mode filter,
 /// and a channel every condition it covers stores. Returns (field, reason).
