@@ -484,6 +484,34 @@ fn a_trajectory_table_sets_the_condition_at_every_time() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("outside the trajectory's 0..5 s"), "{e}");
+    // A density column reaches the condition, linear in time like the others; a
+    // non-positive density is refused naming the row.
+    let dens = write_table(
+        "density.csv",
+        &header.replace("cp_x_m", "density_kg_m3"),
+        &rows.map(|r| (r.0, r.1, r.2, r.3, r.4, 0.5 - 0.04 * r.0)),
+    );
+    let v = Flight::load(&flight("density", &dens))
+        .unwrap()
+        .vehicle_at(2.5)
+        .unwrap();
+    let c = &v.definition().conditions[0];
+    assert_eq!(c.density_kg_m3, Some(0.5 - 0.04 * 2.5));
+    assert_eq!(v.condition(0).unwrap().density_kg_m3(), Some(0.4));
+    let mut neg = rows.map(|r| (r.0, r.1, r.2, r.3, r.4, 0.3));
+    neg[1].5 = 0.0;
+    let bad = write_table(
+        "density0.csv",
+        &header.replace("cp_x_m", "density_kg_m3"),
+        &neg,
+    );
+    let e = Flight::load(&flight("density0", &bad))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("density_kg_m3") && e.contains("row 3") && e.contains("positive"),
+        "{e}"
+    );
 }
 
 /// Studies over flight time: `[[conditions]] flight = …, times_s = "0,5,10"` analyses

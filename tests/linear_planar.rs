@@ -348,6 +348,7 @@ fn vehicle3d(p: &Planar, x0: f64) -> VehicleFile {
             name: "c".into(),
             velocity_m_s: p.vel,
             dynamic_pressure_pa: 40_000.0,
+            density_kg_m3: None,
             axial_force_other_n: p.other,
             aero: Some(Aero {
                 cn_alpha: Some(2.5),

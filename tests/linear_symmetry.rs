@@ -165,6 +165,7 @@ fn small_vehicle(offset: [f64; 3]) -> VehicleFile {
             name: "c".into(),
             velocity_m_s: 300.0,
             dynamic_pressure_pa: 2.0e4,
+            density_kg_m3: None,
             axial_force_other_n: 1.0e3,
             aero: Some(Aero {
                 cn_alpha: Some(2.0),

@@ -395,6 +395,36 @@ fn cli_bad_input_clear_error_no_file() {
 /// perturbation v_T at level attitude gives α = atan(v_z / V), β = asin(v_y / |v|); a
 /// vehicle moving with a steady wind, v_T = w, sees no flow at all; q_α is the
 /// condition's q̄ = 80 kPa times the total angle.
+/// With the condition's air density ρ, q̄ α uses the air-relative speed: a velocity
+/// perturbation v_T = (0, v_y, v_z) at level attitude makes |v_air|² = V² + v_y² + v_z²
+/// and q_α = ½ ρ |v_air|² α_total (the condition's q̄ without a density).
+#[test]
+fn q_alpha_uses_the_air_relative_speed_with_a_density() {
+    let mut d = greensite().definition().clone();
+    let rho = 0.3;
+    d.conditions[0].density_kg_m3 = Some(rho);
+    let v = Vehicle::new(d, "greensite with density").unwrap();
+    let vel = 937.7;
+    let (vy, vz) = (12.0, -30.0);
+    let mut s = def(0.01, vec![]);
+    s.closed_loop = Some(false);
+    s.initial.insert("vt_y_m_s".into(), vy);
+    s.initial.insert("vt_z_m_s".into(), vz);
+    let th = simulate(&v.condition(0).unwrap(), &s, "test", Path::new(".")).unwrap();
+    let (t, qa) = (
+        th.column("alpha_total_rad").unwrap()[0],
+        th.column("q_alpha_pa_rad").unwrap()[0],
+    );
+    let want = 0.5 * rho * (vel * vel + vy * vy + vz * vz) * t;
+    assert!((qa - want).abs() <= 1e-13 * want.abs(), "{qa} vs {want}");
+    // Not the condition's q̄ (80 kPa) any more.
+    assert!((qa - 80_000.0 * t).abs() > 1e-3 * want.abs());
+    let mut bad = greensite().definition().clone();
+    bad.conditions[0].density_kg_m3 = Some(-1.0);
+    let e = Vehicle::new(bad, "bad").unwrap_err().to_string();
+    assert!(e.contains("density_kg_m3"), "{e}");
+}
+
 #[test]
 fn flow_angles_equal_their_closed_forms() {
     let v = greensite();

@@ -130,6 +130,8 @@ pub struct NonlinearPlant {
     /// Nominal airspeed V and dynamic pressure q̄ of a condition with aerodynamics (the
     /// flow angles of [`NonlinearPlant::air_angles`]), m/s and Pa.
     pub air: Option<(f64, f64)>,
+    /// Air density of the condition, kg/m³ (q̄ α then from the air-relative speed).
+    pub density_kg_m3: Option<f64>,
     /// Nominal thrust acceleration a_B (trajectory-frame acceleration), m/s².
     pub accel_b: Vector3<f64>,
     /// Exact fidelity: the configuration-dependent effector and slosh terms.
@@ -291,6 +293,7 @@ impl NonlinearPlant {
                 .aero()
                 .is_some()
                 .then_some((c.velocity_m_s(), c.dynamic_pressure_pa())),
+            density_kg_m3: c.density_kg_m3(),
             accel_b: if opt.thrust {
                 thrust_accel(c)
             } else {
@@ -393,6 +396,8 @@ impl NonlinearPlant {
         // atan2 of the cross-flow against the axial flow: accurate at small angles,
         // where acos(v_x/|v|) loses half the digits.
         let total = va.y.hypot(va.z).atan2(va.x);
+        // q̄ of the air-relative speed where the density is known.
+        let qbar = self.density_kg_m3.map_or(qbar, |r| 0.5 * r * speed * speed);
         Some([alpha, beta, total, qbar * total])
     }
 

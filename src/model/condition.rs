@@ -80,6 +80,11 @@ impl<'a> Condition<'a> {
         self.cond.dynamic_pressure_pa
     }
 
+    /// Air density, kg/m³, when the condition gives it.
+    pub fn density_kg_m3(&self) -> Option<f64> {
+        self.cond.density_kg_m3
+    }
+
     /// Axial force not produced by the effectors, N along +x.
     pub fn axial_force_other_n(&self) -> f64 {
         self.cond.axial_force_other_n

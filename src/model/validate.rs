@@ -551,6 +551,9 @@ pub(crate) fn check_conditions(c: &Check, def: &VehicleFile) -> Result<(), Vehic
         let f = format!("conditions[{}]", k.name);
         c.positive(&format!("{f}.velocity_m_s"), k.velocity_m_s)?;
         c.non_negative(&format!("{f}.dynamic_pressure_pa"), k.dynamic_pressure_pa)?;
+        if let Some(r) = k.density_kg_m3 {
+            c.positive(&format!("{f}.density_kg_m3"), r)?;
+        }
         c.finite(&format!("{f}.axial_force_other_n"), k.axial_force_other_n)?;
         if let Some(a) = &k.aero {
             check_aero(c, &f, a)?;

@@ -482,6 +482,11 @@ pub struct FlightCondition {
     pub velocity_m_s: f64,
     /// Dynamic pressure, Pa.
     pub dynamic_pressure_pa: f64,
+    /// Air density, kg/m³: when given, the simulations' q̄ α channel uses the
+    /// air-relative speed, ½ ρ |v_air|² (else the condition's q̄); the linear model
+    /// and the aerodynamic forces keep `dynamic_pressure_pa`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub density_kg_m3: Option<f64>,
     /// Axial force not produced by the effectors (fixed engines' thrust minus drag),
     /// N along +x. With the effector thrusts it sets the thrust acceleration a_B.
     #[serde(default)]
@@ -583,6 +588,7 @@ record_node!(Slosh {
 record_node!(Sensor { "name" => name, "type" => kind, "gridpoint" => gridpoint, "position_m" => position_m });
 record_node!(FlightCondition {
     "name" => name, "velocity_m_s" => velocity_m_s, "dynamic_pressure_pa" => dynamic_pressure_pa,
+    "density_kg_m3" => density_kg_m3,
     "axial_force_other_n" => axial_force_other_n, "aero" => aero,
 });
 record_node!(Aero {

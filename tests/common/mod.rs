@@ -59,6 +59,7 @@ pub fn condition(v: f64, q: f64, other: f64, aero: Option<Aero>) -> FlightCondit
         name: "c".into(),
         velocity_m_s: v,
         dynamic_pressure_pa: q,
+        density_kg_m3: None,
         axial_force_other_n: other,
         aero,
     }

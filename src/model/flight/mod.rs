@@ -83,13 +83,14 @@ pub struct Flight {
 }
 
 /// Trajectory columns besides `t_s`.
-pub const TRAJECTORY_COLUMNS: [&str; 9] = [
+pub const TRAJECTORY_COLUMNS: [&str; 10] = [
     "velocity_m_s",
     "throttle",
     "altitude_m",
     "mach",
     "mass_kg",
     "dynamic_pressure_pa",
+    "density_kg_m3",
     "axial_force_other_n",
     "cn_alpha",
     "cp_x_m",

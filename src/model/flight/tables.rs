@@ -178,7 +178,7 @@ pub(super) fn read_trajectory(
             return Err(c.err(n.clone(), format!("row {}: {v} is not finite", r + 2)));
         }
         let bad = match n.as_str() {
-            "velocity_m_s" | "mass_kg" => col.iter().position(|v| *v <= 0.0),
+            "velocity_m_s" | "mass_kg" | "density_kg_m3" => col.iter().position(|v| *v <= 0.0),
             "dynamic_pressure_pa" | "throttle" => col.iter().position(|v| *v < 0.0),
             _ => None,
         };
@@ -189,7 +189,7 @@ pub(super) fn read_trajectory(
                     "row {}: {} must be {}",
                     r + 2,
                     col[r],
-                    if n == "velocity_m_s" || n == "mass_kg" {
+                    if n == "velocity_m_s" || n == "mass_kg" || n == "density_kg_m3" {
                         "positive"
                     } else {
                         "non-negative"
@@ -240,6 +240,7 @@ pub(super) fn apply_trajectory(
             p if p.contains('.') => paths.push((p, v)),
             "velocity_m_s" => cond.velocity_m_s = v,
             "dynamic_pressure_pa" => cond.dynamic_pressure_pa = v,
+            "density_kg_m3" => cond.density_kg_m3 = Some(v),
             "axial_force_other_n" => cond.axial_force_other_n = v,
             "mach" => mach = Some(v),
             "mass_kg" => {}    // sets the interpolation weight (definition_at)
