@@ -63,8 +63,10 @@ fn log_freqs(s: &str) -> Result<Vec<f64>> {
         f0 > 0.0 && f1 > f0 && n >= 2,
         "--log-freq-hz needs 0 < F0 < F1 and N >= 2, got '{s}'"
     );
-    Ok((0..n)
-        .map(|i| f0 * (f1 / f0).powf(i as f64 / (n - 1) as f64))
+    let hz = 1.0 / std::f64::consts::TAU;
+    Ok(flexmc::frequency::response::log_grid_rad_s(f0, f1, n)
+        .into_iter()
+        .map(|w| w * hz)
         .collect())
 }
 

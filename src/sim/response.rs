@@ -123,33 +123,6 @@ pub fn sim_response(
         .collect()
 }
 
-/// The simulation with repeated `accepted` calls at a segment's first time dropped
-/// (the command history must grow strictly in time across segments).
-struct Segmented<'a> {
-    sim: &'a mut Simulation,
-    last_t: f64,
-}
-
-impl crate::sim::integrate::Rhs for Segmented<'_> {
-    fn dim(&self) -> usize {
-        crate::sim::integrate::Rhs::dim(&*self.sim)
-    }
-    fn eval(
-        &mut self,
-        t: f64,
-        x: &[f64],
-        dx: &mut [f64],
-    ) -> Result<(), crate::sim::integrate::RhsError> {
-        self.sim.eval_into(t, x, dx)
-    }
-    fn accepted(&mut self, t: f64, x: &[f64]) {
-        if t > self.last_t {
-            self.last_t = t;
-            crate::sim::integrate::Rhs::accepted(&mut *self.sim, t, x);
-        }
-    }
-}
-
 /// (C_l, E_l) at ω from uniform samples over whole periods: (re, im) each.
 fn coefficients(
     sim: &mut Simulation,
@@ -208,18 +181,16 @@ fn measure(
     });
     let cap = sim.min_delay_s;
     let mut x = sim.initial_state().to_vec();
-    let mut seg = Segmented {
-        sim: &mut sim,
-        last_t: f64::NEG_INFINITY,
-    };
+    // Each segment's first time repeats the last one's end: its `accepted` call
+    // records the same command twice, which the history's lookups take as one.
     // Settle, then measure block after block of `periods` periods until two
     // consecutive blocks give L within SETTLED of each other.
     let mut k0 = 0usize;
-    let run = |seg: &mut Segmented, x: &mut Vec<f64>, k0: usize, n: usize, keep: bool| {
+    let run = |sim: &mut Simulation, x: &mut Vec<f64>, k0: usize, n: usize, keep: bool| {
         let grid: Vec<f64> = (k0..=k0 + n * ppp).map(|k| k as f64 * out_dt).collect();
         let mut samples = Vec::with_capacity(if keep { n * ppp } else { 0 });
         let mut last = x.clone();
-        integrate_observed(seg, x, &grid, &s.integrator, cap, |t, xs| {
+        integrate_observed(sim, x, &grid, &s.integrator, cap, |t, xs| {
             if keep && samples.len() < n * ppp {
                 samples.push((t, xs.to_vec()));
             }
@@ -227,20 +198,20 @@ fn measure(
             last.extend_from_slice(xs);
         })?;
         *x = last;
-        if let Some((t, why)) = seg.sim.fail.take() {
+        if let Some((t, why)) = sim.fail.take() {
             return Err(SimError::Integrate(
                 crate::sim::integrate::IntegrateError::Rhs { t, why },
             ));
         }
         Ok(samples)
     };
-    run(&mut seg, &mut x, k0, settle_n as usize, false)?;
+    run(&mut sim, &mut x, k0, settle_n as usize, false)?;
     k0 += settle_n as usize * ppp;
     let mut prev: Option<(f64, f64)> = None;
     loop {
-        let samples = run(&mut seg, &mut x, k0, s.periods, true)?;
+        let samples = run(&mut sim, &mut x, k0, s.periods, true)?;
         k0 += s.periods * ppp;
-        let [cr, ci, er, ei] = coefficients(seg.sim, lp, omega, &samples);
+        let [cr, ci, er, ei] = coefficients(&mut sim, lp, omega, &samples);
         let den = er * er + ei * ei;
         // L = −C/E.
         let l = (-(cr * er + ci * ei) / den, -(ci * er - cr * ei) / den);
