@@ -2,7 +2,7 @@
 //! shipped vehicle with a gimbal wavelet, one core, including building the plant, at
 //! the vehicle's fidelity (`exact`) and at `paper`; 10 s of the heavy-lift ascent
 //! flight through max q, time-varying and frozen; one point of a simulated
-//! frequency response.
+//! frequency response; time-domain margins.
 //! Run: `cargo bench --bench simulate`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -169,5 +169,38 @@ fn response(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench, write, response);
+/// Time-domain margins (`flexmc sim-margins`): one trial of Greensite max-q's pitch
+/// loop at +9 dB (0.3 dB inside its gain margin: the full 320 s, as the bisection's
+/// trials near a margin run), and the whole search of the fin missile's roll loop
+/// (GM low, GM high and delay margin; 2 s windows), one core.
+fn margins(c: &mut Criterion) {
+    use flexmc::sim::time_margins::{pulse_trial, sim_margins, SimMarginOptions};
+    let load = |f: &str| flexmc::model::vehicle::load(f).expect("vehicle");
+    let gs = load("dispersions/vehicles/greensite-maxq.toml");
+    let fm = load("dispersions/vehicles/fin-missile.toml");
+    let mut g = c.benchmark_group("sim_margins");
+    g.sample_size(10);
+    let o = SimMarginOptions::default();
+    let k = 10f64.powf(9.0 / 20.0);
+    g.bench_function("greensite-maxq pitch, one trial near the margin", |b| {
+        b.iter(|| {
+            let c = black_box(&gs).condition(0).unwrap();
+            pulse_trial(&c, "pitch", k, 0.0, &o, "bench").unwrap()
+        })
+    });
+    let o = SimMarginOptions {
+        window_s: 2.0,
+        pulse_s: 0.05,
+        ..SimMarginOptions::default()
+    };
+    g.bench_function("fin-missile roll, all three margins", |b| {
+        b.iter(|| {
+            let c = black_box(&fm).condition(0).unwrap();
+            sim_margins(&c, &["roll".to_string()], &o, "bench").unwrap()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench, write, response, margins);
 criterion_main!(benches);

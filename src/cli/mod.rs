@@ -40,6 +40,7 @@ mod report;
 mod rerun;
 mod run;
 mod show;
+mod sim_margins;
 mod sim_response;
 mod simulate;
 mod status;
@@ -109,6 +110,10 @@ enum Cmd {
     /// simulation by injected sinusoids at its command (a sinestream), as the table
     /// `loop-margins` reads.
     SimResponse(sim_response::Args),
+    /// Time-domain gain and delay margins of each loop in the nonlinear closed loop:
+    /// a gain factor or an added delay at the loop's command, raised by bisection
+    /// until a pulse's response no longer dies out.
+    SimMargins(sim_margins::Args),
     /// Write the analytic linear descriptor model as JSON (E, A, B, C, D row-major).
     Linearize(linearize::Args),
     /// Tune gains and filters so that a study's requirements hold over a design set of
@@ -149,6 +154,7 @@ pub fn main() -> std::process::ExitCode {
         },
         Cmd::Simulate(a) => simulate::run(a).map(|_| true),
         Cmd::SimResponse(a) => sim_response::run(a).map(|_| true),
+        Cmd::SimMargins(a) => sim_margins::run(a).map(|_| true),
         Cmd::Linearize(a) => linearize::run(a).map(|_| true),
         Cmd::Tune(a) => tune::run(a),
         Cmd::WorstCase(a) => worst_case::run(a),
@@ -253,6 +259,22 @@ impl ModelArgs {
         };
         Ok(self.apply(v))
     }
+}
+
+/// The vehicle and condition index of a command's target: a vehicle file, a study
+/// file (its first flight condition unless `condition`), or a flight definition at
+/// `--t`.
+fn target_condition(
+    path: &std::path::Path,
+    condition: Option<&str>,
+    model: ModelArgs,
+) -> Result<(vehicle::Vehicle, usize)> {
+    if flexmc::model::flight::is_flight_file(path) {
+        anyhow::ensure!(condition.is_none(), "a flight has no --condition");
+        return Ok((model.load(path)?, 0));
+    }
+    let (v, k) = load_vehicle_or_study(path, condition)?;
+    Ok((model.apply(v), k))
 }
 
 /// The vehicle's validated control system, and where its loops break.

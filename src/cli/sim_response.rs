@@ -79,14 +79,7 @@ pub fn run(args: Args) -> Result<()> {
         !freqs.is_empty(),
         "give the frequencies: --freq-hz F,F,... or --log-freq-hz F0:F1:N"
     );
-    let is_flight = flexmc::model::flight::is_flight_file(&args.target);
-    let (v, k) = if is_flight {
-        anyhow::ensure!(args.condition.is_none(), "a flight has no --condition");
-        (args.model.load(&args.target)?, 0)
-    } else {
-        let (v, k) = load_vehicle_or_study(&args.target, args.condition.as_deref())?;
-        (args.model.apply(v), k)
-    };
+    let (v, k) = target_condition(&args.target, args.condition.as_deref(), args.model)?;
     let c = v.condition(k)?;
     let mut s = SineStream::new(freqs, args.amplitude_rad);
     s.settle_s = args.settle_s;

@@ -7,4 +7,5 @@ mod inputs;
 pub mod integrate;
 pub mod response;
 pub mod simulate;
+pub mod time_margins;
 pub mod varying;

@@ -16,7 +16,7 @@ use rayon::prelude::*;
 use crate::dynamics::nonlinear::NonlinearOptions;
 use crate::model::condition::Condition;
 use crate::schema::simulation::{IntegratorDef, SimDef};
-use crate::sim::simulate::{integrate_observed, Ctx, LoopBreak, SimError, Simulation};
+use crate::sim::simulate::{integrate_observed, Ctx, Injection, LoopBreak, SimError, Simulation};
 
 /// How each frequency is measured.
 #[derive(Debug, Clone)]
@@ -88,22 +88,7 @@ pub fn sim_response(
     source: &str,
 ) -> Result<Vec<Measured>, SimError> {
     let ctx = Ctx::new(source);
-    let ctrl = c.control().ok_or_else(|| {
-        ctx.err(
-            "control",
-            format!(
-                "{} has no [control]: there is no loop to break",
-                c.vehicle().source
-            ),
-        )
-    })?;
-    let names: Vec<&str> = ctrl.loops.iter().map(|l| l.axis.name()).collect();
-    let lp = names.iter().position(|n| *n == loop_name).ok_or_else(|| {
-        ctx.err(
-            "loop",
-            format!("no loop '{loop_name}' (loops: {})", names.join(", ")),
-        )
-    })?;
+    let lp = loop_index(c, loop_name, &ctx)?;
     ctx.positive("amplitude_rad", s.amplitude_rad)?;
     if s.freq_hz.is_empty() {
         return Err(ctx.err("freq_hz", "needs at least one frequency"));
@@ -121,6 +106,26 @@ pub fn sim_response(
         .par_iter()
         .map(|f| measure(c, lp, *f, s, source))
         .collect()
+}
+
+/// The index of loop `loop_name` in `c`'s control system.
+pub(crate) fn loop_index(c: &Condition, loop_name: &str, ctx: &Ctx) -> Result<usize, SimError> {
+    let ctrl = c.control().ok_or_else(|| {
+        ctx.err(
+            "control",
+            format!(
+                "{} has no [control]: there is no loop to break",
+                c.vehicle().source
+            ),
+        )
+    })?;
+    let names: Vec<&str> = ctrl.loops.iter().map(|l| l.axis.name()).collect();
+    names.iter().position(|n| *n == loop_name).ok_or_else(|| {
+        ctx.err(
+            "loop",
+            format!("no loop '{loop_name}' (loops: {})", names.join(", ")),
+        )
+    })
 }
 
 /// (C_l, E_l) at ω from uniform samples over whole periods: (re, im) each.
@@ -174,10 +179,13 @@ fn measure(
     sim.brk = Some(LoopBreak {
         lp,
         gain: 1.0,
-        amplitude: s.amplitude_rad,
-        omega_rad_s: omega,
-        ramp_s: settle_n * period,
+        signal: Injection::Sine {
+            amplitude: s.amplitude_rad,
+            omega_rad_s: omega,
+            ramp_s: settle_n * period,
+        },
         ret: 0.0,
+        trace: None,
     });
     let cap = sim.min_delay_s;
     let mut x = sim.initial_state().to_vec();

@@ -205,28 +205,58 @@ pub struct Simulation {
 }
 
 /// A loop broken at its command c_l (before the loop and actuator delays): the
-/// actuators see e_l = gain · c_l + a(t) sin(ω t), and c_l, the loop's return, is kept.
+/// actuators see e_l = gain · c_l + d(t), and c_l, the loop's return, is kept.
 #[derive(Debug, Clone)]
 pub(crate) struct LoopBreak {
     pub(crate) lp: usize,
     pub(crate) gain: f64,
-    pub(crate) amplitude: f64,
-    pub(crate) omega_rad_s: f64,
-    /// The amplitude rises as a raised cosine over this time (a softer start).
-    pub(crate) ramp_s: f64,
+    pub(crate) signal: Injection,
     /// c_l at the last evaluation.
     pub(crate) ret: f64,
+    /// (t, c_l) at every accepted step, when kept (time-domain margins).
+    pub(crate) trace: Option<Vec<(f64, f64)>>,
+}
+
+/// The signal d(t) injected at a broken loop's command.
+#[derive(Debug, Clone)]
+pub(crate) enum Injection {
+    /// a(t) sin(ω t), the amplitude rising as a raised cosine over `ramp_s` (a softer
+    /// start): the sinestream.
+    Sine {
+        amplitude: f64,
+        omega_rad_s: f64,
+        ramp_s: f64,
+    },
+    /// One raised-cosine pulse a (1 − cos 2πt/w)/2 over [0, w]: a broad-band kick
+    /// (time-domain margins).
+    Pulse { amplitude: f64, width_s: f64 },
 }
 
 impl LoopBreak {
     /// The injected signal at t.
     pub(crate) fn injection(&self, t: f64) -> f64 {
-        let env = if t < self.ramp_s {
-            0.5 * (1.0 - (std::f64::consts::PI * t / self.ramp_s).cos())
-        } else {
-            1.0
-        };
-        self.amplitude * env * (self.omega_rad_s * t).sin()
+        use std::f64::consts::{PI, TAU};
+        match self.signal {
+            Injection::Sine {
+                amplitude,
+                omega_rad_s,
+                ramp_s,
+            } => {
+                let env = if t < ramp_s {
+                    0.5 * (1.0 - (PI * t / ramp_s).cos())
+                } else {
+                    1.0
+                };
+                amplitude * env * (omega_rad_s * t).sin()
+            }
+            Injection::Pulse { amplitude, width_s } => {
+                if (0.0..width_s).contains(&t) {
+                    0.5 * amplitude * (1.0 - (TAU * t / width_s).cos())
+                } else {
+                    0.0
+                }
+            }
+        }
     }
 }
 
@@ -459,6 +489,15 @@ impl Simulation {
         }
     }
 
+    /// Adds `extra_s` to loop `lp`'s delay (time-domain delay margins): the history
+    /// keeps the longer past and the steps stay within the shortest delay.
+    pub(crate) fn add_loop_delay(&mut self, lp: usize, extra_s: f64) {
+        self.loop_delay_s[lp] += extra_s;
+        let (min_delay, max_delay) = delay_bounds(&self.acts, &self.loop_delay_s);
+        self.min_delay_s = min_delay;
+        self.hist.keep_s = max_delay;
+    }
+
     pub(crate) fn eval_into(&mut self, t: f64, z: &[f64], dz: &mut [f64]) -> Result<(), RhsError> {
         self.law_out(z);
         self.apply_break(t);
@@ -571,6 +610,11 @@ impl Rhs for Simulation {
         if self.law.is_some() {
             self.law_out(x);
             self.apply_break(t);
+            if let Some(b) = &mut self.brk {
+                if let Some(tr) = &mut b.trace {
+                    tr.push((t, b.ret));
+                }
+            }
             let c = std::mem::take(&mut self.c);
             self.hist.push(t, &c);
             self.c = c;
