@@ -478,6 +478,8 @@ fn flow_angles_equal_their_closed_forms() {
     .unwrap();
     d.wind = Some(flexmc::schema::simulation::WindDef {
         file: "wind.csv".into(),
+        heading_deg: None,
+        flight_path_deg: None,
     });
     let [a, b, t, qa] = first(&d, &dir);
     assert!(a.abs() < 1e-15 && b.abs() < 1e-15 && t.abs() < 1e-15 && qa.abs() < 1e-10);

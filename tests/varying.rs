@@ -574,6 +574,8 @@ fn a_wind_table_against_altitude_follows_the_planar_equations_in_wind() {
     let mut d = def(10.0, IntegratorDef::Rk4 { dt_s: 1e-4 }, vec![]);
     d.wind = Some(flexmc::schema::simulation::WindDef {
         file: "shear.csv".into(),
+        heading_deg: None,
+        flight_path_deg: None,
     });
     let tv = run_knots(&f, 2.0, 0.1, &d, &dir);
     let grid = tv.column("t").unwrap();

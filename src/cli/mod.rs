@@ -105,7 +105,7 @@ enum Cmd {
     /// Nonlinear time simulation of a vehicle (or a study's vehicle) with its servo
     /// actuators and, when it has one, its flight control system closed; one Parquet
     /// row per output time.
-    Simulate(simulate::Args),
+    Simulate(Box<simulate::Args>),
     /// One loop's broken-loop frequency response measured from the nonlinear
     /// simulation by injected sinusoids at its command (a sinestream), as the table
     /// `loop-margins` reads.
@@ -152,7 +152,7 @@ pub fn main() -> std::process::ExitCode {
             Ok(code) => return std::process::ExitCode::from(code),
             Err(e) => Err(e),
         },
-        Cmd::Simulate(a) => simulate::run(a).map(|_| true),
+        Cmd::Simulate(a) => simulate::run(*a).map(|_| true),
         Cmd::SimResponse(a) => sim_response::run(a).map(|_| true),
         Cmd::SimMargins(a) => sim_margins::run(a).map(|_| true),
         Cmd::Linearize(a) => linearize::run(a).map(|_| true),

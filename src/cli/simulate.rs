@@ -69,9 +69,20 @@ pub struct Args {
     #[arg(long)]
     pub gust: Option<String>,
     /// Wind table (CSV or Parquet): first column t, t_flight_s or altitude_m, then any
-    /// of wind_x_m_s, wind_y_m_s, wind_z_m_s (trajectory frame, added to the gust).
+    /// of wind_x_m_s, wind_y_m_s, wind_z_m_s (trajectory frame, added to the gust), or
+    /// wind_speed_m_s and wind_from_deg (a horizontal wind and the direction it blows
+    /// from, clockwise from north).
     #[arg(long)]
     pub wind: Option<PathBuf>,
+    /// For a wind by speed and direction: the velocity's heading, deg clockwise from
+    /// north (with --wind-flight-path-deg; default the flight trajectory's
+    /// heading_deg column).
+    #[arg(long, requires = "wind")]
+    pub wind_heading_deg: Option<f64>,
+    /// For a wind by speed and direction: the velocity's flight-path angle above the
+    /// horizon, deg (default the flight trajectory's flight_path_deg column).
+    #[arg(long, requires = "wind")]
+    pub wind_flight_path_deg: Option<f64>,
     /// Do not close the flight-control loops (servos still follow the inputs).
     #[arg(long)]
     pub open_loop: bool,
@@ -233,6 +244,8 @@ fn sim_def(a: &Args) -> Result<(flexmc::sim::simulate::SimDef, PathBuf)> {
             .join(w);
         def.wind = Some(flexmc::schema::simulation::WindDef {
             file: abs.display().to_string(),
+            heading_deg: a.wind_heading_deg,
+            flight_path_deg: a.wind_flight_path_deg,
         });
     }
     if a.open_loop {

@@ -238,13 +238,25 @@ pub struct GustDef {
 /// simulation over a flight) or `altitude_m` (the flight trajectory's altitude at the
 /// current flight time: the trajectory needs an `altitude_m` column), and whose other
 /// columns are any of `wind_x_m_s`, `wind_y_m_s`, `wind_z_m_s` (wind velocity in the
-/// trajectory frame like the gust's; a missing component is zero). Linear between
-/// rows, held at the end rows. A relative path is relative to the defining file.
+/// trajectory frame like the gust's; a missing component is zero), or else
+/// `wind_speed_m_s` and `wind_from_deg` (a horizontal wind blowing from that
+/// direction, deg clockwise from north), projected into the trajectory frame with
+/// `heading_deg` and `flight_path_deg` (here, or the flight trajectory's columns of
+/// those names). Linear between rows, held at the end rows. A relative path is
+/// relative to the defining file.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WindDef {
     /// The table file.
     pub file: String,
+    /// For a wind by speed and direction: the velocity's heading, deg clockwise from
+    /// north (default: the flight trajectory's `heading_deg`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heading_deg: Option<f64>,
+    /// For a wind by speed and direction: the velocity's flight-path angle above the
+    /// horizon, deg (default: the flight trajectory's `flight_path_deg`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flight_path_deg: Option<f64>,
 }
 
 fn default_gust_dir() -> [f64; 3] {

@@ -248,6 +248,49 @@ pub struct FlightClock {
     pub start_s: f64,
     /// (t_s, altitude_m) of the trajectory, when it has an altitude column.
     pub altitude: Option<(Vec<f64>, Vec<f64>)>,
+    /// (t_s, heading_deg, flight_path_deg) of the trajectory, when it has both
+    /// columns (a wind by speed and direction is projected with them).
+    pub path_angles: Option<(Vec<f64>, Vec<f64>, Vec<f64>)>,
+}
+
+/// The trajectory frame's orientation for a wind by speed and direction: the heading
+/// ψ (clockwise from north) and flight-path angle γ (above the horizon) of the
+/// velocity.
+#[derive(Debug, Clone)]
+pub(crate) enum PathAngles {
+    /// Fixed ψ, γ, deg.
+    Fixed(f64, f64),
+    /// The trajectory's, at the flight time start + t: (start, t_s, ψ, γ).
+    Trajectory(f64, Vec<f64>, Vec<f64>, Vec<f64>),
+}
+
+impl PathAngles {
+    fn at(&self, t: f64) -> (f64, f64) {
+        match self {
+            PathAngles::Fixed(h, g) => (*h, *g),
+            PathAngles::Trajectory(s, ts, h, g) => (interp(ts, h, s + t), interp(ts, g, s + t)),
+        }
+    }
+}
+
+/// A horizontal wind w = (east, north, 0) in the trajectory frame of a velocity with
+/// heading ψ and flight-path angle γ (deg): x_T along the velocity
+/// (cos γ sin ψ, cos γ cos ψ, sin γ) in (east, north, up), y_T horizontal to its right
+/// (cos ψ, −sin ψ, 0), z_T = x_T × y_T = (sin γ sin ψ, sin γ cos ψ, −cos γ): down at
+/// γ = 0, toward the heading when vertical.
+pub(crate) fn trajectory_frame_wind(
+    east: f64,
+    north: f64,
+    heading_deg: f64,
+    gamma_deg: f64,
+) -> Vector3<f64> {
+    let (sp, cp) = heading_deg.to_radians().sin_cos();
+    let (sg, cg) = gamma_deg.to_radians().sin_cos();
+    Vector3::new(
+        cg * sp * east + cg * cp * north,
+        cp * east - sp * north,
+        sg * sp * east + sg * cp * north,
+    )
 }
 
 /// What a wind table is tabulated against.
@@ -266,8 +309,11 @@ pub(crate) enum WindKey {
 pub(crate) struct Wind {
     pub(crate) key: WindKey,
     pub(crate) x: Vec<f64>,
-    /// x, y, z components (empty: zero).
+    /// x, y, z components in the trajectory frame (empty: zero); with `polar`, the
+    /// east and north components of the horizontal wind.
     pub(crate) v: [Vec<f64>; 3],
+    /// A wind given by speed and direction: the orientation it is projected with.
+    pub(crate) polar: Option<PathAngles>,
 }
 
 /// Wind components a table may give.
@@ -287,7 +333,13 @@ impl Wind {
                 interp(&self.x, v, x)
             }
         };
-        Vector3::new(c(&self.v[0]), c(&self.v[1]), c(&self.v[2]))
+        match &self.polar {
+            None => Vector3::new(c(&self.v[0]), c(&self.v[1]), c(&self.v[2])),
+            Some(p) => {
+                let (h, g) = p.at(t);
+                trajectory_frame_wind(c(&self.v[0]), c(&self.v[1]), h, g)
+            }
+        }
     }
 }
 
@@ -309,7 +361,7 @@ pub(crate) fn wind_of(
     let key = match (first.as_str(), clock) {
         ("t", _) => WindKey::Time,
         ("t_flight_s", Some(c)) => WindKey::FlightTime(c.start_s),
-        ("altitude_m", Some(FlightClock { start_s, altitude: Some((ts, alt)) })) => {
+        ("altitude_m", Some(FlightClock { start_s, altitude: Some((ts, alt)), .. })) => {
             WindKey::Altitude(*start_s, ts.clone(), alt.clone())
         }
         ("altitude_m", Some(_)) => {
@@ -333,13 +385,20 @@ pub(crate) fn wind_of(
     };
     let mut v: [Vec<f64>; 3] = Default::default();
     let mut x = Vec::new();
+    let polar_cols = names[1..]
+        .iter()
+        .any(|n| POLAR_COLUMNS.contains(&n.as_str()));
+    if polar_cols {
+        return polar_wind(ctx, w, &path, &names, key, clock);
+    }
     for n in &names[1..] {
         let Some(i) = WIND_COLUMNS.iter().position(|c| c == n) else {
             return Err(ctx.err(
                 "wind.file",
                 format!(
-                    "{shown}: unknown column '{n}' (wind columns: {})",
-                    WIND_COLUMNS.join(", ")
+                    "{shown}: unknown column '{n}' (wind columns: {}, or {})",
+                    WIND_COLUMNS.join(", "),
+                    POLAR_COLUMNS.join(" and ")
                 ),
             ));
         };
@@ -350,8 +409,111 @@ pub(crate) fn wind_of(
     if x.is_empty() {
         return Err(ctx.err(
             "wind.file",
-            format!("{shown}: no wind column ({})", WIND_COLUMNS.join(", ")),
+            format!(
+                "{shown}: no wind column ({}, or {})",
+                WIND_COLUMNS.join(", "),
+                POLAR_COLUMNS.join(" and ")
+            ),
         ));
     }
-    Ok(Some(Wind { key, x, v }))
+    if w.heading_deg.is_some() || w.flight_path_deg.is_some() {
+        return Err(ctx.err(
+            "wind.heading_deg",
+            format!("{shown} gives trajectory-frame components: heading_deg and flight_path_deg are for a wind by speed and direction"),
+        ));
+    }
+    Ok(Some(Wind {
+        key,
+        x,
+        v,
+        polar: None,
+    }))
+}
+
+/// The columns of a wind by speed and direction.
+pub(crate) const POLAR_COLUMNS: [&str; 2] = ["wind_speed_m_s", "wind_from_deg"];
+
+/// A horizontal wind by speed and the direction it blows from (deg clockwise from
+/// north), turned into east and north components row by row (so rows interpolate
+/// linearly in the components, through north without a jump), projected into the
+/// trajectory frame with the definition's heading and flight-path angle, else the
+/// flight trajectory's.
+fn polar_wind(
+    ctx: &Ctx,
+    w: &WindDef,
+    path: &Path,
+    names: &[String],
+    key: WindKey,
+    clock: Option<&FlightClock>,
+) -> Result<Option<Wind>, SimError> {
+    let shown = path.display().to_string();
+    let first = &names[0];
+    if let Some(n) = names[1..]
+        .iter()
+        .find(|n| !POLAR_COLUMNS.contains(&n.as_str()))
+    {
+        return Err(ctx.err(
+            "wind.file",
+            format!(
+                "{shown}: '{n}' beside {}: give the wind either by speed and direction or by trajectory-frame components",
+                POLAR_COLUMNS.join(" and ")
+            ),
+        ));
+    }
+    let (x, speed) = read_table(ctx, "wind.file", path, first, POLAR_COLUMNS[0])?;
+    let (_, from) = read_table(ctx, "wind.file", path, first, POLAR_COLUMNS[1])?;
+    if let Some(r) = speed.iter().position(|s| *s < 0.0) {
+        return Err(ctx.err(
+            "wind.file",
+            format!(
+                "{shown}: row {}: wind_speed_m_s {} is negative",
+                r + 2,
+                speed[r]
+            ),
+        ));
+    }
+    let angles = match (w.heading_deg, w.flight_path_deg) {
+        (Some(h), Some(g)) => {
+            ctx.finite("wind.heading_deg", h)?;
+            if !(g.is_finite() && g.abs() <= 90.0) {
+                return Err(ctx.err(
+                    "wind.flight_path_deg",
+                    format!("must be within ±90 (the angle above the horizon), got {g}"),
+                ));
+            }
+            PathAngles::Fixed(h, g)
+        }
+        (None, None) => match clock.and_then(|c| c.path_angles.clone().map(|p| (c.start_s, p))) {
+            Some((s, (ts, h, g))) => PathAngles::Trajectory(s, ts, h, g),
+            None => {
+                return Err(ctx.err(
+                    "wind.heading_deg",
+                    format!("{shown} gives the wind by speed and direction: its projection needs the velocity's heading and flight-path angle, as wind.heading_deg and wind.flight_path_deg or as heading_deg and flight_path_deg columns of the flight's trajectory"),
+                ))
+            }
+        },
+        _ => {
+            return Err(ctx.err(
+                "wind.heading_deg",
+                "heading_deg and flight_path_deg go together",
+            ))
+        }
+    };
+    // Blowing from χ: toward χ + 180°, so w = −|w| (sin χ, cos χ) in (east, north).
+    let east = speed
+        .iter()
+        .zip(&from)
+        .map(|(s, f)| -s * f.to_radians().sin())
+        .collect();
+    let north = speed
+        .iter()
+        .zip(&from)
+        .map(|(s, f)| -s * f.to_radians().cos())
+        .collect();
+    Ok(Some(Wind {
+        key,
+        x,
+        v: [east, north, Vec::new()],
+        polar: Some(angles),
+    }))
 }

@@ -412,6 +412,7 @@ pub fn flight_system<'a>(
     let clock = FlightClock {
         start_s,
         altitude: flight.altitude(),
+        path_angles: flight.path_angles(),
     };
     // Input and wind tables once, not at every knot.
     let tables = Tables::read(source, def, base_dir, &clock)?;

@@ -83,10 +83,12 @@ pub struct Flight {
 }
 
 /// Trajectory columns besides `t_s`.
-pub const TRAJECTORY_COLUMNS: [&str; 10] = [
+pub const TRAJECTORY_COLUMNS: [&str; 12] = [
     "velocity_m_s",
     "throttle",
     "altitude_m",
+    "heading_deg",
+    "flight_path_deg",
     "mach",
     "mass_kg",
     "dynamic_pressure_pa",
@@ -298,6 +300,15 @@ impl Flight {
         let (names, cols) = self.trajectory.as_ref()?;
         let i = names.iter().position(|n| n == "altitude_m")?;
         Some((cols[0].clone(), cols[i].clone()))
+    }
+
+    /// The trajectory's heading and flight-path angle against flight time (t_s,
+    /// heading_deg, flight_path_deg), when it has both columns.
+    pub fn path_angles(&self) -> Option<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+        let (names, cols) = self.trajectory.as_ref()?;
+        let h = names.iter().position(|n| n == "heading_deg")?;
+        let g = names.iter().position(|n| n == "flight_path_deg")?;
+        Some((cols[0].clone(), cols[h].clone(), cols[g].clone()))
     }
 
     /// First and last mass-state times, s.

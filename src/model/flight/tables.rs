@@ -180,6 +180,7 @@ pub(super) fn read_trajectory(
         let bad = match n.as_str() {
             "velocity_m_s" | "mass_kg" | "density_kg_m3" => col.iter().position(|v| *v <= 0.0),
             "dynamic_pressure_pa" | "throttle" => col.iter().position(|v| *v < 0.0),
+            "flight_path_deg" => col.iter().position(|v| v.abs() > 90.0),
             _ => None,
         };
         if let Some(r) = bad {
@@ -189,10 +190,10 @@ pub(super) fn read_trajectory(
                     "row {}: {} must be {}",
                     r + 2,
                     col[r],
-                    if n == "velocity_m_s" || n == "mass_kg" || n == "density_kg_m3" {
-                        "positive"
-                    } else {
-                        "non-negative"
+                    match n.as_str() {
+                        "velocity_m_s" | "mass_kg" | "density_kg_m3" => "positive",
+                        "flight_path_deg" => "within ±90 (the angle above the horizon)",
+                        _ => "non-negative",
                     }
                 ),
             ));
@@ -243,8 +244,10 @@ pub(super) fn apply_trajectory(
             "density_kg_m3" => cond.density_kg_m3 = Some(v),
             "axial_force_other_n" => cond.axial_force_other_n = v,
             "mach" => mach = Some(v),
-            "mass_kg" => {}    // sets the interpolation weight (definition_at)
-            "altitude_m" => {} // where a wind table against altitude is read (simulation)
+            "mass_kg" => {} // sets the interpolation weight (definition_at)
+            // Where a wind table against altitude is read, and how a wind by speed and
+            // direction is projected (simulation).
+            "altitude_m" | "heading_deg" | "flight_path_deg" => {}
             "cn_alpha" | "cp_x_m" => set_aero(&mut cond, n, v, &c)?,
             _ => unreachable!("read_trajectory keeps only known columns"),
         }
