@@ -294,3 +294,100 @@ fn bad_limits_are_refused_naming_the_field() {
         "{e}"
     );
 }
+
+/// An adaptive run through a saturating wind shear: the heavy-lift ascent flown
+/// from 60 to 100 s through its design shear (gimbal angles to 18.4 mrad) with every
+/// servo limited to 17 mrad and 6 mrad/s (fictitious, tighter than the shear asks),
+/// by DP5(4) at rtol 1e-7. Both limits hold for part of the run (about 6 % and 14 %
+/// of the time), the angle stays at its command limit, and the run completes with
+/// step and rejection counts close to the unlimited run's: the clamps are continuous
+/// in the state, so the error control meets no discontinuity to shrink its steps
+/// against. (Tighter still, 5 mrad/s, and the rate limit's lag costs the loop its
+/// control in the shear: the describing-function loss of control of
+/// `tests/sim_margins.rs`.)
+#[test]
+fn an_adaptive_run_through_a_saturating_wind_shear_completes_without_step_collapse() {
+    use flexmc::model::flight::Flight;
+    use flexmc::sim::varying::simulate_flight;
+    let dir = common::scratch("servo_limits", "shear");
+    common::copy_ascent(&dir);
+    let veh = dir.join("vehicles/heavy-lift-ascent");
+    let run = |limited: bool| {
+        if limited {
+            for e in std::fs::read_dir(&veh).unwrap() {
+                let p = e.unwrap().path();
+                if p.extension().is_some_and(|x| x == "toml") {
+                    let s = std::fs::read_to_string(&p).unwrap();
+                    let s = s
+                        .replace(
+                            "position_limit_rad = 0.13962634015954636",
+                            "position_limit_rad = 0.017",
+                        )
+                        .replace(
+                            "rate_limit_rad_s = 0.2617993877991494",
+                            "rate_limit_rad_s = 0.006",
+                        );
+                    std::fs::write(&p, s).unwrap();
+                }
+            }
+        }
+        let f = Flight::load(&veh.join("flight.toml")).unwrap();
+        let d = SimDef {
+            output_dt_s: 0.05,
+            integrator: IntegratorDef::Dopri5 {
+                rtol: 1e-7,
+                atol: 1e-10,
+                max_step_s: 0.0,
+            },
+            wind: Some(flexmc::schema::simulation::WindDef {
+                file: "wind.csv".into(),
+                heading_deg: None,
+                flight_path_deg: None,
+            }),
+            start_s: Some(60.0),
+            param_dt_s: Some(0.5),
+            ..SimDef::new(40.0)
+        };
+        simulate_flight(&f, None, &d, "shear", &veh).unwrap()
+    };
+    let free = run(false);
+    let lim = run(true);
+    let frac = |th: &TimeHistory, n: &str| {
+        let c = th.column(n).unwrap();
+        c.iter().sum::<f64>() / c.len() as f64
+    };
+    let (fp, fr) = (
+        frac(&lim, "e_center_pitch_position_sat"),
+        frac(&lim, "e_center_pitch_rate_sat"),
+    );
+    let peak = |th: &TimeHistory, n: &str| {
+        th.column(n)
+            .unwrap()
+            .iter()
+            .fold(0.0f64, |m, x| m.max(x.abs()))
+    };
+    println!(
+        "unlimited: {:?}, peak gimbal {:.4} rad, rate {:.4} rad/s; limited: {:?}, peak gimbal {:.4} rad, rate {:.4} rad/s, position-limited {:.1} % and rate-limited {:.1} % of the time",
+        free.stats,
+        peak(&free, "e_center_pitch_rad"),
+        peak(&free, "e_center_pitch_rate_rad_s"),
+        lim.stats,
+        peak(&lim, "e_center_pitch_rad"),
+        peak(&lim, "e_center_pitch_rate_rad_s"),
+        100.0 * fp,
+        100.0 * fr
+    );
+    assert_eq!(frac(&free, "e_center_pitch_rate_sat"), 0.0);
+    assert!(fp > 0.0 && fr > 0.0, "the limits must act");
+    // The position limit is a command limiter: the angle settles at it, within the
+    // servo's overshoot.
+    assert!(peak(&lim, "e_center_pitch_rad") < 0.017 * 1.05);
+    let (sf, sl) = (free.stats.steps as f64, lim.stats.steps as f64);
+    assert!(sl < 1.25 * sf, "steps {sl} against {sf} unlimited");
+    let ratio = |s: &flexmc::sim::integrate::Stats| s.rejected as f64 / s.steps as f64;
+    assert!(
+        ratio(&lim.stats) < 1.25 * ratio(&free.stats),
+        "{:?}",
+        lim.stats
+    );
+}

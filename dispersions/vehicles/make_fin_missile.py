@@ -160,6 +160,9 @@ def main():
         a('hinge = "deflection"')
         a("bandwidth_hz = 30.0")
         a("damping_ratio = 0.7")
+        # Fictitious fin servo limits of the class: 20 deg, 300 deg/s.
+        a(f"position_limit_rad = {math.radians(20.0)!r}")
+        a(f"rate_limit_rad_s = {math.radians(300.0)!r}")
         a("mix = { " + ", ".join(f"{k2} = {v!r}" for k2, v in mix.items()) + " }")
         a("")
     with open(os.path.join(HERE, "fin-missile.toml"), "w") as f:

@@ -435,6 +435,9 @@ def vehicle_text(key, st):
             a(f'hinge = "{hinge}"')
             a(f"bandwidth_hz = {SERVO_HZ}")
             a("damping_ratio = 0.7")
+            # Fictitious servo limits of the class: 8 deg, 15 deg/s.
+            a(f"position_limit_rad = {math.radians(8.0)!r}")
+            a(f"rate_limit_rad_s = {math.radians(15.0)!r}")
             a(f"lag_s = {ACT_LAG_S}")
             a(f"delay_s = {ACT_DELAY_S}")
             a("mix = { " + ", ".join(f"{k2} = {v!r}" for k2, v in mix.items()) + " }")
