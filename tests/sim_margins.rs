@@ -384,3 +384,124 @@ fn the_command_writes_the_margins_table_and_refuses_bad_settings() {
         "{err}"
     );
 }
+
+/// `[analysis.sim_margins]` in a study: every sample's time-domain margins join the
+/// margins table's rows of the loops tested, and requirements may name them. On the
+/// fin missile's roll loop (nominal and four dispersed samples), each sample's
+/// time-domain GM high and delay margin agree with that sample's own linear
+/// analysis (0.25 dB, 2 %) — the dispersions move them, the agreement stays — and
+/// the nominal's equal a direct `sim_margins` call bit for bit; pitch and yaw rows
+/// have them null. A bad setting is refused before any sample.
+#[test]
+fn a_study_with_sim_margins_adds_them_to_every_samples_margins() {
+    let d = common::scratch("sim_margins", "study");
+    let src = std::fs::read_to_string("dispersions/fin-missile.toml").unwrap();
+    let veh = std::fs::canonicalize("dispersions/vehicles/fin-missile.toml").unwrap();
+    let text = src
+        .replace("samples = 300", "samples = 4")
+        .replace("\"vehicles/fin-missile.toml\"", &format!("{:?}", veh.display().to_string()))
+        .replace(
+            "break_at = \"axes\"",
+            "break_at = \"axes\"\nsim_margins = { loops = [\"roll\"], window_s = 2.0, pulse_s = 0.05 }",
+        );
+    let reqs = "\n[[requirements]]\nname = \"time-domain GM high\"\nmetric = \"sim_gm_high_db\"\nloop = \"roll\"\ncomparator = \">=\"\nlimit = 10.0\nprobability = 0.5\nconfidence = 0.5\n";
+    let study = d.join("study.toml");
+    std::fs::write(&study, format!("{text}{reqs}")).unwrap();
+    let out = d.join("ds");
+    let (code, _, err) = common::flexmc(&[
+        "run",
+        study.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let (_, verdict, err) = common::flexmc(&["check", out.to_str().unwrap()]);
+    println!("{verdict}{err}");
+    let line = verdict
+        .lines()
+        .find(|l| l.starts_with("time-domain GM high"))
+        .unwrap();
+    assert!(
+        line.contains("sim_gm_high_db >= 10") && line.ends_with("PASS"),
+        "{line}"
+    );
+    use arrow_array::{Array, Float64Array, StringArray, UInt64Array};
+    let batches = flexmc::dataset::table::read_parts(&out.join("margins")).unwrap();
+    let f64s = |n: &str| -> Vec<Option<f64>> {
+        batches
+            .iter()
+            .flat_map(|b| {
+                let a = b.column_by_name(n).unwrap_or_else(|| panic!("{n}"));
+                let a = a.as_any().downcast_ref::<Float64Array>().unwrap();
+                (0..a.len())
+                    .map(|i| a.is_valid(i).then(|| a.value(i)))
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    };
+    let loops: Vec<String> = batches
+        .iter()
+        .flat_map(|b| {
+            let a = b.column_by_name("loop").unwrap();
+            let a = a.as_any().downcast_ref::<StringArray>().unwrap();
+            (0..a.len())
+                .map(|i| a.value(i).to_string())
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let ids: Vec<u64> = batches
+        .iter()
+        .flat_map(|b| {
+            let a = b.column_by_name("sample_id").unwrap();
+            a.as_any()
+                .downcast_ref::<UInt64Array>()
+                .unwrap()
+                .values()
+                .to_vec()
+        })
+        .collect();
+    let (sg, sd, lg, ld) = (
+        f64s("sim_gm_high_db"),
+        f64s("sim_delay_margin_s"),
+        f64s("gm_high_all_db"),
+        f64s("delay_margin_s"),
+    );
+    let mut seen = 0;
+    for i in 0..loops.len() {
+        let (l, id) = (&loops[i], ids[i]);
+        if l != "roll" {
+            assert!(sg[i].is_none() && sd[i].is_none());
+            continue;
+        }
+        seen += 1;
+        let (g, dm) = (sg[i].unwrap(), sd[i].unwrap());
+        let (g0, d0) = (lg[i].unwrap(), ld[i].unwrap());
+        println!("sample {id}: GM high {g:.3} dB (linear {g0:.3}), DM {dm:.5} s (linear {d0:.5})");
+        assert!((g - g0).abs() < 0.25 && (dm / d0 - 1.0).abs() < 0.02);
+        if id == 0 {
+            let v = load("dispersions/vehicles/fin-missile.toml").unwrap();
+            let o = SimMarginOptions {
+                window_s: 2.0,
+                pulse_s: 0.05,
+                ..SimMarginOptions::default()
+            };
+            let m = &sim_margins(&v.condition(0).unwrap(), &["roll".into()], &o, "t").unwrap()[0];
+            assert_eq!(g, m.gm_high_db.as_ref().unwrap().value);
+            assert_eq!(dm, m.delay_margin_s.as_ref().unwrap().value);
+        }
+    }
+    assert_eq!(seen, 5);
+    let bad = d.join("bad.toml");
+    std::fs::write(&bad, text.replace("window_s = 2.0", "window_s = -2.0")).unwrap();
+    let (code, _, err) = common::flexmc(&[
+        "run",
+        bad.to_str().unwrap(),
+        "--out",
+        d.join("bad").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2);
+    assert!(
+        err.contains("sim_margins") && err.contains("window_s"),
+        "{err}"
+    );
+}

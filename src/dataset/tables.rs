@@ -63,6 +63,59 @@ pub fn margins_table(r: &MarginReport) -> Table {
     described(m, r)
 }
 
+/// The margins table's columns of a study with `[analysis.sim_margins]`, which
+/// requirements may name.
+pub const SIM_MARGIN_COLUMNS: [&str; 7] = [
+    "sim_gm_low_db",
+    "sim_gm_low_freq_hz",
+    "sim_gm_high_db",
+    "sim_gm_high_freq_hz",
+    "sim_delay_margin_s",
+    "sim_delay_freq_hz",
+    "sim_pm_deg",
+];
+
+/// The margins table `t` with the time-domain margins of the loops in `m` as columns
+/// (`sim_gm_low_db`, `sim_gm_high_db`, `sim_delay_margin_s`, `sim_pm_deg` and the
+/// frequencies at each margin), matched by the `loop` column; a loop not tested, or
+/// whose unmodified loop failed the test, has them null.
+pub fn with_sim_margins(mut t: Table, m: &[crate::sim::time_margins::SimMargins]) -> Table {
+    use crate::sim::time_margins::SimMargins;
+    let loops: Vec<String> = match t.columns.iter().find(|c| c.0 == "loop") {
+        Some((_, _, Str(v))) => v.clone(),
+        _ => return t,
+    };
+    let of = |l: &str| m.iter().find(|s| s.loop_name == l && s.nominal_stable);
+    type Pick = fn(&SimMargins) -> Option<f64>;
+    let cols: [(&str, &str, Pick); SIM_MARGIN_COLUMNS.len()] = [
+        ("sim_gm_low_db", "dB", |s| {
+            s.gm_low_db.as_ref().map(|b| b.value)
+        }),
+        ("sim_gm_low_freq_hz", "Hz", |s| {
+            s.gm_low_db.as_ref().and_then(|b| b.freq_hz)
+        }),
+        ("sim_gm_high_db", "dB", |s| {
+            s.gm_high_db.as_ref().map(|b| b.value)
+        }),
+        ("sim_gm_high_freq_hz", "Hz", |s| {
+            s.gm_high_db.as_ref().and_then(|b| b.freq_hz)
+        }),
+        ("sim_delay_margin_s", "s", |s| {
+            s.delay_margin_s.as_ref().map(|b| b.value)
+        }),
+        ("sim_delay_freq_hz", "Hz", |s| {
+            s.delay_margin_s.as_ref().and_then(|b| b.freq_hz)
+        }),
+        ("sim_pm_deg", "deg", |s| s.pm_deg),
+    ];
+    debug_assert!(cols.iter().zip(SIM_MARGIN_COLUMNS).all(|(c, n)| c.0 == n));
+    for (name, unit, pick) in cols {
+        let v = loops.iter().map(|l| of(l).and_then(pick)).collect();
+        t.col(name, unit, F64(v));
+    }
+    t
+}
+
 /// The margins table's rows for `loops`; without a multi-loop disk margin or
 /// eigenvalues (a measured loop) those columns are left out.
 fn loop_rows(

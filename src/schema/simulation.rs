@@ -355,3 +355,41 @@ pub fn gust_from_spec(spec: &str) -> Result<GustDef, SpecError> {
             reason: e.message().to_string(),
         })
 }
+
+/// `[analysis.sim_margins]`: time-domain margins of every sample at every condition
+/// (`flexmc sim-margins` per sample); each setting left out takes the command's
+/// default.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimMarginsDef {
+    /// Loops tested (empty: every loop).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub loops: Vec<String>,
+    /// Peak of the pulse at the loop command, rad.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pulse_rad: Option<f64>,
+    /// Duration of the pulse, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pulse_s: Option<f64>,
+    /// Comparison window, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window_s: Option<f64>,
+    /// Windows per trial.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub windows: Option<usize>,
+    /// Largest gain change tried, dB.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_gain_db: Option<f64>,
+    /// Final gain bracket, dB.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gain_tol_db: Option<f64>,
+    /// Largest added delay tried, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_delay_s: Option<f64>,
+    /// Final delay bracket relative to the margin.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub delay_tol: Option<f64>,
+    /// RK4 step, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dt_s: Option<f64>,
+}

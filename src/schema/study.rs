@@ -133,6 +133,10 @@ pub struct Analysis {
     #[serde(default = "n_points")]
     /// Log-spaced grid points (default 2000).
     pub n_points: usize,
+    /// Time-domain margins of every sample in the nonlinear closed loop (their
+    /// columns join the margins table's rows of the loops tested).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sim_margins: Option<super::simulation::SimMarginsDef>,
 }
 
 fn yes() -> bool {
@@ -156,6 +160,7 @@ impl Default for Analysis {
             f_min_hz: f_min(),
             f_max_hz: f_max(),
             n_points: n_points(),
+            sim_margins: None,
         }
     }
 }

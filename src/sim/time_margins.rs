@@ -104,6 +104,33 @@ impl Default for SimMarginOptions {
     }
 }
 
+impl SimMarginOptions {
+    /// A study's `[analysis.sim_margins]`: each setting it gives, the defaults else.
+    pub fn from_def(d: &crate::schema::simulation::SimMarginsDef) -> SimMarginOptions {
+        let o = SimMarginOptions::default();
+        SimMarginOptions {
+            pulse_rad: d.pulse_rad.unwrap_or(o.pulse_rad),
+            pulse_s: d.pulse_s.unwrap_or(o.pulse_s),
+            window_s: d.window_s.unwrap_or(o.window_s),
+            windows: d.windows.unwrap_or(o.windows),
+            max_gain_db: d.max_gain_db.unwrap_or(o.max_gain_db),
+            gain_tol_db: d.gain_tol_db.unwrap_or(o.gain_tol_db),
+            max_delay_s: d.max_delay_s.unwrap_or(o.max_delay_s),
+            delay_tol: d.delay_tol.unwrap_or(o.delay_tol),
+            integrator: d
+                .dt_s
+                .map_or(o.integrator.clone(), |dt_s| IntegratorDef::Rk4 { dt_s }),
+            ..o
+        }
+    }
+
+    /// Checks the settings and that every loop of `loops` exists at condition `c`
+    /// (what a run checks before its first sample).
+    pub fn check(&self, c: &Condition, loops: &[String], source: &str) -> Result<(), SimError> {
+        check(c, loops, self, &Ctx::new(source)).map(|_| ())
+    }
+}
+
 /// One margin found by bracketing.
 #[derive(Debug, Clone, Serialize)]
 pub struct Bracketed {

@@ -370,7 +370,11 @@ impl<'a> Judge<'a> {
             } else if r.mode.is_some() {
                 (names(&MODE_METRICS), "modes")
             } else {
-                (names(&MARGIN_METRICS), "margins")
+                // The time-domain margins are columns of a study that has them (the
+                // run refuses them otherwise).
+                let mut k = names(&MARGIN_METRICS);
+                k.extend(crate::dataset::tables::SIM_MARGIN_COLUMNS);
+                (k, "margins")
             };
             if !known.contains(&r.metric.as_str()) {
                 return Err(CheckError::UnknownMetric {

@@ -174,6 +174,7 @@ impl Evaluator {
                         t_s: cc.t_s,
                         margins: Some(r),
                         history: None,
+                        sim_margins: None,
                     });
                 }
                 Err(e) => return end(out, SampleStatus::Failed, e.to_string()),

@@ -12,6 +12,7 @@ use crate::frequency::{
     margins::{GridOptions, MarginReport},
 };
 use crate::sim::simulate::{SimDef, Simulation, TimeHistory};
+use crate::sim::time_margins::{sim_margins, SimMarginOptions, SimMargins};
 use crate::study::dispersion::{DispersionError, Sampler};
 use crate::study::Study;
 
@@ -49,6 +50,9 @@ pub struct ConditionResult {
     pub margins: Option<MarginReport>,
     /// The time history, when the study has a `[simulation]`.
     pub history: Option<TimeHistory>,
+    /// The time-domain margins of the loops tested, when the study's analysis has
+    /// `sim_margins`.
+    pub sim_margins: Option<Vec<SimMargins>>,
 }
 
 /// Everything one sample produced.
@@ -78,6 +82,8 @@ pub struct Evaluator {
     pub(super) at: BreakAt,
     pub(super) grid: GridOptions,
     simulation: Option<SimDef>,
+    /// The time-domain margins' settings and loops, when the study has them.
+    sim_margins: Option<(SimMarginOptions, Vec<String>)>,
     /// Keep each margins report's open-loop responses (2,000+ points per loop). Off
     /// for dataset runs, which do not store them: a chunk of a study over 161 flight
     /// times would hold 650 MB of them.
@@ -108,6 +114,10 @@ pub enum EvaluateError {
     /// The simulated flight's vehicle at the simulation's start cannot be built.
     #[error(transparent)]
     Flight(#[from] crate::schema::InputError),
+    /// A setting or loop of `[analysis.sim_margins]` is refused (checked on each
+    /// nominal vehicle).
+    #[error(transparent)]
+    SimMargins(#[from] crate::sim::simulate::SimError),
 }
 
 impl Evaluator {
@@ -158,7 +168,24 @@ impl Evaluator {
             flight_samplers.push(s);
         }
         let (at, grid) = study.analysis_settings();
+        let sim_margins = match &study.definition().analysis.sim_margins {
+            None => None,
+            Some(d) => {
+                let o = SimMarginOptions::from_def(d);
+                for sc in &study.vehicles {
+                    // An invalid nominal is the run's own refusal; here only the
+                    // settings and loop names are judged.
+                    let v = crate::model::vehicle::Vehicle::new(sc.nominal.clone(), &sc.path);
+                    if let Ok(Ok(c)) = v.as_ref().map(|v| v.condition(sc.cond)) {
+                        let source = format!("{} [analysis.sim_margins]", study.path);
+                        o.check(&c, &d.loops, &source)?;
+                    }
+                }
+                Some((o, d.loops.clone()))
+            }
+        };
         Ok(Evaluator {
+            sim_margins,
             samplers,
             flight_samplers,
             at,
@@ -248,6 +275,7 @@ impl Evaluator {
                 t_s: sc.t_s,
                 margins: None,
                 history: None,
+                sim_margins: None,
             };
             if study.definition().analysis.margins {
                 if c.control().is_none() {
@@ -263,6 +291,18 @@ impl Evaluator {
                         result.margins = Some(r)
                     }
                     Err(e) => return end(out, SampleStatus::Failed, e.to_string()),
+                }
+            }
+            if let (Some((o, loops)), None) = (&self.sim_margins, given) {
+                match sim_margins(&c, loops, o, &study.path) {
+                    Ok(m) => result.sim_margins = Some(m),
+                    Err(e) => {
+                        return end(
+                            out,
+                            SampleStatus::Failed,
+                            format!("time-domain margins at {condition}: {e}"),
+                        )
+                    }
                 }
             }
             if let (Some(sd), None) = (&self.simulation, given) {

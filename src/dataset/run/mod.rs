@@ -504,7 +504,11 @@ fn check_requirements(study: &Study) -> Result<(), RunError> {
         let (known, table) = if r.mode.is_some() {
             (names(&MODE_METRICS), "modes")
         } else {
-            (names(&MARGIN_METRICS), "margins")
+            let mut k = names(&MARGIN_METRICS);
+            if study.definition().analysis.sim_margins.is_some() {
+                k.extend(crate::dataset::tables::SIM_MARGIN_COLUMNS);
+            }
+            (k, "margins")
         };
         if !study.definition().analysis.margins {
             return Err(RunError::NoMarginsToJudge {

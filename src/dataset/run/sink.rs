@@ -120,7 +120,11 @@ pub fn result_tables(
         for c in &o.conditions {
             if let Some(r) = &c.margins {
                 let timed = |t: Table| with_id(with_time(t, timed, c.t_s), o.id);
-                push(&mut margins, timed(margins_table(r)))?;
+                let mut m = margins_table(r);
+                if let Some(s) = &c.sim_margins {
+                    m = crate::dataset::tables::with_sim_margins(m, s);
+                }
+                push(&mut margins, timed(m))?;
                 push(&mut modes, timed(modes_table(r)))?;
             }
             if let Some(th) = &c.history {
