@@ -23,6 +23,7 @@ pub(crate) use super::peaks::{
     COUPLING_FLOOR, MIN_PEAK_SAMPLES, POLE_OFFSETS,
 };
 pub use super::peaks::{mode_peak, nearest_mode_pole, peak_near, ModeClass, ModeKind};
+pub(crate) use per_loop::mode_frequencies;
 use per_loop::{analyze_loop, mode_setup};
 
 pub(crate) use super::TWO_PI;

@@ -49,19 +49,7 @@ pub(super) fn mode_setup(
         let (Some(p), Some(couplings)) = (mode_poles[mi], &couplings_all[mi]) else {
             continue;
         };
-        // Search bounds: halfway to the nearest other mode's pole on either side
-        // (twins at the same frequency — pitch and yaw — are a different axis).
-        let (mut lo_b, mut hi_b) = (0.0, f64::INFINITY);
-        for q in mode_poles.iter().flatten() {
-            if (q.im - p.im).abs() > 1e-6 * p.im {
-                let mid = 0.5 * (q.im + p.im);
-                if q.im < p.im {
-                    lo_b = f64::max(lo_b, mid);
-                } else {
-                    hi_b = f64::min(hi_b, mid);
-                }
-            }
-        }
+        let (lo_b, hi_b) = search_bounds(&mode_poles, p);
         let cmax = couplings.iter().cloned().fold(0.0, f64::max);
         let coupled: Vec<bool> = couplings
             .iter()
@@ -105,6 +93,38 @@ pub(super) fn mode_setup(
         });
     }
     Ok(mode_info)
+}
+
+/// A mode's peak-search bounds: halfway to the nearest other mode's pole on either
+/// side (twins at the same frequency — pitch and yaw — are a different axis).
+fn search_bounds(mode_poles: &[Option<C64>], p: C64) -> (f64, f64) {
+    let (mut lo_b, mut hi_b) = (0.0, f64::INFINITY);
+    for q in mode_poles.iter().flatten() {
+        if (q.im - p.im).abs() > 1e-6 * p.im {
+            let mid = 0.5 * (q.im + p.im);
+            if q.im < p.im {
+                lo_b = f64::max(lo_b, mid);
+            } else {
+                hi_b = f64::min(hi_b, mid);
+            }
+        }
+    }
+    (lo_b, hi_b)
+}
+
+/// Every frequency [`mode_setup`] and the mode tables ask for outside the analysis
+/// grid when the vehicle modes take their poles from `poles`: each mode's damped
+/// frequency, its peak window's ends and its dedicated peak grid. A plant cache holds
+/// the blend there, so a re-evaluation whose law adds no mode pole finds them.
+pub(crate) fn mode_frequencies(poles: &[C64], vmodes: &[(String, ModeKind, f64)]) -> Vec<f64> {
+    let mode_poles = assign_mode_poles(poles, vmodes);
+    let mut out = Vec::new();
+    for p in mode_poles.iter().flatten() {
+        let (lo_b, hi_b) = search_bounds(&mode_poles, *p);
+        out.push(p.im);
+        out.extend(peak_grid_between(*p, lo_b, hi_b));
+    }
+    out
 }
 
 /// Loop k broken alone: its classical margins (crossings outside the coupled mode

@@ -13,7 +13,8 @@
 //! with K(jω) two scalars per loop. [`PlantCache`] keeps P's Schur kernel and residue
 //! form and the product in parentheses (the *blend*) on every frequency that does not depend on
 //! the filters and gains: the log grid, the points around the plant's lightly damped
-//! poles, the Nyquist contour's low band and tail. Changing gains or filters then
+//! poles, the Nyquist contour's low band and tail, and the vehicle modes' damped
+//! frequencies and peak grids. Changing gains or filters then
 //! costs a few complex products per frequency; changing the blend weights, the
 //! mixer or an actuator delay costs one refold of the blend.
 //!
@@ -23,6 +24,8 @@
 
 use nalgebra::DMatrix;
 use serde::Serialize;
+use std::cell::RefCell;
+use std::collections::HashMap;
 
 mod blend;
 use blend::{delay_factor, Blend, BlendKey, Delays};
@@ -32,8 +35,8 @@ use super::loops::{
 };
 use super::loops::{coupling_from_rows, coupling_through_loops};
 use super::margins::{
-    grid_with_poles, open_loop_margins, pole_points, sort_dedup, EigenSummary, GridOptions,
-    MarginReport, OpenLoop,
+    grid_with_poles, mode_frequencies, open_loop_margins, pole_points, sort_dedup, EigenSummary,
+    GridOptions, MarginReport, OpenLoop,
 };
 use super::nyquist::{contour_bands, nyquist_verdict, NyquistVerdict};
 use super::source::LoopSource;
@@ -103,7 +106,8 @@ pub struct PlantCache {
 impl PlantCache {
     /// The plant of condition `c` with the servos of its control system, broken at
     /// `at`, and its blend for that control system on the grid's log points, around
-    /// its lightly damped poles and on the Nyquist contour's bands.
+    /// its lightly damped poles, on the Nyquist contour's bands and where the mode
+    /// tables look (each mode's damped frequency and peak grid).
     pub fn new(c: &Condition, grid: &GridOptions, at: BreakAt) -> Result<PlantCache, LoopError> {
         let (plant, ss) = crate::dynamics::linear::assemble_standard(c, Default::default())?;
         Self::from_plant(c, &plant, &ss, grid, at)
@@ -121,8 +125,9 @@ impl PlantCache {
     }
 
     /// The cache of one full analysis: the same, but the blend is not formed ahead on
-    /// the Nyquist contour's bands, which only a re-evaluation's verdict reads (it would
-    /// evaluate them on demand, to the same bits).
+    /// the Nyquist contour's bands, which only a re-evaluation's verdict reads, nor on
+    /// the mode peak grids, which only coupled modes read (both are evaluated on demand
+    /// instead, to the same bits).
     pub(crate) fn for_full_analysis(
         c: &Condition,
         plant: &LinearModel,
@@ -169,9 +174,11 @@ impl PlantCache {
             crate::frequency::response::log_grid_rad_s(grid.f_min_hz, grid.f_max_hz, grid.n_points);
         let (low, tail) = contour_bands(cached_w[0], cached_w[cached_w.len() - 1]);
         cached_w.extend(pole_points(&plant_part.poles, grid));
+        let modes = super::peaks::vehicle_modes(v);
         if contour {
             cached_w.extend(low.iter().chain(&tail).copied());
             cached_w.push(2.0 * low[0]);
+            cached_w.extend(mode_frequencies(&plant_part.poles, &modes));
         }
         sort_dedup(&mut cached_w);
         let blend = Blend::new(&plant_part, BlendKey::of(ctrl, ny), at, &cached_w)?;
@@ -180,7 +187,7 @@ impl PlantCache {
             plant: plant_part,
             vehicle: v.name().to_string(),
             condition: c.name().to_string(),
-            modes: super::peaks::vehicle_modes(v),
+            modes,
             actuators: ctrl.actuators.clone(),
             monitors,
             grid_opt: grid.clone(),
@@ -365,6 +372,9 @@ pub struct Reevaluation<'c> {
     actuator_delays_s: Vec<f64>,
     delays: Delays,
     mixing: DMatrix<f64>,
+    /// Loop matrices already formed at frequencies the cache does not hold, by the
+    /// bits of ω (the same bits give the same matrix).
+    memo: RefCell<HashMap<u64, DMatrix<C64>>>,
 }
 
 impl<'c> Reevaluation<'c> {
@@ -458,6 +468,7 @@ impl<'c> Reevaluation<'c> {
                 DelayModel::Pade(n) => Delays::Pade(n),
             },
             mixing: ctrl.mixing.clone(),
+            memo: RefCell::new(HashMap::new()),
         })
     }
 
@@ -536,6 +547,31 @@ impl LoopSource for Reevaluation<'_> {
             .collect())
     }
     fn loop_matrix(&self, w: f64, at: BreakAt) -> Result<DMatrix<C64>, LoopError> {
+        // Cached frequencies are cheap; elsewhere the blend is a residue sum over the
+        // plant's modes, and the refinements ask for the same frequency again (a mode's
+        // pole frequency once per loop, a peak search's optimum once more).
+        let memo = at == self.cache.at
+            && !(self.own_blend.is_none()
+                && self.delays == Delays::Exact
+                && self.cache.cached(w).is_some());
+        if memo {
+            if let Some(l) = self.memo.borrow().get(&w.to_bits()) {
+                return Ok(l.clone());
+            }
+        }
+        let l = self.compute_loop_matrix(w, at)?;
+        if memo {
+            self.memo.borrow_mut().insert(w.to_bits(), l.clone());
+        }
+        Ok(l)
+    }
+    fn mode_coupling(&self, w: f64, at: BreakAt, monitor: usize) -> Result<Vec<f64>, LoopError> {
+        self.compute_mode_coupling(w, at, monitor)
+    }
+}
+
+impl Reevaluation<'_> {
+    fn compute_loop_matrix(&self, w: f64, at: BreakAt) -> Result<DMatrix<C64>, LoopError> {
         if at != self.cache.at {
             return Err(LoopError::PlantChanged(
                 self.cache.plant.name.clone(),
@@ -600,7 +636,12 @@ impl LoopSource for Reevaluation<'_> {
             }
         })
     }
-    fn mode_coupling(&self, w: f64, at: BreakAt, monitor: usize) -> Result<Vec<f64>, LoopError> {
+    fn compute_mode_coupling(
+        &self,
+        w: f64,
+        at: BreakAt,
+        monitor: usize,
+    ) -> Result<Vec<f64>, LoopError> {
         let singular = || LoopError::Singular(self.cache.plant.name.clone(), w);
         let nl = self.laws.len();
         let rows: Vec<usize> = self.cache.monitors[monitor]
