@@ -566,82 +566,6 @@ impl LoopSource for Reevaluation<'_> {
         Ok(l)
     }
     fn mode_coupling(&self, w: f64, at: BreakAt, monitor: usize) -> Result<Vec<f64>, LoopError> {
-        self.compute_mode_coupling(w, at, monitor)
-    }
-}
-
-impl Reevaluation<'_> {
-    fn compute_loop_matrix(&self, w: f64, at: BreakAt) -> Result<DMatrix<C64>, LoopError> {
-        if at != self.cache.at {
-            return Err(LoopError::PlantChanged(
-                self.cache.plant.name.clone(),
-                format!(
-                    "the cache is broken at the {}, not the {}",
-                    self.cache.at.as_str(),
-                    at.as_str()
-                ),
-            ));
-        }
-        let b = self.blend_at(w)?;
-        let nl = self.laws.len();
-        Ok(match at {
-            BreakAt::Axes => {
-                // L = −Δ_c K B with B = W P_y Δ_a M.
-                let mut l = DMatrix::zeros(nl, nl);
-                // Loops usually share a delay: one sin/cos per run of equal delays.
-                let mut last: Option<(f64, C64)> = None;
-                for (i, law) in self.laws.iter().enumerate() {
-                    let (mut a, mut r) = law.at(w);
-                    let t = self.loop_delays_s[i];
-                    if t > 0.0 {
-                        let e = match last {
-                            Some((lt, e)) if lt == t => e,
-                            _ => {
-                                let e = self.delay(t, w);
-                                last = Some((t, e));
-                                e
-                            }
-                        };
-                        (a, r) = (a * e, r * e);
-                    }
-                    for m in 0..nl {
-                        l[(i, m)] = -(a * b[2 * i * nl + m] + r * b[(2 * i + 1) * nl + m]);
-                    }
-                }
-                l
-            }
-            BreakAt::Actuators => {
-                // L = −M Δ_c H_c Δ_a.
-                let mut h = self.h_actuators(w, &b);
-                match self.delays {
-                    Delays::Exact => {
-                        apply_delays(&mut h, w, &self.loop_delays_s, &self.actuator_delays_s)
-                    }
-                    Delays::Pade(_) => {
-                        for (i, &t) in self.loop_delays_s.iter().enumerate() {
-                            if t > 0.0 {
-                                let e = self.delay(t, w);
-                                h.row_mut(i).iter_mut().for_each(|z| *z *= e);
-                            }
-                        }
-                        for (j, &t) in self.actuator_delays_s.iter().enumerate() {
-                            if t > 0.0 {
-                                let e = self.delay(t, w);
-                                h.column_mut(j).iter_mut().for_each(|z| *z *= e);
-                            }
-                        }
-                    }
-                }
-                -(self.mixing.map(cz) * h)
-            }
-        })
-    }
-    fn compute_mode_coupling(
-        &self,
-        w: f64,
-        at: BreakAt,
-        monitor: usize,
-    ) -> Result<Vec<f64>, LoopError> {
         let singular = || LoopError::Singular(self.cache.plant.name.clone(), w);
         let nl = self.laws.len();
         let rows: Vec<usize> = self.cache.monitors[monitor]
@@ -715,6 +639,73 @@ impl Reevaluation<'_> {
 }
 
 impl Reevaluation<'_> {
+    /// L(jω) at the cache's break set (see [`LoopSource::loop_matrix`]), not remembered.
+    fn compute_loop_matrix(&self, w: f64, at: BreakAt) -> Result<DMatrix<C64>, LoopError> {
+        if at != self.cache.at {
+            return Err(LoopError::PlantChanged(
+                self.cache.plant.name.clone(),
+                format!(
+                    "the cache is broken at the {}, not the {}",
+                    self.cache.at.as_str(),
+                    at.as_str()
+                ),
+            ));
+        }
+        let b = self.blend_at(w)?;
+        let nl = self.laws.len();
+        Ok(match at {
+            BreakAt::Axes => {
+                // L = −Δ_c K B with B = W P_y Δ_a M.
+                let mut l = DMatrix::zeros(nl, nl);
+                // Loops usually share a delay: one sin/cos per run of equal delays.
+                let mut last: Option<(f64, C64)> = None;
+                for (i, law) in self.laws.iter().enumerate() {
+                    let (mut a, mut r) = law.at(w);
+                    let t = self.loop_delays_s[i];
+                    if t > 0.0 {
+                        let e = match last {
+                            Some((lt, e)) if lt == t => e,
+                            _ => {
+                                let e = self.delay(t, w);
+                                last = Some((t, e));
+                                e
+                            }
+                        };
+                        (a, r) = (a * e, r * e);
+                    }
+                    for m in 0..nl {
+                        l[(i, m)] = -(a * b[2 * i * nl + m] + r * b[(2 * i + 1) * nl + m]);
+                    }
+                }
+                l
+            }
+            BreakAt::Actuators => {
+                // L = −M Δ_c H_c Δ_a.
+                let mut h = self.h_actuators(w, &b);
+                match self.delays {
+                    Delays::Exact => {
+                        apply_delays(&mut h, w, &self.loop_delays_s, &self.actuator_delays_s)
+                    }
+                    Delays::Pade(_) => {
+                        for (i, &t) in self.loop_delays_s.iter().enumerate() {
+                            if t > 0.0 {
+                                let e = self.delay(t, w);
+                                h.row_mut(i).iter_mut().for_each(|z| *z *= e);
+                            }
+                        }
+                        for (j, &t) in self.actuator_delays_s.iter().enumerate() {
+                            if t > 0.0 {
+                                let e = self.delay(t, w);
+                                h.column_mut(j).iter_mut().for_each(|z| *z *= e);
+                            }
+                        }
+                    }
+                }
+                -(self.mixing.map(cz) * h)
+            }
+        })
+    }
+
     /// The couplings from the rows of H (loop rows, then the mode's monitor rows).
     fn couplings(&self, h: &DMatrix<C64>, w: f64, at: BreakAt) -> Result<Vec<f64>, LoopError> {
         // Exact factors in either delay model: the couplings only classify modes.
