@@ -253,8 +253,27 @@ pub fn sigma_max(m: &DMatrix<C64>) -> f64 {
 }
 
 /// Largest eigenvalue of a Hermitian n × n matrix g (column-major, overwritten) by
-/// cyclic Jacobi rotations until its off-diagonal part is below ε of its trace.
+/// cyclic Jacobi rotations until its off-diagonal part is below ε of its trace. The
+/// usual two and three loops get the same sweeps with their size a constant (loops
+/// unrolled, no bounds checks; the same operations in the same order, so the same bits).
 pub(crate) fn hermitian_max_eig(g: &mut [C64], n: usize) -> f64 {
+    match n {
+        2 => jacobi_max::<2>(g),
+        3 => jacobi_max::<3>(g),
+        _ => jacobi_max_n(g, n),
+    }
+}
+
+fn jacobi_max<const N: usize>(g: &mut [C64]) -> f64 {
+    jacobi_sweeps(&mut g[..N * N], N)
+}
+
+fn jacobi_max_n(g: &mut [C64], n: usize) -> f64 {
+    jacobi_sweeps(g, n)
+}
+
+#[inline(always)]
+fn jacobi_sweeps(g: &mut [C64], n: usize) -> f64 {
     let ix = |i: usize, j: usize| i + n * j;
     let trace: f64 = (0..n).map(|i| g[ix(i, i)].re).sum();
     for _sweep in 0..30 {
