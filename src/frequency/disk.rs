@@ -260,16 +260,12 @@ pub(crate) fn hermitian_max_eig(g: &mut [C64], n: usize) -> f64 {
     match n {
         2 => jacobi_max::<2>(g),
         3 => jacobi_max::<3>(g),
-        _ => jacobi_max_n(g, n),
+        _ => jacobi_sweeps(g, n),
     }
 }
 
 fn jacobi_max<const N: usize>(g: &mut [C64]) -> f64 {
     jacobi_sweeps(&mut g[..N * N], N)
-}
-
-fn jacobi_max_n(g: &mut [C64], n: usize) -> f64 {
-    jacobi_sweeps(g, n)
 }
 
 #[inline(always)]

@@ -493,13 +493,21 @@ impl<'c> Reevaluation<'c> {
         self.own_blend.as_ref().unwrap_or(&self.cache.blend)
     }
 
+    /// The cache's blend at ω when this law reads it (its own weights, mixer and
+    /// delays, exact delays) and ω is a cached frequency.
+    fn cached_blend(&self, w: f64) -> Option<&[C64]> {
+        if self.own_blend.is_none() && self.delays == Delays::Exact {
+            self.cache.cached(w)
+        } else {
+            None
+        }
+    }
+
     /// The blend at ω: cached where ω is a cached frequency (exact delays, the
     /// cache's own blend), else evaluated.
     fn blend_at(&self, w: f64) -> Result<std::borrow::Cow<'_, [C64]>, LoopError> {
-        if self.own_blend.is_none() && self.delays == Delays::Exact {
-            if let Some(v) = self.cache.cached(w) {
-                return Ok(std::borrow::Cow::Borrowed(v));
-            }
+        if let Some(v) = self.cached_blend(w) {
+            return Ok(std::borrow::Cow::Borrowed(v));
         }
         Ok(std::borrow::Cow::Owned(self.blend().eval(
             &self.cache.plant,
@@ -550,10 +558,7 @@ impl LoopSource for Reevaluation<'_> {
         // Cached frequencies are cheap; elsewhere the blend is a residue sum over the
         // plant's modes, and the refinements ask for the same frequency again (a mode's
         // pole frequency once per loop, a peak search's optimum once more).
-        let memo = at == self.cache.at
-            && !(self.own_blend.is_none()
-                && self.delays == Delays::Exact
-                && self.cache.cached(w).is_some());
+        let memo = at == self.cache.at && self.cached_blend(w).is_none();
         if memo {
             if let Some(l) = self.memo.borrow().get(&w.to_bits()) {
                 return Ok(l.clone());
