@@ -633,7 +633,7 @@ fn hqr(
         // SAFETY: the CPU supports AVX2 (checked just above).
         return unsafe { hqr_avx2(h, b, c, want_t, eig) };
     }
-    hqr_impl(h, b, c, want_t, eig)
+    hqr_impl::<false>(h, b, c, want_t, eig)
 }
 
 /// [`hqr`] compiled for AVX2 — wider vectors for the same arithmetic (no fused
@@ -647,7 +647,79 @@ unsafe fn hqr_avx2(
     want_t: bool,
     eig: &mut Vec<C64>,
 ) -> bool {
-    hqr_impl(h, b, c, want_t, eig)
+    hqr_impl::<true>(h, b, c, want_t, eig)
+}
+
+/// The left update of a three-element reflector, x ← x − (x₀ + v₂x₁ + v₃x₂)·t on rows
+/// k..k+3 of the columns c0.. of a column-major slice with leading dimension `ld`, four
+/// columns at a time: each column's rows k..k+4 loaded as one vector, a 4×4 transpose
+/// puts the columns in the lanes, the arithmetic is the scalar loop's lane by lane
+/// (the same operations in the same order, no fused ones: the same bits), and row k+3
+/// goes back as it was read. Returns the first column it left to the scalar loop.
+///
+/// # Safety
+/// The CPU must support AVX2. Needs k + 4 ≤ ld (checked).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn left3_avx2(
+    s: &mut [f64],
+    ld: usize,
+    c0: usize,
+    k: usize,
+    v: [f64; 2],
+    t: [f64; 3],
+) -> usize {
+    use std::arch::x86_64::*;
+    assert!(k + 4 <= ld && s.len().is_multiple_of(ld));
+    let ncols = s.len() / ld;
+    let (v2, v3) = (_mm256_set1_pd(v[0]), _mm256_set1_pd(v[1]));
+    let (t1, t2, t3) = (
+        _mm256_set1_pd(t[0]),
+        _mm256_set1_pd(t[1]),
+        _mm256_set1_pd(t[2]),
+    );
+    let mut j = c0;
+    while j + 4 <= ncols {
+        // SAFETY: columns j..j+4 exist and rows k..k+4 lie inside each column (k + 4 ≤
+        // ld), so every load and store is in bounds; AVX2 is the caller's promise.
+        unsafe {
+            let base = s.as_mut_ptr().add(j * ld + k);
+            let (p0, p1, p2, p3) = (base, base.add(ld), base.add(2 * ld), base.add(3 * ld));
+            let (a, b, c, d) = (
+                _mm256_loadu_pd(p0),
+                _mm256_loadu_pd(p1),
+                _mm256_loadu_pd(p2),
+                _mm256_loadu_pd(p3),
+            );
+            // Transpose: rows of the 4×4 block (row r = element k+r of columns j..j+4).
+            let ab_lo = _mm256_unpacklo_pd(a, b);
+            let ab_hi = _mm256_unpackhi_pd(a, b);
+            let cd_lo = _mm256_unpacklo_pd(c, d);
+            let cd_hi = _mm256_unpackhi_pd(c, d);
+            let x0 = _mm256_permute2f128_pd(ab_lo, cd_lo, 0x20);
+            let x1 = _mm256_permute2f128_pd(ab_hi, cd_hi, 0x20);
+            let x2 = _mm256_permute2f128_pd(ab_lo, cd_lo, 0x31);
+            let x3 = _mm256_permute2f128_pd(ab_hi, cd_hi, 0x31);
+            let sum = _mm256_add_pd(
+                _mm256_add_pd(x0, _mm256_mul_pd(v2, x1)),
+                _mm256_mul_pd(v3, x2),
+            );
+            let x0 = _mm256_sub_pd(x0, _mm256_mul_pd(sum, t1));
+            let x1 = _mm256_sub_pd(x1, _mm256_mul_pd(sum, t2));
+            let x2 = _mm256_sub_pd(x2, _mm256_mul_pd(sum, t3));
+            // Back: column c = (x0[c], x1[c], x2[c], x3[c]).
+            let lo01 = _mm256_unpacklo_pd(x0, x1);
+            let hi01 = _mm256_unpackhi_pd(x0, x1);
+            let lo23 = _mm256_unpacklo_pd(x2, x3);
+            let hi23 = _mm256_unpackhi_pd(x2, x3);
+            _mm256_storeu_pd(p0, _mm256_permute2f128_pd(lo01, lo23, 0x20));
+            _mm256_storeu_pd(p1, _mm256_permute2f128_pd(hi01, hi23, 0x20));
+            _mm256_storeu_pd(p2, _mm256_permute2f128_pd(lo01, lo23, 0x31));
+            _mm256_storeu_pd(p3, _mm256_permute2f128_pd(hi01, hi23, 0x31));
+        }
+        j += 4;
+    }
+    j
 }
 
 /// The body of `hqr`: LAPACK's `dlahqr` (Francis double-shift QR with the
@@ -655,7 +727,7 @@ unsafe fn hqr_avx2(
 /// rows of Qᵀ B and the columns of C Q instead of accumulating Q. It stays one long
 /// function, as in LAPACK, so that it can be read against the reference routine.
 #[inline(always)]
-fn hqr_impl(
+fn hqr_impl<const AVX2: bool>(
     h: &mut DMatrix<f64>,
     b: &mut DMatrix<f64>,
     c: &mut DMatrix<f64>,
@@ -679,7 +751,7 @@ fn hqr_impl(
     // 0..=last, rows of B, columns of C.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn reflect(
+    fn reflect<const AVX2: bool>(
         hs: &mut [f64],
         bs: &mut [f64],
         cs: &mut [f64],
@@ -695,6 +767,13 @@ fn hqr_impl(
         let (t1, t2, t3) = (tau, tau * v2, tau * v3);
         // Left: rows k, k+1, (k+2) of H, columns from..n; rows of B.
         let left = |s: &mut [f64], ld: usize, ncols: usize, c0: usize| {
+            let mut c0 = c0;
+            #[cfg(target_arch = "x86_64")]
+            if AVX2 && three && k + 4 <= ld && ncols > c0 {
+                // SAFETY: AVX2 is present (AVX2 is set only by `hqr_avx2`, which runs
+                // after the feature check); the bounds are checked inside.
+                c0 = unsafe { left3_avx2(&mut s[..ncols * ld], ld, c0, k, [v2, v3], [t1, t2, t3]) };
+            }
             for col in s[c0 * ld..ncols * ld].chunks_exact_mut(ld) {
                 if three {
                     let x = &mut col[k..k + 3];
@@ -919,7 +998,7 @@ fn hqr_impl(
                 } else {
                     ((k, iu + 1), (l, last))
                 };
-                reflect(hs, bs, cs, (n, m, p), k, vv, t1, nr == 3, cols, rows);
+                reflect::<AVX2>(hs, bs, cs, (n, m, p), k, vv, t1, nr == 3, cols, rows);
             }
         }
         if !converged {
@@ -963,11 +1042,25 @@ fn hqr_impl(
 mod tests {
     use super::*;
 
-    /// The AVX2 build of the QR sweep and the portable one give the same bits (no
-    /// fused operations in either), with the Schur form and carries and without.
+    /// The AVX2 build of the QR sweep (with its left reflector updates four columns
+    /// at a time) and the portable one give the same bits (no fused operations in
+    /// either), with the Schur form and carries and without; sizes where the column
+    /// count is and is not a multiple of four, B with fewer and with more than four
+    /// columns.
     #[test]
     fn simd_and_portable_qr_sweeps_agree_bit_for_bit() {
-        let sys = crate::linalg::lti::Lti::random_for_tests(17, 40, 3, 4, false);
+        for (seed, n, m, p) in [
+            (17, 40, 3, 4),
+            (18, 97, 9, 2),
+            (19, 5, 1, 1),
+            (20, 143, 6, 7),
+        ] {
+            simd_and_portable_agree(seed, n, m, p);
+        }
+    }
+
+    fn simd_and_portable_agree(seed: u64, n: usize, m: usize, p: usize) {
+        let sys = crate::linalg::lti::Lti::random_for_tests(seed, n, m, p, false);
         let (mut h, mut b, mut c) = (sys.a.clone(), sys.b.clone(), sys.c.clone());
         hessenberg(&mut h, &mut b, &mut c);
         let bits = |m: &DMatrix<f64>| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
@@ -979,7 +1072,7 @@ mod tests {
                     // SAFETY: only called after the feature check below.
                     unsafe { hqr_avx2(&mut h, &mut b, &mut c, want_t, &mut eig) }
                 } else {
-                    hqr_impl(&mut h, &mut b, &mut c, want_t, &mut eig)
+                    hqr_impl::<false>(&mut h, &mut b, &mut c, want_t, &mut eig)
                 };
                 assert!(ok);
                 (bits(&h), bits(&b), bits(&c), eig)
@@ -987,7 +1080,11 @@ mod tests {
             #[cfg(target_arch = "x86_64")]
             if std::arch::is_x86_feature_detected!("avx2") {
                 let (p, s) = (run(false), run(true));
-                assert_eq!((&p.0, &p.1, &p.2), (&s.0, &s.1, &s.2), "want_t = {want_t}");
+                assert_eq!(
+                    (&p.0, &p.1, &p.2),
+                    (&s.0, &s.1, &s.2),
+                    "n = {n}, want_t = {want_t}"
+                );
                 let eb = |e: &[C64]| {
                     e.iter()
                         .map(|z| (z.re.to_bits(), z.im.to_bits()))
