@@ -722,6 +722,52 @@ unsafe fn left3_avx2(
     j
 }
 
+/// The right update of a three-element reflector on three columns,
+/// s = x₀ + v₂x₁ + v₃x₂ and xᵢ ← xᵢ − s·tᵢ row by row, four rows at a time (the scalar
+/// loop's operations in its order, no fused ones: the same bits). Returns the rows
+/// done; the scalar loop does the rest.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn right3_avx2(c: [&mut [f64]; 3], v: [f64; 2], t: [f64; 3]) -> usize {
+    use std::arch::x86_64::*;
+    let [c0, c1, c2] = c;
+    let len = c0.len().min(c1.len()).min(c2.len());
+    let (v2, v3) = (_mm256_set1_pd(v[0]), _mm256_set1_pd(v[1]));
+    let (t1, t2, t3) = (
+        _mm256_set1_pd(t[0]),
+        _mm256_set1_pd(t[1]),
+        _mm256_set1_pd(t[2]),
+    );
+    let mut i = 0;
+    while i + 4 <= len {
+        // SAFETY: rows i..i+4 lie inside all three columns (len is the shortest).
+        unsafe {
+            let (p0, p1, p2) = (
+                c0.as_mut_ptr().add(i),
+                c1.as_mut_ptr().add(i),
+                c2.as_mut_ptr().add(i),
+            );
+            let (x0, x1, x2) = (
+                _mm256_loadu_pd(p0),
+                _mm256_loadu_pd(p1),
+                _mm256_loadu_pd(p2),
+            );
+            let sum = _mm256_add_pd(
+                _mm256_add_pd(x0, _mm256_mul_pd(v2, x1)),
+                _mm256_mul_pd(v3, x2),
+            );
+            _mm256_storeu_pd(p0, _mm256_sub_pd(x0, _mm256_mul_pd(sum, t1)));
+            _mm256_storeu_pd(p1, _mm256_sub_pd(x1, _mm256_mul_pd(sum, t2)));
+            _mm256_storeu_pd(p2, _mm256_sub_pd(x2, _mm256_mul_pd(sum, t3)));
+        }
+        i += 4;
+    }
+    i
+}
+
 /// The body of `hqr`: LAPACK's `dlahqr` (Francis double-shift QR with the
 /// Ahues–Kressner deflation test) ported step for step, the reflectors applied to the
 /// rows of Qᵀ B and the columns of C Q instead of accumulating Q. It stays one long
@@ -798,6 +844,16 @@ fn hqr_impl<const AVX2: bool>(
             let (c0, c1) = (&mut c0[r0..nrows], &mut c1[r0..nrows]);
             if three {
                 let c2 = &mut rest[r0..nrows];
+                let mut done = 0;
+                #[cfg(target_arch = "x86_64")]
+                if AVX2 {
+                    // SAFETY: AVX2 is present (as for the left update); the three
+                    // columns are equally long and disjoint.
+                    done = unsafe {
+                        right3_avx2([&mut *c0, &mut *c1, &mut *c2], [v2, v3], [t1, t2, t3])
+                    };
+                }
+                let (c0, c1, c2) = (&mut c0[done..], &mut c1[done..], &mut c2[done..]);
                 for ((x0, x1), x2) in c0.iter_mut().zip(c1.iter_mut()).zip(c2.iter_mut()) {
                     let sum = *x0 + v2 * *x1 + v3 * *x2;
                     *x0 -= sum * t1;
