@@ -125,7 +125,7 @@ def tables_equal(a, b, names=("samples", "margins", "modes")):
         assert without_meta(ta).equals(without_meta(tb)), n
 
 
-def test_ctrl_c_leaves_a_dataset_that_resume_completes_exactly(tmp_path):
+def test_ctrl_c_leaves_a_dataset_that_resume_completes_exactly(tmp_path, python_sigint):
     study, n = greensite_study(tmp_path, 4000)
     ref = tmp_path / "cli"
     r = cli("run", str(study), "--samples", str(n), "--out", str(ref))
@@ -133,14 +133,10 @@ def test_ctrl_c_leaves_a_dataset_that_resume_completes_exactly(tmp_path):
     st = flexmc.Study.load(study)
     out = tmp_path / "py"
     seen = []
-    # Ctrl-C as a notebook sends it: SIGINT to this process while the run is busy.
-    # Python keeps SIGINT ignored when it starts as a background job of a
-    # non-interactive shell (as CI may start it); a notebook kernel handles it, so the
-    # test installs Python's own handler for its duration.
-    # The signal goes once a chunk is sealed (not after a fixed time, which a busy
-    # machine may not reach a chunk's end in).
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-
+    # Ctrl-C as a notebook sends it: SIGINT to this process while the run is busy
+    # (with Python's own handler: the `python_sigint` fixture). The signal goes once a
+    # chunk is sealed (not after a fixed time, which a busy machine may not reach a
+    # chunk's end in).
     sent = []
 
     def progress(d, t, r):
@@ -149,11 +145,8 @@ def test_ctrl_c_leaves_a_dataset_that_resume_completes_exactly(tmp_path):
             sent.append(d)
             os.kill(os.getpid(), signal.SIGINT)
 
-    try:
-        with pytest.raises(KeyboardInterrupt):
-            st.run(out, samples=n, progress=progress)
-    finally:
-        signal.signal(signal.SIGINT, previous)
+    with pytest.raises(KeyboardInterrupt):
+        st.run(out, samples=n, progress=progress)
     assert sent and sent[0] < n
     status = cli("status", str(out))
     assert status.returncode == 1, status.stdout  # incomplete, not corrupt

@@ -2,11 +2,9 @@
 sample, Ctrl-C in long calls, status and plan, units in data frames. Each test fails on
 the wheel before these changes (named in its docstring)."""
 import _thread
-import contextlib
 import math
 import os
 import shutil
-import signal
 import subprocess
 import threading
 import time
@@ -164,19 +162,7 @@ def interrupt_after(s):
     threading.Timer(s, _thread.interrupt_main).start()
 
 
-@contextlib.contextmanager
-def python_sigint():
-    """Python's own SIGINT handler for the block. Python keeps SIGINT ignored when it
-    starts as a background job of a non-interactive shell (as CI may start it), and
-    `interrupt_main` then does nothing; a notebook kernel handles SIGINT."""
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
-def test_ctrl_c_stops_a_long_flight_sweep_and_evaluate_at_once():
+def test_ctrl_c_stops_a_long_flight_sweep_and_evaluate_at_once(python_sigint):
     """Flight.margins over 481 flight times (seconds of work) and evaluate of an
     ascent sample: Ctrl-C 0.3 s in raises KeyboardInterrupt long before the work would
     end (before: only when the call returned)."""
@@ -187,14 +173,14 @@ def test_ctrl_c_stops_a_long_flight_sweep_and_evaluate_at_once():
     full = per_time * 481
     assert full > 2.0, full
     t0 = time.monotonic()
-    with python_sigint(), pytest.raises(KeyboardInterrupt):
+    with pytest.raises(KeyboardInterrupt):
         interrupt_after(0.3)
         fl.margins("0:0.333333333333:160")
     took = time.monotonic() - t0
     assert took < 0.3 + 0.35 * full, (took, full)
     st = flexmc.Study.load(ASCENT)
     t0 = time.monotonic()
-    with python_sigint(), pytest.raises(KeyboardInterrupt):
+    with pytest.raises(KeyboardInterrupt):
         interrupt_after(0.2)
         st.evaluate(1)
     assert time.monotonic() - t0 < 0.2 + 0.35 * per_time * 161 * 2 + 0.5
