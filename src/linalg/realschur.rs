@@ -636,7 +636,8 @@ fn hqr(
     hqr_impl::<false>(h, b, c, want_t, eig)
 }
 
-/// [`hqr`] compiled for AVX2 — wider vectors for the same arithmetic (no fused
+/// [`hqr`] compiled for AVX2, its reflector updates written out four wide
+/// (`left3_avx2`, `right3_avx2`) — wider vectors for the same arithmetic (no fused
 /// operations), so the same bits.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
@@ -1098,8 +1099,8 @@ fn hqr_impl<const AVX2: bool>(
 mod tests {
     use super::*;
 
-    /// The AVX2 build of the QR sweep (with its left reflector updates four columns
-    /// at a time) and the portable one give the same bits (no fused operations in
+    /// The AVX2 build of the QR sweep (its reflector updates four columns or rows at
+    /// a time) and the portable one give the same bits (no fused operations in
     /// either), with the Schur form and carries and without; sizes where the column
     /// count is and is not a multiple of four, B with fewer and with more than four
     /// columns.
